@@ -1,0 +1,283 @@
+"""The `stsf` command line.
+
+Exit codes: 0 success; 1 `verify` found the solution invalid; 2 bad input or usage (one line on
+stderr, nothing written); 3 the planner found no plan.
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from collections.abc import Sequence
+from pathlib import Path
+from typing import Any
+
+EXIT_OK, EXIT_INVALID, EXIT_USAGE, EXIT_NO_PLAN = 0, 1, 2, 3
+
+
+class UsageError(Exception):
+    """Bad input or usage: printed as one line, exit code 2."""
+
+
+class _Parser(argparse.ArgumentParser):
+    def error(self, message: str):  # one line, no usage dump
+        raise UsageError(f"{self.prog}: {message}")
+
+
+def _positive_float(text: str) -> float:
+    try:
+        value = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"not a number: {text!r}") from None
+    if not value > 0:
+        raise argparse.ArgumentTypeError(f"must be > 0: {text!r}")
+    return value
+
+
+def _positive_int(text: str) -> int:
+    try:
+        value = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"not an integer: {text!r}") from None
+    if value < 1:
+        raise argparse.ArgumentTypeError(f"must be >= 1: {text!r}")
+    return value
+
+
+def _key_value(text: str) -> tuple[str, str]:
+    key, sep, value = text.partition("=")
+    if not sep or not key:
+        raise argparse.ArgumentTypeError(f"expected KEY=VALUE, got {text!r}")
+    return key.strip(), value.strip()
+
+
+# ----------------------------------------------------------------------------- commands
+
+
+def cmd_generate(args: argparse.Namespace) -> int:
+    from .generate import GenerationError, generate
+
+    params = dict(args.param or [])
+    if args.field is not None:
+        params["field"] = args.field
+    if args.pattern is not None:
+        params["pattern"] = args.pattern
+    try:
+        instance = generate(args.family, args.robots, args.seed, args.allow_deadlocks, **params)
+    except GenerationError as exc:
+        raise UsageError(f"generate: {exc}") from None
+    _refuse_overwrite_dir(args.output)
+    instance.save(args.output or "-")
+    if args.output:
+        print(f"wrote {args.output}: {instance.name}, {instance.n} robots", file=sys.stderr)
+    return EXIT_OK
+
+
+def _refuse_overwrite_dir(output: str | None) -> None:
+    if output and output != "-" and Path(output).is_dir():
+        raise UsageError(f"{output}: is a directory")
+
+
+def planner_options(args: argparse.Namespace) -> dict[str, Any]:
+    options: dict[str, Any] = {}
+    for key in ("time_limit", "threads", "gap", "iterations", "seed"):
+        value = getattr(args, key, None)
+        if value is not None:
+            options[key] = value
+    for key, value in args.option or []:
+        options[key.replace("-", "_")] = _literal(value)
+    return options
+
+
+def _literal(text: str) -> Any:
+    import json
+
+    try:
+        return json.loads(text)
+    except ValueError:
+        return text
+
+
+def build_planner(name: str, options: dict[str, Any]):
+    from planners.registry import accepted_options, get_spec, make_planner
+
+    try:
+        spec = get_spec(name)
+    except KeyError as exc:
+        raise UsageError(f"solve: {exc.args[0]}") from None
+    if not spec.is_installed():
+        raise UsageError(f"planner {name!r} is not installed (needs {', '.join(spec.requires)})")
+    accepted = accepted_options(name)
+    for key in options:
+        if key not in accepted:
+            flag = "--" + key.replace("_", "-")
+            raise UsageError(f"planner {name!r} does not take {flag} (takes: {sorted(accepted)})")
+    try:
+        return make_planner(name, **options)
+    except (TypeError, ValueError) as exc:
+        raise UsageError(f"planner {name!r}: {exc}") from None
+
+
+def cmd_solve(args: argparse.Namespace) -> int:
+    from planners.instance import Instance
+    from planners.verify import verify
+
+    instance = Instance.load(args.instance)
+    planner = build_planner(args.planner, planner_options(args))
+    if args.output and args.output != "-":
+        _refuse_overwrite_dir(args.output)
+    result = planner.plan(instance)
+    solution = result.to_solution(instance, args.planner)
+    summary_stream = sys.stderr if args.output == "-" else sys.stdout
+    ra, rc, rt = solution.actuation_time, solution.computation_time, solution.response_time
+    line = (
+        f"{instance.name} {args.planner}: status {solution.status.value}, "
+        f"R_C {_fmt(rc)} s, R_A {_fmt(ra)} s, R_T {_fmt(rt)} s"
+    )
+    if solution.lower_bound is not None:
+        line += f", bound {_fmt(solution.lower_bound)} s"
+    if not solution.status.has_plan:
+        print(line + (f" ({result.message})" if result.message else ""), file=summary_stream)
+        return EXIT_NO_PLAN
+    if not args.no_verify:
+        report = verify(instance, solution)
+        if not report.valid:
+            print(line, file=summary_stream)
+            print(f"stsf: solve: the plan failed verification: {report.errors[0]}", file=sys.stderr)
+            return EXIT_INVALID
+    print(line, file=summary_stream)
+    if args.output:
+        solution.save(args.output)
+    return EXIT_OK
+
+
+def _fmt(value: float | None) -> str:
+    return "n/a" if value is None else f"{value:.6g}"
+
+
+def cmd_verify(args: argparse.Namespace) -> int:
+    from planners.base import Solution
+    from planners.instance import Instance
+    from planners.verify import verify
+
+    if args.instance == "-" and args.solution == "-":
+        raise UsageError("verify: only one of INSTANCE and SOLUTION can be '-'")
+    instance = Instance.load(args.instance)
+    solution = Solution.load(args.solution)
+    if solution.instance and solution.instance != instance.name:
+        print(
+            f"stsf: verify: warning: solution is for {solution.instance!r}, "
+            f"instance is {instance.name!r}",
+            file=sys.stderr,
+        )
+    report = verify(instance, solution, tol=args.tol)
+    print(report.summary())
+    for err in report.errors[1:10]:
+        print(f"  {err}")
+    return EXIT_OK if report.valid else EXIT_INVALID
+
+
+def cmd_planners(args: argparse.Namespace) -> int:
+    from planners.registry import get_spec, planner_names
+
+    for name in planner_names():
+        spec = get_spec(name)
+        state = "installed" if spec.is_installed() else "not installed"
+        print(f"{name:<12} {state:<14} {spec.description}")
+    return EXIT_OK
+
+
+def cmd_demo(args: argparse.Namespace) -> int:
+    from .demo import run_demo
+
+    return run_demo(args)
+
+
+def cmd_bench_core(args: argparse.Namespace) -> int:
+    from .bench_core import run_bench_core
+
+    return run_bench_core(args)
+
+
+# ----------------------------------------------------------------------------- parser
+
+
+def _add_planner_flags(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--time-limit", type=_positive_float, metavar="S", help="planner time limit")
+    p.add_argument("--threads", type=_positive_int, metavar="T", help="solver threads (default 1)")
+    p.add_argument("--gap", type=float, metavar="G", help="relative optimality gap (exact planners)")
+    p.add_argument("--iterations", type=_positive_int, metavar="K", help="iterations (stsf-k)")
+    p.add_argument("--seed", type=int, metavar="N", help="random seed of the planner")
+    p.add_argument(
+        "--option", type=_key_value, action="append", metavar="KEY=VALUE",
+        help="any other constructor parameter of the planner (repeatable)",
+    )
+
+
+def build_parser() -> argparse.ArgumentParser:
+    from .generate import FAMILIES
+
+    parser = _Parser(prog="stsf", description="Path-time coordination of many robots.")
+    sub = parser.add_subparsers(dest="command", required=True, parser_class=_Parser)
+
+    g = sub.add_parser("generate", help="generate an instance (stsf-instance/1)")
+    g.add_argument("family", choices=sorted(FAMILIES))
+    g.add_argument("--robots", "-n", type=_positive_int, required=True, metavar="N")
+    g.add_argument("--seed", "-s", type=int, default=1, metavar="S")
+    g.add_argument("-o", "--output", metavar="FILE", help="output file (default: stdout)")
+    g.add_argument("--allow-deadlocks", action="store_true",
+                   help="do not guarantee sequential feasibility")
+    g.add_argument("--field", type=_positive_float, metavar="M", help="field side in metres")
+    g.add_argument("--pattern", metavar="P", help="formation pattern: grid, circle, ring, text")
+    g.add_argument("--param", type=_key_value, action="append", metavar="KEY=VALUE",
+                   help="family parameter, e.g. radius=0.2,0.4 (repeatable)")
+    g.set_defaults(func=cmd_generate)
+
+    s = sub.add_parser("solve", help="solve an instance with one planner")
+    s.add_argument("instance", help="instance file, or - for stdin")
+    s.add_argument("--planner", "-p", required=True)
+    s.add_argument("-o", "--output", metavar="FILE", help="solution file (- for stdout)")
+    s.add_argument("--no-verify", action="store_true", help="skip verifying the plan")
+    _add_planner_flags(s)
+    s.set_defaults(func=cmd_solve)
+
+    v = sub.add_parser("verify", help="verify a solution in continuous time")
+    v.add_argument("instance")
+    v.add_argument("solution")
+    v.add_argument("--tol", type=_positive_float, default=1e-6, help="tolerance (m, m/s)")
+    v.set_defaults(func=cmd_verify)
+
+    pl = sub.add_parser("planners", help="list planners and whether each back end is installed")
+    pl.set_defaults(func=cmd_planners)
+
+    d = sub.add_parser("demo", help="the default job: a small comparison on generated instances")
+    d.add_argument("--robots", type=_positive_int, default=20)
+    d.add_argument("--seed", type=int, default=1)
+    d.add_argument("--time-limit", type=_positive_float, default=10.0)
+    d.set_defaults(func=cmd_demo)
+
+    bc = sub.add_parser("bench-core", help="benchmark conflict-model construction")
+    bc.add_argument("--seeds", type=_positive_int, default=5)
+    bc.add_argument("--robots", default="240,1000", help="comma-separated robot counts")
+    bc.set_defaults(func=cmd_bench_core)
+    return parser
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    from planners.instance import InputError
+
+    try:
+        args = build_parser().parse_args(argv)
+        return int(args.func(args) or 0)
+    except (UsageError, InputError) as exc:
+        print(f"stsf: {exc}" if not str(exc).startswith("stsf") else str(exc), file=sys.stderr)
+        return EXIT_USAGE
+    except KeyboardInterrupt:
+        print("stsf: interrupted", file=sys.stderr)
+        return 130
+    except BrokenPipeError:
+        return EXIT_OK
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,243 @@
+"""The Planner interface, plan results and the `stsf-solution/1` format (DESIGN §4, §10).
+
+A planner is configured in its constructor (parameters only, like a scikit-learn estimator) and
+`plan(instance)` returns a `PlanResult`; all state of a run lives in the result. `status` says
+what the solution is (optimal / feasible / infeasible / no_solution); `termination` says why the
+planner stopped (converged, time_limit, iteration_limit, infeasible, failed, ...).
+"""
+
+from __future__ import annotations
+
+import enum
+import math
+import time
+from abc import ABC, abstractmethod
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any, ClassVar
+
+import numpy as np
+
+from .instance import Instance, InputError, read_json, write_json
+from .trajectory import Trajectory
+
+SOLUTION_FORMAT = "stsf-solution/1"
+
+
+class Status(str, enum.Enum):
+    OPTIMAL = "optimal"  # R_A proven minimal for the timing model
+    FEASIBLE = "feasible"  # a valid plan, optimality not proven
+    INFEASIBLE = "infeasible"  # proven: no schedule exists in the timing model
+    NO_SOLUTION = "no_solution"  # the planner found no plan (and proved nothing)
+
+    @property
+    def has_plan(self) -> bool:
+        return self in (Status.OPTIMAL, Status.FEASIBLE)
+
+
+class Termination(str, enum.Enum):
+    CONVERGED = "converged"  # the algorithm ran to its own end
+    OPTIMAL = "optimal"  # an exact solver proved optimality (within its gap)
+    TIME_LIMIT = "time_limit"
+    ITERATION_LIMIT = "iteration_limit"
+    INFEASIBLE = "infeasible"  # proven infeasible
+    CYCLE = "cycle"  # the precedence graph has a cycle the planner cannot handle
+    FAILED = "failed"  # gave up without a plan
+    ERROR = "error"
+
+
+@dataclass
+class PlanResult:
+    """What one `plan()` call produced."""
+
+    status: Status
+    termination: Termination
+    trajectories: list[Trajectory] = field(default_factory=list)
+    computation_time: float | None = None  # R_C, seconds inside plan()
+    lower_bound: float | None = None  # proven lower bound on R_A, if any
+    stats: dict[str, Any] = field(default_factory=dict)
+    trace: list[tuple[float, float]] = field(default_factory=list)  # (wall s, best R_A)
+    message: str = ""
+
+    @property
+    def actuation_time(self) -> float | None:
+        """R_A: the latest arrival; None without a plan."""
+        if not self.trajectories:
+            return None
+        return max(t.arrival for t in self.trajectories)
+
+    @property
+    def response_time(self) -> float | None:
+        ra = self.actuation_time
+        if ra is None or self.computation_time is None:
+            return None
+        return self.computation_time + ra
+
+    def to_solution(self, instance: Instance, planner: str) -> Solution:
+        stats = dict(self.stats)
+        stats.setdefault("termination", self.termination.value)
+        if self.trace:
+            stats.setdefault("trace", [[float(w), float(r)] for w, r in self.trace])
+        if self.message:
+            stats.setdefault("message", self.message)
+        return Solution(
+            instance=instance.name,
+            planner=planner,
+            status=self.status,
+            computation_time=self.computation_time,
+            actuation_time=self.actuation_time,
+            lower_bound=self.lower_bound,
+            trajectories=list(self.trajectories) if self.status.has_plan else [],
+            stats=stats,
+        )
+
+
+@dataclass
+class Solution:
+    """A `stsf-solution/1` document."""
+
+    instance: str
+    planner: str
+    status: Status
+    computation_time: float | None
+    actuation_time: float | None
+    lower_bound: float | None
+    trajectories: list[Trajectory]
+    stats: dict[str, Any] = field(default_factory=dict)
+
+    @property
+    def response_time(self) -> float | None:
+        if self.computation_time is None or self.actuation_time is None:
+            return None
+        return self.computation_time + self.actuation_time
+
+    def to_dict(self) -> dict[str, Any]:
+        return {
+            "format": SOLUTION_FORMAT,
+            "instance": self.instance,
+            "planner": self.planner,
+            "status": self.status.value,
+            "computation_time": self.computation_time,
+            "actuation_time": self.actuation_time,
+            "response_time": self.response_time,
+            "lower_bound": self.lower_bound,
+            "trajectories": [{"id": t.id, "knots": t.to_list()} for t in self.trajectories],
+            "stats": _jsonable(self.stats),
+        }
+
+    def save(self, target: str | Path) -> None:
+        write_json(self.to_dict(), target)
+
+    @classmethod
+    def load(cls, source: str | Path) -> Solution:
+        name = "<stdin>" if str(source) == "-" else str(source)
+        return cls.from_dict(read_json(source), name)
+
+    @classmethod
+    def from_dict(cls, data: Any, source: str = "<solution>") -> Solution:
+        def fail(msg: str) -> InputError:
+            return InputError(f"{source}: {msg}")
+
+        if not isinstance(data, dict):
+            raise fail("top level must be a JSON object")
+        if data.get("format") != SOLUTION_FORMAT:
+            raise fail(f"field 'format' must be {SOLUTION_FORMAT!r}, got {data.get('format')!r}")
+        try:
+            status = Status(data.get("status"))
+        except ValueError:
+            raise fail(f"field 'status' must be one of {[s.value for s in Status]}") from None
+        times = {}
+        for key in ("computation_time", "actuation_time", "lower_bound"):
+            value = data.get(key)
+            if value is not None and (
+                isinstance(value, bool)
+                or not isinstance(value, int | float)
+                or not math.isfinite(value)
+            ):
+                raise fail(f"field {key!r} must be a finite number or null, got {value!r}")
+            times[key] = None if value is None else float(value)
+        raw = data.get("trajectories", [])
+        if not isinstance(raw, list):
+            raise fail("field 'trajectories' must be a list")
+        trajectories = []
+        for k, td in enumerate(raw):
+            if not isinstance(td, dict) or not isinstance(td.get("id"), str | int):
+                raise fail(f"trajectories[{k}]: needs an 'id'")
+            knots = td.get("knots")
+            try:
+                arr = np.asarray(knots, dtype=float)
+            except (TypeError, ValueError):
+                raise fail(f"trajectories[{k}] (id {td['id']!r}): 'knots' must be [t, d, v] rows") from None
+            if arr.ndim != 2 or arr.shape[1] != 3 or len(arr) < 1:
+                raise fail(f"trajectories[{k}] (id {td['id']!r}): 'knots' must be [t, d, v] rows")
+            if not np.all(np.isfinite(arr)):
+                raise fail(f"trajectories[{k}] (id {td['id']!r}): knots must be finite")
+            trajectories.append(Trajectory(id=str(td["id"]), knots=arr))
+        stats = data.get("stats", {})
+        return cls(
+            instance=str(data.get("instance", "")),
+            planner=str(data.get("planner", "")),
+            status=status,
+            trajectories=trajectories,
+            stats=stats if isinstance(stats, dict) else {},
+            **times,
+        )
+
+
+def _jsonable(value: Any) -> Any:
+    if isinstance(value, dict):
+        return {str(k): _jsonable(v) for k, v in value.items()}
+    if isinstance(value, list | tuple):
+        return [_jsonable(v) for v in value]
+    if isinstance(value, np.generic):
+        value = value.item()
+    if isinstance(value, float) and not math.isfinite(value):
+        return None
+    if isinstance(value, enum.Enum):
+        return value.value
+    return value
+
+
+class Planner(ABC):
+    """Base class of every planner: parameters in `__init__`, work in `plan`.
+
+    Subclasses set `name` (registry key) and implement `_plan`, which returns a `PlanResult`
+    without `computation_time`; `plan` measures R_C around it (DESIGN §10: wall clock inside the
+    call, conflict model included, no file I/O).
+    """
+
+    name: ClassVar[str] = ""
+    requires: ClassVar[tuple[str, ...]] = ()  # importable modules the back end needs
+    exact: ClassVar[bool] = False  # proves optimality / infeasibility
+
+    def __init__(self, time_limit: float | None = None, threads: int = 1) -> None:
+        if time_limit is not None and not time_limit > 0:
+            raise ValueError(f"time_limit must be > 0, got {time_limit!r}")
+        if threads < 1:
+            raise ValueError(f"threads must be >= 1, got {threads!r}")
+        self.time_limit = time_limit
+        self.threads = threads
+
+    def get_params(self) -> dict[str, Any]:
+        """Constructor parameters, for result rows (scikit-learn style)."""
+        import inspect
+
+        params = {}
+        for cls in type(self).__mro__:
+            init = cls.__dict__.get("__init__")
+            if init is None:
+                continue
+            for p in list(inspect.signature(init).parameters)[1:]:
+                if p not in params and hasattr(self, p):
+                    params[p] = getattr(self, p)
+        return params
+
+    def plan(self, instance: Instance) -> PlanResult:
+        start = time.perf_counter()
+        result = self._plan(instance, start)
+        result.computation_time = time.perf_counter() - start
+        return result
+
+    @abstractmethod
+    def _plan(self, instance: Instance, start: float) -> PlanResult:
+        """Plan; `start` is the perf_counter() value at which R_C started."""

@@ -1,0 +1,272 @@
+"""The conflict model: exact conflict boxes in coordination space (DESIGN §5).
+
+For robots i and j the obstacle O_ij = {(d_i, d_j) : |l_i(d_i) - l_j(d_j)| < r_i + r_j} is covered
+by axis-aligned boxes. Per segment pair the obstacle is convex (a sublevel set of a convex function
+of (d_i, d_j)), so its projections are single open intervals that `stadium_interval` gives in
+closed form. Long pieces are sliced along their longer range into boxes of about
+`slice_factor * (r_i + r_j)`; each slice's other range is again computed exactly. Neighbouring
+boxes that split one connected conflict (at slice boundaries and at polyline vertices) are widened
+by `eps` so that every obstacle point lies in the *interior* of some box (open cover); the outer
+ends of a conflict stay exact, so a box reaches d = 0 (or D) only if the start (goal) really lies
+within r_i + r_j of the other path, and exactly those boxes carry a start (goal) flag.
+
+Box arrays have shape (n_boxes, 2): column 0 describes robot i's side, column 1 robot j's side.
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass, field
+
+import numpy as np
+import shapely
+
+from .geometry import stadium_interval
+from .instance import Instance
+
+DEFAULT_SLICE_FACTOR = 1.0
+DEFAULT_EPS = 1e-6
+
+
+@dataclass(frozen=True, eq=False)
+class ConflictModel:
+    """Boxes, their flags and the checkpoints they induce on every path."""
+
+    n_robots: int
+    robot: np.ndarray  # (B, 2) int: robot index of each side (robot[:, 0] < robot[:, 1])
+    lo: np.ndarray  # (B, 2) float: side start, arc length along that robot's path
+    hi: np.ndarray  # (B, 2) float: side end
+    start: np.ndarray  # (B, 2) bool: side contains its robot's start (lo == 0, start in O)
+    goal: np.ndarray  # (B, 2) bool: side contains its robot's goal (hi == D, goal in O)
+    conflict: np.ndarray  # (B,) int: id of the convex obstacle piece the box slices
+    checkpoints: tuple[np.ndarray, ...]  # per robot: sorted box ends plus 0 and D
+    k_lo: np.ndarray  # (B, 2) int: checkpoint index of lo on that robot's path
+    k_hi: np.ndarray  # (B, 2) int: checkpoint index of hi
+    slice_factor: float
+    eps: float
+    build_seconds: float = 0.0
+    _boxes_of: tuple[np.ndarray, np.ndarray] = field(default=None, repr=False)
+
+    @property
+    def n_boxes(self) -> int:
+        return len(self.conflict)
+
+    def boxes_of(self, r: int) -> tuple[np.ndarray, np.ndarray]:
+        """(box indices, side of robot r in each) for every box involving robot r."""
+        ptr, entries = self._boxes_of
+        e = entries[ptr[r] : ptr[r + 1]]
+        return e >> 1, e & 1
+
+    def pairs(self) -> np.ndarray:
+        """Distinct robot pairs (i, j) that share at least one box."""
+        if self.n_boxes == 0:
+            return np.zeros((0, 2), dtype=np.int64)
+        return np.unique(self.robot, axis=0)
+
+
+def build_conflict_model(
+    instance: Instance,
+    slice_factor: float | None = DEFAULT_SLICE_FACTOR,
+    eps: float = DEFAULT_EPS,
+) -> ConflictModel:
+    """Compute the box cover of every robot pair of `instance`.
+
+    `slice_factor=None` keeps one box per convex piece (the paper's bounding box per segment pair).
+    """
+    t0 = time.perf_counter()
+    seg = _Segments(instance)
+    a, b = _candidate_segment_pairs(seg, instance)
+    radius = seg.radius[a] + seg.radius[b]
+
+    # Exact projections of the convex piece of each segment pair.
+    lo_a, hi_a = stadium_interval(seg.p0[a], seg.u[a], seg.p0[b], seg.p1[b], radius)
+    lo_b, hi_b = stadium_interval(seg.p0[b], seg.u[b], seg.p0[a], seg.p1[a], radius)
+    ca_lo, ca_hi = np.maximum(lo_a, 0.0), np.minimum(hi_a, seg.length[a])
+    cb_lo, cb_hi = np.maximum(lo_b, 0.0), np.minimum(hi_b, seg.length[b])
+    keep = (ca_lo < ca_hi) & (cb_lo < cb_hi)
+    a, b, radius = a[keep], b[keep], radius[keep]
+    raw = [lo_a[keep], hi_a[keep], lo_b[keep], hi_b[keep]]
+    clipped = [ca_lo[keep], ca_hi[keep], cb_lo[keep], cb_hi[keep]]
+
+    boxes = _slice_pieces(seg, a, b, radius, raw, clipped, slice_factor)
+    model = _assemble(instance, seg, boxes, slice_factor, eps)
+    object.__setattr__(model, "build_seconds", time.perf_counter() - t0)
+    return model
+
+
+class _Segments:
+    """All path segments of an instance, flattened into arrays."""
+
+    def __init__(self, instance: Instance) -> None:
+        p0, p1, owner, offset, first, last = [], [], [], [], [], []
+        for r, robot in enumerate(instance.robots):
+            k = len(robot.path) - 1
+            p0.append(robot.path[:-1])
+            p1.append(robot.path[1:])
+            owner.append(np.full(k, r))
+            offset.append(robot.cumulative_length[:-1])
+            first.append(np.arange(k) == 0)
+            last.append(np.arange(k) == k - 1)
+        self.p0 = np.concatenate(p0)
+        self.p1 = np.concatenate(p1)
+        self.robot = np.concatenate(owner)
+        self.offset = np.concatenate(offset)
+        self.first = np.concatenate(first)
+        self.last = np.concatenate(last)
+        delta = self.p1 - self.p0
+        self.length = np.hypot(delta[:, 0], delta[:, 1])
+        self.u = delta / self.length[:, None]
+        radii = np.array([r.radius for r in instance.robots])
+        self.radius = radii[self.robot]
+        self.path_length = np.array([r.length for r in instance.robots])
+
+
+def _candidate_segment_pairs(seg: _Segments, instance: Instance) -> tuple[np.ndarray, np.ndarray]:
+    """Segment pairs of different robots whose distance may be below r_i + r_j (STRtree query)."""
+    lines = shapely.linestrings(np.stack([seg.p0, seg.p1], axis=1))
+    tree = shapely.STRtree(lines)
+    r_max = max(r.radius for r in instance.robots)
+    a, b = tree.query(lines, predicate="dwithin", distance=seg.radius + r_max)
+    keep = seg.robot[a] < seg.robot[b]
+    return a[keep], b[keep]
+
+
+@dataclass
+class _Boxes:
+    seg: np.ndarray  # (B, 2) segment index of each side
+    lo: np.ndarray  # (B, 2) in segment coordinates, clipped
+    hi: np.ndarray
+    raw_lo: np.ndarray  # (B, 2) unclipped ends (internal slice boundaries are their own raw)
+    raw_hi: np.ndarray
+    inner_lo: np.ndarray  # (B, 2) bool: lo is an internal slice boundary
+    inner_hi: np.ndarray
+    conflict: np.ndarray
+
+
+def _slice_pieces(seg, a, b, radius, raw, clipped, slice_factor) -> _Boxes:
+    """Cut every convex piece into slices along its longer range; recompute the other exactly."""
+    ra_lo, ra_hi, rb_lo, rb_hi = raw
+    ca_lo, ca_hi, cb_lo, cb_hi = clipped
+    len_a, len_b = ca_hi - ca_lo, cb_hi - cb_lo
+    along_a = len_a >= len_b
+    longest = np.maximum(len_a, len_b)
+    if slice_factor is None:
+        count = np.ones(len(a), dtype=np.int64)
+    else:
+        count = np.maximum(1, np.ceil(longest / (slice_factor * radius) - 1e-9).astype(np.int64))
+    piece = np.repeat(np.arange(len(a)), count)
+    first_of_piece = np.cumsum(count) - count
+    k = np.arange(len(piece)) - first_of_piece[piece]
+    n = count[piece]
+    pa, pb, rad, al = a[piece], b[piece], radius[piece], along_a[piece]
+
+    # The sliced side ("long") and the side recomputed per slice ("short").
+    long_seg = np.where(al, pa, pb)
+    short_seg = np.where(al, pb, pa)
+    long_lo = np.where(along_a, ca_lo, cb_lo)[piece]
+    long_hi = np.where(along_a, ca_hi, cb_hi)[piece]
+    step = (long_hi - long_lo) / n
+    x0 = long_lo + k * step
+    x1 = np.where(k == n - 1, long_hi, long_lo + (k + 1) * step)
+    long_raw_lo = np.where(k == 0, np.where(along_a, ra_lo, rb_lo)[piece], x0)
+    long_raw_hi = np.where(k == n - 1, np.where(along_a, ra_hi, rb_hi)[piece], x1)
+
+    sliced = count[piece] > 1
+    e0 = seg.p0[long_seg] + x0[:, None] * seg.u[long_seg]
+    e1 = seg.p0[long_seg] + x1[:, None] * seg.u[long_seg]
+    # Pieces that are not sliced keep their exact projection; sliced ones recompute it.
+    s_lo_new, s_hi_new = stadium_interval(seg.p0[short_seg], seg.u[short_seg], e0, e1, rad)
+    short_raw_lo = np.where(sliced, s_lo_new, np.where(along_a, rb_lo, ra_lo)[piece])
+    short_raw_hi = np.where(sliced, s_hi_new, np.where(along_a, rb_hi, ra_hi)[piece])
+    short_lo = np.maximum(short_raw_lo, 0.0)
+    short_hi = np.minimum(short_raw_hi, seg.length[short_seg])
+    ok = short_lo < short_hi  # a slice thinner than rounding noise can come out empty
+
+    def side(long_vals, short_vals):
+        return np.where(al[:, None], np.stack(long_vals, 1), np.stack(short_vals, 1))
+
+    seg_a = np.where(al, long_seg, short_seg)
+    seg_b = np.where(al, short_seg, long_seg)
+    inner_lo_long, inner_hi_long = k > 0, k < n - 1
+    false = np.zeros(len(piece), dtype=bool)
+    boxes = _Boxes(
+        seg=np.stack([seg_a, seg_b], 1),
+        lo=side((x0, short_lo), (short_lo, x0)),
+        hi=side((x1, short_hi), (short_hi, x1)),
+        raw_lo=side((long_raw_lo, short_raw_lo), (short_raw_lo, long_raw_lo)),
+        raw_hi=side((long_raw_hi, short_raw_hi), (short_raw_hi, long_raw_hi)),
+        inner_lo=side((inner_lo_long, false), (false, inner_lo_long)),
+        inner_hi=side((inner_hi_long, false), (false, inner_hi_long)),
+        conflict=piece,
+    )
+    return _Boxes(**{name: val[ok] for name, val in vars(boxes).items()})
+
+
+def _assemble(instance, seg: _Segments, bx: _Boxes, slice_factor, eps) -> ConflictModel:
+    """Flags, eps widening at joints, path coordinates and checkpoints."""
+    s = bx.seg
+    seg_len = seg.length[s]
+    start = seg.first[s] & (bx.raw_lo < 0.0)
+    goal = seg.last[s] & (bx.raw_hi > seg_len)
+    # Widen where the obstacle continues into a neighbouring box: internal slice boundaries and
+    # polyline vertices (clipped at a segment end that is not the path end).
+    widen_lo = bx.inner_lo | ((bx.raw_lo <= 0.0) & ~seg.first[s])
+    widen_hi = bx.inner_hi | ((bx.raw_hi >= seg_len) & ~seg.last[s])
+    robot = seg.robot[s]
+    offset = seg.offset[s]
+    path_len = seg.path_length[robot]
+    lo = np.maximum(offset + bx.lo - np.where(widen_lo, eps, 0.0), 0.0)
+    hi = np.minimum(offset + bx.hi + np.where(widen_hi, eps, 0.0), path_len)
+    lo = np.where(start, 0.0, lo)
+    hi = np.where(goal, path_len, hi)
+    # Canonical order: robot[:, 0] < robot[:, 1] holds by construction of the candidate pairs.
+    n = instance.n
+    checkpoints, k_lo, k_hi = _checkpoints(n, robot, lo, hi, seg.path_length)
+    boxes_of = _robot_box_index(n, robot)
+    _, conflict = np.unique(bx.conflict, return_inverse=True)
+    return ConflictModel(
+        n_robots=n,
+        robot=robot,
+        lo=lo,
+        hi=hi,
+        start=start,
+        goal=goal,
+        conflict=conflict.reshape(-1),
+        checkpoints=checkpoints,
+        k_lo=k_lo,
+        k_hi=k_hi,
+        slice_factor=float("inf") if slice_factor is None else float(slice_factor),
+        eps=eps,
+        _boxes_of=boxes_of,
+    )
+
+
+def _checkpoints(n, robot, lo, hi, path_len):
+    """Per robot: the sorted distinct box ends plus 0 and D; box ends as checkpoint indices."""
+    nb = len(robot)
+    all_robot = np.concatenate([robot[:, 0], robot[:, 1], robot[:, 0], robot[:, 1]])
+    all_robot = np.concatenate([all_robot, np.arange(n), np.arange(n)])
+    values = np.concatenate([lo[:, 0], lo[:, 1], hi[:, 0], hi[:, 1], np.zeros(n), path_len])
+    order = np.lexsort((values, all_robot))
+    r_sorted, v_sorted = all_robot[order], values[order]
+    new = np.ones(len(order), dtype=bool)
+    new[1:] = (r_sorted[1:] != r_sorted[:-1]) | (v_sorted[1:] != v_sorted[:-1])
+    uid = np.cumsum(new) - 1
+    inverse = np.empty(len(order), dtype=np.int64)
+    inverse[order] = uid
+    uniq_robot, uniq_value = r_sorted[new], v_sorted[new]
+    start_of = np.searchsorted(uniq_robot, np.arange(n + 1))
+    local = inverse - start_of[all_robot]
+    checkpoints = tuple(uniq_value[start_of[r] : start_of[r + 1]] for r in range(n))
+    k_lo = np.stack([local[:nb], local[nb : 2 * nb]], 1)
+    k_hi = np.stack([local[2 * nb : 3 * nb], local[3 * nb : 4 * nb]], 1)
+    return checkpoints, k_lo, k_hi
+
+
+def _robot_box_index(n, robot):
+    """CSR index robot -> entries (box << 1 | side), ascending box order."""
+    nb = len(robot)
+    owners = robot.reshape(-1)  # entry e = 2*box + side
+    order = np.argsort(owners, kind="stable")
+    ptr = np.searchsorted(owners[order], np.arange(n + 1))
+    return ptr, order.astype(np.int64) if nb else np.zeros(0, dtype=np.int64)

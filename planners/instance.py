@@ -1,0 +1,292 @@
+"""The problem model and the `stsf-instance/1` file format (DESIGN §3-4).
+
+Every robot is a disc of radius r moving forward along a polyline path at speed <= vmax with
+|acceleration| <= amax, starting at rest at t = 0 and parking at its goal. Loading validates the
+file and fails with an `InputError` that names the file and the offending field.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import sys
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+INSTANCE_FORMAT = "stsf-instance/1"
+
+
+class InputError(ValueError):
+    """Bad input: the message is one line naming the file and the field."""
+
+
+@dataclass(frozen=True, eq=False)
+class Robot:
+    """One robot. `path` is an (k, 2) float array without repeated consecutive points."""
+
+    id: str
+    radius: float
+    vmax: float
+    amax: float
+    path: np.ndarray
+    cumulative_length: np.ndarray = field(init=False, repr=False)
+
+    def __post_init__(self) -> None:
+        path = np.asarray(self.path, dtype=float)
+        object.__setattr__(self, "path", path)
+        object.__setattr__(self, "cumulative_length", _cumulative_length(path))
+
+    @property
+    def tau(self) -> float:
+        """Moving-average window of the realizer (DESIGN §6): time to reach vmax from rest."""
+        return self.vmax / self.amax
+
+    @property
+    def length(self) -> float:
+        return float(self.cumulative_length[-1])
+
+    @property
+    def start(self) -> np.ndarray:
+        return self.path[0]
+
+    @property
+    def goal(self) -> np.ndarray:
+        return self.path[-1]
+
+    def min_travel_time(self) -> float:
+        """Minimum rest-to-rest time alone on the path (DESIGN §10, `static_lb` per robot)."""
+        return rest_to_rest_time(self.length, self.vmax, self.amax)
+
+    def to_dict(self) -> dict[str, Any]:
+        return {
+            "id": self.id,
+            "radius": self.radius,
+            "vmax": self.vmax,
+            "amax": self.amax,
+            "path": [[float(x), float(y)] for x, y in self.path],
+        }
+
+
+def rest_to_rest_time(length: float, vmax: float, amax: float) -> float:
+    """Fastest rest-to-rest time over `length` under speed and acceleration limits."""
+    if length >= vmax * vmax / amax:
+        return length / vmax + vmax / amax
+    return 2.0 * math.sqrt(length / amax)
+
+
+def _cumulative_length(path: np.ndarray) -> np.ndarray:
+    seg = np.hypot(*np.diff(path, axis=0).T)
+    return np.concatenate([[0.0], np.cumsum(seg)])
+
+
+@dataclass(frozen=True, eq=False)
+class Instance:
+    """A named list of robots plus free-form metadata (family, seed, generator parameters)."""
+
+    name: str
+    robots: tuple[Robot, ...]
+    meta: dict[str, Any] = field(default_factory=dict)
+
+    @property
+    def n(self) -> int:
+        return len(self.robots)
+
+    def index_of(self, robot_id: str) -> int:
+        return self._index[robot_id]
+
+    @property
+    def _index(self) -> dict[str, int]:
+        cached = self.__dict__.get("_index_cache")
+        if cached is None:
+            cached = {r.id: k for k, r in enumerate(self.robots)}
+            object.__setattr__(self, "_index_cache", cached)
+        return cached
+
+    def static_lower_bound(self) -> float:
+        """max over robots of the rest-to-rest time alone: no planner can beat it."""
+        return max(r.min_travel_time() for r in self.robots)
+
+    def to_dict(self) -> dict[str, Any]:
+        return {
+            "format": INSTANCE_FORMAT,
+            "name": self.name,
+            "robots": [r.to_dict() for r in self.robots],
+            "meta": self.meta,
+        }
+
+    @classmethod
+    def from_dict(cls, data: Any, source: str = "<instance>") -> Instance:
+        """Build and validate an instance; raises `InputError` naming `source` and the field."""
+        return _parse_instance(data, source)
+
+    def save(self, target: str | Path) -> None:
+        write_json(self.to_dict(), target)
+
+    @classmethod
+    def load(cls, source: str | Path) -> Instance:
+        """Load from a file path, or from standard input when `source` is '-'."""
+        name = "<stdin>" if str(source) == "-" else str(source)
+        return cls.from_dict(read_json(source), name)
+
+
+# ----------------------------------------------------------------------------- JSON helpers
+
+
+def read_json(source: str | Path) -> Any:
+    """Read JSON from a path or '-' (stdin); errors become one-line `InputError`s."""
+    name = "<stdin>" if str(source) == "-" else str(source)
+    try:
+        if str(source) == "-":
+            text = sys.stdin.read()
+        else:
+            text = Path(source).read_text(encoding="utf-8")
+    except OSError as exc:
+        raise InputError(f"{name}: cannot read file: {exc.strerror or exc}") from None
+    except UnicodeDecodeError:
+        raise InputError(f"{name}: not a UTF-8 text file") from None
+    try:
+        return json.loads(text, parse_constant=_reject_constant)
+    except json.JSONDecodeError as exc:
+        raise InputError(
+            f"{name}: malformed JSON at line {exc.lineno} column {exc.colno}: {exc.msg}"
+        ) from None
+    except ValueError as exc:  # NaN / Infinity literals
+        raise InputError(f"{name}: {exc}") from None
+
+
+def _reject_constant(token: str) -> float:
+    raise ValueError(f"non-finite number {token} is not allowed")
+
+
+def write_json(data: Any, target: str | Path) -> None:
+    """Write JSON to a path (atomically, via a temporary file) or to stdout for '-'."""
+    text = json.dumps(data, separators=(",", ":"), allow_nan=False)
+    if str(target) == "-":
+        sys.stdout.write(text + "\n")
+        sys.stdout.flush()
+        return
+    path = Path(target)
+    tmp = path.with_name(path.name + ".tmp")
+    tmp.write_text(text + "\n", encoding="utf-8")
+    tmp.replace(path)
+
+
+# ----------------------------------------------------------------------------- validation
+
+
+def _parse_instance(data: Any, source: str) -> Instance:
+    def fail(msg: str) -> InputError:
+        return InputError(f"{source}: {msg}")
+
+    if not isinstance(data, dict):
+        raise fail("top level must be a JSON object")
+    fmt = data.get("format")
+    if fmt != INSTANCE_FORMAT:
+        raise fail(f"field 'format' must be {INSTANCE_FORMAT!r}, got {fmt!r}")
+    name = data.get("name", Path(source).stem if not source.startswith("<") else "instance")
+    if not isinstance(name, str) or not name:
+        raise fail("field 'name' must be a non-empty string")
+    robots_data = data.get("robots")
+    if not isinstance(robots_data, list):
+        raise fail("field 'robots' must be a list")
+    if not robots_data:
+        raise fail("field 'robots' is empty: an instance needs at least one robot")
+    meta = data.get("meta", {})
+    if not isinstance(meta, dict):
+        raise fail("field 'meta' must be an object")
+
+    robots: list[Robot] = []
+    seen: dict[str, int] = {}
+    for k, rd in enumerate(robots_data):
+        robot = _parse_robot(rd, k, fail)
+        if robot.id in seen:
+            raise fail(f"robots[{k}]: duplicate id {robot.id!r} (also robots[{seen[robot.id]}])")
+        seen[robot.id] = k
+        robots.append(robot)
+    _check_endpoint_overlaps(robots, fail)
+    return Instance(name=name, robots=tuple(robots), meta=meta)
+
+
+def _number(rd: dict, key: str, where: str, fail) -> float:
+    if key not in rd:
+        raise fail(f"{where}: missing field {key!r}")
+    value = rd[key]
+    if isinstance(value, bool) or not isinstance(value, int | float):
+        raise fail(f"{where}: field {key!r} must be a number, got {value!r}")
+    value = float(value)
+    if not math.isfinite(value):
+        raise fail(f"{where}: field {key!r} must be finite, got {value!r}")
+    return value
+
+
+def _parse_robot(rd: Any, k: int, fail) -> Robot:
+    where = f"robots[{k}]"
+    if not isinstance(rd, dict):
+        raise fail(f"{where}: must be an object")
+    rid = rd.get("id")
+    if isinstance(rid, int) and not isinstance(rid, bool):
+        rid = str(rid)
+    if not isinstance(rid, str) or not rid:
+        raise fail(f"{where}: field 'id' must be a non-empty string")
+    where = f"robots[{k}] (id {rid!r})"
+    values = {}
+    for key in ("radius", "vmax", "amax"):
+        values[key] = _number(rd, key, where, fail)
+        if values[key] <= 0:
+            raise fail(f"{where}: field {key!r} must be > 0, got {values[key]!r}")
+    if "path" not in rd:
+        raise fail(f"{where}: missing field 'path'")
+    raw = rd["path"]
+    if not isinstance(raw, list) or len(raw) < 2:
+        raise fail(f"{where}: field 'path' must be a list of at least 2 points [x, y]")
+    points = []
+    for p, pt in enumerate(raw):
+        if (
+            not isinstance(pt, list | tuple)
+            or len(pt) != 2
+            or any(isinstance(c, bool) or not isinstance(c, int | float) for c in pt)
+        ):
+            raise fail(f"{where}: path[{p}] must be a pair of numbers [x, y], got {pt!r}")
+        if not all(math.isfinite(float(c)) for c in pt):
+            raise fail(f"{where}: path[{p}] must be finite, got {pt!r}")
+        points.append((float(pt[0]), float(pt[1])))
+    path = _drop_repeated_points(np.asarray(points, dtype=float))
+    if len(path) < 2:
+        raise fail(f"{where}: field 'path' has zero length")
+    return Robot(id=rid, path=path, **values)
+
+
+def _drop_repeated_points(path: np.ndarray) -> np.ndarray:
+    """Remove zero-length segments; they carry no geometry and would divide by zero."""
+    keep = np.ones(len(path), dtype=bool)
+    keep[1:] = np.any(np.diff(path, axis=0) != 0.0, axis=1)
+    return path[keep]
+
+
+def _check_endpoint_overlaps(robots: list[Robot], fail) -> None:
+    """Two robots that overlap at their starts (or at their goals) can never be scheduled."""
+    from scipy.spatial import cKDTree
+
+    radii = np.array([r.radius for r in robots])
+    for label, pts in (
+        ("starts", np.array([r.start for r in robots])),
+        ("goals", np.array([r.goal for r in robots])),
+    ):
+        if len(robots) < 2:
+            return
+        pairs = cKDTree(pts).query_pairs(2.0 * radii.max(), output_type="ndarray")
+        if len(pairs) == 0:
+            continue
+        i, j = pairs[:, 0], pairs[:, 1]
+        dist = np.hypot(*(pts[i] - pts[j]).T)
+        bad = np.flatnonzero(dist < radii[i] + radii[j])
+        if len(bad):
+            a, b = sorted((int(i[bad[0]]), int(j[bad[0]])))
+            raise fail(
+                f"robots[{a}] (id {robots[a].id!r}) and robots[{b}] (id {robots[b].id!r}) "
+                f"overlap at their {label} (distance {dist[bad[0]]:.6g} < "
+                f"{radii[a] + radii[b]:.6g}): the instance can never be solved"
+            )

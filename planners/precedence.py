@@ -1,0 +1,111 @@
+"""The precedence graph and sequential feasibility (DESIGN §7).
+
+A box holding robot i's start forces i to leave before j enters: edge i -> j. A box holding i's
+goal forces j to pass before i parks: edge j -> i. If the graph is acyclic the instance is
+sequentially feasible: robots can move one at a time in a topological order, each waiting at its
+start until all earlier robots are parked, and prioritized planning in any topological order
+always succeeds because waiting at the start is always possible.
+"""
+
+from __future__ import annotations
+
+import heapq
+from collections.abc import Sequence
+from dataclasses import dataclass
+
+import numpy as np
+
+from .conflicts import ConflictModel
+
+
+@dataclass(frozen=True, eq=False)
+class PrecedenceGraph:
+    n: int
+    successors: tuple[tuple[int, ...], ...]
+    predecessors: tuple[tuple[int, ...], ...]
+
+    @classmethod
+    def from_edges(cls, n: int, edges: np.ndarray) -> PrecedenceGraph:
+        succ: list[set[int]] = [set() for _ in range(n)]
+        pred: list[set[int]] = [set() for _ in range(n)]
+        for u, v in np.asarray(edges, dtype=np.int64).reshape(-1, 2):
+            if u != v:
+                succ[u].add(int(v))
+                pred[v].add(int(u))
+        return cls(n, tuple(tuple(sorted(s)) for s in succ), tuple(tuple(sorted(p)) for p in pred))
+
+    @classmethod
+    def from_conflicts(cls, model: ConflictModel) -> PrecedenceGraph:
+        return cls.from_edges(model.n_robots, precedence_edges(model))
+
+    @property
+    def n_edges(self) -> int:
+        return sum(len(s) for s in self.successors)
+
+    def topological_order(self, priority: Sequence[float] | None = None) -> list[int] | None:
+        """A topological order, or None if there is a cycle.
+
+        Among robots whose predecessors are all placed, the one with the smallest `priority`
+        value comes first (ties and `priority=None`: the smallest index).
+        """
+        key = list(range(self.n)) if priority is None else list(priority)
+        indeg = [len(p) for p in self.predecessors]
+        heap = [(key[v], v) for v in range(self.n) if indeg[v] == 0]
+        heapq.heapify(heap)
+        order = []
+        while heap:
+            _, v = heapq.heappop(heap)
+            order.append(v)
+            for w in self.successors[v]:
+                indeg[w] -= 1
+                if indeg[w] == 0:
+                    heapq.heappush(heap, (key[w], w))
+        return order if len(order) == self.n else None
+
+    def find_cycle(self) -> list[int] | None:
+        """Robots of one directed cycle (first robot repeated at the end), or None."""
+        colour = [0] * self.n  # 0 new, 1 on stack, 2 done
+        parent = [-1] * self.n
+        for root in range(self.n):
+            if colour[root]:
+                continue
+            stack = [(root, iter(self.successors[root]))]
+            colour[root] = 1
+            while stack:
+                v, it = stack[-1]
+                w = next(it, None)
+                if w is None:
+                    colour[v] = 2
+                    stack.pop()
+                elif colour[w] == 0:
+                    colour[w] = 1
+                    parent[w] = v
+                    stack.append((w, iter(self.successors[w])))
+                elif colour[w] == 1:
+                    cycle = [w]
+                    u = v
+                    while u != w:
+                        cycle.append(u)
+                        u = parent[u]
+                    cycle.append(w)
+                    return cycle[::-1]
+        return None
+
+    def respects(self, order: Sequence[int]) -> bool:
+        """True if every edge u -> v has u before v in `order`."""
+        pos = np.empty(self.n, dtype=np.int64)
+        pos[np.asarray(order)] = np.arange(len(order))
+        return all(pos[u] < pos[v] for u in range(self.n) for v in self.successors[u])
+
+
+def precedence_edges(model: ConflictModel) -> np.ndarray:
+    """Edges (u, v), u must go first, read off the start/goal flags of every box."""
+    i, j = model.robot[:, 0], model.robot[:, 1]
+    parts = [
+        np.column_stack([i, j])[model.start[:, 0]],  # i's start in the box: i leaves first
+        np.column_stack([j, i])[model.start[:, 1]],
+        np.column_stack([j, i])[model.goal[:, 0]],  # i's goal in the box: j passes first
+        np.column_stack([i, j])[model.goal[:, 1]],
+    ]
+    edges = np.concatenate(parts) if parts else np.zeros((0, 2), dtype=np.int64)
+    return np.unique(edges, axis=0) if len(edges) else edges.reshape(0, 2)

@@ -1,0 +1,56 @@
+"""Everything a planner derives from an instance before it schedules (built inside R_C)."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from .conflicts import DEFAULT_SLICE_FACTOR, ConflictModel, build_conflict_model
+from .instance import Instance
+from .precedence import PrecedenceGraph
+from .timing import TimingModel, realize
+from .trajectory import Trajectory
+
+
+@dataclass(frozen=True, eq=False)
+class Problem:
+    """An instance with its conflict model, timing model and precedence graph."""
+
+    instance: Instance
+    conflicts: ConflictModel
+    timing: TimingModel
+    precedence: PrecedenceGraph
+
+    @classmethod
+    def build(
+        cls, instance: Instance, slice_factor: float | None = DEFAULT_SLICE_FACTOR
+    ) -> Problem:
+        conflicts = build_conflict_model(instance, slice_factor=slice_factor)
+        return cls(
+            instance=instance,
+            conflicts=conflicts,
+            timing=TimingModel.build(instance, conflicts),
+            precedence=PrecedenceGraph.from_conflicts(conflicts),
+        )
+
+    def realize(self, schedule: list[np.ndarray]) -> list[Trajectory]:
+        """Realized trajectories of an ideal schedule (one departure array per robot)."""
+        t = self.timing
+        return [
+            Trajectory(robot.id, realize(t.checkpoints[r], schedule[r], t.vmax[r], t.tau[r]))
+            for r, robot in enumerate(self.instance.robots)
+        ]
+
+    def makespan(self, schedule: list[np.ndarray]) -> float:
+        """R_A of a schedule: the latest real arrival (ideal arrival + tau)."""
+        return max(self.timing.arrival(r, dep) for r, dep in enumerate(schedule))
+
+    def stats(self) -> dict:
+        return {
+            "boxes": self.conflicts.n_boxes,
+            "conflict_pairs": int(len(self.conflicts.pairs())),
+            "checkpoints": int(self.timing.offset[-1]),
+            "precedence_edges": self.precedence.n_edges,
+            "conflict_model_seconds": self.conflicts.build_seconds,
+        }

@@ -1,0 +1,53 @@
+"""`sequential`: robots move strictly one at a time in a topological order of the precedence graph.
+
+Each robot leaves its start when the previous one has parked (its real arrival, padding
+included) and then drives through without waiting. Every box is then cleared by the earlier
+robot before the later one enters, and the topological order makes every start/goal flag agree,
+so the plan is valid whenever the precedence graph is acyclic. It is the feasibility certificate
+of generated instances and the upper-bound baseline.
+"""
+
+from __future__ import annotations
+
+from .base import Planner, PlanResult, Status, Termination
+from .instance import Instance
+from .problem import Problem
+from .timing import violated_boxes
+
+
+class SequentialPlanner(Planner):
+    name = "sequential"
+
+    def _plan(self, instance: Instance, start: float) -> PlanResult:
+        problem = Problem.build(instance)
+        order = problem.precedence.topological_order()
+        stats = problem.stats()
+        if order is None:
+            cycle = problem.precedence.find_cycle() or []
+            names = " -> ".join(instance.robots[r].id for r in cycle)
+            return PlanResult(
+                Status.NO_SOLUTION,
+                Termination.CYCLE,
+                stats={**stats, "cycle": [instance.robots[r].id for r in cycle]},
+                message=f"the precedence graph has a cycle: {names}",
+            )
+        schedule = [None] * instance.n
+        clock = 0.0
+        for r in order:
+            schedule[r] = problem.timing.no_wait(r, clock)
+            clock = problem.timing.arrival(r, schedule[r])
+        broken = violated_boxes(problem.conflicts, problem.timing, schedule)
+        if len(broken):  # cannot happen on an acyclic graph; never hand out a bad plan
+            return PlanResult(
+                Status.NO_SOLUTION,
+                Termination.ERROR,
+                stats=stats,
+                message=f"internal error: {len(broken)} boxes violated by the sequential schedule",
+            )
+        return PlanResult(
+            Status.FEASIBLE,
+            Termination.CONVERGED,
+            trajectories=problem.realize(schedule),
+            lower_bound=instance.static_lower_bound(),
+            stats={**stats, "order": [instance.robots[r].id for r in order]},
+        )

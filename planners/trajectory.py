@@ -1,0 +1,39 @@
+"""Trajectories as knots [t, d, v] with constant acceleration between knots (DESIGN §4)."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+
+@dataclass(frozen=True, eq=False)
+class Trajectory:
+    """Distance along the path over time; parked at the last knot's d after its time."""
+
+    id: str
+    knots: np.ndarray  # (K, 3): t strictly increasing, d, v
+
+    @property
+    def arrival(self) -> float:
+        return float(self.knots[-1, 0])
+
+    def distance(self, t: np.ndarray | float) -> np.ndarray:
+        """d(t), vectorized; 0 before t = 0 and the final d after the last knot."""
+        return evaluate_distance(self.knots, t)
+
+    def to_list(self) -> list[list[float]]:
+        return [[float(t), float(d), float(v)] for t, d, v in self.knots]
+
+
+def evaluate_distance(knots: np.ndarray, t: np.ndarray | float) -> np.ndarray:
+    """Piecewise-quadratic evaluation of d(t) from knots."""
+    t = np.asarray(t, dtype=float)
+    kt, kd, kv = knots[:, 0], knots[:, 1], knots[:, 2]
+    k = np.clip(np.searchsorted(kt, t, side="right") - 1, 0, len(kt) - 1)
+    nxt = np.minimum(k + 1, len(kt) - 1)
+    span = kt[nxt] - kt[k]
+    acc = np.where(span > 0, (kv[nxt] - kv[k]) / np.where(span > 0, span, 1.0), 0.0)
+    dt = np.clip(t - kt[k], 0.0, np.where(nxt > k, span, 0.0))
+    d = kd[k] + kv[k] * dt + 0.5 * acc * dt * dt
+    return np.where(t <= kt[0], kd[0], np.where(t >= kt[-1], kd[-1], d))

@@ -1,0 +1,267 @@
+"""The verifier (DESIGN §11): independent of the conflict model and of every planner.
+
+It checks the kinematics of every trajectory and, for every pair whose paths come within
+r_i + r_j, that the robots never come closer than r_i + r_j in *continuous* time. The clearance
+f(t) = |p_i(t) - p_j(t)| - (r_i + r_j) is Lipschitz with constant L = (max speed of i) + (max speed
+of j), so a sample f(t_k) >= -tol proves f >= -tol - ... on [t_k, t_k + (f(t_k) + tol) / L]; the
+next sample is taken right there (sphere tracing), so steps shrink only where the robots are close.
+A sample below -tol is a collision.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from dataclasses import dataclass, field
+
+import numpy as np
+import shapely
+
+from .base import Solution
+from .instance import Instance
+from .trajectory import Trajectory
+
+DEFAULT_TOL = 1e-6
+MAX_STEPS = 2_000_000
+MAX_ERRORS = 20
+
+
+@dataclass
+class Collision:
+    robot_i: str
+    robot_j: str
+    time: float
+    penetration: float  # (r_i + r_j) - distance, > tol
+
+
+@dataclass
+class VerificationReport:
+    valid: bool
+    errors: list[str] = field(default_factory=list)
+    collisions: list[Collision] = field(default_factory=list)
+    actuation_time: float | None = None
+    min_clearance: float | None = None  # smallest sampled f over checked pairs
+    pairs_checked: int = 0
+    samples: int = 0
+
+    def summary(self) -> str:
+        if self.valid:
+            clearance = "n/a" if self.min_clearance is None else f"{self.min_clearance:.6g} m"
+            return (
+                f"valid: R_A {self.actuation_time:.6g} s, {self.pairs_checked} pairs checked, "
+                f"min clearance {clearance}"
+            )
+        more = len(self.errors) - 1
+        return f"invalid: {self.errors[0]}" + (f" (+{more} more)" if more > 0 else "")
+
+
+def verify(
+    instance: Instance,
+    solution: Solution | Sequence[Trajectory],
+    tol: float = DEFAULT_TOL,
+) -> VerificationReport:
+    """Check a solution (or a list of trajectories) against an instance."""
+    trajectories = solution.trajectories if isinstance(solution, Solution) else list(solution)
+    report = VerificationReport(valid=True)
+    if isinstance(solution, Solution) and not trajectories:
+        report.errors.append(f"the solution holds no plan (status {solution.status.value})")
+        report.valid = False
+        return report
+
+    by_id = _match_ids(instance, trajectories, report.errors)
+    if by_id is None:
+        report.valid = False
+        return report
+    usable = [
+        _check_kinematics(robot, traj.knots, tol, report.errors)
+        for robot, traj in zip(instance.robots, by_id, strict=True)
+    ]
+    report.actuation_time = max(t.arrival for t in by_id)
+    if isinstance(solution, Solution) and solution.actuation_time is not None:
+        claimed = solution.actuation_time
+        if abs(claimed - report.actuation_time) > tol * max(1.0, report.actuation_time):
+            report.errors.append(
+                f"actuation_time {claimed!r} differs from the latest arrival "
+                f"{report.actuation_time!r}"
+            )
+    if all(usable):  # collisions need well-formed knots to evaluate
+        _check_collisions(instance, by_id, tol, report)
+    report.valid = not report.errors
+    return report
+
+
+def _match_ids(instance: Instance, trajectories, errors) -> list[Trajectory] | None:
+    by_id: dict[str, Trajectory] = {}
+    for t in trajectories:
+        if t.id in by_id:
+            errors.append(f"robot {t.id!r} has two trajectories")
+        by_id[t.id] = t
+    missing = [r.id for r in instance.robots if r.id not in by_id]
+    extra = sorted(set(by_id) - {r.id for r in instance.robots})
+    if missing:
+        errors.append(f"no trajectory for robot(s) {', '.join(map(repr, missing[:5]))}")
+    if extra:
+        errors.append(f"trajectory for unknown robot(s) {', '.join(map(repr, extra[:5]))}")
+    if errors:
+        return None
+    return [by_id[r.id] for r in instance.robots]
+
+
+def _check_kinematics(robot, knots: np.ndarray, tol: float, errors: list[str]) -> bool:
+    """Append kinematic errors; False if the knots cannot even be evaluated."""
+
+    def bad(msg: str) -> None:
+        if len(errors) < MAX_ERRORS:
+            errors.append(f"robot {robot.id!r}: {msg}")
+
+    t, d, v = knots[:, 0], knots[:, 1], knots[:, 2]
+    if np.any(np.abs(knots[0]) > tol):
+        bad(f"must start at rest at d = 0 at t = 0, first knot is {knots[0].tolist()}")
+    if len(knots) < 2:
+        bad("needs at least two knots")
+        return False
+    dt = np.diff(t)
+    if np.any(dt <= 0):
+        k = int(np.argmax(dt <= 0))
+        bad(f"knot times must increase strictly (knot {k + 1} at t = {t[k + 1]!r})")
+        return False
+    if np.any(v < -tol) or np.any(v > robot.vmax + tol):
+        k = int(np.argmax((v < -tol) | (v > robot.vmax + tol)))
+        bad(f"speed {v[k]!r} at t = {t[k]!r} outside [0, vmax = {robot.vmax!r}]")
+    dv = np.abs(np.diff(v))
+    if np.any(dv > robot.amax * dt + tol):
+        k = int(np.argmax(dv - robot.amax * dt))
+        bad(f"acceleration {dv[k] / dt[k]!r} after t = {t[k]!r} exceeds amax = {robot.amax!r}")
+    gap = np.abs(np.diff(d) - 0.5 * (v[1:] + v[:-1]) * dt)
+    if np.any(gap > tol):
+        k = int(np.argmax(gap))
+        bad(f"knots inconsistent after t = {t[k]!r}: d jumps by {gap[k]!r} m")
+    if np.any(np.diff(d) < -tol):
+        bad("moves backwards")
+    if abs(v[-1]) > tol:
+        bad(f"does not end at rest (v = {v[-1]!r})")
+    if abs(d[-1] - robot.length) > tol:
+        bad(f"ends at d = {d[-1]!r}, the path length is {robot.length!r}")
+    return True
+
+
+# ----------------------------------------------------------------------------- collisions
+
+
+class _Concat:
+    """Per-robot sorted arrays concatenated, with exact vectorized interval lookup."""
+
+    def __init__(self, arrays: Sequence[np.ndarray]) -> None:
+        self.values = np.concatenate(arrays)
+        sizes = np.array([len(a) for a in arrays])
+        self.offset = np.concatenate([[0], np.cumsum(sizes)])
+        owner = np.repeat(np.arange(len(arrays)), sizes)
+        self.scale = 2.0 * (np.max(np.abs(self.values)) + 1.0)
+        self.keys = self.values + owner * self.scale
+
+    def locate(self, r: np.ndarray, x: np.ndarray) -> np.ndarray:
+        """Global index k of robot r's interval holding x (values[k] <= x < values[k+1]),
+        clipped to the robot's first and last intervals."""
+        lo, hi = self.offset[r], self.offset[r + 1] - 2
+        k = np.clip(np.searchsorted(self.keys, x + r * self.scale, side="right") - 1, lo, hi)
+        while True:  # the combined key rounds; fix up exactly against the robot's own values
+            down = (k > lo) & (self.values[k] > x)
+            up = (k < hi) & (self.values[np.minimum(k + 1, len(self.values) - 1)] <= x)
+            if not (down.any() or up.any()):
+                return k
+            k = k - down + up
+
+
+class _Motion:
+    """Vectorized distance, position and inverse distance of any robot at any time."""
+
+    def __init__(self, instance: Instance, trajectories: list[Trajectory]) -> None:
+        self.times = _Concat([t.knots[:, 0] for t in trajectories])
+        self.dists = _Concat([t.knots[:, 1] for t in trajectories])
+        kn = np.concatenate([t.knots for t in trajectories])
+        self.kt, self.kd, self.kv = kn[:, 0], kn[:, 1], kn[:, 2]
+        span = np.diff(self.kt)
+        # acceleration of interval k (garbage across robot boundaries, never used there)
+        self.acc = np.append(np.diff(self.kv) / np.where(span > 0, span, 1.0), 0.0)
+        self.last = self.times.offset[1:] - 1
+        self.paths = _Concat([r.cumulative_length for r in instance.robots])
+        self.points = np.concatenate([r.path for r in instance.robots])
+
+    def distance(self, r: np.ndarray, t: np.ndarray) -> np.ndarray:
+        k = self.times.locate(r, t)
+        dt = np.clip(t - self.kt[k], 0.0, self.kt[k + 1] - self.kt[k])
+        d = self.kd[k] + self.kv[k] * dt + 0.5 * self.acc[k] * dt * dt
+        return np.where(t >= self.kt[self.last[r]], self.kd[self.last[r]], d)
+
+    def point(self, r: np.ndarray, d: np.ndarray) -> np.ndarray:
+        k = self.paths.locate(r, d)
+        c = self.paths.values
+        frac = np.clip((d - c[k]) / (c[k + 1] - c[k]), 0.0, 1.0)
+        return self.points[k] + frac[:, None] * (self.points[k + 1] - self.points[k])
+
+    def time_to_travel(self, r: np.ndarray, t: np.ndarray, d: np.ndarray, budget: np.ndarray):
+        """First time after t at which robot r has gone further than d + budget (inf if never)."""
+        target = d + budget
+        k = self.dists.locate(r, target)  # kd[k] <= target < kd[k + 1]
+        rest = np.maximum(target - self.kd[k], 0.0)
+        v, acc = self.kv[k], self.acc[k]
+        root = np.sqrt(np.maximum(v * v + 2.0 * acc * rest, 0.0))
+        denom = v + root
+        tau = np.where(denom > 0, 2.0 * rest / np.where(denom > 0, denom, 1.0), np.inf)
+        when = self.kt[k] + np.minimum(tau, self.kt[k + 1] - self.kt[k])
+        never = target >= self.kd[self.last[r]]
+        return np.where(never, np.inf, np.maximum(when, t))
+
+
+def _candidate_pairs(instance: Instance, tol: float) -> tuple[np.ndarray, np.ndarray]:
+    """Pairs whose paths come within r_i + r_j + tol (exact polyline distance)."""
+    n = instance.n
+    if n < 2:
+        return np.zeros(0, dtype=np.int64), np.zeros(0, dtype=np.int64)
+    radii = np.array([r.radius for r in instance.robots])
+    lines = shapely.linestrings([r.path for r in instance.robots])
+    tree = shapely.STRtree(lines)
+    a, b = tree.query(lines, predicate="dwithin", distance=radii + radii.max() + tol)
+    keep = a < b
+    a, b = a[keep], b[keep]
+    close = shapely.distance(lines[a], lines[b]) < radii[a] + radii[b] + tol
+    return a[close], b[close]
+
+
+def _check_collisions(instance, trajectories, tol: float, report: VerificationReport) -> None:
+    a, b = _candidate_pairs(instance, tol)
+    report.pairs_checked = len(a)
+    if len(a) == 0:
+        return
+    robots = instance.robots
+    radii = np.array([r.radius for r in robots])
+    arrival = np.array([t.arrival for t in trajectories])
+    motion = _Motion(instance, trajectories)
+    t = np.zeros(len(a))
+    t_end = np.maximum(arrival[a], arrival[b])  # both parked afterwards; goals never overlap
+    reach = radii[a] + radii[b]
+    min_f = np.inf
+    steps = 0
+    while len(a):
+        steps += 1
+        da, db = motion.distance(a, t), motion.distance(b, t)
+        f = np.hypot(*(motion.point(a, da) - motion.point(b, db)).T) - reach
+        report.samples += len(a)
+        min_f = min(min_f, float(f.min()))
+        hit = f < -tol
+        for p in np.flatnonzero(hit)[: max(0, MAX_ERRORS - len(report.errors))]:
+            i, j = robots[a[p]].id, robots[b[p]].id
+            report.collisions.append(Collision(i, j, float(t[p]), float(-f[p])))
+            report.errors.append(
+                f"robots {i!r} and {j!r} collide at t = {t[p]:.9g} "
+                f"(distance {f[p] + reach[p]:.9g} < {reach[p]:.9g})"
+            )
+        # Until each robot has moved half the margin along its path, neither can have closed
+        # more than that: the pair stays clear of -tol up to the earlier of the two times.
+        half = 0.5 * np.maximum(f + tol, 0.5 * tol)
+        t = np.minimum(motion.time_to_travel(a, t, da, half), motion.time_to_travel(b, t, db, half))
+        more = ~hit & (t <= t_end)
+        if steps >= MAX_STEPS and more.any():
+            report.errors.append(f"{int(more.sum())} pair(s) could not be certified in {steps} steps")
+            break
+        a, b, t, t_end, reach = (x[more] for x in (a, b, t, t_end, reach))
+    report.min_clearance = None if min_f == np.inf else min_f
