@@ -28,11 +28,20 @@ def run_bench_core(args: argparse.Namespace) -> int:
             times.append(time.perf_counter() - t0)
             boxes.append(model.n_boxes)
         field = instance.meta["generator"]["params"]["field"]
-        rows.append([
-            n, f"{field:.0f}", f"{statistics.median(boxes):.0f}",
-            f"{statistics.median(times):.3f}", f"{min(times):.3f}", f"{max(times):.3f}",
-        ])
+        rows.append(
+            [
+                n,
+                f"{field:.0f}",
+                f"{statistics.median(boxes):.0f}",
+                f"{statistics.median(times):.3f}",
+                f"{min(times):.3f}",
+                f"{max(times):.3f}",
+            ]
+        )
         print(f"n={n}: " + " ".join(f"{t:.3f}" for t in times), flush=True)
-    print(format_table(
-        ["robots", "field [m]", "boxes (median)", "median [s]", "min [s]", "max [s]"], rows))
+    print(
+        format_table(
+            ["robots", "field [m]", "boxes (median)", "median [s]", "min [s]", "max [s]"], rows
+        )
+    )
     return 0

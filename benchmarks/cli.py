@@ -205,11 +205,16 @@ def cmd_bench_core(args: argparse.Namespace) -> int:
 def _add_planner_flags(p: argparse.ArgumentParser) -> None:
     p.add_argument("--time-limit", type=_positive_float, metavar="S", help="planner time limit")
     p.add_argument("--threads", type=_positive_int, metavar="T", help="solver threads (default 1)")
-    p.add_argument("--gap", type=float, metavar="G", help="relative optimality gap (exact planners)")
+    p.add_argument(
+        "--gap", type=float, metavar="G", help="relative optimality gap (exact planners)"
+    )
     p.add_argument("--iterations", type=_positive_int, metavar="K", help="iterations (stsf-k)")
     p.add_argument("--seed", type=int, metavar="N", help="random seed of the planner")
     p.add_argument(
-        "--option", type=_key_value, action="append", metavar="KEY=VALUE",
+        "--option",
+        type=_key_value,
+        action="append",
+        metavar="KEY=VALUE",
         help="any other constructor parameter of the planner (repeatable)",
     )
 
@@ -225,12 +230,18 @@ def build_parser() -> argparse.ArgumentParser:
     g.add_argument("--robots", "-n", type=_positive_int, required=True, metavar="N")
     g.add_argument("--seed", "-s", type=int, default=1, metavar="S")
     g.add_argument("-o", "--output", metavar="FILE", help="output file (default: stdout)")
-    g.add_argument("--allow-deadlocks", action="store_true",
-                   help="do not guarantee sequential feasibility")
+    g.add_argument(
+        "--allow-deadlocks", action="store_true", help="do not guarantee sequential feasibility"
+    )
     g.add_argument("--field", type=_positive_float, metavar="M", help="field side in metres")
     g.add_argument("--pattern", metavar="P", help="formation pattern: grid, circle, ring, text")
-    g.add_argument("--param", type=_key_value, action="append", metavar="KEY=VALUE",
-                   help="family parameter, e.g. radius=0.2,0.4 (repeatable)")
+    g.add_argument(
+        "--param",
+        type=_key_value,
+        action="append",
+        metavar="KEY=VALUE",
+        help="family parameter, e.g. radius=0.2,0.4 (repeatable)",
+    )
     g.set_defaults(func=cmd_generate)
 
     s = sub.add_parser("solve", help="solve an instance with one planner")

@@ -96,6 +96,7 @@ class _Builder:
         self.seg_p0 = np.zeros((0, 2))
         self.seg_p1 = np.zeros((0, 2))
         self.seg_owner = np.zeros(0, dtype=np.int64)
+        self.seg_ww = np.zeros(0)
         self.succ: list[set[int]] = []
         self.pred: list[set[int]] = []
 
@@ -114,10 +115,13 @@ class _Builder:
         """Existing robots whose path passes within r + r_k of `point`."""
         if not self.n:
             return np.zeros(0, dtype=np.int64)
-        dist = point_segment_distance(point, self.seg_p0, self.seg_p1)
-        best = np.full(self.n, np.inf)
-        np.minimum.at(best, self.seg_owner, dist)
-        return np.flatnonzero(best < self.radii + radius + EDGE_MARGIN)
+        rel = point - self.seg_p0
+        w = self.seg_p1 - self.seg_p0
+        t = np.clip((rel[:, 0] * w[:, 0] + rel[:, 1] * w[:, 1]) / self.seg_ww, 0.0, 1.0)
+        gap = rel - t[:, None] * w
+        reach = self.radii[self.seg_owner] + radius + EDGE_MARGIN
+        near = gap[:, 0] ** 2 + gap[:, 1] ** 2 < reach * reach
+        return np.unique(self.seg_owner[near])
 
     def _near_new_path(self, path: np.ndarray, points: np.ndarray, radius: float) -> np.ndarray:
         if not self.n:
@@ -136,6 +140,8 @@ class _Builder:
         return before, after
 
     def closes_cycle(self, before: set[int], after: set[int]) -> bool:
+        if not before or not after:
+            return False
         if before & after:
             return True
         seen = set(after)
@@ -175,6 +181,7 @@ class _Builder:
         self.seg_p0 = np.vstack([self.seg_p0, path[:-1]])
         self.seg_p1 = np.vstack([self.seg_p1, path[1:]])
         self.seg_owner = np.append(self.seg_owner, np.full(len(path) - 1, k))
+        self.seg_ww = np.append(self.seg_ww, np.sum(np.diff(path, axis=0) ** 2, axis=1))
         self.succ.append(set(after))
         self.pred.append(set(before))
         for b in before:
@@ -220,7 +227,7 @@ def _paper(n: int, rng: np.random.Generator, p: PaperParams, allow: bool) -> lis
         return rng.uniform(margin, side - margin, size=(2, 2))
 
     _place(builder, n, draw, rng)
-    return builder.robots
+    return builder.robots, {"field": side}
 
 
 def _pattern_points(p: FormationParams, n: int) -> np.ndarray:
@@ -297,12 +304,16 @@ def _text_points(text: str, n: int) -> np.ndarray:
 
 
 def _formation(n: int, rng: np.random.Generator, p: FormationParams, allow: bool) -> list[Robot]:
+    pattern = _pattern_points(p, n)
+    extent = float(np.max(np.abs(pattern))) * 2.0 + 4.0 * p.radius[1]
     side = _default_field(n, p.field)
-    goals = _pattern_points(p, n) + side / 2.0
-    if goals.min() < 0 or goals.max() > side:
+    if p.field is None:
+        side = max(side, extent)  # the field grows to hold a large pattern
+    elif extent > side:
         raise GenerationError(
-            f"formation pattern {p.pattern!r} with {n} goals does not fit a {side:g} m field"
+            f"formation pattern {p.pattern!r} with {n} goals needs a {extent:.0f} m field"
         )
+    goals = pattern + side / 2.0
     if p.spacing < 2 * p.radius[1] + p.clearance:
         raise GenerationError(
             f"formation spacing {p.spacing} m is below 2 * max radius + clearance "
@@ -335,7 +346,7 @@ def _formation(n: int, rng: np.random.Generator, p: FormationParams, allow: bool
             builder.add(f"r{k}", path, kins[k], before, after)
         cycle = None if allow else _find_cycle(builder.succ)
         if cycle is None:
-            return builder.robots
+            return builder.robots, {"field": side, "redraw_rounds": _round}
         todo = sorted(set(cycle))
     raise GenerationError(
         "could not draw starts without a precedence cycle for this formation; "
@@ -365,7 +376,7 @@ def _crossing(n: int, rng: np.random.Generator, p: CrossingParams, allow: bool) 
         return centre + ring * np.array([[math.cos(a), math.sin(a)], [math.cos(b), math.sin(b)]])
 
     _place(builder, n, draw, rng, max_attempts=200)
-    return builder.robots
+    return builder.robots, {"circle_radius": ring}
 
 
 def _corridor(n: int, rng: np.random.Generator, p: CorridorParams, allow: bool) -> list[Robot]:
@@ -386,7 +397,7 @@ def _corridor(n: int, rng: np.random.Generator, p: CorridorParams, allow: bool) 
         return np.array(path) + p.lane
 
     _place(builder, n, draw, rng)
-    return builder.robots
+    return builder.robots, {"blocks": blocks, "field": size + 2 * p.lane}
 
 
 FAMILIES: dict[str, tuple[Callable, type]] = {
@@ -407,9 +418,7 @@ def _family(family: str):
     try:
         return FAMILIES[family]
     except KeyError:
-        raise GenerationError(
-            f"unknown family {family!r} (known: {', '.join(FAMILIES)})"
-        ) from None
+        raise GenerationError(f"unknown family {family!r} (known: {', '.join(FAMILIES)})") from None
 
 
 def _coerce(params_cls: type, overrides: dict[str, Any]):
@@ -461,11 +470,9 @@ def generate(
     p = _coerce(params_cls, params)
     seq = np.random.SeedSequence([int(seed), zlib.crc32(family.encode()), int(n)])
     rng = np.random.default_rng(seq)
-    robots = builder(n, rng, p, allow_deadlocks)
+    robots, derived = builder(n, rng, p, allow_deadlocks)
     name = f"{family}-n{n}-s{seed}" + ("-deadlocks" if allow_deadlocks else "")
-    resolved = dataclasses.asdict(p)
-    if "field" in resolved:
-        resolved["field"] = _default_field(n, resolved["field"])
+    resolved = {**dataclasses.asdict(p), **derived}
     meta = {
         "family": family,
         "seed": int(seed),

@@ -3,7 +3,7 @@ interface and registry. Imports nothing from `heuristics`, `milp` or `benchmarks
 
 from .base import Planner, PlanResult, Solution, Status, Termination
 from .conflicts import ConflictModel, build_conflict_model
-from .instance import Instance, InputError, Robot
+from .instance import InputError, Instance, Robot
 from .precedence import PrecedenceGraph
 from .problem import Problem
 from .registry import get_spec, make_planner, planner_names, register

@@ -18,13 +18,13 @@ from typing import Any, ClassVar
 
 import numpy as np
 
-from .instance import Instance, InputError, read_json, write_json
+from .instance import InputError, Instance, read_json, write_json
 from .trajectory import Trajectory
 
 SOLUTION_FORMAT = "stsf-solution/1"
 
 
-class Status(str, enum.Enum):
+class Status(enum.StrEnum):
     OPTIMAL = "optimal"  # R_A proven minimal for the timing model
     FEASIBLE = "feasible"  # a valid plan, optimality not proven
     INFEASIBLE = "infeasible"  # proven: no schedule exists in the timing model
@@ -35,7 +35,7 @@ class Status(str, enum.Enum):
         return self in (Status.OPTIMAL, Status.FEASIBLE)
 
 
-class Termination(str, enum.Enum):
+class Termination(enum.StrEnum):
     CONVERGED = "converged"  # the algorithm ran to its own end
     OPTIMAL = "optimal"  # an exact solver proved optimality (within its gap)
     TIME_LIMIT = "time_limit"
@@ -167,7 +167,9 @@ class Solution:
             try:
                 arr = np.asarray(knots, dtype=float)
             except (TypeError, ValueError):
-                raise fail(f"trajectories[{k}] (id {td['id']!r}): 'knots' must be [t, d, v] rows") from None
+                raise fail(
+                    f"trajectories[{k}] (id {td['id']!r}): 'knots' must be [t, d, v] rows"
+                ) from None
             if arr.ndim != 2 or arr.shape[1] != 3 or len(arr) < 1:
                 raise fail(f"trajectories[{k}] (id {td['id']!r}): 'knots' must be [t, d, v] rows")
             if not np.all(np.isfinite(arr)):

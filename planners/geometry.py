@@ -89,9 +89,7 @@ def stadium_interval(
     return np.where(empty, np.inf, lo), np.where(empty, -np.inf, hi)
 
 
-def segment_distance(
-    p0: np.ndarray, p1: np.ndarray, q0: np.ndarray, q1: np.ndarray
-) -> np.ndarray:
+def segment_distance(p0: np.ndarray, p1: np.ndarray, q0: np.ndarray, q1: np.ndarray) -> np.ndarray:
     """Distance between segments [p0, p1] and [q0, q1] (vectorized over the leading axes)."""
     d = np.minimum(
         np.minimum(point_segment_distance(p0, q0, q1), point_segment_distance(p1, q0, q1)),

@@ -139,10 +139,7 @@ def read_json(source: str | Path) -> Any:
     """Read JSON from a path or '-' (stdin); errors become one-line `InputError`s."""
     name = "<stdin>" if str(source) == "-" else str(source)
     try:
-        if str(source) == "-":
-            text = sys.stdin.read()
-        else:
-            text = Path(source).read_text(encoding="utf-8")
+        text = sys.stdin.read() if str(source) == "-" else Path(source).read_text(encoding="utf-8")
     except OSError as exc:
         raise InputError(f"{name}: cannot read file: {exc.strerror or exc}") from None
     except UnicodeDecodeError:

@@ -113,8 +113,7 @@ def realize(checkpoints: np.ndarray, dep: np.ndarray, vmax: float, tau: float) -
     Between knots the acceleration is constant; the first knot is [0, 0, 0] and the last is at
     rest at the goal, tau after the ideal arrival.
     """
-    travel = np.diff(checkpoints) / vmax
-    arr = dep + travel
+    dep, arr = _normalize(dep, np.diff(checkpoints) / vmax)
     # Ideal breakpoints: (0, 0), then per checkpoint k: departure dep[k]; arrival arr[k] at c[k+1].
     times = np.empty(2 * len(dep) + 1)
     pos = np.empty_like(times)
@@ -136,6 +135,28 @@ def realize(checkpoints: np.ndarray, dep: np.ndarray, vmax: float, tau: float) -
     knots[-1] = (end, checkpoints[-1], 0.0)
     knots[0] = (0.0, 0.0, 0.0)
     return knots
+
+
+def _normalize(dep: np.ndarray, travel: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Departures no earlier than arrivals, and waits shorter than KNOT_MERGE_SECONDS dropped.
+
+    Solvers return departures with rounding noise: a negative wait is impossible (the robot is
+    not there yet) and a wait of 1e-12 s would put two kinks of the speed profile so close that
+    merging their knots would bend the profile over the whole next interval. Dropping such a
+    wait moves that departure earlier by less than KNOT_MERGE_SECONDS.
+    """
+    dep = np.asarray(dep, dtype=float)
+    arr = dep + travel
+    wait = dep - np.concatenate([[0.0], arr[:-1]])
+    if np.all((wait == 0.0) | (wait >= KNOT_MERGE_SECONDS)):
+        return dep, arr
+    dep = dep.copy()
+    here = 0.0  # arrival at the current checkpoint
+    for k in range(len(dep)):
+        if dep[k] - here < KNOT_MERGE_SECONDS:
+            dep[k] = here
+        arr[k] = here = dep[k] + travel[k]
+    return dep, arr
 
 
 def _merge_close(t: np.ndarray) -> np.ndarray:

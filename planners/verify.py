@@ -171,8 +171,19 @@ class _Concat:
             k = k - down + up
 
 
+@dataclass
+class _State:
+    """Where robots are at time t, and how they move until their next event."""
+
+    pos: np.ndarray  # (P, 2)
+    d: np.ndarray
+    vel: np.ndarray  # (P, 2): speed times the segment direction
+    acc: np.ndarray  # (P, 2)
+    horizon: np.ndarray  # time until the next knot or path vertex (motion is one quadratic)
+
+
 class _Motion:
-    """Vectorized distance, position and inverse distance of any robot at any time."""
+    """Vectorized state and inverse distance of any robot at any time."""
 
     def __init__(self, instance: Instance, trajectories: list[Trajectory]) -> None:
         self.times = _Concat([t.knots[:, 0] for t in trajectories])
@@ -180,36 +191,84 @@ class _Motion:
         kn = np.concatenate([t.knots for t in trajectories])
         self.kt, self.kd, self.kv = kn[:, 0], kn[:, 1], kn[:, 2]
         span = np.diff(self.kt)
-        # acceleration of interval k (garbage across robot boundaries, never used there)
-        self.acc = np.append(np.diff(self.kv) / np.where(span > 0, span, 1.0), 0.0)
+        # acceleration of interval k (meaningless across robot boundaries, never used there)
+        self.ka = np.append(np.diff(self.kv) / np.where(span > 0, span, 1.0), 0.0)
         self.last = self.times.offset[1:] - 1
         self.paths = _Concat([r.cumulative_length for r in instance.robots])
-        self.points = np.concatenate([r.path for r in instance.robots])
+        pts = np.concatenate([r.path for r in instance.robots])
+        self.points = pts
+        seg = np.diff(pts, axis=0)
+        self.unit = seg / np.maximum(np.hypot(seg[:, 0], seg[:, 1]), 1e-300)[:, None]
 
-    def distance(self, r: np.ndarray, t: np.ndarray) -> np.ndarray:
+    def state(self, r: np.ndarray, t: np.ndarray) -> _State:
         k = self.times.locate(r, t)
+        parked = t >= self.kt[self.last[r]]
         dt = np.clip(t - self.kt[k], 0.0, self.kt[k + 1] - self.kt[k])
-        d = self.kd[k] + self.kv[k] * dt + 0.5 * self.acc[k] * dt * dt
-        return np.where(t >= self.kt[self.last[r]], self.kd[self.last[r]], d)
-
-    def point(self, r: np.ndarray, d: np.ndarray) -> np.ndarray:
-        k = self.paths.locate(r, d)
+        v = np.where(parked, 0.0, self.kv[k] + self.ka[k] * dt)
+        a = np.where(parked, 0.0, self.ka[k])
+        d = np.where(
+            parked, self.kd[self.last[r]], self.kd[k] + self.kv[k] * dt + 0.5 * self.ka[k] * dt * dt
+        )
+        knot_left = np.where(parked, np.inf, self.kt[k + 1] - t)
+        s = self.paths.locate(r, d)
         c = self.paths.values
-        frac = np.clip((d - c[k]) / (c[k + 1] - c[k]), 0.0, 1.0)
-        return self.points[k] + frac[:, None] * (self.points[k + 1] - self.points[k])
+        frac = np.clip((d - c[s]) / (c[s + 1] - c[s]), 0.0, 1.0)
+        pos = self.points[s] + frac[:, None] * (self.points[s + 1] - self.points[s])
+        vertex_left = _time_to_cover(np.maximum(c[s + 1] - d, 0.0), v, a)
+        u = self.unit[s]
+        return _State(pos, d, v[:, None] * u, a[:, None] * u, np.minimum(knot_left, vertex_left))
 
     def time_to_travel(self, r: np.ndarray, t: np.ndarray, d: np.ndarray, budget: np.ndarray):
         """First time after t at which robot r has gone further than d + budget (inf if never)."""
         target = d + budget
         k = self.dists.locate(r, target)  # kd[k] <= target < kd[k + 1]
-        rest = np.maximum(target - self.kd[k], 0.0)
-        v, acc = self.kv[k], self.acc[k]
-        root = np.sqrt(np.maximum(v * v + 2.0 * acc * rest, 0.0))
-        denom = v + root
-        tau = np.where(denom > 0, 2.0 * rest / np.where(denom > 0, denom, 1.0), np.inf)
+        tau = _time_to_cover(np.maximum(target - self.kd[k], 0.0), self.kv[k], self.ka[k])
         when = self.kt[k] + np.minimum(tau, self.kt[k + 1] - self.kt[k])
         never = target >= self.kd[self.last[r]]
         return np.where(never, np.inf, np.maximum(when, t))
+
+
+def _time_to_cover(dist: np.ndarray, v: np.ndarray, a: np.ndarray) -> np.ndarray:
+    """Smallest tau >= 0 with v tau + a tau^2 / 2 = dist (inf if never), stable form."""
+    root = np.sqrt(np.maximum(v * v + 2.0 * a * dist, 0.0))
+    denom = v + root
+    ok = (denom > 0) & (v * v + 2.0 * a * dist >= 0)
+    return np.where(ok, 2.0 * dist / np.where(ok, denom, 1.0), np.inf)
+
+
+def _certified_step(rel, rel_vel, rel_acc, horizon, reach, tol):
+    """Largest tried step h <= horizon over which the clearance provably stays >= -tol.
+
+    Until the next event the separation is exactly rel + rel_vel s + rel_acc s^2. Split the
+    quadratic term into its part along e = rel_vel / |rel_vel| and the rest: the first keeps the
+    motion on the line rel + e * phi(s), whose closest approach is exact (phi's range on [0, h] is
+    known); the rest moves it by at most |rest| h^2. So the bound is exact whenever only one robot
+    moves or both move at constant speed, which makes tangent passes cost one step.
+    """
+    speed = np.hypot(rel_vel[:, 0], rel_vel[:, 1])
+    acc = np.hypot(rel_acc[:, 0], rel_acc[:, 1])
+    moving = speed > 0
+    e = np.where(
+        moving[:, None],
+        rel_vel / np.where(moving, speed, 1.0)[:, None],
+        rel_acc / np.where(acc > 0, acc, 1.0)[:, None],
+    )
+    along = np.einsum("ij,ij->i", rel_acc, e)  # phi(s) = speed s + along s^2
+    rest = np.hypot(*(rel_acc - along[:, None] * e).T)
+    target = -np.einsum("ij,ij->i", rel, e)  # phi of the closest point on the line
+    turn = np.where(along != 0, -speed / np.where(along != 0, 2 * along, 1.0), -1.0)
+    best = np.zeros(len(rel))
+    for shrink in (1.0, 1 / 8, 1 / 64):
+        h = np.minimum(horizon * shrink, 1e9)
+        ends = np.stack([np.zeros_like(h), speed * h + along * h * h], 1)
+        inner = np.where((turn > 0) & (turn < h), speed * turn + along * turn * turn, 0.0)
+        lo = np.minimum(ends.min(1), inner)
+        hi = np.maximum(ends.max(1), inner)
+        phi = np.clip(target, lo, hi)
+        closest = np.hypot(*(rel + phi[:, None] * e).T)
+        ok = closest - rest * h * h >= reach - tol
+        best = np.where(ok & (best == 0), h, best)
+    return best
 
 
 def _candidate_pairs(instance: Instance, tol: float) -> tuple[np.ndarray, np.ndarray]:
@@ -218,7 +277,10 @@ def _candidate_pairs(instance: Instance, tol: float) -> tuple[np.ndarray, np.nda
     if n < 2:
         return np.zeros(0, dtype=np.int64), np.zeros(0, dtype=np.int64)
     radii = np.array([r.radius for r in instance.robots])
-    lines = shapely.linestrings([r.path for r in instance.robots])
+    sizes = [len(r.path) for r in instance.robots]
+    lines = shapely.linestrings(
+        np.concatenate([r.path for r in instance.robots]), indices=np.repeat(np.arange(n), sizes)
+    )
     tree = shapely.STRtree(lines)
     a, b = tree.query(lines, predicate="dwithin", distance=radii + radii.max() + tol)
     keep = a < b
@@ -243,8 +305,9 @@ def _check_collisions(instance, trajectories, tol: float, report: VerificationRe
     steps = 0
     while len(a):
         steps += 1
-        da, db = motion.distance(a, t), motion.distance(b, t)
-        f = np.hypot(*(motion.point(a, da) - motion.point(b, db)).T) - reach
+        sa, sb = motion.state(a, t), motion.state(b, t)
+        rel = sa.pos - sb.pos
+        f = np.hypot(rel[:, 0], rel[:, 1]) - reach
         report.samples += len(a)
         min_f = min(min_f, float(f.min()))
         hit = f < -tol
@@ -255,13 +318,20 @@ def _check_collisions(instance, trajectories, tol: float, report: VerificationRe
                 f"robots {i!r} and {j!r} collide at t = {t[p]:.9g} "
                 f"(distance {f[p] + reach[p]:.9g} < {reach[p]:.9g})"
             )
-        # Until each robot has moved half the margin along its path, neither can have closed
-        # more than that: the pair stays clear of -tol up to the earlier of the two times.
+        # First-order step: until each robot has moved half the margin along its path neither
+        # can have closed more than that. Second-order step: the exact quadratic motion up to
+        # the next knot or vertex. Take whichever certifies more.
         half = 0.5 * np.maximum(f + tol, 0.5 * tol)
-        t = np.minimum(motion.time_to_travel(a, t, da, half), motion.time_to_travel(b, t, db, half))
+        reach_a = motion.time_to_travel(a, t, sa.d, half)
+        reach_b = motion.time_to_travel(b, t, sb.d, half)
+        horizon = np.minimum(sa.horizon, sb.horizon)
+        exact = _certified_step(rel, sa.vel - sb.vel, 0.5 * (sa.acc - sb.acc), horizon, reach, tol)
+        t = np.maximum(np.minimum(reach_a, reach_b), t + exact)
         more = ~hit & (t <= t_end)
         if steps >= MAX_STEPS and more.any():
-            report.errors.append(f"{int(more.sum())} pair(s) could not be certified in {steps} steps")
+            report.errors.append(
+                f"{int(more.sum())} pair(s) could not be certified in {steps} steps"
+            )
             break
         a, b, t, t_end, reach = (x[more] for x in (a, b, t, t_end, reach))
     report.min_clearance = None if min_f == np.inf else min_f

@@ -1,0 +1,43 @@
+"""Test helpers: tiny hand-made instances and hypothesis strategies for random ones."""
+
+from __future__ import annotations
+
+import numpy as np
+from hypothesis import strategies as st
+
+from planners.instance import Instance, Robot
+
+
+def robot(rid: str, path, radius=0.3, vmax=0.15, amax=0.15) -> Robot:
+    return Robot(rid, radius, vmax, amax, np.asarray(path, dtype=float))
+
+
+def instance(*robots: Robot, name: str = "test") -> Instance:
+    return Instance(name=name, robots=tuple(robots), meta={})
+
+
+coords = st.floats(min_value=0.0, max_value=10.0, allow_nan=False, allow_infinity=False)
+points = st.tuples(coords, coords)
+
+
+@st.composite
+def polylines(draw, min_points=2, max_points=4):
+    pts = draw(st.lists(points, min_size=min_points, max_size=max_points))
+    path = np.array(pts, dtype=float)
+    seg = np.hypot(*np.diff(path, axis=0).T)
+    if np.any(seg < 0.05):
+        from hypothesis import reject
+
+        reject()
+    return path
+
+
+@st.composite
+def robot_pairs(draw):
+    """Two robots with random polylines, radii and speeds (no start/goal validity required)."""
+    pa, pb = draw(polylines()), draw(polylines())
+    ra = draw(st.floats(0.1, 1.0))
+    rb = draw(st.floats(0.1, 1.0))
+    va, vb = draw(st.floats(0.05, 0.5)), draw(st.floats(0.05, 0.5))
+    aa, ab = draw(st.floats(0.05, 0.5)), draw(st.floats(0.05, 0.5))
+    return instance(robot("a", pa, ra, va, aa), robot("b", pb, rb, vb, ab))

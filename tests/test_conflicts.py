@@ -1,0 +1,126 @@
+"""The box cover (DESIGN §5): open cover, exact ends, flags, slicing, checkpoints."""
+
+from __future__ import annotations
+
+import numpy as np
+import shapely
+from hypothesis import assume, given, settings
+from hypothesis import strategies as st
+
+from benchmarks.generate import generate
+from planners.conflicts import build_conflict_model
+from planners.geometry import point_at
+
+from .helpers import instance, robot, robot_pairs
+
+
+def covered(model, x: np.ndarray, y: np.ndarray, lengths) -> np.ndarray:
+    """Is each (d_i, d_j) in the open part of some box (flags make the start/goal ends closed)?"""
+    lo, hi, start, goal = model.lo, model.hi, model.start, model.goal
+
+    def inside(v, side, length):
+        v = v[:, None]
+        lower = (v > lo[None, :, side]) | (start[None, :, side] & (v == 0.0))
+        upper = (v < hi[None, :, side]) | (goal[None, :, side] & (v == length))
+        return lower & upper
+
+    return np.any(inside(x, 0, lengths[0]) & inside(y, 1, lengths[1]), axis=1)
+
+
+def obstacle_points(inst, model, n=4000, seed=0):
+    """Random and boundary samples (d_i, d_j) and their clearance."""
+    a, b = inst.robots
+    rng = np.random.default_rng(seed)
+    x = rng.uniform(0, a.length, n)
+    y = rng.uniform(0, b.length, n)
+    # path ends, vertices and every box end (a robot may wait exactly there), each paired with
+    # random values of the other coordinate
+    ends_a = np.concatenate([[0.0, a.length], a.cumulative_length, model.lo[:, 0], model.hi[:, 0]])
+    ends_b = np.concatenate([[0.0, b.length], b.cumulative_length, model.lo[:, 1], model.hi[:, 1]])
+    x = np.concatenate([x, np.repeat(ends_a, 200), rng.uniform(0, a.length, 200 * len(ends_b))])
+    y = np.concatenate([y, rng.uniform(0, b.length, 200 * len(ends_a)), np.repeat(ends_b, 200)])
+    pa = point_at(a.path, a.cumulative_length, x)
+    pb = point_at(b.path, b.cumulative_length, y)
+    return x, y, np.hypot(*(pa - pb).T) - (a.radius + b.radius)
+
+
+@settings(max_examples=150, deadline=None)
+@given(robot_pairs(), st.sampled_from([1.0, 0.5, None]))
+def test_box_cover_contains_obstacle_points_in_interior(inst, slice_factor):
+    model = build_conflict_model(inst, slice_factor=slice_factor)
+    x, y, clearance = obstacle_points(inst, model)
+    lengths = (inst.robots[0].length, inst.robots[1].length)
+    inside_obstacle = clearance < -1e-9
+    assert np.all(covered(model, x[inside_obstacle], y[inside_obstacle], lengths))
+
+
+@settings(max_examples=200, deadline=None)
+@given(robot_pairs())
+def test_start_and_goal_flags_appear_exactly_when_geometry_says(inst):
+    model = build_conflict_model(inst)
+    a, b = inst.robots
+    reach = a.radius + b.radius
+    lines = [shapely.LineString(r.path) for r in inst.robots]
+    for side, (me, other) in enumerate([(0, 1), (1, 0)]):
+        r = inst.robots[me]
+        d_start = shapely.distance(shapely.Point(r.start), lines[other])
+        d_goal = shapely.distance(shapely.Point(r.goal), lines[other])
+        assume(abs(d_start - reach) > 1e-9 and abs(d_goal - reach) > 1e-9)
+        assert bool(model.start[:, side].any()) == (d_start < reach)
+        assert bool(model.goal[:, side].any()) == (d_goal < reach)
+        # a side reaches a path end only if that end really is within reach (exact ends, no
+        # inflation); flagged sides always reach it
+        assert np.all(model.lo[model.start[:, side], side] == 0.0)
+        assert np.all(model.hi[model.goal[:, side], side] == r.length)
+        if (model.lo[:, side] == 0.0).any():
+            assert d_start < reach
+        if (model.hi[:, side] == r.length).any():
+            assert d_goal < reach
+
+
+def test_crossing_box_is_exact():
+    # a at y=5 along x, b at x=5 along y, radii 0.3: conflict is |d_a - 5| < 0.6 etc.
+    inst = instance(robot("a", [[0, 5], [10, 5]]), robot("b", [[5, 0], [5, 10]]))
+    model = build_conflict_model(inst, slice_factor=None)
+    assert model.n_boxes == 1
+    assert np.allclose(model.lo[0], [4.4, 4.4]) and np.allclose(model.hi[0], [5.6, 5.6])
+    assert not model.start.any() and not model.goal.any()
+
+
+def test_slices_overlap_and_stay_short():
+    inst = instance(robot("a", [[0, 0], [20, 0]]), robot("b", [[0, 0.5], [20, 0.5]]))
+    model = build_conflict_model(inst, slice_factor=1.0)
+    order = np.argsort(model.lo[:, 0])
+    lo, hi = model.lo[order, 0], model.hi[order, 0]
+    assert model.n_boxes >= 30
+    assert np.all(hi - lo <= 0.6 + 2 * model.eps + 1e-12)
+    assert np.all(lo[1:] < hi[:-1])  # neighbours overlap (eps), not merely touch
+    assert np.all(model.conflict == model.conflict[0])
+    # b starts within 0.6 of a's path and a starts within 0.6 of b's: both start flags exist
+    assert model.start[:, 0].any() and model.start[:, 1].any()
+
+
+def test_polyline_vertex_is_covered_by_widened_boxes():
+    # b's path turns right next to a's path; the vertex joint must not leave a gap
+    inst = instance(robot("a", [[0, 0], [10, 0]]), robot("b", [[5, -5], [5, 0.2], [9, 0.2]]))
+    model = build_conflict_model(inst)
+    x, y, clearance = obstacle_points(inst, model, n=20000)
+    lengths = (inst.robots[0].length, inst.robots[1].length)
+    assert np.all(covered(model, x[clearance < 0], y[clearance < 0], lengths))
+
+
+def test_checkpoints_index_the_box_ends():
+    inst = generate("paper", 30, 2)
+    model = build_conflict_model(inst)
+    for side in (0, 1):
+        for box in range(0, model.n_boxes, 7):
+            r = model.robot[box, side]
+            c = model.checkpoints[r]
+            assert c[model.k_lo[box, side]] == model.lo[box, side]
+            assert c[model.k_hi[box, side]] == model.hi[box, side]
+    for r, c in enumerate(model.checkpoints):
+        assert c[0] == 0.0 and c[-1] == inst.robots[r].length
+        assert np.all(np.diff(c) > 0)
+    boxes, sides = model.boxes_of(3)
+    assert np.all(model.robot[boxes, sides] == 3)
+    assert set(boxes) == set(np.flatnonzero((model.robot == 3).any(axis=1)))

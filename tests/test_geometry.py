@@ -1,0 +1,49 @@
+"""Closed-form geometry against brute force."""
+
+from __future__ import annotations
+
+import numpy as np
+import shapely
+from hypothesis import assume, given, settings
+from hypothesis import strategies as st
+
+from planners.geometry import point_segment_distance, segment_distance, stadium_interval
+
+from .helpers import points
+
+
+@settings(max_examples=300, deadline=None)
+@given(points, st.floats(0, 2 * np.pi), points, points, st.floats(0.05, 3.0))
+def test_stadium_interval_matches_sampling(p0, angle, q0, q1, radius):
+    p0, q0, q1 = (np.array(x, dtype=float) for x in (p0, q0, q1))
+    assume(np.hypot(*(q1 - q0)) > 1e-3)
+    u = np.array([np.cos(angle), np.sin(angle)])
+    lo, hi = stadium_interval(p0, u, q0, q1, np.array(radius))
+    s = np.linspace(-15, 15, 3001)
+    pts = p0 + s[:, None] * u
+    dist = point_segment_distance(pts, q0, q1)
+    inside = (s > lo) & (s < hi)
+    clearly_in = dist < radius - 1e-7
+    clearly_out = dist > radius + 1e-7
+    assert np.all(inside[clearly_in])
+    assert not np.any(inside[clearly_out])
+
+
+@settings(max_examples=200, deadline=None)
+@given(points, points, points)
+def test_point_segment_distance_matches_shapely(p, q0, q1):
+    assume(np.hypot(q1[0] - q0[0], q1[1] - q0[1]) > 1e-6)
+    ours = point_segment_distance(np.array(p), np.array(q0), np.array(q1))
+    theirs = shapely.distance(shapely.Point(p), shapely.LineString([q0, q1]))
+    assert abs(float(ours) - theirs) < 1e-9
+
+
+@settings(max_examples=200, deadline=None)
+@given(points, points, points, points)
+def test_segment_distance_matches_shapely(p0, p1, q0, q1):
+    assume(
+        min(np.hypot(p1[0] - p0[0], p1[1] - p0[1]), np.hypot(q1[0] - q0[0], q1[1] - q0[1])) > 1e-6
+    )
+    ours = segment_distance(*(np.array(x, dtype=float) for x in (p0, p1, q0, q1)))
+    theirs = shapely.distance(shapely.LineString([p0, p1]), shapely.LineString([q0, q1]))
+    assert abs(float(ours) - theirs) < 1e-9

@@ -1,0 +1,156 @@
+"""The shared timing model: realizer limits, "somewhere it was", occupancy windows, soundness."""
+
+from __future__ import annotations
+
+import numpy as np
+from hypothesis import assume, given, settings
+from hypothesis import strategies as st
+
+from planners.problem import Problem
+from planners.timing import box_windows, realize, violated_boxes
+from planners.trajectory import evaluate_distance
+from planners.verify import verify
+
+from .helpers import instance, robot, robot_pairs
+
+
+def ideal_distance(checkpoints, dep, vmax, t):
+    """d*(t) of an ideal schedule, computed independently of the realizer."""
+    arr = dep + np.diff(checkpoints) / vmax
+    times = np.concatenate([[0.0], np.column_stack([dep, arr]).ravel()])
+    pos = np.concatenate([[0.0], np.column_stack([checkpoints[:-1], checkpoints[1:]]).ravel()])
+    return np.interp(t, times, pos, left=0.0, right=checkpoints[-1])
+
+
+@st.composite
+def ideal_schedules(draw):
+    gaps = draw(st.lists(st.floats(1e-6, 5.0), min_size=1, max_size=8))
+    checkpoints = np.concatenate([[0.0], np.cumsum(gaps)])
+    waits = np.array(
+        draw(
+            st.lists(
+                st.sampled_from([0.0, 0.0, 1e-10, 0.3, 2.0, 17.0]),
+                min_size=len(gaps),
+                max_size=len(gaps),
+            )
+        )
+    )
+    vmax = draw(st.floats(0.05, 2.0))
+    amax = draw(st.floats(0.05, 2.0))
+    travel = np.diff(checkpoints) / vmax
+    dep = np.cumsum(waits + np.concatenate([[0.0], travel[:-1]]))
+    return checkpoints, dep, vmax, amax
+
+
+@settings(max_examples=300, deadline=None)
+@given(ideal_schedules())
+def test_realizer_respects_limits_and_lags_the_ideal_motion(case):
+    checkpoints, dep, vmax, amax = case
+    tau = vmax / amax
+    knots = realize(checkpoints, dep, vmax, tau)
+    length = checkpoints[-1]
+    one = instance(robot("r", [[0, 0], [length, 0]], vmax=vmax, amax=amax))
+    report = verify(one, [_traj(knots)])
+    assert report.valid, report.errors
+    ideal_arrival = dep[-1] + (checkpoints[-1] - checkpoints[-2]) / vmax
+    assert np.isclose(knots[-1, 0], ideal_arrival + tau)
+    t = np.linspace(0, knots[-1, 0] + 1, 4001)
+    d = evaluate_distance(knots, t)
+    assert np.all(d <= ideal_distance(checkpoints, dep, vmax, t) + 1e-9)
+    assert np.all(d >= ideal_distance(checkpoints, dep, vmax, t - tau) - 1e-9)
+
+
+def _traj(knots):
+    from planners.trajectory import Trajectory
+
+    return Trajectory("r", knots)
+
+
+@st.composite
+def scheduled_pairs(draw):
+    inst = draw(robot_pairs())
+    problem = Problem.build(inst)
+    assume(problem.conflicts.n_boxes > 0)
+    schedule = []
+    for r in range(2):
+        travel = problem.timing.travel[r]
+        waits = draw(
+            st.lists(
+                st.sampled_from([0.0, 0.0, 0.5, 3.0, 11.0]),
+                min_size=len(travel),
+                max_size=len(travel),
+            )
+        )
+        start = draw(st.sampled_from([0.0, 1.0, 20.0]))
+        dep = start + np.cumsum(np.array(waits) + np.concatenate([[0.0], travel[:-1]]))
+        schedule.append(dep)
+    return inst, problem, schedule
+
+
+@settings(max_examples=150, deadline=None)
+@given(scheduled_pairs())
+def test_real_robot_is_inside_a_box_only_during_its_window(case):
+    """Occupancy comes from the ideal trajectory itself: waiting mid-range keeps its real times."""
+    inst, problem, schedule = case
+    trajectories = problem.realize(schedule)
+    entry, exit_ = box_windows(problem.conflicts, problem.timing, schedule)
+    m = problem.conflicts
+    for side in (0, 1):
+        r = m.robot[0, side]
+        knots = trajectories[r].knots
+        t = np.concatenate([np.linspace(0, knots[-1, 0] + 5, 6000), knots[:, 0]])
+        d = evaluate_distance(knots, t)
+        length = inst.robots[r].length
+        for box in range(m.n_boxes):
+            lo, hi = m.lo[box, side], m.hi[box, side]
+            # 1e-9 m: the knots' own rounding, far below the verifier's tolerance
+            inside = ((d > lo + 1e-9) | (m.start[box, side] & (d <= 1e-9))) & (
+                (d < hi - 1e-9) | (m.goal[box, side] & (d >= length - 1e-9))
+            )
+            times = t[inside]
+            assert np.all(times >= entry[box, side] - 1e-9)
+            assert np.all(times <= exit_[box, side] + 1e-9)
+
+
+def shift_until_clear(problem, schedule, mover: int):
+    """Delay robot `mover` by the smallest candidate shift that meets every disjunction."""
+    entry, exit_ = box_windows(problem.conflicts, problem.timing, schedule)
+    other = 1 - mover
+    needed = exit_[:, other] - entry[:, mover]  # shift making the other robot go first
+    needed = np.unique(needed[np.isfinite(needed) & (needed > 0)])
+    # a few mixed orders (some boxes each way) and the all-other-first shift last
+    candidates = np.concatenate([[0.0], needed[:: max(1, len(needed) // 8)], needed[-1:]])
+    for delta in candidates:
+        trial = list(schedule)
+        trial[mover] = schedule[mover] + delta
+        if len(violated_boxes(problem.conflicts, problem.timing, trial)) == 0:
+            return trial
+    return None
+
+
+@settings(max_examples=150, deadline=None)
+@given(scheduled_pairs(), st.sampled_from([0, 1]))
+def test_schedules_meeting_every_disjunction_never_collide(case, mover):
+    """The whole correctness argument of DESIGN §6, end to end through the verifier."""
+    inst, problem, schedule = case
+    schedule = shift_until_clear(problem, schedule, mover)
+    assume(schedule is not None)
+    report = verify(inst, problem.realize(schedule))
+    assert report.valid, report.errors
+
+
+def test_waiting_mid_range_occupancy_uses_real_departure():
+    # b waits inside a's conflict range; a's window on its side must use b's true times
+    inst = instance(robot("a", [[0, 0], [10, 0]]), robot("b", [[5, -5], [5, 5]]))
+    problem = Problem.build(inst, slice_factor=None)
+    c_b = problem.timing.checkpoints[1]
+    k_mid = int(np.searchsorted(c_b, 5.0))
+    travel_b = problem.timing.travel[1]
+    dep_b = np.concatenate([[0.0], np.cumsum(travel_b[:-1])])
+    dep_b[k_mid - 1 :] += 0.0  # no wait before entering
+    dep_b[np.searchsorted(c_b, 5.6) :] += 30.0  # wait 30 s at the box's far end
+    schedule = [problem.timing.no_wait(0, 0.0), dep_b]
+    entry, exit_ = box_windows(problem.conflicts, problem.timing, schedule)
+    side_b = problem.conflicts.k_hi[0, 1]
+    arrival_b_at_exit = problem.timing.arrivals(1, dep_b)[side_b]
+    assert exit_[0, 1] == arrival_b_at_exit + problem.timing.tau[1]
