@@ -1,7 +1,7 @@
 """The hub: problem model, conflict model, timing model, trajectories, verifier, Planner
 interface and registry. Imports nothing from `heuristics`, `milp` or `benchmarks`."""
 
-from .base import Planner, PlanResult, Solution, Status, Termination
+from .base import Clock, Planner, PlanResult, Solution, Status, Termination
 from .conflicts import ConflictModel, build_conflict_model
 from .instance import InputError, Instance, Robot
 from .precedence import PrecedenceGraph
@@ -12,6 +12,7 @@ from .trajectory import Trajectory
 from .verify import VerificationReport, verify
 
 __all__ = [
+    "Clock",
     "ConflictModel",
     "Instance",
     "InputError",

@@ -18,7 +18,9 @@ from typing import Any, ClassVar
 
 import numpy as np
 
+from .conflicts import DEFAULT_SLICE_FACTOR
 from .instance import InputError, Instance, read_json, write_json
+from .problem import Problem
 from .trajectory import Trajectory
 
 SOLUTION_FORMAT = "stsf-solution/1"
@@ -58,6 +60,7 @@ class PlanResult:
     stats: dict[str, Any] = field(default_factory=dict)
     trace: list[tuple[float, float]] = field(default_factory=list)  # (wall s, best R_A)
     message: str = ""
+    schedule: list[np.ndarray] | None = None  # ideal departures per robot (for warm starts)
 
     @property
     def actuation_time(self) -> float | None:
@@ -200,25 +203,53 @@ def _jsonable(value: Any) -> Any:
     return value
 
 
-class Planner(ABC):
-    """Base class of every planner: parameters in `__init__`, work in `plan`.
+class Clock:
+    """Wall clock of one plan() call: R_C so far and what is left of the time limit."""
 
-    Subclasses set `name` (registry key) and implement `_plan`, which returns a `PlanResult`
-    without `computation_time`; `plan` measures R_C around it (DESIGN §10: wall clock inside the
-    call, conflict model included, no file I/O).
+    def __init__(self, time_limit: float | None = None, start: float | None = None) -> None:
+        self.start = time.perf_counter() if start is None else start
+        self.time_limit = time_limit
+
+    def elapsed(self) -> float:
+        return time.perf_counter() - self.start
+
+    def remaining(self) -> float:
+        """Seconds left before the time limit (inf without one)."""
+        if self.time_limit is None:
+            return math.inf
+        return self.time_limit - self.elapsed()
+
+    def expired(self) -> bool:
+        return self.remaining() <= 0
+
+
+class Planner(ABC):
+    """Base class of every planner: parameters in `__init__`, work in `solve`.
+
+    `plan(instance)` starts the clock, builds the conflict and timing models (inside R_C, cache
+    free, DESIGN §10), calls `solve(problem, clock)` and records R_C. A planner that needs another
+    planner's plan (a warm start, a horizon) calls that planner's `solve` on the same `Problem`.
     """
 
     name: ClassVar[str] = ""
     requires: ClassVar[tuple[str, ...]] = ()  # importable modules the back end needs
     exact: ClassVar[bool] = False  # proves optimality / infeasibility
 
-    def __init__(self, time_limit: float | None = None, threads: int = 1) -> None:
+    def __init__(
+        self,
+        time_limit: float | None = None,
+        threads: int = 1,
+        slice_factor: float | None = DEFAULT_SLICE_FACTOR,
+    ) -> None:
         if time_limit is not None and not time_limit > 0:
             raise ValueError(f"time_limit must be > 0, got {time_limit!r}")
         if threads < 1:
             raise ValueError(f"threads must be >= 1, got {threads!r}")
+        if slice_factor is not None and not slice_factor > 0:
+            raise ValueError(f"slice_factor must be > 0 or None, got {slice_factor!r}")
         self.time_limit = time_limit
         self.threads = threads
+        self.slice_factor = slice_factor
 
     def get_params(self) -> dict[str, Any]:
         """Constructor parameters, for result rows (scikit-learn style)."""
@@ -235,11 +266,14 @@ class Planner(ABC):
         return params
 
     def plan(self, instance: Instance) -> PlanResult:
-        start = time.perf_counter()
-        result = self._plan(instance, start)
-        result.computation_time = time.perf_counter() - start
+        clock = Clock(self.time_limit)
+        problem = Problem.build(instance, slice_factor=self.slice_factor)
+        result = self.solve(problem, clock)
+        result.computation_time = clock.elapsed()
+        for key, value in problem.stats().items():
+            result.stats.setdefault(key, value)
         return result
 
     @abstractmethod
-    def _plan(self, instance: Instance, start: float) -> PlanResult:
-        """Plan; `start` is the perf_counter() value at which R_C started."""
+    def solve(self, problem: Problem, clock: Clock) -> PlanResult:
+        """Schedule `problem`; respect `clock.remaining()` where the planner has a time limit."""

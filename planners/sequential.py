@@ -9,8 +9,7 @@ of generated instances and the upper-bound baseline.
 
 from __future__ import annotations
 
-from .base import Planner, PlanResult, Status, Termination
-from .instance import Instance
+from .base import Clock, Planner, PlanResult, Status, Termination
 from .problem import Problem
 from .timing import violated_boxes
 
@@ -18,10 +17,10 @@ from .timing import violated_boxes
 class SequentialPlanner(Planner):
     name = "sequential"
 
-    def _plan(self, instance: Instance, start: float) -> PlanResult:
-        problem = Problem.build(instance)
+    def solve(self, problem: Problem, clock: Clock) -> PlanResult:
+        instance = problem.instance
         order = problem.precedence.topological_order()
-        stats = problem.stats()
+        stats: dict = {}
         if order is None:
             cycle = problem.precedence.find_cycle() or []
             names = " -> ".join(instance.robots[r].id for r in cycle)
@@ -49,5 +48,6 @@ class SequentialPlanner(Planner):
             Termination.CONVERGED,
             trajectories=problem.realize(schedule),
             lower_bound=instance.static_lower_bound(),
+            schedule=schedule,
             stats={**stats, "order": [instance.robots[r].id for r in order]},
         )

@@ -1,0 +1,40 @@
+"""Result rows of benchmark runs (DESIGN §12): one row per (instance, planner, options) run.
+
+CSV and JSONL hold the same rows. JSON-valued columns (options, solver_versions, trace) are JSON
+strings in CSV. `trace` is the anytime trace: [[wall_seconds, best_R_A], ...], one entry per
+iteration (STSF) or incumbent (exact solvers).
+"""
+
+from __future__ import annotations
+
+COLUMNS: tuple[str, ...] = (
+    "instance",  # instance name, e.g. paper-n40-s3
+    "family",
+    "n_robots",
+    "seed",
+    "planner",  # registry name
+    "options",  # JSON object of the planner's constructor options
+    "status",  # optimal | feasible | infeasible | no_solution | timeout | error
+    "valid",  # the plan passed planners.verify (false without a plan)
+    "computation_time",  # R_C, s
+    "actuation_time",  # R_A, s (empty unless valid)
+    "response_time",  # R_T = R_C + R_A, s (empty unless valid)
+    "lower_bound",  # proven bound on R_A reported by the planner, s
+    "static_lb",  # max over robots of the solo rest-to-rest time, s
+    "gap",  # (R_A - best proven bound) / R_A
+    "iterations",
+    "boxes",
+    "time_limit",
+    "threads",
+    "termination",
+    "message",  # error text or planner message
+    "solver_versions",  # JSON object
+    "machine",
+    "git_commit",
+    "started_at",  # ISO 8601 UTC
+    "wall_time",  # seconds of the whole job, verification included
+    "trace",  # JSON list of [wall_seconds, best_R_A]
+)
+
+# Statuses a harness row can have beyond the planner statuses.
+HARNESS_STATUSES = ("timeout", "error")
