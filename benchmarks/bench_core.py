@@ -16,6 +16,13 @@ from .generate import generate
 from .table import format_table
 
 
+def add_command(sub) -> None:
+    p = sub.add_parser("bench-core", help="benchmark conflict-model construction (paper family)")
+    p.add_argument("--seeds", type=int, default=5, help="seeds 1..K (default 5)")
+    p.add_argument("--robots", default="240,1000", help="comma-separated robot counts")
+    p.set_defaults(func=run_bench_core)
+
+
 def run_bench_core(args: argparse.Namespace) -> int:
     counts = [int(x) for x in str(args.robots).split(",") if x.strip()]
     rows = []

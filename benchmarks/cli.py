@@ -14,6 +14,9 @@ from typing import Any
 
 EXIT_OK, EXIT_INVALID, EXIT_USAGE, EXIT_NO_PLAN = 0, 1, 2, 3
 
+# Modules defining further subcommands: each has `add_command(subparsers)`.
+COMMAND_MODULES: tuple[str, ...] = ("benchmarks.bench_core",)
+
 
 class UsageError(Exception):
     """Bad input or usage: printed as one line, exit code 2."""
@@ -193,12 +196,6 @@ def cmd_demo(args: argparse.Namespace) -> int:
     return run_demo(args)
 
 
-def cmd_bench_core(args: argparse.Namespace) -> int:
-    from .bench_core import run_bench_core
-
-    return run_bench_core(args)
-
-
 # ----------------------------------------------------------------------------- parser
 
 
@@ -267,10 +264,10 @@ def build_parser() -> argparse.ArgumentParser:
     d.add_argument("--time-limit", type=_positive_float, default=10.0)
     d.set_defaults(func=cmd_demo)
 
-    bc = sub.add_parser("bench-core", help="benchmark conflict-model construction")
-    bc.add_argument("--seeds", type=_positive_int, default=5)
-    bc.add_argument("--robots", default="240,1000", help="comma-separated robot counts")
-    bc.set_defaults(func=cmd_bench_core)
+    import importlib
+
+    for module in COMMAND_MODULES:  # each adds its own subcommand(s)
+        importlib.import_module(module).add_command(sub)
     return parser
 
 
