@@ -62,12 +62,8 @@ def accepted_options(name: str) -> set[str]:
     import inspect
 
     spec = get_spec(name)
-    params: set[str] = set()
-    for cls in spec.load().__mro__:
-        init = cls.__dict__.get("__init__")
-        if init is not None:
-            params |= set(list(inspect.signature(init).parameters)[1:]) - {"args", "kwargs"}
-    return params - set(spec.defaults)
+    params = set(list(inspect.signature(spec.load().__init__).parameters)[1:])
+    return params - {"args", "kwargs"} - set(spec.defaults)
 
 
 def make_planner(name: str, **options: Any) -> Planner:

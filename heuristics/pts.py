@@ -1,0 +1,104 @@
+"""Priority-based trajectory scheduling (paper Alg. 1) with incremental replanning.
+
+Robots are planned one by one in priority order, each by the exact single-robot planner against
+the ideal schedules of the robots above it. A robot's schedule depends only on which of its
+conflict partners are above it and on their schedules, so after a priority change a robot is
+replanned only if that input changed: the robots above the first changed position are never
+replanned, and below it only those reached by a change through shared boxes. The result is
+exactly the schedule a from-scratch run would produce (the single-robot planner is
+deterministic).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from planners.problem import Problem
+
+from .safe_interval import Blocked, forbidden_windows, robot_sides, schedule_within
+
+
+@dataclass
+class PTSOutcome:
+    ok: bool
+    makespan: float  # R_A of the ordering (inf if a robot failed)
+    replanned: int  # robots whose single-robot planner ran in this pass
+    blocked: Blocked | None = None
+
+
+class PTS:
+    """Keeps the schedules of the last ordering so that the next one replans only what changed."""
+
+    def __init__(self, problem: Problem) -> None:
+        self.problem = problem
+        t = problem.timing
+        self.n = t.n
+        self.sides = [robot_sides(problem, r) for r in range(self.n)]
+        self.partners = [np.unique(s.partner) for s in self.sides]
+        self.dep_flat = np.zeros(t.offset[-1])
+        self.arr_flat = np.zeros(t.offset[-1])
+        self.schedule: list[np.ndarray | None] = [None] * self.n
+        self.arrival = np.full(self.n, np.inf)
+        self.version = np.zeros(self.n, dtype=np.int64)  # bumped when a schedule changes
+        self._inputs: list[tuple[np.ndarray, np.ndarray] | None] = [None] * self.n
+        self._windows: list[tuple | None] = [None] * self.n  # windows of the last search
+
+    def run(self, order: list[int]) -> PTSOutcome:
+        """Schedule every robot in priority `order` (highest first)."""
+        pos = np.empty(self.n, dtype=np.int64)
+        pos[np.asarray(order)] = np.arange(self.n)
+        replanned = 0
+        for q in order:
+            above = self.partners[q][pos[self.partners[q]] < pos[q]]
+            versions = self.version[above]
+            known = self._inputs[q]
+            if (
+                known is not None
+                and np.array_equal(known[0], above)
+                and np.array_equal(known[1], versions)
+            ):
+                continue
+            sides = self.sides[q]
+            active = pos[sides.partner] < pos[q]
+            tau = float(self.problem.timing.tau[q])
+            windows = forbidden_windows(sides, active, self.dep_flat, self.arr_flat, tau)
+            if _same_windows(self._windows[q], windows):  # partners changed elsewhere only
+                self._inputs[q] = (above, versions)
+                continue
+            replanned += 1
+            dep, blocked = schedule_within(sides, windows, self.problem.timing.travel[q])
+            if dep is None:
+                self._inputs[q] = self._windows[q] = None
+                return PTSOutcome(False, np.inf, replanned, blocked)
+            self._inputs[q] = (above, versions)
+            self._windows[q] = windows
+            self._store(q, dep)
+        return PTSOutcome(True, float(self.arrival.max()), replanned)
+
+    def _store(self, q: int, dep: np.ndarray) -> None:
+        old = self.schedule[q]
+        if old is not None and np.array_equal(old, dep):
+            return
+        t = self.problem.timing
+        lo, hi = t.offset[q], t.offset[q + 1]
+        arr = t.arrivals(q, dep)
+        self.arr_flat[lo:hi] = arr
+        self.dep_flat[lo : hi - 1] = dep
+        self.dep_flat[hi - 1] = arr[-1]
+        self.schedule[q] = dep
+        self.arrival[q] = arr[-1] + t.tau[q]
+        self.version[q] += 1
+
+    def schedules(self) -> list[np.ndarray]:
+        return list(self.schedule)
+
+    def bottleneck(self, order: list[int]) -> int:
+        """B_max: the robot that sets R_A (on ties, the one with the lowest priority)."""
+        latest = self.arrival.max()
+        return next(r for r in reversed(order) if self.arrival[r] == latest)
+
+
+def _same_windows(old: tuple | None, new: tuple) -> bool:
+    return old is not None and all(np.array_equal(a, b) for a, b in zip(old, new, strict=True))

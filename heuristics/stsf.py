@@ -1,0 +1,235 @@
+"""STSF planners: `stsf-1`, `stsf-n` and `stsf-k` (DESIGN §8).
+
+Every iteration runs PTS on one priority ordering. The first ordering comes from eqs. (4)-(6)
+within a topological order of the precedence graph; each next one raises B_max (the robot that
+sets R_A) above H(B_max). The framework halts when H(B_max) is empty, when an ordering repeats,
+or -- `stsf-n` only -- when Lemma 1 predicts that one more iteration costs more computation than
+it saves actuation time. An ordering that leaves a robot unschedulable (possible only when the
+precedence graph has a cycle or an ordering violates it) is repaired by moving that robot above
+the planned robots that block it, then PTS is retried.
+"""
+
+from __future__ import annotations
+
+import time
+
+import numpy as np
+
+from planners.base import Clock, Planner, PlanResult, Status, Termination
+from planners.conflicts import DEFAULT_SLICE_FACTOR
+from planners.problem import Problem
+from planners.timing import violated_boxes
+
+from .ordering import Ancestors, evolve, initial_order, lemma1_predicts_gain, repair
+from .pts import PTS
+
+
+class STSFPlanner(Planner):
+    """The STSF framework; subclasses fix the iteration policy."""
+
+    policy = "adaptive"
+
+    def __init__(
+        self,
+        time_limit: float | None = None,
+        threads: int = 1,
+        slice_factor: float | None = DEFAULT_SLICE_FACTOR,
+        max_iterations: int | None = None,
+        keep_topological: bool = False,
+    ) -> None:
+        super().__init__(time_limit=time_limit, threads=threads, slice_factor=slice_factor)
+        if max_iterations is not None and max_iterations < 1:
+            raise ValueError(f"max_iterations must be >= 1, got {max_iterations!r}")
+        self.max_iterations = max_iterations
+        self.keep_topological = keep_topological
+
+    def _iteration_cap(self, n: int) -> int:
+        return self.max_iterations if self.max_iterations is not None else 10 * n + 10
+
+    def _continue(self, best: list[float], iteration_seconds: float) -> bool:
+        """Policy hook, asked after every iteration: try another ordering?"""
+        return lemma1_predicts_gain(best, iteration_seconds)
+
+    def solve(self, problem: Problem, clock: Clock) -> PlanResult:
+        n = problem.instance.n
+        pts = PTS(problem)
+        ancestors = Ancestors(problem.precedence)
+        order = initial_order(problem)
+        seen = {tuple(order)}
+        trace: list[tuple[float, float]] = []
+        best_makespans: list[float] = []
+        best_schedule: list[np.ndarray] | None = None
+        best_iteration = 0
+        iteration_seconds = 0.0
+        stats = {
+            "repairs": 0,
+            "replanned": 0,
+            "acyclic": problem.precedence.topological_order() is not None,
+        }
+        cap = self._iteration_cap(n)
+        halt = "iteration limit"
+        termination = Termination.ITERATION_LIMIT
+        while True:
+            began = time.perf_counter()
+            outcome = pts.run(order)
+            stats["replanned"] += outcome.replanned
+            if not outcome.ok:
+                fixed = self._repair(order, outcome, seen, stats, n)
+                if fixed is None:
+                    if best_schedule is not None:  # keep the best plan found so far
+                        halt, termination = "repair failed", Termination.CONVERGED
+                        break
+                    return self._no_plan(problem, outcome, stats)
+                order = fixed
+                iteration_seconds += time.perf_counter() - began
+                continue
+            iteration_seconds += time.perf_counter() - began
+            if not best_makespans or outcome.makespan < best_makespans[-1]:
+                best_schedule, best_iteration = pts.schedules(), len(best_makespans) + 1
+            best_makespans.append(min([outcome.makespan, *best_makespans[-1:]]))
+            trace.append((clock.elapsed(), best_makespans[-1]))
+            k = len(best_makespans)
+            if k >= cap:
+                break
+            if not self._continue(best_makespans, iteration_seconds / k):
+                halt, termination = "lemma 1", Termination.CONVERGED
+                break
+            b_max = pts.bottleneck(order)
+            lift = ancestors(b_max) if self.keep_topological else None
+            new = evolve(order, b_max, pts.partners[b_max], lift)
+            if new is None:
+                halt, termination = "H(B_max) empty", Termination.CONVERGED
+                break
+            if tuple(new) in seen:
+                halt, termination = "ordering repeated", Termination.CONVERGED
+                break
+            if clock.expired():
+                halt, termination = "time limit", Termination.TIME_LIMIT
+                break
+            seen.add(tuple(new))
+            order = new
+        return self._result(
+            problem,
+            best_schedule,
+            best_makespans,
+            best_iteration,
+            trace,
+            iteration_seconds,
+            stats,
+            halt,
+            termination,
+        )
+
+    def _repair(self, order, outcome, seen, stats, n) -> list[int] | None:
+        stats["repairs"] += 1
+        if stats["repairs"] > 4 * n + 10:
+            return None
+        blocked = outcome.blocked
+        fixed = repair(order, blocked.robot, blocked.robots)
+        if fixed is None or tuple(fixed) in seen:
+            return None
+        seen.add(tuple(fixed))
+        return fixed
+
+    def _no_plan(self, problem: Problem, outcome, stats) -> PlanResult:
+        b = outcome.blocked
+        ids = problem.instance.robots
+        blockers = ", ".join(repr(ids[r].id) for r in b.robots) or "none found"
+        return PlanResult(
+            Status.NO_SOLUTION,
+            Termination.FAILED,
+            stats={
+                **stats,
+                "blocked_robot": ids[b.robot].id,
+                "blocked_by": [ids[r].id for r in b.robots],
+                "blocking_boxes": b.boxes,
+            },
+            message=f"robot {ids[b.robot].id!r} cannot be scheduled (blocked by {blockers}) "
+            "and repairing the ordering failed",
+        )
+
+    def _result(
+        self,
+        problem,
+        schedule,
+        best,
+        best_iteration,
+        trace,
+        iteration_seconds,
+        stats,
+        halt,
+        termination,
+    ) -> PlanResult:
+        broken = violated_boxes(problem.conflicts, problem.timing, schedule)
+        if len(broken):  # never hand out an invalid plan
+            return PlanResult(
+                Status.NO_SOLUTION,
+                Termination.ERROR,
+                stats=stats,
+                message=f"internal error: {len(broken)} boxes violated by the STSF schedule",
+            )
+        stats.update(
+            iterations=len(best),
+            best_iteration=best_iteration,
+            halt=halt,
+            initial_makespan=best[0],
+            mean_iteration_seconds=iteration_seconds / len(best),
+            policy=self.policy,
+        )
+        return PlanResult(
+            Status.FEASIBLE,
+            termination,
+            trajectories=problem.realize(schedule),
+            lower_bound=problem.instance.static_lower_bound(),
+            stats=stats,
+            trace=trace,
+            schedule=schedule,
+        )
+
+
+class STSFSingle(STSFPlanner):
+    """`stsf-1`: PTS once, on the initial ordering."""
+
+    policy = "single"
+
+    def __init__(
+        self,
+        time_limit: float | None = None,
+        threads: int = 1,
+        slice_factor: float | None = DEFAULT_SLICE_FACTOR,
+    ) -> None:
+        super().__init__(time_limit, threads, slice_factor, max_iterations=1)
+        del self.max_iterations  # fixed at one: not a parameter of this planner
+
+    def _iteration_cap(self, n: int) -> int:
+        return 1
+
+
+class STSFAdaptive(STSFPlanner):
+    """`stsf-n`: ordering evolution with Lemma-1 adaptive stopping."""
+
+    policy = "adaptive"
+
+
+class STSFFixed(STSFPlanner):
+    """`stsf-k`: exactly K iterations unless a halting property ends the evolution first."""
+
+    policy = "fixed"
+
+    def __init__(
+        self,
+        iterations: int = 10,
+        time_limit: float | None = None,
+        threads: int = 1,
+        slice_factor: float | None = DEFAULT_SLICE_FACTOR,
+        keep_topological: bool = False,
+    ) -> None:
+        super().__init__(time_limit, threads, slice_factor, iterations, keep_topological)
+        del self.max_iterations  # `iterations` is the parameter here
+        self.iterations = iterations
+
+    def _iteration_cap(self, n: int) -> int:
+        return self.iterations
+
+    def _continue(self, best: list[float], iteration_seconds: float) -> bool:
+        return True
