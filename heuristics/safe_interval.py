@@ -212,7 +212,7 @@ def schedule_within(
             # The next checkpoint is never forbidden: only the earliest arrival there matters.
             # The earliest feasible departure grows with the arrival, so the first state that
             # can leave at all gives it.
-            for a, latest, node in states:
+            for a, latest, node in states:  # noqa: B007 -- `node` is used after the break
                 d = a
                 for w in range(w0, w1):
                     if s_hi[w] <= d:
@@ -220,7 +220,7 @@ def schedule_within(
                     if d + length <= s_lo[w]:
                         break
                     d = s_hi[w]
-                if d <= latest:
+                if d <= latest and d < INF:  # never "leave at infinity"
                     break
             else:
                 return None, _blocked(sides, sel, hi, int(marks[j]))
@@ -237,7 +237,7 @@ def schedule_within(
                     fits = d + length <= s_lo[w]
                 else:
                     fits = True  # after the last window
-                if d > latest:
+                if d > latest or d == INF:
                     break
                 if fits:
                     arrival = d + length

@@ -159,6 +159,17 @@ def test_blocked_robot_names_its_blockers():
     assert pts.run([0, 1]).ok  # the precedence graph's order works
 
 
+def test_a_robot_parked_for_ever_in_the_way_blocks_instead_of_waiting_for_ever():
+    # b parks at (5, 0.2), inside a's lane, after 32 s: a cannot pass before that, and waiting
+    # does not help (b never leaves), so a has no schedule -- not an infinite one
+    inst = instance(robot("a", [[0, 0], [10, 0]]), robot("b", [[5, 5], [5, 0.2]]))
+    problem = Problem.build(inst)
+    outcome = PTS(problem).run([1, 0])
+    assert not outcome.ok and outcome.blocked.robots == [1]
+    fine = PTS(problem).run([0, 1])
+    assert fine.ok and np.isfinite(fine.makespan)
+
+
 # ----------------------------------------------------------------------------- PTS
 
 
