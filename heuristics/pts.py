@@ -68,7 +68,7 @@ class PTS:
                 self._inputs[q] = (above, versions)
                 continue
             replanned += 1
-            dep, blocked = schedule_within(sides, windows, self.problem.timing.travel[q])
+            dep, blocked = schedule_within(sides, active, windows, self.problem.timing.travel[q])
             if dep is None:
                 self._inputs[q] = self._windows[q] = None
                 return PTSOutcome(False, np.inf, replanned, blocked)
@@ -101,4 +101,7 @@ class PTS:
 
 
 def _same_windows(old: tuple | None, new: tuple) -> bool:
-    return old is not None and all(np.array_equal(a, b) for a, b in zip(old, new, strict=True))
+    """Same windows (NaN marks an unplanned partner, so NaN == NaN here)."""
+    return old is not None and all(
+        np.array_equal(a, b, equal_nan=True) for a, b in zip(old, new, strict=True)
+    )
