@@ -5,7 +5,7 @@ VENV := .venv
 PY := $(VENV)/bin/python
 STAMP := $(VENV)/.installed-stamp
 
-.PHONY: demo test test-slow lint format bench-core bench-stsf bench-exact clean
+.PHONY: demo test test-slow lint format bench-core bench-stsf bench-exact clean baselines regression
 
 $(STAMP): pyproject.toml
 	test -x $(PY) || $(PYTHON) -m venv $(VENV)
@@ -33,5 +33,21 @@ format: $(STAMP)
 bench-core: $(STAMP)
 	$(VENV)/bin/stsf bench-core --seeds 5 --robots 240,1000
 
+# STSF speed (stsf-n at 240 robots, stsf-1 at 1000) and quality per family, seeds 1-5.
+bench-stsf: $(STAMP)
+	$(VENV)/bin/stsf bench-stsf --seeds 5
+
 clean:
 	rm -rf $(VENV) .pytest_cache .ruff_cache .hypothesis stsf-demo
+
+# Quality regression (DESIGN §12): check plans against benchmarks/baselines/reference.json,
+# or re-record the references deliberately after an intended planner change.
+regression: $(STAMP)
+	$(VENV)/bin/stsf baseline
+
+baselines: $(STAMP)
+	$(VENV)/bin/stsf baseline --refresh
+
+# The exact planners at 12, 20, 40 and 80 robots of the paper family, 60 s each (DESIGN §9).
+bench-exact: $(STAMP)
+	$(VENV)/bin/stsf bench-exact --robots 12,20,40,80 --time-limit 60

@@ -15,7 +15,17 @@ from typing import Any
 EXIT_OK, EXIT_INVALID, EXIT_USAGE, EXIT_NO_PLAN = 0, 1, 2, 3
 
 # Modules defining further subcommands: each has `add_command(subparsers)`.
-COMMAND_MODULES: tuple[str, ...] = ("benchmarks.bench_core",)
+COMMAND_MODULES: tuple[str, ...] = (
+    "benchmarks.bench_core",
+    "benchmarks.bench_exact",
+    "benchmarks.bench_stsf",
+    "benchmarks.demo",
+    "benchmarks.harness",
+    "benchmarks.regression",
+    "benchmarks.report",
+    "benchmarks.animate",
+    "benchmarks.diagram",
+)
 
 
 class UsageError(Exception):
@@ -190,12 +200,6 @@ def cmd_planners(args: argparse.Namespace) -> int:
     return EXIT_OK
 
 
-def cmd_demo(args: argparse.Namespace) -> int:
-    from .demo import run_demo
-
-    return run_demo(args)
-
-
 # ----------------------------------------------------------------------------- parser
 
 
@@ -257,12 +261,6 @@ def build_parser() -> argparse.ArgumentParser:
 
     pl = sub.add_parser("planners", help="list planners and whether each back end is installed")
     pl.set_defaults(func=cmd_planners)
-
-    d = sub.add_parser("demo", help="the default job: a small comparison on generated instances")
-    d.add_argument("--robots", type=_positive_int, default=20)
-    d.add_argument("--seed", type=int, default=1)
-    d.add_argument("--time-limit", type=_positive_float, default=10.0)
-    d.set_defaults(func=cmd_demo)
 
     import importlib
 

@@ -1,50 +1,91 @@
-"""`stsf demo`: generate a `paper` instance, solve it with every installed planner, verify, tabulate."""
+"""`stsf demo` (what `make demo` runs): the toolkit's main job on an embedded default suite.
+
+`paper` instances at 10, 20 and 40 robots, seeds 1-3, solved by `sequential`, `stsf-1`,
+`stsf-n`, `cpsat` and `milp` (exact ones with a short time limit, warm-started by STSF), every
+plan verified; prints the comparison and writes results and figures to ./stsf-demo/. A second
+run reuses the finished rows (delete the folder to start over).
+"""
 
 from __future__ import annotations
 
 import argparse
+import statistics
+from pathlib import Path
 
-from planners.registry import get_spec, make_planner, planner_names
-from planners.verify import verify
+from planners.registry import get_spec
 
-from .generate import generate
+from .harness import SweepSpec, run_sweep
+from .report import write_report
 from .table import format_table
+
+DEMO_PLANNERS = ("sequential", "stsf-1", "stsf-n", "cpsat", "milp")
+
+
+def add_command(sub) -> None:
+    p = sub.add_parser("demo", help="the default job: compare every planner on a small suite")
+    p.add_argument("-o", "--output", default="stsf-demo", help="output folder (default stsf-demo)")
+    p.add_argument("--robots", default="10,20,40", help="robot counts (default 10,20,40)")
+    p.add_argument("--seeds", type=int, default=3, help="seeds 1..K (default 3)")
+    p.add_argument("--time-limit", type=float, default=10.0, help="per run, s (default 10)")
+    p.add_argument("--jobs", type=int, default=None, help="parallel jobs (default: cores)")
+    p.set_defaults(func=run_demo)
 
 
 def run_demo(args: argparse.Namespace) -> int:
-    instance = generate("paper", args.robots, args.seed)
+    out = Path(args.output)
+    planners = [p for p in DEMO_PLANNERS if get_spec(p).is_installed()]
+    skipped = [p for p in DEMO_PLANNERS if p not in planners]
+    robots = [int(x) for x in str(args.robots).split(",") if x.strip()]
     print(
-        f"instance {instance.name}: {instance.n} robots, static lower bound "
-        f"{instance.static_lower_bound():.1f} s"
+        f"stsf demo: paper family, {robots} robots, seeds 1-{args.seeds}, planners "
+        f"{', '.join(planners)}; exact ones limited to {args.time_limit:g} s"
+        + (f" (not installed: {', '.join(skipped)})" if skipped else ""),
+        flush=True,
     )
-    rows = []
-    for name in planner_names():
-        spec = get_spec(name)
-        if not spec.is_installed():
-            rows.append([name, "not installed", "", "", "", "", ""])
-            continue
-        options = {"time_limit": args.time_limit} if name != "sequential" else {}
-        result = make_planner(name, **options).plan(instance)
-        solution = result.to_solution(instance, name)
-        valid = verify(instance, solution).valid if solution.status.has_plan else False
-        rows.append(
-            [
-                name,
-                solution.status.value,
-                "yes" if valid else "no",
-                _num(solution.computation_time, 3),
-                _num(solution.actuation_time, 1),
-                _num(solution.response_time, 1),
-                _num(solution.lower_bound, 1),
-            ]
-        )
+    spec = SweepSpec(
+        planners=planners,
+        families=("paper",),
+        robots=robots,
+        seeds=args.seeds,
+        time_limit=args.time_limit,
+    )
+    rows = run_sweep(spec, out / "results.csv", jobs=args.jobs)
+    print()
     print(
         format_table(
-            ["planner", "status", "valid", "R_C [s]", "R_A [s]", "R_T [s]", "bound [s]"], rows
+            ["robots", "planner", "valid", "R_C [s]", "R_A [s]", "R_T [s]", "R_A / static lb"],
+            _table(rows, robots, planners),
         )
     )
-    return 0
+    figures = write_report(rows, out / "report")
+    print(
+        f"\nresults: {out / 'results.csv'}; figures and summary.md: {out / 'report'} "
+        f"({len(figures)} files)"
+    )
+    return 0 if all(r["valid"] for r in rows) else 1
 
 
-def _num(value: float | None, digits: int) -> str:
-    return "" if value is None else f"{value:.{digits}f}"
+def _table(rows, robots, planners) -> list[list]:
+    table = []
+    for n in robots:
+        for planner in planners:
+            mine = [r for r in rows if r["n_robots"] == n and r["planner"] == planner]
+            ok = [r for r in mine if r["valid"]]
+
+            def med(key: str, digits: int, chosen=ok) -> str:
+                values = [r[key] for r in chosen if r[key] is not None]
+                return f"{statistics.median(values):.{digits}f}" if values else ""
+
+            ratio = [r["actuation_time"] / r["static_lb"] for r in ok]
+            table.append(
+                [
+                    n,
+                    planner,
+                    f"{len(ok)}/{len(mine)}",
+                    med("computation_time", 3),
+                    med("actuation_time", 1),
+                    med("response_time", 1),
+                    f"{statistics.median(ratio):.3f}" if ratio else "",
+                ]
+            )
+    return table

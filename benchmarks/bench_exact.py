@@ -1,0 +1,121 @@
+"""`stsf bench-exact` / `make bench-exact`: how far the exact planners get within a time limit.
+
+For every robot count (default 12, 20, 40, 80) and seed of a family (default `paper`), each back
+end (`milp`, `cpsat`) runs once with the time limit (default 60 s) in this process, one thread,
+and the table shows status, R_A, the proven bound, the gap and R_C: the paper's MILP curve.
+Instances are generated outside the timed region; every plan is verified before it is shown.
+`--tie-boxes both` runs each back end with and without the tie cut (milp/model.py), which is
+how its default was chosen.
+"""
+
+from __future__ import annotations
+
+import argparse
+import time
+
+from .generate import generate
+from .table import format_table
+
+BACKENDS = ("milp", "cpsat")
+
+
+def add_command(sub) -> None:
+    p = sub.add_parser("bench-exact", help="benchmark the exact planners (milp, cpsat)")
+    p.add_argument("--robots", default="12,20,40,80", help="comma-separated robot counts")
+    p.add_argument("--families", default="paper", help="comma-separated families")
+    p.add_argument("--seeds", default="1", help="seeds: comma-separated and/or ranges, e.g. 1-3")
+    p.add_argument("--time-limit", type=float, default=60.0, help="seconds per run (default 60)")
+    p.add_argument("--backends", default=",".join(BACKENDS), help="comma-separated planners")
+    p.add_argument(
+        "--heuristic",
+        default=None,
+        help="warm-start heuristic (default stsf-1, or sequential while STSF is not installed)",
+    )
+    p.add_argument("--tie-boxes", choices=("on", "off", "both"), default="on", help="the tie cut")
+    p.add_argument("--markdown", action="store_true", help="print the table as markdown")
+    p.set_defaults(func=run_bench_exact)
+
+
+def run_bench_exact(args: argparse.Namespace) -> int:
+    from planners.registry import get_spec, make_planner
+    from planners.verify import verify
+
+    heuristic = args.heuristic or _default_heuristic(get_spec)
+    counts = _int_list(args.robots)
+    seeds = _int_list(args.seeds)
+    families = [f.strip() for f in args.families.split(",") if f.strip()]
+    backends = [b.strip() for b in args.backends.split(",") if b.strip()]
+    ties = {"on": [True], "off": [False], "both": [True, False]}[args.tie_boxes]
+    print(f"heuristic: {heuristic}; time limit {args.time_limit:g} s; 1 thread", flush=True)
+    rows = []
+    for family in families:
+        for n in counts:
+            for seed in seeds:
+                instance = generate(family, n, seed)
+                for backend in backends:
+                    for tie in ties:
+                        planner = make_planner(
+                            backend,
+                            time_limit=args.time_limit,
+                            heuristic=heuristic,
+                            tie_boxes=tie,
+                        )
+                        t0 = time.perf_counter()
+                        result = planner.plan(instance)
+                        wall = time.perf_counter() - t0
+                        valid = ""
+                        if result.status.has_plan:
+                            report = verify(instance, result.to_solution(instance, backend))
+                            valid = "yes" if report.valid else "NO"
+                        row = _row(family, n, seed, backend, tie, result, wall, valid)
+                        rows.append(row)
+                        print("  ".join(str(c) for c in row), flush=True)
+    header = [
+        "family", "n", "seed", "back end", "tie", "status", "R_A [s]", "bound [s]", "gap [%]",
+        "R_C [s]", "build [s]", "binaries", "valid",
+    ]  # fmt: skip
+    print(format_table(header, rows, markdown=args.markdown))
+    return 0
+
+
+def _default_heuristic(get_spec) -> str:
+    return "stsf-1" if get_spec("stsf-1").is_installed() else "sequential"
+
+
+def _row(family, n, seed, backend, tie, result, wall, valid) -> list:
+    stats = result.stats
+    build = stats.get("model_build_seconds", 0.0)
+    gap = stats.get("gap")
+    return [
+        family,
+        n,
+        seed,
+        backend,
+        "on" if tie else "off",
+        result.status.value,
+        _fmt(result.actuation_time, 2),
+        _fmt(result.lower_bound, 2),
+        "" if gap is None else f"{100 * gap:.2f}",
+        _fmt(result.computation_time if result.computation_time is not None else wall, 2),
+        f"{build:.2f}",
+        stats.get("binaries", ""),
+        valid,
+    ]
+
+
+def _fmt(value: float | None, digits: int) -> str:
+    return "" if value is None else f"{value:.{digits}f}"
+
+
+def _int_list(text: str) -> list[int]:
+    values: list[int] = []
+    for part in str(text).split(","):
+        part = part.strip()
+        if not part:
+            continue
+        lo, sep, hi = part.partition("-")
+        if sep and lo:  # a range "a-b"; a leading "-" is a sign
+            values.extend(range(int(lo), int(hi) + 1))
+        else:
+            values.append(int(part))
+    return values

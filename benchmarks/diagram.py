@@ -1,0 +1,273 @@
+"""`stsf diagram INSTANCE SOLUTION --pair I J -o out.png`: the coordination diagram of two robots.
+
+The plane is (d_I, d_J), the distances along both paths in metres. The conflict boxes of the pair
+(DESIGN §5, from `build_conflict_model`) are rectangles; boxes that contain a robot's start or goal
+are hatched. The schedule is the curve (d_I(t), d_J(t)), coloured by time: it runs from (0, 0) to
+(D_I, D_J), monotone in both coordinates, and a valid plan passes around every box, never
+through one (one robot leaves its side of the box before the other enters).
+
+A pair without any box is drawn anyway, with a note: the diagram is still a true picture (both
+robots are free everywhere), and a user scanning pairs learns more from it than from an error.
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from dataclasses import dataclass
+from pathlib import Path
+from typing import TYPE_CHECKING
+
+import numpy as np
+
+from planners.base import Solution
+from planners.conflicts import DEFAULT_SLICE_FACTOR, ConflictModel, build_conflict_model
+from planners.instance import InputError, Instance
+from planners.trajectory import Trajectory
+
+from .animate import load_plan, name_mismatch_warning
+
+if TYPE_CHECKING:  # matplotlib loads only when drawing, not whenever the CLI parser is built
+    from matplotlib.axes import Axes
+    from matplotlib.figure import Figure
+
+BOX_STYLE = {"facecolor": "#f2b8b5", "edgecolor": "#b03a2e", "linewidth": 0.6}
+START_STYLE = {"facecolor": "#cfe8cf", "edgecolor": "#1e7b1e", "hatch": "////", "linewidth": 1.0}
+GOAL_STYLE = {"facecolor": "#e0d0ee", "edgecolor": "#6c3483", "hatch": "\\\\\\\\", "linewidth": 1.0}
+
+
+class RobotError(InputError):
+    """A robot given on the command line is not in the instance."""
+
+
+def resolve_robot(instance: Instance, key: str | int) -> int:
+    """Index of a robot given by id, or else by index (ids win when they look like numbers)."""
+    text = str(key)
+    try:
+        return instance.index_of(text)
+    except KeyError:
+        pass
+    try:
+        index = int(text)
+    except ValueError:
+        index = None
+    if index is not None and 0 <= index < instance.n:
+        return index
+    ids = [r.id for r in instance.robots]
+    sample = ", ".join(ids[:3]) + (", ..." if len(ids) > 3 else "")
+    raise RobotError(
+        f"unknown robot {text!r}: not an id of instance {instance.name!r} ({sample}) "
+        f"nor an index 0..{instance.n - 1}"
+    )
+
+
+@dataclass
+class PairBoxes:
+    """The boxes of one robot pair with robot I's side in column 0."""
+
+    lo: np.ndarray  # (B, 2) [d_I, d_J]
+    hi: np.ndarray
+    start: np.ndarray  # (B, 2) bool: the side contains that robot's start
+    goal: np.ndarray
+
+    def __len__(self) -> int:
+        return len(self.lo)
+
+
+def pair_boxes(model: ConflictModel, i: int, j: int) -> PairBoxes:
+    """Boxes between robots i and j, oriented so that column 0 is robot i."""
+    a, b = min(i, j), max(i, j)
+    mask = (model.robot[:, 0] == a) & (model.robot[:, 1] == b)
+    cols = [0, 1] if i < j else [1, 0]
+    return PairBoxes(
+        lo=model.lo[mask][:, cols],
+        hi=model.hi[mask][:, cols],
+        start=model.start[mask][:, cols],
+        goal=model.goal[mask][:, cols],
+    )
+
+
+def busiest_pair(model: ConflictModel) -> tuple[int, int] | None:
+    """The robot pair with the most boxes (None without any box): the default --pair."""
+    if model.n_boxes == 0:
+        return None
+    pairs, counts = np.unique(model.robot, axis=0, return_counts=True)
+    i, j = pairs[int(np.argmax(counts))]
+    return int(i), int(j)
+
+
+def schedule_curve(
+    trajectories: list[Trajectory], i: int, j: int, samples: int = 2000
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """(t, d_i(t), d_j(t)) from t = 0 until both have arrived, knot times included exactly."""
+    ti, tj = trajectories[i], trajectories[j]
+    end = max(ti.arrival, tj.arrival)
+    t = np.unique(np.concatenate([np.linspace(0.0, end, samples), ti.knots[:, 0], tj.knots[:, 0]]))
+    t = t[(t >= 0.0) & (t <= end)]
+    return t, ti.distance(t), tj.distance(t)
+
+
+def coordination_diagram(
+    instance: Instance,
+    solution: Solution,
+    i: int | str,
+    j: int | str,
+    ax: Axes | None = None,
+    model: ConflictModel | None = None,
+    slice_factor: float | None = DEFAULT_SLICE_FACTOR,
+) -> Figure:
+    """Draw the coordination diagram of robots i and j (ids or indices); return the figure.
+
+    `model` reuses a conflict model already built for `instance` (else one is built with
+    `slice_factor`, which should match the planner's).
+    """
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
+    from matplotlib.collections import LineCollection, PatchCollection
+    from matplotlib.figure import Figure
+    from matplotlib.lines import Line2D
+    from matplotlib.patches import Patch, Rectangle
+
+    trajectories = load_plan(instance, solution)
+    i, j = resolve_robot(instance, i), resolve_robot(instance, j)
+    if i == j:
+        raise RobotError(f"a pair needs two different robots, got {instance.robots[i].id!r} twice")
+    if model is None:
+        model = build_conflict_model(instance, slice_factor=slice_factor)
+    boxes = pair_boxes(model, i, j)
+    ri, rj = instance.robots[i], instance.robots[j]
+    ratio = max(ri.length, rj.length) / min(ri.length, rj.length)
+    equal = ratio < 4.0  # same metres on both axes (a 45° line = equal speeds) unless too skewed
+    if ax is None:
+        # Size the figure to the plot's aspect so an equal-aspect plot does not float in white.
+        wi, wj = (ri.length, rj.length) if equal else (1.0, 1.0)
+        scale = 6.0 / max(wi, wj)
+        fig = Figure(figsize=(wi * scale + 3.2, wj * scale + 1.6), layout="constrained")
+        FigureCanvasAgg(fig)
+        ax = fig.subplots()
+    else:
+        fig = ax.figure
+
+    normal, starts, goals = [], [], []
+    for k in range(len(boxes)):
+        rect = Rectangle(tuple(boxes.lo[k]), *(boxes.hi[k] - boxes.lo[k]))
+        if boxes.start[k].any():
+            starts.append(rect)
+        elif boxes.goal[k].any():
+            goals.append(rect)
+        else:
+            normal.append(rect)
+    for rects, style in ((normal, BOX_STYLE), (starts, START_STYLE), (goals, GOAL_STYLE)):
+        if rects:
+            ax.add_collection(PatchCollection(rects, match_original=False, zorder=2, **style))
+
+    t, di, dj = schedule_curve(trajectories, i, j)
+    points = np.column_stack([di, dj])
+    curve = LineCollection(
+        np.stack([points[:-1], points[1:]], axis=1), cmap="viridis", linewidths=2.2, zorder=3
+    )
+    curve.set_array(0.5 * (t[:-1] + t[1:]))
+    ax.add_collection(curve)
+    fig.colorbar(curve, ax=ax, label="time t [s]", shrink=0.85)
+    ax.plot([0.0], [0.0], "o", color="black", zorder=4)
+    ax.plot([ri.length], [rj.length], "s", color="black", zorder=4)
+
+    pad_i, pad_j = 0.02 * ri.length, 0.02 * rj.length
+    ax.set_xlim(-pad_i, ri.length + pad_i)
+    ax.set_ylim(-pad_j, rj.length + pad_j)
+    if equal:
+        ax.set_aspect("equal")
+    ax.set_xlabel(f"d_{ri.id}: distance along the path of {ri.id} [m] (D = {ri.length:.2f} m)")
+    ax.set_ylabel(f"d_{rj.id}: distance along the path of {rj.id} [m] (D = {rj.length:.2f} m)")
+    ax.set_title(
+        f"Coordination diagram of {ri.id} and {rj.id} in {instance.name}\n"
+        f"{len(boxes)} conflict boxes; schedule of {solution.planner or 'the solution'}",
+        fontsize=10,
+    )
+    ax.grid(alpha=0.25)
+    if len(boxes) == 0:
+        ax.text(
+            0.5,
+            0.5,
+            "no conflict boxes: these paths never come\n"
+            f"within r_i + r_j = {ri.radius + rj.radius:.2f} m of each other",
+            transform=ax.transAxes,
+            ha="center",
+            va="center",
+            fontsize=10,
+            bbox={"facecolor": "white", "edgecolor": "#999999"},
+        )
+    handles = [Patch(label="conflict box", **BOX_STYLE)]
+    if starts:
+        handles.append(Patch(label="box holding a start", **START_STYLE))
+    if goals:
+        handles.append(Patch(label="box holding a goal", **GOAL_STYLE))
+    handles += [
+        Line2D([], [], color="#3b528b", linewidth=2.2, label=f"schedule (d_{ri.id}, d_{rj.id})"),
+        Line2D([], [], marker="o", linestyle="", color="black", label="both at their starts"),
+        Line2D([], [], marker="s", linestyle="", color="black", label="both parked"),
+    ]
+    ax.legend(handles=handles, loc="upper left", fontsize=8, framealpha=0.9)
+    return fig
+
+
+# ----------------------------------------------------------------------------- CLI
+
+
+def add_command(sub) -> None:
+    p = sub.add_parser("diagram", help="coordination diagram of two robots of a solution")
+    p.add_argument("instance", help="instance file (stsf-instance/1)")
+    p.add_argument("solution", help="solution file (stsf-solution/1)")
+    p.add_argument(
+        "--pair",
+        nargs=2,
+        metavar=("I", "J"),
+        help="robots by id or index (default: the pair with the most conflict boxes)",
+    )
+    p.add_argument("-o", "--output", required=True, metavar="OUT.png", help="image to write")
+    p.add_argument(
+        "--slice-factor",
+        type=float,
+        default=DEFAULT_SLICE_FACTOR,
+        help=f"box slicing of the conflict model (default {DEFAULT_SLICE_FACTOR:g}, as planners)",
+    )
+    p.set_defaults(func=run_diagram)
+
+
+def run_diagram(args: argparse.Namespace) -> int:
+    from .cli import UsageError
+
+    out = Path(args.output)
+    if out.suffix.lower() not in (".png", ".svg", ".pdf"):
+        raise UsageError(f"diagram: {out}: use a .png, .svg or .pdf file name")
+    if out.is_dir():
+        raise UsageError(f"diagram: {out}: is a directory")
+    if not args.slice_factor > 0:
+        raise UsageError(f"diagram: --slice-factor must be > 0, got {args.slice_factor!r}")
+    instance = Instance.load(args.instance)
+    solution = Solution.load(args.solution)
+    load_plan(instance, solution)  # no plan / wrong instance: one line, exit 2
+    model = build_conflict_model(instance, slice_factor=args.slice_factor)
+    if args.pair:
+        i, j = (resolve_robot(instance, key) for key in args.pair)
+    else:
+        pair = busiest_pair(model)
+        if pair is None:
+            raise UsageError("diagram: no two robots of this instance conflict; give --pair I J")
+        i, j = pair
+    warning = name_mismatch_warning(instance, solution)
+    if warning:
+        print(f"stsf: diagram: warning: {warning}", file=sys.stderr)
+    fig = coordination_diagram(instance, solution, i, j, model=model)
+    n_boxes = len(pair_boxes(model, i, j))
+    if n_boxes == 0:
+        print(
+            f"stsf: diagram: note: {instance.robots[i].id} and {instance.robots[j].id} share no "
+            "conflict box (drawn anyway)",
+            file=sys.stderr,
+        )
+    fig.savefig(out, dpi=130)
+    print(
+        f"wrote {out}: {instance.robots[i].id} vs {instance.robots[j].id}, {n_boxes} boxes",
+        file=sys.stderr,
+    )
+    return 0

@@ -1,0 +1,754 @@
+"""Benchmark sweeps (DESIGN §10, §12): `stsf bench` and the Python API behind it.
+
+A sweep is planners x instances; instances are generated (families x robot counts x seeds 1..K)
+or read from a directory. Every run is one job (benchmarks.executors) in its own process with
+T threads; rows are verified, appended to a CSV and a JSONL file as soon as they finish, and a
+re-run skips every run that already has a row, so a sweep can be interrupted and resumed.
+
+Python API (used by the demo and the notebooks)::
+
+    from benchmarks.harness import SweepSpec, run_sweep, load_results
+
+    spec = SweepSpec(planners=["sequential", "stsf-n"], families=["paper"], robots=[10, 20],
+                     seeds=3, time_limit=30)
+    rows = run_sweep(spec, "results.csv", jobs=2)      # typed rows, one per run of the spec
+    rows = load_results("results.csv")                 # the same rows back from CSV or JSONL
+
+The command line::
+
+    stsf bench --planners sequential,stsf-n --family paper,crossing --robots 10,20,40 \\
+        --seeds 5 --time-limit 60 -o results.csv
+
+Resume key: instance name + planner + canonical JSON of the options + time limit + threads.
+Generated instances with `--param` get the parameters appended to their name
+(`paper-n40-s1+field=30`) so that sweeps over generator parameters never share keys.
+"""
+
+from __future__ import annotations
+
+import argparse
+import csv
+import functools
+import json
+import math
+import re
+import statistics
+import subprocess
+import sys
+from collections import Counter
+from collections.abc import Callable, Iterable, Mapping, Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+from planners.instance import InputError
+
+from .cli import UsageError, _key_value, _literal, _positive_float, _positive_int
+from .executors import (
+    Job,
+    available_cores,
+    canonical_json,
+    make_executor,
+    one_line,
+    result_key,
+)
+from .schema import COLUMNS, HARNESS_STATUSES
+
+INT_COLUMNS = frozenset({"n_robots", "seed", "iterations", "boxes", "threads"})
+FLOAT_COLUMNS = frozenset(
+    {
+        "computation_time",
+        "actuation_time",
+        "response_time",
+        "lower_bound",
+        "static_lb",
+        "gap",
+        "time_limit",
+        "wall_time",
+    }
+)
+BOOL_COLUMNS = frozenset({"valid"})
+JSON_COLUMNS = frozenset({"options", "solver_versions", "trace"})
+# Options that have their own flags (and their own key fields).
+RESERVED_OPTIONS = frozenset({"time_limit", "threads"})
+
+
+@dataclass
+class SweepSpec:
+    """What to run. `seeds` is K (seeds 1..K) or an explicit list; `options` maps a planner name
+    to its extra constructor options; `instances` is a directory of *.json instances (then the
+    generator fields are ignored). A run is killed at `time_limit * grace_factor + grace_seconds`.
+    """
+
+    planners: Sequence[str]
+    families: Sequence[str] = ("paper",)
+    robots: Sequence[int] = (10,)
+    seeds: int | Sequence[int] = 1
+    time_limit: float = 60.0
+    threads: int = 1
+    params: Mapping[str, Any] = field(default_factory=dict)
+    options: Mapping[str, Mapping[str, Any]] = field(default_factory=dict)
+    instances: str | Path | None = None
+    allow_deadlocks: bool = False
+    grace_factor: float = 1.5
+    grace_seconds: float = 30.0
+
+    @property
+    def seed_list(self) -> list[int]:
+        if isinstance(self.seeds, int):
+            return list(range(1, self.seeds + 1))
+        return [int(s) for s in self.seeds]
+
+
+@dataclass(frozen=True)
+class _Prepared:
+    name: str
+    family: str
+    n_robots: int
+    seed: int | None
+    static_lb: float
+    source: dict[str, Any]
+
+
+@functools.cache
+def git_commit() -> str:
+    """HEAD of the checkout this code runs from, or '' outside a git checkout."""
+    root = Path(__file__).resolve().parents[1]
+    try:
+        proc = subprocess.run(
+            ["git", "-C", str(root), "rev-parse", "HEAD"],
+            capture_output=True,
+            text=True,
+            timeout=10,
+            check=False,
+        )
+    except (OSError, subprocess.SubprocessError):
+        return ""
+    return proc.stdout.strip() if proc.returncode == 0 else ""
+
+
+def _params_tag(params: Mapping[str, Any]) -> str:
+    parts = [f"{key}={value}" for key, value in sorted(params.items())]
+    return "".join("+" + re.sub(r"[^A-Za-z0-9._=-]", "_", part) for part in parts)
+
+
+def _generated_instances(spec: SweepSpec) -> list[_Prepared]:
+    from .generate import FAMILIES, GenerationError, generate
+
+    if not spec.families:
+        raise UsageError("bench: no family given")
+    for family in spec.families:
+        if family not in FAMILIES:
+            raise UsageError(f"bench: unknown family {family!r} (known: {', '.join(FAMILIES)})")
+    if not spec.robots or any(int(n) < 1 for n in spec.robots):
+        raise UsageError(f"bench: --robots must be integers >= 1, got {list(spec.robots)}")
+    if not spec.seed_list:
+        raise UsageError("bench: --seeds must be >= 1")
+    params = {str(k): v for k, v in spec.params.items()}
+    tag = _params_tag(params)
+    prepared = []
+    for family in spec.families:
+        for n in spec.robots:
+            for seed in spec.seed_list:
+                # Generated here too, outside every job: bad parameters fail before any run.
+                try:
+                    instance = generate(family, int(n), seed, spec.allow_deadlocks, **params)
+                except GenerationError as exc:
+                    raise UsageError(f"bench: generate {family} n={n} seed={seed}: {exc}") from None
+                name = instance.name + tag
+                source = {
+                    "generate": {
+                        "family": family,
+                        "n": int(n),
+                        "seed": int(seed),
+                        "params": params,
+                        "allow_deadlocks": bool(spec.allow_deadlocks),
+                        "name": name,
+                    }
+                }
+                prepared.append(
+                    _Prepared(
+                        name, family, int(n), int(seed), instance.static_lower_bound(), source
+                    )
+                )
+    return prepared
+
+
+def _file_instances(directory: str | Path) -> list[_Prepared]:
+    from planners.instance import Instance
+
+    root = Path(directory)
+    if not root.is_dir():
+        raise UsageError(f"bench: --instances {root}: not a directory")
+    files = sorted(root.glob("*.json"))
+    if not files:
+        raise UsageError(f"bench: --instances {root}: no *.json instance files")
+    prepared: list[_Prepared] = []
+    seen: dict[str, Path] = {}
+    for path in files:
+        instance = Instance.load(path)  # InputError names the file and the field
+        if instance.name in seen:
+            raise InputError(
+                f"{path}: field 'name' {instance.name!r} is also the name of {seen[instance.name]}"
+            )
+        seen[instance.name] = path
+        seed = instance.meta.get("seed")
+        prepared.append(
+            _Prepared(
+                name=instance.name,
+                family=str(instance.meta.get("family") or ""),
+                n_robots=instance.n,
+                seed=int(seed) if isinstance(seed, int) and not isinstance(seed, bool) else None,
+                static_lb=instance.static_lower_bound(),
+                source={"file": str(path), "document": instance.to_dict()},
+            )
+        )
+    return prepared
+
+
+def _check_planners(spec: SweepSpec) -> dict[str, Any]:
+    """Registry specs of the planners; every option is tried on a real constructor call."""
+    from planners.registry import accepted_options, get_spec, make_planner
+
+    if not spec.planners:
+        raise UsageError("bench: no planner given")
+    for name in spec.options:
+        if name not in spec.planners:
+            raise UsageError(f"bench: --option for {name!r}, which is not in --planners")
+    specs = {}
+    for name in dict.fromkeys(spec.planners):
+        try:
+            registry_spec = get_spec(name)
+        except KeyError as exc:
+            raise UsageError(f"bench: {exc.args[0]}") from None
+        if not registry_spec.is_installed():
+            needs = ", ".join(registry_spec.requires) or registry_spec.target
+            raise UsageError(f"bench: planner {name!r} is not installed (needs {needs})")
+        options = dict(spec.options.get(name, {}))
+        try:
+            accepted = accepted_options(name) | set(registry_spec.defaults)
+        except Exception as exc:  # a back end that exists but does not import
+            raise UsageError(f"bench: planner {name!r} cannot be loaded: {one_line(exc)}") from None
+        for key in options:
+            if key in RESERVED_OPTIONS:
+                flag = "--" + key.replace("_", "-")
+                raise UsageError(f"bench: use {flag}, not --option {name}.{key}")
+            if key not in accepted:
+                raise UsageError(
+                    f"bench: planner {name!r} does not take option {key!r} "
+                    f"(takes: {', '.join(sorted(accepted - RESERVED_OPTIONS))})"
+                )
+        try:
+            canonical_json(options)
+            make_planner(name, **options, time_limit=spec.time_limit, threads=spec.threads)
+        except (TypeError, ValueError) as exc:
+            raise UsageError(f"bench: planner {name!r}: {one_line(exc)}") from None
+        specs[name] = registry_spec
+    return specs
+
+
+def build_jobs(spec: SweepSpec) -> list[Job]:
+    """Validate `spec` completely and expand it into jobs (instance-major order).
+
+    Raises `UsageError` / `InputError` (one-line messages) before anything runs or is written.
+    """
+    if not (isinstance(spec.time_limit, int | float) and spec.time_limit > 0):
+        raise UsageError(f"bench: --time-limit must be > 0, got {spec.time_limit!r}")
+    if int(spec.threads) < 1:
+        raise UsageError(f"bench: --threads must be >= 1, got {spec.threads!r}")
+    if spec.grace_factor < 1 or spec.grace_seconds < 0:
+        raise UsageError("bench: the grace needs --grace-factor >= 1 and --grace-seconds >= 0")
+    specs = _check_planners(spec)
+    if spec.instances is not None:
+        if spec.params:
+            raise UsageError("bench: --param applies to generated instances, not --instances")
+        prepared = _file_instances(spec.instances)
+    else:
+        prepared = _generated_instances(spec)
+    kill_after = spec.time_limit * spec.grace_factor + spec.grace_seconds
+    commit = git_commit()
+    return [
+        Job(
+            instance=inst.name,
+            family=inst.family,
+            n_robots=inst.n_robots,
+            seed=inst.seed,
+            source=inst.source,
+            planner=name,
+            target=registry_spec.target,
+            defaults=dict(registry_spec.defaults),
+            options=dict(spec.options.get(name, {})),
+            time_limit=float(spec.time_limit),
+            threads=int(spec.threads),
+            kill_after=float(kill_after),
+            static_lb=inst.static_lb,
+            git_commit=commit,
+        )
+        for inst in prepared
+        for name, registry_spec in specs.items()
+    ]
+
+
+# ----------------------------------------------------------------------------- result files
+
+
+def row_key(row: Mapping[str, Any]) -> tuple[str, str, str, str, int]:
+    return result_key(
+        row["instance"], row["planner"], row["options"] or {}, row["time_limit"], row["threads"]
+    )
+
+
+def _cell(value: Any) -> str:
+    if value is None:
+        return ""
+    if isinstance(value, bool):
+        return "true" if value else "false"
+    if isinstance(value, float):
+        return repr(value) if math.isfinite(value) else ""
+    if isinstance(value, dict | list | tuple):
+        return canonical_json(value)
+    return one_line(str(value), limit=10_000)
+
+
+def _parse_cell(column: str, text: str) -> Any:
+    if column in INT_COLUMNS:
+        return int(text) if text != "" else None
+    if column in FLOAT_COLUMNS:
+        return float(text) if text != "" else None
+    if column in BOOL_COLUMNS:
+        if text not in ("true", "false", ""):
+            raise ValueError(f"expected true or false, got {text!r}")
+        return None if text == "" else text == "true"
+    if column in JSON_COLUMNS:
+        return json.loads(text) if text != "" else None
+    return text
+
+
+def _jsonl_row(row: Mapping[str, Any]) -> str:
+    return json.dumps({c: row.get(c) for c in COLUMNS}, separators=(",", ":"))
+
+
+def _read_csv(path: Path) -> tuple[list[dict], bool, list[str]]:
+    """Typed rows, whether the file ends in a torn row (an interrupted write), and the header."""
+    text = path.read_text(encoding="utf-8")
+    partial = bool(text) and not text.endswith("\n")
+    lines = text.splitlines()
+    if partial:
+        lines = lines[:-1]
+    if not lines:
+        return [], partial, list(COLUMNS)
+    header = next(csv.reader([lines[0]]))
+    missing = [c for c in COLUMNS if c not in header]
+    if missing:
+        raise InputError(
+            f"{path}: not a results file of this version (missing columns: {', '.join(missing)})"
+        )
+    rows = []
+    for lineno, line in enumerate(lines[1:], start=2):
+        cells = next(csv.reader([line]), [])
+        if len(cells) != len(header):
+            if lineno == len(lines):  # a torn last row: drop it, the run is redone
+                partial = True
+                break
+            raise InputError(f"{path}:{lineno}: expected {len(header)} fields, got {len(cells)}")
+        row = {}
+        for column, text in zip(header, cells, strict=True):
+            try:
+                row[column] = _parse_cell(column, text)
+            except ValueError as exc:
+                raise InputError(f"{path}:{lineno}: field {column!r}: {one_line(exc)}") from None
+        rows.append(row)
+    return rows, partial, header
+
+
+def _read_jsonl(path: Path) -> tuple[list[dict], bool]:
+    text = path.read_text(encoding="utf-8")
+    partial = bool(text) and not text.endswith("\n")
+    lines = text.splitlines()
+    if partial:
+        lines = lines[:-1]
+    rows = []
+    for lineno, line in enumerate(lines, start=1):
+        if not line.strip():
+            continue
+        try:
+            row = json.loads(line)
+        except ValueError as exc:
+            raise InputError(f"{path}:{lineno}: not a JSON row: {one_line(exc)}") from None
+        if not isinstance(row, dict) or any(c not in row for c in ("instance", "planner")):
+            raise InputError(f"{path}:{lineno}: not a result row")
+        rows.append({c: row.get(c) for c in COLUMNS} | row)
+    return rows, partial
+
+
+def load_results(path: str | Path) -> list[dict[str, Any]]:
+    """Rows of a results file (.csv or .jsonl) with typed values: ints, floats, bools, decoded
+    JSON columns, None for empty cells. A torn last row (an interrupted write) is ignored."""
+    path = Path(path)
+    try:
+        if path.suffix == ".jsonl":
+            return _read_jsonl(path)[0]
+        return _read_csv(path)[0]
+    except OSError as exc:
+        raise InputError(f"{path}: {exc.strerror or exc}") from None
+    except UnicodeDecodeError:
+        raise InputError(f"{path}: not a UTF-8 text file") from None
+
+
+class ResultStore:
+    """The CSV (authoritative) and its JSONL twin; appends are flushed row by row."""
+
+    def __init__(self, csv_path: str | Path) -> None:
+        self.csv_path = Path(csv_path)
+        if self.csv_path.suffix == ".jsonl":
+            raise UsageError(f"{self.csv_path}: -o takes the CSV path (the JSONL goes next to it)")
+        if self.csv_path.is_dir():
+            raise UsageError(f"{self.csv_path}: is a directory")
+        self.jsonl_path = self.csv_path.with_suffix(".jsonl")
+        self.rows: list[dict] = []
+        self._rewrite = False
+        self._csv = self._jsonl = None
+
+    def load(self) -> list[dict]:
+        """Read existing rows (nothing is written yet)."""
+        csv_rows, csv_torn = ([], False)
+        if self.csv_path.exists():
+            csv_rows, csv_torn, header = self._read(_read_csv, self.csv_path)
+            if header != list(COLUMNS):  # appending would misalign the columns
+                raise UsageError(
+                    f"{self.csv_path}: its columns differ from this version's result schema; "
+                    "write the sweep to a new file"
+                )
+        jsonl_rows, jsonl_torn = ([], False)
+        if self.jsonl_path.exists():
+            jsonl_rows, jsonl_torn = self._read(_read_jsonl, self.jsonl_path)
+        # The CSV is the record; the JSONL is rebuilt from it when the two disagree (a crash
+        # between the two appends). Only without a CSV is the JSONL the record.
+        self.rows = csv_rows if self.csv_path.exists() else jsonl_rows
+        twin = [row_key(r) for r in (jsonl_rows if self.csv_path.exists() else csv_rows)]
+        self._rewrite = csv_torn or jsonl_torn or twin != [row_key(r) for r in self.rows]
+        return self.rows
+
+    @staticmethod
+    def _read(reader, path: Path):
+        try:
+            return reader(path)
+        except OSError as exc:
+            raise InputError(f"{path}: {exc.strerror or exc}") from None
+        except UnicodeDecodeError:
+            raise InputError(f"{path}: not a UTF-8 text file") from None
+
+    def drop(self, keys: set) -> int:
+        before = len(self.rows)
+        self.rows = [r for r in self.rows if row_key(r) not in keys]
+        self._rewrite |= len(self.rows) != before
+        return before - len(self.rows)
+
+    def open(self) -> None:
+        self.csv_path.parent.mkdir(parents=True, exist_ok=True)
+        if self._rewrite or not self.csv_path.exists() or not self.jsonl_path.exists():
+            self._write_all()
+        self._csv = open(self.csv_path, "a", encoding="utf-8", newline="")  # noqa: SIM115
+        self._jsonl = open(self.jsonl_path, "a", encoding="utf-8")  # noqa: SIM115
+
+    def _write_all(self) -> None:
+        for path, write in ((self.csv_path, self._dump_csv), (self.jsonl_path, self._dump_jsonl)):
+            tmp = path.with_name(path.name + ".tmp")
+            with open(tmp, "w", encoding="utf-8", newline="") as fh:
+                write(fh)
+            tmp.replace(path)  # never a half-rewritten results file
+
+    def _dump_csv(self, fh) -> None:
+        writer = csv.writer(fh, lineterminator="\n")
+        writer.writerow(COLUMNS)
+        for row in self.rows:
+            writer.writerow([_cell(row.get(c)) for c in COLUMNS])
+
+    def _dump_jsonl(self, fh) -> None:
+        for row in self.rows:
+            fh.write(_jsonl_row(row) + "\n")
+
+    def append(self, row: Mapping[str, Any]) -> None:
+        csv.writer(self._csv, lineterminator="\n").writerow([_cell(row.get(c)) for c in COLUMNS])
+        self._csv.flush()
+        self._jsonl.write(_jsonl_row(row) + "\n")
+        self._jsonl.flush()
+        self.rows.append(dict(row))
+
+    def close(self) -> None:
+        for fh in (self._csv, self._jsonl):
+            if fh is not None:
+                fh.close()
+        self._csv = self._jsonl = None
+
+
+# ----------------------------------------------------------------------------- sweeps
+
+
+def default_jobs(threads: int = 1) -> int:
+    """Parallel jobs when not given: every core busy with one T-thread job."""
+    return max(1, available_cores() // max(1, int(threads)))
+
+
+def run_sweep(
+    jobs_or_spec: SweepSpec | Iterable[Job],
+    output_csv: str | Path | None,
+    executor: str = "local",
+    jobs: int | None = None,
+    scheduler: str | None = None,
+    progress: bool = True,
+    retry_failed: bool = False,
+    on_row: Callable[[dict[str, Any]], None] | None = None,
+) -> list[dict[str, Any]]:
+    """Run a sweep and return one typed row per run, in job order (rows found in `output_csv`
+    from an earlier run are reused, not rerun). With `output_csv=None` nothing is written.
+
+    `executor` is "local" (a process per job, `jobs` at a time) or "dask" (`scheduler` address,
+    or a LocalCluster of `jobs` workers on 127.0.0.1). `retry_failed` reruns runs whose earlier
+    row is `error` or `timeout`. `on_row(row)` is called after each new row is written.
+    Raises `UsageError` / `InputError` on bad input before anything runs or is written;
+    KeyboardInterrupt kills the running jobs and propagates (finished rows stay written).
+    """
+    from tqdm import tqdm
+
+    job_list = (
+        build_jobs(jobs_or_spec) if isinstance(jobs_or_spec, SweepSpec) else list(jobs_or_spec)
+    )
+    job_list = list({job.key: job for job in job_list}.values())  # the same run once
+    threads = max((job.threads for job in job_list), default=1)
+    workers = jobs if jobs is not None else default_jobs(threads)
+    if workers < 1:
+        raise UsageError(f"bench: --jobs must be >= 1, got {workers}")
+    make_executor(executor, workers, scheduler)  # validates the choice; connects nothing yet
+    store = ResultStore(output_csv) if output_csv is not None else None
+    finished: dict[tuple, dict] = {}
+    if store is not None:
+        for row in store.load():
+            finished.setdefault(row_key(row), row)
+        if retry_failed:
+            wanted = {job.key for job in job_list}
+            failed = {
+                k for k, r in finished.items() if k in wanted and r["status"] in HARNESS_STATUSES
+            }
+            store.drop(failed)
+            for key in failed:
+                del finished[key]
+    todo = [job for job in job_list if job.key not in finished]
+    if not todo:
+        if store is not None and store._rewrite:
+            store.open()  # repair a torn or out-of-step twin even when nothing is left to run
+            store.close()
+        return [finished[job.key] for job in job_list]
+    runner = make_executor(executor, min(workers, len(todo)), scheduler)
+    counts: Counter[str] = Counter()
+    bar = None
+
+    def record(row: dict[str, Any]) -> None:
+        if store is not None:
+            store.append(row)
+        finished[row_key(row)] = row
+        outcome = _outcome(row)
+        counts[outcome] += 1
+        if progress and outcome in ("error", "timeout", "invalid"):
+            bar.write(f"{outcome}: {row['instance']} {row['planner']}: {row['message']}")
+        bar.set_postfix(counts, refresh=False)
+        bar.update(1)
+        if on_row is not None:
+            on_row(row)
+
+    with runner:  # connects / starts the cluster: may still fail, before anything is written
+        if store is not None:
+            store.open()
+        bar = tqdm(
+            total=len(job_list),
+            initial=len(job_list) - len(todo),
+            desc="bench",
+            unit="run",
+            disable=not progress,
+            file=sys.stderr,
+            dynamic_ncols=True,
+        )
+        try:
+            runner.run(todo, record)
+        finally:
+            bar.close()
+            if store is not None:
+                store.close()
+    return [finished[job.key] for job in job_list]
+
+
+def _outcome(row: Mapping[str, Any]) -> str:
+    """valid, invalid (a plan that failed verification), or the status of a run without a plan."""
+    if row["valid"]:
+        return "valid"
+    if row["status"] in ("optimal", "feasible"):
+        return "invalid"
+    return row["status"]
+
+
+# ----------------------------------------------------------------------------- command line
+
+
+def _csv_list(text: str) -> list[str]:
+    items = [part.strip() for part in text.split(",") if part.strip()]
+    if not items:
+        raise argparse.ArgumentTypeError(f"expected a comma-separated list, got {text!r}")
+    return items
+
+
+def _int_list(text: str) -> list[int]:
+    values = []
+    for part in _csv_list(text):
+        try:
+            value = int(part)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"not an integer: {part!r}") from None
+        if value < 1:
+            raise argparse.ArgumentTypeError(f"must be >= 1: {part!r}")
+        values.append(value)
+    return values
+
+
+def _nonnegative_float(text: str) -> float:
+    try:
+        value = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"not a number: {text!r}") from None
+    if not (value >= 0 and math.isfinite(value)):
+        raise argparse.ArgumentTypeError(f"must be >= 0: {text!r}")
+    return value
+
+
+def _planner_option(text: str) -> tuple[str, str, Any]:
+    key, value = _key_value(text)
+    planner, dot, option = key.partition(".")
+    if not dot or not planner or not option:
+        raise argparse.ArgumentTypeError(f"expected PLANNER.KEY=VALUE, got {text!r}")
+    return planner, option.replace("-", "_"), _literal(value)
+
+
+def add_command(sub: argparse._SubParsersAction) -> None:
+    p = sub.add_parser(
+        "bench",
+        help="run a benchmark sweep: planners x instances, rows to CSV + JSONL (resumable)",
+        description="Run every planner on every instance; re-running the command resumes.",
+    )
+    p.add_argument("--planners", type=_csv_list, required=True, metavar="A,B,...", help="names")
+    p.add_argument("--family", type=_csv_list, metavar="F[,G]", help="families (default paper)")
+    p.add_argument("--robots", type=_int_list, metavar="N,M,...", help="robot counts")
+    p.add_argument("--seeds", type=_positive_int, metavar="K", help="seeds 1..K (default 1)")
+    p.add_argument(
+        "--time-limit", type=_positive_float, required=True, metavar="S", help="per planner run"
+    )
+    p.add_argument("--threads", type=_positive_int, default=1, metavar="T", help="per job (1)")
+    p.add_argument("--jobs", type=_positive_int, metavar="J", help="parallel jobs (cores // T)")
+    p.add_argument("--executor", choices=("local", "dask"), help="default local")
+    p.add_argument("--scheduler", metavar="ADDRESS", help="Dask scheduler (implies dask)")
+    p.add_argument("--instances", metavar="DIR", help="run the *.json instances in DIR")
+    p.add_argument(
+        "--param", type=_key_value, action="append", metavar="KEY=VALUE", help="generator param"
+    )
+    p.add_argument(
+        "--option",
+        type=_planner_option,
+        action="append",
+        metavar="PLANNER.KEY=VALUE",
+        help="planner constructor option, value as JSON (repeatable)",
+    )
+    p.add_argument("--allow-deadlocks", action="store_true", help="generator: stress instances")
+    p.add_argument(
+        "--grace-factor", type=_positive_float, default=1.5, metavar="F", help="kill at S*F+G"
+    )
+    p.add_argument("--grace-seconds", type=_nonnegative_float, default=30.0, metavar="G")
+    p.add_argument("--retry-failed", action="store_true", help="rerun error/timeout rows")
+    p.add_argument("--no-progress", action="store_true", help="no progress bar")
+    p.add_argument(
+        "-o", "--output", required=True, metavar="RESULTS.csv", help="CSV; JSONL next to it"
+    )
+    p.set_defaults(func=cmd_bench)
+
+
+def spec_from_args(args: argparse.Namespace) -> SweepSpec:
+    if args.instances is not None:
+        given = [f for f, v in (("--family", args.family), ("--robots", args.robots),
+                                ("--seeds", args.seeds)) if v is not None]  # fmt: skip
+        if given or args.allow_deadlocks:
+            raise UsageError(
+                f"bench: --instances replaces {', '.join(given) or '--allow-deadlocks'}"
+            )
+    elif args.robots is None:
+        raise UsageError("bench: --robots is required unless --instances is given")
+    options: dict[str, dict[str, Any]] = {}
+    for planner, key, value in args.option or []:
+        options.setdefault(planner, {})[key] = value
+    return SweepSpec(
+        planners=args.planners,
+        families=args.family or ["paper"],
+        robots=args.robots or [],
+        seeds=args.seeds or 1,
+        time_limit=args.time_limit,
+        threads=args.threads,
+        params=dict(args.param or []),
+        options=options,
+        instances=args.instances,
+        allow_deadlocks=args.allow_deadlocks,
+        grace_factor=args.grace_factor,
+        grace_seconds=args.grace_seconds,
+    )
+
+
+def summary_table(rows: Sequence[Mapping[str, Any]]) -> str:
+    """Per planner: runs, valid plans, statuses, median R_C / R_A / R_T of the valid ones."""
+    from .table import format_table
+
+    table = []
+    for planner in dict.fromkeys(r["planner"] for r in rows):
+        mine = [r for r in rows if r["planner"] == planner]
+        valid = [r for r in mine if r["valid"]]
+        statuses = Counter(r["status"] for r in mine)
+
+        def median(column: str, chosen=valid) -> str:
+            values = [r[column] for r in chosen if r[column] is not None]
+            return f"{statistics.median(values):.4g}" if values else ""
+
+        table.append(
+            [
+                planner,
+                len(mine),
+                len(valid),
+                " ".join(f"{s}:{c}" for s, c in sorted(statuses.items())),
+                median("computation_time"),
+                median("actuation_time"),
+                median("response_time"),
+            ]
+        )
+    header = ["planner", "runs", "valid", "statuses", "R_C med [s]", "R_A med [s]", "R_T med [s]"]
+    return format_table(header, table)
+
+
+def cmd_bench(args: argparse.Namespace) -> int:
+    executor = args.executor or ("dask" if args.scheduler else "local")
+    spec = spec_from_args(args)
+    new_rows: list[dict[str, Any]] = []
+    try:
+        rows = run_sweep(
+            spec,
+            args.output,
+            executor=executor,
+            jobs=args.jobs,
+            scheduler=args.scheduler,
+            progress=not args.no_progress,
+            retry_failed=args.retry_failed,
+            on_row=new_rows.append,
+        )
+    except KeyboardInterrupt:
+        print(
+            f"stsf: bench: interrupted; finished rows are in {args.output}, "
+            "run the same command again to resume",
+            file=sys.stderr,
+        )
+        raise
+    print(summary_table(rows))
+    jsonl = Path(args.output).with_suffix(".jsonl")
+    print(f"{len(rows)} runs ({len(new_rows)} new) in {args.output} and {jsonl}")
+    return 0

@@ -1,0 +1,948 @@
+"""`stsf report RESULTS -o DIR`: figures and a markdown summary from benchmark result rows.
+
+Figures (PNG and SVG):
+- `fig5-response-time`: the paper's Fig. 5, response time vs number of robots per planner with the
+  medians of R_A (solid) and R_C (hatched) stacked, one panel per family.
+- `fig1-tradeoff`: the paper's Fig. 1, R_A, R_C and R_T vs iterations from the anytime traces.
+- `profile-response-time`, `profile-actuation-time`: Dolan-More performance profiles.
+- `summary.md`: medians and success rates per (family, robots, planner).
+
+Only verified rows count as numbers (DESIGN §10); rows without a valid plan count as runs in the
+success rate and as failures (ratio infinity) in the profiles. The functions here take plain lists
+of rows (dicts with the columns of `benchmarks.schema`), which is what the notebooks use.
+"""
+
+from __future__ import annotations
+
+import argparse
+import colorsys
+import json
+import math
+import statistics
+import sys
+import zlib
+from collections import defaultdict
+from collections.abc import Iterable, Mapping, Sequence
+from dataclasses import dataclass
+from pathlib import Path
+from typing import TYPE_CHECKING, Any
+
+import numpy as np
+
+from planners.instance import InputError
+
+from .schema import COLUMNS
+from .table import format_table
+
+if TYPE_CHECKING:
+    from matplotlib.axes import Axes
+    from matplotlib.figure import Figure
+
+# matplotlib is imported inside the drawing functions: every `stsf` command builds the parser
+# from this module, and only `stsf report` should pay for loading matplotlib.
+
+Row = dict[str, Any]
+
+FLOAT_COLUMNS = (
+    "computation_time",
+    "actuation_time",
+    "response_time",
+    "lower_bound",
+    "static_lb",
+    "gap",
+    "time_limit",
+    "wall_time",
+)
+INT_COLUMNS = ("n_robots", "seed", "iterations", "boxes", "threads")
+JSON_COLUMNS = ("options", "solver_versions", "trace")
+REQUIRED_COLUMNS = ("instance", "planner", "status", "valid")
+
+# Fixed colours so that a planner looks the same in every figure, whatever else is plotted.
+PLANNER_COLORS = {
+    "stsf-n": "#d62728",
+    "stsf-1": "#1f77b4",
+    "stsf-k": "#2ca02c",
+    "milp": "#9467bd",
+    "cpsat": "#ff7f0e",
+    "sequential": "#7f7f7f",
+}
+_EXTRA_COLORS = ("#8c564b", "#e377c2", "#17becf", "#bcbd22", "#393b79", "#637939", "#843c39")
+PLANNER_ORDER = ("sequential", "stsf-1", "stsf-k", "stsf-n", "milp", "cpsat")
+
+METRICS = {
+    "response_time": "R_T",
+    "actuation_time": "R_A",
+    "computation_time": "R_C",
+}
+_METRIC_ALIASES = {"R_T": "response_time", "R_A": "actuation_time", "R_C": "computation_time"}
+
+FIGURE_FILES = {
+    "fig5": "fig5-response-time",
+    "tradeoff": "fig1-tradeoff",
+    "profile_rt": "profile-response-time",
+    "profile_ra": "profile-actuation-time",
+}
+
+
+# ----------------------------------------------------------------------------- reading rows
+
+
+def load_rows(path: str | Path) -> list[Row]:
+    """Result rows of a CSV or JSONL results file, typed (see `normalize_row`).
+
+    The file is read by the harness's reader (`benchmarks.harness.load_results`), so there is
+    one parser of the format; raises `InputError` (one line) on bad input or an empty file.
+    """
+    from .harness import load_results
+
+    rows = load_results(path)
+    if not rows:
+        raise InputError(f"{path}: no result rows")
+    return [normalize_row(r, f"{path}: row {k + 1}") for k, r in enumerate(rows)]
+
+
+def normalize_row(raw: Mapping[str, Any], where: str = "row") -> Row:
+    """A row as the report functions expect it, from typed values or CSV strings.
+
+    Every schema column is present (None when missing), numbers are floats/ints or None,
+    `valid` is a bool, JSON columns are decoded, `trace` is a list, and R_T is filled in from
+    R_C + R_A when only those are given. Idempotent, so rows from any source can be passed.
+    """
+    row: Row = {c: raw.get(c) for c in COLUMNS}
+    row.update({k: v for k, v in raw.items() if k not in row})
+    missing = [c for c in REQUIRED_COLUMNS if raw.get(c) is None and c != "valid"]
+    if missing:
+        raise InputError(f"{where}: missing {', '.join(missing)}")
+    for c in FLOAT_COLUMNS:
+        row[c] = _to_float(row[c], c, where)
+    for c in INT_COLUMNS:
+        value = _to_float(row[c], c, where)
+        row[c] = None if value is None else int(value)
+    for c in JSON_COLUMNS:
+        row[c] = _to_json(row[c], c, where)
+    row["valid"] = _to_bool(row["valid"], where)
+    for c in ("instance", "planner", "status", "family"):
+        row[c] = "" if row[c] is None else str(row[c])
+    if row["response_time"] is None and None not in (
+        row["computation_time"],
+        row["actuation_time"],
+    ):
+        row["response_time"] = row["computation_time"] + row["actuation_time"]
+    if not isinstance(row["trace"], list):
+        row["trace"] = []
+    return row
+
+
+def typed_rows(rows: Iterable[Mapping[str, Any]]) -> list[Row]:
+    """`normalize_row` over rows from anywhere (a file, `run_sweep`, hand-made dicts)."""
+    return [normalize_row(r, f"row {k + 1}") for k, r in enumerate(rows)]
+
+
+def _to_float(value: Any, column: str, where: str) -> float | None:
+    if value is None or (isinstance(value, str) and not value.strip()):
+        return None
+    if isinstance(value, bool):
+        raise InputError(f"{where}: column {column!r} must be a number, got {value!r}")
+    try:
+        number = float(value)
+    except (TypeError, ValueError):
+        raise InputError(f"{where}: column {column!r} must be a number, got {value!r}") from None
+    return number if math.isfinite(number) else None
+
+
+def _to_json(value: Any, column: str, where: str) -> Any:
+    if not isinstance(value, str):
+        return value
+    if not value.strip():
+        return None
+    try:
+        return json.loads(value)
+    except json.JSONDecodeError:
+        raise InputError(f"{where}: column {column!r} is not valid JSON") from None
+
+
+def _to_bool(value: Any, where: str) -> bool:
+    if isinstance(value, bool):
+        return value
+    text = "" if value is None else str(value).strip().lower()
+    if text in ("true", "1"):
+        return True
+    if text in ("false", "0", ""):
+        return False
+    raise InputError(f"{where}: column 'valid' must be true or false, got {value!r}")
+
+
+# ----------------------------------------------------------------------------- labels, colours
+
+
+def series_labels(rows: Sequence[Row]) -> list[str]:
+    """A label per row: the planner name, plus the options that differ between its rows.
+
+    So a sweep of `stsf-k` over several K shows one series per K, while a plain sweep shows
+    plain planner names.
+    """
+    by_planner: dict[str, list[dict]] = defaultdict(list)
+    for row in rows:
+        by_planner[row["planner"]].append(row.get("options") or {})
+    varying: dict[str, list[str]] = {}
+    for planner, option_list in by_planner.items():
+        keys = sorted({k for opts in option_list for k in opts})
+        varying[planner] = [
+            k for k in keys if len({json.dumps(o.get(k), sort_keys=True) for o in option_list}) > 1
+        ]
+    labels = []
+    for row in rows:
+        keys = varying[row["planner"]]
+        opts = row.get("options") or {}
+        if keys:
+            inner = ", ".join(f"{k}={opts.get(k)}" for k in keys)
+            labels.append(f"{row['planner']} ({inner})")
+        else:
+            labels.append(row["planner"])
+    return labels
+
+
+def ordered_labels(labels: Iterable[str]) -> list[str]:
+    """Known planners in a fixed order (fast heuristics first, exact last), then the others."""
+
+    def key(label: str) -> tuple:
+        base = label.split(" (")[0]
+        rank = PLANNER_ORDER.index(base) if base in PLANNER_ORDER else len(PLANNER_ORDER)
+        return (rank, base, _natural(label))
+
+    return sorted(set(labels), key=key)
+
+
+def _natural(text: str) -> list:
+    import re
+
+    return [int(t) if t.isdigit() else t for t in re.split(r"(\d+)", text)]
+
+
+def planner_color(label: str, labels: Sequence[str] = ()) -> str:
+    """Colour of a series: fixed per planner; variants of one planner get shades of its colour."""
+    base = label.split(" (")[0]
+    colour = PLANNER_COLORS.get(base)
+    if colour is None:
+        colour = _EXTRA_COLORS[zlib.crc32(base.encode()) % len(_EXTRA_COLORS)]
+    variants = [lab for lab in ordered_labels(labels) if lab.split(" (")[0] == base]
+    if len(variants) <= 1 or label not in variants:
+        return colour
+    # Spread the variants from dark to light around the planner's own colour.
+    h, lightness, s = colorsys.rgb_to_hls(*_rgb(colour))
+    pos = variants.index(label) / (len(variants) - 1)
+    lightness = min(0.8, max(0.2, 0.25 + 0.5 * pos))
+    return _hex(colorsys.hls_to_rgb(h, lightness, s))
+
+
+# ----------------------------------------------------------------------------- aggregation
+
+
+@dataclass
+class Group:
+    """The runs of one series on one (family, robots) cell."""
+
+    family: str
+    n_robots: int
+    label: str
+    rows: list[Row]
+
+    @property
+    def runs(self) -> int:
+        return len(self.rows)
+
+    @property
+    def successes(self) -> int:
+        return sum(1 for r in self.rows if r["valid"])
+
+    @property
+    def success_rate(self) -> float:
+        return self.successes / self.runs if self.runs else 0.0
+
+    def median(self, column: str) -> float | None:
+        """Median over the valid rows that have a value (DESIGN §10: only valid rows count)."""
+        return median([r[column] for r in self.rows if r["valid"]])
+
+    def median_ratio_to_static(self) -> float | None:
+        return median(
+            [
+                r["actuation_time"] / r["static_lb"]
+                for r in self.rows
+                if r["valid"] and r["actuation_time"] is not None and r["static_lb"]
+            ]
+        )
+
+    def failures(self) -> str:
+        counts: dict[str, int] = defaultdict(int)
+        for r in self.rows:
+            if not r["valid"]:
+                status = r["status"] or "unknown"
+                counts["invalid" if status in ("optimal", "feasible") else status] += 1
+        return ", ".join(f"{s} x{c}" if c > 1 else s for s, c in sorted(counts.items()))
+
+
+def median(values: Iterable[float | None]) -> float | None:
+    finite = [v for v in values if v is not None and math.isfinite(v)]
+    return statistics.median(finite) if finite else None
+
+
+def group_rows(rows: Sequence[Row]) -> list[Group]:
+    """Groups per (family, robots, series label), sorted by family, robots, planner order."""
+    rows = typed_rows(rows)
+    cells: dict[tuple[str, int, str], list[Row]] = defaultdict(list)
+    for row, label in zip(rows, series_labels(rows), strict=True):
+        cells[(row["family"], row["n_robots"] or 0, label)].append(row)
+    order = {lab: k for k, lab in enumerate(ordered_labels(k[2] for k in cells))}
+    keys = sorted(cells, key=lambda k: (k[0], k[1], order[k[2]]))
+    return [Group(f, n, lab, cells[(f, n, lab)]) for f, n, lab in keys]
+
+
+# ----------------------------------------------------------------------------- Fig. 5
+
+
+def fig5(
+    rows: Sequence[Row],
+    family: str | None = None,
+    ax: Axes | None = None,
+    log: bool | None = None,
+) -> Figure:
+    """Response time vs robots: per series, bars of median R_A with median R_C stacked on top.
+
+    One panel per family (or only `family`; with `ax`, draw that single family into `ax`).
+    `log=None` switches to a log y axis when the bar heights span more than a factor of 30.
+    The stack height is median R_A + median R_C, the split the paper shows; failed runs are
+    noted above a bar as successes/runs.
+    """
+    from matplotlib.patches import Patch
+
+    groups = [g for g in group_rows(rows) if family is None or g.family == family]
+    families = sorted({g.family for g in groups})
+    if not families:
+        raise ValueError(f"no rows for family {family!r}" if family else "no rows")
+    if ax is not None and len(families) > 1:
+        raise ValueError(f"several families {families}: pass family= to draw into one axes")
+    labels = ordered_labels(g.label for g in groups)
+    if ax is None:
+        fig = _figure(figsize=(2.5 + 5.5 * len(families), 4.8))
+        axes = fig.subplots(1, len(families), squeeze=False)[0]
+    else:
+        fig, axes = ax.figure, [ax]
+    annotated = False
+    for axis, fam in zip(axes, families, strict=True):
+        annotated |= _fig5_panel(axis, [g for g in groups if g.family == fam], labels, fam, log)
+    handles = [Patch(color=planner_color(lab, labels), label=lab) for lab in labels]
+    handles += [
+        Patch(facecolor="#bbbbbb", edgecolor="#444444", label="R_A: actuation (median)"),
+        Patch(
+            facecolor="white", edgecolor="#444444", hatch="////", label="R_C: computation (median)"
+        ),
+    ]
+    if annotated:
+        handles.append(Patch(alpha=0.0, label="k/m on a bar: valid plans / runs"))
+    if ax is None:
+        fig.legend(handles=handles, loc="outside right center", frameon=False, fontsize=9)
+        fig.suptitle("Response time R_T = R_C + R_A vs number of robots (medians over seeds)")
+    else:
+        ax.legend(handles=handles, fontsize=8, loc="upper left")
+    return fig
+
+
+def _fig5_panel(ax: Axes, groups: list[Group], labels: list[str], family: str, log) -> bool:
+    """Draw one family; True if some bar carries a valid/runs note."""
+    sizes = sorted({g.n_robots for g in groups})
+    present = [lab for lab in labels if any(g.label == lab for g in groups)]
+    width = 0.8 / max(1, len(present))
+    heights = [
+        (g.median("actuation_time") or 0.0) + (g.median("computation_time") or 0.0)
+        for g in groups
+        if g.successes
+    ]
+    positive = [h for h in heights if h > 0]
+    if log is None:
+        log = bool(positive) and max(positive) / min(positive) > 30.0
+    if log:
+        ax.set_yscale("log")
+    top = max(positive, default=1.0)
+    annotated = False
+    for k, label in enumerate(present):
+        colour = planner_color(label, labels)
+        offset = (k - (len(present) - 1) / 2) * width
+        for g in (g for g in groups if g.label == label):
+            x = sizes.index(g.n_robots) + offset
+            ra, rc = g.median("actuation_time"), g.median("computation_time")
+            if g.successes and ra is not None:
+                rc = rc or 0.0
+                ax.bar(x, ra, width * 0.92, color=colour, edgecolor="#333333", linewidth=0.5)
+                ax.bar(
+                    x,
+                    rc,
+                    width * 0.92,
+                    bottom=ra,
+                    facecolor=_lighten(colour),
+                    edgecolor=colour,
+                    hatch="////",
+                    linewidth=0.8,
+                )
+            if g.successes < g.runs:
+                annotated = True
+                note = {
+                    "xytext": (0, 2),
+                    "textcoords": "offset points",
+                    "ha": "center",
+                    "va": "bottom",
+                    "fontsize": 7,
+                    "color": colour,
+                    "rotation": 90,
+                }
+                text = f"{g.successes}/{g.runs}"
+                if g.successes:
+                    ax.annotate(text, (x, (ra or 0.0) + (rc or 0.0)), **note)
+                else:  # no bar to stand on: at the axis floor
+                    ax.annotate(text, (x, 0.0), xycoords=("data", "axes fraction"), **note)
+    ax.set_xticks(range(len(sizes)), [str(n) for n in sizes])
+    ax.set_xlim(-0.6, len(sizes) - 0.4)
+    ax.set_xlabel("number of robots")
+    ax.set_ylabel("response time [s]" + (" (log scale)" if log else ""))
+    ax.set_title(f"family: {family or 'unknown'}")
+    if log:
+        # A floor well below the lowest bar keeps small bars visible (log bars start at the floor).
+        lowest = min(positive, default=1.0)
+        ax.set_ylim(10 ** math.floor(math.log10(lowest * 0.5)), top * 2.0)
+    else:
+        ax.set_ylim(0, top * 1.12)
+    ax.grid(axis="y", alpha=0.3)
+    ax.set_axisbelow(True)
+    return annotated
+
+
+def _lighten(colour: str, amount: float = 0.55) -> str:
+    r, g, b = _rgb(colour)
+    return _hex((r + (1 - r) * amount, g + (1 - g) * amount, b + (1 - b) * amount))
+
+
+def _rgb(colour: str) -> tuple[float, float, float]:
+    """'#rrggbb' -> (r, g, b) in [0, 1]."""
+    return tuple(int(colour[k : k + 2], 16) / 255 for k in (1, 3, 5))
+
+
+def _hex(rgb: Sequence[float]) -> str:
+    return "#" + "".join(f"{round(min(1.0, max(0.0, c)) * 255):02x}" for c in rgb)
+
+
+# ----------------------------------------------------------------------------- Fig. 1
+
+
+def trace_rows(rows: Sequence[Row]) -> list[tuple[Row, str]]:
+    """(row, series label) of valid rows with an anytime trace of more than one entry."""
+    rows = typed_rows(rows)
+    return [
+        (row, label)
+        for row, label in zip(rows, series_labels(rows), strict=True)
+        if row["valid"] and len(row["trace"]) > 1
+    ]
+
+
+def trace_curves(row: Row) -> dict[str, np.ndarray]:
+    """Iteration number k (1-based) and R_C, R_A, R_T after iteration k, from a row's trace."""
+    trace = np.asarray(row["trace"], dtype=float).reshape(-1, 2)
+    rc, ra = trace[:, 0], trace[:, 1]
+    return {"k": np.arange(1, len(trace) + 1), "R_C": rc, "R_A": ra, "R_T": rc + ra}
+
+
+def median_curve(curves: Sequence[np.ndarray]) -> tuple[np.ndarray, np.ndarray]:
+    """Median over runs at each iteration, kept while at least half of the runs are still going.
+
+    Runs stop at different iterations (Lemma 1); beyond the point where most have stopped the
+    median would follow a few stragglers only.
+    """
+    if not curves:
+        return np.zeros(0), np.zeros(0)
+    lengths = np.array([len(c) for c in curves])
+    ks, med = [], []
+    for k in range(int(lengths.max())):
+        alive = [c[k] for c in curves if len(c) > k]
+        if 2 * len(alive) < len(curves):
+            break
+        ks.append(k + 1)
+        med.append(float(np.median(alive)))
+    return np.array(ks), np.array(med)
+
+
+def tradeoff(rows: Sequence[Row], planners: Sequence[str] | None = None) -> Figure:
+    """The paper's Fig. 1: R_A, R_C and R_T vs iterations, one row of panels per (family, n).
+
+    Each run is a thin line, the median over runs a bold one; the last iteration of `stsf-n`
+    runs (its Lemma-1 stopping point) is marked with a star, and the minimum of each median
+    R_T curve with a circle.
+    """
+    from matplotlib.lines import Line2D
+
+    runs = [(r, lab) for r, lab in trace_rows(rows) if planners is None or r["planner"] in planners]
+    if not runs:
+        raise ValueError("no valid rows with an anytime trace of more than one iteration")
+    cells = sorted({(r["family"], r["n_robots"] or 0) for r, _ in runs})
+    labels = ordered_labels(lab for _, lab in runs)
+    fig = _figure(figsize=(13.0, 2.9 * len(cells) + 1.0))
+    axes = fig.subplots(len(cells), 3, squeeze=False, sharex="row")
+    metrics = (
+        ("R_A", "actuation time R_A [s]"),
+        ("R_C", "computation time R_C [s]"),
+        ("R_T", "response time R_T [s]"),
+    )
+    for (fam, n), axrow in zip(cells, axes, strict=True):
+        cell_runs = [(r, lab) for r, lab in runs if (r["family"], r["n_robots"] or 0) == (fam, n)]
+        for label in labels:
+            mine = [trace_curves(r) for r, lab in cell_runs if lab == label]
+            if not mine:
+                continue
+            colour = planner_color(label, labels)
+            is_adaptive = label.split(" (")[0] == "stsf-n"
+            for ax, (key, _) in zip(axrow, metrics, strict=True):
+                for c in mine:
+                    ax.plot(c["k"], c[key], color=colour, alpha=0.3, linewidth=0.8)
+                    if is_adaptive:
+                        ax.plot(c["k"][-1], c[key][-1], "*", color=colour, markersize=9, alpha=0.8)
+                ks, med = median_curve([c[key] for c in mine])
+                ax.plot(ks, med, color=colour, linewidth=2.2)
+                if key == "R_T" and len(med):
+                    best = int(np.argmin(med))
+                    ax.plot(
+                        ks[best],
+                        med[best],
+                        "o",
+                        markersize=9,
+                        markerfacecolor="none",
+                        markeredgecolor="black",
+                        markeredgewidth=1.5,
+                    )
+        for ax, (_, ylabel) in zip(axrow, metrics, strict=True):
+            ax.set_ylabel(ylabel)
+            ax.set_xlabel("iteration")
+            ax.grid(alpha=0.3)
+            ax.set_title(f"{fam or 'unknown'}, {n} robots", fontsize=10)
+    handles = [
+        Line2D([], [], color=planner_color(lab, labels), linewidth=2.2, label=f"{lab} (median)")
+        for lab in labels
+    ]
+    handles.append(Line2D([], [], color="#888888", alpha=0.5, linewidth=0.8, label="single run"))
+    if any(r["planner"] == "stsf-n" for r, _ in runs):
+        handles.append(
+            Line2D([], [], marker="*", linestyle="", color="#444444", label="stsf-n stop (Lemma 1)")
+        )
+    handles.append(
+        Line2D(
+            [],
+            [],
+            marker="o",
+            linestyle="",
+            markerfacecolor="none",
+            markeredgecolor="black",
+            label="min of median R_T",
+        )
+    )
+    fig.legend(
+        handles=handles,
+        loc="outside lower center",
+        ncol=min(len(handles), 5),
+        frameon=False,
+        fontsize=9,
+    )
+    fig.suptitle("Anytime trade-off: R_A falls, R_C grows with every iteration, R_T = R_C + R_A")
+    return fig
+
+
+# ----------------------------------------------------------------------------- profiles
+
+
+@dataclass
+class PerformanceProfile:
+    """Dolan-More performance ratios of one metric.
+
+    `ratios[label][s]` is the series' value on `instances[s]` divided by the best value of any
+    series on that instance; a run without a valid plan is infinity (as are all ratios of an
+    instance nobody solved). Repeated runs of one series on one instance count by their median.
+    """
+
+    metric: str
+    instances: list[str]
+    labels: list[str]
+    ratios: dict[str, np.ndarray]
+    dropped: list[str]  # instances that not every series attempted
+
+    def fraction(self, label: str, tau: float | np.ndarray) -> float | np.ndarray:
+        """Fraction of instances on which the series is within a factor tau of the best."""
+        r = self.ratios[label]
+        tau = np.asarray(tau, dtype=float)
+        if not len(r):
+            return np.zeros_like(tau)
+        frac = np.mean(r[:, None] <= tau.reshape(-1)[None, :], axis=0)
+        return float(frac[0]) if tau.ndim == 0 else frac.reshape(tau.shape)
+
+    def tau_max(self) -> float:
+        """Right end of the plot: a little beyond the largest finite ratio."""
+        finite = np.concatenate([r[np.isfinite(r)] for r in self.ratios.values()] or [[1.0]])
+        return max(1.1, float(finite.max(initial=1.0)) * 1.1)
+
+    def curve(self, label: str) -> tuple[np.ndarray, np.ndarray]:
+        """Breakpoints (tau, fraction) of the step function from tau = 1 to `tau_max()`."""
+        r = self.ratios[label]
+        taus = np.unique(np.concatenate([[1.0], r[np.isfinite(r)], [self.tau_max()]]))
+        return taus, np.asarray(self.fraction(label, taus))
+
+
+def performance_profile(
+    rows: Sequence[Row], metric: str = "response_time", planners: Sequence[str] | None = None
+) -> PerformanceProfile:
+    """Performance profile of `metric` (response_time / R_T, actuation_time / R_A, ...).
+
+    Only instances that every series attempted are compared; the others are listed in
+    `dropped` (a planner that was not run is not a planner that failed).
+    """
+    metric = _METRIC_ALIASES.get(metric, metric)
+    if metric not in METRICS:
+        raise ValueError(f"unknown metric {metric!r} (use {', '.join(METRICS)} or R_T/R_A/R_C)")
+    rows = typed_rows(rows)
+    values: dict[tuple[str, str], list[float]] = defaultdict(list)
+    for row, label in zip(rows, series_labels(rows), strict=True):
+        if planners is not None and row["planner"] not in planners:
+            continue
+        value = row[metric] if row["valid"] else None
+        ok = value is not None and math.isfinite(value) and value > 0
+        values[(row["instance"], label)].append(float(value) if ok else math.inf)
+    labels = ordered_labels(lab for _, lab in values)
+    all_instances = sorted({inst for inst, _ in values}, key=_natural)
+    instances = [s for s in all_instances if all((s, lab) in values for lab in labels)]
+    dropped = [s for s in all_instances if s not in instances]
+    table = np.array(
+        [[_median_with_inf(values[(s, lab)]) for s in instances] for lab in labels],
+        dtype=float,
+    ).reshape(len(labels), len(instances))
+    best = table.min(axis=0, initial=math.inf)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        ratios = np.where(np.isfinite(best), table / best, math.inf)
+    return PerformanceProfile(
+        metric=metric,
+        instances=instances,
+        labels=labels,
+        ratios={lab: ratios[k] for k, lab in enumerate(labels)},
+        dropped=dropped,
+    )
+
+
+def _median_with_inf(values: list[float]) -> float:
+    return float(np.median(values)) if values else math.inf
+
+
+def plot_profile(profile: PerformanceProfile, ax: Axes | None = None) -> Figure:
+    """Fraction of instances with ratio <= tau vs tau (log x axis), one step curve per series."""
+    if ax is None:
+        fig = _figure(figsize=(6.4, 4.6))
+        ax = fig.subplots()
+    else:
+        fig = ax.figure
+    name = METRICS[profile.metric]
+    for k, label in enumerate(profile.labels):
+        taus, frac = profile.curve(label)
+        # Curves often coincide (ties at ratio 1, everyone solved everything): earlier series
+        # are drawn wider and below, so coinciding curves show as nested stripes.
+        ax.step(
+            taus,
+            frac,
+            where="post",
+            color=planner_color(label, profile.labels),
+            linewidth=max(1.2, 3.2 - 0.45 * k),
+            zorder=2 + k,
+            label=f"{label} (best on {profile.fraction(label, 1.0):.0%})",
+        )
+    ax.set_xscale("log")
+    ax.set_xlim(1.0, profile.tau_max())
+    ticks = _ratio_ticks(profile.tau_max())
+    ax.set_xticks(ticks, [f"{t:g}" for t in ticks])
+    ax.set_xticks([], minor=True)
+    ax.set_ylim(-0.02, 1.04)
+    ax.set_xlabel(f"τ: {name} relative to the best planner on the instance")
+    ax.set_ylabel("fraction of instances with ratio ≤ τ")
+    ax.set_title(f"Performance profile of {name} ({len(profile.instances)} instances)")
+    ax.grid(alpha=0.3, which="both")
+    if profile.labels:
+        ax.legend(loc="best", fontsize=9)
+    return fig
+
+
+def _ratio_ticks(tau_max: float) -> list[float]:
+    """Readable ratio ticks (1, 1.1, 1.5, 2, 5, ...) up to tau_max, spaced apart on a log axis."""
+    nice = [1, 1.02, 1.05, 1.1, 1.2, 1.3, 1.5, 2, 3, 5, 10, 20, 50, 100, 200, 500, 1000]
+    nice += [10.0**k for k in range(4, max(4, int(math.log10(tau_max)) + 1))]
+    min_gap = math.log(tau_max) / 7  # at most about 7 labels, never overlapping
+    ticks = [1.0]
+    for t in nice[1:]:
+        if t <= tau_max and math.log(t) - math.log(ticks[-1]) >= min_gap:
+            ticks.append(float(t))
+    return ticks
+
+
+# ----------------------------------------------------------------------------- summary
+
+
+def summary_table(rows: Sequence[Row]) -> str:
+    """Markdown: per (family, robots, planner) runs, success rate and medians over valid runs;
+    then, per size, the planner with the best median R_T."""
+    groups = group_rows(rows)
+    header = [
+        "family",
+        "robots",
+        "planner",
+        "runs",
+        "success",
+        "R_C [s]",
+        "R_A [s]",
+        "R_T [s]",
+        "R_A / static_lb",
+        "gap",
+        "failures",
+    ]
+    body = [
+        [
+            g.family,
+            g.n_robots,
+            g.label,
+            g.runs,
+            f"{g.success_rate:.0%}",
+            _num(g.median("computation_time"), 3, significant=True),
+            _num(g.median("actuation_time"), 1),
+            _num(g.median("response_time"), 1),
+            _num(g.median_ratio_to_static(), 3),
+            _num(g.median("gap"), 3),
+            g.failures(),
+        ]
+        for g in groups
+    ]
+    out = [
+        "Medians over the valid runs of each cell (DESIGN §10: a run counts as a number only if "
+        "its plan passed verification); success = valid plans / runs.",
+        "",
+        format_table(header, body, markdown=True),
+        "",
+        "### Best median R_T per size",
+        "",
+        "Best = highest success rate, then lowest median R_T; the ratio is the runner-up's "
+        "median R_T over the best one.",
+        "",
+        format_table(
+            ["family", "robots", "best", "median R_T [s]", "success", "runner-up", "ratio"],
+            _best_per_size(groups),
+            markdown=True,
+        ),
+    ]
+    return "\n".join(out) + "\n"
+
+
+def ratio_table(
+    rows: Sequence[Row], reference: str = "stsf-n", metric: str = "response_time"
+) -> str:
+    """Markdown: per (family, robots), each series' median `metric` over the reference's.
+
+    A ratio above 1 means the reference is faster there (on R_T: the paper's claim for stsf-n
+    against the exact planners at large sizes). Empty when the reference has no valid run.
+    """
+    metric = _METRIC_ALIASES.get(metric, metric)
+    groups = group_rows(rows)
+    others = [lab for lab in ordered_labels(g.label for g in groups) if lab != reference]
+    cells: dict[tuple[str, int], dict[str, Group]] = defaultdict(dict)
+    for g in groups:
+        cells[(g.family, g.n_robots)][g.label] = g
+    body = []
+    for (fam, n), by_label in sorted(cells.items()):
+        ref = by_label.get(reference)
+        base = ref.median(metric) if ref is not None else None
+        if not base:
+            continue
+        line = [fam, n, _num(base, 1)]
+        for lab in others:
+            value = by_label[lab].median(metric) if lab in by_label else None
+            line.append(_num(value / base, 2) if value is not None else "")
+        body.append(line)
+    if not body:
+        return ""
+    name = METRICS.get(metric, metric)
+    header = ["family", "robots", f"{reference} {name} [s]"] + [
+        f"{lab} / {reference}" for lab in others
+    ]
+    return format_table(header, body, markdown=True)
+
+
+def best_per_size(rows: Sequence[Row]) -> dict[tuple[str, int], str]:
+    """(family, robots) -> label of the series with the best median R_T (see `summary_table`)."""
+    return {(row[0], row[1]): row[2] for row in _best_per_size(group_rows(rows))}
+
+
+def _best_per_size(groups: list[Group]) -> list[list]:
+    cells: dict[tuple[str, int], list[Group]] = defaultdict(list)
+    for g in groups:
+        if g.successes:
+            cells[(g.family, g.n_robots)].append(g)
+    out = []
+    for (fam, n), cands in sorted(cells.items()):
+        ranked = sorted(cands, key=lambda g: (-g.success_rate, g.median("response_time")))
+        best = ranked[0]
+        rt = best.median("response_time")
+        runner = ranked[1] if len(ranked) > 1 else None
+        ratio = ""
+        if runner is not None and rt:
+            ratio = f"{runner.median('response_time') / rt:.2f}"
+        out.append(
+            [
+                fam,
+                n,
+                best.label,
+                _num(rt, 1),
+                f"{best.success_rate:.0%}",
+                runner.label if runner else "",
+                ratio,
+            ]
+        )
+    return out
+
+
+def _num(value: float | None, digits: int, significant: bool = False) -> str:
+    if value is None:
+        return ""
+    if not significant and abs(value) < 0.5 * 10.0**-digits:
+        value = 0.0  # no "-0.000" for a gap that is zero up to rounding
+    return f"{value:.{digits}g}" if significant else f"{value:.{digits}f}"
+
+
+# ----------------------------------------------------------------------------- the report
+
+
+def write_report(
+    rows: Sequence[Row],
+    out_dir: str | Path,
+    formats: Sequence[str] = ("png", "svg"),
+    log: bool | None = None,
+    source: str | None = None,
+) -> list[Path]:
+    """Write every figure (in each of `formats`) and summary.md into `out_dir`; return the paths.
+
+    Fig. 1 needs anytime traces; without any, it is skipped and summary.md says so.
+    """
+    if not rows:
+        raise ValueError("no result rows")
+    rows = typed_rows(rows)
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    written: list[Path] = []
+    notes: list[str] = []
+    figures: list[tuple[str, Any]] = [(FIGURE_FILES["fig5"], fig5(rows, log=log))]
+    try:
+        figures.append((FIGURE_FILES["tradeoff"], tradeoff(rows)))
+    except ValueError:
+        notes.append(
+            "Fig. 1 (trade-off) skipped: no valid run has an anytime trace of more than one "
+            "iteration (run stsf-k or stsf-n)."
+        )
+    profiles = {}
+    for key, metric in (("profile_rt", "response_time"), ("profile_ra", "actuation_time")):
+        profiles[metric] = performance_profile(rows, metric)
+        figures.append((FIGURE_FILES[key], plot_profile(profiles[metric])))
+    dropped = profiles["response_time"].dropped
+    if dropped:
+        notes.append(
+            f"Performance profiles compare the {len(profiles['response_time'].instances)} "
+            f"instances every planner ran; {len(dropped)} others left out."
+        )
+    import matplotlib
+
+    # No dates and fixed SVG ids: re-running the report on the same rows gives the same files,
+    # so committed figures only change when the results do.
+    with matplotlib.rc_context({"svg.hashsalt": "stsf-report"}):
+        for stem, fig in figures:
+            for fmt in formats:
+                path = out / f"{stem}.{fmt}"
+                metadata = {"Date": None} if fmt in ("svg", "pdf") else None
+                fig.savefig(path, dpi=130, bbox_inches="tight", metadata=metadata)
+                written.append(path)
+    summary = out / "summary.md"
+    summary.write_text(_summary_document(rows, figures, formats, notes, source), encoding="utf-8")
+    written.append(summary)
+    return written
+
+
+def _summary_document(rows, figures, formats, notes, source) -> str:
+    planners = ordered_labels(series_labels(rows))
+    instances = {r["instance"] for r in rows}
+    lines = [
+        "# Benchmark report",
+        "",
+        (f"Source: `{source}`. " if source else "")
+        + f"{len(rows)} runs, {len(instances)} instances, planners: {', '.join(planners)}.",
+        "",
+        summary_table(rows),
+    ]
+    reference = "stsf-n"
+    ratios = ratio_table(rows, reference)
+    if ratios and len(planners) > 1:
+        lines += [
+            f"### Median R_T relative to {reference}",
+            "",
+            f"Each planner's median R_T divided by {reference}'s on the same cell: above 1, "
+            f"{reference} responds faster.",
+            "",
+            ratios,
+            "",
+        ]
+    fmt = "png" if "png" in formats else formats[0]
+    lines += ["## Figures", ""] + [f"![{stem}]({stem}.{fmt})" for stem, _ in figures]
+    if notes:
+        lines += ["", "## Notes", ""] + [f"- {n}" for n in notes]
+    return "\n".join(lines) + "\n"
+
+
+def _figure(figsize: tuple[float, float]) -> Figure:
+    """A pyplot-free figure: nothing global, nothing to close, Agg canvas for saving."""
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
+    from matplotlib.figure import Figure
+
+    fig = Figure(figsize=figsize, layout="constrained")
+    FigureCanvasAgg(fig)
+    return fig
+
+
+# ----------------------------------------------------------------------------- CLI
+
+
+def add_command(sub) -> None:
+    p = sub.add_parser(
+        "report", help="figures (Fig. 5, Fig. 1, performance profiles) and a summary table"
+    )
+    p.add_argument("results", help="results file (CSV or JSONL with the schema columns)")
+    p.add_argument("-o", "--output", required=True, metavar="DIR", help="output directory")
+    p.add_argument(
+        "--log",
+        choices=("auto", "on", "off"),
+        default="auto",
+        help="log y axis of Fig. 5 (auto: when bar heights span more than 30x)",
+    )
+    p.add_argument(
+        "--formats", default="png,svg", help="comma-separated figure formats (default png,svg)"
+    )
+    p.set_defaults(func=run_report)
+
+
+def run_report(args: argparse.Namespace) -> int:
+    from .cli import UsageError
+
+    out = Path(args.output)
+    if out.exists() and not out.is_dir():
+        raise UsageError(f"report: {out}: exists and is not a directory")
+    formats = [f.strip().lower() for f in args.formats.split(",") if f.strip()]
+    unknown = [f for f in formats if f not in ("png", "svg", "pdf")]
+    if unknown or not formats:
+        raise UsageError(f"report: unknown figure format(s) {unknown or args.formats!r}")
+    rows = load_rows(args.results)
+    log = {"auto": None, "on": True, "off": False}[args.log]
+    written = write_report(rows, out, formats=formats, log=log, source=args.results)
+    print(f"wrote {len(written)} files to {out}/ from {len(rows)} rows:", file=sys.stderr)
+    for path in written:
+        print(f"  {path}", file=sys.stderr)
+    return 0

@@ -1,0 +1,371 @@
+"""What both exact planners do around their solver: heuristic, horizon, retiming, honest results.
+
+1. Flags: a box (or tie group) forced both ways proves infeasibility; report it at once.
+2. Heuristic: the planner named by `heuristic` runs on the same Problem and clock (its time is
+   part of R_C). If it finds no plan, `sequential` is tried (always feasible on an acyclic
+   precedence graph); with neither, the model uses the safe horizon (milp/model.py) and starts
+   cold, so an infeasibility the solver then proves is real.
+3. Retiming: the heuristic plan fixes an order per box; the earliest schedule of that order
+   (longest paths) is feasible and never later, usually much earlier. Its makespan is the
+   horizon (big-M) and it is the warm start.
+4. The back end solves the model and returns its orders; they are retimed the same way, which
+   removes solver tolerances (HiGHS's 1e-6) and tick rounding (CP-SAT) from the plan. The
+   schedule is re-checked box by box before it is returned; if that ever failed, the retimed
+   heuristic plan is returned instead and `stats["fallback"]` says why.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+
+from planners.base import Clock, Planner, PlanResult, Status, Termination
+from planners.conflicts import DEFAULT_SLICE_FACTOR
+from planners.problem import Problem
+from planners.timing import violated_boxes
+
+from .model import (
+    FREE,
+    DisjunctiveModel,
+    ProvenInfeasible,
+    directions_from_waits,
+    earliest_waits,
+    horizon_from_makespan,
+    infeasibility_from_flags,
+    schedule_from_waits,
+    waits_from_schedule,
+)
+
+FALLBACK_HEURISTIC = "sequential"
+BOX_TOLERANCE = 1e-9  # s: violated_boxes tolerance for returned plans
+ORDER_TOLERANCE = 1e-6  # s: reading an order off a solver's (toleranced) waits
+POSTPROCESS_RESERVE = 0.05  # s kept back from the solver for retiming and realizing
+
+
+@dataclass
+class Incumbent:
+    """A verified-by-boxes schedule and where it came from."""
+
+    schedule: list[np.ndarray]
+    makespan: float
+    source: str
+
+
+@dataclass
+class SolverOutcome:
+    """What a back end reports about one solve."""
+
+    status: str  # the back end's own status name
+    proven_optimal: bool = False
+    proven_infeasible: bool = False
+    time_limit_hit: bool = False
+    directions: np.ndarray | None = None  # order per box of its best solution
+    waits: np.ndarray | None = None  # its kept waits, seconds (to recover an order)
+    objective: float | None = None  # its incumbent makespan, seconds
+    bound: float | None = None  # proven lower bound on the continuous makespan, seconds
+    stats: dict[str, Any] = field(default_factory=dict)
+
+
+class Trace:
+    """Anytime trace: (wall seconds since plan start, best R_A so far), improvements only."""
+
+    def __init__(self, clock: Clock) -> None:
+        self.clock = clock
+        self.points: list[tuple[float, float]] = []
+
+    def record(self, makespan: float, at: float | None = None) -> None:
+        if not self.points or makespan < self.points[-1][1]:
+            self.points.append((self.clock.elapsed() if at is None else at, float(makespan)))
+
+
+class ExactPlanner(Planner):
+    """Shared driver of the MILP and CP-SAT planners; back ends implement `solve_model`."""
+
+    exact = True
+    solver_name = ""
+
+    def __init__(
+        self,
+        time_limit: float | None = None,
+        threads: int = 1,
+        slice_factor: float | None = DEFAULT_SLICE_FACTOR,
+        gap: float | None = 1e-4,
+        heuristic: str | None = "stsf-1",
+        tie_boxes: bool = True,
+        verbose: bool = False,
+    ) -> None:
+        super().__init__(time_limit=time_limit, threads=threads, slice_factor=slice_factor)
+        if gap is not None and not gap >= 0:
+            raise ValueError(f"gap must be >= 0 or None, got {gap!r}")
+        if heuristic is not None:
+            from planners.registry import get_spec
+
+            try:
+                get_spec(heuristic)
+            except KeyError as exc:
+                raise ValueError(exc.args[0]) from None
+        self.gap = gap
+        self.heuristic = heuristic
+        self.tie_boxes = bool(tie_boxes)
+        self.verbose = bool(verbose)
+
+    # ------------------------------------------------------------------ back-end interface
+
+    def solver_version(self) -> str:
+        raise NotImplementedError
+
+    def solve_model(
+        self,
+        model: DisjunctiveModel,
+        incumbent: Incumbent | None,
+        clock: Clock,
+        trace: Trace,
+        stats: dict[str, Any],
+    ) -> SolverOutcome:
+        """Solve `model` within `clock.remaining()`; record incumbents in `trace`."""
+        raise NotImplementedError
+
+    def horizon(self, problem: Problem, incumbent: Incumbent) -> float:
+        """Makespan bound of the model given the (retimed) incumbent."""
+        return horizon_from_makespan(incumbent.makespan)
+
+    # ------------------------------------------------------------------ the driver
+
+    def solve(self, problem: Problem, clock: Clock) -> PlanResult:
+        stats: dict[str, Any] = {
+            "boxes": problem.conflicts.n_boxes,
+            "solver": self.solver_name,
+            "solver_version": self.solver_version(),
+            "tie_boxes": self.tie_boxes,
+            "threads": self.threads,
+            "gap_limit": self.gap,
+        }
+        trace = Trace(clock)
+        reason = infeasibility_from_flags(problem, self.tie_boxes)
+        if reason:
+            stats["infeasible_by"] = "flags"
+            return PlanResult(
+                Status.INFEASIBLE, Termination.INFEASIBLE, stats=stats, message=reason
+            )
+
+        incumbent = self._heuristic_incumbent(problem, clock, trace, stats)
+        t0 = clock.elapsed()
+        try:
+            model = self._final_model(problem, incumbent, stats)
+        except ProvenInfeasible as exc:
+            if incumbent is not None:  # the incumbent fits its own horizon: numerical trouble
+                stats["fallback"] = f"model build failed despite a known plan: {exc}"
+                return _incumbent_result(problem, incumbent, trace, stats)
+            stats["infeasible_by"] = "safe horizon"
+            return PlanResult(
+                Status.INFEASIBLE, Termination.INFEASIBLE, stats=stats, message=str(exc)
+            )
+        stats.update(_model_stats(model))
+        stats["model_build_seconds"] = clock.elapsed() - t0
+        if clock.remaining() <= POSTPROCESS_RESERVE:
+            outcome = SolverOutcome(status="not run: no time left", time_limit_hit=True)
+            stats["solver_seconds"] = 0.0
+        else:
+            t1 = clock.elapsed()
+            outcome = self.solve_model(model, incumbent, clock, trace, stats)
+            # the back end's own model construction is building, not solving
+            backend_build = stats.get("backend_build_seconds", 0.0)
+            stats["model_build_seconds"] += backend_build
+            stats["solver_seconds"] = clock.elapsed() - t1 - backend_build
+        return self._result(model, incumbent, outcome, trace, stats)
+
+    def _heuristic_incumbent(
+        self, problem: Problem, clock: Clock, trace: Trace, stats: dict[str, Any]
+    ) -> Incumbent | None:
+        """The heuristic's plan (or sequential's), retimed to the earliest schedule of its order."""
+        from planners.registry import make_planner
+
+        stats["heuristic"] = self.heuristic
+        names = [self.heuristic] if self.heuristic is not None else []
+        if self.heuristic not in (None, FALLBACK_HEURISTIC):
+            names.append(FALLBACK_HEURISTIC)
+        for name in names:
+            t0 = clock.elapsed()
+            result = make_planner(name).solve(problem, clock)
+            stats.setdefault("heuristic_seconds", 0.0)
+            stats["heuristic_seconds"] += clock.elapsed() - t0
+            schedule = result.schedule
+            if schedule is None or not result.status.has_plan:
+                stats.setdefault("heuristic_failures", []).append(
+                    f"{name}: {result.status.value} {result.message}".strip()
+                )
+                continue
+            if len(violated_boxes(problem.conflicts, problem.timing, schedule, BOX_TOLERANCE)):
+                stats.setdefault("heuristic_failures", []).append(
+                    f"{name}: its schedule breaks boxes of the model"
+                )
+                continue
+            makespan = problem.makespan(schedule)
+            stats["heuristic_used"] = name
+            stats["heuristic_R_A"] = makespan
+            trace.record(makespan)
+            return self._retimed(problem, Incumbent(schedule, makespan, name), trace, stats)
+        stats["heuristic_used"] = None
+        return None
+
+    def _retimed(
+        self, problem: Problem, incumbent: Incumbent, trace: Trace, stats: dict[str, Any]
+    ) -> Incumbent:
+        try:
+            model = DisjunctiveModel.build(
+                problem, horizon_from_makespan(incumbent.makespan), self.tie_boxes
+            )
+        except ProvenInfeasible:  # cannot hold for a plan that fits its own horizon
+            return incumbent
+        schedule = _retime_schedule(model, waits_from_schedule(model, incumbent.schedule))
+        if schedule is None:
+            return incumbent
+        makespan = problem.makespan(schedule)
+        stats["retimed_heuristic_R_A"] = makespan
+        if makespan >= incumbent.makespan:  # already the earliest schedule of its orders
+            return incumbent
+        trace.record(makespan)
+        return Incumbent(schedule, makespan, incumbent.source + " retimed")
+
+    def _final_model(
+        self, problem: Problem, incumbent: Incumbent | None, stats: dict[str, Any]
+    ) -> DisjunctiveModel:
+        horizon = None if incumbent is None else self.horizon(problem, incumbent)
+        model = DisjunctiveModel.build(problem, horizon, self.tie_boxes)
+        stats["horizon"] = model.horizon
+        stats["horizon_source"] = "safe" if incumbent is None else incumbent.source
+        return model
+
+    def _result(
+        self,
+        model: DisjunctiveModel,
+        incumbent: Incumbent | None,
+        outcome: SolverOutcome,
+        trace: Trace,
+        stats: dict[str, Any],
+    ) -> PlanResult:
+        problem = model.problem
+        stats["solver_status"] = outcome.status
+        stats.update(outcome.stats)
+        if outcome.proven_infeasible:
+            if incumbent is None:
+                return PlanResult(
+                    Status.INFEASIBLE,
+                    Termination.INFEASIBLE,
+                    stats=stats,
+                    trace=trace.points,
+                    message=f"{self.solver_name} proved the model infeasible",
+                )
+            stats["fallback"] = f"{self.solver_name} claimed infeasible despite a known plan"
+
+        solved = self._solver_schedule(model, outcome, stats)
+        best = incumbent
+        if solved is not None and (best is None or solved.makespan <= best.makespan):
+            best = solved
+        if best is None:
+            return PlanResult(
+                Status.NO_SOLUTION,
+                Termination.TIME_LIMIT if outcome.time_limit_hit else Termination.FAILED,
+                stats=stats,
+                trace=trace.points,
+                message=f"{self.solver_name} found no schedule ({outcome.status})",
+            )
+        trace.record(best.makespan)
+        bound = model.lower_bound
+        if outcome.bound is not None and math.isfinite(outcome.bound):
+            bound = max(bound, outcome.bound)
+        bound = min(bound, best.makespan)  # a tolerance above R_A is the solver's noise
+        # "optimal" is the solver's proof (within its gap) for a plan at least as good as its own
+        optimal = outcome.proven_optimal and (
+            outcome.objective is None or best.makespan <= horizon_from_makespan(outcome.objective)
+        )
+        stats["R_A_solver"] = outcome.objective
+        stats["gap"] = (best.makespan - bound) / best.makespan if best.makespan > 0 else 0.0
+        stats["plan_source"] = best.source
+        if optimal:
+            status, termination = Status.OPTIMAL, Termination.OPTIMAL
+        else:
+            status = Status.FEASIBLE
+            termination = Termination.TIME_LIMIT if outcome.time_limit_hit else Termination.ERROR
+        return PlanResult(
+            status,
+            termination,
+            trajectories=problem.realize(best.schedule),
+            lower_bound=bound,
+            stats=stats,
+            trace=trace.points,
+            message="" if optimal or outcome.time_limit_hit else f"solver: {outcome.status}",
+            schedule=best.schedule,
+        )
+
+    def _solver_schedule(
+        self, model: DisjunctiveModel, outcome: SolverOutcome, stats: dict[str, Any]
+    ) -> Incumbent | None:
+        """The solver's orders retimed exactly; None (and why in stats) if unusable."""
+        candidates = []
+        if outcome.directions is not None:
+            candidates.append(outcome.directions)
+        if outcome.waits is not None:
+            candidates.append(directions_from_waits(model, outcome.waits, ORDER_TOLERANCE))
+        if not candidates:
+            return None
+        for direction in candidates:
+            if direction is None or np.any(direction == FREE):
+                continue
+            w = earliest_waits(model, direction)
+            if w is None:
+                continue
+            schedule = schedule_from_waits(model, w)
+            problem = model.problem
+            if len(violated_boxes(problem.conflicts, problem.timing, schedule, BOX_TOLERANCE)):
+                continue
+            return Incumbent(schedule, problem.makespan(schedule), self.solver_name)
+        stats["fallback"] = f"the {self.solver_name} solution could not be retimed into a plan"
+        return None
+
+
+def _incumbent_result(
+    problem: Problem, incumbent: Incumbent, trace: Trace, stats: dict[str, Any]
+) -> PlanResult:
+    trace.record(incumbent.makespan)
+    stats["plan_source"] = incumbent.source
+    return PlanResult(
+        Status.FEASIBLE,
+        Termination.ERROR,
+        trajectories=problem.realize(incumbent.schedule),
+        lower_bound=problem.instance.static_lower_bound(),
+        stats=stats,
+        trace=trace.points,
+        message=stats.get("fallback", ""),
+        schedule=incumbent.schedule,
+    )
+
+
+def _retime_schedule(model: DisjunctiveModel, w: np.ndarray) -> list[np.ndarray] | None:
+    direction = directions_from_waits(model, w, BOX_TOLERANCE)
+    if direction is None:
+        return None
+    earliest = earliest_waits(model, direction)
+    if earliest is None:
+        return None
+    schedule = schedule_from_waits(model, earliest)
+    problem = model.problem
+    if len(violated_boxes(problem.conflicts, problem.timing, schedule, BOX_TOLERANCE)):
+        return None
+    return schedule
+
+
+def _model_stats(model: DisjunctiveModel) -> dict[str, Any]:
+    rows = model.rows
+    conditional = int(np.sum(rows.decision >= 0))
+    return {
+        "variables": model.n_vars + model.n_decisions + 1,
+        "binaries": model.n_decisions,
+        "constraints": len(model.chain_before) + len(rows) + len(model.finish),
+        "disjunction_rows": len(rows),
+        "conditional_rows": conditional,
+        **{f"model_{k}": v for k, v in model.stats.items()},
+    }

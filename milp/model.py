@@ -1,0 +1,466 @@
+"""The disjunctive scheduling model of DESIGN §9, described once for both exact back ends.
+
+Variables. Robot r's ideal schedule is written as departures dep[k] = c[k] + w[k], where c[k] is
+the no-wait departure time from checkpoint k (cumulative travel L/V) and w[k] >= 0 the total
+time waited before leaving k. The travel-time chain dep[k+1] >= dep[k] + L_k/V becomes
+w[k+1] >= w[k]: exact, constant free, so integer back ends round nothing along a path. Only
+the waits that some constraint reads are variables ("kept"); a wait in between is squeezed
+between its kept neighbours and is filled in afterwards (`schedule_from_waits`).
+
+Disjunction. For a box with sides (i, j), "i first" means arr_i(b_i) + tau_i <= dep_j(a_j), i.e.
+c_i[k_hi] + w_i[k_hi - 1] + tau_i <= c_j[k_lo] + w_j[k_lo]: one row
+
+    w[after] - w[before] >= lag,      lag = c_i[k_hi] + tau_i - c_j[k_lo]
+
+(before = i's wait before it leaves its last checkpoint inside the box, after = j's wait at its
+entry). A side holding its robot's goal never exits and a side holding its start has entry 0, so
+such a side forces the order; a box forced both ways proves the instance infeasible before any
+solver runs. Makespan: M >= c_r[m] + tau_r + w_r[m - 1] for every robot; minimise M. R_A of the
+realized plan equals M (the real arrival is the ideal one plus tau).
+
+Horizon. Every row is only needed for schedules no worse than a known one, so M <= H with H the
+heuristic's R_A; that bounds every wait (w <= H - finish_r), gives each row a tight big-M, fixes
+boxes whose one order cannot fit in H and drops rows that always hold. Without any plan, H is
+the *safe horizon* max_r finish_r + sum_b max(0, lag_b): for a fixed feasible order the earliest
+schedule takes, at every wait, the longest path of rows into it, and a simple path uses each
+box at most once, so some optimal schedule (the earliest one of an optimal order) lies within H.
+
+Tying (option `tie_boxes`). Two boxes of the same robot pair whose ranges overlap on both sides
+(the slices of one conflict, or a conflict continued across a polyline vertex) must be passed in
+the same order: if i went first in A and j first in B, then
+exit_i(A) + tau_i <= entry_j(A) < exit_j(B) <= exit_j(B) + tau_j <= entry_i(B) < exit_i(A),
+where the strict steps hold because each overlapping range is entered before the other is left.
+So one decision per connected group of overlapping boxes is a valid cut, and a group forced both
+ways is again an infeasibility proof.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+import numpy as np
+from scipy.sparse import coo_matrix
+from scipy.sparse.csgraph import connected_components
+
+from planners.problem import Problem
+
+FREE = -1  # direction of a box the solver decides
+I_FIRST, J_FIRST = 0, 1  # direction = the side whose robot clears the box first
+HORIZON_SLACK = 1e-6  # relative slack on a heuristic's R_A, so that its own schedule fits
+
+
+@dataclass(frozen=True, eq=False)
+class Rows:
+    """Disjunction rows w[after] - w[before] >= lag, each active when `decision` takes `when`.
+
+    `decision == -1` marks an unconditional row (a forced order). For a conditional row the
+    inequality may be relaxed by `big_m` when the decision takes the other value.
+    """
+
+    box: np.ndarray
+    direction: np.ndarray
+    before: np.ndarray
+    after: np.ndarray
+    lag: np.ndarray
+    decision: np.ndarray
+    when: np.ndarray  # bool: the row holds when the decision is True ("i first") or False
+    big_m: np.ndarray
+
+    def __len__(self) -> int:
+        return len(self.box)
+
+
+@dataclass(frozen=True, eq=False)
+class DisjunctiveModel:
+    """Everything both back ends need, as flat numpy arrays (see the module docstring)."""
+
+    problem: Problem
+    tie_boxes: bool
+    horizon: float
+    horizon_source: str
+    # kept wait variables, sorted by (robot, checkpoint)
+    var_robot: np.ndarray
+    var_checkpoint: np.ndarray
+    robot_vars: np.ndarray  # (n + 1,) robot r owns variables robot_vars[r]:robot_vars[r + 1]
+    last_var: np.ndarray  # (n,) wait before leaving the last checkpoint
+    finish: np.ndarray  # (n,) real arrival of robot r without waiting: c_r[m] + tau_r
+    wait_ub: np.ndarray  # (V,) H - finish of the variable's robot
+    chain_before: np.ndarray
+    chain_after: np.ndarray
+    # per box and direction: the row "w[after] - w[before] >= lag" (-1 where impossible)
+    before: np.ndarray  # (B, 2)
+    after: np.ndarray  # (B, 2)
+    lag: np.ndarray  # (B, 2) seconds
+    delta: np.ndarray  # (B, 2) dep[after] - dep[before] the row demands (travel + tau > 0)
+    allowed: np.ndarray  # (B, 2) bool: the order is possible within the horizon
+    direction: np.ndarray  # (B,) FREE, I_FIRST or J_FIRST (flags, tying, horizon)
+    group: np.ndarray  # (B,) tie group (each box alone without tying)
+    decision: np.ndarray  # (B,) binary deciding a free box, -1 otherwise
+    n_decisions: int
+    rows: Rows
+    stats: dict = field(default_factory=dict)
+
+    @property
+    def n_vars(self) -> int:
+        return len(self.var_robot)
+
+    @property
+    def n_boxes(self) -> int:
+        return len(self.direction)
+
+    @property
+    def lower_bound(self) -> float:
+        """The model's own bound: the latest robot alone, never waiting."""
+        return float(self.finish.max()) if len(self.finish) else 0.0
+
+    @classmethod
+    def build(
+        cls, problem: Problem, horizon: float | None = None, tie_boxes: bool = True
+    ) -> DisjunctiveModel:
+        """The model of `problem` restricted to makespans <= `horizon` (None: the safe horizon).
+
+        Raises ProvenInfeasible if the flags (or the horizon) already rule out every schedule.
+        """
+        return _build(problem, horizon, tie_boxes)
+
+
+def infeasibility_from_flags(problem: Problem, tie_boxes: bool = True) -> str:
+    """Why the start/goal flags alone make `problem` infeasible ("" if they do not)."""
+    possible = _possible_orders(problem.conflicts)
+    group = _tie_groups(problem.conflicts) if tie_boxes else np.arange(problem.conflicts.n_boxes)
+    _, contradiction = _propagate(possible, group)
+    return _flag_reason(problem, int(contradiction[0]), tie_boxes) if len(contradiction) else ""
+
+
+def horizon_from_makespan(makespan: float) -> float:
+    """Horizon that a schedule of this makespan satisfies despite rounding."""
+    return makespan * (1.0 + HORIZON_SLACK) + HORIZON_SLACK
+
+
+# ----------------------------------------------------------------------------- building
+
+
+class ProvenInfeasible(Exception):
+    """No schedule exists (within the model's horizon); the message says why."""
+
+
+def _build(problem: Problem, horizon: float | None, tie_boxes: bool) -> DisjunctiveModel:
+    conflicts = problem.conflicts
+    possible = _possible_orders(conflicts)
+    group = _tie_groups(conflicts) if tie_boxes else np.arange(conflicts.n_boxes)
+    by_flags, contradiction = _propagate(possible, group)
+    if len(contradiction):
+        raise ProvenInfeasible(_flag_reason(problem, int(contradiction[0]), tie_boxes))
+
+    finish = np.array([_arrival_base(problem.timing, r) for r in range(problem.timing.n)])
+    finish = finish + problem.timing.tau
+    var, before, after, lag, delta = _variables_and_rows(problem, possible)
+    source = "given"
+    if horizon is None:
+        horizon, source = safe_horizon(finish, lag, possible), "safe"
+    wait_ub = np.maximum(horizon - finish[var["robot"]], 0.0)
+
+    # within the horizon: an order whose row cannot fit is out, a row that always holds is idle
+    fits = possible & (lag <= np.where(possible, wait_ub[np.maximum(after, 0)], 0.0) + 1e-9)
+    direction, contradiction = _propagate(fits, group)
+    if len(contradiction):
+        raise ProvenInfeasible(
+            f"no schedule with makespan <= {horizon:.6g} s ({source} horizon) exists: "
+            f"box {int(contradiction[0])} fits neither order"
+        )
+    always = fits & (lag + np.where(fits, wait_ub[np.maximum(before, 0)], 0.0) <= 0.0)
+    direction = _settle_unconstrained(direction, group, fits, always)
+    decision = _decisions(direction, group)
+    chain_before = np.flatnonzero(var["robot"][1:] == var["robot"][:-1])
+    return DisjunctiveModel(
+        problem=problem,
+        tie_boxes=tie_boxes,
+        horizon=float(horizon),
+        horizon_source=source,
+        var_robot=var["robot"],
+        var_checkpoint=var["checkpoint"],
+        robot_vars=var["robot_vars"],
+        last_var=var["robot_vars"][1:] - 1,
+        finish=finish,
+        wait_ub=wait_ub,
+        chain_before=chain_before,
+        chain_after=chain_before + 1,
+        before=before,
+        after=after,
+        lag=lag,
+        delta=delta,
+        allowed=fits,
+        direction=direction,
+        group=group,
+        decision=decision,
+        n_decisions=int(decision.max() + 1) if len(decision) else 0,
+        rows=_rows(direction, decision, fits, always, before, after, lag, wait_ub),
+        stats={
+            "forced_by_flags": int(np.sum(by_flags != FREE)),
+            "forced": int(np.sum(direction != FREE)),
+            "tie_groups": int(len(np.unique(group))),
+            "redundant_rows": int(np.sum(always)),
+        },
+    )
+
+
+def _variables_and_rows(problem: Problem, possible: np.ndarray):
+    """The kept waits (those some possible row reads, and every robot's last) and both rows of
+    every box as variable indices (-1 where the order is impossible), lags and deltas."""
+    n = problem.timing.n
+    sizes = np.array([len(t) for t in problem.timing.travel])
+    dep_offset = np.concatenate([[0], np.cumsum(sizes)])
+    base = _no_wait_departures(problem)
+    before_key, after_key, lag, delta = _row_keys(problem, dep_offset, base, possible)
+    keys = np.unique(
+        np.concatenate([before_key[possible], after_key[possible], dep_offset[1:] - 1])
+    )
+    robot = np.searchsorted(dep_offset, keys, side="right") - 1
+    var = {
+        "robot": robot,
+        "checkpoint": keys - dep_offset[robot],
+        "robot_vars": np.searchsorted(robot, np.arange(n + 1)),
+    }
+    before = np.where(possible, np.searchsorted(keys, before_key), -1)
+    after = np.where(possible, np.searchsorted(keys, after_key), -1)
+    return var, before, after, lag, delta
+
+
+def _no_wait_departures(problem: Problem) -> np.ndarray:
+    """c[k] for every departure checkpoint, flat; the same arithmetic as TimingModel.no_wait."""
+    timing = problem.timing
+    parts = [timing.no_wait(r, 0.0) for r in range(timing.n)]
+    return np.concatenate(parts) if parts else np.zeros(0)
+
+
+def _arrival_base(timing, r: int) -> float:
+    """Ideal no-wait arrival at the goal, computed as TimingModel.arrival does."""
+    dep = timing.no_wait(r, 0.0)
+    return float(dep[-1] + timing.travel[r][-1])
+
+
+def _possible_orders(conflicts) -> np.ndarray:
+    """(B, 2): may side d's robot go first? Not if it parks inside (goal) or the other robot
+    starts inside (its entry is t = 0)."""
+    start, goal = conflicts.start, conflicts.goal
+    return np.column_stack([~goal[:, 0] & ~start[:, 1], ~goal[:, 1] & ~start[:, 0]])
+
+
+def _tie_groups(conflicts) -> np.ndarray:
+    """Connected groups of boxes of one robot pair that overlap (open ranges) on both sides."""
+    nb = conflicts.n_boxes
+    if nb == 0:
+        return np.zeros(0, dtype=np.int64)
+    pair_key = conflicts.robot[:, 0] * conflicts.n_robots + conflicts.robot[:, 1]
+    order = np.argsort(pair_key, kind="stable")
+    sorted_key = pair_key[order]
+    start_of = np.flatnonzero(np.r_[True, sorted_key[1:] != sorted_key[:-1]])
+    count = np.diff(np.r_[start_of, nb])
+    # every ordered pair (a, b), a < b, of boxes within one robot pair
+    first = np.repeat(start_of, count * count)
+    local = np.arange(len(first)) - np.repeat(np.cumsum(count * count) - count * count, count**2)
+    size = np.repeat(count, count * count)
+    a, b = order[first + local // size], order[first + local % size]
+    keep = a < b
+    a, b = a[keep], b[keep]
+    lo, hi = conflicts.lo, conflicts.hi
+    overlap = np.all((lo[a] < hi[b]) & (lo[b] < hi[a]), axis=1)
+    graph = coo_matrix((np.ones(int(overlap.sum())), (a[overlap], b[overlap])), shape=(nb, nb))
+    return connected_components(graph, directed=False)[1].astype(np.int64)
+
+
+def _propagate(allowed: np.ndarray, group: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Direction per box from what each allows, shared within a tie group.
+
+    Returns (direction, boxes of groups that allow no order).
+    """
+    if len(group) == 0:
+        return np.zeros(0, dtype=np.int8), np.zeros(0, dtype=np.int64)
+    n_groups = int(group.max()) + 1
+    # a group allows an order only if all its boxes do
+    group_allows = np.ones((n_groups, 2), dtype=bool)
+    np.logical_and.at(group_allows[:, 0], group, allowed[:, 0])
+    np.logical_and.at(group_allows[:, 1], group, allowed[:, 1])
+    ga = group_allows[group]
+    direction = np.full(len(group), FREE, dtype=np.int8)
+    direction[ga[:, 0] & ~ga[:, 1]] = I_FIRST
+    direction[~ga[:, 0] & ga[:, 1]] = J_FIRST
+    return direction, np.flatnonzero(~ga[:, 0] & ~ga[:, 1])
+
+
+def _row_keys(problem: Problem, dep_offset, base, possible):
+    """Flat departure indices and lags of both rows of every box (meaningless where impossible)."""
+    conflicts, timing = problem.conflicts, problem.timing
+    robot, k_lo, k_hi = conflicts.robot, conflicts.k_lo, conflicts.k_hi
+    exit_key = dep_offset[robot] + np.maximum(k_hi - 1, 0)  # wait read at the side's exit
+    entry_key = dep_offset[robot] + k_lo
+    travel = np.concatenate(timing.travel) if timing.n else np.zeros(0)
+    exit_base = base[exit_key] + travel[exit_key]  # c[k_hi]: no-wait arrival at the exit
+    tau = timing.tau[robot]
+    before_key = exit_key  # column d: side d's robot goes first and exits
+    after_key = entry_key[:, ::-1]  # ... and the other side's robot enters
+    lag = exit_base + tau - base[after_key]
+    delta = travel[exit_key] + tau
+    return before_key, after_key, np.where(possible, lag, 0.0), delta
+
+
+def safe_horizon(finish: np.ndarray, lag: np.ndarray, possible: np.ndarray) -> float:
+    """An upper bound on the optimal makespan of any feasible instance (module docstring)."""
+    worst = np.where(possible, np.maximum(lag, 0.0), 0.0).max(axis=1) if len(lag) else lag
+    return float(finish.max() + worst.sum()) if len(finish) else 0.0
+
+
+def _settle_unconstrained(direction, group, fits, always):
+    """A free group none of whose rows can bind needs no decision: take an order that holds."""
+    free = direction == FREE
+    binding = fits & ~always
+    n_groups = int(group.max()) + 1 if len(group) else 0
+    group_binds = np.zeros(n_groups, dtype=bool)
+    np.logical_or.at(group_binds, group, binding.any(axis=1))
+    idle = free & ~group_binds[group]
+    settled = direction.copy()
+    settled[idle] = np.where(always[idle, 0], I_FIRST, J_FIRST)
+    return settled
+
+
+def _decisions(direction: np.ndarray, group: np.ndarray) -> np.ndarray:
+    """Index of the binary of every free box (one per free tie group), -1 for the others."""
+    decision = np.full(len(direction), -1, dtype=np.int64)
+    free = direction == FREE
+    if free.any():
+        _, decision[free] = np.unique(group[free], return_inverse=True)
+    return decision
+
+
+def _rows(direction, decision, fits, always, before, after, lag, wait_ub) -> Rows:
+    """The constraints: one row per box and order that is allowed, can bind and is needed."""
+    d = np.arange(2)[None, :]
+    needed = fits & ~always & ((direction[:, None] == FREE) | (direction[:, None] == d))
+    box, col = np.nonzero(needed)
+    conditional = direction[box] == FREE
+    big_m = lag[box, col] + wait_ub[before[box, col]]
+    return Rows(
+        box=box,
+        direction=col.astype(np.int8),
+        before=before[box, col],
+        after=after[box, col],
+        lag=lag[box, col],
+        decision=np.where(conditional, decision[box], -1),
+        when=col == I_FIRST,
+        big_m=np.where(conditional, big_m, 0.0),
+    )
+
+
+def _flag_reason(problem: Problem, box: int, tie_boxes: bool) -> str:
+    c = problem.conflicts
+    ids = [problem.instance.robots[int(r)].id for r in c.robot[box]]
+    what = "its tie group of overlapping boxes" if tie_boxes else "the box"
+    return (
+        f"infeasible: the start/goal flags force both orders on {what} of robots "
+        f"{ids[0]!r} and {ids[1]!r} (box {box}): each must clear it before the other"
+    )
+
+
+# ----------------------------------------------------------------------------- schedules
+
+
+def waits_from_schedule(model: DisjunctiveModel, schedule: list[np.ndarray]) -> np.ndarray:
+    """Kept waits w = dep - c of a schedule (rounding noise below zero clipped)."""
+    timing = model.problem.timing
+    w = np.empty(model.n_vars)
+    for r in range(timing.n):
+        s = slice(model.robot_vars[r], model.robot_vars[r + 1])
+        k = model.var_checkpoint[s]
+        w[s] = np.asarray(schedule[r])[k] - timing.no_wait(r, 0.0)[k]
+    w = np.maximum(w, 0.0)
+    for r in range(timing.n):  # chain noise: waits never decrease along a path
+        s = slice(model.robot_vars[r], model.robot_vars[r + 1])
+        w[s] = np.maximum.accumulate(w[s])
+    return w
+
+
+def schedule_from_waits(model: DisjunctiveModel, w: np.ndarray) -> list[np.ndarray]:
+    """Departures per robot: each wait between two kept ones is taken at the later one."""
+    timing = model.problem.timing
+    schedule = []
+    for r in range(timing.n):
+        s = slice(model.robot_vars[r], model.robot_vars[r + 1])
+        kept_k = model.var_checkpoint[s]
+        m = len(timing.travel[r])
+        idx = np.searchsorted(kept_k, np.arange(m), side="right") - 1
+        w_full = np.where(idx >= 0, np.asarray(w, dtype=float)[s][np.maximum(idx, 0)], 0.0)
+        schedule.append(timing.no_wait(r, 0.0) + w_full)
+    return schedule
+
+
+def directions_from_waits(model: DisjunctiveModel, w: np.ndarray, tol: float) -> np.ndarray | None:
+    """An order per box that `w` satisfies (within `tol`), the same for every tie group.
+
+    None if some box (or tie group) is satisfied in neither order.
+    """
+    holds = np.zeros((model.n_boxes, 2), dtype=bool)
+    ok = model.allowed
+    b, d = np.nonzero(ok)
+    holds[b, d] = w[model.after[b, d]] - w[model.before[b, d]] >= model.lag[b, d] - tol
+    fixed = model.direction != FREE
+    holds[fixed] = False
+    holds[fixed, model.direction[fixed]] = True
+    direction, unsatisfied = _propagate(holds, model.group)
+    if len(unsatisfied):
+        return None
+    # a box (group) satisfied both ways may take either; prefer "i first"
+    return np.where(direction == FREE, I_FIRST, direction).astype(np.int8)
+
+
+def earliest_waits(
+    model: DisjunctiveModel, direction: np.ndarray, lag: np.ndarray | None = None
+) -> np.ndarray | None:
+    """The componentwise smallest waits meeting every chain and the row of each box's order.
+
+    `lag` overrides the row constants (CP-SAT passes its rounded ticks; the result then has
+    their dtype). Longest paths in topological order; None if the rows close a cycle.
+    """
+    lag = model.lag if lag is None else lag
+    n_vars = model.n_vars
+    boxes = np.flatnonzero(model.allowed[np.arange(model.n_boxes), direction])
+    col = direction[boxes]
+    src = np.concatenate([model.chain_before, model.before[boxes, col]])
+    dst = np.concatenate([model.chain_after, model.after[boxes, col]])
+    weight = np.concatenate([np.zeros(len(model.chain_before), dtype=lag.dtype), lag[boxes, col]])
+    order = np.argsort(src, kind="stable")
+    src, dst, weight = src[order], dst[order], weight[order]
+    first_edge = np.searchsorted(src, np.arange(n_vars + 1)).tolist()
+    dst_list, weight_list = dst.tolist(), weight.tolist()
+    indegree = np.bincount(dst, minlength=n_vars).tolist()
+    w = [0] * n_vars if np.issubdtype(lag.dtype, np.integer) else [0.0] * n_vars
+    ready = [v for v in range(n_vars) if indegree[v] == 0]
+    done = 0
+    while ready:
+        v = ready.pop()
+        done += 1
+        wv = w[v]
+        for e in range(first_edge[v], first_edge[v + 1]):
+            u = dst_list[e]
+            if wv + weight_list[e] > w[u]:
+                w[u] = wv + weight_list[e]
+            indegree[u] -= 1
+            if indegree[u] == 0:
+                ready.append(u)
+    if done < n_vars:
+        return None
+    return np.asarray(w, dtype=lag.dtype)
+
+
+def rounding_path_bound(model: DisjunctiveModel, upper_bound: float) -> int:
+    """Most rows any path of an order with makespan <= `upper_bound` can use.
+
+    Along a path each row raises the departure time by its delta = travel + tau > 0 and every
+    departure precedes the makespan, so a path holds at most upper_bound / min delta rows; it
+    also holds at most one row per box.
+    """
+    boxes_with_rows = len(np.unique(model.rows.box))
+    if boxes_with_rows == 0:
+        return 0
+    delta = model.delta[model.rows.box, model.rows.direction]
+    return int(min(boxes_with_rows, math.floor(upper_bound / float(delta.min()))))

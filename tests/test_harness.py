@@ -1,0 +1,290 @@
+"""The benchmark harness: verified rows with every column, resume, failures as rows, Dask."""
+
+from __future__ import annotations
+
+import json
+import re
+import shutil
+import sys
+import time
+
+import psutil
+import pytest
+
+from benchmarks.cli import UsageError, main
+from benchmarks.generate import generate
+from benchmarks.harness import SweepSpec, build_jobs, load_results, row_key, run_sweep
+from benchmarks.schema import COLUMNS
+from planners.registry import PlannerSpec, make_planner
+
+from .fake_planners import FAKE_TARGETS
+
+TINY = {"planners": ["sequential"], "families": ["paper", "crossing"], "robots": [4, 6]}
+
+
+@pytest.fixture
+def fake_planners(monkeypatch):
+    from planners import registry
+
+    for name, target in FAKE_TARGETS.items():
+        monkeypatch.setitem(registry._REGISTRY, name, PlannerSpec(name, target, "test planner"))
+
+
+@pytest.fixture(scope="module")
+def local_sweep(tmp_path_factory):
+    """One small sequential sweep through the local executor, shared read-only."""
+    out = tmp_path_factory.mktemp("sweep") / "results.csv"
+    rows = run_sweep(SweepSpec(**TINY, time_limit=30), out, jobs=2, progress=False)
+    return out, rows
+
+
+def _children_running_jobs() -> list[psutil.Process]:
+    found = []
+    for child in psutil.Process().children(recursive=True):
+        try:
+            if "benchmarks.executors" in " ".join(child.cmdline()):
+                found.append(child)
+        except psutil.Error:
+            pass
+    return found
+
+
+def test_sweep_rows_are_verified_and_complete(local_sweep):
+    out, rows = local_sweep
+    assert len(rows) == 4
+    header = out.read_text().splitlines()[0]
+    assert header.split(",") == list(COLUMNS)
+    for row in rows:
+        assert set(row) == set(COLUMNS)
+        assert row["status"] == "feasible" and row["valid"] is True
+        assert row["termination"] == "converged" and row["message"] == ""
+        assert row["response_time"] == pytest.approx(
+            row["computation_time"] + row["actuation_time"]
+        )
+        assert row["actuation_time"] >= row["static_lb"] > 0
+        assert row["gap"] == pytest.approx(
+            (row["actuation_time"] - row["lower_bound"]) / row["actuation_time"]
+        )
+        assert 0 < row["computation_time"] < row["wall_time"]
+        assert row["time_limit"] == 30.0 and row["threads"] == 1 and row["options"] == {}
+        assert row["boxes"] >= 0 and row["trace"] == []
+        assert row["solver_versions"]["numpy"] and "ortools" in row["solver_versions"]
+        assert "cores" in row["machine"]
+        assert re.fullmatch(r"([0-9a-f]{40})?", row["git_commit"])
+        assert re.fullmatch(r"\d{4}-\d\d-\d\dT\d\d:\d\d:\d\dZ", row["started_at"])
+        # The same run in this process gives the same plan: rows are the planner's real numbers.
+        family, n = row["family"], row["n_robots"]
+        instance = generate(family, n, row["seed"])
+        assert row["instance"] == instance.name
+        assert row["static_lb"] == pytest.approx(instance.static_lower_bound())
+        assert row["actuation_time"] == pytest.approx(
+            make_planner("sequential").plan(instance).actuation_time, rel=1e-12
+        )
+    assert {(r["family"], r["n_robots"], r["seed"]) for r in rows} == {
+        (f, n, 1) for f in ("paper", "crossing") for n in (4, 6)
+    }
+    # CSV and JSONL hold the same typed rows (in completion order; run_sweep returns job order).
+    assert load_results(out) == load_results(out.with_suffix(".jsonl"))
+    assert sorted(load_results(out), key=row_key) == sorted(rows, key=row_key)
+
+
+def test_rerun_skips_finished_rows(local_sweep, tmp_path):
+    out = tmp_path / "results.csv"
+    shutil.copy(local_sweep[0], out)
+    shutil.copy(local_sweep[0].with_suffix(".jsonl"), out.with_suffix(".jsonl"))
+    before = out.read_text()
+    new_rows = []
+    rows = run_sweep(
+        SweepSpec(**TINY, time_limit=30), out, jobs=2, progress=False, on_row=new_rows.append
+    )
+    assert new_rows == []  # nothing ran
+    assert out.read_text() == before
+    assert rows == local_sweep[1]
+
+
+def test_interrupted_sweep_resumes(local_sweep, tmp_path):
+    out = tmp_path / "results.csv"
+    lines = local_sweep[0].read_text().splitlines(keepends=True)
+    # Header, two finished rows, then a row torn by the interruption (no JSONL twin either).
+    out.write_text("".join(lines[:3]) + lines[3][: len(lines[3]) // 2])
+    new_rows = []
+    rows = run_sweep(
+        SweepSpec(**TINY, time_limit=30), out, jobs=2, progress=False, on_row=new_rows.append
+    )
+    assert len(new_rows) == 2
+    written = load_results(out)
+    assert len(written) == 4 and len({row_key(r) for r in written}) == 4
+    assert load_results(out.with_suffix(".jsonl")) == written
+    expected = {row_key(r): r["actuation_time"] for r in local_sweep[1]}
+    assert {row_key(r): r["actuation_time"] for r in rows} == expected
+
+
+def test_failures_become_rows_and_the_sweep_continues(tmp_path, fake_planners):
+    out = tmp_path / "results.csv"
+    spec = SweepSpec(
+        planners=["fake-raise", "fake-die", "fake-collide", "fake-hang", "sequential"],
+        families=["crossing"],
+        robots=[4],
+        time_limit=0.5,
+        grace_factor=1.0,
+        grace_seconds=4.0,
+    )
+    t0 = time.perf_counter()
+    rows = {r["planner"]: r for r in run_sweep(spec, out, jobs=2, progress=False)}
+    assert time.perf_counter() - t0 < 30
+    assert rows["fake-raise"]["status"] == "error"
+    assert "RuntimeError: boom" in rows["fake-raise"]["message"]
+    assert rows["fake-die"]["status"] == "error"
+    assert "worker process died (exit code 7)" in rows["fake-die"]["message"]
+    assert rows["fake-hang"]["status"] == "timeout"
+    assert rows["fake-hang"]["message"].startswith("killed after 4.5 s")
+    assert rows["fake-hang"]["wall_time"] >= 4.5
+    collide = rows["fake-collide"]
+    assert collide["status"] == "feasible" and collide["valid"] is False
+    assert collide["actuation_time"] is None and collide["response_time"] is None
+    assert collide["computation_time"] is not None
+    assert collide["message"].startswith("invalid plan:") and "collide" in collide["message"]
+    assert rows["sequential"]["valid"] is True
+    for row in rows.values():
+        assert set(row) == set(COLUMNS) and row["static_lb"] > 0
+        assert row["instance"] == "crossing-n4-s1"
+    assert len(load_results(out)) == 5 and len(load_results(out.with_suffix(".jsonl"))) == 5
+    assert not _children_running_jobs()
+
+
+def test_retry_failed_reruns_error_rows_only(tmp_path, fake_planners):
+    out = tmp_path / "results.csv"
+    spec = SweepSpec(planners=["fake-raise", "sequential"], families=["paper"], robots=[3])
+    run_sweep(spec, out, jobs=2, progress=False)
+    new_rows = []
+    run_sweep(spec, out, jobs=2, progress=False, retry_failed=True, on_row=new_rows.append)
+    assert [r["planner"] for r in new_rows] == ["fake-raise"]
+    rows = load_results(out)
+    assert sorted(r["planner"] for r in rows) == ["fake-raise", "sequential"]
+    assert len(load_results(out.with_suffix(".jsonl"))) == 2
+
+
+def test_ctrl_c_kills_running_jobs_and_keeps_finished_rows(tmp_path, fake_planners):
+    out = tmp_path / "results.csv"
+    spec = SweepSpec(planners=["sequential", "fake-hang"], families=["paper"], robots=[3])
+
+    def interrupt(row):
+        raise KeyboardInterrupt
+
+    t0 = time.perf_counter()
+    with pytest.raises(KeyboardInterrupt):
+        run_sweep(spec, out, jobs=2, progress=False, on_row=interrupt)
+    assert time.perf_counter() - t0 < 20  # no waiting for the hang's 120 s deadline
+    assert [r["planner"] for r in load_results(out)] == ["sequential"]
+    assert not _children_running_jobs()  # the hanging job was killed, not orphaned
+
+
+def test_resume_key_separates_options_limits_and_generator_params(fake_planners):
+    base = build_jobs(SweepSpec(planners=["sequential"], robots=[3], time_limit=5))
+    other = [
+        SweepSpec(planners=["sequential"], robots=[3], time_limit=6),
+        SweepSpec(planners=["sequential"], robots=[3], time_limit=5, threads=2),
+        SweepSpec(planners=["sequential"], robots=[3], time_limit=5, params={"field": 20}),
+        SweepSpec(
+            planners=["sequential"],
+            robots=[3],
+            time_limit=5,
+            options={"sequential": {"slice_factor": 2.0}},
+        ),
+    ]
+    keys = {base[0].key} | {build_jobs(spec)[0].key for spec in other}
+    assert len(keys) == 5
+    assert build_jobs(other[2])[0].instance == "paper-n3-s1+field=20"
+
+
+def test_bench_command_with_an_instance_directory(tmp_path, capsys):
+    inst_dir = tmp_path / "instances"
+    inst_dir.mkdir()
+    for seed in (1, 2):
+        generate("formation", 4, seed).save(inst_dir / f"f{seed}.json")
+    out = tmp_path / "out" / "results.csv"
+    argv = ["bench", "--planners", "sequential", "--instances", str(inst_dir)]
+    argv += ["--time-limit", "10", "--jobs", "2", "--no-progress", "-o", str(out)]
+    assert main(argv) == 0
+    rows = load_results(out)
+    assert sorted(r["instance"] for r in rows) == ["formation-n4-s1", "formation-n4-s2"]
+    assert all(r["family"] == "formation" and r["valid"] for r in rows)
+    assert "sequential" in capsys.readouterr().out
+
+
+@pytest.mark.parametrize(
+    "extra, fragment",
+    [
+        (["--planners", "no-such"], "unknown planner 'no-such'"),
+        (["--planners", "sequential", "--family", "paper,mars"], "unknown family 'mars'"),
+        (["--planners", "sequential", "--param", "nope=1"], "unknown parameter 'nope'"),
+        (["--planners", "sequential", "--option", "sequential.nope=1"], "does not take option"),
+        (["--planners", "sequential", "--option", "stsf-n.seed=1"], "not in --planners"),
+        (["--planners", "sequential", "--option", "sequential.time_limit=1"], "--time-limit"),
+        (["--planners", "sequential", "--option", "sequential.slice_factor=-1"], "slice_factor"),
+        (["--planners", "sequential", "--scheduler", "x", "--executor", "local"], "--scheduler"),
+    ],
+)
+def test_bad_arguments_fail_fast_and_write_nothing(tmp_path, capsys, extra, fragment):
+    out = tmp_path / "results.csv"
+    argv = ["bench", "--robots", "3", "--time-limit", "5", "--no-progress", "-o", str(out)]
+    assert main(argv + extra) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and fragment in err and "Traceback" not in err
+    assert not out.exists() and not out.with_suffix(".jsonl").exists()
+
+
+def test_bad_instance_file_fails_fast_naming_the_file(tmp_path, capsys):
+    inst_dir = tmp_path / "instances"
+    inst_dir.mkdir()
+    generate("paper", 3, 1).save(inst_dir / "good.json")
+    data = generate("paper", 3, 2).to_dict()
+    data["robots"][1]["vmax"] = -1
+    (inst_dir / "bad.json").write_text(json.dumps(data))
+    out = tmp_path / "results.csv"
+    argv = ["bench", "--planners", "sequential", "--instances", str(inst_dir)]
+    assert main(argv + ["--time-limit", "5", "-o", str(out)]) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and "bad.json" in err and "vmax" in err
+    assert not out.exists()
+
+
+def test_a_foreign_results_file_is_refused(tmp_path, capsys):
+    out = tmp_path / "results.csv"
+    out.write_text("a,b\n1,2\n")
+    argv = ["bench", "--planners", "sequential", "--robots", "3", "--time-limit", "5"]
+    assert main(argv + ["-o", str(out)]) == 2
+    assert "results.csv" in capsys.readouterr().err
+    assert out.read_text() == "a,b\n1,2\n"
+
+
+def test_run_sweep_without_a_file_and_usage_errors_in_the_api():
+    rows = run_sweep(SweepSpec(planners=["sequential"], robots=[2]), None, progress=False)
+    assert len(rows) == 1 and rows[0]["valid"]
+    with pytest.raises(UsageError):
+        build_jobs(SweepSpec(planners=["sequential"], robots=[2], time_limit=-1))
+
+
+def test_dask_executor_gives_the_same_rows_as_the_local_one(local_sweep, tmp_path, fake_planners):
+    pytest.importorskip("distributed")
+    out = tmp_path / "dask.csv"
+    spec = SweepSpec(**{**TINY, "planners": ["sequential", "fake-raise"]}, time_limit=30)
+    rows = run_sweep(spec, out, executor="dask", jobs=2, progress=False)
+    local = {row_key(r): r for r in local_sweep[1]}
+    dask_rows = {row_key(r): r for r in rows if r["planner"] == "sequential"}
+    assert dask_rows.keys() == local.keys()
+    same = ("status", "valid", "actuation_time", "lower_bound", "static_lb", "boxes", "gap")
+    for key, row in dask_rows.items():
+        assert {c: row[c] for c in same} == {c: local[key][c] for c in same}
+        assert set(row) == set(COLUMNS)
+    errors = [r for r in rows if r["planner"] == "fake-raise"]
+    assert len(errors) == 4 and all(r["status"] == "error" for r in errors)
+    assert len(load_results(out)) == 8
+
+
+def test_dask_executor_without_dask_is_a_one_line_error(tmp_path, monkeypatch):
+    monkeypatch.setitem(sys.modules, "distributed", None)  # import distributed -> ImportError
+    out = tmp_path / "results.csv"
+    with pytest.raises(UsageError, match=r"pip install 'stsf-toolkit\[dask\]'"):
+        run_sweep(SweepSpec(planners=["sequential"], robots=[2]), out, executor="dask")
+    assert not out.exists()
