@@ -12,6 +12,8 @@ from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
+from .argtypes import json_literal, key_value, positive_float, positive_int
+
 EXIT_OK, EXIT_INVALID, EXIT_USAGE, EXIT_NO_PLAN = 0, 1, 2, 3
 
 # Modules defining further subcommands: each has `add_command(subparsers)`.
@@ -35,33 +37,6 @@ class UsageError(Exception):
 class _Parser(argparse.ArgumentParser):
     def error(self, message: str):  # one line, no usage dump
         raise UsageError(f"{self.prog}: {message}")
-
-
-def _positive_float(text: str) -> float:
-    try:
-        value = float(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"not a number: {text!r}") from None
-    if not value > 0:
-        raise argparse.ArgumentTypeError(f"must be > 0: {text!r}")
-    return value
-
-
-def _positive_int(text: str) -> int:
-    try:
-        value = int(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"not an integer: {text!r}") from None
-    if value < 1:
-        raise argparse.ArgumentTypeError(f"must be >= 1: {text!r}")
-    return value
-
-
-def _key_value(text: str) -> tuple[str, str]:
-    key, sep, value = text.partition("=")
-    if not sep or not key:
-        raise argparse.ArgumentTypeError(f"expected KEY=VALUE, got {text!r}")
-    return key.strip(), value.strip()
 
 
 # ----------------------------------------------------------------------------- commands
@@ -98,17 +73,8 @@ def planner_options(args: argparse.Namespace) -> dict[str, Any]:
         if value is not None:
             options[key] = value
     for key, value in args.option or []:
-        options[key.replace("-", "_")] = _literal(value)
+        options[key.replace("-", "_")] = json_literal(value)
     return options
-
-
-def _literal(text: str) -> Any:
-    import json
-
-    try:
-        return json.loads(text)
-    except ValueError:
-        return text
 
 
 def build_planner(name: str, options: dict[str, Any]):
@@ -204,16 +170,16 @@ def cmd_planners(args: argparse.Namespace) -> int:
 
 
 def _add_planner_flags(p: argparse.ArgumentParser) -> None:
-    p.add_argument("--time-limit", type=_positive_float, metavar="S", help="planner time limit")
-    p.add_argument("--threads", type=_positive_int, metavar="T", help="solver threads (default 1)")
+    p.add_argument("--time-limit", type=positive_float, metavar="S", help="planner time limit")
+    p.add_argument("--threads", type=positive_int, metavar="T", help="solver threads (default 1)")
     p.add_argument(
         "--gap", type=float, metavar="G", help="relative optimality gap (exact planners)"
     )
-    p.add_argument("--iterations", type=_positive_int, metavar="K", help="iterations (stsf-k)")
+    p.add_argument("--iterations", type=positive_int, metavar="K", help="iterations (stsf-k)")
     p.add_argument("--seed", type=int, metavar="N", help="random seed of the planner")
     p.add_argument(
         "--option",
-        type=_key_value,
+        type=key_value,
         action="append",
         metavar="KEY=VALUE",
         help="any other constructor parameter of the planner (repeatable)",
@@ -228,17 +194,17 @@ def build_parser() -> argparse.ArgumentParser:
 
     g = sub.add_parser("generate", help="generate an instance (stsf-instance/1)")
     g.add_argument("family", choices=sorted(FAMILIES))
-    g.add_argument("--robots", "-n", type=_positive_int, required=True, metavar="N")
+    g.add_argument("--robots", "-n", type=positive_int, required=True, metavar="N")
     g.add_argument("--seed", "-s", type=int, default=1, metavar="S")
     g.add_argument("-o", "--output", metavar="FILE", help="output file (default: stdout)")
     g.add_argument(
         "--allow-deadlocks", action="store_true", help="do not guarantee sequential feasibility"
     )
-    g.add_argument("--field", type=_positive_float, metavar="M", help="field side in metres")
+    g.add_argument("--field", type=positive_float, metavar="M", help="field side in metres")
     g.add_argument("--pattern", metavar="P", help="formation pattern: grid, circle, ring, text")
     g.add_argument(
         "--param",
-        type=_key_value,
+        type=key_value,
         action="append",
         metavar="KEY=VALUE",
         help="family parameter, e.g. radius=0.2,0.4 (repeatable)",
@@ -256,7 +222,7 @@ def build_parser() -> argparse.ArgumentParser:
     v = sub.add_parser("verify", help="verify a solution in continuous time")
     v.add_argument("instance")
     v.add_argument("solution")
-    v.add_argument("--tol", type=_positive_float, default=1e-6, help="tolerance (m, m/s)")
+    v.add_argument("--tol", type=positive_float, default=1e-6, help="tolerance (m, m/s)")
     v.set_defaults(func=cmd_verify)
 
     pl = sub.add_parser("planners", help="list planners and whether each back end is installed")

@@ -43,7 +43,16 @@ from typing import Any
 
 from planners.instance import InputError
 
-from .cli import UsageError, _key_value, _literal, _positive_float, _positive_int
+from .argtypes import (
+    json_literal,
+    key_value,
+    names,
+    nonnegative_float,
+    positive_float,
+    positive_int,
+    positive_ints,
+)
+from .cli import UsageError
 from .executors import (
     Job,
     available_cores,
@@ -52,23 +61,15 @@ from .executors import (
     one_line,
     result_key,
 )
-from .schema import COLUMNS, HARNESS_STATUSES
-
-INT_COLUMNS = frozenset({"n_robots", "seed", "iterations", "boxes", "threads"})
-FLOAT_COLUMNS = frozenset(
-    {
-        "computation_time",
-        "actuation_time",
-        "response_time",
-        "lower_bound",
-        "static_lb",
-        "gap",
-        "time_limit",
-        "wall_time",
-    }
+from .schema import (
+    BOOL_COLUMNS,
+    COLUMNS,
+    FLOAT_COLUMNS,
+    HARNESS_STATUSES,
+    INT_COLUMNS,
+    JSON_COLUMNS,
 )
-BOOL_COLUMNS = frozenset({"valid"})
-JSON_COLUMNS = frozenset({"options", "solver_versions", "trace"})
+
 # Options that have their own flags (and their own key fields).
 RESERVED_OPTIONS = frozenset({"time_limit", "threads"})
 
@@ -589,42 +590,12 @@ def _outcome(row: Mapping[str, Any]) -> str:
 # ----------------------------------------------------------------------------- command line
 
 
-def _csv_list(text: str) -> list[str]:
-    items = [part.strip() for part in text.split(",") if part.strip()]
-    if not items:
-        raise argparse.ArgumentTypeError(f"expected a comma-separated list, got {text!r}")
-    return items
-
-
-def _int_list(text: str) -> list[int]:
-    values = []
-    for part in _csv_list(text):
-        try:
-            value = int(part)
-        except ValueError:
-            raise argparse.ArgumentTypeError(f"not an integer: {part!r}") from None
-        if value < 1:
-            raise argparse.ArgumentTypeError(f"must be >= 1: {part!r}")
-        values.append(value)
-    return values
-
-
-def _nonnegative_float(text: str) -> float:
-    try:
-        value = float(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"not a number: {text!r}") from None
-    if not (value >= 0 and math.isfinite(value)):
-        raise argparse.ArgumentTypeError(f"must be >= 0: {text!r}")
-    return value
-
-
 def _planner_option(text: str) -> tuple[str, str, Any]:
-    key, value = _key_value(text)
+    key, value = key_value(text)
     planner, dot, option = key.partition(".")
     if not dot or not planner or not option:
         raise argparse.ArgumentTypeError(f"expected PLANNER.KEY=VALUE, got {text!r}")
-    return planner, option.replace("-", "_"), _literal(value)
+    return planner, option.replace("-", "_"), json_literal(value)
 
 
 def add_command(sub: argparse._SubParsersAction) -> None:
@@ -633,20 +604,20 @@ def add_command(sub: argparse._SubParsersAction) -> None:
         help="run a benchmark sweep: planners x instances, rows to CSV + JSONL (resumable)",
         description="Run every planner on every instance; re-running the command resumes.",
     )
-    p.add_argument("--planners", type=_csv_list, required=True, metavar="A,B,...", help="names")
-    p.add_argument("--family", type=_csv_list, metavar="F[,G]", help="families (default paper)")
-    p.add_argument("--robots", type=_int_list, metavar="N,M,...", help="robot counts")
-    p.add_argument("--seeds", type=_positive_int, metavar="K", help="seeds 1..K (default 1)")
+    p.add_argument("--planners", type=names, required=True, metavar="A,B,...", help="names")
+    p.add_argument("--family", type=names, metavar="F[,G]", help="families (default paper)")
+    p.add_argument("--robots", type=positive_ints, metavar="N,M,...", help="robot counts")
+    p.add_argument("--seeds", type=positive_int, metavar="K", help="seeds 1..K (default 1)")
     p.add_argument(
-        "--time-limit", type=_positive_float, required=True, metavar="S", help="per planner run"
+        "--time-limit", type=positive_float, required=True, metavar="S", help="per planner run"
     )
-    p.add_argument("--threads", type=_positive_int, default=1, metavar="T", help="per job (1)")
-    p.add_argument("--jobs", type=_positive_int, metavar="J", help="parallel jobs (cores // T)")
+    p.add_argument("--threads", type=positive_int, default=1, metavar="T", help="per job (1)")
+    p.add_argument("--jobs", type=positive_int, metavar="J", help="parallel jobs (cores // T)")
     p.add_argument("--executor", choices=("local", "dask"), help="default local")
     p.add_argument("--scheduler", metavar="ADDRESS", help="Dask scheduler (implies dask)")
     p.add_argument("--instances", metavar="DIR", help="run the *.json instances in DIR")
     p.add_argument(
-        "--param", type=_key_value, action="append", metavar="KEY=VALUE", help="generator param"
+        "--param", type=key_value, action="append", metavar="KEY=VALUE", help="generator param"
     )
     p.add_argument(
         "--option",
@@ -657,9 +628,9 @@ def add_command(sub: argparse._SubParsersAction) -> None:
     )
     p.add_argument("--allow-deadlocks", action="store_true", help="generator: stress instances")
     p.add_argument(
-        "--grace-factor", type=_positive_float, default=1.5, metavar="F", help="kill at S*F+G"
+        "--grace-factor", type=positive_float, default=1.5, metavar="F", help="kill at S*F+G"
     )
-    p.add_argument("--grace-seconds", type=_nonnegative_float, default=30.0, metavar="G")
+    p.add_argument("--grace-seconds", type=nonnegative_float, default=30.0, metavar="G")
     p.add_argument("--retry-failed", action="store_true", help="rerun error/timeout rows")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
     p.add_argument(

@@ -32,7 +32,8 @@ from typing import Any
 
 from planners.instance import InputError
 
-from .cli import UsageError, _positive_int
+from .argtypes import fraction, names, positive_int
+from .cli import UsageError
 from .executors import canonical_json, utc_now
 from .harness import SweepSpec, build_jobs, git_commit, run_sweep
 
@@ -350,23 +351,6 @@ class RefreshError(Exception):
 # ----------------------------------------------------------------------------- command line
 
 
-def _planner_list(text: str) -> list[str]:
-    names = [part.strip() for part in text.split(",") if part.strip()]
-    if not names:
-        raise argparse.ArgumentTypeError(f"expected a comma-separated list, got {text!r}")
-    return names
-
-
-def _tolerance(text: str) -> float:
-    try:
-        value = float(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"not a number: {text!r}") from None
-    if not 0 <= value < 1:
-        raise argparse.ArgumentTypeError(f"must be in [0, 1): {text!r}")
-    return value
-
-
 def add_command(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser(
         "baseline",
@@ -374,11 +358,11 @@ def add_command(sub: argparse._SubParsersAction) -> None:
         description="Exit 1 when a plan is invalid or R_A regressed beyond the tolerance.",
     )
     p.add_argument("--refresh", action="store_true", help="re-record the references")
-    p.add_argument("--planners", type=_planner_list, metavar="A,B,...", help="default: all")
+    p.add_argument("--planners", type=names, metavar="A,B,...", help="default: all")
     p.add_argument(
-        "--tolerance", type=_tolerance, default=DEFAULT_TOLERANCE, metavar="REL", help="0.01"
+        "--tolerance", type=fraction, default=DEFAULT_TOLERANCE, metavar="REL", help="0.01"
     )
-    p.add_argument("--jobs", type=_positive_int, metavar="J", help="parallel jobs")
+    p.add_argument("--jobs", type=positive_int, metavar="J", help="parallel jobs")
     p.add_argument("--file", default=str(REFERENCE_FILE), metavar="PATH", help="reference file")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
     p.set_defaults(func=cmd_baseline)

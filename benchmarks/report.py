@@ -31,7 +31,7 @@ import numpy as np
 
 from planners.instance import InputError
 
-from .schema import COLUMNS
+from .schema import COLUMNS, FLOAT_COLUMNS, INT_COLUMNS, JSON_COLUMNS
 from .table import format_table
 
 if TYPE_CHECKING:
@@ -43,18 +43,6 @@ if TYPE_CHECKING:
 
 Row = dict[str, Any]
 
-FLOAT_COLUMNS = (
-    "computation_time",
-    "actuation_time",
-    "response_time",
-    "lower_bound",
-    "static_lb",
-    "gap",
-    "time_limit",
-    "wall_time",
-)
-INT_COLUMNS = ("n_robots", "seed", "iterations", "boxes", "threads")
-JSON_COLUMNS = ("options", "solver_versions", "trace")
 REQUIRED_COLUMNS = ("instance", "planner", "status", "valid")
 
 # Fixed colours so that a planner looks the same in every figure, whatever else is plotted.

@@ -36,5 +36,23 @@ COLUMNS: tuple[str, ...] = (
     "trace",  # JSON list of [wall_seconds, best_R_A]
 )
 
-# Statuses a harness row can have beyond the planner statuses.
+# Statuses a harness row can have beyond the planner statuses; their `termination` is
+# "killed" (timeout) or "crashed" (error).
 HARNESS_STATUSES = ("timeout", "error")
+
+# Typed columns (the others are strings).
+INT_COLUMNS = frozenset({"n_robots", "seed", "iterations", "boxes", "threads"})
+FLOAT_COLUMNS = frozenset(
+    {
+        "computation_time",
+        "actuation_time",
+        "response_time",
+        "lower_bound",
+        "static_lb",
+        "gap",
+        "time_limit",
+        "wall_time",
+    }
+)
+BOOL_COLUMNS = frozenset({"valid"})
+JSON_COLUMNS = frozenset({"options", "solver_versions", "trace"})

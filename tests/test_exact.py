@@ -204,20 +204,22 @@ def test_the_tie_cut_keeps_the_optimum(family):
 
 
 def test_stsf_is_never_better_than_a_proven_optimum():
-    pytest.importorskip("heuristics.stsf")
+    """A model that is too strict would let STSF beat its "optimum"; one that is too loose would
+    return plans that fail verification. The optimum is warm-started by `sequential`, so STSF's
+    plan is not handed to it."""
     for family, n, seed in FAMILY_CASES:
         inst = generate(family, n, seed)
-        optimum = solve("milp", inst, time_limit=60)
+        optimum = solve("milp", inst, time_limit=60, heuristic="sequential")
         assert optimum.status is Status.OPTIMAL
+        assert_valid_plan(inst, optimum, "milp")
         for name in ("stsf-1", "stsf-n"):
             heuristic = make_planner(name).plan(inst)
-            if heuristic.status.has_plan:
-                assert heuristic.actuation_time >= optimum.actuation_time * (1 - 1e-6), name
+            assert heuristic.status.has_plan, (name, heuristic.message)
+            assert heuristic.actuation_time >= optimum.actuation_time * (1 - 1e-6), name
 
 
 @pytest.mark.parametrize("backend", BACKENDS)
 def test_default_heuristic_stsf_1_warm_starts_the_solver(backend):
-    pytest.importorskip("heuristics.stsf")
     inst = generate("crossing", 8, 2)
     result = make_planner(backend, time_limit=60).plan(inst)
     assert result.stats["heuristic_used"] == "stsf-1"

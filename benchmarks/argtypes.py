@@ -1,0 +1,62 @@
+"""argparse value types shared by the `stsf` subcommands (errors become one-line usage errors)."""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+from typing import Any
+
+
+def _number(text: str, kind: type, ok, rule: str):
+    try:
+        value = kind(text)
+    except ValueError:
+        noun = "an integer" if kind is int else "a number"
+        raise argparse.ArgumentTypeError(f"not {noun}: {text!r}") from None
+    if not ok(value):
+        raise argparse.ArgumentTypeError(f"must be {rule}: {text!r}")
+    return value
+
+
+def positive_float(text: str) -> float:
+    return _number(text, float, lambda v: v > 0 and math.isfinite(v), "> 0")
+
+
+def nonnegative_float(text: str) -> float:
+    return _number(text, float, lambda v: v >= 0 and math.isfinite(v), ">= 0")
+
+
+def fraction(text: str) -> float:
+    return _number(text, float, lambda v: 0 <= v < 1, "in [0, 1)")
+
+
+def positive_int(text: str) -> int:
+    return _number(text, int, lambda v: v >= 1, ">= 1")
+
+
+def names(text: str) -> list[str]:
+    """A non-empty comma-separated list."""
+    items = [part.strip() for part in text.split(",") if part.strip()]
+    if not items:
+        raise argparse.ArgumentTypeError(f"expected a comma-separated list, got {text!r}")
+    return items
+
+
+def positive_ints(text: str) -> list[int]:
+    return [positive_int(part) for part in names(text)]
+
+
+def key_value(text: str) -> tuple[str, str]:
+    key, sep, value = text.partition("=")
+    if not sep or not key:
+        raise argparse.ArgumentTypeError(f"expected KEY=VALUE, got {text!r}")
+    return key.strip(), value.strip()
+
+
+def json_literal(text: str) -> Any:
+    """A JSON value (number, true/false, list, ...), or the text itself."""
+    try:
+        return json.loads(text)
+    except ValueError:
+        return text
