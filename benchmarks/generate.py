@@ -408,12 +408,6 @@ FAMILIES: dict[str, tuple[Callable, type]] = {
 }
 
 
-def family_parameters(family: str) -> dict[str, Any]:
-    """Default parameters of a family (for `--param` help and the instance metadata)."""
-    _, params = _family(family)
-    return dataclasses.asdict(params())
-
-
 def _family(family: str):
     try:
         return FAMILIES[family]
@@ -483,4 +477,4 @@ def generate(
     return Instance(name=name, robots=tuple(robots), meta=meta)
 
 
-__all__ = ["FAMILIES", "GenerationError", "family_parameters", "generate"]
+__all__ = ["FAMILIES", "GenerationError", "generate"]

@@ -251,20 +251,6 @@ class Planner(ABC):
         self.threads = threads
         self.slice_factor = slice_factor
 
-    def get_params(self) -> dict[str, Any]:
-        """Constructor parameters, for result rows (scikit-learn style)."""
-        import inspect
-
-        params = {}
-        for cls in type(self).__mro__:
-            init = cls.__dict__.get("__init__")
-            if init is None:
-                continue
-            for p in list(inspect.signature(init).parameters)[1:]:
-                if p not in params and hasattr(self, p):
-                    params[p] = getattr(self, p)
-        return params
-
     def plan(self, instance: Instance) -> PlanResult:
         clock = Clock(self.time_limit)
         problem = Problem.build(instance, slice_factor=self.slice_factor)

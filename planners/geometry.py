@@ -87,24 +87,3 @@ def stadium_interval(
     hi = np.maximum(np.maximum(strip_hi, d0_hi), d1_hi)
     empty = lo >= hi
     return np.where(empty, np.inf, lo), np.where(empty, -np.inf, hi)
-
-
-def segment_distance(p0: np.ndarray, p1: np.ndarray, q0: np.ndarray, q1: np.ndarray) -> np.ndarray:
-    """Distance between segments [p0, p1] and [q0, q1] (vectorized over the leading axes)."""
-    d = np.minimum(
-        np.minimum(point_segment_distance(p0, q0, q1), point_segment_distance(p1, q0, q1)),
-        np.minimum(point_segment_distance(q0, p0, p1), point_segment_distance(q1, p0, p1)),
-    )
-    return np.where(_segments_cross(p0, p1, q0, q1), 0.0, d)
-
-
-def _cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:
-    return a[..., 0] * b[..., 1] - a[..., 1] * b[..., 0]
-
-
-def _segments_cross(p0, p1, q0, q1) -> np.ndarray:
-    d1 = _cross(p1 - p0, q0 - p0)
-    d2 = _cross(p1 - p0, q1 - p0)
-    d3 = _cross(q1 - q0, p0 - q0)
-    d4 = _cross(q1 - q0, p1 - q0)
-    return (d1 * d2 < 0) & (d3 * d4 < 0)

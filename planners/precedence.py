@@ -91,12 +91,6 @@ class PrecedenceGraph:
                     return cycle[::-1]
         return None
 
-    def respects(self, order: Sequence[int]) -> bool:
-        """True if every edge u -> v has u before v in `order`."""
-        pos = np.empty(self.n, dtype=np.int64)
-        pos[np.asarray(order)] = np.arange(len(order))
-        return all(pos[u] < pos[v] for u in range(self.n) for v in self.successors[u])
-
 
 def precedence_edges(model: ConflictModel) -> np.ndarray:
     """Edges (u, v), u must go first, read off the start/goal flags of every box."""

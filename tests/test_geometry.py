@@ -7,7 +7,7 @@ import shapely
 from hypothesis import assume, given, settings
 from hypothesis import strategies as st
 
-from planners.geometry import point_segment_distance, segment_distance, stadium_interval
+from planners.geometry import point_segment_distance, stadium_interval
 
 from .helpers import points
 
@@ -35,15 +35,4 @@ def test_point_segment_distance_matches_shapely(p, q0, q1):
     assume(np.hypot(q1[0] - q0[0], q1[1] - q0[1]) > 1e-6)
     ours = point_segment_distance(np.array(p), np.array(q0), np.array(q1))
     theirs = shapely.distance(shapely.Point(p), shapely.LineString([q0, q1]))
-    assert abs(float(ours) - theirs) < 1e-9
-
-
-@settings(max_examples=200, deadline=None)
-@given(points, points, points, points)
-def test_segment_distance_matches_shapely(p0, p1, q0, q1):
-    assume(
-        min(np.hypot(p1[0] - p0[0], p1[1] - p0[1]), np.hypot(q1[0] - q0[0], q1[1] - q0[1])) > 1e-6
-    )
-    ours = segment_distance(*(np.array(x, dtype=float) for x in (p0, p1, q0, q1)))
-    theirs = shapely.distance(shapely.LineString([p0, p1]), shapely.LineString([q0, q1]))
     assert abs(float(ours) - theirs) < 1e-9
