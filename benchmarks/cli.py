@@ -78,14 +78,12 @@ def planner_options(args: argparse.Namespace) -> dict[str, Any]:
 
 
 def build_planner(name: str, options: dict[str, Any]):
-    from planners.registry import accepted_options, get_spec, make_planner
+    from planners.registry import PlannerUnavailable, accepted_options, installed_spec, make_planner
 
     try:
-        spec = get_spec(name)
-    except KeyError as exc:
-        raise UsageError(f"solve: {exc.args[0]}") from None
-    if not spec.is_installed():
-        raise UsageError(f"planner {name!r} is not installed (needs {', '.join(spec.requires)})")
+        installed_spec(name)
+    except PlannerUnavailable as exc:
+        raise UsageError(f"solve: {exc}") from None
     accepted = accepted_options(name)
     for key in options:
         if key not in accepted:

@@ -209,7 +209,7 @@ def _file_instances(directory: str | Path) -> list[_Prepared]:
 
 def _check_planners(spec: SweepSpec) -> dict[str, Any]:
     """Registry specs of the planners; every option is tried on a real constructor call."""
-    from planners.registry import accepted_options, get_spec, make_planner
+    from planners.registry import PlannerUnavailable, accepted_options, installed_spec, make_planner
 
     if not spec.planners:
         raise UsageError("bench: no planner given")
@@ -219,12 +219,9 @@ def _check_planners(spec: SweepSpec) -> dict[str, Any]:
     specs = {}
     for name in dict.fromkeys(spec.planners):
         try:
-            registry_spec = get_spec(name)
-        except KeyError as exc:
-            raise UsageError(f"bench: {exc.args[0]}") from None
-        if not registry_spec.is_installed():
-            needs = ", ".join(registry_spec.requires) or registry_spec.target
-            raise UsageError(f"bench: planner {name!r} is not installed (needs {needs})")
+            registry_spec = installed_spec(name)
+        except PlannerUnavailable as exc:
+            raise UsageError(f"bench: {exc}") from None
         options = dict(spec.options.get(name, {}))
         try:
             accepted = accepted_options(name) | set(registry_spec.defaults)

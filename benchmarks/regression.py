@@ -267,18 +267,16 @@ def refresh(
 ) -> list[str]:
     """Re-record the references of `planners` (default: every installed planner) on `suite`
     and return the changes, one line each. Nothing is written if any plan is invalid."""
-    from planners.registry import get_spec
+    from planners.registry import PlannerUnavailable, installed_spec
 
     path = Path(path)
     old = load_reference(path) if path.exists() else {"planners": {}}
     if planners:
         for name in planners:
             try:
-                spec = get_spec(name)
-            except KeyError as exc:
-                raise UsageError(f"baseline: {exc.args[0]}") from None
-            if not spec.is_installed():
-                raise UsageError(f"baseline: planner {name!r} is not installed")
+                installed_spec(name)
+            except PlannerUnavailable as exc:
+                raise UsageError(f"baseline: {exc}") from None
         names = list(planners)
     else:
         names = installed_planners()

@@ -57,6 +57,22 @@ def get_spec(name: str) -> PlannerSpec:
         raise KeyError(f"unknown planner {name!r} (known: {known})") from None
 
 
+class PlannerUnavailable(LookupError):
+    """An unknown planner, or one whose back end is not installed (one-line message)."""
+
+
+def installed_spec(name: str) -> PlannerSpec:
+    """The spec of a registered planner whose back end is installed."""
+    try:
+        spec = get_spec(name)
+    except KeyError as exc:
+        raise PlannerUnavailable(exc.args[0]) from None
+    if not spec.is_installed():
+        needs = ", ".join(spec.requires) or spec.target
+        raise PlannerUnavailable(f"planner {name!r} is not installed (needs {needs})")
+    return spec
+
+
 def accepted_options(name: str) -> set[str]:
     """Constructor keywords the planner takes (beyond its registry defaults)."""
     import inspect
