@@ -49,75 +49,6 @@ def side_windows(
 
 
 @njit(cache=True)
-def _windows_by_place(k_lo, k_hi, start, goal, lo, hi, active, marks):
-    """Merged windows per place of the compressed chain, sorted by start: flat (lo, hi, ptr),
-    place p owning [ptr[p], ptr[p+1]); segment j is place 2j+1, checkpoint j place 2j.
-
-    A side [k_lo, k_hi] covers the segments between them, the checkpoints strictly inside, and
-    checkpoint 0 / the last checkpoint if it holds the start / the goal. Sides are dealt into
-    places in order of their window's start (a counting sort), then overlapping windows merge
-    (one robot's occupancies of consecutive slices overlap).
-    """
-    size = 2 * len(marks) - 1
-    last = size - 1
-    sides = np.flatnonzero(active)
-    sides = sides[np.argsort(lo[sides])]
-    a = np.empty(len(sides), dtype=np.int64)
-    b = np.empty(len(sides), dtype=np.int64)
-    ptr = np.zeros(size + 1, dtype=np.int64)
-    for i in range(len(sides)):
-        s = sides[i]
-        a[i] = 2 * np.searchsorted(marks, k_lo[s]) + 1
-        b[i] = 2 * np.searchsorted(marks, k_hi[s])
-        for p in range(a[i], b[i]):
-            ptr[p + 1] += 1
-        if start[s]:
-            ptr[1] += 1
-        if goal[s]:
-            ptr[last + 1] += 1
-    for p in range(size):
-        ptr[p + 1] += ptr[p]
-    fill = ptr[:-1].copy()
-    w_lo = np.empty(ptr[size])
-    w_hi = np.empty(ptr[size])
-    for i in range(len(sides)):
-        s = sides[i]
-        for p in range(a[i], b[i]):
-            w_lo[fill[p]], w_hi[fill[p]] = lo[s], hi[s]
-            fill[p] += 1
-        if start[s]:
-            w_lo[fill[0]], w_hi[fill[0]] = lo[s], hi[s]
-            fill[0] += 1
-        if goal[s]:
-            w_lo[fill[last]], w_hi[fill[last]] = lo[s], hi[s]
-            fill[last] += 1
-    # merge overlapping windows inside every place, compacting the arrays
-    n = 0
-    merged_ptr = np.zeros(size + 1, dtype=np.int64)
-    for p in range(size):
-        first = n
-        for w in range(ptr[p], ptr[p + 1]):
-            if n > first and w_lo[w] < w_hi[n - 1]:
-                if w_hi[w] > w_hi[n - 1]:
-                    w_hi[n - 1] = w_hi[w]
-            else:
-                w_lo[n], w_hi[n] = w_lo[w], w_hi[w]
-                n += 1
-        merged_ptr[p + 1] = n
-    return w_lo[:n], w_hi[:n], merged_ptr
-
-
-@njit(cache=True)
-def _window_end(w_lo, w_hi, ptr, p, t):
-    """Latest time a robot that reached place p (a checkpoint) at t may stay there: the next
-    window's start. Reached states are never inside a window."""
-    for w in range(ptr[p], ptr[p + 1]):
-        if w_hi[w] > t:
-            return w_lo[w] if w_lo[w] >= t else t
-    return INF
-
-
-@njit(cache=True)
 def _sort_by_arrival(lo, hi, parent, left_at, arrival, latest):
     """Insertion sort of the states lo..hi-1 by arrival (a checkpoint holds a few)."""
     for i in range(lo + 1, hi):
@@ -133,77 +64,132 @@ def _sort_by_arrival(lo, hi, parent, left_at, arrival, latest):
 
 
 @njit(cache=True)
-def _search(seg_travel, w_lo, w_hi, ptr):
-    """Earliest arrival over (checkpoint, free interval) states of the compressed chain.
+def _grown(values, size):
+    out = np.empty(size, dtype=values.dtype)
+    out[: len(values)] = values
+    return out
+
+
+@njit(cache=True)
+def _checkpoint_window_end(act_lo, act_hi, act_b, act_goal, cnt, c, last, t):
+    """Latest time a robot that reached compressed checkpoint c at t may stay there: the start
+    of the next window of a side strictly containing c (or holding the goal, at the last one).
+    Windows are sorted by start; reached states are never inside one."""
+    for w in range(cnt):
+        if act_b[w] > c or (act_goal[w] and c == last):
+            if act_hi[w] > t:
+                return act_lo[w] if act_lo[w] >= t else t
+    return INF
+
+
+@njit(cache=True)
+def _sweep_search(seg_travel, side_a, side_b, side_lo, side_hi, side_start, side_goal):
+    """Earliest arrival over (checkpoint, free interval) states, sweeping along the chain.
+
+    Side s covers compressed segments side_a[s]..side_b[s]-1 and the checkpoints strictly
+    inside, plus checkpoint 0 if it holds the start and the last one if it holds the goal. The
+    windows of the sides covering the current segment are kept sorted by start; a window that
+    ended before the earliest state's arrival can never matter again (the robot only moves on
+    in time) and is dropped, so the work follows the windows still ahead of the robot.
 
     Returns (failed_at, dep, waited): failed_at = -1 on success, else the compressed segment the
-    robot could not cross (its number of segments: nowhere to park for ever); dep[j] is the
-    departure from checkpoint j and waited[j] whether the robot waited there.
+    robot could not cross (n_seg: nowhere to park for ever); dep[j] is the departure from
+    checkpoint j and waited[j] whether the robot waited there.
     """
     n_seg = len(seg_travel)
+    last = n_seg
+    n_sides = len(side_a)
     dep = np.zeros(n_seg)
     waited = np.zeros(n_seg, dtype=np.bool_)
-    for w in range(ptr[0], ptr[1]):
-        if w_lo[w] < 0.0 < w_hi[w]:  # a planned robot enters a box around the start too soon
-            return 0, dep, waited
-    cap = n_seg + len(w_lo) + 2  # a checkpoint holds at most (its windows + 1) states
+    by_start = np.argsort(side_a, kind="mergesort")
+    act_lo = np.empty(n_sides)
+    act_hi = np.empty(n_sides)
+    act_b = np.empty(n_sides, dtype=np.int64)
+    act_goal = np.empty(n_sides, dtype=np.bool_)
+    cnt = 0
+    nxt_side = 0
+    # checkpoint 0: only the start windows apply
+    latest0 = INF
+    for s in range(n_sides):
+        if side_start[s]:
+            if side_lo[s] < 0.0 < side_hi[s]:  # a planned robot enters too soon: no way out
+                return 0, dep, waited
+            if side_hi[s] > 0.0 and side_lo[s] < latest0:
+                latest0 = side_lo[s] if side_lo[s] >= 0.0 else 0.0
+    cap = 2 * n_seg + 2 * n_sides + 2  # grown below if a checkpoint holds more states
     parent = np.empty(cap, dtype=np.int64)
-    left_at = np.empty(cap)  # departure from the parent's checkpoint
+    left_at = np.empty(cap)
     arrival = np.empty(cap)
-    latest = np.empty(cap)  # latest departure from this state's checkpoint
-    parent[0], left_at[0], arrival[0] = -1, 0.0, 0.0
-    latest[0] = _window_end(w_lo, w_hi, ptr, 0, 0.0)
+    latest = np.empty(cap)
+    parent[0], left_at[0], arrival[0], latest[0] = -1, 0.0, 0.0, latest0
     cur_lo, cur_hi, count = 0, 1, 1
     for j in range(n_seg):
+        earliest = arrival[cur_lo]  # states are sorted by arrival
+        # drop windows of sides that ended at checkpoint j or that are behind the robot
+        keep = 0
+        for w in range(cnt):
+            if act_b[w] > j and act_hi[w] > earliest:
+                act_lo[keep], act_hi[keep] = act_lo[w], act_hi[w]
+                act_b[keep], act_goal[keep] = act_b[w], act_goal[w]
+                keep += 1
+        cnt = keep
+        # add the sides that start here (insertion by window start)
+        while nxt_side < n_sides and side_a[by_start[nxt_side]] == j:
+            s = by_start[nxt_side]
+            nxt_side += 1
+            if side_hi[s] <= earliest:
+                continue
+            k = cnt
+            while k > 0 and act_lo[k - 1] > side_lo[s]:
+                act_lo[k], act_hi[k] = act_lo[k - 1], act_hi[k - 1]
+                act_b[k], act_goal[k] = act_b[k - 1], act_goal[k - 1]
+                k -= 1
+            act_lo[k], act_hi[k], act_b[k], act_goal[k] = (
+                side_lo[s],
+                side_hi[s],
+                side_b[s],
+                side_goal[s],
+            )
+            cnt += 1
+        if count + cnt + 2 > cap:  # the next checkpoint gets at most one state per free gap
+            cap = 2 * (count + cnt + 2)
+            parent = _grown(parent, cap)
+            left_at = _grown(left_at, cap)
+            arrival = _grown(arrival, cap)
+            latest = _grown(latest, cap)
         length = seg_travel[j]
-        w0, w1 = ptr[2 * j + 1], ptr[2 * j + 2]
-        nxt = 2 * j + 2
         new_lo = count
-        if ptr[nxt] == ptr[nxt + 1]:
-            # The next checkpoint is never forbidden: only the earliest arrival there matters.
-            # The earliest feasible departure grows with the arrival, so the first state that
-            # can leave at all gives it.
-            for st in range(cur_lo, cur_hi):
-                d = arrival[st]
-                for w in range(w0, w1):
-                    if w_hi[w] <= d:
+        for st in range(cur_lo, cur_hi):
+            d = arrival[st]  # earliest departure into each free gap, up to latest[st]
+            for w in range(cnt + 1):
+                if w < cnt:
+                    if act_hi[w] <= d:
                         continue
-                    if d + length <= w_lo[w]:
-                        break
-                    d = w_hi[w]
-                if d <= latest[st] and d < INF:  # never "leave at infinity"
-                    parent[count], left_at[count] = st, d
-                    arrival[count], latest[count] = d + length, INF
-                    count += 1
+                    fits = d + length <= act_lo[w]
+                else:
+                    fits = True  # after the last window
+                if d > latest[st] or d == INF:
                     break
-        else:
-            for st in range(cur_lo, cur_hi):
-                d = arrival[st]  # earliest departure into each free gap, up to latest[st]
-                for w in range(w0, w1 + 1):
-                    if w < w1:
-                        if w_hi[w] <= d:
-                            continue
-                        fits = d + length <= w_lo[w]
-                    else:
-                        fits = True  # after the last window
-                    if d > latest[st] or d == INF:
-                        break
-                    if fits:
-                        at = d + length
-                        end = _window_end(w_lo, w_hi, ptr, nxt, at)
-                        k = new_lo  # one state per free interval of the next checkpoint
-                        while k < count and latest[k] != end:
-                            k += 1
-                        if k == count:
-                            parent[k], left_at[k], arrival[k], latest[k] = st, d, at, end
-                            count += 1
-                        elif at < arrival[k]:
-                            parent[k], left_at[k], arrival[k] = st, d, at
-                    if w < w1:
-                        d = w_hi[w]
-            _sort_by_arrival(new_lo, count, parent, left_at, arrival, latest)
+                if fits:
+                    at = d + length
+                    end = _checkpoint_window_end(
+                        act_lo, act_hi, act_b, act_goal, cnt, j + 1, last, at
+                    )
+                    k = new_lo  # one state per free interval of the next checkpoint
+                    while k < count and latest[k] != end:
+                        k += 1
+                    if k == count:
+                        parent[k], left_at[k], arrival[k], latest[k] = st, d, at, end
+                        count += 1
+                    elif at < arrival[k]:
+                        parent[k], left_at[k], arrival[k] = st, d, at
+                    if end == INF:
+                        break  # the next checkpoint is free from here on: later gaps are worse
+                if w < cnt:
+                    d = act_hi[w]
         if count == new_lo:
             return j, dep, waited
+        _sort_by_arrival(new_lo, count, parent, left_at, arrival, latest)
         cur_lo, cur_hi = new_lo, count
     leaf = -1
     for st in range(cur_lo, cur_hi):
@@ -251,8 +237,16 @@ def plan_chain(k_lo, k_hi, start, goal, lo, hi, active, travel):
     for j in range(n_seg):
         for k in range(marks[j], marks[j + 1]):
             seg_travel[j] += travel[k]
-    w_lo, w_hi, ptr = _windows_by_place(k_lo, k_hi, start, goal, lo, hi, active, marks)
-    failed_at, dep_c, waited = _search(seg_travel, w_lo, w_hi, ptr)
+    sel = np.flatnonzero(active)
+    failed_at, dep_c, waited = _sweep_search(
+        seg_travel,
+        np.searchsorted(marks, k_lo[sel]),
+        np.searchsorted(marks, k_hi[sel]),
+        lo[sel],
+        hi[sel],
+        start[sel],
+        goal[sel],
+    )
     dep = np.empty(m)
     if failed_at >= 0:
         return marks[min(failed_at, n_seg)], dep
