@@ -6,6 +6,11 @@ STSF run at a few hundred robots (numbers in the README). These functions are pl
 loops that numba compiles (eagerly, at import, with an on-disk cache); with NUMBA_DISABLE_JIT=1
 they run as ordinary Python.
 
+The search sweeps along the robot's chain keeping only the windows of the sides under the
+robot that still lie ahead of it in time: where everyone crosses one spot (the `crossing`
+family) most windows are behind the robot by the time it gets there (89 % measured at 300
+robots), and building every place's window list up front cost three times as much.
+
 Times are ideal-motion times (DESIGN §6). A window (lo, hi) is open: the robot may not be
 inside the box side during lo < t < hi.
 """
@@ -76,9 +81,8 @@ def _checkpoint_window_end(act_lo, act_hi, act_b, act_goal, cnt, c, last, t):
     of the next window of a side strictly containing c (or holding the goal, at the last one).
     Windows are sorted by start; reached states are never inside one."""
     for w in range(cnt):
-        if act_b[w] > c or (act_goal[w] and c == last):
-            if act_hi[w] > t:
-                return act_lo[w] if act_lo[w] >= t else t
+        if (act_b[w] > c or (act_goal[w] and c == last)) and act_hi[w] > t:
+            return act_lo[w] if act_lo[w] >= t else t
     return INF
 
 
