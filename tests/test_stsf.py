@@ -53,18 +53,22 @@ def brute_force_arrival(problem: Problem, schedule: list, r: int, step: float) -
                 )
     last = len(t.checkpoints[r]) - 1
 
-    def clash(a: float, b: float, lo: float, hi: float) -> bool:
-        return a < hi and b > lo  # closed [a, b] against open (lo, hi)
+    # The windows that constrain moving along segment k and waiting at checkpoint k.
+    on_segment = [[] for _ in range(last + 1)]
+    at_checkpoint = [[] for _ in range(last + 1)]
+    for kl, kh, s, g, lo, hi in forbid:
+        for k in range(last + 1):
+            if kl <= k < kh:
+                on_segment[k].append((lo, hi))
+            if kl < k < kh or (s and k == 0 == kl) or (g and k == kh == last):
+                at_checkpoint[k].append((lo, hi))
 
-    def segment_ok(k, a, b):
-        return not any(kl <= k < kh and clash(a, b, lo, hi) for kl, kh, _, _, lo, hi in forbid)
+    def free(windows, a: float, b: float) -> bool:
+        return not any(a < hi and b > lo for lo, hi in windows)  # closed [a, b] vs open (lo, hi)
 
-    def wait_ok(k, a, b):
-        return not any(
-            (kl < k < kh or (s and k == 0 == kl) or (g and k == kh == last)) and clash(a, b, lo, hi)
-            for kl, kh, s, g, lo, hi in forbid
-        )
-
+    # After the last finite window has closed nothing changes any more: waiting past that
+    # instant cannot open a way that leaving right then does not, so it bounds the search.
+    settled = max((hi for *_, hi in forbid if math.isfinite(hi)), default=0.0) + step
     heap, seen = [(0.0, 0)], set()
     while heap:
         now, k = heapq.heappop(heap)
@@ -73,14 +77,14 @@ def brute_force_arrival(problem: Problem, schedule: list, r: int, step: float) -
             continue
         seen.add(key)
         if k == last:
-            if wait_ok(k, now, 1e12):
+            if free(at_checkpoint[k], now, 1e12):
                 return now
             continue
         length = t.travel[r][k]
-        if segment_ok(k, now, now + length):
+        if free(on_segment[k], now, now + length):
             heapq.heappush(heap, (now + length, k + 1))
         later = (math.floor(now / step + 1e-9) + 1) * step
-        if later < 5e4 and wait_ok(k, now, later):
+        if now < settled and free(at_checkpoint[k], now, later):
             heapq.heappush(heap, (later, k))
     return math.inf
 
@@ -118,7 +122,7 @@ def test_single_robot_planner_matches_brute_force(family, n, seed, data):
         problem.timing.travel[last],
         float(problem.timing.tau[last]),
     )
-    step = 0.1
+    step = 0.2  # coarse enough to keep the grid search to seconds, fine enough to be telling
     brute = brute_force_arrival(problem, schedule, last, step)
     if dep is None:
         assert brute == math.inf, "the exact planner missed a schedule"
