@@ -291,7 +291,9 @@ def _fill_from_result(row: dict, job: Job, instance: Instance, result: PlanResul
         row["response_time"] = rc + ra
     bound = row["lower_bound"]
     if bound is not None and ra > 0:
-        row["gap"] = (ra - bound) / ra
+        gap = (ra - bound) / ra
+        # A bound computed apart from the plan can exceed it by rounding; a real excess stays.
+        row["gap"] = 0.0 if -1e-9 < gap < 0 else gap
 
 
 # ----------------------------------------------------------------------------- isolation
