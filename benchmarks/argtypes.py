@@ -35,7 +35,7 @@ def positive_int(text: str) -> int:
     return _number(text, int, lambda v: v >= 1, ">= 1")
 
 
-def names(text: str) -> list[str]:
+def name_list(text: str) -> list[str]:
     """A non-empty comma-separated list."""
     items = [part.strip() for part in text.split(",") if part.strip()]
     if not items:
@@ -44,7 +44,19 @@ def names(text: str) -> list[str]:
 
 
 def positive_ints(text: str) -> list[int]:
-    return [positive_int(part) for part in names(text)]
+    return [positive_int(part) for part in name_list(text)]
+
+
+def int_ranges(text: str) -> list[int]:
+    """Comma-separated integers and ranges, e.g. "1-3,7"; a leading "-" is a sign."""
+    values: list[int] = []
+    for part in name_list(text):
+        lo, sep, hi = part.partition("-")
+        try:
+            values.extend(range(int(lo), int(hi) + 1) if sep and lo else [int(part)])
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"not an integer or a range a-b: {part!r}") from None
+    return values
 
 
 def key_value(text: str) -> tuple[str, str]:

@@ -12,21 +12,23 @@ import time
 
 from planners.conflicts import build_conflict_model
 
+from .argtypes import positive_int, positive_ints
 from .generate import generate
 from .table import format_table
 
 
 def add_command(sub) -> None:
     p = sub.add_parser("bench-core", help="benchmark conflict-model construction (paper family)")
-    p.add_argument("--seeds", type=int, default=5, help="seeds 1..K (default 5)")
-    p.add_argument("--robots", default="240,1000", help="comma-separated robot counts")
+    p.add_argument("--seeds", type=positive_int, default=5, help="seeds 1..K (default 5)")
+    p.add_argument(
+        "--robots", type=positive_ints, default="240,1000", help="comma-separated robot counts"
+    )
     p.set_defaults(func=run_bench_core)
 
 
 def run_bench_core(args: argparse.Namespace) -> int:
-    counts = [int(x) for x in str(args.robots).split(",") if x.strip()]
     rows = []
-    for n in counts:
+    for n in args.robots:
         times, boxes = [], []
         for seed in range(1, args.seeds + 1):
             instance = generate("paper", n, seed)

@@ -13,6 +13,7 @@ from __future__ import annotations
 import argparse
 import time
 
+from .argtypes import int_ranges, name_list, positive_float, positive_ints
 from .generate import generate
 from .table import format_table
 
@@ -21,11 +22,22 @@ BACKENDS = ("milp", "cpsat")
 
 def add_command(sub) -> None:
     p = sub.add_parser("bench-exact", help="benchmark the exact planners (milp, cpsat)")
-    p.add_argument("--robots", default="12,20,40,80", help="comma-separated robot counts")
-    p.add_argument("--families", default="paper", help="comma-separated families")
-    p.add_argument("--seeds", default="1", help="seeds: comma-separated and/or ranges, e.g. 1-3")
-    p.add_argument("--time-limit", type=float, default=60.0, help="seconds per run (default 60)")
-    p.add_argument("--backends", default=",".join(BACKENDS), help="comma-separated planners")
+    p.add_argument(
+        "--robots", type=positive_ints, default="12,20,40,80", help="comma-separated robot counts"
+    )
+    p.add_argument("--families", type=name_list, default="paper", help="comma-separated families")
+    p.add_argument(
+        "--seeds",
+        type=int_ranges,
+        default="1",
+        help="seeds: comma-separated and/or ranges, e.g. 1-3",
+    )
+    p.add_argument(
+        "--time-limit", type=positive_float, default=60.0, help="seconds per run (default 60)"
+    )
+    p.add_argument(
+        "--backends", type=name_list, default=",".join(BACKENDS), help="comma-separated planners"
+    )
     p.add_argument(
         "--heuristic",
         default=None,
@@ -40,11 +52,8 @@ def run_bench_exact(args: argparse.Namespace) -> int:
     from planners.registry import get_spec, make_planner
     from planners.verify import verify
 
-    heuristic = args.heuristic or _default_heuristic(get_spec)
-    counts = _int_list(args.robots)
-    seeds = _int_list(args.seeds)
-    families = [f.strip() for f in args.families.split(",") if f.strip()]
-    backends = [b.strip() for b in args.backends.split(",") if b.strip()]
+    heuristic = args.heuristic or ("stsf-1" if get_spec("stsf-1").is_installed() else "sequential")
+    counts, seeds, families, backends = args.robots, args.seeds, args.families, args.backends
     ties = {"on": [True], "off": [False], "both": [True, False]}[args.tie_boxes]
     print(f"heuristic: {heuristic}; time limit {args.time_limit:g} s; 1 thread", flush=True)
     rows = []
@@ -78,10 +87,6 @@ def run_bench_exact(args: argparse.Namespace) -> int:
     return 0
 
 
-def _default_heuristic(get_spec) -> str:
-    return "stsf-1" if get_spec("stsf-1").is_installed() else "sequential"
-
-
 def _row(family, n, seed, backend, tie, result, wall, valid) -> list:
     stats = result.stats
     build = stats.get("model_build_seconds", 0.0)
@@ -105,17 +110,3 @@ def _row(family, n, seed, backend, tie, result, wall, valid) -> list:
 
 def _fmt(value: float | None, digits: int) -> str:
     return "" if value is None else f"{value:.{digits}f}"
-
-
-def _int_list(text: str) -> list[int]:
-    values: list[int] = []
-    for part in str(text).split(","):
-        part = part.strip()
-        if not part:
-            continue
-        lo, sep, hi = part.partition("-")
-        if sep and lo:  # a range "a-b"; a leading "-" is a sign
-            values.extend(range(int(lo), int(hi) + 1))
-        else:
-            values.append(int(part))
-    return values

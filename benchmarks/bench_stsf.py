@@ -19,6 +19,7 @@ import time
 from planners.registry import make_planner
 from planners.verify import verify
 
+from .argtypes import name_list, positive_int, positive_ints
 from .generate import FAMILIES, generate
 from .table import format_table
 
@@ -27,11 +28,21 @@ QUALITY_PLANNERS = ("sequential", "stsf-1", "stsf-n")
 
 def add_command(sub) -> None:
     p = sub.add_parser("bench-stsf", help="STSF speed and quality figures (issue 3)")
-    p.add_argument("--seeds", type=int, default=5, help="seeds 1..K (default 5)")
-    p.add_argument("--robots", type=int, default=240, help="size of the stsf-n speed run")
-    p.add_argument("--large", type=int, default=1000, help="size of the stsf-1 speed run")
-    p.add_argument("--families", default=",".join(FAMILIES), help="families of the quality table")
-    p.add_argument("--sizes", default="30,120,240", help="robot counts of the quality table")
+    p.add_argument("--seeds", type=positive_int, default=5, help="seeds 1..K (default 5)")
+    p.add_argument("--robots", type=positive_int, default=240, help="size of the stsf-n speed run")
+    p.add_argument("--large", type=positive_int, default=1000, help="size of the stsf-1 speed run")
+    p.add_argument(
+        "--families",
+        type=name_list,
+        default=",".join(FAMILIES),
+        help="families of the quality table",
+    )
+    p.add_argument(
+        "--sizes",
+        type=positive_ints,
+        default="30,120,240",
+        help="robot counts of the quality table",
+    )
     p.add_argument("--skip-speed", action="store_true", help="only the quality table")
     p.set_defaults(func=run_bench_stsf)
 
@@ -47,7 +58,7 @@ def run_bench_stsf(args: argparse.Namespace) -> int:
     failures = 0
     if not args.skip_speed:
         failures += _speed(args.robots, args.large, seeds)
-    failures += _quality(args.families.split(","), [int(x) for x in args.sizes.split(",")], seeds)
+    failures += _quality(args.families, args.sizes, seeds)
     print(f"\n{'all plans valid, order respected' if failures == 0 else f'{failures} FAILURES'}")
     return 0 if failures == 0 else 1
 

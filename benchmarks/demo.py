@@ -14,6 +14,7 @@ from pathlib import Path
 
 from planners.registry import get_spec
 
+from .argtypes import positive_float, positive_int, positive_ints
 from .harness import SweepSpec, run_sweep
 from .report import write_report
 from .table import format_table
@@ -24,10 +25,14 @@ DEMO_PLANNERS = ("sequential", "stsf-1", "stsf-n", "cpsat", "milp")
 def add_command(sub) -> None:
     p = sub.add_parser("demo", help="the default job: compare every planner on a small suite")
     p.add_argument("-o", "--output", default="stsf-demo", help="output folder (default stsf-demo)")
-    p.add_argument("--robots", default="10,20,40", help="robot counts (default 10,20,40)")
-    p.add_argument("--seeds", type=int, default=3, help="seeds 1..K (default 3)")
-    p.add_argument("--time-limit", type=float, default=10.0, help="per run, s (default 10)")
-    p.add_argument("--jobs", type=int, default=None, help="parallel jobs (default: cores)")
+    p.add_argument(
+        "--robots", type=positive_ints, default="10,20,40", help="robot counts (default 10,20,40)"
+    )
+    p.add_argument("--seeds", type=positive_int, default=3, help="seeds 1..K (default 3)")
+    p.add_argument(
+        "--time-limit", type=positive_float, default=10.0, help="per run, s (default 10)"
+    )
+    p.add_argument("--jobs", type=positive_int, default=None, help="parallel jobs (default: cores)")
     p.set_defaults(func=run_demo)
 
 
@@ -35,7 +40,7 @@ def run_demo(args: argparse.Namespace) -> int:
     out = Path(args.output)
     planners = [p for p in DEMO_PLANNERS if get_spec(p).is_installed()]
     skipped = [p for p in DEMO_PLANNERS if p not in planners]
-    robots = [int(x) for x in str(args.robots).split(",") if x.strip()]
+    robots = args.robots
     print(
         f"stsf demo: paper family, {robots} robots, seeds 1-{args.seeds}, planners "
         f"{', '.join(planners)}; exact ones limited to {args.time_limit:g} s"

@@ -46,7 +46,7 @@ from planners.instance import InputError
 from .argtypes import (
     json_literal,
     key_value,
-    names,
+    name_list,
     nonnegative_float,
     positive_float,
     positive_int,
@@ -601,8 +601,8 @@ def add_command(sub: argparse._SubParsersAction) -> None:
         help="run a benchmark sweep: planners x instances, rows to CSV + JSONL (resumable)",
         description="Run every planner on every instance; re-running the command resumes.",
     )
-    p.add_argument("--planners", type=names, required=True, metavar="A,B,...", help="names")
-    p.add_argument("--family", type=names, metavar="F[,G]", help="families (default paper)")
+    p.add_argument("--planners", type=name_list, required=True, metavar="A,B,...", help="names")
+    p.add_argument("--family", type=name_list, metavar="F[,G]", help="families (default paper)")
     p.add_argument("--robots", type=positive_ints, metavar="N,M,...", help="robot counts")
     p.add_argument("--seeds", type=positive_int, metavar="K", help="seeds 1..K (default 1)")
     p.add_argument(

@@ -32,7 +32,7 @@ from typing import Any
 
 from planners.instance import InputError
 
-from .argtypes import fraction, names, positive_int
+from .argtypes import fraction, name_list, positive_int
 from .cli import UsageError
 from .executors import canonical_json, utc_now
 from .harness import SweepSpec, build_jobs, git_commit, run_sweep
@@ -356,7 +356,7 @@ def add_command(sub: argparse._SubParsersAction) -> None:
         description="Exit 1 when a plan is invalid or R_A regressed beyond the tolerance.",
     )
     p.add_argument("--refresh", action="store_true", help="re-record the references")
-    p.add_argument("--planners", type=names, metavar="A,B,...", help="default: all")
+    p.add_argument("--planners", type=name_list, metavar="A,B,...", help="default: all")
     p.add_argument(
         "--tolerance", type=fraction, default=DEFAULT_TOLERANCE, metavar="REL", help="0.01"
     )

@@ -101,12 +101,12 @@ class ExactPlanner(Planner):
         if gap is not None and not gap >= 0:
             raise ValueError(f"gap must be >= 0 or None, got {gap!r}")
         if heuristic is not None:
-            from planners.registry import get_spec
+            from planners.registry import PlannerUnavailable, installed_spec
 
             try:
-                get_spec(heuristic)
-            except KeyError as exc:
-                raise ValueError(exc.args[0]) from None
+                installed_spec(heuristic)
+            except PlannerUnavailable as exc:
+                raise ValueError(str(exc)) from None
         self.gap = gap
         self.heuristic = heuristic
         self.tie_boxes = bool(tie_boxes)

@@ -57,11 +57,14 @@ def brute_force_arrival(problem: Problem, schedule: list, r: int, step: float) -
     on_segment = [[] for _ in range(last + 1)]
     at_checkpoint = [[] for _ in range(last + 1)]
     for kl, kh, s, g, lo, hi in forbid:
-        for k in range(last + 1):
-            if kl <= k < kh:
-                on_segment[k].append((lo, hi))
-            if kl < k < kh or (s and k == 0 == kl) or (g and k == kh == last):
-                at_checkpoint[k].append((lo, hi))
+        for k in range(kl, kh):
+            on_segment[k].append((lo, hi))
+        for k in range(kl + 1, kh):
+            at_checkpoint[k].append((lo, hi))
+        if s and kl == 0:
+            at_checkpoint[0].append((lo, hi))
+        if g and kh == last:
+            at_checkpoint[last].append((lo, hi))
 
     def free(windows, a: float, b: float) -> bool:
         return not any(a < hi and b > lo for lo, hi in windows)  # closed [a, b] vs open (lo, hi)
