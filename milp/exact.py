@@ -103,8 +103,8 @@ class ExactPlanner(Planner):
         if heuristic is not None:
             from planners.registry import PlannerUnavailable, installed_spec
 
-            try:
-                installed_spec(heuristic)
+            try:  # loading its module here keeps the import out of R_C (DESIGN §10)
+                installed_spec(heuristic).load()
             except PlannerUnavailable as exc:
                 raise ValueError(str(exc)) from None
         self.gap = gap

@@ -27,7 +27,12 @@ import math
 from contextlib import contextmanager
 from typing import Any
 
+import highspy
 import numpy as np
+import pyomo
+import pyomo.environ as pyo
+from pyomo.contrib.solver.common.factory import SolverFactory
+from pyomo.contrib.solver.common.results import SolutionStatus, TerminationCondition
 
 from planners.base import Clock
 
@@ -58,9 +63,6 @@ class MILPPlanner(ExactPlanner):
     solver_name = "highs"
 
     def solver_version(self) -> str:
-        import highspy
-        import pyomo
-
         v = (highspy.HIGHS_VERSION_MAJOR, highspy.HIGHS_VERSION_MINOR, highspy.HIGHS_VERSION_PATCH)
         return f"HiGHS {'.'.join(map(str, v))} via Pyomo {pyomo.version.version}"
 
@@ -72,8 +74,6 @@ class MILPPlanner(ExactPlanner):
         trace: Trace,
         stats: dict[str, Any],
     ) -> SolverOutcome:
-        from pyomo.contrib.solver.common.factory import SolverFactory
-
         t0 = clock.elapsed()
         pyomo_model = build_pyomo_model(model)
         opt = SolverFactory("highs")
@@ -109,8 +109,6 @@ class MILPPlanner(ExactPlanner):
 
 def build_pyomo_model(model: DisjunctiveModel):
     """The Pyomo ConcreteModel of `model` (rules over plain lists: one Python expression per row)."""
-    import pyomo.environ as pyo
-
     rows = model.rows
     m = pyo.ConcreteModel(name="stsf-disjunctive")
     wait_ub = model.wait_ub.tolist()
@@ -153,8 +151,6 @@ def _give_mip_start(opt, pyomo_model, model: DisjunctiveModel, incumbent: Incumb
     columns = getattr(opt, "_pyomo_var_to_solver_var_map", None)
     if highs is None or columns is None:
         return "unavailable in this Pyomo version"
-    import highspy
-
     w = waits_from_schedule(model, incumbent.schedule)
     direction = directions_from_waits(model, w, 1e-9)
     if direction is None:
@@ -230,16 +226,12 @@ def _use_thread_count(threads: int, stats: dict[str, Any]) -> None:
     """Restart HiGHS's global scheduler if this process started it with another count."""
     global _threads_of_process
     if _threads_of_process is not None and _threads_of_process != threads:
-        import highspy
-
         highspy.Highs.resetGlobalScheduler(True)
         stats["highs_scheduler_reset"] = f"{_threads_of_process} -> {threads} threads"
     _threads_of_process = threads
 
 
 def _outcome(results, pyomo_model, model: DisjunctiveModel, stats: dict[str, Any]) -> SolverOutcome:
-    from pyomo.contrib.solver.common.results import SolutionStatus, TerminationCondition
-
     tc = results.termination_condition
     stats["highs_wall_seconds"] = results.timing_info.wall_time
     stats["highs_run_seconds"] = getattr(results.timing_info, "highs_time", None)
