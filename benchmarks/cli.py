@@ -13,25 +13,22 @@ from pathlib import Path
 from typing import Any
 
 from .argtypes import json_literal, key_value, positive_float, positive_int
+from .errors import UsageError
 
 EXIT_OK, EXIT_INVALID, EXIT_USAGE, EXIT_NO_PLAN = 0, 1, 2, 3
 
 # Modules defining further subcommands: each has `add_command(subparsers)`.
 COMMAND_MODULES: tuple[str, ...] = (
-    "benchmarks.bench_core",
-    "benchmarks.bench_exact",
-    "benchmarks.bench_stsf",
-    "benchmarks.demo",
-    "benchmarks.harness",
-    "benchmarks.regression",
-    "benchmarks.report",
-    "benchmarks.animate",
-    "benchmarks.diagram",
+    "stsf.benchmarks.harness.bench_core",
+    "stsf.benchmarks.harness.bench_exact",
+    "stsf.benchmarks.harness.bench_stsf",
+    "stsf.benchmarks.demo",
+    "stsf.benchmarks.harness.sweep",
+    "stsf.benchmarks.harness.regression",
+    "stsf.benchmarks.plots.report",
+    "stsf.benchmarks.plots.animate",
+    "stsf.benchmarks.plots.diagram",
 )
-
-
-class UsageError(Exception):
-    """Bad input or usage: printed as one line, exit code 2."""
 
 
 class _Parser(argparse.ArgumentParser):
@@ -43,7 +40,7 @@ class _Parser(argparse.ArgumentParser):
 
 
 def cmd_generate(args: argparse.Namespace) -> int:
-    from .generate import GenerationError, generate
+    from stsf.benchmarks.instances.generate import GenerationError, generate
 
     params = dict(args.param or [])
     if args.field is not None:
@@ -78,7 +75,12 @@ def planner_options(args: argparse.Namespace) -> dict[str, Any]:
 
 
 def build_planner(name: str, options: dict[str, Any]):
-    from planners.registry import PlannerUnavailable, accepted_options, installed_spec, make_planner
+    from stsf.planners.registry import (
+        PlannerUnavailable,
+        accepted_options,
+        installed_spec,
+        make_planner,
+    )
 
     try:
         installed_spec(name)
@@ -96,8 +98,8 @@ def build_planner(name: str, options: dict[str, Any]):
 
 
 def cmd_solve(args: argparse.Namespace) -> int:
-    from planners.instance import Instance
-    from planners.verify import verify
+    from stsf.planners.instance import Instance
+    from stsf.planners.verify import verify
 
     instance = Instance.load(args.instance)
     planner = build_planner(args.planner, planner_options(args))
@@ -133,9 +135,9 @@ def _fmt(value: float | None) -> str:
 
 
 def cmd_verify(args: argparse.Namespace) -> int:
-    from planners.base import Solution
-    from planners.instance import Instance
-    from planners.verify import verify
+    from stsf.planners.base import Solution
+    from stsf.planners.instance import Instance
+    from stsf.planners.verify import verify
 
     if args.instance == "-" and args.solution == "-":
         raise UsageError("verify: only one of INSTANCE and SOLUTION can be '-'")
@@ -155,7 +157,7 @@ def cmd_verify(args: argparse.Namespace) -> int:
 
 
 def cmd_planners(args: argparse.Namespace) -> int:
-    from planners.registry import get_spec, planner_names
+    from stsf.planners.registry import get_spec, planner_names
 
     for name in planner_names():
         spec = get_spec(name)
@@ -185,7 +187,7 @@ def _add_planner_flags(p: argparse.ArgumentParser) -> None:
 
 
 def build_parser() -> argparse.ArgumentParser:
-    from .generate import FAMILIES
+    from stsf.benchmarks.instances.generate import FAMILIES
 
     parser = _Parser(prog="stsf", description="Path-time coordination of many robots.")
     sub = parser.add_subparsers(dest="command", required=True, parser_class=_Parser)
@@ -234,7 +236,7 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def main(argv: Sequence[str] | None = None) -> int:
-    from planners.instance import InputError
+    from stsf.planners.instance import InputError
 
     try:
         args = build_parser().parse_args(argv)

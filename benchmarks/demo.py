@@ -12,11 +12,11 @@ import argparse
 import statistics
 from pathlib import Path
 
-from planners.registry import get_spec
+from stsf.benchmarks.harness.sweep import SweepSpec, run_sweep
+from stsf.benchmarks.plots.report import write_report
+from stsf.planners.registry import get_spec
 
 from .argtypes import positive_float, positive_int, positive_ints
-from .harness import SweepSpec, run_sweep
-from .report import write_report
 from .table import format_table
 
 DEMO_PLANNERS = ("sequential", "stsf-1", "stsf-n", "cpsat", "milp")

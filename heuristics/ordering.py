@@ -10,8 +10,8 @@ import numpy as np
 from scipy.sparse import coo_matrix
 from scipy.sparse.csgraph import connected_components
 
-from planners.precedence import PrecedenceGraph
-from planners.problem import Problem
+from stsf.planners.precedence import PrecedenceGraph
+from stsf.planners.problem import Problem
 
 
 def estimated_travel_times(problem: Problem) -> np.ndarray:

@@ -15,7 +15,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from planners.problem import Problem
+from stsf.planners.problem import Problem
 
 from .safe_interval import Blocked, forbidden_windows, robot_sides, schedule_within
 

@@ -15,10 +15,10 @@ import time
 
 import numpy as np
 
-from planners.base import Clock, Planner, PlanResult, Status, Termination
-from planners.conflicts import DEFAULT_SLICE_FACTOR
-from planners.problem import Problem
-from planners.timing import violated_boxes
+from stsf.planners.base import Clock, Planner, PlanResult, Status, Termination
+from stsf.planners.conflicts import DEFAULT_SLICE_FACTOR
+from stsf.planners.problem import Problem
+from stsf.planners.timing import violated_boxes
 
 from .ordering import Ancestors, evolve, initial_order, lemma1_predicts_gain, repair
 from .pts import PTS

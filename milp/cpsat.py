@@ -29,9 +29,9 @@ from typing import Any
 import numpy as np
 from ortools.sat.python import cp_model
 
-from planners.base import Clock
-from planners.conflicts import DEFAULT_SLICE_FACTOR
-from planners.problem import Problem
+from stsf.planners.base import Clock
+from stsf.planners.conflicts import DEFAULT_SLICE_FACTOR
+from stsf.planners.problem import Problem
 
 from .exact import POSTPROCESS_RESERVE, ExactPlanner, Incumbent, SolverOutcome, Trace
 from .model import (

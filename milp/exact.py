@@ -22,10 +22,10 @@ from typing import Any
 
 import numpy as np
 
-from planners.base import Clock, Planner, PlanResult, Status, Termination
-from planners.conflicts import DEFAULT_SLICE_FACTOR
-from planners.problem import Problem
-from planners.timing import violated_boxes
+from stsf.planners.base import Clock, Planner, PlanResult, Status, Termination
+from stsf.planners.conflicts import DEFAULT_SLICE_FACTOR
+from stsf.planners.problem import Problem
+from stsf.planners.timing import violated_boxes
 
 from .model import (
     FREE,
@@ -101,7 +101,7 @@ class ExactPlanner(Planner):
         if gap is not None and not gap >= 0:
             raise ValueError(f"gap must be >= 0 or None, got {gap!r}")
         if heuristic is not None:
-            from planners.registry import PlannerUnavailable, installed_spec
+            from stsf.planners.registry import PlannerUnavailable, installed_spec
 
             try:  # loading its module here keeps the import out of R_C (DESIGN §10)
                 installed_spec(heuristic).load()
@@ -181,7 +181,7 @@ class ExactPlanner(Planner):
         self, problem: Problem, clock: Clock, trace: Trace, stats: dict[str, Any]
     ) -> Incumbent | None:
         """The heuristic's plan (or sequential's), retimed to the earliest schedule of its order."""
-        from planners.registry import make_planner
+        from stsf.planners.registry import make_planner
 
         stats["heuristic"] = self.heuristic
         names = [self.heuristic] if self.heuristic is not None else []

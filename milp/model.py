@@ -43,7 +43,7 @@ import numpy as np
 from scipy.sparse import coo_matrix
 from scipy.sparse.csgraph import connected_components
 
-from planners.problem import Problem
+from stsf.planners.problem import Problem
 
 FREE = -1  # direction of a box the solver decides
 I_FIRST, J_FIRST = 0, 1  # direction = the side whose robot clears the box first

@@ -34,7 +34,7 @@ import pyomo.environ as pyo
 from pyomo.contrib.solver.common.factory import SolverFactory
 from pyomo.contrib.solver.common.results import SolutionStatus, TerminationCondition
 
-from planners.base import Clock
+from stsf.planners.base import Clock
 
 from .exact import POSTPROCESS_RESERVE, ExactPlanner, Incumbent, SolverOutcome, Trace
 from .model import I_FIRST, J_FIRST, DisjunctiveModel, directions_from_waits, waits_from_schedule

@@ -3,7 +3,7 @@ interface and registry. Imports nothing from `heuristics`, `milp` or `benchmarks
 
 from .base import Clock, Planner, PlanResult, Solution, Status, Termination
 from .conflicts import ConflictModel, build_conflict_model
-from .instance import InputError, Instance, Robot
+from .instance import InputError, Instance, Robot, load_instance
 from .precedence import PrecedenceGraph
 from .problem import Problem
 from .registry import get_spec, make_planner, planner_names, register
@@ -30,6 +30,7 @@ __all__ = [
     "box_windows",
     "build_conflict_model",
     "get_spec",
+    "load_instance",
     "make_planner",
     "planner_names",
     "realize",

@@ -132,6 +132,11 @@ class Instance:
         return cls.from_dict(read_json(source), name)
 
 
+def load_instance(source: str | Path) -> Instance:
+    """Load and validate an `stsf-instance/1` file (a path, or '-' for standard input)."""
+    return Instance.load(source)
+
+
 # ----------------------------------------------------------------------------- JSON helpers
 
 

@@ -92,33 +92,33 @@ def make_planner(name: str, **options: Any) -> Planner:
 
 register(
     "sequential",
-    "planners.sequential:SequentialPlanner",
+    "stsf.planners.sequential:SequentialPlanner",
     "one robot at a time in a topological order of the precedence graph (upper bound)",
 )
 register(
     "stsf-1",
-    "heuristics.stsf:STSFSingle",
+    "stsf.heuristics.stsf:STSFSingle",
     "STSF: priority-based trajectory scheduling on the initial ordering only",
 )
 register(
     "stsf-n",
-    "heuristics.stsf:STSFAdaptive",
+    "stsf.heuristics.stsf:STSFAdaptive",
     "STSF: ordering evolution with Lemma-1 adaptive stopping (the paper's framework)",
 )
 register(
     "stsf-k",
-    "heuristics.stsf:STSFFixed",
+    "stsf.heuristics.stsf:STSFFixed",
     "STSF: ordering evolution for a fixed number of iterations (--iterations K)",
 )
 register(
     "milp",
-    "milp.pyomo_highs:MILPPlanner",
+    "stsf.milp.pyomo_highs:MILPPlanner",
     "disjunctive MILP in Pyomo, solved by HiGHS (exact)",
     requires=("pyomo", "highspy"),
 )
 register(
     "cpsat",
-    "milp.cpsat:CPSATPlanner",
+    "stsf.milp.cpsat:CPSATPlanner",
     "the same disjunctive model in OR-Tools CP-SAT (exact, integer ticks)",
     requires=("ortools",),
 )

@@ -6,8 +6,8 @@ from __future__ import annotations
 import os
 import time
 
-from planners.base import Clock, Planner, PlanResult, Status, Termination
-from planners.problem import Problem
+from stsf.planners.base import Clock, Planner, PlanResult, Status, Termination
+from stsf.planners.problem import Problem
 
 FAKE_TARGETS = {
     "fake-raise": "tests.fake_planners:RaisingPlanner",

@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 from hypothesis import strategies as st
 
-from planners.instance import Instance, Robot
+from stsf.planners.instance import Instance, Robot
 
 
 def robot(rid: str, path, radius=0.3, vmax=0.15, amax=0.15) -> Robot:

@@ -8,12 +8,12 @@ import numpy as np
 import pytest
 from PIL import Image
 
-from benchmarks import animate, diagram
-from benchmarks.cli import main
-from benchmarks.generate import generate
-from planners.base import PlanResult, Solution, Status, Termination
-from planners.conflicts import build_conflict_model
-from planners.registry import get_spec, make_planner
+from stsf.benchmarks.plots import animate, diagram
+from stsf.benchmarks.cli import main
+from stsf.benchmarks.instances.generate import generate
+from stsf.planners.base import PlanResult, Solution, Status, Termination
+from stsf.planners.conflicts import build_conflict_model
+from stsf.planners.registry import get_spec, make_planner
 
 from .helpers import instance as make_instance
 from .helpers import robot

@@ -8,12 +8,12 @@ import sys
 
 import pytest
 
-from benchmarks.cli import main
+from stsf.benchmarks.cli import main
 
 
 def run(*args, stdin=None):
     return subprocess.run(
-        [sys.executable, "-m", "benchmarks.cli", *args],
+        [sys.executable, "-m", "stsf.benchmarks.cli", *args],
         input=stdin,
         capture_output=True,
         text=True,
@@ -39,9 +39,9 @@ def test_generate_solve_verify_pipeline(tmp_path):
 
 
 def test_verify_rejects_a_colliding_plan(tmp_path, capsys):
-    from planners.base import PlanResult, Status, Termination
-    from planners.instance import Instance
-    from planners.problem import Problem
+    from stsf.planners.base import PlanResult, Status, Termination
+    from stsf.planners.instance import Instance
+    from stsf.planners.problem import Problem
 
     inst_file, sol_file = tmp_path / "i.json", tmp_path / "s.json"
     assert main(["generate", "crossing", "-n", "24", "-o", str(inst_file)]) == 0

@@ -7,9 +7,9 @@ import shapely
 from hypothesis import assume, given, settings
 from hypothesis import strategies as st
 
-from benchmarks.generate import generate
-from planners.conflicts import build_conflict_model
-from planners.geometry import point_at
+from stsf.benchmarks.instances.generate import generate
+from stsf.planners.conflicts import build_conflict_model
+from stsf.planners.geometry import point_at
 
 from .helpers import instance, robot, robot_pairs
 

@@ -14,10 +14,10 @@ import sys
 
 import pytest
 
-from benchmarks.generate import generate
-from planners.base import Status, Termination
-from planners.registry import make_planner
-from planners.verify import verify
+from stsf.benchmarks.instances.generate import generate
+from stsf.planners.base import Status, Termination
+from stsf.planners.registry import make_planner
+from stsf.planners.verify import verify
 
 from .helpers import instance, robot
 
@@ -252,7 +252,7 @@ def test_default_heuristic_is_stsf_1_and_options_are_checked():
 def test_cli_solves_with_an_exact_planner_and_benchmarks_them(tmp_path):
     inst = tmp_path / "inst.json"
     generate("crossing", 4, 1).save(inst)
-    cmd = [sys.executable, "-m", "benchmarks.cli"]
+    cmd = [sys.executable, "-m", "stsf.benchmarks.cli"]
     solved = subprocess.run(
         [*cmd, "solve", str(inst), "-p", "cpsat", "--time-limit", "10",
          "--option", "heuristic=sequential"],

@@ -6,9 +6,9 @@ import numpy as np
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from benchmarks.generate import generate
-from milp.cpsat import ticks_up
-from milp.model import (
+from stsf.benchmarks.instances.generate import generate
+from stsf.milp.cpsat import ticks_up
+from stsf.milp.model import (
     FREE,
     DisjunctiveModel,
     directions_from_waits,
@@ -18,10 +18,10 @@ from milp.model import (
     schedule_from_waits,
     waits_from_schedule,
 )
-from planners.base import Clock
-from planners.problem import Problem
-from planners.registry import make_planner
-from planners.timing import violated_boxes
+from stsf.planners.base import Clock
+from stsf.planners.problem import Problem
+from stsf.planners.registry import make_planner
+from stsf.planners.timing import violated_boxes
 
 from .helpers import instance, robot
 

@@ -5,10 +5,10 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from benchmarks.generate import FAMILIES, GenerationError, generate
-from planners.conflicts import build_conflict_model
-from planners.instance import Instance
-from planners.precedence import PrecedenceGraph
+from stsf.benchmarks.instances.generate import FAMILIES, GenerationError, generate
+from stsf.planners.conflicts import build_conflict_model
+from stsf.planners.instance import Instance
+from stsf.planners.precedence import PrecedenceGraph
 
 CASES = [
     ("paper", {}),

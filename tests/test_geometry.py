@@ -7,7 +7,7 @@ import shapely
 from hypothesis import assume, given, settings
 from hypothesis import strategies as st
 
-from planners.geometry import point_segment_distance, stadium_interval
+from stsf.planners.geometry import point_segment_distance, stadium_interval
 
 from .helpers import points
 

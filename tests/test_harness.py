@@ -11,11 +11,11 @@ import time
 import psutil
 import pytest
 
-from benchmarks.cli import UsageError, main
-from benchmarks.generate import generate
-from benchmarks.harness import SweepSpec, build_jobs, load_results, row_key, run_sweep
-from benchmarks.schema import COLUMNS
-from planners.registry import PlannerSpec, make_planner
+from stsf.benchmarks.cli import UsageError, main
+from stsf.benchmarks.harness.schema import COLUMNS
+from stsf.benchmarks.harness.sweep import SweepSpec, build_jobs, load_results, row_key, run_sweep
+from stsf.benchmarks.instances.generate import generate
+from stsf.planners.registry import PlannerSpec, make_planner
 
 from .fake_planners import FAKE_TARGETS
 
@@ -24,7 +24,7 @@ TINY = {"planners": ["sequential"], "families": ["paper", "crossing"], "robots":
 
 @pytest.fixture
 def fake_planners(monkeypatch):
-    from planners import registry
+    from stsf.planners import registry
 
     for name, target in FAKE_TARGETS.items():
         monkeypatch.setitem(registry._REGISTRY, name, PlannerSpec(name, target, "test planner"))
@@ -42,7 +42,7 @@ def _children_running_jobs() -> list[psutil.Process]:
     found = []
     for child in psutil.Process().children(recursive=True):
         try:
-            if "benchmarks.executors" in " ".join(child.cmdline()):
+            if "stsf.benchmarks.harness.executors" in " ".join(child.cmdline()):
                 found.append(child)
         except psutil.Error:
             pass

@@ -7,7 +7,7 @@ import json
 import numpy as np
 import pytest
 
-from planners.instance import InputError, Instance
+from stsf.planners.instance import InputError, Instance
 
 GOOD_ROBOT = {"id": "r0", "radius": 0.3, "vmax": 0.15, "amax": 0.15, "path": [[0, 0], [5, 0]]}
 

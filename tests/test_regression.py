@@ -11,8 +11,8 @@ import json
 
 import pytest
 
-from benchmarks.cli import main
-from benchmarks.regression import (
+from stsf.benchmarks.cli import main
+from stsf.benchmarks.harness.regression import (
     DEFAULT_TOLERANCE,
     REFERENCE_FILE,
     SUITE,
@@ -24,7 +24,7 @@ from benchmarks.regression import (
     refresh,
     suite_fingerprints,
 )
-from planners.registry import PlannerSpec, get_spec
+from stsf.planners.registry import PlannerSpec, get_spec
 
 from .fake_planners import FAKE_TARGETS
 
@@ -104,7 +104,7 @@ def test_refresh_then_check_catches_a_worse_planner(tmp_path, capsys):
 
 
 def test_refresh_refuses_invalid_plans(tmp_path, monkeypatch):
-    from planners import registry
+    from stsf.planners import registry
 
     target = FAKE_TARGETS["fake-collide"]
     monkeypatch.setitem(registry._REGISTRY, "fake-collide", PlannerSpec("fake-collide", target, ""))

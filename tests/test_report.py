@@ -11,9 +11,9 @@ import numpy as np
 import pytest
 from PIL import Image
 
-from benchmarks import report
-from benchmarks.cli import main
-from benchmarks.schema import COLUMNS
+from stsf.benchmarks.plots import report
+from stsf.benchmarks.cli import main
+from stsf.benchmarks.harness.schema import COLUMNS
 
 FIGURES = ("fig5-response-time", "fig1-tradeoff", "profile-response-time", "profile-actuation-time")
 
@@ -158,7 +158,7 @@ def _check_outputs(out, with_tradeoff=True):
 
 
 def test_report_from_synthetic_and_real_rows(tmp_path, capsys):
-    from benchmarks.harness import SweepSpec, run_sweep
+    from stsf.benchmarks.harness.sweep import SweepSpec, run_sweep
 
     real_csv = tmp_path / "real.csv"
     spec = SweepSpec(planners=["sequential"], robots=[5, 8], seeds=2, time_limit=30)

@@ -6,10 +6,10 @@ import numpy as np
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from benchmarks.generate import generate
-from planners.base import Status, Termination
-from planners.registry import make_planner
-from planners.verify import verify
+from stsf.benchmarks.instances.generate import generate
+from stsf.planners.base import Status, Termination
+from stsf.planners.registry import make_planner
+from stsf.planners.verify import verify
 
 from .helpers import instance, robot
 

@@ -10,15 +10,15 @@ import pytest
 from hypothesis import assume, given, settings
 from hypothesis import strategies as st
 
-from benchmarks.generate import generate
-from heuristics.ordering import evolve, initial_order, lemma1_predicts_gain
-from heuristics.pts import PTS
-from heuristics.safe_interval import earliest_arrival
-from planners.base import Status
-from planners.problem import Problem
-from planners.registry import make_planner
-from planners.timing import box_windows, violated_boxes
-from planners.verify import verify
+from stsf.benchmarks.instances.generate import generate
+from stsf.heuristics.ordering import evolve, initial_order, lemma1_predicts_gain
+from stsf.heuristics.pts import PTS
+from stsf.heuristics.safe_interval import earliest_arrival
+from stsf.planners.base import Status
+from stsf.planners.problem import Problem
+from stsf.planners.registry import make_planner
+from stsf.planners.timing import box_windows, violated_boxes
+from stsf.planners.verify import verify
 
 from .helpers import instance, robot
 

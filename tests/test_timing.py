@@ -6,10 +6,10 @@ import numpy as np
 from hypothesis import assume, given, settings
 from hypothesis import strategies as st
 
-from planners.problem import Problem
-from planners.timing import box_windows, realize, violated_boxes
-from planners.trajectory import evaluate_distance
-from planners.verify import verify
+from stsf.planners.problem import Problem
+from stsf.planners.timing import box_windows, realize, violated_boxes
+from stsf.planners.trajectory import evaluate_distance
+from stsf.planners.verify import verify
 
 from .helpers import instance, robot, robot_pairs
 
@@ -61,7 +61,7 @@ def test_realizer_respects_limits_and_lags_the_ideal_motion(case):
 
 
 def _traj(knots):
-    from planners.trajectory import Trajectory
+    from stsf.planners.trajectory import Trajectory
 
     return Trajectory("r", knots)
 

@@ -6,11 +6,11 @@ import numpy as np
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from planners.geometry import point_at
-from planners.problem import Problem
-from planners.timing import realize
-from planners.trajectory import Trajectory, evaluate_distance
-from planners.verify import verify
+from stsf.planners.geometry import point_at
+from stsf.planners.problem import Problem
+from stsf.planners.timing import realize
+from stsf.planners.trajectory import Trajectory, evaluate_distance
+from stsf.planners.verify import verify
 
 from .helpers import instance, robot, robot_pairs
 

@@ -27,8 +27,8 @@ from typing import Any
 import numpy as np
 from scipy.optimize import linear_sum_assignment
 
-from planners.geometry import point_segment_distance
-from planners.instance import Instance, Robot
+from stsf.planners.geometry import point_segment_distance
+from stsf.planners.instance import Instance, Robot
 
 GENERATOR_VERSION = 1
 # Start/goal-to-path distances within this of r_i + r_j count as touching when the generator
@@ -355,7 +355,7 @@ def _formation(n: int, rng: np.random.Generator, p: FormationParams, allow: bool
 
 
 def _find_cycle(succ: list[set[int]]) -> list[int] | None:
-    from planners.precedence import PrecedenceGraph
+    from stsf.planners.precedence import PrecedenceGraph
 
     edges = np.array([(u, v) for u, vs in enumerate(succ) for v in vs], dtype=np.int64)
     return PrecedenceGraph.from_edges(len(succ), edges.reshape(-1, 2)).find_cycle()

@@ -30,14 +30,14 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-from planners.instance import InputError
+from stsf.benchmarks.argtypes import fraction, name_list, positive_int
+from stsf.benchmarks.errors import UsageError
+from stsf.planners.instance import InputError
 
-from .argtypes import fraction, name_list, positive_int
-from .cli import UsageError
 from .executors import canonical_json, utc_now
-from .harness import SweepSpec, build_jobs, git_commit, run_sweep
+from .sweep import SweepSpec, build_jobs, git_commit, run_sweep
 
-REFERENCE_FILE = Path(__file__).resolve().parent / "baselines" / "reference.json"
+REFERENCE_FILE = Path(__file__).resolve().parents[1] / "baselines" / "reference.json"
 FORMAT = "stsf-baseline/1"
 DEFAULT_TOLERANCE = 0.01
 SUITE: tuple[dict[str, Any], ...] = (
@@ -85,7 +85,7 @@ def instance_fingerprint(instance) -> str:
 
 def suite_fingerprints(suite: Iterable[Mapping[str, Any]]) -> dict[str, str]:
     """Instance name -> fingerprint for every instance of the suite (generated afresh)."""
-    from .generate import generate
+    from stsf.benchmarks.instances.generate import generate
 
     prints = {}
     for group in suite:
@@ -205,7 +205,7 @@ def check(
     progress: bool = False,
 ) -> CheckReport:
     """Rerun the suite for `planners` (default: all in the file) and compare with the file."""
-    from planners.registry import get_spec
+    from stsf.planners.registry import get_spec
 
     data = load_reference(path)
     names = list(planners) if planners else list(data["planners"])
@@ -243,13 +243,13 @@ def check(
 
 
 def installed_planners() -> list[str]:
-    from planners.registry import get_spec, planner_names
+    from stsf.planners.registry import get_spec, planner_names
 
     return [name for name in planner_names() if get_spec(name).is_installed()]
 
 
 def _options_for(name: str) -> dict[str, Any]:
-    from planners.registry import accepted_options, get_spec
+    from stsf.planners.registry import accepted_options, get_spec
 
     wanted = PLANNER_OPTIONS.get(name, {})
     accepted = accepted_options(name) | set(get_spec(name).defaults)
@@ -267,7 +267,7 @@ def refresh(
 ) -> list[str]:
     """Re-record the references of `planners` (default: every installed planner) on `suite`
     and return the changes, one line each. Nothing is written if any plan is invalid."""
-    from planners.registry import PlannerUnavailable, installed_spec
+    from stsf.planners.registry import PlannerUnavailable, installed_spec
 
     path = Path(path)
     old = load_reference(path) if path.exists() else {"planners": {}}

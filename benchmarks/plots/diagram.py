@@ -20,10 +20,10 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
-from planners.base import Solution
-from planners.conflicts import DEFAULT_SLICE_FACTOR, ConflictModel, build_conflict_model
-from planners.instance import InputError, Instance
-from planners.trajectory import Trajectory
+from stsf.planners.base import Solution
+from stsf.planners.conflicts import DEFAULT_SLICE_FACTOR, ConflictModel, build_conflict_model
+from stsf.planners.instance import InputError, Instance
+from stsf.planners.trajectory import Trajectory
 
 from .animate import load_plan, name_mismatch_warning
 
@@ -234,7 +234,7 @@ def add_command(sub) -> None:
 
 
 def run_diagram(args: argparse.Namespace) -> int:
-    from .cli import UsageError
+    from stsf.benchmarks.errors import UsageError
 
     out = Path(args.output)
     if out.suffix.lower() not in (".png", ".svg", ".pdf"):

@@ -29,10 +29,9 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
-from planners.instance import InputError
-
-from .schema import COLUMNS, FLOAT_COLUMNS, INT_COLUMNS, JSON_COLUMNS
-from .table import format_table
+from stsf.benchmarks.harness.schema import COLUMNS, FLOAT_COLUMNS, INT_COLUMNS, JSON_COLUMNS
+from stsf.benchmarks.table import format_table
+from stsf.planners.instance import InputError
 
 if TYPE_CHECKING:
     from matplotlib.axes import Axes
@@ -78,10 +77,10 @@ FIGURE_FILES = {
 def load_rows(path: str | Path) -> list[Row]:
     """Result rows of a CSV or JSONL results file, typed (see `normalize_row`).
 
-    The file is read by the harness's reader (`benchmarks.harness.load_results`), so there is
+    The file is read by the harness's reader (`stsf.benchmarks.harness.sweep.load_results`), so there is
     one parser of the format; raises `InputError` (one line) on bad input or an empty file.
     """
-    from .harness import load_results
+    from stsf.benchmarks.harness.sweep import load_results
 
     rows = load_results(path)
     if not rows:
@@ -918,7 +917,7 @@ def add_command(sub) -> None:
 
 
 def run_report(args: argparse.Namespace) -> int:
-    from .cli import UsageError
+    from stsf.benchmarks.errors import UsageError
 
     out = Path(args.output)
     if out.exists() and not out.is_dir():

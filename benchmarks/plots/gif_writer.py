@@ -13,8 +13,6 @@ from matplotlib.animation import PillowWriter
 from matplotlib.backends.backend_agg import FigureCanvasAgg
 from PIL import Image
 
-from .animate import STATE_COLORS
-
 
 class StillCanvas(FigureCanvasAgg):
     def draw_idle(self, *args, **kwargs) -> None:
@@ -25,9 +23,10 @@ class BlittingPillowWriter(PillowWriter):
     """PillowWriter that grabs a frame by drawing the moving artists over a cached background
     instead of re-rendering the whole figure (ticks, legend, a thousand paths) every frame."""
 
-    def __init__(self, fps: float, background, moving: list) -> None:
+    def __init__(self, fps: float, background, moving: list, swatches: np.ndarray) -> None:
         super().__init__(fps=fps)
         self.background, self.moving = background, moving
+        self.swatches = np.asarray(swatches, dtype=float)[:, :3]  # RGB colours frames will need
         self.palette: Image.Image | None = None
 
     def grab_frame(self, **savefig_kwargs) -> None:
@@ -39,18 +38,18 @@ class BlittingPillowWriter(PillowWriter):
             "RGBA", canvas.get_width_height(), canvas.buffer_rgba(), "raw", "RGBA", 0, 1
         ).convert("RGB")
         if self.palette is None:
-            self.palette = _palette(rgb)
+            self.palette = _palette(rgb, self.swatches)
         # One fixed palette, no dithering: unchanged pixels stay identical between frames, so
         # the GIF stores only what moved (dithering noise would change every pixel).
         self._frames.append(rgb.quantize(palette=self.palette, dither=Image.Dither.NONE))
 
 
-def _palette(first_frame: Image.Image) -> Image.Image:
-    """256 colours: the first frame's own (median cut) plus every disc state blended into the
+def _palette(first_frame: Image.Image, state_colours: np.ndarray) -> Image.Image:
+    """256 colours: the first frame's own (median cut) plus every state colour blended into the
     white background and into the black disc edge, which later frames need once robots move,
     wait or park where frame 0 had none."""
     swatches = []
-    for colour in STATE_COLORS[:, :3]:
+    for colour in state_colours:
         for alpha in np.linspace(0.15, 1.0, 12):
             swatches.append(alpha * colour + (1 - alpha))
             swatches.append(alpha * colour)

@@ -7,7 +7,7 @@ re-run skips every run that already has a row, so a sweep can be interrupted and
 
 Python API (used by the demo and the notebooks)::
 
-    from benchmarks.harness import SweepSpec, run_sweep, load_results
+    from stsf.benchmarks.harness.sweep import SweepSpec, run_sweep, load_results
 
     spec = SweepSpec(planners=["sequential", "stsf-n"], families=["paper"], robots=[10, 20],
                      seeds=3, time_limit=30)
@@ -41,9 +41,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-from planners.instance import InputError
-
-from .argtypes import (
+from stsf.benchmarks.argtypes import (
     json_literal,
     key_value,
     name_list,
@@ -52,7 +50,9 @@ from .argtypes import (
     positive_int,
     positive_ints,
 )
-from .cli import UsageError
+from stsf.benchmarks.errors import UsageError
+from stsf.planners.instance import InputError
+
 from .executors import (
     Job,
     available_cores,
@@ -114,7 +114,7 @@ class _Prepared:
 @functools.cache
 def git_commit() -> str:
     """HEAD of the checkout this code runs from, or '' outside a git checkout."""
-    root = Path(__file__).resolve().parents[1]
+    root = Path(__file__).resolve().parents[2]
     try:
         proc = subprocess.run(
             ["git", "-C", str(root), "rev-parse", "HEAD"],
@@ -134,7 +134,7 @@ def _params_tag(params: Mapping[str, Any]) -> str:
 
 
 def _generated_instances(spec: SweepSpec) -> list[_Prepared]:
-    from .generate import FAMILIES, GenerationError, generate
+    from stsf.benchmarks.instances.generate import FAMILIES, GenerationError, generate
 
     if not spec.families:
         raise UsageError("bench: no family given")
@@ -176,7 +176,7 @@ def _generated_instances(spec: SweepSpec) -> list[_Prepared]:
 
 
 def _file_instances(directory: str | Path) -> list[_Prepared]:
-    from planners.instance import Instance
+    from stsf.planners.instance import Instance
 
     root = Path(directory)
     if not root.is_dir():
@@ -209,7 +209,12 @@ def _file_instances(directory: str | Path) -> list[_Prepared]:
 
 def _check_planners(spec: SweepSpec) -> dict[str, Any]:
     """Registry specs of the planners; every option is tried on a real constructor call."""
-    from planners.registry import PlannerUnavailable, accepted_options, installed_spec, make_planner
+    from stsf.planners.registry import (
+        PlannerUnavailable,
+        accepted_options,
+        installed_spec,
+        make_planner,
+    )
 
     if not spec.planners:
         raise UsageError("bench: no planner given")
@@ -667,7 +672,7 @@ def spec_from_args(args: argparse.Namespace) -> SweepSpec:
 
 def summary_table(rows: Sequence[Mapping[str, Any]]) -> str:
     """Per planner: runs, valid plans, statuses, median R_C / R_A / R_T of the valid ones."""
-    from .table import format_table
+    from stsf.benchmarks.table import format_table
 
     table = []
     for planner in dict.fromkeys(r["planner"] for r in rows):

@@ -52,8 +52,8 @@ from typing import TYPE_CHECKING, Any
 from .schema import COLUMNS
 
 if TYPE_CHECKING:
-    from planners.base import PlanResult
-    from planners.instance import Instance
+    from stsf.planners.base import PlanResult
+    from stsf.planners.instance import Instance
 
 # Libraries whose versions go into every row (`solver_versions`).
 VERSIONED_PACKAGES = ("numpy", "scipy", "shapely", "numba", "pyomo", "highspy", "ortools")
@@ -105,13 +105,13 @@ class Job:
         return cls(**data)
 
     def load_instance(self) -> Instance:
-        from planners.instance import Instance
+        from stsf.planners.instance import Instance
 
         if "file" in self.source:
             return Instance.from_dict(self.source["document"], self.source["file"])
         from dataclasses import replace
 
-        from .generate import generate
+        from stsf.benchmarks.instances.generate import generate
 
         spec = self.source["generate"]
         instance = generate(
@@ -257,7 +257,7 @@ def execute_job(job: Job) -> dict[str, Any]:
 
 
 def _fill_from_result(row: dict, job: Job, instance: Instance, result: PlanResult) -> None:
-    from planners.verify import verify
+    from stsf.planners.verify import verify
 
     stats = result.stats or {}
     rc = _finite(result.computation_time)
@@ -360,7 +360,13 @@ def run_job_isolated(
         job_file.write_text(json.dumps(job.to_dict()))
         with open(err_file, "wb") as err:
             proc = subprocess.Popen(
-                [sys.executable, "-m", "benchmarks.executors", str(job_file), str(row_file)],
+                [
+                    sys.executable,
+                    "-m",
+                    "stsf.benchmarks.harness.executors",
+                    str(job_file),
+                    str(row_file),
+                ],
                 stdin=subprocess.DEVNULL,
                 stdout=err,
                 stderr=err,
@@ -403,7 +409,7 @@ def _child_main(argv: list[str]) -> int:
     if hasattr(signal, "alarm"):  # backstop if the watchdog itself is gone
         signal.alarm(int(math.ceil(job.kill_after)) + ALARM_MARGIN)
     # The hub's imports are process start-up, not part of the job's wall time.
-    for module in ("planners", "planners.verify", "benchmarks.generate"):
+    for module in ("stsf.planners", "stsf.planners.verify", "stsf.benchmarks.instances.generate"):
         importlib.import_module(module)
     row = execute_job(job)
     partial = row_file.with_suffix(".part")
@@ -483,7 +489,7 @@ def import_distributed() -> Any:
     try:
         import distributed
     except ImportError:
-        from .cli import UsageError
+        from stsf.benchmarks.errors import UsageError
 
         raise UsageError(
             "--executor dask needs dask.distributed: pip install 'stsf-toolkit[dask]'"
@@ -511,7 +517,7 @@ class DaskExecutor:
             try:
                 self._client = distributed.Client(self.scheduler, timeout="15s")
             except (OSError, TimeoutError, ValueError) as exc:
-                from .cli import UsageError
+                from stsf.benchmarks.errors import UsageError
 
                 raise UsageError(
                     f"cannot connect to the Dask scheduler {self.scheduler}: {one_line(str(exc))}"
@@ -562,13 +568,13 @@ def make_executor(
 ) -> LocalExecutor | DaskExecutor:
     if name == "local":
         if scheduler:
-            from .cli import UsageError
+            from stsf.benchmarks.errors import UsageError
 
             raise UsageError("--scheduler needs --executor dask")
         return LocalExecutor(workers)
     if name == "dask":
         return DaskExecutor(workers, scheduler)
-    from .cli import UsageError
+    from stsf.benchmarks.errors import UsageError
 
     raise UsageError(f"unknown executor {name!r} (known: local, dask)")
 

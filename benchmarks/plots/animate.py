@@ -20,10 +20,10 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
-from planners.base import Solution
-from planners.geometry import point_at
-from planners.instance import InputError, Instance
-from planners.trajectory import Trajectory, evaluate_distance
+from stsf.planners.base import Solution
+from stsf.planners.geometry import point_at
+from stsf.planners.instance import InputError, Instance
+from stsf.planners.trajectory import Trajectory, evaluate_distance
 
 if TYPE_CHECKING:
     from matplotlib.axes import Axes
@@ -330,7 +330,7 @@ def animate(
         artist.set_animated(True)
     fig.canvas.draw()
     fig.set_layout_engine("none")
-    writer = BlittingPillowWriter(fps, fig.canvas.copy_from_bbox(fig.bbox), moving)
+    writer = BlittingPillowWriter(fps, fig.canvas.copy_from_bbox(fig.bbox), moving, STATE_COLORS)
     anim = FuncAnimation(fig, scene.show, frames=frames, blit=False, repeat=False)
     anim.save(str(out), writer=writer, dpi=dpi)
     return frames
@@ -362,7 +362,7 @@ def add_command(sub) -> None:
 
 
 def run_animate(args: argparse.Namespace) -> int:
-    from .cli import UsageError
+    from stsf.benchmarks.errors import UsageError
 
     out = Path(args.output)
     if out.suffix.lower() != ".gif":
