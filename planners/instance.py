@@ -15,6 +15,9 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
+import shapely
+
+from .obstacles import clearance_violations, obstacles_to_list, parse_obstacles
 
 INSTANCE_FORMAT = "stsf-instance/1"
 
@@ -84,11 +87,13 @@ def _cumulative_length(path: np.ndarray) -> np.ndarray:
 
 @dataclass(frozen=True, eq=False)
 class Instance:
-    """A named list of robots plus free-form metadata (family, seed, generator parameters)."""
+    """A named list of robots plus free-form metadata (family, seed, generator parameters) and
+    static obstacles (shapely polygons) that every robot's path keeps its radius away from."""
 
     name: str
     robots: tuple[Robot, ...]
     meta: dict[str, Any] = field(default_factory=dict)
+    obstacles: tuple[shapely.Polygon, ...] = ()
 
     @property
     def n(self) -> int:
@@ -110,12 +115,22 @@ class Instance:
         return max(r.min_travel_time() for r in self.robots)
 
     def to_dict(self) -> dict[str, Any]:
-        return {
+        data: dict[str, Any] = {
             "format": INSTANCE_FORMAT,
             "name": self.name,
             "robots": [r.to_dict() for r in self.robots],
-            "meta": self.meta,
         }
+        if self.obstacles:
+            data["obstacles"] = obstacles_to_list(self.obstacles)
+        data["meta"] = self.meta
+        return data
+
+    def check_obstacles(self, source: str = "<instance>") -> None:
+        """Raise `InputError` (naming `source`, the robot and the point) if a path comes closer
+        to an obstacle than its robot's radius."""
+        found = clearance_violations(self, limit=1)
+        if found:
+            raise InputError(f"{source}: {found[0].describe(self)}")
 
     @classmethod
     def from_dict(cls, data: Any, source: str = "<instance>") -> Instance:
@@ -209,7 +224,10 @@ def _parse_instance(data: Any, source: str) -> Instance:
         seen[robot.id] = k
         robots.append(robot)
     _check_endpoint_overlaps(robots, fail)
-    return Instance(name=name, robots=tuple(robots), meta=meta)
+    obstacles = parse_obstacles(data["obstacles"], fail) if "obstacles" in data else ()
+    instance = Instance(name=name, robots=tuple(robots), meta=meta, obstacles=obstacles)
+    instance.check_obstacles(source)
+    return instance
 
 
 def _number(rd: dict, key: str, where: str, fail) -> float:

@@ -1,6 +1,7 @@
 """The verifier (DESIGN §11): independent of the conflict model and of every planner.
 
-It checks the kinematics of every trajectory and, for every pair whose paths come within
+It checks that every path keeps its robot's radius from every obstacle (robots stay on their
+paths, so this static check is exact), the kinematics of every trajectory and, for every pair whose paths come within
 r_i + r_j, that the robots never come closer than r_i + r_j in *continuous* time. The clearance
 f(t) = |p_i(t) - p_j(t)| - (r_i + r_j) is Lipschitz with constant L = (max speed of i) + (max speed
 of j), so a sample f(t_k) >= -tol proves f >= -tol - ... on [t_k, t_k + (f(t_k) + tol) / L]; the
@@ -18,6 +19,7 @@ import shapely
 
 from .base import Solution
 from .instance import Instance
+from .obstacles import clearance_violations
 from .trajectory import Trajectory
 
 DEFAULT_TOL = 1e-6
@@ -67,6 +69,8 @@ def verify(
         report.valid = False
         return report
 
+    for violation in clearance_violations(instance, limit=MAX_ERRORS):
+        report.errors.append(violation.describe(instance))
     by_id = _match_ids(instance, trajectories, report.errors)
     if by_id is None:
         report.valid = False

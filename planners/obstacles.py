@@ -1,0 +1,118 @@
+"""Static obstacles of an instance: polygons that no robot disc may touch.
+
+`stsf-instance/1` holds them in an optional field `obstacles`: a list of polygons, each a list of
+rings `[[x, y], ...]`, the first the outer boundary and the rest holes (GeoJSON Polygon
+coordinates; a ring may be given closed or open). Robots never leave their paths, so a robot is
+clear of every obstacle at every time exactly when its path keeps a distance of at least its
+radius from every obstacle: a static check, done once when an instance is loaded and again by
+the verifier. Spatial queries use shapely (an STRtree over the polygons, `dwithin`, exact
+`distance`), never an all-pairs loop.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass
+from typing import TYPE_CHECKING, Any
+
+import numpy as np
+import shapely
+
+if TYPE_CHECKING:
+    from .instance import Instance
+
+# A path may touch an obstacle's inflated boundary up to this rounding slack (metres): paths
+# through cell centres sit exactly at a multiple of the cell size from blocked cells.
+CLEARANCE_TOL = 1e-9
+
+
+@dataclass(frozen=True)
+class ClearanceViolation:
+    robot: int  # index into instance.robots
+    obstacle: int  # index into instance.obstacles
+    point: tuple[float, float]  # point of the path closest to the obstacle
+    distance: float  # distance from the path to the obstacle
+
+    def describe(self, instance: Instance) -> str:
+        r = instance.robots[self.robot]
+        x, y = self.point
+        return (
+            f"robots[{self.robot}] (id {r.id!r}): path at ({x:.6g}, {y:.6g}) is {self.distance:.6g} m "
+            f"from obstacles[{self.obstacle}], less than its radius {r.radius:.6g} m"
+        )
+
+
+def parse_obstacles(raw: Any, fail: Callable[[str], Exception]) -> tuple[shapely.Polygon, ...]:
+    """Polygons of the `obstacles` field; `fail(message)` builds the error to raise."""
+    if not isinstance(raw, list):
+        raise fail("field 'obstacles' must be a list of polygons (lists of rings)")
+    polygons = []
+    for k, rings in enumerate(raw):
+        where = f"obstacles[{k}]"
+        if not isinstance(rings, list) or not rings:
+            raise fail(f"{where}: must be a non-empty list of rings [[x, y], ...]")
+        coords = [_ring(ring, f"{where}[{m}]", fail) for m, ring in enumerate(rings)]
+        polygon = shapely.Polygon(coords[0], coords[1:])
+        if not polygon.is_valid:
+            reason = shapely.is_valid_reason(polygon)
+            raise fail(f"{where}: not a valid polygon ({reason})")
+        if polygon.is_empty or not polygon.area > 0:
+            raise fail(f"{where}: the polygon is empty (zero area)")
+        polygons.append(polygon)
+    return tuple(polygons)
+
+
+def _ring(ring: Any, where: str, fail) -> np.ndarray:
+    if not isinstance(ring, list):
+        raise fail(f"{where}: a ring must be a list of points [x, y]")
+    points = []
+    for p, pt in enumerate(ring):
+        if (
+            not isinstance(pt, list | tuple)
+            or len(pt) != 2
+            or any(isinstance(c, bool) or not isinstance(c, int | float) for c in pt)
+        ):
+            raise fail(f"{where}[{p}]: must be a pair of numbers [x, y], got {pt!r}")
+        if not all(math.isfinite(float(c)) for c in pt):
+            raise fail(f"{where}[{p}]: must be finite, got {pt!r}")
+        points.append((float(pt[0]), float(pt[1])))
+    if len(points) >= 2 and points[0] == points[-1]:
+        points.pop()  # closed as in GeoJSON
+    if len(set(points)) < 3:
+        raise fail(f"{where}: a ring needs at least 3 distinct points")
+    return np.asarray(points)
+
+
+def obstacles_to_list(polygons: Sequence[shapely.Polygon]) -> list[list[list[list[float]]]]:
+    """GeoJSON Polygon coordinates (closed rings) of every obstacle."""
+
+    def ring(coords) -> list[list[float]]:
+        return [[float(x), float(y)] for x, y in np.asarray(coords)[:, :2]]
+
+    return [[ring(p.exterior.coords), *(ring(h.coords) for h in p.interiors)] for p in polygons]
+
+
+def clearance_violations(instance: Instance, limit: int | None = None) -> list[ClearanceViolation]:
+    """Robots whose path comes closer to an obstacle than the robot's radius."""
+    obstacles = instance.obstacles
+    if not obstacles:
+        return []
+    paths = shapely.linestrings([r.path for r in instance.robots])
+    radii = np.array([r.radius for r in instance.robots])
+    tree = shapely.STRtree(obstacles)
+    robot, obstacle = tree.query(paths, predicate="dwithin", distance=radii)
+    if len(robot) == 0:
+        return []
+    dist = shapely.distance(paths[robot], np.asarray(obstacles, dtype=object)[obstacle])
+    bad = np.flatnonzero(dist < radii[robot] - CLEARANCE_TOL)
+    bad = bad[np.lexsort((obstacle[bad], robot[bad]))]
+    if limit is not None:
+        bad = bad[:limit]
+    found = []
+    for k in bad:
+        r, o = int(robot[k]), int(obstacle[k])
+        line = shapely.shortest_line(paths[r], obstacles[o])
+        x, y = line.coords[0]
+        found.append(ClearanceViolation(r, o, (float(x), float(y)), float(dist[k])))
+    return found
