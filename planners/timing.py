@@ -122,10 +122,19 @@ def realize(checkpoints: np.ndarray, dep: np.ndarray, vmax: float, tau: float) -
     times[2::2], pos[2::2] = arr, checkpoints[1:]
     keep = np.ones(len(times), dtype=bool)
     keep[1:] = np.diff(times) > 0.0
+    # Only where the ideal speed changes (a wait begins or ends) does the real acceleration
+    # change: a checkpoint passed without waiting is no breakpoint of d*, so it makes no knot.
+    # (Map paths have hundreds of checkpoints; this keeps solution files small.)
+    through = np.zeros(len(times), dtype=bool)
+    through[2:-1:2] = arr[:-1] == dep[1:]  # arrival at c[k+1] and departure from it coincide
+    through[3::2] = through[2:-1:2]
+    keep &= ~through
     times, pos = times[keep], pos[keep]
     end = times[-1] + tau
 
-    knots_t = np.unique(np.concatenate([times, times + tau]))
+    # t = 0 is a kink of d* only if the robot leaves at once (d* = 0 before, and while it waits).
+    kinks = times if pos[1] > 0.0 or len(times) < 2 else times[1:]
+    knots_t = np.unique(np.concatenate([times, kinks + tau]))
     knots_t = _merge_close(knots_t)
     ideal_now = np.interp(knots_t, times, pos, left=0.0, right=pos[-1])
     ideal_before = np.interp(knots_t - tau, times, pos, left=0.0, right=pos[-1])

@@ -44,6 +44,38 @@ def ideal_schedules(draw):
 
 @settings(max_examples=300, deadline=None)
 @given(ideal_schedules())
+def test_realizer_emits_knots_only_where_the_acceleration_changes(case):
+    """Compact solutions: a checkpoint passed without waiting makes no knot, and the knots left
+    describe the same motion as the dense realization (every ideal breakpoint a knot)."""
+    checkpoints, dep, vmax, amax = case
+    tau = vmax / amax
+    knots = realize(checkpoints, dep, vmax, tau)
+    t, v = knots[:, 0], knots[:, 2]
+    acc = np.diff(v) / np.diff(t)
+    assert np.all(np.abs(np.diff(acc)) > 1e-6 * amax)  # every interior knot is a kink
+    waits = np.count_nonzero(
+        dep - np.concatenate([[0.0], (dep + np.diff(checkpoints) / vmax)[:-1]]) > 0
+    )
+    assert len(knots) <= 4 * (waits + 1)
+    dense_t = np.linspace(0, t[-1], 2001)
+    ideal = ideal_distance(checkpoints, dep, vmax, dense_t)
+    lagged = ideal_distance(checkpoints, dep, vmax, dense_t - tau)
+    d = evaluate_distance(knots, dense_t)
+    assert np.all(d <= ideal + 1e-9) and np.all(d >= lagged - 1e-9)
+
+
+def test_a_robot_that_never_waits_has_four_knots():
+    checkpoints = np.cumsum(np.concatenate([[0.0], np.full(200, 0.37)]))
+    vmax, tau = 0.8, 1.6
+    dep = np.concatenate([[0.0], np.cumsum(np.diff(checkpoints) / vmax)[:-1]])
+    knots = realize(checkpoints, dep, vmax, tau)
+    assert len(knots) == 4
+    assert np.allclose(knots[1], [tau, 0.5 * vmax * tau, vmax])
+    assert np.allclose(knots[-1], [checkpoints[-1] / vmax + tau, checkpoints[-1], 0.0])
+
+
+@settings(max_examples=300, deadline=None)
+@given(ideal_schedules())
 def test_realizer_respects_limits_and_lags_the_ideal_motion(case):
     checkpoints, dep, vmax, amax = case
     tau = vmax / amax
