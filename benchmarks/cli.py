@@ -157,12 +157,26 @@ def cmd_verify(args: argparse.Namespace) -> int:
 
 
 def cmd_planners(args: argparse.Namespace) -> int:
-    from stsf.planners.registry import get_spec, planner_names
+    """Built-in planners, then plugins (entry points `stsf.planners`), then rejected plugins.
 
+    A plugin is imported here to tell whether it works: one that does not is listed as not
+    installed with its error. Exit code 0 whatever the plugins do."""
+    from stsf.planners.registry import get_spec, planner_names, rejected_plugins
+
+    lines = []
     for name in planner_names():
         spec = get_spec(name)
-        state = "installed" if spec.is_installed() else "not installed"
-        print(f"{name:<12} {state:<14} {spec.description}")
+        reason = spec.unavailable()
+        if reason is None:
+            lines.append((name, "installed", spec.summary()))
+        elif spec.is_plugin:
+            lines.append((name, "not installed", f"plugin {spec.distribution}: {reason}"))
+        else:
+            lines.append((name, "not installed", f"{spec.description} ({reason})"))
+    lines += [(r.name, "rejected", r.reason) for r in rejected_plugins()]
+    width = max([12, *(len(name) for name, _, _ in lines)])
+    for name, state, text in lines:
+        print(f"{name:<{width}} {state:<14} {text}")
     return EXIT_OK
 
 
@@ -187,9 +201,11 @@ def _add_planner_flags(p: argparse.ArgumentParser) -> None:
 
 
 def build_parser() -> argparse.ArgumentParser:
+    from stsf import __version__
     from stsf.benchmarks.instances.generate import FAMILIES
 
     parser = _Parser(prog="stsf", description="Path-time coordination of many robots.")
+    parser.add_argument("--version", action="version", version=f"stsf {__version__}")
     sub = parser.add_subparsers(dest="command", required=True, parser_class=_Parser)
 
     g = sub.add_parser("generate", help="generate an instance (stsf-instance/1)")
