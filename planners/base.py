@@ -146,7 +146,7 @@ class Solution:
         if data.get("format") != SOLUTION_FORMAT:
             raise fail(f"field 'format' must be {SOLUTION_FORMAT!r}, got {data.get('format')!r}")
         try:
-            status = Status(data.get("status"))
+            status = Status(data.get("status", ""))
         except ValueError:
             raise fail(f"field 'status' must be one of {[s.value for s in Status]}") from None
         times = {}
@@ -231,7 +231,7 @@ class Planner(ABC):
     planner's plan (a warm start, a horizon) calls that planner's `solve` on the same `Problem`.
     """
 
-    name: ClassVar[str] = ""
+    name: str = ""  # the registry name; make_planner and the harness set it per instance
     requires: ClassVar[tuple[str, ...]] = ()  # importable modules the back end needs
     exact: ClassVar[bool] = False  # proves optimality / infeasibility
 

@@ -45,7 +45,7 @@ class ConflictModel:
     slice_factor: float
     eps: float
     build_seconds: float = 0.0
-    _boxes_of: tuple[np.ndarray, np.ndarray] = field(default=None, repr=False)
+    _boxes_of: tuple[np.ndarray, np.ndarray] | None = field(default=None, repr=False)
 
     @property
     def n_boxes(self) -> int:
@@ -53,6 +53,7 @@ class ConflictModel:
 
     def boxes_of(self, r: int) -> tuple[np.ndarray, np.ndarray]:
         """(box indices, side of robot r in each) for every box involving robot r."""
+        assert self._boxes_of is not None, "built by build_conflict_model"
         ptr, entries = self._boxes_of
         e = entries[ptr[r] : ptr[r + 1]]
         return e >> 1, e & 1

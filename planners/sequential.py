@@ -9,6 +9,8 @@ of generated instances and the upper-bound baseline.
 
 from __future__ import annotations
 
+import numpy as np
+
 from .base import Clock, Planner, PlanResult, Status, Termination
 from .problem import Problem
 from .timing import violated_boxes
@@ -30,11 +32,11 @@ class SequentialPlanner(Planner):
                 stats={**stats, "cycle": [instance.robots[r].id for r in cycle]},
                 message=f"the precedence graph has a cycle: {names}",
             )
-        schedule = [None] * instance.n
-        clock = 0.0
+        schedule: list[np.ndarray] = [np.empty(0)] * instance.n  # every entry is set below
+        parked = 0.0  # when the previous robot has parked
         for r in order:
-            schedule[r] = problem.timing.no_wait(r, clock)
-            clock = problem.timing.arrival(r, schedule[r])
+            schedule[r] = problem.timing.no_wait(r, parked)
+            parked = problem.timing.arrival(r, schedule[r])
         broken = violated_boxes(problem.conflicts, problem.timing, schedule)
         if len(broken):  # cannot happen on an acyclic graph; never hand out a bad plan
             return PlanResult(

@@ -167,7 +167,7 @@ def available_cores() -> int:
         return os.cpu_count() or 1
 
 
-def one_line(text: str, limit: int = 500) -> str:
+def one_line(text: object, limit: int = 500) -> str:
     """Messages go into CSV cells: one physical line per row keeps resume's repair simple."""
     flat = " ".join(str(text).split())
     return flat if len(flat) <= limit else flat[: limit - 3] + "..."
@@ -508,8 +508,8 @@ class DaskExecutor:
     def __init__(self, workers: int, scheduler: str | None = None) -> None:
         self.workers = max(1, int(workers))
         self.scheduler = scheduler
-        self._client = None
-        self._cluster = None
+        self._client: Any = None  # distributed.Client / LocalCluster (optional dependency)
+        self._cluster: Any = None
 
     def __enter__(self) -> DaskExecutor:
         distributed = import_distributed()

@@ -39,7 +39,7 @@ from collections import Counter
 from collections.abc import Callable, Iterable, Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any
+from typing import Any, TextIO
 
 from stsf.benchmarks.argtypes import (
     json_literal,
@@ -410,7 +410,8 @@ class ResultStore:
         self.jsonl_path = self.csv_path.with_suffix(".jsonl")
         self.rows: list[dict] = []
         self._rewrite = False
-        self._csv = self._jsonl = None
+        self._csv: TextIO | None = None
+        self._jsonl: TextIO | None = None
 
     def load(self) -> list[dict]:
         """Read existing rows (nothing is written yet)."""
@@ -472,6 +473,7 @@ class ResultStore:
             fh.write(_jsonl_row(row) + "\n")
 
     def append(self, row: Mapping[str, Any]) -> None:
+        assert self._csv is not None and self._jsonl is not None, "open() the store first"
         csv.writer(self._csv, lineterminator="\n").writerow([_cell(row.get(c)) for c in COLUMNS])
         self._csv.flush()
         self._jsonl.write(_jsonl_row(row) + "\n")
@@ -544,7 +546,7 @@ def run_sweep(
         return [finished[job.key] for job in job_list]
     runner = make_executor(executor, min(workers, len(todo)), scheduler)
     counts: Counter[str] = Counter()
-    bar = None
+    bar: Any = None  # the tqdm bar, created before the first row arrives
 
     def record(row: dict[str, Any]) -> None:
         if store is not None:

@@ -218,7 +218,9 @@ def _default_field(n: int, field_side: float | None) -> float:
 # ----------------------------------------------------------------------------- families
 
 
-def _paper(n: int, rng: np.random.Generator, p: PaperParams, allow: bool) -> list[Robot]:
+def _paper(
+    n: int, rng: np.random.Generator, p: PaperParams, allow: bool
+) -> tuple[list[Robot], dict[str, Any]]:
     side = _default_field(n, p.field)
     margin = p.radius[1]
     builder = _Builder(p, allow)
@@ -297,13 +299,15 @@ def _text_points(text: str, n: int) -> np.ndarray:
                                 y = (6 - row) * scale + (scale - 1 - dy)
                                 cells.append((x, y))
         if len(cells) >= n:
-            cells = np.array(sorted(set(cells)), dtype=float)
-            pick = np.round(np.linspace(0, len(cells) - 1, n)).astype(int)
-            return cells[pick]
+            points = np.array(sorted(set(cells)), dtype=float)
+            pick = np.round(np.linspace(0, len(points) - 1, n)).astype(int)
+            return points[pick]
     raise GenerationError(f"formation text {text!r} cannot hold {n} robots")
 
 
-def _formation(n: int, rng: np.random.Generator, p: FormationParams, allow: bool) -> list[Robot]:
+def _formation(
+    n: int, rng: np.random.Generator, p: FormationParams, allow: bool
+) -> tuple[list[Robot], dict[str, Any]]:
     pattern = _pattern_points(p, n)
     extent = float(np.max(np.abs(pattern))) * 2.0 + 4.0 * p.radius[1]
     side = _default_field(n, p.field)
@@ -361,7 +365,9 @@ def _find_cycle(succ: list[set[int]]) -> list[int] | None:
     return PrecedenceGraph.from_edges(len(succ), edges.reshape(-1, 2)).find_cycle()
 
 
-def _crossing(n: int, rng: np.random.Generator, p: CrossingParams, allow: bool) -> list[Robot]:
+def _crossing(
+    n: int, rng: np.random.Generator, p: CrossingParams, allow: bool
+) -> tuple[list[Robot], dict[str, Any]]:
     spacing = 2.0 * (2.0 * p.radius[1] + p.clearance)  # goals fall between two starts
     ring = max(n * spacing / (2 * math.pi), 3.0 * spacing)
     step = 2 * math.pi / n
@@ -379,7 +385,9 @@ def _crossing(n: int, rng: np.random.Generator, p: CrossingParams, allow: bool) 
     return builder.robots, {"circle_radius": ring}
 
 
-def _corridor(n: int, rng: np.random.Generator, p: CorridorParams, allow: bool) -> list[Robot]:
+def _corridor(
+    n: int, rng: np.random.Generator, p: CorridorParams, allow: bool
+) -> tuple[list[Robot], dict[str, Any]]:
     blocks = p.blocks if p.blocks is not None else max(3, math.ceil(math.sqrt(n / 4.0)))
     half = p.lane / 2.0
     size = blocks * p.block
@@ -425,6 +433,7 @@ def _coerce(params_cls: type, overrides: dict[str, Any]):
                 f"unknown parameter {key!r} for this family (known: {', '.join(fields)})"
             )
         default = defaults[key]
+        value: tuple[float, ...] | str | int | float
         try:
             if isinstance(default, tuple):
                 parts = raw.split(",") if isinstance(raw, str) else list(raw)
