@@ -120,15 +120,17 @@ def realize(checkpoints: np.ndarray, dep: np.ndarray, vmax: float, tau: float) -
     times[0], pos[0] = 0.0, 0.0
     times[1::2], pos[1::2] = dep, checkpoints[:-1]
     times[2::2], pos[2::2] = arr, checkpoints[1:]
-    keep = np.ones(len(times), dtype=bool)
-    keep[1:] = np.diff(times) > 0.0
     # Only where the ideal speed changes (a wait begins or ends) does the real acceleration
     # change: a checkpoint passed without waiting is no breakpoint of d*, so it makes no knot.
     # (Map paths have hundreds of checkpoints; this keeps solution files small.)
     through = np.zeros(len(times), dtype=bool)
     through[2:-1:2] = arr[:-1] == dep[1:]  # arrival at c[k+1] and departure from it coincide
     through[3::2] = through[2:-1:2]
-    keep &= ~through
+    times, pos = times[~through], pos[~through]
+    # Then drop repeated times (a departure at t = 0, checkpoints closer than rounding): only
+    # after the pass-throughs, or a wait right behind a vanishing segment would lose its start.
+    keep = np.ones(len(times), dtype=bool)
+    keep[1:] = np.diff(times) > 0.0
     times, pos = times[keep], pos[keep]
     end = times[-1] + tau
 

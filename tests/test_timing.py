@@ -23,8 +23,11 @@ def ideal_distance(checkpoints, dep, vmax, t):
 
 
 @st.composite
-def ideal_schedules(draw):
-    gaps = draw(st.lists(st.floats(1e-6, 5.0), min_size=1, max_size=8))
+def ideal_schedules(draw, vanishing: bool = True):
+    # 1e-15: checkpoints that coincide up to rounding (box ends of neighbouring slices)
+    gap = st.floats(1e-6, 5.0) | st.just(1e-15) if vanishing else st.floats(1e-6, 5.0)
+    gaps = draw(st.lists(gap, min_size=1, max_size=8))
+    assume(sum(gaps) > 1e-6)
     checkpoints = np.concatenate([[0.0], np.cumsum(gaps)])
     waits = np.array(
         draw(
@@ -43,7 +46,7 @@ def ideal_schedules(draw):
 
 
 @settings(max_examples=300, deadline=None)
-@given(ideal_schedules())
+@given(ideal_schedules(vanishing=False))  # a 1e-15 m drive may leave a knot of no consequence
 def test_realizer_emits_knots_only_where_the_acceleration_changes(case):
     """Compact solutions: a checkpoint passed without waiting makes no knot, and the knots left
     describe the same motion as the dense realization (every ideal breakpoint a knot)."""
@@ -62,6 +65,20 @@ def test_realizer_emits_knots_only_where_the_acceleration_changes(case):
     lagged = ideal_distance(checkpoints, dep, vmax, dense_t - tau)
     d = evaluate_distance(knots, dense_t)
     assert np.all(d <= ideal + 1e-9) and np.all(d >= lagged - 1e-9)
+
+
+def test_a_wait_behind_a_vanishing_segment_keeps_its_knots():
+    """Found by stsf-lns on a map: a robot passes checkpoint 1 and waits at checkpoint 2, which
+    lies 1e-15 m further on; dropping the pass-through and then the repeated time removed the
+    start of the wait, and the realized robot drove slowly through it instead."""
+    checkpoints = np.array([0.0, 2.0, 2.0 + 1e-15, 4.0])
+    vmax, tau = 1.0, 1.0
+    dep = np.array([0.0, 2.0, 5.0])  # passes c[1] at t = 2, waits at c[2] until t = 5
+    knots = realize(checkpoints, dep, vmax, tau)
+    t = np.linspace(0, knots[-1, 0], 4001)
+    d = evaluate_distance(knots, t)
+    assert np.all(d >= ideal_distance(checkpoints, dep, vmax, t - tau) - 1e-9)
+    assert np.allclose(evaluate_distance(knots, [3.0, 5.0]), [2.0, 2.0])
 
 
 def test_a_robot_that_never_waits_has_four_knots():
