@@ -542,8 +542,7 @@ def _repair(state: _State, max_rounds: int) -> tuple[int, list[list[int]]]:
             if len(comp) <= SMALL_CYCLE and _reroute_one(state, comp, tier):
                 continue
             _order_repair(state, comp, tier)
-    if count > best_count:
-        state.restore(best[0])
+    state.restore(best[0])  # the current paths when they are the best
     return rounds, best[1]
 
 
