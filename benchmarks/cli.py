@@ -28,6 +28,8 @@ COMMAND_MODULES: tuple[str, ...] = (
     "stsf.benchmarks.plots.report",
     "stsf.benchmarks.plots.animate",
     "stsf.benchmarks.plots.diagram",
+    "stsf.benchmarks.instances.mapimport",
+    "stsf.benchmarks.harness.bench_import",
 )
 
 
