@@ -504,3 +504,27 @@ def test_bench_import_solve(tmp_path, capsys):
     assert rows and all(
         r["valid"] == "True" and int(r["knots"]) > 0 and int(r["bytes"]) > 0 for r in rows
     )
+
+
+# ----------------------------------------------------------------------------- performance
+
+
+@pytest.mark.slow
+def test_import_time_warehouse_200():
+    import_movingai(vendored_map("empty-16-16"), agents=5)  # kernels compiled or loaded
+    result = import_movingai(
+        vendored_map("warehouse-10-20-10-2-1"),
+        vendored_map("warehouse-10-20-10-2-1-random-1.scen"),
+        agents=200,
+    )
+    assert result.acyclic and result.seconds < 5.0
+
+
+@pytest.mark.slow
+def test_import_time_paris_1000():
+    paris = VENDORED_DIR.parents[2].parent / "shared" / "maps" / "Paris_1_256.map"
+    if not paris.is_file():
+        pytest.skip(f"{paris} is not vendored (256 x 256, 64 kB)")
+    import_movingai(vendored_map("empty-16-16"), agents=5)
+    result = import_movingai(paris, agents=1000, seed=1)
+    assert result.instance.n == 1000 and result.seconds < 60.0

@@ -16,10 +16,18 @@ Two modes:
   move's own source cell (counted when the path entered it, or unavoidable at the start).
   After that, every remaining cycle of the precedence graph (edges from geometry,
   `endpoint_precedence_edges`; cycles as the strongly connected components of
-  scipy.sparse.csgraph) is broken by re-routing one robot of the cycle around the start or
-  goal that puts it on the cycle: that endpoint becomes forbidden for that robot and it is
-  re-planned; among the candidate re-routes of a component the one that adds the least length
-  wins. One re-route per component per round, for a bounded number of rounds.
+  scipy.sparse.csgraph) is broken by re-routing robots of the cycle around the starts or goals
+  that put them on it (those endpoints become forbidden, or heavy contacts avoided first):
+  * a cycle of at most SMALL_CYCLE robots: every re-route of one robot around one endpoint
+    of another robot of the cycle is tried, the cheapest is taken;
+  * a larger one (or a small one where that fails): an order of its robots is chosen
+    greedily, each next robot one whose path can avoid the starts of the robots still waiting
+    and the goals of the robots gone before (it is re-routed if need be), so that the edges
+    inside the cycle all follow the order.
+  Re-routes keep off the starts of the cycle's descendants and the goals of its ancestors
+  where they can, so that they close no new cycle. One repair per cycle per round, at most
+  `repair_rounds` rounds (fewer once STALE_ROUNDS rounds bring no fewer robots on cycles);
+  the paths of the round with the fewest robots on cycles are kept.
 
 Lengths are compared in fixed point (a move costs 2**40 or round(sqrt 2 * 2**40)), so that ties
 are exact and the search is deterministic, compiled or not. The A* kernel is a plain loop that
@@ -112,20 +120,30 @@ def _astar(
     dys,
     orth,
     diag,
+    g_h,
+    g_c,
+    g_l,
+    parent,
+    pdir,
+    seen,
+    done,
+    straight,
+    gen,
 ):
     """Cells of the lexicographically cheapest path start -> goal (empty if unreachable) and its
     cost: (heavy contacts, contacts, fixed-point length). `free` is the flattened map; an
-    endpoint entry's tier is 0 (a contact), 1 (a heavy contact) or 2 (forbidden)."""
-    n = width * height
-    g_h = np.full(n, _INF, dtype=np.int64)
-    g_c = np.full(n, _INF, dtype=np.int64)
-    g_l = np.full(n, _INF, dtype=np.int64)
-    parent = np.full(n, -1, dtype=np.int64)
-    pdir = np.full(n, -1, dtype=np.int64)
-    straight = np.zeros(n, dtype=np.bool_)
-    closed = np.zeros(n, dtype=np.bool_)
+    endpoint entry's tier is 0 (a contact), 1 (a heavy contact) or 2 (forbidden).
+
+    The per-cell arrays g_h .. straight are reused between calls: a cell's entries count only
+    once `seen` holds this call's generation `gen` (so no O(cells) reset per search); `done`
+    holds the generation in which the cell was closed."""
     gx = goal % width
     gy = goal // width
+    if seen[start] != gen:
+        seen[start] = gen
+        parent[start] = -1
+        pdir[start] = -1
+        straight[start] = False
     g_h[start] = 0
     g_c[start] = 0
     g_l[start] = 0
@@ -134,9 +152,9 @@ def _astar(
     while len(heap) > 0:
         item = heapq.heappop(heap)
         u = item[4]
-        if closed[u]:
+        if done[u] == gen:
             continue
-        closed[u] = True
+        done[u] = gen
         if u == goal:
             break
         ux = u % width
@@ -149,10 +167,18 @@ def _astar(
             if vx < 0 or vy < 0 or vx >= width or vy >= height:
                 continue
             v = vy * width + vx
-            if closed[v] or not free[v]:
+            if not free[v] or done[v] == gen:
                 continue
             if d >= 4 and (not free[uy * width + vx] or not free[vy * width + ux]):
                 continue  # no corner cutting
+            if seen[v] != gen:
+                seen[v] = gen
+                g_h[v] = _INF
+                g_c[v] = _INF
+                g_l[v] = _INF
+                parent[v] = -1
+                pdir[v] = -1
+                straight[v] = False
             hv = g_h[u]
             cv = g_c[u]
             if avoid:
@@ -190,7 +216,7 @@ def _astar(
                 parent[v] = u  # same cost: prefer going straight on (fewer path vertices)
                 pdir[v] = d
                 straight[v] = True
-    if not closed[goal]:
+    if done[goal] != gen:
         return np.zeros(0, dtype=np.int64), -1, -1, -1
     count = 1
     v = goal
@@ -236,7 +262,8 @@ class Endpoints:
 
 
 class GridPlanner:
-    """A* on one map; `free` is the (height, width) bool array, `cell` the cell size (m)."""
+    """A* on one map; `free` is the (height, width) bool array, `cell` the cell size (m).
+    Searches share scratch arrays: one planner per thread."""
 
     def __init__(self, free: np.ndarray, cell: float = 1.0) -> None:
         self.free2d = np.ascontiguousarray(free, dtype=np.bool_)
@@ -246,6 +273,10 @@ class GridPlanner:
         self._no_endpoints = Endpoints.build(
             self.free.size, np.zeros(0, np.int64), np.zeros(0, np.int64), np.zeros(0)
         )
+        # A* scratch arrays, reused by every search (see _astar)
+        self._bufs = [np.zeros(self.free.size, dtype=np.int64) for _ in range(7)]
+        self._straight = np.zeros(self.free.size, dtype=np.bool_)
+        self._gen = 0
 
     def index(self, x: int, y: int) -> int:
         return int(y) * self.width + int(x)
@@ -271,6 +302,7 @@ class GridPlanner:
         ep = endpoints if avoid else self._no_endpoints
         if tier is None:
             tier = np.zeros(len(ep.agent), dtype=np.int8)
+        self._gen += 1
         return _astar(
             self.free,
             self.width,
@@ -289,6 +321,9 @@ class GridPlanner:
             DY,
             ORTH,
             DIAG,
+            *self._bufs,
+            self._straight,
+            self._gen,
         )
 
     def components(self) -> np.ndarray:

@@ -29,7 +29,7 @@ import numpy as np
 import shapely
 
 from stsf.benchmarks.errors import UsageError
-from stsf.planners.instance import InputError, Instance, Robot
+from stsf.planners.instance import InputError, Instance, Robot, write_json
 
 from .gridpaths import DEFAULT_REPAIR_ROUNDS, MODES, GridPaths, GridPlanner, plan_paths
 from .movingai import GridMap, Scenario, ScenarioAgent, check_agents, read_map, read_scenario
@@ -50,7 +50,7 @@ class MapImport:
     seconds: float  # wall-clock import time (reading, planning, obstacles, checks)
     grid: GridMap
     scenario: Scenario | None
-    paths: GridPaths
+    grid_paths: GridPaths  # cells, polylines, lengths, re-routed robots
 
     @property
     def acyclic(self) -> bool:
@@ -275,7 +275,7 @@ def import_movingai(
         seconds=time.perf_counter() - t0,
         grid=grid,
         scenario=scenario,
-        paths=result,
+        grid_paths=result,
     )
 
 
@@ -375,14 +375,16 @@ def cmd_import_movingai(args: argparse.Namespace) -> int:
     if result.cycle_robots:
         ids = result.cycle_robots
         shown = ", ".join(ids[:20]) + (f", ... ({len(ids)} robots)" if len(ids) > 20 else "")
+        how = (
+            "with shortest paths (--paths avoid-endpoints keeps off other agents' starts and goals)"
+            if args.paths == "shortest"
+            else f"after {result.repair_rounds} rounds of repair"
+        )
         print(
-            f"stsf: import movingai: warning: {instance.name}: the precedence graph still has a "
-            f"cycle after {result.repair_rounds} rounds of repair, through robots {shown}: no "
-            f"schedule exists along these paths",
+            f"stsf: import movingai: warning: {instance.name}: the precedence graph has a cycle "
+            f"{how}, through robots {shown}: no schedule exists along these paths",
             file=sys.stderr,
         )
-    from stsf.planners.instance import write_json
-
     write_json(data, args.output or "-")
     ratio = result.path_lengths.sum() / result.shortest_lengths.sum()
     print(
