@@ -87,3 +87,14 @@ def stadium_interval(
     hi = np.maximum(np.maximum(strip_hi, d0_hi), d1_hi)
     empty = lo >= hi
     return np.where(empty, np.inf, lo), np.where(empty, -np.inf, hi)
+
+
+def path_lines(paths) -> np.ndarray:
+    """One shapely LineString per polyline (paths may have different numbers of points)."""
+    import shapely
+
+    paths = [np.asarray(path, dtype=float) for path in paths]
+    sizes = [len(path) for path in paths]
+    return shapely.linestrings(
+        np.concatenate(paths), indices=np.repeat(np.arange(len(paths)), sizes)
+    )

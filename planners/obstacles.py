@@ -19,6 +19,8 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 import shapely
 
+from .geometry import path_lines
+
 if TYPE_CHECKING:
     from .instance import Instance
 
@@ -98,7 +100,7 @@ def clearance_violations(instance: Instance, limit: int | None = None) -> list[C
     obstacles = instance.obstacles
     if not obstacles:
         return []
-    paths = shapely.linestrings([r.path for r in instance.robots])
+    paths = path_lines([r.path for r in instance.robots])
     radii = np.array([r.radius for r in instance.robots])
     tree = shapely.STRtree(obstacles)
     robot, obstacle = tree.query(paths, predicate="dwithin", distance=radii)

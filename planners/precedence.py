@@ -16,6 +16,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from .conflicts import ConflictModel
+from .geometry import path_lines
 
 
 @dataclass(frozen=True, eq=False)
@@ -120,7 +121,7 @@ def endpoint_precedence_edges(instance) -> np.ndarray:
     if n < 2:
         return np.zeros((0, 2), dtype=np.int64)
     radii = np.array([r.radius for r in robots])
-    paths = shapely.linestrings([r.path for r in robots])
+    paths = path_lines([r.path for r in robots])
     tree = shapely.STRtree(paths)
     parts = []
     for kind, points in (
