@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import heapq
-import math
 from collections.abc import Sequence
 
 import numpy as np
@@ -143,19 +142,3 @@ def repair(order: list[int], robot: int, blockers: Sequence[int]) -> list[int] |
     new.pop(pos[robot])
     new.insert(target, robot)
     return new
-
-
-def lemma1_predicts_gain(best_makespans: Sequence[float], iteration_seconds: float) -> bool:
-    """Lemma 1: try iteration k+1 only if the predicted drop of R_A exceeds its computation.
-
-    log R_A^(j) = a + b j is fitted by least squares over j = 1..k (R_A^(j) is the best R_A of
-    the first j iterations); R_A^(k+1) is predicted from the fit and R_C^(k+1) - R_C^(k) is the
-    mean iteration time. With a single iteration there is nothing to fit: keep going.
-    """
-    k = len(best_makespans)
-    if k < 2:
-        return True
-    j = np.arange(1, k + 1, dtype=float)
-    b, a = np.polyfit(j, np.log(np.asarray(best_makespans, dtype=float)), 1)
-    predicted = math.exp(a + b * (k + 1))
-    return best_makespans[-1] - predicted > iteration_seconds

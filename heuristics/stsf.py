@@ -3,8 +3,9 @@
 Every iteration runs PTS on one priority ordering. The first ordering comes from eqs. (4)-(6)
 within a topological order of the precedence graph; each next one raises B_max (the robot that
 sets R_A) above H(B_max). The framework halts when H(B_max) is empty, when an ordering repeats,
-or -- `stsf-n` only -- when Lemma 1 predicts that one more iteration costs more computation than
-it saves actuation time. An ordering that leaves a robot unschedulable (possible only when the
+or when the stopping rule (`stop`, planners/stopping.py) says another iteration will not pay:
+`lemma1` (the paper's Lemma 1, the default of `stsf-n`), `rt` (expected R_A gain against R_C
+cost from the improvement history and the gap to the lower bound) or `limit` (`stsf-k`). An ordering that leaves a robot unschedulable (possible only when the
 precedence graph has a cycle or an ordering violates it) is repaired by moving that robot above
 the planned robots that block it, then PTS is retried.
 """
@@ -18,9 +19,10 @@ import numpy as np
 from stsf.planners.base import Clock, Planner, PlanResult, Status, Termination
 from stsf.planners.conflicts import DEFAULT_SLICE_FACTOR
 from stsf.planners.problem import Problem
+from stsf.planners.stopping import Progress, check_stop, lemma1_predicts_gain, rt_decision
 from stsf.planners.timing import violated_boxes
 
-from .ordering import Ancestors, evolve, initial_order, lemma1_predicts_gain, repair
+from .ordering import Ancestors, evolve, initial_order, repair
 from .pts import PTS
 
 
@@ -36,19 +38,26 @@ class STSFPlanner(Planner):
         slice_factor: float | None = DEFAULT_SLICE_FACTOR,
         max_iterations: int | None = None,
         keep_topological: bool = False,
+        stop: str = "lemma1",
     ) -> None:
         super().__init__(time_limit=time_limit, threads=threads, slice_factor=slice_factor)
         if max_iterations is not None and max_iterations < 1:
             raise ValueError(f"max_iterations must be >= 1, got {max_iterations!r}")
         self.max_iterations = max_iterations
         self.keep_topological = keep_topological
+        self.stop = check_stop(stop)
 
     def _iteration_cap(self, n: int) -> int:
         return self.max_iterations if self.max_iterations is not None else 10 * n + 10
 
-    def _continue(self, best: list[float], iteration_seconds: float) -> bool:
-        """Policy hook, asked after every iteration: try another ordering?"""
-        return lemma1_predicts_gain(best, iteration_seconds)
+    def _continue(self, best: list[float], progress: Progress, now: float) -> tuple[bool, str]:
+        """Asked after every iteration: try another ordering? (and the halt reason if not)"""
+        if self.stop == "limit":
+            return True, ""
+        if self.stop == "rt":
+            decision = rt_decision(progress, now)
+            return decision.go_on, decision.reason
+        return lemma1_predicts_gain(best, progress.mean_piece), "lemma 1"
 
     def solve(self, problem: Problem, clock: Clock) -> PlanResult:
         n = problem.instance.n
@@ -57,6 +66,7 @@ class STSFPlanner(Planner):
         order = initial_order(problem)
         seen = {tuple(order)}
         trace: list[tuple[float, float]] = []
+        progress = Progress(lower_bound=problem.instance.static_lower_bound())
         best_makespans: list[float] = []
         best_schedule: list[np.ndarray] | None = None
         best_iteration = 0
@@ -87,12 +97,17 @@ class STSFPlanner(Planner):
             if not best_makespans or outcome.makespan < best_makespans[-1]:
                 best_schedule, best_iteration = pts.schedules(), len(best_makespans) + 1
             best_makespans.append(min([outcome.makespan, *best_makespans[-1:]]))
-            trace.append((clock.elapsed(), best_makespans[-1]))
+            now = clock.elapsed()
+            trace.append((now, best_makespans[-1]))
+            progress.record(now, best_makespans[-1])
             k = len(best_makespans)
+            progress.pieces, progress.piece_seconds = k, iteration_seconds
+            progress.piece_ends.append(now)
             if k >= cap:
                 break
-            if not self._continue(best_makespans, iteration_seconds / k):
-                halt, termination = "lemma 1", Termination.CONVERGED
+            go_on, reason = self._continue(best_makespans, progress, now)
+            if not go_on:
+                halt, termination = reason, Termination.CONVERGED
                 break
             b_max = pts.bottleneck(order)
             lift = ancestors(b_max) if self.keep_topological else None
@@ -199,7 +214,7 @@ class STSFSingle(STSFPlanner):
         slice_factor: float | None = DEFAULT_SLICE_FACTOR,
     ) -> None:
         super().__init__(time_limit, threads, slice_factor, max_iterations=1)
-        del self.max_iterations  # fixed at one: not a parameter of this planner
+        del self.max_iterations, self.stop  # fixed at one: not parameters of this planner
 
     def _iteration_cap(self, n: int) -> int:
         return 1
@@ -223,13 +238,11 @@ class STSFFixed(STSFPlanner):
         threads: int = 1,
         slice_factor: float | None = DEFAULT_SLICE_FACTOR,
         keep_topological: bool = False,
+        stop: str = "limit",
     ) -> None:
-        super().__init__(time_limit, threads, slice_factor, iterations, keep_topological)
+        super().__init__(time_limit, threads, slice_factor, iterations, keep_topological, stop)
         del self.max_iterations  # `iterations` is the parameter here
         self.iterations = iterations
 
     def _iteration_cap(self, n: int) -> int:
         return self.iterations
-
-    def _continue(self, best: list[float], iteration_seconds: float) -> bool:
-        return True

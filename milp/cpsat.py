@@ -24,6 +24,7 @@ reproduce a run.
 from __future__ import annotations
 
 import math
+import threading
 from typing import Any
 
 import numpy as np
@@ -33,7 +34,14 @@ from stsf.planners.base import Clock
 from stsf.planners.conflicts import DEFAULT_SLICE_FACTOR
 from stsf.planners.problem import Problem
 
-from .exact import POSTPROCESS_RESERVE, ExactPlanner, Incumbent, SolverOutcome, Trace
+from .exact import (
+    POSTPROCESS_RESERVE,
+    RT_POLL_SECONDS,
+    ExactPlanner,
+    Incumbent,
+    SolverOutcome,
+    Trace,
+)
 from .model import (
     I_FIRST,
     J_FIRST,
@@ -74,12 +82,21 @@ class CPSATPlanner(ExactPlanner):
         verbose: bool = False,
         tick: float = DEFAULT_TICK,
         seed: int = 0,
+        stop: str = "limit",
+        cpsat_params: dict[str, Any] | None = None,
     ) -> None:
-        super().__init__(time_limit, threads, slice_factor, gap, heuristic, tie_boxes, verbose)
+        super().__init__(
+            time_limit, threads, slice_factor, gap, heuristic, tie_boxes, verbose, stop
+        )
         if not tick > 0:
             raise ValueError(f"tick must be > 0, got {tick!r}")
         self.tick = float(tick)
         self.seed = int(seed)
+        self.cpsat_params = dict(cpsat_params or {})
+        probe = cp_model.CpSolver().parameters
+        for key in self.cpsat_params:
+            if not hasattr(probe, key):
+                raise ValueError(f"cpsat_params: CP-SAT has no parameter {key!r}")
 
     def solver_version(self) -> str:
         import ortools
@@ -122,12 +139,17 @@ class CPSATPlanner(ExactPlanner):
         params.log_search_progress = self.verbose
         if self.gap is not None:
             params.relative_gap_limit = self.gap
+        for key, value in self.cpsat_params.items():
+            setattr(params, key, value)
         limit = clock.remaining() - POSTPROCESS_RESERVE
         if math.isfinite(limit):
             params.max_time_in_seconds = max(limit, 0.0)
             stats["solver_time_limit"] = params.max_time_in_seconds
         callback = _TraceCallback(tick_model, trace)
-        status = solver.solve(tick_model.cp, callback)
+        if trace.stop == "rt":  # the bound is what lets the rule stop at a proven optimum
+            solver.best_bound_callback = lambda bound: trace.raise_bound(tick_model.bound(bound))
+        with _RuleWatchdog(solver, trace):
+            status = solver.solve(tick_model.cp, callback)
         return tick_model.outcome(solver, status, stats)
 
 
@@ -165,6 +187,7 @@ class TickModel:
         cp.minimize(makespan)
         self.cp, self.w, self.y, self.makespan = cp, w, y, makespan
         self.last_w = [w[v] for v in model.last_var.tolist()]
+        self._slack_rows: int | None = None
 
     def add_hints(self, incumbent: Incumbent | None) -> str:
         """Hint the incumbent's order, rescheduled in ticks (a complete feasible solution)."""
@@ -185,6 +208,13 @@ class TickModel:
             self.cp.add_hint(var, value)
         self.cp.add_hint(self.makespan, int(np.max(self.finish + hint[self.model.last_var])))
         return "complete"
+
+    def bound(self, tick_bound: float) -> float:
+        """A lower bound on the continuous makespan from a bound of the tick model (module
+        docstring: lowered by the most rounding a path within the horizon can hold)."""
+        if self._slack_rows is None:
+            self._slack_rows = rounding_path_bound(self.model, self.model.horizon)
+        return self.tick * (tick_bound - self._slack_rows - 2)
 
     def real_makespan(self, last_waits: list[int]) -> float:
         """R_A of a tick solution read as continuous departures c + tick * w."""
@@ -241,3 +271,34 @@ class _TraceCallback(cp_model.CpSolverSolutionCallback):
     def on_solution_callback(self) -> None:
         last = [self.value(v) for v in self.tick_model.last_w]
         self.trace.record(self.tick_model.real_makespan(last))
+        if self.trace.stop == "rt":
+            self.trace.raise_bound(self.tick_model.bound(self.best_objective_bound))
+            if self.trace.should_stop(RT_POLL_SECONDS):
+                self.stop_search()
+
+
+class _RuleWatchdog:
+    """Asks the stopping rule every RT_POLL_SECONDS while CP-SAT searches (it releases the GIL)
+    and stops the search when the rule says so; does nothing under stop="limit"."""
+
+    def __init__(self, solver: cp_model.CpSolver, trace: Trace) -> None:
+        self.solver, self.trace = solver, trace
+        self._done = threading.Event()
+        self._thread: threading.Thread | None = None
+
+    def __enter__(self) -> _RuleWatchdog:
+        if self.trace.stop == "rt":
+            self._thread = threading.Thread(target=self._watch, daemon=True)
+            self._thread.start()
+        return self
+
+    def _watch(self) -> None:
+        while not self._done.wait(RT_POLL_SECONDS):
+            if self.trace.should_stop(RT_POLL_SECONDS):
+                self.solver.stop_search()
+                return
+
+    def __exit__(self, *exc) -> None:
+        self._done.set()
+        if self._thread is not None:
+            self._thread.join()

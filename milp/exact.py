@@ -25,6 +25,7 @@ import numpy as np
 from stsf.planners.base import Clock, Planner, PlanResult, Status, Termination
 from stsf.planners.conflicts import DEFAULT_SLICE_FACTOR
 from stsf.planners.problem import Problem
+from stsf.planners.stopping import Progress, rt_decision
 from stsf.planners.timing import violated_boxes
 
 from .model import (
@@ -43,6 +44,8 @@ FALLBACK_HEURISTIC = "sequential"
 BOX_TOLERANCE = 1e-9  # s: violated_boxes tolerance for returned plans
 ORDER_TOLERANCE = 1e-6  # s: reading an order off a solver's (toleranced) waits
 POSTPROCESS_RESERVE = 0.05  # s kept back from the solver for retiming and realizing
+EXACT_STOP_RULES = ("limit", "rt")  # limit: to the time limit or a proof; rt: planners/stopping.py
+RT_POLL_SECONDS = 0.02  # how often the rt rule is asked during a search
 
 
 @dataclass
@@ -62,6 +65,7 @@ class SolverOutcome:
     proven_optimal: bool = False
     proven_infeasible: bool = False
     time_limit_hit: bool = False
+    stopped: bool = False  # the stopping rule (stop="rt") ended the search
     directions: np.ndarray | None = None  # order per box of its best solution
     waits: np.ndarray | None = None  # its kept waits, seconds (to recover an order)
     objective: float | None = None  # its incumbent makespan, seconds
@@ -70,15 +74,33 @@ class SolverOutcome:
 
 
 class Trace:
-    """Anytime trace: (wall seconds since plan start, best R_A so far), improvements only."""
+    """Anytime trace: (wall seconds since plan start, best R_A so far), improvements only; with
+    the stopping rule `stop` ("limit" or "rt", planners/stopping.py) that the back end asks."""
 
-    def __init__(self, clock: Clock) -> None:
+    def __init__(self, clock: Clock, stop: str = "limit", lower_bound: float = 0.0) -> None:
         self.clock = clock
         self.points: list[tuple[float, float]] = []
+        self.stop = stop
+        self.progress = Progress(lower_bound=lower_bound)
+        self.halt = ""  # why the rule stopped the solver ("" if it did not)
 
     def record(self, makespan: float, at: float | None = None) -> None:
+        when = self.clock.elapsed() if at is None else at
         if not self.points or makespan < self.points[-1][1]:
-            self.points.append((self.clock.elapsed() if at is None else at, float(makespan)))
+            self.points.append((when, float(makespan)))
+        self.progress.record(when, float(makespan))
+
+    def raise_bound(self, bound: float | None) -> None:
+        self.progress.raise_bound(bound)
+
+    def should_stop(self, piece: float) -> bool:
+        """The `rt` rule, asked every `piece` seconds of search; never stops under `limit`."""
+        if self.stop != "rt" or self.halt:
+            return bool(self.halt)
+        decision = rt_decision(self.progress, self.clock.elapsed(), piece)
+        if not decision.go_on:
+            self.halt = decision.reason
+        return not decision.go_on
 
 
 class ExactPlanner(Planner):
@@ -96,8 +118,11 @@ class ExactPlanner(Planner):
         heuristic: str | None = "stsf-1",
         tie_boxes: bool = True,
         verbose: bool = False,
+        stop: str = "limit",
     ) -> None:
         super().__init__(time_limit=time_limit, threads=threads, slice_factor=slice_factor)
+        if stop not in EXACT_STOP_RULES:
+            raise ValueError(f"stop must be one of {', '.join(EXACT_STOP_RULES)}, got {stop!r}")
         if gap is not None and not gap >= 0:
             raise ValueError(f"gap must be >= 0 or None, got {gap!r}")
         if heuristic is not None:
@@ -111,6 +136,7 @@ class ExactPlanner(Planner):
         self.heuristic = heuristic
         self.tie_boxes = bool(tie_boxes)
         self.verbose = bool(verbose)
+        self.stop = stop
 
     # ------------------------------------------------------------------ back-end interface
 
@@ -135,6 +161,14 @@ class ExactPlanner(Planner):
     # ------------------------------------------------------------------ the driver
 
     def solve(self, problem: Problem, clock: Clock) -> PlanResult:
+        return self._solve(problem, clock, None)
+
+    def solve_from(self, problem: Problem, clock: Clock, schedule: list[np.ndarray]) -> PlanResult:
+        """Like `solve`, with `schedule` (a box-feasible ideal schedule another planner found on
+        the same clock) as the warm start and horizon instead of running the heuristic."""
+        return self._solve(problem, clock, schedule)
+
+    def _solve(self, problem: Problem, clock: Clock, given: list[np.ndarray] | None) -> PlanResult:
         stats: dict[str, Any] = {
             "boxes": problem.conflicts.n_boxes,
             "solver": self.solver_name,
@@ -143,7 +177,8 @@ class ExactPlanner(Planner):
             "threads": self.threads,
             "gap_limit": self.gap,
         }
-        trace = Trace(clock)
+        trace = Trace(clock, self.stop, problem.instance.static_lower_bound())
+        stats["stop"] = self.stop
         reason = infeasibility_from_flags(problem, self.tie_boxes)
         if reason:
             stats["infeasible_by"] = "flags"
@@ -151,7 +186,13 @@ class ExactPlanner(Planner):
                 Status.INFEASIBLE, Termination.INFEASIBLE, stats=stats, message=reason
             )
 
-        incumbent = self._heuristic_incumbent(problem, clock, trace, stats)
+        if given is None:
+            incumbent = self._heuristic_incumbent(problem, clock, trace, stats)
+        else:
+            stats["heuristic"] = stats["heuristic_used"] = "given"
+            makespan = problem.makespan(given)
+            trace.record(makespan)
+            incumbent = self._retimed(problem, Incumbent(given, makespan, "given"), trace, stats)
         t0 = clock.elapsed()
         try:
             model = self._final_model(problem, incumbent, stats)
@@ -165,8 +206,12 @@ class ExactPlanner(Planner):
             )
         stats.update(_model_stats(model))
         stats["model_build_seconds"] = clock.elapsed() - t0
+        trace.raise_bound(model.lower_bound)
         if clock.remaining() <= POSTPROCESS_RESERVE:
             outcome = SolverOutcome(status="not run: no time left", time_limit_hit=True)
+            stats["solver_seconds"] = 0.0
+        elif trace.should_stop(RT_POLL_SECONDS):  # e.g. the heuristic already met the bound
+            outcome = SolverOutcome(status=f"not run: {trace.halt}")
             stats["solver_seconds"] = 0.0
         else:
             t1 = clock.elapsed()
@@ -175,6 +220,13 @@ class ExactPlanner(Planner):
             backend_build = stats.get("backend_build_seconds", 0.0)
             stats["model_build_seconds"] += backend_build
             stats["solver_seconds"] = clock.elapsed() - t1 - backend_build
+        if trace.halt:
+            stats["halt"] = trace.halt
+            if trace.progress.proven_optimal():  # R_A meets a proven lower bound
+                outcome.proven_optimal = True
+                outcome.bound = max(outcome.bound or 0.0, trace.progress.lower_bound)
+            else:
+                outcome.stopped = not outcome.proven_optimal
         return self._result(model, incumbent, outcome, trace, stats)
 
     def _heuristic_incumbent(
@@ -289,7 +341,12 @@ class ExactPlanner(Planner):
             status, termination = Status.OPTIMAL, Termination.OPTIMAL
         else:
             status = Status.FEASIBLE
-            termination = Termination.TIME_LIMIT if outcome.time_limit_hit else Termination.ERROR
+            if outcome.stopped:
+                termination = Termination.STOPPED
+            elif outcome.time_limit_hit:
+                termination = Termination.TIME_LIMIT
+            else:
+                termination = Termination.ERROR
         return PlanResult(
             status,
             termination,
@@ -297,7 +354,9 @@ class ExactPlanner(Planner):
             lower_bound=bound,
             stats=stats,
             trace=trace.points,
-            message="" if optimal or outcome.time_limit_hit else f"solver: {outcome.status}",
+            message=""
+            if optimal or outcome.time_limit_hit or outcome.stopped
+            else f"solver: {outcome.status}",
             schedule=best.schedule,
         )
 

@@ -36,7 +36,14 @@ from pyomo.contrib.solver.common.results import SolutionStatus, TerminationCondi
 
 from stsf.planners.base import Clock
 
-from .exact import POSTPROCESS_RESERVE, ExactPlanner, Incumbent, SolverOutcome, Trace
+from .exact import (
+    POSTPROCESS_RESERVE,
+    RT_POLL_SECONDS,
+    ExactPlanner,
+    Incumbent,
+    SolverOutcome,
+    Trace,
+)
 from .model import I_FIRST, J_FIRST, DisjunctiveModel, directions_from_waits, waits_from_schedule
 
 # the model is built once and never edited: skip Pyomo's change detection before the solve
@@ -81,7 +88,7 @@ class MILPPlanner(ExactPlanner):
         stats["backend_build_seconds"] = clock.elapsed() - t0
         stats["mip_start"] = _give_mip_start(opt, pyomo_model, model, incumbent)
         _subscribe_trace(opt, trace)
-        deadline = _Deadline(clock)
+        deadline = _Deadline(clock, trace)
         deadline.subscribe(opt)
         _use_thread_count(self.threads, stats)
 
@@ -104,6 +111,8 @@ class MILPPlanner(ExactPlanner):
         if deadline.fired:
             outcome.time_limit_hit = True
             outcome.status = "interrupted at the time limit"
+        elif trace.halt:
+            outcome.status = f"interrupted by the stopping rule ({trace.halt})"
         return outcome
 
 
@@ -184,15 +193,19 @@ class _Deadline:
     """Backstop for HiGHS's own time limit: the simplex, IPM and MIP interrupt callbacks stop it
     once only the post-processing reserve is left. Neither reaches into HiGHS's root cut
     separation, which on the largest models (80 crossing robots: ~30k cuts per round) overran
-    a 56 s limit by ~5 s; that overrun is measured into R_C, never hidden."""
+    a 56 s limit by ~5 s; that overrun is measured into R_C, never hidden. Under stop="rt" the
+    MIP interrupt callback also feeds HiGHS's dual bound to the stopping rule and asks it (at
+    most every RT_POLL_SECONDS) whether to go on."""
 
-    def __init__(self, clock: Clock) -> None:
-        self.clock = clock
+    def __init__(self, clock: Clock, trace: Trace) -> None:
+        self.clock, self.trace = clock, trace
         self.fired = False
+        self._asked = -math.inf
 
     def subscribe(self, opt) -> None:
         highs = getattr(opt, "_solver_model", None)
-        if highs is None or not math.isfinite(self.clock.remaining()):
+        rule = self.trace.stop == "rt"
+        if highs is None or not (rule or math.isfinite(self.clock.remaining())):
             return
         for name in ("cbSimplexInterrupt", "cbIpmInterrupt", "cbMipInterrupt"):
             event = getattr(highs, name, None)
@@ -202,6 +215,18 @@ class _Deadline:
     def check(self, event) -> None:
         if self.clock.remaining() <= POSTPROCESS_RESERVE:
             self.fired = True
+            event.interrupt()
+            return
+        if self.trace.stop != "rt":
+            return
+        now = self.clock.elapsed()
+        if now - self._asked < RT_POLL_SECONDS:
+            return
+        self._asked = now
+        bound = getattr(getattr(event, "data_out", None), "mip_dual_bound", None)
+        if bound is not None and math.isfinite(bound):
+            self.trace.raise_bound(float(bound))
+        if self.trace.should_stop(RT_POLL_SECONDS):
             event.interrupt()
 
 

@@ -42,6 +42,7 @@ class Termination(enum.StrEnum):
     OPTIMAL = "optimal"  # an exact solver proved optimality (within its gap)
     TIME_LIMIT = "time_limit"
     ITERATION_LIMIT = "iteration_limit"
+    STOPPED = "stopped"  # the stopping rule (stop="rt") judged more computation not worth it
     INFEASIBLE = "infeasible"  # proven infeasible
     CYCLE = "cycle"  # the precedence graph has a cycle the planner cannot handle
     FAILED = "failed"  # gave up without a plan

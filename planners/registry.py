@@ -326,6 +326,12 @@ register(
     "STSF: ordering evolution for a fixed number of iterations (--iterations K)",
 )
 register(
+    "stsf-lns",
+    "stsf.heuristics.lns:LNSPlanner",
+    "large-neighbourhood search from stsf-1's plan (evolve / CP-SAT / PTS moves, stop=rt)",
+    requires=("ortools",),
+)
+register(
     "milp",
     "stsf.milp.pyomo_highs:MILPPlanner",
     "disjunctive MILP in Pyomo, solved by HiGHS (exact)",

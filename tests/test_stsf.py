@@ -11,12 +11,13 @@ from hypothesis import assume, given, settings
 from hypothesis import strategies as st
 
 from stsf.benchmarks.instances.generate import generate
-from stsf.heuristics.ordering import evolve, initial_order, lemma1_predicts_gain
+from stsf.heuristics.ordering import evolve, initial_order
 from stsf.heuristics.pts import PTS
 from stsf.heuristics.safe_interval import earliest_arrival
 from stsf.planners.base import Status
 from stsf.planners.problem import Problem
 from stsf.planners.registry import make_planner
+from stsf.planners.stopping import lemma1_predicts_gain
 from stsf.planners.timing import box_windows, violated_boxes
 from stsf.planners.verify import verify
 

@@ -1,0 +1,601 @@
+"""`stsf-lns`: large-neighbourhood search on top of STSF, the toolkit's recommended planner.
+
+It starts from `stsf-1`'s plan and improves it anytime. Every step (a *move*) frees the schedules
+of a neighbourhood of robots, re-optimises them with every other robot fixed, and keeps the new
+plan when R_A does not get worse (ties are kept only when they lower the sum of arrivals, so the
+search drifts on plateaus without cycling). Three operators:
+
+- `evolve`: the paper's ordering evolution, one STSF iteration (B_max raised above H(B_max), PTS
+  replans from the first changed position): a large neighbourhood re-optimised by PTS on a new
+  ordering. It is what makes `stsf-n` strong on the paper family, and it runs until one of the
+  paper's halting properties ends it.
+- `cpsat`: a small neighbourhood -- the robots that set R_A, the robots whose windows delay them
+  (backwards along the tight rows of the disjunctive model), robots near them in space and time
+  (shared boxes), and a random share -- solved exactly by CP-SAT on the shared disjunctive model
+  (milp/model.py) with the other robots' schedules as constants.
+- `pts`: a larger neighbourhood of the same kind, replanned by the exact single-robot planner in
+  a random priority ordering (within the precedence graph).
+
+Every candidate plan is *retimed*: its order per box is kept and every robot is moved to the
+earliest schedule of those orders (longest paths in the model), which is feasible and never
+later. Operators are chosen by their measured improvement per second (adaptive weights), the
+neighbourhood sizes adapt to what succeeds (grow after a success or a quick proof, shrink after a
+time-out), and the run ends by the stopping rule (`stop`, default `rt`: planners/stopping.py).
+When the whole instance is small enough (`whole_decisions`), the neighbourhood is the whole
+instance: the result is CP-SAT's own, hinted by `stsf-1` and stopped by the same rule.
+Every plan returned goes through the same realizer and the box check; the harness verifies it.
+
+Layering: this module builds on the hub and on `stsf.milp` (the shared model and the CP-SAT
+back end); `stsf.milp` never imports `stsf.heuristics`.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+from ortools.sat.python import cp_model
+
+from stsf.milp.cpsat import CPSATPlanner, ticks_up
+from stsf.milp.model import (
+    I_FIRST,
+    J_FIRST,
+    DisjunctiveModel,
+    ProvenInfeasible,
+    directions_from_waits,
+    earliest_waits,
+    horizon_from_makespan,
+    schedule_from_waits,
+    waits_from_schedule,
+)
+from stsf.planners.base import Clock, Planner, PlanResult, Status, Termination
+from stsf.planners.conflicts import DEFAULT_SLICE_FACTOR
+from stsf.planners.problem import Problem
+from stsf.planners.stopping import Progress, check_stop, rt_decision
+from stsf.planners.timing import violated_boxes
+
+from .ordering import evolve, initial_order, repair
+from .pts import PTS
+from .safe_interval import forbidden_windows, schedule_within
+
+BOX_TOLERANCE = 1e-9
+TIE_TOLERANCE = 1e-9  # relative: R_A within this counts as "not worse"
+OPERATORS = ("evolve", "cpsat", "pts")
+# CP-SAT settings for hinted re-optimisation: presolve and probing cost more than they save when
+# a complete feasible hint is given (paper-120 whole instance: proof in 1.3 s instead of 6.0 s).
+FAST_CPSAT = {"cp_model_presolve": False, "cp_model_probing_level": 0}
+
+
+@dataclass
+class Plan:
+    """A box-feasible schedule with its orders and the numbers the search compares."""
+
+    schedule: list[np.ndarray]
+    direction: np.ndarray
+    arrival: np.ndarray  # real arrival per robot
+    makespan: float
+    total: float  # sum of arrivals (tie-break)
+
+    def better_than(self, other: Plan) -> bool:
+        slack = TIE_TOLERANCE * max(1.0, other.makespan)
+        if self.makespan < other.makespan - slack:
+            return True
+        return self.makespan <= other.makespan + slack and self.total < other.total - slack
+
+
+@dataclass
+class OperatorStats:
+    weight: float = 1.0
+    moves: int = 0
+    accepted: int = 0
+    improved: int = 0
+    seconds: float = 0.0
+    gain: float = 0.0
+
+    def as_dict(self) -> dict[str, Any]:
+        return {
+            "moves": self.moves,
+            "accepted": self.accepted,
+            "improved": self.improved,
+            "seconds": round(self.seconds, 6),
+            "gain": round(self.gain, 6),
+        }
+
+
+@dataclass
+class _Search:
+    """Everything one run keeps (the planner itself stays parameters only)."""
+
+    problem: Problem
+    model: DisjunctiveModel
+    rng: np.random.Generator
+    plan: Plan
+    sides: list
+    partners: list[np.ndarray]
+    ops: dict[str, OperatorStats] = field(default_factory=dict)
+    sizes: dict[str, float] = field(default_factory=dict)
+
+
+class LNSPlanner(Planner):
+    """Large-neighbourhood search from `stsf-1`'s plan (module docstring)."""
+
+    name = "stsf-lns"
+    requires = ("ortools",)
+
+    def __init__(
+        self,
+        time_limit: float | None = None,
+        threads: int = 1,
+        slice_factor: float | None = DEFAULT_SLICE_FACTOR,
+        stop: str = "rt",
+        seed: int = 0,
+        whole_decisions: int = 3000,
+        cpsat_size: int = 8,
+        pts_share: float = 0.25,
+        move_time_limit: float = 1.0,
+        max_moves: int | None = None,
+        tick: float = 1e-3,
+    ) -> None:
+        super().__init__(time_limit=time_limit, threads=threads, slice_factor=slice_factor)
+        if stop == "lemma1":
+            raise ValueError("stsf-lns takes stop='rt' or stop='limit' (lemma1 is stsf-n's rule)")
+        self.stop = check_stop(stop)
+        if whole_decisions < 0 or cpsat_size < 2 or not 0 < pts_share <= 1:
+            raise ValueError("need whole_decisions >= 0, cpsat_size >= 2, 0 < pts_share <= 1")
+        if not move_time_limit > 0 or not tick > 0:
+            raise ValueError("move_time_limit and tick must be > 0")
+        if max_moves is not None and max_moves < 0:
+            raise ValueError(f"max_moves must be >= 0, got {max_moves!r}")
+        self.seed = int(seed)
+        self.whole_decisions = int(whole_decisions)
+        self.cpsat_size = int(cpsat_size)
+        self.pts_share = float(pts_share)
+        self.move_time_limit = float(move_time_limit)
+        self.max_moves = max_moves
+        self.tick = float(tick)
+
+    # ------------------------------------------------------------------ driver
+
+    def solve(self, problem: Problem, clock: Clock) -> PlanResult:
+        from .stsf import STSFSingle
+
+        stats: dict[str, Any] = {"stop": self.stop}
+        start = STSFSingle().solve(problem, clock)
+        if not start.status.has_plan or start.schedule is None:
+            start.stats.update(stats, lns="no start plan")
+            return start
+        progress = Progress(lower_bound=problem.instance.static_lower_bound())
+        trace: list[tuple[float, float]] = []
+
+        def note(makespan: float) -> None:
+            now = clock.elapsed()
+            if progress.record(now, makespan):
+                trace.append((now, makespan))
+
+        note(problem.makespan(start.schedule))
+        try:
+            model = DisjunctiveModel.build(
+                problem, horizon_from_makespan(progress.best), tie_boxes=True
+            )
+        except ProvenInfeasible:  # cannot hold for a plan that fits its own horizon
+            return self._result(problem, start.schedule, trace, stats, "model build failed")
+        stats["decisions"] = model.n_decisions
+        progress.raise_bound(model.lower_bound)
+        if model.n_decisions <= self.whole_decisions or problem.instance.n <= 2:
+            return self._whole(problem, clock, start, trace, stats)
+
+        first = _plan_of(model, start.schedule)
+        if first is None:
+            return self._result(problem, start.schedule, trace, stats, "start plan breaks a box")
+        pts = PTS(problem)
+        search = _Search(
+            problem=problem,
+            model=model,
+            rng=np.random.default_rng(self.seed),
+            plan=first,
+            sides=pts.sides,
+            partners=pts.partners,
+            ops={name: OperatorStats() for name in OPERATORS},
+            sizes={"cpsat": float(self.cpsat_size), "pts": self.pts_share * problem.instance.n},
+        )
+        note(first.makespan)
+        evolution = _Evolution(problem, pts)
+        halt = self._improve(search, evolution, clock, progress, note)
+        stats["operators"] = {name: op.as_dict() for name, op in search.ops.items()}
+        stats["evolution_halt"] = evolution.halt
+        stats["moves"] = sum(op.moves for op in search.ops.values())
+        return self._result(problem, search.plan.schedule, trace, stats, halt, progress)
+
+    def _improve(self, search: _Search, evolution, clock: Clock, progress: Progress, note) -> str:
+        moves = 0
+        while True:
+            if progress.proven_optimal():
+                return "bound met"
+            if clock.expired():
+                return "time limit"
+            if self.max_moves is not None and moves >= self.max_moves:
+                return "move limit"
+            if self.stop == "rt" and moves > 0:
+                decision = rt_decision(progress, clock.elapsed())
+                if not decision.go_on:
+                    return decision.reason
+            name = self._choose(search, evolution)
+            began = time.perf_counter()
+            before = search.plan.makespan
+            candidate, quick = self._move(name, search, evolution, clock)
+            spent = time.perf_counter() - began
+            op = search.ops[name]
+            op.moves += 1
+            op.seconds += spent
+            moves += 1
+            progress.piece_done(spent, clock.elapsed())
+            accepted = candidate is not None and candidate.better_than(search.plan)
+            if accepted:
+                search.plan = candidate
+                op.accepted += 1
+                gain = before - candidate.makespan
+                if gain > 0:
+                    op.improved += 1
+                    op.gain += gain
+                note(search.plan.makespan)
+            self._adapt(search, name, accepted, quick, spent)
+
+    def _choose(self, search: _Search, evolution) -> str:
+        """Operator by adaptive weight (improvement per second, smoothed); evolve first."""
+        names = [n for n in OPERATORS if n != "evolve" or evolution.alive]
+        if evolution.alive and search.ops["evolve"].moves < 2:
+            return "evolve"
+        weights = np.array([search.ops[n].weight for n in names])
+        return names[int(search.rng.choice(len(names), p=weights / weights.sum()))]
+
+    def _adapt(self, search: _Search, name: str, accepted: bool, quick: bool, spent: float):
+        op = search.ops[name]
+        reward = (1.0 if accepted else 0.0) + (op.gain / max(op.seconds, 1e-6)) * 1e-2
+        op.weight = max(0.05, 0.8 * op.weight + 0.2 * (0.1 + reward))
+        n = search.problem.instance.n
+        if name == "cpsat":
+            size = search.sizes["cpsat"]
+            size = size * 1.25 + 1 if (accepted or quick) else size * 0.8
+            search.sizes["cpsat"] = float(np.clip(size, 3, n))
+        elif name == "pts":
+            size = search.sizes["pts"]
+            size = size * 1.2 if accepted else size * 0.9
+            search.sizes["pts"] = float(np.clip(size, 4, n))
+
+    def _move(self, name: str, search: _Search, evolution, clock: Clock):
+        """(candidate plan or None, whether an exact move finished well within its limit)."""
+        if name == "evolve":
+            schedule = evolution.step(search.plan)
+            return (None if schedule is None else _plan_of(search.model, schedule)), False
+        if name == "cpsat":
+            free = self._neighbourhood(search, int(round(search.sizes["cpsat"])))
+            limit = min(self.move_time_limit, max(clock.remaining(), 0.0))
+            return _cpsat_move(
+                search,
+                free,
+                limit,
+                self.tick,
+                self.seed + sum(op.moves for op in search.ops.values()),
+            )
+        free = self._neighbourhood(search, int(round(search.sizes["pts"])))
+        return _pts_move(search, free), False
+
+    # ------------------------------------------------------------------ neighbourhoods
+
+    def _neighbourhood(self, search: _Search, size: int) -> np.ndarray:
+        """The robots that set R_A, those that delay them (tight rows backwards), their conflict
+        partners closest in time, then a random share; `size` robots in all."""
+        n = search.problem.instance.n
+        size = min(max(size, 2), n)
+        plan = search.plan
+        latest = np.flatnonzero(plan.arrival >= plan.makespan - 1e-9)
+        chosen = dict.fromkeys(int(r) for r in search.rng.permutation(latest))
+        for r in _delaying_robots(search, list(chosen), 3 * size):
+            chosen.setdefault(r)
+        picked = list(chosen)[: max(1, int(math.ceil(0.7 * size)))]
+        chosen = dict.fromkeys(picked)
+        # partners of the chosen robots, the ones with the latest arrivals first (near in time)
+        near = np.unique(np.concatenate([search.partners[r] for r in chosen] or [[]])).astype(int)
+        near = [r for r in near[np.argsort(-plan.arrival[near], kind="stable")] if r not in chosen]
+        for r in near[: max(0, size - len(chosen) - max(1, size // 5))]:
+            chosen.setdefault(int(r))
+        rest = np.setdiff1d(np.arange(n), list(chosen))
+        extra = search.rng.permutation(rest)[: max(0, size - len(chosen))]
+        for r in extra:
+            chosen.setdefault(int(r))
+        return np.array(list(chosen)[:size], dtype=np.int64)
+
+    # ------------------------------------------------------------------ results
+
+    def _whole(self, problem: Problem, clock: Clock, start: PlanResult, trace, stats) -> PlanResult:
+        """The whole instance is the neighbourhood: CP-SAT hinted by stsf-1, same stop rule."""
+        exact = CPSATPlanner(
+            threads=self.threads,
+            heuristic=None,
+            stop=self.stop,
+            tick=self.tick,
+            seed=self.seed,
+            cpsat_params=FAST_CPSAT,
+        )
+        result = exact.solve_from(problem, clock, start.schedule)
+        result.stats.update(stats, lns="whole instance (CP-SAT)")
+        result.trace = _merge_traces(trace, result.trace)
+        return result
+
+    def _result(self, problem, schedule, trace, stats, halt, progress=None) -> PlanResult:
+        broken = violated_boxes(problem.conflicts, problem.timing, schedule, BOX_TOLERANCE)
+        if len(broken):  # never hand out an invalid plan
+            return PlanResult(
+                Status.NO_SOLUTION,
+                Termination.ERROR,
+                stats=stats,
+                message=f"internal error: {len(broken)} boxes violated by the LNS schedule",
+            )
+        stats["halt"] = halt
+        bound = problem.instance.static_lower_bound()
+        makespan = problem.makespan(schedule)
+        optimal = makespan <= bound * (1 + 1e-9) + 1e-9
+        if progress is not None:
+            bound = max(bound, progress.lower_bound)
+        if optimal:
+            status, termination = Status.OPTIMAL, Termination.OPTIMAL
+        elif halt == "time limit":
+            status, termination = Status.FEASIBLE, Termination.TIME_LIMIT
+        elif halt == "move limit":
+            status, termination = Status.FEASIBLE, Termination.ITERATION_LIMIT
+        else:
+            status, termination = Status.FEASIBLE, Termination.STOPPED
+        return PlanResult(
+            status,
+            termination,
+            trajectories=problem.realize(schedule),
+            lower_bound=min(bound, makespan),
+            stats=stats,
+            trace=trace,
+            schedule=schedule,
+        )
+
+
+# ----------------------------------------------------------------------------- plans
+
+
+def _plan_of(model: DisjunctiveModel, schedule: list[np.ndarray]) -> Plan | None:
+    """The earliest schedule of `schedule`'s orders, as a Plan (None if it breaks a box)."""
+    direction = directions_from_waits(model, waits_from_schedule(model, schedule), BOX_TOLERANCE)
+    if direction is None:
+        return None
+    return _retimed(model, direction)
+
+
+def _retimed(model: DisjunctiveModel, direction: np.ndarray) -> Plan | None:
+    w = earliest_waits(model, direction)
+    if w is None:
+        return None
+    schedule = schedule_from_waits(model, w)
+    problem = model.problem
+    if len(violated_boxes(problem.conflicts, problem.timing, schedule, BOX_TOLERANCE)):
+        return None
+    arrival = np.array([problem.timing.arrival(r, d) for r, d in enumerate(schedule)])
+    return Plan(schedule, direction, arrival, float(arrival.max()), float(arrival.sum()))
+
+
+def _delaying_robots(search: _Search, seeds: list[int], limit: int) -> list[int]:
+    """Robots reached backwards from `seeds` along rows that hold with equality in the current
+    plan (the critical paths that set their arrivals), nearest first."""
+    model, plan = search.model, search.plan
+    w = waits_from_schedule(model, plan.schedule)
+    rows = model.rows
+    chosen = plan.direction[rows.box] == rows.direction
+    slack = w[rows.after] - w[rows.before] - rows.lag
+    tight = chosen & (slack <= 1e-6)
+    before, after = rows.before[tight], rows.after[tight]
+    robot_of = model.var_robot
+    # robot-level graph: robot of `after` is delayed by robot of `before`
+    delayed_by: dict[int, set[int]] = {}
+    for b, a in zip(robot_of[before].tolist(), robot_of[after].tolist(), strict=True):
+        if a != b:
+            delayed_by.setdefault(a, set()).add(b)
+    order: list[int] = []
+    seen = set(seeds)
+    frontier = list(seeds)
+    while frontier and len(order) < limit:
+        nxt = []
+        for r in frontier:
+            for q in sorted(delayed_by.get(r, ())):
+                if q not in seen:
+                    seen.add(q)
+                    order.append(q)
+                    nxt.append(q)
+        frontier = nxt
+    return order
+
+
+# ----------------------------------------------------------------------------- operators
+
+
+class _Evolution:
+    """The paper's ordering evolution as an LNS operator: one PTS run per new ordering."""
+
+    def __init__(self, problem: Problem, pts: PTS) -> None:
+        self.problem, self.pts = problem, pts
+        self.order = initial_order(problem)
+        self.seen = {tuple(self.order)}
+        self.alive = True
+        self.halt = ""
+        self.repairs = 0
+        self._ran_first = False
+
+    def step(self, current: Plan) -> list[np.ndarray] | None:
+        pts = self.pts
+        if not self._ran_first:  # the initial ordering: stsf-1's plan, makes the PTS state
+            self._ran_first = True
+            if not pts.run(self.order).ok:
+                return self._stop("initial ordering unschedulable")
+        b_max = pts.bottleneck(self.order)
+        new = evolve(self.order, b_max, pts.partners[b_max])
+        if new is None:
+            return self._stop("H(B_max) empty")
+        while True:
+            if tuple(new) in self.seen:
+                return self._stop("ordering repeated")
+            self.seen.add(tuple(new))
+            outcome = pts.run(new)
+            if outcome.ok:
+                self.order = new
+                return pts.schedules()
+            self.repairs += 1
+            fixed = repair(new, outcome.blocked.robot, outcome.blocked.robots)
+            if fixed is None or self.repairs > 4 * self.problem.instance.n + 10:
+                return self._stop("repair failed")
+            new = fixed
+
+    def _stop(self, why: str) -> None:
+        self.alive, self.halt = False, why
+        return None
+
+
+def _pts_move(search: _Search, free: np.ndarray) -> Plan | None:
+    """Replan `free` one by one (random priorities within the precedence graph) against every
+    other robot's fixed schedule, with the exact single-robot planner."""
+    problem, plan = search.problem, search.plan
+    timing = problem.timing
+    n = problem.instance.n
+    key = np.full(n, np.inf)
+    key[free] = search.rng.random(len(free))
+    order = problem.precedence.topological_order(priority=key.tolist())
+    in_free = np.zeros(n, dtype=bool)
+    in_free[free] = True
+    sequence = [r for r in order if in_free[r]] if order is not None else list(free)
+    dep_flat, arr_flat = timing.flat_times(plan.schedule)
+    planned = ~in_free  # fixed robots are planned; free ones become planned in turn
+    schedule = list(plan.schedule)
+    for q in sequence:
+        sides = search.sides[q]
+        active = planned[sides.partner]
+        windows = forbidden_windows(sides, active, dep_flat, arr_flat, float(timing.tau[q]))
+        dep, blocked = schedule_within(sides, active, windows, timing.travel[q])
+        if dep is None:
+            return None
+        lo, hi = timing.offset[q], timing.offset[q + 1]
+        arr = timing.arrivals(q, dep)
+        arr_flat[lo:hi] = arr
+        dep_flat[lo : hi - 1] = dep
+        dep_flat[hi - 1] = arr[-1]
+        schedule[q] = dep
+        planned[q] = True
+    return _plan_of(search.model, schedule)
+
+
+def _cpsat_move(search: _Search, free: np.ndarray, limit: float, tick: float, seed: int):
+    """Re-optimise the robots `free` exactly with CP-SAT, the others' waits fixed."""
+    model, plan = search.model, search.plan
+    sub = _SubModel(model, plan, free, tick)
+    if sub.empty:
+        return None, True
+    solver = cp_model.CpSolver()
+    params = solver.parameters
+    params.num_workers = 1
+    params.random_seed = seed
+    params.max_time_in_seconds = max(limit, 0.01)
+    for key, value in FAST_CPSAT.items():
+        setattr(params, key, value)
+    status = solver.solve(sub.cp)
+    quick = status == cp_model.OPTIMAL and solver.wall_time < 0.25 * limit
+    if status not in (cp_model.OPTIMAL, cp_model.FEASIBLE):
+        return None, quick
+    direction = plan.direction.copy()
+    for decision, var in sub.y.items():
+        value = solver.boolean_value(var)
+        boxes = sub.boxes_of_decision[decision]
+        direction[boxes] = I_FIRST if value else J_FIRST
+    return _retimed(model, direction), quick
+
+
+class _SubModel:
+    """CP-SAT model of the free robots' waits, the other robots' waits as constants.
+
+    Rows with both ends fixed already hold. A row with one end fixed becomes a bound on the free
+    end (rounded so that the integer model is a restriction of the continuous one: lags up, the
+    fixed wait down where it bounds from above and up where it bounds from below); the decision
+    of a box between a free and a fixed robot stays a Boolean. The makespan is at least every
+    fixed robot's arrival; minimise it. Orders are read back and retimed exactly by the caller.
+    """
+
+    def __init__(self, model: DisjunctiveModel, plan: Plan, free: np.ndarray, tick: float) -> None:
+        self.y: dict[int, Any] = {}
+        self.boxes_of_decision: dict[int, np.ndarray] = {}
+        self.empty = True
+        n = model.problem.instance.n
+        is_free = np.zeros(n, dtype=bool)
+        is_free[free] = True
+        var_free = is_free[model.var_robot]
+        rows = model.rows
+        lag_ticks = ticks_up(model.lag, tick)
+        finish_ticks = ticks_up(model.finish, tick)
+        # The current plan in ticks: its orders, earliest schedule with rounded-up rows. The
+        # fixed robots keep these waits; the free robots get them as a complete feasible hint.
+        now = earliest_waits(model, plan.direction, lag_ticks)
+        if now is None or not var_free.any():
+            return
+        self.empty = False
+        cp = cp_model.CpModel()
+        self.cp = cp
+        arrival_ticks = finish_ticks + now[model.last_var]
+        upper = int(arrival_ticks.max())
+        free_vars = np.flatnonzero(var_free)
+        ub = upper - finish_ticks[model.var_robot[free_vars]]
+        w = {
+            int(v): cp.new_int_var(0, max(int(u), 0), "")
+            for v, u in zip(free_vars, ub, strict=True)
+        }
+        for a, b in zip(model.chain_after.tolist(), model.chain_before.tolist(), strict=True):
+            if a in w and b in w:
+                cp.add(w[a] >= w[b])
+        row_lag = lag_ticks[rows.box, rows.direction]
+        sel = np.flatnonzero(var_free[rows.before] | var_free[rows.after])
+        for k in sel.tolist():
+            after, before, lag, d = (
+                int(rows.after[k]),
+                int(rows.before[k]),
+                int(row_lag[k]),
+                int(rows.decision[k]),
+            )
+            if after in w and before in w:
+                ct = cp.add(w[after] - w[before] >= lag)
+            elif after in w:
+                ct = cp.add(w[after] >= int(now[before]) + lag)
+            else:
+                ct = cp.add(w[before] <= int(now[after]) - lag)
+            if d >= 0:
+                y = self.y.get(d)
+                if y is None:
+                    y = self.y[d] = cp.new_bool_var("")
+                ct.only_enforce_if(y if rows.when[k] else ~y)
+        if self.y:
+            boxes = np.flatnonzero(np.isin(model.decision, list(self.y)))
+            boxes = boxes[np.argsort(model.decision[boxes], kind="stable")]
+            cuts = np.flatnonzero(np.diff(model.decision[boxes])) + 1
+            for group in np.split(boxes, cuts):
+                self.boxes_of_decision[int(model.decision[group[0]])] = group
+        fixed_latest = int(arrival_ticks[~is_free].max()) if (~is_free).any() else 0
+        lower = max(fixed_latest, int(finish_ticks[is_free].max()))
+        makespan = cp.new_int_var(lower, max(lower, upper), "makespan")
+        for r in np.flatnonzero(is_free).tolist():
+            cp.add(makespan >= w[int(model.last_var[r])] + int(finish_ticks[r]))
+        cp.minimize(makespan)
+        for v, var in w.items():
+            cp.add_hint(var, int(now[v]))
+        for d, var in self.y.items():
+            cp.add_hint(var, bool(plan.direction[self.boxes_of_decision[d][0]] == I_FIRST))
+        cp.add_hint(makespan, max(lower, int(arrival_ticks[is_free].max())))
+
+
+def _merge_traces(first, second):
+    merged = []
+    for when, value in sorted([*first, *second]):
+        if not merged or value < merged[-1][1]:
+            merged.append((when, value))
+    return merged
