@@ -19,36 +19,8 @@ from stsf.benchmarks.instances.movingai import (
     read_scenario,
     vendored_map,
 )
-from stsf.planners.instance import Instance, Robot
+from stsf.planners.instance import Instance
 from stsf.planners.precedence import PrecedenceGraph, endpoint_precedence_edges
-
-
-def _hub_takes_ragged_paths() -> bool:
-    """The hub's clearance check and endpoint edges on paths of different vertex counts (map
-    paths) once failed inside shapely.linestrings; tests that load, solve or verify imported
-    files need them."""
-    probe = Instance(
-        "probe",
-        (
-            Robot("a", 0.3, 1.0, 1.0, np.array([[0.0, 0.0], [1.0, 0.0]])),
-            Robot("b", 0.3, 1.0, 1.0, np.array([[0.0, 2.0], [1.0, 2.0], [2.0, 3.0]])),
-        ),
-        {},
-        (shapely.box(5, 5, 6, 6),),
-    )
-    try:
-        probe.check_obstacles()
-        endpoint_precedence_edges(probe)
-    except ValueError:
-        return False
-    return True
-
-
-needs_hub = pytest.mark.skipif(
-    not _hub_takes_ragged_paths(),
-    reason="hub: clearance_violations/endpoint_precedence_edges fail on paths of different "
-    "vertex counts (shapely.linestrings on a ragged list)",
-)
 
 CYCLE_MAP = "type octile\nheight 3\nwidth 10\nmap\n..........\n..@@@@@@..\n..........\n"
 # a0 runs along the top row over a1's start, a1 back over a0's start: a two-robot cycle with
@@ -157,7 +129,6 @@ def test_import_writes_an_instance_to_stdout(capsys):
     assert "room-32-32-4-random-1-a20" in err and "acyclic" in err
 
 
-@needs_hub
 def test_imported_file_loads_and_solves(tmp_path, capsys):
     out = tmp_path / "w.json"
     code, _, err = run(
@@ -313,7 +284,6 @@ def test_shortest_paths_leave_the_cycle_avoid_endpoints_removes_it(tmp_path, cap
     assert data["robots"][0]["path"] == [[1.5, 0.5], [1.5, 2.5], [8.5, 2.5], [8.5, 0.5]]
 
 
-@needs_hub
 def test_planners_on_the_cycle_map(tmp_path, capsys):
     m = write(tmp_path, "cyc.map", CYCLE_MAP)
     s = write(tmp_path, "cyc.scen", CYCLE_SCEN)
@@ -479,7 +449,6 @@ def test_bench_import(tmp_path, capsys):
     assert all(float(r["ratio_median"]) >= 1.0 for r in rows)
 
 
-@needs_hub
 def test_bench_import_solve(tmp_path, capsys):
     maps = tmp_path / "maps"
     maps.mkdir()

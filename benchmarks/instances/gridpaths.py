@@ -669,21 +669,6 @@ def _order_repair(state: _State, comp: list[int], outside_tier: np.ndarray) -> N
 # ----------------------------------------------------------------------------- precedence cycles
 
 
-def padded_paths(points: list[np.ndarray]) -> list[np.ndarray]:
-    """Every path repeated at its last point up to the longest one's vertex count: the same
-    geometry, but one (n, k, 2) array. The hub's `endpoint_precedence_edges` and
-    `clearance_violations` build `shapely.linestrings([r.path ...])`, which fails on paths
-    with different vertex counts; padded paths work around that until the hub passes
-    `indices=` (as the verifier does)."""
-    k = max(len(p) for p in points)
-    out = []
-    for p in points:
-        if len(p) < k:
-            p = np.concatenate([p, np.repeat(p[-1:], k - len(p), axis=0)])
-        out.append(p)
-    return out
-
-
 class _PathsView:
     """The little of an Instance that `endpoint_precedence_edges` reads."""
 
@@ -695,8 +680,7 @@ class _PathsView:
             self.start, self.goal = path[0], path[-1]
 
     def __init__(self, points: list[np.ndarray], radii: np.ndarray) -> None:
-        padded = padded_paths(points)
-        self.robots = [self._R(p, float(r)) for p, r in zip(padded, radii, strict=True)]
+        self.robots = [self._R(p, float(r)) for p, r in zip(points, radii, strict=True)]
 
 
 def precedence_edges(points: list[np.ndarray], radii: np.ndarray) -> np.ndarray:

@@ -265,7 +265,7 @@ def import_movingai(
         meta=meta,
         obstacles=blocked_polygons(grid.free, cell),
     )
-    _check_obstacles(instance, grid.source)
+    instance.check_obstacles(grid.source)
     return MapImport(
         instance=instance,
         cycle_robots=cycle_robots,
@@ -277,19 +277,6 @@ def import_movingai(
         scenario=scenario,
         grid_paths=result,
     )
-
-
-def _check_obstacles(instance: Instance, source: str) -> None:
-    """`instance.check_obstacles`, on paths padded to one vertex count (see
-    `gridpaths.padded_paths`: the hub's clearance check needs equal-length paths)."""
-    from .gridpaths import padded_paths
-
-    padded = padded_paths([r.path for r in instance.robots])
-    robots = tuple(
-        Robot(r.id, r.radius, r.vmax, r.amax, p)
-        for r, p in zip(instance.robots, padded, strict=True)
-    )
-    Instance(instance.name, robots, instance.meta, instance.obstacles).check_obstacles(source)
 
 
 # ----------------------------------------------------------------------------- command line
@@ -372,6 +359,7 @@ def cmd_import_movingai(args: argparse.Namespace) -> int:
     )
     instance = result.instance
     data = instance.to_dict()
+    Instance.from_dict(data, f"<import of {args.map}>")  # what is written loads as it is
     if result.cycle_robots:
         ids = result.cycle_robots
         shown = ", ".join(ids[:20]) + (f", ... ({len(ids)} robots)" if len(ids) > 20 else "")
