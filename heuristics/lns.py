@@ -3,7 +3,7 @@
 It starts from `stsf-1`'s plan and improves it anytime. Every step (a *move*) frees the schedules
 of a neighbourhood of robots, re-optimises them with every other robot fixed, and keeps the new
 plan when R_A does not get worse (ties are kept only when they lower the sum of arrivals, so the
-search drifts on plateaus without cycling). Three operators:
+search drifts on plateaus without cycling). Two operators, one per neighbourhood size:
 
 - `evolve`: the paper's ordering evolution, one STSF iteration (B_max raised above H(B_max), PTS
   replans from the first changed position): a large neighbourhood re-optimised by PTS on a new
@@ -13,8 +13,6 @@ search drifts on plateaus without cycling). Three operators:
   (backwards along the tight rows of the disjunctive model), robots near them in space and time
   (shared boxes), and a random share -- solved exactly by CP-SAT on the shared disjunctive model
   (milp/model.py) with the other robots' schedules as constants.
-- `pts`: a larger neighbourhood of the same kind, replanned by the exact single-robot planner in
-  a random priority ordering (within the precedence graph).
 
 Every candidate plan is *retimed*: its order per box is kept and every robot is moved to the
 earliest schedule of those orders (longest paths in the model), which is feasible and never
@@ -59,14 +57,16 @@ from stsf.planners.timing import violated_boxes
 
 from .ordering import evolve, initial_order, repair
 from .pts import PTS
-from .safe_interval import forbidden_windows, schedule_within
 
 BOX_TOLERANCE = 1e-9
 TIE_TOLERANCE = 1e-9  # relative: R_A within this counts as "not worse"
-OPERATORS = ("evolve", "cpsat", "pts")
+OPERATORS = ("evolve", "cpsat")
 # CP-SAT settings for hinted re-optimisation: presolve and probing cost more than they save when
 # a complete feasible hint is given (paper-120 whole instance: proof in 1.3 s instead of 6.0 s).
 FAST_CPSAT = {"cp_model_presolve": False, "cp_model_probing_level": 0}
+# On the whole instance presolve pays (crossing-40: 339 s with it in 20 s, 377 s without), its
+# probing does not (a60: optimum in 0.55 s instead of 0.96 s).
+WHOLE_CPSAT = {"cp_model_probing_level": 0}
 
 
 @dataclass
@@ -88,7 +88,7 @@ class Plan:
 
 @dataclass
 class OperatorStats:
-    weight: float = 1.0
+    weight: float = 0.0  # smoothed R_A gain per second
     moves: int = 0
     accepted: int = 0
     improved: int = 0
@@ -132,9 +132,9 @@ class LNSPlanner(Planner):
         slice_factor: float | None = DEFAULT_SLICE_FACTOR,
         stop: str = "rt",
         seed: int = 0,
-        whole_decisions: int = 3000,
+        whole_decisions: int = 1000,
         cpsat_size: int = 8,
-        pts_share: float = 0.25,
+        max_cpsat_size: int = 40,
         move_time_limit: float = 1.0,
         max_moves: int | None = None,
         tick: float = 1e-3,
@@ -143,8 +143,8 @@ class LNSPlanner(Planner):
         if stop == "lemma1":
             raise ValueError("stsf-lns takes stop='rt' or stop='limit' (lemma1 is stsf-n's rule)")
         self.stop = check_stop(stop)
-        if whole_decisions < 0 or cpsat_size < 2 or not 0 < pts_share <= 1:
-            raise ValueError("need whole_decisions >= 0, cpsat_size >= 2, 0 < pts_share <= 1")
+        if whole_decisions < 0 or not 2 <= cpsat_size <= max_cpsat_size:
+            raise ValueError("need whole_decisions >= 0 and 2 <= cpsat_size <= max_cpsat_size")
         if not move_time_limit > 0 or not tick > 0:
             raise ValueError("move_time_limit and tick must be > 0")
         if max_moves is not None and max_moves < 0:
@@ -152,7 +152,7 @@ class LNSPlanner(Planner):
         self.seed = int(seed)
         self.whole_decisions = int(whole_decisions)
         self.cpsat_size = int(cpsat_size)
-        self.pts_share = float(pts_share)
+        self.max_cpsat_size = int(max_cpsat_size)
         self.move_time_limit = float(move_time_limit)
         self.max_moves = max_moves
         self.tick = float(tick)
@@ -184,9 +184,6 @@ class LNSPlanner(Planner):
             return self._result(problem, start.schedule, trace, stats, "model build failed")
         stats["decisions"] = model.n_decisions
         progress.raise_bound(model.lower_bound)
-        if model.n_decisions <= self.whole_decisions or problem.instance.n <= 2:
-            return self._whole(problem, clock, start, trace, stats)
-
         first = _plan_of(model, start.schedule)
         if first is None:
             return self._result(problem, start.schedule, trace, stats, "start plan breaks a box")
@@ -199,19 +196,44 @@ class LNSPlanner(Planner):
             sides=pts.sides,
             partners=pts.partners,
             ops={name: OperatorStats() for name in OPERATORS},
-            sizes={"cpsat": float(self.cpsat_size), "pts": self.pts_share * problem.instance.n},
+            sizes={"cpsat": float(self.cpsat_size)},
         )
         note(first.makespan)
         evolution = _Evolution(problem, pts)
-        halt = self._improve(search, evolution, clock, progress, note)
+        # Phase 1: the ordering evolution while it pays (cheap; strong where STSF is).
+        halt = self._improve(search, evolution, clock, progress, note, ("evolve",))
+        stats["phase_1_halt"] = halt
+        first_gap = progress.history[0][1] - progress.lower_bound
+        if halt not in ("bound met", "time limit", "move limit"):
+            # Phase 2, exact re-optimisation, with its own exploration budget (the run's first
+            # gap): a new kind of search is judged on its own prospects, not on the evolution's
+            # last plateau. The whole instance when it is small, else CP-SAT neighbourhoods.
+            if model.n_decisions <= self.whole_decisions:
+                result = self._whole(problem, clock, search.plan.schedule, first_gap, trace, stats)
+                if result.status.has_plan and result.schedule is not None:
+                    result.stats["operators"] = {n: op.as_dict() for n, op in search.ops.items()}
+                    return result
+            phase = Progress(lower_bound=progress.lower_bound, explore_gap=first_gap)
+            phase.record(clock.elapsed(), search.plan.makespan)
+
+            def note_both(makespan: float) -> None:
+                note(makespan)
+                phase.record(clock.elapsed(), makespan)
+
+            halt = self._improve(search, evolution, clock, phase, note_both, OPERATORS)
         stats["operators"] = {name: op.as_dict() for name, op in search.ops.items()}
         stats["evolution_halt"] = evolution.halt
         stats["moves"] = sum(op.moves for op in search.ops.values())
         return self._result(problem, search.plan.schedule, trace, stats, halt, progress)
 
-    def _improve(self, search: _Search, evolution, clock: Clock, progress: Progress, note) -> str:
+    def _improve(
+        self, search: _Search, evolution, clock: Clock, progress: Progress, note, allowed
+    ) -> str:
+        """Moves of the `allowed` operators until the stopping rule (on `progress`) says stop."""
         moves = 0
         while True:
+            if "evolve" in allowed and len(allowed) == 1 and not evolution.alive:
+                return "evolution ended"
             if progress.proven_optimal():
                 return "bound met"
             if clock.expired():
@@ -222,7 +244,7 @@ class LNSPlanner(Planner):
                 decision = rt_decision(progress, clock.elapsed())
                 if not decision.go_on:
                     return decision.reason
-            name = self._choose(search, evolution)
+            name = self._choose(search, evolution, allowed)
             began = time.perf_counter()
             before = search.plan.makespan
             candidate, quick = self._move(name, search, evolution, clock)
@@ -233,6 +255,7 @@ class LNSPlanner(Planner):
             moves += 1
             progress.piece_done(spent, clock.elapsed())
             accepted = candidate is not None and candidate.better_than(search.plan)
+            gain = 0.0
             if accepted:
                 search.plan = candidate
                 op.accepted += 1
@@ -241,47 +264,41 @@ class LNSPlanner(Planner):
                     op.improved += 1
                     op.gain += gain
                 note(search.plan.makespan)
-            self._adapt(search, name, accepted, quick, spent)
+            self._adapt(search, name, gain, accepted, quick, spent)
 
-    def _choose(self, search: _Search, evolution) -> str:
-        """Operator by adaptive weight (improvement per second, smoothed); evolve first."""
-        names = [n for n in OPERATORS if n != "evolve" or evolution.alive]
+    def _choose(self, search: _Search, evolution, allowed) -> str:
+        """Operator by its smoothed R_A gain per second (each keeps a floor share, so one that
+        has not paid yet is still tried now and then); evolve first while it is alive."""
+        names = [n for n in allowed if n != "evolve" or evolution.alive]
         if evolution.alive and search.ops["evolve"].moves < 2:
             return "evolve"
-        weights = np.array([search.ops[n].weight for n in names])
-        return names[int(search.rng.choice(len(names), p=weights / weights.sum()))]
+        if len(names) == 1:
+            return names[0]
+        rates = np.array([search.ops[n].weight for n in names])
+        share = 0.1 + 0.9 * rates / max(rates.sum(), 1e-12)
+        return names[int(search.rng.choice(len(names), p=share / share.sum()))]
 
-    def _adapt(self, search: _Search, name: str, accepted: bool, quick: bool, spent: float):
+    def _adapt(
+        self, search: _Search, name: str, gain: float, accepted: bool, quick: bool, spent: float
+    ) -> None:
         op = search.ops[name]
-        reward = (1.0 if accepted else 0.0) + (op.gain / max(op.seconds, 1e-6)) * 1e-2
-        op.weight = max(0.05, 0.8 * op.weight + 0.2 * (0.1 + reward))
+        rate = max(gain, 0.0) / max(spent, 1e-6)  # seconds of R_A per second of computation
+        op.weight = rate if op.moves == 1 else 0.7 * op.weight + 0.3 * rate
         n = search.problem.instance.n
         if name == "cpsat":
             size = search.sizes["cpsat"]
             size = size * 1.25 + 1 if (accepted or quick) else size * 0.8
-            search.sizes["cpsat"] = float(np.clip(size, 3, n))
-        elif name == "pts":
-            size = search.sizes["pts"]
-            size = size * 1.2 if accepted else size * 0.9
-            search.sizes["pts"] = float(np.clip(size, 4, n))
+            search.sizes["cpsat"] = float(np.clip(size, 3, min(n, self.max_cpsat_size)))
 
     def _move(self, name: str, search: _Search, evolution, clock: Clock):
         """(candidate plan or None, whether an exact move finished well within its limit)."""
         if name == "evolve":
             schedule = evolution.step(search.plan)
             return (None if schedule is None else _plan_of(search.model, schedule)), False
-        if name == "cpsat":
-            free = self._neighbourhood(search, int(round(search.sizes["cpsat"])))
-            limit = min(self.move_time_limit, max(clock.remaining(), 0.0))
-            return _cpsat_move(
-                search,
-                free,
-                limit,
-                self.tick,
-                self.seed + sum(op.moves for op in search.ops.values()),
-            )
-        free = self._neighbourhood(search, int(round(search.sizes["pts"])))
-        return _pts_move(search, free), False
+        free = self._neighbourhood(search, int(round(search.sizes["cpsat"])))
+        limit = min(self.move_time_limit, max(clock.remaining(), 0.0))
+        moves = sum(op.moves for op in search.ops.values())
+        return _cpsat_move(search, free, limit, self.tick, self.seed + moves)
 
     # ------------------------------------------------------------------ neighbourhoods
 
@@ -310,17 +327,20 @@ class LNSPlanner(Planner):
 
     # ------------------------------------------------------------------ results
 
-    def _whole(self, problem: Problem, clock: Clock, start: PlanResult, trace, stats) -> PlanResult:
-        """The whole instance is the neighbourhood: CP-SAT hinted by stsf-1, same stop rule."""
+    def _whole(
+        self, problem: Problem, clock: Clock, schedule, explore_gap, trace, stats
+    ) -> PlanResult:
+        """The whole instance is the neighbourhood: CP-SAT hinted by the best plan so far, under
+        the same stopping rule (with its own exploration budget)."""
         exact = CPSATPlanner(
             threads=self.threads,
             heuristic=None,
             stop=self.stop,
             tick=self.tick,
             seed=self.seed,
-            cpsat_params=FAST_CPSAT,
+            cpsat_params=WHOLE_CPSAT,
         )
-        result = exact.solve_from(problem, clock, start.schedule)
+        result = exact.solve_from(problem, clock, schedule, explore_gap)
         result.stats.update(stats, lns="whole instance (CP-SAT)")
         result.trace = _merge_traces(trace, result.trace)
         return result
@@ -336,10 +356,10 @@ class LNSPlanner(Planner):
             )
         stats["halt"] = halt
         bound = problem.instance.static_lower_bound()
-        makespan = problem.makespan(schedule)
-        optimal = makespan <= bound * (1 + 1e-9) + 1e-9
         if progress is not None:
             bound = max(bound, progress.lower_bound)
+        makespan = problem.makespan(schedule)
+        optimal = makespan <= bound * (1 + 1e-9) + 1e-9
         if optimal:
             status, termination = Status.OPTIMAL, Termination.OPTIMAL
         elif halt == "time limit":
@@ -455,38 +475,6 @@ class _Evolution:
     def _stop(self, why: str) -> None:
         self.alive, self.halt = False, why
         return None
-
-
-def _pts_move(search: _Search, free: np.ndarray) -> Plan | None:
-    """Replan `free` one by one (random priorities within the precedence graph) against every
-    other robot's fixed schedule, with the exact single-robot planner."""
-    problem, plan = search.problem, search.plan
-    timing = problem.timing
-    n = problem.instance.n
-    key = np.full(n, np.inf)
-    key[free] = search.rng.random(len(free))
-    order = problem.precedence.topological_order(priority=key.tolist())
-    in_free = np.zeros(n, dtype=bool)
-    in_free[free] = True
-    sequence = [r for r in order if in_free[r]] if order is not None else list(free)
-    dep_flat, arr_flat = timing.flat_times(plan.schedule)
-    planned = ~in_free  # fixed robots are planned; free ones become planned in turn
-    schedule = list(plan.schedule)
-    for q in sequence:
-        sides = search.sides[q]
-        active = planned[sides.partner]
-        windows = forbidden_windows(sides, active, dep_flat, arr_flat, float(timing.tau[q]))
-        dep, blocked = schedule_within(sides, active, windows, timing.travel[q])
-        if dep is None:
-            return None
-        lo, hi = timing.offset[q], timing.offset[q + 1]
-        arr = timing.arrivals(q, dep)
-        arr_flat[lo:hi] = arr
-        dep_flat[lo : hi - 1] = dep
-        dep_flat[hi - 1] = arr[-1]
-        schedule[q] = dep
-        planned[q] = True
-    return _plan_of(search.model, schedule)
 
 
 def _cpsat_move(search: _Search, free: np.ndarray, limit: float, tick: float, seed: int):

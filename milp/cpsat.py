@@ -165,7 +165,8 @@ class TickModel:
         cp = cp_model.CpModel()
         w = [cp.new_int_var(0, int(u), "") for u in wait_ub]
         y = [cp.new_bool_var("") for _ in range(model.n_decisions)]
-        lower = int(self.finish.max())
+        # the tick model is a restriction, so its optimum is no lower than the continuous bound
+        lower = max(int(self.finish.max()), int(math.floor(model.lower_bound / tick)))
         upper = max(lower, int(np.max(self.finish + wait_ub[model.last_var])))
         makespan = cp.new_int_var(lower, upper, "makespan")
         for a, b in zip(model.chain_after.tolist(), model.chain_before.tolist(), strict=True):

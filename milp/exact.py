@@ -163,12 +163,25 @@ class ExactPlanner(Planner):
     def solve(self, problem: Problem, clock: Clock) -> PlanResult:
         return self._solve(problem, clock, None)
 
-    def solve_from(self, problem: Problem, clock: Clock, schedule: list[np.ndarray]) -> PlanResult:
+    def solve_from(
+        self,
+        problem: Problem,
+        clock: Clock,
+        schedule: list[np.ndarray],
+        explore_gap: float | None = None,
+    ) -> PlanResult:
         """Like `solve`, with `schedule` (a box-feasible ideal schedule another planner found on
-        the same clock) as the warm start and horizon instead of running the heuristic."""
-        return self._solve(problem, clock, schedule)
+        the same clock) as the warm start and horizon instead of running the heuristic;
+        `explore_gap` is the caller's run's gap for the stopping rule's exploration budget."""
+        return self._solve(problem, clock, schedule, explore_gap)
 
-    def _solve(self, problem: Problem, clock: Clock, given: list[np.ndarray] | None) -> PlanResult:
+    def _solve(
+        self,
+        problem: Problem,
+        clock: Clock,
+        given: list[np.ndarray] | None,
+        explore_gap: float | None = None,
+    ) -> PlanResult:
         stats: dict[str, Any] = {
             "boxes": problem.conflicts.n_boxes,
             "solver": self.solver_name,
@@ -178,6 +191,7 @@ class ExactPlanner(Planner):
             "gap_limit": self.gap,
         }
         trace = Trace(clock, self.stop, problem.instance.static_lower_bound())
+        trace.progress.explore_gap = explore_gap
         stats["stop"] = self.stop
         reason = infeasibility_from_flags(problem, self.tie_boxes)
         if reason:

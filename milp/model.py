@@ -38,8 +38,10 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field
+from functools import cached_property
 
 import numpy as np
+from numba import njit
 from scipy.sparse import coo_matrix
 from scipy.sparse.csgraph import connected_components
 
@@ -110,9 +112,15 @@ class DisjunctiveModel:
         return len(self.direction)
 
     @property
-    def lower_bound(self) -> float:
-        """The model's own bound: the latest robot alone, never waiting."""
+    def static_bound(self) -> float:
+        """The latest robot alone, never waiting (DESIGN §10's static bound)."""
         return float(self.finish.max()) if len(self.finish) else 0.0
+
+    @cached_property
+    def lower_bound(self) -> float:
+        """The model's own bound on the optimal makespan: the static bound, raised by the boxes
+        whose order is forced (`forced_lower_bound`)."""
+        return forced_lower_bound(self)
 
     @classmethod
     def build(
@@ -414,42 +422,91 @@ def directions_from_waits(model: DisjunctiveModel, w: np.ndarray, tol: float) ->
 
 
 def earliest_waits(
-    model: DisjunctiveModel, direction: np.ndarray, lag: np.ndarray | None = None
+    model: DisjunctiveModel,
+    direction: np.ndarray,
+    lag: np.ndarray | None = None,
+    only: np.ndarray | None = None,
 ) -> np.ndarray | None:
     """The componentwise smallest waits meeting every chain and the row of each box's order.
 
     `lag` overrides the row constants (CP-SAT passes its rounded ticks; the result then has
-    their dtype). Longest paths in topological order; None if the rows close a cycle.
+    their dtype); `only` (bool per box) keeps the rows of those boxes alone. Longest paths in
+    topological order; None if the rows close a cycle.
     """
     lag = model.lag if lag is None else lag
     n_vars = model.n_vars
-    boxes = np.flatnonzero(model.allowed[np.arange(model.n_boxes), direction])
+    counted = model.allowed[np.arange(model.n_boxes), direction]
+    if only is not None:
+        counted = counted & only
+    boxes = np.flatnonzero(counted)
     col = direction[boxes]
     src = np.concatenate([model.chain_before, model.before[boxes, col]])
     dst = np.concatenate([model.chain_after, model.after[boxes, col]])
     weight = np.concatenate([np.zeros(len(model.chain_before), dtype=lag.dtype), lag[boxes, col]])
     order = np.argsort(src, kind="stable")
-    src, dst, weight = src[order], dst[order], weight[order]
-    first_edge = np.searchsorted(src, np.arange(n_vars + 1)).tolist()
-    dst_list, weight_list = dst.tolist(), weight.tolist()
-    indegree = np.bincount(dst, minlength=n_vars).tolist()
-    w = [0] * n_vars if np.issubdtype(lag.dtype, np.integer) else [0.0] * n_vars
-    ready = [v for v in range(n_vars) if indegree[v] == 0]
+    src, dst, weight = src[order], dst[order], np.ascontiguousarray(weight[order])
+    first_edge = np.searchsorted(src, np.arange(n_vars + 1)).astype(np.int64)
+    indegree = np.bincount(dst, minlength=n_vars).astype(np.int64)
+    w = np.zeros(n_vars, dtype=weight.dtype)
+    done = _longest_paths(first_edge, dst.astype(np.int64), weight, indegree, w)
+    return w if done == n_vars else None
+
+
+@njit(
+    [
+        "int64(int64[::1], int64[::1], float64[::1], int64[::1], float64[::1])",
+        "int64(int64[::1], int64[::1], int64[::1], int64[::1], int64[::1])",
+    ],
+    cache=True,
+)
+def _longest_paths(first_edge, dst, weight, indegree, w):
+    """Longest paths from the sources of a DAG in topological order (Kahn); `w` is updated in
+    place and the count of variables reached is returned (fewer than all: a cycle). Compiled
+    because every LNS move retimes a plan: 0.12 s in Python at 240 robots."""
+    n = len(w)
+    stack = np.empty(n, dtype=np.int64)
+    top = 0
+    for v in range(n):
+        if indegree[v] == 0:
+            stack[top] = v
+            top += 1
     done = 0
-    while ready:
-        v = ready.pop()
+    while top > 0:
+        top -= 1
+        v = stack[top]
         done += 1
         wv = w[v]
         for e in range(first_edge[v], first_edge[v + 1]):
-            u = dst_list[e]
-            if wv + weight_list[e] > w[u]:
-                w[u] = wv + weight_list[e]
+            u = dst[e]
+            candidate = wv + weight[e]
+            if candidate > w[u]:
+                w[u] = candidate
             indegree[u] -= 1
             if indegree[u] == 0:
-                ready.append(u)
-    if done < n_vars:
-        return None
-    return np.asarray(w, dtype=lag.dtype)
+                stack[top] = u
+                top += 1
+    return done
+
+
+def forced_lower_bound(model: DisjunctiveModel) -> float:
+    """A lower bound on the optimal makespan from the boxes whose order is forced.
+
+    Every schedule no worse than the horizon meets the rows of the forced boxes (flags, tying,
+    orders that cannot fit in the horizon), so the earliest schedule of those rows alone is a
+    componentwise lower bound on every such schedule's waits; its makespan bounds the optimum
+    (capped at the horizon, which a known plan reaches). On corridor and paper instances the
+    forced orders chain robots behind parked ones: corridor-120 seed 1 gets 1128.5 s (= stsf-1,
+    which is thereby proven optimal) where the static bound says 905.7 s.
+    """
+    if model.n_boxes == 0:
+        return model.static_bound
+    forced = model.direction != FREE
+    direction = np.where(forced, model.direction, I_FIRST).astype(np.int8)
+    w = earliest_waits(model, direction, only=forced)
+    if w is None:  # the forced orders alone close a cycle: no schedule within the horizon
+        return model.horizon
+    bound = float(np.max(model.finish + w[model.last_var]))
+    return min(max(bound, model.static_bound), model.horizon)
 
 
 def rounding_path_bound(model: DisjunctiveModel, upper_bound: float) -> int:

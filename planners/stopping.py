@@ -32,11 +32,13 @@ next piece exceeds 1. Two facts bound r:
 3. The stake. Improvements also arrive after flat stretches (an ordering evolution finds a
    better ordering after dozens of useless ones; CP-SAT needs its presolve and first search
    before its first improvement). Waiting W seconds for an improvement of size g pays iff W < g,
-   so the rule is willing to spend a share `explore` (10 %) of what is at stake on a flat
+   so the rule is willing to spend a share `explore` (5 %) of what is at stake on a flat
    stretch: before the first improvement the stake is the whole gap, after an improvement it is
    the size of that improvement (no more than the gap). This pays whenever the next improvement
-   has at least a 10 % chance of being as large as the last, and bounds the waste of a run
-   that finds nothing more to 10 % of its last gain.
+   has at least a 5 % chance of being as large as the last, and bounds the waste of a run that
+   finds nothing more to 5 % of its last gain. A planner that switches to another kind of
+   search mid-run (stsf-lns: from the ordering evolution to CP-SAT) gives the new search the
+   run's first gap as its stake (`Progress.explore_gap`).
 
 Together: stop when the gap is closed or a piece costs more than the gap; otherwise go on while
 the time since the last improvement (plus the next piece) is within `explore` x the stake, or
@@ -52,7 +54,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 STOP_RULES = ("lemma1", "rt", "limit")
-DEFAULT_EXPLORE = 0.1
+DEFAULT_EXPLORE = 0.05
 MIN_PIECES = 3  # the rate window spans at least this many of the last pieces
 RATE_BIAS = 2.0  # a window's mean rate over the marginal rate at its end (diminishing returns)
 OPTIMAL_TOL = 1e-9  # relative: R_A within this of the bound counts as proven optimal
@@ -72,6 +74,9 @@ class Progress:
 
     lower_bound: float = 0.0
     history: list[tuple[float, float]] = field(default_factory=list)
+    # the gap whose share the rule may spend before a first improvement (default: the gap at
+    # the first plan); a planner that starts a new kind of search mid-run passes its run's
+    explore_gap: float | None = None
     pieces: int = 0
     piece_seconds: float = 0.0
     piece_ends: list[float] = field(default_factory=list)  # wall time at the end of each piece
@@ -142,8 +147,11 @@ def rt_decision(
         return Decision(False, "a piece costs more than the gap")
     spent = now - progress.first_time
     last_time, last_value = progress.history[-1]
-    stake = gap if len(progress.history) == 1 else progress.history[-2][1] - last_value
-    if now - last_time + cost <= explore * min(stake, gap):
+    if len(progress.history) == 1:
+        stake = gap if progress.explore_gap is None else max(gap, progress.explore_gap)
+    else:
+        stake = min(progress.history[-2][1] - last_value, gap)
+    if now - last_time + cost <= explore * stake:
         return Decision(True, "exploring" if len(progress.history) == 1 else "patience")
     window = 0.5 * spent
     ends = [t for t in progress.piece_ends if t >= progress.first_time]

@@ -1,0 +1,147 @@
+"""`stsf-lns`, the forced-order bound and the exact planners under stop="rt"."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from stsf.benchmarks.instances.generate import generate
+from stsf.benchmarks.instances.mapimport import import_movingai
+from stsf.benchmarks.instances.movingai import vendored_map
+from stsf.heuristics.lns import Plan, _cpsat_move, _plan_of, _SubModel
+from stsf.milp.model import DisjunctiveModel, forced_lower_bound, horizon_from_makespan
+from stsf.planners.base import Clock, Status, Termination
+from stsf.planners.problem import Problem
+from stsf.planners.registry import make_planner
+from stsf.planners.verify import verify
+
+FAMILIES = ("paper", "crossing", "corridor", "formation")
+
+
+def valid(inst, result, name="stsf-lns") -> float:
+    assert result.status.has_plan, result.message
+    report = verify(inst, result.to_solution(inst, name))
+    assert report.valid, report.errors
+    assert result.lower_bound is None or result.lower_bound <= result.actuation_time + 1e-9
+    return result.actuation_time
+
+
+@pytest.mark.parametrize("family", FAMILIES)
+def test_lns_plans_verify_and_never_lose_to_stsf_1(family):
+    inst = generate(family, 12, 2)
+    first = valid(inst, make_planner("stsf-1").plan(inst), "stsf-1")
+    for options in ({}, {"whole_decisions": 0, "stop": "limit", "max_moves": 12}):
+        ra = valid(inst, make_planner("stsf-lns", **options).plan(inst))
+        assert ra <= first + 1e-9
+
+
+def test_lns_on_a_map_instance_with_obstacles():
+    imported = import_movingai(
+        vendored_map("room-32-32-4"),
+        vendored_map("room-32-32-4").with_name("room-32-32-4-random-1.scen"),
+        agents=20,
+    )
+    inst = imported.instance
+    assert inst.obstacles
+    for options in ({}, {"whole_decisions": 0, "stop": "limit", "max_moves": 8}):
+        valid(inst, make_planner("stsf-lns", **options).plan(inst))
+
+
+def test_lns_is_never_better_than_a_proven_optimum():
+    for seed in (1, 2, 3):
+        inst = generate("crossing", 8, seed)
+        exact = make_planner("cpsat", heuristic="sequential", time_limit=60).plan(inst)
+        assert exact.status is Status.OPTIMAL
+        slack = exact.stats.get("rounding_slack", 0.0)
+        for options in ({}, {"whole_decisions": 0, "stop": "limit", "max_moves": 10}):
+            ra = valid(inst, make_planner("stsf-lns", **options).plan(inst))
+            assert ra >= exact.actuation_time - slack - 1e-6
+
+
+def test_small_instances_are_solved_whole_by_cpsat():
+    inst = generate("crossing", 12, 1)
+    result = make_planner("stsf-lns", stop="limit", time_limit=60).plan(inst)
+    assert result.stats["lns"] == "whole instance (CP-SAT)"
+    assert result.status is Status.OPTIMAL
+    exact = make_planner("cpsat", time_limit=60).plan(inst)
+    assert result.actuation_time == pytest.approx(exact.actuation_time, abs=1e-3)
+
+
+def test_the_lns_path_reports_its_operators_and_stops_by_the_rule():
+    inst = generate("crossing", 16, 3)
+    result = make_planner("stsf-lns", whole_decisions=0).plan(inst)
+    valid(inst, result)
+    ops = result.stats["operators"]
+    assert set(ops) == {"evolve", "cpsat"}
+    assert result.stats["moves"] == sum(op["moves"] for op in ops.values())
+    assert result.termination in (Termination.STOPPED, Termination.OPTIMAL)
+    assert all(b < a for (_, a), (_, b) in zip(result.trace, result.trace[1:], strict=False))
+
+
+def _model_and_plan(inst):
+    problem = Problem.build(inst)
+    start = make_planner("stsf-1").solve(problem, Clock())
+    model = DisjunctiveModel.build(problem, horizon_from_makespan(problem.makespan(start.schedule)))
+    return problem, model, _plan_of(model, start.schedule)
+
+
+@pytest.mark.parametrize("family", ("paper", "crossing", "corridor"))
+def test_the_cpsat_neighbourhood_model_accepts_its_hint_and_never_gets_worse(family):
+    """The sub-model fixes the other robots at the current plan in ticks and hints the free
+    ones with it, so it is feasible; whatever it returns is retimed into a plan no worse."""
+    from ortools.sat.python import cp_model
+
+    inst = generate(family, 20, 1)
+    problem, model, plan = _model_and_plan(inst)
+    rng = np.random.default_rng(0)
+    for _ in range(3):
+        free = rng.choice(inst.n, 6, replace=False)
+        sub = _SubModel(model, plan, free, 1e-3)
+        solver = cp_model.CpSolver()
+        solver.parameters.num_workers = 1
+        solver.parameters.max_time_in_seconds = 10
+        solver.parameters.fix_variables_to_their_hinted_value = True
+        assert solver.solve(sub.cp) in (cp_model.OPTIMAL, cp_model.FEASIBLE)
+        search = type("S", (), {"model": model, "plan": plan})()
+        candidate, _ = _cpsat_move(search, free, 5.0, 1e-3, 0)
+        assert isinstance(candidate, Plan)
+        assert candidate.makespan <= plan.makespan + 1e-6
+        report = verify(inst, problem.realize(candidate.schedule))
+        assert report.valid, report.errors
+
+
+@pytest.mark.parametrize("family", FAMILIES)
+def test_the_forced_order_bound_is_a_bound(family):
+    for seed in (1, 2):
+        inst = generate(family, 8, seed)
+        _, model, plan = _model_and_plan(inst)
+        exact = make_planner("cpsat", heuristic="sequential", time_limit=60).plan(inst)
+        assert exact.status is Status.OPTIMAL
+        bound = forced_lower_bound(model)
+        assert inst.static_lower_bound() - 1e-9 <= bound <= exact.actuation_time + 1e-6
+        assert bound <= plan.makespan + 1e-6
+
+
+def test_the_forced_order_bound_proves_a_corridor_plan_optimal():
+    """Corridor robots follow each other along lanes behind parked robots: the forced orders
+    chain them and the bound meets stsf-1's plan, far above the static bound."""
+    inst = generate("corridor", 60, 1)
+    _, model, plan = _model_and_plan(inst)
+    assert forced_lower_bound(model) == pytest.approx(plan.makespan, rel=1e-9)
+    assert forced_lower_bound(model) > 1.005 * inst.static_lower_bound()
+    result = make_planner("stsf-lns").plan(inst)
+    assert result.status is Status.OPTIMAL
+    assert result.stats["halt"] == "bound met"
+
+
+@pytest.mark.parametrize("backend", ("cpsat", "milp"))
+def test_exact_planners_under_the_rt_rule(backend):
+    inst = generate("crossing", 12, 1)
+    result = make_planner(backend, stop="rt", time_limit=60).plan(inst)
+    valid(inst, result, backend)
+    assert result.stats["stop"] == "rt"
+    if result.status is not Status.OPTIMAL:
+        assert result.termination is Termination.STOPPED
+        assert result.stats["halt"]
+    with pytest.raises(ValueError, match="stop"):
+        make_planner(backend, stop="lemma1")

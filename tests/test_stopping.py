@@ -1,0 +1,108 @@
+"""The stopping rules of anytime planners (planners/stopping.py)."""
+
+from __future__ import annotations
+
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+from stsf.planners.stopping import (
+    DEFAULT_EXPLORE,
+    Progress,
+    check_stop,
+    lemma1_predicts_gain,
+    rt_decision,
+)
+
+
+def progress_of(history, lower_bound=0.0, piece_ends=()):
+    p = Progress(lower_bound=lower_bound)
+    for when, value in history:
+        p.record(when, value)
+    for end in piece_ends:
+        p.piece_done(0.01, end)
+    return p
+
+
+def test_check_stop_names_the_choices():
+    assert check_stop("rt") == "rt"
+    with pytest.raises(ValueError, match="lemma1, rt, limit"):
+        check_stop("soon")
+
+
+def test_rounding_noise_is_no_improvement():
+    p = progress_of([(0.1, 100.0)])
+    assert not p.record(0.2, 100.0 - 1e-12)
+    assert p.record(0.3, 99.0)
+    assert len(p.history) == 2
+
+
+def test_stops_at_once_when_the_bound_is_met():
+    p = progress_of([(0.0, 50.0)], lower_bound=50.0)
+    assert not rt_decision(p, 0.001, piece=1e-6).go_on
+    assert rt_decision(p, 0.001, piece=1e-6).reason == "bound met"
+
+
+def test_a_piece_costlier_than_the_gap_is_not_worth_it():
+    p = progress_of([(0.0, 10.0)], lower_bound=9.5)
+    assert not rt_decision(p, 0.0, piece=0.6).go_on
+
+
+def test_explores_a_share_of_the_gap_before_the_first_improvement():
+    p = progress_of([(1.0, 100.0)], lower_bound=60.0)  # gap 40 s: budget 2 s
+    assert rt_decision(p, 1.0 + 1.9, piece=0.05).go_on
+    assert rt_decision(p, 1.0 + 1.9, piece=0.05).reason == "exploring"
+    assert not rt_decision(p, 1.0 + 2.1, piece=0.05).go_on
+    p.explore_gap = 80.0  # a new kind of search given its run's first gap: budget 4 s
+    assert rt_decision(p, 1.0 + 3.9, piece=0.05).go_on
+
+
+def test_after_an_improvement_waits_a_share_of_its_size():
+    # an improvement of 5 s at t = 2: patience 0.25 s
+    p = progress_of([(1.0, 100.0), (2.0, 95.0)], lower_bound=0.0, piece_ends=[1.5, 2.0])
+    assert rt_decision(p, 2.15, piece=0.05).go_on
+    later = progress_of([(1.0, 100.0), (2.0, 95.0)], piece_ends=[1.5, 2.0, 2.6, 3.2, 3.8, 4.4, 5.0])
+    # at t = 5 the last half (3 s) and the last pieces hold no improvement: stop
+    assert not rt_decision(later, 5.0, piece=0.05).go_on
+
+
+def test_goes_on_while_improvements_keep_coming_fast():
+    history = [(0.0, 200.0)] + [(0.1 * k, 200.0 - 3.0 * k) for k in range(1, 20)]
+    p = progress_of(history, piece_ends=[0.1 * k for k in range(1, 20)])
+    decision = rt_decision(p, 1.95, piece=0.1)
+    assert decision.go_on
+
+
+def test_a_plateau_as_long_as_the_run_ends_it_whatever_came_before():
+    # a huge early drop, then nothing for as long again: the rate rule must not live on it
+    p = progress_of([(0.0, 1000.0), (0.5, 600.0)], piece_ends=[0.1 * k for k in range(1, 200)])
+    assert not rt_decision(p, 60.0, piece=0.1).go_on
+
+
+@settings(max_examples=200, deadline=None)
+@given(
+    st.lists(st.floats(0.01, 10.0), min_size=1, max_size=12),
+    st.lists(st.floats(0.0, 20.0), min_size=1, max_size=12),
+    st.floats(0.0, 0.9),
+)
+def test_rt_never_goes_on_long_after_the_last_improvement(steps, gains, bound_share):
+    """Whatever the history, a flat stretch longer than the rule's patience, its exploration
+    budget and the whole run so far ends the run (no weak bound keeps it going for ever)."""
+    t, value = 0.0, 1000.0
+    history = [(t, value)]
+    for dt, g in zip(steps, gains, strict=False):
+        t, value = t + dt, value - g
+        history.append((t, value))
+    p = progress_of(history, lower_bound=bound_share * value)
+    best, first = p.best, p.history[0][0]
+    stake = p.gap if len(p.history) == 1 else p.history[-2][1] - best
+    flat = max(DEFAULT_EXPLORE * stake, 2 * (p.history[-1][0] - first)) + 1.0
+    now = p.history[-1][0] + flat
+    assert not rt_decision(p, now, piece=0.01).go_on
+
+
+def test_lemma1_is_the_papers_rule():
+    # flat after one iteration: the fit predicts no gain, so a second iteration is the last
+    assert lemma1_predicts_gain([400.0], 1e9)
+    assert not lemma1_predicts_gain([400.0, 400.0], 0.001)
+    assert lemma1_predicts_gain([400.0, 300.0], 0.001)
