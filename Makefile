@@ -5,7 +5,7 @@ VENV := .venv
 PY := $(VENV)/bin/python
 STAMP := $(VENV)/.installed-stamp
 
-.PHONY: demo test test-slow lint format bench-core bench-stsf bench-exact clean baselines regression
+.PHONY: demo test test-slow lint format bench-core bench-stsf bench-exact bench-rt clean baselines regression
 
 $(STAMP): pyproject.toml
 	test -x $(PY) || $(PYTHON) -m venv $(VENV)
@@ -59,3 +59,9 @@ baselines: $(STAMP)
 # The exact planners at 12, 20, 40 and 80 robots of the paper family, 60 s each (DESIGN §9).
 bench-exact: $(STAMP)
 	$(VENV)/bin/stsf bench-exact --robots 12,20,40,80 --time-limit 60
+
+# Oracle regret of the rt stopping rule (issue 9): stsf-n, stsf-lns and cpsat with stop=rt and
+# with stop=limit (120 s) on paper, crossing, corridor and the vendored warehouse map, seeds
+# 1-3, into bench-out/rt.csv (resumable); long: 126 runs, about an hour on two cores.
+bench-rt: $(STAMP)
+	$(VENV)/bin/stsf bench-rt --seeds 3 --time-limit 120 -o bench-out/rt.csv

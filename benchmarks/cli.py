@@ -12,6 +12,8 @@ from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
+from stsf.planners.stopping import STOP_RULES
+
 from .argtypes import json_literal, key_value, positive_float, positive_int
 from .errors import UsageError
 
@@ -30,6 +32,7 @@ COMMAND_MODULES: tuple[str, ...] = (
     "stsf.benchmarks.plots.diagram",
     "stsf.benchmarks.instances.mapimport",
     "stsf.benchmarks.harness.bench_import",
+    "stsf.benchmarks.harness.bench_rt",
 )
 
 
@@ -67,7 +70,7 @@ def _refuse_overwrite_dir(output: str | None) -> None:
 
 def planner_options(args: argparse.Namespace) -> dict[str, Any]:
     options: dict[str, Any] = {}
-    for key in ("time_limit", "threads", "gap", "iterations", "seed"):
+    for key in ("time_limit", "threads", "gap", "iterations", "seed", "stop"):
         value = getattr(args, key, None)
         if value is not None:
             options[key] = value
@@ -92,6 +95,12 @@ def build_planner(name: str, options: dict[str, Any]):
     for key in options:
         if key not in accepted:
             flag = "--" + key.replace("_", "-")
+            if key == "stop":
+                raise UsageError(
+                    f"solve: planner {name!r} has no stopping rule and does not take --stop "
+                    "(no `stop` parameter; built-in planners with one: stsf-n, stsf-k, "
+                    "stsf-lns, cpsat, milp)"
+                )
             raise UsageError(f"planner {name!r} does not take {flag} (takes: {sorted(accepted)})")
     try:
         return make_planner(name, **options)
@@ -194,12 +203,35 @@ def _add_planner_flags(p: argparse.ArgumentParser) -> None:
     p.add_argument("--iterations", type=positive_int, metavar="K", help="iterations (stsf-k)")
     p.add_argument("--seed", type=int, metavar="N", help="random seed of the planner")
     p.add_argument(
+        "--stop",
+        choices=STOP_RULES,
+        metavar="RULE",
+        help="stopping rule of an anytime planner: lemma1 (stsf-n's default), rt (stsf-lns's "
+        "default: stop when more computation no longer pays in R_T), limit (run to the limit)",
+    )
+    p.add_argument(
         "--option",
         type=key_value,
         action="append",
         metavar="KEY=VALUE",
         help="any other constructor parameter of the planner (repeatable)",
     )
+
+
+def _generate_family(text: str) -> str:
+    from stsf.benchmarks.instances.generate import FAMILIES
+
+    if text == "movingai":
+        raise argparse.ArgumentTypeError(
+            "movingai is not a generator family: import a map with `stsf import movingai MAP "
+            "--agents N [--scen FILE]`, or sweep maps with `stsf bench --family movingai "
+            "--param map=FILE`"
+        )
+    if text not in FAMILIES:
+        raise argparse.ArgumentTypeError(
+            f"invalid choice: {text!r} (choose from {', '.join(sorted(FAMILIES))})"
+        )
+    return text
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -211,7 +243,12 @@ def build_parser() -> argparse.ArgumentParser:
     sub = parser.add_subparsers(dest="command", required=True, parser_class=_Parser)
 
     g = sub.add_parser("generate", help="generate an instance (stsf-instance/1)")
-    g.add_argument("family", choices=sorted(FAMILIES))
+    g.add_argument(
+        "family",
+        type=_generate_family,
+        metavar="FAMILY",
+        help=f"instance family: {', '.join(sorted(FAMILIES))} (MovingAI maps: stsf import movingai)",
+    )
     g.add_argument("--robots", "-n", type=positive_int, required=True, metavar="N")
     g.add_argument("--seed", "-s", type=int, default=1, metavar="S")
     g.add_argument("-o", "--output", metavar="FILE", help="output file (default: stdout)")

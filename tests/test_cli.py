@@ -127,3 +127,32 @@ def test_planners_lists_back_ends(capsys):
     assert main(["planners"]) == 0
     out = capsys.readouterr().out
     assert "sequential" in out and "installed" in out
+
+
+@pytest.mark.parametrize(
+    "planner, rule, fragment",
+    [
+        ("stsf-1", "rt", "planner 'stsf-1' has no stopping rule and does not take --stop"),
+        ("sequential", "limit", "planner 'sequential' has no stopping rule"),
+        ("cpsat", "lemma1", "stop must be one of limit, rt"),
+        ("stsf-n", "sometimes", "argument --stop: invalid choice: 'sometimes'"),
+    ],
+)
+def test_stop_usage_errors_in_solve(tmp_path, capsys, planner, rule, fragment):
+    inst, out = tmp_path / "i.json", tmp_path / "s.json"
+    assert main(["generate", "paper", "-n", "3", "-o", str(inst)]) == 0
+    capsys.readouterr()
+    assert main(["solve", str(inst), "-p", planner, "--stop", rule, "-o", str(out)]) == 2
+    err = capsys.readouterr().err
+    assert fragment in err and err.count("\n") == 1 and "Traceback" not in err
+    assert not out.exists()
+
+
+def test_solve_passes_stop_to_the_planner(tmp_path, capsys):
+    inst, out = tmp_path / "i.json", tmp_path / "s.json"
+    assert main(["generate", "paper", "-n", "4", "-o", str(inst)]) == 0
+    assert main(["solve", str(inst), "-p", "stsf-n", "--stop", "rt", "-o", str(out)]) == 0
+    assert "status feasible" in capsys.readouterr().out and out.exists()
+    from stsf.benchmarks.cli import build_planner
+
+    assert build_planner("stsf-k", {"stop": "rt"}).stop == "rt"

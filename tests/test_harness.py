@@ -7,12 +7,13 @@ import re
 import shutil
 import sys
 import time
+from pathlib import Path
 
 import psutil
 import pytest
 
 from stsf.benchmarks.cli import UsageError, main
-from stsf.benchmarks.harness.schema import COLUMNS
+from stsf.benchmarks.harness.schema import ADDED_COLUMNS, COLUMNS
 from stsf.benchmarks.harness.sweep import SweepSpec, build_jobs, load_results, row_key, run_sweep
 from stsf.benchmarks.instances.generate import generate
 from stsf.planners.registry import PlannerSpec, make_planner
@@ -288,3 +289,137 @@ def test_dask_executor_without_dask_is_a_one_line_error(tmp_path, monkeypatch):
     with pytest.raises(UsageError, match=r"pip install 'stsf-toolkit\[dask\]'"):
         run_sweep(SweepSpec(planners=["sequential"], robots=[2]), out, executor="dask")
     assert not out.exists()
+
+
+# ----------------------------------------------------------------------------- old results files
+
+OLD_RESULTS = Path(__file__).resolve().parents[1] / "benchmarks" / "results" / "paper-fig5.csv"
+OLD_COLUMNS = [c for c in COLUMNS if c not in ADDED_COLUMNS]
+
+
+def _old_format_copy(tmp_path) -> Path:
+    """The committed Fig. 5 results (written before the map columns), CSV only, cut short."""
+    lines = OLD_RESULTS.read_text(encoding="utf-8").splitlines(keepends=True)
+    assert lines[0].rstrip("\n").split(",") == OLD_COLUMNS  # the committed file is old-format
+    out = tmp_path / "old.csv"
+    out.write_text("".join(lines[:5]), encoding="utf-8")
+    return out
+
+
+def test_old_format_results_load_with_none_in_the_new_columns(tmp_path):
+    rows = load_results(OLD_RESULTS)
+    assert len(rows) == 80 and all(r["map"] is None and r["paths"] is None for r in rows)
+    assert all(set(r) == set(COLUMNS) for r in rows)
+    assert rows[0]["instance"] == "paper-n30-s1" and rows[0]["valid"] is True
+
+
+def test_appending_to_an_old_format_csv_rewrites_it_with_the_new_header(tmp_path):
+    out = _old_format_copy(tmp_path)
+    old_rows = load_results(out)
+    new_rows = []
+    run_sweep(
+        SweepSpec(planners=["sequential"], robots=[3], time_limit=10),
+        out,
+        progress=False,
+        on_row=new_rows.append,
+    )
+    assert len(new_rows) == 1
+    assert out.read_text().splitlines()[0].split(",") == list(COLUMNS)
+    rows = load_results(out)
+    assert rows[:4] == old_rows and rows[4]["instance"] == "paper-n3-s1"
+    assert load_results(out.with_suffix(".jsonl")) == rows
+
+
+# ----------------------------------------------------------------------------- --stop
+
+
+def test_stop_applies_to_the_planners_that_take_it(tmp_path, capsys):
+    jobs = {j.planner: j for j in build_jobs(
+        SweepSpec(planners=["sequential", "stsf-1", "stsf-n", "stsf-k"], robots=[3], stop="rt")
+    )}  # fmt: skip
+    assert jobs["sequential"].options == {} and jobs["stsf-1"].options == {}
+    assert jobs["stsf-n"].options == {"stop": "rt"} and jobs["stsf-k"].options == {"stop": "rt"}
+    # An explicit --option PLANNER.stop wins for its planner.
+    spec = SweepSpec(
+        planners=["stsf-n", "stsf-k"],
+        robots=[3],
+        stop="limit",
+        options={"stsf-n": {"stop": "lemma1"}},
+    )
+    assert [j.options for j in build_jobs(spec)] == [{"stop": "lemma1"}, {"stop": "limit"}]
+    # Through the command line: rows carry the rule in their options, series are told apart.
+    out = tmp_path / "stop.csv"
+    argv = ["bench", "--planners", "stsf-1,stsf-n", "--robots", "4", "--time-limit", "10"]
+    assert main([*argv, "--stop", "rt", "--no-progress", "-o", str(out)]) == 0
+    assert "stsf-n [stop=rt]" in capsys.readouterr().out
+    options = {r["planner"]: r["options"] for r in load_results(out)}
+    assert options == {"stsf-1": {}, "stsf-n": {"stop": "rt"}}
+
+
+@pytest.mark.parametrize(
+    "planners, rule, fragment",
+    [
+        ("sequential,stsf-1", "rt", "none of the planners sequential, stsf-1 takes a stopping"),
+        ("stsf-n,cpsat", "lemma1", "planner 'cpsat': stop must be one of limit, rt"),
+        ("stsf-n", "never", "argument --stop: invalid choice"),
+    ],
+)
+def test_bad_stop_rules_fail_fast(tmp_path, capsys, planners, rule, fragment):
+    out = tmp_path / "r.csv"
+    argv = ["bench", "--planners", planners, "--robots", "3", "--time-limit", "5"]
+    assert main([*argv, "--stop", rule, "-o", str(out)]) == 2
+    err = capsys.readouterr().err
+    assert fragment in err and err.count("\n") == 1
+    assert not out.exists()
+
+
+def test_bench_help_says_which_planners_take_stop(capsys):
+    with pytest.raises(SystemExit):
+        main(["bench", "--help"])
+    text = " ".join(capsys.readouterr().out.split())
+    assert "left out for the others" in text
+
+
+# ----------------------------------------------------------------------------- bench-rt
+
+
+def test_bench_rt_runs_both_rules_and_prints_the_regret(tmp_path, capsys):
+    out = tmp_path / "rt.csv"
+    argv = ["bench-rt", "--family", "paper", "--robots", "6", "--seeds", "1", "--time-limit", "3"]
+    argv += ["--planners", "stsf-n,stsf-1", "--no-progress", "-o", str(out)]
+    assert main(argv) == 0
+    printed = capsys.readouterr().out
+    rows = load_results(out)
+    assert sorted((r["planner"], json.dumps(r["options"])) for r in rows) == [
+        ("stsf-1", "{}"),
+        ("stsf-n", '{"stop": "limit"}'),
+        ("stsf-n", '{"stop": "rt"}'),
+    ]
+    assert all(r["valid"] for r in rows)
+    assert "oracle R_T" in printed and "median regret" in printed
+    lines = {tuple(line.split()[2:4]) for line in printed.splitlines() if line.startswith("paper")}
+    assert lines == {("stsf-1", "-"), ("stsf-n", "limit"), ("stsf-n", "rt")}
+    regret_line = next(line for line in printed.splitlines() if line.startswith("stsf-n "))
+    assert regret_line.split()[-2:] == ["1", "0"]  # one instance, no rt run without a plan
+
+
+def test_bench_rt_default_suite_covers_the_families_and_the_map():
+    import argparse
+
+    from stsf.benchmarks.harness.bench_rt import DEFAULT_PLANNERS, suite_specs
+
+    args = argparse.Namespace(
+        family=None, robots=None, param=None, planners=list(DEFAULT_PLANNERS), seeds=3,
+        time_limit=120.0,
+    )  # fmt: skip
+    specs = suite_specs(args)
+    assert [(s.families[0], list(s.robots), s.stop) for s in specs[::2]] == [
+        ("paper", [30, 120], "rt"),
+        ("crossing", [20, 40], "rt"),
+        ("corridor", [30, 120], "rt"),
+        ("movingai", [50], "rt"),
+    ]
+    assert {s.stop for s in specs[1::2]} == {"limit"}
+    assert specs[-1].params["scen"] == "warehouse-10-20-10-2-1-random-{seed}.scen"
+    assert all(s.time_limit == 120.0 and s.seed_list == [1, 2, 3] for s in specs)
+    assert DEFAULT_PLANNERS == ("stsf-n", "stsf-lns", "cpsat")

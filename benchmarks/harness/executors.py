@@ -72,10 +72,13 @@ STDERR_TAIL = 2000  # bytes of a dead child's stderr kept for its error message
 class Job:
     """Everything a worker needs to run one benchmark and to report on it without the parent.
 
-    `source` is `{"generate": {"family", "n", "seed", "params", "allow_deadlocks", "name"}}` or
-    `{"file": path, "document": <stsf-instance/1 dict>}`; embedding the document lets remote Dask
-    workers run file instances they cannot see. `target`/`defaults` come from the planner's
-    registry entry, so a worker needs no registry (test planners registered in the parent work).
+    `source` is `{"generate": {"family", "n", "seed", "params", "allow_deadlocks", "name"}}`,
+    `{"file": path, "document": <stsf-instance/1 dict>}` or, for a MovingAI map imported by the
+    parent, `{"movingai": {"params", "n", "seed", "name"}, "document": <dict>}`; embedding the
+    document lets remote Dask workers run instances whose files they cannot see. `target` and
+    `defaults` come from the planner's registry entry, so a worker needs no registry (test
+    planners registered in the parent work). `map`/`paths` are the map instance's map file and
+    path mode (None for other instances), copied into the row.
     """
 
     instance: str
@@ -92,6 +95,8 @@ class Job:
     kill_after: float
     static_lb: float | None = None
     git_commit: str = ""
+    map: str | None = None
+    paths: str | None = None
 
     @property
     def key(self) -> tuple[str, str, str, str, int]:
@@ -107,8 +112,9 @@ class Job:
     def load_instance(self) -> Instance:
         from stsf.planners.instance import Instance
 
-        if "file" in self.source:
-            return Instance.from_dict(self.source["document"], self.source["file"])
+        if "document" in self.source:
+            where = self.source.get("file") or f"<instance {self.instance}>"
+            return Instance.from_dict(self.source["document"], where)
         from dataclasses import replace
 
         from stsf.benchmarks.instances.generate import generate
@@ -196,6 +202,8 @@ def base_row(job: Job, started_at: str) -> dict[str, Any]:
         family=job.family,
         n_robots=job.n_robots,
         seed=job.seed,
+        map=job.map,
+        paths=job.paths,
         planner=job.planner,
         options=dict(job.options),
         status="error",
@@ -272,6 +280,11 @@ def _fill_from_result(row: dict, job: Job, instance: Instance, result: PlanResul
         message=one_line(result.message or ""),
     )
     if not result.status.has_plan:
+        cycle = instance.meta.get("cycle_robots") if isinstance(instance.meta, dict) else None
+        if cycle and isinstance(cycle, list):  # a map import that left a precedence cycle
+            shown = ", ".join(str(r) for r in cycle[:8]) + (", ..." if len(cycle) > 8 else "")
+            note = f"the map import left a precedence cycle through {shown}"
+            row["message"] = one_line(note + (f" | {row['message']}" if row["message"] else ""))
         return
     solution = result.to_solution(instance, job.planner)
     try:

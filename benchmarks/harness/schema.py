@@ -1,6 +1,7 @@
 """Result rows of benchmark runs (DESIGN §12): one row per (instance, planner, options) run.
 
-CSV and JSONL hold the same rows. JSON-valued columns (options, solver_versions, trace) are JSON
+CSV and JSONL hold the same rows. Files of an older schema (without the `ADDED_COLUMNS`) are
+read with None in the missing columns. JSON-valued columns (options, solver_versions, trace) are JSON
 strings in CSV. `trace` is the anytime trace: [[wall_seconds, best_R_A], ...], one entry per
 iteration (STSF) or incumbent (exact solvers).
 """
@@ -12,6 +13,8 @@ COLUMNS: tuple[str, ...] = (
     "family",
     "n_robots",
     "seed",
+    "map",  # MovingAI map file name of a map instance (instance meta "map"), else empty
+    "paths",  # path mode of a map instance: avoid-endpoints | shortest (meta "paths"), else empty
     "planner",  # registry name
     "options",  # JSON object of the planner's constructor options
     "status",  # optimal | feasible | infeasible | no_solution | timeout | error
@@ -36,6 +39,10 @@ COLUMNS: tuple[str, ...] = (
     "trace",  # JSON list of [wall_seconds, best_R_A]
 )
 
+# Columns added after the first version of the schema: results files written before them load
+# with None in these columns, and appending to such a file rewrites it with the current header.
+ADDED_COLUMNS: tuple[str, ...] = ("map", "paths")
+
 # Statuses a harness row can have beyond the planner statuses; their `termination` is
 # "killed" (timeout) or "crashed" (error).
 HARNESS_STATUSES = ("timeout", "error")
@@ -56,3 +63,5 @@ FLOAT_COLUMNS = frozenset(
 )
 BOOL_COLUMNS = frozenset({"valid"})
 JSON_COLUMNS = frozenset({"options", "solver_versions", "trace"})
+# Text columns that are None (an empty CSV cell) when they do not apply.
+NULLABLE_TEXT_COLUMNS = frozenset({"map", "paths"})

@@ -52,6 +52,7 @@ from stsf.benchmarks.argtypes import (
 )
 from stsf.benchmarks.errors import UsageError
 from stsf.planners.instance import InputError
+from stsf.planners.stopping import STOP_RULES
 
 from .executors import (
     Job,
@@ -62,12 +63,14 @@ from .executors import (
     result_key,
 )
 from .schema import (
+    ADDED_COLUMNS,
     BOOL_COLUMNS,
     COLUMNS,
     FLOAT_COLUMNS,
     HARNESS_STATUSES,
     INT_COLUMNS,
     JSON_COLUMNS,
+    NULLABLE_TEXT_COLUMNS,
 )
 
 # Options that have their own flags (and their own key fields).
@@ -79,6 +82,14 @@ class SweepSpec:
     """What to run. `seeds` is K (seeds 1..K) or an explicit list; `options` maps a planner name
     to its extra constructor options; `instances` is a directory of *.json instances (then the
     generator fields are ignored). A run is killed at `time_limit * grace_factor + grace_seconds`.
+
+    `stop` (lemma1 | rt | limit) is the stopping rule of every planner of the sweep that takes a
+    `stop` parameter; the others run without it (an `--option PLANNER.stop=...` wins for its
+    planner). It goes into the rows' `options`, so runs that differ by rule have their own rows.
+
+    The family `movingai` imports a MovingAI map per (robots, seed) instead of generating, with
+    `params` map=FILE (required), scen=FILE, paths=avoid-endpoints|shortest, radius, vmax, amax
+    (a value or "LO:HI"), cell and repair_rounds; see `movingai_instance` for what a seed means.
     """
 
     planners: Sequence[str]
@@ -93,6 +104,7 @@ class SweepSpec:
     allow_deadlocks: bool = False
     grace_factor: float = 1.5
     grace_seconds: float = 30.0
+    stop: str | None = None
 
     @property
     def seed_list(self) -> list[int]:
@@ -109,6 +121,8 @@ class _Prepared:
     seed: int | None
     static_lb: float
     source: dict[str, Any]
+    map: str | None = None
+    paths: str | None = None
 
 
 @functools.cache
@@ -139,12 +153,22 @@ def _generated_instances(spec: SweepSpec) -> list[_Prepared]:
     if not spec.families:
         raise UsageError("bench: no family given")
     for family in spec.families:
-        if family not in FAMILIES:
-            raise UsageError(f"bench: unknown family {family!r} (known: {', '.join(FAMILIES)})")
+        if family not in FAMILIES and family != MAP_FAMILY:
+            known = ", ".join([*FAMILIES, MAP_FAMILY])
+            raise UsageError(f"bench: unknown family {family!r} (known: {known})")
     if not spec.robots or any(int(n) < 1 for n in spec.robots):
         raise UsageError(f"bench: --robots must be integers >= 1, got {list(spec.robots)}")
     if not spec.seed_list:
         raise UsageError("bench: --seeds must be >= 1")
+    if MAP_FAMILY in spec.families:
+        if len(spec.families) > 1:
+            raise UsageError(
+                f"bench: --family {MAP_FAMILY} takes map parameters (--param map=FILE ...) that "
+                "the other families do not: sweep it on its own (it can write to the same -o file)"
+            )
+        return _map_instances(spec)
+    if "map" in spec.params or "scen" in spec.params:
+        raise UsageError(f"bench: --param map/scen need --family {MAP_FAMILY}")
     params = {str(k): v for k, v in spec.params.items()}
     tag = _params_tag(params)
     prepared = []
@@ -175,6 +199,154 @@ def _generated_instances(spec: SweepSpec) -> list[_Prepared]:
     return prepared
 
 
+# ----------------------------------------------------------------------------- map instances
+
+MAP_FAMILY = "movingai"
+# --param keys of the movingai family: import_movingai's parameters (scen = scen_path).
+MAP_PARAMS = ("map", "scen", "paths", "radius", "vmax", "amax", "cell", "repair_rounds")
+SEED_FIELD = "{seed}"  # in a scen path: the seed picks the scenario file
+
+
+def _mapimport() -> Any:
+    """`stsf.benchmarks.instances.mapimport`, imported by name so that mypy's check of this
+    module (pyproject [tool.mypy]) does not follow into the map-import modules, which are not
+    type-clean yet (gridpaths' numba kernels); make it a plain import once they are."""
+    import importlib
+
+    return importlib.import_module("stsf.benchmarks.instances.mapimport")
+
+
+def _map_file(text: Any, key: str) -> Path:
+    """A map or scenario file: the path as given, else a file vendored with the benchmarks
+    (`warehouse-10-20-10-2-1`, `warehouse-10-20-10-2-1-random-1.scen`)."""
+    from stsf.benchmarks.instances.movingai import vendored_map
+
+    path = Path(str(text))
+    if path.is_file():
+        return path
+    try:
+        return vendored_map(str(text))
+    except FileNotFoundError as exc:
+        raise UsageError(
+            f"bench: --param {key}={text}: no such file, nor a vendored one ({exc})"
+        ) from None
+
+
+def _map_params(params: Mapping[str, Any]) -> dict[str, Any]:
+    """Typed keyword arguments of import_movingai from --param values (strings or values)."""
+    mapimport = _mapimport()
+    modes, value_or_range = mapimport.MODES, mapimport.value_or_range
+
+    unknown = [k for k in params if k not in MAP_PARAMS]
+    if unknown:
+        raise UsageError(
+            f"bench: unknown parameter {unknown[0]!r} for family {MAP_FAMILY} "
+            f"(known: {', '.join(MAP_PARAMS)})"
+        )
+    if "map" not in params:
+        raise UsageError(f"bench: --family {MAP_FAMILY} needs --param map=FILE (a .map file)")
+    kwargs: dict[str, Any] = {}
+    for key, value in params.items():
+        try:
+            if key in ("radius", "vmax", "amax"):
+                if isinstance(value, str):
+                    value = value_or_range(value)
+                elif isinstance(value, list | tuple):
+                    value = tuple(float(v) for v in value)
+                else:
+                    value = float(value)
+            elif key == "cell":
+                value = float(value)
+            elif key == "repair_rounds":
+                value = int(value)
+            elif key == "paths":
+                value = str(value)
+                if value not in modes:
+                    raise ValueError(f"must be one of {', '.join(modes)}")
+            else:
+                value = str(value)
+        except (TypeError, ValueError, argparse.ArgumentTypeError) as exc:
+            raise UsageError(f"bench: --param {key}={value}: {one_line(exc)}") from None
+        kwargs[key] = value
+    return kwargs
+
+
+def movingai_instance(params: Mapping[str, Any], n: int, seed: int) -> Any:
+    """The `MapImport` of one (robots, seed) cell of a `movingai` sweep.
+
+    Seeds: with a scenario, seed s takes the first N agents after a seeded shuffle of all of the
+    scenario's agents (`shuffle=True, seed=s`), except when the scen path contains `{seed}`:
+    then the seed picks the file (`...-random-{seed}.scen`) and its first N agents are taken,
+    the scenario's own instance. Without a scenario: N random start/goal pairs with seed s.
+    A precedence cycle the import could not repair is no error here: planners answer no plan.
+    """
+    kwargs = _map_params(params)
+    map_path = _map_file(kwargs.pop("map"), "map")
+    scen = kwargs.pop("scen", None)
+    shuffle = False
+    if scen is not None:
+        templated = SEED_FIELD in scen
+        scen_path = _map_file(scen.replace(SEED_FIELD, str(int(seed))), "scen")
+        shuffle = not templated
+    else:
+        scen_path = None
+    return _mapimport().import_movingai(
+        map_path, scen_path, agents=int(n), seed=int(seed), shuffle=shuffle, **kwargs
+    )
+
+
+def _map_instances(spec: SweepSpec) -> list[_Prepared]:
+    """Map instances, imported here in the parent; each job embeds its instance document, so
+    workers (Dask ones too) need no map files."""
+    params = {str(k): v for k, v in spec.params.items()}
+    tag = _params_tag({k: v for k, v in params.items() if k not in ("map", "scen", "paths")})
+    _map_params(params)  # bad parameters fail before any import
+    prepared = []
+    for n in spec.robots:
+        for seed in spec.seed_list:
+            imported = movingai_instance(params, int(n), int(seed))
+            instance = imported.instance
+            name = instance.name + tag
+            if imported.cycle_robots:
+                shown = ", ".join(imported.cycle_robots[:8])
+                more = len(imported.cycle_robots) - 8
+                print(
+                    f"stsf: bench: warning: {name}: the import left a precedence cycle through "
+                    f"{shown}" + (f" (+{more} more)" if more > 0 else "") + "; planners will "
+                    "answer no plan",
+                    file=sys.stderr,
+                )
+            document = instance.to_dict()
+            document["name"] = name
+            source = {
+                MAP_FAMILY: {
+                    "params": {k: str(v) for k, v in params.items()},
+                    "n": int(n),
+                    "seed": int(seed),
+                    "name": name,
+                },
+                "document": document,
+            }
+            prepared.append(
+                _Prepared(
+                    name,
+                    MAP_FAMILY,
+                    int(n),
+                    int(seed),
+                    instance.static_lower_bound(),
+                    source,
+                    map=_meta_text(instance.meta, "map"),
+                    paths=_meta_text(instance.meta, "paths"),
+                )
+            )
+    return prepared
+
+
+def _meta_text(meta: Mapping[str, Any], key: str) -> str | None:
+    value = meta.get(key)
+    return value if isinstance(value, str) and value else None
+
+
 def _file_instances(directory: str | Path) -> list[_Prepared]:
     from stsf.planners.instance import Instance
 
@@ -202,13 +374,16 @@ def _file_instances(directory: str | Path) -> list[_Prepared]:
                 seed=int(seed) if isinstance(seed, int) and not isinstance(seed, bool) else None,
                 static_lb=instance.static_lower_bound(),
                 source={"file": str(path), "document": instance.to_dict()},
+                map=_meta_text(instance.meta, "map"),
+                paths=_meta_text(instance.meta, "paths"),
             )
         )
     return prepared
 
 
-def _check_planners(spec: SweepSpec) -> dict[str, Any]:
-    """Registry specs of the planners; every option is tried on a real constructor call."""
+def _check_planners(spec: SweepSpec) -> dict[str, tuple[Any, dict[str, Any]]]:
+    """Registry spec and options of every planner; the options are tried on a real constructor
+    call. `spec.stop` joins the options of the planners that take `stop`."""
     from stsf.planners.registry import (
         PlannerUnavailable,
         accepted_options,
@@ -221,6 +396,8 @@ def _check_planners(spec: SweepSpec) -> dict[str, Any]:
     for name in spec.options:
         if name not in spec.planners:
             raise UsageError(f"bench: --option for {name!r}, which is not in --planners")
+    if spec.stop is not None and spec.stop not in STOP_RULES:
+        raise UsageError(f"bench: --stop must be one of {', '.join(STOP_RULES)}, got {spec.stop!r}")
     specs = {}
     for name in dict.fromkeys(spec.planners):
         try:
@@ -241,12 +418,19 @@ def _check_planners(spec: SweepSpec) -> dict[str, Any]:
                     f"bench: planner {name!r} does not take option {key!r} "
                     f"(takes: {', '.join(sorted(accepted - RESERVED_OPTIONS))})"
                 )
+        if spec.stop is not None and "stop" in accepted and "stop" not in options:
+            options["stop"] = spec.stop
         try:
             canonical_json(options)
             make_planner(name, **options, time_limit=spec.time_limit, threads=spec.threads)
         except (TypeError, ValueError) as exc:
             raise UsageError(f"bench: planner {name!r}: {one_line(exc)}") from None
-        specs[name] = registry_spec
+        specs[name] = (registry_spec, options)
+    if spec.stop is not None and not any("stop" in opts for _, opts in specs.values()):
+        raise UsageError(
+            f"bench: --stop {spec.stop}: none of the planners {', '.join(specs)} takes a "
+            "stopping rule"
+        )
     return specs
 
 
@@ -280,15 +464,17 @@ def build_jobs(spec: SweepSpec) -> list[Job]:
             planner=name,
             target=registry_spec.target,
             defaults=dict(registry_spec.defaults),
-            options=dict(spec.options.get(name, {})),
+            options=dict(options),
             time_limit=float(spec.time_limit),
             threads=int(spec.threads),
             kill_after=float(kill_after),
             static_lb=inst.static_lb,
             git_commit=commit,
+            map=inst.map,
+            paths=inst.paths,
         )
         for inst in prepared
-        for name, registry_spec in specs.items()
+        for name, (registry_spec, options) in specs.items()
     ]
 
 
@@ -324,6 +510,8 @@ def _parse_cell(column: str, text: str) -> Any:
         return None if text == "" else text == "true"
     if column in JSON_COLUMNS:
         return json.loads(text) if text != "" else None
+    if column in NULLABLE_TEXT_COLUMNS:
+        return text if text != "" else None
     return text
 
 
@@ -341,7 +529,7 @@ def _read_csv(path: Path) -> tuple[list[dict], bool, list[str]]:
     if not lines:
         return [], partial, list(COLUMNS)
     header = next(csv.reader([lines[0]]))
-    missing = [c for c in COLUMNS if c not in header]
+    missing = [c for c in COLUMNS if c not in header and c not in ADDED_COLUMNS]
     if missing:
         raise InputError(
             f"{path}: not a results file of this version (missing columns: {', '.join(missing)})"
@@ -354,7 +542,7 @@ def _read_csv(path: Path) -> tuple[list[dict], bool, list[str]]:
                 partial = True
                 break
             raise InputError(f"{path}:{lineno}: expected {len(header)} fields, got {len(cells)}")
-        row = {}
+        row = dict.fromkeys(c for c in COLUMNS if c not in header)  # an older schema: None
         for column, text in zip(header, cells, strict=True):
             try:
                 row[column] = _parse_cell(column, text)
@@ -418,11 +606,15 @@ class ResultStore:
         csv_rows, csv_torn = ([], False)
         if self.csv_path.exists():
             csv_rows, csv_torn, header = self._read(_read_csv, self.csv_path)
-            if header != list(COLUMNS):  # appending would misalign the columns
+            unknown = [c for c in header if c not in COLUMNS]
+            if unknown:  # rewriting would drop them, appending would misalign the columns
                 raise UsageError(
-                    f"{self.csv_path}: its columns differ from this version's result schema; "
-                    "write the sweep to a new file"
+                    f"{self.csv_path}: its columns differ from this version's result schema "
+                    f"(unknown: {', '.join(unknown)}); write the sweep to a new file"
                 )
+            # An older schema (missing ADDED_COLUMNS) or another column order: rewritten with
+            # the current header before anything is appended.
+            self._rewrite |= header != list(COLUMNS)
         jsonl_rows, jsonl_torn = ([], False)
         if self.jsonl_path.exists():
             jsonl_rows, jsonl_torn = self._read(_read_jsonl, self.jsonl_path)
@@ -430,7 +622,7 @@ class ResultStore:
         # between the two appends). Only without a CSV is the JSONL the record.
         self.rows = csv_rows if self.csv_path.exists() else jsonl_rows
         twin = [row_key(r) for r in (jsonl_rows if self.csv_path.exists() else csv_rows)]
-        self._rewrite = csv_torn or jsonl_torn or twin != [row_key(r) for r in self.rows]
+        self._rewrite |= csv_torn or jsonl_torn or twin != [row_key(r) for r in self.rows]
         return self.rows
 
     @staticmethod
@@ -602,14 +794,36 @@ def _planner_option(text: str) -> tuple[str, str, Any]:
     return planner, option.replace("-", "_"), json_literal(value)
 
 
+BENCH_DESCRIPTION = f"""\
+Run every planner on every instance; re-running the command resumes.
+
+Map instances: --family {MAP_FAMILY} --param map=FILE [--param scen=FILE]
+[--param paths=avoid-endpoints|shortest] [--param radius=R|LO:HI] [--param vmax=..]
+[--param amax=..] [--param cell=M] --robots N,M --seeds K imports a MovingAI map for every
+robot count N and seed s (FILE: a path, or the name of a map vendored with the benchmarks,
+e.g. warehouse-10-20-10-2-1). Seeds: with a scenario, seed s takes the first N agents after
+a shuffle of the scenario's agents seeded with s; if the scen path contains {{seed}}
+(warehouse-10-20-10-2-1-random-{{seed}}.scen) the seed picks the file instead and its first N
+agents are taken (the benchmark's own instance); without a scenario, N random start/goal pairs
+seeded with s. Maps are imported here and embedded in the jobs (workers need no map files);
+an import that leaves a precedence cycle is run anyway: planners answer no plan and the row
+says so. Rows record the map file and path mode (columns map, paths)."""
+
+
 def add_command(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser(
         "bench",
         help="run a benchmark sweep: planners x instances, rows to CSV + JSONL (resumable)",
-        description="Run every planner on every instance; re-running the command resumes.",
+        description=BENCH_DESCRIPTION,
+        formatter_class=argparse.RawDescriptionHelpFormatter,
     )
     p.add_argument("--planners", type=name_list, required=True, metavar="A,B,...", help="names")
-    p.add_argument("--family", type=name_list, metavar="F[,G]", help="families (default paper)")
+    p.add_argument(
+        "--family",
+        type=name_list,
+        metavar="F[,G]",
+        help=f"families (default paper); {MAP_FAMILY}: MovingAI map instances, see below",
+    )
     p.add_argument("--robots", type=positive_ints, metavar="N,M,...", help="robot counts")
     p.add_argument("--seeds", type=positive_int, metavar="K", help="seeds 1..K (default 1)")
     p.add_argument(
@@ -629,6 +843,14 @@ def add_command(sub: argparse._SubParsersAction) -> None:
         action="append",
         metavar="PLANNER.KEY=VALUE",
         help="planner constructor option, value as JSON (repeatable)",
+    )
+    p.add_argument(
+        "--stop",
+        choices=STOP_RULES,
+        metavar="RULE",
+        help=f"stopping rule ({', '.join(STOP_RULES)}) of every planner of the sweep that takes "
+        "one (stsf-n, stsf-k, stsf-lns, cpsat, milp); left out for the others (sequential, "
+        "stsf-1); --option PLANNER.stop=... wins for its planner; recorded in the rows' options",
     )
     p.add_argument("--allow-deadlocks", action="store_true", help="generator: stress instances")
     p.add_argument(
@@ -669,16 +891,60 @@ def spec_from_args(args: argparse.Namespace) -> SweepSpec:
         allow_deadlocks=args.allow_deadlocks,
         grace_factor=args.grace_factor,
         grace_seconds=args.grace_seconds,
+        stop=args.stop,
     )
 
 
+# ----------------------------------------------------------------------------- stopping rules
+
+
+@functools.cache
+def default_stop(planner: str) -> str | None:
+    """The stopping rule `planner` uses when no `stop` option is given: its registry default or
+    its constructor's default; None when it takes no `stop` or cannot be loaded here."""
+    import inspect
+
+    try:
+        from stsf.planners.registry import get_spec
+
+        spec = get_spec(planner)
+        if "stop" in spec.defaults:
+            return str(spec.defaults["stop"])
+        parameter = inspect.signature(spec.load().__init__).parameters.get("stop")
+    except Exception:  # unknown here, not installed, or a plugin that fails to import
+        return None
+    if parameter is None or parameter.default is inspect.Parameter.empty:
+        return None
+    return str(parameter.default)
+
+
+def row_stop(row: Mapping[str, Any]) -> str | None:
+    """The stopping rule a row's run used: its `stop` option, else the planner's default."""
+    options = row.get("options") or {}
+    stop = options.get("stop") if isinstance(options, Mapping) else None
+    return str(stop) if stop is not None else default_stop(str(row.get("planner") or ""))
+
+
+def stop_suffix(row: Mapping[str, Any]) -> str:
+    """ " [stop=RULE]" when the row's run used another rule than its planner's default (or a
+    rule given explicitly whose default is unknown here), else "": the series-name suffix that
+    keeps runs of one planner with different rules apart in every table and figure."""
+    options = row.get("options") or {}
+    stop = options.get("stop") if isinstance(options, Mapping) else None
+    if stop is None or str(stop) == default_stop(str(row.get("planner") or "")):
+        return ""
+    return f" [stop={stop}]"
+
+
 def summary_table(rows: Sequence[Mapping[str, Any]]) -> str:
-    """Per planner: runs, valid plans, statuses, median R_C / R_A / R_T of the valid ones."""
+    """Per series (planner, and its stopping rule where it is not the planner's default): runs,
+    valid plans, statuses, median R_C / R_A / R_T of the valid ones."""
     from stsf.benchmarks.table import format_table
 
     table = []
-    for planner in dict.fromkeys(r["planner"] for r in rows):
-        mine = [r for r in rows if r["planner"] == planner]
+    names = [str(r["planner"]) + stop_suffix(r) for r in rows]
+    for planner in dict.fromkeys(names):
+        mine = [r for r, name in zip(rows, names, strict=True) if name == planner]
         valid = [r for r in mine if r["valid"]]
         statuses = Counter(r["status"] for r in mine)
 
