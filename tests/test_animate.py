@@ -8,9 +8,9 @@ import numpy as np
 import pytest
 from PIL import Image
 
-from stsf.benchmarks.plots import animate, diagram
 from stsf.benchmarks.cli import main
 from stsf.benchmarks.instances.generate import generate
+from stsf.benchmarks.plots import animate, diagram
 from stsf.planners.base import PlanResult, Solution, Status, Termination
 from stsf.planners.conflicts import build_conflict_model
 from stsf.planners.registry import get_spec, make_planner
@@ -238,3 +238,115 @@ def test_a_thousand_robots_animate_in_reasonable_time(tmp_path):
     t0 = time.perf_counter()
     assert animate.animate(inst, solution, tmp_path / "big.gif", fps=10, duration=4) == 40
     assert time.perf_counter() - t0 < 30.0  # about 40 ms a frame on a laptop core
+
+
+# ----------------------------------------------------------------------------- map instances
+
+
+@pytest.fixture(scope="module")
+def solved_map(tmp_path_factory):
+    """A small vendored map instance (obstacles with holes, y axis down), solved, as files."""
+    from stsf.benchmarks.instances.mapimport import import_movingai
+    from stsf.benchmarks.instances.movingai import vendored_map
+
+    folder = tmp_path_factory.mktemp("map")
+    inst = import_movingai(
+        vendored_map("room-32-32-4"), vendored_map("room-32-32-4-random-1.scen"), agents=12
+    ).instance
+    assert inst.obstacles and inst.meta["y_axis"] == "down"
+    solution = make_planner("stsf-1").plan(inst).to_solution(inst, "stsf-1")
+    inst_file, sol_file = folder / "map.json", folder / "map-sol.json"
+    inst.save(inst_file)
+    solution.save(sol_file)
+    return inst, solution, str(inst_file), str(sol_file)
+
+
+def test_obstacle_path_keeps_holes():
+    import shapely
+    from matplotlib.path import Path as MplPath
+
+    ring = shapely.Polygon([(0, 0), (4, 0), (4, 4), (0, 4)], [[(1, 1), (1, 3), (3, 3), (3, 1)]])
+    other = shapely.box(6, 0, 7, 1)
+    inst = generate("paper", 2, 1)
+    from dataclasses import replace
+
+    with_holes = replace(inst, obstacles=(ring, other))
+    path = animate.obstacle_path(with_holes)
+    assert (path.codes == MplPath.MOVETO).sum() == 3  # two exteriors and one hole
+    assert (path.codes == MplPath.CLOSEPOLY).sum() == 3
+    assert animate.obstacle_path(inst) is None
+    # Rendered: the ring is filled, its hole and the outside are not.
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
+    from matplotlib.figure import Figure
+
+    fig = Figure(figsize=(2, 1), dpi=100)
+    canvas = FigureCanvasAgg(fig)
+    ax = fig.add_axes((0, 0, 1, 1))
+    animate.draw_obstacles(ax, with_holes, facecolor="black")
+    ax.set_xlim(0, 8)
+    ax.set_ylim(0, 4)
+    ax.set_axis_off()
+    canvas.draw()
+    pixels = np.asarray(canvas.buffer_rgba())[:, :, :3]
+
+    def colour(x: float, y: float) -> int:  # data -> pixel (row 0 at the top)
+        return int(pixels[int((1 - y / 4) * 99), int(x / 8 * 199)].mean())
+
+    assert colour(0.5, 0.5) < 50 and colour(6.5, 0.5) < 50  # filled
+    assert colour(2.0, 2.0) > 200 and colour(5.0, 3.0) > 200  # the hole, the outside
+
+
+def test_animate_and_snapshot_draw_a_map_with_row_0_at_the_top(solved_map, tmp_path, capsys):
+    from matplotlib.patches import PathPatch
+
+    inst, solution, inst_file, sol_file = solved_map
+    gif = tmp_path / "map.gif"
+    assert (
+        main(["animate", inst_file, sol_file, "-o", str(gif), "--fps", "4", "--duration", "1"]) == 0
+    )
+    assert "4 frames" in capsys.readouterr().err
+    with Image.open(gif) as image:
+        assert image.n_frames == 4
+        frame = np.asarray(image.convert("RGB"))
+    grey = np.abs(frame.astype(int) - [0x4D, 0x4D, 0x4D]).max(axis=2) <= 8
+    assert grey.sum() > 2000  # the obstacles are drawn (filled, in every frame)
+    fig = animate.snapshot(inst, solution, t=5.0)
+    ax = fig.axes[0]
+    patches = [p for p in ax.patches if isinstance(p, PathPatch)]
+    assert len(patches) == 1  # every obstacle in one static path
+    assert ax.yaxis_inverted() and not ax.xaxis_inverted()
+    y0, y1 = sorted(ax.get_ylim())
+    assert y0 <= 0.0 and y1 >= 32.0  # the whole map is in view
+    # Generated instances keep y up and no obstacle patch.
+    plain = generate("paper", 3, 1)
+    sol = make_planner("sequential").plan(plain).to_solution(plain, "sequential")
+    ax = animate.snapshot(plain, sol, t=1.0).axes[0]
+    assert not ax.yaxis_inverted() and not ax.patches
+
+
+def test_diagram_of_a_map_adds_the_workspace_panel(solved_map, tmp_path, capsys):
+    from matplotlib.patches import PathPatch
+
+    inst, solution, inst_file, sol_file = solved_map
+    out = tmp_path / "map-pair.png"
+    assert main(["diagram", inst_file, sol_file, "-o", str(out)]) == 0
+    assert " boxes" in capsys.readouterr().err and out.stat().st_size > 0
+    i, j = diagram.busiest_pair(build_conflict_model(inst))
+    fig = diagram.coordination_diagram(inst, solution, i, j)
+    main_ax = fig.axes[0]
+    space = next(ax for ax in fig.axes if ax.get_title().startswith("Paths of"))
+    assert not main_ax.yaxis_inverted()  # the (d_I, d_J) plane is not a map
+    assert space.yaxis_inverted() and any(isinstance(p, PathPatch) for p in space.patches)
+    # Paper instances keep the single panel unless asked.
+    assert all(not ax.get_title().startswith("Paths of") for ax in fig.axes[:1])
+
+
+def test_obstacles_are_static_background(solved_map):
+    """Obstacles are drawn once with the background; frames redraw only the moving artists."""
+    inst, solution, _, _ = solved_map
+    trajectories = animate.load_plan(inst, solution)
+    motion = animate.sample_motion(inst, trajectories, np.array([0.0, 1.0]))
+    fig = animate._figure(4.0)
+    scene = animate.Scene(fig.subplots(), inst, motion, "t")
+    assert scene.obstacles is not None and scene.obstacles not in scene.dynamic()
+    assert scene.obstacles not in scene.show(1)

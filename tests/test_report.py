@@ -11,9 +11,9 @@ import numpy as np
 import pytest
 from PIL import Image
 
-from stsf.benchmarks.plots import report
 from stsf.benchmarks.cli import main
 from stsf.benchmarks.harness.schema import COLUMNS
+from stsf.benchmarks.plots import report
 
 FIGURES = ("fig5-response-time", "fig1-tradeoff", "profile-response-time", "profile-actuation-time")
 
@@ -370,3 +370,124 @@ def test_report_files_are_reproducible(tmp_path):
     second = report.write_report(rows, tmp_path / "b", formats=("svg",))
     for a, b in zip(first, second, strict=True):
         assert a.read_bytes() == b.read_bytes(), a.name  # no dates, fixed SVG ids
+
+
+# ----------------------------------------------------------------------------- stopping rules
+
+
+def _stop_rows() -> list[dict]:
+    """stsf-lns with its default rule (rt, no option) and with stop=limit; cpsat with both
+    rules given explicitly; a planner without a rule."""
+    rows = []
+    for seed in (1, 2):
+        name = f"paper-n10-s{seed}"
+        common = {"seed": seed}
+        rows.append(make_row(name, "stsf-1", True, 0.01, 120.0, **common))
+        rows.append(make_row(name, "stsf-lns", True, 0.5, 110.0, **common))
+        long_trace = [[0.1, 120.0], [0.4, 109.0], [30.0, 108.0]]
+        rows.append(
+            make_row(name, "stsf-lns", True, 30.0, 108.0, options={"stop": "limit"},
+                     trace=long_trace, time_limit=60.0, **common)
+        )  # fmt: skip
+        rows.append(make_row(name, "cpsat", True, 2.0, 110.0, options={"stop": "rt"}, **common))
+        rows.append(
+            make_row(name, "cpsat", True, 60.0, 105.0, options={"stop": "limit"},
+                     trace=[[1.0, 112.0], [5.0, 106.0]], time_limit=60.0, **common)
+        )  # fmt: skip
+    return rows
+
+
+def test_oracle_response_time_is_the_best_stopping_point_of_the_trace():
+    from stsf.benchmarks.harness.bench_rt import oracle_response_time
+
+    row = make_row("x", "cpsat", True, 10.0, 100.0, trace=[[1.0, 130.0], [3.0, 105.0]])
+    assert oracle_response_time(row) == pytest.approx(108.0)  # 3 s + 105 s beats 10 + 100
+    row["trace"] = [[1.0, 130.0], [None, 90.0], [9.0, 100.0]]  # an unusable point is skipped
+    assert oracle_response_time(row) == pytest.approx(109.0)
+    row["trace"] = []  # only the final plan
+    assert oracle_response_time(row) == pytest.approx(110.0)
+    assert oracle_response_time(make_row("x", "cpsat", False, 10.0, None)) is None
+
+
+def test_regret_of_rt_against_the_same_planners_long_run_by_hand():
+    from stsf.benchmarks.harness.bench_rt import regret_summary, regrets
+
+    rows = _stop_rows()
+    # A second, shorter limit run of cpsat on seed 1 is ignored: the longest limit counts.
+    rows.append(
+        make_row("paper-n10-s1", "cpsat", True, 5.0, 200.0, options={"stop": "limit"},
+                 trace=[[5.0, 200.0]], time_limit=5.0)
+    )  # fmt: skip
+    # An rt run without a valid plan on a third instance: regret infinity.
+    rows.append(make_row("paper-n10-s3", "cpsat", False, 3.0, None, options={"stop": "rt"}))
+    rows.append(make_row("paper-n10-s3", "cpsat", True, 60.0, 150.0, options={"stop": "limit"}))
+    # An rt run whose long run failed has no oracle: left out.
+    rows.append(make_row("paper-n10-s4", "cpsat", True, 3.0, 99.0, options={"stop": "rt"}))
+    rows.append(make_row("paper-n10-s4", "cpsat", False, 60.0, None, options={"stop": "limit"}))
+    found = {(r.series, r.instance): r for r in regrets(rows)}
+    assert set(found) == {
+        ("cpsat", "paper-n10-s1"),
+        ("cpsat", "paper-n10-s2"),
+        ("cpsat", "paper-n10-s3"),
+        ("stsf-lns", "paper-n10-s1"),
+        ("stsf-lns", "paper-n10-s2"),
+    }
+    lns = found[("stsf-lns", "paper-n10-s1")]  # default rule rt: 110.5 against 0.4 + 109
+    assert lns.oracle == pytest.approx(109.4) and lns.regret == pytest.approx(110.5 / 109.4 - 1)
+    cp = found[("cpsat", "paper-n10-s1")]  # 112 against min(1 + 112, 5 + 106, 60 + 105) = 111
+    assert cp.oracle == pytest.approx(111.0) and cp.regret == pytest.approx(112.0 / 111.0 - 1)
+    assert found[("cpsat", "paper-n10-s3")].regret == math.inf
+    summary = {s["series"]: s for s in regret_summary(rows)}
+    assert summary["cpsat"]["instances"] == 3 and summary["cpsat"]["failed"] == 1
+    assert summary["cpsat"]["median"] == pytest.approx(112.0 / 111.0 - 1)
+    assert summary["cpsat"]["max"] == math.inf
+    assert summary["stsf-lns"]["max"] == pytest.approx(110.5 / 109.4 - 1)
+    assert not regrets([r for r in rows if r["planner"] == "stsf-1"])
+
+
+def test_rows_that_differ_by_stop_are_separate_series_everywhere(tmp_path, capsys):
+    rows = _stop_rows()
+    labels = set(report.series_labels(report.typed_rows(rows)))
+    assert labels == {"stsf-1", "stsf-lns", "stsf-lns [stop=limit]", "cpsat", "cpsat [stop=rt]"}
+    assert report.base_planner("stsf-k (iterations=5) [stop=rt]") == "stsf-k"
+    assert report.ordered_labels(labels).index("stsf-lns") < report.ordered_labels(labels).index(
+        "stsf-lns [stop=limit]"
+    )
+    assert report.planner_color("stsf-lns [stop=limit]", labels) != report.planner_color(
+        "stsf-lns", labels
+    )
+    assert set(report.performance_profile(rows).labels) == labels
+    table = report.summary_table(rows)
+    assert "| stsf-lns [stop=limit] |" in table and "| cpsat [stop=rt]" in table
+    results = tmp_path / "stop.csv"
+    write_csv(rows, results)
+    assert main(["report", str(results), "-o", str(tmp_path / "out"), "--formats", "png"]) == 0
+    printed = capsys.readouterr().out
+    assert "median regret" in printed and "oracle R_T" in printed
+    summary = (tmp_path / "out" / "summary.md").read_text()
+    assert "### Oracle regret of stop=rt" in summary
+    assert "| stsf-lns |" in summary and "| cpsat    |" in summary
+
+
+def test_old_format_results_files_still_report(tmp_path, capsys):
+    from pathlib import Path
+
+    old = Path(__file__).resolve().parents[1] / "benchmarks" / "results" / "paper-fig5.csv"
+    assert "map" not in old.read_text().splitlines()[0].split(",")
+    out = tmp_path / "old-report"
+    assert main(["report", str(old), "-o", str(out), "--formats", "png"]) == 0
+    summary = (out / "summary.md").read_text()
+    assert "| paper  |    240 | stsf-n" in summary and "Oracle regret" not in summary
+    rows = report.load_rows(old)
+    assert all(r["map"] is None for r in rows)
+
+
+def test_map_rows_are_grouped_per_map():
+    rows = [
+        make_row("w-a50", "stsf-n", True, 0.1, 260.0, family="movingai", n_robots=50,
+                 map="warehouse-10-20-10-2-1.map", paths="avoid-endpoints"),
+        make_row("r-a50", "stsf-n", True, 0.1, 90.0, family="movingai", n_robots=50,
+                 map="room-32-32-4.map", paths="shortest"),
+    ]  # fmt: skip
+    families = [g.family for g in report.group_rows(rows)]
+    assert families == ["movingai: room-32-32-4 (shortest)", "movingai: warehouse-10-20-10-2-1"]

@@ -6,7 +6,9 @@ plan (0 to R_A) takes `duration` seconds at `fps` frames per second. Positions o
 every frame are computed up front with numpy; each frame then only moves the offsets of one
 EllipseCollection (and recolours it), so a thousand robots stay cheap.
 
-Disc colours: moving, waiting (standing still before its goal), parked at its goal.
+Disc colours: moving, waiting (standing still before its goal), parked at its goal. Obstacles
+(map instances) are filled polygons, one compound path drawn once as static background; a map
+instance (`meta.y_axis == "down"`) is drawn as its map file, row 0 at the top.
 """
 
 from __future__ import annotations
@@ -131,6 +133,62 @@ def sample_motion(instance: Instance, trajectories: list[Trajectory], times: np.
 
 # ----------------------------------------------------------------------------- drawing
 
+OBSTACLE_STYLE = {"facecolor": "#4d4d4d", "edgecolor": "none", "linewidth": 0.0}
+
+
+def obstacle_path(instance: Instance):
+    """All obstacles of `instance` as one compound matplotlib Path (None without obstacles).
+
+    Every ring is one closed sub-path; the polygons are oriented (exteriors counter-clockwise,
+    holes clockwise), so holes stay empty whatever the fill rule. One path is one draw call,
+    however many polygons a map has."""
+    import shapely
+    from matplotlib.path import Path as MplPath
+
+    if not instance.obstacles:
+        return None
+    polygons = shapely.orient_polygons(np.asarray(instance.obstacles, dtype=object))
+    rings = shapely.get_rings(polygons)
+    coords, ring_of = shapely.get_coordinates(rings, return_index=True)
+    codes = np.full(len(coords), MplPath.LINETO, dtype=MplPath.code_type)
+    first = np.r_[0, np.flatnonzero(np.diff(ring_of)) + 1]
+    codes[first] = MplPath.MOVETO
+    codes[np.r_[first[1:] - 1, len(coords) - 1]] = MplPath.CLOSEPOLY
+    return MplPath(coords, codes)
+
+
+def draw_obstacles(ax: Axes, instance: Instance, zorder: float = 0.5, **style):
+    """Filled obstacle polygons (holes respected) as one PathPatch; None without obstacles."""
+    from matplotlib.patches import PathPatch
+
+    path = obstacle_path(instance)
+    if path is None:
+        return None
+    patch = PathPatch(path, zorder=zorder, **{**OBSTACLE_STYLE, **style})
+    ax.add_patch(patch)
+    return patch
+
+
+def y_axis_down(instance: Instance) -> bool:
+    """Map instances are drawn as their map file: row 0 at the top (`meta.y_axis == "down"`)."""
+    return isinstance(instance.meta, dict) and instance.meta.get("y_axis") == "down"
+
+
+def set_workspace_view(ax: Axes, instance: Instance, points: np.ndarray, pad: float) -> None:
+    """Limits around `points` (and the obstacles, the whole map), equal aspect, y down for
+    map instances."""
+    lo, hi = points.min(axis=0), points.max(axis=0)
+    if instance.obstacles:
+        import shapely
+
+        bounds = shapely.total_bounds(np.asarray(instance.obstacles, dtype=object))
+        lo, hi = np.minimum(lo, bounds[:2]), np.maximum(hi, bounds[2:])
+    ax.set_xlim(lo[0] - pad, hi[0] + pad)
+    ax.set_ylim(lo[1] - pad, hi[1] + pad)
+    if y_axis_down(instance):
+        ax.invert_yaxis()
+    ax.set_aspect("equal")
+
 
 class Scene:
     """Artists of one animation; `show(k)` moves everything to frame k without redrawing."""
@@ -145,10 +203,14 @@ class Scene:
     ) -> None:
         from matplotlib.collections import EllipseCollection, LineCollection
         from matplotlib.lines import Line2D
+        from matplotlib.patches import Patch
+        from matplotlib.transforms import offset_copy
 
         self.ax, self.motion, self.trail_frames = ax, motion, trail_frames
         radii = np.array([r.radius for r in instance.robots])
         paths = [r.path for r in instance.robots]
+        # Obstacles are static background: drawn once with the rest of the figure, then blitted.
+        self.obstacles = draw_obstacles(ax, instance)
         ax.add_collection(LineCollection(paths, colors="#b0b0b0", linewidths=0.6, zorder=1))
         goals = np.array([r.goal for r in instance.robots])
         ax.add_collection(
@@ -198,11 +260,9 @@ class Scene:
         self.r_a = float(motion.times[-1])
         pts = np.concatenate(paths)
         margin = radii.max() + 0.02 * float(np.ptp(pts, axis=0).max())
-        ax.set_xlim(pts[:, 0].min() - margin, pts[:, 0].max() + margin)
-        ax.set_ylim(pts[:, 1].min() - margin, pts[:, 1].max() + margin)
-        ax.set_aspect("equal")
+        set_workspace_view(ax, instance, pts, margin)
         ax.set_xlabel("x [m]")
-        ax.set_ylabel("y [m]")
+        ax.set_ylabel("y [m]" + (" (down, as the map file)" if y_axis_down(instance) else ""))
         ax.set_title(title, fontsize=10, pad=16)
         ax.legend(
             handles=[
@@ -227,10 +287,13 @@ class Scene:
                     markeredgecolor="#555555",
                     label="goal",
                 )
-            ],
+            ]
+            + ([Patch(label="obstacle", **OBSTACLE_STYLE)] if self.obstacles is not None else []),
             loc="upper center",
-            bbox_to_anchor=(0.5, -0.09),
-            ncol=4,
+            # A fixed distance below the axes (clear of the x label), whatever their height.
+            bbox_to_anchor=(0.5, 0.0),
+            bbox_transform=offset_copy(ax.transAxes, ax.figure, y=-36, units="points"),
+            ncol=5 if self.obstacles is not None else 4,
             fontsize=8,
             frameon=False,
         )
@@ -315,7 +378,7 @@ def animate(
     r_a = max(tr.arrival for tr in trajectories)
     frames = frame_count(fps, duration)
     motion = sample_motion(instance, trajectories, np.linspace(0.0, r_a, frames))
-    fig = Figure(figsize=(size, size), dpi=dpi, layout="constrained")
+    fig = Figure(figsize=(size, _height(instance, size)), dpi=dpi, layout="constrained")
     StillCanvas(fig)
     ax = fig.subplots()
     trail_frames = max(1, round(TRAIL_SECONDS * fps)) if trail else 0
@@ -334,6 +397,21 @@ def animate(
     anim = FuncAnimation(fig, scene.show, frames=frames, blit=False, repeat=False)
     anim.save(str(out), writer=writer, dpi=dpi)
     return frames
+
+
+def _height(instance: Instance, size: float) -> float:
+    """Figure height for width `size`: square, except for a map (obstacles) wider than tall,
+    whose frames would otherwise be mostly empty."""
+    if not instance.obstacles:
+        return size
+    import shapely
+
+    x0, y0, x1, y1 = shapely.total_bounds(np.asarray(instance.obstacles, dtype=object))
+    pts = np.concatenate([r.path for r in instance.robots])
+    lo = np.minimum(pts.min(axis=0), [x0, y0])
+    hi = np.maximum(pts.max(axis=0), [x1, y1])
+    aspect = float((hi[1] - lo[1]) / max(hi[0] - lo[0], 1e-9))
+    return min(size, max(0.4 * size, 0.8 * size * aspect + 1.6))
 
 
 def _speedup(factor: float) -> str:

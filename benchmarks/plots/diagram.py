@@ -25,7 +25,13 @@ from stsf.planners.conflicts import DEFAULT_SLICE_FACTOR, ConflictModel, build_c
 from stsf.planners.instance import InputError, Instance
 from stsf.planners.trajectory import Trajectory
 
-from .animate import load_plan, name_mismatch_warning
+from .animate import (
+    draw_obstacles,
+    load_plan,
+    name_mismatch_warning,
+    set_workspace_view,
+    y_axis_down,
+)
 
 if TYPE_CHECKING:  # matplotlib loads only when drawing, not whenever the CLI parser is built
     from matplotlib.axes import Axes
@@ -115,11 +121,15 @@ def coordination_diagram(
     ax: Axes | None = None,
     model: ConflictModel | None = None,
     slice_factor: float | None = DEFAULT_SLICE_FACTOR,
+    workspace: bool | None = None,
 ) -> Figure:
     """Draw the coordination diagram of robots i and j (ids or indices); return the figure.
 
     `model` reuses a conflict model already built for `instance` (else one is built with
-    `slice_factor`, which should match the planner's).
+    `slice_factor`, which should match the planner's). `workspace` adds a panel with the two
+    paths in the plane, over the obstacles and drawn as the map file for map instances (y
+    down); default: for instances with obstacles or a y-down map, and only when this function
+    makes the figure (not into a given `ax`).
     """
     from matplotlib.backends.backend_agg import FigureCanvasAgg
     from matplotlib.collections import LineCollection, PatchCollection
@@ -137,15 +147,25 @@ def coordination_diagram(
     ri, rj = instance.robots[i], instance.robots[j]
     ratio = max(ri.length, rj.length) / min(ri.length, rj.length)
     equal = ratio < 4.0  # same metres on both axes (a 45° line = equal speeds) unless too skewed
+    if workspace is None:
+        workspace = ax is None and (bool(instance.obstacles) or y_axis_down(instance))
+    space_ax = None
     if ax is None:
         # Size the figure to the plot's aspect so an equal-aspect plot does not float in white.
         wi, wj = (ri.length, rj.length) if equal else (1.0, 1.0)
         scale = 6.0 / max(wi, wj)
-        fig = Figure(figsize=(wi * scale + 3.2, wj * scale + 1.6), layout="constrained")
+        width, height = wi * scale + 3.2, wj * scale + 1.6
+        if workspace:
+            fig = Figure(figsize=(width + max(5.0, height), height), layout="constrained")
+            ax, space_ax = fig.subplots(1, 2, width_ratios=[width, max(5.0, height)])
+        else:
+            fig = Figure(figsize=(width, height), layout="constrained")
+            ax = fig.subplots()
         FigureCanvasAgg(fig)
-        ax = fig.subplots()
     else:
         fig = ax.figure
+        if workspace:
+            raise ValueError("workspace=True needs a figure of its own (ax=None)")
 
     normal, starts, goals = [], [], []
     for k in range(len(boxes)):
@@ -207,7 +227,48 @@ def coordination_diagram(
         Line2D([], [], marker="s", linestyle="", color="black", label="both parked"),
     ]
     ax.legend(handles=handles, loc="upper left", fontsize=8, framealpha=0.9)
+    if space_ax is not None:
+        draw_pair_workspace(space_ax, instance, i, j)
     return fig
+
+
+PAIR_COLORS = ("#1f77b4", "#d62728")
+
+
+def draw_pair_workspace(ax: Axes, instance: Instance, i: int, j: int) -> None:
+    """The plane: obstacles, every path faintly, the paths of robots i and j in colour with
+    their starts (circles) and goals (squares); y down for map instances."""
+    from matplotlib.collections import LineCollection
+    from matplotlib.lines import Line2D
+    from matplotlib.patches import Patch
+
+    from .animate import OBSTACLE_STYLE
+
+    obstacles = draw_obstacles(ax, instance)
+    ax.add_collection(
+        LineCollection([r.path for r in instance.robots], colors="#cccccc", linewidths=0.5)
+    )
+    handles = []
+    for k, colour in zip((i, j), PAIR_COLORS, strict=True):
+        robot = instance.robots[k]
+        ax.plot(*robot.path.T, color=colour, linewidth=2.0, zorder=3)
+        ax.plot(*robot.start, "o", color=colour, markersize=6, zorder=4)
+        ax.plot(*robot.goal, "s", color=colour, markersize=6, zorder=4)
+        handles.append(Line2D([], [], color=colour, linewidth=2.0, label=f"path of {robot.id}"))
+    handles += [
+        Line2D([], [], marker="o", linestyle="", color="#444444", label="start"),
+        Line2D([], [], marker="s", linestyle="", color="#444444", label="goal"),
+    ]
+    if obstacles is not None:
+        handles.append(Patch(label="obstacle", **OBSTACLE_STYLE))
+    points = np.concatenate([r.path for r in instance.robots])
+    pad = 0.02 * float(np.ptp(points, axis=0).max()) + max(r.radius for r in instance.robots)
+    set_workspace_view(ax, instance, points, pad)
+    down = y_axis_down(instance)
+    ax.set_xlabel("x [m]")
+    ax.set_ylabel("y [m]" + (" (down, as the map file)" if down else ""))
+    ax.set_title(f"Paths of {instance.robots[i].id} and {instance.robots[j].id}", fontsize=10)
+    ax.legend(handles=handles, loc="upper right", fontsize=8, framealpha=0.9)
 
 
 # ----------------------------------------------------------------------------- CLI

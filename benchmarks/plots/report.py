@@ -18,6 +18,7 @@ import argparse
 import colorsys
 import json
 import math
+import re
 import statistics
 import sys
 import zlib
@@ -49,12 +50,13 @@ PLANNER_COLORS = {
     "stsf-n": "#d62728",
     "stsf-1": "#1f77b4",
     "stsf-k": "#2ca02c",
+    "stsf-lns": "#17becf",
     "milp": "#9467bd",
     "cpsat": "#ff7f0e",
     "sequential": "#7f7f7f",
 }
-_EXTRA_COLORS = ("#8c564b", "#e377c2", "#17becf", "#bcbd22", "#393b79", "#637939", "#843c39")
-PLANNER_ORDER = ("sequential", "stsf-1", "stsf-k", "stsf-n", "milp", "cpsat")
+_EXTRA_COLORS = ("#8c564b", "#e377c2", "#bcbd22", "#393b79", "#637939", "#843c39")
+PLANNER_ORDER = ("sequential", "stsf-1", "stsf-k", "stsf-n", "stsf-lns", "milp", "cpsat")
 
 METRICS = {
     "response_time": "R_T",
@@ -163,17 +165,21 @@ def _to_bool(value: Any, where: str) -> bool:
 
 
 def series_labels(rows: Sequence[Row]) -> list[str]:
-    """A label per row: the planner name, plus the options that differ between its rows.
+    """A label per row: the planner name, plus the options that differ between its rows, plus
+    its stopping rule where that is not the planner's default.
 
-    So a sweep of `stsf-k` over several K shows one series per K, while a plain sweep shows
-    plain planner names.
+    So a sweep of `stsf-k` over several K shows one series per K, a planner run with two rules
+    shows two series (`stsf-lns` and `stsf-lns [stop=limit]`), while a plain sweep shows plain
+    planner names.
     """
+    from stsf.benchmarks.harness.sweep import stop_suffix
+
     by_planner: dict[str, list[dict]] = defaultdict(list)
     for row in rows:
         by_planner[row["planner"]].append(row.get("options") or {})
     varying: dict[str, list[str]] = {}
     for planner, option_list in by_planner.items():
-        keys = sorted({k for opts in option_list for k in opts})
+        keys = sorted({k for opts in option_list for k in opts} - {"stop"})
         varying[planner] = [
             k for k in keys if len({json.dumps(o.get(k), sort_keys=True) for o in option_list}) > 1
         ]
@@ -181,19 +187,24 @@ def series_labels(rows: Sequence[Row]) -> list[str]:
     for row in rows:
         keys = varying[row["planner"]]
         opts = row.get("options") or {}
+        label = row["planner"]
         if keys:
             inner = ", ".join(f"{k}={opts.get(k)}" for k in keys)
-            labels.append(f"{row['planner']} ({inner})")
-        else:
-            labels.append(row["planner"])
+            label = f"{label} ({inner})"
+        labels.append(label + stop_suffix(row))
     return labels
+
+
+def base_planner(label: str) -> str:
+    """The planner of a series label ("stsf-k (iterations=5) [stop=rt]" -> "stsf-k")."""
+    return re.split(r" [(\[]", label, maxsplit=1)[0]
 
 
 def ordered_labels(labels: Iterable[str]) -> list[str]:
     """Known planners in a fixed order (fast heuristics first, exact last), then the others."""
 
     def key(label: str) -> tuple:
-        base = label.split(" (")[0]
+        base = base_planner(label)
         rank = PLANNER_ORDER.index(base) if base in PLANNER_ORDER else len(PLANNER_ORDER)
         return (rank, base, _natural(label))
 
@@ -201,18 +212,16 @@ def ordered_labels(labels: Iterable[str]) -> list[str]:
 
 
 def _natural(text: str) -> list:
-    import re
-
     return [int(t) if t.isdigit() else t for t in re.split(r"(\d+)", text)]
 
 
 def planner_color(label: str, labels: Sequence[str] = ()) -> str:
     """Colour of a series: fixed per planner; variants of one planner get shades of its colour."""
-    base = label.split(" (")[0]
+    base = base_planner(label)
     colour = PLANNER_COLORS.get(base)
     if colour is None:
         colour = _EXTRA_COLORS[zlib.crc32(base.encode()) % len(_EXTRA_COLORS)]
-    variants = [lab for lab in ordered_labels(labels) if lab.split(" (")[0] == base]
+    variants = [lab for lab in ordered_labels(labels) if base_planner(lab) == base]
     if len(variants) <= 1 or label not in variants:
         return colour
     # Spread the variants from dark to light around the planner's own colour.
@@ -273,12 +282,25 @@ def median(values: Iterable[float | None]) -> float | None:
     return statistics.median(finite) if finite else None
 
 
+def family_label(row: Row) -> str:
+    """The family of a row as tables and figures group it: map instances per map (and path
+    mode where it is not the default), e.g. "movingai: warehouse-10-20-10-2-1"."""
+    family = row.get("family") or ""
+    map_name = row.get("map")
+    if not map_name:
+        return family
+    label = f"{family or 'map'}: {Path(str(map_name)).stem}"
+    paths = row.get("paths")
+    return label + (f" ({paths})" if paths and paths != "avoid-endpoints" else "")
+
+
 def group_rows(rows: Sequence[Row]) -> list[Group]:
-    """Groups per (family, robots, series label), sorted by family, robots, planner order."""
+    """Groups per (family, robots, series label), sorted by family, robots, planner order; the
+    family of a map instance is its map (`family_label`)."""
     rows = typed_rows(rows)
     cells: dict[tuple[str, int, str], list[Row]] = defaultdict(list)
     for row, label in zip(rows, series_labels(rows), strict=True):
-        cells[(row["family"], row["n_robots"] or 0, label)].append(row)
+        cells[(family_label(row), row["n_robots"] or 0, label)].append(row)
     order = {lab: k for k, lab in enumerate(ordered_labels(k[2] for k in cells))}
     keys = sorted(cells, key=lambda k: (k[0], k[1], order[k[2]]))
     return [Group(f, n, lab, cells[(f, n, lab)]) for f, n, lab in keys]
@@ -467,7 +489,7 @@ def tradeoff(rows: Sequence[Row], planners: Sequence[str] | None = None) -> Figu
     runs = [(r, lab) for r, lab in trace_rows(rows) if planners is None or r["planner"] in planners]
     if not runs:
         raise ValueError("no valid rows with an anytime trace of more than one iteration")
-    cells = sorted({(r["family"], r["n_robots"] or 0) for r, _ in runs})
+    cells = sorted({(family_label(r), r["n_robots"] or 0) for r, _ in runs})
     labels = ordered_labels(lab for _, lab in runs)
     fig = _figure(figsize=(13.0, 2.9 * len(cells) + 1.0))
     axes = fig.subplots(len(cells), 3, squeeze=False, sharex="row")
@@ -477,13 +499,15 @@ def tradeoff(rows: Sequence[Row], planners: Sequence[str] | None = None) -> Figu
         ("R_T", "response time R_T [s]"),
     )
     for (fam, n), axrow in zip(cells, axes, strict=True):
-        cell_runs = [(r, lab) for r, lab in runs if (r["family"], r["n_robots"] or 0) == (fam, n)]
+        cell_runs = [
+            (r, lab) for r, lab in runs if (family_label(r), r["n_robots"] or 0) == (fam, n)
+        ]
         for label in labels:
             mine = [trace_curves(r) for r, lab in cell_runs if lab == label]
             if not mine:
                 continue
             colour = planner_color(label, labels)
-            is_adaptive = label.split(" (")[0] == "stsf-n"
+            is_adaptive = label == "stsf-n"  # its default rule: Lemma 1
             for ax, (key, _) in zip(axrow, metrics, strict=True):
                 for c in mine:
                     ax.plot(c["k"], c[key], color=colour, alpha=0.3, linewidth=0.8)
@@ -512,7 +536,7 @@ def tradeoff(rows: Sequence[Row], planners: Sequence[str] | None = None) -> Figu
         for lab in labels
     ]
     handles.append(Line2D([], [], color="#888888", alpha=0.5, linewidth=0.8, label="single run"))
-    if any(r["planner"] == "stsf-n" for r, _ in runs):
+    if "stsf-n" in labels:
         handles.append(
             Line2D([], [], marker="*", linestyle="", color="#444444", label="stsf-n stop (Lemma 1)")
         )
@@ -878,11 +902,24 @@ def _summary_document(rows, figures, formats, notes, source) -> str:
             ratios,
             "",
         ]
+    regret = regret_section(rows)
+    if regret:
+        lines += [regret, ""]
     fmt = "png" if "png" in formats else formats[0]
     lines += ["## Figures", ""] + [f"![{stem}]({stem}.{fmt})" for stem, _ in figures]
     if notes:
         lines += ["", "## Notes", ""] + [f"- {n}" for n in notes]
     return "\n".join(lines) + "\n"
+
+
+def regret_section(rows: Sequence[Row]) -> str:
+    """Markdown: the oracle regret of stop=rt per planner ("" without rt/limit pairs)."""
+    from stsf.benchmarks.harness.bench_rt import REGRET_NOTE, regret_table
+
+    table = regret_table(typed_rows(rows), markdown=True)
+    if not table:
+        return ""
+    return "\n".join(["### Oracle regret of stop=rt", "", REGRET_NOTE, "", table])
 
 
 def _figure(figsize: tuple[float, float]) -> Figure:
@@ -932,4 +969,10 @@ def run_report(args: argparse.Namespace) -> int:
     print(f"wrote {len(written)} files to {out}/ from {len(rows)} rows:", file=sys.stderr)
     for path in written:
         print(f"  {path}", file=sys.stderr)
+    from stsf.benchmarks.harness.bench_rt import REGRET_NOTE, regret_table
+
+    regret = regret_table(rows)
+    if regret:
+        print(REGRET_NOTE)
+        print(regret)
     return 0
