@@ -1,9 +1,11 @@
 """`stsf demo` (what `make demo` runs): the toolkit's main job on an embedded default suite.
 
-`paper` instances at 10, 20 and 40 robots, seeds 1-3, solved by `sequential`, `stsf-1`,
-`stsf-n`, `cpsat` and `milp` (exact ones with a short time limit, warm-started by STSF), every
-plan verified; prints the comparison and writes results and figures to ./stsf-demo/. A second
-run reuses the finished rows (delete the folder to start over).
+`paper` instances at 10, 20 and 40 robots, seeds 1-3, and one MovingAI map run (the vendored
+`warehouse-10-20-10-2-1` with its scenario `random-1`, first 50 agents), solved by
+`sequential`, `stsf-1`, `stsf-n`, `stsf-lns`, `cpsat` and `milp` (the exact ones and stsf-lns
+with a short time limit, warm-started by STSF), every plan verified; prints the comparison and
+writes results and figures to ./stsf-demo/. `--planners` replaces the list (plugins too). A
+second run reuses the finished rows (delete the folder to start over).
 """
 
 from __future__ import annotations
@@ -12,14 +14,17 @@ import argparse
 import statistics
 from pathlib import Path
 
-from stsf.benchmarks.harness.sweep import SweepSpec, run_sweep
+from stsf.benchmarks.harness.sweep import MAP_FAMILY, SweepSpec, build_jobs, run_sweep
 from stsf.benchmarks.plots.report import write_report
 from stsf.planners.registry import get_spec
 
-from .argtypes import positive_float, positive_int, positive_ints
+from .argtypes import name_list, positive_float, positive_int, positive_ints
 from .table import format_table
 
-DEMO_PLANNERS = ("sequential", "stsf-1", "stsf-n", "cpsat", "milp")
+DEMO_PLANNERS = ("sequential", "stsf-1", "stsf-n", "stsf-lns", "cpsat", "milp")
+DEMO_MAP = "warehouse-10-20-10-2-1"
+DEMO_SCENARIO = 1  # random-1
+DEMO_AGENTS = 50
 
 
 def add_command(sub) -> None:
@@ -32,19 +37,54 @@ def add_command(sub) -> None:
     p.add_argument(
         "--time-limit", type=positive_float, default=10.0, help="per run, s (default 10)"
     )
+    p.add_argument(
+        "--planners",
+        type=name_list,
+        default=None,
+        metavar="A,B,...",
+        help=f"planners, plugins included (default {','.join(DEMO_PLANNERS)}, those installed)",
+    )
+    p.add_argument(
+        "--map-agents",
+        type=_agents,
+        default=DEMO_AGENTS,
+        metavar="N",
+        help=f"agents of the {DEMO_MAP} run (default {DEMO_AGENTS}; 0: no map run)",
+    )
     p.add_argument("--jobs", type=positive_int, default=None, help="parallel jobs (default: cores)")
     p.set_defaults(func=run_demo)
 
 
+def _agents(text: str) -> int:
+    return 0 if text.strip() == "0" else positive_int(text)
+
+
+def map_spec(planners, agents: int, time_limit: float) -> SweepSpec:
+    """The demo's map run: the vendored warehouse map, scenario random-1, its first N agents."""
+    return SweepSpec(
+        planners=planners,
+        families=(MAP_FAMILY,),
+        robots=(agents,),
+        seeds=(DEMO_SCENARIO,),
+        time_limit=time_limit,
+        params={"map": DEMO_MAP, "scen": f"{DEMO_MAP}-random-{{seed}}.scen"},
+    )
+
+
 def run_demo(args: argparse.Namespace) -> int:
     out = Path(args.output)
-    planners = [p for p in DEMO_PLANNERS if get_spec(p).is_installed()]
-    skipped = [p for p in DEMO_PLANNERS if p not in planners]
+    if args.planners is None:
+        planners = [p for p in DEMO_PLANNERS if get_spec(p).is_installed()]
+        skipped = [p for p in DEMO_PLANNERS if p not in planners]
+    else:  # asked for by name: an unknown or missing one is a usage error (in build_jobs)
+        planners, skipped = list(dict.fromkeys(args.planners)), []
     robots = args.robots
+    map_run = f"; {DEMO_MAP} random-{DEMO_SCENARIO}, {args.map_agents} agents"
     print(
-        f"stsf demo: paper family, {robots} robots, seeds 1-{args.seeds}, planners "
-        f"{', '.join(planners)}; exact ones limited to {args.time_limit:g} s"
-        + (f" (not installed: {', '.join(skipped)})" if skipped else ""),
+        f"stsf demo: paper family, {robots} robots, seeds 1-{args.seeds}"
+        + (map_run if args.map_agents else "")
+        + f"; planners {', '.join(planners)}; anytime and exact ones limited to "
+        f"{args.time_limit:g} s" + (f" (not installed: {', '.join(skipped)})" if skipped else ""),
         flush=True,
     )
     spec = SweepSpec(
@@ -54,12 +94,24 @@ def run_demo(args: argparse.Namespace) -> int:
         seeds=args.seeds,
         time_limit=args.time_limit,
     )
-    rows = run_sweep(spec, out / "results.csv", jobs=args.jobs)
+    jobs = build_jobs(spec)
+    if args.map_agents:
+        jobs += build_jobs(map_spec(planners, args.map_agents, args.time_limit))
+    rows = run_sweep(jobs, out / "results.csv", jobs=args.jobs)
     print()
     print(
         format_table(
-            ["robots", "planner", "valid", "R_C [s]", "R_A [s]", "R_T [s]", "R_A / static lb"],
-            _table(rows, robots, planners),
+            [
+                "instances",
+                "robots",
+                "planner",
+                "valid",
+                "R_C [s]",
+                "R_A [s]",
+                "R_T [s]",
+                "R_A / static lb",
+            ],
+            _table(rows, planners),
         )
     )
     figures = write_report(rows, out / "report")
@@ -70,11 +122,23 @@ def run_demo(args: argparse.Namespace) -> int:
     return 0 if all(r["valid"] for r in rows) else 1
 
 
-def _table(rows, robots, planners) -> list[list]:
+def _suite(row) -> str:
+    """paper, or the map instance's name without its agent count."""
+    if row["family"] == MAP_FAMILY:
+        return str(row["instance"]).rsplit("-a", 1)[0]
+    return str(row["family"])
+
+
+def _table(rows, planners) -> list[list]:
     table = []
-    for n in robots:
+    cells = list(dict.fromkeys((_suite(r), r["n_robots"]) for r in rows))
+    for suite, n in cells:
         for planner in planners:
-            mine = [r for r in rows if r["n_robots"] == n and r["planner"] == planner]
+            mine = [
+                r
+                for r in rows
+                if _suite(r) == suite and r["n_robots"] == n and r["planner"] == planner
+            ]
             ok = [r for r in mine if r["valid"]]
 
             def med(key: str, digits: int, chosen=ok) -> str:
@@ -84,6 +148,7 @@ def _table(rows, robots, planners) -> list[list]:
             ratio = [r["actuation_time"] / r["static_lb"] for r in ok]
             table.append(
                 [
+                    suite,
                     n,
                     planner,
                     f"{len(ok)}/{len(mine)}",
