@@ -46,6 +46,7 @@ from stsf.milp.model import (
     directions_from_waits,
     earliest_waits,
     horizon_from_makespan,
+    order_lower_bound,
     schedule_from_waits,
     waits_from_schedule,
 )
@@ -170,10 +171,14 @@ class LNSPlanner(Planner):
         progress = Progress(lower_bound=problem.instance.static_lower_bound())
         trace: list[tuple[float, float]] = []
 
+        model: DisjunctiveModel | None = None
+
         def note(makespan: float) -> None:
             now = clock.elapsed()
             if progress.record(now, makespan):
                 trace.append((now, makespan))
+                if model is not None:  # a better plan lets the order bound force more boxes
+                    progress.raise_bound(order_lower_bound(model, upper=makespan))
 
         note(problem.makespan(start.schedule))
         try:

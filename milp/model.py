@@ -118,8 +118,8 @@ class DisjunctiveModel:
 
     @cached_property
     def lower_bound(self) -> float:
-        """The model's own bound on the optimal makespan: the static bound, raised by the boxes
-        whose order is forced (`forced_lower_bound`)."""
+        """The model's own bound on the optimal makespan: the static bound, raised by the orders
+        of the boxes (`order_lower_bound` below the horizon)."""
         return forced_lower_bound(self)
 
     @classmethod
@@ -488,25 +488,76 @@ def _longest_paths(first_edge, dst, weight, indegree, w):
     return done
 
 
-def forced_lower_bound(model: DisjunctiveModel) -> float:
-    """A lower bound on the optimal makespan from the boxes whose order is forced.
+def order_lower_bound(
+    model: DisjunctiveModel, upper: float | None = None, rounds: int = 4
+) -> float:
+    """A lower bound on the optimal makespan from the orders of the boxes, cheap and exact.
 
-    Every schedule no worse than the horizon meets the rows of the forced boxes (flags, tying,
-    orders that cannot fit in the horizon), so the earliest schedule of those rows alone is a
-    componentwise lower bound on every such schedule's waits; its makespan bounds the optimum
-    (capped at the horizon, which a known plan reaches). On corridor and paper instances the
-    forced orders chain robots behind parked ones: corridor-120 seed 1 gets 1128.5 s (= stsf-1,
-    which is thereby proven optimal) where the static bound says 905.7 s.
+    1. Forced orders (flags, tying, orders that cannot fit below `upper`, default the horizon)
+       hold in every schedule no worse than `upper`, so the earliest schedule of their rows
+       alone is a componentwise lower bound L on every such schedule's waits.
+    2. Every free tie group takes one of its two orders, and in order d the robot that goes
+       second arrives no earlier than finish + max(L[its last wait], L[the first robot's exit
+       wait] + lag): so each group bounds the makespan by the cheaper of its two orders, and
+       the makespan is at least the largest such bound over all groups.
+    3. An order that would cost more than `upper` is impossible below it: the group is forced
+       the other way, which raises L; repeat (`rounds` times at most).
+
+    On corridor and paper instances the forced orders chain robots behind parked ones
+    (corridor-120 seed 1: 1128.5 s, proving stsf-1 optimal; the static bound is 905.7 s); on
+    map instances two robots meeting head-on in a street make step 2 tight (Paris_1_256 with
+    100 random pairs: 484.2 s against a best plan of 485.9 s; the static bound is 368.0 s).
     """
     if model.n_boxes == 0:
         return model.static_bound
-    forced = model.direction != FREE
-    direction = np.where(forced, model.direction, I_FIRST).astype(np.int8)
-    w = earliest_waits(model, direction, only=forced)
-    if w is None:  # the forced orders alone close a cycle: no schedule within the horizon
-        return model.horizon
-    bound = float(np.max(model.finish + w[model.last_var]))
-    return min(max(bound, model.static_bound), model.horizon)
+    upper = model.horizon if upper is None else min(float(upper), model.horizon)
+    robots = model.problem.conflicts.robot
+    second = robots[:, ::-1]  # order d: side d's robot clears first, the other one waits
+    last_second = model.last_var[second]
+    finish_second = model.finish[second]
+    before = np.maximum(model.before, 0)
+    group = model.group
+    n_groups = int(group.max()) + 1
+    direction = model.direction.copy()
+    bound = model.static_bound
+    for _ in range(max(1, rounds)):
+        forced = direction != FREE
+        w = earliest_waits(model, np.where(forced, direction, I_FIRST).astype(np.int8), only=forced)
+        if w is None:  # the forced orders close a cycle: nothing beats `upper`
+            return upper
+        bound = max(bound, float(np.max(model.finish + w[model.last_var])))
+        cost = np.where(
+            model.allowed,
+            finish_second + np.maximum(w[last_second], w[before] + model.lag),
+            np.inf,
+        )
+        group_cost = np.full((n_groups, 2), -np.inf)
+        np.maximum.at(group_cost[:, 0], group, cost[:, 0])
+        np.maximum.at(group_cost[:, 1], group, cost[:, 1])
+        free_groups = np.unique(group[~forced])
+        if len(free_groups) == 0:
+            break
+        cheaper = group_cost[free_groups].min(axis=1)
+        if not np.all(np.isfinite(cheaper)):
+            return upper
+        bound = max(bound, float(cheaper.max()))
+        too_costly = group_cost > upper * (1.0 + 1e-12) + 1e-9
+        flip = np.zeros(n_groups, dtype=np.int8) - 1
+        one_out = too_costly[free_groups]
+        if np.any(one_out.all(axis=1)):  # both orders cost too much: nothing beats `upper`
+            return upper
+        take = one_out.any(axis=1)
+        if not take.any():
+            break
+        flip[free_groups[take]] = np.where(one_out[take, 0], J_FIRST, I_FIRST)
+        newly = (direction == FREE) & (flip[group] >= 0)
+        direction[newly] = flip[group[newly]]
+    return min(bound, upper)
+
+
+def forced_lower_bound(model: DisjunctiveModel) -> float:
+    """`order_lower_bound` below the model's horizon (the model's `lower_bound`)."""
+    return order_lower_bound(model)
 
 
 def rounding_path_bound(model: DisjunctiveModel, upper_bound: float) -> int:

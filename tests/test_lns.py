@@ -9,7 +9,12 @@ from stsf.benchmarks.instances.generate import generate
 from stsf.benchmarks.instances.mapimport import import_movingai
 from stsf.benchmarks.instances.movingai import vendored_map
 from stsf.heuristics.lns import Plan, _cpsat_move, _plan_of, _SubModel
-from stsf.milp.model import DisjunctiveModel, forced_lower_bound, horizon_from_makespan
+from stsf.milp.model import (
+    DisjunctiveModel,
+    forced_lower_bound,
+    horizon_from_makespan,
+    order_lower_bound,
+)
 from stsf.planners.base import Clock, Status, Termination
 from stsf.planners.problem import Problem
 from stsf.planners.registry import make_planner
@@ -111,15 +116,32 @@ def test_the_cpsat_neighbourhood_model_accepts_its_hint_and_never_gets_worse(fam
 
 
 @pytest.mark.parametrize("family", FAMILIES)
-def test_the_forced_order_bound_is_a_bound(family):
-    for seed in (1, 2):
-        inst = generate(family, 8, seed)
+def test_the_order_bound_is_a_bound(family):
+    for seed in (1, 2, 3):
+        inst = generate(family, 9, seed)
         _, model, plan = _model_and_plan(inst)
         exact = make_planner("cpsat", heuristic="sequential", time_limit=60).plan(inst)
         assert exact.status is Status.OPTIMAL
-        bound = forced_lower_bound(model)
-        assert inst.static_lower_bound() - 1e-9 <= bound <= exact.actuation_time + 1e-6
-        assert bound <= plan.makespan + 1e-6
+        optimum = exact.actuation_time
+        for upper in (None, plan.makespan, optimum):
+            bound = order_lower_bound(model, upper=upper)
+            assert inst.static_lower_bound() - 1e-9 <= bound <= optimum + 1e-6
+        assert forced_lower_bound(model) <= plan.makespan + 1e-6
+
+
+def test_the_order_bound_proves_head_on_meetings_on_a_map():
+    """Two robots meeting head-on in a one-lane street: one waits for the other to clear it,
+    whichever goes first; the bound sees it pair by pair (the static bound cannot)."""
+    imported = import_movingai(
+        vendored_map("warehouse-10-20-10-2-1"),
+        vendored_map("warehouse-10-20-10-2-1-random-1.scen"),
+        agents=30,
+    )
+    inst = imported.instance
+    _, model, plan = _model_and_plan(inst)
+    bound = order_lower_bound(model, upper=plan.makespan)
+    assert bound > 1.05 * inst.static_lower_bound()
+    assert bound <= plan.makespan + 1e-6
 
 
 def test_the_forced_order_bound_proves_a_corridor_plan_optimal():
