@@ -65,9 +65,11 @@ OPERATORS = ("evolve", "cpsat")
 # CP-SAT settings for hinted re-optimisation: presolve and probing cost more than they save when
 # a complete feasible hint is given (paper-120 whole instance: proof in 1.3 s instead of 6.0 s).
 FAST_CPSAT = {"cp_model_presolve": False, "cp_model_probing_level": 0}
-# On the whole instance presolve pays (crossing-40: 339 s with it in 20 s, 377 s without), its
-# probing does not (a60: optimum in 0.55 s instead of 0.96 s).
-WHOLE_CPSAT = {"cp_model_probing_level": 0}
+# The same on the whole instance, hinted by the evolution's plan: measured first improvements
+# come earlier without presolve on a60 (optimum 0.56 s vs 1.9 s), crossing-40 (356 s vs 405 s
+# after 4 s), empty-16-16 (optimum 1 s vs 2 s) and room-32-32-4 (at 2 s vs 8 s); crossing-20 is
+# the exception (164 s vs 160 s after 2 s).
+WHOLE_CPSAT = FAST_CPSAT
 
 
 @dataclass
@@ -218,7 +220,11 @@ class LNSPlanner(Planner):
                 if result.status.has_plan and result.schedule is not None:
                     result.stats["operators"] = {n: op.as_dict() for n, op in search.ops.items()}
                     return result
-            phase = Progress(lower_bound=progress.lower_bound, explore_gap=first_gap)
+            phase = Progress(
+                lower_bound=progress.lower_bound,
+                explore_gap=first_gap,
+                guaranteed_exploration=True,
+            )
             phase.record(clock.elapsed(), search.plan.makespan)
 
             def note_both(makespan: float) -> None:

@@ -192,6 +192,7 @@ class ExactPlanner(Planner):
         }
         trace = Trace(clock, self.stop, problem.instance.static_lower_bound())
         trace.progress.explore_gap = explore_gap
+        trace.progress.guaranteed_exploration = True
         stats["stop"] = self.stop
         reason = infeasibility_from_flags(problem, self.tie_boxes)
         if reason:

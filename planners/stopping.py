@@ -32,17 +32,20 @@ next piece exceeds 1. Two facts bound r:
 3. The stake. Improvements also arrive after flat stretches (an ordering evolution finds a
    better ordering after dozens of useless ones; CP-SAT needs its presolve and first search
    before its first improvement). Waiting W seconds for an improvement of size g pays iff W < g,
-   so the rule is willing to spend a share `explore` (5 %) of what is at stake on a flat
-   stretch: before the first improvement the stake is the whole gap, after an improvement it is
-   the size of that improvement (no more than the gap). This pays whenever the next improvement
-   has at least a 5 % chance of being as large as the last, and bounds the waste of a run that
-   finds nothing more to 5 % of its last gain. A planner that switches to another kind of
-   search mid-run (stsf-lns: from the ordering evolution to CP-SAT) gives the new search the
-   run's first gap as its stake (`Progress.explore_gap`).
+   so the rule is willing to spend a share `explore` (5 %) of what is at stake: before its first
+   improvement a run explores for `explore` x its first gap (the gap at its first plan), and
+   after every improvement it waits `explore` x the size of that improvement (no more than the
+   gap). This pays whenever the next improvement has at least a 5 % chance of being as large as
+   the last, and bounds the waste of a run that finds nothing to 5 % of its first gap. An exact
+   solver's first improvements say little about the next ones (on random-32-32-10-a60 CP-SAT
+   finds 56.73 -> 56.42 s after half a second and the optimum 53.48 s 60 ms later), so for it
+   the exploration budget holds whatever it finds meanwhile (`guaranteed_exploration`). A
+   planner that switches to another kind of search mid-run (stsf-lns: from the ordering
+   evolution to CP-SAT) gives the new search the run's first gap (`Progress.explore_gap`).
 
 Together: stop when the gap is closed or a piece costs more than the gap; otherwise go on while
-the time since the last improvement (plus the next piece) is within `explore` x the stake, or
-while r_hist > 2.
+the time since the first plan is within `explore` x the first gap, while the time since the
+last improvement is within `explore` x its size, or while r_hist > 2 (each with the next piece).
 """
 
 from __future__ import annotations
@@ -74,8 +77,12 @@ class Progress:
 
     lower_bound: float = 0.0
     history: list[tuple[float, float]] = field(default_factory=list)
-    # the gap whose share the rule may spend before a first improvement (default: the gap at
-    # the first plan); a planner that starts a new kind of search mid-run passes its run's
+    # A search whose first improvements say little about later ones (an exact solver: setup,
+    # then small steps right before big ones) explores for a share of its first gap whatever
+    # it finds meanwhile; other searches (the ordering evolution) only until they improve.
+    guaranteed_exploration: bool = False
+    # the gap whose share is explored (default: the gap at the first plan); a planner that
+    # starts a new kind of search mid-run passes its run's first gap
     explore_gap: float | None = None
     pieces: int = 0
     piece_seconds: float = 0.0
@@ -146,13 +153,17 @@ def rt_decision(
     if cost >= gap:
         return Decision(False, "a piece costs more than the gap")
     spent = now - progress.first_time
+    first_gap = progress.history[0][1] - progress.lower_bound
+    if progress.explore_gap is not None:
+        first_gap = max(first_gap, progress.explore_gap)
+    exploring = progress.guaranteed_exploration or len(progress.history) == 1
+    if exploring and spent + cost <= explore * first_gap:
+        return Decision(True, "exploring")
     last_time, last_value = progress.history[-1]
-    if len(progress.history) == 1:
-        stake = gap if progress.explore_gap is None else max(gap, progress.explore_gap)
-    else:
+    if len(progress.history) > 1:
         stake = min(progress.history[-2][1] - last_value, gap)
-    if now - last_time + cost <= explore * stake:
-        return Decision(True, "exploring" if len(progress.history) == 1 else "patience")
+        if now - last_time + cost <= explore * stake:
+            return Decision(True, "patience")
     window = 0.5 * spent
     ends = [t for t in progress.piece_ends if t >= progress.first_time]
     if len(ends) > MIN_PIECES:
