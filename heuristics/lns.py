@@ -166,10 +166,15 @@ class LNSPlanner(Planner):
         from .stsf import STSFSingle
 
         stats: dict[str, Any] = {"stop": self.stop}
-        start = STSFSingle().solve(problem, clock)
-        if not start.status.has_plan or start.schedule is None:
-            start.stats.update(stats, lns="no start plan")
-            return start
+        pts = PTS(problem)
+        evolution = _Evolution(problem, pts)
+        start_schedule = evolution.start()  # stsf-1's plan, and the evolution's PTS state
+        if start_schedule is None:  # the initial ordering needs repairs: stsf-1 does them
+            start = STSFSingle().solve(problem, clock)
+            if not start.status.has_plan or start.schedule is None:
+                start.stats.update(stats, lns="no start plan")
+                return start
+            start_schedule = start.schedule
         progress = Progress(lower_bound=problem.instance.static_lower_bound())
         trace: list[tuple[float, float]] = []
 
@@ -182,19 +187,18 @@ class LNSPlanner(Planner):
                 if model is not None:  # a better plan lets the order bound force more boxes
                     progress.raise_bound(order_lower_bound(model, upper=makespan))
 
-        note(problem.makespan(start.schedule))
+        note(problem.makespan(start_schedule))
         try:
             model = DisjunctiveModel.build(
                 problem, horizon_from_makespan(progress.best), tie_boxes=True
             )
         except ProvenInfeasible:  # cannot hold for a plan that fits its own horizon
-            return self._result(problem, start.schedule, trace, stats, "model build failed")
+            return self._result(problem, start_schedule, trace, stats, "model build failed")
         stats["decisions"] = model.n_decisions
         progress.raise_bound(model.lower_bound)
-        first = _plan_of(model, start.schedule)
+        first = _plan_of(model, start_schedule)
         if first is None:
-            return self._result(problem, start.schedule, trace, stats, "start plan breaks a box")
-        pts = PTS(problem)
+            return self._result(problem, start_schedule, trace, stats, "start plan breaks a box")
         search = _Search(
             problem=problem,
             model=model,
@@ -206,25 +210,21 @@ class LNSPlanner(Planner):
             sizes={"cpsat": float(self.cpsat_size)},
         )
         note(first.makespan)
-        evolution = _Evolution(problem, pts)
         # Phase 1: the ordering evolution while it pays (cheap; strong where STSF is).
         halt = self._improve(search, evolution, clock, progress, note, ("evolve",))
         stats["phase_1_halt"] = halt
         first_gap = progress.history[0][1] - progress.lower_bound
         if halt not in ("bound met", "time limit", "move limit"):
-            # Phase 2, exact re-optimisation, with its own exploration budget (the run's first
-            # gap): a new kind of search is judged on its own prospects, not on the evolution's
-            # last plateau. The whole instance when it is small, else CP-SAT neighbourhoods.
+            # Phase 2, exact re-optimisation, with its own exploration budget: a new kind of
+            # search is judged on its own prospects, not on the evolution's last plateau. The
+            # whole instance when it is small (an exact search: its budget is a share of the
+            # run's first gap, kept whatever it finds), else CP-SAT neighbourhoods.
             if model.n_decisions <= self.whole_decisions:
                 result = self._whole(problem, clock, search.plan.schedule, first_gap, trace, stats)
                 if result.status.has_plan and result.schedule is not None:
                     result.stats["operators"] = {n: op.as_dict() for n, op in search.ops.items()}
                     return result
-            phase = Progress(
-                lower_bound=progress.lower_bound,
-                explore_gap=first_gap,
-                guaranteed_exploration=True,
-            )
+            phase = Progress(lower_bound=progress.lower_bound)
             phase.record(clock.elapsed(), search.plan.makespan)
 
             def note_both(makespan: float) -> None:
@@ -457,14 +457,15 @@ class _Evolution:
         self.alive = True
         self.halt = ""
         self.repairs = 0
-        self._ran_first = False
+
+    def start(self) -> list[np.ndarray] | None:
+        """PTS on the initial ordering (stsf-1's plan); None if it needs repairs."""
+        if not self.pts.run(self.order).ok:
+            return self._stop("initial ordering unschedulable")
+        return self.pts.schedules()
 
     def step(self, current: Plan) -> list[np.ndarray] | None:
         pts = self.pts
-        if not self._ran_first:  # the initial ordering: stsf-1's plan, makes the PTS state
-            self._ran_first = True
-            if not pts.run(self.order).ok:
-                return self._stop("initial ordering unschedulable")
         b_max = pts.bottleneck(self.order)
         new = evolve(self.order, b_max, pts.partners[b_max])
         if new is None:

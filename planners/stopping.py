@@ -36,7 +36,9 @@ next piece exceeds 1. Two facts bound r:
    improvement a run explores for `explore` x its first gap (the gap at its first plan), and
    after every improvement it waits `explore` x the size of that improvement (no more than the
    gap). This pays whenever the next improvement has at least a 5 % chance of being as large as
-   the last, and bounds the waste of a run that finds nothing to 5 % of its first gap. An exact
+   the last, and bounds the waste of a run that finds nothing to 5 % of its first gap. No
+   exploration lasts longer than a quarter of the current gap (`EXPLORE_CAP`): no search can
+   gain more than the gap, so a budget set on an earlier, larger gap shrinks with it. An exact
    solver's first improvements say little about the next ones (on random-32-32-10-a60 CP-SAT
    finds 56.73 -> 56.42 s after half a second and the optimum 53.48 s 60 ms later), so for it
    the exploration budget holds whatever it finds meanwhile (`guaranteed_exploration`). A
@@ -58,6 +60,7 @@ import numpy as np
 
 STOP_RULES = ("lemma1", "rt", "limit")
 DEFAULT_EXPLORE = 0.05
+EXPLORE_CAP = 0.25  # never explore for more than this share of what can still be gained
 MIN_PIECES = 3  # the rate window spans at least this many of the last pieces
 RATE_BIAS = 2.0  # a window's mean rate over the marginal rate at its end (diminishing returns)
 OPTIMAL_TOL = 1e-9  # relative: R_A within this of the bound counts as proven optimal
@@ -157,7 +160,8 @@ def rt_decision(
     if progress.explore_gap is not None:
         first_gap = max(first_gap, progress.explore_gap)
     exploring = progress.guaranteed_exploration or len(progress.history) == 1
-    if exploring and spent + cost <= explore * first_gap:
+    budget = min(explore * first_gap, EXPLORE_CAP * gap)
+    if exploring and spent + cost <= budget:
         return Decision(True, "exploring")
     last_time, last_value = progress.history[-1]
     if len(progress.history) > 1:
