@@ -42,8 +42,6 @@ from functools import cached_property
 
 import numpy as np
 from numba import njit
-from scipy.sparse import coo_matrix
-from scipy.sparse.csgraph import connected_components
 
 from stsf.planners.problem import Problem
 
@@ -256,26 +254,63 @@ def _possible_orders(conflicts) -> np.ndarray:
 
 
 def _tie_groups(conflicts) -> np.ndarray:
-    """Connected groups of boxes of one robot pair that overlap (open ranges) on both sides."""
+    """Connected groups of boxes of one robot pair that overlap (open ranges) on both sides.
+
+    Boxes are swept per robot pair in the order of their side-0 start; only boxes whose side-0
+    ranges overlap are compared. (Comparing all pairs of a robot pair's boxes cost 6.3 s on
+    Paris_1_256 with 300 robots, whose street-long conflicts hold hundreds of boxes each.)
+    """
     nb = conflicts.n_boxes
     if nb == 0:
         return np.zeros(0, dtype=np.int64)
-    pair_key = conflicts.robot[:, 0] * conflicts.n_robots + conflicts.robot[:, 1]
-    order = np.argsort(pair_key, kind="stable")
-    sorted_key = pair_key[order]
-    start_of = np.flatnonzero(np.r_[True, sorted_key[1:] != sorted_key[:-1]])
-    count = np.diff(np.r_[start_of, nb])
-    # every ordered pair (a, b), a < b, of boxes within one robot pair
-    first = np.repeat(start_of, count * count)
-    local = np.arange(len(first)) - np.repeat(np.cumsum(count * count) - count * count, count**2)
-    size = np.repeat(count, count * count)
-    a, b = order[first + local // size], order[first + local % size]
-    keep = a < b
-    a, b = a[keep], b[keep]
+    pair_key = conflicts.robot[:, 0].astype(np.int64) * conflicts.n_robots + conflicts.robot[:, 1]
     lo, hi = conflicts.lo, conflicts.hi
-    overlap = np.all((lo[a] < hi[b]) & (lo[b] < hi[a]), axis=1)
-    graph = coo_matrix((np.ones(int(overlap.sum())), (a[overlap], b[overlap])), shape=(nb, nb))
-    return connected_components(graph, directed=False)[1].astype(np.int64)
+    order = np.lexsort((lo[:, 0], pair_key))
+    sorted_key = pair_key[order]
+    pair_start = np.flatnonzero(np.r_[True, sorted_key[1:] != sorted_key[:-1]])
+    pair_end = np.r_[pair_start[1:], nb]
+    parent = _overlap_union_find(
+        pair_start.astype(np.int64),
+        pair_end.astype(np.int64),
+        np.ascontiguousarray(lo[order, 0]),
+        np.ascontiguousarray(hi[order, 0]),
+        np.ascontiguousarray(lo[order, 1]),
+        np.ascontiguousarray(hi[order, 1]),
+    )
+    label = np.empty(nb, dtype=np.int64)
+    label[order] = parent
+    return np.unique(label, return_inverse=True)[1].reshape(-1).astype(np.int64)
+
+
+@njit(
+    "int64[::1](int64[::1], int64[::1], float64[::1], float64[::1], float64[::1], float64[::1])",
+    cache=True,
+)
+def _overlap_union_find(pair_start, pair_end, lo0, hi0, lo1, hi1):
+    """Root (in sorted positions) of every box's component; boxes sorted by (pair, lo0)."""
+    n = len(lo0)
+    parent = np.arange(n)
+    for p in range(len(pair_start)):
+        for i in range(pair_start[p], pair_end[p]):
+            j = i + 1
+            while j < pair_end[p] and lo0[j] < hi0[i]:
+                if lo1[j] < hi1[i] and lo1[i] < hi1[j]:
+                    a, b = i, j
+                    while parent[a] != a:
+                        parent[a] = parent[parent[a]]
+                        a = parent[a]
+                    while parent[b] != b:
+                        parent[b] = parent[parent[b]]
+                        b = parent[b]
+                    if a != b:
+                        parent[max(a, b)] = min(a, b)
+                j += 1
+    for i in range(n):  # flatten
+        r = i
+        while parent[r] != r:
+            r = parent[r]
+        parent[i] = r
+    return parent
 
 
 def _propagate(allowed: np.ndarray, group: np.ndarray) -> tuple[np.ndarray, np.ndarray]:

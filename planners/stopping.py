@@ -16,11 +16,13 @@ next piece exceeds 1. Two facts bound r:
 
 1. The history. Anytime searches improve with diminishing returns, and improvements arrive
    irregularly: a piece without improvement says little, a long plateau says a lot. The rate is
-   therefore measured over the *last half* of the run since the first plan (at t0), and over at
-   least its last `MIN_PIECES` pieces: r_hist = (f(t - h) - f(t)) / h, with h the larger of
-   (t - t0) / 2 and the time the last `MIN_PIECES` pieces took. The window grows with the run, so
-   one flat (or slow) piece after a drop does not end the run, while a plateau as long as
-   everything before it does (the rate over it is zero). A mean over a window overstates the
+   therefore measured over the *last half* of the run since the first plan (at t0):
+   r_hist = (f(t - h) - f(t)) / h, with h the time the last half of the pieces took (at least
+   `MIN_PIECES` of them), or (t - t0) / 2 for a continuous search (an exact solver). The window
+   grows with the run, so one flat piece after a drop does not end the run, while a plateau as
+   long as everything before it does (the rate over it is zero); counting pieces rather than
+   seconds keeps one slow piece with a big gain from carrying many quick useless ones after it
+   (Paris_1_256, 300 pairs: a 7.5 s first evolution step, then 0.2 s steps). A mean over a window overstates the
    rate at its end when returns diminish: for f = a + b / t by a factor 2 (by 1.7 for
    f = a + b / sqrt(t)), so the marginal rate is taken as r_hist / 2, and the test is
    r_hist > 2. (With the plain r_hist > 1 a whole-instance CP-SAT run on crossing-40 went on
@@ -170,10 +172,10 @@ def rt_decision(
             return Decision(True, "patience")
     window = 0.5 * spent
     ends = [t for t in progress.piece_ends if t >= progress.first_time]
-    if len(ends) > MIN_PIECES:
-        window = max(window, now - ends[-MIN_PIECES - 1])
-    elif progress.piece_ends:  # fewer pieces than the window needs: the whole run so far
-        window = spent
+    if ends:  # pieces: the last half of them, at least MIN_PIECES (one slow piece with a big
+        # gain must not stretch the window over the many quick ones that follow it)
+        count = max(MIN_PIECES, (len(ends) + 1) // 2)
+        window = now - ends[-count - 1] if len(ends) > count else spent
     window = min(window, spent)
     if window > 0 and progress.best_at(now - window) - progress.best > RATE_BIAS * window:
         return Decision(True, "improving")

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import numpy as np
+import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
@@ -128,3 +129,25 @@ def test_ticks_round_up_exactly(seconds, tick):
     k = int(ticks_up(np.array([seconds]), tick)[0])
     assert k * tick >= seconds
     assert (k - 1) * tick < seconds + 1e-9 * max(1.0, abs(seconds))
+
+
+@pytest.mark.parametrize("family", ["paper", "corridor", "crossing", "formation"])
+def test_tie_groups_match_the_all_pairs_definition(family):
+    """The sweep finds exactly the connected groups of same-pair boxes overlapping on both
+    sides that comparing every pair of a robot pair's boxes finds."""
+    from scipy.sparse import coo_matrix
+    from scipy.sparse.csgraph import connected_components
+
+    from stsf.milp.model import _tie_groups
+    from stsf.planners.problem import Problem
+
+    c = Problem.build(generate(family, 25, 3)).conflicts
+    a, b = np.triu_indices(c.n_boxes, 1)
+    same = np.all(c.robot[a] == c.robot[b], axis=1)
+    a, b = a[same], b[same]
+    overlap = np.all((c.lo[a] < c.hi[b]) & (c.lo[b] < c.hi[a]), axis=1)
+    graph = coo_matrix((np.ones(overlap.sum()), (a[overlap], b[overlap])), shape=(c.n_boxes,) * 2)
+    expected = connected_components(graph, directed=False)[1]
+    found = _tie_groups(c)
+    pairs = set(zip(found.tolist(), expected.tolist(), strict=True))
+    assert len(pairs) == len(set(found.tolist())) == len(set(expected.tolist()))
