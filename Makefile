@@ -65,3 +65,53 @@ bench-exact: $(STAMP)
 # 1-3, into bench-out/rt.csv (resumable); long: 126 runs, about an hour on two cores.
 bench-rt: $(STAMP)
 	$(VENV)/bin/stsf bench-rt --seeds 3 --time-limit 120 -o bench-out/rt.csv
+
+# ---------------------------------------------------------------------------- map benchmarks
+# The public MovingAI maps and scenarios (not vendored: Paris_1_256 and random-64-64-20 are too
+# big to ship); override with `make bench-maps MAPS=/path/to/maps`.
+MAPS ?= ../shared/maps
+STSF := $(VENV)/bin/stsf
+MAP_RESULTS := benchmarks/results/maps-planners.csv
+
+.PHONY: bench-import bench-maps bench-suite
+
+# Import statistics on every map, both path modes: acyclic share, path length / shortest,
+# import time (issue 8).
+bench-import: $(STAMP)
+	$(STSF) bench-import --maps $(MAPS) --robots 25,50,100,200 --scenarios 1-5 \
+		--csv benchmarks/results/maps-import.csv
+
+# stsf-1, stsf-n and cpsat (60 s) on every map import of bench-import (scenarios 1-5 or random
+# pairs, N = 25..200 as far as the scenarios go); every plan verified. Resumable.
+bench-maps: $(STAMP)
+	for spec in empty-16-16:25,50,100:5 random-32-32-10:25,50,100,200:1 \
+	            random-64-64-20:25,50,100,200:5 room-32-32-4:25,50,100,200:5 \
+	            warehouse-10-20-10-2-1:25,50,100,200:5; do \
+	  map=$${spec%%:*}; rest=$${spec#*:}; robots=$${rest%%:*}; seeds=$${rest##*:}; \
+	  $(STSF) bench --planners stsf-1,stsf-n,cpsat --family movingai \
+	    --param map=$(MAPS)/$$map.map --param "scen=$(MAPS)/$$map-random-{seed}.scen" \
+	    --robots $$robots --seeds $$seeds --time-limit 60 --no-progress -o $(MAP_RESULTS) || exit 1; \
+	done
+	$(STSF) bench --planners stsf-1,stsf-n,cpsat --family movingai \
+	  --param map=$(MAPS)/Paris_1_256.map --robots 25,50,100,200 --seeds 5 --time-limit 60 \
+	  --no-progress -o $(MAP_RESULTS)
+
+# Issue 9's comparison: stsf-lns and cpsat with stop=rt against stsf-n, stsf-k (300 iterations)
+# and cpsat with a 120 s limit, on paper, crossing, corridor and map imports, seeds 1-5.
+# Long (several hours on two cores); resumable.
+SUITE_RESULTS := benchmarks/results/rt-suite.csv
+SUITE_PLANNERS := --planners stsf-lns,stsf-n,stsf-k,cpsat --option stsf-k.iterations=300 \
+	--option 'cpsat.stop="rt"' --time-limit 120 --seeds 5 --no-progress -o $(SUITE_RESULTS)
+SUITE_LIMIT := --planners cpsat --time-limit 120 --seeds 5 --no-progress -o $(SUITE_RESULTS)
+bench-suite: $(STAMP)
+	for args in "--family paper --robots 30,60,120,240" "--family crossing --robots 20,40,80,160,240" \
+	            "--family corridor --robots 30,60,120,240" \
+	            "--family movingai --param map=$(MAPS)/warehouse-10-20-10-2-1.map --param scen=$(MAPS)/warehouse-10-20-10-2-1-random-{seed}.scen --robots 50,200" \
+	            "--family movingai --param map=$(MAPS)/random-64-64-20.map --param scen=$(MAPS)/random-64-64-20-random-{seed}.scen --robots 100,300" \
+	            "--family movingai --param map=$(MAPS)/room-32-32-4.map --param scen=$(MAPS)/room-32-32-4-random-{seed}.scen --robots 50,100" \
+	            "--family movingai --param map=$(MAPS)/empty-16-16.map --param scen=$(MAPS)/empty-16-16-random-{seed}.scen --robots 100" \
+	            "--family movingai --param map=$(MAPS)/random-32-32-10.map --param scen=$(MAPS)/random-32-32-10-random-1.scen --robots 100,200" \
+	            "--family movingai --param map=$(MAPS)/Paris_1_256.map --robots 100,300"; do \
+	  eval $(STSF) bench $$args $(SUITE_PLANNERS) || exit 1; \
+	  eval $(STSF) bench $$args $(SUITE_LIMIT) || exit 1; \
+	done
