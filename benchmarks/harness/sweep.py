@@ -207,15 +207,6 @@ MAP_PARAMS = ("map", "scen", "paths", "radius", "vmax", "amax", "cell", "repair_
 SEED_FIELD = "{seed}"  # in a scen path: the seed picks the scenario file
 
 
-def _mapimport() -> Any:
-    """`stsf.benchmarks.instances.mapimport`, imported by name so that mypy's check of this
-    module (pyproject [tool.mypy]) does not follow into the map-import modules, which are not
-    type-clean yet (gridpaths' numba kernels); make it a plain import once they are."""
-    import importlib
-
-    return importlib.import_module("stsf.benchmarks.instances.mapimport")
-
-
 def _map_file(text: Any, key: str) -> Path:
     """A map or scenario file: the path as given, else a file vendored with the benchmarks
     (`warehouse-10-20-10-2-1`, `warehouse-10-20-10-2-1-random-1.scen`)."""
@@ -234,8 +225,8 @@ def _map_file(text: Any, key: str) -> Path:
 
 def _map_params(params: Mapping[str, Any]) -> dict[str, Any]:
     """Typed keyword arguments of import_movingai from --param values (strings or values)."""
-    mapimport = _mapimport()
-    modes, value_or_range = mapimport.MODES, mapimport.value_or_range
+    from stsf.benchmarks.instances.mapimport import MODES as modes
+    from stsf.benchmarks.instances.mapimport import value_or_range
 
     unknown = [k for k in params if k not in MAP_PARAMS]
     if unknown:
@@ -290,7 +281,9 @@ def movingai_instance(params: Mapping[str, Any], n: int, seed: int) -> Any:
         shuffle = not templated
     else:
         scen_path = None
-    return _mapimport().import_movingai(
+    from stsf.benchmarks.instances.mapimport import import_movingai
+
+    return import_movingai(
         map_path, scen_path, agents=int(n), seed=int(seed), shuffle=shuffle, **kwargs
     )
 

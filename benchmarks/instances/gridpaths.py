@@ -39,6 +39,7 @@ from __future__ import annotations
 import heapq
 import math
 from dataclasses import dataclass, field
+from typing import Any
 
 import numpy as np
 import shapely
@@ -299,11 +300,12 @@ class GridPlanner:
         is unreachable. Without `endpoints` this is plain A*; `tier` gives every endpoint entry
         0 (a contact), 1 (a heavy contact, avoided first) or 2 (forbidden), default all 0."""
         avoid = endpoints is not None
-        ep = endpoints if avoid else self._no_endpoints
+        ep = endpoints if endpoints is not None else self._no_endpoints
         if tier is None:
             tier = np.zeros(len(ep.agent), dtype=np.int8)
         self._gen += 1
-        return _astar(
+        astar: Any = _astar  # a numba dispatcher: its call signature is not visible to mypy
+        return astar(
             self.free,
             self.width,
             self.height,
@@ -577,6 +579,7 @@ def _repair(state: _State, max_rounds: int) -> tuple[int, list[list[int]]]:
             if len(comp) <= SMALL_CYCLE and _reroute_one(state, comp, tier):
                 continue
             _order_repair(state, comp, tier)
+    assert best is not None  # the first round always records one
     state.restore(best[0])  # the current paths when they are the best
     return rounds, best[1]
 
@@ -644,11 +647,12 @@ def _order_repair(state: _State, comp: list[int], outside_tier: np.ndarray) -> N
         tier[entry[waiting, START]] = 1
         if gone:
             tier[entry[sorted(gone), GOAL]] = 1
-        best = None  # (heavy contacts left, rank, robot, new cells or None)
+        # (heavy contacts left, rank, robot, new cells or None)
+        best: tuple[int, int, int, np.ndarray | None] | None = None
         trials = 0
         for rank, j in enumerate(order):
             h = heavy(j)
-            candidate = (h, rank, j, None)
+            candidate: tuple[int, int, int, np.ndarray | None] = (h, rank, j, None)
             if h > 0 and trials < ORDER_TRIALS:
                 trials += 1
                 trial, h_new, _ = state.replan(j, tier)
@@ -658,6 +662,7 @@ def _order_repair(state: _State, comp: list[int], outside_tier: np.ndarray) -> N
                 best = candidate
             if best[0] == 0:
                 break
+        assert best is not None  # `order` is never empty here
         _, _, chosen, cells = best
         if cells is not None:
             state.set_path(chosen, cells)

@@ -286,7 +286,7 @@ def value_or_range(text: str) -> float | tuple[float, float]:
     """`V` or `LO:HI` (both > 0, LO <= HI)."""
     lo, sep, hi = text.partition(":")
     try:
-        values = (float(lo), float(hi)) if sep else (float(text),)
+        values: tuple[float, ...] = (float(lo), float(hi)) if sep else (float(text),)
     except ValueError:
         raise argparse.ArgumentTypeError(
             f"expected a number or a range LO:HI, got {text!r}"
@@ -295,7 +295,7 @@ def value_or_range(text: str) -> float | tuple[float, float]:
         raise argparse.ArgumentTypeError(
             f"must be > 0 (a range LO:HI needs 0 < LO <= HI): {text!r}"
         )
-    return values if sep else values[0]
+    return (values[0], values[1]) if sep else values[0]
 
 
 def add_command(sub) -> None:
