@@ -228,6 +228,24 @@ def test_performance_profile_ratios_and_fractions_by_hand():
     assert taus.tolist() == pytest.approx([1.0, 2.0, 4.4]) and frac.tolist() == [0.25, 0.5, 0.5]
 
 
+def test_near_best_table_reads_the_profile_at_its_factors():
+    rows = [
+        make_row("A", "p", True, 0.0, 100.0),
+        make_row("A", "q", True, 0.0, 100.4),  # within 0.5 %
+        make_row("B", "p", True, 0.0, 100.0),
+        make_row("B", "q", True, 0.0, 103.0),  # within 5 % only
+        make_row("C", "p", True, 0.0, 120.0),
+        make_row("C", "q", True, 0.0, 100.0),
+    ]
+    lines = {
+        line.split()[0]: line.split()[2:]
+        for line in report.near_best_table(rows, markdown=False).splitlines()[2:]
+    }
+    assert lines["p"] == ["67%", "67%", "67%"]
+    assert lines["q"] == ["67%", "67%", "100%"]
+    assert report.near_best_table(rows[:1]) == ""
+
+
 def test_performance_profile_of_actuation_time_and_plot():
     prof = report.performance_profile(profile_rows(), "actuation_time")
     # Same R_C = 0 on the solved runs, so R_A ratios equal the R_T ratios.

@@ -902,6 +902,17 @@ def _summary_document(rows, figures, formats, notes, source) -> str:
             ratios,
             "",
         ]
+    near = near_best_table(rows)
+    if near:
+        lines += [
+            "### Within a factor of the best R_T",
+            "",
+            "Share of the instances (run by every planner) on which a planner's R_T is within "
+            "0.5 %, 1 % and 5 % of the best R_T any planner reached there.",
+            "",
+            near,
+            "",
+        ]
     regret = regret_section(rows)
     if regret:
         lines += [regret, ""]
@@ -910,6 +921,22 @@ def _summary_document(rows, figures, formats, notes, source) -> str:
     if notes:
         lines += ["", "## Notes", ""] + [f"- {n}" for n in notes]
     return "\n".join(lines) + "\n"
+
+
+def near_best_table(
+    rows: Sequence[Row], factors: Sequence[float] = (1.005, 1.01, 1.05), markdown: bool = True
+) -> str:
+    """Per planner: the share of instances with R_T within each factor of the best R_T (the
+    performance profile of R_T read at those factors); "" with fewer than two planners."""
+    profile = performance_profile(rows, "response_time")
+    if len(profile.labels) < 2 or not profile.instances:
+        return ""
+    header = ["planner", "instances"] + [f"<= {f:g} x best" for f in factors]
+    body = [
+        [label, len(profile.instances)] + [f"{profile.fraction(label, f):.0%}" for f in factors]
+        for label in profile.labels
+    ]
+    return format_table(header, body, markdown=markdown)
 
 
 def regret_section(rows: Sequence[Row]) -> str:
