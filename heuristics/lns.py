@@ -44,17 +44,23 @@ from stsf.milp.model import (
     DisjunctiveModel,
     ProvenInfeasible,
     directions_from_waits,
+    earliest_schedule,
     earliest_waits,
     horizon_from_makespan,
     order_lower_bound,
-    schedule_from_waits,
     waits_from_schedule,
 )
-from stsf.planners.base import Clock, Planner, PlanResult, Status, Termination
+from stsf.planners.base import (
+    Clock,
+    Planner,
+    PlanResult,
+    Status,
+    Termination,
+    invalid_schedule_result,
+)
 from stsf.planners.conflicts import DEFAULT_SLICE_FACTOR
 from stsf.planners.problem import Problem
 from stsf.planners.stopping import Progress, check_stop, rt_decision
-from stsf.planners.timing import violated_boxes
 
 from .ordering import evolve, initial_order, repair
 from .pts import PTS
@@ -357,14 +363,9 @@ class LNSPlanner(Planner):
         return result
 
     def _result(self, problem, schedule, trace, stats, halt, progress=None) -> PlanResult:
-        broken = violated_boxes(problem.conflicts, problem.timing, schedule, BOX_TOLERANCE)
-        if len(broken):  # never hand out an invalid plan
-            return PlanResult(
-                Status.NO_SOLUTION,
-                Termination.ERROR,
-                stats=stats,
-                message=f"internal error: {len(broken)} boxes violated by the LNS schedule",
-            )
+        invalid = invalid_schedule_result(problem, schedule, stats, "LNS", BOX_TOLERANCE)
+        if invalid is not None:
+            return invalid
         stats["halt"] = halt
         bound = problem.instance.static_lower_bound()
         if progress is not None:
@@ -402,13 +403,10 @@ def _plan_of(model: DisjunctiveModel, schedule: list[np.ndarray]) -> Plan | None
 
 
 def _retimed(model: DisjunctiveModel, direction: np.ndarray) -> Plan | None:
-    w = earliest_waits(model, direction)
-    if w is None:
+    schedule = earliest_schedule(model, direction, BOX_TOLERANCE)
+    if schedule is None:
         return None
-    schedule = schedule_from_waits(model, w)
     problem = model.problem
-    if len(violated_boxes(problem.conflicts, problem.timing, schedule, BOX_TOLERANCE)):
-        return None
     arrival = np.array([problem.timing.arrival(r, d) for r, d in enumerate(schedule)])
     return Plan(schedule, direction, arrival, float(arrival.max()), float(arrival.sum()))
 

@@ -16,11 +16,17 @@ import time
 
 import numpy as np
 
-from stsf.planners.base import Clock, Planner, PlanResult, Status, Termination
+from stsf.planners.base import (
+    Clock,
+    Planner,
+    PlanResult,
+    Status,
+    Termination,
+    invalid_schedule_result,
+)
 from stsf.planners.conflicts import DEFAULT_SLICE_FACTOR
 from stsf.planners.problem import Problem
 from stsf.planners.stopping import Progress, check_stop, lemma1_predicts_gain, rt_decision
-from stsf.planners.timing import violated_boxes
 
 from .ordering import Ancestors, evolve, initial_order, repair
 from .pts import PTS
@@ -175,14 +181,9 @@ class STSFPlanner(Planner):
         halt,
         termination,
     ) -> PlanResult:
-        broken = violated_boxes(problem.conflicts, problem.timing, schedule)
-        if len(broken):  # never hand out an invalid plan
-            return PlanResult(
-                Status.NO_SOLUTION,
-                Termination.ERROR,
-                stats=stats,
-                message=f"internal error: {len(broken)} boxes violated by the STSF schedule",
-            )
+        invalid = invalid_schedule_result(problem, schedule, stats, "STSF")
+        if invalid is not None:
+            return invalid
         stats.update(
             iterations=len(best),
             best_iteration=best_iteration,

@@ -33,6 +33,7 @@ from .model import (
     DisjunctiveModel,
     ProvenInfeasible,
     directions_from_waits,
+    earliest_schedule,
     earliest_waits,
     horizon_from_makespan,
     infeasibility_from_flags,
@@ -422,14 +423,7 @@ def _retime_schedule(model: DisjunctiveModel, w: np.ndarray) -> list[np.ndarray]
     direction = directions_from_waits(model, w, BOX_TOLERANCE)
     if direction is None:
         return None
-    earliest = earliest_waits(model, direction)
-    if earliest is None:
-        return None
-    schedule = schedule_from_waits(model, earliest)
-    problem = model.problem
-    if len(violated_boxes(problem.conflicts, problem.timing, schedule, BOX_TOLERANCE)):
-        return None
-    return schedule
+    return earliest_schedule(model, direction, BOX_TOLERANCE)
 
 
 def _model_stats(model: DisjunctiveModel) -> dict[str, Any]:

@@ -523,6 +523,23 @@ def _longest_paths(first_edge, dst, weight, indegree, w):
     return done
 
 
+def earliest_schedule(
+    model: DisjunctiveModel, direction: np.ndarray, tol: float = 1e-9
+) -> list[np.ndarray] | None:
+    """The earliest schedule of an order per box (`earliest_waits`), checked box by box;
+    None if the orders close a cycle or the schedule breaks a box (beyond `tol` seconds)."""
+    from stsf.planners.timing import violated_boxes
+
+    w = earliest_waits(model, direction)
+    if w is None:
+        return None
+    schedule = schedule_from_waits(model, w)
+    problem = model.problem
+    if len(violated_boxes(problem.conflicts, problem.timing, schedule, tol)):
+        return None
+    return schedule
+
+
 def order_lower_bound(
     model: DisjunctiveModel, upper: float | None = None, rounds: int = 4
 ) -> float:

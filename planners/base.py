@@ -224,6 +224,24 @@ class Clock:
         return self.remaining() <= 0
 
 
+def invalid_schedule_result(
+    problem: Problem, schedule: list[np.ndarray], stats: dict[str, Any], who: str, tol: float = 1e-9
+) -> PlanResult | None:
+    """A NO_SOLUTION/ERROR result if `schedule` breaks a box of the model, else None: a planner
+    never hands out an invalid plan, whatever went wrong inside it."""
+    from .timing import violated_boxes
+
+    broken = violated_boxes(problem.conflicts, problem.timing, schedule, tol)
+    if not len(broken):
+        return None
+    return PlanResult(
+        Status.NO_SOLUTION,
+        Termination.ERROR,
+        stats=stats,
+        message=f"internal error: {len(broken)} boxes violated by the {who} schedule",
+    )
+
+
 class Planner(ABC):
     """Base class of every planner: parameters in `__init__`, work in `solve`.
 

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 
 _PARALLEL = 1e-15
@@ -87,6 +89,19 @@ def stadium_interval(
     hi = np.maximum(np.maximum(strip_hi, d0_hi), d1_hi)
     empty = lo >= hi
     return np.where(empty, np.inf, lo), np.where(empty, -np.inf, hi)
+
+
+def parse_point(point, where: str, fail) -> tuple[float, float]:
+    """A finite [x, y] pair from JSON; `fail(message)` builds the error to raise."""
+    if (
+        not isinstance(point, list | tuple)
+        or len(point) != 2
+        or any(isinstance(c, bool) or not isinstance(c, int | float) for c in point)
+    ):
+        raise fail(f"{where} must be a pair of numbers [x, y], got {point!r}")
+    if not all(math.isfinite(float(c)) for c in point):
+        raise fail(f"{where} must be finite, got {point!r}")
+    return float(point[0]), float(point[1])
 
 
 def path_lines(paths) -> np.ndarray:

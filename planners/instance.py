@@ -17,6 +17,7 @@ from typing import Any
 import numpy as np
 import shapely
 
+from .geometry import parse_point
 from .obstacles import clearance_violations, obstacles_to_list, parse_obstacles
 
 INSTANCE_FORMAT = "stsf-instance/1"
@@ -262,17 +263,7 @@ def _parse_robot(rd: Any, k: int, fail) -> Robot:
     raw = rd["path"]
     if not isinstance(raw, list) or len(raw) < 2:
         raise fail(f"{where}: field 'path' must be a list of at least 2 points [x, y]")
-    points = []
-    for p, pt in enumerate(raw):
-        if (
-            not isinstance(pt, list | tuple)
-            or len(pt) != 2
-            or any(isinstance(c, bool) or not isinstance(c, int | float) for c in pt)
-        ):
-            raise fail(f"{where}: path[{p}] must be a pair of numbers [x, y], got {pt!r}")
-        if not all(math.isfinite(float(c)) for c in pt):
-            raise fail(f"{where}: path[{p}] must be finite, got {pt!r}")
-        points.append((float(pt[0]), float(pt[1])))
+    points = [parse_point(pt, f"{where}: path[{p}]", fail) for p, pt in enumerate(raw)]
     path = _drop_repeated_points(np.asarray(points, dtype=float))
     if len(path) < 2:
         raise fail(f"{where}: field 'path' has zero length")

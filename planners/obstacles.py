@@ -11,7 +11,6 @@ the verifier. Spatial queries use shapely (an STRtree over the polygons, `dwithi
 
 from __future__ import annotations
 
-import math
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from typing import TYPE_CHECKING, Any
@@ -19,7 +18,7 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 import shapely
 
-from .geometry import path_lines
+from .geometry import parse_point, path_lines
 
 if TYPE_CHECKING:
     from .instance import Instance
@@ -68,17 +67,7 @@ def parse_obstacles(raw: Any, fail: Callable[[str], Exception]) -> tuple[shapely
 def _ring(ring: Any, where: str, fail) -> np.ndarray:
     if not isinstance(ring, list):
         raise fail(f"{where}: a ring must be a list of points [x, y]")
-    points = []
-    for p, pt in enumerate(ring):
-        if (
-            not isinstance(pt, list | tuple)
-            or len(pt) != 2
-            or any(isinstance(c, bool) or not isinstance(c, int | float) for c in pt)
-        ):
-            raise fail(f"{where}[{p}]: must be a pair of numbers [x, y], got {pt!r}")
-        if not all(math.isfinite(float(c)) for c in pt):
-            raise fail(f"{where}[{p}]: must be finite, got {pt!r}")
-        points.append((float(pt[0]), float(pt[1])))
+    points = [parse_point(pt, f"{where}[{p}]:", fail) for p, pt in enumerate(ring)]
     if len(points) >= 2 and points[0] == points[-1]:
         points.pop()  # closed as in GeoJSON
     if len(set(points)) < 3:

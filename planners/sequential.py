@@ -11,9 +11,8 @@ from __future__ import annotations
 
 import numpy as np
 
-from .base import Clock, Planner, PlanResult, Status, Termination
+from .base import Clock, Planner, PlanResult, Status, Termination, invalid_schedule_result
 from .problem import Problem
-from .timing import violated_boxes
 
 
 class SequentialPlanner(Planner):
@@ -37,14 +36,9 @@ class SequentialPlanner(Planner):
         for r in order:
             schedule[r] = problem.timing.no_wait(r, parked)
             parked = problem.timing.arrival(r, schedule[r])
-        broken = violated_boxes(problem.conflicts, problem.timing, schedule)
-        if len(broken):  # cannot happen on an acyclic graph; never hand out a bad plan
-            return PlanResult(
-                Status.NO_SOLUTION,
-                Termination.ERROR,
-                stats=stats,
-                message=f"internal error: {len(broken)} boxes violated by the sequential schedule",
-            )
+        invalid = invalid_schedule_result(problem, schedule, stats, "sequential")
+        if invalid is not None:  # cannot happen on an acyclic graph
+            return invalid
         return PlanResult(
             Status.FEASIBLE,
             Termination.CONVERGED,

@@ -71,34 +71,44 @@ def _octile(x0, y0, x1, y1, orth, diag):
 
 
 @njit(cache=True)
+def _cell_contacts(cell, agent, reach, ep_ptr, ep_agent, ep_radius, ep_tier):
+    """(heavy, soft, forbidden) contacts with the other agents' endpoints in `cell` whose
+    radius plus the robot's exceeds `reach` (the distance of that cell's centre to the move)."""
+    heavy = 0
+    soft = 0
+    for k in range(ep_ptr[cell], ep_ptr[cell + 1]):
+        if ep_agent[k] != agent and ep_radius[k] > reach:
+            t = ep_tier[k]
+            if t == 2:
+                return 0, 0, True
+            if t == 1:
+                heavy += 1
+            else:
+                soft += 1
+    return heavy, soft, False
+
+
+@njit(cache=True)
 def _move_contacts(
     ux, uy, dx, dy, width, agent, radius, corner, ep_ptr, ep_agent, ep_radius, ep_tier
 ):
     """(heavy, soft) endpoint contacts of the move from (ux, uy) by (dx, dy); heavy -1 when
     the move touches a forbidden endpoint. Endpoints in the source cell do not count."""
-    heavy = 0
-    soft = 0
-    v = (uy + dy) * width + ux + dx
-    for k in range(ep_ptr[v], ep_ptr[v + 1]):  # endpoints in the target cell: distance 0
-        if ep_agent[k] != agent:
-            t = ep_tier[k]
-            if t == 2:
-                return -1, 0
-            if t == 1:
-                heavy += 1
-            else:
-                soft += 1
+    # endpoints in the target cell: distance 0, every one counts
+    heavy, soft, banned = _cell_contacts(
+        (uy + dy) * width + ux + dx, agent, -1.0, ep_ptr, ep_agent, ep_radius, ep_tier
+    )
+    if banned:
+        return -1, 0
     if dx != 0 and dy != 0:  # the two cells the diagonal passes between: distance `corner`
         for w in (uy * width + ux + dx, (uy + dy) * width + ux):
-            for k in range(ep_ptr[w], ep_ptr[w + 1]):
-                if ep_agent[k] != agent and radius + ep_radius[k] > corner:
-                    t = ep_tier[k]
-                    if t == 2:
-                        return -1, 0
-                    if t == 1:
-                        heavy += 1
-                    else:
-                        soft += 1
+            h, c, banned = _cell_contacts(
+                w, agent, corner - radius, ep_ptr, ep_agent, ep_radius, ep_tier
+            )
+            if banned:
+                return -1, 0
+            heavy += h
+            soft += c
     return heavy, soft
 
 
