@@ -771,7 +771,7 @@ def ratio_table(
         line = [fam, n, _num(base, 1)]
         for lab in others:
             value = by_label[lab].median(metric) if lab in by_label else None
-            line.append(_num(value / base, 2) if value is not None else "")
+            line.append(_num(value / base, 3) if value is not None else "")
         body.append(line)
     if not body:
         return ""
