@@ -115,6 +115,31 @@ class DisjunctiveModel:
         return float(self.finish.max()) if len(self.finish) else 0.0
 
     @cached_property
+    def edge_table(self) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        """(first edge per source variable, target, box, column) of every chain edge (box -1)
+        and every allowed box row, sorted by source once, for the longest-path schedules
+        (`earliest_waits` selects rows in the compiled loop instead of sorting per call)."""
+        boxes, cols = np.nonzero(self.allowed)
+        src = np.concatenate([self.chain_before, self.before[boxes, cols]])
+        dst = np.concatenate([self.chain_after, self.after[boxes, cols]])
+        box = np.concatenate([np.full(len(self.chain_before), -1), boxes]).astype(np.int64)
+        col = np.concatenate([np.zeros(len(self.chain_before), dtype=np.int64), cols])
+        order = np.argsort(src, kind="stable")
+        first_edge = np.searchsorted(src[order], np.arange(self.n_vars + 1)).astype(np.int64)
+        return first_edge, dst[order].astype(np.int64), box[order], col[order].astype(np.int64)
+
+    def direction_rows_of(
+        self, direction: np.ndarray, only: np.ndarray | None = None
+    ) -> np.ndarray:
+        """(B, 2) bool: the rows an order per box asks for (the allowed row of its direction)."""
+        chosen = np.zeros((self.n_boxes, 2), dtype=bool)
+        chosen[np.arange(self.n_boxes), direction] = True
+        chosen &= self.allowed
+        if only is not None:
+            chosen &= np.asarray(only, dtype=bool)[:, None]
+        return chosen
+
+    @cached_property
     def lower_bound(self) -> float:
         """The model's own bound on the optimal makespan: the static bound, raised by the orders
         of the boxes (`order_lower_bound` below the horizon)."""
@@ -469,36 +494,34 @@ def earliest_waits(
     topological order; None if the rows close a cycle.
     """
     lag = model.lag if lag is None else lag
-    n_vars = model.n_vars
-    counted = model.allowed[np.arange(model.n_boxes), direction]
-    if only is not None:
-        counted = counted & only
-    boxes = np.flatnonzero(counted)
-    col = direction[boxes]
-    src = np.concatenate([model.chain_before, model.before[boxes, col]])
-    dst = np.concatenate([model.chain_after, model.after[boxes, col]])
-    weight = np.concatenate([np.zeros(len(model.chain_before), dtype=lag.dtype), lag[boxes, col]])
-    order = np.argsort(src, kind="stable")
-    src, dst, weight = src[order], dst[order], np.ascontiguousarray(weight[order])
-    first_edge = np.searchsorted(src, np.arange(n_vars + 1)).astype(np.int64)
-    indegree = np.bincount(dst, minlength=n_vars).astype(np.int64)
-    w = np.zeros(n_vars, dtype=weight.dtype)
-    done = _longest_paths(first_edge, dst.astype(np.int64), weight, indegree, w)
-    return w if done == n_vars else None
+    first_edge, dst, box, col = model.edge_table
+    keep = model.direction_rows_of(direction, only)
+    w = np.zeros(model.n_vars, dtype=lag.dtype)
+    done = _longest_paths_of_rows(
+        first_edge, dst, box, col, np.ascontiguousarray(lag), np.ascontiguousarray(keep), w
+    )
+    return w if done == model.n_vars else None
 
 
 @njit(
     [
-        "int64(int64[::1], int64[::1], float64[::1], int64[::1], float64[::1])",
-        "int64(int64[::1], int64[::1], int64[::1], int64[::1], int64[::1])",
+        "int64(int64[::1], int64[::1], int64[::1], int64[::1], float64[:, ::1], boolean[:, ::1], "
+        "float64[::1])",
+        "int64(int64[::1], int64[::1], int64[::1], int64[::1], int64[:, ::1], boolean[:, ::1], "
+        "int64[::1])",
     ],
     cache=True,
 )
-def _longest_paths(first_edge, dst, weight, indegree, w):
-    """Longest paths from the sources of a DAG in topological order (Kahn); `w` is updated in
-    place and the count of variables reached is returned (fewer than all: a cycle). Compiled
-    because every LNS move retimes a plan: 0.12 s in Python at 240 robots."""
+def _longest_paths_of_rows(first_edge, dst, box, col, lag, keep, w):
+    """Longest paths (Kahn) over the chain edges (box -1) and the rows `keep` selects of the
+    source-sorted edge table; `w` is filled in place and the count of variables reached is
+    returned (fewer than all: a cycle). Compiled, and the table is sorted once per model,
+    because every LNS move retimes a plan (0.12 s a call in Python at 240 robots)."""
     n = len(w)
+    indegree = np.zeros(n, dtype=np.int64)
+    for e in range(len(dst)):
+        if box[e] < 0 or keep[box[e], col[e]]:
+            indegree[dst[e]] += 1
     stack = np.empty(n, dtype=np.int64)
     top = 0
     for v in range(n):
@@ -512,8 +535,11 @@ def _longest_paths(first_edge, dst, weight, indegree, w):
         done += 1
         wv = w[v]
         for e in range(first_edge[v], first_edge[v + 1]):
+            b = box[e]
+            if b >= 0 and not keep[b, col[e]]:
+                continue
             u = dst[e]
-            candidate = wv + weight[e]
+            candidate = wv + (lag[b, col[e]] if b >= 0 else 0)
             if candidate > w[u]:
                 w[u] = candidate
             indegree[u] -= 1

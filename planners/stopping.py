@@ -36,8 +36,8 @@ next piece exceeds 1. Two facts bound r:
    before its first improvement). Waiting W seconds for an improvement of size g pays iff W < g,
    so the rule is willing to spend a share `explore` (5 %) of what is at stake: before its first
    improvement a run explores for `explore` x its first gap (the gap at its first plan), and
-   after every improvement it waits `explore` x the size of that improvement (no more than the
-   gap). This pays whenever the next improvement has at least a 5 % chance of being as large as
+   after every improvement it waits `explore` x the largest of its last three improvements (no
+   more than the gap: one small step right after big ones does not cut the patience short). This pays whenever the next improvement has at least a 5 % chance of being as large as
    the last, and bounds the waste of a run that finds nothing to 5 % of its first gap. No
    exploration lasts longer than a quarter of the current gap (`EXPLORE_CAP`): no search can
    gain more than the gap, so a budget set on an earlier, larger gap shrinks with it. An exact
@@ -64,6 +64,7 @@ STOP_RULES = ("lemma1", "rt", "limit")
 DEFAULT_EXPLORE = 0.05
 EXPLORE_CAP = 0.25  # never explore for more than this share of what can still be gained
 MIN_PIECES = 3  # the rate window spans at least this many of the last pieces
+RECENT_GAINS = 3  # the stake of a flat stretch: the largest of the last improvements
 RATE_BIAS = 2.0  # a window's mean rate over the marginal rate at its end (diminishing returns)
 OPTIMAL_TOL = 1e-9  # relative: R_A within this of the bound counts as proven optimal
 
@@ -167,7 +168,8 @@ def rt_decision(
         return Decision(True, "exploring")
     last_time, last_value = progress.history[-1]
     if len(progress.history) > 1:
-        stake = min(progress.history[-2][1] - last_value, gap)
+        values = [value for _, value in progress.history[-RECENT_GAINS - 1 :]]
+        stake = min(max(a - b for a, b in zip(values, values[1:], strict=False)), gap)
         if now - last_time + cost <= explore * stake:
             return Decision(True, "patience")
     window = 0.5 * spent

@@ -66,6 +66,16 @@ def test_after_an_improvement_waits_a_share_of_its_size():
     assert not rt_decision(later, 5.0, piece=0.05).go_on
 
 
+def test_patience_is_set_by_the_largest_recent_improvement():
+    """A small step right after big ones does not cut the wait for the next big one short."""
+    history = [(0.0, 1000.0), (1.0, 900.0), (2.0, 800.0), (3.0, 799.0)]
+    p = progress_of(history, piece_ends=[0.5 * k for k in range(1, 16)])
+    # the largest of the last three gains is 100 s: patience 5 s after t = 3
+    assert rt_decision(p, 7.9, piece=0.05).reason == "patience"
+    later = progress_of(history, piece_ends=[0.5 * k for k in range(1, 41)])
+    assert not rt_decision(later, 20.0, piece=0.05).go_on
+
+
 def test_goes_on_while_improvements_keep_coming_fast():
     history = [(0.0, 200.0)] + [(0.1 * k, 200.0 - 3.0 * k) for k in range(1, 20)]
     p = progress_of(history, piece_ends=[0.1 * k for k in range(1, 20)])
@@ -94,8 +104,13 @@ def test_rt_never_goes_on_long_after_the_last_improvement(steps, gains, bound_sh
         t, value = t + dt, value - g
         history.append((t, value))
     p = progress_of(history, lower_bound=bound_share * value)
-    best, first = p.best, p.history[0][0]
-    stake = p.gap if len(p.history) == 1 else p.history[-2][1] - best
+    first = p.history[0][0]
+    values = [v for _, v in p.history[-4:]]
+    stake = (
+        p.gap
+        if len(p.history) == 1
+        else max(a - b for a, b in zip(values, values[1:], strict=False))
+    )
     flat = max(DEFAULT_EXPLORE * stake, 2 * (p.history[-1][0] - first)) + 1.0
     now = p.history[-1][0] + flat
     assert not rt_decision(p, now, piece=0.01).go_on
