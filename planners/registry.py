@@ -328,7 +328,7 @@ register(
 register(
     "stsf-lns",
     "stsf.heuristics.lns:LNSPlanner",
-    "large-neighbourhood search from stsf-1's plan (evolve / CP-SAT / PTS moves, stop=rt)",
+    "the recommended planner: large-neighbourhood search from stsf-1's plan (ordering evolution, then CP-SAT), stop=rt",
     requires=("ortools",),
 )
 register(
