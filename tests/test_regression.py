@@ -20,6 +20,7 @@ from stsf.benchmarks.harness.regression import (
     RefreshError,
     check,
     compare,
+    entry_planner,
     load_reference,
     refresh,
     suite_fingerprints,
@@ -48,7 +49,7 @@ def test_reference_file_covers_the_suite_and_matches_the_generator():
 
 @pytest.mark.parametrize("planner", sorted(REFERENCE["planners"]))
 def test_no_quality_regression(planner):
-    if not get_spec(planner).is_installed():
+    if not get_spec(entry_planner(planner, REFERENCE["planners"][planner])).is_installed():
         pytest.skip(f"{planner} is not installed")
     report = check(REFERENCE_FILE, planners=[planner], tolerance=DEFAULT_TOLERANCE, jobs=2)
     assert report.checked == [planner]
@@ -123,3 +124,18 @@ def test_a_changed_instance_is_a_failure(tmp_path):
     report = check(path, planners=["sequential"], jobs=1)
     assert [f.kind for f in report.failures] == ["changed"]
     assert isinstance(report.failures[0], Finding) and "--refresh" in str(report.failures[0])
+
+
+def test_a_rule_variant_is_its_own_entry_next_to_its_planner(tmp_path):
+    path = tmp_path / "reference.json"
+    refresh(path, planners=["stsf-n", "stsf-n [stop=rt]"], jobs=1, suite=TINY_SUITE)
+    entries = json.loads(path.read_text())["planners"]
+    assert entries["stsf-n [stop=rt]"]["planner"] == "stsf-n"
+    assert entries["stsf-n [stop=rt]"]["options"] == {"stop": "rt"}
+    assert entries["stsf-n"]["options"] == {}
+    # a worse reference on the variant fails the variant, not the planner
+    entries["stsf-n [stop=rt]"]["references"]["crossing-n4-s1"]["actuation_time"] *= 0.9
+    path.write_text(json.dumps({**json.loads(path.read_text()), "planners": entries}))
+    report = check(path, jobs=1)
+    assert sorted(report.checked) == ["stsf-n", "stsf-n [stop=rt]"]
+    assert [(f.kind, f.planner) for f in report.failures] == [("regression", "stsf-n [stop=rt]")]

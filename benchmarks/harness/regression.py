@@ -35,7 +35,7 @@ from stsf.benchmarks.errors import UsageError
 from stsf.planners.instance import InputError
 
 from .executors import canonical_json, utc_now
-from .sweep import SweepSpec, build_jobs, git_commit, run_sweep
+from .sweep import SweepSpec, build_jobs, git_commit, row_key, run_sweep
 
 REFERENCE_FILE = Path(__file__).resolve().parents[1] / "baselines" / "reference.json"
 FORMAT = "stsf-baseline/1"
@@ -50,6 +50,15 @@ PLANNER_OPTIONS: dict[str, dict[str, Any]] = {
     "stsf-k": {"iterations": 5},
     "cpsat": {"seed": 1},  # with threads = 1: one deterministic search worker
 }
+# Entries beyond one per planner: a planner under another stopping rule, named as reports name
+# the series. (Rules whose stopping point depends on timing are left out where that changes
+# R_A on this suite: the evolution's under `rt`; the exact planners prove these optima.)
+RULE_VARIANTS: dict[str, tuple[str, dict[str, Any]]] = {
+    "cpsat [stop=rt]": ("cpsat", {"seed": 1, "stop": "rt"}),
+    "milp [stop=rt]": ("milp", {"stop": "rt"}),
+    "stsf-n [stop=rt]": ("stsf-n", {"stop": "rt"}),  # not recorded by default (see above)
+}
+DEFAULT_VARIANTS = ("cpsat [stop=rt]", "milp [stop=rt]")
 FAILURES = ("regression", "invalid", "missing", "changed")
 
 
@@ -170,17 +179,32 @@ def _entry_references(entry: Mapping[str, Any]) -> dict[str, float]:
     return {name: float(ref["actuation_time"]) for name, ref in entry["references"].items()}
 
 
+def entry_planner(name: str, entry: Mapping[str, Any] | None = None) -> str:
+    """The registered planner behind a reference entry ("cpsat [stop=rt]" -> "cpsat")."""
+    if entry is not None and entry.get("planner"):
+        return str(entry["planner"])
+    return RULE_VARIANTS[name][0] if name in RULE_VARIANTS else name
+
+
+def _entry_rows(entry_jobs: Mapping[str, list], jobs: int | None, progress: bool) -> list[dict]:
+    """Run every entry's jobs in one sweep; each row is labelled with its entry's name."""
+    flat = [(name, job) for name, some in entry_jobs.items() for job in some]
+    rows = run_sweep([job for _, job in flat], None, jobs=jobs, progress=progress) if flat else []
+    entry_of = {job.key: name for name, job in flat}
+    return [dict(row, planner=entry_of.get(row_key(row), row["planner"])) for row in rows]
+
+
 def _planner_jobs(name: str, suite, options, time_limit: float, threads: int):
     jobs = []
     for group in suite:
         spec = SweepSpec(
-            planners=[name],
+            planners=[entry_planner(name)],
             families=group["families"],
             robots=group["robots"],
             seeds=group["seeds"],
             time_limit=time_limit,
             threads=threads,
-            options={name: options} if options else {},
+            options={entry_planner(name): options} if options else {},
         )
         jobs.extend(build_jobs(spec))
     return jobs
@@ -211,7 +235,7 @@ def check(
     names = list(planners) if planners else list(data["planners"])
     current = suite_fingerprints(data["suite"])
     findings: list[Finding] = []
-    job_list, references, checked, skipped = [], {}, [], []
+    entry_jobs, references, checked, skipped = {}, {}, [], []
     for name in names:
         entry = data["planners"].get(name)
         if entry is None:
@@ -219,7 +243,7 @@ def check(
             findings.append(Finding("missing", name, "*", detail=detail))
             continue
         try:
-            installed = get_spec(name).is_installed()
+            installed = get_spec(entry_planner(name, entry)).is_installed()
         except KeyError:
             installed = False
         if not installed:
@@ -234,25 +258,29 @@ def check(
                 refs.pop(instance)
         references[name] = refs
         checked.append(name)
-        job_list += _planner_jobs(
+        entry_jobs[name] = _planner_jobs(
             name, data["suite"], entry["options"], entry["time_limit"], entry["threads"]
         )
-    rows = run_sweep(job_list, None, jobs=jobs, progress=progress) if job_list else []
+    rows = _entry_rows(entry_jobs, jobs, progress)
     findings += compare(references, rows, tolerance)
     return CheckReport(findings, checked, skipped)
 
 
 def installed_planners() -> list[str]:
+    """Every reference entry whose planner is installed: the planners, then their rule
+    variants."""
     from stsf.planners.registry import get_spec, planner_names
 
-    return [name for name in planner_names() if get_spec(name).is_installed()]
+    names = [name for name in planner_names() if get_spec(name).is_installed()]
+    return names + [v for v in DEFAULT_VARIANTS if RULE_VARIANTS[v][0] in names]
 
 
 def _options_for(name: str) -> dict[str, Any]:
     from stsf.planners.registry import accepted_options, get_spec
 
-    wanted = PLANNER_OPTIONS.get(name, {})
-    accepted = accepted_options(name) | set(get_spec(name).defaults)
+    planner = entry_planner(name)
+    wanted = RULE_VARIANTS[name][1] if name in RULE_VARIANTS else PLANNER_OPTIONS.get(name, {})
+    accepted = accepted_options(planner) | set(get_spec(planner).defaults)
     for key in sorted(set(wanted) - accepted):  # the planner renamed an option: say so
         print(f"stsf: baseline: note: {name} no longer takes {key!r}; not used", file=sys.stderr)
     return {key: value for key, value in wanted.items() if key in accepted}
@@ -274,7 +302,7 @@ def refresh(
     if planners:
         for name in planners:
             try:
-                installed_spec(name)
+                installed_spec(entry_planner(name))
             except PlannerUnavailable as exc:
                 raise UsageError(f"baseline: {exc}") from None
         names = list(planners)
@@ -283,12 +311,10 @@ def refresh(
     suite = [dict(group) for group in suite]
     prints = suite_fingerprints(suite)
     settings = {name: _options_for(name) for name in names}
-    job_list = [
-        job
-        for name in names
-        for job in _planner_jobs(name, suite, settings[name], TIME_LIMIT, threads=1)
-    ]
-    rows = run_sweep(job_list, None, jobs=jobs, progress=progress)
+    entry_jobs = {
+        name: _planner_jobs(name, suite, settings[name], TIME_LIMIT, threads=1) for name in names
+    }
+    rows = _entry_rows(entry_jobs, jobs, progress)
     bad = [r for r in rows if not r["valid"]]
     if bad:
         lines = [f"{r['planner']} on {r['instance']}: {r['status']} {r['message']}" for r in bad]
@@ -321,6 +347,7 @@ def refresh(
                 )
         changes += [f"removed: {name} on {i}" for i in previous if i not in refs]
         entries[name] = {
+            "planner": entry_planner(name),
             "options": settings[name],
             "time_limit": TIME_LIMIT,
             "threads": 1,
