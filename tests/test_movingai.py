@@ -5,6 +5,7 @@ from __future__ import annotations
 import csv
 import json
 import shutil
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -252,32 +253,25 @@ def test_repair_breaks_a_cycle_that_avoiding_leaves():
 # ----------------------------------------------------------------------------- the cycle map
 
 
-def test_shortest_paths_leave_the_cycle_avoid_endpoints_removes_it(tmp_path, capsys):
+def import_cycle_map(tmp_path, capsys, paths: str) -> tuple[int, str, str, Path]:
+    """`stsf import movingai` of the cycle map's two agents with the given path mode."""
     m = write(tmp_path, "cyc.map", CYCLE_MAP)
     s = write(tmp_path, "cyc.scen", CYCLE_SCEN)
-    short = tmp_path / "short.json"
-    code, out, err = run(
-        capsys,
-        "import",
-        "movingai",
-        m,
-        "--scen",
-        s,
-        "--agents",
-        2,
-        "--paths",
-        "shortest",
-        "-o",
-        short,
-    )
+    out_file = tmp_path / f"{paths}.json"
+    args = ("import", "movingai", m, "--scen", s, "--agents", 2, "--paths", paths, "-o", out_file)
+    code, out, err = run(capsys, *args)
+    return code, out, err, out_file
+
+
+def test_shortest_paths_leave_the_cycle_avoid_endpoints_removes_it(tmp_path, capsys):
+    code, out, err, short = import_cycle_map(tmp_path, capsys, "shortest")
     assert code == 0 and out == ""
     assert "warning" in err and "cycle" in err and "a0, a1" in err
     data = json.loads(short.read_text())
     assert data["meta"]["cycle_robots"] == ["a0", "a1"]
     assert data["robots"][0]["path"] == [[1.5, 0.5], [8.5, 0.5]]  # straight over a1's start
 
-    avoid = tmp_path / "avoid.json"
-    code, out, err = run(capsys, "import", "movingai", m, "--scen", s, "--agents", 2, "-o", avoid)
+    code, out, err, avoid = import_cycle_map(tmp_path, capsys, "avoid-endpoints")
     assert code == 0 and "warning" not in err
     data = json.loads(avoid.read_text())
     assert data["meta"]["cycle_robots"] == []
@@ -285,24 +279,8 @@ def test_shortest_paths_leave_the_cycle_avoid_endpoints_removes_it(tmp_path, cap
 
 
 def test_planners_on_the_cycle_map(tmp_path, capsys):
-    m = write(tmp_path, "cyc.map", CYCLE_MAP)
-    s = write(tmp_path, "cyc.scen", CYCLE_SCEN)
-    short, avoid = tmp_path / "short.json", tmp_path / "avoid.json"
-    run(
-        capsys,
-        "import",
-        "movingai",
-        m,
-        "--scen",
-        s,
-        "--agents",
-        2,
-        "--paths",
-        "shortest",
-        "-o",
-        short,
-    )
-    run(capsys, "import", "movingai", m, "--scen", s, "--agents", 2, "-o", avoid)
+    short = import_cycle_map(tmp_path, capsys, "shortest")[3]
+    avoid = import_cycle_map(tmp_path, capsys, "avoid-endpoints")[3]
     code, out, _ = run(capsys, "solve", short, "--planner", "sequential")
     assert code == 3 and "the precedence graph has a cycle: a0 -> a1 -> a0" in out
     code, out, _ = run(capsys, "solve", short, "--planner", "stsf-n")

@@ -537,7 +537,13 @@ def _strong_components(succ: list[set[int]]) -> list[list[int]]:
     n = len(succ)
     rows = [u for u in range(n) for _ in succ[u]]
     cols = [v for u in range(n) for v in succ[u]]
-    if not rows:
+    return _components_of_edges(n, np.asarray(rows, dtype=np.int64), np.asarray(cols, np.int64))
+
+
+def _components_of_edges(n: int, rows: np.ndarray, cols: np.ndarray) -> list[list[int]]:
+    """Strongly connected components with more than one of the n nodes of the edges
+    rows[k] -> cols[k] (sorted lists, sorted by their first node)."""
+    if len(rows) == 0:
         return []
     graph = coo_matrix((np.ones(len(rows), dtype=np.int8), (rows, cols)), (n, n))
     _, labels = connected_components(graph, directed=True, connection="strong")
@@ -710,15 +716,7 @@ def cycle_components(points: list[np.ndarray], radii: np.ndarray) -> list[list[i
     first robot): the robots on a cycle of the precedence graph."""
     n = len(points)
     edges = precedence_edges(points, radii)
-    if len(edges) == 0:
-        return []
-    graph = coo_matrix((np.ones(len(edges), dtype=np.int8), (edges[:, 0], edges[:, 1])), (n, n))
-    _, labels = connected_components(graph, directed=True, connection="strong")
-    sizes = np.bincount(labels)
-    comps: dict[int, list[int]] = {}
-    for a in np.flatnonzero(sizes[labels] > 1):
-        comps.setdefault(int(labels[a]), []).append(int(a))
-    return sorted(comps.values(), key=lambda c: c[0])
+    return _components_of_edges(n, edges[:, 0], edges[:, 1])
 
 
 def cycle_agents(points: list[np.ndarray], radii: np.ndarray) -> list[int]:
