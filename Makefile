@@ -61,10 +61,10 @@ bench-exact: $(STAMP)
 	$(VENV)/bin/stsf bench-exact --robots 12,20,40,80 --time-limit 60
 
 # Oracle regret of the rt stopping rule (issue 9): stsf-n, stsf-lns and cpsat with stop=rt and
-# with stop=limit (120 s) on paper, crossing, corridor and the vendored warehouse map, seeds
-# 1-3, into bench-out/rt.csv (resumable); long: 126 runs, about an hour on two cores.
+# with stop=limit (60 s) on paper, crossing, corridor and the vendored warehouse map, seeds
+# 1-3, into benchmarks/results/rt-regret.csv (resumable): 126 runs, about 15 minutes.
 bench-rt: $(STAMP)
-	$(VENV)/bin/stsf bench-rt --seeds 3 --time-limit 120 -o bench-out/rt.csv
+	$(VENV)/bin/stsf bench-rt --seeds 3 --time-limit 60 -o benchmarks/results/rt-regret.csv
 
 # ---------------------------------------------------------------------------- map benchmarks
 # The public MovingAI maps and scenarios (not vendored: Paris_1_256 and random-64-64-20 are too
