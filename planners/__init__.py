@@ -1,7 +1,7 @@
 """The hub: problem model, conflict model, timing model, trajectories, verifier, Planner
 interface and registry. Imports nothing from `heuristics`, `milp` or `benchmarks`."""
 
-from .base import Clock, Planner, PlanResult, Solution, Status, Termination
+from .base import Clock, Planner, PlanResult, Solution, Status, Termination, cycle_result
 from .conflicts import ConflictModel, build_conflict_model
 from .instance import InputError, Instance, Robot, load_instance
 from .precedence import PrecedenceGraph
@@ -29,6 +29,7 @@ __all__ = [
     "VerificationReport",
     "box_windows",
     "build_conflict_model",
+    "cycle_result",
     "get_spec",
     "load_instance",
     "make_planner",

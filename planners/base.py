@@ -242,6 +242,18 @@ def invalid_schedule_result(
     )
 
 
+def cycle_result(problem: Problem, stats: dict[str, Any] | None = None) -> PlanResult:
+    """The no-plan answer of a priority planner on a cyclic precedence graph, naming a cycle."""
+    cycle = problem.precedence.find_cycle() or []
+    ids = [problem.instance.robots[r].id for r in cycle]
+    return PlanResult(
+        Status.NO_SOLUTION,
+        Termination.CYCLE,
+        stats={**(stats or {}), "cycle": ids},
+        message=f"the precedence graph has a cycle: {' -> '.join(ids)}",
+    )
+
+
 class Planner(ABC):
     """Base class of every planner: parameters in `__init__`, work in `solve`.
 

@@ -11,7 +11,15 @@ from __future__ import annotations
 
 import numpy as np
 
-from .base import Clock, Planner, PlanResult, Status, Termination, invalid_schedule_result
+from .base import (
+    Clock,
+    Planner,
+    PlanResult,
+    Status,
+    Termination,
+    cycle_result,
+    invalid_schedule_result,
+)
 from .problem import Problem
 
 
@@ -23,14 +31,7 @@ class SequentialPlanner(Planner):
         order = problem.precedence.topological_order()
         stats: dict = {}
         if order is None:
-            cycle = problem.precedence.find_cycle() or []
-            names = " -> ".join(instance.robots[r].id for r in cycle)
-            return PlanResult(
-                Status.NO_SOLUTION,
-                Termination.CYCLE,
-                stats={**stats, "cycle": [instance.robots[r].id for r in cycle]},
-                message=f"the precedence graph has a cycle: {names}",
-            )
+            return cycle_result(problem, stats)
         schedule: list[np.ndarray] = [np.empty(0)] * instance.n  # every entry is set below
         parked = 0.0  # when the previous robot has parked
         for r in order:

@@ -18,7 +18,7 @@ from __future__ import annotations
 import numpy as np
 
 from stsf import Clock, Planner, PlanResult, Problem, Status, Termination
-from stsf.planners import violated_boxes
+from stsf.planners import cycle_result, violated_boxes
 
 
 class RandomOrderPlanner(Planner):
@@ -53,13 +53,7 @@ class RandomOrderPlanner(Planner):
             # goes next, so the order is a uniformly shuffled topological order.
             order = problem.precedence.topological_order(priority=rng.permutation(instance.n))
             if order is None:
-                cycle = problem.precedence.find_cycle() or []
-                names = " -> ".join(instance.robots[r].id for r in cycle)
-                return PlanResult(
-                    Status.NO_SOLUTION,
-                    Termination.CYCLE,
-                    message=f"the precedence graph has a cycle: {names}",
-                )
+                return cycle_result(problem)
             tried += 1
             schedule = plan_in_order(problem, order)
             if schedule is None:
