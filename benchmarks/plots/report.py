@@ -65,6 +65,8 @@ METRICS = {
 }
 _METRIC_ALIASES = {"R_T": "response_time", "R_A": "actuation_time", "R_C": "computation_time"}
 
+FIGURE_DPI = 130.0
+PIXEL_BUDGET = 6e6  # pixels of a bitmap figure at most (about 2400 x 2500)
 FIGURE_FILES = {
     "fig5": "fig5-response-time",
     "tradeoff": "fig1-tradeoff",
@@ -866,17 +868,25 @@ def write_report(
 
     # No dates and fixed SVG ids: re-running the report on the same rows gives the same files,
     # so committed figures only change when the results do.
-    with matplotlib.rc_context({"svg.hashsalt": "stsf-report"}):
+    # Text as SVG text, not glyph outlines: a tall multi-panel figure holds thousands of labels.
+    with matplotlib.rc_context({"svg.hashsalt": "stsf-report", "svg.fonttype": "none"}):
         for stem, fig in figures:
             for fmt in formats:
                 path = out / f"{stem}.{fmt}"
                 metadata = {"Date": None} if fmt in ("svg", "pdf") else None
-                fig.savefig(path, dpi=130, bbox_inches="tight", metadata=metadata)
+                fig.savefig(path, dpi=_dpi(fig), bbox_inches="tight", metadata=metadata)
                 written.append(path)
     summary = out / "summary.md"
     summary.write_text(_summary_document(rows, figures, formats, notes, source), encoding="utf-8")
     written.append(summary)
     return written
+
+
+def _dpi(fig) -> float:
+    """130 dpi, lowered for tall figures (one row of panels per cell) so that no bitmap grows
+    beyond PIXEL_BUDGET pixels: a report of a big sweep stays small enough to commit."""
+    width, height = fig.get_size_inches()
+    return min(FIGURE_DPI, math.sqrt(PIXEL_BUDGET / (width * height)))
 
 
 def _summary_document(rows, figures, formats, notes, source) -> str:
