@@ -143,7 +143,7 @@ class DisjunctiveModel:
     def lower_bound(self) -> float:
         """The model's own bound on the optimal makespan: the static bound, raised by the orders
         of the boxes (`order_lower_bound` below the horizon)."""
-        return forced_lower_bound(self)
+        return order_lower_bound(self)
 
     @classmethod
     def build(
@@ -620,7 +620,7 @@ def order_lower_bound(
             return upper
         bound = max(bound, float(cheaper.max()))
         too_costly = group_cost > upper * (1.0 + 1e-12) + 1e-9
-        flip = np.zeros(n_groups, dtype=np.int8) - 1
+        flip = np.full(n_groups, -1, dtype=np.int8)
         one_out = too_costly[free_groups]
         if np.any(one_out.all(axis=1)):  # both orders cost too much: nothing beats `upper`
             return upper
@@ -631,11 +631,6 @@ def order_lower_bound(
         newly = (direction == FREE) & (flip[group] >= 0)
         direction[newly] = flip[group[newly]]
     return min(bound, upper)
-
-
-def forced_lower_bound(model: DisjunctiveModel) -> float:
-    """`order_lower_bound` below the model's horizon (the model's `lower_bound`)."""
-    return order_lower_bound(model)
 
 
 def rounding_path_bound(model: DisjunctiveModel, upper_bound: float) -> int:

@@ -22,8 +22,8 @@ next piece exceeds 1. Two facts bound r:
    grows with the run, so one flat piece after a drop does not end the run, while a plateau as
    long as everything before it does (the rate over it is zero); counting pieces rather than
    seconds keeps one slow piece with a big gain from carrying many quick useless ones after it
-   (Paris_1_256, 300 pairs: a 7.5 s first evolution step, then 0.2 s steps). A mean over a window overstates the
-   rate at its end when returns diminish: for f = a + b / t by a factor 2 (by 1.7 for
+   (Paris_1_256, 300 pairs: a 7.5 s first evolution step, then 0.2 s steps). A mean over a
+   window overstates the rate at its end when returns diminish: for f = a + b / t by a factor 2 (by 1.7 for
    f = a + b / sqrt(t)), so the marginal rate is taken as r_hist / 2, and the test is
    r_hist > 2. (With the plain r_hist > 1 a whole-instance CP-SAT run on crossing-40 went on
    for 138 s at break-even, its R_T no better than its first plan's.)
@@ -37,7 +37,8 @@ next piece exceeds 1. Two facts bound r:
    so the rule is willing to spend a share `explore` (5 %) of what is at stake: before its first
    improvement a run explores for `explore` x its first gap (the gap at its first plan), and
    after every improvement it waits `explore` x the largest of its last three improvements (no
-   more than the gap: one small step right after big ones does not cut the patience short). This pays whenever the next improvement has at least a 5 % chance of being as large as
+   more than the gap: one small step right after big ones does not cut the patience short).
+   This pays whenever the next improvement has at least a 5 % chance of being as large as
    the last, and bounds the waste of a run that finds nothing to 5 % of its first gap. No
    exploration lasts longer than a quarter of the current gap (`EXPLORE_CAP`): no search can
    gain more than the gap, so a budget set on an earlier, larger gap shrinks with it. An exact
@@ -166,7 +167,7 @@ def rt_decision(
     budget = min(explore * first_gap, EXPLORE_CAP * gap)
     if exploring and spent + cost <= budget:
         return Decision(True, "exploring")
-    last_time, last_value = progress.history[-1]
+    last_time = progress.history[-1][0]
     if len(progress.history) > 1:
         values = [value for _, value in progress.history[-RECENT_GAINS - 1 :]]
         stake = min(max(a - b for a, b in zip(values, values[1:], strict=False)), gap)

@@ -11,7 +11,6 @@ from stsf.benchmarks.instances.movingai import vendored_map
 from stsf.heuristics.lns import Plan, _cpsat_move, _plan_of, _SubModel
 from stsf.milp.model import (
     DisjunctiveModel,
-    forced_lower_bound,
     horizon_from_makespan,
     order_lower_bound,
 )
@@ -126,7 +125,7 @@ def test_the_order_bound_is_a_bound(family):
         for upper in (None, plan.makespan, optimum):
             bound = order_lower_bound(model, upper=upper)
             assert inst.static_lower_bound() - 1e-9 <= bound <= optimum + 1e-6
-        assert forced_lower_bound(model) <= plan.makespan + 1e-6
+        assert order_lower_bound(model) <= plan.makespan + 1e-6
 
 
 def test_the_order_bound_proves_head_on_meetings_on_a_map():
@@ -149,8 +148,8 @@ def test_the_forced_order_bound_proves_a_corridor_plan_optimal():
     chain them and the bound meets stsf-1's plan, far above the static bound."""
     inst = generate("corridor", 60, 1)
     _, model, plan = _model_and_plan(inst)
-    assert forced_lower_bound(model) == pytest.approx(plan.makespan, rel=1e-9)
-    assert forced_lower_bound(model) > 1.005 * inst.static_lower_bound()
+    assert order_lower_bound(model) == pytest.approx(plan.makespan, rel=1e-9)
+    assert order_lower_bound(model) > 1.005 * inst.static_lower_bound()
     result = make_planner("stsf-lns").plan(inst)
     assert result.status is Status.OPTIMAL
     assert result.stats["halt"] == "bound met"
