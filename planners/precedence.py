@@ -106,32 +106,32 @@ def precedence_edges(model: ConflictModel) -> np.ndarray:
     return np.unique(edges, axis=0) if len(edges) else edges.reshape(0, 2)
 
 
-def endpoint_precedence_edges(instance) -> np.ndarray:
+def endpoint_precedence_edges(paths: Sequence[np.ndarray], radii: Sequence[float]) -> np.ndarray:
     """The edges of `precedence_edges` read off the geometry alone, without a conflict model.
 
     A box holds robot i's start exactly when the start lies within r_i + r_j of path j (the box
     cover is exact at the ends, DESIGN §5), and likewise for goals. So i -> j when path j passes
     closer than r_i + r_j to i's start, and j -> i when it passes that close to i's goal. Path
-    planners above the hub use this to find and break cycles cheaply (one STRtree query).
+    planners use this to find and break cycles cheaply (one STRtree query). `paths` are (k, 2)
+    polylines, `radii` the robots' radii (plain data: no Instance needed).
     """
     import shapely
 
-    robots = instance.robots
-    n = len(robots)
+    n = len(paths)
     if n < 2:
         return np.zeros((0, 2), dtype=np.int64)
-    radii = np.array([r.radius for r in robots])
-    paths = path_lines([r.path for r in robots])
-    tree = shapely.STRtree(paths)
+    radii = np.asarray(radii, dtype=float)
+    lines = path_lines(paths)
+    tree = shapely.STRtree(lines)
     parts = []
     for kind, points in (
-        ("start", shapely.points([r.start for r in robots])),
-        ("goal", shapely.points([r.goal for r in robots])),
+        ("start", shapely.points([p[0] for p in paths])),
+        ("goal", shapely.points([p[-1] for p in paths])),
     ):
         owner, other = tree.query(points, predicate="dwithin", distance=radii + radii.max())
         keep = owner != other
         owner, other = owner[keep], other[keep]
-        close = shapely.distance(points[owner], paths[other]) < radii[owner] + radii[other]
+        close = shapely.distance(points[owner], lines[other]) < radii[owner] + radii[other]
         owner, other = owner[close], other[close]
         pair = (owner, other) if kind == "start" else (other, owner)
         parts.append(np.column_stack(pair))

@@ -1,4 +1,4 @@
-"""Grid path planning (benchmarks/instances/gridpaths.py): property tests on random small grids.
+"""Grid path planning (stsf.paths: grid, planning, repair): property tests on random small grids.
 
 Checked against plain Dijkstra (scipy.sparse.csgraph) on the move graph: `shortest` paths are
 shortest; `avoid-endpoints` paths avoid every endpoint contact when a route without any exists,
@@ -17,16 +17,10 @@ from hypothesis import strategies as st
 from scipy.sparse import coo_matrix
 from scipy.sparse.csgraph import dijkstra
 
-from stsf.benchmarks.instances.gridpaths import (
-    GridPlanner,
-    _State,
-    cycle_components,
-    path_length,
-    plan_paths,
-    precedence_edges,
-)
 from stsf.benchmarks.instances.mapimport import blocked_polygons
 from stsf.benchmarks.instances.movingai import read_map, read_scenario, vendored_map
+from stsf.paths import GridPlanner, cycle_components, path_length, plan_paths, precedence_edges
+from stsf.paths.repair import RepairState
 from stsf.planners.precedence import PrecedenceGraph
 
 SETTINGS = settings(max_examples=60, deadline=None, suppress_health_check=[HealthCheck.too_slow])
@@ -226,7 +220,7 @@ def test_touches_give_the_hub_precedence_edges(problem):
     free, starts, goals, radii = problem
     planner = GridPlanner(free)
     result = plan_paths(planner, starts, goals, radii, "shortest")
-    state = _State(planner, starts, goals, radii)
+    state = RepairState(planner, starts, goals, radii)
     for a in range(len(starts)):
         state.set_path(a, result.cells[a])
     mine = sorted((u, v) for u, vs in enumerate(state.successors()) for v in vs)

@@ -25,7 +25,7 @@ import numpy as np
 
 from stsf.benchmarks.argtypes import int_ranges, positive_float, positive_ints
 from stsf.benchmarks.errors import UsageError
-from stsf.benchmarks.instances.gridpaths import GridPlanner
+from stsf.paths import GridPlanner
 from stsf.benchmarks.instances.mapimport import import_movingai
 from stsf.benchmarks.instances.movingai import VENDORED_DIR, read_map, read_scenario
 from stsf.benchmarks.table import format_table
@@ -58,7 +58,7 @@ def _warm_up() -> None:
     """Compile (or load) the A* kernel outside the timed imports."""
     planner = GridPlanner(np.ones((3, 3), dtype=bool))
     planner.search(0, 8)
-    from stsf.benchmarks.instances.gridpaths import plan_paths
+    from stsf.paths import plan_paths
 
     plan_paths(planner, np.array([0, 2]), np.array([8, 6]), np.array([0.3, 0.3]))
 

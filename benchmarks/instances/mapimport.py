@@ -31,7 +31,7 @@ import shapely
 from stsf.benchmarks.errors import UsageError
 from stsf.planners.instance import InputError, Instance, Robot, write_json
 
-from .gridpaths import DEFAULT_REPAIR_ROUNDS, MODES, GridPaths, GridPlanner, plan_paths
+from stsf.paths import DEFAULT_REPAIR_ROUNDS, MODES, GridPaths, GridPlanner, plan_paths
 from .movingai import GridMap, Scenario, ScenarioAgent, check_agents, read_map, read_scenario
 
 Range = float | tuple[float, float]

@@ -1,0 +1,361 @@
+"""Grid maps for path planning: 8-connected A* without corner cutting, octile costs.
+
+A move goes from a free cell to one of its 8 neighbours; a diagonal move also needs both
+orthogonal neighbours it passes between to be free (no corner cutting). Moves cost 1 and sqrt 2
+cells. Paths run through cell centres, so a path keeps at least cell/2 from every blocked cell.
+Cell (x, y) is column x, row y; its centre is ((x + 0.5) cell, (y + 0.5) cell).
+
+The A* kernel is lexicographic over (heavy endpoint contacts, contacts, length): with
+`endpoints`, a move that passes so close to another agent's start or goal that a robot parked
+there would touch the path (the segment passes within r_i + r_j of the cell centre) is a
+contact; each endpoint entry has a tier, 0 (a contact), 1 (a heavy contact, avoided first) or 2
+(forbidden). A contact is counted per move and per endpoint the move touches, except endpoints
+in the move's own source cell (counted when the path entered it, or unavoidable at the start).
+
+Lengths are compared in fixed point (a move costs 2**40 or round(sqrt 2 * 2**40)), so that ties
+are exact and the search is deterministic, compiled or not. The A* kernel is a plain loop that
+numba compiles (`@njit(cache=True)`); with NUMBA_DISABLE_JIT=1 it runs as ordinary Python.
+"""
+
+from __future__ import annotations
+
+import heapq
+import math
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+from numba import njit
+from scipy.sparse import coo_matrix
+from scipy.sparse.csgraph import connected_components
+
+_SCALE = 1 << 40
+ORTH = _SCALE
+DIAG = round(math.sqrt(2.0) * _SCALE)
+_INF = 1 << 62
+# The 8 moves: 4 orthogonal, then 4 diagonal.
+DX = np.array([1, 0, -1, 0, 1, -1, -1, 1], dtype=np.int64)
+DY = np.array([0, 1, 0, -1, 1, 1, -1, -1], dtype=np.int64)
+
+
+# ----------------------------------------------------------------------------- kernel
+
+
+@njit(cache=True)
+def _octile(x0, y0, x1, y1, orth, diag):
+    dx = abs(x1 - x0)
+    dy = abs(y1 - y0)
+    lo = min(dx, dy)
+    return diag * lo + orth * (max(dx, dy) - lo)
+
+
+@njit(cache=True)
+def _cell_contacts(cell, agent, reach, ep_ptr, ep_agent, ep_radius, ep_tier):
+    """(heavy, soft, forbidden) contacts with the other agents' endpoints in `cell` whose
+    radius plus the robot's exceeds `reach` (the distance of that cell's centre to the move)."""
+    heavy = 0
+    soft = 0
+    for k in range(ep_ptr[cell], ep_ptr[cell + 1]):
+        if ep_agent[k] != agent and ep_radius[k] > reach:
+            t = ep_tier[k]
+            if t == 2:
+                return 0, 0, True
+            if t == 1:
+                heavy += 1
+            else:
+                soft += 1
+    return heavy, soft, False
+
+
+@njit(cache=True)
+def _move_contacts(
+    ux, uy, dx, dy, width, agent, radius, corner, ep_ptr, ep_agent, ep_radius, ep_tier
+):
+    """(heavy, soft) endpoint contacts of the move from (ux, uy) by (dx, dy); heavy -1 when
+    the move touches a forbidden endpoint. Endpoints in the source cell do not count."""
+    # endpoints in the target cell: distance 0, every one counts
+    heavy, soft, banned = _cell_contacts(
+        (uy + dy) * width + ux + dx, agent, -1.0, ep_ptr, ep_agent, ep_radius, ep_tier
+    )
+    if banned:
+        return -1, 0
+    if dx != 0 and dy != 0:  # the two cells the diagonal passes between: distance `corner`
+        for w in (uy * width + ux + dx, (uy + dy) * width + ux):
+            h, c, banned = _cell_contacts(
+                w, agent, corner - radius, ep_ptr, ep_agent, ep_radius, ep_tier
+            )
+            if banned:
+                return -1, 0
+            heavy += h
+            soft += c
+    return heavy, soft
+
+
+@njit(cache=True)
+def _astar(
+    free,
+    width,
+    height,
+    start,
+    goal,
+    agent,
+    radius,
+    corner,
+    avoid,
+    ep_ptr,
+    ep_agent,
+    ep_radius,
+    ep_tier,
+    dxs,
+    dys,
+    orth,
+    diag,
+    g_h,
+    g_c,
+    g_l,
+    parent,
+    pdir,
+    seen,
+    done,
+    straight,
+    gen,
+):
+    """Cells of the lexicographically cheapest path start -> goal (empty if unreachable) and its
+    cost: (heavy contacts, contacts, fixed-point length). `free` is the flattened map; an
+    endpoint entry's tier is 0 (a contact), 1 (a heavy contact) or 2 (forbidden).
+
+    The per-cell arrays g_h .. straight are reused between calls: a cell's entries count only
+    once `seen` holds this call's generation `gen` (so no O(cells) reset per search); `done`
+    holds the generation in which the cell was closed."""
+    gx = goal % width
+    gy = goal // width
+    if seen[start] != gen:
+        seen[start] = gen
+        parent[start] = -1
+        pdir[start] = -1
+        straight[start] = False
+    g_h[start] = 0
+    g_c[start] = 0
+    g_l[start] = 0
+    h0 = _octile(start % width, start // width, gx, gy, orth, diag)
+    heap = [(0, 0, h0, h0, start)]
+    while len(heap) > 0:
+        item = heapq.heappop(heap)
+        u = item[4]
+        if done[u] == gen:
+            continue
+        done[u] = gen
+        if u == goal:
+            break
+        ux = u % width
+        uy = u // width
+        for d in range(8):
+            dx = dxs[d]
+            dy = dys[d]
+            vx = ux + dx
+            vy = uy + dy
+            if vx < 0 or vy < 0 or vx >= width or vy >= height:
+                continue
+            v = vy * width + vx
+            if not free[v] or done[v] == gen:
+                continue
+            if d >= 4 and (not free[uy * width + vx] or not free[vy * width + ux]):
+                continue  # no corner cutting
+            if seen[v] != gen:
+                seen[v] = gen
+                g_h[v] = _INF
+                g_c[v] = _INF
+                g_l[v] = _INF
+                parent[v] = -1
+                pdir[v] = -1
+                straight[v] = False
+            hv = g_h[u]
+            cv = g_c[u]
+            if avoid:
+                extra_h, extra_c = _move_contacts(
+                    ux,
+                    uy,
+                    dx,
+                    dy,
+                    width,
+                    agent,
+                    radius,
+                    corner,
+                    ep_ptr,
+                    ep_agent,
+                    ep_radius,
+                    ep_tier,
+                )
+                if extra_h < 0:
+                    continue
+                hv += extra_h
+                cv += extra_c
+            lv = g_l[u] + (diag if d >= 4 else orth)
+            if hv < g_h[v] or (hv == g_h[v] and (cv < g_c[v] or (cv == g_c[v] and lv < g_l[v]))):
+                g_h[v] = hv
+                g_c[v] = cv
+                g_l[v] = lv
+                parent[v] = u
+                pdir[v] = d
+                straight[v] = pdir[u] == d
+                h = _octile(vx, vy, gx, gy, orth, diag)
+                heapq.heappush(heap, (hv, cv, lv + h, h, v))
+            elif (
+                hv == g_h[v] and cv == g_c[v] and lv == g_l[v] and pdir[u] == d and not straight[v]
+            ):
+                parent[v] = u  # same cost: prefer going straight on (fewer path vertices)
+                pdir[v] = d
+                straight[v] = True
+    if done[goal] != gen:
+        return np.zeros(0, dtype=np.int64), -1, -1, -1
+    count = 1
+    v = goal
+    while v != start:
+        v = parent[v]
+        count += 1
+    cells = np.empty(count, dtype=np.int64)
+    v = goal
+    for k in range(count - 1, -1, -1):
+        cells[k] = v
+        v = parent[v]
+    return cells, g_h[goal], g_c[goal], g_l[goal]
+
+
+# ----------------------------------------------------------------------------- planner
+
+
+@dataclass
+class Endpoints:
+    """Start and goal cells of every agent, bucketed by cell (CSR arrays for the kernel)."""
+
+    ptr: np.ndarray  # (cells + 1,) int64
+    agent: np.ndarray  # (2n,) int64, owner of each entry
+    radius: np.ndarray  # (2n,) float64
+    entry: np.ndarray  # (n, 2) int64: entry index of agent a's start (0) and goal (1)
+
+    @classmethod
+    def build(cls, n_cells: int, starts: np.ndarray, goals: np.ndarray, radii: np.ndarray):
+        n = len(starts)
+        cells = np.concatenate([starts, goals]).astype(np.int64)
+        owner = np.concatenate([np.arange(n), np.arange(n)]).astype(np.int64)
+        order = np.lexsort((np.arange(2 * n), cells))  # stable by cell
+        entry = np.empty(2 * n, dtype=np.int64)
+        entry[order] = np.arange(2 * n)
+        counts = np.bincount(cells, minlength=n_cells)
+        ptr = np.concatenate([[0], np.cumsum(counts)]).astype(np.int64)
+        return cls(
+            ptr=ptr,
+            agent=owner[order],
+            radius=np.asarray(radii, dtype=float)[owner[order]],
+            entry=np.column_stack([entry[:n], entry[n:]]),
+        )
+
+
+class GridPlanner:
+    """A* on one map; `free` is the (height, width) bool array, `cell` the cell size (m).
+    Searches share scratch arrays: one planner per thread."""
+
+    def __init__(self, free: np.ndarray, cell: float = 1.0) -> None:
+        self.free2d = np.ascontiguousarray(free, dtype=np.bool_)
+        self.height, self.width = self.free2d.shape
+        self.free = self.free2d.ravel()
+        self.cell = float(cell)
+        self._no_endpoints = Endpoints.build(
+            self.free.size, np.zeros(0, np.int64), np.zeros(0, np.int64), np.zeros(0)
+        )
+        # A* scratch arrays, reused by every search (see _astar)
+        self._bufs = [np.zeros(self.free.size, dtype=np.int64) for _ in range(7)]
+        self._straight = np.zeros(self.free.size, dtype=np.bool_)
+        self._gen = 0
+
+    def index(self, x: int, y: int) -> int:
+        return int(y) * self.width + int(x)
+
+    def xy(self, cells: np.ndarray) -> np.ndarray:
+        """(k, 2) integer cell coordinates (x, y) of flat cell indices."""
+        cells = np.asarray(cells, dtype=np.int64)
+        return np.column_stack([cells % self.width, cells // self.width])
+
+    def search(
+        self,
+        start: int,
+        goal: int,
+        agent: int = -1,
+        radius: float = 0.0,
+        endpoints: Endpoints | None = None,
+        tier: np.ndarray | None = None,
+    ) -> tuple[np.ndarray, int, int, int]:
+        """(cells, heavy contacts, contacts, fixed-point length); cells is empty when the goal
+        is unreachable. Without `endpoints` this is plain A*; `tier` gives every endpoint entry
+        0 (a contact), 1 (a heavy contact, avoided first) or 2 (forbidden), default all 0."""
+        avoid = endpoints is not None
+        ep = endpoints if endpoints is not None else self._no_endpoints
+        if tier is None:
+            tier = np.zeros(len(ep.agent), dtype=np.int8)
+        self._gen += 1
+        astar: Any = _astar  # a numba dispatcher: its call signature is not visible to mypy
+        return astar(
+            self.free,
+            self.width,
+            self.height,
+            int(start),
+            int(goal),
+            int(agent),
+            float(radius) / self.cell,
+            math.sqrt(0.5),
+            avoid,
+            ep.ptr,
+            ep.agent,
+            ep.radius / self.cell,
+            np.asarray(tier, dtype=np.int8),
+            DX,
+            DY,
+            ORTH,
+            DIAG,
+            *self._bufs,
+            self._straight,
+            self._gen,
+        )
+
+    def components(self) -> np.ndarray:
+        """Label of every cell's connected component under the moves (-1 for blocked cells)."""
+        h, w = self.height, self.width
+        f = self.free2d
+        rows, cols = [], []
+        idx = np.arange(h * w).reshape(h, w)
+        for dx, dy in ((1, 0), (0, 1), (1, 1), (-1, 1)):
+            ys = slice(0, h - dy)
+            xs = slice(max(0, -dx), w - max(0, dx))
+            xt = slice(max(0, dx), w - max(0, -dx))
+            a = f[ys, xs] & f[dy:, xt]
+            if dx and dy:  # no corner cutting
+                a &= f[ys, xt] & f[dy:, xs]
+            rows.append(idx[ys, xs][a])
+            cols.append(idx[dy:, xt][a])
+        r = np.concatenate(rows)
+        c = np.concatenate(cols)
+        graph = coo_matrix((np.ones(len(r), dtype=np.int8), (r, c)), shape=(h * w, h * w))
+        _, labels = connected_components(graph, directed=False)
+        labels = labels.astype(np.int64)
+        labels[~self.free] = -1
+        return labels
+
+    def points(self, cells: np.ndarray) -> np.ndarray:
+        """Polyline through the cell centres (metres), collinear points merged."""
+        xy = self.xy(cells)
+        if len(xy) > 2:
+            step = np.diff(xy, axis=0)
+            turn = np.any(step[1:] != step[:-1], axis=1)
+            keep = np.concatenate([[True], turn, [True]])
+            xy = xy[keep]
+        return (xy + 0.5) * self.cell
+
+
+def path_length(cells_xy: np.ndarray, cell: float) -> float:
+    """Length (m) of a path given by its (k, 2) cell coordinates."""
+    step = np.abs(np.diff(np.asarray(cells_xy, dtype=np.int64), axis=0))
+    diag = np.minimum(step[:, 0], step[:, 1])
+    orth = np.maximum(step[:, 0], step[:, 1]) - diag
+    return float((orth.sum() + math.sqrt(2.0) * diag.sum()) * cell)
+
+

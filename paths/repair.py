@@ -1,0 +1,293 @@
+"""Cycle repair: re-route robots until the precedence graph of the paths has no cycle.
+
+Every remaining cycle of the precedence graph (edges from geometry,
+`stsf.planners.precedence.endpoint_precedence_edges`; cycles as the strongly connected components
+of scipy.sparse.csgraph) is broken by re-routing robots of the cycle around the starts or goals
+that put them on it (those endpoints become forbidden, or heavy contacts avoided first):
+
+* a cycle of at most SMALL_CYCLE robots: every re-route of one robot around one endpoint of
+  another robot of the cycle is tried, the cheapest is taken;
+* a larger one (or a small one where that fails): an order of its robots is chosen greedily,
+  each next robot one whose path can avoid the starts of the robots still waiting and the goals
+  of the robots gone before (it is re-routed if need be), so that the edges inside the cycle all
+  follow the order.
+
+Re-routes keep off the starts of the cycle's descendants and the goals of its ancestors where
+they can, so that they close no new cycle. One repair per cycle per round, at most
+`repair_rounds` rounds (fewer once STALE_ROUNDS rounds bring no fewer robots on cycles); the
+paths of the round with the fewest robots on cycles are kept.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import shapely
+from scipy.sparse import coo_matrix
+from scipy.sparse.csgraph import connected_components
+
+from stsf.planners.precedence import endpoint_precedence_edges
+
+from .grid import Endpoints, GridPlanner, path_length
+
+# Cycles of up to this many robots are first repaired one contact at a time (every candidate
+# re-route tried, the cheapest taken); larger ones, and small ones where that fails, by choosing
+# an order of their robots and re-routing the robots whose paths disagree with it.
+SMALL_CYCLE = 4
+# Candidate robots re-planned per step of the order repair before settling for the best so far.
+ORDER_TRIALS = 16
+# Stop repairing after this many rounds without fewer robots on cycles.
+STALE_ROUNDS = 3
+START, GOAL = 0, 1
+
+
+class RepairState:
+    """Current paths and, for every robot, the endpoints its path touches."""
+
+    def __init__(self, planner, starts, goals, radii) -> None:
+        self.planner = planner
+        self.starts, self.goals, self.radii = starts, goals, radii
+        self.n = len(starts)
+        self.endpoints = Endpoints.build(planner.free.size, starts, goals, radii)
+        self.cells: list[np.ndarray] = [np.zeros(0, np.int64)] * self.n
+        self.points: list[np.ndarray] = [np.zeros((0, 2))] * self.n
+        self.lengths = np.zeros(self.n)
+        self.touch: list[list[tuple[int, int]]] = [[] for _ in range(self.n)]
+        self.forbid: list[set[int]] = [set() for _ in range(self.n)]
+        centre = (planner.xy(np.concatenate([starts, goals])) + 0.5) * planner.cell
+        self._ep_points = shapely.points(centre)  # starts, then goals
+        self._ep_radius = np.concatenate([radii, radii])
+        self._ep_tree = shapely.STRtree(self._ep_points)
+
+    def set_path(self, a: int, cells: np.ndarray) -> None:
+        self.cells[a] = cells
+        self.points[a] = self.planner.points(cells)
+        self.lengths[a] = path_length(self.planner.xy(cells), self.planner.cell)
+        self.touch[a] = self.touches(a, self.points[a])
+
+    def snapshot(self):
+        return (list(self.cells), list(self.points), self.lengths.copy(), list(self.touch))
+
+    def restore(self, snap) -> None:
+        cells, points, lengths, touch = snap
+        self.cells, self.points = list(cells), list(points)
+        self.lengths, self.touch = lengths.copy(), list(touch)
+
+    def touches(self, a: int, points: np.ndarray) -> list[tuple[int, int]]:
+        """(owner, START|GOAL) of every other robot's endpoint that the path comes closer to
+        than the two radii (the geometry of `endpoint_precedence_edges`)."""
+        line = shapely.LineString(points)
+        r = self.radii[a]
+        near = self._ep_tree.query(line, predicate="dwithin", distance=r + self.radii.max())
+        dist = shapely.distance(self._ep_points[near], line)
+        near = near[dist < self._ep_radius[near] + r]
+        owner, kind = near % self.n, near // self.n
+        return sorted((int(o), int(k)) for o, k in zip(owner, kind, strict=True) if o != a)
+
+    def successors(self) -> list[set[int]]:
+        """Successor sets of the precedence graph of the current paths (from the touches)."""
+        succ: list[set[int]] = [set() for _ in range(self.n)]
+        for j in range(self.n):
+            for o, k in self.touch[j]:
+                if k == START:
+                    succ[o].add(j)  # j's path over o's start: o leaves first
+                else:
+                    succ[j].add(o)  # j's path over o's goal: j passes first
+        return succ
+
+    def replan(self, a: int, tier: np.ndarray) -> tuple[np.ndarray, int, int]:
+        cells, heavy, contacts, _ = self.planner.search(
+            self.starts[a], self.goals[a], a, self.radii[a], self.endpoints, tier
+        )
+        return cells, heavy, contacts
+
+    def unavoidable(self, a: int, owner: int, kind: int) -> bool:
+        """The endpoint lies in robot a's own start or goal cell: no route avoids it."""
+        cell = (self.starts if kind == START else self.goals)[owner]
+        return cell == self.starts[a] or cell == self.goals[a]
+
+
+def _reach(succ: list[set[int]], sources: list[int]) -> np.ndarray:
+    """Robots reachable from `sources` (included)."""
+    seen = np.zeros(len(succ), dtype=bool)
+    stack = list(sources)
+    seen[stack] = True
+    while stack:
+        for w in succ[stack.pop()]:
+            if not seen[w]:
+                seen[w] = True
+                stack.append(w)
+    return seen
+
+
+def _strong_components(succ: list[set[int]]) -> list[list[int]]:
+    """Strongly connected components with more than one robot, sorted by their first robot."""
+    n = len(succ)
+    rows = [u for u in range(n) for _ in succ[u]]
+    cols = [v for u in range(n) for v in succ[u]]
+    return _components_of_edges(n, np.asarray(rows, dtype=np.int64), np.asarray(cols, np.int64))
+
+
+def _components_of_edges(n: int, rows: np.ndarray, cols: np.ndarray) -> list[list[int]]:
+    """Strongly connected components with more than one of the n nodes of the edges
+    rows[k] -> cols[k] (sorted lists, sorted by their first node)."""
+    if len(rows) == 0:
+        return []
+    graph = coo_matrix((np.ones(len(rows), dtype=np.int8), (rows, cols)), (n, n))
+    _, labels = connected_components(graph, directed=True, connection="strong")
+    sizes = np.bincount(labels)
+    comps: dict[int, list[int]] = {}
+    for a in np.flatnonzero(sizes[labels] > 1):
+        comps.setdefault(int(labels[a]), []).append(int(a))
+    return sorted(comps.values(), key=lambda c: c[0])
+
+
+def repair_cycles(state: RepairState, max_rounds: int) -> tuple[int, list[list[int]]]:
+    """Break the cycles of the precedence graph by re-routing robots of each cycle, for at most
+    `max_rounds` rounds (fewer when STALE_ROUNDS rounds in a row do not lower the number of
+    robots on cycles); keeps the paths of the round with the fewest robots on cycles. Returns
+    the rounds used and the components still on cycles."""
+    best, best_count, stale, rounds = None, None, 0, 0
+    while True:
+        comps = cycle_components(state.points, state.radii)  # the hub's edges
+        count = sum(len(c) for c in comps)
+        if best_count is None or count < best_count:
+            best, best_count, stale = (state.snapshot(), comps), count, 0
+        else:
+            stale += 1
+        if not comps or rounds >= max_rounds or stale >= STALE_ROUNDS:
+            break
+        rounds += 1
+        todo = [c[0] for c in comps]
+        while todo:
+            head = todo.pop(0)
+            succ = state.successors()
+            current = [c for c in _strong_components(succ) if head in c]
+            if not current:
+                continue  # already broken by an earlier re-route of this round
+            comp = current[0]
+            todo = [h for h in todo if h not in comp]
+            pred: list[set[int]] = [set() for _ in range(state.n)]
+            for u, vs in enumerate(succ):
+                for v in vs:
+                    pred[v].add(u)
+            inside = np.zeros(state.n, dtype=bool)
+            inside[comp] = True
+            desc = _reach(succ, comp) & ~inside
+            anc = _reach(pred, comp) & ~inside
+            # Contacts outside the component that would close a new cycle: the start of a
+            # descendant (it would have to leave first) or the goal of an ancestor.
+            tier = np.zeros(2 * state.n, dtype=np.int8)
+            tier[state.endpoints.entry[desc, START]] = 1
+            tier[state.endpoints.entry[anc, GOAL]] = 1
+            if len(comp) <= SMALL_CYCLE and _reroute_one(state, comp, tier):
+                continue
+            _order_repair(state, comp, tier)
+    assert best is not None  # the first round always records one
+    state.restore(best[0])  # the current paths when they are the best
+    return rounds, best[1]
+
+
+def _reroute_one(state: RepairState, comp: list[int], outside_tier: np.ndarray) -> bool:
+    """Re-route one robot of the component around one start or goal of another robot of the
+    component that its path touches (that endpoint becomes forbidden for it): every such
+    re-route is tried, the one with the fewest contacts that close new cycles, then the fewest
+    contacts, then the least added length is taken. False if none exists."""
+    members = set(comp)
+    best = None
+    for robot in comp:
+        for owner, kind in state.touch[robot]:
+            if owner not in members or state.unavoidable(robot, owner, kind):
+                continue
+            k = int(state.endpoints.entry[owner, kind])
+            tier = outside_tier.copy()
+            tier[list(state.forbid[robot] | {k})] = 2
+            cells, heavy, contacts = state.replan(robot, tier)
+            if len(cells) == 0:
+                continue
+            extra = path_length(state.planner.xy(cells), state.planner.cell) - state.lengths[robot]
+            key = (heavy, contacts, round(extra, 9), robot, owner, kind)
+            if best is None or key < best[0]:
+                best = (key, robot, k, cells)
+    if best is None:
+        return False
+    _, robot, k, cells = best
+    state.forbid[robot].add(k)
+    state.set_path(robot, cells)
+    return True
+
+
+def _order_repair(state: RepairState, comp: list[int], outside_tier: np.ndarray) -> None:
+    """Choose an order of the component's robots and re-route those whose paths disagree with
+    it: greedily, the next robot is one whose path touches no start of a robot of the
+    component still waiting and no goal of one gone before (re-routed around them if need be),
+    nor an endpoint outside that would close a new cycle (`outside_tier`); robots whose start
+    is in the way of many waiting robots and whose goal is in the way of few go first. When no
+    robot can go that way, the one with the fewest such contacts goes."""
+    entry = state.endpoints.entry
+    waiting = list(comp)
+    gone: set[int] = set()
+    members = set(comp)
+    heavy_outside = outside_tier[entry] == 1  # (n, 2): [robot, START|GOAL]
+
+    def heavy(j: int) -> int:
+        count = 0
+        for o, k in state.touch[j]:
+            if o in members:
+                count += (k == START and o not in gone) or (k == GOAL and o in gone)
+            else:
+                count += bool(heavy_outside[o, k])
+        return count
+
+    while waiting:
+        touched_start: dict[int, int] = {}
+        touched_goal: dict[int, int] = {}
+        for r in waiting:
+            for o, k in state.touch[r]:
+                d = touched_start if k == START else touched_goal
+                d[o] = d.get(o, 0) + 1
+        order = sorted(waiting, key=lambda j: (touched_goal.get(j, 0) - touched_start.get(j, 0), j))
+        tier = outside_tier.copy()
+        tier[entry[waiting, START]] = 1
+        if gone:
+            tier[entry[sorted(gone), GOAL]] = 1
+        # (heavy contacts left, rank, robot, new cells or None)
+        best: tuple[int, int, int, np.ndarray | None] | None = None
+        trials = 0
+        for rank, j in enumerate(order):
+            h = heavy(j)
+            candidate: tuple[int, int, int, np.ndarray | None] = (h, rank, j, None)
+            if h > 0 and trials < ORDER_TRIALS:
+                trials += 1
+                trial, h_new, _ = state.replan(j, tier)
+                if len(trial) and h_new < h:
+                    candidate = (h_new, rank, j, trial)
+            if best is None or candidate[:2] < best[:2]:
+                best = candidate
+            if best[0] == 0:
+                break
+        assert best is not None  # `order` is never empty here
+        _, _, chosen, cells = best
+        if cells is not None:
+            state.set_path(chosen, cells)
+            state.forbid[chosen].clear()
+        gone.add(chosen)
+        waiting.remove(chosen)
+
+
+def precedence_edges(points: list[np.ndarray], radii: np.ndarray) -> np.ndarray:
+    """Edges (u, v), u must go first, of the paths (`endpoint_precedence_edges`)."""
+    return endpoint_precedence_edges(points, radii)
+
+
+def cycle_components(points: list[np.ndarray], radii: np.ndarray) -> list[list[int]]:
+    """Strongly connected components with more than one robot (sorted lists, sorted by their
+    first robot): the robots on a cycle of the precedence graph."""
+    n = len(points)
+    edges = precedence_edges(points, radii)
+    return _components_of_edges(n, edges[:, 0], edges[:, 1])
+
+
+def cycle_agents(points: list[np.ndarray], radii: np.ndarray) -> list[int]:
+    return sorted(a for comp in cycle_components(points, radii) for a in comp)
+
+
