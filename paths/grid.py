@@ -357,5 +357,3 @@ def path_length(cells_xy: np.ndarray, cell: float) -> float:
     diag = np.minimum(step[:, 0], step[:, 1])
     orth = np.maximum(step[:, 0], step[:, 1]) - diag
     return float((orth.sum() + math.sqrt(2.0) * diag.sum()) * cell)
-
-

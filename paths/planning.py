@@ -78,5 +78,3 @@ def plan_paths(
     cycle = sorted(a for comp in comps for a in comp)
     rerouted = [a for a in range(n) if first[a] is not state.cells[a]]
     return GridPaths(state.cells, state.points, state.lengths, shortest, rounds, cycle, rerouted)
-
-

@@ -27,7 +27,7 @@ from scipy.sparse.csgraph import connected_components
 
 from stsf.planners.precedence import endpoint_precedence_edges
 
-from .grid import Endpoints, GridPlanner, path_length
+from .grid import Endpoints, path_length
 
 # Cycles of up to this many robots are first repaired one contact at a time (every candidate
 # re-route tried, the cheapest taken); larger ones, and small ones where that fails, by choosing
@@ -289,5 +289,3 @@ def cycle_components(points: list[np.ndarray], radii: np.ndarray) -> list[list[i
 
 def cycle_agents(points: list[np.ndarray], radii: np.ndarray) -> list[int]:
     return sorted(a for comp in cycle_components(points, radii) for a in comp)
-
-

@@ -12,7 +12,6 @@ import pytest
 import shapely
 
 from stsf.benchmarks.cli import main
-from stsf.paths import precedence_edges
 from stsf.benchmarks.instances.mapimport import import_movingai
 from stsf.benchmarks.instances.movingai import (
     VENDORED_DIR,
@@ -20,6 +19,7 @@ from stsf.benchmarks.instances.movingai import (
     read_scenario,
     vendored_map,
 )
+from stsf.paths import precedence_edges
 from stsf.planners.instance import Instance
 from stsf.planners.precedence import PrecedenceGraph, endpoint_precedence_edges
 
@@ -148,7 +148,12 @@ def test_imported_file_loads_and_solves(tmp_path, capsys):
     instance = Instance.load(out)
     assert instance.n == 50 and instance.obstacles
     instance.check_obstacles(str(out))
-    assert PrecedenceGraph.from_edges(50, endpoint_precedence_edges([r.path for r in instance.robots], [r.radius for r in instance.robots])).topological_order()
+    assert PrecedenceGraph.from_edges(
+        50,
+        endpoint_precedence_edges(
+            [r.path for r in instance.robots], [r.radius for r in instance.robots]
+        ),
+    ).topological_order()
     code, text, err = run(capsys, "solve", out, "--planner", "stsf-n", "-o", tmp_path / "s.json")
     assert code == 0, text + err
     code, text, _ = run(capsys, "verify", out, tmp_path / "s.json")

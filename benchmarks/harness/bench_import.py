@@ -25,10 +25,10 @@ import numpy as np
 
 from stsf.benchmarks.argtypes import int_ranges, positive_float, positive_ints
 from stsf.benchmarks.errors import UsageError
-from stsf.paths import GridPlanner
 from stsf.benchmarks.instances.mapimport import import_movingai
 from stsf.benchmarks.instances.movingai import VENDORED_DIR, read_map, read_scenario
 from stsf.benchmarks.table import format_table
+from stsf.paths import GridPlanner
 
 MODES = ("avoid-endpoints", "shortest")
 

@@ -29,9 +29,9 @@ import numpy as np
 import shapely
 
 from stsf.benchmarks.errors import UsageError
+from stsf.paths import DEFAULT_REPAIR_ROUNDS, MODES, GridPaths, GridPlanner, plan_paths
 from stsf.planners.instance import InputError, Instance, Robot, write_json
 
-from stsf.paths import DEFAULT_REPAIR_ROUNDS, MODES, GridPaths, GridPlanner, plan_paths
 from .movingai import GridMap, Scenario, ScenarioAgent, check_agents, read_map, read_scenario
 
 Range = float | tuple[float, float]
