@@ -19,6 +19,7 @@ from typing import Any, ClassVar
 import numpy as np
 
 from .conflicts import DEFAULT_SLICE_FACTOR
+from .geometry import parse_point
 from .instance import InputError, Instance, read_json, write_json
 from .problem import Problem
 from .trajectory import Trajectory
@@ -125,7 +126,7 @@ class Solution:
             "actuation_time": self.actuation_time,
             "response_time": self.response_time,
             "lower_bound": self.lower_bound,
-            "trajectories": [{"id": t.id, "knots": t.to_list()} for t in self.trajectories],
+            "trajectories": [_trajectory_dict(t) for t in self.trajectories],
             "stats": _jsonable(self.stats),
         }
 
@@ -178,7 +179,16 @@ class Solution:
                 raise fail(f"trajectories[{k}] (id {td['id']!r}): 'knots' must be [t, d, v] rows")
             if not np.all(np.isfinite(arr)):
                 raise fail(f"trajectories[{k}] (id {td['id']!r}): knots must be finite")
-            trajectories.append(Trajectory(id=str(td["id"]), knots=arr))
+            path = None
+            if "path" in td:
+                where = f"trajectories[{k}] (id {td['id']!r}): 'path'"
+                raw_path = td["path"]
+                if not isinstance(raw_path, list) or len(raw_path) < 2:
+                    raise fail(f"{where} must be a list of at least 2 points [x, y]")
+                path = np.array(
+                    [parse_point(pt, f"{where}[{m}]", fail) for m, pt in enumerate(raw_path)]
+                )
+            trajectories.append(Trajectory(id=str(td["id"]), knots=arr, path=path))
         stats = data.get("stats", {})
         return cls(
             instance=str(data.get("instance", "")),
@@ -188,6 +198,13 @@ class Solution:
             stats=stats if isinstance(stats, dict) else {},
             **times,
         )
+
+
+def _trajectory_dict(t: Trajectory) -> dict[str, Any]:
+    data: dict[str, Any] = {"id": t.id, "knots": t.to_list()}
+    if t.path is not None:
+        data["path"] = [[float(x), float(y)] for x, y in t.path]
+    return data
 
 
 def _jsonable(value: Any) -> Any:

@@ -10,6 +10,7 @@ from __future__ import annotations
 import json
 import math
 import sys
+from collections.abc import Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -19,6 +20,7 @@ import shapely
 
 from .geometry import parse_point
 from .obstacles import clearance_violations, obstacles_to_list, parse_obstacles
+from .workspace import GridSpace, grid_obstacle_mismatch, parse_grid
 
 INSTANCE_FORMAT = "stsf-instance/1"
 
@@ -88,13 +90,16 @@ def _cumulative_length(path: np.ndarray) -> np.ndarray:
 
 @dataclass(frozen=True, eq=False)
 class Instance:
-    """A named list of robots plus free-form metadata (family, seed, generator parameters) and
-    static obstacles (shapely polygons) that every robot's path keeps its radius away from."""
+    """A named list of robots plus free-form metadata (family, seed, generator parameters),
+    static obstacles (shapely polygons) that every robot's path keeps its radius away from and,
+    optionally, the free space robots may be re-routed in (`grid`, planners/workspace.py;
+    without it the paths are fixed)."""
 
     name: str
     robots: tuple[Robot, ...]
     meta: dict[str, Any] = field(default_factory=dict)
     obstacles: tuple[shapely.Polygon, ...] = ()
+    grid: GridSpace | None = None
 
     @property
     def n(self) -> int:
@@ -112,8 +117,17 @@ class Instance:
         return cached
 
     def static_lower_bound(self) -> float:
-        """max over robots of the rest-to-rest time alone: no planner can beat it."""
+        """max over robots of the rest-to-rest time alone: no planner can beat it (on fixed
+        paths; a planner that re-routes can go below it by taking shorter paths)."""
         return max(r.min_travel_time() for r in self.robots)
+
+    def with_paths(self, paths: Mapping[int, np.ndarray]) -> Instance:
+        """The same instance with the paths of some robots (by index) replaced."""
+        robots = list(self.robots)
+        for k, path in paths.items():
+            r = robots[k]
+            robots[k] = Robot(r.id, r.radius, r.vmax, r.amax, np.asarray(path, dtype=float))
+        return Instance(self.name, tuple(robots), self.meta, self.obstacles, self.grid)
 
     def to_dict(self) -> dict[str, Any]:
         data: dict[str, Any] = {
@@ -123,15 +137,21 @@ class Instance:
         }
         if self.obstacles:
             data["obstacles"] = obstacles_to_list(self.obstacles)
+        if self.grid is not None:
+            data["grid"] = self.grid.to_dict()
         data["meta"] = self.meta
         return data
 
     def check_obstacles(self, source: str = "<instance>") -> None:
         """Raise `InputError` (naming `source`, the robot and the point) if a path comes closer
-        to an obstacle than its robot's radius."""
-        found = clearance_violations(self, limit=1)
+        to an obstacle than its robot's radius, or leaves the grid."""
+        radii = [r.radius for r in self.robots]
+        found = clearance_violations(
+            [r.path for r in self.robots], radii, self.obstacles, self.grid, limit=1
+        )
         if found:
-            raise InputError(f"{source}: {found[0].describe(self)}")
+            bad = self.robots[found[0].robot]
+            raise InputError(f"{source}: {found[0].describe(bad.id, bad.radius)}")
 
     @classmethod
     def from_dict(cls, data: Any, source: str = "<instance>") -> Instance:
@@ -226,7 +246,21 @@ def _parse_instance(data: Any, source: str) -> Instance:
         robots.append(robot)
     _check_endpoint_overlaps(robots, fail)
     obstacles = parse_obstacles(data["obstacles"], fail) if "obstacles" in data else ()
-    instance = Instance(name=name, robots=tuple(robots), meta=meta, obstacles=obstacles)
+    grid = parse_grid(data["grid"], fail) if "grid" in data else None
+    if grid is not None:
+        mismatch = grid_obstacle_mismatch(grid, obstacles)
+        if mismatch is not None:
+            x, y, blocked = mismatch
+            raise fail(
+                f"field 'grid': cell ({x}, {y}) is "
+                + (
+                    "blocked but its centre is in no obstacle"
+                    if blocked
+                    else "free but its centre is inside an obstacle"
+                )
+                + " (the obstacles must cover exactly the blocked cells)"
+            )
+    instance = Instance(name=name, robots=tuple(robots), meta=meta, obstacles=obstacles, grid=grid)
     instance.check_obstacles(source)
     return instance
 

@@ -21,7 +21,9 @@ import shapely
 from .geometry import parse_point, path_lines
 
 if TYPE_CHECKING:
-    from .instance import Instance
+    from .workspace import GridSpace
+
+EDGE = -1  # `ClearanceViolation.obstacle` of a path too close to the edge of the instance's grid
 
 # A path may touch an obstacle's inflated boundary up to this rounding slack (metres): paths
 # through cell centres sit exactly at a multiple of the cell size from blocked cells.
@@ -30,17 +32,18 @@ CLEARANCE_TOL = 1e-9
 
 @dataclass(frozen=True)
 class ClearanceViolation:
-    robot: int  # index into instance.robots
-    obstacle: int  # index into instance.obstacles
+    robot: int  # index into the robots (paths)
+    obstacle: int  # index into the obstacles, or EDGE for the edge of the grid
     point: tuple[float, float]  # point of the path closest to the obstacle
-    distance: float  # distance from the path to the obstacle
+    distance: float  # distance from the path to the obstacle (negative: outside the grid)
 
-    def describe(self, instance: Instance) -> str:
-        r = instance.robots[self.robot]
+    def describe(self, robot_id: str, radius: float) -> str:
         x, y = self.point
+        what = "the edge of the grid" if self.obstacle == EDGE else f"obstacles[{self.obstacle}]"
+        where = "outside the grid" if self.distance < 0 else f"{self.distance:.6g} m from {what}"
         return (
-            f"robots[{self.robot}] (id {r.id!r}): path at ({x:.6g}, {y:.6g}) is {self.distance:.6g} m "
-            f"from obstacles[{self.obstacle}], less than its radius {r.radius:.6g} m"
+            f"robots[{self.robot}] (id {robot_id!r}): path at ({x:.6g}, {y:.6g}) is {where}, "
+            f"less than its radius {radius:.6g} m"
         )
 
 
@@ -84,18 +87,27 @@ def obstacles_to_list(polygons: Sequence[shapely.Polygon]) -> list[list[list[lis
     return [[ring(p.exterior.coords), *(ring(h.coords) for h in p.interiors)] for p in polygons]
 
 
-def clearance_violations(instance: Instance, limit: int | None = None) -> list[ClearanceViolation]:
-    """Robots whose path comes closer to an obstacle than the robot's radius."""
-    obstacles = instance.obstacles
-    if not obstacles:
+def clearance_violations(
+    paths: Sequence[np.ndarray],
+    radii: Sequence[float],
+    obstacles: Sequence[shapely.Polygon],
+    grid: GridSpace | None = None,
+    limit: int | None = None,
+) -> list[ClearanceViolation]:
+    """Paths that come closer to an obstacle than their robot's radius (with a `grid`, also to
+    the edge of its rectangle: robots stay on the grid). Plain data: polylines, radii, polygons."""
+    barriers = list(obstacles)
+    if grid is not None:
+        barriers.append(grid.frame())
+    if not barriers or not len(paths):
         return []
-    paths = path_lines([r.path for r in instance.robots])
-    radii = np.array([r.radius for r in instance.robots])
-    tree = shapely.STRtree(obstacles)
-    robot, obstacle = tree.query(paths, predicate="dwithin", distance=radii)
+    lines = path_lines(paths)
+    radii = np.asarray(radii, dtype=float)
+    tree = shapely.STRtree(barriers)
+    robot, obstacle = tree.query(lines, predicate="dwithin", distance=radii)
     if len(robot) == 0:
         return []
-    dist = shapely.distance(paths[robot], np.asarray(obstacles, dtype=object)[obstacle])
+    dist = shapely.distance(lines[robot], np.asarray(barriers, dtype=object)[obstacle])
     bad = np.flatnonzero(dist < radii[robot] - CLEARANCE_TOL)
     bad = bad[np.lexsort((obstacle[bad], robot[bad]))]
     if limit is not None:
@@ -103,7 +115,12 @@ def clearance_violations(instance: Instance, limit: int | None = None) -> list[C
     found = []
     for k in bad:
         r, o = int(robot[k]), int(obstacle[k])
-        line = shapely.shortest_line(paths[r], obstacles[o])
+        line = shapely.shortest_line(lines[r], barriers[o])
         x, y = line.coords[0]
-        found.append(ClearanceViolation(r, o, (float(x), float(y)), float(dist[k])))
+        distance = float(dist[k])
+        if o == len(obstacles):  # the grid's frame: a path point outside the rectangle is at 0
+            o = EDGE
+            if not shapely.box(*grid.extent).covers(lines[r]):  # type: ignore[union-attr]
+                distance = -1.0
+        found.append(ClearanceViolation(r, o, (float(x), float(y)), distance))
     return found

@@ -9,10 +9,12 @@ import numpy as np
 
 @dataclass(frozen=True, eq=False)
 class Trajectory:
-    """Distance along the path over time; parked at the last knot's d after its time."""
+    """Distance along the path over time; parked at the last knot's d after its time. `path` is
+    the polyline the robot follows when a planner re-routed it (None: the instance's path)."""
 
     id: str
     knots: np.ndarray  # (K, 3): t strictly increasing, d, v
+    path: np.ndarray | None = None  # (k, 2) polyline, or None
 
     @property
     def arrival(self) -> float:

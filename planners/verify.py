@@ -69,12 +69,24 @@ def verify(
         report.valid = False
         return report
 
-    for violation in clearance_violations(instance, limit=MAX_ERRORS):
-        report.errors.append(violation.describe(instance))
     by_id = _match_ids(instance, trajectories, report.errors)
     if by_id is None:
         report.valid = False
         return report
+    followed = _followed_paths(instance, by_id, tol, report.errors)
+    if followed is None:
+        report.valid = False
+        return report
+    instance = followed
+    for violation in clearance_violations(
+        [r.path for r in instance.robots],
+        [r.radius for r in instance.robots],
+        instance.obstacles,
+        instance.grid,
+        limit=MAX_ERRORS,
+    ):
+        bad = instance.robots[violation.robot]
+        report.errors.append(violation.describe(bad.id, bad.radius))
     usable = [
         _check_kinematics(robot, traj.knots, tol, report.errors)
         for robot, traj in zip(instance.robots, by_id, strict=True)
@@ -108,6 +120,39 @@ def _match_ids(instance: Instance, trajectories, errors) -> list[Trajectory] | N
     if errors:
         return None
     return [by_id[r.id] for r in instance.robots]
+
+
+def _followed_paths(
+    instance: Instance, trajectories: list[Trajectory], tol: float, errors: list[str]
+) -> Instance | None:
+    """The instance with every robot on the path its trajectory says it follows (a re-routed
+    robot's own path), or None if such a path is not allowed: the instance has fixed paths (no
+    `grid`), or the path does not join the robot's start to its goal."""
+    changed: dict[int, np.ndarray] = {}
+    for k, (robot, traj) in enumerate(zip(instance.robots, trajectories, strict=True)):
+        if traj.path is None:
+            continue
+        path = np.asarray(traj.path, dtype=float)
+        if path.shape == robot.path.shape and np.allclose(path, robot.path, rtol=0.0, atol=tol):
+            continue  # the instance's own path, written out
+        if instance.grid is None:
+            errors.append(
+                f"robot {robot.id!r}: the solution re-routes it, but the instance's paths are "
+                "fixed (it has no free-space field 'grid')"
+            )
+            continue
+        for end, name in ((0, "start"), (-1, "goal")):
+            if np.hypot(*(path[end] - robot.path[end])) > tol:
+                errors.append(
+                    f"robot {robot.id!r}: its path {'starts' if end == 0 else 'ends'} at "
+                    f"{path[end].tolist()}, not at its {name} {robot.path[end].tolist()}"
+                )
+        keep = np.ones(len(path), dtype=bool)
+        keep[1:] = np.any(np.diff(path, axis=0) != 0.0, axis=1)
+        changed[k] = path[keep]
+    if errors:
+        return None
+    return instance.with_paths(changed) if changed else instance
 
 
 def _check_kinematics(robot, knots: np.ndarray, tol: float, errors: list[str]) -> bool:

@@ -88,11 +88,7 @@ def test_clearance_check_agrees_with_dense_sampling(points, radius):
         return
     obstacle = shapely.Polygon(SQUARE[0])
     line = shapely.LineString(path)
-    robot = {"id": "r", "radius": radius, "vmax": 1.0, "amax": 1.0, "path": path.tolist()}
-    data = {"format": "stsf-instance/1", "name": "p", "robots": [robot]}
-    inst = Instance.from_dict(data)
-    inst = Instance(inst.name, inst.robots, {}, (obstacle,))
-    found = clearance_violations(inst)
+    found = clearance_violations([path], [radius], (obstacle,))
     samples = shapely.line_interpolate_point(line, np.linspace(0, 1, 400), normalized=True)
     sampled = float(np.min(shapely.distance(samples, obstacle)))
     exact = float(line.distance(obstacle))

@@ -31,6 +31,7 @@ import shapely
 from stsf.benchmarks.errors import UsageError
 from stsf.paths import DEFAULT_REPAIR_ROUNDS, MODES, GridPaths, GridPlanner, plan_paths
 from stsf.planners.instance import InputError, Instance, Robot, write_json
+from stsf.planners.workspace import GridSpace
 
 from .movingai import GridMap, Scenario, ScenarioAgent, check_agents, read_map, read_scenario
 
@@ -264,6 +265,7 @@ def import_movingai(
         robots=robots,
         meta=meta,
         obstacles=blocked_polygons(grid.free, cell),
+        grid=GridSpace(cell, grid.free),
     )
     instance.check_obstacles(grid.source)
     return MapImport(

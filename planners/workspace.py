@@ -1,0 +1,121 @@
+"""Where robots may go: the optional free-space field `grid` of `stsf-instance/1`.
+
+An instance whose robots may be re-routed (one imported from a grid map) says where they may
+go with a grid of square cells:
+
+    "grid": {"cell": 1.0, "rows": ["..@@", "...."]}
+
+`rows[y][x]` is cell (column x, row y): `.` free, `@` blocked. Cell (x, y) is the square
+[x cell, (x + 1) cell] x [y cell, (y + 1) cell] with its centre at ((x + 0.5) cell, (y + 0.5)
+cell); row 0 is the first string (on a map, the top line: y grows down). The region a robot may
+use is the grid's rectangle [0, width cell] x [0, height cell] minus the instance's obstacles,
+which must cover the blocked cells: a path keeps at least its robot's radius from every
+obstacle and from the rectangle's edge. Instances without the field have fixed paths (every
+generated family, the paper's setting); the hub knows nothing else of grids. Path planning on
+the grid lives in `stsf.paths`.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+import shapely
+
+FREE, BLOCKED = ".", "@"
+
+
+@dataclass(frozen=True, eq=False)
+class GridSpace:
+    """A grid of square cells of side `cell` (metres); `free[y, x]` True where cell (x, y) is
+    free. Origin at (0, 0), x along columns, y along rows."""
+
+    cell: float
+    free: np.ndarray  # (height, width) bool
+
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "free", np.ascontiguousarray(self.free, dtype=bool))
+
+    @property
+    def height(self) -> int:
+        return int(self.free.shape[0])
+
+    @property
+    def width(self) -> int:
+        return int(self.free.shape[1])
+
+    @property
+    def extent(self) -> tuple[float, float, float, float]:
+        """(xmin, ymin, xmax, ymax) of the grid's rectangle in metres."""
+        return 0.0, 0.0, self.width * self.cell, self.height * self.cell
+
+    def cell_of(self, points: np.ndarray) -> np.ndarray:
+        """(k, 2) integer (x, y) of the cells holding `points` (k, 2), clipped to the grid."""
+        xy = np.floor(np.asarray(points, dtype=float) / self.cell).astype(np.int64)
+        return np.clip(xy, 0, [self.width - 1, self.height - 1])
+
+    def centre(self, xy: np.ndarray) -> np.ndarray:
+        """Centres (metres) of integer cells (k, 2) given as (x, y)."""
+        return (np.asarray(xy, dtype=float) + 0.5) * self.cell
+
+    def to_dict(self) -> dict[str, Any]:
+        rows = np.where(self.free, ord(FREE), ord(BLOCKED)).astype(np.uint8)
+        return {"cell": self.cell, "rows": [bytes(row).decode("ascii") for row in rows]}
+
+    def frame(self) -> shapely.Polygon:
+        """The outside of the grid's rectangle near it, as a polygon with the rectangle as a hole
+        (wider than any robot), for clearance queries against the rectangle's edge."""
+        xmin, ymin, xmax, ymax = self.extent
+        margin = max(xmax - xmin, ymax - ymin) + 1.0
+        outer = shapely.box(xmin - margin, ymin - margin, xmax + margin, ymax + margin)
+        return shapely.Polygon(outer.exterior.coords, [shapely.box(*self.extent).exterior.coords])
+
+
+def parse_grid(raw: Any, fail: Callable[[str], Exception]) -> GridSpace:
+    """The `grid` field; `fail(message)` builds the error to raise."""
+    if not isinstance(raw, dict):
+        raise fail("field 'grid' must be an object {'cell': size, 'rows': [strings]}")
+    cell = raw.get("cell")
+    if isinstance(cell, bool) or not isinstance(cell, int | float) or not math.isfinite(cell):
+        raise fail(f"field 'grid': 'cell' must be a finite number, got {cell!r}")
+    if not cell > 0:
+        raise fail(f"field 'grid': 'cell' must be > 0, got {cell!r}")
+    rows = raw.get("rows")
+    if not isinstance(rows, list) or not rows or not all(isinstance(r, str) for r in rows):
+        raise fail("field 'grid': 'rows' must be a non-empty list of strings")
+    width = len(rows[0])
+    if width == 0:
+        raise fail("field 'grid': rows[0] is empty")
+    for y, row in enumerate(rows):
+        if len(row) != width:
+            raise fail(f"field 'grid': rows[{y}] has {len(row)} cells, rows[0] has {width}")
+        bad = set(row) - {FREE, BLOCKED}
+        if bad:
+            raise fail(
+                f"field 'grid': rows[{y}] column {min(row.index(c) for c in bad)}: unknown cell "
+                f"{sorted(bad)[0]!r} (free {FREE!r}, blocked {BLOCKED!r})"
+            )
+    free = np.array([[c == FREE for c in row] for row in rows], dtype=bool)
+    return GridSpace(cell=float(cell), free=free)
+
+
+def grid_obstacle_mismatch(
+    grid: GridSpace, obstacles: tuple[shapely.Polygon, ...]
+) -> tuple[int, int, bool] | None:
+    """(x, y, blocked) of the first cell whose centre the obstacles classify differently from
+    the grid (a blocked cell outside every obstacle, or a free one inside one), else None."""
+    ys, xs = np.mgrid[0 : grid.height, 0 : grid.width]
+    xy = np.column_stack([xs.ravel(), ys.ravel()])
+    inside = np.zeros(len(xy), dtype=bool)
+    if obstacles:
+        points = shapely.points(grid.centre(xy))
+        hit, _ = shapely.STRtree(obstacles).query(points, predicate="within")
+        inside[hit] = True
+    wrong = np.flatnonzero(inside == grid.free.ravel())
+    if not len(wrong):
+        return None
+    x, y = (int(v) for v in xy[wrong[0]])
+    return x, y, not bool(grid.free[y, x])
