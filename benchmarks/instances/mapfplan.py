@@ -1,0 +1,794 @@
+"""Discrete MAPF plans as input: `import_mapf_plan`, `execute_plan` and `stsf import mapf-plan`.
+
+A discrete multi-agent path finding (MAPF) plan gives every agent a grid cell per timestep.
+Two formats are read:
+
+- LaCAM (`result.txt`): `key=value` header lines (`agents`, `map_file`, `solver`, `solved`,
+  `soc`, `makespan`, `starts=(x,y),...`, `goals=...`, ...), then `solution=` and one line per
+  timestep `t:(x,y),(x,y),...,` with every agent's cell in scenario order, x the column and y
+  the row.
+- EECBS / MAPF-LNS2 / PBS (`--outputPaths`): one line per agent, `Agent i: (a,b)->(a,b)->...->`,
+  its cell per timestep until it reaches its goal (it stays there afterwards). These solvers
+  write (row, col); the order is detected from the scenario's starts when one is given (the
+  order that matches every start), else (row, col) is assumed.
+
+The instance has the plan's paths: robot a_k follows agent k's cells through their centres
+((x + 0.5) cell, (y + 0.5) cell), waits dropped and collinear points merged; blocked cells are
+its obstacles and the map its free-space grid, as `import movingai` writes them. A plan is
+checked before anything is written: every cell inside the map and free, every step a wait, a
+4-neighbour move or a diagonal one that cuts no blocked corner, one position per agent per
+timestep, distinct starts and goals, and (with a scenario) the scenario's starts and goals.
+
+Execution (MAPF-POST, Hoenig et al. 2016): the plan fixes an order per box of the conflict
+model -- which robot clears it first, read off the plan's motion (piecewise linear between
+timesteps, `milp.orders`) -- and `execute_plan` schedules every robot as early as those orders,
+its vmax and amax allow (`earliest_schedule`), realizes and verifies it. Orders the box model
+cannot keep (two robots inside one box at once: synchronised following, rotations) are
+reported with the robots involved instead.
+"""
+
+from __future__ import annotations
+
+import argparse
+import hashlib
+import math
+import re
+import sys
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from stsf.benchmarks.errors import UsageError
+from stsf.milp.model import DisjunctiveModel, ProvenInfeasible, earliest_schedule
+from stsf.milp.orders import REASONS, Orders, order_cycle, orders_from_windows, passage_times
+from stsf.planners.base import PlanResult, Status, Termination
+from stsf.planners.conflicts import DEFAULT_SLICE_FACTOR
+from stsf.planners.instance import InputError, Instance, Robot, write_json
+from stsf.planners.problem import Problem
+from stsf.planners.workspace import GridSpace
+
+from .mapimport import Range, _draw, _is_range, _meta_value, blocked_polygons, value_or_range
+from .movingai import GridMap, Scenario, _lines, _read_text, check_agents, read_map, read_scenario
+
+FORMATS = ("lacam", "eecbs")
+PLANNER_NAME = "mapf-plan"
+
+_INT = re.compile(r"[+-]?\d+")
+_LACAM_ROW = re.compile(r"\s*(?:\(\s*-?\d+\s*,\s*-?\d+\s*\)\s*,?\s*)*")
+_EECBS_ROW = re.compile(r"\s*(?:\(\s*-?\d+\s*,\s*-?\d+\s*\)\s*(?:->)?\s*)*")
+_TOKEN = re.compile(r"\(([^()]*)\)")
+_LACAM_STEP = re.compile(r"\s*(\d+)\s*:(.*)")
+_EECBS_AGENT = re.compile(r"\s*Agent\s+(\d+)\s*:(.*)")
+
+
+@dataclass(frozen=True, eq=False)
+class MapfPlan:
+    """A parsed plan: `cells[t, k]` is agent k's cell (x, y) at timestep t (agents that finished
+    earlier repeated at their goal), whatever order the file wrote."""
+
+    source: str
+    format: str  # "lacam" | "eecbs"
+    axis: str  # "xy" | "row-col": the order of the file's coordinate pairs
+    cells: np.ndarray  # (T + 1, N, 2) int64, (x, y)
+    header: dict[str, tuple[int, str]]  # LaCAM header: key -> (line, value)
+    step_line: np.ndarray | None  # LaCAM: line of every timestep
+    agent_line: np.ndarray | None  # EECBS: line of every agent
+    sha256: str
+
+    @property
+    def n(self) -> int:
+        return int(self.cells.shape[1])
+
+    @property
+    def steps(self) -> int:
+        """Timesteps in the file after the first (LaCAM's makespan)."""
+        return int(self.cells.shape[0] - 1)
+
+    @property
+    def name(self) -> str:
+        return Path(self.source).name
+
+    @property
+    def stem(self) -> str:
+        return Path(self.source).stem
+
+    @property
+    def solver(self) -> str | None:
+        return self.header["solver"][1].strip() if "solver" in self.header else None
+
+    def arrivals(self) -> np.ndarray:
+        """Per agent, the first timestep from which it stays at its final cell."""
+        moved = np.any(self.cells != self.cells[-1][None], axis=2)  # (T + 1, N)
+        last = np.where(moved.any(axis=0), self.steps + 1 - np.argmax(moved[::-1], axis=0), 0)
+        return last.astype(np.int64)
+
+    @property
+    def makespan(self) -> int:
+        """The last arrival (timesteps)."""
+        return int(self.arrivals().max()) if self.n else 0
+
+    @property
+    def soc(self) -> int:
+        """Sum of costs: the sum of the arrivals (timesteps)."""
+        return int(self.arrivals().sum())
+
+    def where(self, t: int, agent: int) -> str:
+        """FILE:LINE of agent's position at timestep t."""
+        if self.step_line is not None:
+            return f"{self.source}:{int(self.step_line[t])}"
+        assert self.agent_line is not None
+        return f"{self.source}:{int(self.agent_line[agent])}"
+
+    def at(self, t: int, agent: int) -> str:
+        """'agent k at timestep t': with `where`, what an error names (an EECBS line holds
+        every timestep of one agent)."""
+        return f"agent {agent} at timestep {t}"
+
+    def show(self, xy: np.ndarray | tuple[int, int]) -> str:
+        """A cell as the file writes it."""
+        x, y = (int(v) for v in xy)
+        return f"(row, col) = ({y}, {x})" if self.axis == "row-col" else f"(x, y) = ({x}, {y})"
+
+
+# ----------------------------------------------------------------------------- parsing
+
+
+def read_plan(path: str | Path, scenario: Scenario | None = None) -> MapfPlan:
+    """Parse a LaCAM or EECBS plan. The scenario (if any) decides EECBS's axis order; every
+    problem is an `InputError("FILE:LINE: message")`."""
+    src = str(path)
+    text = _read_text(path)
+    lines = _lines(text)
+    sha = hashlib.sha256(text.encode()).hexdigest()[:16]
+    first = next((k for k, line in enumerate(lines) if line.strip()), None)
+    if first is None:
+        raise InputError(
+            f"{src}:1: empty plan (expected LaCAM's 'key=value' header and "
+            "'solution=', or EECBS's 'Agent 0: (row,col)->...')"
+        )
+    if _EECBS_AGENT.match(lines[first]):
+        return _read_eecbs(src, lines, scenario, sha)
+    return _read_lacam(src, lines, sha)
+
+
+def _positions(src: str, lineno: int, text: str, strict: re.Pattern, sep: str) -> np.ndarray:
+    """(k, 2) integer pairs of a row `(a,b)SEP(a,b)SEP...` as written."""
+    if strict.fullmatch(text):
+        return np.array(_INT.findall(text), dtype=np.int64).reshape(-1, 2)
+    for m in _TOKEN.finditer(text):
+        fields = [f.strip() for f in m.group(1).split(",")]
+        if len(fields) != 2 or not all(_INT.fullmatch(f) for f in fields):
+            raise InputError(
+                f"{src}:{lineno}: position {m.group(0)!r}: expected two integer coordinates"
+            )
+    rest = _TOKEN.sub(" ", text)
+    bad = re.sub(rf"(?:\s|{re.escape(sep)})+", "", rest)
+    raise InputError(
+        f"{src}:{lineno}: unexpected text {bad[:20]!r} (expected positions '(a,b){sep}(a,b)...')"
+    )
+
+
+def _read_lacam(src: str, lines: list[str], sha: str) -> MapfPlan:
+    header: dict[str, tuple[int, str]] = {}
+    k = 0
+    while k < len(lines) and lines[k].strip() != "solution=":
+        line = lines[k]
+        if line.strip():
+            key, sep, value = line.partition("=")
+            if _LACAM_STEP.match(line) and "=" not in line:
+                raise InputError(
+                    f"{src}:{k + 1}: a timestep before 'solution=' (the line 'solution=' is "
+                    "missing)"
+                )
+            if not sep or not key.strip():
+                raise InputError(
+                    f"{src}:{k + 1}: expected a 'key=value' header line or 'solution=' "
+                    f"(LaCAM format), got {line.strip()[:40]!r}"
+                )
+            header[key.strip()] = (k + 1, value)
+        k += 1
+    if k == len(lines):
+        raise InputError(
+            f"{src}:{len(lines)}: no 'solution=' line: not a LaCAM plan with a solution"
+            + (" (the header says solved=0)" if _header_value(header, "solved") == "0" else "")
+        )
+    rows: list[np.ndarray] = []
+    row_lines: list[int] = []
+    expected = _header_int(src, header, "agents")
+    for j in range(k + 1, len(lines)):
+        line = lines[j]
+        if not line.strip():
+            continue
+        m = _LACAM_STEP.fullmatch(line)
+        if m is None:
+            raise InputError(f"{src}:{j + 1}: expected 't:(x,y),(x,y),...', got {line[:40]!r}")
+        t = int(m.group(1))
+        if t != len(rows):
+            raise InputError(f"{src}:{j + 1}: expected timestep {len(rows)}, got {t}")
+        pos = _positions(src, j + 1, m.group(2), _LACAM_ROW, ",")
+        if expected is None:
+            expected = len(pos)
+        if len(pos) != expected:
+            what = "agents=" if "agents" in header else "timestep 0 has"
+            raise InputError(
+                f"{src}:{j + 1}: timestep {t} has {len(pos)} positions, expected {expected} "
+                f"({what} {expected})"
+            )
+        rows.append(pos)
+        row_lines.append(j + 1)
+    if not rows:
+        raise InputError(f"{src}:{k + 1}: 'solution=' is followed by no timestep")
+    if expected == 0:
+        raise InputError(f"{src}:{row_lines[0]}: the plan has no agents")
+    plan = MapfPlan(
+        source=src,
+        format="lacam",
+        axis="xy",
+        cells=np.stack(rows),
+        header=header,
+        step_line=np.array(row_lines, dtype=np.int64),
+        agent_line=None,
+        sha256=sha,
+    )
+    _check_lacam_header(plan)
+    return plan
+
+
+def _header_value(header: dict[str, tuple[int, str]], key: str) -> str | None:
+    return header[key][1].strip() if key in header else None
+
+
+def _header_int(src: str, header: dict[str, tuple[int, str]], key: str) -> int | None:
+    if key not in header:
+        return None
+    line, value = header[key]
+    if not _INT.fullmatch(value.strip()) or int(value) < 0:
+        raise InputError(f"{src}:{line}: {key}= must be a non-negative integer, got {value!r}")
+    return int(value)
+
+
+def _check_lacam_header(plan: MapfPlan) -> None:
+    """The header's starts/goals are the first/last timestep and its makespan/soc the plan's."""
+    src, header = plan.source, plan.header
+    for key, t in (("starts", 0), ("goals", plan.steps)):
+        if key not in header:
+            continue
+        line, value = header[key]
+        pos = _positions(src, line, value, _LACAM_ROW, ",")
+        if len(pos) != plan.n:
+            raise InputError(f"{src}:{line}: {key}= has {len(pos)} cells, the plan {plan.n} agents")
+        bad = np.flatnonzero(np.any(pos != plan.cells[t], axis=1))
+        if len(bad):
+            a = int(bad[0])
+            raise InputError(
+                f"{src}:{line}: {key}= gives agent {a} {plan.show(pos[a])}, timestep {t} "
+                f"(line {int(plan.step_line[t])}) has {plan.show(plan.cells[t, a])}"
+            )
+    for key, actual in (("makespan", plan.steps), ("soc", plan.soc)):
+        claimed = _header_int(src, header, key)
+        if claimed is not None and claimed != actual:
+            raise InputError(
+                f"{src}:{header[key][0]}: {key}={claimed}, but the plan's {key} is {actual}"
+                + (" (a truncated file?)" if key == "makespan" else "")
+            )
+
+
+def _read_eecbs(src: str, lines: list[str], scenario: Scenario | None, sha: str) -> MapfPlan:
+    paths: list[np.ndarray] = []
+    agent_lines: list[int] = []
+    for j, line in enumerate(lines):
+        if not line.strip():
+            continue
+        m = _EECBS_AGENT.fullmatch(line)
+        if m is None:
+            raise InputError(
+                f"{src}:{j + 1}: expected 'Agent {len(paths)}: (row,col)->(row,col)->...', "
+                f"got {line.strip()[:40]!r}"
+            )
+        if int(m.group(1)) != len(paths):
+            raise InputError(
+                f"{src}:{j + 1}: expected 'Agent {len(paths)}:', got 'Agent {m.group(1)}:'"
+            )
+        pos = _positions(src, j + 1, m.group(2), _EECBS_ROW, "->")
+        if not len(pos):
+            raise InputError(f"{src}:{j + 1}: agent {len(paths)} has an empty path")
+        paths.append(pos)
+        agent_lines.append(j + 1)
+    axis = _detect_axis(src, paths, agent_lines, scenario)
+    steps = max(len(p) for p in paths)
+    cells = np.empty((steps, len(paths), 2), dtype=np.int64)
+    for a, pos in enumerate(paths):
+        xy = pos[:, ::-1] if axis == "row-col" else pos
+        cells[: len(xy), a] = xy
+        cells[len(xy) :, a] = xy[-1]  # parked at its goal after its path ends
+    return MapfPlan(
+        source=src,
+        format="eecbs",
+        axis=axis,
+        cells=cells,
+        header={},
+        step_line=None,
+        agent_line=np.array(agent_lines, dtype=np.int64),
+        sha256=sha,
+    )
+
+
+def _detect_axis(
+    src: str, paths: list[np.ndarray], agent_lines: list[int], scenario: Scenario | None
+) -> str:
+    """(row, col) or (x, y): the order in which every agent's first cell is its scenario start
+    ((row, col) when both are, or without a scenario: what EECBS writes)."""
+    if scenario is None:
+        return "row-col"
+    n = min(len(paths), len(scenario))
+    firsts = np.array([p[0] for p in paths[:n]], dtype=np.int64).reshape(-1, 2)
+    starts = np.array([a.start for a in scenario.agents[:n]], dtype=np.int64).reshape(-1, 2)
+    bad_rc = np.flatnonzero(np.any(firsts[:, ::-1] != starts, axis=1))
+    bad_xy = np.flatnonzero(np.any(firsts != starts, axis=1))
+    if not len(bad_rc):
+        return "row-col"
+    if not len(bad_xy):
+        return "xy"
+    a = int(max(bad_rc[0], bad_xy[0]))  # the first agent that breaks the order before it
+    fa, fb = (int(v) for v in firsts[a])
+    sx, sy = scenario.agents[a].start
+    raise InputError(
+        f"{src}:{agent_lines[a]}: agent {a} starts at ({fa},{fb}), which is the scenario's "
+        f"start (x, y) = ({sx}, {sy}) (line {scenario.agents[a].line} of {scenario.name}) "
+        f"neither as (row, col) nor as (x, y)"
+        + (f" in the order agents 0-{a - 1} follow" if a else "")
+    )
+
+
+# ----------------------------------------------------------------------------- checks
+
+
+def check_plan(plan: MapfPlan, grid: GridMap, scenario: Scenario | None) -> None:
+    """Cells inside and free, moves of one cell (no corner cutting), agents that move, distinct
+    starts and goals and, with a scenario, its first N agents' starts and goals."""
+    cells = plan.cells
+    x, y = cells[..., 0], cells[..., 1]
+    outside = (x < 0) | (x >= grid.width) | (y < 0) | (y >= grid.height)
+    if outside.any():
+        t, a = _first(outside)
+        raise InputError(
+            f"{plan.where(t, a)}: {plan.at(t, a)}: cell {plan.show(cells[t, a])} is outside "
+            f"the {grid.width} x {grid.height} map {grid.name}"
+        )
+    blocked = ~grid.free[y, x]
+    if blocked.any():
+        t, a = _first(blocked)
+        raise InputError(
+            f"{plan.where(t, a)}: {plan.at(t, a)}: cell {plan.show(cells[t, a])} is a blocked "
+            f"cell of {grid.name}"
+        )
+    step = np.diff(cells, axis=0)
+    jump = np.abs(step).max(axis=2) > 1
+    if jump.any():
+        t, a = _first(jump)
+        raise InputError(
+            f"{plan.where(t + 1, a)}: {plan.at(t + 1, a)}: moves from "
+            f"{plan.show(cells[t, a])} to {plan.show(cells[t + 1, a])}, more than one cell"
+        )
+    diagonal = np.all(step != 0, axis=2)
+    if diagonal.any():
+        ts, As = np.nonzero(diagonal)
+        src = cells[ts, As]
+        dst = cells[ts + 1, As]
+        cut = ~grid.free[src[:, 1], dst[:, 0]] | ~grid.free[dst[:, 1], src[:, 0]]
+        if cut.any():
+            k = int(np.argmax(cut))
+            t, a = int(ts[k]), int(As[k])
+            corner = (dst[k, 0], src[k, 1])  # the two cells the move passes between
+            if grid.free[corner[1], corner[0]]:
+                corner = (src[k, 0], dst[k, 1])
+            raise InputError(
+                f"{plan.where(t + 1, a)}: {plan.at(t + 1, a)}: the diagonal move from "
+                f"{plan.show(cells[t, a])} to {plan.show(cells[t + 1, a])} cuts the corner of "
+                f"the blocked cell {plan.show(corner)}"
+            )
+    still = ~np.any(cells != cells[0][None], axis=(0, 2))
+    if still.any():
+        a = int(np.argmax(still))
+        raise InputError(
+            f"{plan.where(0, a)}: agent {a} never leaves {plan.show(cells[0, a])}: a robot "
+            f"needs a path of positive length"
+        )
+    for label, t in (("start", 0), ("goal", plan.steps)):
+        _, first_of, counts = np.unique(cells[t], axis=0, return_index=True, return_counts=True)
+        if np.any(counts > 1):
+            c = cells[t][first_of[np.argmax(counts > 1)]]
+            same = np.flatnonzero(np.all(cells[t] == c, axis=1))
+            raise InputError(
+                f"{plan.where(t, int(same[1]))}: agents {int(same[0])} and {int(same[1])} have "
+                f"the same {label} {plan.show(c)}"
+            )
+    if scenario is None:
+        return
+    if plan.n > len(scenario):
+        raise InputError(
+            f"{plan.where(0, len(scenario))}: the plan has {plan.n} agents, the scenario "
+            f"{scenario.name} only {len(scenario)}"
+        )
+    agents = list(scenario.agents[: plan.n])
+    check_agents(scenario, agents, grid)
+    for label, t in (("start", 0), ("goal", plan.steps)):
+        want = np.array([getattr(a, label) for a in agents], dtype=np.int64)
+        bad = np.flatnonzero(np.any(cells[t] != want, axis=1))
+        if len(bad):
+            a = int(bad[0])
+            verb = "starts" if label == "start" else "ends"
+            raise InputError(
+                f"{plan.where(t, a)}: agent {a} {verb} at {plan.show(cells[t, a])}, its "
+                f"{label} in {scenario.name} (line {agents[a].line}) is {plan.show(want[a])}"
+            )
+
+
+def _first(mask: np.ndarray) -> tuple[int, int]:
+    """(t, agent) of the first True in timestep order."""
+    t, a = np.unravel_index(int(np.argmax(mask)), mask.shape)
+    return int(t), int(a)
+
+
+# ----------------------------------------------------------------------------- import
+
+
+@dataclass
+class PlanImport:
+    """The instance of a plan and, per robot, the plan's motion along its path: arc length
+    `arcs[k][t]` (metres) at timestep t (the motion is linear in between)."""
+
+    instance: Instance
+    plan: MapfPlan
+    grid: GridMap
+    scenario: Scenario | None
+    arcs: list[np.ndarray]
+    step_seconds: float  # the duration of a timestep the plan's motion is read with
+    seconds: float  # wall-clock import time
+
+    def times(self) -> np.ndarray:
+        return np.arange(self.plan.steps + 1) * self.step_seconds
+
+
+def plan_path(cells: np.ndarray, cell: float) -> tuple[np.ndarray, np.ndarray]:
+    """(polyline, arc length per timestep) of one agent's cells (T + 1, 2): waits dropped,
+    collinear points merged (points where the step changes, reversals included)."""
+    moved = np.r_[True, np.any(cells[1:] != cells[:-1], axis=1)]
+    distinct = cells[moved]
+    index = np.cumsum(moved) - 1  # distinct position of every timestep
+    step = np.diff(distinct, axis=0)
+    length = np.r_[0.0, np.cumsum(np.hypot(step[:, 0], step[:, 1]))] * cell
+    keep = np.r_[True, np.any(step[1:] != step[:-1], axis=1), True]
+    return (distinct[keep] + 0.5) * cell, length[index]
+
+
+def _name(grid: GridMap, plan: MapfPlan, seeded: bool, seed: int) -> str:
+    stem = plan.stem
+    name = stem if stem.startswith(grid.stem) else f"{grid.stem}-{stem}"
+    return name + (f"-s{seed}" if seeded else "")
+
+
+def import_mapf_plan(
+    map_path: str | Path,
+    plan_file: str | Path,
+    scen_path: str | Path | None = None,
+    cell: float = 1.0,
+    radius: Range = 0.3,
+    vmax: Range = 1.0,
+    amax: Range = 1.0,
+    seed: int = 1,
+) -> PlanImport:
+    """Build the instance of a discrete plan on a MovingAI map (module docstring).
+
+    `radius`, `vmax`, `amax`: a value or a (lo, hi) range drawn per robot with the seed, as
+    `import movingai` draws them. Bad files raise `InputError`, bad parameters `UsageError`.
+    """
+    t0 = time.perf_counter()
+    if not (isinstance(cell, int | float) and math.isfinite(cell) and cell > 0):
+        raise UsageError(f"import mapf-plan: --cell must be > 0, got {cell!r}")
+    cell = float(cell)
+    for what, value in (("radius", radius), ("vmax", vmax), ("amax", amax)):
+        lo, hi = (value, value) if isinstance(value, int | float) else tuple(value)
+        if not (math.isfinite(lo) and math.isfinite(hi) and 0 < lo <= hi):
+            raise UsageError(f"import mapf-plan: --{what} must be > 0 (or a range 0 < LO <= HI)")
+    r_hi = radius if isinstance(radius, int | float) else max(radius)
+    if r_hi > cell / 2 + 1e-12:
+        raise UsageError(
+            f"import mapf-plan: --radius {r_hi:g} m does not fit: robots in neighbouring cells "
+            f"are only cell = {cell:g} m apart (radius <= cell/2 = {cell / 2:g} m)"
+        )
+    grid = read_map(map_path)
+    scenario = read_scenario(scen_path) if scen_path is not None else None
+    plan = read_plan(plan_file, scenario)
+    _check_map_name(plan, grid)
+    check_plan(plan, grid, scenario)
+
+    n = plan.n
+    radii = _draw(radius, n, seed, "radius")
+    vmaxs = _draw(vmax, n, seed, "vmax")
+    amaxs = _draw(amax, n, seed, "amax")
+    robots, arcs = [], []
+    for k in range(n):
+        points, arc = plan_path(plan.cells[:, k], cell)
+        robot = Robot(f"a{k}", float(radii[k]), float(vmaxs[k]), float(amaxs[k]), points)
+        arcs.append(arc * (robot.length / arc[-1]))  # the same rounding as the path's length
+        robots.append(robot)
+    seeded = any(_is_range(v) for v in (radius, vmax, amax))
+    moves = np.abs(np.diff(plan.cells, axis=0)).sum(axis=2)
+    meta: dict[str, Any] = {
+        "family": "mapf-plan",
+        "map": grid.name,
+        "plan": plan.name,
+        "plan_format": plan.format,
+        "plan_axis": plan.axis,
+        "plan_sha256": plan.sha256,
+        "scenario": scenario.name if scenario is not None else None,
+        "solver": plan.solver,
+        "agents": n,
+        "makespan": plan.makespan,
+        "soc": plan.soc,
+        "steps": plan.steps,
+        "moves": {
+            "orthogonal": int(np.sum(moves == 1)),
+            "diagonal": int(np.sum(moves == 2)),
+            "waits": int(np.sum(moves == 0)),
+        },
+        "cell": cell,
+        "radius": _meta_value(radius),
+        "vmax": _meta_value(vmax),
+        "amax": _meta_value(amax),
+        "seed": int(seed),
+        "map_size": [grid.width, grid.height],
+        "y_axis": "down",
+    }
+    instance = Instance(
+        name=_name(grid, plan, seeded, seed),
+        robots=tuple(robots),
+        meta=meta,
+        obstacles=blocked_polygons(grid.free, cell),
+        grid=GridSpace(cell, grid.free),
+    )
+    instance.check_obstacles(plan.source)
+    return PlanImport(
+        instance=instance,
+        plan=plan,
+        grid=grid,
+        scenario=scenario,
+        arcs=arcs,
+        step_seconds=cell / float(np.min(vmaxs)),
+        seconds=time.perf_counter() - t0,
+    )
+
+
+def _check_map_name(plan: MapfPlan, grid: GridMap) -> None:
+    named = _header_value(plan.header, "map_file")
+    if named and Path(named).name != grid.name:
+        print(
+            f"stsf: import mapf-plan: warning: {plan.source}:{plan.header['map_file'][0]}: the "
+            f"plan is for map_file={named}, MAP is {grid.name}",
+            file=sys.stderr,
+        )
+
+
+# ----------------------------------------------------------------------------- execution
+
+
+@dataclass
+class PlanExecution:
+    """The plan executed by the toolkit (`result`), or why its orders cannot be kept."""
+
+    problem: Problem
+    orders: Orders | None
+    result: PlanResult | None
+    cycle: list[int] = field(default_factory=list)  # robots whose orders close a cycle
+    reason: str = ""  # one line when there is no result
+
+    @property
+    def ok(self) -> bool:
+        return self.result is not None
+
+
+def execute_plan(
+    imported: PlanImport, slice_factor: float | None = DEFAULT_SLICE_FACTOR
+) -> PlanExecution:
+    """The plan's order at every box, each robot as early as those orders and its vmax/amax
+    allow (the earliest ideal schedule of the orders, realized): MAPF-POST on the toolkit's
+    timing model. The plan's motion is read with one timestep per cell/vmax seconds (only its
+    orders matter). No result when the box model cannot keep the orders; the reason names
+    the robots."""
+    t0 = time.perf_counter()
+    instance = imported.instance
+    ids = [r.id for r in instance.robots]
+    problem = Problem.build(instance, slice_factor=slice_factor)
+    try:
+        model = DisjunctiveModel.build(problem, horizon=None, tie_boxes=True)
+    except ProvenInfeasible as exc:
+        return PlanExecution(problem, None, None, reason=str(exc))
+    times = imported.times()
+    entry, exit_ = passage_times(problem.conflicts, [times] * instance.n, imported.arcs)
+    orders = orders_from_windows(model, entry, exit_)
+    if not orders.realisable:
+        return PlanExecution(problem, orders, None, reason=_refusal(problem, orders, imported))
+    schedule = earliest_schedule(model, orders.direction)
+    if schedule is None:
+        boxes = order_cycle(model, orders.direction)
+        pairs = np.unique(problem.conflicts.robot[boxes], axis=0) if len(boxes) else []
+        cycle = sorted({int(r) for pair in pairs for r in pair})
+        names = ", ".join(f"{ids[i]}-{ids[j]}" for i, j in pairs[:5])
+        more = f", ... ({len(pairs)} pairs)" if len(pairs) > 5 else ""
+        reason = (
+            f"the plan's orders close a cycle through {len(cycle)} robots: {names}{more}"
+            if len(pairs)
+            else "the earliest schedule of the plan's orders breaks a box (internal error)"
+        )
+        return PlanExecution(problem, orders, None, cycle=cycle, reason=reason)
+    trajectories = problem.realize(schedule)
+    seconds = time.perf_counter() - t0
+    i_first = orders.direction == 0
+    stats: dict[str, Any] = {
+        "plan_makespan": imported.plan.makespan,
+        "plan_soc": imported.plan.soc,
+        "plan_seconds": imported.plan.makespan * imported.step_seconds,
+        "ordered_boxes": int(len(i_first)),
+        "refused_boxes": 0,
+        "refused_pairs": 0,
+        "tie_groups": model.stats["tie_groups"],
+        "forced_by_flags": model.stats["forced_by_flags"],
+        "slice_factor": problem.conflicts.slice_factor,
+        "static_lb": instance.static_lower_bound(),
+        **problem.stats(),
+    }
+    result = PlanResult(
+        Status.FEASIBLE,
+        Termination.CONVERGED,
+        trajectories=trajectories,
+        computation_time=seconds,
+        stats=stats,
+        schedule=schedule,
+    )
+    return PlanExecution(problem, orders, result)
+
+
+def _refusal(problem: Problem, orders: Orders, imported: PlanImport, shown: int = 5) -> str:
+    ids = [r.id for r in imported.instance.robots]
+    pairs = orders.refused_pairs(problem.conflicts)
+    parts = []
+    for i, j, b in pairs[:shown]:
+        why = REASONS[int(orders.refused[b])]
+        if why == "together":
+            t0, t1 = (v / imported.step_seconds for v in orders.overlap(b))
+            parts.append(f"{ids[i]}-{ids[j]} (both inside one box at steps {t0:.2f}-{t1:.2f})")
+        elif why == "split":
+            parts.append(f"{ids[i]}-{ids[j]} (one conflict passed in both orders)")
+        else:
+            parts.append(f"{ids[i]}-{ids[j]} (an order the start/goal flags forbid)")
+    more = f", ... ({len(pairs)} pairs)" if len(pairs) > shown else ""
+    counts = orders.counts()
+    return (
+        f"the box model cannot keep the plan's order for {len(pairs)} robot pairs "
+        f"({counts['boxes'] - counts['ordered']} of {counts['boxes']} boxes: synchronised "
+        f"following or rotations): {', '.join(parts)}{more}"
+    )
+
+
+# ----------------------------------------------------------------------------- command line
+
+
+def add_import_kind(kinds: Any) -> None:
+    """Add `mapf-plan` to the subparsers of `stsf import` (`kinds`)."""
+    from stsf.benchmarks.argtypes import positive_float
+
+    p = kinds.add_parser(
+        "mapf-plan",
+        help="a discrete MAPF plan (LaCAM result.txt, EECBS/MAPF-LNS2 paths) on a MovingAI map",
+        description="Build an stsf-instance/1 whose paths are a discrete MAPF plan's (waits "
+        "dropped, collinear points merged); --solution also writes the plan executed by the "
+        "toolkit (its order at every conflict kept, each robot as early as it can, verified).",
+    )
+    p.add_argument("map", metavar="MAP", help="the .map file")
+    p.add_argument("plan", metavar="PLAN", help="the plan (LaCAM result.txt or EECBS paths)")
+    p.add_argument(
+        "--scen", metavar="FILE", help="scenario: checks starts and goals, EECBS axis order"
+    )
+    p.add_argument("-o", "--output", metavar="FILE", help="instance file (default: stdout)")
+    p.add_argument(
+        "--solution", metavar="SOL", help="also write the executed plan (stsf-solution/1)"
+    )
+    p.add_argument("--cell", type=positive_float, default=1.0, metavar="M", help="cell size (m)")
+    for flag, default, unit in (("radius", 0.3, "m"), ("vmax", 1.0, "m/s"), ("amax", 1.0, "m/s^2")):
+        p.add_argument(
+            f"--{flag}",
+            type=value_or_range,
+            default=default,
+            metavar="V|LO:HI",
+            help=f"robot {flag} in {unit} (default {default}); LO:HI draws it per robot",
+        )
+    p.add_argument("--seed", "-s", type=int, default=1, metavar="S", help="seed of LO:HI draws")
+    p.add_argument(
+        "--slice-factor",
+        type=positive_float,
+        default=DEFAULT_SLICE_FACTOR,
+        metavar="F",
+        help="box length / (r_i + r_j) of the conflict model for --solution "
+        f"(default {DEFAULT_SLICE_FACTOR}; finer boxes keep more synchronised following)",
+    )
+    p.set_defaults(func=cmd_import_mapf_plan)
+
+
+def cmd_import_mapf_plan(args: argparse.Namespace) -> int:
+    """Exit 0 with the instance (and solution) written; 2 bad input (nothing written); 3 the
+    plan's orders cannot be kept (the instance is written, no solution); 1 the executed plan
+    failed verification (internal error; the instance is written)."""
+    from stsf.planners.verify import verify
+
+    for target in (args.output, args.solution):
+        if target and target != "-" and Path(target).is_dir():
+            raise UsageError(f"{target}: is a directory")
+    if args.solution == "-" and (args.output or "-") == "-":
+        raise UsageError("import mapf-plan: --solution - needs -o FILE (both cannot go to stdout)")
+    imported = import_mapf_plan(
+        args.map,
+        args.plan,
+        args.scen,
+        cell=args.cell,
+        radius=args.radius,
+        vmax=args.vmax,
+        amax=args.amax,
+        seed=args.seed,
+    )
+    instance = imported.instance
+    data = instance.to_dict()
+    Instance.from_dict(data, f"<import of {args.plan}>")  # what is written loads as it is
+    execution = execute_plan(imported, args.slice_factor) if args.solution else None
+    write_json(data, args.output or "-")
+    plan = imported.plan
+    summary = (
+        f"{'wrote ' + args.output + ': ' if args.output and args.output != '-' else ''}"
+        f"{instance.name}, {instance.n} robots, {len(instance.obstacles)} obstacles, "
+        f"{plan.format} plan makespan {plan.makespan} steps (soc {plan.soc})"
+    )
+    code = 0
+    if execution is not None:
+        if execution.result is None:
+            print(
+                f"stsf: import mapf-plan: {instance.name}: {execution.reason}; no solution written",
+                file=sys.stderr,
+            )
+            code = 3
+        else:
+            solution = execution.result.to_solution(instance, PLANNER_NAME)
+            report = verify(instance, solution)
+            if not report.valid:
+                print(
+                    f"stsf: import mapf-plan: the executed plan failed verification: "
+                    f"{report.errors[0]}",
+                    file=sys.stderr,
+                )
+                code = 1
+            else:
+                solution.save(args.solution)
+                summary += (
+                    f", executed R_A {solution.actuation_time:.6g} s "
+                    f"(R_C {solution.computation_time:.3g} s; plan "
+                    f"{plan.makespan * imported.step_seconds:.6g} s at {imported.step_seconds:g} "
+                    f"s/step)"
+                )
+    print(f"{summary}, {imported.seconds:.2f} s", file=sys.stderr)
+    return code
+
+
+__all__ = [
+    "FORMATS",
+    "MapfPlan",
+    "PlanExecution",
+    "PlanImport",
+    "add_import_kind",
+    "check_plan",
+    "execute_plan",
+    "import_mapf_plan",
+    "plan_path",
+    "read_plan",
+]
