@@ -175,6 +175,7 @@ class LNSPlanner(Planner):
         pts = PTS(problem)
         evolution = _Evolution(problem, pts)
         start_schedule = evolution.start()  # stsf-1's plan, and the evolution's PTS state
+        stats["start"] = evolution.started
         if start_schedule is None:  # the initial ordering needs repairs: stsf-1 does them
             start = STSFSingle().solve(problem, clock)
             if not start.status.has_plan or start.schedule is None:
@@ -455,10 +456,23 @@ class _Evolution:
         self.alive = True
         self.halt = ""
         self.repairs = 0
+        self.started = ""
 
     def start(self) -> list[np.ndarray] | None:
-        """PTS on the initial ordering (stsf-1's plan); None if it needs repairs."""
-        if not self.pts.run(self.order).ok:
+        """PTS on the initial ordering (stsf-1's plan) or, when the instance names the order its
+        paths were routed in (`Instance.priority_order`) and PTS does better in that one, on
+        it; None if neither schedules without repairs."""
+        self.started = "initial ordering"
+        ok = self.pts.run(self.order).ok
+        hint = self.problem.instance.priority_order()
+        if hint is not None and hint != self.order:
+            other = PTS(self.problem)
+            outcome = other.run(hint)
+            if outcome.ok and (not ok or outcome.makespan < self.pts.arrival.max()):
+                self.pts, self.order, ok = other, hint, True
+                self.seen.add(tuple(hint))
+                self.started = "priority order of the instance"
+        if not ok:
             return self._stop("initial ordering unschedulable")
         return self.pts.schedules()
 

@@ -2,16 +2,28 @@
 for planners that re-route robots. Builds on the hub (`stsf.planners`) and nothing above it.
 
 - `grid`: the map as a graph (8-connected A* without corner cutting, endpoint contacts);
+- `spacetime`: earliest-arrival routes among other robots' timed routes (SIPP on the grid);
+- `congestion`: prioritized space-time routing of all robots (the `congestion` path mode);
 - `planning`: a path for every agent in one of the path modes (`plan_paths`, `MODES`);
 - `repair`: re-routing until the precedence graph of the paths is acyclic.
 """
 
+from .congestion import DEFAULT_ROUNDS
 from .grid import Endpoints, GridPlanner, path_length
-from .planning import DEFAULT_REPAIR_ROUNDS, MODES, GridPaths, Unreachable, plan_paths
+from .planning import (
+    DEFAULT_MODE,
+    DEFAULT_REPAIR_ROUNDS,
+    MODES,
+    GridPaths,
+    Unreachable,
+    plan_paths,
+)
 from .repair import cycle_agents, cycle_components, precedence_edges
 
 __all__ = [
+    "DEFAULT_MODE",
     "DEFAULT_REPAIR_ROUNDS",
+    "DEFAULT_ROUNDS",
     "MODES",
     "Endpoints",
     "GridPaths",

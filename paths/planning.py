@@ -1,5 +1,8 @@
 """Paths for every agent of a map instance: the path modes of `stsf import movingai`.
 
+- `congestion` (the default): prioritized space-time routing (`congestion`), each robot's
+  route the earliest among the timed routes of the robots before it, endpoint rules that keep
+  the precedence graph acyclic, a few rounds in new orders; then cycle repair.
 - `shortest`: plain A* (`grid.GridPlanner.search`).
 - `avoid-endpoints`: every agent's path avoids the other agents' start and goal cells (and moves
   that pass close enough to one that a robot parked there would touch the path) wherever another
@@ -13,10 +16,14 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from .grid import GridPlanner, path_length
-from .repair import RepairState, cycle_agents, repair_cycles
+from stsf.planners.precedence import PrecedenceGraph
 
-MODES = ("avoid-endpoints", "shortest")
+from .congestion import DEFAULT_ROUNDS, CongestionRoutes, congestion_routes
+from .grid import GridPlanner, path_length
+from .repair import RepairState, cycle_agents, precedence_edges, repair_cycles
+
+MODES = ("congestion", "avoid-endpoints", "shortest")
+DEFAULT_MODE = "congestion"
 DEFAULT_REPAIR_ROUNDS = 20
 
 
@@ -32,6 +39,7 @@ class GridPaths:
     repair_rounds: int  # rounds of cycle repair used
     cycle: list[int]  # agents still on a cycle of the precedence graph (sorted)
     rerouted: list[int] = field(default_factory=list)  # agents re-routed by the repair (sorted)
+    congestion: CongestionRoutes | None = None  # the space-time routing (mode congestion)
 
 
 class Unreachable(ValueError):
@@ -47,16 +55,22 @@ def plan_paths(
     starts: np.ndarray,
     goals: np.ndarray,
     radii: np.ndarray,
-    mode: str = "avoid-endpoints",
+    mode: str = DEFAULT_MODE,
     repair_rounds: int = DEFAULT_REPAIR_ROUNDS,
+    vmax: np.ndarray | None = None,
+    amax: np.ndarray | None = None,
+    rounds: int = DEFAULT_ROUNDS,
 ) -> GridPaths:
-    """Plan a path for every agent (flat start/goal cell indices, radii in metres)."""
+    """Plan a path for every agent (flat start/goal cell indices; radii in metres, vmax and
+    amax per agent, default 1; `rounds` of congestion routing)."""
     if mode not in MODES:
         raise ValueError(f"unknown path mode {mode!r} (modes: {', '.join(MODES)})")
     starts = np.asarray(starts, dtype=np.int64)
     goals = np.asarray(goals, dtype=np.int64)
     radii = np.asarray(radii, dtype=float)
     n = len(starts)
+    vmax = np.ones(n) if vmax is None else np.asarray(vmax, dtype=float)
+    amax = np.ones(n) if amax is None else np.asarray(amax, dtype=float)
     shortest_cells = []
     for a in range(n):
         cells = planner.search(starts[a], goals[a])[0]
@@ -72,9 +86,34 @@ def plan_paths(
 
     state = RepairState(planner, starts, goals, radii)
     for a in range(n):
-        state.set_path(a, planner.search(starts[a], goals[a], a, radii[a], state.endpoints)[0])
+        cells = planner.search(starts[a], goals[a], a, radii[a], state.endpoints)[0]
+        state.set_path(a, cells)
     first = list(state.cells)
-    rounds, comps = repair_cycles(state, repair_rounds)
+    used, comps = repair_cycles(state, repair_rounds)
+    routes = None
+    if mode == "congestion":
+        graph = PrecedenceGraph.from_edges(n, precedence_edges(state.points, radii))
+        routes = congestion_routes(
+            planner,
+            starts,
+            goals,
+            radii,
+            vmax,
+            vmax / amax,
+            shortest_cells,
+            state.cells,
+            graph,
+            rounds,
+        )
+        fallback = list(state.cells)
+        for a in range(n):
+            if routes.cells[a] is not fallback[a]:
+                state.set_path(a, routes.cells[a])
+        first = list(state.cells)
+        more, comps = repair_cycles(state, repair_rounds)
+        used += more
     cycle = sorted(a for comp in comps for a in comp)
     rerouted = [a for a in range(n) if first[a] is not state.cells[a]]
-    return GridPaths(state.cells, state.points, state.lengths, shortest, rounds, cycle, rerouted)
+    return GridPaths(
+        state.cells, state.points, state.lengths, shortest, used, cycle, rerouted, routes
+    )

@@ -121,6 +121,19 @@ class Instance:
         paths; a planner that re-routes can go below it by taking shorter paths)."""
         return max(r.min_travel_time() for r in self.robots)
 
+    def priority_order(self) -> list[int] | None:
+        """The robot indices in the order of `meta["priority"]` (robot ids, highest priority
+        first: the order a path planner routed the robots in, so that each path avoids the
+        ones before it), or None if the instance has none or it is not a permutation."""
+        ids = self.meta.get("priority")
+        if not isinstance(ids, list) or len(ids) != self.n:
+            return None
+        try:
+            order = [self.index_of(str(i)) for i in ids]
+        except KeyError:
+            return None
+        return order if len(set(order)) == self.n else None
+
     def with_paths(self, paths: Mapping[int, np.ndarray]) -> Instance:
         """The same instance with the paths of some robots (by index) replaced."""
         robots = list(self.robots)

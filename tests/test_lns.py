@@ -130,11 +130,13 @@ def test_the_order_bound_is_a_bound(family):
 
 def test_the_order_bound_proves_head_on_meetings_on_a_map():
     """Two robots meeting head-on in a one-lane street: one waits for the other to clear it,
-    whichever goes first; the bound sees it pair by pair (the static bound cannot)."""
+    whichever goes first; the bound sees it pair by pair (the static bound cannot). The
+    endpoint-avoiding paths have such meetings (congestion-aware ones route round them)."""
     imported = import_movingai(
         vendored_map("warehouse-10-20-10-2-1"),
         vendored_map("warehouse-10-20-10-2-1-random-1.scen"),
         agents=30,
+        paths="avoid-endpoints",
     )
     inst = imported.instance
     _, model, plan = _model_and_plan(inst)

@@ -44,7 +44,7 @@ def test_a_map_sweep_row_records_map_and_paths_and_holds_a_verified_plan(tmp_pat
     assert len(rows) == 2
     for row in rows:
         assert row["family"] == "movingai" and row["n_robots"] == 8 and row["seed"] == 1
-        assert row["map"] == f"{WAREHOUSE}.map" and row["paths"] == "avoid-endpoints"
+        assert row["map"] == f"{WAREHOUSE}.map" and row["paths"] == "congestion"
         assert row["valid"] is True and row["status"] == "feasible"
         assert row["instance"] == f"{WAREHOUSE}-random-1-a8-s1"  # a seeded shuffle
     # The CSV and its JSONL twin agree (empty map cells of other rows read back as None).
@@ -62,7 +62,7 @@ def test_a_map_sweep_row_records_map_and_paths_and_holds_a_verified_plan(tmp_pat
 def test_jobs_embed_the_instance_so_workers_need_no_map_files(tmp_path, monkeypatch):
     job = build_jobs(_spec(planners=["sequential"]))[0]
     assert "document" in job.source and "file" not in job.source
-    assert job.map == f"{WAREHOUSE}.map" and job.paths == "avoid-endpoints"
+    assert job.map == f"{WAREHOUSE}.map" and job.paths == "congestion"
     shipped = Job.from_dict(json.loads(json.dumps(job.to_dict())))
     monkeypatch.chdir(tmp_path)  # nowhere near the map files
     instance = shipped.load_instance()
@@ -117,7 +117,7 @@ def test_file_instances_of_maps_record_map_and_paths(tmp_path):
     rows = run_sweep(
         SweepSpec(planners=["sequential"], instances=folder, time_limit=10), None, progress=False
     )
-    assert rows[0]["map"] == "empty-16-16.map" and rows[0]["paths"] == "avoid-endpoints"
+    assert rows[0]["map"] == "empty-16-16.map" and rows[0]["paths"] == "congestion"
     assert rows[0]["family"] == "movingai" and rows[0]["valid"]
 
 

@@ -119,7 +119,9 @@ def test_import_writes_an_instance_to_stdout(capsys):
     assert meta["family"] == "movingai"
     assert meta["map"] == "room-32-32-4.map"
     assert meta["scenario"] == "room-32-32-4-random-1.scen"
-    assert meta["agents"] == 20 and meta["seed"] == 1 and meta["paths"] == "avoid-endpoints"
+    assert meta["agents"] == 20 and meta["seed"] == 1 and meta["paths"] == "congestion"
+    assert meta["path_rounds"] >= 1 and 1 <= meta["path_round_kept"] <= meta["path_rounds"]
+    assert sorted(meta["priority"]) == sorted(r["id"] for r in data["robots"])
     assert meta["cell"] == 1.0 and meta["y_axis"] == "down"
     assert meta["cycle_robots"] == [] and isinstance(meta["repair_rounds"], int)
     assert (meta["radius"], meta["vmax"], meta["amax"]) == (0.3, 1.0, 1.0)
@@ -245,9 +247,9 @@ def test_python_api_result():
 
 def test_repair_breaks_a_cycle_that_avoiding_leaves():
     args = (vendored_map("room-32-32-4"), vendored_map("room-32-32-4-random-2.scen"))
-    plain = import_movingai(*args, agents=50, repair_rounds=0)
+    plain = import_movingai(*args, agents=50, repair_rounds=0, paths="avoid-endpoints")
     assert plain.cycle_robots and plain.instance.meta["sequentially_feasible"] is False
-    repaired = import_movingai(*args, agents=50)
+    repaired = import_movingai(*args, agents=50, paths="avoid-endpoints")
     assert repaired.cycle_robots == [] and repaired.repair_rounds >= 1
     assert repaired.instance.meta["rerouted_robots"]
     robots = repaired.instance.robots

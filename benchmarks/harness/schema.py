@@ -14,7 +14,7 @@ COLUMNS: tuple[str, ...] = (
     "n_robots",
     "seed",
     "map",  # MovingAI map file name of a map instance (instance meta "map"), else empty
-    "paths",  # path mode of a map instance: avoid-endpoints | shortest (meta "paths"), else empty
+    "paths",  # path mode of a map instance: congestion | avoid-endpoints | shortest (meta "paths")
     "planner",  # registry name
     "options",  # JSON object of the planner's constructor options
     "status",  # optimal | feasible | infeasible | no_solution | timeout | error

@@ -88,7 +88,7 @@ class SweepSpec:
     planner). It goes into the rows' `options`, so runs that differ by rule have their own rows.
 
     The family `movingai` imports a MovingAI map per (robots, seed) instead of generating, with
-    `params` map=FILE (required), scen=FILE, paths=avoid-endpoints|shortest, radius, vmax, amax
+    `params` map=FILE (required), scen=FILE, paths=congestion|avoid-endpoints|shortest, radius, vmax, amax
     (a value or "LO:HI"), cell and repair_rounds; see `movingai_instance` for what a seed means.
     """
 
@@ -203,7 +203,17 @@ def _generated_instances(spec: SweepSpec) -> list[_Prepared]:
 
 MAP_FAMILY = "movingai"
 # --param keys of the movingai family: import_movingai's parameters (scen = scen_path).
-MAP_PARAMS = ("map", "scen", "paths", "radius", "vmax", "amax", "cell", "repair_rounds")
+MAP_PARAMS = (
+    "map",
+    "scen",
+    "paths",
+    "radius",
+    "vmax",
+    "amax",
+    "cell",
+    "repair_rounds",
+    "path_rounds",
+)
 SEED_FIELD = "{seed}"  # in a scen path: the seed picks the scenario file
 
 
@@ -248,7 +258,7 @@ def _map_params(params: Mapping[str, Any]) -> dict[str, Any]:
                     value = float(value)
             elif key == "cell":
                 value = float(value)
-            elif key == "repair_rounds":
+            elif key in ("repair_rounds", "path_rounds"):
                 value = int(value)
             elif key == "paths":
                 value = str(value)
@@ -791,7 +801,7 @@ BENCH_DESCRIPTION = f"""\
 Run every planner on every instance; re-running the command resumes.
 
 Map instances: --family {MAP_FAMILY} --param map=FILE [--param scen=FILE]
-[--param paths=avoid-endpoints|shortest] [--param radius=R|LO:HI] [--param vmax=..]
+[--param paths=congestion|avoid-endpoints|shortest] [--param radius=R|LO:HI] [--param vmax=..]
 [--param amax=..] [--param cell=M] --robots N,M --seeds K imports a MovingAI map for every
 robot count N and seed s (FILE: a path, or the name of a map vendored with the benchmarks,
 e.g. warehouse-10-20-10-2-1). Seeds: with a scenario, seed s takes the first N agents after

@@ -6,10 +6,12 @@ the map file is drawn (`meta.y_axis = "down"`, for plots). Blocked cells become 
 obstacles: the row runs of blocked cells as rectangles, merged by `shapely.union_all` and split
 into polygons. Robots `a0, a1, ...` follow the agents of the scenario (its first N agents, or N
 of them after a seeded shuffle) or, without a scenario, N seeded random pairs of free cells (all
-2N cells distinct, each goal reachable from its start). Paths come from `gridpaths.plan_paths`:
-8-connected A* without corner cutting, collinear points merged; `avoid-endpoints` (the default)
-keeps off the other agents' starts and goals where it can and repairs precedence cycles by
-re-routing, `shortest` is plain A*.
+2N cells distinct, each goal reachable from its start). Paths come from `stsf.paths.plan_paths`:
+8-connected moves without corner cutting, collinear points merged; `congestion` (the default)
+routes the robots one after another through space and time around the ones before it,
+`avoid-endpoints` keeps off the other agents' starts and goals where it can, both repair
+precedence cycles by re-routing; `shortest` is plain A*. The instance carries the map as its
+free-space field `grid`, so that planners may re-route robots.
 
 A path through cell centres keeps exactly cell/2 from the blocked cells, so a radius above
 cell/2 cannot fit and is refused. Everything is deterministic given the seed.
@@ -29,7 +31,15 @@ import numpy as np
 import shapely
 
 from stsf.benchmarks.errors import UsageError
-from stsf.paths import DEFAULT_REPAIR_ROUNDS, MODES, GridPaths, GridPlanner, plan_paths
+from stsf.paths import (
+    DEFAULT_MODE,
+    DEFAULT_REPAIR_ROUNDS,
+    DEFAULT_ROUNDS,
+    MODES,
+    GridPaths,
+    GridPlanner,
+    plan_paths,
+)
 from stsf.planners.instance import InputError, Instance, Robot, write_json
 from stsf.planners.workspace import GridSpace
 
@@ -165,9 +175,21 @@ def _name(grid: GridMap, scenario: Scenario | None, n: int, seed: int, seeded: b
         name = f"{base}-a{n}"
     if seeded:
         name += f"-s{seed}"
-    if mode != "avoid-endpoints":
+    if mode != DEFAULT_MODE:
         name += f"-{mode}"
     return name
+
+
+def _route_meta(result: GridPaths) -> dict[str, int | float]:
+    """What the congestion routing did: its rounds, the round kept and its fallbacks."""
+    routes = result.congestion
+    if routes is None:
+        return {}
+    return {
+        "path_rounds": routes.rounds,
+        "path_round_kept": routes.best_round + 1,
+        "path_fallbacks": routes.relaxed,
+    }
 
 
 def import_movingai(
@@ -175,13 +197,14 @@ def import_movingai(
     scen_path: str | Path | None = None,
     agents: int | None = None,
     seed: int = 1,
-    paths: str = "avoid-endpoints",
+    paths: str = DEFAULT_MODE,
     cell: float = 1.0,
     radius: Range = 0.3,
     vmax: Range = 1.0,
     amax: Range = 1.0,
     shuffle: bool = False,
     repair_rounds: int = DEFAULT_REPAIR_ROUNDS,
+    path_rounds: int = DEFAULT_ROUNDS,
 ) -> MapImport:
     """Build an instance from a MovingAI map and, optionally, a scenario.
 
@@ -202,6 +225,8 @@ def import_movingai(
         raise UsageError(f"import movingai: --cell must be > 0, got {cell!r}")
     if int(repair_rounds) != repair_rounds or repair_rounds < 0:
         raise UsageError(f"import movingai: --repair-rounds must be >= 0, got {repair_rounds!r}")
+    if int(path_rounds) != path_rounds or path_rounds < 1:
+        raise UsageError(f"import movingai: --path-rounds must be >= 1, got {path_rounds!r}")
     cell = float(cell)
     r_lo, r_hi = _check_range(radius, "radius")
     if r_hi > cell / 2 + 1e-12:
@@ -232,7 +257,9 @@ def import_movingai(
     radii = _draw(radius, n, seed, "radius")
     vmaxs = _draw(vmax, n, seed, "vmax")
     amaxs = _draw(amax, n, seed, "amax")
-    result = plan_paths(planner, starts, goals, radii, paths, int(repair_rounds))
+    result = plan_paths(
+        planner, starts, goals, radii, paths, int(repair_rounds), vmaxs, amaxs, int(path_rounds)
+    )
     ids = [f"a{k}" for k in range(n)]
     robots = tuple(
         Robot(ids[k], float(radii[k]), float(vmaxs[k]), float(amaxs[k]), result.points[k])
@@ -240,6 +267,7 @@ def import_movingai(
     )
     seeded = scenario is None or shuffle or any(_is_range(v) for v in (radius, vmax, amax))
     cycle_robots = [ids[k] for k in result.cycle]
+    routed = result.congestion
     meta = {
         "family": "movingai",
         "map": grid.name,
@@ -248,6 +276,7 @@ def import_movingai(
         "seed": int(seed),
         "shuffle": bool(shuffle) and scenario is not None,
         "paths": paths,
+        **_route_meta(result),
         "cell": cell,
         "radius": _meta_value(radius),
         "vmax": _meta_value(vmax),
@@ -260,6 +289,8 @@ def import_movingai(
         "map_size": [grid.width, grid.height],
         "y_axis": "down",
     }
+    if routed is not None:  # the order the paths were routed in: a priority hint for planners
+        meta["priority"] = [ids[k] for k in routed.order.tolist()]
     instance = Instance(
         name=_name(grid, scenario, n, seed, seeded, paths),
         robots=robots,
@@ -320,7 +351,19 @@ def add_command(sub) -> None:
         action="store_true",
         help="take N agents of the scenario after a seeded shuffle",
     )
-    p.add_argument("--paths", choices=MODES, default="avoid-endpoints", help="path mode")
+    p.add_argument(
+        "--paths",
+        choices=MODES,
+        default=DEFAULT_MODE,
+        help=f"path mode (default {DEFAULT_MODE}: space-time routing around the other robots)",
+    )
+    p.add_argument(
+        "--path-rounds",
+        type=int,
+        default=DEFAULT_ROUNDS,
+        metavar="K",
+        help=f"rounds of congestion routing, each in a new order (default {DEFAULT_ROUNDS})",
+    )
     p.add_argument("--cell", type=positive_float, default=1.0, metavar="M", help="cell size (m)")
     for flag, default, unit in (("radius", 0.3, "m"), ("vmax", 1.0, "m/s"), ("amax", 1.0, "m/s^2")):
         p.add_argument(
@@ -339,6 +382,9 @@ def add_command(sub) -> None:
     )
     p.add_argument("-o", "--output", metavar="FILE", help="output file (default: stdout)")
     p.set_defaults(func=cmd_import_movingai)
+    from .mapfplan import add_import_kind
+
+    add_import_kind(kinds)
 
 
 def cmd_import_movingai(args: argparse.Namespace) -> int:
@@ -358,6 +404,7 @@ def cmd_import_movingai(args: argparse.Namespace) -> int:
         amax=args.amax,
         shuffle=args.shuffle,
         repair_rounds=args.repair_rounds,
+        path_rounds=args.path_rounds,
     )
     instance = result.instance
     data = instance.to_dict()

@@ -1,0 +1,169 @@
+"""Congestion-aware paths: prioritized space-time routing, the default path mode of map imports.
+
+A path is chosen for what it costs in time among the others, not for its length alone: the
+robots are routed one after another in a priority order, each by the earliest-arrival search of
+`spacetime` against the timed routes of the robots before it. A route that would meet another
+robot head-on in a one-lane aisle, cross a busy junction at the wrong moment or queue behind a
+stream is late in that search, so it goes round: contraflow and vertex load are paid in the
+currency the schedule pays them in, seconds of waiting, and only where the robots really meet
+(a lane used both ways at different times is fine). Unplanned robots hold their start cells
+for the time they need to leave (h + tau + one move).
+
+Endpoint rules keep the precedence graph of the paths acyclic (DESIGN §7), so the instance stays
+sequentially feasible: a robot never passes the start of a robot below it in the order (that one
+would have to leave first) nor the goal of a robot above it (that one would have to wait for
+it); it may pass the starts of robots above it (gone already) and the goals of robots below it
+(they arrive later). The order is a topological order of the precedence graph of `fallback`
+paths (the `avoid-endpoints` ones, repaired: each touches the fewest endpoints it can), so every
+robot's fallback path keeps the rules and some route always exists; a robot that finds no
+route in time keeps its fallback path. Where a robot's search fails under the rules, its
+fallback path is taken (timed without waits).
+
+Order: by the time alone on the shortest path, longest first (the robots that set the makespan
+choose first), shifted by `beta` seconds per shortest path of another robot through the robot's
+goal (it parks late) minus through its start (it leaves early). Rounds: the first routes in a
+topological order by that key (acyclic by construction); each next one in the plain order of
+the key, now the last round's arrivals, latest first, where a robot with no route under the
+rules may break the ones its fallback path breaks. The round with the earliest last arrival
+among those whose paths are acyclic is kept.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+from scipy.sparse import coo_matrix
+from scipy.sparse.csgraph import connected_components
+
+from stsf.planners.precedence import PrecedenceGraph
+
+from .grid import GridPlanner, path_length
+from .repair import cycle_components
+from .spacetime import SpaceTimeGrid, TimedPath
+
+DEFAULT_ROUNDS = 3
+DEFAULT_BETA = 1.0  # seconds of priority per shortest path through a robot's goal (or start)
+
+
+@dataclass
+class CongestionRoutes:
+    """Cells of every robot's route and the timed routes they came from (agent order)."""
+
+    cells: list[np.ndarray]
+    timed: list[TimedPath]
+    order: np.ndarray  # priority order of the kept round (highest first)
+    rounds: int  # rounds run
+    best_round: int  # the round kept (0-based)
+    makespans: list[float] = field(default_factory=list)  # per round: latest arrival + tau
+    relaxed: int = 0  # robots that found no route in time: their fallback path (kept round)
+
+
+def congestion_routes(
+    planner: GridPlanner,
+    starts: np.ndarray,
+    goals: np.ndarray,
+    radii: np.ndarray,
+    vmax: np.ndarray,
+    tau: np.ndarray,
+    shortest_cells: list[np.ndarray],
+    fallback: list[np.ndarray],
+    precedence: PrecedenceGraph,
+    rounds: int = DEFAULT_ROUNDS,
+    beta: float = DEFAULT_BETA,
+) -> CongestionRoutes:
+    """Route every robot (module docstring). `shortest_cells` are the plain A* paths,
+    `fallback` the endpoint-avoiding ones and `precedence` their precedence graph."""
+    shortest = np.array([path_length(planner.xy(c), planner.cell) for c in shortest_cells])
+    through = np.zeros(planner.free.size)
+    for cells in shortest_cells:
+        through[cells[1:-1]] += 1
+    key = -(shortest / vmax + tau) + beta * (through[goals] - through[starts])
+    grid = SpaceTimeGrid(planner.free2d, planner.cell, radius=float(np.max(radii)))
+    alone = float(np.max(shortest / vmax + tau))  # nobody can arrive earlier than this
+    best: CongestionRoutes | None = None
+    makespans: list[float] = []
+    for round_ in range(max(rounds, 1)):
+        safe = round_ == 0  # in a topological order of `precedence`: acyclic by construction
+        order = _order(precedence, key) if safe else np.argsort(key, kind="stable")
+        timed, relaxed = _route_in_order(
+            planner, grid, starts, goals, radii, vmax, tau, order, fallback, safe
+        )
+        arrival = np.array([t.arrival for t in timed]) + tau
+        makespans.append(float(arrival.max()))
+        cells = [t.cells for t in timed]
+        acyclic = safe or not cycle_components([planner.points(c) for c in cells], radii)
+        if acyclic and (best is None or makespans[-1] < best.makespans[0]):
+            best = CongestionRoutes(cells, timed, order, 0, round_, [makespans[-1]], relaxed)
+        if makespans[-1] <= alone * (1 + 1e-9):
+            break  # as early as the longest robot alone: no round can do better
+        key = -arrival  # the latest robots choose first next time
+    assert best is not None  # round 0 is always kept
+    best.rounds, best.makespans = len(makespans), makespans
+    return best
+
+
+def _order(precedence: PrecedenceGraph, key: np.ndarray) -> np.ndarray:
+    """A topological order by `key` (smallest first); on a cyclic graph, of its condensation."""
+    order = precedence.topological_order(priority=key.tolist())
+    if order is not None:
+        return np.asarray(order, dtype=np.int64)
+    n = precedence.n
+    edges = [(u, v) for u in range(n) for v in precedence.successors[u]]
+    u, v = np.array(edges, dtype=np.int64).T
+    graph = coo_matrix((np.ones(len(u)), (u, v)), shape=(n, n))
+    _, label = connected_components(graph, directed=True, connection="strong")
+    comp = PrecedenceGraph.from_edges(int(label.max()) + 1, np.column_stack([label[u], label[v]]))
+    comp_key = np.full(comp.n, np.inf)
+    np.minimum.at(comp_key, label, key)
+    rank = np.empty(comp.n, dtype=np.int64)
+    rank[np.asarray(comp.topological_order(priority=comp_key.tolist()))] = np.arange(comp.n)
+    return np.lexsort((key, rank[label])).astype(np.int64)
+
+
+def reservation_pad(radii: np.ndarray, vmax: np.ndarray, tau: np.ndarray, cell: float):
+    """Seconds each robot's reservations are widened by, so that two robots passing one cell
+    keep the time apart that the timing model asks of them: the box of a crossing (or of a
+    robot following another) ends r_i + r_j from the meeting point on each robot's path and is
+    padded by tau, so their passages lie (r_i + r_j)/v_i + (r_i + r_j)/v_j + tau apart, while
+    their presences in the cell are h_i + h_j = cell/(2 v_i) + cell/(2 v_j) long. The other
+    robot is taken as the widest one at the same speed."""
+    reach = radii + np.max(radii) - 0.5 * cell
+    return tau + 2.0 * np.maximum(reach, 0.0) / vmax
+
+
+def _route_in_order(planner, grid, starts, goals, radii, vmax, tau, order, fallback, safe):
+    """Timed routes in `order`, and how many robots fell back. When the order is `safe` (a
+    topological order of the fallback paths' precedence graph) a robot that finds no route
+    takes its fallback path; otherwise it first may break the rules its fallback path breaks."""
+    n = len(starts)
+    rank = np.empty(n, dtype=np.int64)
+    rank[order] = np.arange(n)
+    pad = reservation_pad(radii, vmax, tau, planner.cell)
+    grid.clear()
+    for a in range(n):  # a robot not yet routed needs this long to leave its start
+        m, _, h = grid.move_times(vmax[a])
+        grid.hold[starts[a]] = m + h + tau[a]
+    timed: list[TimedPath] = [TimedPath(np.zeros(0, np.int64), np.zeros(0), np.zeros(0))] * n
+    relaxed = 0
+    for a in order.tolist():
+        grid.hold[starts[a]] = 0.0
+        forbidden = np.concatenate([starts[rank > rank[a]], goals[rank < rank[a]]])
+        forbidden = forbidden[(forbidden != starts[a]) & (forbidden != goals[a])]
+        route = grid.search(starts[a], goals[a], vmax[a], forbidden)
+        if route is None and not safe:
+            allowed = forbidden[~np.isin(forbidden, fallback[a])]
+            route = grid.search(starts[a], goals[a], vmax[a], allowed)
+        if route is None:  # boxed in for now: the fallback path (in a safe order, it keeps them)
+            relaxed += 1
+            route = _untimed(planner, fallback[a], vmax[a])
+        grid.reserve(route, vmax[a], pad=pad[a])
+        timed[a] = route
+    return timed, relaxed
+
+
+def _untimed(planner: GridPlanner, cells: np.ndarray, vmax: float) -> TimedPath:
+    """A route along `cells` without waits from t = 0."""
+    step = np.hypot(*np.diff(planner.xy(cells), axis=0).T) * planner.cell / vmax
+    arrive = np.concatenate([[0.0], np.cumsum(step)])
+    return TimedPath(cells, arrive, np.append(arrive[:-1], np.inf))
