@@ -50,6 +50,7 @@ from stsf.milp.model import (
     order_lower_bound,
     waits_from_schedule,
 )
+from stsf.paths.grid import path_length
 from stsf.planners.base import (
     Clock,
     Planner,
@@ -61,13 +62,16 @@ from stsf.planners.base import (
 from stsf.planners.conflicts import DEFAULT_SLICE_FACTOR
 from stsf.planners.problem import Problem
 from stsf.planners.stopping import Progress, check_stop, rt_decision
+from stsf.planners.trajectory import Trajectory
 
 from .ordering import evolve, initial_order, repair
 from .pts import PTS
+from .reroute import Router, reroute
 
 BOX_TOLERANCE = 1e-9
 TIE_TOLERANCE = 1e-9  # relative: R_A within this counts as "not worse"
 OPERATORS = ("evolve", "cpsat")
+REROUTE_TRIES = 3  # batches of robots a re-routing phase tries in a row without a gain
 # CP-SAT settings for hinted re-optimisation: presolve and probing cost more than they save when
 # a complete feasible hint is given (paper-120 whole instance: proof in 1.3 s instead of 6.0 s).
 FAST_CPSAT = {"cp_model_presolve": False, "cp_model_probing_level": 0}
@@ -147,6 +151,8 @@ class LNSPlanner(Planner):
         move_time_limit: float = 1.0,
         max_moves: int | None = None,
         tick: float = 1e-3,
+        reroute: bool = True,
+        reroute_size: int = 4,
     ) -> None:
         super().__init__(time_limit=time_limit, threads=threads, slice_factor=slice_factor)
         if stop == "lemma1":
@@ -158,6 +164,8 @@ class LNSPlanner(Planner):
             raise ValueError("move_time_limit and tick must be > 0")
         if max_moves is not None and max_moves < 0:
             raise ValueError(f"max_moves must be >= 0, got {max_moves!r}")
+        if reroute_size < 1:
+            raise ValueError(f"reroute_size must be >= 1, got {reroute_size!r}")
         self.seed = int(seed)
         self.whole_decisions = int(whole_decisions)
         self.cpsat_size = int(cpsat_size)
@@ -165,6 +173,8 @@ class LNSPlanner(Planner):
         self.move_time_limit = float(move_time_limit)
         self.max_moves = max_moves
         self.tick = float(tick)
+        self.reroute = bool(reroute)
+        self.reroute_size = int(reroute_size)
 
     # ------------------------------------------------------------------ driver
 
@@ -186,13 +196,15 @@ class LNSPlanner(Planner):
         trace: list[tuple[float, float]] = []
 
         model: DisjunctiveModel | None = None
+        searches: list[_Search] = []  # the search, once it exists (its model follows the paths)
 
         def note(makespan: float) -> None:
             now = clock.elapsed()
             if progress.record(now, makespan):
                 trace.append((now, makespan))
-                if model is not None:  # a better plan lets the order bound force more boxes
-                    progress.raise_bound(order_lower_bound(model, upper=makespan))
+                current = searches[0].model if searches else model
+                if current is not None:  # a better plan lets the order bound force more boxes
+                    progress.raise_bound(order_lower_bound(current, upper=makespan))
 
         note(problem.makespan(start_schedule))
         try:
@@ -216,21 +228,36 @@ class LNSPlanner(Planner):
             ops={name: OperatorStats() for name in OPERATORS},
             sizes={"cpsat": float(self.cpsat_size)},
         )
+        searches.append(search)
         note(first.makespan)
         # Phase 1: the ordering evolution while it pays (cheap; strong where STSF is).
         halt = self._improve(search, evolution, clock, progress, note, ("evolve",))
         stats["phase_1_halt"] = halt
         first_gap = progress.history[0][1] - progress.lower_bound
+        rerouting = self.reroute and problem.instance.grid is not None
+        if rerouting:
+            search.ops["reroute"] = OperatorStats()
+        if rerouting and halt not in ("time limit", "move limit"):
+            # Phase 1b: new routes for the robots that set R_A (paths may change here).
+            evolution, halt_b = self._reroute_phase(search, evolution, clock, note)
+            stats["reroute_halt"] = halt_b
+            if search.problem is not problem:  # the paths changed: the bounds of the new ones
+                progress.lower_bound = search.problem.instance.static_lower_bound()
+                progress.raise_bound(search.model.lower_bound)
+                progress.raise_bound(order_lower_bound(search.model, upper=search.plan.makespan))
+                halt = "rerouted"
         if halt not in ("bound met", "time limit", "move limit"):
             # Phase 2, exact re-optimisation, with its own exploration budget: a new kind of
             # search is judged on its own prospects, not on the evolution's last plateau. The
             # whole instance when it is small (an exact search: its budget is a share of the
             # run's first gap, kept whatever it finds), else CP-SAT neighbourhoods.
-            if model.n_decisions <= self.whole_decisions:
-                result = self._whole(problem, clock, search.plan.schedule, first_gap, trace, stats)
+            if search.model.n_decisions <= self.whole_decisions:
+                result = self._whole(
+                    search.problem, clock, search.plan.schedule, first_gap, trace, stats
+                )
                 if result.status.has_plan and result.schedule is not None:
                     result.stats["operators"] = {n: op.as_dict() for n, op in search.ops.items()}
-                    return result
+                    return self._followed(result, problem, search.problem, rerouting)
             phase = Progress(lower_bound=progress.lower_bound)
             phase.record(clock.elapsed(), search.plan.makespan)
 
@@ -242,7 +269,118 @@ class LNSPlanner(Planner):
         stats["operators"] = {name: op.as_dict() for name, op in search.ops.items()}
         stats["evolution_halt"] = evolution.halt
         stats["moves"] = sum(op.moves for op in search.ops.values())
-        return self._result(problem, search.plan.schedule, trace, stats, halt, progress)
+        result = self._result(search.problem, search.plan.schedule, trace, stats, halt, progress)
+        return self._followed(result, problem, search.problem, rerouting)
+
+    def _reroute_phase(self, search: _Search, evolution, clock: Clock, note):
+        """Re-routing moves (heuristics/reroute.py) while they lower R_A and the `rt` rule, with
+        its own history, finds them worth their cost (a new model each): the robots that set
+        R_A, then the ones that wait longest, `reroute_size` at a time. Returns the evolution
+        (rebuilt on the new paths when a move was kept) and why the phase ended."""
+        router = Router(search.problem)
+        op = search.ops["reroute"]
+        instance = search.problem.instance
+        phase = Progress(lower_bound=instance.straight_line_bound())
+        phase.record(clock.elapsed(), search.plan.makespan)
+        cost = search.problem.conflicts.build_seconds  # a move builds a model of this size
+        failed = 0  # moves in a row that found nothing better (each tries the next robots)
+        while True:
+            if clock.expired():
+                return evolution, "time limit"
+            if self.max_moves is not None and op.moves >= self.max_moves:
+                return evolution, "move limit"
+            if op.moves == 0 and cost > search.plan.makespan - phase.lower_bound:
+                return evolution, "a move costs more than the gap"
+            if not _reroutable(search, router):
+                return evolution, "R_A set by robots on shortest routes that never wait"
+            if self.stop == "rt" and op.moves > 0:
+                decision = rt_decision(phase, clock.elapsed())
+                if not decision.go_on:
+                    return evolution, decision.reason
+            began = time.perf_counter()
+            moved = reroute(
+                search.problem,
+                search.plan.schedule,
+                self._reroute_robots(search, failed),
+                router,
+                self.slice_factor,
+            )
+            candidate, model = None, None
+            if moved is not None:
+                try:
+                    model = DisjunctiveModel.build(
+                        moved.problem, horizon_from_makespan(search.plan.makespan), True
+                    )
+                    candidate = _plan_of(model, moved.schedule)
+                except ProvenInfeasible:
+                    candidate = None
+            spent = time.perf_counter() - began
+            op.moves += 1
+            op.seconds += spent
+            phase.piece_done(spent, clock.elapsed())
+            slack = TIE_TOLERANCE * max(1.0, search.plan.makespan)
+            if (
+                candidate is None
+                or model is None
+                or candidate.makespan >= search.plan.makespan - slack
+            ):
+                failed += 1  # a new model is kept only for a lower R_A, never for a tie
+                if failed >= REROUTE_TRIES:
+                    return evolution, "no better routes"
+                continue
+            failed = 0
+            op.accepted += 1
+            op.improved += 1
+            op.gain += search.plan.makespan - candidate.makespan
+            pts = PTS(moved.problem)
+            search.problem, search.model, search.plan = moved.problem, model, candidate
+            search.sides, search.partners = pts.sides, pts.partners
+            evolution = _Evolution(moved.problem, pts, order=evolution.order)
+            evolution.pts.run(evolution.order)
+            note(candidate.makespan)
+            phase.record(clock.elapsed(), candidate.makespan)
+
+    def _reroute_robots(self, search: _Search, skip: int = 0) -> list[int]:
+        """The robots that set R_A, then those that wait longest: `reroute_size` of them, after
+        the first `skip` such batches (those were tried without gain)."""
+        plan, instance = search.plan, search.problem.instance
+        alone = np.array([r.min_travel_time() for r in instance.robots])
+        latest = np.flatnonzero(plan.arrival >= plan.makespan - 1e-9)
+        waiting = np.argsort(-(plan.arrival - alone), kind="stable")
+        ranked = list(dict.fromkeys([*latest.tolist(), *waiting.tolist()]))
+        k = self.reroute_size
+        return ranked[skip * k : (skip + 1) * k] or ranked[:k]
+
+    @staticmethod
+    def _followed(
+        result: PlanResult, original: Problem, final: Problem, rerouting: bool
+    ) -> PlanResult:
+        """The result as the robots follow it: re-routed robots' trajectories carry their paths;
+        when paths may change, the bound (and so `optimal`) holds for any paths."""
+        if final is not original:
+            for k, (old, new) in enumerate(
+                zip(original.instance.robots, final.instance.robots, strict=True)
+            ):
+                if new.path is not old.path:
+                    t = result.trajectories[k]
+                    result.trajectories[k] = Trajectory(t.id, t.knots, new.path)
+            result.stats["rerouted"] = [
+                new.id
+                for old, new in zip(original.instance.robots, final.instance.robots, strict=True)
+                if new.path is not old.path
+            ]
+        if rerouting and result.status.has_plan:
+            bound = original.instance.straight_line_bound()
+            makespan = result.actuation_time
+            result.lower_bound = (
+                bound if result.lower_bound is None else min(result.lower_bound, bound)
+            )
+            if makespan is not None and makespan > bound * (1 + 1e-9) + 1e-9:
+                if result.status is Status.OPTIMAL:
+                    result.status = Status.FEASIBLE
+                if result.termination is Termination.OPTIMAL:
+                    result.termination = Termination.CONVERGED
+        return result
 
     def _improve(
         self, search: _Search, evolution, clock: Clock, progress: Progress, note, allowed
@@ -412,6 +550,21 @@ def _retimed(model: DisjunctiveModel, direction: np.ndarray) -> Plan | None:
     return Plan(schedule, direction, arrival, float(arrival.max()), float(arrival.sum()))
 
 
+def _reroutable(search: _Search, router: Router) -> bool:
+    """Could a new route lower R_A? Not when every robot that sets it waits nowhere and its path
+    is as short as a grid path can be (its arrival is then its time alone on a shortest one)."""
+    plan, instance = search.plan, search.problem.instance
+    cells = router.cells(search.problem)
+    for r in np.flatnonzero(plan.arrival >= plan.makespan - 1e-9).tolist():
+        robot = instance.robots[r]
+        if cells[r] is None or plan.arrival[r] > robot.min_travel_time() + 1e-6:
+            return True
+        shortest = router.planner.search(cells[r][0], cells[r][-1])[0]
+        if path_length(router.planner.xy(shortest), router.planner.cell) < robot.length - 1e-6:
+            return True
+    return False
+
+
 def _delaying_robots(search: _Search, seeds: list[int], limit: int) -> list[int]:
     """Robots reached backwards from `seeds` along rows that hold with equality in the current
     plan (the critical paths that set their arrivals), nearest first."""
@@ -449,9 +602,9 @@ def _delaying_robots(search: _Search, seeds: list[int], limit: int) -> list[int]
 class _Evolution:
     """The paper's ordering evolution as an LNS operator: one PTS run per new ordering."""
 
-    def __init__(self, problem: Problem, pts: PTS) -> None:
+    def __init__(self, problem: Problem, pts: PTS, order: list[int] | None = None) -> None:
         self.problem, self.pts = problem, pts
-        self.order = initial_order(problem)
+        self.order = initial_order(problem) if order is None else list(order)
         self.seen = {tuple(self.order)}
         self.alive = True
         self.halt = ""

@@ -94,6 +94,23 @@ class PTS:
     def schedules(self) -> list[np.ndarray]:
         return list(self.schedule)
 
+    def fix(self, q: int, dep: np.ndarray) -> None:
+        """Set robot q's schedule from outside (a plan carried over from another model)."""
+        self._store(q, np.asarray(dep, dtype=float))
+
+    def insert(self, q: int) -> bool:
+        """Plan robot q by the exact single-robot planner against every robot that has a
+        schedule (the others it shares boxes with are ignored); False if none exists."""
+        sides = self.sides[q]
+        active = np.array([self.schedule[p] is not None for p in sides.partner], dtype=bool)
+        tau = float(self.problem.timing.tau[q])
+        windows = forbidden_windows(sides, active, self.dep_flat, self.arr_flat, tau)
+        dep, _ = schedule_within(sides, active, windows, self.problem.timing.travel[q])
+        if dep is None:
+            return False
+        self._store(q, dep)
+        return True
+
     def bottleneck(self, order: list[int]) -> int:
         """B_max: the robot that sets R_A (on ties, the one with the lowest priority)."""
         latest = self.arrival.max()

@@ -121,6 +121,14 @@ class Instance:
         paths; a planner that re-routes can go below it by taking shorter paths)."""
         return max(r.min_travel_time() for r in self.robots)
 
+    def straight_line_bound(self) -> float:
+        """max over robots of the rest-to-rest time along the straight line from start to goal:
+        a lower bound on R_A whatever paths the robots take (for planners that re-route)."""
+        return max(
+            rest_to_rest_time(float(np.hypot(*(r.goal - r.start))), r.vmax, r.amax)
+            for r in self.robots
+        )
+
     def priority_order(self) -> list[int] | None:
         """The robot indices in the order of `meta["priority"]` (robot ids, highest priority
         first: the order a path planner routed the robots in, so that each path avoids the

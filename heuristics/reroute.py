@@ -1,0 +1,152 @@
+"""Re-routing robots of a plan on an instance whose free space is known (its `grid` field).
+
+A move of `stsf-lns`: some robots (those that set R_A, or wait longest) get new routes by the
+earliest-arrival space-time search of `stsf.paths.spacetime` against the motion of every other
+robot in the current plan, then the plan is made exact again on the new paths:
+
+1. the new instance (`Instance.with_paths`) and its conflict, timing and precedence models
+   (`Problem.build`, inside R_C);
+2. every other robot keeps its motion: its first arrival at each checkpoint of the new model
+   is the old one and it leaves each checkpoint as late as that allows (a wait at a checkpoint
+   that no longer exists moves back to the checkpoint before it). Entries into boxes come no
+   earlier and exits no later than before, so every box between two unchanged robots still
+   holds in the same order;
+3. the re-routed robots are planned by the exact single-robot planner against all of them.
+
+The caller retimes the result (earliest schedule of its orders) and keeps it when R_A drops.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from stsf.paths.congestion import reservation_pad
+from stsf.paths.grid import GridPlanner, cells_of_polyline
+from stsf.paths.spacetime import SpaceTimeGrid, TimedPath
+from stsf.planners.problem import Problem
+from stsf.planners.timing import TimingModel
+
+from .pts import PTS
+
+
+@dataclass
+class Rerouted:
+    problem: Problem  # the models of the instance with the new paths
+    schedule: list[np.ndarray]  # a box-feasible schedule on them
+    robots: list[int]  # the robots whose paths changed
+
+
+class Router:
+    """The grid of one instance as a graph and as a space-time reservation table."""
+
+    def __init__(self, problem: Problem) -> None:
+        grid = problem.instance.grid
+        if grid is None:
+            raise ValueError("the instance has no free-space field 'grid': paths are fixed")
+        robots = problem.instance.robots
+        self.planner = GridPlanner(grid.free, grid.cell)
+        self.space = SpaceTimeGrid(grid.free, grid.cell, radius=max(r.radius for r in robots))
+        radii = np.array([r.radius for r in robots])
+        self.vmax = np.array([r.vmax for r in robots])
+        self.pad = reservation_pad(
+            radii, self.vmax, self.vmax / [r.amax for r in robots], grid.cell
+        )
+
+    def cells(self, problem: Problem) -> list[np.ndarray | None]:
+        """Cells of every robot's path (None where a path is not a grid path)."""
+        grid = problem.instance.grid
+        assert grid is not None
+        return [cells_of_polyline(r.path, grid.cell, grid.width) for r in problem.instance.robots]
+
+
+def timed_route(
+    timing: TimingModel, schedule: np.ndarray, r: int, cells: np.ndarray, cell: float, width: int
+) -> TimedPath:
+    """Robot r's cells with the times of its ideal motion (`schedule`): it is present in a cell
+    from when its centre comes within half a move of the cell's centre until it leaves that far
+    (waits between centres included); stored as arrive/depart half a cell inside that span, the
+    form `SpaceTimeGrid.reserve` widens again."""
+    xy = np.column_stack([cells % width, cells // width])
+    step = np.hypot(*np.diff(xy, axis=0).T) * cell
+    s = np.concatenate([[0.0], np.cumsum(step)])
+    half_in = np.concatenate([[0.0], step / 2])
+    half_out = np.append(step / 2, 0.0)
+    checkpoints, dep, v = timing.checkpoints[r], np.asarray(schedule), float(timing.vmax[r])
+    h = 0.5 * cell / v
+    enter = _first_time(checkpoints, dep, v, s - half_in)
+    leave = _last_time(checkpoints, dep, v, s + half_out)
+    enter[0] = 0.0
+    leave[-1] = np.inf
+    return TimedPath(cells, enter + h, np.maximum(leave - h, enter + h))
+
+
+def _first_time(c: np.ndarray, dep: np.ndarray, v: float, s: np.ndarray) -> np.ndarray:
+    """First time the ideal motion reaches arc length s (0 at s <= 0)."""
+    j = np.clip(np.searchsorted(c, s, side="left") - 1, 0, len(dep) - 1)
+    return np.where(s <= 0.0, 0.0, dep[j] + (s - c[j]) / v)
+
+
+def _last_time(c: np.ndarray, dep: np.ndarray, v: float, s: np.ndarray) -> np.ndarray:
+    """Last time the ideal motion is at arc length s (inf at the goal)."""
+    j = np.clip(np.searchsorted(c, s, side="right") - 1, 0, len(dep) - 1)
+    t = dep[j] + (s - c[j]) / v
+    return np.where(s >= c[-1], np.inf, t)
+
+
+def carried_schedule(old: TimingModel, r: int, dep: np.ndarray, new: TimingModel) -> np.ndarray:
+    """Robot r's motion on the checkpoints of `new` (same path): first arrivals kept, each
+    departure as late as they allow (module docstring, step 2)."""
+    arrive = _first_time(
+        old.checkpoints[r], np.asarray(dep), float(old.vmax[r]), new.checkpoints[r]
+    )
+    return arrive[1:] - new.travel[r]
+
+
+def reroute(
+    problem: Problem,
+    schedule: list[np.ndarray],
+    robots: list[int],
+    router: Router,
+    slice_factor: float | None,
+) -> Rerouted | None:
+    """New routes for `robots` against the others' motion and the exact plan on them (module
+    docstring); None if no route changes or a re-routed robot cannot be scheduled."""
+    grid = problem.instance.grid
+    assert grid is not None
+    cells = router.cells(problem)
+    movable = [r for r in robots if cells[r] is not None]
+    if not movable:
+        return None
+    space, timing = router.space, problem.timing
+    space.clear()
+    for q, c in enumerate(cells):
+        if c is not None and q not in movable:
+            space.reserve(
+                timed_route(timing, schedule[q], q, c, grid.cell, grid.width),
+                router.vmax[q],
+                router.pad[q],
+            )
+    changed: dict[int, np.ndarray] = {}
+    for r in movable:
+        old = cells[r]
+        assert old is not None
+        route = space.search(old[0], old[-1], router.vmax[r])
+        if route is None:
+            continue
+        space.reserve(route, router.vmax[r], router.pad[r])
+        if not np.array_equal(route.cells, old):
+            changed[r] = route.cells
+    if not changed:
+        return None
+    paths = {r: router.planner.points(c) for r, c in changed.items()}
+    new = Problem.build(problem.instance.with_paths(paths), slice_factor=slice_factor)
+    pts = PTS(new)
+    for q in range(new.instance.n):
+        if q not in changed:
+            pts.fix(q, carried_schedule(timing, q, schedule[q], new.timing))
+    for r in changed:
+        if not pts.insert(r):
+            return None
+    return Rerouted(new, pts.schedules(), sorted(changed))

@@ -1,0 +1,102 @@
+"""Re-routing robots of a plan (heuristics/reroute.py) and `stsf-lns` on instances whose paths
+may change: exact schedules on the new paths, verified with the paths the robots follow; on
+fixed-path instances nothing changes."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from stsf.benchmarks.instances.mapimport import import_movingai
+from stsf.benchmarks.instances.movingai import vendored_map
+from stsf.heuristics.reroute import Router, carried_schedule, reroute
+from stsf.paths.grid import cells_of_polyline
+from stsf.planners.base import Clock
+from stsf.planners.instance import Instance
+from stsf.planners.problem import Problem
+from stsf.planners.registry import make_planner
+from stsf.planners.timing import violated_boxes
+from stsf.planners.trajectory import Trajectory
+from stsf.planners.verify import verify
+
+WAREHOUSE = ("warehouse-10-20-10-2-1", "warehouse-10-20-10-2-1-random-1.scen")
+
+
+def warehouse(n: int, paths: str = "avoid-endpoints") -> Instance:
+    return import_movingai(*map(vendored_map, WAREHOUSE), agents=n, paths=paths).instance
+
+
+def test_carried_schedules_keep_every_box_of_the_unchanged_robots():
+    inst = warehouse(40)
+    problem = Problem.build(inst)
+    plan = make_planner("stsf-1").solve(problem, Clock())
+    # re-route robot 0 along its shortest path; the others keep their motion
+    router = Router(problem)
+    cells = cells_of_polyline(inst.robots[0].path, 1.0, inst.grid.width)
+    short = router.planner.search(cells[0], cells[-1])[0]
+    new = Problem.build(inst.with_paths({0: router.planner.points(short)}))
+    carried = [
+        carried_schedule(problem.timing, q, plan.schedule[q], new.timing) for q in range(inst.n)
+    ]
+    for q in range(1, inst.n):
+        assert np.all(np.diff(new.timing.arrivals(q, carried[q])) >= -1e-9)
+        # same first arrival at every checkpoint both models share
+        shared = np.intersect1d(problem.timing.checkpoints[q], new.timing.checkpoints[q])
+        old_arr = problem.timing.arrivals(q, plan.schedule[q])[
+            np.searchsorted(problem.timing.checkpoints[q], shared)
+        ]
+        new_arr = new.timing.arrivals(q, carried[q])[
+            np.searchsorted(new.timing.checkpoints[q], shared)
+        ]
+        np.testing.assert_allclose(old_arr, new_arr, atol=1e-9)
+    # every box between two unchanged robots holds (robot 0, not planned, leaves at once)
+    carried[0] = new.timing.no_wait(0, 0.0)
+    broken = violated_boxes(new.conflicts, new.timing, carried)
+    assert not np.any(np.all(new.conflicts.robot[broken] != 0, axis=1))
+
+
+def test_reroute_gives_an_exact_plan_on_new_paths_that_verifies():
+    inst = warehouse(60)
+    problem = Problem.build(inst)
+    plan = make_planner("stsf-1").solve(problem, Clock())
+    arrival = np.array([problem.timing.arrival(r, d) for r, d in enumerate(plan.schedule)])
+    robots = np.argsort(-arrival)[:6].tolist()
+    moved = reroute(problem, plan.schedule, robots, Router(problem), 1.0)
+    assert moved is not None and moved.robots and set(moved.robots) <= set(robots)
+    assert len(violated_boxes(moved.problem.conflicts, moved.problem.timing, moved.schedule)) == 0
+    for r in range(inst.n):
+        same = np.array_equal(moved.problem.instance.robots[r].path, inst.robots[r].path)
+        assert same == (r not in moved.robots)
+    trajectories = [
+        Trajectory(
+            t.id, t.knots, moved.problem.instance.robots[k].path if k in moved.robots else None
+        )
+        for k, t in enumerate(moved.problem.realize(moved.schedule))
+    ]
+    report = verify(inst, trajectories)
+    assert report.valid, report.errors
+
+
+def test_stsf_lns_reroutes_on_a_map_and_its_plan_verifies():
+    inst = warehouse(150)
+    result = make_planner("stsf-lns", seed=1).plan(inst)
+    solution = result.to_solution(inst, "stsf-lns")
+    report = verify(inst, solution)
+    assert report.valid, report.errors
+    assert result.stats["operators"]["reroute"]["moves"] >= 1
+    moved = set(result.stats.get("rerouted", []))
+    for t in solution.trajectories:
+        assert (t.path is not None) == (t.id in moved)
+    # paths may change: the bound holds for any paths, so R_A may not beat the straight lines
+    assert result.lower_bound == pytest.approx(min(inst.straight_line_bound(), result.lower_bound))
+    assert result.actuation_time >= inst.straight_line_bound() - 1e-9
+    fixed = make_planner("stsf-lns", seed=1, reroute=False).plan(inst)
+    assert "rerouted" not in fixed.stats and "reroute" not in fixed.stats["operators"]
+
+
+def test_fixed_path_instances_never_reroute():
+    inst = warehouse(40)
+    fixed = Instance(inst.name, inst.robots, inst.meta, inst.obstacles)  # no grid: fixed paths
+    result = make_planner("stsf-lns", stop="limit", max_moves=4).plan(fixed)
+    assert "reroute_halt" not in result.stats and "rerouted" not in result.stats
+    assert all(t.path is None for t in result.trajectories)
