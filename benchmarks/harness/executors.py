@@ -77,8 +77,9 @@ class Job:
     parent, `{"movingai": {"params", "n", "seed", "name"}, "document": <dict>}`; embedding the
     document lets remote Dask workers run instances whose files they cannot see. `target` and
     `defaults` come from the planner's registry entry, so a worker needs no registry (test
-    planners registered in the parent work). `map`/`paths` are the map instance's map file and
-    path mode (None for other instances), copied into the row.
+    planners registered in the parent work). `map`/`paths`/`scenario`/`import_time` describe a
+    map instance and its import, `reference`/`reference_name` another tool's makespan on it (None
+    where they do not apply); they are copied into the row.
     """
 
     instance: str
@@ -97,6 +98,10 @@ class Job:
     git_commit: str = ""
     map: str | None = None
     paths: str | None = None
+    scenario: str | None = None
+    import_time: float | None = None
+    reference: float | None = None
+    reference_name: str | None = None
 
     @property
     def key(self) -> tuple[str, str, str, str, int]:
@@ -204,6 +209,10 @@ def base_row(job: Job, started_at: str) -> dict[str, Any]:
         seed=job.seed,
         map=job.map,
         paths=job.paths,
+        scenario=job.scenario,
+        import_time=job.import_time,
+        reference=job.reference,
+        reference_name=job.reference_name,
         planner=job.planner,
         options=dict(job.options),
         status="error",

@@ -15,6 +15,8 @@ COLUMNS: tuple[str, ...] = (
     "seed",
     "map",  # MovingAI map file name of a map instance (instance meta "map"), else empty
     "paths",  # path mode of a map instance: congestion | avoid-endpoints | shortest (meta "paths")
+    "scenario",  # MovingAI scenario file name of a map instance (meta "scenario"), else empty
+    "import_time",  # seconds the map import took (path choice included; outside R_C), else empty
     "planner",  # registry name
     "options",  # JSON object of the planner's constructor options
     "status",  # optimal | feasible | infeasible | no_solution | timeout | error
@@ -24,6 +26,8 @@ COLUMNS: tuple[str, ...] = (
     "response_time",  # R_T = R_C + R_A, s (empty unless valid)
     "lower_bound",  # proven bound on R_A reported by the planner, s
     "static_lb",  # max over robots of the solo rest-to-rest time, s
+    "reference",  # another tool's makespan on the same map, scenario and N (--reference), s
+    "reference_name",  # the tool (the reference file's `tool` column or its stem)
     "gap",  # (R_A - best proven bound) / R_A
     "iterations",
     "boxes",
@@ -41,7 +45,14 @@ COLUMNS: tuple[str, ...] = (
 
 # Columns added after the first version of the schema: results files written before them load
 # with None in these columns, and appending to such a file rewrites it with the current header.
-ADDED_COLUMNS: tuple[str, ...] = ("map", "paths")
+ADDED_COLUMNS: tuple[str, ...] = (
+    "map",
+    "paths",
+    "scenario",
+    "import_time",
+    "reference",
+    "reference_name",
+)
 
 # Statuses a harness row can have beyond the planner statuses; their `termination` is
 # "killed" (timeout) or "crashed" (error).
@@ -56,6 +67,8 @@ FLOAT_COLUMNS = frozenset(
         "response_time",
         "lower_bound",
         "static_lb",
+        "import_time",
+        "reference",
         "gap",
         "time_limit",
         "wall_time",
@@ -64,4 +77,4 @@ FLOAT_COLUMNS = frozenset(
 BOOL_COLUMNS = frozenset({"valid"})
 JSON_COLUMNS = frozenset({"options", "solver_versions", "trace"})
 # Text columns that are None (an empty CSV cell) when they do not apply.
-NULLABLE_TEXT_COLUMNS = frozenset({"map", "paths"})
+NULLABLE_TEXT_COLUMNS = frozenset({"map", "paths", "scenario", "reference_name"})

@@ -105,6 +105,7 @@ class SweepSpec:
     grace_factor: float = 1.5
     grace_seconds: float = 30.0
     stop: str | None = None
+    reference: str | Path | None = None  # another tool's results (benchmarks/harness/reference.py)
 
     @property
     def seed_list(self) -> list[int]:
@@ -123,6 +124,8 @@ class _Prepared:
     source: dict[str, Any]
     map: str | None = None
     paths: str | None = None
+    scenario: str | None = None
+    import_time: float | None = None
 
 
 @functools.cache
@@ -340,6 +343,8 @@ def _map_instances(spec: SweepSpec) -> list[_Prepared]:
                     source,
                     map=_meta_text(instance.meta, "map"),
                     paths=_meta_text(instance.meta, "paths"),
+                    scenario=_meta_text(instance.meta, "scenario"),
+                    import_time=float(imported.seconds),
                 )
             )
     return prepared
@@ -379,6 +384,7 @@ def _file_instances(directory: str | Path) -> list[_Prepared]:
                 source={"file": str(path), "document": instance.to_dict()},
                 map=_meta_text(instance.meta, "map"),
                 paths=_meta_text(instance.meta, "paths"),
+                scenario=_meta_text(instance.meta, "scenario"),
             )
         )
     return prepared
@@ -457,6 +463,11 @@ def build_jobs(spec: SweepSpec) -> list[Job]:
         prepared = _generated_instances(spec)
     kill_after = spec.time_limit * spec.grace_factor + spec.grace_seconds
     commit = git_commit()
+    reference = None
+    if spec.reference is not None:
+        from .reference import load_reference
+
+        reference = load_reference(spec.reference)
     return [
         Job(
             instance=inst.name,
@@ -475,6 +486,12 @@ def build_jobs(spec: SweepSpec) -> list[Job]:
             git_commit=commit,
             map=inst.map,
             paths=inst.paths,
+            scenario=inst.scenario,
+            import_time=inst.import_time,
+            reference=None
+            if reference is None
+            else reference.lookup(inst.map, inst.scenario, inst.n_robots),
+            reference_name=None if reference is None else reference.name,
         )
         for inst in prepared
         for name, (registry_spec, options) in specs.items()
@@ -855,6 +872,13 @@ def add_command(sub: argparse._SubParsersAction) -> None:
         "one (stsf-n, stsf-k, stsf-lns, cpsat, milp); left out for the others (sequential, "
         "stsf-1); --option PLANNER.stop=... wins for its planner; recorded in the rows' options",
     )
+    p.add_argument(
+        "--reference",
+        metavar="FILE",
+        help="another tool's makespans (CSV: map, scen, agents, makespan), the rows' reference "
+        "column for map runs with the same map, scenario and N; e.g. "
+        "../shared/peers/lacam3-shared-maps.csv",
+    )
     p.add_argument("--allow-deadlocks", action="store_true", help="generator: stress instances")
     p.add_argument(
         "--grace-factor", type=positive_float, default=1.5, metavar="F", help="kill at S*F+G"
@@ -895,6 +919,7 @@ def spec_from_args(args: argparse.Namespace) -> SweepSpec:
         grace_factor=args.grace_factor,
         grace_seconds=args.grace_seconds,
         stop=args.stop,
+        reference=args.reference,
     )
 
 

@@ -72,6 +72,7 @@ FIGURE_FILES = {
     "tradeoff": "fig1-tradeoff",
     "profile_rt": "profile-response-time",
     "profile_ra": "profile-actuation-time",
+    "reference": "reference-ratio",
 }
 
 
@@ -854,6 +855,9 @@ def write_report(
             "Fig. 1 (trade-off) skipped: no valid run has an anytime trace of more than one "
             "iteration (run stsf-k or stsf-n)."
         )
+    against = reference_figure(rows)
+    if against is not None:
+        figures.append((FIGURE_FILES["reference"], against))
     profiles = {}
     for key, metric in (("profile_rt", "response_time"), ("profile_ra", "actuation_time")):
         profiles[metric] = performance_profile(rows, metric)
@@ -926,6 +930,9 @@ def _summary_document(rows, figures, formats, notes, source) -> str:
     regret = regret_section(rows)
     if regret:
         lines += [regret, ""]
+    against = reference_section(rows)
+    if against:
+        lines += [against, ""]
     fmt = "png" if "png" in formats else formats[0]
     lines += ["## Figures", ""] + [f"![{stem}]({stem}.{fmt})" for stem, _ in figures]
     if notes:
@@ -947,6 +954,69 @@ def near_best_table(
         for label in profile.labels
     ]
     return format_table(header, body, markdown=markdown)
+
+
+def reference_section(rows: Sequence[Row]) -> str:
+    """Markdown: R_A against another tool's makespan (the `reference` column) per map, N,
+    planner and path mode ("" when no row has a reference)."""
+    from stsf.benchmarks.harness.reference import reference_table
+
+    labels = series_labels(rows)
+    table = reference_table(rows, labels)
+    if not table:
+        return ""
+    names = sorted({str(r["reference_name"]) for r in rows if r.get("reference") is not None})
+    return "\n".join(
+        [
+            f"### R_A against {', '.join(names)}",
+            "",
+            "R_A of the verified plan divided by the reference tool's makespan on the same map, "
+            "scenario and N (below 1: the robots arrive sooner); a run without a valid plan "
+            "counts as no plan.",
+            "",
+            table,
+        ]
+    )
+
+
+def reference_figure(rows: Sequence[Row]) -> Figure | None:
+    """R_A / reference against N, one panel per map, a line per planner and path mode (the
+    median, with the range of the runs); None when no row has a reference."""
+    from stsf.benchmarks.harness.reference import ratios
+
+    by_cell = ratios(rows, series_labels(rows))
+    if not by_cell:
+        return None
+    maps = sorted({m for m, _, _ in by_cell})
+    cols = min(3, len(maps))
+    nrows = math.ceil(len(maps) / cols)
+    fig = _figure((4.2 * cols, 3.2 * nrows))
+    axes = fig.subplots(nrows, cols, squeeze=False)
+    labels = sorted({label for _, label, _ in by_cell})
+    for ax, map_name in zip(axes.ravel(), maps, strict=False):
+        for label in labels:
+            cells = sorted(
+                (n, v) for (m, lab, n), v in by_cell.items() if m == map_name and lab == label
+            )
+            if not cells:
+                continue
+            ns = [n for n, _ in cells]
+            finite = [[x for x in v if math.isfinite(x)] for _, v in cells]
+            med = [statistics.median(f) if f else math.nan for f in finite]
+            lo = [min(f) if f else math.nan for f in finite]
+            hi = [max(f) if f else math.nan for f in finite]
+            colour = planner_color(label.split(" / ")[0], labels)
+            style = "-" if label.endswith("congestion") or " / " not in label else "--"
+            ax.plot(ns, med, style, marker="o", color=colour, label=label)
+            ax.fill_between(ns, lo, hi, color=colour, alpha=0.12)
+        ax.axhline(1.0, color="0.3", lw=0.8, ls=":")
+        ax.set_title(Path(map_name).stem, fontsize=9)
+        ax.set_xlabel("robots")
+        ax.set_ylabel("R_A / reference")
+    for ax in axes.ravel()[len(maps) :]:
+        ax.set_visible(False)
+    axes.ravel()[0].legend(fontsize=7)
+    return fig
 
 
 def regret_section(rows: Sequence[Row]) -> str:
@@ -987,6 +1057,11 @@ def add_command(sub) -> None:
     p.add_argument(
         "--formats", default="png,svg", help="comma-separated figure formats (default png,svg)"
     )
+    p.add_argument(
+        "--reference",
+        metavar="FILE",
+        help="another tool's makespans (as for `stsf bench --reference`), for rows without one",
+    )
     p.set_defaults(func=run_report)
 
 
@@ -1001,6 +1076,10 @@ def run_report(args: argparse.Namespace) -> int:
     if unknown or not formats:
         raise UsageError(f"report: unknown figure format(s) {unknown or args.formats!r}")
     rows = load_rows(args.results)
+    if args.reference:
+        from stsf.benchmarks.harness.reference import attach, load_reference
+
+        attach(rows, load_reference(args.reference))
     log = {"auto": None, "on": True, "off": False}[args.log]
     written = write_report(rows, out, formats=formats, log=log, source=args.results)
     print(f"wrote {len(written)} files to {out}/ from {len(rows)} rows:", file=sys.stderr)
@@ -1012,4 +1091,9 @@ def run_report(args: argparse.Namespace) -> int:
     if regret:
         print(REGRET_NOTE)
         print(regret)
+    from stsf.benchmarks.harness.reference import reference_table
+
+    against = reference_table(rows, series_labels(rows), markdown=False)
+    if against:
+        print(against)
     return 0
