@@ -1,11 +1,13 @@
 """`stsf demo` (what `make demo` runs): the toolkit's main job on an embedded default suite.
 
-`paper` instances at 10, 20 and 40 robots, seeds 1-3, and one MovingAI map run (the vendored
-`warehouse-10-20-10-2-1` with its scenario `random-1`, first 50 agents), solved by
-`sequential`, `stsf-1`, `stsf-n`, `stsf-lns`, `cpsat` and `milp` (the exact ones and stsf-lns
-with a short time limit, warm-started by STSF), every plan verified; prints the comparison and
-writes results and figures to ./stsf-demo/. `--planners` replaces the list (plugins too). A
-second run reuses the finished rows (delete the folder to start over).
+`paper` instances at 10, 20 and 40 robots, seeds 1-3, and one MovingAI map (the vendored
+`warehouse-10-20-10-2-1` with its scenario `random-1`, first 50 agents) imported twice, with
+the default congestion-aware paths and with endpoint-avoiding ones (same pairs, same planners:
+what path choice is worth), solved by `sequential`, `stsf-1`, `stsf-n`, `stsf-lns`, `cpsat`
+and `milp` (the exact ones and stsf-lns with a short time limit, warm-started by STSF), every
+plan verified; prints the comparison and writes results and figures to ./stsf-demo/.
+`--planners` replaces the list (plugins too). A second run reuses the finished rows (delete the
+folder to start over).
 """
 
 from __future__ import annotations
@@ -25,6 +27,7 @@ DEMO_PLANNERS = ("sequential", "stsf-1", "stsf-n", "stsf-lns", "cpsat", "milp")
 DEMO_MAP = "warehouse-10-20-10-2-1"
 DEMO_SCENARIO = 1  # random-1
 DEMO_AGENTS = 50
+DEMO_PATHS = ("congestion", "avoid-endpoints")  # the default path mode, and the one before it
 
 
 def add_command(sub) -> None:
@@ -59,15 +62,16 @@ def _agents(text: str) -> int:
     return 0 if text.strip() == "0" else positive_int(text)
 
 
-def map_spec(planners, agents: int, time_limit: float) -> SweepSpec:
-    """The demo's map run: the vendored warehouse map, scenario random-1, its first N agents."""
+def map_spec(planners, agents: int, time_limit: float, paths: str = DEMO_PATHS[0]) -> SweepSpec:
+    """The demo's map run: the vendored warehouse map, scenario random-1, its first N agents,
+    paths in mode `paths`."""
     return SweepSpec(
         planners=planners,
         families=(MAP_FAMILY,),
         robots=(agents,),
         seeds=(DEMO_SCENARIO,),
         time_limit=time_limit,
-        params={"map": DEMO_MAP, "scen": f"{DEMO_MAP}-random-{{seed}}.scen"},
+        params={"map": DEMO_MAP, "scen": f"{DEMO_MAP}-random-{{seed}}.scen", "paths": paths},
     )
 
 
@@ -79,7 +83,10 @@ def run_demo(args: argparse.Namespace) -> int:
     else:  # asked for by name: an unknown or missing one is a usage error (in build_jobs)
         planners, skipped = list(dict.fromkeys(args.planners)), []
     robots = args.robots
-    map_run = f"; {DEMO_MAP} random-{DEMO_SCENARIO}, {args.map_agents} agents"
+    map_run = (
+        f"; {DEMO_MAP} random-{DEMO_SCENARIO}, {args.map_agents} agents, paths "
+        + " and ".join(DEMO_PATHS)
+    )
     print(
         f"stsf demo: paper family, {robots} robots, seeds 1-{args.seeds}"
         + (map_run if args.map_agents else "")
@@ -96,13 +103,14 @@ def run_demo(args: argparse.Namespace) -> int:
     )
     jobs = build_jobs(spec)
     if args.map_agents:
-        jobs += build_jobs(map_spec(planners, args.map_agents, args.time_limit))
+        for paths in DEMO_PATHS:
+            jobs += build_jobs(map_spec(planners, args.map_agents, args.time_limit, paths))
     rows = run_sweep(jobs, out / "results.csv", jobs=args.jobs)
     print()
     print(
         format_table(
             [
-                "instances",
+                "suite",
                 "robots",
                 "planner",
                 "valid",
@@ -123,9 +131,10 @@ def run_demo(args: argparse.Namespace) -> int:
 
 
 def _suite(row) -> str:
-    """paper, or the map instance's name without its agent count."""
+    """paper, or the map, the scenario and the path mode of a map instance."""
     if row["family"] == MAP_FAMILY:
-        return str(row["instance"]).rsplit("-a", 1)[0]
+        scenario = Path(str(row["scenario"] or "")).stem.removeprefix(DEMO_MAP).strip("-")
+        return f"{Path(str(row['map'])).stem} {scenario} ({row['paths']} paths)".replace("  ", " ")
     return str(row["family"])
 
 

@@ -172,11 +172,15 @@ def test_the_demo_runs_its_map_and_takes_planners(tmp_path, capsys):
     argv = ["demo", "-o", str(out), "--robots", "3", "--seeds", "1", "--time-limit", "5"]
     assert main([*argv, "--planners", "sequential,stsf-1", "--map-agents", "6"]) == 0
     printed = capsys.readouterr().out
-    assert f"{WAREHOUSE}-random-1" in printed and "stsf-1" in printed
+    assert f"{WAREHOUSE} random-1 (congestion paths)" in printed and "stsf-1" in printed
+    assert f"{WAREHOUSE} random-1 (avoid-endpoints paths)" in printed
     rows = load_results(out / "results.csv")
     maps = [r for r in rows if r["family"] == "movingai"]
     assert {r["planner"] for r in maps} == {"sequential", "stsf-1"}
-    assert all(r["valid"] for r in rows) and maps[0]["instance"] == f"{WAREHOUSE}-random-1-a6"
+    assert sorted(r["paths"] for r in maps) == ["avoid-endpoints"] * 2 + ["congestion"] * 2
+    names = {r["instance"] for r in maps}
+    assert names == {f"{WAREHOUSE}-random-1-a6", f"{WAREHOUSE}-random-1-a6-avoid-endpoints"}
+    assert all(r["valid"] for r in rows)
     assert (out / "report" / "summary.md").exists()
     assert main([*argv, "--planners", "sequential,no-such"]) == 2
     assert "unknown planner 'no-such'" in capsys.readouterr().err
