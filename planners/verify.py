@@ -122,6 +122,21 @@ def _match_ids(instance: Instance, trajectories, errors) -> list[Trajectory] | N
     return [by_id[r.id] for r in instance.robots]
 
 
+def followed_instance(
+    instance: Instance, trajectories: Sequence[Trajectory], tol: float = DEFAULT_TOL
+) -> Instance:
+    """The instance with every robot on the path it follows in `trajectories` (in the
+    instance's robot order): a re-routed robot's own path; `InputError` if such a path is not
+    allowed (fixed-path instance, wrong start or goal). For drawing and replaying plans."""
+    from .instance import InputError
+
+    errors: list[str] = []
+    followed = _followed_paths(instance, list(trajectories), tol, errors)
+    if followed is None:
+        raise InputError(errors[0])
+    return followed
+
+
 def _followed_paths(
     instance: Instance, trajectories: list[Trajectory], tol: float, errors: list[str]
 ) -> Instance | None:

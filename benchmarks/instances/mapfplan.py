@@ -720,8 +720,9 @@ def add_import_kind(kinds: Any) -> None:
 
 def cmd_import_mapf_plan(args: argparse.Namespace) -> int:
     """Exit 0 with the instance (and solution) written; 2 bad input (nothing written); 3 the
-    plan's orders cannot be kept (the instance is written, no solution); 1 the executed plan
-    failed verification (internal error; the instance is written)."""
+    plan's orders cannot be kept, or its conflict model does not fit in memory (the instance
+    is written, no solution); 1 the executed plan failed verification (internal error; the
+    instance is written)."""
     from stsf.planners.verify import verify
 
     for target in (args.output, args.solution):
@@ -742,8 +743,17 @@ def cmd_import_mapf_plan(args: argparse.Namespace) -> int:
     instance = imported.instance
     data = instance.to_dict()
     Instance.from_dict(data, f"<import of {args.plan}>")  # what is written loads as it is
-    execution = execute_plan(imported, args.slice_factor) if args.solution else None
-    write_json(data, args.output or "-")
+    write_json(data, args.output or "-")  # before the execution, which may not fit in memory
+    execution, failure = None, ""
+    if args.solution:
+        try:
+            execution = execute_plan(imported, args.slice_factor)
+        except MemoryError:
+            failure = (
+                f"out of memory building the conflict model at --slice-factor {args.slice_factor:g}"
+            )
+        else:
+            failure = execution.reason
     plan = imported.plan
     summary = (
         f"{'wrote ' + args.output + ': ' if args.output and args.output != '-' else ''}"
@@ -751,10 +761,10 @@ def cmd_import_mapf_plan(args: argparse.Namespace) -> int:
         f"{plan.format} plan makespan {plan.makespan} steps (soc {plan.soc})"
     )
     code = 0
-    if execution is not None:
-        if execution.result is None:
+    if args.solution:
+        if execution is None or execution.result is None:
             print(
-                f"stsf: import mapf-plan: {instance.name}: {execution.reason}; no solution written",
+                f"stsf: import mapf-plan: {instance.name}: {failure}; no solution written",
                 file=sys.stderr,
             )
             code = 3

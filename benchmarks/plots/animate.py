@@ -26,6 +26,7 @@ from stsf.planners.base import Solution
 from stsf.planners.geometry import point_at
 from stsf.planners.instance import InputError, Instance
 from stsf.planners.trajectory import Trajectory, evaluate_distance
+from stsf.planners.verify import followed_instance
 
 if TYPE_CHECKING:
     from matplotlib.axes import Axes
@@ -72,7 +73,11 @@ def load_plan(instance: Instance, solution: Solution) -> list[Trajectory]:
             f"instance {instance.name!r}: " + "; ".join(what)
         )
     trajectories = [by_id[i] for i in ids]
-    for robot, traj in zip(instance.robots, trajectories, strict=True):
+    try:
+        followed = followed_instance(instance, trajectories)
+    except InputError as exc:
+        raise PlanError(f"the solution does not match instance {instance.name!r}: {exc}") from None
+    for robot, traj in zip(followed.robots, trajectories, strict=True):
         end = float(traj.knots[-1, 1])
         if abs(end - robot.length) > 1e-6 * max(1.0, robot.length):
             raise PlanError(
@@ -341,6 +346,7 @@ def snapshot(
 ) -> Figure:
     """One still frame of the animation at plan time `t` (clipped to [0, R_A])."""
     trajectories = load_plan(instance, solution)
+    instance = followed_instance(instance, trajectories)  # re-routed robots on their paths
     r_a = max(tr.arrival for tr in trajectories)
     times = np.array([0.0, min(max(t, 0.0), r_a)])
     motion = sample_motion(instance, trajectories, times)
@@ -375,6 +381,7 @@ def animate(
     from .gif_writer import BlittingPillowWriter, StillCanvas
 
     trajectories = load_plan(instance, solution)
+    instance = followed_instance(instance, trajectories)  # re-routed robots on their paths
     r_a = max(tr.arrival for tr in trajectories)
     frames = frame_count(fps, duration)
     motion = sample_motion(instance, trajectories, np.linspace(0.0, r_a, frames))

@@ -24,6 +24,7 @@ from stsf.planners.base import Solution
 from stsf.planners.conflicts import DEFAULT_SLICE_FACTOR, ConflictModel, build_conflict_model
 from stsf.planners.instance import InputError, Instance
 from stsf.planners.trajectory import Trajectory
+from stsf.planners.verify import followed_instance
 
 from .animate import (
     draw_obstacles,
@@ -138,6 +139,7 @@ def coordination_diagram(
     from matplotlib.patches import Patch, Rectangle
 
     trajectories = load_plan(instance, solution)
+    instance = followed_instance(instance, trajectories)  # re-routed robots on their paths
     i, j = resolve_robot(instance, i), resolve_robot(instance, j)
     if i == j:
         raise RobotError(f"a pair needs two different robots, got {instance.robots[i].id!r} twice")
