@@ -316,6 +316,19 @@ def test_lockstep_round_a_corner_is_refused_and_finer_slices_keep_it(tmp_path, c
     assert verify(Instance.load(out), solution).valid
 
 
+def test_execution_out_of_memory_keeps_the_instance(tmp_path, capsys, monkeypatch):
+    from stsf.benchmarks.instances import mapfplan
+
+    def no_memory(*args, **kwargs):
+        raise MemoryError
+
+    monkeypatch.setattr(mapfplan, "execute_plan", no_memory)
+    out, sol = tmp_path / "e.json", tmp_path / "e.sol.json"
+    code, _, err = run(capsys, "import", "mapf-plan", MAP, LACAM, "-o", out, "--solution", sol)
+    assert code == 3 and "out of memory executing the plan" in err and "Traceback" not in err
+    assert out.exists() and not sol.exists()
+
+
 # ----------------------------------------------------------------------------- milp.orders
 
 

@@ -265,7 +265,7 @@ def _check_lacam_header(plan: MapfPlan) -> None:
             a = int(bad[0])
             raise InputError(
                 f"{src}:{line}: {key}= gives agent {a} {plan.show(pos[a])}, timestep {t} "
-                f"(line {int(plan.step_line[t])}) has {plan.show(plan.cells[t, a])}"
+                f"({plan.where(t, a)}) has {plan.show(plan.cells[t, a])}"
             )
     for key, actual in (("makespan", plan.steps), ("soc", plan.soc)):
         claimed = _header_int(src, header, key)
@@ -615,8 +615,8 @@ def execute_plan(
     schedule = earliest_schedule(model, orders.direction)
     if schedule is None:
         boxes = order_cycle(model, orders.direction)
-        pairs = np.unique(problem.conflicts.robot[boxes], axis=0) if len(boxes) else []
-        cycle = sorted({int(r) for pair in pairs for r in pair})
+        pairs = [(int(i), int(j)) for i, j in np.unique(problem.conflicts.robot[boxes], axis=0)]
+        cycle = sorted({r for pair in pairs for r in pair})
         names = ", ".join(f"{ids[i]}-{ids[j]}" for i, j in pairs[:5])
         more = f", ... ({len(pairs)} pairs)" if len(pairs) > 5 else ""
         reason = (
@@ -750,7 +750,8 @@ def cmd_import_mapf_plan(args: argparse.Namespace) -> int:
             execution = execute_plan(imported, args.slice_factor)
         except MemoryError:
             failure = (
-                f"out of memory building the conflict model at --slice-factor {args.slice_factor:g}"
+                f"out of memory executing the plan (the boxes of --slice-factor "
+                f"{args.slice_factor:g})"
             )
         else:
             failure = execution.reason
