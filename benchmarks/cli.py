@@ -109,14 +109,27 @@ def build_planner(name: str, options: dict[str, Any]):
 
 
 def cmd_solve(args: argparse.Namespace) -> int:
-    from stsf.planners.instance import Instance
+    from stsf.planners.instance import InputError, Instance
     from stsf.planners.verify import verify
 
     instance = Instance.load(args.instance)
     planner = build_planner(args.planner, planner_options(args))
+    hint = None
+    if args.hint is not None:
+        from stsf.planners.base import Solution
+
+        if not planner.accepts_hint:
+            raise UsageError(
+                f"solve: planner {args.planner!r} does not start from a hint (--hint); "
+                "stsf-lns does"
+            )
+        hint = Solution.load(args.hint)
     if args.output and args.output != "-":
         _refuse_overwrite_dir(args.output)
-    result = planner.plan(instance)
+    try:
+        result = planner.plan(instance, hint=hint)
+    except InputError as exc:  # a hint of another instance
+        raise UsageError(f"solve: --hint {args.hint}: {exc}") from None
     solution = result.to_solution(instance, args.planner)
     summary_stream = sys.stderr if args.output == "-" else sys.stdout
     ra, rc, rt = solution.actuation_time, solution.computation_time, solution.response_time
@@ -271,6 +284,12 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("--planner", "-p", required=True)
     s.add_argument("-o", "--output", metavar="FILE", help="solution file (- for stdout)")
     s.add_argument("--no-verify", action="store_true", help="skip verifying the plan")
+    s.add_argument(
+        "--hint",
+        metavar="SOL",
+        help="a solution of this instance to start from (e.g. from `stsf import mapf-plan "
+        "--solution`; planners that take one: stsf-lns)",
+    )
     _add_planner_flags(s)
     s.set_defaults(func=cmd_solve)
 

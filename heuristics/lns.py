@@ -50,6 +50,7 @@ from stsf.milp.model import (
     order_lower_bound,
     waits_from_schedule,
 )
+from stsf.milp.orders import schedule_of_motion
 from stsf.paths.grid import path_length
 from stsf.planners.base import (
     Clock,
@@ -66,7 +67,7 @@ from stsf.planners.trajectory import Trajectory
 
 from .ordering import evolve, initial_order, repair
 from .pts import PTS
-from .reroute import Router, reroute
+from .reroute import Router, reroute, reroute_all
 
 BOX_TOLERANCE = 1e-9
 TIE_TOLERANCE = 1e-9  # relative: R_A within this counts as "not worse"
@@ -137,6 +138,7 @@ class LNSPlanner(Planner):
 
     name = "stsf-lns"
     requires = ("ortools",)
+    accepts_hint = True
 
     def __init__(
         self,
@@ -179,6 +181,9 @@ class LNSPlanner(Planner):
     # ------------------------------------------------------------------ driver
 
     def solve(self, problem: Problem, clock: Clock) -> PlanResult:
+        return self._solve(problem, clock, routed_anew=False)
+
+    def _solve(self, problem: Problem, clock: Clock, routed_anew: bool) -> PlanResult:
         from .stsf import STSFSingle
 
         stats: dict[str, Any] = {"stop": self.stop}
@@ -189,6 +194,13 @@ class LNSPlanner(Planner):
         if start_schedule is None:  # the initial ordering needs repairs: stsf-1 does them
             start = STSFSingle().solve(problem, clock)
             if not start.status.has_plan or start.schedule is None:
+                if self.reroute and problem.instance.grid is not None and not routed_anew:
+                    # no plan on these paths (a cycle no ordering gets round): new routes
+                    anew = reroute_all(problem, self.slice_factor)
+                    if anew is not None:
+                        result = self._solve(anew, clock, routed_anew=True)
+                        result.stats["routed_anew"] = True
+                        return self._followed(result, problem, anew, True)
                 start.stats.update(stats, lns="no start plan")
                 return start
             start_schedule = start.schedule
@@ -218,6 +230,10 @@ class LNSPlanner(Planner):
         first = _plan_of(model, start_schedule)
         if first is None:
             return self._result(problem, start_schedule, trace, stats, "start plan breaks a box")
+        if problem.hint is not None:  # a plan to start from: its passing orders, retimed
+            hinted = _hint_plan(model, problem.hint, stats)
+            if hinted is not None and hinted.better_than(first):
+                first, stats["start"] = hinted, "hint"
         search = _Search(
             problem=problem,
             model=model,
@@ -361,14 +377,10 @@ class LNSPlanner(Planner):
             for k, (old, new) in enumerate(
                 zip(original.instance.robots, final.instance.robots, strict=True)
             ):
-                if new.path is not old.path:
-                    t = result.trajectories[k]
+                t = result.trajectories[k] if result.trajectories else None
+                if t is not None and t.path is None and new.path is not old.path:
                     result.trajectories[k] = Trajectory(t.id, t.knots, new.path)
-            result.stats["rerouted"] = [
-                new.id
-                for old, new in zip(original.instance.robots, final.instance.robots, strict=True)
-                if new.path is not old.path
-            ]
+            result.stats["rerouted"] = [t.id for t in result.trajectories if t.path is not None]
         if rerouting and result.status.has_plan:
             bound = original.instance.straight_line_bound()
             makespan = result.actuation_time
@@ -539,6 +551,18 @@ def _plan_of(model: DisjunctiveModel, schedule: list[np.ndarray]) -> Plan | None
     if direction is None:
         return None
     return _retimed(model, direction)
+
+
+def _hint_plan(model: DisjunctiveModel, hint, stats: dict[str, Any]) -> Plan | None:
+    """The earliest schedule of the hint's passing orders as a Plan (None if it has none)."""
+    schedule, orders = schedule_of_motion(model, hint)
+    stats["hint"] = {**orders.counts(), "scheduled": schedule is not None}
+    if schedule is None:
+        return None
+    plan = _plan_of(model, schedule)
+    if plan is not None:
+        stats["hint"]["R_A"] = plan.makespan
+    return plan
 
 
 def _retimed(model: DisjunctiveModel, direction: np.ndarray) -> Plan | None:

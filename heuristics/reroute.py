@@ -24,7 +24,9 @@ import numpy as np
 
 from stsf.paths.congestion import reservation_pad
 from stsf.paths.grid import GridPlanner, cells_of_polyline
+from stsf.paths.planning import plan_paths
 from stsf.paths.spacetime import SpaceTimeGrid, TimedPath
+from stsf.planners.instance import Instance
 from stsf.planners.problem import Problem
 from stsf.planners.timing import TimingModel
 
@@ -150,3 +152,32 @@ def reroute(
         if not pts.insert(r):
             return None
     return Rerouted(new, pts.schedules(), sorted(changed))
+
+
+def reroute_all(problem: Problem, slice_factor: float | None) -> Problem | None:
+    """The models of the instance with every robot routed anew by congestion-aware space-time
+    routing (`stsf.paths`, the default path mode of map imports), the routing order as its
+    priority hint; None if some path is not a grid path. For instances whose own paths give no
+    plan to start from (a precedence cycle no ordering gets round)."""
+    instance = problem.instance
+    grid = instance.grid
+    assert grid is not None
+    cells = [cells_of_polyline(r.path, grid.cell, grid.width) for r in instance.robots]
+    if any(c is None for c in cells):
+        return None
+    planner = GridPlanner(grid.free, grid.cell)
+    robots = instance.robots
+    routed = plan_paths(
+        planner,
+        np.array([c[0] for c in cells]),
+        np.array([c[-1] for c in cells]),
+        np.array([r.radius for r in robots]),
+        vmax=np.array([r.vmax for r in robots]),
+        amax=np.array([r.amax for r in robots]),
+    )
+    moved = instance.with_paths(dict(enumerate(routed.points)))
+    meta = dict(moved.meta)
+    if routed.congestion is not None:
+        meta["priority"] = [robots[k].id for k in routed.congestion.order.tolist()]
+    moved = Instance(moved.name, moved.robots, meta, moved.obstacles, moved.grid)
+    return Problem.build(moved, slice_factor=slice_factor)

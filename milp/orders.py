@@ -162,6 +162,41 @@ def order_cycle(model: DisjunctiveModel, direction: np.ndarray) -> np.ndarray:
     return np.unique(box[on_cycle])
 
 
+def motion_samples(
+    trajectories, per_interval: int = 4
+) -> tuple[list[np.ndarray], list[np.ndarray]]:
+    """(times, arcs) per robot of trajectories (knots [t, d, v], quadratic between knots),
+    sampled at every knot and `per_interval` points inside each knot interval, for
+    `passage_times` (which interpolates linearly between samples)."""
+    from stsf.planners.trajectory import evaluate_distance
+
+    times, arcs = [], []
+    for traj in trajectories:
+        kt = traj.knots[:, 0]
+        inner = kt[:-1, None] + np.diff(kt)[:, None] * (
+            np.arange(1, per_interval + 1) / (per_interval + 1)
+        )
+        t = np.unique(np.concatenate([kt, inner.ravel()]))
+        times.append(t)
+        arcs.append(np.maximum.accumulate(evaluate_distance(traj.knots, t)))
+    return times, arcs
+
+
+def schedule_of_motion(
+    model: DisjunctiveModel, trajectories
+) -> tuple[list[np.ndarray] | None, Orders]:
+    """The earliest ideal schedule that keeps the passing orders of a motion (a hint's
+    trajectories, in robot order), or None when those orders close a cycle or break a box, and
+    the orders read off it. A box the motion's robots were inside together takes the default
+    order; the schedule decides whether that works."""
+    from .model import earliest_schedule
+
+    problem = model.problem
+    times, arcs = motion_samples(trajectories)
+    orders = orders_from_windows(model, *passage_times(problem.conflicts, times, arcs))
+    return earliest_schedule(model, orders.direction), orders
+
+
 __all__ = [
     "FORBIDDEN",
     "I_FIRST",
@@ -173,5 +208,7 @@ __all__ = [
     "Orders",
     "order_cycle",
     "orders_from_windows",
+    "motion_samples",
     "passage_times",
+    "schedule_of_motion",
 ]

@@ -12,6 +12,7 @@ import enum
 import math
 import time
 from abc import ABC, abstractmethod
+from collections.abc import Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, ClassVar
@@ -241,6 +242,23 @@ class Clock:
         return self.remaining() <= 0
 
 
+def _hint_trajectories(
+    instance: Instance, hint: Solution | Sequence[Trajectory] | None
+) -> list[Trajectory] | None:
+    """The hint's trajectories in robot order; `InputError` if it does not cover the robots."""
+    if hint is None:
+        return None
+    trajectories = hint.trajectories if isinstance(hint, Solution) else list(hint)
+    by_id = {t.id: t for t in trajectories}
+    missing = [r.id for r in instance.robots if r.id not in by_id]
+    if missing or len(by_id) != instance.n:
+        raise InputError(
+            f"the hint does not match instance {instance.name!r}: "
+            + (f"no trajectory for robot {missing[0]!r}" if missing else "other robots")
+        )
+    return [by_id[r.id] for r in instance.robots]
+
+
 def invalid_schedule_result(
     problem: Problem, schedule: list[np.ndarray], stats: dict[str, Any], who: str, tol: float = 1e-9
 ) -> PlanResult | None:
@@ -282,6 +300,7 @@ class Planner(ABC):
     name: str = ""  # the registry name; make_planner and the harness set it per instance
     requires: ClassVar[tuple[str, ...]] = ()  # importable modules the back end needs
     exact: ClassVar[bool] = False  # proves optimality / infeasibility
+    accepts_hint: ClassVar[bool] = False  # starts from `plan(..., hint=...)` (Problem.hint)
 
     def __init__(
         self,
@@ -299,9 +318,15 @@ class Planner(ABC):
         self.threads = threads
         self.slice_factor = slice_factor
 
-    def plan(self, instance: Instance) -> PlanResult:
+    def plan(
+        self, instance: Instance, hint: Solution | Sequence[Trajectory] | None = None
+    ) -> PlanResult:
+        """Plan `instance`; `hint` is a plan of it to start from (used by planners that accept
+        one, see `accepts_hint`; its trajectories are matched to the robots by id)."""
         clock = Clock(self.time_limit)
-        problem = Problem.build(instance, slice_factor=self.slice_factor)
+        problem = Problem.build(
+            instance, slice_factor=self.slice_factor, hint=_hint_trajectories(instance, hint)
+        )
         result = self.solve(problem, clock)
         result.computation_time = clock.elapsed()
         for key, value in problem.stats().items():

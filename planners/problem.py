@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from dataclasses import dataclass
 
 import numpy as np
@@ -21,10 +22,16 @@ class Problem:
     conflicts: ConflictModel
     timing: TimingModel
     precedence: PrecedenceGraph
+    # A plan of this instance to start from (a MAPF solver's, an earlier run's), in robot
+    # order; planners that take one (`Planner.accepts_hint`) may use it, the others ignore it.
+    hint: tuple[Trajectory, ...] | None = None
 
     @classmethod
     def build(
-        cls, instance: Instance, slice_factor: float | None = DEFAULT_SLICE_FACTOR
+        cls,
+        instance: Instance,
+        slice_factor: float | None = DEFAULT_SLICE_FACTOR,
+        hint: Sequence[Trajectory] | None = None,
     ) -> Problem:
         conflicts = build_conflict_model(instance, slice_factor=slice_factor)
         return cls(
@@ -32,6 +39,7 @@ class Problem:
             conflicts=conflicts,
             timing=TimingModel.build(instance, conflicts),
             precedence=PrecedenceGraph.from_conflicts(conflicts),
+            hint=None if hint is None else tuple(hint),
         )
 
     def realize(self, schedule: list[np.ndarray]) -> list[Trajectory]:
