@@ -62,7 +62,7 @@ from stsf.planners.base import (
 )
 from stsf.planners.conflicts import DEFAULT_SLICE_FACTOR
 from stsf.planners.problem import Problem
-from stsf.planners.stopping import Progress, check_stop, rt_decision
+from stsf.planners.stopping import Progress, check_stop, lemma1_predicts_gain, rt_decision
 from stsf.planners.trajectory import Trajectory
 
 from .ordering import evolve, initial_order, repair
@@ -399,6 +399,7 @@ class LNSPlanner(Planner):
     ) -> str:
         """Moves of the `allowed` operators until the stopping rule (on `progress`) says stop."""
         moves = 0
+        rt_stopped = ""  # the evolution alone runs until both rules have said stop once
         while True:
             if "evolve" in allowed and len(allowed) == 1 and not evolution.alive:
                 return "evolution ended"
@@ -411,7 +412,11 @@ class LNSPlanner(Planner):
             if self.stop == "rt" and moves > 0:
                 decision = rt_decision(progress, clock.elapsed())
                 if not decision.go_on:
-                    return decision.reason
+                    rt_stopped = rt_stopped or decision.reason
+                # the evolution alone goes on at least as long as stsf-n's Lemma 1 would, so
+                # that stsf-lns never ends its first phase above stsf-n's plan
+                if rt_stopped and not (allowed == ("evolve",) and evolution.lemma1()):
+                    return rt_stopped
             name = self._choose(search, evolution, allowed)
             began = time.perf_counter()
             before = search.plan.makespan
@@ -634,13 +639,18 @@ class _Evolution:
         self.halt = ""
         self.repairs = 0
         self.started = ""
+        self.best: list[float] = []  # best PTS R_A after each ordering (stsf-n's iterations)
+        self.seconds = 0.0  # spent in PTS
+        self.lemma1_stopped = False
 
     def start(self) -> list[np.ndarray] | None:
         """PTS on the initial ordering (stsf-1's plan) or, when the instance names the order its
         paths were routed in (`Instance.priority_order`) and PTS does better in that one, on
         it; None if neither schedules without repairs."""
         self.started = "initial ordering"
+        began = time.perf_counter()
         ok = self.pts.run(self.order).ok
+        self.seconds += time.perf_counter() - began
         hint = self.problem.instance.priority_order()
         if hint is not None and hint != self.order:
             other = PTS(self.problem)
@@ -651,9 +661,31 @@ class _Evolution:
                 self.started = "priority order of the instance"
         if not ok:
             return self._stop("initial ordering unschedulable")
+        self._record(float(self.pts.arrival.max()))
         return self.pts.schedules()
 
+    def lemma1(self) -> bool:
+        """Would stsf-n still be running? Its Lemma 1 (same fit, same times) has not yet said
+        stop after any of these orderings (stsf-n ends at the first stop)."""
+        if not self.alive or not self.best or self.lemma1_stopped:
+            return False
+        self.lemma1_stopped = not lemma1_predicts_gain(self.best, self.seconds / len(self.best))
+        return not self.lemma1_stopped
+
+    def _record(self, makespan: float) -> None:
+        self.best.append(min(makespan, self.best[-1]) if self.best else makespan)
+
     def step(self, current: Plan) -> list[np.ndarray] | None:
+        began = time.perf_counter()
+        try:
+            schedule = self._step()
+        finally:
+            self.seconds += time.perf_counter() - began
+        if schedule is not None:
+            self._record(float(self.pts.arrival.max()))
+        return schedule
+
+    def _step(self) -> list[np.ndarray] | None:
         pts = self.pts
         b_max = pts.bottleneck(self.order)
         new = evolve(self.order, b_max, pts.partners[b_max])
