@@ -73,7 +73,7 @@ MAPS ?= ../shared/maps
 STSF := $(VENV)/bin/stsf
 MAP_RESULTS := benchmarks/results/maps-planners.csv
 
-.PHONY: bench-import bench-maps bench-suite
+.PHONY: bench-import bench-maps bench-suite bench-lacam
 
 # Import statistics on every map, both path modes: acyclic share, path length / shortest,
 # import time (issue 8).
@@ -115,3 +115,25 @@ bench-suite: $(STAMP)
 	  eval $(STSF) bench $$args $(SUITE_PLANNERS) || exit 1; \
 	  eval $(STSF) bench $$args $(SUITE_LIMIT) || exit 1; \
 	done
+
+# Issue 14's comparison with LaCAM3: every row of $(PEERS)/lacam3-shared-maps.csv (the shared
+# maps, their scenarios' first N agents), imported with the default congestion-aware paths and
+# with endpoint-avoiding ones, solved by stsf-lns (defaults), every plan verified, LaCAM3's
+# makespan as the reference column. 134 runs, about an hour on two cores; resumable.
+PEERS ?= ../shared/peers
+LACAM_RESULTS := benchmarks/results/maps-lacam.csv
+LACAM_ROWS := warehouse-10-20-10-2-1:random:50,100,200:5 room-32-32-4:random:50,100,200:5 \
+	random-64-64-20:random:100,200,300:5 empty-16-16:random:50,100:5 \
+	random-32-32-10:random:50,100,200:1 Paris_1_256:pairs:100,300,1000:3
+bench-lacam: $(STAMP)
+	for paths in congestion avoid-endpoints; do \
+	  for spec in $(LACAM_ROWS); do \
+	    map=$${spec%%:*}; rest=$${spec#*:}; kind=$${rest%%:*}; rest=$${rest#*:}; \
+	    robots=$${rest%%:*}; seeds=$${rest##*:}; \
+	    $(STSF) bench --planners stsf-lns --family movingai --param map=$(MAPS)/$$map.map \
+	      --param "scen=$(MAPS)/$$map-$$kind-{seed}.scen" --param paths=$$paths \
+	      --robots $$robots --seeds $$seeds --time-limit 600 --no-progress \
+	      --reference $(PEERS)/lacam3-shared-maps.csv -o $(LACAM_RESULTS) || exit 1; \
+	  done; \
+	done
+	$(STSF) report $(LACAM_RESULTS) -o benchmarks/results/maps-lacam-report --formats png

@@ -20,7 +20,7 @@ from jupyter_client.manager import KernelManager
 from nbclient import NotebookClient
 
 NOTEBOOKS = Path(__file__).resolve().parents[1] / "notebooks"
-NAMES = ("01-walkthrough.ipynb", "02-tradeoff.ipynb", "03-scaling.ipynb")
+NAMES = ("01-walkthrough.ipynb", "02-tradeoff.ipynb", "03-scaling.ipynb", "04-maps.ipynb")
 
 # Small sizes through the notebooks' parameter cells (each reads these variables).
 SMALL = {
@@ -37,6 +37,7 @@ SMALL = {
         "STSF_SEEDS": "2",
         "STSF_TIME_LIMIT": "10",
     },
+    "04-maps.ipynb": {"STSF_AGENTS": "30", "STSF_PLANNERS": "stsf-n,stsf-lns"},
 }
 
 
@@ -99,9 +100,14 @@ def test_notebook_runs_on_small_sizes(name, tmp_path, monkeypatch):
     elif name == "02-tradeoff.ipynb":
         # Fig. 1: at 60 robots seed 3 improves over several iterations.
         assert len(images) == 1, printed
-    else:
+    elif name == "03-scaling.ipynb":
         assert (tmp_path / "out" / "results.csv").exists()
         assert len(images) == 2, printed  # Fig. 5, and both profiles in one figure
+    else:
+        assert printed.count("valid") >= 4 and "INVALID" not in printed, printed
+        assert "congestion" in printed and "avoid-endpoints" in printed
+        # the paths on the map, and R_A against LaCAM3 from the committed results
+        assert len(images) == 2, printed
 
 
 @pytest.mark.parametrize("name", NAMES)

@@ -216,6 +216,7 @@ MAP_PARAMS = (
     "cell",
     "repair_rounds",
     "path_rounds",
+    "fixed_paths",
 )
 SEED_FIELD = "{seed}"  # in a scen path: the seed picks the scenario file
 
@@ -263,6 +264,8 @@ def _map_params(params: Mapping[str, Any]) -> dict[str, Any]:
                 value = float(value)
             elif key in ("repair_rounds", "path_rounds"):
                 value = int(value)
+            elif key == "fixed_paths":
+                value = _boolean(value)
             elif key == "paths":
                 value = str(value)
                 if value not in modes:
@@ -273,6 +276,15 @@ def _map_params(params: Mapping[str, Any]) -> dict[str, Any]:
             raise UsageError(f"bench: --param {key}={value}: {one_line(exc)}") from None
         kwargs[key] = value
     return kwargs
+
+
+def _boolean(value: Any) -> bool:
+    if isinstance(value, bool):
+        return value
+    text = str(value).strip().lower()
+    if text not in ("true", "false", "1", "0", "yes", "no"):
+        raise ValueError(f"must be true or false, got {value!r}")
+    return text in ("true", "1", "yes")
 
 
 def movingai_instance(params: Mapping[str, Any], n: int, seed: int) -> Any:

@@ -205,13 +205,15 @@ def import_movingai(
     shuffle: bool = False,
     repair_rounds: int = DEFAULT_REPAIR_ROUNDS,
     path_rounds: int = DEFAULT_ROUNDS,
+    fixed_paths: bool = False,
 ) -> MapImport:
     """Build an instance from a MovingAI map and, optionally, a scenario.
 
     `agents` (required) is the number of robots N: the first N agents of the scenario (after a
     seeded shuffle of all its agents if `shuffle`), or N seeded random pairs without one.
     `radius`, `vmax`, `amax`: a value, or a (lo, hi) range drawn uniformly per robot with the
-    seed. Bad files raise `InputError` ("FILE:LINE: message"), bad parameters `UsageError`.
+    seed. `fixed_paths` leaves the map's free space out of the instance (no `grid` field), so
+    that planners keep these paths. Bad files raise `InputError` ("FILE:LINE: message"), bad parameters `UsageError`.
     """
     t0 = time.perf_counter()
     if agents is None or isinstance(agents, bool) or int(agents) != agents or agents < 1:
@@ -288,15 +290,16 @@ def import_movingai(
         "sequentially_feasible": not cycle_robots,
         "map_size": [grid.width, grid.height],
         "y_axis": "down",
+        "fixed_paths": bool(fixed_paths),
     }
     if routed is not None:  # the order the paths were routed in: a priority hint for planners
         meta["priority"] = [ids[k] for k in routed.order.tolist()]
     instance = Instance(
-        name=_name(grid, scenario, n, seed, seeded, paths),
+        name=_name(grid, scenario, n, seed, seeded, paths) + ("-fixed" if fixed_paths else ""),
         robots=robots,
         meta=meta,
         obstacles=blocked_polygons(grid.free, cell),
-        grid=GridSpace(cell, grid.free),
+        grid=None if fixed_paths else GridSpace(cell, grid.free),
     )
     instance.check_obstacles(grid.source)
     return MapImport(
@@ -380,6 +383,11 @@ def add_command(sub) -> None:
         metavar="K",
         help=f"rounds of precedence-cycle repair (default {DEFAULT_REPAIR_ROUNDS})",
     )
+    p.add_argument(
+        "--fixed-paths",
+        action="store_true",
+        help="write no free-space field (grid): planners keep these paths",
+    )
     p.add_argument("-o", "--output", metavar="FILE", help="output file (default: stdout)")
     p.set_defaults(func=cmd_import_movingai)
     from .mapfplan import add_import_kind
@@ -405,6 +413,7 @@ def cmd_import_movingai(args: argparse.Namespace) -> int:
         shuffle=args.shuffle,
         repair_rounds=args.repair_rounds,
         path_rounds=args.path_rounds,
+        fixed_paths=args.fixed_paths,
     )
     instance = result.instance
     data = instance.to_dict()
