@@ -80,32 +80,22 @@ def planner_options(args: argparse.Namespace) -> dict[str, Any]:
 
 
 def build_planner(name: str, options: dict[str, Any]):
-    from stsf.planners.registry import (
-        PlannerUnavailable,
-        accepted_options,
-        installed_spec,
-        make_planner,
-    )
+    """The registry's planner for `solve`, its errors as usage errors that name the flags."""
+    from stsf.planners.registry import PlannerOptionError, PlannerUnavailable, build_planner
 
     try:
-        installed_spec(name)
+        return build_planner(name, **options)
     except PlannerUnavailable as exc:
         raise UsageError(f"solve: {exc}") from None
-    accepted = accepted_options(name)
-    for key in options:
-        if key not in accepted:
-            flag = "--" + key.replace("_", "-")
-            if key == "stop":
-                raise UsageError(
-                    f"solve: planner {name!r} has no stopping rule and does not take --stop "
-                    "(no `stop` parameter; built-in planners with one: stsf-n, stsf-k, "
-                    "stsf-lns, cpsat, milp)"
-                )
-            raise UsageError(f"planner {name!r} does not take {flag} (takes: {sorted(accepted)})")
-    try:
-        return make_planner(name, **options)
-    except (TypeError, ValueError) as exc:
-        raise UsageError(f"planner {name!r}: {exc}") from None
+    except PlannerOptionError as exc:
+        if exc.option is None:
+            raise UsageError(f"solve: {exc}") from None
+        flag = "--" + exc.option.replace("_", "-")
+        if exc.option == "stop":
+            raise UsageError(f"solve: {exc}; it does not take --stop") from None
+        raise UsageError(
+            f"solve: planner {name!r} does not take {flag} (takes: {', '.join(exc.accepted)})"
+        ) from None
 
 
 def cmd_solve(args: argparse.Namespace) -> int:
@@ -192,7 +182,9 @@ def cmd_planners(args: argparse.Namespace) -> int:
         spec = get_spec(name)
         reason = spec.unavailable()
         if reason is None:
-            lines.append((name, "installed", spec.summary()))
+            rules = spec.load().stop_rules
+            stop = f" [stop: {', '.join(rules)}]" if rules else ""
+            lines.append((name, "installed", spec.summary() + stop))
         elif spec.is_plugin:
             lines.append((name, "not installed", f"plugin {spec.distribution}: {reason}"))
         else:

@@ -117,7 +117,7 @@ def run_demo(args: argparse.Namespace) -> int:
                 "R_C [s]",
                 "R_A [s]",
                 "R_T [s]",
-                "R_A / static lb",
+                "R_A / static bound",
             ],
             _table(rows, planners),
         )
@@ -154,7 +154,7 @@ def _table(rows, planners) -> list[list]:
                 values = [r[key] for r in chosen if r[key] is not None]
                 return f"{statistics.median(values):.{digits}f}" if values else ""
 
-            ratio = [r["actuation_time"] / r["static_lb"] for r in ok]
+            ratio = [r["actuation_time"] / r["static_bound"] for r in ok]
             table.append(
                 [
                     suite,

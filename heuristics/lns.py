@@ -139,6 +139,7 @@ class LNSPlanner(Planner):
     name = "stsf-lns"
     requires = ("ortools",)
     accepts_hint = True
+    stop_rules = ("rt", "limit")  # lemma1 is stsf-n's rule
 
     def __init__(
         self,
@@ -157,9 +158,7 @@ class LNSPlanner(Planner):
         reroute_size: int = 4,
     ) -> None:
         super().__init__(time_limit=time_limit, threads=threads, slice_factor=slice_factor)
-        if stop == "lemma1":
-            raise ValueError("stsf-lns takes stop='rt' or stop='limit' (lemma1 is stsf-n's rule)")
-        self.stop = check_stop(stop)
+        self.stop = check_stop(stop, self.stop_rules)
         if whole_decisions < 0 or not 2 <= cpsat_size <= max_cpsat_size:
             raise ValueError("need whole_decisions >= 0 and 2 <= cpsat_size <= max_cpsat_size")
         if not move_time_limit > 0 or not tick > 0:

@@ -26,7 +26,13 @@ from stsf.planners.base import (
 )
 from stsf.planners.conflicts import DEFAULT_SLICE_FACTOR
 from stsf.planners.problem import Problem
-from stsf.planners.stopping import Progress, check_stop, lemma1_predicts_gain, rt_decision
+from stsf.planners.stopping import (
+    STOP_RULES,
+    Progress,
+    check_stop,
+    lemma1_predicts_gain,
+    rt_decision,
+)
 
 from .ordering import Ancestors, evolve, initial_order, repair
 from .pts import PTS
@@ -36,6 +42,7 @@ class STSFPlanner(Planner):
     """The STSF framework; subclasses fix the iteration policy."""
 
     policy = "adaptive"
+    stop_rules = STOP_RULES
 
     def __init__(
         self,
@@ -207,6 +214,7 @@ class STSFSingle(STSFPlanner):
     """`stsf-1`: PTS once, on the initial ordering."""
 
     policy = "single"
+    stop_rules = ()  # one ordering: no stopping rule
 
     def __init__(
         self,

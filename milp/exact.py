@@ -25,7 +25,7 @@ import numpy as np
 from stsf.planners.base import Clock, Planner, PlanResult, Status, Termination
 from stsf.planners.conflicts import DEFAULT_SLICE_FACTOR
 from stsf.planners.problem import Problem
-from stsf.planners.stopping import Progress, rt_decision
+from stsf.planners.stopping import Progress, check_stop, rt_decision
 from stsf.planners.timing import violated_boxes
 
 from .model import (
@@ -45,7 +45,6 @@ FALLBACK_HEURISTIC = "sequential"
 BOX_TOLERANCE = 1e-9  # s: violated_boxes tolerance for returned plans
 ORDER_TOLERANCE = 1e-6  # s: reading an order off a solver's (toleranced) waits
 POSTPROCESS_RESERVE = 0.05  # s kept back from the solver for retiming and realizing
-EXACT_STOP_RULES = ("limit", "rt")  # limit: to the time limit or a proof; rt: planners/stopping.py
 RT_POLL_SECONDS = 0.02  # how often the rt rule is asked during a search
 
 
@@ -109,6 +108,7 @@ class ExactPlanner(Planner):
 
     exact = True
     solver_name = ""
+    stop_rules = ("limit", "rt")  # limit: to the time limit or a proof; rt: planners/stopping.py
 
     def __init__(
         self,
@@ -122,15 +122,14 @@ class ExactPlanner(Planner):
         stop: str = "limit",
     ) -> None:
         super().__init__(time_limit=time_limit, threads=threads, slice_factor=slice_factor)
-        if stop not in EXACT_STOP_RULES:
-            raise ValueError(f"stop must be one of {', '.join(EXACT_STOP_RULES)}, got {stop!r}")
+        check_stop(stop, self.stop_rules)
         if gap is not None and not gap >= 0:
             raise ValueError(f"gap must be >= 0 or None, got {gap!r}")
         if heuristic is not None:
-            from stsf.planners.registry import PlannerUnavailable, installed_spec
+            from stsf.planners.registry import PlannerUnavailable, build_planner
 
-            try:  # loading its module here keeps the import out of R_C (DESIGN §10)
-                installed_spec(heuristic).load()
+            try:  # building it once here keeps its import out of R_C (DESIGN §10)
+                build_planner(heuristic)
             except PlannerUnavailable as exc:
                 raise ValueError(str(exc)) from None
         self.gap = gap
@@ -249,7 +248,7 @@ class ExactPlanner(Planner):
         self, problem: Problem, clock: Clock, trace: Trace, stats: dict[str, Any]
     ) -> Incumbent | None:
         """The heuristic's plan (or sequential's), retimed to the earliest schedule of its order."""
-        from stsf.planners.registry import make_planner
+        from stsf.planners.registry import build_planner
 
         stats["heuristic"] = self.heuristic
         names = [self.heuristic] if self.heuristic is not None else []
@@ -257,7 +256,7 @@ class ExactPlanner(Planner):
             names.append(FALLBACK_HEURISTIC)
         for name in names:
             t0 = clock.elapsed()
-            result = make_planner(name).solve(problem, clock)
+            result = build_planner(name).solve(problem, clock)
             stats.setdefault("heuristic_seconds", 0.0)
             stats["heuristic_seconds"] += clock.elapsed() - t0
             schedule = result.schedule

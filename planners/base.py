@@ -28,6 +28,13 @@ from .trajectory import Trajectory
 SOLUTION_FORMAT = "stsf-solution/1"
 
 
+def response_time(computation_time: float | None, actuation_time: float | None) -> float | None:
+    """R_T = R_C + R_A, the response time (DESIGN §1); None when either is unknown."""
+    if computation_time is None or actuation_time is None:
+        return None
+    return computation_time + actuation_time
+
+
 class Status(enum.StrEnum):
     OPTIMAL = "optimal"  # R_A proven minimal for the timing model
     FEASIBLE = "feasible"  # a valid plan, optimality not proven
@@ -74,10 +81,7 @@ class PlanResult:
 
     @property
     def response_time(self) -> float | None:
-        ra = self.actuation_time
-        if ra is None or self.computation_time is None:
-            return None
-        return self.computation_time + ra
+        return response_time(self.computation_time, self.actuation_time)
 
     def to_solution(self, instance: Instance, planner: str) -> Solution:
         stats = dict(self.stats)
@@ -113,9 +117,7 @@ class Solution:
 
     @property
     def response_time(self) -> float | None:
-        if self.computation_time is None or self.actuation_time is None:
-            return None
-        return self.computation_time + self.actuation_time
+        return response_time(self.computation_time, self.actuation_time)
 
     def to_dict(self) -> dict[str, Any]:
         return {
@@ -301,6 +303,7 @@ class Planner(ABC):
     requires: ClassVar[tuple[str, ...]] = ()  # importable modules the back end needs
     exact: ClassVar[bool] = False  # proves optimality / infeasibility
     accepts_hint: ClassVar[bool] = False  # starts from `plan(..., hint=...)` (Problem.hint)
+    stop_rules: ClassVar[tuple[str, ...]] = ()  # values of its `stop` parameter (none: no rule)
 
     def __init__(
         self,

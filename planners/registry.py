@@ -14,10 +14,15 @@ Two sources of names:
   at discovery: the built-in keeps the name and `rejected_plugins()` / `stsf planners` say which
   two targets clash. A plugin's description is the first line of its class docstring.
 
-Everything downstream (the CLI, the harness, the exact planners' warm start) goes through
-`get_spec` / `installed_spec` / `make_planner`, and a benchmark job carries the spec's `target`
-string so that its worker process imports the class itself: plugins get the same option
-handling, time limit, verification and result rows as the built-in planners.
+Everything downstream (the CLI, the harness, the demo, the exact planners' warm start) builds
+planners with one call, `build_planner(name, **options)`: it resolves the name, checks that the
+back end is installed and that every option is a parameter of the planner's constructor, and
+returns the planner, or raises `PlannerUnavailable` / `PlannerOptionError` with a one-line
+message about the values. A benchmark job carries the spec's `target` string so that its worker
+process builds the planner with `build_target` (the same checks, the subclass check included):
+plugins get the same option handling, time limit, verification and result rows as the
+built-in planners. What a planner accepts is declared on its class: `stop_rules` (the values
+its `stop` parameter takes, empty when it has none), `accepts_hint`, `requires`, `exact`.
 """
 
 from __future__ import annotations
@@ -27,6 +32,7 @@ import importlib.metadata
 import importlib.util
 import inspect
 import re
+from collections.abc import Sequence
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -41,6 +47,16 @@ _VALID_TARGET = re.compile(r"\s*([A-Za-z_][\w.]*)\s*:\s*([A-Za-z_]\w*)\s*")
 
 class PlannerUnavailable(LookupError):
     """An unknown planner, or one whose back end is not installed (one-line message)."""
+
+
+class PlannerOptionError(ValueError):
+    """An option the planner does not take, or a value it refuses (one-line message). `option`
+    names the option it does not take (None for a refused value), `accepted` what it takes."""
+
+    def __init__(self, message: str, option: str | None = None, accepted: Sequence[str] = ()):
+        super().__init__(message)
+        self.option = option
+        self.accepted = tuple(accepted)
 
 
 @dataclass(frozen=True)
@@ -293,16 +309,86 @@ def installed_spec(name: str) -> PlannerSpec:
 def accepted_options(name: str) -> set[str]:
     """Constructor keywords the planner takes (beyond its registry defaults)."""
     spec = get_spec(name)
-    params = set(list(inspect.signature(spec.load().__init__).parameters)[1:])
-    return params - {"args", "kwargs"} - set(spec.defaults)
+    return _parameters(spec.load()) - set(spec.defaults)
+
+
+def _parameters(cls: type[Planner]) -> set[str]:
+    return set(list(inspect.signature(cls.__init__).parameters)[1:]) - {"args", "kwargs"}
+
+
+def stop_rules(name: str) -> tuple[str, ...]:
+    """The stopping rules the planner takes (its class's `stop_rules`; empty: no `stop`)."""
+    return tuple(get_spec(name).load().stop_rules)
+
+
+def planners_with_stop() -> list[str]:
+    """Built-in and plugin planners that take a stopping rule and can be loaded here."""
+    names = []
+    for name in planner_names():
+        try:
+            if stop_rules(name):
+                names.append(name)
+        except Exception:  # not installed, or a plugin that fails to import
+            continue
+    return names
+
+
+def build_planner(name: str, **options: Any) -> Planner:
+    """The planner `name` (built-in or plugin) configured with its registry defaults overridden
+    by `options`: `PlannerUnavailable` if it is unknown or not installed, `PlannerOptionError`
+    if it does not take an option or refuses a value."""
+    try:
+        spec = installed_spec(name)
+        cls = spec.load()
+    except KeyError as exc:
+        raise PlannerUnavailable(exc.args[0]) from None
+    return _configured(cls, name, spec.defaults, options)
+
+
+def build_target(
+    target: str, name: str, defaults: dict[str, Any], options: dict[str, Any]
+) -> Planner:
+    """`build_planner` for a worker that has the planner's import target rather than its name
+    (a benchmark job: the parent's registry, plugins and test planners included, resolved it)."""
+    module, _, attr = target.partition(":")
+    obj = getattr(importlib.import_module(module), attr)
+    problem = _not_a_planner(obj, target)
+    if problem is not None:
+        raise PlannerUnavailable(f"planner {name!r}: {problem}")
+    return _configured(obj, name, defaults, options)
+
+
+def _configured(
+    cls: type[Planner], name: str, defaults: dict[str, Any], options: dict[str, Any]
+) -> Planner:
+    accepted = _parameters(cls)
+    for key in options:
+        if key not in accepted:
+            takes = sorted(accepted - set(defaults))
+            if key == "stop":
+                message = (
+                    f"planner {name!r} has no stopping rule (planners with one: "
+                    f"{', '.join(planners_with_stop())})"
+                )
+            else:
+                message = f"planner {name!r} does not take {key!r} (takes: {', '.join(takes)})"
+            raise PlannerOptionError(message, key, takes)
+    stop = options.get("stop", defaults.get("stop"))
+    if stop is not None and cls.stop_rules and stop not in cls.stop_rules:
+        raise PlannerOptionError(
+            f"planner {name!r}: stop must be one of {', '.join(cls.stop_rules)}, got {stop!r}"
+        )
+    try:
+        planner = cls(**{**defaults, **options})
+    except (TypeError, ValueError) as exc:
+        raise PlannerOptionError(f"planner {name!r}: {_one_line(exc)}") from None
+    planner.name = name
+    return planner
 
 
 def make_planner(name: str, **options: Any) -> Planner:
-    """Instantiate a registered planner with its defaults overridden by `options`."""
-    spec = get_spec(name)
-    planner = spec.load()(**{**spec.defaults, **options})
-    planner.name = name
-    return planner
+    """`build_planner` (kept as the name of the public API)."""
+    return build_planner(name, **options)
 
 
 register(

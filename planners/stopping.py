@@ -70,10 +70,10 @@ RATE_BIAS = 2.0  # a window's mean rate over the marginal rate at its end (dimin
 OPTIMAL_TOL = 1e-9  # relative: R_A within this of the bound counts as proven optimal
 
 
-def check_stop(stop: str) -> str:
-    """Validate a `stop` parameter (raises ValueError naming the choices)."""
-    if stop not in STOP_RULES:
-        raise ValueError(f"stop must be one of {', '.join(STOP_RULES)}, got {stop!r}")
+def check_stop(stop: str, rules: Sequence[str] = STOP_RULES) -> str:
+    """Validate a `stop` parameter against the rules a planner takes (ValueError naming them)."""
+    if stop not in rules:
+        raise ValueError(f"stop must be one of {', '.join(rules)}, got {stop!r}")
     return stop
 
 

@@ -123,16 +123,28 @@ def test_no_plan_exits_3_and_writes_nothing(tmp_path):
     assert not out.exists()
 
 
-def test_planners_lists_back_ends(capsys):
+def test_planners_lists_every_planner_with_its_state_and_rules(capsys):
+    from stsf.planners.registry import get_spec, planner_names
+
     assert main(["planners"]) == 0
-    out = capsys.readouterr().out
-    assert "sequential" in out and "installed" in out
+    lines = {line.split()[0]: line for line in capsys.readouterr().out.splitlines()}
+    for name in planner_names():
+        spec = get_spec(name)
+        assert name in lines and spec.description.split()[0] in lines[name]
+        rules = spec.load().stop_rules
+        assert (f"[stop: {', '.join(rules)}]" in lines[name]) == bool(rules)
+    assert "[stop: lemma1, rt, limit]" in lines["stsf-n"] and "[stop:" not in lines["stsf-1"]
 
 
 @pytest.mark.parametrize(
     "planner, rule, fragment",
     [
-        ("stsf-1", "rt", "planner 'stsf-1' has no stopping rule and does not take --stop"),
+        (
+            "stsf-1",
+            "rt",
+            "planner 'stsf-1' has no stopping rule (planners with one: stsf-n, stsf-k, stsf-lns, "
+            "milp, cpsat); it does not take --stop",
+        ),
         ("sequential", "limit", "planner 'sequential' has no stopping rule"),
         ("cpsat", "lemma1", "stop must be one of limit, rt"),
         ("stsf-n", "sometimes", "argument --stop: invalid choice: 'sometimes'"),

@@ -13,9 +13,9 @@ import psutil
 import pytest
 
 from stsf.benchmarks.cli import UsageError, main
-from stsf.benchmarks.harness.schema import ADDED_COLUMNS, COLUMNS
-from stsf.benchmarks.harness.sweep import SweepSpec, build_jobs, load_results, row_key, run_sweep
+from stsf.benchmarks.harness.sweep import SweepSpec, build_jobs, run_sweep
 from stsf.benchmarks.instances.generate import generate
+from stsf.benchmarks.results import ADDED_COLUMNS, COLUMNS, RENAMED_COLUMNS, load_results, row_key
 from stsf.planners.registry import PlannerSpec, make_planner
 
 from .fake_planners import FAKE_TARGETS
@@ -62,7 +62,7 @@ def test_sweep_rows_are_verified_and_complete(local_sweep):
         assert row["response_time"] == pytest.approx(
             row["computation_time"] + row["actuation_time"]
         )
-        assert row["actuation_time"] >= row["static_lb"] > 0
+        assert row["actuation_time"] >= row["static_bound"] > 0
         assert row["gap"] == pytest.approx(
             (row["actuation_time"] - row["lower_bound"]) / row["actuation_time"]
         )
@@ -77,7 +77,7 @@ def test_sweep_rows_are_verified_and_complete(local_sweep):
         family, n = row["family"], row["n_robots"]
         instance = generate(family, n, row["seed"])
         assert row["instance"] == instance.name
-        assert row["static_lb"] == pytest.approx(instance.static_lower_bound())
+        assert row["static_bound"] == pytest.approx(instance.static_lower_bound())
         assert row["actuation_time"] == pytest.approx(
             make_planner("sequential").plan(instance).actuation_time, rel=1e-12
         )
@@ -147,7 +147,7 @@ def test_failures_become_rows_and_the_sweep_continues(tmp_path, fake_planners):
     assert collide["message"].startswith("invalid plan:") and "collide" in collide["message"]
     assert rows["sequential"]["valid"] is True
     for row in rows.values():
-        assert set(row) == set(COLUMNS) and row["static_lb"] > 0
+        assert set(row) == set(COLUMNS) and row["static_bound"] > 0
         assert row["instance"] == "crossing-n4-s1"
     assert len(load_results(out)) == 5 and len(load_results(out.with_suffix(".jsonl"))) == 5
     assert not _children_running_jobs()
@@ -274,7 +274,7 @@ def test_dask_executor_gives_the_same_rows_as_the_local_one(local_sweep, tmp_pat
     local = {row_key(r): r for r in local_sweep[1]}
     dask_rows = {row_key(r): r for r in rows if r["planner"] == "sequential"}
     assert dask_rows.keys() == local.keys()
-    same = ("status", "valid", "actuation_time", "lower_bound", "static_lb", "boxes", "gap")
+    same = ("status", "valid", "actuation_time", "lower_bound", "static_bound", "boxes", "gap")
     for key, row in dask_rows.items():
         assert {c: row[c] for c in same} == {c: local[key][c] for c in same}
         assert set(row) == set(COLUMNS)
@@ -294,11 +294,13 @@ def test_dask_executor_without_dask_is_a_one_line_error(tmp_path, monkeypatch):
 # ----------------------------------------------------------------------------- old results files
 
 OLD_RESULTS = Path(__file__).resolve().parents[1] / "benchmarks" / "results" / "paper-fig5.csv"
-OLD_COLUMNS = [c for c in COLUMNS if c not in ADDED_COLUMNS]
+OLD_NAMES = {new: old for old, new in RENAMED_COLUMNS.items()}
+OLD_COLUMNS = [OLD_NAMES.get(c, c) for c in COLUMNS if c not in ADDED_COLUMNS]
 
 
 def _old_format_copy(tmp_path) -> Path:
-    """The committed Fig. 5 results (written before the map columns), CSV only, cut short."""
+    """The committed Fig. 5 results (written before the map columns, with `static_lb` for the
+    static bound), CSV only, cut short."""
     lines = OLD_RESULTS.read_text(encoding="utf-8").splitlines(keepends=True)
     assert lines[0].rstrip("\n").split(",") == OLD_COLUMNS  # the committed file is old-format
     out = tmp_path / "old.csv"
@@ -310,6 +312,7 @@ def test_old_format_results_load_with_none_in_the_new_columns(tmp_path):
     rows = load_results(OLD_RESULTS)
     assert len(rows) == 80 and all(r["map"] is None and r["paths"] is None for r in rows)
     assert all(set(r) == set(COLUMNS) for r in rows)
+    assert all(r["static_bound"] > 0 for r in rows)  # read from the old column `static_lb`
     assert rows[0]["instance"] == "paper-n30-s1" and rows[0]["valid"] is True
 
 

@@ -8,15 +8,10 @@ import pytest
 
 from stsf.benchmarks.cli import main
 from stsf.benchmarks.harness.executors import Job
-from stsf.benchmarks.harness.sweep import (
-    SweepSpec,
-    build_jobs,
-    load_results,
-    movingai_instance,
-    run_sweep,
-)
+from stsf.benchmarks.harness.sweep import SweepSpec, build_jobs, movingai_instance, run_sweep
 from stsf.benchmarks.instances.mapimport import import_movingai
 from stsf.benchmarks.instances.movingai import vendored_map
+from stsf.benchmarks.results import load_results
 from stsf.planners.instance import Instance
 from stsf.planners.registry import make_planner
 from stsf.planners.verify import verify

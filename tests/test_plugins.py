@@ -22,7 +22,8 @@ import pytest
 
 import stsf
 from stsf.benchmarks.cli import main
-from stsf.benchmarks.harness.sweep import SweepSpec, build_jobs, load_results
+from stsf.benchmarks.harness.sweep import SweepSpec, build_jobs
+from stsf.benchmarks.results import load_results
 from stsf.planners import registry
 from stsf.planners.registry import (
     PlannerUnavailable,

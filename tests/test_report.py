@@ -12,8 +12,8 @@ import pytest
 from PIL import Image
 
 from stsf.benchmarks.cli import main
-from stsf.benchmarks.harness.schema import COLUMNS
 from stsf.benchmarks.plots import report
+from stsf.benchmarks.results import COLUMNS, load_rows
 
 FIGURES = ("fig5-response-time", "fig1-tradeoff", "profile-response-time", "profile-actuation-time")
 
@@ -33,7 +33,7 @@ def make_row(instance, planner, valid=True, rc=None, ra=None, **extra) -> dict:
         computation_time=rc,
         actuation_time=ra if valid else None,
         response_time=rc + ra if valid and rc is not None and ra is not None else None,
-        static_lb=extra.pop("static_lb", 100.0),
+        static_bound=extra.pop("static_bound", 100.0),
         trace=extra.pop("trace", []),
     )
     row.update(extra)
@@ -48,7 +48,7 @@ def synthetic_rows(seeds: int = 3, sizes=(20, 40)) -> list[dict]:
     for n in sizes:
         for seed in range(1, seeds + 1):
             name = f"paper-n{n}-s{seed}"
-            common = {"n_robots": n, "seed": seed, "static_lb": 180.0 + seed}
+            common = {"n_robots": n, "seed": seed, "static_bound": 180.0 + seed}
             best = 200.0 * (1 + 0.004 * n)
             rc1 = 0.002 * n
             ra1 = best * 1.3
@@ -103,8 +103,8 @@ def test_csv_and_jsonl_read_to_the_same_typed_rows(tmp_path):
     rows = synthetic_rows(seeds=2)
     write_csv(rows, tmp_path / "r.csv")
     write_jsonl(rows, tmp_path / "r.jsonl")
-    from_csv = report.load_rows(tmp_path / "r.csv")
-    from_jsonl = report.load_rows(tmp_path / "r.jsonl")
+    from_csv = load_rows(tmp_path / "r.csv")
+    from_jsonl = load_rows(tmp_path / "r.jsonl")
     assert len(from_csv) == len(rows)
     for a, b in zip(from_csv, from_jsonl, strict=True):
         for column in ("instance", "planner", "valid", "n_robots", "trace", "gap"):
@@ -165,7 +165,7 @@ def test_report_from_synthetic_and_real_rows(tmp_path, capsys):
     real = run_sweep(spec, real_csv, jobs=2, progress=False)
     assert len(real) == 4 and all(r["valid"] for r in real)
     combined = tmp_path / "combined.jsonl"
-    write_jsonl(synthetic_rows() + report.load_rows(real_csv), combined)
+    write_jsonl(synthetic_rows() + load_rows(real_csv), combined)
 
     assert main(["report", str(combined), "-o", str(tmp_path / "out")]) == 0
     assert "wrote 9 files" in capsys.readouterr().err
@@ -268,14 +268,14 @@ def test_profile_rejects_unknown_metric():
 
 def summary_rows() -> list[dict]:
     rows = [
-        make_row(f"paper-n10-s{k}", "slow", True, rc, ra, static_lb=50.0, gap=gap)
+        make_row(f"paper-n10-s{k}", "slow", True, rc, ra, static_bound=50.0, gap=gap)
         for k, (rc, ra, gap) in enumerate(
             [(1.0, 100.0, 0.1), (3.0, 300.0, None), (2.0, 200.0, 0.3)]
         )
     ]
     rows.append(make_row("paper-n10-s3", "slow", False, 9.0, None, status="timeout"))
     rows += [
-        make_row(f"paper-n10-s{k}", "flaky", True, 0.5, 90.0, static_lb=50.0) for k in range(2)
+        make_row(f"paper-n10-s{k}", "flaky", True, 0.5, 90.0, static_bound=50.0) for k in range(2)
     ]
     rows += [make_row(f"paper-n10-s{k}", "flaky", False, 0.5, None) for k in (2, 3)]
     return rows
@@ -496,7 +496,7 @@ def test_old_format_results_files_still_report(tmp_path, capsys):
     assert main(["report", str(old), "-o", str(out), "--formats", "png"]) == 0
     summary = (out / "summary.md").read_text()
     assert "| paper  |    240 | stsf-n" in summary and "Oracle regret" not in summary
-    rows = report.load_rows(old)
+    rows = load_rows(old)
     assert all(r["map"] is None for r in rows)
 
 

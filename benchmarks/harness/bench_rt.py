@@ -45,9 +45,8 @@ from stsf.benchmarks.argtypes import (
     positive_ints,
 )
 from stsf.benchmarks.errors import UsageError
+from stsf.benchmarks.results import canonical_json
 from stsf.benchmarks.table import format_table
-
-from .executors import canonical_json
 
 DEFAULT_PLANNERS = ("stsf-n", "stsf-lns", "cpsat")
 DEFAULT_TIME_LIMIT = 120.0
@@ -113,7 +112,7 @@ def regrets(rows: Sequence[Mapping[str, Any]]) -> list[Regret]:
     Where one series has several runs of a rule on an instance, the one with the longest time
     limit counts (the last one in the rows among equals).
     """
-    from .sweep import row_stop
+    from stsf.benchmarks.results import row_stop
 
     runs: dict[tuple[str, str, str], Mapping[str, Any]] = {}
     for row in rows:
@@ -277,7 +276,7 @@ def suite_specs(args: argparse.Namespace) -> list[Any]:
 def response_time_table(rows: Sequence[Mapping[str, Any]]) -> str:
     """Per (family, robots, planner, rule): runs, valid plans, median R_C, R_A and R_T of the
     valid runs, and for stop=limit runs the median oracle R_T."""
-    from .sweep import row_stop
+    from stsf.benchmarks.results import row_stop
 
     cells: dict[tuple[str, int, str, str], list[Mapping[str, Any]]] = defaultdict(list)
     for row in rows:

@@ -28,14 +28,11 @@ A job can be replayed by hand: ``python -m benchmarks.executors JOB.json ROW.jso
 from __future__ import annotations
 
 import contextlib
-import datetime as _dt
-import functools
 import importlib
 import importlib.metadata
 import json
 import math
 import os
-import platform
 import signal
 import subprocess
 import sys
@@ -49,14 +46,19 @@ from dataclasses import asdict, dataclass
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
-from .schema import COLUMNS
+from stsf.benchmarks.errors import one_line
+from stsf.benchmarks.results import (
+    IDENTITY_COLUMNS,
+    Row,
+    failure_row,
+    fill_from_result,
+    new_row,
+    result_key,
+    utc_now,
+)
 
 if TYPE_CHECKING:
-    from stsf.planners.base import PlanResult
     from stsf.planners.instance import Instance
-
-# Libraries whose versions go into every row (`solver_versions`).
-VERSIONED_PACKAGES = ("numpy", "scipy", "shapely", "numba", "pyomo", "highspy", "ortools")
 THREAD_VARIABLES = (
     "OMP_NUM_THREADS",
     "OPENBLAS_NUM_THREADS",
@@ -94,7 +96,7 @@ class Job:
     time_limit: float
     threads: int
     kill_after: float
-    static_lb: float | None = None
+    static_bound: float | None = None
     git_commit: str = ""
     map: str | None = None
     paths: str | None = None
@@ -106,6 +108,11 @@ class Job:
     @property
     def key(self) -> tuple[str, str, str, str, int]:
         return result_key(self.instance, self.planner, self.options, self.time_limit, self.threads)
+
+    def identity(self) -> dict[str, Any]:
+        """The row columns this job fills in before it runs (`results.IDENTITY_COLUMNS`)."""
+        fields = self.to_dict()
+        return {column: fields.get(column) for column in IDENTITY_COLUMNS}
 
     def to_dict(self) -> dict[str, Any]:
         return asdict(self)
@@ -131,191 +138,33 @@ class Job:
         return replace(instance, name=spec["name"]) if spec["name"] != instance.name else instance
 
 
-def canonical_json(value: Any) -> str:
-    return json.dumps(value, sort_keys=True, separators=(",", ":"))
-
-
-def result_key(
-    instance: str, planner: str, options: Mapping[str, Any], time_limit: float, threads: int
-) -> tuple[str, str, str, str, int]:
-    """The resume key of a row: a run is done when a row with this key exists."""
-    return (instance, planner, canonical_json(dict(options)), repr(float(time_limit)), int(threads))
-
-
 # ----------------------------------------------------------------------------- row contents
 
 
-def utc_now() -> str:
-    return _dt.datetime.now(_dt.UTC).isoformat(timespec="seconds").replace("+00:00", "Z")
-
-
-@functools.cache
-def solver_versions() -> dict[str, str | None]:
-    versions: dict[str, str | None] = {"python": platform.python_version()}
-    for name in VERSIONED_PACKAGES:
-        try:
-            versions[name] = importlib.metadata.version(name)
-        except importlib.metadata.PackageNotFoundError:
-            versions[name] = None
-    return versions
-
-
-@functools.cache
-def machine_description() -> str:
-    cpu = platform.processor() or platform.machine()
-    with contextlib.suppress(OSError):
-        for line in Path("/proc/cpuinfo").read_text().splitlines():
-            if line.startswith("model name"):
-                cpu = line.split(":", 1)[1].strip()
-                break
-    return f"{platform.platform()}; {cpu}; {available_cores()} cores"
-
-
-def available_cores() -> int:
-    try:
-        return len(os.sched_getaffinity(0))
-    except AttributeError:  # not on Linux
-        return os.cpu_count() or 1
-
-
-def one_line(text: object, limit: int = 500) -> str:
-    """Messages go into CSV cells: one physical line per row keeps resume's repair simple."""
-    flat = " ".join(str(text).split())
-    return flat if len(flat) <= limit else flat[: limit - 3] + "..."
-
-
-def _finite(value: Any) -> float | None:
-    if value is None or isinstance(value, bool):
-        return None
-    try:
-        number = float(value)
-    except (TypeError, ValueError):
-        return None
-    return number if math.isfinite(number) else None
-
-
-def _integer(value: Any) -> int | None:
-    number = _finite(value)
-    return None if number is None else int(round(number))
-
-
-def base_row(job: Job, started_at: str) -> dict[str, Any]:
-    """A row with the job's identity filled in and no results yet."""
-    row: dict[str, Any] = dict.fromkeys(COLUMNS)
-    row.update(
-        instance=job.instance,
-        family=job.family,
-        n_robots=job.n_robots,
-        seed=job.seed,
-        map=job.map,
-        paths=job.paths,
-        scenario=job.scenario,
-        import_time=job.import_time,
-        reference=job.reference,
-        reference_name=job.reference_name,
-        planner=job.planner,
-        options=dict(job.options),
-        status="error",
-        valid=False,
-        static_lb=job.static_lb,
-        time_limit=float(job.time_limit),
-        threads=int(job.threads),
-        termination="",
-        message="",
-        solver_versions=solver_versions(),
-        machine=machine_description(),
-        git_commit=job.git_commit,
-        started_at=started_at,
-        trace=[],
-    )
-    return row
-
-
-def failure_row(
-    job: Job, status: str, message: str, wall_time: float | None, started_at: str
-) -> dict[str, Any]:
-    """A `timeout` or `error` row for a run that produced no result of its own."""
-    row = base_row(job, started_at)
-    row.update(
-        status=status,
-        termination="killed" if status == "timeout" else "crashed",
-        message=one_line(message),
-        wall_time=wall_time,
-    )
-    return row
-
-
-def execute_job(job: Job) -> dict[str, Any]:
-    """Run one job in this process and return its row (all columns of benchmarks.schema).
+def execute_job(job: Job) -> Row:
+    """Run one job in this process and return its row (every column of `results.COLUMNS`).
 
     R_C is the planner's own measurement inside `plan()`; instance preparation, planner import and
     verification happen outside it. An exception becomes an `error` row, never a lost one.
     """
+    from stsf.planners.registry import build_target
+
     started_at = utc_now()
     t0 = time.perf_counter()
-    row = base_row(job, started_at)
+    row = new_row(job.identity(), started_at)
     try:
         instance = job.load_instance()
-        row["static_lb"] = _finite(instance.static_lower_bound())
-        module, _, name = job.target.partition(":")
-        planner_cls = getattr(importlib.import_module(module), name)
-        settings = {**job.defaults, **job.options}
-        settings.update(time_limit=job.time_limit, threads=job.threads)
-        planner = planner_cls(**settings)
-        planner.name = job.planner
+        row["static_bound"] = instance.static_lower_bound()
+        options = {**job.options, "time_limit": job.time_limit, "threads": job.threads}
+        planner = build_target(job.target, job.planner, job.defaults, options)
         result = planner.plan(instance)
-        _fill_from_result(row, job, instance, result)
+        fill_from_result(row, instance, result)
     except Exception as exc:  # the row must exist whatever the planner does
         traceback.print_exc(file=sys.stderr)
         row.update(status="error", termination="error", valid=False)
         row["message"] = one_line(f"{type(exc).__name__}: {exc}")
     row["wall_time"] = time.perf_counter() - t0
     return row
-
-
-def _fill_from_result(row: dict, job: Job, instance: Instance, result: PlanResult) -> None:
-    from stsf.planners.verify import verify
-
-    stats = result.stats or {}
-    rc = _finite(result.computation_time)
-    row.update(
-        status=result.status.value,
-        termination=result.termination.value,
-        computation_time=rc,
-        lower_bound=_finite(result.lower_bound),
-        iterations=_integer(stats.get("iterations")),
-        boxes=_integer(stats.get("boxes")),
-        trace=[[_finite(w), _finite(r)] for w, r in (result.trace or [])],
-        message=one_line(result.message or ""),
-    )
-    if not result.status.has_plan:
-        cycle = instance.meta.get("cycle_robots") if isinstance(instance.meta, dict) else None
-        if cycle and isinstance(cycle, list):  # a map import that left a precedence cycle
-            shown = ", ".join(str(r) for r in cycle[:8]) + (", ..." if len(cycle) > 8 else "")
-            note = f"the map import left a precedence cycle through {shown}"
-            row["message"] = one_line(note + (f" | {row['message']}" if row["message"] else ""))
-        return
-    solution = result.to_solution(instance, job.planner)
-    try:
-        report = verify(instance, solution)
-    except Exception as exc:  # a plan the verifier cannot even read is not a valid plan
-        traceback.print_exc(file=sys.stderr)
-        errors, valid, ra = [f"the verifier raised {type(exc).__name__}: {exc}"], False, None
-    else:
-        errors, valid, ra = report.errors, report.valid, _finite(report.actuation_time)
-    if not valid or ra is None:
-        reason = errors[0] if errors else "no actuation time"
-        note = f"invalid plan: {reason}" + (f" | {row['message']}" if row["message"] else "")
-        row.update(valid=False, message=one_line(note))
-        return
-    row.update(valid=True, actuation_time=ra)
-    if rc is not None:
-        row["response_time"] = rc + ra
-    bound = row["lower_bound"]
-    if bound is not None and ra > 0:
-        gap = (ra - bound) / ra
-        # A bound computed apart from the plan can exceed it by rounding; a real excess stays.
-        row["gap"] = 0.0 if -1e-9 < gap < 0 else gap
 
 
 # ----------------------------------------------------------------------------- isolation
@@ -403,7 +252,7 @@ def run_job_isolated(
                 _kill_group(proc)
                 proc.wait()
                 return failure_row(
-                    job,
+                    job.identity(),
                     "timeout",
                     f"killed after {job.kill_after:.6g} s (time limit {job.time_limit:.6g} s "
                     "plus grace)",
@@ -419,10 +268,14 @@ def run_job_isolated(
             try:
                 return json.loads(row_file.read_text())
             except ValueError as exc:
-                return failure_row(job, "error", f"unreadable result: {exc}", wall, started_at)
+                return failure_row(
+                    job.identity(), "error", f"unreadable result: {exc}", wall, started_at
+                )
         tail = _stderr_tail(err_file)
         message = f"worker process died ({_exit_description(proc.returncode)})"
-        return failure_row(job, "error", message + (f": {tail}" if tail else ""), wall, started_at)
+        return failure_row(
+            job.identity(), "error", message + (f": {tail}" if tail else ""), wall, started_at
+        )
 
 
 def _child_main(argv: list[str]) -> int:
@@ -488,7 +341,7 @@ class LocalExecutor:
             if self._cancelled:
                 raise Cancelled from exc
             wall = time.perf_counter() - t0
-            return failure_row(job, "error", f"launch failed: {exc}", wall, started_at)
+            return failure_row(job.identity(), "error", f"launch failed: {exc}", wall, started_at)
 
     def run(self, jobs: Iterable[Job], on_row: RowCallback) -> None:
         """Call `on_row(row)` in this thread as each job finishes (any order)."""
@@ -578,7 +431,7 @@ class DaskExecutor:
                 try:
                     row = future.result()
                 except Exception as exc:
-                    row = failure_row(job, "error", f"dask: {exc!r}", None, utc_now())
+                    row = failure_row(job.identity(), "error", f"dask: {exc!r}", None, utc_now())
                 on_row(row)
         except BaseException:
             self._client.cancel(futures)

@@ -32,10 +32,10 @@ from typing import Any
 
 from stsf.benchmarks.argtypes import fraction, name_list, positive_int
 from stsf.benchmarks.errors import UsageError
+from stsf.benchmarks.results import canonical_json, row_key, utc_now
 from stsf.planners.instance import InputError
 
-from .executors import canonical_json, utc_now
-from .sweep import SweepSpec, build_jobs, git_commit, row_key, run_sweep
+from .sweep import SweepSpec, build_jobs, git_commit, run_sweep
 
 REFERENCE_FILE = Path(__file__).resolve().parents[1] / "baselines" / "reference.json"
 FORMAT = "stsf-baseline/1"

@@ -7,7 +7,8 @@ re-run skips every run that already has a row, so a sweep can be interrupted and
 
 Python API (used by the demo and the notebooks)::
 
-    from stsf.benchmarks.harness.sweep import SweepSpec, run_sweep, load_results
+    from stsf.benchmarks.harness.sweep import SweepSpec, run_sweep
+    from stsf.benchmarks.results import load_results
 
     spec = SweepSpec(planners=["sequential", "stsf-n"], families=["paper"], robots=[10, 20],
                      seeds=3, time_limit=30)
@@ -27,10 +28,7 @@ Generated instances with `--param` get the parameters appended to their name
 from __future__ import annotations
 
 import argparse
-import csv
 import functools
-import json
-import math
 import re
 import statistics
 import subprocess
@@ -39,7 +37,7 @@ from collections import Counter
 from collections.abc import Callable, Iterable, Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any, TextIO
+from typing import Any
 
 from stsf.benchmarks.argtypes import (
     json_literal,
@@ -50,28 +48,20 @@ from stsf.benchmarks.argtypes import (
     positive_int,
     positive_ints,
 )
-from stsf.benchmarks.errors import UsageError
+from stsf.benchmarks.errors import UsageError, one_line
+from stsf.benchmarks.results import (
+    HARNESS_STATUSES,
+    ResultStore,
+    available_cores,
+    canonical_json,
+    outcome,
+    row_key,
+    series_labels,
+)
 from stsf.planners.instance import InputError
 from stsf.planners.stopping import STOP_RULES
 
-from .executors import (
-    Job,
-    available_cores,
-    canonical_json,
-    make_executor,
-    one_line,
-    result_key,
-)
-from .schema import (
-    ADDED_COLUMNS,
-    BOOL_COLUMNS,
-    COLUMNS,
-    FLOAT_COLUMNS,
-    HARNESS_STATUSES,
-    INT_COLUMNS,
-    JSON_COLUMNS,
-    NULLABLE_TEXT_COLUMNS,
-)
+from .executors import Job, make_executor
 
 # Options that have their own flags (and their own key fields).
 RESERVED_OPTIONS = frozenset({"time_limit", "threads"})
@@ -120,7 +110,7 @@ class _Prepared:
     family: str
     n_robots: int
     seed: int | None
-    static_lb: float
+    static_bound: float
     source: dict[str, Any]
     map: str | None = None
     paths: str | None = None
@@ -392,7 +382,7 @@ def _file_instances(directory: str | Path) -> list[_Prepared]:
                 family=str(instance.meta.get("family") or ""),
                 n_robots=instance.n,
                 seed=int(seed) if isinstance(seed, int) and not isinstance(seed, bool) else None,
-                static_lb=instance.static_lower_bound(),
+                static_bound=instance.static_lower_bound(),
                 source={"file": str(path), "document": instance.to_dict()},
                 map=_meta_text(instance.meta, "map"),
                 paths=_meta_text(instance.meta, "paths"),
@@ -403,13 +393,14 @@ def _file_instances(directory: str | Path) -> list[_Prepared]:
 
 
 def _check_planners(spec: SweepSpec) -> dict[str, tuple[Any, dict[str, Any]]]:
-    """Registry spec and options of every planner; the options are tried on a real constructor
-    call. `spec.stop` joins the options of the planners that take `stop`."""
+    """Registry spec and options of every planner, checked by building each planner once
+    (`build_planner`). `spec.stop` joins the options of the planners that take a rule."""
     from stsf.planners.registry import (
+        PlannerOptionError,
         PlannerUnavailable,
-        accepted_options,
+        build_planner,
         installed_spec,
-        make_planner,
+        stop_rules,
     )
 
     if not spec.planners:
@@ -426,25 +417,27 @@ def _check_planners(spec: SweepSpec) -> dict[str, tuple[Any, dict[str, Any]]]:
         except PlannerUnavailable as exc:
             raise UsageError(f"bench: {exc}") from None
         options = dict(spec.options.get(name, {}))
-        try:
-            accepted = accepted_options(name) | set(registry_spec.defaults)
-        except Exception as exc:  # a back end that exists but does not import
-            raise UsageError(f"bench: planner {name!r} cannot be loaded: {one_line(exc)}") from None
         for key in options:
             if key in RESERVED_OPTIONS:
                 flag = "--" + key.replace("_", "-")
                 raise UsageError(f"bench: use {flag}, not --option {name}.{key}")
-            if key not in accepted:
-                raise UsageError(
-                    f"bench: planner {name!r} does not take option {key!r} "
-                    f"(takes: {', '.join(sorted(accepted - RESERVED_OPTIONS))})"
-                )
-        if spec.stop is not None and "stop" in accepted and "stop" not in options:
+        try:
+            rules = stop_rules(name)
+        except Exception as exc:  # a back end that exists but does not import
+            raise UsageError(f"bench: planner {name!r} cannot be loaded: {one_line(exc)}") from None
+        if spec.stop is not None and rules and "stop" not in options:
             options["stop"] = spec.stop
         try:
             canonical_json(options)
-            make_planner(name, **options, time_limit=spec.time_limit, threads=spec.threads)
-        except (TypeError, ValueError) as exc:
+            build_planner(name, **options, time_limit=spec.time_limit, threads=spec.threads)
+        except PlannerOptionError as exc:
+            if exc.option is None:
+                raise UsageError(f"bench: {exc}") from None
+            takes = ", ".join(a for a in exc.accepted if a not in RESERVED_OPTIONS)
+            raise UsageError(
+                f"bench: planner {name!r} does not take option {exc.option!r} (takes: {takes})"
+            ) from None
+        except TypeError as exc:  # options that are no JSON
             raise UsageError(f"bench: planner {name!r}: {one_line(exc)}") from None
         specs[name] = (registry_spec, options)
     if spec.stop is not None and not any("stop" in opts for _, opts in specs.values()):
@@ -494,7 +487,7 @@ def build_jobs(spec: SweepSpec) -> list[Job]:
             time_limit=float(spec.time_limit),
             threads=int(spec.threads),
             kill_after=float(kill_after),
-            static_lb=inst.static_lb,
+            static_bound=inst.static_bound,
             git_commit=commit,
             map=inst.map,
             paths=inst.paths,
@@ -511,204 +504,6 @@ def build_jobs(spec: SweepSpec) -> list[Job]:
 
 
 # ----------------------------------------------------------------------------- result files
-
-
-def row_key(row: Mapping[str, Any]) -> tuple[str, str, str, str, int]:
-    return result_key(
-        row["instance"], row["planner"], row["options"] or {}, row["time_limit"], row["threads"]
-    )
-
-
-def _cell(value: Any) -> str:
-    if value is None:
-        return ""
-    if isinstance(value, bool):
-        return "true" if value else "false"
-    if isinstance(value, float):
-        return repr(value) if math.isfinite(value) else ""
-    if isinstance(value, dict | list | tuple):
-        return canonical_json(value)
-    return one_line(str(value), limit=10_000)
-
-
-def _parse_cell(column: str, text: str) -> Any:
-    if column in INT_COLUMNS:
-        return int(text) if text != "" else None
-    if column in FLOAT_COLUMNS:
-        return float(text) if text != "" else None
-    if column in BOOL_COLUMNS:
-        if text not in ("true", "false", ""):
-            raise ValueError(f"expected true or false, got {text!r}")
-        return None if text == "" else text == "true"
-    if column in JSON_COLUMNS:
-        return json.loads(text) if text != "" else None
-    if column in NULLABLE_TEXT_COLUMNS:
-        return text if text != "" else None
-    return text
-
-
-def _jsonl_row(row: Mapping[str, Any]) -> str:
-    return json.dumps({c: row.get(c) for c in COLUMNS}, separators=(",", ":"))
-
-
-def _read_csv(path: Path) -> tuple[list[dict], bool, list[str]]:
-    """Typed rows, whether the file ends in a torn row (an interrupted write), and the header."""
-    text = path.read_text(encoding="utf-8")
-    partial = bool(text) and not text.endswith("\n")
-    lines = text.splitlines()
-    if partial:
-        lines = lines[:-1]
-    if not lines:
-        return [], partial, list(COLUMNS)
-    header = next(csv.reader([lines[0]]))
-    missing = [c for c in COLUMNS if c not in header and c not in ADDED_COLUMNS]
-    if missing:
-        raise InputError(
-            f"{path}: not a results file of this version (missing columns: {', '.join(missing)})"
-        )
-    rows = []
-    for lineno, line in enumerate(lines[1:], start=2):
-        cells = next(csv.reader([line]), [])
-        if len(cells) != len(header):
-            if lineno == len(lines):  # a torn last row: drop it, the run is redone
-                partial = True
-                break
-            raise InputError(f"{path}:{lineno}: expected {len(header)} fields, got {len(cells)}")
-        row = dict.fromkeys(c for c in COLUMNS if c not in header)  # an older schema: None
-        for column, text in zip(header, cells, strict=True):
-            try:
-                row[column] = _parse_cell(column, text)
-            except ValueError as exc:
-                raise InputError(f"{path}:{lineno}: field {column!r}: {one_line(exc)}") from None
-        rows.append(row)
-    return rows, partial, header
-
-
-def _read_jsonl(path: Path) -> tuple[list[dict], bool]:
-    text = path.read_text(encoding="utf-8")
-    partial = bool(text) and not text.endswith("\n")
-    lines = text.splitlines()
-    if partial:
-        lines = lines[:-1]
-    rows = []
-    for lineno, line in enumerate(lines, start=1):
-        if not line.strip():
-            continue
-        try:
-            row = json.loads(line)
-        except ValueError as exc:
-            raise InputError(f"{path}:{lineno}: not a JSON row: {one_line(exc)}") from None
-        if not isinstance(row, dict) or any(c not in row for c in ("instance", "planner")):
-            raise InputError(f"{path}:{lineno}: not a result row")
-        rows.append({c: row.get(c) for c in COLUMNS} | row)
-    return rows, partial
-
-
-def load_results(path: str | Path) -> list[dict[str, Any]]:
-    """Rows of a results file (.csv or .jsonl) with typed values: ints, floats, bools, decoded
-    JSON columns, None for empty cells. A torn last row (an interrupted write) is ignored."""
-    path = Path(path)
-    try:
-        if path.suffix == ".jsonl":
-            return _read_jsonl(path)[0]
-        return _read_csv(path)[0]
-    except OSError as exc:
-        raise InputError(f"{path}: {exc.strerror or exc}") from None
-    except UnicodeDecodeError:
-        raise InputError(f"{path}: not a UTF-8 text file") from None
-
-
-class ResultStore:
-    """The CSV (authoritative) and its JSONL twin; appends are flushed row by row."""
-
-    def __init__(self, csv_path: str | Path) -> None:
-        self.csv_path = Path(csv_path)
-        if self.csv_path.suffix == ".jsonl":
-            raise UsageError(f"{self.csv_path}: -o takes the CSV path (the JSONL goes next to it)")
-        if self.csv_path.is_dir():
-            raise UsageError(f"{self.csv_path}: is a directory")
-        self.jsonl_path = self.csv_path.with_suffix(".jsonl")
-        self.rows: list[dict] = []
-        self._rewrite = False
-        self._csv: TextIO | None = None
-        self._jsonl: TextIO | None = None
-
-    def load(self) -> list[dict]:
-        """Read existing rows (nothing is written yet)."""
-        csv_rows, csv_torn = ([], False)
-        if self.csv_path.exists():
-            csv_rows, csv_torn, header = self._read(_read_csv, self.csv_path)
-            unknown = [c for c in header if c not in COLUMNS]
-            if unknown:  # rewriting would drop them, appending would misalign the columns
-                raise UsageError(
-                    f"{self.csv_path}: its columns differ from this version's result schema "
-                    f"(unknown: {', '.join(unknown)}); write the sweep to a new file"
-                )
-            # An older schema (missing ADDED_COLUMNS) or another column order: rewritten with
-            # the current header before anything is appended.
-            self._rewrite |= header != list(COLUMNS)
-        jsonl_rows, jsonl_torn = ([], False)
-        if self.jsonl_path.exists():
-            jsonl_rows, jsonl_torn = self._read(_read_jsonl, self.jsonl_path)
-        # The CSV is the record; the JSONL is rebuilt from it when the two disagree (a crash
-        # between the two appends). Only without a CSV is the JSONL the record.
-        self.rows = csv_rows if self.csv_path.exists() else jsonl_rows
-        twin = [row_key(r) for r in (jsonl_rows if self.csv_path.exists() else csv_rows)]
-        self._rewrite |= csv_torn or jsonl_torn or twin != [row_key(r) for r in self.rows]
-        return self.rows
-
-    @staticmethod
-    def _read(reader, path: Path):
-        try:
-            return reader(path)
-        except OSError as exc:
-            raise InputError(f"{path}: {exc.strerror or exc}") from None
-        except UnicodeDecodeError:
-            raise InputError(f"{path}: not a UTF-8 text file") from None
-
-    def drop(self, keys: set) -> int:
-        before = len(self.rows)
-        self.rows = [r for r in self.rows if row_key(r) not in keys]
-        self._rewrite |= len(self.rows) != before
-        return before - len(self.rows)
-
-    def open(self) -> None:
-        self.csv_path.parent.mkdir(parents=True, exist_ok=True)
-        if self._rewrite or not self.csv_path.exists() or not self.jsonl_path.exists():
-            self._write_all()
-        self._csv = open(self.csv_path, "a", encoding="utf-8", newline="")  # noqa: SIM115
-        self._jsonl = open(self.jsonl_path, "a", encoding="utf-8")  # noqa: SIM115
-
-    def _write_all(self) -> None:
-        for path, write in ((self.csv_path, self._dump_csv), (self.jsonl_path, self._dump_jsonl)):
-            tmp = path.with_name(path.name + ".tmp")
-            with open(tmp, "w", encoding="utf-8", newline="") as fh:
-                write(fh)
-            tmp.replace(path)  # never a half-rewritten results file
-
-    def _dump_csv(self, fh) -> None:
-        writer = csv.writer(fh, lineterminator="\n")
-        writer.writerow(COLUMNS)
-        for row in self.rows:
-            writer.writerow([_cell(row.get(c)) for c in COLUMNS])
-
-    def _dump_jsonl(self, fh) -> None:
-        for row in self.rows:
-            fh.write(_jsonl_row(row) + "\n")
-
-    def append(self, row: Mapping[str, Any]) -> None:
-        assert self._csv is not None and self._jsonl is not None, "open() the store first"
-        csv.writer(self._csv, lineterminator="\n").writerow([_cell(row.get(c)) for c in COLUMNS])
-        self._csv.flush()
-        self._jsonl.write(_jsonl_row(row) + "\n")
-        self._jsonl.flush()
-        self.rows.append(dict(row))
-
-    def close(self) -> None:
-        for fh in (self._csv, self._jsonl):
-            if fh is not None:
-                fh.close()
-        self._csv = self._jsonl = None
 
 
 # ----------------------------------------------------------------------------- sweeps
@@ -776,10 +571,10 @@ def run_sweep(
         if store is not None:
             store.append(row)
         finished[row_key(row)] = row
-        outcome = _outcome(row)
-        counts[outcome] += 1
-        if progress and outcome in ("error", "timeout", "invalid"):
-            bar.write(f"{outcome}: {row['instance']} {row['planner']}: {row['message']}")
+        kind = outcome(row)
+        counts[kind] += 1
+        if progress and kind in ("error", "timeout", "invalid"):
+            bar.write(f"{kind}: {row['instance']} {row['planner']}: {row['message']}")
         bar.set_postfix(counts, refresh=False)
         bar.update(1)
         if on_row is not None:
@@ -804,15 +599,6 @@ def run_sweep(
             if store is not None:
                 store.close()
     return [finished[job.key] for job in job_list]
-
-
-def _outcome(row: Mapping[str, Any]) -> str:
-    """valid, invalid (a plan that failed verification), or the status of a run without a plan."""
-    if row["valid"]:
-        return "valid"
-    if row["status"] in ("optimal", "feasible"):
-        return "invalid"
-    return row["status"]
 
 
 # ----------------------------------------------------------------------------- command line
@@ -881,8 +667,8 @@ def add_command(sub: argparse._SubParsersAction) -> None:
         choices=STOP_RULES,
         metavar="RULE",
         help=f"stopping rule ({', '.join(STOP_RULES)}) of every planner of the sweep that takes "
-        "one (stsf-n, stsf-k, stsf-lns, cpsat, milp); left out for the others (sequential, "
-        "stsf-1); --option PLANNER.stop=... wins for its planner; recorded in the rows' options",
+        "one (`stsf planners` lists each planner's rules); left out for the others; --option "
+        "PLANNER.stop=... wins for its planner; recorded in the rows' options",
     )
     p.add_argument(
         "--reference",
@@ -935,54 +721,16 @@ def spec_from_args(args: argparse.Namespace) -> SweepSpec:
     )
 
 
-# ----------------------------------------------------------------------------- stopping rules
-
-
-@functools.cache
-def default_stop(planner: str) -> str | None:
-    """The stopping rule `planner` uses when no `stop` option is given: its registry default or
-    its constructor's default; None when it takes no `stop` or cannot be loaded here."""
-    import inspect
-
-    try:
-        from stsf.planners.registry import get_spec
-
-        spec = get_spec(planner)
-        if "stop" in spec.defaults:
-            return str(spec.defaults["stop"])
-        parameter = inspect.signature(spec.load().__init__).parameters.get("stop")
-    except Exception:  # unknown here, not installed, or a plugin that fails to import
-        return None
-    if parameter is None or parameter.default is inspect.Parameter.empty:
-        return None
-    return str(parameter.default)
-
-
-def row_stop(row: Mapping[str, Any]) -> str | None:
-    """The stopping rule a row's run used: its `stop` option, else the planner's default."""
-    options = row.get("options") or {}
-    stop = options.get("stop") if isinstance(options, Mapping) else None
-    return str(stop) if stop is not None else default_stop(str(row.get("planner") or ""))
-
-
-def stop_suffix(row: Mapping[str, Any]) -> str:
-    """ " [stop=RULE]" when the row's run used another rule than its planner's default (or a
-    rule given explicitly whose default is unknown here), else "": the series-name suffix that
-    keeps runs of one planner with different rules apart in every table and figure."""
-    options = row.get("options") or {}
-    stop = options.get("stop") if isinstance(options, Mapping) else None
-    if stop is None or str(stop) == default_stop(str(row.get("planner") or "")):
-        return ""
-    return f" [stop={stop}]"
+# ----------------------------------------------------------------------------- summary
 
 
 def summary_table(rows: Sequence[Mapping[str, Any]]) -> str:
-    """Per series (planner, and its stopping rule where it is not the planner's default): runs,
-    valid plans, statuses, median R_C / R_A / R_T of the valid ones."""
+    """Per series (`series_labels`): runs, valid plans, statuses, median R_C / R_A / R_T of the
+    valid ones."""
     from stsf.benchmarks.table import format_table
 
     table = []
-    names = [str(r["planner"]) + stop_suffix(r) for r in rows]
+    names = series_labels(rows)
     for planner in dict.fromkeys(names):
         mine = [r for r, name in zip(rows, names, strict=True) if name == planner]
         valid = [r for r in mine if r["valid"]]

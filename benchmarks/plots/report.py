@@ -9,30 +9,28 @@ Figures (PNG and SVG):
 
 Only verified rows count as numbers (DESIGN §10); rows without a valid plan count as runs in the
 success rate and as failures (ratio infinity) in the profiles. The functions here take plain lists
-of rows (dicts with the columns of `benchmarks.schema`), which is what the notebooks use.
+of rows (dicts with the columns of `stsf.benchmarks.results`), which is what the notebooks use.
 """
 
 from __future__ import annotations
 
 import argparse
 import colorsys
-import json
 import math
 import re
 import statistics
 import sys
 import zlib
 from collections import defaultdict
-from collections.abc import Iterable, Mapping, Sequence
+from collections.abc import Iterable, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
-from stsf.benchmarks.harness.schema import COLUMNS, FLOAT_COLUMNS, INT_COLUMNS, JSON_COLUMNS
+from stsf.benchmarks.results import Row, load_rows, series_labels, typed_rows
 from stsf.benchmarks.table import format_table
-from stsf.planners.instance import InputError
 
 if TYPE_CHECKING:
     from matplotlib.axes import Axes
@@ -40,10 +38,6 @@ if TYPE_CHECKING:
 
 # matplotlib is imported inside the drawing functions: every `stsf` command builds the parser
 # from this module, and only `stsf report` should pay for loading matplotlib.
-
-Row = dict[str, Any]
-
-REQUIRED_COLUMNS = ("instance", "planner", "status", "valid")
 
 # Fixed colours so that a planner looks the same in every figure, whatever else is plotted.
 PLANNER_COLORS = {
@@ -76,126 +70,7 @@ FIGURE_FILES = {
 }
 
 
-# ----------------------------------------------------------------------------- reading rows
-
-
-def load_rows(path: str | Path) -> list[Row]:
-    """Result rows of a CSV or JSONL results file, typed (see `normalize_row`).
-
-    The file is read by the harness's reader (`stsf.benchmarks.harness.sweep.load_results`), so there is
-    one parser of the format; raises `InputError` (one line) on bad input or an empty file.
-    """
-    from stsf.benchmarks.harness.sweep import load_results
-
-    rows = load_results(path)
-    if not rows:
-        raise InputError(f"{path}: no result rows")
-    return [normalize_row(r, f"{path}: row {k + 1}") for k, r in enumerate(rows)]
-
-
-def normalize_row(raw: Mapping[str, Any], where: str = "row") -> Row:
-    """A row as the report functions expect it, from typed values or CSV strings.
-
-    Every schema column is present (None when missing), numbers are floats/ints or None,
-    `valid` is a bool, JSON columns are decoded, `trace` is a list, and R_T is filled in from
-    R_C + R_A when only those are given. Idempotent, so rows from any source can be passed.
-    """
-    row: Row = {c: raw.get(c) for c in COLUMNS}
-    row.update({k: v for k, v in raw.items() if k not in row})
-    missing = [c for c in REQUIRED_COLUMNS if raw.get(c) is None and c != "valid"]
-    if missing:
-        raise InputError(f"{where}: missing {', '.join(missing)}")
-    for c in FLOAT_COLUMNS:
-        row[c] = _to_float(row[c], c, where)
-    for c in INT_COLUMNS:
-        value = _to_float(row[c], c, where)
-        row[c] = None if value is None else int(value)
-    for c in JSON_COLUMNS:
-        row[c] = _to_json(row[c], c, where)
-    row["valid"] = _to_bool(row["valid"], where)
-    for c in ("instance", "planner", "status", "family"):
-        row[c] = "" if row[c] is None else str(row[c])
-    if row["response_time"] is None and None not in (
-        row["computation_time"],
-        row["actuation_time"],
-    ):
-        row["response_time"] = row["computation_time"] + row["actuation_time"]
-    if not isinstance(row["trace"], list):
-        row["trace"] = []
-    return row
-
-
-def typed_rows(rows: Iterable[Mapping[str, Any]]) -> list[Row]:
-    """`normalize_row` over rows from anywhere (a file, `run_sweep`, hand-made dicts)."""
-    return [normalize_row(r, f"row {k + 1}") for k, r in enumerate(rows)]
-
-
-def _to_float(value: Any, column: str, where: str) -> float | None:
-    if value is None or (isinstance(value, str) and not value.strip()):
-        return None
-    if isinstance(value, bool):
-        raise InputError(f"{where}: column {column!r} must be a number, got {value!r}")
-    try:
-        number = float(value)
-    except (TypeError, ValueError):
-        raise InputError(f"{where}: column {column!r} must be a number, got {value!r}") from None
-    return number if math.isfinite(number) else None
-
-
-def _to_json(value: Any, column: str, where: str) -> Any:
-    if not isinstance(value, str):
-        return value
-    if not value.strip():
-        return None
-    try:
-        return json.loads(value)
-    except json.JSONDecodeError:
-        raise InputError(f"{where}: column {column!r} is not valid JSON") from None
-
-
-def _to_bool(value: Any, where: str) -> bool:
-    if isinstance(value, bool):
-        return value
-    text = "" if value is None else str(value).strip().lower()
-    if text in ("true", "1"):
-        return True
-    if text in ("false", "0", ""):
-        return False
-    raise InputError(f"{where}: column 'valid' must be true or false, got {value!r}")
-
-
 # ----------------------------------------------------------------------------- labels, colours
-
-
-def series_labels(rows: Sequence[Row]) -> list[str]:
-    """A label per row: the planner name, plus the options that differ between its rows, plus
-    its stopping rule where that is not the planner's default.
-
-    So a sweep of `stsf-k` over several K shows one series per K, a planner run with two rules
-    shows two series (`stsf-lns` and `stsf-lns [stop=limit]`), while a plain sweep shows plain
-    planner names.
-    """
-    from stsf.benchmarks.harness.sweep import stop_suffix
-
-    by_planner: dict[str, list[dict]] = defaultdict(list)
-    for row in rows:
-        by_planner[row["planner"]].append(row.get("options") or {})
-    varying: dict[str, list[str]] = {}
-    for planner, option_list in by_planner.items():
-        keys = sorted({k for opts in option_list for k in opts} - {"stop"})
-        varying[planner] = [
-            k for k in keys if len({json.dumps(o.get(k), sort_keys=True) for o in option_list}) > 1
-        ]
-    labels = []
-    for row in rows:
-        keys = varying[row["planner"]]
-        opts = row.get("options") or {}
-        label = row["planner"]
-        if keys:
-            inner = ", ".join(f"{k}={opts.get(k)}" for k in keys)
-            label = f"{label} ({inner})"
-        labels.append(label + stop_suffix(row))
-    return labels
 
 
 def base_planner(label: str) -> str:
@@ -265,9 +140,9 @@ class Group:
     def median_ratio_to_static(self) -> float | None:
         return median(
             [
-                r["actuation_time"] / r["static_lb"]
+                r["actuation_time"] / r["static_bound"]
                 for r in self.rows
-                if r["valid"] and r["actuation_time"] is not None and r["static_lb"]
+                if r["valid"] and r["actuation_time"] is not None and r["static_bound"]
             ]
         )
 
@@ -711,7 +586,7 @@ def summary_table(rows: Sequence[Row]) -> str:
         "R_C [s]",
         "R_A [s]",
         "R_T [s]",
-        "R_A / static_lb",
+        "R_A / static bound",
         "gap",
         "failures",
     ]

@@ -16,8 +16,7 @@ import sys
 from collections import defaultdict
 
 from stsf.benchmarks.harness.bench_rt import regret_table
-from stsf.benchmarks.harness.sweep import load_results
-from stsf.benchmarks.plots.report import series_labels, typed_rows
+from stsf.benchmarks.results import load_results, series_labels, typed_rows
 
 LNS = "stsf-lns"
 SERIES = (LNS, "cpsat [stop=rt]", "stsf-n", "stsf-k", "cpsat")
