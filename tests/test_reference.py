@@ -6,7 +6,7 @@ from __future__ import annotations
 import pytest
 
 from stsf.benchmarks.cli import main
-from stsf.benchmarks.harness.reference import attach, load_reference, reference_table
+from stsf.benchmarks.reference import attach, load_reference, reference_table
 from stsf.benchmarks.results import load_results
 from stsf.planners.instance import InputError
 

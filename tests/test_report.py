@@ -416,7 +416,7 @@ def _stop_rows() -> list[dict]:
 
 
 def test_oracle_response_time_is_the_best_stopping_point_of_the_trace():
-    from stsf.benchmarks.harness.bench_rt import oracle_response_time
+    from stsf.benchmarks.regret import oracle_response_time
 
     row = make_row("x", "cpsat", True, 10.0, 100.0, trace=[[1.0, 130.0], [3.0, 105.0]])
     assert oracle_response_time(row) == pytest.approx(108.0)  # 3 s + 105 s beats 10 + 100
@@ -428,7 +428,7 @@ def test_oracle_response_time_is_the_best_stopping_point_of_the_trace():
 
 
 def test_regret_of_rt_against_the_same_planners_long_run_by_hand():
-    from stsf.benchmarks.harness.bench_rt import regret_summary, regrets
+    from stsf.benchmarks.regret import regret_summary, regrets
 
     rows = _stop_rows()
     # A second, shorter limit run of cpsat on seed 1 is ignored: the longest limit counts.

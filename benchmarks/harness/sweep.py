@@ -470,7 +470,7 @@ def build_jobs(spec: SweepSpec) -> list[Job]:
     commit = git_commit()
     reference = None
     if spec.reference is not None:
-        from .reference import load_reference
+        from stsf.benchmarks.reference import load_reference
 
         reference = load_reference(spec.reference)
     return [

@@ -834,7 +834,7 @@ def near_best_table(
 def reference_section(rows: Sequence[Row]) -> str:
     """Markdown: R_A against another tool's makespan (the `reference` column) per map, N,
     planner and path mode ("" when no row has a reference)."""
-    from stsf.benchmarks.harness.reference import reference_table
+    from stsf.benchmarks.reference import reference_table
 
     labels = series_labels(rows)
     table = reference_table(rows, labels)
@@ -857,7 +857,7 @@ def reference_section(rows: Sequence[Row]) -> str:
 def reference_figure(rows: Sequence[Row]) -> Figure | None:
     """R_A / reference against N, one panel per map, a line per planner and path mode (the
     median, with the range of the runs); None when no row has a reference."""
-    from stsf.benchmarks.harness.reference import ratios
+    from stsf.benchmarks.reference import ratios
 
     by_cell = ratios(rows, series_labels(rows))
     if not by_cell:
@@ -896,7 +896,7 @@ def reference_figure(rows: Sequence[Row]) -> Figure | None:
 
 def regret_section(rows: Sequence[Row]) -> str:
     """Markdown: the oracle regret of stop=rt per planner ("" without rt/limit pairs)."""
-    from stsf.benchmarks.harness.bench_rt import REGRET_NOTE, regret_table
+    from stsf.benchmarks.regret import REGRET_NOTE, regret_table
 
     table = regret_table(typed_rows(rows), markdown=True)
     if not table:
@@ -952,7 +952,7 @@ def run_report(args: argparse.Namespace) -> int:
         raise UsageError(f"report: unknown figure format(s) {unknown or args.formats!r}")
     rows = load_rows(args.results)
     if args.reference:
-        from stsf.benchmarks.harness.reference import attach, load_reference
+        from stsf.benchmarks.reference import attach, load_reference
 
         attach(rows, load_reference(args.reference))
     log = {"auto": None, "on": True, "off": False}[args.log]
@@ -960,13 +960,13 @@ def run_report(args: argparse.Namespace) -> int:
     print(f"wrote {len(written)} files to {out}/ from {len(rows)} rows:", file=sys.stderr)
     for path in written:
         print(f"  {path}", file=sys.stderr)
-    from stsf.benchmarks.harness.bench_rt import REGRET_NOTE, regret_table
+    from stsf.benchmarks.regret import REGRET_NOTE, regret_table
 
     regret = regret_table(rows)
     if regret:
         print(REGRET_NOTE)
         print(regret)
-    from stsf.benchmarks.harness.reference import reference_table
+    from stsf.benchmarks.reference import reference_table
 
     against = reference_table(rows, series_labels(rows), markdown=False)
     if against:

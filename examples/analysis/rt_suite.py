@@ -15,7 +15,7 @@ import statistics
 import sys
 from collections import defaultdict
 
-from stsf.benchmarks.harness.bench_rt import regret_table
+from stsf.benchmarks.regret import regret_table
 from stsf.benchmarks.results import load_results, series_labels, typed_rows
 
 LNS = "stsf-lns"
