@@ -3,7 +3,8 @@
 For robots i and j the obstacle O_ij = {(d_i, d_j) : |l_i(d_i) - l_j(d_j)| < r_i + r_j} is covered
 by axis-aligned boxes. Per segment pair the obstacle is convex (a sublevel set of a convex function
 of (d_i, d_j)), so its projections are single open intervals that `stadium_interval` gives in
-closed form. Long pieces are sliced along their longer range into boxes of about
+closed form (in the plane and in space alike: in 3-D the robots are spheres and the set within
+r_i + r_j of a segment is a capsule instead of a stadium). Long pieces are sliced along their longer range into boxes of about
 `slice_factor * (r_i + r_j)`; each slice's other range is again computed exactly. Neighbouring
 boxes that split one connected conflict (at slice boundaries and at polyline vertices) are widened
 by `eps` so that every obstacle point lies in the *interior* of some box (open cover); the outer
@@ -11,6 +12,8 @@ ends of a conflict stay exact, so a box reaches d = 0 (or D) only if the start (
 within r_i + r_j of the other path, and exactly those boxes carry a start (goal) flag.
 
 Box arrays have shape (n_boxes, 2): column 0 describes robot i's side, column 1 robot j's side.
+Nothing here depends on the dimension except the broad phase: 2-D instances query shapely's
+STRtree on the segments as always; 3-D ones use `geometry.segment_pairs_within`.
 """
 
 from __future__ import annotations
@@ -21,7 +24,7 @@ from dataclasses import dataclass, field
 import numpy as np
 import shapely
 
-from .geometry import stadium_interval
+from .geometry import norm, segment_pairs_within, stadium_interval
 from .instance import Instance
 
 DEFAULT_SLICE_FACTOR = 1.0
@@ -96,7 +99,7 @@ def build_conflict_model(
 
 
 class _Segments:
-    """All path segments of an instance, flattened into arrays."""
+    """All path segments of an instance, flattened into arrays (points of any dimension)."""
 
     def __init__(self, instance: Instance) -> None:
         p0, p1, owner, offset, first, last = [], [], [], [], [], []
@@ -115,7 +118,7 @@ class _Segments:
         self.first = np.concatenate(first)
         self.last = np.concatenate(last)
         delta = self.p1 - self.p0
-        self.length = np.hypot(delta[:, 0], delta[:, 1])
+        self.length = norm(delta)
         self.u = delta / self.length[:, None]
         radii = np.array([r.radius for r in instance.robots])
         self.radius = radii[self.robot]
@@ -123,7 +126,12 @@ class _Segments:
 
 
 def _candidate_segment_pairs(seg: _Segments, instance: Instance) -> tuple[np.ndarray, np.ndarray]:
-    """Segment pairs of different robots whose distance may be below r_i + r_j (STRtree query)."""
+    """Segment pairs of different robots whose distance may be below r_i + r_j, robot of the
+    first < robot of the second. 2-D: an STRtree query on the segments (its pair order fixes
+    the box order of the 2-D references); 3-D: `segment_pairs_within` (x-y STRtree, exact
+    3-D segment distance), sorted by segment index."""
+    if instance.dim != 2:
+        return segment_pairs_within(seg.p0, seg.p1, seg.radius, owner=seg.robot)
     lines = shapely.linestrings(np.stack([seg.p0, seg.p1], axis=1))
     tree = shapely.STRtree(lines)
     r_max = max(r.radius for r in instance.robots)

@@ -1,8 +1,10 @@
 """The problem model and the `stsf-instance/1` file format (DESIGN §3-4).
 
-Every robot is a disc of radius r moving forward along a polyline path at speed <= vmax with
-|acceleration| <= amax, starting at rest at t = 0 and parking at its goal. Loading validates the
-file and fails with an `InputError` that names the file and the offending field.
+Every robot is a disc (in 3-D a sphere) of radius r moving forward along a polyline path at speed
+<= vmax with |acceleration| <= amax, starting at rest at t = 0 and parking at its goal. Path points
+are [x, y] or [x, y, z]; an instance is all 2-D or all 3-D. Obstacles and the free-space grid are
+2-D polygons and cells, so only 2-D instances have them. Loading validates the file and fails with
+an `InputError` that names the file and the offending field.
 """
 
 from __future__ import annotations
@@ -10,7 +12,7 @@ from __future__ import annotations
 import json
 import math
 import sys
-from collections.abc import Mapping
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -18,7 +20,7 @@ from typing import Any
 import numpy as np
 import shapely
 
-from .geometry import parse_point
+from .geometry import norm, parse_point
 from .obstacles import clearance_violations, obstacles_to_list, parse_obstacles
 from .workspace import GridSpace, grid_obstacle_mismatch, parse_grid
 
@@ -31,7 +33,8 @@ class InputError(ValueError):
 
 @dataclass(frozen=True, eq=False)
 class Robot:
-    """One robot. `path` is an (k, 2) float array without repeated consecutive points."""
+    """One robot. `path` is a (k, 2) or (k, 3) float array without repeated consecutive
+    points."""
 
     id: str
     radius: float
@@ -42,8 +45,15 @@ class Robot:
 
     def __post_init__(self) -> None:
         path = np.asarray(self.path, dtype=float)
+        if path.ndim != 2 or path.shape[1] not in (2, 3):
+            raise ValueError(f"robot {self.id!r}: path must be (k, 2) or (k, 3), got {path.shape}")
         object.__setattr__(self, "path", path)
         object.__setattr__(self, "cumulative_length", _cumulative_length(path))
+
+    @property
+    def dim(self) -> int:
+        """2 for a planar path, 3 for a path in space."""
+        return int(self.path.shape[1])
 
     @property
     def tau(self) -> float:
@@ -72,7 +82,7 @@ class Robot:
             "radius": self.radius,
             "vmax": self.vmax,
             "amax": self.amax,
-            "path": [[float(x), float(y)] for x, y in self.path],
+            "path": [[float(c) for c in point] for point in self.path],
         }
 
 
@@ -84,7 +94,7 @@ def rest_to_rest_time(length: float, vmax: float, amax: float) -> float:
 
 
 def _cumulative_length(path: np.ndarray) -> np.ndarray:
-    seg = np.hypot(*np.diff(path, axis=0).T)
+    seg = norm(np.diff(path, axis=0))
     return np.concatenate([[0.0], np.cumsum(seg)])
 
 
@@ -93,7 +103,8 @@ class Instance:
     """A named list of robots plus free-form metadata (family, seed, generator parameters),
     static obstacles (shapely polygons) that every robot's path keeps its radius away from and,
     optionally, the free space robots may be re-routed in (`grid`, planners/workspace.py;
-    without it the paths are fixed)."""
+    without it the paths are fixed). All robots have paths of one dimension (`dim`); obstacles
+    and grid exist only in 2-D."""
 
     name: str
     robots: tuple[Robot, ...]
@@ -101,9 +112,17 @@ class Instance:
     obstacles: tuple[shapely.Polygon, ...] = ()
     grid: GridSpace | None = None
 
+    def __post_init__(self) -> None:
+        _check_dimensions(self.robots, self.obstacles, self.grid, InputError)
+
     @property
     def n(self) -> int:
         return len(self.robots)
+
+    @property
+    def dim(self) -> int:
+        """2 for a planar instance, 3 for one in space (every robot has paths of this dim)."""
+        return self.robots[0].dim if self.robots else 2
 
     def index_of(self, robot_id: str) -> int:
         return self._index[robot_id]
@@ -125,8 +144,7 @@ class Instance:
         """max over robots of the rest-to-rest time along the straight line from start to goal:
         a lower bound on R_A whatever paths the robots take (for planners that re-route)."""
         return max(
-            rest_to_rest_time(float(np.hypot(*(r.goal - r.start))), r.vmax, r.amax)
-            for r in self.robots
+            rest_to_rest_time(float(norm(r.goal - r.start)), r.vmax, r.amax) for r in self.robots
         )
 
     def priority_order(self) -> list[int] | None:
@@ -265,6 +283,9 @@ def _parse_instance(data: Any, source: str) -> Instance:
             raise fail(f"robots[{k}]: duplicate id {robot.id!r} (also robots[{seen[robot.id]}])")
         seen[robot.id] = k
         robots.append(robot)
+    _check_dimensions(
+        robots, ("obstacles",) if data.get("obstacles", []) != [] else (), data.get("grid"), fail
+    )
     _check_endpoint_overlaps(robots, fail)
     obstacles = parse_obstacles(data["obstacles"], fail) if "obstacles" in data else ()
     grid = parse_grid(data["grid"], fail) if "grid" in data else None
@@ -317,8 +338,14 @@ def _parse_robot(rd: Any, k: int, fail) -> Robot:
         raise fail(f"{where}: missing field 'path'")
     raw = rd["path"]
     if not isinstance(raw, list) or len(raw) < 2:
-        raise fail(f"{where}: field 'path' must be a list of at least 2 points [x, y]")
+        raise fail(f"{where}: field 'path' must be a list of at least 2 points [x, y] or [x, y, z]")
     points = [parse_point(pt, f"{where}: path[{p}]", fail) for p, pt in enumerate(raw)]
+    for p, point in enumerate(points):
+        if len(point) != len(points[0]):
+            raise fail(
+                f"{where}: path[{p}] has {len(point)} coordinates but path[0] has "
+                f"{len(points[0])}: a path is all [x, y] or all [x, y, z]"
+            )
     path = _drop_repeated_points(np.asarray(points, dtype=float))
     if len(path) < 2:
         raise fail(f"{where}: field 'path' has zero length")
@@ -330,6 +357,26 @@ def _drop_repeated_points(path: np.ndarray) -> np.ndarray:
     keep = np.ones(len(path), dtype=bool)
     keep[1:] = np.any(np.diff(path, axis=0) != 0.0, axis=1)
     return path[keep]
+
+
+def _check_dimensions(robots: Sequence[Robot], obstacles: Sequence[Any], grid: Any, fail) -> None:
+    """An instance is all 2-D or all 3-D (the robot that differs is named), and obstacles and a
+    grid, which are 2-D polygons and cells, go only with a 2-D instance."""
+    if not robots:
+        return
+    dims = np.array([r.dim for r in robots])
+    other = np.flatnonzero(dims != dims[0])
+    if len(other):
+        k = int(other[0])
+        raise fail(
+            f"robots[{k}] (id {robots[k].id!r}): its path is {dims[k]}-D but robots[0] "
+            f"(id {robots[0].id!r}) has a {dims[0]}-D path: an instance is all 2-D ([x, y]) or "
+            "all 3-D ([x, y, z])"
+        )
+    if dims[0] == 3 and len(obstacles):
+        raise fail("field 'obstacles': obstacles are 2-D polygons; a 3-D instance cannot have them")
+    if dims[0] == 3 and grid is not None:
+        raise fail("field 'grid': the free space is a 2-D grid; a 3-D instance cannot have one")
 
 
 def _check_endpoint_overlaps(robots: list[Robot], fail) -> None:
@@ -347,7 +394,7 @@ def _check_endpoint_overlaps(robots: list[Robot], fail) -> None:
         if len(pairs) == 0:
             continue
         i, j = pairs[:, 0], pairs[:, 1]
-        dist = np.hypot(*(pts[i] - pts[j]).T)
+        dist = norm(pts[i] - pts[j])
         bad = np.flatnonzero(dist < radii[i] + radii[j])
         if len(bad):
             a, b = sorted((int(i[bad[0]]), int(j[bad[0]])))

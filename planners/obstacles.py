@@ -7,6 +7,9 @@ clear of every obstacle at every time exactly when its path keeps a distance of 
 radius from every obstacle: a static check, done once when an instance is loaded and again by
 the verifier. Spatial queries use shapely (an STRtree over the polygons, `dwithin`, exact
 `distance`), never an all-pairs loop.
+
+Obstacles are planar, and so is this module: a 3-D instance has no obstacles (loading refuses
+them), and asking for the clearance of 3-D paths from obstacles is an error.
 """
 
 from __future__ import annotations
@@ -70,7 +73,7 @@ def parse_obstacles(raw: Any, fail: Callable[[str], Exception]) -> tuple[shapely
 def _ring(ring: Any, where: str, fail) -> np.ndarray:
     if not isinstance(ring, list):
         raise fail(f"{where}: a ring must be a list of points [x, y]")
-    points = [parse_point(pt, f"{where}[{p}]:", fail) for p, pt in enumerate(ring)]
+    points = [parse_point(pt, f"{where}[{p}]:", fail, dims=(2,)) for p, pt in enumerate(ring)]
     if len(points) >= 2 and points[0] == points[-1]:
         points.pop()  # closed as in GeoJSON
     if len(set(points)) < 3:
@@ -95,12 +98,15 @@ def clearance_violations(
     limit: int | None = None,
 ) -> list[ClearanceViolation]:
     """Paths that come closer to an obstacle than their robot's radius (with a `grid`, also to
-    the edge of its rectangle: robots stay on the grid). Plain data: polylines, radii, polygons."""
+    the edge of its rectangle: robots stay on the grid). Plain data: polylines, radii, polygons.
+    Planar paths only when there are obstacles or a grid (ValueError for 3-D paths then)."""
     barriers = list(obstacles)
     if grid is not None:
         barriers.append(grid.frame())
     if not barriers or not len(paths):
         return []
+    if any(np.shape(path)[-1] != 2 for path in paths):
+        raise ValueError("obstacles and grids are 2-D: paths in 3-D cannot be checked against them")
     lines = path_lines(paths)
     radii = np.asarray(radii, dtype=float)
     tree = shapely.STRtree(barriers)

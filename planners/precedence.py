@@ -16,7 +16,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from .conflicts import ConflictModel
-from .geometry import path_lines
+from .geometry import path_lines, point_segment_distance, segment_pairs_within
 
 
 @dataclass(frozen=True, eq=False)
@@ -113,7 +113,8 @@ def endpoint_precedence_edges(paths: Sequence[np.ndarray], radii: Sequence[float
     cover is exact at the ends, DESIGN §5), and likewise for goals. So i -> j when path j passes
     closer than r_i + r_j to i's start, and j -> i when it passes that close to i's goal. Path
     planners use this to find and break cycles cheaply (one STRtree query). `paths` are (k, 2)
-    polylines, `radii` the robots' radii (plain data: no Instance needed).
+    or (k, 3) polylines, all of one dimension, `radii` the robots' radii (plain data: no
+    Instance needed).
     """
     import shapely
 
@@ -121,6 +122,8 @@ def endpoint_precedence_edges(paths: Sequence[np.ndarray], radii: Sequence[float
     if n < 2:
         return np.zeros((0, 2), dtype=np.int64)
     radii = np.asarray(radii, dtype=float)
+    if np.shape(paths[0])[-1] != 2:
+        return _endpoint_edges_any_dim([np.asarray(p, dtype=float) for p in paths], radii)
     lines = path_lines(paths)
     tree = shapely.STRtree(lines)
     parts = []
@@ -136,4 +139,37 @@ def endpoint_precedence_edges(paths: Sequence[np.ndarray], radii: Sequence[float
         pair = (owner, other) if kind == "start" else (other, owner)
         parts.append(np.column_stack(pair))
     edges = np.concatenate(parts).astype(np.int64)
+    return np.unique(edges, axis=0) if len(edges) else edges.reshape(0, 2)
+
+
+def _endpoint_edges_any_dim(paths: Sequence[np.ndarray], radii: np.ndarray) -> np.ndarray:
+    """`endpoint_precedence_edges` for paths of any dimension: the starts and goals join the
+    path segments as zero-length segments in one `segment_pairs_within` query, and each
+    (endpoint, other robot's segment) pair is decided by the exact point-to-segment distance."""
+    n = len(paths)
+    sizes = np.array([len(p) - 1 for p in paths])
+    p0 = np.concatenate([p[:-1] for p in paths])
+    p1 = np.concatenate([p[1:] for p in paths])
+    starts = np.array([p[0] for p in paths])
+    goals = np.array([p[-1] for p in paths])
+    owner = np.concatenate([np.repeat(np.arange(n), sizes), np.arange(n), np.arange(n)])
+    kind = np.concatenate([np.zeros(len(p0), int), np.ones(n, int), np.full(n, 2)])  # seg/s/g
+    q0 = np.concatenate([p0, starts, goals])
+    q1 = np.concatenate([p1, starts, goals])
+    a, b = segment_pairs_within(q0, q1, radii[owner], owner=owner)
+    # orient every pair as (endpoint, segment); pairs of two segments or two endpoints go
+    swap = kind[a] == 0
+    point, seg = np.where(swap, b, a), np.where(swap, a, b)
+    keep = (kind[point] != 0) & (kind[seg] == 0)
+    point, seg = point[keep], seg[keep]
+    me, other = owner[point], owner[seg]
+    close = point_segment_distance(q0[point], q0[seg], q1[seg]) < radii[me] + radii[other]
+    point, me, other = point[close], me[close], other[close]
+    is_start = kind[point] == 1
+    edges = np.concatenate(
+        [
+            np.column_stack([me[is_start], other[is_start]]),  # i's start near j: i first
+            np.column_stack([other[~is_start], me[~is_start]]),  # i's goal near j: j first
+        ]
+    ).astype(np.int64)
     return np.unique(edges, axis=0) if len(edges) else edges.reshape(0, 2)

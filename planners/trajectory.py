@@ -14,7 +14,7 @@ class Trajectory:
 
     id: str
     knots: np.ndarray  # (K, 3): t strictly increasing, d, v
-    path: np.ndarray | None = None  # (k, 2) polyline, or None
+    path: np.ndarray | None = None  # (k, 2) or (k, 3) polyline, or None
 
     @property
     def arrival(self) -> float:

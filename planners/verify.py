@@ -7,6 +7,10 @@ f(t) = |p_i(t) - p_j(t)| - (r_i + r_j) is Lipschitz with constant L = (max speed
 of j), so a sample f(t_k) >= -tol proves f >= -tol - ... on [t_k, t_k + (f(t_k) + tol) / L]; the
 next sample is taken right there (sphere tracing), so steps shrink only where the robots are close.
 A sample below -tol is a collision.
+
+Positions, velocities and accelerations are vectors of the instance's dimension (2-D discs or 3-D
+spheres); everything is measured along the last axis. Candidate pairs come from shapely's
+exact polyline distance in 2-D and from `geometry.segment_pairs_within` in 3-D.
 """
 
 from __future__ import annotations
@@ -18,6 +22,7 @@ import numpy as np
 import shapely
 
 from .base import Solution
+from .geometry import norm, segment_pairs_within
 from .instance import Instance
 from .obstacles import clearance_violations
 from .trajectory import Trajectory
@@ -150,6 +155,12 @@ def _followed_paths(
         path = np.asarray(traj.path, dtype=float)
         if path.shape == robot.path.shape and np.allclose(path, robot.path, rtol=0.0, atol=tol):
             continue  # the instance's own path, written out
+        if path.ndim != 2 or path.shape[1] != instance.dim:
+            errors.append(
+                f"robot {robot.id!r}: the solution's path has points of {path.shape[-1]} "
+                f"coordinates, the instance is {instance.dim}-D"
+            )
+            continue
         if instance.grid is None:
             errors.append(
                 f"robot {robot.id!r}: the solution re-routes it, but the instance's paths are "
@@ -157,7 +168,7 @@ def _followed_paths(
             )
             continue
         for end, name in ((0, "start"), (-1, "goal")):
-            if np.hypot(*(path[end] - robot.path[end])) > tol:
+            if norm(path[end] - robot.path[end]) > tol:
                 errors.append(
                     f"robot {robot.id!r}: its path {'starts' if end == 0 else 'ends'} at "
                     f"{path[end].tolist()}, not at its {name} {robot.path[end].tolist()}"
@@ -239,10 +250,10 @@ class _Concat:
 class _State:
     """Where robots are at time t, and how they move until their next event."""
 
-    pos: np.ndarray  # (P, 2)
+    pos: np.ndarray  # (P, dim)
     d: np.ndarray
-    vel: np.ndarray  # (P, 2): speed times the segment direction
-    acc: np.ndarray  # (P, 2)
+    vel: np.ndarray  # (P, dim): speed times the segment direction
+    acc: np.ndarray  # (P, dim)
     horizon: np.ndarray  # time until the next knot or path vertex (motion is one quadratic)
 
 
@@ -262,7 +273,7 @@ class _Motion:
         pts = np.concatenate([r.path for r in instance.robots])
         self.points = pts
         seg = np.diff(pts, axis=0)
-        self.unit = seg / np.maximum(np.hypot(seg[:, 0], seg[:, 1]), 1e-300)[:, None]
+        self.unit = seg / np.maximum(norm(seg), 1e-300)[:, None]
 
     def state(self, r: np.ndarray, t: np.ndarray) -> _State:
         k = self.times.locate(r, t)
@@ -309,8 +320,8 @@ def _certified_step(rel, rel_vel, rel_acc, horizon, reach, tol):
     known); the rest moves it by at most |rest| h^2. So the bound is exact whenever only one robot
     moves or both move at constant speed, which makes tangent passes cost one step.
     """
-    speed = np.hypot(rel_vel[:, 0], rel_vel[:, 1])
-    acc = np.hypot(rel_acc[:, 0], rel_acc[:, 1])
+    speed = norm(rel_vel)
+    acc = norm(rel_acc)
     moving = speed > 0
     e = np.where(
         moving[:, None],
@@ -318,7 +329,7 @@ def _certified_step(rel, rel_vel, rel_acc, horizon, reach, tol):
         rel_acc / np.where(acc > 0, acc, 1.0)[:, None],
     )
     along = np.einsum("ij,ij->i", rel_acc, e)  # phi(s) = speed s + along s^2
-    rest = np.hypot(*(rel_acc - along[:, None] * e).T)
+    rest = norm(rel_acc - along[:, None] * e)
     target = -np.einsum("ij,ij->i", rel, e)  # phi of the closest point on the line
     turn = np.where(along != 0, -speed / np.where(along != 0, 2 * along, 1.0), -1.0)
     best = np.zeros(len(rel))
@@ -329,7 +340,7 @@ def _certified_step(rel, rel_vel, rel_acc, horizon, reach, tol):
         lo = np.minimum(ends.min(1), inner)
         hi = np.maximum(ends.max(1), inner)
         phi = np.clip(target, lo, hi)
-        closest = np.hypot(*(rel + phi[:, None] * e).T)
+        closest = norm(rel + phi[:, None] * e)
         ok = closest - rest * h * h >= reach - tol
         best = np.where(ok & (best == 0), h, best)
     return best
@@ -341,6 +352,13 @@ def _candidate_pairs(instance: Instance, tol: float) -> tuple[np.ndarray, np.nda
     if n < 2:
         return np.zeros(0, dtype=np.int64), np.zeros(0, dtype=np.int64)
     radii = np.array([r.radius for r in instance.robots])
+    if instance.dim != 2:
+        p0 = np.concatenate([r.path[:-1] for r in instance.robots])
+        p1 = np.concatenate([r.path[1:] for r in instance.robots])
+        owner = np.repeat(np.arange(n), [len(r.path) - 1 for r in instance.robots])
+        sa, sb = segment_pairs_within(p0, p1, radii[owner] + 0.5 * tol, owner=owner)
+        pairs = np.unique(np.column_stack([owner[sa], owner[sb]]), axis=0).reshape(-1, 2)
+        return pairs[:, 0], pairs[:, 1]
     sizes = [len(r.path) for r in instance.robots]
     lines = shapely.linestrings(
         np.concatenate([r.path for r in instance.robots]), indices=np.repeat(np.arange(n), sizes)
@@ -371,7 +389,7 @@ def _check_collisions(instance, trajectories, tol: float, report: VerificationRe
         steps += 1
         sa, sb = motion.state(a, t), motion.state(b, t)
         rel = sa.pos - sb.pos
-        f = np.hypot(rel[:, 0], rel[:, 1]) - reach
+        f = norm(rel) - reach
         report.samples += len(a)
         min_f = min(min_f, float(f.min()))
         hit = f < -tol
