@@ -72,3 +72,14 @@ def json_literal(text: str) -> Any:
         return json.loads(text)
     except ValueError:
         return text
+
+
+def value_or_range(text: str) -> float | tuple[float, float]:
+    """`V` or `LO:HI` (both > 0, LO <= HI): a robot parameter drawn per robot in a range."""
+    from stsf.benchmarks.errors import ParameterError
+    from stsf.benchmarks.instances.mapimport import parse_range
+
+    try:
+        return parse_range(text)
+    except ParameterError as exc:
+        raise argparse.ArgumentTypeError(str(exc)) from None

@@ -4,7 +4,17 @@ from __future__ import annotations
 
 
 class UsageError(Exception):
-    """Bad input or usage: printed as one line, exit code 2."""
+    """Bad usage of a command (a message that may name its flags): one line, exit code 2."""
+
+
+class ParameterError(ValueError):
+    """A parameter value a library function refuses: one line about the value, not about any
+    command's flags. `parameter` names the parameter (the function's argument, or a family
+    parameter's key) so that a command can name its flag; `detail` is the message without it."""
+
+    def __init__(self, detail: str, parameter: str | None = None) -> None:
+        super().__init__(f"{parameter}: {detail}" if parameter else detail)
+        self.detail, self.parameter = detail, parameter
 
 
 def one_line(text: object, limit: int = 500) -> str:

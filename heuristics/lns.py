@@ -37,23 +37,21 @@ from typing import Any
 import numpy as np
 from ortools.sat.python import cp_model
 
-from stsf.milp.cpsat import CPSATPlanner, ticks_up
+from stsf.milp.cpsat import HINTED_PARAMS, CPSATPlanner, NeighbourhoodModel, new_solver
 from stsf.milp.model import (
-    I_FIRST,
-    J_FIRST,
     DisjunctiveModel,
     ProvenInfeasible,
     directions_from_waits,
     earliest_schedule,
-    earliest_waits,
     horizon_from_makespan,
-    order_lower_bound,
+    order_bound,
     waits_from_schedule,
 )
 from stsf.milp.orders import schedule_of_motion
 from stsf.paths.grid import path_length
 from stsf.planners.base import (
     Clock,
+    Halt,
     Planner,
     PlanResult,
     Status,
@@ -73,14 +71,6 @@ BOX_TOLERANCE = 1e-9
 TIE_TOLERANCE = 1e-9  # relative: R_A within this counts as "not worse"
 OPERATORS = ("evolve", "cpsat")
 REROUTE_TRIES = 3  # batches of robots a re-routing phase tries in a row without a gain
-# CP-SAT settings for hinted re-optimisation: presolve and probing cost more than they save when
-# a complete feasible hint is given (paper-120 whole instance: proof in 1.3 s instead of 6.0 s).
-FAST_CPSAT = {"cp_model_presolve": False, "cp_model_probing_level": 0}
-# The same on the whole instance, hinted by the evolution's plan: measured first improvements
-# come earlier without presolve on a60 (optimum 0.56 s vs 1.9 s), crossing-40 (356 s vs 405 s
-# after 4 s), empty-16-16 (optimum 1 s vs 2 s) and room-32-32-4 (at 2 s vs 8 s); crossing-20 is
-# the exception (164 s vs 160 s after 2 s).
-WHOLE_CPSAT = FAST_CPSAT
 
 
 @dataclass
@@ -215,7 +205,7 @@ class LNSPlanner(Planner):
                 trace.append((now, makespan))
                 current = searches[0].model if searches else model
                 if current is not None:  # a better plan lets the order bound force more boxes
-                    progress.raise_bound(order_lower_bound(current, upper=makespan))
+                    progress.raise_bound(order_bound(current, upper=makespan))
 
         note(problem.makespan(start_schedule))
         try:
@@ -252,16 +242,16 @@ class LNSPlanner(Planner):
         rerouting = self.reroute and problem.instance.grid is not None
         if rerouting:
             search.ops["reroute"] = OperatorStats()
-        if rerouting and halt not in ("time limit", "move limit"):
+        if rerouting and halt not in (Halt.TIME_LIMIT, Halt.MOVE_LIMIT):
             # Phase 1b: new routes for the robots that set R_A (paths may change here).
             evolution, halt_b = self._reroute_phase(search, evolution, clock, note)
             stats["reroute_halt"] = halt_b
             if search.problem is not problem:  # the paths changed: the bounds of the new ones
                 progress.lower_bound = search.problem.instance.static_lower_bound()
                 progress.raise_bound(search.model.lower_bound)
-                progress.raise_bound(order_lower_bound(search.model, upper=search.plan.makespan))
-                halt = "rerouted"
-        if halt not in ("bound met", "time limit", "move limit"):
+                progress.raise_bound(order_bound(search.model, upper=search.plan.makespan))
+                halt = Halt.REROUTED
+        if halt not in (Halt.BOUND_MET, Halt.TIME_LIMIT, Halt.MOVE_LIMIT):
             # Phase 2, exact re-optimisation, with its own exploration budget: a new kind of
             # search is judged on its own prospects, not on the evolution's last plateau. The
             # whole instance when it is small (an exact search: its budget is a share of the
@@ -301,17 +291,17 @@ class LNSPlanner(Planner):
         failed = 0  # moves in a row that found nothing better (each tries the next robots)
         while True:
             if clock.expired():
-                return evolution, "time limit"
+                return evolution, Halt.TIME_LIMIT
             if self.max_moves is not None and op.moves >= self.max_moves:
-                return evolution, "move limit"
+                return evolution, Halt.MOVE_LIMIT
             if op.moves == 0 and cost > search.plan.makespan - phase.lower_bound:
-                return evolution, "a move costs more than the gap"
+                return evolution, Halt.MOVE_EXCEEDS_GAP
             if not _reroutable(search, router):
-                return evolution, "R_A set by robots on shortest routes that never wait"
+                return evolution, Halt.NOT_REROUTABLE
             if self.stop == "rt" and op.moves > 0:
                 decision = rt_decision(phase, clock.elapsed())
                 if not decision.go_on:
-                    return evolution, decision.reason
+                    return evolution, Halt(decision.reason)
             began = time.perf_counter()
             moved = reroute(
                 search.problem,
@@ -395,23 +385,25 @@ class LNSPlanner(Planner):
 
     def _improve(
         self, search: _Search, evolution, clock: Clock, progress: Progress, note, allowed
-    ) -> str:
+    ) -> Halt:
         """Moves of the `allowed` operators until the stopping rule (on `progress`) says stop."""
         moves = 0
-        rt_stopped = ""  # the evolution alone runs until both rules have said stop once
+        rt_stopped: Halt | None = (
+            None  # the evolution alone runs until both rules have said stop once
+        )
         while True:
             if "evolve" in allowed and len(allowed) == 1 and not evolution.alive:
-                return "evolution ended"
+                return Halt.EVOLUTION_ENDED
             if progress.proven_optimal():
-                return "bound met"
+                return Halt.BOUND_MET
             if clock.expired():
-                return "time limit"
+                return Halt.TIME_LIMIT
             if self.max_moves is not None and moves >= self.max_moves:
-                return "move limit"
+                return Halt.MOVE_LIMIT
             if self.stop == "rt" and moves > 0:
                 decision = rt_decision(progress, clock.elapsed())
                 if not decision.go_on:
-                    rt_stopped = rt_stopped or decision.reason
+                    rt_stopped = rt_stopped or Halt(decision.reason)
                 # the evolution alone goes on at least as long as stsf-n's Lemma 1 would, so
                 # that stsf-lns never ends its first phase above stsf-n's plan
                 if rt_stopped and not (allowed == ("evolve",) and evolution.lemma1()):
@@ -510,7 +502,7 @@ class LNSPlanner(Planner):
             stop=self.stop,
             tick=self.tick,
             seed=self.seed,
-            cpsat_params=WHOLE_CPSAT,
+            cpsat_params=HINTED_PARAMS,
         )
         result = exact.solve_from(problem, clock, schedule, explore_gap)
         result.stats.update(stats, lns="whole instance (CP-SAT)")
@@ -526,15 +518,10 @@ class LNSPlanner(Planner):
         if progress is not None:
             bound = max(bound, progress.lower_bound)
         makespan = problem.makespan(schedule)
-        optimal = makespan <= bound * (1 + 1e-9) + 1e-9
-        if optimal:
+        if makespan <= bound * (1 + 1e-9) + 1e-9:
             status, termination = Status.OPTIMAL, Termination.OPTIMAL
-        elif halt == "time limit":
-            status, termination = Status.FEASIBLE, Termination.TIME_LIMIT
-        elif halt == "move limit":
-            status, termination = Status.FEASIBLE, Termination.ITERATION_LIMIT
         else:
-            status, termination = Status.FEASIBLE, Termination.STOPPED
+            status, termination = Status.FEASIBLE, halt.termination
         return PlanResult(
             status,
             termination,
@@ -635,7 +622,7 @@ class _Evolution:
         self.order = initial_order(problem) if order is None else list(order)
         self.seen = {tuple(self.order)}
         self.alive = True
-        self.halt = ""
+        self.halt: Halt | None = None
         self.repairs = 0
         self.started = ""
         self.best: list[float] = []  # best PTS R_A after each ordering (stsf-n's iterations)
@@ -659,7 +646,7 @@ class _Evolution:
                 self.seen.add(tuple(hint))
                 self.started = "priority order of the instance"
         if not ok:
-            return self._stop("initial ordering unschedulable")
+            return self._stop(Halt.INITIAL_UNSCHEDULABLE)
         self._record(float(self.pts.arrival.max()))
         return self.pts.schedules()
 
@@ -689,10 +676,10 @@ class _Evolution:
         b_max = pts.bottleneck(self.order)
         new = evolve(self.order, b_max, pts.partners[b_max])
         if new is None:
-            return self._stop("H(B_max) empty")
+            return self._stop(Halt.ORDERING_EXHAUSTED)
         while True:
             if tuple(new) in self.seen:
-                return self._stop("ordering repeated")
+                return self._stop(Halt.ORDERING_REPEATED)
             self.seen.add(tuple(new))
             outcome = pts.run(new)
             if outcome.ok:
@@ -701,10 +688,10 @@ class _Evolution:
             self.repairs += 1
             fixed = repair(new, outcome.blocked.robot, outcome.blocked.robots)
             if fixed is None or self.repairs > 4 * self.problem.instance.n + 10:
-                return self._stop("repair failed")
+                return self._stop(Halt.REPAIR_FAILED)
             new = fixed
 
-    def _stop(self, why: str) -> None:
+    def _stop(self, why: Halt) -> None:
         self.alive, self.halt = False, why
         return None
 
@@ -712,105 +699,15 @@ class _Evolution:
 def _cpsat_move(search: _Search, free: np.ndarray, limit: float, tick: float, seed: int):
     """Re-optimise the robots `free` exactly with CP-SAT, the others' waits fixed."""
     model, plan = search.model, search.plan
-    sub = _SubModel(model, plan, free, tick)
+    sub = NeighbourhoodModel(model, plan.direction, free, tick)
     if sub.empty:
         return None, True
-    solver = cp_model.CpSolver()
-    params = solver.parameters
-    params.num_workers = 1
-    params.random_seed = seed
-    params.max_time_in_seconds = max(limit, 0.01)
-    for key, value in FAST_CPSAT.items():
-        setattr(params, key, value)
+    solver = new_solver(1, seed, max(limit, 0.01), HINTED_PARAMS)
     status = solver.solve(sub.cp)
     quick = status == cp_model.OPTIMAL and solver.wall_time < 0.25 * limit
     if status not in (cp_model.OPTIMAL, cp_model.FEASIBLE):
         return None, quick
-    direction = plan.direction.copy()
-    for decision, var in sub.y.items():
-        value = solver.boolean_value(var)
-        boxes = sub.boxes_of_decision[decision]
-        direction[boxes] = I_FIRST if value else J_FIRST
-    return _retimed(model, direction), quick
-
-
-class _SubModel:
-    """CP-SAT model of the free robots' waits, the other robots' waits as constants.
-
-    Rows with both ends fixed already hold. A row with one end fixed becomes a bound on the free
-    end (rounded so that the integer model is a restriction of the continuous one: lags up, the
-    fixed wait down where it bounds from above and up where it bounds from below); the decision
-    of a box between a free and a fixed robot stays a Boolean. The makespan is at least every
-    fixed robot's arrival; minimise it. Orders are read back and retimed exactly by the caller.
-    """
-
-    def __init__(self, model: DisjunctiveModel, plan: Plan, free: np.ndarray, tick: float) -> None:
-        self.y: dict[int, Any] = {}
-        self.boxes_of_decision: dict[int, np.ndarray] = {}
-        self.empty = True
-        n = model.problem.instance.n
-        is_free = np.zeros(n, dtype=bool)
-        is_free[free] = True
-        var_free = is_free[model.var_robot]
-        rows = model.rows
-        lag_ticks = ticks_up(model.lag, tick)
-        finish_ticks = ticks_up(model.finish, tick)
-        # The current plan in ticks: its orders, earliest schedule with rounded-up rows. The
-        # fixed robots keep these waits; the free robots get them as a complete feasible hint.
-        now = earliest_waits(model, plan.direction, lag_ticks)
-        if now is None or not var_free.any():
-            return
-        self.empty = False
-        cp = cp_model.CpModel()
-        self.cp = cp
-        arrival_ticks = finish_ticks + now[model.last_var]
-        upper = int(arrival_ticks.max())
-        free_vars = np.flatnonzero(var_free)
-        ub = upper - finish_ticks[model.var_robot[free_vars]]
-        w = {
-            int(v): cp.new_int_var(0, max(int(u), 0), "")
-            for v, u in zip(free_vars, ub, strict=True)
-        }
-        for a, b in zip(model.chain_after.tolist(), model.chain_before.tolist(), strict=True):
-            if a in w and b in w:
-                cp.add(w[a] >= w[b])
-        row_lag = lag_ticks[rows.box, rows.direction]
-        sel = np.flatnonzero(var_free[rows.before] | var_free[rows.after])
-        for k in sel.tolist():
-            after, before, lag, d = (
-                int(rows.after[k]),
-                int(rows.before[k]),
-                int(row_lag[k]),
-                int(rows.decision[k]),
-            )
-            if after in w and before in w:
-                ct = cp.add(w[after] - w[before] >= lag)
-            elif after in w:
-                ct = cp.add(w[after] >= int(now[before]) + lag)
-            else:
-                ct = cp.add(w[before] <= int(now[after]) - lag)
-            if d >= 0:
-                y = self.y.get(d)
-                if y is None:
-                    y = self.y[d] = cp.new_bool_var("")
-                ct.only_enforce_if(y if rows.when[k] else ~y)
-        if self.y:
-            boxes = np.flatnonzero(np.isin(model.decision, list(self.y)))
-            boxes = boxes[np.argsort(model.decision[boxes], kind="stable")]
-            cuts = np.flatnonzero(np.diff(model.decision[boxes])) + 1
-            for group in np.split(boxes, cuts):
-                self.boxes_of_decision[int(model.decision[group[0]])] = group
-        fixed_latest = int(arrival_ticks[~is_free].max()) if (~is_free).any() else 0
-        lower = max(fixed_latest, int(finish_ticks[is_free].max()))
-        makespan = cp.new_int_var(lower, max(lower, upper), "makespan")
-        for r in np.flatnonzero(is_free).tolist():
-            cp.add(makespan >= w[int(model.last_var[r])] + int(finish_ticks[r]))
-        cp.minimize(makespan)
-        for v, var in w.items():
-            cp.add_hint(var, int(now[v]))
-        for d, var in self.y.items():
-            cp.add_hint(var, bool(plan.direction[self.boxes_of_decision[d][0]] == I_FIRST))
-        cp.add_hint(makespan, max(lower, int(arrival_ticks[is_free].max())))
+    return _retimed(model, sub.directions(solver, plan.direction)), quick
 
 
 def _merge_traces(first, second):

@@ -18,6 +18,7 @@ import numpy as np
 
 from stsf.planners.base import (
     Clock,
+    Halt,
     Planner,
     PlanResult,
     Status,
@@ -70,7 +71,7 @@ class STSFPlanner(Planner):
         if self.stop == "rt":
             decision = rt_decision(progress, now)
             return decision.go_on, decision.reason
-        return lemma1_predicts_gain(best, progress.mean_piece), "lemma 1"
+        return lemma1_predicts_gain(best, progress.mean_piece), Halt.LEMMA1
 
     def solve(self, problem: Problem, clock: Clock) -> PlanResult:
         n = problem.instance.n
@@ -90,8 +91,7 @@ class STSFPlanner(Planner):
             "acyclic": problem.precedence.topological_order() is not None,
         }
         cap = self._iteration_cap(n)
-        halt = "iteration limit"
-        termination = Termination.ITERATION_LIMIT
+        halt = Halt.ITERATION_LIMIT
         while True:
             began = time.perf_counter()
             outcome = pts.run(order)
@@ -100,7 +100,7 @@ class STSFPlanner(Planner):
                 fixed = self._repair(order, outcome, seen, stats, n)
                 if fixed is None:
                     if best_schedule is not None:  # keep the best plan found so far
-                        halt, termination = "repair failed", Termination.CONVERGED
+                        halt = Halt.REPAIR_FAILED
                         break
                     return self._no_plan(problem, outcome, stats)
                 order = fixed
@@ -120,19 +120,19 @@ class STSFPlanner(Planner):
                 break
             go_on, reason = self._continue(best_makespans, progress, now)
             if not go_on:
-                halt, termination = reason, Termination.CONVERGED
+                halt = Halt(reason)
                 break
             b_max = pts.bottleneck(order)
             lift = ancestors(b_max) if self.keep_topological else None
             new = evolve(order, b_max, pts.partners[b_max], lift)
             if new is None:
-                halt, termination = "H(B_max) empty", Termination.CONVERGED
+                halt = Halt.ORDERING_EXHAUSTED
                 break
             if tuple(new) in seen:
-                halt, termination = "ordering repeated", Termination.CONVERGED
+                halt = Halt.ORDERING_REPEATED
                 break
             if clock.expired():
-                halt, termination = "time limit", Termination.TIME_LIMIT
+                halt = Halt.TIME_LIMIT
                 break
             seen.add(tuple(new))
             order = new
@@ -145,7 +145,6 @@ class STSFPlanner(Planner):
             iteration_seconds,
             stats,
             halt,
-            termination,
         )
 
     def _repair(self, order, outcome, seen, stats, n) -> list[int] | None:
@@ -185,8 +184,7 @@ class STSFPlanner(Planner):
         trace,
         iteration_seconds,
         stats,
-        halt,
-        termination,
+        halt: Halt,
     ) -> PlanResult:
         invalid = invalid_schedule_result(problem, schedule, stats, "STSF")
         if invalid is not None:
@@ -200,8 +198,8 @@ class STSFPlanner(Planner):
             policy=self.policy,
         )
         return PlanResult(
-            Status.FEASIBLE,
-            termination,
+            Status.OPTIMAL if halt is Halt.BOUND_MET else Status.FEASIBLE,
+            halt.termination,
             trajectories=problem.realize(schedule),
             lower_bound=problem.instance.static_lower_bound(),
             stats=stats,

@@ -25,6 +25,7 @@ from __future__ import annotations
 
 import math
 import threading
+from collections.abc import Callable, Mapping
 from typing import Any
 
 import numpy as np
@@ -55,6 +56,9 @@ from .model import (
 )
 
 DEFAULT_TICK = 1e-3
+# Presolve and probing cost more than they save when the search starts from a complete feasible
+# hint (DESIGN §9, CP-SAT from a hint): stsf-lns re-optimises with them off.
+HINTED_PARAMS: dict[str, Any] = {"cp_model_presolve": False, "cp_model_probing_level": 0}
 
 
 def ticks_up(seconds: np.ndarray, tick: float) -> np.ndarray:
@@ -62,6 +66,70 @@ def ticks_up(seconds: np.ndarray, tick: float) -> np.ndarray:
     k = np.ceil(np.asarray(seconds, dtype=float) / tick)
     k = k + (k * tick < seconds)
     return k.astype(np.int64)
+
+
+def new_solver(
+    threads: int,
+    seed: int,
+    time_limit: float | None = None,
+    params: Mapping[str, Any] | None = None,
+    gap: float | None = None,
+    verbose: bool = False,
+) -> cp_model.CpSolver:
+    """A CP-SAT solver with its parameters set (`params` by CP-SAT's own names, last)."""
+    solver = cp_model.CpSolver()
+    p = solver.parameters
+    p.num_workers = threads
+    p.random_seed = seed
+    p.log_search_progress = verbose
+    if gap is not None:
+        p.relative_gap_limit = gap
+    if time_limit is not None and math.isfinite(time_limit):
+        p.max_time_in_seconds = max(time_limit, 0.0)
+    for key, value in (params or {}).items():
+        setattr(p, key, value)
+    return solver
+
+
+def add_rows(
+    cp: cp_model.CpModel,
+    model: DisjunctiveModel,
+    lag: np.ndarray,
+    w: Mapping[int, Any],
+    decision_var: Callable[[int], Any],
+    fixed: np.ndarray | None = None,
+) -> None:
+    """The chains and rows of `model` as CP-SAT constraints over the integer waits `w` (variable
+    index -> IntVar; `lag` the rounded-up row constants per box order). A variable missing from
+    `w` is fixed at `fixed[v]` ticks: a row with both ends fixed already holds and is left out, a
+    row with one fixed end becomes a bound on the other. The row of a free box is enforced by
+    the Boolean `decision_var(d)` of its decision (its negation for the other order)."""
+
+    def wait(v: int) -> Any:
+        return w[v] if v in w else int(fixed[v])  # type: ignore[index]
+
+    for a, b in zip(model.chain_after.tolist(), model.chain_before.tolist(), strict=True):
+        if a in w or b in w:
+            cp.add(wait(a) >= wait(b))
+    rows = model.rows
+    select = np.arange(len(rows.after))
+    if fixed is not None:
+        free = np.zeros(model.n_vars, dtype=bool)
+        free[list(w)] = True
+        select = np.flatnonzero(free[rows.after] | free[rows.before])
+    row_lag = lag[rows.box[select], rows.direction[select]].tolist()
+    for after, before, constant, decision, when in zip(
+        rows.after[select].tolist(),
+        rows.before[select].tolist(),
+        row_lag,
+        rows.decision[select].tolist(),
+        rows.when[select].tolist(),
+        strict=True,
+    ):
+        row = cp.add(wait(after) - wait(before) >= constant)
+        if decision >= 0:
+            y = decision_var(decision)
+            row.only_enforce_if(y if when else ~y)
 
 
 class CPSATPlanner(ExactPlanner):
@@ -132,19 +200,12 @@ class CPSATPlanner(ExactPlanner):
         stats["tick"] = self.tick
         stats["hint"] = hinted
 
-        solver = cp_model.CpSolver()
-        params = solver.parameters
-        params.num_workers = self.threads
-        params.random_seed = self.seed
-        params.log_search_progress = self.verbose
-        if self.gap is not None:
-            params.relative_gap_limit = self.gap
-        for key, value in self.cpsat_params.items():
-            setattr(params, key, value)
         limit = clock.remaining() - POSTPROCESS_RESERVE
+        solver = new_solver(
+            self.threads, self.seed, limit, self.cpsat_params, self.gap, self.verbose
+        )
         if math.isfinite(limit):
-            params.max_time_in_seconds = max(limit, 0.0)
-            stats["solver_time_limit"] = params.max_time_in_seconds
+            stats["solver_time_limit"] = solver.parameters.max_time_in_seconds
         callback = _TraceCallback(tick_model, trace)
         if trace.stop == "rt":  # the bound is what lets the rule stop at a proven optimum
             solver.best_bound_callback = lambda bound: trace.raise_bound(tick_model.bound(bound))
@@ -158,7 +219,6 @@ class TickModel:
 
     def __init__(self, model: DisjunctiveModel, tick: float) -> None:
         self.model, self.tick = model, tick
-        rows = model.rows
         self.lag = ticks_up(model.lag, tick)  # (B, 2): every box order, for hints
         self.finish = ticks_up(model.finish, tick)
         wait_ub = np.floor(model.wait_ub / tick).astype(np.int64)  # stays within the horizon
@@ -169,20 +229,7 @@ class TickModel:
         lower = max(int(self.finish.max()), int(math.floor(model.lower_bound / tick)))
         upper = max(lower, int(np.max(self.finish + wait_ub[model.last_var])))
         makespan = cp.new_int_var(lower, upper, "makespan")
-        for a, b in zip(model.chain_after.tolist(), model.chain_before.tolist(), strict=True):
-            cp.add(w[a] >= w[b])
-        lags = self.lag[rows.box, rows.direction].tolist()
-        for after, before, lag, decision, when in zip(
-            rows.after.tolist(),
-            rows.before.tolist(),
-            lags,
-            rows.decision.tolist(),
-            rows.when.tolist(),
-            strict=True,
-        ):
-            row = cp.add(w[after] - w[before] >= lag)
-            if decision >= 0:
-                row.only_enforce_if(y[decision] if when else ~y[decision])
+        add_rows(cp, model, self.lag, dict(enumerate(w)), y.__getitem__)
         for last, finish in zip(model.last_var.tolist(), self.finish.tolist(), strict=True):
             cp.add(makespan >= w[last] + finish)
         cp.minimize(makespan)
@@ -252,6 +299,83 @@ class TickModel:
         outcome.objective = self.real_makespan(w_ticks[self.model.last_var].tolist())
         stats["tick_objective"] = solver.objective_value * self.tick
         return outcome
+
+
+class NeighbourhoodModel:
+    """The CP-SAT model of the waits of the robots `free`, the others' waits fixed (stsf-lns).
+
+    All waits start at the earliest tick schedule of the orders `direction` (rows rounded up);
+    the fixed robots keep them, the free robots get them as a complete feasible hint. A row
+    with one end fixed bounds the free end (`add_rows`: the integer model stays a restriction of
+    the continuous one); the decision of a box between a free and a fixed robot stays a
+    Boolean. The makespan is at least every fixed robot's arrival; minimise it. `directions`
+    reads the orders back; the caller retimes them exactly. `empty` when nothing is free (or
+    the orders do not schedule).
+    """
+
+    def __init__(
+        self, model: DisjunctiveModel, direction: np.ndarray, free: np.ndarray, tick: float
+    ) -> None:
+        self.model = model
+        self.y: dict[int, Any] = {}
+        self.empty = True
+        n = model.problem.instance.n
+        is_free = np.zeros(n, dtype=bool)
+        is_free[free] = True
+        var_free = is_free[model.var_robot]
+        lag = ticks_up(model.lag, tick)
+        finish = ticks_up(model.finish, tick)
+        now = earliest_waits(model, direction, lag)
+        if now is None or not var_free.any():
+            return
+        self.empty = False
+        cp = self.cp = cp_model.CpModel()
+        arrival = finish + now[model.last_var]
+        upper = int(arrival.max())
+        free_vars = np.flatnonzero(var_free)
+        ub = upper - finish[model.var_robot[free_vars]]
+        w = {
+            int(v): cp.new_int_var(0, max(int(u), 0), "")
+            for v, u in zip(free_vars, ub, strict=True)
+        }
+
+        def decision_var(d: int) -> Any:
+            if d not in self.y:
+                self.y[d] = cp.new_bool_var("")
+            return self.y[d]
+
+        add_rows(cp, model, lag, w, decision_var, fixed=now)
+        fixed_latest = int(arrival[~is_free].max()) if (~is_free).any() else 0
+        lower = max(fixed_latest, int(finish[is_free].max()))
+        makespan = cp.new_int_var(lower, max(lower, upper), "makespan")
+        for r in np.flatnonzero(is_free).tolist():
+            cp.add(makespan >= w[int(model.last_var[r])] + int(finish[r]))
+        cp.minimize(makespan)
+        self.boxes_of_decision = _boxes_of_decisions(model, list(self.y))
+        for v, var in w.items():
+            cp.add_hint(var, int(now[v]))
+        for d, var in self.y.items():
+            cp.add_hint(var, bool(direction[self.boxes_of_decision[d][0]] == I_FIRST))
+        cp.add_hint(makespan, max(lower, int(arrival[is_free].max())))
+
+    def directions(self, solver: cp_model.CpSolver, direction: np.ndarray) -> np.ndarray:
+        """`direction` with the solved decisions' boxes set to the solver's orders."""
+        new = direction.copy()
+        for decision, var in self.y.items():
+            new[self.boxes_of_decision[decision]] = (
+                I_FIRST if solver.boolean_value(var) else J_FIRST
+            )
+        return new
+
+
+def _boxes_of_decisions(model: DisjunctiveModel, decisions: list[int]) -> dict[int, np.ndarray]:
+    """The boxes of each decision in `decisions` (a tie group shares one)."""
+    if not decisions:
+        return {}
+    boxes = np.flatnonzero(np.isin(model.decision, decisions))
+    boxes = boxes[np.argsort(model.decision[boxes], kind="stable")]
+    cuts = np.flatnonzero(np.diff(model.decision[boxes])) + 1
+    return {int(model.decision[group[0]]): group for group in np.split(boxes, cuts)}
 
 
 def _tick_schedule(model: DisjunctiveModel, incumbent: Incumbent, tick: float) -> np.ndarray | None:

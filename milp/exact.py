@@ -22,7 +22,7 @@ from typing import Any
 
 import numpy as np
 
-from stsf.planners.base import Clock, Planner, PlanResult, Status, Termination
+from stsf.planners.base import Clock, Halt, Planner, PlanResult, Status, Termination
 from stsf.planners.conflicts import DEFAULT_SLICE_FACTOR
 from stsf.planners.problem import Problem
 from stsf.planners.stopping import Progress, check_stop, rt_decision
@@ -34,10 +34,8 @@ from .model import (
     ProvenInfeasible,
     directions_from_waits,
     earliest_schedule,
-    earliest_waits,
     horizon_from_makespan,
     infeasibility_from_flags,
-    schedule_from_waits,
     waits_from_schedule,
 )
 
@@ -82,7 +80,7 @@ class Trace:
         self.points: list[tuple[float, float]] = []
         self.stop = stop
         self.progress = Progress(lower_bound=lower_bound)
-        self.halt = ""  # why the rule stopped the solver ("" if it did not)
+        self.halt: Halt | None = None  # why the rule stopped the solver
 
     def record(self, makespan: float, at: float | None = None) -> None:
         when = self.clock.elapsed() if at is None else at
@@ -95,11 +93,11 @@ class Trace:
 
     def should_stop(self, piece: float) -> bool:
         """The `rt` rule, asked every `piece` seconds of search; never stops under `limit`."""
-        if self.stop != "rt" or self.halt:
-            return bool(self.halt)
+        if self.stop != "rt" or self.halt is not None:
+            return self.halt is not None
         decision = rt_decision(self.progress, self.clock.elapsed(), piece)
         if not decision.go_on:
-            self.halt = decision.reason
+            self.halt = Halt(decision.reason)
         return not decision.go_on
 
 
@@ -235,7 +233,7 @@ class ExactPlanner(Planner):
             backend_build = stats.get("backend_build_seconds", 0.0)
             stats["model_build_seconds"] += backend_build
             stats["solver_seconds"] = clock.elapsed() - t1 - backend_build
-        if trace.halt:
+        if trace.halt is not None:
             stats["halt"] = trace.halt
             if trace.progress.proven_optimal():  # R_A meets a proven lower bound
                 outcome.proven_optimal = True
@@ -389,14 +387,9 @@ class ExactPlanner(Planner):
         for direction in candidates:
             if direction is None or np.any(direction == FREE):
                 continue
-            w = earliest_waits(model, direction)
-            if w is None:
-                continue
-            schedule = schedule_from_waits(model, w)
-            problem = model.problem
-            if len(violated_boxes(problem.conflicts, problem.timing, schedule, BOX_TOLERANCE)):
-                continue
-            return Incumbent(schedule, problem.makespan(schedule), self.solver_name)
+            schedule = earliest_schedule(model, direction, BOX_TOLERANCE)
+            if schedule is not None:
+                return Incumbent(schedule, model.problem.makespan(schedule), self.solver_name)
         stats["fallback"] = f"the {self.solver_name} solution could not be retimed into a plan"
         return None
 

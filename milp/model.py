@@ -142,8 +142,8 @@ class DisjunctiveModel:
     @cached_property
     def lower_bound(self) -> float:
         """The model's own bound on the optimal makespan: the static bound, raised by the orders
-        of the boxes (`order_lower_bound` below the horizon)."""
-        return order_lower_bound(self)
+        of the boxes (`order_bound` below the horizon)."""
+        return order_bound(self)
 
     @classmethod
     def build(
@@ -566,9 +566,7 @@ def earliest_schedule(
     return schedule
 
 
-def order_lower_bound(
-    model: DisjunctiveModel, upper: float | None = None, rounds: int = 4
-) -> float:
+def order_bound(model: DisjunctiveModel, upper: float | None = None, rounds: int = 4) -> float:
     """A lower bound on the optimal makespan from the orders of the boxes, cheap and exact.
 
     1. Forced orders (flags, tying, orders that cannot fit below `upper`, default the horizon)

@@ -111,7 +111,7 @@ class MILPPlanner(ExactPlanner):
         if deadline.fired:
             outcome.time_limit_hit = True
             outcome.status = "interrupted at the time limit"
-        elif trace.halt:
+        elif trace.halt is not None:
             outcome.status = f"interrupted by the stopping rule ({trace.halt})"
         return outcome
 

@@ -18,7 +18,7 @@ from .planning import (
     Unreachable,
     plan_paths,
 )
-from .repair import cycle_agents, cycle_components, precedence_edges
+from .repair import cycle_agents, cycle_components
 
 __all__ = [
     "DEFAULT_MODE",
@@ -33,5 +33,4 @@ __all__ = [
     "cycle_components",
     "path_length",
     "plan_paths",
-    "precedence_edges",
 ]

@@ -76,8 +76,8 @@ def congestion_routes(
     `fallback` the endpoint-avoiding ones and `precedence` their precedence graph."""
     shortest = np.array([path_length(planner.xy(c), planner.cell) for c in shortest_cells])
     through = np.zeros(planner.free.size)
-    for cells in shortest_cells:
-        through[cells[1:-1]] += 1
+    for path in shortest_cells:
+        through[path[1:-1]] += 1
     key = -(shortest / vmax + tau) + beta * (through[goals] - through[starts])
     grid = SpaceTimeGrid(planner.free2d, planner.cell, radius=float(np.max(radii)))
     alone = float(np.max(shortest / vmax + tau))  # nobody can arrive earlier than this

@@ -16,11 +16,11 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from stsf.planners.precedence import PrecedenceGraph
+from stsf.planners.precedence import PrecedenceGraph, endpoint_precedence_edges
 
 from .congestion import DEFAULT_ROUNDS, CongestionRoutes, congestion_routes
 from .grid import GridPlanner, path_length
-from .repair import RepairState, cycle_agents, precedence_edges, repair_cycles
+from .repair import RepairState, cycle_agents, repair_cycles
 
 MODES = ("congestion", "avoid-endpoints", "shortest")
 DEFAULT_MODE = "congestion"
@@ -92,7 +92,7 @@ def plan_paths(
     used, comps = repair_cycles(state, repair_rounds)
     routes = None
     if mode == "congestion":
-        graph = PrecedenceGraph.from_edges(n, precedence_edges(state.points, radii))
+        graph = PrecedenceGraph.from_edges(n, endpoint_precedence_edges(state.points, radii))
         routes = congestion_routes(
             planner,
             starts,

@@ -274,16 +274,11 @@ def _order_repair(state: RepairState, comp: list[int], outside_tier: np.ndarray)
         waiting.remove(chosen)
 
 
-def precedence_edges(points: list[np.ndarray], radii: np.ndarray) -> np.ndarray:
-    """Edges (u, v), u must go first, of the paths (`endpoint_precedence_edges`)."""
-    return endpoint_precedence_edges(points, radii)
-
-
 def cycle_components(points: list[np.ndarray], radii: np.ndarray) -> list[list[int]]:
     """Strongly connected components with more than one robot (sorted lists, sorted by their
     first robot): the robots on a cycle of the precedence graph."""
     n = len(points)
-    edges = precedence_edges(points, radii)
+    edges = endpoint_precedence_edges(points, radii)
     return _components_of_edges(n, edges[:, 0], edges[:, 1])
 
 

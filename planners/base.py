@@ -51,11 +51,48 @@ class Termination(enum.StrEnum):
     OPTIMAL = "optimal"  # an exact solver proved optimality (within its gap)
     TIME_LIMIT = "time_limit"
     ITERATION_LIMIT = "iteration_limit"
-    STOPPED = "stopped"  # the stopping rule (stop="rt") judged more computation not worth it
+    STOPPED = "stopped"  # a stopping rule (rt, lemma1) judged more computation not worth it
     INFEASIBLE = "infeasible"  # proven infeasible
     CYCLE = "cycle"  # the precedence graph has a cycle the planner cannot handle
     FAILED = "failed"  # gave up without a plan
     ERROR = "error"
+
+
+class Halt(enum.StrEnum):
+    """Why an anytime search ended (`stats["halt"]`); `termination` is the one mapping to the
+    result's `Termination`. The values are the words the results files have always held."""
+
+    ITERATION_LIMIT = "iteration limit"
+    MOVE_LIMIT = "move limit"
+    TIME_LIMIT = "time limit"
+    BOUND_MET = "bound met"  # R_A meets a proven lower bound
+    LEMMA1 = "lemma 1"  # the paper's rule predicts no gain worth an iteration
+    RT = "rt: expected gain below cost"
+    PIECE_EXCEEDS_GAP = "a piece costs more than the gap"
+    MOVE_EXCEEDS_GAP = "a move costs more than the gap"
+    ORDERING_EXHAUSTED = "H(B_max) empty"  # the paper's halting property (i)
+    ORDERING_REPEATED = "ordering repeated"  # halting property (ii)
+    REPAIR_FAILED = "repair failed"
+    INITIAL_UNSCHEDULABLE = "initial ordering unschedulable"
+    EVOLUTION_ENDED = "evolution ended"
+    NOT_REROUTABLE = "R_A set by robots on shortest routes that never wait"
+    REROUTED = "rerouted"  # stsf-lns: its re-routing phase changed paths (a search goes on)
+
+    @property
+    def termination(self) -> Termination:
+        return _HALT_TERMINATION.get(self, Termination.CONVERGED)
+
+
+_HALT_TERMINATION = {
+    Halt.ITERATION_LIMIT: Termination.ITERATION_LIMIT,
+    Halt.MOVE_LIMIT: Termination.ITERATION_LIMIT,
+    Halt.TIME_LIMIT: Termination.TIME_LIMIT,
+    Halt.BOUND_MET: Termination.OPTIMAL,
+    Halt.LEMMA1: Termination.STOPPED,
+    Halt.RT: Termination.STOPPED,
+    Halt.PIECE_EXCEEDS_GAP: Termination.STOPPED,
+    Halt.MOVE_EXCEEDS_GAP: Termination.STOPPED,
+}  # every other halt is the search's own end: CONVERGED
 
 
 @dataclass

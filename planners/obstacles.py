@@ -92,7 +92,7 @@ def obstacles_to_list(polygons: Sequence[shapely.Polygon]) -> list[list[list[lis
 
 def clearance_violations(
     paths: Sequence[np.ndarray],
-    radii: Sequence[float],
+    radii: Sequence[float] | np.ndarray,
     obstacles: Sequence[shapely.Polygon],
     grid: GridSpace | None = None,
     limit: int | None = None,
@@ -108,13 +108,13 @@ def clearance_violations(
     if any(np.shape(path)[-1] != 2 for path in paths):
         raise ValueError("obstacles and grids are 2-D: paths in 3-D cannot be checked against them")
     lines = path_lines(paths)
-    radii = np.asarray(radii, dtype=float)
+    radius = np.asarray(radii, dtype=float)
     tree = shapely.STRtree(barriers)
-    robot, obstacle = tree.query(lines, predicate="dwithin", distance=radii)
+    robot, obstacle = tree.query(lines, predicate="dwithin", distance=radius)
     if len(robot) == 0:
         return []
     dist = shapely.distance(lines[robot], np.asarray(barriers, dtype=object)[obstacle])
-    bad = np.flatnonzero(dist < radii[robot] - CLEARANCE_TOL)
+    bad = np.flatnonzero(dist < radius[robot] - CLEARANCE_TOL)
     bad = bad[np.lexsort((obstacle[bad], robot[bad]))]
     if limit is not None:
         bad = bad[:limit]

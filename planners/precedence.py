@@ -106,7 +106,9 @@ def precedence_edges(model: ConflictModel) -> np.ndarray:
     return np.unique(edges, axis=0) if len(edges) else edges.reshape(0, 2)
 
 
-def endpoint_precedence_edges(paths: Sequence[np.ndarray], radii: Sequence[float]) -> np.ndarray:
+def endpoint_precedence_edges(
+    paths: Sequence[np.ndarray], radii: Sequence[float] | np.ndarray
+) -> np.ndarray:
     """The edges of `precedence_edges` read off the geometry alone, without a conflict model.
 
     A box holds robot i's start exactly when the start lies within r_i + r_j of path j (the box
@@ -121,9 +123,9 @@ def endpoint_precedence_edges(paths: Sequence[np.ndarray], radii: Sequence[float
     n = len(paths)
     if n < 2:
         return np.zeros((0, 2), dtype=np.int64)
-    radii = np.asarray(radii, dtype=float)
+    radius = np.asarray(radii, dtype=float)
     if np.shape(paths[0])[-1] != 2:
-        return _endpoint_edges_any_dim([np.asarray(p, dtype=float) for p in paths], radii)
+        return _endpoint_edges_any_dim([np.asarray(p, dtype=float) for p in paths], radius)
     lines = path_lines(paths)
     tree = shapely.STRtree(lines)
     parts = []
@@ -131,10 +133,10 @@ def endpoint_precedence_edges(paths: Sequence[np.ndarray], radii: Sequence[float
         ("start", shapely.points([p[0] for p in paths])),
         ("goal", shapely.points([p[-1] for p in paths])),
     ):
-        owner, other = tree.query(points, predicate="dwithin", distance=radii + radii.max())
+        owner, other = tree.query(points, predicate="dwithin", distance=radius + radius.max())
         keep = owner != other
         owner, other = owner[keep], other[keep]
-        close = shapely.distance(points[owner], lines[other]) < radii[owner] + radii[other]
+        close = shapely.distance(points[owner], lines[other]) < radius[owner] + radius[other]
         owner, other = owner[close], other[close]
         pair = (owner, other) if kind == "start" else (other, owner)
         parts.append(np.column_stack(pair))

@@ -1,56 +1,16 @@
 """When an anytime planner should stop: the `stop` parameter of every anytime planner.
 
 A planner improves its plan in pieces (an STSF ordering, an LNS step, a stretch of an exact
-solver's search) and asks its rule after each piece whether to do another. Three rules:
+solver's search) and asks its rule after each piece whether to do another:
 
-- `lemma1`: the paper's Lemma 1, exactly as `stsf-n` has always applied it (a least-squares fit of
-  log R_A over the iteration index predicts the next R_A; stop unless the predicted drop exceeds
-  the mean iteration time). Kept so that the paper stays reproducible.
+- `lemma1`: the paper's Lemma 1, exactly as `stsf-n` has always applied it (`lemma1_predicts_gain`).
 - `limit`: run until the time or iteration limit.
-- `rt`: minimise R_T = R_C + R_A directly (derivation below).
+- `rt`: minimise R_T = R_C + R_A directly (`rt_decision`): stop when the gap to the proven bound
+  is closed or a piece costs more than it; otherwise go on while exploring (a share `explore` of
+  the first gap), while patient (`explore` x the last improvements) or while R_A still falls
+  faster than `RATE_BIAS` seconds per second over the last half of the pieces.
 
-Derivation of `rt`. After t seconds of computation the best plan has R_A = f(t) and R_T = t + f(t).
-Another piece costing c seconds is worth doing exactly when it is expected to lower R_A by more
-than c, i.e. when the rate of improvement r (seconds of R_A per second of computation) over the
-next piece exceeds 1. Two facts bound r:
-
-1. The history. Anytime searches improve with diminishing returns, and improvements arrive
-   irregularly: a piece without improvement says little, a long plateau says a lot. The rate is
-   therefore measured over the *last half* of the run since the first plan (at t0):
-   r_hist = (f(t - h) - f(t)) / h, with h the time the last half of the pieces took (at least
-   `MIN_PIECES` of them), or (t - t0) / 2 for a continuous search (an exact solver). The window
-   grows with the run, so one flat piece after a drop does not end the run, while a plateau as
-   long as everything before it does (the rate over it is zero); counting pieces rather than
-   seconds keeps one slow piece with a big gain from carrying many quick useless ones after it
-   (Paris_1_256, 300 pairs: a 7.5 s first evolution step, then 0.2 s steps). A mean over a
-   window overstates the rate at its end when returns diminish: for f = a + b / t by a factor 2 (by 1.7 for
-   f = a + b / sqrt(t)), so the marginal rate is taken as r_hist / 2, and the test is
-   r_hist > 2. (With the plain r_hist > 1 a whole-instance CP-SAT run on crossing-40 went on
-   for 138 s at break-even, its R_T no better than its first plan's.)
-2. The bound. No piece can lower R_A below the best proven lower bound LB, so the expected gain
-   is at most gap = f(t) - LB; the run stops at once when the gap closes (R_A proven optimal),
-   and when a piece costs more than the whole gap.
-
-3. The stake. Improvements also arrive after flat stretches (an ordering evolution finds a
-   better ordering after dozens of useless ones; CP-SAT needs its presolve and first search
-   before its first improvement). Waiting W seconds for an improvement of size g pays iff W < g,
-   so the rule is willing to spend a share `explore` (5 %) of what is at stake: before its first
-   improvement a run explores for `explore` x its first gap (the gap at its first plan), and
-   after every improvement it waits `explore` x the largest of its last three improvements (no
-   more than the gap: one small step right after big ones does not cut the patience short).
-   This pays whenever the next improvement has at least a 5 % chance of being as large as
-   the last, and bounds the waste of a run that finds nothing to 5 % of its first gap. No
-   exploration lasts longer than a quarter of the current gap (`EXPLORE_CAP`): no search can
-   gain more than the gap, so a budget set on an earlier, larger gap shrinks with it. An exact
-   solver's first improvements say little about the next ones (on random-32-32-10-a60 CP-SAT
-   finds 56.73 -> 56.42 s after half a second and the optimum 53.48 s 60 ms later), so for it
-   the exploration budget holds whatever it finds meanwhile (`guaranteed_exploration`). A
-   planner that switches to another kind of search mid-run (stsf-lns: from the ordering
-   evolution to CP-SAT) gives the new search the run's first gap (`Progress.explore_gap`).
-
-Together: stop when the gap is closed or a piece costs more than the gap; otherwise go on while
-the time since the first plan is within `explore` x the first gap, while the time since the
-last improvement is within `explore` x its size, or while r_hist > 2 (each with the next piece).
+The derivation of `rt`, and the measurements behind its constants, are in docs/DESIGN.md §14.
 """
 
 from __future__ import annotations
@@ -60,6 +20,8 @@ from collections.abc import Sequence
 from dataclasses import dataclass, field
 
 import numpy as np
+
+from .base import Halt
 
 STOP_RULES = ("lemma1", "rt", "limit")
 DEFAULT_EXPLORE = 0.05
@@ -144,7 +106,7 @@ class Progress:
 @dataclass(frozen=True)
 class Decision:
     go_on: bool
-    reason: str
+    reason: str  # a `Halt` when the rule says stop; why it goes on otherwise
 
 
 def rt_decision(
@@ -154,11 +116,11 @@ def rt_decision(
     if not progress.history:
         return Decision(True, "no plan yet")
     if progress.proven_optimal():
-        return Decision(False, "bound met")
+        return Decision(False, Halt.BOUND_MET)
     cost = progress.mean_piece if piece is None else float(piece)
     gap = progress.gap
     if cost >= gap:
-        return Decision(False, "a piece costs more than the gap")
+        return Decision(False, Halt.PIECE_EXCEEDS_GAP)
     spent = now - progress.first_time
     first_gap = progress.history[0][1] - progress.lower_bound
     if progress.explore_gap is not None:
@@ -182,7 +144,7 @@ def rt_decision(
     window = min(window, spent)
     if window > 0 and progress.best_at(now - window) - progress.best > RATE_BIAS * window:
         return Decision(True, "improving")
-    return Decision(False, "rt: expected gain below cost")
+    return Decision(False, Halt.RT)
 
 
 def lemma1_predicts_gain(best_makespans: Sequence[float], iteration_seconds: float) -> bool:

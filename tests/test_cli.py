@@ -160,11 +160,18 @@ def test_stop_usage_errors_in_solve(tmp_path, capsys, planner, rule, fragment):
     assert not out.exists()
 
 
-def test_solve_passes_stop_to_the_planner(tmp_path, capsys):
+def test_solve_passes_stop_to_the_planner(tmp_path, capsys, monkeypatch):
+    from stsf.planners import registry
+
+    built = []
+    real = registry.build_planner
+
+    def spy(name, **options):
+        built.append(planner := real(name, **options))
+        return planner
+
+    monkeypatch.setattr(registry, "build_planner", spy)
     inst, out = tmp_path / "i.json", tmp_path / "s.json"
     assert main(["generate", "paper", "-n", "4", "-o", str(inst)]) == 0
-    assert main(["solve", str(inst), "-p", "stsf-n", "--stop", "rt", "-o", str(out)]) == 0
-    assert "status feasible" in capsys.readouterr().out and out.exists()
-    from stsf.benchmarks.cli import build_planner
-
-    assert build_planner("stsf-k", {"stop": "rt"}).stop == "rt"
+    assert main(["solve", str(inst), "-p", "stsf-k", "--stop", "rt", "-o", str(out)]) == 0
+    assert out.exists() and [(p.name, p.stop) for p in built] == [("stsf-k", "rt")]

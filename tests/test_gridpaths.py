@@ -19,9 +19,9 @@ from scipy.sparse.csgraph import dijkstra
 
 from stsf.benchmarks.instances.mapimport import blocked_polygons
 from stsf.benchmarks.instances.movingai import read_map, read_scenario, vendored_map
-from stsf.paths import GridPlanner, cycle_components, path_length, plan_paths, precedence_edges
+from stsf.paths import GridPlanner, cycle_components, path_length, plan_paths
 from stsf.paths.repair import RepairState
-from stsf.planners.precedence import PrecedenceGraph
+from stsf.planners.precedence import PrecedenceGraph, endpoint_precedence_edges
 
 SETTINGS = settings(max_examples=60, deadline=None, suppress_health_check=[HealthCheck.too_slow])
 
@@ -205,7 +205,7 @@ def test_repair_reports_exactly_the_robots_on_cycles(problem):
     planner = GridPlanner(free)
     for mode in ("shortest", "avoid-endpoints"):
         result = plan_paths(planner, starts, goals, radii, mode)
-        edges = precedence_edges(result.points, radii)
+        edges = endpoint_precedence_edges(result.points, radii)
         graph = PrecedenceGraph.from_edges(len(starts), edges)
         assert (graph.topological_order() is None) == bool(result.cycle)
         on_cycle = sorted(a for c in cycle_components(result.points, radii) for a in c)
@@ -224,7 +224,7 @@ def test_touches_give_the_hub_precedence_edges(problem):
     for a in range(len(starts)):
         state.set_path(a, result.cells[a])
     mine = sorted((u, v) for u, vs in enumerate(state.successors()) for v in vs)
-    hub = sorted(map(tuple, precedence_edges(result.points, radii).tolist()))
+    hub = sorted(map(tuple, endpoint_precedence_edges(result.points, radii).tolist()))
     assert mine == hub
 
 

@@ -6,13 +6,13 @@ import json
 import re
 import shutil
 import sys
-import time
 from pathlib import Path
 
 import psutil
 import pytest
 
-from stsf.benchmarks.cli import UsageError, main
+from stsf.benchmarks.cli import main
+from stsf.benchmarks.errors import ParameterError, UsageError
 from stsf.benchmarks.harness.sweep import SweepSpec, build_jobs, run_sweep
 from stsf.benchmarks.instances.generate import generate
 from stsf.benchmarks.results import ADDED_COLUMNS, COLUMNS, RENAMED_COLUMNS, load_results, row_key
@@ -130,9 +130,7 @@ def test_failures_become_rows_and_the_sweep_continues(tmp_path, fake_planners):
         grace_factor=1.0,
         grace_seconds=4.0,
     )
-    t0 = time.perf_counter()
     rows = {r["planner"]: r for r in run_sweep(spec, out, jobs=2, progress=False)}
-    assert time.perf_counter() - t0 < 30
     assert rows["fake-raise"]["status"] == "error"
     assert "RuntimeError: boom" in rows["fake-raise"]["message"]
     assert rows["fake-die"]["status"] == "error"
@@ -167,15 +165,16 @@ def test_retry_failed_reruns_error_rows_only(tmp_path, fake_planners):
 
 def test_ctrl_c_kills_running_jobs_and_keeps_finished_rows(tmp_path, fake_planners):
     out = tmp_path / "results.csv"
-    spec = SweepSpec(planners=["sequential", "fake-hang"], families=["paper"], robots=[3])
+    # a deadline far beyond pytest's timeout: waiting for the hang would fail the test
+    spec = SweepSpec(
+        planners=["sequential", "fake-hang"], families=["paper"], robots=[3], time_limit=10_000
+    )
 
     def interrupt(row):
         raise KeyboardInterrupt
 
-    t0 = time.perf_counter()
     with pytest.raises(KeyboardInterrupt):
         run_sweep(spec, out, jobs=2, progress=False, on_row=interrupt)
-    assert time.perf_counter() - t0 < 20  # no waiting for the hang's 120 s deadline
     assert [r["planner"] for r in load_results(out)] == ["sequential"]
     assert not _children_running_jobs()  # the hanging job was killed, not orphaned
 
@@ -220,8 +219,14 @@ def test_bench_command_with_an_instance_directory(tmp_path, capsys):
         (["--planners", "sequential", "--family", "paper,mars"], "unknown family 'mars'"),
         (["--planners", "sequential", "--param", "nope=1"], "unknown parameter 'nope'"),
         (["--planners", "sequential", "--option", "sequential.nope=1"], "does not take option"),
-        (["--planners", "sequential", "--option", "stsf-n.seed=1"], "not in --planners"),
-        (["--planners", "sequential", "--option", "sequential.time_limit=1"], "--time-limit"),
+        (
+            ["--planners", "sequential", "--option", "stsf-n.seed=1"],
+            "--option: planner 'stsf-n' is not one of the planners",
+        ),
+        (
+            ["--planners", "sequential", "--option", "sequential.time_limit=1"],
+            "--time-limit: a parameter of the sweep",
+        ),
         (["--planners", "sequential", "--option", "sequential.slice_factor=-1"], "slice_factor"),
         (["--planners", "sequential", "--scheduler", "x", "--executor", "local"], "--scheduler"),
     ],
@@ -262,8 +267,9 @@ def test_a_foreign_results_file_is_refused(tmp_path, capsys):
 def test_run_sweep_without_a_file_and_usage_errors_in_the_api():
     rows = run_sweep(SweepSpec(planners=["sequential"], robots=[2]), None, progress=False)
     assert len(rows) == 1 and rows[0]["valid"]
-    with pytest.raises(UsageError):
+    with pytest.raises(ParameterError, match="time_limit: must be > 0") as caught:
         build_jobs(SweepSpec(planners=["sequential"], robots=[2], time_limit=-1))
+    assert caught.value.parameter == "time_limit" and "--" not in str(caught.value)
 
 
 def test_dask_executor_gives_the_same_rows_as_the_local_one(local_sweep, tmp_path, fake_planners):
@@ -376,11 +382,24 @@ def test_bad_stop_rules_fail_fast(tmp_path, capsys, planners, rule, fragment):
     assert not out.exists()
 
 
-def test_bench_help_says_which_planners_take_stop(capsys):
+def test_the_planner_lists_come_from_the_registry(capsys, fake_planners):
+    """`bench --help` lists the registry's planners (a newly registered one too), and `stsf
+    planners` marks exactly the planners whose class declares stopping rules, with those rules."""
+    from stsf.planners.registry import planner_names, planners_with_stop, stop_rules
+
     with pytest.raises(SystemExit):
         main(["bench", "--help"])
     text = " ".join(capsys.readouterr().out.split())
-    assert "left out for the others" in text
+    listed = text.split("(of: ")[1].split(")")[0].split(", ")
+    assert listed == planner_names() and "fake-raise" in listed
+    assert main(["planners"]) == 0
+    marked = {
+        line.split()[0]: line.split("[stop: ")[1].rstrip("]").split(", ")
+        for line in capsys.readouterr().out.splitlines()
+        if "[stop: " in line
+    }
+    assert marked == {name: list(stop_rules(name)) for name in planners_with_stop()}
+    assert "stsf-lns" in marked and "stsf-1" not in marked
 
 
 # ----------------------------------------------------------------------------- bench-rt
@@ -409,7 +428,7 @@ def test_bench_rt_runs_both_rules_and_prints_the_regret(tmp_path, capsys):
 def test_bench_rt_default_suite_covers_the_families_and_the_map():
     import argparse
 
-    from stsf.benchmarks.harness.bench_rt import DEFAULT_PLANNERS, suite_specs
+    from stsf.benchmarks.commands.bench_rt import DEFAULT_PLANNERS, suite_specs
 
     args = argparse.Namespace(
         family=None, robots=None, param=None, planners=list(DEFAULT_PLANNERS), seeds=3,

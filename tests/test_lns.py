@@ -1,4 +1,4 @@
-"""`stsf-lns`, the forced-order bound and the exact planners under stop="rt"."""
+"""`stsf-lns`, the order bound and the exact planners under stop="rt"."""
 
 from __future__ import annotations
 
@@ -8,11 +8,12 @@ import pytest
 from stsf.benchmarks.instances.generate import generate
 from stsf.benchmarks.instances.mapimport import import_movingai
 from stsf.benchmarks.instances.movingai import vendored_map
-from stsf.heuristics.lns import Plan, _cpsat_move, _plan_of, _SubModel
+from stsf.heuristics.lns import Plan, _cpsat_move, _plan_of
+from stsf.milp.cpsat import NeighbourhoodModel
 from stsf.milp.model import (
     DisjunctiveModel,
     horizon_from_makespan,
-    order_lower_bound,
+    order_bound,
 )
 from stsf.planners.base import Clock, Status, Termination
 from stsf.planners.problem import Problem
@@ -100,7 +101,7 @@ def test_the_cpsat_neighbourhood_model_accepts_its_hint_and_never_gets_worse(fam
     rng = np.random.default_rng(0)
     for _ in range(3):
         free = rng.choice(inst.n, 6, replace=False)
-        sub = _SubModel(model, plan, free, 1e-3)
+        sub = NeighbourhoodModel(model, plan.direction, free, 1e-3)
         solver = cp_model.CpSolver()
         solver.parameters.num_workers = 1
         solver.parameters.max_time_in_seconds = 10
@@ -123,9 +124,9 @@ def test_the_order_bound_is_a_bound(family):
         assert exact.status is Status.OPTIMAL
         optimum = exact.actuation_time
         for upper in (None, plan.makespan, optimum):
-            bound = order_lower_bound(model, upper=upper)
+            bound = order_bound(model, upper=upper)
             assert inst.static_lower_bound() - 1e-9 <= bound <= optimum + 1e-6
-        assert order_lower_bound(model) <= plan.makespan + 1e-6
+        assert order_bound(model) <= plan.makespan + 1e-6
 
 
 def test_the_order_bound_proves_head_on_meetings_on_a_map():
@@ -140,18 +141,18 @@ def test_the_order_bound_proves_head_on_meetings_on_a_map():
     )
     inst = imported.instance
     _, model, plan = _model_and_plan(inst)
-    bound = order_lower_bound(model, upper=plan.makespan)
+    bound = order_bound(model, upper=plan.makespan)
     assert bound > 1.05 * inst.static_lower_bound()
     assert bound <= plan.makespan + 1e-6
 
 
-def test_the_forced_order_bound_proves_a_corridor_plan_optimal():
+def test_the_order_bound_proves_a_corridor_plan_optimal():
     """Corridor robots follow each other along lanes behind parked robots: the forced orders
     chain them and the bound meets stsf-1's plan, far above the static bound."""
     inst = generate("corridor", 60, 1)
     _, model, plan = _model_and_plan(inst)
-    assert order_lower_bound(model) == pytest.approx(plan.makespan, rel=1e-9)
-    assert order_lower_bound(model) > 1.005 * inst.static_lower_bound()
+    assert order_bound(model) == pytest.approx(plan.makespan, rel=1e-9)
+    assert order_bound(model) > 1.005 * inst.static_lower_bound()
     result = make_planner("stsf-lns").plan(inst)
     assert result.status is Status.OPTIMAL
     assert result.stats["halt"] == "bound met"

@@ -254,7 +254,7 @@ def test_bad_plans_against_map_and_scenario(tmp_path, capsys):
 
 def test_usage_errors(tmp_path, capsys):
     code, _, err = run(capsys, "import", "mapf-plan", MAP, LACAM, "--radius", "0.6")
-    assert code == 2 and "--radius 0.6 m does not fit" in err
+    assert code == 2 and "--radius: 0.6 m does not fit" in err
     code, _, err = run(capsys, "import", "mapf-plan", MAP, LACAM, "--solution", "-")
     assert code == 2 and "both cannot go to stdout" in err
 
@@ -317,12 +317,12 @@ def test_lockstep_round_a_corner_is_refused_and_finer_slices_keep_it(tmp_path, c
 
 
 def test_execution_out_of_memory_keeps_the_instance(tmp_path, capsys, monkeypatch):
-    from stsf.benchmarks.instances import mapfplan
+    from stsf.benchmarks.commands import imports
 
     def no_memory(*args, **kwargs):
         raise MemoryError
 
-    monkeypatch.setattr(mapfplan, "execute_plan", no_memory)
+    monkeypatch.setattr(imports, "execute_plan", no_memory)
     out, sol = tmp_path / "e.json", tmp_path / "e.sol.json"
     code, _, err = run(capsys, "import", "mapf-plan", MAP, LACAM, "-o", out, "--solution", sol)
     assert code == 3 and "out of memory executing the plan" in err and "Traceback" not in err

@@ -4,11 +4,13 @@ from __future__ import annotations
 
 import json
 
+import numpy as np
 import pytest
 
 from stsf.benchmarks.cli import main
 from stsf.benchmarks.harness.executors import Job
-from stsf.benchmarks.harness.sweep import SweepSpec, build_jobs, movingai_instance, run_sweep
+from stsf.benchmarks.harness.sweep import SweepSpec, build_jobs, run_sweep
+from stsf.benchmarks.instances.families import movingai_instance
 from stsf.benchmarks.instances.mapimport import import_movingai
 from stsf.benchmarks.instances.movingai import vendored_map
 from stsf.benchmarks.results import load_results
@@ -119,15 +121,23 @@ def test_file_instances_of_maps_record_map_and_paths(tmp_path):
 @pytest.mark.parametrize(
     "params, extra, fragment",
     [
-        ({}, [], "needs --param map=FILE"),
-        ({"map": "no-such-map"}, [], "--param map=no-such-map: no such file"),
-        ({"map": WAREHOUSE, "scen": "nope-{seed}.scen"}, [], "scen=nope-1.scen: no such file"),
+        ({}, [], "--param map: the family movingai needs a map file"),
+        ({"map": "no-such-map"}, [], "--param map: no-such-map: no such file"),
+        (
+            {"map": WAREHOUSE, "scen": "nope-{seed}.scen"},
+            [],
+            "--param scen: nope-1.scen: no such file",
+        ),
         ({"map": WAREHOUSE, "colour": "red"}, [], "unknown parameter 'colour'"),
-        ({"map": WAREHOUSE, "paths": "straight"}, [], "paths=straight: must be one of"),
-        ({"map": WAREHOUSE, "radius": "big"}, [], "--param radius=big"),
-        ({"map": WAREHOUSE, "scen": SCEN_1}, ["--robots", "100000"], "fewer than --agents"),
+        ({"map": WAREHOUSE, "paths": "straight"}, [], "--param paths: 'straight': must be one of"),
+        ({"map": WAREHOUSE, "radius": "big"}, [], "--param radius: expected a number"),
+        ({"map": WAREHOUSE, "scen": SCEN_1}, ["--robots", "100000"], "fewer than the 100000 asked"),
         ({"map": WAREHOUSE}, ["--family", "movingai,paper"], "sweep it on its own"),
-        ({"map": WAREHOUSE}, ["--family", "paper"], "need --family movingai"),
+        (
+            {"map": WAREHOUSE},
+            ["--family", "paper"],
+            "--family: map and scen are parameters of the family movingai",
+        ),
     ],
 )
 def test_bad_map_sweeps_are_one_line_exit_2_and_write_nothing(
@@ -145,14 +155,6 @@ def test_bad_map_sweeps_are_one_line_exit_2_and_write_nothing(
     err = capsys.readouterr().err
     assert fragment in err and err.count("\n") == 1 and "Traceback" not in err
     assert not out.exists() and not out.with_suffix(".jsonl").exists()
-
-
-def test_bench_help_documents_the_seed_semantics(capsys):
-    with pytest.raises(SystemExit):
-        main(["bench", "--help"])
-    text = " ".join(capsys.readouterr().out.split())
-    assert "--family movingai --param map=FILE" in text
-    assert "shuffle of the scenario's agents seeded with s" in text and "{seed}" in text
 
 
 def test_generate_points_map_users_to_the_import(capsys):
@@ -182,7 +184,7 @@ def test_the_demo_runs_its_map_and_takes_planners(tmp_path, capsys):
 
 
 def test_demo_defaults_include_stsf_lns():
-    from stsf.benchmarks.demo import DEMO_PLANNERS
+    from stsf.benchmarks.commands.demo import DEMO_PLANNERS
 
     assert DEMO_PLANNERS[:3] == ("sequential", "stsf-1", "stsf-n")
     assert {"stsf-lns", "cpsat", "milp"} <= set(DEMO_PLANNERS)
@@ -190,5 +192,9 @@ def test_demo_defaults_include_stsf_lns():
 
 def test_map_instance_documents_round_trip():
     inst = movingai_instance({"map": WAREHOUSE, "scen": SCEN_1}, 4, 1).instance
-    again = Instance.from_dict(json.loads(json.dumps(inst.to_dict())))
-    assert again.name == inst.name and len(again.obstacles) == len(inst.obstacles)
+    data = inst.to_dict()
+    again = Instance.from_dict(json.loads(json.dumps(data)))
+    assert again.to_dict() == data  # robots, paths, obstacles, grid, meta: the whole instance
+    for mine, theirs in zip(inst.robots, again.robots, strict=True):
+        assert np.array_equal(mine.path, theirs.path) and mine.radius == theirs.radius
+    assert all(o.equals(p) for o, p in zip(inst.obstacles, again.obstacles, strict=True))

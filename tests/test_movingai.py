@@ -19,7 +19,6 @@ from stsf.benchmarks.instances.movingai import (
     read_scenario,
     vendored_map,
 )
-from stsf.paths import precedence_edges
 from stsf.planners.instance import Instance
 from stsf.planners.precedence import PrecedenceGraph, endpoint_precedence_edges
 
@@ -253,7 +252,9 @@ def test_repair_breaks_a_cycle_that_avoiding_leaves():
     assert repaired.cycle_robots == [] and repaired.repair_rounds >= 1
     assert repaired.instance.meta["rerouted_robots"]
     robots = repaired.instance.robots
-    edges = precedence_edges([r.path for r in robots], np.array([r.radius for r in robots]))
+    edges = endpoint_precedence_edges(
+        [r.path for r in robots], np.array([r.radius for r in robots])
+    )
     assert PrecedenceGraph.from_edges(len(robots), edges).topological_order() is not None
 
 

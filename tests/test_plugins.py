@@ -15,7 +15,6 @@ import os
 import shutil
 import subprocess
 import sys
-import time
 from pathlib import Path
 
 import pytest
@@ -199,11 +198,10 @@ def test_make_planner_options_and_time_limit(plugins):
     with pytest.raises(ValueError, match="orders must be >= 1"):
         make_planner("random-order", orders=0)
     # The time limit: a huge number of orderings stops at the clock.
-    started = time.perf_counter()
     limited = make_planner("random-order", orders=10**9, time_limit=0.3).plan(instance)
     assert limited.termination is stsf.Termination.TIME_LIMIT
     assert limited.status is stsf.Status.FEASIBLE
-    assert time.perf_counter() - started < 5
+    assert 0 < limited.stats["orders"] < 10**9  # it stopped at the clock, not at the count
 
 
 def test_solve_with_a_plugin(plugins, tmp_path, capsys):

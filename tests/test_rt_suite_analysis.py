@@ -1,4 +1,5 @@
-"""The README's issue-9 tables come from examples/analysis/rt_suite.py on the committed suite."""
+"""The README's issue-9 tables are what examples/analysis/rt_suite.py prints for the committed
+suite results, row for row."""
 
 from __future__ import annotations
 
@@ -14,10 +15,8 @@ def test_the_suite_tables_reproduce_the_readme(capsys, monkeypatch):
     monkeypatch.setattr(sys, "argv", ["rt_suite.py", str(results)])
     runpy.run_path(str(ROOT / "examples" / "analysis" / "rt_suite.py"), run_name="__main__")
     out = capsys.readouterr().out
-    assert "| all | 120 | | 92/120 (76.7 %) | |" in out
-    assert "| crossing | 25 | 0.901 | 16/25 | 2.60 % |" in out
-    assert "| corridor | 16/20 | 1.53 % |" in out
+    rows = [line for line in out.splitlines() if line.startswith("| ") and "---" not in line]
+    assert len(rows) >= 10  # the per-family tables and the totals
     readme = (ROOT / "README.md").read_text(encoding="utf-8")
-    for line in out.splitlines():
-        if line.startswith("| crossing |") or line.startswith("| maps |"):
-            assert line in readme, line
+    missing = [line for line in rows if line not in readme]
+    assert not missing, f"README tables differ from {results.name}: {missing[:3]}"

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import numpy as np
+import pytest
 from hypothesis import assume, given, settings
 from hypothesis import strategies as st
 
@@ -188,18 +189,33 @@ def test_schedules_meeting_every_disjunction_never_collide(case, mover):
     assert report.valid, report.errors
 
 
-def test_waiting_mid_range_occupancy_uses_real_departure():
-    # b waits inside a's conflict range; a's window on its side must use b's true times
+def _first_time_at(trajectory, arc: float, horizon: float) -> float:
+    """When the realized motion first reaches arc length `arc` (bisection on d(t))."""
+    lo, hi = 0.0, horizon
+    for _ in range(80):
+        mid = 0.5 * (lo + hi)
+        lo, hi = (mid, hi) if float(trajectory.distance(mid)) < arc else (lo, mid)
+    return hi
+
+
+def test_waiting_inside_a_box_moves_its_exit_to_the_real_departure():
+    """b waits 30 s on its way through a's conflict range: b's window on a's path must end when
+    b's disc really leaves a's path (read off the realized motion, not the timing model) or
+    within tau after, 30 s later than without the wait."""
     inst = instance(robot("a", [[0, 0], [10, 0]]), robot("b", [[5, -5], [5, 5]]))
     problem = Problem.build(inst, slice_factor=None)
-    c_b = problem.timing.checkpoints[1]
-    k_mid = int(np.searchsorted(c_b, 5.0))
-    travel_b = problem.timing.travel[1]
-    dep_b = np.concatenate([[0.0], np.cumsum(travel_b[:-1])])
-    dep_b[k_mid - 1 :] += 0.0  # no wait before entering
-    dep_b[np.searchsorted(c_b, 5.6) :] += 30.0  # wait 30 s at the box's far end
-    schedule = [problem.timing.no_wait(0, 0.0), dep_b]
-    entry, exit_ = box_windows(problem.conflicts, problem.timing, schedule)
-    side_b = problem.conflicts.k_hi[0, 1]
-    arrival_b_at_exit = problem.timing.arrivals(1, dep_b)[side_b]
-    assert exit_[0, 1] == arrival_b_at_exit + problem.timing.tau[1]
+    timing = problem.timing
+    checkpoints = timing.checkpoints[1]
+    no_wait = timing.no_wait(1, 0.0)
+    waiting = no_wait.copy()
+    entry = int(np.searchsorted(checkpoints, 5.0)) - 1  # the checkpoint before a's path
+    assert 4.0 < checkpoints[entry] < 5.0
+    waiting[entry:] += 30.0  # b waits 30 s there, then crosses a's path
+    _, exit_plain = box_windows(problem.conflicts, timing, [timing.no_wait(0, 0.0), no_wait])
+    _, exit_wait = box_windows(problem.conflicts, timing, [timing.no_wait(0, 0.0), waiting])
+    # b's disc (radius 0.3) overlaps a's path (radius 0.3) while |y| < 0.6, i.e. until arc 5.6
+    trajectory = problem.realize([timing.no_wait(0, 0.0), waiting])[1]
+    leaves = _first_time_at(trajectory, 5.0 + 0.6, trajectory.arrival)
+    # the window holds the real motion, which lags the ideal schedule by at most tau
+    assert leaves - 1e-6 <= exit_wait[0, 1] <= leaves + timing.tau[1] + 1e-6
+    assert exit_wait[0, 1] - exit_plain[0, 1] == pytest.approx(30.0, abs=1e-6)

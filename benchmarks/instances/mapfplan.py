@@ -29,9 +29,7 @@ reported with the robots involved instead.
 
 from __future__ import annotations
 
-import argparse
 import hashlib
-import math
 import re
 import sys
 import time
@@ -41,17 +39,31 @@ from typing import Any
 
 import numpy as np
 
-from stsf.benchmarks.errors import UsageError
 from stsf.milp.model import DisjunctiveModel, ProvenInfeasible, earliest_schedule
 from stsf.milp.orders import REASONS, Orders, order_cycle, orders_from_windows, passage_times
 from stsf.planners.base import PlanResult, Status, Termination
 from stsf.planners.conflicts import DEFAULT_SLICE_FACTOR
-from stsf.planners.instance import InputError, Instance, Robot, write_json
+from stsf.planners.instance import InputError, Instance, Robot
 from stsf.planners.problem import Problem
 from stsf.planners.workspace import GridSpace
 
-from .mapimport import Range, _draw, _is_range, _meta_value, blocked_polygons, value_or_range
-from .movingai import GridMap, Scenario, _lines, _read_text, check_agents, read_map, read_scenario
+from .mapimport import (
+    Range,
+    blocked_polygons,
+    check_robot_parameters,
+    draw_values,
+    is_range,
+    range_meta,
+)
+from .movingai import (
+    GridMap,
+    Scenario,
+    check_agents,
+    read_map,
+    read_scenario,
+    read_text_file,
+    text_lines,
+)
 
 FORMATS = ("lacam", "eecbs")
 PLANNER_NAME = "mapf-plan"
@@ -140,8 +152,8 @@ def read_plan(path: str | Path, scenario: Scenario | None = None) -> MapfPlan:
     """Parse a LaCAM or EECBS plan. The scenario (if any) decides EECBS's axis order; every
     problem is an `InputError("FILE:LINE: message")`."""
     src = str(path)
-    text = _read_text(path)
-    lines = _lines(text)
+    text = read_text_file(path)
+    lines = text_lines(text)
     sha = hashlib.sha256(text.encode()).hexdigest()[:16]
     first = next((k for k, line in enumerate(lines) if line.strip()), None)
     if first is None:
@@ -484,22 +496,10 @@ def import_mapf_plan(
     """Build the instance of a discrete plan on a MovingAI map (module docstring).
 
     `radius`, `vmax`, `amax`: a value or a (lo, hi) range drawn per robot with the seed, as
-    `import movingai` draws them. Bad files raise `InputError`, bad parameters `UsageError`.
+    `import movingai` draws them. Bad files raise `InputError`, bad parameters `ParameterError`.
     """
     t0 = time.perf_counter()
-    if not (isinstance(cell, int | float) and math.isfinite(cell) and cell > 0):
-        raise UsageError(f"import mapf-plan: --cell must be > 0, got {cell!r}")
-    cell = float(cell)
-    for what, value in (("radius", radius), ("vmax", vmax), ("amax", amax)):
-        lo, hi = (value, value) if isinstance(value, int | float) else tuple(value)
-        if not (math.isfinite(lo) and math.isfinite(hi) and 0 < lo <= hi):
-            raise UsageError(f"import mapf-plan: --{what} must be > 0 (or a range 0 < LO <= HI)")
-    r_hi = radius if isinstance(radius, int | float) else max(radius)
-    if r_hi > cell / 2 + 1e-12:
-        raise UsageError(
-            f"import mapf-plan: --radius {r_hi:g} m does not fit: robots in neighbouring cells "
-            f"are only cell = {cell:g} m apart (radius <= cell/2 = {cell / 2:g} m)"
-        )
+    cell = check_robot_parameters(cell, radius, vmax, amax)
     grid = read_map(map_path)
     scenario = read_scenario(scen_path) if scen_path is not None else None
     plan = read_plan(plan_file, scenario)
@@ -507,16 +507,16 @@ def import_mapf_plan(
     check_plan(plan, grid, scenario)
 
     n = plan.n
-    radii = _draw(radius, n, seed, "radius")
-    vmaxs = _draw(vmax, n, seed, "vmax")
-    amaxs = _draw(amax, n, seed, "amax")
+    radii = draw_values(radius, n, seed, "radius")
+    vmaxs = draw_values(vmax, n, seed, "vmax")
+    amaxs = draw_values(amax, n, seed, "amax")
     robots, arcs = [], []
     for k in range(n):
         points, arc = plan_path(plan.cells[:, k], cell)
         robot = Robot(f"a{k}", float(radii[k]), float(vmaxs[k]), float(amaxs[k]), points)
         arcs.append(arc * (robot.length / arc[-1]))  # the same rounding as the path's length
         robots.append(robot)
-    seeded = any(_is_range(v) for v in (radius, vmax, amax))
+    seeded = any(is_range(v) for v in (radius, vmax, amax))
     moves = np.abs(np.diff(plan.cells, axis=0)).sum(axis=2)
     meta: dict[str, Any] = {
         "family": "mapf-plan",
@@ -537,9 +537,9 @@ def import_mapf_plan(
             "waits": int(np.sum(moves == 0)),
         },
         "cell": cell,
-        "radius": _meta_value(radius),
-        "vmax": _meta_value(vmax),
-        "amax": _meta_value(amax),
+        "radius": range_meta(radius),
+        "vmax": range_meta(vmax),
+        "amax": range_meta(amax),
         "seed": int(seed),
         "map_size": [grid.width, grid.height],
         "y_axis": "down",
@@ -674,129 +674,11 @@ def _refusal(problem: Problem, orders: Orders, imported: PlanImport, shown: int 
     )
 
 
-# ----------------------------------------------------------------------------- command line
-
-
-def add_import_kind(kinds: Any) -> None:
-    """Add `mapf-plan` to the subparsers of `stsf import` (`kinds`)."""
-    from stsf.benchmarks.argtypes import positive_float
-
-    p = kinds.add_parser(
-        "mapf-plan",
-        help="a discrete MAPF plan (LaCAM result.txt, EECBS/MAPF-LNS2 paths) on a MovingAI map",
-        description="Build an stsf-instance/1 whose paths are a discrete MAPF plan's (waits "
-        "dropped, collinear points merged); --solution also writes the plan executed by the "
-        "toolkit (its order at every conflict kept, each robot as early as it can, verified).",
-    )
-    p.add_argument("map", metavar="MAP", help="the .map file")
-    p.add_argument("plan", metavar="PLAN", help="the plan (LaCAM result.txt or EECBS paths)")
-    p.add_argument(
-        "--scen", metavar="FILE", help="scenario: checks starts and goals, EECBS axis order"
-    )
-    p.add_argument("-o", "--output", metavar="FILE", help="instance file (default: stdout)")
-    p.add_argument(
-        "--solution", metavar="SOL", help="also write the executed plan (stsf-solution/1)"
-    )
-    p.add_argument("--cell", type=positive_float, default=1.0, metavar="M", help="cell size (m)")
-    for flag, default, unit in (("radius", 0.3, "m"), ("vmax", 1.0, "m/s"), ("amax", 1.0, "m/s^2")):
-        p.add_argument(
-            f"--{flag}",
-            type=value_or_range,
-            default=default,
-            metavar="V|LO:HI",
-            help=f"robot {flag} in {unit} (default {default}); LO:HI draws it per robot",
-        )
-    p.add_argument("--seed", "-s", type=int, default=1, metavar="S", help="seed of LO:HI draws")
-    p.add_argument(
-        "--slice-factor",
-        type=positive_float,
-        default=DEFAULT_SLICE_FACTOR,
-        metavar="F",
-        help="box length / (r_i + r_j) of the conflict model for --solution "
-        f"(default {DEFAULT_SLICE_FACTOR}; finer boxes keep more synchronised following)",
-    )
-    p.set_defaults(func=cmd_import_mapf_plan)
-
-
-def cmd_import_mapf_plan(args: argparse.Namespace) -> int:
-    """Exit 0 with the instance (and solution) written; 2 bad input (nothing written); 3 the
-    plan's orders cannot be kept, or its conflict model does not fit in memory (the instance
-    is written, no solution); 1 the executed plan failed verification (internal error; the
-    instance is written)."""
-    from stsf.planners.verify import verify
-
-    for target in (args.output, args.solution):
-        if target and target != "-" and Path(target).is_dir():
-            raise UsageError(f"{target}: is a directory")
-    if args.solution == "-" and (args.output or "-") == "-":
-        raise UsageError("import mapf-plan: --solution - needs -o FILE (both cannot go to stdout)")
-    imported = import_mapf_plan(
-        args.map,
-        args.plan,
-        args.scen,
-        cell=args.cell,
-        radius=args.radius,
-        vmax=args.vmax,
-        amax=args.amax,
-        seed=args.seed,
-    )
-    instance = imported.instance
-    data = instance.to_dict()
-    Instance.from_dict(data, f"<import of {args.plan}>")  # what is written loads as it is
-    write_json(data, args.output or "-")  # before the execution, which may not fit in memory
-    execution, failure = None, ""
-    if args.solution:
-        try:
-            execution = execute_plan(imported, args.slice_factor)
-        except MemoryError:
-            failure = (
-                f"out of memory executing the plan (the boxes of --slice-factor "
-                f"{args.slice_factor:g})"
-            )
-        else:
-            failure = execution.reason
-    plan = imported.plan
-    summary = (
-        f"{'wrote ' + args.output + ': ' if args.output and args.output != '-' else ''}"
-        f"{instance.name}, {instance.n} robots, {len(instance.obstacles)} obstacles, "
-        f"{plan.format} plan makespan {plan.makespan} steps (soc {plan.soc})"
-    )
-    code = 0
-    if args.solution:
-        if execution is None or execution.result is None:
-            print(
-                f"stsf: import mapf-plan: {instance.name}: {failure}; no solution written",
-                file=sys.stderr,
-            )
-            code = 3
-        else:
-            solution = execution.result.to_solution(instance, PLANNER_NAME)
-            report = verify(instance, solution)
-            if not report.valid:
-                print(
-                    f"stsf: import mapf-plan: the executed plan failed verification: "
-                    f"{report.errors[0]}",
-                    file=sys.stderr,
-                )
-                code = 1
-            else:
-                solution.save(args.solution)
-                summary += (
-                    f", executed R_A {solution.actuation_time:.6g} s "
-                    f"(R_C {solution.computation_time:.3g} s; plan "
-                    f"{plan.makespan * imported.step_seconds:.6g} s at {imported.step_seconds:g} "
-                    f"s/step)"
-                )
-    print(f"{summary}, {imported.seconds:.2f} s", file=sys.stderr)
-    return code
-
-
 __all__ = [
     "FORMATS",
     "MapfPlan",
     "PlanExecution",
     "PlanImport",
-    "add_import_kind",
     "check_plan",
     "execute_plan",
     "import_mapf_plan",

@@ -19,9 +19,7 @@ cell/2 cannot fit and is refused. Everything is deterministic given the seed.
 
 from __future__ import annotations
 
-import argparse
 import math
-import sys
 import time
 import zlib
 from dataclasses import dataclass
@@ -30,7 +28,7 @@ from pathlib import Path
 import numpy as np
 import shapely
 
-from stsf.benchmarks.errors import UsageError
+from stsf.benchmarks.errors import ParameterError
 from stsf.paths import (
     DEFAULT_MODE,
     DEFAULT_REPAIR_ROUNDS,
@@ -40,7 +38,7 @@ from stsf.paths import (
     GridPlanner,
     plan_paths,
 )
-from stsf.planners.instance import InputError, Instance, Robot, write_json
+from stsf.planners.instance import InputError, Instance, Robot
 from stsf.planners.workspace import GridSpace
 
 from .movingai import GridMap, Scenario, ScenarioAgent, check_agents, read_map, read_scenario
@@ -50,18 +48,34 @@ Range = float | tuple[float, float]
 
 @dataclass
 class MapImport:
-    """The result of an import. Lengths in metres, one entry per robot (agent order);
-    `shortest_lengths` is the plain-A* length of every agent, whatever the path mode."""
+    """The result of an import: the instance with the map, the scenario and the path planner's
+    output it came from. What the instance records (the robots still on a precedence cycle,
+    the repair rounds) is read from its `meta`, the lengths from the paths."""
 
     instance: Instance
-    cycle_robots: list[str]  # ids of robots still on a precedence cycle (sorted by index)
-    repair_rounds: int  # rounds of cycle repair used
-    path_lengths: np.ndarray
-    shortest_lengths: np.ndarray
     seconds: float  # wall-clock import time (reading, planning, obstacles, checks)
     grid: GridMap
     scenario: Scenario | None
     grid_paths: GridPaths  # cells, polylines, lengths, re-routed robots
+
+    @property
+    def cycle_robots(self) -> list[str]:
+        """Ids of the robots still on a precedence cycle (sorted by index)."""
+        return list(self.instance.meta["cycle_robots"])
+
+    @property
+    def repair_rounds(self) -> int:
+        return int(self.instance.meta["repair_rounds"])
+
+    @property
+    def path_lengths(self) -> np.ndarray:
+        """Length of every robot's path, metres (agent order)."""
+        return self.grid_paths.lengths
+
+    @property
+    def shortest_lengths(self) -> np.ndarray:
+        """Plain-A* length of every agent, whatever the path mode, metres."""
+        return self.grid_paths.shortest_lengths
 
     @property
     def acyclic(self) -> bool:
@@ -77,24 +91,43 @@ def _check_range(value: Range, what: str) -> tuple[float, float]:
     lo, hi = (value, value) if isinstance(value, int | float) else tuple(value)
     lo, hi = float(lo), float(hi)
     if not (math.isfinite(lo) and math.isfinite(hi) and 0 < lo <= hi):
-        raise UsageError(f"import movingai: --{what} must be > 0 (or a range 0 < LO <= HI)")
+        raise ParameterError(f"must be > 0 (or a range 0 < LO <= HI), got {value!r}", what)
     return lo, hi
 
 
-def _draw(value: Range, n: int, seed: int, what: str) -> np.ndarray:
+def check_robot_parameters(cell: float, radius: Range, vmax: Range, amax: Range) -> float:
+    """The cell size as a float, once cell, radius, vmax and amax are valid values or ranges
+    and the widest robot fits a cell: paths through cell centres keep only cell/2 from blocked
+    cells and from robots in neighbouring cells. `ParameterError` otherwise."""
+    if not (isinstance(cell, int | float) and math.isfinite(cell) and cell > 0):
+        raise ParameterError(f"must be > 0, got {cell!r}", "cell")
+    cell = float(cell)
+    r_hi = _check_range(radius, "radius")[1]
+    if r_hi > cell / 2 + 1e-12:
+        raise ParameterError(
+            f"{r_hi:g} m does not fit: paths through cell centres keep only cell/2 = "
+            f"{cell / 2:g} m from blocked cells (and from robots in neighbouring cells)",
+            "radius",
+        )
+    _check_range(vmax, "vmax")
+    _check_range(amax, "amax")
+    return cell
+
+
+def draw_values(value: Range, n: int, seed: int, what: str) -> np.ndarray:
     lo, hi = _check_range(value, what)
     if lo == hi:
         return np.full(n, lo)
     return _rng(seed, what).uniform(lo, hi, n)
 
 
-def _meta_value(value: Range) -> float | list[float]:
+def range_meta(value: Range) -> float | list[float]:
     if isinstance(value, int | float):
         return float(value)
     return [float(v) for v in value]
 
 
-def _is_range(value: Range) -> bool:
+def is_range(value: Range) -> bool:
     return not isinstance(value, int | float) and float(value[0]) != float(value[1])
 
 
@@ -130,7 +163,7 @@ def _random_pairs(
         raise InputError(
             f"{grid.source}: the map's {int(grid.free.sum())} free cells allow at most "
             f"{capacity} random start/goal pairs (each pair within one connected region), "
-            f"--agents {n} asked"
+            f"{n} asked"
         )
     cells = _rng(seed, "pairs").permutation(np.flatnonzero(planner.free))
     pending = np.full(len(sizes), -1, dtype=np.int64)
@@ -154,7 +187,7 @@ def _scenario_agents(
     if n > len(scenario):
         raise InputError(
             f"{scenario.source}:{scenario.header_line}: the scenario has {len(scenario)} "
-            f"agents, fewer than --agents {n}"
+            f"agents, fewer than the {n} asked"
         )
     if shuffle:
         order = _rng(seed, "shuffle").permutation(len(scenario))[:n]
@@ -213,32 +246,20 @@ def import_movingai(
     seeded shuffle of all its agents if `shuffle`), or N seeded random pairs without one.
     `radius`, `vmax`, `amax`: a value, or a (lo, hi) range drawn uniformly per robot with the
     seed. `fixed_paths` leaves the map's free space out of the instance (no `grid` field), so
-    that planners keep these paths. Bad files raise `InputError` ("FILE:LINE: message"), bad parameters `UsageError`.
+    that planners keep these paths. Bad files raise `InputError` ("FILE:LINE: message"), bad
+    parameters `ParameterError`.
     """
     t0 = time.perf_counter()
     if agents is None or isinstance(agents, bool) or int(agents) != agents or agents < 1:
-        raise UsageError(f"import movingai: --agents must be an integer >= 1, got {agents!r}")
+        raise ParameterError(f"must be an integer >= 1, got {agents!r}", "agents")
     n = int(agents)
     if paths not in MODES:
-        raise UsageError(
-            f"import movingai: --paths must be one of {', '.join(MODES)}, got {paths!r}"
-        )
-    if not (isinstance(cell, int | float) and math.isfinite(cell) and cell > 0):
-        raise UsageError(f"import movingai: --cell must be > 0, got {cell!r}")
+        raise ParameterError(f"must be one of {', '.join(MODES)}, got {paths!r}", "paths")
     if int(repair_rounds) != repair_rounds or repair_rounds < 0:
-        raise UsageError(f"import movingai: --repair-rounds must be >= 0, got {repair_rounds!r}")
+        raise ParameterError(f"must be >= 0, got {repair_rounds!r}", "repair_rounds")
     if int(path_rounds) != path_rounds or path_rounds < 1:
-        raise UsageError(f"import movingai: --path-rounds must be >= 1, got {path_rounds!r}")
-    cell = float(cell)
-    r_lo, r_hi = _check_range(radius, "radius")
-    if r_hi > cell / 2 + 1e-12:
-        raise UsageError(
-            f"import movingai: --radius {r_hi:g} m does not fit: paths through cell centres keep "
-            f"only cell/2 = {cell / 2:g} m from blocked cells (and from robots in neighbouring "
-            f"cells)"
-        )
-    _check_range(vmax, "vmax")
-    _check_range(amax, "amax")
+        raise ParameterError(f"must be >= 1, got {path_rounds!r}", "path_rounds")
+    cell = check_robot_parameters(cell, radius, vmax, amax)
 
     grid = read_map(map_path)
     scenario = read_scenario(scen_path) if scen_path is not None else None
@@ -256,9 +277,9 @@ def import_movingai(
                     f"{scenario.source}:{a.line}: goal {a.goal} is not reachable from start "
                     f"{a.start} on {grid.name}"
                 )
-    radii = _draw(radius, n, seed, "radius")
-    vmaxs = _draw(vmax, n, seed, "vmax")
-    amaxs = _draw(amax, n, seed, "amax")
+    radii = draw_values(radius, n, seed, "radius")
+    vmaxs = draw_values(vmax, n, seed, "vmax")
+    amaxs = draw_values(amax, n, seed, "amax")
     result = plan_paths(
         planner, starts, goals, radii, paths, int(repair_rounds), vmaxs, amaxs, int(path_rounds)
     )
@@ -267,7 +288,7 @@ def import_movingai(
         Robot(ids[k], float(radii[k]), float(vmaxs[k]), float(amaxs[k]), result.points[k])
         for k in range(n)
     )
-    seeded = scenario is None or shuffle or any(_is_range(v) for v in (radius, vmax, amax))
+    seeded = scenario is None or shuffle or any(is_range(v) for v in (radius, vmax, amax))
     cycle_robots = [ids[k] for k in result.cycle]
     routed = result.congestion
     meta = {
@@ -280,9 +301,9 @@ def import_movingai(
         "paths": paths,
         **_route_meta(result),
         "cell": cell,
-        "radius": _meta_value(radius),
-        "vmax": _meta_value(vmax),
-        "amax": _meta_value(amax),
+        "radius": range_meta(radius),
+        "vmax": range_meta(vmax),
+        "amax": range_meta(amax),
         "repair_rounds": int(result.repair_rounds),
         "repair_limit": int(repair_rounds),
         "rerouted_robots": [ids[k] for k in result.rerouted],
@@ -304,10 +325,6 @@ def import_movingai(
     instance.check_obstacles(grid.source)
     return MapImport(
         instance=instance,
-        cycle_robots=cycle_robots,
-        repair_rounds=int(result.repair_rounds),
-        path_lengths=result.lengths,
-        shortest_lengths=result.shortest_lengths,
         seconds=time.perf_counter() - t0,
         grid=grid,
         scenario=scenario,
@@ -315,132 +332,16 @@ def import_movingai(
     )
 
 
-# ----------------------------------------------------------------------------- command line
-
-
-def value_or_range(text: str) -> float | tuple[float, float]:
-    """`V` or `LO:HI` (both > 0, LO <= HI)."""
+def parse_range(text: str) -> float | tuple[float, float]:
+    """`V` or `LO:HI` (both > 0, LO <= HI); `ParameterError` otherwise."""
     lo, sep, hi = text.partition(":")
     try:
         values: tuple[float, ...] = (float(lo), float(hi)) if sep else (float(text),)
     except ValueError:
-        raise argparse.ArgumentTypeError(
-            f"expected a number or a range LO:HI, got {text!r}"
-        ) from None
+        raise ParameterError(f"expected a number or a range LO:HI, got {text!r}") from None
     if not all(math.isfinite(v) and v > 0 for v in values) or values[0] > values[-1]:
-        raise argparse.ArgumentTypeError(
-            f"must be > 0 (a range LO:HI needs 0 < LO <= HI): {text!r}"
-        )
+        raise ParameterError(f"must be > 0 (a range LO:HI needs 0 < LO <= HI): {text!r}")
     return (values[0], values[1]) if sep else values[0]
 
 
-def add_command(sub) -> None:
-    from stsf.benchmarks.argtypes import positive_float, positive_int
-
-    imp = sub.add_parser("import", help="import instances from other formats (movingai)")
-    kinds = imp.add_subparsers(dest="source", required=True, parser_class=type(imp))
-    p = kinds.add_parser(
-        "movingai",
-        help="a MovingAI grid map (.map) with a scenario (.scen) or random pairs",
-        description="Build an stsf-instance/1 from a MovingAI map: robots on cell centres, "
-        "8-connected paths without corner cutting, blocked cells as obstacles.",
-    )
-    p.add_argument("map", metavar="MAP", help="the .map file")
-    p.add_argument("--scen", metavar="FILE", help="scenario (.scen); default: random pairs")
-    p.add_argument("--agents", "-n", type=positive_int, required=True, metavar="N")
-    p.add_argument("--seed", "-s", type=int, default=1, metavar="S")
-    p.add_argument(
-        "--shuffle",
-        action="store_true",
-        help="take N agents of the scenario after a seeded shuffle",
-    )
-    p.add_argument(
-        "--paths",
-        choices=MODES,
-        default=DEFAULT_MODE,
-        help=f"path mode (default {DEFAULT_MODE}: space-time routing around the other robots)",
-    )
-    p.add_argument(
-        "--path-rounds",
-        type=int,
-        default=DEFAULT_ROUNDS,
-        metavar="K",
-        help=f"rounds of congestion routing, each in a new order (default {DEFAULT_ROUNDS})",
-    )
-    p.add_argument("--cell", type=positive_float, default=1.0, metavar="M", help="cell size (m)")
-    for flag, default, unit in (("radius", 0.3, "m"), ("vmax", 1.0, "m/s"), ("amax", 1.0, "m/s^2")):
-        p.add_argument(
-            f"--{flag}",
-            type=value_or_range,
-            default=default,
-            metavar="V|LO:HI",
-            help=f"robot {flag} in {unit} (default {default}); LO:HI draws it per robot",
-        )
-    p.add_argument(
-        "--repair-rounds",
-        type=int,
-        default=DEFAULT_REPAIR_ROUNDS,
-        metavar="K",
-        help=f"rounds of precedence-cycle repair (default {DEFAULT_REPAIR_ROUNDS})",
-    )
-    p.add_argument(
-        "--fixed-paths",
-        action="store_true",
-        help="write no free-space field (grid): planners keep these paths",
-    )
-    p.add_argument("-o", "--output", metavar="FILE", help="output file (default: stdout)")
-    p.set_defaults(func=cmd_import_movingai)
-    from .mapfplan import add_import_kind
-
-    add_import_kind(kinds)
-
-
-def cmd_import_movingai(args: argparse.Namespace) -> int:
-    if args.output and args.output != "-" and Path(args.output).is_dir():
-        raise UsageError(f"{args.output}: is a directory")
-    if args.repair_rounds < 0:
-        raise UsageError(f"import movingai: --repair-rounds must be >= 0, got {args.repair_rounds}")
-    result = import_movingai(
-        args.map,
-        args.scen,
-        agents=args.agents,
-        seed=args.seed,
-        paths=args.paths,
-        cell=args.cell,
-        radius=args.radius,
-        vmax=args.vmax,
-        amax=args.amax,
-        shuffle=args.shuffle,
-        repair_rounds=args.repair_rounds,
-        path_rounds=args.path_rounds,
-        fixed_paths=args.fixed_paths,
-    )
-    instance = result.instance
-    data = instance.to_dict()
-    Instance.from_dict(data, f"<import of {args.map}>")  # what is written loads as it is
-    if result.cycle_robots:
-        ids = result.cycle_robots
-        shown = ", ".join(ids[:20]) + (f", ... ({len(ids)} robots)" if len(ids) > 20 else "")
-        how = (
-            "with shortest paths (--paths avoid-endpoints keeps off other agents' starts and goals)"
-            if args.paths == "shortest"
-            else f"after {result.repair_rounds} rounds of repair"
-        )
-        print(
-            f"stsf: import movingai: warning: {instance.name}: the precedence graph has a cycle "
-            f"{how}, through robots {shown}: no schedule exists along these paths",
-            file=sys.stderr,
-        )
-    write_json(data, args.output or "-")
-    ratio = result.path_lengths.sum() / result.shortest_lengths.sum()
-    print(
-        f"{'wrote ' + args.output + ': ' if args.output and args.output != '-' else ''}"
-        f"{instance.name}, {instance.n} robots, {len(instance.obstacles)} obstacles, "
-        f"paths {args.paths} (total length {ratio:.4f} x shortest), "
-        f"{'acyclic' if result.acyclic else 'CYCLE'}, {result.seconds:.2f} s",
-        file=sys.stderr,
-    )
-    return 0
-
-
-__all__ = ["MapImport", "blocked_polygons", "import_movingai", "value_or_range"]
+__all__ = ["MapImport", "blocked_polygons", "import_movingai", "parse_range"]

@@ -104,7 +104,7 @@ class Scenario:
         return len(self.agents)
 
 
-def _read_text(path: str | Path) -> str:
+def read_text_file(path: str | Path) -> str:
     try:
         data = Path(path).read_bytes()
     except OSError as exc:
@@ -115,7 +115,7 @@ def _read_text(path: str | Path) -> str:
         raise InputError(f"{path}: not a text file (not UTF-8)") from None
 
 
-def _lines(text: str) -> list[str]:
+def text_lines(text: str) -> list[str]:
     lines = text.split("\n")
     if lines and lines[-1] == "":
         lines.pop()
@@ -128,7 +128,7 @@ def _lines(text: str) -> list[str]:
 def read_map(path: str | Path) -> GridMap:
     """Parse a `.map` file; any problem is an `InputError` naming the file and the line."""
     src = str(path)
-    lines = _lines(_read_text(path))
+    lines = text_lines(read_text_file(path))
 
     def fail(lineno: int, msg: str) -> InputError:
         return InputError(f"{src}:{lineno}: {msg}")
@@ -214,7 +214,9 @@ def _int_field(value: str, what: str, fail) -> int:
 def read_scenario(path: str | Path) -> Scenario:
     """Parse a `.scen` file in the official (`version 1`) or the plain (count first) format."""
     src = str(path)
-    numbered = [(k + 1, line) for k, line in enumerate(_lines(_read_text(path))) if line.strip()]
+    numbered = [
+        (k + 1, line) for k, line in enumerate(text_lines(read_text_file(path))) if line.strip()
+    ]
     if not numbered:
         raise InputError(f"{src}:1: empty scenario (expected 'version 1' or an agent count)")
     head_no, head = numbered[0]

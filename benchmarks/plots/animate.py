@@ -13,9 +13,7 @@ instance (`meta.y_axis == "down"`) is drawn as its map file, row 0 at the top.
 
 from __future__ import annotations
 
-import argparse
 import math
-import sys
 from dataclasses import dataclass
 from pathlib import Path
 from typing import TYPE_CHECKING
@@ -423,58 +421,3 @@ def _height(instance: Instance, size: float) -> float:
 
 def _speedup(factor: float) -> str:
     return f"{factor:.0f}" if factor >= 10 else f"{factor:.2g}"
-
-
-# ----------------------------------------------------------------------------- CLI
-
-
-def add_command(sub) -> None:
-    p = sub.add_parser("animate", help="animate a solution (GIF)")
-    p.add_argument("instance", help="instance file (stsf-instance/1)")
-    p.add_argument("solution", help="solution file (stsf-solution/1)")
-    p.add_argument("-o", "--output", required=True, metavar="OUT.gif", help="GIF file to write")
-    p.add_argument("--fps", type=float, default=20.0, help="frames per second (default 20)")
-    p.add_argument(
-        "--duration",
-        type=float,
-        default=20.0,
-        metavar="S",
-        help="playback seconds for the whole plan (default 20)",
-    )
-    p.add_argument("--trail", action="store_true", help="draw the last second of each path")
-    p.add_argument("--dpi", type=int, default=80, help="resolution (default 80: 560 x 560 px)")
-    p.set_defaults(func=run_animate)
-
-
-def run_animate(args: argparse.Namespace) -> int:
-    from stsf.benchmarks.errors import UsageError
-
-    out = Path(args.output)
-    if out.suffix.lower() != ".gif":
-        raise UsageError(f"animate: {out}: only GIF output is supported (use a .gif name)")
-    if out.is_dir():
-        raise UsageError(f"animate: {out}: is a directory")
-    for name in ("fps", "duration", "dpi"):
-        value = getattr(args, name)
-        if not (value > 0 and math.isfinite(value)):
-            raise UsageError(f"animate: --{name} must be > 0, got {value!r}")
-    instance = Instance.load(args.instance)
-    solution = Solution.load(args.solution)
-    warning = name_mismatch_warning(instance, solution)
-    load_plan(instance, solution)  # fail with a one-line error before the slow part
-    if warning:
-        print(f"stsf: animate: warning: {warning}", file=sys.stderr)
-    frames = frame_count(args.fps, args.duration)
-    if frames > 5000:
-        raise UsageError(f"animate: {frames} frames is too many (lower --fps or --duration)")
-    frames = animate(
-        instance,
-        solution,
-        out,
-        fps=args.fps,
-        duration=args.duration,
-        trail=args.trail,
-        dpi=args.dpi,
-    )
-    print(f"wrote {out}: {frames} frames at {args.fps:g} fps", file=sys.stderr)
-    return 0

@@ -12,10 +12,7 @@ robots are free everywhere), and a user scanning pairs learns more from it than 
 
 from __future__ import annotations
 
-import argparse
-import sys
 from dataclasses import dataclass
-from pathlib import Path
 from typing import TYPE_CHECKING
 
 import numpy as np
@@ -29,7 +26,6 @@ from stsf.planners.verify import followed_instance
 from .animate import (
     draw_obstacles,
     load_plan,
-    name_mismatch_warning,
     set_workspace_view,
     y_axis_down,
 )
@@ -271,66 +267,3 @@ def draw_pair_workspace(ax: Axes, instance: Instance, i: int, j: int) -> None:
     ax.set_ylabel("y [m]" + (" (down, as the map file)" if down else ""))
     ax.set_title(f"Paths of {instance.robots[i].id} and {instance.robots[j].id}", fontsize=10)
     ax.legend(handles=handles, loc="upper right", fontsize=8, framealpha=0.9)
-
-
-# ----------------------------------------------------------------------------- CLI
-
-
-def add_command(sub) -> None:
-    p = sub.add_parser("diagram", help="coordination diagram of two robots of a solution")
-    p.add_argument("instance", help="instance file (stsf-instance/1)")
-    p.add_argument("solution", help="solution file (stsf-solution/1)")
-    p.add_argument(
-        "--pair",
-        nargs=2,
-        metavar=("I", "J"),
-        help="robots by id or index (default: the pair with the most conflict boxes)",
-    )
-    p.add_argument("-o", "--output", required=True, metavar="OUT.png", help="image to write")
-    p.add_argument(
-        "--slice-factor",
-        type=float,
-        default=DEFAULT_SLICE_FACTOR,
-        help=f"box slicing of the conflict model (default {DEFAULT_SLICE_FACTOR:g}, as planners)",
-    )
-    p.set_defaults(func=run_diagram)
-
-
-def run_diagram(args: argparse.Namespace) -> int:
-    from stsf.benchmarks.errors import UsageError
-
-    out = Path(args.output)
-    if out.suffix.lower() not in (".png", ".svg", ".pdf"):
-        raise UsageError(f"diagram: {out}: use a .png, .svg or .pdf file name")
-    if out.is_dir():
-        raise UsageError(f"diagram: {out}: is a directory")
-    if not args.slice_factor > 0:
-        raise UsageError(f"diagram: --slice-factor must be > 0, got {args.slice_factor!r}")
-    instance = Instance.load(args.instance)
-    solution = Solution.load(args.solution)
-    load_plan(instance, solution)  # no plan / wrong instance: one line, exit 2
-    model = build_conflict_model(instance, slice_factor=args.slice_factor)
-    if args.pair:
-        i, j = (resolve_robot(instance, key) for key in args.pair)
-    else:
-        pair = busiest_pair(model)
-        if pair is None:
-            raise UsageError("diagram: no two robots of this instance conflict; give --pair I J")
-        i, j = pair
-    warning = name_mismatch_warning(instance, solution)
-    if warning:
-        print(f"stsf: diagram: warning: {warning}", file=sys.stderr)
-    fig = coordination_diagram(instance, solution, i, j, model=model)
-    n_boxes = len(pair_boxes(model, i, j))
-    if n_boxes == 0:
-        print(
-            f"stsf: diagram: note: {instance.robots[i].id} and {instance.robots[j].id} share no "
-            "conflict box (drawn anyway)",
-            file=sys.stderr,
-        )
-    fig.savefig(out, dpi=130)
-    print(
-        f"wrote {out}: {instance.robots[i].id} vs {instance.robots[j].id}, {n_boxes} boxes",
-        file=sys.stderr,
-    )
-    return 0

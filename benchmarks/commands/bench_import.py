@@ -30,13 +30,13 @@ from stsf.benchmarks.instances.movingai import VENDORED_DIR, read_map, read_scen
 from stsf.benchmarks.table import format_table
 from stsf.paths import GridPlanner
 
+from . import parser_for
+
 MODES = ("avoid-endpoints", "shortest")
 
 
 def add_command(sub) -> None:
-    p = sub.add_parser(
-        "bench-import", help="benchmark MovingAI map import (both path modes), optionally solve"
-    )
+    p = parser_for(sub, "bench-import")
     p.add_argument(
         "--maps",
         metavar="DIR",

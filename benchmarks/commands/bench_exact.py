@@ -17,11 +17,13 @@ from stsf.benchmarks.argtypes import int_ranges, name_list, positive_float, posi
 from stsf.benchmarks.instances.generate import generate
 from stsf.benchmarks.table import format_table
 
+from . import parser_for
+
 BACKENDS = ("milp", "cpsat")
 
 
 def add_command(sub) -> None:
-    p = sub.add_parser("bench-exact", help="benchmark the exact planners (milp, cpsat)")
+    p = parser_for(sub, "bench-exact")
     p.add_argument(
         "--robots", type=positive_ints, default="12,20,40,80", help="comma-separated robot counts"
     )

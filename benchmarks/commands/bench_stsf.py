@@ -22,11 +22,13 @@ from stsf.benchmarks.table import format_table
 from stsf.planners.registry import make_planner
 from stsf.planners.verify import verify
 
+from . import parser_for
+
 QUALITY_PLANNERS = ("sequential", "stsf-1", "stsf-n")
 
 
 def add_command(sub) -> None:
-    p = sub.add_parser("bench-stsf", help="STSF speed and quality figures (issue 3)")
+    p = parser_for(sub, "bench-stsf")
     p.add_argument("--seeds", type=positive_int, default=5, help="seeds 1..K (default 5)")
     p.add_argument("--robots", type=positive_int, default=240, help="size of the stsf-n speed run")
     p.add_argument("--large", type=positive_int, default=1000, help="size of the stsf-1 speed run")

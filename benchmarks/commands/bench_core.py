@@ -15,9 +15,11 @@ from stsf.benchmarks.instances.generate import generate
 from stsf.benchmarks.table import format_table
 from stsf.planners.conflicts import build_conflict_model
 
+from . import parser_for
+
 
 def add_command(sub) -> None:
-    p = sub.add_parser("bench-core", help="benchmark conflict-model construction (paper family)")
+    p = parser_for(sub, "bench-core")
     p.add_argument("--seeds", type=positive_int, default=5, help="seeds 1..K (default 5)")
     p.add_argument(
         "--robots", type=positive_ints, default="240,1000", help="comma-separated robot counts"

@@ -16,12 +16,14 @@ import argparse
 import statistics
 from pathlib import Path
 
-from stsf.benchmarks.harness.sweep import MAP_FAMILY, SweepSpec, build_jobs, run_sweep
+from stsf.benchmarks.argtypes import name_list, positive_float, positive_int, positive_ints
+from stsf.benchmarks.harness.sweep import SweepSpec, build_jobs, run_sweep
+from stsf.benchmarks.instances.families import MAP_FAMILY
 from stsf.benchmarks.plots.report import write_report
+from stsf.benchmarks.table import format_table
 from stsf.planners.registry import get_spec
 
-from .argtypes import name_list, positive_float, positive_int, positive_ints
-from .table import format_table
+from . import parser_for
 
 DEMO_PLANNERS = ("sequential", "stsf-1", "stsf-n", "stsf-lns", "cpsat", "milp")
 DEMO_MAP = "warehouse-10-20-10-2-1"
@@ -31,7 +33,7 @@ DEMO_PATHS = ("congestion", "avoid-endpoints")  # the default path mode, and the
 
 
 def add_command(sub) -> None:
-    p = sub.add_parser("demo", help="the default job: compare every planner on a small suite")
+    p = parser_for(sub, "demo")
     p.add_argument("-o", "--output", default="stsf-demo", help="output folder (default stsf-demo)")
     p.add_argument(
         "--robots", type=positive_ints, default="10,20,40", help="robot counts (default 10,20,40)"

@@ -37,6 +37,8 @@ from stsf.benchmarks.regret import REGRET_NOTE, oracle_response_time, regret_tab
 from stsf.benchmarks.results import row_stop, series_labels
 from stsf.benchmarks.table import format_table
 
+from . import parser_for
+
 DEFAULT_PLANNERS = ("stsf-n", "stsf-lns", "cpsat")
 DEFAULT_TIME_LIMIT = 120.0
 DEFAULT_SEEDS = 3
@@ -55,9 +57,9 @@ DEFAULT_SUITE: tuple[tuple[str, tuple[int, ...], dict[str, str]], ...] = (
 
 
 def add_command(sub) -> None:
-    p = sub.add_parser(
+    p = parser_for(
+        sub,
         "bench-rt",
-        help="oracle regret of the rt stopping rule: each planner with stop=rt and stop=limit",
         description=__doc__.split("\n\n", 1)[0],
     )
     p.add_argument(
@@ -102,7 +104,7 @@ def add_command(sub) -> None:
 
 def suite_specs(args: argparse.Namespace) -> list[Any]:
     """One SweepSpec per (suite entry, rule): stop=rt and stop=limit."""
-    from .sweep import SweepSpec
+    from stsf.benchmarks.harness.sweep import SweepSpec
 
     if args.family is None:
         if args.robots is not None or args.param:
@@ -161,7 +163,7 @@ def response_time_table(rows: Sequence[Mapping[str, Any]]) -> str:
 
 
 def run_bench_rt(args: argparse.Namespace) -> int:
-    from .sweep import build_jobs, run_sweep
+    from stsf.benchmarks.harness.sweep import build_jobs, run_sweep
 
     specs = suite_specs(args)
     jobs = [job for spec in specs for job in build_jobs(spec)]

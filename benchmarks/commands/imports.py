@@ -1,0 +1,238 @@
+"""`stsf import movingai MAP ...` and `stsf import mapf-plan MAP PLAN ...`: instances from other
+formats (the library: instances/mapimport.py and instances/mapfplan.py)."""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from pathlib import Path
+
+from stsf.benchmarks.argtypes import positive_float, positive_int, value_or_range
+from stsf.benchmarks.errors import UsageError
+from stsf.benchmarks.instances.mapfplan import PLANNER_NAME, execute_plan, import_mapf_plan
+from stsf.benchmarks.instances.mapimport import import_movingai
+from stsf.paths import DEFAULT_MODE, DEFAULT_REPAIR_ROUNDS, DEFAULT_ROUNDS, MODES
+from stsf.planners.conflicts import DEFAULT_SLICE_FACTOR
+from stsf.planners.instance import Instance, write_json
+
+from . import parser_for
+
+
+def add_command(sub) -> None:
+    imp = parser_for(sub, "import")
+    kinds = imp.add_subparsers(dest="source", required=True, parser_class=type(imp))
+    add_movingai(kinds)
+    add_mapf_plan(kinds)
+
+
+def add_movingai(kinds) -> None:
+    p = kinds.add_parser(
+        "movingai",
+        help="a MovingAI grid map (.map) with a scenario (.scen) or random pairs",
+        description="Build an stsf-instance/1 from a MovingAI map: robots on cell centres, "
+        "8-connected paths without corner cutting, blocked cells as obstacles.",
+    )
+    p.add_argument("map", metavar="MAP", help="the .map file")
+    p.add_argument("--scen", metavar="FILE", help="scenario (.scen); default: random pairs")
+    p.add_argument("--agents", "-n", type=positive_int, required=True, metavar="N")
+    p.add_argument("--seed", "-s", type=int, default=1, metavar="S")
+    p.add_argument(
+        "--shuffle",
+        action="store_true",
+        help="take N agents of the scenario after a seeded shuffle",
+    )
+    p.add_argument(
+        "--paths",
+        choices=MODES,
+        default=DEFAULT_MODE,
+        help=f"path mode (default {DEFAULT_MODE}: space-time routing around the other robots)",
+    )
+    p.add_argument(
+        "--path-rounds",
+        type=int,
+        default=DEFAULT_ROUNDS,
+        metavar="K",
+        help=f"rounds of congestion routing, each in a new order (default {DEFAULT_ROUNDS})",
+    )
+    p.add_argument("--cell", type=positive_float, default=1.0, metavar="M", help="cell size (m)")
+    for flag, default, unit in (("radius", 0.3, "m"), ("vmax", 1.0, "m/s"), ("amax", 1.0, "m/s^2")):
+        p.add_argument(
+            f"--{flag}",
+            type=value_or_range,
+            default=default,
+            metavar="V|LO:HI",
+            help=f"robot {flag} in {unit} (default {default}); LO:HI draws it per robot",
+        )
+    p.add_argument(
+        "--repair-rounds",
+        type=int,
+        default=DEFAULT_REPAIR_ROUNDS,
+        metavar="K",
+        help=f"rounds of precedence-cycle repair (default {DEFAULT_REPAIR_ROUNDS})",
+    )
+    p.add_argument(
+        "--fixed-paths",
+        action="store_true",
+        help="write no free-space field (grid): planners keep these paths",
+    )
+    p.add_argument("-o", "--output", metavar="FILE", help="output file (default: stdout)")
+    p.set_defaults(func=cmd_import_movingai)
+
+
+def cmd_import_movingai(args: argparse.Namespace) -> int:
+    if args.output and args.output != "-" and Path(args.output).is_dir():
+        raise UsageError(f"{args.output}: is a directory")
+    if args.repair_rounds < 0:
+        raise UsageError(f"import movingai: --repair-rounds must be >= 0, got {args.repair_rounds}")
+    result = import_movingai(
+        args.map,
+        args.scen,
+        agents=args.agents,
+        seed=args.seed,
+        paths=args.paths,
+        cell=args.cell,
+        radius=args.radius,
+        vmax=args.vmax,
+        amax=args.amax,
+        shuffle=args.shuffle,
+        repair_rounds=args.repair_rounds,
+        path_rounds=args.path_rounds,
+        fixed_paths=args.fixed_paths,
+    )
+    instance = result.instance
+    data = instance.to_dict()
+    Instance.from_dict(data, f"<import of {args.map}>")  # what is written loads as it is
+    if result.cycle_robots:
+        ids = result.cycle_robots
+        shown = ", ".join(ids[:20]) + (f", ... ({len(ids)} robots)" if len(ids) > 20 else "")
+        how = (
+            "with shortest paths (--paths avoid-endpoints keeps off other agents' starts and goals)"
+            if args.paths == "shortest"
+            else f"after {result.repair_rounds} rounds of repair"
+        )
+        print(
+            f"stsf: import movingai: warning: {instance.name}: the precedence graph has a cycle "
+            f"{how}, through robots {shown}: no schedule exists along these paths",
+            file=sys.stderr,
+        )
+    write_json(data, args.output or "-")
+    ratio = result.path_lengths.sum() / result.shortest_lengths.sum()
+    print(
+        f"{'wrote ' + args.output + ': ' if args.output and args.output != '-' else ''}"
+        f"{instance.name}, {instance.n} robots, {len(instance.obstacles)} obstacles, "
+        f"paths {args.paths} (total length {ratio:.4f} x shortest), "
+        f"{'acyclic' if result.acyclic else 'CYCLE'}, {result.seconds:.2f} s",
+        file=sys.stderr,
+    )
+    return 0
+
+
+def add_mapf_plan(kinds) -> None:
+    p = kinds.add_parser(
+        "mapf-plan",
+        help="a discrete MAPF plan (LaCAM result.txt, EECBS/MAPF-LNS2 paths) on a MovingAI map",
+        description="Build an stsf-instance/1 whose paths are a discrete MAPF plan's (waits "
+        "dropped, collinear points merged); --solution also writes the plan executed by the "
+        "toolkit (its order at every conflict kept, each robot as early as it can, verified).",
+    )
+    p.add_argument("map", metavar="MAP", help="the .map file")
+    p.add_argument("plan", metavar="PLAN", help="the plan (LaCAM result.txt or EECBS paths)")
+    p.add_argument(
+        "--scen", metavar="FILE", help="scenario: checks starts and goals, EECBS axis order"
+    )
+    p.add_argument("-o", "--output", metavar="FILE", help="instance file (default: stdout)")
+    p.add_argument(
+        "--solution", metavar="SOL", help="also write the executed plan (stsf-solution/1)"
+    )
+    p.add_argument("--cell", type=positive_float, default=1.0, metavar="M", help="cell size (m)")
+    for flag, default, unit in (("radius", 0.3, "m"), ("vmax", 1.0, "m/s"), ("amax", 1.0, "m/s^2")):
+        p.add_argument(
+            f"--{flag}",
+            type=value_or_range,
+            default=default,
+            metavar="V|LO:HI",
+            help=f"robot {flag} in {unit} (default {default}); LO:HI draws it per robot",
+        )
+    p.add_argument("--seed", "-s", type=int, default=1, metavar="S", help="seed of LO:HI draws")
+    p.add_argument(
+        "--slice-factor",
+        type=positive_float,
+        default=DEFAULT_SLICE_FACTOR,
+        metavar="F",
+        help="box length / (r_i + r_j) of the conflict model for --solution "
+        f"(default {DEFAULT_SLICE_FACTOR}; finer boxes keep more synchronised following)",
+    )
+    p.set_defaults(func=cmd_import_mapf_plan)
+
+
+def cmd_import_mapf_plan(args: argparse.Namespace) -> int:
+    """Exit 0 with the instance (and solution) written; 2 bad input (nothing written); 3 the
+    plan's orders cannot be kept, or its conflict model does not fit in memory (the instance
+    is written, no solution); 1 the executed plan failed verification (internal error; the
+    instance is written)."""
+    from stsf.planners.verify import verify
+
+    for target in (args.output, args.solution):
+        if target and target != "-" and Path(target).is_dir():
+            raise UsageError(f"{target}: is a directory")
+    if args.solution == "-" and (args.output or "-") == "-":
+        raise UsageError("import mapf-plan: --solution - needs -o FILE (both cannot go to stdout)")
+    imported = import_mapf_plan(
+        args.map,
+        args.plan,
+        args.scen,
+        cell=args.cell,
+        radius=args.radius,
+        vmax=args.vmax,
+        amax=args.amax,
+        seed=args.seed,
+    )
+    instance = imported.instance
+    data = instance.to_dict()
+    Instance.from_dict(data, f"<import of {args.plan}>")  # what is written loads as it is
+    write_json(data, args.output or "-")  # before the execution, which may not fit in memory
+    execution, failure = None, ""
+    if args.solution:
+        try:
+            execution = execute_plan(imported, args.slice_factor)
+        except MemoryError:
+            failure = (
+                f"out of memory executing the plan (the boxes of --slice-factor "
+                f"{args.slice_factor:g})"
+            )
+        else:
+            failure = execution.reason
+    plan = imported.plan
+    summary = (
+        f"{'wrote ' + args.output + ': ' if args.output and args.output != '-' else ''}"
+        f"{instance.name}, {instance.n} robots, {len(instance.obstacles)} obstacles, "
+        f"{plan.format} plan makespan {plan.makespan} steps (soc {plan.soc})"
+    )
+    code = 0
+    if args.solution:
+        if execution is None or execution.result is None:
+            print(
+                f"stsf: import mapf-plan: {instance.name}: {failure}; no solution written",
+                file=sys.stderr,
+            )
+            code = 3
+        else:
+            solution = execution.result.to_solution(instance, PLANNER_NAME)
+            report = verify(instance, solution)
+            if not report.valid:
+                print(
+                    f"stsf: import mapf-plan: the executed plan failed verification: "
+                    f"{report.errors[0]}",
+                    file=sys.stderr,
+                )
+                code = 1
+            else:
+                solution.save(args.solution)
+                summary += (
+                    f", executed R_A {solution.actuation_time:.6g} s "
+                    f"(R_C {solution.computation_time:.3g} s; plan "
+                    f"{plan.makespan * imported.step_seconds:.6g} s at {imported.step_seconds:g} "
+                    f"s/step)"
+                )
+    print(f"{summary}, {imported.seconds:.2f} s", file=sys.stderr)
+    return code

@@ -1,0 +1,41 @@
+"""`stsf verify INSTANCE SOLUTION`: the continuous-time check of a solution."""
+
+from __future__ import annotations
+
+import argparse
+import sys
+
+from stsf.benchmarks.argtypes import positive_float
+from stsf.benchmarks.errors import UsageError
+
+from . import EXIT_INVALID, EXIT_OK, parser_for
+
+
+def cmd_verify(args: argparse.Namespace) -> int:
+    from stsf.planners.base import Solution
+    from stsf.planners.instance import Instance
+    from stsf.planners.verify import verify
+
+    if args.instance == "-" and args.solution == "-":
+        raise UsageError("verify: only one of INSTANCE and SOLUTION can be '-'")
+    instance = Instance.load(args.instance)
+    solution = Solution.load(args.solution)
+    if solution.instance and solution.instance != instance.name:
+        print(
+            f"stsf: verify: warning: solution is for {solution.instance!r}, "
+            f"instance is {instance.name!r}",
+            file=sys.stderr,
+        )
+    report = verify(instance, solution, tol=args.tol)
+    print(report.summary())
+    for err in report.errors[1:10]:
+        print(f"  {err}")
+    return EXIT_OK if report.valid else EXIT_INVALID
+
+
+def add_command(sub) -> None:
+    v = parser_for(sub, "verify")
+    v.add_argument("instance")
+    v.add_argument("solution")
+    v.add_argument("--tol", type=positive_float, default=1e-6, help="tolerance (m, m/s)")
+    v.set_defaults(func=cmd_verify)
