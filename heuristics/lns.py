@@ -43,7 +43,7 @@ from stsf.milp.model import (
     ProvenInfeasible,
     directions_from_waits,
     earliest_schedule,
-    horizon_from_makespan,
+    horizon_from_actuation_time,
     order_bound,
     waits_from_schedule,
 )
@@ -80,14 +80,16 @@ class Plan:
     schedule: list[np.ndarray]
     direction: np.ndarray
     arrival: np.ndarray  # real arrival per robot
-    makespan: float
+    actuation_time: float
     total: float  # sum of arrivals (tie-break)
 
     def better_than(self, other: Plan) -> bool:
-        slack = TIE_TOLERANCE * max(1.0, other.makespan)
-        if self.makespan < other.makespan - slack:
+        slack = TIE_TOLERANCE * max(1.0, other.actuation_time)
+        if self.actuation_time < other.actuation_time - slack:
             return True
-        return self.makespan <= other.makespan + slack and self.total < other.total - slack
+        return (
+            self.actuation_time <= other.actuation_time + slack and self.total < other.total - slack
+        )
 
 
 @dataclass
@@ -193,24 +195,24 @@ class LNSPlanner(Planner):
                 start.stats.update(stats, lns="no start plan")
                 return start
             start_schedule = start.schedule
-        progress = Progress(lower_bound=problem.instance.static_lower_bound())
+        progress = Progress(lower_bound=problem.instance.static_bound())
         trace: list[tuple[float, float]] = []
 
         model: DisjunctiveModel | None = None
         searches: list[_Search] = []  # the search, once it exists (its model follows the paths)
 
-        def note(makespan: float) -> None:
+        def note(actuation_time: float) -> None:
             now = clock.elapsed()
-            if progress.record(now, makespan):
-                trace.append((now, makespan))
+            if progress.record(now, actuation_time):
+                trace.append((now, actuation_time))
                 current = searches[0].model if searches else model
                 if current is not None:  # a better plan lets the order bound force more boxes
-                    progress.raise_bound(order_bound(current, upper=makespan))
+                    progress.raise_bound(order_bound(current, upper=actuation_time))
 
-        note(problem.makespan(start_schedule))
+        note(problem.actuation_time(start_schedule))
         try:
             model = DisjunctiveModel.build(
-                problem, horizon_from_makespan(progress.best), tie_boxes=True
+                problem, horizon_from_actuation_time(progress.best), tie_boxes=True
             )
         except ProvenInfeasible:  # cannot hold for a plan that fits its own horizon
             return self._result(problem, start_schedule, trace, stats, "model build failed")
@@ -234,7 +236,7 @@ class LNSPlanner(Planner):
             sizes={"cpsat": float(self.cpsat_size)},
         )
         searches.append(search)
-        note(first.makespan)
+        note(first.actuation_time)
         # Phase 1: the ordering evolution while it pays (cheap; strong where STSF is).
         halt = self._improve(search, evolution, clock, progress, note, ("evolve",))
         stats["phase_1_halt"] = halt
@@ -247,9 +249,9 @@ class LNSPlanner(Planner):
             evolution, halt_b = self._reroute_phase(search, evolution, clock, note)
             stats["reroute_halt"] = halt_b
             if search.problem is not problem:  # the paths changed: the bounds of the new ones
-                progress.lower_bound = search.problem.instance.static_lower_bound()
+                progress.lower_bound = search.problem.instance.static_bound()
                 progress.raise_bound(search.model.lower_bound)
-                progress.raise_bound(order_bound(search.model, upper=search.plan.makespan))
+                progress.raise_bound(order_bound(search.model, upper=search.plan.actuation_time))
                 halt = Halt.REROUTED
         if halt not in (Halt.BOUND_MET, Halt.TIME_LIMIT, Halt.MOVE_LIMIT):
             # Phase 2, exact re-optimisation, with its own exploration budget: a new kind of
@@ -264,11 +266,11 @@ class LNSPlanner(Planner):
                     result.stats["operators"] = {n: op.as_dict() for n, op in search.ops.items()}
                     return self._followed(result, problem, search.problem, rerouting)
             phase = Progress(lower_bound=progress.lower_bound)
-            phase.record(clock.elapsed(), search.plan.makespan)
+            phase.record(clock.elapsed(), search.plan.actuation_time)
 
-            def note_both(makespan: float) -> None:
-                note(makespan)
-                phase.record(clock.elapsed(), makespan)
+            def note_both(actuation_time: float) -> None:
+                note(actuation_time)
+                phase.record(clock.elapsed(), actuation_time)
 
             halt = self._improve(search, evolution, clock, phase, note_both, OPERATORS)
         stats["operators"] = {name: op.as_dict() for name, op in search.ops.items()}
@@ -286,7 +288,7 @@ class LNSPlanner(Planner):
         op = search.ops["reroute"]
         instance = search.problem.instance
         phase = Progress(lower_bound=instance.straight_line_bound())
-        phase.record(clock.elapsed(), search.plan.makespan)
+        phase.record(clock.elapsed(), search.plan.actuation_time)
         cost = search.problem.conflicts.build_seconds  # a move builds a model of this size
         failed = 0  # moves in a row that found nothing better (each tries the next robots)
         while True:
@@ -294,7 +296,7 @@ class LNSPlanner(Planner):
                 return evolution, Halt.TIME_LIMIT
             if self.max_moves is not None and op.moves >= self.max_moves:
                 return evolution, Halt.MOVE_LIMIT
-            if op.moves == 0 and cost > search.plan.makespan - phase.lower_bound:
+            if op.moves == 0 and cost > search.plan.actuation_time - phase.lower_bound:
                 return evolution, Halt.MOVE_EXCEEDS_GAP
             if not _reroutable(search, router):
                 return evolution, Halt.NOT_REROUTABLE
@@ -314,7 +316,7 @@ class LNSPlanner(Planner):
             if moved is not None:
                 try:
                     model = DisjunctiveModel.build(
-                        moved.problem, horizon_from_makespan(search.plan.makespan), True
+                        moved.problem, horizon_from_actuation_time(search.plan.actuation_time), True
                     )
                     candidate = _plan_of(model, moved.schedule)
                 except ProvenInfeasible:
@@ -323,11 +325,11 @@ class LNSPlanner(Planner):
             op.moves += 1
             op.seconds += spent
             phase.piece_done(spent, clock.elapsed())
-            slack = TIE_TOLERANCE * max(1.0, search.plan.makespan)
+            slack = TIE_TOLERANCE * max(1.0, search.plan.actuation_time)
             if (
                 candidate is None
                 or model is None
-                or candidate.makespan >= search.plan.makespan - slack
+                or candidate.actuation_time >= search.plan.actuation_time - slack
             ):
                 failed += 1  # a new model is kept only for a lower R_A, never for a tie
                 if failed >= REROUTE_TRIES:
@@ -336,21 +338,21 @@ class LNSPlanner(Planner):
             failed = 0
             op.accepted += 1
             op.improved += 1
-            op.gain += search.plan.makespan - candidate.makespan
+            op.gain += search.plan.actuation_time - candidate.actuation_time
             pts = PTS(moved.problem)
             search.problem, search.model, search.plan = moved.problem, model, candidate
             search.sides, search.partners = pts.sides, pts.partners
             evolution = _Evolution(moved.problem, pts, order=evolution.order)
             evolution.pts.run(evolution.order)
-            note(candidate.makespan)
-            phase.record(clock.elapsed(), candidate.makespan)
+            note(candidate.actuation_time)
+            phase.record(clock.elapsed(), candidate.actuation_time)
 
     def _reroute_robots(self, search: _Search, skip: int = 0) -> list[int]:
         """The robots that set R_A, then those that wait longest: `reroute_size` of them, after
         the first `skip` such batches (those were tried without gain)."""
         plan, instance = search.plan, search.problem.instance
         alone = np.array([r.min_travel_time() for r in instance.robots])
-        latest = np.flatnonzero(plan.arrival >= plan.makespan - 1e-9)
+        latest = np.flatnonzero(plan.arrival >= plan.actuation_time - 1e-9)
         waiting = np.argsort(-(plan.arrival - alone), kind="stable")
         ranked = list(dict.fromkeys([*latest.tolist(), *waiting.tolist()]))
         k = self.reroute_size
@@ -372,11 +374,11 @@ class LNSPlanner(Planner):
             result.stats["rerouted"] = [t.id for t in result.trajectories if t.path is not None]
         if rerouting and result.status.has_plan:
             bound = original.instance.straight_line_bound()
-            makespan = result.actuation_time
+            actuation_time = result.actuation_time
             result.lower_bound = (
                 bound if result.lower_bound is None else min(result.lower_bound, bound)
             )
-            if makespan is not None and makespan > bound * (1 + 1e-9) + 1e-9:
+            if actuation_time is not None and actuation_time > bound * (1 + 1e-9) + 1e-9:
                 if result.status is Status.OPTIMAL:
                     result.status = Status.FEASIBLE
                 if result.termination is Termination.OPTIMAL:
@@ -410,7 +412,7 @@ class LNSPlanner(Planner):
                     return rt_stopped
             name = self._choose(search, evolution, allowed)
             began = time.perf_counter()
-            before = search.plan.makespan
+            before = search.plan.actuation_time
             candidate, quick = self._move(name, search, evolution, clock)
             spent = time.perf_counter() - began
             op = search.ops[name]
@@ -423,11 +425,11 @@ class LNSPlanner(Planner):
             if accepted:
                 search.plan = candidate
                 op.accepted += 1
-                gain = before - candidate.makespan
+                gain = before - candidate.actuation_time
                 if gain > 0:
                     op.improved += 1
                     op.gain += gain
-                note(search.plan.makespan)
+                note(search.plan.actuation_time)
             self._adapt(search, name, gain, accepted, quick, spent)
 
     def _choose(self, search: _Search, evolution, allowed) -> str:
@@ -472,7 +474,7 @@ class LNSPlanner(Planner):
         n = search.problem.instance.n
         size = min(max(size, 2), n)
         plan = search.plan
-        latest = np.flatnonzero(plan.arrival >= plan.makespan - 1e-9)
+        latest = np.flatnonzero(plan.arrival >= plan.actuation_time - 1e-9)
         chosen = dict.fromkeys(int(r) for r in search.rng.permutation(latest))
         for r in _delaying_robots(search, list(chosen), 3 * size):
             chosen.setdefault(r)
@@ -514,11 +516,11 @@ class LNSPlanner(Planner):
         if invalid is not None:
             return invalid
         stats["halt"] = halt
-        bound = problem.instance.static_lower_bound()
+        bound = problem.instance.static_bound()
         if progress is not None:
             bound = max(bound, progress.lower_bound)
-        makespan = problem.makespan(schedule)
-        if makespan <= bound * (1 + 1e-9) + 1e-9:
+        actuation_time = problem.actuation_time(schedule)
+        if actuation_time <= bound * (1 + 1e-9) + 1e-9:
             status, termination = Status.OPTIMAL, Termination.OPTIMAL
         else:
             status, termination = Status.FEASIBLE, halt.termination
@@ -526,7 +528,7 @@ class LNSPlanner(Planner):
             status,
             termination,
             trajectories=problem.realize(schedule),
-            lower_bound=min(bound, makespan),
+            lower_bound=min(bound, actuation_time),
             stats=stats,
             trace=trace,
             schedule=schedule,
@@ -552,7 +554,7 @@ def _hint_plan(model: DisjunctiveModel, hint, stats: dict[str, Any]) -> Plan | N
         return None
     plan = _plan_of(model, schedule)
     if plan is not None:
-        stats["hint"]["R_A"] = plan.makespan
+        stats["hint"]["R_A"] = plan.actuation_time
     return plan
 
 
@@ -570,7 +572,7 @@ def _reroutable(search: _Search, router: Router) -> bool:
     is as short as a grid path can be (its arrival is then its time alone on a shortest one)."""
     plan, instance = search.plan, search.problem.instance
     cells = router.cells(search.problem)
-    for r in np.flatnonzero(plan.arrival >= plan.makespan - 1e-9).tolist():
+    for r in np.flatnonzero(plan.arrival >= plan.actuation_time - 1e-9).tolist():
         robot = instance.robots[r]
         if cells[r] is None or plan.arrival[r] > robot.min_travel_time() + 1e-6:
             return True
@@ -641,7 +643,7 @@ class _Evolution:
         if hint is not None and hint != self.order:
             other = PTS(self.problem)
             outcome = other.run(hint)
-            if outcome.ok and (not ok or outcome.makespan < self.pts.arrival.max()):
+            if outcome.ok and (not ok or outcome.actuation_time < self.pts.arrival.max()):
                 self.pts, self.order, ok = other, hint, True
                 self.seen.add(tuple(hint))
                 self.started = "priority order of the instance"
@@ -658,8 +660,8 @@ class _Evolution:
         self.lemma1_stopped = not lemma1_predicts_gain(self.best, self.seconds / len(self.best))
         return not self.lemma1_stopped
 
-    def _record(self, makespan: float) -> None:
-        self.best.append(min(makespan, self.best[-1]) if self.best else makespan)
+    def _record(self, actuation_time: float) -> None:
+        self.best.append(min(actuation_time, self.best[-1]) if self.best else actuation_time)
 
     def step(self, current: Plan) -> list[np.ndarray] | None:
         began = time.perf_counter()

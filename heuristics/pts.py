@@ -23,7 +23,7 @@ from .safe_interval import Blocked, forbidden_windows, robot_sides, schedule_wit
 @dataclass
 class PTSOutcome:
     ok: bool
-    makespan: float  # R_A of the ordering (inf if a robot failed)
+    actuation_time: float  # R_A of the ordering (inf if a robot failed)
     replanned: int  # robots whose single-robot planner ran in this pass
     blocked: Blocked | None = None
 

@@ -80,8 +80,8 @@ class STSFPlanner(Planner):
         order = initial_order(problem)
         seen = {tuple(order)}
         trace: list[tuple[float, float]] = []
-        progress = Progress(lower_bound=problem.instance.static_lower_bound())
-        best_makespans: list[float] = []
+        progress = Progress(lower_bound=problem.instance.static_bound())
+        best_actuation_times: list[float] = []
         best_schedule: list[np.ndarray] | None = None
         best_iteration = 0
         iteration_seconds = 0.0
@@ -107,18 +107,18 @@ class STSFPlanner(Planner):
                 iteration_seconds += time.perf_counter() - began
                 continue
             iteration_seconds += time.perf_counter() - began
-            if not best_makespans or outcome.makespan < best_makespans[-1]:
-                best_schedule, best_iteration = pts.schedules(), len(best_makespans) + 1
-            best_makespans.append(min([outcome.makespan, *best_makespans[-1:]]))
+            if not best_actuation_times or outcome.actuation_time < best_actuation_times[-1]:
+                best_schedule, best_iteration = pts.schedules(), len(best_actuation_times) + 1
+            best_actuation_times.append(min([outcome.actuation_time, *best_actuation_times[-1:]]))
             now = clock.elapsed()
-            trace.append((now, best_makespans[-1]))
-            progress.record(now, best_makespans[-1])
-            k = len(best_makespans)
+            trace.append((now, best_actuation_times[-1]))
+            progress.record(now, best_actuation_times[-1])
+            k = len(best_actuation_times)
             progress.pieces, progress.piece_seconds = k, iteration_seconds
             progress.piece_ends.append(now)
             if k >= cap:
                 break
-            go_on, reason = self._continue(best_makespans, progress, now)
+            go_on, reason = self._continue(best_actuation_times, progress, now)
             if not go_on:
                 halt = Halt(reason)
                 break
@@ -139,7 +139,7 @@ class STSFPlanner(Planner):
         return self._result(
             problem,
             best_schedule,
-            best_makespans,
+            best_actuation_times,
             best_iteration,
             trace,
             iteration_seconds,
@@ -193,7 +193,7 @@ class STSFPlanner(Planner):
             iterations=len(best),
             best_iteration=best_iteration,
             halt=halt,
-            initial_makespan=best[0],
+            initial_actuation_time=best[0],
             mean_iteration_seconds=iteration_seconds / len(best),
             policy=self.policy,
         )
@@ -201,7 +201,7 @@ class STSFPlanner(Planner):
             Status.OPTIMAL if halt is Halt.BOUND_MET else Status.FEASIBLE,
             halt.termination,
             trajectories=problem.realize(schedule),
-            lower_bound=problem.instance.static_lower_bound(),
+            lower_bound=problem.instance.static_bound(),
             stats=stats,
             trace=trace,
             schedule=schedule,

@@ -50,7 +50,7 @@ from .model import (
     ProvenInfeasible,
     directions_from_waits,
     earliest_waits,
-    horizon_from_makespan,
+    horizon_from_actuation_time,
     rounding_path_bound,
     waits_from_schedule,
 )
@@ -175,15 +175,15 @@ class CPSATPlanner(ExactPlanner):
         """Large enough for the incumbent's order rescheduled in rounded-up ticks (the hint)."""
         try:
             probe = DisjunctiveModel.build(
-                problem, horizon_from_makespan(incumbent.makespan), self.tie_boxes
+                problem, horizon_from_actuation_time(incumbent.actuation_time), self.tie_boxes
             )
         except ProvenInfeasible:  # cannot hold for a plan within its own horizon
-            return horizon_from_makespan(incumbent.makespan)
+            return horizon_from_actuation_time(incumbent.actuation_time)
         hint = _tick_schedule(probe, incumbent, self.tick)
         if hint is None:
-            return horizon_from_makespan(incumbent.makespan)
+            return horizon_from_actuation_time(incumbent.actuation_time)
         ticks = int(np.max(ticks_up(probe.finish, self.tick) + hint[probe.last_var]))
-        return horizon_from_makespan(max(incumbent.makespan, ticks * self.tick))
+        return horizon_from_actuation_time(max(incumbent.actuation_time, ticks * self.tick))
 
     def solve_model(
         self,
@@ -228,12 +228,12 @@ class TickModel:
         # the tick model is a restriction, so its optimum is no lower than the continuous bound
         lower = max(int(self.finish.max()), int(math.floor(model.lower_bound / tick)))
         upper = max(lower, int(np.max(self.finish + wait_ub[model.last_var])))
-        makespan = cp.new_int_var(lower, upper, "makespan")
+        actuation_time = cp.new_int_var(lower, upper, "makespan")
         add_rows(cp, model, self.lag, dict(enumerate(w)), y.__getitem__)
         for last, finish in zip(model.last_var.tolist(), self.finish.tolist(), strict=True):
-            cp.add(makespan >= w[last] + finish)
-        cp.minimize(makespan)
-        self.cp, self.w, self.y, self.makespan = cp, w, y, makespan
+            cp.add(actuation_time >= w[last] + finish)
+        cp.minimize(actuation_time)
+        self.cp, self.w, self.y, self.actuation_time = cp, w, y, actuation_time
         self.last_w = [w[v] for v in model.last_var.tolist()]
         self._slack_rows: int | None = None
 
@@ -254,7 +254,7 @@ class TickModel:
         y_value[self.model.decision[free]] = direction[free] == I_FIRST
         for var, value in zip(self.y, y_value.tolist(), strict=True):
             self.cp.add_hint(var, value)
-        self.cp.add_hint(self.makespan, int(np.max(self.finish + hint[self.model.last_var])))
+        self.cp.add_hint(self.actuation_time, int(np.max(self.finish + hint[self.model.last_var])))
         return "complete"
 
     def bound(self, tick_bound: float) -> float:
@@ -264,7 +264,7 @@ class TickModel:
             self._slack_rows = rounding_path_bound(self.model, self.model.horizon)
         return self.tick * (tick_bound - self._slack_rows - 2)
 
-    def real_makespan(self, last_waits: list[int]) -> float:
+    def real_actuation_time(self, last_waits: list[int]) -> float:
         """R_A of a tick solution read as continuous departures c + tick * w."""
         return float(np.max(self.model.finish + self.tick * np.asarray(last_waits, dtype=float)))
 
@@ -296,7 +296,7 @@ class TickModel:
         direction[free] = np.where(y[self.model.decision[free]] == 1, I_FIRST, J_FIRST)
         outcome.directions = direction
         outcome.waits = w_ticks * self.tick
-        outcome.objective = self.real_makespan(w_ticks[self.model.last_var].tolist())
+        outcome.objective = self.real_actuation_time(w_ticks[self.model.last_var].tolist())
         stats["tick_objective"] = solver.objective_value * self.tick
         return outcome
 
@@ -347,16 +347,16 @@ class NeighbourhoodModel:
         add_rows(cp, model, lag, w, decision_var, fixed=now)
         fixed_latest = int(arrival[~is_free].max()) if (~is_free).any() else 0
         lower = max(fixed_latest, int(finish[is_free].max()))
-        makespan = cp.new_int_var(lower, max(lower, upper), "makespan")
+        actuation_time = cp.new_int_var(lower, max(lower, upper), "makespan")
         for r in np.flatnonzero(is_free).tolist():
-            cp.add(makespan >= w[int(model.last_var[r])] + int(finish[r]))
-        cp.minimize(makespan)
+            cp.add(actuation_time >= w[int(model.last_var[r])] + int(finish[r]))
+        cp.minimize(actuation_time)
         self.boxes_of_decision = _boxes_of_decisions(model, list(self.y))
         for v, var in w.items():
             cp.add_hint(var, int(now[v]))
         for d, var in self.y.items():
             cp.add_hint(var, bool(direction[self.boxes_of_decision[d][0]] == I_FIRST))
-        cp.add_hint(makespan, max(lower, int(arrival[is_free].max())))
+        cp.add_hint(actuation_time, max(lower, int(arrival[is_free].max())))
 
     def directions(self, solver: cp_model.CpSolver, direction: np.ndarray) -> np.ndarray:
         """`direction` with the solved decisions' boxes set to the solver's orders."""
@@ -395,7 +395,7 @@ class _TraceCallback(cp_model.CpSolverSolutionCallback):
 
     def on_solution_callback(self) -> None:
         last = [self.value(v) for v in self.tick_model.last_w]
-        self.trace.record(self.tick_model.real_makespan(last))
+        self.trace.record(self.tick_model.real_actuation_time(last))
         if self.trace.stop == "rt":
             self.trace.raise_bound(self.tick_model.bound(self.best_objective_bound))
             if self.trace.should_stop(RT_POLL_SECONDS):

@@ -34,7 +34,7 @@ from .model import (
     ProvenInfeasible,
     directions_from_waits,
     earliest_schedule,
-    horizon_from_makespan,
+    horizon_from_actuation_time,
     infeasibility_from_flags,
     waits_from_schedule,
 )
@@ -51,7 +51,7 @@ class Incumbent:
     """A verified-by-boxes schedule and where it came from."""
 
     schedule: list[np.ndarray]
-    makespan: float
+    actuation_time: float
     source: str
 
 
@@ -82,11 +82,11 @@ class Trace:
         self.progress = Progress(lower_bound=lower_bound)
         self.halt: Halt | None = None  # why the rule stopped the solver
 
-    def record(self, makespan: float, at: float | None = None) -> None:
+    def record(self, actuation_time: float, at: float | None = None) -> None:
         when = self.clock.elapsed() if at is None else at
-        if not self.points or makespan < self.points[-1][1]:
-            self.points.append((when, float(makespan)))
-        self.progress.record(when, float(makespan))
+        if not self.points or actuation_time < self.points[-1][1]:
+            self.points.append((when, float(actuation_time)))
+        self.progress.record(when, float(actuation_time))
 
     def raise_bound(self, bound: float | None) -> None:
         self.progress.raise_bound(bound)
@@ -154,7 +154,7 @@ class ExactPlanner(Planner):
 
     def horizon(self, problem: Problem, incumbent: Incumbent) -> float:
         """Makespan bound of the model given the (retimed) incumbent."""
-        return horizon_from_makespan(incumbent.makespan)
+        return horizon_from_actuation_time(incumbent.actuation_time)
 
     # ------------------------------------------------------------------ the driver
 
@@ -188,7 +188,7 @@ class ExactPlanner(Planner):
             "threads": self.threads,
             "gap_limit": self.gap,
         }
-        trace = Trace(clock, self.stop, problem.instance.static_lower_bound())
+        trace = Trace(clock, self.stop, problem.instance.static_bound())
         trace.progress.explore_gap = explore_gap
         trace.progress.guaranteed_exploration = True
         stats["stop"] = self.stop
@@ -203,9 +203,11 @@ class ExactPlanner(Planner):
             incumbent = self._heuristic_incumbent(problem, clock, trace, stats)
         else:
             stats["heuristic"] = stats["heuristic_used"] = "given"
-            makespan = problem.makespan(given)
-            trace.record(makespan)
-            incumbent = self._retimed(problem, Incumbent(given, makespan, "given"), trace, stats)
+            actuation_time = problem.actuation_time(given)
+            trace.record(actuation_time)
+            incumbent = self._retimed(
+                problem, Incumbent(given, actuation_time, "given"), trace, stats
+            )
         t0 = clock.elapsed()
         try:
             model = self._final_model(problem, incumbent, stats)
@@ -268,11 +270,11 @@ class ExactPlanner(Planner):
                     f"{name}: its schedule breaks boxes of the model"
                 )
                 continue
-            makespan = problem.makespan(schedule)
+            actuation_time = problem.actuation_time(schedule)
             stats["heuristic_used"] = name
-            stats["heuristic_R_A"] = makespan
-            trace.record(makespan)
-            return self._retimed(problem, Incumbent(schedule, makespan, name), trace, stats)
+            stats["heuristic_R_A"] = actuation_time
+            trace.record(actuation_time)
+            return self._retimed(problem, Incumbent(schedule, actuation_time, name), trace, stats)
         stats["heuristic_used"] = None
         return None
 
@@ -281,19 +283,21 @@ class ExactPlanner(Planner):
     ) -> Incumbent:
         try:
             model = DisjunctiveModel.build(
-                problem, horizon_from_makespan(incumbent.makespan), self.tie_boxes
+                problem, horizon_from_actuation_time(incumbent.actuation_time), self.tie_boxes
             )
         except ProvenInfeasible:  # cannot hold for a plan that fits its own horizon
             return incumbent
         schedule = _retime_schedule(model, waits_from_schedule(model, incumbent.schedule))
         if schedule is None:
             return incumbent
-        makespan = problem.makespan(schedule)
-        stats["retimed_heuristic_R_A"] = makespan
-        if makespan >= incumbent.makespan:  # already the earliest schedule of its orders
+        actuation_time = problem.actuation_time(schedule)
+        stats["retimed_heuristic_R_A"] = actuation_time
+        if (
+            actuation_time >= incumbent.actuation_time
+        ):  # already the earliest schedule of its orders
             return incumbent
-        trace.record(makespan)
-        return Incumbent(schedule, makespan, incumbent.source + " retimed")
+        trace.record(actuation_time)
+        return Incumbent(schedule, actuation_time, incumbent.source + " retimed")
 
     def _final_model(
         self, problem: Problem, incumbent: Incumbent | None, stats: dict[str, Any]
@@ -328,7 +332,7 @@ class ExactPlanner(Planner):
 
         solved = self._solver_schedule(model, outcome, stats)
         best = incumbent
-        if solved is not None and (best is None or solved.makespan <= best.makespan):
+        if solved is not None and (best is None or solved.actuation_time <= best.actuation_time):
             best = solved
         if best is None:
             return PlanResult(
@@ -338,17 +342,20 @@ class ExactPlanner(Planner):
                 trace=trace.points,
                 message=f"{self.solver_name} found no schedule ({outcome.status})",
             )
-        trace.record(best.makespan)
+        trace.record(best.actuation_time)
         bound = model.lower_bound
         if outcome.bound is not None and math.isfinite(outcome.bound):
             bound = max(bound, outcome.bound)
-        bound = min(bound, best.makespan)  # a tolerance above R_A is the solver's noise
+        bound = min(bound, best.actuation_time)  # a tolerance above R_A is the solver's noise
         # "optimal" is the solver's proof (within its gap) for a plan at least as good as its own
         optimal = outcome.proven_optimal and (
-            outcome.objective is None or best.makespan <= horizon_from_makespan(outcome.objective)
+            outcome.objective is None
+            or best.actuation_time <= horizon_from_actuation_time(outcome.objective)
         )
         stats["R_A_solver"] = outcome.objective
-        stats["gap"] = (best.makespan - bound) / best.makespan if best.makespan > 0 else 0.0
+        stats["gap"] = (
+            (best.actuation_time - bound) / best.actuation_time if best.actuation_time > 0 else 0.0
+        )
         stats["plan_source"] = best.source
         if optimal:
             status, termination = Status.OPTIMAL, Termination.OPTIMAL
@@ -389,7 +396,7 @@ class ExactPlanner(Planner):
                 continue
             schedule = earliest_schedule(model, direction, BOX_TOLERANCE)
             if schedule is not None:
-                return Incumbent(schedule, model.problem.makespan(schedule), self.solver_name)
+                return Incumbent(schedule, model.problem.actuation_time(schedule), self.solver_name)
         stats["fallback"] = f"the {self.solver_name} solution could not be retimed into a plan"
         return None
 
@@ -397,13 +404,13 @@ class ExactPlanner(Planner):
 def _incumbent_result(
     problem: Problem, incumbent: Incumbent, trace: Trace, stats: dict[str, Any]
 ) -> PlanResult:
-    trace.record(incumbent.makespan)
+    trace.record(incumbent.actuation_time)
     stats["plan_source"] = incumbent.source
     return PlanResult(
         Status.FEASIBLE,
         Termination.ERROR,
         trajectories=problem.realize(incumbent.schedule),
-        lower_bound=problem.instance.static_lower_bound(),
+        lower_bound=problem.instance.static_bound(),
         stats=stats,
         trace=trace.points,
         message=stats.get("fallback", ""),

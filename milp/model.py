@@ -164,9 +164,9 @@ def infeasibility_from_flags(problem: Problem, tie_boxes: bool = True) -> str:
     return _flag_reason(problem, int(contradiction[0]), tie_boxes) if len(contradiction) else ""
 
 
-def horizon_from_makespan(makespan: float) -> float:
+def horizon_from_actuation_time(actuation_time: float) -> float:
     """Horizon that a schedule of this makespan satisfies despite rounding."""
-    return makespan * (1.0 + HORIZON_SLACK) + HORIZON_SLACK
+    return actuation_time * (1.0 + HORIZON_SLACK) + HORIZON_SLACK
 
 
 # ----------------------------------------------------------------------------- building

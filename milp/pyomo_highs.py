@@ -123,7 +123,7 @@ def build_pyomo_model(model: DisjunctiveModel):
     wait_ub = model.wait_ub.tolist()
     m.w = pyo.Var(range(model.n_vars), bounds=lambda _, v: (0.0, wait_ub[v]))
     m.y = pyo.Var(range(model.n_decisions), domain=pyo.Binary)
-    m.makespan = pyo.Var(bounds=(model.lower_bound, model.horizon))
+    m.actuation_time = pyo.Var(bounds=(model.lower_bound, model.horizon))
     w, y = m.w, m.y
 
     chain_before, chain_after = model.chain_before.tolist(), model.chain_after.tolist()
@@ -146,9 +146,9 @@ def build_pyomo_model(model: DisjunctiveModel):
 
     last, finish = model.last_var.tolist(), model.finish.tolist()
     m.arrival = pyo.Constraint(
-        range(len(last)), rule=lambda _, r: m.makespan >= w[last[r]] + finish[r]
+        range(len(last)), rule=lambda _, r: m.actuation_time >= w[last[r]] + finish[r]
     )
-    m.objective = pyo.Objective(expr=m.makespan, sense=pyo.minimize)
+    m.objective = pyo.Objective(expr=m.actuation_time, sense=pyo.minimize)
     return m
 
 
@@ -172,7 +172,7 @@ def _give_mip_start(opt, pyomo_model, model: DisjunctiveModel, incumbent: Incumb
     y_value[model.decision[free]] = direction[free] == I_FIRST
     for g, var in pyomo_model.y.items():
         values[columns[id(var)]] = y_value[g]
-    values[columns[id(pyomo_model.makespan)]] = min(incumbent.makespan, model.horizon)
+    values[columns[id(pyomo_model.actuation_time)]] = min(incumbent.actuation_time, model.horizon)
     start = highspy.HighsSolution()
     start.col_value = values.tolist()
     return "given" if highs.setSolution(start) == highspy.HighsStatus.kOk else "refused"

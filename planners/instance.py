@@ -135,7 +135,7 @@ class Instance:
             object.__setattr__(self, "_index_cache", cached)
         return cached
 
-    def static_lower_bound(self) -> float:
+    def static_bound(self) -> float:
         """max over robots of the rest-to-rest time alone: no planner can beat it (on fixed
         paths; a planner that re-routes can go below it by taking shorter paths)."""
         return max(r.min_travel_time() for r in self.robots)

@@ -50,7 +50,7 @@ class Problem:
             for r, robot in enumerate(self.instance.robots)
         ]
 
-    def makespan(self, schedule: list[np.ndarray]) -> float:
+    def actuation_time(self, schedule: list[np.ndarray]) -> float:
         """R_A of a schedule: the latest real arrival (ideal arrival + tau)."""
         return max(self.timing.arrival(r, dep) for r, dep in enumerate(schedule))
 

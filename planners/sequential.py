@@ -44,7 +44,7 @@ class SequentialPlanner(Planner):
             Status.FEASIBLE,
             Termination.CONVERGED,
             trajectories=problem.realize(schedule),
-            lower_bound=instance.static_lower_bound(),
+            lower_bound=instance.static_bound(),
             schedule=schedule,
             stats={**stats, "order": [instance.robots[r].id for r in order]},
         )

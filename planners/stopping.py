@@ -65,10 +65,10 @@ class Progress:
     def first_time(self) -> float:
         return self.history[0][0] if self.history else 0.0
 
-    def record(self, now: float, makespan: float) -> bool:
+    def record(self, now: float, actuation_time: float) -> bool:
         """Note the best R_A at time `now`; True if it improved (by more than rounding noise)."""
-        if makespan < self.best - OPTIMAL_TOL * max(1.0, abs(makespan)):
-            self.history.append((float(now), float(makespan)))
+        if actuation_time < self.best - OPTIMAL_TOL * max(1.0, abs(actuation_time)):
+            self.history.append((float(now), float(actuation_time)))
             return True
         return False
 
@@ -147,17 +147,17 @@ def rt_decision(
     return Decision(False, Halt.RT)
 
 
-def lemma1_predicts_gain(best_makespans: Sequence[float], iteration_seconds: float) -> bool:
+def lemma1_predicts_gain(best_actuation_times: Sequence[float], iteration_seconds: float) -> bool:
     """Lemma 1: try iteration k+1 only if the predicted drop of R_A exceeds its computation.
 
     log R_A^(j) = a + b j is fitted by least squares over j = 1..k (R_A^(j) is the best R_A of
     the first j iterations); R_A^(k+1) is predicted from the fit and R_C^(k+1) - R_C^(k) is the
     mean iteration time. With a single iteration there is nothing to fit: keep going.
     """
-    k = len(best_makespans)
+    k = len(best_actuation_times)
     if k < 2:
         return True
     j = np.arange(1, k + 1, dtype=float)
-    b, a = np.polyfit(j, np.log(np.asarray(best_makespans, dtype=float)), 1)
+    b, a = np.polyfit(j, np.log(np.asarray(best_actuation_times, dtype=float)), 1)
     predicted = math.exp(a + b * (k + 1))
-    return best_makespans[-1] - predicted > iteration_seconds
+    return best_actuation_times[-1] - predicted > iteration_seconds

@@ -388,7 +388,7 @@ def valid_plan(inst: Instance, name: str, **options) -> float:
     report = verify(inst, solution)
     assert report.valid, report.errors
     assert report.pairs_checked > 0
-    assert result.actuation_time >= inst.static_lower_bound() - 1e-9
+    assert result.actuation_time >= inst.static_bound() - 1e-9
     round_trip = Instance.from_dict(json.loads(json.dumps(inst.to_dict())))
     assert verify(round_trip, solution).valid
     return result.actuation_time

@@ -85,4 +85,4 @@ def test_congestion_paths_schedule_faster_than_endpoint_avoiding_ones_on_a_wareh
     baseline = make_planner("stsf-1").plan(avoiding)
     assert in_order.arrival.max() < 0.9 * baseline.actuation_time
     # no robot waits in the order its path was routed for: R_A is the static bound
-    assert in_order.arrival.max() == pytest.approx(congestion.static_lower_bound(), rel=1e-9)
+    assert in_order.arrival.max() == pytest.approx(congestion.static_bound(), rel=1e-9)

@@ -181,7 +181,7 @@ def test_both_back_ends_prove_the_same_optimum(family, n, seed):
     for backend, result in results.items():
         assert result.status is Status.OPTIMAL, (backend, result.stats)
         assert_valid_plan(inst, result, backend)
-        assert result.actuation_time >= inst.static_lower_bound() - 1e-9
+        assert result.actuation_time >= inst.static_bound() - 1e-9
         assert result.actuation_time <= sequential.actuation_time + 1e-9
     milp, cpsat = results["milp"], results["cpsat"]
     tolerance = 1e-3 * milp.actuation_time + cpsat.stats["rounding_slack"]

@@ -14,7 +14,7 @@ from stsf.milp.model import (
     DisjunctiveModel,
     directions_from_waits,
     earliest_waits,
-    horizon_from_makespan,
+    horizon_from_actuation_time,
     infeasibility_from_flags,
     schedule_from_waits,
     waits_from_schedule,
@@ -53,12 +53,12 @@ def test_retiming_a_feasible_order_is_feasible_and_never_later(family, n, seed, 
     problem = Problem.build(generate(family, n, seed))
     priority = np.random.default_rng(order_seed).permutation(n)
     schedule = sequential_schedule(problem, priority)
-    makespan = problem.makespan(schedule)
+    actuation_time = problem.actuation_time(schedule)
     for tie in (True, False):
-        model = DisjunctiveModel.build(problem, horizon_from_makespan(makespan), tie)
+        model = DisjunctiveModel.build(problem, horizon_from_actuation_time(actuation_time), tie)
         better = retimed(model, schedule)
         assert len(violated_boxes(problem.conflicts, problem.timing, better)) == 0
-        assert problem.makespan(better) <= makespan + 1e-9
+        assert problem.actuation_time(better) <= actuation_time + 1e-9
         for r in range(n):  # earliest schedule: never a departure later than the original's
             assert np.all(better[r] <= schedule[r] + 1e-9)
 
@@ -107,7 +107,7 @@ def test_safe_horizon_is_above_the_optimum(family, n, seed):
     assert optimum.actuation_time <= model.horizon + 1e-9
     # the bound holds for the earliest schedule of every feasible order, e.g. sequential's
     earliest = retimed(model, sequential_schedule(problem))
-    assert problem.makespan(earliest) <= model.horizon + 1e-9
+    assert problem.actuation_time(earliest) <= model.horizon + 1e-9
 
 
 def test_waits_and_schedules_round_trip():
@@ -120,7 +120,9 @@ def test_waits_and_schedules_round_trip():
     for r in range(problem.timing.n):
         kept = model.var_checkpoint[model.robot_vars[r] : model.robot_vars[r + 1]]
         assert np.allclose(again[r][kept], schedule[r][kept])
-    assert np.isclose(problem.makespan(again), problem.makespan(schedule), rtol=0, atol=1e-9)
+    assert np.isclose(
+        problem.actuation_time(again), problem.actuation_time(schedule), rtol=0, atol=1e-9
+    )
     assert len(violated_boxes(problem.conflicts, problem.timing, again)) == 0
 
 

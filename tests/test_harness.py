@@ -35,7 +35,7 @@ def fake_planners(monkeypatch):
 def local_sweep(tmp_path_factory):
     """One small sequential sweep through the local executor, shared read-only."""
     out = tmp_path_factory.mktemp("sweep") / "results.csv"
-    rows = run_sweep(SweepSpec(**TINY, time_limit=30), out, jobs=2, progress=False)
+    rows = run_sweep(SweepSpec(**TINY, time_limit=30), out, workers=2, progress=False)
     return out, rows
 
 
@@ -77,7 +77,7 @@ def test_sweep_rows_are_verified_and_complete(local_sweep):
         family, n = row["family"], row["n_robots"]
         instance = generate(family, n, row["seed"])
         assert row["instance"] == instance.name
-        assert row["static_bound"] == pytest.approx(instance.static_lower_bound())
+        assert row["static_bound"] == pytest.approx(instance.static_bound())
         assert row["actuation_time"] == pytest.approx(
             make_planner("sequential").plan(instance).actuation_time, rel=1e-12
         )
@@ -96,7 +96,7 @@ def test_rerun_skips_finished_rows(local_sweep, tmp_path):
     before = out.read_text()
     new_rows = []
     rows = run_sweep(
-        SweepSpec(**TINY, time_limit=30), out, jobs=2, progress=False, on_row=new_rows.append
+        SweepSpec(**TINY, time_limit=30), out, workers=2, progress=False, on_row=new_rows.append
     )
     assert new_rows == []  # nothing ran
     assert out.read_text() == before
@@ -110,7 +110,7 @@ def test_interrupted_sweep_resumes(local_sweep, tmp_path):
     out.write_text("".join(lines[:3]) + lines[3][: len(lines[3]) // 2])
     new_rows = []
     rows = run_sweep(
-        SweepSpec(**TINY, time_limit=30), out, jobs=2, progress=False, on_row=new_rows.append
+        SweepSpec(**TINY, time_limit=30), out, workers=2, progress=False, on_row=new_rows.append
     )
     assert len(new_rows) == 2
     written = load_results(out)
@@ -130,7 +130,7 @@ def test_failures_become_rows_and_the_sweep_continues(tmp_path, fake_planners):
         grace_factor=1.0,
         grace_seconds=4.0,
     )
-    rows = {r["planner"]: r for r in run_sweep(spec, out, jobs=2, progress=False)}
+    rows = {r["planner"]: r for r in run_sweep(spec, out, workers=2, progress=False)}
     assert rows["fake-raise"]["status"] == "error"
     assert "RuntimeError: boom" in rows["fake-raise"]["message"]
     assert rows["fake-die"]["status"] == "error"
@@ -154,9 +154,9 @@ def test_failures_become_rows_and_the_sweep_continues(tmp_path, fake_planners):
 def test_retry_failed_reruns_error_rows_only(tmp_path, fake_planners):
     out = tmp_path / "results.csv"
     spec = SweepSpec(planners=["fake-raise", "sequential"], families=["paper"], robots=[3])
-    run_sweep(spec, out, jobs=2, progress=False)
+    run_sweep(spec, out, workers=2, progress=False)
     new_rows = []
-    run_sweep(spec, out, jobs=2, progress=False, retry_failed=True, on_row=new_rows.append)
+    run_sweep(spec, out, workers=2, progress=False, retry_failed=True, on_row=new_rows.append)
     assert [r["planner"] for r in new_rows] == ["fake-raise"]
     rows = load_results(out)
     assert sorted(r["planner"] for r in rows) == ["fake-raise", "sequential"]
@@ -174,7 +174,7 @@ def test_ctrl_c_kills_running_jobs_and_keeps_finished_rows(tmp_path, fake_planne
         raise KeyboardInterrupt
 
     with pytest.raises(KeyboardInterrupt):
-        run_sweep(spec, out, jobs=2, progress=False, on_row=interrupt)
+        run_sweep(spec, out, workers=2, progress=False, on_row=interrupt)
     assert [r["planner"] for r in load_results(out)] == ["sequential"]
     assert not _children_running_jobs()  # the hanging job was killed, not orphaned
 
@@ -276,7 +276,7 @@ def test_dask_executor_gives_the_same_rows_as_the_local_one(local_sweep, tmp_pat
     pytest.importorskip("distributed")
     out = tmp_path / "dask.csv"
     spec = SweepSpec(**{**TINY, "planners": ["sequential", "fake-raise"]}, time_limit=30)
-    rows = run_sweep(spec, out, executor="dask", jobs=2, progress=False)
+    rows = run_sweep(spec, out, executor="dask", workers=2, progress=False)
     local = {row_key(r): r for r in local_sweep[1]}
     dask_rows = {row_key(r): r for r in rows if r["planner"] == "sequential"}
     assert dask_rows.keys() == local.keys()

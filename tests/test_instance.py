@@ -95,9 +95,9 @@ def test_repeated_points_are_dropped():
     assert inst.robots[0].length == pytest.approx(5.0)
 
 
-def test_static_lower_bound_short_and_long_paths():
+def test_static_bound_short_and_long_paths():
     inst = Instance.from_dict(doc(GOOD_ROBOT, other(path=[[0, 5], [0.1, 5]])))
     long_robot, short_robot = inst.robots
     assert long_robot.min_travel_time() == pytest.approx(5 / 0.15 + 1.0)
     assert short_robot.min_travel_time() == pytest.approx(2 * np.sqrt(0.1 / 0.15))
-    assert inst.static_lower_bound() == pytest.approx(5 / 0.15 + 1.0)
+    assert inst.static_bound() == pytest.approx(5 / 0.15 + 1.0)

@@ -12,7 +12,7 @@ from stsf.heuristics.lns import Plan, _cpsat_move, _plan_of
 from stsf.milp.cpsat import NeighbourhoodModel
 from stsf.milp.model import (
     DisjunctiveModel,
-    horizon_from_makespan,
+    horizon_from_actuation_time,
     order_bound,
 )
 from stsf.planners.base import Clock, Status, Termination
@@ -86,7 +86,9 @@ def test_the_lns_path_reports_its_operators_and_stops_by_the_rule():
 def _model_and_plan(inst):
     problem = Problem.build(inst)
     start = make_planner("stsf-1").solve(problem, Clock())
-    model = DisjunctiveModel.build(problem, horizon_from_makespan(problem.makespan(start.schedule)))
+    model = DisjunctiveModel.build(
+        problem, horizon_from_actuation_time(problem.actuation_time(start.schedule))
+    )
     return problem, model, _plan_of(model, start.schedule)
 
 
@@ -110,7 +112,7 @@ def test_the_cpsat_neighbourhood_model_accepts_its_hint_and_never_gets_worse(fam
         search = type("S", (), {"model": model, "plan": plan})()
         candidate, _ = _cpsat_move(search, free, 5.0, 1e-3, 0)
         assert isinstance(candidate, Plan)
-        assert candidate.makespan <= plan.makespan + 1e-6
+        assert candidate.actuation_time <= plan.actuation_time + 1e-6
         report = verify(inst, problem.realize(candidate.schedule))
         assert report.valid, report.errors
 
@@ -123,10 +125,10 @@ def test_the_order_bound_is_a_bound(family):
         exact = make_planner("cpsat", heuristic="sequential", time_limit=60).plan(inst)
         assert exact.status is Status.OPTIMAL
         optimum = exact.actuation_time
-        for upper in (None, plan.makespan, optimum):
+        for upper in (None, plan.actuation_time, optimum):
             bound = order_bound(model, upper=upper)
-            assert inst.static_lower_bound() - 1e-9 <= bound <= optimum + 1e-6
-        assert order_bound(model) <= plan.makespan + 1e-6
+            assert inst.static_bound() - 1e-9 <= bound <= optimum + 1e-6
+        assert order_bound(model) <= plan.actuation_time + 1e-6
 
 
 def test_the_order_bound_proves_head_on_meetings_on_a_map():
@@ -141,9 +143,9 @@ def test_the_order_bound_proves_head_on_meetings_on_a_map():
     )
     inst = imported.instance
     _, model, plan = _model_and_plan(inst)
-    bound = order_bound(model, upper=plan.makespan)
-    assert bound > 1.05 * inst.static_lower_bound()
-    assert bound <= plan.makespan + 1e-6
+    bound = order_bound(model, upper=plan.actuation_time)
+    assert bound > 1.05 * inst.static_bound()
+    assert bound <= plan.actuation_time + 1e-6
 
 
 def test_the_order_bound_proves_a_corridor_plan_optimal():
@@ -151,8 +153,8 @@ def test_the_order_bound_proves_a_corridor_plan_optimal():
     chain them and the bound meets stsf-1's plan, far above the static bound."""
     inst = generate("corridor", 60, 1)
     _, model, plan = _model_and_plan(inst)
-    assert order_bound(model) == pytest.approx(plan.makespan, rel=1e-9)
-    assert order_bound(model) > 1.005 * inst.static_lower_bound()
+    assert order_bound(model) == pytest.approx(plan.actuation_time, rel=1e-9)
+    assert order_bound(model) > 1.005 * inst.static_bound()
     result = make_planner("stsf-lns").plan(inst)
     assert result.status is Status.OPTIMAL
     assert result.stats["halt"] == "bound met"

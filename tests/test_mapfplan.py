@@ -275,7 +275,7 @@ def test_solution_executes_the_plan_in_its_orders(tmp_path, capsys):
     report = verify(instance, solution)
     assert report.valid, report.errors
     # the plan's 20 steps at 1 cell/s, plus acceleration: never faster than the static bound
-    assert instance.static_lower_bound() <= solution.actuation_time < 30
+    assert instance.static_bound() <= solution.actuation_time < 30
     stats = solution.stats
     assert stats["refused_pairs"] == 0 and stats["plan_makespan"] == 20
     assert stats["boxes"] == stats["ordered_boxes"] > 0 and stats["slice_factor"] == 0.25

@@ -37,7 +37,7 @@ def _spec(**kw) -> SweepSpec:
 
 def test_a_map_sweep_row_records_map_and_paths_and_holds_a_verified_plan(tmp_path):
     out = tmp_path / "maps.csv"
-    rows = run_sweep(_spec(), out, jobs=2, progress=False)
+    rows = run_sweep(_spec(), out, workers=2, progress=False)
     assert len(rows) == 2
     for row in rows:
         assert row["family"] == "movingai" and row["n_robots"] == 8 and row["seed"] == 1

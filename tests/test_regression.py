@@ -51,7 +51,7 @@ def test_reference_file_covers_the_suite_and_matches_the_generator():
 def test_no_quality_regression(planner):
     if not get_spec(entry_planner(planner, REFERENCE["planners"][planner])).is_installed():
         pytest.skip(f"{planner} is not installed")
-    report = check(REFERENCE_FILE, planners=[planner], tolerance=DEFAULT_TOLERANCE, jobs=2)
+    report = check(REFERENCE_FILE, planners=[planner], tolerance=DEFAULT_TOLERANCE, workers=2)
     assert report.checked == [planner]
     assert not report.failures, "\n".join(map(str, report.failures))
 
@@ -92,7 +92,7 @@ TINY_SUITE = [{"families": ["crossing"], "robots": [4], "seeds": [1]}]
 
 def test_refresh_then_check_catches_a_worse_planner(tmp_path, capsys):
     path = tmp_path / "reference.json"
-    changes = refresh(path, planners=["sequential"], jobs=1, suite=TINY_SUITE)
+    changes = refresh(path, planners=["sequential"], workers=1, suite=TINY_SUITE)
     assert changes == [changes[0]] and changes[0].startswith("new: sequential on crossing-n4-s1")
     # Pretend the reference was 5 % better than what sequential reaches now.
     data = json.loads(path.read_text())
@@ -111,24 +111,24 @@ def test_refresh_refuses_invalid_plans(tmp_path, monkeypatch):
     monkeypatch.setitem(registry._REGISTRY, "fake-collide", PlannerSpec("fake-collide", target, ""))
     path = tmp_path / "reference.json"
     with pytest.raises(RefreshError, match="invalid plans"):
-        refresh(path, planners=["fake-collide"], jobs=1, suite=TINY_SUITE)
+        refresh(path, planners=["fake-collide"], workers=1, suite=TINY_SUITE)
     assert not path.exists()
 
 
 def test_a_changed_instance_is_a_failure(tmp_path):
     path = tmp_path / "reference.json"
-    refresh(path, planners=["sequential"], jobs=1, suite=TINY_SUITE)
+    refresh(path, planners=["sequential"], workers=1, suite=TINY_SUITE)
     data = json.loads(path.read_text())
     data["planners"]["sequential"]["references"]["crossing-n4-s1"]["instance_sha256"] = "0" * 64
     path.write_text(json.dumps(data))
-    report = check(path, planners=["sequential"], jobs=1)
+    report = check(path, planners=["sequential"], workers=1)
     assert [f.kind for f in report.failures] == ["changed"]
     assert isinstance(report.failures[0], Finding) and "--refresh" in str(report.failures[0])
 
 
 def test_a_rule_variant_is_its_own_entry_next_to_its_planner(tmp_path):
     path = tmp_path / "reference.json"
-    refresh(path, planners=["stsf-n", "stsf-n [stop=rt]"], jobs=1, suite=TINY_SUITE)
+    refresh(path, planners=["stsf-n", "stsf-n [stop=rt]"], workers=1, suite=TINY_SUITE)
     entries = json.loads(path.read_text())["planners"]
     assert entries["stsf-n [stop=rt]"]["planner"] == "stsf-n"
     assert entries["stsf-n [stop=rt]"]["options"] == {"stop": "rt"}
@@ -136,6 +136,6 @@ def test_a_rule_variant_is_its_own_entry_next_to_its_planner(tmp_path):
     # a worse reference on the variant fails the variant, not the planner
     entries["stsf-n [stop=rt]"]["references"]["crossing-n4-s1"]["actuation_time"] *= 0.9
     path.write_text(json.dumps({**json.loads(path.read_text()), "planners": entries}))
-    report = check(path, jobs=1)
+    report = check(path, workers=1)
     assert sorted(report.checked) == ["stsf-n", "stsf-n [stop=rt]"]
     assert [(f.kind, f.planner) for f in report.failures] == [("regression", "stsf-n [stop=rt]")]

@@ -162,7 +162,7 @@ def test_report_from_synthetic_and_real_rows(tmp_path, capsys):
 
     real_csv = tmp_path / "real.csv"
     spec = SweepSpec(planners=["sequential"], robots=[5, 8], seeds=2, time_limit=30)
-    real = run_sweep(spec, real_csv, jobs=2, progress=False)
+    real = run_sweep(spec, real_csv, workers=2, progress=False)
     assert len(real) == 4 and all(r["valid"] for r in real)
     combined = tmp_path / "combined.jsonl"
     write_jsonl(synthetic_rows() + load_rows(real_csv), combined)

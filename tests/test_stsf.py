@@ -175,7 +175,7 @@ def test_a_robot_parked_for_ever_in_the_way_blocks_instead_of_waiting_for_ever()
     outcome = PTS(problem).run([1, 0])
     assert not outcome.ok and outcome.blocked.robots == [1]
     fine = PTS(problem).run([0, 1])
-    assert fine.ok and np.isfinite(fine.makespan)
+    assert fine.ok and np.isfinite(fine.actuation_time)
 
 
 # ----------------------------------------------------------------------------- PTS
@@ -194,7 +194,7 @@ def test_pts_on_any_topological_order_never_fails(family, n, seed, rnd):
     pts.run(order)
     schedule = pts.schedules()
     assert len(violated_boxes(problem.conflicts, problem.timing, schedule)) == 0
-    assert np.isclose(outcome.makespan, problem.makespan(schedule))
+    assert np.isclose(outcome.actuation_time, problem.actuation_time(schedule))
 
 
 @pytest.mark.parametrize("family, seed", [("paper", 3), ("corridor", 2), ("formation", 5)])
@@ -256,7 +256,7 @@ def test_stsf_plans_verify_and_never_lose_to_simpler_planners(family, n, seed):
     ra = {name: r.actuation_time for name, r in results.items()}
     assert ra["stsf-n"] <= ra["stsf-1"] + 1e-9
     assert ra["stsf-1"] <= ra["sequential"] + 1e-9
-    assert ra["stsf-n"] >= inst.static_lower_bound() - 1e-9
+    assert ra["stsf-n"] >= inst.static_bound() - 1e-9
     trace = results["stsf-n"].trace
     assert len(trace) == results["stsf-n"].stats["iterations"]
     assert all(b[1] <= a[1] for a, b in zip(trace, trace[1:], strict=False))

@@ -219,7 +219,7 @@ def cmd_bench(args: argparse.Namespace) -> int:
             spec,
             args.output,
             executor=executor,
-            jobs=args.jobs,
+            workers=args.jobs,
             scheduler=args.scheduler,
             progress=not args.no_progress,
             retry_failed=args.retry_failed,

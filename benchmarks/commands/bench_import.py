@@ -105,7 +105,7 @@ def _solve(name: str, options: dict, instance) -> dict:
         row["bytes"] = len(json.dumps(solution.to_dict(), separators=(",", ":")))
         row["R_A"] = solution.actuation_time
         row["R_C"] = solution.computation_time
-        row["static_bound"] = instance.static_lower_bound()
+        row["static_bound"] = instance.static_bound()
     elif result.message:
         row["error"] = result.message
     return row

@@ -174,7 +174,7 @@ def run_bench_rt(args: argparse.Namespace) -> int:
         flush=True,
     )
     try:
-        rows = run_sweep(jobs, Path(args.output), jobs=args.jobs, progress=not args.no_progress)
+        rows = run_sweep(jobs, Path(args.output), workers=args.jobs, progress=not args.no_progress)
     except KeyboardInterrupt:
         print(
             f"stsf: bench-rt: interrupted; finished rows are in {args.output}, run the same "

@@ -134,7 +134,7 @@ def _quality(families, sizes, seeds) -> int:
             rc = []
             for seed in seeds:
                 inst = generate(family, n, seed)
-                lb = inst.static_lower_bound()
+                lb = inst.static_bound()
                 ra = {}
                 for name in QUALITY_PLANNERS:
                     result, valid = _solve(name, inst)

@@ -107,7 +107,7 @@ def run_demo(args: argparse.Namespace) -> int:
     if args.map_agents:
         for paths in DEMO_PATHS:
             jobs += build_jobs(map_spec(planners, args.map_agents, args.time_limit, paths))
-    rows = run_sweep(jobs, out / "results.csv", jobs=args.jobs)
+    rows = run_sweep(jobs, out / "results.csv", workers=args.jobs)
     print()
     print(
         format_table(

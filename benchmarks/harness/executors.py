@@ -154,7 +154,7 @@ def execute_job(job: Job) -> Row:
     row = new_row(job.identity(), started_at)
     try:
         instance = job.load_instance()
-        row["static_bound"] = instance.static_lower_bound()
+        row["static_bound"] = instance.static_bound()
         options = {**job.options, "time_limit": job.time_limit, "threads": job.threads}
         planner = build_target(job.target, job.planner, job.defaults, options)
         result = planner.plan(instance)

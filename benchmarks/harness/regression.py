@@ -184,10 +184,14 @@ def entry_planner(name: str, entry: Mapping[str, Any] | None = None) -> str:
     return RULE_VARIANTS[name][0] if name in RULE_VARIANTS else name
 
 
-def _entry_rows(entry_jobs: Mapping[str, list], jobs: int | None, progress: bool) -> list[dict]:
+def _entry_rows(entry_jobs: Mapping[str, list], workers: int | None, progress: bool) -> list[dict]:
     """Run every entry's jobs in one sweep; each row is labelled with its entry's name."""
     flat = [(name, job) for name, some in entry_jobs.items() for job in some]
-    rows = run_sweep([job for _, job in flat], None, jobs=jobs, progress=progress) if flat else []
+    rows = (
+        run_sweep([job for _, job in flat], None, workers=workers, progress=progress)
+        if flat
+        else []
+    )
     entry_of = {job.key: name for name, job in flat}
     return [dict(row, planner=entry_of.get(row_key(row), row["planner"])) for row in rows]
 
@@ -223,7 +227,7 @@ def check(
     path: str | Path = REFERENCE_FILE,
     planners: Sequence[str] | None = None,
     tolerance: float = DEFAULT_TOLERANCE,
-    jobs: int | None = None,
+    workers: int | None = None,
     progress: bool = False,
 ) -> CheckReport:
     """Rerun the suite for `planners` (default: all in the file) and compare with the file."""
@@ -259,7 +263,7 @@ def check(
         entry_jobs[name] = _planner_jobs(
             name, data["suite"], entry["options"], entry["time_limit"], entry["threads"]
         )
-    rows = _entry_rows(entry_jobs, jobs, progress)
+    rows = _entry_rows(entry_jobs, workers, progress)
     findings += compare(references, rows, tolerance)
     return CheckReport(findings, checked, skipped)
 
@@ -287,7 +291,7 @@ def _options_for(name: str) -> dict[str, Any]:
 def refresh(
     path: str | Path = REFERENCE_FILE,
     planners: Sequence[str] | None = None,
-    jobs: int | None = None,
+    workers: int | None = None,
     progress: bool = False,
     suite: Sequence[Mapping[str, Any]] = SUITE,
 ) -> list[str]:
@@ -312,7 +316,7 @@ def refresh(
     entry_jobs = {
         name: _planner_jobs(name, suite, settings[name], TIME_LIMIT, threads=1) for name in names
     }
-    rows = _entry_rows(entry_jobs, jobs, progress)
+    rows = _entry_rows(entry_jobs, workers, progress)
     bad = [r for r in rows if not r["valid"]]
     if bad:
         lines = [f"{r['planner']} on {r['instance']}: {r['status']} {r['message']}" for r in bad]

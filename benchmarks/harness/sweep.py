@@ -12,7 +12,7 @@ Python API (used by the demo and the notebooks)::
 
     spec = SweepSpec(planners=["sequential", "stsf-n"], families=["paper"], robots=[10, 20],
                      seeds=3, time_limit=30)
-    rows = run_sweep(spec, "results.csv", jobs=2)      # typed rows, one per run of the spec
+    rows = run_sweep(spec, "results.csv", workers=2)      # typed rows, one per run of the spec
     rows = load_results("results.csv")                 # the same rows back from CSV or JSONL
 
 The command line::
@@ -233,7 +233,7 @@ def build_jobs(spec: SweepSpec) -> list[Job]:
 # ----------------------------------------------------------------------------- sweeps
 
 
-def default_jobs(threads: int = 1) -> int:
+def default_workers(threads: int = 1) -> int:
     """Parallel jobs when not given: every core busy with one T-thread job."""
     return max(1, available_cores() // max(1, int(threads)))
 
@@ -242,7 +242,7 @@ def run_sweep(
     jobs_or_spec: SweepSpec | Iterable[Job],
     output_csv: str | Path | None,
     executor: str = "local",
-    jobs: int | None = None,
+    workers: int | None = None,
     scheduler: str | None = None,
     progress: bool = True,
     retry_failed: bool = False,
@@ -251,8 +251,8 @@ def run_sweep(
     """Run a sweep and return one typed row per run, in job order (rows found in `output_csv`
     from an earlier run are reused, not rerun). With `output_csv=None` nothing is written.
 
-    `executor` is "local" (a process per job, `jobs` at a time) or "dask" (`scheduler` address,
-    or a LocalCluster of `jobs` workers on 127.0.0.1). `retry_failed` reruns runs whose earlier
+    `executor` is "local" (a process per job, `workers` at a time) or "dask" (`scheduler` address,
+    or a LocalCluster of `workers` workers on 127.0.0.1). `retry_failed` reruns runs whose earlier
     row is `error` or `timeout`. `on_row(row)` is called after each new row is written.
     Raises `ParameterError` / `InputError` on bad input before anything runs or is written;
     KeyboardInterrupt kills the running jobs and propagates (finished rows stay written).
@@ -264,7 +264,7 @@ def run_sweep(
     )
     job_list = list({job.key: job for job in job_list}.values())  # the same run once
     threads = max((job.threads for job in job_list), default=1)
-    workers = jobs if jobs is not None else default_jobs(threads)
+    workers = workers if workers is not None else default_workers(threads)
     if workers < 1:
         raise ParameterError(f"must be >= 1, got {workers}", "workers")
     make_executor(executor, workers, scheduler)  # validates the choice; connects nothing yet

@@ -99,7 +99,7 @@ def generated_instances(
                 }
                 prepared.append(
                     PreparedInstance(
-                        name, family, int(n), int(seed), instance.static_lower_bound(), source
+                        name, family, int(n), int(seed), instance.static_bound(), source
                     )
                 )
     return prepared
@@ -254,7 +254,7 @@ def map_instances(
                     MAP_FAMILY,
                     int(n),
                     int(seed),
-                    instance.static_lower_bound(),
+                    instance.static_bound(),
                     source,
                     map=_meta_text(instance.meta, "map"),
                     paths=_meta_text(instance.meta, "paths"),
@@ -296,7 +296,7 @@ def file_instances(directory: str | Path) -> list[PreparedInstance]:
                 family=str(instance.meta.get("family") or ""),
                 n_robots=instance.n,
                 seed=int(seed) if isinstance(seed, int) and not isinstance(seed, bool) else None,
-                static_bound=instance.static_lower_bound(),
+                static_bound=instance.static_bound(),
                 source={"file": str(path), "document": instance.to_dict()},
                 map=_meta_text(instance.meta, "map"),
                 paths=_meta_text(instance.meta, "paths"),

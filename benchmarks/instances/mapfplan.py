@@ -638,7 +638,7 @@ def execute_plan(
         "tie_groups": model.stats["tie_groups"],
         "forced_by_flags": model.stats["forced_by_flags"],
         "slice_factor": problem.conflicts.slice_factor,
-        "static_bound": instance.static_lower_bound(),
+        "static_bound": instance.static_bound(),
         **problem.stats(),
     }
     result = PlanResult(

@@ -41,7 +41,7 @@ class RandomOrderPlanner(Planner):
         instance = problem.instance
         rng = np.random.default_rng(self.seed)
         best: list[np.ndarray] | None = None
-        best_makespan = np.inf
+        best_actuation_time = np.inf
         trace: list[tuple[float, float]] = []
         termination = Termination.CONVERGED
         tried = 0
@@ -58,10 +58,10 @@ class RandomOrderPlanner(Planner):
             schedule = plan_in_order(problem, order)
             if schedule is None:
                 continue
-            makespan = problem.makespan(schedule)
-            if makespan < best_makespan:
-                best, best_makespan = schedule, makespan
-            trace.append((clock.elapsed(), best_makespan))
+            actuation_time = problem.actuation_time(schedule)
+            if actuation_time < best_actuation_time:
+                best, best_actuation_time = schedule, actuation_time
+            trace.append((clock.elapsed(), best_actuation_time))
         if best is None:
             return PlanResult(
                 Status.NO_SOLUTION,
@@ -80,7 +80,7 @@ class RandomOrderPlanner(Planner):
             Status.FEASIBLE,
             termination,
             trajectories=problem.realize(best),
-            lower_bound=instance.static_lower_bound(),
+            lower_bound=instance.static_bound(),
             stats={"orders": tried, "iterations": tried},
             trace=trace,
             schedule=best,
