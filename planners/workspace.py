@@ -28,16 +28,10 @@ import shapely
 FREE, BLOCKED = ".", "@"
 
 
-@dataclass(frozen=True, eq=False)
-class GridSpace:
-    """A grid of square cells of side `cell` (metres); `free[y, x]` True where cell (x, y) is
-    free. Origin at (0, 0), x along columns, y along rows."""
+class FreeCells:
+    """The shape of a `free[y, x]` cell array (rows y, columns x): a grid map's and the hub's."""
 
-    cell: float
     free: np.ndarray  # (height, width) bool
-
-    def __post_init__(self) -> None:
-        object.__setattr__(self, "free", np.ascontiguousarray(self.free, dtype=bool))
 
     @property
     def height(self) -> int:
@@ -46,6 +40,18 @@ class GridSpace:
     @property
     def width(self) -> int:
         return int(self.free.shape[1])
+
+
+@dataclass(frozen=True, eq=False)
+class GridSpace(FreeCells):
+    """A grid of square cells of side `cell` (metres); `free[y, x]` True where cell (x, y) is
+    free. Origin at (0, 0), x along columns, y along rows."""
+
+    cell: float
+    free: np.ndarray  # (height, width) bool
+
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "free", np.ascontiguousarray(self.free, dtype=bool))
 
     @property
     def extent(self) -> tuple[float, float, float, float]:

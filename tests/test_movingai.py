@@ -405,11 +405,19 @@ def test_largest_radius_that_fits(tmp_path, capsys):
 # ----------------------------------------------------------------------------- bench-import
 
 
-def test_bench_import(tmp_path, capsys):
+def vendored_dir(tmp_path, names):
+    """A folder of copies of vendored map files."""
     maps = tmp_path / "maps"
     maps.mkdir()
-    for name in ("empty-16-16.map", "empty-16-16-random-1.scen", "empty-16-16-random-2.scen"):
+    for name in names:
         shutil.copy(vendored_map(name), maps / name)
+    return maps
+
+
+def test_bench_import(tmp_path, capsys):
+    maps = vendored_dir(
+        tmp_path, ("empty-16-16.map", "empty-16-16-random-1.scen", "empty-16-16-random-2.scen")
+    )
     write(maps, "tiny.map", "type octile\nheight 6\nwidth 6\nmap\n" + "......\n" * 6)
     rows_file = tmp_path / "rows.csv"
     code, out, err = run(
@@ -436,10 +444,7 @@ def test_bench_import(tmp_path, capsys):
 
 
 def test_bench_import_solve(tmp_path, capsys):
-    maps = tmp_path / "maps"
-    maps.mkdir()
-    for name in ("empty-16-16.map", "empty-16-16-random-1.scen"):
-        shutil.copy(vendored_map(name), maps / name)
+    maps = vendored_dir(tmp_path, ("empty-16-16.map", "empty-16-16-random-1.scen"))
     rows_file = tmp_path / "rows.csv"
     code, out, err = run(
         capsys,

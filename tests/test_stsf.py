@@ -93,6 +93,19 @@ def brute_force_arrival(problem: Problem, schedule: list, r: int, step: float) -
     return math.inf
 
 
+def _earliest(pts, problem, pos, q):
+    """Robot q's earliest departures behind the robots placed before it in `pos`."""
+    sides = pts.sides[q]
+    return earliest_arrival(
+        sides,
+        pos[sides.partner] < pos[q],
+        pts.dep_flat,
+        pts.arr_flat,
+        problem.timing.travel[q],
+        float(problem.timing.tau[q]),
+    )
+
+
 @settings(max_examples=30, deadline=None)
 @given(st.sampled_from(FAMILIES), st.integers(3, 5), st.integers(1, 500), st.data())
 def test_single_robot_planner_matches_brute_force(family, n, seed, data):
@@ -105,27 +118,11 @@ def test_single_robot_planner_matches_brute_force(family, n, seed, data):
     pos = np.empty(n, dtype=np.int64)
     pos[np.asarray(order)] = np.arange(n)
     for q in order[:-1]:
-        sides = pts.sides[q]
-        dep, _ = earliest_arrival(
-            sides,
-            pos[sides.partner] < pos[q],
-            pts.dep_flat,
-            pts.arr_flat,
-            problem.timing.travel[q],
-            float(problem.timing.tau[q]),
-        )
+        dep, _ = _earliest(pts, problem, pos, q)
         assume(dep is not None)
         pts._store(q, dep)
         schedule[q] = dep
-    sides = pts.sides[last]
-    dep, blocked = earliest_arrival(
-        sides,
-        pos[sides.partner] < pos[last],
-        pts.dep_flat,
-        pts.arr_flat,
-        problem.timing.travel[last],
-        float(problem.timing.tau[last]),
-    )
+    dep, blocked = _earliest(pts, problem, pos, last)
     step = 0.2  # coarse enough to keep the grid search to seconds, fine enough to be telling
     brute = brute_force_arrival(problem, schedule, last, step)
     if dep is None:

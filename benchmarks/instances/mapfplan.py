@@ -58,6 +58,7 @@ from .mapimport import (
 from .movingai import (
     GridMap,
     Scenario,
+    SourceFile,
     check_agents,
     read_map,
     read_scenario,
@@ -77,7 +78,7 @@ _EECBS_AGENT = re.compile(r"\s*Agent\s+(\d+)\s*:(.*)")
 
 
 @dataclass(frozen=True, eq=False)
-class MapfPlan:
+class MapfPlan(SourceFile):
     """A parsed plan: `cells[t, k]` is agent k's cell (x, y) at timestep t (agents that finished
     earlier repeated at their goal), whatever order the file wrote."""
 
@@ -98,14 +99,6 @@ class MapfPlan:
     def steps(self) -> int:
         """Timesteps in the file after the first (LaCAM's makespan)."""
         return int(self.cells.shape[0] - 1)
-
-    @property
-    def name(self) -> str:
-        return Path(self.source).name
-
-    @property
-    def stem(self) -> str:
-        return Path(self.source).stem
 
     @property
     def solver(self) -> str | None:

@@ -25,6 +25,7 @@ from pathlib import Path
 import numpy as np
 
 from stsf.planners.instance import InputError
+from stsf.planners.workspace import FreeCells
 
 FREE_CHARS = ".GS"
 BLOCKED_CHARS = "@OTW"
@@ -47,21 +48,10 @@ def vendored_map(name: str) -> Path:
     return path
 
 
-@dataclass(frozen=True, eq=False)
-class GridMap:
-    """A grid map: `free[y, x]` is True where cell (column x, row y) is free."""
+class SourceFile:
+    """What was read from file `source` (as given, used in messages): its name and stem."""
 
-    source: str  # the file name as given, used in messages
-    free: np.ndarray  # (height, width) bool
-    first_row_line: int  # line number (1-based) of row 0 in the file
-
-    @property
-    def height(self) -> int:
-        return int(self.free.shape[0])
-
-    @property
-    def width(self) -> int:
-        return int(self.free.shape[1])
+    source: str
 
     @property
     def name(self) -> str:
@@ -70,6 +60,15 @@ class GridMap:
     @property
     def stem(self) -> str:
         return Path(self.source).stem
+
+
+@dataclass(frozen=True, eq=False)
+class GridMap(SourceFile, FreeCells):
+    """A grid map: `free[y, x]` is True where cell (column x, row y) is free."""
+
+    source: str  # the file name as given, used in messages
+    free: np.ndarray  # (height, width) bool
+    first_row_line: int  # line number (1-based) of row 0 in the file
 
     def is_free(self, x: int, y: int) -> bool:
         return 0 <= x < self.width and 0 <= y < self.height and bool(self.free[y, x])
@@ -86,19 +85,11 @@ class ScenarioAgent:
 
 
 @dataclass(frozen=True, eq=False)
-class Scenario:
+class Scenario(SourceFile):
     source: str
     format: str  # "official" | "plain"
     agents: tuple[ScenarioAgent, ...]
     header_line: int = 1
-
-    @property
-    def name(self) -> str:
-        return Path(self.source).name
-
-    @property
-    def stem(self) -> str:
-        return Path(self.source).stem
 
     def __len__(self) -> int:
         return len(self.agents)
