@@ -24,7 +24,7 @@ from pathlib import Path
 from typing import Any
 
 from stsf.benchmarks.table import format_table
-from stsf.planners.instance import InputError
+from stsf.planners.instance import InputError, read_text
 
 Key = tuple[str, str, int]
 
@@ -46,12 +46,7 @@ class Reference:
 def load_reference(path: str | Path) -> Reference:
     """Read a reference CSV; a bad file is an `InputError` naming the file, line and field."""
     src = str(path)
-    try:
-        text = Path(path).read_text(encoding="utf-8")
-    except OSError as exc:
-        raise InputError(f"{src}: cannot read file: {exc.strerror or exc}") from None
-    except UnicodeDecodeError:
-        raise InputError(f"{src}: not a UTF-8 text file") from None
+    text = read_text(path)
     reader = csv.DictReader(text.splitlines())
     fields = set(reader.fieldnames or ())
 

@@ -215,15 +215,22 @@ def load_instance(source: str | Path) -> Instance:
 # ----------------------------------------------------------------------------- JSON helpers
 
 
-def read_json(source: str | Path) -> Any:
-    """Read JSON from a path or '-' (stdin); errors become one-line `InputError`s."""
+def read_text(source: str | Path) -> str:
+    """The text of a UTF-8 file, or of stdin for '-'; a file that cannot be read is a one-line
+    `InputError` naming it (every reader of the toolkit's input files goes through here)."""
     name = "<stdin>" if str(source) == "-" else str(source)
     try:
-        text = sys.stdin.read() if str(source) == "-" else Path(source).read_text(encoding="utf-8")
+        return sys.stdin.read() if str(source) == "-" else Path(source).read_text(encoding="utf-8")
     except OSError as exc:
         raise InputError(f"{name}: cannot read file: {exc.strerror or exc}") from None
     except UnicodeDecodeError:
         raise InputError(f"{name}: not a UTF-8 text file") from None
+
+
+def read_json(source: str | Path) -> Any:
+    """Read JSON from a path or '-' (stdin); errors become one-line `InputError`s."""
+    name = "<stdin>" if str(source) == "-" else str(source)
+    text = read_text(source)
     try:
         return json.loads(text, parse_constant=_reject_constant)
     except json.JSONDecodeError as exc:

@@ -43,7 +43,7 @@ from stsf.milp.model import DisjunctiveModel, ProvenInfeasible, earliest_schedul
 from stsf.milp.orders import REASONS, Orders, order_cycle, orders_from_windows, passage_times
 from stsf.planners.base import PlanResult, Status, Termination
 from stsf.planners.conflicts import DEFAULT_SLICE_FACTOR
-from stsf.planners.instance import InputError, Instance, Robot
+from stsf.planners.instance import InputError, Instance, Robot, read_text
 from stsf.planners.problem import Problem
 from stsf.planners.workspace import GridSpace
 
@@ -62,7 +62,6 @@ from .movingai import (
     check_agents,
     read_map,
     read_scenario,
-    read_text_file,
     text_lines,
 )
 
@@ -145,7 +144,7 @@ def read_plan(path: str | Path, scenario: Scenario | None = None) -> MapfPlan:
     """Parse a LaCAM or EECBS plan. The scenario (if any) decides EECBS's axis order; every
     problem is an `InputError("FILE:LINE: message")`."""
     src = str(path)
-    text = read_text_file(path)
+    text = read_text(path)
     lines = text_lines(text)
     sha = hashlib.sha256(text.encode()).hexdigest()[:16]
     first = next((k for k, line in enumerate(lines) if line.strip()), None)

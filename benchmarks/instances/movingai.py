@@ -24,7 +24,7 @@ from pathlib import Path
 
 import numpy as np
 
-from stsf.planners.instance import InputError
+from stsf.planners.instance import InputError, read_text
 from stsf.planners.workspace import FreeCells
 
 FREE_CHARS = ".GS"
@@ -95,17 +95,6 @@ class Scenario(SourceFile):
         return len(self.agents)
 
 
-def read_text_file(path: str | Path) -> str:
-    try:
-        data = Path(path).read_bytes()
-    except OSError as exc:
-        raise InputError(f"{path}: cannot read file: {exc.strerror or exc}") from None
-    try:
-        return data.decode("utf-8")
-    except UnicodeDecodeError:
-        raise InputError(f"{path}: not a text file (not UTF-8)") from None
-
-
 def text_lines(text: str) -> list[str]:
     lines = text.split("\n")
     if lines and lines[-1] == "":
@@ -119,7 +108,7 @@ def text_lines(text: str) -> list[str]:
 def read_map(path: str | Path) -> GridMap:
     """Parse a `.map` file; any problem is an `InputError` naming the file and the line."""
     src = str(path)
-    lines = text_lines(read_text_file(path))
+    lines = text_lines(read_text(path))
 
     def fail(lineno: int, msg: str) -> InputError:
         return InputError(f"{src}:{lineno}: {msg}")
@@ -205,9 +194,7 @@ def _int_field(value: str, what: str, fail) -> int:
 def read_scenario(path: str | Path) -> Scenario:
     """Parse a `.scen` file in the official (`version 1`) or the plain (count first) format."""
     src = str(path)
-    numbered = [
-        (k + 1, line) for k, line in enumerate(text_lines(read_text_file(path))) if line.strip()
-    ]
+    numbered = [(k + 1, line) for k, line in enumerate(text_lines(read_text(path))) if line.strip()]
     if not numbered:
         raise InputError(f"{src}:1: empty scenario (expected 'version 1' or an agent count)")
     head_no, head = numbered[0]
