@@ -508,4 +508,7 @@ def test_map_rows_are_grouped_per_map():
                  map="room-32-32-4.map", paths="shortest"),
     ]  # fmt: skip
     families = [g.family for g in report.group_rows(rows)]
-    assert families == ["movingai: room-32-32-4 (shortest)", "movingai: warehouse-10-20-10-2-1"]
+    assert families == [
+        "movingai: room-32-32-4 (shortest)",
+        "movingai: warehouse-10-20-10-2-1 (avoid-endpoints)",
+    ]

@@ -159,15 +159,15 @@ def median(values: Iterable[float | None]) -> float | None:
 
 
 def family_label(row: Row) -> str:
-    """The family of a row as tables and figures group it: map instances per map (and path
-    mode where it is not the default), e.g. "movingai: warehouse-10-20-10-2-1"."""
+    """The family of a row as tables and figures group it: map instances per map and path
+    mode, e.g. "movingai: warehouse-10-20-10-2-1 (congestion)"."""
     family = row.get("family") or ""
     map_name = row.get("map")
     if not map_name:
         return family
     label = f"{family or 'map'}: {Path(str(map_name)).stem}"
     paths = row.get("paths")
-    return label + (f" ({paths})" if paths and paths != "avoid-endpoints" else "")
+    return label + (f" ({paths})" if paths else "")
 
 
 def group_rows(rows: Sequence[Row]) -> list[Group]:
