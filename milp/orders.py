@@ -125,7 +125,9 @@ def orders_from_windows(
     goes first if exit[d] <= entry[other] (within `tol`). Refused: boxes that neither robot
     clears before the other enters, boxes whose only order the model forbids, and tie groups
     passed in both orders. A box (group) ordered both ways (zero-length windows) takes the
-    model's own direction if it has one, else I_FIRST."""
+    model's own direction if it has one, else I_FIRST. A refused box takes its group's order
+    when other boxes of the group have one, else the order in which the two robots entered
+    it (a guess the schedule then tests; FORBIDDEN boxes: the side the model allows)."""
     first = np.column_stack([exit_[:, 0] <= entry[:, 1] + tol, exit_[:, 1] <= entry[:, 0] + tol])
     usable = first & model.allowed
     refused = np.zeros(model.n_boxes, dtype=np.int8)
@@ -137,7 +139,10 @@ def orders_from_windows(
     either = direction == FREE
     own = model.direction
     direction = np.where(either, np.where(own == FREE, I_FIRST, own), direction)
-    direction = np.where(refused == ORDERED, direction, I_FIRST).astype(np.int8)
+    entered = np.where(entry[:, 0] <= entry[:, 1], I_FIRST, J_FIRST)
+    allowed = model.allowed[np.arange(model.n_boxes), entered]
+    guess = np.where(own != FREE, own, np.where(allowed, entered, I_FIRST + J_FIRST - entered))
+    direction = np.where((refused == ORDERED) | ~either, direction, guess).astype(np.int8)
     return Orders(direction=direction, refused=refused, entry=entry, exit=exit_)
 
 
