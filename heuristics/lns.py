@@ -182,6 +182,11 @@ class LNSPlanner(Planner):
         evolution = _Evolution(problem, pts)
         start_schedule = evolution.start()  # stsf-1's plan, and the evolution's PTS state
         stats["start"] = evolution.started
+        if start_schedule is None and problem.hint is not None:
+            # no ordering schedules these paths at once, but the hint may (a MAPF plan's paths)
+            start_schedule = _hint_start(problem, stats)
+            if start_schedule is not None:
+                stats["start"] = "hint"
         if start_schedule is None:  # the initial ordering needs repairs: stsf-1 does them
             start = STSFSingle().solve(problem, clock)
             if not start.status.has_plan or start.schedule is None:
@@ -556,6 +561,20 @@ def _hint_plan(model: DisjunctiveModel, hint, stats: dict[str, Any]) -> Plan | N
     if plan is not None:
         stats["hint"]["R_A"] = plan.actuation_time
     return plan
+
+
+def _hint_start(problem: Problem, stats: dict[str, Any]) -> list[np.ndarray] | None:
+    """The hint's schedule (its passing orders, retimed) in a model whose horizon its own motion
+    sets, or None: a start where no priority ordering schedules the paths."""
+    motion_end = max(float(t.knots[-1, 0]) for t in problem.hint or ())
+    try:
+        model = DisjunctiveModel.build(
+            problem, horizon_from_actuation_time(motion_end), tie_boxes=True
+        )
+    except ProvenInfeasible:
+        return None
+    plan = _hint_plan(model, problem.hint, stats)
+    return None if plan is None else plan.schedule
 
 
 def _retimed(model: DisjunctiveModel, direction: np.ndarray) -> Plan | None:
