@@ -24,7 +24,8 @@ COMMANDS: dict[str, tuple[str, str]] = {
     "solve": ("solve", "solve an instance with one planner"),
     "verify": ("verify", "verify a solution in continuous time"),
     "planners": ("planners", "list planners, whether each back end is installed, and plugins"),
-    "import": ("imports", "import instances from other formats (movingai, mapf-plan)"),
+    "import": ("imports", "import instances from other formats (movingai, mapf-plan, skybrush)"),
+    "export": ("export", "export a solution to other formats (skybrush: a zipped-CSV show)"),
     "bench": (
         "bench",
         "run a benchmark sweep: planners x instances, rows to CSV + JSONL (resumable)",

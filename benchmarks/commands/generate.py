@@ -11,6 +11,8 @@ from stsf.benchmarks.instances.generate import FAMILIES
 
 from . import EXIT_OK, parser_for, refuse_overwrite_dir
 
+SHOW_FLAGS = ("from", "to", "assignment", "history")
+
 
 def cmd_generate(args: argparse.Namespace) -> int:
     from stsf.benchmarks.instances.generate import GenerationError, generate
@@ -20,6 +22,12 @@ def cmd_generate(args: argparse.Namespace) -> int:
         params["field"] = args.field
     if args.pattern is not None:
         params["pattern"] = args.pattern
+    for flag in SHOW_FLAGS:  # the show family's flags are its parameters of the same name
+        value = getattr(args, flag)
+        if value is not None:
+            if args.family != "show":
+                raise UsageError(f"generate: --{flag} is a flag of the show family only")
+            params[flag] = value
     try:
         instance = generate(args.family, args.robots, args.seed, args.allow_deadlocks, **params)
     except GenerationError as exc:
@@ -63,6 +71,23 @@ def add_command(sub) -> None:
     )
     g.add_argument("--field", type=positive_float, metavar="M", help="field side in metres")
     g.add_argument("--pattern", metavar="P", help="formation pattern: grid, circle, ring, text")
+    from stsf.benchmarks.instances.show import ASSIGNMENTS, FORMATIONS
+
+    shapes = ", ".join(FORMATIONS)
+    g.add_argument("--from", metavar="A", help=f"show: the formation drones start in ({shapes})")
+    g.add_argument("--to", metavar="B", help="show: the formation they fly to")
+    g.add_argument(
+        "--assignment",
+        choices=ASSIGNMENTS,
+        help="show: optimal (default: minimum total squared distance) or fixed (drone i goes "
+        "to point i: with --history ... --to grid, each drone back to its take-off spot)",
+    )
+    g.add_argument(
+        "--history",
+        metavar="F1,F2,...",
+        help="show: formations flown before --from, the first first (drones listed in its "
+        "order, optimal assignment each time), e.g. --history grid,sphere --from text",
+    )
     g.add_argument(
         "--param",
         type=key_value,

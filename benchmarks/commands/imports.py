@@ -1,5 +1,6 @@
-"""`stsf import movingai MAP ...` and `stsf import mapf-plan MAP PLAN ...`: instances from other
-formats (the library: instances/mapimport.py and instances/mapfplan.py)."""
+"""`stsf import movingai MAP ...`, `stsf import mapf-plan MAP PLAN ...` and `stsf import skybrush
+FROM.csv TO.csv ...`: instances from other formats (the library: instances/mapimport.py,
+instances/mapfplan.py and instances/skybrush.py)."""
 
 from __future__ import annotations
 
@@ -23,6 +24,7 @@ def add_command(sub) -> None:
     kinds = imp.add_subparsers(dest="source", required=True, parser_class=type(imp))
     add_movingai(kinds)
     add_mapf_plan(kinds)
+    add_skybrush(kinds)
 
 
 def add_movingai(kinds) -> None:
@@ -236,3 +238,127 @@ def cmd_import_mapf_plan(args: argparse.Namespace) -> int:
                 )
     print(f"{summary}, {imported.seconds:.2f} s", file=sys.stderr)
     return code
+
+
+SKYBRUSH_DESCRIPTION = """\
+Build the transition between two static drone formations as Skybrush Studio imports them
+("From static CSV file": one line a drone, Name,x_m,y_m,z_m[,Red,Green,Blue], an optional
+header line starting with Name; metres, z up): the drones of FROM (names kept as robot ids)
+fly straight lines to the points of TO. Both formations are checked: the same number of
+drones, finite coordinates, every two drones at least the safety distance 2 x radius apart
+(else exit 2 naming the two drones and their distance; nothing written). Colours go into
+meta.colors: each drone's colour in FROM, or, when only TO has colours, the colour of the TO
+point it flies to. Limits default to Skybrush Studio's safety check: proximity 3 m (radius
+1.5 m), horizontal speed 10 m/s, vertical speed 2 m/s, acceleration 4 m/s^2; a drone's speed
+limit along its line is the largest that keeps both speed limits for the line's direction."""
+
+
+def add_skybrush(kinds) -> None:
+    from stsf.benchmarks.instances.show import (
+        ASSIGNMENTS,
+        DEFAULT_RADIUS,
+        SKYBRUSH_AMAX,
+        SKYBRUSH_VMAX_H,
+        SKYBRUSH_VMAX_V,
+    )
+
+    p = kinds.add_parser(
+        "skybrush",
+        help="a transition between two Skybrush static formation CSV files",
+        description=SKYBRUSH_DESCRIPTION,
+        formatter_class=argparse.RawDescriptionHelpFormatter,
+    )
+    p.add_argument("from_csv", metavar="FROM.csv", help="the formation the drones start in")
+    p.add_argument("to_csv", metavar="TO.csv", help="the formation they fly to")
+    p.add_argument(
+        "--assignment",
+        choices=ASSIGNMENTS,
+        default="optimal",
+        help="optimal (default): minimum total squared distance; fixed: each drone to the "
+        "point of TO with its own name when both files hold the same names, else drone i "
+        "(row i of FROM) to row i of TO",
+    )
+    p.add_argument(
+        "--radius",
+        type=positive_float,
+        default=DEFAULT_RADIUS,
+        metavar="R",
+        help=f"drone radius in m; the safety distance is 2 R (default {DEFAULT_RADIUS:g})",
+    )
+    p.add_argument(
+        "--vmax-h",
+        type=positive_float,
+        default=SKYBRUSH_VMAX_H,
+        metavar="V",
+        help=f"horizontal speed limit in m/s (default {SKYBRUSH_VMAX_H:g})",
+    )
+    p.add_argument(
+        "--vmax-v",
+        type=positive_float,
+        default=SKYBRUSH_VMAX_V,
+        metavar="V",
+        help=f"vertical speed limit in m/s (default {SKYBRUSH_VMAX_V:g})",
+    )
+    p.add_argument(
+        "--vmax",
+        type=positive_float,
+        metavar="V",
+        help="also cap the speed along every line at V m/s (default: no cap beyond "
+        "--vmax-h and --vmax-v)",
+    )
+    p.add_argument(
+        "--amax",
+        type=positive_float,
+        default=SKYBRUSH_AMAX,
+        metavar="A",
+        help=f"acceleration limit in m/s^2 (default {SKYBRUSH_AMAX:g})",
+    )
+    p.add_argument("-o", "--output", metavar="FILE", help="output file (default: stdout)")
+    p.set_defaults(func=cmd_import_skybrush)
+
+
+def cmd_import_skybrush(args: argparse.Namespace) -> int:
+    """Exit 0 with the instance written (a precedence cycle is named on stderr); 2 bad input,
+    nothing written."""
+    from stsf.benchmarks.instances.skybrush import import_skybrush
+
+    if args.output and args.output != "-" and Path(args.output).is_dir():
+        raise UsageError(f"{args.output}: is a directory")
+    imported = import_skybrush(
+        args.from_csv,
+        args.to_csv,
+        assignment=args.assignment,
+        radius=args.radius,
+        vmax_h=args.vmax_h,
+        vmax_v=args.vmax_v,
+        amax=args.amax,
+        vmax=args.vmax,
+    )
+    instance = imported.instance
+    data = instance.to_dict()
+    Instance.from_dict(data, f"<import of {args.from_csv}>")  # what is written loads as it is
+    if imported.cycle:
+        ids = imported.cycle
+        shown = ", ".join(ids[:20]) + (f", ... ({len(ids)} drones)" if len(ids) > 20 else "")
+        print(
+            f"stsf: import skybrush: warning: {instance.name}: the precedence graph has a cycle "
+            f"through drones {shown}: planners that need an order may find no plan",
+            file=sys.stderr,
+        )
+    still = instance.meta["show"].get("stationary", [])
+    if still:
+        print(
+            f"stsf: import skybrush: note: {len(still)} drone(s) keep their point (e.g. "
+            f"{still[0]!r}): each hops 1 mm up, since a path needs a positive length",
+            file=sys.stderr,
+        )
+    write_json(data, args.output or "-")
+    how = args.assignment + (f" by {imported.fixed_by}" if imported.fixed_by else "")
+    colors = f"colours from {imported.colors_from}" if imported.colors_from else "no colours"
+    print(
+        f"{'wrote ' + args.output + ': ' if args.output and args.output != '-' else ''}"
+        f"{instance.name}, {instance.n} drones, assignment {how}, {colors}, "
+        f"static bound {instance.static_bound():.6g} s",
+        file=sys.stderr,
+    )
+    return 0

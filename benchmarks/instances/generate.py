@@ -10,6 +10,7 @@ Families
   middle.
 - `corridor`: a street grid with one lane per direction; L-shaped polyline paths, so robots follow
   each other along lanes and cross at junctions.
+- `show`: drone-show transitions in 3-D between formations (show.py).
 
 Generated instances are sequentially feasible (acyclic precedence graph, DESIGN §7) unless
 `allow_deadlocks` is set: a robot whose start or goal would close a cycle is redrawn.
@@ -29,6 +30,8 @@ from scipy.optimize import linear_sum_assignment
 
 from stsf.planners.geometry import point_segment_distance
 from stsf.planners.instance import Instance, Robot
+
+from .show import ShowParams, build_show
 
 GENERATOR_VERSION = 1
 # Start/goal-to-path distances within this of r_i + r_j count as touching when the generator
@@ -413,6 +416,7 @@ FAMILIES: dict[str, tuple[Callable, type]] = {
     "formation": (_formation, FormationParams),
     "crossing": (_crossing, CrossingParams),
     "corridor": (_corridor, CorridorParams),
+    "show": (build_show, ShowParams),  # drone-show transitions in 3-D (show.py)
 }
 
 
@@ -474,7 +478,9 @@ def generate(
     seq = np.random.SeedSequence([int(seed), zlib.crc32(family.encode()), int(n)])
     rng = np.random.default_rng(seq)
     robots, derived = builder(n, rng, p, allow_deadlocks)
-    name = f"{family}-n{n}-s{seed}" + ("-deadlocks" if allow_deadlocks else "")
+    # A builder may name its instances (show-grid-sphere-...) and add top-level meta.
+    label, own_meta = derived.pop("name", family), derived.pop("meta", {})
+    name = f"{label}-n{n}-s{seed}" + ("-deadlocks" if allow_deadlocks else "")
     resolved = {**dataclasses.asdict(p), **derived}
     meta = {
         "family": family,
@@ -482,6 +488,7 @@ def generate(
         "n_robots": n,
         "sequentially_feasible": not allow_deadlocks,
         "generator": {"version": GENERATOR_VERSION, "params": resolved},
+        **own_meta,
     }
     return Instance(name=name, robots=tuple(robots), meta=meta)
 
