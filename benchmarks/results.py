@@ -71,6 +71,10 @@ COLUMNS: tuple[str, ...] = (
     "reference",  # another tool's makespan on the same map, scenario and N (--reference), s
     "reference_name",  # the tool (the reference file's `tool` column or its stem)
     "gap",  # (R_A - best proven bound) / R_A
+    # min over robot pairs of the closest distance / (r_i + r_j), exact (planners.verify), for
+    # every plan the verifier could evaluate, valid or not: < 1 is a collision; empty without a
+    # plan, or when no two paths come within the safety distance (nobody then goes below 1)
+    "min_separation",
     "iterations",
     "boxes",
     "time_limit",
@@ -94,6 +98,7 @@ ADDED_COLUMNS: tuple[str, ...] = (
     "import_time",
     "reference",
     "reference_name",
+    "min_separation",
 )
 
 # Statuses a harness row can have beyond the planner statuses; their `termination` is
@@ -112,6 +117,7 @@ FLOAT_COLUMNS = frozenset(
         "import_time",
         "reference",
         "gap",
+        "min_separation",
         "time_limit",
         "wall_time",
     }
@@ -454,8 +460,9 @@ def failure_row(
 
 def fill_from_result(row: Row, instance: Instance, result: PlanResult) -> None:
     """Fill a run's row from its `PlanResult`: the plan is verified first (DESIGN §10), and only
-    a valid plan gives R_A, R_T and the gap; without a plan, the message says why (a map import
-    that left a precedence cycle names it)."""
+    a valid plan gives R_A, R_T and the gap; the minimum separation comes from the verification
+    of any plan, valid or not (how close an unsafe plan's robots came); without a plan, the
+    message says why (a map import that left a precedence cycle names it)."""
     stats = result.stats or {}
     rc = _finite(result.computation_time)
     row.update(
@@ -483,6 +490,7 @@ def fill_from_result(row: Row, instance: Instance, result: PlanResult) -> None:
         errors, valid, ra = [f"the verifier raised {type(exc).__name__}: {exc}"], False, None
     else:
         errors, valid, ra = report.errors, report.valid, _finite(report.actuation_time)
+        row["min_separation"] = _finite(report.min_separation)
     if not valid or ra is None:
         reason = errors[0] if errors else "no actuation time"
         note = f"invalid plan: {reason}" + (f" | {row['message']}" if row["message"] else "")

@@ -340,6 +340,8 @@ class Planner(ABC):
     requires: ClassVar[tuple[str, ...]] = ()  # importable modules the back end needs
     exact: ClassVar[bool] = False  # proves optimality / infeasibility
     accepts_hint: ClassVar[bool] = False  # starts from `plan(..., hint=...)` (Problem.hint)
+    collision_free: ClassVar[bool] = True  # its plans keep every pair apart (the baseline
+    # `synchronized` does not: its plans are verified and may be invalid rows)
     stop_rules: ClassVar[tuple[str, ...]] = ()  # values of its `stop` parameter (none: no rule)
 
     def __init__(

@@ -22,7 +22,8 @@ message about the values. A benchmark job carries the spec's `target` string so 
 process builds the planner with `build_target` (the same checks, the subclass check included):
 plugins get the same option handling, time limit, verification and result rows as the
 built-in planners. What a planner accepts is declared on its class: `stop_rules` (the values
-its `stop` parameter takes, empty when it has none), `accepts_hint`, `requires`, `exact`.
+its `stop` parameter takes, empty when it has none), `accepts_hint`, `requires`, `exact`,
+`collision_free`.
 """
 
 from __future__ import annotations
@@ -428,4 +429,9 @@ register(
     "stsf.milp.cpsat:CPSATPlanner",
     "the same disjunctive model in OR-Tools CP-SAT (exact, integer ticks)",
     requires=("ortools",),
+)
+register(
+    "synchronized",
+    "stsf.heuristics.synchronized:SynchronizedPlanner",
+    "baseline, not collision-free: everyone departs at 0 and arrives at the static bound (Skybrush-style synchronised transitions)",
 )

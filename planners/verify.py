@@ -8,6 +8,16 @@ of j), so a sample f(t_k) >= -tol proves f >= -tol - ... on [t_k, t_k + (f(t_k) 
 next sample is taken right there (sphere tracing), so steps shrink only where the robots are close.
 A sample below -tol is a collision.
 
+The minimum separation (`VerificationReport.min_separation`) is the smallest distance two robots
+reach, as a fraction of their safety distance r_i + r_j, minimised over pairs; it is computed
+exactly, not sampled: between two events of a pair (a knot or a path vertex of either robot) both
+robots move with constant acceleration along one segment each, so the squared distance is a
+quartic in time, minimised on each piece in closed form (the critical points of its derivative,
+then bisection on the monotone pieces). It is measured on the candidate pairs of the collision
+check (paths within the safety distance: every other pair stays above 1); when the smallest
+value there is above 1, the pairs whose paths come within that many safety distances are
+measured too, so the value is the true minimum over all pairs whenever some pair is checked.
+
 Positions, velocities and accelerations are vectors of the instance's dimension (2-D discs or 3-D
 spheres); everything is measured along the last axis. Candidate pairs come from shapely's
 exact polyline distance in 2-D and from `geometry.segment_pairs_within` in 3-D.
@@ -30,6 +40,7 @@ from .trajectory import Trajectory
 DEFAULT_TOL = 1e-6
 MAX_STEPS = 2_000_000
 MAX_ERRORS = 20
+SEPARATION_CHUNK = 250_000  # events of pairs measured at once (memory: under 1 kB each)
 
 
 @dataclass
@@ -49,6 +60,25 @@ class VerificationReport:
     min_clearance: float | None = None  # smallest sampled f over checked pairs
     pairs_checked: int = 0
     samples: int = 0
+    # min over robot pairs and time of distance / (r_i + r_j), exact (module docstring). None
+    # when no pair's paths come within its safety distance (then no pair ever goes below 1:
+    # the value is not computed) or when the trajectories cannot be evaluated.
+    min_separation: float | None = None
+    closest: tuple[str, str, float] | None = None  # (robot i, robot j, t) of min_separation
+    motion_checked: bool = False  # the pairs were checked (every trajectory could be evaluated)
+
+    def separation_text(self) -> str:
+        """One line: "min separation 0.7071 of the safety distance (robots 'a' and 'b' at
+        t = 5)", or why there is no value."""
+        if self.min_separation is None or self.closest is None:
+            if self.motion_checked and self.pairs_checked == 0:
+                return "min separation > 1 (no two paths come within the safety distance)"
+            return "min separation n/a (the trajectories could not be evaluated)"
+        i, j, t = self.closest
+        return (
+            f"min separation {self.min_separation:.4f} of the safety distance "
+            f"(robots {i!r} and {j!r} at t = {t:.6g})"
+        )
 
     def summary(self) -> str:
         if self.valid:
@@ -105,7 +135,11 @@ def verify(
                 f"{report.actuation_time!r}"
             )
     if all(usable):  # collisions need well-formed knots to evaluate
-        _check_collisions(instance, by_id, tol, report)
+        a, b = _candidate_pairs(instance, tol)
+        motion = _Motion(instance, by_id)
+        sampled = _check_collisions(instance, by_id, tol, report, a, b, motion)
+        _measure_separation(instance, tol, report, a, b, motion, sampled)
+        report.motion_checked = True
     report.valid = not report.errors
     return report
 
@@ -346,12 +380,14 @@ def _certified_step(rel, rel_vel, rel_acc, horizon, reach, tol):
     return best
 
 
-def _candidate_pairs(instance: Instance, tol: float) -> tuple[np.ndarray, np.ndarray]:
-    """Pairs whose paths come within r_i + r_j + tol (exact polyline distance)."""
+def _candidate_pairs(
+    instance: Instance, tol: float, scale: float = 1.0
+) -> tuple[np.ndarray, np.ndarray]:
+    """Pairs whose paths come within scale (r_i + r_j) + tol (exact polyline distance)."""
     n = instance.n
     if n < 2:
         return np.zeros(0, dtype=np.int64), np.zeros(0, dtype=np.int64)
-    radii = np.array([r.radius for r in instance.robots])
+    radii = scale * np.array([r.radius for r in instance.robots])
     if instance.dim != 2:
         p0 = np.concatenate([r.path[:-1] for r in instance.robots])
         p1 = np.concatenate([r.path[1:] for r in instance.robots])
@@ -371,19 +407,28 @@ def _candidate_pairs(instance: Instance, tol: float) -> tuple[np.ndarray, np.nda
     return a[close], b[close]
 
 
-def _check_collisions(instance, trajectories, tol: float, report: VerificationReport) -> None:
-    a, b = _candidate_pairs(instance, tol)
+def _check_collisions(
+    instance: Instance,
+    trajectories: list[Trajectory],
+    tol: float,
+    report: VerificationReport,
+    a: np.ndarray,
+    b: np.ndarray,
+    motion: _Motion,
+) -> float:
+    """Sample every candidate pair (module docstring); return the smallest sampled distance
+    over r_i + r_j (inf without pairs)."""
     report.pairs_checked = len(a)
     if len(a) == 0:
-        return
+        return np.inf
     robots = instance.robots
     radii = np.array([r.radius for r in robots])
     arrival = np.array([t.arrival for t in trajectories])
-    motion = _Motion(instance, trajectories)
     t = np.zeros(len(a))
     t_end = np.maximum(arrival[a], arrival[b])  # both parked afterwards; goals never overlap
     reach = radii[a] + radii[b]
     min_f = np.inf
+    min_ratio = np.inf  # smallest sampled distance / reach: the exact minimum is at most this
     steps = 0
     while len(a):
         steps += 1
@@ -392,6 +437,7 @@ def _check_collisions(instance, trajectories, tol: float, report: VerificationRe
         f = norm(rel) - reach
         report.samples += len(a)
         min_f = min(min_f, float(f.min()))
+        min_ratio = min(min_ratio, float((f / reach).min()) + 1.0)
         hit = f < -tol
         for p in np.flatnonzero(hit)[: max(0, MAX_ERRORS - len(report.errors))]:
             i, j = robots[a[p]].id, robots[b[p]].id
@@ -417,3 +463,236 @@ def _check_collisions(instance, trajectories, tol: float, report: VerificationRe
             break
         a, b, t, t_end, reach = (x[more] for x in (a, b, t, t_end, reach))
     report.min_clearance = None if min_f == np.inf else min_f
+    return min_ratio
+
+
+# ----------------------------------------------------------------------------- separation
+
+
+def _measure_separation(
+    instance: Instance,
+    tol: float,
+    report: VerificationReport,
+    a: np.ndarray,
+    b: np.ndarray,
+    motion: _Motion,
+    sampled: float = np.inf,
+) -> None:
+    """Set `report.min_separation` and `report.closest` (module docstring); `sampled` is a
+    distance ratio some pair of (a, b) reaches (the collision check's smallest sample)."""
+    if len(a) == 0:
+        return  # no pair's paths come within the safety distance: nobody goes below 1
+    radii = np.array([r.radius for r in instance.robots])
+    events = _robot_events(instance, motion)
+    value, k, at = _closest_approach(events, motion, a, b, radii, prune=sampled)
+    pair = (a[k], b[k]) if k >= 0 else None
+    if 1.0 < value < np.inf:
+        # A pair whose paths stay apart can still come closer than `value` safety distances:
+        # measure those whose paths come within it too (they cannot go below their path gap).
+        wa, wb = _candidate_pairs(instance, tol, scale=value)
+        seen = set(zip(a.tolist(), b.tolist(), strict=True))
+        new = np.array([(i, j) not in seen for i, j in zip(wa, wb, strict=True)], dtype=bool)
+        if new.any():
+            wa, wb = wa[new], wb[new]
+            other, k, t = _closest_approach(events, motion, wa, wb, radii, value)
+            if other < value:
+                value, pair, at = other, (wa[k], wb[k]), t
+    if pair is not None:
+        robots = instance.robots
+        report.min_separation = value
+        report.closest = (robots[pair[0]].id, robots[pair[1]].id, at)
+
+
+def _closest_approach(
+    events: _Events,
+    motion: _Motion,
+    a: np.ndarray,
+    b: np.ndarray,
+    radii: np.ndarray,
+    bound: float = np.inf,
+    prune: float = np.inf,
+) -> tuple[float, int, float]:
+    """The smallest distance / (r_a + r_b) over the pairs (a[p], b[p]) and all time, if below
+    `bound`: (ratio, p, t), or (bound, -1, 0) if no pair goes below it. `prune` is a ratio some
+    pair is known to reach (the minimum is at most that): pieces that stay above it are skipped.
+
+    A pair's time line is cut at every event of either robot (`events`: a knot, the first time
+    it passes a path vertex) up to the later arrival; on each piece both robots move along one
+    segment with constant acceleration, so their relative position is the quadratic
+    rel + vel s + acc s^2 around the piece's midpoint (the state is read there, away from
+    rounding at the events), whose smallest norm `_quartic_min` finds. Pieces of all pairs are
+    handled at once, in chunks of about `SEPARATION_CHUNK` events; a piece whose distance at
+    the midpoint minus what the motion can close in half the piece is above the best distance
+    found so far cannot hold the minimum and is not minimised. Before any state is evaluated,
+    a piece is skipped when the robots' own chords (each robot moves along one segment between
+    two of its own events) stay further apart than `prune` or the best found so far."""
+    sizes = np.diff(events.times.offset)
+    load = np.cumsum(sizes[a] + sizes[b])
+    best = (bound, -1, 0.0)
+    start = 0
+    while start < len(a):
+        stop = min(
+            max(start + 1, int(np.searchsorted(load, load[start] + SEPARATION_CHUNK))), len(a)
+        )
+        found = _chunk_approach(
+            events, motion, a[start:stop], b[start:stop], radii, best[0], min(prune, best[0])
+        )
+        if found[1] >= 0:
+            best = (found[0], start + found[1], found[2])
+        start = stop
+    return best
+
+
+def _robot_events(instance: Instance, motion: _Motion) -> _Events:
+    """Per robot, the sorted times at which its motion changes form (its knots and the first
+    time it passes each interior vertex of its path), and where it is then."""
+    per_robot = []
+    for r, robot in enumerate(instance.robots):
+        knots = motion.kt[motion.times.offset[r] : motion.times.offset[r + 1]]
+        inner = robot.cumulative_length[1:-1]
+        if len(inner):
+            rr = np.full(len(inner), r)
+            passed = motion.time_to_travel(rr, np.zeros(len(inner)), np.zeros(len(inner)), inner)
+            knots = np.concatenate([knots, passed[np.isfinite(passed)]])
+        per_robot.append(np.unique(knots))
+    times = _Concat(per_robot)
+    owner = np.repeat(np.arange(instance.n), np.diff(times.offset))
+    return _Events(times, motion.state(owner, times.values).pos)
+
+
+@dataclass
+class _Events:
+    """`_robot_events`: event times per robot, and each robot's position at its events."""
+
+    times: _Concat
+    pos: np.ndarray  # (events, dim), aligned with times.values
+
+    def chords(self, r: np.ndarray, t: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Midpoint and half length of the straight piece robot r moves on from its last event
+        at or before t to its next one (a point once it has arrived)."""
+        k = self.times.locate(r, t)
+        last = self.times.offset[r + 1] - 1
+        parked = t >= self.times.values[last]
+        k0, k1 = np.where(parked, last, k), np.where(parked, last, k + 1)
+        p0, p1 = self.pos[k0], self.pos[k1]
+        return 0.5 * (p0 + p1), 0.5 * norm(p1 - p0)
+
+
+def _chunk_approach(
+    events: _Events,
+    motion: _Motion,
+    a: np.ndarray,
+    b: np.ndarray,
+    radii: np.ndarray,
+    bound: float,
+    prune: float,
+) -> tuple[float, int, float]:
+    """`_closest_approach` of one chunk of pairs."""
+    owners = (a, b)
+    times = events.times
+    sizes = np.diff(times.offset)
+    counts = [sizes[r] for r in owners]
+    pair = np.concatenate([np.repeat(np.arange(len(a)), c) for c in counts])
+    index = np.concatenate(
+        [_ranges(times.offset[r], c) for r, c in zip(owners, counts, strict=True)]
+    )
+    t = times.values[index]
+    order = np.lexsort((t, pair))
+    pair, t = pair[order], t[order]
+    # A piece joins consecutive events of one pair (a pair's last event is the later arrival:
+    # after it both are parked, and its last piece ends there).
+    piece = (pair[1:] == pair[:-1]) & (t[1:] > t[:-1])
+    p = pair[:-1][piece]
+    t0, t1 = t[:-1][piece], t[1:][piece]
+    reach = radii[a[p]] + radii[b[p]]
+    if np.isfinite(prune):  # chords further apart than `prune`: no state needed
+        (ma, la), (mb, lb) = events.chords(a[p], t0), events.chords(b[p], t0)
+        gap = norm(ma - mb) - la - lb - _rounding(ma, mb)
+        near = np.flatnonzero(gap / reach <= prune)
+        p, t0, t1, reach = p[near], t0[near], t1[near], reach[near]
+    if not len(p):
+        return bound, -1, 0.0
+    mid, half = 0.5 * (t0 + t1), 0.5 * (t1 - t0)
+    sa, sb = motion.state(a[p], mid), motion.state(b[p], mid)
+    rel, vel, acc = sa.pos - sb.pos, sa.vel - sb.vel, 0.5 * (sa.acc - sb.acc)
+    at_mid = norm(rel) / reach
+    upper = min(bound, float(at_mid.min()))
+    closing = norm(vel) * half + norm(acc) * half * half + _rounding(sa.pos, sb.pos)
+    keep = np.flatnonzero(at_mid - closing / reach <= upper)
+    if not len(keep):
+        return bound, -1, 0.0
+    s, dist = _quartic_min(rel[keep], vel[keep], acc[keep], -half[keep], half[keep])
+    ratio = dist / reach[keep]
+    k = int(np.argmin(ratio))
+    if not ratio[k] < bound:
+        return bound, -1, 0.0
+    return float(ratio[k]), int(p[keep[k]]), float(mid[keep[k]] + s[k])
+
+
+def _rounding(p: np.ndarray, q: np.ndarray) -> np.ndarray:
+    """Metres a bound on |p - q| may be off by rounding: pruning never drops a piece for it."""
+    return 1e-9 * (1.0 + np.abs(p).max(axis=1) + np.abs(q).max(axis=1))
+
+
+def _ranges(starts: np.ndarray, counts: np.ndarray) -> np.ndarray:
+    """concatenate([arange(s, s + c) for s, c in zip(starts, counts)]), vectorized."""
+    total = int(counts.sum())
+    if total == 0:
+        return np.zeros(0, dtype=np.int64)
+    shift = np.repeat(starts - np.concatenate([[0], np.cumsum(counts)[:-1]]), counts)
+    return np.arange(total) + shift
+
+
+def _quartic_min(
+    rel: np.ndarray,
+    vel: np.ndarray,
+    acc: np.ndarray,
+    lo: np.ndarray,
+    hi: np.ndarray,
+    iterations: int = 60,
+) -> tuple[np.ndarray, np.ndarray]:
+    """Per row: the s in [lo, hi] minimising |rel + vel s + acc s^2|, and that norm.
+
+    g(s) = (half the derivative of the squared norm) = c3 s^3 + c2 s^2 + c1 s + c0. The roots
+    of g' split [lo, hi] into at most three pieces on which g is monotone; a piece where g goes
+    from < 0 to > 0 holds a minimum, found by bisection. The candidates (ends, split points,
+    minima) are all points of the motion, so the result is never below the true minimum, and
+    it is the true minimum up to the bisection's resolution ((hi - lo) / 2^iterations)."""
+
+    def dot(x: np.ndarray, y: np.ndarray) -> np.ndarray:
+        return np.einsum("ij,ij->i", x, y)
+
+    c3, c2 = 2.0 * dot(acc, acc), 3.0 * dot(vel, acc)
+    c1, c0 = dot(vel, vel) + 2.0 * dot(rel, acc), dot(rel, vel)
+
+    def g(s: np.ndarray, rows: np.ndarray | slice = slice(None)) -> np.ndarray:
+        return ((c3[rows, None] * s + c2[rows, None]) * s + c1[rows, None]) * s + c0[rows, None]
+
+    # Roots of g' = A s^2 + B s + C in the stable form (no cancellation; A = 0 gives -C / B).
+    qa, qb, qc = 3.0 * c3, 2.0 * c2, c1
+    disc = qb * qb - 4.0 * qa * qc
+    with np.errstate(divide="ignore", invalid="ignore"):
+        q = -0.5 * (qb + np.copysign(np.sqrt(np.maximum(disc, 0.0)), qb))
+        roots = np.stack([q / qa, qc / q], axis=1)
+    roots = np.where((disc >= 0)[:, None] & np.isfinite(roots), roots, lo[:, None])
+    cuts = np.sort(np.clip(roots, lo[:, None], hi[:, None]), axis=1)
+    ends = np.column_stack([lo, cuts, hi])  # (P, 4): three monotone pieces of g
+    left, right = ends[:, :-1], ends[:, 1:]
+    bracket = (g(left) < 0) & (g(right) > 0)
+    minima = np.column_stack([lo, lo, lo])
+    rows = np.flatnonzero(bracket.any(axis=1))  # most pieces have their minimum at an end
+    if len(rows):
+        down, up, inside = left[rows].copy(), right[rows].copy(), bracket[rows]
+        for _ in range(iterations):
+            mid = 0.5 * (down + up)
+            rising = g(mid, rows) > 0
+            up = np.where(inside & rising, mid, up)
+            down = np.where(inside & ~rising, mid, down)
+        minima[rows] = np.where(inside, 0.5 * (down + up), lo[rows, None])
+    candidates = np.column_stack([ends, minima])
+    s = candidates[..., None]
+    points = rel[:, None, :] + vel[:, None, :] * s + acc[:, None, :] * s * s
+    dist = np.sqrt(np.einsum("ijk,ijk->ij", points, points))
+    k = np.argmin(dist, axis=1)
+    at = np.arange(len(lo))
+    return candidates[at, k], dist[at, k]

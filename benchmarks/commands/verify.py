@@ -1,4 +1,5 @@
-"""`stsf verify INSTANCE SOLUTION`: the continuous-time check of a solution."""
+"""`stsf verify INSTANCE SOLUTION`: the continuous-time check of a solution, and how close the
+robots came (the minimum separation, as a fraction of the safety distance)."""
 
 from __future__ import annotations
 
@@ -28,6 +29,7 @@ def cmd_verify(args: argparse.Namespace) -> int:
         )
     report = verify(instance, solution, tol=args.tol)
     print(report.summary())
+    print(f"  {report.separation_text()}")
     for err in report.errors[1:10]:
         print(f"  {err}")
     return EXIT_OK if report.valid else EXIT_INVALID

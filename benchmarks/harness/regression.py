@@ -269,11 +269,15 @@ def check(
 
 
 def installed_planners() -> list[str]:
-    """Every reference entry whose planner is installed: the planners, then their rule
-    variants."""
+    """Every reference entry whose planner is installed and collision-free (a reference of
+    an unsafe baseline would record invalid plans): the planners, then their rule variants."""
     from stsf.planners.registry import get_spec, planner_names
 
-    names = [name for name in planner_names() if get_spec(name).is_installed()]
+    names = [
+        name
+        for name in planner_names()
+        if get_spec(name).is_installed() and get_spec(name).load().collision_free
+    ]
     return names + [v for v in DEFAULT_VARIANTS if RULE_VARIANTS[v][0] in names]
 
 
