@@ -7,7 +7,16 @@ import math
 import sys
 from pathlib import Path
 
-from stsf.benchmarks.plots.animate import animate, frame_count, load_plan, name_mismatch_warning
+from stsf.benchmarks.errors import ParameterError
+from stsf.benchmarks.plots.animate import (
+    VIEWS,
+    animate,
+    formation_colors,
+    frame_count,
+    load_plan,
+    name_mismatch_warning,
+    resolve_view,
+)
 from stsf.planners.base import Solution
 from stsf.planners.instance import Instance
 
@@ -28,7 +37,18 @@ def add_command(sub) -> None:
         help="playback seconds for the whole plan (default 20)",
     )
     p.add_argument("--trail", action="store_true", help="draw the last second of each path")
-    p.add_argument("--dpi", type=int, default=80, help="resolution (default 80: 560 x 560 px)")
+    p.add_argument(
+        "--dpi",
+        type=int,
+        default=80,
+        help="resolution (default 80: 560 x 560 px in 2-D; 3-D projections 840 px wide)",
+    )
+    p.add_argument(
+        "--view",
+        choices=VIEWS,
+        help="3-D instances: front (x-z) and top (x-y) projections side by side (the default), "
+        "or a perspective from a fixed camera",
+    )
     p.set_defaults(func=run_animate)
 
 
@@ -48,6 +68,11 @@ def run_animate(args: argparse.Namespace) -> int:
     solution = Solution.load(args.solution)
     warning = name_mismatch_warning(instance, solution)
     load_plan(instance, solution)  # fail with a one-line error before the slow part
+    try:
+        resolve_view(instance, args.view)
+    except ParameterError as exc:
+        raise UsageError(f"animate: --view: {exc.detail}") from None
+    formation_colors(instance)  # malformed meta.colors: the InputError, before the slow part
     if warning:
         print(f"stsf: animate: warning: {warning}", file=sys.stderr)
     frames = frame_count(args.fps, args.duration)
@@ -61,6 +86,7 @@ def run_animate(args: argparse.Namespace) -> int:
         duration=args.duration,
         trail=args.trail,
         dpi=args.dpi,
+        view=args.view,
     )
     print(f"wrote {out}: {frames} frames at {args.fps:g} fps", file=sys.stderr)
     return 0

@@ -9,6 +9,16 @@ EllipseCollection (and recolours it), so a thousand robots stay cheap.
 Disc colours: moving, waiting (standing still before its goal), parked at its goal. Obstacles
 (map instances) are filled polygons, one compound path drawn once as static background; a map
 instance (`meta.y_axis == "down"`) is drawn as its map file, row 0 at the top.
+
+3-D instances (drone shows) have two views (`view=`):
+- `projections` (the default): the front view (x-z, seen from -y: a word in a vertical plane
+  reads as written) and the top view (x-y) side by side, equal scale, one EllipseCollection per
+  view drawn in depth order (nearer drones on top), the ground z = 0 as a line in the front view;
+- `perspective`: one mplot3d view from a fixed camera (front, a little above and to the side),
+  the ground grid at z = 0; one 3-D scatter whose projection is redone per frame.
+Drones are drawn in their formation colours (`meta["colors"]`, robot id -> [R, G, B] 0..255) on
+a night background when the instance has them, else in the state colours. A drone keeps its
+real size (radius in data units) unless that is below a few pixels of the view, then the floor.
 """
 
 from __future__ import annotations
@@ -20,6 +30,7 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
+from stsf.benchmarks.errors import ParameterError
 from stsf.planners.base import Solution
 from stsf.planners.geometry import point_at
 from stsf.planners.instance import InputError, Instance
@@ -117,14 +128,14 @@ class Motion:
     """Positions and states of all robots at the frame times."""
 
     times: np.ndarray  # (F,)
-    positions: np.ndarray  # (F, n, 2)
+    positions: np.ndarray  # (F, n, dim): dim 2, or 3 for an instance in space
     states: np.ndarray  # (F, n) MOVING / WAITING / PARKED
 
 
 def sample_motion(instance: Instance, trajectories: list[Trajectory], times: np.ndarray) -> Motion:
     times = np.asarray(times, dtype=float)
     n = instance.n
-    positions = np.empty((len(times), n, 2))
+    positions = np.empty((len(times), n, instance.dim))
     states = np.empty((len(times), n), dtype=np.int8)
     for r, (robot, traj) in enumerate(zip(instance.robots, trajectories, strict=True)):
         d = evaluate_distance(traj.knots, times)
@@ -320,6 +331,428 @@ class Scene:
         return self.dynamic()
 
 
+# ----------------------------------------------------------------------------- 3-D: drone shows
+
+VIEWS = ("projections", "perspective")
+NIGHT = "#0b0f17"  # background of views with formation colours: a show is seen at night
+# The fixed camera of the perspective: mostly from the front (-y, as the front projection), a
+# little above the ground and to the side, so that vertical formations read and depth shows.
+CAMERA = {"elev": 14.0, "azim": -72.0, "roll": 0.0}
+OUTLINED = 300  # drones drawn with an outline in the state colours, at most
+MIN_DRONE = 1 / 200  # smallest drawn drone diameter, as a fraction of the view's extent
+# (name, horizontal axis, vertical axis, depth axis, sign): a projection draws its drones in
+# the order of sign * depth, so that the nearer ones come last, on top.
+PROJECTIONS = (
+    ("front", 0, 2, 1, -1.0),  # seen from -y: larger y is farther
+    ("top", 0, 1, 2, 1.0),  # seen from above: higher is nearer
+)
+AXIS_NAMES = "xyz"
+
+
+def resolve_view(instance: Instance, view: str | None) -> str | None:
+    """The view a 3-D instance is drawn in (`projections` unless given); None in 2-D.
+
+    Raises `ParameterError` for an unknown view or a view asked of a 2-D instance."""
+    if view is not None and view not in VIEWS:
+        raise ParameterError(f"unknown view {view!r} (one of {', '.join(VIEWS)})", "view")
+    if instance.dim != 3:
+        if view is not None:
+            raise ParameterError(
+                f"views are for 3-D instances; {instance.name!r} is 2-D (drawn in its plane)",
+                "view",
+            )
+        return None
+    return view or VIEWS[0]
+
+
+def formation_colors(instance: Instance) -> np.ndarray | None:
+    """RGBA in 0..1 per robot (instance order) from `meta["colors"]`, None when absent or empty.
+
+    Robots without an entry are drawn grey. Raises `InputError` naming the field and the robot
+    when an entry is not three numbers 0..255."""
+    colors = instance.meta.get("colors") if isinstance(instance.meta, dict) else None
+    if colors is None or (isinstance(colors, dict) and not colors):
+        return None
+    where = f"instance {instance.name!r}: field 'meta.colors'"
+    if not isinstance(colors, dict):
+        raise InputError(f"{where} must map robot ids to [R, G, B] (0..255)")
+    out = np.tile([0.6, 0.6, 0.6, 1.0], (instance.n, 1))
+    for k, robot in enumerate(instance.robots):
+        rgb = colors.get(robot.id)
+        if rgb is None:
+            continue
+        try:
+            value = np.asarray(rgb, dtype=float)
+        except (TypeError, ValueError):
+            value = np.zeros(0)
+        if value.shape != (3,) or not np.all((value >= 0) & (value <= 255)):
+            raise InputError(f"{where}, robot {robot.id!r}: {rgb!r} is not [R, G, B] in 0..255")
+        out[k, :3] = value / 255.0
+    return out
+
+
+@dataclass
+class Palette:
+    """Colours of a 3-D scene: the drones' (formation or state), background and lines."""
+
+    formation: np.ndarray | None  # (n, 4) fixed colours, or None: state colours
+    background: str
+    lines: str
+    goals: str
+    ground: str
+    edge: str
+    edge_width: float
+
+    @classmethod
+    def of(cls, instance: Instance) -> Palette:
+        formation = formation_colors(instance)
+        if formation is not None:
+            # LEDs at night: no outline, which would darken a small drone.
+            return cls(formation, NIGHT, "#4a5468", "#7d8799", "#8c7a5b", "none", 0.0)
+        # Outlines separate overlapping drones of one state colour, but they double the cost of
+        # drawing a frame: only up to OUTLINED drones.
+        width = 0.3 if instance.n <= OUTLINED else 0.0
+        return cls(None, "white", "#b8b8b8", "#666666", "#8c7a5b", "black", width)
+
+    def drones(self, states: np.ndarray) -> np.ndarray:
+        return self.formation if self.formation is not None else STATE_COLORS[states]
+
+    def swatches(self) -> np.ndarray:
+        """Colours the GIF palette must hold beyond frame 0's: the state colours, or a few
+        formation colours (many are left to the first frame, where every drone is drawn)."""
+        if self.formation is None:
+            return STATE_COLORS
+        unique = np.unique(np.round(self.formation, 3), axis=0)
+        return unique if len(unique) <= 4 else np.zeros((0, 4))
+
+    def legend(self) -> list:
+        from matplotlib.lines import Line2D
+
+        goal = Line2D(
+            [],
+            [],
+            marker="o",
+            linestyle="",
+            markerfacecolor="none",
+            markeredgecolor=self.goals,
+            label="goal",
+        )
+        if self.formation is not None:
+            sample = self.formation[len(self.formation) // 2]
+            drone = Line2D(
+                [],
+                [],
+                marker="o",
+                linestyle="",
+                markerfacecolor=sample,
+                markeredgecolor="none",
+                label="drone (formation colour)",
+            )
+            return [drone, goal]
+        return [
+            Line2D(
+                [],
+                [],
+                marker="o",
+                linestyle="",
+                markerfacecolor=STATE_COLORS[k],
+                markeredgecolor=self.edge,
+                label=STATE_NAMES[k],
+            )
+            for k in (MOVING, WAITING, PARKED)
+        ] + [goal]
+
+
+def _clock_text(motion: Motion, k: int, r_a: float, digits: int) -> str:
+    counts = np.bincount(motion.states[k], minlength=3)
+    return (
+        f"t = {motion.times[k]:.{digits}f} s of {r_a:.1f} s   "
+        f"moving {counts[MOVING]}, waiting {counts[WAITING]}, parked {counts[PARKED]}"
+    )
+
+
+def _clock_digits(motion: Motion) -> int:
+    step = motion.times[1] - motion.times[0] if len(motion.times) > 1 else 1.0
+    return max(1, min(6, math.ceil(-math.log10(step)) + 1)) if step > 0 else 1
+
+
+def _bounds(instance: Instance) -> tuple[np.ndarray, np.ndarray, float]:
+    """Lower and upper corner of everything drawn (the ground z = 0 included) and the margin."""
+    pts = np.concatenate([r.path for r in instance.robots])
+    lo, hi = pts.min(axis=0), pts.max(axis=0)
+    lo[2], hi[2] = min(lo[2], 0.0), max(hi[2], 0.0)
+    radius = max(r.radius for r in instance.robots)
+    return lo, hi, radius + 0.03 * float(max(np.ptp(pts, axis=0).max(), 1.0))
+
+
+def projections_size(instance: Instance, size: float) -> tuple[float, float]:
+    """Figure (width, height) in inches for the two projections at width about 1.5 x `size`:
+    both panels share the x scale, so the height follows the taller of z and y spans."""
+    lo, hi, pad = _bounds(instance)
+    span = hi - lo + 2 * pad
+    aspect = max(span[2], span[1]) / span[0]
+    width = 1.5 * size
+    panel = (width - 0.9) / 2
+    return width, min(1.2 * size, max(0.45 * size, panel * aspect + 1.9))
+
+
+class ProjectionScene:
+    """Front (x-z) and top (x-y) projections side by side; `show(k)` moves to frame k.
+
+    Each view has one EllipseCollection of every drone (real size, or the floor), re-ordered
+    per frame by depth; `order[view][m]` is the robot drawn at offset m of that view."""
+
+    def __init__(
+        self, fig: Figure, instance: Instance, motion: Motion, title: str, trail_frames: int = 0
+    ) -> None:
+        from matplotlib.collections import EllipseCollection, LineCollection
+
+        self.motion, self.trail_frames = motion, trail_frames
+        self.palette = Palette.of(instance)
+        self.r_a = float(motion.times[-1])
+        self.clock_digits = _clock_digits(motion)
+        lo, hi, pad = _bounds(instance)
+        floor = MIN_DRONE * float(np.ptp(np.vstack([lo, hi]), axis=0).max())
+        self.widths = np.maximum(2 * np.array([r.radius for r in instance.robots]), floor)
+        self.uniform = bool(np.all(self.widths == self.widths[0]))
+        paths = [r.path for r in instance.robots]
+        goals = np.array([r.goal for r in instance.robots])
+        axes = fig.subplots(1, 2, sharex=True)
+        self.axes = dict(zip((p[0] for p in PROJECTIONS), axes, strict=True))
+        self.discs, self.trails, self.order = {}, {}, {}
+        for (name, h, v, _, _), ax in zip(PROJECTIONS, axes, strict=True):
+            ax.set_facecolor(self.palette.background)
+            ax.add_collection(
+                LineCollection(
+                    [p[:, [h, v]] for p in paths],
+                    colors=self.palette.lines,
+                    linewidths=0.4,
+                    alpha=0.6,
+                    zorder=1,
+                )
+            )
+            if name == "front":
+                ax.axhline(0.0, color=self.palette.ground, linewidth=1.2, zorder=1.5)
+            ax.add_collection(
+                EllipseCollection(
+                    self.widths,
+                    self.widths,
+                    np.zeros(instance.n),
+                    units="xy",
+                    offsets=goals[:, [h, v]],
+                    offset_transform=ax.transData,
+                    facecolors="none",
+                    edgecolors=self.palette.goals,
+                    linewidths=0.4,
+                    zorder=2,
+                )
+            )
+            if trail_frames:
+                self.trails[name] = LineCollection(
+                    [], colors="#1f77b4", linewidths=1.0, alpha=0.5, zorder=3
+                )
+                ax.add_collection(self.trails[name])
+            self.discs[name] = EllipseCollection(
+                self.widths,
+                self.widths,
+                np.zeros(instance.n),
+                units="xy",
+                offsets=motion.positions[0][:, [h, v]],
+                offset_transform=ax.transData,
+                edgecolors=self.palette.edge,
+                linewidths=self.palette.edge_width,
+                zorder=4,
+            )
+            ax.add_collection(self.discs[name])
+            ax.set_xlim(lo[h] - pad, hi[h] + pad)
+            ax.set_ylim(lo[v] - pad, hi[v] + pad)
+            ax.set_aspect("equal")
+            ax.set_xlabel(f"{AXIS_NAMES[h]} [m]")
+            ax.set_ylabel(f"{AXIS_NAMES[v]} [m]")
+        self.axes["front"].set_title("front (x-z, seen from -y)", fontsize=9, pad=16)
+        self.axes["top"].set_title("top (x-y, seen from above)", fontsize=9, pad=16)
+        self.clock = self.axes["front"].text(
+            0.0,
+            1.01,
+            "",
+            transform=self.axes["front"].transAxes,
+            va="bottom",
+            ha="left",
+            family="monospace",
+            fontsize=8,
+        )
+        fig.suptitle(title, fontsize=10)
+        fig.legend(
+            handles=self.palette.legend(),
+            loc="outside lower center",
+            ncol=4,
+            fontsize=8,
+            frameon=False,
+        )
+
+    def dynamic(self) -> list:
+        """The artists that change from frame to frame."""
+        return [*self.trails.values(), *self.discs.values(), self.clock]
+
+    def show(self, k: int) -> list:
+        m = self.motion
+        pos = m.positions[k]
+        colours = self.palette.drones(m.states[k])
+        for name, h, v, depth, sign in PROJECTIONS:
+            order = np.argsort(sign * pos[:, depth], kind="stable")
+            self.order[name] = order
+            discs = self.discs[name]
+            discs.set_offsets(pos[order][:, [h, v]])
+            discs.set_facecolor(colours[order])
+            if not self.uniform:
+                discs.set_widths(self.widths[order])
+                discs.set_heights(self.widths[order])
+            if name in self.trails:
+                lo = max(0, k - self.trail_frames)
+                self.trails[name].set_segments(
+                    list(np.swapaxes(m.positions[lo : k + 1][:, :, [h, v]], 0, 1))
+                )
+        self.clock.set_text(_clock_text(m, k, self.r_a, self.clock_digits))
+        return self.dynamic()
+
+
+class PerspectiveScene:
+    """One mplot3d view from the fixed camera `CAMERA`; `show(k)` moves to frame k.
+
+    One 3-D scatter of every drone: mplot3d sorts it by depth when it projects; the projection
+    is redone here per frame because blitting draws the scatter without the axes."""
+
+    def __init__(
+        self, fig: Figure, instance: Instance, motion: Motion, title: str, trail_frames: int = 0
+    ) -> None:
+        from mpl_toolkits.mplot3d.art3d import Line3DCollection
+
+        self.motion, self.trail_frames = motion, trail_frames
+        self.palette = Palette.of(instance)
+        self.r_a = float(motion.times[-1])
+        self.clock_digits = _clock_digits(motion)
+        lo, hi, pad = _bounds(instance)
+        lo, hi = lo - pad, hi + pad
+        lo[2] = 0.0 if lo[2] + pad >= 0.0 else lo[2]  # the ground is the floor of the box
+        # Our zorders, not mplot3d's per-collection depth: drones over their paths and goals.
+        ax = fig.add_subplot(projection="3d", computed_zorder=False)
+        self.ax = ax
+        ax.view_init(**CAMERA)
+        ax.set_proj_type("persp", focal_length=0.4)
+        ax.set_xlim(lo[0], hi[0])
+        ax.set_ylim(lo[1], hi[1])
+        ax.set_zlim(lo[2], hi[2])
+        ax.set_box_aspect(hi - lo)  # equal scale on the three axes
+        for axis in (ax.xaxis, ax.yaxis, ax.zaxis):
+            axis.set_pane_color(self.palette.background)
+        ax.set_facecolor(self.palette.background if self.palette.formation is not None else "white")
+        ax.grid(False)  # the ground grid below is the reference; axis grids clutter a show
+        ax.tick_params(labelsize=7, pad=0)
+        ax.set_xlabel("x [m]", fontsize=8, labelpad=-2)
+        ax.set_ylabel("y [m]", fontsize=8, labelpad=-2)
+        ax.set_zlabel("z [m]", fontsize=8, labelpad=-2)
+        # The ground grid z = 0: static lines, drawn once.
+        xs, ys = np.linspace(lo[0], hi[0], 11), np.linspace(lo[1], hi[1], 11)
+        grid = [[(x, ys[0], 0.0), (x, ys[-1], 0.0)] for x in xs]
+        grid += [[(xs[0], y, 0.0), (xs[-1], y, 0.0)] for y in ys]
+        ax.add_collection3d(
+            Line3DCollection(
+                grid, colors=self.palette.ground, linewidths=0.5, alpha=0.7, zorder=0.5
+            ),
+            autolim=False,  # the limits are set above, from the instance
+        )
+        paths = [r.path for r in instance.robots]
+        ax.add_collection3d(
+            Line3DCollection(paths, colors=self.palette.lines, linewidths=0.4, alpha=0.5, zorder=1),
+            autolim=False,
+        )
+        # Marker size in points: the drone's diameter at the view's scale (the box fills about
+        # 70 % of the axes width), at least the floor.
+        extent = float(np.ptp(np.vstack([lo, hi]), axis=0).max())
+        box_points = 0.7 * fig.get_figwidth() * 72.0
+        diameter = np.maximum(2 * np.array([r.radius for r in instance.robots]), MIN_DRONE * extent)
+        self.sizes = (diameter * box_points / extent) ** 2
+        goals = np.array([r.goal for r in instance.robots])
+        ax.scatter(
+            goals[:, 0],
+            goals[:, 1],
+            goals[:, 2],
+            s=self.sizes,
+            facecolors="none",
+            edgecolors=self.palette.goals,
+            linewidths=0.4,
+            depthshade=False,
+            zorder=2,
+        )
+        self.trail = None
+        if trail_frames:
+            self.trail = Line3DCollection([], colors="#1f77b4", linewidths=1.0, alpha=0.5, zorder=3)
+            ax.add_collection3d(self.trail, autolim=False)
+        start = motion.positions[0]
+        self.drones = ax.scatter(
+            start[:, 0],
+            start[:, 1],
+            start[:, 2],
+            s=self.sizes,
+            c=self.palette.drones(motion.states[0]),
+            edgecolors=self.palette.edge,
+            linewidths=self.palette.edge_width,
+            depthshade=False,
+            zorder=4,
+        )
+        self.clock = ax.text2D(
+            0.0, 1.0, "", transform=ax.transAxes, family="monospace", fontsize=8, va="bottom"
+        )
+        fig.suptitle(title, fontsize=10)
+        fig.legend(
+            handles=self.palette.legend(),
+            loc="outside lower center",
+            ncol=4,
+            fontsize=8,
+            frameon=False,
+        )
+
+    def dynamic(self) -> list:
+        return [a for a in (self.trail, self.drones, self.clock) if a is not None]
+
+    def show(self, k: int) -> list:
+        m = self.motion
+        pos = m.positions[k]
+        self.drones._offsets3d = (pos[:, 0], pos[:, 1], pos[:, 2])
+        if self.palette.formation is None:
+            self.drones.set_facecolor(STATE_COLORS[m.states[k]])
+        if self.trail is not None:
+            lo = max(0, k - self.trail_frames)
+            self.trail.set_segments(list(np.swapaxes(m.positions[lo : k + 1], 0, 1)))
+        if getattr(self.ax, "M", None) is not None:
+            # After the first full draw the camera is fixed: project here, since a blitted
+            # frame draws the scatter alone (Axes3D.draw, which projects, does not run).
+            self.drones.do_3d_projection()
+            if self.trail is not None:
+                self.trail.do_3d_projection()
+        self.clock.set_text(_clock_text(m, k, self.r_a, self.clock_digits))
+        return self.dynamic()
+
+
+def drone_scene(
+    fig: Figure,
+    instance: Instance,
+    motion: Motion,
+    title: str,
+    view: str,
+    trail_frames: int = 0,
+) -> ProjectionScene | PerspectiveScene:
+    """The scene of a 3-D instance in `view` (see `resolve_view`) on an empty figure."""
+    scene = ProjectionScene if view == "projections" else PerspectiveScene
+    return scene(fig, instance, motion, title, trail_frames)
+
+
+def drone_figure_size(instance: Instance, view: str, size: float) -> tuple[float, float]:
+    if view == "projections":
+        return projections_size(instance, size)
+    return size, 0.85 * size
+
+
 def frame_count(fps: float, duration: float) -> int:
     """Frames of an animation of `duration` playback seconds: one per 1/fps s, at least 2."""
     return max(2, round(fps * duration))
@@ -330,24 +763,45 @@ def _title(instance: Instance, solution: Solution, r_a: float) -> str:
     return f"{instance.name}: {instance.n} robots{planner}, R_A = {r_a:.1f} s"
 
 
-def _figure(size: float) -> Figure:
+def _figure(size: float, height: float | None = None) -> Figure:
     from matplotlib.backends.backend_agg import FigureCanvasAgg
     from matplotlib.figure import Figure
 
-    fig = Figure(figsize=(size, size), layout="constrained")
+    fig = Figure(figsize=(size, size if height is None else height), layout="constrained")
     FigureCanvasAgg(fig)
     return fig
 
 
 def snapshot(
-    instance: Instance, solution: Solution, t: float, ax: Axes | None = None, size: float = 7.0
+    instance: Instance,
+    solution: Solution,
+    t: float,
+    ax: Axes | None = None,
+    size: float = 7.0,
+    view: str | None = None,
 ) -> Figure:
-    """One still frame of the animation at plan time `t` (clipped to [0, R_A])."""
+    """One still frame of the animation at plan time `t` (clipped to [0, R_A]).
+
+    A 3-D instance is drawn in `view` (`projections` unless given, see `resolve_view`) on a
+    figure of its own: its views need their own axes, so `ax` must be left out."""
     trajectories = load_plan(instance, solution)
     instance = followed_instance(instance, trajectories)  # re-routed robots on their paths
+    view = resolve_view(instance, view)
     r_a = max(tr.arrival for tr in trajectories)
     times = np.array([0.0, min(max(t, 0.0), r_a)])
     motion = sample_motion(instance, trajectories, times)
+    if view is not None:
+        if ax is not None:
+            raise ParameterError(
+                "a 3-D instance is drawn on a figure of its own (its views need their own "
+                "axes): leave ax out",
+                "ax",
+            )
+        fig = _figure(*drone_figure_size(instance, view, size))
+        scene3d = drone_scene(fig, instance, motion, _title(instance, solution, r_a), view)
+        scene3d.r_a = r_a
+        scene3d.show(1)
+        return fig
     if ax is None:
         fig = _figure(size)
         ax = fig.subplots()
@@ -368,10 +822,12 @@ def animate(
     trail: bool = False,
     dpi: int = 80,
     size: float = 7.0,
+    view: str | None = None,
 ) -> int:
     """Write a GIF of the solution to `out`; return the number of frames.
 
     Frame k shows plan time t_k = R_A * k / (frames - 1), so the plan plays in `duration` s.
+    A 3-D instance is drawn in `view` (`projections` unless given, see `resolve_view`).
     """
     from matplotlib.animation import FuncAnimation
     from matplotlib.figure import Figure
@@ -380,16 +836,24 @@ def animate(
 
     trajectories = load_plan(instance, solution)
     instance = followed_instance(instance, trajectories)  # re-routed robots on their paths
+    view = resolve_view(instance, view)
     r_a = max(tr.arrival for tr in trajectories)
     frames = frame_count(fps, duration)
     motion = sample_motion(instance, trajectories, np.linspace(0.0, r_a, frames))
-    fig = Figure(figsize=(size, _height(instance, size)), dpi=dpi, layout="constrained")
-    StillCanvas(fig)
-    ax = fig.subplots()
     trail_frames = max(1, round(TRAIL_SECONDS * fps)) if trail else 0
     speedup = r_a / duration if duration > 0 else 1.0
     title = _title(instance, solution, r_a) + f" (playback x{_speedup(speedup)})"
-    scene = Scene(ax, instance, motion, title, trail_frames)
+    scene: Scene | ProjectionScene | PerspectiveScene
+    if view is None:
+        fig = Figure(figsize=(size, _height(instance, size)), dpi=dpi, layout="constrained")
+        StillCanvas(fig)
+        scene = Scene(fig.subplots(), instance, motion, title, trail_frames)
+        swatches, backdrop = STATE_COLORS, "white"
+    else:
+        fig = Figure(figsize=drone_figure_size(instance, view, size), dpi=dpi, layout="constrained")
+        StillCanvas(fig)
+        scene = drone_scene(fig, instance, motion, title, view, trail_frames)
+        swatches, backdrop = scene.palette.swatches(), scene.palette.background
     # Render everything that never changes once (layout included, then frozen); every frame
     # only redraws the moving artists over that background.
     scene.show(0)
@@ -398,7 +862,9 @@ def animate(
         artist.set_animated(True)
     fig.canvas.draw()
     fig.set_layout_engine("none")
-    writer = BlittingPillowWriter(fps, fig.canvas.copy_from_bbox(fig.bbox), moving, STATE_COLORS)
+    writer = BlittingPillowWriter(
+        fps, fig.canvas.copy_from_bbox(fig.bbox), moving, swatches, backdrop
+    )
     anim = FuncAnimation(fig, scene.show, frames=frames, blit=False, repeat=False)
     anim.save(str(out), writer=writer, dpi=dpi)
     return frames

@@ -46,6 +46,7 @@ PLANNER_COLORS = {
     "milp": "#9467bd",
     "cpsat": "#ff7f0e",
     "sequential": "#7f7f7f",
+    "synchronized": "#a65628",
 }
 _EXTRA_COLORS = ("#8c564b", "#e377c2", "#bcbd22", "#393b79", "#637939", "#843c39")
 PLANNER_ORDER = ("sequential", "stsf-1", "stsf-k", "stsf-n", "stsf-lns", "milp", "cpsat")
@@ -158,16 +159,34 @@ def median(values: Iterable[float | None]) -> float | None:
     return statistics.median(finite) if finite else None
 
 
+# Families whose instances of one size differ by more than their seed: each transition of a
+# drone show (grid -> sphere, sphere -> text, ...) is a series of its own, not one cell.
+SERIES_FAMILIES = frozenset({"show"})
+
+
 def family_label(row: Row) -> str:
     """The family of a row as tables and figures group it: map instances per map and path
-    mode, e.g. "movingai: warehouse-10-20-10-2-1 (congestion)"."""
+    mode, e.g. "movingai: warehouse-10-20-10-2-1 (congestion)"; a show per transition, its
+    instance name without size and seed (`show-grid-sphere` from `show-grid-sphere-n100-s1`,
+    `show-grid-sphere+from=grid+to=sphere` from a sweep's
+    `show-grid-sphere-n100-s1+from=grid+to=sphere`)."""
     family = row.get("family") or ""
     map_name = row.get("map")
     if not map_name:
-        return family
+        return _series_label(row, family)
     label = f"{family or 'map'}: {Path(str(map_name)).stem}"
     paths = row.get("paths")
     return label + (f" ({paths})" if paths else "")
+
+
+def _series_label(row: Row, family: str) -> str:
+    if family not in SERIES_FAMILIES:
+        return family
+    name, n, seed = str(row.get("instance") or ""), row.get("n_robots"), row.get("seed")
+    if n is None:
+        return family
+    size = rf"-n{n}" + (rf"(-s{seed})?" if seed is not None else "")
+    return re.sub(size + r"(?=$|\+)", "", name, count=1) or family
 
 
 def group_rows(rows: Sequence[Row]) -> list[Group]:
@@ -573,8 +592,11 @@ def _ratio_ticks(tau_max: float) -> list[float]:
 
 def summary_table(rows: Sequence[Row]) -> str:
     """Markdown: per (family, robots, planner) runs, success rate and medians over valid runs;
-    then, per size, the planner with the best median R_T."""
+    then, per size, the planner with the best median R_T. When the rows have a minimum
+    separation (`min_separation`), its median and minimum per cell over every verified plan,
+    valid or not (how close an unsafe planner's robots came is the point of the column)."""
     groups = group_rows(rows)
+    separation = any(r.get("min_separation") is not None for g in groups for r in g.rows)
     header = [
         "family",
         "robots",
@@ -586,10 +608,12 @@ def summary_table(rows: Sequence[Row]) -> str:
         "R_T [s]",
         "R_A / static bound",
         "gap",
+        *(["min sep (median)", "min sep (min)"] if separation else []),
         "failures",
     ]
-    body = [
-        [
+    body = []
+    for g in groups:
+        line = [
             g.family,
             g.n_robots,
             g.label,
@@ -600,13 +624,24 @@ def summary_table(rows: Sequence[Row]) -> str:
             _num(g.median("response_time"), 1),
             _num(g.median_ratio_to_static(), 3),
             _num(g.median("gap"), 3),
-            g.failures(),
         ]
-        for g in groups
-    ]
-    out = [
+        if separation:
+            seps = [r["min_separation"] for r in g.rows if r.get("min_separation") is not None]
+            line += [_num(median(seps), 3), _num(min(seps) if seps else None, 3)]
+        body.append([*line, g.failures()])
+    notes = [
         "Medians over the valid runs of each cell (DESIGN §10: a run counts as a number only if "
         "its plan passed verification); success = valid plans / runs.",
+    ]
+    if separation:
+        notes.append(
+            "min sep: the smallest distance two robots reached over the safety distance "
+            "r_i + r_j (below 1: a collision), median and minimum over every verified plan of "
+            "the cell, invalid ones included; empty where no two paths come within the safety "
+            "distance."
+        )
+    out = [
+        " ".join(notes),
         "",
         format_table(header, body, markdown=True),
         "",
