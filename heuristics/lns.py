@@ -172,6 +172,9 @@ class LNSPlanner(Planner):
     # ------------------------------------------------------------------ driver
 
     def solve(self, problem: Problem, clock: Clock) -> PlanResult:
+        synchronized = _synchronized_if_safe(problem)
+        if synchronized is not None:
+            return synchronized
         return self._solve(problem, clock, routed_anew=False)
 
     def _solve(self, problem: Problem, clock: Clock, routed_anew: bool) -> PlanResult:
@@ -560,6 +563,24 @@ def _hint_plan(model: DisjunctiveModel, hint, stats: dict[str, Any]) -> Plan | N
     plan = _plan_of(model, schedule)
     if plan is not None:
         stats["hint"]["R_A"] = plan.actuation_time
+    return plan
+
+
+def _synchronized_if_safe(problem: Problem) -> PlanResult | None:
+    """The synchronized plan (everyone departs at 0 and arrives at the static bound, no waits)
+    when it keeps every pair apart, else None. Then R_A is the static bound: optimal on the
+    instance's paths, what no box schedule can beat. Formations that expand or lift often
+    pass (a ground grid to a sphere); crossings never do, and the exact separation check
+    (the verifier's) costs a fraction of the conflict model's build."""
+    from stsf.planners.verify import min_separation
+
+    from .synchronized import synchronized_plan
+
+    plan = synchronized_plan(problem.instance)
+    if min_separation(problem.instance, plan.trajectories) < 1.0:
+        return None
+    plan.status, plan.termination = Status.OPTIMAL, Termination.OPTIMAL
+    plan.stats.update(start="synchronized", halt=Halt.BOUND_MET)
     return plan
 
 

@@ -144,6 +144,22 @@ def verify(
     return report
 
 
+def min_separation(
+    instance: Instance, trajectories: Sequence[Trajectory], tol: float = DEFAULT_TOL
+) -> float:
+    """The exact smallest distance / (r_i + r_j) that a motion reaches over the pairs whose
+    paths come within their safety distance (inf when none does), without the rest of
+    `verify`: at least 1 means no two robots touch. Trajectories in robot order, along the
+    instance's paths, with well-formed knots (what `verify` checks first)."""
+    a, b = _candidate_pairs(instance, tol)
+    if len(a) == 0:
+        return np.inf
+    motion = _Motion(instance, list(trajectories))
+    radii = np.array([r.radius for r in instance.robots])
+    value, _, _ = _closest_approach(_robot_events(instance, motion), motion, a, b, radii)
+    return float(value)
+
+
 def _match_ids(instance: Instance, trajectories, errors) -> list[Trajectory] | None:
     by_id: dict[str, Trajectory] = {}
     for t in trajectories:

@@ -171,3 +171,17 @@ def test_exact_planners_under_the_rt_rule(backend):
         assert result.stats["halt"]
     with pytest.raises(ValueError, match="stop"):
         make_planner(backend, stop="lemma1")
+
+
+def test_lns_takes_the_synchronized_plan_only_when_it_is_safe():
+    from stsf.planners.verify import min_separation
+
+    lift = generate("show", 60, 1, **{"from": "grid", "to": "sphere"})  # expands and lifts
+    result = make_planner("stsf-lns").plan(lift)
+    assert result.stats["start"] == "synchronized" and result.status is Status.OPTIMAL
+    assert valid(lift, result) == pytest.approx(lift.static_bound(), rel=1e-12)
+    assert min_separation(lift, result.trajectories) >= 1.0
+    cross = generate("crossing", 12, 1)  # everyone meets in the middle: synchronized collides
+    other = make_planner("stsf-lns").plan(cross)
+    assert other.stats["start"] != "synchronized"
+    assert valid(cross, other) > cross.static_bound()
