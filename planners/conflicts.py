@@ -24,7 +24,7 @@ from dataclasses import dataclass, field
 import numpy as np
 import shapely
 
-from .geometry import norm, segment_pairs_within, stadium_interval
+from .geometry import lazy_njit, norm, segment_pairs_within, stadium_interval
 from .instance import Instance
 
 DEFAULT_SLICE_FACTOR = 1.0
@@ -65,7 +65,12 @@ class ConflictModel:
         """Distinct robot pairs (i, j) that share at least one box."""
         if self.n_boxes == 0:
             return np.zeros((0, 2), dtype=np.int64)
-        return np.unique(self.robot, axis=0)
+        # One int64 key per pair, sorted and deduplicated: the rows np.unique(axis=0) gave,
+        # in its order. (np.unique itself hashes integers in numpy 2.4: 80x slower than a sort
+        # at 850k keys, measured.)
+        key = np.sort(self.robot[:, 0].astype(np.int64) * self.n_robots + self.robot[:, 1])
+        key = key[np.concatenate([[True], key[1:] != key[:-1]])]
+        return np.column_stack([key // self.n_robots, key % self.n_robots])
 
 
 def build_conflict_model(
@@ -128,7 +133,7 @@ class _Segments:
 def _candidate_segment_pairs(seg: _Segments, instance: Instance) -> tuple[np.ndarray, np.ndarray]:
     """Segment pairs of different robots whose distance may be below r_i + r_j, robot of the
     first < robot of the second. 2-D: an STRtree query on the segments (its pair order fixes
-    the box order of the 2-D references); 3-D: `segment_pairs_within` (x-y STRtree, exact
+    the box order of the 2-D references); 3-D: `segment_pairs_within` (a 3-D grid, exact
     3-D segment distance), sorted by segment index."""
     if instance.dim != 2:
         return segment_pairs_within(seg.p0, seg.p1, seg.radius, owner=seg.robot)
@@ -232,7 +237,10 @@ def _assemble(instance, seg: _Segments, bx: _Boxes, slice_factor, eps) -> Confli
     n = instance.n
     checkpoints, k_lo, k_hi = _checkpoints(n, robot, lo, hi, seg.path_length)
     boxes_of = _robot_box_index(n, robot)
-    _, conflict = np.unique(bx.conflict, return_inverse=True)
+    # dense ids of the pieces left (bx.conflict is non-decreasing: np.unique's inverse)
+    new_piece = np.ones(len(bx.conflict), dtype=bool)
+    new_piece[1:] = bx.conflict[1:] != bx.conflict[:-1]
+    conflict = np.cumsum(new_piece) - 1
     return ConflictModel(
         n_robots=n,
         robot=robot,
@@ -254,22 +262,51 @@ def _checkpoints(n, robot, lo, hi, path_len):
     """Per robot: the sorted distinct box ends plus 0 and D; box ends as checkpoint indices."""
     nb = len(robot)
     all_robot = np.concatenate([robot[:, 0], robot[:, 1], robot[:, 0], robot[:, 1]])
-    all_robot = np.concatenate([all_robot, np.arange(n), np.arange(n)])
+    all_robot = np.concatenate([all_robot, np.arange(n), np.arange(n)]).astype(np.int64)
     values = np.concatenate([lo[:, 0], lo[:, 1], hi[:, 0], hi[:, 1], np.zeros(n), path_len])
-    order = np.lexsort((values, all_robot))
-    r_sorted, v_sorted = all_robot[order], values[order]
-    new = np.ones(len(order), dtype=bool)
-    new[1:] = (r_sorted[1:] != r_sorted[:-1]) | (v_sorted[1:] != v_sorted[:-1])
-    uid = np.cumsum(new) - 1
-    inverse = np.empty(len(order), dtype=np.int64)
-    inverse[order] = uid
-    uniq_robot, uniq_value = r_sorted[new], v_sorted[new]
-    start_of = np.searchsorted(uniq_robot, np.arange(n + 1))
-    local = inverse - start_of[all_robot]
+    uniq_value, start_of, local = _distinct_per_robot(n, all_robot, values.astype(np.float64))
     checkpoints = tuple(uniq_value[start_of[r] : start_of[r + 1]] for r in range(n))
     k_lo = np.stack([local[:nb], local[nb : 2 * nb]], 1)
     k_hi = np.stack([local[2 * nb : 3 * nb], local[3 * nb : 4 * nb]], 1)
     return checkpoints, k_lo, k_hi
+
+
+@lazy_njit("Tuple((float64[::1], int64[::1], int64[::1]))(int64, int64[::1], float64[::1])")
+def _distinct_per_robot(n, owner, values):  # pragma: no cover - compiled
+    """The distinct values of each robot in ascending order (flat, robot r's from
+    start_of[r]), and each value's index among its robot's. Equal values keep the first in
+    input order (a stable sort, as np.lexsort((values, owner)) was: -0.0 and 0.0 tie), so
+    the result is the lexsort one; a counting sort by robot and a sort per robot are faster.
+    """
+    total = len(values)
+    count = np.zeros(n + 1, dtype=np.int64)
+    for e in range(total):
+        count[owner[e] + 1] += 1
+    for r in range(n):
+        count[r + 1] += count[r]
+    fill = count[:-1].copy()
+    grouped = np.empty(total, dtype=np.int64)
+    for e in range(total):
+        grouped[fill[owner[e]]] = e
+        fill[owner[e]] += 1
+    uniq = np.empty(total)
+    start_of = np.zeros(n + 1, dtype=np.int64)
+    local = np.empty(total, dtype=np.int64)
+    m = 0
+    for r in range(n):
+        start_of[r] = m
+        members = grouped[count[r] : count[r + 1]]
+        order = np.argsort(values[members], kind="mergesort")
+        k = -1
+        for i in range(len(order)):
+            e = members[order[i]]
+            if k < 0 or values[e] != uniq[m - 1]:
+                uniq[m] = values[e]
+                m += 1
+                k += 1
+            local[e] = k
+    start_of[n] = m
+    return uniq[:m].copy(), start_of, local
 
 
 def _robot_box_index(n, robot):

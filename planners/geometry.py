@@ -18,6 +18,43 @@ import numpy as np
 _PARALLEL = 1e-15
 
 
+class _LazyKernel:
+    """A numba kernel compiled (or read from numba's disk cache) on its first call, so that
+    importing the hub does not import numba; `py_func` is the plain-Python function."""
+
+    def __init__(self, py_func: Callable, signature: str) -> None:
+        self.py_func = py_func
+        self.signature = signature
+        self._compiled: Callable | None = None
+        self.__doc__ = py_func.__doc__
+        _KERNELS.append(self)
+
+    def load(self) -> Callable:
+        if self._compiled is None:
+            from numba import njit
+
+            self._compiled = njit(self.signature, cache=True)(self.py_func)
+        return self._compiled
+
+    def __call__(self, *args):
+        return (self._compiled or self.load())(*args)
+
+
+_KERNELS: list[_LazyKernel] = []
+
+
+def lazy_njit(signature: str) -> Callable[[Callable], _LazyKernel]:
+    """Decorator of the hub's compiled kernels (numba signature string, cached on disk)."""
+    return lambda py_func: _LazyKernel(py_func, signature)
+
+
+def load_kernels() -> None:
+    """Compile (or read from the cache) every kernel of the hub's imported modules now:
+    planners that import numba anyway call it at import, so R_C does not pay for it."""
+    for kernel in _KERNELS:
+        kernel.load()
+
+
 def norm(v: np.ndarray) -> np.ndarray:
     """Euclidean length along the last axis (np.hypot in 2-D, for bit-identical 2-D results)."""
     v = np.asarray(v, dtype=float)
@@ -215,34 +252,171 @@ def segment_pairs_within(
     whose distance is at most reach[a] + reach[b], sorted by (a, b) with a < b.
 
     With `owner`, only pairs of segments of different owners, oriented owner[a] < owner[b] and
-    sorted by (a, b). The broad phase is shapely's STRtree over the x-y projections (`dwithin`
-    reach[a] + max reach: projecting never increases a distance, so this is a superset in 3-D
-    too; measured fastest on show-like 3-D transitions, see tests/test_3d.py); the pairs are
-    then filtered by the exact `segment_distance`, with a relative slack of 1e-9 so that rounding
-    never drops a pair that touches.
-    """
-    import shapely
+    sorted by (a, b). The broad phase is a uniform 3-D grid over short pieces of the segments
+    (`_grid_candidates`, compiled); the candidates are then filtered by the exact
+    `segment_distance`, with a relative slack of 1e-9 so that rounding never drops a pair that
+    touches. The result depends only on that exact test, not on the broad phase.
 
+    Why a 3-D grid: an x-y index (shapely's STRtree) sees a formation in a vertical plane as a
+    line and a take-off grid rising to a sphere as one crowded disc; on grid -> sphere at 5,000
+    drones it returned 8x the close pairs and took 4-6 s, this grid 0.13 s of CPU (issue 16).
+    """
     p0 = np.asarray(p0, dtype=float)
     p1 = np.asarray(p1, dtype=float)
     reach = np.broadcast_to(np.asarray(reach, dtype=float), (len(p0),))
     empty = np.zeros(0, dtype=np.int64)
     if len(p0) < 2:
         return empty, empty
-    geoms = np.empty(len(p0), dtype=object)
-    point = np.all(p0[:, :2] == p1[:, :2], axis=1)  # a degenerate planar line has no envelope
-    geoms[point] = shapely.points(p0[point, :2])
-    geoms[~point] = shapely.linestrings(np.stack([p0[~point, :2], p1[~point, :2]], axis=1))
+    owner = np.arange(len(p0)) if owner is None else np.asarray(owner)
     slack = 1e-9 * (1.0 + float(np.abs(p0).max()) + float(np.abs(p1).max()))
-    tree = shapely.STRtree(geoms)
-    a, b = tree.query(geoms, predicate="dwithin", distance=reach + reach.max() + 2 * slack)
-    if owner is None:
-        keep = a < b
-    else:
-        owner = np.asarray(owner)
-        keep = owner[a] < owner[b]
-    a, b = a[keep], b[keep]
+    a, b = _grid_candidates(p0, p1, reach + 2 * slack, owner)
     close = segment_distance(p0[a], p1[a], p0[b], p1[b]) <= reach[a] + reach[b] + slack
     a, b = a[close], b[close]
     order = np.lexsort((b, a))
-    return a[order].astype(np.int64), b[order].astype(np.int64)
+    return a[order], b[order]
+
+
+# Pieces of about this many reaches long are binned into the grid: shorter pieces fit their
+# boxes more tightly around a slanted segment, longer ones make fewer entries (measured on
+# grid -> sphere at 5,000 and grid -> text at 1,000 drones: 8 reaches was fastest of 4-16).
+_PIECE_REACHES = 8.0
+# Cell side in widest boxes: smaller cells scan less volume around a box but more cells.
+_CELL_BOXES = 1.0
+# At most this many pieces per segment on average (very long paths with small radii).
+_PIECES_PER_SEGMENT = 64
+
+
+def _grid_candidates(
+    p0: np.ndarray, p1: np.ndarray, reach: np.ndarray, owner: np.ndarray
+) -> tuple[np.ndarray, np.ndarray]:
+    """Segment pairs (a, b), owner[a] < owner[b], each once, whose pieces' boxes, grown by
+    their reach, overlap: a superset of the pairs within reach[a] + reach[b].
+
+    Each segment is cut into pieces of length <= h; a piece's axis-aligned box grown by its
+    segment's reach is binned by its lower corner into cubic cells (a hash of the cell), and
+    each piece scans the cells that can hold the lower corner of a box overlapping its own
+    (at most `widest` below it, the largest box side). Exact: any two boxes that overlap are
+    compared."""
+    if p0.shape[1] < 3:  # the plane is the z = 0 slice of space
+        pad = np.zeros((len(p0), 3 - p0.shape[1]))
+        p0, p1 = np.hstack([p0, pad]), np.hstack([p1, pad])
+    delta = p1 - p0
+    length = np.sqrt(np.einsum("ij,ij->i", delta, delta))
+    h = max(
+        _PIECE_REACHES * float(reach.max()), float(length.sum()) / (_PIECES_PER_SEGMENT * len(p0))
+    )
+    count = (
+        np.maximum(1, np.ceil(length / h)).astype(np.int64) if h > 0 else np.ones(len(p0), np.int64)
+    )
+    first = np.concatenate([[0], np.cumsum(count)])
+    seg = np.repeat(np.arange(len(p0)), count)
+    k = np.arange(len(seg)) - first[seg]
+    q0 = p0[seg] + (k / count[seg])[:, None] * delta[seg]
+    q1 = np.where(
+        (k + 1 == count[seg])[:, None],
+        p1[seg],
+        p0[seg] + ((k + 1) / count[seg])[:, None] * delta[seg],
+    )
+    grow = reach[seg][:, None]
+    lo = np.minimum(q0, q1) - grow
+    hi = np.maximum(q0, q1) + grow
+    # A box overlapping box p has its lower corner within `widest` below p's: the cells of
+    # that range are scanned (rounding is monotone, so the computed range holds them).
+    widest = float((hi - lo).max()) * (1.0 + 1e-12)
+    cell = max(_CELL_BOXES * widest, 1e-300)
+    origin = lo.min(axis=0)
+    own = np.ascontiguousarray(owner, dtype=np.int64)
+    return _grid_pairs(lo, hi, seg, first, own, widest, cell, origin)
+
+
+@lazy_njit(
+    "Tuple((int64[::1], int64[::1]))(float64[:, ::1], float64[:, ::1], int64[::1], "
+    "int64[::1], int64[::1], float64, float64, float64[::1])"
+)
+def _grid_pairs(lo, hi, seg, first, owner, widest, cell, origin):  # pragma: no cover - compiled
+    """Plain-Python body of the kernel (numba compiles it; see `_grid_candidates`).
+
+    The pieces are laid out bucket by bucket (a hash of the cell), by owner inside a bucket,
+    so the scan of a neighbouring cell reads memory in order and stops at the first piece
+    whose owner is not above the querying segment's."""
+    n_pieces = lo.shape[0]
+    n_seg = len(first) - 1
+    size = 1
+    while size < 2 * n_pieces:
+        size *= 2
+    mask = size - 1
+    ci = np.empty((n_pieces, 3), dtype=np.int64)
+    bucket = np.empty(n_pieces, dtype=np.int64)
+    for p in range(n_pieces):
+        for d in range(3):
+            ci[p, d] = np.int64(np.floor((lo[p, d] - origin[d]) / cell))
+        bucket[p] = ((ci[p, 0] * 73856093) ^ (ci[p, 1] * 19349663) ^ (ci[p, 2] * 83492791)) & mask
+    piece_owner = np.empty(n_pieces, dtype=np.int64)
+    for p in range(n_pieces):
+        piece_owner[p] = owner[seg[p]]
+    by_owner = np.argsort(piece_owner, kind="mergesort")
+    start = np.zeros(size + 1, dtype=np.int64)
+    for p in range(n_pieces):
+        start[bucket[p] + 1] += 1
+    for c in range(size):
+        start[c + 1] += start[c]
+    fill = start[:-1].copy()
+    b_lo = np.empty((n_pieces, 3))
+    b_hi = np.empty((n_pieces, 3))
+    b_seg = np.empty(n_pieces, dtype=np.int64)
+    b_own = np.empty(n_pieces, dtype=np.int64)
+    for p in by_owner:
+        e = fill[bucket[p]]
+        fill[bucket[p]] += 1
+        b_lo[e] = lo[p]
+        b_hi[e] = hi[p]
+        b_seg[e] = seg[p]
+        b_own[e] = piece_owner[p]
+    mark = np.full(n_seg, -1, dtype=np.int64)
+    cap = 4 * n_seg + 16
+    out_a = np.empty(cap, dtype=np.int64)
+    out_b = np.empty(cap, dtype=np.int64)
+    m = 0
+    for s in range(n_seg):
+        own = owner[s]
+        for p in range(first[s], first[s + 1]):
+            x0, y0, z0 = lo[p, 0], lo[p, 1], lo[p, 2]
+            x1, y1, z1 = hi[p, 0], hi[p, 1], hi[p, 2]
+            # cells that can hold the lower corner of a box overlapping this one
+            gx0 = np.int64(np.floor((x0 - widest - origin[0]) / cell))
+            gy0 = np.int64(np.floor((y0 - widest - origin[1]) / cell))
+            gz0 = np.int64(np.floor((z0 - widest - origin[2]) / cell))
+            gx1 = np.int64(np.floor((x1 - origin[0]) / cell))
+            gy1 = np.int64(np.floor((y1 - origin[1]) / cell))
+            gz1 = np.int64(np.floor((z1 - origin[2]) / cell))
+            for gx in range(gx0, gx1 + 1):
+                for gy in range(gy0, gy1 + 1):
+                    for gz in range(gz0, gz1 + 1):
+                        key = ((gx * 73856093) ^ (gy * 19349663) ^ (gz * 83492791)) & mask
+                        for e in range(start[key + 1] - 1, start[key] - 1, -1):
+                            if b_own[e] <= own:
+                                break
+                            if (
+                                x0 > b_hi[e, 0]
+                                or b_lo[e, 0] > x1
+                                or y0 > b_hi[e, 1]
+                                or b_lo[e, 1] > y1
+                                or z0 > b_hi[e, 2]
+                                or b_lo[e, 2] > z1
+                            ):
+                                continue
+                            t = b_seg[e]
+                            if mark[t] == s:
+                                continue
+                            mark[t] = s
+                            if m == cap:
+                                cap *= 2
+                                grown_a = np.empty(cap, dtype=np.int64)
+                                grown_b = np.empty(cap, dtype=np.int64)
+                                grown_a[:m] = out_a[:m]
+                                grown_b[:m] = out_b[:m]
+                                out_a, out_b = grown_a, grown_b
+                            out_a[m] = s
+                            out_b[m] = t
+                            m += 1
+    return out_a[:m].copy(), out_b[:m].copy()

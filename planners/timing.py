@@ -22,11 +22,12 @@ the interior of some box (open cover), the realized trajectories never collide.
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 
 from .conflicts import ConflictModel
+from .geometry import lazy_njit
 from .instance import Instance
 
 KNOT_MERGE_SECONDS = 1e-9
@@ -41,6 +42,9 @@ class TimingModel:
     tau: np.ndarray
     travel: tuple[np.ndarray, ...]  # per robot: L_k / V for every checkpoint segment
     offset: np.ndarray  # flat index of each robot's checkpoint 0 (length n + 1)
+    # Built on first use (planners call no_wait and flat_times thousands of times at scale):
+    _no_wait_base: list = field(default_factory=list, init=False, repr=False)
+    _flat: tuple | None = field(default=None, init=False, repr=False)
 
     @classmethod
     def build(cls, instance: Instance, conflicts: ConflictModel) -> TimingModel:
@@ -57,7 +61,12 @@ class TimingModel:
 
     def no_wait(self, r: int, depart: float) -> np.ndarray:
         """Schedule of robot r leaving its start at `depart` and never waiting."""
-        return depart + np.concatenate([[0.0], np.cumsum(self.travel[r][:-1])])
+        if not self._no_wait_base:
+            self._no_wait_base.extend([None] * self.n)
+        base = self._no_wait_base[r]
+        if base is None:
+            base = self._no_wait_base[r] = np.concatenate([[0.0], np.cumsum(self.travel[r][:-1])])
+        return depart + base
 
     def arrivals(self, r: int, dep: np.ndarray) -> np.ndarray:
         """arr[k] for every checkpoint (arr[0] = 0)."""
@@ -69,14 +78,26 @@ class TimingModel:
 
     def flat_times(self, schedule: list[np.ndarray]) -> tuple[np.ndarray, np.ndarray]:
         """Flat (dep, arr) over all checkpoints; dep at a goal is its arrival (never used)."""
+        flat = self._flat
+        if flat is None:
+            total = int(self.offset[-1])
+            inner = np.ones(total, dtype=bool)  # checkpoints other than a start
+            inner[self.offset[:-1]] = False
+            moving = np.ones(total, dtype=bool)  # checkpoints other than a goal
+            moving[self.offset[1:] - 1] = False
+            flat_travel = np.concatenate(self.travel) if self.n else np.zeros(0)
+            ends = np.cumsum([len(t) for t in self.travel]) - 1
+            flat = (inner, moving, flat_travel, ends)
+            object.__setattr__(self, "_flat", flat)
+        inner, moving, flat_travel, ends = flat
+        d = np.concatenate([np.asarray(x, dtype=float) for x in schedule])
+        a = d + flat_travel  # each robot's dep + travel, as `arrivals`
         dep = np.empty(self.offset[-1])
         arr = np.empty(self.offset[-1])
-        for r, d in enumerate(schedule):
-            o = self.offset[r]
-            a = self.arrivals(r, d)
-            arr[o : self.offset[r + 1]] = a
-            dep[o : self.offset[r + 1] - 1] = d
-            dep[self.offset[r + 1] - 1] = a[-1]
+        arr[~inner] = 0.0
+        arr[inner] = a
+        dep[moving] = d
+        dep[~moving] = a[ends]
         return dep, arr
 
 
@@ -111,71 +132,168 @@ def realize(checkpoints: np.ndarray, dep: np.ndarray, vmax: float, tau: float) -
     """Knots [t, d, v] of the moving-average realization of an ideal schedule.
 
     Between knots the acceleration is constant; the first knot is [0, 0, 0] and the last is at
-    rest at the goal, tau after the ideal arrival.
+    rest at the goal, tau after the ideal arrival. Compiled (`_realize_knots`): a plan of
+    10,000 drones realizes 10,000 schedules, and the numpy version spent ~0.4 ms a robot in
+    call overhead.
     """
-    dep, arr = _normalize(dep, np.diff(checkpoints) / vmax)
-    # Ideal breakpoints: (0, 0), then per checkpoint k: departure dep[k]; arrival arr[k] at c[k+1].
-    times = np.empty(2 * len(dep) + 1)
-    pos = np.empty_like(times)
-    times[0], pos[0] = 0.0, 0.0
-    times[1::2], pos[1::2] = dep, checkpoints[:-1]
-    times[2::2], pos[2::2] = arr, checkpoints[1:]
-    # Only where the ideal speed changes (a wait begins or ends) does the real acceleration
-    # change: a checkpoint passed without waiting is no breakpoint of d*, so it makes no knot.
-    # (Map paths have hundreds of checkpoints; this keeps solution files small.)
-    through = np.zeros(len(times), dtype=bool)
-    through[2:-1:2] = arr[:-1] == dep[1:]  # arrival at c[k+1] and departure from it coincide
-    through[3::2] = through[2:-1:2]
-    times, pos = times[~through], pos[~through]
+    return _realize_knots(
+        np.ascontiguousarray(checkpoints, dtype=np.float64),
+        np.ascontiguousarray(dep, dtype=np.float64),
+        float(vmax),
+        float(tau),
+    )
+
+
+@lazy_njit("float64[:, ::1](float64[::1], float64[::1], float64, float64)")
+def _realize_knots(c, dep_in, vmax, tau):  # pragma: no cover - compiled
+    """The realizer's loops in one function (numba compiles it). Every float operation is the
+    one the numpy version did, in the same order (np.interp's formula and special cases
+    included), so the knots are bit-identical to it; tests/test_timing.py compares the compiled
+    kernel with this function run as Python."""
+    m = len(dep_in)
+    travel = np.empty(m)
+    for k in range(m):
+        travel[k] = (c[k + 1] - c[k]) / vmax
+
+    # Departures no earlier than arrivals, and waits shorter than KNOT_MERGE_SECONDS dropped.
+    # Solvers return departures with rounding noise: a negative wait is impossible (the robot
+    # is not there yet) and a wait of 1e-12 s would put two kinks of the speed profile so close
+    # that merging their knots would bend the profile over the whole next interval. Dropping
+    # such a wait moves that departure earlier by less than KNOT_MERGE_SECONDS.
+    dep = dep_in.copy()
+    arr = np.empty(m)
+    for k in range(m):
+        arr[k] = dep[k] + travel[k]
+    clean = True
+    for k in range(m):
+        wait = dep[k] - (arr[k - 1] if k > 0 else 0.0)
+        if not (wait == 0.0 or wait >= KNOT_MERGE_SECONDS):
+            clean = False
+    if not clean:
+        here = 0.0  # arrival at the current checkpoint
+        for k in range(m):
+            if dep[k] - here < KNOT_MERGE_SECONDS:
+                dep[k] = here
+            here = dep[k] + travel[k]
+            arr[k] = here
+
+    # Ideal breakpoints: (0, 0), then per checkpoint k: departure dep[k]; arrival arr[k] at
+    # c[k+1]. Only where the ideal speed changes (a wait begins or ends) does the real
+    # acceleration change: a checkpoint passed without waiting is no breakpoint of d*, so it
+    # makes no knot (map paths have hundreds of checkpoints; this keeps solution files small).
+    size = 2 * m + 1
+    all_t = np.empty(size)
+    all_p = np.empty(size)
+    all_t[0] = 0.0
+    all_p[0] = 0.0
+    through = np.zeros(size, dtype=np.bool_)
+    for k in range(m):
+        all_t[1 + 2 * k] = dep[k]
+        all_p[1 + 2 * k] = c[k]
+        all_t[2 + 2 * k] = arr[k]
+        all_p[2 + 2 * k] = c[k + 1]
+        if k < m - 1 and arr[k] == dep[k + 1]:  # arrival at c[k+1] and departure coincide
+            through[2 + 2 * k] = True
+            through[3 + 2 * k] = True
+    mid_t = np.empty(size)
+    mid_p = np.empty(size)
+    n_mid = 0
+    for i in range(size):
+        if not through[i]:
+            mid_t[n_mid] = all_t[i]
+            mid_p[n_mid] = all_p[i]
+            n_mid += 1
     # Then drop repeated times (a departure at t = 0, checkpoints closer than rounding): only
     # after the pass-throughs, or a wait right behind a vanishing segment would lose its start.
-    keep = np.ones(len(times), dtype=bool)
-    keep[1:] = np.diff(times) > 0.0
-    times, pos = times[keep], pos[keep]
+    times = np.empty(n_mid)
+    pos = np.empty(n_mid)
+    n_t = 0
+    for i in range(n_mid):
+        if i == 0 or mid_t[i] - mid_t[i - 1] > 0.0:
+            times[n_t] = mid_t[i]
+            pos[n_t] = mid_p[i]
+            n_t += 1
+    times = times[:n_t]
+    pos = pos[:n_t]
     end = times[-1] + tau
 
     # t = 0 is a kink of d* only if the robot leaves at once (d* = 0 before, and while it waits).
-    kinks = times if pos[1] > 0.0 or len(times) < 2 else times[1:]
-    knots_t = np.unique(np.concatenate([times, kinks + tau]))
-    knots_t = _merge_close(knots_t)
-    ideal_now = np.interp(knots_t, times, pos, left=0.0, right=pos[-1])
-    ideal_before = np.interp(knots_t - tau, times, pos, left=0.0, right=pos[-1])
-    v = np.clip((ideal_now - ideal_before) / tau, 0.0, vmax)
-    d = np.concatenate([[0.0], np.cumsum(0.5 * (v[1:] + v[:-1]) * np.diff(knots_t))])
-    knots = np.column_stack([knots_t, d, v])
-    knots[-1] = (end, checkpoints[-1], 0.0)
-    knots[0] = (0.0, 0.0, 0.0)
+    skip = 0 if pos[1] > 0.0 or n_t < 2 else 1
+    cand = np.empty(2 * n_t - skip)
+    cand[:n_t] = times
+    for i in range(skip, n_t):
+        cand[n_t + i - skip] = times[i] + tau
+    cand = np.sort(cand)
+    uniq = np.empty(len(cand))
+    n_u = 0
+    for i in range(len(cand)):
+        if i == 0 or cand[i] != cand[i - 1]:
+            uniq[n_u] = cand[i]
+            n_u += 1
+    # Drop knots closer than KNOT_MERGE_SECONDS to the previous one; keep the first and last.
+    keep = np.ones(n_u, dtype=np.bool_)
+    for i in range(1, n_u):
+        keep[i] = uniq[i] - uniq[i - 1] >= KNOT_MERGE_SECONDS
+    keep[n_u - 1] = True
+    last, second, n_kept = -1, -1, 0
+    for i in range(n_u):
+        if keep[i]:
+            second, last = last, i
+            n_kept += 1
+    if n_kept >= 3 and uniq[last] - uniq[second] < KNOT_MERGE_SECONDS:
+        keep[second] = False
+    knots_t = np.empty(n_u)
+    n_k = 0
+    for i in range(n_u):
+        if keep[i]:
+            knots_t[n_k] = uniq[i]
+            n_k += 1
+
+    # The real speed: (d*(t) - d*(t - tau)) / tau at every knot, d* by np.interp's rule.
+    knots = np.empty((n_k, 3))
+    for i in range(n_k):
+        now = before = 0.0
+        for which in range(2):
+            x = knots_t[i] if which == 0 else knots_t[i] - tau
+            if x < times[0]:
+                y = 0.0
+            elif x >= times[n_t - 1]:  # right = d*(end), np.interp's value at and after it
+                y = pos[n_t - 1]
+            else:
+                lo, hi = 0, n_t - 1  # times[lo] <= x < times[hi]
+                while hi - lo > 1:
+                    mid = (lo + hi) // 2
+                    if times[mid] <= x:
+                        lo = mid
+                    else:
+                        hi = mid
+                if times[lo] == x:
+                    y = pos[lo]
+                else:
+                    slope = (pos[lo + 1] - pos[lo]) / (times[lo + 1] - times[lo])
+                    y = slope * (x - times[lo]) + pos[lo]
+                    if np.isnan(y):
+                        y = slope * (x - times[lo + 1]) + pos[lo + 1]
+                        if np.isnan(y) and pos[lo] == pos[lo + 1]:
+                            y = pos[lo]
+            if which == 0:
+                now = y
+            else:
+                before = y
+        v = (now - before) / tau
+        v = v if v > 0.0 else 0.0  # np.clip: x > lo ? x : lo, then x < hi ? x : hi
+        v = v if v < vmax else vmax
+        knots[i, 0] = knots_t[i]
+        knots[i, 2] = v
+    d = 0.0
+    for i in range(1, n_k):
+        step = 0.5 * (knots[i, 2] + knots[i - 1, 2]) * (knots_t[i] - knots_t[i - 1])
+        d = step if i == 1 else d + step
+        knots[i, 1] = d
+    knots[n_k - 1, 0] = end
+    knots[n_k - 1, 1] = c[-1]
+    knots[n_k - 1, 2] = 0.0
+    knots[0, 0] = 0.0
+    knots[0, 1] = 0.0
+    knots[0, 2] = 0.0
     return knots
-
-
-def _normalize(dep: np.ndarray, travel: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """Departures no earlier than arrivals, and waits shorter than KNOT_MERGE_SECONDS dropped.
-
-    Solvers return departures with rounding noise: a negative wait is impossible (the robot is
-    not there yet) and a wait of 1e-12 s would put two kinks of the speed profile so close that
-    merging their knots would bend the profile over the whole next interval. Dropping such a
-    wait moves that departure earlier by less than KNOT_MERGE_SECONDS.
-    """
-    dep = np.asarray(dep, dtype=float)
-    arr = dep + travel
-    wait = dep - np.concatenate([[0.0], arr[:-1]])
-    if np.all((wait == 0.0) | (wait >= KNOT_MERGE_SECONDS)):
-        return dep, arr
-    dep = dep.copy()
-    here = 0.0  # arrival at the current checkpoint
-    for k in range(len(dep)):
-        if dep[k] - here < KNOT_MERGE_SECONDS:
-            dep[k] = here
-        arr[k] = here = dep[k] + travel[k]
-    return dep, arr
-
-
-def _merge_close(t: np.ndarray) -> np.ndarray:
-    """Drop knots closer than KNOT_MERGE_SECONDS to the previous one; keep the first and last."""
-    keep = np.ones(len(t), dtype=bool)
-    keep[1:] = np.diff(t) >= KNOT_MERGE_SECONDS
-    keep[-1] = True
-    kept = np.flatnonzero(keep)
-    if len(kept) >= 3 and t[kept[-1]] - t[kept[-2]] < KNOT_MERGE_SECONDS:
-        keep[kept[-2]] = False
-    return t[keep]

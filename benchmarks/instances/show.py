@@ -450,7 +450,7 @@ def transition_instance(
         },
     )
     if still.any():
-        show["stationary"] = [str(ids[k]) for k in np.flatnonzero(still)]
+        show["stationary"] = [str(ids[int(k)]) for k in np.flatnonzero(still)]
     full = {**(meta or {}), "show": show}
     return Instance(name=name, robots=robots, meta=full), target
 
@@ -498,6 +498,9 @@ def show_params_class() -> type:
 
     class ShowParams:
         """Parameters of the `show` family (see `show_params_class`)."""
+
+        vmax_h: tuple[float, float]  # declared for the `vmax` property; all come from _FIELDS
+        vmax_v: tuple[float, float]
 
         def __init__(self, **values: Any) -> None:
             for key, _kind, default in _FIELDS:
@@ -604,10 +607,10 @@ def build_show(
         positions = points(chain[0])
         for name in chain[1:-1]:
             positions = points(name)[assign(positions, points(name), "optimal")]
-        radius = rng.uniform(*p.radius, size=n)
-        vmax_h = rng.uniform(*p.vmax_h, size=n)
-        vmax_v = rng.uniform(*p.vmax_v, size=n)
-        amax = rng.uniform(*p.amax, size=n)
+        radius = rng.uniform(p.radius[0], p.radius[1], size=n)
+        vmax_h = rng.uniform(p.vmax_h[0], p.vmax_h[1], size=n)
+        vmax_v = rng.uniform(p.vmax_v[0], p.vmax_v[1], size=n)
+        amax = rng.uniform(p.amax[0], p.amax[1], size=n)
         try:
             instance, _ = transition_instance(
                 "show",
@@ -628,6 +631,7 @@ def build_show(
         if cycle is None:
             break
     else:
+        assert cycle is not None  # the loop ended without a break: the last draw had one
         shown = ", ".join(cycle[:8]) + (f" (+{len(cycle) - 8} more)" if len(cycle) > 8 else "")
         raise _generation_error(
             f"the transition {chain[-2]} -> {chain[-1]} has a precedence cycle through drones "
