@@ -6,7 +6,6 @@ from __future__ import annotations
 
 import argparse
 import sys
-from pathlib import Path
 
 from stsf.benchmarks.argtypes import positive_float, positive_int, value_or_range
 from stsf.benchmarks.errors import UsageError
@@ -16,7 +15,24 @@ from stsf.paths import DEFAULT_MODE, DEFAULT_REPAIR_ROUNDS, DEFAULT_ROUNDS, MODE
 from stsf.planners.conflicts import DEFAULT_SLICE_FACTOR
 from stsf.planners.instance import Instance, write_json
 
-from . import parser_for
+from . import parser_for, refuse_overwrite_dir
+
+
+def checked_data(instance: Instance, source: str) -> dict:
+    """The document of an imported instance, read back once: what is written loads as it is."""
+    data = instance.to_dict()
+    Instance.from_dict(data, f"<import of {source}>")
+    return data
+
+
+def listed(ids: list[str], noun: str, limit: int = 20) -> str:
+    """Up to `limit` ids, then how many there are in all."""
+    return ", ".join(ids[:limit]) + (f", ... ({len(ids)} {noun})" if len(ids) > limit else "")
+
+
+def wrote(output: str | None) -> str:
+    """The start of a summary line: which file was written (nothing for stdout)."""
+    return f"wrote {output}: " if output and output != "-" else ""
 
 
 def add_command(sub) -> None:
@@ -82,8 +98,7 @@ def add_movingai(kinds) -> None:
 
 
 def cmd_import_movingai(args: argparse.Namespace) -> int:
-    if args.output and args.output != "-" and Path(args.output).is_dir():
-        raise UsageError(f"{args.output}: is a directory")
+    refuse_overwrite_dir(args.output)
     if args.repair_rounds < 0:
         raise UsageError(f"import movingai: --repair-rounds must be >= 0, got {args.repair_rounds}")
     result = import_movingai(
@@ -102,11 +117,9 @@ def cmd_import_movingai(args: argparse.Namespace) -> int:
         fixed_paths=args.fixed_paths,
     )
     instance = result.instance
-    data = instance.to_dict()
-    Instance.from_dict(data, f"<import of {args.map}>")  # what is written loads as it is
+    data = checked_data(instance, args.map)
     if result.cycle_robots:
-        ids = result.cycle_robots
-        shown = ", ".join(ids[:20]) + (f", ... ({len(ids)} robots)" if len(ids) > 20 else "")
+        shown = listed(result.cycle_robots, "robots")
         how = (
             "with shortest paths (--paths avoid-endpoints keeps off other agents' starts and goals)"
             if args.paths == "shortest"
@@ -120,9 +133,8 @@ def cmd_import_movingai(args: argparse.Namespace) -> int:
     write_json(data, args.output or "-")
     ratio = result.path_lengths.sum() / result.shortest_lengths.sum()
     print(
-        f"{'wrote ' + args.output + ': ' if args.output and args.output != '-' else ''}"
-        f"{instance.name}, {instance.n} robots, {len(instance.obstacles)} obstacles, "
-        f"paths {args.paths} (total length {ratio:.4f} x shortest), "
+        f"{wrote(args.output)}{instance.name}, {instance.n} robots, "
+        f"{len(instance.obstacles)} obstacles, paths {args.paths} (total length {ratio:.4f} x shortest), "
         f"{'acyclic' if result.acyclic else 'CYCLE'}, {result.seconds:.2f} s",
         file=sys.stderr,
     )
@@ -175,8 +187,7 @@ def cmd_import_mapf_plan(args: argparse.Namespace) -> int:
     from stsf.planners.verify import verify
 
     for target in (args.output, args.solution):
-        if target and target != "-" and Path(target).is_dir():
-            raise UsageError(f"{target}: is a directory")
+        refuse_overwrite_dir(target)
     if args.solution == "-" and (args.output or "-") == "-":
         raise UsageError("import mapf-plan: --solution - needs -o FILE (both cannot go to stdout)")
     imported = import_mapf_plan(
@@ -190,8 +201,7 @@ def cmd_import_mapf_plan(args: argparse.Namespace) -> int:
         seed=args.seed,
     )
     instance = imported.instance
-    data = instance.to_dict()
-    Instance.from_dict(data, f"<import of {args.plan}>")  # what is written loads as it is
+    data = checked_data(instance, args.plan)
     write_json(data, args.output or "-")  # before the execution, which may not fit in memory
     execution, failure = None, ""
     if args.solution:
@@ -206,9 +216,8 @@ def cmd_import_mapf_plan(args: argparse.Namespace) -> int:
             failure = execution.reason
     plan = imported.plan
     summary = (
-        f"{'wrote ' + args.output + ': ' if args.output and args.output != '-' else ''}"
-        f"{instance.name}, {instance.n} robots, {len(instance.obstacles)} obstacles, "
-        f"{plan.format} plan makespan {plan.makespan} steps (soc {plan.soc})"
+        f"{wrote(args.output)}{instance.name}, {instance.n} robots, "
+        f"{len(instance.obstacles)} obstacles, {plan.format} plan makespan {plan.makespan} steps (soc {plan.soc})"
     )
     code = 0
     if args.solution:
@@ -322,8 +331,7 @@ def cmd_import_skybrush(args: argparse.Namespace) -> int:
     nothing written."""
     from stsf.benchmarks.instances.skybrush import import_skybrush
 
-    if args.output and args.output != "-" and Path(args.output).is_dir():
-        raise UsageError(f"{args.output}: is a directory")
+    refuse_overwrite_dir(args.output)
     imported = import_skybrush(
         args.from_csv,
         args.to_csv,
@@ -335,11 +343,9 @@ def cmd_import_skybrush(args: argparse.Namespace) -> int:
         vmax=args.vmax,
     )
     instance = imported.instance
-    data = instance.to_dict()
-    Instance.from_dict(data, f"<import of {args.from_csv}>")  # what is written loads as it is
+    data = checked_data(instance, args.from_csv)
     if imported.cycle:
-        ids = imported.cycle
-        shown = ", ".join(ids[:20]) + (f", ... ({len(ids)} drones)" if len(ids) > 20 else "")
+        shown = listed(imported.cycle, "drones")
         print(
             f"stsf: import skybrush: warning: {instance.name}: the precedence graph has a cycle "
             f"through drones {shown}: planners that need an order may find no plan",
@@ -356,8 +362,7 @@ def cmd_import_skybrush(args: argparse.Namespace) -> int:
     how = args.assignment + (f" by {imported.fixed_by}" if imported.fixed_by else "")
     colors = f"colours from {imported.colors_from}" if imported.colors_from else "no colours"
     print(
-        f"{'wrote ' + args.output + ': ' if args.output and args.output != '-' else ''}"
-        f"{instance.name}, {instance.n} drones, assignment {how}, {colors}, "
+        f"{wrote(args.output)}{instance.name}, {instance.n} drones, assignment {how}, {colors}, "
         f"static bound {instance.static_bound():.6g} s",
         file=sys.stderr,
     )
