@@ -9,6 +9,7 @@ an `InputError` that names the file and the offending field.
 
 from __future__ import annotations
 
+import copy
 import json
 import math
 import sys
@@ -178,7 +179,7 @@ class Instance:
             data["obstacles"] = obstacles_to_list(self.obstacles)
         if self.grid is not None:
             data["grid"] = self.grid.to_dict()
-        data["meta"] = self.meta
+        data["meta"] = copy.deepcopy(self.meta)  # the document is the caller's to edit
         return data
 
     def check_obstacles(self, source: str = "<instance>") -> None:

@@ -280,14 +280,14 @@ def test_report_figures_of_3d_rows_per_show_transition(tmp_path):
     instances = [
         wall_part(4, "show-grid-wall-n4-s1", "show"),
         wall_part(8, "show-grid-wall-n8-s1", "show"),
-        wall_part(6, "show-n6-s1+from=grid+to=sphere", "show"),
+        wall_part(6, "show-grid-sphere-n6-s1+from=grid+spacing=5+to=sphere", "show"),
     ]
     rows = in_process_rows(instances, ["stsf-1", "sequential"])
     assert all(r["valid"] for r in rows)
-    assert {g.family for g in group_rows(rows)} == {"show-grid-wall", "show+from=grid+to=sphere"}
+    assert {g.family for g in group_rows(rows)} == {"show-grid-wall", "show-grid-sphere+spacing=5"}
     fig = fig5(rows)
     titles = sorted(ax.get_title() for ax in fig.axes)
-    assert titles == ["family: show+from=grid+to=sphere", "family: show-grid-wall"]
+    assert titles == ["family: show-grid-sphere+spacing=5", "family: show-grid-wall"]
     wall = next(ax for ax in fig.axes if ax.get_title() == "family: show-grid-wall")
     assert [t.get_text() for t in wall.get_xticklabels()] == ["4", "8"]
     written = {p.name for p in write_report(rows, tmp_path / "report", formats=("png",))}

@@ -168,8 +168,7 @@ def family_label(row: Row) -> str:
     """The family of a row as tables and figures group it: map instances per map and path
     mode, e.g. "movingai: warehouse-10-20-10-2-1 (congestion)"; a show per transition, its
     instance name without size and seed (`show-grid-sphere` from `show-grid-sphere-n100-s1`,
-    `show-grid-sphere+from=grid+to=sphere` from a sweep's
-    `show-grid-sphere-n100-s1+from=grid+to=sphere`)."""
+    and from a sweep's `show-grid-sphere-n100-s1+from=grid+to=sphere`)."""
     family = row.get("family") or ""
     map_name = row.get("map")
     if not map_name:
@@ -186,7 +185,9 @@ def _series_label(row: Row, family: str) -> str:
     if n is None:
         return family
     size = rf"-n{n}" + (rf"(-s{seed})?" if seed is not None else "")
-    return re.sub(size + r"(?=$|\+)", "", name, count=1) or family
+    label = re.sub(size + r"(?=$|\+)", "", name, count=1) or family
+    # a show's name already says its transition: the sweep's tags of it are left out
+    return re.sub(r"\+(from|to|history|assignment)=[^+]*", "", label)
 
 
 def group_rows(rows: Sequence[Row]) -> list[Group]:
