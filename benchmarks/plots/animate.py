@@ -496,7 +496,19 @@ def projections_size(instance: Instance, size: float) -> tuple[float, float]:
     return width, min(1.2 * size, max(0.45 * size, panel * aspect + 1.9))
 
 
-class ProjectionScene:
+class _Scene3D:
+    """What both 3-D scenes keep of the plan: its motion, palette, R_A and clock width."""
+
+    def _begin(self, instance: Instance, motion: Motion, trail_frames: int):
+        """Set the shared state; return the instance's bounds (lo, hi, pad)."""
+        self.motion, self.trail_frames = motion, trail_frames
+        self.palette = Palette.of(instance)
+        self.r_a = float(motion.times[-1])
+        self.clock_digits = _clock_digits(motion)
+        return _bounds(instance)
+
+
+class ProjectionScene(_Scene3D):
     """Front (x-z) and top (x-y) projections side by side; `show(k)` moves to frame k.
 
     Each view has one EllipseCollection of every drone (real size, or the floor), re-ordered
@@ -507,11 +519,7 @@ class ProjectionScene:
     ) -> None:
         from matplotlib.collections import EllipseCollection, LineCollection
 
-        self.motion, self.trail_frames = motion, trail_frames
-        self.palette = Palette.of(instance)
-        self.r_a = float(motion.times[-1])
-        self.clock_digits = _clock_digits(motion)
-        lo, hi, pad = _bounds(instance)
+        lo, hi, pad = self._begin(instance, motion, trail_frames)
         floor = MIN_DRONE * float(np.ptp(np.vstack([lo, hi]), axis=0).max())
         self.widths = np.maximum(2 * np.array([r.radius for r in instance.robots]), floor)
         self.uniform = bool(np.all(self.widths == self.widths[0]))
@@ -616,7 +624,7 @@ class ProjectionScene:
         return self.dynamic()
 
 
-class PerspectiveScene:
+class PerspectiveScene(_Scene3D):
     """One mplot3d view from the fixed camera `CAMERA`; `show(k)` moves to frame k.
 
     One 3-D scatter of every drone: mplot3d sorts it by depth when it projects; the projection
@@ -627,11 +635,7 @@ class PerspectiveScene:
     ) -> None:
         from mpl_toolkits.mplot3d.art3d import Line3DCollection
 
-        self.motion, self.trail_frames = motion, trail_frames
-        self.palette = Palette.of(instance)
-        self.r_a = float(motion.times[-1])
-        self.clock_digits = _clock_digits(motion)
-        lo, hi, pad = _bounds(instance)
+        lo, hi, pad = self._begin(instance, motion, trail_frames)
         lo, hi = lo - pad, hi + pad
         lo[2] = 0.0 if lo[2] + pad >= 0.0 else lo[2]  # the ground is the floor of the box
         # Our zorders, not mplot3d's per-collection depth: drones over their paths and goals.
