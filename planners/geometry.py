@@ -109,7 +109,26 @@ def segment_distance(p0: np.ndarray, p1: np.ndarray, q0: np.ndarray, q1: np.ndar
         t == t_clamped, s, np.where(a > 0, np.clip((b * t_clamped - c) / safe_a, 0.0, 1.0), 0.0)
     )
     gap = r + s[..., None] * d1 - t_clamped[..., None] * d2
-    return norm(gap)
+    out = norm(gap)
+    # (Nearly) parallel segments take s = 0 above, exact only when they are exactly parallel:
+    # there the minimum is at an endpoint of one of them, so take the best of the four.
+    near = (denom <= _PARALLEL * a * e) & (a > 0) & (e > 0)
+    if np.any(near):
+        shape = np.shape(out)
+        p0, p1, q0, q1 = (
+            np.broadcast_to(x, (*shape, x.shape[-1])).reshape(-1, x.shape[-1])
+            for x in (p0, p1, q0, q1)
+        )
+        m = np.broadcast_to(near, shape).reshape(-1)
+        p0, p1, q0, q1 = p0[m], p1[m], q0[m], q1[m]
+        ends = np.minimum(
+            np.minimum(point_segment_distance(p0, q0, q1), point_segment_distance(p1, q0, q1)),
+            np.minimum(point_segment_distance(q0, p0, p1), point_segment_distance(q1, p0, p1)),
+        )
+        flat = np.array(out, dtype=float).reshape(-1)
+        flat[m] = np.minimum(flat[m], ends)
+        out = flat.reshape(shape)
+    return out
 
 
 def _linear_band(c: np.ndarray, k: np.ndarray, lo: np.ndarray | float, hi: np.ndarray | float):

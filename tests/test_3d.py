@@ -7,7 +7,7 @@ import json
 import numpy as np
 import pytest
 import shapely
-from hypothesis import assume, given, settings
+from hypothesis import assume, example, given, settings
 from hypothesis import strategies as st
 
 from stsf.benchmarks.instances.generate import generate
@@ -77,7 +77,8 @@ def test_capsule_interval_matches_sampling(p0, direction, q0, q1, radius, along_
 
 @settings(max_examples=200, deadline=None)
 @given(points3, points3, points3, points3)
-def test_segment_distance_is_the_sampled_minimum(p0, p1, q0, q1):
+@example((0.0, 0.0, 0.0), (1.0, 0.0, 0.0), (0.0, 0.0, 1.192092896e-07), (4.0, 0.0, 0.0))  # nearly
+def test_segment_distance_is_the_sampled_minimum(p0, p1, q0, q1):  # parallel: an endpoint's
     p0, p1, q0, q1 = (np.array(x, dtype=float) for x in (p0, p1, q0, q1))
     ours = float(segment_distance(p0, p1, q0, q1))
     s = np.linspace(0, 1, 201)
