@@ -31,6 +31,7 @@ from __future__ import annotations
 
 import math
 import time
+from collections.abc import Sequence
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -54,11 +55,13 @@ from stsf.planners.base import (
     Halt,
     Planner,
     PlanResult,
+    Solution,
     Status,
     Termination,
     invalid_schedule_result,
 )
 from stsf.planners.conflicts import DEFAULT_SLICE_FACTOR
+from stsf.planners.instance import Instance
 from stsf.planners.problem import Problem
 from stsf.planners.stopping import Progress, check_stop, lemma1_predicts_gain, rt_decision
 from stsf.planners.trajectory import Trajectory
@@ -171,10 +174,19 @@ class LNSPlanner(Planner):
 
     # ------------------------------------------------------------------ driver
 
+    def plan(
+        self, instance: Instance, hint: Solution | Sequence[Trajectory] | None = None
+    ) -> PlanResult:
+        """The synchronized plan when it is safe (before any conflict model is built: it needs
+        none), else the search of `solve`."""
+        clock = Clock(self.time_limit)
+        synchronized = _synchronized_if_safe(instance)
+        if synchronized is None:
+            return super().plan(instance, hint)
+        synchronized.computation_time = clock.elapsed()
+        return synchronized
+
     def solve(self, problem: Problem, clock: Clock) -> PlanResult:
-        synchronized = _synchronized_if_safe(problem)
-        if synchronized is not None:
-            return synchronized
         return self._solve(problem, clock, routed_anew=False)
 
     def _solve(self, problem: Problem, clock: Clock, routed_anew: bool) -> PlanResult:
@@ -566,7 +578,7 @@ def _hint_plan(model: DisjunctiveModel, hint, stats: dict[str, Any]) -> Plan | N
     return plan
 
 
-def _synchronized_if_safe(problem: Problem) -> PlanResult | None:
+def _synchronized_if_safe(instance: Instance) -> PlanResult | None:
     """The synchronized plan (everyone departs at 0 and arrives at the static bound, no waits)
     when it keeps every pair apart, else None. Then R_A is the static bound: optimal on the
     instance's paths, what no box schedule can beat. Formations that expand or lift often
@@ -576,8 +588,8 @@ def _synchronized_if_safe(problem: Problem) -> PlanResult | None:
 
     from .synchronized import synchronized_plan
 
-    plan = synchronized_plan(problem.instance)
-    if min_separation(problem.instance, plan.trajectories) < 1.0:
+    plan = synchronized_plan(instance)
+    if min_separation(instance, plan.trajectories) < 1.0:
         return None
     plan.status, plan.termination = Status.OPTIMAL, Termination.OPTIMAL
     plan.stats.update(start="synchronized", halt=Halt.BOUND_MET)

@@ -366,28 +366,17 @@ def resolve_view(instance: Instance, view: str | None) -> str | None:
 
 
 def formation_colors(instance: Instance) -> np.ndarray | None:
-    """RGBA in 0..1 per robot (instance order) from `meta["colors"]`, None when absent or empty.
+    """RGBA in 0..1 per robot (instance order) from `meta["colors"]` (`show.meta_colors`: its
+    checks and errors), None when absent or empty. Robots without an entry are drawn grey."""
+    from stsf.benchmarks.instances.show import meta_colors
 
-    Robots without an entry are drawn grey. Raises `InputError` naming the field and the robot
-    when an entry is not three numbers 0..255."""
-    colors = instance.meta.get("colors") if isinstance(instance.meta, dict) else None
-    if colors is None or (isinstance(colors, dict) and not colors):
+    table = meta_colors(instance)
+    if table is None:
         return None
-    where = f"instance {instance.name!r}: field 'meta.colors'"
-    if not isinstance(colors, dict):
-        raise InputError(f"{where} must map robot ids to [R, G, B] (0..255)")
     out = np.tile([0.6, 0.6, 0.6, 1.0], (instance.n, 1))
     for k, robot in enumerate(instance.robots):
-        rgb = colors.get(robot.id)
-        if rgb is None:
-            continue
-        try:
-            value = np.asarray(rgb, dtype=float)
-        except (TypeError, ValueError):
-            value = np.zeros(0)
-        if value.shape != (3,) or not np.all((value >= 0) & (value <= 255)):
-            raise InputError(f"{where}, robot {robot.id!r}: {rgb!r} is not [R, G, B] in 0..255")
-        out[k, :3] = value / 255.0
+        if robot.id in table:
+            out[k, :3] = np.asarray(table[robot.id], dtype=float) / 255.0
     return out
 
 
@@ -507,6 +496,17 @@ class _Scene3D:
         self.clock_digits = _clock_digits(motion)
         return _bounds(instance)
 
+    def _finish(self, fig: Figure, title: str) -> None:
+        """The title above and the palette's legend below the views."""
+        fig.suptitle(title, fontsize=10)
+        fig.legend(
+            handles=self.palette.legend(),
+            loc="outside lower center",
+            ncol=4,
+            fontsize=8,
+            frameon=False,
+        )
+
 
 class ProjectionScene(_Scene3D):
     """Front (x-z) and top (x-y) projections side by side; `show(k)` moves to frame k.
@@ -589,14 +589,7 @@ class ProjectionScene(_Scene3D):
             family="monospace",
             fontsize=8,
         )
-        fig.suptitle(title, fontsize=10)
-        fig.legend(
-            handles=self.palette.legend(),
-            loc="outside lower center",
-            ncol=4,
-            fontsize=8,
-            frameon=False,
-        )
+        self._finish(fig, title)
 
     def dynamic(self) -> list:
         """The artists that change from frame to frame."""
@@ -707,14 +700,7 @@ class PerspectiveScene(_Scene3D):
         self.clock = ax.text2D(
             0.0, 1.0, "", transform=ax.transAxes, family="monospace", fontsize=8, va="bottom"
         )
-        fig.suptitle(title, fontsize=10)
-        fig.legend(
-            handles=self.palette.legend(),
-            loc="outside lower center",
-            ncol=4,
-            fontsize=8,
-            frameon=False,
-        )
+        self._finish(fig, title)
 
     def dynamic(self) -> list:
         return [a for a in (self.trail, self.drones, self.clock) if a is not None]
