@@ -42,6 +42,7 @@ def cmd_export_skybrush(args: argparse.Namespace) -> int:
     """Exit 0 with the ZIP written; 2 bad input (nothing written)."""
     import numpy as np
 
+    from stsf.benchmarks.instances.show import meta_colors
     from stsf.benchmarks.instances.skybrush import sample_times_ms, write_show_zip
     from stsf.benchmarks.plots.animate import load_plan, sample_motion
     from stsf.planners.base import Solution
@@ -64,13 +65,12 @@ def cmd_export_skybrush(args: argparse.Namespace) -> int:
     duration = max(t.arrival for t in trajectories)
     times_ms = sample_times_ms(duration, args.fps)
     motion = sample_motion(followed, trajectories, times_ms / 1000.0)
-    colors = instance.meta.get("colors")
     write_show_zip(
         args.output,
         [r.id for r in instance.robots],
         times_ms,
         np.asarray(motion.positions),
-        colors if isinstance(colors, dict) else None,
+        meta_colors(instance),  # checked: a malformed field is an InputError naming it
         source=args.instance,
     )
     print(

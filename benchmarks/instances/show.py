@@ -646,6 +646,33 @@ def build_show(
     return list(instance.robots), derived
 
 
+def meta_colors(instance: Instance) -> dict[str, tuple[int, int, int]] | None:
+    """The formation colours of `meta.colors` (robot id -> [R, G, B], numbers 0..255, rounded
+    to integers), checked; None when the field is absent or empty. A malformed field or entry
+    is an `InputError` naming the field and the robot."""
+    colors = instance.meta.get("colors") if isinstance(instance.meta, dict) else None
+    if colors is None or (isinstance(colors, dict) and not colors):
+        return None
+    where = f"instance {instance.name!r}: field 'meta.colors'"
+    if not isinstance(colors, dict):
+        raise InputError(f"{where} must map robot ids to [R, G, B] (0..255)")
+    table: dict[str, tuple[int, int, int]] = {}
+    for robot in instance.robots:
+        rgb = colors.get(robot.id)
+        if rgb is None:
+            continue
+        ok = (
+            isinstance(rgb, list | tuple)
+            and len(rgb) == 3
+            and all(isinstance(c, int | float) and not isinstance(c, bool) for c in rgb)
+            and all(0 <= c <= 255 for c in rgb)
+        )
+        if not ok:
+            raise InputError(f"{where}, robot {robot.id!r}: {rgb!r} is not [R, G, B] in 0..255")
+        table[robot.id] = (round(rgb[0]), round(rgb[1]), round(rgb[2]))
+    return table
+
+
 __all__ = [
     "ASSIGNMENTS",
     "FORMATIONS",
@@ -655,5 +682,6 @@ __all__ = [
     "check_formation",
     "formation_points",
     "line_vmax",
+    "meta_colors",
     "transition_instance",
 ]

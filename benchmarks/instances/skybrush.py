@@ -253,7 +253,7 @@ def write_show_zip(
     separation is within 2e-6 m of the plan's), the drone's colour (white when unknown).
     Written to a temporary file first: nothing is left behind on an error."""
     check_file_names(ids, source)
-    palette = {rid: _color(rid, (colors or {}).get(rid, WHITE), source) for rid in ids}
+    palette = {rid: tuple((colors or {}).get(rid, WHITE)) for rid in ids}
     positions = np.asarray(positions, dtype=float)
     if positions.shape != (len(times_ms), len(ids), 3):
         raise ValueError(f"positions must be (samples, drones, 3), got {positions.shape}")
@@ -281,19 +281,6 @@ def write_show_zip(
     except BaseException:
         tmp.unlink(missing_ok=True)
         raise
-
-
-def _color(rid: str, value: Any, source: str) -> tuple[int, int, int]:
-    ok = (
-        isinstance(value, list | tuple)
-        and len(value) == 3
-        and all(isinstance(c, int) and not isinstance(c, bool) and 0 <= c <= 255 for c in value)
-    )
-    if not ok:
-        raise InputError(
-            f"{source}: meta.colors[{rid!r}] must be [R, G, B] integers 0..255, got {value!r}"
-        )
-    return (int(value[0]), int(value[1]), int(value[2]))
 
 
 @dataclass(frozen=True)
