@@ -89,17 +89,18 @@ COLUMNS: tuple[str, ...] = (
     "trace",  # JSON list of [wall_seconds, best_R_A]
 )
 
-# Columns added after the first version of the schema: results files written before them load
-# with None in these columns, and appending to such a file rewrites it with the current header.
-ADDED_COLUMNS: tuple[str, ...] = (
+# The columns of a map run's identity (None for generated instances).
+MAP_COLUMNS: tuple[str, ...] = (
     "map",
     "paths",
     "scenario",
     "import_time",
     "reference",
     "reference_name",
-    "min_separation",
 )
+# Columns added after the first version of the schema: results files written before them load
+# with None in these columns, and appending to such a file rewrites it with the current header.
+ADDED_COLUMNS: tuple[str, ...] = (*MAP_COLUMNS, "min_separation")
 
 # Statuses a harness row can have beyond the planner statuses; their `termination` is
 # "killed" (timeout) or "crashed" (error).
@@ -136,12 +137,7 @@ IDENTITY_COLUMNS: tuple[str, ...] = (
     "family",
     "n_robots",
     "seed",
-    "map",
-    "paths",
-    "scenario",
-    "import_time",
-    "reference",
-    "reference_name",
+    *MAP_COLUMNS,
     "planner",
     "options",
     "static_bound",

@@ -31,7 +31,6 @@ from typing import Any
 import numpy as np
 from ortools.sat.python import cp_model
 
-from stsf.planners.base import Clock
 from stsf.planners.conflicts import DEFAULT_SLICE_FACTOR
 from stsf.planners.problem import Problem
 
@@ -41,6 +40,7 @@ from .exact import (
     ExactPlanner,
     Incumbent,
     SolverOutcome,
+    Stats,
     Trace,
 )
 from .model import (
@@ -186,13 +186,9 @@ class CPSATPlanner(ExactPlanner):
         return horizon_from_actuation_time(max(incumbent.actuation_time, ticks * self.tick))
 
     def solve_model(
-        self,
-        model: DisjunctiveModel,
-        incumbent: Incumbent | None,
-        clock: Clock,
-        trace: Trace,
-        stats: dict[str, Any],
+        self, model: DisjunctiveModel, incumbent: Incumbent | None, trace: Trace, stats: Stats
     ) -> SolverOutcome:
+        clock = trace.clock
         t0 = clock.elapsed()
         tick_model = TickModel(model, self.tick)
         hinted = tick_model.add_hints(incumbent)

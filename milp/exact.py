@@ -45,6 +45,8 @@ ORDER_TOLERANCE = 1e-6  # s: reading an order off a solver's (toleranced) waits
 POSTPROCESS_RESERVE = 0.05  # s kept back from the solver for retiming and realizing
 RT_POLL_SECONDS = 0.02  # how often the rt rule is asked during a search
 
+Stats = dict[str, Any]  # a run's statistics (PlanResult.stats), filled as it goes
+
 
 @dataclass
 class Incumbent:
@@ -142,14 +144,9 @@ class ExactPlanner(Planner):
         raise NotImplementedError
 
     def solve_model(
-        self,
-        model: DisjunctiveModel,
-        incumbent: Incumbent | None,
-        clock: Clock,
-        trace: Trace,
-        stats: dict[str, Any],
+        self, model: DisjunctiveModel, incumbent: Incumbent | None, trace: Trace, stats: Stats
     ) -> SolverOutcome:
-        """Solve `model` within `clock.remaining()`; record incumbents in `trace`."""
+        """Solve `model` within `trace.clock.remaining()`; record incumbents in `trace`."""
         raise NotImplementedError
 
     def horizon(self, problem: Problem, incumbent: Incumbent) -> float:
@@ -230,7 +227,7 @@ class ExactPlanner(Planner):
             stats["solver_seconds"] = 0.0
         else:
             t1 = clock.elapsed()
-            outcome = self.solve_model(model, incumbent, clock, trace, stats)
+            outcome = self.solve_model(model, incumbent, trace, stats)
             # the back end's own model construction is building, not solving
             backend_build = stats.get("backend_build_seconds", 0.0)
             stats["model_build_seconds"] += backend_build

@@ -36,14 +36,8 @@ from pyomo.contrib.solver.common.results import SolutionStatus, TerminationCondi
 
 from stsf.planners.base import Clock
 
-from .exact import (
-    POSTPROCESS_RESERVE,
-    RT_POLL_SECONDS,
-    ExactPlanner,
-    Incumbent,
-    SolverOutcome,
-    Trace,
-)
+from . import exact
+from .exact import ExactPlanner, Incumbent, SolverOutcome, Stats, Trace
 from .model import I_FIRST, J_FIRST, DisjunctiveModel, directions_from_waits, waits_from_schedule
 
 # the model is built once and never edited: skip Pyomo's change detection before the solve
@@ -74,13 +68,9 @@ class MILPPlanner(ExactPlanner):
         return f"HiGHS {'.'.join(map(str, v))} via Pyomo {pyomo.version.version}"
 
     def solve_model(
-        self,
-        model: DisjunctiveModel,
-        incumbent: Incumbent | None,
-        clock: Clock,
-        trace: Trace,
-        stats: dict[str, Any],
+        self, model: DisjunctiveModel, incumbent: Incumbent | None, trace: Trace, stats: Stats
     ) -> SolverOutcome:
+        clock = trace.clock
         t0 = clock.elapsed()
         pyomo_model = build_pyomo_model(model)
         opt = SolverFactory("highs")
@@ -101,7 +91,7 @@ class MILPPlanner(ExactPlanner):
         }
         if self.gap is not None:
             options["rel_gap"] = self.gap
-        limit = clock.remaining() - POSTPROCESS_RESERVE
+        limit = clock.remaining() - exact.POSTPROCESS_RESERVE
         if math.isfinite(limit):
             options["time_limit"] = max(limit, 0.0)
         stats["solver_time_limit"] = options.get("time_limit")
@@ -213,20 +203,20 @@ class _Deadline:
                 event.subscribe(self.check)
 
     def check(self, event) -> None:
-        if self.clock.remaining() <= POSTPROCESS_RESERVE:
+        if self.clock.remaining() <= exact.POSTPROCESS_RESERVE:
             self.fired = True
             event.interrupt()
             return
         if self.trace.stop != "rt":
             return
         now = self.clock.elapsed()
-        if now - self._asked < RT_POLL_SECONDS:
+        if now - self._asked < exact.RT_POLL_SECONDS:
             return
         self._asked = now
         bound = getattr(getattr(event, "data_out", None), "mip_dual_bound", None)
         if bound is not None and math.isfinite(bound):
             self.trace.raise_bound(float(bound))
-        if self.trace.should_stop(RT_POLL_SECONDS):
+        if self.trace.should_stop(exact.RT_POLL_SECONDS):
             event.interrupt()
 
 

@@ -5,7 +5,9 @@ from __future__ import annotations
 import numpy as np
 from hypothesis import strategies as st
 
+from stsf.heuristics.pts import PTS
 from stsf.planners.instance import Instance, Robot
+from stsf.planners.problem import Problem
 
 
 def robot(rid: str, path, radius=0.3, vmax=0.15, amax=0.15) -> Robot:
@@ -41,3 +43,17 @@ def robot_pairs(draw):
     va, vb = draw(st.floats(0.05, 0.5)), draw(st.floats(0.05, 0.5))
     aa, ab = draw(st.floats(0.05, 0.5)), draw(st.floats(0.05, 0.5))
     return instance(robot("a", pa, ra, va, aa), robot("b", pb, rb, vb, ab))
+
+
+def run_matches_fresh_pts(pts: PTS, problem: Problem, order: list[int]) -> bool:
+    """Runs `pts` (which may keep state from earlier orderings) on `order` and asserts that it
+    ends as a fresh PTS on `order` does; whether the ordering schedules every robot."""
+    outcome = pts.run(order)
+    fresh = PTS(problem)
+    expected = fresh.run(order)
+    assert outcome.ok == expected.ok
+    if outcome.ok:
+        assert outcome.actuation_time == expected.actuation_time
+        for a, b in zip(pts.schedules(), fresh.schedules(), strict=True):
+            assert np.array_equal(a, b)
+    return outcome.ok

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -167,56 +168,38 @@ def _other_instance_solution(tmp_path) -> str:
 
 
 @pytest.mark.parametrize(
-    "case, fragment",
+    "command, case, fragment",
     [
-        ("unknown id", "unknown robot 'zz'"),
-        ("index out of range", "unknown robot '12'"),
-        ("same robot twice", "two different robots"),
-        ("no plan", "holds no plan (status infeasible)"),
-        ("other instance", "does not match instance"),
-        ("bad suffix", "use a .png"),
+        ("diagram", "unknown id", "unknown robot 'zz'"),
+        ("diagram", "index out of range", "unknown robot '12'"),
+        ("diagram", "same robot twice", "two different robots"),
+        ("diagram", "no plan", "holds no plan (status infeasible)"),
+        ("diagram", "other instance", "does not match instance"),
+        ("diagram", "bad suffix", "use a .png"),
+        ("animate", "no plan", "holds no plan"),
+        ("animate", "other instance", "does not match instance"),
+        ("animate", "not a gif", "only GIF output"),
+        ("animate", "zero fps", "--fps must be > 0"),
     ],
 )
-def test_diagram_errors_are_one_line_exit_2(solved, tmp_path, capsys, case, fragment):
+def test_picture_errors_are_one_line_exit_2(solved, tmp_path, capsys, command, case, fragment):
     inst, _, inst_file, sol_file = solved
-    out = str(tmp_path / "d.png")
-    pair = ["--pair", inst.robots[0].id, inst.robots[1].id]
-    args = {
-        "unknown id": [inst_file, sol_file, "--pair", inst.robots[0].id, "zz", "-o", out],
-        "index out of range": [inst_file, sol_file, "--pair", "0", "12", "-o", out],
-        "same robot twice": [inst_file, sol_file, "--pair", "0", inst.robots[0].id, "-o", out],
-        "no plan": [inst_file, _no_plan(tmp_path, inst.name), *pair, "-o", out],
-        "other instance": [inst_file, _other_instance_solution(tmp_path), *pair, "-o", out],
-        "bad suffix": [inst_file, sol_file, *pair, "-o", str(tmp_path / "d.gif")],
-    }[case]
-    assert main(["diagram", *args]) == 2
+    out = str(tmp_path / ("d.png" if command == "diagram" else "a.gif"))
+    pair = ["--pair", inst.robots[0].id, inst.robots[1].id] if command == "diagram" else []
+    cases = {
+        "unknown id": lambda: [sol_file, "--pair", inst.robots[0].id, "zz", "-o", out],
+        "index out of range": lambda: [sol_file, "--pair", "0", "12", "-o", out],
+        "same robot twice": lambda: [sol_file, "--pair", "0", inst.robots[0].id, "-o", out],
+        "no plan": lambda: [_no_plan(tmp_path, inst.name), *pair, "-o", out],
+        "other instance": lambda: [_other_instance_solution(tmp_path), *pair, "-o", out],
+        "bad suffix": lambda: [sol_file, *pair, "-o", str(tmp_path / "d.gif")],
+        "not a gif": lambda: [sol_file, "-o", str(tmp_path / "a.mp4")],
+        "zero fps": lambda: [sol_file, "-o", out, "--fps", "0"],
+    }
+    assert main([command, inst_file, *cases[case]()]) == 2
     err = capsys.readouterr().err
     assert fragment in err and len(err.strip().splitlines()) == 1
-    assert not (tmp_path / "d.png").exists()
-
-
-@pytest.mark.parametrize(
-    "case, fragment",
-    [
-        ("no plan", "holds no plan"),
-        ("other instance", "does not match instance"),
-        ("not a gif", "only GIF output"),
-        ("zero fps", "--fps must be > 0"),
-    ],
-)
-def test_animate_errors_are_one_line_exit_2(solved, tmp_path, capsys, case, fragment):
-    inst, _, inst_file, sol_file = solved
-    gif = str(tmp_path / "a.gif")
-    args = {
-        "no plan": [inst_file, _no_plan(tmp_path, inst.name), "-o", gif],
-        "other instance": [inst_file, _other_instance_solution(tmp_path), "-o", gif],
-        "not a gif": [inst_file, sol_file, "-o", str(tmp_path / "a.mp4")],
-        "zero fps": [inst_file, sol_file, "-o", gif, "--fps", "0"],
-    }[case]
-    assert main(["animate", *args]) == 2
-    err = capsys.readouterr().err
-    assert fragment in err and len(err.strip().splitlines()) == 1
-    assert not (tmp_path / "a.gif").exists()
+    assert not Path(out).exists()
 
 
 def test_same_ids_but_other_paths_is_a_mismatch(solved, tmp_path, capsys):

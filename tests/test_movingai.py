@@ -414,23 +414,18 @@ def vendored_dir(tmp_path, names):
     return maps
 
 
+def run_bench_import(capsys, maps, rows_file, *options):
+    return run(capsys, "bench-import", "--maps", maps, "--csv", rows_file, *options)
+
+
 def test_bench_import(tmp_path, capsys):
     maps = vendored_dir(
         tmp_path, ("empty-16-16.map", "empty-16-16-random-1.scen", "empty-16-16-random-2.scen")
     )
     write(maps, "tiny.map", "type octile\nheight 6\nwidth 6\nmap\n" + "......\n" * 6)
     rows_file = tmp_path / "rows.csv"
-    code, out, err = run(
-        capsys,
-        "bench-import",
-        "--maps",
-        maps,
-        "--robots",
-        "5,10,20",
-        "--scenarios",
-        "1-2",
-        "--csv",
-        rows_file,
+    code, out, err = run_bench_import(
+        capsys, maps, rows_file, "--robots", "5,10,20", "--scenarios", "1-2"
     )
     assert code == 0, err
     assert "acyclic avoid" in out and "empty-16-16" in out and "tiny" in out and "overall:" in out
@@ -446,17 +441,8 @@ def test_bench_import(tmp_path, capsys):
 def test_bench_import_solve(tmp_path, capsys):
     maps = vendored_dir(tmp_path, ("empty-16-16.map", "empty-16-16-random-1.scen"))
     rows_file = tmp_path / "rows.csv"
-    code, out, err = run(
-        capsys,
-        "bench-import",
-        "--maps",
-        maps,
-        "--robots",
-        "10",
-        "--solve",
-        "stsf-1",
-        "--csv",
-        rows_file,
+    code, out, err = run_bench_import(
+        capsys, maps, rows_file, "--robots", "10", "--solve", "stsf-1"
     )
     assert code == 0, err
     with rows_file.open() as fh:

@@ -13,7 +13,7 @@ from stsf.heuristics.pts import PTS
 from stsf.planners import conflicts, timing
 from stsf.planners.problem import Problem
 
-from .helpers import instance, robot
+from .helpers import instance, robot, run_matches_fresh_pts
 
 
 @st.composite
@@ -97,12 +97,5 @@ def test_incremental_pts_equals_a_fresh_run_on_every_ordering(n, seed, shuffles)
     for s in [None, *shuffles]:
         if s is not None:
             order = list(np.random.default_rng(s).permutation(n))
-        outcome = pts.run(order)
-        fresh = PTS(problem)
-        expected = fresh.run(order)
-        assert outcome.ok == expected.ok
-        if not outcome.ok:
+        if not run_matches_fresh_pts(pts, problem, order):
             return
-        assert outcome.actuation_time == expected.actuation_time
-        for a, b in zip(pts.schedules(), fresh.schedules(), strict=True):
-            assert np.array_equal(a, b)

@@ -21,7 +21,7 @@ from stsf.planners.stopping import lemma1_predicts_gain
 from stsf.planners.timing import box_windows, violated_boxes
 from stsf.planners.verify import verify
 
-from .helpers import instance, robot
+from .helpers import instance, robot, run_matches_fresh_pts
 
 FAMILIES = ["paper", "formation", "crossing", "corridor"]
 
@@ -201,14 +201,8 @@ def test_incremental_replanning_equals_replanning_from_scratch(family, seed):
     order = initial_order(problem)
     checked = 0
     for _ in range(12):
-        outcome = incremental.run(order)
-        fresh = PTS(problem)
-        again = fresh.run(order)
-        assert outcome.ok == again.ok
-        if not outcome.ok:
+        if not run_matches_fresh_pts(incremental, problem, order):
             break
-        for a, b in zip(incremental.schedules(), fresh.schedules(), strict=True):
-            assert np.array_equal(a, b)
         checked += 1
         b_max = incremental.bottleneck(order)
         new = evolve(order, b_max, incremental.partners[b_max])

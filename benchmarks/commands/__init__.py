@@ -12,7 +12,10 @@ from __future__ import annotations
 
 import argparse
 import importlib
+import inspect
+from collections.abc import Callable
 from pathlib import Path
+from typing import Any
 
 from stsf.benchmarks.errors import ParameterError, UsageError
 
@@ -66,6 +69,14 @@ def cli_flag(parameter: str) -> str:
     """The flag of a library parameter: `time_limit` -> `--time-limit` (a command module may
     define its own `flag_of(parameter)` where its flags differ)."""
     return "--" + parameter.replace("_", "-")
+
+
+def call_with_flags(func: Callable[..., Any], args: argparse.Namespace, *positional: Any) -> Any:
+    """`func(*positional, **options)` with each further parameter of `func` that the parsed
+    arguments hold (a flag's dest is the library parameter it sets, as `cli_flag` spells it);
+    the others keep their defaults."""
+    names = list(inspect.signature(func).parameters)[len(positional) :]
+    return func(*positional, **{name: getattr(args, name) for name in names if hasattr(args, name)})
 
 
 def parameter_message(command: str, exc: ParameterError) -> str:

@@ -15,7 +15,7 @@ from stsf.paths import DEFAULT_MODE, DEFAULT_REPAIR_ROUNDS, DEFAULT_ROUNDS, MODE
 from stsf.planners.conflicts import DEFAULT_SLICE_FACTOR
 from stsf.planners.instance import Instance, write_json
 
-from . import parser_for, refuse_overwrite_dir
+from . import call_with_flags, parser_for, refuse_overwrite_dir
 
 
 def checked_data(instance: Instance, source: str) -> dict:
@@ -33,6 +33,19 @@ def listed(ids: list[str], noun: str, limit: int = 20) -> str:
 def wrote(output: str | None) -> str:
     """The start of a summary line: which file was written (nothing for stdout)."""
     return f"wrote {output}: " if output and output != "-" else ""
+
+
+def add_robot_arguments(p: argparse.ArgumentParser) -> None:
+    """The cell size and the robots' radius, vmax and amax of an instance on a grid map."""
+    p.add_argument("--cell", type=positive_float, default=1.0, metavar="M", help="cell size (m)")
+    for flag, default, unit in (("radius", 0.3, "m"), ("vmax", 1.0, "m/s"), ("amax", 1.0, "m/s^2")):
+        p.add_argument(
+            f"--{flag}",
+            type=value_or_range,
+            default=default,
+            metavar="V|LO:HI",
+            help=f"robot {flag} in {unit} (default {default}); LO:HI draws it per robot",
+        )
 
 
 def add_command(sub) -> None:
@@ -72,15 +85,7 @@ def add_movingai(kinds) -> None:
         metavar="K",
         help=f"rounds of congestion routing, each in a new order (default {DEFAULT_ROUNDS})",
     )
-    p.add_argument("--cell", type=positive_float, default=1.0, metavar="M", help="cell size (m)")
-    for flag, default, unit in (("radius", 0.3, "m"), ("vmax", 1.0, "m/s"), ("amax", 1.0, "m/s^2")):
-        p.add_argument(
-            f"--{flag}",
-            type=value_or_range,
-            default=default,
-            metavar="V|LO:HI",
-            help=f"robot {flag} in {unit} (default {default}); LO:HI draws it per robot",
-        )
+    add_robot_arguments(p)
     p.add_argument(
         "--repair-rounds",
         type=int,
@@ -101,21 +106,7 @@ def cmd_import_movingai(args: argparse.Namespace) -> int:
     refuse_overwrite_dir(args.output)
     if args.repair_rounds < 0:
         raise UsageError(f"import movingai: --repair-rounds must be >= 0, got {args.repair_rounds}")
-    result = import_movingai(
-        args.map,
-        args.scen,
-        agents=args.agents,
-        seed=args.seed,
-        paths=args.paths,
-        cell=args.cell,
-        radius=args.radius,
-        vmax=args.vmax,
-        amax=args.amax,
-        shuffle=args.shuffle,
-        repair_rounds=args.repair_rounds,
-        path_rounds=args.path_rounds,
-        fixed_paths=args.fixed_paths,
-    )
+    result = call_with_flags(import_movingai, args, args.map, args.scen)
     instance = result.instance
     data = checked_data(instance, args.map)
     if result.cycle_robots:
@@ -158,15 +149,7 @@ def add_mapf_plan(kinds) -> None:
     p.add_argument(
         "--solution", metavar="SOL", help="also write the executed plan (stsf-solution/1)"
     )
-    p.add_argument("--cell", type=positive_float, default=1.0, metavar="M", help="cell size (m)")
-    for flag, default, unit in (("radius", 0.3, "m"), ("vmax", 1.0, "m/s"), ("amax", 1.0, "m/s^2")):
-        p.add_argument(
-            f"--{flag}",
-            type=value_or_range,
-            default=default,
-            metavar="V|LO:HI",
-            help=f"robot {flag} in {unit} (default {default}); LO:HI draws it per robot",
-        )
+    add_robot_arguments(p)
     p.add_argument("--seed", "-s", type=int, default=1, metavar="S", help="seed of LO:HI draws")
     p.add_argument(
         "--slice-factor",
@@ -190,16 +173,7 @@ def cmd_import_mapf_plan(args: argparse.Namespace) -> int:
         refuse_overwrite_dir(target)
     if args.solution == "-" and (args.output or "-") == "-":
         raise UsageError("import mapf-plan: --solution - needs -o FILE (both cannot go to stdout)")
-    imported = import_mapf_plan(
-        args.map,
-        args.plan,
-        args.scen,
-        cell=args.cell,
-        radius=args.radius,
-        vmax=args.vmax,
-        amax=args.amax,
-        seed=args.seed,
-    )
+    imported = call_with_flags(import_mapf_plan, args, args.map, args.plan, args.scen)
     instance = imported.instance
     data = checked_data(instance, args.plan)
     write_json(data, args.output or "-")  # before the execution, which may not fit in memory
@@ -332,16 +306,7 @@ def cmd_import_skybrush(args: argparse.Namespace) -> int:
     from stsf.benchmarks.instances.skybrush import import_skybrush
 
     refuse_overwrite_dir(args.output)
-    imported = import_skybrush(
-        args.from_csv,
-        args.to_csv,
-        assignment=args.assignment,
-        radius=args.radius,
-        vmax_h=args.vmax_h,
-        vmax_v=args.vmax_v,
-        amax=args.amax,
-        vmax=args.vmax,
-    )
+    imported = call_with_flags(import_skybrush, args, args.from_csv, args.to_csv)
     instance = imported.instance
     data = checked_data(instance, args.from_csv)
     if imported.cycle:
