@@ -244,9 +244,9 @@ def _variables_and_rows(problem: Problem, possible: np.ndarray):
     dep_offset = np.concatenate([[0], np.cumsum(sizes)])
     base = _no_wait_departures(problem)
     before_key, after_key, lag, delta = _row_keys(problem, dep_offset, base, possible)
-    keys = np.unique(
-        np.concatenate([before_key[possible], after_key[possible], dep_offset[1:] - 1])
-    )
+    keys = np.sort(np.concatenate([before_key[possible], after_key[possible], dep_offset[1:] - 1]))
+    # distinct by sort (np.unique of millions of int64 keys takes its hash path: 45x slower)
+    keys = keys[np.r_[True, keys[1:] != keys[:-1]]]
     robot = np.searchsorted(dep_offset, keys, side="right") - 1
     var = {
         "robot": robot,
