@@ -180,7 +180,7 @@ class LNSPlanner(Planner):
         """The synchronized plan when it is safe (before any conflict model is built: it needs
         none), else the search of `solve`."""
         clock = Clock(self.time_limit)
-        synchronized = _synchronized_if_safe(instance)
+        synchronized = _synchronized_if_safe(instance, self.stop)
         if synchronized is None:
             return super().plan(instance, hint)
         synchronized.computation_time = clock.elapsed()
@@ -578,22 +578,50 @@ def _hint_plan(model: DisjunctiveModel, hint, stats: dict[str, Any]) -> Plan | N
     return plan
 
 
-def _synchronized_if_safe(instance: Instance) -> PlanResult | None:
-    """The synchronized plan (everyone departs at 0 and arrives at the static bound, no waits)
-    when it keeps every pair apart, else None. Then R_A is the static bound: optimal on the
-    instance's paths, what no box schedule can beat. Formations that expand or lift often
-    pass (a ground grid to a sphere); crossings never do, and the exact separation check
+# A safe common-time plan this close to the static bound ends the search under the rt rule: a
+# search could gain at most this share of R_A, less than building the conflict model costs.
+COMMON_TIME_SHARE = 0.01
+
+
+def _synchronized_if_safe(instance: Instance, stop: str = "rt") -> PlanResult | None:
+    """A synchronised plan (everyone departs at 0, all arrive together, no waits) that keeps
+    every pair apart, else None. First the synchronized baseline's (each robot's own profile
+    stretched to the static bound: optimal when safe), then the common-time plan (every robot
+    at the same fraction of its path: CAPT's motion, safe on formations spaced sqrt(2) x the
+    safety distance under the least-squares assignment), taken when it arrives at the static
+    bound or, under the rt rule, within COMMON_TIME_SHARE of it. Formations that expand or lift
+    often pass (a ground grid to a sphere); crossings never do, and the exact separation check
     (the verifier's) costs a fraction of the conflict model's build."""
-    from stsf.planners.verify import min_separation
+    from .synchronized import common_time_plan, synchronized_plan
 
-    from .synchronized import synchronized_plan
-
+    static = instance.static_bound()
     plan = synchronized_plan(instance)
-    if min_separation(instance, plan.trajectories) < 1.0:
+    if _keeps_apart(instance, plan):
+        plan.status, plan.termination = Status.OPTIMAL, Termination.OPTIMAL
+        plan.stats.update(start="synchronized", halt=Halt.BOUND_MET)
+        return plan
+    plan = common_time_plan(instance)
+    arrival = float(plan.stats["arrival"])
+    optimal = arrival <= static * (1.0 + 1e-12)
+    if not (optimal or (stop == "rt" and arrival <= static * (1.0 + COMMON_TIME_SHARE))):
         return None
-    plan.status, plan.termination = Status.OPTIMAL, Termination.OPTIMAL
-    plan.stats.update(start="synchronized", halt=Halt.BOUND_MET)
+    if not _keeps_apart(instance, plan):
+        return None
+    halt = Halt.BOUND_MET if optimal else Halt.RT
+    plan.status = Status.OPTIMAL if optimal else Status.FEASIBLE
+    plan.termination = halt.termination
+    plan.stats.update(start="common-time", halt=halt)
     return plan
+
+
+def _keeps_apart(instance: Instance, plan: PlanResult) -> bool:
+    """Whether no two robots of the plan ever touch: a sampled check first (it finds most
+    collisions at a fraction of the cost), then the verifier's exact one."""
+    from stsf.planners.verify import collides_at_samples, min_separation
+
+    if collides_at_samples(instance, plan.trajectories):
+        return False
+    return min_separation(instance, plan.trajectories) >= 1.0
 
 
 def _hint_start(problem: Problem, stats: dict[str, Any]) -> list[np.ndarray] | None:

@@ -91,6 +91,41 @@ def synchronized_plan(instance: Instance) -> PlanResult:
     )
 
 
+def common_time_plan(instance: Instance) -> PlanResult:
+    """Every robot at the same fraction beta(t) of its path at every instant, so that all depart
+    at 0 and arrive together at T_beta (CAPT's synchronised motion: Turpin, Michael and Kumar,
+    "CAPT: Concurrent assignment and planning of trajectories for multiple robots", IJRR 2014).
+    With straight paths and the assignment of least total squared distance, such a motion keeps
+    every two robots at least min(start spacing, goal spacing) / sqrt(2) apart, so formations
+    spaced sqrt(2) x the safety distance never touch; `synchronized_plan` stretches each robot's
+    own profile instead (its fractions differ) and has no such guarantee. beta is the rest-to-rest
+    profile of a unit path with speed min_i vmax_i / L_i and acceleration min_i amax_i / L_i, the
+    fastest that every robot can follow; T_beta >= the static bound, equal when one robot sets
+    both minima. R_C is not set."""
+    lengths = np.array([robot.length for robot in instance.robots])
+    unit = Robot(
+        "beta",
+        1.0,
+        float(np.min([robot.vmax for robot in instance.robots] / lengths)),
+        float(np.min([robot.amax for robot in instance.robots] / lengths)),
+        np.array([[0.0, 0.0], [1.0, 0.0]]),
+    )
+    beta = rest_to_rest_knots(unit)
+    trajectories = []
+    for robot in instance.robots:
+        knots = np.column_stack([beta[:, 0], beta[:, 1:] * robot.length])
+        knots[-1, 1] = robot.length  # exactly at the goal (L x 1.0 may round)
+        trajectories.append(Trajectory(robot.id, knots))
+    arrival = float(beta[-1, 0])
+    return PlanResult(
+        Status.FEASIBLE,
+        Termination.CONVERGED,
+        trajectories=trajectories,
+        lower_bound=instance.static_bound(),
+        stats={"arrival": arrival},
+    )
+
+
 class SynchronizedPlanner(Planner):
     """Every robot departs at 0 and arrives at T = the static bound, its own rest-to-rest profile
     stretched to T, no waits (Skybrush-style synchronised transitions; not collision-free)."""

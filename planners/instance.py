@@ -74,7 +74,7 @@ class Robot:
         return self.path[-1]
 
     def min_travel_time(self) -> float:
-        """Minimum rest-to-rest time alone on the path (DESIGN §10, `static_lb` per robot)."""
+        """Minimum rest-to-rest time alone on the path (DESIGN §10: the static bound is their max)."""
         return rest_to_rest_time(self.length, self.vmax, self.amax)
 
     def to_dict(self) -> dict[str, Any]:

@@ -32,7 +32,7 @@ import numpy as np
 import shapely
 
 from .base import Solution
-from .geometry import norm, segment_pairs_within
+from .geometry import norm, point_at, segment_pairs_within
 from .instance import Instance
 from .obstacles import clearance_violations
 from .trajectory import Trajectory
@@ -158,6 +158,37 @@ def min_separation(
     radii = np.array([r.radius for r in instance.robots])
     value, _, _ = _closest_approach(_robot_events(instance, motion), motion, a, b, radii)
     return float(value)
+
+
+def collides_at_samples(
+    instance: Instance, trajectories: Sequence[Trajectory], samples: int = 64
+) -> bool:
+    """Whether two robots are closer than r_i + r_j at one of `samples` evenly spaced instants
+    from 0 to the last arrival: True proves a collision (`min_separation` < 1), False proves
+    nothing. Cheap (a k-d tree per instant) where the exact check is not: 20 ms against 600 ms
+    on a 300-agent map import whose robots meet."""
+    from scipy.spatial import cKDTree
+
+    robots = instance.robots
+    if len(robots) < 2:
+        return False
+    end = max(t.arrival for t in trajectories)
+    times = np.linspace(0.0, end, max(2, int(samples)))
+    where = np.stack(
+        [
+            point_at(r.path, r.cumulative_length, t.distance(times))
+            for r, t in zip(robots, trajectories, strict=True)
+        ],
+        axis=1,
+    )  # (samples, n, dim)
+    radii = np.array([r.radius for r in robots])
+    for points in where:
+        pairs = cKDTree(points).query_pairs(2.0 * float(radii.max()), output_type="ndarray")
+        if len(pairs):
+            gap = np.linalg.norm(points[pairs[:, 0]] - points[pairs[:, 1]], axis=1)
+            if np.any(gap < radii[pairs].sum(axis=1)):
+                return True
+    return False
 
 
 def _match_ids(instance: Instance, trajectories, errors) -> list[Trajectory] | None:

@@ -7,18 +7,18 @@ import numpy as np
 import pytest
 from hypothesis import assume, given, settings
 from hypothesis import strategies as st
-from scipy.optimize import minimize_scalar
+from scipy.optimize import linear_sum_assignment, minimize_scalar
 
 from stsf.benchmarks.cli import main
 from stsf.benchmarks.harness.sweep import SweepSpec, run_sweep
 from stsf.benchmarks.plots.report import summary_table
 from stsf.benchmarks.results import load_results
-from stsf.heuristics.synchronized import SynchronizedPlanner
+from stsf.heuristics.synchronized import SynchronizedPlanner, common_time_plan
 from stsf.planners.base import Clock, Status, Termination
 from stsf.planners.instance import Instance, Robot
 from stsf.planners.problem import Problem
 from stsf.planners.registry import get_spec, make_planner, planner_names
-from stsf.planners.verify import _check_kinematics, verify
+from stsf.planners.verify import _check_kinematics, collides_at_samples, min_separation, verify
 
 from .helpers import polylines
 from .test_verify import clearance_at, random_motions
@@ -341,3 +341,90 @@ def test_a_sweep_with_synchronized_writes_the_column(tmp_path):
     assert "min sep (median)" in header and "min sep (min)" in header
     cells = next(line for line in table.splitlines() if "| synchronized" in line).split("|")
     assert f"{sync['min_separation']:.3f}" in [c.strip() for c in cells]
+
+
+# ----------------------------------------------------------------------------- the common-time plan
+
+
+@settings(max_examples=60, deadline=None)
+@given(
+    st.lists(
+        st.tuples(
+            polylines(max_points=4),
+            st.floats(0.05, 1.0),
+            st.floats(0.05, 3.0),
+            st.floats(0.05, 3.0),
+        ),
+        min_size=1,
+        max_size=4,
+    )
+)
+def test_the_common_time_plan_keeps_one_fraction_and_every_limit(robots):
+    """Every robot at the same fraction of its path at every instant, within its own limits,
+    all arriving at T_beta >= the static bound (= it when one robot sets both limits)."""
+    inst = Instance("k", tuple(Robot(f"r{k}", r, v, a, p) for k, (p, r, v, a) in enumerate(robots)))
+    result = common_time_plan(inst)
+    T = result.stats["arrival"]
+    assert inst.static_bound() * (1 - 1e-12) <= T
+    times = np.linspace(0, T, 257)
+    fractions = [
+        t.distance(times) / r.length for r, t in zip(inst.robots, result.trajectories, strict=True)
+    ]
+    assert np.allclose(fractions, fractions[0], atol=1e-9)
+    for robot, traj in zip(inst.robots, result.trajectories, strict=True):
+        errors: list[str] = []
+        assert _check_kinematics(robot, traj.knots, TOL, errors) and errors == []
+        assert traj.knots[-1, 1] == robot.length and traj.arrival == T
+    if len({(r.vmax / r.length, r.amax / r.length) for r in inst.robots}) == 1:
+        assert pytest.approx(inst.static_bound(), rel=1e-12) == T
+
+
+@settings(max_examples=40, deadline=None)
+@given(st.integers(2, 12), st.integers(0, 10_000), st.floats(1.0, 1.6))
+def test_least_squares_assignment_with_common_time_keeps_spacing_over_root_two(n, seed, spread):
+    """CAPT's guarantee (Turpin, Michael and Kumar 2014): straight lines from the assignment of
+    least total squared distance, flown in common time, keep every two drones at least
+    min(start spacing, goal spacing) / sqrt(2) apart; checked here by the exact verifier on
+    random formations spaced sqrt(2) x the safety distance."""
+    rng = np.random.default_rng(seed)
+    safety = 2 * RADIUS
+    spacing = np.sqrt(2) * safety * (1 + 1e-6)
+    starts = spacing * spread * rng.permutation(np.indices((4, 4, 1)).reshape(3, -1).T)[:n]
+    goals = spacing * (rng.permutation(np.indices((4, 4, 1)).reshape(3, -1).T)[:n] + [1, 2, 3])
+    goals = goals[:, [0, 2, 1]]  # a vertical plane
+    cost = ((starts[:, None, :] - goals[None, :, :]) ** 2).sum(axis=2)
+    _, column = linear_sum_assignment(cost)
+    inst = show(*(drone(f"d{k}", [starts[k], goals[column[k]]]) for k in range(n)))
+    result = common_time_plan(inst)
+    assert min_separation(inst, result.trajectories) >= 1.0 - 1e-9
+
+
+@settings(max_examples=60, deadline=None)
+@given(random_motions())
+def test_a_collision_at_a_sample_is_one_the_exact_check_finds(case):
+    inst, trajectories = case
+    exact = min_separation(inst, trajectories)
+    if collides_at_samples(inst, trajectories):
+        assert exact < 1.0
+    if not collides_at_samples(inst, trajectories, samples=4001):
+        # between two samples a pair closes at most (vmax_a + vmax_b) x half the spacing
+        step = max(t.arrival for t in trajectories) / 4000
+        vmax = max(r.vmax for r in inst.robots)
+        reach = 2 * min(r.radius for r in inst.robots)
+        assert exact >= 1.0 - vmax * step / reach - 1e-9
+
+
+def test_stsf_lns_takes_a_safe_common_time_plan_before_any_search():
+    """A fast drone crossing a slow one's line a quarter of the way along: stretched to the slow
+    one's time, its own profile (quick at first) meets the slow one near the crossing; at the
+    same fraction of their paths they pass 3.7 m apart. stsf-lns returns that plan, optimal."""
+    a = drone("a", [[0.0, 0.0, 10.0], [40.0, 0.0, 10.0]])
+    b = drone("b", [[10.0, 8.0, 10.0], [10.0, -8.0, 10.0]], vmax=0.8, amax=1.6)
+    inst = show(a, b)
+    assert min_separation(inst, make_planner("synchronized").plan(inst).trajectories) < 1.0
+    common = common_time_plan(inst)
+    assert min_separation(inst, common.trajectories) >= 1.0
+    result = make_planner("stsf-lns").plan(inst)
+    assert result.stats["start"] == "common-time" and result.status is Status.OPTIMAL
+    assert result.actuation_time == pytest.approx(inst.static_bound(), rel=1e-12)
+    assert verify(inst, result.to_solution(inst, "stsf-lns")).valid
