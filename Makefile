@@ -73,7 +73,7 @@ MAPS ?= ../shared/maps
 STSF := $(VENV)/bin/stsf
 MAP_RESULTS := benchmarks/results/maps-planners.csv
 
-.PHONY: bench-import bench-maps bench-suite bench-lacam bench-shows
+.PHONY: bench-import bench-maps bench-suite bench-lacam bench-shows bench-shows-wide
 
 # Import statistics on every map, both path modes: acyclic share, path length / shortest,
 # import time (issue 8).
@@ -140,22 +140,33 @@ bench-lacam: $(STAMP)
 
 # Issue 16's show transitions: grid -> sphere, sphere -> text, random -> torus and the return
 # home (grid -> sphere -> text, then text -> grid to each drone's own take-off spot) at 100 and
-# 1,000 drones, then the first three at 5,000 (the default return home has a precedence cycle
-# there), with stsf-lns, stsf-n and the synchronized baseline (stsf-1 too at 5,000). Resumable.
+# 1,000 drones, then at 5,000 (the first three only at the default spacing: its return home has
+# a precedence cycle there), with stsf-lns, stsf-n and the synchronized baseline (stsf-1 too at
+# 5,000). SHOW_SPACING sets the formations' spacing (default: the safety distance + 0.5 m);
+# bench-shows-wide runs them spaced 4.25 m, sqrt(2) x the 3 m safety distance. Resumable.
 SHOW_RESULTS := benchmarks/results/shows.csv
+SHOW_REPORT := benchmarks/results/shows-report
+SHOW_SPACING :=
 SHOW_TRANSITIONS := "from=grid to=sphere" "from=sphere to=text" "from=random to=torus" \
 	"history=grid,sphere from=text to=grid assignment=fixed"
+SHOW_BIG_TRANSITIONS = $(if $(SHOW_SPACING),$(SHOW_TRANSITIONS),"from=grid to=sphere" \
+	"from=random to=torus" "from=sphere to=text")
+SHOW_PARAMS = $(if $(SHOW_SPACING),--param spacing=$(SHOW_SPACING))
 bench-shows: $(STAMP)
 	for t in $(SHOW_TRANSITIONS); do \
 	  params=$$(for kv in $$t; do printf ' --param %s' $$kv; done); \
-	  $(STSF) bench --family show $$params --planners stsf-lns,stsf-n,synchronized \
-	    --robots 100,1000 --seeds 1 --time-limit 600 --jobs 1 --no-progress -o $(SHOW_RESULTS) \
-	    || exit 1; \
+	  $(STSF) bench --family show $$params $(SHOW_PARAMS) \
+	    --planners stsf-lns,stsf-n,synchronized --robots 100,1000 --seeds 1 --time-limit 600 \
+	    --jobs 1 --no-progress -o $(SHOW_RESULTS) || exit 1; \
 	done
-	for t in "from=grid to=sphere" "from=random to=torus" "from=sphere to=text"; do \
+	for t in $(SHOW_BIG_TRANSITIONS); do \
 	  params=$$(for kv in $$t; do printf ' --param %s' $$kv; done); \
-	  $(STSF) bench --family show $$params --planners synchronized,stsf-1,stsf-n,stsf-lns \
-	    --robots 5000 --seeds 1 --time-limit 900 --jobs 1 --no-progress -o $(SHOW_RESULTS) \
-	    || exit 1; \
+	  $(STSF) bench --family show $$params $(SHOW_PARAMS) \
+	    --planners synchronized,stsf-1,stsf-n,stsf-lns --robots 5000 --seeds 1 --time-limit 900 \
+	    --jobs 1 --no-progress -o $(SHOW_RESULTS) || exit 1; \
 	done
-	$(STSF) report $(SHOW_RESULTS) -o benchmarks/results/shows-report --formats png
+	$(STSF) report $(SHOW_RESULTS) -o $(SHOW_REPORT) --formats png
+
+bench-shows-wide: $(STAMP)
+	$(MAKE) bench-shows SHOW_SPACING=4.25 SHOW_RESULTS=benchmarks/results/shows-wide.csv \
+	  SHOW_REPORT=benchmarks/results/shows-wide-report
