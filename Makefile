@@ -140,17 +140,21 @@ bench-lacam: $(STAMP)
 
 # Issue 16's show transitions: grid -> sphere, sphere -> text, random -> torus and the return
 # home (grid -> sphere -> text, then text -> grid to each drone's own take-off spot) at 100 and
-# 1,000 drones, then at 5,000 (the first three only at the default spacing: its return home has
-# a precedence cycle there), with stsf-lns, stsf-n and the synchronized baseline (stsf-1 too at
-# 5,000). SHOW_SPACING sets the formations' spacing (default: the safety distance + 0.5 m);
-# bench-shows-wide runs them spaced 4.25 m, sqrt(2) x the 3 m safety distance. Resumable.
+# 1,000 drones, then at 5,000, with stsf-lns, stsf-n and the synchronized baseline (stsf-1 too
+# at 5,000). SHOW_SPACING sets the formations' spacing (default: the safety distance + 0.5 m);
+# bench-shows-wide runs them spaced 4.25 m, sqrt(2) x the 3 m safety distance. The return home
+# at 5,000 has a precedence cycle on the default take-off grid (1.5 x the spacing: two text
+# neighbours), so it runs only with SHOW_SPACING, on a grid SHOW_HOME_GRID apart. Resumable.
 SHOW_RESULTS := benchmarks/results/shows.csv
 SHOW_REPORT := benchmarks/results/shows-report
 SHOW_SPACING :=
+SHOW_HOME_GRID := 8.5
+comma := ,
 SHOW_TRANSITIONS := "from=grid to=sphere" "from=sphere to=text" "from=random to=torus" \
 	"history=grid,sphere from=text to=grid assignment=fixed"
-SHOW_BIG_TRANSITIONS = $(if $(SHOW_SPACING),$(SHOW_TRANSITIONS),"from=grid to=sphere" \
-	"from=random to=torus" "from=sphere to=text")
+SHOW_BIG_TRANSITIONS = "from=grid to=sphere" "from=random to=torus" "from=sphere to=text" \
+	$(if $(SHOW_SPACING),"history=grid$(comma)sphere from=text to=grid assignment=fixed \
+	grid_spacing=$(SHOW_HOME_GRID)")
 SHOW_PARAMS = $(if $(SHOW_SPACING),--param spacing=$(SHOW_SPACING))
 bench-shows: $(STAMP)
 	for t in $(SHOW_TRANSITIONS); do \
