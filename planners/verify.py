@@ -32,7 +32,7 @@ import numpy as np
 import shapely
 
 from .base import Solution
-from .geometry import norm, point_at, segment_pairs_within
+from .geometry import norm, segment_pairs_within
 from .instance import Instance
 from .obstacles import clearance_violations
 from .trajectory import Trajectory
@@ -173,14 +173,7 @@ def collides_at_samples(
     if len(robots) < 2:
         return False
     end = max(t.arrival for t in trajectories)
-    times = np.linspace(0.0, end, max(2, int(samples)))
-    where = np.stack(
-        [
-            point_at(r.path, r.cumulative_length, t.distance(times))
-            for r, t in zip(robots, trajectories, strict=True)
-        ],
-        axis=1,
-    )  # (samples, n, dim)
+    where = _positions_at(instance, trajectories, np.linspace(0.0, end, max(2, int(samples))))
     radii = np.array([r.radius for r in robots])
     for points in where:
         pairs = cKDTree(points).query_pairs(2.0 * float(radii.max()), output_type="ndarray")
@@ -189,6 +182,59 @@ def collides_at_samples(
             if np.any(gap < radii[pairs].sum(axis=1)):
                 return True
     return False
+
+
+def _padded(rows: list[np.ndarray], fill: float) -> np.ndarray:
+    """Rows of different lengths as one (n, longest) array, `fill` after each row's end."""
+    out = np.full((len(rows), max(len(r) for r in rows)), fill)
+    for k, row in enumerate(rows):
+        out[k, : len(row)] = row
+    return out
+
+
+def _last_at_or_below(ends: np.ndarray, values: np.ndarray) -> np.ndarray:
+    """Per row of `ends` (ascending, padded with inf) and column of `values` (n, S): the index of
+    the last end <= the value (0 when none is). A loop over the columns of `ends`, which are
+    few where this is used (rest-to-rest profiles, straight lines)."""
+    index = np.full(values.shape, -1, dtype=np.int64)
+    for column in range(ends.shape[1]):
+        index += ends[:, column, None] <= values
+    return np.maximum(index, 0)
+
+
+def _positions_at(
+    instance: Instance, trajectories: Sequence[Trajectory], times: np.ndarray
+) -> np.ndarray:
+    """(S, n, dim): every robot's position at every time, by the arithmetic of
+    `evaluate_distance` and `point_at` for all robots at once."""
+    knots = [t.knots for t in trajectories]
+    kt, kd, kv = (_padded([k[:, c] for k in knots], np.inf) for c in range(3))
+    last = np.array([len(k) - 1 for k in knots])
+    rows = np.arange(len(knots))[:, None]
+    k = np.minimum(
+        _last_at_or_below(kt, np.broadcast_to(times, (len(knots), len(times)))), last[:, None]
+    )
+    nxt = np.minimum(k + 1, last[:, None])
+    span = kt[rows, nxt] - kt[rows, k]
+    acc = np.where(span > 0, (kv[rows, nxt] - kv[rows, k]) / np.where(span > 0, span, 1.0), 0.0)
+    dt = np.clip(times - kt[rows, k], 0.0, np.where(nxt > k, span, 0.0))
+    d = kd[rows, k] + kv[rows, k] * dt + 0.5 * acc * dt * dt
+    final = kd[np.arange(len(knots)), last][:, None]
+    d = np.where(
+        times <= kt[:, :1], kd[:, :1], np.where(times >= kt[rows, last[:, None]], final, d)
+    )
+
+    robots = instance.robots
+    cum = _padded([r.cumulative_length for r in robots], np.inf)
+    length = np.array([r.length for r in robots])[:, None]
+    d = np.clip(d, 0.0, length)
+    segments = np.array([len(r.path) - 2 for r in robots])[:, None]
+    seg = np.minimum(_last_at_or_below(cum, d), segments)
+    dim = robots[0].path.shape[1]
+    path = np.stack([_padded([r.path[:, c] for r in robots], 0.0) for c in range(dim)], axis=2)
+    frac = (d - cum[rows, seg]) / (cum[rows, seg + 1] - cum[rows, seg])
+    points = path[rows, seg] + frac[..., None] * (path[rows, seg + 1] - path[rows, seg])
+    return points.transpose(1, 0, 2)
 
 
 def _match_ids(instance: Instance, trajectories, errors) -> list[Trajectory] | None:

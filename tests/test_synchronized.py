@@ -15,10 +15,17 @@ from stsf.benchmarks.plots.report import summary_table
 from stsf.benchmarks.results import load_results
 from stsf.heuristics.synchronized import SynchronizedPlanner, common_time_plan
 from stsf.planners.base import Clock, Status, Termination
+from stsf.planners.geometry import point_at
 from stsf.planners.instance import Instance, Robot
 from stsf.planners.problem import Problem
 from stsf.planners.registry import get_spec, make_planner, planner_names
-from stsf.planners.verify import _check_kinematics, collides_at_samples, min_separation, verify
+from stsf.planners.verify import (
+    _check_kinematics,
+    _positions_at,
+    collides_at_samples,
+    min_separation,
+    verify,
+)
 
 from .helpers import polylines
 from .test_verify import clearance_at, random_motions
@@ -428,3 +435,17 @@ def test_stsf_lns_takes_a_safe_common_time_plan_before_any_search():
     assert result.stats["start"] == "common-time" and result.status is Status.OPTIMAL
     assert result.actuation_time == pytest.approx(inst.static_bound(), rel=1e-12)
     assert verify(inst, result.to_solution(inst, "stsf-lns")).valid
+
+
+@settings(max_examples=60, deadline=None)
+@given(random_motions(), st.floats(-1.0, 2.0))
+def test_positions_of_all_robots_at_once_are_each_robots_own(case, beyond):
+    """The batched positions (sampled collision check) equal Trajectory.distance + point_at."""
+    inst, trajectories = case
+    end = max(t.arrival for t in trajectories)
+    times = np.concatenate([np.linspace(0, end, 50), [end * beyond, -0.5, end + 3]])
+    times = np.concatenate([times, *(t.knots[:, 0] for t in trajectories)])
+    batched = _positions_at(inst, trajectories, times)
+    for k, (robot, traj) in enumerate(zip(inst.robots, trajectories, strict=True)):
+        own = point_at(robot.path, robot.cumulative_length, traj.distance(times))
+        assert np.array_equal(batched[:, k], own)
