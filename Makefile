@@ -73,7 +73,7 @@ MAPS ?= ../shared/maps
 STSF := $(VENV)/bin/stsf
 MAP_RESULTS := benchmarks/results/maps-planners.csv
 
-.PHONY: bench-import bench-maps bench-suite bench-lacam bench-shows bench-shows-wide
+.PHONY: bench-import bench-maps bench-suite bench-lacam bench-shows bench-shows-tight
 
 # Import statistics on every map, both path modes: acyclic share, path length / shortest,
 # import time (issue 8).
@@ -139,23 +139,23 @@ bench-lacam: $(STAMP)
 	$(STSF) report $(LACAM_RESULTS) -o benchmarks/results/maps-lacam-report --formats png
 
 # Issue 16's show transitions: grid -> sphere, sphere -> text, random -> torus and the return
-# home (grid -> sphere -> text, then text -> grid to each drone's own take-off spot) at 100 and
-# 1,000 drones, then at 5,000, with stsf-lns, stsf-n and the synchronized baseline (stsf-1 too
-# at 5,000). SHOW_SPACING sets the formations' spacing (default: the safety distance + 0.5 m);
-# bench-shows-wide runs them spaced 4.25 m, sqrt(2) x the 3 m safety distance. The return home
-# at 5,000 has a precedence cycle on the default take-off grid (1.5 x the spacing: two text
-# neighbours), so it runs only with SHOW_SPACING, on a grid SHOW_HOME_GRID apart. Resumable.
+# home (grid -> sphere -> text, then text -> grid to each drone's own take-off spot) at 100,
+# 1,000 and 5,000 drones, with stsf-lns, stsf-n and the synchronized baseline (stsf-1 too at
+# 5,000); the family's default spacing (sqrt(2) x the safety distance). bench-shows-tight runs
+# the same at the earlier default, the safety distance + 0.5 m (3.5 m, take-off grid 5.25 m),
+# where the return home of 5,000 has a precedence cycle and is left out. Resumable.
 SHOW_RESULTS := benchmarks/results/shows.csv
 SHOW_REPORT := benchmarks/results/shows-report
 SHOW_SPACING :=
-SHOW_HOME_GRID := 8.5
+SHOW_GRID_SPACING :=
+SHOW_HOME_AT_5000 := yes
 comma := ,
 SHOW_TRANSITIONS := "from=grid to=sphere" "from=sphere to=text" "from=random to=torus" \
 	"history=grid,sphere from=text to=grid assignment=fixed"
 SHOW_BIG_TRANSITIONS = "from=grid to=sphere" "from=random to=torus" "from=sphere to=text" \
-	$(if $(SHOW_SPACING),"history=grid$(comma)sphere from=text to=grid assignment=fixed \
-	grid_spacing=$(SHOW_HOME_GRID)")
-SHOW_PARAMS = $(if $(SHOW_SPACING),--param spacing=$(SHOW_SPACING))
+	$(if $(SHOW_HOME_AT_5000),"history=grid$(comma)sphere from=text to=grid assignment=fixed")
+SHOW_PARAMS = $(if $(SHOW_SPACING),--param spacing=$(SHOW_SPACING)) \
+	$(if $(SHOW_GRID_SPACING),--param grid_spacing=$(SHOW_GRID_SPACING))
 bench-shows: $(STAMP)
 	for t in $(SHOW_TRANSITIONS); do \
 	  params=$$(for kv in $$t; do printf ' --param %s' $$kv; done); \
@@ -171,6 +171,6 @@ bench-shows: $(STAMP)
 	done
 	$(STSF) report $(SHOW_RESULTS) -o $(SHOW_REPORT) --formats png
 
-bench-shows-wide: $(STAMP)
-	$(MAKE) bench-shows SHOW_SPACING=4.25 SHOW_RESULTS=benchmarks/results/shows-wide.csv \
-	  SHOW_REPORT=benchmarks/results/shows-wide-report
+bench-shows-tight: $(STAMP)
+	$(MAKE) bench-shows SHOW_SPACING=3.5 SHOW_GRID_SPACING=5.25 SHOW_HOME_AT_5000= \
+	  SHOW_RESULTS=benchmarks/results/shows-tight.csv SHOW_REPORT=benchmarks/results/shows-tight-report

@@ -45,12 +45,18 @@ SKYBRUSH_VMAX_H = 10.0  # m/s horizontal
 SKYBRUSH_VMAX_V = 2.0  # m/s vertical
 SKYBRUSH_AMAX = 4.0  # m/s^2
 DEFAULT_RADIUS = SKYBRUSH_PROXIMITY / 2.0
-SPACING_MARGIN = 0.5  # default spacing = safety distance (2 r_max) + this, m
+# Default spacing of the air formations: sqrt(2) x the safety distance 2 r_max, rounded up to
+# SPACING_STEP. Under the least-squares assignment the common-time transition (DESIGN §15, CAPT)
+# keeps drones spacing / sqrt(2) apart, so at this spacing it never lets two touch; at the
+# safety distance + 0.5 m (the default before) no schedule along the lines came near the static
+# bound (R_A / bound 1.31-1.42 at 100 drones, CP-SAT optima with boxes a twentieth long).
+SPACING_FACTOR = math.sqrt(2.0)
+SPACING_STEP = 0.05  # m
 # The take-off grid is laid out wider than the air formations by default: drones that land on
 # a grid at the air spacing pass low over their neighbours' spots, and the return home
 # (text -> grid, fixed) then has precedence cycles (109 drones in cycles at N = 1000 with the
-# grid at 3.5 m, none at 5.25 m).
-GRID_SPACING_FACTOR = 1.5
+# grid at 3.5 m, none at 5.25 m; at N = 5000 one at 1.5 x 4.25 m, none at 2 x).
+GRID_SPACING_FACTOR = 2.0
 DEFAULT_ALTITUDE = 10.0  # lowest point of an air formation, m above the ground grid
 # A drone whose start and target coincide still needs a path of positive length (the model
 # has none of zero length): it hops this far up, and stays an obstacle for everyone else.
@@ -482,8 +488,8 @@ _FIELDS: tuple[tuple[str, type, Any], ...] = (
     ("to", str, "sphere"),  # formation they fly to
     ("assignment", str, "optimal"),  # optimal | fixed
     ("history", str, ""),  # formations flown before FROM, comma-separated, the first first
-    ("spacing", float, None),  # closest points of a formation, m (default 2 r_max + 0.5)
-    ("grid_spacing", float, None),  # the take-off grid's spacing, m (default 1.5 x spacing)
+    ("spacing", float, None),  # closest points of a formation, m (default sqrt(2) x 2 r_max)
+    ("grid_spacing", float, None),  # the take-off grid's spacing, m (default 2 x spacing)
     ("altitude", float, DEFAULT_ALTITUDE),  # lowest point of an air formation, m
     ("text", str, "STSF"),  # the word of `text`
     ("radius", tuple, (DEFAULT_RADIUS, DEFAULT_RADIUS)),
@@ -545,10 +551,11 @@ def _chain(p: Any) -> list[str]:
 
 
 def show_spacing(p: Any) -> tuple[float, float]:
-    """The spacing of the air formations (the parameter, or the safety distance 2 r_max plus a
-    margin) and of the take-off grid (the parameter, or 1.5 x the air spacing)."""
+    """The spacing of the air formations (the parameter, or sqrt(2) x the safety distance 2 r_max
+    rounded up to 5 cm) and of the take-off grid (the parameter, or 2 x the air spacing)."""
     safety = 2.0 * p.radius[1]
-    spacing = safety + SPACING_MARGIN if p.spacing is None else float(p.spacing)
+    default = math.ceil(SPACING_FACTOR * safety / SPACING_STEP - 1e-9) * SPACING_STEP
+    spacing = default if p.spacing is None else float(p.spacing)
     grid = GRID_SPACING_FACTOR * spacing if p.grid_spacing is None else float(p.grid_spacing)
     for key, value in (("spacing", spacing), ("grid_spacing", grid)):
         if not value >= safety:
