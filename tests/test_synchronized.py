@@ -43,6 +43,16 @@ def show(*robots: Robot) -> Instance:
     return Instance("show", tuple(robots), {})
 
 
+# (path, radius, vmax, amax) of a robot
+robot_specs = st.tuples(
+    polylines(max_points=4), st.floats(0.05, 1.0), st.floats(0.05, 3.0), st.floats(0.05, 3.0)
+)
+
+
+def instance_of(robots) -> Instance:
+    return Instance("k", tuple(Robot(f"r{k}", r, v, a, p) for k, (p, r, v, a) in enumerate(robots)))
+
+
 def plan(inst: Instance):
     result = make_planner("synchronized").plan(inst)
     return result, verify(inst, result.to_solution(inst, "synchronized"))
@@ -205,20 +215,9 @@ def test_the_separation_counts_pairs_whose_paths_stay_apart(dim):
 
 
 @settings(max_examples=60, deadline=None)
-@given(
-    st.lists(
-        st.tuples(
-            polylines(max_points=4),
-            st.floats(0.05, 1.0),
-            st.floats(0.05, 3.0),
-            st.floats(0.05, 3.0),
-        ),
-        min_size=1,
-        max_size=4,
-    )
-)
+@given(st.lists(robot_specs, min_size=1, max_size=4))
 def test_the_plan_keeps_the_speed_and_acceleration_limits(robots):
-    inst = Instance("k", tuple(Robot(f"r{k}", r, v, a, p) for k, (p, r, v, a) in enumerate(robots)))
+    inst = instance_of(robots)
     result = make_planner("synchronized").plan(inst)
     T = inst.static_bound()
     for robot, traj in zip(inst.robots, result.trajectories, strict=True):
@@ -354,22 +353,11 @@ def test_a_sweep_with_synchronized_writes_the_column(tmp_path):
 
 
 @settings(max_examples=60, deadline=None)
-@given(
-    st.lists(
-        st.tuples(
-            polylines(max_points=4),
-            st.floats(0.05, 1.0),
-            st.floats(0.05, 3.0),
-            st.floats(0.05, 3.0),
-        ),
-        min_size=1,
-        max_size=4,
-    )
-)
+@given(st.lists(robot_specs, min_size=1, max_size=4))
 def test_the_common_time_plan_keeps_one_fraction_and_every_limit(robots):
     """Every robot at the same fraction of its path at every instant, within its own limits,
     all arriving at T_beta >= the static bound (= it when one robot sets both limits)."""
-    inst = Instance("k", tuple(Robot(f"r{k}", r, v, a, p) for k, (p, r, v, a) in enumerate(robots)))
+    inst = instance_of(robots)
     result = common_time_plan(inst)
     T = result.stats["arrival"]
     assert inst.static_bound() * (1 - 1e-12) <= T
