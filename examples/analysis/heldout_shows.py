@@ -72,10 +72,13 @@ def heart(n: int, s: float, rows: int = 4) -> np.ndarray:
 
 
 def pyramid(n: int, s: float) -> np.ndarray:
+    """Square layers s apart, each one point narrower than the one below, the base wide enough
+    for n points in about a third of the pyramid's layers."""
+    base = int(np.ceil(np.cbrt(3 * n))) + 1
     points: list[list[float]] = []
     level = 0
     while len(points) < n:
-        side = max(1, 12 - level)
+        side = max(1, base - level)
         for i in range(side):
             for j in range(side):
                 points.append([(i - (side - 1) / 2) * s, (j - (side - 1) / 2) * s, 20 + level * s])
