@@ -733,15 +733,18 @@ class _Evolution:
         return self.pts.schedules()
 
     def lemma1(self) -> bool:
-        """Would stsf-n still be running? Its Lemma 1 (same fit, same times) has not yet said
-        stop after any of these orderings (stsf-n ends at the first stop)."""
-        if not self.alive or not self.best or self.lemma1_stopped:
-            return False
-        self.lemma1_stopped = not lemma1_predicts_gain(self.best, self.seconds / len(self.best))
-        return not self.lemma1_stopped
+        """Would stsf-n still be running? Its Lemma 1 (same fit, same times) has not said stop
+        after any of these orderings: it is asked after every one (`_record`), as stsf-n asks
+        it, because a fit asked only later can say go on again (a long plateau after early
+        drops keeps the fitted line below the best), which ran stsf-lns to its time limit on
+        a 300-agent map where stsf-n stopped after 1.5 s."""
+        return self.alive and bool(self.best) and not self.lemma1_stopped
 
     def _record(self, actuation_time: float) -> None:
         self.best.append(min(actuation_time, self.best[-1]) if self.best else actuation_time)
+        if not self.lemma1_stopped:
+            mean = self.seconds / len(self.best)
+            self.lemma1_stopped = not lemma1_predicts_gain(self.best, mean)
 
     def step(self, current: Plan) -> list[np.ndarray] | None:
         began = time.perf_counter()
