@@ -65,6 +65,15 @@ def parser_for(sub: argparse._SubParsersAction, name: str, **kwargs) -> argparse
     return sub.add_parser(name, help=COMMANDS[name][1], **kwargs)
 
 
+def add_plan_files(p: argparse.ArgumentParser) -> None:
+    """The INSTANCE and SOLUTION arguments of a command that reads a plan (either may be '-',
+    standard input, not both)."""
+    p.add_argument("instance", metavar="INSTANCE", help="instance file (stsf-instance/1; - stdin)")
+    p.add_argument(
+        "solution", metavar="SOLUTION", help="solution file of the instance (stsf-solution/1)"
+    )
+
+
 def cli_flag(parameter: str) -> str:
     """The flag of a library parameter: `time_limit` -> `--time-limit` (a command module may
     define its own `flag_of(parameter)` where its flags differ)."""

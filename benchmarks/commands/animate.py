@@ -20,13 +20,12 @@ from stsf.benchmarks.plots.animate import (
 from stsf.planners.base import Solution
 from stsf.planners.instance import Instance
 
-from . import parser_for
+from . import add_plan_files, parser_for
 
 
 def add_command(sub) -> None:
     p = parser_for(sub, "animate")
-    p.add_argument("instance", help="instance file (stsf-instance/1)")
-    p.add_argument("solution", help="solution file (stsf-solution/1)")
+    add_plan_files(p)
     p.add_argument("-o", "--output", required=True, metavar="OUT.gif", help="GIF file to write")
     p.add_argument("--fps", type=float, default=20.0, help="frames per second (default 20)")
     p.add_argument(

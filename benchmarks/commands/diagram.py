@@ -17,13 +17,12 @@ from stsf.planners.base import Solution
 from stsf.planners.conflicts import DEFAULT_SLICE_FACTOR, build_conflict_model
 from stsf.planners.instance import Instance
 
-from . import parser_for
+from . import add_plan_files, parser_for
 
 
 def add_command(sub) -> None:
     p = parser_for(sub, "diagram")
-    p.add_argument("instance", help="instance file (stsf-instance/1)")
-    p.add_argument("solution", help="solution file (stsf-solution/1)")
+    add_plan_files(p)
     p.add_argument(
         "--pair",
         nargs=2,

@@ -1,4 +1,4 @@
-"""`stsf export skybrush INST SOL -o show.zip [--fps F]`: a solution in another tool's format
+"""`stsf export skybrush INSTANCE SOLUTION -o show.zip [--fps F]`: a solution in another tool's format
 (the writer: instances/skybrush.py; positions from the plots' motion sampling)."""
 
 from __future__ import annotations
@@ -10,7 +10,7 @@ from pathlib import Path
 from stsf.benchmarks.argtypes import positive_float
 from stsf.benchmarks.errors import UsageError
 
-from . import EXIT_OK, parser_for
+from . import EXIT_OK, add_plan_files, parser_for
 
 SKYBRUSH_DESCRIPTION = """\
 Write a solution as the zipped CSV files that Skybrush Studio imports ("From zipped CSV
@@ -29,8 +29,7 @@ def add_command(sub) -> None:
         description=SKYBRUSH_DESCRIPTION,
         formatter_class=argparse.RawDescriptionHelpFormatter,
     )
-    p.add_argument("instance", metavar="INST", help="instance file ('-' for stdin)")
-    p.add_argument("solution", metavar="SOL", help="solution file of the instance")
+    add_plan_files(p)
     p.add_argument("-o", "--output", required=True, metavar="FILE.zip", help="the ZIP to write")
     p.add_argument(
         "--fps", type=positive_float, default=24.0, metavar="F", help="samples per second (24)"

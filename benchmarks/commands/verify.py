@@ -9,7 +9,7 @@ import sys
 from stsf.benchmarks.argtypes import positive_float
 from stsf.benchmarks.errors import UsageError
 
-from . import EXIT_INVALID, EXIT_OK, parser_for
+from . import EXIT_INVALID, EXIT_OK, add_plan_files, parser_for
 
 
 def cmd_verify(args: argparse.Namespace) -> int:
@@ -37,7 +37,6 @@ def cmd_verify(args: argparse.Namespace) -> int:
 
 def add_command(sub) -> None:
     v = parser_for(sub, "verify")
-    v.add_argument("instance")
-    v.add_argument("solution")
+    add_plan_files(v)
     v.add_argument("--tol", type=positive_float, default=1e-6, help="tolerance (m, m/s)")
     v.set_defaults(func=cmd_verify)
