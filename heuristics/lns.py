@@ -177,8 +177,8 @@ class LNSPlanner(Planner):
     def plan(
         self, instance: Instance, hint: Solution | Sequence[Trajectory] | None = None
     ) -> PlanResult:
-        """The synchronized plan when it is safe (before any conflict model is built: it needs
-        none), else the search of `solve`."""
+        """A synchronised plan (the synchronized or the common-time one) when it is safe, tried
+        before any conflict model is built (it needs none), else the search of `solve`."""
         clock = Clock(self.time_limit)
         synchronized = _synchronized_if_safe(instance, self.stop)
         if synchronized is None:
