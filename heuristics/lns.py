@@ -63,7 +63,13 @@ from stsf.planners.base import (
 from stsf.planners.conflicts import DEFAULT_SLICE_FACTOR
 from stsf.planners.instance import Instance
 from stsf.planners.problem import Problem
-from stsf.planners.stopping import Progress, check_stop, lemma1_predicts_gain, rt_decision
+from stsf.planners.stopping import (
+    LossGuard,
+    Progress,
+    check_stop,
+    lemma1_predicts_gain,
+    rt_decision,
+)
 from stsf.planners.trajectory import Trajectory
 
 from .ordering import evolve, initial_order, repair
@@ -74,6 +80,8 @@ BOX_TOLERANCE = 1e-9
 TIE_TOLERANCE = 1e-9  # relative: R_A within this counts as "not worse"
 OPERATORS = ("evolve", "cpsat")
 REROUTE_TRIES = 3  # batches of robots a re-routing phase tries in a row without a gain
+# stop=rt: after stsf-n's own run (phase 0), the later phases lose at most this share of its R_T
+DEFAULT_LOSS_CAP = 0.005
 
 
 @dataclass
@@ -126,6 +134,17 @@ class _Search:
     partners: list[np.ndarray]
     ops: dict[str, OperatorStats] = field(default_factory=dict)
     sizes: dict[str, float] = field(default_factory=dict)
+    guard: LossGuard | None = None  # stop=rt: the cap on R_T lost after phase 0
+
+    def within_cap(self, now: float, piece: float) -> bool:
+        """Whether a piece of `piece` seconds fits in the loss cap (always, without one)."""
+        return self.guard is None or self.guard.allows(now, self.plan.actuation_time, piece)
+
+    def allowance(self, now: float) -> float:
+        """Seconds the loss cap still allows (inf without one)."""
+        if self.guard is None:
+            return math.inf
+        return self.guard.allowance(now, self.plan.actuation_time)
 
 
 class LNSPlanner(Planner):
@@ -151,6 +170,7 @@ class LNSPlanner(Planner):
         tick: float = 1e-3,
         reroute: bool = True,
         reroute_size: int = 4,
+        loss_cap: float | None = DEFAULT_LOSS_CAP,
     ) -> None:
         super().__init__(time_limit=time_limit, threads=threads, slice_factor=slice_factor)
         self.stop = check_stop(stop, self.stop_rules)
@@ -162,6 +182,8 @@ class LNSPlanner(Planner):
             raise ValueError(f"max_moves must be >= 0, got {max_moves!r}")
         if reroute_size < 1:
             raise ValueError(f"reroute_size must be >= 1, got {reroute_size!r}")
+        if loss_cap is not None and not loss_cap >= 0:
+            raise ValueError(f"loss_cap must be >= 0 or None, got {loss_cap!r}")
         self.seed = int(seed)
         self.whole_decisions = int(whole_decisions)
         self.cpsat_size = int(cpsat_size)
@@ -171,6 +193,7 @@ class LNSPlanner(Planner):
         self.tick = float(tick)
         self.reroute = bool(reroute)
         self.reroute_size = int(reroute_size)
+        self.loss_cap = None if loss_cap is None else float(loss_cap)
 
     # ------------------------------------------------------------------ driver
 
@@ -230,6 +253,30 @@ class LNSPlanner(Planner):
                     progress.raise_bound(order_bound(current, upper=actuation_time))
 
         note(problem.actuation_time(start_schedule))
+        ops = {name: OperatorStats() for name in OPERATORS}
+        # Phase 0: stsf-n's own run, the ordering evolution to its Lemma-1 stop, on PTS's plans
+        # as they are (no model yet): what follows starts where stsf-n would have stopped.
+        start_schedule, halt = self._stsf_n_phase(
+            evolution, start_schedule, ops["evolve"], clock, note
+        )
+        stats["phase_0_halt"] = halt
+        guard = None
+        if self.stop == "rt" and self.loss_cap is not None:
+            guard = LossGuard(self.loss_cap, clock.elapsed(), progress.best)
+            stats["loss_cap"] = {
+                "share": self.loss_cap,
+                "start": guard.start,
+                "R_A": guard.reference,
+            }
+        if halt is None and progress.proven_optimal():
+            halt = Halt.BOUND_MET
+        if halt is None and guard is not None:
+            build = problem.conflicts.build_seconds  # the disjunctive model costs about as much
+            if not guard.allows(clock.elapsed(), progress.best, build):
+                halt = Halt.LOSS_CAP
+        if halt is not None:
+            stats["operators"] = {name: op.as_dict() for name, op in ops.items()}
+            return self._result(problem, start_schedule, trace, stats, halt, progress)
         try:
             model = DisjunctiveModel.build(
                 problem, horizon_from_actuation_time(progress.best), tie_boxes=True
@@ -252,12 +299,13 @@ class LNSPlanner(Planner):
             plan=first,
             sides=pts.sides,
             partners=pts.partners,
-            ops={name: OperatorStats() for name in OPERATORS},
+            ops=ops,
             sizes={"cpsat": float(self.cpsat_size)},
+            guard=guard,
         )
         searches.append(search)
         note(first.actuation_time)
-        # Phase 1: the ordering evolution while it pays (cheap; strong where STSF is).
+        # Phase 1: the ordering evolution, plans retimed, while the rt rule finds it pays.
         halt = self._improve(search, evolution, clock, progress, note, ("evolve",))
         stats["phase_1_halt"] = halt
         first_gap = progress.history[0][1] - progress.lower_bound
@@ -279,9 +327,7 @@ class LNSPlanner(Planner):
             # whole instance when it is small (an exact search: its budget is a share of the
             # run's first gap, kept whatever it finds), else CP-SAT neighbourhoods.
             if search.model.n_decisions <= self.whole_decisions:
-                result = self._whole(
-                    search.problem, clock, search.plan.schedule, first_gap, trace, stats
-                )
+                result = self._whole(search, clock, first_gap, trace, stats)
                 if result.status.has_plan and result.schedule is not None:
                     result.stats["operators"] = {n: op.as_dict() for n, op in search.ops.items()}
                     return self._followed(result, problem, search.problem, rerouting)
@@ -298,6 +344,39 @@ class LNSPlanner(Planner):
         stats["moves"] = sum(op.moves for op in search.ops.values())
         result = self._result(search.problem, search.plan.schedule, trace, stats, halt, progress)
         return self._followed(result, problem, search.problem, rerouting)
+
+    def _stsf_n_phase(
+        self, evolution: _Evolution, schedule: list[np.ndarray], op: OperatorStats, clock, note
+    ) -> tuple[list[np.ndarray], Halt | None]:
+        """stsf-n's run: one PTS run per new ordering while the evolution lives and Lemma 1
+        predicts a gain. Returns the best PTS schedule and why it ended, when that ends the
+        whole search (the clock, the move limit); None when the search goes on."""
+        best = evolution.best[-1] if evolution.best else math.inf
+        while evolution.lemma1():
+            if clock.expired():
+                return schedule, Halt.TIME_LIMIT
+            if self.max_moves is not None and op.moves >= self.max_moves:
+                return schedule, Halt.MOVE_LIMIT
+            began = time.perf_counter()
+            actuation_time = evolution.step()
+            better = actuation_time is not None and actuation_time < best
+            if better:
+                schedule, gain, best = (
+                    evolution.pts.schedules(),
+                    best - actuation_time,
+                    actuation_time,
+                )
+            spent = time.perf_counter() - began
+            op.moves += 1
+            op.seconds += spent
+            if better:
+                op.accepted += 1
+                op.improved += 1
+                op.gain += gain
+                note(best)
+            rate = (gain if better else 0.0) / max(spent, 1e-6)
+            op.weight = rate if op.moves == 1 else 0.7 * op.weight + 0.3 * rate
+        return schedule, None
 
     def _reroute_phase(self, search: _Search, evolution, clock: Clock, note):
         """Re-routing moves (heuristics/reroute.py) while they lower R_A and the `rt` rule, with
@@ -320,6 +399,8 @@ class LNSPlanner(Planner):
                 return evolution, Halt.MOVE_EXCEEDS_GAP
             if not _reroutable(search, router):
                 return evolution, Halt.NOT_REROUTABLE
+            if not search.within_cap(clock.elapsed(), cost):
+                return evolution, Halt.LOSS_CAP
             if self.stop == "rt" and op.moves > 0:
                 decision = rt_decision(phase, clock.elapsed())
                 if not decision.go_on:
@@ -410,9 +491,6 @@ class LNSPlanner(Planner):
     ) -> Halt:
         """Moves of the `allowed` operators until the stopping rule (on `progress`) says stop."""
         moves = 0
-        rt_stopped: Halt | None = (
-            None  # the evolution alone runs until both rules have said stop once
-        )
         while True:
             if "evolve" in allowed and len(allowed) == 1 and not evolution.alive:
                 return Halt.EVOLUTION_ENDED
@@ -425,12 +503,12 @@ class LNSPlanner(Planner):
             if self.stop == "rt" and moves > 0:
                 decision = rt_decision(progress, clock.elapsed())
                 if not decision.go_on:
-                    rt_stopped = rt_stopped or Halt(decision.reason)
-                # the evolution alone goes on at least as long as stsf-n's Lemma 1 would, so
-                # that stsf-lns never ends its first phase above stsf-n's plan
-                if rt_stopped and not (allowed == ("evolve",) and evolution.lemma1()):
-                    return rt_stopped
+                    return Halt(decision.reason)
             name = self._choose(search, evolution, allowed)
+            # a move's mean cost so far (a CP-SAT move's limit is also clamped to the allowance)
+            expected = search.ops[name].seconds / max(search.ops[name].moves, 1)
+            if not search.within_cap(clock.elapsed(), expected):
+                return Halt.LOSS_CAP
             began = time.perf_counter()
             before = search.plan.actuation_time
             candidate, quick = self._move(name, search, evolution, clock)
@@ -479,10 +557,12 @@ class LNSPlanner(Planner):
     def _move(self, name: str, search: _Search, evolution, clock: Clock):
         """(candidate plan or None, whether an exact move finished well within its limit)."""
         if name == "evolve":
-            schedule = evolution.step(search.plan)
-            return (None if schedule is None else _plan_of(search.model, schedule)), False
+            if evolution.step() is None:
+                return None, False
+            return _plan_of(search.model, evolution.pts.schedules()), False
         free = self._neighbourhood(search, int(round(search.sizes["cpsat"])))
-        limit = min(self.move_time_limit, max(clock.remaining(), 0.0))
+        limit = min(self.move_time_limit, clock.remaining(), search.allowance(clock.elapsed()))
+        limit = max(limit, 0.0)
         moves = sum(op.moves for op in search.ops.values())
         return _cpsat_move(search, free, limit, self.tick, self.seed + moves)
 
@@ -513,11 +593,10 @@ class LNSPlanner(Planner):
 
     # ------------------------------------------------------------------ results
 
-    def _whole(
-        self, problem: Problem, clock: Clock, schedule, explore_gap, trace, stats
-    ) -> PlanResult:
+    def _whole(self, search: _Search, clock: Clock, explore_gap, trace, stats) -> PlanResult:
         """The whole instance is the neighbourhood: CP-SAT hinted by the best plan so far, under
-        the same stopping rule (with its own exploration budget)."""
+        the same stopping rule (with its own exploration budget) and within the loss cap's
+        allowance at its start (a clock of its own that ends there)."""
         exact = CPSATPlanner(
             threads=self.threads,
             heuristic=None,
@@ -526,7 +605,14 @@ class LNSPlanner(Planner):
             seed=self.seed,
             cpsat_params=HINTED_PARAMS,
         )
-        result = exact.solve_from(problem, clock, schedule, explore_gap)
+        capped = clock
+        allowance = search.allowance(clock.elapsed())
+        if allowance < clock.remaining():
+            capped = Clock(clock.elapsed() + max(allowance, 0.0), start=clock.start)
+        result = exact.solve_from(search.problem, capped, search.plan.schedule, explore_gap)
+        capped_it = capped is not clock and not clock.expired()  # the cap, not the run's limit
+        if capped_it and result.termination is Termination.TIME_LIMIT:
+            result.termination, result.stats["halt"] = Termination.STOPPED, Halt.LOSS_CAP
         result.stats.update(stats, lns="whole instance (CP-SAT)")
         result.trace = _merge_traces(trace, result.trace)
         return result
@@ -746,34 +832,40 @@ class _Evolution:
             mean = self.seconds / len(self.best)
             self.lemma1_stopped = not lemma1_predicts_gain(self.best, mean)
 
-    def step(self, current: Plan) -> list[np.ndarray] | None:
+    def step(self) -> float | None:
+        """PTS on the next ordering: its R_A (its plan: `pts.schedules()`), None if it ended."""
         began = time.perf_counter()
         try:
-            schedule = self._step()
+            ran = self._step()
         finally:
             self.seconds += time.perf_counter() - began
-        if schedule is not None:
-            self._record(float(self.pts.arrival.max()))
-        return schedule
+        if not ran:
+            return None
+        actuation_time = float(self.pts.arrival.max())
+        self._record(actuation_time)
+        return actuation_time
 
-    def _step(self) -> list[np.ndarray] | None:
+    def _step(self) -> bool:
         pts = self.pts
         b_max = pts.bottleneck(self.order)
         new = evolve(self.order, b_max, pts.partners[b_max])
         if new is None:
-            return self._stop(Halt.ORDERING_EXHAUSTED)
+            self._stop(Halt.ORDERING_EXHAUSTED)
+            return False
         while True:
             if tuple(new) in self.seen:
-                return self._stop(Halt.ORDERING_REPEATED)
+                self._stop(Halt.ORDERING_REPEATED)
+                return False
             self.seen.add(tuple(new))
             outcome = pts.run(new)
             if outcome.ok:
                 self.order = new
-                return pts.schedules()
+                return True
             self.repairs += 1
             fixed = repair(new, outcome.blocked.robot, outcome.blocked.robots)
             if fixed is None or self.repairs > 4 * self.problem.instance.n + 10:
-                return self._stop(Halt.REPAIR_FAILED)
+                self._stop(Halt.REPAIR_FAILED)
+                return False
             new = fixed
 
     def _stop(self, why: Halt) -> None:

@@ -76,6 +76,7 @@ class Halt(enum.StrEnum):
     INITIAL_UNSCHEDULABLE = "initial ordering unschedulable"
     EVOLUTION_ENDED = "evolution ended"
     NOT_REROUTABLE = "R_A set by robots on shortest routes that never wait"
+    LOSS_CAP = "rt: loss cap reached"  # stsf-lns: LossGuard's share of R_T spent
     REROUTED = "rerouted"  # stsf-lns: its re-routing phase changed paths (a search goes on)
 
     @property
@@ -92,6 +93,7 @@ _HALT_TERMINATION = {
     Halt.RT: Termination.STOPPED,
     Halt.PIECE_EXCEEDS_GAP: Termination.STOPPED,
     Halt.MOVE_EXCEEDS_GAP: Termination.STOPPED,
+    Halt.LOSS_CAP: Termination.STOPPED,
 }  # every other halt is the search's own end: CONVERGED
 
 

@@ -10,6 +10,11 @@ solver's search) and asks its rule after each piece whether to do another:
   the first gap), while patient (`explore` x the last improvements) or while R_A still falls
   faster than `RATE_BIAS` seconds per second over the last half of the pieces.
 
+A search that first runs another planner's search to its own end (`stsf-lns` runs `stsf-n`'s
+ordering evolution to its Lemma-1 stop) can cap what its later phases may lose against that
+point with a `LossGuard`: whatever the rule predicts, R_T never ends more than a share above
+the reference's.
+
 The derivation of `rt`, and the measurements behind its constants, are in docs/DESIGN.md §14.
 """
 
@@ -145,6 +150,30 @@ def rt_decision(
     if window > 0 and progress.best_at(now - window) - progress.best > RATE_BIAS * window:
         return Decision(True, "improving")
     return Decision(False, Halt.RT)
+
+
+@dataclass(frozen=True)
+class LossGuard:
+    """A cap on the response time lost against a reference point of the same run.
+
+    At the reference (wall time `start`, best R_A `reference`) the run could have stopped with
+    R_T_ref = start + reference. Later computation is allowed while it stays within `share` x
+    R_T_ref plus what R_A has fallen since, so that R_T at any stop is at most
+    (1 + share) x R_T_ref: a piece is started only if it fits in the allowance.
+    """
+
+    share: float
+    start: float
+    reference: float
+
+    def allowance(self, now: float, best: float) -> float:
+        """Seconds of computation still allowed at `now` with best R_A `best`."""
+        gained = max(self.reference - best, 0.0)
+        return self.share * (self.start + self.reference) + gained - (now - self.start)
+
+    def allows(self, now: float, best: float, piece: float) -> bool:
+        """Whether a piece expected to take `piece` seconds fits in the allowance."""
+        return piece < self.allowance(now, best)
 
 
 def lemma1_predicts_gain(best_actuation_times: Sequence[float], iteration_seconds: float) -> bool:
