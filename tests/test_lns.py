@@ -40,6 +40,22 @@ def test_lns_plans_verify_and_never_lose_to_stsf_1(family):
         assert ra <= first + 1e-9
 
 
+@pytest.mark.parametrize("family", ("paper", "crossing"))
+def test_lns_runs_stsf_n_first_and_a_zero_loss_cap_stops_there(family):
+    """Phase 0 is stsf-n's own run: with no loss allowed after it, stsf-lns returns stsf-n's
+    plan (same orderings, same Lemma-1 stop); with the default cap it is never worse."""
+    inst = generate(family, 24, 3)
+    paper = make_planner("stsf-n").plan(inst)
+    capped = make_planner("stsf-lns", loss_cap=0.0).plan(inst)
+    assert capped.stats["start"] != "synchronized"
+    assert capped.stats["halt"] in ("rt: loss cap reached", "bound met")
+    assert capped.stats["operators"]["evolve"]["moves"] + 1 == paper.stats["iterations"]
+    assert valid(inst, capped) == pytest.approx(paper.actuation_time, rel=1e-12)
+    assert valid(inst, make_planner("stsf-lns").plan(inst)) <= paper.actuation_time + 1e-9
+    with pytest.raises(ValueError, match="loss_cap"):
+        make_planner("stsf-lns", loss_cap=-0.1)
+
+
 def test_lns_on_a_map_instance_with_obstacles():
     imported = import_movingai(
         vendored_map("room-32-32-4"),

@@ -8,6 +8,7 @@ from hypothesis import strategies as st
 
 from stsf.planners.stopping import (
     DEFAULT_EXPLORE,
+    LossGuard,
     Progress,
     check_stop,
     lemma1_predicts_gain,
@@ -121,3 +122,31 @@ def test_lemma1_is_the_papers_rule():
     assert lemma1_predicts_gain([400.0], 1e9)
     assert not lemma1_predicts_gain([400.0, 400.0], 0.001)
     assert lemma1_predicts_gain([400.0, 300.0], 0.001)
+
+
+@settings(max_examples=200, deadline=None)
+@given(
+    st.floats(0.0, 50.0),
+    st.floats(1.0, 1000.0),
+    st.floats(0.0, 0.05),
+    st.lists(st.tuples(st.floats(0.001, 20.0), st.floats(0.0, 30.0)), max_size=30),
+)
+def test_the_loss_guard_bounds_the_response_time(start, reference, share, pieces):
+    """Pieces started only while the guard allows them (each taking what it was expected to,
+    gaining what it gains) end with R_T <= (1 + share) x the reference's R_T."""
+    guard = LossGuard(share, start, reference)
+    now, best = start, reference
+    for seconds, gain in pieces:
+        if not guard.allows(now, best, seconds):
+            break
+        now, best = now + seconds, max(best - gain, 0.0)
+        assert guard.allowance(now, best) >= 0.0
+    assert now + best <= (1.0 + share) * (start + reference) + 1e-9
+
+
+def test_the_loss_guard_lends_what_the_search_gained():
+    guard = LossGuard(0.01, start=2.0, reference=98.0)  # R_T 100: 1 s allowed at first
+    assert guard.allowance(2.0, 98.0) == pytest.approx(1.0)
+    assert not guard.allows(2.0, 98.0, 1.5)
+    assert guard.allows(2.0, 97.0, 1.5)  # a 1 s gain pays for 1 s more
+    assert guard.allowance(3.0, 98.0) == pytest.approx(0.0)
