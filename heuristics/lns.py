@@ -14,6 +14,12 @@ search drifts on plateaus without cycling). Two operators, one per neighbourhood
   (shared boxes), and a random share -- solved exactly by CP-SAT on the shared disjunctive model
   (milp/model.py) with the other robots' schedules as constants.
 
+Before any move, it runs `stsf-n` itself (phase 0: the ordering evolution on PTS's plans to its
+Lemma-1 stop, no model built). Under `rt`, what follows is loss-capped (`loss_cap`,
+planners/stopping.LossGuard): a piece starts only while the computation since then stays within
+that share of phase 0's R_T plus what R_A has fallen since, so the search never ends more than
+that share above `stsf-n`'s R_T by what it found nothing with.
+
 Every candidate plan is *retimed*: its order per box is kept and every robot is moved to the
 earliest schedule of those orders (longest paths in the model), which is feasible and never
 later. Operators are chosen by their measured improvement per second (adaptive weights), the
