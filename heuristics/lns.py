@@ -56,6 +56,7 @@ from stsf.milp.model import (
 )
 from stsf.milp.orders import schedule_of_motion
 from stsf.paths.grid import path_length
+from stsf.paths.planning import DEFAULT_MODE
 from stsf.planners.base import (
     Clock,
     Halt,
@@ -80,7 +81,7 @@ from stsf.planners.trajectory import Trajectory
 
 from .ordering import evolve, initial_order, repair
 from .pts import PTS
-from .reroute import Router, reroute, reroute_all
+from .reroute import Router, mapf_routes, reroute, reroute_all
 
 BOX_TOLERANCE = 1e-9
 TIE_TOLERANCE = 1e-9  # relative: R_A within this counts as "not worse"
@@ -218,7 +219,14 @@ class LNSPlanner(Planner):
     def solve(self, problem: Problem, clock: Clock) -> PlanResult:
         return self._solve(problem, clock, routed_anew=False)
 
-    def _solve(self, problem: Problem, clock: Clock, routed_anew: bool) -> PlanResult:
+    def _solve(
+        self,
+        problem: Problem,
+        clock: Clock,
+        routed_anew: bool,
+        given: list[np.ndarray] | None = None,
+        given_by: str = "",
+    ) -> PlanResult:
         from .stsf import STSFSingle
 
         stats: dict[str, Any] = {"stop": self.stop}
@@ -226,6 +234,8 @@ class LNSPlanner(Planner):
         evolution = _Evolution(problem, pts)
         start_schedule = evolution.start()  # stsf-1's plan, and the evolution's PTS state
         stats["start"] = evolution.started
+        if start_schedule is None and given is not None:  # a schedule that came with the paths
+            start_schedule, stats["start"] = given, given_by
         if start_schedule is None and problem.hint is not None:
             # no ordering schedules these paths at once, but the hint may (a MAPF plan's paths)
             start_schedule = _hint_start(problem, stats)
@@ -235,12 +245,9 @@ class LNSPlanner(Planner):
             start = STSFSingle().solve(problem, clock)
             if not start.status.has_plan or start.schedule is None:
                 if self.reroute and problem.instance.grid is not None and not routed_anew:
-                    # no plan on these paths (a cycle no ordering gets round): new routes
-                    anew = reroute_all(problem, self.slice_factor)
+                    anew = self._routed_anew(problem, clock)
                     if anew is not None:
-                        result = self._solve(anew, clock, routed_anew=True)
-                        result.stats["routed_anew"] = True
-                        return self._followed(result, problem, anew, True)
+                        return anew
                 start.stats.update(stats, lns="no start plan")
                 return start
             start_schedule = start.schedule
@@ -266,7 +273,7 @@ class LNSPlanner(Planner):
             evolution, start_schedule, ops["evolve"], clock, note
         )
         stats["phase_0_halt"] = halt
-        guard = None
+        guard = None  # against phase 0's plan: stsf-n's, or the first plan where it had none
         if self.stop == "rt" and self.loss_cap is not None:
             guard = LossGuard(self.loss_cap, clock.elapsed(), progress.best)
             stats["loss_cap"] = {
@@ -350,6 +357,30 @@ class LNSPlanner(Planner):
         stats["moves"] = sum(op.moves for op in search.ops.values())
         result = self._result(search.problem, search.plan.schedule, trace, stats, halt, progress)
         return self._followed(result, problem, search.problem, rerouting)
+
+    def _routed_anew(self, problem: Problem, clock: Clock) -> PlanResult | None:
+        """No plan on these paths (a cycle no ordering gets round): every robot routed anew,
+        first as the congestion mode of the import routes them, then, if that leaves no plan
+        either, on the paths of a discrete MAPF plan (robots step aside; its passing orders
+        give the start). None if neither gives a plan."""
+        meta = problem.instance.meta
+        # an import that routed them so already and reports the cycle it left: not again
+        again = not (meta.get("paths") == DEFAULT_MODE and meta.get("cycle_robots"))
+        anew = reroute_all(problem, self.slice_factor) if again else None
+        if anew is not None:
+            result = self._solve(anew, clock, routed_anew=True)
+            if result.status.has_plan:
+                result.stats["routed_anew"] = "congestion"
+                return self._followed(result, problem, anew, True)
+        limit = None if self.time_limit is None else max(clock.remaining(), 0.0)
+        discrete = mapf_routes(problem, self.slice_factor, time_limit=limit)
+        if discrete is None:
+            return None
+        result = self._solve(
+            discrete.problem, clock, True, discrete.schedule, "discrete MAPF plan (LaCAM)"
+        )
+        result.stats["routed_anew"] = "discrete MAPF plan"
+        return self._followed(result, problem, discrete.problem, True)
 
     def _stsf_n_phase(
         self, evolution: _Evolution, schedule: list[np.ndarray], op: OperatorStats, clock, note

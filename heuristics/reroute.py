@@ -22,8 +22,11 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from stsf.milp.model import DisjunctiveModel, ProvenInfeasible, earliest_schedule
+from stsf.milp.orders import orders_from_windows, passage_times
 from stsf.paths.congestion import reservation_pad
 from stsf.paths.grid import GridPlanner, cells_of_polyline
+from stsf.paths.mapf import lacam, plan_path
 from stsf.paths.planning import plan_paths
 from stsf.paths.spacetime import SpaceTimeGrid, TimedPath
 from stsf.planners.instance import Instance
@@ -181,3 +184,53 @@ def reroute_all(problem: Problem, slice_factor: float | None) -> Problem | None:
         meta["priority"] = [robots[k].id for k in routed.congestion.order.tolist()]
     moved = Instance(moved.name, moved.robots, meta, moved.obstacles, moved.grid)
     return Problem.build(moved, slice_factor=slice_factor)
+
+
+# The box cover a discrete plan's motion needs: robots that follow each other one cell apart
+# are inside one box together at slice factor 1 (issue 14's mapf-plan measurements: 0 of 70
+# LaCAM3 plans realised at 1, 66 of 70 at 0.25).
+MAPF_SLICE_FACTOR = 0.25
+
+
+def mapf_routes(
+    problem: Problem, slice_factor: float | None, time_limit: float | None = None
+) -> Rerouted | None:
+    """Every robot on the path of a discrete MAPF plan (`stsf.paths.mapf.lacam`: robots may step
+    aside and come back, so goals in doorways are no cycle) and the schedule that keeps the
+    plan's passing order at every box, each robot as early as those orders allow (MAPF-POST,
+    as `stsf import mapf-plan --solution` executes a plan); the models use a box cover at
+    least MAPF_SLICE_FACTOR fine. None when some path is not a grid path, no plan is found in
+    `time_limit`, or the box model cannot keep the plan's orders."""
+    instance = problem.instance
+    grid = instance.grid
+    assert grid is not None
+    cells = [cells_of_polyline(r.path, grid.cell, grid.width) for r in instance.robots]
+    if any(c is None for c in cells):
+        return None
+    starts = [int(c[0]) for c in cells if c is not None]
+    goals = [int(c[-1]) for c in cells if c is not None]
+    plan = lacam(grid.free, starts, goals, time_limit=time_limit)
+    if plan is None:
+        return None
+    paths, arcs = {}, []
+    for k in range(instance.n):
+        xy = np.column_stack([plan.cells[:, k] % grid.width, plan.cells[:, k] // grid.width])
+        paths[k], arc = plan_path(xy, grid.cell)
+        arcs.append(arc)
+    moved = instance.with_paths(paths)
+    arcs = [
+        a * (r.length / a[-1]) if a[-1] > 0 else a for a, r in zip(arcs, moved.robots, strict=True)
+    ]
+    factor = MAPF_SLICE_FACTOR if slice_factor is None else min(slice_factor, MAPF_SLICE_FACTOR)
+    built = Problem.build(moved, slice_factor=factor)
+    try:
+        model = DisjunctiveModel.build(built, horizon=None, tie_boxes=True)
+    except ProvenInfeasible:
+        return None
+    step = grid.cell / min(r.vmax for r in moved.robots)  # a timestep: only the orders matter
+    times = np.arange(plan.makespan + 1) * step
+    orders = orders_from_windows(model, *passage_times(built.conflicts, [times] * moved.n, arcs))
+    schedule = earliest_schedule(model, orders.direction)
+    if schedule is None:
+        return None
+    return Rerouted(built, schedule, list(range(moved.n)))

@@ -5,7 +5,8 @@ for planners that re-route robots. Builds on the hub (`stsf.planners`) and nothi
 - `spacetime`: earliest-arrival routes among other robots' timed routes (SIPP on the grid);
 - `congestion`: prioritized space-time routing of all robots (the `congestion` path mode);
 - `planning`: a path for every agent in one of the path modes (`plan_paths`, `MODES`);
-- `repair`: re-routing until the precedence graph of the paths is acyclic.
+- `repair`: re-routing until the precedence graph of the paths is acyclic;
+- `mapf`: discrete multi-agent path finding (LaCAM with PIBT) for when fixed paths cannot work.
 """
 
 from .congestion import DEFAULT_ROUNDS

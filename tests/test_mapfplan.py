@@ -11,7 +11,7 @@ import numpy as np
 import pytest
 
 from stsf.benchmarks.cli import main
-from stsf.benchmarks.instances.mapfplan import import_mapf_plan, plan_path, read_plan
+from stsf.benchmarks.instances.mapfplan import import_mapf_plan, read_plan
 from stsf.benchmarks.instances.movingai import read_scenario, vendored_map
 from stsf.milp.model import I_FIRST, DisjunctiveModel, earliest_schedule
 from stsf.milp.orders import (
@@ -23,6 +23,7 @@ from stsf.milp.orders import (
     orders_from_windows,
     passage_times,
 )
+from stsf.paths.mapf import plan_path
 from stsf.planners.base import Solution
 from stsf.planners.instance import InputError, Instance
 from stsf.planners.problem import Problem

@@ -41,6 +41,7 @@ import numpy as np
 
 from stsf.milp.model import DisjunctiveModel, ProvenInfeasible, earliest_schedule
 from stsf.milp.orders import REASONS, Orders, order_cycle, orders_from_windows, passage_times
+from stsf.paths.mapf import plan_path
 from stsf.planners.base import PlanResult, Status, Termination
 from stsf.planners.conflicts import DEFAULT_SLICE_FACTOR
 from stsf.planners.instance import InputError, Instance, Robot, read_text
@@ -457,18 +458,6 @@ class PlanImport:
         return np.arange(self.plan.steps + 1) * self.step_seconds
 
 
-def plan_path(cells: np.ndarray, cell: float) -> tuple[np.ndarray, np.ndarray]:
-    """(polyline, arc length per timestep) of one agent's cells (T + 1, 2): waits dropped,
-    collinear points merged (points where the step changes, reversals included)."""
-    moved = np.r_[True, np.any(cells[1:] != cells[:-1], axis=1)]
-    distinct = cells[moved]
-    index = np.cumsum(moved) - 1  # distinct position of every timestep
-    step = np.diff(distinct, axis=0)
-    length = np.r_[0.0, np.cumsum(np.hypot(step[:, 0], step[:, 1]))] * cell
-    keep = np.r_[True, np.any(step[1:] != step[:-1], axis=1), True]
-    return (distinct[keep] + 0.5) * cell, length[index]
-
-
 def _name(grid: GridMap, plan: MapfPlan, seeded: bool, seed: int) -> str:
     stem = plan.stem
     name = stem if stem.startswith(grid.stem) else f"{grid.stem}-{stem}"
@@ -674,6 +663,5 @@ __all__ = [
     "check_plan",
     "execute_plan",
     "import_mapf_plan",
-    "plan_path",
     "read_plan",
 ]

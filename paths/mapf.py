@@ -1,0 +1,260 @@
+"""Discrete multi-agent path finding on a grid's free cells: LaCAM with PIBT as its generator.
+
+A plan gives every agent a cell per timestep (4-connected moves or waits), no two agents in one
+cell and no two swapping along an edge; following and rotations are allowed. It is what
+`stsf-lns` falls back to when no ordering schedules the instance's paths and routing every
+robot anew leaves a precedence cycle (goals in the only doorway of a room): a discrete plan
+lets robots step aside and come back, which fixed paths cannot.
+
+- PIBT (Okumura et al., AIJ 2022): one timestep at a time, agents in priority order (those far
+  from their goals and waiting longest first) take the free neighbour closest to their goal; an
+  agent in the way is asked to move first (priority inheritance), and backtracks when it
+  cannot. Priorities grow while an agent is away from its goal, so every agent gets its turn.
+- LaCAM (Okumura, AAAI 2023): a depth-first search over configurations whose successors PIBT
+  generates under constraints (some agents' next cells fixed), each node expanding its
+  constraints lazily, one agent deeper at a time. PIBT alone can cycle for ever in tight
+  spots; LaCAM's search is complete: it finds a plan whenever one exists, within `max_nodes`.
+
+Pure Python on flat cell indices (y * width + x); distances by breadth-first search from each
+goal (scipy). Fast enough for the small dense maps where it is needed (200 agents in a 32 x 32
+room: well under a second when PIBT's first try succeeds).
+"""
+
+from __future__ import annotations
+
+import random
+import time
+from collections import deque
+from collections.abc import Sequence
+from dataclasses import dataclass, field
+
+import numpy as np
+from scipy.sparse import csr_matrix
+from scipy.sparse.csgraph import shortest_path
+
+UNREACHABLE = np.iinfo(np.int32).max
+
+
+def neighbours(free: np.ndarray) -> list[list[int]]:
+    """4-connected free neighbours of every flat cell (empty lists for blocked cells)."""
+    height, width = free.shape
+    out: list[list[int]] = [[] for _ in range(height * width)]
+    for y, x in zip(*np.nonzero(free), strict=True):
+        c = int(y) * width + int(x)
+        for dx, dy in ((1, 0), (-1, 0), (0, 1), (0, -1)):
+            xx, yy = int(x) + dx, int(y) + dy
+            if 0 <= xx < width and 0 <= yy < height and free[yy, xx]:
+                out[c].append(yy * width + xx)
+    return out
+
+
+def goal_distances(adjacency: list[list[int]], goals: Sequence[int]) -> np.ndarray:
+    """Steps from every cell to each goal, (agents, cells) int32, UNREACHABLE where none."""
+    rows = [c for c, nbrs in enumerate(adjacency) for _ in nbrs]
+    cols = [d for nbrs in adjacency for d in nbrs]
+    n = len(adjacency)
+    graph = csr_matrix((np.ones(len(rows)), (rows, cols)), shape=(n, n))
+    unique, index = np.unique(np.asarray(goals, dtype=np.int64), return_inverse=True)
+    dist = shortest_path(graph, unweighted=True, indices=unique)
+    dist[~np.isfinite(dist)] = UNREACHABLE
+    return dist.astype(np.int32)[index]
+
+
+@dataclass
+class _Constraint:
+    """Agent `who` moves to `where` next; the chain to the root fixes `depth` agents."""
+
+    parent: _Constraint | None
+    who: int
+    where: int
+    depth: int
+
+    def fixed(self) -> list[tuple[int, int]]:
+        out, node = [], self
+        while node is not None and node.parent is not None:
+            out.append((node.who, node.where))
+            node = node.parent
+        return out
+
+
+@dataclass
+class _Node:
+    config: tuple[int, ...]
+    parent: _Node | None
+    priority: list[float]
+    order: list[int]
+    tree: deque = field(default_factory=deque)
+
+
+@dataclass
+class DiscretePlan:
+    """A discrete plan: `cells[t, k]` is agent k's flat cell at timestep t."""
+
+    cells: np.ndarray  # (T + 1, N) int64
+    nodes: int  # configurations LaCAM generated
+    seconds: float
+
+    @property
+    def makespan(self) -> int:
+        return len(self.cells) - 1
+
+
+class _Generator:
+    """PIBT: the next configuration from one, some agents' next cells fixed."""
+
+    def __init__(self, adjacency, dist: np.ndarray, rng: random.Random) -> None:
+        self.adjacency, self.dist, self.rng = adjacency, dist, rng
+
+    def next(self, config: tuple[int, ...], order: list[int], fixed) -> tuple[int, ...] | None:
+        n = len(config)
+        nxt = [-1] * n
+        taken: dict[int, int] = {}
+        for who, where in fixed:
+            if where in taken:
+                return None
+            nxt[who], taken[where] = where, who
+        now = {c: k for k, c in enumerate(config)}
+        for who, where in fixed:  # no two fixed agents swap
+            k = now.get(where)
+            if k is not None and k != who and nxt[k] == config[who]:
+                return None
+        for i in order:
+            if nxt[i] == -1 and not self._pibt(i, -1, config, nxt, taken, now):
+                return None
+        return tuple(nxt)
+
+    def _pibt(self, i: int, parent: int, config, nxt: list[int], taken, now) -> bool:
+        here = config[i]
+        candidates = [*self.adjacency[here], here]
+        self.rng.shuffle(candidates)  # ties broken at random
+        row = self.dist[i]
+        candidates.sort(key=lambda c: row[c])
+        for c in candidates:
+            if c in taken:
+                continue
+            k = now.get(c)
+            if k is not None and k != i and nxt[k] == here:
+                continue  # no swap (with the agent that pushed this one, or one already moved)
+            nxt[i], taken[c] = c, i
+            # an agent in the way (k, set whenever pushed) moves first; if it cannot, next cell
+            pushed = k is not None and k != i and nxt[k] == -1
+            if pushed and not self._pibt(k or 0, i, config, nxt, taken, now):
+                continue
+            return True
+        nxt[i], taken[here] = here, i  # stays (an agent that reserved this cell tries another)
+        return False
+
+
+def lacam(
+    free: np.ndarray,
+    starts: Sequence[int],
+    goals: Sequence[int],
+    seed: int = 0,
+    max_nodes: int = 200_000,
+    time_limit: float | None = None,
+) -> DiscretePlan | None:
+    """A discrete plan from `starts` to `goals` (flat cells of `free`, (height, width) bool), or
+    None when none was found within `max_nodes` configurations or `time_limit` seconds (or some
+    goal is unreachable from its start)."""
+    began = time.perf_counter()
+    starts, goals = [int(c) for c in starts], [int(c) for c in goals]
+    n = len(starts)
+    if len(set(starts)) < n or len(set(goals)) < n:
+        raise ValueError("starts and goals must be distinct cells")
+    adjacency = neighbours(free)
+    dist = goal_distances(adjacency, goals)
+    if any(dist[k, starts[k]] == UNREACHABLE for k in range(n)):
+        return None
+    rng = random.Random(seed)
+    generator = _Generator(adjacency, dist, rng)
+    target = tuple(goals)
+    first = [float(dist[k, starts[k]]) / (dist.shape[1] + 1) for k in range(n)]  # tie-break
+    root = _Node(tuple(starts), None, first, _order(first))
+    root.tree.append(_Constraint(None, -1, -1, 0))
+    open_: list[_Node] = [root]
+    explored = {root.config: root}
+    nodes = 0
+    while open_:
+        if nodes >= max_nodes:
+            return None
+        if time_limit is not None and time.perf_counter() - began > time_limit:
+            return None
+        node = open_[-1]
+        if node.config == target:
+            return DiscretePlan(_cells(node), nodes, time.perf_counter() - began)
+        if not node.tree:
+            open_.pop()
+            continue
+        constraint = node.tree.popleft()
+        if constraint.depth < n:  # expand lazily: one more agent's next cell fixed
+            who = node.order[constraint.depth]
+            here = node.config[who]
+            options = [here, *adjacency[here]]
+            rng.shuffle(options)
+            for where in options:
+                node.tree.append(_Constraint(constraint, who, where, constraint.depth + 1))
+        config = generator.next(node.config, node.order, constraint.fixed())
+        nodes += 1
+        if config is None:
+            continue
+        known = explored.get(config)
+        if known is not None:
+            open_.append(known)  # revisit it (LaCAM*'s re-insertion) rather than skip
+            continue
+        priority = [
+            p + 1.0 if node.config[k] != goals[k] else p - int(p)
+            for k, p in enumerate(node.priority)
+        ]
+        child = _Node(config, node, priority, _order(priority))
+        child.tree.append(_Constraint(None, -1, -1, 0))
+        explored[config] = child
+        open_.append(child)
+    return None
+
+
+def _order(priority: list[float]) -> list[int]:
+    return sorted(range(len(priority)), key=lambda k: -priority[k])
+
+
+def _cells(node: _Node) -> np.ndarray:
+    configs = []
+    walk: _Node | None = node
+    while walk is not None:
+        configs.append(walk.config)
+        walk = walk.parent
+    return np.array(configs[::-1], dtype=np.int64)
+
+
+def plan_path(cells: np.ndarray, cell: float) -> tuple[np.ndarray, np.ndarray]:
+    """(polyline, arc length per timestep) of one agent's cells (T + 1, 2): waits dropped,
+    collinear points merged (points where the step changes, reversals included)."""
+    moved = np.r_[True, np.any(cells[1:] != cells[:-1], axis=1)]
+    distinct = cells[moved]
+    index = np.cumsum(moved) - 1  # distinct position of every timestep
+    step = np.diff(distinct, axis=0)
+    length = np.r_[0.0, np.cumsum(np.hypot(step[:, 0], step[:, 1]))] * cell
+    keep = np.r_[True, np.any(step[1:] != step[:-1], axis=1), True]
+    return (distinct[keep] + 0.5) * cell, length[index]
+
+
+def check_plan_moves(free: np.ndarray, cells: np.ndarray) -> str:
+    """'' when every step of a plan ((T + 1, N) flat cells) keeps to free cells, moves to a
+    4-neighbour or waits, puts no two agents in one cell and swaps no two; else what breaks."""
+    height, width = free.shape
+    flat = free.ravel()
+    if not flat[cells].all():
+        return "a cell is blocked"
+    for t in range(1, len(cells)):
+        a, b = cells[t - 1], cells[t]
+        dx = np.abs(a % width - b % width)
+        dy = np.abs(a // width - b // width)
+        if np.any(dx + dy > 1):
+            return f"step {t}: a move longer than one cell"
+        if len(np.unique(b)) < len(b):
+            return f"step {t}: two agents in one cell"
+        where = {int(c): k for k, c in enumerate(a)}
+        for k in range(len(b)):
+            j = where.get(int(b[k]))
+            if j is not None and j != k and b[j] == a[k]:
+                return f"step {t}: agents {min(j, k)} and {max(j, k)} swap"
+    return ""
