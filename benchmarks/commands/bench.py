@@ -73,8 +73,8 @@ a shuffle of the scenario's agents seeded with s; if the scen path contains {{se
 (warehouse-10-20-10-2-1-random-{{seed}}.scen) the seed picks the file instead and its first N
 agents are taken (the benchmark's own instance); without a scenario, N random start/goal pairs
 seeded with s. Maps are imported here and embedded in the jobs (workers need no map files);
-an import that leaves a precedence cycle is run anyway: planners answer no plan and the row
-says so. Rows record the map file and path mode (columns map, paths)."""
+an import that leaves a precedence cycle is run anyway: planners that keep the paths answer
+no plan and the row says so (stsf-lns routes the robots anew). Rows record the map file and path mode (columns map, paths)."""
 
 
 def add_command(sub: argparse._SubParsersAction) -> None:

@@ -195,7 +195,8 @@ def movingai_instance(params: Mapping[str, Any], n: int, seed: int) -> Any:
     scenario's agents (`shuffle=True, seed=s`), except when the scen path contains `{seed}`:
     then the seed picks the file (`...-random-{seed}.scen`) and its first N agents are taken,
     the scenario's own instance. Without a scenario: N random start/goal pairs with seed s.
-    A precedence cycle the import could not repair is no error here: planners answer no plan.
+    A precedence cycle the import could not repair is no error here: planners that keep the
+    paths answer no plan (stsf-lns routes the robots anew).
     """
     kwargs = _map_params(params)
     map_path = _map_file(kwargs.pop("map"), "map")
@@ -233,8 +234,8 @@ def map_instances(
                 more = len(imported.cycle_robots) - 8
                 print(
                     f"stsf: bench: warning: {name}: the import left a precedence cycle through "
-                    f"{shown}" + (f" (+{more} more)" if more > 0 else "") + "; planners will "
-                    "answer no plan",
+                    f"{shown}" + (f" (+{more} more)" if more > 0 else "") + "; planners that "
+                    "keep the paths will answer no plan",
                     file=sys.stderr,
                 )
             document = instance.to_dict()
