@@ -89,6 +89,13 @@ OPERATORS = ("evolve", "cpsat")
 REROUTE_TRIES = 3  # batches of robots a re-routing phase tries in a row without a gain
 # stop=rt: after stsf-n's own run (phase 0), the later phases lose at most this share of its R_T
 DEFAULT_LOSS_CAP = 0.005
+# Discrete MAPF plans on maps (phase 0b): tried when R_A is at least DISCRETE_TRIGGER x the static
+# bound, refined for DISCRETE_SHARE of the gap, at most DISCRETE_SECONDS (also the refinement of
+# the plan that replaces paths with a precedence cycle).
+DISCRETE_TRIGGER = 1.5
+DISCRETE_SHARE = 0.05
+DISCRETE_SECONDS = 3.0
+DISCRETE_START = "discrete MAPF plan (LaCAM, refined)"
 
 
 @dataclass
@@ -232,9 +239,11 @@ class LNSPlanner(Planner):
         stats: dict[str, Any] = {"stop": self.stop}
         pts = PTS(problem)
         evolution = _Evolution(problem, pts)
-        start_schedule = evolution.start()  # stsf-1's plan, and the evolution's PTS state
-        stats["start"] = evolution.started
-        if start_schedule is None and given is not None:  # a schedule that came with the paths
+        if given is None:
+            start_schedule = evolution.start()  # stsf-1's plan, and the evolution's PTS state
+            stats["start"] = evolution.started
+        else:  # a schedule that came with these paths (a discrete plan's): no evolution
+            evolution.given(given_by)
             start_schedule, stats["start"] = given, given_by
         if start_schedule is None and problem.hint is not None:
             # no ordering schedules these paths at once, but the hint may (a MAPF plan's paths)
@@ -273,6 +282,20 @@ class LNSPlanner(Planner):
             evolution, start_schedule, ops["evolve"], clock, note
         )
         stats["phase_0_halt"] = halt
+        if halt is None and self._discrete_pays(problem, progress, routed_anew):
+            # Phase 0b: dense on a map, far above the bound: a discrete MAPF plan's paths
+            budget = min(DISCRETE_SHARE * progress.gap, DISCRETE_SECONDS)
+            discrete = mapf_routes(problem, self.slice_factor, budget, refine_seconds=budget)
+            if discrete is not None:
+                actuation_time = discrete.problem.actuation_time(discrete.schedule)
+                stats["discrete"] = {"R_A": actuation_time, "refine_seconds": budget}
+                if actuation_time < progress.best:
+                    result = self._solve(
+                        discrete.problem, clock, True, discrete.schedule, DISCRETE_START
+                    )
+                    result.stats["routed_anew"] = "discrete MAPF plan"
+                    result.stats["phase_0"] = {"R_A": progress.best, "halt": halt}
+                    return self._followed(result, problem, discrete.problem, True)
         guard = None  # against phase 0's plan: stsf-n's, or the first plan where it had none
         if self.stop == "rt" and self.loss_cap is not None:
             guard = LossGuard(self.loss_cap, clock.elapsed(), progress.best)
@@ -373,14 +396,20 @@ class LNSPlanner(Planner):
                 result.stats["routed_anew"] = "congestion"
                 return self._followed(result, problem, anew, True)
         limit = None if self.time_limit is None else max(clock.remaining(), 0.0)
-        discrete = mapf_routes(problem, self.slice_factor, time_limit=limit)
+        discrete = mapf_routes(problem, self.slice_factor, limit, refine_seconds=DISCRETE_SECONDS)
         if discrete is None:
             return None
-        result = self._solve(
-            discrete.problem, clock, True, discrete.schedule, "discrete MAPF plan (LaCAM)"
-        )
+        result = self._solve(discrete.problem, clock, True, discrete.schedule, DISCRETE_START)
         result.stats["routed_anew"] = "discrete MAPF plan"
         return self._followed(result, problem, discrete.problem, True)
+
+    def _discrete_pays(self, problem: Problem, progress: Progress, routed_anew: bool) -> bool:
+        """Whether to try a discrete MAPF plan's paths: the paths may change, and the plan is at
+        least DISCRETE_TRIGGER x the static bound of its paths (robots wait most of the time:
+        dense rooms and small open maps, where stepping aside beats waiting)."""
+        if not self.reroute or problem.instance.grid is None or routed_anew:
+            return False
+        return progress.best >= DISCRETE_TRIGGER * problem.instance.static_bound()
 
     def _stsf_n_phase(
         self, evolution: _Evolution, schedule: list[np.ndarray], op: OperatorStats, clock, note
@@ -854,6 +883,11 @@ class _Evolution:
             return self._stop(Halt.INITIAL_UNSCHEDULABLE)
         self._record(float(self.pts.arrival.max()))
         return self.pts.schedules()
+
+    def given(self, start: str) -> None:
+        """No evolution: the run starts from a schedule given with the paths."""
+        self.started = start
+        self._stop(Halt.EVOLUTION_ENDED)
 
     def lemma1(self) -> bool:
         """Would stsf-n still be running? Its Lemma 1 (same fit, same times) has not said stop

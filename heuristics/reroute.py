@@ -26,7 +26,7 @@ from stsf.milp.model import DisjunctiveModel, ProvenInfeasible, earliest_schedul
 from stsf.milp.orders import orders_from_windows, passage_times
 from stsf.paths.congestion import reservation_pad
 from stsf.paths.grid import GridPlanner, cells_of_polyline
-from stsf.paths.mapf import lacam, plan_path
+from stsf.paths.mapf import lacam, plan_path, refine
 from stsf.paths.planning import plan_paths
 from stsf.paths.spacetime import SpaceTimeGrid, TimedPath
 from stsf.planners.instance import Instance
@@ -193,14 +193,18 @@ MAPF_SLICE_FACTOR = 0.25
 
 
 def mapf_routes(
-    problem: Problem, slice_factor: float | None, time_limit: float | None = None
+    problem: Problem,
+    slice_factor: float | None,
+    time_limit: float | None = None,
+    refine_seconds: float = 0.0,
 ) -> Rerouted | None:
-    """Every robot on the path of a discrete MAPF plan (`stsf.paths.mapf.lacam`: robots may step
-    aside and come back, so goals in doorways are no cycle) and the schedule that keeps the
-    plan's passing order at every box, each robot as early as those orders allow (MAPF-POST,
-    as `stsf import mapf-plan --solution` executes a plan); the models use a box cover at
-    least MAPF_SLICE_FACTOR fine. None when some path is not a grid path, no plan is found in
-    `time_limit`, or the box model cannot keep the plan's orders."""
+    """Every robot on the path of a discrete MAPF plan (`stsf.paths.mapf.lacam`, then
+    `refine`d for `refine_seconds`: robots may step aside and come back, so goals in doorways
+    are no cycle) and the schedule that keeps the plan's passing order at every box, each robot
+    as early as those orders allow (MAPF-POST, as `stsf import mapf-plan --solution` executes
+    a plan); the models use a box cover at least MAPF_SLICE_FACTOR fine. None when some path
+    is not a grid path, no plan is found in `time_limit`, or the box model cannot keep the
+    plan's orders."""
     instance = problem.instance
     grid = instance.grid
     assert grid is not None
@@ -212,6 +216,8 @@ def mapf_routes(
     plan = lacam(grid.free, starts, goals, time_limit=time_limit)
     if plan is None:
         return None
+    if refine_seconds > 0:
+        plan = refine(grid.free, plan, refine_seconds)
     paths, arcs = {}, []
     for k in range(instance.n):
         xy = np.column_stack([plan.cells[:, k] % grid.width, plan.cells[:, k] // grid.width])

@@ -22,6 +22,7 @@ room: well under a second when PIBT's first try succeeds).
 
 from __future__ import annotations
 
+import heapq
 import random
 import time
 from collections import deque
@@ -33,6 +34,7 @@ from scipy.sparse import csr_matrix
 from scipy.sparse.csgraph import shortest_path
 
 UNREACHABLE = np.iinfo(np.int32).max
+EXPANSIONS_PER_CELL = 4  # a refinement's space-time search gives up after this many per cell
 
 
 def neighbours(free: np.ndarray) -> list[list[int]]:
@@ -210,6 +212,163 @@ def lacam(
         explored[config] = child
         open_.append(child)
     return None
+
+
+class _Reservations:
+    """Who is where when, for every agent of a plan but the ones being replanned: cells per
+    timestep, moves (for swaps), and goals held for ever from each agent's arrival."""
+
+    def __init__(self, paths: list[list[int]]) -> None:
+        self.at: dict[tuple[int, int], int] = {}
+        self.moves: set[tuple[int, int, int]] = set()
+        self.parked: dict[int, int] = {}  # cell -> time its agent arrives to stay
+        self.times: dict[int, dict[int, int]] = {}  # cell -> {timestep: agents there}
+        for k, path in enumerate(paths):
+            self.add(k, path)
+
+    def add(self, k: int, path: list[int]) -> None:
+        for t, c in enumerate(path):
+            self.at[(t, c)] = k
+            slots = self.times.setdefault(c, {})
+            slots[t] = slots.get(t, 0) + 1
+            if t:
+                self.moves.add((t, path[t - 1], c))
+        self.parked[path[-1]] = len(path) - 1
+
+    def remove(self, path: list[int]) -> None:
+        for t, c in enumerate(path):
+            del self.at[(t, c)]
+            slots = self.times[c]
+            slots[t] -= 1
+            if not slots[t]:
+                del slots[t]
+            if t:
+                self.moves.discard((t, path[t - 1], c))
+        del self.parked[path[-1]]
+
+    def blocked(self, t: int, c: int) -> bool:
+        arrived = self.parked.get(c)
+        return (t, c) in self.at or (arrived is not None and t >= arrived)
+
+    def last_visit(self, c: int) -> int:
+        slots = self.times.get(c)
+        return max(slots) if slots else -1
+
+
+def _space_time_path(
+    start: int, goal: int, adjacency, h: np.ndarray, taken: _Reservations, horizon: int
+) -> list[int] | None:
+    """The shortest path from `start` to `goal` among the reservations (A* over (timestep,
+    cell), waits allowed, no vertex or swap conflict, the goal reached once nobody passes it any
+    more), or None within `horizon` timesteps or EXPANSIONS_PER_CELL x cells expansions (a
+    search that fails would otherwise sweep the whole space-time up to the horizon)."""
+    free_after = taken.last_visit(goal)  # the goal is reached after this (f: max of the two)
+    heap = [(max(int(h[start]), free_after + 1), 0, start)]  # ties: the later state first
+    parent: dict[tuple[int, int], tuple[int, int] | None] = {(0, start): None}
+    budget = EXPANSIONS_PER_CELL * len(h)
+    while heap and budget > 0:
+        budget -= 1
+        _, t, c = heapq.heappop(heap)
+        t = -t
+        if c == goal and t > free_after:
+            path, node = [], (t, c)
+            while node is not None:
+                path.append(node[1])
+                node = parent[node]
+            return path[::-1]
+        if t >= horizon:
+            continue
+        for d in (*adjacency[c], c):
+            state = (t + 1, d)
+            if state in parent or taken.blocked(t + 1, d):
+                continue
+            if d != c and (t + 1, d, c) in taken.moves:
+                continue  # a swap with the agent coming the other way
+            parent[state] = (t, c)
+            heapq.heappush(heap, (max(t + 1 + int(h[d]), free_after + 1), -(t + 1), d))
+    return None
+
+
+def refine(
+    free: np.ndarray,
+    plan: DiscretePlan,
+    time_limit: float,
+    seed: int = 0,
+    group: int = 8,
+    rounds: int | None = None,
+) -> DiscretePlan:
+    """A plan of lower sum of costs: large-neighbourhood search (MAPF-LNS, Li et al., IJCAI 2021,
+    as LaCAM3 refines its plans) that replans `group` agents at a time, one after another, by
+    space-time A* against everyone else, and keeps the new paths when their sum of costs drops.
+    The agents picked first are the most delayed (by their steps over their own shortest path),
+    with the agents that share cells with them, then random ones. At most `rounds` groups
+    (None: until `time_limit`)."""
+    began = time.perf_counter()
+    n = plan.cells.shape[1]
+    goals = [int(c) for c in plan.cells[-1]]
+    adjacency = neighbours(free)
+    dist = goal_distances(adjacency, goals)
+    paths = [_trimmed(plan.cells[:, k].tolist()) for k in range(n)]
+    taken = _Reservations(paths)
+    rng = random.Random(seed)
+    shortest = [int(dist[k, paths[k][0]]) for k in range(n)]
+    size = min(group, n)
+    done = 0
+    while time.perf_counter() - began < time_limit and n > 1:
+        if rounds is not None and done >= rounds:
+            break
+        done += 1
+        delay = [len(p) - 1 - shortest[k] for k, p in enumerate(paths)]
+        first = rng.choices(range(n), weights=[d + 1 for d in delay])[0]
+        chosen = {first}
+        cells = set(paths[first])
+        near = [k for k in range(n) if k != first and not cells.isdisjoint(paths[k])]
+        rng.shuffle(near)
+        chosen.update(near[: size // 2])
+        while len(chosen) < size:
+            chosen.add(rng.randrange(n))
+        old = {k: paths[k] for k in chosen}
+        for k in chosen:
+            taken.remove(paths[k])
+        horizon = max(len(p) for p in paths) + 2 * int(np.sqrt(free.size))
+        new: dict[int, list[int]] = {}
+        for k in rng.sample(sorted(chosen), len(chosen)):
+            path = _space_time_path(paths[k][0], goals[k], adjacency, dist[k], taken, horizon)
+            if path is None:
+                break
+            new[k] = path
+            taken.add(k, path)
+        better = len(new) == len(chosen) and sum(map(len, new.values())) < sum(
+            map(len, old.values())
+        )
+        for k in new:
+            taken.remove(new[k])
+        kept = new if better else old
+        for k in chosen:
+            paths[k] = kept[k]
+            taken.add(k, paths[k])
+    steps = max(len(p) for p in paths)
+    cells = np.array([[p[min(t, len(p) - 1)] for p in paths] for t in range(steps)])
+    return DiscretePlan(
+        cells.astype(np.int64), plan.nodes, plan.seconds + time.perf_counter() - began
+    )
+
+
+def _trimmed(path: list[int]) -> list[int]:
+    """A path up to its arrival (the waits at the goal after it dropped)."""
+    end = len(path)
+    while end > 1 and path[end - 1] == path[end - 2]:
+        end -= 1
+    return path[:end]
+
+
+def sum_of_costs(cells: np.ndarray) -> int:
+    """Timesteps until each agent last arrives at its goal, summed."""
+    total = 0
+    for k in range(cells.shape[1]):
+        away = np.flatnonzero(cells[:, k] != cells[-1, k])
+        total += int(away[-1]) + 1 if len(away) else 0
+    return total
 
 
 def _order(priority: list[float]) -> list[int]:

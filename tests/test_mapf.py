@@ -11,7 +11,7 @@ from scipy.ndimage import label
 
 from stsf.benchmarks.instances.mapimport import import_movingai
 from stsf.benchmarks.instances.movingai import read_map, read_scenario, vendored_map
-from stsf.paths.mapf import check_plan_moves, lacam
+from stsf.paths.mapf import check_plan_moves, lacam, refine, sum_of_costs
 from stsf.planners.registry import make_planner
 from stsf.planners.verify import verify
 
@@ -45,6 +45,32 @@ def test_lacam_plans_are_valid_moves_from_the_starts_to_the_goals(case):
     assert check_plan_moves(free, plan.cells) == ""
     assert plan.cells[0].tolist() == list(starts)
     assert plan.cells[-1].tolist() == list(goals)
+
+
+@settings(max_examples=30, deadline=None)
+@given(grids_with_agents())
+def test_refined_plans_stay_valid_and_never_cost_more(case):
+    free, starts, goals = case
+    plan = lacam(free, starts, goals, max_nodes=20_000)
+    if plan is None:
+        return
+    better = refine(free, plan, time_limit=600.0, group=3, rounds=10)
+    assert check_plan_moves(free, better.cells) == ""
+    assert better.cells[0].tolist() == list(starts)
+    assert better.cells[-1].tolist() == list(goals)
+    assert sum_of_costs(better.cells) <= sum_of_costs(plan.cells)
+
+
+def test_refinement_lowers_the_sum_of_costs_of_a_dense_room():
+    grid = read_map(vendored_map("room-32-32-4"))
+    scen = read_scenario(vendored_map("room-32-32-4").with_name("room-32-32-4-random-3.scen"))
+    width = grid.width
+    starts = [a.start[1] * width + a.start[0] for a in scen.agents[:100]]
+    goals = [a.goal[1] * width + a.goal[0] for a in scen.agents[:100]]
+    plan = lacam(grid.free, starts, goals)
+    better = refine(grid.free, plan, time_limit=600.0, rounds=60)
+    assert check_plan_moves(grid.free, better.cells) == ""
+    assert sum_of_costs(better.cells) < 0.95 * sum_of_costs(plan.cells)
 
 
 def test_lacam_solves_a_dense_room_where_the_imports_keep_cycles():
@@ -107,3 +133,18 @@ def test_stsf_lns_steps_aside_where_fixed_paths_close_a_cycle(tmp_path):
     followed = [t.path for t in result.trajectories]
     assert all(p is not None for p in followed)
     assert any(np.min(np.abs(p[:, 1] - 0.5)) < 1e-9 for p in followed)  # into the pocket row
+
+
+def test_stsf_lns_tries_a_discrete_plan_on_a_crowded_map_and_keeps_the_better():
+    """empty-16-16 at 100 agents: the congestion paths leave robots waiting most of the time
+    (R_A above 1.5 x the static bound), so stsf-lns also executes a refined discrete plan and
+    goes on from it when it arrives earlier; either way the plan verifies."""
+    empty = vendored_map("empty-16-16")
+    inst = import_movingai(empty, empty.with_name("empty-16-16-random-5.scen"), agents=100).instance
+    result = make_planner("stsf-lns").plan(inst)
+    report = verify(inst, result.to_solution(inst, "stsf-lns"))
+    assert report.valid, report.errors
+    if result.stats.get("routed_anew") == "discrete MAPF plan":
+        assert result.actuation_time < result.stats["phase_0"]["R_A"]
+    else:
+        assert result.stats["discrete"]["R_A"] >= result.actuation_time - 1e-9
