@@ -79,7 +79,7 @@ from stsf.planners.stopping import (
 )
 from stsf.planners.trajectory import Trajectory
 
-from .ordering import evolve, initial_order, repair
+from .ordering import default_iteration_cap, evolve, initial_order, repair
 from .pts import PTS
 from .reroute import Router, mapf_routes, reroute, reroute_all
 
@@ -87,8 +87,9 @@ BOX_TOLERANCE = 1e-9
 TIE_TOLERANCE = 1e-9  # relative: R_A within this counts as "not worse"
 OPERATORS = ("evolve", "cpsat")
 REROUTE_TRIES = 3  # batches of robots a re-routing phase tries in a row without a gain
-# stop=rt: after stsf-n's own run (phase 0), the later phases lose at most this share of its R_T
-DEFAULT_LOSS_CAP = 0.005
+# stop=rt: after stsf-n's own run (phase 0) the later phases lose at most this share of its R_T
+# (half the 0.5 % that issue 14 allows: the other half is timing noise between two runs)
+DEFAULT_LOSS_CAP = 0.0025
 # Discrete MAPF plans on maps (phase 0b): tried when R_A is at least DISCRETE_TRIGGER x the static
 # bound, refined for DISCRETE_SHARE of the gap, at most DISCRETE_SECONDS (also the refinement of
 # the plan that replaces paths with a precedence cycle).
@@ -418,7 +419,7 @@ class LNSPlanner(Planner):
         predicts a gain. Returns the best PTS schedule and why it ended, when that ends the
         whole search (the clock, the move limit); None when the search goes on."""
         best = evolution.best[-1] if evolution.best else math.inf
-        while evolution.lemma1():
+        while evolution.stsf_n_running():
             if clock.expired():
                 return schedule, Halt.TIME_LIMIT
             if self.max_moves is not None and op.moves >= self.max_moves:
@@ -861,7 +862,7 @@ class _Evolution:
         self.started = ""
         self.best: list[float] = []  # best PTS R_A after each ordering (stsf-n's iterations)
         self.seconds = 0.0  # spent in PTS
-        self.lemma1_stopped = False
+        self.stsf_n_stopped = False
 
     def start(self) -> list[np.ndarray] | None:
         """PTS on the initial ordering (stsf-1's plan) or, when the instance names the order its
@@ -889,19 +890,20 @@ class _Evolution:
         self.started = start
         self._stop(Halt.EVOLUTION_ENDED)
 
-    def lemma1(self) -> bool:
-        """Would stsf-n still be running? Its Lemma 1 (same fit, same times) has not said stop
-        after any of these orderings: it is asked after every one (`_record`), as stsf-n asks
-        it, because a fit asked only later can say go on again (a long plateau after early
-        drops keeps the fitted line below the best), which ran stsf-lns to its time limit on
-        a 300-agent map where stsf-n stopped after 1.5 s."""
-        return self.alive and bool(self.best) and not self.lemma1_stopped
+    def stsf_n_running(self) -> bool:
+        """Would stsf-n still be running? Neither its Lemma 1 (same fit, same times) nor its
+        iteration limit has said stop after any of these orderings: Lemma 1 is asked after
+        every one (`_record`), as stsf-n asks it, because a fit asked only later can say go on
+        again (a long plateau after early drops keeps the fitted line below the best), which
+        ran stsf-lns to its time limit on a 300-agent map where stsf-n stopped after 1.5 s."""
+        return self.alive and bool(self.best) and not self.stsf_n_stopped
 
     def _record(self, actuation_time: float) -> None:
         self.best.append(min(actuation_time, self.best[-1]) if self.best else actuation_time)
-        if not self.lemma1_stopped:
+        if not self.stsf_n_stopped:
             mean = self.seconds / len(self.best)
-            self.lemma1_stopped = not lemma1_predicts_gain(self.best, mean)
+            capped = len(self.best) >= default_iteration_cap(self.problem.instance.n)
+            self.stsf_n_stopped = capped or not lemma1_predicts_gain(self.best, mean)
 
     def step(self) -> float | None:
         """PTS on the next ordering: its R_A (its plan: `pts.schedules()`), None if it ended."""

@@ -13,6 +13,11 @@ from stsf.planners.precedence import PrecedenceGraph
 from stsf.planners.problem import Problem
 
 
+def default_iteration_cap(n: int) -> int:
+    """Orderings `stsf-n` tries at most on n robots (its iteration limit when none is given)."""
+    return 10 * n + 10
+
+
 def estimated_travel_times(problem: Problem) -> np.ndarray:
     """Eqs. (4)-(6): static time D/V + V/A plus, per conflict zone, the time the other robot
     needs to cross its side of the zone at full speed."""

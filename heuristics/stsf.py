@@ -35,7 +35,7 @@ from stsf.planners.stopping import (
     rt_decision,
 )
 
-from .ordering import Ancestors, evolve, initial_order, repair
+from .ordering import Ancestors, default_iteration_cap, evolve, initial_order, repair
 from .pts import PTS
 
 
@@ -62,7 +62,9 @@ class STSFPlanner(Planner):
         self.stop = check_stop(stop)
 
     def _iteration_cap(self, n: int) -> int:
-        return self.max_iterations if self.max_iterations is not None else 10 * n + 10
+        if self.max_iterations is not None:
+            return self.max_iterations
+        return default_iteration_cap(n)
 
     def _continue(self, best: list[float], progress: Progress, now: float) -> tuple[bool, str]:
         """Asked after every iteration: try another ordering? (and the halt reason if not)"""
