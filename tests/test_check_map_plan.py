@@ -49,3 +49,25 @@ def test_checker_agrees_with_the_verifier(tmp_path):
     verdict = main(["verify", str(inst), str(bad)])
     assert (refused.returncode == 1) == (verdict == 1), refused.stdout
     assert refused.returncode == 1 and "overlap" in refused.stdout, refused.stdout
+
+
+def test_heldout_pairs_are_distinct_free_and_read_by_the_importer(tmp_path):
+    """examples/analysis/heldout_maps.py writes its own start/goal pairs (version 1 format):
+    distinct starts, distinct goals, all in one free region, read back by the importer."""
+    import importlib.util
+
+    from stsf.benchmarks.instances.mapimport import import_movingai
+    from stsf.benchmarks.instances.movingai import read_map, read_scenario
+
+    path = CHECKER.with_name("heldout_maps.py")
+    spec = importlib.util.spec_from_file_location("heldout_maps", path)
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    mp = vendored_map("room-32-32-4.map")
+    scen = tmp_path / "room-pairs-1.scen"
+    assert module.write_pairs(mp, scen, 60, seed=1) == 60
+    agents = read_scenario(scen).agents
+    grid = read_map(mp)
+    assert len({a.start for a in agents}) == len({a.goal for a in agents}) == 60
+    assert all(grid.is_free(*a.start) and grid.is_free(*a.goal) for a in agents)
+    assert import_movingai(mp, scen, agents=60).instance.n == 60

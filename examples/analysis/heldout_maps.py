@@ -66,6 +66,11 @@ def write_pairs(map_path: Path, out: Path, count: int, seed: int) -> int:
     count = min(count, len(cells))
     rng = np.random.default_rng(seed)
     starts, goals = rng.choice(cells, count, replace=False), rng.choice(cells, count, replace=False)
+    same = np.flatnonzero(starts == goals)
+    while len(same):  # an agent whose goal is its start: swap goals with the next agent
+        k = int(same[0])
+        goals[[k, (k + 1) % count]] = goals[[(k + 1) % count, k]]
+        same = np.flatnonzero(starts == goals)
     height, width = free.shape
     lines = ["version 1"]
     for s, g in zip(starts.tolist(), goals.tolist(), strict=True):
