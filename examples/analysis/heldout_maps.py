@@ -64,6 +64,8 @@ def write_pairs(map_path: Path, out: Path, count: int, seed: int) -> int:
     sizes = np.bincount(labels.ravel())[1:]
     cells = np.flatnonzero(labels.ravel() == 1 + int(np.argmax(sizes)))
     count = min(count, len(cells))
+    if count < 2:
+        raise SystemExit(f"{map_path}: its largest free region has {len(cells)} cell(s)")
     rng = np.random.default_rng(seed)
     starts, goals = rng.choice(cells, count, replace=False), rng.choice(cells, count, replace=False)
     same = np.flatnonzero(starts == goals)
