@@ -350,9 +350,16 @@ class LNSPlanner(Planner):
         if rerouting:
             search.ops["reroute"] = OperatorStats()
         if rerouting and halt not in (Halt.TIME_LIMIT, Halt.MOVE_LIMIT):
-            # Phase 1b: new routes for the robots that set R_A (paths may change here).
+            # Phase 1b: new routes for the robots that set R_A (paths may change here). Not
+            # loss-capped: stsf-n cannot change paths, and one new route can save more than
+            # the whole cap (warehouse-10-20-10-2-1, 200 agents: 250 -> 184 s); the rt rule
+            # judges it, and the cap starts again from where it ends.
             evolution, halt_b = self._reroute_phase(search, evolution, clock, note)
             stats["reroute_halt"] = halt_b
+            if search.guard is not None:
+                search.guard = LossGuard(
+                    search.guard.share, clock.elapsed(), search.plan.actuation_time
+                )
             if search.problem is not problem:  # the paths changed: the bounds of the new ones
                 progress.lower_bound = search.problem.instance.static_bound()
                 progress.raise_bound(search.model.lower_bound)
@@ -466,8 +473,6 @@ class LNSPlanner(Planner):
                 return evolution, Halt.MOVE_EXCEEDS_GAP
             if not _reroutable(search, router):
                 return evolution, Halt.NOT_REROUTABLE
-            if not search.within_cap(clock.elapsed(), cost):
-                return evolution, Halt.LOSS_CAP
             if self.stop == "rt" and op.moves > 0:
                 decision = rt_decision(phase, clock.elapsed())
                 if not decision.go_on:
