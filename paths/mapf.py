@@ -121,11 +121,11 @@ class _Generator:
             if k is not None and k != who and nxt[k] == config[who]:
                 return None
         for i in order:
-            if nxt[i] == -1 and not self._pibt(i, -1, config, nxt, taken, now):
+            if nxt[i] == -1 and not self._pibt(i, config, nxt, taken, now):
                 return None
         return tuple(nxt)
 
-    def _pibt(self, i: int, parent: int, config, nxt: list[int], taken, now) -> bool:
+    def _pibt(self, i: int, config, nxt: list[int], taken, now) -> bool:
         here = config[i]
         candidates = [*self.adjacency[here], here]
         self.rng.shuffle(candidates)  # ties broken at random
@@ -140,7 +140,7 @@ class _Generator:
             nxt[i], taken[c] = c, i
             # an agent in the way (k, set whenever pushed) moves first; if it cannot, next cell
             pushed = k is not None and k != i and nxt[k] == -1
-            if pushed and not self._pibt(k or 0, i, config, nxt, taken, now):
+            if pushed and not self._pibt(k or 0, config, nxt, taken, now):
                 continue
             return True
         nxt[i], taken[here] = here, i  # stays (an agent that reserved this cell tries another)
