@@ -305,15 +305,19 @@ class LNSPlanner(Planner):
                 "start": guard.start,
                 "R_A": guard.reference,
             }
-        if halt is None and progress.proven_optimal():
+        # Stop here unless the paths may change (re-routing can beat the bound of these paths)
+        # or a hint waits to be tried: both need the model.
+        rerouting = self.reroute and problem.instance.grid is not None
+        if halt is None and not rerouting and progress.proven_optimal():
             halt = Halt.BOUND_MET
-        if halt is None and guard is not None:
+        if halt is None and guard is not None and not rerouting and problem.hint is None:
             build = problem.conflicts.build_seconds  # the disjunctive model costs about as much
             if not guard.allows(clock.elapsed(), progress.best, build):
                 halt = Halt.LOSS_CAP
         if halt is not None:
             stats["operators"] = {name: op.as_dict() for name, op in ops.items()}
-            return self._result(problem, start_schedule, trace, stats, halt, progress)
+            result = self._result(problem, start_schedule, trace, stats, halt, progress)
+            return self._followed(result, problem, problem, rerouting)
         try:
             model = DisjunctiveModel.build(
                 problem, horizon_from_actuation_time(progress.best), tie_boxes=True
@@ -329,6 +333,9 @@ class LNSPlanner(Planner):
             hinted = _hint_plan(model, problem.hint, stats)
             if hinted is not None and hinted.better_than(first):
                 first, stats["start"] = hinted, "hint"
+                # the run improves the hint's plan, not stsf-n's: the rt rule alone judges it
+                guard = None
+                stats.pop("loss_cap", None)
         search = _Search(
             problem=problem,
             model=model,
@@ -346,7 +353,6 @@ class LNSPlanner(Planner):
         halt = self._improve(search, evolution, clock, progress, note, ("evolve",))
         stats["phase_1_halt"] = halt
         first_gap = progress.history[0][1] - progress.lower_bound
-        rerouting = self.reroute and problem.instance.grid is not None
         if rerouting:
             search.ops["reroute"] = OperatorStats()
         if rerouting and halt not in (Halt.TIME_LIMIT, Halt.MOVE_LIMIT):
