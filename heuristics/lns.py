@@ -97,6 +97,7 @@ DISCRETE_TRIGGER = 1.5
 DISCRETE_SHARE = 0.05
 DISCRETE_SECONDS = 3.0
 DISCRETE_START = "discrete MAPF plan (LaCAM, refined)"
+DISCRETE_SEARCH_SECONDS = 30.0  # LaCAM's search where no other plan exists (then: no plan)
 
 
 @dataclass
@@ -409,7 +410,7 @@ class LNSPlanner(Planner):
             if result.status.has_plan:
                 result.stats["routed_anew"] = "congestion"
                 return self._followed(result, problem, anew, True)
-        limit = None if self.time_limit is None else max(clock.remaining(), 0.0)
+        limit = min(DISCRETE_SEARCH_SECONDS, max(clock.remaining(), 0.0))
         discrete = mapf_routes(problem, self.slice_factor, limit, refine_seconds=DISCRETE_SECONDS)
         if discrete is None:
             return None
