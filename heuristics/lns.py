@@ -308,7 +308,9 @@ class LNSPlanner(Planner):
             }
         # Stop here unless the paths may change (re-routing can beat the bound of these paths)
         # or a hint waits to be tried: both need the model.
-        rerouting = self.reroute and problem.instance.grid is not None
+        # (not on a discrete plan's paths: a move builds the 0.25-slice models of every robot,
+        # about 4 s at 200, and found nothing on room-32-32-4 at 200 agents)
+        rerouting = self.reroute and problem.instance.grid is not None and given is None
         if halt is None and not rerouting and progress.proven_optimal():
             halt = Halt.BOUND_MET
         if halt is None and guard is not None and not rerouting and problem.hint is None:
