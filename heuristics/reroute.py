@@ -32,6 +32,7 @@ from stsf.paths.spacetime import SpaceTimeGrid, TimedPath
 from stsf.planners.instance import Instance
 from stsf.planners.problem import Problem
 from stsf.planners.timing import TimingModel
+from stsf.planners.workspace import GridSpace
 
 from .pts import PTS
 
@@ -157,23 +158,32 @@ def reroute(
     return Rerouted(new, pts.schedules(), sorted(changed))
 
 
+def endpoint_cells(problem: Problem) -> tuple[GridSpace, list[int], list[int]] | None:
+    """The instance's grid and every robot's start and goal cell on it (flat indices), or None
+    when some path is not a grid path."""
+    grid = problem.instance.grid
+    assert grid is not None
+    cells = [cells_of_polyline(r.path, grid.cell, grid.width) for r in problem.instance.robots]
+    if any(c is None for c in cells):
+        return None
+    starts = [int(c[0]) for c in cells if c is not None]
+    return grid, starts, [int(c[-1]) for c in cells if c is not None]
+
+
 def reroute_all(problem: Problem, slice_factor: float | None) -> Problem | None:
     """The models of the instance with every robot routed anew by congestion-aware space-time
     routing (`stsf.paths`, the default path mode of map imports), the routing order as its
     priority hint; None if some path is not a grid path. For instances whose own paths give no
     plan to start from (a precedence cycle no ordering gets round)."""
-    instance = problem.instance
-    grid = instance.grid
-    assert grid is not None
-    cells = [cells_of_polyline(r.path, grid.cell, grid.width) for r in instance.robots]
-    if any(c is None for c in cells):
+    located = endpoint_cells(problem)
+    if located is None:
         return None
-    planner = GridPlanner(grid.free, grid.cell)
-    robots = instance.robots
+    grid, starts, goals = located
+    instance, robots = problem.instance, problem.instance.robots
     routed = plan_paths(
-        planner,
-        np.array([c[0] for c in cells]),
-        np.array([c[-1] for c in cells]),
+        GridPlanner(grid.free, grid.cell),
+        np.array(starts),
+        np.array(goals),
         np.array([r.radius for r in robots]),
         vmax=np.array([r.vmax for r in robots]),
         amax=np.array([r.amax for r in robots]),
@@ -205,14 +215,11 @@ def mapf_routes(
     a plan); the models use a box cover at least MAPF_SLICE_FACTOR fine. None when some path
     is not a grid path, no plan is found in `time_limit`, or the box model cannot keep the
     plan's orders."""
-    instance = problem.instance
-    grid = instance.grid
-    assert grid is not None
-    cells = [cells_of_polyline(r.path, grid.cell, grid.width) for r in instance.robots]
-    if any(c is None for c in cells):
+    located = endpoint_cells(problem)
+    if located is None:
         return None
-    starts = [int(c[0]) for c in cells if c is not None]
-    goals = [int(c[-1]) for c in cells if c is not None]
+    grid, starts, goals = located
+    instance = problem.instance
     plan = lacam(grid.free, starts, goals, time_limit=time_limit)
     if plan is None:
         return None
