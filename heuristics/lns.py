@@ -128,6 +128,19 @@ class OperatorStats:
     seconds: float = 0.0
     gain: float = 0.0
 
+    def record(self, seconds: float, accepted: bool, gain: float) -> None:
+        """One move: its cost, whether its plan was kept and what R_A it gained; the weight is
+        the smoothed gain per second (seconds of R_A per second of computation)."""
+        self.moves += 1
+        self.seconds += seconds
+        if accepted:
+            self.accepted += 1
+        if gain > 0:
+            self.improved += 1
+            self.gain += gain
+        rate = max(gain, 0.0) / max(seconds, 1e-6)
+        self.weight = rate if self.moves == 1 else 0.7 * self.weight + 0.3 * rate
+
     def as_dict(self) -> dict[str, Any]:
         return {
             "moves": self.moves,
@@ -442,23 +455,16 @@ class LNSPlanner(Planner):
                 return schedule, Halt.MOVE_LIMIT
             began = time.perf_counter()
             actuation_time = evolution.step()
-            better = actuation_time is not None and actuation_time < best
-            if better:
+            gain = 0.0
+            if actuation_time is not None and actuation_time < best:
                 schedule, gain, best = (
                     evolution.pts.schedules(),
                     best - actuation_time,
                     actuation_time,
                 )
-            spent = time.perf_counter() - began
-            op.moves += 1
-            op.seconds += spent
-            if better:
-                op.accepted += 1
-                op.improved += 1
-                op.gain += gain
+            op.record(time.perf_counter() - began, gain > 0, gain)
+            if gain > 0:
                 note(best)
-            rate = (gain if better else 0.0) / max(spent, 1e-6)
-            op.weight = rate if op.moves == 1 else 0.7 * op.weight + 0.3 * rate
         return schedule, None
 
     def _reroute_phase(self, search: _Search, evolution, clock: Clock, note):
@@ -594,22 +600,17 @@ class LNSPlanner(Planner):
             before = search.plan.actuation_time
             candidate, quick = self._move(name, search, evolution, clock)
             spent = time.perf_counter() - began
-            op = search.ops[name]
-            op.moves += 1
-            op.seconds += spent
             moves += 1
             progress.piece_done(spent, clock.elapsed())
             accepted = candidate is not None and candidate.better_than(search.plan)
             gain = 0.0
             if accepted:
                 search.plan = candidate
-                op.accepted += 1
                 gain = before - candidate.actuation_time
-                if gain > 0:
-                    op.improved += 1
-                    op.gain += gain
                 note(search.plan.actuation_time)
-            self._adapt(search, name, gain, accepted, quick, spent)
+            search.ops[name].record(spent, accepted, gain)
+            if name == "cpsat":
+                self._resize(search, accepted or quick)
 
     def _choose(self, search: _Search, evolution, allowed) -> str:
         """Operator by its smoothed R_A gain per second (each keeps a floor share, so one that
@@ -623,17 +624,12 @@ class LNSPlanner(Planner):
         share = 0.1 + 0.9 * rates / max(rates.sum(), 1e-12)
         return names[int(search.rng.choice(len(names), p=share / share.sum()))]
 
-    def _adapt(
-        self, search: _Search, name: str, gain: float, accepted: bool, quick: bool, spent: float
-    ) -> None:
-        op = search.ops[name]
-        rate = max(gain, 0.0) / max(spent, 1e-6)  # seconds of R_A per second of computation
-        op.weight = rate if op.moves == 1 else 0.7 * op.weight + 0.3 * rate
+    def _resize(self, search: _Search, grow: bool) -> None:
+        """CP-SAT neighbourhoods grow after a success or a quick proof, shrink after a time-out."""
+        size = search.sizes["cpsat"]
+        size = size * 1.25 + 1 if grow else size * 0.8
         n = search.problem.instance.n
-        if name == "cpsat":
-            size = search.sizes["cpsat"]
-            size = size * 1.25 + 1 if (accepted or quick) else size * 0.8
-            search.sizes["cpsat"] = float(np.clip(size, 3, min(n, self.max_cpsat_size)))
+        search.sizes["cpsat"] = float(np.clip(size, 3, min(n, self.max_cpsat_size)))
 
     def _move(self, name: str, search: _Search, evolution, clock: Clock):
         """(candidate plan or None, whether an exact move finished well within its limit)."""
