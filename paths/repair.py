@@ -14,7 +14,10 @@ that put them on it (those endpoints become forbidden, or heavy contacts avoided
 
 Re-routes keep off the starts of the cycle's descendants and the goals of its ancestors where
 they can, so that they close no new cycle. One repair per cycle per round, at most
-`repair_rounds` rounds (fewer once STALE_ROUNDS rounds bring no fewer robots on cycles); the
+`repair_rounds` rounds (fewer once STALE_ROUNDS rounds in a row fail to cut the robots on cycles
+by PROGRESS of the fewest so far: where nearly every robot is on one cycle, as in a dense room, a
+round wins back a robot or two and costs half a second; one such round when more than half of
+the robots are on cycles: on the shared maps such cycles broke in the first round or never); the
 paths of the round with the fewest robots on cycles are kept.
 """
 
@@ -35,8 +38,11 @@ from .grid import Endpoints, path_length
 SMALL_CYCLE = 4
 # Candidate robots re-planned per step of the order repair before settling for the best so far.
 ORDER_TRIALS = 16
-# Stop repairing after this many rounds without fewer robots on cycles.
+# Stop repairing after this many rounds in a row that do not cut the robots on cycles by at
+# least PROGRESS of the fewest so far (and by one robot); after one while more than half of the
+# robots are on cycles.
 STALE_ROUNDS = 3
+PROGRESS = 0.05
 START, GOAL = 0, 1
 
 
@@ -143,18 +149,22 @@ def _components_of_edges(n: int, rows: np.ndarray, cols: np.ndarray) -> list[lis
 
 def repair_cycles(state: RepairState, max_rounds: int) -> tuple[int, list[list[int]]]:
     """Break the cycles of the precedence graph by re-routing robots of each cycle, for at most
-    `max_rounds` rounds (fewer when STALE_ROUNDS rounds in a row do not lower the number of
-    robots on cycles); keeps the paths of the round with the fewest robots on cycles. Returns
-    the rounds used and the components still on cycles."""
+    `max_rounds` rounds (fewer when STALE_ROUNDS rounds in a row do not cut the number of robots
+    on cycles by PROGRESS of the fewest so far, or one such round while more than half of the
+    robots are on cycles); keeps the paths of the round with the fewest
+    robots on cycles. Returns the rounds used and the components still on cycles."""
     best, best_count, stale, rounds = None, None, 0, 0
     while True:
         comps = cycle_components(state.points, state.radii)  # the hub's edges
         count = sum(len(c) for c in comps)
-        if best_count is None or count < best_count:
-            best, best_count, stale = (state.snapshot(), comps), count, 0
-        else:
+        if best_count is not None and count <= best_count - max(1.0, PROGRESS * best_count):
+            stale = 0
+        elif best_count is not None:
             stale += 1
-        if not comps or rounds >= max_rounds or stale >= STALE_ROUNDS:
+        if best_count is None or count < best_count:
+            best, best_count = (state.snapshot(), comps), count
+        patience = 1 if 2 * best_count > state.n else STALE_ROUNDS
+        if not comps or rounds >= max_rounds or stale >= patience:
             break
         rounds += 1
         todo = [c[0] for c in comps]
