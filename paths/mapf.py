@@ -10,6 +10,8 @@ lets robots step aside and come back, which fixed paths cannot.
   from their goals and waiting longest first) take the free neighbour closest to their goal; an
   agent in the way is asked to move first (priority inheritance), and backtracks when it
   cannot. Priorities grow while an agent is away from its goal, so every agent gets its turn.
+  With LaCAM*'s swap (Okumura, IJCAI 2023; on by default, as in LaCAM3): two agents that must
+  pass each other in a corridor back up together to the next branch, where one steps aside.
 - LaCAM (Okumura, AAAI 2023): a depth-first search over configurations whose successors PIBT
   generates under constraints (some agents' next cells fixed), each node expanding its
   constraints lazily, one agent deeper at a time. PIBT alone can cycle for ever in tight
@@ -108,8 +110,8 @@ class DiscretePlan:
 class _Generator:
     """PIBT: the next configuration from one, some agents' next cells fixed."""
 
-    def __init__(self, adjacency, dist: np.ndarray, rng: random.Random) -> None:
-        self.adjacency, self.dist, self.rng = adjacency, dist, rng
+    def __init__(self, adjacency, dist: np.ndarray, rng: random.Random, swap: bool) -> None:
+        self.adjacency, self.dist, self.rng, self.swap = adjacency, dist, rng, swap
 
     def next(self, config: tuple[int, ...], order: list[int], fixed) -> tuple[int, ...] | None:
         n = len(config)
@@ -135,7 +137,10 @@ class _Generator:
         self.rng.shuffle(candidates)  # ties broken at random
         row = self.dist[i]
         candidates.sort(key=lambda c: row[c])
-        for c in candidates:
+        puller = self._swap_partner(i, config, nxt, now, candidates[0]) if self.swap else None
+        if puller is not None:
+            candidates.reverse()  # step back, pulling the partner along
+        for rank, c in enumerate(candidates):
             if c in taken:
                 continue
             k = now.get(c)
@@ -146,8 +151,77 @@ class _Generator:
             pushed = k is not None and k != i and nxt[k] == -1
             if pushed and not self._pibt(k or 0, config, nxt, taken, now):
                 continue
+            if rank == 0 and puller is not None and nxt[puller] == -1 and here not in taken:
+                nxt[puller], taken[here] = here, puller
             return True
         nxt[i], taken[here] = here, i  # stays (an agent that reserved this cell tries another)
+        return False
+
+    # The swap of PIBT in LaCAM* (Okumura, IJCAI 2023), as LaCAM3 has it: two agents that must
+    # pass each other in a corridor (each wants the other's cell) back up together to the next
+    # cell with a third way out, where one steps aside; without it PIBT pushes them to and fro.
+    def _swap_partner(self, i: int, config, nxt: list[int], now, best: int) -> int | None:
+        """The agent that `i` should pull along while stepping back, or None."""
+        here = config[i]
+        j = now.get(best)
+        if (
+            j is not None
+            and j != i
+            and nxt[j] == -1
+            and self._swap_required(i, j, here, config[j], now)
+            and self._swap_possible(config[j], here, now)
+        ):
+            return j
+        if best != here:  # clearing the way: an agent behind i must get past it
+            for u in self.adjacency[here]:
+                k = now.get(u)
+                if (
+                    k is not None
+                    and best != config[k]
+                    and self._swap_required(k, i, here, best, now)
+                    and self._swap_possible(best, here, now)
+                ):
+                    return k
+        return None
+
+    def _corridor_exits(self, cell: int, behind: int, now) -> tuple[int, int]:
+        """(ways on from `cell` other than `behind` and dead-end goals in use, the last one)."""
+        ways, last = 0, -1
+        for u in self.adjacency[cell]:
+            k = now.get(u)
+            parked = len(self.adjacency[u]) == 1 and k is not None and self.dist[k][u] == 0
+            if u != behind and not parked:
+                ways, last = ways + 1, u
+        return ways, last
+
+    def _swap_required(self, pusher: int, puller: int, v_pusher: int, v_puller: int, now) -> bool:
+        """Whether the pusher, walking towards its goal through the puller's cell, meets no
+        branch where the two could pass before the puller would have to move away from its own
+        goal."""
+        row = self.dist[pusher]
+        while row[v_puller] < row[v_pusher]:
+            ways, onward = self._corridor_exits(v_puller, v_pusher, now)
+            if ways >= 2:
+                return False  # they can pass at v_puller
+            if ways <= 0:
+                break
+            v_pusher, v_puller = v_puller, onward
+        other = self.dist[puller]
+        return bool(
+            other[v_pusher] < other[v_puller]
+            and (row[v_pusher] == 0 or row[v_puller] < row[v_pusher])
+        )
+
+    def _swap_possible(self, v_pusher: int, v_puller: int, now) -> bool:
+        """Whether backing up from `v_puller` away from `v_pusher` reaches a branch."""
+        origin = v_pusher
+        while v_puller != origin:
+            ways, onward = self._corridor_exits(v_puller, v_pusher, now)
+            if ways >= 2:
+                return True
+            if ways <= 0:
+                return False
+            v_pusher, v_puller = v_puller, onward
         return False
 
 
@@ -158,10 +232,11 @@ def lacam(
     seed: int = 0,
     max_nodes: int = 200_000,
     time_limit: float | None = None,
+    swap: bool = True,
 ) -> DiscretePlan | None:
     """A discrete plan from `starts` to `goals` (flat cells of `free`, (height, width) bool), or
     None when none was found within `max_nodes` configurations or `time_limit` seconds (or some
-    goal is unreachable from its start)."""
+    goal is unreachable from its start). `swap`: PIBT with LaCAM*'s swap (LaCAM3's default)."""
     began = time.perf_counter()
     starts, goals = [int(c) for c in starts], [int(c) for c in goals]
     n = len(starts)
@@ -172,7 +247,7 @@ def lacam(
     if any(dist[k, starts[k]] == UNREACHABLE for k in range(n)):
         return None
     rng = random.Random(seed)
-    generator = _Generator(adjacency, dist, rng)
+    generator = _Generator(adjacency, dist, rng, swap)
     target = tuple(goals)
     first = [float(dist[k, starts[k]]) / (dist.shape[1] + 1) for k in range(n)]  # tie-break
     root = _Node(tuple(starts), None, first, _order(first))

@@ -98,6 +98,24 @@ def test_lacam_solves_a_swap_in_a_corridor_with_one_pocket():
     assert lacam(free[1:], [0, 6], [6, 0], max_nodes=5_000) is None  # no pocket: no plan
 
 
+def test_pibt_swap_lets_agents_pass_in_a_corridor_with_one_pocket():
+    """Two agents from each end of a one-lane corridor with one pocket in the middle must pass
+    each other: PIBT pushes them to and fro without the swap (no plan in 20,000 LaCAM nodes);
+    with it, pairs back up to the pocket together and LaCAM needs a few hundred nodes."""
+    length = 15
+    free = np.zeros((2, length), dtype=bool)
+    free[1, :] = True
+    free[0, 7] = True
+    row = length
+    starts = [row + 0, row + 1, row + length - 1, row + length - 2]
+    goals = [row + length - 1, row + length - 2, row + 0, row + 1]
+    assert lacam(free, starts, goals, swap=False, max_nodes=20_000) is None
+    plan = lacam(free, starts, goals, max_nodes=1_000)
+    assert plan is not None
+    assert check_plan_moves(free, plan.cells) == ""
+    assert plan.cells[-1].tolist() == goals
+
+
 def test_the_plan_check_finds_what_breaks():
     free = np.ones((1, 3), dtype=bool)
     assert check_plan_moves(free, np.array([[0, 1], [1, 0]])) == "step 1: agents 0 and 1 swap"
