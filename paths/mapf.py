@@ -34,7 +34,7 @@ from collections.abc import Sequence
 from dataclasses import dataclass, field
 
 import numpy as np
-from numba import njit
+from numba import njit, types
 from scipy.sparse import csr_matrix
 from scipy.sparse.csgraph import shortest_path
 
@@ -317,7 +317,13 @@ class _Reservations:
         self.parked[path[-1]] = NEVER
 
 
-@njit(cache=True)
+# The kernels compile (or load from numba's disk cache) when this module is imported, not inside
+# a planner's R_C: the typed dict makes a first compilation take seconds.
+_TABLE = types.DictType(types.int64, types.int64)
+_CELLS = types.int64[::1]
+
+
+@njit(types.void(_TABLE, _CELLS, types.int64, types.int64), cache=True)
 def _reserve(at, path, k, cells):
     """Agent k at path[t] at every timestep t; k = -1 releases those entries."""
     for t in range(len(path)):
@@ -328,7 +334,12 @@ def _reserve(at, path, k, cells):
             del at[key]
 
 
-@njit(cache=True)
+@njit(
+    _CELLS(
+        types.int64, types.int64, _CELLS, _CELLS, _CELLS, _TABLE, _CELLS, types.int64, types.int64
+    ),
+    cache=True,
+)
 def _space_time_search(start, goal, indptr, indices, h, at, parked, horizon, budget):
     """Kernel of `_space_time_path`: the cells of the path, or an empty array."""
     cells = len(h)
