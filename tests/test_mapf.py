@@ -11,7 +11,15 @@ from scipy.ndimage import label
 
 from stsf.benchmarks.instances.mapimport import import_movingai
 from stsf.benchmarks.instances.movingai import read_map, read_scenario, vendored_map
-from stsf.paths.mapf import check_plan_moves, lacam, refine, sum_of_costs
+from stsf.paths.mapf import (
+    HANDOVER_STEPS,
+    check_plan_moves,
+    handovers,
+    lacam,
+    plan_cost,
+    refine,
+    sum_of_costs,
+)
 from stsf.planners.registry import make_planner
 from stsf.planners.verify import verify
 
@@ -54,11 +62,22 @@ def test_refined_plans_stay_valid_and_never_cost_more(case):
     plan = lacam(free, starts, goals, max_nodes=20_000)
     if plan is None:
         return
-    better = refine(free, plan, time_limit=600.0, group=3, rounds=10)
-    assert check_plan_moves(free, better.cells) == ""
-    assert better.cells[0].tolist() == list(starts)
-    assert better.cells[-1].tolist() == list(goals)
-    assert sum_of_costs(better.cells) <= sum_of_costs(plan.cells)
+    for steps in (0.0, HANDOVER_STEPS):
+        better = refine(free, plan, time_limit=600.0, group=3, rounds=10, handover_steps=steps)
+        assert check_plan_moves(free, better.cells) == ""
+        assert better.cells[0].tolist() == list(starts)
+        assert better.cells[-1].tolist() == list(goals)
+        assert plan_cost(better.cells, steps) <= plan_cost(plan.cells, steps)
+
+
+def test_handovers_count_an_agent_entering_a_cell_another_one_held_a_step_before():
+    free = np.ones((1, 4), dtype=bool)
+    following = np.array([[1, 0], [2, 1], [3, 2]])  # agent 1 one cell behind agent 0
+    assert handovers(following) == 2
+    assert plan_cost(following, 2.0) == sum_of_costs(following) + 4
+    apart = np.array([[1, 0], [2, 0], [3, 1]])  # agent 1 enters cell 1 two steps after agent 0
+    assert handovers(apart) == 0
+    assert check_plan_moves(free, following) == check_plan_moves(free, apart) == ""
 
 
 def test_refinement_lowers_the_sum_of_costs_of_a_dense_room():
@@ -70,7 +89,7 @@ def test_refinement_lowers_the_sum_of_costs_of_a_dense_room():
     plan = lacam(grid.free, starts, goals)
     better = refine(grid.free, plan, time_limit=600.0, rounds=60)
     assert check_plan_moves(grid.free, better.cells) == ""
-    assert sum_of_costs(better.cells) < 0.95 * sum_of_costs(plan.cells)
+    assert plan_cost(better.cells, HANDOVER_STEPS) < 0.95 * plan_cost(plan.cells, HANDOVER_STEPS)
 
 
 def test_lacam_solves_a_dense_room_where_the_imports_keep_cycles():
