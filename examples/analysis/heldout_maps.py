@@ -10,7 +10,7 @@ settings of ../shared/peers), then the documented default pipeline and the indep
     python examples/analysis/check_map_plan.py MAP SCEN inst.json sol.json
 
     python examples/analysis/heldout_maps.py LACAM3_BINARY MAP_DIR OUT_DIR [--agents 40,100,200,400]
-        [--seed 1] [--timeout 900] MAP_NAME ...
+        [--seed 1] [--timeout 900] [--keep-lacam] MAP_NAME ...
 
 Writes OUT_DIR/heldout-maps.csv, one row a (map, N) (resumable: rows already there are kept).
 """
@@ -92,13 +92,14 @@ def run(cmd: list[str], timeout: float) -> tuple[int, str, float]:
         return -9, "killed (timeout)", time.perf_counter() - began
 
 
-def one_row(lacam: str, map_path: Path, scen: Path, n: int, work: Path, timeout: float) -> dict:
+def one_row(
+    lacam: str, map_path: Path, scen: Path, n: int, work: Path, timeout: float, keep: bool = False
+) -> dict:
     row = {"map": map_path.name, "scen": scen.name, "agents": n}
     result = work / f"{map_path.stem}-n{n}.lacam.txt"
-    run(
-        [lacam, "-m", str(map_path), "-i", str(scen), "-N", str(n), "-t", "10", "-o", str(result)],
-        60,
-    )
+    if not (keep and result.exists()):
+        command = [lacam, "-m", str(map_path), "-i", str(scen), "-N", str(n), "-t", "10"]
+        run([*command, "-o", str(result)], 60)
     text = result.read_text() if result.exists() else ""
     solved = re.search(r"^solved=(\d)", text, re.M)
     makespan = re.search(r"^makespan=(\d+)", text, re.M)
@@ -139,6 +140,11 @@ def main() -> int:
     parser.add_argument("--agents", default="40,100,200,400")
     parser.add_argument("--seed", type=int, default=1)
     parser.add_argument("--timeout", type=float, default=900.0)
+    parser.add_argument(
+        "--keep-lacam",
+        action="store_true",
+        help="reuse LaCAM3's result files already in OUT_DIR (rows re-run after a change)",
+    )
     args = parser.parse_args()
     args.out.mkdir(parents=True, exist_ok=True)
     table = args.out / "heldout-maps.csv"
@@ -157,7 +163,9 @@ def main() -> int:
             for n in counts:
                 if n > available or (map_path.name, n) in done:
                     continue
-                row = one_row(args.lacam, map_path, scen, n, args.out, args.timeout)
+                row = one_row(
+                    args.lacam, map_path, scen, n, args.out, args.timeout, args.keep_lacam
+                )
                 writer.writerow(row)
                 handle.flush()
                 print(", ".join(f"{k}={row.get(k, '')}" for k in COLUMNS[:11]), flush=True)
