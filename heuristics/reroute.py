@@ -26,7 +26,7 @@ from stsf.milp.model import DisjunctiveModel, ProvenInfeasible, earliest_schedul
 from stsf.milp.orders import orders_from_windows, passage_times
 from stsf.paths.congestion import reservation_pad
 from stsf.paths.grid import GridPlanner, cells_of_polyline
-from stsf.paths.mapf import lacam, plan_path, refine
+from stsf.paths.mapf import lacam, plan_path, refine, shared_cells
 from stsf.paths.planning import plan_paths
 from stsf.paths.spacetime import SpaceTimeGrid, TimedPath
 from stsf.planners.instance import Instance
@@ -200,6 +200,11 @@ def reroute_all(problem: Problem, slice_factor: float | None) -> Problem | None:
 # are inside one box together at slice factor 1 (issue 14's mapf-plan measurements: 0 of 70
 # LaCAM3 plans realised at 1, 66 of 70 at 0.25).
 MAPF_SLICE_FACTOR = 0.25
+# A discrete plan whose paths share cells more than this (pairs of agents per cell, summed) is
+# not executed: its box model would not fit in memory. Held-out maze-32-32-2 at 200 agents
+# (284,045) built 0.93 million boxes in 50 s of R_C; maze-32-32-4 at 400 (800,229) needed an
+# array of 56 million slice pieces and took 20 GiB before the kernel killed it.
+MAX_SHARED_CELLS = 400_000
 
 
 def mapf_routes(
@@ -214,14 +219,15 @@ def mapf_routes(
     as early as those orders allow (MAPF-POST, as `stsf import mapf-plan --solution` executes
     a plan); the models use a box cover at least MAPF_SLICE_FACTOR fine. None when some path
     is not a grid path, no plan is found in `time_limit`, or the box model cannot keep the
-    plan's orders."""
+    plan's orders, or the plan's paths share cells so much (`MAX_SHARED_CELLS`) that its box
+    model would not fit in memory."""
     located = endpoint_cells(problem)
     if located is None:
         return None
     grid, starts, goals = located
     instance = problem.instance
     plan = lacam(grid.free, starts, goals, time_limit=time_limit)
-    if plan is None:
+    if plan is None or shared_cells(plan.cells) > MAX_SHARED_CELLS:
         return None
     if refine_seconds > 0:
         plan = refine(grid.free, plan, refine_seconds)

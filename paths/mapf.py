@@ -527,6 +527,15 @@ def handovers(cells: np.ndarray) -> int:
     return count
 
 
+def shared_cells(cells: np.ndarray) -> int:
+    """Pairs of agents whose paths share a cell, summed over the cells: what the box model of a
+    plan's paths grows with (every pair of traversals of a corridor conflicts along it)."""
+    visits = np.zeros(int(cells.max()) + 1, dtype=np.int64)
+    for k in range(cells.shape[1]):
+        visits[np.unique(cells[:, k])] += 1
+    return int((visits * (visits - 1) // 2).sum())
+
+
 def plan_cost(cells: np.ndarray, handover_steps: float = 0.0) -> float:
     """What `refine` lowers: the sum of costs, plus `handover_steps` per handover."""
     return sum_of_costs(cells) + handover_steps * handovers(cells)

@@ -18,6 +18,7 @@ from stsf.paths.mapf import (
     lacam,
     plan_cost,
     refine,
+    shared_cells,
     sum_of_costs,
 )
 from stsf.planners.registry import make_planner
@@ -78,6 +79,12 @@ def test_handovers_count_an_agent_entering_a_cell_another_one_held_a_step_before
     apart = np.array([[1, 0], [2, 0], [3, 1]])  # agent 1 enters cell 1 two steps after agent 0
     assert handovers(apart) == 0
     assert check_plan_moves(free, following) == check_plan_moves(free, apart) == ""
+
+
+def test_shared_cells_counts_pairs_of_agents_per_cell():
+    # cell 1 is visited by agents 0 and 1, cell 2 by all three: 1 + 3 pairs
+    cells = np.array([[1, 0, 3], [2, 1, 2], [2, 2, 3]])
+    assert shared_cells(cells) == 4
 
 
 def test_refinement_lowers_the_sum_of_costs_of_a_dense_room():
