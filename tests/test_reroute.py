@@ -9,6 +9,7 @@ import pytest
 
 from stsf.benchmarks.instances.mapimport import import_movingai
 from stsf.benchmarks.instances.movingai import vendored_map
+from stsf.heuristics import lns
 from stsf.heuristics.reroute import Router, carried_schedule, reroute
 from stsf.paths.grid import cells_of_polyline
 from stsf.planners.base import Clock
@@ -77,7 +78,9 @@ def test_reroute_gives_an_exact_plan_on_new_paths_that_verifies():
     assert report.valid, report.errors
 
 
-def test_stsf_lns_reroutes_on_a_map_and_its_plan_verifies():
+def test_stsf_lns_reroutes_on_a_map_and_its_plan_verifies(monkeypatch):
+    # without the discrete-plan candidate of phase 0b, which wins here (and keeps its paths)
+    monkeypatch.setattr(lns, "DISCRETE_TRIGGER", float("inf"))
     inst = warehouse(150)
     result = make_planner("stsf-lns", seed=1).plan(inst)
     solution = result.to_solution(inst, "stsf-lns")
