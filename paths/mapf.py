@@ -35,6 +35,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 from numba import njit, types
+from numba.typed import Dict
 from scipy.sparse import csr_matrix
 from scipy.sparse.csgraph import shortest_path
 
@@ -304,9 +305,6 @@ class _Reservations:
     arrival. Kept in numba's typed dict so that the compiled search reads it directly."""
 
     def __init__(self, paths: list[list[int]], cells: int) -> None:
-        from numba import types
-        from numba.typed import Dict
-
         self.cells = cells
         self.at = Dict.empty(types.int64, types.int64)
         self.parked = np.full(cells, NEVER, dtype=np.int64)  # cell -> its agent's arrival
