@@ -499,11 +499,7 @@ def _cost(paths: dict[int, list[int]], others: _Reservations, handover_steps: fl
             _handovers(others.at, np.asarray(p, dtype=np.int64), others.cells)
             for p in paths.values()
         )
-        where = {(t, c): k for k, p in paths.items() for t, c in enumerate(p)}
-        among = sum(
-            where.get((t + 1, c), k) != k for k, p in paths.items() for t, c in enumerate(p)
-        )
-        total += handover_steps * (with_others + among)
+        total += handover_steps * (with_others + _handovers_among(list(paths.values())))
     return total
 
 
@@ -518,11 +514,14 @@ def _trimmed(path: list[int]) -> list[int]:
 def handovers(cells: np.ndarray) -> int:
     """Handovers of a plan ((T + 1, N) flat cells): an agent in a cell at t and another one in
     it at t + 1 (a robot that follows another one cell behind, or enters the cell it leaves)."""
-    count = 0
-    for t in range(len(cells) - 1):
-        now = dict(zip(cells[t].tolist(), range(cells.shape[1]), strict=True))
-        count += sum(now.get(c, k) != k for k, c in enumerate(cells[t + 1].tolist()))
-    return count
+    return _handovers_among(cells.T.tolist())
+
+
+def _handovers_among(paths: list[list[int]]) -> int:
+    """Handovers among agents' paths (cells per timestep; an agent's path may end at its
+    arrival: nobody enters a parked agent's cell, so none are lost)."""
+    where = {(t, c): k for k, p in enumerate(paths) for t, c in enumerate(p)}
+    return sum(where.get((t + 1, c), k) != k for k, p in enumerate(paths) for t, c in enumerate(p))
 
 
 def shared_cells(cells: np.ndarray) -> int:
