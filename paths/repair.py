@@ -151,16 +151,14 @@ def repair_cycles(state: RepairState, max_rounds: int) -> tuple[int, list[list[i
     """Break the cycles of the precedence graph by re-routing robots of each cycle, for at most
     `max_rounds` rounds (fewer when STALE_ROUNDS rounds in a row do not cut the number of robots
     on cycles by PROGRESS of the fewest so far, or one such round while more than half of the
-    robots are on cycles); keeps the paths of the round with the fewest
-    robots on cycles. Returns the rounds used and the components still on cycles."""
+    robots are on cycles); keeps the paths of the round with the fewest robots on cycles.
+    Returns the rounds used and the components still on cycles."""
     best, best_count, stale, rounds = None, None, 0, 0
     while True:
         comps = cycle_components(state.points, state.radii)  # the hub's edges
         count = sum(len(c) for c in comps)
-        if best_count is not None and count <= best_count - max(1.0, PROGRESS * best_count):
-            stale = 0
-        elif best_count is not None:
-            stale += 1
+        cut = best_count is None or count <= best_count - max(1.0, PROGRESS * best_count)
+        stale = 0 if cut else stale + 1
         if best_count is None or count < best_count:
             best, best_count = (state.snapshot(), comps), count
         patience = 1 if 2 * best_count > state.n else STALE_ROUNDS
