@@ -79,6 +79,7 @@ from stsf.planners.stopping import (
 )
 from stsf.planners.trajectory import Trajectory
 
+from .compaction import compact
 from .ordering import default_iteration_cap, evolve, initial_order, repair
 from .pts import PTS
 from .reroute import Router, mapf_routes, reroute, reroute_all
@@ -200,6 +201,7 @@ class LNSPlanner(Planner):
         reroute: bool = True,
         reroute_size: int = 4,
         loss_cap: float | None = DEFAULT_LOSS_CAP,
+        compact: bool | None = None,
     ) -> None:
         super().__init__(time_limit=time_limit, threads=threads, slice_factor=slice_factor)
         self.stop = check_stop(stop, self.stop_rules)
@@ -223,6 +225,9 @@ class LNSPlanner(Planner):
         self.reroute = bool(reroute)
         self.reroute_size = int(reroute_size)
         self.loss_cap = None if loss_cap is None else float(loss_cap)
+        # handover compaction of the final plan (heuristics/compaction.py); None: where the
+        # instance's paths may change (a free-space field), not in the paper's fixed-path setting
+        self.compact = None if compact is None else bool(compact)
 
     # ------------------------------------------------------------------ driver
 
@@ -332,19 +337,21 @@ class LNSPlanner(Planner):
                 halt = Halt.LOSS_CAP
         if halt is not None:
             stats["operators"] = {name: op.as_dict() for name, op in ops.items()}
-            result = self._result(problem, start_schedule, trace, stats, halt, progress)
+            result = self._result(problem, start_schedule, trace, stats, halt, clock, progress)
             return self._followed(result, problem, problem, rerouting)
         try:
             model = DisjunctiveModel.build(
                 problem, horizon_from_actuation_time(progress.best), tie_boxes=True
             )
         except ProvenInfeasible:  # cannot hold for a plan that fits its own horizon
-            return self._result(problem, start_schedule, trace, stats, "model build failed")
+            return self._result(problem, start_schedule, trace, stats, "model build failed", clock)
         stats["decisions"] = model.n_decisions
         progress.raise_bound(model.lower_bound)
         first = _plan_of(model, start_schedule)
         if first is None:
-            return self._result(problem, start_schedule, trace, stats, "start plan breaks a box")
+            return self._result(
+                problem, start_schedule, trace, stats, "start plan breaks a box", clock
+            )
         if problem.hint is not None:  # a plan to start from: its passing orders, retimed
             hinted = _hint_plan(model, problem.hint, stats)
             if hinted is not None and hinted.better_than(first):
@@ -408,7 +415,9 @@ class LNSPlanner(Planner):
         stats["operators"] = {name: op.as_dict() for name, op in search.ops.items()}
         stats["evolution_halt"] = evolution.halt
         stats["moves"] = sum(op.moves for op in search.ops.values())
-        result = self._result(search.problem, search.plan.schedule, trace, stats, halt, progress)
+        result = self._result(
+            search.problem, search.plan.schedule, trace, stats, halt, clock, progress
+        )
         return self._followed(result, problem, search.problem, rerouting)
 
     def _routed_anew(self, problem: Problem, clock: Clock) -> PlanResult | None:
@@ -692,9 +701,9 @@ class LNSPlanner(Planner):
             result.termination, result.stats["halt"] = Termination.STOPPED, Halt.LOSS_CAP
         result.stats.update(stats, lns="whole instance (CP-SAT)")
         result.trace = _merge_traces(trace, result.trace)
-        return result
+        return self._compacted(search.problem, result, clock)
 
-    def _result(self, problem, schedule, trace, stats, halt, progress=None) -> PlanResult:
+    def _result(self, problem, schedule, trace, stats, halt, clock, progress=None) -> PlanResult:
         invalid = invalid_schedule_result(problem, schedule, stats, "LNS", BOX_TOLERANCE)
         if invalid is not None:
             return invalid
@@ -707,7 +716,7 @@ class LNSPlanner(Planner):
             status, termination = Status.OPTIMAL, Termination.OPTIMAL
         else:
             status, termination = Status.FEASIBLE, halt.termination
-        return PlanResult(
+        result = PlanResult(
             status,
             termination,
             trajectories=problem.realize(schedule),
@@ -716,6 +725,30 @@ class LNSPlanner(Planner):
             trace=trace,
             schedule=schedule,
         )
+        return self._compacted(problem, result, clock)
+
+    def _compacts(self, problem: Problem) -> bool:
+        return problem.instance.grid is not None if self.compact is None else self.compact
+
+    def _compacted(self, problem: Problem, result: PlanResult, clock: Clock) -> PlanResult:
+        """The result after handover compaction, where it applies. The model's bounds (its
+        orders, CP-SAT's proof) are bounds of the box model only: the static bound remains."""
+        if not self._compacts(problem) or not result.status.has_plan or result.schedule is None:
+            return result
+        schedule, result.stats["compaction"] = compact(problem, result.schedule)
+        actuation_time = problem.actuation_time(schedule)
+        bound = problem.instance.static_bound()
+        result.lower_bound = min(bound, actuation_time)
+        if schedule is not result.schedule:
+            result.schedule = schedule
+            result.trajectories = problem.realize(schedule)
+            result.trace = [*result.trace, (clock.elapsed(), actuation_time)]
+        if actuation_time > bound * (1 + 1e-9) + 1e-9:
+            if result.status is Status.OPTIMAL:
+                result.status = Status.FEASIBLE
+            if result.termination is Termination.OPTIMAL:
+                result.termination = Termination.CONVERGED
+        return result
 
 
 # ----------------------------------------------------------------------------- plans

@@ -18,6 +18,16 @@ two robots do not overlap,
 
 then no two real robots are ever inside the same box together; since every obstacle point lies in
 the interior of some box (open cover), the realized trajectories never collide.
+
+Cruise bounds (DESIGN §6). The padding assumes the first robot may stop the moment it leaves.
+Because the ideal speed is at most V, a window-average also satisfies d(t) >= d*(t) - V tau / 2
+and d(t) <= d*(t - tau) + V tau / 2, so a checkpoint c behind a side's start a, or beyond its end
+b, bounds the real robot too: entry >= dep(c) + g(a - c) and exit <= arr(c) + h(c - b), with
+g(x) = x/V + tau/2 and h(x) = tau/2 - x/V once x >= V tau / 2 (closer: g = sqrt(2 tau x / V),
+h = tau - sqrt(2 tau x / V)). For a robot that passes at full speed this is tau/2 on either side
+instead of tau on one: robots that follow each other at speed keep half the gap. Every bound
+holds for every schedule, so a schedule whose windows stay apart under the tighter of the two
+bounds per side (`tight_windows`) is collision-free by the argument above.
 """
 
 from __future__ import annotations
@@ -101,16 +111,93 @@ class TimingModel:
         return dep, arr
 
 
+# Cruise bounds are made this much more conservative than exact, so that rounding in the
+# square roots never lets two robots overlap by a hair.
+CRUISE_MARGIN_SECONDS = 1e-9
+
+
+@dataclass(frozen=True, eq=False)
+class HandoverBounds:
+    """Per box side (B, 2): its robot can be inside only after dep(entry_k) + entry_shift and
+    before arr(exit_k) + exit_shift (checkpoint indices on that robot's path)."""
+
+    entry_k: np.ndarray
+    entry_shift: np.ndarray
+    exit_k: np.ndarray
+    exit_shift: np.ndarray
+
+
+def padded_bounds(conflicts: ConflictModel, timing: TimingModel) -> HandoverBounds:
+    """The timing model's own windows: (dep(a), arr(b) + tau)."""
+    return HandoverBounds(
+        conflicts.k_lo,
+        np.zeros(conflicts.k_lo.shape),
+        conflicts.k_hi,
+        timing.tau[conflicts.robot].astype(float),
+    )
+
+
+def cruise_bounds(conflicts: ConflictModel, timing: TimingModel) -> HandoverBounds:
+    """The cruise bounds of every side (module docstring): from the last checkpoint at least
+    V tau / 2 behind the side's start (else the path's start) and the first one at least
+    V tau / 2 beyond its end (else the goal)."""
+    shape = conflicts.k_lo.shape
+    entry_k, exit_k = np.zeros(shape, dtype=np.int64), np.zeros(shape, dtype=np.int64)
+    entry_shift, exit_shift = np.zeros(shape), np.zeros(shape)
+    for r in range(conflicts.n_robots):
+        boxes, side = conflicts.boxes_of(r)
+        if not len(boxes):
+            continue
+        cp, v, tau = timing.checkpoints[r], float(timing.vmax[r]), float(timing.tau[r])
+        reach = v * tau / 2
+        lo, hi = conflicts.lo[boxes, side], conflicts.hi[boxes, side]
+        e = np.maximum(np.searchsorted(cp, lo - reach, side="right") - 1, 0)
+        behind = np.maximum(lo - cp[e], 0.0)
+        entry_k[boxes, side] = e
+        entry_shift[boxes, side] = np.where(
+            behind >= reach, behind / v + tau / 2, np.sqrt(2 * tau * behind / v)
+        )
+        x = np.minimum(np.searchsorted(cp, hi + reach, side="left"), len(cp) - 1)
+        beyond = np.maximum(cp[x] - hi, 0.0)
+        exit_k[boxes, side] = x
+        exit_shift[boxes, side] = np.where(
+            beyond >= reach, tau / 2 - beyond / v, tau - np.sqrt(2 * tau * beyond / v)
+        )
+    return HandoverBounds(
+        entry_k, entry_shift - CRUISE_MARGIN_SECONDS, exit_k, exit_shift + CRUISE_MARGIN_SECONDS
+    )
+
+
 def box_windows(
-    conflicts: ConflictModel, timing: TimingModel, schedule: list[np.ndarray]
+    conflicts: ConflictModel,
+    timing: TimingModel,
+    schedule: list[np.ndarray],
+    bounds: HandoverBounds | None = None,
 ) -> tuple[np.ndarray, np.ndarray]:
-    """Occupancy windows (entry, padded exit), each (B, 2): the real robot of a side can be
-    inside the box only during (entry, exit)."""
+    """Occupancy windows (entry, exit), each (B, 2): the real robot of a side can be inside the
+    box only during (entry, exit). Default bounds: the padded ones of the timing model."""
     dep, arr = timing.flat_times(schedule)
     base = timing.offset[conflicts.robot]
-    entry = np.where(conflicts.start, 0.0, dep[base + conflicts.k_lo])
-    exit_ = np.where(conflicts.goal, np.inf, arr[base + conflicts.k_hi])
-    return entry, exit_ + timing.tau[conflicts.robot]
+    if bounds is None:
+        entry = np.where(conflicts.start, 0.0, dep[base + conflicts.k_lo])
+        exit_ = np.where(conflicts.goal, np.inf, arr[base + conflicts.k_hi])
+        return entry, exit_ + timing.tau[conflicts.robot]
+    entry = np.where(conflicts.start, 0.0, dep[base + bounds.entry_k] + bounds.entry_shift)
+    exit_ = np.where(conflicts.goal, np.inf, arr[base + bounds.exit_k] + bounds.exit_shift)
+    return entry, exit_
+
+
+def tight_windows(
+    conflicts: ConflictModel,
+    timing: TimingModel,
+    schedule: list[np.ndarray],
+    cruise: HandoverBounds | None = None,
+) -> tuple[np.ndarray, np.ndarray]:
+    """Occupancy windows under the tighter of the padded and the cruise bound per side."""
+    cruise = cruise_bounds(conflicts, timing) if cruise is None else cruise
+    entry, exit_ = box_windows(conflicts, timing, schedule)
+    entry_c, exit_c = box_windows(conflicts, timing, schedule, cruise)
+    return np.maximum(entry, entry_c), np.minimum(exit_, exit_c)
 
 
 def violated_boxes(
@@ -118,11 +205,16 @@ def violated_boxes(
     timing: TimingModel,
     schedule: list[np.ndarray],
     tol: float = 1e-9,
+    cruise: HandoverBounds | None = None,
 ) -> np.ndarray:
-    """Indices of boxes whose disjunction the schedule breaks (neither robot clears first)."""
+    """Indices of boxes whose disjunction the schedule breaks (neither robot clears first);
+    given `cruise` bounds, under `tight_windows` instead of the padded windows."""
     if conflicts.n_boxes == 0:
         return np.zeros(0, dtype=np.int64)
-    entry, exit_ = box_windows(conflicts, timing, schedule)
+    if cruise is None:
+        entry, exit_ = box_windows(conflicts, timing, schedule)
+    else:
+        entry, exit_ = tight_windows(conflicts, timing, schedule, cruise)
     i_first = exit_[:, 0] <= entry[:, 1] + tol
     j_first = exit_[:, 1] <= entry[:, 0] + tol
     return np.flatnonzero(~(i_first | j_first))

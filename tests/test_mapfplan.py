@@ -309,11 +309,14 @@ def test_lockstep_round_a_corner_is_refused_and_finer_slices_keep_it(tmp_path, c
     code, _, err = run(capsys, *args, "--slice-factor", 0.25)
     assert code == 0, err
     solution = Solution.load(sol)
-    # the follower trails by 2r + slice + vmax tau = 0.6 + 0.15 + 1 m instead of 1 m: it
-    # arrives about 0.75 s after a0 (12 s: 11 m at 1 m/s plus 1 s to accelerate)
+    # under the padded windows the follower trails by 2r + slice + vmax tau = 0.6 + 0.15 + 1 m
+    # instead of 1 m: it arrives about 0.75 s after a0 (12 s: 11 m at 1 m/s plus 1 s to
+    # accelerate); both at full speed, the cruise bounds let it keep the plan's 1 m, round the
+    # corner too: with one cell less to go it arrives with a0
     arrivals = [t.arrival for t in solution.trajectories]
     assert arrivals[0] == pytest.approx(12.0)
-    assert 12.6 < arrivals[1] < 13.1
+    assert 12.6 < solution.stats["compaction"]["R_A_before"] < 13.1
+    assert arrivals[1] == pytest.approx(12.0, abs=0.01)
     assert verify(Instance.load(out), solution).valid
 
 

@@ -8,7 +8,13 @@ from hypothesis import assume, given, settings
 from hypothesis import strategies as st
 
 from stsf.planners.problem import Problem
-from stsf.planners.timing import box_windows, realize, violated_boxes
+from stsf.planners.timing import (
+    box_windows,
+    cruise_bounds,
+    realize,
+    tight_windows,
+    violated_boxes,
+)
 from stsf.planners.trajectory import evaluate_distance
 from stsf.planners.verify import verify
 
@@ -137,13 +143,24 @@ def scheduled_pairs(draw):
     return inst, problem, schedule
 
 
+def windows_of(problem, schedule, bounds: str):
+    """Occupancy windows under the padded bounds, the cruise bounds or the tighter of both."""
+    m, t = problem.conflicts, problem.timing
+    if bounds == "padded":
+        return box_windows(m, t, schedule)
+    if bounds == "cruise":
+        return box_windows(m, t, schedule, cruise_bounds(m, t))
+    return tight_windows(m, t, schedule)
+
+
 @settings(max_examples=150, deadline=None)
-@given(scheduled_pairs())
-def test_real_robot_is_inside_a_box_only_during_its_window(case):
-    """Occupancy comes from the ideal trajectory itself: waiting mid-range keeps its real times."""
+@given(scheduled_pairs(), st.sampled_from(["padded", "cruise", "tight"]))
+def test_real_robot_is_inside_a_box_only_during_its_window(case, bounds):
+    """Occupancy comes from the ideal trajectory itself: waiting mid-range keeps its real times;
+    the cruise bounds (V tau / 2 behind and beyond the side) hold for every schedule too."""
     inst, problem, schedule = case
     trajectories = problem.realize(schedule)
-    entry, exit_ = box_windows(problem.conflicts, problem.timing, schedule)
+    entry, exit_ = windows_of(problem, schedule, bounds)
     m = problem.conflicts
     for side in (0, 1):
         r = m.robot[0, side]
@@ -162,9 +179,10 @@ def test_real_robot_is_inside_a_box_only_during_its_window(case):
             assert np.all(times <= exit_[box, side] + 1e-9)
 
 
-def shift_until_clear(problem, schedule, mover: int):
+def shift_until_clear(problem, schedule, mover: int, bounds: str = "padded"):
     """Delay robot `mover` by the smallest candidate shift that meets every disjunction."""
-    entry, exit_ = box_windows(problem.conflicts, problem.timing, schedule)
+    entry, exit_ = windows_of(problem, schedule, bounds)
+    cruise = None if bounds == "padded" else cruise_bounds(problem.conflicts, problem.timing)
     other = 1 - mover
     needed = exit_[:, other] - entry[:, mover]  # shift making the other robot go first
     needed = np.unique(needed[np.isfinite(needed) & (needed > 0)])
@@ -173,17 +191,18 @@ def shift_until_clear(problem, schedule, mover: int):
     for delta in candidates:
         trial = list(schedule)
         trial[mover] = schedule[mover] + delta
-        if len(violated_boxes(problem.conflicts, problem.timing, trial)) == 0:
+        if len(violated_boxes(problem.conflicts, problem.timing, trial, cruise=cruise)) == 0:
             return trial
     return None
 
 
 @settings(max_examples=150, deadline=None)
-@given(scheduled_pairs(), st.sampled_from([0, 1]))
-def test_schedules_meeting_every_disjunction_never_collide(case, mover):
-    """The whole correctness argument of DESIGN §6, end to end through the verifier."""
+@given(scheduled_pairs(), st.sampled_from([0, 1]), st.sampled_from(["padded", "tight"]))
+def test_schedules_meeting_every_disjunction_never_collide(case, mover, bounds):
+    """The whole correctness argument of DESIGN §6, end to end through the verifier, for the
+    padded windows and for the tighter of padded and cruise bounds per side."""
     inst, problem, schedule = case
-    schedule = shift_until_clear(problem, schedule, mover)
+    schedule = shift_until_clear(problem, schedule, mover, bounds)
     assume(schedule is not None)
     report = verify(inst, problem.realize(schedule))
     assert report.valid, report.errors
@@ -219,3 +238,29 @@ def test_waiting_inside_a_box_moves_its_exit_to_the_real_departure():
     # the window holds the real motion, which lags the ideal schedule by at most tau
     assert leaves - 1e-6 <= exit_wait[0, 1] <= leaves + timing.tau[1] + 1e-6
     assert exit_wait[0, 1] - exit_plain[0, 1] == pytest.approx(30.0, abs=1e-6)
+
+
+def test_cruise_bounds_halve_the_gap_of_a_robot_that_follows_at_speed():
+    """Two robots on one lane, the second 1 m behind and parking short of the first one's goal,
+    both at full speed: the padded windows want it about tau later than the cruise bounds do
+    (tau/2 on either side instead of tau on one)."""
+    lead = robot("lead", path=[[0.0, 0.0], [12.0, 0.0]], vmax=1.0, amax=1.0)
+    follow = robot("follow", path=[[-1.0, 0.0], [9.0, 0.0]], vmax=1.0, amax=1.0)
+    inst = instance(lead, follow)
+    problem = Problem.build(inst)
+    m, t = problem.conflicts, problem.timing
+    assert m.n_boxes > 0
+    cruise = cruise_bounds(m, t)
+
+    def earliest_follow(cruise_or_none):
+        for delay in np.arange(0.0, 20.0, 0.01):
+            schedule = [t.no_wait(0, 0.0), t.no_wait(1, delay)]
+            if not len(violated_boxes(m, t, schedule, cruise=cruise_or_none)):
+                return delay
+        raise AssertionError("no delay clears")
+
+    padded, tight = earliest_follow(None), earliest_follow(cruise)
+    assert tight < padded
+    assert padded - tight == pytest.approx(t.tau[0], abs=0.02)
+    schedule = [t.no_wait(0, 0.0), t.no_wait(1, tight)]
+    assert verify(inst, problem.realize(schedule)).valid

@@ -22,9 +22,10 @@ timestep, distinct starts and goals, and (with a scenario) the scenario's starts
 Execution (MAPF-POST, Hoenig et al. 2016): the plan fixes an order per box of the conflict
 model -- which robot clears it first, read off the plan's motion (piecewise linear between
 timesteps, `milp.orders`) -- and `execute_plan` schedules every robot as early as those orders,
-its vmax and amax allow (`earliest_schedule`), realizes and verifies it. Orders the box model
-cannot keep (two robots inside one box at once: synchronised following, rotations) are
-reported with the robots involved instead.
+its vmax and amax allow (`earliest_schedule`), moves that schedule earlier under the cruise
+bounds where robots pass at speed (handover compaction, DESIGN §13, as `stsf-lns` does on
+maps), realizes and verifies it. Orders the box model cannot keep (two robots inside one box at
+once: synchronised following, rotations) are reported with the robots involved instead.
 """
 
 from __future__ import annotations
@@ -39,6 +40,7 @@ from typing import Any
 
 import numpy as np
 
+from stsf.heuristics.compaction import compact
 from stsf.milp.model import DisjunctiveModel, ProvenInfeasible, earliest_schedule
 from stsf.milp.orders import REASONS, Orders, order_cycle, orders_from_windows, passage_times
 from stsf.paths.mapf import plan_path
@@ -576,7 +578,7 @@ def execute_plan(
     imported: PlanImport, slice_factor: float | None = DEFAULT_SLICE_FACTOR
 ) -> PlanExecution:
     """The plan's order at every box, each robot as early as those orders and its vmax/amax
-    allow (the earliest ideal schedule of the orders, realized): MAPF-POST on the toolkit's
+    allow (the earliest ideal schedule of the orders, compacted, realized): MAPF-POST on the toolkit's
     timing model. The plan's motion is read with one timestep per cell/vmax seconds (only its
     orders matter). No result when the box model cannot keep the orders; the reason names
     the robots."""
@@ -606,6 +608,7 @@ def execute_plan(
             else "the earliest schedule of the plan's orders breaks a box (internal error)"
         )
         return PlanExecution(problem, orders, None, cycle=cycle, reason=reason)
+    schedule, compaction = compact(problem, schedule)
     trajectories = problem.realize(schedule)
     seconds = time.perf_counter() - t0
     i_first = orders.direction == 0
@@ -620,6 +623,7 @@ def execute_plan(
         "forced_by_flags": model.stats["forced_by_flags"],
         "slice_factor": problem.conflicts.slice_factor,
         "static_bound": instance.static_bound(),
+        "compaction": compaction,
         **problem.stats(),
     }
     result = PlanResult(
