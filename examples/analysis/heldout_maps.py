@@ -10,7 +10,7 @@ settings of ../shared/peers), then the documented default pipeline and the indep
     python examples/analysis/check_map_plan.py MAP SCEN inst.json sol.json
 
     python examples/analysis/heldout_maps.py LACAM3_BINARY MAP_DIR OUT_DIR [--agents 40,100,200,400]
-        [--seed 1] [--timeout 900] [--keep-lacam] MAP_NAME ...
+        [--seed 1] [--timeout 900] [--keep-lacam | --lacam-csv FILE] MAP_NAME ...
 
 Writes OUT_DIR/heldout-maps.csv, one row a (map, N) (resumable: rows already there are kept).
 """
@@ -92,10 +92,8 @@ def run(cmd: list[str], timeout: float) -> tuple[int, str, float]:
         return -9, "killed (timeout)", time.perf_counter() - began
 
 
-def one_row(
-    lacam: str, map_path: Path, scen: Path, n: int, work: Path, timeout: float, keep: bool = False
-) -> dict:
-    row = {"map": map_path.name, "scen": scen.name, "agents": n}
+def lacam_row(lacam: str, map_path: Path, scen: Path, n: int, work: Path, keep: bool) -> dict:
+    """LaCAM3's solved flag and makespan on the first n pairs (its result file in `work`)."""
     result = work / f"{map_path.stem}-n{n}.lacam.txt"
     if not (keep and result.exists()):
         command = [lacam, "-m", str(map_path), "-i", str(scen), "-N", str(n), "-t", "10"]
@@ -103,8 +101,14 @@ def one_row(
     text = result.read_text() if result.exists() else ""
     solved = re.search(r"^solved=(\d)", text, re.M)
     makespan = re.search(r"^makespan=(\d+)", text, re.M)
-    row["lacam_solved"] = solved.group(1) if solved else ""
-    row["lacam_makespan"] = makespan.group(1) if makespan else ""
+    return {
+        "lacam_solved": solved.group(1) if solved else "",
+        "lacam_makespan": makespan.group(1) if makespan else "",
+    }
+
+
+def one_row(map_path: Path, scen: Path, n: int, work: Path, timeout: float, lacam: dict) -> dict:
+    row = {"map": map_path.name, "scen": scen.name, "agents": n, **lacam}
     inst, sol = work / f"{map_path.stem}-n{n}.json", work / f"{map_path.stem}-n{n}.sol.json"
     cmd = [STSF, "import", "movingai", str(map_path), "--scen", str(scen), "--agents", str(n)]
     code, out, seconds = run([*cmd, "-o", str(inst)], timeout)
@@ -145,7 +149,20 @@ def main() -> int:
         action="store_true",
         help="reuse LaCAM3's result files already in OUT_DIR (rows re-run after a change)",
     )
+    parser.add_argument(
+        "--lacam-csv",
+        type=Path,
+        help="take LaCAM3's solved flag and makespan from an earlier heldout-maps.csv of the "
+        "same pairs instead of running it (rows re-run after a change; LACAM3_BINARY unused)",
+    )
     args = parser.parse_args()
+    earlier = {}
+    if args.lacam_csv is not None:
+        for r in csv.DictReader(args.lacam_csv.open()):
+            earlier[(r["map"], int(r["agents"]))] = {
+                "lacam_solved": r["lacam_solved"],
+                "lacam_makespan": r["lacam_makespan"],
+            }
     args.out.mkdir(parents=True, exist_ok=True)
     table = args.out / "heldout-maps.csv"
     done = set()
@@ -163,9 +180,13 @@ def main() -> int:
             for n in counts:
                 if n > available or (map_path.name, n) in done:
                     continue
-                row = one_row(
-                    args.lacam, map_path, scen, n, args.out, args.timeout, args.keep_lacam
-                )
+                if args.lacam_csv is not None:
+                    if (map_path.name, n) not in earlier:
+                        continue  # no LaCAM3 figure to compare with
+                    lacam = earlier[(map_path.name, n)]
+                else:
+                    lacam = lacam_row(args.lacam, map_path, scen, n, args.out, args.keep_lacam)
+                row = one_row(map_path, scen, n, args.out, args.timeout, lacam)
                 writer.writerow(row)
                 handle.flush()
                 print(", ".join(f"{k}={row.get(k, '')}" for k in COLUMNS[:11]), flush=True)
