@@ -8,7 +8,7 @@ box and takes, per box side, whichever bound is tighter in the current plan; tho
 difference constraints between checkpoint departures, which the plan meets, so their least
 solution (label correcting: the rows may now point backwards in time, so no topological order
 exists) is a plan no later anywhere. Then the sides choose again in the new plan, for a few
-rounds. Every round's plan is checked box by box under `tight_windows`; the verifier checks the
+rounds (while a round gains more R_A than it costs). Every round's plan is checked box by box under `tight_windows`; the verifier checks the
 motion itself.
 
 This schedules beyond the box model that the exact planners optimise, so their bounds are not
@@ -17,20 +17,17 @@ bounds of a compacted plan; planners apply it only where the instance's paths ma
 
 from __future__ import annotations
 
+import time
 from typing import Any
 
 import numpy as np
 from numba import njit
 
 from stsf.planners.problem import Problem
-from stsf.planners.timing import (
-    HandoverBounds,
-    box_windows,
-    cruise_bounds,
-    violated_boxes,
-)
+from stsf.planners.timing import HandoverBounds, box_windows, cruise_bounds
 
-ROUNDS = 4  # rounds of choosing the bounds again (each measured to gain less than the last)
+ROUNDS = 4  # rounds of choosing the bounds at most; fewer once a round gains less R_A than it
+# costs R_C (each gained less than the last where measured)
 TOLERANCE = 1e-9  # seconds, as the LNS checks its boxes
 
 
@@ -41,45 +38,75 @@ def compact(
     conflicts, timing = problem.conflicts, problem.timing
     before = problem.actuation_time(schedule)
     stats: dict[str, Any] = {"R_A_before": before, "rounds": 0}
-    if conflicts.n_boxes == 0 or len(violated_boxes(conflicts, timing, schedule, TOLERANCE)):
+    if conflicts.n_boxes == 0:
         return schedule, {**stats, "R_A": before}
     cruise = cruise_bounds(conflicts, timing)
+    windows = _windows(problem, schedule, cruise)
+    if _first_clear(windows[0], windows[1]) is None:  # breaks a box of the model: not ours
+        return schedule, {**stats, "R_A": before}
     best, best_time = schedule, before
     for _ in range(max(rounds, 0)):
-        rows = _rows_kept(problem, best, cruise)
+        began = time.perf_counter()
+        rows = _rows_kept(problem, windows, cruise)
         if rows is None:
             break
         earlier = _least_schedule(problem, best, *rows)
-        if earlier is None or len(violated_boxes(conflicts, timing, earlier, TOLERANCE, cruise)):
+        after = None if earlier is None else _windows(problem, earlier, cruise)
+        if after is None or _first_clear(*_tighter(after)) is None:
             stats["failed"] = True  # not expected: the current plan meets every row
             break
         actuation_time = problem.actuation_time(earlier)
         if not actuation_time < best_time - TOLERANCE:
             break
-        best, best_time = earlier, actuation_time
+        gain = best_time - actuation_time
+        best, best_time, windows = earlier, actuation_time, after
         stats["rounds"] += 1
+        if gain < time.perf_counter() - began:  # R_T: another round would not pay either
+            break
     return best, {**stats, "R_A": best_time}
 
 
-def _rows_kept(problem: Problem, schedule: list[np.ndarray], cruise: HandoverBounds):
-    """(source, target, weight) over flat departure indices: per box, the row of the order the
-    schedule keeps, with each side's tighter bound in it; None if a box keeps neither order."""
+def _windows(problem: Problem, schedule: list[np.ndarray], cruise: HandoverBounds):
+    """(entry, exit) under the padded bounds, then under the cruise bounds, each (B, 2)."""
     conflicts, timing = problem.conflicts, problem.timing
-    entry_p, exit_p = box_windows(conflicts, timing, schedule)
-    entry_c, exit_c = box_windows(conflicts, timing, schedule, cruise)
-    cruise_in, cruise_out = entry_c > entry_p, exit_c < exit_p
-    entry, exit_ = np.where(cruise_in, entry_c, entry_p), np.where(cruise_out, exit_c, exit_p)
+    return (
+        *box_windows(conflicts, timing, schedule),
+        *box_windows(conflicts, timing, schedule, cruise),
+    )
+
+
+def _tighter(windows) -> tuple[np.ndarray, np.ndarray]:
+    entry_p, exit_p, entry_c, exit_c = windows
+    return np.maximum(entry_p, entry_c), np.minimum(exit_p, exit_c)
+
+
+def _first_clear(entry: np.ndarray, exit_: np.ndarray) -> np.ndarray | None:
+    """Per box the side whose robot clears it before the other enters (0 where both do), or
+    None if some box has neither (as `violated_boxes` decides)."""
     first_ok = exit_ <= entry[:, ::-1] + TOLERANCE  # column d: side d's robot clears first
     if not first_ok.any(axis=1).all():
         return None
-    first = np.where(first_ok[:, 0], 0, 1)
+    return np.where(first_ok[:, 0], 0, 1)
+
+
+def _rows_kept(problem: Problem, windows, cruise: HandoverBounds):
+    """(source, target, weight) over flat departure indices: per box, the row of the order the
+    plan of `windows` keeps, with each side's tighter bound in it; None if a box keeps none."""
+    conflicts, timing = problem.conflicts, problem.timing
+    entry_p, exit_p, entry_c, exit_c = windows
+    cruise_in, cruise_out = entry_c > entry_p, exit_c < exit_p
+    first = _first_clear(*_tighter(windows))
+    if first is None:
+        return None
     boxes = np.arange(conflicts.n_boxes)
     second = 1 - first
-    tau = timing.tau[conflicts.robot]
-    exit_k = np.where(cruise_out, cruise.exit_k, conflicts.k_hi)[boxes, first]
-    exit_shift = np.where(cruise_out, cruise.exit_shift, tau)[boxes, first]
-    entry_k = np.where(cruise_in, cruise.entry_k, conflicts.k_lo)[boxes, second]
-    entry_shift = np.where(cruise_in, cruise.entry_shift, 0.0)[boxes, second]
+    out, into = cruise_out[boxes, first], cruise_in[boxes, second]
+    exit_k = np.where(out, cruise.exit_k[boxes, first], conflicts.k_hi[boxes, first])
+    exit_shift = np.where(
+        out, cruise.exit_shift[boxes, first], timing.tau[conflicts.robot[boxes, first]]
+    )
+    entry_k = np.where(into, cruise.entry_k[boxes, second], conflicts.k_lo[boxes, second])
+    entry_shift = np.where(into, cruise.entry_shift[boxes, second], 0.0)
     dep_offset = _departure_offsets(problem)
     source = dep_offset[conflicts.robot[boxes, first]] + exit_k - 1
     target = dep_offset[conflicts.robot[boxes, second]] + entry_k
@@ -112,8 +139,10 @@ def _least_schedule(
     order = np.argsort(source, kind="stable")
     first_edge = np.searchsorted(source[order], np.arange(len(travel) + 1)).astype(np.int64)
     ceiling = np.concatenate([np.asarray(u, dtype=float) for u in upper]) + 1e-6
+    rank = np.empty(len(ceiling), dtype=np.int64)
+    rank[np.argsort(ceiling, kind="stable")] = np.arange(len(ceiling))
     ok, dep = _label_correcting(
-        np.argsort(ceiling, kind="stable"),  # rows mostly run forward in the plan's time
+        rank,
         travel,
         chained,
         first_edge,
@@ -132,19 +161,35 @@ def _least_schedule(
     "int64[::1], float64[::1], float64[::1], float64[::1])",
     cache=True,
 )
-def _label_correcting(first, travel, chained, first_edge, target, weight, low, ceiling):
-    """Longest paths from `low` over the chains (k -> k + 1, weight travel) and the rows, by a
-    FIFO label-correcting search (the rows may close cycles of non-positive weight) that
-    starts with every variable in the order `first`. False if a label passes `ceiling`."""
+def _label_correcting(rank, travel, chained, first_edge, target, weight, low, ceiling):
+    """Longest paths from `low` over the chains (k -> k + 1, weight travel) and the rows (which
+    may close cycles of non-positive weight): label correcting that always takes the queued
+    variable first in the plan's time order (`rank`). Rows mostly point forward in that order,
+    so most variables are taken once (room-32-32-4 at 200 agents, a second round: 1.03 takes a
+    variable, against 25 in first-in first-out order). False if a label passes `ceiling`."""
     n = len(low)
     dep = low.copy()
+    by_rank = np.empty(n, dtype=np.int64)
+    for v in range(n):
+        by_rank[rank[v]] = v
     queued = np.ones(n, dtype=np.bool_)
-    queue = first.copy()
-    head, size = 0, n
+    heap = np.arange(n)  # a binary min-heap of the ranks of queued variables (sorted: a heap)
+    size = n
     while size > 0:
-        v = queue[head]
-        head = head + 1 if head + 1 < n else 0
+        v = by_rank[heap[0]]
         size -= 1
+        last, i = heap[size], 0
+        while True:  # sift the last entry down from the root
+            c = 2 * i + 1
+            if c >= size:
+                break
+            if c + 1 < size and heap[c + 1] < heap[c]:
+                c += 1
+            if heap[c] >= last:
+                break
+            heap[i] = heap[c]
+            i = c
+        heap[i] = last
         queued[v] = False
         for e in range(first_edge[v], first_edge[v + 1] + (1 if chained[v] else 0)):
             if e < first_edge[v + 1]:
@@ -157,6 +202,10 @@ def _label_correcting(first, travel, chained, first_edge, target, weight, low, c
                 dep[u] = value
                 if not queued[u]:
                     queued[u] = True
-                    queue[(head + size) % n] = u
+                    r, i = rank[u], size
                     size += 1
+                    while i > 0 and heap[(i - 1) // 2] > r:  # sift up
+                        heap[i] = heap[(i - 1) // 2]
+                        i = (i - 1) // 2
+                    heap[i] = r
     return True, dep
