@@ -202,9 +202,11 @@ def reroute_all(problem: Problem, slice_factor: float | None) -> Problem | None:
 MAPF_SLICE_FACTOR = 0.25
 # A discrete plan whose paths share cells more than this (pairs of agents per cell, summed) is
 # not executed: its box model would not fit in memory. Held-out maze-32-32-2 at 200 agents
-# (284,045) built 0.93 million boxes in 50 s of R_C; maze-32-32-4 at 400 (800,229) needed an
-# array of 56 million slice pieces and took 20 GiB before the kernel killed it.
-MAX_SHARED_CELLS = 400_000
+# (284,045) built 0.93 million boxes in 50 s of R_C; room-64-64-8 at 400 (479,395) 12.3 million
+# in 62 s and 7.1 GB, and its plan took R_A from 1020.6 to 522.7 s; maze-32-32-4 at 400
+# (800,229) needed an array of 56 million slice pieces and took 20 GiB before the kernel
+# killed it.
+MAX_SHARED_CELLS = 500_000
 
 
 def mapf_routes(
