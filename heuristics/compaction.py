@@ -8,8 +8,8 @@ box and takes, per box side, whichever bound is tighter in the current plan; tho
 difference constraints between checkpoint departures, which the plan meets, so their least
 solution (label correcting: the rows may now point backwards in time, so no topological order
 exists) is a plan no later anywhere. Then the sides choose again in the new plan, for a few
-rounds (while a round gains more R_A than it costs). Every round's plan is checked box by box under `tight_windows`; the verifier checks the
-motion itself.
+rounds (while a round gains more R_A than it costs). Every round's plan is checked box by box
+under the tighter bounds; the verifier checks the motion itself.
 
 This schedules beyond the box model that the exact planners optimise, so their bounds are not
 bounds of a compacted plan; planners apply it only where the instance's paths may change.
@@ -24,7 +24,7 @@ import numpy as np
 from numba import njit
 
 from stsf.planners.problem import Problem
-from stsf.planners.timing import HandoverBounds, box_windows, cruise_bounds
+from stsf.planners.timing import HandoverBounds, box_windows, clears_first, cruise_bounds, tighter
 
 ROUNDS = 4  # rounds of choosing the bounds at most; fewer once a round gains less R_A than it
 # costs R_C (each gained less than the last where measured)
@@ -76,14 +76,13 @@ def _windows(problem: Problem, schedule: list[np.ndarray], cruise: HandoverBound
 
 
 def _tighter(windows) -> tuple[np.ndarray, np.ndarray]:
-    entry_p, exit_p, entry_c, exit_c = windows
-    return np.maximum(entry_p, entry_c), np.minimum(exit_p, exit_c)
+    return tighter(windows[:2], windows[2:])
 
 
 def _first_clear(entry: np.ndarray, exit_: np.ndarray) -> np.ndarray | None:
     """Per box the side whose robot clears it before the other enters (0 where both do), or
     None if some box has neither (as `violated_boxes` decides)."""
-    first_ok = exit_ <= entry[:, ::-1] + TOLERANCE  # column d: side d's robot clears first
+    first_ok = clears_first(entry, exit_, TOLERANCE)
     if not first_ok.any(axis=1).all():
         return None
     return np.where(first_ok[:, 0], 0, 1)

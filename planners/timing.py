@@ -195,9 +195,21 @@ def tight_windows(
 ) -> tuple[np.ndarray, np.ndarray]:
     """Occupancy windows under the tighter of the padded and the cruise bound per side."""
     cruise = cruise_bounds(conflicts, timing) if cruise is None else cruise
-    entry, exit_ = box_windows(conflicts, timing, schedule)
-    entry_c, exit_c = box_windows(conflicts, timing, schedule, cruise)
-    return np.maximum(entry, entry_c), np.minimum(exit_, exit_c)
+    return tighter(
+        box_windows(conflicts, timing, schedule), box_windows(conflicts, timing, schedule, cruise)
+    )
+
+
+def tighter(
+    padded: tuple[np.ndarray, np.ndarray], cruise: tuple[np.ndarray, np.ndarray]
+) -> tuple[np.ndarray, np.ndarray]:
+    """The tighter of two (entry, exit) windows per side: the later entry, the earlier exit."""
+    return np.maximum(padded[0], cruise[0]), np.minimum(padded[1], cruise[1])
+
+
+def clears_first(entry: np.ndarray, exit_: np.ndarray, tol: float = 1e-9) -> np.ndarray:
+    """(B, 2) bool: side d's robot leaves the box before the other one enters (within `tol`)."""
+    return exit_ <= entry[:, ::-1] + tol
 
 
 def violated_boxes(
@@ -215,9 +227,7 @@ def violated_boxes(
         entry, exit_ = box_windows(conflicts, timing, schedule)
     else:
         entry, exit_ = tight_windows(conflicts, timing, schedule, cruise)
-    i_first = exit_[:, 0] <= entry[:, 1] + tol
-    j_first = exit_[:, 1] <= entry[:, 0] + tol
-    return np.flatnonzero(~(i_first | j_first))
+    return np.flatnonzero(~clears_first(entry, exit_, tol).any(axis=1))
 
 
 def realize(checkpoints: np.ndarray, dep: np.ndarray, vmax: float, tau: float) -> np.ndarray:

@@ -578,10 +578,10 @@ def execute_plan(
     imported: PlanImport, slice_factor: float | None = DEFAULT_SLICE_FACTOR
 ) -> PlanExecution:
     """The plan's order at every box, each robot as early as those orders and its vmax/amax
-    allow (the earliest ideal schedule of the orders, compacted, realized): MAPF-POST on the toolkit's
-    timing model. The plan's motion is read with one timestep per cell/vmax seconds (only its
-    orders matter). No result when the box model cannot keep the orders; the reason names
-    the robots."""
+    allow (the earliest ideal schedule of the orders, compacted, realized): MAPF-POST on the
+    toolkit's timing model. The plan's motion is read with one timestep per cell/vmax seconds
+    (only its orders matter). No result when the box model cannot keep the orders; the reason
+    names the robots."""
     t0 = time.perf_counter()
     instance = imported.instance
     ids = [r.id for r in instance.robots]
