@@ -24,7 +24,14 @@ import numpy as np
 from numba import njit
 
 from stsf.planners.problem import Problem
-from stsf.planners.timing import HandoverBounds, box_windows, clears_first, cruise_bounds, tighter
+from stsf.planners.timing import (
+    HandoverBounds,
+    box_windows,
+    clears_first,
+    cruise_bounds,
+    padded_bounds,
+    tighter,
+)
 
 ROUNDS = 4  # rounds of choosing the bounds at most; fewer once a round gains less R_A than it
 # costs R_C (each gained less than the last where measured)
@@ -100,12 +107,13 @@ def _rows_kept(problem: Problem, windows, cruise: HandoverBounds):
     boxes = np.arange(conflicts.n_boxes)
     second = 1 - first
     out, into = cruise_out[boxes, first], cruise_in[boxes, second]
-    exit_k = np.where(out, cruise.exit_k[boxes, first], conflicts.k_hi[boxes, first])
-    exit_shift = np.where(
-        out, cruise.exit_shift[boxes, first], timing.tau[conflicts.robot[boxes, first]]
+    padded = padded_bounds(conflicts, timing)
+    exit_k = np.where(out, cruise.exit_k[boxes, first], padded.exit_k[boxes, first])
+    exit_shift = np.where(out, cruise.exit_shift[boxes, first], padded.exit_shift[boxes, first])
+    entry_k = np.where(into, cruise.entry_k[boxes, second], padded.entry_k[boxes, second])
+    entry_shift = np.where(
+        into, cruise.entry_shift[boxes, second], padded.entry_shift[boxes, second]
     )
-    entry_k = np.where(into, cruise.entry_k[boxes, second], conflicts.k_lo[boxes, second])
-    entry_shift = np.where(into, cruise.entry_shift[boxes, second], 0.0)
     dep_offset = _departure_offsets(problem)
     source = dep_offset[conflicts.robot[boxes, first]] + exit_k - 1
     target = dep_offset[conflicts.robot[boxes, second]] + entry_k
