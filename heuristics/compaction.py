@@ -114,18 +114,13 @@ def _rows_kept(problem: Problem, windows, cruise: HandoverBounds):
     entry_shift = np.where(
         into, cruise.entry_shift[boxes, second], padded.entry_shift[boxes, second]
     )
-    dep_offset = _departure_offsets(problem)
+    dep_offset = timing.departure_offset
     source = dep_offset[conflicts.robot[boxes, first]] + exit_k - 1
     target = dep_offset[conflicts.robot[boxes, second]] + entry_k
     travel = np.concatenate(timing.travel)
     # arr(exit_k) + exit_shift <= dep(entry_k) + entry_shift, arr(k) = dep(k - 1) + travel
     weight = travel[source] + exit_shift - entry_shift
     return source.astype(np.int64), target.astype(np.int64), weight
-
-
-def _departure_offsets(problem: Problem) -> np.ndarray:
-    sizes = np.array([len(t) for t in problem.timing.travel], dtype=np.int64)
-    return np.concatenate([[0], np.cumsum(sizes)])
 
 
 def _least_schedule(
@@ -138,7 +133,7 @@ def _least_schedule(
     """The least departures meeting the travel chains and the rows, or None if the search
     would pass `upper` (a plan that meets them all, so it cannot unless rounding bites)."""
     timing = problem.timing
-    dep_offset = _departure_offsets(problem)
+    dep_offset = timing.departure_offset
     travel = np.concatenate(timing.travel)
     chained = np.ones(len(travel), dtype=np.bool_)  # departure k has a successor k + 1
     chained[dep_offset[1:] - 1] = False

@@ -570,16 +570,7 @@ class LNSPlanner(Planner):
                     result.trajectories[k] = Trajectory(t.id, t.knots, new.path)
             result.stats["rerouted"] = [t.id for t in result.trajectories if t.path is not None]
         if rerouting and result.status.has_plan:
-            bound = original.instance.straight_line_bound()
-            actuation_time = result.actuation_time
-            result.lower_bound = (
-                bound if result.lower_bound is None else min(result.lower_bound, bound)
-            )
-            if actuation_time is not None and actuation_time > bound * (1 + 1e-9) + 1e-9:
-                if result.status is Status.OPTIMAL:
-                    result.status = Status.FEASIBLE
-                if result.termination is Termination.OPTIMAL:
-                    result.termination = Termination.CONVERGED
+            _bounded_by(result, original.instance.straight_line_bound())
         return result
 
     def _improve(
@@ -736,19 +727,27 @@ class LNSPlanner(Planner):
         if not self._compacts(problem) or not result.status.has_plan or result.schedule is None:
             return result
         schedule, result.stats["compaction"] = compact(problem, result.schedule)
-        actuation_time = problem.actuation_time(schedule)
-        bound = problem.instance.static_bound()
-        result.lower_bound = min(bound, actuation_time)
+        actuation_time = result.stats["compaction"]["R_A"]
         if schedule is not result.schedule:
             result.schedule = schedule
             result.trajectories = problem.realize(schedule)
             result.trace = [*result.trace, (clock.elapsed(), actuation_time)]
-        if actuation_time > bound * (1 + 1e-9) + 1e-9:
-            if result.status is Status.OPTIMAL:
-                result.status = Status.FEASIBLE
-            if result.termination is Termination.OPTIMAL:
-                result.termination = Termination.CONVERGED
+        bound = problem.instance.static_bound()
+        result.lower_bound = min(bound, actuation_time)  # not the box model's bounds
+        _bounded_by(result, bound)
         return result
+
+
+def _bounded_by(result: PlanResult, bound: float) -> None:
+    """Lower the result's bound to `bound` (one that holds beyond the model the search proved
+    things in); `optimal` only if R_A meets it."""
+    result.lower_bound = bound if result.lower_bound is None else min(result.lower_bound, bound)
+    actuation_time = result.actuation_time
+    if actuation_time is not None and actuation_time > bound * (1 + 1e-9) + 1e-9:
+        if result.status is Status.OPTIMAL:
+            result.status = Status.FEASIBLE
+        if result.termination is Termination.OPTIMAL:
+            result.termination = Termination.CONVERGED
 
 
 # ----------------------------------------------------------------------------- plans

@@ -240,8 +240,7 @@ def _variables_and_rows(problem: Problem, possible: np.ndarray):
     """The kept waits (those some possible row reads, and every robot's last) and both rows of
     every box as variable indices (-1 where the order is impossible), lags and deltas."""
     n = problem.timing.n
-    sizes = np.array([len(t) for t in problem.timing.travel])
-    dep_offset = np.concatenate([[0], np.cumsum(sizes)])
+    dep_offset = problem.timing.departure_offset
     base = _no_wait_departures(problem)
     before_key, after_key, lag, delta = _row_keys(problem, dep_offset, base, possible)
     keys = np.sort(np.concatenate([before_key[possible], after_key[possible], dep_offset[1:] - 1]))

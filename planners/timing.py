@@ -69,6 +69,12 @@ class TimingModel:
     def n(self) -> int:
         return len(self.checkpoints)
 
+    @property
+    def departure_offset(self) -> np.ndarray:
+        """Flat index of each robot's departure 0 among all departures (a robot departs from
+        every checkpoint but its goal), length n + 1."""
+        return self.offset - np.arange(self.n + 1)
+
     def no_wait(self, r: int, depart: float) -> np.ndarray:
         """Schedule of robot r leaving its start at `depart` and never waiting."""
         if not self._no_wait_base:
