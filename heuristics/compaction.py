@@ -7,8 +7,13 @@ each other through the aisles of a dense map. Compaction keeps the plan's passin
 box and takes, per box side, whichever bound is tighter in the current plan; those are
 difference constraints between checkpoint departures, which the plan meets, so their least
 solution (label correcting: the rows may now point backwards in time, so no topological order
-exists) is a plan no later anywhere. Then the sides choose again in the new plan, for a few
-rounds (while a round gains more R_A than it costs). Every round's plan is checked box by box
+exists) is a plan no later anywhere. Then the sides choose again, for a few rounds (while a
+round gains more R_A than it costs), in the latest plan that keeps every robot's arrival and the
+same rows: in the least plan a robot that must give way hurries to the box and stops at its
+edge, so its padded bound is the tighter one there and the cruise bound is never tried, while in
+the latest plan it leaves later and comes at speed (two robots crossing at right angles in a
+discrete plan: 0.5 s saved; LaCAM3's 82-step plan on room-32-32-4 at 200 agents executes in
+98.0 s instead of 107.1 s). Every round's plan is checked box by box
 under the tighter bounds; the verifier checks the motion itself.
 
 This schedules beyond the box model that the exact planners optimise, so their bounds are not
@@ -33,8 +38,8 @@ from stsf.planners.timing import (
     tighter,
 )
 
-ROUNDS = 4  # rounds of choosing the bounds at most; fewer once a round gains less R_A than it
-# costs R_C (each gained less than the last where measured)
+ROUNDS = 8  # rounds of choosing the bounds at most; fewer once a round gains less R_A than it
+# costs R_C (each gained less than the last where measured; 4-6 rounds were taken)
 TOLERANCE = 1e-9  # seconds, as the LNS checks its boxes
 
 
@@ -52,12 +57,13 @@ def compact(
     if _first_clear(windows[0], windows[1]) is None:  # breaks a box of the model: not ours
         return schedule, {**stats, "R_A": before}
     best, best_time = schedule, before
+    ceiling_plan = schedule
     for _ in range(max(rounds, 0)):
         began = time.perf_counter()
         rows = _rows_kept(problem, windows, cruise)
         if rows is None:
             break
-        earlier = _least_schedule(problem, best, *rows)
+        earlier = _least_schedule(problem, ceiling_plan, *rows)
         after = None if earlier is None else _windows(problem, earlier, cruise)
         if after is None or _first_clear(*_tighter(after)) is None:
             stats["failed"] = True  # not expected: the current plan meets every row
@@ -67,6 +73,12 @@ def compact(
             break
         gain = best_time - actuation_time
         best, best_time, windows = earlier, actuation_time, after
+        later = _latest_schedule(problem, earlier, *rows)
+        if later is not None:  # the bounds chosen where robots leave as late as they can
+            windows = _windows(problem, later, cruise)
+            ceiling_plan = later
+        else:
+            ceiling_plan = earlier
         stats["rounds"] += 1
         if gain < time.perf_counter() - began:  # R_T: another round would not pay either
             break
@@ -155,6 +167,52 @@ def _least_schedule(
     )
     if not ok:
         return None
+    return [dep[dep_offset[r] : dep_offset[r + 1]].copy() for r in range(timing.n)]
+
+
+def _latest_schedule(
+    problem: Problem,
+    least: list[np.ndarray],
+    source: np.ndarray,
+    target: np.ndarray,
+    weight: np.ndarray,
+) -> list[np.ndarray] | None:
+    """The greatest departures meeting the travel chains and the rows with every robot's last
+    departure (so its arrival) where `least` has it: each robot leaves as late as it can and
+    then moves on without waiting until a row holds it. None if rounding bites."""
+    timing = problem.timing
+    dep_offset = timing.departure_offset
+    travel = np.concatenate(timing.travel)
+    n = len(travel)
+    flat = np.concatenate([np.asarray(u, dtype=float) for u in least])
+    # negated: x = -dep; dep(t) >= dep(s) + w becomes x(s) >= x(t) + w
+    chained = np.ones(n, dtype=np.bool_)
+    chained[dep_offset[1:] - 1] = False
+    ks = np.flatnonzero(chained)
+    src = np.concatenate([target, ks + 1]).astype(np.int64)
+    dst = np.concatenate([source, ks]).astype(np.int64)
+    wgt = np.concatenate([weight, travel[ks]]).astype(np.float64)
+    low = np.full(n, -1e18)
+    last = dep_offset[1:] - 1
+    low[last] = -flat[last]
+    order = np.argsort(src, kind="stable")
+    first_edge = np.searchsorted(src[order], np.arange(n + 1)).astype(np.int64)
+    ceiling = -flat + 1e-6
+    rank = np.empty(n, dtype=np.int64)
+    rank[np.argsort(-flat, kind="stable")] = np.arange(n)  # latest first
+    ok, x = _label_correcting(
+        rank,
+        travel,
+        np.zeros(n, dtype=np.bool_),
+        first_edge,
+        np.ascontiguousarray(dst[order]),
+        np.ascontiguousarray(wgt[order]),
+        low,
+        ceiling,
+    )
+    if not ok:
+        return None
+    dep = -x
     return [dep[dep_offset[r] : dep_offset[r + 1]].copy() for r in range(timing.n)]
 
 

@@ -1,5 +1,5 @@
 """Handover compaction (heuristics/compaction.py): plans moved earlier under the cruise bounds
-keep every box under the tighter bounds, never arrive later, and verify in continuous time;
+keep every box under the tighter bounds, no robot arrives later, and verify in continuous time;
 `stsf-lns` compacts where paths may change and nowhere else by default."""
 
 from __future__ import annotations
@@ -54,8 +54,11 @@ def test_compacted_plans_keep_every_box_arrive_no_later_and_verify(family, n, se
     assert stats["R_A"] <= before + 1e-9
     cruise = cruise_bounds(problem.conflicts, problem.timing)
     assert not len(violated_boxes(problem.conflicts, problem.timing, compacted, 1e-9, cruise))
-    for dep, earlier in zip(schedule, compacted, strict=True):
-        assert np.all(earlier <= dep + 1e-6)  # the least solution below the plan it started from
+    timing = problem.timing
+    for r, (dep, earlier) in enumerate(zip(schedule, compacted, strict=True)):
+        # no robot arrives later (the checkpoints in between may move: the rounds start from
+        # the latest plan that keeps the arrivals)
+        assert timing.arrival(r, earlier) <= timing.arrival(r, dep) + 1e-6
     report = verify(inst, problem.realize(compacted))
     assert report.valid, report.errors
 
