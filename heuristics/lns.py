@@ -95,6 +95,13 @@ DEFAULT_LOSS_CAP = 0.0025
 # bound, refined for DISCRETE_SHARE of the gap, at most DISCRETE_SECONDS (also the refinement of
 # the plan that replaces paths with a precedence cycle).
 DISCRETE_TRIGGER = 1.5
+# ... and from DISCRETE_TRIGGER_DENSE x where the robots cover at least DENSE_SHARE of the free
+# cells: there stepping aside pays even near the bound (room-32-32-4 at 50 agents, 7 % of the
+# cells, R_A 1.07-1.35 x the bound: 68.7 -> 51.0 s on scenario 1), while on a sparse map new
+# routes for the paths do better (warehouse at 200 agents, 3.5 %: 178.5 s re-routed against
+# 199.5 s on a discrete plan's paths, scenario 5)
+DISCRETE_TRIGGER_DENSE = 1.1
+DENSE_SHARE = 0.05
 DISCRETE_SHARE = 0.05
 DISCRETE_SECONDS = 3.0
 DISCRETE_START = "discrete MAPF plan (LaCAM, refined)"
@@ -445,10 +452,14 @@ class LNSPlanner(Planner):
     def _discrete_pays(self, problem: Problem, progress: Progress, routed_anew: bool) -> bool:
         """Whether to try a discrete MAPF plan's paths: the paths may change, and the plan is at
         least DISCRETE_TRIGGER x the static bound of its paths (robots wait most of the time:
-        dense rooms and small open maps, where stepping aside beats waiting)."""
-        if not self.reroute or problem.instance.grid is None or routed_anew:
+        dense rooms and small open maps, where stepping aside beats waiting), or
+        DISCRETE_TRIGGER_DENSE x where the robots are dense on the map."""
+        grid = problem.instance.grid
+        if not self.reroute or grid is None or routed_anew:
             return False
-        return progress.best >= DISCRETE_TRIGGER * problem.instance.static_bound()
+        dense = problem.instance.n >= DENSE_SHARE * np.count_nonzero(grid.free)
+        trigger = DISCRETE_TRIGGER_DENSE if dense else DISCRETE_TRIGGER
+        return progress.best >= trigger * problem.instance.static_bound()
 
     def _stsf_n_phase(
         self, evolution: _Evolution, schedule: list[np.ndarray], op: OperatorStats, clock, note
