@@ -831,13 +831,12 @@ def _keeps_apart(instance: Instance, plan: PlanResult) -> bool:
 
 
 def _hint_start(problem: Problem, stats: dict[str, Any]) -> list[np.ndarray] | None:
-    """The hint's schedule (its passing orders, retimed) in a model whose horizon its own motion
-    sets, or None: a start where no priority ordering schedules the paths."""
-    motion_end = max(float(t.knots[-1, 0]) for t in problem.hint or ())
+    """The hint's schedule (its passing orders, retimed), or None: a start where no priority
+    ordering schedules the paths."""
+    # No horizon: a compacted hint (`stsf import mapf-plan --solution`) ends before any plan of
+    # the box model with its orders could, and a horizon at its end would forbid them.
     try:
-        model = DisjunctiveModel.build(
-            problem, horizon_from_actuation_time(motion_end), tie_boxes=True
-        )
+        model = DisjunctiveModel.build(problem, horizon=None, tie_boxes=True)
     except ProvenInfeasible:
         return None
     plan = _hint_plan(model, problem.hint, stats)
