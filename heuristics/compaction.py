@@ -150,8 +150,7 @@ def _least_schedule(
     chained = np.ones(len(travel), dtype=np.bool_)  # departure k has a successor k + 1
     chained[dep_offset[1:] - 1] = False
     low = np.concatenate([timing.no_wait(r, 0.0) for r in range(timing.n)])
-    order = np.argsort(source, kind="stable")
-    first_edge = np.searchsorted(source[order], np.arange(len(travel) + 1)).astype(np.int64)
+    order, first_edge = _by_source(source, len(travel))
     ceiling = np.concatenate([np.asarray(u, dtype=float) for u in upper]) + 1e-6
     rank = np.empty(len(ceiling), dtype=np.int64)
     rank[np.argsort(ceiling, kind="stable")] = np.arange(len(ceiling))
@@ -195,8 +194,7 @@ def _latest_schedule(
     low = np.full(n, -1e18)
     last = dep_offset[1:] - 1
     low[last] = -flat[last]
-    order = np.argsort(src, kind="stable")
-    first_edge = np.searchsorted(src[order], np.arange(n + 1)).astype(np.int64)
+    order, first_edge = _by_source(src, n)
     ceiling = -flat + 1e-6
     rank = np.empty(n, dtype=np.int64)
     rank[np.argsort(-flat, kind="stable")] = np.arange(n)  # latest first
@@ -214,6 +212,26 @@ def _latest_schedule(
         return None
     dep = -x
     return [dep[dep_offset[r] : dep_offset[r + 1]].copy() for r in range(timing.n)]
+
+
+def _by_source(source: np.ndarray, n: int) -> tuple[np.ndarray, np.ndarray]:
+    """The rows grouped by source variable (a counting sort: an argsort of a million rows took
+    a fifth of a round on room-32-32-4 at 200 agents): (order, first_edge), the rows of
+    variable v being order[first_edge[v] : first_edge[v + 1]]."""
+    source = np.ascontiguousarray(source, dtype=np.int64)
+    first_edge = np.zeros(n + 1, dtype=np.int64)
+    np.cumsum(np.bincount(source, minlength=n), out=first_edge[1:])
+    return _counting_order(source, first_edge), first_edge
+
+
+@njit("int64[::1](int64[::1], int64[::1])", cache=True)
+def _counting_order(source, first_edge):
+    order = np.empty(len(source), dtype=np.int64)
+    at = first_edge[:-1].copy()
+    for e in range(len(source)):
+        order[at[source[e]]] = e
+        at[source[e]] += 1
+    return order
 
 
 @njit(

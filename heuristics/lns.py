@@ -82,7 +82,7 @@ from stsf.planners.trajectory import Trajectory
 from .compaction import compact
 from .ordering import default_iteration_cap, evolve, initial_order, repair
 from .pts import PTS
-from .reroute import Router, mapf_routes, reroute, reroute_all
+from .reroute import Rerouted, Router, mapf_routes, reroute, reroute_all
 
 BOX_TOLERANCE = 1e-9
 TIE_TOLERANCE = 1e-9  # relative: R_A within this counts as "not worse"
@@ -258,20 +258,14 @@ class LNSPlanner(Planner):
         problem: Problem,
         clock: Clock,
         routed_anew: bool,
-        given: list[np.ndarray] | None = None,
-        given_by: str = "",
     ) -> PlanResult:
         from .stsf import STSFSingle
 
         stats: dict[str, Any] = {"stop": self.stop}
         pts = PTS(problem)
         evolution = _Evolution(problem, pts)
-        if given is None:
-            start_schedule = evolution.start()  # stsf-1's plan, and the evolution's PTS state
-            stats["start"] = evolution.started
-        else:  # a schedule that came with these paths (a discrete plan's): no evolution
-            evolution.given(given_by)
-            start_schedule, stats["start"] = given, given_by
+        start_schedule = evolution.start()  # stsf-1's plan, and the evolution's PTS state
+        stats["start"] = evolution.started
         if start_schedule is None and problem.hint is not None:
             # no ordering schedules these paths at once, but the hint may (a MAPF plan's paths)
             start_schedule = _hint_start(problem, stats)
@@ -314,13 +308,15 @@ class LNSPlanner(Planner):
             budget = min(DISCRETE_SHARE * progress.gap, DISCRETE_SECONDS)
             discrete = mapf_routes(problem, self.slice_factor, budget, refine_seconds=budget)
             if discrete is not None:
-                actuation_time = discrete.problem.actuation_time(discrete.schedule)
-                stats["discrete"] = {"R_A": actuation_time, "refine_seconds": budget}
-                if actuation_time < progress.best:
-                    result = self._solve(
-                        discrete.problem, clock, True, discrete.schedule, DISCRETE_START
-                    )
-                    result.stats["routed_anew"] = "discrete MAPF plan"
+                result = self._executed(discrete, clock, trace)
+                stats["discrete"] = {
+                    "R_A": result.actuation_time,
+                    "refine_seconds": budget,
+                    "seconds": clock.elapsed() - trace[-1][0],
+                }
+                # compacted against phase 0's plan as it is: the search on those paths
+                # rarely gains what compaction gains on a discrete plan (30 % against 5 %)
+                if result.actuation_time is not None and result.actuation_time < progress.best:
                     result.stats["phase_0"] = {"R_A": progress.best, "halt": halt}
                     return self._followed(result, problem, discrete.problem, True)
         guard = None  # against phase 0's plan: stsf-n's, or the first plan where it had none
@@ -333,9 +329,7 @@ class LNSPlanner(Planner):
             }
         # Stop here unless the paths may change (re-routing can beat the bound of these paths)
         # or a hint waits to be tried: both need the model.
-        # (not on a discrete plan's paths: a move builds the 0.25-slice models of every robot,
-        # about 4 s at 200, and found nothing on room-32-32-4 at 200 agents)
-        rerouting = self.reroute and problem.instance.grid is not None and given is None
+        rerouting = self.reroute and problem.instance.grid is not None
         if halt is None and not rerouting and progress.proven_optimal():
             halt = Halt.BOUND_MET
         if halt is None and guard is not None and not rerouting and problem.hint is None:
@@ -445,9 +439,18 @@ class LNSPlanner(Planner):
         discrete = mapf_routes(problem, self.slice_factor, limit, refine_seconds=DISCRETE_SECONDS)
         if discrete is None:
             return None
-        result = self._solve(discrete.problem, clock, True, discrete.schedule, DISCRETE_START)
-        result.stats["routed_anew"] = "discrete MAPF plan"
-        return self._followed(result, problem, discrete.problem, True)
+        return self._followed(self._executed(discrete, clock, []), problem, discrete.problem, True)
+
+    def _executed(self, discrete: Rerouted, clock: Clock, trace) -> PlanResult:
+        """A discrete plan's execution (its passing orders, each robot as early as they allow),
+        compacted: the result on the plan's paths. No search on them: on room-32-32-4 (100 and
+        200 agents), empty-16-16 (100) and random-32-32-10 (200) it never changed the compacted
+        R_A, for 0.1-3 s of R_C."""
+        stats: dict[str, Any] = {"stop": self.stop, "start": DISCRETE_START}
+        stats["routed_anew"] = "discrete MAPF plan"
+        actuation_time = discrete.problem.actuation_time(discrete.schedule)
+        trace = [*trace, (clock.elapsed(), actuation_time)]
+        return self._result(discrete.problem, discrete.schedule, trace, stats, Halt.RT, clock)
 
     def _discrete_pays(self, problem: Problem, progress: Progress, routed_anew: bool) -> bool:
         """Whether to try a discrete MAPF plan's paths: the paths may change, and the plan is at
@@ -936,11 +939,6 @@ class _Evolution:
             return self._stop(Halt.INITIAL_UNSCHEDULABLE)
         self._record(float(self.pts.arrival.max()))
         return self.pts.schedules()
-
-    def given(self, start: str) -> None:
-        """No evolution: the run starts from a schedule given with the paths."""
-        self.started = start
-        self._stop(Halt.EVOLUTION_ENDED)
 
     def stsf_n_running(self) -> bool:
         """Would stsf-n still be running? Neither its Lemma 1 (same fit, same times) nor its
