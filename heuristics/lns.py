@@ -315,8 +315,10 @@ class LNSPlanner(Planner):
                     "seconds": clock.elapsed() - trace[-1][0],
                 }
                 # compacted against phase 0's plan as it is: the search on those paths
-                # rarely gains what compaction gains on a discrete plan (30 % against 5 %)
-                if result.actuation_time is not None and result.actuation_time < progress.best:
+                # rarely gains what compaction gains on a discrete plan (30 % against 5 %);
+                # and against a hint's own motion, which the search would start from
+                beat = min(progress.best, _motion_end(problem.hint))
+                if result.actuation_time is not None and result.actuation_time < beat:
                     result.stats["phase_0"] = {"R_A": progress.best, "halt": halt}
                     return self._followed(result, problem, discrete.problem, True)
         guard = None  # against phase 0's plan: stsf-n's, or the first plan where it had none
@@ -831,6 +833,11 @@ def _keeps_apart(instance: Instance, plan: PlanResult) -> bool:
     if collides_at_samples(instance, plan.trajectories):
         return False
     return min_separation(instance, plan.trajectories) >= 1.0
+
+
+def _motion_end(trajectories) -> float:
+    """When the last robot of a motion (a hint's) arrives; inf without one."""
+    return max((float(t.knots[-1, 0]) for t in trajectories or ()), default=math.inf)
 
 
 def _hint_start(problem: Problem, stats: dict[str, Any]) -> list[np.ndarray] | None:

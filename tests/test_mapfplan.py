@@ -284,6 +284,28 @@ def test_solution_executes_the_plan_in_its_orders(tmp_path, capsys):
     assert run(capsys, "verify", out, sol)[0] == 0
 
 
+@pytest.mark.parametrize(
+    "stem",
+    ["empty-16-16-random-1-n50", "room-32-32-4-random-1-n50"],
+)
+def test_stsf_lns_from_an_executed_plan_never_ends_later(tmp_path, capsys, stem):
+    """The executed plan as a hint is what `stsf-lns` improves: it may end earlier, never later
+    (a compacted hint once lost its orders to a horizon and its run to a discrete plan of
+    its own: room-32-32-4, 53 s executed, 68.5 s and then 56.2 s after `stsf-lns`)."""
+    map_name = stem.rsplit("-random-", 1)[0]
+    scen = vendored_map(stem.rsplit("-n", 1)[0] + ".scen")
+    out, sol, lns = tmp_path / "i.json", tmp_path / "e.json", tmp_path / "l.json"
+    args = ["import", "mapf-plan", vendored_map(map_name), DATA / f"{stem}.txt", "--scen", scen]
+    code, _, err = run(capsys, *args, "-o", out, "--solution", sol, "--slice-factor", 0.25)
+    assert code == 0, err
+    solve = ["solve", out, "--planner", "stsf-lns", "--hint", sol, "-o", lns]
+    code, _, err = run(capsys, *solve, "--option", "slice_factor=0.25")
+    assert code == 0, err
+    executed, improved = Solution.load(sol), Solution.load(lns)
+    assert improved.actuation_time <= executed.actuation_time + 1e-6
+    assert verify(Instance.load(out), improved).valid
+
+
 def test_default_cover_refuses_lockstep_following(tmp_path, capsys):
     out, sol = tmp_path / "e.json", tmp_path / "e.sol.json"
     args = ["import", "mapf-plan", MAP, LACAM, "--scen", SCEN, "-o", out, "--solution", sol]
