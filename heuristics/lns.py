@@ -256,10 +256,11 @@ class LNSPlanner(Planner):
             # the hint was the only start on its paths; robots routed anew may still do better
             # (LaCAM3's random-32-32-10 plan at 100 agents: 54.0 s from the hint, 46.2 s anew)
             anew = self._routed_anew(problem, clock)
-            if anew is not None and anew.status.has_plan and anew.actuation_time is not None:
-                if result.actuation_time is None or anew.actuation_time < result.actuation_time:
-                    anew.stats["hint_R_A"] = result.actuation_time
-                    return anew
+            hinted = math.inf if result.actuation_time is None else result.actuation_time
+            anew_time = math.inf if anew is None else anew.actuation_time
+            if anew is not None and anew.status.has_plan and (anew_time or math.inf) < hinted:
+                anew.stats["hint_R_A"] = result.actuation_time
+                return anew
         return result
 
     def _may_reroute(self, problem: Problem) -> bool:
