@@ -251,20 +251,7 @@ class LNSPlanner(Planner):
         return synchronized
 
     def solve(self, problem: Problem, clock: Clock) -> PlanResult:
-        result = self._solve(problem, clock, routed_anew=False)
-        if result.stats.get("hint_only_start") and self._may_reroute(problem):
-            # the hint was the only start on its paths; robots routed anew may still do better
-            # (LaCAM3's random-32-32-10 plan at 100 agents: 54.0 s from the hint, 46.2 s anew)
-            anew = self._routed_anew(problem, clock)
-            hinted = math.inf if result.actuation_time is None else result.actuation_time
-            anew_time = math.inf if anew is None else anew.actuation_time
-            if anew is not None and anew.status.has_plan and (anew_time or math.inf) < hinted:
-                anew.stats["hint_R_A"] = result.actuation_time
-                return anew
-        return result
-
-    def _may_reroute(self, problem: Problem) -> bool:
-        return self.reroute and problem.instance.grid is not None
+        return self._solve(problem, clock, routed_anew=False)
 
     def _solve(
         self,
@@ -283,7 +270,7 @@ class LNSPlanner(Planner):
             # no ordering schedules these paths at once, but the hint may (a MAPF plan's paths)
             start_schedule = _hint_start(problem, stats)
             if start_schedule is not None:
-                stats["start"], stats["hint_only_start"] = "hint", True
+                stats["start"] = "hint"
         if start_schedule is None:  # the initial ordering needs repairs: stsf-1 does them
             start = STSFSingle().solve(problem, clock)
             if not start.status.has_plan or start.schedule is None:
