@@ -78,6 +78,7 @@ from stsf.planners.stopping import (
     rt_decision,
 )
 from stsf.planners.trajectory import Trajectory
+from stsf.planners.verify import verify
 
 from .compaction import compact
 from .ordering import default_iteration_cap, evolve, initial_order, repair
@@ -251,7 +252,7 @@ class LNSPlanner(Planner):
         return synchronized
 
     def solve(self, problem: Problem, clock: Clock) -> PlanResult:
-        return self._solve(problem, clock, routed_anew=False)
+        return _no_later_than_hint(problem, self._solve(problem, clock, routed_anew=False))
 
     def _solve(
         self,
@@ -315,10 +316,8 @@ class LNSPlanner(Planner):
                     "seconds": clock.elapsed() - trace[-1][0],
                 }
                 # compacted against phase 0's plan as it is: the search on those paths
-                # rarely gains what compaction gains on a discrete plan (30 % against 5 %);
-                # and against a hint's own motion, which the search would start from
-                beat = min(progress.best, _motion_end(problem.hint))
-                if result.actuation_time is not None and result.actuation_time < beat:
+                # rarely gains what compaction gains on a discrete plan (30 % against 5 %)
+                if result.actuation_time is not None and result.actuation_time < progress.best:
                     result.stats["phase_0"] = {"R_A": progress.best, "halt": halt}
                     return self._followed(result, problem, discrete.problem, True)
         guard = None  # against phase 0's plan: stsf-n's, or the first plan where it had none
@@ -458,10 +457,11 @@ class LNSPlanner(Planner):
         """Whether to try a discrete MAPF plan's paths: the paths may change, and the plan is at
         least DISCRETE_TRIGGER x the static bound of its paths (robots wait most of the time:
         dense rooms and small open maps, where stepping aside beats waiting), or
-        DISCRETE_TRIGGER_DENSE x where the robots are dense on the map."""
+        DISCRETE_TRIGGER_DENSE x where the robots are dense on the map; not from a hint (on
+        LaCAM3's room-32-32-4 plan at 200 agents it took 17 s and lost to the hint's 98.0 s)."""
         grid = problem.instance.grid
-        if not self.reroute or grid is None or routed_anew:
-            return False
+        if not self.reroute or grid is None or routed_anew or problem.hint is not None:
+            return False  # a hint is the plan to improve, on its paths
         dense = problem.instance.n >= DENSE_SHARE * np.count_nonzero(grid.free)
         trigger = DISCRETE_TRIGGER_DENSE if dense else DISCRETE_TRIGGER
         return progress.best >= trigger * problem.instance.static_bound()
@@ -838,6 +838,29 @@ def _keeps_apart(instance: Instance, plan: PlanResult) -> bool:
 def _motion_end(trajectories) -> float:
     """When the last robot of a motion (a hint's) arrives; inf without one."""
     return max((float(t.knots[-1, 0]) for t in trajectories or ()), default=math.inf)
+
+
+def _no_later_than_hint(problem: Problem, result: PlanResult) -> PlanResult:
+    """The result, or the hint itself where it arrives earlier and verifies: the search reads
+    the hint's passing orders off its motion and retimes them, and a compacted hint (`stsf
+    import mapf-plan --solution`) can end slightly before any retiming of what was read
+    (LaCAM3's room-32-32-4 plan at 200 agents: 98.0 s executed, 98.4 s retimed)."""
+    hint = problem.hint
+    end = _motion_end(hint)
+    if hint is None or (result.actuation_time or math.inf) <= end + 1e-9:
+        return result
+    report = verify(problem.instance, hint)
+    if not report.valid:
+        return result
+    stats = {**result.stats, "kept_hint": {"R_A_search": result.actuation_time}}
+    return PlanResult(
+        Status.FEASIBLE,
+        Termination.CONVERGED,
+        trajectories=list(hint),
+        lower_bound=result.lower_bound,
+        stats=stats,
+        trace=result.trace,
+    )
 
 
 def _hint_start(problem: Problem, stats: dict[str, Any]) -> list[np.ndarray] | None:
