@@ -63,7 +63,7 @@ def compact(
         rows = _rows_kept(problem, windows, cruise)
         if rows is None:
             break
-        earlier = _least_schedule(problem, ceiling_plan, *rows)
+        earlier = _least_schedule(problem, ceiling_plan, rows)
         after = None if earlier is None else _windows(problem, earlier, cruise)
         if after is None or _first_clear(*_tighter(after)) is None:
             stats["failed"] = True  # not expected: the current plan meets every row
@@ -73,7 +73,7 @@ def compact(
             break
         gain = best_time - actuation_time
         best, best_time, windows = earlier, actuation_time, after
-        later = _latest_schedule(problem, earlier, *rows)
+        later = _latest_schedule(problem, earlier, rows)
         if later is not None:  # the bounds chosen where robots leave as late as they can
             windows = _windows(problem, later, cruise)
             ceiling_plan = later
@@ -135,20 +135,30 @@ def _rows_kept(problem: Problem, windows, cruise: HandoverBounds):
     return source.astype(np.int64), target.astype(np.int64), weight
 
 
+Rows = tuple[np.ndarray, np.ndarray, np.ndarray]  # (source, target, weight) of `_rows_kept`
+
+
+def _chained(timing) -> np.ndarray:
+    """Per flat departure: whether it has a successor k + 1 on its robot's path."""
+    chained = np.ones(int(timing.departure_offset[-1]), dtype=np.bool_)
+    chained[timing.departure_offset[1:] - 1] = False
+    return chained
+
+
+def _per_robot(timing, dep: np.ndarray) -> list[np.ndarray]:
+    offset = timing.departure_offset
+    return [dep[offset[r] : offset[r + 1]].copy() for r in range(timing.n)]
+
+
 def _least_schedule(
-    problem: Problem,
-    upper: list[np.ndarray],
-    source: np.ndarray,
-    target: np.ndarray,
-    weight: np.ndarray,
+    problem: Problem, upper: list[np.ndarray], rows: Rows
 ) -> list[np.ndarray] | None:
     """The least departures meeting the travel chains and the rows, or None if the search
     would pass `upper` (a plan that meets them all, so it cannot unless rounding bites)."""
+    source, target, weight = rows
     timing = problem.timing
-    dep_offset = timing.departure_offset
     travel = np.concatenate(timing.travel)
-    chained = np.ones(len(travel), dtype=np.bool_)  # departure k has a successor k + 1
-    chained[dep_offset[1:] - 1] = False
+    chained = _chained(timing)
     low = np.concatenate([timing.no_wait(r, 0.0) for r in range(timing.n)])
     order, first_edge = _by_source(source, len(travel))
     ceiling = np.concatenate([np.asarray(u, dtype=float) for u in upper]) + 1e-6
@@ -166,28 +176,23 @@ def _least_schedule(
     )
     if not ok:
         return None
-    return [dep[dep_offset[r] : dep_offset[r + 1]].copy() for r in range(timing.n)]
+    return _per_robot(timing, dep)
 
 
 def _latest_schedule(
-    problem: Problem,
-    least: list[np.ndarray],
-    source: np.ndarray,
-    target: np.ndarray,
-    weight: np.ndarray,
+    problem: Problem, least: list[np.ndarray], rows: Rows
 ) -> list[np.ndarray] | None:
     """The greatest departures meeting the travel chains and the rows with every robot's last
     departure (so its arrival) where `least` has it: each robot leaves as late as it can and
     then moves on without waiting until a row holds it. None if rounding bites."""
+    source, target, weight = rows
     timing = problem.timing
     dep_offset = timing.departure_offset
     travel = np.concatenate(timing.travel)
     n = len(travel)
     flat = np.concatenate([np.asarray(u, dtype=float) for u in least])
     # negated: x = -dep; dep(t) >= dep(s) + w becomes x(s) >= x(t) + w
-    chained = np.ones(n, dtype=np.bool_)
-    chained[dep_offset[1:] - 1] = False
-    ks = np.flatnonzero(chained)
+    ks = np.flatnonzero(_chained(timing))
     src = np.concatenate([target, ks + 1]).astype(np.int64)
     dst = np.concatenate([source, ks]).astype(np.int64)
     wgt = np.concatenate([weight, travel[ks]]).astype(np.float64)
@@ -210,8 +215,7 @@ def _latest_schedule(
     )
     if not ok:
         return None
-    dep = -x
-    return [dep[dep_offset[r] : dep_offset[r + 1]].copy() for r in range(timing.n)]
+    return _per_robot(timing, -x)
 
 
 def _by_source(source: np.ndarray, n: int) -> tuple[np.ndarray, np.ndarray]:
