@@ -307,13 +307,14 @@ class LNSPlanner(Planner):
         if halt is None and self._discrete_pays(problem, progress, routed_anew):
             # Phase 0b: dense on a map, far above the bound: a discrete MAPF plan's paths
             budget = min(DISCRETE_SHARE * progress.gap, DISCRETE_SECONDS)
+            began = clock.elapsed()
             discrete = mapf_routes(problem, self.slice_factor, budget, refine_seconds=budget)
             if discrete is not None:
                 result = self._executed(discrete, clock, trace)
                 stats["discrete"] = {
                     "R_A": result.actuation_time,
                     "refine_seconds": budget,
-                    "seconds": clock.elapsed() - trace[-1][0],
+                    "seconds": clock.elapsed() - began,
                 }
                 # compacted against phase 0's plan as it is: the search on those paths
                 # rarely gains what compaction gains on a discrete plan (30 % against 5 %)
