@@ -446,7 +446,7 @@ class LNSPlanner(Planner):
     def _executed(self, discrete: Rerouted, clock: Clock, trace) -> PlanResult:
         """A discrete plan's execution (its passing orders, each robot as early as they allow),
         compacted: the result on the plan's paths. No search on them: on room-32-32-4 (100 and
-        200 agents), empty-16-16 (100) and random-32-32-10 (200) it never changed the compacted
+        200 agents, six instances) and empty-16-16 (100, two) it never changed the compacted
         R_A, for 0.1-3 s of R_C."""
         stats: dict[str, Any] = {"stop": self.stop, "start": DISCRETE_START}
         stats["routed_anew"] = "discrete MAPF plan"
