@@ -72,13 +72,11 @@ def compact(
         if not actuation_time < best_time - TOLERANCE:
             break
         gain = best_time - actuation_time
-        best, best_time, windows = earlier, actuation_time, after
+        best, best_time = earlier, actuation_time
+        # the next bounds are chosen where robots leave as late as they can
         later = _latest_schedule(problem, earlier, rows)
-        if later is not None:  # the bounds chosen where robots leave as late as they can
-            windows = _windows(problem, later, cruise)
-            ceiling_plan = later
-        else:
-            ceiling_plan = earlier
+        ceiling_plan = earlier if later is None else later
+        windows = after if later is None else _windows(problem, later, cruise)
         stats["rounds"] += 1
         if gain < time.perf_counter() - began:  # R_T: another round would not pay either
             break
@@ -145,6 +143,17 @@ def _chained(timing) -> np.ndarray:
     return chained
 
 
+def _flat(schedule: list[np.ndarray]) -> np.ndarray:
+    return np.concatenate([np.asarray(u, dtype=float) for u in schedule])
+
+
+def _rank(times: np.ndarray) -> np.ndarray:
+    """Each variable's place in the order of `times` (the label correcting's queue order)."""
+    rank = np.empty(len(times), dtype=np.int64)
+    rank[np.argsort(times, kind="stable")] = np.arange(len(times))
+    return rank
+
+
 def _per_robot(timing, dep: np.ndarray) -> list[np.ndarray]:
     offset = timing.departure_offset
     return [dep[offset[r] : offset[r + 1]].copy() for r in range(timing.n)]
@@ -161,11 +170,9 @@ def _least_schedule(
     chained = _chained(timing)
     low = np.concatenate([timing.no_wait(r, 0.0) for r in range(timing.n)])
     order, first_edge = _by_source(source, len(travel))
-    ceiling = np.concatenate([np.asarray(u, dtype=float) for u in upper]) + 1e-6
-    rank = np.empty(len(ceiling), dtype=np.int64)
-    rank[np.argsort(ceiling, kind="stable")] = np.arange(len(ceiling))
+    ceiling = _flat(upper) + 1e-6
     ok, dep = _label_correcting(
-        rank,
+        _rank(ceiling),
         travel,
         chained,
         first_edge,
@@ -190,7 +197,7 @@ def _latest_schedule(
     dep_offset = timing.departure_offset
     travel = np.concatenate(timing.travel)
     n = len(travel)
-    flat = np.concatenate([np.asarray(u, dtype=float) for u in least])
+    flat = _flat(least)
     # negated: x = -dep; dep(t) >= dep(s) + w becomes x(s) >= x(t) + w
     ks = np.flatnonzero(_chained(timing))
     src = np.concatenate([target, ks + 1]).astype(np.int64)
@@ -201,10 +208,8 @@ def _latest_schedule(
     low[last] = -flat[last]
     order, first_edge = _by_source(src, n)
     ceiling = -flat + 1e-6
-    rank = np.empty(n, dtype=np.int64)
-    rank[np.argsort(-flat, kind="stable")] = np.arange(n)  # latest first
     ok, x = _label_correcting(
-        rank,
+        _rank(-flat),  # latest first
         travel,
         np.zeros(n, dtype=np.bool_),
         first_edge,

@@ -838,7 +838,7 @@ def _keeps_apart(instance: Instance, plan: PlanResult) -> bool:
 
 def _motion_end(trajectories) -> float:
     """When the last robot of a motion (a hint's) arrives; inf without one."""
-    return max((float(t.knots[-1, 0]) for t in trajectories or ()), default=math.inf)
+    return max((t.arrival for t in trajectories or ()), default=math.inf)
 
 
 def _no_later_than_hint(problem: Problem, result: PlanResult) -> PlanResult:
