@@ -28,6 +28,7 @@ from typing import Any
 import numpy as np
 from numba import njit
 
+from stsf.milp.model import longest_paths
 from stsf.planners.problem import Problem
 from stsf.planners.timing import (
     HandoverBounds,
@@ -36,6 +37,7 @@ from stsf.planners.timing import (
     cruise_bounds,
     padded_bounds,
     tighter,
+    violated_boxes,
 )
 
 ROUNDS = 8  # rounds of choosing the bounds at most; fewer once a round gains less R_A than it
@@ -105,18 +107,29 @@ def _first_clear(entry: np.ndarray, exit_: np.ndarray) -> np.ndarray | None:
     return np.where(first_ok[:, 0], 0, 1)
 
 
-def _rows_kept(problem: Problem, windows, cruise: HandoverBounds):
+Rows = tuple[np.ndarray, np.ndarray, np.ndarray]  # (source, target, weight) of `_rows_kept`
+
+
+def _rows_kept(problem: Problem, windows, cruise: HandoverBounds) -> Rows | None:
     """(source, target, weight) over flat departure indices: per box, the row of the order the
     plan of `windows` keeps, with each side's tighter bound in it; None if a box keeps none."""
-    conflicts, timing = problem.conflicts, problem.timing
+    conflicts = problem.conflicts
     entry_p, exit_p, entry_c, exit_c = windows
     cruise_in, cruise_out = entry_c > entry_p, exit_c < exit_p
     first = _first_clear(*_tighter(windows))
     if first is None:
         return None
     boxes = np.arange(conflicts.n_boxes)
+    return _rows_of(problem, first, cruise_out[boxes, first], cruise_in[boxes, 1 - first], cruise)
+
+
+def _rows_of(problem: Problem, first: np.ndarray, out, into, cruise: HandoverBounds) -> Rows:
+    """The rows of the order `first` (per box, the side that clears it first): its exit under
+    the cruise bound where `out`, its follower's entry under the cruise bound where `into`, the
+    padded bounds elsewhere."""
+    conflicts, timing = problem.conflicts, problem.timing
+    boxes = np.arange(conflicts.n_boxes)
     second = 1 - first
-    out, into = cruise_out[boxes, first], cruise_in[boxes, second]
     padded = padded_bounds(conflicts, timing)
     exit_k = np.where(out, cruise.exit_k[boxes, first], padded.exit_k[boxes, first])
     exit_shift = np.where(out, cruise.exit_shift[boxes, first], padded.exit_shift[boxes, first])
@@ -133,7 +146,31 @@ def _rows_kept(problem: Problem, windows, cruise: HandoverBounds):
     return source.astype(np.int64), target.astype(np.int64), weight
 
 
-Rows = tuple[np.ndarray, np.ndarray, np.ndarray]  # (source, target, weight) of `_rows_kept`
+def earliest_of_orders(problem: Problem, first: np.ndarray) -> list[np.ndarray] | None:
+    """The earliest schedule in which side first[b]'s robot clears every box b before the
+    other one enters, under the padded bounds (the rows of the disjunctive model), checked box
+    by box; None if those orders close a cycle or the schedule breaks a box. `earliest_schedule`
+    without building the model: executing a discrete plan on room-32-32-4 at 200 agents, the
+    model and its schedule took 2.6 s."""
+    conflicts, timing = problem.conflicts, problem.timing
+    if conflicts.n_boxes == 0:
+        return [timing.no_wait(r, 0.0) for r in range(timing.n)]
+    padded = padded_bounds(conflicts, timing)
+    source, target, weight = _rows_of(problem, np.asarray(first), False, False, padded)
+    ks = np.flatnonzero(_chained(timing))
+    travel = np.concatenate(timing.travel)
+    dep = longest_paths(
+        len(travel),
+        np.concatenate([source, ks]),
+        np.concatenate([target, ks + 1]),
+        np.concatenate([weight, travel[ks]]),
+    )
+    if dep is None:
+        return None
+    schedule = _per_robot(timing, dep)
+    if len(violated_boxes(conflicts, timing, schedule, TOLERANCE)):
+        return None
+    return schedule
 
 
 def _chained(timing) -> np.ndarray:

@@ -31,9 +31,10 @@ from stsf.paths.planning import plan_paths
 from stsf.paths.spacetime import SpaceTimeGrid, TimedPath
 from stsf.planners.instance import Instance
 from stsf.planners.problem import Problem
-from stsf.planners.timing import TimingModel
+from stsf.planners.timing import TimingModel, clears_first
 from stsf.planners.workspace import GridSpace
 
+from .compaction import earliest_of_orders
 from .pts import PTS
 
 
@@ -244,14 +245,27 @@ def mapf_routes(
     ]
     factor = MAPF_SLICE_FACTOR if slice_factor is None else min(slice_factor, MAPF_SLICE_FACTOR)
     built = Problem.build(moved, slice_factor=factor)
-    try:
-        model = DisjunctiveModel.build(built, horizon=None, tie_boxes=True)
-    except ProvenInfeasible:
-        return None
     step = grid.cell / min(r.vmax for r in moved.robots)  # a timestep: only the orders matter
     times = np.arange(plan.makespan + 1) * step
-    orders = orders_from_windows(model, *passage_times(built.conflicts, [times] * moved.n, arcs))
-    schedule = earliest_schedule(model, orders.direction)
+    windows = passage_times(built.conflicts, [times] * moved.n, arcs)
+    schedule = _plan_orders_kept(built, windows)
     if schedule is None:
         return None
     return Rerouted(built, schedule, list(range(moved.n)))
+
+
+def _plan_orders_kept(problem: Problem, windows) -> list[np.ndarray] | None:
+    """The earliest schedule that keeps the passing order of the motion with occupancy
+    `windows` at every box: straight from the orders where the motion clears every box one
+    robot after the other, else through the disjunctive model (its tie groups decide boxes
+    that both robots were inside at once). None if the orders cannot be kept."""
+    first_ok = clears_first(*windows)
+    if first_ok.any(axis=1).all():
+        schedule = earliest_of_orders(problem, np.where(first_ok[:, 0], 0, 1))
+        if schedule is not None:
+            return schedule
+    try:
+        model = DisjunctiveModel.build(problem, horizon=None, tie_boxes=True)
+    except ProvenInfeasible:
+        return None
+    return earliest_schedule(model, orders_from_windows(model, *windows).direction)

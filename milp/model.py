@@ -548,6 +548,30 @@ def _longest_paths_of_rows(first_edge, dst, box, col, lag, keep, w):
     return done
 
 
+def longest_paths(
+    n: int, source: np.ndarray, target: np.ndarray, weight: np.ndarray
+) -> np.ndarray | None:
+    """Longest paths from 0 to each of `n` variables over the edges source -> target (x[target]
+    >= x[source] + weight), or None if the edges close a cycle: the least solution of those
+    difference constraints when it exists. The compiled loop of `earliest_waits`, on edges of
+    the caller's own rather than a model's rows."""
+    source = np.asarray(source, dtype=np.int64)
+    order = np.argsort(source, kind="stable")
+    first_edge = np.searchsorted(source[order], np.arange(n + 1)).astype(np.int64)
+    edges = len(source)
+    x = np.zeros(n, dtype=np.float64)
+    done = _longest_paths_of_rows(
+        first_edge,
+        np.ascontiguousarray(np.asarray(target, dtype=np.int64)[order]),
+        np.arange(edges, dtype=np.int64),
+        np.zeros(edges, dtype=np.int64),
+        np.ascontiguousarray(np.asarray(weight, dtype=np.float64)[order].reshape(-1, 1)),
+        np.ones((edges, 1), dtype=np.bool_),
+        x,
+    )
+    return x if done == n else None
+
+
 def earliest_schedule(
     model: DisjunctiveModel, direction: np.ndarray, tol: float = 1e-9
 ) -> list[np.ndarray] | None:

@@ -12,13 +12,15 @@ from hypothesis import strategies as st
 from stsf.benchmarks.instances.generate import generate
 from stsf.benchmarks.instances.mapimport import import_movingai
 from stsf.benchmarks.instances.movingai import vendored_map
-from stsf.heuristics.compaction import compact
+from stsf.heuristics.compaction import compact, earliest_of_orders
 from stsf.heuristics.ordering import initial_order
 from stsf.heuristics.pts import PTS
+from stsf.milp.model import DisjunctiveModel, earliest_schedule, longest_paths
+from stsf.milp.orders import orders_from_windows
 from stsf.planners.instance import Instance
 from stsf.planners.problem import Problem
 from stsf.planners.registry import make_planner
-from stsf.planners.timing import cruise_bounds, violated_boxes
+from stsf.planners.timing import box_windows, clears_first, cruise_bounds, violated_boxes
 from stsf.planners.verify import verify
 
 
@@ -61,6 +63,39 @@ def test_compacted_plans_keep_every_box_arrive_no_later_and_verify(family, n, se
         assert timing.arrival(r, earlier) <= timing.arrival(r, dep) + 1e-6
     report = verify(inst, problem.realize(compacted))
     assert report.valid, report.errors
+
+
+@settings(max_examples=25, deadline=None)
+@given(
+    st.sampled_from(["crossing", "paper", "corridor"]),
+    st.integers(2, 20),
+    st.integers(0, 10_000),
+)
+def test_earliest_of_orders_is_the_models_earliest_schedule(family, n, seed):
+    """Without the disjunctive model, the same least schedule of a plan's orders."""
+    problem = Problem.build(generate(family, n, seed))
+    schedule = pts_plan(problem)
+    if schedule is None:
+        return
+    conflicts, timing = problem.conflicts, problem.timing
+    windows = box_windows(conflicts, timing, schedule)
+    first_ok = clears_first(*windows)
+    assert first_ok.any(axis=1).all()
+    ours = earliest_of_orders(problem, np.where(first_ok[:, 0], 0, 1))
+    model = DisjunctiveModel.build(problem, horizon=None, tie_boxes=True)
+    theirs = earliest_schedule(model, orders_from_windows(model, *windows).direction)
+    assert ours is not None and theirs is not None
+    assert not len(violated_boxes(conflicts, timing, ours, 1e-9))
+    for r, (a, b) in enumerate(zip(ours, theirs, strict=True)):
+        assert timing.arrival(r, a) == pytest.approx(timing.arrival(r, b), abs=1e-6)
+        assert timing.arrival(r, a) <= timing.arrival(r, schedule[r]) + 1e-6
+
+
+def test_longest_paths_are_the_least_solution_and_refuse_a_cycle():
+    # x1 >= x0 + 2, x2 >= x0 + 1, x2 >= x1 - 5, x3 >= x2 + 0.5
+    x = longest_paths(4, np.array([0, 0, 1, 2]), np.array([1, 2, 2, 3]), [2.0, 1.0, -5.0, 0.5])
+    assert x.tolist() == [0.0, 2.0, 1.0, 1.5]
+    assert longest_paths(3, np.array([0, 1, 2]), np.array([1, 2, 1]), [1.0, 1.0, -3.0]) is None
 
 
 def test_compaction_moves_a_dense_map_plan_earlier_and_it_verifies():
