@@ -316,11 +316,14 @@ class LNSPlanner(Planner):
                     "refine_seconds": budget,
                     "seconds": clock.elapsed() - began,
                 }
-                # compacted against phase 0's plan as it is: the search on those paths
-                # rarely gains what compaction gains on a discrete plan (30 % against 5 %)
+                # compacted against phase 0's plan compacted (the search on its paths rarely
+                # gains more than compaction does; 30 % on a discrete plan against 5 %)
                 if result.actuation_time is not None and result.actuation_time < progress.best:
-                    result.stats["phase_0"] = {"R_A": progress.best, "halt": halt}
-                    return self._followed(result, problem, discrete.problem, True)
+                    ours = self._compacted_actuation_time(problem, start_schedule)
+                    stats["discrete"]["phase_0_compacted"] = ours
+                    if result.actuation_time < ours:
+                        result.stats["phase_0"] = {"R_A": progress.best, "halt": halt}
+                        return self._followed(result, problem, discrete.problem, True)
         guard = None  # against phase 0's plan: stsf-n's, or the first plan where it had none
         if self.stop == "rt" and self.loss_cap is not None:
             guard = LossGuard(self.loss_cap, clock.elapsed(), progress.best)
@@ -734,6 +737,12 @@ class LNSPlanner(Planner):
             schedule=schedule,
         )
         return self._compacted(problem, result, clock)
+
+    def _compacted_actuation_time(self, problem: Problem, schedule: list[np.ndarray]) -> float:
+        """R_A of `schedule` as `_compacted` would return it."""
+        if not self._compacts(problem):
+            return problem.actuation_time(schedule)
+        return compact(problem, schedule)[1]["R_A"]
 
     def _compacts(self, problem: Problem) -> bool:
         return problem.instance.grid is not None if self.compact is None else self.compact
