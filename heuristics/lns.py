@@ -298,32 +298,26 @@ class LNSPlanner(Planner):
 
         note(problem.actuation_time(start_schedule))
         ops = {name: OperatorStats() for name in OPERATORS}
+        # Phase 0b first: dense on a map, far above the bound: a discrete MAPF plan's paths
+        discrete = None
+        if self._discrete_pays(problem, progress, routed_anew):
+            discrete = self._discrete_plan(problem, progress, clock, trace, stats)
+        incumbent = math.inf if discrete is None else discrete.actuation_time
         # Phase 0: stsf-n's own run, the ordering evolution to its Lemma-1 stop, on PTS's plans
         # as they are (no model yet): what follows starts where stsf-n would have stopped.
+        # Beside a discrete plan it stops once Lemma 1 predicts no drop below that plan.
         start_schedule, halt = self._stsf_n_phase(
-            evolution, start_schedule, ops["evolve"], clock, note
+            evolution, start_schedule, ops["evolve"], clock, note, incumbent
         )
         stats["phase_0_halt"] = halt
-        if halt is None and self._discrete_pays(problem, progress, routed_anew):
-            # Phase 0b: dense on a map, far above the bound: a discrete MAPF plan's paths
-            budget = min(DISCRETE_SHARE * progress.gap, DISCRETE_SECONDS)
-            began = clock.elapsed()
-            discrete = mapf_routes(problem, self.slice_factor, budget, refine_seconds=budget)
-            if discrete is not None:
-                result = self._executed(discrete, clock, trace)
-                stats["discrete"] = {
-                    "R_A": result.actuation_time,
-                    "refine_seconds": budget,
-                    "seconds": clock.elapsed() - began,
-                }
-                # compacted against phase 0's plan compacted (the search on its paths rarely
-                # gains more than compaction does; 30 % on a discrete plan against 5 %)
-                if result.actuation_time is not None and result.actuation_time < progress.best:
-                    ours = self._compacted_actuation_time(problem, start_schedule)
-                    stats["discrete"]["phase_0_compacted"] = ours
-                    if result.actuation_time < ours:
-                        result.stats["phase_0"] = {"R_A": progress.best, "halt": halt}
-                        return self._followed(result, problem, discrete.problem, True)
+        if discrete is not None and incumbent < progress.best:
+            # compacted against phase 0's plan compacted (the search on its paths rarely
+            # gains more than compaction does; 30 % on a discrete plan against 5 %)
+            ours = self._compacted_actuation_time(problem, start_schedule)
+            stats["discrete"]["phase_0_compacted"] = ours
+            if incumbent < ours:
+                discrete.stats["phase_0"] = {"R_A": progress.best, "halt": halt}
+                return discrete
         guard = None  # against phase 0's plan: stsf-n's, or the first plan where it had none
         if self.stop == "rt" and self.loss_cap is not None:
             guard = LossGuard(self.loss_cap, clock.elapsed(), progress.best)
@@ -446,6 +440,26 @@ class LNSPlanner(Planner):
             return None
         return self._followed(self._executed(discrete, clock, []), problem, discrete.problem, True)
 
+    def _discrete_plan(
+        self, problem: Problem, progress: Progress, clock: Clock, trace, stats
+    ) -> PlanResult | None:
+        """Phase 0b: a discrete MAPF plan refined for DISCRETE_SHARE of the gap (at most
+        DISCRETE_SECONDS), executed and compacted; None if none was found."""
+        budget = min(DISCRETE_SHARE * progress.gap, DISCRETE_SECONDS)
+        began = clock.elapsed()
+        discrete = mapf_routes(problem, self.slice_factor, budget, refine_seconds=budget)
+        if discrete is None:
+            return None
+        result = self._executed(discrete, clock, trace)
+        stats["discrete"] = {
+            "R_A": result.actuation_time,
+            "refine_seconds": budget,
+            "seconds": clock.elapsed() - began,
+        }
+        if result.actuation_time is None:
+            return None
+        return self._followed(result, problem, discrete.problem, True)
+
     def _executed(self, discrete: Rerouted, clock: Clock, trace) -> PlanResult:
         """A discrete plan's execution (its passing orders, each robot as early as they allow),
         compacted: the result on the plan's paths. No search on them: on room-32-32-4 (100 and
@@ -471,13 +485,20 @@ class LNSPlanner(Planner):
         return progress.best >= trigger * problem.instance.static_bound()
 
     def _stsf_n_phase(
-        self, evolution: _Evolution, schedule: list[np.ndarray], op: OperatorStats, clock, note
+        self,
+        evolution: _Evolution,
+        schedule: list[np.ndarray],
+        op: OperatorStats,
+        clock,
+        note,
+        incumbent: float = math.inf,
     ) -> tuple[list[np.ndarray], Halt | None]:
         """stsf-n's run: one PTS run per new ordering while the evolution lives and Lemma 1
-        predicts a gain. Returns the best PTS schedule and why it ended, when that ends the
-        whole search (the clock, the move limit); None when the search goes on."""
+        predicts a gain (below `incumbent`, a plan known from elsewhere). Returns the best PTS
+        schedule and why it ended, when that ends the whole search (the clock, the move
+        limit); None when the search goes on."""
         best = evolution.best[-1] if evolution.best else math.inf
-        while evolution.stsf_n_running():
+        while evolution.stsf_n_running() and evolution.predicts_gain_below(incumbent):
             if clock.expired():
                 return schedule, Halt.TIME_LIMIT
             if self.max_moves is not None and op.moves >= self.max_moves:
@@ -987,6 +1008,12 @@ class _Evolution:
         again (a long plateau after early drops keeps the fitted line below the best), which
         ran stsf-lns to its time limit on a 300-agent map where stsf-n stopped after 1.5 s."""
         return self.alive and bool(self.best) and not self.stsf_n_stopped
+
+    def predicts_gain_below(self, incumbent: float) -> bool:
+        """Lemma 1 against a plan of R_A `incumbent` from elsewhere (always, without one)."""
+        if math.isinf(incumbent) or not self.best:
+            return True
+        return lemma1_predicts_gain(self.best, self.seconds / len(self.best), incumbent)
 
     def _record(self, actuation_time: float) -> None:
         self.best.append(min(actuation_time, self.best[-1]) if self.best else actuation_time)

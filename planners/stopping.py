@@ -176,12 +176,17 @@ class LossGuard:
         return piece < self.allowance(now, best)
 
 
-def lemma1_predicts_gain(best_actuation_times: Sequence[float], iteration_seconds: float) -> bool:
+def lemma1_predicts_gain(
+    best_actuation_times: Sequence[float],
+    iteration_seconds: float,
+    incumbent: float = math.inf,
+) -> bool:
     """Lemma 1: try iteration k+1 only if the predicted drop of R_A exceeds its computation.
 
     log R_A^(j) = a + b j is fitted by least squares over j = 1..k (R_A^(j) is the best R_A of
     the first j iterations); R_A^(k+1) is predicted from the fit and R_C^(k+1) - R_C^(k) is the
     mean iteration time. With a single iteration there is nothing to fit: keep going.
+    `incumbent`: R_A of a better plan known from elsewhere; only a drop below it counts.
     """
     k = len(best_actuation_times)
     if k < 2:
@@ -189,4 +194,4 @@ def lemma1_predicts_gain(best_actuation_times: Sequence[float], iteration_second
     j = np.arange(1, k + 1, dtype=float)
     b, a = np.polyfit(j, np.log(np.asarray(best_actuation_times, dtype=float)), 1)
     predicted = math.exp(a + b * (k + 1))
-    return best_actuation_times[-1] - predicted > iteration_seconds
+    return min(best_actuation_times[-1], incumbent) - predicted > iteration_seconds

@@ -150,3 +150,10 @@ def test_the_loss_guard_lends_what_the_search_gained():
     assert not guard.allows(2.0, 98.0, 1.5)
     assert guard.allows(2.0, 97.0, 1.5)  # a 1 s gain pays for 1 s more
     assert guard.allowance(3.0, 98.0) == pytest.approx(0.0)
+
+
+def test_lemma1_counts_only_drops_below_a_better_plan_known_from_elsewhere():
+    # the fit predicts 225 next: a drop from 300, but none below a plan of 200 known already
+    assert lemma1_predicts_gain([400.0, 300.0], 0.001, incumbent=250.0)
+    assert not lemma1_predicts_gain([400.0, 300.0], 0.001, incumbent=200.0)
+    assert lemma1_predicts_gain([400.0], 1e9, incumbent=1.0)  # nothing to fit yet
