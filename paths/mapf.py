@@ -35,7 +35,6 @@ from dataclasses import dataclass, field
 
 import numpy as np
 from numba import njit, types
-from numba.typed import Dict
 from scipy.sparse import csr_matrix
 from scipy.sparse.csgraph import shortest_path
 
@@ -301,69 +300,100 @@ def lacam(
 
 class _Reservations:
     """Who is where when, for every agent of a plan but the ones being replanned: the agent at
-    each (timestep, cell) (key t * cells + c), and each goal held for ever from its agent's
-    arrival. Kept in numba's typed dict so that the compiled search reads it directly."""
+    each (timestep, cell) (-1: nobody; timesteps beyond the table are free), each goal held for
+    ever from its agent's arrival, and the space-time searches' scratch arrays. Dense arrays,
+    which the compiled search reads directly (a typed dict of the same entries made each search
+    three times slower)."""
 
     def __init__(self, paths: list[list[int]], cells: int) -> None:
         self.cells = cells
-        self.at = Dict.empty(types.int64, types.int64)
+        self.at = np.full((max(map(len, paths), default=1), cells), -1, dtype=np.int64)
         self.parked = np.full(cells, NEVER, dtype=np.int64)  # cell -> its agent's arrival
+        self.parent = np.empty(0, dtype=np.int64)  # per (t, cell) of a search: its parent
+        self.seen = np.empty(0, dtype=np.int64)  # per (t, cell): the search that reached it
+        self.searches = 0
         for k, path in enumerate(paths):
             self.add(k, path)
 
     def add(self, k: int, path: list[int]) -> None:
-        _reserve(self.at, np.asarray(path, dtype=np.int64), k, self.cells)
+        if len(path) > len(self.at):  # room for the longer path, and some more
+            grown = np.full((2 * len(path), self.cells), -1, dtype=np.int64)
+            grown[: len(self.at)] = self.at
+            self.at = grown
+        _reserve(self.at, np.asarray(path, dtype=np.int64), k)
         self.parked[path[-1]] = len(path) - 1
 
     def remove(self, path: list[int]) -> None:
-        _reserve(self.at, np.asarray(path, dtype=np.int64), -1, self.cells)
+        _reserve(self.at, np.asarray(path, dtype=np.int64), -1)
         self.parked[path[-1]] = NEVER
+
+    def scratch(self, horizon: int) -> int:
+        """A new search's id, the scratch arrays sized for `horizon` timesteps."""
+        size = (horizon + 2) * self.cells
+        if len(self.seen) < size:
+            self.parent = np.empty(size, dtype=np.int64)
+            self.seen = np.full(size, -1, dtype=np.int64)
+        self.searches += 1
+        return self.searches
 
 
 # The kernels compile (or load from numba's disk cache) when this module is imported, not inside
-# a planner's R_C: the typed dict makes a first compilation take seconds.
-_TABLE = types.DictType(types.int64, types.int64)
+# a planner's R_C.
+_TABLE = types.int64[:, ::1]
 _CELLS = types.int64[::1]
 
 
-@njit(types.void(_TABLE, _CELLS, types.int64, types.int64), cache=True)
-def _reserve(at, path, k, cells):
+@njit(types.void(_TABLE, _CELLS, types.int64), cache=True)
+def _reserve(at, path, k):
     """Agent k at path[t] at every timestep t; k = -1 releases those entries."""
     for t in range(len(path)):
-        key = t * cells + path[t]
-        if k >= 0:
-            at[key] = k
-        else:
-            del at[key]
+        at[t, path[t]] = k
 
 
-@njit(types.int64(_TABLE, _CELLS, types.int64), cache=True)
-def _handovers(at, path, cells):
+@njit(types.int64(_TABLE, _CELLS), cache=True)
+def _handovers(at, path):
     """Handovers of `path` with the agents of `at`: another agent in its cell one step before
     it, or one step after."""
+    steps = at.shape[0]
     count = 0
     for t in range(len(path)):
         c = path[t]
-        count += (t > 0 and (t - 1) * cells + c in at) + ((t + 1) * cells + c in at)
+        count += (0 < t <= steps and at[t - 1, c] >= 0) + (t + 1 < steps and at[t + 1, c] >= 0)
     return count
 
 
 @njit(
     _CELLS(
-        types.int64, types.int64, _CELLS, _CELLS, _CELLS, _TABLE, _CELLS, types.int64, types.int64
+        types.int64,
+        types.int64,
+        _CELLS,
+        _CELLS,
+        _CELLS,
+        _TABLE,
+        _CELLS,
+        types.int64,
+        types.int64,
+        _CELLS,
+        _CELLS,
+        types.int64,
     ),
     cache=True,
 )
-def _space_time_search(start, goal, indptr, indices, h, at, parked, horizon, budget):
-    """Kernel of `_space_time_path`: the cells of the path, or an empty array."""
+def _space_time_search(
+    start, goal, indptr, indices, h, at, parked, horizon, budget, parent, seen, search
+):
+    """Kernel of `_space_time_path`: the cells of the path, or an empty array. `parent` and
+    `seen` are scratch arrays per (t, cell) key; an entry counts only if `seen` holds `search`."""
     cells = len(h)
+    steps = at.shape[0]
     free_after = -1  # the last timestep someone else is at the goal
-    for t in range(horizon + 1, -1, -1):
-        if t * cells + goal in at:
+    for t in range(min(horizon + 1, steps - 1), -1, -1):
+        if at[t, goal] >= 0:
             free_after = t
             break
     heap = [(max(h[start], free_after + 1), 0, start)]  # ties: the later state first
-    parent = {start: -1}  # (t * cells + c) -> its parent's key
+    seen[start] = search
+    parent[start] = -1
     while len(heap) and budget > 0:
         budget -= 1
         _, negative_t, c = heapq.heappop(heap)
@@ -380,12 +410,15 @@ def _space_time_search(start, goal, indptr, indices, h, at, parked, horizon, bud
         for j in range(indptr[c], indptr[c + 1] + 1):
             d = indices[j] if j < indptr[c + 1] else c  # the neighbours, then a wait
             key = (t + 1) * cells + d
-            if key in parent or key in at or t + 1 >= parked[d]:
+            if seen[key] == search or t + 1 >= parked[d]:
                 continue
-            if d != c:  # a swap with the agent coming the other way
-                other = at.get(t * cells + d, -1)
-                if other >= 0 and at.get(key - d + c, -1) == other:
+            if t + 1 < steps and at[t + 1, d] >= 0:
+                continue
+            if d != c and t + 1 < steps:  # a swap with the agent coming the other way
+                other = at[t, d]
+                if other >= 0 and at[t + 1, c] == other:
                     continue
+            seen[key] = search
             parent[key] = t * cells + c
             heapq.heappush(heap, (max(t + 1 + h[d], free_after + 1), -(t + 1), d))
     return np.empty(0, dtype=np.int64)
@@ -405,6 +438,7 @@ def _space_time_path(
     search that fails would otherwise sweep the whole space-time up to the horizon).
     `adjacency` is the CSR form (indptr, indices) of `neighbours`."""
     indptr, indices = adjacency
+    search = taken.scratch(horizon)
     path = _space_time_search(
         start,
         goal,
@@ -415,6 +449,9 @@ def _space_time_path(
         taken.parked,
         horizon,
         EXPANSIONS_PER_CELL * len(h),
+        taken.parent,
+        taken.seen,
+        search,
     )
     return path.tolist() if len(path) else None
 
@@ -496,8 +533,7 @@ def _cost(paths: dict[int, list[int]], others: _Reservations, handover_steps: fl
     total = float(sum(map(len, paths.values())))
     if handover_steps:
         with_others = sum(
-            _handovers(others.at, np.asarray(p, dtype=np.int64), others.cells)
-            for p in paths.values()
+            _handovers(others.at, np.asarray(p, dtype=np.int64)) for p in paths.values()
         )
         total += handover_steps * (with_others + _handovers_among(list(paths.values())))
     return total
