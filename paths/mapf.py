@@ -20,8 +20,9 @@ lets robots step aside and come back, which fixed paths cannot.
 Flat cell indices (y * width + x); distances by breadth-first search from each goal (scipy).
 LaCAM is pure Python, fast enough for the small dense maps where it is needed (200 agents in a
 32 x 32 room: well under a second when PIBT's first try succeeds). The refinement's space-time
-A* is compiled with numba (0.4 ms a search there, 22 x the Python loop it replaced, so the
-same seconds of refinement cut the sum of costs about three times as far).
+A* is compiled with numba over dense arrays (the reservation table and per-search scratch;
+1879 searches of 350 groups there in 0.8 s, half what numba's typed dicts took, and 22 x
+faster than the Python loop before them), so the same 3 s refine about twice as far.
 """
 
 from __future__ import annotations
