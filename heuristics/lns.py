@@ -18,7 +18,9 @@ Before any move, it runs `stsf-n` itself (phase 0: the ordering evolution on PTS
 Lemma-1 stop, no model built). Under `rt`, what follows is loss-capped (`loss_cap`,
 planners/stopping.LossGuard): a piece starts only while the computation since then stays within
 that share of phase 0's R_T plus what R_A has fallen since, so the search never ends more than
-that share above `stsf-n`'s R_T by what it found nothing with.
+that share above `stsf-n`'s R_T by what it found nothing with. On a crowded map whose paths may
+change, a discrete MAPF plan comes first (phase 0b), and phase 0 then runs only while Lemma 1
+predicts a drop below it.
 
 Every candidate plan is *retimed*: its order per box is kept and every robot is moved to the
 earliest schedule of those orders (longest paths in the model), which is feasible and never
@@ -92,8 +94,8 @@ REROUTE_TRIES = 3  # batches of robots a re-routing phase tries in a row without
 # stop=rt: after stsf-n's own run (phase 0) the later phases lose at most this share of its R_T
 # (half the 0.5 % that issue 14 allows: the other half is timing noise between two runs)
 DEFAULT_LOSS_CAP = 0.0025
-# Discrete MAPF plans on maps (phase 0b): tried when R_A is at least DISCRETE_TRIGGER x the static
-# bound, refined for DISCRETE_SHARE of the gap, at most DISCRETE_SECONDS (also the refinement of
+# Discrete MAPF plans on maps (phase 0b): tried when stsf-1's R_A is at least DISCRETE_TRIGGER x
+# the static bound, refined for DISCRETE_SHARE of the gap, at most DISCRETE_SECONDS (also the refinement of
 # the plan that replaces paths with a precedence cycle).
 DISCRETE_TRIGGER = 1.5
 # ... and from DISCRETE_TRIGGER_DENSE x where the robots cover at least DENSE_SHARE of the free
