@@ -474,8 +474,8 @@ class LNSPlanner(Planner):
         return self._result(discrete.problem, discrete.schedule, trace, stats, Halt.RT, clock)
 
     def _discrete_pays(self, problem: Problem, progress: Progress, routed_anew: bool) -> bool:
-        """Whether to try a discrete MAPF plan's paths: the paths may change, and the plan is at
-        least DISCRETE_TRIGGER x the static bound of its paths (robots wait most of the time:
+        """Whether to try a discrete MAPF plan's paths: the paths may change, and the best plan
+        so far (stsf-1's) is at least DISCRETE_TRIGGER x the static bound of its paths (robots wait most of the time:
         dense rooms and small open maps, where stepping aside beats waiting), or
         DISCRETE_TRIGGER_DENSE x where the robots are dense on the map; not from a hint (on
         LaCAM3's room-32-32-4 plan at 200 agents it took 17 s and lost to the hint's 98.0 s)."""
