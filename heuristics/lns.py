@@ -318,7 +318,12 @@ class LNSPlanner(Planner):
             ours = self._compacted_actuation_time(problem, start_schedule)
             stats["discrete"]["phase_0_compacted"] = ours
             if incumbent < ours:
-                discrete.stats["phase_0"] = {"R_A": progress.best, "halt": halt}
+                discrete.stats["phase_0"] = {
+                    "R_A": progress.best,
+                    "R_A_compacted": ours,
+                    "orderings": len(evolution.best),
+                    "halt": halt,
+                }
                 return discrete
         guard = None  # against phase 0's plan: stsf-n's, or the first plan where it had none
         if self.stop == "rt" and self.loss_cap is not None:

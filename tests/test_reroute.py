@@ -103,3 +103,18 @@ def test_fixed_path_instances_never_reroute():
     result = make_planner("stsf-lns", stop="limit", max_moves=4).plan(fixed)
     assert "reroute_halt" not in result.stats and "rerouted" not in result.stats
     assert all(t.path is None for t in result.trajectories)
+
+
+def test_a_discrete_plan_comes_before_phase_0_on_a_dense_room():
+    """room-32-32-4 at 50 agents: stsf-1's plan is far above the bound, so the discrete plan is
+    made first; phase 0 runs beside it and loses, compacted too; the plan verifies."""
+    inst = import_movingai(
+        vendored_map("room-32-32-4"), vendored_map("room-32-32-4-random-1.scen"), agents=50
+    ).instance
+    result = make_planner("stsf-lns").plan(inst)
+    assert result.stats["start"] == lns.DISCRETE_START
+    phase_0 = result.stats["phase_0"]
+    assert phase_0["orderings"] >= 1
+    assert result.actuation_time < phase_0["R_A_compacted"] <= phase_0["R_A"] + 1e-9
+    report = verify(inst, result.to_solution(inst, "stsf-lns"))
+    assert report.valid, report.errors
