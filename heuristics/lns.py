@@ -300,18 +300,25 @@ class LNSPlanner(Planner):
 
         note(problem.actuation_time(start_schedule))
         ops = {name: OperatorStats() for name in OPERATORS}
-        # Phase 0b first: dense on a map, far above the bound: a discrete MAPF plan's paths
+        # Phase 0b, far above the bound on a map: a discrete MAPF plan's paths. Where robots
+        # are dense, before phase 0, which then stops once Lemma 1 predicts no drop below it.
+        dense = self._dense(problem)
         discrete = None
-        if self._discrete_pays(problem, progress, routed_anew):
+        if dense and self._discrete_pays(problem, progress, routed_anew):
             discrete = self._discrete_plan(problem, progress, clock, trace, stats)
         incumbent = math.inf if discrete is None else discrete.actuation_time
         # Phase 0: stsf-n's own run, the ordering evolution to its Lemma-1 stop, on PTS's plans
         # as they are (no model yet): what follows starts where stsf-n would have stopped.
-        # Beside a discrete plan it stops once Lemma 1 predicts no drop below that plan.
         start_schedule, halt = self._stsf_n_phase(
             evolution, start_schedule, ops["evolve"], clock, note, incumbent
         )
         stats["phase_0_halt"] = halt
+        if not dense and halt is None and self._discrete_pays(problem, progress, routed_anew):
+            # sparse: after phase 0 (cut short by a discrete plan, it left the re-routing that
+            # wins there a plan too late: warehouse at 100 agents, avoid-endpoints, scenario 4,
+            # 203.0 s on the discrete plan against 184.25 s re-routed)
+            discrete = self._discrete_plan(problem, progress, clock, trace, stats)
+            incumbent = math.inf if discrete is None else discrete.actuation_time
         if discrete is not None and incumbent < progress.best:
             # compacted against phase 0's plan compacted (the search on its paths rarely
             # gains more than compaction does; 30 % on a discrete plan against 5 %)
@@ -480,16 +487,21 @@ class LNSPlanner(Planner):
 
     def _discrete_pays(self, problem: Problem, progress: Progress, routed_anew: bool) -> bool:
         """Whether to try a discrete MAPF plan's paths: the paths may change, and the best plan
-        so far (stsf-1's) is at least DISCRETE_TRIGGER x the static bound of its paths (robots wait most of the time:
+        so far (stsf-1's where robots are dense, phase 0's elsewhere) is at least DISCRETE_TRIGGER x the static bound of its paths (robots wait most of the time:
         dense rooms and small open maps, where stepping aside beats waiting), or
         DISCRETE_TRIGGER_DENSE x where the robots are dense on the map; not from a hint (on
         LaCAM3's room-32-32-4 plan at 200 agents it took 17 s and lost to the hint's 98.0 s)."""
         grid = problem.instance.grid
         if not self.reroute or grid is None or routed_anew or problem.hint is not None:
             return False  # a hint is the plan to improve, on its paths
-        dense = problem.instance.n >= DENSE_SHARE * np.count_nonzero(grid.free)
-        trigger = DISCRETE_TRIGGER_DENSE if dense else DISCRETE_TRIGGER
+        trigger = DISCRETE_TRIGGER_DENSE if self._dense(problem) else DISCRETE_TRIGGER
         return progress.best >= trigger * problem.instance.static_bound()
+
+    @staticmethod
+    def _dense(problem: Problem) -> bool:
+        """Robots on at least DENSE_SHARE of the free cells of the instance's grid."""
+        grid = problem.instance.grid
+        return grid is not None and problem.instance.n >= DENSE_SHARE * np.count_nonzero(grid.free)
 
     def _stsf_n_phase(
         self,
