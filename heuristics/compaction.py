@@ -56,7 +56,7 @@ def compact(
         return schedule, {**stats, "R_A": before}
     cruise = cruise_bounds(conflicts, timing)
     windows = _windows(problem, schedule, cruise)
-    if _first_clear(windows[0], windows[1]) is None:  # breaks a box of the model: not ours
+    if first_to_clear(windows[0], windows[1]) is None:  # breaks a box of the model: not ours
         return schedule, {**stats, "R_A": before}
     best, best_time = schedule, before
     ceiling_plan = schedule
@@ -67,7 +67,7 @@ def compact(
             break
         earlier = _least_schedule(problem, ceiling_plan, rows)
         after = None if earlier is None else _windows(problem, earlier, cruise)
-        if after is None or _first_clear(*_tighter(after)) is None:
+        if after is None or first_to_clear(*_tighter(after)) is None:
             stats["failed"] = True  # not expected: the current plan meets every row
             break
         actuation_time = problem.actuation_time(earlier)
@@ -98,7 +98,7 @@ def _tighter(windows) -> tuple[np.ndarray, np.ndarray]:
     return tighter(windows[:2], windows[2:])
 
 
-def _first_clear(entry: np.ndarray, exit_: np.ndarray) -> np.ndarray | None:
+def first_to_clear(entry: np.ndarray, exit_: np.ndarray) -> np.ndarray | None:
     """Per box the side whose robot clears it before the other enters (0 where both do), or
     None if some box has neither (as `violated_boxes` decides)."""
     first_ok = clears_first(entry, exit_, TOLERANCE)
@@ -116,7 +116,7 @@ def _rows_kept(problem: Problem, windows, cruise: HandoverBounds) -> Rows | None
     conflicts = problem.conflicts
     entry_p, exit_p, entry_c, exit_c = windows
     cruise_in, cruise_out = entry_c > entry_p, exit_c < exit_p
-    first = _first_clear(*_tighter(windows))
+    first = first_to_clear(*_tighter(windows))
     if first is None:
         return None
     boxes = np.arange(conflicts.n_boxes)

@@ -31,10 +31,10 @@ from stsf.paths.planning import plan_paths
 from stsf.paths.spacetime import SpaceTimeGrid, TimedPath
 from stsf.planners.instance import Instance
 from stsf.planners.problem import Problem
-from stsf.planners.timing import TimingModel, clears_first
+from stsf.planners.timing import TimingModel
 from stsf.planners.workspace import GridSpace
 
-from .compaction import earliest_of_orders
+from .compaction import earliest_of_orders, first_to_clear
 from .pts import PTS
 
 
@@ -259,9 +259,9 @@ def _plan_orders_kept(problem: Problem, windows) -> list[np.ndarray] | None:
     `windows` at every box: straight from the orders where the motion clears every box one
     robot after the other, else through the disjunctive model (its tie groups decide boxes
     that both robots were inside at once). None if the orders cannot be kept."""
-    first_ok = clears_first(*windows)
-    if first_ok.any(axis=1).all():
-        schedule = earliest_of_orders(problem, np.where(first_ok[:, 0], 0, 1))
+    first = first_to_clear(*windows)
+    if first is not None:
+        schedule = earliest_of_orders(problem, first)
         if schedule is not None:
             return schedule
     try:

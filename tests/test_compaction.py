@@ -12,7 +12,7 @@ from hypothesis import strategies as st
 from stsf.benchmarks.instances.generate import generate
 from stsf.benchmarks.instances.mapimport import import_movingai
 from stsf.benchmarks.instances.movingai import vendored_map
-from stsf.heuristics.compaction import compact, earliest_of_orders
+from stsf.heuristics.compaction import compact, earliest_of_orders, first_to_clear
 from stsf.heuristics.ordering import initial_order
 from stsf.heuristics.pts import PTS
 from stsf.milp.model import DisjunctiveModel, earliest_schedule, longest_paths
@@ -20,7 +20,7 @@ from stsf.milp.orders import orders_from_windows
 from stsf.planners.instance import Instance
 from stsf.planners.problem import Problem
 from stsf.planners.registry import make_planner
-from stsf.planners.timing import box_windows, clears_first, cruise_bounds, violated_boxes
+from stsf.planners.timing import box_windows, cruise_bounds, violated_boxes
 from stsf.planners.verify import verify
 
 
@@ -79,9 +79,9 @@ def test_earliest_of_orders_is_the_models_earliest_schedule(family, n, seed):
         return
     conflicts, timing = problem.conflicts, problem.timing
     windows = box_windows(conflicts, timing, schedule)
-    first_ok = clears_first(*windows)
-    assert first_ok.any(axis=1).all()
-    ours = earliest_of_orders(problem, np.where(first_ok[:, 0], 0, 1))
+    first = first_to_clear(*windows)
+    assert first is not None
+    ours = earliest_of_orders(problem, first)
     model = DisjunctiveModel.build(problem, horizon=None, tie_boxes=True)
     theirs = earliest_schedule(model, orders_from_windows(model, *windows).direction)
     assert ours is not None and theirs is not None
