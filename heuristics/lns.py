@@ -94,12 +94,12 @@ REROUTE_TRIES = 3  # batches of robots a re-routing phase tries in a row without
 # stop=rt: after stsf-n's own run (phase 0) the later phases lose at most this share of its R_T
 # (half the 0.5 % that issue 14 allows: the other half is timing noise between two runs)
 DEFAULT_LOSS_CAP = 0.0025
-# Discrete MAPF plans on maps (phase 0b): tried when stsf-1's R_A is at least DISCRETE_TRIGGER x
+# Discrete MAPF plans on maps (phase 0b): tried when phase 0's R_A is at least DISCRETE_TRIGGER x
 # the static bound, refined for DISCRETE_SHARE of the gap, at most DISCRETE_SECONDS (also the refinement of
 # the plan that replaces paths with a precedence cycle).
 DISCRETE_TRIGGER = 1.5
-# ... and from DISCRETE_TRIGGER_DENSE x where the robots cover at least DENSE_SHARE of the free
-# cells: there stepping aside pays even near the bound (room-32-32-4 at 50 agents, 7 % of the
+# ... and from DISCRETE_TRIGGER_DENSE x (stsf-1's R_A, before phase 0) where the robots cover at
+# least DENSE_SHARE of the free cells: there stepping aside pays even near the bound (room-32-32-4 at 50 agents, 7 % of the
 # cells, R_A 1.07-1.35 x the bound: 68.7 -> 51.0 s on scenario 1), while on a sparse map new
 # routes for the paths do better (warehouse at 200 agents, 3.5 %: 178.5 s re-routed against
 # 199.5 s on a discrete plan's paths, scenario 5)
