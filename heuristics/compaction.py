@@ -28,7 +28,7 @@ from typing import Any
 import numpy as np
 from numba import njit
 
-from stsf.milp.model import longest_paths
+from stsf.milp.model import longest_paths, rows_by_source
 from stsf.planners.problem import Problem
 from stsf.planners.timing import (
     HandoverBounds,
@@ -120,17 +120,25 @@ def _rows_kept(problem: Problem, windows, cruise: HandoverBounds) -> Rows | None
     if first is None:
         return None
     boxes = np.arange(conflicts.n_boxes)
-    return _rows_of(problem, first, cruise_out[boxes, first], cruise_in[boxes, 1 - first], cruise)
+    return _rows_of(problem, first, cruise, cruise_out[boxes, first], cruise_in[boxes, 1 - first])
 
 
-def _rows_of(problem: Problem, first: np.ndarray, out, into, cruise: HandoverBounds) -> Rows:
+def _rows_of(
+    problem: Problem,
+    first: np.ndarray,
+    cruise: HandoverBounds | None = None,
+    out: np.ndarray | bool = False,
+    into: np.ndarray | bool = False,
+) -> Rows:
     """The rows of the order `first` (per box, the side that clears it first): its exit under
     the cruise bound where `out`, its follower's entry under the cruise bound where `into`, the
-    padded bounds elsewhere."""
+    padded bounds elsewhere (everywhere without `cruise`)."""
     conflicts, timing = problem.conflicts, problem.timing
     boxes = np.arange(conflicts.n_boxes)
     second = 1 - first
     padded = padded_bounds(conflicts, timing)
+    if cruise is None:
+        cruise, out, into = padded, False, False
     exit_k = np.where(out, cruise.exit_k[boxes, first], padded.exit_k[boxes, first])
     exit_shift = np.where(out, cruise.exit_shift[boxes, first], padded.exit_shift[boxes, first])
     entry_k = np.where(into, cruise.entry_k[boxes, second], padded.entry_k[boxes, second])
@@ -155,8 +163,7 @@ def earliest_of_orders(problem: Problem, first: np.ndarray) -> list[np.ndarray] 
     conflicts, timing = problem.conflicts, problem.timing
     if conflicts.n_boxes == 0:
         return [timing.no_wait(r, 0.0) for r in range(timing.n)]
-    padded = padded_bounds(conflicts, timing)
-    source, target, weight = _rows_of(problem, np.asarray(first), False, False, padded)
+    source, target, weight = _rows_of(problem, np.asarray(first))
     ks = np.flatnonzero(_chained(timing))
     travel = np.concatenate(timing.travel)
     dep = longest_paths(
@@ -206,7 +213,7 @@ def _least_schedule(
     travel = np.concatenate(timing.travel)
     chained = _chained(timing)
     low = np.concatenate([timing.no_wait(r, 0.0) for r in range(timing.n)])
-    order, first_edge = _by_source(source, len(travel))
+    order, first_edge = rows_by_source(source, len(travel))
     ceiling = _flat(upper) + 1e-6
     ok, dep = _label_correcting(
         _rank(ceiling),
@@ -243,7 +250,7 @@ def _latest_schedule(
     low = np.full(n, -1e18)
     last = dep_offset[1:] - 1
     low[last] = -flat[last]
-    order, first_edge = _by_source(src, n)
+    order, first_edge = rows_by_source(src, n)
     ceiling = -flat + 1e-6
     ok, x = _label_correcting(
         _rank(-flat),  # latest first
@@ -258,26 +265,6 @@ def _latest_schedule(
     if not ok:
         return None
     return _per_robot(timing, -x)
-
-
-def _by_source(source: np.ndarray, n: int) -> tuple[np.ndarray, np.ndarray]:
-    """The rows grouped by source variable (a counting sort: an argsort of a million rows took
-    a fifth of a round on room-32-32-4 at 200 agents): (order, first_edge), the rows of
-    variable v being order[first_edge[v] : first_edge[v + 1]]."""
-    source = np.ascontiguousarray(source, dtype=np.int64)
-    first_edge = np.zeros(n + 1, dtype=np.int64)
-    np.cumsum(np.bincount(source, minlength=n), out=first_edge[1:])
-    return _counting_order(source, first_edge), first_edge
-
-
-@njit("int64[::1](int64[::1], int64[::1])", cache=True)
-def _counting_order(source, first_edge):
-    order = np.empty(len(source), dtype=np.int64)
-    at = first_edge[:-1].copy()
-    for e in range(len(source)):
-        order[at[source[e]]] = e
-        at[source[e]] += 1
-    return order
 
 
 @njit(

@@ -95,14 +95,14 @@ REROUTE_TRIES = 3  # batches of robots a re-routing phase tries in a row without
 # (half the 0.5 % that issue 14 allows: the other half is timing noise between two runs)
 DEFAULT_LOSS_CAP = 0.0025
 # Discrete MAPF plans on maps (phase 0b): tried when phase 0's R_A is at least DISCRETE_TRIGGER x
-# the static bound, refined for DISCRETE_SHARE of the gap, at most DISCRETE_SECONDS (also the refinement of
-# the plan that replaces paths with a precedence cycle).
+# the static bound, refined for DISCRETE_SHARE of the gap, at most DISCRETE_SECONDS (also the
+# refinement of the plan that replaces paths with a precedence cycle).
 DISCRETE_TRIGGER = 1.5
 # ... and from DISCRETE_TRIGGER_DENSE x (stsf-1's R_A, before phase 0) where the robots cover at
-# least DENSE_SHARE of the free cells: there stepping aside pays even near the bound (room-32-32-4 at 50 agents, 7 % of the
-# cells, R_A 1.07-1.35 x the bound: 68.7 -> 51.0 s on scenario 1), while on a sparse map new
-# routes for the paths do better (warehouse at 200 agents, 3.5 %: 178.5 s re-routed against
-# 199.5 s on a discrete plan's paths, scenario 5)
+# least DENSE_SHARE of the free cells: there stepping aside pays even near the bound
+# (room-32-32-4 at 50 agents, 7 % of the cells, R_A 1.07-1.35 x the bound: 68.7 -> 51.0 s on
+# scenario 1), while on a sparse map new routes for the paths do better (warehouse at 200
+# agents, 3.5 %: 178.5 s re-routed against 199.5 s on a discrete plan's paths, scenario 5)
 DISCRETE_TRIGGER_DENSE = 1.1
 DENSE_SHARE = 0.05
 DISCRETE_SHARE = 0.05
@@ -318,13 +318,12 @@ class LNSPlanner(Planner):
             # wins there a plan too late: warehouse at 100 agents, avoid-endpoints, scenario 4,
             # 203.0 s on the discrete plan against 184.25 s re-routed)
             discrete = self._discrete_plan(problem, progress, clock, trace, stats)
-            incumbent = math.inf if discrete is None else discrete.actuation_time
-        if discrete is not None and incumbent < progress.best:
+        if discrete is not None and discrete.actuation_time < progress.best:
             # compacted against phase 0's plan compacted (the search on its paths rarely
             # gains more than compaction does; 30 % on a discrete plan against 5 %)
             ours = self._compacted_actuation_time(problem, start_schedule)
             stats["discrete"]["phase_0_compacted"] = ours
-            if incumbent < ours:
+            if discrete.actuation_time < ours:
                 discrete.stats["phase_0"] = {
                     "R_A": progress.best,
                     "R_A_compacted": ours,
@@ -487,8 +486,9 @@ class LNSPlanner(Planner):
 
     def _discrete_pays(self, problem: Problem, progress: Progress, routed_anew: bool) -> bool:
         """Whether to try a discrete MAPF plan's paths: the paths may change, and the best plan
-        so far (stsf-1's where robots are dense, phase 0's elsewhere) is at least DISCRETE_TRIGGER x the static bound of its paths (robots wait most of the time:
-        dense rooms and small open maps, where stepping aside beats waiting), or
+        so far (stsf-1's where robots are dense, phase 0's elsewhere) is at least
+        DISCRETE_TRIGGER x the static bound of its paths (robots wait most of the time: dense
+        rooms and small open maps, where stepping aside beats waiting), or
         DISCRETE_TRIGGER_DENSE x where the robots are dense on the map; not from a hint (on
         LaCAM3's room-32-32-4 plan at 200 agents it took 17 s and lost to the hint's 98.0 s)."""
         grid = problem.instance.grid

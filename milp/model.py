@@ -555,10 +555,8 @@ def longest_paths(
     >= x[source] + weight), or None if the edges close a cycle: the least solution of those
     difference constraints when it exists. The compiled loop of `earliest_waits`, on edges of
     the caller's own rather than a model's rows."""
-    source = np.asarray(source, dtype=np.int64)
-    order = np.argsort(source, kind="stable")
-    first_edge = np.searchsorted(source[order], np.arange(n + 1)).astype(np.int64)
-    edges = len(source)
+    order, first_edge = rows_by_source(source, n)
+    edges = len(order)
     x = np.zeros(n, dtype=np.float64)
     done = _longest_paths_of_rows(
         first_edge,
@@ -570,6 +568,27 @@ def longest_paths(
         x,
     )
     return x if done == n else None
+
+
+def rows_by_source(source: np.ndarray, n: int) -> tuple[np.ndarray, np.ndarray]:
+    """Edges grouped by their source among `n` variables, in their given order within a source
+    (a counting sort: an argsort of a million rows took a fifth of a compaction round on
+    room-32-32-4 at 200 agents): (order, first_edge), the edges of variable v being
+    order[first_edge[v] : first_edge[v + 1]]."""
+    source = np.ascontiguousarray(source, dtype=np.int64)
+    first_edge = np.zeros(n + 1, dtype=np.int64)
+    np.cumsum(np.bincount(source, minlength=n), out=first_edge[1:])
+    return _counting_order(source, first_edge), first_edge
+
+
+@njit("int64[::1](int64[::1], int64[::1])", cache=True)
+def _counting_order(source, first_edge):
+    order = np.empty(len(source), dtype=np.int64)
+    at = first_edge[:-1].copy()
+    for e in range(len(source)):
+        order[at[source[e]]] = e
+        at[source[e]] += 1
+    return order
 
 
 def earliest_schedule(
