@@ -83,9 +83,10 @@ from stsf.planners.trajectory import Trajectory
 from stsf.planners.verify import verify
 
 from .compaction import compact
+from .lockstep import lockstep_motion
 from .ordering import default_iteration_cap, evolve, initial_order, repair
 from .pts import PTS
-from .reroute import Rerouted, Router, mapf_routes, reroute, reroute_all
+from .reroute import DiscreteRoutes, Router, discrete_routes, orders_kept, reroute, reroute_all
 
 BOX_TOLERANCE = 1e-9
 TIE_TOLERANCE = 1e-9  # relative: R_A within this counts as "not worse"
@@ -351,7 +352,7 @@ class LNSPlanner(Planner):
         if halt is not None:
             stats["operators"] = {name: op.as_dict() for name, op in ops.items()}
             result = self._result(problem, start_schedule, trace, stats, halt, clock, progress)
-            return self._followed(result, problem, problem, rerouting)
+            return self._followed(result, problem, problem.instance, rerouting)
         try:
             model = DisjunctiveModel.build(
                 problem, horizon_from_actuation_time(progress.best), tie_boxes=True
@@ -416,7 +417,7 @@ class LNSPlanner(Planner):
                 result = self._whole(search, clock, first_gap, trace, stats)
                 if result.status.has_plan and result.schedule is not None:
                     result.stats["operators"] = {n: op.as_dict() for n, op in search.ops.items()}
-                    return self._followed(result, problem, search.problem, rerouting)
+                    return self._followed(result, problem, search.problem.instance, rerouting)
             phase = Progress(lower_bound=progress.lower_bound)
             phase.record(clock.elapsed(), search.plan.actuation_time)
 
@@ -431,7 +432,7 @@ class LNSPlanner(Planner):
         result = self._result(
             search.problem, search.plan.schedule, trace, stats, halt, clock, progress
         )
-        return self._followed(result, problem, search.problem, rerouting)
+        return self._followed(result, problem, search.problem.instance, rerouting)
 
     def _routed_anew(self, problem: Problem, clock: Clock) -> PlanResult | None:
         """No plan on these paths (a cycle no ordering gets round): every robot routed anew,
@@ -446,43 +447,63 @@ class LNSPlanner(Planner):
             result = self._solve(anew, clock, routed_anew=True)
             if result.status.has_plan:
                 result.stats["routed_anew"] = "congestion"
-                return self._followed(result, problem, anew, True)
+                return self._followed(result, problem, anew.instance, True)
         limit = min(DISCRETE_SEARCH_SECONDS, max(clock.remaining(), 0.0))
-        discrete = mapf_routes(problem, self.slice_factor, limit, refine_seconds=DISCRETE_SECONDS)
-        if discrete is None:
-            return None
-        return self._followed(self._executed(discrete, clock, []), problem, discrete.problem, True)
+        routes = discrete_routes(problem, limit, refine_seconds=DISCRETE_SECONDS)
+        return None if routes is None else self._executed(problem, routes, clock, [])
 
     def _discrete_plan(
         self, problem: Problem, progress: Progress, clock: Clock, trace, stats
     ) -> PlanResult | None:
         """Phase 0b: a discrete MAPF plan refined for DISCRETE_SHARE of the gap (at most
-        DISCRETE_SECONDS), executed and compacted; None if none was found."""
+        DISCRETE_SECONDS), executed; None if none was found."""
         budget = min(DISCRETE_SHARE * progress.gap, DISCRETE_SECONDS)
         began = clock.elapsed()
-        discrete = mapf_routes(problem, self.slice_factor, budget, refine_seconds=budget)
-        if discrete is None:
+        routes = discrete_routes(problem, budget, refine_seconds=budget)
+        result = None if routes is None else self._executed(problem, routes, clock, trace)
+        if result is None or result.actuation_time is None:
             return None
-        result = self._executed(discrete, clock, trace)
         stats["discrete"] = {
             "R_A": result.actuation_time,
+            "execution": result.stats["execution"],
+            "makespan": routes.plan.makespan,
             "refine_seconds": budget,
             "seconds": clock.elapsed() - began,
         }
-        if result.actuation_time is None:
-            return None
-        return self._followed(result, problem, discrete.problem, True)
+        return result
 
-    def _executed(self, discrete: Rerouted, clock: Clock, trace) -> PlanResult:
-        """A discrete plan's execution (its passing orders, each robot as early as they allow),
-        compacted: the result on the plan's paths. No search on them: on room-32-32-4 (100 and
-        200 agents, six instances) and empty-16-16 (100, two) it never changed the compacted
-        R_A, for 0.1-3 s of R_C."""
+    def _executed(
+        self, problem: Problem, routes: DiscreteRoutes, clock: Clock, trace
+    ) -> PlanResult | None:
+        """A discrete plan's execution, on the plan's paths: in lockstep (`lockstep_motion`: R_A
+        is its makespan plus tau) where that keeps every pair apart, else through the box model
+        (its passing orders, each robot as early as they allow), compacted. None if neither
+        executes it. No search on its paths: on room-32-32-4 (100 and 200 agents, six
+        instances) and empty-16-16 (100, two) it never changed the compacted R_A of the box
+        model's execution, for 0.1-3 s of R_C."""
         stats: dict[str, Any] = {"stop": self.stop, "start": DISCRETE_START}
         stats["routed_anew"] = "discrete MAPF plan"
-        actuation_time = discrete.problem.actuation_time(discrete.schedule)
+        motion = lockstep_motion(routes.instance, routes.arcs, routes.step)
+        if motion is not None:
+            stats.update(execution="lockstep", halt=Halt.RT)
+            result = PlanResult(
+                Status.FEASIBLE,
+                Halt.RT.termination,
+                trajectories=motion,
+                lower_bound=routes.instance.static_bound(),
+                stats=stats,
+                trace=[*trace, (clock.elapsed(), _motion_end(motion))],
+            )
+            _bounded_by(result, routes.instance.static_bound())
+            return self._followed(result, problem, routes.instance, True)
+        executed = orders_kept(routes, self.slice_factor)
+        if executed is None:
+            return None
+        stats["execution"] = "orders kept"
+        actuation_time = executed.problem.actuation_time(executed.schedule)
         trace = [*trace, (clock.elapsed(), actuation_time)]
-        return self._result(discrete.problem, discrete.schedule, trace, stats, Halt.RT, clock)
+        result = self._result(executed.problem, executed.schedule, trace, stats, Halt.RT, clock)
+        return self._followed(result, problem, executed.problem.instance, True)
 
     def _discrete_pays(self, problem: Problem, progress: Progress, routed_anew: bool) -> bool:
         """Whether to try a discrete MAPF plan's paths: the paths may change, and the best plan
@@ -617,13 +638,13 @@ class LNSPlanner(Planner):
 
     @staticmethod
     def _followed(
-        result: PlanResult, original: Problem, final: Problem, rerouting: bool
+        result: PlanResult, original: Problem, final: Instance, rerouting: bool
     ) -> PlanResult:
         """The result as the robots follow it: re-routed robots' trajectories carry their paths;
         when paths may change, the bound (and so `optimal`) holds for any paths."""
-        if final is not original:
+        if final is not original.instance:
             for k, (old, new) in enumerate(
-                zip(original.instance.robots, final.instance.robots, strict=True)
+                zip(original.instance.robots, final.robots, strict=True)
             ):
                 t = result.trajectories[k] if result.trajectories else None
                 if t is not None and t.path is None and new.path is not old.path:

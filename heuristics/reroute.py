@@ -26,7 +26,7 @@ from stsf.milp.model import DisjunctiveModel, ProvenInfeasible, earliest_schedul
 from stsf.milp.orders import orders_from_windows, passage_times
 from stsf.paths.congestion import reservation_pad
 from stsf.paths.grid import GridPlanner, cells_of_polyline
-from stsf.paths.mapf import lacam, plan_path, refine, shared_cells
+from stsf.paths.mapf import DiscretePlan, lacam, plan_path, refine, shared_cells
 from stsf.paths.planning import plan_paths
 from stsf.paths.spacetime import SpaceTimeGrid, TimedPath
 from stsf.planners.instance import Instance
@@ -210,20 +210,25 @@ MAPF_SLICE_FACTOR = 0.25
 MAX_SHARED_CELLS = 500_000
 
 
-def mapf_routes(
-    problem: Problem,
-    slice_factor: float | None,
-    time_limit: float | None = None,
-    refine_seconds: float = 0.0,
-) -> Rerouted | None:
-    """Every robot on the path of a discrete MAPF plan (`stsf.paths.mapf.lacam`, then
-    `refine`d for `refine_seconds`: robots may step aside and come back, so goals in doorways
-    are no cycle) and the schedule that keeps the plan's passing order at every box, each robot
-    as early as those orders allow (MAPF-POST, as `stsf import mapf-plan --solution` executes
-    a plan); the models use a box cover at least MAPF_SLICE_FACTOR fine. None when some path
-    is not a grid path, no plan is found in `time_limit`, or the box model cannot keep the
-    plan's orders, or the plan's paths share cells so much (`MAX_SHARED_CELLS`) that its box
-    model would not fit in memory."""
+@dataclass
+class DiscreteRoutes:
+    """A discrete MAPF plan on an instance's grid, as paths: the instance with every robot on
+    its plan path, each robot's distance along it at every timestep, and a timestep's length."""
+
+    instance: Instance
+    arcs: list[np.ndarray]
+    step: float  # seconds per timestep: one cell at the slowest vmax
+    plan: DiscretePlan
+
+
+def discrete_routes(
+    problem: Problem, time_limit: float | None = None, refine_seconds: float = 0.0
+) -> DiscreteRoutes | None:
+    """Every robot on the path of a discrete MAPF plan (`stsf.paths.mapf.lacam`, then `refine`d
+    for `refine_seconds`: robots may step aside and come back, so goals in doorways are no
+    cycle); each path is its cells with waits dropped. None when some path is not a grid path,
+    no plan is found in `time_limit`, or its paths share cells so much (`MAX_SHARED_CELLS`)
+    that the box model of a fallback execution would not fit in memory."""
     located = endpoint_cells(problem)
     if located is None:
         return None
@@ -243,11 +248,20 @@ def mapf_routes(
     arcs = [
         a * (r.length / a[-1]) if a[-1] > 0 else a for a, r in zip(arcs, moved.robots, strict=True)
     ]
+    step = grid.cell / min(r.vmax for r in moved.robots)
+    return DiscreteRoutes(moved, arcs, step, plan)
+
+
+def orders_kept(routes: DiscreteRoutes, slice_factor: float | None) -> Rerouted | None:
+    """The plan's execution through the box model: its passing order kept at every box, each
+    robot as early as those orders allow (MAPF-POST, as `stsf import mapf-plan --solution`
+    executes a plan), on a box cover at least MAPF_SLICE_FACTOR fine. None when the box model
+    cannot keep the plan's orders."""
+    moved = routes.instance
     factor = MAPF_SLICE_FACTOR if slice_factor is None else min(slice_factor, MAPF_SLICE_FACTOR)
     built = Problem.build(moved, slice_factor=factor)
-    step = grid.cell / min(r.vmax for r in moved.robots)  # a timestep: only the orders matter
-    times = np.arange(plan.makespan + 1) * step
-    windows = passage_times(built.conflicts, [times] * moved.n, arcs)
+    times = np.arange(routes.plan.makespan + 1) * routes.step  # only the orders matter
+    windows = passage_times(built.conflicts, [times] * moved.n, routes.arcs)
     schedule = _plan_orders_kept(built, windows)
     if schedule is None:
         return None

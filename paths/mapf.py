@@ -41,12 +41,10 @@ from scipy.sparse.csgraph import shortest_path
 
 UNREACHABLE = np.iinfo(np.int32).max
 NEVER = np.iinfo(np.int64).max  # the arrival of a cell that is nobody's goal
-EXPANSIONS_PER_CELL = 4  # a refinement's space-time search gives up after this many per cell
-# What a handover (an agent in a cell one step after another) costs a refinement, in steps:
-# executed, a robot that follows another one cell behind keeps about 2 s behind, not 1 (the
-# padding of the timing model). Measured over 20 refinements of 3 s (empty-16-16 and
-# room-32-32-4 at 100 agents, scenarios 1-5, two seeds): executed R_A 4.4 % lower than at 0.
-HANDOVER_STEPS = 2.0
+# A refinement's space-time search gives up after this many expansions per cell: at 4 the
+# agent that arrives last often found no path in a crowded room (room-32-32-4 at 200 agents,
+# scenario 3: stuck at a makespan of 102-110 on two seeds out of five; at 16, 73-75).
+EXPANSIONS_PER_CELL = 16
 
 
 def neighbours(free: np.ndarray) -> list[list[int]]:
@@ -351,18 +349,6 @@ def _reserve(at, path, k):
         at[t, path[t]] = k
 
 
-@njit(types.int64(_TABLE, _CELLS), cache=True)
-def _handovers(at, path):
-    """Handovers of `path` with the agents of `at`: another agent in its cell one step before
-    it, or one step after."""
-    steps = at.shape[0]
-    count = 0
-    for t in range(len(path)):
-        c = path[t]
-        count += (0 < t <= steps and at[t - 1, c] >= 0) + (t + 1 < steps and at[t + 1, c] >= 0)
-    return count
-
-
 @njit(
     _CELLS(
         types.int64,
@@ -464,15 +450,14 @@ def refine(
     seed: int = 0,
     group: int = 8,
     rounds: int | None = None,
-    handover_steps: float = HANDOVER_STEPS,
 ) -> DiscretePlan:
-    """A plan of lower `plan_cost` (the sum of costs, plus `handover_steps` per handover):
-    large-neighbourhood search (MAPF-LNS, Li et al., IJCAI 2021, as LaCAM3 refines its plans)
-    that replans `group` agents at a time, one after another, by space-time A* against everyone
-    else, and keeps the new paths when the cost drops.
-    The agents picked first are the most delayed (by their steps over their own shortest path),
-    with the agents that share cells with them, then random ones. At most `rounds` groups
-    (None: until `time_limit`)."""
+    """A plan of lower `plan_cost` (its makespan, then its sum of costs): large-neighbourhood
+    search (MAPF-LNS, Li et al., IJCAI 2021, as LaCAM3 refines its plans) that replans `group`
+    agents at a time, one after another, by space-time A* against everyone else, and keeps the
+    new paths when the cost drops. Half the groups start from an agent that arrives last
+    (replanned first, so that it gets the room the others leave), the rest from one picked by
+    its delay (steps over its own shortest path); each group adds agents that share cells with
+    the first, then random ones. At most `rounds` groups (None: until `time_limit`)."""
     began = time.perf_counter()
     n = plan.cells.shape[1]
     goals = [int(c) for c in plan.cells[-1]]
@@ -492,8 +477,7 @@ def refine(
         if rounds is not None and done >= rounds:
             break
         done += 1
-        delay = [len(p) - 1 - shortest[k] for k, p in enumerate(paths)]
-        first = rng.choices(range(n), weights=[d + 1 for d in delay])[0]
+        first = _group_leader(paths, shortest, rng)
         chosen = {first}
         cells = set(paths[first])
         near = [k for k in range(n) if k != first and not cells.isdisjoint(paths[k])]
@@ -506,7 +490,7 @@ def refine(
             taken.remove(paths[k])
         horizon = max(len(p) for p in paths) + 2 * int(np.sqrt(free.size))
         new: dict[int, list[int]] = {}
-        for k in rng.sample(sorted(chosen), len(chosen)):
+        for k in [first, *rng.sample(sorted(chosen - {first}), len(chosen) - 1)]:
             path = _space_time_path(paths[k][0], goals[k], csr, dist[k], taken, horizon)
             if path is None:
                 break
@@ -514,12 +498,12 @@ def refine(
             taken.add(k, path)
         for k in new:
             taken.remove(new[k])
-        better = len(new) == len(chosen) and _cost(new, taken, handover_steps) < _cost(
-            old, taken, handover_steps
-        )
-        kept = new if better else old
+        if len(new) == len(chosen):
+            rest = max((len(p) for k, p in enumerate(paths) if k not in chosen), default=0)
+            if _cost(new, rest) < _cost(old, rest):
+                old = new
         for k in chosen:
-            paths[k] = kept[k]
+            paths[k] = old[k]
             taken.add(k, paths[k])
     steps = max(len(p) for p in paths)
     cells = np.array([[p[min(t, len(p) - 1)] for p in paths] for t in range(steps)])
@@ -528,16 +512,20 @@ def refine(
     )
 
 
-def _cost(paths: dict[int, list[int]], others: _Reservations, handover_steps: float) -> float:
-    """What a group's paths add to `plan_cost`: their steps, and `handover_steps` per handover
-    among them and with the others."""
-    total = float(sum(map(len, paths.values())))
-    if handover_steps:
-        with_others = sum(
-            _handovers(others.at, np.asarray(p, dtype=np.int64)) for p in paths.values()
-        )
-        total += handover_steps * (with_others + _handovers_among(list(paths.values())))
-    return total
+def _group_leader(paths: list[list[int]], shortest: list[int], rng: random.Random) -> int:
+    """The agent a refinement group starts from: half the time one that arrives last, else one
+    drawn with weight 1 + its delay."""
+    if rng.random() < 0.5:
+        longest = max(map(len, paths))
+        return rng.choice([k for k, p in enumerate(paths) if len(p) == longest])
+    delay = [len(p) - 1 - shortest[k] for k, p in enumerate(paths)]
+    return rng.choices(range(len(paths)), weights=[d + 1 for d in delay])[0]
+
+
+def _cost(paths: dict[int, list[int]], rest: int) -> tuple[int, int]:
+    """What a group's paths make of `plan_cost`: the makespan (the others' longest path is
+    `rest` timesteps) and the group's steps."""
+    return max(rest, *map(len, paths.values())) - 1, sum(map(len, paths.values()))
 
 
 def _trimmed(path: list[int]) -> list[int]:
@@ -546,19 +534,6 @@ def _trimmed(path: list[int]) -> list[int]:
     while end > 1 and path[end - 1] == path[end - 2]:
         end -= 1
     return path[:end]
-
-
-def handovers(cells: np.ndarray) -> int:
-    """Handovers of a plan ((T + 1, N) flat cells): an agent in a cell at t and another one in
-    it at t + 1 (a robot that follows another one cell behind, or enters the cell it leaves)."""
-    return _handovers_among(cells.T.tolist())
-
-
-def _handovers_among(paths: list[list[int]]) -> int:
-    """Handovers among agents' paths (cells per timestep; an agent's path may end at its
-    arrival: nobody enters a parked agent's cell, so none are lost)."""
-    where = {(t, c): k for k, p in enumerate(paths) for t, c in enumerate(p)}
-    return sum(where.get((t + 1, c), k) != k for k, p in enumerate(paths) for t, c in enumerate(p))
 
 
 def shared_cells(cells: np.ndarray) -> int:
@@ -570,9 +545,10 @@ def shared_cells(cells: np.ndarray) -> int:
     return int((visits * (visits - 1) // 2).sum())
 
 
-def plan_cost(cells: np.ndarray, handover_steps: float = 0.0) -> float:
-    """What `refine` lowers: the sum of costs, plus `handover_steps` per handover."""
-    return sum_of_costs(cells) + handover_steps * handovers(cells)
+def plan_cost(cells: np.ndarray) -> tuple[int, int]:
+    """What `refine` lowers, in this order: the makespan (a plan executed in lockstep arrives
+    then, `stsf.heuristics.lockstep`) and the sum of costs."""
+    return len(cells) - 1, sum_of_costs(cells)
 
 
 def sum_of_costs(cells: np.ndarray) -> int:

@@ -12,9 +12,7 @@ from scipy.ndimage import label
 from stsf.benchmarks.instances.mapimport import import_movingai
 from stsf.benchmarks.instances.movingai import read_map, read_scenario, vendored_map
 from stsf.paths.mapf import (
-    HANDOVER_STEPS,
     check_plan_moves,
-    handovers,
     lacam,
     plan_cost,
     refine,
@@ -63,22 +61,20 @@ def test_refined_plans_stay_valid_and_never_cost_more(case):
     plan = lacam(free, starts, goals, max_nodes=20_000)
     if plan is None:
         return
-    for steps in (0.0, HANDOVER_STEPS):
-        better = refine(free, plan, time_limit=600.0, group=3, rounds=10, handover_steps=steps)
-        assert check_plan_moves(free, better.cells) == ""
-        assert better.cells[0].tolist() == list(starts)
-        assert better.cells[-1].tolist() == list(goals)
-        assert plan_cost(better.cells, steps) <= plan_cost(plan.cells, steps)
+    better = refine(free, plan, time_limit=600.0, group=3, rounds=10)
+    assert check_plan_moves(free, better.cells) == ""
+    assert better.cells[0].tolist() == list(starts)
+    assert better.cells[-1].tolist() == list(goals)
+    assert plan_cost(better.cells) <= plan_cost(plan.cells)
 
 
-def test_handovers_count_an_agent_entering_a_cell_another_one_held_a_step_before():
+def test_plan_cost_is_the_makespan_then_the_sum_of_costs():
     free = np.ones((1, 4), dtype=bool)
     following = np.array([[1, 0], [2, 1], [3, 2]])  # agent 1 one cell behind agent 0
-    assert handovers(following) == 2
-    assert plan_cost(following, 2.0) == sum_of_costs(following) + 4
-    apart = np.array([[1, 0], [2, 0], [3, 1]])  # agent 1 enters cell 1 two steps after agent 0
-    assert handovers(apart) == 0
-    assert check_plan_moves(free, following) == check_plan_moves(free, apart) == ""
+    late = np.array([[1, 0], [2, 0], [3, 0], [3, 1]])  # agent 1 waits two steps first
+    assert check_plan_moves(free, following) == check_plan_moves(free, late) == ""
+    assert plan_cost(following) == (2, sum_of_costs(following)) == (2, 4)
+    assert plan_cost(late) == (3, 5)
 
 
 def test_shared_cells_counts_pairs_of_agents_per_cell():
@@ -87,7 +83,7 @@ def test_shared_cells_counts_pairs_of_agents_per_cell():
     assert shared_cells(cells) == 4
 
 
-def test_refinement_lowers_the_sum_of_costs_of_a_dense_room():
+def test_refinement_lowers_the_makespan_of_a_dense_room():
     grid = read_map(vendored_map("room-32-32-4"))
     scen = read_scenario(vendored_map("room-32-32-4").with_name("room-32-32-4-random-3.scen"))
     width = grid.width
@@ -96,7 +92,7 @@ def test_refinement_lowers_the_sum_of_costs_of_a_dense_room():
     plan = lacam(grid.free, starts, goals)
     better = refine(grid.free, plan, time_limit=600.0, rounds=60)
     assert check_plan_moves(grid.free, better.cells) == ""
-    assert plan_cost(better.cells, HANDOVER_STEPS) < 0.95 * plan_cost(plan.cells, HANDOVER_STEPS)
+    assert better.makespan < 0.95 * plan.makespan
 
 
 def test_lacam_solves_a_dense_room_where_the_imports_keep_cycles():

@@ -1,0 +1,68 @@
+"""Lockstep execution of a discrete plan: every robot keeps the plan's timesteps.
+
+A discrete MAPF plan (one cell or a wait per agent per timestep) is executed with one timestep
+per `step` seconds: in the ideal motion of the shared timing model (DESIGN §6) each robot
+leaves its cell at the start of the timestep at which the plan moves it and crosses to the next
+cell at its vmax (then waits out the timestep if it is faster than the step asks); the shared
+moving-average realizer turns that into the real motion. Every robot arrives tau after the
+plan's last move, so R_A is the plan's makespan times `step` plus tau: the plan's own makespan,
+at 1 m cells, 1 m/s and 1 m/s², plus the one second of acceleration any robot pays.
+
+Why it can keep apart what the box model refuses. A valid plan puts no two agents in one cell and
+swaps none, so the ideal robots, moving in lockstep, stay at least 1/sqrt(2) cell apart (two
+robots turning a corner one behind the other are the closest case). The realized robot is
+somewhere the ideal one was during the last tau seconds; where tau equals the step (the
+defaults) every robot's lag behind its ideal position is a function of its own last two
+timesteps, and the realized robots keep the same 1/sqrt(2) cell apart on every plan measured
+(shared maps, 50-300 agents). That is more than 2 r = 0.6 m, but it is not a theorem for every
+radius, cell and amax, so the motion is taken only when the verifier's exact check of the whole
+motion (`min_separation`) finds every pair apart; otherwise there is none, and the caller
+executes the plan through the box model instead (MAPF-POST: its passing orders, padded by tau).
+The box model pads every handover by tau and cannot keep synchronised following round a corner
+or rotations at all, which is what this execution keeps.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+
+import numpy as np
+
+from stsf.planners.instance import Instance
+from stsf.planners.timing import realize
+from stsf.planners.trajectory import Trajectory
+from stsf.planners.verify import collides_at_samples, min_separation
+
+
+def lockstep_departures(arc: np.ndarray, step: float) -> tuple[np.ndarray, np.ndarray]:
+    """(checkpoints, departures) of the ideal motion that keeps a plan's timesteps: `arc` is the
+    robot's distance along its path at every timestep (non-decreasing: waits repeat a value);
+    it departs each distinct position at the start of the timestep that moves it on."""
+    arc = np.asarray(arc, dtype=float)
+    moved = np.r_[True, arc[1:] != arc[:-1]]
+    checkpoints = arc[moved]
+    # the last timestep at each checkpoint: the one before the next checkpoint's first
+    last = np.flatnonzero(moved)[1:] - 1
+    return checkpoints, last * float(step)
+
+
+def lockstep_motion(
+    instance: Instance, arcs: Sequence[np.ndarray], step: float
+) -> list[Trajectory] | None:
+    """The realized lockstep motion of a discrete plan on `instance` (robots on the plan's
+    paths, `arcs[k]` robot k's distance along its path at every timestep, `step` seconds per
+    timestep, at least every move's length / vmax), or None when some two robots would touch
+    (checked exactly, as the verifier does). Trajectories carry their robot's path."""
+    trajectories = []
+    for robot, arc in zip(instance.robots, arcs, strict=True):
+        checkpoints, departures = lockstep_departures(arc, step)
+        moves = np.diff(checkpoints) / robot.vmax
+        if np.any(moves > step * (1 + 1e-9)):
+            raise ValueError(f"{robot.id}: a move takes longer than a timestep of {step} s")
+        knots = realize(checkpoints, departures, robot.vmax, robot.vmax / robot.amax)
+        trajectories.append(Trajectory(robot.id, knots, robot.path))
+    if collides_at_samples(instance, trajectories):
+        return None
+    if min_separation(instance, trajectories) < 1.0:
+        return None
+    return trajectories
