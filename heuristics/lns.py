@@ -83,7 +83,7 @@ from stsf.planners.trajectory import Trajectory
 from stsf.planners.verify import verify
 
 from .compaction import compact
-from .lockstep import lockstep_motion
+from .lockstep import lockstep_motion, stretched_step
 from .ordering import default_iteration_cap, evolve, initial_order, repair
 from .pts import PTS
 from .reroute import DiscreteRoutes, Router, discrete_routes, orders_kept, reroute, reroute_all
@@ -476,34 +476,48 @@ class LNSPlanner(Planner):
         self, problem: Problem, routes: DiscreteRoutes, clock: Clock, trace
     ) -> PlanResult | None:
         """A discrete plan's execution, on the plan's paths: in lockstep (`lockstep_motion`: R_A
-        is its makespan plus tau) where that keeps every pair apart, else through the box model
-        (its passing orders, each robot as early as they allow), compacted. None if neither
-        executes it. No search on its paths: on room-32-32-4 (100 and 200 agents, six
-        instances) and empty-16-16 (100, two) it never changed the compacted R_A of the box
-        model's execution, for 0.1-3 s of R_C."""
+        is its makespan times a timestep plus tau) where that keeps every pair apart at one
+        timestep per cell at vmax; else the earlier of the lockstep motion with a timestep of
+        tau (`stretched_step`) and the execution through the box model (its passing orders,
+        each robot as early as they allow, compacted). None if neither executes it. No search
+        on its paths: on room-32-32-4 (100 and 200 agents, six instances) and empty-16-16 (100,
+        two) it never changed the compacted R_A of the box model's execution, for 0.1-3 s of
+        R_C."""
         stats: dict[str, Any] = {"stop": self.stop, "start": DISCRETE_START}
         stats["routed_anew"] = "discrete MAPF plan"
         motion = lockstep_motion(routes.instance, routes.arcs, routes.step)
-        if motion is not None:
-            stats.update(execution="lockstep", halt=Halt.RT)
-            result = PlanResult(
-                Status.FEASIBLE,
-                Halt.RT.termination,
-                trajectories=motion,
-                lower_bound=routes.instance.static_bound(),
-                stats=stats,
-                trace=[*trace, (clock.elapsed(), _motion_end(motion))],
-            )
-            _bounded_by(result, routes.instance.static_bound())
-            return self._followed(result, problem, routes.instance, True)
-        executed = orders_kept(routes, self.slice_factor)
-        if executed is None:
+        step = routes.step
+        if motion is None:
+            step = stretched_step(routes.instance, routes.step)
+            if step is not None:
+                motion = lockstep_motion(routes.instance, routes.arcs, step)
+            executed = orders_kept(routes, self.slice_factor)
+            if executed is not None:
+                actuation_time = executed.problem.actuation_time(executed.schedule)
+                result = self._result(
+                    executed.problem,
+                    executed.schedule,
+                    [*trace, (clock.elapsed(), actuation_time)],
+                    {**stats, "execution": "orders kept"},
+                    Halt.RT,
+                    clock,
+                )
+                if motion is None or result.actuation_time <= _motion_end(motion):
+                    return self._followed(result, problem, executed.problem.instance, True)
+        if motion is None:
             return None
-        stats["execution"] = "orders kept"
-        actuation_time = executed.problem.actuation_time(executed.schedule)
-        trace = [*trace, (clock.elapsed(), actuation_time)]
-        result = self._result(executed.problem, executed.schedule, trace, stats, Halt.RT, clock)
-        return self._followed(result, problem, executed.problem.instance, True)
+        stats.update(execution="lockstep", step=step, halt=Halt.RT)
+        bound = routes.instance.static_bound()
+        result = PlanResult(
+            Status.FEASIBLE,
+            Halt.RT.termination,
+            trajectories=motion,
+            lower_bound=bound,
+            stats=stats,
+            trace=[*trace, (clock.elapsed(), _motion_end(motion))],
+        )
+        _bounded_by(result, bound)
+        return self._followed(result, problem, routes.instance, True)
 
     def _discrete_pays(self, problem: Problem, progress: Progress, routed_anew: bool) -> bool:
         """Whether to try a discrete MAPF plan's paths: the paths may change, and the best plan

@@ -5,8 +5,9 @@ per `step` seconds: in the ideal motion of the shared timing model (DESIGN §6) 
 leaves its cell at the start of the timestep at which the plan moves it and crosses to the next
 cell at its vmax (then waits out the timestep if it is faster than the step asks); the shared
 moving-average realizer turns that into the real motion. Every robot arrives tau after the
-plan's last move, so R_A is the plan's makespan times `step` plus tau: the plan's own makespan,
-at 1 m cells, 1 m/s and 1 m/s², plus the one second of acceleration any robot pays.
+end of its last move, so at one timestep per cell at vmax R_A is the plan's makespan in
+timesteps plus tau: at 1 m cells, 1 m/s and 1 m/s², the plan's makespan in seconds plus the one
+second of acceleration any robot pays.
 
 Why it can keep apart what the box model refuses. A valid plan puts no two agents in one cell and
 swaps none, so the ideal robots, moving in lockstep, stay at least 1/sqrt(2) cell apart (two
@@ -66,3 +67,14 @@ def lockstep_motion(
     if min_separation(instance, trajectories) < 1.0:
         return None
     return trajectories
+
+
+def stretched_step(instance: Instance, step: float) -> float | None:
+    """A longer timestep for a plan whose lockstep motion at `step` touches, or None: the
+    longest tau (vmax / amax), where that is longer than `step`. A robot that needs longer
+    than a timestep to reach its speed lags its ideal motion by more than one timestep, and
+    the lags of two robots differ the more (empty-16-16 at 100 agents, scenario 4: closest
+    approach 0.71 cell at tau = 1 timestep, 0.62 at 2, 0.35 at 4; at a timestep of tau,
+    0.71 again, the motion as much slower)."""
+    tau = max(r.vmax / r.amax for r in instance.robots)
+    return tau if tau > step * (1 + 1e-9) else None

@@ -60,12 +60,22 @@ class Router:
         self.pad = reservation_pad(
             radii, self.vmax, self.vmax / [r.amax for r in robots], grid.cell
         )
+        self._cells: dict[int, tuple[np.ndarray, np.ndarray | None]] = {}
 
     def cells(self, problem: Problem) -> list[np.ndarray | None]:
-        """Cells of every robot's path (None where a path is not a grid path)."""
+        """Cells of every robot's path (None where a path is not a grid path), kept per robot
+        while its path stays the same (re-routing changes a few paths at a time: computing
+        all 200 again each time took 0.9 s of 10.7 on warehouse at 200 agents)."""
         grid = problem.instance.grid
         assert grid is not None
-        return [cells_of_polyline(r.path, grid.cell, grid.width) for r in problem.instance.robots]
+        out = []
+        for k, robot in enumerate(problem.instance.robots):
+            known = self._cells.get(k)
+            if known is None or known[0] is not robot.path:
+                known = (robot.path, cells_of_polyline(robot.path, grid.cell, grid.width))
+                self._cells[k] = known
+            out.append(known[1])
+        return out
 
 
 def timed_route(

@@ -263,12 +263,41 @@ def test_usage_errors(tmp_path, capsys):
 # ----------------------------------------------------------------------------- execution
 
 
+def test_solution_executes_the_plan_in_lockstep_by_default(tmp_path, capsys):
+    out, sol = tmp_path / "e.json", tmp_path / "e.sol.json"
+    args = ["import", "mapf-plan", MAP, LACAM, "--scen", SCEN, "-o", out, "--solution", sol]
+    code, _, err = run(capsys, *args)  # the default cover refuses its orders (test below)
+    assert code == 0, err
+    assert "lacam plan makespan 20 steps (soc 510), executed (lockstep) R_A 21 s" in err
+    solution, instance = Solution.load(sol), Instance.load(out)
+    # the plan's 20 steps at 1 cell/s, plus the 1 s of acceleration (tau) every robot pays
+    assert solution.actuation_time == pytest.approx(21.0)
+    assert solution.stats["execution"] == "lockstep" and not solution.stats["stretched"]
+    assert verify(instance, solution).valid
+    assert run(capsys, "verify", out, sol)[0] == 0
+
+
+def test_lockstep_at_a_longer_tau_takes_longer_timesteps(tmp_path, capsys):
+    """At amax 0.25 m/s^2 (tau 4 s) the lockstep motion at 1 s a timestep lets robots that
+    start and stop at different times come closer than 2 r; at a timestep of tau it keeps
+    them apart again, and `auto` takes it or the box model's execution, whichever is earlier."""
+    out, sol = tmp_path / "e.json", tmp_path / "e.sol.json"
+    args = ["import", "mapf-plan", MAP, LACAM, "--scen", SCEN, "-o", out, "--solution", sol]
+    code, _, err = run(capsys, *args, "--amax", 0.25, "--execution", "lockstep")
+    assert code == 0, err
+    solution = Solution.load(sol)
+    assert solution.stats["stretched"] and solution.stats["step_seconds"] == pytest.approx(4.0)
+    # the last move starts at step 19, takes 1 s at 1 m/s, then tau
+    assert solution.actuation_time == pytest.approx(19 * 4.0 + 1.0 + 4.0)
+    assert verify(Instance.load(out), solution).valid
+
+
 def test_solution_executes_the_plan_in_its_orders(tmp_path, capsys):
     out, sol = tmp_path / "e.json", tmp_path / "e.sol.json"
     args = ["import", "mapf-plan", MAP, LACAM, "--scen", SCEN, "-o", out, "--solution", sol]
-    code, _, err = run(capsys, *args, "--slice-factor", 0.25)
+    code, _, err = run(capsys, *args, "--slice-factor", 0.25, "--execution", "orders")
     assert code == 0, err
-    assert "lacam plan makespan 20 steps (soc 510), executed R_A" in err
+    assert "lacam plan makespan 20 steps (soc 510), executed (orders kept) R_A" in err
     solution = Solution.load(sol)
     instance = Instance.load(out)
     assert solution.planner == "mapf-plan" and solution.status.value == "feasible"
@@ -309,7 +338,7 @@ def test_stsf_lns_from_an_executed_plan_never_ends_later(tmp_path, capsys, stem)
 def test_default_cover_refuses_lockstep_following(tmp_path, capsys):
     out, sol = tmp_path / "e.json", tmp_path / "e.sol.json"
     args = ["import", "mapf-plan", MAP, LACAM, "--scen", SCEN, "-o", out, "--solution", sol]
-    code, _, err = run(capsys, *args)
+    code, _, err = run(capsys, *args, "--execution", "orders")
     assert code == 3
     lines = err.strip().splitlines()
     assert len(lines) == 2  # the refusal, then the summary
@@ -322,7 +351,7 @@ def test_lockstep_round_a_corner_is_refused_and_finer_slices_keep_it(tmp_path, c
     mp = write(tmp_path, "l.map", L_MAP)
     plan = write(tmp_path, "l.txt", lacam_text([L_CELLS[1:], L_CELLS[:-1]]))
     out, sol = tmp_path / "l.json", tmp_path / "l.sol.json"
-    args = ["import", "mapf-plan", mp, plan, "-o", out, "--solution", sol]
+    args = ["import", "mapf-plan", mp, plan, "-o", out, "--solution", sol, "--execution", "orders"]
     for factor in (1.0, 0.5):  # 0.5: only the corner's box still covers the diagonal
         code, _, err = run(capsys, *args, "--slice-factor", factor)
         assert code == 3, err
@@ -340,6 +369,9 @@ def test_lockstep_round_a_corner_is_refused_and_finer_slices_keep_it(tmp_path, c
     assert 12.6 < solution.stats["compaction"]["R_A_before"] < 13.1
     assert arrivals[1] == pytest.approx(12.0, abs=0.01)
     assert verify(Instance.load(out), solution).valid
+    # in lockstep the follower keeps the plan's one cell behind, round the corner too
+    code, _, err = run(capsys, *args[:-2], "--solution", sol)
+    assert code == 0 and "executed (lockstep) R_A 12 s" in err
 
 
 def test_execution_out_of_memory_keeps_the_instance(tmp_path, capsys, monkeypatch):

@@ -9,7 +9,12 @@ import sys
 
 from stsf.benchmarks.argtypes import positive_float, positive_int, value_or_range
 from stsf.benchmarks.errors import UsageError
-from stsf.benchmarks.instances.mapfplan import PLANNER_NAME, execute_plan, import_mapf_plan
+from stsf.benchmarks.instances.mapfplan import (
+    EXECUTIONS,
+    PLANNER_NAME,
+    execute_plan,
+    import_mapf_plan,
+)
 from stsf.benchmarks.instances.mapimport import import_movingai
 from stsf.paths import DEFAULT_MODE, DEFAULT_REPAIR_ROUNDS, DEFAULT_ROUNDS, MODES
 from stsf.planners.conflicts import DEFAULT_SLICE_FACTOR
@@ -138,7 +143,9 @@ def add_mapf_plan(kinds) -> None:
         help="a discrete MAPF plan (LaCAM result.txt, EECBS/MAPF-LNS2 paths) on a MovingAI map",
         description="Build an stsf-instance/1 whose paths are a discrete MAPF plan's (waits "
         "dropped, collinear points merged); --solution also writes the plan executed by the "
-        "toolkit (its order at every conflict kept, each robot as early as it can, verified).",
+        "toolkit, verified: in lockstep (every robot keeps the plan's timesteps) where that "
+        "keeps every pair apart, else the earlier of lockstep at a timestep of tau and the "
+        "plan's order kept at every conflict, each robot as early as it can (--execution).",
     )
     p.add_argument("map", metavar="MAP", help="the .map file")
     p.add_argument("plan", metavar="PLAN", help="the plan (LaCAM result.txt or EECBS paths)")
@@ -158,6 +165,15 @@ def add_mapf_plan(kinds) -> None:
         metavar="F",
         help="box length / (r_i + r_j) of the conflict model for --solution "
         f"(default {DEFAULT_SLICE_FACTOR}; finer boxes keep more synchronised following)",
+    )
+    p.add_argument(
+        "--execution",
+        choices=EXECUTIONS,
+        default="auto",
+        help="how --solution executes the plan: lockstep (its timesteps kept), orders (its "
+        "passing order kept at every box of the conflict model, MAPF-POST), auto (lockstep "
+        "where it keeps every pair apart at one timestep per cell at vmax, else the earlier "
+        "of the two; default)",
     )
     p.set_defaults(func=cmd_import_mapf_plan)
 
@@ -180,7 +196,7 @@ def cmd_import_mapf_plan(args: argparse.Namespace) -> int:
     execution, failure = None, ""
     if args.solution:
         try:
-            execution = execute_plan(imported, args.slice_factor)
+            execution = execute_plan(imported, args.slice_factor, args.execution)
         except MemoryError:
             failure = (
                 f"out of memory executing the plan (the boxes of --slice-factor "
@@ -214,7 +230,8 @@ def cmd_import_mapf_plan(args: argparse.Namespace) -> int:
             else:
                 solution.save(args.solution)
                 summary += (
-                    f", executed R_A {solution.actuation_time:.6g} s "
+                    f", executed ({execution.result.stats['execution']}) R_A "
+                    f"{solution.actuation_time:.6g} s "
                     f"(R_C {solution.computation_time:.3g} s; plan "
                     f"{plan.makespan * imported.step_seconds:.6g} s at {imported.step_seconds:g} "
                     f"s/step)"

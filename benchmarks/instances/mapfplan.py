@@ -41,6 +41,7 @@ from typing import Any
 import numpy as np
 
 from stsf.heuristics.compaction import compact
+from stsf.heuristics.lockstep import lockstep_motion, stretched_step
 from stsf.milp.model import DisjunctiveModel, ProvenInfeasible, earliest_schedule
 from stsf.milp.orders import REASONS, Orders, order_cycle, orders_from_windows, passage_times
 from stsf.paths.mapf import plan_path
@@ -559,11 +560,18 @@ def _check_map_name(plan: MapfPlan, grid: GridMap) -> None:
 # ----------------------------------------------------------------------------- execution
 
 
+# How `execute_plan` runs a plan: "lockstep" keeps its timesteps (`heuristics.lockstep`),
+# "orders" keeps its passing order at every box of the conflict model (MAPF-POST), "auto" takes
+# the lockstep motion where it keeps every pair apart at one timestep per step_seconds, else
+# the earlier of the two (as `stsf-lns` executes its own discrete plans).
+EXECUTIONS = ("auto", "lockstep", "orders")
+
+
 @dataclass
 class PlanExecution:
-    """The plan executed by the toolkit (`result`), or why its orders cannot be kept."""
+    """The plan executed by the toolkit (`result`), or why it cannot be executed."""
 
-    problem: Problem
+    problem: Problem | None  # the box model's, where the orders were tried
     orders: Orders | None
     result: PlanResult | None
     cycle: list[int] = field(default_factory=list)  # robots whose orders close a cycle
@@ -575,14 +583,77 @@ class PlanExecution:
 
 
 def execute_plan(
-    imported: PlanImport, slice_factor: float | None = DEFAULT_SLICE_FACTOR
+    imported: PlanImport,
+    slice_factor: float | None = DEFAULT_SLICE_FACTOR,
+    execution: str = "auto",
 ) -> PlanExecution:
+    """The plan executed as `execution` says (EXECUTIONS), realized, with its stats; no
+    result when it cannot be, the reason naming the robots."""
+    if execution not in EXECUTIONS:
+        raise ValueError(f"execution must be one of {', '.join(EXECUTIONS)}, not {execution!r}")
+    t0 = time.perf_counter()
+    lockstep: PlanResult | None = None
+    if execution != "orders":
+        lockstep = _in_lockstep(imported, t0)
+        if lockstep is not None and (execution == "lockstep" or not lockstep.stats["stretched"]):
+            return PlanExecution(None, None, lockstep)
+    if execution == "lockstep":
+        reason = "two robots touch in the lockstep motion of the plan, at any timestep tried"
+        return PlanExecution(None, None, None, reason=reason)
+    ordered = _orders_kept(imported, slice_factor, t0)
+    if lockstep is not None and (
+        ordered.result is None or lockstep.actuation_time < ordered.result.actuation_time
+    ):
+        lockstep.stats["orders_refused"] = ordered.reason
+        return PlanExecution(ordered.problem, ordered.orders, lockstep)
+    return ordered
+
+
+def _in_lockstep(imported: PlanImport, t0: float) -> PlanResult | None:
+    """The plan in lockstep at one timestep per step_seconds (longer where the plan moves
+    diagonally), else, where the robots' tau is longer, at a timestep of tau (`stretched`);
+    None if two robots touch at every timestep tried."""
+    instance = imported.instance
+    longest_moves = [
+        float(np.diff(a).max(initial=0.0)) / r.vmax
+        for a, r in zip(imported.arcs, instance.robots, strict=True)
+    ]
+    step = max(imported.step_seconds, *longest_moves)
+    longer = stretched_step(instance, step)
+    for tried, candidate in enumerate([step] if longer is None else [step, longer]):
+        motion = lockstep_motion(instance, imported.arcs, candidate)
+        if motion is not None:
+            stats: dict[str, Any] = {
+                **_plan_stats(imported),
+                "execution": "lockstep",
+                "step_seconds": candidate,
+                "stretched": tried > 0,
+            }
+            return PlanResult(
+                Status.FEASIBLE,
+                Termination.CONVERGED,
+                trajectories=motion,
+                computation_time=time.perf_counter() - t0,
+                stats=stats,
+            )
+    return None
+
+
+def _plan_stats(imported: PlanImport) -> dict[str, Any]:
+    return {
+        "plan_makespan": imported.plan.makespan,
+        "plan_soc": imported.plan.soc,
+        "plan_seconds": imported.plan.makespan * imported.step_seconds,
+        "static_bound": imported.instance.static_bound(),
+    }
+
+
+def _orders_kept(imported: PlanImport, slice_factor: float | None, t0: float) -> PlanExecution:
     """The plan's order at every box, each robot as early as those orders and its vmax/amax
     allow (the earliest ideal schedule of the orders, compacted, realized): MAPF-POST on the
     toolkit's timing model. The plan's motion is read with one timestep per cell/vmax seconds
     (only its orders matter). No result when the box model cannot keep the orders; the reason
     names the robots."""
-    t0 = time.perf_counter()
     instance = imported.instance
     ids = [r.id for r in instance.robots]
     problem = Problem.build(instance, slice_factor=slice_factor)
@@ -613,16 +684,14 @@ def execute_plan(
     seconds = time.perf_counter() - t0
     i_first = orders.direction == 0
     stats: dict[str, Any] = {
-        "plan_makespan": imported.plan.makespan,
-        "plan_soc": imported.plan.soc,
-        "plan_seconds": imported.plan.makespan * imported.step_seconds,
+        **_plan_stats(imported),
+        "execution": "orders kept",
         "ordered_boxes": int(len(i_first)),
         "refused_boxes": 0,
         "refused_pairs": 0,
         "tie_groups": model.stats["tie_groups"],
         "forced_by_flags": model.stats["forced_by_flags"],
         "slice_factor": problem.conflicts.slice_factor,
-        "static_bound": instance.static_bound(),
         "compaction": compaction,
         **problem.stats(),
     }
@@ -662,6 +731,7 @@ def _refusal(problem: Problem, orders: Orders, imported: PlanImport, shown: int 
 __all__ = [
     "FORMATS",
     "MapfPlan",
+    "EXECUTIONS",
     "PlanExecution",
     "PlanImport",
     "check_plan",
