@@ -109,6 +109,14 @@ DENSE_SHARE = 0.05
 DISCRETE_SHARE = 0.05
 DISCRETE_SECONDS = 3.0
 DISCRETE_START = "discrete MAPF plan (LaCAM, refined)"
+# A discrete plan below this share of phase 0's plan compacted is the result at once; above it
+# the search on phase 0's paths goes on, judged against the discrete plan, and the earlier of
+# the two is returned (empty-16-16 at 50 agents, scenario 3: phase 0 compacted 24.5 s, the
+# discrete plan 23.0 s, the search 20.2 s). The search can gain more (random-64-64-20 at 200
+# agents, scenario 4: 120.6 -> 94.8 s against the discrete plan's 97.0 s), but below 0.9 it
+# mostly searched in vain for longer than the discrete plan took (random-64-64-20 at 300,
+# scenario 1: 17.8 s of R_C for no gain on 113.0 s, against 6.8 s).
+DISCRETE_CLEAR = 0.9
 DISCRETE_SEARCH_SECONDS = 30.0  # LaCAM's search where no other plan exists (then: no plan)
 
 
@@ -319,9 +327,10 @@ class LNSPlanner(Planner):
             # wins there a plan too late: warehouse at 100 agents, avoid-endpoints, scenario 4,
             # 203.0 s on the discrete plan against 184.25 s re-routed)
             discrete = self._discrete_plan(problem, progress, clock, trace, stats)
+        fallback = None  # a discrete plan the search on these paths has to beat
         if discrete is not None and discrete.actuation_time < progress.best:
-            # compacted against phase 0's plan compacted (the search on its paths rarely
-            # gains more than compaction does; 30 % on a discrete plan against 5 %)
+            # against phase 0's plan compacted: far below it, the discrete plan is the result;
+            # a little below, the search on phase 0's paths goes on, judged against it
             ours = self._compacted_actuation_time(problem, start_schedule)
             stats["discrete"]["phase_0_compacted"] = ours
             if discrete.actuation_time < ours:
@@ -331,10 +340,15 @@ class LNSPlanner(Planner):
                     "orderings": len(evolution.best),
                     "halt": halt,
                 }
-                return discrete
+                if discrete.actuation_time < DISCRETE_CLEAR * ours:
+                    return discrete
+                fallback = discrete
+        paths_best = progress.best  # phase 0's: the horizon and the loss cap are of its paths
+        if fallback is not None:
+            note(fallback.actuation_time)  # the search counts only what beats the fallback
         guard = None  # against phase 0's plan: stsf-n's, or the first plan where it had none
         if self.stop == "rt" and self.loss_cap is not None:
-            guard = LossGuard(self.loss_cap, clock.elapsed(), progress.best)
+            guard = LossGuard(self.loss_cap, clock.elapsed(), paths_best)
             stats["loss_cap"] = {
                 "share": self.loss_cap,
                 "start": guard.start,
@@ -352,20 +366,24 @@ class LNSPlanner(Planner):
         if halt is not None:
             stats["operators"] = {name: op.as_dict() for name, op in ops.items()}
             result = self._result(problem, start_schedule, trace, stats, halt, clock, progress)
-            return self._followed(result, problem, problem.instance, rerouting)
+            return _earlier(self._followed(result, problem, problem.instance, rerouting), fallback)
         try:
             model = DisjunctiveModel.build(
-                problem, horizon_from_actuation_time(progress.best), tie_boxes=True
+                problem, horizon_from_actuation_time(paths_best), tie_boxes=True
             )
         except ProvenInfeasible:  # cannot hold for a plan that fits its own horizon
-            return self._result(problem, start_schedule, trace, stats, "model build failed", clock)
+            return _earlier(
+                self._result(problem, start_schedule, trace, stats, Halt.MODEL_BUILD_FAILED, clock),
+                fallback,
+            )
         stats["decisions"] = model.n_decisions
         progress.raise_bound(model.lower_bound)
         first = _plan_of(model, start_schedule)
         if first is None:
-            return self._result(
-                problem, start_schedule, trace, stats, "start plan breaks a box", clock
+            result = self._result(
+                problem, start_schedule, trace, stats, Halt.START_BREAKS_BOX, clock
             )
+            return _earlier(result, fallback)
         if problem.hint is not None:  # a plan to start from: its passing orders, retimed
             hinted = _hint_plan(model, problem.hint, stats)
             if hinted is not None and hinted.better_than(first):
@@ -417,7 +435,10 @@ class LNSPlanner(Planner):
                 result = self._whole(search, clock, first_gap, trace, stats)
                 if result.status.has_plan and result.schedule is not None:
                     result.stats["operators"] = {n: op.as_dict() for n, op in search.ops.items()}
-                    return self._followed(result, problem, search.problem.instance, rerouting)
+                    return _earlier(
+                        self._followed(result, problem, search.problem.instance, rerouting),
+                        fallback,
+                    )
             phase = Progress(lower_bound=progress.lower_bound)
             phase.record(clock.elapsed(), search.plan.actuation_time)
 
@@ -432,7 +453,9 @@ class LNSPlanner(Planner):
         result = self._result(
             search.problem, search.plan.schedule, trace, stats, halt, clock, progress
         )
-        return self._followed(result, problem, search.problem.instance, rerouting)
+        return _earlier(
+            self._followed(result, problem, search.problem.instance, rerouting), fallback
+        )
 
     def _routed_anew(self, problem: Problem, clock: Clock) -> PlanResult | None:
         """No plan on these paths (a cycle no ordering gets round): every robot routed anew,
@@ -918,6 +941,14 @@ def _keeps_apart(instance: Instance, plan: PlanResult) -> bool:
     if collides_at_samples(instance, plan.trajectories):
         return False
     return min_separation(instance, plan.trajectories) >= 1.0
+
+
+def _earlier(result: PlanResult, fallback: PlanResult | None) -> PlanResult:
+    """The result, or `fallback` (a discrete plan) where that arrives no later."""
+    if fallback is None or (result.actuation_time or math.inf) < fallback.actuation_time:
+        return result
+    fallback.stats["search_on_phase_0_paths"] = result.actuation_time
+    return fallback
 
 
 def _motion_end(trajectories) -> float:

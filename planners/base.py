@@ -78,6 +78,8 @@ class Halt(enum.StrEnum):
     NOT_REROUTABLE = "R_A set by robots on shortest routes that never wait"
     LOSS_CAP = "rt: loss cap reached"  # stsf-lns: LossGuard's share of R_T spent
     REROUTED = "rerouted"  # stsf-lns: its re-routing phase changed paths (a search goes on)
+    MODEL_BUILD_FAILED = "model build failed"  # stsf-lns: the start plan is returned as it is
+    START_BREAKS_BOX = "start plan breaks a box"  # stsf-lns: likewise
 
     @property
     def termination(self) -> Termination:

@@ -118,3 +118,22 @@ def test_a_discrete_plan_comes_before_phase_0_on_a_dense_room():
     assert result.actuation_time < phase_0["R_A_compacted"] <= phase_0["R_A"] + 1e-9
     report = verify(inst, result.to_solution(inst, "stsf-lns"))
     assert report.valid, report.errors
+    # executed in lockstep: the plan's makespan plus tau
+    assert result.stats["execution"] == "lockstep"
+    assert result.actuation_time == pytest.approx(round(result.actuation_time), abs=1e-9)
+
+
+def test_a_discrete_plan_close_to_phase_0_is_a_fallback_the_search_must_beat():
+    """empty-16-16 at 50 agents, scenario 3: the discrete plan (23 s) is only a little below
+    phase 0's plan compacted (24.5 s), so the search on phase 0's paths goes on, and its plan
+    (about 20.2 s) is the result; the discrete plan's R_A stays in the stats."""
+    inst = import_movingai(
+        vendored_map("empty-16-16"), vendored_map("empty-16-16-random-3.scen"), agents=50
+    ).instance
+    result = make_planner("stsf-lns").plan(inst)
+    discrete = result.stats["discrete"]
+    assert lns.DISCRETE_CLEAR * discrete["phase_0_compacted"] <= discrete["R_A"]
+    assert discrete["R_A"] < discrete["phase_0_compacted"]
+    assert result.actuation_time < discrete["R_A"]
+    assert result.stats.get("execution") is None  # not the discrete plan's
+    assert verify(inst, result.to_solution(inst, "stsf-lns")).valid
