@@ -83,7 +83,7 @@ from stsf.planners.trajectory import Trajectory
 from stsf.planners.verify import verify
 
 from .compaction import compact
-from .lockstep import lockstep_motion, stretched_step
+from .lockstep import in_lockstep
 from .ordering import default_iteration_cap, evolve, initial_order, repair
 from .pts import PTS
 from .reroute import DiscreteRoutes, Router, discrete_routes, orders_kept, reroute, reroute_all
@@ -508,36 +508,30 @@ class LNSPlanner(Planner):
         R_C."""
         stats: dict[str, Any] = {"stop": self.stop, "start": DISCRETE_START}
         stats["routed_anew"] = "discrete MAPF plan"
-        motion = lockstep_motion(routes.instance, routes.arcs, routes.step)
-        step = routes.step
-        if motion is None:
-            step = stretched_step(routes.instance, routes.step)
-            if step is not None:
-                motion = lockstep_motion(routes.instance, routes.arcs, step)
+        lockstep = in_lockstep(routes.instance, routes.arcs, routes.step)
+        if lockstep is None or lockstep.stretched:
             executed = orders_kept(routes, self.slice_factor)
             if executed is not None:
                 actuation_time = executed.problem.actuation_time(executed.schedule)
+                trace = [*trace, (clock.elapsed(), actuation_time)]
+                stats["execution"] = "orders kept"
                 result = self._result(
-                    executed.problem,
-                    executed.schedule,
-                    [*trace, (clock.elapsed(), actuation_time)],
-                    {**stats, "execution": "orders kept"},
-                    Halt.RT,
-                    clock,
+                    executed.problem, executed.schedule, trace, stats, Halt.RT, clock
                 )
-                if motion is None or result.actuation_time <= _motion_end(motion):
+                if lockstep is None or result.actuation_time <= lockstep.actuation_time:
                     return self._followed(result, problem, executed.problem.instance, True)
-        if motion is None:
+        if lockstep is None:
             return None
-        stats.update(execution="lockstep", step=step, halt=Halt.RT)
+        stats.update(execution="lockstep", step=lockstep.step, halt=Halt.RT)
+        stats.pop("compaction", None)
         bound = routes.instance.static_bound()
         result = PlanResult(
             Status.FEASIBLE,
             Halt.RT.termination,
-            trajectories=motion,
+            trajectories=lockstep.trajectories,
             lower_bound=bound,
             stats=stats,
-            trace=[*trace, (clock.elapsed(), _motion_end(motion))],
+            trace=[*trace, (clock.elapsed(), lockstep.actuation_time)],
         )
         _bounded_by(result, bound)
         return self._followed(result, problem, routes.instance, True)

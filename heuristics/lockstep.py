@@ -26,6 +26,7 @@ or rotations at all, which is what this execution keeps.
 from __future__ import annotations
 
 from collections.abc import Sequence
+from dataclasses import dataclass
 
 import numpy as np
 
@@ -78,3 +79,28 @@ def stretched_step(instance: Instance, step: float) -> float | None:
     0.71 again, the motion as much slower)."""
     tau = max(r.vmax / r.amax for r in instance.robots)
     return tau if tau > step * (1 + 1e-9) else None
+
+
+@dataclass
+class Lockstep:
+    """A plan's lockstep motion and the timestep it keeps (`stretched`: tau, not the one
+    asked for)."""
+
+    trajectories: list[Trajectory]
+    step: float
+    stretched: bool
+
+    @property
+    def actuation_time(self) -> float:
+        return max((t.arrival for t in self.trajectories), default=0.0)
+
+
+def in_lockstep(instance: Instance, arcs: Sequence[np.ndarray], step: float) -> Lockstep | None:
+    """The lockstep motion at `step`, else at `stretched_step` where that is longer; None if
+    two robots touch at every timestep tried."""
+    motion = lockstep_motion(instance, arcs, step)
+    if motion is not None:
+        return Lockstep(motion, step, stretched=False)
+    longer = stretched_step(instance, step)
+    motion = None if longer is None else lockstep_motion(instance, arcs, longer)
+    return None if motion is None else Lockstep(motion, longer, stretched=True)

@@ -10,7 +10,12 @@ from hypothesis import strategies as st
 from scipy.ndimage import label
 
 from stsf.benchmarks.instances.mapimport import blocked_polygons
-from stsf.heuristics.lockstep import lockstep_departures, lockstep_motion, stretched_step
+from stsf.heuristics.lockstep import (
+    in_lockstep,
+    lockstep_departures,
+    lockstep_motion,
+    stretched_step,
+)
 from stsf.paths.mapf import lacam, plan_path
 from stsf.planners.instance import Instance, Robot
 from stsf.planners.verify import min_separation, verify
@@ -102,6 +107,10 @@ def test_a_longer_tau_needs_a_longer_timestep():
     assert lockstep_motion(instance, arcs, 1.0) is None
     slow = lockstep_motion(instance, arcs, 4.0)
     assert slow is not None and verify(instance, slow).valid
+    taken = in_lockstep(instance, arcs, 1.0)
+    assert taken is not None and taken.stretched and taken.step == pytest.approx(4.0)
+    # the last move starts at timestep 2 (8 s), takes 1 s, then tau
+    assert taken.actuation_time == pytest.approx(8.0 + 1.0 + 4.0)
     default, _ = _plan_instance(free, cells)
     assert stretched_step(default, 1.0) is None
 

@@ -41,7 +41,7 @@ from typing import Any
 import numpy as np
 
 from stsf.heuristics.compaction import compact
-from stsf.heuristics.lockstep import lockstep_motion, stretched_step
+from stsf.heuristics.lockstep import in_lockstep
 from stsf.milp.model import DisjunctiveModel, ProvenInfeasible, earliest_schedule
 from stsf.milp.orders import REASONS, Orders, order_cycle, orders_from_windows, passage_times
 from stsf.paths.mapf import plan_path
@@ -610,33 +610,29 @@ def execute_plan(
 
 
 def _in_lockstep(imported: PlanImport, t0: float) -> PlanResult | None:
-    """The plan in lockstep at one timestep per step_seconds (longer where the plan moves
-    diagonally), else, where the robots' tau is longer, at a timestep of tau (`stretched`);
-    None if two robots touch at every timestep tried."""
+    """The plan in lockstep (`in_lockstep`) at one timestep per step_seconds, longer where
+    the plan moves diagonally; None if two robots touch at every timestep tried."""
     instance = imported.instance
     longest_moves = [
         float(np.diff(a).max(initial=0.0)) / r.vmax
         for a, r in zip(imported.arcs, instance.robots, strict=True)
     ]
-    step = max(imported.step_seconds, *longest_moves)
-    longer = stretched_step(instance, step)
-    for tried, candidate in enumerate([step] if longer is None else [step, longer]):
-        motion = lockstep_motion(instance, imported.arcs, candidate)
-        if motion is not None:
-            stats: dict[str, Any] = {
-                **_plan_stats(imported),
-                "execution": "lockstep",
-                "step_seconds": candidate,
-                "stretched": tried > 0,
-            }
-            return PlanResult(
-                Status.FEASIBLE,
-                Termination.CONVERGED,
-                trajectories=motion,
-                computation_time=time.perf_counter() - t0,
-                stats=stats,
-            )
-    return None
+    lockstep = in_lockstep(instance, imported.arcs, max(imported.step_seconds, *longest_moves))
+    if lockstep is None:
+        return None
+    stats: dict[str, Any] = {
+        **_plan_stats(imported),
+        "execution": "lockstep",
+        "step_seconds": lockstep.step,
+        "stretched": lockstep.stretched,
+    }
+    return PlanResult(
+        Status.FEASIBLE,
+        Termination.CONVERGED,
+        trajectories=lockstep.trajectories,
+        computation_time=time.perf_counter() - t0,
+        stats=stats,
+    )
 
 
 def _plan_stats(imported: PlanImport) -> dict[str, Any]:
