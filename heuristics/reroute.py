@@ -236,16 +236,15 @@ def discrete_routes(
 ) -> DiscreteRoutes | None:
     """Every robot on the path of a discrete MAPF plan (`stsf.paths.mapf.lacam`, then `refine`d
     for `refine_seconds`: robots may step aside and come back, so goals in doorways are no
-    cycle); each path is its cells with waits dropped. None when some path is not a grid path,
-    no plan is found in `time_limit`, or its paths share cells so much (`MAX_SHARED_CELLS`)
-    that the box model of a fallback execution would not fit in memory."""
+    cycle); each path is its cells with waits dropped. None when some path is not a grid path
+    or no plan is found in `time_limit`."""
     located = endpoint_cells(problem)
     if located is None:
         return None
     grid, starts, goals = located
     instance = problem.instance
     plan = lacam(grid.free, starts, goals, time_limit=time_limit)
-    if plan is None or shared_cells(plan.cells) > MAX_SHARED_CELLS:
+    if plan is None:
         return None
     if refine_seconds > 0:
         plan = refine(grid.free, plan, refine_seconds)
@@ -266,7 +265,10 @@ def orders_kept(routes: DiscreteRoutes, slice_factor: float | None) -> Rerouted 
     """The plan's execution through the box model: its passing order kept at every box, each
     robot as early as those orders allow (MAPF-POST, as `stsf import mapf-plan --solution`
     executes a plan), on a box cover at least MAPF_SLICE_FACTOR fine. None when the box model
-    cannot keep the plan's orders."""
+    cannot keep the plan's orders, or the plan's paths share cells so much
+    (`MAX_SHARED_CELLS`) that it would not fit in memory."""
+    if shared_cells(routes.plan.cells) > MAX_SHARED_CELLS:
+        return None
     moved = routes.instance
     factor = MAPF_SLICE_FACTOR if slice_factor is None else min(slice_factor, MAPF_SLICE_FACTOR)
     built = Problem.build(moved, slice_factor=factor)

@@ -137,3 +137,20 @@ def test_a_discrete_plan_close_to_phase_0_is_a_fallback_the_search_must_beat():
     assert result.actuation_time < discrete["R_A"]
     assert result.stats.get("execution") is None  # not the discrete plan's
     assert verify(inst, result.to_solution(inst, "stsf-lns")).valid
+
+
+def test_paths_too_shared_for_the_box_model_still_run_in_lockstep(monkeypatch):
+    """The box model of a discrete plan's paths grows with the pairs of agents per cell
+    (`MAX_SHARED_CELLS`); the lockstep execution needs none of it."""
+    from stsf.heuristics import reroute as reroute_module
+
+    monkeypatch.setattr(reroute_module, "MAX_SHARED_CELLS", 0)
+    inst = import_movingai(
+        vendored_map("room-32-32-4"), vendored_map("room-32-32-4-random-1.scen"), agents=50
+    ).instance
+    routes = reroute_module.discrete_routes(Problem.build(inst), 30.0)
+    assert routes is not None
+    assert reroute_module.orders_kept(routes, None) is None
+    result = make_planner("stsf-lns").plan(inst)
+    assert result.stats["execution"] == "lockstep"
+    assert verify(inst, result.to_solution(inst, "stsf-lns")).valid
