@@ -115,7 +115,8 @@ def test_compaction_moves_a_dense_map_plan_earlier_and_it_verifies():
 
 def test_stsf_lns_compacts_on_maps_only_unless_told():
     inst = dense_map(40)
-    result = make_planner("stsf-lns", max_moves=5).plan(inst)
+    # on the import's paths (reroute off: no discrete plan, whose lockstep motion is final)
+    result = make_planner("stsf-lns", max_moves=5, reroute=False).plan(inst)
     info = result.stats["compaction"]
     assert result.actuation_time == pytest.approx(info["R_A"])
     assert info["R_A"] <= info["R_A_before"]
@@ -127,5 +128,5 @@ def test_stsf_lns_compacts_on_maps_only_unless_told():
     told = make_planner("stsf-lns", max_moves=5, compact=True).plan(fixed)
     assert told.stats["compaction"]["R_A"] <= plain.actuation_time + 1e-9
     assert verify(fixed, told.to_solution(fixed, "stsf-lns")).valid
-    off = make_planner("stsf-lns", max_moves=5, compact=False).plan(inst)
+    off = make_planner("stsf-lns", max_moves=5, reroute=False, compact=False).plan(inst)
     assert "compaction" not in off.stats
