@@ -508,22 +508,24 @@ class LNSPlanner(Planner):
         R_C."""
         stats: dict[str, Any] = {"stop": self.stop, "start": DISCRETE_START}
         stats["routed_anew"] = "discrete MAPF plan"
-        lockstep = in_lockstep(routes.instance, routes.arcs, routes.step)
+        lockstep = in_lockstep(routes.instance, routes.arcs)
         if lockstep is None or lockstep.stretched:
             executed = orders_kept(routes, self.slice_factor)
             if executed is not None:
                 actuation_time = executed.problem.actuation_time(executed.schedule)
-                trace = [*trace, (clock.elapsed(), actuation_time)]
-                stats["execution"] = "orders kept"
                 result = self._result(
-                    executed.problem, executed.schedule, trace, stats, Halt.RT, clock
+                    executed.problem,
+                    executed.schedule,
+                    [*trace, (clock.elapsed(), actuation_time)],
+                    {**stats, "execution": "orders kept"},
+                    Halt.RT,
+                    clock,
                 )
                 if lockstep is None or result.actuation_time <= lockstep.actuation_time:
                     return self._followed(result, problem, executed.problem.instance, True)
         if lockstep is None:
             return None
         stats.update(execution="lockstep", step=lockstep.step, halt=Halt.RT)
-        stats.pop("compaction", None)
         bound = routes.instance.static_bound()
         result = PlanResult(
             Status.FEASIBLE,

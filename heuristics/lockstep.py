@@ -95,9 +95,19 @@ class Lockstep:
         return max((t.arrival for t in self.trajectories), default=0.0)
 
 
-def in_lockstep(instance: Instance, arcs: Sequence[np.ndarray], step: float) -> Lockstep | None:
-    """The lockstep motion at `step`, else at `stretched_step` where that is longer; None if
-    two robots touch at every timestep tried."""
+def plan_step(instance: Instance, arcs: Sequence[np.ndarray]) -> float:
+    """The shortest timestep every move of the plan fits in: its longest move at its robot's
+    vmax (one cell at the slowest vmax on a 4-connected plan; a diagonal takes sqrt(2) x)."""
+    return max(
+        float(np.diff(arc).max(initial=0.0)) / robot.vmax
+        for robot, arc in zip(instance.robots, arcs, strict=True)
+    )
+
+
+def in_lockstep(instance: Instance, arcs: Sequence[np.ndarray]) -> Lockstep | None:
+    """The lockstep motion at the plan's own timestep (`plan_step`), else at `stretched_step`
+    where that is longer; None if two robots touch at every timestep tried."""
+    step = plan_step(instance, arcs)
     motion = lockstep_motion(instance, arcs, step)
     if motion is not None:
         return Lockstep(motion, step, stretched=False)

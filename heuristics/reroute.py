@@ -35,6 +35,7 @@ from stsf.planners.timing import TimingModel
 from stsf.planners.workspace import GridSpace
 
 from .compaction import earliest_of_orders, first_to_clear
+from .lockstep import plan_step
 from .pts import PTS
 
 
@@ -223,12 +224,16 @@ MAX_SHARED_CELLS = 500_000
 @dataclass
 class DiscreteRoutes:
     """A discrete MAPF plan on an instance's grid, as paths: the instance with every robot on
-    its plan path, each robot's distance along it at every timestep, and a timestep's length."""
+    its plan path, and each robot's distance along it at every timestep."""
 
     instance: Instance
     arcs: list[np.ndarray]
-    step: float  # seconds per timestep: one cell at the slowest vmax
     plan: DiscretePlan
+
+    @property
+    def step(self) -> float:
+        """Seconds per timestep: one cell at the slowest vmax."""
+        return plan_step(self.instance, self.arcs)
 
 
 def discrete_routes(
@@ -257,8 +262,7 @@ def discrete_routes(
     arcs = [
         a * (r.length / a[-1]) if a[-1] > 0 else a for a, r in zip(arcs, moved.robots, strict=True)
     ]
-    step = grid.cell / min(r.vmax for r in moved.robots)
-    return DiscreteRoutes(moved, arcs, step, plan)
+    return DiscreteRoutes(moved, arcs, plan)
 
 
 def orders_kept(routes: DiscreteRoutes, slice_factor: float | None) -> Rerouted | None:

@@ -107,7 +107,7 @@ def test_a_longer_tau_needs_a_longer_timestep():
     assert lockstep_motion(instance, arcs, 1.0) is None
     slow = lockstep_motion(instance, arcs, 4.0)
     assert slow is not None and verify(instance, slow).valid
-    taken = in_lockstep(instance, arcs, 1.0)
+    taken = in_lockstep(instance, arcs)  # the plan's timestep: 1 s
     assert taken is not None and taken.stretched and taken.step == pytest.approx(4.0)
     # the last move starts at timestep 2 (8 s), takes 1 s, then tau
     assert taken.actuation_time == pytest.approx(8.0 + 1.0 + 4.0)

@@ -610,14 +610,9 @@ def execute_plan(
 
 
 def _in_lockstep(imported: PlanImport, t0: float) -> PlanResult | None:
-    """The plan in lockstep (`in_lockstep`) at one timestep per step_seconds, longer where
-    the plan moves diagonally; None if two robots touch at every timestep tried."""
-    instance = imported.instance
-    longest_moves = [
-        float(np.diff(a).max(initial=0.0)) / r.vmax
-        for a, r in zip(imported.arcs, instance.robots, strict=True)
-    ]
-    lockstep = in_lockstep(instance, imported.arcs, max(imported.step_seconds, *longest_moves))
+    """The plan in lockstep (`in_lockstep`: its longest move a timestep, step_seconds unless it
+    moves diagonally); None if two robots touch at every timestep tried."""
+    lockstep = in_lockstep(imported.instance, imported.arcs)
     if lockstep is None:
         return None
     stats: dict[str, Any] = {

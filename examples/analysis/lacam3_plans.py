@@ -61,8 +61,8 @@ def one_row(args: argparse.Namespace, ref: dict) -> dict:
     map_path, scen = args.map_dir / ref["map"], args.map_dir / ref["scen"]
     n = int(ref["agents"])
     plan = args.out / f"{Path(ref['scen']).stem}-n{n}.txt"
+    given = official_scenario(scen, map_path, args.out)
     for seconds in (args.time_limit, args.retry_time_limit):
-        given = official_scenario(scen, map_path, args.out)
         makespan = lacam_plan(args.lacam, map_path, given, n, seconds, plan)
         if makespan > 0:
             break
