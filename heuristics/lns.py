@@ -621,7 +621,6 @@ class LNSPlanner(Planner):
                 search.plan.schedule,
                 self._reroute_robots(search, failed),
                 router,
-                self.slice_factor,
             )
             candidate, model = None, None
             if moved is not None:

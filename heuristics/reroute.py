@@ -4,8 +4,8 @@ A move of `stsf-lns`: some robots (those that set R_A, or wait longest) get new 
 earliest-arrival space-time search of `stsf.paths.spacetime` against the motion of every other
 robot in the current plan, then the plan is made exact again on the new paths:
 
-1. the new instance (`Instance.with_paths`) and its conflict, timing and precedence models
-   (`Problem.build`, inside R_C);
+1. the new instance and its conflict, timing and precedence models (`Problem.with_paths`:
+   only the boxes of pairs with a re-routed robot are computed; inside R_C);
 2. every other robot keeps its motion: its first arrival at each checkpoint of the new model
    is the old one and it leaves each checkpoint as late as that allows (a wait at a checkpoint
    that no longer exists moves back to the checkpoint before it). Entries into boxes come no
@@ -127,7 +127,6 @@ def reroute(
     schedule: list[np.ndarray],
     robots: list[int],
     router: Router,
-    slice_factor: float | None,
 ) -> Rerouted | None:
     """New routes for `robots` against the others' motion and the exact plan on them (module
     docstring); None if no route changes or a re-routed robot cannot be scheduled."""
@@ -159,7 +158,7 @@ def reroute(
     if not changed:
         return None
     paths = {r: router.planner.points(c) for r, c in changed.items()}
-    new = Problem.build(problem.instance.with_paths(paths), slice_factor=slice_factor)
+    new = problem.with_paths(paths)
     pts = PTS(new)
     for q in range(new.instance.n):
         if q not in changed:

@@ -92,6 +92,57 @@ def _insert(lo_arr, hi_arr, count, c, lo, hi):
 
 
 @njit(cache=True)
+def _reserve_path(
+    cells,
+    arrive,
+    depart,
+    h,
+    pad,
+    width,
+    height,
+    sides,
+    c_lo,
+    c_hi,
+    c_n,
+    d_lo,
+    d_hi,
+    d_n,
+    e_lo,
+    e_hi,
+    e_n,
+):
+    """`SpaceTimeGrid.reserve` on the three tables (cells, block diagonals, block edges): -1
+    when done, else the index of the table that filled up (the caller grows it and retries)."""
+    for k in range(len(cells)):
+        lo = -INF if k == 0 else arrive[k] - h - pad
+        if not _insert(c_lo, c_hi, c_n, cells[k], lo, depart[k] + h + pad):
+            return 0
+    for k in range(len(cells) - 1):
+        u, v = cells[k], cells[k + 1]
+        ux, uy, vx, vy = u % width, u // width, v % width, v // width
+        t0, t1 = depart[k] - pad, arrive[k + 1] + pad
+        if ux != vx and uy != vy:
+            if not _insert(d_lo, d_hi, d_n, min(uy, vy) * width + min(ux, vx), t0, t1):
+                return 1
+            if sides:
+                if not _insert(c_lo, c_hi, c_n, uy * width + vx, t0, t1):
+                    return 0
+                if not _insert(c_lo, c_hi, c_n, vy * width + ux, t0, t1):
+                    return 0
+        elif uy == vy:
+            x = min(ux, vx)
+            for y in (uy - 1, uy):
+                if 0 <= y < height - 1 and not _insert(e_lo, e_hi, e_n, y * width + x, t0, t1):
+                    return 2
+        else:
+            y = min(uy, vy)
+            for x in (ux - 1, ux):
+                if 0 <= x < width - 1 and not _insert(e_lo, e_hi, e_n, y * width + x, t0, t1):
+                    return 2
+    return -1
+
+
+@njit(cache=True)
 def _free_interval(lo_arr, hi_arr, count, c, k):
     """The k-th free interval (start, end) of row c: the gaps between its reservations."""
     start = -INF if k == 0 else hi_arr[c, k - 1]
@@ -285,14 +336,14 @@ class _Intervals:
     def width(self) -> int:
         return int(self.lo.shape[1])
 
-    def add(self, row: int, lo: float, hi: float) -> None:
-        while not _insert(self.lo, self.hi, self.count, row, lo, hi):
-            grown = 2 * self.width
-            for name in ("lo", "hi"):
-                old = getattr(self, name)
-                new = np.zeros((len(old), grown))
-                new[:, : old.shape[1]] = old
-                setattr(self, name, new)
+    def grow(self) -> None:
+        """Double the width of every row."""
+        grown = 2 * self.width
+        for name in ("lo", "hi"):
+            old = getattr(self, name)
+            new = np.zeros((len(old), grown))
+            new[:, : old.shape[1]] = old
+            setattr(self, name, new)
 
     def clear(self) -> None:
         self.count[:] = 0
@@ -338,30 +389,23 @@ class SpaceTimeGrid:
         by `pad` seconds (default: the grid's)."""
         h = self.move_times(vmax)[2]
         pad = self.pad if pad is None else float(pad)
-        cells, arrive, depart = path.cells, path.arrive, path.depart
-        width = self.width
-        for k in range(len(cells)):
-            lo = -INF if k == 0 else arrive[k] - h - pad
-            self.cells.add(int(cells[k]), lo, depart[k] + h + pad)
-        for k in range(len(cells) - 1):
-            u, v = int(cells[k]), int(cells[k + 1])
-            ux, uy, vx, vy = u % width, u // width, v % width, v // width
-            t0, t1 = depart[k] - pad, arrive[k + 1] + pad
-            if ux != vx and uy != vy:
-                self.diagonals.add(min(uy, vy) * width + min(ux, vx), t0, t1)
-                if self.sides:
-                    self.cells.add(uy * width + vx, t0, t1)
-                    self.cells.add(vy * width + ux, t0, t1)
-            elif uy == vy:
-                x = min(ux, vx)
-                for y in (uy - 1, uy):
-                    if 0 <= y < self.height - 1:
-                        self.edges.add(y * width + x, t0, t1)
-            else:
-                y = min(uy, vy)
-                for x in (ux - 1, ux):
-                    if 0 <= x < self.width - 1:
-                        self.edges.add(y * width + x, t0, t1)
+        tables = (self.cells, self.diagonals, self.edges)
+        while True:
+            # Inserting merges overlaps, so a retry after a table grew re-adds nothing twice.
+            full = _reserve_path(
+                path.cells,
+                path.arrive,
+                path.depart,
+                h,
+                pad,
+                self.width,
+                self.height,
+                self.sides,
+                *(a for t in tables for a in (t.lo, t.hi, t.count)),
+            )
+            if full < 0:
+                return
+            tables[full].grow()
 
     def clear(self) -> None:
         self.cells.clear()

@@ -18,7 +18,9 @@ STRtree on the segments as always; 3-D ones use `geometry.segment_pairs_within`.
 
 from __future__ import annotations
 
+import math
 import time
+from collections.abc import Collection
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -85,8 +87,46 @@ def build_conflict_model(
     t0 = time.perf_counter()
     seg = _Segments(instance)
     a, b = _candidate_segment_pairs(seg, instance)
-    radius = seg.radius[a] + seg.radius[b]
+    path_boxes = _path_boxes(seg, _pair_boxes(seg, a, b, slice_factor), eps)
+    model = _assemble(instance, path_boxes, slice_factor, eps)
+    object.__setattr__(model, "build_seconds", time.perf_counter() - t0)
+    return model
 
+
+def update_conflict_model(
+    previous: ConflictModel, instance: Instance, changed: Collection[int]
+) -> ConflictModel:
+    """The conflict model of `instance`, whose paths are those `previous` was built on except
+    for the robots `changed` (a re-routing move): boxes between two unchanged robots depend on
+    their two paths alone and are kept; only pairs with a changed robot are computed. The
+    boxes are those of `build_conflict_model` in another order (same slice factor and eps)."""
+    t0 = time.perf_counter()
+    slice_factor = None if math.isinf(previous.slice_factor) else previous.slice_factor
+    moved = np.zeros(instance.n, dtype=bool)
+    moved[list(changed)] = True
+    seg = _Segments(instance)
+    a, b = _candidate_segment_pairs(seg, instance, only=moved)
+    new = _path_boxes(seg, _pair_boxes(seg, a, b, slice_factor), previous.eps)
+    keep = ~moved[previous.robot[:, 0]] & ~moved[previous.robot[:, 1]]
+    kept_conflict = previous.conflict[keep]
+    first_new = int(kept_conflict[-1]) + 1 if len(kept_conflict) else 0
+    merged = _PathBoxes(
+        robot=np.concatenate([previous.robot[keep], new.robot]),
+        lo=np.concatenate([previous.lo[keep], new.lo]),
+        hi=np.concatenate([previous.hi[keep], new.hi]),
+        start=np.concatenate([previous.start[keep], new.start]),
+        goal=np.concatenate([previous.goal[keep], new.goal]),
+        conflict=np.concatenate([kept_conflict, new.conflict + first_new]),
+        path_length=new.path_length,
+    )
+    model = _assemble(instance, merged, slice_factor, previous.eps)
+    object.__setattr__(model, "build_seconds", time.perf_counter() - t0)
+    return model
+
+
+def _pair_boxes(seg, a, b, slice_factor) -> _Boxes:
+    """The sliced boxes of the convex pieces of segment pairs (a, b)."""
+    radius = seg.radius[a] + seg.radius[b]
     # Exact projections of the convex piece of each segment pair.
     lo_a, hi_a = stadium_interval(seg.p0[a], seg.u[a], seg.p0[b], seg.p1[b], radius)
     lo_b, hi_b = stadium_interval(seg.p0[b], seg.u[b], seg.p0[a], seg.p1[a], radius)
@@ -96,11 +136,7 @@ def build_conflict_model(
     a, b, radius = a[keep], b[keep], radius[keep]
     raw = [lo_a[keep], hi_a[keep], lo_b[keep], hi_b[keep]]
     clipped = [ca_lo[keep], ca_hi[keep], cb_lo[keep], cb_hi[keep]]
-
-    boxes = _slice_pieces(seg, a, b, radius, raw, clipped, slice_factor)
-    model = _assemble(instance, seg, boxes, slice_factor, eps)
-    object.__setattr__(model, "build_seconds", time.perf_counter() - t0)
-    return model
+    return _slice_pieces(seg, a, b, radius, raw, clipped, slice_factor)
 
 
 class _Segments:
@@ -130,19 +166,36 @@ class _Segments:
         self.path_length = np.array([r.length for r in instance.robots])
 
 
-def _candidate_segment_pairs(seg: _Segments, instance: Instance) -> tuple[np.ndarray, np.ndarray]:
+def _candidate_segment_pairs(
+    seg: _Segments, instance: Instance, only: np.ndarray | None = None
+) -> tuple[np.ndarray, np.ndarray]:
     """Segment pairs of different robots whose distance may be below r_i + r_j, robot of the
-    first < robot of the second. 2-D: an STRtree query on the segments (its pair order fixes
-    the box order of the 2-D references); 3-D: `segment_pairs_within` (a 3-D grid, exact
-    3-D segment distance), sorted by segment index."""
+    first < robot of the second; with `only` (a mask over robots) just the pairs with a robot
+    of the mask. 2-D: an STRtree query on the segments (its pair order fixes the box order of
+    the 2-D references); 3-D: `segment_pairs_within` (a 3-D grid, exact 3-D segment
+    distance), sorted by segment index."""
     if instance.dim != 2:
-        return segment_pairs_within(seg.p0, seg.p1, seg.radius, owner=seg.robot)
+        a, b = segment_pairs_within(seg.p0, seg.p1, seg.radius, owner=seg.robot)
+        if only is not None:
+            mine = only[seg.robot[a]] | only[seg.robot[b]]
+            a, b = a[mine], b[mine]
+        return a, b
     lines = shapely.linestrings(np.stack([seg.p0, seg.p1], axis=1))
     tree = shapely.STRtree(lines)
     r_max = max(r.radius for r in instance.robots)
-    a, b = tree.query(lines, predicate="dwithin", distance=seg.radius + r_max)
-    keep = seg.robot[a] < seg.robot[b]
-    return a[keep], b[keep]
+    if only is None:
+        a, b = tree.query(lines, predicate="dwithin", distance=seg.radius + r_max)
+        keep = seg.robot[a] < seg.robot[b]
+        return a[keep], b[keep]
+    query = np.flatnonzero(only[seg.robot])
+    q, b = tree.query(lines[query], predicate="dwithin", distance=seg.radius[query] + r_max)
+    a = query[q]
+    ra, rb = seg.robot[a], seg.robot[b]
+    # a pair of two robots of the mask comes up from both sides: keep it once
+    keep = (ra != rb) & ~(only[rb] & (ra > rb))
+    a, b = a[keep], b[keep]
+    flip = seg.robot[a] > seg.robot[b]
+    return np.where(flip, b, a), np.where(flip, a, b)
 
 
 @dataclass
@@ -216,8 +269,22 @@ def _slice_pieces(seg, a, b, radius, raw, clipped, slice_factor) -> _Boxes:
     return _Boxes(**{name: val[ok] for name, val in vars(boxes).items()})
 
 
-def _assemble(instance, seg: _Segments, bx: _Boxes, slice_factor, eps) -> ConflictModel:
-    """Flags, eps widening at joints, path coordinates and checkpoints."""
+@dataclass
+class _PathBoxes:
+    """Boxes in path coordinates (the fields of `ConflictModel` they become), before the
+    checkpoints; `conflict` is non-decreasing."""
+
+    robot: np.ndarray
+    lo: np.ndarray
+    hi: np.ndarray
+    start: np.ndarray
+    goal: np.ndarray
+    conflict: np.ndarray
+    path_length: np.ndarray  # per robot
+
+
+def _path_boxes(seg: _Segments, bx: _Boxes, eps: float) -> _PathBoxes:
+    """Flags, eps widening at joints and path coordinates."""
     s = bx.seg
     seg_len = seg.length[s]
     start = seg.first[s] & (bx.raw_lo < 0.0)
@@ -234,20 +301,26 @@ def _assemble(instance, seg: _Segments, bx: _Boxes, slice_factor, eps) -> Confli
     lo = np.where(start, 0.0, lo)
     hi = np.where(goal, path_len, hi)
     # Canonical order: robot[:, 0] < robot[:, 1] holds by construction of the candidate pairs.
+    return _PathBoxes(robot, lo, hi, start, goal, bx.conflict, seg.path_length)
+
+
+def _assemble(instance, boxes: _PathBoxes, slice_factor, eps) -> ConflictModel:
+    """Checkpoints, the per-robot box index and dense conflict ids."""
     n = instance.n
-    checkpoints, k_lo, k_hi = _checkpoints(n, robot, lo, hi, seg.path_length)
+    robot, lo, hi = boxes.robot, boxes.lo, boxes.hi
+    checkpoints, k_lo, k_hi = _checkpoints(n, robot, lo, hi, boxes.path_length)
     boxes_of = _robot_box_index(n, robot)
-    # dense ids of the pieces left (bx.conflict is non-decreasing: np.unique's inverse)
-    new_piece = np.ones(len(bx.conflict), dtype=bool)
-    new_piece[1:] = bx.conflict[1:] != bx.conflict[:-1]
+    # dense ids of the pieces left (boxes.conflict is non-decreasing: np.unique's inverse)
+    new_piece = np.ones(len(boxes.conflict), dtype=bool)
+    new_piece[1:] = boxes.conflict[1:] != boxes.conflict[:-1]
     conflict = np.cumsum(new_piece) - 1
     return ConflictModel(
         n_robots=n,
         robot=robot,
         lo=lo,
         hi=hi,
-        start=start,
-        goal=goal,
+        start=boxes.start,
+        goal=boxes.goal,
         conflict=conflict.reshape(-1),
         checkpoints=checkpoints,
         k_lo=k_lo,

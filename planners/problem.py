@@ -2,12 +2,17 @@
 
 from __future__ import annotations
 
-from collections.abc import Sequence
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 
 import numpy as np
 
-from .conflicts import DEFAULT_SLICE_FACTOR, ConflictModel, build_conflict_model
+from .conflicts import (
+    DEFAULT_SLICE_FACTOR,
+    ConflictModel,
+    build_conflict_model,
+    update_conflict_model,
+)
 from .instance import Instance
 from .precedence import PrecedenceGraph
 from .timing import TimingModel, realize
@@ -40,6 +45,19 @@ class Problem:
             timing=TimingModel.build(instance, conflicts),
             precedence=PrecedenceGraph.from_conflicts(conflicts),
             hint=None if hint is None else tuple(hint),
+        )
+
+    def with_paths(self, paths: Mapping[int, np.ndarray]) -> Problem:
+        """The problem of the instance with the paths of some robots replaced
+        (`Instance.with_paths`), its conflict model updated rather than rebuilt (the boxes of
+        the other pairs stay: a re-routing move changes a few of many paths). No hint."""
+        instance = self.instance.with_paths(paths)
+        conflicts = update_conflict_model(self.conflicts, instance, paths.keys())
+        return Problem(
+            instance=instance,
+            conflicts=conflicts,
+            timing=TimingModel.build(instance, conflicts),
+            precedence=PrecedenceGraph.from_conflicts(conflicts),
         )
 
     def realize(self, schedule: list[np.ndarray]) -> list[Trajectory]:

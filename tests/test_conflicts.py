@@ -8,10 +8,10 @@ from hypothesis import assume, given, settings
 from hypothesis import strategies as st
 
 from stsf.benchmarks.instances.generate import generate
-from stsf.planners.conflicts import build_conflict_model
+from stsf.planners.conflicts import build_conflict_model, update_conflict_model
 from stsf.planners.geometry import point_at
 
-from .helpers import instance, robot, robot_pairs
+from .helpers import instance, polylines, robot, robot_pairs
 
 
 def covered(model, x: np.ndarray, y: np.ndarray, lengths) -> np.ndarray:
@@ -124,3 +124,51 @@ def test_checkpoints_index_the_box_ends():
     boxes, sides = model.boxes_of(3)
     assert np.all(model.robot[boxes, sides] == 3)
     assert set(boxes) == set(np.flatnonzero((model.robot == 3).any(axis=1)))
+
+
+def box_rows(model) -> np.ndarray:
+    """Every box as one row (robots, ends, flags), sorted: the model up to box order."""
+    rows = np.column_stack(
+        [model.robot, model.lo, model.hi, model.start, model.goal, model.k_lo, model.k_hi]
+    ).astype(float)
+    return rows[np.lexsort(rows.T[::-1])]
+
+
+def same_pieces(a, b) -> bool:
+    """Whether two models group their boxes into the same convex pieces (box rows as keys)."""
+
+    def pieces(model):
+        rows = np.column_stack([model.robot, model.lo, model.hi]).round(12)
+        groups: dict[int, set] = {}
+        for k, c in enumerate(model.conflict):
+            groups.setdefault(int(c), set()).add(tuple(rows[k]))
+        return sorted(sorted(g) for g in groups.values())
+
+    return pieces(a) == pieces(b)
+
+
+@settings(max_examples=60, deadline=None)
+@given(
+    st.lists(polylines(), min_size=3, max_size=6),
+    st.lists(polylines(), min_size=1, max_size=6),
+    st.data(),
+    st.sampled_from([1.0, 0.5, None]),
+)
+def test_updated_model_is_the_full_model_of_the_new_paths(paths, new_paths, data, slice_factor):
+    # a re-routing move: some robots get new paths, twice in a row
+    inst = instance(*(robot(f"r{k}", p) for k, p in enumerate(paths)))
+    model = build_conflict_model(inst, slice_factor=slice_factor)
+    for round_ in range(2):
+        changed = data.draw(
+            st.lists(st.integers(0, inst.n - 1), min_size=1, max_size=inst.n, unique=True)
+        )
+        inst = inst.with_paths(
+            {r: new_paths[(k + round_) % len(new_paths)] for k, r in enumerate(changed)}
+        )
+        model = update_conflict_model(model, inst, changed)
+        full = build_conflict_model(inst, slice_factor=slice_factor)
+        np.testing.assert_array_equal(box_rows(model), box_rows(full))
+        for r in range(inst.n):
+            np.testing.assert_array_equal(model.checkpoints[r], full.checkpoints[r])
+        assert same_pieces(model, full)
+        assert model.slice_factor == full.slice_factor

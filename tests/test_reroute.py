@@ -62,7 +62,7 @@ def test_reroute_gives_an_exact_plan_on_new_paths_that_verifies():
     plan = make_planner("stsf-1").solve(problem, Clock())
     arrival = np.array([problem.timing.arrival(r, d) for r, d in enumerate(plan.schedule)])
     robots = np.argsort(-arrival)[:6].tolist()
-    moved = reroute(problem, plan.schedule, robots, Router(problem), 1.0)
+    moved = reroute(problem, plan.schedule, robots, Router(problem))
     assert moved is not None and moved.robots and set(moved.robots) <= set(robots)
     assert len(violated_boxes(moved.problem.conflicts, moved.problem.timing, moved.schedule)) == 0
     for r in range(inst.n):
