@@ -95,6 +95,9 @@ REROUTE_TRIES = 3  # batches of robots a re-routing phase tries in a row without
 # stop=rt: after stsf-n's own run (phase 0) the later phases lose at most this share of its R_T
 # (half the 0.5 % that issue 14 allows: the other half is timing noise between two runs)
 DEFAULT_LOSS_CAP = 0.0025
+# Where paths may change, phase 0 waits for its next gain at most as long as it took to the
+# last one, and at least this long (s)
+PHASE_0_PATIENCE = 1.0
 # Discrete MAPF plans on maps (phase 0b): tried when phase 0's R_A is at least DISCRETE_TRIGGER x
 # the static bound, refined for DISCRETE_SHARE of the gap, at most DISCRETE_SECONDS (also the
 # refinement of the plan that replaces paths with a precedence cycle).
@@ -318,8 +321,13 @@ class LNSPlanner(Planner):
         incumbent = math.inf if discrete is None else discrete.actuation_time
         # Phase 0: stsf-n's own run, the ordering evolution to its Lemma-1 stop, on PTS's plans
         # as they are (no model yet): what follows starts where stsf-n would have stopped.
+        # Where paths may change, phase 0 also ends once it waited for a gain as long as it
+        # took to the last one: stsf-n's stop is kept whole only where stsf-lns is held to it
+        # (fixed paths). (Warehouse at 200 agents, endpoint-avoiding paths, scenario 1: stsf-n's
+        # run took 373 s for 631 -> 625 s of R_A; a discrete plan then gave 199 s.)
+        patience = self.stop == "rt" and self.reroute and problem.instance.grid is not None
         start_schedule, halt = self._stsf_n_phase(
-            evolution, start_schedule, ops["evolve"], clock, note, incumbent
+            evolution, start_schedule, ops["evolve"], clock, note, incumbent, patience
         )
         stats["phase_0_halt"] = halt
         if not dense and halt is None and self._discrete_pays(problem, progress, routed_anew):
@@ -565,17 +573,23 @@ class LNSPlanner(Planner):
         clock,
         note,
         incumbent: float = math.inf,
+        patience: bool = False,
     ) -> tuple[list[np.ndarray], Halt | None]:
         """stsf-n's run: one PTS run per new ordering while the evolution lives and Lemma 1
-        predicts a gain (below `incumbent`, a plan known from elsewhere). Returns the best PTS
-        schedule and why it ended, when that ends the whole search (the clock, the move
-        limit); None when the search goes on."""
+        predicts a gain (below `incumbent`, a plan known from elsewhere) and, with `patience`,
+        while the last gain is no longer ago than the phase took to reach it (at least
+        PHASE_0_PATIENCE s). Returns the best PTS schedule and why it ended, when that ends the
+        whole search (the clock, the move limit); None when the search goes on."""
         best = evolution.best[-1] if evolution.best else math.inf
+        began_phase = last_gain = clock.elapsed()
         while evolution.stsf_n_running() and evolution.predicts_gain_below(incumbent):
             if clock.expired():
                 return schedule, Halt.TIME_LIMIT
             if self.max_moves is not None and op.moves >= self.max_moves:
                 return schedule, Halt.MOVE_LIMIT
+            waited = clock.elapsed() - last_gain
+            if patience and waited > max(last_gain - began_phase, PHASE_0_PATIENCE):
+                return schedule, None
             began = time.perf_counter()
             actuation_time = evolution.step()
             gain = 0.0
@@ -588,6 +602,7 @@ class LNSPlanner(Planner):
             op.record(time.perf_counter() - began, gain > 0, gain)
             if gain > 0:
                 note(best)
+                last_gain = clock.elapsed()
         return schedule, None
 
     def _reroute_phase(self, search: _Search, evolution, clock: Clock, note):

@@ -8,7 +8,7 @@ import pytest
 from stsf.benchmarks.instances.generate import generate
 from stsf.benchmarks.instances.mapimport import import_movingai
 from stsf.benchmarks.instances.movingai import vendored_map
-from stsf.heuristics.lns import Plan, _cpsat_move, _plan_of
+from stsf.heuristics.lns import PHASE_0_PATIENCE, OperatorStats, Plan, _cpsat_move, _plan_of
 from stsf.milp.cpsat import NeighbourhoodModel
 from stsf.milp.model import (
     DisjunctiveModel,
@@ -201,3 +201,52 @@ def test_lns_takes_the_synchronized_plan_only_when_it_is_safe():
     other = make_planner("stsf-lns").plan(cross)
     assert other.stats["start"] != "synchronized"
     assert valid(cross, other) > cross.static_bound()
+
+
+class _FlatEvolution:
+    """An ordering evolution whose orderings never improve on the first plan (stsf-n's
+    Lemma-1 stop after `orderings` of them)."""
+
+    def __init__(self, orderings: int) -> None:
+        self.best, self.left, self.steps = [10.0], orderings, 0
+
+    def stsf_n_running(self) -> bool:
+        return True
+
+    def predicts_gain_below(self, incumbent: float) -> bool:
+        return self.steps < self.left
+
+    def step(self) -> float:
+        self.steps += 1
+        return 10.0
+
+
+class _TickingClock:
+    """0.25 s pass at every look at the clock."""
+
+    def __init__(self) -> None:
+        self.now = 0.0
+
+    def elapsed(self) -> float:
+        self.now += 0.25
+        return self.now
+
+    def expired(self) -> bool:
+        return False
+
+
+@pytest.mark.parametrize("patience", [False, True])
+def test_phase_0_waits_for_a_gain_only_where_paths_may_change(patience):
+    # fixed paths: stsf-n's own stop (50 orderings); paths that may change: about
+    # PHASE_0_PATIENCE s without a gain
+    planner = make_planner("stsf-lns")
+    evolution = _FlatEvolution(50)
+    schedule = [np.zeros(1)]
+    kept, halt = planner._stsf_n_phase(
+        evolution, schedule, OperatorStats(), _TickingClock(), lambda _: None, patience=patience
+    )
+    assert kept is schedule and halt is None
+    if patience:
+        assert evolution.steps <= PHASE_0_PATIENCE / 0.25 + 1
+    else:
+        assert evolution.steps == 50
