@@ -13,6 +13,9 @@ settings of ../shared/peers), then the documented default pipeline and the indep
         [--seed 1] [--timeout 900] [--keep-lacam | --lacam-csv FILE] MAP_NAME ...
 
 Writes OUT_DIR/heldout-maps.csv, one row a (map, N) (resumable: rows already there are kept).
+`import_s` is the import's own time as `stsf import` reports it (reading the files, path
+choice, checks: the `import_time` of `stsf bench`); `import_wall_s` adds interpreter start and
+writing the instance, which the timing protocol leaves out (DESIGN §10).
 """
 
 from __future__ import annotations
@@ -39,6 +42,7 @@ COLUMNS = [
     "lacam_solved",
     "lacam_makespan",
     "import_s",
+    "import_wall_s",
     "import_rc",
     "acyclic",
     "status",
@@ -112,7 +116,11 @@ def one_row(map_path: Path, scen: Path, n: int, work: Path, timeout: float, laca
     inst, sol = work / f"{map_path.stem}-n{n}.json", work / f"{map_path.stem}-n{n}.sol.json"
     cmd = [STSF, "import", "movingai", str(map_path), "--scen", str(scen), "--agents", str(n)]
     code, out, seconds = run([*cmd, "-o", str(inst)], timeout)
-    row["import_s"], row["import_rc"] = f"{seconds:.2f}", code
+    row["import_wall_s"], row["import_rc"] = f"{seconds:.2f}", code
+    reported = re.search(
+        r", (\d+(?:\.\d+)?) s$", out.strip().splitlines()[-1] if out.strip() else ""
+    )
+    row["import_s"] = reported.group(1) if reported else ""
     row["acyclic"] = "CYCLE" not in out
     if code != 0:
         return {**row, "status": "import failed"}
