@@ -98,6 +98,7 @@ DEFAULT_LOSS_CAP = 0.0025
 # Where paths may change, phase 0 waits for its next gain at most as long as it took to the
 # last one, and at least this long (s)
 PHASE_0_PATIENCE = 1.0
+CPSAT_SECONDS_PER_ELEMENT = 2e-5  # building a CP-SAT model (`cpsat_build_seconds`)
 # Discrete MAPF plans on maps (phase 0b): tried when phase 0's R_A is at least DISCRETE_TRIGGER x
 # the static bound, refined for DISCRETE_SHARE of the gap, at most DISCRETE_SECONDS (also the
 # refinement of the plan that replaces paths with a precedence cycle).
@@ -197,6 +198,14 @@ class _Search:
         if self.guard is None:
             return math.inf
         return self.guard.allowance(now, self.plan.actuation_time)
+
+
+def cpsat_build_seconds(model: DisjunctiveModel) -> float:
+    """What building the CP-SAT model of the whole instance is expected to take: 13-20 us per
+    variable, chain, row and decision on this machine (four map, crossing and paper instances;
+    warehouse at 50 agents, fixed paths: 0.55 s, against a loss-cap allowance of 0.66 s)."""
+    size = model.n_vars + len(model.chain_before) + len(model.rows) + model.n_decisions
+    return CPSAT_SECONDS_PER_ELEMENT * size
 
 
 class LNSPlanner(Planner):
@@ -429,17 +438,28 @@ class LNSPlanner(Planner):
                 search.guard = LossGuard(
                     search.guard.share, clock.elapsed(), search.plan.actuation_time
                 )
+                if halt is Halt.LOSS_CAP:  # phase 1's cap: the new one allows phase 2 again
+                    halt = None
             if search.problem is not problem:  # the paths changed: the bounds of the new ones
                 progress.lower_bound = search.problem.instance.static_bound()
                 progress.raise_bound(search.model.lower_bound)
                 progress.raise_bound(order_bound(search.model, upper=search.plan.actuation_time))
                 halt = Halt.REROUTED
-        if halt not in (Halt.BOUND_MET, Halt.TIME_LIMIT, Halt.MOVE_LIMIT):
+        final = (Halt.BOUND_MET, Halt.TIME_LIMIT, Halt.MOVE_LIMIT, Halt.LOSS_CAP)
+        whole = search.model.n_decisions <= self.whole_decisions
+        # the CP-SAT model is built before its clock runs: it has to fit in the cap (warehouse
+        # at 50 agents, fixed paths, scenario 1: 0.55 s against 0.66 s allowed)
+        build = cpsat_build_seconds(search.model)
+        if whole and halt not in final and not search.within_cap(clock.elapsed(), build):
+            halt = Halt.LOSS_CAP
+        if halt not in final:
             # Phase 2, exact re-optimisation, with its own exploration budget: a new kind of
             # search is judged on its own prospects, not on the evolution's last plateau. The
             # whole instance when it is small (an exact search: its budget is a share of the
-            # run's first gap, kept whatever it finds), else CP-SAT neighbourhoods.
-            if search.model.n_decisions <= self.whole_decisions:
+            # run's first gap, kept whatever it finds), else CP-SAT neighbourhoods. Not after
+            # phase 1 reached the loss cap: a first CP-SAT move has no cost to check against
+            # it (warehouse at 200 agents, fixed paths, scenario 5: 1.15 s past the cap).
+            if whole:
                 result = self._whole(search, clock, first_gap, trace, stats)
                 if result.status.has_plan and result.schedule is not None:
                     result.stats["operators"] = {n: op.as_dict() for n, op in search.ops.items()}
