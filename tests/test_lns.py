@@ -8,6 +8,7 @@ import pytest
 from stsf.benchmarks.instances.generate import generate
 from stsf.benchmarks.instances.mapimport import import_movingai
 from stsf.benchmarks.instances.movingai import vendored_map
+from stsf.heuristics import lns
 from stsf.heuristics.lns import PHASE_0_PATIENCE, OperatorStats, Plan, _cpsat_move, _plan_of
 from stsf.milp.cpsat import NeighbourhoodModel
 from stsf.milp.model import (
@@ -250,3 +251,17 @@ def test_phase_0_waits_for_a_gain_only_where_paths_may_change(patience):
         assert evolution.steps <= PHASE_0_PATIENCE / 0.25 + 1
     else:
         assert evolution.steps == 50
+
+
+def test_the_whole_instance_runs_only_where_its_model_build_fits_the_loss_cap(monkeypatch):
+    # crossing at 12 robots is solved whole under rt; a build that cannot fit the cap stops
+    # the run there, with no CP-SAT neighbourhood move in its place
+    inst = generate("crossing", 12, 1)
+    whole = make_planner("stsf-lns").plan(inst)
+    assert whole.stats["lns"] == "whole instance (CP-SAT)"
+    monkeypatch.setattr(lns, "cpsat_build_seconds", lambda model: 1e9)
+    capped = make_planner("stsf-lns").plan(inst)
+    assert capped.stats["halt"] == "rt: loss cap reached"
+    assert capped.stats.get("lns") != "whole instance (CP-SAT)"
+    assert capped.stats["operators"]["cpsat"]["moves"] == 0
+    valid(inst, capped)
