@@ -18,6 +18,7 @@ import shapely
 from scipy.spatial import cKDTree
 
 TOL = 1e-6
+NEAR = 1.0  # m: the smallest gap is reported over pairs at most this far from touching
 
 
 def read_map(path):
@@ -129,7 +130,7 @@ def main(map_path, scen_path, inst_path, sol_path, dt=None):
             [positions(kn, p, chunk)[0] for kn, p in zip(knots, paths, strict=True)], axis=1
         )  # (T, n, 2)
         for s in range(len(chunk)):
-            pairs = cKDTree(pos[s]).query_pairs(2 * rmax, output_type="ndarray")
+            pairs = cKDTree(pos[s]).query_pairs(2 * rmax + NEAR, output_type="ndarray")
             if len(pairs):
                 gap = (
                     np.linalg.norm(pos[s, pairs[:, 0]] - pos[s, pairs[:, 1]], axis=1)
