@@ -740,8 +740,12 @@ class LNSPlanner(Planner):
                 if not decision.go_on:
                     return Halt(decision.reason)
             name = self._choose(search, evolution, allowed)
-            # a move's mean cost so far (a CP-SAT move's limit is also clamped to the allowance)
-            expected = search.ops[name].seconds / max(search.ops[name].moves, 1)
+            # a move's mean cost so far; a first CP-SAT move is expected to run to its limit
+            # (clamped to the allowance, it still overran it: random-64-64-20 at 100 agents,
+            # fixed paths, scenario 2, 0.96 s for a limit of 0.17 s, setting up its model)
+            op = search.ops[name]
+            untried = self.move_time_limit if name == "cpsat" else 0.0
+            expected = op.seconds / op.moves if op.moves else untried
             if not search.within_cap(clock.elapsed(), expected):
                 return Halt.LOSS_CAP
             began = time.perf_counter()
