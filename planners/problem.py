@@ -39,6 +39,13 @@ class Problem:
         hint: Sequence[Trajectory] | None = None,
     ) -> Problem:
         conflicts = build_conflict_model(instance, slice_factor=slice_factor)
+        return cls._of(instance, conflicts, hint)
+
+    @classmethod
+    def _of(
+        cls, instance: Instance, conflicts: ConflictModel, hint: Sequence[Trajectory] | None
+    ) -> Problem:
+        """The timing model and precedence graph that follow from a conflict model."""
         return cls(
             instance=instance,
             conflicts=conflicts,
@@ -52,13 +59,7 @@ class Problem:
         (`Instance.with_paths`), its conflict model updated rather than rebuilt (the boxes of
         the other pairs stay: a re-routing move changes a few of many paths). No hint."""
         instance = self.instance.with_paths(paths)
-        conflicts = update_conflict_model(self.conflicts, instance, paths.keys())
-        return Problem(
-            instance=instance,
-            conflicts=conflicts,
-            timing=TimingModel.build(instance, conflicts),
-            precedence=PrecedenceGraph.from_conflicts(conflicts),
-        )
+        return self._of(instance, update_conflict_model(self.conflicts, instance, paths), None)
 
     def realize(self, schedule: list[np.ndarray]) -> list[Trajectory]:
         """Realized trajectories of an ideal schedule (one departure array per robot)."""
