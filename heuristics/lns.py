@@ -151,6 +151,12 @@ class OperatorStats:
     improved: int = 0
     seconds: float = 0.0
     gain: float = 0.0
+    first_move_seconds: float = 0.0  # what a first move is expected to cost (the loss cap)
+
+    @property
+    def expected_seconds(self) -> float:
+        """The mean cost of a move so far; `first_move_seconds` before the first."""
+        return self.seconds / self.moves if self.moves else self.first_move_seconds
 
     def record(self, seconds: float, accepted: bool, gain: float) -> None:
         """One move: its cost, whether its plan was kept and what R_A it gained; the weight is
@@ -320,7 +326,11 @@ class LNSPlanner(Planner):
                     progress.raise_bound(order_bound(current, upper=actuation_time))
 
         note(problem.actuation_time(start_schedule))
+        # a first CP-SAT move is expected to run to its limit: clamped to the loss cap's
+        # allowance, it still overran it (random-64-64-20 at 100 agents, fixed paths, scenario
+        # 2: 0.96 s for a limit of 0.17 s, setting up its model)
         ops = {name: OperatorStats() for name in OPERATORS}
+        ops["cpsat"].first_move_seconds = self.move_time_limit
         # Phase 0b, far above the bound on a map: a discrete MAPF plan's paths. Where robots
         # are dense, before phase 0, which then stops once Lemma 1 predicts no drop below it.
         dense = self._dense(problem)
@@ -449,8 +459,11 @@ class LNSPlanner(Planner):
         whole = search.model.n_decisions <= self.whole_decisions
         # the CP-SAT model is built before its clock runs: it has to fit in the cap (warehouse
         # at 50 agents, fixed paths, scenario 1: 0.55 s against 0.66 s allowed)
-        build = cpsat_build_seconds(search.model)
-        if whole and halt not in final and not search.within_cap(clock.elapsed(), build):
+        if (
+            whole
+            and halt not in final
+            and not search.within_cap(clock.elapsed(), cpsat_build_seconds(search.model))
+        ):
             halt = Halt.LOSS_CAP
         if halt not in final:
             # Phase 2, exact re-optimisation, with its own exploration budget: a new kind of
@@ -740,13 +753,7 @@ class LNSPlanner(Planner):
                 if not decision.go_on:
                     return Halt(decision.reason)
             name = self._choose(search, evolution, allowed)
-            # a move's mean cost so far; a first CP-SAT move is expected to run to its limit
-            # (clamped to the allowance, it still overran it: random-64-64-20 at 100 agents,
-            # fixed paths, scenario 2, 0.96 s for a limit of 0.17 s, setting up its model)
-            op = search.ops[name]
-            untried = self.move_time_limit if name == "cpsat" else 0.0
-            expected = op.seconds / op.moves if op.moves else untried
-            if not search.within_cap(clock.elapsed(), expected):
+            if not search.within_cap(clock.elapsed(), search.ops[name].expected_seconds):
                 return Halt.LOSS_CAP
             began = time.perf_counter()
             before = search.plan.actuation_time

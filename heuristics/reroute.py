@@ -231,7 +231,7 @@ class DiscreteRoutes:
 
     @property
     def step(self) -> float:
-        """Seconds per timestep: one cell at the slowest vmax."""
+        """Seconds per timestep (`plan_step`: the plan's longest move at its robot's vmax)."""
         return plan_step(self.instance, self.arcs)
 
 

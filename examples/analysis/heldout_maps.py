@@ -111,15 +111,19 @@ def lacam_row(lacam: str, map_path: Path, scen: Path, n: int, work: Path, keep: 
     }
 
 
+def last_line(text: str) -> str:
+    """The last non-blank line of a command's output ("" if none)."""
+    lines = text.strip().splitlines()
+    return lines[-1] if lines else ""
+
+
 def one_row(map_path: Path, scen: Path, n: int, work: Path, timeout: float, lacam: dict) -> dict:
     row = {"map": map_path.name, "scen": scen.name, "agents": n, **lacam}
     inst, sol = work / f"{map_path.stem}-n{n}.json", work / f"{map_path.stem}-n{n}.sol.json"
     cmd = [STSF, "import", "movingai", str(map_path), "--scen", str(scen), "--agents", str(n)]
     code, out, seconds = run([*cmd, "-o", str(inst)], timeout)
     row["import_wall_s"], row["import_rc"] = f"{seconds:.2f}", code
-    reported = re.search(
-        r", (\d+(?:\.\d+)?) s$", out.strip().splitlines()[-1] if out.strip() else ""
-    )
+    reported = re.search(r", (\d+(?:\.\d+)?) s$", last_line(out))  # "wrote ..., 0.18 s"
     row["import_s"] = reported.group(1) if reported else ""
     row["acyclic"] = "CYCLE" not in out
     if code != 0:
@@ -136,10 +140,7 @@ def one_row(map_path: Path, scen: Path, n: int, work: Path, timeout: float, laca
     code, out, _ = run(
         [sys.executable, CHECKER, str(map_path), str(scen), str(inst), str(sol)], timeout
     )
-    row["checker_rc"], row["checker_line"] = (
-        code,
-        out.strip().splitlines()[-1] if out.strip() else "",
-    )
+    row["checker_rc"], row["checker_line"] = code, last_line(out)
     return row
 
 
