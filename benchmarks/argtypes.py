@@ -76,8 +76,8 @@ def json_literal(text: str) -> Any:
 
 def value_or_range(text: str) -> float | tuple[float, float]:
     """`V` or `LO:HI` (both > 0, LO <= HI): a robot parameter drawn per robot in a range."""
-    from stsf.benchmarks.errors import ParameterError
-    from stsf.benchmarks.instances.mapimport import parse_range
+    from .errors import ParameterError
+    from .instances.mapimport import parse_range
 
     try:
         return parse_range(text)

@@ -14,10 +14,10 @@ import importlib
 import sys
 from collections.abc import Sequence
 
-from stsf.benchmarks.commands import COMMANDS, EXIT_OK, EXIT_USAGE, Parser, parameter_message
-from stsf.benchmarks.errors import ParameterError, UsageError
-from stsf.planners.instance import InputError
-from stsf.planners.registry import PlannerOptionError, PlannerUnavailable
+from ..planners.instance import InputError
+from ..planners.registry import PlannerOptionError, PlannerUnavailable
+from .commands import COMMANDS, EXIT_OK, EXIT_USAGE, Parser, parameter_message
+from .errors import ParameterError, UsageError
 
 
 def build_parser(command: str | None = None) -> argparse.ArgumentParser:

@@ -23,8 +23,8 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-from stsf.benchmarks.table import format_table
-from stsf.planners.instance import InputError, read_text
+from ..planners.instance import InputError, read_text
+from .table import format_table
 
 Key = tuple[str, str, int]
 

@@ -22,8 +22,8 @@ from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 from typing import Any
 
-from stsf.benchmarks.results import row_stop, series_labels
-from stsf.benchmarks.table import format_table
+from .results import row_stop, series_labels
+from .table import format_table
 
 
 def oracle_response_time(row: Mapping[str, Any]) -> float | None:

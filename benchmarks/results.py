@@ -38,15 +38,15 @@ from collections.abc import Iterable, Mapping, Sequence
 from pathlib import Path
 from typing import TYPE_CHECKING, Any, TextIO
 
-from stsf.benchmarks.errors import one_line
-from stsf.planners.base import response_time
-from stsf.planners.instance import InputError
-from stsf.planners.registry import get_spec
-from stsf.planners.verify import verify
+from ..planners.base import response_time
+from ..planners.instance import InputError
+from ..planners.registry import get_spec
+from ..planners.verify import verify
+from .errors import one_line
 
 if TYPE_CHECKING:
-    from stsf.planners.base import PlanResult
-    from stsf.planners.instance import Instance
+    from ..planners.base import PlanResult
+    from ..planners.instance import Instance
 
 Row = dict[str, Any]
 

@@ -28,9 +28,9 @@ from typing import Any
 import numpy as np
 from numba import njit
 
-from stsf.milp.model import longest_paths, rows_by_source
-from stsf.planners.problem import Problem
-from stsf.planners.timing import (
+from ..milp.model import longest_paths, rows_by_source
+from ..planners.problem import Problem
+from ..planners.timing import (
     HandoverBounds,
     box_windows,
     clears_first,

@@ -46,8 +46,8 @@ from typing import Any
 import numpy as np
 from ortools.sat.python import cp_model
 
-from stsf.milp.cpsat import HINTED_PARAMS, CPSATPlanner, NeighbourhoodModel, new_solver
-from stsf.milp.model import (
+from ..milp.cpsat import HINTED_PARAMS, CPSATPlanner, NeighbourhoodModel, new_solver
+from ..milp.model import (
     DisjunctiveModel,
     ProvenInfeasible,
     directions_from_waits,
@@ -56,10 +56,10 @@ from stsf.milp.model import (
     order_bound,
     waits_from_schedule,
 )
-from stsf.milp.orders import schedule_of_motion
-from stsf.paths.grid import path_length
-from stsf.paths.planning import DEFAULT_MODE
-from stsf.planners.base import (
+from ..milp.orders import schedule_of_motion
+from ..paths.grid import path_length
+from ..paths.planning import DEFAULT_MODE
+from ..planners.base import (
     Clock,
     Halt,
     Planner,
@@ -69,19 +69,18 @@ from stsf.planners.base import (
     Termination,
     invalid_schedule_result,
 )
-from stsf.planners.conflicts import DEFAULT_SLICE_FACTOR
-from stsf.planners.instance import Instance
-from stsf.planners.problem import Problem
-from stsf.planners.stopping import (
+from ..planners.conflicts import DEFAULT_SLICE_FACTOR
+from ..planners.instance import Instance
+from ..planners.problem import Problem
+from ..planners.stopping import (
     LossGuard,
     Progress,
     check_stop,
     lemma1_predicts_gain,
     rt_decision,
 )
-from stsf.planners.trajectory import Trajectory
-from stsf.planners.verify import verify
-
+from ..planners.trajectory import Trajectory
+from ..planners.verify import verify
 from .compaction import compact
 from .lockstep import in_lockstep
 from .ordering import default_iteration_cap, evolve, initial_order, repair
@@ -977,7 +976,7 @@ def _synchronized_if_safe(instance: Instance, stop: str = "rt") -> PlanResult | 
 def _keeps_apart(instance: Instance, plan: PlanResult) -> bool:
     """Whether no two robots of the plan ever touch: a sampled check first (it finds most
     collisions at a fraction of the cost), then the verifier's exact one."""
-    from stsf.planners.verify import collides_at_samples, min_separation
+    from ..planners.verify import collides_at_samples, min_separation
 
     if collides_at_samples(instance, plan.trajectories):
         return False

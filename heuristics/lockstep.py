@@ -30,10 +30,10 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from stsf.planners.instance import Instance
-from stsf.planners.timing import realize
-from stsf.planners.trajectory import Trajectory
-from stsf.planners.verify import collides_at_samples, min_separation
+from ..planners.instance import Instance
+from ..planners.timing import realize
+from ..planners.trajectory import Trajectory
+from ..planners.verify import collides_at_samples, min_separation
 
 
 def lockstep_departures(arc: np.ndarray, step: float) -> tuple[np.ndarray, np.ndarray]:

@@ -9,8 +9,8 @@ import numpy as np
 from scipy.sparse import coo_matrix
 from scipy.sparse.csgraph import connected_components
 
-from stsf.planners.precedence import PrecedenceGraph
-from stsf.planners.problem import Problem
+from ..planners.precedence import PrecedenceGraph
+from ..planners.problem import Problem
 
 
 def default_iteration_cap(n: int) -> int:

@@ -15,9 +15,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from stsf.planners.geometry import load_kernels
-from stsf.planners.problem import Problem
-
+from ..planners.geometry import load_kernels
+from ..planners.problem import Problem
 from .safe_interval import Blocked, forbidden_windows, robot_sides, schedule_within
 
 # numba is imported here anyway (chain_search compiles at import): load the hub's kernels

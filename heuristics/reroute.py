@@ -22,18 +22,17 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from stsf.milp.model import DisjunctiveModel, ProvenInfeasible, earliest_schedule
-from stsf.milp.orders import orders_from_windows, passage_times
-from stsf.paths.congestion import reservation_pad
-from stsf.paths.grid import GridPlanner, cells_of_polyline
-from stsf.paths.mapf import DiscretePlan, lacam, plan_path, refine, shared_cells
-from stsf.paths.planning import plan_paths
-from stsf.paths.spacetime import SpaceTimeGrid, TimedPath
-from stsf.planners.instance import Instance
-from stsf.planners.problem import Problem
-from stsf.planners.timing import TimingModel
-from stsf.planners.workspace import GridSpace
-
+from ..milp.model import DisjunctiveModel, ProvenInfeasible, earliest_schedule
+from ..milp.orders import orders_from_windows, passage_times
+from ..paths.congestion import reservation_pad
+from ..paths.grid import GridPlanner, cells_of_polyline
+from ..paths.mapf import DiscretePlan, lacam, plan_path, refine, shared_cells
+from ..paths.planning import plan_paths
+from ..paths.spacetime import SpaceTimeGrid, TimedPath
+from ..planners.instance import Instance
+from ..planners.problem import Problem
+from ..planners.timing import TimingModel
+from ..planners.workspace import GridSpace
 from .compaction import earliest_of_orders, first_to_clear
 from .lockstep import plan_step
 from .pts import PTS

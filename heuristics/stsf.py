@@ -16,7 +16,7 @@ import time
 
 import numpy as np
 
-from stsf.planners.base import (
+from ..planners.base import (
     Clock,
     Halt,
     Planner,
@@ -25,16 +25,15 @@ from stsf.planners.base import (
     Termination,
     invalid_schedule_result,
 )
-from stsf.planners.conflicts import DEFAULT_SLICE_FACTOR
-from stsf.planners.problem import Problem
-from stsf.planners.stopping import (
+from ..planners.conflicts import DEFAULT_SLICE_FACTOR
+from ..planners.problem import Problem
+from ..planners.stopping import (
     STOP_RULES,
     Progress,
     check_stop,
     lemma1_predicts_gain,
     rt_decision,
 )
-
 from .ordering import Ancestors, default_iteration_cap, evolve, initial_order, repair
 from .pts import PTS
 

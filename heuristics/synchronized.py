@@ -34,10 +34,10 @@ from collections.abc import Sequence
 
 import numpy as np
 
-from stsf.planners.base import Clock, Planner, PlanResult, Solution, Status, Termination
-from stsf.planners.instance import Instance, Robot
-from stsf.planners.problem import Problem
-from stsf.planners.trajectory import Trajectory
+from ..planners.base import Clock, Planner, PlanResult, Solution, Status, Termination
+from ..planners.instance import Instance, Robot
+from ..planners.problem import Problem
+from ..planners.trajectory import Trajectory
 
 # A cruise phase shorter than this (s) is dropped: near-duplicate knot times turn rounding
 # noise into huge apparent accelerations (DESIGN §6).

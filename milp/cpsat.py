@@ -31,9 +31,8 @@ from typing import Any
 import numpy as np
 from ortools.sat.python import cp_model
 
-from stsf.planners.conflicts import DEFAULT_SLICE_FACTOR
-from stsf.planners.problem import Problem
-
+from ..planners.conflicts import DEFAULT_SLICE_FACTOR
+from ..planners.problem import Problem
 from .exact import (
     POSTPROCESS_RESERVE,
     RT_POLL_SECONDS,

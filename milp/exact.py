@@ -22,12 +22,11 @@ from typing import Any
 
 import numpy as np
 
-from stsf.planners.base import Clock, Halt, Planner, PlanResult, Status, Termination
-from stsf.planners.conflicts import DEFAULT_SLICE_FACTOR
-from stsf.planners.problem import Problem
-from stsf.planners.stopping import Progress, check_stop, rt_decision
-from stsf.planners.timing import violated_boxes
-
+from ..planners.base import Clock, Halt, Planner, PlanResult, Status, Termination
+from ..planners.conflicts import DEFAULT_SLICE_FACTOR
+from ..planners.problem import Problem
+from ..planners.stopping import Progress, check_stop, rt_decision
+from ..planners.timing import violated_boxes
 from .model import (
     FREE,
     DisjunctiveModel,
@@ -126,7 +125,7 @@ class ExactPlanner(Planner):
         if gap is not None and not gap >= 0:
             raise ValueError(f"gap must be >= 0 or None, got {gap!r}")
         if heuristic is not None:
-            from stsf.planners.registry import PlannerUnavailable, build_planner
+            from ..planners.registry import PlannerUnavailable, build_planner
 
             try:  # building it once here keeps its import out of R_C (DESIGN §10)
                 build_planner(heuristic)
@@ -245,7 +244,7 @@ class ExactPlanner(Planner):
         self, problem: Problem, clock: Clock, trace: Trace, stats: dict[str, Any]
     ) -> Incumbent | None:
         """The heuristic's plan (or sequential's), retimed to the earliest schedule of its order."""
-        from stsf.planners.registry import build_planner
+        from ..planners.registry import build_planner
 
         stats["heuristic"] = self.heuristic
         names = [self.heuristic] if self.heuristic is not None else []

@@ -43,7 +43,7 @@ from functools import cached_property
 import numpy as np
 from numba import njit
 
-from stsf.planners.problem import Problem
+from ..planners.problem import Problem
 
 FREE = -1  # direction of a box the solver decides
 I_FIRST, J_FIRST = 0, 1  # direction = the side whose robot clears the box first
@@ -596,7 +596,7 @@ def earliest_schedule(
 ) -> list[np.ndarray] | None:
     """The earliest schedule of an order per box (`earliest_waits`), checked box by box;
     None if the orders close a cycle or the schedule breaks a box (beyond `tol` seconds)."""
-    from stsf.planners.timing import violated_boxes
+    from ..planners.timing import violated_boxes
 
     w = earliest_waits(model, direction)
     if w is None:

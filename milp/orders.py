@@ -23,8 +23,7 @@ import numpy as np
 from scipy.sparse import csr_matrix
 from scipy.sparse.csgraph import connected_components
 
-from stsf.planners.conflicts import ConflictModel
-
+from ..planners.conflicts import ConflictModel
 from .model import FREE, I_FIRST, J_FIRST, DisjunctiveModel, _propagate
 
 # Why a box gets no order (`Orders.refused`).
@@ -173,7 +172,7 @@ def motion_samples(
     """(times, arcs) per robot of trajectories (knots [t, d, v], quadratic between knots),
     sampled at every knot and `per_interval` points inside each knot interval, for
     `passage_times` (which interpolates linearly between samples)."""
-    from stsf.planners.trajectory import evaluate_distance
+    from ..planners.trajectory import evaluate_distance
 
     times, arcs = [], []
     for traj in trajectories:

@@ -34,8 +34,7 @@ import pyomo.environ as pyo
 from pyomo.contrib.solver.common.factory import SolverFactory
 from pyomo.contrib.solver.common.results import SolutionStatus, TerminationCondition
 
-from stsf.planners.base import Clock
-
+from ..planners.base import Clock
 from . import exact
 from .exact import ExactPlanner, Incumbent, SolverOutcome, Stats, Trace
 from .model import I_FIRST, J_FIRST, DisjunctiveModel, directions_from_waits, waits_from_schedule

@@ -36,8 +36,7 @@ import numpy as np
 from scipy.sparse import coo_matrix
 from scipy.sparse.csgraph import connected_components
 
-from stsf.planners.precedence import PrecedenceGraph
-
+from ..planners.precedence import PrecedenceGraph
 from .grid import GridPlanner, path_length
 from .repair import cycle_components
 from .spacetime import SpaceTimeGrid, TimedPath

@@ -16,8 +16,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from stsf.planners.precedence import PrecedenceGraph, endpoint_precedence_edges
-
+from ..planners.precedence import PrecedenceGraph, endpoint_precedence_edges
 from .congestion import DEFAULT_ROUNDS, CongestionRoutes, congestion_routes
 from .grid import GridPlanner, path_length
 from .repair import RepairState, cycle_agents, repair_cycles

@@ -28,8 +28,7 @@ import shapely
 from scipy.sparse import coo_matrix
 from scipy.sparse.csgraph import connected_components
 
-from stsf.planners.precedence import endpoint_precedence_edges
-
+from ..planners.precedence import endpoint_precedence_edges
 from .grid import Endpoints, path_length
 
 # Cycles of up to this many robots are first repaired one contact at a time (every candidate

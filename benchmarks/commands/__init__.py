@@ -17,7 +17,7 @@ from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
-from stsf.benchmarks.errors import ParameterError, UsageError
+from ..errors import ParameterError, UsageError
 
 EXIT_OK, EXIT_INVALID, EXIT_USAGE, EXIT_NO_PLAN = 0, 1, 2, 3
 

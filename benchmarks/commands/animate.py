@@ -7,8 +7,10 @@ import math
 import sys
 from pathlib import Path
 
-from stsf.benchmarks.errors import ParameterError
-from stsf.benchmarks.plots.animate import (
+from ...planners.base import Solution
+from ...planners.instance import Instance
+from ..errors import ParameterError
+from ..plots.animate import (
     VIEWS,
     animate,
     formation_colors,
@@ -17,9 +19,6 @@ from stsf.benchmarks.plots.animate import (
     name_mismatch_warning,
     resolve_view,
 )
-from stsf.planners.base import Solution
-from stsf.planners.instance import Instance
-
 from . import add_plan_files, parser_for
 
 
@@ -52,7 +51,7 @@ def add_command(sub) -> None:
 
 
 def run_animate(args: argparse.Namespace) -> int:
-    from stsf.benchmarks.errors import UsageError
+    from ..errors import UsageError
 
     out = Path(args.output)
     if out.suffix.lower() != ".gif":

@@ -5,8 +5,8 @@ from __future__ import annotations
 import argparse
 import sys
 
-from stsf.benchmarks.argtypes import fraction, name_list, positive_int
-from stsf.benchmarks.harness.regression import (
+from ..argtypes import fraction, name_list, positive_int
+from ..harness.regression import (
     DEFAULT_TOLERANCE,
     REFERENCE_FILE,
     RefreshError,
@@ -15,7 +15,6 @@ from stsf.benchmarks.harness.regression import (
     load_reference,
     refresh,
 )
-
 from . import parser_for
 
 # ----------------------------------------------------------------------------- command line

@@ -10,7 +10,9 @@ from collections.abc import Mapping, Sequence
 from pathlib import Path
 from typing import Any
 
-from stsf.benchmarks.argtypes import (
+from ...planners.registry import planner_names
+from ...planners.stopping import STOP_RULES
+from ..argtypes import (
     json_literal,
     key_value,
     name_list,
@@ -19,15 +21,12 @@ from stsf.benchmarks.argtypes import (
     positive_int,
     positive_ints,
 )
-from stsf.benchmarks.errors import UsageError
-from stsf.benchmarks.harness.sweep import SweepSpec, run_sweep
-from stsf.benchmarks.instances.families import MAP_FAMILY
-from stsf.benchmarks.results import (
+from ..errors import UsageError
+from ..harness.sweep import SweepSpec, run_sweep
+from ..instances.families import MAP_FAMILY
+from ..results import (
     series_labels,
 )
-from stsf.planners.registry import planner_names
-from stsf.planners.stopping import STOP_RULES
-
 from . import parser_for
 
 # ----------------------------------------------------------------------------- command line
@@ -182,7 +181,7 @@ def spec_from_args(args: argparse.Namespace) -> SweepSpec:
 def summary_table(rows: Sequence[Mapping[str, Any]]) -> str:
     """Per series (`series_labels`): runs, valid plans, statuses, median R_C / R_A / R_T of the
     valid ones."""
-    from stsf.benchmarks.table import format_table
+    from ..table import format_table
 
     table = []
     names = series_labels(rows)

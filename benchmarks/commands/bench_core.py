@@ -10,11 +10,10 @@ import argparse
 import statistics
 import time
 
-from stsf.benchmarks.argtypes import positive_int, positive_ints
-from stsf.benchmarks.instances.generate import generate
-from stsf.benchmarks.table import format_table
-from stsf.planners.conflicts import build_conflict_model
-
+from ...planners.conflicts import build_conflict_model
+from ..argtypes import positive_int, positive_ints
+from ..instances.generate import generate
+from ..table import format_table
 from . import parser_for
 
 

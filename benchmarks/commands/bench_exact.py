@@ -13,10 +13,9 @@ from __future__ import annotations
 import argparse
 import time
 
-from stsf.benchmarks.argtypes import int_ranges, name_list, positive_float, positive_ints
-from stsf.benchmarks.instances.generate import generate
-from stsf.benchmarks.table import format_table
-
+from ..argtypes import int_ranges, name_list, positive_float, positive_ints
+from ..instances.generate import generate
+from ..table import format_table
 from . import parser_for
 
 BACKENDS = ("milp", "cpsat")
@@ -51,8 +50,8 @@ def add_command(sub) -> None:
 
 
 def run_bench_exact(args: argparse.Namespace) -> int:
-    from stsf.planners.registry import get_spec, make_planner
-    from stsf.planners.verify import verify
+    from ...planners.registry import get_spec, make_planner
+    from ...planners.verify import verify
 
     heuristic = args.heuristic or ("stsf-1" if get_spec("stsf-1").is_installed() else "sequential")
     counts, seeds, families, backends = args.robots, args.seeds, args.families, args.backends

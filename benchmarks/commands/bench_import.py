@@ -23,13 +23,12 @@ from pathlib import Path
 
 import numpy as np
 
-from stsf.benchmarks.argtypes import int_ranges, positive_float, positive_ints
-from stsf.benchmarks.errors import UsageError
-from stsf.benchmarks.instances.mapimport import import_movingai
-from stsf.benchmarks.instances.movingai import VENDORED_DIR, read_map, read_scenario
-from stsf.benchmarks.table import format_table
-from stsf.paths import GridPlanner
-
+from ...paths import GridPlanner
+from ..argtypes import int_ranges, positive_float, positive_ints
+from ..errors import UsageError
+from ..instances.mapimport import import_movingai
+from ..instances.movingai import VENDORED_DIR, read_map, read_scenario
+from ..table import format_table
 from . import parser_for
 
 MODES = ("avoid-endpoints", "shortest")
@@ -58,7 +57,7 @@ def _warm_up() -> None:
     """Compile (or load) the A* kernel outside the timed imports."""
     planner = GridPlanner(np.ones((3, 3), dtype=bool))
     planner.search(0, 8)
-    from stsf.paths import plan_paths
+    from ...paths import plan_paths
 
     plan_paths(planner, np.array([0, 2]), np.array([8, 6]), np.array([0.3, 0.3]))
 
@@ -89,8 +88,8 @@ def _jobs(maps_dir: Path, scenarios: list[int], robots: list[int]):
 
 
 def _solve(name: str, options: dict, instance) -> dict:
-    from stsf.planners.registry import make_planner
-    from stsf.planners.verify import verify
+    from ...planners.registry import make_planner
+    from ...planners.verify import verify
 
     planner = make_planner(name, **options)
     result = planner.plan(instance)
@@ -119,7 +118,7 @@ def run_bench_import(args: argparse.Namespace) -> int:
         raise UsageError(f"{args.csv}: is a directory")
     options: dict = {}
     if args.solve:
-        from stsf.planners.registry import PlannerUnavailable, installed_spec
+        from ...planners.registry import PlannerUnavailable, installed_spec
 
         try:
             installed_spec(args.solve)

@@ -25,18 +25,17 @@ from collections.abc import Mapping, Sequence
 from pathlib import Path
 from typing import Any
 
-from stsf.benchmarks.argtypes import (
+from ..argtypes import (
     key_value,
     name_list,
     positive_float,
     positive_int,
     positive_ints,
 )
-from stsf.benchmarks.errors import UsageError
-from stsf.benchmarks.regret import REGRET_NOTE, oracle_response_time, regret_table
-from stsf.benchmarks.results import row_stop, series_labels
-from stsf.benchmarks.table import format_table
-
+from ..errors import UsageError
+from ..regret import REGRET_NOTE, oracle_response_time, regret_table
+from ..results import row_stop, series_labels
+from ..table import format_table
 from . import parser_for
 
 DEFAULT_PLANNERS = ("stsf-n", "stsf-lns", "cpsat")
@@ -104,7 +103,7 @@ def add_command(sub) -> None:
 
 def suite_specs(args: argparse.Namespace) -> list[Any]:
     """One SweepSpec per (suite entry, rule): stop=rt and stop=limit."""
-    from stsf.benchmarks.harness.sweep import SweepSpec
+    from ..harness.sweep import SweepSpec
 
     if args.family is None:
         if args.robots is not None or args.param:
@@ -163,7 +162,7 @@ def response_time_table(rows: Sequence[Mapping[str, Any]]) -> str:
 
 
 def run_bench_rt(args: argparse.Namespace) -> int:
-    from stsf.benchmarks.harness.sweep import build_jobs, run_sweep
+    from ..harness.sweep import build_jobs, run_sweep
 
     specs = suite_specs(args)
     jobs = [job for spec in specs for job in build_jobs(spec)]

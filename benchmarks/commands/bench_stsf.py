@@ -16,12 +16,11 @@ import argparse
 import statistics
 import time
 
-from stsf.benchmarks.argtypes import name_list, positive_int, positive_ints
-from stsf.benchmarks.instances.generate import FAMILIES, generate
-from stsf.benchmarks.table import format_table
-from stsf.planners.registry import make_planner
-from stsf.planners.verify import verify
-
+from ...planners.registry import make_planner
+from ...planners.verify import verify
+from ..argtypes import name_list, positive_int, positive_ints
+from ..instances.generate import FAMILIES, generate
+from ..table import format_table
 from . import parser_for
 
 QUALITY_PLANNERS = ("sequential", "stsf-1", "stsf-n")

@@ -16,13 +16,12 @@ import argparse
 import statistics
 from pathlib import Path
 
-from stsf.benchmarks.argtypes import name_list, positive_float, positive_int, positive_ints
-from stsf.benchmarks.harness.sweep import SweepSpec, build_jobs, run_sweep
-from stsf.benchmarks.instances.families import MAP_FAMILY
-from stsf.benchmarks.plots.report import write_report
-from stsf.benchmarks.table import format_table
-from stsf.planners.registry import get_spec
-
+from ...planners.registry import get_spec
+from ..argtypes import name_list, positive_float, positive_int, positive_ints
+from ..harness.sweep import SweepSpec, build_jobs, run_sweep
+from ..instances.families import MAP_FAMILY
+from ..plots.report import write_report
+from ..table import format_table
 from . import parser_for
 
 DEMO_PLANNERS = ("sequential", "stsf-1", "stsf-n", "stsf-lns", "cpsat", "milp")

@@ -6,17 +6,16 @@ import argparse
 import sys
 from pathlib import Path
 
-from stsf.benchmarks.plots.animate import load_plan, name_mismatch_warning
-from stsf.benchmarks.plots.diagram import (
+from ...planners.base import Solution
+from ...planners.conflicts import DEFAULT_SLICE_FACTOR, build_conflict_model
+from ...planners.instance import Instance
+from ..plots.animate import load_plan, name_mismatch_warning
+from ..plots.diagram import (
     busiest_pair,
     coordination_diagram,
     pair_boxes,
     resolve_robot,
 )
-from stsf.planners.base import Solution
-from stsf.planners.conflicts import DEFAULT_SLICE_FACTOR, build_conflict_model
-from stsf.planners.instance import Instance
-
 from . import add_plan_files, parser_for
 
 
@@ -40,7 +39,7 @@ def add_command(sub) -> None:
 
 
 def run_diagram(args: argparse.Namespace) -> int:
-    from stsf.benchmarks.errors import UsageError
+    from ..errors import UsageError
 
     out = Path(args.output)
     if out.suffix.lower() not in (".png", ".svg", ".pdf"):

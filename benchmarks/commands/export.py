@@ -7,9 +7,8 @@ import argparse
 import sys
 from pathlib import Path
 
-from stsf.benchmarks.argtypes import positive_float
-from stsf.benchmarks.errors import UsageError
-
+from ..argtypes import positive_float
+from ..errors import UsageError
 from . import EXIT_OK, add_plan_files, parser_for
 
 SKYBRUSH_DESCRIPTION = """\
@@ -41,12 +40,12 @@ def cmd_export_skybrush(args: argparse.Namespace) -> int:
     """Exit 0 with the ZIP written; 2 bad input (nothing written)."""
     import numpy as np
 
-    from stsf.benchmarks.instances.show import meta_colors
-    from stsf.benchmarks.instances.skybrush import sample_times_ms, write_show_zip
-    from stsf.benchmarks.plots.animate import load_plan, sample_motion
-    from stsf.planners.base import Solution
-    from stsf.planners.instance import Instance
-    from stsf.planners.verify import followed_instance
+    from ...planners.base import Solution
+    from ...planners.instance import Instance
+    from ...planners.verify import followed_instance
+    from ..instances.show import meta_colors
+    from ..instances.skybrush import sample_times_ms, write_show_zip
+    from ..plots.animate import load_plan, sample_motion
 
     if Path(args.output).is_dir():
         raise UsageError(f"{args.output}: is a directory")

@@ -5,17 +5,16 @@ from __future__ import annotations
 import argparse
 import sys
 
-from stsf.benchmarks.argtypes import key_value, positive_float, positive_int
-from stsf.benchmarks.errors import UsageError
-from stsf.benchmarks.instances.generate import FAMILIES
-
+from ..argtypes import key_value, positive_float, positive_int
+from ..errors import UsageError
+from ..instances.generate import FAMILIES
 from . import EXIT_OK, parser_for, refuse_overwrite_dir
 
 SHOW_FLAGS = ("from", "to", "assignment", "history")
 
 
 def cmd_generate(args: argparse.Namespace) -> int:
-    from stsf.benchmarks.instances.generate import GenerationError, generate
+    from ..instances.generate import GenerationError, generate
 
     params = dict(args.param or [])
     if args.field is not None:
@@ -40,7 +39,7 @@ def cmd_generate(args: argparse.Namespace) -> int:
 
 
 def _generate_family(text: str) -> str:
-    from stsf.benchmarks.instances.generate import FAMILIES
+    from ..instances.generate import FAMILIES
 
     if text == "movingai":
         raise argparse.ArgumentTypeError(
@@ -71,7 +70,7 @@ def add_command(sub) -> None:
     )
     g.add_argument("--field", type=positive_float, metavar="M", help="field side in metres")
     g.add_argument("--pattern", metavar="P", help="formation pattern: grid, circle, ring, text")
-    from stsf.benchmarks.instances.show import ASSIGNMENTS, FORMATIONS
+    from ..instances.show import ASSIGNMENTS, FORMATIONS
 
     shapes = ", ".join(FORMATIONS)
     g.add_argument("--from", metavar="A", help=f"show: the formation drones start in ({shapes})")

@@ -7,19 +7,18 @@ from __future__ import annotations
 import argparse
 import sys
 
-from stsf.benchmarks.argtypes import positive_float, positive_int, value_or_range
-from stsf.benchmarks.errors import UsageError
-from stsf.benchmarks.instances.mapfplan import (
+from ...paths import DEFAULT_MODE, DEFAULT_REPAIR_ROUNDS, DEFAULT_ROUNDS, MODES
+from ...planners.conflicts import DEFAULT_SLICE_FACTOR
+from ...planners.instance import Instance, write_json
+from ..argtypes import positive_float, positive_int, value_or_range
+from ..errors import UsageError
+from ..instances.mapfplan import (
     EXECUTIONS,
     PLANNER_NAME,
     execute_plan,
     import_mapf_plan,
 )
-from stsf.benchmarks.instances.mapimport import import_movingai
-from stsf.paths import DEFAULT_MODE, DEFAULT_REPAIR_ROUNDS, DEFAULT_ROUNDS, MODES
-from stsf.planners.conflicts import DEFAULT_SLICE_FACTOR
-from stsf.planners.instance import Instance, write_json
-
+from ..instances.mapimport import import_movingai
 from . import call_with_flags, parser_for, refuse_overwrite_dir
 
 
@@ -183,7 +182,7 @@ def cmd_import_mapf_plan(args: argparse.Namespace) -> int:
     plan's orders cannot be kept, or its conflict model does not fit in memory (the instance
     is written, no solution); 1 the executed plan failed verification (internal error; the
     instance is written)."""
-    from stsf.planners.verify import verify
+    from ...planners.verify import verify
 
     for target in (args.output, args.solution):
         refuse_overwrite_dir(target)
@@ -254,7 +253,7 @@ limit along its line is the largest that keeps both speed limits for the line's 
 
 
 def add_skybrush(kinds) -> None:
-    from stsf.benchmarks.instances.show import (
+    from ..instances.show import (
         ASSIGNMENTS,
         DEFAULT_RADIUS,
         SKYBRUSH_AMAX,
@@ -320,7 +319,7 @@ def add_skybrush(kinds) -> None:
 def cmd_import_skybrush(args: argparse.Namespace) -> int:
     """Exit 0 with the instance written (a precedence cycle is named on stderr); 2 bad input,
     nothing written."""
-    from stsf.benchmarks.instances.skybrush import import_skybrush
+    from ..instances.skybrush import import_skybrush
 
     refuse_overwrite_dir(args.output)
     imported = call_with_flags(import_skybrush, args, args.from_csv, args.to_csv)

@@ -12,7 +12,7 @@ def cmd_planners(args: argparse.Namespace) -> int:
 
     A plugin is imported here to tell whether it works: one that does not is listed as not
     installed with its error. Exit code 0 whatever the plugins do."""
-    from stsf.planners.registry import get_spec, planner_names, rejected_plugins
+    from ...planners.registry import get_spec, planner_names, rejected_plugins
 
     lines = []
     for name in planner_names():

@@ -6,9 +6,8 @@ import argparse
 import sys
 from pathlib import Path
 
-from stsf.benchmarks.plots.report import write_report
-from stsf.benchmarks.results import load_rows, series_labels
-
+from ..plots.report import write_report
+from ..results import load_rows, series_labels
 from . import parser_for
 
 
@@ -34,7 +33,7 @@ def add_command(sub) -> None:
 
 
 def run_report(args: argparse.Namespace) -> int:
-    from stsf.benchmarks.errors import UsageError
+    from ..errors import UsageError
 
     out = Path(args.output)
     if out.exists() and not out.is_dir():
@@ -45,7 +44,7 @@ def run_report(args: argparse.Namespace) -> int:
         raise UsageError(f"report: unknown figure format(s) {unknown or args.formats!r}")
     rows = load_rows(args.results)
     if args.reference:
-        from stsf.benchmarks.reference import attach, load_reference
+        from ..reference import attach, load_reference
 
         attach(rows, load_reference(args.reference))
     log = {"auto": None, "on": True, "off": False}[args.log]
@@ -53,13 +52,13 @@ def run_report(args: argparse.Namespace) -> int:
     print(f"wrote {len(written)} files to {out}/ from {len(rows)} rows:", file=sys.stderr)
     for path in written:
         print(f"  {path}", file=sys.stderr)
-    from stsf.benchmarks.regret import REGRET_NOTE, regret_table
+    from ..regret import REGRET_NOTE, regret_table
 
     regret = regret_table(rows)
     if regret:
         print(REGRET_NOTE)
         print(regret)
-    from stsf.benchmarks.reference import reference_table
+    from ..reference import reference_table
 
     against = reference_table(rows, series_labels(rows), markdown=False)
     if against:

@@ -6,10 +6,9 @@ import argparse
 import sys
 from typing import Any
 
-from stsf.benchmarks.argtypes import json_literal, key_value, positive_float, positive_int
-from stsf.benchmarks.errors import UsageError
-from stsf.planners.stopping import STOP_RULES
-
+from ...planners.stopping import STOP_RULES
+from ..argtypes import json_literal, key_value, positive_float, positive_int
+from ..errors import UsageError
 from . import EXIT_INVALID, EXIT_NO_PLAN, EXIT_OK, parser_for, refuse_overwrite_dir
 
 
@@ -26,7 +25,7 @@ def planner_options(args: argparse.Namespace) -> dict[str, Any]:
 
 def solve_planner(name: str, options: dict[str, Any]):
     """The registry's planner for `solve`, its errors as usage errors that name the flags."""
-    from stsf.planners.registry import PlannerOptionError, PlannerUnavailable, build_planner
+    from ...planners.registry import PlannerOptionError, PlannerUnavailable, build_planner
 
     try:
         return build_planner(name, **options)
@@ -44,14 +43,14 @@ def solve_planner(name: str, options: dict[str, Any]):
 
 
 def cmd_solve(args: argparse.Namespace) -> int:
-    from stsf.planners.instance import InputError, Instance
-    from stsf.planners.verify import verify
+    from ...planners.instance import InputError, Instance
+    from ...planners.verify import verify
 
     instance = Instance.load(args.instance)
     planner = solve_planner(args.planner, planner_options(args))
     hint = None
     if args.hint is not None:
-        from stsf.planners.base import Solution
+        from ...planners.base import Solution
 
         if not planner.accepts_hint:
             raise UsageError(

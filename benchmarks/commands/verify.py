@@ -6,16 +6,15 @@ from __future__ import annotations
 import argparse
 import sys
 
-from stsf.benchmarks.argtypes import positive_float
-from stsf.benchmarks.errors import UsageError
-
+from ..argtypes import positive_float
+from ..errors import UsageError
 from . import EXIT_INVALID, EXIT_OK, add_plan_files, parser_for
 
 
 def cmd_verify(args: argparse.Namespace) -> int:
-    from stsf.planners.base import Solution
-    from stsf.planners.instance import Instance
-    from stsf.planners.verify import verify
+    from ...planners.base import Solution
+    from ...planners.instance import Instance
+    from ...planners.verify import verify
 
     if args.instance == "-" and args.solution == "-":
         raise UsageError("verify: only one of INSTANCE and SOLUTION can be '-'")

@@ -46,8 +46,8 @@ from dataclasses import asdict, dataclass
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
-from stsf.benchmarks.errors import one_line
-from stsf.benchmarks.results import (
+from ..errors import one_line
+from ..results import (
     IDENTITY_COLUMNS,
     Row,
     failure_row,
@@ -58,7 +58,7 @@ from stsf.benchmarks.results import (
 )
 
 if TYPE_CHECKING:
-    from stsf.planners.instance import Instance
+    from ...planners.instance import Instance
 THREAD_VARIABLES = (
     "OMP_NUM_THREADS",
     "OPENBLAS_NUM_THREADS",
@@ -122,14 +122,14 @@ class Job:
         return cls(**data)
 
     def load_instance(self) -> Instance:
-        from stsf.planners.instance import Instance
+        from ...planners.instance import Instance
 
         if "document" in self.source:
             where = self.source.get("file") or f"<instance {self.instance}>"
             return Instance.from_dict(self.source["document"], where)
         from dataclasses import replace
 
-        from stsf.benchmarks.instances.generate import generate
+        from ..instances.generate import generate
 
         spec = self.source["generate"]
         instance = generate(
@@ -147,7 +147,7 @@ def execute_job(job: Job) -> Row:
     R_C is the planner's own measurement inside `plan()`; instance preparation, planner import and
     verification happen outside it. An exception becomes an `error` row, never a lost one.
     """
-    from stsf.planners.registry import build_target
+    from ...planners.registry import build_target
 
     started_at = utc_now()
     t0 = time.perf_counter()
@@ -364,7 +364,7 @@ def import_distributed() -> Any:
     try:
         import distributed
     except ImportError:
-        from stsf.benchmarks.errors import UsageError
+        from ..errors import UsageError
 
         raise UsageError(
             "--executor dask needs dask.distributed: pip install 'stsf-toolkit[dask]'"
@@ -392,7 +392,7 @@ class DaskExecutor:
             try:
                 self._client = distributed.Client(self.scheduler, timeout="15s")
             except (OSError, TimeoutError, ValueError) as exc:
-                from stsf.benchmarks.errors import UsageError
+                from ..errors import UsageError
 
                 raise UsageError(
                     f"cannot connect to the Dask scheduler {self.scheduler}: {one_line(str(exc))}"
@@ -443,13 +443,13 @@ def make_executor(
 ) -> LocalExecutor | DaskExecutor:
     if name == "local":
         if scheduler:
-            from stsf.benchmarks.errors import UsageError
+            from ..errors import UsageError
 
             raise UsageError("--scheduler needs --executor dask")
         return LocalExecutor(workers)
     if name == "dask":
         return DaskExecutor(workers, scheduler)
-    from stsf.benchmarks.errors import UsageError
+    from ..errors import UsageError
 
     raise UsageError(f"unknown executor {name!r} (known: local, dask)")
 

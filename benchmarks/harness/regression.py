@@ -29,10 +29,9 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-from stsf.benchmarks.errors import UsageError
-from stsf.benchmarks.results import canonical_json, row_key, utc_now
-from stsf.planners.instance import InputError
-
+from ...planners.instance import InputError
+from ..errors import UsageError
+from ..results import canonical_json, row_key, utc_now
 from .sweep import SweepSpec, build_jobs, git_commit, run_sweep
 
 REFERENCE_FILE = Path(__file__).resolve().parents[1] / "baselines" / "reference.json"
@@ -92,7 +91,7 @@ def instance_fingerprint(instance) -> str:
 
 def suite_fingerprints(suite: Iterable[Mapping[str, Any]]) -> dict[str, str]:
     """Instance name -> fingerprint for every instance of the suite (generated afresh)."""
-    from stsf.benchmarks.instances.generate import generate
+    from ..instances.generate import generate
 
     prints = {}
     for group in suite:
@@ -231,7 +230,7 @@ def check(
     progress: bool = False,
 ) -> CheckReport:
     """Rerun the suite for `planners` (default: all in the file) and compare with the file."""
-    from stsf.planners.registry import get_spec
+    from ...planners.registry import get_spec
 
     data = load_reference(path)
     names = list(planners) if planners else list(data["planners"])
@@ -271,7 +270,7 @@ def check(
 def installed_planners() -> list[str]:
     """Every reference entry whose planner is installed and collision-free (a reference of
     an unsafe baseline would record invalid plans): the planners, then their rule variants."""
-    from stsf.planners.registry import get_spec, planner_names
+    from ...planners.registry import get_spec, planner_names
 
     names = [
         name
@@ -282,7 +281,7 @@ def installed_planners() -> list[str]:
 
 
 def _options_for(name: str) -> dict[str, Any]:
-    from stsf.planners.registry import accepted_options, get_spec
+    from ...planners.registry import accepted_options, get_spec
 
     planner = entry_planner(name)
     wanted = RULE_VARIANTS[name][1] if name in RULE_VARIANTS else PLANNER_OPTIONS.get(name, {})
@@ -301,7 +300,7 @@ def refresh(
 ) -> list[str]:
     """Re-record the references of `planners` (default: every installed planner) on `suite`
     and return the changes, one line each. Nothing is written if any plan is invalid."""
-    from stsf.planners.registry import PlannerUnavailable, installed_spec
+    from ...planners.registry import PlannerUnavailable, installed_spec
 
     path = Path(path)
     old = load_reference(path) if path.exists() else {"planners": {}}

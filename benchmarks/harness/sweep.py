@@ -7,8 +7,8 @@ re-run skips every run that already has a row, so a sweep can be interrupted and
 
 Python API (used by the demo and the notebooks)::
 
-    from stsf.benchmarks.harness.sweep import SweepSpec, run_sweep
-    from stsf.benchmarks.results import load_results
+    from .sweep import SweepSpec, run_sweep
+    from ..results import load_results
 
     spec = SweepSpec(planners=["sequential", "stsf-n"], families=["paper"], robots=[10, 20],
                      seeds=3, time_limit=30)
@@ -36,12 +36,13 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-from stsf.benchmarks.errors import ParameterError, one_line
-from stsf.benchmarks.instances.families import (
+from ...planners.stopping import STOP_RULES
+from ..errors import ParameterError, one_line
+from ..instances.families import (
     file_instances,
     generated_instances,
 )
-from stsf.benchmarks.results import (
+from ..results import (
     HARNESS_STATUSES,
     ResultStore,
     available_cores,
@@ -49,8 +50,6 @@ from stsf.benchmarks.results import (
     outcome,
     row_key,
 )
-from stsf.planners.stopping import STOP_RULES
-
 from .executors import Job, make_executor
 
 # Options that have their own flags (and their own key fields).
@@ -114,7 +113,7 @@ def git_commit() -> str:
 def _check_planners(spec: SweepSpec) -> dict[str, tuple[Any, dict[str, Any]]]:
     """Registry spec and options of every planner, checked by building each planner once
     (`build_planner`). `spec.stop` joins the options of the planners that take a rule."""
-    from stsf.planners.registry import (
+    from ...planners.registry import (
         PlannerOptionError,
         build_planner,
         installed_spec,
@@ -194,7 +193,7 @@ def build_jobs(spec: SweepSpec) -> list[Job]:
     commit = git_commit()
     reference = None
     if spec.reference is not None:
-        from stsf.benchmarks.reference import load_reference
+        from ..reference import load_reference
 
         reference = load_reference(spec.reference)
     return [

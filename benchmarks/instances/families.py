@@ -18,10 +18,9 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-from stsf.benchmarks.errors import ParameterError, one_line
-from stsf.paths import MODES
-from stsf.planners.instance import InputError
-
+from ...paths import MODES
+from ...planners.instance import InputError
+from ..errors import ParameterError, one_line
 from .mapimport import parse_range
 
 
@@ -53,7 +52,7 @@ def generated_instances(
 ) -> list[PreparedInstance]:
     """The instances of a sweep over generated families (or the `movingai` map family): one per
     (family, robot count, seed), generated here so that bad parameters fail before any run."""
-    from stsf.benchmarks.instances.generate import FAMILIES, GenerationError, generate
+    from .generate import FAMILIES, GenerationError, generate
 
     if not families:
         raise ParameterError("no family given", "families")
@@ -127,7 +126,7 @@ SEED_FIELD = "{seed}"  # in a scen path: the seed picks the scenario file
 def _map_file(text: Any, key: str) -> Path:
     """A map or scenario file: the path as given, else a file vendored with the benchmarks
     (`warehouse-10-20-10-2-1`, `warehouse-10-20-10-2-1-random-1.scen`)."""
-    from stsf.benchmarks.instances.movingai import vendored_map
+    from .movingai import vendored_map
 
     path = Path(str(text))
     if path.is_file():
@@ -208,7 +207,7 @@ def movingai_instance(params: Mapping[str, Any], n: int, seed: int) -> Any:
         shuffle = not templated
     else:
         scen_path = None
-    from stsf.benchmarks.instances.mapimport import import_movingai
+    from .mapimport import import_movingai
 
     return import_movingai(
         map_path, scen_path, agents=int(n), seed=int(seed), shuffle=shuffle, **kwargs
@@ -273,7 +272,7 @@ def _meta_text(meta: Mapping[str, Any], key: str) -> str | None:
 
 def file_instances(directory: str | Path) -> list[PreparedInstance]:
     """The instance files (*.json) of a directory, each loaded and checked."""
-    from stsf.planners.instance import Instance
+    from ...planners.instance import Instance
 
     root = Path(directory)
     if not root.is_dir():

@@ -28,9 +28,8 @@ from typing import Any
 import numpy as np
 from scipy.optimize import linear_sum_assignment
 
-from stsf.planners.geometry import point_segment_distance
-from stsf.planners.instance import Instance, Robot
-
+from ...planners.geometry import point_segment_distance
+from ...planners.instance import Instance, Robot
 from .show import ShowParams, build_show
 
 GENERATOR_VERSION = 1
@@ -362,7 +361,7 @@ def _formation(
 
 
 def _find_cycle(succ: list[set[int]]) -> list[int] | None:
-    from stsf.planners.precedence import PrecedenceGraph
+    from ...planners.precedence import PrecedenceGraph
 
     edges = np.array([(u, v) for u, vs in enumerate(succ) for v in vs], dtype=np.int64)
     return PrecedenceGraph.from_edges(len(succ), edges.reshape(-1, 2)).find_cycle()

@@ -40,17 +40,16 @@ from typing import Any
 
 import numpy as np
 
-from stsf.heuristics.compaction import compact
-from stsf.heuristics.lockstep import in_lockstep
-from stsf.milp.model import DisjunctiveModel, ProvenInfeasible, earliest_schedule
-from stsf.milp.orders import REASONS, Orders, order_cycle, orders_from_windows, passage_times
-from stsf.paths.mapf import plan_path
-from stsf.planners.base import PlanResult, Status, Termination
-from stsf.planners.conflicts import DEFAULT_SLICE_FACTOR
-from stsf.planners.instance import InputError, Instance, Robot, read_text
-from stsf.planners.problem import Problem
-from stsf.planners.workspace import GridSpace
-
+from ...heuristics.compaction import compact
+from ...heuristics.lockstep import in_lockstep
+from ...milp.model import DisjunctiveModel, ProvenInfeasible, earliest_schedule
+from ...milp.orders import REASONS, Orders, order_cycle, orders_from_windows, passage_times
+from ...paths.mapf import plan_path
+from ...planners.base import PlanResult, Status, Termination
+from ...planners.conflicts import DEFAULT_SLICE_FACTOR
+from ...planners.instance import InputError, Instance, Robot, read_text
+from ...planners.problem import Problem
+from ...planners.workspace import GridSpace
 from .mapimport import (
     Range,
     blocked_polygons,

@@ -28,8 +28,7 @@ from pathlib import Path
 import numpy as np
 import shapely
 
-from stsf.benchmarks.errors import ParameterError
-from stsf.paths import (
+from ...paths import (
     DEFAULT_MODE,
     DEFAULT_REPAIR_ROUNDS,
     DEFAULT_ROUNDS,
@@ -38,9 +37,9 @@ from stsf.paths import (
     GridPlanner,
     plan_paths,
 )
-from stsf.planners.instance import InputError, Instance, Robot
-from stsf.planners.workspace import GridSpace
-
+from ...planners.instance import InputError, Instance, Robot
+from ...planners.workspace import GridSpace
+from ..errors import ParameterError
 from .movingai import GridMap, Scenario, ScenarioAgent, check_agents, read_map, read_scenario
 
 Range = float | tuple[float, float]

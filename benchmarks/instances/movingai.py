@@ -24,8 +24,8 @@ from pathlib import Path
 
 import numpy as np
 
-from stsf.planners.instance import InputError, read_text
-from stsf.planners.workspace import FreeCells
+from ...planners.instance import InputError, read_text
+from ...planners.workspace import FreeCells
 
 FREE_CHARS = ".GS"
 BLOCKED_CHARS = "@OTW"

@@ -32,8 +32,8 @@ import numpy as np
 from scipy.optimize import linear_sum_assignment
 from scipy.spatial import cKDTree
 
-from stsf.planners.geometry import norm
-from stsf.planners.instance import InputError, Instance, Robot
+from ...planners.geometry import norm
+from ...planners.instance import InputError, Instance, Robot
 
 FORMATIONS = ("grid", "sphere", "cube", "torus", "helix", "text", "random")
 AIR_FORMATIONS = tuple(f for f in FORMATIONS if f != "grid")
@@ -470,7 +470,7 @@ def _span(value: float | np.ndarray) -> float | list[float]:
 
 def precedence_cycle(instance: Instance) -> list[str] | None:
     """The drones of a cycle of the precedence graph (DESIGN §7), or None if it is acyclic."""
-    from stsf.planners.precedence import PrecedenceGraph, endpoint_precedence_edges
+    from ...planners.precedence import PrecedenceGraph, endpoint_precedence_edges
 
     edges = endpoint_precedence_edges(
         [r.path for r in instance.robots], np.array([r.radius for r in instance.robots])

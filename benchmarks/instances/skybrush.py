@@ -29,9 +29,8 @@ from typing import Any
 
 import numpy as np
 
-from stsf.benchmarks.errors import ParameterError
-from stsf.planners.instance import InputError, Instance
-
+from ...planners.instance import InputError, Instance
+from ..errors import ParameterError
 from .show import (
     DEFAULT_RADIUS,
     SKYBRUSH_AMAX,

@@ -30,12 +30,12 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
-from stsf.benchmarks.errors import ParameterError
-from stsf.planners.base import Solution
-from stsf.planners.geometry import point_at
-from stsf.planners.instance import InputError, Instance
-from stsf.planners.trajectory import Trajectory, evaluate_distance
-from stsf.planners.verify import followed_instance
+from ...planners.base import Solution
+from ...planners.geometry import point_at
+from ...planners.instance import InputError, Instance
+from ...planners.trajectory import Trajectory, evaluate_distance
+from ...planners.verify import followed_instance
+from ..errors import ParameterError
 
 if TYPE_CHECKING:
     from matplotlib.axes import Axes
@@ -368,7 +368,7 @@ def resolve_view(instance: Instance, view: str | None) -> str | None:
 def formation_colors(instance: Instance) -> np.ndarray | None:
     """RGBA in 0..1 per robot (instance order) from `meta["colors"]` (`show.meta_colors`: its
     checks and errors), None when absent or empty. Robots without an entry are drawn grey."""
-    from stsf.benchmarks.instances.show import meta_colors
+    from ..instances.show import meta_colors
 
     table = meta_colors(instance)
     if table is None:

@@ -17,12 +17,11 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
-from stsf.planners.base import Solution
-from stsf.planners.conflicts import DEFAULT_SLICE_FACTOR, ConflictModel, build_conflict_model
-from stsf.planners.instance import InputError, Instance
-from stsf.planners.trajectory import Trajectory
-from stsf.planners.verify import followed_instance
-
+from ...planners.base import Solution
+from ...planners.conflicts import DEFAULT_SLICE_FACTOR, ConflictModel, build_conflict_model
+from ...planners.instance import InputError, Instance
+from ...planners.trajectory import Trajectory
+from ...planners.verify import followed_instance
 from .animate import (
     draw_obstacles,
     load_plan,

@@ -27,8 +27,8 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
-from stsf.benchmarks.results import Row, series_labels, typed_rows
-from stsf.benchmarks.table import format_table
+from ..results import Row, series_labels, typed_rows
+from ..table import format_table
 
 if TYPE_CHECKING:
     from matplotlib.axes import Axes
@@ -868,7 +868,7 @@ def near_best_table(
 def reference_section(rows: Sequence[Row]) -> str:
     """Markdown: R_A against another tool's makespan (the `reference` column) per map, N,
     planner and path mode ("" when no row has a reference)."""
-    from stsf.benchmarks.reference import reference_table
+    from ..reference import reference_table
 
     labels = series_labels(rows)
     table = reference_table(rows, labels)
@@ -891,7 +891,7 @@ def reference_section(rows: Sequence[Row]) -> str:
 def reference_figure(rows: Sequence[Row]) -> Figure | None:
     """R_A / reference against N, one panel per map, a line per planner and path mode (the
     median, with the range of the runs); None when no row has a reference."""
-    from stsf.benchmarks.reference import ratios
+    from ..reference import ratios
 
     by_cell = ratios(rows, series_labels(rows))
     if not by_cell:
@@ -930,7 +930,7 @@ def reference_figure(rows: Sequence[Row]) -> Figure | None:
 
 def regret_section(rows: Sequence[Row]) -> str:
     """Markdown: the oracle regret of stop=rt per planner ("" without rt/limit pairs)."""
-    from stsf.benchmarks.regret import REGRET_NOTE, regret_table
+    from ..regret import REGRET_NOTE, regret_table
 
     table = regret_table(typed_rows(rows), markdown=True)
     if not table:
