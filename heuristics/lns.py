@@ -81,6 +81,7 @@ from ..planners.stopping import (
 )
 from ..planners.trajectory import Trajectory
 from ..planners.verify import verify
+from . import routes
 from .compaction import compact
 from .lockstep import in_lockstep
 from .ordering import default_iteration_cap, evolve, initial_order, repair
@@ -120,7 +121,12 @@ DISCRETE_START = "discrete MAPF plan (LaCAM, refined)"
 # mostly searched in vain for longer than the discrete plan took (random-64-64-20 at 300,
 # scenario 1: 17.8 s of R_C for no gain on 113.0 s, against 6.8 s).
 DISCRETE_CLEAR = 0.9
-DISCRETE_SEARCH_SECONDS = 30.0  # LaCAM's search where no other plan exists (then: no plan)
+DISCRETE_SEARCH_SECONDS = 30.0
+# The route plan (heuristics/routes.py) is final unless the box model's search may gain more
+# than it costs: that cost per pair of robots sharing a cell of their paths (the box pipeline's
+# R_C per box on the shared maps, 16-50 us, times 2.1-3.3 boxes per such pair)
+ROUTE_BOX_SECONDS = 1e-4
+ROUTES_START = "timed routes on the reservation table"  # LaCAM's search where no other plan exists (then: no plan)
 
 
 @dataclass
@@ -238,6 +244,7 @@ class LNSPlanner(Planner):
         reroute_size: int = 4,
         loss_cap: float | None = DEFAULT_LOSS_CAP,
         compact: bool | None = None,
+        routes: bool = True,
     ) -> None:
         super().__init__(time_limit=time_limit, threads=threads, slice_factor=slice_factor)
         self.stop = check_stop(stop, self.stop_rules)
@@ -264,6 +271,8 @@ class LNSPlanner(Planner):
         # handover compaction of the final plan (heuristics/compaction.py); None: where the
         # instance's paths may change (a free-space field), not in the paper's fixed-path setting
         self.compact = None if compact is None else bool(compact)
+        # on maps, timed routes on the reservation table first (heuristics/routes.py)
+        self.routes = bool(routes)
 
     # ------------------------------------------------------------------ driver
 
@@ -274,20 +283,73 @@ class LNSPlanner(Planner):
         before any conflict model is built (it needs none), else the search of `solve`."""
         clock = Clock(self.time_limit)
         synchronized = _synchronized_if_safe(instance, self.stop)
-        if synchronized is None:
-            return super().plan(instance, hint)
-        synchronized.computation_time = clock.elapsed()
-        return synchronized
+        if synchronized is not None:
+            synchronized.computation_time = clock.elapsed()
+            return synchronized
+        routed, final = self._route_phase(instance, clock) if hint is None else (None, False)
+        if routed is not None and final:
+            routed.computation_time = clock.elapsed()
+            return routed
+        problem = self.build_problem(instance, hint)
+        result = self._solve(problem, clock, routed_anew=False, early=routed)
+        return self.finished(_no_later_than_hint(problem, result), problem, clock)
 
     def solve(self, problem: Problem, clock: Clock) -> PlanResult:
         return _no_later_than_hint(problem, self._solve(problem, clock, routed_anew=False))
+
+    def _route_phase(self, instance: Instance, clock: Clock) -> tuple[PlanResult | None, bool]:
+        """On a map: the plan of timed routes (heuristics/routes.py: every robot along its
+        path in priority order on the reservation table, then re-routing moves while they
+        pay), before any box model is built; and whether it is final. It is, unless the box
+        model's search may still gain more than it is expected to cost: the gap to the static
+        bound of the instance's paths (no schedule on them does better) against the model's
+        cost, estimated from the pairs of robots that share cells (ROUTE_BOX_SECONDS each)."""
+        if not (self.routes and self.reroute) or routes.not_applicable(instance) is not None:
+            return None, False
+        table = routes.RouteTable(instance)
+        plan = table.schedule(table.order())
+        if plan is None:
+            return None, False
+        progress = Progress(lower_bound=instance.straight_line_bound())
+        progress.record(clock.elapsed(), plan.actuation_time)
+        policy = routes.RoutePolicy(self.stop, self.reroute_size, max_moves=self.max_moves)
+        plan, search = routes.improve(
+            table, plan, clock, progress, policy, np.random.default_rng(self.seed)
+        )
+        gap = plan.actuation_time - instance.static_bound()
+        cost = ROUTE_BOX_SECONDS * table.shared_cell_pairs()
+        stats: dict[str, Any] = {
+            "stop": self.stop,
+            "start": ROUTES_START,
+            "routes": {
+                **search.as_dict(),
+                "R_A": plan.actuation_time,
+                "box_model_seconds_expected": cost,
+            },
+        }
+        final = search.halt in (Halt.TIME_LIMIT, Halt.MOVE_LIMIT) or gap <= cost
+        stats["halt"] = search.halt if final else "box model next"
+        result = PlanResult(
+            Status.FEASIBLE,
+            _termination(search.halt),
+            trajectories=table.trajectories(plan),
+            lower_bound=instance.straight_line_bound(),
+            stats=stats,
+            trace=list(progress.history),
+        )
+        result.stats["rerouted"] = [instance.robots[r].id for r in sorted(plan.rerouted)]
+        _bounded_by(result, instance.straight_line_bound())
+        return result, final
 
     def _solve(
         self,
         problem: Problem,
         clock: Clock,
         routed_anew: bool,
+        early: PlanResult | None = None,
     ) -> PlanResult:
+        """The box model's search. `early` is a plan from before it (the route plan): like a
+        discrete plan, the search has to beat it, and it is returned where it arrives first."""
         from .stsf import STSFSingle
 
         stats: dict[str, Any] = {"stop": self.stop}
@@ -303,6 +365,8 @@ class LNSPlanner(Planner):
         if start_schedule is None:  # the initial ordering needs repairs: stsf-1 does them
             start = STSFSingle().solve(problem, clock)
             if not start.status.has_plan or start.schedule is None:
+                if early is not None:
+                    return early
                 if self.reroute and problem.instance.grid is not None and not routed_anew:
                     anew = self._routed_anew(problem, clock)
                     if anew is not None:
@@ -336,6 +400,7 @@ class LNSPlanner(Planner):
         discrete = None
         if dense and self._discrete_pays(problem, progress, routed_anew):
             discrete = self._discrete_plan(problem, progress, clock, trace, stats)
+        discrete = _earlier_plan(discrete, early)
         incumbent = math.inf if discrete is None else discrete.actuation_time
         # Phase 0: stsf-n's own run, the ordering evolution to its Lemma-1 stop, on PTS's plans
         # as they are (no model yet): what follows starts where stsf-n would have stopped.
@@ -352,13 +417,16 @@ class LNSPlanner(Planner):
             # sparse: after phase 0 (cut short by a discrete plan, it left the re-routing that
             # wins there a plan too late: warehouse at 100 agents, avoid-endpoints, scenario 4,
             # 203.0 s on the discrete plan against 184.25 s re-routed)
-            discrete = self._discrete_plan(problem, progress, clock, trace, stats)
-        fallback = None  # a discrete plan the search on these paths has to beat
+            discrete = _earlier_plan(
+                self._discrete_plan(problem, progress, clock, trace, stats), early
+            )
+        fallback = None  # a discrete (or route) plan the search on these paths has to beat
         if discrete is not None and discrete.actuation_time < progress.best:
             # against phase 0's plan compacted: far below it, the discrete plan is the result;
             # a little below, the search on phase 0's paths goes on, judged against it
             ours = self._compacted_actuation_time(problem, start_schedule)
-            stats["discrete"]["phase_0_compacted"] = ours
+            key = "routes" if discrete is early else "discrete"
+            stats.setdefault(key, {"R_A": discrete.actuation_time})["phase_0_compacted"] = ours
             if discrete.actuation_time < ours:
                 discrete.stats["phase_0"] = {
                     "R_A": progress.best,
@@ -902,6 +970,14 @@ class LNSPlanner(Planner):
         return result
 
 
+def _termination(halt: str) -> Termination:
+    """The result's termination for a halt reason (a `Halt` value or a phase's own words)."""
+    try:
+        return Halt(halt).termination
+    except ValueError:
+        return Termination.CONVERGED
+
+
 def _bounded_by(result: PlanResult, bound: float) -> None:
     """Lower the result's bound to `bound` (one that holds beyond the model the search proved
     things in); `optimal` only if R_A meets it."""
@@ -981,6 +1057,13 @@ def _keeps_apart(instance: Instance, plan: PlanResult) -> bool:
     if collides_at_samples(instance, plan.trajectories):
         return False
     return min_separation(instance, plan.trajectories) >= 1.0
+
+
+def _earlier_plan(a: PlanResult | None, b: PlanResult | None) -> PlanResult | None:
+    """The one of two candidate plans (either may be missing) that arrives first."""
+    if a is None or b is None:
+        return a if b is None else b
+    return a if (a.actuation_time or math.inf) <= (b.actuation_time or math.inf) else b
 
 
 def _earlier(result: PlanResult, fallback: PlanResult | None) -> PlanResult:

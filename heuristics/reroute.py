@@ -24,11 +24,10 @@ import numpy as np
 
 from ..milp.model import DisjunctiveModel, ProvenInfeasible, earliest_schedule
 from ..milp.orders import orders_from_windows, passage_times
-from ..paths.congestion import reservation_pad
 from ..paths.grid import GridPlanner, cells_of_polyline
 from ..paths.mapf import DiscretePlan, lacam, plan_path, refine, shared_cells
 from ..paths.planning import plan_paths
-from ..paths.spacetime import SpaceTimeGrid, TimedPath
+from ..paths.spacetime import SpaceTimeGrid, TimedPath, reservation_pad
 from ..planners.instance import Instance
 from ..planners.problem import Problem
 from ..planners.timing import TimingModel

@@ -39,7 +39,7 @@ from scipy.sparse.csgraph import connected_components
 from ..planners.precedence import PrecedenceGraph
 from .grid import GridPlanner, path_length
 from .repair import cycle_components
-from .spacetime import SpaceTimeGrid, TimedPath
+from .spacetime import SpaceTimeGrid, TimedPath, reservation_pad
 
 DEFAULT_ROUNDS = 3
 DEFAULT_BETA = 1.0  # seconds of priority per shortest path through a robot's goal (or start)
@@ -120,17 +120,6 @@ def _order(precedence: PrecedenceGraph, key: np.ndarray) -> np.ndarray:
     return np.lexsort((key, rank[label])).astype(np.int64)
 
 
-def reservation_pad(radii: np.ndarray, vmax: np.ndarray, tau: np.ndarray, cell: float):
-    """Seconds each robot's reservations are widened by, so that two robots passing one cell
-    keep the time apart that the timing model asks of them: the box of a crossing (or of a
-    robot following another) ends r_i + r_j from the meeting point on each robot's path and is
-    padded by tau, so their passages lie (r_i + r_j)/v_i + (r_i + r_j)/v_j + tau apart, while
-    their presences in the cell are h_i + h_j = cell/(2 v_i) + cell/(2 v_j) long. The other
-    robot is taken as the widest one at the same speed."""
-    reach = radii + np.max(radii) - 0.5 * cell
-    return tau + 2.0 * np.maximum(reach, 0.0) / vmax
-
-
 def _route_in_order(planner, grid, starts, goals, radii, vmax, tau, order, fallback, safe):
     """Timed routes in `order`, and how many robots fell back. When the order is `safe` (a
     topological order of the fallback paths' precedence graph) a robot that finds no route
@@ -140,9 +129,7 @@ def _route_in_order(planner, grid, starts, goals, radii, vmax, tau, order, fallb
     rank[order] = np.arange(n)
     pad = reservation_pad(radii, vmax, tau, planner.cell)
     grid.clear()
-    for a in range(n):  # a robot not yet routed needs this long to leave its start
-        m, _, h = grid.move_times(vmax[a])
-        grid.hold[starts[a]] = m + h + tau[a]
+    grid.hold_starts(starts.tolist(), vmax, tau)
     timed: list[TimedPath] = [TimedPath(np.zeros(0, np.int64), np.zeros(0), np.zeros(0))] * n
     relaxed = 0
     for a in order.tolist():

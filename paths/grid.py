@@ -42,6 +42,81 @@ DY = np.array([0, 1, 0, -1, 1, 1, -1, -1], dtype=np.int64)
 
 
 @njit(cache=True)
+def _distance_field(free, width, height, source, dist, pool_cell, pool_next):
+    """Exact path lengths in cells (1 and sqrt 2 moves, no corner cutting) from `source` to
+    every cell, inf where unreachable: Dial's algorithm with buckets one cell wide, the
+    shortest move, so every move goes to a later bucket and a bucket's cells are final when it
+    is reached. Three buckets suffice (a move adds less than 2). `pool_*` hold the queue
+    entries (at most 8 per cell)."""
+    dist[:] = np.inf
+    dist[source] = 0.0
+    heads = np.full(3, -1, np.int64)
+    pool_cell[0] = source
+    pool_next[0] = -1
+    heads[0] = 0
+    size = 1
+    diag = math.sqrt(2.0)
+    bucket = 0
+    empty = 0
+    while empty < 3:
+        e = heads[bucket % 3]
+        heads[bucket % 3] = -1
+        empty = empty + 1 if e < 0 else 0
+        while e >= 0:
+            u = pool_cell[e]
+            e = pool_next[e]
+            d = dist[u]
+            if int(d) != bucket:
+                continue  # stale: u was reached by a shorter path in an earlier bucket
+            ux = u % width
+            uy = u // width
+            for k in range(8):
+                vx = ux + DX[k]
+                vy = uy + DY[k]
+                if vx < 0 or vy < 0 or vx >= width or vy >= height:
+                    continue
+                v = vy * width + vx
+                if not free[v] or (
+                    k >= 4 and not (free[uy * width + vx] and free[vy * width + ux])
+                ):
+                    continue
+                nd = d + (diag if k >= 4 else 1.0)
+                if nd < dist[v]:
+                    dist[v] = nd
+                    pool_cell[size] = v
+                    pool_next[size] = heads[int(nd) % 3]
+                    heads[int(nd) % 3] = size
+                    size += 1
+        bucket += 1
+
+
+class DistanceField:
+    """Path lengths (m) from one cell to every cell of a map, one field at a time (scratch
+    arrays reused): the exact heuristic of the space-time search, about a millisecond per
+    field on a 340 x 164 map."""
+
+    def __init__(self, free: np.ndarray, cell: float = 1.0) -> None:
+        self.free2d = np.ascontiguousarray(free, dtype=np.bool_)
+        self.height, self.width = self.free2d.shape
+        self.free = self.free2d.ravel()
+        self.cell = float(cell)
+        self.dist = np.empty(self.free.size)
+        self._pool = (
+            np.empty(8 * self.free.size, np.int64),
+            np.empty(8 * self.free.size, np.int64),
+        )
+
+    def from_cell(self, source: int) -> np.ndarray:
+        """Metres from `source` to every cell (inf where unreachable); overwritten by the next
+        call. Moves are symmetric, so this is also every cell's distance *to* `source`."""
+        field: Any = _distance_field  # a numba dispatcher: its signature is not visible to mypy
+        field(self.free, self.width, self.height, int(source), self.dist, *self._pool)
+        if self.cell != 1.0:
+            self.dist *= self.cell
+        return self.dist
+
+
+@njit(cache=True)
 def _octile(x0, y0, x1, y1, orth, diag):
     dx = abs(x1 - x0)
     dy = abs(y1 - y0)

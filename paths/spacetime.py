@@ -36,7 +36,7 @@ from typing import Any
 import numpy as np
 from numba import njit
 
-from .grid import DX, DY
+from .grid import DX, DY, DistanceField
 
 INF = math.inf
 DEFAULT_PAD = 1.0  # seconds added on both sides of every reservation (tau of the default robot)
@@ -54,6 +54,34 @@ class TimedPath:
     @property
     def arrival(self) -> float:
         return float(self.arrive[-1])
+
+    def motion(self, width: int, cell: float) -> tuple[np.ndarray, np.ndarray]:
+        """The ideal motion of the route in the hub's timing model (DESIGN §6): checkpoints
+        (metres along the route, one per cell) and the departure from each but the last."""
+        step = np.hypot(
+            *np.diff(np.column_stack([self.cells % width, self.cells // width]), axis=0).T
+        )
+        return np.concatenate([[0.0], np.cumsum(step) * cell]), self.depart[:-1]
+
+
+def reservation_pad(radii: np.ndarray, vmax: np.ndarray, tau: np.ndarray, cell: float):
+    """Seconds each robot's reservations are widened by on both sides (DESIGN §13). Two robots
+    closer than r_i + r_j on a grid of moves between cell centres are either within r_i + r_j
+    of one cell's centre along their paths or on crossing moves of one 2 x 2 block (when r_i +
+    r_j <= cell / sqrt 2). A robot is within that reach of a centre for (reach - cell / 2) / v
+    longer than it is present there, and the real robot lags its ideal motion by at most tau;
+    so robots that keep their presences out of each other's widened reservations keep apart
+    when every pad covers the larger tau plus both robots' extra reach. The other robot is
+    taken as the widest and the slowest."""
+    reach = np.maximum(radii + np.max(radii) - 0.5 * cell, 0.0)
+    return np.max(tau) + reach * (1.0 / vmax + 1.0 / np.min(vmax))
+
+
+def reservations_keep_apart(radii: np.ndarray, cell: float) -> bool:
+    """Whether the reservation model keeps every pair apart (`reservation_pad`): any two
+    robots' safety distance r_i + r_j is at most cell / sqrt 2, the distance between moves of
+    neighbouring blocks that no reservation separates (parallel diagonals)."""
+    return bool(2.0 * np.max(radii) <= cell * math.sqrt(0.5) + 1e-12)
 
 
 # ----------------------------------------------------------------------------- kernels
@@ -142,7 +170,7 @@ def _reserve_path(
     return -1
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def _free_interval(lo_arr, hi_arr, count, c, k):
     """The k-th free interval (start, end) of row c: the gaps between its reservations."""
     start = -INF if k == 0 else hi_arr[c, k - 1]
@@ -150,16 +178,97 @@ def _free_interval(lo_arr, hi_arr, count, c, k):
     return start, end
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def _first_free(lo_arr, hi_arr, count, c, t, duration):
     """Earliest t' >= t with [t', t' + duration] clear of row c's reservations."""
-    for k in range(count[c]):
-        if hi_arr[c, k] <= t:
-            continue
+    lo, hi = 0, count[c]
+    while lo < hi:  # the first reservation that ends after t (rows are sorted and disjoint)
+        mid = (lo + hi) // 2
+        if hi_arr[c, mid] <= t:
+            lo = mid + 1
+        else:
+            hi = mid
+    for k in range(lo, count[c]):
         if lo_arr[c, k] >= t + duration:
             return t
         t = hi_arr[c, k]
     return t
+
+
+@njit(cache=True, inline="always")
+def _move_shape(u, v, width, height):
+    """(diagonal, blk1, blk2, a1, a2) of the move u -> v: the 2 x 2 block a diagonal crosses
+    (blk1; blk2 = -1) or the blocks on the two sides of an orthogonal edge (-1 off the grid),
+    and the two cells a diagonal passes between."""
+    ux, uy, vx, vy = u % width, u // width, v % width, v // width
+    diagonal = ux != vx and uy != vy
+    a1 = uy * width + vx
+    a2 = vy * width + ux
+    if diagonal:
+        return True, min(uy, vy) * width + min(ux, vx), -1, a1, a2
+    if uy == vy:  # a horizontal edge: the blocks above and below it
+        blk1 = (uy - 1) * width + min(ux, vx) if uy > 0 else -1
+        blk2 = uy * width + min(ux, vx) if uy < height - 1 else -1
+        return False, blk1, blk2, a1, a2
+    blk1 = min(uy, vy) * width + ux - 1 if ux > 0 else -1  # vertical: left and right of it
+    blk2 = min(uy, vy) * width + ux if ux < width - 1 else -1
+    return False, blk1, blk2, a1, a2
+
+
+@njit(cache=True, inline="always")
+def _clear_departure(
+    t_dep,
+    h,
+    eu,
+    diagonal,
+    blk1,
+    blk2,
+    a1,
+    a2,
+    m,
+    sides,
+    c_lo,
+    c_hi,
+    c_n,
+    d_lo,
+    d_hi,
+    d_n,
+    e_lo,
+    e_hi,
+    e_n,
+):
+    """The earliest departure >= t_dep whose move of m seconds finds its blocks (and, for wide
+    robots, the cells a diagonal passes between) clear; stops once the robot would have to stay
+    in its cell past `eu` (its presence there ends h after it departs)."""
+    while True:
+        t2 = t_dep
+        if diagonal:
+            t2 = _first_free(d_lo, d_hi, d_n, blk1, t2, m)
+            t2 = _first_free(e_lo, e_hi, e_n, blk1, t2, m)
+            if sides:
+                t2 = _first_free(c_lo, c_hi, c_n, a1, t2, m)
+                t2 = _first_free(c_lo, c_hi, c_n, a2, t2, m)
+        else:
+            if blk1 >= 0:
+                t2 = _first_free(d_lo, d_hi, d_n, blk1, t2, m)
+            if blk2 >= 0:
+                t2 = _first_free(d_lo, d_hi, d_n, blk2, t2, m)
+        if t2 == t_dep or t2 + h > eu:
+            return t2
+        t_dep = t2
+
+
+@njit(cache=True, inline="always")
+def _first_interval_after(lo_arr, hi_arr, count, c, t):
+    """Index of the first free interval of row c that ends after t (binary search)."""
+    lo, hi = 0, count[c]
+    while lo < hi:  # the free interval k ends at lo_arr[c, k] (inf for k == count)
+        mid = (lo + hi) // 2
+        if lo_arr[c, mid] <= t:
+            lo = mid + 1
+        else:
+            hi = mid
+    return lo
 
 
 @njit(cache=True)
@@ -192,11 +301,20 @@ def _sipp(
     leave,
     gen,
     horizon,
+    to_goal,
 ):
     """Earliest-arrival route start -> goal, parked at the goal for ever (see the module
     docstring). Returns (cells, arrive, depart), empty arrays if there is none before
     `horizon`. A cell v with forbidden[v] == forbid_mark is never entered (except the goal);
-    hold[v] > 0 keeps v closed until then (another robot's start: it is leaving)."""
+    hold[v] > 0 keeps v closed until then (another robot's start: it is leaving).
+
+    A* on (cell, free interval) states: `to_goal` is every cell's path length to the goal in
+    moves of m_orth seconds, so the key max(t + to_goal * m_orth, park) bounds the arrival from
+    below, where `park` is the earliest a robot can stay at the goal for ever (after its last
+    reservation). Ties go to the state nearest the goal: a robot that must wait for its goal
+    to clear then waits near it instead of the search exploring the whole map meanwhile. A
+    state reached earlier after it was expanded is opened again, so the arrival stays the
+    earliest (the key is a lower bound, as A* with re-opening needs)."""
     stride = c_lo.shape[1] + 1  # state id = cell * stride + free-interval index
     k0 = 0
     while k0 < c_n[start] and c_hi[start, k0] <= 0.0:
@@ -209,16 +327,15 @@ def _sipp(
     best[sid] = 0.0
     parent[sid] = -1
     leave[sid] = 0.0
-    gx = goal % width
-    gy = goal // width
-    heap = [(0.0, -0.0, sid)]  # ties of f: the deeper state first
+    park = c_hi[goal, c_n[goal] - 1] + h if c_n[goal] > 0 else 0.0
+    heap = [(max(to_goal[start] * m_orth, park), to_goal[start], sid)]
     found = -1
     while len(heap) > 0:
-        _, minus_g, sid = heapq.heappop(heap)
-        g = -minus_g
-        if closed[sid] == gen or g > best[sid]:
+        _, _, sid = heapq.heappop(heap)
+        if closed[sid] == gen:
             continue
         closed[sid] = gen
+        g = best[sid]
         u = sid // stride
         su, eu = _free_interval(c_lo, c_hi, c_n, u, sid % stride)
         if u == goal and eu == INF:
@@ -236,22 +353,11 @@ def _sipp(
             v = vy * width + vx
             if not free[v] or (forbidden[v] == forbid_mark and v != goal):
                 continue
-            diagonal = d >= 4
-            a1 = uy * width + vx  # the two cells a diagonal passes between
-            a2 = vy * width + ux
+            diagonal, blk1, blk2, a1, a2 = _move_shape(u, v, width, height)
             if diagonal and (not free[a1] or not free[a2]):
                 continue  # no corner cutting
             m = m_diag if diagonal else m_orth
-            if diagonal:  # the block crossed; its edge moves must be clear
-                blk1 = min(uy, vy) * width + min(ux, vx)
-                blk2 = -1
-            elif uy == vy:  # a horizontal edge: the blocks above and below it
-                blk1 = (uy - 1) * width + min(ux, vx) if uy > 0 else -1
-                blk2 = uy * width + min(ux, vx) if uy < height - 1 else -1
-            else:  # a vertical edge: the blocks left and right of it
-                blk1 = min(uy, vy) * width + ux - 1 if ux > 0 else -1
-                blk2 = min(uy, vy) * width + ux if ux < width - 1 else -1
-            for kv in range(c_n[v] + 1):
+            for kv in range(_first_interval_after(c_lo, c_hi, c_n, v, g + m - h), c_n[v] + 1):
                 sv, ev = _free_interval(c_lo, c_hi, c_n, v, kv)
                 if sv == INF:
                     break  # after a reservation for ever (a parked robot): nothing is free
@@ -262,23 +368,27 @@ def _sipp(
                 t_dep = max(g, sv + h - m)
                 if t_dep + h > eu:
                     break  # later free intervals of v only need a later departure
-                while True:  # the blocks (and the side cells of wide robots) must be clear
-                    t2 = t_dep
-                    if diagonal:
-                        t2 = _first_free(d_lo, d_hi, d_n, blk1, t2, m)
-                        t2 = _first_free(e_lo, e_hi, e_n, blk1, t2, m)
-                        if sides:
-                            t2 = _first_free(c_lo, c_hi, c_n, a1, t2, m)
-                            t2 = _first_free(c_lo, c_hi, c_n, a2, t2, m)
-                    else:
-                        if blk1 >= 0:
-                            t2 = _first_free(d_lo, d_hi, d_n, blk1, t2, m)
-                        if blk2 >= 0:
-                            t2 = _first_free(d_lo, d_hi, d_n, blk2, t2, m)
-                    if t2 == t_dep or t2 + h > eu:
-                        t_dep = t2
-                        break
-                    t_dep = t2
+                t_dep = _clear_departure(
+                    t_dep,
+                    h,
+                    eu,
+                    diagonal,
+                    blk1,
+                    blk2,
+                    a1,
+                    a2,
+                    m,
+                    sides,
+                    c_lo,
+                    c_hi,
+                    c_n,
+                    d_lo,
+                    d_hi,
+                    d_n,
+                    e_lo,
+                    e_hi,
+                    e_n,
+                )
                 if t_dep + h > eu:
                     break
                 t_arr = t_dep + m
@@ -290,12 +400,9 @@ def _sipp(
                     best[vid] = t_arr
                     parent[vid] = sid
                     leave[vid] = t_dep
-                    dx = abs(gx - vx)
-                    dy = abs(gy - vy)
-                    lo = min(dx, dy)
-                    heapq.heappush(
-                        heap, (t_arr + m_diag * lo + m_orth * (dx + dy - 2 * lo), -t_arr, vid)
-                    )
+                    closed[vid] = gen - 1  # reopened: ties in the key may close it early
+                    key = max(t_arr + to_goal[v] * m_orth, park)
+                    heapq.heappush(heap, (key, to_goal[v], vid))
     if found < 0:
         return np.zeros(0, np.int64), np.zeros(0), np.zeros(0)
     count = 1
@@ -318,6 +425,114 @@ def _sipp(
         k -= 1
     arrive[0] = 0.0
     return cells, arrive, depart
+
+
+@njit(cache=True)
+def _follow(
+    cells,
+    width,
+    height,
+    m_orth,
+    m_diag,
+    h,
+    sides,
+    c_lo,
+    c_hi,
+    c_n,
+    d_lo,
+    d_hi,
+    d_n,
+    e_lo,
+    e_hi,
+    e_n,
+    hold,
+    horizon,
+):
+    """Earliest arrival along the fixed cell sequence `cells`, parked at its last cell for
+    ever: safe-interval search on a chain, the same model and moves as `_sipp`. A state is
+    (position k on the chain, free interval of cells[k]); edges go from k to k + 1 only, so one
+    sweep over k in order is exact. Returns (arrive, depart) per position, empty arrays if the
+    chain cannot be followed (arriving before `horizon`)."""
+    count = len(cells)
+    offset = np.empty(count + 1, np.int64)
+    offset[0] = 0
+    for k in range(count):
+        offset[k + 1] = offset[k] + c_n[cells[k]] + 1
+    best = np.full(offset[count], INF)
+    leave = np.zeros(offset[count])
+    parent = np.full(offset[count], -1, np.int64)
+    start = cells[0]
+    k0 = _first_interval_after(c_lo, c_hi, c_n, start, 0.0)
+    s0, e0 = _free_interval(c_lo, c_hi, c_n, start, k0)
+    if s0 > 0.0 or e0 < h:  # someone holds the start at t = 0: no way out
+        return np.zeros(0), np.zeros(0)
+    best[k0] = 0.0
+    for k in range(count - 1):
+        u, v = cells[k], cells[k + 1]
+        diagonal, blk1, blk2, a1, a2 = _move_shape(u, v, width, height)
+        m = m_diag if diagonal else m_orth
+        for j in range(c_n[u] + 1):
+            g = best[offset[k] + j]
+            if g == INF or g > horizon:
+                continue
+            su, eu = _free_interval(c_lo, c_hi, c_n, u, j)
+            for kv in range(_first_interval_after(c_lo, c_hi, c_n, v, g + m - h), c_n[v] + 1):
+                sv, ev = _free_interval(c_lo, c_hi, c_n, v, kv)
+                if sv == INF:
+                    break
+                if v != start and hold[v] > sv:
+                    if ev <= hold[v]:
+                        continue
+                    sv = hold[v]
+                t_dep = max(g, sv + h - m)
+                if t_dep + h > eu:
+                    break
+                t_dep = _clear_departure(
+                    t_dep,
+                    h,
+                    eu,
+                    diagonal,
+                    blk1,
+                    blk2,
+                    a1,
+                    a2,
+                    m,
+                    sides,
+                    c_lo,
+                    c_hi,
+                    c_n,
+                    d_lo,
+                    d_hi,
+                    d_n,
+                    e_lo,
+                    e_hi,
+                    e_n,
+                )
+                if t_dep + h > eu:
+                    break
+                t_arr = t_dep + m
+                if t_arr - h < sv or t_arr + h > ev:
+                    continue
+                vid = offset[k + 1] + kv
+                if t_arr < best[vid]:
+                    best[vid] = t_arr
+                    parent[vid] = j
+                    leave[vid] = t_dep
+    last = offset[count - 1] + c_n[cells[count - 1]]  # the goal's last free interval
+    if best[last] == INF:
+        return np.zeros(0), np.zeros(0)
+    arrive = np.empty(count)
+    depart = np.empty(count)
+    j = c_n[cells[count - 1]]
+    next_leave = INF
+    for k in range(count - 1, -1, -1):
+        sid = offset[k] + j
+        arrive[k] = best[sid]
+        depart[k] = next_leave
+        next_leave = leave[sid]
+        j = parent[sid]
+    arrive[0] = 0.0
+    return arrive, depart
 
 
 # ----------------------------------------------------------------------------- tables
@@ -378,6 +593,7 @@ class SpaceTimeGrid:
         self._gen = 0
         self._stride = 0
         self._scratch: tuple[np.ndarray, ...] = ()
+        self._distances = DistanceField(self.free2d, self.cell)
 
     def move_times(self, vmax: float) -> tuple[float, float, float]:
         """(orthogonal move, diagonal move, h) in seconds at speed `vmax`."""
@@ -406,6 +622,45 @@ class SpaceTimeGrid:
             if full < 0:
                 return
             tables[full].grow()
+
+    def follow(
+        self, cells: np.ndarray, vmax: float = 1.0, horizon: float = INF
+    ) -> TimedPath | None:
+        """The earliest timed path along the fixed cells `cells` (flat indices, each a move from
+        the one before) against the reservations; None if there is none (before `horizon`)."""
+        m_orth, m_diag, h = self.move_times(vmax)
+        cells = np.ascontiguousarray(cells, dtype=np.int64)
+        follow: Any = _follow  # a numba dispatcher: its call signature is not visible to mypy
+        arrive, depart = follow(
+            cells,
+            self.width,
+            self.height,
+            m_orth,
+            m_diag,
+            h,
+            self.sides,
+            self.cells.lo,
+            self.cells.hi,
+            self.cells.count,
+            self.diagonals.lo,
+            self.diagonals.hi,
+            self.diagonals.count,
+            self.edges.lo,
+            self.edges.hi,
+            self.edges.count,
+            self.hold,
+            float(horizon),
+        )
+        if len(arrive) == 0:
+            return None
+        return TimedPath(cells, arrive, depart)
+
+    def hold_starts(self, starts: list[int], vmax: np.ndarray, tau: np.ndarray) -> None:
+        """Robots not yet planned hold their start cells from t = 0 for the time they need to
+        leave them (one move, half a move out and tau of acceleration)."""
+        for start, v, t in zip(starts, vmax, tau, strict=True):
+            m, _, h = self.move_times(float(v))
+            self.hold[start] = m + h + float(t)
 
     def clear(self) -> None:
         self.cells.clear()
@@ -469,6 +724,7 @@ class SpaceTimeGrid:
             self._scratch[4],
             self._gen,
             float(horizon),
+            self._distances.from_cell(int(goal)) / self.cell,
         )
         if len(cells) == 0:
             return None
@@ -494,4 +750,11 @@ def presence_overlaps(
     return found
 
 
-__all__ = ["DEFAULT_PAD", "SpaceTimeGrid", "TimedPath", "presence_overlaps"]
+__all__ = [
+    "DEFAULT_PAD",
+    "SpaceTimeGrid",
+    "TimedPath",
+    "presence_overlaps",
+    "reservation_pad",
+    "reservations_keep_apart",
+]

@@ -370,10 +370,21 @@ class Planner(ABC):
         """Plan `instance`; `hint` is a plan of it to start from (used by planners that accept
         one, see `accepts_hint`; its trajectories are matched to the robots by id)."""
         clock = Clock(self.time_limit)
-        problem = Problem.build(
+        problem = self.build_problem(instance, hint)
+        return self.finished(self.solve(problem, clock), problem, clock)
+
+    def build_problem(
+        self, instance: Instance, hint: Solution | Sequence[Trajectory] | None = None
+    ) -> Problem:
+        """The conflict, timing and precedence models of `instance` at this planner's slice
+        factor, with the hint matched to the robots (inside R_C: call it on the run's clock)."""
+        return Problem.build(
             instance, slice_factor=self.slice_factor, hint=_hint_trajectories(instance, hint)
         )
-        result = self.solve(problem, clock)
+
+    @staticmethod
+    def finished(result: PlanResult, problem: Problem, clock: Clock) -> PlanResult:
+        """The result with its R_C (the clock so far) and the model's statistics."""
         result.computation_time = clock.elapsed()
         for key, value in problem.stats().items():
             result.stats.setdefault(key, value)

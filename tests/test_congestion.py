@@ -13,8 +13,7 @@ from stsf.benchmarks.instances.mapimport import import_movingai
 from stsf.benchmarks.instances.movingai import vendored_map
 from stsf.heuristics.pts import PTS
 from stsf.paths import GridPlanner, cycle_components, plan_paths
-from stsf.paths.congestion import reservation_pad
-from stsf.paths.spacetime import presence_overlaps
+from stsf.paths.spacetime import presence_overlaps, reservation_pad
 from stsf.planners.problem import Problem
 from stsf.planners.registry import make_planner
 
@@ -62,12 +61,12 @@ def test_routes_are_legal_and_acyclic_when_avoiding_is(case):
                 assert not presence_overlaps(routes.timed[a], routes.timed[b], 0.5, 0.5, width)
 
 
-def test_reservation_pad_follows_the_timing_model():
-    # r = 0.3 m on 1 m cells at 1 m/s: boxes reach 0.6 m from a meeting point on each path and
-    # exits are padded by tau = 1 s, so passages lie 2.2 s apart; presences are 1 s long.
+def test_reservation_pad_covers_the_larger_lag_and_both_reaches():
+    # r = 0.3 m on 1 m cells: robots are within r_i + r_j = 0.6 m of a centre 0.1 m beyond
+    # their presence there (0.1 s at 1 m/s, 0.2 s at 0.5 m/s); the real robot lags by tau
     pad = reservation_pad(np.array([0.3, 0.3]), np.array([1.0, 0.5]), np.array([1.0, 2.0]), 1.0)
-    assert pad == pytest.approx([1.2, 2.4])
-    # narrow robots keep just tau (their boxes end inside the cell)
+    assert pad == pytest.approx([2.0 + 0.1 + 0.2, 2.0 + 0.2 + 0.2])
+    # narrow robots keep just tau (they come no closer than the cells' presences)
     assert reservation_pad(np.array([0.2]), np.array([1.0]), np.array([1.0]), 1.0)[0] == 1.0
 
 

@@ -82,7 +82,7 @@ def test_stsf_lns_reroutes_on_a_map_and_its_plan_verifies(monkeypatch):
     # without the discrete-plan candidate of phase 0b, which wins here (and keeps its paths)
     monkeypatch.setattr(lns, "DISCRETE_TRIGGER", float("inf"))
     inst = warehouse(150)
-    result = make_planner("stsf-lns", seed=1).plan(inst)
+    result = make_planner("stsf-lns", seed=1, routes=False).plan(inst)
     solution = result.to_solution(inst, "stsf-lns")
     report = verify(inst, solution)
     assert report.valid, report.errors
@@ -93,7 +93,7 @@ def test_stsf_lns_reroutes_on_a_map_and_its_plan_verifies(monkeypatch):
     # paths may change: the bound holds for any paths, so R_A may not beat the straight lines
     assert result.lower_bound == pytest.approx(min(inst.straight_line_bound(), result.lower_bound))
     assert result.actuation_time >= inst.straight_line_bound() - 1e-9
-    fixed = make_planner("stsf-lns", seed=1, reroute=False).plan(inst)
+    fixed = make_planner("stsf-lns", seed=1, reroute=False, routes=False).plan(inst)
     assert "rerouted" not in fixed.stats and "reroute" not in fixed.stats["operators"]
 
 
@@ -111,7 +111,7 @@ def test_a_discrete_plan_comes_before_phase_0_on_a_dense_room():
     inst = import_movingai(
         vendored_map("room-32-32-4"), vendored_map("room-32-32-4-random-1.scen"), agents=50
     ).instance
-    result = make_planner("stsf-lns").plan(inst)
+    result = make_planner("stsf-lns", routes=False).plan(inst)
     assert result.stats["start"] == lns.DISCRETE_START
     phase_0 = result.stats["phase_0"]
     assert phase_0["orderings"] >= 1
@@ -130,7 +130,7 @@ def test_a_discrete_plan_close_to_phase_0_is_a_fallback_the_search_must_beat():
     inst = import_movingai(
         vendored_map("empty-16-16"), vendored_map("empty-16-16-random-3.scen"), agents=50
     ).instance
-    result = make_planner("stsf-lns").plan(inst)
+    result = make_planner("stsf-lns", routes=False).plan(inst)
     discrete = result.stats["discrete"]
     assert lns.DISCRETE_CLEAR * discrete["phase_0_compacted"] <= discrete["R_A"]
     assert discrete["R_A"] < discrete["phase_0_compacted"]
@@ -151,6 +151,6 @@ def test_paths_too_shared_for_the_box_model_still_run_in_lockstep(monkeypatch):
     routes = reroute_module.discrete_routes(Problem.build(inst), 30.0)
     assert routes is not None
     assert reroute_module.orders_kept(routes, None) is None
-    result = make_planner("stsf-lns").plan(inst)
+    result = make_planner("stsf-lns", routes=False).plan(inst)
     assert result.stats["execution"] == "lockstep"
     assert verify(inst, result.to_solution(inst, "stsf-lns")).valid

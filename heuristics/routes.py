@@ -1,0 +1,301 @@
+"""Plans made of timed routes on a map's reservation table: `stsf-lns`'s path for large fleets.
+
+On an instance with a `grid` whose paths run between cell centres, the space-time reservation
+table of `stsf.paths.spacetime` is a conflict model of its own (DESIGN §13): a robot reserves
+the cells it is present in and the 2 x 2 blocks its moves cross, widened by `reservation_pad`,
+and robots whose presences keep out of each other's reservations never touch, as long as every
+safety distance is at most cell / sqrt 2. Its size grows with the cells of the routes, not with
+the pairs of robots whose paths meet, so it stays small where the box model of §5 grows
+quadratically (1,000 robots on warehouse-20-40-10-2-2: 1.4 million boxes, 2.6 million
+checkpoints, against one row per cell and block).
+
+- `RouteTable.schedule`: every robot along its own path, in priority order, each as early as the
+  robots before it allow (safe-interval search on the chain of its cells): the plan of the
+  paths as the import's congestion routing timed them, made exact.
+- `RouteTable.reroute`: a large-neighbourhood move. Some robots' reservations are taken out and
+  each gets the earliest route against all the others (space-time A*, any path); the plan is
+  kept when R_A falls, or stays and the sum of arrivals falls.
+
+A route plan is realized by the shared realizer (DESIGN §6) and verified like every plan.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from ..paths.grid import DistanceField, GridPlanner, cells_of_polyline
+from ..paths.spacetime import SpaceTimeGrid, TimedPath, reservation_pad, reservations_keep_apart
+from ..planners.base import Clock, Halt
+from ..planners.instance import Instance
+from ..planners.precedence import PrecedenceGraph, endpoint_precedence_edges
+from ..planners.stopping import Progress, rt_decision
+from ..planners.timing import realize
+from ..planners.trajectory import Trajectory
+
+TIE_TOLERANCE = 1e-9  # relative: R_A within this counts as "not worse"
+
+
+@dataclass(frozen=True)
+class RoutePolicy:
+    """How route plans are improved (`improve`)."""
+
+    stop: str = "rt"  # the stopping rule (planners/stopping.py): rt or limit
+    # robots per move: the one that sets R_A and robots that pass its cells around its time
+    # (4 as stsf-lns's re-routing of box-model plans: few enough that each finds room)
+    size: int = 4
+    tries: int = 8  # moves in a row without a better plan that end the run
+    max_moves: int | None = None
+
+
+@dataclass
+class RoutePlan:
+    """One timed route per robot (agent order) and the robots whose route left their path."""
+
+    routes: list[TimedPath]
+    tau: np.ndarray
+    rerouted: frozenset[int] = frozenset()
+
+    @property
+    def arrival(self) -> np.ndarray:
+        """Real arrival per robot: the route's ideal arrival plus tau (DESIGN §6)."""
+        return np.array([r.arrival for r in self.routes]) + self.tau
+
+    @property
+    def actuation_time(self) -> float:
+        return float(self.arrival.max(initial=0.0))
+
+    def better_than(self, other: RoutePlan) -> bool:
+        """Lower R_A, or the same R_A and a lower sum of arrivals."""
+        mine, theirs = self.arrival, other.arrival
+        slack = TIE_TOLERANCE * max(1.0, float(theirs.max()))
+        if mine.max() < theirs.max() - slack:
+            return True
+        return bool(mine.max() <= theirs.max() + slack and mine.sum() < theirs.sum() - slack)
+
+
+def not_applicable(instance: Instance) -> str | None:
+    """Why route plans do not apply to `instance` (None when they do): they need a grid, paths
+    between its cell centres and safety distances of at most cell / sqrt 2."""
+    grid = instance.grid
+    if grid is None:
+        return "no grid: the paths are fixed polylines"
+    radii = np.array([r.radius for r in instance.robots])
+    if not reservations_keep_apart(radii, grid.cell):
+        return "robots too wide for the reservation model (r_i + r_j > cell / sqrt 2)"
+    for robot in instance.robots:
+        if cells_of_polyline(robot.path, grid.cell, grid.width) is None:
+            return f"robot {robot.id}: its path does not run between cell centres"
+    return None
+
+
+class RouteTable:
+    """The reservation table of one instance's grid, with its robots' paths as cells."""
+
+    def __init__(self, instance: Instance) -> None:
+        reason = not_applicable(instance)
+        if reason is not None:
+            raise ValueError(reason)
+        grid = instance.grid
+        assert grid is not None
+        robots = instance.robots
+        self.instance = instance
+        self.radii = np.array([r.radius for r in robots])
+        self.vmax = np.array([r.vmax for r in robots])
+        self.tau = np.array([r.tau for r in robots])
+        self.pad = reservation_pad(self.radii, self.vmax, self.tau, grid.cell)
+        self.space = SpaceTimeGrid(grid.free, grid.cell, radius=float(self.radii.max()))
+        self.planner = GridPlanner(grid.free, grid.cell)
+        self.distances = DistanceField(grid.free, grid.cell)
+        cells = [cells_of_polyline(r.path, grid.cell, grid.width) for r in robots]
+        self.cells: list[np.ndarray] = [c for c in cells if c is not None]
+
+    def order(self) -> list[int]:
+        """The instance's priority order (the order its paths were routed in) where it names
+        one, else a topological order of its endpoint precedence graph, longest time alone
+        first (an order no path of which passes a start still occupied or a goal taken)."""
+        given = self.instance.priority_order()
+        if given is not None:
+            return given
+        points = [r.path for r in self.instance.robots]
+        graph = PrecedenceGraph.from_edges(
+            self.instance.n, endpoint_precedence_edges(points, self.radii)
+        )
+        alone = [-r.min_travel_time() for r in self.instance.robots]
+        order = graph.topological_order(priority=alone)
+        return list(np.argsort(alone, kind="stable")) if order is None else list(order)
+
+    def schedule(self, order: list[int]) -> RoutePlan | None:
+        """Every robot along its own path in `order`, each as early as the robots before it
+        allow; a robot that cannot follow its path behind them (one parks on it for ever) is
+        routed anew. A robot not yet planned holds its start as long as it needs to leave it.
+        None if some robot finds no route at all."""
+        space = self.space
+        space.clear()
+        space.hold_starts([int(c[0]) for c in self.cells], self.vmax, self.tau)
+        routes: list[TimedPath | None] = [None] * len(self.cells)
+        for r in order:
+            cells, vmax = self.cells[r], float(self.vmax[r])
+            space.hold[cells[0]] = 0.0
+            route = space.follow(cells, vmax)
+            if route is None:
+                route = space.search(int(cells[0]), int(cells[-1]), vmax)
+            if route is None:
+                return None
+            space.reserve(route, vmax, pad=float(self.pad[r]))
+            routes[r] = route
+        timed = [route for route in routes if route is not None]
+        moved = [r for r, route in enumerate(timed) if len(route.cells) != len(self.cells[r])]
+        moved += [
+            r
+            for r, route in enumerate(timed)
+            if r not in moved and not np.array_equal(route.cells, self.cells[r])
+        ]
+        return RoutePlan(timed, self.tau, frozenset(moved))
+
+    def reroute(self, plan: RoutePlan, robots: list[int]) -> RoutePlan | None:
+        """`robots` routed anew, in that order, each by the earliest route against every other
+        robot's reservations; None if one of them finds none (the table then holds the
+        others only)."""
+        self.space.clear()
+        moving = set(robots)
+        for r, route in enumerate(plan.routes):
+            if r not in moving:
+                self.space.reserve(route, float(self.vmax[r]), pad=float(self.pad[r]))
+        routes = list(plan.routes)
+        for r in robots:
+            route = self.space.search(
+                int(self.cells[r][0]), int(self.cells[r][-1]), float(self.vmax[r])
+            )
+            if route is None:
+                return None
+            self.space.reserve(route, float(self.vmax[r]), pad=float(self.pad[r]))
+            routes[r] = route
+        changed = {r for r in robots if not np.array_equal(routes[r].cells, self.cells[r])}
+        return RoutePlan(routes, self.tau, frozenset((plan.rerouted - moving) | changed))
+
+    def trajectories(self, plan: RoutePlan) -> list[Trajectory]:
+        """The realized motion of every robot; a robot off its instance path carries its route's
+        polyline (as re-routed map solutions do, DESIGN §4)."""
+        grid = self.instance.grid
+        assert grid is not None
+        out = []
+        for r, (robot, route) in enumerate(zip(self.instance.robots, plan.routes, strict=True)):
+            checkpoints, departures = route.motion(grid.width, grid.cell)
+            knots = realize(checkpoints, departures, robot.vmax, robot.tau)
+            path = self.planner.points(route.cells) if r in plan.rerouted else None
+            out.append(Trajectory(robot.id, knots, path))
+        return out
+
+    def shared_cell_pairs(self) -> int:
+        """Pairs of robots whose paths share a cell, counted per cell: what the box model of
+        the paths grows with (2.1-3.3 boxes each on the shared maps)."""
+        visits = np.bincount(np.concatenate([np.unique(c) for c in self.cells]))
+        return int((visits * (visits - 1) // 2).sum())
+
+    def improvable(self, plan: RoutePlan) -> bool:
+        """Could a new route lower R_A? Not when every robot that sets it arrives as early as
+        the timing model lets it alone on a shortest grid path: its length (DistanceField) at
+        vmax, plus tau."""
+        arrival = plan.arrival
+        for r in np.flatnonzero(arrival >= arrival.max() - 1e-9).tolist():
+            robot = self.instance.robots[r]
+            start, goal = int(self.cells[r][0]), int(self.cells[r][-1])
+            shortest = float(self.distances.from_cell(goal)[start])
+            alone = shortest / robot.vmax + robot.tau
+            if arrival[r] > alone * (1 + TIE_TOLERANCE) + 1e-9:
+                return True
+        return False
+
+    def neighbourhood(self, plan: RoutePlan, size: int, rng: np.random.Generator) -> list[int]:
+        """Robots to route anew: one that sets R_A, then robots whose routes pass its cells
+        while it is there, nearest in time first, then random ones; `size` in all."""
+        arrival = plan.arrival
+        latest = np.flatnonzero(arrival >= arrival.max() - 1e-9)
+        first = int(rng.choice(latest))
+        chosen = [first]
+        route = plan.routes[first]
+        window = dict(zip(route.cells.tolist(), route.depart.tolist(), strict=True))
+        near: list[tuple[float, int]] = []
+        for q, other in enumerate(plan.routes):
+            if q == first:
+                continue
+            mask = np.isin(other.cells, route.cells)
+            if mask.any():
+                leave = np.array([window[c] for c in other.cells[mask].tolist()])
+                near.append((float(np.min(np.abs(other.arrive[mask] - leave))), q))
+        chosen += [q for _, q in sorted(near)[: max(0, size - 1 - size // 4)]]
+        rest = np.setdiff1d(np.arange(len(plan.routes)), chosen)
+        chosen += rng.permutation(rest)[: max(0, size - len(chosen))].tolist()
+        return chosen[:size]
+
+
+@dataclass
+class RouteSearch:
+    """What an improvement run of route plans did (`improve`)."""
+
+    moves: int = 0
+    accepted: int = 0
+    seconds: float = 0.0
+    halt: str = ""
+
+    def as_dict(self) -> dict[str, object]:
+        return {
+            "moves": self.moves,
+            "accepted": self.accepted,
+            "seconds": round(self.seconds, 6),
+            "halt": self.halt,
+        }
+
+
+def improve(
+    table: RouteTable,
+    plan: RoutePlan,
+    clock: Clock,
+    progress: Progress,
+    policy: RoutePolicy,
+    rng: np.random.Generator,
+) -> tuple[RoutePlan, RouteSearch]:
+    """Re-routing moves (`RouteTable.reroute` on a `neighbourhood`) while R_A can still fall
+    by a new route and the stopping rule finds another move worth its cost."""
+    search = RouteSearch()
+    failed = 0
+    while True:
+        halt = _halt(table, plan, clock, progress, policy, search)
+        if halt is not None:
+            search.halt = halt
+            return plan, search
+        began = clock.elapsed()
+        robots = table.neighbourhood(plan, policy.size, rng)
+        candidate = table.reroute(plan, robots)
+        spent = clock.elapsed() - began
+        search.moves += 1
+        search.seconds += spent
+        progress.piece_done(spent, clock.elapsed())
+        if candidate is not None and candidate.better_than(plan):
+            plan, failed = candidate, 0
+            search.accepted += 1
+            progress.record(clock.elapsed(), plan.actuation_time)
+        else:
+            failed += 1
+            if failed >= policy.tries:
+                search.halt = "no better routes"
+                return plan, search
+
+
+def _halt(table, plan, clock, progress, policy, search) -> str | None:
+    """Why the improvement run ends before its next move (None: it goes on)."""
+    if clock.expired():
+        return Halt.TIME_LIMIT
+    if policy.max_moves is not None and search.moves >= policy.max_moves:
+        return Halt.MOVE_LIMIT
+    if progress.proven_optimal():
+        return Halt.BOUND_MET
+    if not table.improvable(plan):
+        return Halt.NOT_REROUTABLE
+    if policy.stop == "rt" and search.moves > 0:
+        decision = rt_decision(progress, clock.elapsed())
+        if not decision.go_on:
+            return decision.reason
+    return None
