@@ -25,7 +25,9 @@ goal (it parks late) minus through its start (it leaves early). Rounds: the firs
 topological order by that key (acyclic by construction); each next one in the plain order of
 the key, now the last round's arrivals, latest first, where a robot with no route under the
 rules may break the ones its fallback path breaks. The round with the earliest last arrival
-among those whose paths are acyclic is kept.
+among those whose paths are acyclic is kept. Another round runs only while the last arrival is
+later than the longest robot alone by more than a round costs (counted in expanded states, a
+deterministic measure of its time): at 3,000 robots a round takes tens of seconds.
 """
 
 from __future__ import annotations
@@ -43,6 +45,9 @@ from .spacetime import SpaceTimeGrid, TimedPath, reservation_pad
 
 DEFAULT_ROUNDS = 3
 DEFAULT_BETA = 1.0  # seconds of priority per shortest path through a robot's goal (or start)
+# What a round costs, measured in the states its searches expand, so that the number of rounds
+# does not depend on the machine: about 2 us each (warehouse-20-40-10-2-2, 1,000 robots)
+SECONDS_PER_EXPANSION = 2e-6
 
 
 @dataclass
@@ -82,6 +87,7 @@ def congestion_routes(
     alone = float(np.max(shortest / vmax + tau))  # nobody can arrive earlier than this
     best: CongestionRoutes | None = None
     makespans: list[float] = []
+    work = grid.expanded[0]
     for round_ in range(max(rounds, 1)):
         safe = round_ == 0  # in a topological order of `precedence`: acyclic by construction
         order = _order(precedence, key) if safe else np.argsort(key, kind="stable")
@@ -96,6 +102,9 @@ def congestion_routes(
             best = CongestionRoutes(cells, timed, order, 0, round_, [makespans[-1]], relaxed)
         if makespans[-1] <= alone * (1 + 1e-9):
             break  # as early as the longest robot alone: no round can do better
+        if makespans[-1] - alone <= SECONDS_PER_EXPANSION * (grid.expanded[0] - work):
+            break  # another round would cost more than it could gain (counted in work)
+        work = grid.expanded[0]
         key = -arrival  # the latest robots choose first next time
     assert best is not None  # round 0 is always kept
     best.rounds, best.makespans = len(makespans), makespans

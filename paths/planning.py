@@ -84,9 +84,9 @@ def plan_paths(
         )
 
     state = RepairState(planner, starts, goals, radii)
-    for a in range(n):
-        cells = planner.search(starts[a], goals[a], a, radii[a], state.endpoints)[0]
-        state.set_path(a, cells)
+    state.set_paths(
+        {a: planner.search(starts[a], goals[a], a, radii[a], state.endpoints)[0] for a in range(n)}
+    )
     first = list(state.cells)
     used, comps = repair_cycles(state, repair_rounds)
     routes = None
@@ -105,9 +105,9 @@ def plan_paths(
             rounds,
         )
         fallback = list(state.cells)
-        for a in range(n):
-            if routes.cells[a] is not fallback[a]:
-                state.set_path(a, routes.cells[a])
+        state.set_paths(
+            {a: routes.cells[a] for a in range(n) if routes.cells[a] is not fallback[a]}
+        )
         first = list(state.cells)
         more, comps = repair_cycles(state, repair_rounds)
         used += more

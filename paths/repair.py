@@ -64,10 +64,18 @@ class RepairState:
         self._ep_tree = shapely.STRtree(self._ep_points)
 
     def set_path(self, a: int, cells: np.ndarray) -> None:
-        self.cells[a] = cells
-        self.points[a] = self.planner.points(cells)
-        self.lengths[a] = path_length(self.planner.xy(cells), self.planner.cell)
-        self.touch[a] = self.touches(a, self.points[a])
+        self.set_paths({a: cells})
+
+    def set_paths(self, paths: dict[int, np.ndarray]) -> None:
+        """New paths for some robots, their endpoint contacts found in one spatial query."""
+        robots = sorted(paths)
+        for a in robots:
+            self.cells[a] = paths[a]
+            self.points[a] = self.planner.points(paths[a])
+            self.lengths[a] = path_length(self.planner.xy(paths[a]), self.planner.cell)
+        found = self._contacts(robots, [self.points[a] for a in robots])
+        for a in robots:
+            self.touch[a] = found[a]
 
     def snapshot(self):
         return (list(self.cells), list(self.points), self.lengths.copy(), list(self.touch))
@@ -80,13 +88,25 @@ class RepairState:
     def touches(self, a: int, points: np.ndarray) -> list[tuple[int, int]]:
         """(owner, START|GOAL) of every other robot's endpoint that the path comes closer to
         than the two radii (the geometry of `endpoint_precedence_edges`)."""
-        line = shapely.LineString(points)
-        r = self.radii[a]
-        near = self._ep_tree.query(line, predicate="dwithin", distance=r + self.radii.max())
-        dist = shapely.distance(self._ep_points[near], line)
-        near = near[dist < self._ep_radius[near] + r]
-        owner, kind = near % self.n, near // self.n
-        return sorted((int(o), int(k)) for o, k in zip(owner, kind, strict=True) if o != a)
+        return self._contacts([a], [points])[a]
+
+    def _contacts(self, robots: list[int], points: list[np.ndarray]) -> dict:
+        """`touches` of several robots' polylines at once (one query of the endpoint tree)."""
+        found: dict[int, list[tuple[int, int]]] = {a: [] for a in robots}
+        if not robots:
+            return found
+        lines = np.array([shapely.LineString(p) for p in points])
+        radii = self.radii[robots]
+        which, near = self._ep_tree.query(
+            lines, predicate="dwithin", distance=radii + self.radii.max()
+        )
+        close = shapely.distance(self._ep_points[near], lines[which])
+        keep = close < self._ep_radius[near] + radii[which]
+        for k, e in zip(which[keep].tolist(), near[keep].tolist(), strict=True):
+            a, owner, kind = robots[k], e % self.n, e // self.n
+            if owner != a:
+                found[a].append((owner, kind))
+        return {a: sorted(found[a]) for a in robots}
 
     def successors(self) -> list[set[int]]:
         """Successor sets of the precedence graph of the current paths (from the touches)."""

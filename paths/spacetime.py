@@ -302,10 +302,12 @@ def _sipp(
     gen,
     horizon,
     to_goal,
+    expanded,
 ):
     """Earliest-arrival route start -> goal, parked at the goal for ever (see the module
     docstring). Returns (cells, arrive, depart), empty arrays if there is none before
-    `horizon`. A cell v with forbidden[v] == forbid_mark is never entered (except the goal);
+    `horizon`; expanded[0] counts the states expanded. A cell v with forbidden[v] ==
+    forbid_mark is never entered (except the goal);
     hold[v] > 0 keeps v closed until then (another robot's start: it is leaving).
 
     A* on (cell, free interval) states: `to_goal` is every cell's path length to the goal in
@@ -335,6 +337,7 @@ def _sipp(
         if closed[sid] == gen:
             continue
         closed[sid] = gen
+        expanded[0] += 1
         g = best[sid]
         u = sid // stride
         su, eu = _free_interval(c_lo, c_hi, c_n, u, sid % stride)
@@ -594,6 +597,7 @@ class SpaceTimeGrid:
         self._stride = 0
         self._scratch: tuple[np.ndarray, ...] = ()
         self._distances = DistanceField(self.free2d, self.cell)
+        self.expanded = np.zeros(1, np.int64)  # states the searches expanded (their work)
 
     def move_times(self, vmax: float) -> tuple[float, float, float]:
         """(orthogonal move, diagonal move, h) in seconds at speed `vmax`."""
@@ -677,8 +681,8 @@ class SpaceTimeGrid:
         horizon: float = INF,
     ) -> TimedPath | None:
         """The earliest-arrival timed path from `start` to `goal` (flat cell indices) against
-        the reservations, never entering a `forbidden` cell other than the goal; None if there
-        is none (arriving before `horizon`)."""
+        the reservations, never entering a `forbidden` cell other than the goal, timed as
+        `follow` times its cells; None if there is none (arriving before `horizon`)."""
         m_orth, m_diag, h = self.move_times(vmax)
         self._forbid_mark += 1
         if forbidden is not None and len(forbidden):
@@ -725,10 +729,15 @@ class SpaceTimeGrid:
             self._gen,
             float(horizon),
             self._distances.from_cell(int(goal)) / self.cell,
+            self.expanded,
         )
         if len(cells) == 0:
             return None
-        return TimedPath(cells, arrive, depart)
+        # its cells timed as `follow` times them (same arrival): where the search had a choice
+        # of where to wait, the route waits where a schedule of these cells would, so that
+        # following the routed cells again in the same order gives the same routes
+        timed = self.follow(cells, vmax)
+        return TimedPath(cells, arrive, depart) if timed is None else timed
 
 
 def presence_overlaps(
