@@ -12,7 +12,7 @@ import enum
 import math
 import time
 from abc import ABC, abstractmethod
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, ClassVar
@@ -266,14 +266,21 @@ def _jsonable(value: Any) -> Any:
 
 
 class Clock:
-    """Wall clock of one plan() call: R_C so far and what is left of the time limit."""
+    """Wall clock of one plan() call: R_C so far and what is left of the time limit. `now` is
+    the clock it reads (seconds; the wall clock by default): a test may pass one of its own."""
 
-    def __init__(self, time_limit: float | None = None, start: float | None = None) -> None:
-        self.start = time.perf_counter() if start is None else start
+    def __init__(
+        self,
+        time_limit: float | None = None,
+        start: float | None = None,
+        now: Callable[[], float] = time.perf_counter,
+    ) -> None:
+        self.now = now
+        self.start = now() if start is None else start
         self.time_limit = time_limit
 
     def elapsed(self) -> float:
-        return time.perf_counter() - self.start
+        return self.now() - self.start
 
     def remaining(self) -> float:
         """Seconds left before the time limit (inf without one)."""

@@ -8,8 +8,10 @@ import pytest
 from stsf.benchmarks.instances.generate import generate
 from stsf.benchmarks.instances.mapimport import import_movingai
 from stsf.benchmarks.instances.movingai import vendored_map
-from stsf.heuristics import lns
-from stsf.heuristics.lns import PHASE_0_PATIENCE, OperatorStats, Plan, _cpsat_move, _plan_of
+from stsf.heuristics.lns import LNSPolicy
+from stsf.heuristics.lns.operators import cpsat_move, plan_of
+from stsf.heuristics.lns.phases import StsfN
+from stsf.heuristics.lns.state import OperatorStats, Plan, SearchState
 from stsf.milp.cpsat import NeighbourhoodModel
 from stsf.milp.model import (
     DisjunctiveModel,
@@ -106,7 +108,7 @@ def _model_and_plan(inst):
     model = DisjunctiveModel.build(
         problem, horizon_from_actuation_time(problem.actuation_time(start.schedule))
     )
-    return problem, model, _plan_of(model, start.schedule)
+    return problem, model, plan_of(model, start.schedule, 1e-9)
 
 
 @pytest.mark.parametrize("family", ("paper", "crossing", "corridor"))
@@ -127,7 +129,7 @@ def test_the_cpsat_neighbourhood_model_accepts_its_hint_and_never_gets_worse(fam
         solver.parameters.fix_variables_to_their_hinted_value = True
         assert solver.solve(sub.cp) in (cp_model.OPTIMAL, cp_model.FEASIBLE)
         search = type("S", (), {"model": model, "plan": plan})()
-        candidate, _ = _cpsat_move(search, free, 5.0, 1e-3, 0)
+        candidate, _ = cpsat_move(search, free, 5.0, 1e-3, 0, 1e-9, 0.25)
         assert isinstance(candidate, Plan)
         assert candidate.actuation_time <= plan.actuation_time + 1e-6
         report = verify(inst, problem.realize(candidate.schedule))
@@ -239,28 +241,38 @@ class _TickingClock:
 @pytest.mark.parametrize("patience", [False, True])
 def test_phase_0_waits_for_a_gain_only_where_paths_may_change(patience):
     # fixed paths: stsf-n's own stop (50 orderings); paths that may change: about
-    # PHASE_0_PATIENCE s without a gain
+    # phase_0_patience s without a gain
     planner = make_planner("stsf-lns")
-    evolution = _FlatEvolution(50)
     schedule = [np.zeros(1)]
-    kept, halt = planner._stsf_n_phase(
-        evolution, schedule, OperatorStats(), _TickingClock(), lambda _: None, patience=patience
+    state = SearchState(
+        problem=None,
+        clock=_TickingClock(),
+        policy=planner.policy,
+        routed_anew=False,
+        rerouting=patience,
+        early=None,
+        stats={},
+        pts=None,
+        evolution=_FlatEvolution(50),
+        ops={"evolve": OperatorStats()},
+        schedule=schedule,
     )
-    assert kept is schedule and halt is None
+    StsfN().run(planner, state)
+    assert state.schedule is schedule and state.halt is None
     if patience:
-        assert evolution.steps <= PHASE_0_PATIENCE / 0.25 + 1
+        assert state.evolution.steps <= planner.policy.phase_0_patience / 0.25 + 1
     else:
-        assert evolution.steps == 50
+        assert state.evolution.steps == 50
 
 
-def test_the_whole_instance_runs_only_where_its_model_build_fits_the_loss_cap(monkeypatch):
+def test_the_whole_instance_runs_only_where_its_model_build_fits_the_loss_cap():
     # crossing at 12 robots is solved whole under rt; a build that cannot fit the cap stops
     # the run there, with no CP-SAT neighbourhood move in its place
     inst = generate("crossing", 12, 1)
     whole = make_planner("stsf-lns").plan(inst)
     assert whole.stats["lns"] == "whole instance (CP-SAT)"
-    monkeypatch.setattr(lns, "cpsat_build_seconds", lambda model: 1e9)
-    capped = make_planner("stsf-lns").plan(inst)
+    slow_build = LNSPolicy(cpsat_seconds_per_element=1e9)
+    capped = make_planner("stsf-lns", policy=slow_build).plan(inst)
     assert capped.stats["halt"] == "rt: loss cap reached"
     assert capped.stats.get("lns") != "whole instance (CP-SAT)"
     assert capped.stats["operators"]["cpsat"]["moves"] == 0

@@ -78,11 +78,11 @@ def test_reroute_gives_an_exact_plan_on_new_paths_that_verifies():
     assert report.valid, report.errors
 
 
-def test_stsf_lns_reroutes_on_a_map_and_its_plan_verifies(monkeypatch):
+def test_stsf_lns_reroutes_on_a_map_and_its_plan_verifies():
     # without the discrete-plan candidate of phase 0b, which wins here (and keeps its paths)
-    monkeypatch.setattr(lns, "DISCRETE_TRIGGER", float("inf"))
+    no_discrete = lns.LNSPolicy(discrete_trigger=float("inf"))
     inst = warehouse(150)
-    result = make_planner("stsf-lns", seed=1, routes=False).plan(inst)
+    result = make_planner("stsf-lns", seed=1, routes=False, policy=no_discrete).plan(inst)
     solution = result.to_solution(inst, "stsf-lns")
     report = verify(inst, solution)
     assert report.valid, report.errors
@@ -123,19 +123,66 @@ def test_a_discrete_plan_comes_before_phase_0_on_a_dense_room():
     assert result.actuation_time == pytest.approx(round(result.actuation_time), abs=1e-9)
 
 
-def test_a_discrete_plan_close_to_phase_0_is_a_fallback_the_search_must_beat():
-    """empty-16-16 at 50 agents, scenario 3: the discrete plan (23 s) is only a little below
-    phase 0's plan compacted (24.5 s), so the search on phase 0's paths goes on, and its plan
-    (about 20.2 s) is the result; the discrete plan's R_A stays in the stats."""
+@pytest.mark.parametrize(
+    ("share", "outcome"), [(0.5, "result"), (0.95, "fallback"), (1.2, "ignored")]
+)
+def test_a_candidate_plan_is_judged_against_phase_0s_plan(share, outcome):
+    """A discrete (or route) plan far below phase 0's plan is the result; a little below, it is
+    the fallback the search must beat (and its R_A counts as the best so far); above, it is
+    dropped."""
+    from stsf.heuristics.lns.phases import JudgeCandidate
+    from stsf.heuristics.lns.state import SearchState
+    from stsf.planners.base import PlanResult, Status, Termination
+    from stsf.planners.stopping import Progress
+
+    inst = warehouse(10)
+    fixed = Instance(inst.name, inst.robots, inst.meta, inst.obstacles)  # nothing to compact
+    problem = Problem.build(fixed)
+    start = make_planner("stsf-1").solve(problem, Clock())
+    ours = problem.actuation_time(start.schedule)
+    knots = np.array([[0.0, 0.0, 0.0], [share * ours, 1.0, 0.0]])
+    candidate = PlanResult(Status.FEASIBLE, Termination.CONVERGED, [Trajectory("a0", knots)])
+    planner = make_planner("stsf-lns")
+    state = SearchState(
+        problem=problem,
+        clock=Clock(),
+        policy=planner.policy,
+        routed_anew=False,
+        rerouting=False,
+        early=None,
+        stats={},
+        pts=None,
+        evolution=type("E", (), {"best": [ours]})(),
+        progress=Progress(lower_bound=0.0),
+        schedule=start.schedule,
+        candidate=candidate,
+    )
+    state.progress.record(0.0, ours)
+    JudgeCandidate().run(planner, state)
+    assert (state.result is candidate) == (outcome == "result")
+    # not the result: the fallback either way (the earlier of it and the search's plan is
+    # returned), its R_A the best so far only where it beats phase 0's plan
+    assert (state.fallback is candidate) == (outcome != "result")
+    if outcome != "result":
+        best = share * ours if outcome == "fallback" else ours
+        assert state.progress.best == pytest.approx(best)
+    if outcome == "fallback":
+        assert state.stats["discrete"]["phase_0_compacted"] == pytest.approx(ours)
+
+
+def test_the_search_result_is_never_later_than_its_fallback():
+    """Whatever the search on phase 0's paths finds, the run returns the earlier of it and the
+    discrete plan it had to beat (empty-16-16 at 50 agents, scenario 3)."""
     inst = import_movingai(
         vendored_map("empty-16-16"), vendored_map("empty-16-16-random-3.scen"), agents=50
     ).instance
     result = make_planner("stsf-lns", routes=False).plan(inst)
-    discrete = result.stats["discrete"]
-    assert lns.DISCRETE_CLEAR * discrete["phase_0_compacted"] <= discrete["R_A"]
-    assert discrete["R_A"] < discrete["phase_0_compacted"]
-    assert result.actuation_time < discrete["R_A"]
-    assert result.stats.get("execution") is None  # not the discrete plan's
+    searched = result.stats.get("search_on_phase_0_paths")  # set where the fallback won
+    if searched is not None:
+        assert result.stats["start"] == lns.DISCRETE_START
+        assert result.actuation_time <= searched + 1e-9
+    else:  # the search's plan, which the discrete plan (robots on 20 % of the cells) did not beat
+        assert result.actuation_time <= result.stats["discrete"]["R_A"] + 1e-9
     assert verify(inst, result.to_solution(inst, "stsf-lns")).valid
 
 

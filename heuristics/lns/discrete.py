@@ -1,0 +1,116 @@
+"""Discrete MAPF plans in `stsf-lns` (DESIGN §13): where robots crowd, a plan in which they step
+aside and come back, executed on its own paths.
+
+`discrete_pays` decides whether to try one, `discrete_plan` makes and executes one (LaCAM with
+PIBT, refined: heuristics/reroute.py), `executed` runs a discrete plan in lockstep where that
+keeps every pair apart, else through the box model (its passing orders kept) or in lockstep at a
+timestep of tau, whichever arrives first.
+"""
+
+from __future__ import annotations
+
+from typing import TYPE_CHECKING, Any
+
+import numpy as np
+
+from ...planners.base import Clock, Halt, PlanResult, Status
+from ...planners.problem import Problem
+from ...planners.stopping import Progress
+from ..lockstep import in_lockstep
+from ..reroute import DiscreteRoutes, discrete_routes, orders_kept
+from .finish import bounded_by, followed, scheduled_result
+
+if TYPE_CHECKING:
+    from .planner import LNSPlanner
+
+DISCRETE_START = "discrete MAPF plan (LaCAM, refined)"
+
+
+def dense(problem: Problem, share: float) -> bool:
+    """Robots on at least `share` of the free cells of the instance's grid."""
+    grid = problem.instance.grid
+    return grid is not None and problem.instance.n >= share * np.count_nonzero(grid.free)
+
+
+def discrete_pays(
+    planner: LNSPlanner, problem: Problem, progress: Progress, routed_anew: bool
+) -> bool:
+    """Whether to try a discrete MAPF plan's paths: the paths may change, and the best plan so
+    far (stsf-1's where robots are dense, phase 0's elsewhere) is at least the policy's
+    trigger x the static bound of its paths (robots wait most of the time: dense rooms and
+    small open maps, where stepping aside beats waiting); not from a hint (on LaCAM3's
+    room-32-32-4 plan at 200 agents it took 17 s and lost to the hint's 98.0 s)."""
+    policy = planner.policy
+    grid = problem.instance.grid
+    if not planner.reroute or grid is None or routed_anew or problem.hint is not None:
+        return False  # a hint is the plan to improve, on its paths
+    crowded = dense(problem, policy.dense_share)
+    trigger = policy.discrete_trigger_dense if crowded else policy.discrete_trigger
+    return progress.best >= trigger * problem.instance.static_bound()
+
+
+def discrete_plan(
+    planner: LNSPlanner, problem: Problem, progress: Progress, clock: Clock, trace, stats
+) -> PlanResult | None:
+    """A discrete MAPF plan refined for the policy's share of the gap (at most its seconds),
+    executed; None if none was found."""
+    policy = planner.policy
+    budget = min(policy.discrete_share * progress.gap, policy.discrete_seconds)
+    began = clock.elapsed()
+    routes = discrete_routes(problem, budget, refine_seconds=budget)
+    result = None if routes is None else executed(planner, problem, routes, clock, trace)
+    if result is None or result.actuation_time is None:
+        return None
+    stats["discrete"] = {
+        "R_A": result.actuation_time,
+        "execution": result.stats["execution"],
+        "makespan": routes.plan.makespan,
+        "refine_seconds": budget,
+        "seconds": clock.elapsed() - began,
+    }
+    return result
+
+
+def executed(
+    planner: LNSPlanner, problem: Problem, routes: DiscreteRoutes, clock: Clock, trace
+) -> PlanResult | None:
+    """A discrete plan's execution, on the plan's paths: in lockstep (`lockstep_motion`: R_A is
+    its makespan times a timestep plus tau) where that keeps every pair apart at one timestep
+    per cell at vmax; else the earlier of the lockstep motion with a timestep of tau
+    (`stretched_step`) and the execution through the box model (its passing orders, each robot
+    as early as they allow, compacted). None if neither executes it. No search on its paths: on
+    room-32-32-4 (100 and 200 agents, six instances) and empty-16-16 (100, two) it never
+    changed the compacted R_A of the box model's execution, for 0.1-3 s of R_C."""
+    stats: dict[str, Any] = {"stop": planner.stop, "start": DISCRETE_START}
+    stats["routed_anew"] = "discrete MAPF plan"
+    lockstep = in_lockstep(routes.instance, routes.arcs)
+    if lockstep is None or lockstep.stretched:
+        kept = orders_kept(routes, planner.slice_factor)
+        if kept is not None:
+            actuation_time = kept.problem.actuation_time(kept.schedule)
+            result = scheduled_result(
+                kept.problem,
+                kept.schedule,
+                [*trace, (clock.elapsed(), actuation_time)],
+                {**stats, "execution": "orders kept"},
+                Halt.RT,
+                clock,
+                planner.compacts(kept.problem),
+                planner.policy.box_tolerance,
+            )
+            if lockstep is None or result.actuation_time <= lockstep.actuation_time:
+                return followed(result, problem, kept.problem.instance, True)
+    if lockstep is None:
+        return None
+    stats.update(execution="lockstep", step=lockstep.step, halt=Halt.RT)
+    bound = routes.instance.static_bound()
+    result = PlanResult(
+        Status.FEASIBLE,
+        Halt.RT.termination,
+        trajectories=lockstep.trajectories,
+        lower_bound=bound,
+        stats=stats,
+        trace=[*trace, (clock.elapsed(), lockstep.actuation_time)],
+    )
+    bounded_by(result, bound)
+    return followed(result, problem, routes.instance, True)

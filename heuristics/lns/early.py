@@ -1,0 +1,108 @@
+"""The plans `stsf-lns` tries before it builds any box model.
+
+1. A synchronised plan (`synchronized_if_safe`): everyone departs at 0, no waits. Where it keeps
+   every pair apart it needs no search (formations that expand or lift).
+2. On a map, the route plan (`route_plan`): timed routes on the reservation table
+   (heuristics/routes.py), improved by re-routing moves while they pay. It is final unless the
+   box model's search may still gain more than it is expected to cost.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+
+from ...planners.base import Clock, Halt, PlanResult, Status, Termination
+from ...planners.instance import Instance
+from ...planners.stopping import Progress
+from .. import routes
+from .finish import bounded_by, termination_of
+from .policy import LNSPolicy
+
+ROUTES_START = "timed routes on the reservation table"
+
+
+def synchronized_if_safe(instance: Instance, stop: str, policy: LNSPolicy) -> PlanResult | None:
+    """A synchronised plan (everyone departs at 0, all arrive together, no waits) that keeps
+    every pair apart, else None. First the synchronized baseline's (each robot's own profile
+    stretched to the static bound: optimal when safe), then the common-time plan (every robot
+    at the same fraction of its path: CAPT's motion, safe on formations spaced sqrt(2) x the
+    safety distance under the least-squares assignment), taken when it arrives at the static
+    bound or, under the rt rule, within `policy.common_time_share` of it. Formations that expand
+    or lift often pass (a ground grid to a sphere); crossings never do, and the exact
+    separation check (the verifier's) costs a fraction of the conflict model's build."""
+    from ..synchronized import common_time_plan, synchronized_plan
+
+    static = instance.static_bound()
+    plan = synchronized_plan(instance)
+    if keeps_apart(instance, plan):
+        plan.status, plan.termination = Status.OPTIMAL, Termination.OPTIMAL
+        plan.stats.update(start="synchronized", halt=Halt.BOUND_MET)
+        return plan
+    plan = common_time_plan(instance)
+    arrival = float(plan.stats["arrival"])
+    optimal = arrival <= static * (1.0 + 1e-12)
+    close = stop == "rt" and arrival <= static * (1.0 + policy.common_time_share)
+    if not (optimal or close) or not keeps_apart(instance, plan):
+        return None
+    halt = Halt.BOUND_MET if optimal else Halt.RT
+    plan.status = Status.OPTIMAL if optimal else Status.FEASIBLE
+    plan.termination = halt.termination
+    plan.stats.update(start="common-time", halt=halt)
+    return plan
+
+
+def keeps_apart(instance: Instance, plan: PlanResult) -> bool:
+    """Whether no two robots of the plan ever touch: a sampled check first (it finds most
+    collisions at a fraction of the cost), then the verifier's exact one."""
+    from ...planners.verify import collides_at_samples, min_separation
+
+    if collides_at_samples(instance, plan.trajectories):
+        return False
+    return min_separation(instance, plan.trajectories) >= 1.0
+
+
+def route_plan(
+    instance: Instance,
+    clock: Clock,
+    policy: LNSPolicy,
+    search_policy: routes.RoutePolicy,
+    seed: int,
+) -> tuple[PlanResult | None, bool]:
+    """The route plan of a map instance, and whether it is final (module docstring): it is,
+    unless the gap to the static bound of the instance's paths (no schedule on them does
+    better) is larger than the box model's expected cost, `policy.route_box_seconds` per pair
+    of robots whose paths share a cell. (None, False) where route plans do not apply."""
+    if routes.not_applicable(instance) is not None:
+        return None, False
+    table = routes.RouteTable(instance)
+    plan = table.schedule(table.order())
+    if plan is None:
+        return None, False
+    bound = instance.straight_line_bound()  # holds for any paths
+    progress = Progress(lower_bound=bound)
+    progress.record(clock.elapsed(), plan.actuation_time)
+    plan, search = routes.improve(
+        table, plan, clock, progress, search_policy, np.random.default_rng(seed)
+    )
+    cost = policy.route_box_seconds * table.shared_cell_pairs()
+    gap = plan.actuation_time - instance.static_bound()
+    final = search.halt in (Halt.TIME_LIMIT, Halt.MOVE_LIMIT) or gap <= cost
+    stats: dict[str, Any] = {
+        "stop": search_policy.stop,
+        "start": ROUTES_START,
+        "routes": {**search.as_dict(), "R_A": plan.actuation_time, "box_model_seconds": cost},
+        "halt": search.halt if final else "box model next",
+        "rerouted": [instance.robots[r].id for r in sorted(plan.rerouted)],
+    }
+    result = PlanResult(
+        Status.FEASIBLE,
+        termination_of(search.halt),
+        trajectories=table.trajectories(plan),
+        lower_bound=bound,
+        stats=stats,
+        trace=list(progress.history),
+    )
+    bounded_by(result, bound)
+    return result, final

@@ -1,0 +1,256 @@
+"""The moves of `stsf-lns` and the plans they produce on the disjunctive model.
+
+- `Evolution`: the paper's ordering evolution as an operator, one PTS run per new ordering.
+- `cpsat_move`: a neighbourhood of robots re-optimised exactly by CP-SAT, the others fixed.
+- `neighbourhood`: the robots a CP-SAT move frees.
+- `plan_of` / `retimed`: a schedule's passing orders, every robot as early as they allow.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Any
+
+import numpy as np
+from ortools.sat.python import cp_model
+
+from ...milp.cpsat import HINTED_PARAMS, NeighbourhoodModel, new_solver
+from ...milp.model import (
+    DisjunctiveModel,
+    ProvenInfeasible,
+    directions_from_waits,
+    earliest_schedule,
+    waits_from_schedule,
+)
+from ...milp.orders import schedule_of_motion
+from ...planners.base import Clock, Halt
+from ...planners.problem import Problem
+from ...planners.stopping import lemma1_predicts_gain
+from ..ordering import default_iteration_cap, evolve, initial_order, repair
+from ..pts import PTS
+from .state import ModelSearch, Plan
+
+
+def plan_of(model: DisjunctiveModel, schedule: list[np.ndarray], tol: float) -> Plan | None:
+    """The earliest schedule of `schedule`'s orders, as a Plan (None if it breaks a box)."""
+    direction = directions_from_waits(model, waits_from_schedule(model, schedule), tol)
+    if direction is None:
+        return None
+    return retimed(model, direction, tol)
+
+
+def retimed(model: DisjunctiveModel, direction: np.ndarray, tol: float) -> Plan | None:
+    """The earliest schedule of the orders `direction` (None if it breaks a box)."""
+    schedule = earliest_schedule(model, direction, tol)
+    if schedule is None:
+        return None
+    problem = model.problem
+    arrival = np.array([problem.timing.arrival(r, d) for r, d in enumerate(schedule)])
+    return Plan(schedule, direction, arrival, float(arrival.max()), float(arrival.sum()))
+
+
+def hint_plan(model: DisjunctiveModel, hint, stats: dict[str, Any], tol: float) -> Plan | None:
+    """The earliest schedule of the hint's passing orders as a Plan (None if it has none)."""
+    schedule, orders = schedule_of_motion(model, hint)
+    stats["hint"] = {**orders.counts(), "scheduled": schedule is not None}
+    if schedule is None:
+        return None
+    plan = plan_of(model, schedule, tol)
+    if plan is not None:
+        stats["hint"]["R_A"] = plan.actuation_time
+    return plan
+
+
+def hint_start(problem: Problem, stats: dict[str, Any], tol: float) -> list[np.ndarray] | None:
+    """The hint's schedule (its passing orders, retimed), or None: a start where no priority
+    ordering schedules the paths."""
+    # No horizon: a compacted hint (`stsf import mapf-plan --solution`) ends before any plan of
+    # the box model with its orders could, and a horizon at its end would forbid them.
+    try:
+        model = DisjunctiveModel.build(problem, horizon=None, tie_boxes=True)
+    except ProvenInfeasible:
+        return None
+    plan = hint_plan(model, problem.hint, stats, tol)
+    return None if plan is None else plan.schedule
+
+
+class Evolution:
+    """The paper's ordering evolution as an LNS operator: one PTS run per new ordering, timed
+    on the run's clock (Lemma 1 reads the mean time of an ordering)."""
+
+    def __init__(
+        self, problem: Problem, pts: PTS, clock: Clock, order: list[int] | None = None
+    ) -> None:
+        self.problem, self.pts, self.clock = problem, pts, clock
+        self.order = initial_order(problem) if order is None else list(order)
+        self.seen = {tuple(self.order)}
+        self.alive = True
+        self.halt: Halt | None = None
+        self.repairs = 0
+        self.started = ""
+        self.best: list[float] = []  # best PTS R_A after each ordering (stsf-n's iterations)
+        self.seconds = 0.0  # spent in PTS
+        self.stsf_n_stopped = False
+
+    def start(self) -> list[np.ndarray] | None:
+        """PTS on the initial ordering (stsf-1's plan) or, when the instance names the order its
+        paths were routed in (`Instance.priority_order`) and PTS does better in that one, on
+        it; None if neither schedules without repairs."""
+        self.started = "initial ordering"
+        began = self.clock.elapsed()
+        ok = self.pts.run(self.order).ok
+        self.seconds += self.clock.elapsed() - began
+        hint = self.problem.instance.priority_order()
+        if hint is not None and hint != self.order:
+            other = PTS(self.problem)
+            outcome = other.run(hint)
+            if outcome.ok and (not ok or outcome.actuation_time < self.pts.arrival.max()):
+                self.pts, self.order, ok = other, hint, True
+                self.seen.add(tuple(hint))
+                self.started = "priority order of the instance"
+        if not ok:
+            return self._stop(Halt.INITIAL_UNSCHEDULABLE)
+        self._record(float(self.pts.arrival.max()))
+        return self.pts.schedules()
+
+    def stsf_n_running(self) -> bool:
+        """Would stsf-n still be running? Neither its Lemma 1 (same fit, same times) nor its
+        iteration limit has said stop after any of these orderings: Lemma 1 is asked after
+        every one (`_record`), as stsf-n asks it, because a fit asked only later can say go on
+        again (a long plateau after early drops keeps the fitted line below the best), which
+        ran stsf-lns to its time limit on a 300-agent map where stsf-n stopped after 1.5 s."""
+        return self.alive and bool(self.best) and not self.stsf_n_stopped
+
+    def predicts_gain_below(self, incumbent: float) -> bool:
+        """Lemma 1 against a plan of R_A `incumbent` from elsewhere (always, without one)."""
+        if math.isinf(incumbent) or not self.best:
+            return True
+        return lemma1_predicts_gain(self.best, self.seconds / len(self.best), incumbent)
+
+    def _record(self, actuation_time: float) -> None:
+        self.best.append(min(actuation_time, self.best[-1]) if self.best else actuation_time)
+        if not self.stsf_n_stopped:
+            mean = self.seconds / len(self.best)
+            capped = len(self.best) >= default_iteration_cap(self.problem.instance.n)
+            self.stsf_n_stopped = capped or not lemma1_predicts_gain(self.best, mean)
+
+    def step(self) -> float | None:
+        """PTS on the next ordering: its R_A (its plan: `pts.schedules()`), None if it ended."""
+        began = self.clock.elapsed()
+        try:
+            ran = self._step()
+        finally:
+            self.seconds += self.clock.elapsed() - began
+        if not ran:
+            return None
+        actuation_time = float(self.pts.arrival.max())
+        self._record(actuation_time)
+        return actuation_time
+
+    def _step(self) -> bool:
+        pts = self.pts
+        b_max = pts.bottleneck(self.order)
+        new = evolve(self.order, b_max, pts.partners[b_max])
+        if new is None:
+            self._stop(Halt.ORDERING_EXHAUSTED)
+            return False
+        while True:
+            if tuple(new) in self.seen:
+                self._stop(Halt.ORDERING_REPEATED)
+                return False
+            self.seen.add(tuple(new))
+            outcome = pts.run(new)
+            if outcome.ok:
+                self.order = new
+                return True
+            self.repairs += 1
+            fixed = repair(new, outcome.blocked.robot, outcome.blocked.robots)
+            if fixed is None or self.repairs > 4 * self.problem.instance.n + 10:
+                self._stop(Halt.REPAIR_FAILED)
+                return False
+            new = fixed
+
+    def _stop(self, why: Halt) -> None:
+        self.alive, self.halt = False, why
+        return None
+
+
+def cpsat_move(
+    search: ModelSearch, free: np.ndarray, limit: float, tick: float, seed: int, tol, quick_share
+):
+    """Re-optimise the robots `free` exactly with CP-SAT, the others' waits fixed: (candidate
+    plan or None, whether the move proved its optimum well within its limit)."""
+    model, plan = search.model, search.plan
+    sub = NeighbourhoodModel(model, plan.direction, free, tick)
+    if sub.empty:
+        return None, True
+    solver = new_solver(1, seed, max(limit, 0.01), HINTED_PARAMS)
+    status = solver.solve(sub.cp)
+    quick = status == cp_model.OPTIMAL and solver.wall_time < quick_share * limit
+    if status not in (cp_model.OPTIMAL, cp_model.FEASIBLE):
+        return None, quick
+    return retimed(model, sub.directions(solver, plan.direction), tol), quick
+
+
+def neighbourhood(search: ModelSearch, size: int) -> np.ndarray:
+    """The robots that set R_A, those that delay them (tight rows backwards), their conflict
+    partners closest in time, then a random share; `size` robots in all."""
+    n = search.problem.instance.n
+    size = min(max(size, 2), n)
+    plan = search.plan
+    latest = np.flatnonzero(plan.arrival >= plan.actuation_time - 1e-9)
+    chosen = dict.fromkeys(int(r) for r in search.rng.permutation(latest))
+    for r in delaying_robots(search, list(chosen), 3 * size):
+        chosen.setdefault(r)
+    picked = list(chosen)[: max(1, int(math.ceil(0.7 * size)))]
+    chosen = dict.fromkeys(picked)
+    # partners of the chosen robots, the ones with the latest arrivals first (near in time)
+    near = np.unique(np.concatenate([search.partners[r] for r in chosen] or [[]])).astype(int)
+    near = [r for r in near[np.argsort(-plan.arrival[near], kind="stable")] if r not in chosen]
+    for r in near[: max(0, size - len(chosen) - max(1, size // 5))]:
+        chosen.setdefault(int(r))
+    rest = np.setdiff1d(np.arange(n), list(chosen))
+    extra = search.rng.permutation(rest)[: max(0, size - len(chosen))]
+    for r in extra:
+        chosen.setdefault(int(r))
+    return np.array(list(chosen)[:size], dtype=np.int64)
+
+
+def delaying_robots(search: ModelSearch, seeds: list[int], limit: int) -> list[int]:
+    """Robots reached backwards from `seeds` along rows that hold with equality in the current
+    plan (the critical paths that set their arrivals), nearest first."""
+    model, plan = search.model, search.plan
+    w = waits_from_schedule(model, plan.schedule)
+    rows = model.rows
+    chosen = plan.direction[rows.box] == rows.direction
+    slack = w[rows.after] - w[rows.before] - rows.lag
+    tight = chosen & (slack <= 1e-6)
+    before, after = rows.before[tight], rows.after[tight]
+    robot_of = model.var_robot
+    # robot-level graph: robot of `after` is delayed by robot of `before`
+    delayed_by: dict[int, set[int]] = {}
+    for b, a in zip(robot_of[before].tolist(), robot_of[after].tolist(), strict=True):
+        if a != b:
+            delayed_by.setdefault(a, set()).add(b)
+    order: list[int] = []
+    seen = set(seeds)
+    frontier = list(seeds)
+    while frontier and len(order) < limit:
+        nxt = []
+        for r in frontier:
+            for q in sorted(delayed_by.get(r, ())):
+                if q not in seen:
+                    seen.add(q)
+                    order.append(q)
+                    nxt.append(q)
+        frontier = nxt
+    return order
+
+
+def merge_traces(first, second):
+    """Two (time, best R_A) traces as one, keeping only improvements."""
+    merged = []
+    for when, value in sorted([*first, *second]):
+        if not merged or value < merged[-1][1]:
+            merged.append((when, value))
+    return merged

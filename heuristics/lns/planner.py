@@ -1,0 +1,167 @@
+"""`LNSPlanner`: the parameters of `stsf-lns` and the driver that runs its phases in order."""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Callable, Sequence
+
+from ...paths.planning import DEFAULT_MODE
+from ...planners.base import Clock, Planner, PlanResult, Solution
+from ...planners.conflicts import DEFAULT_SLICE_FACTOR
+from ...planners.instance import Instance
+from ...planners.problem import Problem
+from ...planners.stopping import check_stop
+from ...planners.trajectory import Trajectory
+from .. import routes
+from ..pts import PTS
+from ..reroute import discrete_routes, reroute_all
+from .discrete import executed
+from .early import route_plan, synchronized_if_safe
+from .finish import followed, no_later_than_hint
+from .operators import Evolution
+from .phases import PIPELINE, finish
+from .policy import DEFAULT_LOSS_CAP, LNSPolicy
+from .state import SearchState
+
+
+class LNSPlanner(Planner):
+    """Large-neighbourhood search from `stsf-1`'s plan (the package docstring)."""
+
+    name = "stsf-lns"
+    requires = ("ortools",)
+    accepts_hint = True
+    stop_rules = ("rt", "limit")  # lemma1 is stsf-n's rule
+
+    def __init__(
+        self,
+        time_limit: float | None = None,
+        threads: int = 1,
+        slice_factor: float | None = DEFAULT_SLICE_FACTOR,
+        stop: str = "rt",
+        seed: int = 0,
+        whole_decisions: int = 1000,
+        cpsat_size: int = 8,
+        max_cpsat_size: int = 40,
+        move_time_limit: float = 1.0,
+        max_moves: int | None = None,
+        tick: float = 1e-3,
+        reroute: bool = True,
+        reroute_size: int = 4,
+        loss_cap: float | None = DEFAULT_LOSS_CAP,
+        compact: bool | None = None,
+        routes: bool = True,
+        policy: LNSPolicy | None = None,
+        timer: Callable[[], float] | None = None,
+    ) -> None:
+        super().__init__(time_limit=time_limit, threads=threads, slice_factor=slice_factor)
+        self.stop = check_stop(stop, self.stop_rules)
+        if whole_decisions < 0 or not 2 <= cpsat_size <= max_cpsat_size:
+            raise ValueError("need whole_decisions >= 0 and 2 <= cpsat_size <= max_cpsat_size")
+        if not move_time_limit > 0 or not tick > 0:
+            raise ValueError("move_time_limit and tick must be > 0")
+        if max_moves is not None and max_moves < 0:
+            raise ValueError(f"max_moves must be >= 0, got {max_moves!r}")
+        if reroute_size < 1:
+            raise ValueError(f"reroute_size must be >= 1, got {reroute_size!r}")
+        if loss_cap is not None and not loss_cap >= 0:
+            raise ValueError(f"loss_cap must be >= 0 or None, got {loss_cap!r}")
+        self.seed = int(seed)
+        self.whole_decisions = int(whole_decisions)
+        self.cpsat_size = int(cpsat_size)
+        self.max_cpsat_size = int(max_cpsat_size)
+        self.move_time_limit = float(move_time_limit)
+        self.max_moves = max_moves
+        self.tick = float(tick)
+        self.reroute = bool(reroute)
+        self.reroute_size = int(reroute_size)
+        self.loss_cap = None if loss_cap is None else float(loss_cap)
+        # handover compaction of the final plan (heuristics/compaction.py); None: where the
+        # instance's paths may change (a free-space field), not in the paper's fixed-path setting
+        self.compact = None if compact is None else bool(compact)
+        # on maps, timed routes on the reservation table first (heuristics/routes.py)
+        self.routes = bool(routes)
+        self.policy = LNSPolicy() if policy is None else policy
+        # the clock every decision reads (seconds; default the wall clock): tests drive the rt
+        # rule with a clock of their own
+        self.timer = time.perf_counter if timer is None else timer
+
+    # ------------------------------------------------------------------ driver
+
+    def plan(
+        self, instance: Instance, hint: Solution | Sequence[Trajectory] | None = None
+    ) -> PlanResult:
+        """The phases in order: a synchronised plan where it is safe, the route plan on maps,
+        then the box model's search (`PIPELINE`), all on one clock (R_C)."""
+        clock = Clock(self.time_limit, now=self.timer)
+        synchronized = synchronized_if_safe(instance, self.stop, self.policy)
+        if synchronized is not None:
+            synchronized.computation_time = clock.elapsed()
+            return synchronized
+        routed, final = self._route_plan(instance, clock) if hint is None else (None, False)
+        if routed is not None and final:
+            routed.computation_time = clock.elapsed()
+            return routed
+        problem = self.build_problem(instance, hint)
+        result = self.search(problem, clock, routed_anew=False, early=routed)
+        return self.finished(no_later_than_hint(problem, result), problem, clock)
+
+    def solve(self, problem: Problem, clock: Clock) -> PlanResult:
+        return no_later_than_hint(problem, self.search(problem, clock, routed_anew=False))
+
+    def search(
+        self,
+        problem: Problem,
+        clock: Clock,
+        routed_anew: bool,
+        early: PlanResult | None = None,
+    ) -> PlanResult:
+        """The box model's search, phase after phase (lns/phases.py). `early` is a plan from
+        before it (the route plan): like a discrete plan, the search has to beat it, and it is
+        returned where it arrives first."""
+        pts = PTS(problem)
+        state = SearchState(
+            problem=problem,
+            clock=clock,
+            policy=self.policy,
+            routed_anew=routed_anew,
+            rerouting=self.reroute and problem.instance.grid is not None,
+            early=early,
+            stats={"stop": self.stop},
+            pts=pts,
+            evolution=Evolution(problem, pts, clock),
+        )
+        for phase in PIPELINE:
+            phase.run(self, state)
+            if state.result is not None:
+                return state.result
+        return finish(self, state)
+
+    def compacts(self, problem: Problem) -> bool:
+        """Whether the final plan is handover-compacted: the `compact` option, by default on
+        instances whose paths may change."""
+        return problem.instance.grid is not None if self.compact is None else self.compact
+
+    def routed_anew(self, problem: Problem, clock: Clock) -> PlanResult | None:
+        """No plan on these paths (a cycle no ordering gets round): every robot routed anew,
+        first as the congestion mode of the import routes them, then, if that leaves no plan
+        either, on the paths of a discrete MAPF plan (robots step aside; its passing orders
+        give the start). None if neither gives a plan."""
+        meta = problem.instance.meta
+        # an import that routed them so already and reports the cycle it left: not again
+        again = not (meta.get("paths") == DEFAULT_MODE and meta.get("cycle_robots"))
+        anew = reroute_all(problem, self.slice_factor) if again else None
+        if anew is not None:
+            result = self.search(anew, clock, routed_anew=True)
+            if result.status.has_plan:
+                result.stats["routed_anew"] = "congestion"
+                return followed(result, problem, anew.instance, True)
+        limit = min(self.policy.discrete_search_seconds, max(clock.remaining(), 0.0))
+        plan = discrete_routes(problem, limit, refine_seconds=self.policy.discrete_seconds)
+        return None if plan is None else executed(self, problem, plan, clock, [])
+
+    def _route_plan(self, instance: Instance, clock: Clock) -> tuple[PlanResult | None, bool]:
+        """The route plan on maps where re-routing is allowed (lns/early.py)."""
+        if not (self.routes and self.reroute):
+            return None, False
+        search = routes.RoutePolicy(self.stop, self.reroute_size, max_moves=self.max_moves)
+        return route_plan(instance, clock, self.policy, search, self.seed)
