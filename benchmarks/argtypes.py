@@ -35,6 +35,21 @@ def positive_int(text: str) -> int:
     return _number(text, int, lambda v: v >= 1, ">= 1")
 
 
+_UNITS = {"": 1, "K": 1024, "M": 1024**2, "G": 1024**3, "T": 1024**4}
+
+
+def byte_size(text: str) -> float:
+    """A memory size in bytes: a number with an optional unit K, M, G or T (powers of 1024; a
+    trailing B or iB is allowed), e.g. 16G, 512MiB, 2e9."""
+    unit = text.strip().upper().removesuffix("IB").removesuffix("B")
+    suffix = unit[-1:] if unit[-1:] in "KMGT" and unit[-1:] else ""
+    number = unit[: len(unit) - len(suffix)]
+    value = _number(number, float, lambda v: v > 0 and math.isfinite(v), "> 0") if number else 0
+    if not value:
+        raise argparse.ArgumentTypeError(f"not a memory size (such as 16G or 512M): {text!r}")
+    return float(value) * _UNITS[suffix]
+
+
 def name_list(text: str) -> list[str]:
     """A non-empty comma-separated list."""
     items = [part.strip() for part in text.split(",") if part.strip()]

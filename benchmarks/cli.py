@@ -14,6 +14,7 @@ import importlib
 import sys
 from collections.abc import Sequence
 
+from ..planners.conflicts import ModelTooLarge
 from ..planners.instance import InputError
 from ..planners.registry import PlannerOptionError, PlannerUnavailable
 from .commands import COMMANDS, EXIT_OK, EXIT_USAGE, Parser, parameter_message
@@ -59,6 +60,9 @@ def main(argv: Sequence[str] | None = None) -> int:
         return EXIT_USAGE
     except (PlannerUnavailable, PlannerOptionError) as exc:  # the registry's
         print(f"stsf: {command}: {exc}", file=sys.stderr)
+        return EXIT_USAGE
+    except ModelTooLarge as exc:  # refused before it was built (--memory-limit)
+        print(f"stsf: {command}: {exc} (see --memory-limit)", file=sys.stderr)
         return EXIT_USAGE
     except KeyboardInterrupt:
         print("stsf: interrupted", file=sys.stderr)

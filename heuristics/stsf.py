@@ -52,8 +52,14 @@ class STSFPlanner(Planner):
         max_iterations: int | None = None,
         keep_topological: bool = False,
         stop: str = "lemma1",
+        memory_limit: float | None = None,
     ) -> None:
-        super().__init__(time_limit=time_limit, threads=threads, slice_factor=slice_factor)
+        super().__init__(
+            time_limit=time_limit,
+            threads=threads,
+            slice_factor=slice_factor,
+            memory_limit=memory_limit,
+        )
         if max_iterations is not None and max_iterations < 1:
             raise ValueError(f"max_iterations must be >= 1, got {max_iterations!r}")
         self.max_iterations = max_iterations
@@ -220,8 +226,11 @@ class STSFSingle(STSFPlanner):
         time_limit: float | None = None,
         threads: int = 1,
         slice_factor: float | None = DEFAULT_SLICE_FACTOR,
+        memory_limit: float | None = None,
     ) -> None:
-        super().__init__(time_limit, threads, slice_factor, max_iterations=1)
+        super().__init__(
+            time_limit, threads, slice_factor, max_iterations=1, memory_limit=memory_limit
+        )
         del self.max_iterations, self.stop  # fixed at one: not parameters of this planner
 
     def _iteration_cap(self, n: int) -> int:
@@ -247,8 +256,11 @@ class STSFFixed(STSFPlanner):
         slice_factor: float | None = DEFAULT_SLICE_FACTOR,
         keep_topological: bool = False,
         stop: str = "limit",
+        memory_limit: float | None = None,
     ) -> None:
-        super().__init__(time_limit, threads, slice_factor, iterations, keep_topological, stop)
+        super().__init__(
+            time_limit, threads, slice_factor, iterations, keep_topological, stop, memory_limit
+        )
         del self.max_iterations  # `iterations` is the parameter here
         self.iterations = iterations
 

@@ -151,9 +151,18 @@ class CPSATPlanner(ExactPlanner):
         seed: int = 0,
         stop: str = "limit",
         cpsat_params: dict[str, Any] | None = None,
+        memory_limit: float | None = None,
     ) -> None:
         super().__init__(
-            time_limit, threads, slice_factor, gap, heuristic, tie_boxes, verbose, stop
+            time_limit,
+            threads,
+            slice_factor,
+            gap,
+            heuristic,
+            tie_boxes,
+            verbose,
+            stop,
+            memory_limit,
         )
         if not tick > 0:
             raise ValueError(f"tick must be > 0, got {tick!r}")

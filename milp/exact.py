@@ -119,8 +119,14 @@ class ExactPlanner(Planner):
         tie_boxes: bool = True,
         verbose: bool = False,
         stop: str = "limit",
+        memory_limit: float | None = None,
     ) -> None:
-        super().__init__(time_limit=time_limit, threads=threads, slice_factor=slice_factor)
+        super().__init__(
+            time_limit=time_limit,
+            threads=threads,
+            slice_factor=slice_factor,
+            memory_limit=memory_limit,
+        )
         check_stop(stop, self.stop_rules)
         if gap is not None and not gap >= 0:
             raise ValueError(f"gap must be >= 0 or None, got {gap!r}")

@@ -40,6 +40,12 @@ from .grid import DX, DY, DistanceField
 
 INF = math.inf
 DEFAULT_PAD = 1.0  # seconds added on both sides of every reservation (tau of the default robot)
+# A search gives up (no route) after this many expansions per free cell of the map: a robot
+# whose route would take more is routed otherwise by its caller. Routes of 400 robots on
+# maze-128-128-2 took 3.6 expansions per cell of the route (median); a search that finds no
+# route expands every state it can reach (51,000 there, half the routing's time in a tenth
+# of its searches).
+SEARCH_EXPANSIONS_PER_CELL = 8
 
 
 @dataclass(frozen=True)
@@ -303,10 +309,11 @@ def _sipp(
     horizon,
     to_goal,
     expanded,
+    budget,
 ):
     """Earliest-arrival route start -> goal, parked at the goal for ever (see the module
     docstring). Returns (cells, arrive, depart), empty arrays if there is none before
-    `horizon`; expanded[0] counts the states expanded. A cell v with forbidden[v] ==
+    `horizon` or within `budget` expansions; expanded[0] counts the states expanded. A cell v with forbidden[v] ==
     forbid_mark is never entered (except the goal);
     hold[v] > 0 keeps v closed until then (another robot's start: it is leaving).
 
@@ -338,6 +345,9 @@ def _sipp(
             continue
         closed[sid] = gen
         expanded[0] += 1
+        budget -= 1
+        if budget < 0:
+            break  # found stays -1: no route within the budget
         g = best[sid]
         u = sid // stride
         su, eu = _free_interval(c_lo, c_hi, c_n, u, sid % stride)
@@ -598,6 +608,7 @@ class SpaceTimeGrid:
         self._scratch: tuple[np.ndarray, ...] = ()
         self._distances = DistanceField(self.free2d, self.cell)
         self.expanded = np.zeros(1, np.int64)  # states the searches expanded (their work)
+        self.free_cells = int(np.count_nonzero(self.free))
 
     def move_times(self, vmax: float) -> tuple[float, float, float]:
         """(orthogonal move, diagonal move, h) in seconds at speed `vmax`."""
@@ -682,7 +693,8 @@ class SpaceTimeGrid:
     ) -> TimedPath | None:
         """The earliest-arrival timed path from `start` to `goal` (flat cell indices) against
         the reservations, never entering a `forbidden` cell other than the goal, timed as
-        `follow` times its cells; None if there is none (arriving before `horizon`)."""
+        `follow` times its cells; None if there is none (arriving before `horizon`, within
+        SEARCH_EXPANSIONS_PER_CELL expansions per free cell)."""
         m_orth, m_diag, h = self.move_times(vmax)
         self._forbid_mark += 1
         if forbidden is not None and len(forbidden):
@@ -730,6 +742,7 @@ class SpaceTimeGrid:
             float(horizon),
             self._distances.from_cell(int(goal)) / self.cell,
             self.expanded,
+            SEARCH_EXPANSIONS_PER_CELL * self.free_cells,
         )
         if len(cells) == 0:
             return None

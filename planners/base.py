@@ -19,7 +19,7 @@ from typing import Any, ClassVar
 
 import numpy as np
 
-from .conflicts import DEFAULT_SLICE_FACTOR
+from .conflicts import DEFAULT_SLICE_FACTOR, default_memory_limit
 from .geometry import parse_point
 from .instance import InputError, Instance, read_json, write_json
 from .problem import Problem
@@ -360,6 +360,7 @@ class Planner(ABC):
         time_limit: float | None = None,
         threads: int = 1,
         slice_factor: float | None = DEFAULT_SLICE_FACTOR,
+        memory_limit: float | None = None,
     ) -> None:
         if time_limit is not None and not time_limit > 0:
             raise ValueError(f"time_limit must be > 0, got {time_limit!r}")
@@ -367,9 +368,14 @@ class Planner(ABC):
             raise ValueError(f"threads must be >= 1, got {threads!r}")
         if slice_factor is not None and not slice_factor > 0:
             raise ValueError(f"slice_factor must be > 0 or None, got {slice_factor!r}")
+        if memory_limit is not None and not memory_limit > 0:
+            raise ValueError(f"memory_limit must be > 0 (bytes) or None, got {memory_limit!r}")
         self.time_limit = time_limit
         self.threads = threads
         self.slice_factor = slice_factor
+        # bytes the conflict model may take (None: conflicts.default_memory_limit()); a model
+        # that would take more is refused with `ModelTooLarge` before it is built
+        self.memory_limit = memory_limit
 
     def plan(
         self, instance: Instance, hint: Solution | Sequence[Trajectory] | None = None
@@ -385,8 +391,12 @@ class Planner(ABC):
     ) -> Problem:
         """The conflict, timing and precedence models of `instance` at this planner's slice
         factor, with the hint matched to the robots (inside R_C: call it on the run's clock)."""
+        limit = default_memory_limit() if self.memory_limit is None else self.memory_limit
         return Problem.build(
-            instance, slice_factor=self.slice_factor, hint=_hint_trajectories(instance, hint)
+            instance,
+            slice_factor=self.slice_factor,
+            hint=_hint_trajectories(instance, hint),
+            memory_limit=limit,
         )
 
     @staticmethod

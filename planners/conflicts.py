@@ -31,6 +31,39 @@ from .instance import Instance
 
 DEFAULT_SLICE_FACTOR = 1.0
 DEFAULT_EPS = 1e-6
+# What one box costs a planner that schedules on the model, everything it derives counted
+# (checkpoints, timing windows, PTS's tables, the disjunctive model's rows): 1,000 robots on
+# warehouse-20-40-10-2-2, 1.42 million boxes, 2.2 GB at the peak of stsf-lns's run.
+BYTES_PER_BOX = 1600
+# A candidate segment pair before its boxes exist (its exact projections, about 20 arrays).
+BYTES_PER_SEGMENT_PAIR = 200
+
+
+class ModelTooLarge(MemoryError):
+    """The conflict model of an instance would not fit in the memory limit: refused before it
+    is built, never killed by the operating system halfway."""
+
+
+def default_memory_limit() -> float:
+    """Bytes a run may spend on its models by default: 16 GiB, or three quarters of the
+    machine's memory where that is less."""
+    import os
+
+    try:
+        physical = os.sysconf("SC_PAGE_SIZE") * os.sysconf("SC_PHYS_PAGES")
+    except (ValueError, OSError, AttributeError):
+        physical = 0
+    limit = 16 * 1024**3
+    return float(min(limit, 0.75 * physical) if physical > 0 else limit)
+
+
+def check_memory(count: int, each: int, what: str, memory_limit: float | None) -> None:
+    """`ModelTooLarge` when `count` items of `each` bytes exceed `memory_limit` (None: none)."""
+    if memory_limit is not None and count * each > memory_limit:
+        raise ModelTooLarge(
+            f"the conflict model would hold {count:,} {what} (about "
+            f"{count * each / 1e9:.1f} GB), over the memory limit of {memory_limit / 1e9:.1f} GB"
+        )
 
 
 @dataclass(frozen=True, eq=False)
@@ -79,15 +112,19 @@ def build_conflict_model(
     instance: Instance,
     slice_factor: float | None = DEFAULT_SLICE_FACTOR,
     eps: float = DEFAULT_EPS,
+    memory_limit: float | None = None,
 ) -> ConflictModel:
     """Compute the box cover of every robot pair of `instance`.
 
     `slice_factor=None` keeps one box per convex piece (the paper's bounding box per segment pair).
+    `memory_limit` (bytes): `ModelTooLarge` once the candidate segment pairs, or the boxes
+    they slice into, would need more (counted before they are made, `BYTES_PER_BOX` each).
     """
     t0 = time.perf_counter()
     seg = _Segments(instance)
     a, b = _candidate_segment_pairs(seg, instance)
-    path_boxes = _path_boxes(seg, _pair_boxes(seg, a, b, slice_factor), eps)
+    check_memory(len(a), BYTES_PER_SEGMENT_PAIR, "segment pairs", memory_limit)
+    path_boxes = _path_boxes(seg, _pair_boxes(seg, a, b, slice_factor, memory_limit), eps)
     model = _assemble(instance, path_boxes, slice_factor, eps)
     object.__setattr__(model, "build_seconds", time.perf_counter() - t0)
     return model
@@ -124,7 +161,7 @@ def update_conflict_model(
     return model
 
 
-def _pair_boxes(seg, a, b, slice_factor) -> _Boxes:
+def _pair_boxes(seg, a, b, slice_factor, memory_limit=None) -> _Boxes:
     """The sliced boxes of the convex pieces of segment pairs (a, b)."""
     radius = seg.radius[a] + seg.radius[b]
     # Exact projections of the convex piece of each segment pair.
@@ -136,7 +173,7 @@ def _pair_boxes(seg, a, b, slice_factor) -> _Boxes:
     a, b, radius = a[keep], b[keep], radius[keep]
     raw = [lo_a[keep], hi_a[keep], lo_b[keep], hi_b[keep]]
     clipped = [ca_lo[keep], ca_hi[keep], cb_lo[keep], cb_hi[keep]]
-    return _slice_pieces(seg, a, b, radius, raw, clipped, slice_factor)
+    return _slice_pieces(seg, a, b, radius, raw, clipped, slice_factor, memory_limit)
 
 
 class _Segments:
@@ -210,8 +247,9 @@ class _Boxes:
     conflict: np.ndarray
 
 
-def _slice_pieces(seg, a, b, radius, raw, clipped, slice_factor) -> _Boxes:
-    """Cut every convex piece into slices along its longer range; recompute the other exactly."""
+def _slice_pieces(seg, a, b, radius, raw, clipped, slice_factor, memory_limit=None) -> _Boxes:
+    """Cut every convex piece into slices along its longer range; recompute the other exactly
+    (`ModelTooLarge` first where the slices would exceed `memory_limit`)."""
     ra_lo, ra_hi, rb_lo, rb_hi = raw
     ca_lo, ca_hi, cb_lo, cb_hi = clipped
     len_a, len_b = ca_hi - ca_lo, cb_hi - cb_lo
@@ -221,6 +259,7 @@ def _slice_pieces(seg, a, b, radius, raw, clipped, slice_factor) -> _Boxes:
         count = np.ones(len(a), dtype=np.int64)
     else:
         count = np.maximum(1, np.ceil(longest / (slice_factor * radius) - 1e-9).astype(np.int64))
+    check_memory(int(count.sum()), BYTES_PER_BOX, "boxes", memory_limit)
     piece = np.repeat(np.arange(len(a)), count)
     first_of_piece = np.cumsum(count) - count
     k = np.arange(len(piece)) - first_of_piece[piece]

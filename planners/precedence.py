@@ -16,7 +16,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from .conflicts import ConflictModel
-from .geometry import path_lines, point_segment_distance, segment_pairs_within
+from .geometry import point_segment_distance, segment_pairs_within
 
 
 @dataclass(frozen=True, eq=False)
@@ -126,17 +126,25 @@ def endpoint_precedence_edges(
     radius = np.asarray(radii, dtype=float)
     if np.shape(paths[0])[-1] != 2:
         return _endpoint_edges_any_dim([np.asarray(p, dtype=float) for p in paths], radius)
-    lines = path_lines(paths)
-    tree = shapely.STRtree(lines)
+    # one tree over the segments, not the polylines: a long path's box covers most of a map,
+    # and every endpoint would be measured against all of it (maze-128-128-2 at 400 agents:
+    # 1.8 s a query); a point is near a polyline exactly when it is near one of its segments
+    sizes = np.array([len(p) - 1 for p in paths])
+    seg_owner = np.repeat(np.arange(n), sizes)
+    p0 = np.concatenate([np.asarray(p, dtype=float)[:-1] for p in paths])
+    p1 = np.concatenate([np.asarray(p, dtype=float)[1:] for p in paths])
+    segments = shapely.linestrings(np.stack([p0, p1], axis=1))
+    tree = shapely.STRtree(segments)
     parts = []
     for kind, points in (
         ("start", shapely.points([p[0] for p in paths])),
         ("goal", shapely.points([p[-1] for p in paths])),
     ):
-        owner, other = tree.query(points, predicate="dwithin", distance=radius + radius.max())
+        owner, seg = tree.query(points, predicate="dwithin", distance=radius + radius.max())
+        other = seg_owner[seg]
         keep = owner != other
-        owner, other = owner[keep], other[keep]
-        close = shapely.distance(points[owner], lines[other]) < radius[owner] + radius[other]
+        owner, other, seg = owner[keep], other[keep], seg[keep]
+        close = shapely.distance(points[owner], segments[seg]) < radius[owner] + radius[other]
         owner, other = owner[close], other[close]
         pair = (owner, other) if kind == "start" else (other, owner)
         parts.append(np.column_stack(pair))

@@ -37,8 +37,13 @@ class Problem:
         instance: Instance,
         slice_factor: float | None = DEFAULT_SLICE_FACTOR,
         hint: Sequence[Trajectory] | None = None,
+        memory_limit: float | None = None,
     ) -> Problem:
-        conflicts = build_conflict_model(instance, slice_factor=slice_factor)
+        """The models of `instance`; `memory_limit` (bytes) refuses a conflict model that would
+        not fit (`conflicts.ModelTooLarge`)."""
+        conflicts = build_conflict_model(
+            instance, slice_factor=slice_factor, memory_limit=memory_limit
+        )
         return cls._of(instance, conflicts, hint)
 
     @classmethod

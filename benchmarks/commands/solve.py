@@ -7,14 +7,14 @@ import sys
 from typing import Any
 
 from ...planners.stopping import STOP_RULES
-from ..argtypes import json_literal, key_value, positive_float, positive_int
+from ..argtypes import byte_size, json_literal, key_value, positive_float, positive_int
 from ..errors import UsageError
 from . import EXIT_INVALID, EXIT_NO_PLAN, EXIT_OK, parser_for, refuse_overwrite_dir
 
 
 def planner_options(args: argparse.Namespace) -> dict[str, Any]:
     options: dict[str, Any] = {}
-    for key in ("time_limit", "threads", "gap", "iterations", "seed", "stop"):
+    for key in ("time_limit", "threads", "gap", "iterations", "seed", "stop", "memory_limit"):
         value = getattr(args, key, None)
         if value is not None:
             options[key] = value
@@ -100,6 +100,13 @@ def _add_planner_flags(p: argparse.ArgumentParser) -> None:
     )
     p.add_argument("--iterations", type=positive_int, metavar="K", help="iterations (stsf-k)")
     p.add_argument("--seed", type=int, metavar="N", help="random seed of the planner")
+    p.add_argument(
+        "--memory-limit",
+        type=byte_size,
+        metavar="SIZE",
+        help="memory the conflict model may take (16G, 512M, ...; default 16 GiB or three "
+        "quarters of the machine's memory): a larger instance is refused before it is built",
+    )
     p.add_argument(
         "--stop",
         choices=STOP_RULES,

@@ -14,6 +14,7 @@ from typing import Any
 import numpy as np
 
 from ...planners.base import Clock, Halt, PlanResult, Status, Termination
+from ...planners.conflicts import BYTES_PER_BOX
 from ...planners.instance import Instance
 from ...planners.stopping import Progress
 from .. import routes
@@ -69,11 +70,13 @@ def route_plan(
     policy: LNSPolicy,
     search_policy: routes.RoutePolicy,
     seed: int,
+    memory_limit: float,
 ) -> tuple[PlanResult | None, bool]:
     """The route plan of a map instance, and whether it is final (module docstring): it is,
     unless the gap to the static bound of the instance's paths (no schedule on them does
     better) is larger than the box model's expected cost, `policy.route_box_seconds` per pair
-    of robots whose paths share a cell. (None, False) where route plans do not apply."""
+    of robots whose paths share a cell, and the model is expected to fit in `memory_limit`
+    (bytes). (None, False) where route plans do not apply."""
     if routes.not_applicable(instance) is not None:
         return None, False
     table = routes.RouteTable(instance)
@@ -86,13 +89,20 @@ def route_plan(
     plan, search = routes.improve(
         table, plan, clock, progress, search_policy, np.random.default_rng(seed)
     )
-    cost = policy.route_box_seconds * table.shared_cell_pairs()
+    pairs = table.shared_cell_pairs()
+    cost = policy.route_box_seconds * pairs
     gap = plan.actuation_time - instance.static_bound()
-    final = search.halt in (Halt.TIME_LIMIT, Halt.MOVE_LIMIT) or gap <= cost
+    fits = policy.boxes_per_shared_cell * pairs * BYTES_PER_BOX <= memory_limit
+    final = search.halt in (Halt.TIME_LIMIT, Halt.MOVE_LIMIT) or gap <= cost or not fits
     stats: dict[str, Any] = {
         "stop": search_policy.stop,
         "start": ROUTES_START,
-        "routes": {**search.as_dict(), "R_A": plan.actuation_time, "box_model_seconds": cost},
+        "routes": {
+            **search.as_dict(),
+            "R_A": plan.actuation_time,
+            "box_model_seconds": cost,
+            "box_model_fits": fits,
+        },
         "halt": search.halt if final else "box model next",
         "rerouted": [instance.robots[r].id for r in sorted(plan.rerouted)],
     }

@@ -7,7 +7,7 @@ from collections.abc import Callable, Sequence
 
 from ...paths.planning import DEFAULT_MODE
 from ...planners.base import Clock, Planner, PlanResult, Solution
-from ...planners.conflicts import DEFAULT_SLICE_FACTOR
+from ...planners.conflicts import DEFAULT_SLICE_FACTOR, ModelTooLarge, default_memory_limit
 from ...planners.instance import Instance
 from ...planners.problem import Problem
 from ...planners.stopping import check_stop
@@ -52,8 +52,14 @@ class LNSPlanner(Planner):
         routes: bool = True,
         policy: LNSPolicy | None = None,
         timer: Callable[[], float] | None = None,
+        memory_limit: float | None = None,
     ) -> None:
-        super().__init__(time_limit=time_limit, threads=threads, slice_factor=slice_factor)
+        super().__init__(
+            time_limit=time_limit,
+            threads=threads,
+            slice_factor=slice_factor,
+            memory_limit=memory_limit,
+        )
         self.stop = check_stop(stop, self.stop_rules)
         if whole_decisions < 0 or not 2 <= cpsat_size <= max_cpsat_size:
             raise ValueError("need whole_decisions >= 0 and 2 <= cpsat_size <= max_cpsat_size")
@@ -101,7 +107,14 @@ class LNSPlanner(Planner):
         if routed is not None and final:
             routed.computation_time = clock.elapsed()
             return routed
-        problem = self.build_problem(instance, hint)
+        try:
+            problem = self.build_problem(instance, hint)
+        except ModelTooLarge as exc:
+            if routed is None:
+                raise
+            routed.stats["box_model"] = str(exc)
+            routed.computation_time = clock.elapsed()
+            return routed
         result = self.search(problem, clock, routed_anew=False, early=routed)
         return self.finished(no_later_than_hint(problem, result), problem, clock)
 
@@ -164,4 +177,5 @@ class LNSPlanner(Planner):
         if not (self.routes and self.reroute):
             return None, False
         search = routes.RoutePolicy(self.stop, self.reroute_size, max_moves=self.max_moves)
-        return route_plan(instance, clock, self.policy, search, self.seed)
+        limit = default_memory_limit() if self.memory_limit is None else self.memory_limit
+        return route_plan(instance, clock, self.policy, search, self.seed, limit)

@@ -57,6 +57,9 @@ class LNSPolicy:
     # cost per pair of robots sharing a cell of their paths (the box pipeline's R_C per box on
     # the shared maps, 16-50 us, times 2.1-3.3 boxes per such pair).
     route_box_seconds: float = 1e-4
+    # ... and its memory from the same count: at most this many boxes per such pair (the
+    # largest ratio on the shared maps), each `conflicts.BYTES_PER_BOX`.
+    boxes_per_shared_cell: float = 3.3
     # A safe common-time plan this close to the static bound ends the search under rt: a
     # search could gain at most this share, less than building the conflict model costs.
     common_time_share: float = 0.01
