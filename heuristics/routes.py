@@ -30,6 +30,7 @@ from ..paths.spacetime import SpaceTimeGrid, TimedPath, reservation_pad, reserva
 from ..planners.base import Clock, Halt
 from ..planners.instance import Instance
 from ..planners.precedence import PrecedenceGraph, endpoint_precedence_edges
+from ..planners.progress_bar import progress_bar
 from ..planners.stopping import Progress, rt_decision
 from ..planners.timing import realize
 from ..planners.trajectory import Trajectory
@@ -135,7 +136,7 @@ class RouteTable:
         space.clear()
         space.hold_starts([int(c[0]) for c in self.cells], self.vmax, self.tau)
         routes: list[TimedPath | None] = [None] * len(self.cells)
-        for r in order:
+        for r in progress_bar(order, "timing routes"):
             cells, vmax = self.cells[r], float(self.vmax[r])
             space.hold[cells[0]] = 0.0
             route = space.follow(cells, vmax)

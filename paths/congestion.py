@@ -39,6 +39,7 @@ from scipy.sparse import coo_matrix
 from scipy.sparse.csgraph import connected_components
 
 from ..planners.precedence import PrecedenceGraph
+from ..planners.progress_bar import progress_bar
 from .grid import GridPlanner, path_length
 from .repair import cycle_components
 from .spacetime import SpaceTimeGrid, TimedPath, reservation_pad
@@ -141,7 +142,7 @@ def _route_in_order(planner, grid, starts, goals, radii, vmax, tau, order, fallb
     grid.hold_starts(starts.tolist(), vmax, tau)
     timed: list[TimedPath] = [TimedPath(np.zeros(0, np.int64), np.zeros(0), np.zeros(0))] * n
     relaxed = 0
-    for a in order.tolist():
+    for a in progress_bar(order.tolist(), "routing robots"):
         grid.hold[starts[a]] = 0.0
         forbidden = np.concatenate([starts[rank > rank[a]], goals[rank < rank[a]]])
         forbidden = forbidden[(forbidden != starts[a]) & (forbidden != goals[a])]

@@ -193,6 +193,20 @@ class Instance:
             bad = self.robots[found[0].robot]
             raise InputError(f"{source}: {found[0].describe(bad.id, bad.radius)}")
 
+    def check(self, source: str = "<instance>") -> None:
+        """What loading a document of this instance would check beyond its fields (an
+        importer's instance is checked here, not by a round trip through JSON): no two robots
+        overlap at their starts or goals, the grid's blocked cells are exactly the obstacles,
+        every path keeps its radius from them. `InputError` naming `source` otherwise."""
+
+        def fail(msg: str) -> InputError:
+            return InputError(f"{source}: {msg}")
+
+        _check_endpoint_overlaps(list(self.robots), fail)
+        if self.grid is not None:
+            _check_grid_covered(self.grid, self.obstacles, fail)
+        self.check_obstacles(source)
+
     @classmethod
     def from_dict(cls, data: Any, source: str = "<instance>") -> Instance:
         """Build and validate an instance; raises `InputError` naming `source` and the field."""
@@ -294,25 +308,27 @@ def _parse_instance(data: Any, source: str) -> Instance:
     _check_dimensions(
         robots, ("obstacles",) if data.get("obstacles", []) != [] else (), data.get("grid"), fail
     )
-    _check_endpoint_overlaps(robots, fail)
     obstacles = parse_obstacles(data["obstacles"], fail) if "obstacles" in data else ()
     grid = parse_grid(data["grid"], fail) if "grid" in data else None
-    if grid is not None:
-        mismatch = grid_obstacle_mismatch(grid, obstacles)
-        if mismatch is not None:
-            x, y, blocked = mismatch
-            raise fail(
-                f"field 'grid': cell ({x}, {y}) is "
-                + (
-                    "blocked but its centre is in no obstacle"
-                    if blocked
-                    else "free but its centre is inside an obstacle"
-                )
-                + " (the obstacles must cover exactly the blocked cells)"
-            )
     instance = Instance(name=name, robots=tuple(robots), meta=meta, obstacles=obstacles, grid=grid)
-    instance.check_obstacles(source)
+    instance.check(source)
     return instance
+
+
+def _check_grid_covered(grid: GridSpace, obstacles, fail) -> None:
+    """The obstacles cover exactly the grid's blocked cells (cell centres are checked)."""
+    mismatch = grid_obstacle_mismatch(grid, obstacles)
+    if mismatch is not None:
+        x, y, blocked = mismatch
+        raise fail(
+            f"field 'grid': cell ({x}, {y}) is "
+            + (
+                "blocked but its centre is in no obstacle"
+                if blocked
+                else "free but its centre is inside an obstacle"
+            )
+            + " (the obstacles must cover exactly the blocked cells)"
+        )
 
 
 def _number(rd: dict, key: str, where: str, fail) -> float:
@@ -347,6 +363,27 @@ def _parse_robot(rd: Any, k: int, fail) -> Robot:
     raw = rd["path"]
     if not isinstance(raw, list) or len(raw) < 2:
         raise fail(f"{where}: field 'path' must be a list of at least 2 points [x, y] or [x, y, z]")
+    path = _path_array(raw, where, fail)
+    path = _drop_repeated_points(path)
+    if len(path) < 2:
+        raise fail(f"{where}: field 'path' has zero length")
+    return Robot(id=rid, path=path, **values)
+
+
+def _path_array(raw: list, where: str, fail) -> np.ndarray:
+    """The points of a path as a (k, 2) or (k, 3) array. Points of plain numbers, all of one
+    dimension, take one conversion (10,000 robots' paths load in a fraction of a second);
+    anything else goes point by point, so that the error names the first bad one."""
+    if all(
+        type(pt) is list and len(pt) in (2, 3) and all(type(c) in (int, float) for c in pt)
+        for pt in raw
+    ):
+        try:
+            array = np.array(raw, dtype=float)
+        except ValueError:  # points of different dimensions
+            array = None
+        if array is not None and array.ndim == 2 and np.isfinite(array).all():
+            return array
     points = [parse_point(pt, f"{where}: path[{p}]", fail) for p, pt in enumerate(raw)]
     for p, point in enumerate(points):
         if len(point) != len(points[0]):
@@ -354,10 +391,7 @@ def _parse_robot(rd: Any, k: int, fail) -> Robot:
                 f"{where}: path[{p}] has {len(point)} coordinates but path[0] has "
                 f"{len(points[0])}: a path is all [x, y] or all [x, y, z]"
             )
-    path = _drop_repeated_points(np.asarray(points, dtype=float))
-    if len(path) < 2:
-        raise fail(f"{where}: field 'path' has zero length")
-    return Robot(id=rid, path=path, **values)
+    return np.asarray(points, dtype=float)
 
 
 def _drop_repeated_points(path: np.ndarray) -> np.ndarray:

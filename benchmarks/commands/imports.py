@@ -23,10 +23,10 @@ from . import call_with_flags, parser_for, refuse_overwrite_dir
 
 
 def checked_data(instance: Instance, source: str) -> dict:
-    """The document of an imported instance, read back once: what is written loads as it is."""
-    data = instance.to_dict()
-    Instance.from_dict(data, f"<import of {source}>")
-    return data
+    """The document of an imported instance, checked as loading it would check it
+    (`Instance.check`: no JSON round trip of a file that can be 100 MB)."""
+    instance.check(f"<import of {source}>")
+    return instance.to_dict()
 
 
 def listed(ids: list[str], noun: str, limit: int = 20) -> str:
