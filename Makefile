@@ -73,7 +73,7 @@ MAPS ?= ../shared/maps
 STSF := $(VENV)/bin/stsf
 MAP_RESULTS := benchmarks/results/maps-planners.csv
 
-.PHONY: bench-import bench-maps bench-suite bench-lacam bench-shows bench-shows-tight
+.PHONY: bench-import bench-maps bench-suite bench-lacam bench-shows bench-shows-tight bench-scale
 
 # Import statistics on every map, both path modes: acyclic share, path length / shortest,
 # import time (issue 8).
@@ -174,3 +174,16 @@ bench-shows: $(STAMP)
 bench-shows-tight: $(STAMP)
 	$(MAKE) bench-shows SHOW_SPACING=3.5 SHOW_GRID_SPACING=5.25 SHOW_HOME_AT_5000= \
 	  SHOW_RESULTS=benchmarks/results/shows-tight.csv SHOW_REPORT=benchmarks/results/shows-tight-report
+
+# Issue 27's scale benchmark: the default pipeline (import, stsf-lns, verify: each a process,
+# timed whole with its peak memory) at 1,000, 3,000 and 10,000 robots on warehouse-20-40-10-2-2
+# (LaCAM3's own 10,000-agent map), Paris_1_256 and den520d, random pairs in each map's largest
+# region, next to LaCAM3 on the same pairs (10 s, then 60 s where unsolved). The maps are
+# MovingAI's (not vendored: SCALE_MAPS is a directory of their .map files); LACAM is LaCAM3's
+# main built from its public source as ../shared/peers/README.md describes. Resumable; hours.
+SCALE_MAPS ?= $(MAPS)
+LACAM ?=
+SCALE_RESULTS := benchmarks/results/scale.csv
+bench-scale: $(STAMP)
+	$(STSF) bench-scale --maps-dir $(SCALE_MAPS) --robots 1000,3000,10000 \
+	  $(if $(LACAM),--lacam $(LACAM)) --work stsf-scale -o $(SCALE_RESULTS)

@@ -48,6 +48,10 @@ COMMANDS: dict[str, tuple[str, str]] = {
         "bench_import",
         "benchmark MovingAI map import (both path modes), optionally solve",
     ),
+    "bench-scale": (
+        "bench_scale",
+        "the default pipeline at 1,000-10,000 robots on large maps against LaCAM3 (peak memory)",
+    ),
     "bench-rt": (
         "bench_rt",
         "oracle regret of the rt stopping rule: each planner with stop=rt and stop=limit",

@@ -295,6 +295,37 @@ def check_agents(scenario: Scenario, agents: list[ScenarioAgent], grid: GridMap)
             seen[cell] = agent.line
 
 
+def pair_scenario(grid: GridMap, count: int, seed: int) -> str:
+    """A `version 1` scenario of `count` random start/goal pairs (distinct starts, distinct
+    goals, no agent's goal its own start) in the map's largest 4-connected region, which every
+    4- and 8-connected solver can use: row k is agent k, so the first N rows are an N-agent
+    instance. Seeded: the same map, count and seed give the same file."""
+    from scipy.ndimage import label
+
+    labels, _ = label(grid.free)
+    sizes = np.bincount(labels.ravel())[1:]
+    cells = np.flatnonzero(labels.ravel() == 1 + int(np.argmax(sizes)))
+    if count > len(cells) or count < 2:
+        raise InputError(
+            f"{grid.source}: its largest connected region has {len(cells)} cells, "
+            f"{count} pairs asked"
+        )
+    rng = np.random.default_rng(seed)
+    starts, goals = rng.choice(cells, count, replace=False), rng.choice(cells, count, replace=False)
+    same = np.flatnonzero(starts == goals)
+    while len(same):  # an agent whose goal is its start: swap goals with the next agent
+        k = int(same[0])
+        goals[[k, (k + 1) % count]] = goals[[(k + 1) % count, k]]
+        same = np.flatnonzero(starts == goals)
+    height, width = grid.free.shape
+    lines = ["version 1"]
+    for s, g in zip(starts.tolist(), goals.tolist(), strict=True):
+        sx, sy, gx, gy = s % width, s // width, g % width, g // width
+        distance = abs(sx - gx) + abs(sy - gy)  # the optimal length column: informational
+        lines.append(f"0\t{grid.name}\t{width}\t{height}\t{sx}\t{sy}\t{gx}\t{gy}\t{distance}")
+    return "\n".join(lines) + "\n"
+
+
 __all__ = [
     "BLOCKED_CHARS",
     "FREE_CHARS",
@@ -302,6 +333,7 @@ __all__ = [
     "Scenario",
     "ScenarioAgent",
     "check_agents",
+    "pair_scenario",
     "read_map",
     "read_scenario",
     "vendored_map",

@@ -29,8 +29,7 @@ import sys
 import time
 from pathlib import Path
 
-import numpy as np
-from scipy.ndimage import label
+from stsf.benchmarks.instances.movingai import pair_scenario, read_map
 
 HERE = Path(__file__).resolve().parent
 STSF = str(Path(sys.executable).parent / "stsf")
@@ -54,36 +53,12 @@ COLUMNS = [
 ]
 
 
-def read_free(map_path: Path) -> np.ndarray:
-    lines = map_path.read_text().splitlines()
-    height, width = int(lines[1].split()[1]), int(lines[2].split()[1])
-    rows = lines[4 : 4 + height]
-    return np.array([[c in ".GS" for c in row[:width]] for row in rows])
-
-
 def write_pairs(map_path: Path, out: Path, count: int, seed: int) -> int:
-    """Random pairs in the largest 4-connected free region; returns how many were written."""
-    free = read_free(map_path)
-    labels, _ = label(free)
-    sizes = np.bincount(labels.ravel())[1:]
-    cells = np.flatnonzero(labels.ravel() == 1 + int(np.argmax(sizes)))
-    count = min(count, len(cells))
-    if count < 2:
-        raise SystemExit(f"{map_path}: its largest free region has {len(cells)} cell(s)")
-    rng = np.random.default_rng(seed)
-    starts, goals = rng.choice(cells, count, replace=False), rng.choice(cells, count, replace=False)
-    same = np.flatnonzero(starts == goals)
-    while len(same):  # an agent whose goal is its start: swap goals with the next agent
-        k = int(same[0])
-        goals[[k, (k + 1) % count]] = goals[[(k + 1) % count, k]]
-        same = np.flatnonzero(starts == goals)
-    height, width = free.shape
-    lines = ["version 1"]
-    for s, g in zip(starts.tolist(), goals.tolist(), strict=True):
-        sx, sy, gx, gy = s % width, s // width, g % width, g // width
-        distance = abs(sx - gx) + abs(sy - gy)  # informational column; nobody reads it here
-        lines.append(f"0\t{map_path.name}\t{width}\t{height}\t{sx}\t{sy}\t{gx}\t{gy}\t{distance}")
-    out.write_text("\n".join(lines) + "\n")
+    """Random pairs in the largest 4-connected free region (the toolkit's `pair_scenario`);
+    returns how many were written."""
+    grid = read_map(map_path)
+    count = min(count, int(grid.free.sum()))
+    out.write_text(pair_scenario(grid, count, seed))
     return count
 
 
