@@ -211,6 +211,7 @@ class CPSATPlanner(ExactPlanner):
         if math.isfinite(limit):
             stats["solver_time_limit"] = solver.parameters.max_time_in_seconds
         callback = _TraceCallback(tick_model, trace)
+        trace.progress.search_start = clock.elapsed()  # exploration starts with the search
         if trace.stop == "rt":  # the bound is what lets the rule stop at a proven optimum
             solver.best_bound_callback = lambda bound: trace.raise_bound(tick_model.bound(bound))
         with _RuleWatchdog(solver, trace):

@@ -58,6 +58,10 @@ class Progress:
     # the gap whose share is explored (default: the gap at the first plan); a planner that
     # starts a new kind of search mid-run passes its run's first gap
     explore_gap: float | None = None
+    # when the search's own work begins, if later than its first plan (an exact solver whose
+    # model is built after it was handed a plan): exploration is counted from then, since the
+    # build is paid whatever the search finds (random-32-32-10-a60: 0.3 s of 0.76 s)
+    search_start: float | None = None
     pieces: int = 0
     piece_seconds: float = 0.0
     piece_ends: list[float] = field(default_factory=list)  # wall time at the end of each piece
@@ -132,7 +136,8 @@ def rt_decision(
         first_gap = max(first_gap, progress.explore_gap)
     exploring = progress.guaranteed_exploration or len(progress.history) == 1
     budget = min(explore * first_gap, EXPLORE_CAP * gap)
-    if exploring and spent + cost <= budget:
+    explored = now - max(progress.first_time, progress.search_start or -math.inf)
+    if exploring and explored + cost <= budget:
         return Decision(True, "exploring")
     last_time = progress.history[-1][0]
     if len(progress.history) > 1:
