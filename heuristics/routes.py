@@ -25,7 +25,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ..paths.grid import DistanceField, GridPlanner, cells_of_polyline
+from ..paths.grid import GridPlanner, cells_of_polyline
 from ..paths.spacetime import SpaceTimeGrid, TimedPath, reservation_pad, reservations_keep_apart
 from ..planners.base import Clock, Halt
 from ..planners.instance import Instance
@@ -36,6 +36,7 @@ from ..planners.timing import realize
 from ..planners.trajectory import Trajectory
 
 TIE_TOLERANCE = 1e-9  # relative: R_A within this counts as "not worse"
+FIELD_TOLERANCE = 1e-6  # relative: distance fields are kept in single precision
 
 
 @dataclass(frozen=True)
@@ -108,7 +109,6 @@ class RouteTable:
         self.pad = reservation_pad(self.radii, self.vmax, self.tau, grid.cell)
         self.space = SpaceTimeGrid(grid.free, grid.cell, radius=float(self.radii.max()))
         self.planner = GridPlanner(grid.free, grid.cell)
-        self.distances = DistanceField(grid.free, grid.cell)
         cells = [cells_of_polyline(r.path, grid.cell, grid.width) for r in robots]
         self.cells: list[np.ndarray] = [c for c in cells if c is not None]
 
@@ -203,9 +203,9 @@ class RouteTable:
         for r in np.flatnonzero(arrival >= arrival.max() - 1e-9).tolist():
             robot = self.instance.robots[r]
             start, goal = int(self.cells[r][0]), int(self.cells[r][-1])
-            shortest = float(self.distances.from_cell(goal)[start])
+            shortest = float(self.space.distances.from_cell(goal)[start])
             alone = shortest / robot.vmax + robot.tau
-            if arrival[r] > alone * (1 + TIE_TOLERANCE) + 1e-9:
+            if arrival[r] > alone * (1 + FIELD_TOLERANCE) + 1e-9:
                 return True
         return False
 

@@ -40,7 +40,7 @@ from scipy.sparse.csgraph import connected_components
 
 from ..planners.precedence import PrecedenceGraph
 from ..planners.progress_bar import progress_bar
-from .grid import GridPlanner, path_length
+from .grid import DistanceField, GridPlanner, path_length
 from .repair import cycle_components
 from .spacetime import SpaceTimeGrid, TimedPath, reservation_pad
 
@@ -76,15 +76,19 @@ def congestion_routes(
     precedence: PrecedenceGraph,
     rounds: int = DEFAULT_ROUNDS,
     beta: float = DEFAULT_BETA,
+    distances: DistanceField | None = None,
 ) -> CongestionRoutes:
     """Route every robot (module docstring). `shortest_cells` are the plain A* paths,
-    `fallback` the endpoint-avoiding ones and `precedence` their precedence graph."""
+    `fallback` the endpoint-avoiding ones and `precedence` their precedence graph; `distances`
+    the goals' distance fields if made already."""
     shortest = np.array([path_length(planner.xy(c), planner.cell) for c in shortest_cells])
     through = np.zeros(planner.free.size)
     for path in shortest_cells:
         through[path[1:-1]] += 1
     key = -(shortest / vmax + tau) + beta * (through[goals] - through[starts])
-    grid = SpaceTimeGrid(planner.free2d, planner.cell, radius=float(np.max(radii)))
+    grid = SpaceTimeGrid(
+        planner.free2d, planner.cell, radius=float(np.max(radii)), distances=distances
+    )
     alone = float(np.max(shortest / vmax + tau))  # nobody can arrive earlier than this
     best: CongestionRoutes | None = None
     makespans: list[float] = []

@@ -90,30 +90,92 @@ def _distance_field(free, width, height, source, dist, pool_cell, pool_next):
         bucket += 1
 
 
-class DistanceField:
-    """Path lengths (m) from one cell to every cell of a map, one field at a time (scratch
-    arrays reused): the exact heuristic of the space-time search, about a millisecond per
-    field on a 340 x 164 map."""
+@njit(cache=True)
+def _descend(free, width, height, dist, start):
+    """A shortest path from `start` down `dist` (a field in cells, finite at start) to its
+    zero: at each cell the first neighbour in move order whose distance plus the move's length
+    is the cell's own (to rounding)."""
+    diag = math.sqrt(2.0)
+    cells = [start]
+    u = start
+    while dist[u] > 1e-9:
+        ux = u % width
+        uy = u // width
+        nxt = -1
+        for k in range(8):
+            vx = ux + DX[k]
+            vy = uy + DY[k]
+            if vx < 0 or vy < 0 or vx >= width or vy >= height:
+                continue
+            v = vy * width + vx
+            if not free[v] or (k >= 4 and not (free[uy * width + vx] and free[vy * width + ux])):
+                continue
+            if abs(dist[v] + (diag if k >= 4 else 1.0) - dist[u]) <= 1e-9 * max(1.0, dist[u]):
+                nxt = v
+                break
+        if nxt < 0:
+            break  # rounding left no neighbour on the path (cannot happen for exact fields)
+        cells.append(nxt)
+        u = nxt
+    return np.array(cells, dtype=np.int64)
 
-    def __init__(self, free: np.ndarray, cell: float = 1.0) -> None:
+
+class DistanceField:
+    """Path lengths (m) from one cell to every cell of a map (the exact heuristic of the
+    space-time search, and shortest paths by descent), a few milliseconds per field on a
+    256 x 256 map. The last fields asked for are kept, up to `cache_bytes`: a routing asks for
+    every robot's goal once per round."""
+
+    def __init__(self, free: np.ndarray, cell: float = 1.0, cache_bytes: float = 512e6) -> None:
         self.free2d = np.ascontiguousarray(free, dtype=np.bool_)
         self.height, self.width = self.free2d.shape
         self.free = self.free2d.ravel()
         self.cell = float(cell)
-        self.dist = np.empty(self.free.size)
         self._pool = (
             np.empty(8 * self.free.size, np.int64),
             np.empty(8 * self.free.size, np.int64),
         )
+        self._kept: dict[int, np.ndarray] = {}
+        self._room = max(1, int(cache_bytes // (4 * self.free.size)))
+
+    def shortest_path(self, start: int, goal: int) -> np.ndarray:
+        """Cells of a shortest path start -> goal (empty if there is none): down the goal's
+        field, the first neighbour in move order that keeps on a shortest path."""
+        dist = self._exact(int(goal))  # the descent needs exact sums (the cache is rounded)
+        self._keep(int(goal), dist)
+        if not np.isfinite(dist[start]):
+            return np.zeros(0, np.int64)
+        descend: Any = _descend  # a numba dispatcher
+        return descend(self.free, self.width, self.height, dist / self.cell, int(start))
 
     def from_cell(self, source: int) -> np.ndarray:
-        """Metres from `source` to every cell (inf where unreachable); overwritten by the next
-        call. Moves are symmetric, so this is also every cell's distance *to* `source`."""
-        field: Any = _distance_field  # a numba dispatcher: its signature is not visible to mypy
-        field(self.free, self.width, self.height, int(source), self.dist, *self._pool)
+        """Metres from `source` to every cell (inf where unreachable), to single precision and
+        never above the exact length. Moves are symmetric, so this is also every cell's
+        distance *to* `source`."""
+        kept = self._kept.pop(int(source), None)
+        if kept is None:
+            kept = self._keep(int(source), self._exact(int(source)))
+        self._kept[int(source)] = kept  # the newest last
+        return kept.astype(np.float64)
+
+    def _exact(self, source: int) -> np.ndarray:
+        exact = np.empty(self.free.size)
+        field: Any = _distance_field  # a numba dispatcher: its signature is not visible
+        field(self.free, self.width, self.height, source, exact, *self._pool)
         if self.cell != 1.0:
-            self.dist *= self.cell
-        return self.dist
+            exact *= self.cell
+        return exact
+
+    def _keep(self, source: int, exact: np.ndarray) -> np.ndarray:
+        """Keep a field in single precision, rounded down (still a lower bound)."""
+        kept = exact.astype(np.float32)
+        up = kept > exact
+        kept[up] = np.nextafter(kept[up], np.float32(0.0))
+        self._kept.pop(source, None)
+        if len(self._kept) >= self._room:  # forget the field asked for longest ago
+            del self._kept[next(iter(self._kept))]
+        self._kept[source] = kept
+        return kept
 
 
 @njit(cache=True)
@@ -194,10 +256,13 @@ def _astar(
     done,
     straight,
     gen,
+    to_goal,
 ):
     """Cells of the lexicographically cheapest path start -> goal (empty if unreachable) and its
     cost: (heavy contacts, contacts, fixed-point length). `free` is the flattened map; an
-    endpoint entry's tier is 0 (a contact), 1 (a heavy contact) or 2 (forbidden).
+    endpoint entry's tier is 0 (a contact), 1 (a heavy contact) or 2 (forbidden). The length's
+    heuristic is the octile distance, or `to_goal` (the goal's distance field in fixed point,
+    rounded down; an empty array for none), which is exact where no obstacle is in the way.
 
     The per-cell arrays g_h .. straight are reused between calls: a cell's entries count only
     once `seen` holds this call's generation `gen` (so no O(cells) reset per search); `done`
@@ -212,7 +277,8 @@ def _astar(
     g_h[start] = 0
     g_c[start] = 0
     g_l[start] = 0
-    h0 = _octile(start % width, start // width, gx, gy, orth, diag)
+    exact = len(to_goal) > 0
+    h0 = to_goal[start] if exact else _octile(start % width, start // width, gx, gy, orth, diag)
     heap = [(0, 0, h0, h0, start)]
     while len(heap) > 0:
         item = heapq.heappop(heap)
@@ -273,7 +339,7 @@ def _astar(
                 parent[v] = u
                 pdir[v] = d
                 straight[v] = pdir[u] == d
-                h = _octile(vx, vy, gx, gy, orth, diag)
+                h = to_goal[v] if exact else _octile(vx, vy, gx, gy, orth, diag)
                 heapq.heappush(heap, (hv, cv, lv + h, h, v))
             elif (
                 hv == g_h[v] and cv == g_c[v] and lv == g_l[v] and pdir[u] == d and not straight[v]
@@ -326,6 +392,16 @@ class Endpoints:
         )
 
 
+_NO_FIELD = np.zeros(0, dtype=np.int64)
+
+
+def _fixed_point_field(cells: np.ndarray) -> np.ndarray:
+    """A distance field in cells as the A* kernel's fixed-point lengths, rounded down far enough
+    to stay a lower bound (DIAG differs from sqrt 2 x _SCALE by half a unit per diagonal)."""
+    field = np.floor(np.where(np.isfinite(cells), cells, 0.0) * _SCALE) - (1 << 24)
+    return np.maximum(field, 0).astype(np.int64)
+
+
 class GridPlanner:
     """A* on one map; `free` is the (height, width) bool array, `cell` the cell size (m).
     Searches share scratch arrays: one planner per thread."""
@@ -359,10 +435,13 @@ class GridPlanner:
         radius: float = 0.0,
         endpoints: Endpoints | None = None,
         tier: np.ndarray | None = None,
+        to_goal: np.ndarray | None = None,
     ) -> tuple[np.ndarray, int, int, int]:
         """(cells, heavy contacts, contacts, fixed-point length); cells is empty when the goal
         is unreachable. Without `endpoints` this is plain A*; `tier` gives every endpoint entry
-        0 (a contact), 1 (a heavy contact, avoided first) or 2 (forbidden), default all 0."""
+        0 (a contact), 1 (a heavy contact, avoided first) or 2 (forbidden), default all 0.
+        `to_goal`: the goal's distance field (m, `DistanceField.from_cell`), a better heuristic
+        than the octile distance on maps with obstacles."""
         avoid = endpoints is not None
         ep = endpoints if endpoints is not None else self._no_endpoints
         if tier is None:
@@ -390,6 +469,7 @@ class GridPlanner:
             *self._bufs,
             self._straight,
             self._gen,
+            _NO_FIELD if to_goal is None else _fixed_point_field(to_goal / self.cell),
         )
 
     def components(self) -> np.ndarray:

@@ -18,7 +18,7 @@ import numpy as np
 
 from ..planners.precedence import PrecedenceGraph, endpoint_precedence_edges
 from .congestion import DEFAULT_ROUNDS, CongestionRoutes, congestion_routes
-from .grid import GridPlanner, path_length
+from .grid import DistanceField, GridPlanner, path_length
 from .repair import RepairState, cycle_agents, repair_cycles
 
 MODES = ("congestion", "avoid-endpoints", "shortest")
@@ -70,9 +70,15 @@ def plan_paths(
     n = len(starts)
     vmax = np.ones(n) if vmax is None else np.asarray(vmax, dtype=float)
     amax = np.ones(n) if amax is None else np.asarray(amax, dtype=float)
+    # shortest paths: plain A* in the shortest mode; else down each goal's distance field,
+    # which the congestion routing's searches take again as their heuristic (kept meanwhile)
+    fields = DistanceField(planner.free2d, planner.cell)
     shortest_cells = []
     for a in range(n):
-        cells = planner.search(starts[a], goals[a])[0]
+        if mode == "shortest":
+            cells = planner.search(starts[a], goals[a])[0]
+        else:
+            cells = fields.shortest_path(int(starts[a]), int(goals[a]))
         if len(cells) == 0:
             raise Unreachable(a)
         shortest_cells.append(cells)
@@ -85,7 +91,17 @@ def plan_paths(
 
     state = RepairState(planner, starts, goals, radii)
     state.set_paths(
-        {a: planner.search(starts[a], goals[a], a, radii[a], state.endpoints)[0] for a in range(n)}
+        {
+            a: planner.search(
+                starts[a],
+                goals[a],
+                a,
+                radii[a],
+                state.endpoints,
+                to_goal=fields.from_cell(goals[a]),
+            )[0]
+            for a in range(n)
+        }
     )
     first = list(state.cells)
     used, comps = repair_cycles(state, repair_rounds)
@@ -103,6 +119,7 @@ def plan_paths(
             state.cells,
             graph,
             rounds,
+            distances=fields,
         )
         fallback = list(state.cells)
         state.set_paths(

@@ -585,10 +585,16 @@ class SpaceTimeGrid:
 
     `free` is the (height, width) bool map, `cell` the cell size (m), `pad` the reservation
     padding (s), `radius` the largest robot radius (m; decides whether diagonal moves touch the
-    cells they pass between). One instance per thread: searches share scratch arrays."""
+    cells they pass between), `distances` the goals' distance fields to share (made here if
+    none). One instance per thread: searches share scratch arrays."""
 
     def __init__(
-        self, free: np.ndarray, cell: float = 1.0, pad: float = DEFAULT_PAD, radius: float = 0.3
+        self,
+        free: np.ndarray,
+        cell: float = 1.0,
+        pad: float = DEFAULT_PAD,
+        radius: float = 0.3,
+        distances: DistanceField | None = None,
     ) -> None:
         self.free2d = np.ascontiguousarray(free, dtype=np.bool_)
         self.height, self.width = self.free2d.shape
@@ -606,7 +612,8 @@ class SpaceTimeGrid:
         self._gen = 0
         self._stride = 0
         self._scratch: tuple[np.ndarray, ...] = ()
-        self._distances = DistanceField(self.free2d, self.cell)
+        # the goals' distance fields (the search's heuristic), shared with whoever made them
+        self.distances = DistanceField(self.free2d, self.cell) if distances is None else distances
         self.expanded = np.zeros(1, np.int64)  # states the searches expanded (their work)
         self.free_cells = int(np.count_nonzero(self.free))
 
@@ -740,7 +747,7 @@ class SpaceTimeGrid:
             self._scratch[4],
             self._gen,
             float(horizon),
-            self._distances.from_cell(int(goal)) / self.cell,
+            self.distances.from_cell(int(goal)) / self.cell,
             self.expanded,
             SEARCH_EXPANSIONS_PER_CELL * self.free_cells,
         )

@@ -161,6 +161,28 @@ def test_shortest_mode_is_shortest(problem):
 
 @SETTINGS
 @given(grid_problems())
+def test_distance_fields_and_their_shortest_paths_are_exact(problem):
+    """Dial's field from a goal gives every cell's shortest length (against scipy's Dijkstra),
+    and the descent down it a legal path of exactly that length, also when asked from the
+    cache again."""
+    from stsf.paths.grid import DistanceField
+
+    free, starts, goals, _ = problem
+    fields = DistanceField(free, cache_bytes=free.size * 8)  # room for one field
+    for start, goal in zip(starts, goals, strict=True):
+        expected = dijkstra_length(free, start, goal)
+        for _ in range(2):
+            cells = fields.shortest_path(int(start), int(goal))
+            kept = fields.from_cell(int(goal))[start]  # single precision, never above
+            assert expected * (1 - 1e-6) <= kept <= expected
+            h, w = free.shape
+            xy = np.column_stack([cells % w, cells // w])
+            check_path(free, cells, GridPlanner(free).points(cells), start, goal)
+            assert math.isclose(path_length(xy, 1.0), expected, rel_tol=1e-12)
+
+
+@SETTINGS
+@given(grid_problems())
 def test_avoid_endpoints_against_dijkstra(problem):
     """Without repair, an agent's path touches no other agent's start or goal whenever a route
     that touches none exists, and is then as long as the shortest such route; when its plain
