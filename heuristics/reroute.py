@@ -167,12 +167,12 @@ def reroute(
     return Rerouted(new, pts.schedules(), sorted(changed))
 
 
-def endpoint_cells(problem: Problem) -> tuple[GridSpace, list[int], list[int]] | None:
+def endpoint_cells(instance: Instance) -> tuple[GridSpace, list[int], list[int]] | None:
     """The instance's grid and every robot's start and goal cell on it (flat indices), or None
     when some path is not a grid path."""
-    grid = problem.instance.grid
+    grid = instance.grid
     assert grid is not None
-    cells = [cells_of_polyline(r.path, grid.cell, grid.width) for r in problem.instance.robots]
+    cells = [cells_of_polyline(r.path, grid.cell, grid.width) for r in instance.robots]
     if any(c is None for c in cells):
         return None
     starts = [int(c[0]) for c in cells if c is not None]
@@ -184,7 +184,7 @@ def reroute_all(problem: Problem, slice_factor: float | None) -> Problem | None:
     routing (`stsf.paths`, the default path mode of map imports), the routing order as its
     priority hint; None if some path is not a grid path. For instances whose own paths give no
     plan to start from (a precedence cycle no ordering gets round)."""
-    located = endpoint_cells(problem)
+    located = endpoint_cells(problem.instance)
     if located is None:
         return None
     grid, starts, goals = located
@@ -234,17 +234,16 @@ class DiscreteRoutes:
 
 
 def discrete_routes(
-    problem: Problem, time_limit: float | None = None, refine_seconds: float = 0.0
+    instance: Instance, time_limit: float | None = None, refine_seconds: float = 0.0
 ) -> DiscreteRoutes | None:
     """Every robot on the path of a discrete MAPF plan (`stsf.paths.mapf.lacam`, then `refine`d
     for `refine_seconds`: robots may step aside and come back, so goals in doorways are no
     cycle); each path is its cells with waits dropped. None when some path is not a grid path
     or no plan is found in `time_limit`."""
-    located = endpoint_cells(problem)
+    located = endpoint_cells(instance)
     if located is None:
         return None
     grid, starts, goals = located
-    instance = problem.instance
     plan = lacam(grid.free, starts, goals, time_limit=time_limit)
     if plan is None:
         return None

@@ -92,6 +92,23 @@ def not_applicable(instance: Instance) -> str | None:
     return None
 
 
+def shared_cell_pairs(cells: list[np.ndarray]) -> int:
+    """Pairs of robots whose paths (flat cell indices) share a cell, counted per cell: what the
+    box model of the paths grows with (2.1-3.3 boxes each on the shared maps)."""
+    visits = np.bincount(np.concatenate([np.unique(c) for c in cells]))
+    return int((visits * (visits - 1) // 2).sum())
+
+
+def grid_cells(instance: Instance) -> list[np.ndarray] | None:
+    """Every robot's path as cells of the instance's grid, None if some path is no grid path
+    (or there is no grid)."""
+    grid = instance.grid
+    if grid is None:
+        return None
+    cells = [cells_of_polyline(r.path, grid.cell, grid.width) for r in instance.robots]
+    return None if any(c is None for c in cells) else [c for c in cells if c is not None]
+
+
 class RouteTable:
     """The reservation table of one instance's grid, with its robots' paths as cells."""
 
@@ -190,10 +207,8 @@ class RouteTable:
         return out
 
     def shared_cell_pairs(self) -> int:
-        """Pairs of robots whose paths share a cell, counted per cell: what the box model of
-        the paths grows with (2.1-3.3 boxes each on the shared maps)."""
-        visits = np.bincount(np.concatenate([np.unique(c) for c in self.cells]))
-        return int((visits * (visits - 1) // 2).sum())
+        """`shared_cell_pairs` of the robots' paths."""
+        return shared_cell_pairs(self.cells)
 
     def improvable(self, plan: RoutePlan) -> bool:
         """Could a new route lower R_A? Not when every robot that sets it arrives as early as

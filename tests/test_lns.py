@@ -150,20 +150,19 @@ def test_the_order_bound_is_a_bound(family):
         assert order_bound(model) <= plan.actuation_time + 1e-6
 
 
-def test_the_order_bound_proves_head_on_meetings_on_a_map():
-    """Two robots meeting head-on in a one-lane street: one waits for the other to clear it,
-    whichever goes first; the bound sees it pair by pair (the static bound cannot). The
-    endpoint-avoiding paths have such meetings (congestion-aware ones route round them)."""
-    imported = import_movingai(
-        vendored_map("warehouse-10-20-10-2-1"),
-        vendored_map("warehouse-10-20-10-2-1-random-1.scen"),
-        agents=30,
-        paths="avoid-endpoints",
+def test_the_order_bound_proves_head_on_meetings():
+    """Two robots meeting head-on in a street: one waits for the other to clear it, whichever
+    goes first; the bound sees it pair by pair (the static bound cannot). Here the street runs
+    from a's start to b's goal, so a has to go first."""
+    from .helpers import instance, robot
+
+    inst = instance(
+        robot("a", [[0, 0], [10, 0], [10, 1]]),
+        robot("b", [[10, -1], [10, 0], [0, 0]]),
     )
-    inst = imported.instance
     _, model, plan = _model_and_plan(inst)
     bound = order_bound(model, upper=plan.actuation_time)
-    assert bound > 1.05 * inst.static_bound()
+    assert bound > 1.3 * inst.static_bound()
     assert bound <= plan.actuation_time + 1e-6
 
 

@@ -195,7 +195,7 @@ def test_paths_too_shared_for_the_box_model_still_run_in_lockstep(monkeypatch):
     inst = import_movingai(
         vendored_map("room-32-32-4"), vendored_map("room-32-32-4-random-1.scen"), agents=50
     ).instance
-    routes = reroute_module.discrete_routes(Problem.build(inst), 30.0)
+    routes = reroute_module.discrete_routes(inst, 30.0)
     assert routes is not None
     assert reroute_module.orders_kept(routes, None) is None
     result = make_planner("stsf-lns", routes=False).plan(inst)

@@ -14,6 +14,7 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 
 from ...planners.base import Clock, Halt, PlanResult, Status
+from ...planners.instance import Instance
 from ...planners.problem import Problem
 from ...planners.stopping import Progress
 from ..lockstep import in_lockstep
@@ -57,8 +58,8 @@ def discrete_plan(
     policy = planner.policy
     budget = min(policy.discrete_share * progress.gap, policy.discrete_seconds)
     began = clock.elapsed()
-    routes = discrete_routes(problem, budget, refine_seconds=budget)
-    result = None if routes is None else executed(planner, problem, routes, clock, trace)
+    routes = discrete_routes(problem.instance, budget, refine_seconds=budget)
+    result = None if routes is None else executed(planner, problem.instance, routes, clock, trace)
     if result is None or result.actuation_time is None:
         return None
     stats["discrete"] = {
@@ -72,7 +73,7 @@ def discrete_plan(
 
 
 def executed(
-    planner: LNSPlanner, problem: Problem, routes: DiscreteRoutes, clock: Clock, trace
+    planner: LNSPlanner, instance: Instance, routes: DiscreteRoutes, clock: Clock, trace
 ) -> PlanResult | None:
     """A discrete plan's execution, on the plan's paths: in lockstep (`lockstep_motion`: R_A is
     its makespan times a timestep plus tau) where that keeps every pair apart at one timestep
@@ -99,7 +100,7 @@ def executed(
                 planner.policy.box_tolerance,
             )
             if lockstep is None or result.actuation_time <= lockstep.actuation_time:
-                return followed(result, problem, kept.problem.instance, True)
+                return followed(result, instance, kept.problem.instance, True)
     if lockstep is None:
         return None
     stats.update(execution="lockstep", step=lockstep.step, halt=Halt.RT)
@@ -113,4 +114,4 @@ def executed(
         trace=[*trace, (clock.elapsed(), lockstep.actuation_time)],
     )
     bounded_by(result, bound)
-    return followed(result, problem, routes.instance, True)
+    return followed(result, instance, routes.instance, True)

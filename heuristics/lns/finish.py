@@ -10,6 +10,7 @@ import math
 import numpy as np
 
 from ...planners.base import Clock, Halt, PlanResult, Status, Termination, invalid_schedule_result
+from ...planners.instance import Instance
 from ...planners.problem import Problem
 from ...planners.stopping import Progress
 from ...planners.verify import verify
@@ -97,20 +98,22 @@ def bounded_by(result: PlanResult, bound: float) -> None:
             result.termination = Termination.CONVERGED
 
 
-def followed(result: PlanResult, original: Problem, final, rerouting: bool) -> PlanResult:
+def followed(
+    result: PlanResult, original: Instance, final: Instance, rerouting: bool
+) -> PlanResult:
     """The result as the robots follow it: re-routed robots' trajectories carry their paths
-    (`final` is the instance the plan was made on); when paths may change, the bound (and so
-    `optimal`) holds for any paths."""
+    (`final` is the instance the plan was made on, `original` the one asked for); when paths
+    may change, the bound (and so `optimal`) holds for any paths."""
     from ...planners.trajectory import Trajectory
 
-    if final is not original.instance:
-        for k, (old, new) in enumerate(zip(original.instance.robots, final.robots, strict=True)):
+    if final is not original:
+        for k, (old, new) in enumerate(zip(original.robots, final.robots, strict=True)):
             t = result.trajectories[k] if result.trajectories else None
             if t is not None and t.path is None and new.path is not old.path:
                 result.trajectories[k] = Trajectory(t.id, t.knots, new.path)
         result.stats["rerouted"] = [t.id for t in result.trajectories if t.path is not None]
     if rerouting and result.status.has_plan:
-        bounded_by(result, original.instance.straight_line_bound())
+        bounded_by(result, original.straight_line_bound())
     return result
 
 

@@ -255,7 +255,8 @@ class LossCap(Phase):
             state.stats["operators"] = {name: op.as_dict() for name, op in state.ops.items()}
             result = _result(planner, state, state.problem, state.schedule, state.halt)
             state.result = earlier(
-                followed(result, problem, problem.instance, state.rerouting), state.fallback
+                followed(result, problem.instance, problem.instance, state.rerouting),
+                state.fallback,
             )
 
 
@@ -375,7 +376,9 @@ class ExactNeighbourhoods(Phase):
             if result.status.has_plan and result.schedule is not None:
                 result.stats["operators"] = {n: op.as_dict() for n, op in search.ops.items()}
                 state.result = earlier(
-                    followed(result, state.problem, search.problem.instance, state.rerouting),
+                    followed(
+                        result, state.problem.instance, search.problem.instance, state.rerouting
+                    ),
                     state.fallback,
                 )
                 return
@@ -412,7 +415,8 @@ def finish(planner: LNSPlanner, state: SearchState) -> PlanResult:
     stats["moves"] = sum(op.moves for op in search.ops.values())
     result = _result(planner, state, search.problem, search.plan.schedule, state.halt)
     return earlier(
-        followed(result, state.problem, search.problem.instance, state.rerouting), state.fallback
+        followed(result, state.problem.instance, search.problem.instance, state.rerouting),
+        state.fallback,
     )
 
 

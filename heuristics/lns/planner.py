@@ -5,9 +5,16 @@ from __future__ import annotations
 import time
 from collections.abc import Callable, Sequence
 
+import numpy as np
+
 from ...paths.planning import DEFAULT_MODE
 from ...planners.base import Clock, Planner, PlanResult, Solution
-from ...planners.conflicts import DEFAULT_SLICE_FACTOR, ModelTooLarge, default_memory_limit
+from ...planners.conflicts import (
+    BYTES_PER_BOX,
+    DEFAULT_SLICE_FACTOR,
+    ModelTooLarge,
+    default_memory_limit,
+)
 from ...planners.instance import Instance
 from ...planners.problem import Problem
 from ...planners.stopping import check_stop
@@ -17,7 +24,7 @@ from ..pts import PTS
 from ..reroute import discrete_routes, reroute_all
 from .discrete import executed
 from .early import route_plan, synchronized_if_safe
-from .finish import followed, no_later_than_hint
+from .finish import earlier_plan, followed, no_later_than_hint
 from .operators import Evolution
 from .phases import PIPELINE, finish
 from .policy import DEFAULT_LOSS_CAP, LNSPolicy
@@ -107,6 +114,11 @@ class LNSPlanner(Planner):
         if routed is not None and final:
             routed.computation_time = clock.elapsed()
             return routed
+        if hint is None and not self._box_model_fits(instance):
+            beyond = earlier_plan(routed, self._discrete_without_model(instance, clock))
+            if beyond is not None:
+                beyond.computation_time = clock.elapsed()
+                return beyond
         try:
             problem = self.build_problem(instance, hint)
         except ModelTooLarge as exc:
@@ -149,6 +161,27 @@ class LNSPlanner(Planner):
                 return state.result
         return finish(self, state)
 
+    def _memory_limit(self) -> float:
+        return default_memory_limit() if self.memory_limit is None else self.memory_limit
+
+    def _box_model_fits(self, instance: Instance) -> bool:
+        """Whether the box model of a map instance's paths is expected to fit in the memory
+        limit (`boxes_per_shared_cell` boxes per pair of robots sharing a cell); instances
+        without a grid are built and refused by the model itself if they do not fit."""
+        cells = routes.grid_cells(instance) if self.reroute else None
+        if cells is None:
+            return True
+        boxes = self.policy.boxes_per_shared_cell * routes.shared_cell_pairs(cells)
+        return boxes * BYTES_PER_BOX <= self._memory_limit()
+
+    def _discrete_without_model(self, instance: Instance, clock: Clock) -> PlanResult | None:
+        """A discrete MAPF plan executed, where the box model of the paths would not fit: the
+        large-fleet path (LaCAM with PIBT, refined; in lockstep where that keeps every pair
+        apart). None if none is found."""
+        limit = min(self.policy.discrete_search_seconds, max(clock.remaining(), 0.0))
+        plan = discrete_routes(instance, limit, refine_seconds=self.policy.discrete_seconds)
+        return None if plan is None else executed(self, instance, plan, clock, [])
+
     def compacts(self, problem: Problem) -> bool:
         """Whether the final plan is handover-compacted: the `compact` option, by default on
         instances whose paths may change."""
@@ -167,15 +200,17 @@ class LNSPlanner(Planner):
             result = self.search(anew, clock, routed_anew=True)
             if result.status.has_plan:
                 result.stats["routed_anew"] = "congestion"
-                return followed(result, problem, anew.instance, True)
+                return followed(result, problem.instance, anew.instance, True)
         limit = min(self.policy.discrete_search_seconds, max(clock.remaining(), 0.0))
-        plan = discrete_routes(problem, limit, refine_seconds=self.policy.discrete_seconds)
-        return None if plan is None else executed(self, problem, plan, clock, [])
+        plan = discrete_routes(problem.instance, limit, refine_seconds=self.policy.discrete_seconds)
+        return None if plan is None else executed(self, problem.instance, plan, clock, [])
 
     def _route_plan(self, instance: Instance, clock: Clock) -> tuple[PlanResult | None, bool]:
-        """The route plan on maps where re-routing is allowed (lns/early.py)."""
-        if not (self.routes and self.reroute):
+        """The route plan on maps where re-routing is allowed and robots are not too crowded
+        for it (`route_max_share`; lns/early.py)."""
+        if not (self.routes and self.reroute) or instance.grid is None:
+            return None, False
+        if instance.n > self.policy.route_max_share * np.count_nonzero(instance.grid.free):
             return None, False
         search = routes.RoutePolicy(self.stop, self.reroute_size, max_moves=self.max_moves)
-        limit = default_memory_limit() if self.memory_limit is None else self.memory_limit
-        return route_plan(instance, clock, self.policy, search, self.seed, limit)
+        return route_plan(instance, clock, self.policy, search, self.seed, self._memory_limit())

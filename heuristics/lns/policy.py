@@ -60,6 +60,11 @@ class LNSPolicy:
     # ... and its memory from the same count: at most this many boxes per such pair (the
     # largest ratio on the shared maps), each `conflicts.BYTES_PER_BOX`.
     boxes_per_shared_cell: float = 3.3
+    # Route plans are made only where robots cover at most this share of the free cells:
+    # beyond it most robots cannot follow their paths behind the others (a goal on the way)
+    # and each then searches the whole map (warehouse-20-40-10-2-2 at 10,000 agents, 26 %),
+    # where a discrete MAPF plan, in which robots step aside, does the job.
+    route_max_share: float = 0.15
     # A safe common-time plan this close to the static bound ends the search under rt: a
     # search could gain at most this share, less than building the conflict model costs.
     common_time_share: float = 0.01
