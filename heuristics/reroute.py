@@ -24,7 +24,7 @@ import numpy as np
 
 from ..milp.model import DisjunctiveModel, ProvenInfeasible, earliest_schedule
 from ..milp.orders import orders_from_windows, passage_times
-from ..paths.grid import GridPlanner, cells_of_polyline
+from ..paths.grid import GridPlanner
 from ..paths.mapf import DiscretePlan, lacam, plan_path, refine, shared_cells
 from ..paths.planning import plan_paths
 from ..paths.spacetime import SpaceTimeGrid, TimedPath, reservation_pad
@@ -71,7 +71,7 @@ class Router:
         for k, robot in enumerate(problem.instance.robots):
             known = self._cells.get(k)
             if known is None or known[0] is not robot.path:
-                known = (robot.path, cells_of_polyline(robot.path, grid.cell, grid.width))
+                known = (robot.path, grid.cells_of(robot.path))
                 self._cells[k] = known
             out.append(known[1])
         return out
@@ -172,7 +172,7 @@ def endpoint_cells(instance: Instance) -> tuple[GridSpace, list[int], list[int]]
     when some path is not a grid path."""
     grid = instance.grid
     assert grid is not None
-    cells = [cells_of_polyline(r.path, grid.cell, grid.width) for r in instance.robots]
+    cells = [grid.cells_of(r.path) for r in instance.robots]
     if any(c is None for c in cells):
         return None
     starts = [int(c[0]) for c in cells if c is not None]

@@ -25,7 +25,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ..paths.grid import GridPlanner, cells_of_polyline
+from ..paths.grid import GridPlanner
 from ..paths.spacetime import SpaceTimeGrid, TimedPath, reservation_pad, reservations_keep_apart
 from ..planners.base import Clock, Halt
 from ..planners.instance import Instance
@@ -87,7 +87,7 @@ def not_applicable(instance: Instance) -> str | None:
     if not reservations_keep_apart(radii, grid.cell):
         return "robots too wide for the reservation model (r_i + r_j > cell / sqrt 2)"
     for robot in instance.robots:
-        if cells_of_polyline(robot.path, grid.cell, grid.width) is None:
+        if grid.cells_of(robot.path) is None:
             return f"robot {robot.id}: its path does not run between cell centres"
     return None
 
@@ -105,7 +105,7 @@ def grid_cells(instance: Instance) -> list[np.ndarray] | None:
     grid = instance.grid
     if grid is None:
         return None
-    cells = [cells_of_polyline(r.path, grid.cell, grid.width) for r in instance.robots]
+    cells = [grid.cells_of(r.path) for r in instance.robots]
     return None if any(c is None for c in cells) else [c for c in cells if c is not None]
 
 
@@ -126,7 +126,7 @@ class RouteTable:
         self.pad = reservation_pad(self.radii, self.vmax, self.tau, grid.cell)
         self.space = SpaceTimeGrid(grid.free, grid.cell, radius=float(self.radii.max()))
         self.planner = GridPlanner(grid.free, grid.cell)
-        cells = [cells_of_polyline(r.path, grid.cell, grid.width) for r in robots]
+        cells = [grid.cells_of(r.path) for r in robots]
         self.cells: list[np.ndarray] = [c for c in cells if c is not None]
 
     def order(self) -> list[int]:

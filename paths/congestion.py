@@ -102,7 +102,8 @@ def congestion_routes(
         arrival = np.array([t.arrival for t in timed]) + tau
         makespans.append(float(arrival.max()))
         cells = [t.cells for t in timed]
-        acyclic = safe or not cycle_components([planner.points(c) for c in cells], radii)
+        points = [planner.points(c) for c in cells]
+        acyclic = safe or not cycle_components(points, radii, cells, planner.cell)
         if acyclic and (best is None or makespans[-1] < best.makespans[0]):
             best = CongestionRoutes(cells, timed, order, 0, round_, [makespans[-1]], relaxed)
         if makespans[-1] <= alone * (1 + 1e-9):

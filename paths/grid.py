@@ -512,28 +512,3 @@ def path_length(cells_xy: np.ndarray, cell: float) -> float:
     diag = np.minimum(step[:, 0], step[:, 1])
     orth = np.maximum(step[:, 0], step[:, 1]) - diag
     return float((orth.sum() + math.sqrt(2.0) * diag.sum()) * cell)
-
-
-def cells_of_polyline(points: np.ndarray, cell: float, width: int) -> np.ndarray | None:
-    """Flat cell indices along a polyline through cell centres whose every segment is a run
-    of 8-connected unit moves (the paths `GridPlanner.points` writes); None for any other
-    polyline (a point off the centres, a segment at another angle)."""
-    xy = np.asarray(points, dtype=float) / cell - 0.5
-    grid_xy = np.rint(xy)
-    if not np.allclose(xy, grid_xy, atol=1e-9):
-        return None
-    grid_xy = grid_xy.astype(np.int64)
-    steps = np.diff(grid_xy, axis=0)
-    count = np.abs(steps).max(axis=1)
-    if np.any(count == 0) or np.any(
-        (steps[:, 0] != 0) & (steps[:, 1] != 0) & (np.abs(steps[:, 0]) != np.abs(steps[:, 1]))
-    ):
-        return None
-    unit = steps // count[:, None]
-    parts = [grid_xy[:1]]
-    for p0, u, k in zip(grid_xy[:-1], unit, count, strict=True):
-        parts.append(p0 + u * np.arange(1, k + 1)[:, None])
-    cells_xy = np.concatenate(parts)
-    if cells_xy.min() < 0 or cells_xy[:, 0].max() >= width:
-        return None
-    return cells_xy[:, 1] * width + cells_xy[:, 0]

@@ -86,7 +86,12 @@ def plan_paths(
     if mode == "shortest":
         points = [planner.points(c) for c in shortest_cells]
         return GridPaths(
-            shortest_cells, points, shortest.copy(), shortest, 0, cycle_agents(points, radii)
+            shortest_cells,
+            points,
+            shortest.copy(),
+            shortest,
+            0,
+            cycle_agents(points, radii, shortest_cells, planner.cell),
         )
 
     state = RepairState(planner, starts, goals, radii)

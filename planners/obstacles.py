@@ -90,6 +90,23 @@ def obstacles_to_list(polygons: Sequence[shapely.Polygon]) -> list[list[list[lis
     return [[ring(p.exterior.coords), *(ring(h.coords) for h in p.interiors)] for p in polygons]
 
 
+def _clear_grid_paths(paths, radius: np.ndarray, grid: GridSpace) -> np.ndarray:
+    """Robots whose paths run between free cell centres of the grid with radius at most
+    cell / 2: clear by construction (`GridSpace.clears`; the obstacles of an instance with a
+    grid are its blocked cells), so not measured (10,000 robots on a warehouse: 17 s)."""
+    clear = []
+    for k, path in enumerate(paths):
+        if radius[k] <= 0.5 * grid.cell + CLEARANCE_TOL:
+            cells = grid.cells_of(path)
+            if cells is not None and grid.clears(cells):
+                clear.append(k)
+    return np.array(clear, dtype=np.int64)
+
+
+def _rest(violation: ClearanceViolation) -> tuple:
+    return violation.obstacle, violation.point, violation.distance
+
+
 def clearance_violations(
     paths: Sequence[np.ndarray],
     radii: Sequence[float] | np.ndarray,
@@ -107,8 +124,13 @@ def clearance_violations(
         return []
     if any(np.shape(path)[-1] != 2 for path in paths):
         raise ValueError("obstacles and grids are 2-D: paths in 3-D cannot be checked against them")
-    lines = path_lines(paths)
     radius = np.asarray(radii, dtype=float)
+    clear = _clear_grid_paths(paths, radius, grid) if grid is not None else np.zeros(0, int)
+    if len(clear):  # only the other paths are measured; robot indices stay the caller's
+        keep = np.setdiff1d(np.arange(len(paths)), clear)
+        inner = clearance_violations([paths[k] for k in keep], radius[keep], obstacles, grid, limit)
+        return [ClearanceViolation(int(keep[v.robot]), *_rest(v)) for v in inner]
+    lines = path_lines(paths)
     tree = shapely.STRtree(barriers)
     robot, obstacle = tree.query(lines, predicate="dwithin", distance=radius)
     if len(robot) == 0:

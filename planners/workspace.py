@@ -67,6 +67,46 @@ class GridSpace(FreeCells):
         """Centres (metres) of integer cells (k, 2) given as (x, y)."""
         return (np.asarray(xy, dtype=float) + 0.5) * self.cell
 
+    def cells_of(self, points: np.ndarray) -> np.ndarray | None:
+        """Flat cell indices (y * width + x) along a polyline through cell centres whose every
+        segment is a run of 8-connected unit moves (the paths a grid path planner writes);
+        None for any other polyline (a point off the centres, a segment at another angle, a
+        point off the grid)."""
+        xy = np.asarray(points, dtype=float) / self.cell - 0.5
+        grid_xy = np.rint(xy)
+        if not np.allclose(xy, grid_xy, atol=1e-9):
+            return None
+        grid_xy = grid_xy.astype(np.int64)
+        steps = np.diff(grid_xy, axis=0)
+        count = np.abs(steps).max(axis=1)
+        diagonal = (steps[:, 0] != 0) & (steps[:, 1] != 0)
+        if np.any(count == 0) or np.any(diagonal & (np.abs(steps[:, 0]) != np.abs(steps[:, 1]))):
+            return None
+        unit = steps // count[:, None]
+        parts = [grid_xy[:1]]
+        for p0, u, k in zip(grid_xy[:-1], unit, count, strict=True):
+            parts.append(p0 + u * np.arange(1, k + 1)[:, None])
+        cells_xy = np.concatenate(parts)
+        if cells_xy.min() < 0 or cells_xy[:, 0].max() >= self.width:
+            return None
+        if cells_xy[:, 1].max() >= self.height:
+            return None
+        return cells_xy[:, 1] * self.width + cells_xy[:, 0]
+
+    def clears(self, cells: np.ndarray) -> bool:
+        """Whether a robot of radius at most cell / 2 moving through these cells' centres keeps
+        clear of every blocked cell and of the grid's edge: every cell free, and both cells
+        beside every diagonal move (it passes their corner; a path keeps cell / 2 from any
+        other cell)."""
+        free = self.free.ravel()
+        if not free[cells].all():
+            return False
+        x, y = cells % self.width, cells // self.width
+        diagonal = (np.diff(x) != 0) & (np.diff(y) != 0)
+        side_a = y[:-1][diagonal] * self.width + x[1:][diagonal]
+        side_b = y[1:][diagonal] * self.width + x[:-1][diagonal]
+        return bool(free[side_a].all() and free[side_b].all())
+
     def to_dict(self) -> dict[str, Any]:
         rows = np.where(self.free, ord(FREE), ord(BLOCKED)).astype(np.uint8)
         return {"cell": self.cell, "rows": [bytes(row).decode("ascii") for row in rows]}

@@ -183,6 +183,20 @@ def test_distance_fields_and_their_shortest_paths_are_exact(problem):
 
 @SETTINGS
 @given(grid_problems())
+def test_grid_endpoint_edges_are_the_geometric_ones(problem):
+    """For robots narrower than cell / (2 sqrt 2), the precedence edges read off the cells a
+    path visits are exactly the ones of the geometry (shapely, `endpoint_precedence_edges`)."""
+    from stsf.paths.repair import grid_endpoint_edges
+
+    free, starts, goals, _ = problem
+    radii = np.full(len(starts), 0.3)
+    result = plan_paths(GridPlanner(free), starts, goals, radii, "shortest")
+    expected = endpoint_precedence_edges(result.points, radii)
+    assert np.array_equal(grid_endpoint_edges(result.cells), expected)
+
+
+@SETTINGS
+@given(grid_problems())
 def test_avoid_endpoints_against_dijkstra(problem):
     """Without repair, an agent's path touches no other agent's start or goal whenever a route
     that touches none exists, and is then as long as the shortest such route; when its plain

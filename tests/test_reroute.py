@@ -11,7 +11,6 @@ from stsf.benchmarks.instances.mapimport import import_movingai
 from stsf.benchmarks.instances.movingai import vendored_map
 from stsf.heuristics import lns
 from stsf.heuristics.reroute import Router, carried_schedule, reroute
-from stsf.paths.grid import cells_of_polyline
 from stsf.planners.base import Clock
 from stsf.planners.instance import Instance
 from stsf.planners.problem import Problem
@@ -33,7 +32,7 @@ def test_carried_schedules_keep_every_box_of_the_unchanged_robots():
     plan = make_planner("stsf-1").solve(problem, Clock())
     # re-route robot 0 along its shortest path; the others keep their motion
     router = Router(problem)
-    cells = cells_of_polyline(inst.robots[0].path, 1.0, inst.grid.width)
+    cells = inst.grid.cells_of(inst.robots[0].path)
     short = router.planner.search(cells[0], cells[-1])[0]
     new = Problem.build(inst.with_paths({0: router.planner.points(short)}))
     carried = [

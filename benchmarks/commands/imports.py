@@ -129,11 +129,18 @@ def cmd_import_movingai(args: argparse.Namespace) -> int:
     ratio = result.path_lengths.sum() / result.shortest_lengths.sum()
     print(
         f"{wrote(args.output)}{instance.name}, {instance.n} robots, "
-        f"{len(instance.obstacles)} obstacles, paths {args.paths} (total length {ratio:.4f} x shortest), "
+        f"{len(instance.obstacles)} obstacles, paths {_mode_used(instance, args.paths)} "
+        f"(total length {ratio:.4f} x shortest), "
         f"{'acyclic' if result.acyclic else 'CYCLE'}, {result.seconds:.2f} s",
         file=sys.stderr,
     )
     return 0
+
+
+def _mode_used(instance: Instance, asked: str) -> str:
+    """The path mode the import used, and why where it is not the one asked for."""
+    used = instance.meta.get("paths", asked)
+    return used if used == asked else f"{used} (crowded: no {asked} routing)"
 
 
 def add_mapf_plan(kinds) -> None:

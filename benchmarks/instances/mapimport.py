@@ -224,6 +224,23 @@ def _route_meta(result: GridPaths) -> dict[str, int | float]:
     }
 
 
+# Congestion-aware routing pays where robots have room to go round each other. Beyond this
+# share of the free cells, in fleets of more than CROWDED_ROBOTS, most searches wait for
+# goals on the way and sweep a large map (at 26 %, 10,000 robots on warehouse-20-40-10-2-2:
+# hours), and every path is only the start of a discrete plan in which robots step aside
+# (stsf-lns's large-fleet path): the import then writes shortest paths. Smaller fleets are
+# routed however crowded (a 16 x 16 map at 100 robots takes a second).
+CROWDED_SHARE = 0.15
+CROWDED_ROBOTS = 1000
+
+
+def crowded_mode(mode: str, robots: int, free_cells: int) -> str:
+    """The path mode used for `mode`: shortest paths instead of congestion routing where more
+    than CROWDED_ROBOTS robots cover more than CROWDED_SHARE of the map's free cells."""
+    crowded = robots > CROWDED_ROBOTS and robots > CROWDED_SHARE * free_cells
+    return "shortest" if mode == DEFAULT_MODE and crowded else mode
+
+
 def import_movingai(
     map_path: str | Path,
     scen_path: str | Path | None = None,
@@ -279,8 +296,9 @@ def import_movingai(
     radii = draw_values(radius, n, seed, "radius")
     vmaxs = draw_values(vmax, n, seed, "vmax")
     amaxs = draw_values(amax, n, seed, "amax")
+    mode = crowded_mode(paths, n, int(np.count_nonzero(grid.free)))
     result = plan_paths(
-        planner, starts, goals, radii, paths, int(repair_rounds), vmaxs, amaxs, int(path_rounds)
+        planner, starts, goals, radii, mode, int(repair_rounds), vmaxs, amaxs, int(path_rounds)
     )
     ids = [f"a{k}" for k in range(n)]
     robots = tuple(
@@ -297,7 +315,8 @@ def import_movingai(
         "agents": n,
         "seed": int(seed),
         "shuffle": bool(shuffle) and scenario is not None,
-        "paths": paths,
+        "paths": mode,
+        **({"paths_asked": paths} if mode != paths else {}),
         **_route_meta(result),
         "cell": cell,
         "radius": range_meta(radius),

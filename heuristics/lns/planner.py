@@ -210,7 +210,8 @@ class LNSPlanner(Planner):
         for it (`route_max_share`; lns/early.py)."""
         if not (self.routes and self.reroute) or instance.grid is None:
             return None, False
-        if instance.n > self.policy.route_max_share * np.count_nonzero(instance.grid.free):
+        share = instance.n / np.count_nonzero(instance.grid.free)
+        if instance.n > self.policy.crowded_robots and share > self.policy.route_max_share:
             return None, False
         search = routes.RoutePolicy(self.stop, self.reroute_size, max_moves=self.max_moves)
         return route_plan(instance, clock, self.policy, search, self.seed, self._memory_limit())

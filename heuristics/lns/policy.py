@@ -60,11 +60,14 @@ class LNSPolicy:
     # ... and its memory from the same count: at most this many boxes per such pair (the
     # largest ratio on the shared maps), each `conflicts.BYTES_PER_BOX`.
     boxes_per_shared_cell: float = 3.3
-    # Route plans are made only where robots cover at most this share of the free cells:
-    # beyond it most robots cannot follow their paths behind the others (a goal on the way)
-    # and each then searches the whole map (warehouse-20-40-10-2-2 at 10,000 agents, 26 %),
-    # where a discrete MAPF plan, in which robots step aside, does the job.
+    # Route plans are not made where more than `crowded_robots` robots cover more than this
+    # share of the free cells: most of them cannot follow their paths behind the others (a
+    # goal on the way) and each then searches the whole map (warehouse-20-40-10-2-2 at 10,000
+    # agents, 26 %), where a discrete MAPF plan, in which robots step aside, does the job.
+    # Small fleets are cheap to route however crowded (empty-16-16 at 50 agents, 20 %: the
+    # route plan 22.1 s against 26.4 s without it, scenario 4).
     route_max_share: float = 0.15
+    crowded_robots: int = 1000
     # A safe common-time plan this close to the static bound ends the search under rt: a
     # search could gain at most this share, less than building the conflict model costs.
     common_time_share: float = 0.01
