@@ -74,7 +74,7 @@ class GridSpace(FreeCells):
         point off the grid)."""
         xy = np.asarray(points, dtype=float) / self.cell - 0.5
         grid_xy = np.rint(xy)
-        if not np.allclose(xy, grid_xy, atol=1e-9):
+        if xy.ndim != 2 or xy.shape[1] != 2 or np.abs(xy - grid_xy).max() > 1e-9:
             return None
         grid_xy = grid_xy.astype(np.int64)
         steps = np.diff(grid_xy, axis=0)
@@ -83,10 +83,9 @@ class GridSpace(FreeCells):
         if np.any(count == 0) or np.any(diagonal & (np.abs(steps[:, 0]) != np.abs(steps[:, 1]))):
             return None
         unit = steps // count[:, None]
-        parts = [grid_xy[:1]]
-        for p0, u, k in zip(grid_xy[:-1], unit, count, strict=True):
-            parts.append(p0 + u * np.arange(1, k + 1)[:, None])
-        cells_xy = np.concatenate(parts)
+        segment = np.repeat(np.arange(len(count)), count)  # the segment of every cell but the first
+        along = np.arange(len(segment)) - np.repeat(np.cumsum(count) - count, count) + 1
+        cells_xy = np.concatenate([grid_xy[:1], grid_xy[segment] + unit[segment] * along[:, None]])
         if cells_xy.min() < 0 or cells_xy[:, 0].max() >= self.width:
             return None
         if cells_xy[:, 1].max() >= self.height:

@@ -174,3 +174,30 @@ def _no_wait(path: np.ndarray) -> np.ndarray:
     return np.array(
         [[0.0, 0.0, 0.0], [1.0, 0.5, 1.0], [length, length - 0.5, 1.0], [length + 1.0, length, 0.0]]
     )
+
+
+def test_cells_of_a_grid_path_are_its_cells_and_other_polylines_have_none():
+    """`GridSpace.cells_of` reads back the cells of any 8-connected path a grid planner writes
+    (collinear points merged), and refuses points off the centres, other angles, points off
+    the grid; `clears` holds for paths of free cells that cut no corner."""
+    import numpy as np
+
+    from stsf.paths.grid import GridPlanner
+
+    rng = np.random.default_rng(5)
+    free = rng.random((12, 15)) > 0.2
+    grid = GridSpace(1.0, free)
+    planner = GridPlanner(free)
+    cells = np.flatnonzero(free.ravel())
+    for _ in range(40):
+        start, goal = rng.choice(cells, 2, replace=False)
+        path = planner.search(start, goal)[0]
+        if len(path) < 2:
+            continue
+        assert np.array_equal(grid.cells_of(planner.points(path)), path)
+        assert grid.clears(path)
+    assert grid.cells_of(np.array([[0.5, 0.5], [2.5, 1.5]])) is None  # not a unit-move angle
+    assert grid.cells_of(np.array([[0.5, 0.5], [0.7, 0.5]])) is None  # off the centres
+    assert grid.cells_of(np.array([[0.5, 0.5], [-0.5, 0.5]])) is None  # off the grid
+    blocked = int(np.flatnonzero(~free.ravel())[0])
+    assert not grid.clears(np.array([blocked]))
