@@ -22,17 +22,17 @@ test: $(STAMP)
 test-slow: $(STAMP)
 	$(PY) -m pytest -q -m slow
 
-# mypy reads the modules it checks from [tool.mypy] in pyproject.toml. It cannot follow the
-# package-dir mapping of the editable install, so it gets a link tree with the installed layout.
-MYPY_SRC := $(VENV)/mypy-src
+# mypy checks the hub and the typed modules of the harness; their imports are relative, so it
+# runs from the folder above the checkout (whose name must be a Python identifier), reading the
+# checkout as a namespace package.
+TYPED := planners benchmarks/results.py benchmarks/harness/sweep.py \
+	benchmarks/instances/families.py benchmarks/instances/mapimport.py
 
 lint: $(STAMP)
 	$(VENV)/bin/ruff check .
 	$(VENV)/bin/ruff format --check .
-	rm -rf $(MYPY_SRC) && mkdir -p $(MYPY_SRC)/stsf
-	ln -s $(CURDIR)/stsf/*.py $(CURDIR)/stsf/py.typed $(MYPY_SRC)/stsf/
-	for d in planners heuristics milp paths benchmarks; do ln -s $(CURDIR)/$$d $(MYPY_SRC)/stsf/$$d; done
-	MYPYPATH=$(MYPY_SRC) $(VENV)/bin/mypy
+	cd .. && $(CURDIR)/$(VENV)/bin/mypy --config-file $(CURDIR)/pyproject.toml \
+	  $(addprefix $(notdir $(CURDIR))/,$(TYPED))
 
 format: $(STAMP)
 	$(VENV)/bin/ruff format .

@@ -311,8 +311,10 @@ def cycle_components(
     first robot): the robots on a cycle of the precedence graph. With the paths' `cells` on a
     grid of robots no wider than `grid_edges` allows, the edges come from the cells."""
     n = len(points)
-    narrow = cells is not None and 2.0 * float(np.max(radii)) < cell * np.sqrt(0.5)
-    edges = grid_endpoint_edges(cells) if narrow else endpoint_precedence_edges(points, radii)
+    if cells is not None and 2.0 * float(np.max(radii)) < cell * np.sqrt(0.5):
+        edges = grid_endpoint_edges(cells)
+    else:
+        edges = endpoint_precedence_edges(points, radii)
     return _components_of_edges(n, edges[:, 0], edges[:, 1])
 
 
@@ -326,9 +328,9 @@ def grid_endpoint_edges(cells: list[np.ndarray]) -> np.ndarray:
     owner = np.repeat(np.arange(n), [len(c) for c in cells])
     visited = np.concatenate(cells)
     parts = []
-    for kind, ends in (("start", [c[0] for c in cells]), ("goal", [c[-1] for c in cells])):
+    for kind, first in (("start", True), ("goal", False)):
         robot_at = np.full(int(visited.max()) + 1, -1, dtype=np.int64)
-        ends = np.asarray(ends, dtype=np.int64)
+        ends = np.array([c[0] if first else c[-1] for c in cells], dtype=np.int64)
         robot_at[ends[ends <= visited.max()]] = np.flatnonzero(ends <= visited.max())
         hit = robot_at[visited]  # whose start (goal) each visited cell is
         keep = (hit >= 0) & (hit != owner)

@@ -8,7 +8,7 @@ iterable otherwise (files, pipes, tests and benchmark jobs see nothing).
 from __future__ import annotations
 
 import sys
-from collections.abc import Iterable, Iterator
+from collections.abc import Iterable, Iterator, Sized
 from typing import TypeVar
 
 T = TypeVar("T")
@@ -18,7 +18,7 @@ MIN_ITEMS = 500  # shorter loops finish before a bar would be worth drawing
 
 def progress_bar(items: Iterable[T], description: str, total: int | None = None) -> Iterator[T]:
     """`items`, with a progress bar labelled `description` on a terminal's stderr."""
-    size = total if total is not None else (len(items) if hasattr(items, "__len__") else None)
+    size = total if total is not None else (len(items) if isinstance(items, Sized) else None)
     if not sys.stderr.isatty() or (size is not None and size < MIN_ITEMS):
         yield from items
         return
