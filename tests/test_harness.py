@@ -12,7 +12,7 @@ import psutil
 import pytest
 
 from stsf.benchmarks.cli import main
-from stsf.benchmarks.errors import ParameterError, UsageError
+from stsf.benchmarks.errors import ParameterError
 from stsf.benchmarks.harness.sweep import SweepSpec, build_jobs, run_sweep
 from stsf.benchmarks.instances.generate import generate
 from stsf.benchmarks.results import ADDED_COLUMNS, COLUMNS, RENAMED_COLUMNS, load_results, row_key
@@ -292,7 +292,7 @@ def test_dask_executor_gives_the_same_rows_as_the_local_one(local_sweep, tmp_pat
 def test_dask_executor_without_dask_is_a_one_line_error(tmp_path, monkeypatch):
     monkeypatch.setitem(sys.modules, "distributed", None)  # import distributed -> ImportError
     out = tmp_path / "results.csv"
-    with pytest.raises(UsageError, match=r"pip install 'stsf-toolkit\[dask\]'"):
+    with pytest.raises(ParameterError, match=r"pip install 'stsf-toolkit\[dask\]'"):
         run_sweep(SweepSpec(planners=["sequential"], robots=[2]), out, executor="dask")
     assert not out.exists()
 

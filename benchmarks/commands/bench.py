@@ -53,6 +53,8 @@ SWEEP_FLAGS = {
     "workers": "--jobs",
     "instances": "--instances",
     "params": "--param",
+    "executor": "--executor",
+    "scheduler": "--scheduler",
 }
 
 

@@ -46,7 +46,7 @@ from dataclasses import asdict, dataclass
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
-from ..errors import one_line
+from ..errors import ParameterError, one_line
 from ..results import (
     IDENTITY_COLUMNS,
     Row,
@@ -364,10 +364,8 @@ def import_distributed() -> Any:
     try:
         import distributed
     except ImportError:
-        from ..errors import UsageError
-
-        raise UsageError(
-            "--executor dask needs dask.distributed: pip install 'stsf-toolkit[dask]'"
+        raise ParameterError(
+            "dask needs dask.distributed: pip install 'stsf-toolkit[dask]'", "executor"
         ) from None
     return distributed
 
@@ -392,10 +390,9 @@ class DaskExecutor:
             try:
                 self._client = distributed.Client(self.scheduler, timeout="15s")
             except (OSError, TimeoutError, ValueError) as exc:
-                from ..errors import UsageError
-
-                raise UsageError(
-                    f"cannot connect to the Dask scheduler {self.scheduler}: {one_line(str(exc))}"
+                raise ParameterError(
+                    f"cannot connect to the Dask scheduler {self.scheduler}: {one_line(str(exc))}",
+                    "scheduler",
                 ) from None
         else:
             import logging
@@ -443,15 +440,11 @@ def make_executor(
 ) -> LocalExecutor | DaskExecutor:
     if name == "local":
         if scheduler:
-            from ..errors import UsageError
-
-            raise UsageError("--scheduler needs --executor dask")
+            raise ParameterError("a scheduler needs the dask executor", "scheduler")
         return LocalExecutor(workers)
     if name == "dask":
         return DaskExecutor(workers, scheduler)
-    from ..errors import UsageError
-
-    raise UsageError(f"unknown executor {name!r} (known: local, dask)")
+    raise ParameterError(f"unknown executor {name!r} (known: local, dask)", "executor")
 
 
 if __name__ == "__main__":

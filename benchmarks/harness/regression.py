@@ -30,7 +30,6 @@ from pathlib import Path
 from typing import Any
 
 from ...planners.instance import InputError
-from ..errors import UsageError
 from ..results import canonical_json, row_key, utc_now
 from .sweep import SweepSpec, build_jobs, git_commit, run_sweep
 
@@ -300,16 +299,13 @@ def refresh(
 ) -> list[str]:
     """Re-record the references of `planners` (default: every installed planner) on `suite`
     and return the changes, one line each. Nothing is written if any plan is invalid."""
-    from ...planners.registry import PlannerUnavailable, installed_spec
+    from ...planners.registry import installed_spec
 
     path = Path(path)
     old = load_reference(path) if path.exists() else {"planners": {}}
     if planners:
         for name in planners:
-            try:
-                installed_spec(entry_planner(name))
-            except PlannerUnavailable as exc:
-                raise UsageError(f"baseline: {exc}") from None
+            installed_spec(entry_planner(name))  # PlannerUnavailable: the command says so
         names = list(planners)
     else:
         names = installed_planners()
