@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import enum
 import heapq
 from collections.abc import Sequence
 
@@ -9,8 +10,24 @@ import numpy as np
 from scipy.sparse import coo_matrix
 from scipy.sparse.csgraph import connected_components
 
+from ..planners.base import Termination
 from ..planners.precedence import PrecedenceGraph
 from ..planners.problem import Problem
+
+
+class EvolutionHalt(enum.StrEnum):
+    """Why the ordering evolution itself ended (the paper's halting properties, and repairs
+    that fail); the search then converged."""
+
+    ORDERING_EXHAUSTED = "H(B_max) empty"  # the paper's halting property (i)
+    ORDERING_REPEATED = "ordering repeated"  # halting property (ii)
+    REPAIR_FAILED = "repair failed"
+    INITIAL_UNSCHEDULABLE = "initial ordering unschedulable"
+    EVOLUTION_ENDED = "evolution ended"
+
+    @property
+    def termination(self) -> Termination:
+        return Termination.CONVERGED
 
 
 def default_iteration_cap(n: int) -> int:

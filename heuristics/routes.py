@@ -21,13 +21,14 @@ A route plan is realized by the shared realizer (DESIGN §6) and verified like e
 
 from __future__ import annotations
 
+import enum
 from dataclasses import dataclass
 
 import numpy as np
 
 from ..paths.grid import GridPlanner
 from ..paths.spacetime import SpaceTimeGrid, TimedPath, reservation_pad, reservations_keep_apart
-from ..planners.base import Clock, Halt
+from ..planners.base import Clock, Halt, Termination
 from ..planners.instance import Instance
 from ..planners.precedence import PrecedenceGraph, endpoint_precedence_edges
 from ..planners.progress_bar import progress_bar
@@ -37,6 +38,18 @@ from ..planners.trajectory import Trajectory
 
 TIE_TOLERANCE = 1e-9  # relative: R_A within this counts as "not worse"
 FIELD_TOLERANCE = 1e-6  # relative: distance fields are kept in single precision
+
+
+class RouteHalt(enum.StrEnum):
+    """Why re-routing ends on its own (of route plans here, and of box-model plans in
+    stsf-lns's phase 1b)."""
+
+    NOT_REROUTABLE = "R_A set by robots on shortest routes that never wait"
+    NO_BETTER_ROUTES = "no better routes"
+
+    @property
+    def termination(self) -> Termination:
+        return Termination.CONVERGED
 
 
 @dataclass(frozen=True)
@@ -296,7 +309,7 @@ def improve(
         else:
             failed += 1
             if failed >= policy.tries:
-                search.halt = "no better routes"
+                search.halt = RouteHalt.NO_BETTER_ROUTES
                 return plan, search
 
 
@@ -309,7 +322,7 @@ def _halt(table, plan, clock, progress, policy, search) -> str | None:
     if progress.proven_optimal():
         return Halt.BOUND_MET
     if not table.improvable(plan):
-        return Halt.NOT_REROUTABLE
+        return RouteHalt.NOT_REROUTABLE
     if policy.stop == "rt" and search.moves > 0:
         decision = rt_decision(progress, clock.elapsed())
         if not decision.go_on:

@@ -34,7 +34,7 @@ from ..planners.stopping import (
     lemma1_predicts_gain,
     rt_decision,
 )
-from .ordering import Ancestors, default_iteration_cap, evolve, initial_order, repair
+from .ordering import Ancestors, EvolutionHalt, default_iteration_cap, evolve, initial_order, repair
 from .pts import PTS
 
 
@@ -107,7 +107,7 @@ class STSFPlanner(Planner):
                 fixed = self._repair(order, outcome, seen, stats, n)
                 if fixed is None:
                     if best_schedule is not None:  # keep the best plan found so far
-                        halt = Halt.REPAIR_FAILED
+                        halt = EvolutionHalt.REPAIR_FAILED
                         break
                     return self._no_plan(problem, outcome, stats)
                 order = fixed
@@ -133,10 +133,10 @@ class STSFPlanner(Planner):
             lift = ancestors(b_max) if self.keep_topological else None
             new = evolve(order, b_max, pts.partners[b_max], lift)
             if new is None:
-                halt = Halt.ORDERING_EXHAUSTED
+                halt = EvolutionHalt.ORDERING_EXHAUSTED
                 break
             if tuple(new) in seen:
-                halt = Halt.ORDERING_REPEATED
+                halt = EvolutionHalt.ORDERING_REPEATED
                 break
             if clock.expired():
                 halt = Halt.TIME_LIMIT

@@ -59,8 +59,11 @@ class Termination(enum.StrEnum):
 
 
 class Halt(enum.StrEnum):
-    """Why an anytime search ended (`stats["halt"]`); `termination` is the one mapping to the
-    result's `Termination`. The values are the words the results files have always held."""
+    """Why an anytime search ended by its limits or its stopping rule (`stats["halt"]`;
+    planners/stopping.py); `termination` maps it to the result's `Termination`. A planner's
+    own ends (an ordering evolution that repeats, a phase of its search) are enums of its own
+    module with the same `termination` property. The values are the words the results files
+    have always held."""
 
     ITERATION_LIMIT = "iteration limit"
     MOVE_LIMIT = "move limit"
@@ -69,17 +72,7 @@ class Halt(enum.StrEnum):
     LEMMA1 = "lemma 1"  # the paper's rule predicts no gain worth an iteration
     RT = "rt: expected gain below cost"
     PIECE_EXCEEDS_GAP = "a piece costs more than the gap"
-    MOVE_EXCEEDS_GAP = "a move costs more than the gap"
-    ORDERING_EXHAUSTED = "H(B_max) empty"  # the paper's halting property (i)
-    ORDERING_REPEATED = "ordering repeated"  # halting property (ii)
-    REPAIR_FAILED = "repair failed"
-    INITIAL_UNSCHEDULABLE = "initial ordering unschedulable"
-    EVOLUTION_ENDED = "evolution ended"
-    NOT_REROUTABLE = "R_A set by robots on shortest routes that never wait"
-    LOSS_CAP = "rt: loss cap reached"  # stsf-lns: LossGuard's share of R_T spent
-    REROUTED = "rerouted"  # stsf-lns: its re-routing phase changed paths (a search goes on)
-    MODEL_BUILD_FAILED = "model build failed"  # stsf-lns: the start plan is returned as it is
-    START_BREAKS_BOX = "start plan breaks a box"  # stsf-lns: likewise
+    LOSS_CAP = "rt: loss cap reached"  # LossGuard's share of R_T spent
 
     @property
     def termination(self) -> Termination:
@@ -94,9 +87,20 @@ _HALT_TERMINATION = {
     Halt.LEMMA1: Termination.STOPPED,
     Halt.RT: Termination.STOPPED,
     Halt.PIECE_EXCEEDS_GAP: Termination.STOPPED,
-    Halt.MOVE_EXCEEDS_GAP: Termination.STOPPED,
     Halt.LOSS_CAP: Termination.STOPPED,
-}  # every other halt is the search's own end: CONVERGED
+}
+
+
+def termination_of(halt: object) -> Termination:
+    """The result's termination for a halt reason: a `Halt`, a planner's own halt enum (its
+    `termination`), a `Halt`'s value, or a phase's own words (its search's end: CONVERGED)."""
+    termination = getattr(halt, "termination", None)
+    if isinstance(termination, Termination):
+        return termination
+    try:
+        return Halt(str(halt)).termination
+    except ValueError:
+        return Termination.CONVERGED
 
 
 @dataclass

@@ -13,13 +13,14 @@ from typing import Any
 
 import numpy as np
 
-from ...planners.base import Clock, Halt, PlanResult, Status, Termination
+from ...planners.base import Clock, Halt, PlanResult, Status, Termination, termination_of
 from ...planners.conflicts import BYTES_PER_BOX
 from ...planners.instance import Instance
 from ...planners.stopping import Progress
 from .. import routes
-from .finish import bounded_by, termination_of
+from .finish import bounded_by
 from .policy import LNSPolicy
+from .state import LNSHalt
 
 ROUTES_START = "timed routes on the reservation table"
 
@@ -103,7 +104,7 @@ def route_plan(
             "box_model_seconds": cost,
             "box_model_fits": fits,
         },
-        "halt": search.halt if final else "box model next",
+        "halt": search.halt if final else LNSHalt.BOX_MODEL_NEXT,
         "rerouted": [instance.robots[r].id for r in sorted(plan.rerouted)],
     }
     result = PlanResult(

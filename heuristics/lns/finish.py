@@ -9,7 +9,15 @@ import math
 
 import numpy as np
 
-from ...planners.base import Clock, Halt, PlanResult, Status, Termination, invalid_schedule_result
+from ...planners.base import (
+    Clock,
+    Halt,
+    PlanResult,
+    Status,
+    Termination,
+    invalid_schedule_result,
+    termination_of,
+)
 from ...planners.instance import Instance
 from ...planners.problem import Problem
 from ...planners.stopping import Progress
@@ -76,14 +84,6 @@ def compacted_actuation_time(problem: Problem, schedule: list[np.ndarray], compa
     if not compacts:
         return problem.actuation_time(schedule)
     return compact(problem, schedule)[1]["R_A"]
-
-
-def termination_of(halt: Halt | str) -> Termination:
-    """The result's termination for a halt reason (a `Halt` value or a phase's own words)."""
-    try:
-        return Halt(halt).termination
-    except ValueError:
-        return Termination.CONVERGED
 
 
 def bounded_by(result: PlanResult, bound: float) -> None:

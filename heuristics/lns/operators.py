@@ -26,7 +26,7 @@ from ...milp.orders import schedule_of_motion
 from ...planners.base import Clock, Halt
 from ...planners.problem import Problem
 from ...planners.stopping import lemma1_predicts_gain
-from ..ordering import default_iteration_cap, evolve, initial_order, repair
+from ..ordering import EvolutionHalt, default_iteration_cap, evolve, initial_order, repair
 from ..pts import PTS
 from .state import ModelSearch, Plan
 
@@ -109,7 +109,7 @@ class Evolution:
                 self.seen.add(tuple(hint))
                 self.started = "priority order of the instance"
         if not ok:
-            return self._stop(Halt.INITIAL_UNSCHEDULABLE)
+            return self._stop(EvolutionHalt.INITIAL_UNSCHEDULABLE)
         self._record(float(self.pts.arrival.max()))
         return self.pts.schedules()
 
@@ -152,11 +152,11 @@ class Evolution:
         b_max = pts.bottleneck(self.order)
         new = evolve(self.order, b_max, pts.partners[b_max])
         if new is None:
-            self._stop(Halt.ORDERING_EXHAUSTED)
+            self._stop(EvolutionHalt.ORDERING_EXHAUSTED)
             return False
         while True:
             if tuple(new) in self.seen:
-                self._stop(Halt.ORDERING_REPEATED)
+                self._stop(EvolutionHalt.ORDERING_REPEATED)
                 return False
             self.seen.add(tuple(new))
             outcome = pts.run(new)
@@ -166,7 +166,7 @@ class Evolution:
             self.repairs += 1
             fixed = repair(new, outcome.blocked.robot, outcome.blocked.robots)
             if fixed is None or self.repairs > 4 * self.problem.instance.n + 10:
-                self._stop(Halt.REPAIR_FAILED)
+                self._stop(EvolutionHalt.REPAIR_FAILED)
                 return False
             new = fixed
 

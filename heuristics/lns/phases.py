@@ -35,8 +35,10 @@ from ...milp.model import (
 from ...paths.grid import path_length
 from ...planners.base import Clock, Halt, PlanResult, Termination
 from ...planners.stopping import LossGuard, Progress, rt_decision
+from ..ordering import EvolutionHalt
 from ..pts import PTS
 from ..reroute import Router, reroute
+from ..routes import RouteHalt
 from .discrete import dense, discrete_pays, discrete_plan
 from .finish import (
     compacted,
@@ -55,7 +57,7 @@ from .operators import (
     neighbourhood,
     plan_of,
 )
-from .state import OPERATORS, ModelSearch, OperatorStats, SearchState
+from .state import OPERATORS, LNSHalt, ModelSearch, OperatorStats, SearchState
 
 if TYPE_CHECKING:
     from .planner import LNSPlanner
@@ -275,7 +277,7 @@ class BuildModel(Phase):
             )
         except ProvenInfeasible:  # cannot hold for a plan that fits its own horizon
             state.result = earlier(
-                _result(planner, state, problem, state.schedule, Halt.MODEL_BUILD_FAILED, False),
+                _result(planner, state, problem, state.schedule, LNSHalt.MODEL_BUILD_FAILED, False),
                 state.fallback,
             )
             return
@@ -283,7 +285,9 @@ class BuildModel(Phase):
         state.progress.raise_bound(model.lower_bound)
         first = plan_of(model, state.schedule, tol)
         if first is None:
-            result = _result(planner, state, problem, state.schedule, Halt.START_BREAKS_BOX, False)
+            result = _result(
+                planner, state, problem, state.schedule, LNSHalt.START_BREAKS_BOX, False
+            )
             state.result = earlier(result, state.fallback)
             return
         if problem.hint is not None:  # a plan to start from: its passing orders, retimed
@@ -345,7 +349,7 @@ class Rerouting(Phase):
             progress.lower_bound = search.problem.instance.static_bound()
             progress.raise_bound(search.model.lower_bound)
             progress.raise_bound(order_bound(search.model, upper=search.plan.actuation_time))
-            state.halt = Halt.REROUTED
+            state.halt = LNSHalt.REROUTED
 
 
 class ExactNeighbourhoods(Phase):
@@ -450,7 +454,7 @@ def improve(planner: LNSPlanner, state: SearchState, progress: Progress, note, a
     moves = 0
     while True:
         if "evolve" in allowed and len(allowed) == 1 and not evolution.alive:
-            return Halt.EVOLUTION_ENDED
+            return EvolutionHalt.EVOLUTION_ENDED
         if progress.proven_optimal():
             return Halt.BOUND_MET
         if clock.expired():
@@ -587,7 +591,7 @@ def _reroute_moves(planner: LNSPlanner, state: SearchState):
         if candidate is None or candidate.actuation_time >= search.plan.actuation_time - slack:
             failed += 1  # a new model is kept only for a lower R_A, never for a tie
             if failed >= planner.policy.reroute_tries:
-                return "no better routes"
+                return RouteHalt.NO_BETTER_ROUTES
             continue
         failed = 0
         op.accepted += 1
@@ -609,9 +613,9 @@ def _reroute_halt(planner, search, router, op, phase, cost, clock) -> Halt | Non
     if planner.max_moves is not None and op.moves >= planner.max_moves:
         return Halt.MOVE_LIMIT
     if op.moves == 0 and cost > search.plan.actuation_time - phase.lower_bound:
-        return Halt.MOVE_EXCEEDS_GAP
+        return LNSHalt.MOVE_EXCEEDS_GAP
     if not _reroutable(search, router):
-        return Halt.NOT_REROUTABLE
+        return RouteHalt.NOT_REROUTABLE
     if planner.stop == "rt" and op.moves > 0:
         decision = rt_decision(phase, clock.elapsed())
         if not decision.go_on:

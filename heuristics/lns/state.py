@@ -6,6 +6,7 @@ phases (lns/phases.py) read and write in turn.
 
 from __future__ import annotations
 
+import enum
 import math
 from dataclasses import dataclass, field
 from typing import TYPE_CHECKING, Any
@@ -13,7 +14,7 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 
 from ...milp.model import DisjunctiveModel, order_bound
-from ...planners.base import Clock, Halt, PlanResult
+from ...planners.base import Clock, Halt, PlanResult, Termination
 from ...planners.problem import Problem
 from ...planners.stopping import LossGuard, Progress
 
@@ -23,6 +24,21 @@ if TYPE_CHECKING:
     from .policy import LNSPolicy
 
 OPERATORS = ("evolve", "cpsat")
+
+
+class LNSHalt(enum.StrEnum):
+    """How stsf-lns's own phases end its search (beside the stopping rule's `Halt`s)."""
+
+    MOVE_EXCEEDS_GAP = "a move costs more than the gap"  # its rule: stopped
+    REROUTED = "rerouted"  # its re-routing phase changed paths (a search goes on)
+    MODEL_BUILD_FAILED = "model build failed"  # the start plan is returned as it is
+    START_BREAKS_BOX = "start plan breaks a box"  # likewise
+    BOX_MODEL_NEXT = "box model next"  # the route plan is not final: the box model's search
+
+    @property
+    def termination(self) -> Termination:
+        stopped = self is LNSHalt.MOVE_EXCEEDS_GAP
+        return Termination.STOPPED if stopped else Termination.CONVERGED
 
 
 @dataclass
