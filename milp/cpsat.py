@@ -31,6 +31,7 @@ from typing import Any
 import numpy as np
 from ortools.sat.python import cp_model
 
+from ..planners.base import Planner
 from ..planners.conflicts import DEFAULT_SLICE_FACTOR
 from ..planners.problem import Problem
 from .exact import (
@@ -144,7 +145,7 @@ class CPSATPlanner(ExactPlanner):
         threads: int = 1,
         slice_factor: float | None = DEFAULT_SLICE_FACTOR,
         gap: float | None = 1e-4,
-        heuristic: str | None = "stsf-1",
+        heuristic: Planner | None = None,
         tie_boxes: bool = True,
         verbose: bool = False,
         tick: float = DEFAULT_TICK,

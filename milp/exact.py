@@ -1,7 +1,8 @@
 """What both exact planners do around their solver: heuristic, horizon, retiming, honest results.
 
 1. Flags: a box (or tie group) forced both ways proves infeasibility; report it at once.
-2. Heuristic: the planner named by `heuristic` runs on the same Problem and clock (its time is
+2. Heuristic: the warm-start planner `heuristic` (a planner object; the registry's `milp` and
+   `cpsat` take stsf-1, built from its name) runs on the same Problem and clock (its time is
    part of R_C). If it finds no plan, `sequential` is tried (always feasible on an acyclic
    precedence graph); with neither, the model uses the safe horizon (milp/model.py) and starts
    cold, so an infeasibility the solver then proves is real.
@@ -25,6 +26,7 @@ import numpy as np
 from ..planners.base import Clock, Halt, Planner, PlanResult, Status, Termination
 from ..planners.conflicts import DEFAULT_SLICE_FACTOR
 from ..planners.problem import Problem
+from ..planners.sequential import SequentialPlanner
 from ..planners.stopping import Progress, check_stop, rt_decision
 from ..planners.timing import violated_boxes
 from .model import (
@@ -38,7 +40,6 @@ from .model import (
     waits_from_schedule,
 )
 
-FALLBACK_HEURISTIC = "sequential"
 BOX_TOLERANCE = 1e-9  # s: violated_boxes tolerance for returned plans
 ORDER_TOLERANCE = 1e-6  # s: reading an order off a solver's (toleranced) waits
 POSTPROCESS_RESERVE = 0.05  # s kept back from the solver for retiming and realizing
@@ -102,6 +103,13 @@ class Trace:
         return not decision.go_on
 
 
+def _name_of(planner: Planner | None) -> str | None:
+    """A warm start's name in the stats: its registry name, else its class's name."""
+    if planner is None:
+        return None
+    return planner.name or type(planner).__name__
+
+
 class ExactPlanner(Planner):
     """Shared driver of the MILP and CP-SAT planners; back ends implement `solve_model`."""
 
@@ -115,7 +123,7 @@ class ExactPlanner(Planner):
         threads: int = 1,
         slice_factor: float | None = DEFAULT_SLICE_FACTOR,
         gap: float | None = 1e-4,
-        heuristic: str | None = "stsf-1",
+        heuristic: Planner | None = None,
         tie_boxes: bool = True,
         verbose: bool = False,
         stop: str = "limit",
@@ -130,13 +138,8 @@ class ExactPlanner(Planner):
         check_stop(stop, self.stop_rules)
         if gap is not None and not gap >= 0:
             raise ValueError(f"gap must be >= 0 or None, got {gap!r}")
-        if heuristic is not None:
-            from ..planners.registry import PlannerUnavailable, build_planner
-
-            try:  # building it once here keeps its import out of R_C (DESIGN §10)
-                build_planner(heuristic)
-            except PlannerUnavailable as exc:
-                raise ValueError(str(exc)) from None
+        if heuristic is not None and not isinstance(heuristic, Planner):
+            raise ValueError(f"heuristic must be a planner (or None), got {heuristic!r}")
         self.gap = gap
         self.heuristic = heuristic
         self.tie_boxes = bool(tie_boxes)
@@ -250,15 +253,14 @@ class ExactPlanner(Planner):
         self, problem: Problem, clock: Clock, trace: Trace, stats: dict[str, Any]
     ) -> Incumbent | None:
         """The heuristic's plan (or sequential's), retimed to the earliest schedule of its order."""
-        from ..planners.registry import build_planner
-
-        stats["heuristic"] = self.heuristic
-        names = [self.heuristic] if self.heuristic is not None else []
-        if self.heuristic not in (None, FALLBACK_HEURISTIC):
-            names.append(FALLBACK_HEURISTIC)
-        for name in names:
+        heuristics: list[Planner] = [] if self.heuristic is None else [self.heuristic]
+        if heuristics and not isinstance(self.heuristic, SequentialPlanner):
+            heuristics.append(SequentialPlanner())  # always schedules an acyclic instance
+        stats["heuristic"] = _name_of(self.heuristic)
+        for heuristic in heuristics:
+            name = _name_of(heuristic)
             t0 = clock.elapsed()
-            result = build_planner(name).solve(problem, clock)
+            result = heuristic.solve(problem, clock)
             stats.setdefault("heuristic_seconds", 0.0)
             stats["heuristic_seconds"] += clock.elapsed() - t0
             schedule = result.schedule

@@ -379,12 +379,34 @@ def _configured(
         raise PlannerOptionError(
             f"planner {name!r}: stop must be one of {', '.join(cls.stop_rules)}, got {stop!r}"
         )
+    arguments = {**defaults, **options}
+    for key in _planner_parameters(cls):  # a planner given by its name: built here
+        if isinstance(arguments.get(key), str):
+            arguments[key] = _warm_start(name, key, arguments[key])
     try:
-        planner = cls(**{**defaults, **options})
+        planner = cls(**arguments)
     except (TypeError, ValueError) as exc:
         raise PlannerOptionError(f"planner {name!r}: {_one_line(exc)}") from None
     planner.name = name
     return planner
+
+
+def _planner_parameters(cls: type[Planner]) -> list[str]:
+    """Constructor parameters that take another planner (annotated `Planner | None`)."""
+    signature = inspect.signature(cls.__init__)
+    return [
+        key
+        for key, parameter in signature.parameters.items()
+        if str(parameter.annotation).split(" | ")[0] == "Planner"
+    ]
+
+
+def _warm_start(name: str, key: str, value: str) -> Planner:
+    """The planner named `value` for parameter `key` of planner `name` (an option's name)."""
+    try:
+        return build_planner(value)
+    except PlannerUnavailable as exc:
+        raise PlannerOptionError(f"planner {name!r}: {key}: {exc}", key) from None
 
 
 def make_planner(name: str, **options: Any) -> Planner:
@@ -423,12 +445,14 @@ register(
     "stsf.milp.pyomo_highs:MILPPlanner",
     "disjunctive MILP in Pyomo, solved by HiGHS (exact)",
     requires=("pyomo", "highspy"),
+    heuristic="stsf-1",  # its warm start: stsf-1, built by the registry
 )
 register(
     "cpsat",
     "stsf.milp.cpsat:CPSATPlanner",
     "the same disjunctive model in OR-Tools CP-SAT (exact, integer ticks)",
     requires=("ortools",),
+    heuristic="stsf-1",  # its warm start: stsf-1, built by the registry
 )
 register(
     "synchronized",

@@ -239,10 +239,20 @@ def test_highs_runs_again_with_another_thread_count():
 
 
 def test_default_heuristic_is_stsf_1_and_options_are_checked():
-    assert make_planner("milp").heuristic == "stsf-1"
-    assert make_planner("cpsat").heuristic == "stsf-1"
+    """The registry builds the warm start from its name (the exact planners take a planner
+    object, not a name: milp never imports the heuristics itself)."""
+    from stsf.heuristics.stsf import STSFSingle
+    from stsf.milp.cpsat import CPSATPlanner
+    from stsf.planners.sequential import SequentialPlanner
+
+    assert isinstance(make_planner("milp").heuristic, STSFSingle)
+    assert make_planner("cpsat").heuristic.name == "stsf-1"
+    assert isinstance(make_planner("cpsat", heuristic="sequential").heuristic, SequentialPlanner)
+    assert CPSATPlanner().heuristic is None  # built directly: a cold start unless given one
     with pytest.raises(ValueError, match="unknown planner"):
         make_planner("milp", heuristic="no-such-planner")
+    with pytest.raises(ValueError, match="must be a planner"):
+        CPSATPlanner(heuristic="stsf-1")
     with pytest.raises(ValueError, match="tick"):
         make_planner("cpsat", tick=0.0)
     with pytest.raises(ValueError, match="gap"):
