@@ -18,6 +18,7 @@ The caller retimes the result (earliest schedule of its orders) and keeps it whe
 
 from __future__ import annotations
 
+import dataclasses
 from dataclasses import dataclass
 
 import numpy as np
@@ -26,7 +27,7 @@ from ..milp.model import DisjunctiveModel, ProvenInfeasible, earliest_schedule
 from ..milp.orders import orders_from_windows, passage_times
 from ..paths.grid import GridPlanner
 from ..paths.mapf import DiscretePlan, lacam, plan_path, refine, shared_cells
-from ..paths.planning import plan_paths
+from ..paths.planning import DEFAULT_MODE, plan_paths
 from ..paths.spacetime import SpaceTimeGrid, TimedPath, reservation_pad
 from ..planners.instance import Instance
 from ..planners.problem import Problem
@@ -197,11 +198,13 @@ def reroute_all(problem: Problem, slice_factor: float | None) -> Problem | None:
         vmax=np.array([r.vmax for r in robots]),
         amax=np.array([r.amax for r in robots]),
     )
-    moved = instance.with_paths(dict(enumerate(routed.points)))
-    meta = dict(moved.meta)
-    if routed.congestion is not None:
-        meta["priority"] = [robots[k].id for k in routed.congestion.order.tolist()]
-    moved = Instance(moved.name, moved.robots, meta, moved.obstacles, moved.grid)
+    moved = dataclasses.replace(
+        instance.with_paths(dict(enumerate(routed.points))),
+        priority=None
+        if routed.congestion is None
+        else tuple(robots[k].id for k in routed.congestion.order.tolist()),
+        routing=DEFAULT_MODE,
+    )
     return Problem.build(moved, slice_factor=slice_factor)
 
 

@@ -10,6 +10,7 @@ an `InputError` that names the file and the offending field.
 from __future__ import annotations
 
 import copy
+import dataclasses
 import json
 import math
 import sys
@@ -112,6 +113,12 @@ class Instance:
     meta: dict[str, Any] = field(default_factory=dict)
     obstacles: tuple[shapely.Polygon, ...] = ()
     grid: GridSpace | None = None
+    # robot ids in the order a path planner routed them (highest priority first: each path
+    # avoids the ones before it), a hint for priority planners; None if the paths were given
+    priority: tuple[str, ...] | None = None
+    # how the paths were chosen (a path mode of `stsf.paths`: congestion, avoid-endpoints,
+    # shortest), None if given: a planner does not route them anew the same way
+    routing: str | None = None
 
     def __post_init__(self) -> None:
         _check_dimensions(self.robots, self.obstacles, self.grid, InputError)
@@ -149,11 +156,10 @@ class Instance:
         )
 
     def priority_order(self) -> list[int] | None:
-        """The robot indices in the order of `meta["priority"]` (robot ids, highest priority
-        first: the order a path planner routed the robots in, so that each path avoids the
-        ones before it), or None if the instance has none or it is not a permutation."""
-        ids = self.meta.get("priority")
-        if not isinstance(ids, list) or len(ids) != self.n:
+        """The robot indices in the order of `priority` (files written before it was a field
+        keep it in `meta["priority"]`), or None if there is none or it is not a permutation."""
+        ids = self.priority if self.priority is not None else self.meta.get("priority")
+        if not isinstance(ids, list | tuple) or len(ids) != self.n:
             return None
         try:
             order = [self.index_of(str(i)) for i in ids]
@@ -167,7 +173,7 @@ class Instance:
         for k, path in paths.items():
             r = robots[k]
             robots[k] = Robot(r.id, r.radius, r.vmax, r.amax, np.asarray(path, dtype=float))
-        return Instance(self.name, tuple(robots), self.meta, self.obstacles, self.grid)
+        return dataclasses.replace(self, robots=tuple(robots))
 
     def to_dict(self) -> dict[str, Any]:
         data: dict[str, Any] = {
@@ -179,6 +185,10 @@ class Instance:
             data["obstacles"] = obstacles_to_list(self.obstacles)
         if self.grid is not None:
             data["grid"] = self.grid.to_dict()
+        if self.priority is not None:
+            data["priority"] = list(self.priority)
+        if self.routing is not None:
+            data["routing"] = self.routing
         data["meta"] = copy.deepcopy(self.meta)  # the document is the caller's to edit
         return data
 
@@ -310,9 +320,33 @@ def _parse_instance(data: Any, source: str) -> Instance:
     )
     obstacles = parse_obstacles(data["obstacles"], fail) if "obstacles" in data else ()
     grid = parse_grid(data["grid"], fail) if "grid" in data else None
-    instance = Instance(name=name, robots=tuple(robots), meta=meta, obstacles=obstacles, grid=grid)
+    instance = Instance(
+        name=name,
+        robots=tuple(robots),
+        meta=meta,
+        obstacles=obstacles,
+        grid=grid,
+        priority=_parse_priority(data.get("priority"), seen, fail),
+        routing=_parse_routing(data.get("routing"), fail),
+    )
     instance.check(source)
     return instance
+
+
+def _parse_priority(raw: Any, ids: dict[str, int], fail) -> tuple[str, ...] | None:
+    """The optional field `priority`: every robot id once."""
+    if raw is None:
+        return None
+    if not isinstance(raw, list) or sorted(map(str, raw)) != sorted(ids) or len(raw) != len(ids):
+        raise fail("field 'priority' must list every robot id exactly once")
+    return tuple(str(r) for r in raw)
+
+
+def _parse_routing(raw: Any, fail) -> str | None:
+    """The optional field `routing`: the name of the path mode that chose the paths."""
+    if raw is not None and (not isinstance(raw, str) or not raw):
+        raise fail("field 'routing' must be the name of a path mode (a non-empty string)")
+    return raw
 
 
 def _check_grid_covered(grid: GridSpace, obstacles, fail) -> None:

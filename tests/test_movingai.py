@@ -120,7 +120,8 @@ def test_import_writes_an_instance_to_stdout(capsys):
     assert meta["scenario"] == "room-32-32-4-random-1.scen"
     assert meta["agents"] == 20 and meta["seed"] == 1 and meta["paths"] == "congestion"
     assert meta["path_rounds"] >= 1 and 1 <= meta["path_round_kept"] <= meta["path_rounds"]
-    assert sorted(meta["priority"]) == sorted(r["id"] for r in data["robots"])
+    assert sorted(data["priority"]) == sorted(r["id"] for r in data["robots"])
+    assert data["routing"] == "congestion" and "priority" not in meta
     assert meta["cell"] == 1.0 and meta["y_axis"] == "down"
     assert meta["cycle_robots"] == [] and isinstance(meta["repair_rounds"], int)
     assert (meta["radius"], meta["vmax"], meta["amax"]) == (0.3, 1.0, 1.0)

@@ -331,14 +331,15 @@ def import_movingai(
         "y_axis": "down",
         "fixed_paths": bool(fixed_paths),
     }
-    if routed is not None:  # the order the paths were routed in: a priority hint for planners
-        meta["priority"] = [ids[k] for k in routed.order.tolist()]
     instance = Instance(
         name=_name(grid, scenario, n, seed, seeded, paths) + ("-fixed" if fixed_paths else ""),
         robots=robots,
         meta=meta,
         obstacles=blocked_polygons(grid.free, cell),
         grid=None if fixed_paths else GridSpace(cell, grid.free),
+        # the order the paths were routed in: a priority hint for planners
+        priority=None if routed is None else tuple(ids[k] for k in routed.order.tolist()),
+        routing=mode,
     )
     instance.check_obstacles(grid.source)
     return MapImport(

@@ -192,9 +192,8 @@ class LNSPlanner(Planner):
         first as the congestion mode of the import routes them, then, if that leaves no plan
         either, on the paths of a discrete MAPF plan (robots step aside; its passing orders
         give the start). None if neither gives a plan."""
-        meta = problem.instance.meta
-        # an import that routed them so already and reports the cycle it left: not again
-        again = not (meta.get("paths") == DEFAULT_MODE and meta.get("cycle_robots"))
+        # paths routed so already (and left with a cycle, or there would be a plan): not again
+        again = problem.instance.routing != DEFAULT_MODE
         anew = reroute_all(problem, self.slice_factor) if again else None
         if anew is not None:
             result = self.search(anew, clock, routed_anew=True)
