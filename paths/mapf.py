@@ -17,12 +17,25 @@ lets robots step aside and come back, which fixed paths cannot.
   constraints lazily, one agent deeper at a time. PIBT alone can cycle for ever in tight
   spots; LaCAM's search is complete: it finds a plan whenever one exists, within `max_nodes`.
 
-Flat cell indices (y * width + x); distances by breadth-first search from each goal (scipy).
-LaCAM is pure Python, fast enough for the small dense maps where it is needed (200 agents in a
-32 x 32 room: well under a second when PIBT's first try succeeds). The refinement's space-time
-A* is compiled with numba over dense arrays (the reservation table and per-search scratch;
-1879 searches of 350 groups there in 0.8 s, half what numba's typed dicts took, and 22 x
-faster than the Python loop before them), so the same 3 s refine about twice as far.
+Both run compiled (numba, `@njit(cache=True)`) over dense arrays of the free cells' graph
+(`FreeGraph`): the search keeps its configurations, priorities and orders in (nodes, agents)
+int32 arrays, its lazy constraints in a pool of rows, the explored configurations in an
+open-addressing hash table, and PIBT's priority inheritance runs on an explicit stack (no
+recursion: a chain of 10,000 pushed agents is as deep as that). Ties are broken by a
+Park-Miller generator in integer arithmetic, so a run is the same compiled or under
+NUMBA_DISABLE_JIT=1 (where the kernels run as ordinary, slow, Python).
+
+Memory. The goal distances are one breadth-first search per goal over the free cells
+(`DistanceTable`, compiled): (agents, free cells) uint16 (int32 on graphs of 65,535 cells or
+more), 2 bytes per agent and cell: 10,000 agents on warehouse-20-40-10-2-2 (38,756 free cells)
+take 0.78 GB, where the float64 table over all 55,760 cells took 4.5 GB. Every search node holds
+12 bytes per agent. `memory_limit` bounds both: a table above it is refused (ValueError, before
+anything is allocated), and a search whose nodes would pass it stops without a plan.
+
+The refinement (`refine`, MAPF-LNS) replans groups by a compiled space-time A* over dense
+arrays (the reservation table, (timesteps, free cells) int32, and per-search scratch); what
+it does per group in Python is O(agents) numpy work, so a group costs about the same at 10,000
+agents as at 1,000.
 """
 
 from __future__ import annotations
@@ -30,72 +43,632 @@ from __future__ import annotations
 import heapq
 import random
 import time
-from collections import deque
 from collections.abc import Sequence
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 
 import numpy as np
 from numba import njit, types
-from scipy.sparse import csr_matrix
-from scipy.sparse.csgraph import shortest_path
 
-UNREACHABLE = np.iinfo(np.int32).max
 NEVER = np.iinfo(np.int64).max  # the arrival of a cell that is nobody's goal
-# A refinement's space-time search gives up after this many expansions per cell: at 4 the
+# A refinement's space-time search gives up after this many expansions per free cell: at 4 the
 # agent that arrives last often found no path in a crowded room (room-32-32-4 at 200 agents,
 # scenario 3: stuck at a makespan of 102-110 on two seeds out of five; at 16, 73-75).
 EXPANSIONS_PER_CELL = 16
+# What `lacam` may hold by default: its goal-distance table and its search nodes (a sixth of
+# this machine's 24 GiB; 10,000 agents on warehouse-20-40-10-2-2 need 0.78 GB of table and
+# 0.12 MB per node).
+MEMORY_LIMIT = 4 << 30
+# Bytes per agent of one search node: its cell, its priority and its place in the order.
+NODE_BYTES_PER_AGENT = 12
 
 
-def neighbours(free: np.ndarray) -> list[list[int]]:
-    """4-connected free neighbours of every flat cell (empty lists for blocked cells)."""
-    height, width = free.shape
-    out: list[list[int]] = [[] for _ in range(height * width)]
-    for y, x in zip(*np.nonzero(free), strict=True):
-        c = int(y) * width + int(x)
+# ----------------------------------------------------------------------------- graph, distances
+
+_I32 = types.int32[::1]
+_I64 = types.int64[::1]
+_I32_2D = types.int32[:, ::1]
+_I64_2D = types.int64[:, ::1]
+_DIST_TYPES = (types.uint16[:, ::1], types.int32[:, ::1])
+
+
+@dataclass(frozen=True)
+class FreeGraph:
+    """The 4-connected graph of a grid's free cells: vertex v is flat cell `cell[v]` (y * width
+    + x), `vertex[c]` the vertex of flat cell c (-1: blocked); neighbours in CSR form, each
+    vertex's in the order +x, -x, +y, -y."""
+
+    width: int
+    cell: np.ndarray  # (V,) int64
+    vertex: np.ndarray  # (height * width,) int32
+    indptr: np.ndarray  # (V + 1,) int32
+    indices: np.ndarray  # (edges,) int32
+
+    @classmethod
+    def of(cls, free: np.ndarray) -> FreeGraph:
+        free = np.asarray(free, dtype=bool)
+        height, width = free.shape
+        cell = np.flatnonzero(free.ravel()).astype(np.int64)
+        vertex = np.full(free.size, -1, dtype=np.int32)
+        vertex[cell] = np.arange(len(cell), dtype=np.int32)
+        x, y = cell % width, cell // width
+        columns = []
         for dx, dy in ((1, 0), (-1, 0), (0, 1), (0, -1)):
-            xx, yy = int(x) + dx, int(y) + dy
-            if 0 <= xx < width and 0 <= yy < height and free[yy, xx]:
-                out[c].append(yy * width + xx)
-    return out
+            xx, yy = x + dx, y + dy
+            inside = (xx >= 0) & (xx < width) & (yy >= 0) & (yy < height)
+            nb = np.full(len(cell), -1, dtype=np.int32)
+            nb[inside] = vertex[(yy * width + xx)[inside]]
+            columns.append(nb)
+        nbs = np.column_stack(columns) if len(cell) else np.zeros((0, 4), np.int32)
+        indptr = np.r_[0, np.cumsum((nbs >= 0).sum(axis=1))].astype(np.int32)
+        return cls(width, cell, vertex, indptr, np.ascontiguousarray(nbs[nbs >= 0]))
+
+    @property
+    def size(self) -> int:
+        return len(self.cell)
+
+    def vertices(self, cells: Sequence[int] | np.ndarray) -> np.ndarray:
+        """The vertices of flat cells, int32 (-1 for a blocked cell)."""
+        return self.vertex[np.asarray(cells, dtype=np.int64)]
 
 
-def goal_distances(adjacency: list[list[int]], goals: Sequence[int]) -> np.ndarray:
-    """Steps from every cell to each goal, (agents, cells) int32, UNREACHABLE where none."""
-    rows = [c for c, nbrs in enumerate(adjacency) for _ in nbrs]
-    cols = [d for nbrs in adjacency for d in nbrs]
-    n = len(adjacency)
-    graph = csr_matrix((np.ones(len(rows)), (rows, cols)), shape=(n, n))
-    unique, index = np.unique(np.asarray(goals, dtype=np.int64), return_inverse=True)
-    dist = shortest_path(graph, unweighted=True, indices=unique)
-    dist[~np.isfinite(dist)] = UNREACHABLE
-    return dist.astype(np.int32)[index]
+def distance_dtype(vertices: int) -> type:
+    """The dtype of a goal-distance table on a graph of `vertices` vertices: uint16 while every
+    distance (at most vertices - 1) and the mark of an unreachable vertex fit."""
+    return np.uint16 if vertices < np.iinfo(np.uint16).max else np.int32
 
 
-@dataclass
-class _Constraint:
-    """Agent `who` moves to `where` next; the chain to the root fixes `depth` agents."""
-
-    parent: _Constraint | None
-    who: int
-    where: int
-    depth: int
-
-    def fixed(self) -> list[tuple[int, int]]:
-        out, node = [], self
-        while node is not None and node.parent is not None:
-            out.append((node.who, node.where))
-            node = node.parent
-        return out
+def distance_table_bytes(agents: int, vertices: int) -> int:
+    """Bytes of the goal-distance table of `agents` agents on a graph of `vertices` vertices."""
+    return agents * vertices * np.dtype(distance_dtype(vertices)).itemsize
 
 
-@dataclass
-class _Node:
-    config: tuple[int, ...]
-    parent: _Node | None
-    priority: list[float]
-    order: list[int]
-    tree: deque = field(default_factory=deque)
+@dataclass(frozen=True)
+class DistanceTable:
+    """Steps from every vertex of a `FreeGraph` to each agent's goal: `rows[k, v]`,
+    `far` where the goal cannot be reached (one breadth-first search per goal, compiled)."""
+
+    rows: np.ndarray  # (agents, V) uint16 or int32
+    far: int
+
+    @classmethod
+    def of(
+        cls, graph: FreeGraph, goals: np.ndarray, memory_limit: int = MEMORY_LIMIT
+    ) -> DistanceTable:
+        """The table for goal vertices `goals`; ValueError when it would take more than
+        `memory_limit` bytes (nothing allocated)."""
+        need = distance_table_bytes(len(goals), graph.size)
+        if need > memory_limit:
+            raise ValueError(
+                f"the goal-distance table of {len(goals)} agents x {graph.size} free cells "
+                f"needs {need / 2**30:.2f} GiB, above the memory limit of "
+                f"{memory_limit / 2**30:.2f} GiB"
+            )
+        dtype = distance_dtype(graph.size)
+        rows = np.empty((len(goals), graph.size), dtype=dtype)
+        far = int(np.iinfo(dtype).max)
+        _bfs_rows(graph.indptr, graph.indices, np.asarray(goals, dtype=np.int32), rows, far)
+        return cls(rows, far)
+
+
+@njit([types.void(_I32, _I32, _I32, d, types.int64) for d in _DIST_TYPES], cache=True)
+def _bfs_rows(indptr, indices, goals, rows, far):
+    """rows[k]: breadth-first distances from goals[k] (far where unreachable)."""
+    queue = np.empty(rows.shape[1], dtype=np.int32)
+    for k in range(len(goals)):
+        row = rows[k]
+        row[:] = far
+        row[goals[k]] = 0
+        queue[0] = goals[k]
+        head, tail = 0, 1
+        while head < tail:
+            v = queue[head]
+            head += 1
+            d = np.int64(row[v]) + 1
+            for e in range(indptr[v], indptr[v + 1]):
+                u = indices[e]
+                if row[u] == far:
+                    row[u] = d
+                    queue[tail] = u
+                    tail += 1
+
+
+# ----------------------------------------------------------------------------- PIBT
+
+# Rows of the per-agent scratch of PIBT ((5, agents) int32): the next vertex (-1: undecided),
+# the candidate being tried, the number of candidates, the swap partner (-1: none), and the
+# explicit stack of priority inheritance.
+_NEXT, _TRYING, _CHOICES, _PARTNER, _FRAMES = range(5)
+# Rows of the per-vertex scratch ((2, V) int32): the agent there now, the one that reserved it.
+_NOW, _TAKEN = range(2)
+_MODULUS = 2147483647  # Park-Miller: x -> 48271 x mod (2^31 - 1), exact in int64
+_TIE = 2147483648  # a candidate's key: its distance * _TIE + a random tie-breaker
+
+
+@njit(cache=True)
+def _draw(counters):
+    """The next number of the search's Park-Miller generator (its state: counters[_RNG])."""
+    x = (counters[_RNG] * 48271) % _MODULUS
+    counters[_RNG] = x
+    return x
+
+
+@njit(cache=True)
+def _exits(cell, behind, goals, indptr, indices, now):
+    """(ways on from `cell` other than `behind` and dead ends whose agent is at its goal there,
+    the last such way)."""
+    ways = 0
+    last = -1
+    for e in range(indptr[cell], indptr[cell + 1]):
+        u = indices[e]
+        if u == behind:
+            continue
+        k = now[u]
+        if indptr[u + 1] - indptr[u] == 1 and k >= 0 and goals[k] == u:
+            continue
+        ways += 1
+        last = u
+    return ways, last
+
+
+@njit(cache=True)
+def _swap_required(pusher, puller, v_pusher, v_puller, goals, indptr, indices, dist, now):
+    """Whether the pusher, walking towards its goal through the puller's cell, meets no branch
+    where the two could pass before the puller would have to move away from its own goal."""
+    while dist[pusher, v_puller] < dist[pusher, v_pusher]:
+        ways, onward = _exits(v_puller, v_pusher, goals, indptr, indices, now)
+        if ways >= 2:
+            return False  # they can pass at v_puller
+        if ways <= 0:
+            break
+        v_pusher, v_puller = v_puller, onward
+    return dist[puller, v_pusher] < dist[puller, v_puller] and (
+        dist[pusher, v_pusher] == 0 or dist[pusher, v_puller] < dist[pusher, v_pusher]
+    )
+
+
+@njit(cache=True)
+def _swap_possible(v_pusher, v_puller, goals, indptr, indices, now):
+    """Whether backing up from `v_puller` away from `v_pusher` reaches a branch."""
+    origin = v_pusher
+    for _ in range(len(now)):  # each vertex at most once
+        if v_puller == origin:
+            return False
+        ways, onward = _exits(v_puller, v_pusher, goals, indptr, indices, now)
+        if ways >= 2:
+            return True
+        if ways <= 0:
+            return False
+        v_pusher, v_puller = v_puller, onward
+    return False
+
+
+@njit(cache=True)
+def _swap_partner(i, best, config, goals, indptr, indices, dist, now, nxt):
+    """The agent that `i` should pull along while stepping back (LaCAM*'s swap, as LaCAM3 has
+    it: two agents that must pass each other in a corridor back up together to the next cell
+    with a third way out, where one steps aside), or -1."""
+    here = config[i]
+    j = now[best]
+    if (
+        j >= 0
+        and j != i
+        and nxt[j] < 0
+        and _swap_required(i, j, here, config[j], goals, indptr, indices, dist, now)
+        and _swap_possible(config[j], here, goals, indptr, indices, now)
+    ):
+        return j
+    if best != here:  # clearing the way: an agent behind i must get past it
+        for e in range(indptr[here], indptr[here + 1]):
+            k = now[indices[e]]
+            if (
+                k >= 0
+                and best != config[k]
+                and _swap_required(k, i, here, best, goals, indptr, indices, dist, now)
+                and _swap_possible(best, here, goals, indptr, indices, now)
+            ):
+                return k
+    return -1
+
+
+@njit(cache=True)
+def _candidates(
+    i, config, goals, indptr, indices, dist, agents, cells, choice, key, counters, swap
+):
+    """Agent i's next vertices in the order PIBT tries them: closest to its goal first, ties at
+    random; reversed when it pulls a swap partner along."""
+    here = config[i]
+    m = 0
+    for e in range(indptr[here], indptr[here + 1]):
+        choice[i, m] = indices[e]
+        m += 1
+    choice[i, m] = here
+    m += 1
+    for a in range(m):
+        key[a] = np.int64(dist[i, choice[i, a]]) * _TIE + _draw(counters)
+    for a in range(1, m):  # insertion sort of at most 5
+        b = a
+        while b > 0 and key[b - 1] > key[b]:
+            key[b - 1], key[b] = key[b], key[b - 1]
+            choice[i, b - 1], choice[i, b] = choice[i, b], choice[i, b - 1]
+            b -= 1
+    agents[_CHOICES, i] = m
+    agents[_TRYING, i] = 0
+    agents[_PARTNER, i] = -1
+    if swap:
+        partner = _swap_partner(
+            i, choice[i, 0], config, goals, indptr, indices, dist, cells[_NOW], agents[_NEXT]
+        )
+        if partner >= 0:
+            agents[_PARTNER, i] = partner
+            for a in range(m // 2):
+                choice[i, a], choice[i, m - 1 - a] = choice[i, m - 1 - a], choice[i, a]
+
+
+@njit(cache=True)
+def _pull_partner(i, here, agents, taken):
+    """After i took its first choice: its swap partner (if any, undecided) follows into `here`."""
+    partner = agents[_PARTNER, i]
+    if agents[_TRYING, i] == 0 and partner >= 0 and agents[_NEXT, partner] < 0 and taken[here] < 0:
+        agents[_NEXT, partner] = here
+        taken[here] = partner
+
+
+@njit(cache=True)
+def _pibt(root, config, goals, indptr, indices, dist, agents, cells, choice, key, counters, swap):
+    """PIBT's step for agent `root` (and every agent it pushes): whether it found a next vertex.
+    Priority inheritance runs on the explicit stack agents[_FRAMES]: an agent in the way of the
+    one on top is pushed and decides first; if it cannot move, the one on top tries its next
+    candidate, and an agent out of candidates stays (and the agent that reserved its vertex
+    tries another)."""
+    nxt, trying, frames = agents[_NEXT], agents[_TRYING], agents[_FRAMES]
+    now, taken = cells[_NOW], cells[_TAKEN]
+    depth = 0
+    frames[0] = root
+    _candidates(
+        root, config, goals, indptr, indices, dist, agents, cells, choice, key, counters, swap
+    )
+    result = False
+    returned = False  # the frame above the top one just finished with `result`
+    while depth >= 0:
+        i = frames[depth]
+        here = config[i]
+        if returned:
+            returned = False
+            if result:  # the pushed agent moved: i keeps the vertex it reserved
+                _pull_partner(i, here, agents, taken)
+                depth -= 1
+                returned = True
+                continue
+            trying[i] += 1
+        pushed = False
+        result = False
+        while trying[i] < agents[_CHOICES, i]:
+            u = choice[i, trying[i]]
+            j = now[u]
+            if taken[u] >= 0 or (j >= 0 and j != i and nxt[j] == here):
+                trying[i] += 1  # reserved, or a swap with an agent that already moved
+                continue
+            taken[u] = i
+            nxt[i] = u
+            if j >= 0 and j != i and nxt[j] < 0:
+                depth += 1
+                frames[depth] = j
+                _candidates(
+                    j,
+                    config,
+                    goals,
+                    indptr,
+                    indices,
+                    dist,
+                    agents,
+                    cells,
+                    choice,
+                    key,
+                    counters,
+                    swap,
+                )
+                pushed = True
+            else:
+                result = True
+            break
+        if pushed:
+            continue
+        if result:
+            _pull_partner(i, here, agents, taken)
+        else:
+            taken[here] = i
+            nxt[i] = here
+        depth -= 1
+        returned = True
+    return result
+
+
+@njit(cache=True)
+def _successor(
+    config, order, c, pool, goals, indptr, indices, dist, agents, cells, choice, key, counters, swap
+):
+    """PIBT's next configuration (in agents[_NEXT]) from `config` with the agents fixed by
+    constraint c and its ancestors: whether there is one."""
+    n = len(config)
+    nxt, now, taken = agents[_NEXT], cells[_NOW], cells[_TAKEN]
+    for k in range(n):
+        nxt[k] = -1
+        now[config[k]] = k
+    ok = True
+    walk = c
+    while ok and pool[walk, _WHO] >= 0:
+        who, where = pool[walk, _WHO], pool[walk, _WHERE]
+        if taken[where] >= 0:
+            ok = False
+        else:
+            nxt[who] = where
+            taken[where] = who
+        walk = pool[walk, _UP]
+    walk = c
+    while ok and pool[walk, _WHO] >= 0:  # no two fixed agents swap
+        who, where = pool[walk, _WHO], pool[walk, _WHERE]
+        k = now[where]
+        if k >= 0 and k != who and nxt[k] == config[who]:
+            ok = False
+        walk = pool[walk, _UP]
+    for rank in range(n):
+        if not ok:
+            break
+        i = order[rank]
+        if nxt[i] < 0 and not _pibt(
+            i, config, goals, indptr, indices, dist, agents, cells, choice, key, counters, swap
+        ):
+            ok = False
+    for k in range(n):
+        now[config[k]] = -1
+        if nxt[k] >= 0:
+            taken[nxt[k]] = -1
+    return ok
+
+
+# ----------------------------------------------------------------------------- LaCAM
+
+# Columns of a search node's row in `meta` ((nodes, 5) int64): its parent node, the first and
+# last of its queued constraints (-1: none), how many agents are away from their goals, and
+# the hash of its configuration.
+_PARENT, _HEAD, _TAIL, _AWAY, _HASH = range(5)
+# Columns of a constraint's row in `pool` ((constraints, 5) int64): the constraint it extends
+# (-1: a node's root, which fixes nobody), the agent it fixes and the vertex, how many agents
+# the chain to the root fixes, and the next constraint in its node's queue (-1: the last).
+_UP, _WHO, _WHERE, _DEPTH, _QUEUED = range(5)
+# Entries of `counters` (int64): nodes stored, constraints stored, the depth-first stack's
+# size, PIBT calls, the random state, the node found.
+_NODES, _CONSTRAINTS, _STACK, _CALLS, _RNG, _FOUND = range(6)
+# What `_lacam_steps` stopped at.
+FOUND, EXHAUSTED, FULL, PAUSED = range(4)
+
+
+@njit(cache=True)
+def _config_hash(config):
+    """A 62-bit hash of a configuration (two polynomial hashes, exact in int64)."""
+    a = np.int64(0)
+    b = np.int64(0)
+    for k in range(len(config)):
+        c = np.int64(config[k]) + 1
+        a = (a * 1000003 + c) % _MODULUS
+        b = (b * 998244353 + c) % 2147483629
+    return a * 2147483648 + b
+
+
+@njit(cache=True)
+def _slot(table, key):
+    return (key ^ (key >> 31)) & (len(table) - 1)
+
+
+@njit(cache=True)
+def _lookup(table, meta, configs, key, config):
+    """The node whose configuration is `config` (hash `key`), or -1."""
+    s = _slot(table, key)
+    while table[s] >= 0:
+        node = table[s]
+        if meta[node, _HASH] == key:
+            same = True
+            for k in range(len(config)):
+                if configs[node, k] != config[k]:
+                    same = False
+                    break
+            if same:
+                return node
+        s = (s + 1) & (len(table) - 1)
+    return -1
+
+
+@njit(cache=True)
+def _insert(table, key, node):
+    s = _slot(table, key)
+    while table[s] >= 0:
+        s = (s + 1) & (len(table) - 1)
+    table[s] = node
+
+
+@njit(types.void(_I64, _I64_2D, types.int64), cache=True)
+def _rehash(table, meta, count):
+    """The hash table anew for nodes 0 .. count - 1 (after it grew)."""
+    table[:] = -1
+    for node in range(count):
+        _insert(table, meta[node, _HASH], node)
+
+
+@njit(cache=True)
+def _add_node(parent, config, configs, orders, elapsed, meta, pool, table, counters, goals, d0):
+    """A new search node with `config`, child of `parent` (-1: the root): its priorities (the
+    timesteps each agent has been away from its goal, ties by its distance at the start), its
+    order, and its root constraint queued."""
+    node = counters[_NODES]
+    n = configs.shape[1]
+    keys = np.empty(n, dtype=np.int64)
+    away = 0
+    for k in range(n):
+        configs[node, k] = config[k]
+        waited = 0
+        if parent >= 0 and configs[parent, k] != goals[k]:
+            waited = elapsed[parent, k] + 1
+        elapsed[node, k] = waited
+        keys[k] = -(np.int64(waited) * 2147483648 + d0[k])
+        if config[k] != goals[k]:
+            away += 1
+    order = np.argsort(keys, kind="mergesort")
+    for k in range(n):
+        orders[node, k] = order[k]
+    root = counters[_CONSTRAINTS]
+    pool[root, _UP] = -1
+    pool[root, _WHO] = -1
+    pool[root, _WHERE] = -1
+    pool[root, _DEPTH] = 0
+    pool[root, _QUEUED] = -1
+    counters[_CONSTRAINTS] = root + 1
+    key = _config_hash(config)
+    meta[node, _PARENT] = parent
+    meta[node, _HEAD] = root
+    meta[node, _TAIL] = root
+    meta[node, _AWAY] = away
+    meta[node, _HASH] = key
+    _insert(table, key, node)
+    counters[_NODES] = node + 1
+    return node
+
+
+@njit(cache=True)
+def _branch(node, c, who, here, meta, pool, counters, indptr, indices):
+    """Queue at `node` the constraints that extend c by agent `who`'s next vertex: each of
+    `here` and its neighbours, in random order."""
+    first = counters[_CONSTRAINTS]
+    m = indptr[here + 1] - indptr[here] + 1
+    for a in range(m):
+        r = first + a
+        pool[r, _UP] = c
+        pool[r, _WHO] = who
+        pool[r, _WHERE] = here if a == 0 else indices[indptr[here] + a - 1]
+        pool[r, _DEPTH] = pool[c, _DEPTH] + 1
+        pool[r, _QUEUED] = r + 1 if a < m - 1 else -1
+    for a in range(m - 1, 0, -1):
+        b = first + _draw(counters) % (a + 1)
+        pool[first + a, _WHERE], pool[b, _WHERE] = pool[b, _WHERE], pool[first + a, _WHERE]
+    if meta[node, _TAIL] >= 0:
+        pool[meta[node, _TAIL], _QUEUED] = first
+    else:
+        meta[node, _HEAD] = first
+    meta[node, _TAIL] = first + m - 1
+    counters[_CONSTRAINTS] = first + m
+
+
+_SEARCH_ARGS = (
+    _I32_2D,  # configs
+    _I32_2D,  # orders
+    _I32_2D,  # elapsed
+    _I64_2D,  # meta
+    _I64_2D,  # pool
+    _I64,  # stack
+    _I64,  # table
+    _I64,  # counters
+    _I32,  # goals
+    _I32,  # d0
+    _I32,  # indptr
+    _I32,  # indices
+)
+
+
+@njit(
+    [
+        types.int64(*_SEARCH_ARGS, d, _I32_2D, _I32_2D, _I32_2D, _I64, types.boolean, types.int64)
+        for d in _DIST_TYPES
+    ],
+    cache=True,
+)
+def _lacam_steps(
+    configs,
+    orders,
+    elapsed,
+    meta,
+    pool,
+    stack,
+    table,
+    counters,
+    goals,
+    d0,
+    indptr,
+    indices,
+    dist,
+    agents,
+    cells,
+    choice,
+    key,
+    swap,
+    calls,
+):
+    """LaCAM's depth-first search for at most `calls` PIBT calls: FOUND (the node in
+    counters[_FOUND]), EXHAUSTED (no plan exists), FULL (an array must grow first) or PAUSED.
+    Each step is whole, so the caller can grow the arrays or stop between two calls."""
+    n = configs.shape[1]
+    while calls > 0:
+        top = counters[_STACK]
+        if top == 0:
+            return EXHAUSTED
+        if (
+            counters[_NODES] + 1 > configs.shape[0]
+            or counters[_CONSTRAINTS] + 7 > pool.shape[0]
+            or top + 1 > len(stack)
+            or 2 * (counters[_NODES] + 1) > len(table)
+        ):
+            return FULL
+        node = stack[top - 1]
+        if meta[node, _AWAY] == 0:
+            counters[_FOUND] = node
+            return FOUND
+        c = meta[node, _HEAD]
+        if c < 0:  # every constraint of this node tried
+            counters[_STACK] = top - 1
+            continue
+        meta[node, _HEAD] = pool[c, _QUEUED]
+        if meta[node, _HEAD] < 0:
+            meta[node, _TAIL] = -1
+        depth = pool[c, _DEPTH]
+        if depth < n:  # expand lazily: one more agent's next vertex fixed
+            who = orders[node, depth]
+            _branch(node, c, who, configs[node, who], meta, pool, counters, indptr, indices)
+        calls -= 1
+        counters[_CALLS] += 1
+        config = configs[node]
+        if not _successor(
+            config,
+            orders[node],
+            c,
+            pool,
+            goals,
+            indptr,
+            indices,
+            dist,
+            agents,
+            cells,
+            choice,
+            key,
+            counters,
+            swap,
+        ):
+            continue
+        nxt = agents[_NEXT]
+        known = _lookup(table, meta, configs, _config_hash(nxt), nxt)
+        if known < 0:
+            known = _add_node(
+                node, nxt, configs, orders, elapsed, meta, pool, table, counters, goals, d0
+            )
+        stack[top] = known  # a known one is revisited (LaCAM*'s re-insertion), not skipped
+        counters[_STACK] = top + 1
+    return PAUSED
+
+
+@njit(types.void(*_SEARCH_ARGS[:-2], _I32), cache=True)
+def _lacam_root(configs, orders, elapsed, meta, pool, stack, table, counters, goals, d0, starts):
+    """The search's first node (the starts), on the stack."""
+    stack[0] = _add_node(
+        -1, starts, configs, orders, elapsed, meta, pool, table, counters, goals, d0
+    )
+    counters[_STACK] = 1
 
 
 @dataclass
@@ -103,130 +676,98 @@ class DiscretePlan:
     """A discrete plan: `cells[t, k]` is agent k's flat cell at timestep t."""
 
     cells: np.ndarray  # (T + 1, N) int64
-    nodes: int  # configurations LaCAM generated
+    nodes: int  # configurations LaCAM generated (PIBT calls)
     seconds: float
+    groups: int = 0  # groups `refine` replanned
 
     @property
     def makespan(self) -> int:
         return len(self.cells) - 1
 
 
-class _Generator:
-    """PIBT: the next configuration from one, some agents' next cells fixed."""
+class _Search:
+    """LaCAM's arrays (see `_lacam_steps`), grown by doubling while they fit `memory_limit`
+    bytes together with the distance table."""
 
-    def __init__(self, adjacency, dist: np.ndarray, rng: random.Random, swap: bool) -> None:
-        self.adjacency, self.dist, self.rng, self.swap = adjacency, dist, rng, swap
+    def __init__(self, graph: FreeGraph, table: DistanceTable, starts, goals, seed: int) -> None:
+        n = len(starts)
+        nodes = max(16, min(4096, (1 << 20) // max(n, 1)))
+        self.configs = np.empty((nodes, n), dtype=np.int32)
+        self.orders = np.empty((nodes, n), dtype=np.int32)
+        self.elapsed = np.empty((nodes, n), dtype=np.int32)
+        self.meta = np.empty((nodes, 5), dtype=np.int64)
+        self.pool = np.empty((8 * nodes, 5), dtype=np.int64)
+        self.stack = np.empty(2 * nodes, dtype=np.int64)
+        self.table = np.full(4 * nodes, -1, dtype=np.int64)
+        self.counters = np.zeros(6, dtype=np.int64)
+        self.counters[_RNG] = seed % (_MODULUS - 1) + 1
+        self.goals, self.graph, self.dist = goals, graph, table.rows
+        self.d0 = table.rows[np.arange(n), starts].astype(np.int32)
+        self.agents = np.full((5, n), -1, dtype=np.int32)
+        self.cells = np.full((2, graph.size), -1, dtype=np.int32)
+        self.choice = np.empty((n, 5), dtype=np.int32)
+        self.key = np.empty(5, dtype=np.int64)
+        _lacam_root(*self._arrays()[:10], starts)
 
-    def next(self, config: tuple[int, ...], order: list[int], fixed) -> tuple[int, ...] | None:
-        n = len(config)
-        nxt = [-1] * n
-        taken: dict[int, int] = {}
-        for who, where in fixed:
-            if where in taken:
-                return None
-            nxt[who], taken[where] = where, who
-        now = {c: k for k, c in enumerate(config)}
-        for who, where in fixed:  # no two fixed agents swap
-            k = now.get(where)
-            if k is not None and k != who and nxt[k] == config[who]:
-                return None
-        for i in order:
-            if nxt[i] == -1 and not self._pibt(i, config, nxt, taken, now):
-                return None
-        return tuple(nxt)
+    def _arrays(self) -> tuple:
+        return (
+            self.configs, self.orders, self.elapsed, self.meta, self.pool, self.stack,
+            self.table, self.counters, self.goals, self.d0, self.graph.indptr, self.graph.indices,
+        )  # fmt: skip
 
-    def _pibt(self, i: int, config, nxt: list[int], taken, now) -> bool:
-        here = config[i]
-        candidates = [*self.adjacency[here], here]
-        self.rng.shuffle(candidates)  # ties broken at random
-        row = self.dist[i]
-        candidates.sort(key=lambda c: row[c])
-        puller = self._swap_partner(i, config, nxt, now, candidates[0]) if self.swap else None
-        if puller is not None:
-            candidates.reverse()  # step back, pulling the partner along
-        for rank, c in enumerate(candidates):
-            if c in taken:
-                continue
-            k = now.get(c)
-            if k is not None and k != i and nxt[k] == here:
-                continue  # no swap (with the agent that pushed this one, or one already moved)
-            nxt[i], taken[c] = c, i
-            # an agent in the way (k, set whenever pushed) moves first; if it cannot, next cell
-            pushed = k is not None and k != i and nxt[k] == -1
-            if pushed and not self._pibt(k or 0, config, nxt, taken, now):
-                continue
-            if rank == 0 and puller is not None and nxt[puller] == -1 and here not in taken:
-                nxt[puller], taken[here] = here, puller
-            return True
-        nxt[i], taken[here] = here, i  # stays (an agent that reserved this cell tries another)
-        return False
-
-    # The swap of PIBT in LaCAM* (Okumura, IJCAI 2023), as LaCAM3 has it: two agents that must
-    # pass each other in a corridor (each wants the other's cell) back up together to the next
-    # cell with a third way out, where one steps aside; without it PIBT pushes them to and fro.
-    def _swap_partner(self, i: int, config, nxt: list[int], now, best: int) -> int | None:
-        """The agent that `i` should pull along while stepping back, or None."""
-        here = config[i]
-        j = now.get(best)
-        if (
-            j is not None
-            and j != i
-            and nxt[j] == -1
-            and self._swap_required(i, j, here, config[j], now)
-            and self._swap_possible(config[j], here, now)
-        ):
-            return j
-        if best != here:  # clearing the way: an agent behind i must get past it
-            for u in self.adjacency[here]:
-                k = now.get(u)
-                if (
-                    k is not None
-                    and best != config[k]
-                    and self._swap_required(k, i, here, best, now)
-                    and self._swap_possible(best, here, now)
-                ):
-                    return k
-        return None
-
-    def _corridor_exits(self, cell: int, behind: int, now) -> tuple[int, int]:
-        """(ways on from `cell` other than `behind` and dead-end goals in use, the last one)."""
-        ways, last = 0, -1
-        for u in self.adjacency[cell]:
-            k = now.get(u)
-            parked = len(self.adjacency[u]) == 1 and k is not None and self.dist[k][u] == 0
-            if u != behind and not parked:
-                ways, last = ways + 1, u
-        return ways, last
-
-    def _swap_required(self, pusher: int, puller: int, v_pusher: int, v_puller: int, now) -> bool:
-        """Whether the pusher, walking towards its goal through the puller's cell, meets no
-        branch where the two could pass before the puller would have to move away from its own
-        goal."""
-        row = self.dist[pusher]
-        while row[v_puller] < row[v_pusher]:
-            ways, onward = self._corridor_exits(v_puller, v_pusher, now)
-            if ways >= 2:
-                return False  # they can pass at v_puller
-            if ways <= 0:
-                break
-            v_pusher, v_puller = v_puller, onward
-        other = self.dist[puller]
-        return bool(
-            other[v_pusher] < other[v_puller]
-            and (row[v_pusher] == 0 or row[v_puller] < row[v_pusher])
+    def steps(self, calls: int, swap: bool) -> int:
+        return int(
+            _lacam_steps(
+                *self._arrays(),
+                self.dist,
+                self.agents,
+                self.cells,
+                self.choice,
+                self.key,
+                swap,
+                calls,
+            )  # fmt: skip
         )
 
-    def _swap_possible(self, v_pusher: int, v_puller: int, now) -> bool:
-        """Whether backing up from `v_puller` away from `v_pusher` reaches a branch."""
-        origin = v_pusher
-        while v_puller != origin:
-            ways, onward = self._corridor_exits(v_puller, v_pusher, now)
-            if ways >= 2:
-                return True
-            if ways <= 0:
-                return False
-            v_pusher, v_puller = v_puller, onward
-        return False
+    def nbytes(self) -> int:
+        held = (self.configs, self.orders, self.elapsed, self.meta, self.pool, self.stack)
+        return sum(a.nbytes for a in held) + self.table.nbytes + self.dist.nbytes
+
+    def grow(self, memory_limit: int) -> bool:
+        """Double the arrays that are full; False when that would pass `memory_limit`."""
+        used = int(self.counters[_NODES])
+        full = []
+        if used + 1 > len(self.configs):
+            full += ["configs", "orders", "elapsed", "meta"]
+        if self.counters[_CONSTRAINTS] + 7 > len(self.pool):
+            full.append("pool")
+        if self.counters[_STACK] + 1 > len(self.stack):
+            full.append("stack")
+        if 2 * (used + 1) > len(self.table):
+            full.append("table")
+        if self.nbytes() + sum(getattr(self, name).nbytes for name in full) > memory_limit:
+            return False
+        for name in full:
+            if name == "table":
+                self.table = np.full(2 * len(self.table), -1, dtype=np.int64)
+                _rehash(self.table, self.meta, used)
+            else:
+                setattr(self, name, _doubled(getattr(self, name)))
+        return True
+
+    def cells_to(self, node: int) -> np.ndarray:
+        """The plan's flat cells from the root to `node`, (T + 1, N) int64."""
+        chain = []
+        while node >= 0:
+            chain.append(node)
+            node = int(self.meta[node, _PARENT])
+        return self.graph.cell[self.configs[chain[::-1]]]
+
+
+def _doubled(a: np.ndarray) -> np.ndarray:
+    grown = np.empty((2 * len(a), *a.shape[1:]), dtype=a.dtype)
+    grown[: len(a)] = a
+    return grown
 
 
 def lacam(
@@ -237,112 +778,92 @@ def lacam(
     max_nodes: int = 200_000,
     time_limit: float | None = None,
     swap: bool = True,
+    memory_limit: int = MEMORY_LIMIT,
 ) -> DiscretePlan | None:
     """A discrete plan from `starts` to `goals` (flat cells of `free`, (height, width) bool), or
-    None when none was found within `max_nodes` configurations or `time_limit` seconds (or some
-    goal is unreachable from its start). `swap`: PIBT with LaCAM*'s swap (LaCAM3's default)."""
+    None when none was found within `max_nodes` configurations, `time_limit` seconds or
+    `memory_limit` bytes of search (or some goal is unreachable from its start). `swap`: PIBT
+    with LaCAM*'s swap (LaCAM3's default). ValueError when the goal-distance table alone
+    would pass `memory_limit`."""
     began = time.perf_counter()
-    starts, goals = [int(c) for c in starts], [int(c) for c in goals]
-    n = len(starts)
-    if len(set(starts)) < n or len(set(goals)) < n:
+    starts_, goals_ = np.asarray(starts, dtype=np.int64), np.asarray(goals, dtype=np.int64)
+    n = len(starts_)
+    if len(np.unique(starts_)) < n or len(np.unique(goals_)) < n:
         raise ValueError("starts and goals must be distinct cells")
-    adjacency = neighbours(free)
-    dist = goal_distances(adjacency, goals)
-    if any(dist[k, starts[k]] == UNREACHABLE for k in range(n)):
+    graph = FreeGraph.of(free)
+    start_v, goal_v = graph.vertices(starts_), graph.vertices(goals_)
+    if np.any(start_v < 0) or np.any(goal_v < 0):
         return None
-    rng = random.Random(seed)
-    generator = _Generator(adjacency, dist, rng, swap)
-    target = tuple(goals)
-    first = [float(dist[k, starts[k]]) / (dist.shape[1] + 1) for k in range(n)]  # tie-break
-    root = _Node(tuple(starts), None, first, _order(first))
-    root.tree.append(_Constraint(None, -1, -1, 0))
-    open_: list[_Node] = [root]
-    explored = {root.config: root}
-    nodes = 0
-    while open_:
-        if nodes >= max_nodes:
+    table = DistanceTable.of(graph, goal_v, memory_limit)
+    if np.any(table.rows[np.arange(n), start_v] == table.far):
+        return None
+    search = _Search(graph, table, start_v, goal_v, seed)
+    chunk = max(1, 1_000_000 // max(n, 1))  # PIBT calls between two looks at the clock
+    while True:
+        left = max_nodes - int(search.counters[_CALLS])
+        status = search.steps(min(chunk, left), swap) if left > 0 else PAUSED
+        if status == FOUND:
+            cells = search.cells_to(int(search.counters[_FOUND]))
+            calls = int(search.counters[_CALLS])
+            return DiscretePlan(cells, calls, time.perf_counter() - began)
+        if status == EXHAUSTED or (status == FULL and not search.grow(memory_limit)):
             return None
-        if time_limit is not None and time.perf_counter() - began > time_limit:
+        if left <= 0 or (time_limit is not None and time.perf_counter() - began > time_limit):
             return None
-        node = open_[-1]
-        if node.config == target:
-            return DiscretePlan(_cells(node), nodes, time.perf_counter() - began)
-        if not node.tree:
-            open_.pop()
-            continue
-        constraint = node.tree.popleft()
-        if constraint.depth < n:  # expand lazily: one more agent's next cell fixed
-            who = node.order[constraint.depth]
-            here = node.config[who]
-            options = [here, *adjacency[here]]
-            rng.shuffle(options)
-            for where in options:
-                node.tree.append(_Constraint(constraint, who, where, constraint.depth + 1))
-        config = generator.next(node.config, node.order, constraint.fixed())
-        nodes += 1
-        if config is None:
-            continue
-        known = explored.get(config)
-        if known is not None:
-            open_.append(known)  # revisit it (LaCAM*'s re-insertion) rather than skip
-            continue
-        priority = [
-            p + 1.0 if node.config[k] != goals[k] else p - int(p)
-            for k, p in enumerate(node.priority)
-        ]
-        child = _Node(config, node, priority, _order(priority))
-        child.tree.append(_Constraint(None, -1, -1, 0))
-        explored[config] = child
-        open_.append(child)
-    return None
+
+
+# ----------------------------------------------------------------------------- refinement
 
 
 class _Reservations:
     """Who is where when, for every agent of a plan but the ones being replanned: the agent at
-    each (timestep, cell) (-1: nobody; timesteps beyond the table are free), each goal held for
-    ever from its agent's arrival, and the space-time searches' scratch arrays. Dense arrays,
-    which the compiled search reads directly (a typed dict of the same entries made each search
-    three times slower)."""
+    each (timestep, vertex) (-1: nobody; timesteps beyond the table are free), each goal held
+    for ever from its agent's arrival, and the space-time searches' scratch arrays. Dense int32
+    arrays, which the compiled search reads directly (a typed dict of the same entries made
+    each search three times slower)."""
 
-    def __init__(self, paths: list[list[int]], cells: int) -> None:
-        self.cells = cells
-        self.at = np.full((max(map(len, paths), default=1), cells), -1, dtype=np.int64)
-        self.parked = np.full(cells, NEVER, dtype=np.int64)  # cell -> its agent's arrival
-        self.parent = np.empty(0, dtype=np.int64)  # per (t, cell) of a search: its parent
-        self.seen = np.empty(0, dtype=np.int64)  # per (t, cell): the search that reached it
+    def __init__(self, paths: list[np.ndarray], vertices: int) -> None:
+        self.vertices = vertices
+        longest = max(map(len, paths), default=1)
+        self.at = np.full((longest, vertices), -1, dtype=np.int32)
+        self.parked = np.full(vertices, NEVER, dtype=np.int64)  # vertex -> its agent's arrival
+        self.parent = np.empty(0, dtype=np.int32)  # per (t, vertex) of a search: its parent
+        self.seen = np.empty(0, dtype=np.int32)  # per (t, vertex): the search that reached it
         self.searches = 0
         for k, path in enumerate(paths):
             self.add(k, path)
 
-    def add(self, k: int, path: list[int]) -> None:
+    def add(self, k: int, path: np.ndarray) -> None:
         if len(path) > len(self.at):  # room for the longer path, and some more
-            grown = np.full((2 * len(path), self.cells), -1, dtype=np.int64)
+            grown = np.full((2 * len(path), self.vertices), -1, dtype=np.int32)
             grown[: len(self.at)] = self.at
             self.at = grown
-        _reserve(self.at, np.asarray(path, dtype=np.int64), k)
+        _reserve(self.at, path, k)
         self.parked[path[-1]] = len(path) - 1
 
-    def remove(self, path: list[int]) -> None:
-        _reserve(self.at, np.asarray(path, dtype=np.int64), -1)
+    def remove(self, path: np.ndarray) -> None:
+        _reserve(self.at, path, -1)
         self.parked[path[-1]] = NEVER
+
+    def visitors(self, path: np.ndarray) -> np.ndarray:
+        """The agents whose paths share a vertex with `path` (it included, if reserved)."""
+        seen = self.at[:, path].ravel()
+        return np.unique(seen[seen >= 0])
 
     def scratch(self, horizon: int) -> int:
         """A new search's id, the scratch arrays sized for `horizon` timesteps."""
-        size = (horizon + 2) * self.cells
+        size = (horizon + 2) * self.vertices
         if len(self.seen) < size:
-            self.parent = np.empty(size, dtype=np.int64)
-            self.seen = np.full(size, -1, dtype=np.int64)
+            self.parent = np.empty(size, dtype=np.int32)
+            self.seen = np.full(size, -1, dtype=np.int32)
+            self.searches = 0
         self.searches += 1
         return self.searches
 
 
 # The kernels compile (or load from numba's disk cache) when this module is imported, not inside
 # a planner's R_C.
-_TABLE = types.int64[:, ::1]
-_CELLS = types.int64[::1]
-
-
-@njit(types.void(_TABLE, _CELLS, types.int64), cache=True)
+@njit(types.void(_I32_2D, _I32, types.int64), cache=True)
 def _reserve(at, path, k):
     """Agent k at path[t] at every timestep t; k = -1 releases those entries."""
     for t in range(len(path)):
@@ -350,28 +871,29 @@ def _reserve(at, path, k):
 
 
 @njit(
-    _CELLS(
+    _I32(
         types.int64,
         types.int64,
-        _CELLS,
-        _CELLS,
-        _CELLS,
-        _TABLE,
-        _CELLS,
+        _I32,
+        _I32,
+        _I64,
+        _I32_2D,
+        _I64,
         types.int64,
         types.int64,
-        _CELLS,
-        _CELLS,
+        _I32,
+        _I32,
         types.int64,
-    ),
+    ),  # fmt: skip
     cache=True,
 )
 def _space_time_search(
     start, goal, indptr, indices, h, at, parked, horizon, budget, parent, seen, search
 ):
-    """Kernel of `_space_time_path`: the cells of the path, or an empty array. `parent` and
-    `seen` are scratch arrays per (t, cell) key; an entry counts only if `seen` holds `search`."""
-    cells = len(h)
+    """Kernel of `_space_time_path`: the vertices of the path, or an empty array. `parent`
+    (the vertex a state was reached from) and `seen` are scratch arrays per (t, vertex) key;
+    an entry counts only if `seen` holds `search`."""
+    vertices = len(h)
     steps = at.shape[0]
     free_after = -1  # the last timestep someone else is at the goal
     for t in range(min(horizon + 1, steps - 1), -1, -1):
@@ -386,17 +908,17 @@ def _space_time_search(
         _, negative_t, c = heapq.heappop(heap)
         t = -negative_t
         if c == goal and t > free_after:
-            out = np.empty(t + 1, dtype=np.int64)
-            key = t * cells + c
+            out = np.empty(t + 1, dtype=np.int32)
+            v = c
             for step in range(t, -1, -1):
-                out[step] = key % cells
-                key = parent[key]
+                out[step] = v
+                v = parent[step * vertices + v]
             return out
         if t >= horizon:
             continue
         for j in range(indptr[c], indptr[c + 1] + 1):
             d = indices[j] if j < indptr[c + 1] else c  # the neighbours, then a wait
-            key = (t + 1) * cells + d
+            key = (t + 1) * vertices + d
             if seen[key] == search or t + 1 >= parked[d]:
                 continue
             if t + 1 < steps and at[t + 1, d] >= 0:
@@ -406,31 +928,25 @@ def _space_time_search(
                 if other >= 0 and at[t + 1, c] == other:
                     continue
             seen[key] = search
-            parent[key] = t * cells + c
+            parent[key] = c
             heapq.heappush(heap, (max(t + 1 + h[d], free_after + 1), -(t + 1), d))
-    return np.empty(0, dtype=np.int64)
+    return np.empty(0, dtype=np.int32)
 
 
 def _space_time_path(
-    start: int,
-    goal: int,
-    adjacency: tuple[np.ndarray, np.ndarray],
-    h: np.ndarray,
-    taken: _Reservations,
-    horizon: int,
-) -> list[int] | None:
-    """The shortest path from `start` to `goal` among the reservations (A* over (timestep,
-    cell), waits allowed, no vertex or swap conflict, the goal reached once nobody passes it any
-    more), or None within `horizon` timesteps or EXPANSIONS_PER_CELL x cells expansions (a
-    search that fails would otherwise sweep the whole space-time up to the horizon).
-    `adjacency` is the CSR form (indptr, indices) of `neighbours`."""
-    indptr, indices = adjacency
+    start: int, goal: int, graph: FreeGraph, h: np.ndarray, taken: _Reservations, horizon: int
+) -> np.ndarray | None:
+    """The shortest path (vertices) from `start` to `goal` among the reservations (A* over
+    (timestep, vertex), waits allowed, no vertex or swap conflict, the goal reached once nobody
+    passes it any more), or None within `horizon` timesteps or EXPANSIONS_PER_CELL x free
+    cells expansions (a search that fails would otherwise sweep the whole space-time up to
+    the horizon). `h`: the distances to `goal`, int64."""
     search = taken.scratch(horizon)
     path = _space_time_search(
         start,
         goal,
-        indptr,
-        indices,
+        graph.indptr,
+        graph.indices,
         h,
         taken.at,
         taken.parked,
@@ -440,7 +956,7 @@ def _space_time_path(
         taken.seen,
         search,
     )
-    return path.tolist() if len(path) else None
+    return path if len(path) else None
 
 
 def refine(
@@ -459,39 +975,32 @@ def refine(
     its delay (steps over its own shortest path); each group adds agents that share cells with
     the first, then random ones. At most `rounds` groups (None: until `time_limit`)."""
     began = time.perf_counter()
-    n = plan.cells.shape[1]
-    goals = [int(c) for c in plan.cells[-1]]
-    adjacency = neighbours(free)
-    dist = goal_distances(adjacency, goals).astype(np.int64)
-    csr = (
-        np.cumsum([0, *map(len, adjacency)]).astype(np.int64),
-        np.array([d for nbrs in adjacency for d in nbrs], dtype=np.int64),
-    )
-    paths = [_trimmed(plan.cells[:, k].tolist()) for k in range(n)]
-    taken = _Reservations(paths, free.size)
+    graph = FreeGraph.of(free)
+    vertex_plan = graph.vertex[plan.cells]
+    n = vertex_plan.shape[1]
+    goals = vertex_plan[-1]
+    dist = DistanceTable.of(graph, goals, memory_limit=NEVER).rows
+    paths = _trimmed_paths(vertex_plan)
+    lengths = np.array([len(p) for p in paths], dtype=np.int64)
+    shortest = dist[np.arange(n), vertex_plan[0]].astype(np.int64)
+    taken = _Reservations(paths, graph.size)
     rng = random.Random(seed)
-    shortest = [int(dist[k, paths[k][0]]) for k in range(n)]
     size = min(group, n)
     done = 0
     while time.perf_counter() - began < time_limit and n > 1:
         if rounds is not None and done >= rounds:
             break
         done += 1
-        first = _group_leader(paths, shortest, rng)
-        chosen = {first}
-        cells = set(paths[first])
-        near = [k for k in range(n) if k != first and not cells.isdisjoint(paths[k])]
-        rng.shuffle(near)
-        chosen.update(near[: size // 2])
-        while len(chosen) < size:
-            chosen.add(rng.randrange(n))
+        first = _group_leader(lengths, shortest, rng)
+        chosen = _group(first, taken.visitors(paths[first]), n, size, rng)
         old = {k: paths[k] for k in chosen}
         for k in chosen:
             taken.remove(paths[k])
-        horizon = max(len(p) for p in paths) + 2 * int(np.sqrt(free.size))
-        new: dict[int, list[int]] = {}
+        horizon = int(lengths.max()) + 2 * int(np.sqrt(free.size))
+        new: dict[int, np.ndarray] = {}
         for k in [first, *rng.sample(sorted(chosen - {first}), len(chosen) - 1)]:
-            path = _space_time_path(paths[k][0], goals[k], csr, dist[k], taken, horizon)
+            h = dist[k].astype(np.int64)
+            path = _space_time_path(int(paths[k][0]), int(goals[k]), graph, h, taken, horizon)
             if path is None:
                 break
             new[k] = path
@@ -499,50 +1008,73 @@ def refine(
         for k in new:
             taken.remove(new[k])
         if len(new) == len(chosen):
-            rest = max((len(p) for k, p in enumerate(paths) if k not in chosen), default=0)
+            rest = int(np.delete(lengths, sorted(chosen)).max(initial=0))
             if _cost(new, rest) < _cost(old, rest):
                 old = new
         for k in chosen:
             paths[k] = old[k]
+            lengths[k] = len(old[k])
             taken.add(k, paths[k])
-    steps = max(len(p) for p in paths)
-    cells = np.array([[p[min(t, len(p) - 1)] for p in paths] for t in range(steps)])
-    return DiscretePlan(
-        cells.astype(np.int64), plan.nodes, plan.seconds + time.perf_counter() - began
-    )
+    cells = graph.cell[_padded(paths, int(lengths.max()))]
+    seconds = plan.seconds + time.perf_counter() - began
+    return DiscretePlan(cells, plan.nodes, seconds, plan.groups + done)
 
 
-def _group_leader(paths: list[list[int]], shortest: list[int], rng: random.Random) -> int:
+def _group(first: int, near: np.ndarray, n: int, size: int, rng: random.Random) -> set[int]:
+    """A refinement group: `first`, up to half of `size` agents drawn from `near` (those that
+    share cells with it), then random agents."""
+    others = [int(k) for k in near if k != first]
+    rng.shuffle(others)
+    chosen = {first, *others[: size // 2]}
+    while len(chosen) < size:
+        chosen.add(rng.randrange(n))
+    return chosen
+
+
+def _group_leader(lengths: np.ndarray, shortest: np.ndarray, rng: random.Random) -> int:
     """The agent a refinement group starts from: half the time one that arrives last, else one
-    drawn with weight 1 + its delay."""
+    drawn with weight 1 + its delay (`lengths`: each path's timesteps, arrival included)."""
     if rng.random() < 0.5:
-        longest = max(map(len, paths))
-        return rng.choice([k for k, p in enumerate(paths) if len(p) == longest])
-    delay = [len(p) - 1 - shortest[k] for k, p in enumerate(paths)]
-    return rng.choices(range(len(paths)), weights=[d + 1 for d in delay])[0]
+        return int(rng.choice(np.flatnonzero(lengths == lengths.max())))
+    weights = np.cumsum(lengths - shortest)  # 1 + the delay of each
+    return int(np.searchsorted(weights, rng.random() * weights[-1], side="right"))
 
 
-def _cost(paths: dict[int, list[int]], rest: int) -> tuple[int, int]:
+def _cost(paths: dict[int, np.ndarray], rest: int) -> tuple[int, int]:
     """What a group's paths make of `plan_cost`: the makespan (the others' longest path is
     `rest` timesteps) and the group's steps."""
     return max(rest, *map(len, paths.values())) - 1, sum(map(len, paths.values()))
 
 
-def _trimmed(path: list[int]) -> list[int]:
-    """A path up to its arrival (the waits at the goal after it dropped)."""
-    end = len(path)
-    while end > 1 and path[end - 1] == path[end - 2]:
-        end -= 1
-    return path[:end]
+def _arrivals(cells: np.ndarray) -> np.ndarray:
+    """The timestep at which each agent of a plan ((T + 1, N)) last arrives at its goal."""
+    away = cells != cells[-1]
+    last = len(cells) - 1 - np.argmax(away[::-1], axis=0)  # the last timestep away
+    return np.where(away.any(axis=0), last + 1, 0)
+
+
+def _trimmed_paths(cells: np.ndarray) -> list[np.ndarray]:
+    """Each agent's path up to its arrival (the waits at the goal after it dropped), int32."""
+    arrive = _arrivals(cells)
+    return [np.ascontiguousarray(cells[: a + 1, k], dtype=np.int32) for k, a in enumerate(arrive)]
+
+
+def _padded(paths: list[np.ndarray], steps: int) -> np.ndarray:
+    """(steps, N): each path, then its last vertex repeated."""
+    out = np.empty((steps, len(paths)), dtype=np.int64)
+    for k, p in enumerate(paths):
+        out[: len(p), k] = p
+        out[len(p) :, k] = p[-1]
+    return out
 
 
 def shared_cells(cells: np.ndarray) -> int:
     """Pairs of agents whose paths share a cell, summed over the cells: what the box model of a
     plan's paths grows with (every pair of traversals of a corridor conflicts along it)."""
-    visits = np.zeros(int(cells.max()) + 1, dtype=np.int64)
-    for k in range(cells.shape[1]):
-        visits[np.unique(cells[:, k])] += 1
-    return int((visits * (visits - 1) // 2).sum())
+    n = cells.shape[1]
+    visits = np.unique(cells.astype(np.int64) * n + np.arange(n)) // n  # (cell, agent) once
+    per_cell = np.bincount(visits)
+    return int((per_cell * (per_cell - 1) // 2).sum())
 
 
 def plan_cost(cells: np.ndarray) -> tuple[int, int]:
@@ -553,24 +1085,7 @@ def plan_cost(cells: np.ndarray) -> tuple[int, int]:
 
 def sum_of_costs(cells: np.ndarray) -> int:
     """Timesteps until each agent last arrives at its goal, summed."""
-    total = 0
-    for k in range(cells.shape[1]):
-        away = np.flatnonzero(cells[:, k] != cells[-1, k])
-        total += int(away[-1]) + 1 if len(away) else 0
-    return total
-
-
-def _order(priority: list[float]) -> list[int]:
-    return sorted(range(len(priority)), key=lambda k: -priority[k])
-
-
-def _cells(node: _Node) -> np.ndarray:
-    configs = []
-    walk: _Node | None = node
-    while walk is not None:
-        configs.append(walk.config)
-        walk = walk.parent
-    return np.array(configs[::-1], dtype=np.int64)
+    return int(_arrivals(cells).sum())
 
 
 def plan_path(cells: np.ndarray, cell: float) -> tuple[np.ndarray, np.ndarray]:
@@ -592,6 +1107,9 @@ def check_plan_moves(free: np.ndarray, cells: np.ndarray) -> str:
     flat = free.ravel()
     if not flat[cells].all():
         return "a cell is blocked"
+    n = cells.shape[1]
+    occupant = np.full(flat.size, -1, dtype=np.int64)
+    agents = np.arange(n)
     for t in range(1, len(cells)):
         a, b = cells[t - 1], cells[t]
         dx = np.abs(a % width - b % width)
@@ -600,9 +1118,11 @@ def check_plan_moves(free: np.ndarray, cells: np.ndarray) -> str:
             return f"step {t}: a move longer than one cell"
         if len(np.unique(b)) < len(b):
             return f"step {t}: two agents in one cell"
-        where = {int(c): k for k, c in enumerate(a)}
-        for k in range(len(b)):
-            j = where.get(int(b[k]))
-            if j is not None and j != k and b[j] == a[k]:
-                return f"step {t}: agents {min(j, k)} and {max(j, k)} swap"
+        occupant[a] = agents
+        j = occupant[b]  # who was at agent k's next cell
+        swapped = np.flatnonzero((j >= 0) & (j != agents) & (b[np.maximum(j, 0)] == a))
+        occupant[a] = -1
+        if len(swapped):
+            k, j = int(swapped[0]), int(j[swapped[0]])
+            return f"step {t}: agents {min(j, k)} and {max(j, k)} swap"
     return ""
