@@ -698,7 +698,7 @@ class _Search:
         self.meta = np.empty((nodes, 5), dtype=np.int64)
         self.pool = np.empty((8 * nodes, 5), dtype=np.int64)
         self.stack = np.empty(2 * nodes, dtype=np.int64)
-        self.table = np.full(4 * nodes, -1, dtype=np.int64)
+        self.table = np.full(1 << (4 * nodes - 1).bit_length(), -1, dtype=np.int64)  # a power of 2
         self.counters = np.zeros(6, dtype=np.int64)
         self.counters[_RNG] = seed % (_MODULUS - 1) + 1
         self.goals, self.graph, self.dist = goals, graph, table.rows
