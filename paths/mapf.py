@@ -47,7 +47,7 @@ from collections.abc import Sequence
 from dataclasses import dataclass
 
 import numpy as np
-from numba import njit, types
+from numba import njit, prange, types
 
 NEVER = np.iinfo(np.int64).max  # the arrival of a cell that is nobody's goal
 # A refinement's space-time search gives up after this many expansions per free cell: at 4 the
@@ -58,8 +58,8 @@ EXPANSIONS_PER_CELL = 16
 # this machine's 24 GiB; 10,000 agents on warehouse-20-40-10-2-2 need 0.78 GB of table and
 # 0.12 MB per node).
 MEMORY_LIMIT = 4 << 30
-# Bytes per agent of one search node: its cell, its priority and its place in the order.
-NODE_BYTES_PER_AGENT = 12
+# Search nodes allocated at first (at most 4 MB of configurations; the arrays double as needed).
+FIRST_NODES = 4096
 
 
 # ----------------------------------------------------------------------------- graph, distances
@@ -150,11 +150,14 @@ class DistanceTable:
         return cls(rows, far)
 
 
-@njit([types.void(_I32, _I32, _I32, d, types.int64) for d in _DIST_TYPES], cache=True)
+# One search per goal, on every core (the searches share nothing but the graph).
+@njit(
+    [types.void(_I32, _I32, _I32, d, types.int64) for d in _DIST_TYPES], cache=True, parallel=True
+)
 def _bfs_rows(indptr, indices, goals, rows, far):
     """rows[k]: breadth-first distances from goals[k] (far where unreachable)."""
-    queue = np.empty(rows.shape[1], dtype=np.int32)
-    for k in range(len(goals)):
+    for k in prange(len(goals)):
+        queue = np.empty(rows.shape[1], dtype=np.int32)
         row = rows[k]
         row[:] = far
         row[goals[k]] = 0
@@ -691,7 +694,7 @@ class _Search:
 
     def __init__(self, graph: FreeGraph, table: DistanceTable, starts, goals, seed: int) -> None:
         n = len(starts)
-        nodes = max(16, min(4096, (1 << 20) // max(n, 1)))
+        nodes = max(16, min(FIRST_NODES, (1 << 20) // max(n, 1)))
         self.configs = np.empty((nodes, n), dtype=np.int32)
         self.orders = np.empty((nodes, n), dtype=np.int32)
         self.elapsed = np.empty((nodes, n), dtype=np.int32)

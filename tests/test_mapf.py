@@ -3,6 +3,13 @@ paths cannot work (a precedence cycle that routing anew does not remove)."""
 
 from __future__ import annotations
 
+import json
+import os
+import subprocess
+import sys
+from collections import deque
+from itertools import product
+
 import numpy as np
 import pytest
 from hypothesis import given, settings
@@ -11,8 +18,12 @@ from scipy.ndimage import label
 
 from stsf.benchmarks.instances.mapimport import import_movingai
 from stsf.benchmarks.instances.movingai import read_map, read_scenario, vendored_map
+from stsf.paths import mapf
 from stsf.paths.mapf import (
+    DistanceTable,
+    FreeGraph,
     check_plan_moves,
+    distance_table_bytes,
     lacam,
     plan_cost,
     refine,
@@ -66,6 +77,123 @@ def test_refined_plans_stay_valid_and_never_cost_more(case):
     assert better.cells[0].tolist() == list(starts)
     assert better.cells[-1].tolist() == list(goals)
     assert plan_cost(better.cells) <= plan_cost(plan.cells)
+
+
+def joint_plan_exists(free: np.ndarray, starts, goals) -> bool:
+    """Breadth-first search over joint configurations (every agent moves or waits at once, no
+    two in a cell, no two swapping): whether any plan exists. Exponential; for tiny cases."""
+    graph = FreeGraph.of(free)
+    moves = [
+        [v, *graph.indices[graph.indptr[v] : graph.indptr[v + 1]].tolist()]
+        for v in range(graph.size)
+    ]
+    start, goal = tuple(graph.vertices(starts).tolist()), tuple(graph.vertices(goals).tolist())
+    seen, queue = {start}, deque([start])
+    while queue:
+        config = queue.popleft()
+        if config == goal:
+            return True
+        for nxt in product(*(moves[v] for v in config)):
+            if nxt in seen or len(set(nxt)) < len(nxt):
+                continue
+            if any(
+                nxt[a] == config[b] and nxt[b] == config[a]
+                for a in range(len(nxt))
+                for b in range(a)
+            ):
+                continue
+            seen.add(nxt)
+            queue.append(nxt)
+    return False
+
+
+@st.composite
+def tiny_cases(draw):
+    """Up to 3 agents on a grid of at most 12 cells: small enough to search exhaustively."""
+    height, width = draw(st.integers(1, 3)), draw(st.integers(2, 4))
+    free = np.array(
+        draw(st.lists(st.booleans(), min_size=height * width, max_size=height * width))
+    ).reshape(height, width)
+    free[0, :2] = True  # room for at least one agent to move
+    cells = np.flatnonzero(free)
+    n = draw(st.integers(1, min(3, len(cells) - 1)))
+    starts = draw(st.permutations(cells.tolist()))[:n]
+    goals = draw(st.permutations(cells.tolist()))[:n]
+    return free, starts, goals
+
+
+@settings(max_examples=80, deadline=None)
+@given(tiny_cases(), st.booleans())
+def test_lacam_finds_a_plan_exactly_when_one_exists(case, swap):
+    """Completeness: with or without the swap, LaCAM's search finds a plan whenever the joint
+    configuration space holds one (and exhausts it, returning None, when it holds none)."""
+    free, starts, goals = case
+    plan = lacam(free, starts, goals, swap=swap, max_nodes=10**6)
+    assert (plan is not None) == joint_plan_exists(free, starts, goals)
+    if plan is not None:
+        assert check_plan_moves(free, plan.cells) == ""
+        assert plan.cells[0].tolist() == starts and plan.cells[-1].tolist() == goals
+
+
+def test_lacam_solves_the_pocket_swap_by_search_alone():
+    """Without the swap, PIBT alone never lets the two agents pass; LaCAM's constraints do."""
+    free = np.array([[0, 0, 0, 1, 0, 0, 0], [1, 1, 1, 1, 1, 1, 1]], dtype=bool)
+    plan = lacam(free, [7, 13], [13, 7], swap=False)
+    assert plan is not None and plan.nodes > plan.makespan  # it had to search
+    assert check_plan_moves(free, plan.cells) == ""
+
+
+def test_search_arrays_grow_and_stop_at_the_memory_limit(monkeypatch):
+    """The search starts with room for 16 nodes and doubles its arrays as it goes; with a
+    memory limit that leaves no room for a first doubling it stops without a plan."""
+    monkeypatch.setattr(mapf, "FIRST_NODES", 16)
+    free = np.ones((4, 4), dtype=bool)
+    starts, goals = list(range(12)), list(range(15, 3, -1))
+    plan = lacam(free, starts, goals, swap=False)
+    assert plan is not None and plan.nodes > 16
+    assert check_plan_moves(free, plan.cells) == ""
+    table = distance_table_bytes(12, 16)
+    assert lacam(free, starts, goals, swap=False, memory_limit=table + 4096) is None
+
+
+def test_a_distance_table_over_the_memory_limit_is_refused():
+    free = np.ones((20, 20), dtype=bool)
+    graph = FreeGraph.of(free)
+    assert distance_table_bytes(3, graph.size) == 3 * 400 * 2  # uint16 per agent and cell
+    with pytest.raises(ValueError, match="goal-distance table of 3 agents x 400 free cells"):
+        lacam(free, [0, 1, 2], [397, 398, 399], memory_limit=2000)
+    table = DistanceTable.of(graph, graph.vertices([0, 399]))
+    assert table.rows.dtype == np.uint16
+    assert table.rows[0, 399] == table.rows[1, 0] == 38  # corner to corner
+    blocked = free.copy()
+    blocked[:, 10] = False
+    split = DistanceTable.of(FreeGraph.of(blocked), FreeGraph.of(blocked).vertices([0]))
+    assert split.rows[0].max() == split.far  # the far half is unreachable
+
+
+def test_the_kernels_plan_the_same_without_numba():
+    """NUMBA_DISABLE_JIT=1 runs the kernels as plain Python (integer arithmetic throughout,
+    so the same plan comes out): LaCAM, then a refinement of a few groups."""
+    free = np.ones((5, 6), dtype=bool)
+    free[2, 1:5] = False
+    starts, goals = [0, 1, 2, 29, 28], [29, 28, 27, 0, 1]
+    script = (
+        "import json, numpy as np\n"
+        "from stsf.paths.mapf import lacam, refine\n"
+        f"free = np.array({free.tolist()})\n"
+        f"plan = lacam(free, {starts}, {goals}, seed=3)\n"
+        "better = refine(free, plan, 600.0, seed=3, group=3, rounds=6)\n"
+        "print(json.dumps([plan.cells.tolist(), better.cells.tolist()]))\n"
+    )
+    env = {**os.environ, "NUMBA_DISABLE_JIT": "1"}
+    out = subprocess.run(
+        [sys.executable, "-c", script], env=env, capture_output=True, text=True, check=True
+    )
+    plain, plain_refined = json.loads(out.stdout)
+    plan = lacam(free, starts, goals, seed=3)
+    better = refine(free, plan, 600.0, seed=3, group=3, rounds=6)
+    assert plan.cells.tolist() == plain
+    assert better.cells.tolist() == plain_refined
 
 
 def test_plan_cost_is_the_makespan_then_the_sum_of_costs():
