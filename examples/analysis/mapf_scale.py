@@ -6,7 +6,7 @@ first N start/goal pairs of a scenario, then optionally `refine` for some second
 Prints one line of `key=value` fields: the seconds to the first plan (distance table and search,
 inside the process: run it under GNU time for its whole wall time and peak memory), its makespan
 and sum of costs, the configurations LaCAM generated, and after `--refine` the refined makespan,
-sum of costs and groups replanned. Every plan is checked (`check_plan_moves`, the start and goal
+the groups replanned and the refined sum of costs. Every plan is checked (`check_plan_moves`, the start and goal
 rows); a plan that fails the check exits 1.
 """
 
@@ -55,7 +55,8 @@ def main() -> int:
         began = time.perf_counter()
         better = refine(grid.free, plan, args.refine, seed=args.seed)
         fields += [f"refine_s={time.perf_counter() - began:.3f}"]
-        fields += [f"refined_makespan={better.makespan}", f"refined_soc={sum_of_costs(better.cells)}"]
+        fields += [f"refined_makespan={better.makespan}", f"groups={better.groups}"]
+        fields += [f"refined_soc={sum_of_costs(better.cells)}"]
         broken = checked(grid.free, better.cells, starts, goals)
     print(" ".join([*fields, f"valid={not broken}"]))
     if broken:
