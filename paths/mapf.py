@@ -140,14 +140,20 @@ class DistanceTable:
         if need > memory_limit:
             raise ValueError(
                 f"the goal-distance table of {len(goals)} agents x {graph.size} free cells "
-                f"needs {need / 2**30:.2f} GiB, above the memory limit of "
-                f"{memory_limit / 2**30:.2f} GiB"
+                f"needs {_size(need)}, above the memory limit of {_size(memory_limit)}"
             )
         dtype = distance_dtype(graph.size)
         rows = np.empty((len(goals), graph.size), dtype=dtype)
         far = int(np.iinfo(dtype).max)
         _bfs_rows(graph.indptr, graph.indices, np.asarray(goals, dtype=np.int32), rows, far)
         return cls(rows, far)
+
+
+def _size(nbytes: int) -> str:
+    for unit, scale in (("GiB", 2**30), ("MiB", 2**20), ("KiB", 2**10)):
+        if nbytes >= scale:
+            return f"{nbytes / scale:.2f} {unit}"
+    return f"{nbytes} bytes"
 
 
 # One search per goal, on every core (the searches share nothing but the graph).
