@@ -50,8 +50,8 @@ import numpy as np
 from numba import njit, prange, types
 
 NEVER = np.iinfo(np.int64).max  # the arrival of a cell that is nobody's goal
-# A refinement's space-time search gives up after this many expansions per free cell: at 4 the
-# agent that arrives last often found no path in a crowded room (room-32-32-4 at 200 agents,
+# A refinement's space-time search gives up after this many expansions per cell of the grid: at 4
+# the agent that arrives last often found no path in a crowded room (room-32-32-4 at 200 agents,
 # scenario 3: stuck at a makespan of 102-110 on two seeds out of five; at 16, 73-75).
 EXPANSIONS_PER_CELL = 16
 # What `lacam` may hold by default: its goal-distance table and its search nodes (a sixth of
@@ -943,13 +943,19 @@ def _space_time_search(
 
 
 def _space_time_path(
-    start: int, goal: int, graph: FreeGraph, h: np.ndarray, taken: _Reservations, horizon: int
+    start: int,
+    goal: int,
+    graph: FreeGraph,
+    h: np.ndarray,
+    taken: _Reservations,
+    horizon: int,
+    budget: int,
 ) -> np.ndarray | None:
     """The shortest path (vertices) from `start` to `goal` among the reservations (A* over
     (timestep, vertex), waits allowed, no vertex or swap conflict, the goal reached once nobody
-    passes it any more), or None within `horizon` timesteps or EXPANSIONS_PER_CELL x free
-    cells expansions (a search that fails would otherwise sweep the whole space-time up to
-    the horizon). `h`: the distances to `goal`, int64."""
+    passes it any more), or None within `horizon` timesteps or `budget` expansions (a search
+    that fails would otherwise sweep the whole space-time up to the horizon). `h`: the
+    distances to `goal`, int64."""
     search = taken.scratch(horizon)
     path = _space_time_search(
         start,
@@ -960,7 +966,7 @@ def _space_time_path(
         taken.at,
         taken.parked,
         horizon,
-        EXPANSIONS_PER_CELL * len(h),
+        budget,
         taken.parent,
         taken.seen,
         search,
@@ -995,6 +1001,7 @@ def refine(
     taken = _Reservations(paths, graph.size)
     rng = random.Random(seed)
     size = min(group, n)
+    budget = EXPANSIONS_PER_CELL * free.size
     done = 0
     while time.perf_counter() - began < time_limit and n > 1:
         if rounds is not None and done >= rounds:
@@ -1009,7 +1016,8 @@ def refine(
         new: dict[int, np.ndarray] = {}
         for k in [first, *rng.sample(sorted(chosen - {first}), len(chosen) - 1)]:
             h = dist[k].astype(np.int64)
-            path = _space_time_path(int(paths[k][0]), int(goals[k]), graph, h, taken, horizon)
+            start = int(paths[k][0])
+            path = _space_time_path(start, int(goals[k]), graph, h, taken, horizon, budget)
             if path is None:
                 break
             new[k] = path
