@@ -825,16 +825,16 @@ def lacam(
 
 
 class _Reservations:
-    """Who is where when, for every agent of a plan but the ones being replanned: the agent at
-    each (timestep, vertex) (-1: nobody; timesteps beyond the table are free), each goal held
+    """Who is where when, for every agent of a plan but the ones being replanned: 1 + the agent
+    at each (timestep, vertex) (0: nobody; timesteps beyond the table are free), each goal held
     for ever from its agent's arrival, and the space-time searches' scratch arrays. Dense int32
     arrays, which the compiled search reads directly (a typed dict of the same entries made
-    each search three times slower)."""
+    each search three times slower); zero where empty, so that a new one costs no writes."""
 
     def __init__(self, paths: list[np.ndarray], vertices: int) -> None:
         self.vertices = vertices
         longest = max(map(len, paths), default=1)
-        self.at = np.full((longest, vertices), -1, dtype=np.int32)
+        self.at = np.zeros((longest, vertices), dtype=np.int32)
         self.parked = np.full(vertices, NEVER, dtype=np.int64)  # vertex -> its agent's arrival
         self.parent = np.empty(0, dtype=np.int32)  # per (t, vertex) of a search: its parent
         self.seen = np.empty(0, dtype=np.int32)  # per (t, vertex): the search that reached it
@@ -844,27 +844,27 @@ class _Reservations:
 
     def add(self, k: int, path: np.ndarray) -> None:
         if len(path) > len(self.at):  # room for the longer path, and some more
-            grown = np.full((2 * len(path), self.vertices), -1, dtype=np.int32)
+            grown = np.zeros((2 * len(path), self.vertices), dtype=np.int32)
             grown[: len(self.at)] = self.at
             self.at = grown
-        _reserve(self.at, path, k)
+        _reserve(self.at, path, k + 1)
         self.parked[path[-1]] = len(path) - 1
 
     def remove(self, path: np.ndarray) -> None:
-        _reserve(self.at, path, -1)
+        _reserve(self.at, path, 0)
         self.parked[path[-1]] = NEVER
 
     def visitors(self, path: np.ndarray) -> np.ndarray:
         """The agents whose paths share a vertex with `path` (it included, if reserved)."""
         seen = self.at[:, path].ravel()
-        return np.unique(seen[seen >= 0])
+        return np.unique(seen[seen > 0]) - 1
 
     def scratch(self, horizon: int) -> int:
         """A new search's id, the scratch arrays sized for `horizon` timesteps."""
         size = (horizon + 2) * self.vertices
         if len(self.seen) < size:
             self.parent = np.empty(size, dtype=np.int32)
-            self.seen = np.full(size, -1, dtype=np.int32)
+            self.seen = np.zeros(size, dtype=np.int32)
             self.searches = 0
         self.searches += 1
         return self.searches
@@ -874,7 +874,7 @@ class _Reservations:
 # a planner's R_C.
 @njit(types.void(_I32_2D, _I32, types.int64), cache=True)
 def _reserve(at, path, k):
-    """Agent k at path[t] at every timestep t; k = -1 releases those entries."""
+    """Entry k at path[t] at every timestep t (1 + an agent; 0 releases those entries)."""
     for t in range(len(path)):
         at[t, path[t]] = k
 
@@ -905,10 +905,12 @@ def _space_time_search(
     vertices = len(h)
     steps = at.shape[0]
     free_after = -1  # the last timestep someone else is at the goal
-    for t in range(min(horizon + 1, steps - 1), -1, -1):
-        if at[t, goal] >= 0:
+    for t in range(steps - 1, -1, -1):  # the whole table, whatever the horizon
+        if at[t, goal] > 0:
             free_after = t
             break
+    if free_after >= horizon:  # the goal is not free again before the horizon
+        return np.empty(0, dtype=np.int32)
     heap = [(max(h[start], free_after + 1), 0, start)]  # ties: the later state first
     seen[start] = search
     parent[start] = -1
@@ -930,11 +932,11 @@ def _space_time_search(
             key = (t + 1) * vertices + d
             if seen[key] == search or t + 1 >= parked[d]:
                 continue
-            if t + 1 < steps and at[t + 1, d] >= 0:
+            if t + 1 < steps and at[t + 1, d] > 0:
                 continue
             if d != c and t + 1 < steps:  # a swap with the agent coming the other way
                 other = at[t, d]
-                if other >= 0 and at[t + 1, c] == other:
+                if other > 0 and at[t + 1, c] == other:
                     continue
             seen[key] = search
             parent[key] = c
@@ -1010,24 +1012,13 @@ def refine(
         first = _group_leader(lengths, shortest, rng)
         chosen = _group(first, taken.visitors(paths[first]), n, size, rng)
         old = {k: paths[k] for k in chosen}
+        rest = int(np.delete(lengths, sorted(chosen)).max(initial=0))
         for k in chosen:
             taken.remove(paths[k])
-        horizon = int(lengths.max()) + 2 * int(np.sqrt(free.size))
-        new: dict[int, np.ndarray] = {}
-        for k in [first, *rng.sample(sorted(chosen - {first}), len(chosen) - 1)]:
-            h = dist[k].astype(np.int64)
-            start = int(paths[k][0])
-            path = _space_time_path(start, int(goals[k]), graph, h, taken, horizon, budget)
-            if path is None:
-                break
-            new[k] = path
-            taken.add(k, path)
-        for k in new:
-            taken.remove(new[k])
-        if len(new) == len(chosen):
-            rest = int(np.delete(lengths, sorted(chosen)).max(initial=0))
-            if _cost(new, rest) < _cost(old, rest):
-                old = new
+        order = [first, *rng.sample(sorted(chosen - {first}), len(chosen) - 1)]
+        new = _replanned(order, old, rest, goals, graph, dist, shortest, taken, budget)
+        if new is not None and _cost(new, rest) < _cost(old, rest):
+            old = new
         for k in chosen:
             paths[k] = old[k]
             lengths[k] = len(old[k])
@@ -1037,12 +1028,50 @@ def refine(
     return DiscretePlan(cells, plan.nodes, seconds, plan.groups + done)
 
 
+def _replanned(
+    order: list[int],
+    old: dict[int, np.ndarray],
+    rest: int,
+    goals: np.ndarray,
+    graph: FreeGraph,
+    dist: np.ndarray,
+    shortest: np.ndarray,
+    taken: _Reservations,
+    budget: int,
+) -> dict[int, np.ndarray] | None:
+    """New paths for the agents of `order`, one after another against `taken` (the others'
+    longest path is `rest` timesteps), or None once one is not found within the length the
+    group could keep: none longer than the makespan, and, where the group cannot lower the
+    makespan, within the steps its old paths leave (the new ones must sum to fewer). Searches
+    for paths that could never be kept were most of a refinement's time at 10,000 agents."""
+    longest = max(rest, *map(len, old.values()))
+    steps = None if max(map(len, old.values())) > rest else sum(map(len, old.values())) - 1
+    least = {k: int(shortest[k]) + 1 for k in order}  # each path's fewest timesteps
+    left = sum(least.values())
+    new: dict[int, np.ndarray] = {}
+    for k in order:
+        left -= least[k]
+        allowed = longest if steps is None else min(longest, steps - left)
+        path = None
+        if allowed >= least[k]:
+            start, h = int(old[k][0]), dist[k].astype(np.int64)
+            path = _space_time_path(start, int(goals[k]), graph, h, taken, allowed - 1, budget)
+        if path is None:
+            break
+        new[k] = path
+        taken.add(k, path)
+        if steps is not None:
+            steps -= len(path)
+    for path in new.values():
+        taken.remove(path)
+    return new if len(new) == len(order) else None
+
+
 def _group(first: int, near: np.ndarray, n: int, size: int, rng: random.Random) -> set[int]:
     """A refinement group: `first`, up to half of `size` agents drawn from `near` (those that
     share cells with it), then random agents."""
     others = [int(k) for k in near if k != first]
-    rng.shuffle(others)
-    chosen = {first, *others[: size // 2]}
+    chosen = {first, *rng.sample(others, min(len(others), size // 2))}
     while len(chosen) < size:
         chosen.add(rng.randrange(n))
     return chosen
