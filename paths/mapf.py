@@ -33,9 +33,12 @@ take 0.78 GB, where the float64 table over all 55,760 cells took 4.5 GB. Every s
 anything is allocated), and a search whose nodes would pass it stops without a plan.
 
 The refinement (`refine`, MAPF-LNS) replans groups by a compiled space-time A* over dense
-arrays (the reservation table, (timesteps, free cells) int32, and per-search scratch); what
-it does per group in Python is O(agents) numpy work, so a group costs about the same at 10,000
-agents as at 1,000.
+arrays (the reservation table, (timesteps, free cells) int32, zero where empty, and
+per-search scratch); what it does per group in Python is O(agents) numpy work. A search looks
+only for a path the group could keep (within the makespan, and within the steps the group's
+old paths leave when the makespan cannot drop) and gives up after min(16 per cell of the grid,
+160 per timestep of the makespan) expansions, so a group's cost follows its agents' paths, not
+the map's area.
 """
 
 from __future__ import annotations
@@ -54,6 +57,11 @@ NEVER = np.iinfo(np.int64).max  # the arrival of a cell that is nobody's goal
 # the agent that arrives last often found no path in a crowded room (room-32-32-4 at 200 agents,
 # scenario 3: stuck at a makespan of 102-110 on two seeds out of five; at 16, 73-75).
 EXPANSIONS_PER_CELL = 16
+# ... and after this many per timestep of its horizon, where that is fewer: on large maps a
+# search that cannot find a path swept 16 expansions per cell first (warehouse-20-40-10-2-2 at
+# 10,000 agents: 1.4 s a search, most of a refinement's time). 160 per timestep is the cap
+# above on room-32-32-4 at 200 agents (makespan ~100, 1,024 cells).
+EXPANSIONS_PER_STEP = 160
 # What `lacam` may hold by default: its goal-distance table and its search nodes (a sixth of
 # this machine's 24 GiB; 10,000 agents on warehouse-20-40-10-2-2 need 0.78 GB of table and
 # 0.12 MB per node).
@@ -1003,7 +1011,6 @@ def refine(
     taken = _Reservations(paths, graph.size)
     rng = random.Random(seed)
     size = min(group, n)
-    budget = EXPANSIONS_PER_CELL * free.size
     done = 0
     while time.perf_counter() - began < time_limit and n > 1:
         if rounds is not None and done >= rounds:
@@ -1016,7 +1023,7 @@ def refine(
         for k in chosen:
             taken.remove(paths[k])
         order = [first, *rng.sample(sorted(chosen - {first}), len(chosen) - 1)]
-        new = _replanned(order, old, rest, goals, graph, dist, shortest, taken, budget)
+        new = _replanned(order, old, rest, goals, graph, dist, shortest, taken, free.size)
         if new is not None and _cost(new, rest) < _cost(old, rest):
             old = new
         for k in chosen:
@@ -1037,14 +1044,16 @@ def _replanned(
     dist: np.ndarray,
     shortest: np.ndarray,
     taken: _Reservations,
-    budget: int,
+    cells: int,
 ) -> dict[int, np.ndarray] | None:
     """New paths for the agents of `order`, one after another against `taken` (the others'
     longest path is `rest` timesteps), or None once one is not found within the length the
     group could keep: none longer than the makespan, and, where the group cannot lower the
     makespan, within the steps its old paths leave (the new ones must sum to fewer). Searches
-    for paths that could never be kept were most of a refinement's time at 10,000 agents."""
+    for paths that could never be kept were most of a refinement's time at 10,000 agents.
+    `cells`: the grid's, for a search's budget (EXPANSIONS_PER_CELL, EXPANSIONS_PER_STEP)."""
     longest = max(rest, *map(len, old.values()))
+    budget = min(EXPANSIONS_PER_CELL * cells, EXPANSIONS_PER_STEP * longest)
     steps = None if max(map(len, old.values())) > rest else sum(map(len, old.values())) - 1
     least = {k: int(shortest[k]) + 1 for k in order}  # each path's fewest timesteps
     left = sum(least.values())
