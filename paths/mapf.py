@@ -1080,7 +1080,8 @@ def _group(first: int, near: np.ndarray, n: int, size: int, rng: random.Random) 
     """A refinement group: `first`, up to half of `size` agents drawn from `near` (those that
     share cells with it), then random agents."""
     others = [int(k) for k in near if k != first]
-    chosen = {first, *rng.sample(others, min(len(others), size // 2))}
+    rng.shuffle(others)
+    chosen = {first, *others[: size // 2]}
     while len(chosen) < size:
         chosen.add(rng.randrange(n))
     return chosen
