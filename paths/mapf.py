@@ -47,7 +47,7 @@ import heapq
 import random
 import time
 from collections.abc import Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 from numba import njit, prange, types
@@ -696,6 +696,8 @@ class DiscretePlan:
     nodes: int  # configurations LaCAM generated (PIBT calls)
     seconds: float
     groups: int = 0  # groups `refine` replanned
+    # LaCAM's goal distances, for `refine` to reuse (it drops them: 0.78 GB at 10,000 agents)
+    distances: DistanceTable | None = field(default=None, repr=False, compare=False)
 
     @property
     def makespan(self) -> int:
@@ -822,7 +824,7 @@ def lacam(
         if status == FOUND:
             cells = search.cells_to(int(search.counters[_FOUND]))
             calls = int(search.counters[_CALLS])
-            return DiscretePlan(cells, calls, time.perf_counter() - began)
+            return DiscretePlan(cells, calls, time.perf_counter() - began, distances=table)
         if status == EXHAUSTED or (status == FULL and not search.grow(memory_limit)):
             return None
         if left <= 0 or (time_limit is not None and time.perf_counter() - began > time_limit):
@@ -1004,7 +1006,10 @@ def refine(
     vertex_plan = graph.vertex[plan.cells]
     n = vertex_plan.shape[1]
     goals = vertex_plan[-1]
-    dist = DistanceTable.of(graph, goals, memory_limit=NEVER).rows
+    table = plan.distances  # LaCAM's, if it came from there (the same goals)
+    if table is None or table.rows.shape != (n, graph.size):
+        table = DistanceTable.of(graph, goals, memory_limit=NEVER)
+    dist = table.rows
     paths = _trimmed_paths(vertex_plan)
     lengths = np.array([len(p) for p in paths], dtype=np.int64)
     shortest = dist[np.arange(n), vertex_plan[0]].astype(np.int64)
