@@ -26,7 +26,7 @@ import numpy as np
 from ..milp.model import DisjunctiveModel, ProvenInfeasible, earliest_schedule
 from ..milp.orders import orders_from_windows, passage_times
 from ..paths.grid import GridPlanner
-from ..paths.mapf import DiscretePlan, lacam, plan_path, refine, shared_cells
+from ..paths.mapf import DiscretePlan, TableTooLarge, lacam, plan_path, refine, shared_cells
 from ..paths.planning import DEFAULT_MODE, plan_paths
 from ..paths.spacetime import SpaceTimeGrid, TimedPath, reservation_pad
 from ..planners.instance import Instance
@@ -247,7 +247,10 @@ def discrete_routes(
     if located is None:
         return None
     grid, starts, goals = located
-    plan = lacam(grid.free, starts, goals, time_limit=time_limit)
+    try:
+        plan = lacam(grid.free, starts, goals, time_limit=time_limit)
+    except TableTooLarge:  # no discrete route here: the caller plans without one
+        return None
     if plan is None:
         return None
     if refine_seconds > 0:

@@ -50,7 +50,7 @@ from collections.abc import Sequence
 from dataclasses import dataclass, field
 
 import numpy as np
-from numba import njit, prange, types
+from numba import njit, types
 
 NEVER = np.iinfo(np.int64).max  # the arrival of a cell that is nobody's goal
 # A refinement's space-time search gives up after this many expansions per cell of the grid: at 4
@@ -130,6 +130,10 @@ def distance_table_bytes(agents: int, vertices: int) -> int:
     return agents * vertices * np.dtype(distance_dtype(vertices)).itemsize
 
 
+class TableTooLarge(MemoryError):
+    """The goal-distance table would not fit in the memory limit: refused before it is made."""
+
+
 @dataclass(frozen=True)
 class DistanceTable:
     """Steps from every vertex of a `FreeGraph` to each agent's goal: `rows[k, v]`,
@@ -142,11 +146,11 @@ class DistanceTable:
     def of(
         cls, graph: FreeGraph, goals: np.ndarray, memory_limit: int = MEMORY_LIMIT
     ) -> DistanceTable:
-        """The table for goal vertices `goals`; ValueError when it would take more than
+        """The table for goal vertices `goals`; `TableTooLarge` when it would take more than
         `memory_limit` bytes (nothing allocated)."""
         need = distance_table_bytes(len(goals), graph.size)
         if need > memory_limit:
-            raise ValueError(
+            raise TableTooLarge(
                 f"the goal-distance table of {len(goals)} agents x {graph.size} free cells "
                 f"needs {_size(need)}, above the memory limit of {_size(memory_limit)}"
             )
@@ -164,13 +168,12 @@ def _size(nbytes: int) -> str:
     return f"{nbytes} bytes"
 
 
-# One search per goal, on every core (the searches share nothing but the graph).
-@njit(
-    [types.void(_I32, _I32, _I32, d, types.int64) for d in _DIST_TYPES], cache=True, parallel=True
-)
+# One search per goal, in the run's one thread (DESIGN §10: every run is single-threaded, so
+# that its R_C is comparable with the peers' and with the other planners').
+@njit([types.void(_I32, _I32, _I32, d, types.int64) for d in _DIST_TYPES], cache=True)
 def _bfs_rows(indptr, indices, goals, rows, far):
     """rows[k]: breadth-first distances from goals[k] (far where unreachable)."""
-    for k in prange(len(goals)):
+    for k in range(len(goals)):
         queue = np.empty(rows.shape[1], dtype=np.int32)
         row = rows[k]
         row[:] = far

@@ -160,7 +160,7 @@ def test_a_distance_table_over_the_memory_limit_is_refused():
     free = np.ones((20, 20), dtype=bool)
     graph = FreeGraph.of(free)
     assert distance_table_bytes(3, graph.size) == 3 * 400 * 2  # uint16 per agent and cell
-    with pytest.raises(ValueError, match="goal-distance table of 3 agents x 400 free cells"):
+    with pytest.raises(MemoryError, match="goal-distance table of 3 agents x 400 free cells"):
         lacam(free, [0, 1, 2], [397, 398, 399], memory_limit=2000)
     table = DistanceTable.of(graph, graph.vertices([0, 399]))
     assert table.rows.dtype == np.uint16
