@@ -23,17 +23,14 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ..milp.model import DisjunctiveModel, ProvenInfeasible, earliest_schedule
-from ..milp.orders import orders_from_windows, passage_times
 from ..paths.grid import GridPlanner
-from ..paths.mapf import DiscretePlan, TableTooLarge, lacam, plan_path, refine, shared_cells
+from ..paths.mapf import DiscretePlan, TableTooLarge, lacam, plan_path, refine
 from ..paths.planning import DEFAULT_MODE, plan_paths
 from ..paths.spacetime import SpaceTimeGrid, TimedPath, reservation_pad
 from ..planners.instance import Instance
 from ..planners.problem import Problem
 from ..planners.timing import TimingModel
 from ..planners.workspace import GridSpace
-from .compaction import earliest_of_orders, first_to_clear
 from .lockstep import plan_step
 from .pts import PTS
 
@@ -208,19 +205,6 @@ def reroute_all(problem: Problem, slice_factor: float | None) -> Problem | None:
     return Problem.build(moved, slice_factor=slice_factor)
 
 
-# The box cover a discrete plan's motion needs: robots that follow each other one cell apart
-# are inside one box together at slice factor 1 (issue 14's mapf-plan measurements: 0 of 70
-# LaCAM3 plans realised at 1, 66 of 70 at 0.25).
-MAPF_SLICE_FACTOR = 0.25
-# A discrete plan whose paths share cells more than this (pairs of agents per cell, summed) is
-# not executed: its box model would not fit in memory. Held-out maze-32-32-2 at 200 agents
-# (284,045) built 0.93 million boxes in 50 s of R_C; room-64-64-8 at 400 (479,395) 12.3 million
-# in 62 s and 7.1 GB, and its plan took R_A from 1020.6 to 522.7 s; maze-32-32-4 at 400
-# (800,229) needed an array of 56 million slice pieces and took 20 GiB before the kernel
-# killed it.
-MAX_SHARED_CELLS = 500_000
-
-
 @dataclass
 class DiscreteRoutes:
     """A discrete MAPF plan on an instance's grid, as paths: the instance with every robot on
@@ -265,39 +249,3 @@ def discrete_routes(
         a * (r.length / a[-1]) if a[-1] > 0 else a for a, r in zip(arcs, moved.robots, strict=True)
     ]
     return DiscreteRoutes(moved, arcs, plan)
-
-
-def orders_kept(routes: DiscreteRoutes, slice_factor: float | None) -> Rerouted | None:
-    """The plan's execution through the box model: its passing order kept at every box, each
-    robot as early as those orders allow (MAPF-POST, as `stsf import mapf-plan --solution`
-    executes a plan), on a box cover at least MAPF_SLICE_FACTOR fine. None when the box model
-    cannot keep the plan's orders, or the plan's paths share cells so much
-    (`MAX_SHARED_CELLS`) that it would not fit in memory."""
-    if shared_cells(routes.plan.cells) > MAX_SHARED_CELLS:
-        return None
-    moved = routes.instance
-    factor = MAPF_SLICE_FACTOR if slice_factor is None else min(slice_factor, MAPF_SLICE_FACTOR)
-    built = Problem.build(moved, slice_factor=factor)
-    times = np.arange(routes.plan.makespan + 1) * routes.step  # only the orders matter
-    windows = passage_times(built.conflicts, [times] * moved.n, routes.arcs)
-    schedule = _plan_orders_kept(built, windows)
-    if schedule is None:
-        return None
-    return Rerouted(built, schedule, list(range(moved.n)))
-
-
-def _plan_orders_kept(problem: Problem, windows) -> list[np.ndarray] | None:
-    """The earliest schedule that keeps the passing order of the motion with occupancy
-    `windows` at every box: straight from the orders where the motion clears every box one
-    robot after the other, else through the disjunctive model (its tie groups decide boxes
-    that both robots were inside at once). None if the orders cannot be kept."""
-    first = first_to_clear(*windows)
-    if first is not None:
-        schedule = earliest_of_orders(problem, first)
-        if schedule is not None:
-            return schedule
-    try:
-        model = DisjunctiveModel.build(problem, horizon=None, tie_boxes=True)
-    except ProvenInfeasible:
-        return None
-    return earliest_schedule(model, orders_from_windows(model, *windows).direction)

@@ -335,10 +335,10 @@ def test_stsf_lns_from_an_executed_plan_never_ends_later(tmp_path, capsys, stem)
     assert verify(Instance.load(out), improved).valid
 
 
-def test_default_cover_refuses_lockstep_following(tmp_path, capsys):
+def test_a_coarse_cover_refuses_lockstep_following(tmp_path, capsys):
     out, sol = tmp_path / "e.json", tmp_path / "e.sol.json"
     args = ["import", "mapf-plan", MAP, LACAM, "--scen", SCEN, "-o", out, "--solution", sol]
-    code, _, err = run(capsys, *args, "--execution", "orders")
+    code, _, err = run(capsys, *args, "--execution", "orders", "--slice-factor", "1")
     assert code == 3
     lines = err.strip().splitlines()
     assert len(lines) == 2  # the refusal, then the summary

@@ -185,18 +185,21 @@ def test_the_search_result_is_never_later_than_its_fallback():
     assert verify(inst, result.to_solution(inst, "stsf-lns")).valid
 
 
-def test_paths_too_shared_for_the_box_model_still_run_in_lockstep(monkeypatch):
-    """The box model of a discrete plan's paths grows with the pairs of agents per cell
-    (`MAX_SHARED_CELLS`); the lockstep execution needs none of it."""
-    from stsf.heuristics import reroute as reroute_module
+def test_plans_whose_box_model_would_not_fit_still_run_in_lockstep():
+    """The box model of a discrete plan's paths is built within the memory limit; the lockstep
+    execution needs none of it."""
+    from stsf.heuristics.execute import execute, orders_kept
+    from stsf.heuristics.reroute import discrete_routes
 
-    monkeypatch.setattr(reroute_module, "MAX_SHARED_CELLS", 0)
     inst = import_movingai(
         vendored_map("room-32-32-4"), vendored_map("room-32-32-4-random-1.scen"), agents=50
     ).instance
-    routes = reroute_module.discrete_routes(inst, 30.0)
+    routes = discrete_routes(inst, 30.0)
     assert routes is not None
-    assert reroute_module.orders_kept(routes, None) is None
-    result = make_planner("stsf-lns", routes=False).plan(inst)
-    assert result.stats["execution"] == "lockstep"
+    refused = orders_kept(routes.instance, routes.arcs, 0.25, memory_limit=1000)
+    assert not refused.ok and "memory limit" in refused.reason
+    run = execute(routes.instance, routes.arcs, "auto", 0.25, memory_limit=1000)
+    assert run.how == "lockstep" and verify(routes.instance, run.trajectories).valid
+    result = make_planner("stsf-lns", routes=False, memory_limit=10**9).plan(inst)
     assert verify(inst, result.to_solution(inst, "stsf-lns")).valid
+

@@ -7,15 +7,15 @@ from __future__ import annotations
 import argparse
 import sys
 
+from ...heuristics.execute import EXECUTIONS, MAPF_SLICE_FACTOR
 from ...paths import DEFAULT_MODE, DEFAULT_REPAIR_ROUNDS, DEFAULT_ROUNDS, MODES
-from ...planners.conflicts import DEFAULT_SLICE_FACTOR
 from ...planners.instance import Instance, write_json
 from ..argtypes import positive_float, positive_int, value_or_range
 from ..errors import UsageError
 from ..instances.mapfplan import (
-    EXECUTIONS,
     PLANNER_NAME,
     execute_plan,
+    executed_result,
     import_mapf_plan,
 )
 from ..instances.mapimport import import_movingai
@@ -167,10 +167,10 @@ def add_mapf_plan(kinds) -> None:
     p.add_argument(
         "--slice-factor",
         type=positive_float,
-        default=DEFAULT_SLICE_FACTOR,
+        default=MAPF_SLICE_FACTOR,
         metavar="F",
         help="box length / (r_i + r_j) of the conflict model for --solution "
-        f"(default {DEFAULT_SLICE_FACTOR}; finer boxes keep more synchronised following)",
+        f"(default {MAPF_SLICE_FACTOR}: at 1 a robot one cell behind another shares its box)",
     )
     p.add_argument(
         "--execution",
@@ -217,14 +217,14 @@ def cmd_import_mapf_plan(args: argparse.Namespace) -> int:
     )
     code = 0
     if args.solution:
-        if execution is None or execution.result is None:
+        if execution is None or not execution.ok:
             print(
                 f"stsf: import mapf-plan: {instance.name}: {failure}; no solution written",
                 file=sys.stderr,
             )
             code = 3
         else:
-            solution = execution.result.to_solution(instance, PLANNER_NAME)
+            solution = executed_result(execution).to_solution(instance, PLANNER_NAME)
             report = verify(instance, solution)
             if not report.valid:
                 print(
@@ -236,7 +236,7 @@ def cmd_import_mapf_plan(args: argparse.Namespace) -> int:
             else:
                 solution.save(args.solution)
                 summary += (
-                    f", executed ({execution.result.stats['execution']}) R_A "
+                    f", executed ({execution.how}) R_A "
                     f"{solution.actuation_time:.6g} s "
                     f"(R_C {solution.computation_time:.3g} s; plan "
                     f"{plan.makespan * imported.step_seconds:.6g} s at {imported.step_seconds:g} "

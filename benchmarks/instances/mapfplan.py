@@ -34,21 +34,16 @@ import hashlib
 import re
 import sys
 import time
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
-from ...heuristics.compaction import compact
-from ...heuristics.lockstep import in_lockstep
-from ...milp.model import DisjunctiveModel, ProvenInfeasible, earliest_schedule
-from ...milp.orders import REASONS, Orders, order_cycle, orders_from_windows, passage_times
+from ...heuristics.execute import Execution, execute
 from ...paths.mapf import plan_path
 from ...planners.base import PlanResult, Status, Termination
-from ...planners.conflicts import DEFAULT_SLICE_FACTOR
 from ...planners.instance import InputError, Instance, Robot, read_text
-from ...planners.problem import Problem
 from ...planners.workspace import GridSpace
 from .mapimport import (
     Range,
@@ -559,73 +554,27 @@ def _check_map_name(plan: MapfPlan, grid: GridMap) -> None:
 # ----------------------------------------------------------------------------- execution
 
 
-# How `execute_plan` runs a plan: "lockstep" keeps its timesteps (`heuristics.lockstep`),
-# "orders" keeps its passing order at every box of the conflict model (MAPF-POST), "auto" takes
-# the lockstep motion where it keeps every pair apart at one timestep per step_seconds, else
-# the earlier of the two (as `stsf-lns` executes its own discrete plans).
-EXECUTIONS = ("auto", "lockstep", "orders")
-
-
-@dataclass
-class PlanExecution:
-    """The plan executed by the toolkit (`result`), or why it cannot be executed."""
-
-    problem: Problem | None  # the box model's, where the orders were tried
-    orders: Orders | None
-    result: PlanResult | None
-    cycle: list[int] = field(default_factory=list)  # robots whose orders close a cycle
-    reason: str = ""  # one line when there is no result
-
-    @property
-    def ok(self) -> bool:
-        return self.result is not None
-
-
 def execute_plan(
-    imported: PlanImport,
-    slice_factor: float | None = DEFAULT_SLICE_FACTOR,
-    execution: str = "auto",
-) -> PlanExecution:
-    """The plan executed as `execution` says (EXECUTIONS), realized, with its stats; no
-    result when it cannot be, the reason naming the robots."""
-    if execution not in EXECUTIONS:
-        raise ValueError(f"execution must be one of {', '.join(EXECUTIONS)}, not {execution!r}")
+    imported: PlanImport, slice_factor: float | None = None, execution: str = "auto"
+) -> Execution:
+    """The plan executed as `execution` says (`heuristics.execute.EXECUTIONS`: the one executor of
+    discrete plans, the one `stsf-lns` uses), with the plan's own figures in its stats; no
+    motion when it cannot be, the reason naming the robots."""
     t0 = time.perf_counter()
-    lockstep: PlanResult | None = None
-    if execution != "orders":
-        lockstep = _in_lockstep(imported, t0)
-        if lockstep is not None and (execution == "lockstep" or not lockstep.stats["stretched"]):
-            return PlanExecution(None, None, lockstep)
-    if execution == "lockstep":
-        reason = "two robots touch in the lockstep motion of the plan, at any timestep tried"
-        return PlanExecution(None, None, None, reason=reason)
-    ordered = _orders_kept(imported, slice_factor, t0)
-    if lockstep is not None and (
-        ordered.result is None or lockstep.actuation_time < ordered.result.actuation_time
-    ):
-        lockstep.stats["orders_refused"] = ordered.reason
-        return PlanExecution(ordered.problem, ordered.orders, lockstep)
-    return ordered
+    executed = execute(imported.instance, imported.arcs, execution, slice_factor)
+    executed.stats.update(_plan_stats(imported), seconds=time.perf_counter() - t0)
+    return executed
 
 
-def _in_lockstep(imported: PlanImport, t0: float) -> PlanResult | None:
-    """The plan in lockstep (`in_lockstep`: its longest move a timestep, step_seconds unless it
-    moves diagonally); None if two robots touch at every timestep tried."""
-    lockstep = in_lockstep(imported.instance, imported.arcs)
-    if lockstep is None:
-        return None
-    stats: dict[str, Any] = {
-        **_plan_stats(imported),
-        "execution": "lockstep",
-        "step_seconds": lockstep.step,
-        "stretched": lockstep.stretched,
-    }
+def executed_result(executed: Execution) -> PlanResult:
+    """The plan result of an execution that has a motion."""
     return PlanResult(
         Status.FEASIBLE,
         Termination.CONVERGED,
-        trajectories=lockstep.trajectories,
-        computation_time=time.perf_counter() - t0,
-        stats=stats,
+        trajectories=executed.trajectories,
+        computation_time=executed.stats.get("seconds"),
+        stats=executed.stats,
+        schedule=executed.schedule,
     )
 
 
@@ -638,94 +587,13 @@ def _plan_stats(imported: PlanImport) -> dict[str, Any]:
     }
 
 
-def _orders_kept(imported: PlanImport, slice_factor: float | None, t0: float) -> PlanExecution:
-    """The plan's order at every box, each robot as early as those orders and its vmax/amax
-    allow (the earliest ideal schedule of the orders, compacted, realized): MAPF-POST on the
-    toolkit's timing model. The plan's motion is read with one timestep per cell/vmax seconds
-    (only its orders matter). No result when the box model cannot keep the orders; the reason
-    names the robots."""
-    instance = imported.instance
-    ids = [r.id for r in instance.robots]
-    problem = Problem.build(instance, slice_factor=slice_factor)
-    try:
-        model = DisjunctiveModel.build(problem, horizon=None, tie_boxes=True)
-    except ProvenInfeasible as exc:
-        return PlanExecution(problem, None, None, reason=str(exc))
-    times = imported.times()
-    entry, exit_ = passage_times(problem.conflicts, [times] * instance.n, imported.arcs)
-    orders = orders_from_windows(model, entry, exit_)
-    if not orders.realisable:
-        return PlanExecution(problem, orders, None, reason=_refusal(problem, orders, imported))
-    schedule = earliest_schedule(model, orders.direction)
-    if schedule is None:
-        boxes = order_cycle(model, orders.direction)
-        pairs = [(int(i), int(j)) for i, j in np.unique(problem.conflicts.robot[boxes], axis=0)]
-        cycle = sorted({r for pair in pairs for r in pair})
-        names = ", ".join(f"{ids[i]}-{ids[j]}" for i, j in pairs[:5])
-        more = f", ... ({len(pairs)} pairs)" if len(pairs) > 5 else ""
-        reason = (
-            f"the plan's orders close a cycle through {len(cycle)} robots: {names}{more}"
-            if len(pairs)
-            else "the earliest schedule of the plan's orders breaks a box (internal error)"
-        )
-        return PlanExecution(problem, orders, None, cycle=cycle, reason=reason)
-    schedule, compaction = compact(problem, schedule)
-    trajectories = problem.realize(schedule)
-    seconds = time.perf_counter() - t0
-    i_first = orders.direction == 0
-    stats: dict[str, Any] = {
-        **_plan_stats(imported),
-        "execution": "orders kept",
-        "ordered_boxes": int(len(i_first)),
-        "refused_boxes": 0,
-        "refused_pairs": 0,
-        "tie_groups": model.stats["tie_groups"],
-        "forced_by_flags": model.stats["forced_by_flags"],
-        "slice_factor": problem.conflicts.slice_factor,
-        "compaction": compaction,
-        **problem.stats(),
-    }
-    result = PlanResult(
-        Status.FEASIBLE,
-        Termination.CONVERGED,
-        trajectories=trajectories,
-        computation_time=seconds,
-        stats=stats,
-        schedule=schedule,
-    )
-    return PlanExecution(problem, orders, result)
-
-
-def _refusal(problem: Problem, orders: Orders, imported: PlanImport, shown: int = 5) -> str:
-    ids = [r.id for r in imported.instance.robots]
-    pairs = orders.refused_pairs(problem.conflicts)
-    parts = []
-    for i, j, b in pairs[:shown]:
-        why = REASONS[int(orders.refused[b])]
-        if why == "together":
-            t0, t1 = (v / imported.step_seconds for v in orders.overlap(b))
-            parts.append(f"{ids[i]}-{ids[j]} (both inside one box at steps {t0:.2f}-{t1:.2f})")
-        elif why == "split":
-            parts.append(f"{ids[i]}-{ids[j]} (one conflict passed in both orders)")
-        else:
-            parts.append(f"{ids[i]}-{ids[j]} (an order the start/goal flags forbid)")
-    more = f", ... ({len(pairs)} pairs)" if len(pairs) > shown else ""
-    counts = orders.counts()
-    return (
-        f"the box model cannot keep the plan's order for {len(pairs)} robot pairs "
-        f"({counts['boxes'] - counts['ordered']} of {counts['boxes']} boxes: synchronised "
-        f"following or rotations): {', '.join(parts)}{more}"
-    )
-
-
 __all__ = [
     "FORMATS",
     "MapfPlan",
-    "EXECUTIONS",
-    "PlanExecution",
     "PlanImport",
     "check_plan",
     "execute_plan",
+    "executed_result",
     "import_mapf_plan",
     "read_plan",
 ]

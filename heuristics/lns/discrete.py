@@ -17,9 +17,9 @@ from ...planners.base import Clock, Halt, PlanResult, Status
 from ...planners.instance import Instance
 from ...planners.problem import Problem
 from ...planners.stopping import Progress
-from ..lockstep import in_lockstep
-from ..reroute import DiscreteRoutes, discrete_routes, orders_kept
-from .finish import bounded_by, followed, scheduled_result
+from ..execute import MAPF_SLICE_FACTOR, execute
+from ..reroute import DiscreteRoutes, discrete_routes
+from .finish import bounded_by, followed
 
 if TYPE_CHECKING:
     from .planner import LNSPlanner
@@ -75,43 +75,29 @@ def discrete_plan(
 def executed(
     planner: LNSPlanner, instance: Instance, routes: DiscreteRoutes, clock: Clock, trace
 ) -> PlanResult | None:
-    """A discrete plan's execution, on the plan's paths: in lockstep (`lockstep_motion`: R_A is
-    its makespan times a timestep plus tau) where that keeps every pair apart at one timestep
-    per cell at vmax; else the earlier of the lockstep motion with a timestep of tau
-    (`stretched_step`) and the execution through the box model (its passing orders, each robot
-    as early as they allow, compacted). None if neither executes it. No search on its paths: on
-    room-32-32-4 (100 and 200 agents, six instances) and empty-16-16 (100, two) it never
+    """A discrete plan's execution on the plan's paths (heuristics/execute.py, the executor of
+    `stsf import mapf-plan`): in lockstep where that keeps every pair apart, else the earlier
+    of lockstep at a timestep of tau and its orders kept at every box (on a cover at least
+    MAPF_SLICE_FACTOR fine), compacted. None if neither executes it. No search on its paths:
+    on room-32-32-4 (100 and 200 agents, six instances) and empty-16-16 (100, two) it never
     changed the compacted R_A of the box model's execution, for 0.1-3 s of R_C."""
-    stats: dict[str, Any] = {"stop": planner.stop, "start": DISCRETE_START}
-    stats["routed_anew"] = "discrete MAPF plan"
-    lockstep = in_lockstep(routes.instance, routes.arcs)
-    if lockstep is None or lockstep.stretched:
-        kept = orders_kept(routes, planner.slice_factor)
-        if kept is not None:
-            actuation_time = kept.problem.actuation_time(kept.schedule)
-            result = scheduled_result(
-                kept.problem,
-                kept.schedule,
-                [*trace, (clock.elapsed(), actuation_time)],
-                {**stats, "execution": "orders kept"},
-                Halt.RT,
-                clock,
-                planner.compacts(kept.problem),
-                planner.policy.box_tolerance,
-            )
-            if lockstep is None or result.actuation_time <= lockstep.actuation_time:
-                return followed(result, instance, kept.problem.instance, True)
-    if lockstep is None:
+    factor = min(planner.slice_factor or MAPF_SLICE_FACTOR, MAPF_SLICE_FACTOR)
+    run = execute(routes.instance, routes.arcs, "auto", factor, planner.memory_limit)
+    if not run.ok:
         return None
-    stats.update(execution="lockstep", step=lockstep.step, halt=Halt.RT)
+    stats: dict[str, Any] = {"stop": planner.stop, "start": DISCRETE_START, **run.stats}
+    stats.update(routed_anew="discrete MAPF plan", halt=Halt.RT)
+    if run.how == "lockstep":
+        stats["step"] = run.step
     bound = routes.instance.static_bound()
     result = PlanResult(
         Status.FEASIBLE,
         Halt.RT.termination,
-        trajectories=lockstep.trajectories,
+        trajectories=run.trajectories,
         lower_bound=bound,
         stats=stats,
-        trace=[*trace, (clock.elapsed(), lockstep.actuation_time)],
+        trace=[*trace, (clock.elapsed(), run.actuation_time)],
+        schedule=run.schedule,
     )
     bounded_by(result, bound)
     return followed(result, instance, routes.instance, True)
