@@ -3,12 +3,9 @@
 from __future__ import annotations
 
 import enum
-import heapq
 from collections.abc import Sequence
 
 import numpy as np
-from scipy.sparse import coo_matrix
-from scipy.sparse.csgraph import connected_components
 
 from ..planners.base import Termination
 from ..planners.precedence import PrecedenceGraph
@@ -65,38 +62,7 @@ def initial_order(problem: Problem) -> list[int]:
     key = -estimated_travel_times(problem)
     graph = problem.precedence
     order = graph.topological_order(priority=key)
-    return order if order is not None else condensation_order(graph, key)
-
-
-def condensation_order(graph: PrecedenceGraph, key: Sequence[float]) -> list[int]:
-    """Topological order of the strongly connected components; by `key` inside and between."""
-    n = graph.n
-    edges = [(u, v) for u in range(n) for v in graph.successors[u]]
-    if not edges:
-        return sorted(range(n), key=lambda r: key[r])
-    u, v = np.array(edges).T
-    adj = coo_matrix((np.ones(len(u)), (u, v)), shape=(n, n))
-    n_comp, label = connected_components(adj, directed=True, connection="strong")
-    members: list[list[int]] = [[] for _ in range(n_comp)]
-    for r in sorted(range(n), key=lambda r: key[r]):
-        members[label[r]].append(r)
-    comp_edges = {(label[a], label[b]) for a, b in edges if label[a] != label[b]}
-    indeg = [0] * n_comp
-    succ: list[list[int]] = [[] for _ in range(n_comp)]
-    for a, b in comp_edges:
-        succ[a].append(b)
-        indeg[b] += 1
-    heap = [(key[members[c][0]], c) for c in range(n_comp) if indeg[c] == 0]
-    heapq.heapify(heap)
-    order: list[int] = []
-    while heap:
-        _, c = heapq.heappop(heap)
-        order.extend(members[c])
-        for d in succ[c]:
-            indeg[d] -= 1
-            if indeg[d] == 0:
-                heapq.heappush(heap, (key[members[d][0]], d))
-    return order
+    return order if order is not None else graph.condensation_order(key.tolist())
 
 
 class Ancestors:

@@ -35,8 +35,6 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 
 import numpy as np
-from scipy.sparse import coo_matrix
-from scipy.sparse.csgraph import connected_components
 
 from ..planners.precedence import PrecedenceGraph
 from ..planners.progress_bar import progress_bar
@@ -120,19 +118,9 @@ def congestion_routes(
 def _order(precedence: PrecedenceGraph, key: np.ndarray) -> np.ndarray:
     """A topological order by `key` (smallest first); on a cyclic graph, of its condensation."""
     order = precedence.topological_order(priority=key.tolist())
-    if order is not None:
-        return np.asarray(order, dtype=np.int64)
-    n = precedence.n
-    edges = [(u, v) for u in range(n) for v in precedence.successors[u]]
-    u, v = np.array(edges, dtype=np.int64).T
-    graph = coo_matrix((np.ones(len(u)), (u, v)), shape=(n, n))
-    _, label = connected_components(graph, directed=True, connection="strong")
-    comp = PrecedenceGraph.from_edges(int(label.max()) + 1, np.column_stack([label[u], label[v]]))
-    comp_key = np.full(comp.n, np.inf)
-    np.minimum.at(comp_key, label, key)
-    rank = np.empty(comp.n, dtype=np.int64)
-    rank[np.asarray(comp.topological_order(priority=comp_key.tolist()))] = np.arange(comp.n)
-    return np.lexsort((key, rank[label])).astype(np.int64)
+    if order is None:
+        order = precedence.condensation_order(key.tolist())
+    return np.asarray(order, dtype=np.int64)
 
 
 def _route_in_order(planner, grid, starts, goals, radii, vmax, tau, order, fallback, safe):

@@ -25,10 +25,8 @@ from __future__ import annotations
 
 import numpy as np
 import shapely
-from scipy.sparse import coo_matrix
-from scipy.sparse.csgraph import connected_components
 
-from ..planners.precedence import endpoint_precedence_edges
+from ..planners.precedence import PrecedenceGraph, endpoint_precedence_edges
 from .grid import Endpoints, path_length
 
 # Cycles of up to this many robots are first repaired one contact at a time (every candidate
@@ -145,25 +143,9 @@ def _reach(succ: list[set[int]], sources: list[int]) -> np.ndarray:
 
 
 def _strong_components(succ: list[set[int]]) -> list[list[int]]:
-    """Strongly connected components with more than one robot, sorted by their first robot."""
-    n = len(succ)
-    rows = [u for u in range(n) for _ in succ[u]]
-    cols = [v for u in range(n) for v in succ[u]]
-    return _components_of_edges(n, np.asarray(rows, dtype=np.int64), np.asarray(cols, np.int64))
-
-
-def _components_of_edges(n: int, rows: np.ndarray, cols: np.ndarray) -> list[list[int]]:
-    """Strongly connected components with more than one of the n nodes of the edges
-    rows[k] -> cols[k] (sorted lists, sorted by their first node)."""
-    if len(rows) == 0:
-        return []
-    graph = coo_matrix((np.ones(len(rows), dtype=np.int8), (rows, cols)), (n, n))
-    _, labels = connected_components(graph, directed=True, connection="strong")
-    sizes = np.bincount(labels)
-    comps: dict[int, list[int]] = {}
-    for a in np.flatnonzero(sizes[labels] > 1):
-        comps.setdefault(int(labels[a]), []).append(int(a))
-    return sorted(comps.values(), key=lambda c: c[0])
+    """The robots on cycles of the graph of successor sets `succ` (PrecedenceGraph.cycles)."""
+    edges = np.array([(u, v) for u in range(len(succ)) for v in succ[u]], dtype=np.int64)
+    return PrecedenceGraph.from_edges(len(succ), edges).cycles()
 
 
 def repair_cycles(state: RepairState, max_rounds: int) -> tuple[int, list[list[int]]]:
@@ -309,13 +291,13 @@ def cycle_components(
 ) -> list[list[int]]:
     """Strongly connected components with more than one robot (sorted lists, sorted by their
     first robot): the robots on a cycle of the precedence graph. With the paths' `cells` on a
-    grid of robots no wider than `grid_edges` allows, the edges come from the cells."""
+    grid of robots no wider than `grid_endpoint_edges` allows, the edges come from the cells."""
     n = len(points)
     if cells is not None and 2.0 * float(np.max(radii)) < cell * np.sqrt(0.5):
         edges = grid_endpoint_edges(cells)
     else:
         edges = endpoint_precedence_edges(points, radii)
-    return _components_of_edges(n, edges[:, 0], edges[:, 1])
+    return PrecedenceGraph.from_edges(n, edges).cycles()
 
 
 def grid_endpoint_edges(cells: list[np.ndarray]) -> np.ndarray:

@@ -63,6 +63,44 @@ class PrecedenceGraph:
                     heapq.heappush(heap, (key[w], w))
         return order if len(order) == self.n else None
 
+    def component_labels(self) -> np.ndarray:
+        """The strongly connected component of every robot (scipy's labels)."""
+        from scipy.sparse import coo_matrix
+        from scipy.sparse.csgraph import connected_components
+
+        u = np.array([a for a in range(self.n) for _ in self.successors[a]], dtype=np.int64)
+        v = np.array([b for a in range(self.n) for b in self.successors[a]], dtype=np.int64)
+        adjacency = coo_matrix((np.ones(len(u), dtype=np.int8), (u, v)), shape=(self.n, self.n))
+        return connected_components(adjacency, directed=True, connection="strong")[1]
+
+    def cycles(self) -> list[list[int]]:
+        """The robots on cycles: strongly connected components of more than one robot (sorted
+        lists, sorted by their first robot)."""
+        if self.n_edges == 0:
+            return []
+        labels = self.component_labels()
+        sizes = np.bincount(labels)
+        components: dict[int, list[int]] = {}
+        for a in np.flatnonzero(sizes[labels] > 1):
+            components.setdefault(int(labels[a]), []).append(int(a))
+        return sorted(components.values(), key=lambda c: c[0])
+
+    def condensation_order(self, priority: Sequence[float]) -> list[int]:
+        """`topological_order` of the strongly connected components (a cycle's robots together)
+        by their smallest `priority`, and by `priority` inside each (ties: the smaller index)."""
+        if self.n_edges == 0:
+            return sorted(range(self.n), key=lambda r: priority[r])
+        labels = self.component_labels()
+        edges = [(labels[a], labels[b]) for a in range(self.n) for b in self.successors[a]]
+        components = PrecedenceGraph.from_edges(int(labels.max()) + 1, np.array(edges))
+        lowest = np.full(components.n, np.inf)
+        np.minimum.at(lowest, labels, np.asarray(priority, dtype=float))
+        rank = np.empty(components.n, dtype=np.int64)
+        rank[np.asarray(components.topological_order(priority=lowest.tolist()))] = np.arange(
+            components.n
+        )
+        return np.lexsort((np.asarray(priority, dtype=float), rank[labels])).tolist()
+
     def find_cycle(self) -> list[int] | None:
         """Robots of one directed cycle (first robot repeated at the end), or None."""
         colour = [0] * self.n  # 0 new, 1 on stack, 2 done

@@ -202,4 +202,3 @@ def test_plans_whose_box_model_would_not_fit_still_run_in_lockstep():
     assert run.how == "lockstep" and verify(routes.instance, run.trajectories).valid
     result = make_planner("stsf-lns", routes=False, memory_limit=10**9).plan(inst)
     assert verify(inst, result.to_solution(inst, "stsf-lns")).valid
-
