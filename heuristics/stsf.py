@@ -12,10 +12,6 @@ the planned robots that block it, then PTS is retried.
 
 from __future__ import annotations
 
-import time
-
-import numpy as np
-
 from ..planners.base import (
     Clock,
     Halt,
@@ -34,7 +30,8 @@ from ..planners.stopping import (
     lemma1_predicts_gain,
     rt_decision,
 )
-from .ordering import Ancestors, EvolutionHalt, default_iteration_cap, evolve, initial_order, repair
+from .evolution import OrderingEvolution
+from .ordering import EvolutionHalt, default_iteration_cap
 from .pts import PTS
 
 
@@ -81,92 +78,54 @@ class STSFPlanner(Planner):
         return lemma1_predicts_gain(best, progress.mean_piece), Halt.LEMMA1
 
     def solve(self, problem: Problem, clock: Clock) -> PlanResult:
-        n = problem.instance.n
-        pts = PTS(problem)
-        ancestors = Ancestors(problem.precedence)
-        order = initial_order(problem)
-        seen = {tuple(order)}
+        evolution = OrderingEvolution(
+            problem, PTS(problem), clock, keep_topological=self.keep_topological
+        )
+        stats = {"acyclic": problem.precedence.topological_order() is not None}
+        if not evolution.first(repairs=True):
+            return self._no_plan(problem, evolution, stats)
         trace: list[tuple[float, float]] = []
         progress = Progress(lower_bound=problem.instance.static_bound())
-        best_actuation_times: list[float] = []
-        best_schedule: list[np.ndarray] | None = None
-        best_iteration = 0
-        iteration_seconds = 0.0
-        stats = {
-            "repairs": 0,
-            "replanned": 0,
-            "acyclic": problem.precedence.topological_order() is not None,
-        }
-        cap = self._iteration_cap(n)
-        halt = Halt.ITERATION_LIMIT
+        best_schedule, best_iteration = evolution.pts.schedules(), 1
+        cap = self._iteration_cap(problem.instance.n)
+        halt: Halt | EvolutionHalt = Halt.ITERATION_LIMIT
         while True:
-            began = time.perf_counter()
-            outcome = pts.run(order)
-            stats["replanned"] += outcome.replanned
-            if not outcome.ok:
-                fixed = self._repair(order, outcome, seen, stats, n)
-                if fixed is None:
-                    if best_schedule is not None:  # keep the best plan found so far
-                        halt = EvolutionHalt.REPAIR_FAILED
-                        break
-                    return self._no_plan(problem, outcome, stats)
-                order = fixed
-                iteration_seconds += time.perf_counter() - began
-                continue
-            iteration_seconds += time.perf_counter() - began
-            if not best_actuation_times or outcome.actuation_time < best_actuation_times[-1]:
-                best_schedule, best_iteration = pts.schedules(), len(best_actuation_times) + 1
-            best_actuation_times.append(min([outcome.actuation_time, *best_actuation_times[-1:]]))
+            k = len(evolution.best)
             now = clock.elapsed()
-            trace.append((now, best_actuation_times[-1]))
-            progress.record(now, best_actuation_times[-1])
-            k = len(best_actuation_times)
-            progress.pieces, progress.piece_seconds = k, iteration_seconds
+            trace.append((now, evolution.best[-1]))
+            progress.record(now, evolution.best[-1])
+            progress.pieces, progress.piece_seconds = k, evolution.seconds
             progress.piece_ends.append(now)
             if k >= cap:
                 break
-            go_on, reason = self._continue(best_actuation_times, progress, now)
+            go_on, reason = self._continue(evolution.best, progress, now)
             if not go_on:
                 halt = Halt(reason)
-                break
-            b_max = pts.bottleneck(order)
-            lift = ancestors(b_max) if self.keep_topological else None
-            new = evolve(order, b_max, pts.partners[b_max], lift)
-            if new is None:
-                halt = EvolutionHalt.ORDERING_EXHAUSTED
-                break
-            if tuple(new) in seen:
-                halt = EvolutionHalt.ORDERING_REPEATED
                 break
             if clock.expired():
                 halt = Halt.TIME_LIMIT
                 break
-            seen.add(tuple(new))
-            order = new
+            actuation_time = evolution.step()
+            if actuation_time is None:
+                halt = evolution.halt or EvolutionHalt.EVOLUTION_ENDED
+                break
+            if actuation_time < evolution.best[-2]:
+                best_schedule, best_iteration = evolution.pts.schedules(), len(evolution.best)
+        stats.update(repairs=evolution.repairs, replanned=evolution.replanned)
         return self._result(
             problem,
             best_schedule,
-            best_actuation_times,
+            evolution.best,
             best_iteration,
             trace,
-            iteration_seconds,
+            evolution.seconds,
             stats,
             halt,
         )
 
-    def _repair(self, order, outcome, seen, stats, n) -> list[int] | None:
-        stats["repairs"] += 1
-        if stats["repairs"] > 4 * n + 10:
-            return None
-        blocked = outcome.blocked
-        fixed = repair(order, blocked.robot, blocked.robots)
-        if fixed is None or tuple(fixed) in seen:
-            return None
-        seen.add(tuple(fixed))
-        return fixed
-
-    def _no_plan(self, problem: Problem, outcome, stats) -> PlanResult:
-        b = outcome.blocked
+    def _no_plan(self, problem: Problem, evolution: OrderingEvolution, stats) -> PlanResult:
+        assert evolution.failed is not None  # the first ordering did not schedule
+        b = evolution.failed.blocked
         ids = problem.instance.robots
         blockers = ", ".join(repr(ids[r].id) for r in b.robots) or "none found"
         return PlanResult(
@@ -174,6 +133,8 @@ class STSFPlanner(Planner):
             Termination.FAILED,
             stats={
                 **stats,
+                "repairs": evolution.repairs,
+                "replanned": evolution.replanned,
                 "blocked_robot": ids[b.robot].id,
                 "blocked_by": [ids[r].id for r in b.robots],
                 "blocking_boxes": b.boxes,

@@ -1,6 +1,6 @@
 """The moves of `stsf-lns` and the plans they produce on the disjunctive model.
 
-- `Evolution`: the paper's ordering evolution as an operator, one PTS run per new ordering.
+- the paper's ordering evolution (heuristics/evolution.py, stsf-n's own) as an operator.
 - `cpsat_move`: a neighbourhood of robots re-optimised exactly by CP-SAT, the others fixed.
 - `neighbourhood`: the robots a CP-SAT move frees.
 - `plan_of` / `retimed`: a schedule's passing orders, every robot as early as they allow.
@@ -23,11 +23,7 @@ from ...milp.model import (
     waits_from_schedule,
 )
 from ...milp.orders import schedule_of_motion
-from ...planners.base import Clock, Halt
 from ...planners.problem import Problem
-from ...planners.stopping import lemma1_predicts_gain
-from ..ordering import EvolutionHalt, default_iteration_cap, evolve, initial_order, repair
-from ..pts import PTS
 from .state import ModelSearch, Plan
 
 
@@ -72,107 +68,6 @@ def hint_start(problem: Problem, stats: dict[str, Any], tol: float) -> list[np.n
         return None
     plan = hint_plan(model, problem.hint, stats, tol)
     return None if plan is None else plan.schedule
-
-
-class Evolution:
-    """The paper's ordering evolution as an LNS operator: one PTS run per new ordering, timed
-    on the run's clock (Lemma 1 reads the mean time of an ordering)."""
-
-    def __init__(
-        self, problem: Problem, pts: PTS, clock: Clock, order: list[int] | None = None
-    ) -> None:
-        self.problem, self.pts, self.clock = problem, pts, clock
-        self.order = initial_order(problem) if order is None else list(order)
-        self.seen = {tuple(self.order)}
-        self.alive = True
-        self.halt: Halt | None = None
-        self.repairs = 0
-        self.started = ""
-        self.best: list[float] = []  # best PTS R_A after each ordering (stsf-n's iterations)
-        self.seconds = 0.0  # spent in PTS
-        self.stsf_n_stopped = False
-
-    def start(self) -> list[np.ndarray] | None:
-        """PTS on the initial ordering (stsf-1's plan) or, when the instance names the order its
-        paths were routed in (`Instance.priority_order`) and PTS does better in that one, on
-        it; None if neither schedules without repairs."""
-        self.started = "initial ordering"
-        began = self.clock.elapsed()
-        ok = self.pts.run(self.order).ok
-        self.seconds += self.clock.elapsed() - began
-        hint = self.problem.instance.priority_order()
-        if hint is not None and hint != self.order:
-            other = PTS(self.problem)
-            outcome = other.run(hint)
-            if outcome.ok and (not ok or outcome.actuation_time < self.pts.arrival.max()):
-                self.pts, self.order, ok = other, hint, True
-                self.seen.add(tuple(hint))
-                self.started = "priority order of the instance"
-        if not ok:
-            return self._stop(EvolutionHalt.INITIAL_UNSCHEDULABLE)
-        self._record(float(self.pts.arrival.max()))
-        return self.pts.schedules()
-
-    def stsf_n_running(self) -> bool:
-        """Would stsf-n still be running? Neither its Lemma 1 (same fit, same times) nor its
-        iteration limit has said stop after any of these orderings: Lemma 1 is asked after
-        every one (`_record`), as stsf-n asks it, because a fit asked only later can say go on
-        again (a long plateau after early drops keeps the fitted line below the best), which
-        ran stsf-lns to its time limit on a 300-agent map where stsf-n stopped after 1.5 s."""
-        return self.alive and bool(self.best) and not self.stsf_n_stopped
-
-    def predicts_gain_below(self, incumbent: float) -> bool:
-        """Lemma 1 against a plan of R_A `incumbent` from elsewhere (always, without one)."""
-        if math.isinf(incumbent) or not self.best:
-            return True
-        return lemma1_predicts_gain(self.best, self.seconds / len(self.best), incumbent)
-
-    def _record(self, actuation_time: float) -> None:
-        self.best.append(min(actuation_time, self.best[-1]) if self.best else actuation_time)
-        if not self.stsf_n_stopped:
-            mean = self.seconds / len(self.best)
-            capped = len(self.best) >= default_iteration_cap(self.problem.instance.n)
-            self.stsf_n_stopped = capped or not lemma1_predicts_gain(self.best, mean)
-
-    def step(self) -> float | None:
-        """PTS on the next ordering: its R_A (its plan: `pts.schedules()`), None if it ended."""
-        began = self.clock.elapsed()
-        try:
-            ran = self._step()
-        finally:
-            self.seconds += self.clock.elapsed() - began
-        if not ran:
-            return None
-        actuation_time = float(self.pts.arrival.max())
-        self._record(actuation_time)
-        return actuation_time
-
-    def _step(self) -> bool:
-        pts = self.pts
-        b_max = pts.bottleneck(self.order)
-        new = evolve(self.order, b_max, pts.partners[b_max])
-        if new is None:
-            self._stop(EvolutionHalt.ORDERING_EXHAUSTED)
-            return False
-        while True:
-            if tuple(new) in self.seen:
-                self._stop(EvolutionHalt.ORDERING_REPEATED)
-                return False
-            self.seen.add(tuple(new))
-            outcome = pts.run(new)
-            if outcome.ok:
-                self.order = new
-                return True
-            self.repairs += 1
-            fixed = repair(new, outcome.blocked.robot, outcome.blocked.robots)
-            if fixed is None or self.repairs > 4 * self.problem.instance.n + 10:
-                self._stop(EvolutionHalt.REPAIR_FAILED)
-                return False
-            new = fixed
-
-    def _stop(self, why: Halt) -> None:
-        self.alive, self.halt = False, why
-        return None
 
 
 def cpsat_move(

@@ -35,6 +35,7 @@ from ...milp.model import (
 from ...paths.grid import path_length
 from ...planners.base import Clock, Halt, PlanResult, Termination
 from ...planners.stopping import LossGuard, Progress, rt_decision
+from ..evolution import OrderingEvolution
 from ..ordering import EvolutionHalt
 from ..pts import PTS
 from ..reroute import Router, reroute
@@ -49,7 +50,6 @@ from .finish import (
     scheduled_result,
 )
 from .operators import (
-    Evolution,
     cpsat_move,
     hint_plan,
     hint_start,
@@ -310,7 +310,7 @@ class BuildModel(Phase):
         state.note(first.actuation_time)
 
 
-class RetimedEvolution(Phase):
+class RetimedOrderingEvolution(Phase):
     """Phase 1: the ordering evolution goes on, every plan retimed, while the rt rule finds it
     pays."""
 
@@ -404,7 +404,7 @@ PIPELINE: tuple[Phase, ...] = (
     JudgeCandidate(),
     LossCap(),
     BuildModel(),
-    RetimedEvolution(),
+    RetimedOrderingEvolution(),
     Rerouting(),
     ExactNeighbourhoods(),
 )
@@ -487,7 +487,7 @@ def improve(planner: LNSPlanner, state: SearchState, progress: Progress, note, a
             _resize(planner, search, accepted or quick)
 
 
-def _choose(planner: LNSPlanner, search: ModelSearch, evolution: Evolution, allowed) -> str:
+def _choose(planner: LNSPlanner, search: ModelSearch, evolution: OrderingEvolution, allowed) -> str:
     """Operator by its smoothed R_A gain per second (each keeps a floor share, so one that has
     not paid yet is still tried now and then); evolve first while it is alive."""
     names = [n for n in allowed if n != "evolve" or evolution.alive]
@@ -600,7 +600,7 @@ def _reroute_moves(planner: LNSPlanner, state: SearchState):
         pts = PTS(moved.problem)
         search.problem, search.model, search.plan = moved.problem, model, candidate
         search.sides, search.partners = pts.sides, pts.partners
-        state.evolution = Evolution(moved.problem, pts, clock, order=state.evolution.order)
+        state.evolution = OrderingEvolution(moved.problem, pts, clock, order=state.evolution.order)
         state.evolution.pts.run(state.evolution.order)
         state.note(candidate.actuation_time)
         phase.record(clock.elapsed(), candidate.actuation_time)

@@ -20,12 +20,12 @@ from ...planners.problem import Problem
 from ...planners.stopping import check_stop
 from ...planners.trajectory import Trajectory
 from .. import routes
+from ..evolution import OrderingEvolution
 from ..pts import PTS
 from ..reroute import discrete_routes, reroute_all
 from .discrete import executed
 from .early import route_plan, synchronized_if_safe
 from .finish import earlier_plan, followed, no_later_than_hint
-from .operators import Evolution
 from .phases import PIPELINE, finish
 from .policy import DEFAULT_LOSS_CAP, LNSPolicy
 from .state import SearchState
@@ -153,7 +153,7 @@ class LNSPlanner(Planner):
             early=early,
             stats={"stop": self.stop},
             pts=pts,
-            evolution=Evolution(problem, pts, clock),
+            evolution=OrderingEvolution(problem, pts, clock),
         )
         for phase in PIPELINE:
             phase.run(self, state)

@@ -19,8 +19,8 @@ from ...planners.problem import Problem
 from ...planners.stopping import LossGuard, Progress
 
 if TYPE_CHECKING:
+    from ..evolution import OrderingEvolution
     from ..pts import PTS
-    from .operators import Evolution
     from .policy import LNSPolicy
 
 OPERATORS = ("evolve", "cpsat")
@@ -136,7 +136,7 @@ class SearchState:
     early: PlanResult | None  # a plan from before the model (the route plan)
     stats: dict[str, Any]
     pts: PTS
-    evolution: Evolution
+    evolution: OrderingEvolution
     progress: Progress = field(default_factory=Progress)
     trace: list[tuple[float, float]] = field(default_factory=list)
     ops: dict[str, OperatorStats] = field(default_factory=dict)
