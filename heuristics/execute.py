@@ -30,7 +30,7 @@ from ..milp.orders import REASONS, Orders, order_cycle, orders_from_windows, pas
 from ..planners.conflicts import ModelTooLarge
 from ..planners.instance import Instance
 from ..planners.problem import Problem
-from ..planners.trajectory import Trajectory
+from ..planners.trajectory import Trajectory, actuation_time
 from .compaction import compact, earliest_of_orders, first_to_clear
 from .lockstep import in_lockstep, plan_step
 
@@ -62,7 +62,9 @@ class Execution:
 
     @property
     def actuation_time(self) -> float:
-        return max((t.arrival for t in self.trajectories), default=float("inf"))
+        """R_A, inf without motion (so that any motion beats a refusal)."""
+        ends = actuation_time(self.trajectories)
+        return float("inf") if ends is None else ends
 
 
 def execute(

@@ -32,7 +32,7 @@ import numpy as np
 
 from ..planners.instance import Instance
 from ..planners.timing import realize
-from ..planners.trajectory import Trajectory
+from ..planners.trajectory import Trajectory, actuation_time
 from ..planners.verify import collides_at_samples, min_separation
 
 
@@ -92,7 +92,7 @@ class Lockstep:
 
     @property
     def actuation_time(self) -> float:
-        return max((t.arrival for t in self.trajectories), default=0.0)
+        return actuation_time(self.trajectories) or 0.0  # no robots: nothing to wait for
 
 
 def plan_step(instance: Instance, arcs: Sequence[np.ndarray]) -> float:

@@ -110,8 +110,12 @@ class DisjunctiveModel:
         return len(self.direction)
 
     @property
-    def static_bound(self) -> float:
-        """The latest robot alone, never waiting (DESIGN §10's static bound)."""
+    def no_wait_bound(self) -> float:
+        """The latest robot alone, never waiting, in the timing model (D/V + tau on a path
+        without stops): the bound the orders' search starts from. It is at least the static
+        bound (`Instance.static_bound()`, the rest-to-rest time, DESIGN §10), equal to it on
+        paths of at least V^2/A and above it on shorter ones, where the realizer's stop
+        takes tau whatever the length."""
         return float(self.finish.max()) if len(self.finish) else 0.0
 
     @cached_property
@@ -184,8 +188,8 @@ def _build(problem: Problem, horizon: float | None, tie_boxes: bool) -> Disjunct
     if len(contradiction):
         raise ProvenInfeasible(_flag_reason(problem, int(contradiction[0]), tie_boxes))
 
-    finish = np.array([_arrival_base(problem.timing, r) for r in range(problem.timing.n)])
-    finish = finish + problem.timing.tau
+    timing = problem.timing
+    finish = np.array([timing.arrival(r, timing.no_wait(r, 0.0)) for r in range(timing.n)])
     var, before, after, lag, delta = _variables_and_rows(problem, possible)
     source = "given"
     if horizon is None:
@@ -262,12 +266,6 @@ def _no_wait_departures(problem: Problem) -> np.ndarray:
     timing = problem.timing
     parts = [timing.no_wait(r, 0.0) for r in range(timing.n)]
     return np.concatenate(parts) if parts else np.zeros(0)
-
-
-def _arrival_base(timing, r: int) -> float:
-    """Ideal no-wait arrival at the goal, computed as TimingModel.arrival does."""
-    dep = timing.no_wait(r, 0.0)
-    return float(dep[-1] + timing.travel[r][-1])
 
 
 def _possible_orders(conflicts) -> np.ndarray:
@@ -627,7 +625,7 @@ def order_bound(model: DisjunctiveModel, upper: float | None = None, rounds: int
     100 random pairs: 484.2 s against a best plan of 485.9 s; the static bound is 368.0 s).
     """
     if model.n_boxes == 0:
-        return model.static_bound
+        return model.no_wait_bound
     upper = model.horizon if upper is None else min(float(upper), model.horizon)
     robots = model.problem.conflicts.robot
     second = robots[:, ::-1]  # order d: side d's robot clears first, the other one waits
@@ -637,7 +635,7 @@ def order_bound(model: DisjunctiveModel, upper: float | None = None, rounds: int
     group = model.group
     n_groups = int(group.max()) + 1
     direction = model.direction.copy()
-    bound = model.static_bound
+    bound = model.no_wait_bound
     for _ in range(max(1, rounds)):
         forced = direction != FREE
         w = earliest_waits(model, np.where(forced, direction, I_FIRST).astype(np.int8), only=forced)

@@ -23,7 +23,7 @@ from .conflicts import DEFAULT_SLICE_FACTOR, default_memory_limit
 from .geometry import parse_point
 from .instance import InputError, Instance, read_json, write_json
 from .problem import Problem
-from .trajectory import Trajectory
+from .trajectory import Trajectory, actuation_time
 
 SOLUTION_FORMAT = "stsf-solution/1"
 
@@ -120,9 +120,7 @@ class PlanResult:
     @property
     def actuation_time(self) -> float | None:
         """R_A: the latest arrival; None without a plan."""
-        if not self.trajectories:
-            return None
-        return max(t.arrival for t in self.trajectories)
+        return actuation_time(self.trajectories)
 
     @property
     def response_time(self) -> float | None:

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+from collections.abc import Iterable
 from dataclasses import dataclass
 
 import numpy as np
@@ -26,6 +27,12 @@ class Trajectory:
 
     def to_list(self) -> list[list[float]]:
         return [[float(t), float(d), float(v)] for t, d, v in self.knots]
+
+
+def actuation_time(trajectories: Iterable[Trajectory]) -> float | None:
+    """R_A of a plan: its latest arrival (DESIGN §10); None when there is no motion at all, so
+    that an empty plan is never mistaken for an instant one."""
+    return max((t.arrival for t in trajectories), default=None)
 
 
 def evaluate_distance(knots: np.ndarray, t: np.ndarray | float) -> np.ndarray:

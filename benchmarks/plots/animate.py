@@ -33,7 +33,7 @@ import numpy as np
 from ...planners.base import Solution
 from ...planners.geometry import point_at
 from ...planners.instance import InputError, Instance
-from ...planners.trajectory import Trajectory, evaluate_distance
+from ...planners.trajectory import Trajectory, actuation_time, evaluate_distance
 from ...planners.verify import followed_instance
 from ..errors import ParameterError
 
@@ -777,7 +777,7 @@ def snapshot(
     trajectories = load_plan(instance, solution)
     instance = followed_instance(instance, trajectories)  # re-routed robots on their paths
     view = resolve_view(instance, view)
-    r_a = max(tr.arrival for tr in trajectories)
+    r_a = actuation_time(trajectories) or 0.0
     times = np.array([0.0, min(max(t, 0.0), r_a)])
     motion = sample_motion(instance, trajectories, times)
     if view is not None:
@@ -827,7 +827,7 @@ def animate(
     trajectories = load_plan(instance, solution)
     instance = followed_instance(instance, trajectories)  # re-routed robots on their paths
     view = resolve_view(instance, view)
-    r_a = max(tr.arrival for tr in trajectories)
+    r_a = actuation_time(trajectories) or 0.0
     frames = frame_count(fps, duration)
     motion = sample_motion(instance, trajectories, np.linspace(0.0, r_a, frames))
     trail_frames = max(1, round(TRAIL_SECONDS * fps)) if trail else 0

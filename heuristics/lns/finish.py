@@ -21,6 +21,7 @@ from ...planners.base import (
 from ...planners.instance import Instance
 from ...planners.problem import Problem
 from ...planners.stopping import Progress
+from ...planners.trajectory import actuation_time
 from ...planners.verify import verify
 from ..compaction import compact
 
@@ -138,7 +139,8 @@ def no_later_than_hint(problem: Problem, result: PlanResult) -> PlanResult:
     import mapf-plan --solution`) can end slightly before any retiming of what was read
     (LaCAM3's room-32-32-4 plan at 200 agents: 98.0 s executed, 98.4 s retimed)."""
     hint = problem.hint
-    end = max((t.arrival for t in hint or ()), default=math.inf)
+    hint_end = actuation_time(hint or ())
+    end = math.inf if hint_end is None else hint_end
     if hint is None or (result.actuation_time or math.inf) <= end + 1e-9:
         return result
     report = verify(problem.instance, hint)
