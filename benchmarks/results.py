@@ -9,7 +9,7 @@ read and write them in one way:
   `ADDED_COLUMNS` and old names mapped by `RENAMED_COLUMNS`);
 - the files: CSV (authoritative) and its JSONL twin (`load_results`, `ResultStore`), JSON-valued
   columns as JSON strings in CSV, the resume key (`result_key`, `row_key`);
-- the row of a run: `new_row` (identity), `fill_from_result` (from a `PlanResult`, verified),
+- the row of a run: `new_row` (identity), `fill_from_record` (from a verified `RunRecord`),
   `failure_row` (timeout, error); R_T is `stsf.planners.base.response_time`;
 - what a run came to (`outcome`) and the label of its series (`series_labels`: planner, the
   options that vary, the stopping rule where it is not the planner's default);
@@ -25,14 +25,11 @@ import contextlib
 import csv
 import datetime as _dt
 import functools
-import importlib.metadata
 import inspect
 import json
 import math
 import os
 import platform
-import sys
-import traceback
 from collections import defaultdict
 from collections.abc import Iterable, Mapping, Sequence
 from pathlib import Path
@@ -41,12 +38,11 @@ from typing import TYPE_CHECKING, Any, TextIO
 from ..planners.base import response_time
 from ..planners.instance import InputError
 from ..planners.registry import get_spec
-from ..planners.verify import verify
+from ..planners.run import RunRecord, solver_versions
 from .errors import one_line
 
 if TYPE_CHECKING:
-    from ..planners.base import PlanResult
-    from ..planners.instance import Instance
+    pass
 
 Row = dict[str, Any]
 
@@ -149,8 +145,6 @@ IDENTITY_COLUMNS: tuple[str, ...] = (
 # What a run can come to (`outcome`).
 OUTCOMES = ("valid", "invalid", "no_solution", "infeasible", "timeout", "error")
 
-# Libraries whose versions go into every row (`solver_versions`).
-VERSIONED_PACKAGES = ("numpy", "scipy", "shapely", "numba", "pyomo", "highspy", "ortools")
 
 # Columns a results file needs to be read as one.
 REQUIRED_COLUMNS = ("instance", "planner", "status", "valid")
@@ -377,17 +371,6 @@ def utc_now() -> str:
 
 
 @functools.cache
-def solver_versions() -> dict[str, str | None]:
-    versions: dict[str, str | None] = {"python": platform.python_version()}
-    for name in VERSIONED_PACKAGES:
-        try:
-            versions[name] = importlib.metadata.version(name)
-        except importlib.metadata.PackageNotFoundError:
-            versions[name] = None
-    return versions
-
-
-@functools.cache
 def machine_description() -> str:
     cpu = platform.processor() or platform.machine()
     with contextlib.suppress(OSError):
@@ -454,50 +437,39 @@ def failure_row(
     return row
 
 
-def fill_from_result(row: Row, instance: Instance, result: PlanResult) -> None:
-    """Fill a run's row from its `PlanResult`: the plan is verified first (DESIGN §10), and only
-    a valid plan gives R_A, R_T and the gap; the minimum separation comes from the verification
-    of any plan, valid or not (how close an unsafe plan's robots came); without a plan, the
-    message says why (a map import that left a precedence cycle names it)."""
-    stats = result.stats or {}
-    rc = _finite(result.computation_time)
+def fill_from_record(row: Row, record: RunRecord) -> None:
+    """Fill a run's row from its `RunRecord` (`planners.run.run_and_verify`): only a valid plan
+    gives R_A, R_T and the gap; the minimum separation comes from the verification of any plan,
+    valid or not (how close an unsafe plan's robots came); without a plan, the message says why
+    (a map import that left a precedence cycle names it)."""
+    result, stats = record.result, record.result.stats or {}
     row.update(
         status=result.status.value,
         termination=result.termination.value,
-        computation_time=rc,
+        computation_time=_finite(result.computation_time),
         lower_bound=_finite(result.lower_bound),
         iterations=_integer(stats.get("iterations")),
         boxes=_integer(stats.get("boxes")),
         trace=[[_finite(w), _finite(r)] for w, r in (result.trace or [])],
         message=one_line(result.message or ""),
+        solver_versions=record.solver_versions,
     )
     if not result.status.has_plan:
-        cycle = instance.meta.get("cycle_robots") if isinstance(instance.meta, dict) else None
+        cycle = record.instance.meta.get("cycle_robots")
         if cycle and isinstance(cycle, list):  # a map import that left a precedence cycle
             shown = ", ".join(str(r) for r in cycle[:8]) + (", ..." if len(cycle) > 8 else "")
             note = f"the map import left a precedence cycle through {shown}"
             row["message"] = one_line(note + (f" | {row['message']}" if row["message"] else ""))
         return
-    solution = result.to_solution(instance, str(row["planner"]))
-    try:
-        report = verify(instance, solution)
-    except Exception as exc:  # a plan the verifier cannot even read is not a valid plan
-        traceback.print_exc(file=sys.stderr)
-        errors, valid, ra = [f"the verifier raised {type(exc).__name__}: {exc}"], False, None
-    else:
-        errors, valid, ra = report.errors, report.valid, _finite(report.actuation_time)
-        row["min_separation"] = _finite(report.min_separation)
-    if not valid or ra is None:
-        reason = errors[0] if errors else "no actuation time"
+    row["min_separation"] = _finite(record.min_separation)
+    ra = _finite(record.actuation_time)
+    if not record.valid or ra is None:
+        reason = record.errors[0] if record.errors else "no actuation time"
         note = f"invalid plan: {reason}" + (f" | {row['message']}" if row["message"] else "")
         row.update(valid=False, message=one_line(note))
         return
-    row.update(valid=True, actuation_time=ra, response_time=response_time(rc, ra))
-    bound = row["lower_bound"]
-    if bound is not None and ra > 0:
-        gap = (ra - bound) / ra
-        # A bound computed apart from the plan can exceed it by rounding; a real excess stays.
-        row["gap"] = 0.0 if -1e-9 < gap < 0 else gap
+    row.update(valid=True, actuation_time=ra, response_time=_finite(record.response_time))
+    row["gap"] = _finite(record.gap)
 
 
 def outcome(row: Mapping[str, Any]) -> str:

@@ -9,6 +9,7 @@ planner stopped (converged, time_limit, iteration_limit, infeasible, failed, ...
 from __future__ import annotations
 
 import enum
+import inspect
 import math
 import time
 from abc import ABC, abstractmethod
@@ -103,6 +104,19 @@ def termination_of(halt: object) -> Termination:
         return Termination.CONVERGED
 
 
+@dataclass(frozen=True)
+class PhaseRecord:
+    """One phase of a run: its name, R_C when it ended (seconds since `plan()` began) and the
+    best R_A found by then (None: no plan yet)."""
+
+    name: str
+    computation_time: float
+    actuation_time: float | None
+
+    def as_list(self) -> list[Any]:
+        return [self.name, float(self.computation_time), _jsonable(self.actuation_time)]
+
+
 @dataclass
 class PlanResult:
     """What one `plan()` call produced."""
@@ -116,6 +130,7 @@ class PlanResult:
     trace: list[tuple[float, float]] = field(default_factory=list)  # (wall s, best R_A)
     message: str = ""
     schedule: list[np.ndarray] | None = None  # ideal departures per robot (for warm starts)
+    phases: list[PhaseRecord] = field(default_factory=list)  # in the order they ran
 
     @property
     def actuation_time(self) -> float | None:
@@ -133,6 +148,8 @@ class PlanResult:
             stats.setdefault("trace", [[float(w), float(r)] for w, r in self.trace])
         if self.message:
             stats.setdefault("message", self.message)
+        if self.phases:
+            stats.setdefault("phases", [phase.as_list() for phase in self.phases])
         return Solution(
             instance=instance.name,
             planner=planner,
@@ -401,13 +418,22 @@ class Planner(ABC):
             memory_limit=limit,
         )
 
-    @staticmethod
-    def finished(result: PlanResult, problem: Problem, clock: Clock) -> PlanResult:
-        """The result with its R_C (the clock so far) and the model's statistics."""
+    def finished(self, result: PlanResult, problem: Problem, clock: Clock) -> PlanResult:
+        """The result with its R_C (the clock so far), the model's statistics, and the run as
+        one phase where the planner recorded none of its own."""
         result.computation_time = clock.elapsed()
         for key, value in problem.stats().items():
             result.stats.setdefault(key, value)
+        if not result.phases:
+            name = self.name or type(self).__name__
+            result.phases = [PhaseRecord(name, result.computation_time, result.actuation_time)]
         return result
+
+    def get_params(self) -> dict[str, Any]:
+        """The constructor's parameters as they are set (scikit-learn's estimator contract):
+        the options in effect, defaults included."""
+        names = list(inspect.signature(type(self).__init__).parameters)[1:]
+        return {name: getattr(self, name) for name in names if hasattr(self, name)}
 
     @abstractmethod
     def solve(self, problem: Problem, clock: Clock) -> PlanResult:

@@ -251,7 +251,8 @@ def wall_part(n: int, name: str, family: str = "show-test") -> Instance:
 
 def in_process_rows(instances: list[Instance], planners: list[str]) -> list[dict]:
     """Result rows as the harness fills them, from runs in this process (fast)."""
-    from stsf.benchmarks.results import fill_from_result, new_row, utc_now
+    from stsf.benchmarks.results import fill_from_record, new_row, utc_now
+    from stsf.planners.run import run_and_verify
 
     rows = []
     for inst in instances:
@@ -267,7 +268,7 @@ def in_process_rows(instances: list[Instance], planners: list[str]) -> list[dict
                 "threads": 1,
             }
             row = new_row(identity, utc_now())
-            fill_from_result(row, inst, build_planner(name).plan(inst))
+            fill_from_record(row, run_and_verify(build_planner(name), inst))
             rows.append(row)
     return rows
 

@@ -11,7 +11,6 @@ how its default was chosen.
 from __future__ import annotations
 
 import argparse
-import time
 
 from ..argtypes import int_ranges, name_list, positive_float, positive_ints
 from ..instances.generate import generate
@@ -51,7 +50,7 @@ def add_command(sub) -> None:
 
 def run_bench_exact(args: argparse.Namespace) -> int:
     from ...planners.registry import get_spec, make_planner
-    from ...planners.verify import verify
+    from ...planners.run import run_and_verify
 
     heuristic = args.heuristic or ("stsf-1" if get_spec("stsf-1").is_installed() else "sequential")
     counts, seeds, families, backends = args.robots, args.seeds, args.families, args.backends
@@ -70,14 +69,11 @@ def run_bench_exact(args: argparse.Namespace) -> int:
                             heuristic=heuristic,
                             tie_boxes=tie,
                         )
-                        t0 = time.perf_counter()
-                        result = planner.plan(instance)
-                        wall = time.perf_counter() - t0
+                        record = run_and_verify(planner, instance, name=backend)
                         valid = ""
-                        if result.status.has_plan:
-                            report = verify(instance, result.to_solution(instance, backend))
-                            valid = "yes" if report.valid else "NO"
-                        row = _row(family, n, seed, backend, tie, result, wall, valid)
+                        if record.status.has_plan:
+                            valid = "yes" if record.valid else "NO"
+                        row = _row(family, n, seed, backend, tie, record.result, valid)
                         rows.append(row)
                         print("  ".join(str(c) for c in row), flush=True)
     header = [
@@ -88,7 +84,7 @@ def run_bench_exact(args: argparse.Namespace) -> int:
     return 0
 
 
-def _row(family, n, seed, backend, tie, result, wall, valid) -> list:
+def _row(family, n, seed, backend, tie, result, valid) -> list:
     stats = result.stats
     build = stats.get("model_build_seconds", 0.0)
     gap = stats.get("gap")
@@ -102,7 +98,7 @@ def _row(family, n, seed, backend, tie, result, wall, valid) -> list:
         _fmt(result.actuation_time, 2),
         _fmt(result.lower_bound, 2),
         "" if gap is None else f"{100 * gap:.2f}",
-        _fmt(result.computation_time if result.computation_time is not None else wall, 2),
+        _fmt(result.computation_time, 2),
         f"{build:.2f}",
         stats.get("binaries", ""),
         valid,

@@ -89,24 +89,21 @@ def _jobs(maps_dir: Path, scenarios: list[int], robots: list[int]):
 
 def _solve(name: str, options: dict, instance) -> dict:
     from ...planners.registry import make_planner
-    from ...planners.verify import verify
+    from ...planners.run import run_and_verify
 
-    planner = make_planner(name, **options)
-    result = planner.plan(instance)
-    solution = result.to_solution(instance, name)
-    row: dict = {"status": solution.status.value, "valid": False}
+    record = run_and_verify(make_planner(name, **options), instance, name=name)
+    solution = record.solution()
+    row: dict = {"status": solution.status.value, "valid": record.valid}
     if solution.status.has_plan:
-        report = verify(instance, solution)
-        row["valid"] = report.valid
-        if not report.valid:
-            row["error"] = report.errors[0]
+        if not record.valid:
+            row["error"] = record.errors[0] if record.errors else "no actuation time"
         row["knots"] = sum(len(t.knots) for t in solution.trajectories)
         row["bytes"] = len(json.dumps(solution.to_dict(), separators=(",", ":")))
         row["R_A"] = solution.actuation_time
         row["R_C"] = solution.computation_time
         row["static_bound"] = instance.static_bound()
-    elif result.message:
-        row["error"] = result.message
+    elif record.result.message:
+        row["error"] = record.result.message
     return row
 
 

@@ -17,7 +17,7 @@ import statistics
 import time
 
 from ...planners.registry import make_planner
-from ...planners.verify import verify
+from ...planners.run import run_and_verify
 from ..argtypes import name_list, positive_int, positive_ints
 from ..instances.generate import FAMILIES, generate
 from ..table import format_table
@@ -48,9 +48,8 @@ def add_command(sub) -> None:
 
 
 def _solve(name: str, instance):
-    result = make_planner(name).plan(instance)
-    valid = result.status.has_plan and verify(instance, result.to_solution(instance, name)).valid
-    return result, valid
+    record = run_and_verify(make_planner(name), instance, name=name)
+    return record.result, record.valid
 
 
 def run_bench_stsf(args: argparse.Namespace) -> int:

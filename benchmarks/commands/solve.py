@@ -44,7 +44,7 @@ def solve_planner(name: str, options: dict[str, Any]):
 
 def cmd_solve(args: argparse.Namespace) -> int:
     from ...planners.instance import InputError, Instance
-    from ...planners.verify import verify
+    from ...planners.run import run_and_verify
 
     instance = Instance.load(args.instance)
     planner = solve_planner(args.planner, planner_options(args))
@@ -61,10 +61,12 @@ def cmd_solve(args: argparse.Namespace) -> int:
     if args.output and args.output != "-":
         refuse_overwrite_dir(args.output)
     try:
-        result = planner.plan(instance, hint=hint)
+        record = run_and_verify(
+            planner, instance, name=args.planner, hint=hint, check=not args.no_verify
+        )
     except InputError as exc:  # a hint of another instance
         raise UsageError(f"solve: --hint {args.hint}: {exc}") from None
-    solution = result.to_solution(instance, args.planner)
+    solution = record.solution()
     summary_stream = sys.stderr if args.output == "-" else sys.stdout
     ra, rc, rt = solution.actuation_time, solution.computation_time, solution.response_time
     line = (
@@ -74,15 +76,14 @@ def cmd_solve(args: argparse.Namespace) -> int:
     if solution.lower_bound is not None:
         line += f", bound {_fmt(solution.lower_bound)} s"
     if not solution.status.has_plan:
-        print(line + (f" ({result.message})" if result.message else ""), file=summary_stream)
+        message = record.result.message
+        print(line + (f" ({message})" if message else ""), file=summary_stream)
         return EXIT_NO_PLAN
-    if not args.no_verify:
-        report = verify(instance, solution)
-        if not report.valid:
-            print(line, file=summary_stream)
-            print(f"stsf: solve: the plan failed verification: {report.errors[0]}", file=sys.stderr)
-            return EXIT_INVALID
     print(line, file=summary_stream)
+    if not args.no_verify and not record.valid:
+        error = record.errors[0] if record.errors else "no actuation time"
+        print(f"stsf: solve: the plan failed verification: {error}", file=sys.stderr)
+        return EXIT_INVALID
     if args.output:
         solution.save(args.output)
     return EXIT_OK

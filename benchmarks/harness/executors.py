@@ -51,7 +51,7 @@ from ..results import (
     IDENTITY_COLUMNS,
     Row,
     failure_row,
-    fill_from_result,
+    fill_from_record,
     new_row,
     result_key,
     utc_now,
@@ -148,6 +148,7 @@ def execute_job(job: Job) -> Row:
     verification happen outside it. An exception becomes an `error` row, never a lost one.
     """
     from ...planners.registry import build_target
+    from ...planners.run import run_and_verify
 
     started_at = utc_now()
     t0 = time.perf_counter()
@@ -157,8 +158,7 @@ def execute_job(job: Job) -> Row:
         row["static_bound"] = instance.static_bound()
         options = {**job.options, "time_limit": job.time_limit, "threads": job.threads}
         planner = build_target(job.target, job.planner, job.defaults, options)
-        result = planner.plan(instance)
-        fill_from_result(row, instance, result)
+        fill_from_record(row, run_and_verify(planner, instance, name=str(row["planner"])))
     except Exception as exc:  # the row must exist whatever the planner does
         traceback.print_exc(file=sys.stderr)
         row.update(status="error", termination="error", valid=False)

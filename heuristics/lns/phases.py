@@ -67,6 +67,13 @@ class Phase:
     """One step of the search (module docstring)."""
 
     name: ClassVar[str] = ""
+    # a step of the search in the run's phase list (PlanResult.phases); False for the
+    # decisions between steps
+    searches: ClassVar[bool] = True
+
+    def applies(self, planner: LNSPlanner, state: SearchState) -> bool:
+        """Whether the phase runs at all on this state (default: always)."""
+        return True
 
     def run(self, planner: LNSPlanner, state: SearchState) -> None:
         raise NotImplementedError
@@ -121,14 +128,15 @@ class DiscreteBefore(Phase):
 
     name = "discrete plan (crowded map)"
 
-    def run(self, planner: LNSPlanner, state: SearchState) -> None:
-        plan = None
-        if dense(state.problem, planner.policy.dense_share) and discrete_pays(
+    def applies(self, planner: LNSPlanner, state: SearchState) -> bool:
+        return dense(state.problem, planner.policy.dense_share) and discrete_pays(
             planner, state.problem, state.progress, state.routed_anew
-        ):
-            plan = discrete_plan(
-                planner, state.problem, state.progress, state.clock, state.trace, state.stats
-            )
+        )
+
+    def run(self, planner: LNSPlanner, state: SearchState) -> None:
+        plan = discrete_plan(
+            planner, state.problem, state.progress, state.clock, state.trace, state.stats
+        )
         state.candidate = earlier_plan(plan, state.early)
 
 
@@ -180,14 +188,16 @@ class DiscreteAfter(Phase):
 
     name = "discrete plan (sparse map)"
 
-    def run(self, planner: LNSPlanner, state: SearchState) -> None:
+    def applies(self, planner: LNSPlanner, state: SearchState) -> bool:
         if dense(state.problem, planner.policy.dense_share) or state.halt is not None:
-            return
-        if discrete_pays(planner, state.problem, state.progress, state.routed_anew):
-            plan = discrete_plan(
-                planner, state.problem, state.progress, state.clock, state.trace, state.stats
-            )
-            state.candidate = earlier_plan(plan, state.early)
+            return False
+        return discrete_pays(planner, state.problem, state.progress, state.routed_anew)
+
+    def run(self, planner: LNSPlanner, state: SearchState) -> None:
+        plan = discrete_plan(
+            planner, state.problem, state.progress, state.clock, state.trace, state.stats
+        )
+        state.candidate = earlier_plan(plan, state.early)
 
 
 class JudgeCandidate(Phase):
@@ -195,6 +205,7 @@ class JudgeCandidate(Phase):
     result; a little below, the search on phase 0's paths goes on, judged against it."""
 
     name = "candidate"
+    searches = False
 
     def run(self, planner: LNSPlanner, state: SearchState) -> None:
         candidate, progress, stats = state.candidate, state.progress, state.stats
@@ -232,6 +243,7 @@ class LossCap(Phase):
     room for the model (unless paths may change or a hint waits: both need the model)."""
 
     name = "loss cap"
+    searches = False
 
     def run(self, planner: LNSPlanner, state: SearchState) -> None:
         clock, progress, problem = state.clock, state.progress, state.problem
@@ -333,9 +345,10 @@ class Rerouting(Phase):
 
     name = "phase 1b: re-routing"
 
+    def applies(self, planner: LNSPlanner, state: SearchState) -> bool:
+        return state.rerouting and state.halt not in (Halt.TIME_LIMIT, Halt.MOVE_LIMIT)
+
     def run(self, planner: LNSPlanner, state: SearchState) -> None:
-        if not state.rerouting or state.halt in (Halt.TIME_LIMIT, Halt.MOVE_LIMIT):
-            return
         search, progress = state.search, state.progress
         assert search is not None
         state.stats["reroute_halt"] = _reroute_moves(planner, state)

@@ -2,13 +2,14 @@
 
 from __future__ import annotations
 
+import math
 import time
 from collections.abc import Callable, Sequence
 
 import numpy as np
 
 from ...paths.planning import DEFAULT_MODE
-from ...planners.base import Clock, Planner, PlanResult, Solution
+from ...planners.base import Clock, PhaseRecord, Planner, PlanResult, Solution
 from ...planners.conflicts import (
     BYTES_PER_BOX,
     DEFAULT_SLICE_FACTOR,
@@ -106,28 +107,29 @@ class LNSPlanner(Planner):
         """The phases in order: a synchronised plan where it is safe, the route plan on maps,
         then the box model's search (`PIPELINE`), all on one clock (R_C)."""
         clock = Clock(self.time_limit, now=self.timer)
+        phases: list[PhaseRecord] = []
         synchronized = synchronized_if_safe(instance, self.stop, self.policy)
         if synchronized is not None:
-            synchronized.computation_time = clock.elapsed()
-            return synchronized
+            return _ended(synchronized, phases, "synchronized", clock)
         routed, final = self._route_plan(instance, clock) if hint is None else (None, False)
-        if routed is not None and final:
-            routed.computation_time = clock.elapsed()
-            return routed
+        if routed is not None:
+            phases.append(PhaseRecord("route plan", clock.elapsed(), routed.actuation_time))
+            if final:
+                return _ended(routed, phases, "", clock)
         if hint is None and not self._box_model_fits(instance):
             beyond = earlier_plan(routed, self._discrete_without_model(instance, clock))
             if beyond is not None:
-                beyond.computation_time = clock.elapsed()
-                return beyond
+                return _ended(beyond, phases, "discrete plan (no box model)", clock)
         try:
             problem = self.build_problem(instance, hint)
         except ModelTooLarge as exc:
             if routed is None:
                 raise
             routed.stats["box_model"] = str(exc)
-            routed.computation_time = clock.elapsed()
-            return routed
+            return _ended(routed, phases, "", clock)
+        phases.append(PhaseRecord("box model", clock.elapsed(), None))
         result = self.search(problem, clock, routed_anew=False, early=routed)
+        result.phases = phases + result.phases
         return self.finished(no_later_than_hint(problem, result), problem, clock)
 
     def solve(self, problem: Problem, clock: Clock) -> PlanResult:
@@ -156,10 +158,18 @@ class LNSPlanner(Planner):
             evolution=OrderingEvolution(problem, pts, clock),
         )
         for phase in PIPELINE:
+            if not phase.applies(self, state):
+                continue
             phase.run(self, state)
+            if phase.searches:
+                best = state.progress.best
+                if state.result is not None and state.result.actuation_time is not None:
+                    best = min(best, state.result.actuation_time)
+                ra = None if math.isinf(best) else best
+                state.phases.append(PhaseRecord(phase.name, clock.elapsed(), ra))
             if state.result is not None:
-                return state.result
-        return finish(self, state)
+                return _with_final_plan(state.result, state.phases, clock)
+        return _with_final_plan(finish(self, state), state.phases, clock)
 
     def _memory_limit(self) -> float:
         return default_memory_limit() if self.memory_limit is None else self.memory_limit
@@ -214,3 +224,24 @@ class LNSPlanner(Planner):
             return None, False
         search = routes.RoutePolicy(self.stop, self.reroute_size, max_moves=self.max_moves)
         return route_plan(instance, clock, self.policy, search, self.seed, self._memory_limit())
+
+
+def _ended(result: PlanResult, phases: list[PhaseRecord], name: str, clock: Clock) -> PlanResult:
+    """A result that ends the run before the box model's search, with its R_C and phases (the
+    last one named `name` unless it is already recorded)."""
+    result.computation_time = clock.elapsed()
+    if name:
+        phases.append(PhaseRecord(name, result.computation_time, result.actuation_time))
+    result.phases = phases
+    return result
+
+
+def _with_final_plan(result: PlanResult, phases: list[PhaseRecord], clock: Clock) -> PlanResult:
+    """The result with the phases run, and a last one where the plan returned differs from the
+    search's best (compacted, or the fallback that arrives first)."""
+    last = phases[-1].actuation_time if phases else None
+    ra = result.actuation_time
+    if ra is not None and (last is None or abs(ra - last) > 1e-9 * max(1.0, ra)):
+        phases.append(PhaseRecord("final plan", clock.elapsed(), ra))
+    result.phases = phases
+    return result

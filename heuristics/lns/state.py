@@ -14,7 +14,7 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 
 from ...milp.model import DisjunctiveModel, order_bound
-from ...planners.base import Clock, Halt, PlanResult, Termination
+from ...planners.base import Clock, Halt, PhaseRecord, PlanResult, Termination
 from ...planners.problem import Problem
 from ...planners.stopping import LossGuard, Progress
 
@@ -149,6 +149,7 @@ class SearchState:
     search: ModelSearch | None = None
     first_gap: float = 0.0
     result: PlanResult | None = None  # set by the phase that ends the run
+    phases: list[PhaseRecord] = field(default_factory=list)  # the phases run, as they end
 
     def note(self, actuation_time: float) -> None:
         """A new best R_A: recorded in the progress and the trace; a model's order bound then
