@@ -25,22 +25,20 @@ exact polyline distance in 2-D and from `geometry.segment_pairs_within` in 3-D.
 
 from __future__ import annotations
 
-from collections.abc import Sequence
+from collections.abc import Callable, Iterator, Sequence
 from dataclasses import dataclass, field
 
 import numpy as np
-import shapely
 
 from .base import Solution
-from .geometry import norm, segment_pairs_within
+from .geometry import norm
 from .instance import Instance
 from .obstacles import clearance_violations
+from .proximity import box_pairs, polyline_pairs_within
 from .trajectory import Trajectory
 
 DEFAULT_TOL = 1e-6
-MAX_STEPS = 2_000_000
 MAX_ERRORS = 20
-SEPARATION_CHUNK = 250_000  # events of pairs measured at once (memory: under 1 kB each)
 
 
 @dataclass
@@ -135,10 +133,7 @@ def verify(
                 f"{report.actuation_time!r}"
             )
     if all(usable):  # collisions need well-formed knots to evaluate
-        a, b = _candidate_pairs(instance, tol)
-        motion = _Motion(instance, by_id)
-        sampled = _check_collisions(instance, by_id, tol, report, a, b, motion)
-        _measure_separation(instance, tol, report, a, b, motion, sampled)
+        _check_motion(instance, by_id, tol, report)
         report.motion_checked = True
     report.valid = not report.errors
     return report
@@ -147,17 +142,18 @@ def verify(
 def min_separation(
     instance: Instance, trajectories: Sequence[Trajectory], tol: float = DEFAULT_TOL
 ) -> float:
-    """The exact smallest distance / (r_i + r_j) that a motion reaches over the pairs whose
-    paths come within their safety distance (inf when none does), without the rest of
-    `verify`: at least 1 means no two robots touch. Trajectories in robot order, along the
-    instance's paths, with well-formed knots (what `verify` checks first)."""
-    a, b = _candidate_pairs(instance, tol)
-    if len(a) == 0:
+    """The exact smallest distance / (r_i + r_j) that a motion reaches over all pairs, inf when
+    no two paths come within their safety distance, without the rest of `verify`: at least 1
+    means no two robots touch. Trajectories in robot order, along the instance's paths, with
+    well-formed knots (what `verify` checks first)."""
+    if instance.n < 2:
         return np.inf
     motion = _Motion(instance, list(trajectories))
-    radii = np.array([r.radius for r in instance.robots])
-    value, _, _ = _closest_approach(_robot_events(instance, motion), motion, a, b, radii)
-    return float(value)
+
+    def near() -> bool:
+        return next(_near_path_pairs(instance, tol), None) is not None
+
+    return _closest_approach(instance, motion, tol, near, collide=False).ratio
 
 
 def collides_at_samples(
@@ -346,31 +342,50 @@ def _check_kinematics(robot, knots: np.ndarray, tol: float, errors: list[str]) -
     return True
 
 
-# ----------------------------------------------------------------------------- collisions
+# ----------------------------------------------------------------------------- motion
 
 
 class _Concat:
     """Per-robot sorted arrays concatenated, with exact vectorized interval lookup."""
 
     def __init__(self, arrays: Sequence[np.ndarray]) -> None:
-        self.values = np.concatenate(arrays)
-        sizes = np.array([len(a) for a in arrays])
-        self.offset = np.concatenate([[0], np.cumsum(sizes)])
-        owner = np.repeat(np.arange(len(arrays)), sizes)
-        self.scale = 2.0 * (np.max(np.abs(self.values)) + 1.0)
-        self.keys = self.values + owner * self.scale
+        sizes = np.array([len(a) for a in arrays], dtype=np.int64)
+        self._index(np.concatenate(arrays), np.concatenate([[0], np.cumsum(sizes)]))
+
+    @classmethod
+    def of_sorted(cls, values: np.ndarray, owner: np.ndarray, n: int) -> _Concat:
+        """From one array sorted by (owner, value), owners 0..n-1 (every one present)."""
+        out = cls.__new__(cls)
+        out._index(values, np.searchsorted(owner, np.arange(n + 1)))
+        return out
+
+    def _index(self, values: np.ndarray, offset: np.ndarray) -> None:
+        self.values, self.offset = values, offset
+        owner = np.repeat(np.arange(len(offset) - 1), np.diff(offset))
+        self.scale = 2.0 * (np.max(np.abs(values)) + 1.0)
+        self.keys = values + owner * self.scale
+
+    def search(self, r: np.ndarray, x: np.ndarray, side: str = "right") -> np.ndarray:
+        """Global index of the first value of robot r above x (`side` "right") or at or above
+        x ("left"): offset[r + 1] when there is none."""
+        lo, hi = self.offset[r], self.offset[r + 1]
+        k = np.clip(np.searchsorted(self.keys, x + r * self.scale, side=side), lo, hi)
+        last = len(self.values) - 1
+        while True:  # the combined key rounds; fix up exactly against the robot's own values
+            before = self.values[np.maximum(k - 1, 0)]
+            at = self.values[np.minimum(k, last)]
+            if side == "right":
+                down, up = (k > lo) & (before > x), (k < hi) & (at <= x)
+            else:
+                down, up = (k > lo) & (before >= x), (k < hi) & (at < x)
+            if not (down.any() or up.any()):
+                return k
+            k = k - down + up
 
     def locate(self, r: np.ndarray, x: np.ndarray) -> np.ndarray:
         """Global index k of robot r's interval holding x (values[k] <= x < values[k+1]),
         clipped to the robot's first and last intervals."""
-        lo, hi = self.offset[r], self.offset[r + 1] - 2
-        k = np.clip(np.searchsorted(self.keys, x + r * self.scale, side="right") - 1, lo, hi)
-        while True:  # the combined key rounds; fix up exactly against the robot's own values
-            down = (k > lo) & (self.values[k] > x)
-            up = (k < hi) & (self.values[np.minimum(k + 1, len(self.values) - 1)] <= x)
-            if not (down.any() or up.any()):
-                return k
-            k = k - down + up
+        return np.clip(self.search(r, x) - 1, self.offset[r], self.offset[r + 1] - 2)
 
 
 @dataclass
@@ -381,7 +396,6 @@ class _State:
     d: np.ndarray
     vel: np.ndarray  # (P, dim): speed times the segment direction
     acc: np.ndarray  # (P, dim)
-    horizon: np.ndarray  # time until the next knot or path vertex (motion is one quadratic)
 
 
 class _Motion:
@@ -411,14 +425,12 @@ class _Motion:
         d = np.where(
             parked, self.kd[self.last[r]], self.kd[k] + self.kv[k] * dt + 0.5 * self.ka[k] * dt * dt
         )
-        knot_left = np.where(parked, np.inf, self.kt[k + 1] - t)
         s = self.paths.locate(r, d)
         c = self.paths.values
         frac = np.clip((d - c[s]) / (c[s + 1] - c[s]), 0.0, 1.0)
         pos = self.points[s] + frac[:, None] * (self.points[s + 1] - self.points[s])
-        vertex_left = _time_to_cover(np.maximum(c[s + 1] - d, 0.0), v, a)
         u = self.unit[s]
-        return _State(pos, d, v[:, None] * u, a[:, None] * u, np.minimum(knot_left, vertex_left))
+        return _State(pos, d, v[:, None] * u, a[:, None] * u)
 
     def time_to_travel(self, r: np.ndarray, t: np.ndarray, d: np.ndarray, budget: np.ndarray):
         """First time after t at which robot r has gone further than d + budget (inf if never)."""
@@ -438,288 +450,281 @@ def _time_to_cover(dist: np.ndarray, v: np.ndarray, a: np.ndarray) -> np.ndarray
     return np.where(ok, 2.0 * dist / np.where(ok, denom, 1.0), np.inf)
 
 
-def _certified_step(rel, rel_vel, rel_acc, horizon, reach, tol):
-    """Largest tried step h <= horizon over which the clearance provably stays >= -tol.
+@dataclass
+class _Events:
+    """`_robot_events`: per robot the sorted times at which its motion changes form or at
+    which it has travelled another stretch; and the broad phase's pieces of motion."""
 
-    Until the next event the separation is exactly rel + rel_vel s + rel_acc s^2. Split the
-    quadratic term into its part along e = rel_vel / |rel_vel| and the rest: the first keeps the
-    motion on the line rel + e * phi(s), whose closest approach is exact (phi's range on [0, h] is
-    known); the rest moves it by at most |rest| h^2. So the bound is exact whenever only one robot
-    moves or both move at constant speed, which makes tangent passes cost one step.
-    """
-    speed = norm(rel_vel)
-    acc = norm(rel_acc)
-    moving = speed > 0
-    e = np.where(
-        moving[:, None],
-        rel_vel / np.where(moving, speed, 1.0)[:, None],
-        rel_acc / np.where(acc > 0, acc, 1.0)[:, None],
-    )
-    along = np.einsum("ij,ij->i", rel_acc, e)  # phi(s) = speed s + along s^2
-    rest = norm(rel_acc - along[:, None] * e)
-    target = -np.einsum("ij,ij->i", rel, e)  # phi of the closest point on the line
-    turn = np.where(along != 0, -speed / np.where(along != 0, 2 * along, 1.0), -1.0)
-    best = np.zeros(len(rel))
-    for shrink in (1.0, 1 / 8, 1 / 64):
-        h = np.minimum(horizon * shrink, 1e9)
-        ends = np.stack([np.zeros_like(h), speed * h + along * h * h], 1)
-        inner = np.where((turn > 0) & (turn < h), speed * turn + along * turn * turn, 0.0)
-        lo = np.minimum(ends.min(1), inner)
-        hi = np.maximum(ends.max(1), inner)
-        phi = np.clip(target, lo, hi)
-        closest = norm(rel + phi[:, None] * e)
-        ok = closest - rest * h * h >= reach - tol
-        best = np.where(ok & (best == 0), h, best)
-    return best
+    times: _Concat
+    # pieces of motion in robot order: robot, time interval, and a box holding the robot then
+    owner: np.ndarray
+    t0: np.ndarray
+    t1: np.ndarray
+    lo: np.ndarray  # (pieces, 3): x, y, z (z = 0 in the plane)
+    hi: np.ndarray
+
+    def boxes(self, grow: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """The pieces' space-time boxes (x, y, z, t) with each robot's box grown by grow[r]."""
+        g = grow[self.owner][:, None]
+        lo = np.column_stack([self.lo - g, self.t0])
+        hi = np.column_stack([self.hi + g, self.t1])
+        return lo, hi
 
 
-def _candidate_pairs(
-    instance: Instance, tol: float, scale: float = 1.0
-) -> tuple[np.ndarray, np.ndarray]:
-    """Pairs whose paths come within scale (r_i + r_j) + tol (exact polyline distance)."""
+def _robot_events(instance: Instance, motion: _Motion, spacing: float) -> _Events:
+    """Every robot's events: its knots, the first time it passes each interior vertex of its
+    path, and the first time it passes each multiple of `spacing` metres along it."""
     n = instance.n
-    if n < 2:
-        return np.zeros(0, dtype=np.int64), np.zeros(0, dtype=np.int64)
-    radii = scale * np.array([r.radius for r in instance.robots])
-    if instance.dim != 2:
-        p0 = np.concatenate([r.path[:-1] for r in instance.robots])
-        p1 = np.concatenate([r.path[1:] for r in instance.robots])
-        owner = np.repeat(np.arange(n), [len(r.path) - 1 for r in instance.robots])
-        sa, sb = segment_pairs_within(p0, p1, radii[owner] + 0.5 * tol, owner=owner)
-        pairs = np.unique(np.column_stack([owner[sa], owner[sb]]), axis=0).reshape(-1, 2)
-        return pairs[:, 0], pairs[:, 1]
-    sizes = [len(r.path) for r in instance.robots]
-    lines = shapely.linestrings(
-        np.concatenate([r.path for r in instance.robots]), indices=np.repeat(np.arange(n), sizes)
-    )
-    tree = shapely.STRtree(lines)
-    a, b = tree.query(lines, predicate="dwithin", distance=radii + radii.max() + tol)
-    keep = a < b
-    a, b = a[keep], b[keep]
-    close = shapely.distance(lines[a], lines[b]) < radii[a] + radii[b] + tol
-    return a[close], b[close]
-
-
-def _check_collisions(
-    instance: Instance,
-    trajectories: list[Trajectory],
-    tol: float,
-    report: VerificationReport,
-    a: np.ndarray,
-    b: np.ndarray,
-    motion: _Motion,
-) -> float:
-    """Sample every candidate pair (module docstring); return the smallest sampled distance
-    over r_i + r_j (inf without pairs)."""
-    report.pairs_checked = len(a)
-    if len(a) == 0:
-        return np.inf
     robots = instance.robots
-    radii = np.array([r.radius for r in robots])
-    arrival = np.array([t.arrival for t in trajectories])
-    t = np.zeros(len(a))
-    t_end = np.maximum(arrival[a], arrival[b])  # both parked afterwards; goals never overlap
-    reach = radii[a] + radii[b]
-    min_f = np.inf
-    min_ratio = np.inf  # smallest sampled distance / reach: the exact minimum is at most this
-    steps = 0
-    while len(a):
-        steps += 1
-        sa, sb = motion.state(a, t), motion.state(b, t)
-        rel = sa.pos - sb.pos
-        f = norm(rel) - reach
-        report.samples += len(a)
-        min_f = min(min_f, float(f.min()))
-        min_ratio = min(min_ratio, float((f / reach).min()) + 1.0)
-        hit = f < -tol
-        for p in np.flatnonzero(hit)[: max(0, MAX_ERRORS - len(report.errors))]:
-            i, j = robots[a[p]].id, robots[b[p]].id
-            report.collisions.append(Collision(i, j, float(t[p]), float(-f[p])))
-            report.errors.append(
-                f"robots {i!r} and {j!r} collide at t = {t[p]:.9g} "
-                f"(distance {f[p] + reach[p]:.9g} < {reach[p]:.9g})"
-            )
-        # First-order step: until each robot has moved half the margin along its path neither
-        # can have closed more than that. Second-order step: the exact quadratic motion up to
-        # the next knot or vertex. Take whichever certifies more.
-        half = 0.5 * np.maximum(f + tol, 0.5 * tol)
-        reach_a = motion.time_to_travel(a, t, sa.d, half)
-        reach_b = motion.time_to_travel(b, t, sb.d, half)
-        horizon = np.minimum(sa.horizon, sb.horizon)
-        exact = _certified_step(rel, sa.vel - sb.vel, 0.5 * (sa.acc - sb.acc), horizon, reach, tol)
-        t = np.maximum(np.minimum(reach_a, reach_b), t + exact)
-        more = ~hit & (t <= t_end)
-        if steps >= MAX_STEPS and more.any():
-            report.errors.append(
-                f"{int(more.sum())} pair(s) could not be certified in {steps} steps"
-            )
-            break
-        a, b, t, t_end, reach = (x[more] for x in (a, b, t, t_end, reach))
-    report.min_clearance = None if min_f == np.inf else min_f
-    return min_ratio
+    inner = [r.cumulative_length[1:-1] for r in robots]
+    marks = [np.arange(1, int(r.length // spacing) + 1) * spacing for r in robots]
+    owner = np.repeat(np.arange(n), [len(x) + len(m) for x, m in zip(inner, marks, strict=True)])
+    along = np.concatenate([np.concatenate([x, m]) for x, m in zip(inner, marks, strict=True)])
+    is_mark = np.concatenate(
+        [np.r_[np.zeros(len(x), bool), np.ones(len(m), bool)] for x, m in zip(inner, marks, strict=True)]
+    )
+    passed = motion.time_to_travel(owner, np.zeros(len(along)), np.zeros(len(along)), along)
+    knot_owner = np.repeat(np.arange(n), np.diff(motion.times.offset))
+    t = np.concatenate([motion.kt, passed])
+    r = np.concatenate([knot_owner, owner])
+    cut = np.concatenate([np.zeros(len(motion.kt), bool), is_mark])
+    keep = np.isfinite(t)
+    t, r, cut = t[keep], r[keep], cut[keep]
+    order = np.lexsort((t, r))
+    t, r, cut = t[order], r[order], cut[order]
+    first = np.r_[True, (r[1:] != r[:-1]) | (t[1:] != t[:-1])]
+    cut = np.logical_or.reduceat(cut, np.flatnonzero(first))
+    t, r = t[first], r[first]
+    state = motion.state(r, t)
+    end = max(float(motion.kt[motion.last].max()), 0.0)
+    return _Events(_Concat.of_sorted(t, r, n), *_pieces(r, t, state, cut, end))
 
 
-# ----------------------------------------------------------------------------- separation
+def _pieces(r: np.ndarray, t: np.ndarray, state: _State, cut: np.ndarray, end: float):
+    """(owner, t0, t1, lo, hi) of the broad phase's pieces: runs of events of one robot,
+    broken at every distance mark (`cut`) and where the robot stops or starts moving, so that a
+    piece moves a bounded distance or rests; then each robot parked at its goal until `end`.
+    A piece's box is the box of its events' positions: between two events a robot moves along
+    one segment."""
+    pos = state.pos if state.pos.shape[1] == 3 else np.pad(state.pos, ((0, 0), (0, 1)))
+    last = np.r_[r[1:] != r[:-1], True]  # a robot's last event: its arrival
+    rest = np.r_[state.d[1:] == state.d[:-1], False] & ~last  # the piece after the event rests
+    first = np.r_[True, last[:-1]]
+    head = np.flatnonzero((first | cut | (rest != np.r_[False, rest[:-1]])) & ~last)
+    stop = np.r_[head[1:], len(t)]  # the next piece's first event, or the arrival
+    stop = np.where(last[stop - 1], stop - 1, stop)
+    lo = np.minimum(np.minimum.reduceat(pos, head), pos[stop])
+    hi = np.maximum(np.maximum.reduceat(pos, head), pos[stop])
+    arrival = np.flatnonzero(last)
+    parked = arrival[t[arrival] < end]
+    owner = np.r_[r[head], r[parked]]
+    order = np.argsort(owner, kind="stable")
+    t0 = np.r_[t[head], t[parked]][order]
+    t1 = np.r_[t[stop], np.full(len(parked), end)][order]
+    lo, hi = np.r_[lo, pos[parked]][order], np.r_[hi, pos[parked]][order]
+    return owner[order], t0, t1, lo, hi
 
 
-def _measure_separation(
-    instance: Instance,
-    tol: float,
-    report: VerificationReport,
-    a: np.ndarray,
-    b: np.ndarray,
-    motion: _Motion,
-    sampled: float = np.inf,
-) -> None:
-    """Set `report.min_separation` and `report.closest` (module docstring); `sampled` is a
-    distance ratio some pair of (a, b) reaches (the collision check's smallest sample)."""
-    if len(a) == 0:
-        return  # no pair's paths come within the safety distance: nobody goes below 1
-    radii = np.array([r.radius for r in instance.robots])
-    events = _robot_events(instance, motion)
-    value, k, at = _closest_approach(events, motion, a, b, radii, prune=sampled)
-    pair = (a[k], b[k]) if k >= 0 else None
-    if 1.0 < value < np.inf:
-        # A pair whose paths stay apart can still come closer than `value` safety distances:
-        # measure those whose paths come within it too (they cannot go below their path gap).
-        wa, wb = _candidate_pairs(instance, tol, scale=value)
-        seen = set(zip(a.tolist(), b.tolist(), strict=True))
-        new = np.array([(i, j) not in seen for i, j in zip(wa, wb, strict=True)], dtype=bool)
-        if new.any():
-            wa, wb = wa[new], wb[new]
-            other, k, t = _closest_approach(events, motion, wa, wb, radii, value)
-            if other < value:
-                value, pair, at = other, (wa[k], wb[k]), t
-    if pair is not None:
-        robots = instance.robots
-        report.min_separation = value
-        report.closest = (robots[pair[0]].id, robots[pair[1]].id, at)
+# ----------------------------------------------------------------------------- windows
 
-
-def _closest_approach(
-    events: _Events,
-    motion: _Motion,
-    a: np.ndarray,
-    b: np.ndarray,
-    radii: np.ndarray,
-    bound: float = np.inf,
-    prune: float = np.inf,
-) -> tuple[float, int, float]:
-    """The smallest distance / (r_a + r_b) over the pairs (a[p], b[p]) and all time, if below
-    `bound`: (ratio, p, t), or (bound, -1, 0) if no pair goes below it. `prune` is a ratio some
-    pair is known to reach (the minimum is at most that): pieces that stay above it are skipped.
-
-    A pair's time line is cut at every event of either robot (`events`: a knot, the first time
-    it passes a path vertex) up to the later arrival; on each piece both robots move along one
-    segment with constant acceleration, so their relative position is the quadratic
-    rel + vel s + acc s^2 around the piece's midpoint (the state is read there, away from
-    rounding at the events), whose smallest norm `_quartic_min` finds. Pieces of all pairs are
-    handled at once, in chunks of about `SEPARATION_CHUNK` events; a piece whose distance at
-    the midpoint minus what the motion can close in half the piece is above the best distance
-    found so far cannot hold the minimum and is not minimised. Before any state is evaluated,
-    a piece is skipped when the robots' own chords (each robot moves along one segment between
-    two of its own events) stay further apart than `prune` or the best found so far."""
-    sizes = np.diff(events.times.offset)
-    load = np.cumsum(sizes[a] + sizes[b])
-    best = (bound, -1, 0.0)
-    start = 0
-    while start < len(a):
-        stop = min(
-            max(start + 1, int(np.searchsorted(load, load[start] + SEPARATION_CHUNK))), len(a)
-        )
-        found = _chunk_approach(
-            events, motion, a[start:stop], b[start:stop], radii, best[0], min(prune, best[0])
-        )
-        if found[1] >= 0:
-            best = (found[0], start + found[1], found[2])
-        start = stop
-    return best
-
-
-def _robot_events(instance: Instance, motion: _Motion) -> _Events:
-    """Per robot, the sorted times at which its motion changes form (its knots and the first
-    time it passes each interior vertex of its path), and where it is then."""
-    per_robot = []
-    for r, robot in enumerate(instance.robots):
-        knots = motion.kt[motion.times.offset[r] : motion.times.offset[r + 1]]
-        inner = robot.cumulative_length[1:-1]
-        if len(inner):
-            rr = np.full(len(inner), r)
-            passed = motion.time_to_travel(rr, np.zeros(len(inner)), np.zeros(len(inner)), inner)
-            knots = np.concatenate([knots, passed[np.isfinite(passed)]])
-        per_robot.append(np.unique(knots))
-    times = _Concat(per_robot)
-    owner = np.repeat(np.arange(instance.n), np.diff(times.offset))
-    return _Events(times, motion.state(owner, times.values).pos)
+PIECE_REACHES = 4.0  # a broad-phase piece travels at most this many of the largest reaches
+WINDOW_PIECES = 250_000  # pieces of windows measured at once (memory: under 1 kB each)
 
 
 @dataclass
-class _Events:
-    """`_robot_events`: event times per robot, and each robot's position at its events."""
+class _Closest:
+    """What the measured windows showed: the smallest distance over reach and where (robots,
+    time), the smallest clearance and the first collision of each pair (up to `MAX_ERRORS`
+    pairs) in the collision check's windows, and how many pieces were minimised."""
 
-    times: _Concat
-    pos: np.ndarray  # (events, dim), aligned with times.values
+    ratio: float = np.inf
+    pair: tuple[int, int] | None = None
+    at: float = 0.0
+    clearance: float = np.inf
+    hits: dict[tuple[int, int], tuple[float, float]] = field(default_factory=dict)
+    pieces: int = 0
 
-    def chords(self, r: np.ndarray, t: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """Midpoint and half length of the straight piece robot r moves on from its last event
-        at or before t to its next one (a point once it has arrived)."""
-        k = self.times.locate(r, t)
-        last = self.times.offset[r + 1] - 1
-        parked = t >= self.times.values[last]
-        k0, k1 = np.where(parked, last, k), np.where(parked, last, k + 1)
-        p0, p1 = self.pos[k0], self.pos[k1]
-        return 0.5 * (p0 + p1), 0.5 * norm(p1 - p0)
+    def add_hits(self, a: np.ndarray, b: np.ndarray, t: np.ndarray, depth: np.ndarray) -> None:
+        """Keep each pair's earliest collision (time, penetration)."""
+        for k in np.argsort(t, kind="stable"):
+            key = (int(a[k]), int(b[k]))
+            if key in self.hits and self.hits[key][0] <= t[k]:
+                continue
+            if key in self.hits or len(self.hits) < MAX_ERRORS:
+                self.hits[key] = (float(t[k]), float(depth[k]))
 
 
-def _chunk_approach(
+def _check_motion(
+    instance: Instance, trajectories: list[Trajectory], tol: float, report: VerificationReport
+) -> None:
+    """Collisions, clearance and the exact minimum separation of the motion, into `report`
+    (module docstring); nothing to measure when no two paths come within their reach."""
+    report.pairs_checked = sum(len(a) for a, _ in _near_path_pairs(instance, tol))
+    if report.pairs_checked == 0:
+        return
+    motion = _Motion(instance, trajectories)
+    closest = _closest_approach(instance, motion, tol, lambda: True, collide=True)
+    robots = instance.robots
+    radii = np.array([r.radius for r in robots])
+    report.samples = closest.pieces
+    report.min_clearance = closest.clearance if np.isfinite(closest.clearance) else None
+    for (i, j), (t, depth) in sorted(closest.hits.items(), key=lambda hit: hit[1][0]):
+        if len(report.errors) >= MAX_ERRORS:
+            break
+        reach = radii[i] + radii[j]
+        report.collisions.append(Collision(robots[i].id, robots[j].id, t, depth))
+        report.errors.append(
+            f"robots {robots[i].id!r} and {robots[j].id!r} collide at t = {t:.9g} "
+            f"(distance {reach - depth:.9g} < {reach:.9g})"
+        )
+    if closest.pair is not None:
+        i, j = closest.pair
+        report.min_separation = closest.ratio
+        report.closest = (robots[i].id, robots[j].id, closest.at)
+
+
+def _near_path_pairs(instance: Instance, tol: float) -> Iterator[tuple[np.ndarray, np.ndarray]]:
+    """Chunks of the robot pairs whose paths come within r_i + r_j + tol."""
+    radii = np.array([r.radius for r in instance.robots])
+    return polyline_pairs_within([r.path for r in instance.robots], radii + 0.5 * tol)
+
+
+def _closest_approach(
+    instance: Instance, motion: _Motion, tol: float, near: Callable[[], bool], collide: bool
+) -> _Closest:
+    """The windows of the collision check measured (module docstring), with the collisions when
+    `collide`; then, when the smallest distance there is above the reach and `near()` (some
+    two paths come within their reach), the windows of growing reach until the minimum over
+    all pairs is certain."""
+    radii = np.array([r.radius for r in instance.robots])
+    events = _robot_events(instance, motion, PIECE_REACHES * 2.0 * float(radii.max()))
+    closest = _Closest()
+    _scan(events, motion, radii, 1.0, tol, closest, collide)
+    if closest.ratio <= 1.0:
+        return closest
+    if not near():
+        closest.ratio, closest.pair = np.inf, None
+        return closest
+    scale = 1.0
+    while closest.pair is None:  # nobody within the reach: widen until some pair is seen
+        scale *= 2.0
+        _scan(events, motion, radii, scale, tol, closest, False)
+    if closest.ratio > scale:
+        # A pair whose windows were not measured can come closer than `ratio` only within
+        # `ratio` reaches of each other: measure those windows too.
+        _scan(events, motion, radii, closest.ratio, tol, closest, False)
+    return closest
+
+
+def _scan(
     events: _Events,
     motion: _Motion,
+    radii: np.ndarray,
+    scale: float,
+    tol: float,
+    closest: _Closest,
+    collide: bool,
+) -> None:
+    """Measure every window in which two robots' boxes, grown by `scale` radii and half the
+    tolerance, overlap: every time at which they are within scale (r_i + r_j) + tol."""
+    lo, hi = events.boxes(scale * radii + 0.5 * tol)
+    slack = 1e-9 * (1.0 + max(float(np.abs(lo[:, :3]).max()), float(np.abs(hi[:, :3]).max())))
+    lo[:, :3] -= slack
+    hi[:, :3] += slack
+    for p, q in box_pairs(lo, hi, events.owner):
+        w0 = np.maximum(events.t0[p], events.t0[q])
+        w1 = np.minimum(events.t1[p], events.t1[q])
+        keep = w1 > w0  # an instant alone is also inside a window of positive length
+        a, b = events.owner[p[keep]], events.owner[q[keep]]
+        _measure(events.times, motion, radii, a, b, w0[keep], w1[keep], tol, closest, collide)
+
+
+def _measure(
+    times: _Concat,
+    motion: _Motion,
+    radii: np.ndarray,
     a: np.ndarray,
     b: np.ndarray,
+    w0: np.ndarray,
+    w1: np.ndarray,
+    tol: float,
+    closest: _Closest,
+    collide: bool,
+) -> None:
+    """Measure the windows [w0, w1] of the pairs (a, b), about `WINDOW_PIECES` pieces at once:
+    a window is cut at every event of either robot inside it."""
+    sa, ea = times.search(a, w0), times.search(a, w1, "left")
+    sb, eb = times.search(b, w0), times.search(b, w1, "left")
+    load = np.cumsum(ea - sa + eb - sb + 1)
+    start = 0
+    while start < len(a):
+        stop = int(np.searchsorted(load, load[start] + WINDOW_PIECES))
+        part = slice(start, min(max(stop, start + 1), len(a)))
+        win, t0, t1 = _window_pieces(
+            times.values, w0[part], w1[part], sa[part], ea[part], sb[part], eb[part]
+        )
+        _measure_pieces(motion, radii, a[part][win], b[part][win], t0, t1, tol, closest, collide)
+        start = part.stop
+
+
+def _window_pieces(values, w0, w1, sa, ea, sb, eb) -> tuple[np.ndarray, ...]:
+    """(window, t0, t1) of the pieces of the windows [w0, w1] cut at the events values[sa:ea]
+    of one robot and values[sb:eb] of the other."""
+    ca, cb = ea - sa, eb - sb
+    every = np.arange(len(w0))
+    win = np.concatenate([every, every, np.repeat(every, ca), np.repeat(every, cb)])
+    t = np.concatenate([w0, w1, values[_ranges(sa, ca)], values[_ranges(sb, cb)]])
+    order = np.lexsort((t, win))
+    win, t = win[order], t[order]
+    piece = (win[1:] == win[:-1]) & (t[1:] > t[:-1])
+    return win[:-1][piece], t[:-1][piece], t[1:][piece]
+
+
+def _measure_pieces(
+    motion: _Motion,
     radii: np.ndarray,
-    bound: float,
-    prune: float,
-) -> tuple[float, int, float]:
-    """`_closest_approach` of one chunk of pairs."""
-    owners = (a, b)
-    times = events.times
-    sizes = np.diff(times.offset)
-    counts = [sizes[r] for r in owners]
-    pair = np.concatenate([np.repeat(np.arange(len(a)), c) for c in counts])
-    index = np.concatenate(
-        [_ranges(times.offset[r], c) for r, c in zip(owners, counts, strict=True)]
-    )
-    t = times.values[index]
-    order = np.lexsort((t, pair))
-    pair, t = pair[order], t[order]
-    # A piece joins consecutive events of one pair (a pair's last event is the later arrival:
-    # after it both are parked, and its last piece ends there).
-    piece = (pair[1:] == pair[:-1]) & (t[1:] > t[:-1])
-    p = pair[:-1][piece]
-    t0, t1 = t[:-1][piece], t[1:][piece]
-    reach = radii[a[p]] + radii[b[p]]
-    if np.isfinite(prune):  # chords further apart than `prune`: no state needed
-        (ma, la), (mb, lb) = events.chords(a[p], t0), events.chords(b[p], t0)
-        gap = norm(ma - mb) - la - lb - _rounding(ma, mb)
-        near = np.flatnonzero(gap / reach <= prune)
-        p, t0, t1, reach = p[near], t0[near], t1[near], reach[near]
-    if not len(p):
-        return bound, -1, 0.0
+    a: np.ndarray,
+    b: np.ndarray,
+    t0: np.ndarray,
+    t1: np.ndarray,
+    tol: float,
+    closest: _Closest,
+    collide: bool,
+) -> None:
+    """Minimise the distance of robots a and b over each piece [t0, t1] (both move along one
+    segment with constant acceleration: the relative position is the quadratic
+    rel + vel s + acc s^2 around the piece's midpoint, read there away from rounding at the
+    events) where it can matter: a piece whose distance at the midpoint minus what the motion
+    can close in half the piece stays above the best found so far (and, with `collide`, above
+    the reach minus the tolerance) is not minimised."""
+    reach = radii[a] + radii[b]
     mid, half = 0.5 * (t0 + t1), 0.5 * (t1 - t0)
-    sa, sb = motion.state(a[p], mid), motion.state(b[p], mid)
+    sa, sb = motion.state(a, mid), motion.state(b, mid)
     rel, vel, acc = sa.pos - sb.pos, sa.vel - sb.vel, 0.5 * (sa.acc - sb.acc)
-    at_mid = norm(rel) / reach
-    upper = min(bound, float(at_mid.min()))
-    closing = norm(vel) * half + norm(acc) * half * half + _rounding(sa.pos, sb.pos)
-    keep = np.flatnonzero(at_mid - closing / reach <= upper)
+    at_mid = norm(rel)
+    lower = at_mid - norm(vel) * half - norm(acc) * half * half - _rounding(sa.pos, sb.pos)
+    need = lower / reach <= min(closest.ratio, float((at_mid / reach).min()))
+    if collide:
+        clear = min(closest.clearance, float((at_mid - reach).min()))
+        need |= (lower - reach <= clear) | (lower < reach - tol)
+    keep = np.flatnonzero(need)
     if not len(keep):
-        return bound, -1, 0.0
+        return
     s, dist = _quartic_min(rel[keep], vel[keep], acc[keep], -half[keep], half[keep])
+    closest.pieces += len(keep)
     ratio = dist / reach[keep]
     k = int(np.argmin(ratio))
-    if not ratio[k] < bound:
-        return bound, -1, 0.0
-    return float(ratio[k]), int(p[keep[k]]), float(mid[keep[k]] + s[k])
+    if ratio[k] < closest.ratio:
+        p = keep[k]
+        closest.ratio, closest.pair = float(ratio[k]), (int(a[p]), int(b[p]))
+        closest.at = float(mid[p] + s[k])
+    if collide:
+        gap = dist - reach[keep]
+        closest.clearance = min(closest.clearance, float(gap.min()))
+        hit = np.flatnonzero(gap < -tol)
+        if len(hit):
+            p = keep[hit]
+            closest.add_hits(a[p], b[p], mid[p] + s[hit], -gap[hit])
 
 
 def _rounding(p: np.ndarray, q: np.ndarray) -> np.ndarray:
