@@ -56,7 +56,7 @@ def polyline_pairs_within(
         p0, p1 = np.hstack([p0, pad]), np.hstack([p1, pad])
     slack = 1e-9 * (1.0 + float(np.abs(p0).max(initial=0.0)) + float(np.abs(p1).max(initial=0.0)))
     reach = np.asarray(reach, dtype=float)
-    p0, p1, owner = _cut(p0, p1, owner, 8.0 * float(reach.max()) + slack)
+    p0, p1, owner = _cut(p0, p1, owner, 16.0 * float(reach.max()) + slack)
     gap = reach[owner] + slack
     lo = np.hstack([np.minimum(p0, p1) - gap[:, None], np.zeros((len(p0), 1))])
     hi = np.hstack([np.maximum(p0, p1) + gap[:, None], np.zeros((len(p0), 1))])
@@ -86,10 +86,12 @@ def _query_chunks(lo, hi, owner, cap, p0, p1, gap) -> Iterator[tuple[np.ndarray,
     first = np.searchsorted(owner, np.arange(int(owner[-1]) + 2)).astype(np.int64)
     cell, origin = _cell_size(lo, hi), lo.min(axis=0)
     start, entries = _grid_build(lo, hi, cell, origin)
+    # the scan reads the boxes in bucket order: copies laid out so, for memory locality
+    by_bucket = (entries, owner[entries], lo[entries], hi[entries])
     at = 0
     while at < len(first) - 1:
         a, b, at = _grid_query(
-            lo, hi, owner, first, cell, origin, start, entries, at, int(cap), p0, p1, gap
+            lo, hi, owner, first, cell, origin, start, *by_bucket, at, int(cap), p0, p1, gap
         )
         if len(a):
             yield a, b
@@ -106,8 +108,7 @@ def _cell_size(lo: np.ndarray, hi: np.ndarray) -> np.ndarray:
 
 
 @lazy_njit(
-    "Tuple((int64[::1], int64[::1]))(float64[:, ::1], float64[:, ::1], float64[::1], "
-    "float64[::1])"
+    "Tuple((int64[::1], int64[::1]))(float64[:, ::1], float64[:, ::1], float64[::1], float64[::1])"
 )
 def _grid_build(lo, hi, cell, origin):  # pragma: no cover - compiled
     """(bucket starts, entries): box p is entered in the bucket of every cell it overlaps, in
@@ -119,9 +120,11 @@ def _grid_build(lo, hi, cell, origin):  # pragma: no cover - compiled
     for p in range(n):
         m = 1
         for d in range(4):
-            m *= np.int64(np.floor((hi[p, d] - origin[d]) / cell[d])) - np.int64(
-                np.floor((lo[p, d] - origin[d]) / cell[d])
-            ) + 1
+            m *= (
+                np.int64(np.floor((hi[p, d] - origin[d]) / cell[d]))
+                - np.int64(np.floor((lo[p, d] - origin[d]) / cell[d]))
+                + 1
+            )
         total += m
     size = 1
     while size < 2 * total:
@@ -145,7 +148,10 @@ def _grid_build(lo, hi, cell, origin):  # pragma: no cover - compiled
                     for gz in range(c0[2], c1[2] + 1):
                         for gt in range(c0[3], c1[3] + 1):
                             key = (
-                                (gx * 73856093) ^ (gy * 19349663) ^ (gz * 83492791) ^ (gt * 50331653)
+                                (gx * 73856093)
+                                ^ (gy * 19349663)
+                                ^ (gz * 83492791)
+                                ^ (gt * 50331653)
                             ) & mask
                             if last[key] == p:
                                 continue
@@ -160,11 +166,12 @@ def _grid_build(lo, hi, cell, origin):  # pragma: no cover - compiled
 
 @lazy_njit(
     "Tuple((int64[::1], int64[::1], int64))(float64[:, ::1], float64[:, ::1], int64[::1], "
-    "int64[::1], float64[::1], float64[::1], int64[::1], int64[::1], int64, int64, "
-    "float64[:, ::1], float64[:, ::1], float64[::1])"
+    "int64[::1], float64[::1], float64[::1], int64[::1], int64[::1], int64[::1], "
+    "float64[:, ::1], float64[:, ::1], int64, int64, float64[:, ::1], float64[:, ::1], "
+    "float64[::1])"
 )
 def _grid_query(
-    lo, hi, owner, first, cell, origin, start, entries, at, cap, p0, p1, gap
+    lo, hi, owner, first, cell, origin, start, entries, e_own, e_lo, e_hi, at, cap, p0, p1, gap
 ):  # pragma: no cover - compiled
     """Pairs of the owners from `at` on, until about `cap` are found: (p, q) box pairs, or
     with segments (p0, p1 non-empty) robot pairs (i, j) whose pieces' segments come within
@@ -219,6 +226,13 @@ def _grid_query(
             )
         return out
 
+    def grown(a, b, m):
+        wider_a = np.empty(2 * m, dtype=np.int64)
+        wider_b = np.empty(2 * m, dtype=np.int64)
+        wider_a[:m] = a[:m]
+        wider_b[:m] = b[:m]
+        return wider_a, wider_b
+
     while at < n_owner and m < cap:
         for p in range(first[at], first[at + 1]):
             for d in range(4):
@@ -229,45 +243,54 @@ def _grid_query(
                     for gz in range(c0[2], c1[2] + 1):
                         for gt in range(c0[3], c1[3] + 1):
                             key = (
-                                (gx * 73856093) ^ (gy * 19349663) ^ (gz * 83492791) ^ (gt * 50331653)
+                                (gx * 73856093)
+                                ^ (gy * 19349663)
+                                ^ (gz * 83492791)
+                                ^ (gt * 50331653)
                             ) & mask
                             for e in range(start[key + 1] - 1, start[key] - 1, -1):
-                                q = entries[e]
-                                j = owner[q]
+                                j = e_own[e]
                                 if j <= at:
                                     break
+                                if segments and mark[j] == at:
+                                    continue
                                 apart = False
                                 for d in range(4):
-                                    if lo[p, d] > hi[q, d] or lo[q, d] > hi[p, d]:
+                                    if lo[p, d] > e_hi[e, d] or e_lo[e, d] > hi[p, d]:
                                         apart = True
+                                        break
                                 if apart:
                                     continue
                                 if segments:
-                                    if mark[j] == at:
-                                        continue
-                                    if segment_distance(p0[p], p1[p], p0[q], p1[q]) > gap[p] + gap[q]:
+                                    q = entries[e]
+                                    if (
+                                        segment_distance(p0[p], p1[p], p0[q], p1[q])
+                                        > gap[p] + gap[q]
+                                    ):
                                         continue
                                     mark[j] = at
-                                    pa, pb = at, j
-                                else:
-                                    # once: in the cell of the intersection's lower corner
-                                    g = (gx, gy, gz, gt)
-                                    elsewhere = False
-                                    for d in range(4):
-                                        corner = max(lo[p, d], lo[q, d])
-                                        if np.int64(np.floor((corner - origin[d]) / cell[d])) != g[d]:
-                                            elsewhere = True
-                                    if elsewhere:
-                                        continue
-                                    pa, pb = p, q
+                                    if m == len(out_a):
+                                        out_a, out_b = grown(out_a, out_b, m)
+                                    out_a[m] = at
+                                    out_b[m] = j
+                                    m += 1
+                                    continue
+                                # once: in the cell of the intersection's lower corner
+                                here = (gx, gy, gz, gt)
+                                elsewhere = False
+                                for d in range(4):
+                                    corner = max(lo[p, d], e_lo[e, d])
+                                    if (
+                                        np.int64(np.floor((corner - origin[d]) / cell[d]))
+                                        != here[d]
+                                    ):
+                                        elsewhere = True
+                                if elsewhere:
+                                    continue
                                 if m == len(out_a):
-                                    grown_a = np.empty(2 * m, dtype=np.int64)
-                                    grown_b = np.empty(2 * m, dtype=np.int64)
-                                    grown_a[:m] = out_a[:m]
-                                    grown_b[:m] = out_b[:m]
-                                    out_a, out_b = grown_a, grown_b
-                                out_a[m] = pa
-                                out_b[m] = pb
+                                    out_a, out_b = grown(out_a, out_b, m)
+                                out_a[m] = p
+                                out_b[m] = entries[e]
                                 m += 1
         at += 1
     return out_a[:m].copy(), out_b[:m].copy(), at

@@ -417,7 +417,13 @@ class _Motion:
         self.unit = seg / np.maximum(norm(seg), 1e-300)[:, None]
 
     def state(self, r: np.ndarray, t: np.ndarray) -> _State:
-        k = self.times.locate(r, t)
+        return self.state_on(r, self.times.locate(r, t), t)
+
+    def state_on(
+        self, r: np.ndarray, k: np.ndarray, t: np.ndarray, seg: np.ndarray | None = None
+    ) -> _State:
+        """`state` of robots r at t in their knot intervals k (`_Concat.locate`) and, where
+        known, on their path segments `seg`."""
         parked = t >= self.kt[self.last[r]]
         dt = np.clip(t - self.kt[k], 0.0, self.kt[k + 1] - self.kt[k])
         v = np.where(parked, 0.0, self.kv[k] + self.ka[k] * dt)
@@ -425,7 +431,7 @@ class _Motion:
         d = np.where(
             parked, self.kd[self.last[r]], self.kd[k] + self.kv[k] * dt + 0.5 * self.ka[k] * dt * dt
         )
-        s = self.paths.locate(r, d)
+        s = self.paths.locate(r, d) if seg is None else seg
         c = self.paths.values
         frac = np.clip((d - c[s]) / (c[s + 1] - c[s]), 0.0, 1.0)
         pos = self.points[s] + frac[:, None] * (self.points[s + 1] - self.points[s])
@@ -456,10 +462,16 @@ class _Events:
     which it has travelled another stretch; and the broad phase's pieces of motion."""
 
     times: _Concat
-    # pieces of motion in robot order: robot, time interval, and a box holding the robot then
+    owner_of: np.ndarray  # per event: its robot
+    knot: np.ndarray  # per event: the knot interval and path segment of the motion after it
+    seg: np.ndarray
+    # pieces of motion in robot order: robot, time interval, its events (first to last, both
+    # included), and a box holding the robot then
     owner: np.ndarray
     t0: np.ndarray
     t1: np.ndarray
+    first: np.ndarray
+    last: np.ndarray
     lo: np.ndarray  # (pieces, 3): x, y, z (z = 0 in the plane)
     hi: np.ndarray
 
@@ -481,7 +493,10 @@ def _robot_events(instance: Instance, motion: _Motion, spacing: float) -> _Event
     owner = np.repeat(np.arange(n), [len(x) + len(m) for x, m in zip(inner, marks, strict=True)])
     along = np.concatenate([np.concatenate([x, m]) for x, m in zip(inner, marks, strict=True)])
     is_mark = np.concatenate(
-        [np.r_[np.zeros(len(x), bool), np.ones(len(m), bool)] for x, m in zip(inner, marks, strict=True)]
+        [
+            np.r_[np.zeros(len(x), bool), np.ones(len(m), bool)]
+            for x, m in zip(inner, marks, strict=True)
+        ]
     )
     passed = motion.time_to_travel(owner, np.zeros(len(along)), np.zeros(len(along)), along)
     knot_owner = np.repeat(np.arange(n), np.diff(motion.times.offset))
@@ -496,12 +511,18 @@ def _robot_events(instance: Instance, motion: _Motion, spacing: float) -> _Event
     cut = np.logical_or.reduceat(cut, np.flatnonzero(first))
     t, r = t[first], r[first]
     state = motion.state(r, t)
+    # the motion after each event, read in the middle of the interval to the next one
+    after = np.r_[t[1:], t[-1]]
+    after = np.where(np.r_[r[1:] == r[:-1], False], 0.5 * (t + after), t)
+    knot = motion.times.locate(r, after)
+    seg = motion.paths.locate(r, motion.state_on(r, knot, after).d)
     end = max(float(motion.kt[motion.last].max()), 0.0)
-    return _Events(_Concat.of_sorted(t, r, n), *_pieces(r, t, state, cut, end))
+    times = _Concat.of_sorted(t, r, n)
+    return _Events(times, r, knot, seg, *_pieces(r, t, state, cut, end))
 
 
 def _pieces(r: np.ndarray, t: np.ndarray, state: _State, cut: np.ndarray, end: float):
-    """(owner, t0, t1, lo, hi) of the broad phase's pieces: runs of events of one robot,
+    """(owner, t0, t1, first, last, lo, hi) of the broad phase's pieces: runs of events of one robot,
     broken at every distance mark (`cut`) and where the robot stops or starts moving, so that a
     piece moves a bounded distance or rests; then each robot parked at its goal until `end`.
     A piece's box is the box of its events' positions: between two events a robot moves along
@@ -521,14 +542,19 @@ def _pieces(r: np.ndarray, t: np.ndarray, state: _State, cut: np.ndarray, end: f
     order = np.argsort(owner, kind="stable")
     t0 = np.r_[t[head], t[parked]][order]
     t1 = np.r_[t[stop], np.full(len(parked), end)][order]
+    first, final = np.r_[head, parked][order], np.r_[stop, parked][order]
     lo, hi = np.r_[lo, pos[parked]][order], np.r_[hi, pos[parked]][order]
-    return owner[order], t0, t1, lo, hi
+    return owner[order], t0, t1, first, final, lo, hi
 
 
 # ----------------------------------------------------------------------------- windows
 
 PIECE_REACHES = 4.0  # a broad-phase piece travels at most this many of the largest reaches
 WINDOW_PIECES = 250_000  # pieces of windows measured at once (memory: under 1 kB each)
+# The first windows reach this many safety distances: planned robots often pass between 1 and
+# 1.5 apart (1/sqrt(2) cell at a corner, at r = 0.3 and 1 m cells: 1.18), and a minimum found
+# within the reach of the windows needs no second pass.
+FIRST_REACH = 1.5
 
 
 @dataclass
@@ -599,13 +625,13 @@ def _closest_approach(
     radii = np.array([r.radius for r in instance.robots])
     events = _robot_events(instance, motion, PIECE_REACHES * 2.0 * float(radii.max()))
     closest = _Closest()
-    _scan(events, motion, radii, 1.0, tol, closest, collide)
-    if closest.ratio <= 1.0:
+    scale = FIRST_REACH
+    _scan(events, motion, radii, scale, tol, closest, collide)
+    if closest.ratio <= scale:
         return closest
     if not near():
         closest.ratio, closest.pair = np.inf, None
         return closest
-    scale = 1.0
     while closest.pair is None:  # nobody within the reach: widen until some pair is seen
         scale *= 2.0
         _scan(events, motion, radii, scale, tol, closest, False)
@@ -635,54 +661,71 @@ def _scan(
         w0 = np.maximum(events.t0[p], events.t0[q])
         w1 = np.minimum(events.t1[p], events.t1[q])
         keep = w1 > w0  # an instant alone is also inside a window of positive length
-        a, b = events.owner[p[keep]], events.owner[q[keep]]
-        _measure(events.times, motion, radii, a, b, w0[keep], w1[keep], tol, closest, collide)
+        _measure(events, motion, radii, p[keep], q[keep], w0[keep], w1[keep], tol, closest, collide)
 
 
 def _measure(
-    times: _Concat,
+    events: _Events,
     motion: _Motion,
     radii: np.ndarray,
-    a: np.ndarray,
-    b: np.ndarray,
+    p: np.ndarray,
+    q: np.ndarray,
     w0: np.ndarray,
     w1: np.ndarray,
     tol: float,
     closest: _Closest,
     collide: bool,
 ) -> None:
-    """Measure the windows [w0, w1] of the pairs (a, b), about `WINDOW_PIECES` pieces at once:
-    a window is cut at every event of either robot inside it."""
-    sa, ea = times.search(a, w0), times.search(a, w1, "left")
-    sb, eb = times.search(b, w0), times.search(b, w1, "left")
-    load = np.cumsum(ea - sa + eb - sb + 1)
+    """Measure the windows [w0, w1] of the pieces p and q (of two robots), about
+    `WINDOW_PIECES` pieces at once: a window is cut at every event of either robot inside it."""
+    load = np.cumsum(events.last[p] - events.first[p] + events.last[q] - events.first[q] + 3)
     start = 0
-    while start < len(a):
+    while start < len(p):
         stop = int(np.searchsorted(load, load[start] + WINDOW_PIECES))
-        part = slice(start, min(max(stop, start + 1), len(a)))
-        win, t0, t1 = _window_pieces(
-            times.values, w0[part], w1[part], sa[part], ea[part], sb[part], eb[part]
-        )
-        _measure_pieces(motion, radii, a[part][win], b[part][win], t0, t1, tol, closest, collide)
+        part = slice(start, min(max(stop, start + 1), len(p)))
+        ea, eb, t0, t1 = _window_pieces(events, p[part], q[part], w0[part], w1[part])
+        a, b = events.owner_of[ea], events.owner_of[eb]
+        sa = motion.state_on(a, events.knot[ea], 0.5 * (t0 + t1), events.seg[ea])
+        sb = motion.state_on(b, events.knot[eb], 0.5 * (t0 + t1), events.seg[eb])
+        _measure_pieces(sa, sb, radii[a] + radii[b], a, b, t0, t1, tol, closest, collide)
         start = part.stop
 
 
-def _window_pieces(values, w0, w1, sa, ea, sb, eb) -> tuple[np.ndarray, ...]:
-    """(window, t0, t1) of the pieces of the windows [w0, w1] cut at the events values[sa:ea]
-    of one robot and values[sb:eb] of the other."""
-    ca, cb = ea - sa, eb - sb
+def _window_pieces(
+    events: _Events, p: np.ndarray, q: np.ndarray, w0: np.ndarray, w1: np.ndarray
+) -> tuple[np.ndarray, ...]:
+    """(event of a, event of b, t0, t1) of the pieces of the windows [w0, w1] of the pieces
+    p (robot a) and q (robot b), cut at every event of a or b inside: each piece lies after
+    those events of a and b, in one interval of their motions."""
     every = np.arange(len(w0))
-    win = np.concatenate([every, every, np.repeat(every, ca), np.repeat(every, cb)])
-    t = np.concatenate([w0, w1, values[_ranges(sa, ca)], values[_ranges(sb, cb)]])
-    order = np.lexsort((t, win))
-    win, t = win[order], t[order]
-    piece = (win[1:] == win[:-1]) & (t[1:] > t[:-1])
-    return win[:-1][piece], t[:-1][piece], t[1:][piece]
+    cuts, sides = [], []
+    for side, piece in enumerate((p, q)):
+        count = events.last[piece] - events.first[piece] + 1
+        e = _ranges(events.first[piece], count)
+        win = np.repeat(every, count)
+        t = events.times.values[e]
+        after = np.r_[t[1:], np.inf]
+        after = np.where(np.r_[win[1:] == win[:-1], False], after, np.inf)
+        keep = (t < w1[win]) & (after > w0[win])  # inside, or the last at or before w0
+        cuts.append((win[keep], np.maximum(t[keep], w0[win[keep]]), e[keep]))
+        sides.append(np.full(int(keep.sum()), side))
+    win = np.concatenate([cuts[0][0], cuts[1][0], every])
+    t = np.concatenate([cuts[0][1], cuts[1][1], w1])
+    e = np.concatenate([cuts[0][2], cuts[1][2], np.full(len(every), -1)])
+    side = np.concatenate([*sides, np.full(len(every), 2)])
+    order = np.lexsort((side, t, win))
+    win, t, e, side = win[order], t[order], e[order], side[order]
+    at = np.arange(len(t))
+    last_a = np.maximum.accumulate(np.where(side == 0, at, -1))
+    last_b = np.maximum.accumulate(np.where(side == 1, at, -1))
+    piece = np.flatnonzero((win[1:] == win[:-1]) & (t[1:] > t[:-1]))
+    return e[last_a[piece]], e[last_b[piece]], t[piece], t[piece + 1]
 
 
 def _measure_pieces(
-    motion: _Motion,
-    radii: np.ndarray,
+    sa: _State,
+    sb: _State,
+    reach: np.ndarray,
     a: np.ndarray,
     b: np.ndarray,
     t0: np.ndarray,
@@ -691,15 +734,13 @@ def _measure_pieces(
     closest: _Closest,
     collide: bool,
 ) -> None:
-    """Minimise the distance of robots a and b over each piece [t0, t1] (both move along one
-    segment with constant acceleration: the relative position is the quadratic
-    rel + vel s + acc s^2 around the piece's midpoint, read there away from rounding at the
-    events) where it can matter: a piece whose distance at the midpoint minus what the motion
-    can close in half the piece stays above the best found so far (and, with `collide`, above
-    the reach minus the tolerance) is not minimised."""
-    reach = radii[a] + radii[b]
+    """Minimise the distance of robots a and b over each piece [t0, t1], their states `sa`
+    and `sb` read at its midpoint (away from rounding at the events): both move along one
+    segment with constant acceleration, so the relative position is the quadratic
+    rel + vel s + acc s^2 around it. Only where it can matter: a piece whose distance at the
+    midpoint minus what the motion can close in half the piece stays above the best found so
+    far (and, with `collide`, above the reach minus the tolerance) is not minimised."""
     mid, half = 0.5 * (t0 + t1), 0.5 * (t1 - t0)
-    sa, sb = motion.state(a, mid), motion.state(b, mid)
     rel, vel, acc = sa.pos - sb.pos, sa.vel - sb.vel, 0.5 * (sa.acc - sb.acc)
     at_mid = norm(rel)
     lower = at_mid - norm(vel) * half - norm(acc) * half * half - _rounding(sa.pos, sb.pos)
