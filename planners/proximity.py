@@ -11,7 +11,7 @@ as many buckets as entries); the boxes of one owner query the cells they overlap
 higher owners (a bucket holds its boxes in owner order, so the scan stops at the first owner
 not above). A pair of boxes is reported once, in the cell that holds the lower corner of their
 intersection; a pair of robots once, by a mark per robot. The output comes in chunks of about
-`cap` pairs, each holding every pair of a range of owners (memory stays bounded however many
+`PAIRS_PER_CHUNK` pairs, each holding every pair of a range of owners (memory stays bounded however many
 pairs there are). Nothing here knows about planners or the conflict model.
 """
 
@@ -28,7 +28,7 @@ _PARALLEL = 1e-15  # as geometry.segment_distance: below it the segments count a
 
 
 def box_pairs(
-    lo: np.ndarray, hi: np.ndarray, owner: np.ndarray, cap: int = PAIRS_PER_CHUNK
+    lo: np.ndarray, hi: np.ndarray, owner: np.ndarray, cap: int | None = None
 ) -> Iterator[tuple[np.ndarray, np.ndarray]]:
     """Chunks of index pairs (p, q), owner[p] < owner[q], of the boxes [lo[p], hi[p]] (shape
     (P, 4): x, y, z, t) that overlap (closed intervals on every axis), each pair once. `owner`
@@ -40,7 +40,7 @@ def box_pairs(
 
 
 def polyline_pairs_within(
-    paths: Sequence[np.ndarray], reach: np.ndarray, cap: int = PAIRS_PER_CHUNK
+    paths: Sequence[np.ndarray], reach: np.ndarray, cap: int | None = None
 ) -> Iterator[tuple[np.ndarray, np.ndarray]]:
     """Chunks of robot pairs (i, j), i < j, whose polylines (2-D or 3-D) come within
     reach[i] + reach[j], each pair once: the exact segment distance (the closed form of
@@ -82,6 +82,7 @@ def _query_chunks(lo, hi, owner, cap, p0, p1, gap) -> Iterator[tuple[np.ndarray,
     """Build the grid of the boxes once, then query it owner range by owner range."""
     if len(lo) < 2:
         return
+    cap = PAIRS_PER_CHUNK if cap is None else cap
     owner = np.ascontiguousarray(owner, dtype=np.int64)
     first = np.searchsorted(owner, np.arange(int(owner[-1]) + 2)).astype(np.int64)
     cell, origin = _cell_size(lo, hi), lo.min(axis=0)
@@ -99,12 +100,15 @@ def _query_chunks(lo, hi, owner, cap, p0, p1, gap) -> Iterator[tuple[np.ndarray,
 
 def _cell_size(lo: np.ndarray, hi: np.ndarray) -> np.ndarray:
     """Cells as wide as the widest box in space (so a box spans at most two per axis), and
-    twice the median duration of the boxes that last (a long wait spans many)."""
+    twice the median duration of the boxes that last, but at least 1/1024 of the longest (a
+    long wait spans many cells, never more than about a thousand)."""
     extent = hi - lo
     side = max(float(extent[:, :3].max()), 1e-9)
     lasting = extent[:, 3][extent[:, 3] > 0]
-    step = 2.0 * float(np.median(lasting)) if len(lasting) else 1.0
-    return np.array([side, side, side, max(step, 1e-9)])
+    if not len(lasting):
+        return np.array([side, side, side, 1.0])
+    step = max(2.0 * float(np.median(lasting)), float(lasting.max()) / 1024.0)
+    return np.array([side, side, side, step])
 
 
 @lazy_njit(
