@@ -162,75 +162,72 @@ def collides_at_samples(
     """Whether two robots are closer than r_i + r_j at one of `samples` evenly spaced instants
     from 0 to the last arrival: True proves a collision (`min_separation` < 1), False proves
     nothing. Cheap (a k-d tree per instant) where the exact check is not: 20 ms against 600 ms
-    on a 300-agent map import whose robots meet."""
+    on a 300-agent map import whose robots meet. The positions are computed a few instants at
+    a time (memory: about `SAMPLED_POSITIONS` points)."""
     from scipy.spatial import cKDTree
 
     robots = instance.robots
     if len(robots) < 2:
         return False
     end = max(t.arrival for t in trajectories)
-    where = _positions_at(instance, trajectories, np.linspace(0.0, end, max(2, int(samples))))
+    times = np.linspace(0.0, end, max(2, int(samples)))
     radii = np.array([r.radius for r in robots])
-    for points in where:
-        pairs = cKDTree(points).query_pairs(2.0 * float(radii.max()), output_type="ndarray")
-        if len(pairs):
-            gap = np.linalg.norm(points[pairs[:, 0]] - points[pairs[:, 1]], axis=1)
-            if np.any(gap < radii[pairs].sum(axis=1)):
-                return True
+    motion = _Sampled(instance, trajectories)
+    step = max(1, SAMPLED_POSITIONS // len(robots))
+    for start in range(0, len(times), step):
+        for points in motion.positions_at(times[start : start + step]):
+            pairs = cKDTree(points).query_pairs(2.0 * float(radii.max()), output_type="ndarray")
+            if len(pairs):
+                gap = np.linalg.norm(points[pairs[:, 0]] - points[pairs[:, 1]], axis=1)
+                if np.any(gap < radii[pairs].sum(axis=1)):
+                    return True
     return False
 
 
-def _padded(rows: list[np.ndarray], fill: float) -> np.ndarray:
-    """Rows of different lengths as one (n, longest) array, `fill` after each row's end."""
-    out = np.full((len(rows), max(len(r) for r in rows)), fill)
-    for k, row in enumerate(rows):
-        out[k, : len(row)] = row
-    return out
+SAMPLED_POSITIONS = 1_000_000
 
 
-def _last_at_or_below(ends: np.ndarray, values: np.ndarray) -> np.ndarray:
-    """Per row of `ends` (ascending, padded with inf) and column of `values` (n, S): the index of
-    the last end <= the value (0 when none is). A loop over the columns of `ends`, which are
-    few where this is used (rest-to-rest profiles, straight lines)."""
-    index = np.full(values.shape, -1, dtype=np.int64)
-    for column in range(ends.shape[1]):
-        index += ends[:, column, None] <= values
-    return np.maximum(index, 0)
+class _Sampled:
+    """Every robot's position at given times, by the arithmetic of `evaluate_distance` and
+    `point_at` (equal to them bit for bit), for all robots at once."""
+
+    def __init__(self, instance: Instance, trajectories: Sequence[Trajectory]) -> None:
+        self.knots = _Concat([t.knots[:, 0] for t in trajectories])
+        kn = np.concatenate([t.knots for t in trajectories])
+        self.kt, self.kd, self.kv = kn[:, 0], kn[:, 1], kn[:, 2]
+        robots = instance.robots
+        self.cum = _Concat([r.cumulative_length for r in robots])
+        self.length = np.array([r.length for r in robots])
+        self.path = np.concatenate([r.path for r in robots])
+
+    def positions_at(self, times: np.ndarray) -> np.ndarray:
+        """(S, n, dim): every robot's position at every time."""
+        n = len(self.knots.offset) - 1
+        r = np.repeat(np.arange(n), len(times))
+        t = np.tile(times, n)
+        first, last = self.knots.offset[r], self.knots.offset[r + 1] - 1
+        kt, kd, kv = self.kt, self.kd, self.kv
+        k = np.clip(self.knots.search(r, t) - 1, first, last)
+        nxt = np.minimum(k + 1, last)
+        span = kt[nxt] - kt[k]
+        acc = np.where(span > 0, (kv[nxt] - kv[k]) / np.where(span > 0, span, 1.0), 0.0)
+        dt = np.clip(t - kt[k], 0.0, np.where(nxt > k, span, 0.0))
+        d = kd[k] + kv[k] * dt + 0.5 * acc * dt * dt
+        d = np.where(t <= kt[first], kd[first], np.where(t >= kt[last], kd[last], d))
+        d = np.clip(d, 0.0, self.length[r])
+        c0 = self.cum.offset[r]
+        seg = np.clip(self.cum.search(r, d) - 1, c0, self.cum.offset[r + 1] - 2)
+        cum = self.cum.values
+        frac = (d - cum[seg]) / (cum[seg + 1] - cum[seg])
+        points = self.path[seg] + frac[:, None] * (self.path[seg + 1] - self.path[seg])
+        return points.reshape(n, len(times), -1).transpose(1, 0, 2)
 
 
 def _positions_at(
     instance: Instance, trajectories: Sequence[Trajectory], times: np.ndarray
 ) -> np.ndarray:
-    """(S, n, dim): every robot's position at every time, by the arithmetic of
-    `evaluate_distance` and `point_at` for all robots at once."""
-    knots = [t.knots for t in trajectories]
-    kt, kd, kv = (_padded([k[:, c] for k in knots], np.inf) for c in range(3))
-    last = np.array([len(k) - 1 for k in knots])
-    rows = np.arange(len(knots))[:, None]
-    k = np.minimum(
-        _last_at_or_below(kt, np.broadcast_to(times, (len(knots), len(times)))), last[:, None]
-    )
-    nxt = np.minimum(k + 1, last[:, None])
-    span = kt[rows, nxt] - kt[rows, k]
-    acc = np.where(span > 0, (kv[rows, nxt] - kv[rows, k]) / np.where(span > 0, span, 1.0), 0.0)
-    dt = np.clip(times - kt[rows, k], 0.0, np.where(nxt > k, span, 0.0))
-    d = kd[rows, k] + kv[rows, k] * dt + 0.5 * acc * dt * dt
-    final = kd[np.arange(len(knots)), last][:, None]
-    d = np.where(
-        times <= kt[:, :1], kd[:, :1], np.where(times >= kt[rows, last[:, None]], final, d)
-    )
-
-    robots = instance.robots
-    cum = _padded([r.cumulative_length for r in robots], np.inf)
-    length = np.array([r.length for r in robots])[:, None]
-    d = np.clip(d, 0.0, length)
-    segments = np.array([len(r.path) - 2 for r in robots])[:, None]
-    seg = np.minimum(_last_at_or_below(cum, d), segments)
-    dim = robots[0].path.shape[1]
-    path = np.stack([_padded([r.path[:, c] for r in robots], 0.0) for c in range(dim)], axis=2)
-    frac = (d - cum[rows, seg]) / (cum[rows, seg + 1] - cum[rows, seg])
-    points = path[rows, seg] + frac[..., None] * (path[rows, seg + 1] - path[rows, seg])
-    return points.transpose(1, 0, 2)
+    """(S, n, dim): every robot's position at every time (`_Sampled`)."""
+    return _Sampled(instance, trajectories).positions_at(np.asarray(times, dtype=float))
 
 
 def _match_ids(instance: Instance, trajectories, errors) -> list[Trajectory] | None:
