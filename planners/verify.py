@@ -1,26 +1,34 @@
 """The verifier (DESIGN §11): independent of the conflict model and of every planner.
 
 It checks that every path keeps its robot's radius from every obstacle (robots stay on their
-paths, so this static check is exact), the kinematics of every trajectory and, for every pair whose paths come within
-r_i + r_j, that the robots never come closer than r_i + r_j in *continuous* time. The clearance
-f(t) = |p_i(t) - p_j(t)| - (r_i + r_j) is Lipschitz with constant L = (max speed of i) + (max speed
-of j), so a sample f(t_k) >= -tol proves f >= -tol - ... on [t_k, t_k + (f(t_k) + tol) / L]; the
-next sample is taken right there (sphere tracing), so steps shrink only where the robots are close.
-A sample below -tol is a collision.
+paths, so this static check is exact), the kinematics of every trajectory and that no two
+robots ever come closer than r_i + r_j - tol in *continuous* time.
 
-The minimum separation (`VerificationReport.min_separation`) is the smallest distance two robots
-reach, as a fraction of their safety distance r_i + r_j, minimised over pairs; it is computed
-exactly, not sampled: between two events of a pair (a knot or a path vertex of either robot) both
-robots move with constant acceleration along one segment each, so the squared distance is a
-quartic in time, minimised on each piece in closed form (the critical points of its derivative,
-then bisection on the monotone pieces). It is measured on the candidate pairs of the collision
-check (paths within the safety distance: every other pair stays above 1); when the smallest
-value there is above 1, the pairs whose paths come within that many safety distances are
-measured too, so the value is the true minimum over all pairs whenever some pair is checked.
+Which robots can come close, and when: the space-time broad phase (`proximity.box_pairs`).
+Each robot's motion is cut into pieces (a rest, or a stretch of at most `PIECE_REACHES` of the
+largest reach along its path, ending at its events), each with its time interval and the box
+of where the robot is then; a robot parked at its goal is a piece until the last arrival. Two
+pieces of different robots whose boxes, grown by FIRST_REACH radii plus half the tolerance,
+overlap in space during overlapping time give a window (the pair and the common time); no two
+robots are ever within FIRST_REACH (r_i + r_j) + tol of each other outside a window.
 
-Positions, velocities and accelerations are vectors of the instance's dimension (2-D discs or 3-D
-spheres); everything is measured along the last axis. Candidate pairs come from shapely's
-exact polyline distance in 2-D and from `geometry.segment_pairs_within` in 3-D.
+Inside a window both robots move, between two events of either (a knot, the first time it
+passes a path vertex), with constant acceleration along one segment each, so the squared
+distance is a quartic in time, minimised on each piece in closed form (the critical points of
+its derivative, then bisection on the monotone pieces): a collision is a piece whose minimum
+is below r_i + r_j - tol (reported at that minimum, the first such piece of each pair). The
+minimum separation (`VerificationReport.min_separation`) is the smallest distance two robots
+reach, as a fraction of their safety distance r_i + r_j, minimised over pairs and time; it is
+exact, and when it is above FIRST_REACH (or no window exists), windows of growing reach are
+measured until no pair outside them can be closer, so it is the true minimum over all pairs
+whenever some two paths come within their safety distance (otherwise nobody goes below 1 and
+it is not computed). `pairs_checked` counts those pairs (exact polyline distance,
+`proximity.polyline_pairs_within`), all of which the windows cover.
+
+Work and memory grow with the pieces and the windows (pairs close in space *and* time), not
+with the pairs whose paths cross; both phases run in chunks of bounded size. Positions,
+velocities and accelerations are vectors of the instance's dimension (2-D discs or 3-D
+spheres); everything is measured along the last axis.
 """
 
 from __future__ import annotations
@@ -55,9 +63,10 @@ class VerificationReport:
     errors: list[str] = field(default_factory=list)
     collisions: list[Collision] = field(default_factory=list)
     actuation_time: float | None = None
-    min_clearance: float | None = None  # smallest sampled f over checked pairs
-    pairs_checked: int = 0
-    samples: int = 0
+    # smallest exact |p_i - p_j| - (r_i + r_j) over the windows of the collision check
+    min_clearance: float | None = None
+    pairs_checked: int = 0  # pairs whose paths come within r_i + r_j + tol
+    samples: int = 0  # pieces of motion whose distance was minimised
     # min over robot pairs and time of distance / (r_i + r_j), exact (module docstring). None
     # when no pair's paths come within its safety distance (then no pair ever goes below 1:
     # the value is not computed) or when the trajectories cannot be evaluated.

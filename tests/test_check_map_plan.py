@@ -49,6 +49,11 @@ def test_checker_agrees_with_the_verifier(tmp_path):
     verdict = main(["verify", str(inst), str(bad)])
     assert (refused.returncode == 1) == (verdict == 1), refused.stdout
     assert refused.returncode == 1 and "overlap" in refused.stdout, refused.stdout
+    # the sampled mode (for 10,000 robots): fewer instants, the same verdicts here
+    sampled = _check(mp, sc, inst, sol, "--samples", "3000")
+    assert sampled.returncode == 0 and "3000 sampled instants" in sampled.stdout, sampled.stdout
+    sampled = _check(mp, sc, inst, bad, "--samples", "3000")
+    assert sampled.returncode == 1 and "overlap" in sampled.stdout, sampled.stdout
 
 
 def test_heldout_pairs_are_distinct_free_and_read_by_the_importer(tmp_path):

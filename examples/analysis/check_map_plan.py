@@ -4,10 +4,16 @@ shapely only). Reads the .map and .scen files itself, the instance and solution 
 data, and checks: robot k starts and ends at the centres of scenario agent k's cells (1 m
 cells), every followed path keeps its radius from every blocked cell and from the map's edge,
 speed and acceleration limits from the knots, motion consistent with the path length, and no
-two robots closer than r_i + r_j at any sampled time (dt small enough that a contact deeper
-than 2 vmax dt cannot be missed). Prints one line; exit 1 on a violation.
-Usage: python examples/analysis/check_map_plan.py MAP SCEN INSTANCE.json SOLUTION.json [DT]"""
+two robots closer than r_i + r_j at any sampled time. By default the instants are dt apart, dt
+small enough that a contact deeper than 2 vmax dt cannot be missed; with --samples K (the
+sampled mode, for 10,000 robots) K evenly spaced instants, and the line says how deep a
+contact between two of them could be (vmax_i + vmax_j times half their spacing). All robots'
+positions at a few hundred instants are computed at once, one k-d tree per instant. Prints
+one line; exit 1 on a violation.
+Usage: python examples/analysis/check_map_plan.py MAP SCEN INSTANCE.json SOLUTION.json [DT]
+           [--samples K]"""
 
+import argparse
 import json
 import math
 import sys
@@ -41,37 +47,54 @@ def read_scen(path):
     return agents
 
 
-def positions(knots, path, t):
-    kt, kd, kv = knots[:, 0], knots[:, 1], knots[:, 2]
-    k = np.clip(np.searchsorted(kt, t, side="right") - 1, 0, len(kt) - 1)
-    n = np.minimum(k + 1, len(kt) - 1)
-    span = np.where(n > k, kt[n] - kt[k], 1.0)
-    acc = np.where(n > k, (kv[n] - kv[k]) / span, 0.0)
-    dt = np.clip(t - kt[k], 0, np.where(n > k, span, 0))
-    d = np.where(
-        t >= kt[-1], kd[-1], np.where(t <= kt[0], kd[0], kd[k] + kv[k] * dt + 0.5 * acc * dt * dt)
-    )
-    seg = np.linalg.norm(np.diff(path, axis=0), axis=1)
-    cum = np.concatenate([[0], np.cumsum(seg)])
-    i = np.clip(np.searchsorted(cum, d, side="right") - 1, 0, len(seg) - 1)
-    f = np.where(seg[i] > 0, (d - cum[i]) / np.where(seg[i] > 0, seg[i], 1), 0)
-    return path[i] + f[:, None] * (path[i + 1] - path[i]), cum[-1]
+class Motions:
+    """Every robot's position at given times, all robots at once: knots and paths concatenated,
+    intervals found by one search on keys offset per robot."""
+
+    def __init__(self, knots, paths):
+        n = len(knots)
+        self.koff = np.concatenate([[0], np.cumsum([len(k) for k in knots])])
+        kn = np.concatenate(knots)
+        self.kt, self.kd, self.kv = kn[:, 0], kn[:, 1], kn[:, 2]
+        cum = [
+            np.concatenate([[0], np.cumsum(np.linalg.norm(np.diff(p, axis=0), axis=1))])
+            for p in paths
+        ]
+        self.poff = np.concatenate([[0], np.cumsum([len(p) for p in paths])])
+        self.cum, self.pts = np.concatenate(cum), np.concatenate(paths)
+        self.span = 2.0 * (float(np.abs(self.kt).max()) + float(np.abs(self.cum).max()) + 1.0)
+        self.n = n
+
+    def _index(self, values, offset, r, x):
+        """Per query: the last index of robot r's values at or below x, within its range."""
+        key = values + np.repeat(np.arange(self.n), np.diff(offset)) * self.span
+        k = np.searchsorted(key, x + r * self.span, side="right") - 1
+        return np.clip(k, offset[r], offset[r + 1] - 1)
+
+    def at(self, times):
+        """(T, n, 2) positions."""
+        r = np.repeat(np.arange(self.n), len(times))
+        t = np.tile(times, self.n)
+        kt, kd, kv = self.kt, self.kd, self.kv
+        k = self._index(kt, self.koff, r, t)
+        last = self.koff[r + 1] - 1
+        nxt = np.minimum(k + 1, last)
+        span = np.where(nxt > k, kt[nxt] - kt[k], 1.0)
+        acc = np.where(nxt > k, (kv[nxt] - kv[k]) / span, 0.0)
+        dt = np.clip(t - kt[k], 0, np.where(nxt > k, span, 0))
+        d = kd[k] + kv[k] * dt + 0.5 * acc * dt * dt
+        d = np.where(t >= kt[last], kd[last], np.where(t <= kt[self.koff[r]], kd[self.koff[r]], d))
+        i = np.minimum(self._index(self.cum, self.poff, r, d), self.poff[r + 1] - 2)
+        seg = self.cum[i + 1] - self.cum[i]
+        f = np.where(seg > 0, (d - self.cum[i]) / np.where(seg > 0, seg, 1), 0)
+        xy = self.pts[i] + f[:, None] * (self.pts[i + 1] - self.pts[i])
+        return xy.reshape(self.n, len(times), 2).transpose(1, 0, 2)
 
 
-def main(map_path, scen_path, inst_path, sol_path, dt=None):
-    free, w, h = read_map(map_path)
-    agents = read_scen(scen_path)
-    inst, sol = json.loads(Path(inst_path).read_text()), json.loads(Path(sol_path).read_text())
-    robots = inst["robots"]
-    n = len(robots)
-    trajs = {t["id"]: t for t in sol["trajectories"]}
-    errors = []
-    blocked = [
-        shapely.box(x, y, x + 1, y + 1) for y in range(h) for x in range(w) if not free[y][x]
-    ]
-    tree = shapely.STRtree(blocked) if blocked else None
-    frame = shapely.box(0, 0, w, h).exterior
-    paths, knots, radii, vmax = [], [], [], []
+def static_errors(robots, trajs, agents, free, w, h):
+    """Starts, goals, clearance and kinematics; (errors, ids, paths, knots, radii, vmax) of
+    the robots whose motion can be evaluated."""
+    errors, ids, paths, knots, radii, vmax, lines = [], [], [], [], [], [], []
     for k, r in enumerate(robots):
         t = trajs.get(r["id"])
         if t is None:
@@ -84,78 +107,127 @@ def main(map_path, scen_path, inst_path, sol_path, dt=None):
             or np.hypot(*(path[-1] - (gx + 0.5, gy + 0.5))) > TOL
         ):
             errors.append(f"robot {r['id']}: start/goal not scenario agent {k}'s cells")
-        line = shapely.LineString(path) if len(path) > 1 else shapely.Point(path[0])
-        rad = float(r["radius"])
-        if tree is not None:
-            for j in tree.query(line, predicate="dwithin", distance=rad):
-                dist = line.distance(blocked[j])
-                if dist < rad - TOL:
-                    errors.append(f"robot {r['id']}: {dist:.4f} m from a blocked cell < r {rad}")
-                    break
-        if line.distance(frame) < rad - TOL or not shapely.box(0, 0, w, h).covers(line):
-            errors.append(f"robot {r['id']}: leaves the map or within r of its edge")
         kn = np.asarray(t["knots"], dtype=float)
-        v, tt, d = kn[:, 2], kn[:, 0], kn[:, 1]
-        if np.any(np.diff(tt) <= 0) or tt[0] < -TOL:
-            errors.append(f"robot {r['id']}: knot times")
-            continue
-        if (
-            v.min() < -TOL
-            or v.max() > r["vmax"] * (1 + 1e-6) + TOL
-            or abs(v[0]) > TOL
-            or abs(v[-1]) > TOL
-        ):
-            errors.append(f"robot {r['id']}: speed limit / rest at the ends")
-        acc = np.diff(v) / np.diff(tt)
-        if np.abs(acc).max(initial=0) > r["amax"] * (1 + 1e-6) + TOL:
-            errors.append(f"robot {r['id']}: acceleration {np.abs(acc).max():.4f} > {r['amax']}")
-        if np.abs(np.diff(d) - 0.5 * (v[1:] + v[:-1]) * np.diff(tt)).max(initial=0) > 1e-6:
-            errors.append(f"robot {r['id']}: d inconsistent with v")
-        length = float(np.linalg.norm(np.diff(path, axis=0), axis=1).sum())
-        if abs(d[0]) > 1e-6 or abs(d[-1] - length) > 1e-6:
-            errors.append(f"robot {r['id']}: travels {d[-1]:.4f} of a {length:.4f} m path")
+        bad = kinematic_error(r, kn, path)
+        if bad:
+            errors.append(f"robot {r['id']}: {bad}")
+            if bad == "knot times":
+                continue
+        ids.append(r["id"])
         paths.append(path)
         knots.append(kn)
-        radii.append(rad)
+        radii.append(float(r["radius"]))
         vmax.append(float(r["vmax"]))
-    ra = max(k[-1, 0] for k in knots)
-    dt = dt or min(0.05, 0.1 * min(radii) / max(vmax))
-    rmax = max(radii)
-    times = np.arange(0.0, ra + dt, dt)
+        lines.append(shapely.LineString(path) if len(path) > 1 else shapely.Point(path[0]))
+    errors += clearance_errors(lines, radii, ids, free, w, h)
+    return errors, ids, paths, knots, radii, vmax
+
+
+def kinematic_error(r, kn, path):
+    """The first kinematic fault of one robot's knots, or ''."""
+    v, tt, d = kn[:, 2], kn[:, 0], kn[:, 1]
+    if np.any(np.diff(tt) <= 0) or tt[0] < -TOL:
+        return "knot times"
+    if (
+        v.min() < -TOL
+        or v.max() > r["vmax"] * (1 + 1e-6) + TOL
+        or abs(v[0]) > TOL
+        or abs(v[-1]) > TOL
+    ):
+        return "speed limit / rest at the ends"
+    acc = np.diff(v) / np.diff(tt)
+    if np.abs(acc).max(initial=0) > r["amax"] * (1 + 1e-6) + TOL:
+        return f"acceleration {np.abs(acc).max():.4f} > {r['amax']}"
+    if np.abs(np.diff(d) - 0.5 * (v[1:] + v[:-1]) * np.diff(tt)).max(initial=0) > 1e-6:
+        return "d inconsistent with v"
+    length = float(np.linalg.norm(np.diff(path, axis=0), axis=1).sum())
+    if abs(d[0]) > 1e-6 or abs(d[-1] - length) > 1e-6:
+        return f"travels {d[-1]:.4f} of a {length:.4f} m path"
+    return ""
+
+
+def clearance_errors(lines, radii, ids, free, w, h):
+    """Every path at least its radius from every blocked cell and from the map's edge (all
+    robots at once: one query of a tree of the blocked cells)."""
+    errors = []
+    blocked = [
+        shapely.box(x, y, x + 1, y + 1) for y in range(h) for x in range(w) if not free[y][x]
+    ]
+    lines, radii = np.array(lines, dtype=object), np.asarray(radii)
+    if blocked and len(lines):
+        cells = np.array(blocked, dtype=object)
+        li, bi = shapely.STRtree(cells).query(lines, predicate="dwithin", distance=radii)
+        dist = shapely.distance(lines[li], cells[bi])
+        for k in np.unique(li[dist < radii[li] - TOL]):
+            worst = dist[li == k].min()
+            errors.append(f"robot {ids[k]}: {worst:.4f} m from a blocked cell < r {radii[k]}")
+    frame, area = shapely.box(0, 0, w, h).exterior, shapely.box(0, 0, w, h)
+    if len(lines):
+        out = (shapely.distance(lines, frame) < radii - TOL) | ~shapely.covers(area, lines)
+        errors += [
+            f"robot {ids[k]}: leaves the map or within r of its edge" for k in np.flatnonzero(out)
+        ]
+    return errors
+
+
+def separation(motions, radii, times):
+    """(smallest gap over the sampled instants, overlap message or '')."""
     worst = math.inf
-    radii_a = np.asarray(radii)
-    for c0 in range(0, len(times), 256):
-        chunk = times[c0 : c0 + 256]
-        pos = np.stack(
-            [positions(kn, p, chunk)[0] for kn, p in zip(knots, paths, strict=True)], axis=1
-        )  # (T, n, 2)
-        for s in range(len(chunk)):
-            pairs = cKDTree(pos[s]).query_pairs(2 * rmax + NEAR, output_type="ndarray")
-            if len(pairs):
-                gap = (
-                    np.linalg.norm(pos[s, pairs[:, 0]] - pos[s, pairs[:, 1]], axis=1)
-                    - radii_a[pairs[:, 0]]
-                    - radii_a[pairs[:, 1]]
-                )
-                worst = min(worst, float(gap.min()))
-                if gap.min() < -1e-6:
-                    a, b = pairs[int(np.argmin(gap))]
-                    errors.append(
-                        f"robots {robots[a]['id']} and {robots[b]['id']} overlap by {-gap.min():.4f} m at t={chunk[s]:.3f}"
-                    )
-                    break
-        if errors and "overlap" in errors[-1]:
-            break
+    rmax = float(np.max(radii))
+    chunk = max(1, 2_000_000 // motions.n)
+    for c0 in range(0, len(times), chunk):
+        instants = times[c0 : c0 + chunk]
+        pos = motions.at(instants)
+        for s, points in enumerate(pos):
+            pairs = cKDTree(points).query_pairs(2 * rmax + NEAR, output_type="ndarray")
+            if not len(pairs):
+                continue
+            gap = np.linalg.norm(points[pairs[:, 0]] - points[pairs[:, 1]], axis=1)
+            gap -= radii[pairs[:, 0]] + radii[pairs[:, 1]]
+            worst = min(worst, float(gap.min()))
+            if gap.min() < -1e-6:
+                a, b = pairs[int(np.argmin(gap))]
+                return worst, (a, b, -float(gap.min()), float(instants[s]))
+    return worst, None
+
+
+def main(argv):
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    for name in ("map", "scen", "instance", "solution"):
+        parser.add_argument(name)
+    parser.add_argument("dt", nargs="?", type=float, help="seconds between sampled instants")
+    parser.add_argument("--samples", type=int, help="K evenly spaced instants instead")
+    args = parser.parse_args(argv)
+    free, w, h = read_map(args.map)
+    agents = read_scen(args.scen)
+    inst = json.loads(Path(args.instance).read_text())
+    sol = json.loads(Path(args.solution).read_text())
+    robots = inst["robots"]
+    trajs = {t["id"]: t for t in sol["trajectories"]}
+    errors, ids, paths, knots, radii, vmax = static_errors(robots, trajs, agents, free, w, h)
+    ra = max(k[-1, 0] for k in knots)
+    if args.samples:
+        times = np.linspace(0.0, ra, max(2, args.samples))
+        dt = times[1] - times[0]
+        mode = f"{len(times)} sampled instants (dt {dt:.4f} s: a contact deeper than {max(vmax) * dt:.4f} m is seen)"
+    else:
+        dt = args.dt or min(0.05, 0.1 * min(radii) / max(vmax))
+        times = np.arange(0.0, ra + dt, dt)
+        mode = f"{len(times)} samples (dt {dt:.4f} s)"
+    worst, overlap = separation(Motions(knots, paths), np.asarray(radii), times)
+    if overlap is not None:
+        a, b, depth, at = overlap
+        errors.append(f"robots {ids[a]} and {ids[b]} overlap by {depth:.4f} m at t={at:.3f}")
     claimed = sol.get("actuation_time")
     if claimed is not None and abs(claimed - ra) > 1e-6:
         errors.append(f"solution says R_A {claimed}, knots say {ra}")
     status = "OK" if not errors else "FAIL"
     print(
-        f"{status} {inst_path}: {n} robots, R_A {ra:.3f} s, min gap {worst:.4f} m over {len(times)} samples (dt {dt:.4f} s)"
+        f"{status} {args.instance}: {len(robots)} robots, R_A {ra:.3f} s, min gap {worst:.4f} m over {mode}"
         + ("" if not errors else "; " + "; ".join(errors[:3]))
     )
     return 0 if not errors else 1
 
 
 if __name__ == "__main__":
-    sys.exit(main(*sys.argv[1:5], *(float(x) for x in sys.argv[5:6])))
+    sys.exit(main(sys.argv[1:]))
