@@ -704,7 +704,8 @@ def _window_pieces(
     p (robot a) and q (robot b), cut at every event of a or b inside: each piece lies after
     those events of a and b, in one interval of their motions."""
     every = np.arange(len(w0))
-    cuts, sides = [], []
+    cuts: list[tuple[np.ndarray, ...]] = []
+    sides = []
     for side, piece in enumerate((p, q)):
         count = events.last[piece] - events.first[piece] + 1
         e = _ranges(events.first[piece], count)
@@ -715,17 +716,30 @@ def _window_pieces(
         keep = (t < w1[win]) & (after > w0[win])  # inside, or the last at or before w0
         cuts.append((win[keep], np.maximum(t[keep], w0[win[keep]]), e[keep]))
         sides.append(np.full(int(keep.sum()), side))
-    win = np.concatenate([cuts[0][0], cuts[1][0], every])
-    t = np.concatenate([cuts[0][1], cuts[1][1], w1])
-    e = np.concatenate([cuts[0][2], cuts[1][2], np.full(len(every), -1)])
-    side = np.concatenate([*sides, np.full(len(every), 2)])
+    # Most windows hold no event of either robot inside: one piece, no merge needed.
+    single = [np.bincount(c[0], minlength=len(w0)) == 1 for c in cuts]
+    simple = single[0] & single[1]
+    alone = [simple[c[0]] for c in cuts]
+    ea, eb = (c[2][k] for c, k in zip(cuts, alone, strict=True))  # in window order
+    cuts = [tuple(x[~k] for x in c) for c, k in zip(cuts, alone, strict=True)]
+    sides = [x[~k] for x, k in zip(sides, alone, strict=True)]
+    rest = np.flatnonzero(~simple)
+    win = np.concatenate([cuts[0][0], cuts[1][0], rest])
+    t = np.concatenate([cuts[0][1], cuts[1][1], w1[rest]])
+    e = np.concatenate([cuts[0][2], cuts[1][2], np.full(len(rest), -1)])
+    side = np.concatenate([*sides, np.full(len(rest), 2)])
     order = np.lexsort((side, t, win))
     win, t, e, side = win[order], t[order], e[order], side[order]
     at = np.arange(len(t))
     last_a = np.maximum.accumulate(np.where(side == 0, at, -1))
     last_b = np.maximum.accumulate(np.where(side == 1, at, -1))
     piece = np.flatnonzero((win[1:] == win[:-1]) & (t[1:] > t[:-1]))
-    return e[last_a[piece]], e[last_b[piece]], t[piece], t[piece + 1]
+    return (
+        np.r_[ea, e[last_a[piece]]],
+        np.r_[eb, e[last_b[piece]]],
+        np.r_[w0[simple], t[piece]],
+        np.r_[w1[simple], t[piece + 1]],
+    )
 
 
 def _measure_pieces(
