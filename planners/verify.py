@@ -33,13 +33,14 @@ spheres); everything is measured along the last axis.
 
 from __future__ import annotations
 
+import math
 from collections.abc import Callable, Iterator, Sequence
 from dataclasses import dataclass, field
 
 import numpy as np
 
 from .base import Solution
-from .geometry import norm
+from .geometry import lazy_njit, norm
 from .instance import Instance
 from .obstacles import clearance_violations
 from .proximity import box_pairs, polyline_pairs_within
@@ -411,7 +412,7 @@ class _Motion:
         self.times = _Concat([t.knots[:, 0] for t in trajectories])
         self.dists = _Concat([t.knots[:, 1] for t in trajectories])
         kn = np.concatenate([t.knots for t in trajectories])
-        self.kt, self.kd, self.kv = kn[:, 0], kn[:, 1], kn[:, 2]
+        self.kt, self.kd, self.kv = (np.ascontiguousarray(kn[:, c]) for c in range(3))
         span = np.diff(self.kt)
         # acceleration of interval k (meaningless across robot boundaries, never used there)
         self.ka = np.append(np.diff(self.kv) / np.where(span > 0, span, 1.0), 0.0)
@@ -556,7 +557,6 @@ def _pieces(r: np.ndarray, t: np.ndarray, state: _State, cut: np.ndarray, end: f
 # ----------------------------------------------------------------------------- windows
 
 PIECE_REACHES = 4.0  # a broad-phase piece travels at most this many of the largest reaches
-WINDOW_PIECES = 250_000  # pieces of windows measured at once (memory: under 1 kB each)
 # The first windows reach this many safety distances: planned robots often pass between 1 and
 # 1.5 apart (1/sqrt(2) cell at a corner, at r = 0.3 and 1 m cells: 1.18), and a minimum found
 # within the reach of the windows needs no second pass.
@@ -682,176 +682,193 @@ def _measure(
     closest: _Closest,
     collide: bool,
 ) -> None:
-    """Measure the windows [w0, w1] of the pieces p and q (of two robots), about
-    `WINDOW_PIECES` pieces at once: a window is cut at every event of either robot inside it."""
-    load = np.cumsum(events.last[p] - events.first[p] + events.last[q] - events.first[q] + 3)
-    start = 0
-    while start < len(p):
-        stop = int(np.searchsorted(load, load[start] + WINDOW_PIECES))
-        part = slice(start, min(max(stop, start + 1), len(p)))
-        ea, eb, t0, t1 = _window_pieces(events, p[part], q[part], w0[part], w1[part])
-        a, b = events.owner_of[ea], events.owner_of[eb]
-        sa = motion.state_on(a, events.knot[ea], 0.5 * (t0 + t1), events.seg[ea])
-        sb = motion.state_on(b, events.knot[eb], 0.5 * (t0 + t1), events.seg[eb])
-        _measure_pieces(sa, sb, radii[a] + radii[b], a, b, t0, t1, tol, closest, collide)
-        start = part.stop
-
-
-def _window_pieces(
-    events: _Events, p: np.ndarray, q: np.ndarray, w0: np.ndarray, w1: np.ndarray
-) -> tuple[np.ndarray, ...]:
-    """(event of a, event of b, t0, t1) of the pieces of the windows [w0, w1] of the pieces
-    p (robot a) and q (robot b), cut at every event of a or b inside: each piece lies after
-    those events of a and b, in one interval of their motions."""
-    every = np.arange(len(w0))
-    cuts: list[tuple[np.ndarray, ...]] = []
-    sides = []
-    for side, piece in enumerate((p, q)):
-        count = events.last[piece] - events.first[piece] + 1
-        e = _ranges(events.first[piece], count)
-        win = np.repeat(every, count)
-        t = events.times.values[e]
-        after = np.r_[t[1:], np.inf]
-        after = np.where(np.r_[win[1:] == win[:-1], False], after, np.inf)
-        keep = (t < w1[win]) & (after > w0[win])  # inside, or the last at or before w0
-        cuts.append((win[keep], np.maximum(t[keep], w0[win[keep]]), e[keep]))
-        sides.append(np.full(int(keep.sum()), side))
-    # Most windows hold no event of either robot inside: one piece, no merge needed.
-    single = [np.bincount(c[0], minlength=len(w0)) == 1 for c in cuts]
-    simple = single[0] & single[1]
-    alone = [simple[c[0]] for c in cuts]
-    ea, eb = (c[2][k] for c, k in zip(cuts, alone, strict=True))  # in window order
-    cuts = [tuple(x[~k] for x in c) for c, k in zip(cuts, alone, strict=True)]
-    sides = [x[~k] for x, k in zip(sides, alone, strict=True)]
-    rest = np.flatnonzero(~simple)
-    win = np.concatenate([cuts[0][0], cuts[1][0], rest])
-    t = np.concatenate([cuts[0][1], cuts[1][1], w1[rest]])
-    e = np.concatenate([cuts[0][2], cuts[1][2], np.full(len(rest), -1)])
-    side = np.concatenate([*sides, np.full(len(rest), 2)])
-    order = np.lexsort((side, t, win))
-    win, t, e, side = win[order], t[order], e[order], side[order]
-    at = np.arange(len(t))
-    last_a = np.maximum.accumulate(np.where(side == 0, at, -1))
-    last_b = np.maximum.accumulate(np.where(side == 1, at, -1))
-    piece = np.flatnonzero((win[1:] == win[:-1]) & (t[1:] > t[:-1]))
-    return (
-        np.r_[ea, e[last_a[piece]]],
-        np.r_[eb, e[last_b[piece]]],
-        np.r_[w0[simple], t[piece]],
-        np.r_[w1[simple], t[piece + 1]],
-    )
-
-
-def _measure_pieces(
-    sa: _State,
-    sb: _State,
-    reach: np.ndarray,
-    a: np.ndarray,
-    b: np.ndarray,
-    t0: np.ndarray,
-    t1: np.ndarray,
-    tol: float,
-    closest: _Closest,
-    collide: bool,
-) -> None:
-    """Minimise the distance of robots a and b over each piece [t0, t1], their states `sa`
-    and `sb` read at its midpoint (away from rounding at the events): both move along one
-    segment with constant acceleration, so the relative position is the quadratic
-    rel + vel s + acc s^2 around it. Only where it can matter: a piece whose distance at the
-    midpoint minus what the motion can close in half the piece stays above the best found so
-    far (and, with `collide`, above the reach minus the tolerance) is not minimised."""
-    mid, half = 0.5 * (t0 + t1), 0.5 * (t1 - t0)
-    rel, vel, acc = sa.pos - sb.pos, sa.vel - sb.vel, 0.5 * (sa.acc - sb.acc)
-    at_mid = norm(rel)
-    lower = at_mid - norm(vel) * half - norm(acc) * half * half - _rounding(sa.pos, sb.pos)
-    need = lower / reach <= min(closest.ratio, float((at_mid / reach).min()))
-    if collide:
-        clear = min(closest.clearance, float((at_mid - reach).min()))
-        need |= (lower - reach <= clear) | (lower < reach - tol)
-    keep = np.flatnonzero(need)
-    if not len(keep):
+    """Measure the windows [w0, w1] of the pieces p and q (of two robots), compiled
+    (`_window_minima`): a window is cut at every event of either robot inside it; on each
+    piece both move along one segment with constant acceleration, so the relative position
+    is the quadratic rel + vel s + acc s^2 around the piece's midpoint (the state is read
+    there, away from rounding at the events), and the smallest norm is found in closed form
+    (the critical points of the cubic half-derivative of its square, then bisection on its
+    monotone pieces: never below the true minimum, equal to it up to the bisection's
+    resolution, the piece's length / 2^60). Only where it can matter: a piece whose distance
+    at the midpoint minus what the motion can close in half the piece stays above the best
+    found so far (and, with `collide`, above the reach minus the tolerance) is not minimised."""
+    if not len(p):
         return
-    s, dist = _quartic_min(rel[keep], vel[keep], acc[keep], -half[keep], half[keep])
-    closest.pieces += len(keep)
-    ratio = dist / reach[keep]
-    k = int(np.argmin(ratio))
-    if ratio[k] < closest.ratio:
-        p = keep[k]
-        closest.ratio, closest.pair = float(ratio[k]), (int(a[p]), int(b[p]))
-        closest.at = float(mid[p] + s[k])
+    found, where, hit_t, hit_depth = _window_minima(
+        p, q, w0, w1, events.first, events.last, events.times.values, events.knot, events.seg,
+        events.owner_of, motion.kt, motion.kd, motion.kv, motion.ka, motion.last,
+        motion.paths.values, motion.points, motion.unit, radii, tol, collide, closest.ratio,
+        closest.clearance,
+    )  # fmt: skip
+    a, b = events.owner[p], events.owner[q]
+    closest.pieces += int(found[3])
+    if where[0] >= 0:
+        k = int(where[0])
+        closest.ratio, closest.pair, closest.at = float(found[0]), (int(a[k]), int(b[k])), found[1]
     if collide:
-        gap = dist - reach[keep]
-        closest.clearance = min(closest.clearance, float(gap.min()))
-        hit = np.flatnonzero(gap < -tol)
+        closest.clearance = float(found[2])
+        hit = np.flatnonzero(hit_depth > 0)
         if len(hit):
-            p = keep[hit]
-            closest.add_hits(a[p], b[p], mid[p] + s[hit], -gap[hit])
+            closest.add_hits(a[hit], b[hit], hit_t[hit], hit_depth[hit])
 
 
-def _rounding(p: np.ndarray, q: np.ndarray) -> np.ndarray:
-    """Metres a bound on |p - q| may be off by rounding: pruning never drops a piece for it."""
-    return 1e-9 * (1.0 + np.abs(p).max(axis=1) + np.abs(q).max(axis=1))
+@lazy_njit(
+    "Tuple((float64[::1], int64[::1], float64[::1], float64[::1]))(int64[::1], int64[::1], "
+    "float64[::1], float64[::1], int64[::1], int64[::1], float64[::1], int64[::1], int64[::1], "
+    "int64[::1], float64[::1], float64[::1], float64[::1], float64[::1], int64[::1], "
+    "float64[::1], float64[:, ::1], float64[:, ::1], float64[::1], float64, boolean, "
+    "float64, float64)"
+)
+def _window_minima(
+    p,
+    q,
+    w0,
+    w1,
+    first,
+    last,
+    times,
+    knot,
+    seg,
+    owner,
+    kt,
+    kd,
+    kv,
+    ka,
+    final,
+    cum,
+    pts,
+    unit,
+    radii,
+    tol,
+    collide,
+    best,
+    clear,
+):  # pragma: no cover - compiled
+    """Plain-Python body of the kernel (numba compiles it; see `_measure`). Per window k: the
+    pieces between consecutive events of either robot, each minimised as `_measure`
+    says. Returns ([ratio, t, clearance, pieces], [window of the ratio], and per window the
+    time and depth of its first collision (depth 0: none))."""
+    dim = pts.shape[1]
+    hit_t = np.zeros(len(p))
+    hit_depth = np.zeros(len(p))
+    where = np.full(1, -1, dtype=np.int64)
+    at_best = 0.0
+    pieces = 0
+    state = np.empty((2, 3, dim))  # robot a, b: position, velocity, acceleration
 
+    def read(r, e, t, out):
+        """The position, velocity and acceleration of robot r at t (after its event e)."""
+        k, s = knot[e], seg[e]
+        if t >= kt[final[r]]:
+            v, a, d = 0.0, 0.0, kd[final[r]]
+        else:
+            dt = min(max(t - kt[k], 0.0), kt[k + 1] - kt[k])
+            v, a = kv[k] + ka[k] * dt, ka[k]
+            d = kd[k] + kv[k] * dt + 0.5 * ka[k] * dt * dt
+        length = cum[s + 1] - cum[s]
+        frac = min(max((d - cum[s]) / length, 0.0), 1.0) if length > 0 else 0.0
+        for c in range(dim):
+            out[0, c] = pts[s, c] + frac * (pts[s + 1, c] - pts[s, c])
+            out[1, c] = v * unit[s, c]
+            out[2, c] = a * unit[s, c]
 
-def _ranges(starts: np.ndarray, counts: np.ndarray) -> np.ndarray:
-    """concatenate([arange(s, s + c) for s, c in zip(starts, counts)]), vectorized."""
-    total = int(counts.sum())
-    if total == 0:
-        return np.zeros(0, dtype=np.int64)
-    shift = np.repeat(starts - np.concatenate([[0], np.cumsum(counts)[:-1]]), counts)
-    return np.arange(total) + shift
+    def distance(rel, vel, acc, s):
+        total = 0.0
+        for c in range(dim):
+            x = rel[c] + vel[c] * s + acc[c] * s * s
+            total += x * x
+        return np.sqrt(total)
 
-
-def _quartic_min(
-    rel: np.ndarray,
-    vel: np.ndarray,
-    acc: np.ndarray,
-    lo: np.ndarray,
-    hi: np.ndarray,
-    iterations: int = 60,
-) -> tuple[np.ndarray, np.ndarray]:
-    """Per row: the s in [lo, hi] minimising |rel + vel s + acc s^2|, and that norm.
-
-    g(s) = (half the derivative of the squared norm) = c3 s^3 + c2 s^2 + c1 s + c0. The roots
-    of g' split [lo, hi] into at most three pieces on which g is monotone; a piece where g goes
-    from < 0 to > 0 holds a minimum, found by bisection. The candidates (ends, split points,
-    minima) are all points of the motion, so the result is never below the true minimum, and
-    it is the true minimum up to the bisection's resolution ((hi - lo) / 2^iterations)."""
-
-    def dot(x: np.ndarray, y: np.ndarray) -> np.ndarray:
-        return np.einsum("ij,ij->i", x, y)
-
-    c3, c2 = 2.0 * dot(acc, acc), 3.0 * dot(vel, acc)
-    c1, c0 = dot(vel, vel) + 2.0 * dot(rel, acc), dot(rel, vel)
-
-    def g(s: np.ndarray, rows: np.ndarray | slice = slice(None)) -> np.ndarray:
-        return ((c3[rows, None] * s + c2[rows, None]) * s + c1[rows, None]) * s + c0[rows, None]
-
-    # Roots of g' = A s^2 + B s + C in the stable form (no cancellation; A = 0 gives -C / B).
-    qa, qb, qc = 3.0 * c3, 2.0 * c2, c1
-    disc = qb * qb - 4.0 * qa * qc
-    with np.errstate(divide="ignore", invalid="ignore"):
-        q = -0.5 * (qb + np.copysign(np.sqrt(np.maximum(disc, 0.0)), qb))
-        roots = np.stack([q / qa, qc / q], axis=1)
-    roots = np.where((disc >= 0)[:, None] & np.isfinite(roots), roots, lo[:, None])
-    cuts = np.sort(np.clip(roots, lo[:, None], hi[:, None]), axis=1)
-    ends = np.column_stack([lo, cuts, hi])  # (P, 4): three monotone pieces of g
-    left, right = ends[:, :-1], ends[:, 1:]
-    bracket = (g(left) < 0) & (g(right) > 0)
-    minima = np.column_stack([lo, lo, lo])
-    rows = np.flatnonzero(bracket.any(axis=1))  # most pieces have their minimum at an end
-    if len(rows):
-        down, up, inside = left[rows].copy(), right[rows].copy(), bracket[rows]
-        for _ in range(iterations):
-            mid = 0.5 * (down + up)
-            rising = g(mid, rows) > 0
-            up = np.where(inside & rising, mid, up)
-            down = np.where(inside & ~rising, mid, down)
-        minima[rows] = np.where(inside, 0.5 * (down + up), lo[rows, None])
-    candidates = np.column_stack([ends, minima])
-    s = candidates[..., None]
-    points = rel[:, None, :] + vel[:, None, :] * s + acc[:, None, :] * s * s
-    dist = np.sqrt(np.einsum("ijk,ijk->ij", points, points))
-    k = np.argmin(dist, axis=1)
-    at = np.arange(len(lo))
-    return candidates[at, k], dist[at, k]
+    rel = np.empty(dim)
+    vel = np.empty(dim)
+    acc = np.empty(dim)
+    ends = np.empty(4)
+    for w in range(len(p)):
+        a, b = owner[first[p[w]]], owner[first[q[w]]]
+        reach = radii[a] + radii[b]
+        ia, ib = first[p[w]], first[q[w]]
+        while ia < last[p[w]] and times[ia + 1] <= w0[w]:
+            ia += 1
+        while ib < last[q[w]] and times[ib + 1] <= w0[w]:
+            ib += 1
+        now = w0[w]
+        while now < w1[w]:
+            next_a = times[ia + 1] if ia < last[p[w]] else np.inf
+            next_b = times[ib + 1] if ib < last[q[w]] else np.inf
+            then = min(next_a, next_b, w1[w])
+            if then > now:
+                mid, half = 0.5 * (now + then), 0.5 * (then - now)
+                read(a, ia, mid, state[0])
+                read(b, ib, mid, state[1])
+                at_mid = speed = change = big = 0.0
+                for c in range(dim):
+                    rel[c] = state[0, 0, c] - state[1, 0, c]
+                    vel[c] = state[0, 1, c] - state[1, 1, c]
+                    acc[c] = 0.5 * (state[0, 2, c] - state[1, 2, c])
+                    at_mid += rel[c] * rel[c]
+                    speed += vel[c] * vel[c]
+                    change += acc[c] * acc[c]
+                    big = max(big, abs(state[0, 0, c]) + abs(state[1, 0, c]))
+                at_mid = np.sqrt(at_mid)
+                if at_mid / reach < best:
+                    best, where[0], at_best = at_mid / reach, w, mid
+                clear = min(clear, at_mid - reach)
+                lower = at_mid - np.sqrt(speed) * half - np.sqrt(change) * half * half
+                lower -= 1e-9 * (1.0 + big)
+                need = lower / reach <= best
+                if collide:
+                    need = need or lower - reach <= clear or lower < reach - tol
+                if need:
+                    pieces += 1
+                    # the quartic |rel + vel s + acc s^2|^2 on [-half, half]: half its
+                    # derivative is g(s) = c3 s^3 + c2 s^2 + c1 s + c0
+                    c3 = c2 = c1 = c0 = 0.0
+                    for c in range(dim):
+                        c3 += 2.0 * acc[c] * acc[c]
+                        c2 += 3.0 * vel[c] * acc[c]
+                        c1 += vel[c] * vel[c] + 2.0 * rel[c] * acc[c]
+                        c0 += rel[c] * vel[c]
+                    qa, qb, qc = 3.0 * c3, 2.0 * c2, c1
+                    disc = qb * qb - 4.0 * qa * qc
+                    r1 = r2 = -half
+                    if disc >= 0.0:
+                        root = -0.5 * (qb + math.copysign(math.sqrt(disc), qb))
+                        if qa != 0.0 and math.isfinite(root / qa):
+                            r1 = root / qa
+                        if root != 0.0 and math.isfinite(qc / root):
+                            r2 = qc / root
+                    r1, r2 = min(max(r1, -half), half), min(max(r2, -half), half)
+                    ends[0], ends[1], ends[2], ends[3] = -half, min(r1, r2), max(r1, r2), half
+                    s_best, d_best = -half, distance(rel, vel, acc, -half)
+                    for j in range(1, 4):
+                        dist = distance(rel, vel, acc, ends[j])
+                        if dist < d_best:
+                            s_best, d_best = ends[j], dist
+                    for j in range(3):
+                        down, up = ends[j], ends[j + 1]
+                        if not (((c3 * down + c2) * down + c1) * down + c0 < 0.0):
+                            continue
+                        if not (((c3 * up + c2) * up + c1) * up + c0 > 0.0):
+                            continue
+                        for _ in range(60):
+                            s = 0.5 * (down + up)
+                            if ((c3 * s + c2) * s + c1) * s + c0 > 0.0:
+                                up = s
+                            else:
+                                down = s
+                        s = 0.5 * (down + up)
+                        dist = distance(rel, vel, acc, s)
+                        if dist < d_best:
+                            s_best, d_best = s, dist
+                    if d_best / reach < best:
+                        best, where[0], at_best = d_best / reach, w, mid + s_best
+                    clear = min(clear, d_best - reach)
+                    if collide and d_best - reach < -tol and hit_depth[w] == 0.0:
+                        hit_t[w], hit_depth[w] = mid + s_best, reach - d_best
+            now = then
+            if next_a == then:
+                ia += 1
+            if next_b == then:
+                ib += 1
+    found = np.array([best, at_best, clear, float(pieces)])
+    return found, where, hit_t, hit_depth

@@ -50,9 +50,17 @@ def whole_motion_minimum(inst: Instance, trajectories, i: int, j: int) -> tuple[
     sa = motion.state(np.full(len(mid), i), mid)
     sb = motion.state(np.full(len(mid), j), mid)
     rel, vel, acc = sa.pos - sb.pos, sa.vel - sb.vel, 0.5 * (sa.acc - sb.acc)
-    s, dist = V._quartic_min(rel, vel, acc, -half, half)
-    k = int(np.argmin(dist))
-    return float(dist[k]), float(mid[k] + s[k])
+    best = (np.inf, 0.0)
+    for k in range(len(mid)):  # the roots of the cubic derivative of the squared distance
+        x, v, a = rel[k], vel[k], acc[k]
+        cubic = [4 * a @ a, 6 * v @ a, 2 * (v @ v + 2 * x @ a), 2 * x @ v]
+        roots = np.roots(np.trim_zeros(cubic, "f")) if np.any(cubic) else []
+        s = [-half[k], half[k], *(r.real for r in roots if abs(r.imag) < 1e-12)]
+        s = np.clip(s, -half[k], half[k])
+        dist = np.linalg.norm(x + np.outer(s, v) + np.outer(s * s, a), axis=1)
+        j = int(np.argmin(dist))
+        best = min(best, (float(dist[j]), float(mid[k] + s[j])))
+    return best
 
 
 def old_check(inst: Instance, trajectories, tol: float = DEFAULT_TOL):
@@ -146,12 +154,11 @@ def test_the_broad_phase_finds_what_the_all_pairs_check_finds_in_space(case):
 @settings(max_examples=25, deadline=None)
 @given(random_plans(dim=2))
 def test_small_chunks_change_nothing(case):
-    """The same report when the grid's output and the windows come in tiny chunks."""
+    """The same report when the grid's output comes in tiny chunks."""
     inst, trajectories = case
     whole = verify(inst, trajectories)
     with pytest.MonkeyPatch.context() as patch:
         patch.setattr(proximity, "PAIRS_PER_CHUNK", 2)
-        patch.setattr(V, "WINDOW_PIECES", 3)
         chunked = verify(inst, trajectories)
     assert chunked.errors == whole.errors
     assert chunked.min_separation == whole.min_separation
