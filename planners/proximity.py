@@ -120,9 +120,9 @@ def _grid_build(lo, hi, cell, origin):  # pragma: no cover - compiled
     n = lo.shape[0]
     c0 = np.empty(4, dtype=np.int64)
     c1 = np.empty(4, dtype=np.int64)
-    total = 0
+    total = np.int64(0)
     for p in range(n):
-        m = 1
+        m = np.int64(1)
         for d in range(4):
             m *= (
                 np.int64(np.floor((hi[p, d] - origin[d]) / cell[d]))

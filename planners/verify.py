@@ -36,6 +36,7 @@ from __future__ import annotations
 import math
 from collections.abc import Callable, Iterator, Sequence
 from dataclasses import dataclass, field
+from typing import Literal
 
 import numpy as np
 
@@ -372,7 +373,9 @@ class _Concat:
         self.scale = 2.0 * (np.max(np.abs(values)) + 1.0)
         self.keys = values + owner * self.scale
 
-    def search(self, r: np.ndarray, x: np.ndarray, side: str = "right") -> np.ndarray:
+    def search(
+        self, r: np.ndarray, x: np.ndarray, side: Literal["left", "right"] = "right"
+    ) -> np.ndarray:
         """Global index of the first value of robot r above x (`side` "right") or at or above
         x ("left"): offset[r + 1] when there is none."""
         lo, hi = self.offset[r], self.offset[r + 1]
