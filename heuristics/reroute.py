@@ -18,22 +18,19 @@ The caller retimes the result (earliest schedule of its orders) and keeps it whe
 
 from __future__ import annotations
 
+import dataclasses
 from dataclasses import dataclass
 
 import numpy as np
 
-from ..milp.model import DisjunctiveModel, ProvenInfeasible, earliest_schedule
-from ..milp.orders import orders_from_windows, passage_times
-from ..paths.congestion import reservation_pad
-from ..paths.grid import GridPlanner, cells_of_polyline
-from ..paths.mapf import DiscretePlan, lacam, plan_path, refine, shared_cells
-from ..paths.planning import plan_paths
-from ..paths.spacetime import SpaceTimeGrid, TimedPath
+from ..paths.grid import GridPlanner
+from ..paths.mapf import DiscretePlan, TableTooLarge, lacam, plan_path, refine
+from ..paths.planning import DEFAULT_MODE, plan_paths
+from ..paths.spacetime import SpaceTimeGrid, TimedPath, reservation_pad
 from ..planners.instance import Instance
 from ..planners.problem import Problem
 from ..planners.timing import TimingModel
 from ..planners.workspace import GridSpace
-from .compaction import earliest_of_orders, first_to_clear
 from .lockstep import plan_step
 from .pts import PTS
 
@@ -72,7 +69,7 @@ class Router:
         for k, robot in enumerate(problem.instance.robots):
             known = self._cells.get(k)
             if known is None or known[0] is not robot.path:
-                known = (robot.path, cells_of_polyline(robot.path, grid.cell, grid.width))
+                known = (robot.path, grid.cells_of(robot.path))
                 self._cells[k] = known
             out.append(known[1])
         return out
@@ -168,12 +165,12 @@ def reroute(
     return Rerouted(new, pts.schedules(), sorted(changed))
 
 
-def endpoint_cells(problem: Problem) -> tuple[GridSpace, list[int], list[int]] | None:
+def endpoint_cells(instance: Instance) -> tuple[GridSpace, list[int], list[int]] | None:
     """The instance's grid and every robot's start and goal cell on it (flat indices), or None
     when some path is not a grid path."""
-    grid = problem.instance.grid
+    grid = instance.grid
     assert grid is not None
-    cells = [cells_of_polyline(r.path, grid.cell, grid.width) for r in problem.instance.robots]
+    cells = [grid.cells_of(r.path) for r in instance.robots]
     if any(c is None for c in cells):
         return None
     starts = [int(c[0]) for c in cells if c is not None]
@@ -185,7 +182,7 @@ def reroute_all(problem: Problem, slice_factor: float | None) -> Problem | None:
     routing (`stsf.paths`, the default path mode of map imports), the routing order as its
     priority hint; None if some path is not a grid path. For instances whose own paths give no
     plan to start from (a precedence cycle no ordering gets round)."""
-    located = endpoint_cells(problem)
+    located = endpoint_cells(problem.instance)
     if located is None:
         return None
     grid, starts, goals = located
@@ -198,25 +195,14 @@ def reroute_all(problem: Problem, slice_factor: float | None) -> Problem | None:
         vmax=np.array([r.vmax for r in robots]),
         amax=np.array([r.amax for r in robots]),
     )
-    moved = instance.with_paths(dict(enumerate(routed.points)))
-    meta = dict(moved.meta)
-    if routed.congestion is not None:
-        meta["priority"] = [robots[k].id for k in routed.congestion.order.tolist()]
-    moved = Instance(moved.name, moved.robots, meta, moved.obstacles, moved.grid)
+    moved = dataclasses.replace(
+        instance.with_paths(dict(enumerate(routed.points))),
+        priority=None
+        if routed.congestion is None
+        else tuple(robots[k].id for k in routed.congestion.order.tolist()),
+        routing=DEFAULT_MODE,
+    )
     return Problem.build(moved, slice_factor=slice_factor)
-
-
-# The box cover a discrete plan's motion needs: robots that follow each other one cell apart
-# are inside one box together at slice factor 1 (issue 14's mapf-plan measurements: 0 of 70
-# LaCAM3 plans realised at 1, 66 of 70 at 0.25).
-MAPF_SLICE_FACTOR = 0.25
-# A discrete plan whose paths share cells more than this (pairs of agents per cell, summed) is
-# not executed: its box model would not fit in memory. Held-out maze-32-32-2 at 200 agents
-# (284,045) built 0.93 million boxes in 50 s of R_C; room-64-64-8 at 400 (479,395) 12.3 million
-# in 62 s and 7.1 GB, and its plan took R_A from 1020.6 to 522.7 s; maze-32-32-4 at 400
-# (800,229) needed an array of 56 million slice pieces and took 20 GiB before the kernel
-# killed it.
-MAX_SHARED_CELLS = 500_000
 
 
 @dataclass
@@ -235,18 +221,20 @@ class DiscreteRoutes:
 
 
 def discrete_routes(
-    problem: Problem, time_limit: float | None = None, refine_seconds: float = 0.0
+    instance: Instance, time_limit: float | None = None, refine_seconds: float = 0.0
 ) -> DiscreteRoutes | None:
     """Every robot on the path of a discrete MAPF plan (`stsf.paths.mapf.lacam`, then `refine`d
     for `refine_seconds`: robots may step aside and come back, so goals in doorways are no
     cycle); each path is its cells with waits dropped. None when some path is not a grid path
     or no plan is found in `time_limit`."""
-    located = endpoint_cells(problem)
+    located = endpoint_cells(instance)
     if located is None:
         return None
     grid, starts, goals = located
-    instance = problem.instance
-    plan = lacam(grid.free, starts, goals, time_limit=time_limit)
+    try:
+        plan = lacam(grid.free, starts, goals, time_limit=time_limit)
+    except TableTooLarge:  # no discrete route here: the caller plans without one
+        return None
     if plan is None:
         return None
     if refine_seconds > 0:
@@ -261,39 +249,3 @@ def discrete_routes(
         a * (r.length / a[-1]) if a[-1] > 0 else a for a, r in zip(arcs, moved.robots, strict=True)
     ]
     return DiscreteRoutes(moved, arcs, plan)
-
-
-def orders_kept(routes: DiscreteRoutes, slice_factor: float | None) -> Rerouted | None:
-    """The plan's execution through the box model: its passing order kept at every box, each
-    robot as early as those orders allow (MAPF-POST, as `stsf import mapf-plan --solution`
-    executes a plan), on a box cover at least MAPF_SLICE_FACTOR fine. None when the box model
-    cannot keep the plan's orders, or the plan's paths share cells so much
-    (`MAX_SHARED_CELLS`) that it would not fit in memory."""
-    if shared_cells(routes.plan.cells) > MAX_SHARED_CELLS:
-        return None
-    moved = routes.instance
-    factor = MAPF_SLICE_FACTOR if slice_factor is None else min(slice_factor, MAPF_SLICE_FACTOR)
-    built = Problem.build(moved, slice_factor=factor)
-    times = np.arange(routes.plan.makespan + 1) * routes.step  # only the orders matter
-    windows = passage_times(built.conflicts, [times] * moved.n, routes.arcs)
-    schedule = _plan_orders_kept(built, windows)
-    if schedule is None:
-        return None
-    return Rerouted(built, schedule, list(range(moved.n)))
-
-
-def _plan_orders_kept(problem: Problem, windows) -> list[np.ndarray] | None:
-    """The earliest schedule that keeps the passing order of the motion with occupancy
-    `windows` at every box: straight from the orders where the motion clears every box one
-    robot after the other, else through the disjunctive model (its tie groups decide boxes
-    that both robots were inside at once). None if the orders cannot be kept."""
-    first = first_to_clear(*windows)
-    if first is not None:
-        schedule = earliest_of_orders(problem, first)
-        if schedule is not None:
-            return schedule
-    try:
-        model = DisjunctiveModel.build(problem, horizon=None, tie_boxes=True)
-    except ProvenInfeasible:
-        return None
-    return earliest_schedule(model, orders_from_windows(model, *windows).direction)

@@ -31,6 +31,7 @@ from typing import Any
 import numpy as np
 from ortools.sat.python import cp_model
 
+from ..planners.base import Planner
 from ..planners.conflicts import DEFAULT_SLICE_FACTOR
 from ..planners.problem import Problem
 from .exact import (
@@ -144,16 +145,25 @@ class CPSATPlanner(ExactPlanner):
         threads: int = 1,
         slice_factor: float | None = DEFAULT_SLICE_FACTOR,
         gap: float | None = 1e-4,
-        heuristic: str | None = "stsf-1",
+        heuristic: Planner | None = None,
         tie_boxes: bool = True,
         verbose: bool = False,
         tick: float = DEFAULT_TICK,
         seed: int = 0,
         stop: str = "limit",
         cpsat_params: dict[str, Any] | None = None,
+        memory_limit: float | None = None,
     ) -> None:
         super().__init__(
-            time_limit, threads, slice_factor, gap, heuristic, tie_boxes, verbose, stop
+            time_limit,
+            threads,
+            slice_factor,
+            gap,
+            heuristic,
+            tie_boxes,
+            verbose,
+            stop,
+            memory_limit,
         )
         if not tick > 0:
             raise ValueError(f"tick must be > 0, got {tick!r}")
@@ -202,6 +212,7 @@ class CPSATPlanner(ExactPlanner):
         if math.isfinite(limit):
             stats["solver_time_limit"] = solver.parameters.max_time_in_seconds
         callback = _TraceCallback(tick_model, trace)
+        trace.progress.search_start = clock.elapsed()  # exploration starts with the search
         if trace.stop == "rt":  # the bound is what lets the rule stop at a proven optimum
             solver.best_bound_callback = lambda bound: trace.raise_bound(tick_model.bound(bound))
         with _RuleWatchdog(solver, trace):

@@ -25,7 +25,9 @@ goal (it parks late) minus through its start (it leaves early). Rounds: the firs
 topological order by that key (acyclic by construction); each next one in the plain order of
 the key, now the last round's arrivals, latest first, where a robot with no route under the
 rules may break the ones its fallback path breaks. The round with the earliest last arrival
-among those whose paths are acyclic is kept.
+among those whose paths are acyclic is kept. Another round runs only while the last arrival is
+later than the longest robot alone by more than a round costs (counted in expanded states, a
+deterministic measure of its time): at 3,000 robots a round takes tens of seconds.
 """
 
 from __future__ import annotations
@@ -33,16 +35,18 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 
 import numpy as np
-from scipy.sparse import coo_matrix
-from scipy.sparse.csgraph import connected_components
 
 from ..planners.precedence import PrecedenceGraph
-from .grid import GridPlanner, path_length
+from ..planners.progress_bar import progress_bar
+from .grid import DistanceField, GridPlanner, path_length
 from .repair import cycle_components
-from .spacetime import SpaceTimeGrid, TimedPath
+from .spacetime import SpaceTimeGrid, TimedPath, reservation_pad
 
 DEFAULT_ROUNDS = 3
 DEFAULT_BETA = 1.0  # seconds of priority per shortest path through a robot's goal (or start)
+# What a round costs, measured in the states its searches expand, so that the number of rounds
+# does not depend on the machine: about 2 us each (warehouse-20-40-10-2-2, 1,000 robots)
+SECONDS_PER_EXPANSION = 2e-6
 
 
 @dataclass
@@ -70,18 +74,23 @@ def congestion_routes(
     precedence: PrecedenceGraph,
     rounds: int = DEFAULT_ROUNDS,
     beta: float = DEFAULT_BETA,
+    distances: DistanceField | None = None,
 ) -> CongestionRoutes:
     """Route every robot (module docstring). `shortest_cells` are the plain A* paths,
-    `fallback` the endpoint-avoiding ones and `precedence` their precedence graph."""
+    `fallback` the endpoint-avoiding ones and `precedence` their precedence graph; `distances`
+    the goals' distance fields if made already."""
     shortest = np.array([path_length(planner.xy(c), planner.cell) for c in shortest_cells])
     through = np.zeros(planner.free.size)
     for path in shortest_cells:
         through[path[1:-1]] += 1
     key = -(shortest / vmax + tau) + beta * (through[goals] - through[starts])
-    grid = SpaceTimeGrid(planner.free2d, planner.cell, radius=float(np.max(radii)))
+    grid = SpaceTimeGrid(
+        planner.free2d, planner.cell, radius=float(np.max(radii)), distances=distances
+    )
     alone = float(np.max(shortest / vmax + tau))  # nobody can arrive earlier than this
     best: CongestionRoutes | None = None
     makespans: list[float] = []
+    work = grid.expanded[0]
     for round_ in range(max(rounds, 1)):
         safe = round_ == 0  # in a topological order of `precedence`: acyclic by construction
         order = _order(precedence, key) if safe else np.argsort(key, kind="stable")
@@ -91,11 +100,15 @@ def congestion_routes(
         arrival = np.array([t.arrival for t in timed]) + tau
         makespans.append(float(arrival.max()))
         cells = [t.cells for t in timed]
-        acyclic = safe or not cycle_components([planner.points(c) for c in cells], radii)
+        points = [planner.points(c) for c in cells]
+        acyclic = safe or not cycle_components(points, radii, cells, planner.cell)
         if acyclic and (best is None or makespans[-1] < best.makespans[0]):
             best = CongestionRoutes(cells, timed, order, 0, round_, [makespans[-1]], relaxed)
         if makespans[-1] <= alone * (1 + 1e-9):
             break  # as early as the longest robot alone: no round can do better
+        if makespans[-1] - alone <= SECONDS_PER_EXPANSION * (grid.expanded[0] - work):
+            break  # another round would cost more than it could gain (counted in work)
+        work = grid.expanded[0]
         key = -arrival  # the latest robots choose first next time
     assert best is not None  # round 0 is always kept
     best.rounds, best.makespans = len(makespans), makespans
@@ -105,30 +118,9 @@ def congestion_routes(
 def _order(precedence: PrecedenceGraph, key: np.ndarray) -> np.ndarray:
     """A topological order by `key` (smallest first); on a cyclic graph, of its condensation."""
     order = precedence.topological_order(priority=key.tolist())
-    if order is not None:
-        return np.asarray(order, dtype=np.int64)
-    n = precedence.n
-    edges = [(u, v) for u in range(n) for v in precedence.successors[u]]
-    u, v = np.array(edges, dtype=np.int64).T
-    graph = coo_matrix((np.ones(len(u)), (u, v)), shape=(n, n))
-    _, label = connected_components(graph, directed=True, connection="strong")
-    comp = PrecedenceGraph.from_edges(int(label.max()) + 1, np.column_stack([label[u], label[v]]))
-    comp_key = np.full(comp.n, np.inf)
-    np.minimum.at(comp_key, label, key)
-    rank = np.empty(comp.n, dtype=np.int64)
-    rank[np.asarray(comp.topological_order(priority=comp_key.tolist()))] = np.arange(comp.n)
-    return np.lexsort((key, rank[label])).astype(np.int64)
-
-
-def reservation_pad(radii: np.ndarray, vmax: np.ndarray, tau: np.ndarray, cell: float):
-    """Seconds each robot's reservations are widened by, so that two robots passing one cell
-    keep the time apart that the timing model asks of them: the box of a crossing (or of a
-    robot following another) ends r_i + r_j from the meeting point on each robot's path and is
-    padded by tau, so their passages lie (r_i + r_j)/v_i + (r_i + r_j)/v_j + tau apart, while
-    their presences in the cell are h_i + h_j = cell/(2 v_i) + cell/(2 v_j) long. The other
-    robot is taken as the widest one at the same speed."""
-    reach = radii + np.max(radii) - 0.5 * cell
-    return tau + 2.0 * np.maximum(reach, 0.0) / vmax
+    if order is None:
+        order = precedence.condensation_order(key.tolist())
+    return np.asarray(order, dtype=np.int64)
 
 
 def _route_in_order(planner, grid, starts, goals, radii, vmax, tau, order, fallback, safe):
@@ -140,12 +132,10 @@ def _route_in_order(planner, grid, starts, goals, radii, vmax, tau, order, fallb
     rank[order] = np.arange(n)
     pad = reservation_pad(radii, vmax, tau, planner.cell)
     grid.clear()
-    for a in range(n):  # a robot not yet routed needs this long to leave its start
-        m, _, h = grid.move_times(vmax[a])
-        grid.hold[starts[a]] = m + h + tau[a]
+    grid.hold_starts(starts.tolist(), vmax, tau)
     timed: list[TimedPath] = [TimedPath(np.zeros(0, np.int64), np.zeros(0), np.zeros(0))] * n
     relaxed = 0
-    for a in order.tolist():
+    for a in progress_bar(order.tolist(), "routing robots"):
         grid.hold[starts[a]] = 0.0
         forbidden = np.concatenate([starts[rank > rank[a]], goals[rank < rank[a]]])
         forbidden = forbidden[(forbidden != starts[a]) & (forbidden != goals[a])]

@@ -25,10 +25,8 @@ from __future__ import annotations
 
 import numpy as np
 import shapely
-from scipy.sparse import coo_matrix
-from scipy.sparse.csgraph import connected_components
 
-from ..planners.precedence import endpoint_precedence_edges
+from ..planners.precedence import PrecedenceGraph, endpoint_precedence_edges
 from .grid import Endpoints, path_length
 
 # Cycles of up to this many robots are first repaired one contact at a time (every candidate
@@ -64,10 +62,18 @@ class RepairState:
         self._ep_tree = shapely.STRtree(self._ep_points)
 
     def set_path(self, a: int, cells: np.ndarray) -> None:
-        self.cells[a] = cells
-        self.points[a] = self.planner.points(cells)
-        self.lengths[a] = path_length(self.planner.xy(cells), self.planner.cell)
-        self.touch[a] = self.touches(a, self.points[a])
+        self.set_paths({a: cells})
+
+    def set_paths(self, paths: dict[int, np.ndarray]) -> None:
+        """New paths for some robots, their endpoint contacts found in one spatial query."""
+        robots = sorted(paths)
+        for a in robots:
+            self.cells[a] = paths[a]
+            self.points[a] = self.planner.points(paths[a])
+            self.lengths[a] = path_length(self.planner.xy(paths[a]), self.planner.cell)
+        found = self._contacts(robots, [self.points[a] for a in robots])
+        for a in robots:
+            self.touch[a] = found[a]
 
     def snapshot(self):
         return (list(self.cells), list(self.points), self.lengths.copy(), list(self.touch))
@@ -80,13 +86,25 @@ class RepairState:
     def touches(self, a: int, points: np.ndarray) -> list[tuple[int, int]]:
         """(owner, START|GOAL) of every other robot's endpoint that the path comes closer to
         than the two radii (the geometry of `endpoint_precedence_edges`)."""
-        line = shapely.LineString(points)
-        r = self.radii[a]
-        near = self._ep_tree.query(line, predicate="dwithin", distance=r + self.radii.max())
-        dist = shapely.distance(self._ep_points[near], line)
-        near = near[dist < self._ep_radius[near] + r]
-        owner, kind = near % self.n, near // self.n
-        return sorted((int(o), int(k)) for o, k in zip(owner, kind, strict=True) if o != a)
+        return self._contacts([a], [points])[a]
+
+    def _contacts(self, robots: list[int], points: list[np.ndarray]) -> dict:
+        """`touches` of several robots' polylines at once (one query of the endpoint tree)."""
+        found: dict[int, list[tuple[int, int]]] = {a: [] for a in robots}
+        if not robots:
+            return found
+        lines = np.array([shapely.LineString(p) for p in points])
+        radii = self.radii[robots]
+        which, near = self._ep_tree.query(
+            lines, predicate="dwithin", distance=radii + self.radii.max()
+        )
+        close = shapely.distance(self._ep_points[near], lines[which])
+        keep = close < self._ep_radius[near] + radii[which]
+        for k, e in zip(which[keep].tolist(), near[keep].tolist(), strict=True):
+            a, owner, kind = robots[k], e % self.n, e // self.n
+            if owner != a:
+                found[a].append((owner, kind))
+        return {a: sorted(found[a]) for a in robots}
 
     def successors(self) -> list[set[int]]:
         """Successor sets of the precedence graph of the current paths (from the touches)."""
@@ -125,25 +143,9 @@ def _reach(succ: list[set[int]], sources: list[int]) -> np.ndarray:
 
 
 def _strong_components(succ: list[set[int]]) -> list[list[int]]:
-    """Strongly connected components with more than one robot, sorted by their first robot."""
-    n = len(succ)
-    rows = [u for u in range(n) for _ in succ[u]]
-    cols = [v for u in range(n) for v in succ[u]]
-    return _components_of_edges(n, np.asarray(rows, dtype=np.int64), np.asarray(cols, np.int64))
-
-
-def _components_of_edges(n: int, rows: np.ndarray, cols: np.ndarray) -> list[list[int]]:
-    """Strongly connected components with more than one of the n nodes of the edges
-    rows[k] -> cols[k] (sorted lists, sorted by their first node)."""
-    if len(rows) == 0:
-        return []
-    graph = coo_matrix((np.ones(len(rows), dtype=np.int8), (rows, cols)), (n, n))
-    _, labels = connected_components(graph, directed=True, connection="strong")
-    sizes = np.bincount(labels)
-    comps: dict[int, list[int]] = {}
-    for a in np.flatnonzero(sizes[labels] > 1):
-        comps.setdefault(int(labels[a]), []).append(int(a))
-    return sorted(comps.values(), key=lambda c: c[0])
+    """The robots on cycles of the graph of successor sets `succ` (PrecedenceGraph.cycles)."""
+    edges = np.array([(u, v) for u in range(len(succ)) for v in succ[u]], dtype=np.int64)
+    return PrecedenceGraph.from_edges(len(succ), edges).cycles()
 
 
 def repair_cycles(state: RepairState, max_rounds: int) -> tuple[int, list[list[int]]]:
@@ -154,7 +156,7 @@ def repair_cycles(state: RepairState, max_rounds: int) -> tuple[int, list[list[i
     Returns the rounds used and the components still on cycles."""
     best, best_count, stale, rounds = None, None, 0, 0
     while True:
-        comps = cycle_components(state.points, state.radii)  # the hub's edges
+        comps = cycle_components(state.points, state.radii, state.cells, state.planner.cell)
         count = sum(len(c) for c in comps)
         cut = best_count is None or count <= best_count - max(1.0, PROGRESS * best_count)
         stale = 0 if cut else stale + 1
@@ -281,13 +283,49 @@ def _order_repair(state: RepairState, comp: list[int], outside_tier: np.ndarray)
         waiting.remove(chosen)
 
 
-def cycle_components(points: list[np.ndarray], radii: np.ndarray) -> list[list[int]]:
+def cycle_components(
+    points: list[np.ndarray],
+    radii: np.ndarray,
+    cells: list[np.ndarray] | None = None,
+    cell: float = 1.0,
+) -> list[list[int]]:
     """Strongly connected components with more than one robot (sorted lists, sorted by their
-    first robot): the robots on a cycle of the precedence graph."""
+    first robot): the robots on a cycle of the precedence graph. With the paths' `cells` on a
+    grid of robots no wider than `grid_endpoint_edges` allows, the edges come from the cells."""
     n = len(points)
-    edges = endpoint_precedence_edges(points, radii)
-    return _components_of_edges(n, edges[:, 0], edges[:, 1])
+    if cells is not None and 2.0 * float(np.max(radii)) < cell * np.sqrt(0.5):
+        edges = grid_endpoint_edges(cells)
+    else:
+        edges = endpoint_precedence_edges(points, radii)
+    return PrecedenceGraph.from_edges(n, edges).cycles()
 
 
-def cycle_agents(points: list[np.ndarray], radii: np.ndarray) -> list[int]:
-    return sorted(a for comp in cycle_components(points, radii) for a in comp)
+def grid_endpoint_edges(cells: list[np.ndarray]) -> np.ndarray:
+    """`endpoint_precedence_edges` of paths between grid cell centres (flat cells), for robots
+    with r_i + r_j < cell / sqrt 2: such a path comes within r_i + r_j of a cell's centre only
+    by passing through it (any other centre is at least cell / sqrt 2 from it), so i -> j when
+    path j visits i's start cell and j -> i when it visits i's goal cell. One pass over the
+    cells instead of a spatial query (10,000 robots on a warehouse: 8 s)."""
+    n = len(cells)
+    owner = np.repeat(np.arange(n), [len(c) for c in cells])
+    visited = np.concatenate(cells)
+    parts = []
+    for kind, first in (("start", True), ("goal", False)):
+        robot_at = np.full(int(visited.max()) + 1, -1, dtype=np.int64)
+        ends = np.array([c[0] if first else c[-1] for c in cells], dtype=np.int64)
+        robot_at[ends[ends <= visited.max()]] = np.flatnonzero(ends <= visited.max())
+        hit = robot_at[visited]  # whose start (goal) each visited cell is
+        keep = (hit >= 0) & (hit != owner)
+        me, other = hit[keep], owner[keep]
+        parts.append(np.column_stack([me, other] if kind == "start" else [other, me]))
+    edges = np.concatenate(parts).astype(np.int64)
+    return np.unique(edges, axis=0) if len(edges) else edges.reshape(0, 2)
+
+
+def cycle_agents(
+    points: list[np.ndarray],
+    radii: np.ndarray,
+    cells: list[np.ndarray] | None = None,
+    cell: float = 1.0,
+) -> list[int]:
+    return sorted(a for comp in cycle_components(points, radii, cells, cell) for a in comp)

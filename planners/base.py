@@ -12,14 +12,14 @@ import enum
 import math
 import time
 from abc import ABC, abstractmethod
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, ClassVar
 
 import numpy as np
 
-from .conflicts import DEFAULT_SLICE_FACTOR
+from .conflicts import DEFAULT_SLICE_FACTOR, default_memory_limit
 from .geometry import parse_point
 from .instance import InputError, Instance, read_json, write_json
 from .problem import Problem
@@ -59,8 +59,11 @@ class Termination(enum.StrEnum):
 
 
 class Halt(enum.StrEnum):
-    """Why an anytime search ended (`stats["halt"]`); `termination` is the one mapping to the
-    result's `Termination`. The values are the words the results files have always held."""
+    """Why an anytime search ended by its limits or its stopping rule (`stats["halt"]`;
+    planners/stopping.py); `termination` maps it to the result's `Termination`. A planner's
+    own ends (an ordering evolution that repeats, a phase of its search) are enums of its own
+    module with the same `termination` property. The values are the words the results files
+    have always held."""
 
     ITERATION_LIMIT = "iteration limit"
     MOVE_LIMIT = "move limit"
@@ -69,17 +72,7 @@ class Halt(enum.StrEnum):
     LEMMA1 = "lemma 1"  # the paper's rule predicts no gain worth an iteration
     RT = "rt: expected gain below cost"
     PIECE_EXCEEDS_GAP = "a piece costs more than the gap"
-    MOVE_EXCEEDS_GAP = "a move costs more than the gap"
-    ORDERING_EXHAUSTED = "H(B_max) empty"  # the paper's halting property (i)
-    ORDERING_REPEATED = "ordering repeated"  # halting property (ii)
-    REPAIR_FAILED = "repair failed"
-    INITIAL_UNSCHEDULABLE = "initial ordering unschedulable"
-    EVOLUTION_ENDED = "evolution ended"
-    NOT_REROUTABLE = "R_A set by robots on shortest routes that never wait"
-    LOSS_CAP = "rt: loss cap reached"  # stsf-lns: LossGuard's share of R_T spent
-    REROUTED = "rerouted"  # stsf-lns: its re-routing phase changed paths (a search goes on)
-    MODEL_BUILD_FAILED = "model build failed"  # stsf-lns: the start plan is returned as it is
-    START_BREAKS_BOX = "start plan breaks a box"  # stsf-lns: likewise
+    LOSS_CAP = "rt: loss cap reached"  # LossGuard's share of R_T spent
 
     @property
     def termination(self) -> Termination:
@@ -94,9 +87,20 @@ _HALT_TERMINATION = {
     Halt.LEMMA1: Termination.STOPPED,
     Halt.RT: Termination.STOPPED,
     Halt.PIECE_EXCEEDS_GAP: Termination.STOPPED,
-    Halt.MOVE_EXCEEDS_GAP: Termination.STOPPED,
     Halt.LOSS_CAP: Termination.STOPPED,
-}  # every other halt is the search's own end: CONVERGED
+}
+
+
+def termination_of(halt: object) -> Termination:
+    """The result's termination for a halt reason: a `Halt`, a planner's own halt enum (its
+    `termination`), a `Halt`'s value, or a phase's own words (its search's end: CONVERGED)."""
+    termination = getattr(halt, "termination", None)
+    if isinstance(termination, Termination):
+        return termination
+    try:
+        return Halt(str(halt)).termination
+    except ValueError:
+        return Termination.CONVERGED
 
 
 @dataclass
@@ -266,14 +270,21 @@ def _jsonable(value: Any) -> Any:
 
 
 class Clock:
-    """Wall clock of one plan() call: R_C so far and what is left of the time limit."""
+    """Wall clock of one plan() call: R_C so far and what is left of the time limit. `now` is
+    the clock it reads (seconds; the wall clock by default): a test may pass one of its own."""
 
-    def __init__(self, time_limit: float | None = None, start: float | None = None) -> None:
-        self.start = time.perf_counter() if start is None else start
+    def __init__(
+        self,
+        time_limit: float | None = None,
+        start: float | None = None,
+        now: Callable[[], float] = time.perf_counter,
+    ) -> None:
+        self.now = now
+        self.start = now() if start is None else start
         self.time_limit = time_limit
 
     def elapsed(self) -> float:
-        return time.perf_counter() - self.start
+        return self.now() - self.start
 
     def remaining(self) -> float:
         """Seconds left before the time limit (inf without one)."""
@@ -353,6 +364,7 @@ class Planner(ABC):
         time_limit: float | None = None,
         threads: int = 1,
         slice_factor: float | None = DEFAULT_SLICE_FACTOR,
+        memory_limit: float | None = None,
     ) -> None:
         if time_limit is not None and not time_limit > 0:
             raise ValueError(f"time_limit must be > 0, got {time_limit!r}")
@@ -360,9 +372,14 @@ class Planner(ABC):
             raise ValueError(f"threads must be >= 1, got {threads!r}")
         if slice_factor is not None and not slice_factor > 0:
             raise ValueError(f"slice_factor must be > 0 or None, got {slice_factor!r}")
+        if memory_limit is not None and not memory_limit > 0:
+            raise ValueError(f"memory_limit must be > 0 (bytes) or None, got {memory_limit!r}")
         self.time_limit = time_limit
         self.threads = threads
         self.slice_factor = slice_factor
+        # bytes the conflict model may take (None: conflicts.default_memory_limit()); a model
+        # that would take more is refused with `ModelTooLarge` before it is built
+        self.memory_limit = memory_limit
 
     def plan(
         self, instance: Instance, hint: Solution | Sequence[Trajectory] | None = None
@@ -370,10 +387,25 @@ class Planner(ABC):
         """Plan `instance`; `hint` is a plan of it to start from (used by planners that accept
         one, see `accepts_hint`; its trajectories are matched to the robots by id)."""
         clock = Clock(self.time_limit)
-        problem = Problem.build(
-            instance, slice_factor=self.slice_factor, hint=_hint_trajectories(instance, hint)
+        problem = self.build_problem(instance, hint)
+        return self.finished(self.solve(problem, clock), problem, clock)
+
+    def build_problem(
+        self, instance: Instance, hint: Solution | Sequence[Trajectory] | None = None
+    ) -> Problem:
+        """The conflict, timing and precedence models of `instance` at this planner's slice
+        factor, with the hint matched to the robots (inside R_C: call it on the run's clock)."""
+        limit = default_memory_limit() if self.memory_limit is None else self.memory_limit
+        return Problem.build(
+            instance,
+            slice_factor=self.slice_factor,
+            hint=_hint_trajectories(instance, hint),
+            memory_limit=limit,
         )
-        result = self.solve(problem, clock)
+
+    @staticmethod
+    def finished(result: PlanResult, problem: Problem, clock: Clock) -> PlanResult:
+        """The result with its R_C (the clock so far) and the model's statistics."""
         result.computation_time = clock.elapsed()
         for key, value in problem.stats().items():
             result.stats.setdefault(key, value)

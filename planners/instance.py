@@ -10,6 +10,7 @@ an `InputError` that names the file and the offending field.
 from __future__ import annotations
 
 import copy
+import dataclasses
 import json
 import math
 import sys
@@ -112,6 +113,12 @@ class Instance:
     meta: dict[str, Any] = field(default_factory=dict)
     obstacles: tuple[shapely.Polygon, ...] = ()
     grid: GridSpace | None = None
+    # robot ids in the order a path planner routed them (highest priority first: each path
+    # avoids the ones before it), a hint for priority planners; None if the paths were given
+    priority: tuple[str, ...] | None = None
+    # how the paths were chosen (a path mode of `stsf.paths`: congestion, avoid-endpoints,
+    # shortest), None if given: a planner does not route them anew the same way
+    routing: str | None = None
 
     def __post_init__(self) -> None:
         _check_dimensions(self.robots, self.obstacles, self.grid, InputError)
@@ -149,11 +156,10 @@ class Instance:
         )
 
     def priority_order(self) -> list[int] | None:
-        """The robot indices in the order of `meta["priority"]` (robot ids, highest priority
-        first: the order a path planner routed the robots in, so that each path avoids the
-        ones before it), or None if the instance has none or it is not a permutation."""
-        ids = self.meta.get("priority")
-        if not isinstance(ids, list) or len(ids) != self.n:
+        """The robot indices in the order of `priority` (files written before it was a field
+        keep it in `meta["priority"]`), or None if there is none or it is not a permutation."""
+        ids = self.priority if self.priority is not None else self.meta.get("priority")
+        if not isinstance(ids, list | tuple) or len(ids) != self.n:
             return None
         try:
             order = [self.index_of(str(i)) for i in ids]
@@ -167,7 +173,7 @@ class Instance:
         for k, path in paths.items():
             r = robots[k]
             robots[k] = Robot(r.id, r.radius, r.vmax, r.amax, np.asarray(path, dtype=float))
-        return Instance(self.name, tuple(robots), self.meta, self.obstacles, self.grid)
+        return dataclasses.replace(self, robots=tuple(robots))
 
     def to_dict(self) -> dict[str, Any]:
         data: dict[str, Any] = {
@@ -179,6 +185,10 @@ class Instance:
             data["obstacles"] = obstacles_to_list(self.obstacles)
         if self.grid is not None:
             data["grid"] = self.grid.to_dict()
+        if self.priority is not None:
+            data["priority"] = list(self.priority)
+        if self.routing is not None:
+            data["routing"] = self.routing
         data["meta"] = copy.deepcopy(self.meta)  # the document is the caller's to edit
         return data
 
@@ -192,6 +202,20 @@ class Instance:
         if found:
             bad = self.robots[found[0].robot]
             raise InputError(f"{source}: {found[0].describe(bad.id, bad.radius)}")
+
+    def check(self, source: str = "<instance>") -> None:
+        """What loading a document of this instance would check beyond its fields (an
+        importer's instance is checked here, not by a round trip through JSON): no two robots
+        overlap at their starts or goals, the grid's blocked cells are exactly the obstacles,
+        every path keeps its radius from them. `InputError` naming `source` otherwise."""
+
+        def fail(msg: str) -> InputError:
+            return InputError(f"{source}: {msg}")
+
+        _check_endpoint_overlaps(list(self.robots), fail)
+        if self.grid is not None:
+            _check_grid_covered(self.grid, self.obstacles, fail)
+        self.check_obstacles(source)
 
     @classmethod
     def from_dict(cls, data: Any, source: str = "<instance>") -> Instance:
@@ -294,25 +318,51 @@ def _parse_instance(data: Any, source: str) -> Instance:
     _check_dimensions(
         robots, ("obstacles",) if data.get("obstacles", []) != [] else (), data.get("grid"), fail
     )
-    _check_endpoint_overlaps(robots, fail)
     obstacles = parse_obstacles(data["obstacles"], fail) if "obstacles" in data else ()
     grid = parse_grid(data["grid"], fail) if "grid" in data else None
-    if grid is not None:
-        mismatch = grid_obstacle_mismatch(grid, obstacles)
-        if mismatch is not None:
-            x, y, blocked = mismatch
-            raise fail(
-                f"field 'grid': cell ({x}, {y}) is "
-                + (
-                    "blocked but its centre is in no obstacle"
-                    if blocked
-                    else "free but its centre is inside an obstacle"
-                )
-                + " (the obstacles must cover exactly the blocked cells)"
-            )
-    instance = Instance(name=name, robots=tuple(robots), meta=meta, obstacles=obstacles, grid=grid)
-    instance.check_obstacles(source)
+    instance = Instance(
+        name=name,
+        robots=tuple(robots),
+        meta=meta,
+        obstacles=obstacles,
+        grid=grid,
+        priority=_parse_priority(data.get("priority"), seen, fail),
+        routing=_parse_routing(data.get("routing"), fail),
+    )
+    instance.check(source)
     return instance
+
+
+def _parse_priority(raw: Any, ids: dict[str, int], fail) -> tuple[str, ...] | None:
+    """The optional field `priority`: every robot id once."""
+    if raw is None:
+        return None
+    if not isinstance(raw, list) or sorted(map(str, raw)) != sorted(ids) or len(raw) != len(ids):
+        raise fail("field 'priority' must list every robot id exactly once")
+    return tuple(str(r) for r in raw)
+
+
+def _parse_routing(raw: Any, fail) -> str | None:
+    """The optional field `routing`: the name of the path mode that chose the paths."""
+    if raw is not None and (not isinstance(raw, str) or not raw):
+        raise fail("field 'routing' must be the name of a path mode (a non-empty string)")
+    return raw
+
+
+def _check_grid_covered(grid: GridSpace, obstacles, fail) -> None:
+    """The obstacles cover exactly the grid's blocked cells (cell centres are checked)."""
+    mismatch = grid_obstacle_mismatch(grid, obstacles)
+    if mismatch is not None:
+        x, y, blocked = mismatch
+        raise fail(
+            f"field 'grid': cell ({x}, {y}) is "
+            + (
+                "blocked but its centre is in no obstacle"
+                if blocked
+                else "free but its centre is inside an obstacle"
+            )
+            + " (the obstacles must cover exactly the blocked cells)"
+        )
 
 
 def _number(rd: dict, key: str, where: str, fail) -> float:
@@ -347,6 +397,27 @@ def _parse_robot(rd: Any, k: int, fail) -> Robot:
     raw = rd["path"]
     if not isinstance(raw, list) or len(raw) < 2:
         raise fail(f"{where}: field 'path' must be a list of at least 2 points [x, y] or [x, y, z]")
+    path = _path_array(raw, where, fail)
+    path = _drop_repeated_points(path)
+    if len(path) < 2:
+        raise fail(f"{where}: field 'path' has zero length")
+    return Robot(id=rid, path=path, **values)
+
+
+def _path_array(raw: list, where: str, fail) -> np.ndarray:
+    """The points of a path as a (k, 2) or (k, 3) array. Points of plain numbers, all of one
+    dimension, take one conversion (10,000 robots' paths load in a fraction of a second);
+    anything else goes point by point, so that the error names the first bad one."""
+    if all(
+        type(pt) is list and len(pt) in (2, 3) and all(type(c) in (int, float) for c in pt)
+        for pt in raw
+    ):
+        try:
+            array = np.array(raw, dtype=float)
+        except ValueError:  # points of different dimensions
+            array = None
+        if array is not None and array.ndim == 2 and np.isfinite(array).all():
+            return array
     points = [parse_point(pt, f"{where}: path[{p}]", fail) for p, pt in enumerate(raw)]
     for p, point in enumerate(points):
         if len(point) != len(points[0]):
@@ -354,10 +425,7 @@ def _parse_robot(rd: Any, k: int, fail) -> Robot:
                 f"{where}: path[{p}] has {len(point)} coordinates but path[0] has "
                 f"{len(points[0])}: a path is all [x, y] or all [x, y, z]"
             )
-    path = _drop_repeated_points(np.asarray(points, dtype=float))
-    if len(path) < 2:
-        raise fail(f"{where}: field 'path' has zero length")
-    return Robot(id=rid, path=path, **values)
+    return np.asarray(points, dtype=float)
 
 
 def _drop_repeated_points(path: np.ndarray) -> np.ndarray:

@@ -16,7 +16,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from .conflicts import ConflictModel
-from .geometry import path_lines, point_segment_distance, segment_pairs_within
+from .geometry import point_segment_distance, segment_pairs_within
 
 
 @dataclass(frozen=True, eq=False)
@@ -62,6 +62,44 @@ class PrecedenceGraph:
                 if indeg[w] == 0:
                     heapq.heappush(heap, (key[w], w))
         return order if len(order) == self.n else None
+
+    def component_labels(self) -> np.ndarray:
+        """The strongly connected component of every robot (scipy's labels)."""
+        from scipy.sparse import coo_matrix
+        from scipy.sparse.csgraph import connected_components
+
+        u = np.array([a for a in range(self.n) for _ in self.successors[a]], dtype=np.int64)
+        v = np.array([b for a in range(self.n) for b in self.successors[a]], dtype=np.int64)
+        adjacency = coo_matrix((np.ones(len(u), dtype=np.int8), (u, v)), shape=(self.n, self.n))
+        return connected_components(adjacency, directed=True, connection="strong")[1]
+
+    def cycles(self) -> list[list[int]]:
+        """The robots on cycles: strongly connected components of more than one robot (sorted
+        lists, sorted by their first robot)."""
+        if self.n_edges == 0:
+            return []
+        labels = self.component_labels()
+        sizes = np.bincount(labels)
+        components: dict[int, list[int]] = {}
+        for a in np.flatnonzero(sizes[labels] > 1):
+            components.setdefault(int(labels[a]), []).append(int(a))
+        return sorted(components.values(), key=lambda c: c[0])
+
+    def condensation_order(self, priority: Sequence[float]) -> list[int]:
+        """`topological_order` of the strongly connected components (a cycle's robots together)
+        by their smallest `priority`, and by `priority` inside each (ties: the smaller index)."""
+        if self.n_edges == 0:
+            return sorted(range(self.n), key=lambda r: priority[r])
+        labels = self.component_labels()
+        edges = [(labels[a], labels[b]) for a in range(self.n) for b in self.successors[a]]
+        components = PrecedenceGraph.from_edges(int(labels.max()) + 1, np.array(edges))
+        lowest = np.full(components.n, np.inf)
+        np.minimum.at(lowest, labels, np.asarray(priority, dtype=float))
+        rank = np.empty(components.n, dtype=np.int64)
+        rank[np.asarray(components.topological_order(priority=lowest.tolist()))] = np.arange(
+            components.n
+        )
+        return np.lexsort((np.asarray(priority, dtype=float), rank[labels])).tolist()
 
     def find_cycle(self) -> list[int] | None:
         """Robots of one directed cycle (first robot repeated at the end), or None."""
@@ -126,17 +164,25 @@ def endpoint_precedence_edges(
     radius = np.asarray(radii, dtype=float)
     if np.shape(paths[0])[-1] != 2:
         return _endpoint_edges_any_dim([np.asarray(p, dtype=float) for p in paths], radius)
-    lines = path_lines(paths)
-    tree = shapely.STRtree(lines)
+    # one tree over the segments, not the polylines: a long path's box covers most of a map,
+    # and every endpoint would be measured against all of it (maze-128-128-2 at 400 agents:
+    # 1.8 s a query); a point is near a polyline exactly when it is near one of its segments
+    sizes = np.array([len(p) - 1 for p in paths])
+    seg_owner = np.repeat(np.arange(n), sizes)
+    p0 = np.concatenate([np.asarray(p, dtype=float)[:-1] for p in paths])
+    p1 = np.concatenate([np.asarray(p, dtype=float)[1:] for p in paths])
+    segments = shapely.linestrings(np.stack([p0, p1], axis=1))
+    tree = shapely.STRtree(segments)
     parts = []
     for kind, points in (
         ("start", shapely.points([p[0] for p in paths])),
         ("goal", shapely.points([p[-1] for p in paths])),
     ):
-        owner, other = tree.query(points, predicate="dwithin", distance=radius + radius.max())
+        owner, seg = tree.query(points, predicate="dwithin", distance=radius + radius.max())
+        other = seg_owner[seg]
         keep = owner != other
-        owner, other = owner[keep], other[keep]
-        close = shapely.distance(points[owner], lines[other]) < radius[owner] + radius[other]
+        owner, other, seg = owner[keep], other[keep], seg[keep]
+        close = shapely.distance(points[owner], segments[seg]) < radius[owner] + radius[other]
         owner, other = owner[close], other[close]
         pair = (owner, other) if kind == "start" else (other, owner)
         parts.append(np.column_stack(pair))

@@ -11,7 +11,6 @@ from stsf.benchmarks.instances.mapimport import import_movingai
 from stsf.benchmarks.instances.movingai import vendored_map
 from stsf.heuristics import lns
 from stsf.heuristics.reroute import Router, carried_schedule, reroute
-from stsf.paths.grid import cells_of_polyline
 from stsf.planners.base import Clock
 from stsf.planners.instance import Instance
 from stsf.planners.problem import Problem
@@ -33,7 +32,7 @@ def test_carried_schedules_keep_every_box_of_the_unchanged_robots():
     plan = make_planner("stsf-1").solve(problem, Clock())
     # re-route robot 0 along its shortest path; the others keep their motion
     router = Router(problem)
-    cells = cells_of_polyline(inst.robots[0].path, 1.0, inst.grid.width)
+    cells = inst.grid.cells_of(inst.robots[0].path)
     short = router.planner.search(cells[0], cells[-1])[0]
     new = Problem.build(inst.with_paths({0: router.planner.points(short)}))
     carried = [
@@ -78,11 +77,11 @@ def test_reroute_gives_an_exact_plan_on_new_paths_that_verifies():
     assert report.valid, report.errors
 
 
-def test_stsf_lns_reroutes_on_a_map_and_its_plan_verifies(monkeypatch):
+def test_stsf_lns_reroutes_on_a_map_and_its_plan_verifies():
     # without the discrete-plan candidate of phase 0b, which wins here (and keeps its paths)
-    monkeypatch.setattr(lns, "DISCRETE_TRIGGER", float("inf"))
+    no_discrete = lns.LNSPolicy(discrete_trigger=float("inf"))
     inst = warehouse(150)
-    result = make_planner("stsf-lns", seed=1).plan(inst)
+    result = make_planner("stsf-lns", seed=1, routes=False, policy=no_discrete).plan(inst)
     solution = result.to_solution(inst, "stsf-lns")
     report = verify(inst, solution)
     assert report.valid, report.errors
@@ -93,7 +92,7 @@ def test_stsf_lns_reroutes_on_a_map_and_its_plan_verifies(monkeypatch):
     # paths may change: the bound holds for any paths, so R_A may not beat the straight lines
     assert result.lower_bound == pytest.approx(min(inst.straight_line_bound(), result.lower_bound))
     assert result.actuation_time >= inst.straight_line_bound() - 1e-9
-    fixed = make_planner("stsf-lns", seed=1, reroute=False).plan(inst)
+    fixed = make_planner("stsf-lns", seed=1, reroute=False, routes=False).plan(inst)
     assert "rerouted" not in fixed.stats and "reroute" not in fixed.stats["operators"]
 
 
@@ -111,7 +110,7 @@ def test_a_discrete_plan_comes_before_phase_0_on_a_dense_room():
     inst = import_movingai(
         vendored_map("room-32-32-4"), vendored_map("room-32-32-4-random-1.scen"), agents=50
     ).instance
-    result = make_planner("stsf-lns").plan(inst)
+    result = make_planner("stsf-lns", routes=False).plan(inst)
     assert result.stats["start"] == lns.DISCRETE_START
     phase_0 = result.stats["phase_0"]
     assert phase_0["orderings"] >= 1
@@ -123,34 +122,83 @@ def test_a_discrete_plan_comes_before_phase_0_on_a_dense_room():
     assert result.actuation_time == pytest.approx(round(result.actuation_time), abs=1e-9)
 
 
-def test_a_discrete_plan_close_to_phase_0_is_a_fallback_the_search_must_beat():
-    """empty-16-16 at 50 agents, scenario 3: the discrete plan (23 s) is only a little below
-    phase 0's plan compacted (24.5 s), so the search on phase 0's paths goes on, and its plan
-    (about 20.2 s) is the result; the discrete plan's R_A stays in the stats."""
+@pytest.mark.parametrize(
+    ("share", "outcome"), [(0.5, "result"), (0.95, "fallback"), (1.2, "ignored")]
+)
+def test_a_candidate_plan_is_judged_against_phase_0s_plan(share, outcome):
+    """A discrete (or route) plan far below phase 0's plan is the result; a little below, it is
+    the fallback the search must beat (and its R_A counts as the best so far); above, it is
+    dropped."""
+    from stsf.heuristics.lns.phases import JudgeCandidate
+    from stsf.heuristics.lns.state import SearchState
+    from stsf.planners.base import PlanResult, Status, Termination
+    from stsf.planners.stopping import Progress
+
+    inst = warehouse(10)
+    fixed = Instance(inst.name, inst.robots, inst.meta, inst.obstacles)  # nothing to compact
+    problem = Problem.build(fixed)
+    start = make_planner("stsf-1").solve(problem, Clock())
+    ours = problem.actuation_time(start.schedule)
+    knots = np.array([[0.0, 0.0, 0.0], [share * ours, 1.0, 0.0]])
+    candidate = PlanResult(Status.FEASIBLE, Termination.CONVERGED, [Trajectory("a0", knots)])
+    planner = make_planner("stsf-lns")
+    state = SearchState(
+        problem=problem,
+        clock=Clock(),
+        policy=planner.policy,
+        routed_anew=False,
+        rerouting=False,
+        early=None,
+        stats={},
+        pts=None,
+        evolution=type("E", (), {"best": [ours]})(),
+        progress=Progress(lower_bound=0.0),
+        schedule=start.schedule,
+        candidate=candidate,
+    )
+    state.progress.record(0.0, ours)
+    JudgeCandidate().run(planner, state)
+    assert (state.result is candidate) == (outcome == "result")
+    # not the result: the fallback either way (the earlier of it and the search's plan is
+    # returned), its R_A the best so far only where it beats phase 0's plan
+    assert (state.fallback is candidate) == (outcome != "result")
+    if outcome != "result":
+        best = share * ours if outcome == "fallback" else ours
+        assert state.progress.best == pytest.approx(best)
+    if outcome == "fallback":
+        assert state.stats["discrete"]["phase_0_compacted"] == pytest.approx(ours)
+
+
+def test_the_search_result_is_never_later_than_its_fallback():
+    """Whatever the search on phase 0's paths finds, the run returns the earlier of it and the
+    discrete plan it had to beat (empty-16-16 at 50 agents, scenario 3)."""
     inst = import_movingai(
         vendored_map("empty-16-16"), vendored_map("empty-16-16-random-3.scen"), agents=50
     ).instance
-    result = make_planner("stsf-lns").plan(inst)
-    discrete = result.stats["discrete"]
-    assert lns.DISCRETE_CLEAR * discrete["phase_0_compacted"] <= discrete["R_A"]
-    assert discrete["R_A"] < discrete["phase_0_compacted"]
-    assert result.actuation_time < discrete["R_A"]
-    assert result.stats.get("execution") is None  # not the discrete plan's
+    result = make_planner("stsf-lns", routes=False).plan(inst)
+    searched = result.stats.get("search_on_phase_0_paths")  # set where the fallback won
+    if searched is not None:
+        assert result.stats["start"] == lns.DISCRETE_START
+        assert result.actuation_time <= searched + 1e-9
+    else:  # the search's plan, which the discrete plan (robots on 20 % of the cells) did not beat
+        assert result.actuation_time <= result.stats["discrete"]["R_A"] + 1e-9
     assert verify(inst, result.to_solution(inst, "stsf-lns")).valid
 
 
-def test_paths_too_shared_for_the_box_model_still_run_in_lockstep(monkeypatch):
-    """The box model of a discrete plan's paths grows with the pairs of agents per cell
-    (`MAX_SHARED_CELLS`); the lockstep execution needs none of it."""
-    from stsf.heuristics import reroute as reroute_module
+def test_plans_whose_box_model_would_not_fit_still_run_in_lockstep():
+    """The box model of a discrete plan's paths is built within the memory limit; the lockstep
+    execution needs none of it."""
+    from stsf.heuristics.execute import execute, orders_kept
+    from stsf.heuristics.reroute import discrete_routes
 
-    monkeypatch.setattr(reroute_module, "MAX_SHARED_CELLS", 0)
     inst = import_movingai(
         vendored_map("room-32-32-4"), vendored_map("room-32-32-4-random-1.scen"), agents=50
     ).instance
-    routes = reroute_module.discrete_routes(Problem.build(inst), 30.0)
+    routes = discrete_routes(inst, 30.0)
     assert routes is not None
-    assert reroute_module.orders_kept(routes, None) is None
-    result = make_planner("stsf-lns").plan(inst)
-    assert result.stats["execution"] == "lockstep"
+    refused = orders_kept(routes.instance, routes.arcs, 0.25, memory_limit=1000)
+    assert not refused.ok and "memory limit" in refused.reason
+    run = execute(routes.instance, routes.arcs, "auto", 0.25, memory_limit=1000)
+    assert run.how == "lockstep" and verify(routes.instance, run.trajectories).valid
+    result = make_planner("stsf-lns", routes=False, memory_limit=10**9).plan(inst)
     assert verify(inst, result.to_solution(inst, "stsf-lns")).valid

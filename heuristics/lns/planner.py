@@ -1,0 +1,216 @@
+"""`LNSPlanner`: the parameters of `stsf-lns` and the driver that runs its phases in order."""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Callable, Sequence
+
+import numpy as np
+
+from ...paths.planning import DEFAULT_MODE
+from ...planners.base import Clock, Planner, PlanResult, Solution
+from ...planners.conflicts import (
+    BYTES_PER_BOX,
+    DEFAULT_SLICE_FACTOR,
+    ModelTooLarge,
+    default_memory_limit,
+)
+from ...planners.instance import Instance
+from ...planners.problem import Problem
+from ...planners.stopping import check_stop
+from ...planners.trajectory import Trajectory
+from .. import routes
+from ..evolution import OrderingEvolution
+from ..pts import PTS
+from ..reroute import discrete_routes, reroute_all
+from .discrete import executed
+from .early import route_plan, synchronized_if_safe
+from .finish import earlier_plan, followed, no_later_than_hint
+from .phases import PIPELINE, finish
+from .policy import DEFAULT_LOSS_CAP, LNSPolicy
+from .state import SearchState
+
+
+class LNSPlanner(Planner):
+    """Large-neighbourhood search from `stsf-1`'s plan (the package docstring)."""
+
+    name = "stsf-lns"
+    requires = ("ortools",)
+    accepts_hint = True
+    stop_rules = ("rt", "limit")  # lemma1 is stsf-n's rule
+
+    def __init__(
+        self,
+        time_limit: float | None = None,
+        threads: int = 1,
+        slice_factor: float | None = DEFAULT_SLICE_FACTOR,
+        stop: str = "rt",
+        seed: int = 0,
+        whole_decisions: int = 1000,
+        cpsat_size: int = 8,
+        max_cpsat_size: int = 40,
+        move_time_limit: float = 1.0,
+        max_moves: int | None = None,
+        tick: float = 1e-3,
+        reroute: bool = True,
+        reroute_size: int = 4,
+        loss_cap: float | None = DEFAULT_LOSS_CAP,
+        compact: bool | None = None,
+        routes: bool = True,
+        policy: LNSPolicy | None = None,
+        timer: Callable[[], float] | None = None,
+        memory_limit: float | None = None,
+    ) -> None:
+        super().__init__(
+            time_limit=time_limit,
+            threads=threads,
+            slice_factor=slice_factor,
+            memory_limit=memory_limit,
+        )
+        self.stop = check_stop(stop, self.stop_rules)
+        if whole_decisions < 0 or not 2 <= cpsat_size <= max_cpsat_size:
+            raise ValueError("need whole_decisions >= 0 and 2 <= cpsat_size <= max_cpsat_size")
+        if not move_time_limit > 0 or not tick > 0:
+            raise ValueError("move_time_limit and tick must be > 0")
+        if max_moves is not None and max_moves < 0:
+            raise ValueError(f"max_moves must be >= 0, got {max_moves!r}")
+        if reroute_size < 1:
+            raise ValueError(f"reroute_size must be >= 1, got {reroute_size!r}")
+        if loss_cap is not None and not loss_cap >= 0:
+            raise ValueError(f"loss_cap must be >= 0 or None, got {loss_cap!r}")
+        self.seed = int(seed)
+        self.whole_decisions = int(whole_decisions)
+        self.cpsat_size = int(cpsat_size)
+        self.max_cpsat_size = int(max_cpsat_size)
+        self.move_time_limit = float(move_time_limit)
+        self.max_moves = max_moves
+        self.tick = float(tick)
+        self.reroute = bool(reroute)
+        self.reroute_size = int(reroute_size)
+        self.loss_cap = None if loss_cap is None else float(loss_cap)
+        # handover compaction of the final plan (heuristics/compaction.py); None: where the
+        # instance's paths may change (a free-space field), not in the paper's fixed-path setting
+        self.compact = None if compact is None else bool(compact)
+        # on maps, timed routes on the reservation table first (heuristics/routes.py)
+        self.routes = bool(routes)
+        self.policy = LNSPolicy() if policy is None else policy
+        # the clock every decision reads (seconds; default the wall clock): tests drive the rt
+        # rule with a clock of their own
+        self.timer = time.perf_counter if timer is None else timer
+
+    # ------------------------------------------------------------------ driver
+
+    def plan(
+        self, instance: Instance, hint: Solution | Sequence[Trajectory] | None = None
+    ) -> PlanResult:
+        """The phases in order: a synchronised plan where it is safe, the route plan on maps,
+        then the box model's search (`PIPELINE`), all on one clock (R_C)."""
+        clock = Clock(self.time_limit, now=self.timer)
+        synchronized = synchronized_if_safe(instance, self.stop, self.policy)
+        if synchronized is not None:
+            synchronized.computation_time = clock.elapsed()
+            return synchronized
+        routed, final = self._route_plan(instance, clock) if hint is None else (None, False)
+        if routed is not None and final:
+            routed.computation_time = clock.elapsed()
+            return routed
+        if hint is None and not self._box_model_fits(instance):
+            beyond = earlier_plan(routed, self._discrete_without_model(instance, clock))
+            if beyond is not None:
+                beyond.computation_time = clock.elapsed()
+                return beyond
+        try:
+            problem = self.build_problem(instance, hint)
+        except ModelTooLarge as exc:
+            if routed is None:
+                raise
+            routed.stats["box_model"] = str(exc)
+            routed.computation_time = clock.elapsed()
+            return routed
+        result = self.search(problem, clock, routed_anew=False, early=routed)
+        return self.finished(no_later_than_hint(problem, result), problem, clock)
+
+    def solve(self, problem: Problem, clock: Clock) -> PlanResult:
+        return no_later_than_hint(problem, self.search(problem, clock, routed_anew=False))
+
+    def search(
+        self,
+        problem: Problem,
+        clock: Clock,
+        routed_anew: bool,
+        early: PlanResult | None = None,
+    ) -> PlanResult:
+        """The box model's search, phase after phase (lns/phases.py). `early` is a plan from
+        before it (the route plan): like a discrete plan, the search has to beat it, and it is
+        returned where it arrives first."""
+        pts = PTS(problem)
+        state = SearchState(
+            problem=problem,
+            clock=clock,
+            policy=self.policy,
+            routed_anew=routed_anew,
+            rerouting=self.reroute and problem.instance.grid is not None,
+            early=early,
+            stats={"stop": self.stop},
+            pts=pts,
+            evolution=OrderingEvolution(problem, pts, clock),
+        )
+        for phase in PIPELINE:
+            phase.run(self, state)
+            if state.result is not None:
+                return state.result
+        return finish(self, state)
+
+    def _memory_limit(self) -> float:
+        return default_memory_limit() if self.memory_limit is None else self.memory_limit
+
+    def _box_model_fits(self, instance: Instance) -> bool:
+        """Whether the box model of a map instance's paths is expected to fit in the memory
+        limit (`boxes_per_shared_cell` boxes per pair of robots sharing a cell); instances
+        without a grid are built and refused by the model itself if they do not fit."""
+        cells = routes.grid_cells(instance) if self.reroute else None
+        if cells is None:
+            return True
+        boxes = self.policy.boxes_per_shared_cell * routes.shared_cell_pairs(cells)
+        return boxes * BYTES_PER_BOX <= self._memory_limit()
+
+    def _discrete_without_model(self, instance: Instance, clock: Clock) -> PlanResult | None:
+        """A discrete MAPF plan executed, where the box model of the paths would not fit: the
+        large-fleet path (LaCAM with PIBT, refined; in lockstep where that keeps every pair
+        apart). None if none is found."""
+        limit = min(self.policy.discrete_search_seconds, max(clock.remaining(), 0.0))
+        plan = discrete_routes(instance, limit, refine_seconds=self.policy.discrete_seconds)
+        return None if plan is None else executed(self, instance, plan, clock, [])
+
+    def compacts(self, problem: Problem) -> bool:
+        """Whether the final plan is handover-compacted: the `compact` option, by default on
+        instances whose paths may change."""
+        return problem.instance.grid is not None if self.compact is None else self.compact
+
+    def routed_anew(self, problem: Problem, clock: Clock) -> PlanResult | None:
+        """No plan on these paths (a cycle no ordering gets round): every robot routed anew,
+        first as the congestion mode of the import routes them, then, if that leaves no plan
+        either, on the paths of a discrete MAPF plan (robots step aside; its passing orders
+        give the start). None if neither gives a plan."""
+        # paths routed so already (and left with a cycle, or there would be a plan): not again
+        again = problem.instance.routing != DEFAULT_MODE
+        anew = reroute_all(problem, self.slice_factor) if again else None
+        if anew is not None:
+            result = self.search(anew, clock, routed_anew=True)
+            if result.status.has_plan:
+                result.stats["routed_anew"] = "congestion"
+                return followed(result, problem.instance, anew.instance, True)
+        limit = min(self.policy.discrete_search_seconds, max(clock.remaining(), 0.0))
+        plan = discrete_routes(problem.instance, limit, refine_seconds=self.policy.discrete_seconds)
+        return None if plan is None else executed(self, problem.instance, plan, clock, [])
+
+    def _route_plan(self, instance: Instance, clock: Clock) -> tuple[PlanResult | None, bool]:
+        """The route plan on maps where re-routing is allowed and robots are not too crowded
+        for it (`route_max_share`; lns/early.py)."""
+        if not (self.routes and self.reroute) or instance.grid is None:
+            return None, False
+        share = instance.n / np.count_nonzero(instance.grid.free)
+        if instance.n > self.policy.crowded_robots and share > self.policy.route_max_share:
+            return None, False
+        search = routes.RoutePolicy(self.stop, self.reroute_size, max_moves=self.max_moves)
+        return route_plan(instance, clock, self.policy, search, self.seed, self._memory_limit())
