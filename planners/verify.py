@@ -1,46 +1,54 @@
 """The verifier (DESIGN §11): independent of the conflict model and of every planner.
 
 It checks that every path keeps its robot's radius from every obstacle (robots stay on their
-paths, so this static check is exact), the kinematics of every trajectory and, for every pair whose paths come within
-r_i + r_j, that the robots never come closer than r_i + r_j in *continuous* time. The clearance
-f(t) = |p_i(t) - p_j(t)| - (r_i + r_j) is Lipschitz with constant L = (max speed of i) + (max speed
-of j), so a sample f(t_k) >= -tol proves f >= -tol - ... on [t_k, t_k + (f(t_k) + tol) / L]; the
-next sample is taken right there (sphere tracing), so steps shrink only where the robots are close.
-A sample below -tol is a collision.
+paths, so this static check is exact), the kinematics of every trajectory and that no two
+robots ever come closer than r_i + r_j - tol in *continuous* time.
 
-The minimum separation (`VerificationReport.min_separation`) is the smallest distance two robots
-reach, as a fraction of their safety distance r_i + r_j, minimised over pairs; it is computed
-exactly, not sampled: between two events of a pair (a knot or a path vertex of either robot) both
-robots move with constant acceleration along one segment each, so the squared distance is a
-quartic in time, minimised on each piece in closed form (the critical points of its derivative,
-then bisection on the monotone pieces). It is measured on the candidate pairs of the collision
-check (paths within the safety distance: every other pair stays above 1); when the smallest
-value there is above 1, the pairs whose paths come within that many safety distances are
-measured too, so the value is the true minimum over all pairs whenever some pair is checked.
+Which robots can come close, and when: the space-time broad phase (`proximity.box_pairs`).
+Each robot's motion is cut into pieces (a rest, or a stretch of at most `PIECE_REACHES` of the
+largest reach along its path, ending at its events), each with its time interval and the box
+of where the robot is then; a robot parked at its goal is a piece until the last arrival. Two
+pieces of different robots whose boxes, grown by FIRST_REACH radii plus half the tolerance,
+overlap in space during overlapping time give a window (the pair and the common time); no two
+robots are ever within FIRST_REACH (r_i + r_j) + tol of each other outside a window.
 
-Positions, velocities and accelerations are vectors of the instance's dimension (2-D discs or 3-D
-spheres); everything is measured along the last axis. Candidate pairs come from shapely's
-exact polyline distance in 2-D and from `geometry.segment_pairs_within` in 3-D.
+Inside a window both robots move, between two events of either (a knot, the first time it
+passes a path vertex), with constant acceleration along one segment each, so the squared
+distance is a quartic in time, minimised on each piece in closed form (the critical points of
+its derivative, then bisection on the monotone pieces): a collision is a piece whose minimum
+is below r_i + r_j - tol (reported at that minimum, the first such piece of each pair). The
+minimum separation (`VerificationReport.min_separation`) is the smallest distance two robots
+reach, as a fraction of their safety distance r_i + r_j, minimised over pairs and time; it is
+exact, and when it is above FIRST_REACH (or no window exists), windows of growing reach are
+measured until no pair outside them can be closer, so it is the true minimum over all pairs
+whenever some two paths come within their safety distance (otherwise nobody goes below 1 and
+it is not computed). `pairs_checked` counts those pairs (exact polyline distance,
+`proximity.polyline_pairs_within`), all of which the windows cover.
+
+Work and memory grow with the pieces and the windows (pairs close in space *and* time), not
+with the pairs whose paths cross; both phases run in chunks of bounded size. Positions,
+velocities and accelerations are vectors of the instance's dimension (2-D discs or 3-D
+spheres); everything is measured along the last axis.
 """
 
 from __future__ import annotations
 
-from collections.abc import Sequence
+import math
+from collections.abc import Callable, Iterator, Sequence
 from dataclasses import dataclass, field
+from typing import Literal
 
 import numpy as np
-import shapely
 
 from .base import Solution
-from .geometry import norm, segment_pairs_within
+from .geometry import lazy_njit, norm
 from .instance import Instance
 from .obstacles import clearance_violations
+from .proximity import box_pairs, polyline_pairs_within
 from .trajectory import Trajectory
 
 DEFAULT_TOL = 1e-6
-MAX_STEPS = 2_000_000
 MAX_ERRORS = 20
-SEPARATION_CHUNK = 250_000  # events of pairs measured at once (memory: under 1 kB each)
 
 
 @dataclass
@@ -57,9 +65,10 @@ class VerificationReport:
     errors: list[str] = field(default_factory=list)
     collisions: list[Collision] = field(default_factory=list)
     actuation_time: float | None = None
-    min_clearance: float | None = None  # smallest sampled f over checked pairs
-    pairs_checked: int = 0
-    samples: int = 0
+    # smallest exact |p_i - p_j| - (r_i + r_j) over the windows of the collision check
+    min_clearance: float | None = None
+    pairs_checked: int = 0  # pairs whose paths come within r_i + r_j + tol
+    samples: int = 0  # pieces of motion whose distance was minimised
     # min over robot pairs and time of distance / (r_i + r_j), exact (module docstring). None
     # when no pair's paths come within its safety distance (then no pair ever goes below 1:
     # the value is not computed) or when the trajectories cannot be evaluated.
@@ -135,10 +144,7 @@ def verify(
                 f"{report.actuation_time!r}"
             )
     if all(usable):  # collisions need well-formed knots to evaluate
-        a, b = _candidate_pairs(instance, tol)
-        motion = _Motion(instance, by_id)
-        sampled = _check_collisions(instance, by_id, tol, report, a, b, motion)
-        _measure_separation(instance, tol, report, a, b, motion, sampled)
+        _check_motion(instance, by_id, tol, report)
         report.motion_checked = True
     report.valid = not report.errors
     return report
@@ -147,17 +153,18 @@ def verify(
 def min_separation(
     instance: Instance, trajectories: Sequence[Trajectory], tol: float = DEFAULT_TOL
 ) -> float:
-    """The exact smallest distance / (r_i + r_j) that a motion reaches over the pairs whose
-    paths come within their safety distance (inf when none does), without the rest of
-    `verify`: at least 1 means no two robots touch. Trajectories in robot order, along the
-    instance's paths, with well-formed knots (what `verify` checks first)."""
-    a, b = _candidate_pairs(instance, tol)
-    if len(a) == 0:
+    """The exact smallest distance / (r_i + r_j) that a motion reaches over all pairs, inf when
+    no two paths come within their safety distance, without the rest of `verify`: at least 1
+    means no two robots touch. Trajectories in robot order, along the instance's paths, with
+    well-formed knots (what `verify` checks first)."""
+    if instance.n < 2:
         return np.inf
     motion = _Motion(instance, list(trajectories))
-    radii = np.array([r.radius for r in instance.robots])
-    value, _, _ = _closest_approach(_robot_events(instance, motion), motion, a, b, radii)
-    return float(value)
+
+    def near() -> bool:
+        return next(_near_path_pairs(instance, tol), None) is not None
+
+    return _closest_approach(instance, motion, tol, near, collide=False).ratio
 
 
 def collides_at_samples(
@@ -166,75 +173,72 @@ def collides_at_samples(
     """Whether two robots are closer than r_i + r_j at one of `samples` evenly spaced instants
     from 0 to the last arrival: True proves a collision (`min_separation` < 1), False proves
     nothing. Cheap (a k-d tree per instant) where the exact check is not: 20 ms against 600 ms
-    on a 300-agent map import whose robots meet."""
+    on a 300-agent map import whose robots meet. The positions are computed a few instants at
+    a time (memory: about `SAMPLED_POSITIONS` points)."""
     from scipy.spatial import cKDTree
 
     robots = instance.robots
     if len(robots) < 2:
         return False
     end = max(t.arrival for t in trajectories)
-    where = _positions_at(instance, trajectories, np.linspace(0.0, end, max(2, int(samples))))
+    times = np.linspace(0.0, end, max(2, int(samples)))
     radii = np.array([r.radius for r in robots])
-    for points in where:
-        pairs = cKDTree(points).query_pairs(2.0 * float(radii.max()), output_type="ndarray")
-        if len(pairs):
-            gap = np.linalg.norm(points[pairs[:, 0]] - points[pairs[:, 1]], axis=1)
-            if np.any(gap < radii[pairs].sum(axis=1)):
-                return True
+    motion = _Sampled(instance, trajectories)
+    step = max(1, SAMPLED_POSITIONS // len(robots))
+    for start in range(0, len(times), step):
+        for points in motion.positions_at(times[start : start + step]):
+            pairs = cKDTree(points).query_pairs(2.0 * float(radii.max()), output_type="ndarray")
+            if len(pairs):
+                gap = np.linalg.norm(points[pairs[:, 0]] - points[pairs[:, 1]], axis=1)
+                if np.any(gap < radii[pairs].sum(axis=1)):
+                    return True
     return False
 
 
-def _padded(rows: list[np.ndarray], fill: float) -> np.ndarray:
-    """Rows of different lengths as one (n, longest) array, `fill` after each row's end."""
-    out = np.full((len(rows), max(len(r) for r in rows)), fill)
-    for k, row in enumerate(rows):
-        out[k, : len(row)] = row
-    return out
+SAMPLED_POSITIONS = 1_000_000
 
 
-def _last_at_or_below(ends: np.ndarray, values: np.ndarray) -> np.ndarray:
-    """Per row of `ends` (ascending, padded with inf) and column of `values` (n, S): the index of
-    the last end <= the value (0 when none is). A loop over the columns of `ends`, which are
-    few where this is used (rest-to-rest profiles, straight lines)."""
-    index = np.full(values.shape, -1, dtype=np.int64)
-    for column in range(ends.shape[1]):
-        index += ends[:, column, None] <= values
-    return np.maximum(index, 0)
+class _Sampled:
+    """Every robot's position at given times, by the arithmetic of `evaluate_distance` and
+    `point_at` (equal to them bit for bit), for all robots at once."""
+
+    def __init__(self, instance: Instance, trajectories: Sequence[Trajectory]) -> None:
+        self.knots = _Concat([t.knots[:, 0] for t in trajectories])
+        kn = np.concatenate([t.knots for t in trajectories])
+        self.kt, self.kd, self.kv = kn[:, 0], kn[:, 1], kn[:, 2]
+        robots = instance.robots
+        self.cum = _Concat([r.cumulative_length for r in robots])
+        self.length = np.array([r.length for r in robots])
+        self.path = np.concatenate([r.path for r in robots])
+
+    def positions_at(self, times: np.ndarray) -> np.ndarray:
+        """(S, n, dim): every robot's position at every time."""
+        n = len(self.knots.offset) - 1
+        r = np.repeat(np.arange(n), len(times))
+        t = np.tile(times, n)
+        first, last = self.knots.offset[r], self.knots.offset[r + 1] - 1
+        kt, kd, kv = self.kt, self.kd, self.kv
+        k = np.clip(self.knots.search(r, t) - 1, first, last)
+        nxt = np.minimum(k + 1, last)
+        span = kt[nxt] - kt[k]
+        acc = np.where(span > 0, (kv[nxt] - kv[k]) / np.where(span > 0, span, 1.0), 0.0)
+        dt = np.clip(t - kt[k], 0.0, np.where(nxt > k, span, 0.0))
+        d = kd[k] + kv[k] * dt + 0.5 * acc * dt * dt
+        d = np.where(t <= kt[first], kd[first], np.where(t >= kt[last], kd[last], d))
+        d = np.clip(d, 0.0, self.length[r])
+        c0 = self.cum.offset[r]
+        seg = np.clip(self.cum.search(r, d) - 1, c0, self.cum.offset[r + 1] - 2)
+        cum = self.cum.values
+        frac = (d - cum[seg]) / (cum[seg + 1] - cum[seg])
+        points = self.path[seg] + frac[:, None] * (self.path[seg + 1] - self.path[seg])
+        return points.reshape(n, len(times), -1).transpose(1, 0, 2)
 
 
 def _positions_at(
     instance: Instance, trajectories: Sequence[Trajectory], times: np.ndarray
 ) -> np.ndarray:
-    """(S, n, dim): every robot's position at every time, by the arithmetic of
-    `evaluate_distance` and `point_at` for all robots at once."""
-    knots = [t.knots for t in trajectories]
-    kt, kd, kv = (_padded([k[:, c] for k in knots], np.inf) for c in range(3))
-    last = np.array([len(k) - 1 for k in knots])
-    rows = np.arange(len(knots))[:, None]
-    k = np.minimum(
-        _last_at_or_below(kt, np.broadcast_to(times, (len(knots), len(times)))), last[:, None]
-    )
-    nxt = np.minimum(k + 1, last[:, None])
-    span = kt[rows, nxt] - kt[rows, k]
-    acc = np.where(span > 0, (kv[rows, nxt] - kv[rows, k]) / np.where(span > 0, span, 1.0), 0.0)
-    dt = np.clip(times - kt[rows, k], 0.0, np.where(nxt > k, span, 0.0))
-    d = kd[rows, k] + kv[rows, k] * dt + 0.5 * acc * dt * dt
-    final = kd[np.arange(len(knots)), last][:, None]
-    d = np.where(
-        times <= kt[:, :1], kd[:, :1], np.where(times >= kt[rows, last[:, None]], final, d)
-    )
-
-    robots = instance.robots
-    cum = _padded([r.cumulative_length for r in robots], np.inf)
-    length = np.array([r.length for r in robots])[:, None]
-    d = np.clip(d, 0.0, length)
-    segments = np.array([len(r.path) - 2 for r in robots])[:, None]
-    seg = np.minimum(_last_at_or_below(cum, d), segments)
-    dim = robots[0].path.shape[1]
-    path = np.stack([_padded([r.path[:, c] for r in robots], 0.0) for c in range(dim)], axis=2)
-    frac = (d - cum[rows, seg]) / (cum[rows, seg + 1] - cum[rows, seg])
-    points = path[rows, seg] + frac[..., None] * (path[rows, seg + 1] - path[rows, seg])
-    return points.transpose(1, 0, 2)
+    """(S, n, dim): every robot's position at every time (`_Sampled`)."""
+    return _Sampled(instance, trajectories).positions_at(np.asarray(times, dtype=float))
 
 
 def _match_ids(instance: Instance, trajectories, errors) -> list[Trajectory] | None:
@@ -346,31 +350,52 @@ def _check_kinematics(robot, knots: np.ndarray, tol: float, errors: list[str]) -
     return True
 
 
-# ----------------------------------------------------------------------------- collisions
+# ----------------------------------------------------------------------------- motion
 
 
 class _Concat:
     """Per-robot sorted arrays concatenated, with exact vectorized interval lookup."""
 
     def __init__(self, arrays: Sequence[np.ndarray]) -> None:
-        self.values = np.concatenate(arrays)
-        sizes = np.array([len(a) for a in arrays])
-        self.offset = np.concatenate([[0], np.cumsum(sizes)])
-        owner = np.repeat(np.arange(len(arrays)), sizes)
-        self.scale = 2.0 * (np.max(np.abs(self.values)) + 1.0)
-        self.keys = self.values + owner * self.scale
+        sizes = np.array([len(a) for a in arrays], dtype=np.int64)
+        self._index(np.concatenate(arrays), np.concatenate([[0], np.cumsum(sizes)]))
+
+    @classmethod
+    def of_sorted(cls, values: np.ndarray, owner: np.ndarray, n: int) -> _Concat:
+        """From one array sorted by (owner, value), owners 0..n-1 (every one present)."""
+        out = cls.__new__(cls)
+        out._index(values, np.searchsorted(owner, np.arange(n + 1)))
+        return out
+
+    def _index(self, values: np.ndarray, offset: np.ndarray) -> None:
+        self.values, self.offset = values, offset
+        owner = np.repeat(np.arange(len(offset) - 1), np.diff(offset))
+        self.scale = 2.0 * (np.max(np.abs(values)) + 1.0)
+        self.keys = values + owner * self.scale
+
+    def search(
+        self, r: np.ndarray, x: np.ndarray, side: Literal["left", "right"] = "right"
+    ) -> np.ndarray:
+        """Global index of the first value of robot r above x (`side` "right") or at or above
+        x ("left"): offset[r + 1] when there is none."""
+        lo, hi = self.offset[r], self.offset[r + 1]
+        k = np.clip(np.searchsorted(self.keys, x + r * self.scale, side=side), lo, hi)
+        last = len(self.values) - 1
+        while True:  # the combined key rounds; fix up exactly against the robot's own values
+            before = self.values[np.maximum(k - 1, 0)]
+            at = self.values[np.minimum(k, last)]
+            if side == "right":
+                down, up = (k > lo) & (before > x), (k < hi) & (at <= x)
+            else:
+                down, up = (k > lo) & (before >= x), (k < hi) & (at < x)
+            if not (down.any() or up.any()):
+                return k
+            k = k - down + up
 
     def locate(self, r: np.ndarray, x: np.ndarray) -> np.ndarray:
         """Global index k of robot r's interval holding x (values[k] <= x < values[k+1]),
         clipped to the robot's first and last intervals."""
-        lo, hi = self.offset[r], self.offset[r + 1] - 2
-        k = np.clip(np.searchsorted(self.keys, x + r * self.scale, side="right") - 1, lo, hi)
-        while True:  # the combined key rounds; fix up exactly against the robot's own values
-            down = (k > lo) & (self.values[k] > x)
-            up = (k < hi) & (self.values[np.minimum(k + 1, len(self.values) - 1)] <= x)
-            if not (down.any() or up.any()):
-                return k
-            k = k - down + up
+        return np.clip(self.search(r, x) - 1, self.offset[r], self.offset[r + 1] - 2)
 
 
 @dataclass
@@ -381,7 +406,6 @@ class _State:
     d: np.ndarray
     vel: np.ndarray  # (P, dim): speed times the segment direction
     acc: np.ndarray  # (P, dim)
-    horizon: np.ndarray  # time until the next knot or path vertex (motion is one quadratic)
 
 
 class _Motion:
@@ -391,7 +415,7 @@ class _Motion:
         self.times = _Concat([t.knots[:, 0] for t in trajectories])
         self.dists = _Concat([t.knots[:, 1] for t in trajectories])
         kn = np.concatenate([t.knots for t in trajectories])
-        self.kt, self.kd, self.kv = kn[:, 0], kn[:, 1], kn[:, 2]
+        self.kt, self.kd, self.kv = (np.ascontiguousarray(kn[:, c]) for c in range(3))
         span = np.diff(self.kt)
         # acceleration of interval k (meaningless across robot boundaries, never used there)
         self.ka = np.append(np.diff(self.kv) / np.where(span > 0, span, 1.0), 0.0)
@@ -403,7 +427,13 @@ class _Motion:
         self.unit = seg / np.maximum(norm(seg), 1e-300)[:, None]
 
     def state(self, r: np.ndarray, t: np.ndarray) -> _State:
-        k = self.times.locate(r, t)
+        return self.state_on(r, self.times.locate(r, t), t)
+
+    def state_on(
+        self, r: np.ndarray, k: np.ndarray, t: np.ndarray, seg: np.ndarray | None = None
+    ) -> _State:
+        """`state` of robots r at t in their knot intervals k (`_Concat.locate`) and, where
+        known, on their path segments `seg`."""
         parked = t >= self.kt[self.last[r]]
         dt = np.clip(t - self.kt[k], 0.0, self.kt[k + 1] - self.kt[k])
         v = np.where(parked, 0.0, self.kv[k] + self.ka[k] * dt)
@@ -411,14 +441,12 @@ class _Motion:
         d = np.where(
             parked, self.kd[self.last[r]], self.kd[k] + self.kv[k] * dt + 0.5 * self.ka[k] * dt * dt
         )
-        knot_left = np.where(parked, np.inf, self.kt[k + 1] - t)
-        s = self.paths.locate(r, d)
+        s = self.paths.locate(r, d) if seg is None else seg
         c = self.paths.values
         frac = np.clip((d - c[s]) / (c[s + 1] - c[s]), 0.0, 1.0)
         pos = self.points[s] + frac[:, None] * (self.points[s + 1] - self.points[s])
-        vertex_left = _time_to_cover(np.maximum(c[s + 1] - d, 0.0), v, a)
         u = self.unit[s]
-        return _State(pos, d, v[:, None] * u, a[:, None] * u, np.minimum(knot_left, vertex_left))
+        return _State(pos, d, v[:, None] * u, a[:, None] * u)
 
     def time_to_travel(self, r: np.ndarray, t: np.ndarray, d: np.ndarray, budget: np.ndarray):
         """First time after t at which robot r has gone further than d + budget (inf if never)."""
@@ -438,354 +466,412 @@ def _time_to_cover(dist: np.ndarray, v: np.ndarray, a: np.ndarray) -> np.ndarray
     return np.where(ok, 2.0 * dist / np.where(ok, denom, 1.0), np.inf)
 
 
-def _certified_step(rel, rel_vel, rel_acc, horizon, reach, tol):
-    """Largest tried step h <= horizon over which the clearance provably stays >= -tol.
+@dataclass
+class _Events:
+    """`_robot_events`: per robot the sorted times at which its motion changes form or at
+    which it has travelled another stretch; and the broad phase's pieces of motion."""
 
-    Until the next event the separation is exactly rel + rel_vel s + rel_acc s^2. Split the
-    quadratic term into its part along e = rel_vel / |rel_vel| and the rest: the first keeps the
-    motion on the line rel + e * phi(s), whose closest approach is exact (phi's range on [0, h] is
-    known); the rest moves it by at most |rest| h^2. So the bound is exact whenever only one robot
-    moves or both move at constant speed, which makes tangent passes cost one step.
-    """
-    speed = norm(rel_vel)
-    acc = norm(rel_acc)
-    moving = speed > 0
-    e = np.where(
-        moving[:, None],
-        rel_vel / np.where(moving, speed, 1.0)[:, None],
-        rel_acc / np.where(acc > 0, acc, 1.0)[:, None],
-    )
-    along = np.einsum("ij,ij->i", rel_acc, e)  # phi(s) = speed s + along s^2
-    rest = norm(rel_acc - along[:, None] * e)
-    target = -np.einsum("ij,ij->i", rel, e)  # phi of the closest point on the line
-    turn = np.where(along != 0, -speed / np.where(along != 0, 2 * along, 1.0), -1.0)
-    best = np.zeros(len(rel))
-    for shrink in (1.0, 1 / 8, 1 / 64):
-        h = np.minimum(horizon * shrink, 1e9)
-        ends = np.stack([np.zeros_like(h), speed * h + along * h * h], 1)
-        inner = np.where((turn > 0) & (turn < h), speed * turn + along * turn * turn, 0.0)
-        lo = np.minimum(ends.min(1), inner)
-        hi = np.maximum(ends.max(1), inner)
-        phi = np.clip(target, lo, hi)
-        closest = norm(rel + phi[:, None] * e)
-        ok = closest - rest * h * h >= reach - tol
-        best = np.where(ok & (best == 0), h, best)
-    return best
+    times: _Concat
+    owner_of: np.ndarray  # per event: its robot
+    knot: np.ndarray  # per event: the knot interval and path segment of the motion after it
+    seg: np.ndarray
+    # pieces of motion in robot order: robot, time interval, its events (first to last, both
+    # included), and a box holding the robot then
+    owner: np.ndarray
+    t0: np.ndarray
+    t1: np.ndarray
+    first: np.ndarray
+    last: np.ndarray
+    lo: np.ndarray  # (pieces, 3): x, y, z (z = 0 in the plane)
+    hi: np.ndarray
+
+    def boxes(self, grow: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """The pieces' space-time boxes (x, y, z, t) with each robot's box grown by grow[r]."""
+        g = grow[self.owner][:, None]
+        lo = np.column_stack([self.lo - g, self.t0])
+        hi = np.column_stack([self.hi + g, self.t1])
+        return lo, hi
 
 
-def _candidate_pairs(
-    instance: Instance, tol: float, scale: float = 1.0
-) -> tuple[np.ndarray, np.ndarray]:
-    """Pairs whose paths come within scale (r_i + r_j) + tol (exact polyline distance)."""
+def _robot_events(instance: Instance, motion: _Motion, spacing: float) -> _Events:
+    """Every robot's events: its knots, the first time it passes each interior vertex of its
+    path, and the first time it passes each multiple of `spacing` metres along it."""
     n = instance.n
-    if n < 2:
-        return np.zeros(0, dtype=np.int64), np.zeros(0, dtype=np.int64)
-    radii = scale * np.array([r.radius for r in instance.robots])
-    if instance.dim != 2:
-        p0 = np.concatenate([r.path[:-1] for r in instance.robots])
-        p1 = np.concatenate([r.path[1:] for r in instance.robots])
-        owner = np.repeat(np.arange(n), [len(r.path) - 1 for r in instance.robots])
-        sa, sb = segment_pairs_within(p0, p1, radii[owner] + 0.5 * tol, owner=owner)
-        pairs = np.unique(np.column_stack([owner[sa], owner[sb]]), axis=0).reshape(-1, 2)
-        return pairs[:, 0], pairs[:, 1]
-    sizes = [len(r.path) for r in instance.robots]
-    lines = shapely.linestrings(
-        np.concatenate([r.path for r in instance.robots]), indices=np.repeat(np.arange(n), sizes)
-    )
-    tree = shapely.STRtree(lines)
-    a, b = tree.query(lines, predicate="dwithin", distance=radii + radii.max() + tol)
-    keep = a < b
-    a, b = a[keep], b[keep]
-    close = shapely.distance(lines[a], lines[b]) < radii[a] + radii[b] + tol
-    return a[close], b[close]
-
-
-def _check_collisions(
-    instance: Instance,
-    trajectories: list[Trajectory],
-    tol: float,
-    report: VerificationReport,
-    a: np.ndarray,
-    b: np.ndarray,
-    motion: _Motion,
-) -> float:
-    """Sample every candidate pair (module docstring); return the smallest sampled distance
-    over r_i + r_j (inf without pairs)."""
-    report.pairs_checked = len(a)
-    if len(a) == 0:
-        return np.inf
     robots = instance.robots
-    radii = np.array([r.radius for r in robots])
-    arrival = np.array([t.arrival for t in trajectories])
-    t = np.zeros(len(a))
-    t_end = np.maximum(arrival[a], arrival[b])  # both parked afterwards; goals never overlap
-    reach = radii[a] + radii[b]
-    min_f = np.inf
-    min_ratio = np.inf  # smallest sampled distance / reach: the exact minimum is at most this
-    steps = 0
-    while len(a):
-        steps += 1
-        sa, sb = motion.state(a, t), motion.state(b, t)
-        rel = sa.pos - sb.pos
-        f = norm(rel) - reach
-        report.samples += len(a)
-        min_f = min(min_f, float(f.min()))
-        min_ratio = min(min_ratio, float((f / reach).min()) + 1.0)
-        hit = f < -tol
-        for p in np.flatnonzero(hit)[: max(0, MAX_ERRORS - len(report.errors))]:
-            i, j = robots[a[p]].id, robots[b[p]].id
-            report.collisions.append(Collision(i, j, float(t[p]), float(-f[p])))
-            report.errors.append(
-                f"robots {i!r} and {j!r} collide at t = {t[p]:.9g} "
-                f"(distance {f[p] + reach[p]:.9g} < {reach[p]:.9g})"
-            )
-        # First-order step: until each robot has moved half the margin along its path neither
-        # can have closed more than that. Second-order step: the exact quadratic motion up to
-        # the next knot or vertex. Take whichever certifies more.
-        half = 0.5 * np.maximum(f + tol, 0.5 * tol)
-        reach_a = motion.time_to_travel(a, t, sa.d, half)
-        reach_b = motion.time_to_travel(b, t, sb.d, half)
-        horizon = np.minimum(sa.horizon, sb.horizon)
-        exact = _certified_step(rel, sa.vel - sb.vel, 0.5 * (sa.acc - sb.acc), horizon, reach, tol)
-        t = np.maximum(np.minimum(reach_a, reach_b), t + exact)
-        more = ~hit & (t <= t_end)
-        if steps >= MAX_STEPS and more.any():
-            report.errors.append(
-                f"{int(more.sum())} pair(s) could not be certified in {steps} steps"
-            )
-            break
-        a, b, t, t_end, reach = (x[more] for x in (a, b, t, t_end, reach))
-    report.min_clearance = None if min_f == np.inf else min_f
-    return min_ratio
+    inner = [r.cumulative_length[1:-1] for r in robots]
+    marks = [np.arange(1, int(r.length // spacing) + 1) * spacing for r in robots]
+    owner = np.repeat(np.arange(n), [len(x) + len(m) for x, m in zip(inner, marks, strict=True)])
+    along = np.concatenate([np.concatenate([x, m]) for x, m in zip(inner, marks, strict=True)])
+    is_mark = np.concatenate(
+        [
+            np.r_[np.zeros(len(x), bool), np.ones(len(m), bool)]
+            for x, m in zip(inner, marks, strict=True)
+        ]
+    )
+    passed = motion.time_to_travel(owner, np.zeros(len(along)), np.zeros(len(along)), along)
+    knot_owner = np.repeat(np.arange(n), np.diff(motion.times.offset))
+    t = np.concatenate([motion.kt, passed])
+    r = np.concatenate([knot_owner, owner])
+    cut = np.concatenate([np.zeros(len(motion.kt), bool), is_mark])
+    keep = np.isfinite(t)
+    t, r, cut = t[keep], r[keep], cut[keep]
+    order = np.lexsort((t, r))
+    t, r, cut = t[order], r[order], cut[order]
+    first = np.r_[True, (r[1:] != r[:-1]) | (t[1:] != t[:-1])]
+    cut = np.logical_or.reduceat(cut, np.flatnonzero(first))
+    t, r = t[first], r[first]
+    state = motion.state(r, t)
+    # the motion after each event, read in the middle of the interval to the next one
+    after = np.r_[t[1:], t[-1]]
+    after = np.where(np.r_[r[1:] == r[:-1], False], 0.5 * (t + after), t)
+    knot = motion.times.locate(r, after)
+    seg = motion.paths.locate(r, motion.state_on(r, knot, after).d)
+    end = max(float(motion.kt[motion.last].max()), 0.0)
+    times = _Concat.of_sorted(t, r, n)
+    return _Events(times, r, knot, seg, *_pieces(r, t, state, cut, end))
 
 
-# ----------------------------------------------------------------------------- separation
+def _pieces(r: np.ndarray, t: np.ndarray, state: _State, cut: np.ndarray, end: float):
+    """(owner, t0, t1, first, last, lo, hi) of the broad phase's pieces: runs of events of one robot,
+    broken at every distance mark (`cut`) and where the robot stops or starts moving, so that a
+    piece moves a bounded distance or rests; then each robot parked at its goal until `end`.
+    A piece's box is the box of its events' positions: between two events a robot moves along
+    one segment."""
+    pos = state.pos if state.pos.shape[1] == 3 else np.pad(state.pos, ((0, 0), (0, 1)))
+    last = np.r_[r[1:] != r[:-1], True]  # a robot's last event: its arrival
+    rest = np.r_[state.d[1:] == state.d[:-1], False] & ~last  # the piece after the event rests
+    first = np.r_[True, last[:-1]]
+    head = np.flatnonzero((first | cut | (rest != np.r_[False, rest[:-1]])) & ~last)
+    stop = np.r_[head[1:], len(t)]  # the next piece's first event, or the arrival
+    stop = np.where(last[stop - 1], stop - 1, stop)
+    lo = np.minimum(np.minimum.reduceat(pos, head), pos[stop])
+    hi = np.maximum(np.maximum.reduceat(pos, head), pos[stop])
+    arrival = np.flatnonzero(last)
+    parked = arrival[t[arrival] < end]
+    owner = np.r_[r[head], r[parked]]
+    order = np.argsort(owner, kind="stable")
+    t0 = np.r_[t[head], t[parked]][order]
+    t1 = np.r_[t[stop], np.full(len(parked), end)][order]
+    first, final = np.r_[head, parked][order], np.r_[stop, parked][order]
+    lo, hi = np.r_[lo, pos[parked]][order], np.r_[hi, pos[parked]][order]
+    return owner[order], t0, t1, first, final, lo, hi
 
 
-def _measure_separation(
-    instance: Instance,
-    tol: float,
-    report: VerificationReport,
-    a: np.ndarray,
-    b: np.ndarray,
-    motion: _Motion,
-    sampled: float = np.inf,
-) -> None:
-    """Set `report.min_separation` and `report.closest` (module docstring); `sampled` is a
-    distance ratio some pair of (a, b) reaches (the collision check's smallest sample)."""
-    if len(a) == 0:
-        return  # no pair's paths come within the safety distance: nobody goes below 1
-    radii = np.array([r.radius for r in instance.robots])
-    events = _robot_events(instance, motion)
-    value, k, at = _closest_approach(events, motion, a, b, radii, prune=sampled)
-    pair = (a[k], b[k]) if k >= 0 else None
-    if 1.0 < value < np.inf:
-        # A pair whose paths stay apart can still come closer than `value` safety distances:
-        # measure those whose paths come within it too (they cannot go below their path gap).
-        wa, wb = _candidate_pairs(instance, tol, scale=value)
-        seen = set(zip(a.tolist(), b.tolist(), strict=True))
-        new = np.array([(i, j) not in seen for i, j in zip(wa, wb, strict=True)], dtype=bool)
-        if new.any():
-            wa, wb = wa[new], wb[new]
-            other, k, t = _closest_approach(events, motion, wa, wb, radii, value)
-            if other < value:
-                value, pair, at = other, (wa[k], wb[k]), t
-    if pair is not None:
-        robots = instance.robots
-        report.min_separation = value
-        report.closest = (robots[pair[0]].id, robots[pair[1]].id, at)
+# ----------------------------------------------------------------------------- windows
 
-
-def _closest_approach(
-    events: _Events,
-    motion: _Motion,
-    a: np.ndarray,
-    b: np.ndarray,
-    radii: np.ndarray,
-    bound: float = np.inf,
-    prune: float = np.inf,
-) -> tuple[float, int, float]:
-    """The smallest distance / (r_a + r_b) over the pairs (a[p], b[p]) and all time, if below
-    `bound`: (ratio, p, t), or (bound, -1, 0) if no pair goes below it. `prune` is a ratio some
-    pair is known to reach (the minimum is at most that): pieces that stay above it are skipped.
-
-    A pair's time line is cut at every event of either robot (`events`: a knot, the first time
-    it passes a path vertex) up to the later arrival; on each piece both robots move along one
-    segment with constant acceleration, so their relative position is the quadratic
-    rel + vel s + acc s^2 around the piece's midpoint (the state is read there, away from
-    rounding at the events), whose smallest norm `_quartic_min` finds. Pieces of all pairs are
-    handled at once, in chunks of about `SEPARATION_CHUNK` events; a piece whose distance at
-    the midpoint minus what the motion can close in half the piece is above the best distance
-    found so far cannot hold the minimum and is not minimised. Before any state is evaluated,
-    a piece is skipped when the robots' own chords (each robot moves along one segment between
-    two of its own events) stay further apart than `prune` or the best found so far."""
-    sizes = np.diff(events.times.offset)
-    load = np.cumsum(sizes[a] + sizes[b])
-    best = (bound, -1, 0.0)
-    start = 0
-    while start < len(a):
-        stop = min(
-            max(start + 1, int(np.searchsorted(load, load[start] + SEPARATION_CHUNK))), len(a)
-        )
-        found = _chunk_approach(
-            events, motion, a[start:stop], b[start:stop], radii, best[0], min(prune, best[0])
-        )
-        if found[1] >= 0:
-            best = (found[0], start + found[1], found[2])
-        start = stop
-    return best
-
-
-def _robot_events(instance: Instance, motion: _Motion) -> _Events:
-    """Per robot, the sorted times at which its motion changes form (its knots and the first
-    time it passes each interior vertex of its path), and where it is then."""
-    per_robot = []
-    for r, robot in enumerate(instance.robots):
-        knots = motion.kt[motion.times.offset[r] : motion.times.offset[r + 1]]
-        inner = robot.cumulative_length[1:-1]
-        if len(inner):
-            rr = np.full(len(inner), r)
-            passed = motion.time_to_travel(rr, np.zeros(len(inner)), np.zeros(len(inner)), inner)
-            knots = np.concatenate([knots, passed[np.isfinite(passed)]])
-        per_robot.append(np.unique(knots))
-    times = _Concat(per_robot)
-    owner = np.repeat(np.arange(instance.n), np.diff(times.offset))
-    return _Events(times, motion.state(owner, times.values).pos)
+PIECE_REACHES = 4.0  # a broad-phase piece travels at most this many of the largest reaches
+# The first windows reach this many safety distances: planned robots often pass between 1 and
+# 1.5 apart (1/sqrt(2) cell at a corner, at r = 0.3 and 1 m cells: 1.18), and a minimum found
+# within the reach of the windows needs no second pass.
+FIRST_REACH = 1.5
 
 
 @dataclass
-class _Events:
-    """`_robot_events`: event times per robot, and each robot's position at its events."""
+class _Closest:
+    """What the measured windows showed: the smallest distance over reach and where (robots,
+    time), the smallest clearance and the first collision of each pair (up to `MAX_ERRORS`
+    pairs) in the collision check's windows, and how many pieces were minimised."""
 
-    times: _Concat
-    pos: np.ndarray  # (events, dim), aligned with times.values
+    ratio: float = np.inf
+    pair: tuple[int, int] | None = None
+    at: float = 0.0
+    clearance: float = np.inf
+    hits: dict[tuple[int, int], tuple[float, float]] = field(default_factory=dict)
+    pieces: int = 0
 
-    def chords(self, r: np.ndarray, t: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """Midpoint and half length of the straight piece robot r moves on from its last event
-        at or before t to its next one (a point once it has arrived)."""
-        k = self.times.locate(r, t)
-        last = self.times.offset[r + 1] - 1
-        parked = t >= self.times.values[last]
-        k0, k1 = np.where(parked, last, k), np.where(parked, last, k + 1)
-        p0, p1 = self.pos[k0], self.pos[k1]
-        return 0.5 * (p0 + p1), 0.5 * norm(p1 - p0)
+    def add_hits(self, a: np.ndarray, b: np.ndarray, t: np.ndarray, depth: np.ndarray) -> None:
+        """Keep each pair's earliest collision (time, penetration)."""
+        for k in np.argsort(t, kind="stable"):
+            key = (int(a[k]), int(b[k]))
+            if key in self.hits and self.hits[key][0] <= t[k]:
+                continue
+            if key in self.hits or len(self.hits) < MAX_ERRORS:
+                self.hits[key] = (float(t[k]), float(depth[k]))
 
 
-def _chunk_approach(
+def _check_motion(
+    instance: Instance, trajectories: list[Trajectory], tol: float, report: VerificationReport
+) -> None:
+    """Collisions, clearance and the exact minimum separation of the motion, into `report`
+    (module docstring); nothing to measure when no two paths come within their reach."""
+    report.pairs_checked = sum(len(a) for a, _ in _near_path_pairs(instance, tol))
+    if report.pairs_checked == 0:
+        return
+    motion = _Motion(instance, trajectories)
+    closest = _closest_approach(instance, motion, tol, lambda: True, collide=True)
+    robots = instance.robots
+    radii = np.array([r.radius for r in robots])
+    report.samples = closest.pieces
+    report.min_clearance = closest.clearance if np.isfinite(closest.clearance) else None
+    for (i, j), (t, depth) in sorted(closest.hits.items(), key=lambda hit: hit[1][0]):
+        if len(report.errors) >= MAX_ERRORS:
+            break
+        reach = radii[i] + radii[j]
+        report.collisions.append(Collision(robots[i].id, robots[j].id, t, depth))
+        report.errors.append(
+            f"robots {robots[i].id!r} and {robots[j].id!r} collide at t = {t:.9g} "
+            f"(distance {reach - depth:.9g} < {reach:.9g})"
+        )
+    if closest.pair is not None:
+        i, j = closest.pair
+        report.min_separation = closest.ratio
+        report.closest = (robots[i].id, robots[j].id, closest.at)
+
+
+def _near_path_pairs(instance: Instance, tol: float) -> Iterator[tuple[np.ndarray, np.ndarray]]:
+    """Chunks of the robot pairs whose paths come within r_i + r_j + tol."""
+    radii = np.array([r.radius for r in instance.robots])
+    return polyline_pairs_within([r.path for r in instance.robots], radii + 0.5 * tol)
+
+
+def _closest_approach(
+    instance: Instance, motion: _Motion, tol: float, near: Callable[[], bool], collide: bool
+) -> _Closest:
+    """The windows of the collision check measured (module docstring), with the collisions when
+    `collide`; then, when the smallest distance there is above the reach and `near()` (some
+    two paths come within their reach), the windows of growing reach until the minimum over
+    all pairs is certain."""
+    radii = np.array([r.radius for r in instance.robots])
+    events = _robot_events(instance, motion, PIECE_REACHES * 2.0 * float(radii.max()))
+    closest = _Closest()
+    scale = FIRST_REACH
+    _scan(events, motion, radii, scale, tol, closest, collide)
+    if closest.ratio <= scale:
+        return closest
+    if not near():
+        closest.ratio, closest.pair = np.inf, None
+        return closest
+    while closest.pair is None:  # nobody within the reach: widen until some pair is seen
+        scale *= 2.0
+        _scan(events, motion, radii, scale, tol, closest, False)
+    if closest.ratio > scale:
+        # A pair whose windows were not measured can come closer than `ratio` only within
+        # `ratio` reaches of each other: measure those windows too.
+        _scan(events, motion, radii, closest.ratio, tol, closest, False)
+    return closest
+
+
+def _scan(
     events: _Events,
     motion: _Motion,
-    a: np.ndarray,
-    b: np.ndarray,
     radii: np.ndarray,
-    bound: float,
-    prune: float,
-) -> tuple[float, int, float]:
-    """`_closest_approach` of one chunk of pairs."""
-    owners = (a, b)
-    times = events.times
-    sizes = np.diff(times.offset)
-    counts = [sizes[r] for r in owners]
-    pair = np.concatenate([np.repeat(np.arange(len(a)), c) for c in counts])
-    index = np.concatenate(
-        [_ranges(times.offset[r], c) for r, c in zip(owners, counts, strict=True)]
-    )
-    t = times.values[index]
-    order = np.lexsort((t, pair))
-    pair, t = pair[order], t[order]
-    # A piece joins consecutive events of one pair (a pair's last event is the later arrival:
-    # after it both are parked, and its last piece ends there).
-    piece = (pair[1:] == pair[:-1]) & (t[1:] > t[:-1])
-    p = pair[:-1][piece]
-    t0, t1 = t[:-1][piece], t[1:][piece]
-    reach = radii[a[p]] + radii[b[p]]
-    if np.isfinite(prune):  # chords further apart than `prune`: no state needed
-        (ma, la), (mb, lb) = events.chords(a[p], t0), events.chords(b[p], t0)
-        gap = norm(ma - mb) - la - lb - _rounding(ma, mb)
-        near = np.flatnonzero(gap / reach <= prune)
-        p, t0, t1, reach = p[near], t0[near], t1[near], reach[near]
+    scale: float,
+    tol: float,
+    closest: _Closest,
+    collide: bool,
+) -> None:
+    """Measure every window in which two robots' boxes, grown by `scale` radii and half the
+    tolerance, overlap: every time at which they are within scale (r_i + r_j) + tol."""
+    lo, hi = events.boxes(scale * radii + 0.5 * tol)
+    slack = 1e-9 * (1.0 + max(float(np.abs(lo[:, :3]).max()), float(np.abs(hi[:, :3]).max())))
+    lo[:, :3] -= slack
+    hi[:, :3] += slack
+    for p, q in box_pairs(lo, hi, events.owner):
+        w0 = np.maximum(events.t0[p], events.t0[q])
+        w1 = np.minimum(events.t1[p], events.t1[q])
+        keep = w1 > w0  # an instant alone is also inside a window of positive length
+        _measure(events, motion, radii, p[keep], q[keep], w0[keep], w1[keep], tol, closest, collide)
+
+
+def _measure(
+    events: _Events,
+    motion: _Motion,
+    radii: np.ndarray,
+    p: np.ndarray,
+    q: np.ndarray,
+    w0: np.ndarray,
+    w1: np.ndarray,
+    tol: float,
+    closest: _Closest,
+    collide: bool,
+) -> None:
+    """Measure the windows [w0, w1] of the pieces p and q (of two robots), compiled
+    (`_window_minima`): a window is cut at every event of either robot inside it; on each
+    piece both move along one segment with constant acceleration, so the relative position
+    is the quadratic rel + vel s + acc s^2 around the piece's midpoint (the state is read
+    there, away from rounding at the events), and the smallest norm is found in closed form
+    (the critical points of the cubic half-derivative of its square, then bisection on its
+    monotone pieces: never below the true minimum, equal to it up to the bisection's
+    resolution, the piece's length / 2^60). Only where it can matter: a piece whose distance
+    at the midpoint minus what the motion can close in half the piece stays above the best
+    found so far (and, with `collide`, above the reach minus the tolerance) is not minimised."""
     if not len(p):
-        return bound, -1, 0.0
-    mid, half = 0.5 * (t0 + t1), 0.5 * (t1 - t0)
-    sa, sb = motion.state(a[p], mid), motion.state(b[p], mid)
-    rel, vel, acc = sa.pos - sb.pos, sa.vel - sb.vel, 0.5 * (sa.acc - sb.acc)
-    at_mid = norm(rel) / reach
-    upper = min(bound, float(at_mid.min()))
-    closing = norm(vel) * half + norm(acc) * half * half + _rounding(sa.pos, sb.pos)
-    keep = np.flatnonzero(at_mid - closing / reach <= upper)
-    if not len(keep):
-        return bound, -1, 0.0
-    s, dist = _quartic_min(rel[keep], vel[keep], acc[keep], -half[keep], half[keep])
-    ratio = dist / reach[keep]
-    k = int(np.argmin(ratio))
-    if not ratio[k] < bound:
-        return bound, -1, 0.0
-    return float(ratio[k]), int(p[keep[k]]), float(mid[keep[k]] + s[k])
+        return
+    found, where, hit_t, hit_depth = _window_minima(
+        p, q, w0, w1, events.first, events.last, events.times.values, events.knot, events.seg,
+        events.owner_of, motion.kt, motion.kd, motion.kv, motion.ka, motion.last,
+        motion.paths.values, motion.points, motion.unit, radii, tol, collide, closest.ratio,
+        closest.clearance,
+    )  # fmt: skip
+    a, b = events.owner[p], events.owner[q]
+    closest.pieces += int(found[3])
+    if where[0] >= 0:
+        k = int(where[0])
+        closest.ratio, closest.pair, closest.at = float(found[0]), (int(a[k]), int(b[k])), found[1]
+    if collide:
+        closest.clearance = float(found[2])
+        hit = np.flatnonzero(hit_depth > 0)
+        if len(hit):
+            closest.add_hits(a[hit], b[hit], hit_t[hit], hit_depth[hit])
 
 
-def _rounding(p: np.ndarray, q: np.ndarray) -> np.ndarray:
-    """Metres a bound on |p - q| may be off by rounding: pruning never drops a piece for it."""
-    return 1e-9 * (1.0 + np.abs(p).max(axis=1) + np.abs(q).max(axis=1))
+@lazy_njit(
+    "Tuple((float64[::1], int64[::1], float64[::1], float64[::1]))(int64[::1], int64[::1], "
+    "float64[::1], float64[::1], int64[::1], int64[::1], float64[::1], int64[::1], int64[::1], "
+    "int64[::1], float64[::1], float64[::1], float64[::1], float64[::1], int64[::1], "
+    "float64[::1], float64[:, ::1], float64[:, ::1], float64[::1], float64, boolean, "
+    "float64, float64)"
+)
+def _window_minima(
+    p,
+    q,
+    w0,
+    w1,
+    first,
+    last,
+    times,
+    knot,
+    seg,
+    owner,
+    kt,
+    kd,
+    kv,
+    ka,
+    final,
+    cum,
+    pts,
+    unit,
+    radii,
+    tol,
+    collide,
+    best,
+    clear,
+):  # pragma: no cover - compiled
+    """Plain-Python body of the kernel (numba compiles it; see `_measure`). Per window k: the
+    pieces between consecutive events of either robot, each minimised as `_measure`
+    says. Returns ([ratio, t, clearance, pieces], [window of the ratio], and per window the
+    time and depth of its first collision (depth 0: none))."""
+    dim = pts.shape[1]
+    hit_t = np.zeros(len(p))
+    hit_depth = np.zeros(len(p))
+    where = np.full(1, -1, dtype=np.int64)
+    at_best = 0.0
+    pieces = 0
+    state = np.empty((2, 3, dim))  # robot a, b: position, velocity, acceleration
 
+    def read(r, e, t, out):
+        """The position, velocity and acceleration of robot r at t (after its event e)."""
+        k, s = knot[e], seg[e]
+        if t >= kt[final[r]]:
+            v, a, d = 0.0, 0.0, kd[final[r]]
+        else:
+            dt = min(max(t - kt[k], 0.0), kt[k + 1] - kt[k])
+            v, a = kv[k] + ka[k] * dt, ka[k]
+            d = kd[k] + kv[k] * dt + 0.5 * ka[k] * dt * dt
+        length = cum[s + 1] - cum[s]
+        frac = min(max((d - cum[s]) / length, 0.0), 1.0) if length > 0 else 0.0
+        for c in range(dim):
+            out[0, c] = pts[s, c] + frac * (pts[s + 1, c] - pts[s, c])
+            out[1, c] = v * unit[s, c]
+            out[2, c] = a * unit[s, c]
 
-def _ranges(starts: np.ndarray, counts: np.ndarray) -> np.ndarray:
-    """concatenate([arange(s, s + c) for s, c in zip(starts, counts)]), vectorized."""
-    total = int(counts.sum())
-    if total == 0:
-        return np.zeros(0, dtype=np.int64)
-    shift = np.repeat(starts - np.concatenate([[0], np.cumsum(counts)[:-1]]), counts)
-    return np.arange(total) + shift
+    def distance(rel, vel, acc, s):
+        total = 0.0
+        for c in range(dim):
+            x = rel[c] + vel[c] * s + acc[c] * s * s
+            total += x * x
+        return np.sqrt(total)
 
-
-def _quartic_min(
-    rel: np.ndarray,
-    vel: np.ndarray,
-    acc: np.ndarray,
-    lo: np.ndarray,
-    hi: np.ndarray,
-    iterations: int = 60,
-) -> tuple[np.ndarray, np.ndarray]:
-    """Per row: the s in [lo, hi] minimising |rel + vel s + acc s^2|, and that norm.
-
-    g(s) = (half the derivative of the squared norm) = c3 s^3 + c2 s^2 + c1 s + c0. The roots
-    of g' split [lo, hi] into at most three pieces on which g is monotone; a piece where g goes
-    from < 0 to > 0 holds a minimum, found by bisection. The candidates (ends, split points,
-    minima) are all points of the motion, so the result is never below the true minimum, and
-    it is the true minimum up to the bisection's resolution ((hi - lo) / 2^iterations)."""
-
-    def dot(x: np.ndarray, y: np.ndarray) -> np.ndarray:
-        return np.einsum("ij,ij->i", x, y)
-
-    c3, c2 = 2.0 * dot(acc, acc), 3.0 * dot(vel, acc)
-    c1, c0 = dot(vel, vel) + 2.0 * dot(rel, acc), dot(rel, vel)
-
-    def g(s: np.ndarray, rows: np.ndarray | slice = slice(None)) -> np.ndarray:
-        return ((c3[rows, None] * s + c2[rows, None]) * s + c1[rows, None]) * s + c0[rows, None]
-
-    # Roots of g' = A s^2 + B s + C in the stable form (no cancellation; A = 0 gives -C / B).
-    qa, qb, qc = 3.0 * c3, 2.0 * c2, c1
-    disc = qb * qb - 4.0 * qa * qc
-    with np.errstate(divide="ignore", invalid="ignore"):
-        q = -0.5 * (qb + np.copysign(np.sqrt(np.maximum(disc, 0.0)), qb))
-        roots = np.stack([q / qa, qc / q], axis=1)
-    roots = np.where((disc >= 0)[:, None] & np.isfinite(roots), roots, lo[:, None])
-    cuts = np.sort(np.clip(roots, lo[:, None], hi[:, None]), axis=1)
-    ends = np.column_stack([lo, cuts, hi])  # (P, 4): three monotone pieces of g
-    left, right = ends[:, :-1], ends[:, 1:]
-    bracket = (g(left) < 0) & (g(right) > 0)
-    minima = np.column_stack([lo, lo, lo])
-    rows = np.flatnonzero(bracket.any(axis=1))  # most pieces have their minimum at an end
-    if len(rows):
-        down, up, inside = left[rows].copy(), right[rows].copy(), bracket[rows]
-        for _ in range(iterations):
-            mid = 0.5 * (down + up)
-            rising = g(mid, rows) > 0
-            up = np.where(inside & rising, mid, up)
-            down = np.where(inside & ~rising, mid, down)
-        minima[rows] = np.where(inside, 0.5 * (down + up), lo[rows, None])
-    candidates = np.column_stack([ends, minima])
-    s = candidates[..., None]
-    points = rel[:, None, :] + vel[:, None, :] * s + acc[:, None, :] * s * s
-    dist = np.sqrt(np.einsum("ijk,ijk->ij", points, points))
-    k = np.argmin(dist, axis=1)
-    at = np.arange(len(lo))
-    return candidates[at, k], dist[at, k]
+    rel = np.empty(dim)
+    vel = np.empty(dim)
+    acc = np.empty(dim)
+    ends = np.empty(4)
+    for w in range(len(p)):
+        a, b = owner[first[p[w]]], owner[first[q[w]]]
+        reach = radii[a] + radii[b]
+        ia, ib = first[p[w]], first[q[w]]
+        while ia < last[p[w]] and times[ia + 1] <= w0[w]:
+            ia += 1
+        while ib < last[q[w]] and times[ib + 1] <= w0[w]:
+            ib += 1
+        now = w0[w]
+        while now < w1[w]:
+            next_a = times[ia + 1] if ia < last[p[w]] else np.inf
+            next_b = times[ib + 1] if ib < last[q[w]] else np.inf
+            then = min(next_a, next_b, w1[w])
+            if then > now:
+                mid, half = 0.5 * (now + then), 0.5 * (then - now)
+                read(a, ia, mid, state[0])
+                read(b, ib, mid, state[1])
+                at_mid = speed = change = big = 0.0
+                for c in range(dim):
+                    rel[c] = state[0, 0, c] - state[1, 0, c]
+                    vel[c] = state[0, 1, c] - state[1, 1, c]
+                    acc[c] = 0.5 * (state[0, 2, c] - state[1, 2, c])
+                    at_mid += rel[c] * rel[c]
+                    speed += vel[c] * vel[c]
+                    change += acc[c] * acc[c]
+                    big = max(big, abs(state[0, 0, c]) + abs(state[1, 0, c]))
+                at_mid = np.sqrt(at_mid)
+                if at_mid / reach < best:
+                    best, where[0], at_best = at_mid / reach, w, mid
+                clear = min(clear, at_mid - reach)
+                lower = at_mid - np.sqrt(speed) * half - np.sqrt(change) * half * half
+                lower -= 1e-9 * (1.0 + big)
+                need = lower / reach <= best
+                if collide:
+                    need = need or lower - reach <= clear or lower < reach - tol
+                if need:
+                    pieces += 1
+                    # the quartic |rel + vel s + acc s^2|^2 on [-half, half]: half its
+                    # derivative is g(s) = c3 s^3 + c2 s^2 + c1 s + c0
+                    c3 = c2 = c1 = c0 = 0.0
+                    for c in range(dim):
+                        c3 += 2.0 * acc[c] * acc[c]
+                        c2 += 3.0 * vel[c] * acc[c]
+                        c1 += vel[c] * vel[c] + 2.0 * rel[c] * acc[c]
+                        c0 += rel[c] * vel[c]
+                    qa, qb, qc = 3.0 * c3, 2.0 * c2, c1
+                    disc = qb * qb - 4.0 * qa * qc
+                    r1 = r2 = -half
+                    if disc >= 0.0:
+                        root = -0.5 * (qb + math.copysign(math.sqrt(disc), qb))
+                        if qa != 0.0 and math.isfinite(root / qa):
+                            r1 = root / qa
+                        if root != 0.0 and math.isfinite(qc / root):
+                            r2 = qc / root
+                    r1, r2 = min(max(r1, -half), half), min(max(r2, -half), half)
+                    ends[0], ends[1], ends[2], ends[3] = -half, min(r1, r2), max(r1, r2), half
+                    s_best, d_best = -half, distance(rel, vel, acc, -half)
+                    for j in range(1, 4):
+                        dist = distance(rel, vel, acc, ends[j])
+                        if dist < d_best:
+                            s_best, d_best = ends[j], dist
+                    for j in range(3):
+                        down, up = ends[j], ends[j + 1]
+                        if not (((c3 * down + c2) * down + c1) * down + c0 < 0.0):
+                            continue
+                        if not (((c3 * up + c2) * up + c1) * up + c0 > 0.0):
+                            continue
+                        for _ in range(60):
+                            s = 0.5 * (down + up)
+                            if ((c3 * s + c2) * s + c1) * s + c0 > 0.0:
+                                up = s
+                            else:
+                                down = s
+                        s = 0.5 * (down + up)
+                        dist = distance(rel, vel, acc, s)
+                        if dist < d_best:
+                            s_best, d_best = s, dist
+                    if d_best / reach < best:
+                        best, where[0], at_best = d_best / reach, w, mid + s_best
+                    clear = min(clear, d_best - reach)
+                    if collide and d_best - reach < -tol and hit_depth[w] == 0.0:
+                        hit_t[w], hit_depth[w] = mid + s_best, reach - d_best
+            now = then
+            if next_a == then:
+                ia += 1
+            if next_b == then:
+                ib += 1
+    found = np.array([best, at_best, clear, float(pieces)])
+    return found, where, hit_t, hit_depth
