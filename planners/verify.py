@@ -45,7 +45,7 @@ from .geometry import lazy_njit, norm
 from .instance import Instance
 from .obstacles import clearance_violations
 from .proximity import box_pairs, polyline_pairs_within
-from .trajectory import Trajectory
+from .trajectory import Trajectory, actuation_time
 
 DEFAULT_TOL = 1e-6
 MAX_ERRORS = 20
@@ -135,7 +135,7 @@ def verify(
         _check_kinematics(robot, traj.knots, tol, report.errors)
         for robot, traj in zip(instance.robots, by_id, strict=True)
     ]
-    report.actuation_time = max(t.arrival for t in by_id)
+    report.actuation_time = actuation_time(by_id)
     if isinstance(solution, Solution) and solution.actuation_time is not None:
         claimed = solution.actuation_time
         if abs(claimed - report.actuation_time) > tol * max(1.0, report.actuation_time):
@@ -180,7 +180,7 @@ def collides_at_samples(
     robots = instance.robots
     if len(robots) < 2:
         return False
-    end = max(t.arrival for t in trajectories)
+    end = actuation_time(trajectories) or 0.0
     times = np.linspace(0.0, end, max(2, int(samples)))
     radii = np.array([r.radius for r in robots])
     motion = _Sampled(instance, trajectories)
@@ -636,10 +636,12 @@ def _closest_approach(
     closest = _Closest()
     scale = FIRST_REACH
     _scan(events, motion, radii, scale, tol, closest, collide)
-    if closest.ratio <= scale:
+    if closest.ratio < 1.0:  # robots touch: their paths come within the reach
         return closest
-    if not near():
+    if not near():  # then the value is inf whatever the windows saw (module docstring)
         closest.ratio, closest.pair = np.inf, None
+        return closest
+    if closest.ratio <= scale:
         return closest
     while closest.pair is None:  # nobody within the reach: widen until some pair is seen
         scale *= 2.0
