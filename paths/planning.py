@@ -73,26 +73,12 @@ def plan_paths(
     # shortest paths: plain A* in the shortest mode; else down each goal's distance field,
     # which the congestion routing's searches take again as their heuristic (kept meanwhile)
     fields = DistanceField(planner.free2d, planner.cell)
-    shortest_cells = []
-    for a in range(n):
-        if mode == "shortest":
-            cells = planner.search(starts[a], goals[a])[0]
-        else:
-            cells = fields.shortest_path(int(starts[a]), int(goals[a]))
-        if len(cells) == 0:
-            raise Unreachable(a)
-        shortest_cells.append(cells)
+    shortest_cells = _shortest_cells(planner, fields, starts, goals, mode)
     shortest = np.array([path_length(planner.xy(c), planner.cell) for c in shortest_cells])
     if mode == "shortest":
         points = [planner.points(c) for c in shortest_cells]
-        return GridPaths(
-            shortest_cells,
-            points,
-            shortest.copy(),
-            shortest,
-            0,
-            cycle_agents(points, radii, shortest_cells, planner.cell),
-        )
+        cycle = cycle_agents(points, radii, shortest_cells, planner.cell)
+        return GridPaths(shortest_cells, points, shortest.copy(), shortest, 0, cycle)
 
     state = RepairState(planner, starts, goals, radii)
     state.set_paths(
@@ -114,18 +100,9 @@ def plan_paths(
     if mode == "congestion":
         graph = PrecedenceGraph.from_edges(n, endpoint_precedence_edges(state.points, radii))
         routes = congestion_routes(
-            planner,
-            starts,
-            goals,
-            radii,
-            vmax,
-            vmax / amax,
-            shortest_cells,
-            state.cells,
-            graph,
-            rounds,
-            distances=fields,
-        )
+            planner, starts, goals, radii, vmax, vmax / amax, shortest_cells, state.cells,
+            graph, rounds, distances=fields,
+        )  # fmt: skip
         fallback = list(state.cells)
         state.set_paths(
             {a: routes.cells[a] for a in range(n) if routes.cells[a] is not fallback[a]}
@@ -138,3 +115,19 @@ def plan_paths(
     return GridPaths(
         state.cells, state.points, state.lengths, shortest, used, cycle, rerouted, routes
     )
+
+
+def _shortest_cells(
+    planner: GridPlanner, fields: DistanceField, starts: np.ndarray, goals: np.ndarray, mode: str
+) -> list[np.ndarray]:
+    """Every agent's shortest path (cells); `Unreachable` names the first agent without one."""
+    shortest_cells = []
+    for a in range(len(starts)):
+        if mode == "shortest":
+            cells = planner.search(starts[a], goals[a])[0]
+        else:
+            cells = fields.shortest_path(int(starts[a]), int(goals[a]))
+        if len(cells) == 0:
+            raise Unreachable(a)
+        shortest_cells.append(cells)
+    return shortest_cells

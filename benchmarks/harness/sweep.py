@@ -237,6 +237,25 @@ def default_workers(threads: int = 1) -> int:
     return max(1, available_cores() // max(1, int(threads)))
 
 
+def _finished_rows(
+    store: ResultStore | None, job_list: list[Job], retry_failed: bool
+) -> dict[tuple, dict]:
+    """The rows an earlier run of the sweep left in `store`, by run key; with `retry_failed`,
+    its `error` and `timeout` rows of these jobs are dropped from the store (to be rerun)."""
+    finished: dict[tuple, dict] = {}
+    if store is None:
+        return finished
+    for row in store.load():
+        finished.setdefault(row_key(row), row)
+    if retry_failed:
+        wanted = {job.key for job in job_list}
+        failed = {k for k, r in finished.items() if k in wanted and r["status"] in HARNESS_STATUSES}
+        store.drop(failed)
+        for key in failed:
+            del finished[key]
+    return finished
+
+
 def run_sweep(
     jobs_or_spec: SweepSpec | Iterable[Job],
     output_csv: str | Path | None,
@@ -268,18 +287,7 @@ def run_sweep(
         raise ParameterError(f"must be >= 1, got {workers}", "workers")
     make_executor(executor, workers, scheduler)  # validates the choice; connects nothing yet
     store = ResultStore(output_csv) if output_csv is not None else None
-    finished: dict[tuple, dict] = {}
-    if store is not None:
-        for row in store.load():
-            finished.setdefault(row_key(row), row)
-        if retry_failed:
-            wanted = {job.key for job in job_list}
-            failed = {
-                k for k, r in finished.items() if k in wanted and r["status"] in HARNESS_STATUSES
-            }
-            store.drop(failed)
-            for key in failed:
-                del finished[key]
+    finished = _finished_rows(store, job_list, retry_failed)
     todo = [job for job in job_list if job.key not in finished]
     if not todo:
         if store is not None and store._rewrite:

@@ -24,6 +24,7 @@ import time
 import zlib
 from dataclasses import dataclass
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 import shapely
@@ -266,36 +267,15 @@ def import_movingai(
     parameters `ParameterError`.
     """
     t0 = time.perf_counter()
-    if agents is None or isinstance(agents, bool) or int(agents) != agents or agents < 1:
-        raise ParameterError(f"must be an integer >= 1, got {agents!r}", "agents")
-    n = int(agents)
-    if paths not in MODES:
-        raise ParameterError(f"must be one of {', '.join(MODES)}, got {paths!r}", "paths")
-    if int(repair_rounds) != repair_rounds or repair_rounds < 0:
-        raise ParameterError(f"must be >= 0, got {repair_rounds!r}", "repair_rounds")
-    if int(path_rounds) != path_rounds or path_rounds < 1:
-        raise ParameterError(f"must be >= 1, got {path_rounds!r}", "path_rounds")
+    n = _check_counts(agents, paths, repair_rounds, path_rounds)
     cell = check_robot_parameters(cell, radius, vmax, amax)
 
     grid = read_map(map_path)
     scenario = read_scenario(scen_path) if scen_path is not None else None
     planner = GridPlanner(grid.free, cell)
-    labels = planner.components()
-    if scenario is None:
-        starts, goals = _random_pairs(grid, planner, labels, n, seed)
-    else:
-        chosen = _scenario_agents(scenario, grid, n, seed, shuffle)
-        starts = np.array([planner.index(*a.start) for a in chosen], dtype=np.int64)
-        goals = np.array([planner.index(*a.goal) for a in chosen], dtype=np.int64)
-        for a, s, g in zip(chosen, starts, goals, strict=True):
-            if labels[s] != labels[g]:
-                raise InputError(
-                    f"{scenario.source}:{a.line}: goal {a.goal} is not reachable from start "
-                    f"{a.start} on {grid.name}"
-                )
-    radii = draw_values(radius, n, seed, "radius")
-    vmaxs = draw_values(vmax, n, seed, "vmax")
-    amaxs = draw_values(amax, n, seed, "amax")
+    starts, goals = _endpoints(grid, scenario, planner, n, seed, shuffle)
+    ranges = {"radius": radius, "vmax": vmax, "amax": amax}
+    radii, vmaxs, amaxs = (draw_values(v, n, seed, key) for key, v in ranges.items())
     mode = crowded_mode(paths, n, int(np.count_nonzero(grid.free)))
     result = plan_paths(
         planner, starts, goals, radii, mode, int(repair_rounds), vmaxs, amaxs, int(path_rounds)
@@ -305,8 +285,7 @@ def import_movingai(
         Robot(ids[k], float(radii[k]), float(vmaxs[k]), float(amaxs[k]), result.points[k])
         for k in range(n)
     )
-    seeded = scenario is None or shuffle or any(is_range(v) for v in (radius, vmax, amax))
-    cycle_robots = [ids[k] for k in result.cycle]
+    seeded = scenario is None or shuffle or any(is_range(v) for v in ranges.values())
     routed = result.congestion
     meta = {
         "family": "movingai",
@@ -319,14 +298,8 @@ def import_movingai(
         **({"paths_asked": paths} if mode != paths else {}),
         **_route_meta(result),
         "cell": cell,
-        "radius": range_meta(radius),
-        "vmax": range_meta(vmax),
-        "amax": range_meta(amax),
-        "repair_rounds": int(result.repair_rounds),
-        "repair_limit": int(repair_rounds),
-        "rerouted_robots": [ids[k] for k in result.rerouted],
-        "cycle_robots": cycle_robots,
-        "sequentially_feasible": not cycle_robots,
+        **{key: range_meta(v) for key, v in ranges.items()},
+        **_repair_meta(result, ids, int(repair_rounds)),
         "map_size": [grid.width, grid.height],
         "y_axis": "down",
         "fixed_paths": bool(fixed_paths),
@@ -349,6 +322,51 @@ def import_movingai(
         scenario=scenario,
         grid_paths=result,
     )
+
+
+def _check_counts(agents: int | None, paths: str, repair_rounds: int, path_rounds: int) -> int:
+    """The number of robots, once every count and the path mode are known to be valid."""
+    if agents is None or isinstance(agents, bool) or int(agents) != agents or agents < 1:
+        raise ParameterError(f"must be an integer >= 1, got {agents!r}", "agents")
+    if paths not in MODES:
+        raise ParameterError(f"must be one of {', '.join(MODES)}, got {paths!r}", "paths")
+    if int(repair_rounds) != repair_rounds or repair_rounds < 0:
+        raise ParameterError(f"must be >= 0, got {repair_rounds!r}", "repair_rounds")
+    if int(path_rounds) != path_rounds or path_rounds < 1:
+        raise ParameterError(f"must be >= 1, got {path_rounds!r}", "path_rounds")
+    return int(agents)
+
+
+def _endpoints(
+    grid: GridMap, scenario: Scenario | None, planner: GridPlanner, n: int, seed: int, shuffle: bool
+) -> tuple[np.ndarray, np.ndarray]:
+    """Start and goal cells of the N robots: the scenario's agents (each goal reachable from
+    its start, else `InputError` naming the line), or seeded random pairs without one."""
+    labels = planner.components()
+    if scenario is None:
+        return _random_pairs(grid, planner, labels, n, seed)
+    chosen = _scenario_agents(scenario, grid, n, seed, shuffle)
+    starts = np.array([planner.index(*a.start) for a in chosen], dtype=np.int64)
+    goals = np.array([planner.index(*a.goal) for a in chosen], dtype=np.int64)
+    for a, s, g in zip(chosen, starts, goals, strict=True):
+        if labels[s] != labels[g]:
+            raise InputError(
+                f"{scenario.source}:{a.line}: goal {a.goal} is not reachable from start "
+                f"{a.start} on {grid.name}"
+            )
+    return starts, goals
+
+
+def _repair_meta(result: GridPaths, ids: list[str], limit: int) -> dict[str, Any]:
+    """What the path repair did: its rounds, the robots it re-routed, any cycle it left."""
+    cycle_robots = [ids[k] for k in result.cycle]
+    return {
+        "repair_rounds": int(result.repair_rounds),
+        "repair_limit": limit,
+        "rerouted_robots": [ids[k] for k in result.rerouted],
+        "cycle_robots": cycle_robots,
+        "sequentially_feasible": not cycle_robots,
+    }
 
 
 def parse_range(text: str) -> float | tuple[float, float]:

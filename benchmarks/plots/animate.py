@@ -204,6 +204,50 @@ def set_workspace_view(ax: Axes, instance: Instance, points: np.ndarray, pad: fl
     ax.set_aspect("equal")
 
 
+def _discs(ax: Axes, radii: np.ndarray, centres: np.ndarray, **style):
+    """Robot-sized circles at `centres`, in data units."""
+    from matplotlib.collections import EllipseCollection
+
+    style = {"linewidths": 0.6, "zorder": 2, **style}
+    return EllipseCollection(
+        2 * radii,
+        2 * radii,
+        np.zeros(len(radii)),
+        units="xy",
+        offsets=centres,
+        offset_transform=ax.transData,
+        **style,
+    )
+
+
+def _state_legend(ax: Axes, obstacles: bool) -> None:
+    """The robot states' colours, goals and obstacles, a fixed distance below the axes (clear
+    of the x label, whatever their height)."""
+    from matplotlib.lines import Line2D
+    from matplotlib.patches import Patch
+    from matplotlib.transforms import offset_copy
+
+    def marker(label: str, face: str, edge: str) -> Line2D:
+        return Line2D(
+            [], [], marker="o", linestyle="", markerfacecolor=face, markeredgecolor=edge,
+            label=label,
+        )  # fmt: skip
+
+    handles = [marker(STATE_NAMES[k], STATE_COLORS[k], "black") for k in (MOVING, WAITING, PARKED)]
+    handles.append(marker("goal", "none", "#555555"))
+    if obstacles:
+        handles.append(Patch(label="obstacle", **OBSTACLE_STYLE))
+    ax.legend(
+        handles=handles,
+        loc="upper center",
+        bbox_to_anchor=(0.5, 0.0),
+        bbox_transform=offset_copy(ax.transAxes, ax.figure, y=-36, units="points"),
+        ncol=len(handles),
+        fontsize=8,
+        frameon=False,
+    )
+
+
 class Scene:
     """Artists of one animation; `show(k)` moves everything to frame k without redrawing."""
 
@@ -216,9 +260,6 @@ class Scene:
         trail_frames: int = 0,
     ) -> None:
         from matplotlib.collections import EllipseCollection, LineCollection
-        from matplotlib.lines import Line2D
-        from matplotlib.patches import Patch
-        from matplotlib.transforms import offset_copy
 
         self.ax, self.motion, self.trail_frames = ax, motion, trail_frames
         radii = np.array([r.radius for r in instance.robots])
@@ -228,34 +269,14 @@ class Scene:
         ax.add_collection(LineCollection(paths, colors="#b0b0b0", linewidths=0.6, zorder=1))
         goals = np.array([r.goal for r in instance.robots])
         ax.add_collection(
-            EllipseCollection(
-                2 * radii,
-                2 * radii,
-                np.zeros(len(radii)),
-                units="xy",
-                offsets=goals,
-                offset_transform=ax.transData,
-                facecolors="none",
-                edgecolors="#555555",
-                linewidths=0.6,
-                linestyles="--",
-                zorder=2,
-            )
+            _discs(ax, radii, goals, facecolors="none", edgecolors="#555555", linestyles="--")
         )
         self.trail = None
         if trail_frames:
             self.trail = LineCollection([], colors="#1f77b4", linewidths=1.2, alpha=0.5, zorder=3)
             ax.add_collection(self.trail)
-        self.discs = EllipseCollection(
-            2 * radii,
-            2 * radii,
-            np.zeros(len(radii)),
-            units="xy",
-            offsets=motion.positions[0],
-            offset_transform=ax.transData,
-            edgecolors="black",
-            linewidths=0.4,
-            zorder=4,
+        self.discs: EllipseCollection = _discs(
+            ax, radii, motion.positions[0], edgecolors="black", linewidths=0.4, zorder=4
         )
         ax.add_collection(self.discs)
         # Clock and legend sit outside the field so that they never hide a robot.
@@ -278,39 +299,7 @@ class Scene:
         ax.set_xlabel("x [m]")
         ax.set_ylabel("y [m]" + (" (down, as the map file)" if y_axis_down(instance) else ""))
         ax.set_title(title, fontsize=10, pad=16)
-        ax.legend(
-            handles=[
-                Line2D(
-                    [],
-                    [],
-                    marker="o",
-                    linestyle="",
-                    markerfacecolor=STATE_COLORS[k],
-                    markeredgecolor="black",
-                    label=STATE_NAMES[k],
-                )
-                for k in (MOVING, WAITING, PARKED)
-            ]
-            + [
-                Line2D(
-                    [],
-                    [],
-                    marker="o",
-                    linestyle="",
-                    markerfacecolor="none",
-                    markeredgecolor="#555555",
-                    label="goal",
-                )
-            ]
-            + ([Patch(label="obstacle", **OBSTACLE_STYLE)] if self.obstacles is not None else []),
-            loc="upper center",
-            # A fixed distance below the axes (clear of the x label), whatever their height.
-            bbox_to_anchor=(0.5, 0.0),
-            bbox_transform=offset_copy(ax.transAxes, ax.figure, y=-36, units="points"),
-            ncol=5 if self.obstacles is not None else 4,
-            fontsize=8,
-            frameon=False,
-        )
+        _state_legend(ax, self.obstacles is not None)
 
     def dynamic(self) -> list:
         """The artists that change from frame to frame."""

@@ -19,7 +19,7 @@ import numpy as np
 
 from ...planners.base import Solution
 from ...planners.conflicts import DEFAULT_SLICE_FACTOR, ConflictModel, build_conflict_model
-from ...planners.instance import InputError, Instance
+from ...planners.instance import InputError, Instance, Robot
 from ...planners.trajectory import Trajectory
 from ...planners.verify import followed_instance
 from .animate import (
@@ -127,12 +127,6 @@ def coordination_diagram(
     down); default: for instances with obstacles or a y-down map, and only when this function
     makes the figure (not into a given `ax`).
     """
-    from matplotlib.backends.backend_agg import FigureCanvasAgg
-    from matplotlib.collections import LineCollection, PatchCollection
-    from matplotlib.figure import Figure
-    from matplotlib.lines import Line2D
-    from matplotlib.patches import Patch, Rectangle
-
     trajectories = load_plan(instance, solution)
     instance = followed_instance(instance, trajectories)  # re-routed robots on their paths
     i, j = resolve_robot(instance, i), resolve_robot(instance, j)
@@ -146,48 +140,10 @@ def coordination_diagram(
     equal = ratio < 4.0  # same metres on both axes (a 45° line = equal speeds) unless too skewed
     if workspace is None:
         workspace = ax is None and (bool(instance.obstacles) or y_axis_down(instance))
-    space_ax = None
-    if ax is None:
-        # Size the figure to the plot's aspect so an equal-aspect plot does not float in white.
-        wi, wj = (ri.length, rj.length) if equal else (1.0, 1.0)
-        scale = 6.0 / max(wi, wj)
-        width, height = wi * scale + 3.2, wj * scale + 1.6
-        if workspace:
-            fig = Figure(figsize=(width + max(5.0, height), height), layout="constrained")
-            ax, space_ax = fig.subplots(1, 2, width_ratios=[width, max(5.0, height)])
-        else:
-            fig = Figure(figsize=(width, height), layout="constrained")
-            ax = fig.subplots()
-        FigureCanvasAgg(fig)
-    else:
-        fig = ax.figure
-        if workspace:
-            raise ValueError("workspace=True needs a figure of its own (ax=None)")
-
-    normal, starts, goals = [], [], []
-    for k in range(len(boxes)):
-        rect = Rectangle(tuple(boxes.lo[k]), *(boxes.hi[k] - boxes.lo[k]))
-        if boxes.start[k].any():
-            starts.append(rect)
-        elif boxes.goal[k].any():
-            goals.append(rect)
-        else:
-            normal.append(rect)
-    for rects, style in ((normal, BOX_STYLE), (starts, START_STYLE), (goals, GOAL_STYLE)):
-        if rects:
-            ax.add_collection(PatchCollection(rects, match_original=False, zorder=2, **style))
-
+    fig, ax, space_ax = _diagram_axes(ax, ri, rj, equal, workspace)
+    kinds = _draw_boxes(ax, boxes)
     t, di, dj = schedule_curve(trajectories, i, j)
-    points = np.column_stack([di, dj])
-    curve = LineCollection(
-        np.stack([points[:-1], points[1:]], axis=1), cmap="viridis", linewidths=2.2, zorder=3
-    )
-    curve.set_array(0.5 * (t[:-1] + t[1:]))
-    ax.add_collection(curve)
-    fig.colorbar(curve, ax=ax, label="time t [s]", shrink=0.85)
-    ax.plot([0.0], [0.0], "o", color="black", zorder=4)
-    ax.plot([ri.length], [rj.length], "s", color="black", zorder=4)
-
+    _draw_schedule(fig, ax, t, di, dj, ri, rj)
     pad_i, pad_j = 0.02 * ri.length, 0.02 * rj.length
     ax.set_xlim(-pad_i, ri.length + pad_i)
     ax.set_ylim(-pad_j, rj.length + pad_j)
@@ -213,20 +169,84 @@ def coordination_diagram(
             fontsize=10,
             bbox={"facecolor": "white", "edgecolor": "#999999"},
         )
-    handles = [Patch(label="conflict box", **BOX_STYLE)]
-    if starts:
-        handles.append(Patch(label="box holding a start", **START_STYLE))
-    if goals:
-        handles.append(Patch(label="box holding a goal", **GOAL_STYLE))
-    handles += [
-        Line2D([], [], color="#3b528b", linewidth=2.2, label=f"schedule (d_{ri.id}, d_{rj.id})"),
-        Line2D([], [], marker="o", linestyle="", color="black", label="both at their starts"),
-        Line2D([], [], marker="s", linestyle="", color="black", label="both parked"),
-    ]
+    handles = _diagram_legend(kinds, ri.id, rj.id)
     ax.legend(handles=handles, loc="upper left", fontsize=8, framealpha=0.9)
     if space_ax is not None:
         draw_pair_workspace(space_ax, instance, i, j)
     return fig
+
+
+def _diagram_axes(ax: Axes | None, ri: Robot, rj: Robot, equal: bool, workspace: bool):
+    """(figure, diagram axes, workspace axes or None): a figure sized to the plot's aspect (so
+    an equal-aspect plot does not float in white) unless `ax` is given."""
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
+    from matplotlib.figure import Figure
+
+    if ax is not None:
+        if workspace:
+            raise ValueError("workspace=True needs a figure of its own (ax=None)")
+        return ax.figure, ax, None
+    wi, wj = (ri.length, rj.length) if equal else (1.0, 1.0)
+    scale = 6.0 / max(wi, wj)
+    width, height = wi * scale + 3.2, wj * scale + 1.6
+    space_ax = None
+    if workspace:
+        fig = Figure(figsize=(width + max(5.0, height), height), layout="constrained")
+        ax, space_ax = fig.subplots(1, 2, width_ratios=[width, max(5.0, height)])
+    else:
+        fig = Figure(figsize=(width, height), layout="constrained")
+        ax = fig.subplots()
+    FigureCanvasAgg(fig)
+    return fig, ax, space_ax
+
+
+def _draw_boxes(ax: Axes, boxes) -> set[str]:
+    """The pair's conflict boxes, those holding a start or a goal apart; the kinds drawn."""
+    from matplotlib.collections import PatchCollection
+    from matplotlib.patches import Rectangle
+
+    rects: dict[str, list] = {"box": [], "start": [], "goal": []}
+    for k in range(len(boxes)):
+        rect = Rectangle(tuple(boxes.lo[k]), *(boxes.hi[k] - boxes.lo[k]))
+        kind = "start" if boxes.start[k].any() else "goal" if boxes.goal[k].any() else "box"
+        rects[kind].append(rect)
+    styles = {"box": BOX_STYLE, "start": START_STYLE, "goal": GOAL_STYLE}
+    for kind, shapes in rects.items():
+        if shapes:
+            collection = PatchCollection(shapes, match_original=False, zorder=2, **styles[kind])
+            ax.add_collection(collection)
+    return {kind for kind, shapes in rects.items() if shapes}
+
+
+def _draw_schedule(fig, ax: Axes, t, di, dj, ri: Robot, rj: Robot) -> None:
+    """The schedule's curve (d_i, d_j) coloured by time, from both starts to both goals."""
+    from matplotlib.collections import LineCollection
+
+    points = np.column_stack([di, dj])
+    curve = LineCollection(
+        np.stack([points[:-1], points[1:]], axis=1), cmap="viridis", linewidths=2.2, zorder=3
+    )
+    curve.set_array(0.5 * (t[:-1] + t[1:]))
+    ax.add_collection(curve)
+    fig.colorbar(curve, ax=ax, label="time t [s]", shrink=0.85)
+    ax.plot([0.0], [0.0], "o", color="black", zorder=4)
+    ax.plot([ri.length], [rj.length], "s", color="black", zorder=4)
+
+
+def _diagram_legend(kinds: set[str], id_i: str, id_j: str) -> list:
+    from matplotlib.lines import Line2D
+    from matplotlib.patches import Patch
+
+    handles = [Patch(label="conflict box", **BOX_STYLE)]
+    if "start" in kinds:
+        handles.append(Patch(label="box holding a start", **START_STYLE))
+    if "goal" in kinds:
+        handles.append(Patch(label="box holding a goal", **GOAL_STYLE))
+    return handles + [
+        Line2D([], [], color="#3b528b", linewidth=2.2, label=f"schedule (d_{id_i}, d_{id_j})"),
+        Line2D([], [], marker="o", linestyle="", color="black", label="both at their starts"),
+        Line2D([], [], marker="s", linestyle="", color="black", label="both parked"),
+    ]
 
 
 PAIR_COLORS = ("#1f77b4", "#d62728")

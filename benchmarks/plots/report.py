@@ -373,6 +373,13 @@ def median_curve(curves: Sequence[np.ndarray]) -> tuple[np.ndarray, np.ndarray]:
     return np.array(ks), np.array(med)
 
 
+_TRADEOFF_METRICS = (
+    ("R_A", "actuation time R_A [s]"),
+    ("R_C", "computation time R_C [s]"),
+    ("R_T", "response time R_T [s]"),
+)
+
+
 def tradeoff(rows: Sequence[Row], planners: Sequence[str] | None = None) -> Figure:
     """The paper's Fig. 1: R_A, R_C and R_T vs iterations, one row of panels per (family, n).
 
@@ -380,8 +387,6 @@ def tradeoff(rows: Sequence[Row], planners: Sequence[str] | None = None) -> Figu
     runs (its Lemma-1 stopping point) is marked with a star, and the minimum of each median
     R_T curve with a circle.
     """
-    from matplotlib.lines import Line2D
-
     runs = [(r, lab) for r, lab in trace_rows(rows) if planners is None or r["planner"] in planners]
     if not runs:
         raise ValueError("no valid rows with an anytime trace of more than one iteration")
@@ -389,44 +394,52 @@ def tradeoff(rows: Sequence[Row], planners: Sequence[str] | None = None) -> Figu
     labels = ordered_labels(lab for _, lab in runs)
     fig = _figure(figsize=(13.0, 2.9 * len(cells) + 1.0))
     axes = fig.subplots(len(cells), 3, squeeze=False, sharex="row")
-    metrics = (
-        ("R_A", "actuation time R_A [s]"),
-        ("R_C", "computation time R_C [s]"),
-        ("R_T", "response time R_T [s]"),
-    )
     for (fam, n), axrow in zip(cells, axes, strict=True):
         cell_runs = [
             (r, lab) for r, lab in runs if (family_label(r), r["n_robots"] or 0) == (fam, n)
         ]
         for label in labels:
             mine = [trace_curves(r) for r, lab in cell_runs if lab == label]
-            if not mine:
-                continue
-            colour = planner_color(label, labels)
-            is_adaptive = label == "stsf-n"  # its default rule: Lemma 1
-            for ax, (key, _) in zip(axrow, metrics, strict=True):
-                for c in mine:
-                    ax.plot(c["k"], c[key], color=colour, alpha=0.3, linewidth=0.8)
-                    if is_adaptive:
-                        ax.plot(c["k"][-1], c[key][-1], "*", color=colour, markersize=9, alpha=0.8)
-                ks, med = median_curve([c[key] for c in mine])
-                ax.plot(ks, med, color=colour, linewidth=2.2)
-                if key == "R_T" and len(med):
-                    best = int(np.argmin(med))
-                    ax.plot(
-                        ks[best],
-                        med[best],
-                        "o",
-                        markersize=9,
-                        markerfacecolor="none",
-                        markeredgecolor="black",
-                        markeredgewidth=1.5,
-                    )
-        for ax, (_, ylabel) in zip(axrow, metrics, strict=True):
+            if mine:
+                _tradeoff_curves(axrow, mine, planner_color(label, labels), label == "stsf-n")
+        for ax, (_, ylabel) in zip(axrow, _TRADEOFF_METRICS, strict=True):
             ax.set_ylabel(ylabel)
             ax.set_xlabel("iteration")
             ax.grid(alpha=0.3)
             ax.set_title(f"{fam or 'unknown'}, {n} robots", fontsize=10)
+    handles = _tradeoff_legend(labels)
+    fig.legend(
+        handles=handles,
+        loc="outside lower center",
+        ncol=min(len(handles), 5),
+        frameon=False,
+        fontsize=9,
+    )
+    fig.suptitle("Anytime trade-off: R_A falls, R_C grows with every iteration, R_T = R_C + R_A")
+    return fig
+
+
+def _tradeoff_curves(axrow, curves: list[dict], colour, adaptive: bool) -> None:
+    """One planner's runs in a row of panels: thin runs, their bold median, stsf-n's stops
+    (`adaptive`: its default rule is Lemma 1) and the best median R_T."""
+    for ax, (key, _) in zip(axrow, _TRADEOFF_METRICS, strict=True):
+        for c in curves:
+            ax.plot(c["k"], c[key], color=colour, alpha=0.3, linewidth=0.8)
+            if adaptive:
+                ax.plot(c["k"][-1], c[key][-1], "*", color=colour, markersize=9, alpha=0.8)
+        ks, med = median_curve([c[key] for c in curves])
+        ax.plot(ks, med, color=colour, linewidth=2.2)
+        if key == "R_T" and len(med):
+            best = int(np.argmin(med))
+            ax.plot(
+                ks[best], med[best], "o", markersize=9, markerfacecolor="none",
+                markeredgecolor="black", markeredgewidth=1.5,
+            )  # fmt: skip
+
+
+def _tradeoff_legend(labels: list[str]) -> list:
+    from matplotlib.lines import Line2D
+
     handles = [
         Line2D([], [], color=planner_color(lab, labels), linewidth=2.2, label=f"{lab} (median)")
         for lab in labels
@@ -445,17 +458,9 @@ def tradeoff(rows: Sequence[Row], planners: Sequence[str] | None = None) -> Figu
             markerfacecolor="none",
             markeredgecolor="black",
             label="min of median R_T",
-        )
+        )  # fmt: skip
     )
-    fig.legend(
-        handles=handles,
-        loc="outside lower center",
-        ncol=min(len(handles), 5),
-        frameon=False,
-        fontsize=9,
-    )
-    fig.suptitle("Anytime trade-off: R_A falls, R_C grows with every iteration, R_T = R_C + R_A")
-    return fig
+    return handles
 
 
 # ----------------------------------------------------------------------------- profiles
