@@ -126,6 +126,9 @@ NULLABLE_TEXT_COLUMNS = frozenset({"map", "paths", "scenario", "reference_name"}
 
 # Columns renamed since: old files' headers and JSON keys are read under the new name.
 RENAMED_COLUMNS = {"static_lb": "static_bound"}
+# Terminations renamed since: a proof of optimality or infeasibility is `proven` (the status
+# says which); old rows are read under the new name.
+RENAMED_TERMINATIONS = {"optimal": "proven", "infeasible": "proven"}
 
 # The columns a run's identity fills in (`new_row`): set before the run, copied by the harness.
 IDENTITY_COLUMNS: tuple[str, ...] = (
@@ -561,6 +564,8 @@ def normalize_row(raw: Mapping[str, Any], where: str = "row") -> Row:
     R_C + R_A when only those are given. Idempotent, so rows from any source can be passed.
     """
     raw = {RENAMED_COLUMNS.get(k, k): v for k, v in raw.items()}
+    if raw.get("termination") in RENAMED_TERMINATIONS:
+        raw["termination"] = RENAMED_TERMINATIONS[raw["termination"]]
     row: Row = {c: raw.get(c) for c in COLUMNS}
     row.update({k: v for k, v in raw.items() if k not in row})
     missing = [c for c in REQUIRED_COLUMNS if raw.get(c) is None and c != "valid"]

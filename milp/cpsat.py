@@ -6,7 +6,7 @@ in the continuous model; the chains w[k+1] >= w[k] have no constant and need no 
 box is one Boolean per tie group with its two rows as enforcement-literal constraints.
 
 Bound honesty. Rounding up makes the integer model a restriction, so its bound is not a bound
-of the continuous model. From a continuous optimum w* (makespan M*) one gets an integer
+of the continuous model. From a continuous optimum w* (R_A M*) one gets an integer
 solution w_int = ceil(w* / tick) + p, where p counts the rows on the longest path into each
 wait: each row loses less than one tick to rounding and p pays it back, chains stay monotone.
 So OPT_int <= M* / tick + P + 2 (P = most rows on any path, plus one tick each for the finish
@@ -234,7 +234,7 @@ class TickModel:
         # the tick model is a restriction, so its optimum is no lower than the continuous bound
         lower = max(int(self.finish.max()), int(math.floor(model.lower_bound / tick)))
         upper = max(lower, int(np.max(self.finish + wait_ub[model.last_var])))
-        actuation_time = cp.new_int_var(lower, upper, "makespan")
+        actuation_time = cp.new_int_var(lower, upper, "R_A")
         add_rows(cp, model, self.lag, dict(enumerate(w)), y.__getitem__)
         for last, finish in zip(model.last_var.tolist(), self.finish.tolist(), strict=True):
             cp.add(actuation_time >= w[last] + finish)
@@ -264,7 +264,7 @@ class TickModel:
         return "complete"
 
     def bound(self, tick_bound: float) -> float:
-        """A lower bound on the continuous makespan from a bound of the tick model (module
+        """A lower bound on the continuous R_A from a bound of the tick model (module
         docstring: lowered by the most rounding a path within the horizon can hold)."""
         if self._slack_rows is None:
             self._slack_rows = rounding_path_bound(self.model, self.model.horizon)
@@ -314,7 +314,7 @@ class NeighbourhoodModel:
     the fixed robots keep them, the free robots get them as a complete feasible hint. A row
     with one end fixed bounds the free end (`add_rows`: the integer model stays a restriction of
     the continuous one); the decision of a box between a free and a fixed robot stays a
-    Boolean. The makespan is at least every fixed robot's arrival; minimise it. `directions`
+    Boolean. R_A is at least every fixed robot's arrival; minimise it. `directions`
     reads the orders back; the caller retimes them exactly. `empty` when nothing is free (or
     the orders do not schedule).
     """
@@ -353,7 +353,7 @@ class NeighbourhoodModel:
         add_rows(cp, model, lag, w, decision_var, fixed=now)
         fixed_latest = int(arrival[~is_free].max()) if (~is_free).any() else 0
         lower = max(fixed_latest, int(finish[is_free].max()))
-        actuation_time = cp.new_int_var(lower, max(lower, upper), "makespan")
+        actuation_time = cp.new_int_var(lower, max(lower, upper), "R_A")
         for r in np.flatnonzero(is_free).tolist():
             cp.add(actuation_time >= w[int(model.last_var[r])] + int(finish[r]))
         cp.minimize(actuation_time)

@@ -7,7 +7,7 @@
    precedence graph); with neither, the model uses the safe horizon (milp/model.py) and starts
    cold, so an infeasibility the solver then proves is real.
 3. Retiming: the heuristic plan fixes an order per box; the earliest schedule of that order
-   (longest paths) is feasible and never later, usually much earlier. Its makespan is the
+   (longest paths) is feasible and never later, usually much earlier. Its R_A is the
    horizon (big-M) and it is the warm start.
 4. The back end solves the model and returns its orders; they are retimed the same way, which
    removes solver tolerances (HiGHS's 1e-6) and tick rounding (CP-SAT) from the plan. The
@@ -68,8 +68,8 @@ class SolverOutcome:
     stopped: bool = False  # the stopping rule (stop="rt") ended the search
     directions: np.ndarray | None = None  # order per box of its best solution
     waits: np.ndarray | None = None  # its kept waits, seconds (to recover an order)
-    objective: float | None = None  # its incumbent makespan, seconds
-    bound: float | None = None  # proven lower bound on the continuous makespan, seconds
+    objective: float | None = None  # its incumbent R_A, seconds
+    bound: float | None = None  # proven lower bound on the continuous R_A, seconds
     stats: dict[str, Any] = field(default_factory=dict)
 
 
@@ -200,9 +200,7 @@ class ExactPlanner(Planner):
         reason = infeasibility_from_flags(problem, self.tie_boxes)
         if reason:
             stats["infeasible_by"] = "flags"
-            return PlanResult(
-                Status.INFEASIBLE, Termination.INFEASIBLE, stats=stats, message=reason
-            )
+            return PlanResult(Status.INFEASIBLE, Termination.PROVEN, stats=stats, message=reason)
 
         if given is None:
             incumbent = self._heuristic_incumbent(problem, clock, trace, stats)
@@ -221,9 +219,7 @@ class ExactPlanner(Planner):
                 stats["fallback"] = f"model build failed despite a known plan: {exc}"
                 return _incumbent_result(problem, incumbent, trace, stats)
             stats["infeasible_by"] = "safe horizon"
-            return PlanResult(
-                Status.INFEASIBLE, Termination.INFEASIBLE, stats=stats, message=str(exc)
-            )
+            return PlanResult(Status.INFEASIBLE, Termination.PROVEN, stats=stats, message=str(exc))
         stats.update(_model_stats(model))
         stats["model_build_seconds"] = clock.elapsed() - t0
         trace.raise_bound(model.lower_bound)
@@ -327,7 +323,7 @@ class ExactPlanner(Planner):
             if incumbent is None:
                 return PlanResult(
                     Status.INFEASIBLE,
-                    Termination.INFEASIBLE,
+                    Termination.PROVEN,
                     stats=stats,
                     trace=trace.points,
                     message=f"{self.solver_name} proved the model infeasible",
@@ -362,7 +358,7 @@ class ExactPlanner(Planner):
         )
         stats["plan_source"] = best.source
         if optimal:
-            status, termination = Status.OPTIMAL, Termination.OPTIMAL
+            status, termination = Status.OPTIMAL, Termination.PROVEN
         else:
             status = Status.FEASIBLE
             if outcome.stopped:

@@ -145,7 +145,7 @@ class DisjunctiveModel:
 
     @cached_property
     def lower_bound(self) -> float:
-        """The model's own bound on the optimal makespan: the static bound, raised by the orders
+        """The model's own bound on the optimal R_A: the no-wait bound, raised by the orders
         of the boxes (`order_bound` below the horizon)."""
         return order_bound(self)
 
@@ -153,7 +153,7 @@ class DisjunctiveModel:
     def build(
         cls, problem: Problem, horizon: float | None = None, tie_boxes: bool = True
     ) -> DisjunctiveModel:
-        """The model of `problem` restricted to makespans <= `horizon` (None: the safe horizon).
+        """The model of `problem` restricted to plans with R_A <= `horizon` (None: the safe horizon).
 
         Raises ProvenInfeasible if the flags (or the horizon) already rule out every schedule.
         """
@@ -169,7 +169,7 @@ def infeasibility_from_flags(problem: Problem, tie_boxes: bool = True) -> str:
 
 
 def horizon_from_actuation_time(actuation_time: float) -> float:
-    """Horizon that a schedule of this makespan satisfies despite rounding."""
+    """Horizon that a schedule of this R_A satisfies despite rounding."""
     return actuation_time * (1.0 + HORIZON_SLACK) + HORIZON_SLACK
 
 
@@ -201,7 +201,7 @@ def _build(problem: Problem, horizon: float | None, tie_boxes: bool) -> Disjunct
     direction, contradiction = _propagate(fits, group)
     if len(contradiction):
         raise ProvenInfeasible(
-            f"no schedule with makespan <= {horizon:.6g} s ({source} horizon) exists: "
+            f"no schedule with R_A <= {horizon:.6g} s ({source} horizon) exists: "
             f"box {int(contradiction[0])} fits neither order"
         )
     always = fits & (lag + np.where(fits, wait_ub[np.maximum(before, 0)], 0.0) <= 0.0)
@@ -371,7 +371,7 @@ def _row_keys(problem: Problem, dep_offset, base, possible):
 
 
 def safe_horizon(finish: np.ndarray, lag: np.ndarray, possible: np.ndarray) -> float:
-    """An upper bound on the optimal makespan of any feasible instance (module docstring)."""
+    """An upper bound on the optimal R_A of any feasible instance (module docstring)."""
     worst = np.where(possible, np.maximum(lag, 0.0), 0.0).max(axis=1) if len(lag) else lag
     return float(finish.max() + worst.sum()) if len(finish) else 0.0
 
@@ -607,15 +607,15 @@ def earliest_schedule(
 
 
 def order_bound(model: DisjunctiveModel, upper: float | None = None, rounds: int = 4) -> float:
-    """A lower bound on the optimal makespan from the orders of the boxes, cheap and exact.
+    """A lower bound on the optimal R_A from the orders of the boxes, cheap and exact.
 
     1. Forced orders (flags, tying, orders that cannot fit below `upper`, default the horizon)
        hold in every schedule no worse than `upper`, so the earliest schedule of their rows
        alone is a componentwise lower bound L on every such schedule's waits.
     2. Every free tie group takes one of its two orders, and in order d the robot that goes
        second arrives no earlier than finish + max(L[its last wait], L[the first robot's exit
-       wait] + lag): so each group bounds the makespan by the cheaper of its two orders, and
-       the makespan is at least the largest such bound over all groups.
+       wait] + lag): so each group bounds R_A by the cheaper of its two orders, and
+       R_A is at least the largest such bound over all groups.
     3. An order that would cost more than `upper` is impossible below it: the group is forced
        the other way, which raises L; repeat (`rounds` times at most).
 
@@ -672,10 +672,10 @@ def order_bound(model: DisjunctiveModel, upper: float | None = None, rounds: int
 
 
 def rounding_path_bound(model: DisjunctiveModel, upper_bound: float) -> int:
-    """Most rows any path of an order with makespan <= `upper_bound` can use.
+    """Most rows any path of an order with R_A <= `upper_bound` can use.
 
     Along a path each row raises the departure time by its delta = travel + tau > 0 and every
-    departure precedes the makespan, so a path holds at most upper_bound / min delta rows; it
+    departure precedes R_A, so a path holds at most upper_bound / min delta rows; it
     also holds at most one row per box.
     """
     boxes_with_rows = len(np.unique(model.rows.box))

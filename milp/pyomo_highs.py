@@ -1,7 +1,7 @@
 """`milp`: the disjunctive model (milp/model.py) as a big-M MILP in Pyomo, solved by HiGHS.
 
 Variables: the kept waits w >= 0 (bounded by the horizon), one binary y per free decision
-(y = 1: the box's robot i goes first) and the makespan M. Rows of a decided box are plain; the
+(y = 1: the box's robot i goes first) and R_A, M. Rows of a decided box are plain; the
 two rows of a free box are relaxed by their own big-M when y points the other way.
 
 HiGHS is reached through Pyomo's persistent interface (`pyomo.contrib.solver`, name "highs").

@@ -19,7 +19,7 @@ robot's fallback path keeps the rules and some route always exists; a robot that
 route in time keeps its fallback path. Where a robot's search fails under the rules, its
 fallback path is taken (timed without waits).
 
-Order: by the time alone on the shortest path, longest first (the robots that set the makespan
+Order: by the time alone on the shortest path, longest first (the robots that set R_A
 choose first), shifted by `beta` seconds per shortest path of another robot through the robot's
 goal (it parks late) minus through its start (it leaves early). Rounds: the first routes in a
 topological order by that key (acyclic by construction); each next one in the plain order of
@@ -58,7 +58,7 @@ class CongestionRoutes:
     order: np.ndarray  # priority order of the kept round (highest first)
     rounds: int  # rounds run
     best_round: int  # the round kept (0-based)
-    makespans: list[float] = field(default_factory=list)  # per round: latest arrival + tau
+    actuation_times: list[float] = field(default_factory=list)  # R_A per round
     relaxed: int = 0  # robots that found no route in time: their fallback path (kept round)
 
 
@@ -89,7 +89,7 @@ def congestion_routes(
     )
     alone = float(np.max(shortest / vmax + tau))  # nobody can arrive earlier than this
     best: CongestionRoutes | None = None
-    makespans: list[float] = []
+    actuation_times: list[float] = []
     work = grid.expanded[0]
     for round_ in range(max(rounds, 1)):
         safe = round_ == 0  # in a topological order of `precedence`: acyclic by construction
@@ -98,20 +98,20 @@ def congestion_routes(
             planner, grid, starts, goals, radii, vmax, tau, order, fallback, safe
         )
         arrival = np.array([t.arrival for t in timed]) + tau
-        makespans.append(float(arrival.max()))
+        actuation_times.append(float(arrival.max()))
         cells = [t.cells for t in timed]
         points = [planner.points(c) for c in cells]
         acyclic = safe or not cycle_components(points, radii, cells, planner.cell)
-        if acyclic and (best is None or makespans[-1] < best.makespans[0]):
-            best = CongestionRoutes(cells, timed, order, 0, round_, [makespans[-1]], relaxed)
-        if makespans[-1] <= alone * (1 + 1e-9):
+        if acyclic and (best is None or actuation_times[-1] < best.actuation_times[0]):
+            best = CongestionRoutes(cells, timed, order, 0, round_, [actuation_times[-1]], relaxed)
+        if actuation_times[-1] <= alone * (1 + 1e-9):
             break  # as early as the longest robot alone: no round can do better
-        if makespans[-1] - alone <= SECONDS_PER_EXPANSION * (grid.expanded[0] - work):
+        if actuation_times[-1] - alone <= SECONDS_PER_EXPANSION * (grid.expanded[0] - work):
             break  # another round would cost more than it could gain (counted in work)
         work = grid.expanded[0]
         key = -arrival  # the latest robots choose first next time
     assert best is not None  # round 0 is always kept
-    best.rounds, best.makespans = len(makespans), makespans
+    best.rounds, best.actuation_times = len(actuation_times), actuation_times
     return best
 
 

@@ -48,12 +48,14 @@ class Status(enum.StrEnum):
 
 
 class Termination(enum.StrEnum):
+    """Why a run stopped (what it found is its `Status`; Pyomo's split of termination
+    condition and solution status)."""
+
     CONVERGED = "converged"  # the algorithm ran to its own end
-    OPTIMAL = "optimal"  # an exact solver proved optimality (within its gap)
+    PROVEN = "proven"  # the status is proven: optimal (within the gap) or infeasible
     TIME_LIMIT = "time_limit"
     ITERATION_LIMIT = "iteration_limit"
     STOPPED = "stopped"  # a stopping rule (rt, lemma1) judged more computation not worth it
-    INFEASIBLE = "infeasible"  # proven infeasible
     CYCLE = "cycle"  # the precedence graph has a cycle the planner cannot handle
     FAILED = "failed"  # gave up without a plan
     ERROR = "error"
@@ -84,7 +86,7 @@ _HALT_TERMINATION = {
     Halt.ITERATION_LIMIT: Termination.ITERATION_LIMIT,
     Halt.MOVE_LIMIT: Termination.ITERATION_LIMIT,
     Halt.TIME_LIMIT: Termination.TIME_LIMIT,
-    Halt.BOUND_MET: Termination.OPTIMAL,
+    Halt.BOUND_MET: Termination.PROVEN,
     Halt.LEMMA1: Termination.STOPPED,
     Halt.RT: Termination.STOPPED,
     Halt.PIECE_EXCEEDS_GAP: Termination.STOPPED,

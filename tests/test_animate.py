@@ -155,7 +155,7 @@ def test_pair_without_conflicts_is_drawn_with_a_note(far_apart, tmp_path, capsys
 
 def _no_plan(tmp_path, inst_name: str) -> str:
     path = tmp_path / "none.json"
-    empty = PlanResult(Status.INFEASIBLE, Termination.INFEASIBLE)
+    empty = PlanResult(Status.INFEASIBLE, Termination.PROVEN)
     Solution(inst_name, "milp", empty.status, 1.0, None, None, []).save(path)
     return str(path)
 

@@ -38,7 +38,7 @@ def assert_valid_plan(inst, result, backend: str) -> None:
 
 
 def assert_proven(result, expected: float) -> None:
-    assert result.status is Status.OPTIMAL and result.termination is Termination.OPTIMAL
+    assert result.status is Status.OPTIMAL and result.termination is Termination.PROVEN
     assert result.actuation_time == pytest.approx(expected, abs=1e-4)
     slack = result.stats.get("rounding_slack", 0.0)  # CP-SAT's honest bound loses the ticks
     assert result.lower_bound >= expected * (1 - 1e-4) - slack - 1e-4
@@ -120,7 +120,7 @@ def test_head_on_swap_is_infeasible(backend, tie, slice_factor, proven_by):
     inst = instance(robot("a", [[0, 0], [10, 0]]), robot("b", [[10, 0.1], [0, 0.1]]))
     result = solve(backend, inst, tie_boxes=tie, slice_factor=slice_factor)
     assert result.status is Status.INFEASIBLE
-    assert result.termination is Termination.INFEASIBLE
+    assert result.termination is Termination.PROVEN
     assert result.trajectories == [] and result.actuation_time is None
     assert result.lower_bound is None
     if proven_by == "flags":

@@ -11,7 +11,7 @@ from stsf.benchmarks.instances.movingai import vendored_map
 from stsf.heuristics.lns import LNSPolicy
 from stsf.heuristics.lns.operators import cpsat_move, plan_of
 from stsf.heuristics.lns.phases import StsfN
-from stsf.heuristics.lns.state import OperatorStats, Plan, SearchState
+from stsf.heuristics.lns.state import OperatorStats, OrderedSchedule, SearchState
 from stsf.milp.cpsat import NeighbourhoodModel
 from stsf.milp.model import (
     DisjunctiveModel,
@@ -98,7 +98,7 @@ def test_the_lns_path_reports_its_operators_and_stops_by_the_rule():
     ops = result.stats["operators"]
     assert set(ops) == {"evolve", "cpsat"}
     assert result.stats["moves"] == sum(op["moves"] for op in ops.values())
-    assert result.termination in (Termination.STOPPED, Termination.OPTIMAL)
+    assert result.termination in (Termination.STOPPED, Termination.PROVEN)
     assert all(b < a for (_, a), (_, b) in zip(result.trace, result.trace[1:], strict=False))
 
 
@@ -130,7 +130,7 @@ def test_the_cpsat_neighbourhood_model_accepts_its_hint_and_never_gets_worse(fam
         assert solver.solve(sub.cp) in (cp_model.OPTIMAL, cp_model.FEASIBLE)
         search = type("S", (), {"model": model, "plan": plan})()
         candidate, _ = cpsat_move(search, free, 5.0, 1e-3, 0, 1e-9, 0.25)
-        assert isinstance(candidate, Plan)
+        assert isinstance(candidate, OrderedSchedule)
         assert candidate.actuation_time <= plan.actuation_time + 1e-6
         report = verify(inst, problem.realize(candidate.schedule))
         assert report.valid, report.errors

@@ -439,7 +439,7 @@ def _first(mask: np.ndarray) -> tuple[int, int]:
 
 
 @dataclass
-class PlanImport:
+class MapfPlanImport:
     """The instance of a plan and, per robot, the plan's motion along its path: arc length
     `arcs[k][t]` (metres) at timestep t (the motion is linear in between)."""
 
@@ -470,7 +470,7 @@ def import_mapf_plan(
     vmax: Range = 1.0,
     amax: Range = 1.0,
     seed: int = 1,
-) -> PlanImport:
+) -> MapfPlanImport:
     """Build the instance of a discrete plan on a MovingAI map (module docstring).
 
     `radius`, `vmax`, `amax`: a value or a (lo, hi) range drawn per robot with the seed, as
@@ -530,7 +530,7 @@ def import_mapf_plan(
         grid=GridSpace(cell, grid.free),
     )
     instance.check_obstacles(plan.source)
-    return PlanImport(
+    return MapfPlanImport(
         instance=instance,
         plan=plan,
         grid=grid,
@@ -555,7 +555,7 @@ def _check_map_name(plan: MapfPlan, grid: GridMap) -> None:
 
 
 def execute_plan(
-    imported: PlanImport, slice_factor: float | None = None, execution: str = "auto"
+    imported: MapfPlanImport, slice_factor: float | None = None, execution: str = "auto"
 ) -> Execution:
     """The plan executed as `execution` says (`heuristics.execute.EXECUTIONS`: the one executor of
     discrete plans, the one `stsf-lns` uses), with the plan's own figures in its stats; no
@@ -578,7 +578,7 @@ def executed_result(executed: Execution) -> PlanResult:
     )
 
 
-def _plan_stats(imported: PlanImport) -> dict[str, Any]:
+def _plan_stats(imported: MapfPlanImport) -> dict[str, Any]:
     return {
         "plan_makespan": imported.plan.makespan,
         "plan_soc": imported.plan.soc,
@@ -590,7 +590,7 @@ def _plan_stats(imported: PlanImport) -> dict[str, Any]:
 __all__ = [
     "FORMATS",
     "MapfPlan",
-    "PlanImport",
+    "MapfPlanImport",
     "check_plan",
     "execute_plan",
     "executed_result",

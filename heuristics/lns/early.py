@@ -39,7 +39,7 @@ def synchronized_if_safe(instance: Instance, stop: str, policy: LNSPolicy) -> Pl
     static = instance.static_bound()
     plan = synchronized_plan(instance)
     if keeps_apart(instance, plan):
-        plan.status, plan.termination = Status.OPTIMAL, Termination.OPTIMAL
+        plan.status, plan.termination = Status.OPTIMAL, Termination.PROVEN
         plan.stats.update(start="synchronized", halt=Halt.BOUND_MET)
         return plan
     plan = common_time_plan(instance)

@@ -48,7 +48,7 @@ def scheduled_result(
         bound = max(bound, progress.lower_bound)
     actuation_time = problem.actuation_time(schedule)
     if actuation_time <= bound * (1 + 1e-9) + 1e-9:
-        status, termination = Status.OPTIMAL, Termination.OPTIMAL
+        status, termination = Status.OPTIMAL, Termination.PROVEN
     else:
         status, termination = Status.FEASIBLE, termination_of(halt)
     result = PlanResult(
@@ -95,7 +95,7 @@ def bounded_by(result: PlanResult, bound: float) -> None:
     if actuation_time is not None and actuation_time > bound * (1 + 1e-9) + 1e-9:
         if result.status is Status.OPTIMAL:
             result.status = Status.FEASIBLE
-        if result.termination is Termination.OPTIMAL:
+        if result.termination is Termination.PROVEN:
             result.termination = Termination.CONVERGED
 
 

@@ -24,29 +24,33 @@ from ...milp.model import (
 )
 from ...milp.orders import schedule_of_motion
 from ...planners.problem import Problem
-from .state import ModelSearch, Plan
+from .state import ModelSearch, OrderedSchedule
 
 
-def plan_of(model: DisjunctiveModel, schedule: list[np.ndarray], tol: float) -> Plan | None:
-    """The earliest schedule of `schedule`'s orders, as a Plan (None if it breaks a box)."""
+def plan_of(
+    model: DisjunctiveModel, schedule: list[np.ndarray], tol: float
+) -> OrderedSchedule | None:
+    """The earliest schedule of `schedule`'s orders, as an OrderedSchedule (None if it breaks a box)."""
     direction = directions_from_waits(model, waits_from_schedule(model, schedule), tol)
     if direction is None:
         return None
     return retimed(model, direction, tol)
 
 
-def retimed(model: DisjunctiveModel, direction: np.ndarray, tol: float) -> Plan | None:
+def retimed(model: DisjunctiveModel, direction: np.ndarray, tol: float) -> OrderedSchedule | None:
     """The earliest schedule of the orders `direction` (None if it breaks a box)."""
     schedule = earliest_schedule(model, direction, tol)
     if schedule is None:
         return None
     problem = model.problem
     arrival = np.array([problem.timing.arrival(r, d) for r, d in enumerate(schedule)])
-    return Plan(schedule, direction, arrival, float(arrival.max()), float(arrival.sum()))
+    return OrderedSchedule(schedule, direction, arrival, float(arrival.max()), float(arrival.sum()))
 
 
-def hint_plan(model: DisjunctiveModel, hint, stats: dict[str, Any], tol: float) -> Plan | None:
-    """The earliest schedule of the hint's passing orders as a Plan (None if it has none)."""
+def hint_plan(
+    model: DisjunctiveModel, hint, stats: dict[str, Any], tol: float
+) -> OrderedSchedule | None:
+    """The earliest schedule of the hint's passing orders as an OrderedSchedule (None if it has none)."""
     schedule, orders = schedule_of_motion(model, hint)
     stats["hint"] = {**orders.counts(), "scheduled": schedule is not None}
     if schedule is None:

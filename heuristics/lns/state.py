@@ -42,7 +42,7 @@ class LNSHalt(enum.StrEnum):
 
 
 @dataclass
-class Plan:
+class OrderedSchedule:
     """A box-feasible schedule with its orders and the numbers the search compares."""
 
     schedule: list[np.ndarray]
@@ -51,7 +51,7 @@ class Plan:
     actuation_time: float
     total: float  # sum of arrivals (tie-break)
 
-    def better_than(self, other: Plan, tolerance: float) -> bool:
+    def better_than(self, other: OrderedSchedule, tolerance: float) -> bool:
         """Lower R_A, or R_A within `tolerance` (relative) and a lower sum of arrivals."""
         slack = tolerance * max(1.0, other.actuation_time)
         if self.actuation_time < other.actuation_time - slack:
@@ -106,7 +106,7 @@ class ModelSearch:
     problem: Problem
     model: DisjunctiveModel
     rng: np.random.Generator
-    plan: Plan
+    plan: OrderedSchedule
     sides: list
     partners: list[np.ndarray]
     ops: dict[str, OperatorStats] = field(default_factory=dict)
