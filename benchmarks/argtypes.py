@@ -19,6 +19,16 @@ def _number(text: str, kind: type, ok, rule: str):
     return value
 
 
+def parse_boolean(value: Any) -> bool:
+    """true/false, 1/0, yes/no (any case), or a bool; ValueError otherwise."""
+    if isinstance(value, bool):
+        return value
+    text = str(value).strip().lower()
+    if text not in ("true", "false", "1", "0", "yes", "no"):
+        raise ValueError(f"must be true or false, got {value!r}")
+    return text in ("true", "1", "yes")
+
+
 def positive_float(text: str) -> float:
     return _number(text, float, lambda v: v > 0 and math.isfinite(v), "> 0")
 

@@ -953,6 +953,8 @@ def _synchronized_if_safe(instance: Instance, stop: str = "rt") -> PlanResult | 
     (the verifier's) costs a fraction of the conflict model's build."""
     from .synchronized import common_time_plan, synchronized_plan
 
+    if any(r.leg_vmax is not None for r in instance.robots):
+        return None  # both profiles run along a whole path at one speed limit
     static = instance.static_bound()
     plan = synchronized_plan(instance)
     if _keeps_apart(instance, plan):

@@ -308,7 +308,8 @@ def _assemble(instance, boxes: _PathBoxes, slice_factor, eps) -> ConflictModel:
     """Checkpoints, the per-robot box index and dense conflict ids."""
     n = instance.n
     robot, lo, hi = boxes.robot, boxes.lo, boxes.hi
-    checkpoints, k_lo, k_hi = _checkpoints(n, robot, lo, hi, boxes.path_length)
+    stops = [r.stops for r in instance.robots]  # a leg-by-leg robot's vertices (timing.py)
+    checkpoints, k_lo, k_hi = _checkpoints(n, robot, lo, hi, boxes.path_length, stops)
     boxes_of = _robot_box_index(n, robot)
     # dense ids of the pieces left (boxes.conflict is non-decreasing: np.unique's inverse)
     new_piece = np.ones(len(boxes.conflict), dtype=bool)
@@ -331,12 +332,14 @@ def _assemble(instance, boxes: _PathBoxes, slice_factor, eps) -> ConflictModel:
     )
 
 
-def _checkpoints(n, robot, lo, hi, path_len):
-    """Per robot: the sorted distinct box ends plus 0 and D; box ends as checkpoint indices."""
+def _checkpoints(n, robot, lo, hi, path_len, stops):
+    """Per robot: the sorted distinct box ends plus 0, D and its `stops`; box ends as checkpoint
+    indices."""
     nb = len(robot)
     all_robot = np.concatenate([robot[:, 0], robot[:, 1], robot[:, 0], robot[:, 1]])
-    all_robot = np.concatenate([all_robot, np.arange(n), np.arange(n)]).astype(np.int64)
-    values = np.concatenate([lo[:, 0], lo[:, 1], hi[:, 0], hi[:, 1], np.zeros(n), path_len])
+    owners = np.repeat(np.arange(n), [len(s) for s in stops])
+    all_robot = np.concatenate([all_robot, np.arange(n), np.arange(n), owners]).astype(np.int64)
+    values = np.concatenate([lo[:, 0], lo[:, 1], hi[:, 0], hi[:, 1], np.zeros(n), path_len, *stops])
     uniq_value, start_of, local = _distinct_per_robot(n, all_robot, values.astype(np.float64))
     checkpoints = tuple(uniq_value[start_of[r] : start_of[r + 1]] for r in range(n))
     k_lo = np.stack([local[:nb], local[nb : 2 * nb]], 1)

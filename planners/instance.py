@@ -3,8 +3,11 @@
 Every robot is a disc (in 3-D a sphere) of radius r moving forward along a polyline path at speed
 <= vmax with |acceleration| <= amax, starting at rest at t = 0 and parking at its goal. Path points
 are [x, y] or [x, y, z]; an instance is all 2-D or all 3-D. Obstacles and the free-space grid are
-2-D polygons and cells, so only 2-D instances have them. Loading validates the file and fails with
-an `InputError` that names the file and the offending field.
+2-D polygons and cells, so only 2-D instances have them. A 3-D instance may declare an
+`airspace` (DESIGN §15): its drones may be given other paths in free space, and a leg's speed
+limit follows from its direction (`direction_speed_limit`); a drone on a path of several legs
+stops at every vertex (`Robot.leg_vmax`). Loading validates the file and fails with an
+`InputError` that names the file and the offending field.
 """
 
 from __future__ import annotations
@@ -35,13 +38,17 @@ class InputError(ValueError):
 @dataclass(frozen=True, eq=False)
 class Robot:
     """One robot. `path` is a (k, 2) or (k, 3) float array without repeated consecutive
-    points."""
+    points. `leg_vmax` (k - 1 speeds, their largest `vmax`) marks a robot that flies its path leg
+    by leg: the speed limit of segment s is leg_vmax[s] and it is at rest at every vertex (an
+    airspace drone on a path of several legs, DESIGN §15); None: vmax on the whole path, the
+    vertices passed at speed."""
 
     id: str
     radius: float
     vmax: float
     amax: float
     path: np.ndarray
+    leg_vmax: np.ndarray | None = None
     cumulative_length: np.ndarray = field(init=False, repr=False)
 
     def __post_init__(self) -> None:
@@ -50,6 +57,21 @@ class Robot:
             raise ValueError(f"robot {self.id!r}: path must be (k, 2) or (k, 3), got {path.shape}")
         object.__setattr__(self, "path", path)
         object.__setattr__(self, "cumulative_length", _cumulative_length(path))
+        if self.leg_vmax is not None:
+            legs = np.asarray(self.leg_vmax, dtype=float)
+            if legs.shape != (len(path) - 1,) or not np.all(legs > 0):
+                raise ValueError(f"robot {self.id!r}: leg_vmax must be one speed > 0 a segment")
+            if not math.isclose(float(legs.max()), self.vmax, rel_tol=1e-12):
+                raise ValueError(f"robot {self.id!r}: vmax must be the largest of leg_vmax")
+            object.__setattr__(self, "leg_vmax", legs)
+
+    @property
+    def stops(self) -> np.ndarray:
+        """Arc lengths of the interior vertices where the robot is at rest (a leg-by-leg
+        robot's, `leg_vmax`); empty for a robot that passes its vertices at speed."""
+        if self.leg_vmax is None:
+            return np.zeros(0)
+        return self.cumulative_length[1:-1]
 
     @property
     def dim(self) -> int:
@@ -74,8 +96,15 @@ class Robot:
         return self.path[-1]
 
     def min_travel_time(self) -> float:
-        """Minimum rest-to-rest time alone on the path (DESIGN §10: the static bound is their max)."""
-        return rest_to_rest_time(self.length, self.vmax, self.amax)
+        """Minimum rest-to-rest time alone on the path (DESIGN §10: the static bound is their
+        max); leg by leg for a robot that stops at its vertices (`leg_vmax`)."""
+        if self.leg_vmax is None:
+            return rest_to_rest_time(self.length, self.vmax, self.amax)
+        legs = np.diff(self.cumulative_length)
+        return sum(
+            rest_to_rest_time(float(d), float(v), self.amax)
+            for d, v in zip(legs, self.leg_vmax, strict=True)
+        )
 
     def to_dict(self) -> dict[str, Any]:
         return {
@@ -85,6 +114,66 @@ class Robot:
             "amax": self.amax,
             "path": [[float(c) for c in point] for point in self.path],
         }
+
+
+def direction_speed_limit(
+    delta: np.ndarray,
+    horizontal_speed: float | np.ndarray,
+    vertical_speed: float | np.ndarray,
+    cap: float | np.ndarray | None = None,
+) -> np.ndarray:
+    """The largest speed along each 3-D direction `delta` (n, 3), not necessarily unit, that
+    keeps the horizontal speed <= horizontal_speed and the vertical speed <= vertical_speed:
+    min(V_h / |u_xy|, V_v / |u_z|) of the unit direction u (a limit whose component is zero
+    does not bind), and at most `cap` if given. The one rule of a drone's speed limit: a
+    transition's straight line (benchmarks/instances/show.py) and every leg of an airspace
+    drone's path (`Airspace`)."""
+    u = np.asarray(delta, dtype=float).reshape(-1, 3)
+    u = u / np.maximum(norm(u), 1e-300)[:, None]
+    horizontal = np.hypot(u[:, 0], u[:, 1])
+    vertical = np.abs(u[:, 2])
+    with np.errstate(divide="ignore", over="ignore"):
+        speed = np.minimum(
+            np.where(horizontal > 0, horizontal_speed / horizontal, np.inf),
+            np.where(vertical > 0, vertical_speed / vertical, np.inf),
+        )
+    if cap is not None:
+        speed = np.minimum(speed, cap)
+    return speed
+
+
+AIRSPACE_KEYS = ("horizontal_speed", "vertical_speed", "speed")
+
+
+@dataclass(frozen=True)
+class Airspace:
+    """The free space of a 3-D instance (field `airspace`, DESIGN §4/§15): drones may fly other
+    paths than the instance's (same start and goal), and every leg's speed limit follows from
+    its direction by `direction_speed_limit` (at most `speed` if given). A drone's `vmax` is
+    the largest limit of its path's legs; on a path of several legs it stops at every vertex."""
+
+    horizontal_speed: float
+    vertical_speed: float
+    speed: float | None = None
+
+    def leg_speeds(self, path: np.ndarray) -> np.ndarray:
+        """The speed limit of every segment of `path` (k, 3)."""
+        path = np.asarray(path, dtype=float)
+        return direction_speed_limit(
+            np.diff(path, axis=0), self.horizontal_speed, self.vertical_speed, self.speed
+        )
+
+    def robot(self, rid: str, radius: float, amax: float, path: np.ndarray) -> Robot:
+        """A drone on `path`: one leg flies at its limit, several legs leg by leg."""
+        legs = self.leg_speeds(path)
+        vmax = float(legs.max())
+        return Robot(
+            rid, radius, vmax, amax, np.asarray(path, dtype=float), legs if len(legs) > 1 else None
+        )
+
+    def to_dict(self) -> dict[str, float]:
+        out = {"horizontal_speed": self.horizontal_speed, "vertical_speed": self.vertical_speed}
+        return out if self.speed is None else {**out, "speed": self.speed}
 
 
 def rest_to_rest_time(length: float, vmax: float, amax: float) -> float:
@@ -103,18 +192,24 @@ def _cumulative_length(path: np.ndarray) -> np.ndarray:
 class Instance:
     """A named list of robots plus free-form metadata (family, seed, generator parameters),
     static obstacles (shapely polygons) that every robot's path keeps its radius away from and,
-    optionally, the free space robots may be re-routed in (`grid`, planners/workspace.py;
-    without it the paths are fixed). All robots have paths of one dimension (`dim`); obstacles
-    and grid exist only in 2-D."""
+    optionally, the free space robots may be re-routed in (`grid`, planners/workspace.py, in
+    2-D; `airspace` in 3-D; without either the paths are fixed). All robots have paths of one
+    dimension (`dim`); obstacles and grid exist only in 2-D, an airspace only in 3-D."""
 
     name: str
     robots: tuple[Robot, ...]
     meta: dict[str, Any] = field(default_factory=dict)
     obstacles: tuple[shapely.Polygon, ...] = ()
     grid: GridSpace | None = None
+    airspace: Airspace | None = None
 
     def __post_init__(self) -> None:
-        _check_dimensions(self.robots, self.obstacles, self.grid, InputError)
+        _check_dimensions(self.robots, self.obstacles, self.grid, InputError, self.airspace)
+
+    @property
+    def reroutable(self) -> bool:
+        """Whether planners may give robots other paths (a `grid` or an `airspace`)."""
+        return self.grid is not None or self.airspace is not None
 
     @property
     def n(self) -> int:
@@ -144,8 +239,18 @@ class Instance:
     def straight_line_bound(self) -> float:
         """max over robots of the rest-to-rest time along the straight line from start to goal:
         a lower bound on R_A whatever paths the robots take (for planners that re-route)."""
+        if self.airspace is None:
+            return max(
+                rest_to_rest_time(float(norm(r.goal - r.start)), r.vmax, r.amax)
+                for r in self.robots
+            )
+        ends = np.array([r.goal - r.start for r in self.robots])
+        speeds = direction_speed_limit(
+            ends, self.airspace.horizontal_speed, self.airspace.vertical_speed, self.airspace.speed
+        )
         return max(
-            rest_to_rest_time(float(norm(r.goal - r.start)), r.vmax, r.amax) for r in self.robots
+            rest_to_rest_time(float(norm(e)), float(v), r.amax)
+            for e, v, r in zip(ends, speeds, self.robots, strict=True)
         )
 
     def priority_order(self) -> list[int] | None:
@@ -162,12 +267,18 @@ class Instance:
         return order if len(set(order)) == self.n else None
 
     def with_paths(self, paths: Mapping[int, np.ndarray]) -> Instance:
-        """The same instance with the paths of some robots (by index) replaced."""
+        """The same instance with the paths of some robots (by index) replaced; in an
+        airspace, each new path with the speed limits of its legs."""
         robots = list(self.robots)
         for k, path in paths.items():
             r = robots[k]
-            robots[k] = Robot(r.id, r.radius, r.vmax, r.amax, np.asarray(path, dtype=float))
-        return Instance(self.name, tuple(robots), self.meta, self.obstacles, self.grid)
+            if self.airspace is not None:
+                robots[k] = self.airspace.robot(r.id, r.radius, r.amax, path)
+            else:
+                robots[k] = Robot(r.id, r.radius, r.vmax, r.amax, np.asarray(path, dtype=float))
+        return Instance(
+            self.name, tuple(robots), self.meta, self.obstacles, self.grid, self.airspace
+        )
 
     def to_dict(self) -> dict[str, Any]:
         data: dict[str, Any] = {
@@ -179,6 +290,8 @@ class Instance:
             data["obstacles"] = obstacles_to_list(self.obstacles)
         if self.grid is not None:
             data["grid"] = self.grid.to_dict()
+        if self.airspace is not None:
+            data["airspace"] = self.airspace.to_dict()
         data["meta"] = copy.deepcopy(self.meta)  # the document is the caller's to edit
         return data
 
@@ -292,8 +405,16 @@ def _parse_instance(data: Any, source: str) -> Instance:
         seen[robot.id] = k
         robots.append(robot)
     _check_dimensions(
-        robots, ("obstacles",) if data.get("obstacles", []) != [] else (), data.get("grid"), fail
+        robots,
+        ("obstacles",) if data.get("obstacles", []) != [] else (),
+        data.get("grid"),
+        fail,
+        data.get("airspace"),
     )
+    airspace = None
+    if "airspace" in data:
+        airspace = _parse_airspace(data["airspace"], fail)
+        robots = _airspace_robots(robots, airspace, fail)
     _check_endpoint_overlaps(robots, fail)
     obstacles = parse_obstacles(data["obstacles"], fail) if "obstacles" in data else ()
     grid = parse_grid(data["grid"], fail) if "grid" in data else None
@@ -310,7 +431,14 @@ def _parse_instance(data: Any, source: str) -> Instance:
                 )
                 + " (the obstacles must cover exactly the blocked cells)"
             )
-    instance = Instance(name=name, robots=tuple(robots), meta=meta, obstacles=obstacles, grid=grid)
+    instance = Instance(
+        name=name,
+        robots=tuple(robots),
+        meta=meta,
+        obstacles=obstacles,
+        grid=grid,
+        airspace=airspace,
+    )
     instance.check_obstacles(source)
     return instance
 
@@ -367,9 +495,46 @@ def _drop_repeated_points(path: np.ndarray) -> np.ndarray:
     return path[keep]
 
 
-def _check_dimensions(robots: Sequence[Robot], obstacles: Sequence[Any], grid: Any, fail) -> None:
-    """An instance is all 2-D or all 3-D (the robot that differs is named), and obstacles and a
-    grid, which are 2-D polygons and cells, go only with a 2-D instance."""
+def _parse_airspace(raw: Any, fail) -> Airspace:
+    """Field `airspace`: {"horizontal_speed": V_h, "vertical_speed": V_v[, "speed": cap]}."""
+    if not isinstance(raw, dict):
+        raise fail("field 'airspace' must be an object {horizontal_speed, vertical_speed}")
+    unknown = sorted(set(raw) - set(AIRSPACE_KEYS))
+    if unknown:
+        raise fail(
+            f"field 'airspace': unknown key {unknown[0]!r} (known: {', '.join(AIRSPACE_KEYS)})"
+        )
+    values: dict[str, float] = {}
+    for key in AIRSPACE_KEYS:
+        if key == "speed" and key not in raw:
+            continue
+        values[key] = _number(raw, key, "field 'airspace'", fail)
+        if values[key] <= 0:
+            raise fail(f"field 'airspace': {key!r} must be > 0, got {values[key]!r}")
+    return Airspace(**values)
+
+
+def _airspace_robots(robots: list[Robot], airspace: Airspace, fail) -> list[Robot]:
+    """The robots with the airspace's speed limits on their legs; a robot's `vmax` must be the
+    largest of them (to 1e-9, relative: what a file rounds)."""
+    out = []
+    for k, r in enumerate(robots):
+        drone = airspace.robot(r.id, r.radius, r.amax, r.path)
+        if not math.isclose(r.vmax, drone.vmax, rel_tol=1e-9):
+            raise fail(
+                f"robots[{k}] (id {r.id!r}): field 'vmax' is {r.vmax!r}, but the airspace's "
+                f"speed limit along its path is {drone.vmax!r}"
+            )
+        out.append(drone)
+    return out
+
+
+def _check_dimensions(
+    robots: Sequence[Robot], obstacles: Sequence[Any], grid: Any, fail, airspace: Any = None
+) -> None:
+    """An instance is all 2-D or all 3-D (the robot that differs is named); obstacles and a
+    grid, which are 2-D polygons and cells, go only with a 2-D instance, an airspace (speed
+    limits by horizontal and vertical direction) only with a 3-D one."""
     if not robots:
         return
     dims = np.array([r.dim for r in robots])
@@ -385,6 +550,8 @@ def _check_dimensions(robots: Sequence[Robot], obstacles: Sequence[Any], grid: A
         raise fail("field 'obstacles': obstacles are 2-D polygons; a 3-D instance cannot have them")
     if dims[0] == 3 and grid is not None:
         raise fail("field 'grid': the free space is a 2-D grid; a 3-D instance cannot have one")
+    if dims[0] == 2 and airspace is not None:
+        raise fail("field 'airspace': speed limits by vertical direction need a 3-D instance")
 
 
 def _check_endpoint_overlaps(robots: list[Robot], fail) -> None:

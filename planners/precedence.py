@@ -145,10 +145,27 @@ def endpoint_precedence_edges(
 
 
 def _endpoint_edges_any_dim(paths: Sequence[np.ndarray], radii: np.ndarray) -> np.ndarray:
-    """`endpoint_precedence_edges` for paths of any dimension: the starts and goals join the
-    path segments as zero-length segments in one `segment_pairs_within` query, and each
-    (endpoint, other robot's segment) pair is decided by the exact point-to-segment distance."""
+    """`endpoint_precedence_edges` for paths of any dimension, from `endpoint_contacts`."""
+    me, is_start, other, _ = endpoint_contacts(paths, radii)
+    edges = np.concatenate(
+        [
+            np.column_stack([me[is_start], other[is_start]]),  # i's start near j: i first
+            np.column_stack([other[~is_start], me[~is_start]]),  # i's goal near j: j first
+        ]
+    ).astype(np.int64)
+    return np.unique(edges, axis=0) if len(edges) else edges.reshape(0, 2)
+
+
+def endpoint_contacts(
+    paths: Sequence[np.ndarray], radii: np.ndarray
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """Every start or goal that another robot's path passes closer than r_i + r_j, as arrays
+    (robot i of the endpoint, whether it is i's start, robot j, the index of j's segment among
+    its path's segments): the starts and goals join the path segments as zero-length segments
+    in one `segment_pairs_within` query, and each (endpoint, other robot's segment) pair is
+    decided by the exact point-to-segment distance."""
     n = len(paths)
+    radii = np.asarray(radii, dtype=float)
     sizes = np.array([len(p) - 1 for p in paths])
     p0 = np.concatenate([p[:-1] for p in paths])
     p1 = np.concatenate([p[1:] for p in paths])
@@ -156,6 +173,7 @@ def _endpoint_edges_any_dim(paths: Sequence[np.ndarray], radii: np.ndarray) -> n
     goals = np.array([p[-1] for p in paths])
     owner = np.concatenate([np.repeat(np.arange(n), sizes), np.arange(n), np.arange(n)])
     kind = np.concatenate([np.zeros(len(p0), int), np.ones(n, int), np.full(n, 2)])  # seg/s/g
+    local = np.concatenate([np.arange(len(p0)) - np.repeat(np.cumsum(sizes) - sizes, sizes)])
     q0 = np.concatenate([p0, starts, goals])
     q1 = np.concatenate([p1, starts, goals])
     a, b = segment_pairs_within(q0, q1, radii[owner], owner=owner)
@@ -166,12 +184,5 @@ def _endpoint_edges_any_dim(paths: Sequence[np.ndarray], radii: np.ndarray) -> n
     point, seg = point[keep], seg[keep]
     me, other = owner[point], owner[seg]
     close = point_segment_distance(q0[point], q0[seg], q1[seg]) < radii[me] + radii[other]
-    point, me, other = point[close], me[close], other[close]
-    is_start = kind[point] == 1
-    edges = np.concatenate(
-        [
-            np.column_stack([me[is_start], other[is_start]]),  # i's start near j: i first
-            np.column_stack([other[~is_start], me[~is_start]]),  # i's goal near j: j first
-        ]
-    ).astype(np.int64)
-    return np.unique(edges, axis=0) if len(edges) else edges.reshape(0, 2)
+    point, seg, me, other = point[close], seg[close], me[close], other[close]
+    return me, kind[point] == 1, other, local[seg]

@@ -65,7 +65,16 @@ class Problem:
         """Realized trajectories of an ideal schedule (one departure array per robot)."""
         t = self.timing
         return [
-            Trajectory(robot.id, realize(t.checkpoints[r], schedule[r], t.vmax[r], t.tau[r]))
+            Trajectory(
+                robot.id,
+                realize(
+                    t.checkpoints[r],
+                    schedule[r],
+                    t.vmax[r],
+                    t.tau[r],
+                    t.moving[r] if t.legs[r] else None,
+                ),
+            )
             for r, robot in enumerate(self.instance.robots)
         ]
 

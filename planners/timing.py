@@ -19,6 +19,16 @@ two robots do not overlap,
 then no two real robots are ever inside the same box together; since every obstacle point lies in
 the interior of some box (open cover), the realized trajectories never collide.
 
+Legs (DESIGN §15). A robot that flies its path leg by leg (`Robot.leg_vmax`, an airspace drone
+on a path of several legs) moves at each leg's own speed, and its ideal robot dwells tau =
+vmax / A at every vertex (a checkpoint: `Robot.stops`), vmax its fastest leg. A window of tau
+seconds then never holds motion on two legs, so the real robot is on the leg whose motion the
+window holds, at most at that leg's speed, and at rest at every vertex; |a| <= vmax / tau = A.
+The dwell is folded into the travel time of the segment that ends at the vertex (`travel`; the
+realizer gets the motion without it, `moving`): the ideal robot arrives there, in the model,
+when it may leave, so every window, row and search that reads checkpoint times stays as it is
+and only over-approximates the dwell.
+
 Cruise bounds (DESIGN §6). The padding assumes the first robot may stop the moment it leaves.
 Because the ideal speed is at most V, a window-average also satisfies d(t) >= d*(t) - V tau / 2
 and d(t) <= d*(t - tau) + V tau / 2, so a checkpoint c behind a side's start a, or beyond its end
@@ -38,7 +48,7 @@ import numpy as np
 
 from .conflicts import ConflictModel
 from .geometry import lazy_njit
-from .instance import Instance
+from .instance import Instance, Robot
 
 KNOT_MERGE_SECONDS = 1e-9
 
@@ -50,8 +60,13 @@ class TimingModel:
     checkpoints: tuple[np.ndarray, ...]
     vmax: np.ndarray
     tau: np.ndarray
-    travel: tuple[np.ndarray, ...]  # per robot: L_k / V for every checkpoint segment
+    # per robot: L_k / V for every checkpoint segment, plus tau where the segment ends at a
+    # leg's end (a stop: module docstring)
+    travel: tuple[np.ndarray, ...]
     offset: np.ndarray  # flat index of each robot's checkpoint 0 (length n + 1)
+    # per robot: the motion alone, L_k / V_k (the realizer's); `travel` itself without stops
+    moving: tuple[np.ndarray, ...] = ()
+    legs: np.ndarray = field(default_factory=lambda: np.zeros(0, dtype=bool))  # (n,) by leg
     # Built on first use (planners call no_wait and flat_times thousands of times at scale):
     _no_wait_base: list = field(default_factory=list, init=False, repr=False)
     _flat: tuple | None = field(default=None, init=False, repr=False)
@@ -60,10 +75,17 @@ class TimingModel:
     def build(cls, instance: Instance, conflicts: ConflictModel) -> TimingModel:
         vmax = np.array([r.vmax for r in instance.robots])
         tau = np.array([r.tau for r in instance.robots])
-        travel = tuple(np.diff(c) / v for c, v in zip(conflicts.checkpoints, vmax, strict=True))
+        moving = tuple(np.diff(c) / v for c, v in zip(conflicts.checkpoints, vmax, strict=True))
+        travel = moving
+        legs = np.array([r.leg_vmax is not None for r in instance.robots], dtype=bool)
+        if legs.any():
+            moving, travel = list(moving), list(travel)
+            for r in np.flatnonzero(legs):
+                moving[r], travel[r] = leg_travel(instance.robots[r], conflicts.checkpoints[r])
+            moving, travel = tuple(moving), tuple(travel)
         sizes = np.array([len(c) for c in conflicts.checkpoints])
         offset = np.concatenate([[0], np.cumsum(sizes)])
-        return cls(conflicts.checkpoints, vmax, tau, travel, offset)
+        return cls(conflicts.checkpoints, vmax, tau, travel, offset, moving, legs)
 
     @property
     def n(self) -> int:
@@ -117,6 +139,19 @@ class TimingModel:
         return dep, arr
 
 
+def leg_travel(robot: Robot, checkpoints: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """(moving, travel) of a leg-by-leg robot's checkpoint segments (every vertex of its path
+    is a checkpoint): L_k / V of the leg that holds segment k, and that plus tau where the
+    segment ends at a vertex (the dwell, module docstring)."""
+    assert robot.leg_vmax is not None
+    middle = 0.5 * (checkpoints[1:] + checkpoints[:-1])
+    leg = np.searchsorted(robot.cumulative_length, middle, side="right") - 1
+    leg = np.clip(leg, 0, len(robot.leg_vmax) - 1)
+    moving = np.diff(checkpoints) / robot.leg_vmax[leg]
+    ends = np.isin(checkpoints[1:], robot.stops)
+    return moving, moving + np.where(ends, robot.tau, 0.0)
+
+
 # Cruise bounds are made this much more conservative than exact, so that rounding in the
 # square roots never lets two robots overlap by a hair.
 CRUISE_MARGIN_SECONDS = 1e-9
@@ -146,13 +181,19 @@ def padded_bounds(conflicts: ConflictModel, timing: TimingModel) -> HandoverBoun
 def cruise_bounds(conflicts: ConflictModel, timing: TimingModel) -> HandoverBounds:
     """The cruise bounds of every side (module docstring): from the last checkpoint at least
     V tau / 2 behind the side's start (else the path's start) and the first one at least
-    V tau / 2 beyond its end (else the goal)."""
+    V tau / 2 beyond its end (else the goal). A leg-by-leg robot (its speed is not one V) keeps
+    its padded bounds."""
     shape = conflicts.k_lo.shape
     entry_k, exit_k = np.zeros(shape, dtype=np.int64), np.zeros(shape, dtype=np.int64)
     entry_shift, exit_shift = np.zeros(shape), np.zeros(shape)
     for r in range(conflicts.n_robots):
         boxes, side = conflicts.boxes_of(r)
         if not len(boxes):
+            continue
+        if len(timing.legs) and timing.legs[r]:
+            entry_k[boxes, side] = conflicts.k_lo[boxes, side]
+            exit_k[boxes, side] = conflicts.k_hi[boxes, side]
+            exit_shift[boxes, side] = timing.tau[r]
             continue
         cp, v, tau = timing.checkpoints[r], float(timing.vmax[r]), float(timing.tau[r])
         reach = v * tau / 2
@@ -236,32 +277,39 @@ def violated_boxes(
     return np.flatnonzero(~clears_first(entry, exit_, tol).any(axis=1))
 
 
-def realize(checkpoints: np.ndarray, dep: np.ndarray, vmax: float, tau: float) -> np.ndarray:
+def realize(
+    checkpoints: np.ndarray,
+    dep: np.ndarray,
+    vmax: float,
+    tau: float,
+    moving: np.ndarray | None = None,
+) -> np.ndarray:
     """Knots [t, d, v] of the moving-average realization of an ideal schedule.
 
     Between knots the acceleration is constant; the first knot is [0, 0, 0] and the last is at
-    rest at the goal, tau after the ideal arrival. Compiled (`_realize_knots`): a plan of
-    10,000 drones realizes 10,000 schedules, and the numpy version spent ~0.4 ms a robot in
-    call overhead.
+    rest at the goal, tau after the ideal arrival. `moving`: the ideal robot's time on every
+    checkpoint segment (a leg-by-leg robot's, `TimingModel.moving`; default L_k / vmax).
+    Compiled (`_realize_knots`): a plan of 10,000 drones realizes 10,000 schedules, and the
+    numpy version spent ~0.4 ms a robot in call overhead.
     """
+    c = np.ascontiguousarray(checkpoints, dtype=np.float64)
+    travel = np.diff(c) / float(vmax) if moving is None else moving
     return _realize_knots(
-        np.ascontiguousarray(checkpoints, dtype=np.float64),
+        c,
         np.ascontiguousarray(dep, dtype=np.float64),
+        np.ascontiguousarray(travel, dtype=np.float64),
         float(vmax),
         float(tau),
     )
 
 
-@lazy_njit("float64[:, ::1](float64[::1], float64[::1], float64, float64)")
-def _realize_knots(c, dep_in, vmax, tau):  # pragma: no cover - compiled
+@lazy_njit("float64[:, ::1](float64[::1], float64[::1], float64[::1], float64, float64)")
+def _realize_knots(c, dep_in, travel, vmax, tau):  # pragma: no cover - compiled
     """The realizer's loops in one function (numba compiles it). Every float operation is the
     one the numpy version did, in the same order (np.interp's formula and special cases
     included), so the knots are bit-identical to it; tests/test_timing.py compares the compiled
-    kernel with this function run as Python."""
+    kernel with this function run as Python. `travel`: the time on each checkpoint segment."""
     m = len(dep_in)
-    travel = np.empty(m)
-    for k in range(m):
-        travel[k] = (c[k + 1] - c[k]) / vmax
 
     # Departures no earlier than arrivals, and waits shorter than KNOT_MERGE_SECONDS dropped.
     # Solvers return departures with rounding noise: a negative wait is impossible (the robot

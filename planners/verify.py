@@ -126,6 +126,9 @@ def verify(
         _check_kinematics(robot, traj.knots, tol, report.errors)
         for robot, traj in zip(instance.robots, by_id, strict=True)
     ]
+    for robot, traj, ok in zip(instance.robots, by_id, usable, strict=True):
+        if ok and robot.leg_vmax is not None:
+            _check_legs(robot, traj.knots, tol, report.errors)
     report.actuation_time = max(t.arrival for t in by_id)
     if isinstance(solution, Solution) and solution.actuation_time is not None:
         claimed = solution.actuation_time
@@ -288,10 +291,10 @@ def _followed_paths(
                 f"coordinates, the instance is {instance.dim}-D"
             )
             continue
-        if instance.grid is None:
+        if not instance.reroutable:
             errors.append(
                 f"robot {robot.id!r}: the solution re-routes it, but the instance's paths are "
-                "fixed (it has no free-space field 'grid')"
+                "fixed (it has no free-space field 'grid' or 'airspace')"
             )
             continue
         for end, name in ((0, "start"), (-1, "goal")):
@@ -344,6 +347,44 @@ def _check_kinematics(robot, knots: np.ndarray, tol: float, errors: list[str]) -
     if abs(d[-1] - robot.length) > tol:
         bad(f"ends at d = {d[-1]!r}, the path length is {robot.length!r}")
     return True
+
+
+def _check_legs(robot, knots: np.ndarray, tol: float, errors: list[str]) -> None:
+    """A leg-by-leg robot (`Robot.leg_vmax`, DESIGN §15): at rest at every vertex of its path
+    and on each leg within that leg's speed limit. Exact: the speed is linear in time between
+    knots and d is monotone, so on every piece of a knot interval that stays on one leg the
+    speed is largest at the piece's ends, which are knots or vertex crossings; the speed at
+    the first instant d reaches a vertex c of interval k is sqrt(v_k^2 + 2 a_k (c - d_k))."""
+
+    def bad(msg: str) -> None:
+        if len(errors) < MAX_ERRORS:
+            errors.append(f"robot {robot.id!r}: {msg}")
+
+    t, d, v = knots[:, 0], knots[:, 1], knots[:, 2]
+    cum, limits = robot.cumulative_length, robot.leg_vmax
+    vertices = cum[1:-1]
+    rest = tol + np.sqrt(2.0 * robot.amax * tol)  # a position tolerance, as a speed
+    k = np.searchsorted(d, vertices, side="left") - 1  # the interval in which d reaches c
+    crossing = (k >= 0) & (k < len(d) - 1)
+    kk = np.clip(k, 0, len(d) - 2)
+    acc = (v[kk + 1] - v[kk]) / (t[kk + 1] - t[kk])
+    speed = np.sqrt(np.maximum(v[kk] ** 2 + 2.0 * acc * (vertices - d[kk]), 0.0))
+    speed = np.where(crossing, speed, 0.0)
+    if np.any(speed > rest):
+        c = int(np.argmax(speed))
+        bad(f"passes vertex {c + 1} of its path at speed {speed[c]!r}: a leg ends at rest")
+    leg = np.clip(np.searchsorted(cum, d, side="right") - 1, 0, len(limits) - 1)
+    limit = limits[leg]
+    at_vertex = np.abs(d[:, None] - vertices[None, :]).min(axis=1, initial=np.inf) <= tol
+    before = np.clip(np.searchsorted(cum, d, side="left") - 1, 0, len(limits) - 1)
+    limit = np.where(at_vertex, np.minimum(limit, limits[before]), limit)
+    over = v > limit + tol
+    if np.any(over):
+        i = int(np.argmax(over))
+        bad(
+            f"speed {v[i]!r} at t = {t[i]!r} above the limit {limit[i]!r} of leg {leg[i] + 1} "
+            "of its path"
+        )
 
 
 # ----------------------------------------------------------------------------- collisions

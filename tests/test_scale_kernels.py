@@ -41,7 +41,9 @@ def schedules(draw):
 def test_compiled_realizer_is_bit_identical_to_its_python_body(case):
     checkpoints, dep, vmax, tau = case
     compiled = timing.realize(checkpoints, dep, vmax, tau)
-    plain = timing._realize_knots.py_func(checkpoints, dep.copy(), float(vmax), float(tau))
+    plain = timing._realize_knots.py_func(
+        checkpoints, dep.copy(), np.diff(checkpoints) / float(vmax), float(vmax), float(tau)
+    )
     assert compiled.shape == plain.shape
     assert np.array_equal(compiled.view(np.int64), plain.view(np.int64))
     assert compiled[0].tolist() == [0.0, 0.0, 0.0]

@@ -18,10 +18,13 @@ from stsf.benchmarks.instances.show import (
     FORMATIONS,
     assign,
     formation_points,
-    line_vmax,
     min_spacing,
 )
-from stsf.planners.instance import Instance
+from stsf.planners.instance import Instance, direction_speed_limit
+
+
+def line_vmax(starts, goals, vh, vv, cap=None):
+    return direction_speed_limit(np.asarray(goals) - np.asarray(starts), vh, vv, cap)
 
 
 def show(n: int, seed: int = 1, **params) -> Instance:
@@ -117,6 +120,10 @@ def test_defaults_are_skybrush_limits_and_the_instance_says_so():
     for r in inst.robots:
         assert r.radius == 1.5 and r.amax == 4.0 and len(r.path) == 2
         assert r.vmax == pytest.approx(float(line_vmax(r.path[:1], r.path[1:], 10.0, 2.0)[0]))
+    assert inst.airspace is not None and inst.airspace.to_dict() == {
+        "horizontal_speed": 10.0,
+        "vertical_speed": 2.0,
+    }
     # same arguments, same instance
     again = show(30, **{"from": "grid", "to": "sphere"})
     assert json.dumps(again.to_dict()) == json.dumps(inst.to_dict())

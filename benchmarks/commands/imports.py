@@ -312,6 +312,11 @@ def add_skybrush(kinds) -> None:
         metavar="A",
         help=f"acceleration limit in m/s^2 (default {SKYBRUSH_AMAX:g})",
     )
+    p.add_argument(
+        "--fixed-paths",
+        action="store_true",
+        help="straight lines only: no 'airspace' field, so no planner gives drones other paths",
+    )
     p.add_argument("-o", "--output", metavar="FILE", help="output file (default: stdout)")
     p.set_defaults(func=cmd_import_skybrush)
 
@@ -327,9 +332,14 @@ def cmd_import_skybrush(args: argparse.Namespace) -> int:
     data = checked_data(instance, args.from_csv)
     if imported.cycle:
         shown = listed(imported.cycle, "drones")
+        why = (
+            "stsf-lns gives drones other paths in the airspace"
+            if instance.airspace is not None
+            else "planners that need an order may find no plan on these straight lines"
+        )
         print(
-            f"stsf: import skybrush: warning: {instance.name}: the precedence graph has a cycle "
-            f"through drones {shown}: planners that need an order may find no plan",
+            f"stsf: import skybrush: {'note' if instance.airspace else 'warning'}: "
+            f"{instance.name}: the precedence graph has a cycle through drones {shown}: {why}",
             file=sys.stderr,
         )
     still = instance.meta["show"].get("stationary", [])

@@ -20,6 +20,7 @@ from typing import Any
 
 from ...paths import MODES
 from ...planners.instance import InputError
+from ..argtypes import parse_boolean
 from ..errors import ParameterError, one_line
 from .mapimport import parse_range
 
@@ -163,7 +164,7 @@ def _map_params(params: Mapping[str, Any]) -> dict[str, Any]:
             elif key in ("repair_rounds", "path_rounds"):
                 value = int(value)
             elif key == "fixed_paths":
-                value = _boolean(value)
+                value = parse_boolean(value)
             elif key == "paths":
                 value = str(value)
                 if value not in MODES:
@@ -176,15 +177,6 @@ def _map_params(params: Mapping[str, Any]) -> dict[str, Any]:
             raise ParameterError(f"{value!r}: {one_line(exc)}", key) from None
         kwargs[key] = value
     return kwargs
-
-
-def _boolean(value: Any) -> bool:
-    if isinstance(value, bool):
-        return value
-    text = str(value).strip().lower()
-    if text not in ("true", "false", "1", "0", "yes", "no"):
-        raise ValueError(f"must be true or false, got {value!r}")
-    return text in ("true", "1", "yes")
 
 
 def movingai_instance(params: Mapping[str, Any], n: int, seed: int) -> Any:

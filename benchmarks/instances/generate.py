@@ -30,6 +30,7 @@ from scipy.optimize import linear_sum_assignment
 
 from ...planners.geometry import point_segment_distance
 from ...planners.instance import Instance, Robot
+from ..argtypes import parse_boolean
 from .show import ShowParams, build_show
 
 GENERATOR_VERSION = 1
@@ -436,7 +437,7 @@ def _coerce(params_cls: type, overrides: dict[str, Any]):
                 f"unknown parameter {key!r} for this family (known: {', '.join(fields)})"
             )
         default = defaults[key]
-        value: tuple[float, ...] | str | int | float
+        value: tuple[float, ...] | str | bool | int | float
         try:
             if isinstance(default, tuple):
                 parts = raw.split(",") if isinstance(raw, str) else list(raw)
@@ -445,6 +446,8 @@ def _coerce(params_cls: type, overrides: dict[str, Any]):
                     value = (value[0], value[0])
                 if len(value) != 2 or value[0] > value[1]:
                     raise ValueError
+            elif isinstance(default, bool):
+                value = parse_boolean(raw)
             elif isinstance(default, str):
                 value = str(raw)
             elif isinstance(default, int) or (default is None and key == "blocks"):
@@ -479,6 +482,7 @@ def generate(
     robots, derived = builder(n, rng, p, allow_deadlocks)
     # A builder may name its instances (show-grid-sphere-...) and add top-level meta.
     label, own_meta = derived.pop("name", family), derived.pop("meta", {})
+    airspace = derived.pop("airspace", None)
     name = f"{label}-n{n}-s{seed}" + ("-deadlocks" if allow_deadlocks else "")
     resolved = {**dataclasses.asdict(p), **derived}
     meta = {
@@ -489,7 +493,7 @@ def generate(
         "generator": {"version": GENERATOR_VERSION, "params": resolved},
         **own_meta,
     }
-    return Instance(name=name, robots=tuple(robots), meta=meta)
+    return Instance(name=name, robots=tuple(robots), meta=meta, airspace=airspace)
 
 
 __all__ = ["FAMILIES", "GenerationError", "generate"]

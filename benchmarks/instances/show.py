@@ -16,7 +16,9 @@ paths), where Skybrush Studio's automatic transitions fly every drone at once.
 - Limits: Skybrush Studio's safety-check defaults (sbstudio/plugin/model/safety_check.py):
   proximity 3 m (radius 1.5 m), horizontal speed 10 m/s, vertical speed 2 m/s, acceleration
   4 m/s^2. A drone's vmax along its line is the largest speed that keeps both speed limits for
-  the line's direction (`line_vmax`), so the one-segment path needs no new timing model.
+  the line's direction (the hub's `direction_speed_limit`). Where every drone has the same
+  limits the instance declares them as its `airspace` (DESIGN §15): planners may then give
+  drones other paths, each leg under the limit of its own direction.
 - `transition_instance` builds the instance from two point sets (the `show` family and the
   Skybrush import both use it); `show_params_class` and `build_show` are the family.
 """
@@ -33,7 +35,7 @@ from scipy.optimize import linear_sum_assignment
 from scipy.spatial import cKDTree
 
 from ...planners.geometry import norm
-from ...planners.instance import InputError, Instance, Robot
+from ...planners.instance import Airspace, InputError, Instance, Robot, direction_speed_limit
 
 FORMATIONS = ("grid", "sphere", "cube", "torus", "helix", "text", "random")
 AIR_FORMATIONS = tuple(f for f in FORMATIONS if f != "grid")
@@ -63,33 +65,6 @@ DEFAULT_ALTITUDE = 10.0  # lowest point of an air formation, m above the ground 
 STATIONARY_HOP = 1e-3
 REDRAW_ROUNDS = 50  # draws of a `random` formation until its transition has no cycle
 SPACING_TOL = 1e-9  # relative: coordinates read from text files round
-
-
-# ----------------------------------------------------------------------------- limits
-
-
-def line_vmax(
-    starts: np.ndarray,
-    goals: np.ndarray,
-    vmax_h: float | np.ndarray,
-    vmax_v: float | np.ndarray,
-    cap: float | np.ndarray | None = None,
-) -> np.ndarray:
-    """The largest speed along each straight line start -> goal that keeps the horizontal speed
-    <= vmax_h and the vertical speed <= vmax_v: min(vmax_h / |u_xy|, vmax_v / |u_z|) of the unit
-    direction u (a limit whose component is zero does not bind), and at most `cap` if given."""
-    u = np.asarray(goals, dtype=float) - np.asarray(starts, dtype=float)
-    u = u / np.maximum(norm(u), 1e-300)[:, None]
-    horizontal = np.hypot(u[:, 0], u[:, 1])
-    vertical = np.abs(u[:, 2])
-    with np.errstate(divide="ignore", over="ignore"):
-        speed = np.minimum(
-            np.where(horizontal > 0, vmax_h / horizontal, np.inf),
-            np.where(vertical > 0, vmax_v / vertical, np.inf),
-        )
-    if cap is not None:
-        speed = np.minimum(speed, cap)
-    return speed
 
 
 # ----------------------------------------------------------------------------- formations
@@ -402,13 +377,16 @@ def transition_instance(
     sources: tuple[str, str] = ("from", "to"),
     target_names: Sequence[str] | None = None,
     meta: Mapping[str, Any] | None = None,
+    fixed_paths: bool = False,
 ) -> tuple[Instance, np.ndarray]:
     """The transition of drones `ids` at `starts` (n, 3) to the points `targets` (n, 3):
     both formations checked (`InputError` naming `sources[0]` or `sources[1]`), the targets
-    assigned (`assign`), one straight segment per drone with its `line_vmax`. Per-drone values
-    (arrays in drone order) or one value for all; `target_names` name the target points in
-    messages. Returns the instance and the target index
-    of every drone. meta["show"] gets the assignment and the limits (besides `meta`'s own)."""
+    assigned (`assign`), one straight segment per drone at its `direction_speed_limit`.
+    Per-drone values (arrays in drone order) or one value for all; `target_names` name the
+    target points in messages. Unless `fixed_paths`, an instance whose drones share their speed
+    limits declares them as its `airspace` (planners may re-route its drones). Returns the
+    instance and the target index of every drone. meta["show"] gets the assignment and the
+    limits (besides `meta`'s own)."""
     starts = np.asarray(starts, dtype=float).reshape(-1, 3)
     targets = np.asarray(targets, dtype=float).reshape(-1, 3)
     n = len(starts)
@@ -431,7 +409,7 @@ def transition_instance(
     still = np.all(goals == starts, axis=1)
     goals = goals.copy()
     goals[still, 2] += STATIONARY_HOP
-    speeds = line_vmax(starts, goals, vmax_h, vmax_v, vmax)
+    speeds = direction_speed_limit(goals - starts, vmax_h, vmax_v, vmax)
     accel = np.broadcast_to(np.asarray(amax, dtype=float), (n,))
     robots = tuple(
         Robot(
@@ -458,7 +436,19 @@ def transition_instance(
     if still.any():
         show["stationary"] = [str(ids[int(k)]) for k in np.flatnonzero(still)]
     full = {**(meta or {}), "show": show}
-    return Instance(name=name, robots=robots, meta=full), target
+    airspace = None if fixed_paths else shared_airspace(vmax_h, vmax_v, vmax)
+    return Instance(name=name, robots=robots, meta=full, airspace=airspace), target
+
+
+def shared_airspace(
+    vmax_h: float | np.ndarray, vmax_v: float | np.ndarray, cap: float | None
+) -> Airspace | None:
+    """The airspace of drones whose horizontal and vertical limits are all the same (None when
+    they differ: an airspace declares its limits once, for every drone)."""
+    h, v = np.unique(np.asarray(vmax_h, dtype=float)), np.unique(np.asarray(vmax_v, dtype=float))
+    if len(h) != 1 or len(v) != 1:
+        return None
+    return Airspace(float(h[0]), float(v[0]), None if cap is None else float(cap))
 
 
 def _span(value: float | np.ndarray) -> float | list[float]:
@@ -496,6 +486,7 @@ _FIELDS: tuple[tuple[str, type, Any], ...] = (
     ("vmax_h", tuple, (SKYBRUSH_VMAX_H, SKYBRUSH_VMAX_H)),
     ("vmax_v", tuple, (SKYBRUSH_VMAX_V, SKYBRUSH_VMAX_V)),
     ("amax", tuple, (SKYBRUSH_AMAX, SKYBRUSH_AMAX)),
+    ("fixed_paths", bool, False),  # straight lines only (no airspace: drones are not re-routed)
 )
 
 
@@ -631,6 +622,7 @@ def build_show(
                 amax=amax,
                 sources=(f"formation {chain[-2]}", f"formation {chain[-1]}"),
                 meta={"show": {**show, **({"redraw_rounds": attempt} if attempt else {})}},
+                fixed_paths=bool(p.fixed_paths),
             )
         except InputError as exc:
             raise _generation_error(str(exc)) from None
@@ -639,16 +631,21 @@ def build_show(
             break
     else:
         assert cycle is not None  # the loop ended without a break: the last draw had one
+    if cycle is not None and instance.airspace is None:
         shown = ", ".join(cycle[:8]) + (f" (+{len(cycle) - 8} more)" if len(cycle) > 8 else "")
         raise _generation_error(
             f"the transition {chain[-2]} -> {chain[-1]} has a precedence cycle through drones "
             f"{shown}: try a larger spacing, grid_spacing or altitude, or --allow-deadlocks"
         )
+    own: dict[str, Any] = {"show": instance.meta["show"]}
+    if cycle is not None:  # in an airspace: the planner gives drones other paths
+        own.update(sequentially_feasible=False, cycle_robots=cycle)
     derived = {
         "spacing": spacing,
         "grid_spacing": grid_spacing,
         "name": show_label(p),
-        "meta": {"show": instance.meta["show"]},
+        "meta": own,
+        "airspace": instance.airspace,
     }
     return list(instance.robots), derived
 
@@ -688,7 +685,6 @@ __all__ = [
     "build_show",
     "check_formation",
     "formation_points",
-    "line_vmax",
     "meta_colors",
     "transition_instance",
 ]

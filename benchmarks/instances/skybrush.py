@@ -144,13 +144,15 @@ def import_skybrush(
     vmax_v: float = SKYBRUSH_VMAX_V,
     amax: float = SKYBRUSH_AMAX,
     vmax: float | None = None,
+    fixed_paths: bool = False,
 ) -> SkybrushImport:
     """The transition from one static formation to another. Drones are FROM's (names kept as
     robot ids, in FROM's order). `fixed`: when both files hold the same names, each drone goes
     to its own name's point in TO (a name is a drone in Skybrush, and files written by other
     tools need not list drones in the same order); otherwise drone i goes to row i of TO.
     Colours (meta["colors"]): FROM's colour of each drone, or, when only TO has colours, the
-    colour of the TO point it flies to."""
+    colour of the TO point it flies to. The instance declares its limits as its airspace
+    (planners may re-route drones) unless `fixed_paths`."""
     for key, value in (("radius", radius), ("vmax_h", vmax_h), ("vmax_v", vmax_v), ("amax", amax)):
         if not (value > 0 and math.isfinite(value)):
             raise ParameterError(f"must be a positive number, got {value!r}", key)
@@ -192,6 +194,7 @@ def import_skybrush(
         sources=(start.source, target.source),
         target_names=target_names,
         meta={"show": show},
+        fixed_paths=fixed_paths,
     )
     colors_from = None
     table = None

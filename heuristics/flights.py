@@ -1,0 +1,440 @@
+"""Flights: drones on their fastest leg-by-leg motions, scheduled by when they leave each vertex
+(DESIGN §15).
+
+A drone's *flight* is its fastest rest-to-rest motion along each leg of its path (accelerate at
+amax, cruise at the leg's speed limit, brake to rest at the leg's end: `fastest_knots`), with a
+hover of any length at every vertex, its start included. A schedule is the departure time from
+every vertex. Nothing is idealised: the motion between departures is fixed, so the times at
+which the drone is inside a box side are exact, not padded by tau as in the timing model of
+DESIGN §6, and two drones may follow each other at speed as closely as the boxes allow.
+
+Correctness is the argument of §6 with exact windows: on the shared box cover (a finer one,
+FLIGHT_SLICE_FACTOR: a box reaches at most that share of the safety distance beyond the
+obstacle), if for every box the times its two drones are inside their sides do not overlap, no
+two drones are ever in the same box together, and as every obstacle point lies in the interior
+of a box, they never touch. The windows of a side follow from the schedule: entry at the
+departure from the vertex before it plus the time the leg's motion takes to reach the side's
+start, exit likewise at its end; a side that holds a vertex also covers the hover there.
+
+The search (`Flights.schedule`) is prioritized: drones one by one in a topological order of
+the precedence graph (DESIGN §7: every drone can then wait at its start, so every one is
+scheduled), the drones with the longest flights first; each gets its earliest arrival against
+the drones before it by safe-interval search on the chain of its vertices (a state is a vertex
+and a safe hover interval there, with the earliest arrival in it: hovering is always allowed,
+so arriving earlier in the same interval never hurts). `Flights.evolve` then raises the drone
+that arrives last above the drones that delay it, as the paper's ordering evolution does.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+from dataclasses import dataclass
+
+import numpy as np
+
+from ..planners.conflicts import build_conflict_model
+from ..planners.instance import Instance, Robot
+from ..planners.precedence import PrecedenceGraph, precedence_edges
+from ..planners.trajectory import Trajectory
+from .synchronized import rest_to_rest_knots
+
+# Boxes a quarter of the safety distance long: on the return home of 1,000 generated drones
+# (text -> grid, fixed) R_A 87.3 s at 1 (the timing model's default), 77.9 s (the static
+# bound) at 0.25.
+FLIGHT_SLICE_FACTOR = 0.25
+WINDOW_MARGIN = 1e-6  # s added to every window on both sides (rounding in the inverse times)
+KNOT_GAP = 1e-9  # hovers shorter than this are dropped (DESIGN §6: near-duplicate knots)
+INF = math.inf
+
+
+def fastest_knots(robot: Robot) -> list[np.ndarray]:
+    """The fastest rest-to-rest motion along every leg of the robot's path (knots [t, d, v] from
+    the leg's start, d along the leg): one leg at vmax for a robot that passes its vertices at
+    speed, else each leg at its own limit (`Robot.leg_vmax`)."""
+    if robot.leg_vmax is None:
+        return [rest_to_rest_knots(robot)]
+    out = []
+    for leg, speed in zip(np.diff(robot.cumulative_length), robot.leg_vmax, strict=True):
+        line = Robot("leg", robot.radius, float(speed), robot.amax, np.array([[0.0, 0], [leg, 0]]))
+        out.append(rest_to_rest_knots(line))
+    return out
+
+
+def time_to_reach(knots: np.ndarray, d: np.ndarray) -> np.ndarray:
+    """The first time the motion of `knots` (constant acceleration between knots, d rising)
+    reaches each distance of `d`; 0 at or before the start, the last knot's time at or after
+    its end."""
+    kt, kd, kv = knots[:, 0], knots[:, 1], knots[:, 2]
+    d = np.asarray(d, dtype=float)
+    k = np.clip(np.searchsorted(kd, d, side="left") - 1, 0, len(kd) - 2)
+    acc = (kv[k + 1] - kv[k]) / (kt[k + 1] - kt[k])
+    x = np.clip(d - kd[k], 0.0, None)
+    root = np.sqrt(np.maximum(kv[k] ** 2 + 2.0 * acc * x, 0.0))
+    accelerating = np.abs(acc) > 1e-12
+    t = np.where(
+        accelerating,
+        (root - kv[k]) / np.where(accelerating, acc, 1.0),
+        x / np.maximum(kv[k], 1e-300),
+    )
+    t = np.minimum(kt[k] + np.maximum(t, 0.0), kt[k + 1])
+    return np.where(d <= kd[0], kt[0], np.where(d >= kd[-1], kt[-1], t))
+
+
+class _Legs:
+    """The legs of every drone and their motions' knots, concatenated, for vectorized look-ups
+    of which leg holds a distance along a path and when the leg's motion reaches it."""
+
+    def __init__(self, motions: Sequence[list[np.ndarray]], vertices: Sequence[np.ndarray]):
+        sizes = np.array([len(m) for m in motions])
+        self.first = np.concatenate([[0], np.cumsum(sizes)])[:-1]  # each drone's first leg
+        self.count = sizes
+        self.start = np.concatenate([v[:-1] for v in vertices])  # each leg's start on its path
+        knots = [k for motion in motions for k in motion]
+        self.ptr = np.concatenate([[0], np.cumsum([len(k) for k in knots])])
+        flat = np.concatenate(knots)
+        self.kt, self.kd, self.kv = flat[:, 0], flat[:, 1], flat[:, 2]
+        owner = np.repeat(np.arange(len(knots)), np.diff(self.ptr))
+        self.scale = 2.0 * (float(self.kd.max(initial=0.0)) + 1.0)
+        self.keys = self.kd + owner * self.scale  # ascending: legs in order, d within each
+        self.path_keys = np.concatenate([v[:-1] for v in vertices])
+        self.path_scale = 2.0 * (float(max(v[-1] for v in vertices)) + 1.0)
+        path_owner = np.repeat(np.arange(len(vertices)), sizes)
+        self.path_keys = self.start + path_owner * self.path_scale
+
+    def leg_of(self, robot: np.ndarray, d: np.ndarray, side: str) -> np.ndarray:
+        """Each distance's leg (index among its drone's legs): the leg whose start is the last
+        one below d (side "left": d at a vertex belongs to the leg that ends there) or at or
+        below it (side "right": to the leg that starts there)."""
+        key = d + robot * self.path_scale
+        k = np.searchsorted(self.path_keys, key, side=side) - 1 - self.first[robot]
+        return np.clip(k, 0, self.count[robot] - 1)
+
+    def time_to_reach(self, robot: np.ndarray, leg: np.ndarray, d: np.ndarray) -> np.ndarray:
+        """When leg `leg` of each drone's motion first reaches distance d along the path."""
+        g = self.first[robot] + leg
+        x = np.clip(d - self.start[g], 0.0, None)
+        lo, hi = self.ptr[g], self.ptr[g + 1] - 1
+        k = np.clip(np.searchsorted(self.keys, x + g * self.scale, side="left") - 1, lo, hi - 1)
+        kt, kd, kv = self.kt, self.kd, self.kv
+        acc = (kv[k + 1] - kv[k]) / (kt[k + 1] - kt[k])
+        x_in = np.clip(x - kd[k], 0.0, None)
+        root = np.sqrt(np.maximum(kv[k] ** 2 + 2.0 * acc * x_in, 0.0))
+        moving = np.abs(acc) > 1e-12
+        t = np.where(
+            moving, (root - kv[k]) / np.where(moving, acc, 1.0), x_in / np.maximum(kv[k], 1e-300)
+        )
+        t = np.minimum(kt[k] + np.maximum(t, 0.0), kt[k + 1])
+        return np.where(x <= 0.0, kt[lo], np.where(x >= kd[hi], kt[hi], t))
+
+
+@dataclass(frozen=True, eq=False)
+class _Sides:
+    """Every box side (B, 2) as a window of the schedule: entry = dep[leg_lo] + off_lo (-inf
+    with a start flag), exit = dep[leg_hi] + off_hi (inf with a goal flag)."""
+
+    leg_lo: np.ndarray
+    off_lo: np.ndarray
+    leg_hi: np.ndarray
+    off_hi: np.ndarray
+
+
+class Flights:
+    """The flights of an instance's drones on its paths (module docstring): the box cover, each
+    drone's fastest leg motions, and the windows of every box side."""
+
+    def __init__(self, instance: Instance, slice_factor: float = FLIGHT_SLICE_FACTOR) -> None:
+        self.instance = instance
+        self.conflicts = build_conflict_model(instance, slice_factor=slice_factor)
+        self.motions = [fastest_knots(r) for r in instance.robots]
+        self.durations = [np.array([m[-1, 0] for m in motion]) for motion in self.motions]
+        self.vertices = [
+            r.cumulative_length if r.leg_vmax is not None else r.cumulative_length[[0, -1]]
+            for r in instance.robots
+        ]
+        self.alone = np.array([float(d.sum()) for d in self.durations])
+        sizes = [len(d) for d in self.durations]
+        self.leg_offset = np.concatenate([[0], np.cumsum(sizes)]).astype(np.int64)
+        self.sides = self._sides()
+        self.precedence = PrecedenceGraph.from_edges(instance.n, precedence_edges(self.conflicts))
+
+    @property
+    def n(self) -> int:
+        return self.instance.n
+
+    def _sides(self) -> _Sides:
+        """Every side's leg and time offsets, for all drones at once: legs and knots of every
+        drone concatenated, each side's distance looked up in its leg's knots (`_Legs`)."""
+        cm = self.conflicts
+        legs = _Legs(self.motions, self.vertices)
+        robot = cm.robot.reshape(-1)
+        lo, hi = cm.lo.reshape(-1), cm.hi.reshape(-1)
+        leg_lo = legs.leg_of(robot, lo, side="right")
+        leg_hi = legs.leg_of(robot, hi, side="left")
+        off_lo = legs.time_to_reach(robot, leg_lo, lo)
+        off_hi = legs.time_to_reach(robot, leg_hi, hi)
+        shape = cm.lo.shape
+        return _Sides(
+            leg_lo.reshape(shape),
+            off_lo.reshape(shape),
+            leg_hi.reshape(shape),
+            off_hi.reshape(shape),
+        )
+
+    # ------------------------------------------------------------------ windows
+
+    def windows(self, boxes: np.ndarray, side: np.ndarray, dep: np.ndarray) -> tuple:
+        """(entry, exit) of the given sides under the flat departures `dep` (`leg_offset`)."""
+        cm, s = self.conflicts, self.sides
+        base = self.leg_offset[cm.robot[boxes, side]]
+        entry = dep[base + s.leg_lo[boxes, side]] + s.off_lo[boxes, side]
+        exit_ = dep[base + s.leg_hi[boxes, side]] + s.off_hi[boxes, side]
+        entry = np.where(cm.start[boxes, side], -INF, entry)
+        exit_ = np.where(cm.goal[boxes, side], INF, exit_)
+        return entry, exit_
+
+    # ------------------------------------------------------------------ one drone
+
+    def earliest(self, r: int, planned: np.ndarray, dep: np.ndarray) -> np.ndarray:
+        """Departures per vertex of drone r with the earliest arrival against the drones
+        `planned` (a mask) flying the flat departures `dep`; ValueError when none exists (only
+        against drones that break the precedence order)."""
+        cm = self.conflicts
+        boxes, side = cm.boxes_of(r)
+        other = 1 - side
+        keep = planned[cm.robot[boxes, other]]
+        boxes, side, other = boxes[keep], side[keep], other[keep]
+        p_lo, p_hi = self.windows(boxes, other, dep)
+        p_lo, p_hi = p_lo - WINDOW_MARGIN, p_hi + WINDOW_MARGIN
+        hover, leave = self._forbidden(r, boxes, side, p_lo, p_hi)
+        return _chain_search(self.durations[r], hover, leave, r)
+
+    def _forbidden(self, r, boxes, side, p_lo, p_hi):
+        """Forbidden hover regions (vertex, lo, hi) and forbidden departures (leg, lo, hi), all
+        open, of drone r's sides `boxes`/`side` against partner windows (p_lo, p_hi): a side
+        inside one leg forbids the departures that would put the drone in it during the
+        partner's window; a side that holds vertices (its start, its goal, a joint) forbids
+        hovering there while the drone would then be inside it during that window."""
+        cm, s = self.conflicts, self.sides
+        legs = len(self.motions[r])
+        cum = np.concatenate([[0.0], np.cumsum(self.durations[r])])  # no-wait arrival per vertex
+        k_lo, k_hi = s.leg_lo[boxes, side], s.leg_hi[boxes, side]
+        o_lo, o_hi = s.off_lo[boxes, side], s.off_hi[boxes, side]
+        start, goal = cm.start[boxes, side], cm.goal[boxes, side]
+        inner = ~start & ~goal & (k_lo == k_hi)
+        leave = (k_lo[inner], p_lo[inner] - o_hi[inner], p_hi[inner] - o_lo[inner])
+        q = np.flatnonzero(~inner)
+        first = np.where(start[q], 0, k_lo[q] + 1)
+        last = np.where(goal[q], legs, k_hi[q])
+        count = np.maximum(last - first + 1, 0)
+        q = np.repeat(q, count)
+        v = np.repeat(first, count) + np.arange(len(q)) - np.repeat(np.cumsum(count) - count, count)
+        into = np.where(start[q], INF, cum[v] - cum[k_lo[q]] - o_lo[q])
+        out = np.where(goal[q], INF, cum[k_hi[q]] - cum[v] + o_hi[q])
+        with np.errstate(invalid="ignore"):  # inf - inf where a partner never leaves
+            hover = (v, p_lo[q] - out, p_hi[q] + into)
+        return hover, leave
+
+    # ------------------------------------------------------------------ all drones
+
+    def initial_order(self) -> list[int]:
+        """A topological order of the precedence graph, the drones with the longest flight
+        after them first: a drone's key is the longest flight among itself and every drone
+        that has to wait for it (its descendants), so a drone that others wait for goes as
+        early as the one it holds up. ValueError if the graph has a cycle."""
+        graph = self.precedence
+        plain = graph.topological_order()
+        if plain is None:
+            raise ValueError("the precedence graph has a cycle")
+        key = self.alone.copy()
+        for r in reversed(plain):
+            for s in graph.successors[r]:
+                key[r] = max(key[r], key[s])
+        order = graph.topological_order(
+            priority=list(zip((-key).tolist(), (-self.alone).tolist(), strict=True))
+        )
+        assert order is not None
+        return order
+
+    def schedule(
+        self, order: Sequence[int], dep: np.ndarray | None = None, first: int = 0
+    ) -> np.ndarray:
+        """Flat departures (`leg_offset`) of every drone, planned in `order` from position
+        `first` on (the drones before it keep `dep`'s)."""
+        dep = np.zeros(self.leg_offset[-1]) if dep is None else dep.copy()
+        planned = np.zeros(self.n, dtype=bool)
+        planned[list(order[:first])] = True
+        for r in order[first:]:
+            dep[self.leg_offset[r] : self.leg_offset[r + 1]] = self.earliest(r, planned, dep)
+            planned[r] = True
+        return dep
+
+    def arrivals(self, dep: np.ndarray) -> np.ndarray:
+        """Every drone's arrival at its goal."""
+        last = self.leg_offset[1:] - 1
+        return dep[last] + np.array([float(d[-1]) for d in self.durations])
+
+    def delayed_by(self, r: int, dep: np.ndarray, planned: np.ndarray) -> list[int]:
+        """The planned drones whose windows drone r's schedule waits for: partners of the sides
+        it enters right after they leave (within 1e-6 s)."""
+        cm = self.conflicts
+        boxes, side = cm.boxes_of(r)
+        other = 1 - side
+        partner = cm.robot[boxes, other]
+        keep = planned[partner]
+        boxes, side, other, partner = boxes[keep], side[keep], other[keep], partner[keep]
+        mine, _ = self.windows(boxes, side, dep)
+        _, theirs = self.windows(boxes, other, dep)
+        tight = np.abs(mine - theirs) <= 10 * WINDOW_MARGIN
+        return sorted(set(partner[tight].tolist()))
+
+    def trajectories(self, dep: np.ndarray) -> list[Trajectory]:
+        """The realized flights: knots of every leg's motion at its departure, at rest between."""
+        out = []
+        for r, robot in enumerate(self.instance.robots):
+            rows = [np.zeros((1, 3))]
+            last = 0.0
+            for k, motion in enumerate(self.motions[r]):
+                leave = float(dep[self.leg_offset[r] + k])
+                if leave - last > KNOT_GAP:
+                    rows.append(np.array([[leave, self.vertices[r][k], 0.0]]))
+                else:
+                    leave = last
+                leg = motion[1:].copy()
+                leg[:, 0] += leave
+                leg[:, 1] += self.vertices[r][k]
+                rows.append(leg)
+                last = float(leg[-1, 0])
+            knots = np.vstack(rows)
+            knots[-1, 1] = robot.length
+            out.append(Trajectory(robot.id, knots))
+        return out
+
+
+def _by_key(key: np.ndarray, lo: np.ndarray, hi: np.ndarray, keys: int) -> tuple:
+    """Intervals sorted by (key, lo), with the start of every key's run (keys + 1 pointers)."""
+    order = np.lexsort((lo, key))
+    ptr = np.searchsorted(key[order], np.arange(keys + 1)).astype(np.int64)
+    return ptr, np.ascontiguousarray(lo[order]), np.ascontiguousarray(hi[order])
+
+
+def _chain_search(durations, hover, leave, r: int) -> np.ndarray:
+    """Departures per vertex with the earliest arrival (module docstring); ValueError if none."""
+    legs = len(durations)
+    h_ptr, h_lo, h_hi = _by_key(*hover, legs + 1)
+    l_ptr, l_lo, l_hi = _by_key(*leave, legs)
+    dep, failed = _chain_kernel()(
+        np.ascontiguousarray(durations, dtype=np.float64), h_ptr, h_lo, h_hi, l_ptr, l_lo, l_hi
+    )
+    if failed >= 0:
+        where = "its start" if failed == 0 else f"vertex {failed}"
+        raise ValueError(f"drone {r} finds no safe hover interval at {where}")
+    return dep
+
+
+_KERNEL: list = []
+
+
+def _chain_kernel():
+    """`_vertex_chain` compiled by numba (on first use, cached on disk)."""
+    if not _KERNEL:
+        from numba import njit
+
+        _KERNEL.append(njit(cache=True)(_vertex_chain))
+    return _KERNEL[0]
+
+
+def _vertex_chain(durations, h_ptr, h_lo, h_hi, l_ptr, l_lo, l_hi):  # pragma: no cover
+    """Safe-interval search on a chain of legs (numba). Hover regions (h_*) and forbidden
+    departures (l_*) are open intervals sorted per vertex / per leg. Returns the departures and
+    -1, or (zeros, the vertex where the search died)."""
+    legs = len(durations)
+    # safe hover intervals per vertex: closed, in [0, inf)
+    s_ptr = np.zeros(legs + 2, np.int64)
+    s_lo = np.empty(len(h_lo) + legs + 1)
+    s_hi = np.empty(len(h_lo) + legs + 1)
+    m = 0
+    for v in range(legs + 1):
+        s_ptr[v] = m
+        at = 0.0
+        for q in range(h_ptr[v], h_ptr[v + 1]):
+            lo, hi = h_lo[q], h_hi[q]
+            if not hi > lo:
+                continue
+            if lo > at:
+                s_lo[m], s_hi[m] = at, lo
+                m += 1
+            if hi > at:
+                at = hi
+        if at < np.inf:
+            s_lo[m], s_hi[m] = at, np.inf
+            m += 1
+    s_ptr[legs + 1] = m
+    # forbidden departures per leg, merged (disjoint, ascending)
+    f_ptr = np.zeros(legs + 1, np.int64)
+    f_lo = np.empty(len(l_lo))
+    f_hi = np.empty(len(l_lo))
+    m = 0
+    for k in range(legs):
+        f_ptr[k] = m
+        for q in range(l_ptr[k], l_ptr[k + 1]):
+            lo, hi = l_lo[q], l_hi[q]
+            if not hi > lo:
+                continue
+            if m > f_ptr[k] and lo < f_hi[m - 1]:
+                f_hi[m - 1] = max(f_hi[m - 1], hi)
+            else:
+                f_lo[m], f_hi[m] = lo, hi
+                m += 1
+    f_ptr[legs] = m
+    dep = np.zeros(legs)
+    if s_ptr[1] == s_ptr[0] or s_lo[s_ptr[0]] > 0.0:
+        return dep, 0
+    total = s_ptr[legs + 1]
+    arrive = np.full(total, np.inf)
+    leave = np.zeros(total)
+    parent = np.full(total, -1, np.int64)
+    arrive[s_ptr[0]] = 0.0
+    for v in range(legs):
+        d = durations[v]
+        for i in range(s_ptr[v], s_ptr[v + 1]):
+            a = arrive[i]
+            if a == np.inf:
+                continue
+            top = s_hi[i]
+            for j in range(s_ptr[v + 1], s_ptr[v + 2]):
+                if s_hi[j] < a + d:
+                    continue
+                if s_lo[j] - d > top:
+                    break
+                t = max(a, s_lo[j] - d)
+                hi = min(top, s_hi[j] - d)
+                # the first free departure at or after t: at most one forbidden interval to skip
+                lo_k, hi_k = f_ptr[v], f_ptr[v + 1]
+                while lo_k < hi_k:  # first merged interval ending after t
+                    mid = (lo_k + hi_k) // 2
+                    if f_hi[mid] <= t:
+                        lo_k = mid + 1
+                    else:
+                        hi_k = mid
+                if lo_k < f_ptr[v + 1] and f_lo[lo_k] < t:
+                    t = f_hi[lo_k]
+                if t <= hi and t + d < arrive[j]:
+                    arrive[j], leave[j], parent[j] = t + d, t, i
+        reached = False
+        for j in range(s_ptr[v + 1], s_ptr[v + 2]):
+            if arrive[j] < np.inf:
+                reached = True
+        if not reached:
+            return dep, v + 1
+    end = s_ptr[legs + 1] - 1
+    if end < s_ptr[legs] or s_hi[end] < np.inf or arrive[end] == np.inf:
+        return dep, legs
+    j = end
+    for v in range(legs, 0, -1):
+        dep[v - 1] = leave[j]
+        j = parent[j]
+    return dep, -1
+
+
+__all__ = ["FLIGHT_SLICE_FACTOR", "Flights", "fastest_knots", "time_to_reach"]
