@@ -81,6 +81,7 @@ from ..planners.stopping import (
 )
 from ..planners.trajectory import Trajectory
 from ..planners.verify import verify
+from .airspace import airspace_plan
 from .compaction import compact
 from .lockstep import in_lockstep
 from .ordering import default_iteration_cap, evolve, initial_order, repair
@@ -271,9 +272,13 @@ class LNSPlanner(Planner):
         self, instance: Instance, hint: Solution | Sequence[Trajectory] | None = None
     ) -> PlanResult:
         """A synchronised plan (the synchronized or the common-time one) when it is safe, tried
-        before any conflict model is built (it needs none), else the search of `solve`."""
+        before any conflict model is built (it needs none); else, in an airspace, the flights
+        of the airspace phase; else the search of `solve`."""
         clock = Clock(self.time_limit)
         synchronized = _synchronized_if_safe(instance, self.stop)
+        if synchronized is None and self.reroute and hint is None and instance.airspace:
+            # the airspace phase (heuristics/airspace.py): paths chosen, drones flown on them
+            synchronized = airspace_plan(instance, clock, self.stop)
         if synchronized is None:
             return super().plan(instance, hint)
         synchronized.computation_time = clock.elapsed()

@@ -247,7 +247,7 @@ class Solution:
 def _trajectory_dict(t: Trajectory) -> dict[str, Any]:
     data: dict[str, Any] = {"id": t.id, "knots": t.to_list()}
     if t.path is not None:
-        data["path"] = [[float(x), float(y)] for x, y in t.path]
+        data["path"] = [[float(c) for c in point] for point in t.path]
     return data
 
 

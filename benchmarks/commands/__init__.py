@@ -29,6 +29,7 @@ COMMANDS: dict[str, tuple[str, str]] = {
     "planners": ("planners", "list planners, whether each back end is installed, and plugins"),
     "import": ("imports", "import instances from other formats (movingai, mapf-plan, skybrush)"),
     "export": ("export", "export a solution to other formats (skybrush: a zipped-CSV show)"),
+    "show": ("show", "plan a whole drone show from a storyboard; write one zipped-CSV show"),
     "bench": (
         "bench",
         "run a benchmark sweep: planners x instances, rows to CSV + JSONL (resumable)",

@@ -256,6 +256,7 @@ def add_skybrush(kinds) -> None:
     from ..instances.show import (
         ASSIGNMENTS,
         DEFAULT_RADIUS,
+        IDLE_MODES,
         SKYBRUSH_AMAX,
         SKYBRUSH_VMAX_H,
         SKYBRUSH_VMAX_V,
@@ -311,6 +312,19 @@ def add_skybrush(kinds) -> None:
         default=SKYBRUSH_AMAX,
         metavar="A",
         help=f"acceleration limit in m/s^2 (default {SKYBRUSH_AMAX:g})",
+    )
+    p.add_argument(
+        "--idle",
+        choices=IDLE_MODES,
+        default="hold",
+        help="where the drones go that TO has no point for (TO smaller than FROM): hold "
+        "(stay; default), park (straight up or down to --park-altitude), land (down to z = 0)",
+    )
+    p.add_argument(
+        "--park-altitude",
+        type=float,
+        metavar="Z",
+        help="the altitude of the parking layer of --idle park, in m",
     )
     p.add_argument(
         "--fixed-paths",

@@ -211,29 +211,37 @@ def formation_points(
 
 
 def assign(starts: np.ndarray, targets: np.ndarray, assignment: str = "optimal") -> np.ndarray:
-    """The target index of every drone: `optimal` minimises the total squared distance,
-    `fixed` is the identity (drone i goes to point i).
+    """The target index of every drone, -1 for a drone that takes no part (a formation of
+    fewer points than drones): `optimal` minimises the total squared distance over the drones
+    that take part, whichever they are; `fixed` is the identity (drone i goes to point i, the
+    drones beyond the last point take no part).
 
     `optimal` is scipy's `linear_sum_assignment` (exact) on the dense n x n float64 cost
     matrix (8 n^2 bytes: 800 MB at 10,000 drones; float64 because scipy copies anything else
-    to it). On show formations its augmenting paths are long (every drone of a grid shifts
-    towards a sphere): 230 s at 5,000 drones. So it is warm-started: a few rounds of auction
-    (`_auction_duals`) give near-optimal dual prices, and the cost is reduced by them,
-    c_ij + u_i + v_j, which changes no assignment's rank (row and column constants add the
-    same to every assignment) but leaves scipy almost nothing to search. The result is
-    scipy's exact optimum either way; the auction only decides how fast it comes."""
+    to it), columns of cost 0 standing for the places of the drones that take no part. On show
+    formations its augmenting paths are long (every drone of a grid shifts towards a sphere):
+    230 s at 5,000 drones. So it is warm-started: a few rounds of auction (`_auction_duals`)
+    give near-optimal dual prices, and the cost is reduced by them, c_ij + u_i + v_j, which
+    changes no assignment's rank (row and column constants add the same to every assignment)
+    but leaves scipy almost nothing to search. The result is scipy's exact optimum either way;
+    the auction only decides how fast it comes."""
+    n, m = len(starts), len(targets)
+    if m > n:
+        raise ValueError(f"{m} points for {n} drones: a formation needs a drone per point")
     if assignment == "fixed":
-        return np.arange(len(starts))
+        return np.where(np.arange(n) < m, np.arange(n), -1)
     if assignment != "optimal":
         raise ValueError(f"unknown assignment {assignment!r} (known: {', '.join(ASSIGNMENTS)})")
     a = np.asarray(starts, dtype=float)
     b = np.asarray(targets, dtype=float)
     # |a|^2 + |b|^2 - 2 a.b, in place: one n x n array at the peak (an (n, n, 3) difference
-    # array would be three)
-    cost = a @ b.T
-    cost *= -2.0
-    cost += np.einsum("ij,ij->i", a, a)[:, None]
-    cost += np.einsum("ij,ij->i", b, b)[None, :]
+    # array would be three); the columns beyond m stay 0
+    cost = np.zeros((n, n))
+    part = cost[:, :m]
+    np.matmul(a, b.T, out=part)
+    part *= -2.0
+    part += np.einsum("ij,ij->i", a, a)[:, None]
+    part += np.einsum("ij,ij->i", b, b)[None, :]
     if len(cost) >= AUCTION_MIN_DRONES:
         spread = float(cost.max() - cost.min())
         if spread > 0:
@@ -247,7 +255,7 @@ def assign(starts: np.ndarray, targets: np.ndarray, assignment: str = "optimal")
             cost += rows[:, None]
             cost += cols[None, :]
     _, target = linear_sum_assignment(cost)
-    return target
+    return np.where(target < m, target, -1)
 
 
 AUCTION_MIN_DRONES = 200  # below this scipy alone takes milliseconds
@@ -362,6 +370,9 @@ def check_formation(
 # ----------------------------------------------------------------------------- instance
 
 
+IDLE_MODES = ("hold", "park", "land")
+
+
 def transition_instance(
     name: str,
     ids: Sequence[str],
@@ -378,36 +389,39 @@ def transition_instance(
     target_names: Sequence[str] | None = None,
     meta: Mapping[str, Any] | None = None,
     fixed_paths: bool = False,
+    idle: str = "hold",
+    idle_points: np.ndarray | None = None,
 ) -> tuple[Instance, np.ndarray]:
-    """The transition of drones `ids` at `starts` (n, 3) to the points `targets` (n, 3):
-    both formations checked (`InputError` naming `sources[0]` or `sources[1]`), the targets
-    assigned (`assign`), one straight segment per drone at its `direction_speed_limit`.
-    Per-drone values (arrays in drone order) or one value for all; `target_names` name the
-    target points in messages. Unless `fixed_paths`, an instance whose drones share their speed
-    limits declares them as its `airspace` (planners may re-route its drones). Returns the
-    instance and the target index of every drone. meta["show"] gets the assignment and the
-    limits (besides `meta`'s own)."""
+    """The transition of drones `ids` at `starts` (n, 3) to the points `targets` (m, 3), m <=
+    n: both formations checked (`InputError` naming `sources[0]` or `sources[1]`), the targets
+    assigned (`assign`: with m < n it picks the drones that take part), one straight segment
+    per drone at its `direction_speed_limit`. A drone that takes no part holds its place
+    (`idle` "hold") or flies to its own point of `idle_points` (n, 3): a parking layer
+    ("park") or the ground ("land"). Per-drone values (arrays in drone order) or one value for
+    all; `target_names` name the target points in messages. Unless `fixed_paths`, an instance
+    whose drones share their speed limits declares them as its `airspace` (planners may
+    re-route its drones). Returns the instance and the target index of every drone (-1: idle).
+    meta["show"] gets the assignment, the limits and the idle drones (besides `meta`'s own)."""
     starts = np.asarray(starts, dtype=float).reshape(-1, 3)
     targets = np.asarray(targets, dtype=float).reshape(-1, 3)
     n = len(starts)
     if n == 0:
         raise InputError(f"{sources[0]}: no drones")
-    if len(targets) != n:
+    if len(targets) > n:
         raise InputError(
-            f"{sources[1]}: {len(targets)} drones, but {sources[0]} has {n}: a transition "
-            "needs formations of the same size"
+            f"{sources[1]}: {len(targets)} points, but {sources[0]} has only {n} drones: a "
+            "formation needs a drone for every point"
         )
     radii = np.broadcast_to(np.asarray(radius, dtype=float), (n,))
     check_formation(starts, ids, radii, sources[0])
     # before the assignment, with the smallest radius: a pair too close for it is too close
     # whoever flies there (exact when all radii are equal); after it, drone by drone
     names = list(target_names) if target_names is not None else [f"point {k}" for k in range(n)]
-    check_formation(targets, names, np.full(n, radii.min()), sources[1])
+    check_formation(targets, names, np.full(len(targets), radii.min()), sources[1])
     target = assign(starts, targets, assignment)
-    goals = targets[target]
+    goals = _goals(starts, targets, target, idle, idle_points, sources[1])
     check_formation(goals, ids, radii, sources[1])
     still = np.all(goals == starts, axis=1)
-    goals = goals.copy()
     goals[still, 2] += STATIONARY_HOP
     speeds = direction_speed_limit(goals - starts, vmax_h, vmax_v, vmax)
     accel = np.broadcast_to(np.asarray(amax, dtype=float), (n,))
@@ -423,21 +437,44 @@ def transition_instance(
     )
     show = dict((meta or {}).get("show", {}))
     show.setdefault("assignment", assignment)
-    show.setdefault(
-        "limits",
-        {
-            "radius": _span(radius),
-            "vmax_h": _span(vmax_h),
-            "vmax_v": _span(vmax_v),
-            "amax": _span(amax),
-            **({"vmax": float(vmax)} if vmax is not None else {}),
-        },
-    )
+    show.setdefault("limits", _limits(radius, vmax_h, vmax_v, amax, vmax))
     if still.any():
         show["stationary"] = [str(ids[int(k)]) for k in np.flatnonzero(still)]
+    if np.any(target < 0):
+        show["idle"] = {
+            "mode": idle,
+            "drones": [str(ids[int(k)]) for k in np.flatnonzero(target < 0)],
+        }
     full = {**(meta or {}), "show": show}
     airspace = None if fixed_paths else shared_airspace(vmax_h, vmax_v, vmax)
     return Instance(name=name, robots=robots, meta=full, airspace=airspace), target
+
+
+def _goals(starts, targets, target, idle: str, idle_points, source: str) -> np.ndarray:
+    """Every drone's goal: its target point, or where it goes when it takes no part."""
+    if idle not in IDLE_MODES:
+        raise ValueError(f"unknown idle mode {idle!r} (known: {', '.join(IDLE_MODES)})")
+    goals = targets[np.maximum(target, 0)].copy()
+    spare = target < 0
+    if not spare.any():
+        return goals
+    if idle == "hold":
+        goals[spare] = starts[spare]
+        return goals
+    if idle_points is None:
+        raise InputError(f"{source}: idle mode {idle!r} needs the points the idle drones go to")
+    goals[spare] = np.asarray(idle_points, dtype=float).reshape(-1, 3)[spare]
+    return goals
+
+
+def _limits(radius, vmax_h, vmax_v, amax, vmax) -> dict[str, Any]:
+    return {
+        "radius": _span(radius),
+        "vmax_h": _span(vmax_h),
+        "vmax_v": _span(vmax_v),
+        "amax": _span(amax),
+        **({"vmax": float(vmax)} if vmax is not None else {}),
+    }
 
 
 def shared_airspace(
@@ -680,6 +717,7 @@ def meta_colors(instance: Instance) -> dict[str, tuple[int, int, int]] | None:
 __all__ = [
     "ASSIGNMENTS",
     "FORMATIONS",
+    "IDLE_MODES",
     "ShowParams",
     "assign",
     "build_show",

@@ -33,6 +33,7 @@ from ...planners.instance import InputError, Instance
 from ..errors import ParameterError
 from .show import (
     DEFAULT_RADIUS,
+    IDLE_MODES,
     SKYBRUSH_AMAX,
     SKYBRUSH_VMAX_H,
     SKYBRUSH_VMAX_V,
@@ -145,21 +146,32 @@ def import_skybrush(
     amax: float = SKYBRUSH_AMAX,
     vmax: float | None = None,
     fixed_paths: bool = False,
+    idle: str = "hold",
+    park_altitude: float | None = None,
 ) -> SkybrushImport:
     """The transition from one static formation to another. Drones are FROM's (names kept as
     robot ids, in FROM's order). `fixed`: when both files hold the same names, each drone goes
     to its own name's point in TO (a name is a drone in Skybrush, and files written by other
     tools need not list drones in the same order); otherwise drone i goes to row i of TO.
     Colours (meta["colors"]): FROM's colour of each drone, or, when only TO has colours, the
-    colour of the TO point it flies to. The instance declares its limits as its airspace
-    (planners may re-route drones) unless `fixed_paths`."""
+    colour of the TO point it flies to (unlit, black, for a drone that takes no part). The
+    instance declares its limits as its airspace (planners may re-route drones) unless
+    `fixed_paths`. TO may have fewer points than FROM has drones: the assignment picks the
+    drones that take part, and the others hold their place (`idle` "hold"), fly straight up or
+    down to `park_altitude` ("park") or land below their place at z = 0 ("land")."""
     for key, value in (("radius", radius), ("vmax_h", vmax_h), ("vmax_v", vmax_v), ("amax", amax)):
         if not (value > 0 and math.isfinite(value)):
             raise ParameterError(f"must be a positive number, got {value!r}", key)
     if vmax is not None and not (vmax > 0 and math.isfinite(vmax)):
         raise ParameterError(f"must be a positive number, got {vmax!r}", "vmax")
+    if idle not in IDLE_MODES:
+        raise ParameterError(f"must be one of {', '.join(IDLE_MODES)}, got {idle!r}", "idle")
+    if idle == "park" and (park_altitude is None or not math.isfinite(park_altitude)):
+        raise ParameterError("idle drones park at this altitude: give a number", "park_altitude")
     start = read_static_csv(from_csv)
     target = read_static_csv(to_csv)
+    idle_points = start.points.copy()
+    idle_points[:, 2] = 0.0 if idle == "land" else (park_altitude or 0.0)
     targets, target_names, target_colors = target.points, target.names, target.colors
     fixed_by = None
     if assignment == "fixed":
@@ -195,13 +207,16 @@ def import_skybrush(
         target_names=target_names,
         meta={"show": show},
         fixed_paths=fixed_paths,
+        idle=idle,
+        idle_points=idle_points,
     )
     colors_from = None
     table = None
     if start.colors is not None:
         colors_from, table = "from", start.colors
     elif target_colors is not None:
-        colors_from, table = "to", target_colors[goal]
+        colors_from = "to"
+        table = np.where((goal >= 0)[:, None], target_colors[np.maximum(goal, 0)], 0)
     if table is not None:
         instance.meta["colors"] = {
             n: [int(c) for c in rgb] for n, rgb in zip(start.names, table, strict=True)
@@ -249,31 +264,39 @@ def write_show_zip(
     positions: np.ndarray,
     colors: Mapping[str, Sequence[int]] | None = None,
     source: str = "<instance>",
+    frame_colors: np.ndarray | None = None,
 ) -> None:
     """Write a zipped-CSV show: `<id>.csv` per drone, header `Time_msec,x_m,y_m,z_m,Red,Green,
     Blue`, one line per sample (positions (F, n, 3), micrometre precision, so a written
-    separation is within 2e-6 m of the plan's), the drone's colour (white when unknown).
+    separation is within 2e-6 m of the plan's), the drone's colour (white when unknown), or its
+    colour at each sample (`frame_colors` (F, n, 3): a show whose scenes light drones anew).
     Written to a temporary file first: nothing is left behind on an error."""
     check_file_names(ids, source)
     palette = {rid: tuple((colors or {}).get(rid, WHITE)) for rid in ids}
     positions = np.asarray(positions, dtype=float)
     if positions.shape != (len(times_ms), len(ids), 3):
         raise ValueError(f"positions must be (samples, drones, 3), got {positions.shape}")
+    if frame_colors is not None and np.shape(frame_colors) != positions.shape:
+        raise ValueError(f"frame_colors must be (samples, drones, 3), got {np.shape(frame_colors)}")
     path = Path(target)
     tmp = path.with_name(path.name + ".tmp")
     stamps = [int(t) for t in times_ms]
     try:
         with zipfile.ZipFile(tmp, "w", compression=zipfile.ZIP_DEFLATED) as zf:
             for k, rid in enumerate(ids):
-                rgb = palette[rid]
-                tail = f",{rgb[0]},{rgb[1]},{rgb[2]}\n"
+                if frame_colors is None:
+                    tails = [",{},{},{}\n".format(*palette[rid])] * len(stamps)
+                else:
+                    tails = [
+                        f",{r},{g},{b}\n" for r, g, b in np.asarray(frame_colors)[:, k].tolist()
+                    ]
                 xs, ys, zs = positions[:, k, :].T.tolist()
                 body = (
                     CSV_HEADER
                     + "\n"
                     + "".join(
                         f"{t},{x:.6f},{y:.6f},{z:.6f}{tail}"
-                        for t, x, y, z in zip(stamps, xs, ys, zs, strict=True)
+                        for t, x, y, z, tail in zip(stamps, xs, ys, zs, tails, strict=True)
                     )
                 )
                 info = zipfile.ZipInfo(f"{rid}.csv", date_time=ZIP_TIME)
@@ -333,8 +356,35 @@ def read_show_zip(path: str | Path) -> dict[str, DroneTrack]:
     return tracks
 
 
+def check_show_zip(
+    path: str | Path, ids: Sequence[str], times_ms: np.ndarray, positions: np.ndarray
+) -> tuple[float, float]:
+    """Read a written show back (`read_show_zip`) and compare it with the positions it was
+    written from: (the largest distance between a read and a planned position, the smallest
+    distance between two drones in any frame). `InputError` if drones or times differ."""
+    from scipy.spatial import cKDTree
+
+    tracks = read_show_zip(path)
+    if sorted(tracks) != sorted(ids):
+        raise InputError(f"{path}: the drones read back differ from the show's")
+    expected = np.asarray(times_ms, dtype=float) / 1000.0
+    read = np.empty_like(np.asarray(positions, dtype=float))
+    for k, rid in enumerate(ids):
+        track = tracks[rid]
+        if track.times.shape != expected.shape or np.any(np.abs(track.times - expected) > 1e-9):
+            raise InputError(f"{path}: drone {rid!r}: other sample times than written")
+        read[:, k] = track.positions
+    deviation = float(np.linalg.norm(read - positions, axis=2).max()) if read.size else 0.0
+    closest = math.inf
+    for frame in read:
+        if len(frame) > 1:
+            closest = min(closest, float(cKDTree(frame).query(frame, k=2)[0][:, 1].min()))
+    return deviation, closest
+
+
 __all__ = [
     "CSV_HEADER",
+    "check_show_zip",
     "DEFAULT_FPS",
     "Formation",
     "SkybrushImport",

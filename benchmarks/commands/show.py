@@ -1,0 +1,212 @@
+"""`stsf show STORYBOARD -o show.zip`: a whole drone show from a storyboard (the library:
+instances/storyboard.py). Every transition planned (stsf-lns by default) and verified, a table
+of the transitions printed, the show written as one Skybrush zipped-CSV file with each scene's
+colours and read back to check it; optionally the whole show as one plan (`--timeline`, for
+`stsf animate` and `stsf verify`) and every transition's instance and solution (`--plans`)."""
+
+from __future__ import annotations
+
+import argparse
+import sys
+import time
+from pathlib import Path
+
+from ..argtypes import positive_float
+from ..errors import UsageError
+from . import EXIT_INVALID, EXIT_NO_PLAN, EXIT_OK, parser_for, refuse_overwrite_dir
+from .solve import _add_planner_flags, planner_options, solve_planner
+
+ZIP_POSITION_TOL = 0.02  # m: what the read-back check allows (the file holds micrometres)
+
+SHOW_DESCRIPTION = """\
+Plan a whole drone show from a storyboard (TOML; docs/cli.md): take-off, each scene's
+formation held for its time, the transitions between them, the landing. Every transition is
+planned with --planner (every drone in each: a drone that holds while others move is an
+obstacle there) and verified; a step without a valid plan stops the run naming the step and
+the drones (exit 3). The show is written as what Skybrush Studio imports "From zipped CSV
+files" (one CSV a drone, each scene's colours) and read back: positions against the plan,
+the closest two drones in any frame."""
+
+
+def add_command(sub) -> None:
+    p = parser_for(
+        sub,
+        "show",
+        description=SHOW_DESCRIPTION,
+        formatter_class=argparse.RawDescriptionHelpFormatter,
+    )
+    p.add_argument("storyboard", metavar="STORYBOARD", help="the storyboard (TOML)")
+    p.add_argument("-o", "--output", metavar="SHOW.zip", help="the zipped-CSV show to write")
+    p.add_argument("--planner", "-p", default="stsf-lns", help="planner of every transition")
+    p.add_argument(
+        "--fps",
+        type=positive_float,
+        metavar="F",
+        help="samples per second (default: the storyboard's, else 24)",
+    )
+    p.add_argument(
+        "--summary", metavar="FILE.csv", help="also write the table of transitions as CSV"
+    )
+    p.add_argument(
+        "--timeline",
+        metavar="PREFIX",
+        help="write the whole show as one plan: PREFIX.json and PREFIX.sol.json",
+    )
+    p.add_argument(
+        "--plans", metavar="DIR", help="write every transition's instance and solution into DIR"
+    )
+    p.add_argument(
+        "--dependencies",
+        action="store_true",
+        help="with --plans: also every transition's dependency graph (stsf-adg/1), for a show "
+        "controller that holds drones under wind (needs the execution package, issue 28)",
+    )
+    _add_planner_flags(p)
+    p.set_defaults(func=cmd_show)
+
+
+def cmd_show(args: argparse.Namespace) -> int:
+    from ..instances.storyboard import ShowError, plan_show, read_storyboard
+
+    for target in (args.output, args.summary):
+        if target:
+            refuse_overwrite_dir(target)
+    if args.dependencies and not args.plans:
+        raise UsageError("show: --dependencies writes into the --plans folder: give --plans DIR")
+    storyboard = read_storyboard(args.storyboard)  # InputError: exit 2, nothing written
+    adg = _dependency_builder() if args.dependencies else None
+    planner = solve_planner(args.planner, planner_options(args))
+    print(TABLE_HEADER)
+    began = time.perf_counter()
+    try:
+        show = plan_show(storyboard, planner, progress=lambda step: print(_row(step), flush=True))
+    except ShowError as exc:
+        print(f"stsf: show: {storyboard.source}: {exc}", file=sys.stderr)
+        return EXIT_NO_PLAN
+    rc = sum(step.result.computation_time or 0.0 for step in show.steps)
+    print(
+        f"{storyboard.name}: {storyboard.n} drones, {len(show.steps)} transitions, show "
+        f"{show.duration:.2f} s, R_C {rc:.3f} s in all ({time.perf_counter() - began:.1f} s "
+        "with verification)"
+    )
+    if args.summary:
+        _write_summary(show, args.summary)
+    if args.plans:
+        _write_plans(show, Path(args.plans), args.planner, adg)
+    if args.timeline or args.output:
+        instance, trajectories = show.timeline()
+        if args.timeline:
+            _write_timeline(instance, trajectories, args.timeline)
+        if args.output:
+            fps = args.fps or storyboard.fps
+            if not _write_zip(show, instance, trajectories, args.output, fps):
+                return EXIT_INVALID
+    return EXIT_OK
+
+
+TABLE_HEADER = (
+    "| step | drones | idle | R_A [s] | static bound [s] | R_A / bound | R_C [s] | min separation "
+    "| hold [s] | paths |\n|---|---:|---:|---:|---:|---:|---:|---:|---:|---|"
+)
+
+
+def _row(step) -> str:
+    idle = int((step.target < 0).sum())
+    bound = step.straight_line_bound
+    paths = step.result.stats.get("paths") or {}
+    chosen = ", ".join(f"{v} {k}" for k, v in paths.items()) or step.result.stats.get("start", "")
+    sep = "n/a" if step.min_separation is None else f"{step.min_separation:.3f}"
+    return (
+        f"| {step.label} | {step.instance.n} | {idle} | {step.actuation_time:.2f} | {bound:.2f} "
+        f"| {step.actuation_time / bound:.3f} | {step.result.computation_time or 0.0:.3f} | {sep} "
+        f"| {step.hold:g} | {chosen} |"
+    )
+
+
+def _write_summary(show, target: str) -> None:
+    import csv
+
+    keys = ["step", "drones", "idle", "actuation_time", "static_bound", "ratio"]
+    keys += ["computation_time", "min_separation", "hold", "start"]
+    with open(target, "w", newline="") as fh:
+        writer = csv.writer(fh)
+        writer.writerow(keys)
+        for step in show.steps:
+            bound = step.straight_line_bound
+            writer.writerow(
+                [
+                    step.label,
+                    step.instance.n,
+                    int((step.target < 0).sum()),
+                    step.actuation_time,
+                    bound,
+                    step.actuation_time / bound,
+                    step.result.computation_time,
+                    step.min_separation,
+                    step.hold,
+                    step.result.stats.get("start", ""),
+                ]
+            )
+
+
+def _dependency_builder():
+    """The issue-28 dependency graph builder, where that package is installed."""
+    try:
+        from ...execution.dependencies import build_dependencies  # type: ignore[import-not-found]
+    except ImportError:
+        raise UsageError(
+            "show: --dependencies needs the execution package (the dependency graphs of issue "
+            "28), which this installation does not have"
+        ) from None
+    return build_dependencies
+
+
+def _write_plans(show, folder: Path, planner: str, adg) -> None:
+    """Every step's instance and solution (and dependency graph) into `folder`."""
+    folder.mkdir(parents=True, exist_ok=True)
+    for k, step in enumerate(show.steps, start=1):
+        stem = folder / f"step-{k:02d}"
+        step.instance.save(f"{stem}.json")
+        step.result.to_solution(step.instance, planner).save(f"{stem}.sol.json")
+        if adg is not None:
+            adg(step.instance, step.result.trajectories, planner).save(f"{stem}.adg.json")
+    print(f"wrote {len(show.steps)} transitions (instance, solution) to {folder}", file=sys.stderr)
+
+
+def _write_timeline(instance, trajectories, prefix: str) -> None:
+    from ...planners.base import PlanResult, Status, Termination
+
+    instance.save(f"{prefix}.json")
+    result = PlanResult(Status.FEASIBLE, Termination.CONVERGED, trajectories=trajectories)
+    result.to_solution(instance, "stsf show").save(f"{prefix}.sol.json")
+    print(f"wrote the whole show as one plan: {prefix}.json, {prefix}.sol.json", file=sys.stderr)
+
+
+def _write_zip(show, instance, trajectories, target: str, fps: float) -> bool:
+    """The zipped-CSV show with each scene's colours, read back and compared with the plan;
+    False (the reason on stderr) if what was read differs by 2 cm or more or two drones are
+    closer than the safety distance in a frame."""
+    import numpy as np
+
+    from ..instances.skybrush import check_show_zip, sample_times_ms, write_show_zip
+    from ..plots.animate import sample_motion
+
+    times_ms = sample_times_ms(show.duration, fps)
+    positions = np.asarray(sample_motion(instance, trajectories, times_ms / 1000.0).positions)
+    ids = [r.id for r in instance.robots]
+    colors = show.colors_at(times_ms / 1000.0)
+    write_show_zip(
+        target, ids, times_ms, positions, source=show.storyboard.source, frame_colors=colors
+    )
+    deviation, closest = check_show_zip(target, ids, times_ms, positions)
+    safety = show.storyboard.limits.safety_distance
+    print(
+        f"wrote {target}: {len(ids)} drones, {len(times_ms)} samples at {fps:g} fps (0 to "
+        f"{times_ms[-1] / 1000.0:.3f} s); read back: positions within {deviation:.2e} m of the "
+        f"plan, closest two drones {closest:.3f} m apart (safety distance {safety:g} m)",
+        file=sys.stderr,
+    )
+    if deviation >= ZIP_POSITION_TOL or closest < safety * (1 - 1e-9):
+        print(f"stsf: show: {target}: the show read back is not the plan", file=sys.stderr)
+        return False
+    return True
