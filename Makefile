@@ -14,7 +14,7 @@ $(STAMP): pyproject.toml
 	touch $(STAMP)
 
 demo: $(STAMP)
-	$(VENV)/bin/stsf demo
+	$(VENV)/bin/stsf demo --show examples/show/storyboard.toml
 
 test: $(STAMP)
 	$(PY) -m pytest -q

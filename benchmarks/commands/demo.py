@@ -56,6 +56,12 @@ def add_command(sub) -> None:
         help=f"agents of the {DEMO_MAP} run (default {DEMO_AGENTS}; 0: no map run)",
     )
     p.add_argument("--jobs", type=positive_int, default=None, help="parallel jobs (default: cores)")
+    p.add_argument(
+        "--show",
+        metavar="STORYBOARD",
+        help="also plan this drone show with stsf-lns into OUTPUT/show.zip and OUTPUT/show.json "
+        "(`make demo`: examples/show/storyboard.toml)",
+    )
     p.set_defaults(func=run_demo)
 
 
@@ -128,7 +134,17 @@ def run_demo(args: argparse.Namespace) -> int:
         f"\nresults: {out / 'results.csv'}; figures and summary.md: {out / 'report'} "
         f"({len(figures)} files)"
     )
-    return 0 if all(r["valid"] for r in rows) else 1
+    status = 0 if all(r["valid"] for r in rows) else 1
+    if args.show:
+        from .show import run_show
+        from .solve import solve_planner
+
+        print(f"\nthe drone show of {args.show}:")
+        shown = run_show(
+            args.show, solve_planner("stsf-lns", {}), out / "show.zip", timeline=str(out / "show")
+        )
+        status = max(status, shown)
+    return status
 
 
 def _suite(row) -> str:

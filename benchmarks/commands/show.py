@@ -66,16 +66,38 @@ def add_command(sub) -> None:
 
 
 def cmd_show(args: argparse.Namespace) -> int:
-    from ..instances.storyboard import ShowError, plan_show, read_storyboard
-
     for target in (args.output, args.summary):
         if target:
             refuse_overwrite_dir(target)
     if args.dependencies and not args.plans:
         raise UsageError("show: --dependencies writes into the --plans folder: give --plans DIR")
-    storyboard = read_storyboard(args.storyboard)  # InputError: exit 2, nothing written
     adg = _dependency_builder() if args.dependencies else None
     planner = solve_planner(args.planner, planner_options(args))
+    return run_show(
+        args.storyboard,
+        planner,
+        output=args.output,
+        fps=args.fps,
+        summary=args.summary,
+        timeline=args.timeline,
+        plans=(args.plans, args.planner, adg) if args.plans else None,
+    )
+
+
+def run_show(
+    storyboard_file: str | Path,
+    planner,
+    output: str | Path | None = None,
+    fps: float | None = None,
+    summary: str | None = None,
+    timeline: str | None = None,
+    plans: tuple | None = None,
+) -> int:
+    """Plan the storyboard with `planner`, print the table, write what is asked for; the exit
+    code (0, 1 when the ZIP read back is not the plan, 3 when a step has no plan)."""
+    from ..instances.storyboard import ShowError, plan_show, read_storyboard
+
+    storyboard = read_storyboard(storyboard_file)  # InputError: exit 2, nothing written
     print(TABLE_HEADER)
     began = time.perf_counter()
     try:
@@ -89,18 +111,18 @@ def cmd_show(args: argparse.Namespace) -> int:
         f"{show.duration:.2f} s, R_C {rc:.3f} s in all ({time.perf_counter() - began:.1f} s "
         "with verification)"
     )
-    if args.summary:
-        _write_summary(show, args.summary)
-    if args.plans:
-        _write_plans(show, Path(args.plans), args.planner, adg)
-    if args.timeline or args.output:
+    if summary:
+        _write_summary(show, summary)
+    if plans:
+        _write_plans(show, Path(plans[0]), plans[1], plans[2])
+    if timeline or output:
         instance, trajectories = show.timeline()
-        if args.timeline:
-            _write_timeline(instance, trajectories, args.timeline)
-        if args.output:
-            fps = args.fps or storyboard.fps
-            if not _write_zip(show, instance, trajectories, args.output, fps):
-                return EXIT_INVALID
+        if timeline:
+            _write_timeline(instance, trajectories, timeline)
+        if output and not _write_zip(
+            show, instance, trajectories, str(output), fps or storyboard.fps
+        ):
+            return EXIT_INVALID
     return EXIT_OK
 
 
