@@ -225,22 +225,46 @@ def _break_cycles(instance: Instance, choice: PathChoice, endpoints: _Endpoints)
                 continue
             point = instance.robots[me[q]].start if is_start[q] else instance.robots[me[q]].goal
             reach = float(reach_of[k] + reach_of[me[q]])
-            steps = side_step_path(current[k], int(seg[q]), point, reach)
-            best = _cheapest(instance, endpoints, k, steps)
+            candidates = [
+                (path, "side step")
+                for path in side_step_path(current[k], int(seg[q]), point, reach)
+            ]
+            candidates += _end_detours(instance, endpoints, k, current[k])
+            best = _cheapest(instance, endpoints, k, candidates)
             if best is not None:
-                choice.paths[k], choice.kinds[k] = best, "side step"
-                current[k] = best
+                choice.paths[k], choice.kinds[k] = best
+                current[k] = best[0]
                 moved.add(k)
     current, radii, (me, is_start, other, _) = _contacts(instance, choice.paths)
     choice.cycle_rounds = CYCLE_ROUNDS
     choice.acyclic = not len(_cycle_contacts(instance.n, me, is_start, other))
 
 
+def _end_detours(
+    instance: Instance, endpoints: _Endpoints, k: int, path: np.ndarray
+) -> list[tuple[np.ndarray, str]]:
+    """Drone k's path with its last leg turned into a landing approach and with its first leg
+    into a lift-off, where the vertical leg's column is clear."""
+    height = approach_height(instance)
+    reach = instance.robots[k].radius + endpoints.r_max
+    out = []
+    landing = landing_path(path[-2], path[-1], height)
+    if landing is not None and not len(endpoints.near(landing[1], landing[2], reach, k)):
+        out.append((np.vstack([path[:-2], landing]), "landing approach"))
+    lift = lift_off_path(path[0], path[1], height)
+    if lift is not None and not len(endpoints.near(lift[0], lift[1], reach, k)):
+        out.append((np.vstack([lift, path[2:]]), "lift-off"))
+    return out
+
+
 def _cheapest(
-    instance: Instance, endpoints: _Endpoints, k: int, candidates: list[np.ndarray]
-) -> np.ndarray | None:
-    """The candidate path of drone k that passes the fewest other starts and goals, then flies
-    fastest alone."""
+    instance: Instance,
+    endpoints: _Endpoints,
+    k: int,
+    candidates: list[tuple[np.ndarray, str]],
+) -> tuple[np.ndarray, str] | None:
+    """The candidate (path, kind) of drone k that passes the fewest other starts and goals,
+    then flies fastest alone."""
     if not candidates:
         return None
     robot = instance.robots[k]
@@ -248,7 +272,7 @@ def _cheapest(
     assert airspace is not None
     reach = robot.radius + endpoints.r_max
     scored = []
-    for path in candidates:
+    for path, _ in candidates:
         touching = sum(
             len(endpoints.near(a, b, reach, k)) for a, b in zip(path[:-1], path[1:], strict=True)
         )
@@ -262,15 +286,17 @@ def _cheapest(
 
 def airspace_plan(instance: Instance, clock: Clock, stop: str = "rt") -> PlanResult | None:
     """The plan of the drones of an airspace instance on chosen paths (module docstring), or
-    None when the paths keep a precedence cycle. The computation is the caller's R_C."""
+    None when a precedence cycle is left that no flight of its drones gets round. The
+    computation is the caller's R_C."""
     began = clock.elapsed()
     choice = choose_paths(instance)
-    if not choice.acyclic:
-        return None
     chosen = instance.with_paths(choice.paths) if choice.paths else instance
     flights = Flights(chosen)
-    order = flights.initial_order()
-    dep = flights.schedule(order)
+    order = flights.initial_order(cycles=True)
+    try:  # where a cycle is left, its drones may still find flights that keep apart
+        dep = flights.schedule(order)
+    except ValueError:
+        return None
     search = _Evolution(flights, order, dep)
     bound = instance.straight_line_bound()
     progress = Progress(lower_bound=bound)
@@ -327,10 +353,16 @@ class _Evolution:
             order, first = self._next_order(failed)
             if order is None:
                 return
-            dep = self.flights.schedule(order, self.dep, first=first)
-            arrival = self.flights.arrivals(dep)
+            try:
+                dep = self.flights.schedule(order, self.dep, first=first)
+            except ValueError:  # a drone of a precedence cycle found no flight in this order
+                dep = None
             self.steps += 1
             progress.piece_done(time.perf_counter() - began, clock.elapsed())
+            if dep is None:
+                failed += 1
+                continue
+            arrival = self.flights.arrivals(dep)
             slack = 1e-9 * max(1.0, float(self.arrival.max()))
             if arrival.max() < self.arrival.max() - slack or (
                 arrival.max() <= self.arrival.max() + slack

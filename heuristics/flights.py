@@ -237,22 +237,33 @@ class Flights:
 
     # ------------------------------------------------------------------ all drones
 
-    def initial_order(self) -> list[int]:
+    def initial_order(self, cycles: bool = False) -> list[int]:
         """A topological order of the precedence graph, the drones with the longest flight
         after them first: a drone's key is the longest flight among itself and every drone
         that has to wait for it (its descendants), so a drone that others wait for goes as
-        early as the one it holds up. ValueError if the graph has a cycle."""
+        early as the one it holds up. A graph with a cycle is a ValueError, or with `cycles`
+        the order of its graph without the edges inside strongly connected components (a
+        drone of a cycle may then find no schedule: `schedule` raises)."""
+        from scipy.sparse import coo_matrix
+        from scipy.sparse.csgraph import connected_components
+
         graph = self.precedence
+        if graph.topological_order() is None:
+            if not cycles:
+                raise ValueError("the precedence graph has a cycle")
+            edges = np.array([(u, v) for u in range(self.n) for v in graph.successors[u]])
+            matrix = coo_matrix((np.ones(len(edges)), edges.T), shape=(self.n, self.n))
+            _, label = connected_components(matrix, directed=True, connection="strong")
+            across = edges[label[edges[:, 0]] != label[edges[:, 1]]]
+            graph = PrecedenceGraph.from_edges(self.n, across)
         plain = graph.topological_order()
-        if plain is None:
-            raise ValueError("the precedence graph has a cycle")
+        assert plain is not None
         key = self.alone.copy()
         for r in reversed(plain):
             for s in graph.successors[r]:
                 key[r] = max(key[r], key[s])
-        order = graph.topological_order(
-            priority=list(zip((-key).tolist(), (-self.alone).tolist(), strict=True))
-        )
+        priority = list(zip((-key).tolist(), (-self.alone).tolist(), strict=True))
+        order = graph.topological_order(priority=priority)
         assert order is not None
         return order
 

@@ -79,8 +79,9 @@ def test_bad_static_csv_names_the_line(tmp_path, text, message):
 
 def test_import_checks_count_and_spacing(tmp_path):
     a = grid_csv(tmp_path / "a.csv", n=16)
-    with pytest.raises(InputError, match="15 drones, but .* has 16"):
-        import_skybrush(a, ring_csv(tmp_path / "b.csv", n=15))
+    few = grid_csv(tmp_path / "few.csv", n=15)
+    with pytest.raises(InputError, match=r"16 points, but .*few.csv has only 15 drones"):
+        import_skybrush(few, ring_csv(tmp_path / "b.csv", n=16))
     tight = grid_csv(tmp_path / "t.csv", n=16, spacing=2.5)
     with pytest.raises(InputError, match=r"drones 'Drone 1' and 'Drone 2' are 2.5 m apart"):
         import_skybrush(tight, ring_csv(tmp_path / "r.csv"))

@@ -1,0 +1,263 @@
+"""Airspace instances (issue 29): speed limits by leg, drones at rest at every vertex, the
+timing model's dwell, the verifier's leg checks, flights on exact motions and 3-D path choice."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+from stsf.heuristics.airspace import (
+    airspace_plan,
+    choose_paths,
+    landing_path,
+    side_step_path,
+)
+from stsf.heuristics.flights import Flights, fastest_knots, time_to_reach
+from stsf.heuristics.lns import LNSPlanner
+from stsf.heuristics.stsf import STSFSingle
+from stsf.planners.base import Clock
+from stsf.planners.geometry import point_segment_distance
+from stsf.planners.instance import Airspace, InputError, Instance, direction_speed_limit
+from stsf.planners.problem import Problem
+from stsf.planners.trajectory import Trajectory, evaluate_distance
+from stsf.planners.verify import verify
+
+AIR = Airspace(10.0, 2.0)
+
+
+def drones(paths, radius=1.5, amax=4.0, airspace=AIR) -> Instance:
+    robots = tuple(
+        airspace.robot(f"d{k}", radius, amax, np.asarray(p, dtype=float))
+        for k, p in enumerate(paths)
+    )
+    return Instance("air", robots, {}, airspace=airspace)
+
+
+DOGLEG = [[0.0, 0.0, 20.0], [15.0, 0.0, 4.0], [15.0, 0.0, 0.0]]
+
+
+def test_direction_speed_limit_is_the_rule_of_every_leg():
+    legs = np.array([[3.0, 4.0, 0.0], [0.0, 0.0, -9.0], [10.0, 0.0, 10.0]])
+    assert direction_speed_limit(legs, 10.0, 2.0).tolist() == pytest.approx(
+        [10.0, 2.0, 2.0 * np.sqrt(2.0)]
+    )
+    drone = AIR.robot("a", 1.5, 4.0, np.array(DOGLEG))
+    assert drone.leg_vmax.tolist() == pytest.approx(
+        direction_speed_limit(np.diff(DOGLEG, axis=0), 10.0, 2.0).tolist()
+    )
+    assert drone.vmax == drone.leg_vmax.max() and drone.stops.tolist() == [
+        pytest.approx(np.hypot(15.0, 16.0))
+    ]
+    # alone: rest to rest on every leg
+    straight = AIR.robot("b", 1.5, 4.0, np.array(DOGLEG[:2]))
+    vertical = AIR.robot("c", 1.5, 4.0, np.array(DOGLEG[1:]))
+    assert straight.leg_vmax is None and vertical.vmax == 2.0
+    assert drone.min_travel_time() == pytest.approx(
+        straight.min_travel_time() + vertical.min_travel_time()
+    )
+
+
+def test_airspace_field_round_trip_and_bad_input():
+    inst = drones([DOGLEG, [[30.0, 0.0, 10.0], [30.0, 0.0, 0.0]]])
+    data = inst.to_dict()
+    assert data["airspace"] == {"horizontal_speed": 10.0, "vertical_speed": 2.0}
+    again = Instance.from_dict(data)
+    assert again.airspace == AIR and again.robots[0].leg_vmax.tolist() == pytest.approx(
+        inst.robots[0].leg_vmax.tolist()
+    )
+    bad = {**data, "airspace": {"horizontal_speed": 10, "vertical": 2}}
+    with pytest.raises(InputError, match="field 'airspace': unknown key 'vertical'"):
+        Instance.from_dict(bad, "f.json")
+    slow = {**data, "robots": [{**data["robots"][1], "vmax": 1.5}]}
+    with pytest.raises(InputError, match=r"robots\[0\] \(id 'd1'\): field 'vmax' is 1.5"):
+        Instance.from_dict(slow, "f.json")
+    flat = {
+        "format": "stsf-instance/1",
+        "robots": [{"id": "a", "radius": 1, "vmax": 1, "amax": 1, "path": [[0, 0], [1, 0]]}],
+        "airspace": {"horizontal_speed": 1, "vertical_speed": 1},
+    }
+    with pytest.raises(InputError, match="field 'airspace'.*3-D"):
+        Instance.from_dict(flat, "f.json")
+
+
+def test_timing_model_folds_the_dwell_into_the_leg_that_ends_at_a_stop():
+    inst = drones([DOGLEG, [[15.0, 3.0, 20.0], [0.0, 3.0, 4.0], [0.0, 3.0, 0.0]]])
+    problem = Problem.build(inst)
+    robot, timing = inst.robots[0], problem.timing
+    c = timing.checkpoints[0]
+    assert robot.stops[0] in c  # every vertex is a checkpoint
+    ends = np.isin(c[1:], robot.stops)
+    assert np.allclose(timing.travel[0] - timing.moving[0], np.where(ends, robot.tau, 0.0))
+    # the realized plan of a schedule keeps both leg limits and rests at the vertex
+    result = STSFSingle().solve(problem, Clock())
+    report = verify(inst, result.trajectories)
+    assert report.valid, report.errors
+
+
+@settings(max_examples=40, deadline=None)
+@given(
+    st.lists(
+        st.tuples(st.floats(-20, 20), st.floats(-20, 20), st.floats(0.5, 30)),
+        min_size=3,
+        max_size=5,
+    ),
+    st.lists(st.floats(0.0, 3.0), min_size=8, max_size=8),
+)
+def test_realized_leg_motion_keeps_every_leg_limit(points, waits):
+    """Any schedule of the timing model, realized, keeps each leg's own speed limit, rests at
+    every vertex and keeps |a| <= amax (the dwell argument of DESIGN §15)."""
+    path = np.array(points)
+    keep = np.concatenate([[True], np.linalg.norm(np.diff(path, axis=0), axis=1) > 0.5])
+    path = path[keep]
+    if len(path) < 2:
+        return
+    inst = drones([path])
+    problem = Problem.build(inst)
+    timing = problem.timing
+    dep = timing.no_wait(0, waits[0])
+    for k in range(1, len(dep)):  # waits at some checkpoints, the dwell always
+        arrive = dep[k - 1] + timing.travel[0][k - 1]
+        dep[k] = max(dep[k] + sum(waits[1 : 1 + k % 7]) * (k % 2), arrive)
+    report = verify(inst, problem.realize([dep]))
+    assert report.valid, report.errors
+
+
+def test_verifier_checks_leg_limits_and_rest_at_vertices():
+    inst = drones([DOGLEG])
+    robot = inst.robots[0]
+    # one rest-to-rest profile over the whole path at the fast leg's speed: too fast on the
+    # vertical leg and through the vertex at speed
+    line = AIR.robot("x", 1.5, 4.0, np.array([[0.0, 0, 0], [robot.length, 0, 0]]))
+    line = type(line)("x", 1.5, robot.vmax, 4.0, line.path)
+    from stsf.heuristics.synchronized import rest_to_rest_knots
+
+    report = verify(inst, [Trajectory("d0", rest_to_rest_knots(line))])
+    assert not report.valid
+    assert any("vertex 1" in e for e in report.errors)
+    assert any("above the limit" in e and "leg 2" in e for e in report.errors)
+    # flown leg by leg it is valid
+    flights = Flights(inst)
+    assert verify(inst, flights.trajectories(flights.schedule([0]))).valid
+
+
+def test_other_paths_are_allowed_in_an_airspace_only():
+    inst = drones([[[0.0, 0.0, 10.0], [10.0, 0.0, 0.0]]])
+    path = np.array([[0.0, 0.0, 10.0], [10.0, 0.0, 4.0], [10.0, 0.0, 0.0]])
+    moved = inst.with_paths({0: path})
+    flights = Flights(moved)
+    (t,) = flights.trajectories(flights.schedule([0]))
+    plan = [Trajectory(t.id, t.knots, path)]
+    assert verify(inst, plan).valid
+    fixed = Instance("fixed", inst.robots, {})
+    report = verify(fixed, plan)
+    assert not report.valid and "'grid' or 'airspace'" in report.errors[0]
+
+
+@settings(max_examples=60, deadline=None)
+@given(st.floats(0.0, 40.0), st.floats(1.0, 12.0), st.floats(0.5, 5.0), st.floats(0.0, 1.0))
+def test_time_to_reach_inverts_the_fastest_motion(length, speed, amax, share):
+    if length < 1e-3:
+        return
+    drone = AIR.robot("a", 1.0, amax, np.array([[0.0, 0, 0], [length, 0, 0]]))
+    drone = type(drone)("a", 1.0, speed, amax, drone.path)
+    (knots,) = fastest_knots(drone)
+    assert knots[-1, 0] == pytest.approx(drone.min_travel_time())
+    t = time_to_reach(knots, np.array([share * length]))
+    assert evaluate_distance(knots, t)[0] == pytest.approx(share * length, abs=1e-6)
+
+
+def random_paths(rng, n, legs):
+    paths = []
+    for _ in range(n):
+        points = rng.uniform([-10, -10, 2], [10, 10, 14], size=(legs + 1, 3))
+        paths.append(points)
+    return paths
+
+
+@settings(max_examples=25, deadline=None)
+@given(st.integers(0, 10_000), st.integers(2, 7), st.integers(1, 3))
+def test_flights_are_collision_free(seed, n, legs):
+    """Earliest flights in priority order over the fine box cover never let two drones touch
+    (exact windows, hovers at the vertices), whatever the paths, and keep every leg's limit."""
+    rng = np.random.default_rng(seed)
+    paths = random_paths(rng, n, legs)
+    starts = np.array([p[0] for p in paths])
+    goals = np.array([p[-1] for p in paths])
+    for ends in (starts, goals):  # start and goal spots at least 3 m apart
+        gap = np.linalg.norm(ends[:, None] - ends[None], axis=2) + 100 * np.eye(n)
+        if gap.min() < 3.0:
+            return
+    inst = drones(paths, radius=1.0)
+    flights = Flights(inst)
+    try:
+        order = flights.initial_order()
+    except ValueError:  # a precedence cycle: no order schedules these paths
+        return
+    plan = flights.trajectories(flights.schedule(order))
+    report = verify(inst, plan)
+    assert report.valid, report.errors
+
+
+def test_side_step_keeps_its_distance_from_the_point():
+    path = np.array([[0.0, 0.0, 10.0], [20.0, 0.0, 10.0]])
+    for point in (np.array([10.0, 0.0, 10.0]), np.array([10.0, 1.0, 9.0])):
+        steps = side_step_path(path, 0, point, 3.0)
+        assert len(steps) >= 3  # away, two sides, up, down: those that work
+        for step in steps:
+            assert len(step) == 3
+            near = point_segment_distance(point[None], step[:-1], step[1:])
+            assert near.min() >= 3.0
+
+
+def swap_through_goals() -> Instance:
+    """Two drones whose lines each pass the other's goal, head-on: a precedence cycle on the
+    straight lines (each must pass before the other parks)."""
+    return drones(
+        [
+            [[0.0, 0.0, 10.0], [20.0, 0.0, 10.0]],
+            [[30.0, 0.5, 10.0], [10.0, 0.5, 10.0]],
+        ]
+    )
+
+
+def test_a_cycle_is_broken_by_a_side_step_and_flies():
+    inst = swap_through_goals()
+    choice = choose_paths(inst)
+    assert choice.acyclic and "side step" in choice.counts()
+    result = airspace_plan(inst, Clock())
+    assert result is not None and result.status.has_plan
+    assert result.lower_bound == pytest.approx(inst.straight_line_bound())
+    assert any(t.path is not None for t in result.trajectories)
+    assert verify(inst, result.trajectories).valid
+
+
+def test_stsf_lns_flies_an_airspace_cycle_that_straight_lines_cannot():
+    inst = swap_through_goals()
+    fixed = Instance("fixed", inst.robots, {})
+    assert not LNSPlanner(time_limit=5).plan(fixed).status.has_plan
+    result = LNSPlanner(time_limit=5).plan(inst)
+    assert result.status.has_plan and result.stats["start"] == "airspace flights"
+    assert verify(inst, result.trajectories).valid
+
+
+def test_landing_approach_ends_vertically_above_the_goal():
+    path = landing_path(np.array([0.0, 0.0, 20.0]), np.array([10.0, 5.0, 0.0]), 3.6)
+    assert path[1].tolist() == [10.0, 5.0, 3.6] and path[2].tolist() == [10.0, 5.0, 0.0]
+    assert landing_path(np.array([0.0, 0.0, 2.0]), np.array([10.0, 5.0, 0.0]), 3.6) is None
+
+
+def test_return_home_lands_over_the_spots_it_passed():
+    """A row landing on a row of spots in reverse order from a low altitude: the lines pass
+    the other spots low, so the straight lines have a precedence cycle; detours (side steps
+    here: a landing approach would outlast the bound) break it and every drone lands."""
+    n = 6
+    starts = [[4.0 * k, 0.0, 6.0] for k in range(n)]
+    goals = [[4.0 * (n - 1 - k) + 0.5, 0.5, 0.0] for k in range(n)]
+    inst = drones([[s, g] for s, g in zip(starts, goals, strict=True)])
+    with pytest.raises(ValueError, match="cycle"):
+        Flights(inst).initial_order()
+    result = airspace_plan(inst, Clock())
+    assert result is not None and verify(inst, result.trajectories).valid
+    assert sum(result.stats["paths"].values()) >= 2  # detours: no cycle is left
