@@ -9,12 +9,16 @@ take other paths, each leg under its own speed limit and at rest at every vertex
   ends with a vertical descent onto its own goal from `approach_height` above it (1.2 x the
   safety distance), so no other path comes near a goal on the ground any more; taken where
   the column above the goal is clear. *Lift-off* (`lift_off_path`) is its mirror at the start.
+- *Altitude layer* (`layer_paths`): across at the start's altitude, then straight down (or
+  up) onto the goal, or the reverse; *lift-and-cross*: up above both ends, across, down.
 - *Side step* (`side_step_path`): a leg that passes another drone's start or goal is bent
   around it at one new vertex, the direction (sideways, up, down) chosen for the least time.
 
-`choose_paths` applies them where the precedence graph needs them: landing approaches for
-the drones that pass goals in clear columns, then side steps on the precedence cycles that
-remain, until none is left. `airspace_plan` flies the chosen paths (heuristics/flights.py:
+`choose_paths` measures every candidate by the other drones' starts and goals it passes
+(each one an order the precedence graph imposes, and a wait) and by its own flight alone:
+a drone whose line passes some takes the detour that passes the fewest, where that is fewer
+and its flight stays within the straight-line bound; then side steps (and the end detours)
+on the precedence cycles that remain, until none is left. `airspace_plan` flies the chosen paths (heuristics/flights.py:
 exact motions, earliest arrivals in priority order, then the ordering evolution), tries a
 drone that sets R_A on its straight line again when its detour is what makes it late, and
 returns the plan with the path every re-routed drone follows; its lower bound is the
@@ -34,7 +38,7 @@ from scipy.spatial import cKDTree
 
 from ..planners.base import Clock, Halt, PlanResult, Status, Termination
 from ..planners.geometry import point_segment_distance
-from ..planners.instance import Instance
+from ..planners.instance import Instance, direction_speed_limit, rest_to_rest_time
 from ..planners.precedence import endpoint_contacts
 from ..planners.stopping import Progress, rt_decision
 from ..planners.trajectory import Trajectory
@@ -152,45 +156,139 @@ class _Endpoints:
             return found
         return found[point_segment_distance(self.points[found], a, b) < reach]
 
-
-def choose_paths(instance: Instance) -> PathChoice:
-    """Landing approaches for the drones whose lines pass other drones' goals in clear columns
-    (lift-offs for the ones that pass starts so), where the detour keeps the drone's own
-    flight within the straight-line bound, then side steps on what remains of the precedence
-    graph's cycles (module docstring)."""
-    choice = PathChoice()
-    height = approach_height(instance)
-    bound = instance.straight_line_bound()
-    endpoints = _Endpoints(instance)
-    _, _, (me, is_start, other, _) = _contacts(instance, {})
-    for kind, passes, detour in (
-        ("landing approach", ~is_start, landing_path),
-        ("lift-off", is_start, lift_off_path),
-    ):
-        for k in np.unique(other[passes]).tolist():  # its line passes another's goal / start
-            if k in choice.paths:
-                continue
-            r = instance.robots[k]
-            path = detour(r.start, r.goal, height)
-            if path is not None and _clear_detour(instance, endpoints, k, path, bound):
-                choice.paths[k], choice.kinds[k] = path, kind
-    _break_cycles(instance, choice, endpoints)
-    return choice
+    def count_near(self, a: np.ndarray, b: np.ndarray, reach: float, but: int) -> np.ndarray:
+        """For every segment [a_i, b_i] (a, b of shape (L, 3)), how many endpoints of other
+        robots than `but` lie closer than `reach` to it (one k-d tree query for all)."""
+        middle, half = 0.5 * (a + b), 0.5 * np.linalg.norm(b - a, axis=1)
+        lists = self.tree.query_ball_point(middle, half + reach)
+        sizes = np.array([len(x) for x in lists])
+        if not sizes.sum():
+            return np.zeros(len(a), dtype=np.int64)
+        found = np.concatenate([np.asarray(x, dtype=np.int64) for x in lists])
+        leg = np.repeat(np.arange(len(a)), sizes)
+        close = point_segment_distance(self.points[found], a[leg], b[leg]) < reach
+        close &= self.owner[found] != but
+        return np.bincount(leg[close], minlength=len(a))
 
 
-def _clear_detour(
-    instance: Instance, endpoints: _Endpoints, k: int, path: np.ndarray, bound: float
-) -> bool:
-    """Whether drone k's two-leg detour keeps its vertical leg clear of every other start and
-    goal and its flight within `bound`."""
-    robot = instance.robots[k]
-    assert instance.airspace is not None
-    drone = instance.airspace.robot(robot.id, robot.radius, robot.amax, path)
-    if drone.min_travel_time() > bound:
-        return False
-    vertical = np.allclose(path[1][:2], path[2][:2])
-    a, b = (path[1], path[2]) if vertical else (path[0], path[1])
-    return not len(endpoints.near(a, b, robot.radius + endpoints.r_max, k))
+def layer_paths(start: np.ndarray, goal: np.ndarray, height: float) -> list[tuple[np.ndarray, str]]:
+    """Paths that cross at one altitude: at the start's (then straight down or up onto the
+    goal), at the goal's (straight up or down first), and lift-and-cross (up `height` above
+    both ends, across, down)."""
+    if np.allclose(start[:2], goal[:2]):
+        return []
+    out = []
+    for corner in (np.array([goal[0], goal[1], start[2]]), np.array([start[0], start[1], goal[2]])):
+        if not (np.allclose(corner, start) or np.allclose(corner, goal)):
+            out.append((np.array([start, corner, goal]), "altitude layer"))
+    top = max(start[2], goal[2]) + height
+    above = [np.array([start[0], start[1], top]), np.array([goal[0], goal[1], top])]
+    out.append((np.array([start, *above, goal]), "lift-and-cross"))
+    return out
+
+
+def choose_paths(instance: Instance, detours: str = "all") -> PathChoice:
+    """For every drone whose line passes other drones' starts or goals, the detour that passes
+    the fewest (of the set `detours`: "ends", landing approaches and lift-offs; "all", also
+    altitude layers and lift-and-cross; "none"), where it passes fewer than the line and keeps
+    the drone's own flight within the straight-line bound; then side steps (and detours at the
+    ends) on what remains of the precedence graph's cycles (module docstring)."""
+    return PathChooser(instance).choose(detours)
+
+
+class PathChooser:
+    """What the detours of one instance are measured against: its drones' starts and goals (a
+    k-d tree), the contacts of the straight lines, the approach height and the bound."""
+
+    def __init__(self, instance: Instance) -> None:
+        self.instance = instance
+        self.height = approach_height(instance)
+        self.bound = instance.straight_line_bound()
+        self.endpoints = _Endpoints(instance)
+        self.radii = np.array([r.radius for r in instance.robots])
+        _, _, (_, _, other, _) = _contacts(instance, {})
+        self.passes = np.bincount(other, minlength=instance.n)
+
+    def choose(self, detours: str = "all") -> PathChoice:
+        """The paths of detour set `detours` (`choose_paths`)."""
+        choice = PathChoice()
+        for k in np.flatnonzero(self.passes if detours != "none" else []).tolist():
+            r = self.instance.robots[k]
+            candidates = self._end_detours(k, r.path)
+            if detours == "all":
+                candidates += layer_paths(r.start, r.goal, self.height)
+            ranked = self._ranked(k, candidates)
+            ranked = [c for c in ranked if c[0] < self.passes[k] and c[1] <= self.bound]
+            if ranked:
+                choice.paths[k], choice.kinds[k] = ranked[0][2], ranked[0][3]
+        self._break_cycles(choice)
+        return choice
+
+    def _break_cycles(self, choice: PathChoice) -> None:
+        """Side steps (or detours at the ends), one per drone and round, for the contacts on
+        precedence cycles: the drone whose path passes the point takes the detour that passes
+        the fewest other starts and goals, then the fastest."""
+        instance = self.instance
+        for rounds in range(CYCLE_ROUNDS):
+            current, _, (me, is_start, other, seg) = _contacts(instance, choice.paths)
+            on_cycle = _cycle_contacts(instance.n, me, is_start, other)
+            choice.cycle_rounds, choice.acyclic = rounds, not len(on_cycle)
+            if choice.acyclic:
+                return
+            moved: set[int] = set()
+            for q in on_cycle.tolist():
+                k, u = int(other[q]), int(me[q])
+                if k in moved:
+                    continue
+                point = instance.robots[u].start if is_start[q] else instance.robots[u].goal
+                reach = float(self.radii[k] + self.radii[u])
+                steps = side_step_path(current[k], int(seg[q]), point, reach)
+                candidates = [(path, "side step") for path in steps]
+                ranked = self._ranked(k, candidates + self._end_detours(k, current[k]))
+                if ranked:
+                    choice.paths[k], choice.kinds[k] = ranked[0][2], ranked[0][3]
+                    current[k] = ranked[0][2]
+                    moved.add(k)
+        _, _, (me, is_start, other, _) = _contacts(instance, choice.paths)
+        choice.cycle_rounds = CYCLE_ROUNDS
+        choice.acyclic = not len(_cycle_contacts(instance.n, me, is_start, other))
+
+    def _end_detours(self, k: int, path: np.ndarray) -> list[tuple[np.ndarray, str]]:
+        """Drone k's path with its last leg turned into a landing approach and with its first
+        leg into a lift-off, where the vertical leg's column is clear."""
+        reach = self.radii[k] + self.endpoints.r_max
+        near = self.endpoints.near
+        out = []
+        landing = landing_path(path[-2], path[-1], self.height)
+        if landing is not None and not len(near(landing[1], landing[2], reach, k)):
+            out.append((np.vstack([path[:-2], landing]), "landing approach"))
+        lift = lift_off_path(path[0], path[1], self.height)
+        if lift is not None and not len(near(lift[0], lift[1], reach, k)):
+            out.append((np.vstack([lift, path[2:]]), "lift-off"))
+        return out
+
+    def _ranked(
+        self, k: int, candidates: list[tuple[np.ndarray, str]]
+    ) -> list[tuple[int, float, np.ndarray, str]]:
+        """The candidates (path, kind) of drone k as (other starts and goals it passes, its
+        flight alone, path, kind), fewest passed first, then fastest."""
+        if not candidates:
+            return []
+        robot = self.instance.robots[k]
+        airspace = self.instance.airspace
+        assert airspace is not None
+        a = np.concatenate([path[:-1] for path, _ in candidates])
+        b = np.concatenate([path[1:] for path, _ in candidates])
+        owner = np.repeat(np.arange(len(candidates)), [len(path) - 1 for path, _ in candidates])
+        passed = self.endpoints.count_near(a, b, robot.radius + self.endpoints.r_max, k)
+        touching = np.bincount(owner, weights=passed, minlength=len(candidates))
+        speeds = direction_speed_limit(
+            b - a, airspace.horizontal_speed, airspace.vertical_speed, airspace.speed
+        )
+        legs = rest_to_rest_time(np.linalg.norm(b - a, axis=1), speeds, robot.amax)
+        alone = np.bincount(owner, weights=legs, minlength=len(candidates))
+        order = np.lexsort((np.arange(len(candidates)), alone, touching))
+        return [(int(touching[n]), float(alone[n]), *candidates[n]) for n in order]
 
 
 def _cycle_contacts(n: int, me, is_start, other) -> np.ndarray:
@@ -206,114 +304,98 @@ def _cycle_contacts(n: int, me, is_start, other) -> np.ndarray:
     return np.flatnonzero((label[u] == label[v]) & (size[label[u]] > 1))
 
 
-def _break_cycles(instance: Instance, choice: PathChoice, endpoints: _Endpoints) -> None:
-    """Side steps, one per drone and round, for the contacts on precedence cycles: the drone
-    whose path passes the point bends around it, the cheapest way that adds no contact."""
-    reach_of = np.array([r.radius for r in instance.robots])
-    for rounds in range(CYCLE_ROUNDS):
-        current, radii, (me, is_start, other, seg) = _contacts(instance, choice.paths)
-        on_cycle = _cycle_contacts(instance.n, me, is_start, other)
-        choice.cycle_rounds = rounds
-        if not len(on_cycle):
-            choice.acyclic = True
-            return
-        choice.acyclic = False
-        moved: set[int] = set()
-        for q in on_cycle.tolist():
-            k = int(other[q])
-            if k in moved:
-                continue
-            point = instance.robots[me[q]].start if is_start[q] else instance.robots[me[q]].goal
-            reach = float(reach_of[k] + reach_of[me[q]])
-            candidates = [
-                (path, "side step")
-                for path in side_step_path(current[k], int(seg[q]), point, reach)
-            ]
-            candidates += _end_detours(instance, endpoints, k, current[k])
-            best = _cheapest(instance, endpoints, k, candidates)
-            if best is not None:
-                choice.paths[k], choice.kinds[k] = best
-                current[k] = best[0]
-                moved.add(k)
-    current, radii, (me, is_start, other, _) = _contacts(instance, choice.paths)
-    choice.cycle_rounds = CYCLE_ROUNDS
-    choice.acyclic = not len(_cycle_contacts(instance.n, me, is_start, other))
-
-
-def _end_detours(
-    instance: Instance, endpoints: _Endpoints, k: int, path: np.ndarray
-) -> list[tuple[np.ndarray, str]]:
-    """Drone k's path with its last leg turned into a landing approach and with its first leg
-    into a lift-off, where the vertical leg's column is clear."""
-    height = approach_height(instance)
-    reach = instance.robots[k].radius + endpoints.r_max
-    out = []
-    landing = landing_path(path[-2], path[-1], height)
-    if landing is not None and not len(endpoints.near(landing[1], landing[2], reach, k)):
-        out.append((np.vstack([path[:-2], landing]), "landing approach"))
-    lift = lift_off_path(path[0], path[1], height)
-    if lift is not None and not len(endpoints.near(lift[0], lift[1], reach, k)):
-        out.append((np.vstack([lift, path[2:]]), "lift-off"))
-    return out
-
-
-def _cheapest(
-    instance: Instance,
-    endpoints: _Endpoints,
-    k: int,
-    candidates: list[tuple[np.ndarray, str]],
-) -> tuple[np.ndarray, str] | None:
-    """The candidate (path, kind) of drone k that passes the fewest other starts and goals,
-    then flies fastest alone."""
-    if not candidates:
-        return None
-    robot = instance.robots[k]
-    airspace = instance.airspace
-    assert airspace is not None
-    reach = robot.radius + endpoints.r_max
-    scored = []
-    for path, _ in candidates:
-        touching = sum(
-            len(endpoints.near(a, b, reach, k)) for a, b in zip(path[:-1], path[1:], strict=True)
-        )
-        alone = airspace.robot(robot.id, robot.radius, robot.amax, path).min_travel_time()
-        scored.append((touching, alone, len(scored)))
-    return candidates[min(scored)[2]]
-
-
 # ----------------------------------------------------------------------------- the plan
+
+
+# The sets of detours `airspace_plan` measures, in the order it tries them (choose_paths):
+# landing approaches and lift-offs where a line passes other drones' ends, none (straight lines
+# but where a cycle needs a detour), every kind of detour. Each is best somewhere (design
+# cases: text -> grid at 1,000 drones, fixed, 1.001 / 1.001 / 1.022 x the bound; random ->
+# torus at 3.5 m 1.136 / 1.136 / 1.014; a pyramid of 200 home 1.156 / 1.069 / 1.156).
+PATH_SETS = ("ends", "none", "all")
+
+
+@dataclass
+class _Candidate:
+    kind: str
+    choice: PathChoice
+    flights: Flights
+    order: list[int]
+    dep: np.ndarray
+
+    @property
+    def actuation_time(self) -> float:
+        return float(self.flights.arrivals(self.dep).max())
 
 
 def airspace_plan(instance: Instance, clock: Clock, stop: str = "rt") -> PlanResult | None:
     """The plan of the drones of an airspace instance on chosen paths (module docstring), or
-    None when a precedence cycle is left that no flight of its drones gets round. The
-    computation is the caller's R_C."""
-    began = clock.elapsed()
-    choice = choose_paths(instance)
+    None when a precedence cycle is left that no flight of its drones gets round. The sets of
+    detours of PATH_SETS are flown one after another while the best so far is further from
+    the straight-line bound than the last set cost to measure (under `rt`; all of them under
+    `limit`), then the ordering evolution improves the best. The computation is the caller's
+    R_C."""
+    bound = instance.straight_line_bound()
+    best: _Candidate | None = None
+    previous: Flights | None = None
+    tried: dict[str, float | None] = {}
+    cost = 0.0
+    chooser = PathChooser(instance)
+    for kind in PATH_SETS:
+        if best is not None and best.actuation_time <= bound * (1 + 1e-9) + 1e-9:
+            break
+        if best is not None and stop == "rt" and best.actuation_time - bound <= cost:
+            break
+        began = clock.elapsed()
+        candidate = _flown(chooser, kind, previous)
+        cost = clock.elapsed() - began
+        tried[kind] = None if candidate is None else candidate.actuation_time
+        if candidate is None:
+            continue
+        previous = candidate.flights
+        if best is None or candidate.actuation_time < best.actuation_time - 1e-9:
+            best = candidate
+    if best is None:
+        return None
+    path_seconds = clock.elapsed()
+    search = _Evolution(best.flights, best.order, best.dep)
+    progress = Progress(lower_bound=bound)
+    search.run(clock, progress, stop)
+    return _plan_result(instance, best, search, progress, tried, path_seconds)
+
+
+def _flown(chooser: PathChooser, kind: str, previous: Flights | None) -> _Candidate | None:
+    """The flights of the paths of detour set `kind`, in the initial order; None if a drone
+    of a cycle finds none."""
+    instance = chooser.instance
+    choice = chooser.choose(kind)
     chosen = instance.with_paths(choice.paths) if choice.paths else instance
-    flights = Flights(chosen)
+    flights = Flights(chosen, previous=previous)
     order = flights.initial_order(cycles=True)
     try:  # where a cycle is left, its drones may still find flights that keep apart
         dep = flights.schedule(order)
     except ValueError:
         return None
-    search = _Evolution(flights, order, dep)
+    return _Candidate(kind, choice, flights, order, dep)
+
+
+def _plan_result(instance, best: _Candidate, search, progress, tried, path_seconds) -> PlanResult:
     bound = instance.straight_line_bound()
-    progress = Progress(lower_bound=bound)
-    path_seconds = clock.elapsed() - began
-    search.run(clock, progress, stop)
+    choice = best.choice
     stats: dict[str, Any] = {
         "start": "airspace flights",
+        "detours": best.kind,
         "paths": choice.counts(),
+        "tried": tried,
         "cycle_rounds": choice.cycle_rounds,
-        "boxes": flights.conflicts.n_boxes,
+        "boxes": best.flights.conflicts.n_boxes,
         "orderings": search.steps,
         "halt": search.halt,
         "path_seconds": path_seconds,
     }
     trajectories = [
         Trajectory(t.id, t.knots, choice.paths.get(k, None))
-        for k, t in enumerate(flights.trajectories(search.dep))
+        for k, t in enumerate(best.flights.trajectories(search.dep))
     ]
     actuation_time = float(search.arrival.max())
     optimal = actuation_time <= bound * (1 + 1e-9) + 1e-9

@@ -33,7 +33,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ..planners.conflicts import build_conflict_model
+from ..planners.conflicts import build_conflict_model, update_conflict_model
 from ..planners.instance import Instance, Robot
 from ..planners.precedence import PrecedenceGraph, precedence_edges
 from ..planners.trajectory import Trajectory
@@ -143,9 +143,27 @@ class Flights:
     """The flights of an instance's drones on its paths (module docstring): the box cover, each
     drone's fastest leg motions, and the windows of every box side."""
 
-    def __init__(self, instance: Instance, slice_factor: float = FLIGHT_SLICE_FACTOR) -> None:
+    def __init__(
+        self,
+        instance: Instance,
+        slice_factor: float = FLIGHT_SLICE_FACTOR,
+        previous: Flights | None = None,
+    ) -> None:
+        """The flights of `instance`; with `previous` (the flights of the same drones on other
+        paths, the same slice factor) its box cover is updated rather than rebuilt: only the
+        pairs of a drone whose path changed are computed (`update_conflict_model`)."""
         self.instance = instance
-        self.conflicts = build_conflict_model(instance, slice_factor=slice_factor)
+        if previous is None:
+            self.conflicts = build_conflict_model(instance, slice_factor=slice_factor)
+        else:
+            changed = [
+                k
+                for k, (a, b) in enumerate(
+                    zip(previous.instance.robots, instance.robots, strict=True)
+                )
+                if a.path.shape != b.path.shape or not np.array_equal(a.path, b.path)
+            ]
+            self.conflicts = update_conflict_model(previous.conflicts, instance, changed)
         self.motions = [fastest_knots(r) for r in instance.robots]
         self.durations = [np.array([m[-1, 0] for m in motion]) for motion in self.motions]
         self.vertices = [

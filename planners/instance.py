@@ -176,8 +176,15 @@ class Airspace:
         return out if self.speed is None else {**out, "speed": self.speed}
 
 
-def rest_to_rest_time(length: float, vmax: float, amax: float) -> float:
-    """Fastest rest-to-rest time over `length` under speed and acceleration limits."""
+def rest_to_rest_time(length, vmax, amax):
+    """Fastest rest-to-rest time over `length` under speed and acceleration limits (floats, or
+    arrays element by element)."""
+    if np.ndim(length) or np.ndim(vmax) or np.ndim(amax):
+        length, vmax, amax = np.broadcast_arrays(
+            *(np.asarray(x, float) for x in (length, vmax, amax))
+        )
+        cruise = length >= vmax * vmax / amax
+        return np.where(cruise, length / vmax + vmax / amax, 2.0 * np.sqrt(length / amax))
     if length >= vmax * vmax / amax:
         return length / vmax + vmax / amax
     return 2.0 * math.sqrt(length / amax)
