@@ -391,12 +391,14 @@ def transition_instance(
     fixed_paths: bool = False,
     idle: str = "hold",
     idle_points: np.ndarray | None = None,
+    idle_spots: np.ndarray | None = None,
 ) -> tuple[Instance, np.ndarray]:
     """The transition of drones `ids` at `starts` (n, 3) to the points `targets` (m, 3), m <=
     n: both formations checked (`InputError` naming `sources[0]` or `sources[1]`), the targets
     assigned (`assign`: with m < n it picks the drones that take part), one straight segment
     per drone at its `direction_speed_limit`. A drone that takes no part holds its place
-    (`idle` "hold") or flies to its own point of `idle_points` (n, 3): a parking layer
+    (`idle` "hold") or flies to its own point of `idle_points` (n, 3), or to a spot of
+    `idle_spots` (s, 3, assigned by least squares among the idle drones): a parking layer
     ("park") or the ground ("land"). Per-drone values (arrays in drone order) or one value for
     all; `target_names` name the target points in messages. Unless `fixed_paths`, an instance
     whose drones share their speed limits declares them as its `airspace` (planners may
@@ -419,7 +421,7 @@ def transition_instance(
     names = list(target_names) if target_names is not None else [f"point {k}" for k in range(n)]
     check_formation(targets, names, np.full(len(targets), radii.min()), sources[1])
     target = assign(starts, targets, assignment)
-    goals = _goals(starts, targets, target, idle, idle_points, sources[1])
+    goals = _goals(starts, targets, target, idle, idle_points, idle_spots, sources[1])
     check_formation(goals, ids, radii, sources[1])
     still = np.all(goals == starts, axis=1)
     goals[still, 2] += STATIONARY_HOP
@@ -450,8 +452,10 @@ def transition_instance(
     return Instance(name=name, robots=robots, meta=full, airspace=airspace), target
 
 
-def _goals(starts, targets, target, idle: str, idle_points, source: str) -> np.ndarray:
-    """Every drone's goal: its target point, or where it goes when it takes no part."""
+def _goals(starts, targets, target, idle: str, idle_points, idle_spots, source: str):
+    """Every drone's goal: its target point, or where it goes when it takes no part: its own
+    point of `idle_points`, or the spot of `idle_spots` the least-squares assignment among the
+    idle drones gives it (as a formation's points are assigned, so their lines keep apart)."""
     if idle not in IDLE_MODES:
         raise ValueError(f"unknown idle mode {idle!r} (known: {', '.join(IDLE_MODES)})")
     goals = targets[np.maximum(target, 0)].copy()
@@ -460,6 +464,14 @@ def _goals(starts, targets, target, idle: str, idle_points, source: str) -> np.n
         return goals
     if idle == "hold":
         goals[spare] = starts[spare]
+        return goals
+    if idle_spots is not None:
+        spots = np.asarray(idle_spots, dtype=float).reshape(-1, 3)
+        if len(spots) < spare.sum():
+            raise InputError(f"{source}: {spare.sum()} idle drones, {len(spots)} spots to go to")
+        cost = ((starts[spare][:, None, :] - spots[None, :, :]) ** 2).sum(axis=2)
+        _, spot = linear_sum_assignment(cost)
+        goals[spare] = spots[spot]
         return goals
     if idle_points is None:
         raise InputError(f"{source}: idle mode {idle!r} needs the points the idle drones go to")

@@ -441,7 +441,7 @@ def _transition(storyboard: Storyboard, k: int, positions, scene: Scene | None, 
         where = "landing"
     else:
         points, assignment, idle, where = scene.points, scene.assignment, scene.idle, scene.label
-        idle_points = home.copy()
+        idle_points = home.copy()  # the parking layer: the take-off spots, raised
         if idle == "park":
             idle_points[:, 2] = sb.park_altitude
     try:
@@ -458,7 +458,7 @@ def _transition(storyboard: Storyboard, k: int, positions, scene: Scene | None, 
             sources=(f"{sb.source}: step {k}: the drones' places", f"{sb.source}: {where}"),
             meta={"show": {"storyboard": sb.name, "step": k}},
             idle=idle,
-            idle_points=idle_points,
+            idle_spots=idle_points,
         )
     except InputError as exc:
         raise ShowError(str(exc)) from None
