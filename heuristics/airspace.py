@@ -18,11 +18,16 @@ take other paths, each leg under its own speed limit and at rest at every vertex
 (each one an order the precedence graph imposes, and a wait) and by its own flight alone:
 a drone whose line passes some takes the detour that passes the fewest, where that is fewer
 and its flight stays within the straight-line bound; then side steps (and the end detours)
-on the precedence cycles that remain, until none is left. `airspace_plan` flies the chosen paths (heuristics/flights.py:
-exact motions, earliest arrivals in priority order, then the ordering evolution), tries a
-drone that sets R_A on its straight line again when its detour is what makes it late, and
-returns the plan with the path every re-routed drone follows; its lower bound is the
-straight-line bound of the assignment.
+on the precedence cycles that remain, until none is left. `airspace_plan` flies the paths of
+three such choices (PATH_SETS; heuristics/flights.py: exact motions, earliest arrivals in
+priority order), keeps the earliest, improves it by the ordering evolution, and returns the
+plan with the path every re-routed drone follows; its lower bound is the straight-line bound
+of the assignment.
+
+The phase needs an instance with an airspace and the run's clock (and stop rule); it returns
+a `PlanResult` (status, trajectories with the re-routed paths, the straight-line bound, stats
+"start": "airspace flights") or None when no plan came out, and builds nothing the rest of
+`stsf-lns` uses: it can sit anywhere before the box-model search.
 """
 
 from __future__ import annotations
@@ -132,43 +137,52 @@ class PathChoice:
         return out
 
 
-def _contacts(instance: Instance, paths: dict[int, np.ndarray]):
-    current = [paths.get(k, r.path) for k, r in enumerate(instance.robots)]
-    radii = np.array([r.radius for r in instance.robots])
-    return current, radii, endpoint_contacts(current, radii)
-
-
 class _Endpoints:
-    """Every start and goal of an instance in a k-d tree, to ask which lie near a segment."""
+    """Every start and goal of an instance in a k-d tree, to ask which lie near a segment: the
+    segment is sampled at most `reach` apart, so a point within `reach` of it lies within
+    sqrt(1.25) reach of a sample (small balls: a long leg in one ball would hold thousands)."""
 
     def __init__(self, instance: Instance) -> None:
         self.points = np.array([p for r in instance.robots for p in (r.start, r.goal)])
-        self.owner = np.repeat(np.arange(instance.n), 2)
+        self.owner = np.repeat(np.arange(instance.n), 2)  # point 2k is robot k's start
         self.tree = cKDTree(self.points)
         self.r_max = max(r.radius for r in instance.robots)
 
-    def near(self, a: np.ndarray, b: np.ndarray, reach: float, but: int) -> np.ndarray:
-        """Indices of the endpoints of other robots than `but` closer than `reach` to [a, b]."""
-        middle, half = 0.5 * (a + b), 0.5 * float(np.linalg.norm(b - a))
-        found = np.array(self.tree.query_ball_point(middle, half + reach), dtype=np.int64)
-        found = found[self.owner[found] != but]
-        if not len(found):
-            return found
-        return found[point_segment_distance(self.points[found], a, b) < reach]
-
-    def count_near(self, a: np.ndarray, b: np.ndarray, reach: float, but: int) -> np.ndarray:
-        """For every segment [a_i, b_i] (a, b of shape (L, 3)), how many endpoints of other
-        robots than `but` lie closer than `reach` to it (one k-d tree query for all)."""
-        middle, half = 0.5 * (a + b), 0.5 * np.linalg.norm(b - a, axis=1)
-        lists = self.tree.query_ball_point(middle, half + reach)
+    def pairs(self, a: np.ndarray, b: np.ndarray, reach, but) -> tuple:
+        """(segment index, endpoint index) of every endpoint of a robot other than `but`
+        closer than `reach` to segment [a_i, b_i] (a, b of shape (L, 3); `reach` and `but`
+        one value or one per segment)."""
+        a, b = np.atleast_2d(a), np.atleast_2d(b)
+        reach = np.broadcast_to(np.asarray(reach, dtype=float), (len(a),))
+        but = np.broadcast_to(np.asarray(but, dtype=np.int64), (len(a),))
+        count = np.maximum(np.ceil(np.linalg.norm(b - a, axis=1) / reach).astype(int), 1) + 1
+        leg = np.repeat(np.arange(len(a)), count)
+        share = (np.arange(len(leg)) - np.repeat(np.cumsum(count) - count, count)) / (
+            count[leg] - 1
+        )
+        samples = a[leg] + share[:, None] * (b - a)[leg]
+        lists = self.tree.query_ball_point(samples, reach[leg] * 1.1181)  # > sqrt(1.25)
         sizes = np.array([len(x) for x in lists])
         if not sizes.sum():
-            return np.zeros(len(a), dtype=np.int64)
+            return np.zeros(0, dtype=np.int64), np.zeros(0, dtype=np.int64)
         found = np.concatenate([np.asarray(x, dtype=np.int64) for x in lists])
-        leg = np.repeat(np.arange(len(a)), sizes)
-        close = point_segment_distance(self.points[found], a[leg], b[leg]) < reach
-        close &= self.owner[found] != but
-        return np.bincount(leg[close], minlength=len(a))
+        seg = np.repeat(leg, sizes)
+        key = np.unique(seg * len(self.points) + found)
+        seg, found = key // len(self.points), key % len(self.points)
+        keep = self.owner[found] != but[seg]
+        seg, found = seg[keep], found[keep]
+        close = point_segment_distance(self.points[found], a[seg], b[seg]) < reach[seg]
+        return seg[close], found[close]
+
+    def near(self, a: np.ndarray, b: np.ndarray, reach: float, but: int) -> np.ndarray:
+        """Indices of the endpoints of other robots than `but` closer than `reach` to [a, b]."""
+        return self.pairs(a, b, reach, but)[1]
+
+    def count_near(self, a: np.ndarray, b: np.ndarray, reach, but) -> np.ndarray:
+        """For every segment [a_i, b_i], how many endpoints of other robots than `but` lie
+        closer than `reach` to it."""
+        seg, _ = self.pairs(a, b, reach, but)
+        return np.bincount(seg, minlength=len(np.atleast_2d(a)))
 
 
 def layer_paths(start: np.ndarray, goal: np.ndarray, height: float) -> list[tuple[np.ndarray, str]]:
@@ -206,34 +220,47 @@ class PathChooser:
         self.bound = instance.straight_line_bound()
         self.endpoints = _Endpoints(instance)
         self.radii = np.array([r.radius for r in instance.robots])
-        _, _, (_, _, other, _) = _contacts(instance, {})
-        self.passes = np.bincount(other, minlength=instance.n)
+        self.contacts = endpoint_contacts([r.path for r in instance.robots], self.radii)
+        self.passes = np.bincount(self.contacts[2], minlength=instance.n)
 
     def choose(self, detours: str = "all") -> PathChoice:
-        """The paths of detour set `detours` (`choose_paths`)."""
+        """The paths of detour set `detours` (`choose_paths`): every passing drone's
+        candidates scored at once (one k-d tree query for all their legs)."""
         choice = PathChoice()
+        owners: list[int] = []
+        candidates: list[tuple[np.ndarray, str]] = []
         for k in np.flatnonzero(self.passes if detours != "none" else []).tolist():
             r = self.instance.robots[k]
-            candidates = self._end_detours(k, r.path)
+            mine = self._end_detours(k, r.path)
             if detours == "all":
-                candidates += layer_paths(r.start, r.goal, self.height)
-            ranked = self._ranked(k, candidates)
-            ranked = [c for c in ranked if c[0] < self.passes[k] and c[1] <= self.bound]
-            if ranked:
-                choice.paths[k], choice.kinds[k] = ranked[0][2], ranked[0][3]
+                mine += layer_paths(r.start, r.goal, self.height)
+            owners += [k] * len(mine)
+            candidates += mine
+        touching, alone = self._scores(np.array(owners, dtype=np.int64), candidates)
+        best: dict[int, tuple] = {}
+        for n, k in enumerate(owners):
+            if touching[n] < self.passes[k] and alone[n] <= self.bound:
+                key = (touching[n], alone[n], n)
+                if k not in best or key < best[k]:
+                    best[k] = key
+        for k, (_, _, n) in best.items():
+            choice.paths[k], choice.kinds[k] = candidates[n]
         self._break_cycles(choice)
         return choice
 
     def _break_cycles(self, choice: PathChoice) -> None:
         """Side steps (or detours at the ends), one per drone and round, for the contacts on
         precedence cycles: the drone whose path passes the point takes the detour that passes
-        the fewest other starts and goals, then the fastest."""
+        the fewest other starts and goals, then the fastest. The contacts of a drone given a
+        new path are found again for that path alone (its own start and goal stay)."""
         instance = self.instance
-        for rounds in range(CYCLE_ROUNDS):
-            current, _, (me, is_start, other, seg) = _contacts(instance, choice.paths)
+        current = [choice.paths.get(k, r.path) for k, r in enumerate(instance.robots)]
+        contacts = self._contacts_of(list(choice.paths), current, self.contacts)
+        for rounds in range(CYCLE_ROUNDS + 1):
+            me, is_start, other, seg = contacts
             on_cycle = _cycle_contacts(instance.n, me, is_start, other)
             choice.cycle_rounds, choice.acyclic = rounds, not len(on_cycle)
-            if choice.acyclic:
+            if choice.acyclic or rounds == CYCLE_ROUNDS:
                 return
             moved: set[int] = set()
             for q in on_cycle.tolist():
@@ -249,9 +276,26 @@ class PathChooser:
                     choice.paths[k], choice.kinds[k] = ranked[0][2], ranked[0][3]
                     current[k] = ranked[0][2]
                     moved.add(k)
-        _, _, (me, is_start, other, _) = _contacts(instance, choice.paths)
-        choice.cycle_rounds = CYCLE_ROUNDS
-        choice.acyclic = not len(_cycle_contacts(instance.n, me, is_start, other))
+            contacts = self._contacts_of(sorted(moved), current, contacts)
+
+    def _contacts_of(self, changed: list[int], current: list[np.ndarray], contacts: tuple):
+        """`contacts` (me, is_start, other, seg: `endpoint_contacts`) with those of the paths
+        of the drones `changed` found again on their `current` paths."""
+        me, is_start, other, seg = contacts
+        if not changed:
+            return contacts
+        keep = ~np.isin(other, changed)
+        parts = [(me[keep], is_start[keep], other[keep], seg[keep])]
+        for k in changed:
+            path = current[k]
+            legs, found = self.endpoints.pairs(
+                path[:-1], path[1:], self.radii[k] + self.endpoints.r_max, k
+            )
+            u = self.endpoints.owner[found]
+            exact = point_segment_distance(self.endpoints.points[found], path[legs], path[legs + 1])
+            close = exact < self.radii[k] + self.radii[u]
+            parts.append((u[close], found[close] % 2 == 0, np.full(close.sum(), k), legs[close]))
+        return tuple(np.concatenate([part[i] for part in parts]) for i in range(4))
 
     def _end_detours(self, k: int, path: np.ndarray) -> list[tuple[np.ndarray, str]]:
         """Drone k's path with its last leg turned into a landing approach and with its first
@@ -272,23 +316,30 @@ class PathChooser:
     ) -> list[tuple[int, float, np.ndarray, str]]:
         """The candidates (path, kind) of drone k as (other starts and goals it passes, its
         flight alone, path, kind), fewest passed first, then fastest."""
+        touching, alone = self._scores(np.full(len(candidates), k, dtype=np.int64), candidates)
+        order = np.lexsort((np.arange(len(candidates)), alone, touching))
+        return [(int(touching[n]), float(alone[n]), *candidates[n]) for n in order]
+
+    def _scores(self, owners: np.ndarray, candidates: list[tuple[np.ndarray, str]]) -> tuple:
+        """For every candidate path (of drone owners[i]): the other drones' starts and goals
+        it passes, and its flight alone (rest to rest on every leg)."""
         if not candidates:
-            return []
-        robot = self.instance.robots[k]
+            return np.zeros(0), np.zeros(0)
         airspace = self.instance.airspace
         assert airspace is not None
+        sizes = [len(path) - 1 for path, _ in candidates]
         a = np.concatenate([path[:-1] for path, _ in candidates])
         b = np.concatenate([path[1:] for path, _ in candidates])
-        owner = np.repeat(np.arange(len(candidates)), [len(path) - 1 for path, _ in candidates])
-        passed = self.endpoints.count_near(a, b, robot.radius + self.endpoints.r_max, k)
-        touching = np.bincount(owner, weights=passed, minlength=len(candidates))
+        which = np.repeat(np.arange(len(candidates)), sizes)
+        drone = owners[which]
+        passed = self.endpoints.count_near(a, b, self.radii[drone] + self.endpoints.r_max, drone)
+        touching = np.bincount(which, weights=passed, minlength=len(candidates))
         speeds = direction_speed_limit(
             b - a, airspace.horizontal_speed, airspace.vertical_speed, airspace.speed
         )
-        legs = rest_to_rest_time(np.linalg.norm(b - a, axis=1), speeds, robot.amax)
-        alone = np.bincount(owner, weights=legs, minlength=len(candidates))
-        order = np.lexsort((np.arange(len(candidates)), alone, touching))
-        return [(int(touching[n]), float(alone[n]), *candidates[n]) for n in order]
+        amax = np.array([r.amax for r in self.instance.robots])[drone]
+        legs = rest_to_rest_time(np.linalg.norm(b - a, axis=1), speeds, amax)
+        return touching, np.bincount(which, weights=legs, minlength=len(candidates))
 
 
 def _cycle_contacts(n: int, me, is_start, other) -> np.ndarray:

@@ -65,67 +65,14 @@ def time_to_reach(knots: np.ndarray, d: np.ndarray) -> np.ndarray:
     """The first time the motion of `knots` (constant acceleration between knots, d rising)
     reaches each distance of `d`; 0 at or before the start, the last knot's time at or after
     its end."""
-    kt, kd, kv = knots[:, 0], knots[:, 1], knots[:, 2]
-    d = np.asarray(d, dtype=float)
-    k = np.clip(np.searchsorted(kd, d, side="left") - 1, 0, len(kd) - 2)
-    acc = (kv[k + 1] - kv[k]) / (kt[k + 1] - kt[k])
-    x = np.clip(d - kd[k], 0.0, None)
-    root = np.sqrt(np.maximum(kv[k] ** 2 + 2.0 * acc * x, 0.0))
-    accelerating = np.abs(acc) > 1e-12
-    t = np.where(
-        accelerating,
-        (root - kv[k]) / np.where(accelerating, acc, 1.0),
-        x / np.maximum(kv[k], 1e-300),
+    knots = np.ascontiguousarray(knots, dtype=np.float64)
+    d = np.ascontiguousarray(np.atleast_1d(d), dtype=np.float64)
+    zero = np.zeros(len(d), dtype=np.int64)
+    legs = (np.zeros(1), np.array([0, len(knots)], dtype=np.int64))
+    _, times = _kernels()[0](
+        zero, d, zero, np.ones(len(d), np.int64), *legs, knots[:, 0], knots[:, 1], knots[:, 2], True
     )
-    t = np.minimum(kt[k] + np.maximum(t, 0.0), kt[k + 1])
-    return np.where(d <= kd[0], kt[0], np.where(d >= kd[-1], kt[-1], t))
-
-
-class _Legs:
-    """The legs of every drone and their motions' knots, concatenated, for vectorized look-ups
-    of which leg holds a distance along a path and when the leg's motion reaches it."""
-
-    def __init__(self, motions: Sequence[list[np.ndarray]], vertices: Sequence[np.ndarray]):
-        sizes = np.array([len(m) for m in motions])
-        self.first = np.concatenate([[0], np.cumsum(sizes)])[:-1]  # each drone's first leg
-        self.count = sizes
-        self.start = np.concatenate([v[:-1] for v in vertices])  # each leg's start on its path
-        knots = [k for motion in motions for k in motion]
-        self.ptr = np.concatenate([[0], np.cumsum([len(k) for k in knots])])
-        flat = np.concatenate(knots)
-        self.kt, self.kd, self.kv = flat[:, 0], flat[:, 1], flat[:, 2]
-        owner = np.repeat(np.arange(len(knots)), np.diff(self.ptr))
-        self.scale = 2.0 * (float(self.kd.max(initial=0.0)) + 1.0)
-        self.keys = self.kd + owner * self.scale  # ascending: legs in order, d within each
-        self.path_keys = np.concatenate([v[:-1] for v in vertices])
-        self.path_scale = 2.0 * (float(max(v[-1] for v in vertices)) + 1.0)
-        path_owner = np.repeat(np.arange(len(vertices)), sizes)
-        self.path_keys = self.start + path_owner * self.path_scale
-
-    def leg_of(self, robot: np.ndarray, d: np.ndarray, side: str) -> np.ndarray:
-        """Each distance's leg (index among its drone's legs): the leg whose start is the last
-        one below d (side "left": d at a vertex belongs to the leg that ends there) or at or
-        below it (side "right": to the leg that starts there)."""
-        key = d + robot * self.path_scale
-        k = np.searchsorted(self.path_keys, key, side=side) - 1 - self.first[robot]
-        return np.clip(k, 0, self.count[robot] - 1)
-
-    def time_to_reach(self, robot: np.ndarray, leg: np.ndarray, d: np.ndarray) -> np.ndarray:
-        """When leg `leg` of each drone's motion first reaches distance d along the path."""
-        g = self.first[robot] + leg
-        x = np.clip(d - self.start[g], 0.0, None)
-        lo, hi = self.ptr[g], self.ptr[g + 1] - 1
-        k = np.clip(np.searchsorted(self.keys, x + g * self.scale, side="left") - 1, lo, hi - 1)
-        kt, kd, kv = self.kt, self.kd, self.kv
-        acc = (kv[k + 1] - kv[k]) / (kt[k + 1] - kt[k])
-        x_in = np.clip(x - kd[k], 0.0, None)
-        root = np.sqrt(np.maximum(kv[k] ** 2 + 2.0 * acc * x_in, 0.0))
-        moving = np.abs(acc) > 1e-12
-        t = np.where(
-            moving, (root - kv[k]) / np.where(moving, acc, 1.0), x_in / np.maximum(kv[k], 1e-300)
-        )
-        t = np.minimum(kt[k] + np.maximum(t, 0.0), kt[k + 1])
-        return np.where(x <= 0.0, kt[lo], np.where(x >= kd[hi], kt[hi], t))
+    return times
 
 
 @dataclass(frozen=True, eq=False)
@@ -181,23 +128,25 @@ class Flights:
         return self.instance.n
 
     def _sides(self) -> _Sides:
-        """Every side's leg and time offsets, for all drones at once: legs and knots of every
-        drone concatenated, each side's distance looked up in its leg's knots (`_Legs`)."""
+        """Every side's leg and time offsets, for all drones at once: the legs and knots of
+        every drone concatenated, each side's ends looked up in its drone's legs and its leg's
+        knots (`_side_offsets`, compiled: a show of 20,000 drones has 22 million side ends)."""
         cm = self.conflicts
-        legs = _Legs(self.motions, self.vertices)
-        robot = cm.robot.reshape(-1)
-        lo, hi = cm.lo.reshape(-1), cm.hi.reshape(-1)
-        leg_lo = legs.leg_of(robot, lo, side="right")
-        leg_hi = legs.leg_of(robot, hi, side="left")
-        off_lo = legs.time_to_reach(robot, leg_lo, lo)
-        off_hi = legs.time_to_reach(robot, leg_hi, hi)
+        sizes = np.array([len(m) for m in self.motions], dtype=np.int64)
+        first = np.concatenate([[0], np.cumsum(sizes)])[:-1].astype(np.int64)
+        leg_start = np.concatenate([v[:-1] for v in self.vertices]).astype(np.float64)
+        knots = [k for motion in self.motions for k in motion]
+        ptr = np.concatenate([[0], np.cumsum([len(k) for k in knots])]).astype(np.int64)
+        flat = np.concatenate(knots)
+        kt, kd, kv = (np.ascontiguousarray(flat[:, c]) for c in range(3))
+        robot = np.ascontiguousarray(cm.robot.reshape(-1), dtype=np.int64)
         shape = cm.lo.shape
-        return _Sides(
-            leg_lo.reshape(shape),
-            off_lo.reshape(shape),
-            leg_hi.reshape(shape),
-            off_hi.reshape(shape),
-        )
+        out = []
+        for ends, at_start in ((cm.lo, True), (cm.hi, False)):
+            d = np.ascontiguousarray(ends.reshape(-1), dtype=np.float64)
+            leg, off = _kernels()[0](robot, d, first, sizes, leg_start, ptr, kt, kd, kv, at_start)
+            out += [leg.reshape(shape), off.reshape(shape)]
+        return _Sides(out[0], out[1], out[2], out[3])
 
     # ------------------------------------------------------------------ windows
 
@@ -352,25 +301,13 @@ def _chain_search(durations, hover, leave, r: int) -> np.ndarray:
     legs = len(durations)
     h_ptr, h_lo, h_hi = _by_key(*hover, legs + 1)
     l_ptr, l_lo, l_hi = _by_key(*leave, legs)
-    dep, failed = _chain_kernel()(
+    dep, failed = _kernels()[1](
         np.ascontiguousarray(durations, dtype=np.float64), h_ptr, h_lo, h_hi, l_ptr, l_lo, l_hi
     )
     if failed >= 0:
         where = "its start" if failed == 0 else f"vertex {failed}"
         raise ValueError(f"drone {r} finds no safe hover interval at {where}")
     return dep
-
-
-_KERNEL: list = []
-
-
-def _chain_kernel():
-    """`_vertex_chain` compiled by numba (on first use, cached on disk)."""
-    if not _KERNEL:
-        from numba import njit
-
-        _KERNEL.append(njit(cache=True)(_vertex_chain))
-    return _KERNEL[0]
 
 
 def _vertex_chain(durations, h_ptr, h_lo, h_hi, l_ptr, l_lo, l_hi):  # pragma: no cover
@@ -464,6 +401,55 @@ def _vertex_chain(durations, h_ptr, h_lo, h_hi, l_ptr, l_lo, l_hi):  # pragma: n
         dep[v - 1] = leave[j]
         j = parent[j]
     return dep, -1
+
+
+def _side_offsets(robot, d, first, count, leg_start, ptr, kt, kd, kv, at_start):  # pragma: no cover
+    """Per distance d along robot's path: the leg that holds it (the leg starting at it when
+    `at_start`, a side's start; else the one ending at it, a side's end) and the first time
+    that leg's motion (knots kt, kd, kv from ptr[g] to ptr[g + 1], constant acceleration
+    between them) reaches it. Compiled by numba (`_kernels`)."""
+    n = len(d)
+    legs = np.empty(n, np.int64)
+    times = np.empty(n)
+    for e in range(n):
+        r = robot[e]
+        lo, hi = first[r], first[r] + count[r] - 1
+        g = lo
+        while g < hi and (leg_start[g + 1] < d[e] or (at_start and leg_start[g + 1] == d[e])):
+            g += 1
+        legs[e] = g - lo
+        x = d[e] - leg_start[g]
+        a, b = ptr[g], ptr[g + 1] - 1
+        if x <= kd[a]:
+            times[e] = kt[a]
+            continue
+        if x >= kd[b]:
+            times[e] = kt[b]
+            continue
+        k = a
+        while k < b - 1 and kd[k + 1] < x:
+            k += 1
+        acc = (kv[k + 1] - kv[k]) / (kt[k + 1] - kt[k])
+        into = max(x - kd[k], 0.0)
+        if abs(acc) > 1e-12:
+            root = np.sqrt(max(kv[k] * kv[k] + 2.0 * acc * into, 0.0))
+            t = (root - kv[k]) / acc
+        else:
+            t = into / max(kv[k], 1e-300)
+        times[e] = min(kt[k] + max(t, 0.0), kt[k + 1])
+    return legs, times
+
+
+_COMPILED: list = []
+
+
+def _kernels() -> list:
+    """`_side_offsets` and `_vertex_chain` compiled by numba (on first use, cached on disk)."""
+    if not _COMPILED:
+        from numba import njit
+
+        _COMPILED.extend([njit(cache=True)(_side_offsets), njit(cache=True)(_vertex_chain)])
+    return _COMPILED
 
 
 __all__ = ["FLIGHT_SLICE_FACTOR", "Flights", "fastest_knots", "time_to_reach"]
