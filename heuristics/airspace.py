@@ -32,6 +32,7 @@ a `PlanResult` (status, trajectories with the re-routed paths, the straight-line
 
 from __future__ import annotations
 
+import itertools
 import time
 from dataclasses import dataclass, field
 from typing import Any
@@ -139,8 +140,8 @@ class PathChoice:
 
 class _Endpoints:
     """Every start and goal of an instance in a k-d tree, to ask which lie near a segment: the
-    segment is sampled at most `reach` apart, so a point within `reach` of it lies within
-    sqrt(1.25) reach of a sample (small balls: a long leg in one ball would hold thousands)."""
+    segment is sampled at most 2 `reach` apart, so a point within `reach` of it lies within
+    sqrt(2) reach of a sample (small balls: a long leg in one ball would hold thousands)."""
 
     def __init__(self, instance: Instance) -> None:
         self.points = np.array([p for r in instance.robots for p in (r.start, r.goal)])
@@ -155,17 +156,19 @@ class _Endpoints:
         a, b = np.atleast_2d(a), np.atleast_2d(b)
         reach = np.broadcast_to(np.asarray(reach, dtype=float), (len(a),))
         but = np.broadcast_to(np.asarray(but, dtype=np.int64), (len(a),))
-        count = np.maximum(np.ceil(np.linalg.norm(b - a, axis=1) / reach).astype(int), 1) + 1
+        spacing = 2.0 * reach
+        count = np.maximum(np.ceil(np.linalg.norm(b - a, axis=1) / spacing).astype(int), 1) + 1
         leg = np.repeat(np.arange(len(a)), count)
         share = (np.arange(len(leg)) - np.repeat(np.cumsum(count) - count, count)) / (
             count[leg] - 1
         )
         samples = a[leg] + share[:, None] * (b - a)[leg]
-        lists = self.tree.query_ball_point(samples, reach[leg] * 1.1181)  # > sqrt(1.25)
-        sizes = np.array([len(x) for x in lists])
+        # a point within reach of the segment is within sqrt(2) reach of a sample
+        lists = self.tree.query_ball_point(samples, reach[leg] * 1.4143)
+        sizes = np.fromiter(map(len, lists), dtype=np.int64, count=len(lists))
         if not sizes.sum():
             return np.zeros(0, dtype=np.int64), np.zeros(0, dtype=np.int64)
-        found = np.concatenate([np.asarray(x, dtype=np.int64) for x in lists])
+        found = np.fromiter(itertools.chain.from_iterable(lists), dtype=np.int64, count=sizes.sum())
         seg = np.repeat(leg, sizes)
         key = np.unique(seg * len(self.points) + found)
         seg, found = key // len(self.points), key % len(self.points)
@@ -220,6 +223,7 @@ class PathChooser:
         self.bound = instance.straight_line_bound()
         self.endpoints = _Endpoints(instance)
         self.radii = np.array([r.radius for r in instance.robots])
+        self.amax = np.array([r.amax for r in instance.robots])
         self.contacts = endpoint_contacts([r.path for r in instance.robots], self.radii)
         self.passes = np.bincount(self.contacts[2], minlength=instance.n)
 
@@ -229,11 +233,12 @@ class PathChooser:
         choice = PathChoice()
         owners: list[int] = []
         candidates: list[tuple[np.ndarray, str]] = []
-        for k in np.flatnonzero(self.passes if detours != "none" else []).tolist():
-            r = self.instance.robots[k]
-            mine = self._end_detours(k, r.path)
+        passing = np.flatnonzero(self.passes if detours != "none" else []).tolist()
+        robots = self.instance.robots
+        ends = self._end_detours_of(passing, [robots[k].path for k in passing])
+        for k, mine in zip(passing, ends, strict=True):
             if detours == "all":
-                mine += layer_paths(r.start, r.goal, self.height)
+                mine += layer_paths(robots[k].start, robots[k].goal, self.height)
             owners += [k] * len(mine)
             candidates += mine
         touching, alone = self._scores(np.array(owners, dtype=np.int64), candidates)
@@ -255,7 +260,7 @@ class PathChooser:
         new path are found again for that path alone (its own start and goal stay)."""
         instance = self.instance
         current = [choice.paths.get(k, r.path) for k, r in enumerate(instance.robots)]
-        contacts = self._contacts_of(list(choice.paths), current, self.contacts)
+        contacts = self._contacts_of(sorted(choice.paths), current, self.contacts)
         for rounds in range(CYCLE_ROUNDS + 1):
             me, is_start, other, seg = contacts
             on_cycle = _cycle_contacts(instance.n, me, is_start, other)
@@ -280,36 +285,52 @@ class PathChooser:
 
     def _contacts_of(self, changed: list[int], current: list[np.ndarray], contacts: tuple):
         """`contacts` (me, is_start, other, seg: `endpoint_contacts`) with those of the paths
-        of the drones `changed` found again on their `current` paths."""
+        of the drones `changed` found again on their `current` paths (one query for all)."""
         me, is_start, other, seg = contacts
         if not changed:
             return contacts
         keep = ~np.isin(other, changed)
-        parts = [(me[keep], is_start[keep], other[keep], seg[keep])]
-        for k in changed:
-            path = current[k]
-            legs, found = self.endpoints.pairs(
-                path[:-1], path[1:], self.radii[k] + self.endpoints.r_max, k
-            )
-            u = self.endpoints.owner[found]
-            exact = point_segment_distance(self.endpoints.points[found], path[legs], path[legs + 1])
-            close = exact < self.radii[k] + self.radii[u]
-            parts.append((u[close], found[close] % 2 == 0, np.full(close.sum(), k), legs[close]))
-        return tuple(np.concatenate([part[i] for part in parts]) for i in range(4))
+        owners = np.repeat(changed, [len(current[k]) - 1 for k in changed])
+        first = np.concatenate([[0], np.cumsum([len(current[k]) - 1 for k in changed])])
+        a = np.concatenate([current[k][:-1] for k in changed])
+        b = np.concatenate([current[k][1:] for k in changed])
+        legs, found = self.endpoints.pairs(a, b, self.radii[owners] + self.endpoints.r_max, owners)
+        u = self.endpoints.owner[found]
+        k = owners[legs]
+        exact = point_segment_distance(self.endpoints.points[found], a[legs], b[legs])
+        close = exact < self.radii[k] + self.radii[u]
+        local = legs - first[np.searchsorted(changed, k)]
+        new = (u[close], found[close] % 2 == 0, k[close], local[close])
+        old = (me[keep], is_start[keep], other[keep], seg[keep])
+        return tuple(np.concatenate([x, y]) for x, y in zip(old, new, strict=True))
 
     def _end_detours(self, k: int, path: np.ndarray) -> list[tuple[np.ndarray, str]]:
         """Drone k's path with its last leg turned into a landing approach and with its first
         leg into a lift-off, where the vertical leg's column is clear."""
-        reach = self.radii[k] + self.endpoints.r_max
-        near = self.endpoints.near
-        out = []
-        landing = landing_path(path[-2], path[-1], self.height)
-        if landing is not None and not len(near(landing[1], landing[2], reach, k)):
-            out.append((np.vstack([path[:-2], landing]), "landing approach"))
-        lift = lift_off_path(path[0], path[1], self.height)
-        if lift is not None and not len(near(lift[0], lift[1], reach, k)):
-            out.append((np.vstack([lift, path[2:]]), "lift-off"))
-        return out
+        return self._end_detours_of([k], [path])[0]
+
+    def _end_detours_of(self, drones: list[int], paths: list[np.ndarray]) -> list[list]:
+        """`_end_detours` of many drones, their columns checked in one query."""
+        found: list[list] = [[] for _ in drones]
+        made, column = [], []
+        for i, path in enumerate(paths):
+            landing = landing_path(path[-2], path[-1], self.height)
+            if landing is not None:
+                made.append((i, np.vstack([path[:-2], landing]), "landing approach"))
+                column.append((landing[1], landing[2]))
+            lift = lift_off_path(path[0], path[1], self.height)
+            if lift is not None:
+                made.append((i, np.vstack([lift, path[2:]]), "lift-off"))
+                column.append((lift[0], lift[1]))
+        if not made:
+            return found
+        owner = np.array([drones[i] for i, _, _ in made], dtype=np.int64)
+        a, b = (np.array([c[j] for c in column]) for j in range(2))
+        blocked = self.endpoints.count_near(a, b, self.radii[owner] + self.endpoints.r_max, owner)
+        for (i, path, kind), hits in zip(made, blocked, strict=True):
+            if not hits:
+                found[i].append((path, kind))
+        return found
 
     def _ranked(
         self, k: int, candidates: list[tuple[np.ndarray, str]]
@@ -337,8 +358,7 @@ class PathChooser:
         speeds = direction_speed_limit(
             b - a, airspace.horizontal_speed, airspace.vertical_speed, airspace.speed
         )
-        amax = np.array([r.amax for r in self.instance.robots])[drone]
-        legs = rest_to_rest_time(np.linalg.norm(b - a, axis=1), speeds, amax)
+        legs = rest_to_rest_time(np.linalg.norm(b - a, axis=1), speeds, self.amax[drone])
         return touching, np.bincount(which, weights=legs, minlength=len(candidates))
 
 

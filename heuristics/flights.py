@@ -41,8 +41,19 @@ from .synchronized import rest_to_rest_knots
 
 # Boxes a quarter of the safety distance long: on the return home of 1,000 generated drones
 # (text -> grid, fixed) R_A 87.3 s at 1 (the timing model's default), 77.9 s (the static
-# bound) at 0.25.
+# bound) at 0.25; over eight design transitions of 200-1,000 drones 0.25 beat 0.5 on seven
+# (1.001 / 1.018 x the bound, 1.129 / 1.245, 1.069 / 1.183, ...). Beyond LARGE_FLEET drones
+# half as many boxes (0.5): the return home of 20,000 has 11 million at 0.25.
 FLIGHT_SLICE_FACTOR = 0.25
+LARGE_FLEET = 5000
+LARGE_SLICE_FACTOR = 0.5
+
+
+def flight_slice_factor(n: int) -> float:
+    """The box length of the flights of n drones, in safety distances."""
+    return FLIGHT_SLICE_FACTOR if n <= LARGE_FLEET else LARGE_SLICE_FACTOR
+
+
 WINDOW_MARGIN = 1e-6  # s added to every window on both sides (rounding in the inverse times)
 KNOT_GAP = 1e-9  # hovers shorter than this are dropped (DESIGN §6: near-duplicate knots)
 INF = math.inf
@@ -93,15 +104,17 @@ class Flights:
     def __init__(
         self,
         instance: Instance,
-        slice_factor: float = FLIGHT_SLICE_FACTOR,
+        slice_factor: float | None = None,
         previous: Flights | None = None,
     ) -> None:
-        """The flights of `instance`; with `previous` (the flights of the same drones on other
-        paths, the same slice factor) its box cover is updated rather than rebuilt: only the
-        pairs of a drone whose path changed are computed (`update_conflict_model`)."""
+        """The flights of `instance` on boxes of `slice_factor` (default
+        `flight_slice_factor`); with `previous` (the flights of the same drones on other
+        paths) its box cover is updated rather than rebuilt: only the pairs of a drone whose
+        path changed are computed (`update_conflict_model`)."""
         self.instance = instance
         if previous is None:
-            self.conflicts = build_conflict_model(instance, slice_factor=slice_factor)
+            factor = flight_slice_factor(instance.n) if slice_factor is None else slice_factor
+            self.conflicts = build_conflict_model(instance, slice_factor=factor)
         else:
             changed = [
                 k
@@ -452,4 +465,10 @@ def _kernels() -> list:
     return _COMPILED
 
 
-__all__ = ["FLIGHT_SLICE_FACTOR", "Flights", "fastest_knots", "time_to_reach"]
+__all__ = [
+    "FLIGHT_SLICE_FACTOR",
+    "Flights",
+    "fastest_knots",
+    "flight_slice_factor",
+    "time_to_reach",
+]
