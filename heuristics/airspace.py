@@ -204,6 +204,38 @@ def layer_paths(start: np.ndarray, goal: np.ndarray, height: float) -> list[tupl
     return out
 
 
+def layered_paths(instance: Instance, height: float) -> dict[int, np.ndarray]:
+    """Every drone up to a layer of its own above every start and goal, across, and down onto
+    its goal: the layers `height` apart, a drone's layer the lowest that no drone whose
+    crossing comes within the safety distance of its own (seen from above) took already
+    (greedy colouring, longest crossings first). The fallback where a precedence cycle is
+    left that no flight gets round (a scramble: every drone's goal another's start)."""
+    from ..planners.geometry import segment_pairs_within
+
+    robots = instance.robots
+    starts = np.array([r.start for r in robots])
+    goals = np.array([r.goal for r in robots])
+    flat0, flat1 = starts * [1.0, 1.0, 0.0], goals * [1.0, 1.0, 0.0]
+    radii = np.array([r.radius for r in robots])
+    a, b = segment_pairs_within(flat0, flat1, radii)
+    neighbours: list[list[int]] = [[] for _ in robots]
+    for i, j in zip(a.tolist(), b.tolist(), strict=True):
+        neighbours[i].append(j)
+        neighbours[j].append(i)
+    layer = np.full(len(robots), -1)
+    for k in np.argsort(-np.linalg.norm(flat1 - flat0, axis=1), kind="stable").tolist():
+        taken = {int(layer[q]) for q in neighbours[k] if layer[q] >= 0}
+        layer[k] = next(c for c in range(len(robots) + 1) if c not in taken)
+    top = max(starts[:, 2].max(), goals[:, 2].max()) + height
+    paths = {}
+    for k, r in enumerate(robots):
+        z = top + layer[k] * height
+        if np.allclose(r.start[:2], r.goal[:2]):
+            continue
+        paths[k] = np.array([r.start, [*r.start[:2], z], [*r.goal[:2], z], r.goal])
+    return paths
+
+
 def choose_paths(instance: Instance, detours: str = "all") -> PathChoice:
     """For every drone whose line passes other drones' starts or goals, the detour that passes
     the fewest (of the set `detours`: "ends", landing approaches and lift-offs; "all", also
@@ -228,9 +260,13 @@ class PathChooser:
         self.passes = np.bincount(self.contacts[2], minlength=instance.n)
 
     def choose(self, detours: str = "all") -> PathChoice:
-        """The paths of detour set `detours` (`choose_paths`): every passing drone's
-        candidates scored at once (one k-d tree query for all their legs)."""
+        """The paths of detour set `detours` (`choose_paths`; "layers": `layered_paths`):
+        every passing drone's candidates scored at once (one k-d tree query for all legs)."""
         choice = PathChoice()
+        if detours == "layers":
+            choice.paths = layered_paths(self.instance, self.height)
+            choice.kinds = dict.fromkeys(choice.paths, "altitude layer")
+            return choice
         owners: list[int] = []
         candidates: list[tuple[np.ndarray, str]] = []
         passing = np.flatnonzero(self.passes if detours != "none" else []).tolist()
@@ -426,6 +462,9 @@ def airspace_plan(instance: Instance, clock: Clock, stop: str = "rt") -> PlanRes
         previous = candidate.flights
         if best is None or candidate.actuation_time < best.actuation_time - 1e-9:
             best = candidate
+    if best is None:  # every set left a cycle that no flight got round
+        best = _flown(chooser, "layers", previous)
+        tried["layers"] = None if best is None else best.actuation_time
     if best is None:
         return None
     path_seconds = clock.elapsed()
