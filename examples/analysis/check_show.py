@@ -8,7 +8,8 @@ an optional header) and the zipped-CSV show (one `NAME.csv` a drone, lines
 `Time_msec,x,y,z[,R,G,B]`, an optional header) with the standard library and numpy, and checks
 what a show operator would: every drone of FROM has a track and no other drone does; each track
 starts at its drone's FROM point and ends at a TO point, every TO point taken once (with `fixed`,
-the drone's own name in TO when both files hold the same names, else row i); time stamps rise;
+the drone's own name in TO when both files hold the same names, else row i; with fewer TO points
+than drones, every TO point reached by exactly one drone, the others taking no part); time stamps rise;
 at every sample no two drones are closer than 2 x radius; between samples no drone flies faster
 than the horizontal and vertical limits nor accelerates (second differences) beyond amax.
 Samples are what the file holds: a collision between two samples is not seen, and a chord is
@@ -72,7 +73,7 @@ def check(args: argparse.Namespace) -> list[str]:
         missing = sorted(set(start_names) - set(tracks))[:5]
         extra = sorted(set(tracks) - set(start_names))[:5]
         return [f"drones differ: no track for {missing}, tracks of unknown drones {extra}"]
-    if len(goals) != len(starts):
+    if len(goals) > len(starts):
         return [f"FROM has {len(starts)} drones, TO {len(goals)} points"]
     times = tracks[start_names[0]][0]
     for name in start_names:
@@ -91,7 +92,9 @@ def check(args: argparse.Namespace) -> list[str]:
         for k in np.flatnonzero(off > POSITION_TOL)
     ]
     ends = where[-1]
-    if args.assignment == "fixed":
+    if len(goals) < len(starts):  # a formation smaller than the fleet: the others are idle
+        failures += _covered(ends, goals, goal_names, start_names, args.assignment)
+    elif args.assignment == "fixed":
         if sorted(goal_names) == sorted(start_names):
             index = {name: k for k, name in enumerate(goal_names)}
             target = goals[[index[name] for name in start_names]]
@@ -141,6 +144,23 @@ def check(args: argparse.Namespace) -> list[str]:
                 f"{start_names[k]}: {label} {values[f, k]:.6f} above {limit:g} at t = {times[f]:.3f} s"
             )
     return failures
+
+
+def _covered(ends, goals, goal_names, start_names, assignment) -> list[str]:
+    """Every TO point reached by exactly one drone (with fixed, drone i at point i); the other
+    drones take no part and may end anywhere."""
+    if assignment == "fixed":
+        off = np.linalg.norm(ends[: len(goals)] - goals, axis=1)
+        return [
+            f"{start_names[k]} ends {off[k]:.6f} m from its own TO point"
+            for k in np.flatnonzero(off > POSITION_TOL)
+        ]
+    near = cKDTree(ends).query_ball_point(goals, POSITION_TOL)
+    return [
+        f"TO point {goal_names[p]} reached by {len(drones)} drones"
+        for p, drones in enumerate(near)
+        if len(drones) != 1
+    ]
 
 
 def main(argv: list[str] | None = None) -> int:
