@@ -261,3 +261,37 @@ def test_return_home_lands_over_the_spots_it_passed():
     result = airspace_plan(inst, Clock())
     assert result is not None and verify(inst, result.trajectories).valid
     assert sum(result.stats["paths"].values()) >= 2  # detours: no cycle is left
+
+
+def test_a_scramble_in_one_plane_flies():
+    """Every drone's goal another drone's start, all at one altitude: the precedence graph is
+    the permutation's cycles whatever the paths; still a plan (the layered fallback where the
+    detour sets leave drones without a flight)."""
+    rng = np.random.default_rng(3)
+    points = [[4.0 * (k % 4), 4.0 * (k // 4), 10.0] for k in range(12)]
+    goals = [points[j] for j in rng.permutation(12)]
+    inst = drones([[s, g] for s, g in zip(points, goals, strict=True) if s != g])
+    result = airspace_plan(inst, Clock())
+    assert result is not None and verify(inst, result.trajectories).valid
+
+
+@settings(max_examples=30, deadline=None)
+@given(st.integers(0, 10_000))
+def test_endpoints_near_a_segment_match_brute_force(seed):
+    from stsf.heuristics.airspace import _Endpoints
+
+    rng = np.random.default_rng(seed)
+    paths = [rng.uniform(0, 30, size=(2, 3)) for _ in range(25)]
+    inst = drones(paths, radius=1.0)
+    points = np.array([p for r in inst.robots for p in (r.start, r.goal)])
+    a, b = rng.uniform(0, 30, size=(4, 3)), rng.uniform(0, 30, size=(4, 3))
+    reach = rng.uniform(0.5, 4.0)
+    seg, found = _Endpoints(inst).pairs(a, b, reach, 0)
+    got = set(zip(seg.tolist(), found.tolist(), strict=True))
+    want = {
+        (i, p)
+        for i in range(4)
+        for p in range(len(points))
+        if p // 2 != 0 and point_segment_distance(points[p], a[i], b[i]) < reach
+    }
+    assert got == want
