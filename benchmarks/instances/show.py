@@ -680,15 +680,7 @@ def build_show(
             break
     else:
         assert cycle is not None  # the loop ended without a break: the last draw had one
-    if cycle is not None and instance.airspace is None:
-        shown = ", ".join(cycle[:8]) + (f" (+{len(cycle) - 8} more)" if len(cycle) > 8 else "")
-        raise _generation_error(
-            f"the transition {chain[-2]} -> {chain[-1]} has a precedence cycle through drones "
-            f"{shown}: try a larger spacing, grid_spacing or altitude, or --allow-deadlocks"
-        )
-    own: dict[str, Any] = {"show": instance.meta["show"]}
-    if cycle is not None:  # in an airspace: the planner gives drones other paths
-        own.update(sequentially_feasible=False, cycle_robots=cycle)
+    own = _accepted(instance, cycle, chain)
     derived = {
         "spacing": spacing,
         "grid_spacing": grid_spacing,
@@ -697,6 +689,22 @@ def build_show(
         "airspace": instance.airspace,
     }
     return list(instance.robots), derived
+
+
+def _accepted(instance: Instance, cycle: list[str] | None, chain: list[str]) -> dict[str, Any]:
+    """The instance's own meta; a precedence cycle is refused unless the instance is in an
+    airspace (where the planner gives drones other paths: meta names the cycle)."""
+    if cycle is not None and instance.airspace is None:
+        shown = ", ".join(cycle[:8]) + (f" (+{len(cycle) - 8} more)" if len(cycle) > 8 else "")
+        raise _generation_error(
+            f"the transition {chain[-2]} -> {chain[-1]} has a precedence cycle through drones "
+            f"{shown}: try a larger spacing, grid_spacing or altitude, or --allow-deadlocks "
+            "(or leave fixed_paths out)"
+        )
+    own: dict[str, Any] = {"show": instance.meta["show"]}
+    if cycle is not None:
+        own.update(sequentially_feasible=False, cycle_robots=cycle)
+    return own
 
 
 def meta_colors(instance: Instance) -> dict[str, tuple[int, int, int]] | None:

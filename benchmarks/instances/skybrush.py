@@ -159,15 +159,7 @@ def import_skybrush(
     `fixed_paths`. TO may have fewer points than FROM has drones: the assignment picks the
     drones that take part, and the others hold their place (`idle` "hold"), fly straight up or
     down to `park_altitude` ("park") or land below their place at z = 0 ("land")."""
-    for key, value in (("radius", radius), ("vmax_h", vmax_h), ("vmax_v", vmax_v), ("amax", amax)):
-        if not (value > 0 and math.isfinite(value)):
-            raise ParameterError(f"must be a positive number, got {value!r}", key)
-    if vmax is not None and not (vmax > 0 and math.isfinite(vmax)):
-        raise ParameterError(f"must be a positive number, got {vmax!r}", "vmax")
-    if idle not in IDLE_MODES:
-        raise ParameterError(f"must be one of {', '.join(IDLE_MODES)}, got {idle!r}", "idle")
-    if idle == "park" and (park_altitude is None or not math.isfinite(park_altitude)):
-        raise ParameterError("idle drones park at this altitude: give a number", "park_altitude")
+    _check_options(radius, vmax_h, vmax_v, amax, vmax, idle, park_altitude)
     start = read_static_csv(from_csv)
     target = read_static_csv(to_csv)
     idle_points = start.points.copy()
@@ -210,6 +202,25 @@ def import_skybrush(
         idle=idle,
         idle_points=idle_points,
     )
+    colors_from = _colors(instance, start, target_colors, goal)
+    return SkybrushImport(instance, fixed_by, colors_from, precedence_cycle(instance))
+
+
+def _check_options(radius, vmax_h, vmax_v, amax, vmax, idle, park_altitude) -> None:
+    for key, value in (("radius", radius), ("vmax_h", vmax_h), ("vmax_v", vmax_v), ("amax", amax)):
+        if not (value > 0 and math.isfinite(value)):
+            raise ParameterError(f"must be a positive number, got {value!r}", key)
+    if vmax is not None and not (vmax > 0 and math.isfinite(vmax)):
+        raise ParameterError(f"must be a positive number, got {vmax!r}", "vmax")
+    if idle not in IDLE_MODES:
+        raise ParameterError(f"must be one of {', '.join(IDLE_MODES)}, got {idle!r}", "idle")
+    if idle == "park" and (park_altitude is None or not math.isfinite(park_altitude)):
+        raise ParameterError("idle drones park at this altitude: give a number", "park_altitude")
+
+
+def _colors(instance: Instance, start: Formation, target_colors, goal) -> str | None:
+    """meta["colors"] from FROM's colours, else from the TO point each drone flies to (black
+    for a drone that takes no part); which of the two, or None."""
     colors_from = None
     table = None
     if start.colors is not None:
@@ -222,7 +233,7 @@ def import_skybrush(
             n: [int(c) for c in rgb] for n, rgb in zip(start.names, table, strict=True)
         }
         instance.meta["show"]["colors_from"] = colors_from
-    return SkybrushImport(instance, fixed_by, colors_from, precedence_cycle(instance))
+    return colors_from
 
 
 # ----------------------------------------------------------------------------- shows out
