@@ -16,7 +16,9 @@ paths), where Skybrush Studio's automatic transitions fly every drone at once.
 - Limits: Skybrush Studio's safety-check defaults (sbstudio/plugin/model/safety_check.py):
   proximity 3 m (radius 1.5 m), horizontal speed 10 m/s, vertical speed 2 m/s, acceleration
   4 m/s^2. A drone's vmax along its line is the largest speed that keeps both speed limits for
-  the line's direction (`line_vmax`), so the one-segment path needs no new timing model.
+  the line's direction (the hub's `direction_speed_limit`). Where every drone has the same
+  limits the instance declares them as its `airspace` (DESIGN §15): planners may then give
+  drones other paths, each leg under the limit of its own direction.
 - `transition_instance` builds the instance from two point sets (the `show` family and the
   Skybrush import both use it); `show_params_class` and `build_show` are the family.
 """
@@ -33,7 +35,7 @@ from scipy.optimize import linear_sum_assignment
 from scipy.spatial import cKDTree
 
 from ...planners.geometry import norm
-from ...planners.instance import InputError, Instance, Robot
+from ...planners.instance import Airspace, InputError, Instance, Robot, direction_speed_limit
 
 FORMATIONS = ("grid", "sphere", "cube", "torus", "helix", "text", "random")
 AIR_FORMATIONS = tuple(f for f in FORMATIONS if f != "grid")
@@ -63,33 +65,6 @@ DEFAULT_ALTITUDE = 10.0  # lowest point of an air formation, m above the ground 
 STATIONARY_HOP = 1e-3
 REDRAW_ROUNDS = 50  # draws of a `random` formation until its transition has no cycle
 SPACING_TOL = 1e-9  # relative: coordinates read from text files round
-
-
-# ----------------------------------------------------------------------------- limits
-
-
-def line_vmax(
-    starts: np.ndarray,
-    goals: np.ndarray,
-    vmax_h: float | np.ndarray,
-    vmax_v: float | np.ndarray,
-    cap: float | np.ndarray | None = None,
-) -> np.ndarray:
-    """The largest speed along each straight line start -> goal that keeps the horizontal speed
-    <= vmax_h and the vertical speed <= vmax_v: min(vmax_h / |u_xy|, vmax_v / |u_z|) of the unit
-    direction u (a limit whose component is zero does not bind), and at most `cap` if given."""
-    u = np.asarray(goals, dtype=float) - np.asarray(starts, dtype=float)
-    u = u / np.maximum(norm(u), 1e-300)[:, None]
-    horizontal = np.hypot(u[:, 0], u[:, 1])
-    vertical = np.abs(u[:, 2])
-    with np.errstate(divide="ignore", over="ignore"):
-        speed = np.minimum(
-            np.where(horizontal > 0, vmax_h / horizontal, np.inf),
-            np.where(vertical > 0, vmax_v / vertical, np.inf),
-        )
-    if cap is not None:
-        speed = np.minimum(speed, cap)
-    return speed
 
 
 # ----------------------------------------------------------------------------- formations
@@ -236,29 +211,37 @@ def formation_points(
 
 
 def assign(starts: np.ndarray, targets: np.ndarray, assignment: str = "optimal") -> np.ndarray:
-    """The target index of every drone: `optimal` minimises the total squared distance,
-    `fixed` is the identity (drone i goes to point i).
+    """The target index of every drone, -1 for a drone that takes no part (a formation of
+    fewer points than drones): `optimal` minimises the total squared distance over the drones
+    that take part, whichever they are; `fixed` is the identity (drone i goes to point i, the
+    drones beyond the last point take no part).
 
     `optimal` is scipy's `linear_sum_assignment` (exact) on the dense n x n float64 cost
     matrix (8 n^2 bytes: 800 MB at 10,000 drones; float64 because scipy copies anything else
-    to it). On show formations its augmenting paths are long (every drone of a grid shifts
-    towards a sphere): 230 s at 5,000 drones. So it is warm-started: a few rounds of auction
-    (`_auction_duals`) give near-optimal dual prices, and the cost is reduced by them,
-    c_ij + u_i + v_j, which changes no assignment's rank (row and column constants add the
-    same to every assignment) but leaves scipy almost nothing to search. The result is
-    scipy's exact optimum either way; the auction only decides how fast it comes."""
+    to it), columns of cost 0 standing for the places of the drones that take no part. On show
+    formations its augmenting paths are long (every drone of a grid shifts towards a sphere):
+    230 s at 5,000 drones. So it is warm-started: a few rounds of auction (`_auction_duals`)
+    give near-optimal dual prices, and the cost is reduced by them, c_ij + u_i + v_j, which
+    changes no assignment's rank (row and column constants add the same to every assignment)
+    but leaves scipy almost nothing to search. The result is scipy's exact optimum either way;
+    the auction only decides how fast it comes."""
+    n, m = len(starts), len(targets)
+    if m > n:
+        raise ValueError(f"{m} points for {n} drones: a formation needs a drone per point")
     if assignment == "fixed":
-        return np.arange(len(starts))
+        return np.where(np.arange(n) < m, np.arange(n), -1)
     if assignment != "optimal":
         raise ValueError(f"unknown assignment {assignment!r} (known: {', '.join(ASSIGNMENTS)})")
     a = np.asarray(starts, dtype=float)
     b = np.asarray(targets, dtype=float)
     # |a|^2 + |b|^2 - 2 a.b, in place: one n x n array at the peak (an (n, n, 3) difference
-    # array would be three)
-    cost = a @ b.T
-    cost *= -2.0
-    cost += np.einsum("ij,ij->i", a, a)[:, None]
-    cost += np.einsum("ij,ij->i", b, b)[None, :]
+    # array would be three); the columns beyond m stay 0
+    cost = np.zeros((n, n))
+    part = cost[:, :m]
+    np.matmul(a, b.T, out=part)
+    part *= -2.0
+    part += np.einsum("ij,ij->i", a, a)[:, None]
+    part += np.einsum("ij,ij->i", b, b)[None, :]
     if len(cost) >= AUCTION_MIN_DRONES:
         spread = float(cost.max() - cost.min())
         if spread > 0:
@@ -272,7 +255,7 @@ def assign(starts: np.ndarray, targets: np.ndarray, assignment: str = "optimal")
             cost += rows[:, None]
             cost += cols[None, :]
     _, target = linear_sum_assignment(cost)
-    return target
+    return np.where(target < m, target, -1)
 
 
 AUCTION_MIN_DRONES = 200  # below this scipy alone takes milliseconds
@@ -387,6 +370,9 @@ def check_formation(
 # ----------------------------------------------------------------------------- instance
 
 
+IDLE_MODES = ("hold", "park", "land")
+
+
 def transition_instance(
     name: str,
     ids: Sequence[str],
@@ -402,36 +388,44 @@ def transition_instance(
     sources: tuple[str, str] = ("from", "to"),
     target_names: Sequence[str] | None = None,
     meta: Mapping[str, Any] | None = None,
+    fixed_paths: bool = False,
+    idle: str = "hold",
+    idle_points: np.ndarray | None = None,
+    idle_spots: np.ndarray | None = None,
 ) -> tuple[Instance, np.ndarray]:
-    """The transition of drones `ids` at `starts` (n, 3) to the points `targets` (n, 3):
-    both formations checked (`InputError` naming `sources[0]` or `sources[1]`), the targets
-    assigned (`assign`), one straight segment per drone with its `line_vmax`. Per-drone values
-    (arrays in drone order) or one value for all; `target_names` name the target points in
-    messages. Returns the instance and the target index
-    of every drone. meta["show"] gets the assignment and the limits (besides `meta`'s own)."""
+    """The transition of drones `ids` at `starts` (n, 3) to the points `targets` (m, 3), m <=
+    n: both formations checked (`InputError` naming `sources[0]` or `sources[1]`), the targets
+    assigned (`assign`: with m < n it picks the drones that take part), one straight segment
+    per drone at its `direction_speed_limit`. A drone that takes no part holds its place
+    (`idle` "hold") or flies to its own point of `idle_points` (n, 3), or to a spot of
+    `idle_spots` (s, 3, assigned by least squares among the idle drones): a parking layer
+    ("park") or the ground ("land"). Per-drone values (arrays in drone order) or one value for
+    all; `target_names` name the target points in messages. Unless `fixed_paths`, an instance
+    whose drones share their speed limits declares them as its `airspace` (planners may
+    re-route its drones). Returns the instance and the target index of every drone (-1: idle).
+    meta["show"] gets the assignment, the limits and the idle drones (besides `meta`'s own)."""
     starts = np.asarray(starts, dtype=float).reshape(-1, 3)
     targets = np.asarray(targets, dtype=float).reshape(-1, 3)
     n = len(starts)
     if n == 0:
         raise InputError(f"{sources[0]}: no drones")
-    if len(targets) != n:
+    if len(targets) > n:
         raise InputError(
-            f"{sources[1]}: {len(targets)} drones, but {sources[0]} has {n}: a transition "
-            "needs formations of the same size"
+            f"{sources[1]}: {len(targets)} points, but {sources[0]} has only {n} drones: a "
+            "formation needs a drone for every point"
         )
     radii = np.broadcast_to(np.asarray(radius, dtype=float), (n,))
     check_formation(starts, ids, radii, sources[0])
     # before the assignment, with the smallest radius: a pair too close for it is too close
     # whoever flies there (exact when all radii are equal); after it, drone by drone
     names = list(target_names) if target_names is not None else [f"point {k}" for k in range(n)]
-    check_formation(targets, names, np.full(n, radii.min()), sources[1])
+    check_formation(targets, names, np.full(len(targets), radii.min()), sources[1])
     target = assign(starts, targets, assignment)
-    goals = targets[target]
+    goals = _goals(starts, targets, target, idle, idle_points, idle_spots, sources[1])
     check_formation(goals, ids, radii, sources[1])
     still = np.all(goals == starts, axis=1)
-    goals = goals.copy()
     goals[still, 2] += STATIONARY_HOP
-    speeds = line_vmax(starts, goals, vmax_h, vmax_v, vmax)
+    speeds = direction_speed_limit(goals - starts, vmax_h, vmax_v, vmax)
     accel = np.broadcast_to(np.asarray(amax, dtype=float), (n,))
     robots = tuple(
         Robot(
@@ -445,20 +439,65 @@ def transition_instance(
     )
     show = dict((meta or {}).get("show", {}))
     show.setdefault("assignment", assignment)
-    show.setdefault(
-        "limits",
-        {
-            "radius": _span(radius),
-            "vmax_h": _span(vmax_h),
-            "vmax_v": _span(vmax_v),
-            "amax": _span(amax),
-            **({"vmax": float(vmax)} if vmax is not None else {}),
-        },
-    )
+    show.setdefault("limits", _limits(radius, vmax_h, vmax_v, amax, vmax))
     if still.any():
         show["stationary"] = [str(ids[int(k)]) for k in np.flatnonzero(still)]
+    if np.any(target < 0):
+        show["idle"] = {
+            "mode": idle,
+            "drones": [str(ids[int(k)]) for k in np.flatnonzero(target < 0)],
+        }
     full = {**(meta or {}), "show": show}
-    return Instance(name=name, robots=robots, meta=full), target
+    airspace = None if fixed_paths else shared_airspace(vmax_h, vmax_v, vmax)
+    return Instance(name=name, robots=robots, meta=full, airspace=airspace), target
+
+
+def _goals(starts, targets, target, idle: str, idle_points, idle_spots, source: str):
+    """Every drone's goal: its target point, or where it goes when it takes no part: its own
+    point of `idle_points`, or the spot of `idle_spots` the least-squares assignment among the
+    idle drones gives it (as a formation's points are assigned, so their lines keep apart)."""
+    if idle not in IDLE_MODES:
+        raise ValueError(f"unknown idle mode {idle!r} (known: {', '.join(IDLE_MODES)})")
+    goals = targets[np.maximum(target, 0)].copy()
+    spare = target < 0
+    if not spare.any():
+        return goals
+    if idle == "hold":
+        goals[spare] = starts[spare]
+        return goals
+    if idle_spots is not None:
+        spots = np.asarray(idle_spots, dtype=float).reshape(-1, 3)
+        if len(spots) < spare.sum():
+            raise InputError(f"{source}: {spare.sum()} idle drones, {len(spots)} spots to go to")
+        cost = ((starts[spare][:, None, :] - spots[None, :, :]) ** 2).sum(axis=2)
+        _, spot = linear_sum_assignment(cost)
+        goals[spare] = spots[spot]
+        return goals
+    if idle_points is None:
+        raise InputError(f"{source}: idle mode {idle!r} needs the points the idle drones go to")
+    goals[spare] = np.asarray(idle_points, dtype=float).reshape(-1, 3)[spare]
+    return goals
+
+
+def _limits(radius, vmax_h, vmax_v, amax, vmax) -> dict[str, Any]:
+    return {
+        "radius": _span(radius),
+        "vmax_h": _span(vmax_h),
+        "vmax_v": _span(vmax_v),
+        "amax": _span(amax),
+        **({"vmax": float(vmax)} if vmax is not None else {}),
+    }
+
+
+def shared_airspace(
+    vmax_h: float | np.ndarray, vmax_v: float | np.ndarray, cap: float | None
+) -> Airspace | None:
+    """The airspace of drones whose horizontal and vertical limits are all the same (None when
+    they differ: an airspace declares its limits once, for every drone)."""
+    h, v = np.unique(np.asarray(vmax_h, dtype=float)), np.unique(np.asarray(vmax_v, dtype=float))
+    if len(h) != 1 or len(v) != 1:
+        return None
+    return Airspace(float(h[0]), float(v[0]), None if cap is None else float(cap))
 
 
 def _span(value: float | np.ndarray) -> float | list[float]:
@@ -496,6 +535,7 @@ _FIELDS: tuple[tuple[str, type, Any], ...] = (
     ("vmax_h", tuple, (SKYBRUSH_VMAX_H, SKYBRUSH_VMAX_H)),
     ("vmax_v", tuple, (SKYBRUSH_VMAX_V, SKYBRUSH_VMAX_V)),
     ("amax", tuple, (SKYBRUSH_AMAX, SKYBRUSH_AMAX)),
+    ("fixed_paths", bool, False),  # straight lines only (no airspace: drones are not re-routed)
 )
 
 
@@ -631,6 +671,7 @@ def build_show(
                 amax=amax,
                 sources=(f"formation {chain[-2]}", f"formation {chain[-1]}"),
                 meta={"show": {**show, **({"redraw_rounds": attempt} if attempt else {})}},
+                fixed_paths=bool(p.fixed_paths),
             )
         except InputError as exc:
             raise _generation_error(str(exc)) from None
@@ -639,18 +680,31 @@ def build_show(
             break
     else:
         assert cycle is not None  # the loop ended without a break: the last draw had one
-        shown = ", ".join(cycle[:8]) + (f" (+{len(cycle) - 8} more)" if len(cycle) > 8 else "")
-        raise _generation_error(
-            f"the transition {chain[-2]} -> {chain[-1]} has a precedence cycle through drones "
-            f"{shown}: try a larger spacing, grid_spacing or altitude, or --allow-deadlocks"
-        )
+    own = _accepted(instance, cycle, chain)
     derived = {
         "spacing": spacing,
         "grid_spacing": grid_spacing,
         "name": show_label(p),
-        "meta": {"show": instance.meta["show"]},
+        "meta": own,
+        "airspace": instance.airspace,
     }
     return list(instance.robots), derived
+
+
+def _accepted(instance: Instance, cycle: list[str] | None, chain: list[str]) -> dict[str, Any]:
+    """The instance's own meta; a precedence cycle is refused unless the instance is in an
+    airspace (where the planner gives drones other paths: meta names the cycle)."""
+    if cycle is not None and instance.airspace is None:
+        shown = ", ".join(cycle[:8]) + (f" (+{len(cycle) - 8} more)" if len(cycle) > 8 else "")
+        raise _generation_error(
+            f"the transition {chain[-2]} -> {chain[-1]} has a precedence cycle through drones "
+            f"{shown}: try a larger spacing, grid_spacing or altitude, or --allow-deadlocks "
+            "(or leave fixed_paths out)"
+        )
+    own: dict[str, Any] = {"show": instance.meta["show"]}
+    if cycle is not None:
+        own.update(sequentially_feasible=False, cycle_robots=cycle)
+    return own
 
 
 def meta_colors(instance: Instance) -> dict[str, tuple[int, int, int]] | None:
@@ -683,12 +737,12 @@ def meta_colors(instance: Instance) -> dict[str, tuple[int, int, int]] | None:
 __all__ = [
     "ASSIGNMENTS",
     "FORMATIONS",
+    "IDLE_MODES",
     "ShowParams",
     "assign",
     "build_show",
     "check_formation",
     "formation_points",
-    "line_vmax",
     "meta_colors",
     "transition_instance",
 ]

@@ -36,6 +36,8 @@ def synchronized_if_safe(instance: Instance, stop: str, policy: LNSPolicy) -> Pl
     separation check (the verifier's) costs a fraction of the conflict model's build."""
     from ..synchronized import common_time_plan, synchronized_plan
 
+    if any(r.leg_vmax is not None for r in instance.robots):
+        return None  # both profiles run along a whole path at one speed limit
     static = instance.static_bound()
     plan = synchronized_plan(instance)
     if keeps_apart(instance, plan):

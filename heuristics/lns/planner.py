@@ -21,6 +21,7 @@ from ...planners.problem import Problem
 from ...planners.stopping import check_stop
 from ...planners.trajectory import Trajectory
 from .. import routes
+from ..airspace import airspace_plan
 from ..evolution import OrderingEvolution
 from ..pts import PTS
 from ..reroute import discrete_routes, reroute_all
@@ -104,13 +105,19 @@ class LNSPlanner(Planner):
     def plan(
         self, instance: Instance, hint: Solution | Sequence[Trajectory] | None = None
     ) -> PlanResult:
-        """The phases in order: a synchronised plan where it is safe, the route plan on maps,
-        then the box model's search (`PIPELINE`), all on one clock (R_C)."""
+        """The phases in order: a synchronised plan where it is safe, in an airspace the
+        flights of the airspace phase, the route plan on maps, then the box model's search
+        (`PIPELINE`), all on one clock (R_C)."""
         clock = Clock(self.time_limit, now=self.timer)
         phases: list[PhaseRecord] = []
         synchronized = synchronized_if_safe(instance, self.stop, self.policy)
         if synchronized is not None:
             return _ended(synchronized, phases, "synchronized", clock)
+        if self.reroute and hint is None and instance.airspace:
+            # the airspace phase (heuristics/airspace.py): paths chosen, drones flown on them
+            flown = airspace_plan(instance, clock, self.stop)
+            if flown is not None:
+                return _ended(flown, phases, "airspace flights", clock)
         routed, final = self._route_plan(instance, clock) if hint is None else (None, False)
         if routed is not None:
             phases.append(PhaseRecord("route plan", clock.elapsed(), routed.actuation_time))

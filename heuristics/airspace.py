@@ -1,0 +1,612 @@
+"""3-D path choice for drones in an airspace (DESIGN §15), and the plan `stsf-lns` flies there.
+
+A transition's straight lines fail in two ways: a drone's line passes another drone's start or
+goal (the precedence graph of DESIGN §7 then orders the two; in a cycle no schedule exists), or
+lines cross so that drones wait for each other. In an airspace (`Instance.airspace`) drones may
+take other paths, each leg under its own speed limit and at rest at every vertex:
+
+- *Landing approach* (`landing_path`): a drone whose line passes low over other drones' goals
+  ends with a vertical descent onto its own goal from `approach_height` above it (1.2 x the
+  safety distance), so no other path comes near a goal on the ground any more; taken where
+  the column above the goal is clear. *Lift-off* (`lift_off_path`) is its mirror at the start.
+- *Altitude layer* (`layer_paths`): across at the start's altitude, then straight down (or
+  up) onto the goal, or the reverse; *lift-and-cross*: up above both ends, across, down.
+- *Side step* (`side_step_path`): a leg that passes another drone's start or goal is bent
+  around it at one new vertex, the direction (sideways, up, down) chosen for the least time.
+
+`choose_paths` measures every candidate by the other drones' starts and goals it passes
+(each one an order the precedence graph imposes, and a wait) and by its own flight alone:
+a drone whose line passes some takes the detour that passes the fewest, where that is fewer
+and its flight stays within the straight-line bound; then side steps (and the end detours)
+on the precedence cycles that remain, until none is left. `airspace_plan` flies the paths of
+three such choices (PATH_SETS; heuristics/flights.py: exact motions, earliest arrivals in
+priority order), keeps the earliest, improves it by the ordering evolution, and returns the
+plan with the path every re-routed drone follows; its lower bound is the straight-line bound
+of the assignment.
+
+The phase needs an instance with an airspace and the run's clock (and stop rule); it returns
+a `PlanResult` (status, trajectories with the re-routed paths, the straight-line bound, stats
+"start": "airspace flights") or None when no plan came out, and builds nothing the rest of
+`stsf-lns` uses: it can sit anywhere before the box-model search.
+"""
+
+from __future__ import annotations
+
+import itertools
+import time
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+from scipy.sparse import coo_matrix
+from scipy.sparse.csgraph import connected_components
+from scipy.spatial import cKDTree
+
+from ..planners.base import Clock, Halt, PlanResult, Status, Termination
+from ..planners.geometry import point_segment_distance
+from ..planners.instance import Instance, direction_speed_limit, rest_to_rest_time
+from ..planners.precedence import endpoint_contacts
+from ..planners.stopping import Progress, rt_decision
+from ..planners.trajectory import Trajectory
+from .flights import Flights
+from .ordering import EvolutionHalt
+
+APPROACH_FACTOR = 1.2  # a landing approach starts this many safety distances above the goal
+STEP_MARGIN = 1.05  # a side step clears the point it avoids by this factor of the distance
+STEP_GROWTH = 1.4  # ... grown by this factor while a new leg still passes too close
+STEP_TRIES = 6
+CYCLE_ROUNDS = 12  # rounds of side steps on precedence cycles before giving up
+EVOLUTION_PATIENCE = 20  # ordering-evolution steps without a gain before the search ends
+
+
+# ----------------------------------------------------------------------------- candidate paths
+
+
+def approach_height(instance: Instance) -> float:
+    """How far above its goal a landing approach starts: 1.2 x the largest safety distance."""
+    return APPROACH_FACTOR * 2.0 * max(r.radius for r in instance.robots)
+
+
+def landing_path(start: np.ndarray, goal: np.ndarray, height: float) -> np.ndarray | None:
+    """start -> `height` above the goal -> the goal, or None when the start is not above that."""
+    top = goal + np.array([0.0, 0.0, height])
+    if start[2] <= top[2] or np.allclose(start[:2], goal[:2]):
+        return None
+    return np.array([start, top, goal])
+
+
+def lift_off_path(start: np.ndarray, goal: np.ndarray, height: float) -> np.ndarray | None:
+    """The start -> `height` above it -> the goal, or None when the goal is not above that."""
+    top = start + np.array([0.0, 0.0, height])
+    if goal[2] <= top[2] or np.allclose(start[:2], goal[:2]):
+        return None
+    return np.array([start, top, goal])
+
+
+def _perpendiculars(u: np.ndarray, away: np.ndarray) -> list[np.ndarray]:
+    """Unit directions perpendicular to the unit leg direction `u`: away from the point (when
+    it is off the line), the two horizontal sides and up and down (each projected off u)."""
+    out = []
+    for d in (away, np.array([-u[1], u[0], 0.0]), np.array([u[1], -u[0], 0.0])):
+        out.append(d)
+    out += [np.array([0.0, 0.0, 1.0]), np.array([0.0, 0.0, -1.0])]
+    units = []
+    for d in out:
+        d = d - np.dot(d, u) * u
+        size = float(np.linalg.norm(d))
+        if size > 1e-9:
+            units.append(d / size)
+    return units
+
+
+def side_step_path(path: np.ndarray, leg: int, point: np.ndarray, reach: float) -> list[np.ndarray]:
+    """Paths that bend leg `leg` of `path` around `point` at one new vertex so that both new
+    legs keep at least `reach` from it: one per direction of `_perpendiculars` that works."""
+    a, b = path[leg], path[leg + 1]
+    delta = b - a
+    u = delta / np.linalg.norm(delta)
+    s = float(np.clip(np.dot(point - a, u), 0.0, np.linalg.norm(delta)))
+    closest = a + s * u
+    out = []
+    for n in _perpendiculars(u, closest - point):
+        offset = reach * STEP_MARGIN
+        for _ in range(STEP_TRIES):
+            w = point + (closest - point) - np.dot(closest - point, n) * n + n * offset
+            near = point_segment_distance(point[None], np.array([a, w]), np.array([w, b]))
+            if near.min() >= reach * (1 + 1e-6):
+                out.append(np.vstack([path[: leg + 1], w, path[leg + 1 :]]))
+                break
+            offset *= STEP_GROWTH
+    return out
+
+
+# ----------------------------------------------------------------------------- choice
+
+
+@dataclass
+class PathChoice:
+    """The paths chosen (robot index -> path) and why (counts per kind of detour)."""
+
+    paths: dict[int, np.ndarray] = field(default_factory=dict)
+    kinds: dict[int, str] = field(default_factory=dict)
+    cycle_rounds: int = 0
+    acyclic: bool = True
+
+    def counts(self) -> dict[str, int]:
+        out: dict[str, int] = {}
+        for kind in self.kinds.values():
+            out[kind] = out.get(kind, 0) + 1
+        return out
+
+
+class _Endpoints:
+    """Every start and goal of an instance in a k-d tree, to ask which lie near a segment: the
+    segment is sampled at most 2 `reach` apart, so a point within `reach` of it lies within
+    sqrt(2) reach of a sample (small balls: a long leg in one ball would hold thousands)."""
+
+    def __init__(self, instance: Instance) -> None:
+        self.points = np.array([p for r in instance.robots for p in (r.start, r.goal)])
+        self.owner = np.repeat(np.arange(instance.n), 2)  # point 2k is robot k's start
+        self.tree = cKDTree(self.points)
+        self.r_max = max(r.radius for r in instance.robots)
+
+    def pairs(self, a: np.ndarray, b: np.ndarray, reach, but) -> tuple:
+        """(segment index, endpoint index) of every endpoint of a robot other than `but`
+        closer than `reach` to segment [a_i, b_i] (a, b of shape (L, 3); `reach` and `but`
+        one value or one per segment)."""
+        a, b = np.atleast_2d(a), np.atleast_2d(b)
+        reach = np.broadcast_to(np.asarray(reach, dtype=float), (len(a),))
+        but = np.broadcast_to(np.asarray(but, dtype=np.int64), (len(a),))
+        spacing = 2.0 * reach
+        count = np.maximum(np.ceil(np.linalg.norm(b - a, axis=1) / spacing).astype(int), 1) + 1
+        leg = np.repeat(np.arange(len(a)), count)
+        share = (np.arange(len(leg)) - np.repeat(np.cumsum(count) - count, count)) / (
+            count[leg] - 1
+        )
+        samples = a[leg] + share[:, None] * (b - a)[leg]
+        # a point within reach of the segment is within sqrt(2) reach of a sample
+        lists = self.tree.query_ball_point(samples, reach[leg] * 1.4143)
+        sizes = np.fromiter(map(len, lists), dtype=np.int64, count=len(lists))
+        if not sizes.sum():
+            return np.zeros(0, dtype=np.int64), np.zeros(0, dtype=np.int64)
+        found = np.fromiter(itertools.chain.from_iterable(lists), dtype=np.int64, count=sizes.sum())
+        seg = np.repeat(leg, sizes)
+        key = np.unique(seg * len(self.points) + found)
+        seg, found = key // len(self.points), key % len(self.points)
+        keep = self.owner[found] != but[seg]
+        seg, found = seg[keep], found[keep]
+        close = point_segment_distance(self.points[found], a[seg], b[seg]) < reach[seg]
+        return seg[close], found[close]
+
+    def near(self, a: np.ndarray, b: np.ndarray, reach: float, but: int) -> np.ndarray:
+        """Indices of the endpoints of other robots than `but` closer than `reach` to [a, b]."""
+        return self.pairs(a, b, reach, but)[1]
+
+    def count_near(self, a: np.ndarray, b: np.ndarray, reach, but) -> np.ndarray:
+        """For every segment [a_i, b_i], how many endpoints of other robots than `but` lie
+        closer than `reach` to it."""
+        seg, _ = self.pairs(a, b, reach, but)
+        return np.bincount(seg, minlength=len(np.atleast_2d(a)))
+
+
+def layer_paths(start: np.ndarray, goal: np.ndarray, height: float) -> list[tuple[np.ndarray, str]]:
+    """Paths that cross at one altitude: at the start's (then straight down or up onto the
+    goal), at the goal's (straight up or down first), and lift-and-cross (up `height` above
+    both ends, across, down)."""
+    if np.allclose(start[:2], goal[:2]):
+        return []
+    out = []
+    for corner in (np.array([goal[0], goal[1], start[2]]), np.array([start[0], start[1], goal[2]])):
+        if not (np.allclose(corner, start) or np.allclose(corner, goal)):
+            out.append((np.array([start, corner, goal]), "altitude layer"))
+    top = max(start[2], goal[2]) + height
+    above = [np.array([start[0], start[1], top]), np.array([goal[0], goal[1], top])]
+    out.append((np.array([start, *above, goal]), "lift-and-cross"))
+    return out
+
+
+def layered_paths(instance: Instance, height: float) -> dict[int, np.ndarray]:
+    """Every drone up to a layer of its own above every start and goal, across, and down onto
+    its goal: the layers `height` apart, a drone's layer the lowest that no drone whose
+    crossing comes within the safety distance of its own (seen from above) took already
+    (greedy colouring, longest crossings first). The fallback where a precedence cycle is
+    left that no flight gets round (a scramble: every drone's goal another's start)."""
+    from ..planners.geometry import segment_pairs_within
+
+    robots = instance.robots
+    starts = np.array([r.start for r in robots])
+    goals = np.array([r.goal for r in robots])
+    flat0, flat1 = starts * [1.0, 1.0, 0.0], goals * [1.0, 1.0, 0.0]
+    radii = np.array([r.radius for r in robots])
+    a, b = segment_pairs_within(flat0, flat1, radii)
+    neighbours: list[list[int]] = [[] for _ in robots]
+    for i, j in zip(a.tolist(), b.tolist(), strict=True):
+        neighbours[i].append(j)
+        neighbours[j].append(i)
+    layer = np.full(len(robots), -1)
+    for k in np.argsort(-np.linalg.norm(flat1 - flat0, axis=1), kind="stable").tolist():
+        taken = {int(layer[q]) for q in neighbours[k] if layer[q] >= 0}
+        layer[k] = next(c for c in range(len(robots) + 1) if c not in taken)
+    top = max(starts[:, 2].max(), goals[:, 2].max()) + height
+    paths = {}
+    for k, r in enumerate(robots):
+        z = top + layer[k] * height
+        if np.allclose(r.start[:2], r.goal[:2]):
+            continue
+        paths[k] = np.array([r.start, [*r.start[:2], z], [*r.goal[:2], z], r.goal])
+    return paths
+
+
+def choose_paths(instance: Instance, detours: str = "all") -> PathChoice:
+    """For every drone whose line passes other drones' starts or goals, the detour that passes
+    the fewest (of the set `detours`: "ends", landing approaches and lift-offs; "all", also
+    altitude layers and lift-and-cross; "none"), where it passes fewer than the line and keeps
+    the drone's own flight within the straight-line bound; then side steps (and detours at the
+    ends) on what remains of the precedence graph's cycles (module docstring)."""
+    return PathChooser(instance).choose(detours)
+
+
+class PathChooser:
+    """What the detours of one instance are measured against: its drones' starts and goals (a
+    k-d tree), the contacts of the straight lines, the approach height and the bound."""
+
+    def __init__(self, instance: Instance) -> None:
+        self.instance = instance
+        self.height = approach_height(instance)
+        self.bound = instance.straight_line_bound()
+        self.endpoints = _Endpoints(instance)
+        self.radii = np.array([r.radius for r in instance.robots])
+        self.amax = np.array([r.amax for r in instance.robots])
+        self.contacts = endpoint_contacts([r.path for r in instance.robots], self.radii)
+        self.passes = np.bincount(self.contacts[2], minlength=instance.n)
+
+    def choose(self, detours: str = "all") -> PathChoice:
+        """The paths of detour set `detours` (`choose_paths`; "layers": `layered_paths`):
+        every passing drone's candidates scored at once (one k-d tree query for all legs)."""
+        choice = PathChoice()
+        if detours == "layers":
+            choice.paths = layered_paths(self.instance, self.height)
+            choice.kinds = dict.fromkeys(choice.paths, "altitude layer")
+            return choice
+        owners: list[int] = []
+        candidates: list[tuple[np.ndarray, str]] = []
+        passing = np.flatnonzero(self.passes if detours != "none" else []).tolist()
+        robots = self.instance.robots
+        ends = self._end_detours_of(passing, [robots[k].path for k in passing])
+        for k, mine in zip(passing, ends, strict=True):
+            if detours == "all":
+                mine += layer_paths(robots[k].start, robots[k].goal, self.height)
+            owners += [k] * len(mine)
+            candidates += mine
+        touching, alone = self._scores(np.array(owners, dtype=np.int64), candidates)
+        best: dict[int, tuple] = {}
+        for n, k in enumerate(owners):
+            if touching[n] < self.passes[k] and alone[n] <= self.bound:
+                key = (touching[n], alone[n], n)
+                if k not in best or key < best[k]:
+                    best[k] = key
+        for k, (_, _, n) in best.items():
+            choice.paths[k], choice.kinds[k] = candidates[n]
+        self._break_cycles(choice)
+        return choice
+
+    def _break_cycles(self, choice: PathChoice) -> None:
+        """Side steps (or detours at the ends), one per drone and round, for the contacts on
+        precedence cycles: the drone whose path passes the point takes the detour that passes
+        the fewest other starts and goals, then the fastest. The contacts of a drone given a
+        new path are found again for that path alone (its own start and goal stay)."""
+        instance = self.instance
+        current = [choice.paths.get(k, r.path) for k, r in enumerate(instance.robots)]
+        contacts = self._contacts_of(sorted(choice.paths), current, self.contacts)
+        for rounds in range(CYCLE_ROUNDS + 1):
+            me, is_start, other, seg = contacts
+            on_cycle = _cycle_contacts(instance.n, me, is_start, other)
+            choice.cycle_rounds, choice.acyclic = rounds, not len(on_cycle)
+            if choice.acyclic or rounds == CYCLE_ROUNDS:
+                return
+            moved: set[int] = set()
+            for q in on_cycle.tolist():
+                k, u = int(other[q]), int(me[q])
+                if k in moved:
+                    continue
+                point = instance.robots[u].start if is_start[q] else instance.robots[u].goal
+                reach = float(self.radii[k] + self.radii[u])
+                steps = side_step_path(current[k], int(seg[q]), point, reach)
+                candidates = [(path, "side step") for path in steps]
+                ranked = self._ranked(k, candidates + self._end_detours(k, current[k]))
+                if ranked:
+                    choice.paths[k], choice.kinds[k] = ranked[0][2], ranked[0][3]
+                    current[k] = ranked[0][2]
+                    moved.add(k)
+            contacts = self._contacts_of(sorted(moved), current, contacts)
+
+    def _contacts_of(self, changed: list[int], current: list[np.ndarray], contacts: tuple):
+        """`contacts` (me, is_start, other, seg: `endpoint_contacts`) with those of the paths
+        of the drones `changed` found again on their `current` paths (one query for all)."""
+        me, is_start, other, seg = contacts
+        if not changed:
+            return contacts
+        keep = ~np.isin(other, changed)
+        owners = np.repeat(changed, [len(current[k]) - 1 for k in changed])
+        first = np.concatenate([[0], np.cumsum([len(current[k]) - 1 for k in changed])])
+        a = np.concatenate([current[k][:-1] for k in changed])
+        b = np.concatenate([current[k][1:] for k in changed])
+        legs, found = self.endpoints.pairs(a, b, self.radii[owners] + self.endpoints.r_max, owners)
+        u = self.endpoints.owner[found]
+        k = owners[legs]
+        exact = point_segment_distance(self.endpoints.points[found], a[legs], b[legs])
+        close = exact < self.radii[k] + self.radii[u]
+        local = legs - first[np.searchsorted(changed, k)]
+        new = (u[close], found[close] % 2 == 0, k[close], local[close])
+        old = (me[keep], is_start[keep], other[keep], seg[keep])
+        return tuple(np.concatenate([x, y]) for x, y in zip(old, new, strict=True))
+
+    def _end_detours(self, k: int, path: np.ndarray) -> list[tuple[np.ndarray, str]]:
+        """Drone k's path with its last leg turned into a landing approach and with its first
+        leg into a lift-off, where the vertical leg's column is clear."""
+        return self._end_detours_of([k], [path])[0]
+
+    def _end_detours_of(self, drones: list[int], paths: list[np.ndarray]) -> list[list]:
+        """`_end_detours` of many drones, their columns checked in one query."""
+        found: list[list] = [[] for _ in drones]
+        made, column = [], []
+        for i, path in enumerate(paths):
+            landing = landing_path(path[-2], path[-1], self.height)
+            if landing is not None:
+                made.append((i, np.vstack([path[:-2], landing]), "landing approach"))
+                column.append((landing[1], landing[2]))
+            lift = lift_off_path(path[0], path[1], self.height)
+            if lift is not None:
+                made.append((i, np.vstack([lift, path[2:]]), "lift-off"))
+                column.append((lift[0], lift[1]))
+        if not made:
+            return found
+        owner = np.array([drones[i] for i, _, _ in made], dtype=np.int64)
+        a, b = (np.array([c[j] for c in column]) for j in range(2))
+        blocked = self.endpoints.count_near(a, b, self.radii[owner] + self.endpoints.r_max, owner)
+        for (i, path, kind), hits in zip(made, blocked, strict=True):
+            if not hits:
+                found[i].append((path, kind))
+        return found
+
+    def _ranked(
+        self, k: int, candidates: list[tuple[np.ndarray, str]]
+    ) -> list[tuple[int, float, np.ndarray, str]]:
+        """The candidates (path, kind) of drone k as (other starts and goals it passes, its
+        flight alone, path, kind), fewest passed first, then fastest."""
+        touching, alone = self._scores(np.full(len(candidates), k, dtype=np.int64), candidates)
+        order = np.lexsort((np.arange(len(candidates)), alone, touching))
+        return [(int(touching[n]), float(alone[n]), *candidates[n]) for n in order]
+
+    def _scores(self, owners: np.ndarray, candidates: list[tuple[np.ndarray, str]]) -> tuple:
+        """For every candidate path (of drone owners[i]): the other drones' starts and goals
+        it passes, and its flight alone (rest to rest on every leg)."""
+        if not candidates:
+            return np.zeros(0), np.zeros(0)
+        airspace = self.instance.airspace
+        assert airspace is not None
+        sizes = [len(path) - 1 for path, _ in candidates]
+        a = np.concatenate([path[:-1] for path, _ in candidates])
+        b = np.concatenate([path[1:] for path, _ in candidates])
+        which = np.repeat(np.arange(len(candidates)), sizes)
+        drone = owners[which]
+        passed = self.endpoints.count_near(a, b, self.radii[drone] + self.endpoints.r_max, drone)
+        touching = np.bincount(which, weights=passed, minlength=len(candidates))
+        speeds = direction_speed_limit(
+            b - a, airspace.horizontal_speed, airspace.vertical_speed, airspace.speed
+        )
+        legs = rest_to_rest_time(np.linalg.norm(b - a, axis=1), speeds, self.amax[drone])
+        return touching, np.bincount(which, weights=legs, minlength=len(candidates))
+
+
+def _cycle_contacts(n: int, me, is_start, other) -> np.ndarray:
+    """Indices of the contacts whose precedence edge lies on a cycle (both robots in one
+    strongly connected component of more than one robot)."""
+    u = np.where(is_start, me, other)  # u must go before v
+    v = np.where(is_start, other, me)
+    if not len(u):
+        return np.zeros(0, dtype=np.int64)
+    graph = coo_matrix((np.ones(len(u)), (u, v)), shape=(n, n)).tocsr()
+    _, label = connected_components(graph, directed=True, connection="strong")
+    size = np.bincount(label, minlength=n)
+    return np.flatnonzero((label[u] == label[v]) & (size[label[u]] > 1))
+
+
+# ----------------------------------------------------------------------------- the plan
+
+
+# The sets of detours `airspace_plan` measures, in the order it tries them (choose_paths):
+# landing approaches and lift-offs where a line passes other drones' ends, none (straight lines
+# but where a cycle needs a detour), every kind of detour. Each is best somewhere (design
+# cases: text -> grid at 1,000 drones, fixed, 1.001 / 1.001 / 1.022 x the bound; random ->
+# torus at 3.5 m 1.136 / 1.136 / 1.014; a pyramid of 200 home 1.156 / 1.069 / 1.156).
+PATH_SETS = ("ends", "none", "all")
+
+
+@dataclass
+class _Candidate:
+    kind: str
+    choice: PathChoice
+    flights: Flights
+    order: list[int]
+    dep: np.ndarray
+
+    @property
+    def actuation_time(self) -> float:
+        return float(self.flights.arrivals(self.dep).max())
+
+
+def airspace_plan(instance: Instance, clock: Clock, stop: str = "rt") -> PlanResult | None:
+    """The plan of the drones of an airspace instance on chosen paths (module docstring), or
+    None when a precedence cycle is left that no flight of its drones gets round. The sets of
+    detours of PATH_SETS are flown one after another while the best so far is further from
+    the straight-line bound than the last set cost to measure (under `rt`; all of them under
+    `limit`), then the ordering evolution improves the best. The computation is the caller's
+    R_C."""
+    bound = instance.straight_line_bound()
+    best: _Candidate | None = None
+    previous: Flights | None = None
+    tried: dict[str, float | None] = {}
+    cost = 0.0
+    chooser = PathChooser(instance)
+    for kind in PATH_SETS:
+        if best is not None and best.actuation_time <= bound * (1 + 1e-9) + 1e-9:
+            break
+        if best is not None and stop == "rt" and best.actuation_time - bound <= cost:
+            break
+        began = clock.elapsed()
+        candidate = _flown(chooser, kind, previous)
+        cost = clock.elapsed() - began
+        tried[kind] = None if candidate is None else candidate.actuation_time
+        if candidate is None:
+            continue
+        previous = candidate.flights
+        if best is None or candidate.actuation_time < best.actuation_time - 1e-9:
+            best = candidate
+    if best is None:  # every set left a cycle that no flight got round
+        best = _flown(chooser, "layers", previous)
+        tried["layers"] = None if best is None else best.actuation_time
+    if best is None:
+        return None
+    path_seconds = clock.elapsed()
+    search = _Evolution(best.flights, best.order, best.dep)
+    progress = Progress(lower_bound=bound)
+    search.run(clock, progress, stop)
+    return _plan_result(instance, best, search, progress, tried, path_seconds)
+
+
+def _flown(chooser: PathChooser, kind: str, previous: Flights | None) -> _Candidate | None:
+    """The flights of the paths of detour set `kind`, in the initial order; None if a drone
+    of a cycle finds none."""
+    instance = chooser.instance
+    choice = chooser.choose(kind)
+    chosen = instance.with_paths(choice.paths) if choice.paths else instance
+    flights = Flights(chosen, previous=previous)
+    order = flights.initial_order(cycles=True)
+    try:  # where a cycle is left, its drones may still find flights that keep apart
+        dep = flights.schedule(order)
+    except ValueError:
+        return None
+    return _Candidate(kind, choice, flights, order, dep)
+
+
+def _plan_result(instance, best: _Candidate, search, progress, tried, path_seconds) -> PlanResult:
+    bound = instance.straight_line_bound()
+    choice = best.choice
+    stats: dict[str, Any] = {
+        "start": "airspace flights",
+        "detours": best.kind,
+        "paths": choice.counts(),
+        "tried": tried,
+        "cycle_rounds": choice.cycle_rounds,
+        "boxes": best.flights.conflicts.n_boxes,
+        "orderings": search.steps,
+        "halt": search.halt,
+        "path_seconds": path_seconds,
+    }
+    trajectories = [
+        Trajectory(t.id, t.knots, choice.paths.get(k, None))
+        for k, t in enumerate(best.flights.trajectories(search.dep))
+    ]
+    actuation_time = float(search.arrival.max())
+    optimal = actuation_time <= bound * (1 + 1e-9) + 1e-9
+    return PlanResult(
+        Status.OPTIMAL if optimal else Status.FEASIBLE,
+        Termination.PROVEN if optimal else search.halt.termination,
+        trajectories=trajectories,
+        lower_bound=bound,
+        stats=stats,
+        trace=progress.history,
+    )
+
+
+class _Evolution:
+    """The ordering evolution on flights: the drone that arrives last is raised above the
+    drones it waits for, the suffix replanned, the new order kept when R_A does not get worse
+    (ties only when the sum of arrivals drops); under `rt` while the stopping rule finds it
+    worth its cost."""
+
+    def __init__(self, flights: Flights, order: list[int], dep: np.ndarray) -> None:
+        self.flights, self.order, self.dep = flights, list(order), dep
+        self.arrival = flights.arrivals(dep)
+        self.steps = 0
+        self.halt = EvolutionHalt.EVOLUTION_ENDED
+        self.seen = {tuple(self.order)}
+        self.position = {r: p for p, r in enumerate(self.order)}
+
+    def run(self, clock: Clock, progress: Progress, stop: str) -> None:
+        progress.record(clock.elapsed(), float(self.arrival.max()))
+        failed = 0
+        while True:
+            halt = self._halt(clock, progress, stop, failed)
+            if halt is not None:
+                self.halt = halt
+                return
+            began = time.perf_counter()
+            order, first = self._next_order(failed)
+            if order is None:
+                return
+            try:
+                dep = self.flights.schedule(order, self.dep, first=first)
+            except ValueError:  # a drone of a precedence cycle found no flight in this order
+                dep = None
+            self.steps += 1
+            progress.piece_done(time.perf_counter() - began, clock.elapsed())
+            if dep is None:
+                failed += 1
+                continue
+            arrival = self.flights.arrivals(dep)
+            slack = 1e-9 * max(1.0, float(self.arrival.max()))
+            if arrival.max() < self.arrival.max() - slack or (
+                arrival.max() <= self.arrival.max() + slack
+                and arrival.sum() < self.arrival.sum() - slack
+            ):
+                gained = progress.record(clock.elapsed(), float(arrival.max()))
+                self.order, self.dep, self.arrival = order, dep, arrival
+                self.position = {r: p for p, r in enumerate(order)}
+                failed = 0 if gained else failed + 1
+            else:
+                failed += 1
+
+    def _halt(self, clock: Clock, progress: Progress, stop: str, failed: int) -> Halt | None:
+        if progress.proven_optimal():
+            return Halt.BOUND_MET
+        if clock.expired():
+            return Halt.TIME_LIMIT
+        if failed >= EVOLUTION_PATIENCE:
+            return EvolutionHalt.EVOLUTION_ENDED
+        if stop == "rt" and self.steps:
+            decision = rt_decision(progress, clock.elapsed())
+            if not decision.go_on:
+                return Halt(decision.reason)
+        return None
+
+    def _next_order(self, rank: int) -> tuple[list[int] | None, int]:
+        """A drone that arrives late (the latest after a gain, the next ones while moves fail)
+        raised, with every drone it must follow (its ancestors in the precedence graph, so the
+        order stays topological), to the position of the earliest drone it waits for; the new
+        order and its first changed position, or None (with the halt set) when none is new."""
+        flights, position = self.flights, self.position
+        for late in np.argsort(-self.arrival, kind="stable")[rank:].tolist():
+            at = position[late]
+            planned = np.zeros(flights.n, dtype=bool)
+            planned[self.order[:at]] = True
+            waits_for = flights.delayed_by(late, self.dep, planned)
+            if not waits_for:
+                continue
+            target = min(position[p] for p in waits_for)
+            raised = {late}
+            stack = [late]
+            while stack:
+                for p in flights.precedence.predecessors[stack.pop()]:
+                    if p not in raised and position[p] >= target:
+                        raised.add(p)
+                        stack.append(p)
+            rest = self.order[target:]
+            order = self.order[:target] + [r for r in rest if r in raised]
+            order += [r for r in rest if r not in raised]
+            if tuple(order) not in self.seen:
+                self.seen.add(tuple(order))
+                return order, target
+        self.halt = EvolutionHalt.ORDERING_EXHAUSTED
+        return None, 0
