@@ -31,7 +31,7 @@ lint: $(STAMP)
 	$(VENV)/bin/ruff format --check .
 	rm -rf $(MYPY_SRC) && mkdir -p $(MYPY_SRC)/stsf
 	ln -s $(CURDIR)/stsf/*.py $(CURDIR)/stsf/py.typed $(MYPY_SRC)/stsf/
-	for d in planners heuristics milp paths benchmarks; do ln -s $(CURDIR)/$$d $(MYPY_SRC)/stsf/$$d; done
+	for d in planners heuristics milp paths execution benchmarks; do ln -s $(CURDIR)/$$d $(MYPY_SRC)/stsf/$$d; done
 	MYPYPATH=$(MYPY_SRC) $(VENV)/bin/mypy
 
 format: $(STAMP)

@@ -158,8 +158,8 @@ class DisjunctiveModel:
 
 def infeasibility_from_flags(problem: Problem, tie_boxes: bool = True) -> str:
     """Why the start/goal flags alone make `problem` infeasible ("" if they do not)."""
-    possible = _possible_orders(problem.conflicts)
-    group = _tie_groups(problem.conflicts) if tie_boxes else np.arange(problem.conflicts.n_boxes)
+    possible = possible_orders(problem.conflicts)
+    group = tie_groups(problem.conflicts) if tie_boxes else np.arange(problem.conflicts.n_boxes)
     _, contradiction = _propagate(possible, group)
     return _flag_reason(problem, int(contradiction[0]), tie_boxes) if len(contradiction) else ""
 
@@ -178,8 +178,8 @@ class ProvenInfeasible(Exception):
 
 def _build(problem: Problem, horizon: float | None, tie_boxes: bool) -> DisjunctiveModel:
     conflicts = problem.conflicts
-    possible = _possible_orders(conflicts)
-    group = _tie_groups(conflicts) if tie_boxes else np.arange(conflicts.n_boxes)
+    possible = possible_orders(conflicts)
+    group = tie_groups(conflicts) if tie_boxes else np.arange(conflicts.n_boxes)
     by_flags, contradiction = _propagate(possible, group)
     if len(contradiction):
         raise ProvenInfeasible(_flag_reason(problem, int(contradiction[0]), tie_boxes))
@@ -270,14 +270,14 @@ def _arrival_base(timing, r: int) -> float:
     return float(dep[-1] + timing.travel[r][-1])
 
 
-def _possible_orders(conflicts) -> np.ndarray:
+def possible_orders(conflicts) -> np.ndarray:
     """(B, 2): may side d's robot go first? Not if it parks inside (goal) or the other robot
     starts inside (its entry is t = 0)."""
     start, goal = conflicts.start, conflicts.goal
     return np.column_stack([~goal[:, 0] & ~start[:, 1], ~goal[:, 1] & ~start[:, 0]])
 
 
-def _tie_groups(conflicts) -> np.ndarray:
+def tie_groups(conflicts) -> np.ndarray:
     """Connected groups of boxes of one robot pair that overlap (open ranges) on both sides.
 
     Boxes are swept per robot pair in the order of their side-0 start; only boxes whose side-0

@@ -95,6 +95,27 @@ def passage_times(
     return entry, exit_
 
 
+def trajectory_passage_times(
+    conflicts: ConflictModel, trajectories
+) -> tuple[np.ndarray, np.ndarray]:
+    """`passage_times` of trajectories (knots [t, d, v], in robot order) computed exactly on
+    their quadratic pieces instead of from samples: entry = the last time the robot is at or
+    before the side's start, exit = the first time it is at or beyond its end."""
+    from ..planners.trajectory import leave_times, reach_times
+
+    entry = np.empty((conflicts.n_boxes, 2))
+    exit_ = np.empty((conflicts.n_boxes, 2))
+    for r in range(conflicts.n_robots):
+        boxes, side = conflicts.boxes_of(r)
+        if len(boxes):
+            knots = trajectories[r].knots
+            entry[boxes, side] = leave_times(knots, conflicts.lo[boxes, side])
+            exit_[boxes, side] = reach_times(knots, conflicts.hi[boxes, side])
+    entry[conflicts.start] = -np.inf
+    exit_[conflicts.goal] = np.inf
+    return entry, exit_
+
+
 def _last_time_at_most(t: np.ndarray, s: np.ndarray, value: np.ndarray) -> np.ndarray:
     p = np.searchsorted(s, value, side="right") - 1  # last sample with s <= value
     out = np.full(len(value), np.inf)  # at or before `value` for ever (it never gets past)
@@ -214,5 +235,6 @@ __all__ = [
     "orders_from_windows",
     "motion_samples",
     "passage_times",
+    "trajectory_passage_times",
     "schedule_of_motion",
 ]

@@ -155,6 +155,8 @@ class Solution:
     lower_bound: float | None
     trajectories: list[Trajectory]
     stats: dict[str, Any] = field(default_factory=dict)
+    # top-level keys beyond the format's own (an executed plan's `delays`, `waits`), kept
+    extras: dict[str, Any] = field(default_factory=dict)
 
     @property
     def response_time(self) -> float | None:
@@ -162,6 +164,7 @@ class Solution:
 
     def to_dict(self) -> dict[str, Any]:
         return {
+            **_jsonable(self.extras),
             "format": SOLUTION_FORMAT,
             "instance": self.instance,
             "planner": self.planner,
@@ -240,8 +243,15 @@ class Solution:
             status=status,
             trajectories=trajectories,
             stats=stats if isinstance(stats, dict) else {},
+            extras={k: v for k, v in data.items() if k not in _SOLUTION_KEYS},
             **times,
         )
+
+
+_SOLUTION_KEYS = frozenset(
+    ("format", "instance", "planner", "status", "computation_time", "actuation_time")
+    + ("response_time", "lower_bound", "trajectories", "stats")
+)
 
 
 def _trajectory_dict(t: Trajectory) -> dict[str, Any]:

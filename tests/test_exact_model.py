@@ -140,7 +140,7 @@ def test_tie_groups_match_the_all_pairs_definition(family):
     from scipy.sparse import coo_matrix
     from scipy.sparse.csgraph import connected_components
 
-    from stsf.milp.model import _tie_groups
+    from stsf.milp.model import tie_groups
     from stsf.planners.problem import Problem
 
     c = Problem.build(generate(family, 25, 3)).conflicts
@@ -150,6 +150,6 @@ def test_tie_groups_match_the_all_pairs_definition(family):
     overlap = np.all((c.lo[a] < c.hi[b]) & (c.lo[b] < c.hi[a]), axis=1)
     graph = coo_matrix((np.ones(overlap.sum()), (a[overlap], b[overlap])), shape=(c.n_boxes,) * 2)
     expected = connected_components(graph, directed=False)[1]
-    found = _tie_groups(c)
+    found = tie_groups(c)
     pairs = set(zip(found.tolist(), expected.tolist(), strict=True))
     assert len(pairs) == len(set(found.tolist())) == len(set(expected.tolist()))

@@ -28,7 +28,15 @@ COMMANDS: dict[str, tuple[str, str]] = {
     "verify": ("verify", "verify a solution in continuous time"),
     "planners": ("planners", "list planners, whether each back end is installed, and plugins"),
     "import": ("imports", "import instances from other formats (movingai, mapf-plan, skybrush)"),
-    "export": ("export", "export a solution to other formats (skybrush: a zipped-CSV show)"),
+    "export": (
+        "export",
+        "export a solution to other formats (skybrush: a zipped-CSV show; dependencies: the "
+        "plan's dependency graph)",
+    ),
+    "simulate": (
+        "simulate",
+        "execute a plan under delays (policies clock, dependencies, reorder), verified",
+    ),
     "bench": (
         "bench",
         "run a benchmark sweep: planners x instances, rows to CSV + JSONL (resumable)",

@@ -1,5 +1,7 @@
 """`stsf export skybrush INSTANCE SOLUTION -o show.zip [--fps F]`: a solution in another tool's format
-(the writer: instances/skybrush.py; positions from the plots' motion sampling)."""
+(the writer: instances/skybrush.py; positions from the plots' motion sampling).
+`stsf export dependencies INSTANCE SOLUTION -o FILE`: the plan's dependency graph (stsf-adg/1,
+execution/dependencies.py)."""
 
 from __future__ import annotations
 
@@ -9,7 +11,7 @@ from pathlib import Path
 
 from ..argtypes import positive_float
 from ..errors import UsageError
-from . import EXIT_OK, add_plan_files, parser_for
+from . import EXIT_OK, add_plan_files, parser_for, refuse_overwrite_dir
 
 SKYBRUSH_DESCRIPTION = """\
 Write a solution as the zipped CSV files that Skybrush Studio imports ("From zipped CSV
@@ -34,6 +36,60 @@ def add_command(sub) -> None:
         "--fps", type=positive_float, default=24.0, metavar="F", help="samples per second (24)"
     )
     p.set_defaults(func=cmd_export_skybrush)
+    d = kinds.add_parser(
+        "dependencies",
+        help="the plan's dependency graph (stsf-adg/1: actions per robot, who waits for whom)",
+        description=DEPENDENCIES_DESCRIPTION,
+        formatter_class=argparse.RawDescriptionHelpFormatter,
+    )
+    add_plan_files(d)
+    d.add_argument("-o", "--output", required=True, metavar="FILE", help="the JSON to write")
+    d.set_defaults(func=cmd_export_dependencies)
+
+
+DEPENDENCIES_DESCRIPTION = """\
+Write the dependency graph of a plan (stsf-adg/1, docs/DESIGN.md section 16): each robot's path
+cut into consecutive actions [s0, s1] (metres along the path it follows), and dependencies
+{"before": [robot, action], "after": [robot, action]}: the robot after may start its action (move
+beyond its s0) only once the robot before has finished its action (reached its s1). Any motion
+that keeps them, at any speed within vmax and amax, with any stops, is collision-free and cannot
+deadlock; a robot must be able to stop before an action it may not yet start."""
+
+
+def read_plan(args: argparse.Namespace, command: str):
+    """(instance, solution, trajectories in the instance's robot order) of a command that reads
+    a plan; a solution of another instance is an input error naming the solution file."""
+    from ...planners.base import Solution
+    from ...planners.instance import InputError, Instance
+    from ..plots.animate import load_plan
+
+    if args.instance == "-" and args.solution == "-":
+        raise UsageError(f"{command}: the instance and the solution cannot both be stdin")
+    instance = Instance.load(args.instance)
+    solution = Solution.load(args.solution)
+    try:
+        trajectories = load_plan(instance, solution)
+    except InputError as exc:
+        raise InputError(f"{args.solution}: field 'trajectories': {exc}") from None
+    return instance, solution, trajectories
+
+
+def cmd_export_dependencies(args: argparse.Namespace) -> int:
+    """Exit 0 with the graph written; 2 bad input (nothing written)."""
+    from ...execution.dependencies import build_dependencies
+
+    refuse_overwrite_dir(args.output)
+    instance, solution, trajectories = read_plan(args, "export dependencies")
+    graph = build_dependencies(instance, trajectories, planner=solution.planner)
+    graph.save(args.output)
+    stats = graph.stats
+    print(
+        f"wrote {args.output}: {instance.n} robots, {graph.n_actions} actions, "
+        f"{graph.n_dependencies} dependencies (from {stats['boxes']} boxes; "
+        f"built in {stats['build_seconds']:.3f} s)",
+        file=sys.stderr,
+    )
+    return EXIT_OK
 
 
 def cmd_export_skybrush(args: argparse.Namespace) -> int:

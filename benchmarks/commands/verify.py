@@ -27,11 +27,29 @@ def cmd_verify(args: argparse.Namespace) -> int:
             file=sys.stderr,
         )
     report = verify(instance, solution, tol=args.tol)
+    if "delays" in solution.extras and report.motion_checked:
+        _check_delays(instance, solution, report)
     print(report.summary())
     print(f"  {report.separation_text()}")
     for err in report.errors[1:10]:
         print(f"  {err}")
     return EXIT_OK if report.valid else EXIT_INVALID
+
+
+def _check_delays(instance, solution, report) -> None:
+    """An executed plan's holds (`delays`, from `stsf simulate`): each robot at rest at its arc
+    for the whole hold; a failed hold makes the solution invalid."""
+    from ...execution.delays import check_holds
+    from ...planners.verify import followed_instance
+
+    by_id = {t.id: t for t in solution.trajectories}
+    trajectories = [by_id[r.id] for r in instance.robots]
+    errors = check_holds(
+        followed_instance(instance, trajectories), trajectories, solution.extras["delays"]
+    )
+    if errors:
+        report.valid = False
+        report.errors[:0] = errors
 
 
 def add_command(sub) -> None:

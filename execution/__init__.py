@@ -1,0 +1,1 @@
+"""Executing plans under delays: dependency graphs, the live executor, the delay simulator."""

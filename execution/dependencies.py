@@ -1,0 +1,706 @@
+"""The dependency graph of a plan (`stsf-adg/1`, DESIGN §16): actions and who waits for whom.
+
+A plan passes every box of the conflict model in one order (planners/conflicts.py, DESIGN §5).
+Box [a_i, b_i] x [a_j, b_j] passed by i first becomes the dependency "j may move beyond a_j only
+once i has reached b_i": every motion that keeps it stays out of the box's interior, and since
+every point of the obstacle region lies inside some box (open cover), every motion that keeps
+all of them is collision-free, whatever its speeds and stops. The order is read off the plan's
+own motion, exactly on its quadratic pieces (`milp.orders.trajectory_passage_times`), so the
+plan keeps every dependency and the graph has no cycle: along any chain of dependencies and
+actions the plan's own times grow. A plan that is not a box schedule (lockstep MAPF executions,
+synchronised drone flights) may pass a box with both robots inside at once, without touching;
+the boxes of such pairs are cut finer (half the slice length at a time) until the plan clears
+each of them one robot after the other: a box of slice length h lies within h of the obstacle
+region, so a pair that keeps h more than its safety distance is separated at that length.
+
+Each robot's path is cut into consecutive actions [s0, s1] at the arcs the dependencies name: a
+dependency reads "robot B may start action b (move beyond its s0) only once robot A has
+finished action a (reached its s1)". Redundant dependencies go: per robot pair, one implied by
+another (it waits for less, earlier); then every one implied through other robots (a transitive
+reduction over the actions, by vector clocks: per action, the latest action of every robot that
+must be finished before it starts). Consecutive actions that no remaining dependency separates
+are merged.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+from numba import njit
+
+from ..milp.model import possible_orders, tie_groups
+from ..milp.orders import trajectory_passage_times
+from ..planners.conflicts import DEFAULT_SLICE_FACTOR, build_conflict_model
+from ..planners.instance import InputError, Instance, read_json, write_json
+from ..planners.timing import clears_first
+from ..planners.trajectory import Trajectory
+from ..planners.verify import followed_instance
+
+ADG_FORMAT = "stsf-adg/1"
+ORDER_TOL = (
+    1e-9  # seconds: a robot clears a box first if it leaves within this of the other's entry
+)
+FINEST_SLICE = 1.0 / 64  # finest slice factor tried for pairs the plan passes inside one box
+REDUCTION_MEMORY = 64_000_000  # bytes of vector clocks at once (columns are done in blocks)
+
+
+@dataclass(frozen=True, eq=False)
+class Passings:
+    """The boxes of a plan with the order the plan passes each in (robot pairs whose plan
+    shares a box were cut finer). Column d of the (B, 2) arrays is side d of a box."""
+
+    instance: Instance  # the robots on the paths they follow in the plan
+    robot: np.ndarray  # (B, 2) int
+    lo: np.ndarray  # (B, 2) float
+    hi: np.ndarray
+    start: np.ndarray  # (B, 2) bool: the side holds its robot's start
+    goal: np.ndarray  # (B, 2) bool: the side holds its robot's goal
+    first: np.ndarray  # (B,) int: the side whose robot clears the box first
+    group: np.ndarray  # (B,) int: tie group (overlapping boxes of one pair, `milp.model`)
+    paths: tuple[np.ndarray | None, ...] = ()  # per robot the plan's own path (None: instance's)
+    stats: dict[str, Any] = field(default_factory=dict)
+
+    @property
+    def n_robots(self) -> int:
+        return self.instance.n
+
+    @property
+    def n_boxes(self) -> int:
+        return len(self.first)
+
+    def arcs(self) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        """(source robot, arc it must reach, target robot, arc it may not pass before), one
+        dependency per box."""
+        b = np.arange(self.n_boxes)
+        second = 1 - self.first
+        return (
+            self.robot[b, self.first],
+            self.hi[b, self.first],
+            self.robot[b, second],
+            self.lo[b, second],
+        )
+
+
+def read_passings(
+    instance: Instance,
+    trajectories: list[Trajectory],
+    slice_factor: float = DEFAULT_SLICE_FACTOR,
+    finest: float = FINEST_SLICE,
+) -> Passings:
+    """The order in which the plan `trajectories` (in the instance's robot order) passes every
+    box; `InputError` if the trajectories do not fit the instance (re-routed paths where the
+    instance's are fixed, other start or goal)."""
+    followed = check_plan(instance, trajectories)
+    model = build_conflict_model(followed, slice_factor=slice_factor)
+    boxes = _BoxSet.of(model)
+    ordered, entry = boxes.ordered(trajectories)
+    stats: dict[str, Any] = {"boxes_shared": int(np.sum(~ordered.any(axis=1)))}
+    factor, refined_pairs = slice_factor, 0
+    while not ordered.any(axis=1).all() and factor / 2 >= finest * (1 - 1e-12):
+        factor /= 2
+        pairs = boxes.pairs_of(~ordered.any(axis=1))
+        refined_pairs = max(refined_pairs, len(pairs))
+        finer = _BoxSet.of_pairs(followed, pairs, factor)
+        boxes = boxes.without_pairs(pairs).joined(finer)
+        ordered, entry = boxes.ordered(trajectories)
+    shared = ~ordered.any(axis=1)
+    stats.update(
+        refined_pairs=refined_pairs,
+        finest_slice_factor=factor,
+        unresolved_boxes=int(shared.sum()),
+    )
+    first = _first_sides(boxes, ordered, entry)
+    paths = tuple(t.path for t in trajectories)
+    built = Passings(
+        followed,
+        boxes.robot,
+        boxes.lo,
+        boxes.hi,
+        boxes.start,
+        boxes.goal,
+        first,
+        _NO_GROUPS,
+        paths,
+        stats,
+    )
+    return dataclasses.replace(built, group=tie_groups(built))
+
+
+_NO_GROUPS = np.zeros(0, dtype=np.int64)
+
+
+def check_plan(instance: Instance, trajectories: list[Trajectory]) -> Instance:
+    """The instance on the paths the plan follows, once the plan is seen to fit it: its
+    re-routed paths are allowed (`followed_instance`) and every trajectory ends at rest at
+    the end of its path (else the plan belongs to another instance): `InputError`."""
+    followed = followed_instance(instance, trajectories)
+    for robot, traj in zip(followed.robots, trajectories, strict=True):
+        end = float(traj.knots[-1, 1])
+        if abs(end - robot.length) > LENGTH_TOL + 1e-9 * robot.length or abs(traj.knots[-1, 2]) > LENGTH_TOL:
+            raise InputError(
+                f"robot {robot.id!r} ends at d = {end:.6g} m, its path is {robot.length:.6g} m "
+                "long: the plan is not one of this instance"
+            )
+    return followed
+
+
+@dataclass(frozen=True, eq=False)
+class _BoxSet:
+    """Boxes as flat arrays, the columns of a `ConflictModel` that the orders need."""
+
+    n_robots: int
+    robot: np.ndarray
+    lo: np.ndarray
+    hi: np.ndarray
+    start: np.ndarray
+    goal: np.ndarray
+
+    @classmethod
+    def of(cls, model) -> _BoxSet:
+        return cls(model.n_robots, model.robot, model.lo, model.hi, model.start, model.goal)
+
+    @classmethod
+    def of_pairs(cls, instance: Instance, pairs: np.ndarray, factor: float) -> _BoxSet:
+        """The boxes of robot pairs `pairs` (k, 2) at slice factor `factor`: the conflict model
+        of the instance of their robots alone, its other pairs dropped."""
+        members = np.unique(pairs)
+        sub = dataclasses.replace(instance, robots=tuple(instance.robots[r] for r in members))
+        model = build_conflict_model(sub, slice_factor=factor)
+        robot = members[model.robot]
+        keep = np.isin(_pair_key(robot, instance.n), _pair_key(pairs, instance.n))
+        return cls(
+            instance.n,
+            robot[keep],
+            model.lo[keep],
+            model.hi[keep],
+            model.start[keep],
+            model.goal[keep],
+        )
+
+    @property
+    def n_boxes(self) -> int:
+        return len(self.robot)
+
+    def pairs_of(self, mask: np.ndarray) -> np.ndarray:
+        return np.unique(self.robot[mask], axis=0)
+
+    def without_pairs(self, pairs: np.ndarray) -> _BoxSet:
+        keep = ~np.isin(_pair_key(self.robot, self.n_robots), _pair_key(pairs, self.n_robots))
+        return self._subset(keep)
+
+    def joined(self, other: _BoxSet) -> _BoxSet:
+        return _BoxSet(
+            self.n_robots,
+            *(np.concatenate([getattr(self, f), getattr(other, f)]) for f in _BOX_FIELDS),
+        )
+
+    def _subset(self, keep: np.ndarray) -> _BoxSet:
+        return _BoxSet(self.n_robots, *(getattr(self, f)[keep] for f in _BOX_FIELDS))
+
+    def boxes_of(self, r: int) -> tuple[np.ndarray, np.ndarray]:
+        """(boxes, side) of robot r, as `ConflictModel.boxes_of` (for the passage times)."""
+        if "_index" not in self.__dict__:
+            owners = self.robot.reshape(-1)
+            order = np.argsort(owners, kind="stable")
+            ptr = np.searchsorted(owners[order], np.arange(self.n_robots + 1))
+            object.__setattr__(self, "_index", (ptr, order))
+        ptr, order = self.__dict__["_index"]
+        entries = order[ptr[r] : ptr[r + 1]]
+        return entries >> 1, entries & 1
+
+    def ordered(self, trajectories: list[Trajectory]) -> tuple[np.ndarray, np.ndarray]:
+        """(B, 2) bool: side d's robot leaves the box before the other one enters, in the plan;
+        and the entry times (B, 2)."""
+        entry, exit_ = trajectory_passage_times(self, trajectories)
+        return clears_first(entry, exit_, ORDER_TOL) & possible_orders(self), entry
+
+
+_BOX_FIELDS = ("robot", "lo", "hi", "start", "goal")
+
+
+def _pair_key(pairs: np.ndarray, n: int) -> np.ndarray:
+    pairs = np.asarray(pairs, dtype=np.int64).reshape(-1, 2)
+    return np.minimum(pairs[:, 0], pairs[:, 1]) * n + np.maximum(pairs[:, 0], pairs[:, 1])
+
+
+def _first_sides(boxes: _BoxSet, ordered: np.ndarray, entry: np.ndarray) -> np.ndarray:
+    """The side that clears each box first: the plan's order; where the plan held both robots
+    inside at the finest boxes, the robot that entered first (as `milp.orders` guesses), or the
+    only side the flags allow. A dependency graph is safe with any order; `graph_of` checks that
+    the orders have no cycle."""
+    entered_first = np.where(entry[:, 0] <= entry[:, 1], 0, 1)
+    allowed = possible_orders(boxes)
+    guess = np.where(
+        allowed[np.arange(boxes.n_boxes), entered_first], entered_first, 1 - entered_first
+    )
+    return np.where(ordered[:, 0], 0, np.where(ordered[:, 1], 1, guess)).astype(np.int64)
+
+
+# ----------------------------------------------------------------------------- the graph
+
+
+@dataclass(frozen=True, eq=False)
+class DependencyGraph:
+    """Actions per robot (`bounds[r]`: arcs 0 = s0 of action 0 < s1 of action 0 = s0 of action
+    1 < ... = the path's length) and dependencies: robot `before[e, 0]` must have finished its
+    action `before[e, 1]` before robot `after[e, 0]` may start its action `after[e, 1]`."""
+
+    instance: str
+    ids: tuple[str, ...]
+    bounds: tuple[np.ndarray, ...]
+    before: np.ndarray  # (E, 2) int: robot, action
+    after: np.ndarray  # (E, 2) int
+    paths: tuple[np.ndarray | None, ...]  # per robot the plan's own path, None: the instance's
+    planner: str = ""
+    stats: dict[str, Any] = field(default_factory=dict)
+
+    @property
+    def n_robots(self) -> int:
+        return len(self.ids)
+
+    @property
+    def n_dependencies(self) -> int:
+        return len(self.before)
+
+    @property
+    def n_actions(self) -> int:
+        return sum(len(b) - 1 for b in self.bounds)
+
+    def actions(self, r: int) -> np.ndarray:
+        """(k, 2) [s0, s1] of robot r's actions."""
+        b = self.bounds[r]
+        return np.column_stack([b[:-1], b[1:]])
+
+    def gate_arcs(self) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        """(source robot, arc it must reach, target robot, arc it may not pass before) of every
+        dependency: the s1 of the action before and the s0 of the action after."""
+        src, a = self.before[:, 0], self.before[:, 1]
+        dst, b = self.after[:, 0], self.after[:, 1]
+        h = np.array([self.bounds[r][k + 1] for r, k in zip(src, a, strict=True)], dtype=float)
+        g = np.array([self.bounds[r][k] for r, k in zip(dst, b, strict=True)], dtype=float)
+        return src, h, dst, g
+
+    def to_dict(self) -> dict[str, Any]:
+        robots = []
+        for r, rid in enumerate(self.ids):
+            b = self.bounds[r]
+            entry: dict[str, Any] = {
+                "id": rid,
+                "actions": [
+                    {"s0": float(s0), "s1": float(s1)} for s0, s1 in zip(b[:-1], b[1:], strict=True)
+                ],
+            }
+            if self.paths[r] is not None:
+                entry["path"] = [[float(c) for c in p] for p in self.paths[r]]
+            robots.append(entry)
+        ids = self.ids
+        return {
+            "format": ADG_FORMAT,
+            "instance": self.instance,
+            "planner": self.planner,
+            "robots": robots,
+            "dependencies": [
+                {"before": [ids[int(a)], int(k)], "after": [ids[int(b)], int(m)]}
+                for (a, k), (b, m) in zip(self.before, self.after, strict=True)
+            ],
+            "stats": _jsonable(self.stats),
+        }
+
+    def save(self, target: str | Path) -> None:
+        write_json(self.to_dict(), target)
+
+    @classmethod
+    def load(cls, source: str | Path, instance: Instance) -> DependencyGraph:
+        name = "<stdin>" if str(source) == "-" else str(source)
+        return cls.from_dict(read_json(source), instance, name)
+
+    @classmethod
+    def from_dict(
+        cls, data: Any, instance: Instance, source: str = "<dependencies>"
+    ) -> DependencyGraph:
+        """Read and check a `stsf-adg/1` document against `instance` (its robots, their paths
+        and path lengths); `InputError` naming `source` and the field otherwise."""
+        return _parse_graph(data, instance, source)
+
+
+LENGTH_TOL = 1e-6  # metres: a file's last s1 against the path's length
+
+
+def _parse_graph(data: Any, instance: Instance, source: str) -> DependencyGraph:
+    def fail(msg: str) -> InputError:
+        return InputError(f"{source}: {msg}")
+
+    if not isinstance(data, dict):
+        raise fail("top level must be a JSON object")
+    if data.get("format") != ADG_FORMAT:
+        raise fail(f"field 'format' must be {ADG_FORMAT!r}, got {data.get('format')!r}")
+    if data.get("instance") != instance.name:
+        raise fail(
+            f"field 'instance' is {data.get('instance')!r}, but the instance is "
+            f"{instance.name!r}: the dependency graph belongs to another instance"
+        )
+    raw = data.get("robots")
+    if not isinstance(raw, list):
+        raise fail("field 'robots' must be a list")
+    ids = [r.id for r in instance.robots]
+    given = [rd.get("id") if isinstance(rd, dict) else None for rd in raw]
+    if given != ids:
+        raise fail(
+            f"field 'robots' lists {len(raw)} robots that are not the instance's {len(ids)} "
+            f"(in its order: {ids[:3]}...)"
+        )
+    paths = tuple(_parse_path(rd, k, fail) for k, rd in enumerate(raw))
+    followed = _followed(instance, paths, fail)
+    bounds = tuple(
+        _parse_actions(rd, k, robot.length, fail)
+        for k, (rd, robot) in enumerate(zip(raw, followed.robots, strict=True))
+    )
+    before, after = _parse_dependencies(data.get("dependencies"), ids, bounds, fail)
+    if transitive_redundant(bounds, before, after, check_only=True) is None:
+        raise fail("field 'dependencies': the dependencies close a cycle (a deadlock)")
+    stats = data.get("stats", {})
+    return DependencyGraph(
+        instance.name,
+        tuple(ids),
+        bounds,
+        before,
+        after,
+        paths,
+        str(data.get("planner", "")),
+        stats if isinstance(stats, dict) else {},
+    )
+
+
+def _parse_path(rd: dict, k: int, fail) -> np.ndarray | None:
+    if "path" not in rd:
+        return None
+    points = rd["path"]
+    where = f"robots[{k}] (id {rd['id']!r}): 'path'"
+    try:
+        path = np.asarray(points, dtype=float)
+    except (TypeError, ValueError):
+        raise fail(f"{where} must be a list of points") from None
+    if path.ndim != 2 or len(path) < 2 or not np.all(np.isfinite(path)):
+        raise fail(f"{where} must be a list of at least 2 finite points")
+    return path
+
+
+def _followed(instance: Instance, paths, fail) -> Instance:
+    """The instance on the file's paths (re-routed robots: only where the instance allows)."""
+    stand_ins = [
+        Trajectory(r.id, np.zeros((1, 3)), path)
+        for r, path in zip(instance.robots, paths, strict=True)
+    ]
+    try:
+        return followed_instance(instance, stand_ins)
+    except InputError as exc:
+        raise fail(f"field 'robots': {exc}") from None
+
+
+def _parse_actions(rd: dict, k: int, length: float, fail) -> np.ndarray:
+    where = f"robots[{k}] (id {rd['id']!r}): 'actions'"
+    actions = rd.get("actions")
+    if not isinstance(actions, list) or not actions:
+        raise fail(f"{where} must be a non-empty list of {{'s0', 's1'}}")
+    arcs = []
+    for m, action in enumerate(actions):
+        pair = [action.get(key) if isinstance(action, dict) else None for key in ("s0", "s1")]
+        if not all(_finite(x) for x in pair):
+            raise fail(f"{where}[{m}] needs finite numbers 's0' and 's1'")
+        arcs.append([float(x) for x in pair])
+    arcs_a = np.array(arcs)
+    if arcs_a[0, 0] != 0.0 or np.any(arcs_a[:, 1] <= arcs_a[:, 0]):
+        raise fail(f"{where}: actions must start at s0 = 0 and each have s1 > s0")
+    if np.any(arcs_a[1:, 0] != arcs_a[:-1, 1]):
+        raise fail(f"{where}: each action must start where the one before ends (s0 = s1 before)")
+    if abs(arcs_a[-1, 1] - length) > LENGTH_TOL + 1e-9 * length:
+        raise fail(
+            f"{where}: the last action ends at {arcs_a[-1, 1]:.9g} m, the robot's path is "
+            f"{length:.9g} m long"
+        )
+    return np.append(arcs_a[:, 0], length)
+
+
+def _finite(x: Any) -> bool:
+    return isinstance(x, int | float) and not isinstance(x, bool) and math.isfinite(x)
+
+
+def _parse_dependencies(raw: Any, ids, bounds, fail) -> tuple[np.ndarray, np.ndarray]:
+    if not isinstance(raw, list):
+        raise fail("field 'dependencies' must be a list")
+    index = {rid: k for k, rid in enumerate(ids)}
+    rows = []
+    for e, dep in enumerate(raw):
+        ends = []
+        for key in ("before", "after"):
+            end = dep.get(key) if isinstance(dep, dict) else None
+            ok = isinstance(end, list) and len(end) == 2 and end[0] in index
+            ok = ok and isinstance(end[1], int) and not isinstance(end[1], bool)
+            if not ok or not 0 <= end[1] < len(bounds[index[end[0]]]) - 1:
+                raise fail(
+                    f"dependencies[{e}]: {key!r} must be [robot id, action index] of a robot "
+                    f"and one of its actions, got {end!r}"
+                )
+            ends.append([index[end[0]], end[1]])
+        if ends[0][0] == ends[1][0]:
+            raise fail(f"dependencies[{e}]: 'before' and 'after' name the same robot")
+        rows.append(ends)
+    table = np.array(rows, dtype=np.int64).reshape(-1, 2, 2)
+    return table[:, 0].copy(), table[:, 1].copy()
+
+
+def _jsonable(value: Any) -> Any:
+    if isinstance(value, dict):
+        return {str(k): _jsonable(v) for k, v in value.items()}
+    if isinstance(value, list | tuple):
+        return [_jsonable(v) for v in value]
+    if isinstance(value, np.generic):
+        return value.item()
+    return value
+
+
+def build_dependencies(
+    instance: Instance, trajectories: list[Trajectory], planner: str = ""
+) -> DependencyGraph:
+    """The reduced dependency graph of a plan (trajectories in the instance's robot order)."""
+    began = time.perf_counter()
+    passings = read_passings(instance, trajectories)
+    graph = graph_of(passings, planner=planner)
+    graph.stats["build_seconds"] = time.perf_counter() - began
+    return graph
+
+
+def graph_of(passings: Passings, planner: str = "", reduce: bool = True) -> DependencyGraph:
+    """The dependency graph of the boxes' orders: one dependency per box, those implied by
+    another of the same pair dropped, then (`reduce`) those implied through other robots, and
+    the actions merged where no dependency separates them. `InputError` if the orders close a
+    cycle (a plan's own orders never do; see `_first_sides`)."""
+    inst = passings.instance
+    n = inst.n
+    src, h, dst, g = passings.arcs()
+    keep = pareto_front(src * n + dst, h, g)
+    src, h, dst, g = src[keep], h[keep], dst[keep], g[keep]
+    stats = dict(passings.stats, boxes=passings.n_boxes, pairwise=int(keep.sum()))
+    lengths = np.array([r.length for r in inst.robots])
+    bounds = _bounds(n, lengths, src, h, dst, g)
+    stats["actions_unmerged"] = sum(len(b) - 1 for b in bounds)
+    before, after = _indexed(bounds, src, h, dst, g)
+    if reduce:
+        redundant = transitive_redundant(bounds, before, after)
+        if redundant is None:
+            raise InputError(_cycle_message(inst))
+        src, h, dst, g = src[~redundant], h[~redundant], dst[~redundant], g[~redundant]
+        bounds = _bounds(n, lengths, src, h, dst, g)
+        before, after = _indexed(bounds, src, h, dst, g)
+    elif transitive_redundant(bounds, before, after, check_only=True) is None:
+        raise InputError(_cycle_message(inst))
+    stats.update(dependencies=len(src), actions=sum(len(b) - 1 for b in bounds))
+    ids = tuple(r.id for r in inst.robots)
+    paths = passings.paths or (None,) * n
+    return DependencyGraph(inst.name, ids, bounds, before, after, paths, planner, stats)
+
+
+def _cycle_message(instance: Instance) -> str:
+    return (
+        f"instance {instance.name!r}: the plan's passing orders close a cycle of dependencies "
+        "(robots that pass within one box at the finest slices)"
+    )
+
+
+def pareto_front(key: np.ndarray, h: np.ndarray, g: np.ndarray) -> np.ndarray:
+    """Mask of the dependencies (group `key`: one source and one target robot; reach arc h,
+    gate arc g) that no other of their group implies: (h2, g2) implies (h1, g1) when h2 >= h1
+    and g2 <= g1 (waiting at g2 for h2 covers waiting at g1 for h1)."""
+    if len(key) == 0:
+        return np.zeros(0, dtype=bool)
+    order = np.lexsort((-h, g, key))
+    keep_sorted = _front_sorted(key[order], h[order])
+    keep = np.zeros(len(key), dtype=bool)
+    keep[order] = keep_sorted
+    return keep
+
+
+@njit("boolean[::1](int64[::1], float64[::1])", cache=True)
+def _front_sorted(key, h):  # pragma: no cover - compiled
+    """Sorted by (key, g ascending, h descending): keep a row iff its h beats every h before it
+    in its group."""
+    keep = np.zeros(len(key), dtype=np.bool_)
+    best = -np.inf
+    for e in range(len(key)):
+        if e == 0 or key[e] != key[e - 1]:
+            best = -np.inf
+        if h[e] > best:
+            keep[e] = True
+            best = h[e]
+    return keep
+
+
+def _bounds(n, lengths, src, h, dst, g) -> tuple[np.ndarray, ...]:
+    """Per robot the sorted distinct action boundaries: 0, the path length, every arc a
+    dependency names on it."""
+    owner = np.concatenate([src, dst, np.arange(n), np.arange(n)])
+    arcs = np.concatenate([h, g, np.zeros(n), lengths])
+    order = np.lexsort((arcs, owner))
+    owner, arcs = owner[order], arcs[order]
+    fresh = np.r_[True, (owner[1:] != owner[:-1]) | (arcs[1:] != arcs[:-1])]
+    owner, arcs = owner[fresh], arcs[fresh]
+    cut = np.searchsorted(owner, np.arange(n + 1))
+    return tuple(arcs[cut[r] : cut[r + 1]] for r in range(n))
+
+
+def _indexed(bounds, src, h, dst, g) -> tuple[np.ndarray, np.ndarray]:
+    """(before, after) (E, 2): the action that ends at h and the one that starts at g."""
+    a = np.array([np.searchsorted(bounds[r], x) - 1 for r, x in zip(src, h, strict=True)])
+    b = np.array([np.searchsorted(bounds[r], x) for r, x in zip(dst, g, strict=True)])
+    before = np.column_stack([src, a]).astype(np.int64).reshape(-1, 2)
+    after = np.column_stack([dst, b]).astype(np.int64).reshape(-1, 2)
+    return before, after
+
+
+def transitive_redundant(
+    bounds: tuple[np.ndarray, ...],
+    before: np.ndarray,
+    after: np.ndarray,
+    check_only: bool = False,
+) -> np.ndarray | None:
+    """Mask of the dependencies that the others imply (with the robots' chains of actions),
+    or None if the graph has a cycle. Vector clocks in topological order: per action, the
+    latest action of every robot that must be finished before it starts; a dependency is
+    implied when another way into its target already requires its source action. Columns are
+    done in blocks (`REDUCTION_MEMORY`)."""
+    sizes = np.array([len(b) - 1 for b in bounds], dtype=np.int64)
+    offset = np.concatenate([[0], np.cumsum(sizes)]).astype(np.int64)
+    n_nodes = int(offset[-1])
+    robot_of = np.repeat(np.arange(len(sizes)), sizes).astype(np.int64)
+    index_of = (np.arange(n_nodes) - offset[robot_of]).astype(np.int64)
+    u = (offset[before[:, 0]] + before[:, 1]).astype(np.int64)
+    v = (offset[after[:, 0]] + after[:, 1]).astype(np.int64)
+    order = np.argsort(v, kind="stable")
+    in_ptr = np.searchsorted(v[order], np.arange(n_nodes + 1)).astype(np.int64)
+    topo = _topological(n_nodes, offset, robot_of, u, v)
+    if topo is None:
+        return None
+    redundant = np.zeros(len(u), dtype=np.bool_)
+    if check_only or len(u) == 0:
+        return redundant
+    n = len(sizes)
+    block = max(1, min(n, REDUCTION_MEMORY // (4 * max(n_nodes, 1))))
+    for lo in range(0, n, block):
+        _reduce_block(
+            topo,
+            robot_of,
+            index_of,
+            offset,
+            in_ptr,
+            order.astype(np.int64),
+            u,
+            lo,
+            min(n, lo + block),
+            redundant,
+        )
+    return redundant
+
+
+def _topological(n_nodes, offset, robot_of, u, v) -> np.ndarray | None:
+    order = _kahn(n_nodes, offset, robot_of, u, v)
+    return order if len(order) == n_nodes else None
+
+
+@njit("int64[::1](int64, int64[::1], int64[::1], int64[::1], int64[::1])", cache=True)
+def _kahn(n_nodes, offset, robot_of, u, v):  # pragma: no cover - compiled
+    """A topological order of the actions (chains plus dependencies); shorter on a cycle."""
+    indeg = np.zeros(n_nodes, dtype=np.int64)
+    for e in range(len(v)):
+        indeg[v[e]] += 1
+    for x in range(n_nodes):
+        if x != offset[robot_of[x]]:
+            indeg[x] += 1
+    out_ptr = np.zeros(n_nodes + 1, dtype=np.int64)
+    for e in range(len(u)):
+        out_ptr[u[e] + 1] += 1
+    for x in range(n_nodes):
+        out_ptr[x + 1] += out_ptr[x]
+    fill = out_ptr[:-1].copy()
+    out = np.empty(len(u), dtype=np.int64)
+    for e in range(len(u)):
+        out[fill[u[e]]] = v[e]
+        fill[u[e]] += 1
+    stack = np.empty(n_nodes, dtype=np.int64)
+    top = 0
+    for x in range(n_nodes):
+        if indeg[x] == 0:
+            stack[top] = x
+            top += 1
+    order = np.empty(n_nodes, dtype=np.int64)
+    done = 0
+    while top > 0:
+        top -= 1
+        x = stack[top]
+        order[done] = x
+        done += 1
+        last = offset[robot_of[x] + 1] - 1
+        if x < last:
+            indeg[x + 1] -= 1
+            if indeg[x + 1] == 0:
+                stack[top] = x + 1
+                top += 1
+        for k in range(out_ptr[x], out_ptr[x + 1]):
+            y = out[k]
+            indeg[y] -= 1
+            if indeg[y] == 0:
+                stack[top] = y
+                top += 1
+    return order[:done].copy()
+
+
+@njit(cache=True)
+def _reduce_block(
+    topo, robot_of, index_of, offset, in_ptr, in_edge, u, col_lo, col_hi, redundant
+):  # pragma: no cover - compiled
+    """Vector clocks restricted to robots [col_lo, col_hi): clock[x, c] = the latest action of
+    robot c that must be finished before action x starts (-1: none). A dependency e = (u -> x)
+    whose source robot is in the block is redundant if x's chain predecessor or another
+    dependency into x already requires u's action (or a later one of its robot)."""
+    width = col_hi - col_lo
+    clock = np.full((len(topo), width), -1, dtype=np.int32)
+    for x in topo:
+        r = robot_of[x]
+        row = clock[x]
+        if x != offset[r]:  # the previous action of the chain, finished
+            row[:] = clock[x - 1]
+            if col_lo <= r < col_hi:
+                row[r - col_lo] = max(row[r - col_lo], index_of[x] - 1)
+        chain = row.copy()
+        for k in range(in_ptr[x], in_ptr[x + 1]):
+            src = u[in_edge[k]]
+            for c in range(width):
+                row[c] = max(row[c], _finished(clock, src, c, col_lo, robot_of, index_of))
+        for k in range(in_ptr[x], in_ptr[x + 1]):
+            e = in_edge[k]
+            s = robot_of[u[e]]
+            if not (col_lo <= s < col_hi):
+                continue
+            c = s - col_lo
+            need = index_of[u[e]]
+            covered = chain[c] >= need
+            kk = in_ptr[x]
+            while not covered and kk < in_ptr[x + 1]:
+                e2 = in_edge[kk]
+                covered = e2 != e and _finished(clock, u[e2], c, col_lo, robot_of, index_of) >= need
+                kk += 1
+            redundant[e] = covered
+    return redundant
+
+
+@njit(inline="always")
+def _finished(clock, x, c, col_lo, robot_of, index_of):  # pragma: no cover - compiled
+    """The latest action of robot col_lo + c finished once action x has finished."""
+    if robot_of[x] == col_lo + c:
+        return max(clock[x, c], index_of[x])
+    return clock[x, c]
