@@ -39,7 +39,7 @@ from ..milp.orders import trajectory_passage_times
 from ..planners.conflicts import DEFAULT_SLICE_FACTOR, build_conflict_model
 from ..planners.instance import InputError, Instance, read_json, write_json
 from ..planners.timing import clears_first
-from ..planners.trajectory import Trajectory
+from ..planners.trajectory import Trajectory, reach_times
 from ..planners.verify import followed_instance
 
 ADG_FORMAT = "stsf-adg/1"
@@ -47,7 +47,9 @@ ORDER_TOL = (
     1e-9  # seconds: a robot clears a box first if it leaves within this of the other's entry
 )
 FINEST_SLICE = 1.0 / 64  # finest slice factor tried for pairs the plan passes inside one box
-REDUCTION_MEMORY = 64_000_000  # bytes of vector clocks at once (columns are done in blocks)
+TOUCH_TOL = 1e-9  # metres: boxes keep robots r_i + r_j - TOUCH_TOL apart (see `_touching`)
+SEARCH_CAP = 4096  # nodes a transitive-reduction search visits at most for one dependency
+PLAN_TOL = 1e-6  # seconds: the plan's orders hold within this (ORDER_TOL, rounding)
 
 
 @dataclass(frozen=True, eq=False)
@@ -64,6 +66,7 @@ class Passings:
     first: np.ndarray  # (B,) int: the side whose robot clears the box first
     group: np.ndarray  # (B,) int: tie group (overlapping boxes of one pair, `milp.model`)
     paths: tuple[np.ndarray | None, ...] = ()  # per robot the plan's own path (None: instance's)
+    plan: tuple[Trajectory, ...] = ()  # the plan's trajectories
     stats: dict[str, Any] = field(default_factory=dict)
 
     @property
@@ -97,25 +100,26 @@ def read_passings(
     box; `InputError` if the trajectories do not fit the instance (re-routed paths where the
     instance's are fixed, other start or goal)."""
     followed = check_plan(instance, trajectories)
-    model = build_conflict_model(followed, slice_factor=slice_factor)
-    boxes = _BoxSet.of(model)
-    ordered, entry = boxes.ordered(trajectories)
+    touching = _touching(followed)
+    model = build_conflict_model(touching, slice_factor=slice_factor)
+    boxes = _BoxSet.of(model, followed)
+    ordered, entry, exit_ = boxes.ordered(trajectories)
     stats: dict[str, Any] = {"boxes_shared": int(np.sum(~ordered.any(axis=1)))}
-    factor, refined_pairs = slice_factor, 0
+    factor, refined = slice_factor, 0
     while not ordered.any(axis=1).all() and factor / 2 >= finest * (1 - 1e-12):
         factor /= 2
-        pairs = boxes.pairs_of(~ordered.any(axis=1))
-        refined_pairs = max(refined_pairs, len(pairs))
-        finer = _BoxSet.of_pairs(followed, pairs, factor)
-        boxes = boxes.without_pairs(pairs).joined(finer)
-        ordered, entry = boxes.ordered(trajectories)
+        pieces = boxes.pieces_of(~ordered.any(axis=1))
+        refined = max(refined, len(pieces))
+        finer = _BoxSet.of_pieces(touching, pieces, factor, model.eps)
+        boxes = boxes.without_pieces(pieces).joined(finer)
+        ordered, entry, exit_ = boxes.ordered(trajectories)
     shared = ~ordered.any(axis=1)
     stats.update(
-        refined_pairs=refined_pairs,
+        refined_pieces=refined,
         finest_slice_factor=factor,
         unresolved_boxes=int(shared.sum()),
     )
-    first = _first_sides(boxes, ordered, entry)
+    first = _first_sides(boxes, ordered, entry, exit_)
     paths = tuple(t.path for t in trajectories)
     built = Passings(
         followed,
@@ -127,12 +131,26 @@ def read_passings(
         first,
         _NO_GROUPS,
         paths,
+        tuple(trajectories),
         stats,
     )
     return dataclasses.replace(built, group=tie_groups(built))
 
 
 _NO_GROUPS = np.zeros(0, dtype=np.int64)
+
+
+def _touching(instance: Instance) -> Instance:
+    """The instance with every radius TOUCH_TOL / 2 smaller: the boxes of the graph are those
+    of distances below r_i + r_j - TOUCH_TOL, so that robots a plan keeps exactly r_i + r_j
+    apart (touching is no collision, and map plans do: a robot that passes another one parked
+    at a corner) are not taken to be in conflict by rounding at the tangent point."""
+    return dataclasses.replace(
+        instance,
+        robots=tuple(
+            dataclasses.replace(r, radius=r.radius - TOUCH_TOL / 2) for r in instance.robots
+        ),
+    )
 
 
 def check_plan(instance: Instance, trajectories: list[Trajectory]) -> Instance:
@@ -142,7 +160,10 @@ def check_plan(instance: Instance, trajectories: list[Trajectory]) -> Instance:
     followed = followed_instance(instance, trajectories)
     for robot, traj in zip(followed.robots, trajectories, strict=True):
         end = float(traj.knots[-1, 1])
-        if abs(end - robot.length) > LENGTH_TOL + 1e-9 * robot.length or abs(traj.knots[-1, 2]) > LENGTH_TOL:
+        if (
+            abs(end - robot.length) > LENGTH_TOL + 1e-9 * robot.length
+            or abs(traj.knots[-1, 2]) > LENGTH_TOL
+        ):
             raise InputError(
                 f"robot {robot.id!r} ends at d = {end:.6g} m, its path is {robot.length:.6g} m "
                 "long: the plan is not one of this instance"
@@ -152,7 +173,8 @@ def check_plan(instance: Instance, trajectories: list[Trajectory]) -> Instance:
 
 @dataclass(frozen=True, eq=False)
 class _BoxSet:
-    """Boxes as flat arrays, the columns of a `ConflictModel` that the orders need."""
+    """Boxes as flat arrays, the columns of a `ConflictModel` that the orders need, and the
+    path segment each side lies on (a box slices the convex piece of one segment pair)."""
 
     n_robots: int
     robot: np.ndarray
@@ -160,39 +182,72 @@ class _BoxSet:
     hi: np.ndarray
     start: np.ndarray
     goal: np.ndarray
+    seg: np.ndarray
 
     @classmethod
-    def of(cls, model) -> _BoxSet:
-        return cls(model.n_robots, model.robot, model.lo, model.hi, model.start, model.goal)
+    def of(cls, model, instance: Instance) -> _BoxSet:
+        mid = (model.lo + model.hi) / 2
+        seg = np.zeros(model.robot.shape, dtype=np.int64)
+        for r, robot in enumerate(instance.robots):
+            boxes, side = model.boxes_of(r)
+            found = np.searchsorted(robot.cumulative_length, mid[boxes, side], side="right") - 1
+            seg[boxes, side] = np.clip(found, 0, len(robot.path) - 2)
+        return cls(model.n_robots, model.robot, model.lo, model.hi, model.start, model.goal, seg)
 
     @classmethod
-    def of_pairs(cls, instance: Instance, pairs: np.ndarray, factor: float) -> _BoxSet:
-        """The boxes of robot pairs `pairs` (k, 2) at slice factor `factor`: the conflict model
-        of the instance of their robots alone, its other pairs dropped."""
-        members = np.unique(pairs)
-        sub = dataclasses.replace(instance, robots=tuple(instance.robots[r] for r in members))
-        model = build_conflict_model(sub, slice_factor=factor)
-        robot = members[model.robot]
-        keep = np.isin(_pair_key(robot, instance.n), _pair_key(pairs, instance.n))
-        return cls(
-            instance.n,
-            robot[keep],
-            model.lo[keep],
-            model.hi[keep],
-            model.start[keep],
-            model.goal[keep],
+    def of_pieces(cls, instance: Instance, pieces: np.ndarray, factor: float, eps: float):
+        """The boxes of the convex pieces `pieces` (rows [robot i, segment, robot j, segment])
+        at slice factor `factor`: each segment pair alone (robots 2k and 2k + 1 of one
+        instance), back in path coordinates, widened by `eps` where a segment end is a
+        vertex inside the path (as `planners.conflicts` does), flagged only at the path's ends."""
+        robots = instance.robots
+        sub = []
+        for k, (ri, si, rj, sj) in enumerate(pieces.tolist()):
+            for r, s, tag in ((ri, si, "a"), (rj, sj, "b")):
+                rb = robots[r]
+                sub.append(dataclasses.replace(rb, id=f"{k}{tag}", path=rb.path[s : s + 2]))
+        model = build_conflict_model(
+            dataclasses.replace(instance, robots=tuple(sub)), slice_factor=factor, eps=eps
         )
+        mine = (model.robot[:, 0] % 2 == 0) & (model.robot[:, 1] == model.robot[:, 0] + 1)
+        k = model.robot[mine, 0] // 2
+        owner = pieces[k][:, [0, 2]]
+        seg = pieces[k][:, [1, 3]]
+        lo, hi = model.lo[mine], model.hi[mine]
+        start, goal = model.start[mine].copy(), model.goal[mine].copy()
+        offset = np.empty(lo.shape)
+        length = np.empty(lo.shape)
+        last = np.empty(lo.shape, dtype=bool)
+        for side in (0, 1):
+            cum = [robots[r].cumulative_length for r in owner[:, side]]
+            offset[:, side] = [c[s] for c, s in zip(cum, seg[:, side], strict=True)]
+            length[:, side] = [c[s + 1] - c[s] for c, s in zip(cum, seg[:, side], strict=True)]
+            last[:, side] = [s == len(c) - 2 for c, s in zip(cum, seg[:, side], strict=True)]
+        first = seg == 0
+        at_lo, at_hi = lo <= 0.0, hi >= length
+        start &= first
+        goal &= last
+        path_lo = np.maximum(offset + lo - np.where(at_lo & ~first, eps, 0.0), 0.0)
+        path_hi = offset + hi + np.where(at_hi & ~last, eps, 0.0)
+        total = np.array([[robots[r].length for r in row] for row in owner]).reshape(-1, 2)
+        return cls(instance.n, owner, path_lo, np.minimum(path_hi, total), start, goal, seg)
 
     @property
     def n_boxes(self) -> int:
         return len(self.robot)
 
-    def pairs_of(self, mask: np.ndarray) -> np.ndarray:
-        return np.unique(self.robot[mask], axis=0)
+    def piece_keys(self) -> np.ndarray:
+        """One integer per box naming its (robot pair, segment pair)."""
+        return _piece_key(
+            np.column_stack([self.robot[:, 0], self.seg[:, 0], self.robot[:, 1], self.seg[:, 1]])
+        )
 
-    def without_pairs(self, pairs: np.ndarray) -> _BoxSet:
-        keep = ~np.isin(_pair_key(self.robot, self.n_robots), _pair_key(pairs, self.n_robots))
-        return self._subset(keep)
+    def pieces_of(self, mask: np.ndarray) -> np.ndarray:
+        rows = np.column_stack([self.robot[:, 0], self.seg[:, 0], self.robot[:, 1], self.seg[:, 1]])
+        return np.unique(rows[mask], axis=0)
+
+    def without_pieces(self, pieces: np.ndarray) -> _BoxSet:
+        return self._subset(~np.isin(self.piece_keys(), _piece_key(pieces)))
 
     def joined(self, other: _BoxSet) -> _BoxSet:
         return _BoxSet(
@@ -214,31 +269,31 @@ class _BoxSet:
         entries = order[ptr[r] : ptr[r + 1]]
         return entries >> 1, entries & 1
 
-    def ordered(self, trajectories: list[Trajectory]) -> tuple[np.ndarray, np.ndarray]:
+    def ordered(self, trajectories: list[Trajectory]):
         """(B, 2) bool: side d's robot leaves the box before the other one enters, in the plan;
-        and the entry times (B, 2)."""
+        and the entry and exit times (B, 2)."""
         entry, exit_ = trajectory_passage_times(self, trajectories)
-        return clears_first(entry, exit_, ORDER_TOL) & possible_orders(self), entry
+        return clears_first(entry, exit_, ORDER_TOL) & possible_orders(self), entry, exit_
 
 
-_BOX_FIELDS = ("robot", "lo", "hi", "start", "goal")
+_BOX_FIELDS = ("robot", "lo", "hi", "start", "goal", "seg")
 
 
-def _pair_key(pairs: np.ndarray, n: int) -> np.ndarray:
-    pairs = np.asarray(pairs, dtype=np.int64).reshape(-1, 2)
-    return np.minimum(pairs[:, 0], pairs[:, 1]) * n + np.maximum(pairs[:, 0], pairs[:, 1])
+def _piece_key(rows: np.ndarray) -> np.ndarray:
+    """Rows [robot i, segment i, robot j, segment j] as one integer each (collision free for
+    fewer than 2^20 robots and 2^11 segments a path)."""
+    rows = np.asarray(rows, dtype=np.int64).reshape(-1, 4)
+    return ((rows[:, 0] << 11 | rows[:, 1]) << 20 | rows[:, 2]) << 11 | rows[:, 3]
 
 
-def _first_sides(boxes: _BoxSet, ordered: np.ndarray, entry: np.ndarray) -> np.ndarray:
+def _first_sides(boxes: _BoxSet, ordered: np.ndarray, entry, exit_) -> np.ndarray:
     """The side that clears each box first: the plan's order; where the plan held both robots
-    inside at the finest boxes, the robot that entered first (as `milp.orders` guesses), or the
-    only side the flags allow. A dependency graph is safe with any order; `graph_of` checks that
-    the orders have no cycle."""
-    entered_first = np.where(entry[:, 0] <= entry[:, 1], 0, 1)
-    allowed = possible_orders(boxes)
-    guess = np.where(
-        allowed[np.arange(boxes.n_boxes), entered_first], entered_first, 1 - entered_first
-    )
+    inside at the finest boxes (a plan whose robots touch), the order the plan breaks least
+    (the smaller overlap of the two windows) among those the flags allow. A dependency graph
+    is safe with any order; `graph_of` checks that the orders close no cycle."""
+    overlap = exit_ - entry[:, ::-1]  # side d first: how long d is still inside after entry
+    overlap = np.where(possible_orders(boxes), overlap, np.inf)
+    guess = np.where(overlap[:, 0] <= overlap[:, 1], 0, 1)
     return np.where(ordered[:, 0], 0, np.where(ordered[:, 1], 1, guess)).astype(np.int64)
 
 
@@ -362,7 +417,7 @@ def _parse_graph(data: Any, instance: Instance, source: str) -> DependencyGraph:
         for k, (rd, robot) in enumerate(zip(raw, followed.robots, strict=True))
     )
     before, after = _parse_dependencies(data.get("dependencies"), ids, bounds, fail)
-    if transitive_redundant(bounds, before, after, check_only=True) is None:
+    if not acyclic(bounds, before, after):
         raise fail("field 'dependencies': the dependencies close a cycle (a deadlock)")
     stats = data.get("stats", {})
     return DependencyGraph(
@@ -491,15 +546,16 @@ def graph_of(passings: Passings, planner: str = "", reduce: bool = True) -> Depe
     bounds = _bounds(n, lengths, src, h, dst, g)
     stats["actions_unmerged"] = sum(len(b) - 1 for b in bounds)
     before, after = _indexed(bounds, src, h, dst, g)
+    if not acyclic(bounds, before, after):
+        raise InputError(_cycle_message(inst))
     if reduce:
-        redundant = transitive_redundant(bounds, before, after)
-        if redundant is None:
-            raise InputError(_cycle_message(inst))
+        finish = np.concatenate(
+            [reach_times(t.knots, b[1:]) for t, b in zip(passings.plan, bounds, strict=True)]
+        )
+        redundant = transitive_redundant(bounds, before, after, finish)
         src, h, dst, g = src[~redundant], h[~redundant], dst[~redundant], g[~redundant]
         bounds = _bounds(n, lengths, src, h, dst, g)
         before, after = _indexed(bounds, src, h, dst, g)
-    elif transitive_redundant(bounds, before, after, check_only=True) is None:
-        raise InputError(_cycle_message(inst))
     stats.update(dependencies=len(src), actions=sum(len(b) - 1 for b in bounds))
     ids = tuple(r.id for r in inst.robots)
     paths = passings.paths or (None,) * n
@@ -556,54 +612,117 @@ def _bounds(n, lengths, src, h, dst, g) -> tuple[np.ndarray, ...]:
 
 def _indexed(bounds, src, h, dst, g) -> tuple[np.ndarray, np.ndarray]:
     """(before, after) (E, 2): the action that ends at h and the one that starts at g."""
-    a = np.array([np.searchsorted(bounds[r], x) - 1 for r, x in zip(src, h, strict=True)])
-    b = np.array([np.searchsorted(bounds[r], x) for r, x in zip(dst, g, strict=True)])
+    a = _index_in(bounds, src, h) - 1
+    b = _index_in(bounds, dst, g)
     before = np.column_stack([src, a]).astype(np.int64).reshape(-1, 2)
     after = np.column_stack([dst, b]).astype(np.int64).reshape(-1, 2)
     return before, after
+
+
+def _index_in(bounds, robot: np.ndarray, arcs: np.ndarray) -> np.ndarray:
+    """Per query, the index of `arcs` among its robot's bounds (searchsorted, left)."""
+    out = np.empty(len(robot), dtype=np.int64)
+    order = np.argsort(robot, kind="stable")
+    cut = np.searchsorted(robot[order], np.arange(len(bounds) + 1))
+    for r in np.flatnonzero(np.diff(cut)):
+        rows = order[cut[r] : cut[r + 1]]
+        out[rows] = np.searchsorted(bounds[r], arcs[rows])
+    return out
+
+
+def node_index(bounds: tuple[np.ndarray, ...]):
+    """(offset, robot of each action, its index on its robot) of the actions numbered robot by
+    robot."""
+    sizes = np.array([len(b) - 1 for b in bounds], dtype=np.int64)
+    offset = np.concatenate([[0], np.cumsum(sizes)]).astype(np.int64)
+    robot_of = np.repeat(np.arange(len(sizes)), sizes).astype(np.int64)
+    index_of = (np.arange(int(offset[-1])) - offset[robot_of]).astype(np.int64)
+    return offset, robot_of, index_of
+
+
+def acyclic(bounds: tuple[np.ndarray, ...], before: np.ndarray, after: np.ndarray) -> bool:
+    """Whether the actions' chains and the dependencies have no cycle (no deadlock)."""
+    offset, robot_of, _ = node_index(bounds)
+    u = (offset[before[:, 0]] + before[:, 1]).astype(np.int64)
+    v = (offset[after[:, 0]] + after[:, 1]).astype(np.int64)
+    return _topological(int(offset[-1]), offset, robot_of, u, v) is not None
 
 
 def transitive_redundant(
     bounds: tuple[np.ndarray, ...],
     before: np.ndarray,
     after: np.ndarray,
-    check_only: bool = False,
-) -> np.ndarray | None:
-    """Mask of the dependencies that the others imply (with the robots' chains of actions),
-    or None if the graph has a cycle. Vector clocks in topological order: per action, the
-    latest action of every robot that must be finished before it starts; a dependency is
-    implied when another way into its target already requires its source action. Columns are
-    done in blocks (`REDUCTION_MEMORY`)."""
-    sizes = np.array([len(b) - 1 for b in bounds], dtype=np.int64)
-    offset = np.concatenate([[0], np.cumsum(sizes)]).astype(np.int64)
-    n_nodes = int(offset[-1])
-    robot_of = np.repeat(np.arange(len(sizes)), sizes).astype(np.int64)
-    index_of = (np.arange(n_nodes) - offset[robot_of]).astype(np.int64)
+    finish: np.ndarray,
+    cap: int = SEARCH_CAP,
+) -> np.ndarray:
+    """Mask of the dependencies that the others imply with the robots' chains of actions
+    (a transitive reduction of an acyclic graph). For dependency u -> x, a search backwards
+    from x, not through it, over what must be finished before x starts: a node of u's robot
+    at or after u implies it. The plan's own finishing time of every action (`finish`) prunes
+    the search: along any path the plan's times grow, so a node the plan finished before u
+    cannot be reached from u. A search that visits more than `cap` nodes keeps its
+    dependency (a redundant dependency kept is only one more wait)."""
+    offset, robot_of, index_of = node_index(bounds)
     u = (offset[before[:, 0]] + before[:, 1]).astype(np.int64)
     v = (offset[after[:, 0]] + after[:, 1]).astype(np.int64)
-    order = np.argsort(v, kind="stable")
-    in_ptr = np.searchsorted(v[order], np.arange(n_nodes + 1)).astype(np.int64)
-    topo = _topological(n_nodes, offset, robot_of, u, v)
-    if topo is None:
-        return None
+    order = np.argsort(v, kind="stable").astype(np.int64)
+    in_ptr = np.searchsorted(v[order], np.arange(int(offset[-1]) + 1)).astype(np.int64)
+    return _implied(
+        offset,
+        robot_of,
+        index_of,
+        in_ptr,
+        order,
+        u,
+        v,
+        np.ascontiguousarray(finish, dtype=np.float64),
+        int(cap),
+    )
+
+
+@njit(cache=True)
+def _implied(offset, robot_of, index_of, in_ptr, in_edge, u, v, finish, cap):  # pragma: no cover
+    n_nodes = len(robot_of)
+    stamp = np.full(n_nodes, -1, dtype=np.int64)
+    stack = np.empty(n_nodes, dtype=np.int64)
     redundant = np.zeros(len(u), dtype=np.bool_)
-    if check_only or len(u) == 0:
-        return redundant
-    n = len(sizes)
-    block = max(1, min(n, REDUCTION_MEMORY // (4 * max(n_nodes, 1))))
-    for lo in range(0, n, block):
-        _reduce_block(
-            topo,
-            robot_of,
-            index_of,
-            offset,
-            in_ptr,
-            order.astype(np.int64),
-            u,
-            lo,
-            min(n, lo + block),
-            redundant,
-        )
+    for e in range(len(u)):
+        x, src = v[e], u[e]
+        a_robot, a_index, floor = robot_of[src], index_of[src], finish[src] - PLAN_TOL
+        top = 0
+        stamp[x] = e
+        if x != offset[robot_of[x]]:
+            stamp[x - 1] = e
+            stack[top] = x - 1
+            top += 1
+        for k in range(in_ptr[x], in_ptr[x + 1]):
+            y = u[in_edge[k]]
+            if in_edge[k] != e and stamp[y] != e:
+                stamp[y] = e
+                stack[top] = y
+                top += 1
+        visits = 0
+        while top > 0 and visits < cap:
+            top -= 1
+            y = stack[top]
+            visits += 1
+            if robot_of[y] == a_robot:
+                if index_of[y] >= a_index:
+                    redundant[e] = True
+                    break
+                continue
+            if finish[y] < floor:
+                continue
+            if y != offset[robot_of[y]] and stamp[y - 1] != e:
+                stamp[y - 1] = e
+                stack[top] = y - 1
+                top += 1
+            for k in range(in_ptr[y], in_ptr[y + 1]):
+                z = u[in_edge[k]]
+                if stamp[z] != e:
+                    stamp[z] = e
+                    stack[top] = z
+                    top += 1
     return redundant
 
 
@@ -657,50 +776,3 @@ def _kahn(n_nodes, offset, robot_of, u, v):  # pragma: no cover - compiled
                 stack[top] = y
                 top += 1
     return order[:done].copy()
-
-
-@njit(cache=True)
-def _reduce_block(
-    topo, robot_of, index_of, offset, in_ptr, in_edge, u, col_lo, col_hi, redundant
-):  # pragma: no cover - compiled
-    """Vector clocks restricted to robots [col_lo, col_hi): clock[x, c] = the latest action of
-    robot c that must be finished before action x starts (-1: none). A dependency e = (u -> x)
-    whose source robot is in the block is redundant if x's chain predecessor or another
-    dependency into x already requires u's action (or a later one of its robot)."""
-    width = col_hi - col_lo
-    clock = np.full((len(topo), width), -1, dtype=np.int32)
-    for x in topo:
-        r = robot_of[x]
-        row = clock[x]
-        if x != offset[r]:  # the previous action of the chain, finished
-            row[:] = clock[x - 1]
-            if col_lo <= r < col_hi:
-                row[r - col_lo] = max(row[r - col_lo], index_of[x] - 1)
-        chain = row.copy()
-        for k in range(in_ptr[x], in_ptr[x + 1]):
-            src = u[in_edge[k]]
-            for c in range(width):
-                row[c] = max(row[c], _finished(clock, src, c, col_lo, robot_of, index_of))
-        for k in range(in_ptr[x], in_ptr[x + 1]):
-            e = in_edge[k]
-            s = robot_of[u[e]]
-            if not (col_lo <= s < col_hi):
-                continue
-            c = s - col_lo
-            need = index_of[u[e]]
-            covered = chain[c] >= need
-            kk = in_ptr[x]
-            while not covered and kk < in_ptr[x + 1]:
-                e2 = in_edge[kk]
-                covered = e2 != e and _finished(clock, u[e2], c, col_lo, robot_of, index_of) >= need
-                kk += 1
-            redundant[e] = covered
-    return redundant
-
-
-@njit(inline="always")
-def _finished(clock, x, c, col_lo, robot_of, index_of):  # pragma: no cover - compiled
-    """The latest action of robot col_lo + c finished once action x has finished."""
-    if robot_of[x] == col_lo + c:
-        return max(clock[x, c], index_of[x])
-    return clock[x, c]

@@ -1,38 +1,44 @@
 """The live execution hook (DESIGN §16): progress reports in, which robot may go how far out.
 
-An `Executor` holds a plan's dependencies as arcs: robot B may move beyond arc g only once
+An `Executor` holds a plan's dependencies as gates: robot B may move beyond arc g only once
 robot A has reported arc h. A fleet manager calls `report(robot, arc, time)` whenever a robot
 says where it is; the answer lists the robots whose permission changed, each with the arc it
 may now move up to (`until`) and how many of its actions it may start (`actions`). A robot must
 be able to stop at its `until`: it moves only at a speed from which it can brake before it
-(v^2 / (2 amax) <= until - arc), which is what keeps a robot that is not released out of the
-box it waits for. The delay simulator (`execution.simulate`) drives the same object.
+(v^2 / (2 amax) <= until - arc). That is what keeps a robot that is not released out of the box
+it waits for. The delay simulator (`execution.simulate`) drives the same object: its state is a
+tuple of arrays (`Gates`) and the same compiled functions answer both.
 
 Policy `reorder` (`Executor.reordering`) goes beyond the graph: when a robot j waits at a gate
-for a robot i that has not reached the boxes of that pair (a tie group: a connected conflict,
-whose boxes must all be passed in one order), the order of the group may switch to j first.
-Conditions, all checked when j reports that it waits or when i is held (`hold`):
-- i can still stop before the group: the arc it cannot stop before (`committed`) is at most
-  the group's first arc on i's path, and the reversed order is one the flags allow (a side
-  holding its robot's goal is never first, one holding its start never second);
-- j's way through the group is free: no gate of another pair before the group's last arc on
-  j's path is closed;
-- nobody gets later: j, leaving now at full speed, clears the group (+ tau) before i could
-  reach it even if it left at once (or at the end of its hold).
-The reversed dependencies (i waits at its first arc of the group until j has reached its last
-arcs) start at a robot whose way to them is free, so they close no cycle; no robot is inside
-the group, so no box is entered in the wrong order. Each group switches once at most.
+for a robot i that has not reached the boxes of that pair (a tie group: overlapping boxes of
+one pair, which must all be passed in one order), the group's order may switch to j first.
+Conditions, checked when j reports that it waits and when i is held (`hold`):
+- i can still stop before the group: the furthest arc it may be committed to (the arc it could
+  not stop before at its last report, plus vmax times the time since, within its permission)
+  is at most the group's first arc on i's path; and the flags allow j first (a side holding
+  its robot's goal is never first, one holding its start never second);
+- j's way through the group is free: no gate before the group's last arc on j's path is held
+  by another group;
+- nobody is later: j, let go now, reaches the group's last arc on its path (the rest-to-rest
+  profile from its gate) before i could reach the group's first arc on its own (leaving at
+  once, or at the end of its hold, at vmax).
+The reversed dependencies (i waits at its arcs of the group until j has reached its arcs) are
+all there from the start, dormant; switching wakes them and retires the group's others. Their
+source, j, needs no one else to reach them, so they close no cycle; no robot is inside the
+group, so no box is entered in the wrong order. A group switches once at most.
 """
 
 from __future__ import annotations
 
-import heapq
 import math
 from bisect import bisect_left
 from dataclasses import dataclass
+from typing import NamedTuple
 
 import numpy as np
+from numba import njit
 
+from ..milp.model import possible_orders
 from ..planners.instance import Instance
 from .dependencies import DependencyGraph, Passings, pareto_front
 
@@ -47,70 +53,172 @@ class Permission:
     actions: int
 
 
+class Gates(NamedTuple):
+    """The executor's state (arrays; `Executor` and the simulator's compiled loop share it).
+    Dependency e: robot dst[e] may not pass g[e] until robot src[e] has reported h[e]."""
+
+    src: np.ndarray
+    h: np.ndarray
+    dst: np.ndarray
+    g: np.ndarray
+    alive: np.ndarray  # bool: holds (a dormant reversed one, or one retired by a switch: not)
+    met: np.ndarray  # bool: its source reported h
+    met_time: np.ndarray
+    group: np.ndarray  # tie group, -1: none (policy dependencies)
+    watch_ptr: np.ndarray  # per source robot its dependencies by h: watch[ptr[r]:ptr[r + 1]]
+    watch: np.ndarray
+    watch_pos: np.ndarray  # next one to look at
+    gate_ptr: np.ndarray  # per target robot its distinct gate arcs, ascending
+    gate_arc: np.ndarray
+    gate_open: np.ndarray  # live dependencies not met, per gate
+    dep_gate: np.ndarray
+    gate_dep_ptr: np.ndarray  # per gate its dependencies
+    gate_dep: np.ndarray
+    first_open: np.ndarray  # per robot its first gate with gate_open > 0 (gate_ptr[r + 1]: none)
+    limit: np.ndarray  # per robot the arc it may move up to
+    length: np.ndarray
+    vmax: np.ndarray
+    tau: np.ndarray
+    progress: np.ndarray  # last reported arc
+    committed: np.ndarray  # arc it could not stop before, at its last report
+    reported: np.ndarray  # time of its last report
+    hold_until: np.ndarray
+    clock: np.ndarray  # [latest time reported]
+    counts: np.ndarray  # [groups switched]
+    changed: np.ndarray  # robots whose limit changed (a list: changed[:n_changed[0]])
+    is_changed: np.ndarray
+    n_changed: np.ndarray
+    group_robot: np.ndarray  # (groups, 2)
+    group_first: np.ndarray  # (groups, 2) the group's first arc on each side's path
+    group_last: np.ndarray  # (groups, 2) its last arc
+    group_may_lead: np.ndarray  # (groups, 2) bool: side d's robot may clear it first
+    group_switched: np.ndarray
+    group_dep_ptr: np.ndarray
+    group_dep: np.ndarray
+
+
+def _csr(keys: np.ndarray, n: int, by: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Entries grouped by `keys` (0..n-1), ascending `by` within a key: (ptr, entries)."""
+    order = np.lexsort((by, keys)).astype(np.int64)
+    ptr = np.searchsorted(keys[order], np.arange(n + 1)).astype(np.int64)
+    return ptr, order
+
+
+def build_gates(instance: Instance, src, h, dst, g, alive, group, groups=None) -> Gates:
+    """The state of an executor of these dependencies (see `Gates`)."""
+    n, m = instance.n, len(src)
+    src, dst = np.asarray(src, np.int64), np.asarray(dst, np.int64)
+    h, g = np.asarray(h, np.float64), np.asarray(g, np.float64)
+    watch_ptr, watch = _csr(src, n, h)
+    key = np.lexsort((g, dst))
+    fresh = np.r_[True, (dst[key][1:] != dst[key][:-1]) | (g[key][1:] != g[key][:-1])]
+    dep_gate = np.empty(m, np.int64)
+    dep_gate[key] = np.cumsum(fresh) - 1
+    gate_arc = g[key][fresh]
+    gate_owner = dst[key][fresh]
+    gate_ptr = np.searchsorted(gate_owner, np.arange(n + 1)).astype(np.int64)
+    gate_dep_ptr = np.searchsorted(dep_gate[key], np.arange(len(gate_arc) + 1)).astype(np.int64)
+    gate_open = np.bincount(dep_gate[alive], minlength=len(gate_arc)).astype(np.int64)
+    length = np.array([r.length for r in instance.robots])
+    if groups is None:
+        groups = (
+            np.zeros((0, 2), np.int64),
+            np.zeros((0, 2)),
+            np.zeros((0, 2)),
+            np.zeros((0, 2), bool),
+        )
+    n_groups = len(groups[0])
+    group = np.asarray(group, np.int64)
+    if n_groups:
+        group_dep_ptr, group_dep = _csr(group, n_groups, np.arange(m))
+    else:
+        group_dep_ptr, group_dep = np.zeros(1, np.int64), np.zeros(0, np.int64)
+    state = Gates(
+        *(
+            np.ascontiguousarray(x)
+            for x in (
+                src,
+                h,
+                dst,
+                g,
+                np.asarray(alive, bool).copy(),
+                np.zeros(m, bool),
+                np.full(m, np.inf),
+                group,
+                watch_ptr,
+                watch,
+                watch_ptr[:-1].copy(),
+                gate_ptr,
+                gate_arc,
+                gate_open,
+                dep_gate,
+                gate_dep_ptr,
+                key.astype(np.int64),
+                gate_ptr[:-1].copy(),
+                length.copy(),
+                length,
+                np.array([r.vmax for r in instance.robots]),
+                np.array([r.tau for r in instance.robots]),
+                np.zeros(n),
+                np.zeros(n),
+                np.zeros(n),
+                np.full(n, -np.inf),
+                np.zeros(1),
+                np.zeros(1, np.int64),
+                np.zeros(n, np.int64),
+                np.zeros(n, bool),
+                np.zeros(1, np.int64),
+                np.asarray(groups[0], np.int64),
+                np.asarray(groups[1], float),
+                np.asarray(groups[2], float),
+                np.asarray(groups[3], bool),
+                np.zeros(n_groups, bool),
+                group_dep_ptr,
+                group_dep,
+            )
+        )
+    )
+    _advance_all(state)
+    state.is_changed[:] = False
+    state.n_changed[0] = 0
+    return state
+
+
 class Executor:
-    """Dependencies as gates (see the module docstring); robots by id or by index."""
+    """Dependencies as gates (module docstring); robots by id or by index."""
 
     def __init__(self, graph: DependencyGraph, instance: Instance) -> None:
         src, h, dst, g = graph.gate_arcs()
-        self._setup(graph, instance, src, h, dst, g, np.full(len(src), -1))
+        self._init(
+            graph,
+            build_gates(instance, src, h, dst, g, np.ones(len(src), bool), np.full(len(src), -1)),
+            "dependencies",
+        )
 
     @classmethod
     def reordering(cls, graph: DependencyGraph, passings: Passings) -> Executor:
-        """An executor of policy `reorder`: the dependencies of every tie group kept apart
-        (per group, those implied by another of the group dropped, nothing else), so that a
-        group's order can switch."""
-        src, h, dst, g = passings.arcs()
-        keep = pareto_front(passings.group, h, g)
+        """An executor of policy `reorder`: per tie group the dependencies of both orders
+        (those implied by another of the same group and order dropped), the plan's awake."""
         self = cls.__new__(cls)
-        self._setup(
-            graph, passings.instance, src[keep], h[keep], dst[keep], g[keep], passings.group[keep]
-        )
-        self._groups = _Groups(passings)
+        self._init(graph, _reorder_gates(passings), "reorder")
         return self
 
-    def _setup(self, graph, instance, src, h, dst, g, group) -> None:
-        n = instance.n
-        self.graph = graph
+    def _init(self, graph: DependencyGraph, state: Gates, policy: str) -> None:
+        self.graph, self.state, self.policy = graph, state, policy
+        self._bounds = [b.tolist() for b in graph.bounds]
         self.ids = graph.ids
         self.index = {rid: k for k, rid in enumerate(self.ids)}
-        self.length = [r.length for r in instance.robots]
-        self.vmax = [r.vmax for r in instance.robots]
-        self.tau = [r.tau for r in instance.robots]
-        self._bounds = [b.tolist() for b in graph.bounds]
-        self._groups = None
-        self.src, self.h = src.tolist(), h.tolist()
-        self.dst, self.g = dst.tolist(), g.tolist()
-        self.group = group.tolist()
-        self.alive = [True] * len(self.src)
-        self.met = [False] * len(self.src)
-        self.progress = [0.0] * n
-        self.committed = [0.0] * n
-        self.hold_until = [-np.inf] * n
-        self.reported = [0.0] * n  # time of each robot's last report
-        self.now = 0.0
-        self.switched = 0
-        self._watch: list[list[tuple[float, int]]] = [[] for _ in range(n)]
-        self._gates: list[dict[float, list[int]]] = [{} for _ in range(n)]  # arc -> deps
-        self._open: list[dict[float, int]] = [{} for _ in range(n)]  # arc -> unmet count
-        self._gate_heap: list[list[float]] = [[] for _ in range(n)]
-        for e in range(len(self.src)):
-            self._add(e)
-        for r in range(n):
-            heapq.heapify(self._watch[r])
-        self.limit = [self._first_open(r) for r in range(n)]
-
-    # ------------------------------------------------------------------ public
-
-    @property
-    def policy(self) -> str:
-        return "dependencies" if self._groups is None else "reorder"
 
     def robot(self, robot: str | int) -> int:
         return robot if isinstance(robot, int) else self.index[robot]
 
+    @property
+    def switched(self) -> int:
+        return int(self.state.counts[0])
+
     def permission(self, robot: str | int) -> Permission:
         r = self.robot(robot)
-        until = self.limit[r]
+        until = float(self.state.limit[r])
         return Permission(self.ids[r], until, bisect_left(self._bounds[r], until))
 
     def report(
@@ -118,237 +226,305 @@ class Executor:
     ) -> list[Permission]:
         """Robot `robot` is at `arc` (metres along its path) at `time`; `committed` is the arc it
         could not stop before (default `arc`: at rest). The permissions that changed."""
-        return [self.permission(q) for q in self.update(self.robot(robot), arc, time, committed)]
+        r = self.robot(robot)
+        reported = float(arc) if committed is None else float(committed)
+        report(self.state, r, float(arc), reported, float(time), self.policy == "reorder")
+        return self._changed()
 
     def hold(self, robot: str | int, arc: float, time: float, until: float) -> list[Permission]:
         """Robot `robot` stops at `arc` (it will not pass it) and is held there until `until`;
         under `reorder` the robots that wait for it may be let through first. The permissions
         that changed."""
-        return [self.permission(q) for q in sorted(self.held(self.robot(robot), arc, time, until))]
-
-    def held(self, r: int, arc: float, time: float, until: float) -> set[int]:
-        """`hold` by robot index: the indices of the robots whose `limit` changed."""
-        self.now = max(self.now, time)
-        self.committed[r] = max(self.committed[r], arc)
-        self.reported[r] = time
-        self.hold_until[r] = until
-        changed: set[int] = set()
-        if self._groups is not None:
-            for q in self._waiting_for(r):
-                changed |= self._try_switch(q)
-        return changed
+        hold(
+            self.state,
+            self.robot(robot),
+            float(arc),
+            float(time),
+            float(until),
+            self.policy == "reorder",
+        )
+        return self._changed()
 
     def waits_for(self, robot: str | int) -> list[str]:
         """The robots whose progress the gate at the robot's `until` waits for."""
-        r = self.robot(robot)
-        gate = self.limit[r]
-        deps = self._gates[r].get(gate, [])
-        who = {self.src[e] for e in deps if self.alive[e] and not self.met[e]}
+        st, r = self.state, self.robot(robot)
+        k = st.first_open[r]
+        if k >= st.gate_ptr[r + 1]:
+            return []
+        deps = st.gate_dep[st.gate_dep_ptr[k] : st.gate_dep_ptr[k + 1]]
+        who = {int(st.src[e]) for e in deps if st.alive[e] and not st.met[e]}
         return [self.ids[q] for q in sorted(who)]
 
-    def next_watch(self, robot: str | int) -> float:
-        """The next arc of this robot whose report would release someone (inf: none)."""
-        heap = self._watch[self.robot(robot)]
-        while heap and (self.met[heap[0][1]] or not self.alive[heap[0][1]]):
-            heapq.heappop(heap)
-        return heap[0][0] if heap else np.inf
+    def _changed(self) -> list[Permission]:
+        st = self.state
+        robots = sorted(int(q) for q in st.changed[: st.n_changed[0]])
+        st.is_changed[robots] = False
+        st.n_changed[0] = 0
+        return [self.permission(q) for q in robots]
 
-    # ------------------------------------------------------------------ internal
 
-    def update(self, r: int, arc: float, time: float, committed: float | None = None) -> set[int]:
-        """`report` by robot index: the indices of the robots whose `limit` changed."""
-        self.now = max(self.now, time)
-        self.progress[r] = max(self.progress[r], arc)
-        self.committed[r] = max(self.committed[r], arc if committed is None else committed)
-        self.reported[r] = time
-        changed: set[int] = set()
-        heap = self._watch[r]
-        while heap and heap[0][0] <= arc:
-            _, e = heapq.heappop(heap)
-            if self.alive[e] and not self.met[e]:
-                self.met[e] = True
-                self._close_one(e, changed)
-        for q in list(changed):
-            self._refresh(q, changed)
-        if self._groups is not None and self.committed[r] >= self.limit[r]:
-            changed |= self._try_switch(r)
-        return changed
-
-    def _add(self, e: int) -> None:
-        self._watch[self.src[e]].append((self.h[e], e))
-        self._add_gate(self.dst[e], self.g[e], e)
-
-    def _add_gate(self, r: int, gate: float, e: int) -> None:
-        self._gates[r].setdefault(gate, []).append(e)
-        opened = self._open[r].get(gate, 0)
-        self._open[r][gate] = opened + 1
-        if opened == 0:
-            heapq.heappush(self._gate_heap[r], gate)
-
-    def _close_one(self, e: int, changed: set[int]) -> None:
-        """Dependency e no longer holds its gate (met, or dropped by a switch)."""
-        q, gate = self.dst[e], self.g[e]
-        left = self._open[q][gate] - 1
-        self._open[q][gate] = left
-        if left == 0 and gate == self.limit[q]:
-            changed.add(q)
-
-    def _first_open(self, r: int) -> float:
-        heap, open_ = self._gate_heap[r], self._open[r]
-        while heap and open_[heap[0]] == 0:
-            heapq.heappop(heap)
-        return heap[0] if heap else self.length[r]
-
-    def _refresh(self, q: int, changed: set[int]) -> None:
-        limit = self._first_open(q)
-        if limit == self.limit[q]:
-            changed.discard(q)
-        self.limit[q] = limit
-
-    def _waiting_for(self, r: int) -> list[int]:
-        """Robots stopped at a gate that an unmet dependency on robot r holds."""
-        out = []
-        for q in range(len(self.limit)):
-            if q != r and self.committed[q] >= self.limit[q]:
-                deps = self._gates[q].get(self.limit[q], [])
-                if any(self.src[e] == r and self.alive[e] and not self.met[e] for e in deps):
-                    out.append(q)
-        return out
-
-    def _try_switch(self, j: int) -> set[int]:
-        """Switch the groups that hold robot j at its gate where `reorder` allows (module
-        docstring); the robots whose limit changed."""
-        changed: set[int] = set()
-        gate = self.limit[j]
-        groups = {
-            self.group[e]
-            for e in self._gates[j].get(gate, [])
-            if self.alive[e] and not self.met[e] and self.group[e] >= 0
-        }
-        for gamma in sorted(groups):
-            if self._switchable(gamma, j):
-                self._switch(gamma, j, changed)
-        for q in changed:
-            self.limit[q] = self._first_open(q)
-        return changed
-
-    def _furthest_stop(self, i: int) -> float:
-        """The furthest arc robot i may be committed to now: where it could not stop before
-        at its last report, plus vmax times the time since (not beyond its permission; not at
-        all while it is held)."""
-        if self.now < self.hold_until[i]:
-            return self.committed[i]
-        moved = self.vmax[i] * (self.now - self.reported[i])
-        return min(self.committed[i] + moved, max(self.limit[i], self.committed[i]))
-
-    def _time_to_reach(self, j: int, arc: float) -> float:
-        """An upper bound on the time robot j, stopped at its gate and let go now, takes to
-        reach `arc`: from rest (it reported its gate as its arc), the rest-to-rest profile
-        of full acceleration; still braking towards it, the ideal time plus tau."""
-        x = max(arc - self.committed[j], 0.0)
-        v, tau = self.vmax[j], self.tau[j]
-        if self.progress[j] < self.committed[j]:
-            return x / v + tau
-        return math.sqrt(2.0 * tau * x / v) if x < v * tau / 2 else x / v + tau / 2
-
-    def _switchable(self, gamma: int, j: int) -> bool:
-        groups = self._groups
-        assert groups is not None
-        if groups.switched[gamma]:
-            return False
-        i = groups.other(gamma, j)
-        if not groups.reversible(gamma, j):
-            return False
-        first_i, last_j = groups.first_arc(gamma, i), groups.last_arc(gamma, j)
-        if self._furthest_stop(i) > first_i:
-            return False
-        # j's way through the group: every closed gate before last_j is this group's
-        for arc in sorted(a for a, c in self._open[j].items() if c > 0 and a < last_j):
-            if any(
-                self.alive[e] and not self.met[e] and self.group[e] != gamma
-                for e in self._gates[j][arc]
-            ):
-                return False
-        reach_i = (
-            max(self.now, self.hold_until[i]) + (first_i - self._furthest_stop(i)) / self.vmax[i]
+def _reorder_gates(passings: Passings) -> Gates:
+    """Both orders of every tie group: the plan's awake, the other dormant where the flags
+    allow it and the plan passed the whole group in one order."""
+    p = passings
+    b = np.arange(p.n_boxes)
+    first = p.first
+    rows = []
+    for d in (0, 1):
+        rows.append(
+            (
+                p.robot[b, d],
+                p.hi[b, d],
+                p.robot[b, 1 - d],
+                p.lo[b, 1 - d],
+                np.full(p.n_boxes, d),
+                first == d,
+            )
         )
-        return self.now + self._time_to_reach(j, last_j) <= reach_i
+    src, h, dst, g, lead, awake = (np.concatenate(parts) for parts in zip(*rows, strict=True))
+    box = np.concatenate([b, b])
+    group = p.group[box]
+    n_groups = int(p.group.max()) + 1 if p.n_boxes else 0
+    allowed = possible_orders(p)
+    may_lead = np.ones((n_groups, 2), bool)
+    np.logical_and.at(may_lead[:, 0], p.group, allowed[:, 0])
+    np.logical_and.at(may_lead[:, 1], p.group, allowed[:, 1])
+    head = _group_head(p.group, n_groups)
+    plan_lead = first[head]
+    one_order = np.ones(n_groups, bool)
+    np.logical_and.at(one_order, p.group, first == plan_lead[p.group])
+    # the other order exists only where it may be taken
+    possible = awake | (may_lead[group, lead] & one_order[group])
+    keep = possible & pareto_front(group * 2 + lead, h, g)
+    robots = p.robot[head]
+    first_arc = np.full((n_groups, 2), np.inf)
+    last_arc = np.full((n_groups, 2), -np.inf)
+    for d in (0, 1):
+        np.minimum.at(first_arc[:, d], p.group, p.lo[:, d])
+        np.maximum.at(last_arc[:, d], p.group, p.hi[:, d])
+    lead_ok = may_lead & one_order[:, None]
+    lead_ok[np.arange(n_groups), plan_lead] = False  # the plan's order is already awake
+    return build_gates(
+        p.instance,
+        src[keep],
+        h[keep],
+        dst[keep],
+        g[keep],
+        awake[keep],
+        group[keep],
+        (robots, first_arc, last_arc, lead_ok),
+    )
 
-    def _switch(self, gamma: int, j: int, changed: set[int]) -> None:
-        groups = self._groups
-        assert groups is not None
-        groups.switched[gamma] = True
-        self.switched += 1
-        i = groups.other(gamma, j)
-        for e in groups.deps_into(gamma, j, self):
-            self.alive[e] = False
-            self._close_one(e, changed)
-        changed.add(j)
-        for h, g in groups.reversed_arcs(gamma, j):
-            e = len(self.src)
-            self.src.append(j)
-            self.h.append(h)
-            self.dst.append(i)
-            self.g.append(g)
-            self.group.append(gamma)
-            self.alive.append(True)
-            self.met.append(False)
-            heapq.heappush(self._watch[j], (h, e))
-            self._add_gate(i, g, e)
-            changed.add(i)
+
+def _group_head(group: np.ndarray, n_groups: int) -> np.ndarray:
+    """A box of every group."""
+    head = np.zeros(n_groups, np.int64)
+    head[group[::-1]] = np.arange(len(group))[::-1]
+    return head
 
 
-class _Groups:
-    """Per tie group of a plan's boxes: its two robots, its arcs on each, and the dependencies
-    of the reversed order."""
+# ----------------------------------------------------------------------------- compiled
 
-    def __init__(self, passings: Passings) -> None:
-        group = passings.group
-        n_groups = int(group.max()) + 1 if len(group) else 0
-        order = np.argsort(group, kind="stable")
-        self._ptr = np.searchsorted(group[order], np.arange(n_groups + 1))
-        self._order = order
-        self.p = passings
-        self.robots = passings.robot[order[self._ptr[:-1]]] if n_groups else np.zeros((0, 2), int)
-        self.switched = [False] * n_groups
 
-    def boxes(self, gamma: int) -> np.ndarray:
-        return self._order[self._ptr[gamma] : self._ptr[gamma + 1]]
+# Small kernels take the arrays they use, not the state: a call that passes a tuple of 40
+# arrays costs 40 reference counts (measured: 250 ns a call, 2 ns for the work).
 
-    def other(self, gamma: int, r: int) -> int:
-        a, b = self.robots[gamma]
-        return int(b if a == r else a)
 
-    def side(self, gamma: int, r: int) -> int:
-        return 0 if self.robots[gamma][0] == r else 1
+@njit(cache=True)
+def _mark(q, changed, is_changed, n_changed):  # pragma: no cover - compiled
+    if not is_changed[q]:
+        is_changed[q] = True
+        changed[n_changed[0]] = q
+        n_changed[0] += 1
 
-    def first_arc(self, gamma: int, r: int) -> float:
-        return float(self.p.lo[self.boxes(gamma), self.side(gamma, r)].min())
 
-    def last_arc(self, gamma: int, r: int) -> float:
-        return float(self.p.hi[self.boxes(gamma), self.side(gamma, r)].max())
+@njit(cache=True)
+def _advance(
+    q, first_open, gate_ptr, gate_open, gate_arc, length, limit, changed, is_changed, n_changed
+):  # pragma: no cover - compiled
+    """Robot q's first open gate and limit, from its current first open gate on."""
+    k, end = first_open[q], gate_ptr[q + 1]
+    while k < end and gate_open[k] == 0:
+        k += 1
+    first_open[q] = k
+    new_limit = gate_arc[k] if k < end else length[q]
+    if new_limit != limit[q]:
+        limit[q] = new_limit
+        _mark(q, changed, is_changed, n_changed)
 
-    def reversible(self, gamma: int, j: int) -> bool:
-        """May j clear every box of the group first? Not if a side of j holds its goal or a
-        side of the other robot holds its start."""
-        b = self.boxes(gamma)
-        s = self.side(gamma, j)
-        return not (self.p.goal[b, s].any() or self.p.start[b, 1 - s].any())
 
-    def deps_into(self, gamma: int, j: int, ex: Executor) -> list[int]:
-        """The group's live dependencies with j waiting."""
-        return [
-            e
-            for arc, deps in ex._gates[j].items()
-            for e in deps
-            if ex.group[e] == gamma and ex.alive[e]
-        ]
+@njit(cache=True)
+def _advance_all(st):  # pragma: no cover - compiled
+    for q in range(len(st.limit)):
+        _advance(
+            q,
+            st.first_open,
+            st.gate_ptr,
+            st.gate_open,
+            st.gate_arc,
+            st.length,
+            st.limit,
+            st.changed,
+            st.is_changed,
+            st.n_changed,
+        )
 
-    def reversed_arcs(self, gamma: int, j: int) -> list[tuple[float, float]]:
-        """(arc j must reach, arc the other robot waits at) of the reversed order, those
-        implied by another dropped."""
-        b = self.boxes(gamma)
-        s = self.side(gamma, j)
-        h, g = self.p.hi[b, s], self.p.lo[b, 1 - s]
-        keep = pareto_front(np.zeros(len(b), dtype=np.int64), h, g)
-        return list(zip(h[keep].tolist(), g[keep].tolist(), strict=True))
+
+@njit(cache=True)
+def _close(st, e):  # pragma: no cover - compiled
+    """Dependency e holds its gate no more (met, or retired by a switch)."""
+    q, k = st.dst[e], st.dep_gate[e]
+    st.gate_open[k] -= 1
+    if st.gate_open[k] == 0 and k == st.first_open[q]:
+        _advance(
+            q,
+            st.first_open,
+            st.gate_ptr,
+            st.gate_open,
+            st.gate_arc,
+            st.length,
+            st.limit,
+            st.changed,
+            st.is_changed,
+            st.n_changed,
+        )
+
+
+@njit(cache=True)
+def report(st, r, arc, committed, now, reorder):  # pragma: no cover - compiled
+    """Robot r is at `arc` at `now` (it could not stop before `committed`): release what waits
+    for it; under `reorder`, if it is stopped at its gate, try to switch what holds it."""
+    st.clock[0] = max(st.clock[0], now)
+    st.progress[r] = max(st.progress[r], arc)
+    st.committed[r] = max(st.committed[r], committed)
+    st.reported[r] = now
+    watch, h, alive, met, met_time = st.watch, st.h, st.alive, st.met, st.met_time
+    dst, dep_gate, gate_open, first_open = st.dst, st.dep_gate, st.gate_open, st.first_open
+    k, end = st.watch_pos[r], st.watch_ptr[r + 1]
+    while k < end and h[watch[k]] <= arc:
+        e = watch[k]
+        k += 1
+        if alive[e] and not met[e]:
+            met[e] = True
+            met_time[e] = now
+            q, gate = dst[e], dep_gate[e]
+            gate_open[gate] -= 1
+            if gate_open[gate] == 0 and gate == first_open[q]:
+                _advance(
+                    q,
+                    first_open,
+                    st.gate_ptr,
+                    gate_open,
+                    st.gate_arc,
+                    st.length,
+                    st.limit,
+                    st.changed,
+                    st.is_changed,
+                    st.n_changed,
+                )
+    st.watch_pos[r] = k
+    if reorder and st.committed[r] >= st.limit[r] and st.limit[r] < st.length[r]:
+        try_switch(st, r)
+
+
+@njit(cache=True)
+def hold(st, r, arc, now, until, reorder):  # pragma: no cover - compiled
+    """Robot r stops at `arc` and is held there until `until`; under `reorder` the robots
+    stopped at a gate it holds may go first."""
+    st.clock[0] = max(st.clock[0], now)
+    st.committed[r] = max(st.committed[r], arc)
+    st.reported[r] = now
+    st.hold_until[r] = until
+    if not reorder:
+        return
+    for q in range(len(st.limit)):
+        if q == r or st.committed[q] < st.limit[q] or st.limit[q] >= st.length[q]:
+            continue
+        k = st.first_open[q]
+        for x in range(st.gate_dep_ptr[k], st.gate_dep_ptr[k + 1]):
+            e = st.gate_dep[x]
+            if st.src[e] == r and st.alive[e] and not st.met[e]:
+                try_switch(st, q)
+                break
+
+
+@njit(cache=True)
+def try_switch(st, j):  # pragma: no cover - compiled
+    """Switch the groups that hold robot j at its gate, where `reorder` allows it."""
+    k = st.first_open[j]
+    if k >= st.gate_ptr[j + 1]:
+        return
+    for x in range(st.gate_dep_ptr[k], st.gate_dep_ptr[k + 1]):
+        e = st.gate_dep[x]
+        gamma = st.group[e]
+        if gamma >= 0 and st.alive[e] and not st.met[e] and _switchable(st, gamma, j):
+            _switch(st, gamma, j)
+            if st.first_open[j] != k:
+                return
+
+
+@njit(cache=True)
+def _furthest_stop(st, i):  # pragma: no cover - compiled
+    if st.clock[0] < st.hold_until[i]:
+        return st.committed[i]
+    moved = st.vmax[i] * (st.clock[0] - st.reported[i])
+    return min(st.committed[i] + moved, max(st.limit[i], st.committed[i]))
+
+
+@njit(cache=True)
+def _time_to_reach(st, j, arc):  # pragma: no cover - compiled
+    """At most how long robot j, stopped at its gate and let go now, takes to reach `arc`:
+    from rest the rest-to-rest profile; still braking towards the gate, vmax plus tau."""
+    x = max(arc - st.committed[j], 0.0)
+    v, tau = st.vmax[j], st.tau[j]
+    if st.progress[j] < st.committed[j]:
+        return x / v + tau
+    if x < v * tau / 2:
+        return math.sqrt(2.0 * tau * x / v)
+    return x / v + tau / 2
+
+
+@njit(cache=True)
+def _switchable(st, gamma, j):  # pragma: no cover - compiled
+    if st.group_switched[gamma]:
+        return False
+    side = 0 if st.group_robot[gamma, 0] == j else 1
+    i = st.group_robot[gamma, 1 - side]
+    if not st.group_may_lead[gamma, side]:
+        return False
+    first_i, last_j = st.group_first[gamma, 1 - side], st.group_last[gamma, side]
+    stop_i = _furthest_stop(st, i)
+    if stop_i > first_i:
+        return False
+    k, end = st.first_open[j], st.gate_ptr[j + 1]
+    while k < end and st.gate_arc[k] < last_j:
+        if st.gate_open[k] > 0:
+            for x in range(st.gate_dep_ptr[k], st.gate_dep_ptr[k + 1]):
+                e = st.gate_dep[x]
+                if st.alive[e] and not st.met[e] and st.group[e] != gamma:
+                    return False
+        k += 1
+    reach_i = max(st.clock[0], st.hold_until[i]) + (first_i - stop_i) / st.vmax[i]
+    return st.clock[0] + _time_to_reach(st, j, last_j) <= reach_i
+
+
+@njit(cache=True)
+def _switch(st, gamma, j):  # pragma: no cover - compiled
+    st.group_switched[gamma] = True
+    st.counts[0] += 1
+    for x in range(st.group_dep_ptr[gamma], st.group_dep_ptr[gamma + 1]):
+        e = st.group_dep[x]
+        if st.dst[e] == j and st.alive[e]:  # the order that held j retires
+            st.alive[e] = False
+            if not st.met[e]:
+                _close(st, e)
+    for x in range(st.group_dep_ptr[gamma], st.group_dep_ptr[gamma + 1]):
+        e = st.group_dep[x]
+        if st.src[e] == j and not st.alive[e]:  # j first: the other robot waits
+            st.alive[e] = True
+            q, k = st.dst[e], st.dep_gate[e]
+            st.gate_open[k] += 1
+            if k < st.first_open[q]:
+                st.first_open[q] = k
+                st.limit[q] = st.gate_arc[k]
+                _mark(q, st.changed, st.is_changed, st.n_changed)

@@ -17,8 +17,6 @@ executor is told (`Executor.hold`) when its ideal robot stops there.
 
 from __future__ import annotations
 
-import heapq
-import math
 import time
 from dataclasses import dataclass, field
 from typing import Any
@@ -28,15 +26,15 @@ import numpy as np
 from ..planners.base import Solution, Status
 from ..planners.instance import InputError, Instance
 from ..planners.trajectory import Trajectory
+from . import events
 from .clock import held_knots
 from .delays import Hold, hold_records
 from .dependencies import DependencyGraph, Passings, check_plan, graph_of, read_passings
+from .events import Holds, Log, new_loop
 from .executor import Executor
-from .motion import IdealMotion
+from .motion import knots_of, new_motion
 
 POLICIES = ("clock", "dependencies", "reorder")
-MOVING, WAITING, HELD, DONE = range(4)
-ARRIVE, REACH, HOLD_END = range(3)
 
 
 @dataclass
@@ -102,19 +100,23 @@ def simulate(
         else:
             executor = Executor.reordering(graph_of(passings, reduce=False), passings)
         followed = passings.instance
-    run = _Run(executor, followed, holds)
-    run.run()
-    executed = [
-        Trajectory(t.id, m.knots(), t.path) for t, m in zip(trajectories, run.motion, strict=True)
-    ]
+    prepared = time.perf_counter()
+    execution = _Run(executor, followed, holds)
+    execution.run()
+    executed = execution.trajectories(trajectories)
     stats = {
         "simulation_seconds": time.perf_counter() - began,
-        "events": run.n_events,
-        "dependencies": len(executor.src),
+        "graph_seconds": prepared - began,
+        "events": execution.n_events,
+        "dependencies": len(executor.state.src),
         "switched_groups": executor.switched,
     }
     return Execution(
-        policy, executed, hold_records(instance, run.applied), run.wait_records(), stats
+        policy,
+        executed,
+        hold_records(instance, execution.applied_holds()),
+        execution.wait_records(),
+        stats,
     )
 
 
@@ -141,167 +143,58 @@ def _clock(instance, trajectories, holds, began) -> Execution:
 
 
 class _Run:
-    """The event loop of a dependency execution (module docstring)."""
+    """A dependency execution: the compiled event loop (`events.run`) on the executor's state."""
 
     def __init__(self, executor: Executor, instance: Instance, holds: list[Hold]) -> None:
         self.ex = executor
         self.instance = instance
+        st = executor.state
         n = instance.n
-        self.motion = [IdealMotion(r.vmax, r.tau, r.length) for r in instance.robots]
-        self.holds: list[list[Hold]] = [[] for _ in range(n)]
-        for h in holds:
-            self.holds[h.robot].append(h)
-        self.next_hold = [0] * n
-        self.state = [WAITING] * n
-        self.version = [0] * n
-        self.watching = [math.inf] * n
-        self.events: list[tuple[float, int, int, int, int]] = []
-        self.seq = 0
-        self.n_events = 0
-        self.applied: list[tuple[Hold, float]] = []
-        self.waits: list[list[list[Any]]] = [[] for _ in range(n)]
-        self.now = 0.0
+        self.holds = holds
+        robot = np.array([h.robot for h in holds], dtype=np.int64)
+        self.hl = Holds(
+            np.searchsorted(robot, np.arange(n + 1)).astype(np.int64),
+            np.array([h.arc for h in holds], dtype=float),
+            np.array([h.duration for h in holds], dtype=float),
+            np.full(len(holds), np.nan),
+        )
+        room = 2 * (np.diff(st.gate_ptr) + np.diff(self.hl.ptr)) + 6
+        self.motion = new_motion(st.vmax, st.tau, st.length, room)
+        self.log = Log(np.zeros((int(room.sum()), 5)), np.zeros(1, dtype=np.int64))
+        capacity = 4 * (len(st.gate_arc) + len(st.src) + n + len(holds)) + 64
+        self.loop = new_loop(n, capacity, executor.policy == "reorder")
 
-    def target(self, r: int) -> float:
-        """Where robot r's ideal robot stops: its permission, its next hold, its goal."""
-        stop = min(self.ex.limit[r], self.motion[r].length)
-        if self.next_hold[r] < len(self.holds[r]):
-            stop = min(stop, self.holds[r][self.next_hold[r]].arc)
-        return stop
-
-    def push(self, when: float, kind: int, r: int) -> None:
-        self.seq += 1
-        heapq.heappush(self.events, (when, self.seq, kind, r, self.version[r]))
+    @property
+    def n_events(self) -> int:
+        return int(self.loop.counters[events.EVENTS])
 
     def run(self) -> None:
-        for r in range(len(self.motion)):
-            if self.holds[r] and self.holds[r][0].arc <= 0.0:
-                self._start_hold(r, 0.0, 0.0)
-            else:
-                self._go(r, 0.0)
-        while self.events:
-            when, _, kind, r, version = heapq.heappop(self.events)
-            if kind != HOLD_END and version != self.version[r]:
-                continue
-            self.now = when
-            self.n_events += 1
-            if kind == ARRIVE:
-                self._arrive(r, when)
-            elif kind == REACH:
-                self._reach(r, when)
-            else:
-                self._hold_end(r, when)
-        stuck = [self.instance.robots[r].id for r, s in enumerate(self.state) if s != DONE]
-        if stuck:  # the graph is acyclic and holds end: cannot happen
-            raise RuntimeError(f"execution stopped with robots short of their goals: {stuck[:5]}")
+        if not events.run(self.ex.state, self.motion, self.loop, self.hl, self.log):
+            # the graph is acyclic and holds end: cannot happen
+            raise RuntimeError("the execution stopped with robots short of their goals")
 
-    def _go(self, r: int, now: float) -> None:
-        """Robot r moves on if its stop moved: depart, or head for the new stop."""
-        m = self.motion[r]
-        stop = self.target(r)
-        if self.state[r] == MOVING:
-            if stop == m.position:
-                return
-            arrival = m.retarget(stop)
-        elif self.state[r] == WAITING:
-            if stop <= m.position:
-                self._begin_wait(r, now)
-                return
-            self._end_wait(r, now)
-            arrival = m.depart(now, stop)
-            self.state[r] = MOVING
-        else:
-            return
-        self.version[r] += 1
-        self.push(arrival, ARRIVE, r)
-        self._watch(r)
+    def trajectories(self, plan: list[Trajectory]) -> list[Trajectory]:
+        return [Trajectory(t.id, knots_of(self.motion, r), t.path) for r, t in enumerate(plan)]
 
-    def _watch(self, r: int) -> None:
-        """Schedule robot r's report at the next arc the executor watches on its path."""
-        arc = self.ex.next_watch(r)
-        self.watching[r] = arc
-        if math.isfinite(arc):
-            when = self.motion[r].real_reach(arc)
-            if math.isfinite(when):
-                self.push(max(when, self.now), REACH, r)
-
-    def _arrive(self, r: int, now: float) -> None:
-        m = self.motion[r]
-        m.arrive()
-        self.state[r] = WAITING
-        at = m.position
-        if at >= m.length:
-            self.state[r] = DONE
-            return
-        if self.next_hold[r] < len(self.holds[r]) and self.holds[r][self.next_hold[r]].arc == at:
-            self._start_hold(r, now, now + m.tau)
-            return
-        self._begin_wait(r, now)
-        if self.ex.policy == "reorder":
-            self._report_waiting(r, now)
-
-    def _start_hold(self, r: int, now: float, rest: float) -> None:
-        """Robot r's ideal robot stops at its hold's arc at `now`; the real one is at rest there
-        from `rest` for the hold's duration."""
-        hold = self.holds[r][self.next_hold[r]]
-        self.state[r] = HELD
-        self.applied.append((hold, rest))
-        until = rest + hold.duration
-        heapq.heappush(self.events, (until, -1, HOLD_END, r, 0))
-        self._apply(self.ex.held(r, hold.arc, now, until), now)
-
-    def _reach(self, r: int, now: float) -> None:
-        arc = self.watching[r]
-        changed = self.ex.update(r, arc, now, self.motion[r].at(now))
-        self._apply(changed, now)
-        self._watch(r)
-
-    def _hold_end(self, r: int, now: float) -> None:
-        self.next_hold[r] += 1
-        self.state[r] = WAITING
-        self._go(r, now)
-        if self.state[r] == WAITING and self.ex.policy == "reorder":
-            self._report_waiting(r, now)
-
-    def _report_waiting(self, r: int, now: float) -> None:
-        """Under `reorder`: the robots r waits for report where they are, then r reports that
-        it waits (the executor may switch their order)."""
-        for rid in self.ex.waits_for(r):
-            q = self.ex.index[rid]
-            m = self.motion[q]
-            self._apply(self.ex.update(q, m.average(now), now, m.at(now)), now)
-        m = self.motion[r]
-        self._apply(self.ex.update(r, m.average(now), now, m.position), now)
-
-    def _apply(self, changed, now: float) -> None:
-        for q in changed:
-            if self.state[q] in (MOVING, WAITING):
-                self._go(q, now)
-
-    # ---------------------------------------------------------------- wait records
-
-    def _begin_wait(self, r: int, now: float) -> None:
-        if self.waits[r] and self.waits[r][-1][2] is None:
-            return
-        self.waits[r].append([self.motion[r].position, now, None, self.ex.waits_for(r)])
-
-    def _end_wait(self, r: int, now: float) -> None:
-        if self.waits[r] and self.waits[r][-1][2] is None:
-            record = self.waits[r][-1]
-            if now > record[1]:
-                record[2] = now
-            else:
-                self.waits[r].pop()
+    def applied_holds(self) -> list[tuple[Hold, float]]:
+        return [(h, float(s)) for h, s in zip(self.holds, self.hl.start, strict=True)]
 
     def wait_records(self) -> dict[str, list[dict[str, Any]]]:
-        """Per robot id the waits of its ideal robot at a gate: arc, from, until, for whom."""
-        out = {}
-        for r, records in enumerate(self.waits):
-            done = [w for w in records if w[2] is not None]
-            if done:
-                out[self.instance.robots[r].id] = [
-                    {"arc": a, "from": t0, "until": t1, "for": who} for a, t0, t1, who in done
-                ]
+        """Per robot id the waits of its ideal robot at a gate: arc, from, until, and for whom
+        (the robots whose dependencies at that gate were met, or retired by a switch, after
+        the wait began)."""
+        st = self.ex.state
+        ids = [r.id for r in self.instance.robots]
+        out: dict[str, list[dict[str, Any]]] = {}
+        for robot, gate, arc, t0, t1 in self.log.rows[: self.log.count[0]].tolist():
+            if not t1 > t0:
+                continue
+            deps = st.gate_dep[st.gate_dep_ptr[int(gate)] : st.gate_dep_ptr[int(gate) + 1]]
+            late = (st.met[deps] & (st.met_time[deps] >= t0)) | (~st.alive[deps] & ~st.met[deps])
+            who = sorted({ids[int(q)] for q in st.src[deps][late]})
+            out.setdefault(ids[int(robot)], []).append(
+                {"arc": arc, "from": t0, "until": t1, "for": who}
+            )
         return out
 
 
