@@ -73,7 +73,7 @@ MAPS ?= ../shared/maps
 STSF := $(VENV)/bin/stsf
 MAP_RESULTS := benchmarks/results/maps-planners.csv
 
-.PHONY: bench-import bench-maps bench-suite bench-lacam bench-shows bench-shows-tight
+.PHONY: bench-import bench-maps bench-suite bench-lacam bench-shows bench-shows-tight bench-robust
 
 # Import statistics on every map, both path modes: acyclic share, path length / shortest,
 # import time (issue 8).
@@ -174,3 +174,16 @@ bench-shows: $(STAMP)
 bench-shows-tight: $(STAMP)
 	$(MAKE) bench-shows SHOW_SPACING=3.5 SHOW_GRID_SPACING=5.25 SHOW_HOME_AT_5000= \
 	  SHOW_RESULTS=benchmarks/results/shows-tight.csv SHOW_REPORT=benchmarks/results/shows-tight-report
+
+# Issue 28's robustness benchmark: every row of $(PEERS)/lacam3-shared-maps.csv and the show
+# family's four transitions at 100 and 1,000 drones, planned by stsf-lns, and LaCAM3's own plans
+# in $(PEERS)/lacam3-plans; 1 %, 5 % and 20 % of the robots held 1-10 s, 10 seeds, policies
+# clock, dependencies and reorder, every executed plan verified (on 1,000 robots the first two
+# seeds). Instances and plans are kept in $(ROBUST_PLANS) (not committed). Resumable; several
+# hours on two cores. `stsf bench-robust --quick` is the smoke test.
+ROBUST_RESULTS := benchmarks/results/robust.csv
+ROBUST_PLANS ?= ../robust-plans
+bench-robust: $(STAMP)
+	$(STSF) bench-robust --maps $(MAPS) --reference $(PEERS)/lacam3-shared-maps.csv \
+	  --lacam-plans $(PEERS)/lacam3-plans --plans $(ROBUST_PLANS) -o $(ROBUST_RESULTS)
+	$(STSF) report $(ROBUST_RESULTS) -o benchmarks/results/robust-report --formats png

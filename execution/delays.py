@@ -6,7 +6,8 @@ A spec is a comma-separated list of items:
   follows), is held there at rest for SECONDS;
 - `random:p=P,min=A,max=B`: every robot, with probability P, is held once, at an arc drawn
   uniformly along its path, for a duration drawn uniformly from [A, B] seconds (defaults 1 and
-  10), from a generator seeded with the simulation's seed.
+  10), from a generator seeded with the simulation's seed; `random:k=K,...` holds exactly K
+  robots drawn uniformly instead.
 
 An executed plan lists the holds it applied as {"robot", "arc", "start", "duration"}: the robot
 is at rest at that arc from `start` to `start + duration` (`check_holds`).
@@ -20,7 +21,7 @@ from typing import Any
 
 import numpy as np
 
-from ..planners.instance import Instance
+from ..planners.instance import Instance, rest_to_rest_time
 from ..planners.trajectory import Trajectory, evaluate_distance
 
 HOLD_TOL = 1e-6  # metres and seconds
@@ -54,7 +55,8 @@ def parse_delays(spec: str, instance: Instance, seed: int = 0) -> list[Hold]:
             while k + 1 < len(items) and "=" in items[k + 1] and "@" not in items[k + 1]:
                 k += 1
                 options.append(items[k])
-            holds.extend(random_holds(instance, *_random_options(options, item), seed=seed))
+            p, low, high, count = _random_options(options, item)
+            holds.extend(random_holds(instance, p, low, high, seed=seed, count=count))
         else:
             holds.append(_explicit_hold(item, instance))
         k += 1
@@ -96,30 +98,47 @@ def _number(text: str, item: str, name: str) -> float:
     return value
 
 
-def _random_options(options: list[str], item: str) -> tuple[float, float, float]:
-    values = {"min": 1.0, "max": 10.0}
+def _random_options(options: list[str], item: str) -> tuple[float, float, float, int | None]:
+    values: dict[str, float] = {"min": 1.0, "max": 10.0}
     for option in options:
         key, eq, text = option.partition("=")
-        if not eq or key not in ("p", "min", "max"):
-            raise DelaySpecError(f"item {item!r}: unknown option {option!r} (p=, min=, max=)")
+        if not eq or key not in ("p", "k", "min", "max"):
+            raise DelaySpecError(f"item {item!r}: unknown option {option!r} (p=, k=, min=, max=)")
         values[key] = _number(text, item, key)
-    if "p" not in values:
-        raise DelaySpecError(f"item {item!r}: needs p=P, the probability a robot is held")
-    if not 0.0 <= values["p"] <= 1.0:
+    if ("p" in values) == ("k" in values):
+        raise DelaySpecError(
+            f"item {item!r}: needs p=P (the probability a robot is held) or k=K (how many)"
+        )
+    if "p" in values and not 0.0 <= values["p"] <= 1.0:
         raise DelaySpecError(f"item {item!r}: p must lie in [0, 1]")
+    count = None
+    if "k" in values:
+        if values["k"] != int(values["k"]) or values["k"] < 0:
+            raise DelaySpecError(f"item {item!r}: k must be an integer >= 0")
+        count = int(values["k"])
     if values["min"] < 0 or values["max"] < values["min"]:
         raise DelaySpecError(f"item {item!r}: needs 0 <= min <= max (no negative duration)")
-    return values["p"], values["min"], values["max"]
+    return values.get("p", 0.0), values["min"], values["max"], count
 
 
 def random_holds(
-    instance: Instance, p: float, low: float, high: float, seed: int = 0
+    instance: Instance,
+    p: float,
+    low: float,
+    high: float,
+    seed: int = 0,
+    count: int | None = None,
 ) -> list[Hold]:
-    """Each robot held with probability p, once, at a uniform arc of its path, for a uniform
-    duration in [low, high]; the same seed draws the same holds."""
+    """Each robot held with probability p (or exactly `count` robots, drawn uniformly), once,
+    at a uniform arc of its path, for a uniform duration in [low, high]; the same seed draws
+    the same holds."""
     rng = np.random.default_rng(seed)
     n = instance.n
-    held = rng.random(n) < p
+    if count is None:
+        held = rng.random(n) < p
+    else:
+        held = np.zeros(n, dtype=bool)
+        held[rng.choice(n, size=min(count, n), replace=False)] = True
     where = rng.random(n)
     duration = rng.uniform(low, high, n)
     return [
@@ -127,6 +146,21 @@ def random_holds(
         for r in range(n)
         if held[r]
     ]
+
+
+def hold_bound(instance: Instance, holds: list[Hold]) -> float:
+    """A lower bound on the makespan of any execution with these holds: the static bound,
+    and every held robot alone on its path, rest to rest up to its hold, held, rest to rest on
+    (it must come to rest there within amax)."""
+    bound = instance.static_bound()
+    for h in holds:
+        robot = instance.robots[h.robot]
+        parts = [
+            rest_to_rest_time(x, robot.vmax, robot.amax) if x > 0 else 0.0
+            for x in (h.arc, robot.length - h.arc)
+        ]
+        bound = max(bound, parts[0] + h.duration + parts[1])
+    return bound
 
 
 def hold_records(instance: Instance, applied: list[tuple[Hold, float]]) -> list[dict[str, Any]]:

@@ -209,6 +209,13 @@ class Executor:
         self.ids = graph.ids
         self.index = {rid: k for k, rid in enumerate(self.ids)}
 
+    def copy(self) -> Executor:
+        """An executor of the same dependencies in the state this one is in (a fresh one to
+        execute again, when taken before the first report)."""
+        other = Executor.__new__(Executor)
+        other._init(self.graph, Gates(*(a.copy() for a in self.state)), self.policy)
+        return other
+
     def robot(self, robot: str | int) -> int:
         return robot if isinstance(robot, int) else self.index[robot]
 

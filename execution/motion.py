@@ -199,12 +199,14 @@ def real_reach(mo, r, arc):  # pragma: no cover - compiled
     cuts[n] = t_star + tau
     n += 1
     points = np.sort(cuts[:n])
-    before = points[0]
-    for q in range(1, n):
-        if _average(p, lo, hi, tau, points[q]) >= arc:
-            return _solve_piece(p, lo, hi, tau, before, arc)
-        before = points[q]
-    return t_star + tau
+    a, b = 1, n - 1  # the first cut at which the (non-decreasing) average reaches arc
+    while a < b:
+        mid = (a + b) // 2
+        if _average(p, lo, hi, tau, points[mid]) >= arc:
+            b = mid
+        else:
+            a = mid + 1
+    return _solve_piece(p, lo, hi, tau, points[a - 1], arc)
 
 
 @njit(cache=True)

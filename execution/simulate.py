@@ -18,7 +18,9 @@ executor is told (`Executor.hold`) when its ideal robot stops there.
 from __future__ import annotations
 
 import time
+from collections.abc import Callable
 from dataclasses import dataclass, field
+from functools import cached_property
 from typing import Any
 
 import numpy as np
@@ -40,13 +42,17 @@ POLICIES = ("clock", "dependencies", "reorder")
 @dataclass
 class Execution:
     """An executed plan: trajectories (instance robot order, with the plan's paths), the holds
-    applied, and per robot when it waited for whom."""
+    applied, and per robot when it waited for whom (`waits`, gathered when first asked for)."""
 
     policy: str
     trajectories: list[Trajectory]
     delays: list[dict[str, Any]]
-    waits: dict[str, list[dict[str, Any]]]
+    wait_source: Callable[[], dict[str, list[dict[str, Any]]]] | None = None
     stats: dict[str, Any] = field(default_factory=dict)
+
+    @cached_property
+    def waits(self) -> dict[str, list[dict[str, Any]]]:
+        return {} if self.wait_source is None else self.wait_source()
 
     @property
     def actuation_time(self) -> float:
@@ -77,18 +83,25 @@ def simulate(
     policy: str = "dependencies",
     passings: Passings | None = None,
     graph: DependencyGraph | None = None,
+    executor: Executor | None = None,
 ) -> Execution:
     """Execute the plan `trajectories` (instance robot order) under `holds` and `policy`.
     `passings` (from `read_passings`) may be given to reuse one reading of the plan's orders
     over many simulations (the time to read them is not the simulator's); `graph`, under
     `dependencies`, is the graph to execute instead of the plan's own (a loaded file: its
-    paths must be the plan's)."""
+    paths must be the plan's); `executor`, one of `policy` built on this plan before any
+    report, is copied and used (the time to build it is not the simulator's either)."""
     if policy not in POLICIES:
         raise ValueError(f"unknown policy {policy!r} (known: {', '.join(POLICIES)})")
     began = time.perf_counter()
     if policy == "clock":
         return _clock(instance, trajectories, holds, began)
-    if graph is not None and policy == "dependencies":
+    if executor is not None:
+        if executor.policy != policy:
+            raise ValueError(f"the executor is one of policy {executor.policy!r}, not {policy!r}")
+        executor = executor.copy()
+        followed = passings.instance if passings is not None else check_plan(instance, trajectories)
+    elif graph is not None and policy == "dependencies":
         followed = check_plan(instance, trajectories)
         _check_graph_paths(graph, followed)
         executor = Executor(graph, followed)
@@ -105,7 +118,7 @@ def simulate(
     execution.run()
     executed = execution.trajectories(trajectories)
     stats = {
-        "simulation_seconds": time.perf_counter() - began,
+        "simulation_seconds": time.perf_counter() - prepared,
         "graph_seconds": prepared - began,
         "events": execution.n_events,
         "dependencies": len(executor.state.src),
@@ -115,7 +128,7 @@ def simulate(
         policy,
         executed,
         hold_records(instance, execution.applied_holds()),
-        execution.wait_records(),
+        execution.wait_records,
         stats,
     )
 
@@ -139,7 +152,7 @@ def _clock(instance, trajectories, holds, began) -> Execution:
         applied.append((hold, start))
     executed = [Trajectory(t.id, k, t.path) for t, k in zip(trajectories, knots, strict=True)]
     stats = {"simulation_seconds": time.perf_counter() - began}
-    return Execution("clock", executed, hold_records(instance, applied), {}, stats)
+    return Execution("clock", executed, hold_records(instance, applied), None, stats)
 
 
 class _Run:
@@ -184,16 +197,26 @@ class _Run:
         (the robots whose dependencies at that gate were met, or retired by a switch, after
         the wait began)."""
         st = self.ex.state
+        rows = self.log.rows[: self.log.count[0]]
+        rows = rows[rows[:, 4] > rows[:, 3]]
+        gate = rows[:, 1].astype(np.int64)
+        first, last = st.gate_dep_ptr[gate], st.gate_dep_ptr[gate + 1]
+        row_of = np.repeat(np.arange(len(rows)), last - first)
+        deps = st.gate_dep[
+            np.repeat(first - np.cumsum(np.r_[0, (last - first)[:-1]]), last - first)
+            + np.arange(len(row_of))
+        ]
+        late = (st.met[deps] & (st.met_time[deps] >= rows[row_of, 3])) | (
+            ~st.alive[deps] & ~st.met[deps]
+        )
+        who: list[set[str]] = [set() for _ in range(len(rows))]
         ids = [r.id for r in self.instance.robots]
+        for k, q in zip(row_of[late].tolist(), st.src[deps[late]].tolist(), strict=True):
+            who[k].add(ids[q])
         out: dict[str, list[dict[str, Any]]] = {}
-        for robot, gate, arc, t0, t1 in self.log.rows[: self.log.count[0]].tolist():
-            if not t1 > t0:
-                continue
-            deps = st.gate_dep[st.gate_dep_ptr[int(gate)] : st.gate_dep_ptr[int(gate) + 1]]
-            late = (st.met[deps] & (st.met_time[deps] >= t0)) | (~st.alive[deps] & ~st.met[deps])
-            who = sorted({ids[int(q)] for q in st.src[deps][late]})
+        for k, (robot, _, arc, t0, t1) in enumerate(rows.tolist()):
             out.setdefault(ids[int(robot)], []).append(
-                {"arc": arc, "from": t0, "until": t1, "for": who}
+                {"arc": arc, "from": t0, "until": t1, "for": sorted(who[k])}
             )
         return out
 

@@ -164,7 +164,6 @@ class Solution:
 
     def to_dict(self) -> dict[str, Any]:
         return {
-            **_jsonable(self.extras),
             "format": SOLUTION_FORMAT,
             "instance": self.instance,
             "planner": self.planner,
@@ -175,6 +174,7 @@ class Solution:
             "lower_bound": self.lower_bound,
             "trajectories": [_trajectory_dict(t) for t in self.trajectories],
             "stats": _jsonable(self.stats),
+            **{k: _jsonable(v) for k, v in self.extras.items() if k not in _SOLUTION_KEYS},
         }
 
     def save(self, target: str | Path) -> None:

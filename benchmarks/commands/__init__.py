@@ -56,6 +56,10 @@ COMMANDS: dict[str, tuple[str, str]] = {
         "bench_import",
         "benchmark MovingAI map import (both path modes), optionally solve",
     ),
+    "bench-robust": (
+        "bench_robust",
+        "robustness to delays: plans executed under holds per policy, rows to CSV (resumable)",
+    ),
     "bench-rt": (
         "bench_rt",
         "oracle regret of the rt stopping rule: each planner with stop=rt and stop=limit",

@@ -42,6 +42,16 @@ def run_report(args: argparse.Namespace) -> int:
     unknown = [f for f in formats if f not in ("png", "svg", "pdf")]
     if unknown or not formats:
         raise UsageError(f"report: unknown figure format(s) {unknown or args.formats!r}")
+    from ..plots.report import is_robustness_file, robustness_table, write_robustness_report
+
+    if is_robustness_file(args.results):  # `stsf bench-robust` rows: their own report
+        written = write_robustness_report(args.results, out, formats=formats)
+        print(f"wrote {len(written)} files to {out}/", file=sys.stderr)
+        import csv
+
+        with open(args.results, newline="") as handle:
+            print(robustness_table(list(csv.DictReader(handle)), markdown=False))
+        return 0
     rows = load_rows(args.results)
     if args.reference:
         from ..reference import attach, load_reference

@@ -77,7 +77,8 @@ def cmd_simulate(args: argparse.Namespace) -> int:
         f"{instance.name} {args.policy}: {len(holds)} holds ({sum(h.duration for h in holds):.6g} "
         f"s), R_A {execution.actuation_time:.6g} s (planned {planned:.6g} s, x "
         f"{execution.actuation_time / planned if planned else float('nan'):.4f}), simulated in "
-        f"{execution.stats['simulation_seconds']:.3f} s; wrote {args.output}",
+        f"{execution.stats['simulation_seconds']:.3f} s (dependency graph "
+        f"{execution.stats.get('graph_seconds', 0.0):.3f} s); wrote {args.output}",
         file=sys.stderr,
     )
     print(f"  verify: {report.summary()}; {report.separation_text()}", file=sys.stderr)

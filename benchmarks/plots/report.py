@@ -946,3 +946,212 @@ def _figure(figsize: tuple[float, float]) -> Figure:
     fig = Figure(figsize=figsize, layout="constrained")
     FigureCanvasAgg(fig)
     return fig
+
+
+# ----------------------------------------------------------------------------- robustness
+
+# The rows of `stsf bench-robust` (one executed plan each): not the sweep schema, their own.
+ROBUSTNESS_COLUMNS = [
+    "suite",
+    "instance",
+    "n_robots",
+    "planner",
+    "planned_ra",
+    "static_bound",
+    "rate",
+    "seed",
+    "policy",
+    "held",
+    "delay_sum",
+    "delay_bound",
+    "executed_ra",
+    "verified",
+    "collision",
+    "min_separation",
+    "simulation_seconds",
+    "graph_seconds",
+    "dependencies",
+    "switched",
+    "git_commit",
+]
+POLICY_ORDER = ("clock", "dependencies", "reorder")
+POLICY_COLORS = {"clock": "#7f7f7f", "dependencies": "#1f77b4", "reorder": "#d62728"}
+
+
+def is_robustness_file(path: str | Path) -> bool:
+    """Whether a results file holds `stsf bench-robust` rows (a CSV with its columns)."""
+    import csv
+
+    try:
+        with Path(path).open(newline="") as handle:
+            header = next(csv.reader(handle), [])
+    except (OSError, UnicodeDecodeError):
+        return False
+    return {"policy", "rate", "executed_ra", "planned_ra"} <= set(header)
+
+
+def robustness_cells(rows: Sequence[dict]) -> list[dict]:
+    """Per (suite, policy, rate): runs, the share of checked runs with a collision, the
+    median / 90th percentile of executed / planned R_A, the median of (executed - planned R_A)
+    / the sum of the holds, the median simulation time; for reorder the share of runs below
+    dependencies on the same holds."""
+    by_run = {(r["instance"], r["rate"], r["seed"], r["policy"]): r for r in rows}
+    cells = defaultdict(list)
+    for r in rows:
+        cells[(r["suite"], r["policy"], float(r["rate"]))].append(r)
+    out = []
+    for (suite, policy, rate), group in sorted(
+        cells.items(), key=lambda kv: (kv[0][0], POLICY_ORDER.index(kv[0][1]), kv[0][2])
+    ):
+        ratio = [float(r["executed_ra"]) / float(r["planned_ra"]) for r in group]
+        extra = [
+            (float(r["executed_ra"]) - float(r["planned_ra"])) / float(r["delay_sum"])
+            for r in group
+            if float(r["delay_sum"]) > 0
+        ]
+        checked = [r for r in group if r["collision"] not in ("", None)]
+        collided = [r for r in checked if str(r["collision"]) == "True"]
+        verified = [r for r in group if str(r["verified"]) == "True"]
+        below = ""
+        if policy == "reorder":
+            pairs = [
+                (r, by_run.get((r["instance"], r["rate"], r["seed"], "dependencies")))
+                for r in group
+            ]
+            pairs = [(a, b) for a, b in pairs if b is not None]
+            if pairs:
+                better = sum(
+                    float(a["executed_ra"]) < float(b["executed_ra"]) - 1e-9 for a, b in pairs
+                )
+                below = better / len(pairs)
+        out.append(
+            {
+                "suite": suite,
+                "policy": policy,
+                "rate": rate,
+                "runs": len(group),
+                "checked": len(checked),
+                "verified": len(verified),
+                "collision_share": len(collided) / len(checked) if checked else None,
+                "median_inflation": float(np.median(ratio)),
+                "p90_inflation": float(np.percentile(ratio, 90)),
+                "median_extra_per_delay": float(np.median(extra)) if extra else None,
+                "median_simulation_seconds": float(
+                    np.median([float(r["simulation_seconds"]) for r in group])
+                ),
+                "below_dependencies": below,
+            }
+        )
+    return out
+
+
+def robustness_table(rows: Sequence[dict], markdown: bool = True) -> str:
+    """The cells of `robustness_cells` as a table."""
+    header = [
+        "suite",
+        "policy",
+        "rate",
+        "runs",
+        "collision share (checked)",
+        "verified",
+        "median R_A / planned",
+        "p90",
+        "median extra / delay",
+        "median sim [s]",
+        "reorder < dependencies",
+    ]
+    body = []
+    for c in robustness_cells(rows):
+        share = "n/a" if c["collision_share"] is None else f"{c['collision_share']:.0%}"
+        body.append(
+            [
+                c["suite"],
+                c["policy"],
+                f"{c['rate']:.0%}",
+                c["runs"],
+                f"{share} ({c['checked']})",
+                c["verified"],
+                f"{c['median_inflation']:.4f}",
+                f"{c['p90_inflation']:.4f}",
+                "n/a"
+                if c["median_extra_per_delay"] is None
+                else f"{c['median_extra_per_delay']:.3f}",
+                f"{c['median_simulation_seconds']:.3g}",
+                "" if c["below_dependencies"] == "" else f"{c['below_dependencies']:.0%}",
+            ]
+        )
+    return format_table(header, body, markdown=markdown)
+
+
+def robustness_figure(rows: Sequence[dict]) -> Figure:
+    """Executed R_A / planned R_A against the delay rate, per policy (median, bars from the
+    25th to the 75th percentile), one panel per suite."""
+    suites = sorted({r["suite"] for r in rows})
+    fig = _figure((4.2 * len(suites), 3.6))
+    axes = fig.subplots(1, len(suites), squeeze=False)[0]
+    for ax, suite in zip(axes, suites, strict=True):
+        mine = [r for r in rows if r["suite"] == suite]
+        rates = sorted({float(r["rate"]) for r in mine})
+        for k, policy in enumerate(p for p in POLICY_ORDER if any(r["policy"] == p for r in mine)):
+            mid, low, high = [], [], []
+            for rate in rates:
+                ratio = [
+                    float(r["executed_ra"]) / float(r["planned_ra"])
+                    for r in mine
+                    if r["policy"] == policy and float(r["rate"]) == rate
+                ]
+                q = np.percentile(ratio, [25, 50, 75]) if ratio else [np.nan] * 3
+                low.append(q[1] - q[0])
+                mid.append(q[1])
+                high.append(q[2] - q[1])
+            x = np.arange(len(rates)) + (k - 1) * 0.08
+            ax.errorbar(
+                x,
+                mid,
+                yerr=[low, high],
+                marker="o",
+                capsize=3,
+                label=policy,
+                color=POLICY_COLORS.get(policy),
+            )
+        ax.set_xticks(np.arange(len(rates)), [f"{r:.0%}" for r in rates])
+        ax.set_xlabel("robots held")
+        ax.set_ylabel("executed R_A / planned R_A")
+        ax.set_title(suite)
+        ax.axhline(1.0, color="black", linewidth=0.6)
+        ax.legend(fontsize="small")
+    return fig
+
+
+def write_robustness_report(
+    path: str | Path, out_dir: str | Path, formats: Sequence[str] = ("png", "svg")
+) -> list[Path]:
+    """`stsf report` of a `stsf bench-robust` file: the figure and summary.md with the table."""
+    import csv
+
+    with Path(path).open(newline="") as handle:
+        rows = list(csv.DictReader(handle))
+    if not rows:
+        raise ValueError("no result rows")
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    fig = robustness_figure(rows)
+    written = []
+    for fmt in formats:
+        target = out / f"robustness.{fmt}"
+        fig.savefig(
+            target,
+            dpi=FIGURE_DPI,
+            bbox_inches="tight",
+            metadata={"Date": None} if fmt in ("svg", "pdf") else None,
+        )
+        written.append(target)
+    summary = out / "summary.md"
+    summary.write_text(
+        "# Robustness report\n\n"
+        f"Source: `{path}`: {len(rows)} executed plans.\n\n{robustness_table(rows)}\n\n"
+        f"![robustness](robustness.{'png' if 'png' in formats else formats[0]})\n",
+        encoding="utf-8",
+    )
+    written.append(summary)
+    return written
