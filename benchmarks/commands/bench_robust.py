@@ -66,7 +66,7 @@ def add_command(sub) -> None:
     p.add_argument("--policies", type=name_list, default="clock,dependencies,reorder")
     p.add_argument(
         "--plans",
-        default="benchmarks/results/robust-plans",
+        default="../robust-plans",
         metavar="DIR",
         help="instances and plans, written once and reused",
     )
@@ -103,6 +103,7 @@ def run_bench_robust(args: argparse.Namespace) -> int:
     unknown = set(args.policies) - {"clock", "dependencies", "reorder"}
     if unknown:
         raise UsageError(f"bench-robust: --policies: unknown {sorted(unknown)}")
+    args.commit = _commit()  # of the code that runs, read once
     out = Path(args.output)
     done = _done_runs(out)
     plans = Path(args.plans)
