@@ -246,7 +246,7 @@ def _bench_plan(job, plans, rates, seeds, hold, args, done, writer, handle) -> N
         "static_bound": passings.instance.static_bound(),
         "graph_seconds": graph_seconds,
         "dependencies": graph.n_dependencies,
-        "git_commit": _commit(),
+        "git_commit": args.commit,
     }
     for rate, seed, policy in todo:
         row = _run(instance, trajectories, passings, executors, rate, seed, policy, hold, args)
