@@ -111,8 +111,13 @@ def read_passings(
         pieces = boxes.pieces_of(~ordered.any(axis=1))
         refined = max(refined, len(pieces))
         finer = _BoxSet.of_pieces(touching, pieces, factor, model.eps)
-        boxes = boxes.without_pieces(pieces).joined(finer)
-        ordered, entry, exit_ = boxes.ordered(trajectories)
+        keep = ~np.isin(boxes.piece_keys(), _piece_key(pieces))
+        found = finer.ordered(trajectories)  # only the new boxes' passages are read
+        boxes = boxes.subset(keep).joined(finer)
+        ordered, entry, exit_ = (
+            np.concatenate([a[keep], b])
+            for a, b in zip((ordered, entry, exit_), found, strict=True)
+        )
     shared = ~ordered.any(axis=1)
     stats.update(
         refined_pieces=refined,
@@ -215,21 +220,19 @@ class _BoxSet:
         seg = pieces[k][:, [1, 3]]
         lo, hi = model.lo[mine], model.hi[mine]
         start, goal = model.start[mine].copy(), model.goal[mine].copy()
-        offset = np.empty(lo.shape)
-        length = np.empty(lo.shape)
-        last = np.empty(lo.shape, dtype=bool)
-        for side in (0, 1):
-            cum = [robots[r].cumulative_length for r in owner[:, side]]
-            offset[:, side] = [c[s] for c, s in zip(cum, seg[:, side], strict=True)]
-            length[:, side] = [c[s + 1] - c[s] for c, s in zip(cum, seg[:, side], strict=True)]
-            last[:, side] = [s == len(c) - 2 for c, s in zip(cum, seg[:, side], strict=True)]
+        cum = np.concatenate([r.cumulative_length for r in robots])
+        base = np.concatenate([[0], np.cumsum([len(r.path) for r in robots])[:-1]])
+        segments = np.array([len(r.path) - 1 for r in robots])
+        offset = cum[base[owner] + seg]
+        length = cum[base[owner] + seg + 1] - offset
+        last = seg == segments[owner] - 1
         first = seg == 0
         at_lo, at_hi = lo <= 0.0, hi >= length
         start &= first
         goal &= last
         path_lo = np.maximum(offset + lo - np.where(at_lo & ~first, eps, 0.0), 0.0)
         path_hi = offset + hi + np.where(at_hi & ~last, eps, 0.0)
-        total = np.array([[robots[r].length for r in row] for row in owner]).reshape(-1, 2)
+        total = np.array([r.length for r in robots])[owner]
         return cls(instance.n, owner, path_lo, np.minimum(path_hi, total), start, goal, seg)
 
     @property
@@ -246,16 +249,13 @@ class _BoxSet:
         rows = np.column_stack([self.robot[:, 0], self.seg[:, 0], self.robot[:, 1], self.seg[:, 1]])
         return np.unique(rows[mask], axis=0)
 
-    def without_pieces(self, pieces: np.ndarray) -> _BoxSet:
-        return self._subset(~np.isin(self.piece_keys(), _piece_key(pieces)))
-
     def joined(self, other: _BoxSet) -> _BoxSet:
         return _BoxSet(
             self.n_robots,
             *(np.concatenate([getattr(self, f), getattr(other, f)]) for f in _BOX_FIELDS),
         )
 
-    def _subset(self, keep: np.ndarray) -> _BoxSet:
+    def subset(self, keep: np.ndarray) -> _BoxSet:
         return _BoxSet(self.n_robots, *(getattr(self, f)[keep] for f in _BOX_FIELDS))
 
     def boxes_of(self, r: int) -> tuple[np.ndarray, np.ndarray]:

@@ -1,6 +1,6 @@
 """The layering (DESIGN §2) read off the imports of every module, functions and TYPE_CHECKING
-blocks included: the hub imports nothing above it, paths/heuristics/milp build on it, and inside
-benchmarks/ instances <- harness <- commands, with plots beside the harness."""
+blocks included: the hub imports nothing above it, paths/heuristics/milp/execution build on it,
+and inside benchmarks/ instances <- harness <- commands, with plots beside the harness."""
 
 from __future__ import annotations
 
@@ -15,6 +15,7 @@ PACKAGES = {  # import name -> folder
     "stsf.paths": "paths",
     "stsf.heuristics": "heuristics",
     "stsf.milp": "milp",
+    "stsf.execution": "execution",
     "stsf.benchmarks": "benchmarks",
 }
 # layer -> the layers it may import (itself always allowed)
@@ -23,6 +24,7 @@ ALLOWED = {
     "stsf.paths": {"stsf.planners"},
     "stsf.milp": {"stsf.planners"},
     "stsf.heuristics": {"stsf.planners", "stsf.paths", "stsf.milp"},
+    "stsf.execution": {"stsf.planners", "stsf.milp"},
 }
 BENCH = "stsf.benchmarks"
 # inside benchmarks/: part -> the parts it must not import

@@ -59,6 +59,7 @@ deadlock; a robot must be able to stop before an action it may not yet start."""
 def read_plan(args: argparse.Namespace, command: str):
     """(instance, solution, trajectories in the instance's robot order) of a command that reads
     a plan; a solution of another instance is an input error naming the solution file."""
+    from ...execution.dependencies import check_plan
     from ...planners.base import Solution
     from ...planners.instance import InputError, Instance
     from ..plots.animate import load_plan
@@ -69,6 +70,7 @@ def read_plan(args: argparse.Namespace, command: str):
     solution = Solution.load(args.solution)
     try:
         trajectories = load_plan(instance, solution)
+        check_plan(instance, trajectories)
     except InputError as exc:
         raise InputError(f"{args.solution}: field 'trajectories': {exc}") from None
     return instance, solution, trajectories

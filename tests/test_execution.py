@@ -1,0 +1,405 @@
+"""Dependency graphs, the executor and the delay simulator (execution/, DESIGN §16)."""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+
+import numpy as np
+import pytest
+from hypothesis import HealthCheck, given, settings
+from hypothesis import strategies as st
+
+from stsf.benchmarks.cli import main
+from stsf.benchmarks.instances.generate import generate
+from stsf.benchmarks.instances.mapfplan import execute_plan, import_mapf_plan
+from stsf.benchmarks.instances.movingai import vendored_map
+from stsf.execution.delays import (
+    DelaySpecError,
+    Hold,
+    check_holds,
+    hold_bound,
+    parse_delays,
+    random_holds,
+)
+from stsf.execution.dependencies import (
+    DependencyGraph,
+    acyclic,
+    build_dependencies,
+    graph_of,
+    read_passings,
+)
+from stsf.execution.executor import Executor
+from stsf.execution.simulate import simulate
+from stsf.planners.instance import InputError
+from stsf.planners.registry import build_planner
+from stsf.planners.trajectory import leave_times, reach_times
+from stsf.planners.verify import verify
+
+from .test_mapfplan import DATA
+
+PLANS: dict = {}
+
+
+def planned(family: str, n: int, seed: int, planner: str = "stsf-1", **params):
+    """A small instance and a plan of it (cached: the property tests draw from a few)."""
+    key = (family, n, seed, planner, tuple(sorted(params.items())))
+    if key not in PLANS:
+        instance = generate(family, n, seed, **params)
+        result = build_planner(planner).plan(instance)
+        PLANS[key] = (instance, list(result.trajectories))
+    return PLANS[key]
+
+
+def lacam_plan():
+    if "lacam" not in PLANS:
+        imported = import_mapf_plan(
+            vendored_map("empty-16-16"),
+            DATA / "empty-16-16-random-1-n50.txt",
+            vendored_map("empty-16-16-random-1.scen"),
+        )
+        PLANS["lacam"] = (imported.instance, list(execute_plan(imported).result.trajectories))
+    return PLANS["lacam"]
+
+
+def assert_safe(instance, execution, followed):
+    report = verify(instance, execution.trajectories)
+    assert report.valid, report.errors[:3]
+    assert check_holds(followed, execution.trajectories, execution.delays) == []
+
+
+holds_strategy = st.lists(
+    st.tuples(st.integers(0, 5), st.floats(0.0, 1.0), st.floats(0.0, 20.0)), max_size=4
+)
+
+
+@settings(max_examples=15, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(
+    seed=st.integers(1, 3),
+    drawn=holds_strategy,
+    slower=st.lists(st.floats(0.3, 1.0), min_size=6, max_size=6),
+)
+def test_any_execution_keeping_the_dependencies_is_collision_free(seed, drawn, slower):
+    """Random holds, and robots slower than their limits (any speed within vmax and amax):
+    every execution that keeps the plan's dependencies is collision-free, and ends."""
+    instance, plan = planned("paper", 6, seed)
+    passings = read_passings(instance, plan)
+    holds = sorted(
+        {
+            (r, round(f * instance.robots[r].length, 6)): Hold(r, f * instance.robots[r].length, d)
+            for r, f, d in drawn
+        }.values(),
+        key=lambda h: (h.robot, h.arc),
+    )
+    for policy in ("dependencies", "reorder"):
+        execution = simulate(instance, plan, holds, policy, passings=passings)
+        assert_safe(instance, execution, passings.instance)
+    slow = dataclasses.replace(
+        passings.instance,
+        robots=tuple(
+            dataclasses.replace(r, vmax=r.vmax * f, amax=r.amax * f * f)
+            for r, f in zip(passings.instance.robots, slower, strict=True)
+        ),
+    )
+    executor = Executor(graph_of(passings), slow)
+    execution = simulate(
+        instance, plan, holds, "dependencies", passings=passings, executor=executor
+    )
+    assert_safe(instance, execution, passings.instance)
+
+
+@settings(max_examples=8, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(seed=st.integers(0, 1000), rate=st.sampled_from([1, 3, 8]))
+def test_a_lockstep_mapf_plan_survives_random_delays(seed, rate):
+    """LaCAM3's plan executed in lockstep (robots following one cell behind, never a box
+    schedule): its graph keeps every executed motion apart (MAPF-POST)."""
+    instance, plan = lacam_plan()
+    passings = read_passings(instance, plan)
+    holds = random_holds(passings.instance, 0.0, 1.0, 10.0, seed=seed, count=rate)
+    for policy in ("dependencies", "reorder"):
+        assert_safe(
+            instance, simulate(instance, plan, holds, policy, passings=passings), passings.instance
+        )
+
+
+def test_a_3d_show_survives_delays():
+    instance, plan = planned("show", 30, 1, "stsf-lns", **{"from": "sphere", "to": "text"})
+    passings = read_passings(instance, plan)
+    holds = random_holds(passings.instance, 0.0, 1.0, 5.0, seed=2, count=3)
+    for policy in ("dependencies", "reorder"):
+        assert_safe(
+            instance, simulate(instance, plan, holds, policy, passings=passings), passings.instance
+        )
+
+
+def test_the_plan_keeps_its_own_dependencies_and_the_reduction_keeps_what_they_imply():
+    """One dependency per box; the graph keeps fewer, and implies every one of them (with the
+    robots' chains): dropping a dependency never lets a robot into a box early."""
+    instance, plan = planned("crossing", 10, 1)
+    passings = read_passings(instance, plan)
+    reduced = graph_of(passings)
+    boxes = passings.arcs()
+    assert reduced.stats["pairwise"] < passings.n_boxes
+    assert reduced.n_dependencies < reduced.stats["pairwise"]
+    implied = _reachable_gates(reduced)
+    for s, hh, d, gg in zip(*boxes, strict=True):
+        # robot d leaves gg only after robot s has reached hh, in the plan itself
+        assert leave_times(plan[d].knots, [gg])[0] >= reach_times(plan[s].knots, [hh])[0] - 1e-6
+        assert implied(int(s), hh, int(d), gg)
+
+
+def _reachable_gates(graph: DependencyGraph):
+    """Whether "robot d passes gg" requires "robot s reached hh" in `graph` (with chains)."""
+    src, h, dst, g = graph.gate_arcs()
+
+    def implied(s, hh, d, gg):
+        need = {d: gg + 1e-9}  # robot -> the arc it must reach (d: just beyond its gate)
+        frontier = [d]
+        while frontier:
+            q = frontier.pop()
+            for e in np.flatnonzero((dst == q) & (g < need[q])):
+                a, arc = int(src[e]), h[e]
+                if a == s and arc >= hh:
+                    return True
+                if arc > need.get(a, -1.0):
+                    need[a] = arc
+                    frontier.append(a)
+        return False
+
+    return implied
+
+
+def test_actions_cover_the_paths_and_the_file_round_trips(tmp_path):
+    instance, plan = planned("paper", 6, 1)
+    graph = build_dependencies(instance, plan, planner="stsf-1")
+    for r, robot in enumerate(instance.robots):
+        actions = graph.actions(r)
+        assert actions[0, 0] == 0.0 and actions[-1, 1] == pytest.approx(robot.length)
+        assert np.all(actions[1:, 0] == actions[:-1, 1])
+    target = tmp_path / "adg.json"
+    graph.save(target)
+    again = DependencyGraph.load(target, instance)
+    assert again.n_dependencies == graph.n_dependencies
+    assert np.array_equal(again.before, graph.before) and np.array_equal(again.after, graph.after)
+    assert acyclic(again.bounds, again.before, again.after)
+
+
+@pytest.mark.parametrize(
+    "edit, field",
+    [
+        (lambda d: d.update(instance="other"), "'instance'"),
+        (lambda d: d["robots"].pop(), "'robots'"),
+        (lambda d: d["robots"][0]["actions"].pop(), "'actions'"),
+        (
+            lambda d: d["dependencies"].append({"before": ["r0", 99], "after": ["r1", 0]}),
+            "dependencies[",
+        ),
+        (
+            lambda d: d["dependencies"].append({"before": ["r0", 0], "after": ["r0", 0]}),
+            "same robot",
+        ),
+    ],
+)
+def test_a_dependency_file_of_another_instance_is_refused(edit, field):
+    instance, plan = planned("paper", 6, 1)
+    data = build_dependencies(instance, plan).to_dict()
+    edit(data)
+    with pytest.raises(InputError) as exc:
+        DependencyGraph.from_dict(data, instance, "adg.json")
+    assert str(exc.value).startswith("adg.json: ") and field in str(exc.value)
+
+
+def test_a_cycle_of_dependencies_is_refused():
+    instance, plan = planned("paper", 6, 1)
+    data = build_dependencies(instance, plan).to_dict()
+    dep = data["dependencies"][0]
+    a, b = dep["before"][0], dep["after"][0]
+    last_b = len(next(r for r in data["robots"] if r["id"] == b)["actions"]) - 1
+    data["dependencies"].append({"before": [b, last_b], "after": [a, 0]})
+    with pytest.raises(InputError, match="cycle"):
+        DependencyGraph.from_dict(data, instance, "adg.json")
+
+
+def test_the_executor_releases_a_robot_once_the_other_is_through(crossing_pair):
+    """Two robots crossing: the second may move up to its gate, and on once the first has
+    reported the end of the box."""
+    result = build_planner("stsf-1").plan(crossing_pair)
+    graph = build_dependencies(crossing_pair, result.trajectories)
+    executor = Executor(graph, crossing_pair)
+    (dep,) = graph.before.tolist()
+    first, second = crossing_pair.robots[dep[0]].id, crossing_pair.robots[graph.after[0, 0]].id
+    held = executor.permission(second)
+    assert held.until < crossing_pair.robots[graph.after[0, 0]].length
+    src, h, dst, g = graph.gate_arcs()
+    assert executor.report(first, float(h[0]) - 0.01, 3.0) == []
+    released = executor.report(first, float(h[0]), 3.5)
+    assert [p.robot for p in released] == [second]
+    assert released[0].until == pytest.approx(crossing_pair.robots[dst[0]].length)
+
+
+def test_clock_keeps_the_plan_and_shifts_a_robot_held_at_its_start():
+    instance, plan = planned("paper", 6, 1)
+    same = simulate(instance, plan, [], "clock")
+    assert all(
+        np.array_equal(a.knots, b.knots) for a, b in zip(same.trajectories, plan, strict=True)
+    )
+    held = simulate(instance, plan, [Hold(2, 0.0, 3.0)], "clock")
+    assert held.delays == [
+        {"robot": instance.robots[2].id, "arc": 0.0, "start": 0.0, "duration": 3.0}
+    ]
+    t = np.linspace(0.0, plan[2].arrival + 5.0, 500)
+    late = held.trajectories[2]
+    # never before its planned time, never more than the hold behind it
+    assert np.all(late.distance(t) <= plan[2].distance(t) + 1e-9)
+    assert np.all(late.distance(t) >= plan[2].distance(t - 3.0) - 1e-9)
+    assert check_holds(instance, held.trajectories, held.delays) == []
+
+
+def test_a_clock_hold_midway_brakes_within_amax_and_rests_for_the_hold():
+    instance, plan = planned("paper", 6, 1)
+    arc = 0.4 * instance.robots[1].length
+    held = simulate(instance, plan, [Hold(1, arc, 5.0)], "clock")
+    report = verify(instance, held.trajectories)
+    assert not any("robot 'r1'" in e and "accel" in e for e in report.errors)
+    assert check_holds(instance, held.trajectories, held.delays) == []
+    assert held.delays[0]["arc"] == arc
+
+
+def test_delay_specs():
+    instance, _ = planned("paper", 6, 1)
+    holds = parse_delays("r1@2.5:4,random:k=2,min=1,max=2", instance, seed=3)
+    assert Hold(1, 2.5, 4.0) in holds and len(holds) == 3
+    assert parse_delays("random:k=2,min=1,max=2", instance, 3) == parse_delays(
+        "random:k=2,min=1,max=2", instance, 3
+    )
+    assert len(parse_delays("random:p=1", instance)) == 6
+    for bad, fragment in [
+        ("nobody@1:2", "no robot"),
+        ("r1@1:-2", "negative"),
+        ("r1@1e9:2", "on the robot's path"),
+        ("random:p=2", "p must"),
+        ("random:min=1", "needs p=P"),
+        ("r1@1:2,r1@1:3", "twice"),
+        ("r1", "expected"),
+    ]:
+        with pytest.raises(DelaySpecError, match=fragment):
+            parse_delays(bad, instance)
+    bound = hold_bound(instance, [Hold(0, 0.0, 100.0)])
+    assert bound == pytest.approx(100.0 + instance.robots[0].min_travel_time())
+
+
+@pytest.fixture
+def plan_files(tmp_path):
+    instance, plan = planned("paper", 6, 1)
+    from stsf.planners.base import PlanResult, Status, Termination
+
+    inst_file, sol_file = tmp_path / "i.json", tmp_path / "s.json"
+    instance.save(inst_file)
+    PlanResult(Status.FEASIBLE, Termination.CONVERGED, plan).to_solution(instance, "stsf-1").save(
+        sol_file
+    )
+    return tmp_path, inst_file, sol_file
+
+
+def test_simulate_writes_a_solution_that_verify_checks_with_its_holds(plan_files, capsys):
+    tmp, inst, sol = plan_files
+    out = tmp / "ex.json"
+    for policy in ("clock", "dependencies", "reorder"):
+        code = main(
+            [
+                "simulate",
+                str(inst),
+                str(sol),
+                "--delays",
+                "r1@2:3,random:k=2",
+                "--policy",
+                policy,
+                "--seed",
+                "4",
+                "-o",
+                str(out),
+            ]
+        )
+        assert code == 0
+        data = json.loads(out.read_text())
+        assert data["format"] == "stsf-solution/1" and data["policy"] == policy
+        assert {d["robot"] for d in data["delays"]} >= {"r1"}
+        assert main(["verify", str(inst), str(out)]) in (0, 1)
+    assert main(["verify", str(inst), str(out)]) == 0  # reorder: collision-free
+    data["delays"][0]["start"] += 50.0  # a hold the trajectory does not have
+    out.write_text(json.dumps(data))
+    capsys.readouterr()
+    assert main(["verify", str(inst), str(out)]) == 1
+    assert "not at rest" in capsys.readouterr().out
+
+
+def test_export_dependencies(plan_files):
+    tmp, inst, sol = plan_files
+    out = tmp / "adg.json"
+    assert main(["export", "dependencies", str(inst), str(sol), "-o", str(out)]) == 0
+    data = json.loads(out.read_text())
+    assert data["format"] == "stsf-adg/1" and len(data["robots"]) == 6
+    ex = tmp / "ex.json"
+    args = [
+        "simulate",
+        str(inst),
+        str(sol),
+        "--delays",
+        "r2@1:2",
+        "--graph",
+        str(out),
+        "-o",
+        str(ex),
+    ]
+    assert main(args) == 0
+
+
+@pytest.mark.parametrize(
+    "args, fragment",
+    [
+        (["--delays", "ghost@1:2"], "--delays: item 'ghost@1:2': no robot 'ghost'"),
+        (["--delays", "r1@1:-3"], "negative"),
+        (["--delays", "r1@1:3", "--policy", "fast"], "--policy"),
+    ],
+)
+def test_simulate_bad_input_is_one_line_exit_2(plan_files, capsys, args, fragment):
+    tmp, inst, sol = plan_files
+    out = tmp / "ex.json"
+    capsys.readouterr()
+    assert main(["simulate", str(inst), str(sol), *args, "-o", str(out)]) == 2
+    err = capsys.readouterr().err.strip()
+    assert fragment in err and len(err.splitlines()) == 1
+    assert not out.exists()
+
+
+def test_a_solution_of_another_instance_is_refused(plan_files, capsys):
+    tmp, inst, sol = plan_files
+    other = tmp / "other.json"
+    generate("paper", 6, 2).save(other)
+    out = tmp / "ex.json"
+    for argv in (
+        ["simulate", str(other), str(sol), "--delays", "r1@1:1", "-o", str(out)],
+        ["export", "dependencies", str(other), str(sol), "-o", str(out)],
+    ):
+        capsys.readouterr()
+        assert main(argv) == 2
+        err = capsys.readouterr().err.strip()
+        assert str(sol) in err and "'trajectories'" in err and len(err.splitlines()) == 1
+        assert not out.exists()
+    graph_file = tmp / "adg.json"
+    build_dependencies(generate("paper", 6, 2), planned("paper", 6, 2)[1]).save(graph_file)
+    capsys.readouterr()
+    argv = [
+        "simulate",
+        str(inst),
+        str(sol),
+        "--delays",
+        "r1@1:1",
+        "--graph",
+        str(graph_file),
+        "-o",
+        str(out),
+    ]
+    assert main(argv) == 2
+    err = capsys.readouterr().err.strip()
+    assert str(graph_file) in err and "'instance'" in err and not out.exists()
