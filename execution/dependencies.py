@@ -17,9 +17,10 @@ Each robot's path is cut into consecutive actions [s0, s1] at the arcs the depen
 dependency reads "robot B may start action b (move beyond its s0) only once robot A has
 finished action a (reached its s1)". Redundant dependencies go: per robot pair, one implied by
 another (it waits for less, earlier); then every one implied through other robots (a transitive
-reduction over the actions, by vector clocks: per action, the latest action of every robot that
-must be finished before it starts). Consecutive actions that no remaining dependency separates
-are merged.
+reduction over the actions: a search backwards from its target, pruned by the plan's own times,
+`transitive_redundant`). Consecutive actions that no remaining dependency separates are merged.
+Boxes are built for r_i + r_j - TOUCH_TOL, so that robots a plan keeps exactly touching are no
+conflict (`_touching`).
 """
 
 from __future__ import annotations
@@ -43,9 +44,8 @@ from ..planners.trajectory import Trajectory, reach_times
 from ..planners.verify import followed_instance
 
 ADG_FORMAT = "stsf-adg/1"
-ORDER_TOL = (
-    1e-9  # seconds: a robot clears a box first if it leaves within this of the other's entry
-)
+# seconds: a robot clears a box first if it leaves within this of the other's entry
+ORDER_TOL = 1e-9
 FINEST_SLICE = 1.0 / 64  # finest slice factor tried for pairs the plan passes inside one box
 TOUCH_TOL = 1e-9  # metres: boxes keep robots r_i + r_j - TOUCH_TOL apart (see `_touching`)
 SEARCH_CAP = 4096  # nodes a transitive-reduction search visits at most for one dependency

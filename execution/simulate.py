@@ -28,7 +28,7 @@ import numpy as np
 from ..planners.base import Solution, Status
 from ..planners.instance import InputError, Instance
 from ..planners.trajectory import Trajectory
-from . import events
+from . import kernels
 from .clock import held_knots
 from .delays import Hold, hold_records
 from .dependencies import DependencyGraph, Passings, check_plan, graph_of, read_passings
@@ -156,7 +156,7 @@ def _clock(instance, trajectories, holds, began) -> Execution:
 
 
 class _Run:
-    """A dependency execution: the compiled event loop (`events.run`) on the executor's state."""
+    """A dependency execution: the compiled event loop (`kernels.run`) on the executor's state."""
 
     def __init__(self, executor: Executor, instance: Instance, holds: list[Hold]) -> None:
         self.ex = executor
@@ -179,10 +179,10 @@ class _Run:
 
     @property
     def n_events(self) -> int:
-        return int(self.loop.counters[events.EVENTS])
+        return int(self.loop.counters[kernels.EVENTS])
 
     def run(self) -> None:
-        if not events.run(self.ex.state, self.motion, self.loop, self.hl, self.log):
+        if not kernels.run(self.ex.state, self.motion, self.loop, self.hl, self.log):
             # the graph is acyclic and holds end: cannot happen
             raise RuntimeError("the execution stopped with robots short of their goals")
 

@@ -403,3 +403,24 @@ def test_a_solution_of_another_instance_is_refused(plan_files, capsys):
     assert main(argv) == 2
     err = capsys.readouterr().err.strip()
     assert str(graph_file) in err and "'instance'" in err and not out.exists()
+
+
+@settings(max_examples=10, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(seed=st.integers(0, 10_000), count=st.sampled_from([3, 10]))
+def test_no_robot_reports_an_arc_before_its_real_robot_is_there(seed, count):
+    """Every dependency is met no earlier than its source's executed motion reaches its arc
+    (a report event made stale by a later one must not fire: under reorder a robot's own
+    report may let it go on, which schedules its next report twice)."""
+    from stsf.execution import simulate as simulation
+
+    instance, plan = lacam_plan()
+    passings = read_passings(instance, plan)
+    holds = random_holds(passings.instance, 0.0, 1.0, 10.0, seed=seed, count=count)
+    executor = Executor.reordering(graph_of(passings, reduce=False), passings)
+    run = simulation._Run(executor, passings.instance, holds)
+    run.run()
+    st = executor.state
+    knots = [t.knots for t in run.trajectories(plan)]
+    met = np.flatnonzero(st.met)
+    reached = np.array([reach_times(knots[st.src[e]], [st.h[e]])[0] for e in met])
+    assert np.all(st.met_time[met] >= reached - 1e-6)

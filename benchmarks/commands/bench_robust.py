@@ -261,7 +261,7 @@ def _run(instance, trajectories, passings, executors, rate, seed, policy, hold, 
     from ...planners.verify import verify
 
     followed = passings.instance
-    count = max(1, round(rate * instance.n))
+    count = max(1, round(rate * instance.n)) if rate > 0 else 0  # rate 0: the plan as it is
     holds = random_holds(followed, 0.0, hold[0], hold[1], seed=seed, count=count)
     execution = simulate(
         instance,

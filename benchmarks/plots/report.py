@@ -992,9 +992,10 @@ def is_robustness_file(path: str | Path) -> bool:
 
 def robustness_cells(rows: Sequence[dict]) -> list[dict]:
     """Per (suite, policy, rate): runs, the share of checked runs with a collision, the
-    median / 90th percentile of executed / planned R_A, the median of (executed - planned R_A)
-    / the sum of the holds, the median simulation time; for reorder the share of runs below
-    dependencies on the same holds."""
+    median / 90th percentile of executed / planned R_A, the median of executed R_A over the
+    larger of the planned R_A and the holds' own bound (`delay_bound`: no execution can beat
+    it), the median of (executed - planned R_A) / the sum of the holds, the median simulation
+    time; for reorder the share of runs below dependencies on the same holds."""
     by_run = {(r["instance"], r["rate"], r["seed"], r["policy"]): r for r in rows}
     cells = defaultdict(list)
     for r in rows:
@@ -1004,6 +1005,10 @@ def robustness_cells(rows: Sequence[dict]) -> list[dict]:
         cells.items(), key=lambda kv: (kv[0][0], POLICY_ORDER.index(kv[0][1]), kv[0][2])
     ):
         ratio = [float(r["executed_ra"]) / float(r["planned_ra"]) for r in group]
+        bound = [
+            float(r["executed_ra"]) / max(float(r["planned_ra"]), float(r["delay_bound"]))
+            for r in group
+        ]
         extra = [
             (float(r["executed_ra"]) - float(r["planned_ra"])) / float(r["delay_sum"])
             for r in group
@@ -1035,6 +1040,7 @@ def robustness_cells(rows: Sequence[dict]) -> list[dict]:
                 "collision_share": len(collided) / len(checked) if checked else None,
                 "median_inflation": float(np.median(ratio)),
                 "p90_inflation": float(np.percentile(ratio, 90)),
+                "median_over_bound": float(np.median(bound)),
                 "median_extra_per_delay": float(np.median(extra)) if extra else None,
                 "median_simulation_seconds": float(
                     np.median([float(r["simulation_seconds"]) for r in group])
@@ -1056,6 +1062,7 @@ def robustness_table(rows: Sequence[dict], markdown: bool = True) -> str:
         "verified",
         "median R_A / planned",
         "p90",
+        "median R_A / max(planned, hold bound)",
         "median extra / delay",
         "median sim [s]",
         "reorder < dependencies",
@@ -1073,6 +1080,7 @@ def robustness_table(rows: Sequence[dict], markdown: bool = True) -> str:
                 c["verified"],
                 f"{c['median_inflation']:.4f}",
                 f"{c['p90_inflation']:.4f}",
+                f"{c['median_over_bound']:.4f}",
                 "n/a"
                 if c["median_extra_per_delay"] is None
                 else f"{c['median_extra_per_delay']:.3f}",
