@@ -179,11 +179,15 @@ bench-shows-tight: $(STAMP)
 # family's four transitions at 100 and 1,000 drones, planned by stsf-lns, and LaCAM3's own plans
 # in $(PEERS)/lacam3-plans; 1 %, 5 % and 20 % of the robots held 1-10 s, 10 seeds, policies
 # clock, dependencies and reorder, every executed plan verified (on 1,000 robots the first two
-# seeds). Instances and plans are kept in $(ROBUST_PLANS) (not committed). Resumable; several
-# hours on two cores. `stsf bench-robust --quick` is the smoke test.
+# seeds), and once more with nobody held (rate 0: the execution of the plan as it is). Instances
+# and plans are kept in $(ROBUST_PLANS) (not committed). Resumable; several hours on two cores.
+# `stsf bench-robust --quick` is the smoke test.
 ROBUST_RESULTS := benchmarks/results/robust.csv
 ROBUST_PLANS ?= ../robust-plans
 bench-robust: $(STAMP)
 	$(STSF) bench-robust --maps $(MAPS) --reference $(PEERS)/lacam3-shared-maps.csv \
 	  --lacam-plans $(PEERS)/lacam3-plans --plans $(ROBUST_PLANS) -o $(ROBUST_RESULTS)
+	$(STSF) bench-robust --maps $(MAPS) --reference $(PEERS)/lacam3-shared-maps.csv \
+	  --lacam-plans $(PEERS)/lacam3-plans --plans $(ROBUST_PLANS) --rates 0 --seeds 1 \
+	  -o $(ROBUST_RESULTS)
 	$(STSF) report $(ROBUST_RESULTS) -o benchmarks/results/robust-report --formats png
