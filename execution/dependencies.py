@@ -47,6 +47,7 @@ ADG_FORMAT = "stsf-adg/1"
 # seconds: a robot clears a box first if it leaves within this of the other's entry
 ORDER_TOL = 1e-9
 FINEST_SLICE = 1.0 / 64  # finest slice factor tried for pairs the plan passes inside one box
+REFINE = 2  # each refinement cuts the shared pieces' slices this many times shorter
 TOUCH_TOL = 1e-9  # metres: boxes keep robots r_i + r_j - TOUCH_TOL apart (see `_touching`)
 SEARCH_CAP = 4096  # nodes a transitive-reduction search visits at most for one dependency
 PLAN_TOL = 1e-6  # seconds: the plan's orders hold within this (ORDER_TOL, rounding)
@@ -106,8 +107,8 @@ def read_passings(
     ordered, entry, exit_ = boxes.ordered(trajectories)
     stats: dict[str, Any] = {"boxes_shared": int(np.sum(~ordered.any(axis=1)))}
     factor, refined = slice_factor, 0
-    while not ordered.any(axis=1).all() and factor / 2 >= finest * (1 - 1e-12):
-        factor /= 2
+    while not ordered.any(axis=1).all() and factor / REFINE >= finest * (1 - 1e-12):
+        factor /= REFINE
         pieces = boxes.pieces_of(~ordered.any(axis=1))
         refined = max(refined, len(pieces))
         finer = _BoxSet.of_pieces(touching, pieces, factor, model.eps)

@@ -424,3 +424,35 @@ def test_no_robot_reports_an_arc_before_its_real_robot_is_there(seed, count):
     met = np.flatnonzero(st.met)
     reached = np.array([reach_times(knots[st.src[e]], [st.h[e]])[0] for e in met])
     assert np.all(st.met_time[met] >= reached - 1e-6)
+
+
+def test_a_plan_on_re_routed_paths_round_trips_and_survives_delays(tmp_path):
+    """A plan whose robots follow other paths than the instance's (allowed where the instance
+    has a grid): the graph is built on the paths the robots follow and carries them."""
+    from stsf.benchmarks.instances.mapimport import import_movingai
+    from stsf.planners.trajectory import Trajectory
+
+    map_file, scen = vendored_map("empty-16-16"), vendored_map("empty-16-16-random-1.scen")
+    instance = import_movingai(map_file, scen, agents=8).instance
+    other = import_movingai(map_file, scen, agents=8, paths="shortest").instance
+    moved = [
+        r for r in range(8) if not np.array_equal(instance.robots[r].path, other.robots[r].path)
+    ]
+    assert moved
+    result = build_planner("stsf-1").plan(other)
+    plan = [
+        Trajectory(t.id, t.knots, other.robots[r].path) for r, t in enumerate(result.trajectories)
+    ]
+    graph = build_dependencies(instance, plan)
+    assert all(graph.paths[r] is not None for r in moved)
+    graph.save(tmp_path / "adg.json")
+    again = DependencyGraph.load(tmp_path / "adg.json", instance)
+    assert again.n_dependencies == graph.n_dependencies
+    holds = random_holds(other, 0.0, 1.0, 5.0, seed=1, count=3)
+    for policy in ("dependencies", "reorder"):
+        executed = simulate(instance, plan, holds, policy)
+        assert verify(instance, executed.trajectories).valid
+        assert all(
+            np.array_equal(t.path, other.robots[r].path)
+            for r, t in enumerate(executed.trajectories)
+        )
