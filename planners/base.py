@@ -176,6 +176,8 @@ class Solution:
     lower_bound: float | None
     trajectories: list[Trajectory]
     stats: dict[str, Any] = field(default_factory=dict)
+    # top-level keys beyond the format's own (an executed plan's `delays`, `waits`), kept
+    extras: dict[str, Any] = field(default_factory=dict)
 
     @property
     def response_time(self) -> float | None:
@@ -193,6 +195,7 @@ class Solution:
             "lower_bound": self.lower_bound,
             "trajectories": [_trajectory_dict(t) for t in self.trajectories],
             "stats": _jsonable(self.stats),
+            **{k: _jsonable(v) for k, v in self.extras.items() if k not in _SOLUTION_KEYS},
         }
 
     def save(self, target: str | Path) -> None:
@@ -261,8 +264,15 @@ class Solution:
             status=status,
             trajectories=trajectories,
             stats=stats if isinstance(stats, dict) else {},
+            extras={k: v for k, v in data.items() if k not in _SOLUTION_KEYS},
             **times,
         )
+
+
+_SOLUTION_KEYS = frozenset(
+    ("format", "instance", "planner", "status", "computation_time", "actuation_time")
+    + ("response_time", "lower_bound", "trajectories", "stats")
+)
 
 
 def _trajectory_dict(t: Trajectory) -> dict[str, Any]:

@@ -28,7 +28,15 @@ COMMANDS: dict[str, tuple[str, str]] = {
     "verify": ("verify", "verify a solution in continuous time"),
     "planners": ("planners", "list planners, whether each back end is installed, and plugins"),
     "import": ("imports", "import instances from other formats (movingai, mapf-plan, skybrush)"),
-    "export": ("export", "export a solution to other formats (skybrush: a zipped-CSV show)"),
+    "export": (
+        "export",
+        "export a solution to other formats (skybrush: a zipped-CSV show; dependencies: the "
+        "plan's dependency graph)",
+    ),
+    "simulate": (
+        "simulate",
+        "execute a plan under delays (policies clock, dependencies, reorder), verified",
+    ),
     "show": ("show", "plan a whole drone show from a storyboard; write one zipped-CSV show"),
     "bench": (
         "bench",
@@ -52,6 +60,10 @@ COMMANDS: dict[str, tuple[str, str]] = {
     "bench-scale": (
         "bench_scale",
         "the default pipeline at 1,000-10,000 robots on large maps against LaCAM3 (peak memory)",
+    ),
+    "bench-robust": (
+        "bench_robust",
+        "robustness to delays: plans executed under holds per policy, rows to CSV (resumable)",
     ),
     "bench-rt": (
         "bench_rt",

@@ -11,6 +11,7 @@ import sys
 import time
 from pathlib import Path
 
+from ...execution.dependencies import build_dependencies
 from ..argtypes import positive_float
 from ..errors import UsageError
 from . import EXIT_INVALID, EXIT_NO_PLAN, EXIT_OK, parser_for, refuse_overwrite_dir
@@ -59,7 +60,7 @@ def add_command(sub) -> None:
         "--dependencies",
         action="store_true",
         help="with --plans: also every transition's dependency graph (stsf-adg/1), for a show "
-        "controller that holds drones under wind (needs the execution package, issue 28)",
+        "controller that holds drones under wind (docs/DESIGN.md §16)",
     )
     _add_planner_flags(p)
     p.set_defaults(func=cmd_show)
@@ -71,7 +72,7 @@ def cmd_show(args: argparse.Namespace) -> int:
             refuse_overwrite_dir(target)
     if args.dependencies and not args.plans:
         raise UsageError("show: --dependencies writes into the --plans folder: give --plans DIR")
-    adg = _dependency_builder() if args.dependencies else None
+    adg = build_dependencies if args.dependencies else None
     planner = solve_planner(args.planner, planner_options(args))
     return run_show(
         args.storyboard,
@@ -169,18 +170,6 @@ def _write_summary(show, target: str) -> None:
                     step.result.stats.get("start", ""),
                 ]
             )
-
-
-def _dependency_builder():
-    """The issue-28 dependency graph builder, where that package is installed."""
-    try:
-        from ...execution.dependencies import build_dependencies  # type: ignore[import-not-found]
-    except ImportError:
-        raise UsageError(
-            "show: --dependencies needs the execution package (the dependency graphs of issue "
-            "28), which this installation does not have"
-        ) from None
-    return build_dependencies
 
 
 def _write_plans(show, folder: Path, planner: str, adg) -> None:
