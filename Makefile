@@ -25,7 +25,7 @@ test-slow: $(STAMP)
 # mypy checks the hub and the typed modules of the harness; their imports are relative, so it
 # runs from the folder above the checkout (whose name must be a Python identifier), reading the
 # checkout as a namespace package.
-TYPED := planners benchmarks/results.py benchmarks/harness/sweep.py \
+TYPED := planners benchmarks/result_rows.py benchmarks/harness/sweep.py \
 	benchmarks/instances/families.py benchmarks/instances/mapimport.py
 
 lint: $(STAMP)

@@ -1,4 +1,4 @@
-"""The `stsf` command line: `stsf COMMAND ...` runs one of `commands.COMMANDS`.
+"""The `stsf` command line: `stsf COMMAND ...` runs one of `commands.catalog.COMMANDS`.
 
 Exit codes: 0 success; 1 `verify` found the solution invalid; 2 bad input or usage (one line on
 stderr, nothing written); 3 the planner found no plan.
@@ -17,7 +17,8 @@ from collections.abc import Sequence
 from ..planners.conflicts import ModelTooLarge
 from ..planners.instance import InputError
 from ..planners.registry import PlannerOptionError, PlannerUnavailable
-from .commands import COMMANDS, EXIT_OK, EXIT_USAGE, Parser, parameter_message
+from .commands.catalog import COMMANDS
+from .commands.common import EXIT_OK, EXIT_USAGE, Parser, parameter_message
 from .errors import ParameterError, UsageError
 
 
@@ -30,7 +31,7 @@ def build_parser(command: str | None = None) -> argparse.ArgumentParser:
     sub = parser.add_subparsers(dest="command", required=True, parser_class=Parser)
     for name, (module, help_line) in COMMANDS.items():
         if command is None or name == command:
-            importlib.import_module(f"stsf.benchmarks.commands.{module}").add_command(sub)
+            importlib.import_module(f".commands.{module}", __package__).add_command(sub)
         else:
             sub.add_parser(name, help=help_line, add_help=False)
     return parser

@@ -17,6 +17,10 @@ class ParameterError(ValueError):
         self.detail, self.parameter = detail, parameter
 
 
+class GenerationError(ValueError):
+    """The parameters cannot produce an instance (too crowded, unknown family or parameter)."""
+
+
 def one_line(text: object, limit: int = 500) -> str:
     """A message as one physical line of at most `limit` characters: messages go into CSV cells
     and onto stderr, one line each."""

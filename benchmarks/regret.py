@@ -22,7 +22,7 @@ from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 from typing import Any
 
-from .results import row_stop, series_labels
+from .result_rows import row_stop, series_labels
 from .table import format_table
 
 

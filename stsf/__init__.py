@@ -41,7 +41,7 @@ _LAZY = {
     "generate": "stsf.benchmarks.instances.generate:generate",
     "run_sweep": "stsf.benchmarks.harness.sweep:run_sweep",
     "SweepSpec": "stsf.benchmarks.harness.sweep:SweepSpec",
-    "load_results": "stsf.benchmarks.results:load_results",
+    "load_results": "stsf.benchmarks.result_rows:load_results",
 }
 
 __all__ = [

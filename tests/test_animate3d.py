@@ -251,7 +251,7 @@ def wall_part(n: int, name: str, family: str = "show-test") -> Instance:
 
 def in_process_rows(instances: list[Instance], planners: list[str]) -> list[dict]:
     """Result rows as the harness fills them, from runs in this process (fast)."""
-    from stsf.benchmarks.results import fill_from_record, new_row, utc_now
+    from stsf.benchmarks.result_rows import fill_from_record, new_row, utc_now
     from stsf.planners.run import run_and_verify
 
     rows = []

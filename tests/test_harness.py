@@ -15,7 +15,13 @@ from stsf.benchmarks.cli import main
 from stsf.benchmarks.errors import ParameterError
 from stsf.benchmarks.harness.sweep import SweepSpec, build_jobs, run_sweep
 from stsf.benchmarks.instances.generate import generate
-from stsf.benchmarks.results import ADDED_COLUMNS, COLUMNS, RENAMED_COLUMNS, load_results, row_key
+from stsf.benchmarks.result_rows import (
+    ADDED_COLUMNS,
+    COLUMNS,
+    RENAMED_COLUMNS,
+    load_results,
+    row_key,
+)
 from stsf.planners.registry import PlannerSpec, make_planner
 
 from .fake_planners import FAKE_TARGETS

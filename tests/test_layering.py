@@ -32,7 +32,7 @@ BENCH_FORBIDDEN = {
     "instances": {"harness", "plots", "commands", "cli"},
     "harness": {"plots", "commands", "cli"},
     "plots": {"harness", "commands", "cli"},
-    "results": {"instances", "harness", "plots", "commands", "cli"},
+    "result_rows": {"instances", "harness", "plots", "commands", "cli"},
     "commands": {"cli"},
 }
 
@@ -79,7 +79,7 @@ def test_the_import_scan_sees_every_package():
     assert layers == set(PACKAGES)
     # the scan resolves relative imports: commands import their package's helpers
     imports = _imports(ROOT / "benchmarks" / "commands" / "solve.py")
-    assert "stsf.benchmarks.commands" in imports
+    assert "stsf.benchmarks.commands.common" in imports
 
 
 @pytest.mark.parametrize("path", _modules(), ids=lambda p: str(p.relative_to(ROOT)))
@@ -110,3 +110,79 @@ def test_a_violation_is_seen(tmp_path):
     assert {_layer(m) for m in imported} == {"stsf.benchmarks"}
     probe.write_text("from ..benchmarks import cli\n")
     assert "stsf.benchmarks.cli" in _imports(probe, "stsf.planners.probe")
+
+
+def _module_files() -> dict[str, Path]:
+    return {_module_name(p): p for p in _modules()}
+
+
+def _imported_modules(path: Path, files: dict[str, Path]) -> set[str]:
+    """The project's modules (files, not packages) that `path` imports: `from .a import b` is
+    module `a`, or module `a.b` where b is a file."""
+    found = set()
+    for name in _imports(path):
+        if name in files and files[name].name != "__init__.py":
+            found.add(name)
+    return found
+
+
+def test_relative_imports_name_files():
+    """`from ..paths.grid import X`, never `from ..paths import X` (a package's __init__): a
+    reader and a static tool follow the import to the file that defines X."""
+    files = _module_files()
+    wrong = []
+    for module, path in files.items():
+        if path.name == "__init__.py":
+            continue
+        for node in ast.walk(ast.parse(path.read_text(), str(path))):
+            if not (isinstance(node, ast.ImportFrom) and node.level):
+                continue
+            target = _imports_target(module, path, node)
+            if target in files and files[target].name == "__init__.py":
+                names = [a.name for a in node.names if f"{target}.{a.name}" not in files]
+                if names:
+                    wrong.append(f"{path.relative_to(ROOT)}:{node.lineno}: {', '.join(names)}")
+    assert not wrong, "imports from a package, not a file:\n" + "\n".join(wrong)
+
+
+def _imports_target(module: str, path: Path, node: ast.ImportFrom) -> str:
+    package = module if path.name == "__init__.py" else module.rpartition(".")[0]
+    base = package.split(".")[: len(package.split(".")) - node.level + 1]
+    return ".".join([*base, node.module] if node.module else base)
+
+
+def test_no_import_circle():
+    """No two modules import each other, directly or through others (imports inside functions
+    count: a lazy import hides a circle, it does not cut it)."""
+    from scipy.sparse import coo_matrix
+    from scipy.sparse.csgraph import connected_components
+
+    files = _module_files()
+    names = sorted(files)
+    index = {name: k for k, name in enumerate(names)}
+    edges = [
+        (index[m], index[d]) for m in names for d in _imported_modules(files[m], files) if d != m
+    ]
+    rows, cols = zip(*edges, strict=True) if edges else ((), ())
+    graph = coo_matrix(([1] * len(rows), (rows, cols)), shape=(len(names), len(names)))
+    count, label = connected_components(graph, directed=True, connection="strong")
+    circles = [
+        sorted(names[k] for k in range(len(names)) if label[k] == c)
+        for c in range(count)
+        if (label == c).sum() > 1
+    ]
+    assert not circles, f"import circles: {circles}"
+
+
+def test_only_the_command_line_raises_usage_errors():
+    """Library modules raise library errors (InputError, ParameterError, GenerationError...);
+    the commands turn them into one-line usage errors, exit code 2."""
+    command_line = {"stsf.benchmarks.cli", "stsf.benchmarks.errors"}
+    wrong = [
+        module
+        for module, path in _module_files().items()
+        if not module.startswith("stsf.benchmarks.commands")
+        and module not in command_line
+        and "UsageError" in path.read_text()
+    ]
+    assert not wrong, f"library modules that speak command line: {wrong}"

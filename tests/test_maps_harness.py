@@ -13,7 +13,7 @@ from stsf.benchmarks.harness.sweep import SweepSpec, build_jobs, run_sweep
 from stsf.benchmarks.instances.families import movingai_instance
 from stsf.benchmarks.instances.mapimport import import_movingai
 from stsf.benchmarks.instances.movingai import vendored_map
-from stsf.benchmarks.results import load_results
+from stsf.benchmarks.result_rows import load_results
 from stsf.planners.instance import Instance
 from stsf.planners.registry import make_planner
 from stsf.planners.verify import verify

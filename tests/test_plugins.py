@@ -22,7 +22,7 @@ import pytest
 import stsf
 from stsf.benchmarks.cli import main
 from stsf.benchmarks.harness.sweep import SweepSpec, build_jobs
-from stsf.benchmarks.results import load_results
+from stsf.benchmarks.result_rows import load_results
 from stsf.planners import registry
 from stsf.planners.registry import (
     PlannerUnavailable,

@@ -7,7 +7,7 @@ import pytest
 
 from stsf.benchmarks.cli import main
 from stsf.benchmarks.reference import attach, load_reference, reference_table
-from stsf.benchmarks.results import load_results
+from stsf.benchmarks.result_rows import load_results
 from stsf.planners.instance import InputError
 
 WAREHOUSE = "warehouse-10-20-10-2-1"

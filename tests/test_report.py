@@ -13,7 +13,7 @@ from PIL import Image
 
 from stsf.benchmarks.cli import main
 from stsf.benchmarks.plots import report
-from stsf.benchmarks.results import COLUMNS, load_rows
+from stsf.benchmarks.result_rows import COLUMNS, load_rows
 
 FIGURES = ("fig5-response-time", "fig1-tradeoff", "profile-response-time", "profile-actuation-time")
 

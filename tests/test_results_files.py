@@ -7,7 +7,7 @@ from pathlib import Path
 
 import pytest
 
-from stsf.benchmarks.results import REQUIRED_COLUMNS, load_results, row_key
+from stsf.benchmarks.result_rows import REQUIRED_COLUMNS, load_results, row_key
 
 RESULTS = Path(__file__).parents[1] / "benchmarks" / "results"
 PAIRS = sorted(p.with_suffix(".csv") for p in RESULTS.glob("*.jsonl"))

@@ -12,7 +12,7 @@ from scipy.optimize import linear_sum_assignment, minimize_scalar
 from stsf.benchmarks.cli import main
 from stsf.benchmarks.harness.sweep import SweepSpec, run_sweep
 from stsf.benchmarks.plots.report import summary_table
-from stsf.benchmarks.results import load_results
+from stsf.benchmarks.result_rows import load_results
 from stsf.heuristics.synchronized import SynchronizedPlanner, common_time_plan
 from stsf.planners.base import Clock, Status, Termination
 from stsf.planners.geometry import point_at

@@ -19,7 +19,7 @@ from ..plots.animate import (
     name_mismatch_warning,
     resolve_view,
 )
-from . import add_plan_files, parser_for
+from .common import add_plan_files, parser_for
 
 
 def add_command(sub) -> None:

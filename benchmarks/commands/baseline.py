@@ -15,7 +15,7 @@ from ..harness.regression import (
     load_reference,
     refresh,
 )
-from . import parser_for
+from .common import parser_for
 
 # ----------------------------------------------------------------------------- command line
 

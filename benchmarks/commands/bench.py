@@ -24,10 +24,10 @@ from ..argtypes import (
 from ..errors import UsageError
 from ..harness.sweep import SweepSpec, run_sweep
 from ..instances.families import MAP_FAMILY
-from ..results import (
+from ..result_rows import (
     series_labels,
 )
-from . import parser_for
+from .common import parser_for
 
 # ----------------------------------------------------------------------------- command line
 

@@ -14,7 +14,7 @@ from ...planners.conflicts import build_conflict_model
 from ..argtypes import positive_int, positive_ints
 from ..instances.generate import generate
 from ..table import format_table
-from . import parser_for
+from .common import parser_for
 
 
 def add_command(sub) -> None:

@@ -15,7 +15,7 @@ import argparse
 from ..argtypes import int_ranges, name_list, positive_float, positive_ints
 from ..instances.generate import generate
 from ..table import format_table
-from . import parser_for
+from .common import parser_for
 
 BACKENDS = ("milp", "cpsat")
 

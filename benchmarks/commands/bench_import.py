@@ -23,13 +23,13 @@ from pathlib import Path
 
 import numpy as np
 
-from ...paths import GridPlanner
+from ...paths.grid import GridPlanner
 from ..argtypes import int_ranges, positive_float, positive_ints
 from ..errors import UsageError
 from ..instances.mapimport import import_movingai
 from ..instances.movingai import VENDORED_DIR, read_map, read_scenario
 from ..table import format_table
-from . import parser_for
+from .common import parser_for
 
 MODES = ("avoid-endpoints", "shortest")
 
@@ -57,7 +57,7 @@ def _warm_up() -> None:
     """Compile (or load) the A* kernel outside the timed imports."""
     planner = GridPlanner(np.ones((3, 3), dtype=bool))
     planner.search(0, 8)
-    from ...paths import plan_paths
+    from ...paths.planning import plan_paths
 
     plan_paths(planner, np.array([0, 2]), np.array([8, 6]), np.array([0.3, 0.3]))
 

@@ -23,7 +23,7 @@ from pathlib import Path
 
 from ..argtypes import name_list, positive_int
 from ..errors import UsageError
-from . import parser_for
+from .common import parser_for
 
 SHOW_TRANSITIONS = (
     {"from": "grid", "to": "sphere"},

@@ -34,9 +34,9 @@ from ..argtypes import (
 )
 from ..errors import UsageError
 from ..regret import REGRET_NOTE, oracle_response_time, regret_table
-from ..results import row_stop, series_labels
+from ..result_rows import row_stop, series_labels
 from ..table import format_table
-from . import parser_for
+from .common import parser_for
 
 DEFAULT_PLANNERS = ("stsf-n", "stsf-lns", "cpsat")
 DEFAULT_TIME_LIMIT = 120.0

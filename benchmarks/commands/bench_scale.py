@@ -12,7 +12,7 @@ from pathlib import Path
 from ..argtypes import name_list, positive_float, positive_ints
 from ..errors import UsageError
 from ..table import format_table
-from . import parser_for
+from .common import parser_for
 
 DEFAULT_MAPS = "warehouse-20-40-10-2-2,Paris_1_256,den520d"
 

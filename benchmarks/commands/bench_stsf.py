@@ -21,7 +21,7 @@ from ...planners.run import run_and_verify
 from ..argtypes import name_list, positive_int, positive_ints
 from ..instances.generate import FAMILIES, generate
 from ..table import format_table
-from . import parser_for
+from .common import parser_for
 
 QUALITY_PLANNERS = ("sequential", "stsf-1", "stsf-n")
 

@@ -22,7 +22,7 @@ from ..harness.sweep import SweepSpec, build_jobs, run_sweep
 from ..instances.families import MAP_FAMILY
 from ..plots.report import write_report
 from ..table import format_table
-from . import parser_for
+from .common import parser_for
 
 DEMO_PLANNERS = ("sequential", "stsf-1", "stsf-n", "stsf-lns", "cpsat", "milp")
 DEMO_MAP = "warehouse-10-20-10-2-1"

@@ -16,7 +16,7 @@ from ..plots.diagram import (
     pair_boxes,
     resolve_robot,
 )
-from . import add_plan_files, parser_for
+from .common import add_plan_files, parser_for
 
 
 def add_command(sub) -> None:

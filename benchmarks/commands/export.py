@@ -11,7 +11,7 @@ from pathlib import Path
 
 from ..argtypes import positive_float
 from ..errors import UsageError
-from . import EXIT_OK, add_plan_files, parser_for, refuse_overwrite_dir
+from .common import EXIT_OK, add_plan_files, parser_for, refuse_overwrite_dir
 
 SKYBRUSH_DESCRIPTION = """\
 Write a solution as the zipped CSV files that Skybrush Studio imports ("From zipped CSV

@@ -8,7 +8,7 @@ import sys
 from ..argtypes import key_value, positive_float, positive_int
 from ..errors import UsageError
 from ..instances.generate import FAMILIES
-from . import EXIT_OK, parser_for, refuse_overwrite_dir
+from .common import EXIT_OK, parser_for, refuse_overwrite_dir
 
 SHOW_FLAGS = ("from", "to", "assignment", "history")
 

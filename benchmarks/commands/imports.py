@@ -8,7 +8,8 @@ import argparse
 import sys
 
 from ...heuristics.execute import EXECUTIONS, MAPF_SLICE_FACTOR
-from ...paths import DEFAULT_MODE, DEFAULT_REPAIR_ROUNDS, DEFAULT_ROUNDS, MODES
+from ...paths.congestion import DEFAULT_ROUNDS
+from ...paths.planning import DEFAULT_MODE, DEFAULT_REPAIR_ROUNDS, MODES
 from ...planners.instance import Instance, write_json
 from ..argtypes import positive_float, positive_int, value_or_range
 from ..errors import UsageError
@@ -19,7 +20,7 @@ from ..instances.mapfplan import (
     import_mapf_plan,
 )
 from ..instances.mapimport import import_movingai
-from . import call_with_flags, parser_for, refuse_overwrite_dir
+from .common import call_with_flags, parser_for, refuse_overwrite_dir
 
 
 def checked_data(instance: Instance, source: str) -> dict:

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import argparse
 
-from . import EXIT_OK, parser_for
+from .common import EXIT_OK, parser_for
 
 
 def cmd_planners(args: argparse.Namespace) -> int:

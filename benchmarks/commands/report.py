@@ -7,8 +7,8 @@ import sys
 from pathlib import Path
 
 from ..plots.report import write_report
-from ..results import load_rows, series_labels
-from . import parser_for
+from ..result_rows import load_rows, series_labels
+from .common import parser_for
 
 
 def add_command(sub) -> None:

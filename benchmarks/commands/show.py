@@ -14,7 +14,7 @@ from pathlib import Path
 from ...execution.dependencies import build_dependencies
 from ..argtypes import positive_float
 from ..errors import UsageError
-from . import EXIT_INVALID, EXIT_NO_PLAN, EXIT_OK, parser_for, refuse_overwrite_dir
+from .common import EXIT_INVALID, EXIT_NO_PLAN, EXIT_OK, parser_for, refuse_overwrite_dir
 from .solve import _add_planner_flags, planner_options, solve_planner
 
 ZIP_POSITION_TOL = 0.02  # m: what the read-back check allows (the file holds micrometres)

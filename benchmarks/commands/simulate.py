@@ -8,7 +8,7 @@ import argparse
 import sys
 
 from ..errors import UsageError
-from . import EXIT_INVALID, EXIT_OK, add_plan_files, parser_for, refuse_overwrite_dir
+from .common import EXIT_INVALID, EXIT_OK, add_plan_files, parser_for, refuse_overwrite_dir
 
 DESCRIPTION = """\
 Execute a plan in continuous time while robots are held, and write the executed trajectories as

@@ -9,7 +9,7 @@ from typing import Any
 from ...planners.stopping import STOP_RULES
 from ..argtypes import byte_size, json_literal, key_value, positive_float, positive_int
 from ..errors import UsageError
-from . import EXIT_INVALID, EXIT_NO_PLAN, EXIT_OK, parser_for, refuse_overwrite_dir
+from .common import EXIT_INVALID, EXIT_NO_PLAN, EXIT_OK, parser_for, refuse_overwrite_dir
 
 
 def planner_options(args: argparse.Namespace) -> dict[str, Any]:

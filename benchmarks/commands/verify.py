@@ -8,7 +8,7 @@ import sys
 
 from ..argtypes import positive_float
 from ..errors import UsageError
-from . import EXIT_INVALID, EXIT_OK, add_plan_files, parser_for
+from .common import EXIT_INVALID, EXIT_OK, add_plan_files, parser_for
 
 
 def cmd_verify(args: argparse.Namespace) -> int:

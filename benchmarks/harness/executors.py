@@ -47,7 +47,7 @@ from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
 from ..errors import ParameterError, one_line
-from ..results import (
+from ..result_rows import (
     IDENTITY_COLUMNS,
     Row,
     failure_row,

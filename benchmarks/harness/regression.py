@@ -30,7 +30,7 @@ from pathlib import Path
 from typing import Any
 
 from ...planners.instance import InputError
-from ..results import canonical_json, row_key, utc_now
+from ..result_rows import canonical_json, row_key, utc_now
 from .sweep import SweepSpec, build_jobs, git_commit, run_sweep
 
 REFERENCE_FILE = Path(__file__).resolve().parents[1] / "baselines" / "reference.json"

@@ -8,7 +8,7 @@ re-run skips every run that already has a row, so a sweep can be interrupted and
 Python API (used by the demo and the notebooks)::
 
     from .sweep import SweepSpec, run_sweep
-    from ..results import load_results
+    from ..result_rows import load_results
 
     spec = SweepSpec(planners=["sequential", "stsf-n"], families=["paper"], robots=[10, 20],
                      seeds=3, time_limit=30)
@@ -42,7 +42,7 @@ from ..instances.families import (
     file_instances,
     generated_instances,
 )
-from ..results import (
+from ..result_rows import (
     HARNESS_STATUSES,
     ResultStore,
     available_cores,

@@ -18,7 +18,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-from ...paths import MODES
+from ...paths.planning import MODES
 from ...planners.instance import InputError
 from ..argtypes import parse_boolean
 from ..errors import ParameterError, one_line

@@ -29,15 +29,9 @@ from typing import Any
 import numpy as np
 import shapely
 
-from ...paths import (
-    DEFAULT_MODE,
-    DEFAULT_REPAIR_ROUNDS,
-    DEFAULT_ROUNDS,
-    MODES,
-    GridPaths,
-    GridPlanner,
-    plan_paths,
-)
+from ...paths.congestion import DEFAULT_ROUNDS
+from ...paths.grid import GridPlanner
+from ...paths.planning import DEFAULT_MODE, DEFAULT_REPAIR_ROUNDS, MODES, GridPaths, plan_paths
 from ...planners.instance import InputError, Instance, Robot
 from ...planners.workspace import GridSpace
 from ..errors import ParameterError

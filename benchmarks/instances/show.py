@@ -36,6 +36,8 @@ from scipy.spatial import cKDTree
 
 from ...planners.geometry import norm
 from ...planners.instance import Airspace, InputError, Instance, Robot, direction_speed_limit
+from ..errors import GenerationError
+from .lettering import text_points
 
 FORMATIONS = ("grid", "sphere", "cube", "torus", "helix", "text", "random")
 AIR_FORMATIONS = tuple(f for f in FORMATIONS if f != "grid")
@@ -68,12 +70,6 @@ SPACING_TOL = 1e-9  # relative: coordinates read from text files round
 
 
 # ----------------------------------------------------------------------------- formations
-
-
-def _generation_error(message: str) -> Exception:
-    from .generate import GenerationError  # not at the top: generate.py imports this module
-
-    return GenerationError(message)
 
 
 def min_spacing(points: np.ndarray) -> float:
@@ -156,9 +152,7 @@ def _helix(n: int, s: float) -> np.ndarray:
 
 
 def _text(n: int, s: float, text: str) -> np.ndarray:
-    from .generate import _text_points  # the glyphs of the `formation` family
-
-    flat = _text_points(text, n)  # integer lattice: neighbours 1 apart
+    flat = text_points(text, n)  # integer lattice: neighbours 1 apart
     return np.column_stack([flat[:, 0], np.zeros(n), flat[:, 1]]) * s
 
 
@@ -201,7 +195,7 @@ def formation_points(
     elif name == "random":
         pts = _random(n, spacing, rng if rng is not None else np.random.default_rng(0))
     else:
-        raise _generation_error(f"unknown formation {name!r} (known: {', '.join(FORMATIONS)})")
+        raise GenerationError(f"unknown formation {name!r} (known: {', '.join(FORMATIONS)})")
     lo, hi = pts.min(axis=0), pts.max(axis=0)
     centre = np.array([(lo[0] + hi[0]) / 2.0, (lo[1] + hi[1]) / 2.0, lo[2] - altitude])
     return pts - centre
@@ -579,12 +573,12 @@ def _chain(p: Any) -> list[str]:
     chain = [*history, str(getattr(p, "from")), str(p.to)]
     for name in chain:
         if name not in FORMATIONS:
-            raise _generation_error(f"unknown formation {name!r} (known: {', '.join(FORMATIONS)})")
+            raise GenerationError(f"unknown formation {name!r} (known: {', '.join(FORMATIONS)})")
     for a, b in zip(chain, chain[1:], strict=False):
         if a == b:
-            raise _generation_error(f"formation {a!r} follows itself: nothing to fly")
+            raise GenerationError(f"formation {a!r} follows itself: nothing to fly")
     if p.assignment not in ASSIGNMENTS:
-        raise _generation_error(
+        raise GenerationError(
             f"parameter 'assignment': {p.assignment!r} (known: {', '.join(ASSIGNMENTS)})"
         )
     return chain
@@ -599,7 +593,7 @@ def show_spacing(p: Any) -> tuple[float, float]:
     grid = GRID_SPACING_FACTOR * spacing if p.grid_spacing is None else float(p.grid_spacing)
     for key, value in (("spacing", spacing), ("grid_spacing", grid)):
         if not value >= safety:
-            raise _generation_error(
+            raise GenerationError(
                 f"parameter {key!r}: {value:g} m is below the safety distance 2 x max radius "
                 f"({safety:g} m): neighbouring drones would touch"
             )
@@ -621,11 +615,11 @@ def build_show(
     chain = _chain(p)
     spacing, grid_spacing = show_spacing(p)
     if not p.altitude >= 0:
-        raise _generation_error(f"parameter 'altitude' must be >= 0, got {p.altitude}")
+        raise GenerationError(f"parameter 'altitude' must be >= 0, got {p.altitude}")
     for key in ("vmax_h", "vmax_v"):
         lo, hi = getattr(p, key)  # ranges checked like generate.py's radius, vmax, amax
         if not (lo > 0 and math.isfinite(hi)):
-            raise _generation_error(f"parameter {key!r} must be a positive range, got {lo},{hi}")
+            raise GenerationError(f"parameter {key!r} must be a positive range, got {lo},{hi}")
     width = len(str(n - 1))
     ids = [f"d{k:0{width}d}" for k in range(n)]
     show: dict[str, Any] = {
@@ -674,7 +668,7 @@ def build_show(
                 fixed_paths=bool(p.fixed_paths),
             )
         except InputError as exc:
-            raise _generation_error(str(exc)) from None
+            raise GenerationError(str(exc)) from None
         cycle = None if allow else precedence_cycle(instance)
         if cycle is None:
             break
@@ -696,7 +690,7 @@ def _accepted(instance: Instance, cycle: list[str] | None, chain: list[str]) -> 
     airspace (where the planner gives drones other paths: meta names the cycle)."""
     if cycle is not None and instance.airspace is None:
         shown = ", ".join(cycle[:8]) + (f" (+{len(cycle) - 8} more)" if len(cycle) > 8 else "")
-        raise _generation_error(
+        raise GenerationError(
             f"the transition {chain[-2]} -> {chain[-1]} has a precedence cycle through drones "
             f"{shown}: try a larger spacing, grid_spacing or altitude, or --allow-deadlocks "
             "(or leave fixed_paths out)"

@@ -9,7 +9,7 @@ Figures (PNG and SVG):
 
 Only verified rows count as numbers (DESIGN §10); rows without a valid plan count as runs in the
 success rate and as failures (ratio infinity) in the profiles. The functions here take plain lists
-of rows (dicts with the columns of `stsf.benchmarks.results`), which is what the notebooks use.
+of rows (dicts with the columns of `stsf.benchmarks.result_rows`), which is what the notebooks use.
 """
 
 from __future__ import annotations
@@ -27,7 +27,7 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
-from ..results import Row, series_labels, typed_rows
+from ..result_rows import Row, series_labels, typed_rows
 from ..table import format_table
 
 if TYPE_CHECKING:

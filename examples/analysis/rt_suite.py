@@ -16,7 +16,7 @@ import sys
 from collections import defaultdict
 
 from stsf.benchmarks.regret import regret_table
-from stsf.benchmarks.results import load_results, series_labels, typed_rows
+from stsf.benchmarks.result_rows import load_results, series_labels, typed_rows
 
 LNS = "stsf-lns"
 SERIES = (LNS, "cpsat [stop=rt]", "stsf-n", "stsf-k", "cpsat")

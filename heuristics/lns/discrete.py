@@ -9,7 +9,7 @@ timestep of tau, whichever arrives first.
 
 from __future__ import annotations
 
-from typing import TYPE_CHECKING, Any
+from typing import Any
 
 import numpy as np
 
@@ -20,9 +20,7 @@ from ...planners.stopping import Progress
 from ..execute import MAPF_SLICE_FACTOR, execute
 from ..reroute import DiscreteRoutes, discrete_routes
 from .finish import bounded_by, followed
-
-if TYPE_CHECKING:
-    from .planner import LNSPlanner
+from .state import LNSSettings
 
 DISCRETE_START = "discrete MAPF plan (LaCAM, refined)"
 
@@ -34,7 +32,7 @@ def dense(problem: Problem, share: float) -> bool:
 
 
 def discrete_pays(
-    planner: LNSPlanner, problem: Problem, progress: Progress, routed_anew: bool
+    planner: LNSSettings, problem: Problem, progress: Progress, routed_anew: bool
 ) -> bool:
     """Whether to try a discrete MAPF plan's paths: the paths may change, and the best plan so
     far (stsf-1's where robots are dense, phase 0's elsewhere) is at least the policy's
@@ -51,7 +49,7 @@ def discrete_pays(
 
 
 def discrete_plan(
-    planner: LNSPlanner, problem: Problem, progress: Progress, clock: Clock, trace, stats
+    planner: LNSSettings, problem: Problem, progress: Progress, clock: Clock, trace, stats
 ) -> PlanResult | None:
     """A discrete MAPF plan refined for the policy's share of the gap (at most its seconds),
     executed; None if none was found."""
@@ -73,7 +71,7 @@ def discrete_plan(
 
 
 def executed(
-    planner: LNSPlanner, instance: Instance, routes: DiscreteRoutes, clock: Clock, trace
+    planner: LNSSettings, instance: Instance, routes: DiscreteRoutes, clock: Clock, trace
 ) -> PlanResult | None:
     """A discrete plan's execution on the plan's paths (heuristics/execute.py, the executor of
     `stsf import mapf-plan`): in lockstep where that keeps every pair apart, else the earlier

@@ -21,7 +21,7 @@ and the earlier of the search's plan and its fallback.
 from __future__ import annotations
 
 import math
-from typing import TYPE_CHECKING, ClassVar
+from typing import ClassVar
 
 import numpy as np
 
@@ -57,10 +57,7 @@ from .operators import (
     neighbourhood,
     plan_of,
 )
-from .state import OPERATORS, LNSHalt, ModelSearch, OperatorStats, SearchState
-
-if TYPE_CHECKING:
-    from .planner import LNSPlanner
+from .state import OPERATORS, LNSHalt, LNSSettings, ModelSearch, OperatorStats, SearchState
 
 
 class Phase:
@@ -71,11 +68,11 @@ class Phase:
     # decisions between steps
     searches: ClassVar[bool] = True
 
-    def applies(self, planner: LNSPlanner, state: SearchState) -> bool:
+    def applies(self, planner: LNSSettings, state: SearchState) -> bool:
         """Whether the phase runs at all on this state (default: always)."""
         return True
 
-    def run(self, planner: LNSPlanner, state: SearchState) -> None:
+    def run(self, planner: LNSSettings, state: SearchState) -> None:
         raise NotImplementedError
 
 
@@ -86,7 +83,7 @@ class StartPlan(Phase):
 
     name = "start"
 
-    def run(self, planner: LNSPlanner, state: SearchState) -> None:
+    def run(self, planner: LNSSettings, state: SearchState) -> None:
         from ..stsf import STSFSingle
 
         problem, stats, tol = state.problem, state.stats, planner.policy.box_tolerance
@@ -116,7 +113,7 @@ class StartPlan(Phase):
         state.ops["cpsat"].first_move_seconds = planner.move_time_limit
 
     @staticmethod
-    def _anew(planner: LNSPlanner, state: SearchState) -> PlanResult | None:
+    def _anew(planner: LNSSettings, state: SearchState) -> PlanResult | None:
         if not (planner.reroute and state.problem.instance.grid is not None):
             return None
         return None if state.routed_anew else planner.routed_anew(state.problem, state.clock)
@@ -128,12 +125,12 @@ class DiscreteBefore(Phase):
 
     name = "discrete plan (crowded map)"
 
-    def applies(self, planner: LNSPlanner, state: SearchState) -> bool:
+    def applies(self, planner: LNSSettings, state: SearchState) -> bool:
         return dense(state.problem, planner.policy.dense_share) and discrete_pays(
             planner, state.problem, state.progress, state.routed_anew
         )
 
-    def run(self, planner: LNSPlanner, state: SearchState) -> None:
+    def run(self, planner: LNSSettings, state: SearchState) -> None:
         plan = discrete_plan(
             planner, state.problem, state.progress, state.clock, state.trace, state.stats
         )
@@ -148,7 +145,7 @@ class StsfN(Phase):
 
     name = "phase 0: stsf-n"
 
-    def run(self, planner: LNSPlanner, state: SearchState) -> None:
+    def run(self, planner: LNSSettings, state: SearchState) -> None:
         evolution, clock, op = state.evolution, state.clock, state.ops["evolve"]
         patience = planner.stop == "rt" and state.rerouting
         incumbent = math.inf if state.candidate is None else state.candidate.actuation_time
@@ -188,12 +185,12 @@ class DiscreteAfter(Phase):
 
     name = "discrete plan (sparse map)"
 
-    def applies(self, planner: LNSPlanner, state: SearchState) -> bool:
+    def applies(self, planner: LNSSettings, state: SearchState) -> bool:
         if dense(state.problem, planner.policy.dense_share) or state.halt is not None:
             return False
         return discrete_pays(planner, state.problem, state.progress, state.routed_anew)
 
-    def run(self, planner: LNSPlanner, state: SearchState) -> None:
+    def run(self, planner: LNSSettings, state: SearchState) -> None:
         plan = discrete_plan(
             planner, state.problem, state.progress, state.clock, state.trace, state.stats
         )
@@ -207,7 +204,7 @@ class JudgeCandidate(Phase):
     name = "candidate"
     searches = False
 
-    def run(self, planner: LNSPlanner, state: SearchState) -> None:
+    def run(self, planner: LNSSettings, state: SearchState) -> None:
         candidate, progress, stats = state.candidate, state.progress, state.stats
         beaten = False  # the candidate is below phase 0's plan compacted
         if candidate is not None and candidate.actuation_time < progress.best:
@@ -245,7 +242,7 @@ class LossCap(Phase):
     name = "loss cap"
     searches = False
 
-    def run(self, planner: LNSPlanner, state: SearchState) -> None:
+    def run(self, planner: LNSSettings, state: SearchState) -> None:
         clock, progress, problem = state.clock, state.progress, state.problem
         if planner.stop == "rt" and planner.loss_cap is not None:
             state.guard = LossGuard(planner.loss_cap, clock.elapsed(), state.paths_best)
@@ -281,7 +278,7 @@ class BuildModel(Phase):
 
     name = "model"
 
-    def run(self, planner: LNSPlanner, state: SearchState) -> None:
+    def run(self, planner: LNSSettings, state: SearchState) -> None:
         problem, stats, tol = state.problem, state.stats, planner.policy.box_tolerance
         try:
             model = DisjunctiveModel.build(
@@ -328,7 +325,7 @@ class RetimedOrderingEvolution(Phase):
 
     name = "phase 1: retimed evolution"
 
-    def run(self, planner: LNSPlanner, state: SearchState) -> None:
+    def run(self, planner: LNSSettings, state: SearchState) -> None:
         state.halt = improve(planner, state, state.progress, state.note, ("evolve",))
         state.stats["phase_1_halt"] = state.halt
         state.first_gap = state.progress.history[0][1] - state.progress.lower_bound
@@ -345,10 +342,10 @@ class Rerouting(Phase):
 
     name = "phase 1b: re-routing"
 
-    def applies(self, planner: LNSPlanner, state: SearchState) -> bool:
+    def applies(self, planner: LNSSettings, state: SearchState) -> bool:
         return state.rerouting and state.halt not in (Halt.TIME_LIMIT, Halt.MOVE_LIMIT)
 
-    def run(self, planner: LNSPlanner, state: SearchState) -> None:
+    def run(self, planner: LNSSettings, state: SearchState) -> None:
         search, progress = state.search, state.progress
         assert search is not None
         state.stats["reroute_halt"] = _reroute_moves(planner, state)
@@ -379,7 +376,7 @@ class ExactNeighbourhoods(Phase):
         Halt.LOSS_CAP,
     )
 
-    def run(self, planner: LNSPlanner, state: SearchState) -> None:
+    def run(self, planner: LNSSettings, state: SearchState) -> None:
         search, clock = state.search, state.clock
         assert search is not None
         whole = search.model.n_decisions <= planner.whole_decisions
@@ -423,7 +420,7 @@ PIPELINE: tuple[Phase, ...] = (
 )
 
 
-def finish(planner: LNSPlanner, state: SearchState) -> PlanResult:
+def finish(planner: LNSSettings, state: SearchState) -> PlanResult:
     """The result of a run that went through every phase (module docstring)."""
     search, stats = state.search, state.stats
     assert search is not None
@@ -460,7 +457,7 @@ def _cpsat_elements(model: DisjunctiveModel) -> int:
 # ----------------------------------------------------------------------------- moves
 
 
-def improve(planner: LNSPlanner, state: SearchState, progress: Progress, note, allowed) -> Halt:
+def improve(planner: LNSSettings, state: SearchState, progress: Progress, note, allowed) -> Halt:
     """Moves of the `allowed` operators until the stopping rule (on `progress`) says stop."""
     search, clock, evolution = state.search, state.clock, state.evolution
     assert search is not None
@@ -500,7 +497,9 @@ def improve(planner: LNSPlanner, state: SearchState, progress: Progress, note, a
             _resize(planner, search, accepted or quick)
 
 
-def _choose(planner: LNSPlanner, search: ModelSearch, evolution: OrderingEvolution, allowed) -> str:
+def _choose(
+    planner: LNSSettings, search: ModelSearch, evolution: OrderingEvolution, allowed
+) -> str:
     """Operator by its smoothed R_A gain per second (each keeps a floor share, so one that has
     not paid yet is still tried now and then); evolve first while it is alive."""
     names = [n for n in allowed if n != "evolve" or evolution.alive]
@@ -514,7 +513,7 @@ def _choose(planner: LNSPlanner, search: ModelSearch, evolution: OrderingEvoluti
     return names[int(search.rng.choice(len(names), p=share / share.sum()))]
 
 
-def _resize(planner: LNSPlanner, search: ModelSearch, grow: bool) -> None:
+def _resize(planner: LNSSettings, search: ModelSearch, grow: bool) -> None:
     """CP-SAT neighbourhoods grow after a success or a quick proof, shrink after a time-out."""
     policy = planner.policy
     size = search.sizes["cpsat"]
@@ -524,7 +523,7 @@ def _resize(planner: LNSPlanner, search: ModelSearch, grow: bool) -> None:
     search.sizes["cpsat"] = float(np.clip(size, policy.min_cpsat_size, limit))
 
 
-def _move(planner: LNSPlanner, name: str, state: SearchState):
+def _move(planner: LNSSettings, name: str, state: SearchState):
     """(candidate plan or None, whether an exact move finished well within its limit)."""
     search, clock, tol = state.search, state.clock, planner.policy.box_tolerance
     assert search is not None
@@ -546,7 +545,7 @@ def _move(planner: LNSPlanner, name: str, state: SearchState):
     )
 
 
-def _whole(planner: LNSPlanner, state: SearchState) -> PlanResult:
+def _whole(planner: LNSSettings, state: SearchState) -> PlanResult:
     """The whole instance is the neighbourhood: CP-SAT hinted by the best plan so far, under
     the same stopping rule (with its own exploration budget) and within the loss cap's
     allowance at its start (a clock of its own that ends there)."""
@@ -575,7 +574,7 @@ def _whole(planner: LNSPlanner, state: SearchState) -> PlanResult:
     return compacted(search.problem, result, clock)
 
 
-def _reroute_moves(planner: LNSPlanner, state: SearchState):
+def _reroute_moves(planner: LNSSettings, state: SearchState):
     """Re-routing moves (heuristics/reroute.py) while they lower R_A and the rt rule, with its
     own history, finds them worth their cost (a new model each). The evolution is rebuilt on
     the new paths when a move is kept; returns why the phase ended."""
@@ -650,7 +649,7 @@ def _rerouted_plan(planner, search: ModelSearch, moved):
     return plan_of(model, moved.schedule, planner.policy.box_tolerance), model
 
 
-def _reroute_robots(planner: LNSPlanner, search: ModelSearch, skip: int = 0) -> list[int]:
+def _reroute_robots(planner: LNSSettings, search: ModelSearch, skip: int = 0) -> list[int]:
     """The robots that set R_A, then those that wait longest: `reroute_size` of them, after the
     first `skip` such batches (those were tried without gain)."""
     plan, instance = search.plan, search.problem.instance

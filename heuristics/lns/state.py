@@ -9,7 +9,7 @@ from __future__ import annotations
 import enum
 import math
 from dataclasses import dataclass, field
-from typing import TYPE_CHECKING, Any
+from typing import TYPE_CHECKING, Any, Protocol
 
 import numpy as np
 
@@ -24,6 +24,36 @@ if TYPE_CHECKING:
     from .policy import LNSPolicy
 
 OPERATORS = ("evolve", "cpsat")
+
+
+class LNSSettings(Protocol):
+    """What the phases read of `LNSPlanner`: its parameters, and the three steps of the driver
+    they call back (a protocol, so that the phases need not import the planner that runs them)."""
+
+    time_limit: float | None
+    threads: int
+    slice_factor: float | None
+    memory_limit: float | None
+    stop: str
+    seed: int
+    whole_decisions: int
+    cpsat_size: int
+    max_cpsat_size: int
+    move_time_limit: float
+    max_moves: int | None
+    tick: float
+    reroute: bool
+    reroute_size: int
+    loss_cap: float | None
+    policy: LNSPolicy
+
+    def search(
+        self, problem: Problem, clock: Clock, routed_anew: bool, early: PlanResult | None = None
+    ) -> PlanResult: ...
+
+    def compacts(self, problem: Problem) -> bool: ...
+
+    def routed_anew(self, problem: Problem, clock: Clock) -> PlanResult | None: ...
 
 
 class LNSHalt(enum.StrEnum):
