@@ -261,14 +261,7 @@ limit along its line is the largest that keeps both speed limits for the line's 
 
 
 def add_skybrush(kinds) -> None:
-    from ..instances.show import (
-        ASSIGNMENTS,
-        DEFAULT_RADIUS,
-        IDLE_MODES,
-        SKYBRUSH_AMAX,
-        SKYBRUSH_VMAX_H,
-        SKYBRUSH_VMAX_V,
-    )
+    from ..instances.show import ASSIGNMENTS, IDLE_MODES
 
     p = kinds.add_parser(
         "skybrush",
@@ -286,6 +279,33 @@ def add_skybrush(kinds) -> None:
         "point of TO with its own name when both files hold the same names, else drone i "
         "(row i of FROM) to row i of TO",
     )
+    _add_drone_limits(p)
+    p.add_argument(
+        "--idle",
+        choices=IDLE_MODES,
+        default="hold",
+        help="where the drones go that TO has no point for (TO smaller than FROM): hold "
+        "(stay; default), park (straight up or down to --park-altitude), land (down to z = 0)",
+    )
+    p.add_argument(
+        "--park-altitude",
+        type=float,
+        metavar="Z",
+        help="the altitude of the parking layer of --idle park, in m",
+    )
+    p.add_argument(
+        "--fixed-paths",
+        action="store_true",
+        help="straight lines only: no 'airspace' field, so no planner gives drones other paths",
+    )
+    p.add_argument("-o", "--output", metavar="FILE", help="output file (default: stdout)")
+    p.set_defaults(func=cmd_import_skybrush)
+
+
+def _add_drone_limits(p: argparse.ArgumentParser) -> None:
+    """The drones' radius and limits (Skybrush's defaults)."""
+    from ..instances.show import DEFAULT_RADIUS, SKYBRUSH_AMAX, SKYBRUSH_VMAX_H, SKYBRUSH_VMAX_V
+
     p.add_argument(
         "--radius",
         type=positive_float,
@@ -321,26 +341,6 @@ def add_skybrush(kinds) -> None:
         metavar="A",
         help=f"acceleration limit in m/s^2 (default {SKYBRUSH_AMAX:g})",
     )
-    p.add_argument(
-        "--idle",
-        choices=IDLE_MODES,
-        default="hold",
-        help="where the drones go that TO has no point for (TO smaller than FROM): hold "
-        "(stay; default), park (straight up or down to --park-altitude), land (down to z = 0)",
-    )
-    p.add_argument(
-        "--park-altitude",
-        type=float,
-        metavar="Z",
-        help="the altitude of the parking layer of --idle park, in m",
-    )
-    p.add_argument(
-        "--fixed-paths",
-        action="store_true",
-        help="straight lines only: no 'airspace' field, so no planner gives drones other paths",
-    )
-    p.add_argument("-o", "--output", metavar="FILE", help="output file (default: stdout)")
-    p.set_defaults(func=cmd_import_skybrush)
 
 
 def cmd_import_skybrush(args: argparse.Namespace) -> int:
