@@ -57,3 +57,22 @@ def run_matches_fresh_pts(pts: PTS, problem: Problem, order: list[int]) -> bool:
         for a, b in zip(pts.schedules(), fresh.schedules(), strict=True):
             assert np.array_equal(a, b)
     return outcome.ok
+
+
+def search_state(planner, **fields):
+    """A `SearchState` of stsf-lns's phases for a phase test: no routing, no early plan, no
+    operators but what `fields` give."""
+    from stsf.heuristics.lns.state import SearchState
+
+    defaults = dict(
+        problem=None,
+        clock=None,
+        policy=planner.policy,
+        routed_anew=False,
+        rerouting=False,
+        early=None,
+        stats={},
+        pts=None,
+        evolution=None,
+    )
+    return SearchState(**{**defaults, **fields})

@@ -11,7 +11,7 @@ from stsf.benchmarks.instances.movingai import vendored_map
 from stsf.heuristics.lns import LNSPolicy
 from stsf.heuristics.lns.operators import cpsat_move, plan_of
 from stsf.heuristics.lns.phases import StsfN
-from stsf.heuristics.lns.state import OperatorStats, OrderedSchedule, SearchState
+from stsf.heuristics.lns.state import OperatorStats, OrderedSchedule
 from stsf.milp.cpsat import NeighbourhoodModel
 from stsf.milp.model import (
     DisjunctiveModel,
@@ -22,6 +22,8 @@ from stsf.planners.base import Clock, Status, Termination
 from stsf.planners.problem import Problem
 from stsf.planners.registry import make_planner
 from stsf.planners.verify import verify
+
+from .helpers import search_state
 
 FAMILIES = ("paper", "crossing", "corridor", "formation")
 
@@ -243,15 +245,10 @@ def test_phase_0_waits_for_a_gain_only_where_paths_may_change(patience):
     # phase_0_patience s without a gain
     planner = make_planner("stsf-lns")
     schedule = [np.zeros(1)]
-    state = SearchState(
-        problem=None,
+    state = search_state(
+        planner,
         clock=_TickingClock(),
-        policy=planner.policy,
-        routed_anew=False,
         rerouting=patience,
-        early=None,
-        stats={},
-        pts=None,
         evolution=_FlatEvolution(50),
         ops={"evolve": OperatorStats()},
         schedule=schedule,

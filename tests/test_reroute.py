@@ -130,9 +130,10 @@ def test_a_candidate_plan_is_judged_against_phase_0s_plan(share, outcome):
     the fallback the search must beat (and its R_A counts as the best so far); above, it is
     dropped."""
     from stsf.heuristics.lns.phases import JudgeCandidate
-    from stsf.heuristics.lns.state import SearchState
     from stsf.planners.base import PlanResult, Status, Termination
     from stsf.planners.stopping import Progress
+
+    from .helpers import search_state
 
     inst = warehouse(10)
     fixed = Instance(inst.name, inst.robots, inst.meta, inst.obstacles)  # nothing to compact
@@ -142,15 +143,10 @@ def test_a_candidate_plan_is_judged_against_phase_0s_plan(share, outcome):
     knots = np.array([[0.0, 0.0, 0.0], [share * ours, 1.0, 0.0]])
     candidate = PlanResult(Status.FEASIBLE, Termination.CONVERGED, [Trajectory("a0", knots)])
     planner = make_planner("stsf-lns")
-    state = SearchState(
+    state = search_state(
+        planner,
         problem=problem,
         clock=Clock(),
-        policy=planner.policy,
-        routed_anew=False,
-        rerouting=False,
-        early=None,
-        stats={},
-        pts=None,
         evolution=type("E", (), {"best": [ours]})(),
         progress=Progress(lower_bound=0.0),
         schedule=start.schedule,
