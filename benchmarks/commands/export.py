@@ -24,27 +24,37 @@ instance's meta.colors (white when it has none). Needs a 3-D instance (x, y, z i
 def add_command(sub) -> None:
     exp = parser_for(sub, "export")
     kinds = exp.add_subparsers(dest="target", required=True, parser_class=type(exp))
-    p = kinds.add_parser(
+    p = _target(
+        kinds,
         "skybrush",
-        help="a zipped-CSV drone show (Skybrush Studio: From zipped CSV files)",
-        description=SKYBRUSH_DESCRIPTION,
-        formatter_class=argparse.RawDescriptionHelpFormatter,
+        "a zipped-CSV drone show (Skybrush Studio: From zipped CSV files)",
+        SKYBRUSH_DESCRIPTION,
     )
-    add_plan_files(p)
     p.add_argument("-o", "--output", required=True, metavar="FILE.zip", help="the ZIP to write")
     p.add_argument(
         "--fps", type=positive_float, default=24.0, metavar="F", help="samples per second (24)"
     )
     p.set_defaults(func=cmd_export_skybrush)
-    d = kinds.add_parser(
+    d = _target(
+        kinds,
         "dependencies",
-        help="the plan's dependency graph (stsf-adg/1: actions per robot, who waits for whom)",
-        description=DEPENDENCIES_DESCRIPTION,
-        formatter_class=argparse.RawDescriptionHelpFormatter,
+        "the plan's dependency graph (stsf-adg/1: actions per robot, who waits for whom)",
+        DEPENDENCIES_DESCRIPTION,
     )
-    add_plan_files(d)
     d.add_argument("-o", "--output", required=True, metavar="FILE", help="the JSON to write")
     d.set_defaults(func=cmd_export_dependencies)
+
+
+def _target(kinds, name: str, help_line: str, description: str) -> argparse.ArgumentParser:
+    """The parser of one export target: the plan's two files, then its own options."""
+    p = kinds.add_parser(
+        name,
+        help=help_line,
+        description=description,
+        formatter_class=argparse.RawDescriptionHelpFormatter,
+    )
+    add_plan_files(p)
+    return p
 
 
 DEPENDENCIES_DESCRIPTION = """\
