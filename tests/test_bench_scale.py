@@ -31,6 +31,9 @@ def test_pair_scenarios_are_seeded_and_distinct():
     goals = {(r[6], r[7]) for r in rows}
     assert len(rows) == len(starts) == len(goals) == 40
     assert all((r[4], r[5]) != (r[6], r[7]) for r in rows)
+    # the first N rows are the N-agent instance whatever the count (1,000 of a 3,000 file)
+    longer = pair_scenario(grid, 120, 3).splitlines()
+    assert longer[: len(rows) + 1] == text.splitlines()
 
 
 def test_a_row_per_map_and_count_verified_and_resumed(tmp_path, capsys):

@@ -219,7 +219,7 @@ def bench_scale(
             out = work / map_path.stem
             out.mkdir(parents=True, exist_ok=True)
             scen = out / f"{map_path.stem}-pairs-{seed}.scen"
-            if not scen.exists():
+            if _rows(scen) < max(counts):  # the pairs' prefix is the same at any count
                 scen.write_text(pair_scenario(grid, max(counts), seed))
             for n in counts:
                 if (grid.name, n) in done:
@@ -233,3 +233,8 @@ def bench_scale(
                 handle.flush()
                 rows.append(row)
     return rows
+
+
+def _rows(scen: Path) -> int:
+    """The agents a scenario file holds (0 when there is none)."""
+    return len(scen.read_text().splitlines()) - 1 if scen.exists() else 0

@@ -299,7 +299,7 @@ def pair_scenario(grid: GridMap, count: int, seed: int) -> str:
     """A `version 1` scenario of `count` random start/goal pairs (distinct starts, distinct
     goals, no agent's goal its own start) in the map's largest 4-connected region, which every
     4- and 8-connected solver can use: row k is agent k, so the first N rows are an N-agent
-    instance. Seeded: the same map, count and seed give the same file."""
+    instance, whatever the count. Seeded: the same map and seed give the same rows."""
     from scipy.ndimage import label
 
     labels, _ = label(grid.free)
@@ -310,13 +310,15 @@ def pair_scenario(grid: GridMap, count: int, seed: int) -> str:
             f"{grid.source}: its largest connected region has {len(cells)} cells, "
             f"{count} pairs asked"
         )
+    # whole permutations, cut after the fix-up: the first N rows do not depend on `count`
     rng = np.random.default_rng(seed)
-    starts, goals = rng.choice(cells, count, replace=False), rng.choice(cells, count, replace=False)
+    starts, goals = rng.permutation(cells), rng.permutation(cells)
     same = np.flatnonzero(starts == goals)
     while len(same):  # an agent whose goal is its start: swap goals with the next agent
         k = int(same[0])
-        goals[[k, (k + 1) % count]] = goals[[(k + 1) % count, k]]
+        goals[[k, (k + 1) % len(cells)]] = goals[[(k + 1) % len(cells), k]]
         same = np.flatnonzero(starts == goals)
+    starts, goals = starts[:count], goals[:count]
     height, width = grid.free.shape
     lines = ["version 1"]
     for s, g in zip(starts.tolist(), goals.tolist(), strict=True):
