@@ -31,6 +31,9 @@ TYPED := planners benchmarks/result_rows.py benchmarks/harness/sweep.py \
 lint: $(STAMP)
 	$(VENV)/bin/ruff check .
 	$(VENV)/bin/ruff format --check .
+	@$(PY) -c "import sys; sys.exit(0 if '$(notdir $(CURDIR))'.isidentifier() else \
+	  'make lint: mypy reads the checkout as a package named after its folder; rename \
+	  $(notdir $(CURDIR)) to a Python identifier (e.g. stsf_toolkit)')"
 	cd .. && $(CURDIR)/$(VENV)/bin/mypy --config-file $(CURDIR)/pyproject.toml \
 	  $(addprefix $(notdir $(CURDIR))/,$(TYPED))
 

@@ -528,7 +528,9 @@ def _parse_robot(rd: Any, k: int, fail) -> Robot:
     path = _drop_repeated_points(path)
     if len(path) < 2:
         raise fail(f"{where}: field 'path' has zero length")
-    return Robot(id=rid, path=path, **values)
+    return Robot(
+        id=rid, radius=values["radius"], vmax=values["vmax"], amax=values["amax"], path=path
+    )
 
 
 def _path_array(raw: list, where: str, fail) -> np.ndarray:

@@ -79,10 +79,13 @@ class TimingModel:
         travel = moving
         legs = np.array([r.leg_vmax is not None for r in instance.robots], dtype=bool)
         if legs.any():
-            moving, travel = list(moving), list(travel)
-            for r in np.flatnonzero(legs):
-                moving[r], travel[r] = leg_travel(instance.robots[r], conflicts.checkpoints[r])
-            moving, travel = tuple(moving), tuple(travel)
+            per_leg = [
+                leg_travel(robot, c) if has_legs else (m, m)
+                for robot, c, m, has_legs in zip(
+                    instance.robots, conflicts.checkpoints, moving, legs, strict=True
+                )
+            ]
+            moving, travel = tuple(p[0] for p in per_leg), tuple(p[1] for p in per_leg)
         sizes = np.array([len(c) for c in conflicts.checkpoints])
         offset = np.concatenate([[0], np.cumsum(sizes)])
         return cls(conflicts.checkpoints, vmax, tau, travel, offset, moving, legs)

@@ -138,10 +138,10 @@ def verify(
     for robot, traj, ok in zip(instance.robots, by_id, usable, strict=True):
         if ok and robot.leg_vmax is not None:
             _check_legs(robot, traj.knots, tol, report.errors)
-    report.actuation_time = actuation_time(by_id)
+    report.actuation_time = latest = actuation_time(by_id)
     if isinstance(solution, Solution) and solution.actuation_time is not None:
         claimed = solution.actuation_time
-        if abs(claimed - report.actuation_time) > tol * max(1.0, report.actuation_time):
+        if latest is None or abs(claimed - latest) > tol * max(1.0, latest):
             report.errors.append(
                 f"actuation_time {claimed!r} differs from the latest arrival "
                 f"{report.actuation_time!r}"
