@@ -49,3 +49,21 @@ def test_a_row_per_map_and_count_verified_and_resumed(tmp_path, capsys):
     assert float(rows[0]["solve_peak_mb"]) > 0 and float(rows[0]["rt"]) > float(rows[0]["ra"])
     assert main(args) == 0  # resumed: nothing left to run
     assert len(list(csv.DictReader(out.open()))) == 1
+
+
+def test_an_unsolved_lacam_run_has_no_makespan_and_no_ratio(tmp_path):
+    """LaCAM3 writes `solved=0` and `makespan=0` when its time runs out: no makespan, no
+    ratio, the next limit tried."""
+    from stsf.benchmarks.harness.scale import lacam, ratios
+
+    fake = tmp_path / "lacam"
+    fake.write_text(
+        "#!/bin/sh\n"
+        'while [ "$1" != "-o" ]; do shift; done\n'
+        'printf "agents=8\\nsolved=0\\nmakespan=0\\n" > "$2"\n'
+    )
+    fake.chmod(0o755)
+    row = lacam(str(fake), tmp_path / "m.map", tmp_path / "s.scen", 8, [1, 2], tmp_path)
+    assert row["lacam_limit_s"] == 2 and row["lacam_solved"] == 0
+    assert row["lacam_makespan"] == "" and "lacam_rt" not in row
+    assert ratios({**row, "ra": 10.0, "rt": 12.0}) == {}
