@@ -291,11 +291,11 @@ def _swap_partner(i, best, config, goals, indptr, indices, dist, now, nxt):
 
 
 @njit(cache=True)
-def _candidates(
-    i, config, goals, indptr, indices, dist, agents, cells, choice, key, counters, swap
-):
+def _candidates(i, config, pibt):
     """Agent i's next vertices in the order PIBT tries them: closest to its goal first, ties at
-    random; reversed when it pulls a swap partner along."""
+    random; reversed when it pulls a swap partner along. `pibt`: what PIBT reads and writes
+    (`_lacam_steps` makes it)."""
+    goals, indptr, indices, dist, agents, cells, choice, key, counters, swap = pibt
     here = config[i]
     m = 0
     for e in range(indptr[here], indptr[here + 1]):
@@ -334,25 +334,26 @@ def _pull_partner(i, here, agents, taken):
 
 
 @njit(cache=True)
-def _pibt(root, config, goals, indptr, indices, dist, agents, cells, choice, key, counters, swap):
+def _pibt(root, config, pibt):
     """PIBT's step for agent `root` (and every agent it pushes): whether it found a next vertex.
     Priority inheritance runs on the explicit stack agents[_FRAMES]: an agent in the way of the
     one on top is pushed and decides first; if it cannot move, the one on top tries its next
     candidate, and an agent out of candidates stays (and the agent that reserved its vertex
     tries another)."""
+    agents, cells, choice = pibt[4], pibt[5], pibt[6]  # as `_lacam_steps` makes it
     nxt, trying, frames = agents[_NEXT], agents[_TRYING], agents[_FRAMES]
     now, taken = cells[_NOW], cells[_TAKEN]
     depth = 0
     frames[0] = root
-    _candidates(
-        root, config, goals, indptr, indices, dist, agents, cells, choice, key, counters, swap
-    )
     result = False
+    pushed = True  # the top frame is new: its candidates are still to be drawn
     returned = False  # the frame above the top one just finished with `result`
     while depth >= 0:
         i = frames[depth]
         here = config[i]
-        if returned:
+        if pushed:
+            _candidates(i, config, pibt)
+        elif returned:
             returned = False
             if result:  # the pushed agent moved: i keeps the vertex it reserved
                 _pull_partner(i, here, agents, taken)
@@ -373,20 +374,6 @@ def _pibt(root, config, goals, indptr, indices, dist, agents, cells, choice, key
             if j >= 0 and j != i and nxt[j] < 0:
                 depth += 1
                 frames[depth] = j
-                _candidates(
-                    j,
-                    config,
-                    goals,
-                    indptr,
-                    indices,
-                    dist,
-                    agents,
-                    cells,
-                    choice,
-                    key,
-                    counters,
-                    swap,
-                )
                 pushed = True
             else:
                 result = True
@@ -404,12 +391,11 @@ def _pibt(root, config, goals, indptr, indices, dist, agents, cells, choice, key
 
 
 @njit(cache=True)
-def _successor(
-    config, order, c, pool, goals, indptr, indices, dist, agents, cells, choice, key, counters, swap
-):
+def _successor(config, order, c, pool, pibt):
     """PIBT's next configuration (in agents[_NEXT]) from `config` with the agents fixed by
     constraint c and its ancestors: whether there is one."""
     n = len(config)
+    agents, cells = pibt[4], pibt[5]  # as `_lacam_steps` makes it
     nxt, now, taken = agents[_NEXT], cells[_NOW], cells[_TAKEN]
     for k in range(n):
         nxt[k] = -1
@@ -435,9 +421,7 @@ def _successor(
         if not ok:
             break
         i = order[rank]
-        if nxt[i] < 0 and not _pibt(
-            i, config, goals, indptr, indices, dist, agents, cells, choice, key, counters, swap
-        ):
+        if nxt[i] < 0 and not _pibt(i, config, pibt):
             ok = False
     for k in range(n):
         now[config[k]] = -1
@@ -625,6 +609,8 @@ def _lacam_steps(
     counters[_FOUND]), EXHAUSTED (no plan exists), FULL (an array must grow first) or PAUSED.
     Each step is whole, so the caller can grow the arrays or stop between two calls."""
     n = configs.shape[1]
+    # what PIBT reads (the graph, the goals and their distances) and writes (its scratch)
+    pibt = (goals, indptr, indices, dist, agents, cells, choice, key, counters, swap)
     while calls > 0:
         top = counters[_STACK]
         if top == 0:
@@ -654,22 +640,7 @@ def _lacam_steps(
         calls -= 1
         counters[_CALLS] += 1
         config = configs[node]
-        if not _successor(
-            config,
-            orders[node],
-            c,
-            pool,
-            goals,
-            indptr,
-            indices,
-            dist,
-            agents,
-            cells,
-            choice,
-            key,
-            counters,
-            swap,
-        ):
+        if not _successor(config, orders[node], c, pool, pibt):
             continue
         nxt = agents[_NEXT]
         known = _lookup(table, meta, configs, _config_hash(nxt), nxt)
