@@ -52,21 +52,27 @@ def _advance(
         _mark(q, changed, is_changed, n_changed)
 
 
+@njit(cache=True, inline="always")
+def _advance_robot(st, q):  # pragma: no cover - compiled
+    """`_advance` on the executor's state (inlined where called: no tuple passes a call)."""
+    _advance(
+        q,
+        st.first_open,
+        st.gate_ptr,
+        st.gate_open,
+        st.gate_arc,
+        st.length,
+        st.limit,
+        st.changed,
+        st.is_changed,
+        st.n_changed,
+    )
+
+
 @njit(cache=True)
 def _advance_all(st):  # pragma: no cover - compiled
     for q in range(len(st.limit)):
-        _advance(
-            q,
-            st.first_open,
-            st.gate_ptr,
-            st.gate_open,
-            st.gate_arc,
-            st.length,
-            st.limit,
-            st.changed,
-            st.is_changed,
-            st.n_changed,
-        )
+        _advance_robot(st, q)
 
 
 @njit(cache=True)
@@ -75,18 +81,7 @@ def _close(st, e):  # pragma: no cover - compiled
     q, k = st.dst[e], st.dep_gate[e]
     st.gate_open[k] -= 1
     if st.gate_open[k] == 0 and k == st.first_open[q]:
-        _advance(
-            q,
-            st.first_open,
-            st.gate_ptr,
-            st.gate_open,
-            st.gate_arc,
-            st.length,
-            st.limit,
-            st.changed,
-            st.is_changed,
-            st.n_changed,
-        )
+        _advance_robot(st, q)
 
 
 @njit(cache=True)
@@ -109,18 +104,7 @@ def report(st, r, arc, committed, now, reorder):  # pragma: no cover - compiled
             q, gate = dst[e], dep_gate[e]
             gate_open[gate] -= 1
             if gate_open[gate] == 0 and gate == first_open[q]:
-                _advance(
-                    q,
-                    first_open,
-                    st.gate_ptr,
-                    gate_open,
-                    st.gate_arc,
-                    st.length,
-                    st.limit,
-                    st.changed,
-                    st.is_changed,
-                    st.n_changed,
-                )
+                _advance_robot(st, q)
     st.watch_pos[r] = k
     if reorder and st.committed[r] >= st.limit[r] and st.limit[r] < st.length[r]:
         try_switch(st, r)
@@ -418,19 +402,7 @@ def run(st, mo, lp, hl, log):  # pragma: no cover - compiled
             _arrive(st, mo, lp, hl, log, r, when)
         elif kind == REACH:
             report(st, r, lp.watching[r], at(mo, r, when), when, reorder)
-            _apply(
-                st.changed,
-                st.is_changed,
-                st.n_changed,
-                limit,
-                st.first_open,
-                _watches(st),
-                mo,
-                lp,
-                hl,
-                log,
-                when,
-            )
+            _apply_all(st, mo, lp, hl, log, when)
             _watch(_watches(st), mo, lp, r)
         else:
             lp.robot[r, NEXT_HOLD] += 1
@@ -496,8 +468,9 @@ def _apply(
             _go(limit, first_open, watches, mo, lp, hl, log, q, now)
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def _apply_all(st, mo, lp, hl, log, now):  # pragma: no cover - compiled
+    """`_apply` on the executor's state (inlined where called: no tuple passes a call)."""
     _apply(
         st.changed,
         st.is_changed,
