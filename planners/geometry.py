@@ -33,6 +33,7 @@ class _LazyKernel:
         if self._compiled is None:
             from numba import njit
 
+            _compile_helpers(self.py_func.__globals__)
             self._compiled = njit(self.signature, cache=True)(self.py_func)
         return self._compiled
 
@@ -41,11 +42,29 @@ class _LazyKernel:
 
 
 _KERNELS: list[_LazyKernel] = []
+_HELPERS: dict[str, list[Callable]] = {}  # per module: the plain functions its kernels call
 
 
 def lazy_njit(signature: str) -> Callable[[Callable], _LazyKernel]:
     """Decorator of the hub's compiled kernels (numba signature string, cached on disk)."""
     return lambda py_func: _LazyKernel(py_func, signature)
+
+
+def kernel_helper(py_func: Callable) -> Callable:
+    """Decorator of a plain function that the `lazy_njit` kernels of its module share: when the
+    first of them compiles, the module's name for it becomes its compiled version (inlined
+    into the kernels). Only kernels of the same file may call it: numba's disk cache of a
+    kernel is keyed on the kernel's file, so it would keep a stale copy of another file's."""
+    _HELPERS.setdefault(py_func.__module__, []).append(py_func)
+    return py_func
+
+
+def _compile_helpers(module: dict) -> None:
+    from numba import njit
+
+    for helper in _HELPERS.get(module["__name__"], ()):
+        if module.get(helper.__name__) is helper:
+            module[helper.__name__] = njit(cache=True, inline="always")(helper)
 
 
 def load_kernels() -> None:

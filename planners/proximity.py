@@ -21,7 +21,7 @@ from collections.abc import Iterator, Sequence
 
 import numpy as np
 
-from .geometry import lazy_njit
+from .geometry import kernel_helper, lazy_njit
 
 PAIRS_PER_CHUNK = 1_000_000
 _PARALLEL = 1e-15  # as geometry.segment_distance: below it the segments count as parallel
@@ -111,6 +111,35 @@ def _cell_size(lo: np.ndarray, hi: np.ndarray) -> np.ndarray:
     return np.array([side, side, side, step])
 
 
+@kernel_helper
+def _box_cells(lo, hi, p, cell, origin, c0, c1):  # pragma: no cover - compiled
+    """How many grid cells box p overlaps; c0 and c1 get its first and last cell per axis."""
+    count = 1
+    for d in range(4):
+        c0[d] = np.int64(np.floor((lo[p, d] - origin[d]) / cell[d]))
+        c1[d] = np.int64(np.floor((hi[p, d] - origin[d]) / cell[d]))
+        count *= c1[d] - c0[d] + 1
+    return count
+
+
+@kernel_helper
+def _cell_bucket(c0, c1, x, mask, here):  # pragma: no cover - compiled
+    """The bucket of the x-th cell of the range c0 .. c1 (the last axis counts fastest), for
+    x = 0, 1, ... in turn: `here` holds the cell of the call before and gets this one."""
+    if x == 0:
+        for d in range(4):
+            here[d] = c0[d]
+    else:
+        d = 3
+        while here[d] == c1[d]:
+            here[d] = c0[d]
+            d -= 1
+        here[d] += 1
+    return (
+        (here[0] * 73856093) ^ (here[1] * 19349663) ^ (here[2] * 83492791) ^ (here[3] * 50331653)
+    ) & mask
+
+
 @lazy_njit(
     "Tuple((int64[::1], int64[::1]))(float64[:, ::1], float64[:, ::1], float64[::1], float64[::1])"
 )
@@ -120,16 +149,10 @@ def _grid_build(lo, hi, cell, origin):  # pragma: no cover - compiled
     n = lo.shape[0]
     c0 = np.empty(4, dtype=np.int64)
     c1 = np.empty(4, dtype=np.int64)
+    here = np.empty(4, dtype=np.int64)
     total = np.int64(0)
     for p in range(n):
-        m = np.int64(1)
-        for d in range(4):
-            m *= (
-                np.int64(np.floor((hi[p, d] - origin[d]) / cell[d]))
-                - np.int64(np.floor((lo[p, d] - origin[d]) / cell[d]))
-                + 1
-            )
-        total += m
+        total += _box_cells(lo, hi, p, cell, origin, c0, c1)
     size = 1
     while size < 2 * total:
         size *= 2
@@ -144,27 +167,16 @@ def _grid_build(lo, hi, cell, origin):  # pragma: no cover - compiled
                 start[c + 1] += start[c]
             fill = start[:-1].copy()
         for p in range(n):
-            for d in range(4):
-                c0[d] = np.int64(np.floor((lo[p, d] - origin[d]) / cell[d]))
-                c1[d] = np.int64(np.floor((hi[p, d] - origin[d]) / cell[d]))
-            for gx in range(c0[0], c1[0] + 1):
-                for gy in range(c0[1], c1[1] + 1):
-                    for gz in range(c0[2], c1[2] + 1):
-                        for gt in range(c0[3], c1[3] + 1):
-                            key = (
-                                (gx * 73856093)
-                                ^ (gy * 19349663)
-                                ^ (gz * 83492791)
-                                ^ (gt * 50331653)
-                            ) & mask
-                            if last[key] == p:
-                                continue
-                            last[key] = p
-                            if sweep == 0:
-                                start[key + 1] += 1
-                            else:
-                                entries[fill[key]] = p
-                                fill[key] += 1
+            for x in range(_box_cells(lo, hi, p, cell, origin, c0, c1)):
+                key = _cell_bucket(c0, c1, x, mask, here)
+                if last[key] == p:
+                    continue
+                last[key] = p
+                if sweep == 0:
+                    start[key + 1] += 1
+                else:
+                    entries[fill[key]] = p
+                    fill[key] += 1
     return start, entries[: start[size]].copy()
 
 
@@ -186,6 +198,7 @@ def _grid_query(
     mark = np.full(n_owner if segments else 0, -1, dtype=np.int64)
     c0 = np.empty(4, dtype=np.int64)
     c1 = np.empty(4, dtype=np.int64)
+    here = np.empty(4, dtype=np.int64)
     out_a = np.empty(max(cap, 16), dtype=np.int64)
     out_b = np.empty(max(cap, 16), dtype=np.int64)
     m = 0
@@ -239,62 +252,44 @@ def _grid_query(
 
     while at < n_owner and m < cap:
         for p in range(first[at], first[at + 1]):
-            for d in range(4):
-                c0[d] = np.int64(np.floor((lo[p, d] - origin[d]) / cell[d]))
-                c1[d] = np.int64(np.floor((hi[p, d] - origin[d]) / cell[d]))
-            for gx in range(c0[0], c1[0] + 1):
-                for gy in range(c0[1], c1[1] + 1):
-                    for gz in range(c0[2], c1[2] + 1):
-                        for gt in range(c0[3], c1[3] + 1):
-                            key = (
-                                (gx * 73856093)
-                                ^ (gy * 19349663)
-                                ^ (gz * 83492791)
-                                ^ (gt * 50331653)
-                            ) & mask
-                            for e in range(start[key + 1] - 1, start[key] - 1, -1):
-                                j = e_own[e]
-                                if j <= at:
-                                    break
-                                if segments and mark[j] == at:
-                                    continue
-                                apart = False
-                                for d in range(4):
-                                    if lo[p, d] > e_hi[e, d] or e_lo[e, d] > hi[p, d]:
-                                        apart = True
-                                        break
-                                if apart:
-                                    continue
-                                if segments:
-                                    q = entries[e]
-                                    if (
-                                        segment_distance(p0[p], p1[p], p0[q], p1[q])
-                                        > gap[p] + gap[q]
-                                    ):
-                                        continue
-                                    mark[j] = at
-                                    if m == len(out_a):
-                                        out_a, out_b = grown(out_a, out_b, m)
-                                    out_a[m] = at
-                                    out_b[m] = j
-                                    m += 1
-                                    continue
-                                # once: in the cell of the intersection's lower corner
-                                here = (gx, gy, gz, gt)
-                                elsewhere = False
-                                for d in range(4):
-                                    corner = max(lo[p, d], e_lo[e, d])
-                                    if (
-                                        np.int64(np.floor((corner - origin[d]) / cell[d]))
-                                        != here[d]
-                                    ):
-                                        elsewhere = True
-                                if elsewhere:
-                                    continue
-                                if m == len(out_a):
-                                    out_a, out_b = grown(out_a, out_b, m)
-                                out_a[m] = p
-                                out_b[m] = entries[e]
-                                m += 1
+            for x in range(_box_cells(lo, hi, p, cell, origin, c0, c1)):
+                key = _cell_bucket(c0, c1, x, mask, here)
+                for e in range(start[key + 1] - 1, start[key] - 1, -1):
+                    j = e_own[e]
+                    if j <= at:
+                        break
+                    if segments and mark[j] == at:
+                        continue
+                    apart = False
+                    for d in range(4):
+                        if lo[p, d] > e_hi[e, d] or e_lo[e, d] > hi[p, d]:
+                            apart = True
+                            break
+                    if apart:
+                        continue
+                    if segments:
+                        q = entries[e]
+                        if segment_distance(p0[p], p1[p], p0[q], p1[q]) > gap[p] + gap[q]:
+                            continue
+                        mark[j] = at
+                        if m == len(out_a):
+                            out_a, out_b = grown(out_a, out_b, m)
+                        out_a[m] = at
+                        out_b[m] = j
+                        m += 1
+                        continue
+                    # once: in the cell of the intersection's lower corner
+                    elsewhere = False
+                    for d in range(4):
+                        corner = max(lo[p, d], e_lo[e, d])
+                        if np.int64(np.floor((corner - origin[d]) / cell[d])) != here[d]:
+                            elsewhere = True
+                    if elsewhere:
+                        continue
+                    if m == len(out_a):
+                        out_a, out_b = grown(out_a, out_b, m)
+                    out_a[m] = p
+                    out_b[m] = entries[e]
+                    m += 1
         at += 1
     return out_a[:m].copy(), out_b[:m].copy(), at
