@@ -29,7 +29,7 @@ from typing import Any
 
 import numpy as np
 
-from ...planners.instance import InputError, Instance
+from ...planners.instance import InputError, Instance, read_text
 from ..errors import ParameterError
 from .show import (
     DEFAULT_RADIUS,
@@ -60,12 +60,7 @@ class Formation:
 def read_static_csv(path: str | Path) -> Formation:
     """Read a Skybrush static formation CSV; `InputError` names the file and the line."""
     source = str(path)
-    try:
-        text = Path(path).read_text(encoding="utf-8-sig")
-    except OSError as exc:
-        raise InputError(f"{source}: cannot read file: {exc.strerror or exc}") from None
-    except UnicodeDecodeError:
-        raise InputError(f"{source}: not a UTF-8 text file") from None
+    text = read_text(path).removeprefix("\ufeff")  # a spreadsheet's byte-order mark
     names: list[str] = []
     points: list[tuple[float, float, float]] = []
     colors: list[tuple[int, int, int] | None] = []

@@ -29,7 +29,7 @@ from typing import Any
 import numpy as np
 
 from ...planners.base import PlanResult
-from ...planners.instance import Airspace, InputError, Instance
+from ...planners.instance import Airspace, InputError, Instance, read_text
 from ...planners.trajectory import Trajectory
 from ...planners.verify import followed_instance, verify
 from .show import (
@@ -130,13 +130,7 @@ def read_storyboard(path: str | Path) -> Storyboard:
     and the field."""
     source = str(path)
     try:
-        text = Path(path).read_text(encoding="utf-8")
-    except OSError as exc:
-        raise InputError(f"{source}: cannot read file: {exc.strerror or exc}") from None
-    except UnicodeDecodeError:
-        raise InputError(f"{source}: not a UTF-8 text file") from None
-    try:
-        data = tomllib.loads(text)
+        data = tomllib.loads(read_text(path))
     except tomllib.TOMLDecodeError as exc:
         raise InputError(f"{source}: not a TOML storyboard: {exc}") from None
     _known(data, TOP_KEYS, source, "storyboard")
