@@ -38,7 +38,14 @@ from numba import njit
 from ..milp.model import possible_orders, tie_groups
 from ..milp.orders import trajectory_passage_times
 from ..planners.conflicts import DEFAULT_SLICE_FACTOR, build_conflict_model
-from ..planners.instance import InputError, Instance, read_json, write_json
+from ..planners.instance import (
+    InputError,
+    Instance,
+    check_document,
+    read_json,
+    source_name,
+    write_json,
+)
 from ..planners.timing import clears_first
 from ..planners.trajectory import Trajectory, reach_times
 from ..planners.verify import followed_instance
@@ -373,8 +380,7 @@ class DependencyGraph:
 
     @classmethod
     def load(cls, source: str | Path, instance: Instance) -> DependencyGraph:
-        name = "<stdin>" if str(source) == "-" else str(source)
-        return cls.from_dict(read_json(source), instance, name)
+        return cls.from_dict(read_json(source), instance, source_name(source))
 
     @classmethod
     def from_dict(
@@ -389,13 +395,7 @@ LENGTH_TOL = 1e-6  # metres: a file's last s1 against the path's length
 
 
 def _parse_graph(data: Any, instance: Instance, source: str) -> DependencyGraph:
-    def fail(msg: str) -> InputError:
-        return InputError(f"{source}: {msg}")
-
-    if not isinstance(data, dict):
-        raise fail("top level must be a JSON object")
-    if data.get("format") != ADG_FORMAT:
-        raise fail(f"field 'format' must be {ADG_FORMAT!r}, got {data.get('format')!r}")
+    fail = check_document(data, ADG_FORMAT, source)
     if data.get("instance") != instance.name:
         raise fail(
             f"field 'instance' is {data.get('instance')!r}, but the instance is "

@@ -22,7 +22,7 @@ import numpy as np
 
 from .conflicts import DEFAULT_SLICE_FACTOR, default_memory_limit
 from .geometry import parse_point
-from .instance import InputError, Instance, read_json, write_json
+from .instance import InputError, Instance, check_document, read_json, source_name, write_json
 from .problem import Problem
 from .trajectory import Trajectory, actuation_time
 
@@ -203,18 +203,11 @@ class Solution:
 
     @classmethod
     def load(cls, source: str | Path) -> Solution:
-        name = "<stdin>" if str(source) == "-" else str(source)
-        return cls.from_dict(read_json(source), name)
+        return cls.from_dict(read_json(source), source_name(source))
 
     @classmethod
     def from_dict(cls, data: Any, source: str = "<solution>") -> Solution:
-        def fail(msg: str) -> InputError:
-            return InputError(f"{source}: {msg}")
-
-        if not isinstance(data, dict):
-            raise fail("top level must be a JSON object")
-        if data.get("format") != SOLUTION_FORMAT:
-            raise fail(f"field 'format' must be {SOLUTION_FORMAT!r}, got {data.get('format')!r}")
+        fail = check_document(data, SOLUTION_FORMAT, source)
         try:
             status = Status(data.get("status", ""))
         except ValueError:

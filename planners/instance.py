@@ -17,7 +17,7 @@ import dataclasses
 import json
 import math
 import sys
-from collections.abc import Mapping, Sequence
+from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -346,8 +346,7 @@ class Instance:
     @classmethod
     def load(cls, source: str | Path) -> Instance:
         """Load from a file path, or from standard input when `source` is '-'."""
-        name = "<stdin>" if str(source) == "-" else str(source)
-        return cls.from_dict(read_json(source), name)
+        return cls.from_dict(read_json(source), source_name(source))
 
 
 def load_instance(source: str | Path) -> Instance:
@@ -358,10 +357,15 @@ def load_instance(source: str | Path) -> Instance:
 # ----------------------------------------------------------------------------- JSON helpers
 
 
+def source_name(source: str | Path) -> str:
+    """How messages name an input: its path, or <stdin> for '-'."""
+    return "<stdin>" if str(source) == "-" else str(source)
+
+
 def read_text(source: str | Path) -> str:
     """The text of a UTF-8 file, or of stdin for '-'; a file that cannot be read is a one-line
     `InputError` naming it (every reader of the toolkit's input files goes through here)."""
-    name = "<stdin>" if str(source) == "-" else str(source)
+    name = source_name(source)
     try:
         return sys.stdin.read() if str(source) == "-" else Path(source).read_text(encoding="utf-8")
     except OSError as exc:
@@ -372,7 +376,7 @@ def read_text(source: str | Path) -> str:
 
 def read_json(source: str | Path) -> Any:
     """Read JSON from a path or '-' (stdin); errors become one-line `InputError`s."""
-    name = "<stdin>" if str(source) == "-" else str(source)
+    name = source_name(source)
     text = read_text(source)
     try:
         return json.loads(text, parse_constant=_reject_constant)
@@ -386,6 +390,21 @@ def read_json(source: str | Path) -> Any:
 
 def _reject_constant(token: str) -> float:
     raise ValueError(f"non-finite number {token} is not allowed")
+
+
+def check_document(data: Any, fmt: str, source: str) -> Callable[[str], InputError]:
+    """The check every reader of a JSON document starts with: `data` is an object of format
+    `fmt` (else an `InputError` naming `source`). Returns the reader's `fail`: the message
+    as an `InputError` naming `source`."""
+
+    def fail(msg: str) -> InputError:
+        return InputError(f"{source}: {msg}")
+
+    if not isinstance(data, dict):
+        raise fail("top level must be a JSON object")
+    if data.get("format") != fmt:
+        raise fail(f"field 'format' must be {fmt!r}, got {data.get('format')!r}")
+    return fail
 
 
 def write_json(data: Any, target: str | Path) -> None:
@@ -405,14 +424,7 @@ def write_json(data: Any, target: str | Path) -> None:
 
 
 def _parse_instance(data: Any, source: str) -> Instance:
-    def fail(msg: str) -> InputError:
-        return InputError(f"{source}: {msg}")
-
-    if not isinstance(data, dict):
-        raise fail("top level must be a JSON object")
-    fmt = data.get("format")
-    if fmt != INSTANCE_FORMAT:
-        raise fail(f"field 'format' must be {INSTANCE_FORMAT!r}, got {fmt!r}")
+    fail = check_document(data, INSTANCE_FORMAT, source)
     name = data.get("name", Path(source).stem if not source.startswith("<") else "instance")
     if not isinstance(name, str) or not name:
         raise fail("field 'name' must be a non-empty string")
