@@ -42,6 +42,7 @@ from ..planners.instance import (
     InputError,
     Instance,
     check_document,
+    jsonable,
     read_json,
     source_name,
     write_json,
@@ -372,7 +373,7 @@ class DependencyGraph:
                 {"before": [ids[int(a)], int(k)], "after": [ids[int(b)], int(m)]}
                 for (a, k), (b, m) in zip(self.before, self.after, strict=True)
             ],
-            "stats": _jsonable(self.stats),
+            "stats": jsonable(self.stats),
         }
 
     def save(self, target: str | Path) -> None:
@@ -509,16 +510,6 @@ def _parse_dependencies(raw: Any, ids, bounds, fail) -> tuple[np.ndarray, np.nda
         rows.append(ends)
     table = np.array(rows, dtype=np.int64).reshape(-1, 2, 2)
     return table[:, 0].copy(), table[:, 1].copy()
-
-
-def _jsonable(value: Any) -> Any:
-    if isinstance(value, dict):
-        return {str(k): _jsonable(v) for k, v in value.items()}
-    if isinstance(value, list | tuple):
-        return [_jsonable(v) for v in value]
-    if isinstance(value, np.generic):
-        return value.item()
-    return value
 
 
 def build_dependencies(

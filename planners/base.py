@@ -22,7 +22,15 @@ import numpy as np
 
 from .conflicts import DEFAULT_SLICE_FACTOR, default_memory_limit
 from .geometry import parse_point
-from .instance import InputError, Instance, check_document, read_json, source_name, write_json
+from .instance import (
+    InputError,
+    Instance,
+    check_document,
+    jsonable,
+    read_json,
+    source_name,
+    write_json,
+)
 from .problem import Problem
 from .trajectory import Trajectory, actuation_time
 
@@ -116,7 +124,7 @@ class PhaseRecord:
     actuation_time: float | None
 
     def as_list(self) -> list[Any]:
-        return [self.name, float(self.computation_time), _jsonable(self.actuation_time)]
+        return [self.name, float(self.computation_time), jsonable(self.actuation_time)]
 
 
 @dataclass
@@ -194,8 +202,8 @@ class Solution:
             "response_time": self.response_time,
             "lower_bound": self.lower_bound,
             "trajectories": [_trajectory_dict(t) for t in self.trajectories],
-            "stats": _jsonable(self.stats),
-            **{k: _jsonable(v) for k, v in self.extras.items() if k not in _SOLUTION_KEYS},
+            "stats": jsonable(self.stats),
+            **{k: jsonable(v) for k, v in self.extras.items() if k not in _SOLUTION_KEYS},
         }
 
     def save(self, target: str | Path) -> None:
@@ -273,20 +281,6 @@ def _trajectory_dict(t: Trajectory) -> dict[str, Any]:
     if t.path is not None:
         data["path"] = [[float(c) for c in point] for point in t.path]
     return data
-
-
-def _jsonable(value: Any) -> Any:
-    if isinstance(value, dict):
-        return {str(k): _jsonable(v) for k, v in value.items()}
-    if isinstance(value, list | tuple):
-        return [_jsonable(v) for v in value]
-    if isinstance(value, np.generic):
-        value = value.item()
-    if isinstance(value, float) and not math.isfinite(value):
-        return None
-    if isinstance(value, enum.Enum):
-        return value.value
-    return value
 
 
 class Clock:

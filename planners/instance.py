@@ -14,6 +14,7 @@ from __future__ import annotations
 
 import copy
 import dataclasses
+import enum
 import json
 import math
 import sys
@@ -405,6 +406,22 @@ def check_document(data: Any, fmt: str, source: str) -> Callable[[str], InputErr
     if data.get("format") != fmt:
         raise fail(f"field 'format' must be {fmt!r}, got {data.get('format')!r}")
     return fail
+
+
+def jsonable(value: Any) -> Any:
+    """`value` (dicts, lists, tuples, numpy scalars, enums) as JSON can hold it: keys as
+    strings, enums by their value, non-finite floats as null."""
+    if isinstance(value, dict):
+        return {str(k): jsonable(v) for k, v in value.items()}
+    if isinstance(value, list | tuple):
+        return [jsonable(v) for v in value]
+    if isinstance(value, np.generic):
+        value = value.item()
+    if isinstance(value, float) and not math.isfinite(value):
+        return None
+    if isinstance(value, enum.Enum):
+        return value.value
+    return value
 
 
 def write_json(data: Any, target: str | Path) -> None:
