@@ -26,7 +26,7 @@ from dataclasses import dataclass, field
 import numpy as np
 import shapely
 
-from .geometry import lazy_njit, norm, segment_pairs_within, stadium_interval
+from .geometry import group_by_key, lazy_njit, norm, segment_pairs_within, stadium_interval
 from .instance import Instance
 
 DEFAULT_SLICE_FACTOR = 1.0
@@ -386,24 +386,24 @@ def _checkpoints(n, robot, lo, hi, path_len, stops):
     return checkpoints, k_lo, k_hi
 
 
-@lazy_njit("Tuple((float64[::1], int64[::1], int64[::1]))(int64, int64[::1], float64[::1])")
-def _distinct_per_robot(n, owner, values):  # pragma: no cover - compiled
+def _distinct_per_robot(
+    n: int, owner: np.ndarray, values: np.ndarray
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """The distinct values of each robot in ascending order (flat, robot r's from
     start_of[r]), and each value's index among its robot's. Equal values keep the first in
     input order (a stable sort, as np.lexsort((values, owner)) was: -0.0 and 0.0 tie), so
     the result is the lexsort one; a counting sort by robot and a sort per robot are faster.
     """
+    count, grouped = group_by_key(owner, n, np.arange(len(values), dtype=np.int64))
+    return _distinct_of_groups(values, count, grouped)
+
+
+@lazy_njit("Tuple((float64[::1], int64[::1], int64[::1]))(float64[::1], int64[::1], int64[::1])")
+def _distinct_of_groups(values, count, grouped):  # pragma: no cover - compiled
+    """`_distinct_per_robot` once the values are grouped by robot (robot r's are
+    grouped[count[r] : count[r + 1]], in input order)."""
+    n = len(count) - 1
     total = len(values)
-    count = np.zeros(n + 1, dtype=np.int64)
-    for e in range(total):
-        count[owner[e] + 1] += 1
-    for r in range(n):
-        count[r + 1] += count[r]
-    fill = count[:-1].copy()
-    grouped = np.empty(total, dtype=np.int64)
-    for e in range(total):
-        grouped[fill[owner[e]]] = e
-        fill[owner[e]] += 1
     uniq = np.empty(total)
     start_of = np.zeros(n + 1, dtype=np.int64)
     local = np.empty(total, dtype=np.int64)

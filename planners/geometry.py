@@ -367,6 +367,27 @@ def _grid_candidates(
     return _grid_pairs(lo, hi, seg, first, own, widest, cell, origin)
 
 
+@kernel_helper
+def _grouped(keys, size, order):  # pragma: no cover - compiled
+    """Counting sort of the items `order` by their keys (keys[p] in 0 .. size - 1), stable in
+    the order given: (start, items), the items of key c at items[start[c] : start[c + 1]]."""
+    start = np.zeros(size + 1, dtype=np.int64)
+    for p in order:
+        start[keys[p] + 1] += 1
+    for c in range(size):
+        start[c + 1] += start[c]
+    fill = start[:-1].copy()
+    items = np.empty(len(order), dtype=np.int64)
+    for p in order:
+        items[fill[keys[p]]] = p
+        fill[keys[p]] += 1
+    return start, items
+
+
+# `_grouped` for callers in Python (kernels of other files cannot share its compiled code)
+group_by_key = lazy_njit("Tuple((int64[::1], int64[::1]))(int64[::1], int64, int64[::1])")(_grouped)
+
+
 @lazy_njit(
     "Tuple((int64[::1], int64[::1]))(float64[:, ::1], float64[:, ::1], int64[::1], "
     "int64[::1], int64[::1], float64, float64, float64[::1])"
@@ -392,20 +413,13 @@ def _grid_pairs(lo, hi, seg, first, owner, widest, cell, origin):  # pragma: no 
     piece_owner = np.empty(n_pieces, dtype=np.int64)
     for p in range(n_pieces):
         piece_owner[p] = owner[seg[p]]
-    by_owner = np.argsort(piece_owner, kind="mergesort")
-    start = np.zeros(size + 1, dtype=np.int64)
-    for p in range(n_pieces):
-        start[bucket[p] + 1] += 1
-    for c in range(size):
-        start[c + 1] += start[c]
-    fill = start[:-1].copy()
+    start, placed = _grouped(bucket, size, np.argsort(piece_owner, kind="mergesort"))
     b_lo = np.empty((n_pieces, 3))
     b_hi = np.empty((n_pieces, 3))
     b_seg = np.empty(n_pieces, dtype=np.int64)
     b_own = np.empty(n_pieces, dtype=np.int64)
-    for p in by_owner:
-        e = fill[bucket[p]]
-        fill[bucket[p]] += 1
+    for e in range(n_pieces):
+        p = placed[e]
         b_lo[e] = lo[p]
         b_hi[e] = hi[p]
         b_seg[e] = seg[p]
