@@ -43,8 +43,7 @@ from ..planners.instance import (
     Instance,
     check_document,
     jsonable,
-    read_json,
-    source_name,
+    load_document,
     write_json,
 )
 from ..planners.timing import clears_first
@@ -381,7 +380,7 @@ class DependencyGraph:
 
     @classmethod
     def load(cls, source: str | Path, instance: Instance) -> DependencyGraph:
-        return cls.from_dict(read_json(source), instance, source_name(source))
+        return load_document(source, lambda data, name: cls.from_dict(data, instance, name))
 
     @classmethod
     def from_dict(

@@ -536,10 +536,11 @@ class SpaceTimeGrid:
         by `pad` seconds (default: the grid's)."""
         h = self.move_times(vmax)[2]
         pad = self.pad if pad is None else float(pad)
+        reserve: Any = _reserve_path  # a numba dispatcher: its call signature is not visible
         while True:
             # Inserting merges overlaps, so a retry after a table grew re-adds nothing twice.
             grid = self._kernel_grid()
-            full = _reserve_path(*grid, path.cells, path.arrive, path.depart, h, pad)
+            full = reserve(*grid, path.cells, path.arrive, path.depart, h, pad)
             if full < 0:
                 return
             (self.cells, self.diagonals, self.edges)[full].grow()

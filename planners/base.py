@@ -22,15 +22,7 @@ import numpy as np
 
 from .conflicts import DEFAULT_SLICE_FACTOR, default_memory_limit
 from .geometry import parse_point
-from .instance import (
-    InputError,
-    Instance,
-    check_document,
-    jsonable,
-    read_json,
-    source_name,
-    write_json,
-)
+from .instance import InputError, Instance, check_document, jsonable, load_document, write_json
 from .problem import Problem
 from .trajectory import Trajectory, actuation_time
 
@@ -211,7 +203,7 @@ class Solution:
 
     @classmethod
     def load(cls, source: str | Path) -> Solution:
-        return cls.from_dict(read_json(source), source_name(source))
+        return load_document(source, cls.from_dict)
 
     @classmethod
     def from_dict(cls, data: Any, source: str = "<solution>") -> Solution:

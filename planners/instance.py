@@ -21,7 +21,7 @@ import sys
 from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any
+from typing import Any, TypeVar
 
 import numpy as np
 import shapely
@@ -347,7 +347,7 @@ class Instance:
     @classmethod
     def load(cls, source: str | Path) -> Instance:
         """Load from a file path, or from standard input when `source` is '-'."""
-        return cls.from_dict(read_json(source), source_name(source))
+        return load_document(source, cls.from_dict)
 
 
 def load_instance(source: str | Path) -> Instance:
@@ -387,6 +387,15 @@ def read_json(source: str | Path) -> Any:
         ) from None
     except ValueError as exc:  # NaN / Infinity literals
         raise InputError(f"{name}: {exc}") from None
+
+
+_Document = TypeVar("_Document")
+
+
+def load_document(source: str | Path, parse: Callable[[Any, str], _Document]) -> _Document:
+    """`parse` (a reader's from_dict) of the JSON of a path or '-' (stdin), given the name its
+    messages use for it."""
+    return parse(read_json(source), source_name(source))
 
 
 def _reject_constant(token: str) -> float:
