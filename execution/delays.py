@@ -15,13 +15,12 @@ is at rest at that arc from `start` to `start + duration` (`check_holds`).
 
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
 
-from ..planners.instance import Instance, rest_to_rest_time
+from ..planners.instance import Instance, finite_number, rest_to_rest_time
 from ..planners.trajectory import Trajectory, evaluate_distance
 
 HOLD_TOL = 1e-6  # metres and seconds
@@ -89,13 +88,7 @@ def _explicit_hold(item: str, instance: Instance) -> Hold:
 
 
 def _number(text: str, item: str, name: str) -> float:
-    try:
-        value = float(text)
-    except ValueError:
-        raise DelaySpecError(f"item {item!r}: {name} must be a number, got {text!r}") from None
-    if not math.isfinite(value):
-        raise DelaySpecError(f"item {item!r}: {name} must be finite")
-    return value
+    return finite_number(text, f"item {item!r}: {name}", DelaySpecError)
 
 
 def _random_options(options: list[str], item: str) -> tuple[float, float, float, int | None]:

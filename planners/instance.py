@@ -530,6 +530,18 @@ def _check_grid_covered(grid: GridSpace, obstacles, fail) -> None:
         )
 
 
+def finite_number(text: str, field: str, error: type[Exception] = InputError) -> float:
+    """The finite number `text` spells (a field of a text input, `field` its name in the
+    messages); else `error` saying what it is not."""
+    try:
+        value = float(text)
+    except ValueError:
+        raise error(f"{field} is not a number: {text!r}") from None
+    if not math.isfinite(value):
+        raise error(f"{field} must be finite, got {text!r}")
+    return value
+
+
 def _number(rd: dict, key: str, where: str, fail) -> float:
     if key not in rd:
         raise fail(f"{where}: missing field {key!r}")

@@ -29,7 +29,7 @@ from typing import Any
 
 import numpy as np
 
-from ...planners.instance import InputError, Instance, read_text
+from ...planners.instance import InputError, Instance, finite_number, read_text
 from ..errors import ParameterError
 from .show import (
     DEFAULT_RADIUS,
@@ -84,15 +84,10 @@ def read_static_csv(path: str | Path) -> Formation:
         if name in seen:
             raise InputError(f"{where}: drone name {name!r} is also on line {seen[name]}")
         seen[name] = line_no
-        xyz = []
-        for label, cell in zip(("x_m", "y_m", "z_m"), row[1:4], strict=True):
-            try:
-                value = float(cell)
-            except ValueError:
-                raise InputError(f"{where}: field {label!r} is not a number: {cell!r}") from None
-            if not math.isfinite(value):
-                raise InputError(f"{where}: field {label!r} must be finite, got {cell!r}")
-            xyz.append(value)
+        xyz = [
+            finite_number(cell, f"{where}: field {label!r}")
+            for label, cell in zip(("x_m", "y_m", "z_m"), row[1:4], strict=True)
+        ]
         rgb = None
         if len(row) >= 7:
             rgb = tuple(
