@@ -7,7 +7,7 @@ import shapely
 from hypothesis import assume, given, settings
 from hypothesis import strategies as st
 
-from stsf.planners.geometry import point_segment_distance, stadium_interval
+from stsf.planners.geometry import group_by_key, point_segment_distance, stadium_interval
 
 from .helpers import points
 
@@ -36,3 +36,15 @@ def test_point_segment_distance_matches_shapely(p, q0, q1):
     ours = point_segment_distance(np.array(p), np.array(q0), np.array(q1))
     theirs = shapely.distance(shapely.Point(p), shapely.LineString([q0, q1]))
     assert abs(float(ours) - theirs) < 1e-9
+
+
+@settings(max_examples=200, deadline=None)
+@given(st.integers(1, 6), st.lists(st.integers(0, 5), max_size=40), st.randoms())
+def test_group_by_key_is_a_stable_sort_of_the_items_by_key(size, raw, rnd):
+    keys = np.array([k % size for k in raw], dtype=np.int64)
+    order = np.arange(len(keys), dtype=np.int64)
+    rnd.shuffle(order)  # the items in any order: ties keep it
+    start, items = group_by_key(keys, size, order)
+    want = order[np.argsort(keys[order], kind="stable")]
+    assert np.array_equal(items, want)
+    assert np.array_equal(start, np.searchsorted(keys[want], np.arange(size + 1)))
