@@ -22,7 +22,7 @@ import numpy as np
 
 from .conflicts import DEFAULT_SLICE_FACTOR, default_memory_limit
 from .geometry import parse_point
-from .instance import InputError, Instance, read_json, write_json
+from .instance import InputError, Instance, check_document, jsonable, load_document, write_json
 from .problem import Problem
 from .trajectory import Trajectory, actuation_time
 
@@ -116,7 +116,7 @@ class PhaseRecord:
     actuation_time: float | None
 
     def as_list(self) -> list[Any]:
-        return [self.name, float(self.computation_time), _jsonable(self.actuation_time)]
+        return [self.name, float(self.computation_time), jsonable(self.actuation_time)]
 
 
 @dataclass
@@ -194,8 +194,8 @@ class Solution:
             "response_time": self.response_time,
             "lower_bound": self.lower_bound,
             "trajectories": [_trajectory_dict(t) for t in self.trajectories],
-            "stats": _jsonable(self.stats),
-            **{k: _jsonable(v) for k, v in self.extras.items() if k not in _SOLUTION_KEYS},
+            "stats": jsonable(self.stats),
+            **{k: jsonable(v) for k, v in self.extras.items() if k not in _SOLUTION_KEYS},
         }
 
     def save(self, target: str | Path) -> None:
@@ -203,18 +203,11 @@ class Solution:
 
     @classmethod
     def load(cls, source: str | Path) -> Solution:
-        name = "<stdin>" if str(source) == "-" else str(source)
-        return cls.from_dict(read_json(source), name)
+        return load_document(source, cls.from_dict)
 
     @classmethod
     def from_dict(cls, data: Any, source: str = "<solution>") -> Solution:
-        def fail(msg: str) -> InputError:
-            return InputError(f"{source}: {msg}")
-
-        if not isinstance(data, dict):
-            raise fail("top level must be a JSON object")
-        if data.get("format") != SOLUTION_FORMAT:
-            raise fail(f"field 'format' must be {SOLUTION_FORMAT!r}, got {data.get('format')!r}")
+        fail = check_document(data, SOLUTION_FORMAT, source)
         try:
             status = Status(data.get("status", ""))
         except ValueError:
@@ -280,20 +273,6 @@ def _trajectory_dict(t: Trajectory) -> dict[str, Any]:
     if t.path is not None:
         data["path"] = [[float(c) for c in point] for point in t.path]
     return data
-
-
-def _jsonable(value: Any) -> Any:
-    if isinstance(value, dict):
-        return {str(k): _jsonable(v) for k, v in value.items()}
-    if isinstance(value, list | tuple):
-        return [_jsonable(v) for v in value]
-    if isinstance(value, np.generic):
-        value = value.item()
-    if isinstance(value, float) and not math.isfinite(value):
-        return None
-    if isinstance(value, enum.Enum):
-        return value.value
-    return value
 
 
 class Clock:
