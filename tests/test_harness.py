@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import re
 import shutil
@@ -128,15 +129,22 @@ def test_interrupted_sweep_resumes(local_sweep, tmp_path):
 
 def test_failures_become_rows_and_the_sweep_continues(tmp_path, fake_planners):
     out = tmp_path / "results.csv"
-    spec = SweepSpec(
-        planners=["fake-raise", "fake-die", "fake-collide", "fake-hang", "sequential"],
+    # the workers that end on their own get a grace no loaded machine exhausts (a worker's
+    # start alone took 4 s at a load of 17); only the hanging one meets its 4.5 s limit
+    ending = SweepSpec(
+        planners=["fake-raise", "fake-die", "fake-collide", "sequential"],
         families=["crossing"],
         robots=[4],
         time_limit=0.5,
         grace_factor=1.0,
-        grace_seconds=4.0,
+        grace_seconds=300.0,
     )
-    rows = {r["planner"]: r for r in run_sweep(spec, out, workers=2, progress=False)}
+    hanging = dataclasses.replace(ending, planners=["fake-hang"], grace_seconds=4.0)
+    rows = {
+        r["planner"]: r
+        for spec in (ending, hanging)
+        for r in run_sweep(spec, out, workers=2, progress=False)
+    }
     assert rows["fake-raise"]["status"] == "error"
     assert "RuntimeError: boom" in rows["fake-raise"]["message"]
     assert rows["fake-die"]["status"] == "error"
