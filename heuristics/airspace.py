@@ -33,7 +33,6 @@ a `PlanResult` (status, trajectories with the re-routed paths, the straight-line
 from __future__ import annotations
 
 import itertools
-import time
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -42,7 +41,7 @@ from scipy.sparse import coo_matrix
 from scipy.sparse.csgraph import connected_components
 from scipy.spatial import cKDTree
 
-from ..planners.base import Clock, Halt, PlanResult, Status, Termination
+from ..planners.base import WORK_RATES, Clock, Halt, PlanResult, Status, Termination
 from ..planners.geometry import point_segment_distance
 from ..planners.instance import Instance, direction_speed_limit, rest_to_rest_time
 from ..planners.precedence import endpoint_contacts
@@ -542,7 +541,7 @@ class _Evolution:
             if halt is not None:
                 self.halt = halt
                 return
-            began = time.perf_counter()
+            began = clock.elapsed()
             order, first = self._next_order(failed)
             if order is None:
                 return
@@ -551,7 +550,8 @@ class _Evolution:
             except ValueError:  # a drone of a precedence cycle found no flight in this order
                 dep = None
             self.steps += 1
-            progress.piece_done(time.perf_counter() - began, clock.elapsed())
+            clock.charge(WORK_RATES.pts_robot * len(order))  # a work clock: one pass of flights
+            progress.piece_done(clock.elapsed() - began, clock.elapsed())
             if dep is None:
                 failed += 1
                 continue

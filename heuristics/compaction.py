@@ -22,13 +22,13 @@ bounds of a compacted plan; planners apply it only where the instance's paths ma
 
 from __future__ import annotations
 
-import time
 from typing import Any
 
 import numpy as np
 from numba import njit
 
 from ..milp.model import longest_paths, rows_by_source
+from ..planners.base import WORK_RATES, Clock
 from ..planners.problem import Problem
 from ..planners.timing import (
     HandoverBounds,
@@ -46,9 +46,12 @@ TOLERANCE = 1e-9  # seconds, as the LNS checks its boxes
 
 
 def compact(
-    problem: Problem, schedule: list[np.ndarray], rounds: int = ROUNDS
+    problem: Problem, schedule: list[np.ndarray], rounds: int = ROUNDS, clock: Clock | None = None
 ) -> tuple[list[np.ndarray], dict[str, Any]]:
-    """The compacted schedule (the given one if compaction gains nothing) and its statistics."""
+    """The compacted schedule (the given one if compaction gains nothing) and its statistics.
+    A round's cost is read on `clock` (the run's; the wall clock without one): a work clock
+    charges it a sweep over the boxes."""
+    clock = Clock() if clock is None else clock
     conflicts, timing = problem.conflicts, problem.timing
     before = problem.actuation_time(schedule)
     stats: dict[str, Any] = {"R_A_before": before, "rounds": 0}
@@ -61,7 +64,8 @@ def compact(
     best, best_time = schedule, before
     ceiling_plan = schedule
     for _ in range(max(rounds, 0)):
-        began = time.perf_counter()
+        began = clock.elapsed()
+        clock.charge(WORK_RATES.model_box * conflicts.n_boxes)
         rows = _rows_kept(problem, windows, cruise)
         if rows is None:
             break
@@ -80,7 +84,7 @@ def compact(
         ceiling_plan = earlier if later is None else later
         windows = after if later is None else _windows(problem, later, cruise)
         stats["rounds"] += 1
-        if gain < time.perf_counter() - began:  # R_T: another round would not pay either
+        if gain < clock.elapsed() - began:  # R_T: another round would not pay either
             break
     return best, {**stats, "R_A": best_time}
 

@@ -98,6 +98,7 @@ class OrderingEvolution:
                 self.seen.add(tuple(new))
             first = False
             outcome = self.pts.run(new)
+            self.clock.charge(outcome.work_seconds)
             self.replanned += outcome.replanned
             if outcome.ok:
                 self.order = new
@@ -156,6 +157,7 @@ class OrderingEvolution:
         if hint is not None and hint != self.order:
             other = PTS(self.problem)
             outcome = other.run(hint)
+            self.clock.charge(outcome.work_seconds)
             if outcome.ok and (not ok or outcome.actuation_time < self.pts.arrival.max()):
                 self.pts, self.order, ok = other, hint, True
                 self.seen.add(tuple(hint))

@@ -15,6 +15,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from ..planners.base import WORK_RATES
 from ..planners.geometry import load_kernels
 from ..planners.problem import Problem
 from .safe_interval import Blocked, forbidden_windows, robot_sides, schedule_within
@@ -30,6 +31,12 @@ class PTSOutcome:
     actuation_time: float  # R_A of the ordering (inf if a robot failed)
     replanned: int  # robots whose single-robot planner ran in this pass
     blocked: Blocked | None = None
+    sides: int = 0  # box sides of the replanned robots: with `replanned`, the pass's work
+
+    @property
+    def work_seconds(self) -> float:
+        """The pass's nominal cost on a work clock (`WORK_RATES`)."""
+        return WORK_RATES.pts_robot * self.replanned + WORK_RATES.pts_side * self.sides
 
 
 class PTS:
@@ -66,7 +73,7 @@ class PTS:
         """Schedule every robot in priority `order` (highest first)."""
         pos = np.empty(self.n, dtype=np.int64)
         pos[np.asarray(order)] = np.arange(self.n)
-        replanned = 0
+        replanned = sides_planned = 0
         now_above = pos[self._flat_partner] < pos[self._flat_owner]
         moved = np.bincount(
             self._flat_owner[now_above != self._stored_above], minlength=self.n
@@ -94,14 +101,15 @@ class PTS:
                 self._remember(q, above, versions, now_above)
                 continue
             replanned += 1
+            sides_planned += len(sides.partner)
             dep, blocked = schedule_within(sides, active, windows, self.problem.timing.travel[q])
             if dep is None:
                 self._inputs[q] = self._windows[q] = None
-                return PTSOutcome(False, np.inf, replanned, blocked)
+                return PTSOutcome(False, np.inf, replanned, blocked, sides_planned)
             self._remember(q, above, versions, now_above)
             self._windows[q] = windows
             self._store(q, dep)
-        return PTSOutcome(True, float(self.arrival.max()), replanned)
+        return PTSOutcome(True, float(self.arrival.max()), replanned, None, sides_planned)
 
     def _remember(self, q: int, above, versions, now_above: np.ndarray) -> None:
         self._inputs[q] = (above, versions)

@@ -50,12 +50,14 @@ class STSFPlanner(Planner):
         keep_topological: bool = False,
         stop: str = "lemma1",
         memory_limit: float | None = None,
+        clock: str = "wall",
     ) -> None:
         super().__init__(
             time_limit=time_limit,
             threads=threads,
             slice_factor=slice_factor,
             memory_limit=memory_limit,
+            clock=clock,
         )
         if max_iterations is not None and max_iterations < 1:
             raise ValueError(f"max_iterations must be >= 1, got {max_iterations!r}")
@@ -188,9 +190,15 @@ class STSFSingle(STSFPlanner):
         threads: int = 1,
         slice_factor: float | None = DEFAULT_SLICE_FACTOR,
         memory_limit: float | None = None,
+        clock: str = "wall",
     ) -> None:
         super().__init__(
-            time_limit, threads, slice_factor, max_iterations=1, memory_limit=memory_limit
+            time_limit,
+            threads,
+            slice_factor,
+            max_iterations=1,
+            memory_limit=memory_limit,
+            clock=clock,
         )
         del self.max_iterations, self.stop  # fixed at one: not parameters of this planner
 
@@ -218,9 +226,17 @@ class STSFFixed(STSFPlanner):
         keep_topological: bool = False,
         stop: str = "limit",
         memory_limit: float | None = None,
+        clock: str = "wall",
     ) -> None:
         super().__init__(
-            time_limit, threads, slice_factor, iterations, keep_topological, stop, memory_limit
+            time_limit,
+            threads,
+            slice_factor,
+            iterations,
+            keep_topological,
+            stop,
+            memory_limit,
+            clock,
         )
         del self.max_iterations  # `iterations` is the parameter here
         self.iterations = iterations

@@ -31,7 +31,7 @@ from typing import Any
 import numpy as np
 from ortools.sat.python import cp_model
 
-from ..planners.base import Planner
+from ..planners.base import WORK_RATES, Clock, Planner
 from ..planners.conflicts import DEFAULT_SLICE_FACTOR
 from ..planners.problem import Problem
 from .exact import (
@@ -75,8 +75,11 @@ def new_solver(
     params: Mapping[str, Any] | None = None,
     gap: float | None = None,
     verbose: bool = False,
+    work: bool = False,
 ) -> cp_model.CpSolver:
-    """A CP-SAT solver with its parameters set (`params` by CP-SAT's own names, last)."""
+    """A CP-SAT solver with its parameters set (`params` by CP-SAT's own names, last). With
+    `work` (a work clock) the time limit is one of CP-SAT's deterministic time, which does
+    not depend on the machine's load (with one worker)."""
     solver = cp_model.CpSolver()
     p = solver.parameters
     p.num_workers = threads
@@ -84,7 +87,9 @@ def new_solver(
     p.log_search_progress = verbose
     if gap is not None:
         p.relative_gap_limit = gap
-    if time_limit is not None and math.isfinite(time_limit):
+    if time_limit is not None and math.isfinite(time_limit) and work:
+        p.max_deterministic_time = max(time_limit, 0.0) / WORK_RATES.cpsat_deterministic
+    elif time_limit is not None and math.isfinite(time_limit):
         p.max_time_in_seconds = max(time_limit, 0.0)
     for key, value in (params or {}).items():
         setattr(p, key, value)
@@ -153,6 +158,7 @@ class CPSATPlanner(ExactPlanner):
         stop: str = "limit",
         cpsat_params: dict[str, Any] | None = None,
         memory_limit: float | None = None,
+        clock: str = "wall",
     ) -> None:
         super().__init__(
             time_limit,
@@ -164,6 +170,7 @@ class CPSATPlanner(ExactPlanner):
             verbose,
             stop,
             memory_limit,
+            clock,
         )
         if not tick > 0:
             raise ValueError(f"tick must be > 0, got {tick!r}")
@@ -207,16 +214,23 @@ class CPSATPlanner(ExactPlanner):
 
         limit = clock.remaining() - POSTPROCESS_RESERVE
         solver = new_solver(
-            self.threads, self.seed, limit, self.cpsat_params, self.gap, self.verbose
+            self.threads,
+            self.seed,
+            limit,
+            self.cpsat_params,
+            self.gap,
+            self.verbose,
+            work=clock.counts_work,
         )
         if math.isfinite(limit):
-            stats["solver_time_limit"] = solver.parameters.max_time_in_seconds
+            stats["solver_time_limit"] = max(limit, 0.0)
         callback = _TraceCallback(tick_model, trace)
         trace.progress.search_start = clock.elapsed()  # exploration starts with the search
         if trace.stop == "rt":  # the bound is what lets the rule stop at a proven optimum
             solver.best_bound_callback = lambda bound: trace.raise_bound(tick_model.bound(bound))
         with _RuleWatchdog(solver, trace):
             status = solver.solve(tick_model.cp, callback)
+        callback.charge(solver.deterministic_time)
         return tick_model.outcome(solver, status, stats)
 
 
@@ -276,6 +290,7 @@ class TickModel:
 
     def outcome(self, solver, status, stats: dict[str, Any]) -> SolverOutcome:
         stats["cpsat_wall_seconds"] = solver.wall_time
+        stats["cpsat_deterministic_time"] = solver.deterministic_time
         stats["cpsat_branches"] = solver.num_branches
         stats["cpsat_conflicts"] = solver.num_conflicts
         has_solution = status in (cp_model.OPTIMAL, cp_model.FEASIBLE)
@@ -384,6 +399,11 @@ def _boxes_of_decisions(model: DisjunctiveModel, decisions: list[int]) -> dict[i
     return {int(model.decision[group[0]]): group for group in np.split(boxes, cuts)}
 
 
+def charge_search(clock: Clock, solver: cp_model.CpSolver) -> None:
+    """Charge a finished search's deterministic time to a work clock (a wall clock ignores it)."""
+    clock.charge(WORK_RATES.cpsat_deterministic * solver.deterministic_time)
+
+
 def _tick_schedule(model: DisjunctiveModel, incumbent: Incumbent, tick: float) -> np.ndarray | None:
     """Integer waits of the incumbent's order: the earliest schedule with rounded-up rows."""
     direction = directions_from_waits(model, waits_from_schedule(model, incumbent.schedule), 1e-9)
@@ -398,8 +418,17 @@ class _TraceCallback(cp_model.CpSolverSolutionCallback):
     def __init__(self, tick_model: TickModel, trace: Trace) -> None:
         super().__init__()
         self.tick_model, self.trace = tick_model, trace
+        self.charged = 0.0  # CP-SAT's deterministic time charged to a work clock so far
+
+    def charge(self, deterministic_time: float) -> None:
+        """Advance a work clock to CP-SAT's deterministic time (a wall clock ignores it)."""
+        if deterministic_time > self.charged:
+            rate = WORK_RATES.cpsat_deterministic
+            self.trace.clock.charge(rate * (deterministic_time - self.charged))
+            self.charged = deterministic_time
 
     def on_solution_callback(self) -> None:
+        self.charge(self.deterministic_time)
         last = [self.value(v) for v in self.tick_model.last_w]
         self.trace.record(self.tick_model.real_actuation_time(last))
         if self.trace.stop == "rt":
@@ -410,7 +439,8 @@ class _TraceCallback(cp_model.CpSolverSolutionCallback):
 
 class _RuleWatchdog:
     """Asks the stopping rule every RT_POLL_SECONDS while CP-SAT searches (it releases the GIL)
-    and stops the search when the rule says so; does nothing under stop="limit"."""
+    and stops the search when the rule says so; does nothing under stop="limit", nor on a work
+    clock (which only CP-SAT's solutions move: the rule is asked at each one)."""
 
     def __init__(self, solver: cp_model.CpSolver, trace: Trace) -> None:
         self.solver, self.trace = solver, trace
@@ -418,7 +448,7 @@ class _RuleWatchdog:
         self._thread: threading.Thread | None = None
 
     def __enter__(self) -> _RuleWatchdog:
-        if self.trace.stop == "rt":
+        if self.trace.stop == "rt" and not self.trace.clock.counts_work:
             self._thread = threading.Thread(target=self._watch, daemon=True)
             self._thread.start()
         return self

@@ -128,12 +128,14 @@ class ExactPlanner(Planner):
         verbose: bool = False,
         stop: str = "limit",
         memory_limit: float | None = None,
+        clock: str = "wall",
     ) -> None:
         super().__init__(
             time_limit=time_limit,
             threads=threads,
             slice_factor=slice_factor,
             memory_limit=memory_limit,
+            clock=clock,
         )
         check_stop(stop, self.stop_rules)
         if gap is not None and not gap >= 0:

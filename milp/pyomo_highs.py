@@ -34,7 +34,7 @@ import pyomo.environ as pyo
 from pyomo.contrib.solver.common.factory import SolverFactory
 from pyomo.contrib.solver.common.results import SolutionStatus, TerminationCondition
 
-from ..planners.base import Clock
+from ..planners.base import WORK_RATES, Clock
 from . import exact
 from .exact import ExactPlanner, Incumbent, SolverOutcome, Stats, Trace
 from .model import I_FIRST, J_FIRST, DisjunctiveModel, directions_from_waits, waits_from_schedule
@@ -76,8 +76,9 @@ class MILPPlanner(ExactPlanner):
         opt.set_instance(pyomo_model)  # loads the rows into HiGHS (part of the build)
         stats["backend_build_seconds"] = clock.elapsed() - t0
         stats["mip_start"] = _give_mip_start(opt, pyomo_model, model, incumbent)
-        _subscribe_trace(opt, trace)
-        deadline = _Deadline(clock, trace)
+        work = _HighsWork(clock)
+        _subscribe_trace(opt, trace, work)
+        deadline = _Deadline(clock, trace, work)
         deadline.subscribe(opt)
         _use_thread_count(self.threads, stats)
 
@@ -91,7 +92,7 @@ class MILPPlanner(ExactPlanner):
         if self.gap is not None:
             options["rel_gap"] = self.gap
         limit = clock.remaining() - exact.POSTPROCESS_RESERVE
-        if math.isfinite(limit):
+        if math.isfinite(limit) and not clock.counts_work:  # a work clock: _Deadline's limit
             options["time_limit"] = max(limit, 0.0)
         stats["solver_time_limit"] = options.get("time_limit")
         with _quiet_about_interrupts():
@@ -167,12 +168,28 @@ def _give_mip_start(opt, pyomo_model, model: DisjunctiveModel, incumbent: Incumb
     return "given" if highs.setSolution(start) == highspy.HighsStatus.kOk else "refused"
 
 
-def _subscribe_trace(opt, trace: Trace) -> None:
+class _HighsWork:
+    """Charges a work clock with HiGHS's simplex iterations as its callbacks report them (they
+    come at the same points of a one-thread search whatever the machine's load)."""
+
+    def __init__(self, clock: Clock) -> None:
+        self.clock = clock
+        self.iterations = 0
+
+    def update(self, event) -> None:
+        count = getattr(getattr(event, "data_out", None), "simplex_iteration_count", None)
+        if self.clock.counts_work and count is not None and count > self.iterations:
+            self.clock.charge(WORK_RATES.lp_iteration * (count - self.iterations))
+            self.iterations = int(count)
+
+
+def _subscribe_trace(opt, trace: Trace, work: _HighsWork) -> None:
     highs = getattr(opt, "_solver_model", None)
     if highs is None or not hasattr(highs, "cbMipImprovingSolution"):
         return  # trace keeps the heuristic's and the final incumbent only
 
     def on_improving_solution(event) -> None:
+        work.update(event)
         trace.record(float(event.data_out.objective_function_value))
 
     highs.cbMipImprovingSolution.subscribe(on_improving_solution)
@@ -186,8 +203,8 @@ class _Deadline:
     MIP interrupt callback also feeds HiGHS's dual bound to the stopping rule and asks it (at
     most every RT_POLL_SECONDS) whether to go on."""
 
-    def __init__(self, clock: Clock, trace: Trace) -> None:
-        self.clock, self.trace = clock, trace
+    def __init__(self, clock: Clock, trace: Trace, work: _HighsWork) -> None:
+        self.clock, self.trace, self.work = clock, trace, work
         self.fired = False
         self._asked = -math.inf
 
@@ -202,6 +219,7 @@ class _Deadline:
                 event.subscribe(self.check)
 
     def check(self, event) -> None:
+        self.work.update(event)
         if self.clock.remaining() <= exact.POSTPROCESS_RESERVE:
             self.fired = True
             event.interrupt()

@@ -296,18 +296,51 @@ def _jsonable(value: Any) -> Any:
     return value
 
 
+CLOCKS = ("wall", "work")  # values of a planner's `clock` parameter
+
+
+@dataclass(frozen=True)
+class WorkRates:
+    """Nominal seconds per unit of measured work: what a `work` clock charges. Measured on the
+    2-core development machine (DESIGN §12, deterministic quality checks), so that a run under
+    the work clock stops where a run on that machine, unloaded, would stop on average."""
+
+    pts_robot: float = 2.0e-5  # PTS: one robot planned in one pass
+    pts_side: float = 7.0e-7  # PTS: one box side of a planned robot
+    model_box: float = 1.5e-5  # the conflict and timing models: one box
+    cpsat_deterministic: float = 10.0  # CP-SAT: one unit of its deterministic time
+    lp_iteration: float = 2.0e-5  # HiGHS: one simplex iteration of its MIP search
+
+
+WORK_RATES = WorkRates()
+
+
+class WorkMeter:
+    """The reading of a `work` clock: the nominal seconds of work charged so far."""
+
+    def __init__(self) -> None:
+        self.seconds = 0.0
+
+    def __call__(self) -> float:
+        return self.seconds
+
+
 class Clock:
-    """Wall clock of one plan() call: R_C so far and what is left of the time limit. `now` is
-    the clock it reads (seconds; the wall clock by default): a test may pass one of its own."""
+    """Clock of one plan() call: R_C so far and what is left of the time limit.
+
+    `now` is what it reads (seconds): the wall clock by default, a test's clock, or a
+    `WorkMeter` (`work_clock`): then time passes only by the work the planner charges
+    (`charge`), so every decision that reads the clock, and the time limit, are the same on
+    a busy machine as on an idle one."""
 
     def __init__(
         self,
         time_limit: float | None = None,
         start: float | None = None,
-        now: Callable[[], float] = time.perf_counter,
+        now: Callable[[], float] | None = None,
     ) -> None:
-        self.now = now
-        self.start = now() if start is None else start
+        self.now = _wall_seconds if now is None else now
+        self.start = self.now() if start is None else start
         self.time_limit = time_limit
 
     def elapsed(self) -> float:
@@ -321,6 +354,42 @@ class Clock:
 
     def expired(self) -> bool:
         return self.remaining() <= 0
+
+    @property
+    def counts_work(self) -> bool:
+        """Whether this clock advances by charged work only (a `work` clock)."""
+        return isinstance(self.now, WorkMeter)
+
+    def charge(self, seconds: float) -> None:
+        """Work done, in nominal seconds (`WORK_RATES`): advances a work clock; a wall clock
+        runs by itself and ignores it."""
+        if isinstance(self.now, WorkMeter):
+            self.now.seconds += max(float(seconds), 0.0)
+
+    def capped(self, time_limit: float) -> Clock:
+        """The same clock with another time limit (counted from the same start)."""
+        return Clock(time_limit, start=self.start, now=self.now)
+
+
+def _wall_seconds() -> float:
+    return time.perf_counter()  # looked up at each call: a test may slow the machine down
+
+
+def new_clock(kind: str, time_limit: float | None = None) -> Clock:
+    """A clock of `kind` (`CLOCKS`): "wall", or "work" (deterministic: the regression check)."""
+    if kind == "wall":
+        return Clock(time_limit)
+    if kind == "work":
+        return Clock(time_limit, start=0.0, now=WorkMeter())
+    raise ValueError(f"clock must be one of {', '.join(CLOCKS)}, got {kind!r}")
+
+
+def model_seconds(problem: Problem, clock: Clock) -> float:
+    """What building the conflict and timing models of `problem` cost on `clock`: the measured
+    seconds, or on a work clock its nominal work."""
+    if clock.counts_work:
+        return WORK_RATES.model_box * problem.conflicts.n_boxes
+    return problem.conflicts.build_seconds
 
 
 def _hint_trajectories(
@@ -392,6 +461,7 @@ class Planner(ABC):
         threads: int = 1,
         slice_factor: float | None = DEFAULT_SLICE_FACTOR,
         memory_limit: float | None = None,
+        clock: str = "wall",
     ) -> None:
         if time_limit is not None and not time_limit > 0:
             raise ValueError(f"time_limit must be > 0, got {time_limit!r}")
@@ -407,14 +477,19 @@ class Planner(ABC):
         # bytes the conflict model may take (None: conflicts.default_memory_limit()); a model
         # that would take more is refused with `ModelTooLarge` before it is built
         self.memory_limit = memory_limit
+        # what R_C and the time limit are counted on (`CLOCKS`): the wall clock, or "work",
+        # the charged work only, for quality checks that must not depend on the machine's load
+        new_clock(clock)  # ValueError naming the clocks
+        self.clock = clock
 
     def plan(
         self, instance: Instance, hint: Solution | Sequence[Trajectory] | None = None
     ) -> PlanResult:
         """Plan `instance`; `hint` is a plan of it to start from (used by planners that accept
         one, see `accepts_hint`; its trajectories are matched to the robots by id)."""
-        clock = Clock(self.time_limit)
+        clock = new_clock(self.clock, self.time_limit)
         problem = self.build_problem(instance, hint)
+        clock.charge(model_seconds(problem, clock))
         return self.finished(self.solve(problem, clock), problem, clock)
 
     def build_problem(

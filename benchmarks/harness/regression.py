@@ -41,20 +41,24 @@ SUITE: tuple[dict[str, Any], ...] = (
     {"families": ["formation", "crossing", "corridor"], "robots": [10], "seeds": [1, 2]},
 )
 TIME_LIMIT = 20.0
-# Short, deterministic settings beyond time limit and threads = 1 (applied where accepted).
+# Every planner that takes a `clock` runs on the work clock (planners/base.py): its stopping
+# rules (Lemma 1, rt) and time limit read charged work, not the wall clock, so a busy machine
+# cannot move a stop and R_A is the same on every run (DESIGN §12).
+CHECK_CLOCK = "work"
+# Short, deterministic settings beyond time limit, threads = 1 and the work clock (applied where
+# accepted).
 PLANNER_OPTIONS: dict[str, dict[str, Any]] = {
     "stsf-k": {"iterations": 5},
     "cpsat": {"seed": 1},  # with threads = 1: one deterministic search worker
 }
 # Entries beyond one per planner: a planner under another stopping rule, named as reports name
-# the series. (Rules whose stopping point depends on timing are left out where that changes
-# R_A on this suite: the evolution's under `rt`; the exact planners prove these optima.)
+# the series.
 RULE_VARIANTS: dict[str, tuple[str, dict[str, Any]]] = {
     "cpsat [stop=rt]": ("cpsat", {"seed": 1, "stop": "rt"}),
     "milp [stop=rt]": ("milp", {"stop": "rt"}),
-    "stsf-n [stop=rt]": ("stsf-n", {"stop": "rt"}),  # not recorded by default (see above)
+    "stsf-n [stop=rt]": ("stsf-n", {"stop": "rt"}),
 }
-DEFAULT_VARIANTS = ("cpsat [stop=rt]", "milp [stop=rt]")
+DEFAULT_VARIANTS = ("cpsat [stop=rt]", "milp [stop=rt]", "stsf-n [stop=rt]")
 FAILURES = ("regression", "invalid", "missing", "changed")
 
 
@@ -285,6 +289,8 @@ def _options_for(name: str) -> dict[str, Any]:
     planner = entry_planner(name)
     wanted = RULE_VARIANTS[name][1] if name in RULE_VARIANTS else PLANNER_OPTIONS.get(name, {})
     accepted = accepted_options(planner) | set(get_spec(planner).defaults)
+    if "clock" in accepted:
+        wanted = {**wanted, "clock": CHECK_CLOCK}
     for key in sorted(set(wanted) - accepted):  # the planner renamed an option: say so
         print(f"stsf: baseline: note: {name} no longer takes {key!r}; not used", file=sys.stderr)
     return {key: value for key, value in wanted.items() if key in accepted}

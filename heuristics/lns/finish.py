@@ -68,7 +68,7 @@ def compacted(problem: Problem, result: PlanResult, clock: Clock) -> PlanResult:
     orders, CP-SAT's proof) are bounds of the box model only: the static bound remains."""
     if not result.status.has_plan or result.schedule is None:
         return result
-    schedule, result.stats["compaction"] = compact(problem, result.schedule)
+    schedule, result.stats["compaction"] = compact(problem, result.schedule, clock=clock)
     actuation_time = result.stats["compaction"]["R_A"]
     if schedule is not result.schedule:
         result.schedule = schedule
@@ -80,11 +80,13 @@ def compacted(problem: Problem, result: PlanResult, clock: Clock) -> PlanResult:
     return result
 
 
-def compacted_actuation_time(problem: Problem, schedule: list[np.ndarray], compacts: bool) -> float:
-    """R_A of `schedule` as `compacted` would return it."""
+def compacted_actuation_time(
+    problem: Problem, schedule: list[np.ndarray], compacts: bool, clock: Clock
+) -> float:
+    """R_A of `schedule` as `compacted` would return it (its rounds timed on `clock`)."""
     if not compacts:
         return problem.actuation_time(schedule)
-    return compact(problem, schedule)[1]["R_A"]
+    return compact(problem, schedule, clock=clock)[1]["R_A"]
 
 
 def bounded_by(result: PlanResult, bound: float) -> None:

@@ -14,7 +14,7 @@ from typing import Any
 import numpy as np
 from ortools.sat.python import cp_model
 
-from ...milp.cpsat import HINTED_PARAMS, NeighbourhoodModel, new_solver
+from ...milp.cpsat import HINTED_PARAMS, NeighbourhoodModel, charge_search, new_solver
 from ...milp.model import (
     DisjunctiveModel,
     ProvenInfeasible,
@@ -23,6 +23,7 @@ from ...milp.model import (
     waits_from_schedule,
 )
 from ...milp.orders import schedule_of_motion
+from ...planners.base import WORK_RATES, Clock
 from ...planners.problem import Problem
 from .state import ModelSearch, OrderedSchedule
 
@@ -75,17 +76,28 @@ def hint_start(problem: Problem, stats: dict[str, Any], tol: float) -> list[np.n
 
 
 def cpsat_move(
-    search: ModelSearch, free: np.ndarray, limit: float, tick: float, seed: int, tol, quick_share
+    search: ModelSearch,
+    free: np.ndarray,
+    limit: float,
+    tick: float,
+    seed: int,
+    tol,
+    quick_share,
+    clock: Clock,
 ):
     """Re-optimise the robots `free` exactly with CP-SAT, the others' waits fixed: (candidate
-    plan or None, whether the move proved its optimum well within its limit)."""
+    plan or None, whether the move proved its optimum well within its limit). On a work clock
+    the limit and the time taken are CP-SAT's deterministic time."""
     model, plan = search.model, search.plan
     sub = NeighbourhoodModel(model, plan.direction, free, tick)
     if sub.empty:
         return None, True
-    solver = new_solver(1, seed, max(limit, 0.01), HINTED_PARAMS)
+    work = clock.counts_work
+    solver = new_solver(1, seed, max(limit, 0.01), HINTED_PARAMS, work=work)
     status = solver.solve(sub.cp)
-    quick = status == cp_model.OPTIMAL and solver.wall_time < quick_share * limit
+    charge_search(clock, solver)
+    took = WORK_RATES.cpsat_deterministic * solver.deterministic_time if work else solver.wall_time
+    quick = status == cp_model.OPTIMAL and took < quick_share * limit
     if status not in (cp_model.OPTIMAL, cp_model.FEASIBLE):
         return None, quick
     return retimed(model, sub.directions(solver, plan.direction), tol), quick

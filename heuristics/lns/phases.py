@@ -33,7 +33,7 @@ from ...milp.model import (
     order_bound,
 )
 from ...paths.grid import path_length
-from ...planners.base import Clock, Halt, PlanResult, Termination
+from ...planners.base import Halt, PlanResult, Termination, model_seconds
 from ...planners.stopping import LossGuard, Progress, rt_decision
 from ..evolution import OrderingEvolution
 from ..ordering import EvolutionHalt
@@ -209,7 +209,7 @@ class JudgeCandidate(Phase):
         beaten = False  # the candidate is below phase 0's plan compacted
         if candidate is not None and candidate.actuation_time < progress.best:
             ours = compacted_actuation_time(
-                state.problem, state.schedule, planner.compacts(state.problem)
+                state.problem, state.schedule, planner.compacts(state.problem), state.clock
             )
             key = "routes" if candidate is state.early else "discrete"
             stats.setdefault(key, {"R_A": candidate.actuation_time})["phase_0_compacted"] = ours
@@ -259,7 +259,7 @@ class LossCap(Phase):
             and not state.rerouting
             and problem.hint is None
         ):
-            build = problem.conflicts.build_seconds  # the disjunctive model costs about as much
+            build = model_seconds(problem, clock)  # the disjunctive model costs about as much
             if not state.guard.allows(clock.elapsed(), progress.best, build):
                 state.halt = Halt.LOSS_CAP
         if state.halt is not None:
@@ -280,6 +280,7 @@ class BuildModel(Phase):
 
     def run(self, planner: LNSSettings, state: SearchState) -> None:
         problem, stats, tol = state.problem, state.stats, planner.policy.box_tolerance
+        state.clock.charge(model_seconds(problem, state.clock))  # as the loss cap expects
         try:
             model = DisjunctiveModel.build(
                 problem, horizon_from_actuation_time(state.paths_best), tie_boxes=True
@@ -542,6 +543,7 @@ def _move(planner: LNSSettings, name: str, state: SearchState):
         planner.seed + moves,
         tol,
         planner.policy.quick_share,
+        clock,
     )
 
 
@@ -562,7 +564,7 @@ def _whole(planner: LNSSettings, state: SearchState) -> PlanResult:
     capped = clock
     allowance = search.allowance(clock.elapsed())
     if allowance < clock.remaining():
-        capped = Clock(clock.elapsed() + max(allowance, 0.0), start=clock.start, now=clock.now)
+        capped = clock.capped(clock.elapsed() + max(allowance, 0.0))
     result = exact.solve_from(search.problem, capped, search.plan.schedule, state.first_gap)
     capped_it = capped is not clock and not clock.expired()  # the cap, not the run's limit
     if capped_it and result.termination is Termination.TIME_LIMIT:
@@ -584,7 +586,7 @@ def _reroute_moves(planner: LNSSettings, state: SearchState):
     op = search.ops["reroute"]
     phase = Progress(lower_bound=search.problem.instance.straight_line_bound())
     phase.record(clock.elapsed(), search.plan.actuation_time)
-    cost = search.problem.conflicts.build_seconds  # a move builds a model of this size
+    cost = model_seconds(search.problem, clock)  # a move builds a model of this size
     failed = 0  # moves in a row that found nothing better (each tries the next robots)
     while True:
         halt = _reroute_halt(planner, search, router, op, phase, cost, clock)
@@ -595,6 +597,7 @@ def _reroute_moves(planner: LNSSettings, state: SearchState):
             search.problem, search.plan.schedule, _reroute_robots(planner, search, failed), router
         )
         candidate, model = _rerouted_plan(planner, search, moved)
+        clock.charge(cost)  # a work clock: the move built a model of this size
         spent = clock.elapsed() - began
         op.moves += 1
         op.seconds += spent

@@ -3,13 +3,20 @@
 from __future__ import annotations
 
 import math
-import time
 from collections.abc import Callable, Sequence
 
 import numpy as np
 
 from ...paths.planning import DEFAULT_MODE
-from ...planners.base import Clock, PhaseRecord, Planner, PlanResult, Solution
+from ...planners.base import (
+    Clock,
+    PhaseRecord,
+    Planner,
+    PlanResult,
+    Solution,
+    model_seconds,
+    new_clock,
+)
 from ...planners.conflicts import (
     BYTES_PER_BOX,
     DEFAULT_SLICE_FACTOR,
@@ -62,13 +69,17 @@ class LNSPlanner(Planner):
         policy: LNSPolicy | None = None,
         timer: Callable[[], float] | None = None,
         memory_limit: float | None = None,
+        clock: str = "wall",
     ) -> None:
         super().__init__(
             time_limit=time_limit,
             threads=threads,
             slice_factor=slice_factor,
             memory_limit=memory_limit,
+            clock=clock,
         )
+        if timer is not None and clock != "wall":
+            raise ValueError("timer replaces the wall clock: it needs clock='wall'")
         self.stop = check_stop(stop, self.stop_rules)
         if whole_decisions < 0 or not 2 <= cpsat_size <= max_cpsat_size:
             raise ValueError("need whole_decisions >= 0 and 2 <= cpsat_size <= max_cpsat_size")
@@ -98,7 +109,7 @@ class LNSPlanner(Planner):
         self.policy = LNSPolicy() if policy is None else policy
         # the clock every decision reads (seconds; default the wall clock): tests drive the rt
         # rule with a clock of their own
-        self.timer = time.perf_counter if timer is None else timer
+        self.timer = timer
 
     # ------------------------------------------------------------------ driver
 
@@ -108,7 +119,10 @@ class LNSPlanner(Planner):
         """The phases in order: a synchronised plan where it is safe, in an airspace the
         flights of the airspace phase, the route plan on maps, then the box model's search
         (`PIPELINE`), all on one clock (R_C)."""
-        clock = Clock(self.time_limit, now=self.timer)
+        if self.timer is None:
+            clock = new_clock(self.clock, self.time_limit)
+        else:
+            clock = Clock(self.time_limit, now=self.timer)
         phases: list[PhaseRecord] = []
         synchronized = synchronized_if_safe(instance, self.stop, self.policy)
         if synchronized is not None:
@@ -129,6 +143,7 @@ class LNSPlanner(Planner):
                 return _ended(beyond, phases, "discrete plan (no box model)", clock)
         try:
             problem = self.build_problem(instance, hint)
+            clock.charge(model_seconds(problem, clock))
         except ModelTooLarge as exc:
             if routed is None:
                 raise
