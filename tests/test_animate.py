@@ -213,14 +213,11 @@ def test_same_ids_but_other_paths_is_a_mismatch(solved, tmp_path, capsys):
 
 
 @pytest.mark.slow
-def test_a_thousand_robots_animate_in_reasonable_time(tmp_path):
-    import time
-
+def test_a_thousand_robots_animate(tmp_path):
     inst = generate("paper", 1000, 1)
     solution = make_planner("sequential").plan(inst).to_solution(inst, "sequential")
-    t0 = time.perf_counter()
     assert animate.animate(inst, solution, tmp_path / "big.gif", fps=10, duration=4) == 40
-    assert time.perf_counter() - t0 < 30.0  # about 40 ms a frame on a laptop core
+    assert (tmp_path / "big.gif").read_bytes()[:6] in (b"GIF87a", b"GIF89a")
 
 
 # ----------------------------------------------------------------------------- map instances

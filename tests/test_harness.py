@@ -388,16 +388,21 @@ def test_bad_stop_rules_fail_fast(tmp_path, capsys, planners, rule, fragment):
     assert not out.exists()
 
 
-def test_the_planner_lists_come_from_the_registry(capsys, fake_planners):
-    """`bench --help` lists the registry's planners (a newly registered one too), and `stsf
-    planners` marks exactly the planners whose class declares stopping rules, with those rules."""
+def test_the_planner_lists_come_from_the_registry(tmp_path, capsys, fake_planners):
+    """`bench` runs a newly registered planner and refuses an unknown one naming the registry's
+    planners, and `stsf planners` marks exactly the planners whose class declares stopping
+    rules, with those rules."""
     from stsf.planners.registry import planner_names, planners_with_stop, stop_rules
 
-    with pytest.raises(SystemExit):
-        main(["bench", "--help"])
-    text = " ".join(capsys.readouterr().out.split())
-    listed = text.split("(of: ")[1].split(")")[0].split(", ")
-    assert listed == planner_names() and "fake-raise" in listed
+    out = tmp_path / "fake.csv"
+    argv = ["bench", "--family", "crossing", "--robots", "2", "--seeds", "1", "--time-limit", "5"]
+    argv += ["--no-progress"]
+    main([*argv, "--planners", "fake-raise", "-o", str(out)])
+    assert [r["planner"] for r in load_results(out)] == ["fake-raise"]
+    capsys.readouterr()
+    assert main([*argv, "--planners", "no-such", "-o", str(tmp_path / "none.csv")]) == 2
+    err = capsys.readouterr().err
+    assert "no-such" in err and all(name in err for name in planner_names())
     assert main(["planners"]) == 0
     marked = {
         line.split()[0]: line.split("[stop: ")[1].rstrip("]").split(", ")
@@ -435,6 +440,7 @@ def test_bench_rt_default_suite_covers_the_families_and_the_map():
     import argparse
 
     from stsf.benchmarks.commands.bench_rt import DEFAULT_PLANNERS, suite_specs
+    from stsf.planners.registry import stop_rules
 
     args = argparse.Namespace(
         family=None, robots=None, param=None, planners=list(DEFAULT_PLANNERS), seeds=3,
@@ -450,4 +456,4 @@ def test_bench_rt_default_suite_covers_the_families_and_the_map():
     assert {s.stop for s in specs[1::2]} == {"limit"}
     assert specs[-1].params["scen"] == "warehouse-10-20-10-2-1-random-{seed}.scen"
     assert all(s.time_limit == 120.0 and s.seed_list == [1, 2, 3] for s in specs)
-    assert DEFAULT_PLANNERS == ("stsf-n", "stsf-lns", "cpsat")
+    assert all({"rt", "limit"} <= set(stop_rules(p)) for p in DEFAULT_PLANNERS)  # both rules run

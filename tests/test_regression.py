@@ -25,7 +25,9 @@ from stsf.benchmarks.harness.regression import (
     refresh,
     suite_fingerprints,
 )
-from stsf.planners.registry import PlannerSpec, get_spec
+from stsf.benchmarks.instances.generate import generate
+from stsf.planners.base import new_clock
+from stsf.planners.registry import PlannerSpec, accepted_options, get_spec, make_planner
 
 from .fake_planners import FAKE_TARGETS
 
@@ -39,6 +41,9 @@ def test_reference_file_covers_the_suite_and_matches_the_generator():
     assert len(prints) == 10
     for name, entry in REFERENCE["planners"].items():
         assert entry["threads"] == 1 and entry["time_limit"] > 0
+        # every planner that can runs on the work clock: no reference depends on the load
+        takes_clock = "clock" in accepted_options(entry_planner(name, entry))
+        assert (entry["options"].get("clock") == "work") == takes_clock, name
         assert set(entry["references"]) == set(prints), name
         for instance, ref in entry["references"].items():
             assert ref["instance_sha256"] == prints[instance], (
@@ -131,11 +136,72 @@ def test_a_rule_variant_is_its_own_entry_next_to_its_planner(tmp_path):
     refresh(path, planners=["stsf-n", "stsf-n [stop=rt]"], workers=1, suite=TINY_SUITE)
     entries = json.loads(path.read_text())["planners"]
     assert entries["stsf-n [stop=rt]"]["planner"] == "stsf-n"
-    assert entries["stsf-n [stop=rt]"]["options"] == {"stop": "rt"}
-    assert entries["stsf-n"]["options"] == {}
+    assert entries["stsf-n [stop=rt]"]["options"] == {"stop": "rt", "clock": "work"}
+    assert entries["stsf-n"]["options"] == {"clock": "work"}  # every rule on the work clock
     # a worse reference on the variant fails the variant, not the planner
     entries["stsf-n [stop=rt]"]["references"]["crossing-n4-s1"]["actuation_time"] *= 0.9
     path.write_text(json.dumps({**json.loads(path.read_text()), "planners": entries}))
     report = check(path, workers=1)
     assert sorted(report.checked) == ["stsf-n", "stsf-n [stop=rt]"]
     assert [(f.kind, f.planner) for f in report.failures] == [("regression", "stsf-n [stop=rt]")]
+
+
+# ----------------------------------------------------------------------------- the work clock
+
+RULE_ENTRIES = ["cpsat [stop=rt]", "milp [stop=rt]", "stsf-n", "stsf-n [stop=rt]", "stsf-lns"]
+
+
+def _machine(monkeypatch, speed: float) -> None:
+    """Every wall-clock read runs `speed` times fast: a machine `speed` times slower."""
+    import time
+
+    real = time.perf_counter
+    origin = real()
+    monkeypatch.setattr(time, "perf_counter", lambda: origin + speed * (real() - origin))
+
+
+def _entry_planner(name: str):
+    entry = REFERENCE["planners"][name]
+    return make_planner(entry_planner(name, entry), **entry["options"], time_limit=20, threads=1)
+
+
+@pytest.mark.parametrize("name", RULE_ENTRIES)
+def test_the_check_reaches_the_same_plans_on_a_slow_machine(name, monkeypatch):
+    """The check runs the rule planners on the work clock: a machine three times slower (every
+    wall-clock read runs 3x fast) stops them where an idle one does, at the recorded R_A."""
+    entry = REFERENCE["planners"][name]
+    if not get_spec(entry_planner(name, entry)).is_installed():
+        pytest.skip(f"{name} is not installed")
+    assert entry["options"].get("clock") == "work"
+    for instance in ("crossing-n10-s1", "crossing-n10-s2"):  # where the rules' stops differ
+        inst = generate("crossing", 10, int(instance[-1]))
+        idle = _entry_planner(name).plan(inst).actuation_time
+        with monkeypatch.context() as patch:
+            _machine(patch, 3.0)
+            busy = _entry_planner(name).plan(inst).actuation_time
+        assert busy == idle == pytest.approx(entry["references"][instance]["actuation_time"])
+
+
+def test_on_the_wall_clock_a_slow_machine_stops_the_evolution_earlier(monkeypatch):
+    """Why the check needs the work clock: Lemma 1 weighs an ordering's wall time against the
+    drop of R_A it predicts, so on a machine 10,000 times slower stsf-n stops earlier."""
+    inst = generate("crossing", 10, 1)
+    idle = make_planner("stsf-n", clock="work").plan(inst).actuation_time
+    _machine(monkeypatch, 1e4)
+    assert make_planner("stsf-n", clock="work").plan(inst).actuation_time == idle
+    assert make_planner("stsf-n").plan(inst).actuation_time > idle
+
+
+def test_a_work_clock_advances_only_by_charged_work():
+    clock = new_clock("work", time_limit=1.0)
+    assert clock.counts_work and clock.elapsed() == 0.0
+    clock.charge(0.4)
+    capped = clock.capped(0.5)
+    capped.charge(0.2)  # the capped clock reads and charges the same work
+    assert clock.elapsed() == pytest.approx(0.6) and not clock.expired()
+    assert capped.expired()
+    wall = new_clock("wall")
+    wall.charge(100.0)
+    assert not wall.counts_work and wall.elapsed() < 100.0
+    with pytest.raises(ValueError, match="wall, work"):
+        make_planner("stsf-n", clock="cpu")
