@@ -5,29 +5,39 @@ from __future__ import annotations
 
 import json
 
+import pytest
+
 from stsf.benchmarks.cli import main
 from stsf.benchmarks.instances.movingai import VENDORED_DIR
 from stsf.planners.base import Solution
 from stsf.planners.instance import Instance
 
-MAP = VENDORED_DIR / "room-32-32-4.map"
-SCEN = VENDORED_DIR / "room-32-32-4-random-1.scen"
+MAP = VENDORED_DIR / "random-32-32-10.map"
+SCEN = VENDORED_DIR / "random-32-32-10-random-1.scen"
 AGENTS = 30
 
 
-def test_import_solve_verify_a_map_through_the_command_line(tmp_path, capsys):
-    instance_file, solution_file = tmp_path / "room.json", tmp_path / "room-lns.json"
+@pytest.mark.parametrize("fixed_paths", [False, True])
+def test_import_solve_verify_a_map_through_the_command_line(tmp_path, capsys, fixed_paths):
+    instance_file, solution_file = tmp_path / "map.json", tmp_path / "map-lns.json"
     argv = ["import", "movingai", str(MAP), "--scen", str(SCEN), "--agents", str(AGENTS)]
+    argv += ["--fixed-paths"] if fixed_paths else []
     assert main([*argv, "-o", str(instance_file)]) == 0
     instance = Instance.load(instance_file)
-    assert instance.n == AGENTS and instance.grid is not None
+    assert instance.n == AGENTS and (instance.grid is None) == fixed_paths
 
     argv = ["solve", str(instance_file), "--planner", "stsf-lns", "--time-limit", "20"]
     assert main([*argv, "-o", str(solution_file)]) == 0
     solution = Solution.load(solution_file)
     assert solution.planner == "stsf-lns" and solution.status.has_plan
     assert len(solution.trajectories) == AGENTS
-    assert solution.actuation_time >= instance.static_bound() - 1e-9
+    # On fixed paths nothing beats the static bound. Where the paths may change (a free-space
+    # grid) stsf-lns re-routes and may beat the static bound of the imported paths (room-32-32-4
+    # at 30 agents: R_A 47.10 s, that bound 49.56 s): the straight-line bound holds whatever
+    # the paths. The plan's own bound is one of its R_A.
+    bound = instance.static_bound() if fixed_paths else instance.straight_line_bound()
+    assert solution.actuation_time >= bound - 1e-9
+    assert solution.lower_bound <= solution.actuation_time + 1e-9
 
     capsys.readouterr()
     assert main(["verify", str(instance_file), str(solution_file)]) == 0
