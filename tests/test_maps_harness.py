@@ -165,29 +165,65 @@ def test_generate_points_map_users_to_the_import(capsys):
 
 
 def test_the_demo_runs_its_map_and_takes_planners(tmp_path, capsys):
+    """The demo's suite and its dense map run, the planners it is given, its table of ratios
+    over the static bound (the numbers of its figure) and the figure itself."""
+    from stsf.benchmarks.commands.demo import DEMO_MAP, TABLE_HEADER, _table
+
+    def _demo_table(rows, planners):
+        ra, rt = TABLE_HEADER.index("R_A / bound"), TABLE_HEADER.index("R_T / bound")
+        return {
+            (line[0] != "crossing", line[2]): (float(line[ra]), float(line[rt]))
+            for line in _table(rows, planners)
+        }
+
     out = tmp_path / "demo"
-    argv = ["demo", "-o", str(out), "--robots", "3", "--seeds", "1", "--time-limit", "5"]
-    assert main([*argv, "--planners", "sequential,stsf-1", "--map-agents", "6"]) == 0
+    argv = ["demo", "-o", str(out), "--robots", "4", "--seeds", "1", "--time-limit", "5"]
+    assert main([*argv, "--planners", "sequential,stsf-1,cpsat", "--map-agents", "6"]) == 0
     printed = capsys.readouterr().out
-    assert f"{WAREHOUSE} random-1 (congestion paths)" in printed and "stsf-1" in printed
-    assert f"{WAREHOUSE} random-1 (avoid-endpoints paths)" in printed
+    assert f"{DEMO_MAP} random-1 (congestion paths)" in printed
     rows = load_results(out / "results.csv")
     maps = [r for r in rows if r["family"] == "movingai"]
-    assert {r["planner"] for r in maps} == {"sequential", "stsf-1"}
-    assert sorted(r["paths"] for r in maps) == ["avoid-endpoints"] * 2 + ["congestion"] * 2
-    names = {r["instance"] for r in maps}
-    assert names == {f"{WAREHOUSE}-random-1-a6", f"{WAREHOUSE}-random-1-a6-avoid-endpoints"}
-    assert all(r["valid"] for r in rows)
-    assert (out / "report" / "summary.md").exists()
+    assert {r["planner"] for r in maps} == {"sequential", "stsf-1", "cpsat"}
+    (name,) = {r["instance"] for r in maps}  # one import, kept by every planner
+    assert name.startswith(f"{DEMO_MAP}-random-1-a6") and all(r["paths"] for r in maps)
+    assert {r["family"] for r in rows} == {"crossing", "movingai"} and all(r["valid"] for r in rows)
+    assert "R_T / bound" in printed
+    table = _demo_table(rows, ["sequential", "stsf-1", "cpsat"])
+    for row in rows:  # one seed: the table's ratios are the run's
+        ra, rt = table[(row["family"] == "movingai", row["planner"])]
+        assert ra == pytest.approx(row["actuation_time"] / row["static_bound"], abs=1e-3)
+        assert rt == pytest.approx(row["response_time"] / row["static_bound"], abs=1e-3)
+        assert rt >= ra >= 1.0 - 1e-9  # the static bound bounds both
+    assert (out / "report" / "bound-ratio.png").exists() and (
+        out / "report" / "summary.md"
+    ).exists()
     assert main([*argv, "--planners", "sequential,no-such"]) == 2
     assert "unknown planner 'no-such'" in capsys.readouterr().err
 
 
-def test_demo_defaults_include_stsf_lns():
-    from stsf.benchmarks.commands.demo import DEMO_PLANNERS
+def test_the_bound_ratios_split_an_exact_planners_certificate_from_its_search():
+    """R_C after the best plan (the proof) is apart from R_C before it; the proven bound of an
+    optimal run is its certificate; medians over the valid runs only."""
+    from stsf.benchmarks.plots.bounds import bound_ratios, time_to_best
 
-    assert DEMO_PLANNERS[:3] == ("sequential", "stsf-1", "stsf-n")
-    assert {"stsf-lns", "cpsat", "milp"} <= set(DEMO_PLANNERS)
+    def row(planner, ra, rc, trace, status="optimal", lower=None, valid=True, seed=1):
+        return {
+            "instance": f"crossing-n4-s{seed}", "family": "crossing", "n_robots": 4,
+            "seed": seed, "planner": planner, "options": {}, "status": status,
+            "valid": valid, "computation_time": rc, "actuation_time": ra,
+            "response_time": ra + rc, "lower_bound": lower, "static_bound": 10.0, "trace": trace,
+        }  # fmt: skip
+
+    exact = row("cpsat", 12.0, 5.0, [[0.5, 13.0], [1.0, 12.0]], lower=12.0)
+    assert time_to_best(exact) == 1.0
+    heuristic = row("stsf-1", 13.0, 0.2, [], status="feasible")
+    broken = row("stsf-1", 99.0, 0.2, [], valid=False, seed=2)
+    ratios = {b.label: b for b in bound_ratios([exact, heuristic, broken])}
+    cpsat, stsf1 = ratios["cpsat"], ratios["stsf-1"]
+    assert (cpsat.actuation, cpsat.to_best, cpsat.after_best) == pytest.approx((1.2, 0.1, 0.4))
+    assert cpsat.certificate == pytest.approx(1.2) and cpsat.optimal == 1
+    assert stsf1.actuation == pytest.approx(1.3) and stsf1.after_best == pytest.approx(0.0)
+    assert stsf1.certificate is None and stsf1.optimal == 0
 
 
 def test_map_instance_documents_round_trip():

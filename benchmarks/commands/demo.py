@@ -1,13 +1,16 @@
-"""`stsf demo` (what `make demo` runs): the toolkit's main job on an embedded default suite.
+"""`stsf demo` (what `make demo` runs): planners compared where they differ.
 
-`paper` instances at 10, 20 and 40 robots, seeds 1-3, and one MovingAI map (the vendored
-`warehouse-10-20-10-2-1` with its scenario `random-1`, first 50 agents) imported twice, with
-the default congestion-aware paths and with endpoint-avoiding ones (same pairs, same planners:
-what path choice is worth), solved by `sequential`, `stsf-1`, `stsf-n`, `stsf-lns`, `cpsat`
-and `milp` (the exact ones and stsf-lns with a short time limit, warm-started by STSF), every
-plan verified; prints the comparison and writes results and figures to ./stsf-demo/.
-`--planners` replaces the list (plugins too). A second run reuses the finished rows (delete the
-folder to start over).
+The `crossing` family (robots from a ring through the middle: every pair meets) at 10 and 20
+robots, seeds 1-2, and a dense vendored MovingAI map (`room-32-32-4`, scenario `random-1`,
+first 40 agents, congestion-aware paths that every planner keeps), solved by `sequential`, `stsf-1`, `stsf-n`,
+`stsf-lns`, `cpsat` and `milp` (the exact ones and stsf-lns with a short time limit,
+warm-started by STSF), every plan verified. On these the plans differ in R_A (stsf-1's order
+against the evolution's and the exact optimum) and far more in R_T (what a proof costs). The
+printed table and the figure `report/bound-ratio` show every planner's R_A and R_T over the
+instance's static bound (a lower bound of both: 1.0 is the ideal), the figure on a log axis,
+with the exact planners' certificate (the R_C after their best plan, and their proven bound)
+apart; the usual report is written beside it. `--planners` replaces the list (plugins too). A
+second run reuses the finished rows (delete the folder to start over).
 """
 
 from __future__ import annotations
@@ -20,27 +23,32 @@ from ...planners.registry import get_spec
 from ..argtypes import name_list, positive_float, positive_int, positive_ints
 from ..harness.sweep import SweepSpec, build_jobs, run_sweep
 from ..instances.families import MAP_FAMILY
+from ..plots.bounds import FIGURE_FILE, bound_ratio_figure
 from ..plots.report import write_report
 from ..table import format_table
 from .common import parser_for
 
 DEMO_PLANNERS = ("sequential", "stsf-1", "stsf-n", "stsf-lns", "cpsat", "milp")
-DEMO_MAP = "warehouse-10-20-10-2-1"
+DEMO_FAMILY = "crossing"
+DEMO_MAP = "room-32-32-4"
 DEMO_SCENARIO = 1  # random-1
-DEMO_AGENTS = 50
-DEMO_PATHS = ("congestion", "avoid-endpoints")  # the default path mode, and the one before it
+DEMO_AGENTS = 40
+DEMO_PATHS = "congestion"  # the import's default path mode
 
 
 def add_command(sub) -> None:
     p = parser_for(sub, "demo")
     p.add_argument("-o", "--output", default="stsf-demo", help="output folder (default stsf-demo)")
     p.add_argument(
-        "--robots", type=positive_ints, default="10,20,40", help="robot counts (default 10,20,40)"
+        "--family",
+        default=DEMO_FAMILY,
+        help=f"generated family of the suite (default {DEMO_FAMILY})",
     )
-    p.add_argument("--seeds", type=positive_int, default=3, help="seeds 1..K (default 3)")
     p.add_argument(
-        "--time-limit", type=positive_float, default=10.0, help="per run, s (default 10)"
+        "--robots", type=positive_ints, default="10,20", help="robot counts (default 10,20)"
     )
+    p.add_argument("--seeds", type=positive_int, default=2, help="seeds 1..K (default 2)")
+    p.add_argument("--time-limit", type=positive_float, default=5.0, help="per run, s (default 5)")
     p.add_argument(
         "--planners",
         type=name_list,
@@ -69,16 +77,21 @@ def _agents(text: str) -> int:
     return 0 if text.strip() == "0" else positive_int(text)
 
 
-def map_spec(planners, agents: int, time_limit: float, paths: str = DEMO_PATHS[0]) -> SweepSpec:
-    """The demo's map run: the vendored warehouse map, scenario random-1, its first N agents,
-    paths in mode `paths`."""
+def map_spec(planners, agents: int, time_limit: float, paths: str = DEMO_PATHS) -> SweepSpec:
+    """The demo's map run: the vendored room map, scenario random-1, its first N agents,
+    paths in mode `paths`, kept by every planner."""
     return SweepSpec(
         planners=planners,
         families=(MAP_FAMILY,),
         robots=(agents,),
         seeds=(DEMO_SCENARIO,),
         time_limit=time_limit,
-        params={"map": DEMO_MAP, "scen": f"{DEMO_MAP}-random-{{seed}}.scen", "paths": paths},
+        params={
+            "map": DEMO_MAP,
+            "scen": f"{DEMO_MAP}-random-{{seed}}.scen",
+            "paths": paths,
+            "fixed_paths": True,  # every planner on the same paths: the static bound holds
+        },
     )
 
 
@@ -89,13 +102,9 @@ def run_demo(args: argparse.Namespace) -> int:
         skipped = [p for p in DEMO_PLANNERS if p not in planners]
     else:  # asked for by name: an unknown or missing one is a usage error (in build_jobs)
         planners, skipped = list(dict.fromkeys(args.planners)), []
-    robots = args.robots
-    map_run = (
-        f"; {DEMO_MAP} random-{DEMO_SCENARIO}, {args.map_agents} agents, paths "
-        + " and ".join(DEMO_PATHS)
-    )
+    map_run = f"; {DEMO_MAP} random-{DEMO_SCENARIO}, {args.map_agents} agents, {DEMO_PATHS} paths"
     print(
-        f"stsf demo: paper family, {robots} robots, seeds 1-{args.seeds}"
+        f"stsf demo: {args.family} family, {args.robots} robots, seeds 1-{args.seeds}"
         + (map_run if args.map_agents else "")
         + f"; planners {', '.join(planners)}; anytime and exact ones limited to "
         f"{args.time_limit:g} s" + (f" (not installed: {', '.join(skipped)})" if skipped else ""),
@@ -103,36 +112,23 @@ def run_demo(args: argparse.Namespace) -> int:
     )
     spec = SweepSpec(
         planners=planners,
-        families=("paper",),
-        robots=robots,
+        families=(args.family,),
+        robots=args.robots,
         seeds=args.seeds,
         time_limit=args.time_limit,
     )
     jobs = build_jobs(spec)
     if args.map_agents:
-        for paths in DEMO_PATHS:
-            jobs += build_jobs(map_spec(planners, args.map_agents, args.time_limit, paths))
+        jobs += build_jobs(map_spec(planners, args.map_agents, args.time_limit))
     rows = run_sweep(jobs, out / "results.csv", workers=args.jobs)
     print()
-    print(
-        format_table(
-            [
-                "suite",
-                "robots",
-                "planner",
-                "valid",
-                "R_C [s]",
-                "R_A [s]",
-                "R_T [s]",
-                "R_A / static bound",
-            ],
-            _table(rows, planners),
-        )
-    )
+    print(format_table(TABLE_HEADER, _table(rows, planners)))
+    print(BOUND_NOTE)
     figures = write_report(rows, out / "report")
+    figures += _write_bound_figure(rows, out / "report")
     print(
-        f"\nresults: {out / 'results.csv'}; figures and summary.md: {out / 'report'} "
-        f"({len(figures)} files)"
+        f"\nresults: {out / 'results.csv'}; figures ({FIGURE_FILE} first) and summary.md: "
+        f"{out / 'report'} ({len(figures)} files)"
     )
     status = 0 if all(r["valid"] for r in rows) else 1
     if args.show:
@@ -147,8 +143,43 @@ def run_demo(args: argparse.Namespace) -> int:
     return status
 
 
+TABLE_HEADER = [
+    "suite",
+    "robots",
+    "planner",
+    "valid",
+    "R_C [s]",
+    "R_A [s]",
+    "R_T [s]",
+    "R_A / bound",
+    "R_T / bound",
+    "proven",
+]
+BOUND_NOTE = (
+    "bound: the static bound (the slowest robot alone), a lower bound of R_A and R_T; "
+    "proven: runs whose plan is proven optimal (medians over the seeds)"
+)
+
+
+def _write_bound_figure(rows, folder: Path) -> list[Path]:
+    """report/bound-ratio.png and .svg (benchmarks/plots/bounds.py); none without a valid run."""
+    try:
+        fig = bound_ratio_figure(rows)
+    except ValueError:
+        return []
+    paths = [folder / f"{FIGURE_FILE}.{fmt}" for fmt in ("png", "svg")]
+    for path in paths:
+        fig.savefig(
+            path,
+            dpi=130,
+            bbox_inches="tight",
+            metadata={"Date": None} if path.suffix == ".svg" else None,
+        )
+    return paths
+
+
 def _suite(row) -> str:
-    """paper, or the map, the scenario and the path mode of a map instance."""
+    """The family, or the map, the scenario and the path mode of a map instance."""
     if row["family"] == MAP_FAMILY:
         scenario = Path(str(row["scenario"] or "")).stem.removeprefix(DEMO_MAP).strip("-")
         return f"{Path(str(row['map'])).stem} {scenario} ({row['paths']} paths)".replace("  ", " ")
@@ -156,32 +187,34 @@ def _suite(row) -> str:
 
 
 def _table(rows, planners) -> list[list]:
-    table = []
     cells = list(dict.fromkeys((_suite(r), r["n_robots"]) for r in rows))
-    for suite, n in cells:
-        for planner in planners:
-            mine = [
-                r
-                for r in rows
-                if _suite(r) == suite and r["n_robots"] == n and r["planner"] == planner
-            ]
-            ok = [r for r in mine if r["valid"]]
+    return [
+        _table_row(
+            suite, n, planner, [r for r in rows if _suite(r) == suite and r["n_robots"] == n]
+        )
+        for suite, n in cells
+        for planner in planners
+    ]
 
-            def med(key: str, digits: int, chosen=ok) -> str:
-                values = [r[key] for r in chosen if r[key] is not None]
-                return f"{statistics.median(values):.{digits}f}" if values else ""
 
-            ratio = [r["actuation_time"] / r["static_bound"] for r in ok]
-            table.append(
-                [
-                    suite,
-                    n,
-                    planner,
-                    f"{len(ok)}/{len(mine)}",
-                    med("computation_time", 3),
-                    med("actuation_time", 1),
-                    med("response_time", 1),
-                    f"{statistics.median(ratio):.3f}" if ratio else "",
-                ]
-            )
-    return table
+def _table_row(suite: str, n: int, planner: str, cell_rows) -> list:
+    mine = [r for r in cell_rows if r["planner"] == planner]
+    ok = [r for r in mine if r["valid"]]
+
+    def med(values, digits: int) -> str:
+        values = [v for v in values if v is not None]
+        return f"{statistics.median(values):.{digits}f}" if values else ""
+
+    bound = [r for r in ok if r["static_bound"]]
+    return [
+        suite,
+        n,
+        planner,
+        f"{len(ok)}/{len(mine)}",
+        med([r["computation_time"] for r in ok], 3),
+        med([r["actuation_time"] for r in ok], 1),
+        med([r["response_time"] for r in ok], 1),
+        med([r["actuation_time"] / r["static_bound"] for r in bound], 3),
+        med([r["response_time"] / r["static_bound"] for r in bound], 3),
+        sum(1 for r in ok if r["status"] == "optimal") or "",
+    ]
