@@ -34,7 +34,7 @@ from collections.abc import Sequence
 
 import numpy as np
 
-from ..planners.base import Clock, Planner, PlanResult, Solution, Status, Termination
+from ..planners.base import Clock, Planner, PlanResult, Solution, Status, Termination, new_clock
 from ..planners.instance import Instance, Robot
 from ..planners.problem import Problem
 from ..planners.trajectory import Trajectory
@@ -145,7 +145,7 @@ class SynchronizedPlanner(Planner):
         """The plan of `instance`, without building the conflict and timing models it does not
         use (the module docstring says why); `hint` is ignored, like every planner that does not
         accept one."""
-        clock = Clock(self.time_limit)
+        clock = new_clock(self.clock, self.time_limit)
         result = synchronized_plan(instance)
         result.computation_time = clock.elapsed()
         return result
