@@ -2,7 +2,8 @@
 
 `benchmarks/baselines/reference.json` holds, per planner, the R_A it reached on every instance of a
 fixed small suite (`paper` at 10 and 20 robots, `formation`/`crossing`/`corridor` at 10, seeds
-1-2) with short deterministic settings (one thread, fixed seeds, a time limit). A check reruns
+1-2) with short deterministic settings (one thread, fixed seeds, a time limit, the work clock:
+`CHECK_CLOCK`, so no stop depends on the machine's load, DESIGN §12). A check reruns
 the suite through the benchmark harness (same isolation and verification as `stsf bench`) and
 fails on an invalid plan, on R_A worse than its reference by more than the relative tolerance,
 or on an instance that no longer matches the one the reference was recorded on.
