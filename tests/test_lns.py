@@ -18,7 +18,7 @@ from stsf.milp.model import (
     horizon_from_actuation_time,
     order_bound,
 )
-from stsf.planners.base import Clock, Status, Termination
+from stsf.planners.base import Clock, Status, Termination, new_clock
 from stsf.planners.problem import Problem
 from stsf.planners.registry import make_planner
 from stsf.planners.verify import verify
@@ -129,7 +129,7 @@ def test_the_cpsat_neighbourhood_model_accepts_its_hint_and_never_gets_worse(fam
         solver.parameters.fix_variables_to_their_hinted_value = True
         assert solver.solve(sub.cp) in (cp_model.OPTIMAL, cp_model.FEASIBLE)
         search = type("S", (), {"model": model, "plan": plan})()
-        candidate, _ = cpsat_move(search, free, 5.0, 1e-3, 0, 1e-9, 0.25)
+        candidate, _ = cpsat_move(search, free, 5.0, 1e-3, 0, 1e-9, 0.25, new_clock("work"))
         assert isinstance(candidate, OrderedSchedule)
         assert candidate.actuation_time <= plan.actuation_time + 1e-6
         report = verify(inst, problem.realize(candidate.schedule))
