@@ -256,6 +256,33 @@ def _finished_rows(
     return finished
 
 
+def sweep_jobs(
+    jobs_or_spec: SweepSpec | Iterable[Job],
+    executor: str = "local",
+    workers: int | None = None,
+    scheduler: str | None = None,
+) -> tuple[list[Job], int]:
+    """The front half of a sweep, which runs and writes nothing: the validated job list (the
+    same run once) and the number of parallel workers. Raises what `run_sweep` raises on bad
+    input."""
+    job_list = (
+        build_jobs(jobs_or_spec) if isinstance(jobs_or_spec, SweepSpec) else list(jobs_or_spec)
+    )
+    job_list = list({job.key: job for job in job_list}.values())
+    threads = max((job.threads for job in job_list), default=1)
+    workers = workers if workers is not None else default_workers(threads)
+    if workers < 1:
+        raise ParameterError(f"must be >= 1, got {workers}", "workers")
+    make_executor(executor, workers, scheduler)  # validates the choice; connects nothing yet
+    return job_list, workers
+
+
+def finished_keys(output_csv: str | Path, job_list: Sequence[Job]) -> set[tuple]:
+    """Keys of the jobs whose rows an earlier run left in `output_csv` (read, never written)."""
+    wanted = {job.key for job in job_list}
+    return {key for key in map(row_key, ResultStore(output_csv).load()) if key in wanted}
+
+
 def run_sweep(
     jobs_or_spec: SweepSpec | Iterable[Job],
     output_csv: str | Path | None,
@@ -277,15 +304,7 @@ def run_sweep(
     """
     from tqdm import tqdm
 
-    job_list = (
-        build_jobs(jobs_or_spec) if isinstance(jobs_or_spec, SweepSpec) else list(jobs_or_spec)
-    )
-    job_list = list({job.key: job for job in job_list}.values())  # the same run once
-    threads = max((job.threads for job in job_list), default=1)
-    workers = workers if workers is not None else default_workers(threads)
-    if workers < 1:
-        raise ParameterError(f"must be >= 1, got {workers}", "workers")
-    make_executor(executor, workers, scheduler)  # validates the choice; connects nothing yet
+    job_list, workers = sweep_jobs(jobs_or_spec, executor, workers, scheduler)
     store = ResultStore(output_csv) if output_csv is not None else None
     finished = _finished_rows(store, job_list, retry_failed)
     todo = [job for job in job_list if job.key not in finished]
