@@ -107,13 +107,15 @@ def _outside_repo(argv: list[str]) -> bool:
 DRY_RUNS_DONE: set[tuple[str, ...]] = set()  # the same sweep is quoted in several places
 # A dry run generates every instance of the sweep; beyond this many robots in all (families x
 # robot counts x seeds) that takes seconds to minutes, so larger sweeps are only parsed.
-DRY_RUN_ROBOTS = 2500
+DRY_RUN_ROBOTS = 2000
 
 
 def _too_large(args: object) -> bool:
     robots = sum(getattr(args, "robots", None) or [0])
-    families = len(getattr(args, "family", None) or ["paper"])
-    return robots * families * (getattr(args, "seeds", None) or 1) > DRY_RUN_ROBOTS
+    families = getattr(args, "family", None) or getattr(args, "families", None) or ["paper"]
+    seeds = getattr(args, "seeds", None) or 1
+    seeds = len(seeds) if isinstance(seeds, list) else int(seeds)
+    return robots * len(families) * seeds > DRY_RUN_ROBOTS
 
 
 def check_stsf(argv: list[str], where: str) -> str:

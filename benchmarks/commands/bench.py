@@ -22,12 +22,12 @@ from ..argtypes import (
     positive_ints,
 )
 from ..errors import UsageError
-from ..harness.sweep import SweepSpec, finished_keys, run_sweep, sweep_jobs
+from ..harness.sweep import SweepSpec, run_sweep
 from ..instances.families import MAP_FAMILY
 from ..result_rows import (
     series_labels,
 )
-from .common import parser_for
+from .common import add_dry_run, parser_for, print_sweep_dry_run
 
 # ----------------------------------------------------------------------------- command line
 
@@ -140,12 +140,7 @@ def add_command(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--grace-seconds", type=nonnegative_float, default=30.0, metavar="G")
     p.add_argument("--retry-failed", action="store_true", help="rerun error/timeout rows")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
-    p.add_argument(
-        "--dry-run",
-        action="store_true",
-        help="validate everything and print the jobs (instances generated or imported, "
-        "planners and options checked, the results file read); run and write nothing",
-    )
+    add_dry_run(p)
     p.add_argument(
         "-o", "--output", required=True, metavar="RESULTS.csv", help="CSV; JSONL next to it"
     )
@@ -217,25 +212,11 @@ def summary_table(rows: Sequence[Mapping[str, Any]]) -> str:
     return format_table(header, table)
 
 
-def print_dry_run(spec: SweepSpec, args: argparse.Namespace, executor: str) -> None:
-    """The jobs the sweep would run, one line each, and what is already in the results file."""
-    job_list, workers = sweep_jobs(spec, executor, args.jobs, args.scheduler)
-    done = finished_keys(args.output, job_list)
-    for job in job_list:
-        options = " ".join(f"{k}={v}" for k, v in sorted(job.options.items()))
-        mark = "done" if job.key in done else "todo"
-        print(f"{mark} {job.instance} {job.planner} {options}".rstrip())
-    print(
-        f"dry run: {len(job_list)} runs ({len(job_list) - len(done)} to run, {len(done)} in "
-        f"{args.output}), {workers} at a time on {executor}; nothing run or written"
-    )
-
-
 def cmd_bench(args: argparse.Namespace) -> int:
     executor = args.executor or ("dask" if args.scheduler else "local")
     spec = spec_from_args(args)
     if args.dry_run:
-        print_dry_run(spec, args, executor)
+        print_sweep_dry_run(spec, args.output, args.jobs, executor, args.scheduler)
         return 0
     new_rows: list[dict[str, Any]] = []
     try:

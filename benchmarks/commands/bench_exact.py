@@ -11,11 +11,13 @@ how its default was chosen.
 from __future__ import annotations
 
 import argparse
+from collections.abc import Iterator
 
+from ...planners.instance import Instance
 from ..argtypes import int_ranges, name_list, positive_float, positive_ints
 from ..instances.generate import generate
 from ..table import format_table
-from .common import parser_for
+from .common import add_dry_run, parser_for
 
 BACKENDS = ("milp", "cpsat")
 
@@ -45,7 +47,15 @@ def add_command(sub) -> None:
     )
     p.add_argument("--tie-boxes", choices=("on", "off", "both"), default="on", help="the tie cut")
     p.add_argument("--markdown", action="store_true", help="print the table as markdown")
+    add_dry_run(p)
     p.set_defaults(func=run_bench_exact)
+
+
+def _instances(args: argparse.Namespace) -> Iterator[tuple[str, int, int, Instance]]:
+    for family in args.families:
+        for n in args.robots:
+            for seed in args.seeds:
+                yield family, n, seed, generate(family, n, seed)
 
 
 def run_bench_exact(args: argparse.Namespace) -> int:
@@ -53,29 +63,33 @@ def run_bench_exact(args: argparse.Namespace) -> int:
     from ...planners.run import run_and_verify
 
     heuristic = args.heuristic or ("stsf-1" if get_spec("stsf-1").is_installed() else "sequential")
-    counts, seeds, families, backends = args.robots, args.seeds, args.families, args.backends
     ties = {"on": [True], "off": [False], "both": [True, False]}[args.tie_boxes]
     print(f"heuristic: {heuristic}; time limit {args.time_limit:g} s; 1 thread", flush=True)
-    rows = []
-    for family in families:
-        for n in counts:
-            for seed in seeds:
-                instance = generate(family, n, seed)
-                for backend in backends:
-                    for tie in ties:
-                        planner = make_planner(
-                            backend,
-                            time_limit=args.time_limit,
-                            heuristic=heuristic,
-                            tie_boxes=tie,
-                        )
-                        record = run_and_verify(planner, instance, name=backend)
-                        valid = ""
-                        if record.status.has_plan:
-                            valid = "yes" if record.valid else "NO"
-                        row = _row(family, n, seed, backend, tie, record.result, valid)
-                        rows.append(row)
-                        print("  ".join(str(c) for c in row), flush=True)
+    runs = [(backend, tie) for backend in args.backends for tie in ties]
+
+    def build(backend: str, tie: bool):
+        return make_planner(backend, time_limit=args.time_limit, heuristic=heuristic, tie_boxes=tie)
+
+    for backend, tie in runs:  # a wrong back end or option fails here, before any run
+        build(backend, tie)
+    rows, listed = [], 0
+    for family, n, seed, instance in _instances(args):
+        for backend, tie in runs:
+            if args.dry_run:
+                print(f"todo {instance.name} {backend} tie_boxes={'on' if tie else 'off'}")
+                listed += 1
+                continue
+            planner = build(backend, tie)  # a fresh planner per run
+            record = run_and_verify(planner, instance, name=backend)
+            valid = ""
+            if record.status.has_plan:
+                valid = "yes" if record.valid else "NO"
+            row = _row(family, n, seed, backend, tie, record.result, valid)
+            rows.append(row)
+            print("  ".join(str(c) for c in row), flush=True)
+    if args.dry_run:
+        print(f"dry run: {listed} runs; nothing run")
+        return 0
     header = [
         "family", "n", "seed", "back end", "tie", "status", "R_A [s]", "bound [s]", "gap [%]",
         "R_C [s]", "build [s]", "binaries", "valid",

@@ -36,7 +36,7 @@ from ..errors import UsageError
 from ..regret import REGRET_NOTE, oracle_response_time, regret_table
 from ..result_rows import row_stop, series_labels
 from ..table import format_table
-from .common import parser_for
+from .common import add_dry_run, parser_for, print_sweep_dry_run
 
 DEFAULT_PLANNERS = ("stsf-n", "stsf-lns", "cpsat")
 DEFAULT_TIME_LIMIT = 120.0
@@ -98,6 +98,7 @@ def add_command(sub) -> None:
         metavar="RESULTS.csv",
         help=f"CSV, JSONL next to it (default {DEFAULT_OUTPUT}); re-running resumes",
     )
+    add_dry_run(p)
     p.set_defaults(func=run_bench_rt)
 
 
@@ -166,6 +167,9 @@ def run_bench_rt(args: argparse.Namespace) -> int:
 
     specs = suite_specs(args)
     jobs = [job for spec in specs for job in build_jobs(spec)]
+    if args.dry_run:
+        print_sweep_dry_run(jobs, args.output, args.jobs)
+        return 0
     print(
         f"stsf bench-rt: {len(jobs)} runs (planners {', '.join(args.planners)}, stop=rt and "
         f"stop=limit, time limit {args.time_limit:g} s, seeds 1-{args.seeds}) -> {args.output}",

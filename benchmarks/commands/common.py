@@ -60,3 +60,36 @@ def parameter_message(command: str, exc: ParameterError) -> str:
 def refuse_overwrite_dir(output: str | None) -> None:
     if output and output != "-" and Path(output).is_dir():
         raise UsageError(f"{output}: is a directory")
+
+
+def add_dry_run(p: argparse.ArgumentParser) -> None:
+    """`--dry-run`: the command's front half (inputs read and validated, the runs listed) and no
+    run, nothing written."""
+    p.add_argument(
+        "--dry-run",
+        action="store_true",
+        help="validate everything and print the runs (instances generated or imported, "
+        "planners and options checked, the results file read); run and write nothing",
+    )
+
+
+def print_sweep_dry_run(
+    jobs_or_spec: Any,
+    output: str | Path,
+    workers: int | None = None,
+    executor: str = "local",
+    scheduler: str | None = None,
+) -> None:
+    """The runs a sweep would make, one line each (`todo` or `done`: already in `output`)."""
+    from ..harness.sweep import finished_keys, sweep_jobs
+
+    job_list, workers = sweep_jobs(jobs_or_spec, executor, workers, scheduler)
+    done = finished_keys(output, job_list)
+    for job in job_list:
+        options = " ".join(f"{k}={v}" for k, v in sorted(job.options.items()))
+        mark = "done" if job.key in done else "todo"
+        print(f"{mark} {job.instance} {job.planner} {options}".rstrip())
+    print(
+        f"dry run: {len(job_list)} runs ({len(job_list) - len(done)} to run, {len(done)} in "
+        f"{output}), {workers} at a time on {executor}; nothing run or written"
+    )
