@@ -27,7 +27,7 @@ from ..instances.families import MAP_FAMILY
 from ..result_rows import (
     series_labels,
 )
-from .common import parser_for
+from .common import add_dry_run, parser_for, print_sweep_dry_run
 
 # ----------------------------------------------------------------------------- command line
 
@@ -140,6 +140,7 @@ def add_command(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--grace-seconds", type=nonnegative_float, default=30.0, metavar="G")
     p.add_argument("--retry-failed", action="store_true", help="rerun error/timeout rows")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
+    add_dry_run(p)
     p.add_argument(
         "-o", "--output", required=True, metavar="RESULTS.csv", help="CSV; JSONL next to it"
     )
@@ -214,6 +215,9 @@ def summary_table(rows: Sequence[Mapping[str, Any]]) -> str:
 def cmd_bench(args: argparse.Namespace) -> int:
     executor = args.executor or ("dask" if args.scheduler else "local")
     spec = spec_from_args(args)
+    if args.dry_run:
+        print_sweep_dry_run(spec, args.output, args.jobs, executor, args.scheduler)
+        return 0
     new_rows: list[dict[str, Any]] = []
     try:
         rows = run_sweep(
