@@ -218,7 +218,9 @@ class _BoxSet:
         for k, (ri, si, rj, sj) in enumerate(pieces.tolist()):
             for r, s, tag in ((ri, si, "a"), (rj, sj, "b")):
                 rb = robots[r]
-                sub.append(dataclasses.replace(rb, id=f"{k}{tag}", path=rb.path[s : s + 2]))
+                # one segment: its boxes are geometry alone, whatever the legs' speed limits
+                piece = rb.path[s : s + 2]
+                sub.append(dataclasses.replace(rb, id=f"{k}{tag}", path=piece, leg_vmax=None))
         model = build_conflict_model(
             dataclasses.replace(instance, robots=tuple(sub)), slice_factor=factor, eps=eps
         )

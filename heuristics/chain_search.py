@@ -2,7 +2,7 @@
 
 PTS runs the single-robot search once per robot per ordering; in plain Python it cost about
 3 microseconds per checkpoint step plus some thirty numpy calls per robot, i.e. seconds per
-STSF run at a few hundred robots (numbers in the README). These functions are plain Python
+STSF run at a few hundred robots (numbers in docs/results.md). These functions are plain Python
 loops that numba compiles (eagerly, at import, with an on-disk cache); with NUMBA_DISABLE_JIT=1
 they run as ordinary Python.
 

@@ -456,3 +456,25 @@ def test_a_plan_on_re_routed_paths_round_trips_and_survives_delays(tmp_path):
             np.array_equal(t.path, other.robots[r].path)
             for r, t in enumerate(executed.trajectories)
         )
+
+
+def test_shared_boxes_of_robots_that_fly_leg_by_leg_are_refined_per_segment():
+    """A detour's legs have their own speed limits (`leg_vmax`); a piece of one segment is
+    geometry alone (a 100-drone return home raised ValueError when its shared boxes were cut
+    into pieces)."""
+    from stsf.execution.dependencies import _BoxSet
+    from stsf.planners.instance import Instance, Robot
+
+    up_and_over = np.array([[0.0, 0.0, 0.0], [0.0, 0.0, 4.0], [8.0, 0.0, 4.0], [8.0, 0.0, 0.0]])
+    across = np.array([[4.0, -4.0, 4.0], [4.0, 4.0, 4.0]])
+    legs = np.array([2.0, 10.0, 2.0])
+    instance = Instance(
+        name="legs",
+        robots=(
+            Robot("a", 0.5, 10.0, 2.0, up_and_over, legs),
+            Robot("b", 0.5, 10.0, 2.0, across),
+        ),
+        meta={},
+    )
+    boxes = _BoxSet.of_pieces(instance, np.array([[0, 1, 1, 0]]), 0.5, 1e-9)
+    assert len(boxes.lo) > 0 and set(boxes.robot.ravel().tolist()) == {0, 1}

@@ -1,4 +1,4 @@
-"""Issue 9's figures from a `make bench-suite` results file (README "R_T on every family").
+"""Issue 9's figures from a `make bench-suite` results file (docs/results.md, "R_T on every family").
 
     python examples/analysis/rt_suite.py benchmarks/results/rt-suite.csv
 

@@ -1,6 +1,6 @@
 """`stsf-lns`: large-neighbourhood search on top of STSF, the toolkit's recommended planner.
 
-It runs as a list of phases (the README's phase list; lns/phases.py), each on one shared search
+It runs as a list of phases (DESIGN §17; lns/phases.py), each on one shared search
 state (lns/state.py), with its tuned constants in one policy (lns/policy.py):
 
 - before any model: a synchronised plan where it keeps every pair apart, and on maps the route

@@ -1,4 +1,4 @@
-"""The phases of `stsf-lns`'s box-model search, in the order of the README's phase list.
+"""The phases of `stsf-lns`'s box-model search, in the order of DESIGN §17's phase list.
 
 Every phase reads and writes one `SearchState`; a phase that ends the run sets `state.result`.
 
