@@ -39,6 +39,12 @@ from .motion import knots_of, new_motion
 POLICIES = ("clock", "dependencies", "reorder")
 
 
+class LegsNotSimulated(ValueError):
+    """The simulator moves each robot under one speed limit along its whole path; a plan whose
+    robots fly leg by leg (`Robot.leg_vmax`: airspace detours, at rest at every vertex) would
+    come out breaking those limits, so it is refused rather than executed wrongly."""
+
+
 @dataclass
 class Execution:
     """An executed plan: trajectories (instance robot order, with the plan's paths), the holds
@@ -93,6 +99,7 @@ def simulate(
     report, is copied and used (the time to build it is not the simulator's either)."""
     if policy not in POLICIES:
         raise ValueError(f"unknown policy {policy!r} (known: {', '.join(POLICIES)})")
+    _refuse_legs(passings.instance if passings is not None else check_plan(instance, trajectories))
     began = time.perf_counter()
     if policy == "clock":
         return _clock(instance, trajectories, holds, began)
@@ -153,6 +160,17 @@ def _clock(instance, trajectories, holds, began) -> Execution:
     executed = [Trajectory(t.id, k, t.path) for t, k in zip(trajectories, knots, strict=True)]
     stats = {"simulation_seconds": time.perf_counter() - began}
     return Execution("clock", executed, hold_records(instance, applied), None, stats)
+
+
+def _refuse_legs(followed: Instance) -> None:
+    legs = [robot.id for robot in followed.robots if robot.leg_vmax is not None]
+    if legs:
+        more = f" (+{len(legs) - 3} more)" if len(legs) > 3 else ""
+        raise LegsNotSimulated(
+            f"robots {', '.join(legs[:3])}{more} fly their paths leg by leg (leg_vmax: airspace "
+            "detours); the simulator moves a robot under one speed limit and does not execute "
+            "such plans yet (their dependency graph is valid: stsf export dependencies)"
+        )
 
 
 class _Run:

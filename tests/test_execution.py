@@ -478,3 +478,19 @@ def test_shared_boxes_of_robots_that_fly_leg_by_leg_are_refined_per_segment():
     )
     boxes = _BoxSet.of_pieces(instance, np.array([[0, 1, 1, 0]]), 0.5, 1e-9)
     assert len(boxes.lo) > 0 and set(boxes.robot.ravel().tolist()) == {0, 1}
+
+
+def test_a_plan_that_flies_leg_by_leg_is_refused_not_executed_wrongly():
+    """The simulator moves a robot under one speed limit; a detour's legs (leg_vmax, at rest at
+    every vertex) would come out breaking theirs: refused with the robots named."""
+    from stsf.execution.simulate import LegsNotSimulated
+    from stsf.planners.instance import Instance, Robot
+
+    path = np.array([[0.0, 0.0, 0.0], [0.0, 0.0, 4.0], [8.0, 0.0, 4.0]])
+    instance = Instance(
+        name="legs", robots=(Robot("a", 0.5, 10.0, 2.0, path, np.array([2.0, 10.0])),), meta={}
+    )
+    plan = build_planner("stsf-1").plan(instance).trajectories
+    assert verify(instance, plan).valid
+    with pytest.raises(LegsNotSimulated, match="robots a fly"):
+        simulate(instance, plan, [], "dependencies")

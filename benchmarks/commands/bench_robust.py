@@ -235,6 +235,13 @@ def _bench_plan(job, plans, rates, seeds, hold, args, done, writer, handle) -> N
     trajectories = load_plan(instance, solution)
     began = time.perf_counter()
     passings = read_passings(instance, trajectories)
+    if any(robot.leg_vmax is not None for robot in passings.instance.robots):
+        # execution.simulate.LegsNotSimulated: no rows rather than wrong ones
+        print(
+            f"{job['suite']} {instance.name}: not simulated (robots fly leg by leg)",
+            file=sys.stderr,
+        )
+        return
     graph = graph_of(passings)
     graph_seconds = time.perf_counter() - began
     executors = {"dependencies": Executor(graph, passings.instance)}

@@ -53,7 +53,7 @@ def cmd_simulate(args: argparse.Namespace) -> int:
     input, nothing written."""
     from ...execution.delays import DelaySpecError, check_holds, parse_delays
     from ...execution.dependencies import DependencyGraph
-    from ...execution.simulate import simulate
+    from ...execution.simulate import LegsNotSimulated, simulate
     from ...planners.verify import followed_instance, verify
     from .export import read_plan
 
@@ -67,7 +67,10 @@ def cmd_simulate(args: argparse.Namespace) -> int:
     except DelaySpecError as exc:
         raise UsageError(f"simulate: --delays: {exc}") from None
     graph = None if args.graph is None else DependencyGraph.load(args.graph, instance)
-    execution = simulate(instance, trajectories, holds, args.policy, graph=graph)
+    try:
+        execution = simulate(instance, trajectories, holds, args.policy, graph=graph)
+    except LegsNotSimulated as exc:
+        raise UsageError(f"simulate: {exc}") from None
     executed = execution.to_solution(solution)
     report = verify(instance, executed)
     errors = check_holds(followed, executed.trajectories, executed.extras["delays"])
