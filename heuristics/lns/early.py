@@ -77,7 +77,8 @@ def route_plan(
 ) -> tuple[PlanResult | None, bool]:
     """The route plan of a map instance, and whether it is final (module docstring): it is,
     unless the gap to the static bound of the instance's paths (no schedule on them does
-    better) is larger than the box model's expected cost, `policy.route_box_seconds` per pair
+    better; where robots crowd the map, to the straight-line bound of any paths) is larger
+    than the box model's expected cost, `policy.route_box_seconds` per pair
     of robots whose paths share a cell, and the model is expected to fit in `memory_limit`
     (bytes). (None, False) where route plans do not apply."""
     if routes.not_applicable(instance) is not None:
@@ -94,7 +95,13 @@ def route_plan(
     )
     pairs = table.shared_cell_pairs()
     cost = policy.route_box_seconds * pairs
-    gap = plan.actuation_time - instance.static_bound()
+    # where robots crowd, the search's discrete plan leaves these paths (phase 0b) and may
+    # beat their static bound: the gap is then to the bound of any paths (room-32-32-4 at 50
+    # agents, scenario 5: the route plan's 59.7 s was taken as final, 3.6 s above its paths'
+    # bound, where the discrete plan gives 51.0 s)
+    assert instance.grid is not None  # route plans apply on grids only
+    crowded = instance.n >= policy.dense_share * np.count_nonzero(instance.grid.free)
+    gap = plan.actuation_time - (bound if crowded else instance.static_bound())
     fits = policy.boxes_per_shared_cell * pairs * BYTES_PER_BOX <= memory_limit
     final = search.halt in (Halt.TIME_LIMIT, Halt.MOVE_LIMIT) or gap <= cost or not fits
     stats: dict[str, Any] = {
