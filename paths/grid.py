@@ -41,20 +41,6 @@ DY = np.array([0, 1, 0, -1, 1, 1, -1, -1], dtype=np.int64)
 # ----------------------------------------------------------------------------- kernel
 
 
-@njit(cache=True, inline="always")
-def _neighbour(free, width, height, ux, uy, k):
-    """The cell of move k (DX, DY) from cell (ux, uy), or -1 when that is off the grid,
-    blocked, or a diagonal that cuts a corner."""
-    vx = ux + DX[k]
-    vy = uy + DY[k]
-    if vx < 0 or vy < 0 or vx >= width or vy >= height:
-        return -1
-    v = vy * width + vx
-    if not free[v] or (k >= 4 and not (free[uy * width + vx] and free[vy * width + ux])):
-        return -1
-    return v
-
-
 @njit(cache=True)
 def _distance_field(free, width, height, source, dist, pool_cell, pool_next):
     """Exact path lengths in cells (1 and sqrt 2 moves, no corner cutting) from `source` to
@@ -85,8 +71,14 @@ def _distance_field(free, width, height, source, dist, pool_cell, pool_next):
             ux = u % width
             uy = u // width
             for k in range(8):
-                v = _neighbour(free, width, height, ux, uy, k)
-                if v < 0:
+                vx = ux + DX[k]
+                vy = uy + DY[k]
+                if vx < 0 or vy < 0 or vx >= width or vy >= height:
+                    continue
+                v = vy * width + vx
+                if not free[v] or (
+                    k >= 4 and not (free[uy * width + vx] and free[vy * width + ux])
+                ):
                     continue
                 nd = d + (diag if k >= 4 else 1.0)
                 if nd < dist[v]:
@@ -111,8 +103,12 @@ def _descend(free, width, height, dist, start):
         uy = u // width
         nxt = -1
         for k in range(8):
-            v = _neighbour(free, width, height, ux, uy, k)
-            if v < 0:
+            vx = ux + DX[k]
+            vy = uy + DY[k]
+            if vx < 0 or vy < 0 or vx >= width or vy >= height:
+                continue
+            v = vy * width + vx
+            if not free[v] or (k >= 4 and not (free[uy * width + vx] and free[vy * width + ux])):
                 continue
             if abs(dist[v] + (diag if k >= 4 else 1.0) - dist[u]) <= 1e-9 * max(1.0, dist[u]):
                 nxt = v
@@ -247,6 +243,8 @@ def _astar(
     ep_agent,
     ep_radius,
     ep_tier,
+    dxs,
+    dys,
     orth,
     diag,
     g_h,
@@ -293,11 +291,17 @@ def _astar(
         ux = u % width
         uy = u // width
         for d in range(8):
-            v = _neighbour(free, width, height, ux, uy, d)
-            if v < 0 or done[v] == gen:
+            dx = dxs[d]
+            dy = dys[d]
+            vx = ux + dx
+            vy = uy + dy
+            if vx < 0 or vy < 0 or vx >= width or vy >= height:
                 continue
-            dx = DX[d]
-            dy = DY[d]
+            v = vy * width + vx
+            if not free[v] or done[v] == gen:
+                continue
+            if d >= 4 and (not free[uy * width + vx] or not free[vy * width + ux]):
+                continue  # no corner cutting
             if seen[v] != gen:
                 seen[v] = gen
                 g_h[v] = _INF
@@ -335,7 +339,7 @@ def _astar(
                 parent[v] = u
                 pdir[v] = d
                 straight[v] = pdir[u] == d
-                h = to_goal[v] if exact else _octile(ux + dx, uy + dy, gx, gy, orth, diag)
+                h = to_goal[v] if exact else _octile(vx, vy, gx, gy, orth, diag)
                 heapq.heappush(heap, (hv, cv, lv + h, h, v))
             elif (
                 hv == g_h[v] and cv == g_c[v] and lv == g_l[v] and pdir[u] == d and not straight[v]
@@ -458,6 +462,8 @@ class GridPlanner:
             ep.agent,
             ep.radius / self.cell,
             np.asarray(tier, dtype=np.int8),
+            DX,
+            DY,
             ORTH,
             DIAG,
             *self._bufs,

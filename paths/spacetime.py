@@ -126,11 +126,27 @@ def _insert(lo_arr, hi_arr, count, c, lo, hi):
 
 
 @njit(cache=True)
-def _reserve_path(width, height, sides, tables, cells, arrive, depart, h, pad):
-    """`SpaceTimeGrid.reserve` on the three tables (cells, block diagonals, block edges;
-    `tables` their lo, hi and count arrays in that order): -1 when done, else the index of the
-    table that filled up (the caller grows it and retries)."""
-    c_lo, c_hi, c_n, d_lo, d_hi, d_n, e_lo, e_hi, e_n = tables
+def _reserve_path(
+    cells,
+    arrive,
+    depart,
+    h,
+    pad,
+    width,
+    height,
+    sides,
+    c_lo,
+    c_hi,
+    c_n,
+    d_lo,
+    d_hi,
+    d_n,
+    e_lo,
+    e_hi,
+    e_n,
+):
+    """`SpaceTimeGrid.reserve` on the three tables (cells, block diagonals, block edges): -1
+    when done, else the index of the table that filled up (the caller grows it and retries)."""
     for k in range(len(cells)):
         lo = -INF if k == 0 else arrive[k] - h - pad
         if not _insert(c_lo, c_hi, c_n, cells[k], lo, depart[k] + h + pad):
@@ -206,12 +222,30 @@ def _move_shape(u, v, width, height):
 
 
 @njit(cache=True, inline="always")
-def _clear_departure(t_dep, h, eu, move, m, sides, tables):
-    """The earliest departure >= t_dep whose move of m seconds (`move`: `_move_shape`) finds its
-    blocks (and, for wide robots, the cells a diagonal passes between) clear; stops once the
-    robot would have to stay in its cell past `eu` (its presence there ends h after it departs)."""
-    c_lo, c_hi, c_n, d_lo, d_hi, d_n, e_lo, e_hi, e_n = tables
-    diagonal, blk1, blk2, a1, a2 = move
+def _clear_departure(
+    t_dep,
+    h,
+    eu,
+    diagonal,
+    blk1,
+    blk2,
+    a1,
+    a2,
+    m,
+    sides,
+    c_lo,
+    c_hi,
+    c_n,
+    d_lo,
+    d_hi,
+    d_n,
+    e_lo,
+    e_hi,
+    e_n,
+):
+    """The earliest departure >= t_dep whose move of m seconds finds its blocks (and, for wide
+    robots, the cells a diagonal passes between) clear; stops once the robot would have to stay
+    in its cell past `eu` (its presence there ends h after it departs)."""
     while True:
         t2 = t_dep
         if diagonal:
@@ -243,53 +277,11 @@ def _first_interval_after(lo_arr, hi_arr, count, c, t):
     return lo
 
 
-@njit(cache=True, inline="always")
-def _start_interval(tables, start, h):
-    """The free interval of the start cell a robot leaves from (it is there at t = 0 and for
-    at least h), or -1 when someone holds the start at t = 0: no way out."""
-    c_lo, c_hi, c_n = tables[0], tables[1], tables[2]
-    k0 = _first_interval_after(c_lo, c_hi, c_n, start, 0.0)
-    s0, e0 = _free_interval(c_lo, c_hi, c_n, start, k0)
-    return -1 if s0 > 0.0 or e0 < h else k0
-
-
-# What `_entry` says of a free interval of the next cell.
-_ENTER, _SKIP, _STOP = 0, 1, 2
-
-
-@njit(cache=True, inline="always")
-def _entry(g, eu, v, kv, start, move, m, h, sides, hold, tables):
-    """Moving into free interval kv of cell v (`move`: `_move_shape`, m seconds) from a state
-    reached at g whose free interval ends at eu: (_ENTER, departure, arrival) at the earliest;
-    _SKIP when this interval cannot be entered; _STOP when no later interval of v can either."""
-    c_lo, c_hi, c_n = tables[0], tables[1], tables[2]
-    sv, ev = _free_interval(c_lo, c_hi, c_n, v, kv)
-    if sv == INF:
-        return _STOP, 0.0, 0.0  # after a reservation for ever (a parked robot): nothing is free
-    if v != start and hold[v] > sv:
-        if ev <= hold[v]:
-            return _SKIP, 0.0, 0.0
-        sv = hold[v]
-    t_dep = max(g, sv + h - m)
-    if t_dep + h > eu:
-        return _STOP, 0.0, 0.0  # later free intervals of v only need a later departure
-    t_dep = _clear_departure(t_dep, h, eu, move, m, sides, tables)
-    if t_dep + h > eu:
-        return _STOP, 0.0, 0.0
-    t_arr = t_dep + m
-    if t_arr - h < sv or t_arr + h > ev:
-        return _SKIP, 0.0, 0.0
-    return _ENTER, t_dep, t_arr
-
-
 @njit(cache=True)
 def _sipp(
+    free,
     width,
     height,
-    sides,
-    tables,
-    hold,
-    free,
     start,
     goal,
     forbidden,
@@ -297,7 +289,22 @@ def _sipp(
     m_orth,
     m_diag,
     h,
-    scratch,
+    sides,
+    c_lo,
+    c_hi,
+    c_n,
+    d_lo,
+    d_hi,
+    d_n,
+    e_lo,
+    e_hi,
+    e_n,
+    hold,
+    best,
+    mark,
+    closed,
+    parent,
+    leave,
     gen,
     horizon,
     to_goal,
@@ -306,10 +313,9 @@ def _sipp(
 ):
     """Earliest-arrival route start -> goal, parked at the goal for ever (see the module
     docstring). Returns (cells, arrive, depart), empty arrays if there is none before
-    `horizon` or within `budget` expansions; expanded[0] counts the states expanded. A cell v
-    with forbidden[v] == forbid_mark is never entered (except the goal); hold[v] > 0 keeps v
-    closed until then (another robot's start: it is leaving). `scratch`: per state its best
-    arrival, the search (`gen`) that reached and that closed it, its parent and its departure.
+    `horizon` or within `budget` expansions; expanded[0] counts the states expanded. A cell v with forbidden[v] ==
+    forbid_mark is never entered (except the goal);
+    hold[v] > 0 keeps v closed until then (another robot's start: it is leaving).
 
     A* on (cell, free interval) states: `to_goal` is every cell's path length to the goal in
     moves of m_orth seconds, so the key max(t + to_goal * m_orth, park) bounds the arrival from
@@ -318,11 +324,12 @@ def _sipp(
     to clear then waits near it instead of the search exploring the whole map meanwhile. A
     state reached earlier after it was expanded is opened again, so the arrival stays the
     earliest (the key is a lower bound, as A* with re-opening needs)."""
-    best, mark, closed, parent, leave = scratch
-    c_lo, c_hi, c_n = tables[0], tables[1], tables[2]
     stride = c_lo.shape[1] + 1  # state id = cell * stride + free-interval index
-    k0 = _start_interval(tables, start, h)
-    if k0 < 0:
+    k0 = 0
+    while k0 < c_n[start] and c_hi[start, k0] <= 0.0:
+        k0 += 1
+    s0, e0 = _free_interval(c_lo, c_hi, c_n, start, k0)
+    if s0 > 0.0 or e0 < h:  # someone holds the start at t = 0: no way out
         return np.zeros(0, np.int64), np.zeros(0), np.zeros(0)
     sid = start * stride + k0
     mark[sid] = gen
@@ -359,17 +366,49 @@ def _sipp(
             v = vy * width + vx
             if not free[v] or (forbidden[v] == forbid_mark and v != goal):
                 continue
-            move = _move_shape(u, v, width, height)
-            diagonal, _, _, a1, a2 = move
+            diagonal, blk1, blk2, a1, a2 = _move_shape(u, v, width, height)
             if diagonal and (not free[a1] or not free[a2]):
                 continue  # no corner cutting
             m = m_diag if diagonal else m_orth
             for kv in range(_first_interval_after(c_lo, c_hi, c_n, v, g + m - h), c_n[v] + 1):
-                verdict, t_dep, t_arr = _entry(g, eu, v, kv, start, move, m, h, sides, hold, tables)
-                if verdict == _STOP:
+                sv, ev = _free_interval(c_lo, c_hi, c_n, v, kv)
+                if sv == INF:
+                    break  # after a reservation for ever (a parked robot): nothing is free
+                if v != start and hold[v] > sv:
+                    if ev <= hold[v]:
+                        continue
+                    sv = hold[v]
+                t_dep = max(g, sv + h - m)
+                if t_dep + h > eu:
+                    break  # later free intervals of v only need a later departure
+                t_dep = _clear_departure(
+                    t_dep,
+                    h,
+                    eu,
+                    diagonal,
+                    blk1,
+                    blk2,
+                    a1,
+                    a2,
+                    m,
+                    sides,
+                    c_lo,
+                    c_hi,
+                    c_n,
+                    d_lo,
+                    d_hi,
+                    d_n,
+                    e_lo,
+                    e_hi,
+                    e_n,
+                )
+                if t_dep + h > eu:
                     break
+                t_arr = t_dep + m
+                if t_arr - h < sv or t_arr + h > ev:
+                    continue
                 vid = v * stride + kv
-                if verdict == _ENTER and (mark[vid] != gen or t_arr < best[vid]):
+                if mark[vid] != gen or t_arr < best[vid]:
                     mark[vid] = gen
                     best[vid] = t_arr
                     parent[vid] = sid
@@ -402,13 +441,31 @@ def _sipp(
 
 
 @njit(cache=True)
-def _follow(width, height, sides, tables, hold, cells, m_orth, m_diag, h, horizon):
+def _follow(
+    cells,
+    width,
+    height,
+    m_orth,
+    m_diag,
+    h,
+    sides,
+    c_lo,
+    c_hi,
+    c_n,
+    d_lo,
+    d_hi,
+    d_n,
+    e_lo,
+    e_hi,
+    e_n,
+    hold,
+    horizon,
+):
     """Earliest arrival along the fixed cell sequence `cells`, parked at its last cell for
     ever: safe-interval search on a chain, the same model and moves as `_sipp`. A state is
     (position k on the chain, free interval of cells[k]); edges go from k to k + 1 only, so one
     sweep over k in order is exact. Returns (arrive, depart) per position, empty arrays if the
     chain cannot be followed (arriving before `horizon`)."""
-    c_lo, c_hi, c_n = tables[0], tables[1], tables[2]
     count = len(cells)
     offset = np.empty(count + 1, np.int64)
     offset[0] = 0
@@ -418,25 +475,59 @@ def _follow(width, height, sides, tables, hold, cells, m_orth, m_diag, h, horizo
     leave = np.zeros(offset[count])
     parent = np.full(offset[count], -1, np.int64)
     start = cells[0]
-    k0 = _start_interval(tables, start, h)
-    if k0 < 0:
+    k0 = _first_interval_after(c_lo, c_hi, c_n, start, 0.0)
+    s0, e0 = _free_interval(c_lo, c_hi, c_n, start, k0)
+    if s0 > 0.0 or e0 < h:  # someone holds the start at t = 0: no way out
         return np.zeros(0), np.zeros(0)
     best[k0] = 0.0
     for k in range(count - 1):
         u, v = cells[k], cells[k + 1]
-        move = _move_shape(u, v, width, height)
-        m = m_diag if move[0] else m_orth
+        diagonal, blk1, blk2, a1, a2 = _move_shape(u, v, width, height)
+        m = m_diag if diagonal else m_orth
         for j in range(c_n[u] + 1):
             g = best[offset[k] + j]
             if g == INF or g > horizon:
                 continue
-            eu = _free_interval(c_lo, c_hi, c_n, u, j)[1]
+            su, eu = _free_interval(c_lo, c_hi, c_n, u, j)
             for kv in range(_first_interval_after(c_lo, c_hi, c_n, v, g + m - h), c_n[v] + 1):
-                verdict, t_dep, t_arr = _entry(g, eu, v, kv, start, move, m, h, sides, hold, tables)
-                if verdict == _STOP:
+                sv, ev = _free_interval(c_lo, c_hi, c_n, v, kv)
+                if sv == INF:
                     break
+                if v != start and hold[v] > sv:
+                    if ev <= hold[v]:
+                        continue
+                    sv = hold[v]
+                t_dep = max(g, sv + h - m)
+                if t_dep + h > eu:
+                    break
+                t_dep = _clear_departure(
+                    t_dep,
+                    h,
+                    eu,
+                    diagonal,
+                    blk1,
+                    blk2,
+                    a1,
+                    a2,
+                    m,
+                    sides,
+                    c_lo,
+                    c_hi,
+                    c_n,
+                    d_lo,
+                    d_hi,
+                    d_n,
+                    e_lo,
+                    e_hi,
+                    e_n,
+                )
+                if t_dep + h > eu:
+                    break
+                t_arr = t_dep + m
+                if t_arr - h < sv or t_arr + h > ev:
+                    continue
                 vid = offset[k + 1] + kv
-                if verdict == _ENTER and t_arr < best[vid]:
+                if t_arr < best[vid]:
                     best[vid] = t_arr
                     parent[vid] = j
                     leave[vid] = t_dep
@@ -536,23 +627,23 @@ class SpaceTimeGrid:
         by `pad` seconds (default: the grid's)."""
         h = self.move_times(vmax)[2]
         pad = self.pad if pad is None else float(pad)
-        reserve: Any = _reserve_path  # a numba dispatcher: its call signature is not visible
+        tables = (self.cells, self.diagonals, self.edges)
         while True:
             # Inserting merges overlaps, so a retry after a table grew re-adds nothing twice.
-            grid = self._kernel_grid()
-            full = reserve(*grid, path.cells, path.arrive, path.depart, h, pad)
+            full = _reserve_path(
+                path.cells,
+                path.arrive,
+                path.depart,
+                h,
+                pad,
+                self.width,
+                self.height,
+                self.sides,
+                *(a for t in tables for a in (t.lo, t.hi, t.count)),
+            )
             if full < 0:
                 return
-            (self.cells, self.diagonals, self.edges)[full].grow()
-
-    def _kernel_grid(self) -> tuple:
-        """What every kernel reads of the grid, its first arguments: the width, the height,
-        whether a diagonal move holds the cells it passes between, and the reservation tables
-        (lo, hi, count of the cells, the diagonals, the edges: made anew for every call, as a
-        table that grows replaces its arrays)."""
-        tables = (self.cells, self.diagonals, self.edges)
-        arrays = tuple(a for t in tables for a in (t.lo, t.hi, t.count))
-        return self.width, self.height, self.sides, arrays
+            tables[full].grow()
 
     def follow(
         self, cells: np.ndarray, vmax: float = 1.0, horizon: float = INF
@@ -562,8 +653,26 @@ class SpaceTimeGrid:
         m_orth, m_diag, h = self.move_times(vmax)
         cells = np.ascontiguousarray(cells, dtype=np.int64)
         follow: Any = _follow  # a numba dispatcher: its call signature is not visible to mypy
-        grid = self._kernel_grid()
-        arrive, depart = follow(*grid, self.hold, cells, m_orth, m_diag, h, float(horizon))
+        arrive, depart = follow(
+            cells,
+            self.width,
+            self.height,
+            m_orth,
+            m_diag,
+            h,
+            self.sides,
+            self.cells.lo,
+            self.cells.hi,
+            self.cells.count,
+            self.diagonals.lo,
+            self.diagonals.hi,
+            self.diagonals.count,
+            self.edges.lo,
+            self.edges.hi,
+            self.edges.count,
+            self.hold,
+            float(horizon),
+        )
         if len(arrive) == 0:
             return None
         return TimedPath(cells, arrive, depart)
@@ -612,9 +721,9 @@ class SpaceTimeGrid:
         self._gen += 1
         sipp: Any = _sipp  # a numba dispatcher: its call signature is not visible to mypy
         cells, arrive, depart = sipp(
-            *self._kernel_grid(),
-            self.hold,
             self.free,
+            self.width,
+            self.height,
             int(start),
             int(goal),
             self._forbidden,
@@ -622,7 +731,20 @@ class SpaceTimeGrid:
             m_orth,
             m_diag,
             h,
-            self._scratch,
+            self.sides,
+            self.cells.lo,
+            self.cells.hi,
+            self.cells.count,
+            self.diagonals.lo,
+            self.diagonals.hi,
+            self.diagonals.count,
+            self.edges.lo,
+            self.edges.hi,
+            self.edges.count,
+            self.hold,
+            *self._scratch[:3],
+            self._scratch[3],
+            self._scratch[4],
             self._gen,
             float(horizon),
             self.distances.from_cell(int(goal)) / self.cell,
