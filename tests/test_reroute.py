@@ -78,10 +78,12 @@ def test_reroute_gives_an_exact_plan_on_new_paths_that_verifies():
 
 
 def test_stsf_lns_reroutes_on_a_map_and_its_plan_verifies():
-    # without the discrete-plan candidate of phase 0b, which wins here (and keeps its paths)
+    # without the discrete-plan candidate of phase 0b, which wins here (and keeps its paths);
+    # on the work clock, so that the rt rule decides the same however busy the machine is
     no_discrete = lns.LNSPolicy(discrete_trigger=float("inf"))
     inst = warehouse(150)
-    result = make_planner("stsf-lns", seed=1, routes=False, policy=no_discrete).plan(inst)
+    planner = make_planner("stsf-lns", seed=1, routes=False, policy=no_discrete, clock="work")
+    result = planner.plan(inst)
     solution = result.to_solution(inst, "stsf-lns")
     report = verify(inst, solution)
     assert report.valid, report.errors
@@ -92,7 +94,7 @@ def test_stsf_lns_reroutes_on_a_map_and_its_plan_verifies():
     # paths may change: the bound holds for any paths, so R_A may not beat the straight lines
     assert result.lower_bound == pytest.approx(min(inst.straight_line_bound(), result.lower_bound))
     assert result.actuation_time >= inst.straight_line_bound() - 1e-9
-    fixed = make_planner("stsf-lns", seed=1, reroute=False, routes=False).plan(inst)
+    fixed = make_planner("stsf-lns", seed=1, reroute=False, routes=False, clock="work").plan(inst)
     assert "rerouted" not in fixed.stats and "reroute" not in fixed.stats["operators"]
 
 
