@@ -17,6 +17,12 @@ from ..errors import UsageError
 from .common import EXIT_INVALID, EXIT_NO_PLAN, EXIT_OK, parser_for, refuse_overwrite_dir
 from .solve import _add_planner_flags, planner_options, solve_planner
 
+# the files a show run may also write: flag, metavar, help
+SHOW_OUTPUTS = (
+    ("--summary", "FILE.csv", "also write the table of transitions as CSV"),
+    ("--timeline", "PREFIX", "write the whole show as one plan: PREFIX.json and PREFIX.sol.json"),
+    ("--plans", "DIR", "write every transition's instance and solution into DIR"),
+)
 ZIP_POSITION_TOL = 0.02  # m: what the read-back check allows (the file holds micrometres)
 
 SHOW_DESCRIPTION = """\
@@ -45,17 +51,8 @@ def add_command(sub) -> None:
         metavar="F",
         help="samples per second (default: the storyboard's, else 24)",
     )
-    p.add_argument(
-        "--summary", metavar="FILE.csv", help="also write the table of transitions as CSV"
-    )
-    p.add_argument(
-        "--timeline",
-        metavar="PREFIX",
-        help="write the whole show as one plan: PREFIX.json and PREFIX.sol.json",
-    )
-    p.add_argument(
-        "--plans", metavar="DIR", help="write every transition's instance and solution into DIR"
-    )
+    for flag, metavar, text in SHOW_OUTPUTS:
+        p.add_argument(flag, metavar=metavar, help=text)
     p.add_argument(
         "--dependencies",
         action="store_true",
