@@ -99,7 +99,8 @@ def simulate(
     report, is copied and used (the time to build it is not the simulator's either)."""
     if policy not in POLICIES:
         raise ValueError(f"unknown policy {policy!r} (known: {', '.join(POLICIES)})")
-    _refuse_legs(passings.instance if passings is not None else check_plan(instance, trajectories))
+    followed = passings.instance if passings is not None else check_plan(instance, trajectories)
+    refuse_legs(followed)
     began = time.perf_counter()
     if policy == "clock":
         return _clock(instance, trajectories, holds, began)
@@ -107,9 +108,7 @@ def simulate(
         if executor.policy != policy:
             raise ValueError(f"the executor is one of policy {executor.policy!r}, not {policy!r}")
         executor = executor.copy()
-        followed = passings.instance if passings is not None else check_plan(instance, trajectories)
     elif graph is not None and policy == "dependencies":
-        followed = check_plan(instance, trajectories)
         _check_graph_paths(graph, followed)
         executor = Executor(graph, followed)
     else:
@@ -162,7 +161,8 @@ def _clock(instance, trajectories, holds, began) -> Execution:
     return Execution("clock", executed, hold_records(instance, applied), None, stats)
 
 
-def _refuse_legs(followed: Instance) -> None:
+def refuse_legs(followed: Instance) -> None:
+    """`LegsNotSimulated` when a robot of the instance the plan follows flies leg by leg."""
     legs = [robot.id for robot in followed.robots if robot.leg_vmax is not None]
     if legs:
         more = f" (+{len(legs) - 3} more)" if len(legs) > 3 else ""

@@ -224,6 +224,7 @@ def _make_plan(job: dict):
 def _bench_plan(job, plans, rates, seeds, hold, args, done, writer, handle) -> None:
     from ...execution.dependencies import graph_of, read_passings
     from ...execution.executor import Executor
+    from ...execution.simulate import LegsNotSimulated, refuse_legs
 
     wanted = [(rate, seed, policy) for rate in rates for seed in seeds for policy in args.policies]
     instance, solution = _plan_of(job, plans)
@@ -235,12 +236,10 @@ def _bench_plan(job, plans, rates, seeds, hold, args, done, writer, handle) -> N
     trajectories = load_plan(instance, solution)
     began = time.perf_counter()
     passings = read_passings(instance, trajectories)
-    if any(robot.leg_vmax is not None for robot in passings.instance.robots):
-        # execution.simulate.LegsNotSimulated: no rows rather than wrong ones
-        print(
-            f"{job['suite']} {instance.name}: not simulated (robots fly leg by leg)",
-            file=sys.stderr,
-        )
+    try:
+        refuse_legs(passings.instance)
+    except LegsNotSimulated as exc:  # no rows rather than wrong ones
+        print(f"{job['suite']} {instance.name}: not simulated: {exc}", file=sys.stderr)
         return
     graph = graph_of(passings)
     graph_seconds = time.perf_counter() - began

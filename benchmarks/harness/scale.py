@@ -114,17 +114,17 @@ def lacam(binary: str, map_path: Path, scen: Path, n: int, limits, out: Path) ->
         text = result_file.read_text() if result_file.exists() else ""
         solved = re.search(r"^solved=(\d)", text, re.M)
         makespan = re.search(r"^makespan=(\d+)", text, re.M)
-        solved_it = bool(solved and int(solved.group(1)) and makespan)
+        # an unsolved run writes makespan=0: no makespan
+        steps = int(makespan.group(1)) if solved and int(solved.group(1)) and makespan else None
         row = {
             "lacam_limit_s": limit,
-            "lacam_solved": int(solved_it),
-            # an unsolved run writes makespan=0: no makespan
-            "lacam_makespan": int(makespan.group(1)) if solved_it and makespan else "",
+            "lacam_solved": int(steps is not None),
+            "lacam_makespan": "" if steps is None else steps,
             "lacam_wall_s": round(run.wall, 3),
             "lacam_peak_mb": round(run.peak_mb, 1),
         }
-        if solved_it and makespan:
-            row["lacam_rt"] = round(run.wall + int(makespan.group(1)) + 1.0, 3)
+        if steps is not None:
+            row["lacam_rt"] = round(run.wall + steps + 1.0, 3)
             break
     return row
 

@@ -25,10 +25,10 @@ from .state import LNSSettings
 DISCRETE_START = "discrete MAPF plan (LaCAM, refined)"
 
 
-def dense(problem: Problem, share: float) -> bool:
+def dense(instance: Instance, share: float) -> bool:
     """Robots on at least `share` of the free cells of the instance's grid."""
-    grid = problem.instance.grid
-    return grid is not None and problem.instance.n >= share * np.count_nonzero(grid.free)
+    grid = instance.grid
+    return grid is not None and instance.n >= share * np.count_nonzero(grid.free)
 
 
 def discrete_pays(
@@ -43,7 +43,7 @@ def discrete_pays(
     grid = problem.instance.grid
     if not planner.reroute or grid is None or routed_anew or problem.hint is not None:
         return False  # a hint is the plan to improve, on its paths
-    crowded = dense(problem, policy.dense_share)
+    crowded = dense(problem.instance, policy.dense_share)
     trigger = policy.discrete_trigger_dense if crowded else policy.discrete_trigger
     return progress.best >= trigger * problem.instance.static_bound()
 

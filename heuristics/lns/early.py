@@ -18,6 +18,7 @@ from ...planners.conflicts import BYTES_PER_BOX
 from ...planners.instance import Instance
 from ...planners.stopping import Progress
 from .. import routes
+from .discrete import dense
 from .finish import bounded_by
 from .policy import LNSPolicy
 from .state import LNSHalt
@@ -99,8 +100,7 @@ def route_plan(
     # beat their static bound: the gap is then to the bound of any paths (room-32-32-4 at 50
     # agents, scenario 5: the route plan's 59.7 s was taken as final, 3.6 s above its paths'
     # bound, where the discrete plan gives 51.0 s)
-    assert instance.grid is not None  # route plans apply on grids only
-    crowded = instance.n >= policy.dense_share * np.count_nonzero(instance.grid.free)
+    crowded = dense(instance, policy.dense_share)
     gap = plan.actuation_time - (bound if crowded else instance.static_bound())
     fits = policy.boxes_per_shared_cell * pairs * BYTES_PER_BOX <= memory_limit
     final = search.halt in (Halt.TIME_LIMIT, Halt.MOVE_LIMIT) or gap <= cost or not fits

@@ -126,7 +126,7 @@ class DiscreteBefore(Phase):
     name = "discrete plan (crowded map)"
 
     def applies(self, planner: LNSSettings, state: SearchState) -> bool:
-        return dense(state.problem, planner.policy.dense_share) and discrete_pays(
+        return dense(state.problem.instance, planner.policy.dense_share) and discrete_pays(
             planner, state.problem, state.progress, state.routed_anew
         )
 
@@ -186,7 +186,7 @@ class DiscreteAfter(Phase):
     name = "discrete plan (sparse map)"
 
     def applies(self, planner: LNSSettings, state: SearchState) -> bool:
-        if dense(state.problem, planner.policy.dense_share) or state.halt is not None:
+        if dense(state.problem.instance, planner.policy.dense_share) or state.halt is not None:
             return False
         return discrete_pays(planner, state.problem, state.progress, state.routed_anew)
 
