@@ -122,9 +122,11 @@ def _agrees_with_the_old_check(inst: Instance, trajectories) -> None:
     found = {tuple(sorted((index[c.robot_i], index[c.robot_j]))) for c in report.collisions}
     # every collision the old check finds (deeper than the tolerance by more than rounding)
     reach = {p: inst.robots[p[0]].radius + inst.robots[p[1]].radius for p in distance}
-    for p in hits:
-        if distance[p] < reach[p] - DEFAULT_TOL - 1e-9:
-            assert p in found
+    deep = {p for p in hits if distance[p] < reach[p] - DEFAULT_TOL - 1e-9}
+    if len(found) < V.MAX_ERRORS:
+        assert deep <= found
+    else:  # the report lists the first MAX_ERRORS colliding pairs and no more
+        assert len(found) == V.MAX_ERRORS and len(hits) >= V.MAX_ERRORS
     for p in found:  # and none it does not
         assert distance[p] < reach[p] - DEFAULT_TOL + 1e-9
     assert report.valid == (not found)
@@ -253,3 +255,16 @@ def test_polyline_pairs_within_are_the_paths_within_reach(robots, cap):
             assert (i, j) in found
         if gap > reach[i] + reach[j] + 1e-6:
             assert (i, j) not in found
+
+
+def test_the_report_lists_the_first_colliding_pairs_up_to_its_limit():
+    """Seven robots on one motion: 21 colliding pairs, of which the report lists MAX_ERRORS
+    (found by hypothesis: the limit, not a missed pair)."""
+    path = np.array([[0.0, 0.0], [3.0, 0.0]])
+    knots = np.array([[0, 0, 0], [1, 0.5, 1], [3, 2.5, 1], [4, 3, 0]], dtype=float)
+    robots = tuple(Robot(f"r{k}", 0.5, 1.0, 1.0, path) for k in range(7))
+    report = verify(Instance("same", robots), [Trajectory(r.id, knots.copy()) for r in robots])
+    assert not report.valid
+    assert report.pairs_checked == 21
+    assert len(report.collisions) == V.MAX_ERRORS
+    assert len({(c.robot_i, c.robot_j) for c in report.collisions}) == V.MAX_ERRORS
