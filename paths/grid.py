@@ -123,8 +123,11 @@ def _descend(free, width, height, dist, start):
 class DistanceField:
     """Path lengths (m) from one cell to every cell of a map (the exact heuristic of the
     space-time search, and shortest paths by descent), a few milliseconds per field on a
-    256 x 256 map. The last fields asked for are kept, up to `cache_bytes`: a routing asks for
-    every robot's goal once per round."""
+    256 x 256 map. The first fields asked for are kept, up to `cache_bytes`: a routing asks for
+    every robot's goal once per round, each round in a new order, so a cache that forgot the
+    oldest field would miss on every ask once the goals outnumber its room (3,000 robots on
+    warehouse-20-40-10-2-2: 17 s of fields in a 110 s import), where keeping the first ones
+    hits on room / goals of the asks."""
 
     def __init__(self, free: np.ndarray, cell: float = 1.0, cache_bytes: float = 512e6) -> None:
         self.free2d = np.ascontiguousarray(free, dtype=np.bool_)
@@ -152,10 +155,9 @@ class DistanceField:
         """Metres from `source` to every cell (inf where unreachable), to single precision and
         never above the exact length. Moves are symmetric, so this is also every cell's
         distance *to* `source`."""
-        kept = self._kept.pop(int(source), None)
+        kept = self._kept.get(int(source))
         if kept is None:
             kept = self._keep(int(source), self._exact(int(source)))
-        self._kept[int(source)] = kept  # the newest last
         return kept.astype(np.float64)
 
     def _exact(self, source: int) -> np.ndarray:
@@ -171,10 +173,8 @@ class DistanceField:
         kept = exact.astype(np.float32)
         up = kept > exact
         kept[up] = np.nextafter(kept[up], np.float32(0.0))
-        self._kept.pop(source, None)
-        if len(self._kept) >= self._room:  # forget the field asked for longest ago
-            del self._kept[next(iter(self._kept))]
-        self._kept[source] = kept
+        if len(self._kept) < self._room or source in self._kept:
+            self._kept[source] = kept
         return kept
 
 

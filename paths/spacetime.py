@@ -23,7 +23,14 @@ diagonal holds those two cells too.
 2011): a state is (cell, free interval of that cell) with the earliest arrival in it; arriving
 earlier in the same free interval never hurts, since the robot can wait there, so one label per
 state is exact for this model. Searches end at the goal in its last free interval (the robot
-parks for ever). The kernel is compiled with numba; scratch arrays are reused across searches.
+parks for ever). A state is expanded once (no re-opening): where the goal is reserved late the
+key waits for it (`_sipp`), and a state may then be closed with a label later than its
+earliest, so such a route can arrive later than the earliest one; it stays legal and clear.
+Re-opening made the search exact there at 2.5-5x the expansions (den520d at 1,000 robots 12.3 M
+against 5.0 M; warehouse-20-40-10-2-2 at 3,000: an import of 203-270 s against 72 s), and the
+routes it chose were not better: the plans' R_A at 1,000 robots on warehouse-20-40-10-2-2,
+Paris_1_256 and den520d were the same to the millisecond, and at 3,000 on the warehouse 668 s
+against 422 s without it. The kernel is compiled with numba; scratch arrays are reused across searches.
 """
 
 from __future__ import annotations
@@ -321,9 +328,10 @@ def _sipp(
     moves of m_orth seconds, so the key max(t + to_goal * m_orth, park) bounds the arrival from
     below, where `park` is the earliest a robot can stay at the goal for ever (after its last
     reservation). Ties go to the state nearest the goal: a robot that must wait for its goal
-    to clear then waits near it instead of the search exploring the whole map meanwhile. A
-    state reached earlier after it was expanded is opened again, so the arrival stays the
-    earliest (the key is a lower bound, as A* with re-opening needs)."""
+    to clear then waits near it instead of the search exploring the whole map meanwhile.
+    Without that wait (park at or before the arrival) the key is consistent and a state's
+    first label popped is its earliest, so the route is the earliest; with it, ties in the key
+    may close a state with a later label, which is kept (no re-opening: module docstring)."""
     stride = c_lo.shape[1] + 1  # state id = cell * stride + free-interval index
     k0 = 0
     while k0 < c_n[start] and c_hi[start, k0] <= 0.0:
@@ -408,12 +416,13 @@ def _sipp(
                 if t_arr - h < sv or t_arr + h > ev:
                     continue
                 vid = v * stride + kv
+                if closed[vid] == gen:
+                    continue  # expanded already (no re-opening)
                 if mark[vid] != gen or t_arr < best[vid]:
                     mark[vid] = gen
                     best[vid] = t_arr
                     parent[vid] = sid
                     leave[vid] = t_dep
-                    closed[vid] = gen - 1  # reopened: ties in the key may close it early
                     key = max(t_arr + to_goal[v] * m_orth, park)
                     heapq.heappush(heap, (key, to_goal[v], vid))
     if found < 0:

@@ -313,3 +313,19 @@ def test_straight_runs_are_one_segment():
     result = plan_paths(planner, [planner.index(0, 2)], [planner.index(8, 2)], [0.3], "shortest")
     np.testing.assert_allclose(result.points[0], [[1.0, 5.0], [17.0, 5.0]])
     assert result.lengths[0] == pytest.approx(16.0)
+
+
+def test_the_distance_cache_keeps_its_first_fields_when_asked_in_cycles():
+    """A routing asks for every goal once per round: with more goals than room, the first
+    fields stay (an oldest-out cache would recompute every one of them each round)."""
+    from stsf.paths.grid import DistanceField
+
+    free = np.ones((4, 5), dtype=bool)
+    fields = DistanceField(free, cache_bytes=free.size * 8)  # room for two fields
+    computed = []
+    exact = fields._exact
+    fields._exact = lambda source: computed.append(source) or exact(source)
+    for _ in range(3):
+        for goal in (0, 7, 13):
+            assert fields.from_cell(goal)[goal] == 0.0
+    assert computed == [0, 7, 13, 13, 13]
