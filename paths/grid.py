@@ -228,6 +228,16 @@ def _move_contacts(
     return heavy, soft
 
 
+@njit(cache=True, inline="always")
+def _fixed_point(cells):
+    """A distance in cells as the A* kernel's fixed-point lengths, rounded down far enough to
+    stay a lower bound (DIAG differs from sqrt 2 x _SCALE by half a unit per diagonal); 0 where
+    unreachable. Read per node: converting a whole field per search cost as much as the search."""
+    if not math.isfinite(cells):
+        return 0
+    return max(int(math.floor(cells * _SCALE) - (1 << 24)), 0)
+
+
 @njit(cache=True)
 def _astar(
     free,
@@ -261,8 +271,8 @@ def _astar(
     """Cells of the lexicographically cheapest path start -> goal (empty if unreachable) and its
     cost: (heavy contacts, contacts, fixed-point length). `free` is the flattened map; an
     endpoint entry's tier is 0 (a contact), 1 (a heavy contact) or 2 (forbidden). The length's
-    heuristic is the octile distance, or `to_goal` (the goal's distance field in fixed point,
-    rounded down; an empty array for none), which is exact where no obstacle is in the way.
+    heuristic is the octile distance, or `to_goal` (the goal's distance field in cells, read
+    in fixed point rounded down; an empty array for none), which is exact where no obstacle is in the way.
 
     The per-cell arrays g_h .. straight are reused between calls: a cell's entries count only
     once `seen` holds this call's generation `gen` (so no O(cells) reset per search); `done`
@@ -278,7 +288,11 @@ def _astar(
     g_c[start] = 0
     g_l[start] = 0
     exact = len(to_goal) > 0
-    h0 = to_goal[start] if exact else _octile(start % width, start // width, gx, gy, orth, diag)
+    h0 = (
+        _fixed_point(to_goal[start])
+        if exact
+        else _octile(start % width, start // width, gx, gy, orth, diag)
+    )
     heap = [(0, 0, h0, h0, start)]
     while len(heap) > 0:
         item = heapq.heappop(heap)
@@ -339,7 +353,7 @@ def _astar(
                 parent[v] = u
                 pdir[v] = d
                 straight[v] = pdir[u] == d
-                h = to_goal[v] if exact else _octile(vx, vy, gx, gy, orth, diag)
+                h = _fixed_point(to_goal[v]) if exact else _octile(vx, vy, gx, gy, orth, diag)
                 heapq.heappush(heap, (hv, cv, lv + h, h, v))
             elif (
                 hv == g_h[v] and cv == g_c[v] and lv == g_l[v] and pdir[u] == d and not straight[v]
@@ -392,14 +406,7 @@ class Endpoints:
         )
 
 
-_NO_FIELD = np.zeros(0, dtype=np.int64)
-
-
-def _fixed_point_field(cells: np.ndarray) -> np.ndarray:
-    """A distance field in cells as the A* kernel's fixed-point lengths, rounded down far enough
-    to stay a lower bound (DIAG differs from sqrt 2 x _SCALE by half a unit per diagonal)."""
-    field = np.floor(np.where(np.isfinite(cells), cells, 0.0) * _SCALE) - (1 << 24)
-    return np.maximum(field, 0).astype(np.int64)
+_NO_FIELD = np.zeros(0)
 
 
 class GridPlanner:
@@ -469,7 +476,7 @@ class GridPlanner:
             *self._bufs,
             self._straight,
             self._gen,
-            _NO_FIELD if to_goal is None else _fixed_point_field(to_goal / self.cell),
+            _NO_FIELD if to_goal is None else to_goal / self.cell,
         )
 
     def components(self) -> np.ndarray:
