@@ -200,3 +200,27 @@ def test_plans_whose_box_model_would_not_fit_still_run_in_lockstep():
     assert run.how == "lockstep" and verify(routes.instance, run.trajectories).valid
     result = make_planner("stsf-lns", routes=False, memory_limit=10**9).plan(inst)
     assert verify(inst, result.to_solution(inst, "stsf-lns")).valid
+
+
+def test_where_the_box_model_would_not_fit_a_discrete_plan_is_executed_without_it():
+    """The large-fleet path: with a memory limit no box model of these paths fits, stsf-lns
+    plans through LaCAM's discrete plan, executed, and never builds the model."""
+    inst = warehouse(30)
+    planner = lns.LNSPlanner(routes=False, memory_limit=1e3, clock="work")
+    with pytest.MonkeyPatch.context() as patch:
+        patch.setattr(Problem, "build", lambda *a, **k: pytest.fail("built the box model"))
+        result = planner.plan(inst)
+    assert result.status.has_plan
+    assert result.stats["start"].startswith("discrete MAPF plan")
+    assert result.phases[-1].name == "discrete plan (no box model)"
+    assert verify(inst, result.to_solution(inst, "stsf-lns")).valid
+
+
+def test_where_neither_the_box_model_fits_nor_a_discrete_plan_is_found_it_says_so_at_once():
+    inst = warehouse(30)
+    planner = lns.LNSPlanner(routes=False, memory_limit=1e3, clock="work")
+    with pytest.MonkeyPatch.context() as patch:
+        patch.setattr(lns.planner, "discrete_routes", lambda *a, **k: None)
+        patch.setattr(Problem, "build", lambda *a, **k: pytest.fail("built the box model"))
+        with pytest.raises(MemoryError, match="would not fit .* no discrete MAPF plan"):
+            planner.plan(inst)

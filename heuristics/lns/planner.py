@@ -139,8 +139,13 @@ class LNSPlanner(Planner):
                 return _ended(routed, phases, "", clock)
         if hint is None and not self._box_model_fits(instance):
             beyond = earlier_plan(routed, self._discrete_without_model(instance, clock))
-            if beyond is not None:
-                return _ended(beyond, phases, "discrete plan (no box model)", clock)
+            if beyond is None:  # building the model only to refuse it took minutes at 10,000
+                raise ModelTooLarge(
+                    f"the box model of these paths would not fit in the memory limit of "
+                    f"{self._memory_limit() / 1e9:.1f} GB (see --memory-limit), and no discrete "
+                    f"MAPF plan was found in {clock.elapsed():.0f} s"
+                )
+            return _ended(beyond, phases, "discrete plan (no box model)", clock)
         try:
             problem = self.build_problem(instance, hint)
             clock.charge(model_seconds(problem, clock))
@@ -209,8 +214,11 @@ class LNSPlanner(Planner):
     def _discrete_without_model(self, instance: Instance, clock: Clock) -> PlanResult | None:
         """A discrete MAPF plan executed, where the box model of the paths would not fit: the
         large-fleet path (LaCAM with PIBT, refined; in lockstep where that keeps every pair
-        apart). None if none is found."""
-        limit = min(self.policy.discrete_search_seconds, max(clock.remaining(), 0.0))
+        apart). It is the only plan there, so LaCAM searches for the rest of the time limit (at
+        10,000 robots its first plan took 30-50 s of a loaded machine, past the
+        `discrete_search_seconds` of a fallback). None if none is found."""
+        remaining = clock.remaining()
+        limit = None if math.isinf(remaining) else max(remaining, 0.0)
         plan = discrete_routes(instance, limit, refine_seconds=self.policy.discrete_seconds)
         return None if plan is None else executed(self, instance, plan, clock, [])
 
