@@ -25,8 +25,10 @@ earlier in the same free interval never hurts, since the robot can wait there, s
 state is exact for this model. Searches end at the goal in its last free interval (the robot
 parks for ever). A state is expanded once (no re-opening): where the goal is reserved late the
 key waits for it (`_sipp`), and a state may then be closed with a label later than its
-earliest, so such a route can arrive later than the earliest one; it stays legal and clear.
-Re-opening made the search exact there at 2.5-5x the expansions (den520d at 1,000 robots 12.3 M
+earliest, so such a route can arrive later than the earliest one, or be missed where only an
+early passage gets through; a search that finds nothing is run again with re-opening, which
+is exact, so a route is found whenever one exists. Re-opening every search made it exact
+everywhere at 2.5-5x the expansions (den520d at 1,000 robots 12.3 M
 against 5.0 M; warehouse-20-40-10-2-2 at 3,000: an import of 203-270 s against 72 s), and the
 routes it chose were not better: the plans' R_A at 1,000 robots on warehouse-20-40-10-2-2,
 Paris_1_256 and den520d were the same to the millisecond, and at 3,000 on the warehouse 668 s
@@ -317,6 +319,7 @@ def _sipp(
     to_goal,
     expanded,
     budget,
+    reopen,
 ):
     """Earliest-arrival route start -> goal, parked at the goal for ever (see the module
     docstring). Returns (cells, arrive, depart), empty arrays if there is none before
@@ -331,7 +334,9 @@ def _sipp(
     to clear then waits near it instead of the search exploring the whole map meanwhile.
     Without that wait (park at or before the arrival) the key is consistent and a state's
     first label popped is its earliest, so the route is the earliest; with it, ties in the key
-    may close a state with a later label, which is kept (no re-opening: module docstring)."""
+    may close a state with a later label, which is kept unless `reopen` (module docstring):
+    then a state reached earlier after it was expanded is opened again, and the arrival is
+    the earliest."""
     stride = c_lo.shape[1] + 1  # state id = cell * stride + free-interval index
     k0 = 0
     while k0 < c_n[start] and c_hi[start, k0] <= 0.0:
@@ -416,13 +421,14 @@ def _sipp(
                 if t_arr - h < sv or t_arr + h > ev:
                     continue
                 vid = v * stride + kv
-                if closed[vid] == gen:
-                    continue  # expanded already (no re-opening)
+                if closed[vid] == gen and not reopen:
+                    continue  # expanded already
                 if mark[vid] != gen or t_arr < best[vid]:
                     mark[vid] = gen
                     best[vid] = t_arr
                     parent[vid] = sid
                     leave[vid] = t_dep
+                    closed[vid] = gen - 1  # opened again (with `reopen`)
                     key = max(t_arr + to_goal[v] * m_orth, park)
                     heapq.heappush(heap, (key, to_goal[v], vid))
     if found < 0:
@@ -654,6 +660,12 @@ class SpaceTimeGrid:
                 return
             tables[full].grow()
 
+    def _reservations(self) -> tuple[np.ndarray, ...]:
+        """The kernels' view of the reservations, in their argument order: the block sides,
+        the cell, diagonal and edge tables (starts, ends, counts) and the start holds."""
+        tables = (self.cells, self.diagonals, self.edges)
+        return (self.sides, *(a for t in tables for a in (t.lo, t.hi, t.count)), self.hold)
+
     def follow(
         self, cells: np.ndarray, vmax: float = 1.0, horizon: float = INF
     ) -> TimedPath | None:
@@ -669,17 +681,7 @@ class SpaceTimeGrid:
             m_orth,
             m_diag,
             h,
-            self.sides,
-            self.cells.lo,
-            self.cells.hi,
-            self.cells.count,
-            self.diagonals.lo,
-            self.diagonals.hi,
-            self.diagonals.count,
-            self.edges.lo,
-            self.edges.hi,
-            self.edges.count,
-            self.hold,
+            *self._reservations(),
             float(horizon),
         )
         if len(arrive) == 0:
@@ -727,39 +729,34 @@ class SpaceTimeGrid:
             )
             self._stride = stride
             self._gen = 0
-        self._gen += 1
         sipp: Any = _sipp  # a numba dispatcher: its call signature is not visible to mypy
-        cells, arrive, depart = sipp(
-            self.free,
-            self.width,
-            self.height,
-            int(start),
-            int(goal),
-            self._forbidden,
-            self._forbid_mark,
-            m_orth,
-            m_diag,
-            h,
-            self.sides,
-            self.cells.lo,
-            self.cells.hi,
-            self.cells.count,
-            self.diagonals.lo,
-            self.diagonals.hi,
-            self.diagonals.count,
-            self.edges.lo,
-            self.edges.hi,
-            self.edges.count,
-            self.hold,
-            *self._scratch[:3],
-            self._scratch[3],
-            self._scratch[4],
-            self._gen,
-            float(horizon),
-            self.distances.from_cell(int(goal)) / self.cell,
-            self.expanded,
-            SEARCH_EXPANSIONS_PER_CELL * self.free_cells,
-        )
+        to_goal = self.distances.from_cell(int(goal)) / self.cell
+        for reopen in (False, True):  # re-opening only where the search found nothing
+            self._gen += 1
+            cells, arrive, depart = sipp(
+                self.free,
+                self.width,
+                self.height,
+                int(start),
+                int(goal),
+                self._forbidden,
+                self._forbid_mark,
+                m_orth,
+                m_diag,
+                h,
+                *self._reservations(),
+                *self._scratch[:3],
+                self._scratch[3],
+                self._scratch[4],
+                self._gen,
+                float(horizon),
+                to_goal,
+                self.expanded,
+                SEARCH_EXPANSIONS_PER_CELL * self.free_cells,
+                reopen,
+            )
+            if len(cells):
+                break
         if len(cells) == 0:
             return None
         # its cells timed as `follow` times them (same arrival): where the search had a choice
