@@ -26,13 +26,13 @@ state is exact for this model. Searches end at the goal in its last free interva
 parks for ever). A state is expanded once (no re-opening): where the goal is reserved late the
 key waits for it (`_sipp`), and a state may then be closed with a label later than its
 earliest, so such a route can arrive later than the earliest one, or be missed where only an
-early passage gets through; a search that finds nothing is run again with re-opening, which
-is exact, so a route is found whenever one exists. Re-opening every search made it exact
-everywhere at 2.5-5x the expansions (den520d at 1,000 robots 12.3 M
-against 5.0 M; warehouse-20-40-10-2-2 at 3,000: an import of 203-270 s against 72 s), and the
-routes it chose were not better: the plans' R_A at 1,000 robots on warehouse-20-40-10-2-2,
-Paris_1_256 and den520d were the same to the millisecond, and at 3,000 on the warehouse 668 s
-against 422 s without it. The kernel is compiled with numba; scratch arrays are reused across searches.
+early passage gets through; a search that ends with nothing before its budget runs out is run
+again with re-opening, which is exact. Re-opening every search made it exact everywhere at
+2.5-5x the expansions (den520d at 1,000 robots 12.3 M against 5.0 M; warehouse-20-40-10-2-2
+at 3,000: an import of 203-270 s against 72 s), and the routes it chose were not better: the
+plans' R_A at 1,000 robots on warehouse-20-40-10-2-2, Paris_1_256 and den520d were the same to
+the millisecond, and at 3,000 on the warehouse 668 s against 422 s without it. The kernel is
+compiled with numba; scratch arrays are reused across searches.
 """
 
 from __future__ import annotations
@@ -731,8 +731,10 @@ class SpaceTimeGrid:
             self._gen = 0
         sipp: Any = _sipp  # a numba dispatcher: its call signature is not visible to mypy
         to_goal = self.distances.from_cell(int(goal)) / self.cell
+        budget = SEARCH_EXPANSIONS_PER_CELL * self.free_cells
         for reopen in (False, True):  # re-opening only where the search found nothing
             self._gen += 1
+            began = self.expanded[0]
             cells, arrive, depart = sipp(
                 self.free,
                 self.width,
@@ -752,11 +754,11 @@ class SpaceTimeGrid:
                 float(horizon),
                 to_goal,
                 self.expanded,
-                SEARCH_EXPANSIONS_PER_CELL * self.free_cells,
+                budget,
                 reopen,
             )
-            if len(cells):
-                break
+            if len(cells) or self.expanded[0] - began > budget:
+                break  # found, or out of budget (re-opening expands more, never fewer)
         if len(cells) == 0:
             return None
         # its cells timed as `follow` times them (same arrival): where the search had a choice
