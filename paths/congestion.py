@@ -27,7 +27,9 @@ the key, now the last round's arrivals, latest first, where a robot with no rout
 rules may break the ones its fallback path breaks. The round with the earliest last arrival
 among those whose paths are acyclic is kept. Another round runs only while the last arrival is
 later than the longest robot alone by more than a round costs (counted in expanded states, a
-deterministic measure of its time): at 3,000 robots a round takes tens of seconds.
+deterministic measure of its time): at 3,000 robots a round takes tens of seconds; and only
+after a round that was kept (maze-128-128-2 at 200 robots: the second round arrived at 3,170 s
+against the first's 1,554 s, the third ran 23 s for a cyclic set of paths).
 """
 
 from __future__ import annotations
@@ -102,8 +104,11 @@ def congestion_routes(
         cells = [t.cells for t in timed]
         points = [planner.points(c) for c in cells]
         acyclic = safe or not cycle_components(points, radii, cells, planner.cell)
-        if acyclic and (best is None or actuation_times[-1] < best.actuation_times[0]):
+        improved = acyclic and (best is None or actuation_times[-1] < best.actuation_times[0])
+        if improved:
             best = CongestionRoutes(cells, timed, order, 0, round_, [actuation_times[-1]], relaxed)
+        elif round_ > 0:
+            break  # a round that kept nothing: the next one starts from its order, no better
         if actuation_times[-1] <= alone * (1 + 1e-9):
             break  # as early as the longest robot alone: no round can do better
         if actuation_times[-1] - alone <= SECONDS_PER_EXPANSION * (grid.expanded[0] - work):
