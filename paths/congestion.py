@@ -49,6 +49,12 @@ DEFAULT_BETA = 1.0  # seconds of priority per shortest path through a robot's go
 # What a round costs, measured in the states its searches expand, so that the number of rounds
 # does not depend on the machine: about 2 us each (warehouse-20-40-10-2-2, 1,000 robots)
 SECONDS_PER_EXPANSION = 2e-6
+# A robot's searches in a later round expand at most this many times what its searches took in
+# the round before (and at least ROUND_BUDGET_FLOOR states): in an order against the precedence
+# graph, searches that find no route under the rules spent the whole per-map budget
+# (maze-128-128-2 at 200 robots: 197 failed searches, 30 s of a 46 s import).
+ROUND_BUDGET_FACTOR = 4
+ROUND_BUDGET_FLOOR = 2000
 
 
 @dataclass
@@ -93,12 +99,14 @@ def congestion_routes(
     best: CongestionRoutes | None = None
     actuation_times: list[float] = []
     work = grid.expanded[0]
+    budgets = None  # the first round's searches: the grid's own budget
     for round_ in range(max(rounds, 1)):
         safe = round_ == 0  # in a topological order of `precedence`: acyclic by construction
         order = _order(precedence, key) if safe else np.argsort(key, kind="stable")
-        timed, relaxed = _route_in_order(
-            planner, grid, starts, goals, radii, vmax, tau, order, fallback, safe
+        timed, relaxed, spent = _route_in_order(
+            planner, grid, starts, goals, radii, vmax, tau, order, fallback, safe, budgets
         )
+        budgets = np.maximum(ROUND_BUDGET_FACTOR * spent, ROUND_BUDGET_FLOOR)
         arrival = np.array([t.arrival for t in timed]) + tau
         actuation_times.append(float(arrival.max()))
         cells = [t.cells for t in timed]
@@ -128,10 +136,13 @@ def _order(precedence: PrecedenceGraph, key: np.ndarray) -> np.ndarray:
     return np.asarray(order, dtype=np.int64)
 
 
-def _route_in_order(planner, grid, starts, goals, radii, vmax, tau, order, fallback, safe):
-    """Timed routes in `order`, and how many robots fell back. When the order is `safe` (a
-    topological order of the fallback paths' precedence graph) a robot that finds no route
-    takes its fallback path; otherwise it first may break the rules its fallback path breaks."""
+def _route_in_order(
+    planner, grid, starts, goals, radii, vmax, tau, order, fallback, safe, budgets=None
+):
+    """Timed routes in `order`, how many robots fell back, and the states each robot's
+    searches expanded. When the order is `safe` (a topological order of the fallback paths'
+    precedence graph) a robot that finds no route takes its fallback path; otherwise it first
+    may break the rules its fallback path breaks. `budgets`: expansions per robot and search."""
     n = len(starts)
     rank = np.empty(n, dtype=np.int64)
     rank[order] = np.arange(n)
@@ -140,20 +151,24 @@ def _route_in_order(planner, grid, starts, goals, radii, vmax, tau, order, fallb
     grid.hold_starts(starts.tolist(), vmax, tau)
     timed: list[TimedPath] = [TimedPath(np.zeros(0, np.int64), np.zeros(0), np.zeros(0))] * n
     relaxed = 0
+    spent = np.zeros(n, dtype=np.int64)
     for a in progress_bar(order.tolist(), "routing robots"):
         grid.hold[starts[a]] = 0.0
         forbidden = np.concatenate([starts[rank > rank[a]], goals[rank < rank[a]]])
         forbidden = forbidden[(forbidden != starts[a]) & (forbidden != goals[a])]
-        route = grid.search(starts[a], goals[a], vmax[a], forbidden)
+        budget = None if budgets is None else int(budgets[a])
+        began = grid.expanded[0]
+        route = grid.search(starts[a], goals[a], vmax[a], forbidden, budget=budget)
         if route is None and not safe:
             allowed = forbidden[~np.isin(forbidden, fallback[a])]
-            route = grid.search(starts[a], goals[a], vmax[a], allowed)
+            route = grid.search(starts[a], goals[a], vmax[a], allowed, budget=budget)
+        spent[a] = grid.expanded[0] - began
         if route is None:  # boxed in for now: the fallback path (in a safe order, it keeps them)
             relaxed += 1
             route = _untimed(planner, fallback[a], vmax[a])
         grid.reserve(route, vmax[a], pad=pad[a])
         timed[a] = route
-    return timed, relaxed
+    return timed, relaxed, spent
 
 
 def _untimed(planner: GridPlanner, cells: np.ndarray, vmax: float) -> TimedPath:

@@ -708,11 +708,12 @@ class SpaceTimeGrid:
         vmax: float = 1.0,
         forbidden: np.ndarray | None = None,
         horizon: float = INF,
+        budget: int | None = None,
     ) -> TimedPath | None:
         """The earliest-arrival timed path from `start` to `goal` (flat cell indices) against
         the reservations, never entering a `forbidden` cell other than the goal, timed as
         `follow` times its cells; None if there is none (arriving before `horizon`, within
-        SEARCH_EXPANSIONS_PER_CELL expansions per free cell)."""
+        `budget` expansions, at most SEARCH_EXPANSIONS_PER_CELL per free cell)."""
         m_orth, m_diag, h = self.move_times(vmax)
         self._forbid_mark += 1
         if forbidden is not None and len(forbidden):
@@ -731,7 +732,8 @@ class SpaceTimeGrid:
             self._gen = 0
         sipp: Any = _sipp  # a numba dispatcher: its call signature is not visible to mypy
         to_goal = self.distances.from_cell(int(goal)) / self.cell
-        budget = SEARCH_EXPANSIONS_PER_CELL * self.free_cells
+        most = SEARCH_EXPANSIONS_PER_CELL * self.free_cells
+        budget = most if budget is None else min(int(budget), most)
         for reopen in (False, True):  # re-opening only where the search found nothing
             self._gen += 1
             began = self.expanded[0]
