@@ -17,7 +17,7 @@ defaults) every robot's lag behind its ideal position is a function of its own l
 timesteps, and the realized robots keep the same 1/sqrt(2) cell apart on every plan measured
 (shared maps, 50-300 agents). That is more than 2 r = 0.6 m, but it is not a theorem for every
 radius, cell and amax, so the motion is taken only when the verifier's exact check of the whole
-motion (`min_separation`) finds every pair apart; otherwise there is none, and the caller
+motion (`keeps_apart`) finds every pair apart; otherwise there is none, and the caller
 executes the plan through the box model instead (MAPF-POST: its passing orders, padded by tau).
 The box model pads every handover by tau and cannot keep synchronised following round a corner
 or rotations at all, which is what this execution keeps.
@@ -33,7 +33,7 @@ import numpy as np
 from ..planners.instance import Instance
 from ..planners.timing import realize
 from ..planners.trajectory import Trajectory, actuation_time
-from ..planners.verify import collides_at_samples, min_separation
+from ..planners.verify import keeps_apart
 
 
 def lockstep_departures(arc: np.ndarray, step: float) -> tuple[np.ndarray, np.ndarray]:
@@ -63,11 +63,7 @@ def lockstep_motion(
             raise ValueError(f"{robot.id}: a move takes longer than a timestep of {step} s")
         knots = realize(checkpoints, departures, robot.vmax, robot.vmax / robot.amax)
         trajectories.append(Trajectory(robot.id, knots, robot.path))
-    if collides_at_samples(instance, trajectories):
-        return None
-    if min_separation(instance, trajectories) < 1.0:
-        return None
-    return trajectories
+    return trajectories if keeps_apart(instance, trajectories) else None
 
 
 def stretched_step(instance: Instance, step: float) -> float | None:

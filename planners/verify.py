@@ -170,6 +170,26 @@ def min_separation(
     return _closest_approach(instance, motion, tol, near, collide=False).ratio
 
 
+def keeps_apart(instance: Instance, trajectories: Sequence[Trajectory]) -> bool:
+    """Whether no two robots ever come closer than r_i + r_j (`min_separation` >= 1, decided
+    without the exact minimum): a sampled check first, which finds most collisions at a
+    fraction of the cost, then the windows where two robots are within their reach alone (the
+    minimum of a motion that touches is inside them; `min_separation` measures wider windows
+    first, where the closest approach may lie outside the reach)."""
+    if instance.n < 2:
+        return True
+    if collides_at_samples(instance, trajectories):
+        return False
+    if next(_near_path_pairs(instance, DEFAULT_TOL), None) is None:
+        return True
+    motion = _Motion(instance, list(trajectories))
+    radii = np.array([r.radius for r in instance.robots])
+    events = _robot_events(instance, motion, PIECE_REACHES * 2.0 * float(radii.max()))
+    closest = _Closest()
+    _scan(events, motion, radii, 1.0, DEFAULT_TOL, closest, False)
+    return not closest.ratio < 1.0
+
+
 def collides_at_samples(
     instance: Instance, trajectories: Sequence[Trajectory], samples: int = 64
 ) -> bool:

@@ -268,3 +268,11 @@ def test_the_report_lists_the_first_colliding_pairs_up_to_its_limit():
     assert report.pairs_checked == 21
     assert len(report.collisions) == V.MAX_ERRORS
     assert len({(c.robot_i, c.robot_j) for c in report.collisions}) == V.MAX_ERRORS
+
+
+@settings(max_examples=60, deadline=None)
+@given(random_plans(dim=2))
+def test_keeps_apart_decides_what_min_separation_measures(case):
+    """The decision (windows within the reach alone) agrees with the exact minimum."""
+    inst, trajectories = case
+    assert V.keeps_apart(inst, trajectories) == (min_separation(inst, trajectories) >= 1.0)

@@ -17,6 +17,7 @@ from ...planners.base import Clock, Halt, PlanResult, Status, Termination, termi
 from ...planners.conflicts import BYTES_PER_BOX
 from ...planners.instance import Instance
 from ...planners.stopping import Progress
+from ...planners.verify import keeps_apart
 from .. import routes
 from .discrete import dense
 from .finish import bounded_by
@@ -41,7 +42,7 @@ def synchronized_if_safe(instance: Instance, stop: str, policy: LNSPolicy) -> Pl
         return None  # both profiles run along a whole path at one speed limit
     static = instance.static_bound()
     plan = synchronized_plan(instance)
-    if keeps_apart(instance, plan):
+    if keeps_apart(instance, plan.trajectories):
         plan.status, plan.termination = Status.OPTIMAL, Termination.PROVEN
         plan.stats.update(start="synchronized", halt=Halt.BOUND_MET)
         return plan
@@ -49,23 +50,13 @@ def synchronized_if_safe(instance: Instance, stop: str, policy: LNSPolicy) -> Pl
     arrival = float(plan.stats["arrival"])
     optimal = arrival <= static * (1.0 + 1e-12)
     close = stop == "rt" and arrival <= static * (1.0 + policy.common_time_share)
-    if not (optimal or close) or not keeps_apart(instance, plan):
+    if not (optimal or close) or not keeps_apart(instance, plan.trajectories):
         return None
     halt = Halt.BOUND_MET if optimal else Halt.RT
     plan.status = Status.OPTIMAL if optimal else Status.FEASIBLE
     plan.termination = halt.termination
     plan.stats.update(start="common-time", halt=halt)
     return plan
-
-
-def keeps_apart(instance: Instance, plan: PlanResult) -> bool:
-    """Whether no two robots of the plan ever touch: a sampled check first (it finds most
-    collisions at a fraction of the cost), then the verifier's exact one."""
-    from ...planners.verify import collides_at_samples, min_separation
-
-    if collides_at_samples(instance, plan.trajectories):
-        return False
-    return min_separation(instance, plan.trajectories) >= 1.0
 
 
 def route_plan(
