@@ -34,6 +34,14 @@ from ..planners.workspace import GridSpace
 from .lockstep import plan_step
 from .pts import PTS
 
+# The refinement's budget is work, the states its searches expand, so that its plan is the
+# same on a busy machine as on an idle one (room-32-32-4 at 200 agents gave 64-87 steps when
+# it had 3 s of wall time): this many a nominal second (4.6 M/s on room-32-32-4 at 200 agents,
+# 2.9 M/s on empty-16-16 at 100, at a load of 3 on this machine), and at most REFINE_WALL_CAP
+# times its nominal seconds of wall time (large maps, where a search costs more).
+REFINE_EXPANSIONS_PER_SECOND = 4e6
+REFINE_WALL_CAP = 4.0
+
 
 @dataclass
 class Rerouted:
@@ -224,9 +232,9 @@ def discrete_routes(
     instance: Instance, time_limit: float | None = None, refine_seconds: float = 0.0
 ) -> DiscreteRoutes | None:
     """Every robot on the path of a discrete MAPF plan (`stsf.paths.mapf.lacam`, then `refine`d
-    for `refine_seconds`: robots may step aside and come back, so goals in doorways are no
-    cycle); each path is its cells with waits dropped. None when some path is not a grid path
-    or no plan is found in `time_limit`."""
+    for `refine_seconds` of nominal work: robots may step aside and come back, so goals in
+    doorways are no cycle); each path is its cells with waits dropped. None when some path is
+    not a grid path or no plan is found in `time_limit`."""
     located = endpoint_cells(instance)
     if located is None:
         return None
@@ -237,8 +245,9 @@ def discrete_routes(
         return None
     if plan is None:
         return None
-    if refine_seconds > 0:
-        plan = refine(grid.free, plan, refine_seconds)
+    if refine_seconds > 0:  # a budget of work, capped in wall time
+        work = int(REFINE_EXPANSIONS_PER_SECOND * refine_seconds)
+        plan = refine(grid.free, plan, REFINE_WALL_CAP * refine_seconds, work=work)
     paths, arcs = {}, []
     for k in range(instance.n):
         xy = np.column_stack([plan.cells[:, k] % grid.width, plan.cells[:, k] // grid.width])

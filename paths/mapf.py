@@ -823,6 +823,7 @@ class _Reservations:
         self.parent = np.empty(0, dtype=np.int32)  # per (t, vertex) of a search: its parent
         self.seen = np.empty(0, dtype=np.int32)  # per (t, vertex): the search that reached it
         self.searches = 0
+        self.expanded = np.zeros(1, dtype=np.int64)  # states the searches expanded: their work
         for k, path in enumerate(paths):
             self.add(k, path)
 
@@ -877,15 +878,16 @@ def _reserve(at, path, k):
         _I32,
         _I32,
         types.int64,
+        _I64,
     ),  # fmt: skip
     cache=True,
 )
 def _space_time_search(
-    start, goal, indptr, indices, h, at, parked, horizon, budget, parent, seen, search
+    start, goal, indptr, indices, h, at, parked, horizon, budget, parent, seen, search, spent
 ):
     """Kernel of `_space_time_path`: the vertices of the path, or an empty array. `parent`
     (the vertex a state was reached from) and `seen` are scratch arrays per (t, vertex) key;
-    an entry counts only if `seen` holds `search`."""
+    an entry counts only if `seen` holds `search`. spent[0] counts the states expanded."""
     vertices = len(h)
     steps = at.shape[0]
     free_after = -1  # the last timestep someone else is at the goal
@@ -900,6 +902,7 @@ def _space_time_search(
     parent[start] = -1
     while len(heap) and budget > 0:
         budget -= 1
+        spent[0] += 1
         _, negative_t, c = heapq.heappop(heap)
         t = -negative_t
         if c == goal and t > free_after:
@@ -956,6 +959,7 @@ def _space_time_path(
         taken.parent,
         taken.seen,
         search,
+        taken.expanded,
     )
     return path if len(path) else None
 
@@ -967,6 +971,7 @@ def refine(
     seed: int = 0,
     group: int = 8,
     rounds: int | None = None,
+    work: int | None = None,
 ) -> DiscretePlan:
     """A plan of lower `plan_cost` (its makespan, then its sum of costs): large-neighbourhood
     search (MAPF-LNS, Li et al., IJCAI 2021, as LaCAM3 refines its plans) that replans `group`
@@ -974,7 +979,9 @@ def refine(
     new paths when the cost drops. Half the groups start from an agent that arrives last
     (replanned first, so that it gets the room the others leave), the rest from one picked by
     its delay (steps over its own shortest path); each group adds agents that share cells with
-    the first, then random ones. At most `rounds` groups (None: until `time_limit`)."""
+    the first, then random ones. At most `rounds` groups and `work` expanded states of the
+    searches (None: until `time_limit`, which stays a cap): a budget of work gives the same
+    plan on a busy machine as on an idle one."""
     began = time.perf_counter()
     graph = FreeGraph.of(free)
     vertex_plan = graph.vertex[plan.cells]
@@ -993,6 +1000,8 @@ def refine(
     done = 0
     while time.perf_counter() - began < time_limit and n > 1:
         if rounds is not None and done >= rounds:
+            break
+        if work is not None and taken.expanded[0] >= work:
             break
         done += 1
         first = _group_leader(lengths, shortest, rng)
