@@ -26,6 +26,7 @@ conflict (`_touching`).
 from __future__ import annotations
 
 import dataclasses
+import functools
 import math
 import time
 from dataclasses import dataclass, field
@@ -37,7 +38,7 @@ from numba import njit
 
 from ..milp.model import possible_orders, tie_groups
 from ..milp.orders import trajectory_passage_times
-from ..planners.conflicts import DEFAULT_SLICE_FACTOR, build_conflict_model
+from ..planners.conflicts import DEFAULT_SLICE_FACTOR, build_conflict_model, distinct_per_robot
 from ..planners.instance import (
     InputError,
     Instance,
@@ -47,7 +48,7 @@ from ..planners.instance import (
     write_json,
 )
 from ..planners.timing import clears_first
-from ..planners.trajectory import Trajectory, reach_times
+from ..planners.trajectory import Trajectory, leave_times, reach_times
 from ..planners.verify import followed_instance
 
 ADG_FORMAT = "stsf-adg/1"
@@ -56,7 +57,7 @@ ORDER_TOL = 1e-9
 FINEST_SLICE = 1.0 / 64  # finest slice factor tried for pairs the plan passes inside one box
 REFINE = 2  # each refinement cuts the shared pieces' slices this many times shorter
 TOUCH_TOL = 1e-9  # metres: boxes keep robots r_i + r_j - TOUCH_TOL apart (see `_touching`)
-SEARCH_CAP = 4096  # nodes a transitive-reduction search visits at most for one dependency
+SEARCH_CAP = 1 << 22  # nodes a transitive-reduction search visits at most for one dependency
 PLAN_TOL = 1e-6  # seconds: the plan's orders hold within this (ORDER_TOL, rounding)
 
 
@@ -72,10 +73,15 @@ class Passings:
     start: np.ndarray  # (B, 2) bool: the side holds its robot's start
     goal: np.ndarray  # (B, 2) bool: the side holds its robot's goal
     first: np.ndarray  # (B,) int: the side whose robot clears the box first
-    group: np.ndarray  # (B,) int: tie group (overlapping boxes of one pair, `milp.model`)
     paths: tuple[np.ndarray | None, ...] = ()  # per robot the plan's own path (None: instance's)
     plan: tuple[Trajectory, ...] = ()  # the plan's trajectories
     stats: dict[str, Any] = field(default_factory=dict)
+
+    @functools.cached_property
+    def group(self) -> np.ndarray:
+        """(B,) int: tie group (overlapping boxes of one pair, `milp.model`); only the
+        executor of `reorder` reads it, so the graph does not pay for it."""
+        return tie_groups(self)
 
     @property
     def n_robots(self) -> int:
@@ -109,7 +115,7 @@ def read_passings(
     instance's are fixed, other start or goal)."""
     followed = check_plan(instance, trajectories)
     touching = _touching(followed)
-    model = build_conflict_model(touching, slice_factor=slice_factor)
+    model = build_conflict_model(touching, slice_factor=slice_factor, boxes_only=True)
     boxes = _BoxSet.of(model, followed)
     ordered, entry, exit_ = boxes.ordered(trajectories)
     stats: dict[str, Any] = {"boxes_shared": int(np.sum(~ordered.any(axis=1)))}
@@ -134,7 +140,7 @@ def read_passings(
     )
     first = _first_sides(boxes, ordered, entry, exit_)
     paths = tuple(t.path for t in trajectories)
-    built = Passings(
+    return Passings(
         followed,
         boxes.robot,
         boxes.lo,
@@ -142,15 +148,10 @@ def read_passings(
         boxes.start,
         boxes.goal,
         first,
-        _NO_GROUPS,
         paths,
         tuple(trajectories),
         stats,
     )
-    return dataclasses.replace(built, group=tie_groups(built))
-
-
-_NO_GROUPS = np.zeros(0, dtype=np.int64)
 
 
 def _touching(instance: Instance) -> Instance:
@@ -222,7 +223,10 @@ class _BoxSet:
                 piece = rb.path[s : s + 2]
                 sub.append(dataclasses.replace(rb, id=f"{k}{tag}", path=piece, leg_vmax=None))
         model = build_conflict_model(
-            dataclasses.replace(instance, robots=tuple(sub)), slice_factor=factor, eps=eps
+            dataclasses.replace(instance, robots=tuple(sub)),
+            slice_factor=factor,
+            eps=eps,
+            boxes_only=True,
         )
         mine = (model.robot[:, 0] % 2 == 0) & (model.robot[:, 1] == model.robot[:, 0] + 1)
         k = model.robot[mine, 0] // 2
@@ -536,19 +540,17 @@ def graph_of(passings: Passings, planner: str = "", reduce: bool = True) -> Depe
     src, h, dst, g = src[keep], h[keep], dst[keep], g[keep]
     stats = dict(passings.stats, boxes=passings.n_boxes, pairwise=int(keep.sum()))
     lengths = np.array([r.length for r in inst.robots])
-    bounds = _bounds(n, lengths, src, h, dst, g)
+    bounds, before, after = _actions(n, lengths, src, h, dst, g)
     stats["actions_unmerged"] = sum(len(b) - 1 for b in bounds)
-    before, after = _indexed(bounds, src, h, dst, g)
     if not acyclic(bounds, before, after):
         raise InputError(_cycle_message(inst))
     if reduce:
-        finish = np.concatenate(
-            [reach_times(t.knots, b[1:]) for t, b in zip(passings.plan, bounds, strict=True)]
-        )
-        redundant = transitive_redundant(bounds, before, after, finish)
+        plan = list(zip(passings.plan, bounds, strict=True))
+        finish = np.concatenate([reach_times(t.knots, b[1:]) for t, b in plan])
+        start = np.concatenate([leave_times(t.knots, b[:-1]) for t, b in plan])
+        redundant = transitive_redundant(bounds, before, after, finish, start=start)
         src, h, dst, g = src[~redundant], h[~redundant], dst[~redundant], g[~redundant]
-        bounds = _bounds(n, lengths, src, h, dst, g)
-        before, after = _indexed(bounds, src, h, dst, g)
+        bounds, before, after = _actions(n, lengths, src, h, dst, g)
     stats.update(dependencies=len(src), actions=sum(len(b) - 1 for b in bounds))
     ids = tuple(r.id for r in inst.robots)
     paths = passings.paths or (None,) * n
@@ -590,37 +592,18 @@ def _front_sorted(key, h):  # pragma: no cover - compiled
     return keep
 
 
-def _bounds(n, lengths, src, h, dst, g) -> tuple[np.ndarray, ...]:
-    """Per robot the sorted distinct action boundaries: 0, the path length, every arc a
-    dependency names on it."""
-    owner = np.concatenate([src, dst, np.arange(n), np.arange(n)])
-    arcs = np.concatenate([h, g, np.zeros(n), lengths])
-    order = np.lexsort((arcs, owner))
-    owner, arcs = owner[order], arcs[order]
-    fresh = np.r_[True, (owner[1:] != owner[:-1]) | (arcs[1:] != arcs[:-1])]
-    owner, arcs = owner[fresh], arcs[fresh]
-    cut = np.searchsorted(owner, np.arange(n + 1))
-    return tuple(arcs[cut[r] : cut[r + 1]] for r in range(n))
-
-
-def _indexed(bounds, src, h, dst, g) -> tuple[np.ndarray, np.ndarray]:
-    """(before, after) (E, 2): the action that ends at h and the one that starts at g."""
-    a = _index_in(bounds, src, h) - 1
-    b = _index_in(bounds, dst, g)
-    before = np.column_stack([src, a]).astype(np.int64).reshape(-1, 2)
-    after = np.column_stack([dst, b]).astype(np.int64).reshape(-1, 2)
-    return before, after
-
-
-def _index_in(bounds, robot: np.ndarray, arcs: np.ndarray) -> np.ndarray:
-    """Per query, the index of `arcs` among its robot's bounds (searchsorted, left)."""
-    out = np.empty(len(robot), dtype=np.int64)
-    order = np.argsort(robot, kind="stable")
-    cut = np.searchsorted(robot[order], np.arange(len(bounds) + 1))
-    for r in np.flatnonzero(np.diff(cut)):
-        rows = order[cut[r] : cut[r + 1]]
-        out[rows] = np.searchsorted(bounds[r], arcs[rows])
-    return out
+def _actions(n, lengths, src, h, dst, g):
+    """Per robot the sorted distinct action boundaries (0, the path length, every arc a
+    dependency names on it), and the dependencies as (before, after) (E, 2): the action that
+    ends at h and the one that starts at g."""
+    owner = np.concatenate([src, dst, np.arange(n), np.arange(n)]).astype(np.int64)
+    arcs = np.concatenate([h, g, np.zeros(n), lengths]).astype(np.float64)
+    uniq, start_of, local = distinct_per_robot(n, owner, arcs)
+    bounds = tuple(uniq[start_of[r] : start_of[r + 1]] for r in range(n))
+    e = len(src)
+    before = np.column_stack([src, local[:e] - 1]).astype(np.int64).reshape(-1, 2)
+    after = np.column_stack([dst, local[e : 2 * e]]).astype(np.int64).reshape(-1, 2)
+    return bounds, before, after
 
 
 def node_index(bounds: tuple[np.ndarray, ...]):
@@ -647,76 +630,125 @@ def transitive_redundant(
     after: np.ndarray,
     finish: np.ndarray,
     cap: int = SEARCH_CAP,
+    start: np.ndarray | None = None,
 ) -> np.ndarray:
     """Mask of the dependencies that the others imply with the robots' chains of actions
-    (a transitive reduction of an acyclic graph). For dependency u -> x, a search backwards
-    from x, not through it, over what must be finished before x starts: a node of u's robot
-    at or after u implies it. The plan's own finishing time of every action (`finish`) prunes
-    the search: along any path the plan's times grow, so a node the plan finished before u
-    cannot be reached from u. A search that visits more than `cap` nodes keeps its
-    dependency (a redundant dependency kept is only one more wait)."""
+    (the transitive reduction of an acyclic graph). For dependency u -> x, a search from both
+    ends, one step each in turn, not through u -> x: backwards from x over what must be
+    finished before x starts, forwards from u over what may start only after u; it succeeds
+    where they meet, or where the backward one reaches u's robot at or after u, or the forward
+    one x's robot at or before x. It fails once either side has nothing left: that side's
+    set is complete. The plan's own times prune both (along any path the plan's times grow):
+    backwards, a node the plan started (`start`; else finished, `finish`) before u finished
+    cannot be reached from u; forwards, a node the plan finished after x started cannot reach
+    x. A search that visits more than `cap` nodes keeps its dependency (a redundant
+    dependency kept is only one more wait); none does on the 1,000-robot plans measured, so
+    the graph is the transitive reduction, whatever the order of the boxes."""
     offset, robot_of, index_of = node_index(bounds)
     u = (offset[before[:, 0]] + before[:, 1]).astype(np.int64)
     v = (offset[after[:, 0]] + after[:, 1]).astype(np.int64)
-    order = np.argsort(v, kind="stable").astype(np.int64)
-    in_ptr = np.searchsorted(v[order], np.arange(int(offset[-1]) + 1)).astype(np.int64)
-    return _implied(
-        offset,
-        robot_of,
-        index_of,
-        in_ptr,
-        order,
-        u,
-        v,
-        np.ascontiguousarray(finish, dtype=np.float64),
-        int(cap),
-    )
+    n_nodes = int(offset[-1])
+    into = np.argsort(v, kind="stable").astype(np.int64)
+    in_ptr = np.searchsorted(v[into], np.arange(n_nodes + 1)).astype(np.int64)
+    out_of = np.argsort(u, kind="stable").astype(np.int64)
+    out_ptr = np.searchsorted(u[out_of], np.arange(n_nodes + 1)).astype(np.int64)
+    finish = np.ascontiguousarray(finish, dtype=np.float64)
+    start = finish if start is None else np.ascontiguousarray(start, dtype=np.float64)
+    graph = (offset, robot_of, index_of, in_ptr, into, out_ptr, out_of, u, v)
+    redundant, capped = _implied(*graph, finish, start, int(cap))
+    return redundant
 
 
 @njit(cache=True)
-def _implied(offset, robot_of, index_of, in_ptr, in_edge, u, v, finish, cap):  # pragma: no cover
+def _implied(
+    offset, robot_of, index_of, in_ptr, into, out_ptr, out_of, u, v, finish, start, cap
+):  # pragma: no cover - compiled
+    """`transitive_redundant`'s searches: (redundant mask, number of searches cut short).
+    Stamps are the dependency's index; a node's chain neighbours are the adjacent ids."""
     n_nodes = len(robot_of)
-    stamp = np.full(n_nodes, -1, dtype=np.int64)
-    stack = np.empty(n_nodes, dtype=np.int64)
+    back_stamp = np.full(n_nodes, -1, dtype=np.int64)
+    fore_stamp = np.full(n_nodes, -1, dtype=np.int64)
+    back = np.empty(n_nodes, dtype=np.int64)
+    fore = np.empty(n_nodes, dtype=np.int64)
     redundant = np.zeros(len(u), dtype=np.bool_)
+    capped = 0
     for e in range(len(u)):
-        x, src = v[e], u[e]
-        a_robot, a_index, floor = robot_of[src], index_of[src], finish[src] - PLAN_TOL
-        top = 0
-        stamp[x] = e
-        if x != offset[robot_of[x]]:
-            stamp[x - 1] = e
-            stack[top] = x - 1
-            top += 1
-        for k in range(in_ptr[x], in_ptr[x + 1]):
-            y = u[in_edge[k]]
-            if in_edge[k] != e and stamp[y] != e:
-                stamp[y] = e
-                stack[top] = y
-                top += 1
+        x, w = v[e], u[e]
+        a_robot, a_index, floor = robot_of[w], index_of[w], finish[w] - PLAN_TOL
+        b_robot, b_index, ceiling = robot_of[x], index_of[x], start[x] + PLAN_TOL
+        back_stamp[x] = e
+        fore_stamp[w] = e
+        nb = _push_before(x, e, e, offset, robot_of, in_ptr, into, u, back, 0, back_stamp)
+        nf = _push_after(w, e, e, offset, robot_of, out_ptr, out_of, v, fore, 0, fore_stamp)
         visits = 0
-        while top > 0 and visits < cap:
-            top -= 1
-            y = stack[top]
-            visits += 1
+        while nb > 0 and nf > 0:
+            if visits >= cap:
+                capped += 1
+                break
+            visits += 2
+            nb -= 1
+            y = back[nb]
             if robot_of[y] == a_robot:
                 if index_of[y] >= a_index:
                     redundant[e] = True
                     break
-                continue
-            if finish[y] < floor:
-                continue
-            if y != offset[robot_of[y]] and stamp[y - 1] != e:
-                stamp[y - 1] = e
-                stack[top] = y - 1
-                top += 1
-            for k in range(in_ptr[y], in_ptr[y + 1]):
-                z = u[in_edge[k]]
-                if stamp[z] != e:
-                    stamp[z] = e
-                    stack[top] = z
-                    top += 1
-    return redundant
+            elif fore_stamp[y] == e:
+                redundant[e] = True
+                break
+            elif start[y] >= floor:
+                nb = _push_before(y, e, -1, offset, robot_of, in_ptr, into, u, back, nb, back_stamp)
+            nf -= 1
+            y = fore[nf]
+            if robot_of[y] == b_robot:
+                if index_of[y] <= b_index:
+                    redundant[e] = True
+                    break
+            elif back_stamp[y] == e:
+                redundant[e] = True
+                break
+            elif finish[y] <= ceiling:
+                nf = _push_after(
+                    y, e, -1, offset, robot_of, out_ptr, out_of, v, fore, nf, fore_stamp
+                )
+    return redundant, capped
+
+
+@njit(cache=True, inline="always")
+def _push_before(
+    y, e, skip, offset, robot_of, in_ptr, into, u, stack, top, stamp
+):  # pragma: no cover
+    """Push y's unstamped predecessors (its chain's previous action, the sources of its
+    dependencies but `skip`) onto `stack` from `top`; the new top."""
+    if y != offset[robot_of[y]] and stamp[y - 1] != e:
+        stamp[y - 1] = e
+        stack[top] = y - 1
+        top += 1
+    for k in range(in_ptr[y], in_ptr[y + 1]):
+        z = u[into[k]]
+        if into[k] != skip and stamp[z] != e:
+            stamp[z] = e
+            stack[top] = z
+            top += 1
+    return top
+
+
+@njit(cache=True, inline="always")
+def _push_after(
+    y, e, skip, offset, robot_of, out_ptr, out_of, v, stack, top, stamp
+):  # pragma: no cover
+    """Push y's unstamped successors (its chain's next action, the targets of its
+    dependencies but `skip`) onto `stack` from `top`; the new top."""
+    if y + 1 != offset[robot_of[y] + 1] and stamp[y + 1] != e:
+        stamp[y + 1] = e
+        stack[top] = y + 1
+        top += 1
+    for k in range(out_ptr[y], out_ptr[y + 1]):
+        z = v[out_of[k]]
+        if out_of[k] != skip and stamp[z] != e:
+            stamp[z] = e
+            stack[top] = z
+            top += 1
+    return top
 
 
 def _topological(n_nodes, offset, robot_of, u, v) -> np.ndarray | None:

@@ -113,19 +113,24 @@ def build_conflict_model(
     slice_factor: float | None = DEFAULT_SLICE_FACTOR,
     eps: float = DEFAULT_EPS,
     memory_limit: float | None = None,
+    boxes_only: bool = False,
 ) -> ConflictModel:
     """Compute the box cover of every robot pair of `instance`.
 
     `slice_factor=None` keeps one box per convex piece (the paper's bounding box per segment pair).
     `memory_limit` (bytes): `ModelTooLarge` once the candidate segment pairs, or the boxes
     they slice into, would need more (counted before they are made, `BYTES_PER_BOX` each).
+    `boxes_only`: the boxes without the checkpoints (`checkpoints` empty, `k_lo`/`k_hi`
+    (0, 2)), for readers of the boxes alone (the dependency graph); in 2-D its broad phase is
+    `segment_pairs_within` (the same segment pairs as the STRtree, in another order: the
+    STRtree's order is kept where it fixes the 2-D references' box order).
     """
     t0 = time.perf_counter()
     seg = _Segments(instance)
-    a, b = _candidate_segment_pairs(seg, instance)
+    a, b = _candidate_segment_pairs(seg, instance, grid=boxes_only)
     check_memory(len(a), BYTES_PER_SEGMENT_PAIR, "segment pairs", memory_limit)
     path_boxes = _path_boxes(seg, _pair_boxes(seg, a, b, slice_factor, memory_limit), eps)
-    model = _assemble(instance, path_boxes, slice_factor, eps)
+    model = _assemble(instance, path_boxes, slice_factor, eps, checkpoints=not boxes_only)
     object.__setattr__(model, "build_seconds", time.perf_counter() - t0)
     return model
 
@@ -204,14 +209,15 @@ class _Segments:
 
 
 def _candidate_segment_pairs(
-    seg: _Segments, instance: Instance, only: np.ndarray | None = None
+    seg: _Segments, instance: Instance, only: np.ndarray | None = None, grid: bool = False
 ) -> tuple[np.ndarray, np.ndarray]:
     """Segment pairs of different robots whose distance may be below r_i + r_j, robot of the
     first < robot of the second; with `only` (a mask over robots) just the pairs with a robot
     of the mask. 2-D: an STRtree query on the segments (its pair order fixes the box order of
-    the 2-D references); 3-D: `segment_pairs_within` (a 3-D grid, exact 3-D segment
-    distance), sorted by segment index."""
-    if instance.dim != 2:
+    the 2-D references); 3-D, or `grid`: `segment_pairs_within` (a 3-D grid, exact segment
+    distance; 6x faster than the STRtree on 1,000 robots' 30k segments, the same pairs),
+    sorted by segment index."""
+    if instance.dim != 2 or grid:
         a, b = segment_pairs_within(seg.p0, seg.p1, seg.radius, owner=seg.robot)
         if only is not None:
             mine = only[seg.robot[a]] | only[seg.robot[b]]
@@ -343,12 +349,15 @@ def _path_boxes(seg: _Segments, bx: _Boxes, eps: float) -> _PathBoxes:
     return _PathBoxes(robot, lo, hi, start, goal, bx.conflict, seg.path_length)
 
 
-def _assemble(instance, boxes: _PathBoxes, slice_factor, eps) -> ConflictModel:
-    """Checkpoints, the per-robot box index and dense conflict ids."""
+def _assemble(instance, boxes: _PathBoxes, slice_factor, eps, checkpoints=True) -> ConflictModel:
+    """Checkpoints (unless not `checkpoints`), the per-robot box index and dense conflict ids."""
     n = instance.n
     robot, lo, hi = boxes.robot, boxes.lo, boxes.hi
     stops = [r.stops for r in instance.robots]  # a leg-by-leg robot's vertices (timing.py)
-    checkpoints, k_lo, k_hi = _checkpoints(n, robot, lo, hi, boxes.path_length, stops)
+    if checkpoints:
+        points, k_lo, k_hi = _checkpoints(n, robot, lo, hi, boxes.path_length, stops)
+    else:
+        points, k_lo, k_hi = (), np.zeros((0, 2), np.int64), np.zeros((0, 2), np.int64)
     boxes_of = _robot_box_index(n, robot)
     # dense ids of the pieces left (boxes.conflict is non-decreasing: np.unique's inverse)
     new_piece = np.ones(len(boxes.conflict), dtype=bool)
@@ -362,7 +371,7 @@ def _assemble(instance, boxes: _PathBoxes, slice_factor, eps) -> ConflictModel:
         start=boxes.start,
         goal=boxes.goal,
         conflict=conflict.reshape(-1),
-        checkpoints=checkpoints,
+        checkpoints=points,
         k_lo=k_lo,
         k_hi=k_hi,
         slice_factor=float("inf") if slice_factor is None else float(slice_factor),
@@ -379,14 +388,14 @@ def _checkpoints(n, robot, lo, hi, path_len, stops):
     owners = np.repeat(np.arange(n), [len(s) for s in stops])
     all_robot = np.concatenate([all_robot, np.arange(n), np.arange(n), owners]).astype(np.int64)
     values = np.concatenate([lo[:, 0], lo[:, 1], hi[:, 0], hi[:, 1], np.zeros(n), path_len, *stops])
-    uniq_value, start_of, local = _distinct_per_robot(n, all_robot, values.astype(np.float64))
+    uniq_value, start_of, local = distinct_per_robot(n, all_robot, values.astype(np.float64))
     checkpoints = tuple(uniq_value[start_of[r] : start_of[r + 1]] for r in range(n))
     k_lo = np.stack([local[:nb], local[nb : 2 * nb]], 1)
     k_hi = np.stack([local[2 * nb : 3 * nb], local[3 * nb : 4 * nb]], 1)
     return checkpoints, k_lo, k_hi
 
 
-def _distinct_per_robot(
+def distinct_per_robot(
     n: int, owner: np.ndarray, values: np.ndarray
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """The distinct values of each robot in ascending order (flat, robot r's from
@@ -400,7 +409,7 @@ def _distinct_per_robot(
 
 @lazy_njit("Tuple((float64[::1], int64[::1], int64[::1]))(float64[::1], int64[::1], int64[::1])")
 def _distinct_of_groups(values, count, grouped):  # pragma: no cover - compiled
-    """`_distinct_per_robot` once the values are grouped by robot (robot r's are
+    """`distinct_per_robot` once the values are grouped by robot (robot r's are
     grouped[count[r] : count[r + 1]], in input order)."""
     n = len(count) - 1
     total = len(values)

@@ -70,7 +70,7 @@ def test_distinct_per_robot_is_the_lexsort_result(n, size, seed):
     owner = np.concatenate([rng.integers(0, n, size), np.arange(n)]).astype(np.int64)
     # few distinct values, so ties are common; -0.0 and 0.0 tie (the first in input order wins)
     values = rng.choice(np.array([-0.0, 0.0, 0.5, 1.0, 1.0 + 1e-15, 3.0]), len(owner))
-    got = conflicts._distinct_per_robot(n, owner, values.astype(np.float64))
+    got = conflicts.distinct_per_robot(n, owner, values.astype(np.float64))
     want = lexsort_reference(n, owner, values)
     assert np.array_equal(got[0].view(np.int64), want[0].view(np.int64))  # -0.0 is not 0.0
     assert np.array_equal(got[1], want[1])
