@@ -57,6 +57,7 @@ ORDER_TOL = 1e-9
 FINEST_SLICE = 1.0 / 64  # finest slice factor tried for pairs the plan passes inside one box
 REFINE = 2  # each refinement cuts the shared pieces' slices this many times shorter
 TOUCH_TOL = 1e-9  # metres: boxes keep robots r_i + r_j - TOUCH_TOL apart (see `_touching`)
+REACH_LABELS = 2  # interval labels per action (visits on 1,000 robots: 161 M bare, 53 M with 2)
 SEARCH_CAP = 1 << 22  # nodes a transitive-reduction search visits at most for one dependency
 PLAN_TOL = 1e-6  # seconds: the plan's orders hold within this (ORDER_TOL, rounding)
 
@@ -641,7 +642,8 @@ def transitive_redundant(
     set is complete. The plan's own times prune both (along any path the plan's times grow):
     backwards, a node the plan started (`start`; else finished, `finish`) before u finished
     cannot be reached from u; forwards, a node the plan finished after x started cannot reach
-    x. A search that visits more than `cap` nodes keeps its dependency (a redundant
+    x; and so do interval labels (`_interval_labels`): a node whose label does not nest in
+    u's (x's in its) is not reachable from u (does not reach x). A search that visits more than `cap` nodes keeps its dependency (a redundant
     dependency kept is only one more wait); none does on the 1,000-robot plans measured, so
     the graph is the transitive reduction, whatever the order of the boxes."""
     offset, robot_of, index_of = node_index(bounds)
@@ -654,17 +656,78 @@ def transitive_redundant(
     out_ptr = np.searchsorted(u[out_of], np.arange(n_nodes + 1)).astype(np.int64)
     finish = np.ascontiguousarray(finish, dtype=np.float64)
     start = finish if start is None else np.ascontiguousarray(start, dtype=np.float64)
+    low, rank = _interval_labels(offset, robot_of, out_ptr, v[out_of], REACH_LABELS)
     graph = (offset, robot_of, index_of, in_ptr, into, out_ptr, out_of, u, v)
-    redundant, capped = _implied(*graph, finish, start, int(cap))
+    redundant, capped = _implied(*graph, finish, start, low, rank, int(cap))
     return redundant
 
 
 @njit(cache=True)
+def _interval_labels(offset, robot_of, out_ptr, out_dst, k):  # pragma: no cover - compiled
+    """GRAIL labels (Yildirim, Chaoji, Zaki, VLDB 2010) of the actions' graph (chains and
+    dependencies): per depth-first traversal t, rank[y, t] is y's post-order number and
+    low[y, t] the least rank below y, so y reaches z only if low[y] <= low[z] and
+    rank[z] <= rank[y] in every traversal. Traversals differ in their root order (ascending,
+    descending) and the child each node starts at."""
+    n = len(robot_of)
+    low = np.empty((n, k), dtype=np.int64)
+    rank = np.empty((n, k), dtype=np.int64)
+    seen = np.zeros(n, dtype=np.int64)
+    stack = np.empty(n, dtype=np.int64)
+    slot = np.zeros(n, dtype=np.int64)
+    for t in range(k):
+        counter = 0
+        for q in range(n):
+            root = q if t % 2 == 0 else n - 1 - q
+            if seen[root] == t + 1:
+                continue
+            seen[root] = t + 1
+            slot[root] = 0
+            low[root, t] = n
+            stack[0] = root
+            top = 1
+            while top > 0:
+                y = stack[top - 1]
+                dependents = out_ptr[y + 1] - out_ptr[y]
+                degree = dependents + (1 if y + 1 != offset[robot_of[y] + 1] else 0)
+                if slot[y] < degree:
+                    j = (slot[y] + y * (2 * t + 1) + 7919 * t) % degree
+                    slot[y] += 1
+                    z = out_dst[out_ptr[y] + j] if j < dependents else y + 1
+                    if seen[z] != t + 1:
+                        seen[z] = t + 1
+                        slot[z] = 0
+                        low[z, t] = n
+                        stack[top] = z
+                        top += 1
+                    elif low[z, t] < low[y, t]:
+                        low[y, t] = low[z, t]
+                    continue
+                rank[y, t] = counter
+                low[y, t] = min(low[y, t], counter)
+                counter += 1
+                top -= 1
+                if top > 0 and low[y, t] < low[stack[top - 1], t]:
+                    low[stack[top - 1], t] = low[y, t]
+    return low, rank
+
+
+@njit(cache=True, inline="always")
+def _may_reach(low, rank, y, z):  # pragma: no cover - compiled
+    """False only if y cannot reach z (`_interval_labels`)."""
+    for t in range(low.shape[1]):  # noqa: SIM110 (numba compiles no generator)
+        if low[y, t] > low[z, t] or rank[z, t] > rank[y, t]:
+            return False
+    return True
+
+
+@njit(cache=True)
 def _implied(
-    offset, robot_of, index_of, in_ptr, into, out_ptr, out_of, u, v, finish, start, cap
+    offset, robot_of, index_of, in_ptr, into, out_ptr, out_of, u, v, finish, start, low, rank, cap
 ):  # pragma: no cover - compiled
     """`transitive_redundant`'s searches: (redundant mask, number of searches cut short).
-    Stamps are the dependency's index; a node's chain neighbours are the adjacent ids."""
+    Stamps are the dependency's index; a node's chain neighbours are the adjacent ids. (The
+    pushes are written out: as inlined helpers the kernel ran 4x slower.)"""
     n_nodes = len(robot_of)
     back_stamp = np.full(n_nodes, -1, dtype=np.int64)
     fore_stamp = np.full(n_nodes, -1, dtype=np.int64)
@@ -678,8 +741,28 @@ def _implied(
         b_robot, b_index, ceiling = robot_of[x], index_of[x], start[x] + PLAN_TOL
         back_stamp[x] = e
         fore_stamp[w] = e
-        nb = _push_before(x, e, e, offset, robot_of, in_ptr, into, u, back, 0, back_stamp)
-        nf = _push_after(w, e, e, offset, robot_of, out_ptr, out_of, v, fore, 0, fore_stamp)
+        nb = 0
+        if x != offset[b_robot]:
+            back_stamp[x - 1] = e
+            back[nb] = x - 1
+            nb += 1
+        for k in range(in_ptr[x], in_ptr[x + 1]):
+            z = u[into[k]]
+            if into[k] != e and back_stamp[z] != e:
+                back_stamp[z] = e
+                back[nb] = z
+                nb += 1
+        nf = 0
+        if w + 1 != offset[a_robot + 1]:
+            fore_stamp[w + 1] = e
+            fore[nf] = w + 1
+            nf += 1
+        for k in range(out_ptr[w], out_ptr[w + 1]):
+            z = v[out_of[k]]
+            if out_of[k] != e and fore_stamp[z] != e:
+                fore_stamp[z] = e
+                fore[nf] = z
+                nf += 1
         visits = 0
         while nb > 0 and nf > 0:
             if visits >= cap:
@@ -695,8 +778,17 @@ def _implied(
             elif fore_stamp[y] == e:
                 redundant[e] = True
                 break
-            elif start[y] >= floor:
-                nb = _push_before(y, e, -1, offset, robot_of, in_ptr, into, u, back, nb, back_stamp)
+            elif start[y] >= floor and _may_reach(low, rank, w, y):
+                if y != offset[robot_of[y]] and back_stamp[y - 1] != e:
+                    back_stamp[y - 1] = e
+                    back[nb] = y - 1
+                    nb += 1
+                for k in range(in_ptr[y], in_ptr[y + 1]):
+                    z = u[into[k]]
+                    if back_stamp[z] != e:
+                        back_stamp[z] = e
+                        back[nb] = z
+                        nb += 1
             nf -= 1
             y = fore[nf]
             if robot_of[y] == b_robot:
@@ -706,49 +798,18 @@ def _implied(
             elif back_stamp[y] == e:
                 redundant[e] = True
                 break
-            elif finish[y] <= ceiling:
-                nf = _push_after(
-                    y, e, -1, offset, robot_of, out_ptr, out_of, v, fore, nf, fore_stamp
-                )
+            elif finish[y] <= ceiling and _may_reach(low, rank, y, x):
+                if y + 1 != offset[robot_of[y] + 1] and fore_stamp[y + 1] != e:
+                    fore_stamp[y + 1] = e
+                    fore[nf] = y + 1
+                    nf += 1
+                for k in range(out_ptr[y], out_ptr[y + 1]):
+                    z = v[out_of[k]]
+                    if fore_stamp[z] != e:
+                        fore_stamp[z] = e
+                        fore[nf] = z
+                        nf += 1
     return redundant, capped
-
-
-@njit(cache=True, inline="always")
-def _push_before(
-    y, e, skip, offset, robot_of, in_ptr, into, u, stack, top, stamp
-):  # pragma: no cover
-    """Push y's unstamped predecessors (its chain's previous action, the sources of its
-    dependencies but `skip`) onto `stack` from `top`; the new top."""
-    if y != offset[robot_of[y]] and stamp[y - 1] != e:
-        stamp[y - 1] = e
-        stack[top] = y - 1
-        top += 1
-    for k in range(in_ptr[y], in_ptr[y + 1]):
-        z = u[into[k]]
-        if into[k] != skip and stamp[z] != e:
-            stamp[z] = e
-            stack[top] = z
-            top += 1
-    return top
-
-
-@njit(cache=True, inline="always")
-def _push_after(
-    y, e, skip, offset, robot_of, out_ptr, out_of, v, stack, top, stamp
-):  # pragma: no cover
-    """Push y's unstamped successors (its chain's next action, the targets of its
-    dependencies but `skip`) onto `stack` from `top`; the new top."""
-    if y + 1 != offset[robot_of[y] + 1] and stamp[y + 1] != e:
-        stamp[y + 1] = e
-        stack[top] = y + 1
-        top += 1
-    for k in range(out_ptr[y], out_ptr[y + 1]):
-        z = v[out_of[k]]
-        if out_of[k] != skip and stamp[z] != e:
-            stamp[z] = e
-            stack[top] = z
-            top += 1
-    return top
 
 
 def _topological(n_nodes, offset, robot_of, u, v) -> np.ndarray | None:
