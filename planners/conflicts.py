@@ -283,13 +283,16 @@ def _slice_pieces(seg, a, b, radius, raw, clipped, slice_factor, memory_limit=No
     long_raw_lo = np.where(k == 0, np.where(along_a, ra_lo, rb_lo)[piece], x0)
     long_raw_hi = np.where(k == n - 1, np.where(along_a, ra_hi, rb_hi)[piece], x1)
 
-    sliced = count[piece] > 1
-    e0 = seg.p0[long_seg] + x0[:, None] * seg.u[long_seg]
-    e1 = seg.p0[long_seg] + x1[:, None] * seg.u[long_seg]
     # Pieces that are not sliced keep their exact projection; sliced ones recompute it.
-    s_lo_new, s_hi_new = stadium_interval(seg.p0[short_seg], seg.u[short_seg], e0, e1, rad)
-    short_raw_lo = np.where(sliced, s_lo_new, np.where(along_a, rb_lo, ra_lo)[piece])
-    short_raw_hi = np.where(sliced, s_hi_new, np.where(along_a, rb_hi, ra_hi)[piece])
+    short_raw_lo = np.where(along_a, rb_lo, ra_lo)[piece]
+    short_raw_hi = np.where(along_a, rb_hi, ra_hi)[piece]
+    sliced = np.flatnonzero(count[piece] > 1)
+    ls, ss = long_seg[sliced], short_seg[sliced]
+    e0 = seg.p0[ls] + x0[sliced, None] * seg.u[ls]
+    e1 = seg.p0[ls] + x1[sliced, None] * seg.u[ls]
+    short_raw_lo[sliced], short_raw_hi[sliced] = stadium_interval(
+        seg.p0[ss], seg.u[ss], e0, e1, rad[sliced]
+    )
     short_lo = np.maximum(short_raw_lo, 0.0)
     short_hi = np.minimum(short_raw_hi, seg.length[short_seg])
     ok = short_lo < short_hi  # a slice thinner than rounding noise can come out empty
@@ -311,6 +314,8 @@ def _slice_pieces(seg, a, b, radius, raw, clipped, slice_factor, memory_limit=No
         inner_hi=side((inner_hi_long, false), (false, inner_hi_long)),
         conflict=piece,
     )
+    if ok.all():
+        return boxes
     return _Boxes(**{name: val[ok] for name, val in vars(boxes).items()})
 
 
