@@ -28,6 +28,7 @@ from stsf.execution.dependencies import (
     build_dependencies,
     graph_of,
     read_passings,
+    transitive_redundant,
 )
 from stsf.execution.executor import Executor
 from stsf.execution.simulate import simulate
@@ -167,6 +168,70 @@ def _reachable_gates(graph: DependencyGraph):
         return False
 
     return implied
+
+
+@st.composite
+def timed_dependency_graphs(draw):
+    """Robots with chains of actions timed as a plan would (each starts when the one before
+    ends or later) and dependencies that such a plan keeps (the source ends before the
+    target starts)."""
+    n = draw(st.integers(2, 5))
+    sizes = [draw(st.integers(1, 6)) for _ in range(n)]
+    finish, start = [], []
+    for size in sizes:
+        times = np.cumsum(draw(st.lists(st.integers(0, 3), min_size=2 * size, max_size=2 * size)))
+        start.append(times[0::2].astype(float))
+        finish.append(times[1::2].astype(float) + 0.5)  # an action takes time
+    nodes = [(r, k) for r in range(n) for k in range(sizes[r])]
+    pairs = [
+        (a, b)
+        for a in nodes
+        for b in nodes
+        if a[0] != b[0] and finish[a[0]][a[1]] <= start[b[0]][b[1]]
+    ]
+    chosen = draw(st.lists(st.sampled_from(pairs), unique=True, max_size=25)) if pairs else []
+    bounds = tuple(np.arange(size + 1, dtype=float) for size in sizes)
+    before = np.array([a for a, _ in chosen], dtype=np.int64).reshape(-1, 2)
+    after = np.array([b for _, b in chosen], dtype=np.int64).reshape(-1, 2)
+    return bounds, before, after, np.concatenate(finish), np.concatenate(start)
+
+
+def _redundant_by_closure(bounds, before, after) -> np.ndarray:
+    """Brute force: dependency e is redundant iff its target is reachable from its source
+    over the chains and the other dependencies."""
+    offset = np.concatenate([[0], np.cumsum([len(b) - 1 for b in bounds])])
+    u = offset[before[:, 0]] + before[:, 1]
+    v = offset[after[:, 0]] + after[:, 1]
+    chain = [(x, x + 1) for r in range(len(bounds)) for x in range(offset[r], offset[r + 1] - 1)]
+    out = np.zeros(len(u), dtype=bool)
+    for e in range(len(u)):
+        edges = chain + [(int(u[f]), int(v[f])) for f in range(len(u)) if f != e]
+        seen, frontier = {int(u[e])}, [int(u[e])]
+        while frontier:
+            y = frontier.pop()
+            for a, b in edges:
+                if a == y and b not in seen:
+                    seen.add(b)
+                    frontier.append(b)
+        out[e] = int(v[e]) in seen
+    return out
+
+
+@settings(max_examples=150, deadline=None)
+@given(timed_dependency_graphs())
+def test_the_reduction_drops_exactly_the_dependencies_the_others_imply(drawn):
+    """The search from both ends, pruned by the plan's times and the interval labels, finds
+    the transitive reduction: what brute-force reachability finds, no more, no less."""
+    bounds, before, after, finish, start = drawn
+    got = transitive_redundant(bounds, before, after, finish, start=start)
+    assert np.array_equal(got, _redundant_by_closure(bounds, before, after))
+    # without the start times (finish times prune alone) and with tiny searches: never more
+    assert np.array_equal(
+        transitive_redundant(bounds, before, after, finish),
+        _redundant_by_closure(bounds, before, after),
+    )
+    capped = transitive_redundant(bounds, before, after, finish, cap=2, start=start)
+    assert not np.any(capped & ~got)
 
 
 def test_actions_cover_the_paths_and_the_file_round_trips(tmp_path):
