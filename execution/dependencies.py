@@ -669,9 +669,26 @@ def transitive_redundant(
     finish = np.ascontiguousarray(finish, dtype=np.float64)
     start = finish if start is None else np.ascontiguousarray(start, dtype=np.float64)
     low, rank = _interval_labels(offset, robot_of, out_ptr, v[out_of], REACH_LABELS)
-    graph = (offset, robot_of, index_of, in_ptr, into, out_ptr, out_of, u, v)
+    down, up = _chain_steps(offset, robot_of, in_ptr, out_ptr)
+    graph = (robot_of, index_of, down, up, in_ptr, into, out_ptr, out_of, u, v)
     redundant, capped = _implied(*graph, finish, start, low, rank, int(cap))
     return redundant
+
+
+def _chain_steps(offset, robot_of, in_ptr, out_ptr) -> tuple[np.ndarray, np.ndarray]:
+    """Per action, the nearest earlier action of its robot that is the target of a dependency
+    (`down`) and the nearest later one that is the source of one (`up`); -1 where none."""
+    ids = np.arange(len(robot_of), dtype=np.int64)
+    first, last = offset[robot_of], offset[robot_of + 1] - 1
+    targets = np.maximum.accumulate(np.where(in_ptr[1:] > in_ptr[:-1], ids, -1))
+    down = np.full(len(ids), -1, dtype=np.int64)
+    down[1:] = targets[:-1]
+    down[down < first] = -1
+    sources = np.where(out_ptr[1:] > out_ptr[:-1], ids, len(ids))
+    up = np.full(len(ids), len(ids), dtype=np.int64)
+    up[:-1] = np.minimum.accumulate(sources[::-1])[::-1][1:]
+    up[up > last] = -1
+    return down, up
 
 
 @njit(cache=True)
@@ -735,10 +752,13 @@ def _may_reach(low, rank, y, z):  # pragma: no cover - compiled
 
 @njit(cache=True)
 def _implied(
-    offset, robot_of, index_of, in_ptr, into, out_ptr, out_of, u, v, finish, start, low, rank, cap
+    robot_of, index_of, down, up, in_ptr, into, out_ptr, out_of, u, v, finish, start, low, rank, cap
 ):  # pragma: no cover - compiled
     """`transitive_redundant`'s searches: (redundant mask, number of searches cut short).
-    Stamps are the dependency's index; a node's chain neighbours are the adjacent ids. (The
+    Stamps are the dependency's index. Along a chain the search steps to the nearest action
+    that has dependencies to follow (`_chain_steps`): a path that runs along a robot's chain
+    enters it at a dependency's target and leaves it at a dependency's source, so both
+    searches still stamp the nodes where two paths meet. (The
     pushes are written out: as inlined helpers the kernel ran 4x slower.)"""
     n_nodes = len(robot_of)
     back_stamp = np.full(n_nodes, -1, dtype=np.int64)
@@ -754,9 +774,9 @@ def _implied(
         back_stamp[x] = e
         fore_stamp[w] = e
         nb = 0
-        if x != offset[b_robot]:
-            back_stamp[x - 1] = e
-            back[nb] = x - 1
+        if down[x] >= 0:
+            back_stamp[down[x]] = e
+            back[nb] = down[x]
             nb += 1
         for k in range(in_ptr[x], in_ptr[x + 1]):
             z = u[into[k]]
@@ -765,9 +785,9 @@ def _implied(
                 back[nb] = z
                 nb += 1
         nf = 0
-        if w + 1 != offset[a_robot + 1]:
-            fore_stamp[w + 1] = e
-            fore[nf] = w + 1
+        if up[w] >= 0:
+            fore_stamp[up[w]] = e
+            fore[nf] = up[w]
             nf += 1
         for k in range(out_ptr[w], out_ptr[w + 1]):
             z = v[out_of[k]]
@@ -791,9 +811,9 @@ def _implied(
                 redundant[e] = True
                 break
             elif start[y] >= floor and _may_reach(low, rank, w, y):
-                if y != offset[robot_of[y]] and back_stamp[y - 1] != e:
-                    back_stamp[y - 1] = e
-                    back[nb] = y - 1
+                if down[y] >= 0 and back_stamp[down[y]] != e:
+                    back_stamp[down[y]] = e
+                    back[nb] = down[y]
                     nb += 1
                 for k in range(in_ptr[y], in_ptr[y + 1]):
                     z = u[into[k]]
@@ -811,9 +831,9 @@ def _implied(
                 redundant[e] = True
                 break
             elif finish[y] <= ceiling and _may_reach(low, rank, y, x):
-                if y + 1 != offset[robot_of[y] + 1] and fore_stamp[y + 1] != e:
-                    fore_stamp[y + 1] = e
-                    fore[nf] = y + 1
+                if up[y] >= 0 and fore_stamp[up[y]] != e:
+                    fore_stamp[up[y]] = e
+                    fore[nf] = up[y]
                     nf += 1
                 for k in range(out_ptr[y], out_ptr[y + 1]):
                     z = v[out_of[k]]
