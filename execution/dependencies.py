@@ -223,18 +223,19 @@ class _BoxSet:
                 # one segment: its boxes are geometry alone, whatever the legs' speed limits
                 piece = rb.path[s : s + 2]
                 sub.append(dataclasses.replace(rb, id=f"{k}{tag}", path=piece, leg_vmax=None))
+        twins = 2 * np.arange(len(pieces))
         model = build_conflict_model(
             dataclasses.replace(instance, robots=tuple(sub)),
             slice_factor=factor,
             eps=eps,
             boxes_only=True,
+            robot_pairs=np.column_stack([twins, twins + 1]),
         )
-        mine = (model.robot[:, 0] % 2 == 0) & (model.robot[:, 1] == model.robot[:, 0] + 1)
-        k = model.robot[mine, 0] // 2
+        k = model.robot[:, 0] // 2
         owner = pieces[k][:, [0, 2]]
         seg = pieces[k][:, [1, 3]]
-        lo, hi = model.lo[mine], model.hi[mine]
-        start, goal = model.start[mine].copy(), model.goal[mine].copy()
+        lo, hi = model.lo, model.hi
+        start, goal = model.start.copy(), model.goal.copy()
         cum = np.concatenate([r.cumulative_length for r in robots])
         base = np.concatenate([[0], np.cumsum([len(r.path) for r in robots])[:-1]])
         segments = np.array([len(r.path) - 1 for r in robots])

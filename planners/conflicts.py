@@ -114,6 +114,7 @@ def build_conflict_model(
     eps: float = DEFAULT_EPS,
     memory_limit: float | None = None,
     boxes_only: bool = False,
+    robot_pairs: np.ndarray | None = None,
 ) -> ConflictModel:
     """Compute the box cover of every robot pair of `instance`.
 
@@ -123,11 +124,17 @@ def build_conflict_model(
     `boxes_only`: the boxes without the checkpoints (`checkpoints` empty, `k_lo`/`k_hi`
     (0, 2)), for readers of the boxes alone (the dependency graph); in 2-D its broad phase is
     `segment_pairs_within` (the same segment pairs as the STRtree, in another order: the
-    STRtree's order is kept where it fixes the 2-D references' box order).
+    STRtree's order is kept where it fixes the 2-D references' box order). `robot_pairs`
+    ((P, 2) robot indices, i < j): the boxes of these pairs only.
     """
     t0 = time.perf_counter()
     seg = _Segments(instance)
     a, b = _candidate_segment_pairs(seg, instance, grid=boxes_only)
+    if robot_pairs is not None:
+        wanted = np.asarray(robot_pairs, dtype=np.int64).reshape(-1, 2)
+        key = seg.robot[a].astype(np.int64) * instance.n + seg.robot[b]
+        mine = np.isin(key, wanted[:, 0] * instance.n + wanted[:, 1])
+        a, b = a[mine], b[mine]
     check_memory(len(a), BYTES_PER_SEGMENT_PAIR, "segment pairs", memory_limit)
     path_boxes = _path_boxes(seg, _pair_boxes(seg, a, b, slice_factor, memory_limit), eps)
     model = _assemble(instance, path_boxes, slice_factor, eps, checkpoints=not boxes_only)
