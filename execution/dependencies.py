@@ -16,10 +16,10 @@ region, so a pair that keeps h more than its safety distance is separated at tha
 Each robot's path is cut into consecutive actions [s0, s1] at the arcs the dependencies name: a
 dependency reads "robot B may start action b (move beyond its s0) only once robot A has
 finished action a (reached its s1)". Redundant dependencies go: per robot pair, one implied by
-another (it waits for less, earlier); then every one implied through other robots (a transitive
-reduction over the actions: a search backwards from its target, pruned by the plan's own times,
-`transitive_redundant`). Consecutive actions that no remaining dependency separates are merged.
-Boxes are built for r_i + r_j - TOUCH_TOL, so that robots a plan keeps exactly touching are no
+another (it waits for less, earlier); then every one implied through other robots (the exact
+transitive reduction over the actions: a search from both ends of each, pruned by the plan's
+own times and by interval labels, `transitive_redundant`). Consecutive actions that no
+remaining dependency separates are merged. Boxes are built for r_i + r_j - TOUCH_TOL, so that robots a plan keeps exactly touching are no
 conflict (`_touching`).
 """
 
@@ -550,7 +550,9 @@ def graph_of(passings: Passings, planner: str = "", reduce: bool = True) -> Depe
         plan = list(zip(passings.plan, bounds, strict=True))
         finish = np.concatenate([reach_times(t.knots, b[1:]) for t, b in plan])
         start = np.concatenate([leave_times(t.knots, b[:-1]) for t, b in plan])
-        redundant = transitive_redundant(bounds, before, after, finish, start=start)
+        redundant, stats["searches_cut_short"] = _reduction(
+            bounds, before, after, finish, SEARCH_CAP, start
+        )
         src, h, dst, g = src[~redundant], h[~redundant], dst[~redundant], g[~redundant]
         bounds, before, after = _actions(n, lengths, src, h, dst, g)
     stats.update(dependencies=len(src), actions=sum(len(b) - 1 for b in bounds))
@@ -656,9 +658,16 @@ def transitive_redundant(
     backwards, a node the plan started (`start`; else finished, `finish`) before u finished
     cannot be reached from u; forwards, a node the plan finished after x started cannot reach
     x; and so do interval labels (`_interval_labels`): a node whose label does not nest in
-    u's (x's in its) is not reachable from u (does not reach x). A search that visits more than `cap` nodes keeps its dependency (a redundant
-    dependency kept is only one more wait); none does on the 1,000-robot plans measured, so
-    the graph is the transitive reduction, whatever the order of the boxes."""
+    u's (x's in its) is not reachable from u (does not reach x). A search that visits more
+    than `cap` nodes keeps its dependency (a redundant dependency kept is only one more
+    wait; `graph_of` counts them in its stats as `searches_cut_short`); none is on the
+    1,000-robot plans measured, so the graph is the transitive reduction, whatever the order
+    of the boxes."""
+    return _reduction(bounds, before, after, finish, cap, start)[0]
+
+
+def _reduction(bounds, before, after, finish, cap, start) -> tuple[np.ndarray, int]:
+    """`transitive_redundant`'s mask and the number of its searches cut short."""
     offset, robot_of, index_of = node_index(bounds)
     u = (offset[before[:, 0]] + before[:, 1]).astype(np.int64)
     v = (offset[after[:, 0]] + after[:, 1]).astype(np.int64)
@@ -673,7 +682,7 @@ def transitive_redundant(
     down, up = _chain_steps(offset, robot_of, in_ptr, out_ptr)
     graph = (robot_of, index_of, down, up, in_ptr, into, out_ptr, out_of, u, v)
     redundant, capped = _implied(*graph, finish, start, low, rank, int(cap))
-    return redundant
+    return redundant, int(capped)
 
 
 def _chain_steps(offset, robot_of, in_ptr, out_ptr) -> tuple[np.ndarray, np.ndarray]:
