@@ -648,21 +648,20 @@ def transitive_redundant(
     cap: int = SEARCH_CAP,
     start: np.ndarray | None = None,
 ) -> np.ndarray:
-    """Mask of the dependencies that the others imply with the robots' chains of actions
-    (the transitive reduction of an acyclic graph). For dependency u -> x, a search from both
-    ends, one step each in turn, not through u -> x: backwards from x over what must be
-    finished before x starts, forwards from u over what may start only after u; it succeeds
-    where they meet, or where the backward one reaches u's robot at or after u, or the forward
-    one x's robot at or before x. It fails once either side has nothing left: that side's
-    set is complete. The plan's own times prune both (along any path the plan's times grow):
-    backwards, a node the plan started (`start`; else finished, `finish`) before u finished
-    cannot be reached from u; forwards, a node the plan finished after x started cannot reach
-    x; and so do interval labels (`_interval_labels`): a node whose label does not nest in
-    u's (x's in its) is not reachable from u (does not reach x). A search that visits more
-    than `cap` nodes keeps its dependency (a redundant dependency kept is only one more
-    wait; `graph_of` counts them in its stats as `searches_cut_short`); none is on the
-    1,000-robot plans measured, so the graph is the transitive reduction, whatever the order
-    of the boxes."""
+    """Mask of the dependencies that the others imply with the robots' chains of actions (the
+    transitive reduction of an acyclic graph). For dependency u -> x, a search from both ends, a
+    step on the side with the smaller frontier each time, not through u -> x: backwards from x
+    over what must be finished before x starts, forwards from u over what may start only after
+    u; it succeeds where they meet, or where the backward one reaches u's robot at or after u,
+    or the forward one x's robot at or before x. It fails once either side has nothing left:
+    that side's set is complete. The plan's own times prune both (along any path the plan's
+    times grow): backwards, a node the plan started (`start`; else finished, `finish`) before u
+    finished cannot be reached from u; forwards, a node the plan finished after x started cannot
+    reach x; and so do interval labels (`_interval_labels`): a node whose label does not nest in
+    u's (x's in its) is not reachable from u (does not reach x). A search that visits more than
+    `cap` nodes keeps its dependency (a redundant dependency kept is only one more wait;
+    `graph_of` counts them in its stats as `searches_cut_short`); none is on the 1,000-robot
+    plans measured, so the graph is the transitive reduction, whatever the order of the boxes."""
     return _reduction(bounds, before, after, finish, cap, start)[0]
 
 
@@ -810,47 +809,49 @@ def _implied(
             if visits >= cap:
                 capped += 1
                 break
-            visits += 2
-            nb -= 1
-            y = back[nb]
-            if robot_of[y] == a_robot:
-                if index_of[y] >= a_index:
+            visits += 1
+            if nb <= nf:
+                nb -= 1
+                y = back[nb]
+                if robot_of[y] == a_robot:
+                    if index_of[y] >= a_index:
+                        redundant[e] = True
+                        break
+                elif fore_stamp[y] == e:
                     redundant[e] = True
                     break
-            elif fore_stamp[y] == e:
-                redundant[e] = True
-                break
-            elif start[y] >= floor and _may_reach(low, rank, w, y):
-                if down[y] >= 0 and back_stamp[down[y]] != e:
-                    back_stamp[down[y]] = e
-                    back[nb] = down[y]
-                    nb += 1
-                for k in range(in_ptr[y], in_ptr[y + 1]):
-                    z = u[into[k]]
-                    if back_stamp[z] != e:
-                        back_stamp[z] = e
-                        back[nb] = z
+                elif start[y] >= floor and _may_reach(low, rank, w, y):
+                    if down[y] >= 0 and back_stamp[down[y]] != e:
+                        back_stamp[down[y]] = e
+                        back[nb] = down[y]
                         nb += 1
-            nf -= 1
-            y = fore[nf]
-            if robot_of[y] == b_robot:
-                if index_of[y] <= b_index:
+                    for k in range(in_ptr[y], in_ptr[y + 1]):
+                        z = u[into[k]]
+                        if back_stamp[z] != e:
+                            back_stamp[z] = e
+                            back[nb] = z
+                            nb += 1
+            else:
+                nf -= 1
+                y = fore[nf]
+                if robot_of[y] == b_robot:
+                    if index_of[y] <= b_index:
+                        redundant[e] = True
+                        break
+                elif back_stamp[y] == e:
                     redundant[e] = True
                     break
-            elif back_stamp[y] == e:
-                redundant[e] = True
-                break
-            elif finish[y] <= ceiling and _may_reach(low, rank, y, x):
-                if up[y] >= 0 and fore_stamp[up[y]] != e:
-                    fore_stamp[up[y]] = e
-                    fore[nf] = up[y]
-                    nf += 1
-                for k in range(out_ptr[y], out_ptr[y + 1]):
-                    z = v[out_of[k]]
-                    if fore_stamp[z] != e:
-                        fore_stamp[z] = e
-                        fore[nf] = z
+                elif finish[y] <= ceiling and _may_reach(low, rank, y, x):
+                    if up[y] >= 0 and fore_stamp[up[y]] != e:
+                        fore_stamp[up[y]] = e
+                        fore[nf] = up[y]
                         nf += 1
+                    for k in range(out_ptr[y], out_ptr[y + 1]):
+                        z = v[out_of[k]]
+                        if fore_stamp[z] != e:
+                            fore_stamp[z] = e
+                            fore[nf] = z
+                            nf += 1
     return redundant, capped
 
 
