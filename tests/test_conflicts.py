@@ -126,11 +126,13 @@ def test_checkpoints_index_the_box_ends():
     assert set(boxes) == set(np.flatnonzero((model.robot == 3).any(axis=1)))
 
 
-def box_rows(model) -> np.ndarray:
-    """Every box as one row (robots, ends, flags), sorted: the model up to box order."""
-    rows = np.column_stack(
-        [model.robot, model.lo, model.hi, model.start, model.goal, model.k_lo, model.k_hi]
-    ).astype(float)
+def box_rows(model, checkpoints: bool = True) -> np.ndarray:
+    """Every box as one row (robots, ends, flags, and unless not `checkpoints` their
+    checkpoint indices), sorted: the model up to box order."""
+    columns = [model.robot, model.lo, model.hi, model.start, model.goal]
+    if checkpoints:
+        columns += [model.k_lo, model.k_hi]
+    rows = np.column_stack(columns).astype(float)
     return rows[np.lexsort(rows.T[::-1])]
 
 
@@ -172,3 +174,37 @@ def test_updated_model_is_the_full_model_of_the_new_paths(paths, new_paths, data
             np.testing.assert_array_equal(model.checkpoints[r], full.checkpoints[r])
         assert same_pieces(model, full)
         assert model.slice_factor == full.slice_factor
+
+
+@settings(max_examples=60, deadline=None)
+@given(
+    st.lists(polylines(), min_size=2, max_size=6),
+    st.data(),
+    st.sampled_from([1.0, 0.5, None]),
+)
+def test_boxes_only_are_the_models_boxes_and_robot_pairs_keep_their_own(paths, data, factor):
+    """`boxes_only` (grid broad phase, no checkpoints) gives the model's boxes in another
+    order; `robot_pairs` keeps exactly the boxes of the pairs it names."""
+    inst = instance(*(robot(f"r{k}", p) for k, p in enumerate(paths)))
+    full = build_conflict_model(inst, slice_factor=factor)
+    boxes = build_conflict_model(inst, slice_factor=factor, boxes_only=True)
+    np.testing.assert_array_equal(box_rows(boxes, False), box_rows(full, False))
+    assert boxes.checkpoints == () and boxes.k_lo.shape == (0, 2)
+    assert same_pieces(boxes, full)
+    pairs = [(i, j) for i in range(inst.n) for j in range(i + 1, inst.n)]
+    chosen = data.draw(st.lists(st.sampled_from(pairs), unique=True, max_size=len(pairs)))
+    some = build_conflict_model(
+        inst, slice_factor=factor, robot_pairs=np.array(chosen, dtype=np.int64).reshape(-1, 2)
+    )
+    mine = np.isin(
+        full.robot[:, 0] * inst.n + full.robot[:, 1], [i * inst.n + j for i, j in chosen]
+    )
+    np.testing.assert_array_equal(box_rows(some, False), box_rows(_Subset(full, mine), False))
+
+
+class _Subset:
+    """The boxes of `model` where `mask` holds, as the rows `box_rows` reads."""
+
+    def __init__(self, model, mask):
+        for name in ("robot", "lo", "hi", "start", "goal"):
+            setattr(self, name, getattr(model, name)[mask])
