@@ -16,16 +16,17 @@ region, so a pair that keeps h more than its safety distance is separated at tha
 Each robot's path is cut into consecutive actions [s0, s1] at the arcs the dependencies name: a
 dependency reads "robot B may start action b (move beyond its s0) only once robot A has
 finished action a (reached its s1)". Redundant dependencies go: per robot pair, one implied by
-another (it waits for less, earlier); then every one implied through other robots (a transitive
-reduction over the actions: a search backwards from its target, pruned by the plan's own times,
-`transitive_redundant`). Consecutive actions that no remaining dependency separates are merged.
-Boxes are built for r_i + r_j - TOUCH_TOL, so that robots a plan keeps exactly touching are no
+another (it waits for less, earlier); then every one implied through other robots (the exact
+transitive reduction over the actions: a search from both ends of each, pruned by the plan's
+own times and by interval labels, `transitive_redundant`). Consecutive actions that no
+remaining dependency separates are merged. Boxes are built for r_i + r_j - TOUCH_TOL, so that robots a plan keeps exactly touching are no
 conflict (`_touching`).
 """
 
 from __future__ import annotations
 
 import dataclasses
+import functools
 import math
 import time
 from dataclasses import dataclass, field
@@ -37,7 +38,7 @@ from numba import njit
 
 from ..milp.model import possible_orders, tie_groups
 from ..milp.orders import trajectory_passage_times
-from ..planners.conflicts import DEFAULT_SLICE_FACTOR, build_conflict_model
+from ..planners.conflicts import DEFAULT_SLICE_FACTOR, build_conflict_model, distinct_per_robot
 from ..planners.instance import (
     InputError,
     Instance,
@@ -47,7 +48,7 @@ from ..planners.instance import (
     write_json,
 )
 from ..planners.timing import clears_first
-from ..planners.trajectory import Trajectory, reach_times
+from ..planners.trajectory import Trajectory, leave_times, reach_times
 from ..planners.verify import followed_instance
 
 ADG_FORMAT = "stsf-adg/1"
@@ -56,7 +57,8 @@ ORDER_TOL = 1e-9
 FINEST_SLICE = 1.0 / 64  # finest slice factor tried for pairs the plan passes inside one box
 REFINE = 2  # each refinement cuts the shared pieces' slices this many times shorter
 TOUCH_TOL = 1e-9  # metres: boxes keep robots r_i + r_j - TOUCH_TOL apart (see `_touching`)
-SEARCH_CAP = 4096  # nodes a transitive-reduction search visits at most for one dependency
+REACH_LABELS = 2  # interval labels per action (visits on 1,000 robots: 161 M bare, 53 M with 2)
+SEARCH_CAP = 1 << 22  # nodes a transitive-reduction search visits at most for one dependency
 PLAN_TOL = 1e-6  # seconds: the plan's orders hold within this (ORDER_TOL, rounding)
 
 
@@ -72,10 +74,15 @@ class Passings:
     start: np.ndarray  # (B, 2) bool: the side holds its robot's start
     goal: np.ndarray  # (B, 2) bool: the side holds its robot's goal
     first: np.ndarray  # (B,) int: the side whose robot clears the box first
-    group: np.ndarray  # (B,) int: tie group (overlapping boxes of one pair, `milp.model`)
     paths: tuple[np.ndarray | None, ...] = ()  # per robot the plan's own path (None: instance's)
     plan: tuple[Trajectory, ...] = ()  # the plan's trajectories
     stats: dict[str, Any] = field(default_factory=dict)
+
+    @functools.cached_property
+    def group(self) -> np.ndarray:
+        """(B,) int: tie group (overlapping boxes of one pair, `milp.model`); only the
+        executor of `reorder` reads it, so the graph does not pay for it."""
+        return tie_groups(self)
 
     @property
     def n_robots(self) -> int:
@@ -109,7 +116,7 @@ def read_passings(
     instance's are fixed, other start or goal)."""
     followed = check_plan(instance, trajectories)
     touching = _touching(followed)
-    model = build_conflict_model(touching, slice_factor=slice_factor)
+    model = build_conflict_model(touching, slice_factor=slice_factor, boxes_only=True)
     boxes = _BoxSet.of(model, followed)
     ordered, entry, exit_ = boxes.ordered(trajectories)
     stats: dict[str, Any] = {"boxes_shared": int(np.sum(~ordered.any(axis=1)))}
@@ -134,7 +141,7 @@ def read_passings(
     )
     first = _first_sides(boxes, ordered, entry, exit_)
     paths = tuple(t.path for t in trajectories)
-    built = Passings(
+    return Passings(
         followed,
         boxes.robot,
         boxes.lo,
@@ -142,15 +149,10 @@ def read_passings(
         boxes.start,
         boxes.goal,
         first,
-        _NO_GROUPS,
         paths,
         tuple(trajectories),
         stats,
     )
-    return dataclasses.replace(built, group=tie_groups(built))
-
-
-_NO_GROUPS = np.zeros(0, dtype=np.int64)
 
 
 def _touching(instance: Instance) -> Instance:
@@ -221,15 +223,19 @@ class _BoxSet:
                 # one segment: its boxes are geometry alone, whatever the legs' speed limits
                 piece = rb.path[s : s + 2]
                 sub.append(dataclasses.replace(rb, id=f"{k}{tag}", path=piece, leg_vmax=None))
+        twins = 2 * np.arange(len(pieces))
         model = build_conflict_model(
-            dataclasses.replace(instance, robots=tuple(sub)), slice_factor=factor, eps=eps
+            dataclasses.replace(instance, robots=tuple(sub)),
+            slice_factor=factor,
+            eps=eps,
+            boxes_only=True,
+            robot_pairs=np.column_stack([twins, twins + 1]),
         )
-        mine = (model.robot[:, 0] % 2 == 0) & (model.robot[:, 1] == model.robot[:, 0] + 1)
-        k = model.robot[mine, 0] // 2
+        k = model.robot[:, 0] // 2
         owner = pieces[k][:, [0, 2]]
         seg = pieces[k][:, [1, 3]]
-        lo, hi = model.lo[mine], model.hi[mine]
-        start, goal = model.start[mine].copy(), model.goal[mine].copy()
+        lo, hi = model.lo, model.hi
+        start, goal = model.start.copy(), model.goal.copy()
         cum = np.concatenate([r.cumulative_length for r in robots])
         base = np.concatenate([[0], np.cumsum([len(r.path) for r in robots])[:-1]])
         segments = np.array([len(r.path) - 1 for r in robots])
@@ -536,19 +542,19 @@ def graph_of(passings: Passings, planner: str = "", reduce: bool = True) -> Depe
     src, h, dst, g = src[keep], h[keep], dst[keep], g[keep]
     stats = dict(passings.stats, boxes=passings.n_boxes, pairwise=int(keep.sum()))
     lengths = np.array([r.length for r in inst.robots])
-    bounds = _bounds(n, lengths, src, h, dst, g)
+    bounds, before, after = _actions(n, lengths, src, h, dst, g)
     stats["actions_unmerged"] = sum(len(b) - 1 for b in bounds)
-    before, after = _indexed(bounds, src, h, dst, g)
     if not acyclic(bounds, before, after):
         raise InputError(_cycle_message(inst))
     if reduce:
-        finish = np.concatenate(
-            [reach_times(t.knots, b[1:]) for t, b in zip(passings.plan, bounds, strict=True)]
+        plan = list(zip(passings.plan, bounds, strict=True))
+        finish = np.concatenate([reach_times(t.knots, b[1:]) for t, b in plan])
+        start = np.concatenate([leave_times(t.knots, b[:-1]) for t, b in plan])
+        redundant, stats["searches_cut_short"] = _reduction(
+            bounds, before, after, finish, SEARCH_CAP, start
         )
-        redundant = transitive_redundant(bounds, before, after, finish)
         src, h, dst, g = src[~redundant], h[~redundant], dst[~redundant], g[~redundant]
-        bounds = _bounds(n, lengths, src, h, dst, g)
-        before, after = _indexed(bounds, src, h, dst, g)
+        bounds, before, after = _actions(n, lengths, src, h, dst, g)
     stats.update(dependencies=len(src), actions=sum(len(b) - 1 for b in bounds))
     ids = tuple(r.id for r in inst.robots)
     paths = passings.paths or (None,) * n
@@ -565,62 +571,55 @@ def _cycle_message(instance: Instance) -> str:
 def pareto_front(key: np.ndarray, h: np.ndarray, g: np.ndarray) -> np.ndarray:
     """Mask of the dependencies (group `key`: one source and one target robot; reach arc h,
     gate arc g) that no other of their group implies: (h2, g2) implies (h1, g1) when h2 >= h1
-    and g2 <= g1 (waiting at g2 for h2 covers waiting at g1 for h1)."""
+    and g2 <= g1 (waiting at g2 for h2 covers waiting at g1 for h1). Of equal ones the first
+    stays (the order `np.lexsort((-h, g, key))` gives; one stable sort by key and one per
+    group in `_front_grouped`, 7x faster at 1.5 M)."""
+    key = np.asarray(key, dtype=np.int64)
     if len(key) == 0:
         return np.zeros(0, dtype=bool)
-    order = np.lexsort((-h, g, key))
-    keep_sorted = _front_sorted(key[order], h[order])
+    order = np.argsort(key, kind="stable")
     keep = np.zeros(len(key), dtype=bool)
-    keep[order] = keep_sorted
+    keep[order] = _front_grouped(
+        key[order],
+        np.ascontiguousarray(h[order], dtype=np.float64),
+        np.ascontiguousarray(g[order], dtype=np.float64),
+    )
     return keep
 
 
-@njit("boolean[::1](int64[::1], float64[::1])", cache=True)
-def _front_sorted(key, h):  # pragma: no cover - compiled
-    """Sorted by (key, g ascending, h descending): keep a row iff its h beats every h before it
-    in its group."""
+@njit("boolean[::1](int64[::1], float64[::1], float64[::1])", cache=True)
+def _front_grouped(key, h, g):  # pragma: no cover - compiled
+    """Grouped by key: in each group, by g ascending then h descending (stable), keep a row
+    iff its h beats every h before it."""
     keep = np.zeros(len(key), dtype=np.bool_)
-    best = -np.inf
-    for e in range(len(key)):
-        if e == 0 or key[e] != key[e - 1]:
-            best = -np.inf
-        if h[e] > best:
-            keep[e] = True
-            best = h[e]
+    i = 0
+    while i < len(key):
+        j = i + 1
+        while j < len(key) and key[j] == key[i]:
+            j += 1
+        by_h = np.argsort(-h[i:j], kind="mergesort")
+        by_g = by_h[np.argsort(g[i:j][by_h], kind="mergesort")]
+        best = -np.inf
+        for p in by_g:
+            if h[i + p] > best:
+                keep[i + p] = True
+                best = h[i + p]
+        i = j
     return keep
 
 
-def _bounds(n, lengths, src, h, dst, g) -> tuple[np.ndarray, ...]:
-    """Per robot the sorted distinct action boundaries: 0, the path length, every arc a
-    dependency names on it."""
-    owner = np.concatenate([src, dst, np.arange(n), np.arange(n)])
-    arcs = np.concatenate([h, g, np.zeros(n), lengths])
-    order = np.lexsort((arcs, owner))
-    owner, arcs = owner[order], arcs[order]
-    fresh = np.r_[True, (owner[1:] != owner[:-1]) | (arcs[1:] != arcs[:-1])]
-    owner, arcs = owner[fresh], arcs[fresh]
-    cut = np.searchsorted(owner, np.arange(n + 1))
-    return tuple(arcs[cut[r] : cut[r + 1]] for r in range(n))
-
-
-def _indexed(bounds, src, h, dst, g) -> tuple[np.ndarray, np.ndarray]:
-    """(before, after) (E, 2): the action that ends at h and the one that starts at g."""
-    a = _index_in(bounds, src, h) - 1
-    b = _index_in(bounds, dst, g)
-    before = np.column_stack([src, a]).astype(np.int64).reshape(-1, 2)
-    after = np.column_stack([dst, b]).astype(np.int64).reshape(-1, 2)
-    return before, after
-
-
-def _index_in(bounds, robot: np.ndarray, arcs: np.ndarray) -> np.ndarray:
-    """Per query, the index of `arcs` among its robot's bounds (searchsorted, left)."""
-    out = np.empty(len(robot), dtype=np.int64)
-    order = np.argsort(robot, kind="stable")
-    cut = np.searchsorted(robot[order], np.arange(len(bounds) + 1))
-    for r in np.flatnonzero(np.diff(cut)):
-        rows = order[cut[r] : cut[r + 1]]
-        out[rows] = np.searchsorted(bounds[r], arcs[rows])
-    return out
+def _actions(n, lengths, src, h, dst, g):
+    """Per robot the sorted distinct action boundaries (0, the path length, every arc a
+    dependency names on it), and the dependencies as (before, after) (E, 2): the action that
+    ends at h and the one that starts at g."""
+    owner = np.concatenate([src, dst, np.arange(n), np.arange(n)]).astype(np.int64)
+    arcs = np.concatenate([h, g, np.zeros(n), lengths]).astype(np.float64)
+    uniq, start_of, local = distinct_per_robot(n, owner, arcs)
+    bounds = tuple(uniq[start_of[r] : start_of[r + 1]] for r in range(n))
+    e = len(src)
+    before = np.column_stack([src, local[:e] - 1]).astype(np.int64).reshape(-1, 2)
+    after = np.column_stack([dst, local[e : 2 * e]]).astype(np.int64).reshape(-1, 2)
+    return bounds, before, after
 
 
 def node_index(bounds: tuple[np.ndarray, ...]):
@@ -647,76 +646,232 @@ def transitive_redundant(
     after: np.ndarray,
     finish: np.ndarray,
     cap: int = SEARCH_CAP,
+    start: np.ndarray | None = None,
 ) -> np.ndarray:
-    """Mask of the dependencies that the others imply with the robots' chains of actions
-    (a transitive reduction of an acyclic graph). For dependency u -> x, a search backwards
-    from x, not through it, over what must be finished before x starts: a node of u's robot
-    at or after u implies it. The plan's own finishing time of every action (`finish`) prunes
-    the search: along any path the plan's times grow, so a node the plan finished before u
-    cannot be reached from u. A search that visits more than `cap` nodes keeps its
-    dependency (a redundant dependency kept is only one more wait)."""
+    """Mask of the dependencies that the others imply with the robots' chains of actions (the
+    transitive reduction of an acyclic graph). For dependency u -> x, a search from both ends, a
+    step on the side with the smaller frontier each time, not through u -> x: backwards from x
+    over what must be finished before x starts, forwards from u over what may start only after
+    u; it succeeds where they meet, or where the backward one reaches u's robot at or after u,
+    or the forward one x's robot at or before x. It fails once either side has nothing left:
+    that side's set is complete. The plan's own times prune both (along any path the plan's
+    times grow): backwards, a node the plan started (`start`; else finished, `finish`) before u
+    finished cannot be reached from u; forwards, a node the plan finished after x started cannot
+    reach x; and so do interval labels (`_interval_labels`): a node whose label does not nest in
+    u's (x's in its) is not reachable from u (does not reach x). A search that visits more than
+    `cap` nodes keeps its dependency (a redundant dependency kept is only one more wait;
+    `graph_of` counts them in its stats as `searches_cut_short`); none is on the 1,000-robot
+    plans measured, so the graph is the transitive reduction, whatever the order of the boxes."""
+    return _reduction(bounds, before, after, finish, cap, start)[0]
+
+
+def _reduction(bounds, before, after, finish, cap, start) -> tuple[np.ndarray, int]:
+    """`transitive_redundant`'s mask and the number of its searches cut short."""
     offset, robot_of, index_of = node_index(bounds)
     u = (offset[before[:, 0]] + before[:, 1]).astype(np.int64)
     v = (offset[after[:, 0]] + after[:, 1]).astype(np.int64)
-    order = np.argsort(v, kind="stable").astype(np.int64)
-    in_ptr = np.searchsorted(v[order], np.arange(int(offset[-1]) + 1)).astype(np.int64)
-    return _implied(
-        offset,
-        robot_of,
-        index_of,
-        in_ptr,
-        order,
-        u,
-        v,
-        np.ascontiguousarray(finish, dtype=np.float64),
-        int(cap),
-    )
+    n_nodes = int(offset[-1])
+    into = np.argsort(v, kind="stable").astype(np.int64)
+    in_ptr = np.searchsorted(v[into], np.arange(n_nodes + 1)).astype(np.int64)
+    out_of = np.argsort(u, kind="stable").astype(np.int64)
+    out_ptr = np.searchsorted(u[out_of], np.arange(n_nodes + 1)).astype(np.int64)
+    finish = np.ascontiguousarray(finish, dtype=np.float64)
+    start = finish if start is None else np.ascontiguousarray(start, dtype=np.float64)
+    low, rank = _interval_labels(offset, robot_of, out_ptr, v[out_of], REACH_LABELS)
+    down, up = _chain_steps(offset, robot_of, in_ptr, out_ptr)
+    # 32-bit ids where they fit: 10 % faster searches (less memory to fetch)
+    width = np.int32 if max(n_nodes, len(u)) < 2**31 - 1 else np.int64
+    graph = [a.astype(width) for a in (robot_of, index_of, down, up, in_ptr, into)]
+    graph += [a.astype(width) for a in (out_ptr, out_of, u, v)]
+    work = [np.full(n_nodes, -1, dtype=width) for _ in range(2)]
+    work += [np.empty(n_nodes, dtype=width) for _ in range(2)]
+    labels = (low.astype(width), rank.astype(width))
+    redundant, capped = _implied(*graph, finish, start, *labels, *work, int(cap))
+    return redundant, int(capped)
+
+
+def _chain_steps(offset, robot_of, in_ptr, out_ptr) -> tuple[np.ndarray, np.ndarray]:
+    """Per action, the nearest earlier action of its robot that is the target of a dependency
+    (`down`) and the nearest later one that is the source of one (`up`); -1 where none."""
+    ids = np.arange(len(robot_of), dtype=np.int64)
+    first, last = offset[robot_of], offset[robot_of + 1] - 1
+    targets = np.maximum.accumulate(np.where(in_ptr[1:] > in_ptr[:-1], ids, -1))
+    down = np.full(len(ids), -1, dtype=np.int64)
+    down[1:] = targets[:-1]
+    down[down < first] = -1
+    sources = np.where(out_ptr[1:] > out_ptr[:-1], ids, len(ids))
+    up = np.full(len(ids), len(ids), dtype=np.int64)
+    up[:-1] = np.minimum.accumulate(sources[::-1])[::-1][1:]
+    up[up > last] = -1
+    return down, up
 
 
 @njit(cache=True)
-def _implied(offset, robot_of, index_of, in_ptr, in_edge, u, v, finish, cap):  # pragma: no cover
-    n_nodes = len(robot_of)
-    stamp = np.full(n_nodes, -1, dtype=np.int64)
-    stack = np.empty(n_nodes, dtype=np.int64)
+def _interval_labels(offset, robot_of, out_ptr, out_dst, k):  # pragma: no cover - compiled
+    """GRAIL labels (Yildirim, Chaoji, Zaki, VLDB 2010) of the actions' graph (chains and
+    dependencies): per depth-first traversal t, rank[y, t] is y's post-order number and
+    low[y, t] the least rank below y, so y reaches z only if low[y] <= low[z] and
+    rank[z] <= rank[y] in every traversal. Traversals differ in their root order (ascending,
+    descending) and the child each node starts at."""
+    n = len(robot_of)
+    low = np.empty((n, k), dtype=np.int64)
+    rank = np.empty((n, k), dtype=np.int64)
+    seen = np.zeros(n, dtype=np.int64)
+    stack = np.empty(n, dtype=np.int64)
+    slot = np.zeros(n, dtype=np.int64)
+    for t in range(k):
+        counter = 0
+        for q in range(n):
+            root = q if t % 2 == 0 else n - 1 - q
+            if seen[root] == t + 1:
+                continue
+            seen[root] = t + 1
+            slot[root] = 0
+            low[root, t] = n
+            stack[0] = root
+            top = 1
+            while top > 0:
+                y = stack[top - 1]
+                dependents = out_ptr[y + 1] - out_ptr[y]
+                degree = dependents + (1 if y + 1 != offset[robot_of[y] + 1] else 0)
+                if slot[y] < degree:
+                    j = (slot[y] + y * (2 * t + 1) + 7919 * t) % degree
+                    slot[y] += 1
+                    z = out_dst[out_ptr[y] + j] if j < dependents else y + 1
+                    if seen[z] != t + 1:
+                        seen[z] = t + 1
+                        slot[z] = 0
+                        low[z, t] = n
+                        stack[top] = z
+                        top += 1
+                    elif low[z, t] < low[y, t]:
+                        low[y, t] = low[z, t]
+                    continue
+                rank[y, t] = counter
+                low[y, t] = min(low[y, t], counter)
+                counter += 1
+                top -= 1
+                if top > 0 and low[y, t] < low[stack[top - 1], t]:
+                    low[stack[top - 1], t] = low[y, t]
+    return low, rank
+
+
+@njit(cache=True, inline="always")
+def _may_reach(low, rank, y, z):  # pragma: no cover - compiled
+    """False only if y cannot reach z (`_interval_labels`)."""
+    for t in range(low.shape[1]):  # noqa: SIM110 (numba compiles no generator)
+        if low[y, t] > low[z, t] or rank[z, t] > rank[y, t]:
+            return False
+    return True
+
+
+@njit(cache=True)
+def _implied(
+    robot_of,
+    index_of,
+    down,
+    up,
+    in_ptr,
+    into,
+    out_ptr,
+    out_of,
+    u,
+    v,
+    finish,
+    start,
+    low,
+    rank,
+    back_stamp,
+    fore_stamp,
+    back,
+    fore,
+    cap,
+):  # pragma: no cover - compiled
+    """`transitive_redundant`'s searches: (redundant mask, number of searches cut short). Stamps
+    (`back_stamp`, `fore_stamp`: -1 at first) are the dependency's index; `back`, `fore` the
+    stacks. Along a chain the search steps to the nearest action that has dependencies to follow
+    (`_chain_steps`): a path that runs along a robot's chain enters it at a dependency's target
+    and leaves it at a dependency's source, so both searches still stamp the nodes where two
+    paths meet. (The pushes are written out: as inlined helpers the kernel ran 4x slower.)"""
     redundant = np.zeros(len(u), dtype=np.bool_)
+    capped = 0
     for e in range(len(u)):
-        x, src = v[e], u[e]
-        a_robot, a_index, floor = robot_of[src], index_of[src], finish[src] - PLAN_TOL
-        top = 0
-        stamp[x] = e
-        if x != offset[robot_of[x]]:
-            stamp[x - 1] = e
-            stack[top] = x - 1
-            top += 1
+        x, w = v[e], u[e]
+        a_robot, a_index, floor = robot_of[w], index_of[w], finish[w] - PLAN_TOL
+        b_robot, b_index, ceiling = robot_of[x], index_of[x], start[x] + PLAN_TOL
+        back_stamp[x] = e
+        fore_stamp[w] = e
+        nb = 0
+        if down[x] >= 0:
+            back_stamp[down[x]] = e
+            back[nb] = down[x]
+            nb += 1
         for k in range(in_ptr[x], in_ptr[x + 1]):
-            y = u[in_edge[k]]
-            if in_edge[k] != e and stamp[y] != e:
-                stamp[y] = e
-                stack[top] = y
-                top += 1
+            z = u[into[k]]
+            if into[k] != e and back_stamp[z] != e:
+                back_stamp[z] = e
+                back[nb] = z
+                nb += 1
+        nf = 0
+        if up[w] >= 0:
+            fore_stamp[up[w]] = e
+            fore[nf] = up[w]
+            nf += 1
+        for k in range(out_ptr[w], out_ptr[w + 1]):
+            z = v[out_of[k]]
+            if out_of[k] != e and fore_stamp[z] != e:
+                fore_stamp[z] = e
+                fore[nf] = z
+                nf += 1
         visits = 0
-        while top > 0 and visits < cap:
-            top -= 1
-            y = stack[top]
+        while nb > 0 and nf > 0:
+            if visits >= cap:
+                capped += 1
+                break
             visits += 1
-            if robot_of[y] == a_robot:
-                if index_of[y] >= a_index:
+            if nb <= nf:
+                nb -= 1
+                y = back[nb]
+                if robot_of[y] == a_robot:
+                    if index_of[y] >= a_index:
+                        redundant[e] = True
+                        break
+                elif fore_stamp[y] == e:
                     redundant[e] = True
                     break
-                continue
-            if finish[y] < floor:
-                continue
-            if y != offset[robot_of[y]] and stamp[y - 1] != e:
-                stamp[y - 1] = e
-                stack[top] = y - 1
-                top += 1
-            for k in range(in_ptr[y], in_ptr[y + 1]):
-                z = u[in_edge[k]]
-                if stamp[z] != e:
-                    stamp[z] = e
-                    stack[top] = z
-                    top += 1
-    return redundant
+                elif start[y] >= floor and _may_reach(low, rank, w, y):
+                    if down[y] >= 0 and back_stamp[down[y]] != e:
+                        back_stamp[down[y]] = e
+                        back[nb] = down[y]
+                        nb += 1
+                    for k in range(in_ptr[y], in_ptr[y + 1]):
+                        z = u[into[k]]
+                        if back_stamp[z] != e:
+                            back_stamp[z] = e
+                            back[nb] = z
+                            nb += 1
+            else:
+                nf -= 1
+                y = fore[nf]
+                if robot_of[y] == b_robot:
+                    if index_of[y] <= b_index:
+                        redundant[e] = True
+                        break
+                elif back_stamp[y] == e:
+                    redundant[e] = True
+                    break
+                elif finish[y] <= ceiling and _may_reach(low, rank, y, x):
+                    if up[y] >= 0 and fore_stamp[up[y]] != e:
+                        fore_stamp[up[y]] = e
+                        fore[nf] = up[y]
+                        nf += 1
+                    for k in range(out_ptr[y], out_ptr[y + 1]):
+                        z = v[out_of[k]]
+                        if fore_stamp[z] != e:
+                            fore_stamp[z] = e
+                            fore[nf] = z
+                            nf += 1
+    return redundant, capped
 
 
 def _topological(n_nodes, offset, robot_of, u, v) -> np.ndarray | None:

@@ -113,19 +113,31 @@ def build_conflict_model(
     slice_factor: float | None = DEFAULT_SLICE_FACTOR,
     eps: float = DEFAULT_EPS,
     memory_limit: float | None = None,
+    boxes_only: bool = False,
+    robot_pairs: np.ndarray | None = None,
 ) -> ConflictModel:
     """Compute the box cover of every robot pair of `instance`.
 
     `slice_factor=None` keeps one box per convex piece (the paper's bounding box per segment pair).
     `memory_limit` (bytes): `ModelTooLarge` once the candidate segment pairs, or the boxes
     they slice into, would need more (counted before they are made, `BYTES_PER_BOX` each).
+    `boxes_only`: the boxes without the checkpoints (`checkpoints` empty, `k_lo`/`k_hi`
+    (0, 2)), for readers of the boxes alone (the dependency graph); in 2-D its broad phase is
+    `segment_pairs_within` (the same segment pairs as the STRtree, in another order: the
+    STRtree's order is kept where it fixes the 2-D references' box order). `robot_pairs`
+    ((P, 2) robot indices, i < j): the boxes of these pairs only.
     """
     t0 = time.perf_counter()
     seg = _Segments(instance)
-    a, b = _candidate_segment_pairs(seg, instance)
+    a, b = _candidate_segment_pairs(seg, instance, grid=boxes_only)
+    if robot_pairs is not None:
+        wanted = np.asarray(robot_pairs, dtype=np.int64).reshape(-1, 2)
+        key = seg.robot[a].astype(np.int64) * instance.n + seg.robot[b]
+        mine = np.isin(key, wanted[:, 0] * instance.n + wanted[:, 1])
+        a, b = a[mine], b[mine]
     check_memory(len(a), BYTES_PER_SEGMENT_PAIR, "segment pairs", memory_limit)
     path_boxes = _path_boxes(seg, _pair_boxes(seg, a, b, slice_factor, memory_limit), eps)
-    model = _assemble(instance, path_boxes, slice_factor, eps)
+    model = _assemble(instance, path_boxes, slice_factor, eps, checkpoints=not boxes_only)
     object.__setattr__(model, "build_seconds", time.perf_counter() - t0)
     return model
 
@@ -204,14 +216,15 @@ class _Segments:
 
 
 def _candidate_segment_pairs(
-    seg: _Segments, instance: Instance, only: np.ndarray | None = None
+    seg: _Segments, instance: Instance, only: np.ndarray | None = None, grid: bool = False
 ) -> tuple[np.ndarray, np.ndarray]:
     """Segment pairs of different robots whose distance may be below r_i + r_j, robot of the
     first < robot of the second; with `only` (a mask over robots) just the pairs with a robot
     of the mask. 2-D: an STRtree query on the segments (its pair order fixes the box order of
-    the 2-D references); 3-D: `segment_pairs_within` (a 3-D grid, exact 3-D segment
-    distance), sorted by segment index."""
-    if instance.dim != 2:
+    the 2-D references); 3-D, or `grid`: `segment_pairs_within` (a 3-D grid, exact segment
+    distance; 6x faster than the STRtree on 1,000 robots' 30k segments, the same pairs),
+    sorted by segment index."""
+    if instance.dim != 2 or grid:
         a, b = segment_pairs_within(seg.p0, seg.p1, seg.radius, owner=seg.robot)
         if only is not None:
             mine = only[seg.robot[a]] | only[seg.robot[b]]
@@ -277,13 +290,16 @@ def _slice_pieces(seg, a, b, radius, raw, clipped, slice_factor, memory_limit=No
     long_raw_lo = np.where(k == 0, np.where(along_a, ra_lo, rb_lo)[piece], x0)
     long_raw_hi = np.where(k == n - 1, np.where(along_a, ra_hi, rb_hi)[piece], x1)
 
-    sliced = count[piece] > 1
-    e0 = seg.p0[long_seg] + x0[:, None] * seg.u[long_seg]
-    e1 = seg.p0[long_seg] + x1[:, None] * seg.u[long_seg]
     # Pieces that are not sliced keep their exact projection; sliced ones recompute it.
-    s_lo_new, s_hi_new = stadium_interval(seg.p0[short_seg], seg.u[short_seg], e0, e1, rad)
-    short_raw_lo = np.where(sliced, s_lo_new, np.where(along_a, rb_lo, ra_lo)[piece])
-    short_raw_hi = np.where(sliced, s_hi_new, np.where(along_a, rb_hi, ra_hi)[piece])
+    short_raw_lo = np.where(along_a, rb_lo, ra_lo)[piece]
+    short_raw_hi = np.where(along_a, rb_hi, ra_hi)[piece]
+    sliced = np.flatnonzero(count[piece] > 1)
+    ls, ss = long_seg[sliced], short_seg[sliced]
+    e0 = seg.p0[ls] + x0[sliced, None] * seg.u[ls]
+    e1 = seg.p0[ls] + x1[sliced, None] * seg.u[ls]
+    short_raw_lo[sliced], short_raw_hi[sliced] = stadium_interval(
+        seg.p0[ss], seg.u[ss], e0, e1, rad[sliced]
+    )
     short_lo = np.maximum(short_raw_lo, 0.0)
     short_hi = np.minimum(short_raw_hi, seg.length[short_seg])
     ok = short_lo < short_hi  # a slice thinner than rounding noise can come out empty
@@ -305,6 +321,8 @@ def _slice_pieces(seg, a, b, radius, raw, clipped, slice_factor, memory_limit=No
         inner_hi=side((inner_hi_long, false), (false, inner_hi_long)),
         conflict=piece,
     )
+    if ok.all():
+        return boxes
     return _Boxes(**{name: val[ok] for name, val in vars(boxes).items()})
 
 
@@ -343,12 +361,15 @@ def _path_boxes(seg: _Segments, bx: _Boxes, eps: float) -> _PathBoxes:
     return _PathBoxes(robot, lo, hi, start, goal, bx.conflict, seg.path_length)
 
 
-def _assemble(instance, boxes: _PathBoxes, slice_factor, eps) -> ConflictModel:
-    """Checkpoints, the per-robot box index and dense conflict ids."""
+def _assemble(instance, boxes: _PathBoxes, slice_factor, eps, checkpoints=True) -> ConflictModel:
+    """Checkpoints (unless not `checkpoints`), the per-robot box index and dense conflict ids."""
     n = instance.n
     robot, lo, hi = boxes.robot, boxes.lo, boxes.hi
     stops = [r.stops for r in instance.robots]  # a leg-by-leg robot's vertices (timing.py)
-    checkpoints, k_lo, k_hi = _checkpoints(n, robot, lo, hi, boxes.path_length, stops)
+    if checkpoints:
+        points, k_lo, k_hi = _checkpoints(n, robot, lo, hi, boxes.path_length, stops)
+    else:
+        points, k_lo, k_hi = (), np.zeros((0, 2), np.int64), np.zeros((0, 2), np.int64)
     boxes_of = _robot_box_index(n, robot)
     # dense ids of the pieces left (boxes.conflict is non-decreasing: np.unique's inverse)
     new_piece = np.ones(len(boxes.conflict), dtype=bool)
@@ -362,7 +383,7 @@ def _assemble(instance, boxes: _PathBoxes, slice_factor, eps) -> ConflictModel:
         start=boxes.start,
         goal=boxes.goal,
         conflict=conflict.reshape(-1),
-        checkpoints=checkpoints,
+        checkpoints=points,
         k_lo=k_lo,
         k_hi=k_hi,
         slice_factor=float("inf") if slice_factor is None else float(slice_factor),
@@ -379,14 +400,14 @@ def _checkpoints(n, robot, lo, hi, path_len, stops):
     owners = np.repeat(np.arange(n), [len(s) for s in stops])
     all_robot = np.concatenate([all_robot, np.arange(n), np.arange(n), owners]).astype(np.int64)
     values = np.concatenate([lo[:, 0], lo[:, 1], hi[:, 0], hi[:, 1], np.zeros(n), path_len, *stops])
-    uniq_value, start_of, local = _distinct_per_robot(n, all_robot, values.astype(np.float64))
+    uniq_value, start_of, local = distinct_per_robot(n, all_robot, values.astype(np.float64))
     checkpoints = tuple(uniq_value[start_of[r] : start_of[r + 1]] for r in range(n))
     k_lo = np.stack([local[:nb], local[nb : 2 * nb]], 1)
     k_hi = np.stack([local[2 * nb : 3 * nb], local[3 * nb : 4 * nb]], 1)
     return checkpoints, k_lo, k_hi
 
 
-def _distinct_per_robot(
+def distinct_per_robot(
     n: int, owner: np.ndarray, values: np.ndarray
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """The distinct values of each robot in ascending order (flat, robot r's from
@@ -400,7 +421,7 @@ def _distinct_per_robot(
 
 @lazy_njit("Tuple((float64[::1], int64[::1], int64[::1]))(float64[::1], int64[::1], int64[::1])")
 def _distinct_of_groups(values, count, grouped):  # pragma: no cover - compiled
-    """`_distinct_per_robot` once the values are grouped by robot (robot r's are
+    """`distinct_per_robot` once the values are grouped by robot (robot r's are
     grouped[count[r] : count[r + 1]], in input order)."""
     n = len(count) - 1
     total = len(values)
