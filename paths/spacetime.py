@@ -660,9 +660,10 @@ class SpaceTimeGrid:
                 return
             tables[full].grow()
 
-    def _reservations(self) -> tuple[np.ndarray, ...]:
-        """The kernels' view of the reservations, in their argument order: the block sides,
-        the cell, diagonal and edge tables (starts, ends, counts) and the start holds."""
+    def _reservations(self) -> tuple[Any, ...]:
+        """The kernels' view of the reservations, in their argument order: whether diagonals
+        hold the two cells they pass between (`sides`), the cell, diagonal and edge tables
+        (starts, ends, counts) and the start holds."""
         tables = (self.cells, self.diagonals, self.edges)
         return (self.sides, *(a for t in tables for a in (t.lo, t.hi, t.count)), self.hold)
 
