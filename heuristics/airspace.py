@@ -32,7 +32,6 @@ a `PlanResult` (status, trajectories with the re-routed paths, the straight-line
 
 from __future__ import annotations
 
-import itertools
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -163,13 +162,15 @@ class _Endpoints:
             count[leg] - 1
         )
         samples = a[leg] + share[:, None] * (b - a)[leg]
-        # a point within reach of the segment is within sqrt(2) reach of a sample
-        lists = self.tree.query_ball_point(samples, reach[leg] * 1.4143)
-        sizes = np.fromiter(map(len, lists), dtype=np.int64, count=len(lists))
-        if not sizes.sum():
+        # a point within reach of the segment is within sqrt(2) reach of a sample; one tree
+        # against the other gives the pairs as arrays (a ball query per sample gave a Python
+        # list each: 4.4 s for the 27,000 legs of a return home of 20,000 drones)
+        near = self.tree.sparse_distance_matrix(
+            cKDTree(samples), float(reach.max()) * 1.4143, output_type="ndarray"
+        )
+        if not len(near):
             return np.zeros(0, dtype=np.int64), np.zeros(0, dtype=np.int64)
-        found = np.fromiter(itertools.chain.from_iterable(lists), dtype=np.int64, count=sizes.sum())
-        seg = np.repeat(leg, sizes)
+        found, seg = near["i"].astype(np.int64), leg[near["j"]]
         key = np.unique(seg * len(self.points) + found)
         seg, found = key // len(self.points), key % len(self.points)
         keep = self.owner[found] != but[seg]
@@ -303,21 +304,39 @@ class PathChooser:
             choice.cycle_rounds, choice.acyclic = rounds, not len(on_cycle)
             if choice.acyclic or rounds == CYCLE_ROUNDS:
                 return
-            moved: set[int] = set()
-            for q in on_cycle.tolist():
-                k, u = int(other[q]), int(me[q])
-                if k in moved:
-                    continue
-                point = instance.robots[u].start if is_start[q] else instance.robots[u].goal
+            moved = self._detours_on_cycles(on_cycle, contacts, current)
+            for k, (path, kind) in moved.items():
+                choice.paths[k], choice.kinds[k], current[k] = path, kind, path
+            contacts = self._contacts_of(sorted(moved), current, contacts)
+
+    def _detours_on_cycles(self, on_cycle: np.ndarray, contacts: tuple, current: list) -> dict:
+        """One round of `_break_cycles`: for each drone k whose path passes a point on a
+        cycle, the best (`_best_of`) of the side steps around the first such point in
+        `on_cycle` order and k's end detours; a drone without any candidate there tries its
+        next point. All drones of a pass are scored in one query."""
+        me, is_start, other, seg = contacts
+        robots = self.instance.robots
+        queue: dict[int, list[int]] = {}
+        for q in on_cycle.tolist():
+            queue.setdefault(int(other[q]), []).append(q)
+        ends = dict(zip(queue, self._end_detours_of(list(queue), [current[k] for k in queue])))
+        moved: dict[int, tuple[np.ndarray, str]] = {}
+        while queue:
+            owners: list[int] = []
+            candidates: list[tuple[np.ndarray, str]] = []
+            for k, points in queue.items():
+                q = points.pop(0)
+                u = int(me[q])
+                point = robots[u].start if is_start[q] else robots[u].goal
                 reach = float(self.radii[k] + self.radii[u])
                 steps = side_step_path(current[k], int(seg[q]), point, reach)
-                candidates = [(path, "side step") for path in steps]
-                ranked = self._ranked(k, candidates + self._end_detours(k, current[k]))
-                if ranked:
-                    choice.paths[k], choice.kinds[k] = ranked[0][2], ranked[0][3]
-                    current[k] = ranked[0][2]
-                    moved.add(k)
-            contacts = self._contacts_of(sorted(moved), current, contacts)
+                mine = [(path, "side step") for path in steps] + ends[k]
+                owners += [k] * len(mine)
+                candidates += mine
+            for k, best in self._best_of(np.array(owners, dtype=np.int64), candidates).items():
+                moved[k] = best
+            queue = {k: points for k, points in queue.items() if k not in moved and points}
+        return moved
 
     def _contacts_of(self, changed: list[int], current: list[np.ndarray], contacts: tuple):
         """`contacts` (me, is_start, other, seg: `endpoint_contacts`) with those of the paths
@@ -340,13 +359,9 @@ class PathChooser:
         old = (me[keep], is_start[keep], other[keep], seg[keep])
         return tuple(np.concatenate([x, y]) for x, y in zip(old, new, strict=True))
 
-    def _end_detours(self, k: int, path: np.ndarray) -> list[tuple[np.ndarray, str]]:
-        """Drone k's path with its last leg turned into a landing approach and with its first
-        leg into a lift-off, where the vertical leg's column is clear."""
-        return self._end_detours_of([k], [path])[0]
-
     def _end_detours_of(self, drones: list[int], paths: list[np.ndarray]) -> list[list]:
-        """`_end_detours` of many drones, their columns checked in one query."""
+        """Per drone its path with the last leg turned into a landing approach and with the
+        first leg into a lift-off, where the vertical leg's column is clear (one query)."""
         found: list[list] = [[] for _ in drones]
         made, column = [], []
         for i, path in enumerate(paths):
@@ -368,14 +383,14 @@ class PathChooser:
                 found[i].append((path, kind))
         return found
 
-    def _ranked(
-        self, k: int, candidates: list[tuple[np.ndarray, str]]
-    ) -> list[tuple[int, float, np.ndarray, str]]:
-        """The candidates (path, kind) of drone k as (other starts and goals it passes, its
-        flight alone, path, kind), fewest passed first, then fastest."""
-        touching, alone = self._scores(np.full(len(candidates), k, dtype=np.int64), candidates)
-        order = np.lexsort((np.arange(len(candidates)), alone, touching))
-        return [(int(touching[n]), float(alone[n]), *candidates[n]) for n in order]
+    def _best_of(self, owners: np.ndarray, candidates: list[tuple[np.ndarray, str]]) -> dict:
+        """Per drone of `owners` its best candidate (path, kind): fewest other starts and
+        goals passed, then fastest flight alone, then first given (one query for all)."""
+        touching, alone = self._scores(owners, candidates)
+        best: dict[int, tuple[np.ndarray, str]] = {}
+        for n in np.lexsort((np.arange(len(candidates)), alone, touching, owners)).tolist():
+            best.setdefault(int(owners[n]), candidates[n])
+        return best
 
     def _scores(self, owners: np.ndarray, candidates: list[tuple[np.ndarray, str]]) -> tuple:
         """For every candidate path (of drone owners[i]): the other drones' starts and goals

@@ -154,15 +154,27 @@ def verify(
 
 
 def min_separation(
-    instance: Instance, trajectories: Sequence[Trajectory], tol: float = DEFAULT_TOL
+    instance: Instance,
+    trajectories: Sequence[Trajectory],
+    tol: float = DEFAULT_TOL,
+    below: float | None = None,
 ) -> float:
     """The exact smallest distance / (r_i + r_j) that a motion reaches over all pairs, inf when
     no two paths come within their safety distance, without the rest of `verify`: at least 1
     means no two robots touch. Trajectories in robot order, along the instance's paths, with
-    well-formed knots (what `verify` checks first)."""
+    well-formed knots (what `verify` checks first). With `below`, only whether the minimum is
+    below it is asked: the exact minimum where it is, else some value >= `below` (only the
+    windows of reach `below` are measured, which hold every instant two robots are closer;
+    at `below` = 1, a twentieth of the work at 20,000 drones)."""
     if instance.n < 2:
         return np.inf
     motion = _Motion(instance, list(trajectories))
+    if below is not None:
+        radii = np.array([r.radius for r in instance.robots])
+        events = _robot_events(instance, motion, PIECE_REACHES * 2.0 * float(radii.max()))
+        closest = _Closest()
+        _scan(events, motion, radii, float(below), tol, closest, False)
+        return closest.ratio
 
     def near() -> bool:
         return next(_near_path_pairs(instance, tol), None) is not None
