@@ -177,32 +177,6 @@ def _disc_interval(p0: np.ndarray, u: np.ndarray, centre: np.ndarray, radius: np
     return lo, hi
 
 
-def _cylinder_interval(rel: np.ndarray, u: np.ndarray, w: np.ndarray, radius: np.ndarray):
-    """Interval of s where rel + s u is closer than `radius` to the line through 0 along the
-    unit vector w (an infinite cylinder); empty gives lo >= hi.
-
-    The perpendicular part rel_perp + s u_perp moves along a line in the plane normal to w; with
-    k = |u_perp| and e = u_perp / k, it is the disc interval of that line in the parameter
-    k s, solved with the squared distance of the line from the axis computed directly (no
-    cancellation between beta^2 and |rel_perp|^2)."""
-    rel_perp = rel - np.einsum("...k,...k->...", w, rel)[..., None] * w
-    u_perp = u - np.einsum("...k,...k->...", w, u)[..., None] * w
-    k = norm(u_perp)
-    flat = k < _PARALLEL
-    e = u_perp / np.where(flat, 1.0, k)[..., None]
-    beta = np.einsum("...k,...k->...", e, rel_perp)
-    miss = rel_perp - beta[..., None] * e  # closest point of the perpendicular line to the axis
-    disc = radius * radius - np.einsum("...k,...k->...", miss, miss)
-    root = np.sqrt(np.where(disc > 0, disc, 0.0))
-    safe_k = np.where(flat, 1.0, k)
-    lo = np.where(disc > 0, (-beta - root) / safe_k, np.inf)
-    hi = np.where(disc > 0, (-beta + root) / safe_k, -np.inf)
-    inside = np.einsum("...k,...k->...", rel_perp, rel_perp) < radius * radius
-    lo = np.where(flat, np.where(inside, -np.inf, np.inf), lo)
-    hi = np.where(flat, np.where(inside, np.inf, -np.inf), hi)
-    return lo, hi
-
-
 def stadium_interval(
     p0: np.ndarray, u: np.ndarray, q0: np.ndarray, q1: np.ndarray, radius: np.ndarray
 ) -> tuple[np.ndarray, np.ndarray]:
@@ -215,6 +189,8 @@ def stadium_interval(
     clip to the segment and read start/goal containment off the raw ends (lo < 0 means the point
     at s = 0 is inside). Points of any dimension (last axis); 2-D keeps the strip form.
     """
+    if np.shape(q0)[-1] == 3:
+        return _capsule_intervals(p0, u, q0, q1, radius)
     w = q1 - q0
     m = norm(w)
     w = w / m[..., None]
@@ -222,16 +198,13 @@ def stadium_interval(
     a_lo, a_hi = _linear_band(
         np.einsum("...k,...k->...", w, rel), np.einsum("...k,...k->...", w, u), 0.0, m
     )
-    if w.shape[-1] == 2:
-        normal = np.stack([-w[..., 1], w[..., 0]], axis=-1)
-        b_lo, b_hi = _linear_band(
-            np.einsum("...k,...k->...", normal, rel),
-            np.einsum("...k,...k->...", normal, u),
-            -radius,
-            radius,
-        )
-    else:
-        b_lo, b_hi = _cylinder_interval(rel, u, w, radius)
+    normal = np.stack([-w[..., 1], w[..., 0]], axis=-1)
+    b_lo, b_hi = _linear_band(
+        np.einsum("...k,...k->...", normal, rel),
+        np.einsum("...k,...k->...", normal, u),
+        -radius,
+        radius,
+    )
     strip_lo = np.maximum(a_lo, b_lo)
     strip_hi = np.minimum(a_hi, b_hi)
     strip_empty = strip_lo >= strip_hi
@@ -243,6 +216,100 @@ def stadium_interval(
     hi = np.maximum(np.maximum(strip_hi, d0_hi), d1_hi)
     empty = lo >= hi
     return np.where(empty, np.inf, lo), np.where(empty, -np.inf, hi)
+
+
+def _capsule_intervals(p0, u, q0, q1, radius) -> tuple[np.ndarray, np.ndarray]:
+    """`stadium_interval` in 3-D (broadcast like it), by the compiled `_capsule_kernel`: the
+    numpy form made some thirty temporaries of every pair (4.9 s for the 5.7 million box
+    slices of a return home of 20,000 drones, 0.3 s compiled)."""
+    shape = np.broadcast_shapes(
+        np.shape(p0)[:-1], np.shape(u)[:-1], np.shape(q0)[:-1], np.shape(q1)[:-1], np.shape(radius)
+    )
+
+    def flat(x: np.ndarray, last: tuple[int, ...] = (3,)) -> np.ndarray:
+        x = np.asarray(x, dtype=np.float64)
+        if x.shape != (*shape, *last):  # a broadcast view is read-only: copied
+            x = np.broadcast_to(x, (*shape, *last)).copy()
+        return np.ascontiguousarray(x.reshape(-1, *last))
+
+    r = flat(radius, ()).reshape(-1)
+    lo, hi = _capsule_kernel(flat(p0), flat(u), flat(q0), flat(q1), r)
+    return lo.reshape(shape), hi.reshape(shape)
+
+
+@kernel_helper
+def _dot3(ax, ay, az, bx, by, bz):  # pragma: no cover - compiled
+    # in the order numpy's einsum sums three products (measured): 3-D boxes stay bit-identical
+    return (ax * bx + az * bz) + ay * by
+
+
+@kernel_helper
+def _ball(rx, ry, rz, ux, uy, uz, rr):  # pragma: no cover - compiled
+    """Interval of s with |rel + s u| < sqrt(rr) (u unit), empty as (inf, -inf)."""
+    beta = _dot3(ux, uy, uz, rx, ry, rz)
+    disc = beta * beta - (_dot3(rx, ry, rz, rx, ry, rz) - rr)
+    if disc > 0:
+        root = np.sqrt(disc)
+        return -beta - root, -beta + root
+    return np.inf, -np.inf
+
+
+@lazy_njit(
+    "Tuple((float64[::1], float64[::1]))(float64[:, ::1], float64[:, ::1], float64[:, ::1], "
+    "float64[:, ::1], float64[::1])"
+)
+def _capsule_kernel(p0, u, q0, q1, radius):  # pragma: no cover - compiled
+    """Per row: the open interval of s where p0 + s u (u unit) lies within `radius` of the
+    segment [q0, q1], i.e. inside its capsule: the slab 0 < w.(x - q0) < |q1 - q0| met with
+    the infinite cylinder around the axis w (the perpendicular part rel_perp + s u_perp moves
+    along a line in the plane normal to w; with k = |u_perp| and e = u_perp / k, a disc
+    interval in the parameter k s, solved with the squared distance of that line from the
+    axis computed directly, with no cancellation between beta^2 and |rel_perp|^2), joined
+    with the balls at both ends; unclipped, empty as (inf, -inf). Scalar arithmetic (no
+    arrays of three per row)."""
+    n = p0.shape[0]
+    out_lo = np.empty(n)
+    out_hi = np.empty(n)
+    for i in range(n):
+        ux, uy, uz = u[i, 0], u[i, 1], u[i, 2]
+        wx, wy, wz = q1[i, 0] - q0[i, 0], q1[i, 1] - q0[i, 1], q1[i, 2] - q0[i, 2]
+        m = np.sqrt(_dot3(wx, wy, wz, wx, wy, wz))
+        wx, wy, wz = wx / m, wy / m, wz / m
+        rx, ry, rz = p0[i, 0] - q0[i, 0], p0[i, 1] - q0[i, 1], p0[i, 2] - q0[i, 2]
+        rr = radius[i] * radius[i]
+        c, k = _dot3(wx, wy, wz, rx, ry, rz), _dot3(wx, wy, wz, ux, uy, uz)
+        if abs(k) < _PARALLEL:  # the slab along w
+            inside = c > 0.0 and c < m
+            a_lo, a_hi = (-np.inf, np.inf) if inside else (np.inf, -np.inf)
+        else:
+            r1, r2 = (0.0 - c) / k, (m - c) / k
+            a_lo, a_hi = min(r1, r2), max(r1, r2)
+        px, py, pz = rx - c * wx, ry - c * wy, rz - c * wz  # the cylinder: rel_perp
+        vx, vy, vz = ux - k * wx, uy - k * wy, uz - k * wz  # u_perp
+        kk = np.sqrt(_dot3(vx, vy, vz, vx, vy, vz))
+        if kk < _PARALLEL:
+            inside = _dot3(px, py, pz, px, py, pz) < rr
+            b_lo, b_hi = (-np.inf, np.inf) if inside else (np.inf, -np.inf)
+        else:
+            ex, ey, ez = vx / kk, vy / kk, vz / kk
+            beta = _dot3(ex, ey, ez, px, py, pz)
+            mx, my, mz = px - beta * ex, py - beta * ey, pz - beta * ez
+            disc = rr - _dot3(mx, my, mz, mx, my, mz)
+            b_lo, b_hi = np.inf, -np.inf
+            if disc > 0:
+                root = np.sqrt(disc)
+                b_lo, b_hi = (-beta - root) / kk, (-beta + root) / kk
+        lo, hi = max(a_lo, b_lo), min(a_hi, b_hi)
+        if lo >= hi:
+            lo, hi = np.inf, -np.inf
+        d0_lo, d0_hi = _ball(rx, ry, rz, ux, uy, uz, rr)
+        sx, sy, sz = p0[i, 0] - q1[i, 0], p0[i, 1] - q1[i, 1], p0[i, 2] - q1[i, 2]
+        d1_lo, d1_hi = _ball(sx, sy, sz, ux, uy, uz, rr)
+        lo, hi = min(min(lo, d0_lo), d1_lo), max(max(hi, d0_hi), d1_hi)
+        if lo >= hi:
+            lo, hi = np.inf, -np.inf
+        out_lo[i], out_hi[i] = lo, hi
+    return out_lo, out_hi
 
 
 def parse_point(

@@ -60,12 +60,14 @@ def synchronized_if_safe(instance: Instance, stop: str, policy: LNSPolicy) -> Pl
 
 def keeps_apart(instance: Instance, plan: PlanResult) -> bool:
     """Whether no two robots of the plan ever touch: a sampled check first (it finds most
-    collisions at a fraction of the cost), then the verifier's exact one."""
+    collisions at a fraction of the cost), then the verifier's exact one, asked only whether
+    the minimum separation is below 1 (the windows of reach 1: at 20,000 drones 4.5 s instead
+    of 7-10 s for the exact minimum, which the verification after the plan reports)."""
     from ...planners.verify import collides_at_samples, min_separation
 
     if collides_at_samples(instance, plan.trajectories):
         return False
-    return min_separation(instance, plan.trajectories) >= 1.0
+    return min_separation(instance, plan.trajectories, below=1.0) >= 1.0
 
 
 def route_plan(
