@@ -43,7 +43,6 @@ from scipy.spatial import cKDTree
 from ..planners.base import WORK_RATES, Clock, Halt, PlanResult, Status, Termination
 from ..planners.geometry import point_segment_distance
 from ..planners.instance import Instance, direction_speed_limit, rest_to_rest_time
-from ..planners.precedence import endpoint_contacts
 from ..planners.stopping import Progress, rt_decision
 from ..planners.trajectory import Trajectory
 from .flights import Flights
@@ -257,7 +256,7 @@ class PathChooser:
         self.endpoints = _Endpoints(instance)
         self.radii = np.array([r.radius for r in instance.robots])
         self.amax = np.array([r.amax for r in instance.robots])
-        self.contacts = endpoint_contacts([r.path for r in instance.robots], self.radii)
+        self.contacts = self._line_contacts()
         self.passes = np.bincount(self.contacts[2], minlength=instance.n)
 
     def choose(self, detours: str = "all") -> PathChoice:
@@ -319,7 +318,10 @@ class PathChooser:
         queue: dict[int, list[int]] = {}
         for q in on_cycle.tolist():
             queue.setdefault(int(other[q]), []).append(q)
-        ends = dict(zip(queue, self._end_detours_of(list(queue), [current[k] for k in queue])))
+        drones = list(queue)
+        ends = dict(
+            zip(drones, self._end_detours_of(drones, [current[k] for k in drones]), strict=True)
+        )
         moved: dict[int, tuple[np.ndarray, str]] = {}
         while queue:
             owners: list[int] = []
@@ -337,6 +339,26 @@ class PathChooser:
                 moved[k] = best
             queue = {k: points for k, points in queue.items() if k not in moved and points}
         return moved
+
+    def _line_contacts(self) -> tuple:
+        """`endpoint_contacts` of the instance's paths (its precedence graph's contacts), by
+        the k-d tree of the endpoints (`_contacts_of` of every drone: 4.4 s in the planners'
+        segment grid at 20,000 drones, which pairs every segment with every other too, 1 s
+        here), in endpoint_contacts' order, (endpoint, segment) pairs by their indices in
+        its query (every segment, then the starts, then the goals), the one of the lower
+        robot first: the cycles' side steps are chosen in that order."""
+        robots = self.instance.robots
+        paths = [r.path for r in robots]
+        none = np.zeros(0, dtype=np.int64)
+        me, is_start, other, seg = self._contacts_of(
+            list(range(len(robots))), paths, (none, none.astype(bool), none, none)
+        )
+        sizes = np.array([len(p) - 1 for p in paths])
+        segment = (np.cumsum(sizes) - sizes)[other] + seg
+        endpoint = sizes.sum() + me + np.where(is_start, 0, len(robots))
+        first = np.where(me < other, endpoint, segment)
+        order = np.lexsort((np.where(me < other, segment, endpoint), first))
+        return me[order], is_start[order], other[order], seg[order]
 
     def _contacts_of(self, changed: list[int], current: list[np.ndarray], contacts: tuple):
         """`contacts` (me, is_start, other, seg: `endpoint_contacts`) with those of the paths

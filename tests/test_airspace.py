@@ -295,3 +295,21 @@ def test_endpoints_near_a_segment_match_brute_force(seed):
         if p // 2 != 0 and point_segment_distance(points[p], a[i], b[i]) < reach
     }
     assert got == want
+
+
+@settings(max_examples=30, deadline=None)
+@given(st.integers(0, 10_000), st.integers(2, 12), st.integers(1, 3))
+def test_path_choice_contacts_are_the_precedence_graphs(seed, n, legs):
+    """The path choice finds the straight lines' contacts with its endpoint tree: the same
+    arrays as `endpoint_contacts`, in its order (the cycles' side steps follow that order)."""
+    from stsf.heuristics.airspace import PathChooser
+    from stsf.planners.precedence import endpoint_contacts
+
+    rng = np.random.default_rng(seed)
+    radius = float(rng.uniform(0.5, 3.0))
+    inst = drones(random_paths(rng, n, legs), radius=radius)
+    got = PathChooser(inst).contacts
+    want = endpoint_contacts([r.path for r in inst.robots], np.full(n, radius))
+    assert len(want[0]) or n < 4  # the test sees contacts
+    for mine, theirs in zip(got, want, strict=True):
+        assert mine.dtype == theirs.dtype and mine.tolist() == theirs.tolist()
