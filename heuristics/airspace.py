@@ -59,6 +59,14 @@ EVOLUTION_PATIENCE = 20  # ordering-evolution steps without a gain before the se
 # ----------------------------------------------------------------------------- candidate paths
 
 
+def _close(a: np.ndarray, b: np.ndarray) -> bool:
+    """np.allclose(a, b) for a few coordinates, without its overhead (40 us a call: 4 s of
+    the path choice at 20,000 drones)."""
+    return all(
+        abs(x - y) <= 1e-8 + 1e-5 * abs(y) for x, y in zip(a.tolist(), b.tolist(), strict=True)
+    )
+
+
 def approach_height(instance: Instance) -> float:
     """How far above its goal a landing approach starts: 1.2 x the largest safety distance."""
     return APPROACH_FACTOR * 2.0 * max(r.radius for r in instance.robots)
@@ -67,7 +75,7 @@ def approach_height(instance: Instance) -> float:
 def landing_path(start: np.ndarray, goal: np.ndarray, height: float) -> np.ndarray | None:
     """start -> `height` above the goal -> the goal, or None when the start is not above that."""
     top = goal + np.array([0.0, 0.0, height])
-    if start[2] <= top[2] or np.allclose(start[:2], goal[:2]):
+    if start[2] <= top[2] or _close(start[:2], goal[:2]):
         return None
     return np.array([start, top, goal])
 
@@ -75,7 +83,7 @@ def landing_path(start: np.ndarray, goal: np.ndarray, height: float) -> np.ndarr
 def lift_off_path(start: np.ndarray, goal: np.ndarray, height: float) -> np.ndarray | None:
     """The start -> `height` above it -> the goal, or None when the goal is not above that."""
     top = start + np.array([0.0, 0.0, height])
-    if goal[2] <= top[2] or np.allclose(start[:2], goal[:2]):
+    if goal[2] <= top[2] or _close(start[:2], goal[:2]):
         return None
     return np.array([start, top, goal])
 
@@ -192,11 +200,11 @@ def layer_paths(start: np.ndarray, goal: np.ndarray, height: float) -> list[tupl
     """Paths that cross at one altitude: at the start's (then straight down or up onto the
     goal), at the goal's (straight up or down first), and lift-and-cross (up `height` above
     both ends, across, down)."""
-    if np.allclose(start[:2], goal[:2]):
+    if _close(start[:2], goal[:2]):
         return []
     out = []
     for corner in (np.array([goal[0], goal[1], start[2]]), np.array([start[0], start[1], goal[2]])):
-        if not (np.allclose(corner, start) or np.allclose(corner, goal)):
+        if not (_close(corner, start) or _close(corner, goal)):
             out.append((np.array([start, corner, goal]), "altitude layer"))
     top = max(start[2], goal[2]) + height
     above = [np.array([start[0], start[1], top]), np.array([goal[0], goal[1], top])]
@@ -230,7 +238,7 @@ def layered_paths(instance: Instance, height: float) -> dict[int, np.ndarray]:
     paths = {}
     for k, r in enumerate(robots):
         z = top + layer[k] * height
-        if np.allclose(r.start[:2], r.goal[:2]):
+        if _close(r.start[:2], r.goal[:2]):
             continue
         paths[k] = np.array([r.start, [*r.start[:2], z], [*r.goal[:2], z], r.goal])
     return paths

@@ -124,7 +124,15 @@ class Flights:
                 if a.path.shape != b.path.shape or not np.array_equal(a.path, b.path)
             ]
             self.conflicts = update_conflict_model(previous.conflicts, instance, changed)
-        self.motions = [fastest_knots(r) for r in instance.robots]
+        # the motions of drones on the same paths as in `previous` are its own
+        kept: list = [None] * instance.n
+        if previous is not None:
+            moved = set(changed)
+            kept = [None if k in moved else m for k, m in enumerate(previous.motions)]
+        self.motions = [
+            fastest_knots(r) if mine is None else mine
+            for r, mine in zip(instance.robots, kept, strict=True)
+        ]
         self.durations = [np.array([m[-1, 0] for m in motion]) for motion in self.motions]
         self.vertices = [
             r.cumulative_length if r.leg_vmax is not None else r.cumulative_length[[0, -1]]

@@ -212,11 +212,16 @@ def _candidate_segment_pairs(
     the 2-D references); 3-D: `segment_pairs_within` (a 3-D grid, exact 3-D segment
     distance), sorted by segment index."""
     if instance.dim != 2:
-        a, b = segment_pairs_within(seg.p0, seg.p1, seg.radius, owner=seg.robot)
-        if only is not None:
-            mine = only[seg.robot[a]] | only[seg.robot[b]]
-            a, b = a[mine], b[mine]
-        return a, b
+        if only is None:
+            return segment_pairs_within(seg.p0, seg.p1, seg.radius, owner=seg.robot)
+        # the robots outside `only` as one owner: the grid never pairs them among themselves
+        # (at 20,000 drones 1.5 s instead of 4 s to re-route half of them)
+        owner = np.where(only[seg.robot], seg.robot, -1)
+        a, b = segment_pairs_within(seg.p0, seg.p1, seg.radius, owner=owner)
+        flip = seg.robot[a] > seg.robot[b]
+        a, b = np.where(flip, b, a), np.where(flip, a, b)
+        order = np.lexsort((b, a))
+        return a[order], b[order]
     lines = shapely.linestrings(np.stack([seg.p0, seg.p1], axis=1))
     tree = shapely.STRtree(lines)
     r_max = max(r.radius for r in instance.robots)
@@ -305,6 +310,8 @@ def _slice_pieces(seg, a, b, radius, raw, clipped, slice_factor, memory_limit=No
         inner_hi=side((inner_hi_long, false), (false, inner_hi_long)),
         conflict=piece,
     )
+    if ok.all():
+        return boxes
     return _Boxes(**{name: val[ok] for name, val in vars(boxes).items()})
 
 

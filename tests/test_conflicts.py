@@ -172,3 +172,38 @@ def test_updated_model_is_the_full_model_of_the_new_paths(paths, new_paths, data
             np.testing.assert_array_equal(model.checkpoints[r], full.checkpoints[r])
         assert same_pieces(model, full)
         assert model.slice_factor == full.slice_factor
+
+
+@settings(max_examples=30, deadline=None)
+@given(st.integers(0, 10_000), st.integers(3, 12), st.sampled_from([1.0, 0.5, 0.25]))
+def test_updated_3d_model_is_the_full_model_of_the_new_paths(seed, n, slice_factor):
+    """In 3-D the re-routed robots' pairs come from a grid that sees the others as one owner
+    (never paired among themselves): the same boxes, checkpoints and pieces as a rebuild."""
+    from stsf.planners.conflicts import _candidate_segment_pairs, _Segments
+
+    rng = np.random.default_rng(seed)
+
+    def paths(count):
+        return [
+            rng.uniform([0, 0, 0], [12, 12, 6], size=(int(rng.integers(2, 4)), 3))
+            for _ in range(count)
+        ]
+
+    inst = instance(*(robot(f"r{k}", p, radius=2.0) for k, p in enumerate(paths(n))))
+    model = build_conflict_model(inst, slice_factor=slice_factor)
+    changed = sorted(rng.choice(n, size=int(rng.integers(1, n)), replace=False).tolist())
+    inst = inst.with_paths(dict(zip(changed, paths(len(changed)), strict=True)))
+    model = update_conflict_model(model, inst, changed)
+    full = build_conflict_model(inst, slice_factor=slice_factor)
+    assert full.n_boxes > 0
+    np.testing.assert_array_equal(box_rows(model), box_rows(full))
+    for r in range(inst.n):
+        np.testing.assert_array_equal(model.checkpoints[r], full.checkpoints[r])
+    assert same_pieces(model, full)
+    # the pairs themselves: those of the whole query that hold a re-routed robot, in its order
+    seg = _Segments(inst)
+    moved = np.isin(np.arange(n), changed)
+    a, b = _candidate_segment_pairs(seg, inst)
+    mine = moved[seg.robot[a]] | moved[seg.robot[b]]
+    got = _candidate_segment_pairs(seg, inst, only=moved)
+    assert a[mine].tolist() == got[0].tolist() and b[mine].tolist() == got[1].tolist()
