@@ -34,6 +34,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from ..planners.conflicts import build_conflict_model, update_conflict_model
+from ..planners.geometry import kernel_helper, lazy_njit
 from ..planners.instance import Instance, Robot
 from ..planners.precedence import PrecedenceGraph, precedence_edges
 from ..planners.trajectory import Trajectory
@@ -142,6 +143,7 @@ class Flights:
         sizes = [len(d) for d in self.durations]
         self.leg_offset = np.concatenate([[0], np.cumsum(sizes)]).astype(np.int64)
         self.sides = self._sides()
+        self._kernel_args = self._flat_arrays()
         self.precedence = PrecedenceGraph.from_edges(instance.n, precedence_edges(self.conflicts))
 
     @property
@@ -169,6 +171,17 @@ class Flights:
             out += [leg.reshape(shape), off.reshape(shape)]
         return _Sides(out[0], out[1], out[2], out[3])
 
+    def _flat_arrays(self) -> tuple:
+        """What `_earliest_kernel` reads after (r, planned, dep): the box index, the boxes'
+        robots and flags, the sides' legs and offsets, the drones' first legs and every leg's
+        duration, contiguous."""
+        cm, s = self.conflicts, self.sides
+        ptr, entries = cm._boxes_of  # type: ignore[misc]
+        flat = [np.asarray(ptr, dtype=np.int64), entries, cm.robot, cm.start, cm.goal]
+        flat += [s.leg_lo, s.off_lo, s.leg_hi, s.off_hi, self.leg_offset]
+        flat.append(np.concatenate(self.durations).astype(np.float64))
+        return tuple(np.ascontiguousarray(a) for a in flat)
+
     # ------------------------------------------------------------------ windows
 
     def windows(self, boxes: np.ndarray, side: np.ndarray, dep: np.ndarray) -> tuple:
@@ -186,42 +199,15 @@ class Flights:
     def earliest(self, r: int, planned: np.ndarray, dep: np.ndarray) -> np.ndarray:
         """Departures per vertex of drone r with the earliest arrival against the drones
         `planned` (a mask) flying the flat departures `dep`; ValueError when none exists (only
-        against drones that break the precedence order)."""
-        cm = self.conflicts
-        boxes, side = cm.boxes_of(r)
-        other = 1 - side
-        keep = planned[cm.robot[boxes, other]]
-        boxes, side, other = boxes[keep], side[keep], other[keep]
-        p_lo, p_hi = self.windows(boxes, other, dep)
-        p_lo, p_hi = p_lo - WINDOW_MARGIN, p_hi + WINDOW_MARGIN
-        hover, leave = self._forbidden(r, boxes, side, p_lo, p_hi)
-        return _chain_search(self.durations[r], hover, leave, r)
-
-    def _forbidden(self, r, boxes, side, p_lo, p_hi):
-        """Forbidden hover regions (vertex, lo, hi) and forbidden departures (leg, lo, hi), all
-        open, of drone r's sides `boxes`/`side` against partner windows (p_lo, p_hi): a side
-        inside one leg forbids the departures that would put the drone in it during the
-        partner's window; a side that holds vertices (its start, its goal, a joint) forbids
-        hovering there while the drone would then be inside it during that window."""
-        cm, s = self.conflicts, self.sides
-        legs = len(self.motions[r])
-        cum = np.concatenate([[0.0], np.cumsum(self.durations[r])])  # no-wait arrival per vertex
-        k_lo, k_hi = s.leg_lo[boxes, side], s.leg_hi[boxes, side]
-        o_lo, o_hi = s.off_lo[boxes, side], s.off_hi[boxes, side]
-        start, goal = cm.start[boxes, side], cm.goal[boxes, side]
-        inner = ~start & ~goal & (k_lo == k_hi)
-        leave = (k_lo[inner], p_lo[inner] - o_hi[inner], p_hi[inner] - o_lo[inner])
-        q = np.flatnonzero(~inner)
-        first = np.where(start[q], 0, k_lo[q] + 1)
-        last = np.where(goal[q], legs, k_hi[q])
-        count = np.maximum(last - first + 1, 0)
-        q = np.repeat(q, count)
-        v = np.repeat(first, count) + np.arange(len(q)) - np.repeat(np.cumsum(count) - count, count)
-        into = np.where(start[q], INF, cum[v] - cum[k_lo[q]] - o_lo[q])
-        out = np.where(goal[q], INF, cum[k_hi[q]] - cum[v] + o_hi[q])
-        with np.errstate(invalid="ignore"):  # inf - inf where a partner never leaves
-            hover = (v, p_lo[q] - out, p_hi[q] + into)
-        return hover, leave
+        against drones that break the precedence order). Compiled (`_earliest_kernel`: the
+        numpy form spent 0.2 ms a drone on its calls, 4 s a pass at 20,000 drones)."""
+        planned = np.ascontiguousarray(planned, dtype=np.bool_)
+        dep = np.ascontiguousarray(dep, dtype=np.float64)
+        out, failed = _earliest_kernel(r, planned, dep, *self._kernel_args, WINDOW_MARGIN)
+        if failed >= 0:
+            where = "its start" if failed == 0 else f"vertex {failed}"
+            raise ValueError(f"drone {r} finds no safe hover interval at {where}")
+        return out
 
     # ------------------------------------------------------------------ all drones
 
@@ -310,27 +296,7 @@ class Flights:
         return out
 
 
-def _by_key(key: np.ndarray, lo: np.ndarray, hi: np.ndarray, keys: int) -> tuple:
-    """Intervals sorted by (key, lo), with the start of every key's run (keys + 1 pointers)."""
-    order = np.lexsort((lo, key))
-    ptr = np.searchsorted(key[order], np.arange(keys + 1)).astype(np.int64)
-    return ptr, np.ascontiguousarray(lo[order]), np.ascontiguousarray(hi[order])
-
-
-def _chain_search(durations, hover, leave, r: int) -> np.ndarray:
-    """Departures per vertex with the earliest arrival (module docstring); ValueError if none."""
-    legs = len(durations)
-    h_ptr, h_lo, h_hi = _by_key(*hover, legs + 1)
-    l_ptr, l_lo, l_hi = _by_key(*leave, legs)
-    dep, failed = _kernels()[1](
-        np.ascontiguousarray(durations, dtype=np.float64), h_ptr, h_lo, h_hi, l_ptr, l_lo, l_hi
-    )
-    if failed >= 0:
-        where = "its start" if failed == 0 else f"vertex {failed}"
-        raise ValueError(f"drone {r} finds no safe hover interval at {where}")
-    return dep
-
-
+@kernel_helper
 def _vertex_chain(durations, h_ptr, h_lo, h_hi, l_ptr, l_lo, l_hi):  # pragma: no cover
     """Safe-interval search on a chain of legs (numba). Hover regions (h_*) and forbidden
     departures (l_*) are open intervals sorted per vertex / per leg. Returns the departures and
@@ -424,6 +390,104 @@ def _vertex_chain(durations, h_ptr, h_lo, h_hi, l_ptr, l_lo, l_hi):  # pragma: n
     return dep, -1
 
 
+@kernel_helper
+def _by_vertex(key, lo, hi, count, keys):  # pragma: no cover - compiled
+    """The first `count` intervals sorted by key, then lo, and the start of every key's run
+    (keys + 1 pointers); ties in lo in any order (every use merges them)."""
+    ptr = np.zeros(keys + 1, np.int64)
+    for q in range(count):
+        ptr[key[q] + 1] += 1
+    for v in range(keys):
+        ptr[v + 1] += ptr[v]
+    fill = ptr[:-1].copy()
+    out_lo = np.empty(count)
+    out_hi = np.empty(count)
+    for q in range(count):
+        out_lo[fill[key[q]]] = lo[q]
+        out_hi[fill[key[q]]] = hi[q]
+        fill[key[q]] += 1
+    for v in range(keys):
+        run = np.argsort(out_lo[ptr[v] : ptr[v + 1]])
+        out_lo[ptr[v] : ptr[v + 1]] = out_lo[ptr[v] : ptr[v + 1]][run]
+        out_hi[ptr[v] : ptr[v + 1]] = out_hi[ptr[v] : ptr[v + 1]][run]
+    return ptr, out_lo, out_hi
+
+
+@lazy_njit(
+    "Tuple((float64[::1], int64))(int64, boolean[::1], float64[::1], int64[::1], int64[::1], "
+    "int64[:, ::1], boolean[:, ::1], boolean[:, ::1], int64[:, ::1], float64[:, ::1], "
+    "int64[:, ::1], float64[:, ::1], int64[::1], float64[::1], float64)"
+)
+def _earliest_kernel(
+    r,
+    planned,
+    dep,
+    box_ptr,
+    box_entries,
+    robot,
+    start,
+    goal,
+    leg_lo,
+    off_lo,
+    leg_hi,
+    off_hi,
+    leg_offset,
+    durations,
+    margin,
+):  # pragma: no cover - compiled
+    """`Flights.earliest` compiled: the windows of the planned partners in drone r's boxes
+    (grown by `margin`); a side of r inside one leg forbids the departures from that leg's
+    vertex that would put r in it during the partner's window, a side that holds vertices (its
+    start, its goal, a joint) forbids hovering there while r would then be inside it during
+    that window; then the safe-interval search on its chain (`_vertex_chain`). (departures,
+    -1), or (zeros, the vertex where the search died)."""
+    g0 = leg_offset[r]
+    legs = leg_offset[r + 1] - g0
+    cum = np.zeros(legs + 1)  # no-wait arrival per vertex
+    for k in range(legs):
+        cum[k + 1] = cum[k] + durations[g0 + k]
+    e0, e1 = box_ptr[r], box_ptr[r + 1]
+    h_key = np.empty((e1 - e0) * (legs + 1), np.int64)
+    h_lo = np.empty((e1 - e0) * (legs + 1))
+    h_hi = np.empty((e1 - e0) * (legs + 1))
+    l_key = np.empty(e1 - e0, np.int64)
+    l_lo = np.empty(e1 - e0)
+    l_hi = np.empty(e1 - e0)
+    nh = 0
+    nl = 0
+    for e in box_entries[e0:e1]:
+        box, side = e >> 1, e & 1
+        other = 1 - side
+        partner = robot[box, other]
+        if not planned[partner]:
+            continue
+        base = leg_offset[partner]
+        p_lo = -np.inf
+        if not start[box, other]:
+            p_lo = dep[base + leg_lo[box, other]] + off_lo[box, other]
+        p_hi = np.inf
+        if not goal[box, other]:
+            p_hi = dep[base + leg_hi[box, other]] + off_hi[box, other]
+        p_lo, p_hi = p_lo - margin, p_hi + margin
+        k_lo, k_hi = leg_lo[box, side], leg_hi[box, side]
+        o_lo, o_hi = off_lo[box, side], off_hi[box, side]
+        st, gl = start[box, side], goal[box, side]
+        if not st and not gl and k_lo == k_hi:  # inside one leg: forbidden departures
+            l_key[nl], l_lo[nl], l_hi[nl] = k_lo, p_lo - o_hi, p_hi - o_lo
+            nl += 1
+            continue
+        first = 0 if st else k_lo + 1
+        last = legs if gl else k_hi
+        for v in range(first, last + 1):  # holds vertices: forbidden hovers there
+            into = np.inf if st else cum[v] - cum[k_lo] - o_lo
+            out = np.inf if gl else cum[k_hi] - cum[v] + o_hi
+            h_key[nh], h_lo[nh], h_hi[nh] = v, p_lo - out, p_hi + into
+            nh += 1
+    hp, hl, hh = _by_vertex(h_key, h_lo, h_hi, nh, legs + 1)
+    lp, ll, lh = _by_vertex(l_key, l_lo, l_hi, nl, legs)
+    return _vertex_chain(durations[g0 : g0 + legs].copy(), hp, hl, hh, lp, ll, lh)
+
+
 def _side_offsets(robot, d, first, count, leg_start, ptr, kt, kd, kv, at_start):  # pragma: no cover
     """Per distance d along robot's path: the leg that holds it (the leg starting at it when
     `at_start`, a side's start; else the one ending at it, a side's end) and the first time
@@ -465,11 +529,11 @@ _COMPILED: list = []
 
 
 def _kernels() -> list:
-    """`_side_offsets` and `_vertex_chain` compiled by numba (on first use, cached on disk)."""
+    """`_side_offsets` compiled by numba (on first use, cached on disk)."""
     if not _COMPILED:
         from numba import njit
 
-        _COMPILED.extend([njit(cache=True)(_side_offsets), njit(cache=True)(_vertex_chain)])
+        _COMPILED.append(njit(cache=True)(_side_offsets))
     return _COMPILED
 
 
