@@ -130,7 +130,7 @@ class Flights:
         if previous is not None:
             moved = set(changed)
             kept = [None if k in moved else m for k, m in enumerate(previous.motions)]
-        self.motions = [
+        self.motions: list[list[np.ndarray]] = [
             fastest_knots(r) if mine is None else mine
             for r, mine in zip(instance.robots, kept, strict=True)
         ]
