@@ -114,3 +114,27 @@ def test_missing_unknown_and_duplicate_robots(crossing_pair):
     ghost = Trajectory("ghost", a.knots)
     assert any("unknown" in e for e in verify(crossing_pair, [a, b, ghost]).errors)
     assert any("two trajectories" in e for e in verify(crossing_pair, [a, b, a]).errors)
+
+
+@settings(max_examples=30, deadline=None)
+@given(st.integers(0, 10_000), st.sampled_from([1.0, 1.3]))
+def test_min_separation_below_is_exact_under_its_bound(seed, below):
+    """`min_separation(..., below=s)` measures only the windows of reach s: the exact minimum
+    where it is below s, and at least s where the exact one is (synchronised crossings, most
+    of which collide)."""
+    from stsf.heuristics.synchronized import synchronized_plan
+    from stsf.planners.verify import min_separation
+
+    rng = np.random.default_rng(seed)
+    n = int(rng.integers(2, 8))
+    paths = [rng.uniform(0, 6, size=(2, 2)) for _ in range(n)]
+    inst = instance(
+        *(robot(f"r{k}", p, radius=0.3, vmax=1.0, amax=1.0) for k, p in enumerate(paths))
+    )
+    plan = synchronized_plan(inst).trajectories
+    exact = min_separation(inst, plan)
+    quick = min_separation(inst, plan, below=below)
+    if exact < below:
+        assert quick == exact
+    else:
+        assert quick >= below
