@@ -32,7 +32,6 @@ a `PlanResult` (status, trajectories with the re-routed paths, the straight-line
 
 from __future__ import annotations
 
-import itertools
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -44,7 +43,6 @@ from scipy.spatial import cKDTree
 from ..planners.base import WORK_RATES, Clock, Halt, PlanResult, Status, Termination
 from ..planners.geometry import point_segment_distance
 from ..planners.instance import Instance, direction_speed_limit, rest_to_rest_time
-from ..planners.precedence import endpoint_contacts
 from ..planners.stopping import Progress, rt_decision
 from ..planners.trajectory import Trajectory
 from .flights import Flights
@@ -61,6 +59,14 @@ EVOLUTION_PATIENCE = 20  # ordering-evolution steps without a gain before the se
 # ----------------------------------------------------------------------------- candidate paths
 
 
+def _close(a: np.ndarray, b: np.ndarray) -> bool:
+    """np.allclose(a, b) for a few coordinates, without its overhead (40 us a call: 4 s of
+    the path choice at 20,000 drones)."""
+    return all(
+        abs(x - y) <= 1e-8 + 1e-5 * abs(y) for x, y in zip(a.tolist(), b.tolist(), strict=True)
+    )
+
+
 def approach_height(instance: Instance) -> float:
     """How far above its goal a landing approach starts: 1.2 x the largest safety distance."""
     return APPROACH_FACTOR * 2.0 * max(r.radius for r in instance.robots)
@@ -69,7 +75,7 @@ def approach_height(instance: Instance) -> float:
 def landing_path(start: np.ndarray, goal: np.ndarray, height: float) -> np.ndarray | None:
     """start -> `height` above the goal -> the goal, or None when the start is not above that."""
     top = goal + np.array([0.0, 0.0, height])
-    if start[2] <= top[2] or np.allclose(start[:2], goal[:2]):
+    if start[2] <= top[2] or _close(start[:2], goal[:2]):
         return None
     return np.array([start, top, goal])
 
@@ -77,7 +83,7 @@ def landing_path(start: np.ndarray, goal: np.ndarray, height: float) -> np.ndarr
 def lift_off_path(start: np.ndarray, goal: np.ndarray, height: float) -> np.ndarray | None:
     """The start -> `height` above it -> the goal, or None when the goal is not above that."""
     top = start + np.array([0.0, 0.0, height])
-    if goal[2] <= top[2] or np.allclose(start[:2], goal[:2]):
+    if goal[2] <= top[2] or _close(start[:2], goal[:2]):
         return None
     return np.array([start, top, goal])
 
@@ -163,13 +169,15 @@ class _Endpoints:
             count[leg] - 1
         )
         samples = a[leg] + share[:, None] * (b - a)[leg]
-        # a point within reach of the segment is within sqrt(2) reach of a sample
-        lists = self.tree.query_ball_point(samples, reach[leg] * 1.4143)
-        sizes = np.fromiter(map(len, lists), dtype=np.int64, count=len(lists))
-        if not sizes.sum():
+        # a point within reach of the segment is within sqrt(2) reach of a sample; one tree
+        # against the other gives the pairs as arrays (a ball query per sample gave a Python
+        # list each: 4.4 s for the 27,000 legs of a return home of 20,000 drones)
+        near = self.tree.sparse_distance_matrix(
+            cKDTree(samples), float(reach.max()) * 1.4143, output_type="ndarray"
+        )
+        if not len(near):
             return np.zeros(0, dtype=np.int64), np.zeros(0, dtype=np.int64)
-        found = np.fromiter(itertools.chain.from_iterable(lists), dtype=np.int64, count=sizes.sum())
-        seg = np.repeat(leg, sizes)
+        found, seg = near["i"].astype(np.int64), leg[near["j"]]
         key = np.unique(seg * len(self.points) + found)
         seg, found = key // len(self.points), key % len(self.points)
         keep = self.owner[found] != but[seg]
@@ -192,11 +200,11 @@ def layer_paths(start: np.ndarray, goal: np.ndarray, height: float) -> list[tupl
     """Paths that cross at one altitude: at the start's (then straight down or up onto the
     goal), at the goal's (straight up or down first), and lift-and-cross (up `height` above
     both ends, across, down)."""
-    if np.allclose(start[:2], goal[:2]):
+    if _close(start[:2], goal[:2]):
         return []
     out = []
     for corner in (np.array([goal[0], goal[1], start[2]]), np.array([start[0], start[1], goal[2]])):
-        if not (np.allclose(corner, start) or np.allclose(corner, goal)):
+        if not (_close(corner, start) or _close(corner, goal)):
             out.append((np.array([start, corner, goal]), "altitude layer"))
     top = max(start[2], goal[2]) + height
     above = [np.array([start[0], start[1], top]), np.array([goal[0], goal[1], top])]
@@ -230,7 +238,7 @@ def layered_paths(instance: Instance, height: float) -> dict[int, np.ndarray]:
     paths = {}
     for k, r in enumerate(robots):
         z = top + layer[k] * height
-        if np.allclose(r.start[:2], r.goal[:2]):
+        if _close(r.start[:2], r.goal[:2]):
             continue
         paths[k] = np.array([r.start, [*r.start[:2], z], [*r.goal[:2], z], r.goal])
     return paths
@@ -256,7 +264,7 @@ class PathChooser:
         self.endpoints = _Endpoints(instance)
         self.radii = np.array([r.radius for r in instance.robots])
         self.amax = np.array([r.amax for r in instance.robots])
-        self.contacts = endpoint_contacts([r.path for r in instance.robots], self.radii)
+        self.contacts = self._line_contacts()
         self.passes = np.bincount(self.contacts[2], minlength=instance.n)
 
     def choose(self, detours: str = "all") -> PathChoice:
@@ -303,21 +311,62 @@ class PathChooser:
             choice.cycle_rounds, choice.acyclic = rounds, not len(on_cycle)
             if choice.acyclic or rounds == CYCLE_ROUNDS:
                 return
-            moved: set[int] = set()
-            for q in on_cycle.tolist():
-                k, u = int(other[q]), int(me[q])
-                if k in moved:
-                    continue
-                point = instance.robots[u].start if is_start[q] else instance.robots[u].goal
+            moved = self._detours_on_cycles(on_cycle, contacts, current)
+            for k, (path, kind) in moved.items():
+                choice.paths[k], choice.kinds[k], current[k] = path, kind, path
+            contacts = self._contacts_of(sorted(moved), current, contacts)
+
+    def _detours_on_cycles(self, on_cycle: np.ndarray, contacts: tuple, current: list) -> dict:
+        """One round of `_break_cycles`: for each drone k whose path passes a point on a
+        cycle, the best (`_best_of`) of the side steps around the first such point in
+        `on_cycle` order and k's end detours; a drone without any candidate there tries its
+        next point. All drones of a pass are scored in one query."""
+        me, is_start, other, seg = contacts
+        robots = self.instance.robots
+        queue: dict[int, list[int]] = {}
+        for q in on_cycle.tolist():
+            queue.setdefault(int(other[q]), []).append(q)
+        drones = list(queue)
+        ends = dict(
+            zip(drones, self._end_detours_of(drones, [current[k] for k in drones]), strict=True)
+        )
+        moved: dict[int, tuple[np.ndarray, str]] = {}
+        while queue:
+            owners: list[int] = []
+            candidates: list[tuple[np.ndarray, str]] = []
+            for k, points in queue.items():
+                q = points.pop(0)
+                u = int(me[q])
+                point = robots[u].start if is_start[q] else robots[u].goal
                 reach = float(self.radii[k] + self.radii[u])
                 steps = side_step_path(current[k], int(seg[q]), point, reach)
-                candidates = [(path, "side step") for path in steps]
-                ranked = self._ranked(k, candidates + self._end_detours(k, current[k]))
-                if ranked:
-                    choice.paths[k], choice.kinds[k] = ranked[0][2], ranked[0][3]
-                    current[k] = ranked[0][2]
-                    moved.add(k)
-            contacts = self._contacts_of(sorted(moved), current, contacts)
+                mine = [(path, "side step") for path in steps] + ends[k]
+                owners += [k] * len(mine)
+                candidates += mine
+            for k, best in self._best_of(np.array(owners, dtype=np.int64), candidates).items():
+                moved[k] = best
+            queue = {k: points for k, points in queue.items() if k not in moved and points}
+        return moved
+
+    def _line_contacts(self) -> tuple:
+        """`endpoint_contacts` of the instance's paths (its precedence graph's contacts), by
+        the k-d tree of the endpoints (`_contacts_of` of every drone: 4.4 s in the planners'
+        segment grid at 20,000 drones, which pairs every segment with every other too, 1 s
+        here), in endpoint_contacts' order, (endpoint, segment) pairs by their indices in
+        its query (every segment, then the starts, then the goals), the one of the lower
+        robot first: the cycles' side steps are chosen in that order."""
+        robots = self.instance.robots
+        paths = [r.path for r in robots]
+        none = np.zeros(0, dtype=np.int64)
+        me, is_start, other, seg = self._contacts_of(
+            list(range(len(robots))), paths, (none, none.astype(bool), none, none)
+        )
+        sizes = np.array([len(p) - 1 for p in paths])
+        segment = (np.cumsum(sizes) - sizes)[other] + seg
+        endpoint = sizes.sum() + me + np.where(is_start, 0, len(robots))
+        first = np.where(me < other, endpoint, segment)
+        order = np.lexsort((np.where(me < other, segment, endpoint), first))
+        return me[order], is_start[order], other[order], seg[order]
 
     def _contacts_of(self, changed: list[int], current: list[np.ndarray], contacts: tuple):
         """`contacts` (me, is_start, other, seg: `endpoint_contacts`) with those of the paths
@@ -340,13 +389,9 @@ class PathChooser:
         old = (me[keep], is_start[keep], other[keep], seg[keep])
         return tuple(np.concatenate([x, y]) for x, y in zip(old, new, strict=True))
 
-    def _end_detours(self, k: int, path: np.ndarray) -> list[tuple[np.ndarray, str]]:
-        """Drone k's path with its last leg turned into a landing approach and with its first
-        leg into a lift-off, where the vertical leg's column is clear."""
-        return self._end_detours_of([k], [path])[0]
-
     def _end_detours_of(self, drones: list[int], paths: list[np.ndarray]) -> list[list]:
-        """`_end_detours` of many drones, their columns checked in one query."""
+        """Per drone its path with the last leg turned into a landing approach and with the
+        first leg into a lift-off, where the vertical leg's column is clear (one query)."""
         found: list[list] = [[] for _ in drones]
         made, column = [], []
         for i, path in enumerate(paths):
@@ -368,14 +413,14 @@ class PathChooser:
                 found[i].append((path, kind))
         return found
 
-    def _ranked(
-        self, k: int, candidates: list[tuple[np.ndarray, str]]
-    ) -> list[tuple[int, float, np.ndarray, str]]:
-        """The candidates (path, kind) of drone k as (other starts and goals it passes, its
-        flight alone, path, kind), fewest passed first, then fastest."""
-        touching, alone = self._scores(np.full(len(candidates), k, dtype=np.int64), candidates)
-        order = np.lexsort((np.arange(len(candidates)), alone, touching))
-        return [(int(touching[n]), float(alone[n]), *candidates[n]) for n in order]
+    def _best_of(self, owners: np.ndarray, candidates: list[tuple[np.ndarray, str]]) -> dict:
+        """Per drone of `owners` its best candidate (path, kind): fewest other starts and
+        goals passed, then fastest flight alone, then first given (one query for all)."""
+        touching, alone = self._scores(owners, candidates)
+        best: dict[int, tuple[np.ndarray, str]] = {}
+        for n in np.lexsort((np.arange(len(candidates)), alone, touching, owners)).tolist():
+            best.setdefault(int(owners[n]), candidates[n])
+        return best
 
     def _scores(self, owners: np.ndarray, candidates: list[tuple[np.ndarray, str]]) -> tuple:
         """For every candidate path (of drone owners[i]): the other drones' starts and goals

@@ -225,11 +225,16 @@ def _candidate_segment_pairs(
     distance; 6x faster than the STRtree on 1,000 robots' 30k segments, the same pairs),
     sorted by segment index."""
     if instance.dim != 2 or grid:
-        a, b = segment_pairs_within(seg.p0, seg.p1, seg.radius, owner=seg.robot)
-        if only is not None:
-            mine = only[seg.robot[a]] | only[seg.robot[b]]
-            a, b = a[mine], b[mine]
-        return a, b
+        if only is None:
+            return segment_pairs_within(seg.p0, seg.p1, seg.radius, owner=seg.robot)
+        # the robots outside `only` as one owner: the grid never pairs them among themselves
+        # (at 20,000 drones 1.5 s instead of 4 s to re-route half of them)
+        owner = np.where(only[seg.robot], seg.robot, -1)
+        a, b = segment_pairs_within(seg.p0, seg.p1, seg.radius, owner=owner)
+        flip = seg.robot[a] > seg.robot[b]
+        a, b = np.where(flip, b, a), np.where(flip, a, b)
+        order = np.lexsort((b, a))
+        return a[order], b[order]
     lines = shapely.linestrings(np.stack([seg.p0, seg.p1], axis=1))
     tree = shapely.STRtree(lines)
     r_max = max(r.radius for r in instance.robots)

@@ -154,15 +154,27 @@ def verify(
 
 
 def min_separation(
-    instance: Instance, trajectories: Sequence[Trajectory], tol: float = DEFAULT_TOL
+    instance: Instance,
+    trajectories: Sequence[Trajectory],
+    tol: float = DEFAULT_TOL,
+    below: float | None = None,
 ) -> float:
     """The exact smallest distance / (r_i + r_j) that a motion reaches over all pairs, inf when
     no two paths come within their safety distance, without the rest of `verify`: at least 1
     means no two robots touch. Trajectories in robot order, along the instance's paths, with
-    well-formed knots (what `verify` checks first)."""
+    well-formed knots (what `verify` checks first). With `below`, only whether the minimum is
+    below it is asked: the exact minimum where it is, else some value >= `below` (only the
+    windows of reach `below` are measured, which hold every instant two robots are closer;
+    at `below` = 1, a twentieth of the work at 20,000 drones)."""
     if instance.n < 2:
         return np.inf
     motion = _Motion(instance, list(trajectories))
+    if below is not None:
+        radii = np.array([r.radius for r in instance.robots])
+        events = _robot_events(instance, motion, PIECE_REACHES * 2.0 * float(radii.max()))
+        closest = _Closest()
+        _scan(events, motion, radii, float(below), tol, closest, False)
+        return closest.ratio
 
     def near() -> bool:
         return next(_near_path_pairs(instance, tol), None) is not None
@@ -173,21 +185,10 @@ def min_separation(
 def keeps_apart(instance: Instance, trajectories: Sequence[Trajectory]) -> bool:
     """Whether no two robots ever come closer than r_i + r_j (`min_separation` >= 1, decided
     without the exact minimum): a sampled check first, which finds most collisions at a
-    fraction of the cost, then the windows where two robots are within their reach alone (the
-    minimum of a motion that touches is inside them; `min_separation` measures wider windows
-    first, where the closest approach may lie outside the reach)."""
-    if instance.n < 2:
-        return True
+    fraction of the cost, then `min_separation` asked only whether it is below 1."""
     if collides_at_samples(instance, trajectories):
         return False
-    if next(_near_path_pairs(instance, DEFAULT_TOL), None) is None:
-        return True
-    motion = _Motion(instance, list(trajectories))
-    radii = np.array([r.radius for r in instance.robots])
-    events = _robot_events(instance, motion, PIECE_REACHES * 2.0 * float(radii.max()))
-    closest = _Closest()
-    _scan(events, motion, radii, 1.0, DEFAULT_TOL, closest, False)
-    return not closest.ratio < 1.0
+    return min_separation(instance, trajectories, below=1.0) >= 1.0
 
 
 def collides_at_samples(
