@@ -44,7 +44,8 @@ class LNSPolicy:
     # against 199.5 s on a discrete plan's paths).
     discrete_trigger_dense: float = 1.0
     dense_share: float = 0.05
-    # The discrete plan is refined for this share of the gap, at most `discrete_seconds`.
+    # The discrete plan is refined for this share of the gap, at most `discrete_seconds`, in
+    # nominal seconds of work (heuristics/reroute.py: REFINE_EXPANSIONS_PER_SECOND).
     discrete_share: float = 0.05
     discrete_seconds: float = 3.0
     # Below this share of phase 0's plan compacted the discrete plan is the result at once;
