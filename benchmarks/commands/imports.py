@@ -98,13 +98,9 @@ def add_movingai(kinds) -> None:
         metavar="K",
         help=f"rounds of precedence-cycle repair (default {DEFAULT_REPAIR_ROUNDS})",
     )
-    p.add_argument(
-        "--fixed-paths",
-        action="store_true",
-        help="write no free-space field (grid): planners keep these paths",
+    _add_fixed_paths_and_output(
+        p, "write no free-space field (grid): planners keep these paths", cmd_import_movingai
     )
-    p.add_argument("-o", "--output", metavar="FILE", help="output file (default: stdout)")
-    p.set_defaults(func=cmd_import_movingai)
 
 
 def cmd_import_movingai(args: argparse.Namespace) -> int:
@@ -293,13 +289,19 @@ def add_skybrush(kinds) -> None:
         metavar="Z",
         help="the altitude of the parking layer of --idle park, in m",
     )
-    p.add_argument(
-        "--fixed-paths",
-        action="store_true",
-        help="straight lines only: no 'airspace' field, so no planner gives drones other paths",
+    _add_fixed_paths_and_output(
+        p,
+        "straight lines only: no 'airspace' field, so no planner gives drones other paths",
+        cmd_import_skybrush,
     )
+
+
+def _add_fixed_paths_and_output(p: argparse.ArgumentParser, fixed_help: str, func) -> None:
+    """What the path-choosing imports end with: `--fixed-paths` (the field that lets planners
+    change paths left out), the output file and the command's handler."""
+    p.add_argument("--fixed-paths", action="store_true", help=fixed_help)
     p.add_argument("-o", "--output", metavar="FILE", help="output file (default: stdout)")
-    p.set_defaults(func=cmd_import_skybrush)
+    p.set_defaults(func=func)
 
 
 def _add_drone_limits(p: argparse.ArgumentParser) -> None:

@@ -218,7 +218,15 @@ class LNSPlanner(Planner):
         10,000 robots its first plan took 30-50 s of a loaded machine, past the
         `discrete_search_seconds` of a fallback). None if none is found."""
         remaining = clock.remaining()
-        limit = None if math.isinf(remaining) else max(remaining, 0.0)
+        return self._discrete_executed(
+            instance, clock, None if math.isinf(remaining) else max(remaining, 0.0)
+        )
+
+    def _discrete_executed(
+        self, instance: Instance, clock: Clock, limit: float | None
+    ) -> PlanResult | None:
+        """LaCAM's plan of `instance` (searched for at most `limit` s), refined and executed;
+        None if none is found."""
         plan = discrete_routes(instance, limit, refine_seconds=self.policy.discrete_seconds)
         return None if plan is None else executed(self, instance, plan, clock, [])
 
@@ -241,8 +249,7 @@ class LNSPlanner(Planner):
                 result.stats["routed_anew"] = "congestion"
                 return followed(result, problem.instance, anew.instance, True)
         limit = min(self.policy.discrete_search_seconds, max(clock.remaining(), 0.0))
-        plan = discrete_routes(problem.instance, limit, refine_seconds=self.policy.discrete_seconds)
-        return None if plan is None else executed(self, problem.instance, plan, clock, [])
+        return self._discrete_executed(problem.instance, clock, limit)
 
     def _route_plan(self, instance: Instance, clock: Clock) -> tuple[PlanResult | None, bool]:
         """The route plan on maps where re-routing is allowed and robots are not too crowded
