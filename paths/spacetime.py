@@ -40,7 +40,7 @@ from __future__ import annotations
 import heapq
 import math
 from dataclasses import dataclass
-from typing import Any
+from typing import Any, NamedTuple
 
 import numpy as np
 from numba import njit
@@ -102,112 +102,137 @@ def reservations_keep_apart(radii: np.ndarray, cell: float) -> bool:
 # ----------------------------------------------------------------------------- kernels
 
 
+class Table(NamedTuple):
+    """A reservation table as the kernels see it: per row (a cell, or a 2 x 2 block by its
+    top-left cell) sorted disjoint reserved intervals [lo, hi], stored in a pool where row c
+    holds `count[c]` intervals from `start[c]`, with room for `capacity[c]`; `used[0]` pool
+    slots are taken. A full row moves to the end of the pool with twice its room, so that one
+    busy cell does not widen every row (a dense cells x widest-row array took 2-3 GB and half
+    the import's time on brc202d at 400 robots)."""
+
+    lo: np.ndarray
+    hi: np.ndarray
+    start: np.ndarray
+    capacity: np.ndarray
+    count: np.ndarray
+    used: np.ndarray
+
+
 @njit(cache=True)
-def _insert(lo_arr, hi_arr, count, c, lo, hi):
-    """Insert [lo, hi] into row c (sorted, disjoint intervals), merging overlaps; False when the
-    row is full (the caller grows the table and retries)."""
-    n = count[c]
+def _insert(t, c, lo, hi):
+    """Insert [lo, hi] into row c, merging overlaps; False when the row is full and the pool
+    has no room to move it (the caller grows the pool and retries)."""
+    n = t.count[c]
+    base = t.start[c]
     i = 0
-    while i < n and hi_arr[c, i] < lo:
+    while i < n and t.hi[base + i] < lo:
         i += 1
     j = i
-    while j < n and lo_arr[c, j] <= hi:
-        lo = min(lo, lo_arr[c, j])
-        hi = max(hi, hi_arr[c, j])
+    while j < n and t.lo[base + j] <= hi:
+        lo = min(lo, t.lo[base + j])
+        hi = max(hi, t.hi[base + j])
         j += 1
     removed = j - i
     new_n = n - removed + 1
-    if new_n > lo_arr.shape[1]:
-        return False
+    if new_n > t.capacity[c]:  # only when nothing merged: move the row to twice the room
+        room = 2 * t.capacity[c]
+        moved = t.used[0]
+        if moved + room > len(t.lo):
+            return False
+        for k in range(n):
+            t.lo[moved + k] = t.lo[base + k]
+            t.hi[moved + k] = t.hi[base + k]
+        t.start[c] = moved
+        t.capacity[c] = room
+        t.used[0] = moved + room
+        base = moved
     if removed == 0:
         for k in range(n, i, -1):
-            lo_arr[c, k] = lo_arr[c, k - 1]
-            hi_arr[c, k] = hi_arr[c, k - 1]
+            t.lo[base + k] = t.lo[base + k - 1]
+            t.hi[base + k] = t.hi[base + k - 1]
     elif removed > 1:
         shift = removed - 1
         for k in range(i + 1, new_n):
-            lo_arr[c, k] = lo_arr[c, k + shift]
-            hi_arr[c, k] = hi_arr[c, k + shift]
-    lo_arr[c, i] = lo
-    hi_arr[c, i] = hi
-    count[c] = new_n
+            t.lo[base + k] = t.lo[base + k + shift]
+            t.hi[base + k] = t.hi[base + k + shift]
+    t.lo[base + i] = lo
+    t.hi[base + i] = hi
+    t.count[c] = new_n
     return True
 
 
 @njit(cache=True)
-def _reserve_path(
-    cells,
-    arrive,
-    depart,
-    h,
-    pad,
-    width,
-    height,
-    sides,
-    c_lo,
-    c_hi,
-    c_n,
-    d_lo,
-    d_hi,
-    d_n,
-    e_lo,
-    e_hi,
-    e_n,
-):
-    """`SpaceTimeGrid.reserve` on the three tables (cells, block diagonals, block edges): -1
-    when done, else the index of the table that filled up (the caller grows it and retries)."""
+def _reserve_path(cells, arrive, depart, h, pad, width, height, sides, ct, dt, et):
+    """`SpaceTimeGrid.reserve` on the three tables (cells `ct`, block diagonals `dt`, block
+    edges `et`): -1 when done, else the index of the table whose pool filled up (the caller
+    grows it and retries)."""
     for k in range(len(cells)):
         lo = -INF if k == 0 else arrive[k] - h - pad
-        if not _insert(c_lo, c_hi, c_n, cells[k], lo, depart[k] + h + pad):
+        if not _insert(ct, cells[k], lo, depart[k] + h + pad):
             return 0
     for k in range(len(cells) - 1):
         u, v = cells[k], cells[k + 1]
         ux, uy, vx, vy = u % width, u // width, v % width, v // width
         t0, t1 = depart[k] - pad, arrive[k + 1] + pad
         if ux != vx and uy != vy:
-            if not _insert(d_lo, d_hi, d_n, min(uy, vy) * width + min(ux, vx), t0, t1):
+            if not _insert(dt, min(uy, vy) * width + min(ux, vx), t0, t1):
                 return 1
             if sides:
-                if not _insert(c_lo, c_hi, c_n, uy * width + vx, t0, t1):
+                if not _insert(ct, uy * width + vx, t0, t1):
                     return 0
-                if not _insert(c_lo, c_hi, c_n, vy * width + ux, t0, t1):
+                if not _insert(ct, vy * width + ux, t0, t1):
                     return 0
         elif uy == vy:
             x = min(ux, vx)
             for y in (uy - 1, uy):
-                if 0 <= y < height - 1 and not _insert(e_lo, e_hi, e_n, y * width + x, t0, t1):
+                if 0 <= y < height - 1 and not _insert(et, y * width + x, t0, t1):
                     return 2
         else:
             y = min(uy, vy)
             for x in (ux - 1, ux):
-                if 0 <= x < width - 1 and not _insert(e_lo, e_hi, e_n, y * width + x, t0, t1):
+                if 0 <= x < width - 1 and not _insert(et, y * width + x, t0, t1):
                     return 2
     return -1
 
 
 @njit(cache=True, inline="always")
-def _free_interval(lo_arr, hi_arr, count, c, k):
+def _free_interval(t, c, k):
     """The k-th free interval (start, end) of row c: the gaps between its reservations."""
-    start = -INF if k == 0 else hi_arr[c, k - 1]
-    end = INF if k == count[c] else lo_arr[c, k]
+    start = -INF if k == 0 else t.hi[t.start[c] + k - 1]
+    end = INF if k == t.count[c] else t.lo[t.start[c] + k]
     return start, end
 
 
 @njit(cache=True, inline="always")
-def _first_free(lo_arr, hi_arr, count, c, t, duration):
-    """Earliest t' >= t with [t', t' + duration] clear of row c's reservations."""
-    lo, hi = 0, count[c]
-    while lo < hi:  # the first reservation that ends after t (rows are sorted and disjoint)
+def _first_free(t, c, time, duration):
+    """Earliest t' >= time with [t', t' + duration] clear of row c's reservations."""
+    base = t.start[c]
+    lo, hi = 0, t.count[c]
+    while lo < hi:  # the first reservation that ends after `time` (rows are sorted, disjoint)
         mid = (lo + hi) // 2
-        if hi_arr[c, mid] <= t:
+        if t.hi[base + mid] <= time:
             lo = mid + 1
         else:
             hi = mid
-    for k in range(lo, count[c]):
-        if lo_arr[c, k] >= t + duration:
-            return t
-        t = hi_arr[c, k]
-    return t
+    for k in range(lo, t.count[c]):
+        if t.lo[base + k] >= time + duration:
+            return time
+        time = t.hi[base + k]
+    return time
+
+
+@njit(cache=True, inline="always")
+def _first_interval_after(t, c, time):
+    """Index of the first free interval of row c that ends after `time` (binary search)."""
+    base = t.start[c]
+    lo, hi = 0, t.count[c]
+    while lo < hi:  # the free interval k ends at the start of reservation k (inf for k == count)
+        mid = (lo + hi) // 2
+        if t.lo[base + mid] <= time:
+            lo = mid + 1
+        else:
+            hi = mid
+    return lo
 
 
 @njit(cache=True, inline="always")
@@ -231,59 +256,35 @@ def _move_shape(u, v, width, height):
 
 
 @njit(cache=True, inline="always")
-def _clear_departure(
-    t_dep,
-    h,
-    eu,
-    diagonal,
-    blk1,
-    blk2,
-    a1,
-    a2,
-    m,
-    sides,
-    c_lo,
-    c_hi,
-    c_n,
-    d_lo,
-    d_hi,
-    d_n,
-    e_lo,
-    e_hi,
-    e_n,
-):
-    """The earliest departure >= t_dep whose move of m seconds finds its blocks (and, for wide
-    robots, the cells a diagonal passes between) clear; stops once the robot would have to stay
-    in its cell past `eu` (its presence there ends h after it departs)."""
+def _clear_departure(t_dep, h, eu, shape, m, sides, ct, dt, et):
+    """The earliest departure >= t_dep whose move of m seconds (of `shape`, `_move_shape`)
+    finds its blocks (and, for wide robots, the cells a diagonal passes between) clear; stops
+    once the robot would have to stay in its cell past `eu` (its presence there ends h after
+    it departs)."""
+    diagonal, blk1, blk2, a1, a2 = shape
     while True:
         t2 = t_dep
         if diagonal:
-            t2 = _first_free(d_lo, d_hi, d_n, blk1, t2, m)
-            t2 = _first_free(e_lo, e_hi, e_n, blk1, t2, m)
+            t2 = _first_free(dt, blk1, t2, m)
+            t2 = _first_free(et, blk1, t2, m)
             if sides:
-                t2 = _first_free(c_lo, c_hi, c_n, a1, t2, m)
-                t2 = _first_free(c_lo, c_hi, c_n, a2, t2, m)
+                t2 = _first_free(ct, a1, t2, m)
+                t2 = _first_free(ct, a2, t2, m)
         else:
             if blk1 >= 0:
-                t2 = _first_free(d_lo, d_hi, d_n, blk1, t2, m)
+                t2 = _first_free(dt, blk1, t2, m)
             if blk2 >= 0:
-                t2 = _first_free(d_lo, d_hi, d_n, blk2, t2, m)
+                t2 = _first_free(dt, blk2, t2, m)
         if t2 == t_dep or t2 + h > eu:
             return t2
         t_dep = t2
 
 
 @njit(cache=True, inline="always")
-def _first_interval_after(lo_arr, hi_arr, count, c, t):
-    """Index of the first free interval of row c that ends after t (binary search)."""
-    lo, hi = 0, count[c]
-    while lo < hi:  # the free interval k ends at lo_arr[c, k] (inf for k == count)
-        mid = (lo + hi) // 2
-        if lo_arr[c, mid] <= t:
-            lo = mid + 1
-        else:
-            hi = mid
-    return lo
+def _state_id(ct, c, k):
+    """The SIPP state of (cell c, free interval k): its pool slot, or past the pool the row's
+    last free interval when the row is full (k == capacity)."""
+    return ct.start[c] + k if k < ct.capacity[c] else len(ct.lo) + c
 
 
 @njit(cache=True)
@@ -299,21 +300,11 @@ def _sipp(
     m_diag,
     h,
     sides,
-    c_lo,
-    c_hi,
-    c_n,
-    d_lo,
-    d_hi,
-    d_n,
-    e_lo,
-    e_hi,
-    e_n,
+    ct,
+    dt,
+    et,
     hold,
-    best,
-    mark,
-    closed,
-    parent,
-    leave,
+    scratch,
     gen,
     horizon,
     to_goal,
@@ -323,9 +314,10 @@ def _sipp(
 ):
     """Earliest-arrival route start -> goal, parked at the goal for ever (see the module
     docstring). Returns (cells, arrive, depart), empty arrays if there is none before
-    `horizon` or within `budget` expansions; expanded[0] counts the states expanded. A cell v with forbidden[v] ==
-    forbid_mark is never entered (except the goal);
-    hold[v] > 0 keeps v closed until then (another robot's start: it is leaving).
+    `horizon` or within `budget` expansions; expanded[0] counts the states expanded. A cell v
+    with forbidden[v] == forbid_mark is never entered (except the goal); hold[v] > 0 keeps v
+    closed until then (another robot's start: it is leaving). `scratch` holds per state the
+    best arrival, its generation marks (labelled, closed), parent, departure and cell.
 
     A* on (cell, free interval) states: `to_goal` is every cell's path length to the goal in
     moves of m_orth seconds, so the key max(t + to_goal * m_orth, park) bounds the arrival from
@@ -337,23 +329,27 @@ def _sipp(
     may close a state with a later label, which is kept unless `reopen` (module docstring):
     then a state reached earlier after it was expanded is opened again, and the arrival is
     the earliest."""
-    stride = c_lo.shape[1] + 1  # state id = cell * stride + free-interval index
+    best, mark, closed, parent, leave, cell_of = scratch
+    pool = len(ct.lo)
     k0 = 0
-    while k0 < c_n[start] and c_hi[start, k0] <= 0.0:
+    while k0 < ct.count[start] and ct.hi[ct.start[start] + k0] <= 0.0:
         k0 += 1
-    s0, e0 = _free_interval(c_lo, c_hi, c_n, start, k0)
+    s0, e0 = _free_interval(ct, start, k0)
     if s0 > 0.0 or e0 < h:  # someone holds the start at t = 0: no way out
         return np.zeros(0, np.int64), np.zeros(0), np.zeros(0)
-    sid = start * stride + k0
+    sid = _state_id(ct, start, k0)
     mark[sid] = gen
     best[sid] = 0.0
     parent[sid] = -1
     leave[sid] = 0.0
-    park = c_hi[goal, c_n[goal] - 1] + h if c_n[goal] > 0 else 0.0
-    heap = [(max(to_goal[start] * m_orth, park), to_goal[start], sid)]
+    cell_of[sid] = start
+    n_goal = ct.count[goal]
+    park = ct.hi[ct.start[goal] + n_goal - 1] + h if n_goal > 0 else 0.0
+    # ties: nearest the goal, then by cell and interval (the same routes whatever the layout)
+    heap = [(max(to_goal[start] * m_orth, park), to_goal[start], start, k0, sid)]
     found = -1
     while len(heap) > 0:
-        _, _, sid = heapq.heappop(heap)
+        _, _, _, _, sid = heapq.heappop(heap)
         if closed[sid] == gen:
             continue
         closed[sid] = gen
@@ -362,8 +358,8 @@ def _sipp(
         if budget < 0:
             break  # found stays -1: no route within the budget
         g = best[sid]
-        u = sid // stride
-        su, eu = _free_interval(c_lo, c_hi, c_n, u, sid % stride)
+        u = cell_of[sid]
+        su, eu = _free_interval(ct, u, sid - ct.start[u] if sid < pool else ct.count[u])
         if u == goal and eu == INF:
             found = sid
             break
@@ -379,12 +375,12 @@ def _sipp(
             v = vy * width + vx
             if not free[v] or (forbidden[v] == forbid_mark and v != goal):
                 continue
-            diagonal, blk1, blk2, a1, a2 = _move_shape(u, v, width, height)
-            if diagonal and (not free[a1] or not free[a2]):
+            shape = _move_shape(u, v, width, height)
+            if shape[0] and (not free[shape[3]] or not free[shape[4]]):
                 continue  # no corner cutting
-            m = m_diag if diagonal else m_orth
-            for kv in range(_first_interval_after(c_lo, c_hi, c_n, v, g + m - h), c_n[v] + 1):
-                sv, ev = _free_interval(c_lo, c_hi, c_n, v, kv)
+            m = m_diag if shape[0] else m_orth
+            for kv in range(_first_interval_after(ct, v, g + m - h), ct.count[v] + 1):
+                sv, ev = _free_interval(ct, v, kv)
                 if sv == INF:
                     break  # after a reservation for ever (a parked robot): nothing is free
                 if v != start and hold[v] > sv:
@@ -394,33 +390,13 @@ def _sipp(
                 t_dep = max(g, sv + h - m)
                 if t_dep + h > eu:
                     break  # later free intervals of v only need a later departure
-                t_dep = _clear_departure(
-                    t_dep,
-                    h,
-                    eu,
-                    diagonal,
-                    blk1,
-                    blk2,
-                    a1,
-                    a2,
-                    m,
-                    sides,
-                    c_lo,
-                    c_hi,
-                    c_n,
-                    d_lo,
-                    d_hi,
-                    d_n,
-                    e_lo,
-                    e_hi,
-                    e_n,
-                )
+                t_dep = _clear_departure(t_dep, h, eu, shape, m, sides, ct, dt, et)
                 if t_dep + h > eu:
                     break
                 t_arr = t_dep + m
                 if t_arr - h < sv or t_arr + h > ev:
                     continue
-                vid = v * stride + kv
+                vid = _state_id(ct, v, kv)
                 if closed[vid] == gen and not reopen:
                     continue  # expanded already
                 if mark[vid] != gen or t_arr < best[vid]:
@@ -428,9 +404,10 @@ def _sipp(
                     best[vid] = t_arr
                     parent[vid] = sid
                     leave[vid] = t_dep
+                    cell_of[vid] = v
                     closed[vid] = gen - 1  # opened again (with `reopen`)
                     key = max(t_arr + to_goal[v] * m_orth, park)
-                    heapq.heappush(heap, (key, to_goal[v], vid))
+                    heapq.heappush(heap, (key, to_goal[v], v, kv, vid))
     if found < 0:
         return np.zeros(0, np.int64), np.zeros(0), np.zeros(0)
     count = 1
@@ -445,7 +422,7 @@ def _sipp(
     k = count - 1
     next_leave = INF
     while s >= 0:
-        cells[k] = s // stride
+        cells[k] = cell_of[s]
         arrive[k] = best[s]
         depart[k] = next_leave
         next_leave = leave[s]
@@ -456,26 +433,7 @@ def _sipp(
 
 
 @njit(cache=True)
-def _follow(
-    cells,
-    width,
-    height,
-    m_orth,
-    m_diag,
-    h,
-    sides,
-    c_lo,
-    c_hi,
-    c_n,
-    d_lo,
-    d_hi,
-    d_n,
-    e_lo,
-    e_hi,
-    e_n,
-    hold,
-    horizon,
-):
+def _follow(cells, width, height, m_orth, m_diag, h, sides, ct, dt, et, hold, horizon):
     """Earliest arrival along the fixed cell sequence `cells`, parked at its last cell for
     ever: safe-interval search on a chain, the same model and moves as `_sipp`. A state is
     (position k on the chain, free interval of cells[k]); edges go from k to k + 1 only, so one
@@ -485,27 +443,27 @@ def _follow(
     offset = np.empty(count + 1, np.int64)
     offset[0] = 0
     for k in range(count):
-        offset[k + 1] = offset[k] + c_n[cells[k]] + 1
+        offset[k + 1] = offset[k] + ct.count[cells[k]] + 1
     best = np.full(offset[count], INF)
     leave = np.zeros(offset[count])
     parent = np.full(offset[count], -1, np.int64)
     start = cells[0]
-    k0 = _first_interval_after(c_lo, c_hi, c_n, start, 0.0)
-    s0, e0 = _free_interval(c_lo, c_hi, c_n, start, k0)
+    k0 = _first_interval_after(ct, start, 0.0)
+    s0, e0 = _free_interval(ct, start, k0)
     if s0 > 0.0 or e0 < h:  # someone holds the start at t = 0: no way out
         return np.zeros(0), np.zeros(0)
     best[k0] = 0.0
     for k in range(count - 1):
         u, v = cells[k], cells[k + 1]
-        diagonal, blk1, blk2, a1, a2 = _move_shape(u, v, width, height)
-        m = m_diag if diagonal else m_orth
-        for j in range(c_n[u] + 1):
+        shape = _move_shape(u, v, width, height)
+        m = m_diag if shape[0] else m_orth
+        for j in range(ct.count[u] + 1):
             g = best[offset[k] + j]
             if g == INF or g > horizon:
                 continue
-            su, eu = _free_interval(c_lo, c_hi, c_n, u, j)
-            for kv in range(_first_interval_after(c_lo, c_hi, c_n, v, g + m - h), c_n[v] + 1):
-                sv, ev = _free_interval(c_lo, c_hi, c_n, v, kv)
+            su, eu = _free_interval(ct, u, j)
+            for kv in range(_first_interval_after(ct, v, g + m - h), ct.count[v] + 1):
+                sv, ev = _free_interval(ct, v, kv)
                 if sv == INF:
                     break
                 if v != start and hold[v] > sv:
@@ -515,27 +473,7 @@ def _follow(
                 t_dep = max(g, sv + h - m)
                 if t_dep + h > eu:
                     break
-                t_dep = _clear_departure(
-                    t_dep,
-                    h,
-                    eu,
-                    diagonal,
-                    blk1,
-                    blk2,
-                    a1,
-                    a2,
-                    m,
-                    sides,
-                    c_lo,
-                    c_hi,
-                    c_n,
-                    d_lo,
-                    d_hi,
-                    d_n,
-                    e_lo,
-                    e_hi,
-                    e_n,
-                )
+                t_dep = _clear_departure(t_dep, h, eu, shape, m, sides, ct, dt, et)
                 if t_dep + h > eu:
                     break
                 t_arr = t_dep + m
@@ -546,12 +484,12 @@ def _follow(
                     best[vid] = t_arr
                     parent[vid] = j
                     leave[vid] = t_dep
-    last = offset[count - 1] + c_n[cells[count - 1]]  # the goal's last free interval
+    last = offset[count - 1] + ct.count[cells[count - 1]]  # the goal's last free interval
     if best[last] == INF:
         return np.zeros(0), np.zeros(0)
     arrive = np.empty(count)
     depart = np.empty(count)
-    j = c_n[cells[count - 1]]
+    j = ct.count[cells[count - 1]]
     next_leave = INF
     for k in range(count - 1, -1, -1):
         sid = offset[k] + j
@@ -567,32 +505,52 @@ def _follow(
 
 
 class _Intervals:
-    """Per row (a cell, or a 2 x 2 block by its top-left cell) sorted disjoint reserved
-    intervals, in fixed-width arrays that double when a row fills up."""
+    """A reservation table (`Table`): rows of their own room in one pool. When the pool fills
+    up, and when the table is cleared, the rows are laid out again in row order, so that a
+    search's states of neighbouring cells stay near each other in memory (rows moved to the
+    end of the pool one by one made the searches 25 % slower on maze-128-128-2)."""
 
-    def __init__(self, rows: int, width: int = 16) -> None:
-        self.lo = np.zeros((rows, width))
-        self.hi = np.zeros((rows, width))
-        self.count = np.zeros(rows, dtype=np.int64)
-
-    @property
-    def width(self) -> int:
-        return int(self.lo.shape[1])
+    def __init__(self, rows: int, capacity: int = 4) -> None:
+        self.table = Table(
+            lo=np.zeros(2 * rows * capacity),
+            hi=np.zeros(2 * rows * capacity),
+            start=np.arange(rows, dtype=np.int64) * capacity,
+            capacity=np.full(rows, capacity, dtype=np.int64),
+            count=np.zeros(rows, dtype=np.int64),
+            used=np.array([rows * capacity], dtype=np.int64),
+        )
 
     def grow(self) -> None:
-        """Double the width of every row."""
-        grown = 2 * self.width
-        for name in ("lo", "hi"):
-            old = getattr(self, name)
-            new = np.zeros((len(old), grown))
-            new[:, : old.shape[1]] = old
-            setattr(self, name, new)
+        """Lay the rows out again in a pool with room for twice their capacity."""
+        t = self.table
+        starts = _row_starts(t.capacity)
+        start = starts[:-1]
+        room = max(2 * int(t.capacity.sum()), len(t.lo))
+        taken = np.flatnonzero(t.count)
+        counts = t.count[taken]
+        within = np.arange(int(counts.sum())) - np.repeat(np.cumsum(counts) - counts, counts)
+        old = np.repeat(t.start[taken], counts) + within
+        new = np.repeat(start[taken], counts) + within
+        lo, hi = np.zeros(room), np.zeros(room)
+        lo[new], hi[new] = t.lo[old], t.hi[old]
+        self.table = t._replace(lo=lo, hi=hi, start=start, used=starts[-1:].copy())
 
     def clear(self) -> None:
-        self.count[:] = 0
+        """No reservations; rows keep their room (the next round reserves about as much)."""
+        t = self.table
+        t.count[:] = 0
+        t.start[:] = _row_starts(t.capacity)[:-1]
+        t.used[0] = int(t.capacity.sum())
 
     def intervals(self, row: int) -> list[tuple[float, float]]:
-        return [(float(self.lo[row, k]), float(self.hi[row, k])) for k in range(self.count[row])]
+        t = self.table
+        base = int(t.start[row])
+        return [(float(t.lo[base + k]), float(t.hi[base + k])) for k in range(t.count[row])]
+
+
+def _row_starts(capacity: np.ndarray) -> np.ndarray:
+    """Where each row starts when the rows lie in order, and (last) the pool slots they take."""
+    return np.concatenate([[0], np.cumsum(capacity)]).astype(np.int64)
 
 
 class SpaceTimeGrid:
@@ -625,8 +583,7 @@ class SpaceTimeGrid:
         self._forbidden = np.zeros(size, dtype=np.int64)
         self._forbid_mark = 0
         self._gen = 0
-        self._stride = 0
-        self._scratch: tuple[np.ndarray, ...] = ()
+        self._scratch: tuple[np.ndarray, ...] = (np.zeros(0),)
         # the goals' distance fields (the search's heuristic), shared with whoever made them
         self.distances = DistanceField(self.free2d, self.cell) if distances is None else distances
         self.expanded = np.zeros(1, np.int64)  # states the searches expanded (their work)
@@ -644,7 +601,7 @@ class SpaceTimeGrid:
         pad = self.pad if pad is None else float(pad)
         tables = (self.cells, self.diagonals, self.edges)
         while True:
-            # Inserting merges overlaps, so a retry after a table grew re-adds nothing twice.
+            # Inserting merges overlaps, so a retry after a pool grew re-adds nothing twice.
             full = _reserve_path(
                 path.cells,
                 path.arrive,
@@ -654,7 +611,7 @@ class SpaceTimeGrid:
                 self.width,
                 self.height,
                 self.sides,
-                *(a for t in tables for a in (t.lo, t.hi, t.count)),
+                *(t.table for t in tables),
             )
             if full < 0:
                 return
@@ -662,10 +619,9 @@ class SpaceTimeGrid:
 
     def _reservations(self) -> tuple[Any, ...]:
         """The kernels' view of the reservations, in their argument order: whether diagonals
-        hold the two cells they pass between (`sides`), the cell, diagonal and edge tables
-        (starts, ends, counts) and the start holds."""
-        tables = (self.cells, self.diagonals, self.edges)
-        return (self.sides, *(a for t in tables for a in (t.lo, t.hi, t.count)), self.hold)
+        hold the two cells they pass between (`sides`), the cell, diagonal and edge tables and
+        the start holds."""
+        return (self.sides, self.cells.table, self.diagonals.table, self.edges.table, self.hold)
 
     def follow(
         self, cells: np.ndarray, vmax: float = 1.0, horizon: float = INF
@@ -719,17 +675,16 @@ class SpaceTimeGrid:
         self._forbid_mark += 1
         if forbidden is not None and len(forbidden):
             self._forbidden[np.asarray(forbidden, dtype=np.int64)] = self._forbid_mark
-        stride = self.cells.width + 1
-        if stride != self._stride:  # the cell table grew: scratch per (cell, interval) state
-            states = self.free.size * stride
+        states = len(self.cells.table.lo) + self.free.size  # `_state_id`
+        if states != len(self._scratch[0]):  # the cell table's pool grew
             self._scratch = (
                 np.zeros(states),
                 np.zeros(states, dtype=np.int64),
                 np.zeros(states, dtype=np.int64),
                 np.zeros(states, dtype=np.int64),
                 np.zeros(states),
+                np.zeros(states, dtype=np.int64),
             )
-            self._stride = stride
             self._gen = 0
         sipp: Any = _sipp  # a numba dispatcher: its call signature is not visible to mypy
         to_goal = self.distances.from_cell(int(goal)) / self.cell
@@ -750,9 +705,7 @@ class SpaceTimeGrid:
                 m_diag,
                 h,
                 *self._reservations(),
-                *self._scratch[:3],
-                self._scratch[3],
-                self._scratch[4],
+                self._scratch,
                 self._gen,
                 float(horizon),
                 to_goal,
