@@ -68,6 +68,7 @@ class CongestionRoutes:
     best_round: int  # the round kept (0-based)
     actuation_times: list[float] = field(default_factory=list)  # R_A per round
     relaxed: int = 0  # robots that found no route in time: their fallback path (kept round)
+    expansions: list[int] = field(default_factory=list)  # states the searches expanded per round
 
 
 def congestion_routes(
@@ -98,6 +99,7 @@ def congestion_routes(
     alone = float(np.max(shortest / vmax + tau))  # nobody can arrive earlier than this
     best: CongestionRoutes | None = None
     actuation_times: list[float] = []
+    expansions: list[int] = []
     work = grid.expanded[0]
     budgets = None  # the first round's searches: the grid's own budget
     for round_ in range(max(rounds, 1)):
@@ -107,6 +109,7 @@ def congestion_routes(
             planner, grid, starts, goals, radii, vmax, tau, order, fallback, safe, budgets
         )
         budgets = np.maximum(ROUND_BUDGET_FACTOR * spent, ROUND_BUDGET_FLOOR)
+        expansions.append(int(grid.expanded[0] - work))
         arrival = np.array([t.arrival for t in timed]) + tau
         actuation_times.append(float(arrival.max()))
         cells = [t.cells for t in timed]
@@ -125,6 +128,7 @@ def congestion_routes(
         key = -arrival  # the latest robots choose first next time
     assert best is not None  # round 0 is always kept
     best.rounds, best.actuation_times = len(actuation_times), actuation_times
+    best.expansions = expansions
     return best
 
 

@@ -216,6 +216,7 @@ def _route_meta(result: GridPaths) -> dict[str, int | float]:
         "path_rounds": routes.rounds,
         "path_round_kept": routes.best_round + 1,
         "path_fallbacks": routes.relaxed,
+        "path_expansions": sum(routes.expansions),
     }
 
 
