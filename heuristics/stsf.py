@@ -12,6 +12,8 @@ the planned robots that block it, then PTS is retried.
 
 from __future__ import annotations
 
+from dataclasses import dataclass, field
+
 from ..planners.base import (
     Clock,
     Halt,
@@ -21,7 +23,6 @@ from ..planners.base import (
     Termination,
     invalid_schedule_result,
 )
-from ..planners.conflicts import DEFAULT_SLICE_FACTOR
 from ..planners.problem import Problem
 from ..planners.stopping import (
     STOP_RULES,
@@ -35,35 +36,23 @@ from .ordering import EvolutionHalt, default_iteration_cap
 from .pts import PTS
 
 
+@dataclass(kw_only=True, eq=False)
 class STSFPlanner(Planner):
-    """The STSF framework; subclasses fix the iteration policy."""
+    """The STSF framework; subclasses fix the iteration policy. The evolution's parameters
+    are declared here; a subclass that fixes one redeclares it with `init=False`."""
 
     policy = "adaptive"
     stop_rules = STOP_RULES
 
-    def __init__(
-        self,
-        time_limit: float | None = None,
-        threads: int = 1,
-        slice_factor: float | None = DEFAULT_SLICE_FACTOR,
-        max_iterations: int | None = None,
-        keep_topological: bool = False,
-        stop: str = "lemma1",
-        memory_limit: float | None = None,
-        clock: str = "wall",
-    ) -> None:
-        super().__init__(
-            time_limit=time_limit,
-            threads=threads,
-            slice_factor=slice_factor,
-            memory_limit=memory_limit,
-            clock=clock,
-        )
-        if max_iterations is not None and max_iterations < 1:
-            raise ValueError(f"max_iterations must be >= 1, got {max_iterations!r}")
-        self.max_iterations = max_iterations
-        self.keep_topological = keep_topological
-        self.stop = check_stop(stop)
+    max_iterations: int | None = None  # None: default_iteration_cap(n)
+    keep_topological: bool = False
+    stop: str = "lemma1"
+
+    def __post_init__(self) -> None:
+        super().__post_init__()
+        if self.max_iterations is not None and self.max_iterations < 1:
+            raise ValueError(f"max_iterations must be >= 1, got {self.max_iterations!r}")
+        self.stop = check_stop(self.stop)
 
     def _iteration_cap(self, n: int) -> int:
         if self.max_iterations is not None:
@@ -178,68 +167,41 @@ class STSFPlanner(Planner):
         )
 
 
+@dataclass(kw_only=True, eq=False)
 class STSFSingle(STSFPlanner):
     """`stsf-1`: PTS once, on the initial ordering."""
 
     policy = "single"
     stop_rules = ()  # one ordering: no stopping rule
-
-    def __init__(
-        self,
-        time_limit: float | None = None,
-        threads: int = 1,
-        slice_factor: float | None = DEFAULT_SLICE_FACTOR,
-        memory_limit: float | None = None,
-        clock: str = "wall",
-    ) -> None:
-        super().__init__(
-            time_limit,
-            threads,
-            slice_factor,
-            max_iterations=1,
-            memory_limit=memory_limit,
-            clock=clock,
-        )
-        del self.max_iterations, self.stop  # fixed at one: not parameters of this planner
+    # fixed at one ordering: not parameters of this planner
+    max_iterations: int | None = field(default=1, init=False, repr=False)
+    keep_topological: bool = field(default=False, init=False, repr=False)
+    stop: str = field(default="lemma1", init=False, repr=False)
 
     def _iteration_cap(self, n: int) -> int:
         return 1
 
 
+@dataclass(kw_only=True, eq=False)
 class STSFAdaptive(STSFPlanner):
     """`stsf-n`: ordering evolution with Lemma-1 adaptive stopping."""
 
     policy = "adaptive"
 
 
+@dataclass(kw_only=True, eq=False)
 class STSFFixed(STSFPlanner):
     """`stsf-k`: exactly K iterations unless a halting property ends the evolution first."""
 
     policy = "fixed"
+    iterations: int = 10  # the parameter here, instead of `max_iterations`
+    max_iterations: int | None = field(default=None, init=False, repr=False)
+    stop: str = "limit"
 
-    def __init__(
-        self,
-        iterations: int = 10,
-        time_limit: float | None = None,
-        threads: int = 1,
-        slice_factor: float | None = DEFAULT_SLICE_FACTOR,
-        keep_topological: bool = False,
-        stop: str = "limit",
-        memory_limit: float | None = None,
-        clock: str = "wall",
-    ) -> None:
-        super().__init__(
-            time_limit,
-            threads,
-            slice_factor,
-            iterations,
-            keep_topological,
-            stop,
-            memory_limit,
-            clock,
-        )
-        del self.max_iterations  # `iterations` is the parameter here
-        self.iterations = iterations
+    def __post_init__(self) -> None:
+        super().__post_init__()
+        if self.iterations < 1:
+            raise ValueError(f"iterations must be >= 1, got {self.iterations!r}")
 
     def _iteration_cap(self, n: int) -> int:
         return self.iterations

@@ -26,13 +26,13 @@ from __future__ import annotations
 import math
 import threading
 from collections.abc import Callable, Mapping
+from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
 from ortools.sat.python import cp_model
 
-from ..planners.base import WORK_RATES, Clock, Planner
-from ..planners.conflicts import DEFAULT_SLICE_FACTOR
+from ..planners.base import WORK_RATES, Clock
 from ..planners.problem import Problem
 from .exact import (
     POSTPROCESS_RESERVE,
@@ -137,6 +137,7 @@ def add_rows(
             row.only_enforce_if(y if when else ~y)
 
 
+@dataclass(kw_only=True, eq=False)
 class CPSATPlanner(ExactPlanner):
     """The disjunctive model in CP-SAT with integer ticks (DESIGN §9)."""
 
@@ -144,39 +145,17 @@ class CPSATPlanner(ExactPlanner):
     requires = ("ortools",)
     solver_name = "cp-sat"
 
-    def __init__(
-        self,
-        time_limit: float | None = None,
-        threads: int = 1,
-        slice_factor: float | None = DEFAULT_SLICE_FACTOR,
-        gap: float | None = 1e-4,
-        heuristic: Planner | None = None,
-        tie_boxes: bool = True,
-        verbose: bool = False,
-        tick: float = DEFAULT_TICK,
-        seed: int = 0,
-        stop: str = "limit",
-        cpsat_params: dict[str, Any] | None = None,
-        memory_limit: float | None = None,
-        clock: str = "wall",
-    ) -> None:
-        super().__init__(
-            time_limit,
-            threads,
-            slice_factor,
-            gap,
-            heuristic,
-            tie_boxes,
-            verbose,
-            stop,
-            memory_limit,
-            clock,
-        )
-        if not tick > 0:
-            raise ValueError(f"tick must be > 0, got {tick!r}")
-        self.tick = float(tick)
-        self.seed = int(seed)
-        self.cpsat_params = dict(cpsat_params or {})
+    tick: float = DEFAULT_TICK
+    seed: int = 0
+    cpsat_params: dict[str, Any] | None = None  # CP-SAT's own parameters, by name
+
+    def __post_init__(self) -> None:
+        super().__post_init__()
+        if not self.tick > 0:
+            raise ValueError(f"tick must be > 0, got {self.tick!r}")
+        self.tick = float(self.tick)
+        self.seed = int(self.seed)
+        self.cpsat_params = dict(self.cpsat_params or {})
         probe = cp_model.CpSolver().parameters
         for key in self.cpsat_params:
             if not hasattr(probe, key):

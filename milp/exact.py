@@ -24,7 +24,6 @@ from typing import Any
 import numpy as np
 
 from ..planners.base import Clock, Halt, Planner, PlanResult, Status, Termination
-from ..planners.conflicts import DEFAULT_SLICE_FACTOR
 from ..planners.problem import Problem
 from ..planners.sequential import SequentialPlanner
 from ..planners.stopping import Progress, check_stop, rt_decision
@@ -110,6 +109,7 @@ def _name_of(planner: Planner | None) -> str | None:
     return planner.name or type(planner).__name__
 
 
+@dataclass(kw_only=True, eq=False)
 class ExactPlanner(Planner):
     """Shared driver of the MILP and CP-SAT planners; back ends implement `solve_model`."""
 
@@ -117,36 +117,21 @@ class ExactPlanner(Planner):
     solver_name = ""
     stop_rules = ("limit", "rt")  # limit: to the time limit or a proof; rt: planners/stopping.py
 
-    def __init__(
-        self,
-        time_limit: float | None = None,
-        threads: int = 1,
-        slice_factor: float | None = DEFAULT_SLICE_FACTOR,
-        gap: float | None = 1e-4,
-        heuristic: Planner | None = None,
-        tie_boxes: bool = True,
-        verbose: bool = False,
-        stop: str = "limit",
-        memory_limit: float | None = None,
-        clock: str = "wall",
-    ) -> None:
-        super().__init__(
-            time_limit=time_limit,
-            threads=threads,
-            slice_factor=slice_factor,
-            memory_limit=memory_limit,
-            clock=clock,
-        )
-        check_stop(stop, self.stop_rules)
-        if gap is not None and not gap >= 0:
-            raise ValueError(f"gap must be >= 0 or None, got {gap!r}")
-        if heuristic is not None and not isinstance(heuristic, Planner):
-            raise ValueError(f"heuristic must be a planner (or None), got {heuristic!r}")
-        self.gap = gap
-        self.heuristic = heuristic
-        self.tie_boxes = bool(tie_boxes)
-        self.verbose = bool(verbose)
-        self.stop = stop
+    gap: float | None = 1e-4
+    heuristic: Planner | None = None  # the warm start (module docstring, step 2)
+    tie_boxes: bool = True
+    verbose: bool = False
+    stop: str = "limit"
+
+    def __post_init__(self) -> None:
+        super().__post_init__()
+        check_stop(self.stop, self.stop_rules)
+        if self.gap is not None and not self.gap >= 0:
+            raise ValueError(f"gap must be >= 0 or None, got {self.gap!r}")
+        if self.heuristic is not None and not isinstance(self.heuristic, Planner):
+            raise ValueError(f"heuristic must be a planner (or None), got {self.heuristic!r}")
+        self.tie_boxes = bool(self.tie_boxes)
+        self.verbose = bool(self.verbose)
 
     # ------------------------------------------------------------------ back-end interface
 

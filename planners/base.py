@@ -418,15 +418,21 @@ def cycle_result(problem: Problem, stats: dict[str, Any] | None = None) -> PlanR
     )
 
 
+@dataclass(kw_only=True, eq=False)
 class Planner(ABC):
     """Base class of every planner: parameters in `__init__`, work in `solve`.
+
+    The built-in planners are keyword-only dataclasses: a field is a constructor parameter,
+    declared once in the class that introduces it (these five in every planner), and
+    `__post_init__` checks the values (each subclass calls its parent's first). A plugin may
+    write its own `__init__` and pass these on to `super().__init__`.
 
     `plan(instance)` starts the clock, builds the conflict and timing models (inside R_C, cache
     free, DESIGN §10), calls `solve(problem, clock)` and records R_C. A planner that needs another
     planner's plan (a warm start, a horizon) calls that planner's `solve` on the same `Problem`.
     """
 
-    name: str = ""  # the registry name; make_planner and the harness set it per instance
+    name = ""  # the registry name; make_planner and the harness set it per instance
     requires: ClassVar[tuple[str, ...]] = ()  # importable modules the back end needs
     exact: ClassVar[bool] = False  # proves optimality / infeasibility
     accepts_hint: ClassVar[bool] = False  # starts from `plan(..., hint=...)` (Problem.hint)
@@ -434,32 +440,26 @@ class Planner(ABC):
     # `synchronized` does not: its plans are verified and may be invalid rows)
     stop_rules: ClassVar[tuple[str, ...]] = ()  # values of its `stop` parameter (none: no rule)
 
-    def __init__(
-        self,
-        time_limit: float | None = None,
-        threads: int = 1,
-        slice_factor: float | None = DEFAULT_SLICE_FACTOR,
-        memory_limit: float | None = None,
-        clock: str = "wall",
-    ) -> None:
-        if time_limit is not None and not time_limit > 0:
-            raise ValueError(f"time_limit must be > 0, got {time_limit!r}")
-        if threads < 1:
-            raise ValueError(f"threads must be >= 1, got {threads!r}")
-        if slice_factor is not None and not slice_factor > 0:
-            raise ValueError(f"slice_factor must be > 0 or None, got {slice_factor!r}")
-        if memory_limit is not None and not memory_limit > 0:
-            raise ValueError(f"memory_limit must be > 0 (bytes) or None, got {memory_limit!r}")
-        self.time_limit = time_limit
-        self.threads = threads
-        self.slice_factor = slice_factor
-        # bytes the conflict model may take (None: conflicts.default_memory_limit()); a model
-        # that would take more is refused with `ModelTooLarge` before it is built
-        self.memory_limit = memory_limit
-        # what R_C and the time limit are counted on (`CLOCKS`): the wall clock, or "work",
-        # the charged work only, for quality checks that must not depend on the machine's load
-        new_clock(clock)  # ValueError naming the clocks
-        self.clock = clock
+    time_limit: float | None = None
+    threads: int = 1
+    slice_factor: float | None = DEFAULT_SLICE_FACTOR
+    # bytes the conflict model may take (None: conflicts.default_memory_limit()); a model
+    # that would take more is refused with `ModelTooLarge` before it is built
+    memory_limit: float | None = None
+    # what R_C and the time limit are counted on (`CLOCKS`): the wall clock, or "work",
+    # the charged work only, for quality checks that must not depend on the machine's load
+    clock: str = "wall"
+
+    def __post_init__(self) -> None:
+        if self.time_limit is not None and not self.time_limit > 0:
+            raise ValueError(f"time_limit must be > 0, got {self.time_limit!r}")
+        if self.threads < 1:
+            raise ValueError(f"threads must be >= 1, got {self.threads!r}")
+        if self.slice_factor is not None and not self.slice_factor > 0:
+            raise ValueError(f"slice_factor must be > 0 or None, got {self.slice_factor!r}")
+        if self.memory_limit is not None and not self.memory_limit > 0:
+            raise ValueError(f"memory_limit must be > 0 (bytes) or None, got {self.memory_limit!r}")
+        new_clock(self.clock)  # ValueError naming the clocks
 
     def plan(
         self, instance: Instance, hint: Solution | Sequence[Trajectory] | None = None

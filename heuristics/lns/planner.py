@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Callable, Sequence
+from dataclasses import dataclass
 
 import numpy as np
 
@@ -17,12 +18,7 @@ from ...planners.base import (
     model_seconds,
     new_clock,
 )
-from ...planners.conflicts import (
-    BYTES_PER_BOX,
-    DEFAULT_SLICE_FACTOR,
-    ModelTooLarge,
-    default_memory_limit,
-)
+from ...planners.conflicts import BYTES_PER_BOX, ModelTooLarge, default_memory_limit
 from ...planners.instance import Instance
 from ...planners.problem import Problem
 from ...planners.stopping import check_stop
@@ -40,6 +36,7 @@ from .policy import DEFAULT_LOSS_CAP, LNSPolicy
 from .state import SearchState
 
 
+@dataclass(kw_only=True, eq=False)
 class LNSPlanner(Planner):
     """Large-neighbourhood search from `stsf-1`'s plan (the package docstring)."""
 
@@ -48,68 +45,55 @@ class LNSPlanner(Planner):
     accepts_hint = True
     stop_rules = ("rt", "limit")  # lemma1 is stsf-n's rule
 
-    def __init__(
-        self,
-        time_limit: float | None = None,
-        threads: int = 1,
-        slice_factor: float | None = DEFAULT_SLICE_FACTOR,
-        stop: str = "rt",
-        seed: int = 0,
-        whole_decisions: int = 1000,
-        cpsat_size: int = 8,
-        max_cpsat_size: int = 40,
-        move_time_limit: float = 1.0,
-        max_moves: int | None = None,
-        tick: float = 1e-3,
-        reroute: bool = True,
-        reroute_size: int = 4,
-        loss_cap: float | None = DEFAULT_LOSS_CAP,
-        compact: bool | None = None,
-        routes: bool = True,
-        policy: LNSPolicy | None = None,
-        timer: Callable[[], float] | None = None,
-        memory_limit: float | None = None,
-        clock: str = "wall",
-    ) -> None:
-        super().__init__(
-            time_limit=time_limit,
-            threads=threads,
-            slice_factor=slice_factor,
-            memory_limit=memory_limit,
-            clock=clock,
-        )
-        if timer is not None and clock != "wall":
+    stop: str = "rt"
+    seed: int = 0
+    whole_decisions: int = 1000
+    cpsat_size: int = 8
+    max_cpsat_size: int = 40
+    move_time_limit: float = 1.0
+    max_moves: int | None = None
+    tick: float = 1e-3
+    reroute: bool = True
+    reroute_size: int = 4
+    loss_cap: float | None = DEFAULT_LOSS_CAP
+    # handover compaction of the final plan (heuristics/compaction.py); None: where the
+    # instance's paths may change (a free-space field), not in the paper's fixed-path setting
+    compact: bool | None = None
+    # on maps, timed routes on the reservation table first (heuristics/routes.py)
+    routes: bool = True
+    policy: LNSPolicy = LNSPolicy()  # None: these defaults
+    # the clock every decision reads (seconds; default the wall clock): tests drive the rt
+    # rule with a clock of their own
+    timer: Callable[[], float] | None = None
+
+    def __post_init__(self) -> None:
+        super().__post_init__()
+        if self.timer is not None and self.clock != "wall":
             raise ValueError("timer replaces the wall clock: it needs clock='wall'")
-        self.stop = check_stop(stop, self.stop_rules)
-        if whole_decisions < 0 or not 2 <= cpsat_size <= max_cpsat_size:
+        self.stop = check_stop(self.stop, self.stop_rules)
+        if self.whole_decisions < 0 or not 2 <= self.cpsat_size <= self.max_cpsat_size:
             raise ValueError("need whole_decisions >= 0 and 2 <= cpsat_size <= max_cpsat_size")
-        if not move_time_limit > 0 or not tick > 0:
+        if not self.move_time_limit > 0 or not self.tick > 0:
             raise ValueError("move_time_limit and tick must be > 0")
-        if max_moves is not None and max_moves < 0:
-            raise ValueError(f"max_moves must be >= 0, got {max_moves!r}")
-        if reroute_size < 1:
-            raise ValueError(f"reroute_size must be >= 1, got {reroute_size!r}")
-        if loss_cap is not None and not loss_cap >= 0:
-            raise ValueError(f"loss_cap must be >= 0 or None, got {loss_cap!r}")
-        self.seed = int(seed)
-        self.whole_decisions = int(whole_decisions)
-        self.cpsat_size = int(cpsat_size)
-        self.max_cpsat_size = int(max_cpsat_size)
-        self.move_time_limit = float(move_time_limit)
-        self.max_moves = max_moves
-        self.tick = float(tick)
-        self.reroute = bool(reroute)
-        self.reroute_size = int(reroute_size)
-        self.loss_cap = None if loss_cap is None else float(loss_cap)
-        # handover compaction of the final plan (heuristics/compaction.py); None: where the
-        # instance's paths may change (a free-space field), not in the paper's fixed-path setting
-        self.compact = None if compact is None else bool(compact)
-        # on maps, timed routes on the reservation table first (heuristics/routes.py)
-        self.routes = bool(routes)
-        self.policy = LNSPolicy() if policy is None else policy
-        # the clock every decision reads (seconds; default the wall clock): tests drive the rt
-        # rule with a clock of their own
-        self.timer = timer
+        if self.max_moves is not None and self.max_moves < 0:
+            raise ValueError(f"max_moves must be >= 0, got {self.max_moves!r}")
+        if self.reroute_size < 1:
+            raise ValueError(f"reroute_size must be >= 1, got {self.reroute_size!r}")
+        if self.loss_cap is not None and not self.loss_cap >= 0:
+            raise ValueError(f"loss_cap must be >= 0 or None, got {self.loss_cap!r}")
+        self.seed = int(self.seed)
+        self.whole_decisions = int(self.whole_decisions)
+        self.cpsat_size = int(self.cpsat_size)
+        self.max_cpsat_size = int(self.max_cpsat_size)
+        self.move_time_limit = float(self.move_time_limit)
+        self.tick = float(self.tick)
+        self.reroute = bool(self.reroute)
+        self.reroute_size = int(self.reroute_size)
+        self.loss_cap = None if self.loss_cap is None else float(self.loss_cap)
+        self.compact = None if self.compact is None else bool(self.compact)
+        self.routes = bool(self.routes)
+        if self.policy is None:
+            self.policy = LNSPolicy()
 
     # ------------------------------------------------------------------ driver
 
