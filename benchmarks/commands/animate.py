@@ -24,8 +24,7 @@ from .common import add_plan_files, parser_for
 
 def add_command(sub) -> None:
     p = parser_for(sub, "animate")
-    add_plan_files(p)
-    p.add_argument("-o", "--output", required=True, metavar="OUT.gif", help="GIF file to write")
+    add_plan_files(p, output="OUT.gif", output_help="GIF file to write")
     p.add_argument("--fps", type=float, default=20.0, help="frames per second (default 20)")
     p.add_argument(
         "--duration",

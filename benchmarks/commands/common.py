@@ -26,13 +26,17 @@ def parser_for(sub: argparse._SubParsersAction, name: str, **kwargs) -> argparse
     return sub.add_parser(name, help=COMMANDS[name][1], **kwargs)
 
 
-def add_plan_files(p: argparse.ArgumentParser) -> None:
+def add_plan_files(
+    p: argparse.ArgumentParser, output: str | None = None, output_help: str = ""
+) -> None:
     """The INSTANCE and SOLUTION arguments of a command that reads a plan (either may be '-',
-    standard input, not both)."""
+    standard input, not both); with `output` (its metavar), the file it writes, `-o`."""
     p.add_argument("instance", metavar="INSTANCE", help="instance file (stsf-instance/1; - stdin)")
     p.add_argument(
         "solution", metavar="SOLUTION", help="solution file of the instance (stsf-solution/1)"
     )
+    if output is not None:
+        p.add_argument("-o", "--output", required=True, metavar=output, help=output_help)
 
 
 def cli_flag(parameter: str) -> str:

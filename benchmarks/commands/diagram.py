@@ -10,25 +10,19 @@ from ...planners.base import Solution
 from ...planners.conflicts import DEFAULT_SLICE_FACTOR, build_conflict_model
 from ...planners.instance import Instance
 from ..plots.animate import load_plan, name_mismatch_warning
-from ..plots.diagram import (
-    busiest_pair,
-    coordination_diagram,
-    pair_boxes,
-    resolve_robot,
-)
+from ..plots.diagram import busiest_pair, coordination_diagram, pair_boxes, resolve_robot
 from .common import add_plan_files, parser_for
 
 
 def add_command(sub) -> None:
     p = parser_for(sub, "diagram")
-    add_plan_files(p)
+    add_plan_files(p, output="OUT.png", output_help="image to write")
     p.add_argument(
         "--pair",
         nargs=2,
         metavar=("I", "J"),
         help="robots by id or index (default: the pair with the most conflict boxes)",
     )
-    p.add_argument("-o", "--output", required=True, metavar="OUT.png", help="image to write")
     p.add_argument(
         "--slice-factor",
         type=float,

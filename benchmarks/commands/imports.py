@@ -6,6 +6,8 @@ from __future__ import annotations
 
 import argparse
 import sys
+from collections.abc import Callable
+from typing import Any
 
 from ...heuristics.execute import EXECUTIONS, MAPF_SLICE_FACTOR
 from ...paths.congestion import DEFAULT_ROUNDS
@@ -23,16 +25,31 @@ from ..instances.mapimport import import_movingai
 from .common import call_with_flags, parser_for, refuse_overwrite_dir
 
 
-def checked_data(instance: Instance, source: str) -> dict:
-    """The document of an imported instance, checked as loading it would check it
-    (`Instance.check`: no JSON round trip of a file that can be 100 MB)."""
-    instance.check(f"<import of {source}>")
-    return instance.to_dict()
+def import_checked(
+    importer: Callable[..., Any], args: argparse.Namespace, *files: str, source: str = ""
+) -> tuple[Any, dict]:
+    """What `importer` imports from `files` with the command's flags (`call_with_flags`), and
+    the document of its instance, checked as loading it would check it (`Instance.check`: no
+    JSON round trip of a file that can be 100 MB; errors name `source`, default the first file)."""
+    imported = call_with_flags(importer, args, *files)
+    imported.instance.check(f"<import of {source or files[0]}>")
+    return imported, imported.instance.to_dict()
 
 
 def listed(ids: list[str], noun: str, limit: int = 20) -> str:
     """Up to `limit` ids, then how many there are in all."""
     return ", ".join(ids[:limit]) + (f", ... ({len(ids)} {noun})" if len(ids) > limit else "")
+
+
+def warn_cycle(
+    source: str, level: str, instance: Instance, ids: list[str], noun: str, why: str
+) -> None:
+    """The note (or warning) that the imported instance's precedence graph has a cycle."""
+    print(
+        f"stsf: import {source}: {level}: {instance.name}: the precedence graph has a cycle "
+        f"through {noun} {listed(ids, noun)}: {why}",
+        file=sys.stderr,
+    )
 
 
 def wrote(output: str | None) -> str:
@@ -107,21 +124,17 @@ def cmd_import_movingai(args: argparse.Namespace) -> int:
     refuse_overwrite_dir(args.output)
     if args.repair_rounds < 0:
         raise UsageError(f"import movingai: --repair-rounds must be >= 0, got {args.repair_rounds}")
-    result = call_with_flags(import_movingai, args, args.map, args.scen)
+    result, data = import_checked(import_movingai, args, args.map, args.scen)
     instance = result.instance
-    data = checked_data(instance, args.map)
     if result.cycle_robots:
-        shown = listed(result.cycle_robots, "robots")
-        how = (
-            "with shortest paths (--paths avoid-endpoints keeps off other agents' starts and goals)"
+        why = (
+            "no schedule exists along these shortest paths (--paths avoid-endpoints keeps off "
+            "other agents' starts and goals)"
             if args.paths == "shortest"
-            else f"after {result.repair_rounds} rounds of repair"
+            else f"no schedule exists along these paths after {result.repair_rounds} rounds of "
+            "repair"
         )
-        print(
-            f"stsf: import movingai: warning: {instance.name}: the precedence graph has a cycle "
-            f"{how}, through robots {shown}: no schedule exists along these paths",
-            file=sys.stderr,
-        )
+        warn_cycle("movingai", "warning", instance, result.cycle_robots, "robots", why)
     write_json(data, args.output or "-")
     ratio = result.path_lengths.sum() / result.shortest_lengths.sum()
     print(
@@ -192,9 +205,10 @@ def cmd_import_mapf_plan(args: argparse.Namespace) -> int:
         refuse_overwrite_dir(target)
     if args.solution == "-" and (args.output or "-") == "-":
         raise UsageError("import mapf-plan: --solution - needs -o FILE (both cannot go to stdout)")
-    imported = call_with_flags(import_mapf_plan, args, args.map, args.plan, args.scen)
+    imported, data = import_checked(
+        import_mapf_plan, args, args.map, args.plan, args.scen, source=args.plan
+    )
     instance = imported.instance
-    data = checked_data(instance, args.plan)
     write_json(data, args.output or "-")  # before the execution, which may not fit in memory
     execution, failure = None, ""
     if args.solution:
@@ -351,21 +365,16 @@ def cmd_import_skybrush(args: argparse.Namespace) -> int:
     from ..instances.skybrush import import_skybrush
 
     refuse_overwrite_dir(args.output)
-    imported = call_with_flags(import_skybrush, args, args.from_csv, args.to_csv)
+    imported, data = import_checked(import_skybrush, args, args.from_csv, args.to_csv)
     instance = imported.instance
-    data = checked_data(instance, args.from_csv)
     if imported.cycle:
-        shown = listed(imported.cycle, "drones")
         why = (
             "stsf-lns gives drones other paths in the airspace"
             if instance.airspace is not None
             else "planners that need an order may find no plan on these straight lines"
         )
-        print(
-            f"stsf: import skybrush: {'note' if instance.airspace else 'warning'}: "
-            f"{instance.name}: the precedence graph has a cycle through drones {shown}: {why}",
-            file=sys.stderr,
-        )
+        level = "note" if instance.airspace else "warning"
+        warn_cycle("skybrush", level, instance, imported.cycle, "drones", why)
     still = instance.meta["show"].get("stationary", [])
     if still:
         print(
