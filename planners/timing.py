@@ -241,10 +241,10 @@ def tight_windows(
     conflicts: ConflictModel,
     timing: TimingModel,
     schedule: list[np.ndarray],
-    cruise: HandoverBounds | None = None,
+    cruise: HandoverBounds,
 ) -> tuple[np.ndarray, np.ndarray]:
-    """Occupancy windows under the tighter of the padded and the cruise bound per side."""
-    cruise = cruise_bounds(conflicts, timing) if cruise is None else cruise
+    """Occupancy windows under the tighter of the padded and the `cruise` bound per side (the
+    model's `cruise_bounds`, computed once by the caller)."""
     return tighter(
         box_windows(conflicts, timing, schedule), box_windows(conflicts, timing, schedule, cruise)
     )

@@ -150,7 +150,7 @@ def windows_of(problem, schedule, bounds: str):
         return box_windows(m, t, schedule)
     if bounds == "cruise":
         return box_windows(m, t, schedule, cruise_bounds(m, t))
-    return tight_windows(m, t, schedule)
+    return tight_windows(m, t, schedule, cruise_bounds(m, t))
 
 
 @settings(max_examples=150, deadline=None)

@@ -32,13 +32,14 @@ import subprocess
 import sys
 from collections import Counter
 from collections.abc import Callable, Iterable, Mapping, Sequence
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, fields
 from pathlib import Path
 from typing import Any
 
 from ...planners.stopping import STOP_RULES
 from ..errors import ParameterError, one_line
 from ..instances.families import (
+    PreparedInstance,
     file_instances,
     generated_instances,
 )
@@ -198,11 +199,7 @@ def build_jobs(spec: SweepSpec) -> list[Job]:
         reference = load_reference(spec.reference)
     return [
         Job(
-            instance=inst.name,
-            family=inst.family,
-            n_robots=inst.n_robots,
-            seed=inst.seed,
-            source=inst.source,
+            **_instance_fields(inst),
             planner=name,
             target=registry_spec.target,
             defaults=dict(registry_spec.defaults),
@@ -210,12 +207,7 @@ def build_jobs(spec: SweepSpec) -> list[Job]:
             time_limit=float(spec.time_limit),
             threads=int(spec.threads),
             kill_after=float(kill_after),
-            static_bound=inst.static_bound,
             git_commit=commit,
-            map=inst.map,
-            paths=inst.paths,
-            scenario=inst.scenario,
-            import_time=inst.import_time,
             reference=None
             if reference is None
             else reference.lookup(inst.map, inst.scenario, inst.n_robots),
@@ -224,6 +216,14 @@ def build_jobs(spec: SweepSpec) -> list[Job]:
         for inst in prepared
         for name, (registry_spec, options) in specs.items()
     ]
+
+
+def _instance_fields(inst: PreparedInstance) -> dict[str, Any]:
+    """What a job records of its prepared instance: every field, under the job's names (the
+    instance's `name` is the job's `instance`)."""
+    named = {f.name: getattr(inst, f.name) for f in fields(inst)}
+    named["instance"] = named.pop("name")
+    return named
 
 
 # ----------------------------------------------------------------------------- result files
