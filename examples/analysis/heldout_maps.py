@@ -115,8 +115,7 @@ def one_row(map_path: Path, scen: Path, n: int, work: Path, timeout: float, laca
     code, out, _ = run(
         [sys.executable, CHECKER, str(map_path), str(scen), str(inst), str(sol)], timeout
     )
-    row["checker_rc"], row["checker_line"] = code, last_line(out)
-    return row
+    return {**row, "checker_rc": code, "checker_line": last_line(out)}
 
 
 def main() -> int:
