@@ -11,6 +11,8 @@ from ..instances.generate import FAMILIES
 from .common import EXIT_OK, parser_for, refuse_overwrite_dir
 
 SHOW_FLAGS = ("from", "to", "assignment", "history")
+FAMILY_NAMES = ", ".join(sorted(FAMILIES))
+FAMILY_HELP = f"instance family: {FAMILY_NAMES} (MovingAI maps: stsf import movingai)"
 
 
 def cmd_generate(args: argparse.Namespace) -> int:
@@ -39,8 +41,6 @@ def cmd_generate(args: argparse.Namespace) -> int:
 
 
 def _generate_family(text: str) -> str:
-    from ..instances.generate import FAMILIES
-
     if text == "movingai":
         raise argparse.ArgumentTypeError(
             "movingai is not a generator family: import a map with `stsf import movingai MAP "
@@ -48,20 +48,13 @@ def _generate_family(text: str) -> str:
             "--param map=FILE`"
         )
     if text not in FAMILIES:
-        raise argparse.ArgumentTypeError(
-            f"invalid choice: {text!r} (choose from {', '.join(sorted(FAMILIES))})"
-        )
+        raise argparse.ArgumentTypeError(f"invalid choice: {text!r} (choose from {FAMILY_NAMES})")
     return text
 
 
 def add_command(sub) -> None:
     g = parser_for(sub, "generate")
-    g.add_argument(
-        "family",
-        type=_generate_family,
-        metavar="FAMILY",
-        help=f"instance family: {', '.join(sorted(FAMILIES))} (MovingAI maps: stsf import movingai)",
-    )
+    g.add_argument("family", type=_generate_family, metavar="FAMILY", help=FAMILY_HELP)
     g.add_argument("--robots", "-n", type=positive_int, required=True, metavar="N")
     g.add_argument("--seed", "-s", type=int, default=1, metavar="S")
     g.add_argument("-o", "--output", metavar="FILE", help="output file (default: stdout)")
