@@ -12,7 +12,7 @@ import pytest
 import shapely
 
 from stsf.benchmarks.cli import main
-from stsf.benchmarks.instances.mapimport import import_movingai
+from stsf.benchmarks.instances.mapimport import crowded_mode, import_movingai
 from stsf.benchmarks.instances.movingai import (
     VENDORED_DIR,
     read_map,
@@ -475,3 +475,12 @@ def test_import_time_paris_1000():
     import_movingai(vendored_map("empty-16-16"), agents=5)
     result = import_movingai(paris, agents=1000, seed=1)
     assert result.instance.n == 1000 and result.seconds < 60.0
+
+
+def test_large_crowded_fleets_get_shortest_paths_by_default():
+    """Past 1,000 robots on more than 5 % of the free cells the default routing gives way to
+    shortest paths (stsf-lns's large-fleet path); other modes and smaller fleets are kept."""
+    assert crowded_mode("congestion", 3000, 28_178) == "shortest"  # den520d, 10.6 %
+    assert crowded_mode("congestion", 3000, 100_000) == "congestion"  # 3 %
+    assert crowded_mode("congestion", 1000, 2_000) == "congestion"  # small fleets: routed
+    assert crowded_mode("avoid-endpoints", 3000, 28_178) == "avoid-endpoints"

@@ -221,12 +221,14 @@ def _route_meta(result: GridPaths) -> dict[str, int | float]:
 
 
 # Congestion-aware routing pays where robots have room to go round each other. Beyond this
-# share of the free cells, in fleets of more than CROWDED_ROBOTS, most searches wait for
-# goals on the way and sweep a large map (at 26 %, 10,000 robots on warehouse-20-40-10-2-2:
-# hours), and every path is only the start of a discrete plan in which robots step aside
-# (stsf-lns's large-fleet path): the import then writes shortest paths. Smaller fleets are
-# routed however crowded (a 16 x 16 map at 100 robots takes a second).
-CROWDED_SHARE = 0.15
+# share of the free cells, in fleets of more than CROWDED_ROBOTS, the import writes shortest
+# paths, the start of stsf-lns's large-fleet path (a discrete plan in which robots step aside).
+# At 3,000 robots (6.4-10.6 % of the free cells) routing cost 41-150 s of import and its plans
+# were no earlier than the discrete plan's on two of three maps: R_T 655 -> 603 s on
+# Paris_1_256, 752 -> 605 s on den520d, 466 -> 507 s on warehouse-20-40-10-2-2 (docs/results.md,
+# the default pipeline); at 26 % (10,000 robots on the warehouse) routing took hours. Smaller
+# fleets are routed however crowded (a 16 x 16 map at 100 robots takes a second).
+CROWDED_SHARE = 0.05
 CROWDED_ROBOTS = 1000
 
 
