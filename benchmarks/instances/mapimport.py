@@ -29,6 +29,7 @@ from typing import Any
 import numpy as np
 import shapely
 
+from ...heuristics.lns.policy import LNSPolicy
 from ...paths.congestion import DEFAULT_ROUNDS
 from ...paths.grid import GridPlanner
 from ...paths.planning import DEFAULT_MODE, DEFAULT_REPAIR_ROUNDS, MODES, GridPaths, plan_paths
@@ -220,22 +221,12 @@ def _route_meta(result: GridPaths) -> dict[str, int | float]:
     }
 
 
-# Congestion-aware routing pays where robots have room to go round each other. Beyond this
-# share of the free cells, in fleets of more than CROWDED_ROBOTS, the import writes shortest
-# paths, the start of stsf-lns's large-fleet path (a discrete plan in which robots step aside).
-# At 3,000 robots (6.4-10.6 % of the free cells) routing cost 41-150 s of import and its plans
-# were no earlier than the discrete plan's on two of three maps: R_T 655 -> 603 s on
-# Paris_1_256, 752 -> 605 s on den520d, 466 -> 507 s on warehouse-20-40-10-2-2 (docs/results.md,
-# the default pipeline); at 26 % (10,000 robots on the warehouse) routing took hours. Smaller
-# fleets are routed however crowded (a 16 x 16 map at 100 robots takes a second).
-CROWDED_SHARE = 0.05
-CROWDED_ROBOTS = 1000
-
-
 def crowded_mode(mode: str, robots: int, free_cells: int) -> str:
-    """The path mode used for `mode`: shortest paths instead of congestion routing where more
-    than CROWDED_ROBOTS robots cover more than CROWDED_SHARE of the map's free cells."""
-    crowded = robots > CROWDED_ROBOTS and robots > CROWDED_SHARE * free_cells
+    """The path mode used for `mode`: shortest paths instead of congestion routing in a fleet
+    too crowded for stsf-lns's route plans (`LNSPolicy.crowded_fleet`), the start of its
+    large-fleet path (a discrete plan in which robots step aside): routing it would only cost
+    import time (at 3,000 robots 41-150 s; at 10,000, hours)."""
+    crowded = LNSPolicy().crowded_fleet(robots, free_cells)
     return "shortest" if mode == DEFAULT_MODE and crowded else mode
 
 

@@ -237,11 +237,10 @@ class LNSPlanner(Planner):
 
     def _route_plan(self, instance: Instance, clock: Clock) -> tuple[PlanResult | None, bool]:
         """The route plan on maps where re-routing is allowed and robots are not too crowded
-        for it (`route_max_share`; lns/early.py)."""
+        for it (`LNSPolicy.crowded_fleet`; lns/early.py)."""
         if not (self.routes and self.reroute) or instance.grid is None:
             return None, False
-        share = instance.n / np.count_nonzero(instance.grid.free)
-        if instance.n > self.policy.crowded_robots and share > self.policy.route_max_share:
+        if self.policy.crowded_fleet(instance.n, int(np.count_nonzero(instance.grid.free))):
             return None, False
         search = routes.RoutePolicy(self.stop, self.reroute_size, max_moves=self.max_moves)
         return route_plan(instance, clock, self.policy, search, self.seed, self._memory_limit())

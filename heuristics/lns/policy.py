@@ -62,12 +62,15 @@ class LNSPolicy:
     # largest ratio on the shared maps), each `conflicts.BYTES_PER_BOX`.
     boxes_per_shared_cell: float = 3.3
     # Route plans are not made where more than `crowded_robots` robots cover more than this
-    # share of the free cells: most of them cannot follow their paths behind the others (a
-    # goal on the way) and each then searches the whole map (warehouse-20-40-10-2-2 at 10,000
-    # agents, 26 %), where a discrete MAPF plan, in which robots step aside, does the job.
-    # Small fleets are cheap to route however crowded (empty-16-16 at 50 agents, 20 %: the
-    # route plan 22.1 s against 26.4 s without it, scenario 4).
-    route_max_share: float = 0.15
+    # share of the free cells (`crowded_fleet`): most of them cannot follow their paths behind
+    # the others (a goal on the way) and search the map for a way round, where a discrete MAPF
+    # plan, in which robots step aside, does the job. At 3,000 robots (6.4-10.6 % of the free
+    # cells) the discrete plan's R_T beat the route plan's on Paris_1_256 and den520d (the
+    # congestion-routed import cost 80-150 s; on shortest paths the route plan failed), not on
+    # warehouse-20-40-10-2-2 (507 vs 466 s); at 10,000 (26 %) routing took hours. Small fleets
+    # are cheap to route however crowded (empty-16-16 at 50 agents, 20 %: the route plan 22.1 s
+    # against 26.4 s without it, scenario 4).
+    route_max_share: float = 0.05
     crowded_robots: int = 1000
     # A safe common-time plan this close to the static bound ends the search under rt: a
     # search could gain at most this share, less than building the conflict model costs.
@@ -81,3 +84,8 @@ class LNSPolicy:
     shrink: float = 0.8
     quick_share: float = 0.25
     min_cpsat_size: int = 3
+
+    def crowded_fleet(self, robots: int, free_cells: int) -> bool:
+        """Whether `robots` on a map of `free_cells` are a fleet too crowded for route plans
+        (`route_max_share`): the map import then writes shortest paths, not routed ones."""
+        return robots > self.crowded_robots and robots > self.route_max_share * free_cells
