@@ -37,7 +37,7 @@ import numpy as np
 from numba import njit
 
 from ..milp.model import possible_orders, tie_groups
-from ..milp.orders import trajectory_passage_times
+from ..milp.orders import arc_passage_times, trajectory_passage_times
 from ..planners.conflicts import DEFAULT_SLICE_FACTOR, build_conflict_model, distinct_per_robot
 from ..planners.instance import (
     InputError,
@@ -48,7 +48,7 @@ from ..planners.instance import (
     write_json,
 )
 from ..planners.timing import clears_first
-from ..planners.trajectory import Trajectory, leave_times, reach_times
+from ..planners.trajectory import Trajectory
 from ..planners.verify import followed_instance
 
 ADG_FORMAT = "stsf-adg/1"
@@ -547,9 +547,13 @@ def graph_of(passings: Passings, planner: str = "", reduce: bool = True) -> Depe
     if not acyclic(bounds, before, after):
         raise InputError(_cycle_message(inst))
     if reduce:
-        plan = list(zip(passings.plan, bounds, strict=True))
-        finish = np.concatenate([reach_times(t.knots, b[1:]) for t, b in plan])
-        start = np.concatenate([leave_times(t.knots, b[:-1]) for t, b in plan])
+        _, robot_of, _ = node_index(bounds)
+        start, finish = arc_passage_times(
+            passings.plan,
+            robot_of,
+            np.concatenate([b[:-1] for b in bounds]),
+            np.concatenate([b[1:] for b in bounds]),
+        )
         redundant, stats["searches_cut_short"] = _reduction(
             bounds, before, after, finish, SEARCH_CAP, start
         )

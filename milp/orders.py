@@ -20,6 +20,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
+from numba import njit
 from scipy.sparse import csr_matrix
 from scipy.sparse.csgraph import connected_components
 
@@ -101,19 +102,93 @@ def trajectory_passage_times(
     """`passage_times` of trajectories (knots [t, d, v], in robot order) computed exactly on
     their quadratic pieces instead of from samples: entry = the last time the robot is at or
     before the side's start, exit = the first time it is at or beyond its end."""
-    from ..planners.trajectory import leave_times, reach_times
-
-    entry = np.empty((conflicts.n_boxes, 2))
-    exit_ = np.empty((conflicts.n_boxes, 2))
-    for r in range(conflicts.n_robots):
-        boxes, side = conflicts.boxes_of(r)
-        if len(boxes):
-            knots = trajectories[r].knots
-            entry[boxes, side] = leave_times(knots, conflicts.lo[boxes, side])
-            exit_[boxes, side] = reach_times(knots, conflicts.hi[boxes, side])
+    entry, exit_ = arc_passage_times(
+        trajectories,
+        conflicts.robot.reshape(-1),
+        conflicts.lo.reshape(-1),
+        conflicts.hi.reshape(-1),
+    )
+    entry, exit_ = entry.reshape(-1, 2), exit_.reshape(-1, 2)
     entry[conflicts.start] = -np.inf
     exit_[conflicts.goal] = np.inf
     return entry, exit_
+
+
+def arc_passage_times(
+    trajectories, robot: np.ndarray, lo: np.ndarray, hi: np.ndarray
+) -> tuple[np.ndarray, np.ndarray]:
+    """Per row, of trajectory `robot[row]`: the last time it is at or before arc `lo[row]`
+    and the first time it is at or beyond arc `hi[row]`: `planners.trajectory`'s
+    `leave_times` and `reach_times` bit for bit (a test checks it), all rows in one compiled
+    pass instead of two calls a robot (0.37 s -> 0.05 s for 1.45 M boxes)."""
+    knots = [t.knots for t in trajectories]
+    ptr = np.concatenate([[0], np.cumsum([len(k) for k in knots])]).astype(np.int64)
+    table = np.concatenate(knots) if knots else np.zeros((0, 3))
+    columns = (np.ascontiguousarray(table[:, c], dtype=np.float64) for c in range(3))
+    return _passages(
+        *columns,
+        ptr,
+        np.ascontiguousarray(robot, dtype=np.int64),
+        np.ascontiguousarray(lo, dtype=np.float64),
+        np.ascontiguousarray(hi, dtype=np.float64),
+    )
+
+
+@njit(cache=True)
+def _passages(kt, kd, kv, ptr, owner, lo, hi):  # pragma: no cover - compiled
+    """Per box side e (robot owner[e], knots ptr[r]:ptr[r + 1]): the last time d <= lo[e]
+    and the first time d >= hi[e], as `leave_times` and `reach_times` compute them."""
+    kd = kd.copy()
+    for r in range(len(ptr) - 1):  # d non-decreasing (`planners.trajectory._monotone`)
+        for k in range(ptr[r] + 1, ptr[r + 1]):
+            kd[k] = max(kd[k], kd[k - 1])
+    entry = np.empty(len(owner))
+    exit_ = np.empty(len(owner))
+    for e in range(len(owner)):
+        a, b = ptr[owner[e]], ptr[owner[e] + 1]
+        k = _count_below(kd, a, b, lo[e], True) - 1  # last knot with d <= lo
+        if k < 0:
+            entry[e] = -np.inf
+        else:
+            entry[e] = _crossing_at(kt, kd, kv, a, b, lo[e], k, lo[e] >= kd[b - 1])
+        k = _count_below(kd, a, b, hi[e], False) - 1  # last knot with d < hi
+        never = hi[e] > kd[b - 1]
+        if k < 0 and not never:
+            exit_[e] = kt[a]
+        else:
+            exit_[e] = _crossing_at(kt, kd, kv, a, b, hi[e], k, never)
+    return entry, exit_
+
+
+@njit(cache=True, inline="always")
+def _count_below(kd, a, b, value, equal):  # pragma: no cover - compiled
+    """How many of kd[a:b] are below `value` (or equal to it, `equal`): np.searchsorted's
+    'right' (equal) or 'left' index."""
+    lo_, hi_ = a, b
+    while lo_ < hi_:
+        mid = (lo_ + hi_) // 2
+        if kd[mid] < value or (equal and kd[mid] == value):
+            lo_ = mid + 1
+        else:
+            hi_ = mid
+    return lo_ - a
+
+
+@njit(cache=True, inline="always")
+def _crossing_at(kt, kd, kv, a, b, arc, k, never):  # pragma: no cover - compiled
+    """`planners.trajectory._crossing` of one arc on knots a:b (k >= 0: not before them)."""
+    if never:
+        return np.inf
+    if b - a < 2:
+        return kt[a]
+    k = a + min(k, b - a - 2)
+    span = kt[k + 1] - kt[k]
+    acc = (kv[k + 1] - kv[k]) / span if span > 0 else 0.0
+    gap = max(arc - kd[k], 0.0)
+    disc = np.sqrt(max(kv[k] * kv[k] + 2.0 * acc * gap, 0.0))
+    denom = kv[k] + disc
+    dt = 2.0 * gap / denom if denom > 0 else 0.0
+    return kt[k] + min(dt, span)
 
 
 def _last_time_at_most(t: np.ndarray, s: np.ndarray, value: np.ndarray) -> np.ndarray:
@@ -236,5 +311,6 @@ __all__ = [
     "motion_samples",
     "passage_times",
     "trajectory_passage_times",
+    "arc_passage_times",
     "schedule_of_motion",
 ]
