@@ -17,15 +17,18 @@ Conditions, checked when j reports that it waits and when i is held (`hold`):
   not stop before at its last report, plus vmax times the time since, within its permission)
   is at most the group's first arc on i's path; and the flags allow j first (a side holding
   its robot's goal is never first, one holding its start never second);
-- j's way through the group is free: no gate before the group's last arc on j's path is held
-  by another group;
-- nobody is later: j, let go now, reaches the group's last arc on its path (the rest-to-rest
-  profile from its gate) before i could reach the group's first arc on its own (leaving at
-  once, or at the end of its hold, at vmax).
+- all or none: with it go every group with a closed gate on j's way through it (up to the
+  last arc on j's path of the groups taken so far, `try_switch`), each passing the test
+  above; then nothing holds j up to that arc;
+- it pays: j, let go now, reaches the group's last arc on its path (the rest-to-rest profile
+  from its gate) within SWITCH_AHEAD times the time i needs at the least to reach the group's
+  first arc on its own (leaving at once, or at the end of its hold, at vmax) plus
+  SWITCH_PASS times i's own passage through the group at vmax (a timing rule, not a safety
+  one: i may wait a little so that j does not wait long).
 The reversed dependencies (i waits at its arcs of the group until j has reached its arcs) are
 all there from the start, dormant; switching wakes them and retires the group's others. Their
-source, j, needs no one else to reach them, so they close no cycle; no robot is inside the
-group, so no box is entered in the wrong order. A group switches once at most.
+source, j, needs no one else to reach them (its way is free), so they close no cycle; no
+robot is inside the group, so no box is entered in the wrong order. A group switches once at most.
 """
 
 from __future__ import annotations
@@ -83,7 +86,7 @@ class Gates(NamedTuple):
     reported: np.ndarray  # time of its last report
     hold_until: np.ndarray
     clock: np.ndarray  # [latest time reported]
-    counts: np.ndarray  # [groups switched]
+    counts: np.ndarray  # [groups switched, stamp of the last `try_switch`]
     changed: np.ndarray  # robots whose limit changed (a list: changed[:n_changed[0]])
     is_changed: np.ndarray
     n_changed: np.ndarray
@@ -92,6 +95,7 @@ class Gates(NamedTuple):
     group_last: np.ndarray  # (groups, 2) its last arc
     group_may_lead: np.ndarray  # (groups, 2) bool: side d's robot may clear it first
     group_switched: np.ndarray
+    group_mark: np.ndarray  # the stamp of the `try_switch` that chose the group
     group_dep_ptr: np.ndarray
     group_dep: np.ndarray
 
@@ -163,7 +167,7 @@ def build_gates(instance: Instance, src, h, dst, g, alive, group, groups=None) -
                 np.zeros(n),
                 np.full(n, -np.inf),
                 np.zeros(1),
-                np.zeros(1, np.int64),
+                np.zeros(2, np.int64),
                 np.zeros(n, np.int64),
                 np.zeros(n, bool),
                 np.zeros(1, np.int64),
@@ -172,6 +176,7 @@ def build_gates(instance: Instance, src, h, dst, g, alive, group, groups=None) -
                 np.asarray(groups[2], float),
                 np.asarray(groups[3], bool),
                 np.zeros(n_groups, bool),
+                np.zeros(n_groups, np.int64),
                 group_dep_ptr,
                 group_dep,
             )

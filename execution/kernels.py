@@ -24,6 +24,7 @@ MOVING, WAITING, HELD, DONE = range(4)
 ARRIVE, REACH, HOLD_END = range(3)
 STATE, VERSION, NEXT_HOLD, OPEN_WAIT, WATCH = range(5)
 SIZE, SEQ, EVENTS, REORDER = range(4)
+SWITCH_AHEAD, SWITCH_PASS = 1.5, 0.5
 
 
 # ----------------------------------------------------------------------------- gates
@@ -133,17 +134,38 @@ def hold(st, r, arc, now, until, reorder):  # pragma: no cover - compiled
 
 @njit(cache=True)
 def try_switch(st, j):  # pragma: no cover - compiled
-    """Switch the groups that hold robot j at its gate, where `reorder` allows it."""
-    k = st.first_open[j]
-    if k >= st.gate_ptr[j + 1]:
+    """Switch, all or none, the groups that hold robot j at its gate and every group with a
+    closed gate on j's way through them, where `reorder` allows each (`_switchable`): then
+    nothing else holds j up to the last arc of them on its path."""
+    k0, end = st.first_open[j], st.gate_ptr[j + 1]
+    if k0 >= end:
         return
-    for x in range(st.gate_dep_ptr[k], st.gate_dep_ptr[k + 1]):
-        e = st.gate_dep[x]
-        gamma = st.group[e]
-        if gamma >= 0 and st.alive[e] and not st.met[e] and _switchable(st, gamma, j):
-            _switch(st, gamma, j)
-            if st.first_open[j] != k:
+    st.counts[1] += 1
+    stamp = st.counts[1]
+    reach = -math.inf
+    k = k0
+    while k < end and (k == k0 or st.gate_arc[k] < reach):
+        for x in range(st.gate_dep_ptr[k], st.gate_dep_ptr[k + 1]):
+            e = st.gate_dep[x]
+            if not st.alive[e] or st.met[e]:
+                continue
+            gamma = st.group[e]
+            if gamma < 0:
                 return
+            if st.group_mark[gamma] != stamp:
+                if not _switchable(st, gamma, j):
+                    return
+                st.group_mark[gamma] = stamp
+                side = 0 if st.group_robot[gamma, 0] == j else 1
+                reach = max(reach, st.group_last[gamma, side])
+        k += 1
+    k = k0
+    while k < end and (k == k0 or st.gate_arc[k] < reach):
+        for x in range(st.gate_dep_ptr[k], st.gate_dep_ptr[k + 1]):
+            gamma = st.group[st.gate_dep[x]]
+            if gamma >= 0 and st.group_mark[gamma] == stamp and not st.group_switched[gamma]:
+                _switch(st, gamma, j)
+        k += 1
 
 
 @njit(cache=True)
@@ -179,16 +201,10 @@ def _switchable(st, gamma, j):  # pragma: no cover - compiled
     stop_i = _furthest_stop(st, i)
     if stop_i > first_i:
         return False
-    k, end = st.first_open[j], st.gate_ptr[j + 1]
-    while k < end and st.gate_arc[k] < last_j:
-        if st.gate_open[k] > 0:
-            for x in range(st.gate_dep_ptr[k], st.gate_dep_ptr[k + 1]):
-                e = st.gate_dep[x]
-                if st.alive[e] and not st.met[e] and st.group[e] != gamma:
-                    return False
-        k += 1
     reach_i = max(st.clock[0], st.hold_until[i]) + (first_i - stop_i) / st.vmax[i]
-    return st.clock[0] + _time_to_reach(st, j, last_j) <= reach_i
+    pass_i = (st.group_last[gamma, 1 - side] - first_i) / st.vmax[i]
+    ahead = reach_i - st.clock[0]
+    return _time_to_reach(st, j, last_j) <= SWITCH_AHEAD * ahead + SWITCH_PASS * pass_i
 
 
 @njit(cache=True)
