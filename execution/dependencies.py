@@ -119,21 +119,21 @@ def read_passings(
     model = build_conflict_model(touching, slice_factor=slice_factor, boxes_only=True)
     boxes = _BoxSet.of(model, followed)
     ordered, entry, exit_ = boxes.ordered(trajectories)
-    stats: dict[str, Any] = {"boxes_shared": int(np.sum(~ordered.any(axis=1)))}
+    shared = ~(ordered[:, 0] | ordered[:, 1])
+    stats: dict[str, Any] = {"boxes_shared": int(shared.sum())}
     factor, refined = slice_factor, 0
-    while not ordered.any(axis=1).all() and factor / REFINE >= finest * (1 - 1e-12):
+    while shared.any() and factor / REFINE >= finest * (1 - 1e-12):
         factor /= REFINE
-        pieces = boxes.pieces_of(~ordered.any(axis=1))
+        pieces = boxes.pieces_of(shared)
         refined = max(refined, len(pieces))
         finer = _BoxSet.of_pieces(touching, pieces, factor, model.eps)
         keep = ~np.isin(boxes.piece_keys(), _piece_key(pieces))
         found = finer.ordered(trajectories)  # only the new boxes' passages are read
-        boxes = boxes.subset(keep).joined(finer)
+        boxes = boxes.replaced(keep, finer)
         ordered, entry, exit_ = (
-            np.concatenate([a[keep], b])
-            for a, b in zip((ordered, entry, exit_), found, strict=True)
+            _kept_and(a, keep, b) for a, b in zip((ordered, entry, exit_), found, strict=True)
         )
-    shared = ~ordered.any(axis=1)
+        shared = ~(ordered[:, 0] | ordered[:, 1])
     stats.update(
         refined_pieces=refined,
         finest_slice_factor=factor,
@@ -257,22 +257,22 @@ class _BoxSet:
 
     def piece_keys(self) -> np.ndarray:
         """One integer per box naming its (robot pair, segment pair)."""
-        return _piece_key(
-            np.column_stack([self.robot[:, 0], self.seg[:, 0], self.robot[:, 1], self.seg[:, 1]])
-        )
+        return _piece_key(self.pieces(slice(None)))
+
+    def pieces(self, mask: np.ndarray | slice) -> np.ndarray:
+        """Rows [robot i, segment i, robot j, segment j] of the boxes of `mask`."""
+        robot, seg = self.robot[mask], self.seg[mask]
+        return np.column_stack([robot[:, 0], seg[:, 0], robot[:, 1], seg[:, 1]])
 
     def pieces_of(self, mask: np.ndarray) -> np.ndarray:
-        rows = np.column_stack([self.robot[:, 0], self.seg[:, 0], self.robot[:, 1], self.seg[:, 1]])
-        return np.unique(rows[mask], axis=0)
+        return np.unique(self.pieces(mask), axis=0)
 
-    def joined(self, other: _BoxSet) -> _BoxSet:
+    def replaced(self, keep: np.ndarray, other: _BoxSet) -> _BoxSet:
+        """The boxes of `keep`, then `other`'s."""
         return _BoxSet(
             self.n_robots,
-            *(np.concatenate([getattr(self, f), getattr(other, f)]) for f in _BOX_FIELDS),
+            *(_kept_and(getattr(self, f), keep, getattr(other, f)) for f in _BOX_FIELDS),
         )
-
-    def subset(self, keep: np.ndarray) -> _BoxSet:
-        return _BoxSet(self.n_robots, *(getattr(self, f)[keep] for f in _BOX_FIELDS))
 
     def boxes_of(self, r: int) -> tuple[np.ndarray, np.ndarray]:
         """(boxes, side) of robot r, as `ConflictModel.boxes_of` (for the passage times)."""
@@ -293,6 +293,15 @@ class _BoxSet:
 
 
 _BOX_FIELDS = ("robot", "lo", "hi", "start", "goal", "seg")
+
+
+def _kept_and(a: np.ndarray, keep: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """a's rows of `keep`, then b's, written once."""
+    n = int(keep.sum())
+    out = np.empty((n + len(b), *a.shape[1:]), dtype=a.dtype)
+    np.compress(keep, a, axis=0, out=out[:n])
+    out[n:] = b
+    return out
 
 
 def _piece_key(rows: np.ndarray) -> np.ndarray:

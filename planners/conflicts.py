@@ -278,57 +278,112 @@ def _slice_pieces(seg, a, b, radius, raw, clipped, slice_factor, memory_limit=No
     else:
         count = np.maximum(1, np.ceil(longest / (slice_factor * radius) - 1e-9).astype(np.int64))
     check_memory(int(count.sum()), BYTES_PER_BOX, "boxes", memory_limit)
-    piece = np.repeat(np.arange(len(a)), count)
-    first_of_piece = np.cumsum(count) - count
-    k = np.arange(len(piece)) - first_of_piece[piece]
-    n = count[piece]
-    pa, pb, rad, al = a[piece], b[piece], radius[piece], along_a[piece]
-
-    # The sliced side ("long") and the side recomputed per slice ("short").
-    long_seg = np.where(al, pa, pb)
-    short_seg = np.where(al, pb, pa)
-    long_lo = np.where(along_a, ca_lo, cb_lo)[piece]
-    long_hi = np.where(along_a, ca_hi, cb_hi)[piece]
-    step = (long_hi - long_lo) / n
-    x0 = long_lo + k * step
-    x1 = np.where(k == n - 1, long_hi, long_lo + (k + 1) * step)
-    long_raw_lo = np.where(k == 0, np.where(along_a, ra_lo, rb_lo)[piece], x0)
-    long_raw_hi = np.where(k == n - 1, np.where(along_a, ra_hi, rb_hi)[piece], x1)
-
-    # Pieces that are not sliced keep their exact projection; sliced ones recompute it.
-    short_raw_lo = np.where(along_a, rb_lo, ra_lo)[piece]
-    short_raw_hi = np.where(along_a, rb_hi, ra_hi)[piece]
+    # per slice its piece, its index k and [x0, x1, long raw lo, long raw hi, short raw lo,
+    # short raw hi]: the sliced side ("long") and the side recomputed per slice ("short");
+    # pieces that are not sliced keep their exact projection, sliced ones recompute it
+    floats = [np.ascontiguousarray(x, dtype=np.float64) for x in (*clipped, *raw)]
+    piece, k, ends = _slices(count, along_a, *floats)
+    a, b = a.astype(np.int64, copy=False), b.astype(np.int64, copy=False)
+    al = along_a[piece]
+    long_seg = np.where(al, a[piece], b[piece])
+    short_seg = np.where(al, b[piece], a[piece])
     sliced = np.flatnonzero(count[piece] > 1)
     ls, ss = long_seg[sliced], short_seg[sliced]
-    e0 = seg.p0[ls] + x0[sliced, None] * seg.u[ls]
-    e1 = seg.p0[ls] + x1[sliced, None] * seg.u[ls]
-    short_raw_lo[sliced], short_raw_hi[sliced] = stadium_interval(
-        seg.p0[ss], seg.u[ss], e0, e1, rad[sliced]
+    e0 = seg.p0[ls] + ends[sliced, 0, None] * seg.u[ls]
+    e1 = seg.p0[ls] + ends[sliced, 1, None] * seg.u[ls]
+    ends[sliced, 4], ends[sliced, 5] = stadium_interval(
+        seg.p0[ss], seg.u[ss], e0, e1, radius[piece[sliced]]
     )
-    short_lo = np.maximum(short_raw_lo, 0.0)
-    short_hi = np.minimum(short_raw_hi, seg.length[short_seg])
-    ok = short_lo < short_hi  # a slice thinner than rounding noise can come out empty
-
-    def side(long_vals, short_vals):
-        return np.where(al[:, None], np.stack(long_vals, 1), np.stack(short_vals, 1))
-
-    seg_a = np.where(al, long_seg, short_seg)
-    seg_b = np.where(al, short_seg, long_seg)
-    inner_lo_long, inner_hi_long = k > 0, k < n - 1
-    false = np.zeros(len(piece), dtype=bool)
-    boxes = _Boxes(
-        seg=np.stack([seg_a, seg_b], 1),
-        lo=side((x0, short_lo), (short_lo, x0)),
-        hi=side((x1, short_hi), (short_hi, x1)),
-        raw_lo=side((long_raw_lo, short_raw_lo), (short_raw_lo, long_raw_lo)),
-        raw_hi=side((long_raw_hi, short_raw_hi), (short_raw_hi, long_raw_hi)),
-        inner_lo=side((inner_lo_long, false), (false, inner_lo_long)),
-        inner_hi=side((inner_hi_long, false), (false, inner_hi_long)),
-        conflict=piece,
+    box_seg, lo, hi, raw_lo, raw_hi, inner_lo, inner_hi, ok = _slice_sides(
+        al, long_seg, short_seg, k, count[piece], ends, np.ascontiguousarray(seg.length)
     )
+    boxes = _Boxes(box_seg, lo, hi, raw_lo, raw_hi, inner_lo, inner_hi, piece)
     if ok.all():
         return boxes
     return _Boxes(**{name: val[ok] for name, val in vars(boxes).items()})
+
+
+@lazy_njit(
+    "Tuple((int64[::1], int64[::1], float64[:, ::1]))(int64[::1], boolean[::1], float64[::1], "
+    "float64[::1], float64[::1], float64[::1], float64[::1], float64[::1], float64[::1], "
+    "float64[::1])"
+)
+def _slices(
+    count, along_a, ca_lo, ca_hi, cb_lo, cb_hi, ra_lo, ra_hi, rb_lo, rb_hi
+):  # pragma: no cover - compiled
+    """`_slice_pieces`' slices: per slice its piece, its index in it and [x0, x1, long raw
+    lo, long raw hi, short raw lo, short raw hi] (the last two the piece's own)."""
+    total = 0
+    for p in range(len(count)):
+        total += count[p]
+    piece = np.empty(total, dtype=np.int64)
+    index = np.empty(total, dtype=np.int64)
+    ends = np.empty((total, 6))
+    x = 0
+    for p in range(len(count)):
+        n = count[p]
+        if along_a[p]:
+            lo, hi, r_lo, r_hi, s_lo, s_hi = (
+                ca_lo[p],
+                ca_hi[p],
+                ra_lo[p],
+                ra_hi[p],
+                rb_lo[p],
+                rb_hi[p],
+            )
+        else:
+            lo, hi, r_lo, r_hi, s_lo, s_hi = (
+                cb_lo[p],
+                cb_hi[p],
+                rb_lo[p],
+                rb_hi[p],
+                ra_lo[p],
+                ra_hi[p],
+            )
+        step = (hi - lo) / n
+        for k in range(n):
+            x0 = lo + k * step
+            x1 = hi if k == n - 1 else lo + (k + 1) * step
+            piece[x], index[x] = p, k
+            ends[x, 0], ends[x, 1] = x0, x1
+            ends[x, 2] = r_lo if k == 0 else x0
+            ends[x, 3] = r_hi if k == n - 1 else x1
+            ends[x, 4], ends[x, 5] = s_lo, s_hi
+            x += 1
+    return piece, index, ends
+
+
+@lazy_njit(
+    "Tuple((int64[:, ::1], float64[:, ::1], float64[:, ::1], float64[:, ::1], float64[:, ::1], "
+    "boolean[:, ::1], boolean[:, ::1], boolean[::1]))(boolean[::1], int64[::1], int64[::1], "
+    "int64[::1], int64[::1], float64[:, ::1], float64[::1])"
+)
+def _slice_sides(
+    al, long_seg, short_seg, index, count, ends, length
+):  # pragma: no cover - compiled
+    """`_slice_pieces`' boxes from the slices' ends: (seg, lo, hi, raw lo, raw hi, inner lo,
+    inner hi) per side (side 0 the long one where `al`), the short side clipped to its
+    segment, and whether the short side is not empty."""
+    total = len(al)
+    seg = np.empty((total, 2), dtype=np.int64)
+    lo, hi = np.empty((total, 2)), np.empty((total, 2))
+    raw_lo, raw_hi = np.empty((total, 2)), np.empty((total, 2))
+    inner_lo = np.zeros((total, 2), dtype=np.bool_)
+    inner_hi = np.zeros((total, 2), dtype=np.bool_)
+    ok = np.empty(total, dtype=np.bool_)
+    for x in range(total):
+        d = 0 if al[x] else 1  # the long side's column
+        s_lo = max(ends[x, 4], 0.0)
+        s_hi = min(ends[x, 5], length[short_seg[x]])
+        ok[x] = s_lo < s_hi  # a slice thinner than rounding noise can come out empty
+        seg[x, d], seg[x, 1 - d] = long_seg[x], short_seg[x]
+        lo[x, d], lo[x, 1 - d] = ends[x, 0], s_lo
+        hi[x, d], hi[x, 1 - d] = ends[x, 1], s_hi
+        raw_lo[x, d], raw_lo[x, 1 - d] = ends[x, 2], ends[x, 4]
+        raw_hi[x, d], raw_hi[x, 1 - d] = ends[x, 3], ends[x, 5]
+        inner_lo[x, d] = index[x] > 0
+        inner_hi[x, d] = index[x] < count[x] - 1
+    return seg, lo, hi, raw_lo, raw_hi, inner_lo, inner_hi, ok
 
 
 @dataclass

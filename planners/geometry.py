@@ -16,6 +16,7 @@ from collections.abc import Callable
 import numpy as np
 
 _PARALLEL = 1e-15
+_COMPILED_ROWS = 4096  # 2-D rows from which the compiled `_stadium_kernel` pays for its call
 
 
 class _LazyKernel:
@@ -190,7 +191,12 @@ def stadium_interval(
     at s = 0 is inside). Points of any dimension (last axis); 2-D keeps the strip form.
     """
     if np.shape(q0)[-1] == 3:
-        return _capsule_intervals(p0, u, q0, q1, radius)
+        return _capsule_intervals(p0, u, q0, q1, radius, _capsule_kernel)
+    rows = np.broadcast_shapes(
+        np.shape(p0)[:-1], np.shape(u)[:-1], np.shape(q0)[:-1], np.shape(q1)[:-1], np.shape(radius)
+    )
+    if math.prod(rows) >= _COMPILED_ROWS:
+        return _capsule_intervals(p0, u, q0, q1, radius, _stadium_kernel)
     w = q1 - q0
     m = norm(w)
     w = w / m[..., None]
@@ -218,22 +224,23 @@ def stadium_interval(
     return np.where(empty, np.inf, lo), np.where(empty, -np.inf, hi)
 
 
-def _capsule_intervals(p0, u, q0, q1, radius) -> tuple[np.ndarray, np.ndarray]:
-    """`stadium_interval` in 3-D (broadcast like it), by the compiled `_capsule_kernel`: the
-    numpy form made some thirty temporaries of every pair (4.9 s for the 5.7 million box
-    slices of a return home of 20,000 drones, 0.3 s compiled)."""
+def _capsule_intervals(p0, u, q0, q1, radius, compiled) -> tuple[np.ndarray, np.ndarray]:
+    """`stadium_interval` (broadcast like it) by a compiled kernel, `_capsule_kernel` in 3-D,
+    `_stadium_kernel` in 2-D: the numpy form made some thirty temporaries of every pair (4.9 s
+    for the 5.7 million box slices of a return home of 20,000 drones, 0.3 s compiled)."""
+    dim = np.shape(q0)[-1]
     shape = np.broadcast_shapes(
         np.shape(p0)[:-1], np.shape(u)[:-1], np.shape(q0)[:-1], np.shape(q1)[:-1], np.shape(radius)
     )
 
-    def flat(x: np.ndarray, last: tuple[int, ...] = (3,)) -> np.ndarray:
+    def flat(x: np.ndarray, last: tuple[int, ...] = (dim,)) -> np.ndarray:
         x = np.asarray(x, dtype=np.float64)
         if x.shape != (*shape, *last):  # a broadcast view is read-only: copied
             x = np.broadcast_to(x, (*shape, *last)).copy()
         return np.ascontiguousarray(x.reshape(-1, *last))
 
     r = flat(radius, ()).reshape(-1)
-    lo, hi = _capsule_kernel(flat(p0), flat(u), flat(q0), flat(q1), r)
+    lo, hi = compiled(flat(p0), flat(u), flat(q0), flat(q1), r)
     return lo.reshape(shape), hi.reshape(shape)
 
 
@@ -305,6 +312,60 @@ def _capsule_kernel(p0, u, q0, q1, radius):  # pragma: no cover - compiled
         d0_lo, d0_hi = _ball(rx, ry, rz, ux, uy, uz, rr)
         sx, sy, sz = p0[i, 0] - q1[i, 0], p0[i, 1] - q1[i, 1], p0[i, 2] - q1[i, 2]
         d1_lo, d1_hi = _ball(sx, sy, sz, ux, uy, uz, rr)
+        lo, hi = min(min(lo, d0_lo), d1_lo), max(max(hi, d0_hi), d1_hi)
+        if lo >= hi:
+            lo, hi = np.inf, -np.inf
+        out_lo[i], out_hi[i] = lo, hi
+    return out_lo, out_hi
+
+
+@kernel_helper
+def _band(c, k, lo, hi):  # pragma: no cover - compiled
+    """`_linear_band` of one row."""
+    if abs(k) < _PARALLEL:
+        return (-np.inf, np.inf) if c > lo and c < hi else (np.inf, -np.inf)
+    r1, r2 = (lo - c) / k, (hi - c) / k
+    return min(r1, r2), max(r1, r2)
+
+
+@kernel_helper
+def _disc(rx, ry, ux, uy, rr):  # pragma: no cover - compiled
+    """`_disc_interval` of one row: s with |rel + s u| < sqrt(rr), empty as (inf, -inf)."""
+    beta = ux * rx + uy * ry
+    disc = beta * beta - ((rx * rx + ry * ry) - rr)
+    if disc > 0:
+        root = np.sqrt(disc)
+        return -beta - root, -beta + root
+    return np.inf, -np.inf
+
+
+@lazy_njit(
+    "Tuple((float64[::1], float64[::1]))(float64[:, ::1], float64[:, ::1], float64[:, ::1], "
+    "float64[:, ::1], float64[::1])"
+)
+def _stadium_kernel(p0, u, q0, q1, radius):  # pragma: no cover - compiled
+    """`stadium_interval` in 2-D, row by row, the numpy form's operations in its order (the
+    strip of the segment's slab and its normal band, joined with the discs at both ends):
+    bit-identical to it, without its temporaries (2-D boxes of 1,000 robots: 1.5 million
+    slices recomputed)."""
+    n = p0.shape[0]
+    out_lo = np.empty(n)
+    out_hi = np.empty(n)
+    for i in range(n):
+        ux, uy = u[i, 0], u[i, 1]
+        wx, wy = q1[i, 0] - q0[i, 0], q1[i, 1] - q0[i, 1]
+        m = np.hypot(wx, wy)
+        wx, wy = wx / m, wy / m
+        rx, ry = p0[i, 0] - q0[i, 0], p0[i, 1] - q0[i, 1]
+        r = radius[i]
+        a_lo, a_hi = _band(wx * rx + wy * ry, wx * ux + wy * uy, 0.0, m)
+        b_lo, b_hi = _band(-wy * rx + wx * ry, -wy * ux + wx * uy, -r, r)
+        lo, hi = max(a_lo, b_lo), min(a_hi, b_hi)
+        if lo >= hi:
+            lo, hi = np.inf, -np.inf
+        rr = r * r
+        d0_lo, d0_hi = _disc(rx, ry, ux, uy, rr)
+        d1_lo, d1_hi = _disc(p0[i, 0] - q1[i, 0], p0[i, 1] - q1[i, 1], ux, uy, rr)
         lo, hi = min(min(lo, d0_lo), d1_lo), max(max(hi, d0_hi), d1_hi)
         if lo >= hi:
             lo, hi = np.inf, -np.inf

@@ -48,3 +48,23 @@ def test_group_by_key_is_a_stable_sort_of_the_items_by_key(size, raw, rnd):
     want = order[np.argsort(keys[order], kind="stable")]
     assert np.array_equal(items, want)
     assert np.array_equal(start, np.searchsorted(keys[want], np.arange(size + 1)))
+
+
+@settings(max_examples=40, deadline=None)
+@given(st.integers(0, 2**32 - 1), st.integers(1, 60))
+def test_the_compiled_2d_stadium_interval_is_bit_identical_to_the_numpy_form(seed, rows):
+    """Large 2-D calls take `_stadium_kernel` (small ones the numpy form): the same bits,
+    parallel lines, end discs and misses included."""
+    from stsf.planners.geometry import _capsule_intervals, _stadium_kernel
+
+    rng = np.random.default_rng(seed)
+    p0, q0 = rng.normal(size=(rows, 2)) * 4, rng.normal(size=(rows, 2)) * 4
+    q1 = q0 + rng.normal(size=(rows, 2)) * 3
+    u = rng.normal(size=(rows, 2))
+    u[::3] = q1[::3] - q0[::3]  # parallel to the segment
+    u /= np.hypot(u[:, 0], u[:, 1])[:, None]
+    radius = rng.uniform(0.05, 3.0, rows)
+    numpy_form = stadium_interval(p0, u, q0, q1, radius)  # fewer rows than _COMPILED_ROWS
+    compiled = _capsule_intervals(p0, u, q0, q1, radius, _stadium_kernel)
+    for a, b in zip(numpy_form, compiled, strict=True):
+        assert np.array_equal(a, b)
