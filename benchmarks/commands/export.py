@@ -26,34 +26,40 @@ def add_command(sub) -> None:
     kinds = exp.add_subparsers(dest="target", required=True, parser_class=type(exp))
     p = _target(
         kinds,
-        "skybrush",
-        "a zipped-CSV drone show (Skybrush Studio: From zipped CSV files)",
+        ("skybrush", "a zipped-CSV drone show (Skybrush Studio: From zipped CSV files)"),
         SKYBRUSH_DESCRIPTION,
+        ("FILE.zip", "the ZIP to write"),
+        cmd_export_skybrush,
     )
-    p.add_argument("-o", "--output", required=True, metavar="FILE.zip", help="the ZIP to write")
     p.add_argument(
         "--fps", type=positive_float, default=24.0, metavar="F", help="samples per second (24)"
     )
-    p.set_defaults(func=cmd_export_skybrush)
-    d = _target(
+    _target(
         kinds,
-        "dependencies",
-        "the plan's dependency graph (stsf-adg/1: actions per robot, who waits for whom)",
+        (
+            "dependencies",
+            "the plan's dependency graph (stsf-adg/1: actions per robot, who waits for whom)",
+        ),
         DEPENDENCIES_DESCRIPTION,
+        ("FILE", "the JSON to write"),
+        cmd_export_dependencies,
     )
-    d.add_argument("-o", "--output", required=True, metavar="FILE", help="the JSON to write")
-    d.set_defaults(func=cmd_export_dependencies)
 
 
-def _target(kinds, name: str, help_line: str, description: str) -> argparse.ArgumentParser:
-    """The parser of one export target: the plan's two files, then its own options."""
+def _target(
+    kinds, name: tuple[str, str], description: str, output: tuple[str, str], func
+) -> argparse.ArgumentParser:
+    """The parser of one export target (`name`: its name and help line): the plan's two
+    files and the output (`output`: its metavar and help), then its own options."""
     p = kinds.add_parser(
-        name,
-        help=help_line,
+        name[0],
+        help=name[1],
         description=description,
         formatter_class=argparse.RawDescriptionHelpFormatter,
     )
     add_plan_files(p)
+    p.add_argument("-o", "--output", required=True, metavar=output[0], help=output[1])
+    p.set_defaults(func=func)
     return p
 
 

@@ -18,7 +18,7 @@ SECONDS) and random:p=P,min=A,max=B (each robot, with probability P, held once a
 drawn arc for a uniform A-B seconds; drawn with --seed). Policies: clock (the plan's timetable,
 nobody reacts: expect collisions), dependencies (the plan's dependency graph: collision-free by
 construction), reorder (the graph, and a robot that waits at a box for one that has not reached
-it yet may go first where that keeps everyone as early)."""
+it yet may go first where that stays safe and it would otherwise wait long)."""
 
 
 def add_command(sub) -> None:
