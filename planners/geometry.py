@@ -253,8 +253,13 @@ def _dot3(ax, ay, az, bx, by, bz):  # pragma: no cover - compiled
 @kernel_helper
 def _ball(rx, ry, rz, ux, uy, uz, rr):  # pragma: no cover - compiled
     """Interval of s with |rel + s u| < sqrt(rr) (u unit), empty as (inf, -inf)."""
-    beta = _dot3(ux, uy, uz, rx, ry, rz)
-    disc = beta * beta - (_dot3(rx, ry, rz, rx, ry, rz) - rr)
+    return _roots(_dot3(ux, uy, uz, rx, ry, rz), _dot3(rx, ry, rz, rx, ry, rz), rr)
+
+
+@kernel_helper
+def _roots(beta, rel2, rr):  # pragma: no cover - compiled
+    """s with s^2 + 2 beta s + rel2 < rr (|rel + s u|^2 with beta = u.rel, rel2 = |rel|^2)."""
+    disc = beta * beta - (rel2 - rr)
     if disc > 0:
         root = np.sqrt(disc)
         return -beta - root, -beta + root
@@ -285,12 +290,7 @@ def _capsule_kernel(p0, u, q0, q1, radius):  # pragma: no cover - compiled
         rx, ry, rz = p0[i, 0] - q0[i, 0], p0[i, 1] - q0[i, 1], p0[i, 2] - q0[i, 2]
         rr = radius[i] * radius[i]
         c, k = _dot3(wx, wy, wz, rx, ry, rz), _dot3(wx, wy, wz, ux, uy, uz)
-        if abs(k) < _PARALLEL:  # the slab along w
-            inside = c > 0.0 and c < m
-            a_lo, a_hi = (-np.inf, np.inf) if inside else (np.inf, -np.inf)
-        else:
-            r1, r2 = (0.0 - c) / k, (m - c) / k
-            a_lo, a_hi = min(r1, r2), max(r1, r2)
+        a_lo, a_hi = _band(c, k, 0.0, m)  # the slab along w
         px, py, pz = rx - c * wx, ry - c * wy, rz - c * wz  # the cylinder: rel_perp
         vx, vy, vz = ux - k * wx, uy - k * wy, uz - k * wz  # u_perp
         kk = np.sqrt(_dot3(vx, vy, vz, vx, vy, vz))
@@ -331,12 +331,7 @@ def _band(c, k, lo, hi):  # pragma: no cover - compiled
 @kernel_helper
 def _disc(rx, ry, ux, uy, rr):  # pragma: no cover - compiled
     """`_disc_interval` of one row: s with |rel + s u| < sqrt(rr), empty as (inf, -inf)."""
-    beta = ux * rx + uy * ry
-    disc = beta * beta - ((rx * rx + ry * ry) - rr)
-    if disc > 0:
-        root = np.sqrt(disc)
-        return -beta - root, -beta + root
-    return np.inf, -np.inf
+    return _roots(ux * rx + uy * ry, rx * rx + ry * ry, rr)
 
 
 @lazy_njit(
