@@ -37,6 +37,8 @@ from stsf.planners.registry import build_planner
 from stsf.planners.trajectory import leave_times, reach_times
 from stsf.planners.verify import verify
 
+from .helpers import instance as make_instance
+from .helpers import robot as make_robot
 from .test_mapfplan import DATA
 
 PLANS: dict = {}
@@ -131,6 +133,30 @@ def test_a_3d_show_survives_delays():
         assert_safe(
             instance, simulate(instance, plan, holds, policy, passings=passings), passings.instance
         )
+
+
+def test_reorder_lets_a_robot_through_two_held_crossings_at_once():
+    """j crosses the paths of i1 and i2 so close together that i2's box begins inside i1's on
+    j's path; both pass first in the plan, both are held short of j's path. `reorder` switches
+    both groups at once (neither alone would free j's way) and j goes first; the others are
+    no later, and both executions verify."""
+    cross = make_instance(
+        make_robot("j", [[-6, 5], [12, 5]], 0.5, 1.0, 1.0),
+        make_robot("i1", [[5, 0], [5, 10]], 0.5, 1.0, 1.0),
+        make_robot("i2", [[6.2, 0], [6.2, 10]], 0.5, 1.0, 1.0),
+    )
+    plan = list(build_planner("stsf-1").plan(cross).trajectories)
+    passings = read_passings(cross, plan)
+    assert set(passings.robot[passings.first == 1, 0]) == {0}  # the i's first
+    holds = parse_delays("i1@2.5:20,i2@2.5:20", cross)
+    waited = simulate(cross, plan, holds, "dependencies", passings=passings)
+    switched = simulate(cross, plan, holds, "reorder", passings=passings)
+    for execution in (waited, switched):
+        assert_safe(cross, execution, passings.instance)
+    assert switched.stats["switched_groups"] == 2
+    before, after = ([t.arrival for t in e.trajectories] for e in (waited, switched))
+    assert after[0] < before[0] - 10
+    assert after[1:] == pytest.approx(before[1:])
 
 
 def test_the_plan_keeps_its_own_dependencies_and_the_reduction_keeps_what_they_imply():
