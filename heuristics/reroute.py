@@ -19,6 +19,7 @@ The caller retimes the result (earliest schedule of its orders) and keeps it whe
 from __future__ import annotations
 
 import dataclasses
+import math
 from dataclasses import dataclass
 
 import numpy as np
@@ -229,12 +230,18 @@ class DiscreteRoutes:
 
 
 def discrete_routes(
-    instance: Instance, time_limit: float | None = None, refine_seconds: float = 0.0
+    instance: Instance,
+    time_limit: float | None = None,
+    refine_seconds: float = 0.0,
+    refine_while_paying: bool = False,
 ) -> DiscreteRoutes | None:
     """Every robot on the path of a discrete MAPF plan (`stsf.paths.mapf.lacam`, then `refine`d
     for `refine_seconds` of nominal work: robots may step aside and come back, so goals in
-    doorways are no cycle); each path is its cells with waits dropped. None when some path is
-    not a grid path or no plan is found in `time_limit`."""
+    doorways are no cycle); each path is its cells with waits dropped. With
+    `refine_while_paying` the refinement goes on in chunks of that work while they pay under
+    the rt rule (a timestep of the slowest robot costs cell / vmax of R_A), within
+    `time_limit` in all. None when some path is not a grid path or no plan is found in
+    `time_limit`."""
     located = endpoint_cells(instance)
     if located is None:
         return None
@@ -247,7 +254,11 @@ def discrete_routes(
         return None
     if refine_seconds > 0:  # a budget of work, capped in wall time
         work = int(REFINE_EXPANSIONS_PER_SECOND * refine_seconds)
-        plan = refine(grid.free, plan, REFINE_WALL_CAP * refine_seconds, work=work)
+        step = grid.cell / min(r.vmax for r in instance.robots)
+        pays = refine_seconds / step if refine_while_paying else None
+        left = math.inf if time_limit is None else max(time_limit - plan.seconds, 0.0)
+        cap = REFINE_WALL_CAP * refine_seconds
+        plan = refine(grid.free, plan, cap, work=work, pays=pays, total_limit=left)
     paths, arcs = {}, []
     for k in range(instance.n):
         xy = np.column_stack([plan.cells[:, k] % grid.width, plan.cells[:, k] // grid.width])

@@ -44,6 +44,7 @@ the map's area.
 from __future__ import annotations
 
 import heapq
+import math
 import random
 import time
 from collections.abc import Sequence
@@ -972,6 +973,8 @@ def refine(
     group: int = 8,
     rounds: int | None = None,
     work: int | None = None,
+    pays: float | None = None,
+    total_limit: float = math.inf,
 ) -> DiscretePlan:
     """A plan of lower `plan_cost` (its makespan, then its sum of costs): large-neighbourhood
     search (MAPF-LNS, Li et al., IJCAI 2021, as LaCAM3 refines its plans) that replans `group`
@@ -981,7 +984,9 @@ def refine(
     its delay (steps over its own shortest path); each group adds agents that share cells with
     the first, then random ones. At most `rounds` groups and `work` expanded states of the
     searches (None: until `time_limit`, which stays a cap): a budget of work gives the same
-    plan on a busy machine as on an idle one."""
+    plan on a busy machine as on an idle one. With `pays` (timesteps), the search goes on past
+    `work` in further chunks of `work` states while it pays (`_next_chunk_pays`), each chunk
+    within `time_limit`, all within `total_limit` seconds."""
     began = time.perf_counter()
     graph = FreeGraph.of(free)
     vertex_plan = graph.vertex[plan.cells]
@@ -998,11 +1003,19 @@ def refine(
     rng = random.Random(seed)
     size = min(group, n)
     done = 0
-    while time.perf_counter() - began < time_limit and n > 1:
+    chunk_began, chunk_work, chunk_makespan = began, 0, int(lengths.max())
+    gains: list[int] = []  # what each chunk of `work` cut from the makespan
+    while time.perf_counter() - chunk_began < time_limit and n > 1:
         if rounds is not None and done >= rounds:
             break
-        if work is not None and taken.expanded[0] >= work:
-            break
+        if work is not None and taken.expanded[0] - chunk_work >= work:
+            gains.append(chunk_makespan - int(lengths.max()))
+            if pays is None or not _next_chunk_pays(gains, pays):
+                break
+            if time.perf_counter() - began >= total_limit:
+                break
+            chunk_began, chunk_work = time.perf_counter(), int(taken.expanded[0])
+            chunk_makespan = int(lengths.max())
         done += 1
         first = _group_leader(lengths, shortest, rng)
         chosen = _group(first, taken.visitors(paths[first]), n, size, rng)
@@ -1082,6 +1095,16 @@ def _group_leader(lengths: np.ndarray, shortest: np.ndarray, rng: random.Random)
         return int(rng.choice(np.flatnonzero(lengths == lengths.max())))
     weights = np.cumsum(lengths - shortest)  # 1 + the delay of each
     return int(np.searchsorted(weights, rng.random() * weights[-1], side="right"))
+
+
+def _next_chunk_pays(gains: list[int], pays: float) -> bool:
+    """The rt rule for another chunk of `refine`: it is expected to cut the makespan by what
+    the last two chunks did on average, and it costs `pays` timesteps of R_A (its nominal
+    seconds). On den520d at 3,000 agents chunks of 3 s cut 25, 1, 11, 7, 8 and 0 timesteps:
+    one chunk's gain alone would have stopped after the second. Chunks that cut nothing never
+    pay, so the refinement ends."""
+    last = gains[-2:]
+    return sum(last) > 0 and sum(last) >= pays * len(last)
 
 
 def _cost(paths: dict[int, np.ndarray], rest: int) -> tuple[int, int]:

@@ -22,6 +22,7 @@ from stsf.paths import mapf
 from stsf.paths.mapf import (
     DistanceTable,
     FreeGraph,
+    _next_chunk_pays,
     check_plan_moves,
     distance_table_bytes,
     lacam,
@@ -316,3 +317,21 @@ def test_stsf_lns_tries_a_discrete_plan_on_a_crowded_map_and_keeps_the_better():
         assert result.actuation_time < result.stats["phase_0"]["R_A"]
     else:
         assert result.stats["discrete"]["R_A"] >= result.actuation_time - 1e-9
+
+
+def test_refinement_goes_on_in_chunks_only_while_they_pay():
+    """With `pays`, `refine` goes past its `work` in further chunks of it while the last two
+    cut the makespan by `pays` timesteps each on average; without it, one chunk."""
+    grid = read_map(vendored_map("room-32-32-4"))
+    scen = read_scenario(vendored_map("room-32-32-4").with_name("room-32-32-4-random-3.scen"))
+    width = grid.width
+    starts = [a.start[1] * width + a.start[0] for a in scen.agents[:100]]
+    goals = [a.goal[1] * width + a.goal[0] for a in scen.agents[:100]]
+    plan = lacam(grid.free, starts, goals)
+    one = refine(grid.free, plan, 600.0, work=20_000)
+    free_chunks = refine(grid.free, plan, 600.0, work=20_000, pays=0.0)  # while they cut
+    dear = refine(grid.free, plan, 600.0, work=20_000, pays=1e9)  # none pays
+    assert free_chunks.groups > one.groups == dear.groups
+    assert plan_cost(free_chunks.cells) <= plan_cost(one.cells)
+    assert check_plan_moves(grid.free, free_chunks.cells) == ""
+    assert _next_chunk_pays([25, 1], 3.0) and not _next_chunk_pays([1, 0], 3.0)

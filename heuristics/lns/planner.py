@@ -197,21 +197,24 @@ class LNSPlanner(Planner):
 
     def _discrete_without_model(self, instance: Instance, clock: Clock) -> PlanResult | None:
         """A discrete MAPF plan executed, where the box model of the paths would not fit: the
-        large-fleet path (LaCAM with PIBT, refined; in lockstep where that keeps every pair
-        apart). It is the only plan there, so LaCAM searches for the rest of the time limit (at
-        10,000 robots its first plan took 30-50 s of a loaded machine, past the
-        `discrete_search_seconds` of a fallback). None if none is found."""
+        large-fleet path (LaCAM with PIBT, refined while that pays; in lockstep where that
+        keeps every pair apart). It is the only plan there, so LaCAM searches for the rest of
+        the time limit (at 10,000 robots its first plan took 30-50 s of a loaded machine, past
+        the `discrete_search_seconds` of a fallback). None if none is found."""
         remaining = clock.remaining()
-        return self._discrete_executed(
-            instance, clock, None if math.isinf(remaining) else max(remaining, 0.0)
-        )
+        limit = None if math.isinf(remaining) else max(remaining, 0.0)
+        return self._discrete_executed(instance, clock, limit, refine_while_paying=True)
 
     def _discrete_executed(
-        self, instance: Instance, clock: Clock, limit: float | None
+        self,
+        instance: Instance,
+        clock: Clock,
+        limit: float | None,
+        refine_while_paying: bool = False,
     ) -> PlanResult | None:
-        """LaCAM's plan of `instance` (searched for at most `limit` s), refined and executed;
-        None if none is found."""
-        plan = discrete_routes(instance, limit, refine_seconds=self.policy.discrete_seconds)
+        """LaCAM's plan of `instance` (searched for at most `limit` s), refined (while that
+        pays, if `refine_while_paying`) and executed; None if none is found."""
+        plan = discrete_routes(instance, limit, self.policy.discrete_seconds, refine_while_paying)
         return None if plan is None else executed(self, instance, plan, clock, [])
 
     def compacts(self, problem: Problem) -> bool:
