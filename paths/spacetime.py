@@ -108,7 +108,10 @@ class Table(NamedTuple):
     holds `count[c]` intervals from `start[c]`, with room for `capacity[c]`; `used[0]` pool
     slots are taken. A full row moves to the end of the pool with twice its room, so that one
     busy cell does not widen every row (a dense cells x widest-row array took 2-3 GB and half
-    the import's time on brc202d at 400 robots)."""
+    the import's time on brc202d at 400 robots). The search kernels unpack it into its arrays
+    once and hand the helpers arrays: numba increfs and decrefs every array of a tuple passed
+    to an inlined helper, 12 atomic operations per call, which it does not prune in the loops
+    (that made `_follow` 3x and `_sipp` 1.3x slower)."""
 
     lo: np.ndarray
     hi: np.ndarray
@@ -196,43 +199,44 @@ def _reserve_path(cells, arrive, depart, h, pad, width, height, sides, ct, dt, e
 
 
 @njit(cache=True, inline="always")
-def _free_interval(t, c, k):
-    """The k-th free interval (start, end) of row c: the gaps between its reservations."""
-    start = -INF if k == 0 else t.hi[t.start[c] + k - 1]
-    end = INF if k == t.count[c] else t.lo[t.start[c] + k]
-    return start, end
+def _free_interval(lo, hi, start, count, c, k):
+    """The k-th free interval (start, end) of row c of a table (`Table`'s lo, hi, start and
+    count): the gaps between its reservations."""
+    begin = -INF if k == 0 else hi[start[c] + k - 1]
+    end = INF if k == count[c] else lo[start[c] + k]
+    return begin, end
 
 
 @njit(cache=True, inline="always")
-def _first_free(t, c, time, duration):
+def _first_free(lo, hi, start, count, c, time, duration):
     """Earliest t' >= time with [t', t' + duration] clear of row c's reservations."""
-    base = t.start[c]
-    lo, hi = 0, t.count[c]
-    while lo < hi:  # the first reservation that ends after `time` (rows are sorted, disjoint)
-        mid = (lo + hi) // 2
-        if t.hi[base + mid] <= time:
-            lo = mid + 1
+    base = start[c]
+    a, b = 0, count[c]
+    while a < b:  # the first reservation that ends after `time` (rows are sorted, disjoint)
+        mid = (a + b) // 2
+        if hi[base + mid] <= time:
+            a = mid + 1
         else:
-            hi = mid
-    for k in range(lo, t.count[c]):
-        if t.lo[base + k] >= time + duration:
+            b = mid
+    for k in range(a, count[c]):
+        if lo[base + k] >= time + duration:
             return time
-        time = t.hi[base + k]
+        time = hi[base + k]
     return time
 
 
 @njit(cache=True, inline="always")
-def _first_interval_after(t, c, time):
+def _first_interval_after(lo, start, count, c, time):
     """Index of the first free interval of row c that ends after `time` (binary search)."""
-    base = t.start[c]
-    lo, hi = 0, t.count[c]
-    while lo < hi:  # the free interval k ends at the start of reservation k (inf for k == count)
-        mid = (lo + hi) // 2
-        if t.lo[base + mid] <= time:
-            lo = mid + 1
+    base = start[c]
+    a, b = 0, count[c]
+    while a < b:  # the free interval k ends at the start of reservation k (inf for k == count)
+        mid = (a + b) // 2
+        if lo[base + mid] <= time:
+            a = mid + 1
         else:
-            hi = mid
-    return lo
+            b = mid
+    return a
 
 
 @njit(cache=True, inline="always")
@@ -256,35 +260,54 @@ def _move_shape(u, v, width, height):
 
 
 @njit(cache=True, inline="always")
-def _clear_departure(t_dep, h, eu, shape, m, sides, ct, dt, et):
+def _clear_departure(
+    t_dep,
+    h,
+    eu,
+    shape,
+    m,
+    sides,
+    c_lo,
+    c_hi,
+    c_start,
+    c_n,
+    d_lo,
+    d_hi,
+    d_start,
+    d_n,
+    e_lo,
+    e_hi,
+    e_start,
+    e_n,
+):
     """The earliest departure >= t_dep whose move of m seconds (of `shape`, `_move_shape`)
     finds its blocks (and, for wide robots, the cells a diagonal passes between) clear; stops
     once the robot would have to stay in its cell past `eu` (its presence there ends h after
-    it departs)."""
+    it departs). The tables come as their lo, hi, start and count arrays (`_unpacked`)."""
     diagonal, blk1, blk2, a1, a2 = shape
     while True:
         t2 = t_dep
         if diagonal:
-            t2 = _first_free(dt, blk1, t2, m)
-            t2 = _first_free(et, blk1, t2, m)
+            t2 = _first_free(d_lo, d_hi, d_start, d_n, blk1, t2, m)
+            t2 = _first_free(e_lo, e_hi, e_start, e_n, blk1, t2, m)
             if sides:
-                t2 = _first_free(ct, a1, t2, m)
-                t2 = _first_free(ct, a2, t2, m)
+                t2 = _first_free(c_lo, c_hi, c_start, c_n, a1, t2, m)
+                t2 = _first_free(c_lo, c_hi, c_start, c_n, a2, t2, m)
         else:
             if blk1 >= 0:
-                t2 = _first_free(dt, blk1, t2, m)
+                t2 = _first_free(d_lo, d_hi, d_start, d_n, blk1, t2, m)
             if blk2 >= 0:
-                t2 = _first_free(dt, blk2, t2, m)
+                t2 = _first_free(d_lo, d_hi, d_start, d_n, blk2, t2, m)
         if t2 == t_dep or t2 + h > eu:
             return t2
         t_dep = t2
 
 
 @njit(cache=True, inline="always")
-def _state_id(ct, c, k):
+def _state_id(start, capacity, pool, c, k):
     """The SIPP state of (cell c, free interval k): its pool slot, or past the pool the row's
     last free interval when the row is full (k == capacity)."""
-    return ct.start[c] + k if k < ct.capacity[c] else len(ct.lo) + c
+    return start[c] + k if k < capacity[c] else pool + c
 
 
 @njit(cache=True)
@@ -330,21 +353,24 @@ def _sipp(
     then a state reached earlier after it was expanded is opened again, and the arrival is
     the earliest."""
     best, mark, closed, parent, leave, cell_of = scratch
-    pool = len(ct.lo)
+    c_lo, c_hi, c_start, c_cap, c_n, _ = ct  # arrays, not the tuple, in loops (`Table`)
+    d_lo, d_hi, d_start, _, d_n, _ = dt
+    e_lo, e_hi, e_start, _, e_n, _ = et
+    pool = len(c_lo)
     k0 = 0
-    while k0 < ct.count[start] and ct.hi[ct.start[start] + k0] <= 0.0:
+    while k0 < c_n[start] and c_hi[c_start[start] + k0] <= 0.0:
         k0 += 1
-    s0, e0 = _free_interval(ct, start, k0)
+    s0, e0 = _free_interval(c_lo, c_hi, c_start, c_n, start, k0)
     if s0 > 0.0 or e0 < h:  # someone holds the start at t = 0: no way out
         return np.zeros(0, np.int64), np.zeros(0), np.zeros(0)
-    sid = _state_id(ct, start, k0)
+    sid = _state_id(c_start, c_cap, pool, start, k0)
     mark[sid] = gen
     best[sid] = 0.0
     parent[sid] = -1
     leave[sid] = 0.0
     cell_of[sid] = start
-    n_goal = ct.count[goal]
-    park = ct.hi[ct.start[goal] + n_goal - 1] + h if n_goal > 0 else 0.0
+    n_goal = c_n[goal]
+    park = c_hi[c_start[goal] + n_goal - 1] + h if n_goal > 0 else 0.0
     # ties: nearest the goal, then by cell and interval (the same routes whatever the layout)
     heap = [(max(to_goal[start] * m_orth, park), to_goal[start], start, k0, sid)]
     found = -1
@@ -359,7 +385,8 @@ def _sipp(
             break  # found stays -1: no route within the budget
         g = best[sid]
         u = cell_of[sid]
-        su, eu = _free_interval(ct, u, sid - ct.start[u] if sid < pool else ct.count[u])
+        ku = sid - c_start[u] if sid < pool else c_n[u]
+        su, eu = _free_interval(c_lo, c_hi, c_start, c_n, u, ku)
         if u == goal and eu == INF:
             found = sid
             break
@@ -379,8 +406,8 @@ def _sipp(
             if shape[0] and (not free[shape[3]] or not free[shape[4]]):
                 continue  # no corner cutting
             m = m_diag if shape[0] else m_orth
-            for kv in range(_first_interval_after(ct, v, g + m - h), ct.count[v] + 1):
-                sv, ev = _free_interval(ct, v, kv)
+            for kv in range(_first_interval_after(c_lo, c_start, c_n, v, g + m - h), c_n[v] + 1):
+                sv, ev = _free_interval(c_lo, c_hi, c_start, c_n, v, kv)
                 if sv == INF:
                     break  # after a reservation for ever (a parked robot): nothing is free
                 if v != start and hold[v] > sv:
@@ -390,13 +417,32 @@ def _sipp(
                 t_dep = max(g, sv + h - m)
                 if t_dep + h > eu:
                     break  # later free intervals of v only need a later departure
-                t_dep = _clear_departure(t_dep, h, eu, shape, m, sides, ct, dt, et)
+                t_dep = _clear_departure(
+                    t_dep,
+                    h,
+                    eu,
+                    shape,
+                    m,
+                    sides,
+                    c_lo,
+                    c_hi,
+                    c_start,
+                    c_n,
+                    d_lo,
+                    d_hi,
+                    d_start,
+                    d_n,
+                    e_lo,
+                    e_hi,
+                    e_start,
+                    e_n,
+                )
                 if t_dep + h > eu:
                     break
                 t_arr = t_dep + m
                 if t_arr - h < sv or t_arr + h > ev:
                     continue
-                vid = _state_id(ct, v, kv)
+                vid = _state_id(c_start, c_cap, pool, v, kv)
                 if closed[vid] == gen and not reopen:
                     continue  # expanded already
                 if mark[vid] != gen or t_arr < best[vid]:
@@ -439,17 +485,20 @@ def _follow(cells, width, height, m_orth, m_diag, h, sides, ct, dt, et, hold, ho
     (position k on the chain, free interval of cells[k]); edges go from k to k + 1 only, so one
     sweep over k in order is exact. Returns (arrive, depart) per position, empty arrays if the
     chain cannot be followed (arriving before `horizon`)."""
+    c_lo, c_hi, c_start, _, c_n, _ = ct  # arrays, not the tuple, in loops (`Table`)
+    d_lo, d_hi, d_start, _, d_n, _ = dt
+    e_lo, e_hi, e_start, _, e_n, _ = et
     count = len(cells)
     offset = np.empty(count + 1, np.int64)
     offset[0] = 0
     for k in range(count):
-        offset[k + 1] = offset[k] + ct.count[cells[k]] + 1
+        offset[k + 1] = offset[k] + c_n[cells[k]] + 1
     best = np.full(offset[count], INF)
     leave = np.zeros(offset[count])
     parent = np.full(offset[count], -1, np.int64)
     start = cells[0]
-    k0 = _first_interval_after(ct, start, 0.0)
-    s0, e0 = _free_interval(ct, start, k0)
+    k0 = _first_interval_after(c_lo, c_start, c_n, start, 0.0)
+    s0, e0 = _free_interval(c_lo, c_hi, c_start, c_n, start, k0)
     if s0 > 0.0 or e0 < h:  # someone holds the start at t = 0: no way out
         return np.zeros(0), np.zeros(0)
     best[k0] = 0.0
@@ -457,13 +506,13 @@ def _follow(cells, width, height, m_orth, m_diag, h, sides, ct, dt, et, hold, ho
         u, v = cells[k], cells[k + 1]
         shape = _move_shape(u, v, width, height)
         m = m_diag if shape[0] else m_orth
-        for j in range(ct.count[u] + 1):
+        for j in range(c_n[u] + 1):
             g = best[offset[k] + j]
             if g == INF or g > horizon:
                 continue
-            su, eu = _free_interval(ct, u, j)
-            for kv in range(_first_interval_after(ct, v, g + m - h), ct.count[v] + 1):
-                sv, ev = _free_interval(ct, v, kv)
+            su, eu = _free_interval(c_lo, c_hi, c_start, c_n, u, j)
+            for kv in range(_first_interval_after(c_lo, c_start, c_n, v, g + m - h), c_n[v] + 1):
+                sv, ev = _free_interval(c_lo, c_hi, c_start, c_n, v, kv)
                 if sv == INF:
                     break
                 if v != start and hold[v] > sv:
@@ -473,7 +522,26 @@ def _follow(cells, width, height, m_orth, m_diag, h, sides, ct, dt, et, hold, ho
                 t_dep = max(g, sv + h - m)
                 if t_dep + h > eu:
                     break
-                t_dep = _clear_departure(t_dep, h, eu, shape, m, sides, ct, dt, et)
+                t_dep = _clear_departure(
+                    t_dep,
+                    h,
+                    eu,
+                    shape,
+                    m,
+                    sides,
+                    c_lo,
+                    c_hi,
+                    c_start,
+                    c_n,
+                    d_lo,
+                    d_hi,
+                    d_start,
+                    d_n,
+                    e_lo,
+                    e_hi,
+                    e_start,
+                    e_n,
+                )
                 if t_dep + h > eu:
                     break
                 t_arr = t_dep + m
@@ -484,12 +552,12 @@ def _follow(cells, width, height, m_orth, m_diag, h, sides, ct, dt, et, hold, ho
                     best[vid] = t_arr
                     parent[vid] = j
                     leave[vid] = t_dep
-    last = offset[count - 1] + ct.count[cells[count - 1]]  # the goal's last free interval
+    last = offset[count - 1] + c_n[cells[count - 1]]  # the goal's last free interval
     if best[last] == INF:
         return np.zeros(0), np.zeros(0)
     arrive = np.empty(count)
     depart = np.empty(count)
-    j = ct.count[cells[count - 1]]
+    j = c_n[cells[count - 1]]
     next_leave = INF
     for k in range(count - 1, -1, -1):
         sid = offset[k] + j
