@@ -202,8 +202,14 @@ def _reserve_path(cells, arrive, depart, h, pad, width, height, sides, ct, dt, e
 def _free_interval(lo, hi, start, count, c, k):
     """The k-th free interval (start, end) of row c of a table (`Table`'s lo, hi, start and
     count): the gaps between its reservations."""
-    begin = -INF if k == 0 else hi[start[c] + k - 1]
-    end = INF if k == count[c] else lo[start[c] + k]
+    # both reads outside the conditionals (in the row's room, or at its first slot): an array
+    # read in only one branch of an inlined helper costs an incref and a decref per call
+    base = start[c]
+    n = count[c]
+    before = hi[base + max(k - 1, 0)]
+    after = lo[base + min(k, max(n - 1, 0))]
+    begin = -INF if k == 0 else before
+    end = INF if k == n else after
     return begin, end
 
 
