@@ -41,6 +41,25 @@ DY = np.array([0, 1, 0, -1, 1, 1, -1, -1], dtype=np.int64)
 # ----------------------------------------------------------------------------- kernel
 
 
+@njit(cache=True, inline="always")
+def grid_move(free, width, height, u, k):
+    """The cell that move k (DX, DY) from cell u reaches, -1 when the move leaves the map, ends
+    on a blocked cell or cuts a corner (module docstring). Every read of `free` is made
+    whatever the branch (at the move's target clamped to the map): an array read in one branch
+    of an inlined helper costs the caller's loop an incref and a decref per call."""
+    ux = u % width
+    uy = u // width
+    vx = ux + DX[k]
+    vy = uy + DY[k]
+    cx = min(max(vx, 0), width - 1)
+    cy = min(max(vy, 0), height - 1)
+    target = free[cy * width + cx]
+    beside = free[uy * width + cx] & free[cy * width + ux]
+    if vx != cx or vy != cy or not target or (k >= 4 and not beside):
+        return -1
+    return vy * width + vx
+
+
 @njit(cache=True)
 def _distance_field(free, width, height, source, dist, pool_cell, pool_next):
     """Exact path lengths in cells (1 and sqrt 2 moves, no corner cutting) from `source` to
@@ -68,17 +87,9 @@ def _distance_field(free, width, height, source, dist, pool_cell, pool_next):
             d = dist[u]
             if int(d) != bucket:
                 continue  # stale: u was reached by a shorter path in an earlier bucket
-            ux = u % width
-            uy = u // width
             for k in range(8):
-                vx = ux + DX[k]
-                vy = uy + DY[k]
-                if vx < 0 or vy < 0 or vx >= width or vy >= height:
-                    continue
-                v = vy * width + vx
-                if not free[v] or (
-                    k >= 4 and not (free[uy * width + vx] and free[vy * width + ux])
-                ):
+                v = grid_move(free, width, height, u, k)
+                if v < 0:
                     continue
                 nd = d + (diag if k >= 4 else 1.0)
                 if nd < dist[v]:
@@ -99,16 +110,10 @@ def _descend(free, width, height, dist, start):
     cells = [start]
     u = start
     while dist[u] > 1e-9:
-        ux = u % width
-        uy = u // width
         nxt = -1
         for k in range(8):
-            vx = ux + DX[k]
-            vy = uy + DY[k]
-            if vx < 0 or vy < 0 or vx >= width or vy >= height:
-                continue
-            v = vy * width + vx
-            if not free[v] or (k >= 4 and not (free[uy * width + vx] and free[vy * width + ux])):
+            v = grid_move(free, width, height, u, k)
+            if v < 0:
                 continue
             if abs(dist[v] + (diag if k >= 4 else 1.0) - dist[u]) <= 1e-9 * max(1.0, dist[u]):
                 nxt = v

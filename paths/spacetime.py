@@ -45,7 +45,7 @@ from typing import Any, NamedTuple
 import numpy as np
 from numba import njit
 
-from .grid import DX, DY, DistanceField
+from .grid import DistanceField, grid_move
 
 INF = math.inf
 DEFAULT_PAD = 1.0  # seconds added on both sides of every reservation (tau of the default robot)
@@ -398,19 +398,11 @@ def _sipp(
             break
         if g > horizon:
             continue
-        ux = u % width
-        uy = u // width
         for d in range(8):
-            vx = ux + DX[d]
-            vy = uy + DY[d]
-            if vx < 0 or vy < 0 or vx >= width or vy >= height:
-                continue
-            v = vy * width + vx
-            if not free[v] or (forbidden[v] == forbid_mark and v != goal):
+            v = grid_move(free, width, height, u, d)
+            if v < 0 or (forbidden[v] == forbid_mark and v != goal):
                 continue
             shape = _move_shape(u, v, width, height)
-            if shape[0] and (not free[shape[3]] or not free[shape[4]]):
-                continue  # no corner cutting
             m = m_diag if shape[0] else m_orth
             for kv in range(_first_interval_after(c_lo, c_start, c_n, v, g + m - h), c_n[v] + 1):
                 sv, ev = _free_interval(c_lo, c_hi, c_start, c_n, v, kv)

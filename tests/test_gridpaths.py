@@ -20,6 +20,7 @@ from scipy.sparse.csgraph import dijkstra
 from stsf.benchmarks.instances.mapimport import blocked_polygons
 from stsf.benchmarks.instances.movingai import read_map, read_scenario, vendored_map
 from stsf.paths import GridPlanner, cycle_components, path_length, plan_paths
+from stsf.paths.grid import DX, DY, grid_move
 from stsf.paths.repair import RepairState
 from stsf.planners.precedence import PrecedenceGraph, endpoint_precedence_edges
 
@@ -305,6 +306,22 @@ def test_unreachable_goal_and_corner_rule():
     assert len(planner.search(0, 3)[0]) == 0
     labels = planner.components()
     assert labels[0] != labels[3] and labels[1] == labels[2] == -1
+
+
+def test_grid_move_is_the_move_rule():
+    """Every move of every cell of a random map: off the map, onto a blocked cell and across a
+    blocked corner give -1, any other the neighbour (the reads near the border stay inside)."""
+    rng = np.random.default_rng(7)
+    free = rng.random((5, 7)) < 0.7
+    h, w = free.shape
+    flat = free.ravel()
+    for u in range(h * w):
+        x, y = u % w, u // w
+        for k in range(8):
+            vx, vy = x + int(DX[k]), y + int(DY[k])
+            inside = 0 <= vx < w and 0 <= vy < h
+            legal = inside and free[vy, vx] and (k < 4 or (free[y, vx] and free[vy, x]))
+            assert grid_move(flat, w, h, u, k) == (vy * w + vx if legal else -1)
 
 
 def test_straight_runs_are_one_segment():
