@@ -104,63 +104,65 @@ def reservations_keep_apart(radii: np.ndarray, cell: float) -> bool:
 
 class Table(NamedTuple):
     """A reservation table as the kernels see it: per row (a cell, or a 2 x 2 block by its
-    top-left cell) sorted disjoint reserved intervals [lo, hi], stored in a pool where row c
-    holds `count[c]` intervals from `start[c]`, with room for `capacity[c]`; `used[0]` pool
-    slots are taken. A full row moves to the end of the pool with twice its room, so that one
-    busy cell does not widen every row (a dense cells x widest-row array took 2-3 GB and half
-    the import's time on brc202d at 400 robots). The search kernels unpack it into its arrays
-    once and hand the helpers arrays: numba increfs and decrefs every array of a tuple passed
-    to an inlined helper, 12 atomic operations per call, which it does not prune in the loops
-    (that made `_follow` 3x and `_sipp` 1.3x slower)."""
+    top-left cell) sorted disjoint reserved intervals [lo, hi] = bounds[:, slot], stored in a
+    pool where row c holds rows[COUNT, c] intervals from slot rows[START, c], with room for
+    rows[CAPACITY, c]; `used[0]` pool slots are taken. A full row moves to the end of the pool
+    with twice its room, so that one busy cell does not widen every row (a dense cells x
+    widest-row array took 2-3 GB and half the import's time on brc202d at 400 robots). The
+    search kernels unpack it once and hand the helpers its two arrays: numba increfs and
+    decrefs every array of a tuple passed to an inlined helper, 12 atomic operations per call
+    with six 1-D arrays, which it does not prune in the loops (that made `_follow` 3x and
+    `_sipp` 1.3x slower)."""
 
-    lo: np.ndarray
-    hi: np.ndarray
-    start: np.ndarray
-    capacity: np.ndarray
-    count: np.ndarray
+    bounds: np.ndarray
+    rows: np.ndarray
     used: np.ndarray
+
+
+START, CAPACITY, COUNT = 0, 1, 2  # the rows of Table.rows
 
 
 @njit(cache=True)
 def _insert(t, c, lo, hi):
     """Insert [lo, hi] into row c, merging overlaps; False when the row is full and the pool
     has no room to move it (the caller grows the pool and retries)."""
-    n = t.count[c]
-    base = t.start[c]
+    bounds, rows = t.bounds, t.rows
+    n = rows[COUNT, c]
+    base = rows[START, c]
     i = 0
-    while i < n and t.hi[base + i] < lo:
+    while i < n and bounds[1, base + i] < lo:
         i += 1
     j = i
-    while j < n and t.lo[base + j] <= hi:
-        lo = min(lo, t.lo[base + j])
-        hi = max(hi, t.hi[base + j])
+    while j < n and bounds[0, base + j] <= hi:
+        lo = min(lo, bounds[0, base + j])
+        hi = max(hi, bounds[1, base + j])
         j += 1
     removed = j - i
     new_n = n - removed + 1
-    if new_n > t.capacity[c]:  # only when nothing merged: move the row to twice the room
-        room = 2 * t.capacity[c]
+    if new_n > rows[CAPACITY, c]:  # only when nothing merged: move the row to twice the room
+        room = 2 * rows[CAPACITY, c]
         moved = t.used[0]
-        if moved + room > len(t.lo):
+        if moved + room > bounds.shape[1]:
             return False
         for k in range(n):
-            t.lo[moved + k] = t.lo[base + k]
-            t.hi[moved + k] = t.hi[base + k]
-        t.start[c] = moved
-        t.capacity[c] = room
+            bounds[0, moved + k] = bounds[0, base + k]
+            bounds[1, moved + k] = bounds[1, base + k]
+        rows[START, c] = moved
+        rows[CAPACITY, c] = room
         t.used[0] = moved + room
         base = moved
     if removed == 0:
         for k in range(n, i, -1):
-            t.lo[base + k] = t.lo[base + k - 1]
-            t.hi[base + k] = t.hi[base + k - 1]
+            bounds[0, base + k] = bounds[0, base + k - 1]
+            bounds[1, base + k] = bounds[1, base + k - 1]
     elif removed > 1:
         shift = removed - 1
         for k in range(i + 1, new_n):
-            t.lo[base + k] = t.lo[base + k + shift]
-            t.hi[base + k] = t.hi[base + k + shift]
-    t.lo[base + i] = lo
-    t.hi[base + i] = hi
-    t.count[c] = new_n
+            bounds[0, base + k] = bounds[0, base + k + shift]
+            bounds[1, base + k] = bounds[1, base + k + shift]
+    bounds[0, base + i] = lo
+    bounds[1, base + i] = hi
+    rows[COUNT, c] = new_n
     return True
 
 
@@ -199,46 +201,46 @@ def _reserve_path(cells, arrive, depart, h, pad, width, height, sides, ct, dt, e
 
 
 @njit(cache=True, inline="always")
-def _free_interval(lo, hi, start, count, c, k):
-    """The k-th free interval (start, end) of row c of a table (`Table`'s lo, hi, start and
-    count): the gaps between its reservations."""
+def _free_interval(bounds, rows, c, k):
+    """The k-th free interval (start, end) of row c of a table (`Table`'s bounds and rows):
+    the gaps between its reservations."""
     # both reads outside the conditionals (in the row's room, or at its first slot): an array
     # read in only one branch of an inlined helper costs an incref and a decref per call
-    base = start[c]
-    n = count[c]
-    before = hi[base + max(k - 1, 0)]
-    after = lo[base + min(k, max(n - 1, 0))]
+    base = rows[START, c]
+    n = rows[COUNT, c]
+    before = bounds[1, base + max(k - 1, 0)]
+    after = bounds[0, base + min(k, max(n - 1, 0))]
     begin = -INF if k == 0 else before
     end = INF if k == n else after
     return begin, end
 
 
 @njit(cache=True, inline="always")
-def _first_free(lo, hi, start, count, c, time, duration):
+def _first_free(bounds, rows, c, time, duration):
     """Earliest t' >= time with [t', t' + duration] clear of row c's reservations."""
-    base = start[c]
-    a, b = 0, count[c]
+    base = rows[START, c]
+    a, b = 0, rows[COUNT, c]
     while a < b:  # the first reservation that ends after `time` (rows are sorted, disjoint)
         mid = (a + b) // 2
-        if hi[base + mid] <= time:
+        if bounds[1, base + mid] <= time:
             a = mid + 1
         else:
             b = mid
-    for k in range(a, count[c]):
-        if lo[base + k] >= time + duration:
+    for k in range(a, rows[COUNT, c]):
+        if bounds[0, base + k] >= time + duration:
             return time
-        time = hi[base + k]
+        time = bounds[1, base + k]
     return time
 
 
 @njit(cache=True, inline="always")
-def _first_interval_after(lo, start, count, c, time):
+def _first_interval_after(bounds, rows, c, time):
     """Index of the first free interval of row c that ends after `time` (binary search)."""
-    base = start[c]
-    a, b = 0, count[c]
+    base = rows[START, c]
+    a, b = 0, rows[COUNT, c]
     while a < b:  # the free interval k ends at the start of reservation k (inf for k == count)
         mid = (a + b) // 2
-        if lo[base + mid] <= time:
+        if bounds[0, base + mid] <= time:
             a = mid + 1
         else:
             b = mid
@@ -266,54 +268,65 @@ def _move_shape(u, v, width, height):
 
 
 @njit(cache=True, inline="always")
-def _clear_departure(
-    t_dep,
-    h,
-    eu,
-    shape,
-    m,
-    sides,
-    c_lo,
-    c_hi,
-    c_start,
-    c_n,
-    d_lo,
-    d_hi,
-    d_start,
-    d_n,
-    e_lo,
-    e_hi,
-    e_start,
-    e_n,
-):
+def _clear_departure(t_dep, h, eu, shape, m, sides, cb, cr, db, dr, eb, er):
     """The earliest departure >= t_dep whose move of m seconds (of `shape`, `_move_shape`)
     finds its blocks (and, for wide robots, the cells a diagonal passes between) clear; stops
     once the robot would have to stay in its cell past `eu` (its presence there ends h after
-    it departs). The tables come as their lo, hi, start and count arrays (`_unpacked`)."""
+    it departs). The cell, diagonal and edge tables come as their bounds and rows."""
     diagonal, blk1, blk2, a1, a2 = shape
     while True:
         t2 = t_dep
         if diagonal:
-            t2 = _first_free(d_lo, d_hi, d_start, d_n, blk1, t2, m)
-            t2 = _first_free(e_lo, e_hi, e_start, e_n, blk1, t2, m)
+            t2 = _first_free(db, dr, blk1, t2, m)
+            t2 = _first_free(eb, er, blk1, t2, m)
             if sides:
-                t2 = _first_free(c_lo, c_hi, c_start, c_n, a1, t2, m)
-                t2 = _first_free(c_lo, c_hi, c_start, c_n, a2, t2, m)
+                t2 = _first_free(cb, cr, a1, t2, m)
+                t2 = _first_free(cb, cr, a2, t2, m)
         else:
             if blk1 >= 0:
-                t2 = _first_free(d_lo, d_hi, d_start, d_n, blk1, t2, m)
+                t2 = _first_free(db, dr, blk1, t2, m)
             if blk2 >= 0:
-                t2 = _first_free(d_lo, d_hi, d_start, d_n, blk2, t2, m)
+                t2 = _first_free(db, dr, blk2, t2, m)
         if t2 == t_dep or t2 + h > eu:
             return t2
         t_dep = t2
 
 
 @njit(cache=True, inline="always")
-def _state_id(start, capacity, pool, c, k):
+def _next_entry(g, eu, v, kv, start, hold, shape, m, h, sides, cb, cr, db, dr, eb, er):
+    """The move into cell v from a state at time g whose free interval ends at eu, into the
+    first free interval of v from kv on that it can enter: (that interval, departure,
+    arrival), interval -1 when there is none. Another robot's start v != `start` is closed
+    until hold[v]. The entry step of `_sipp` and `_follow`, one loop with one exit: returns
+    inside the loop made numba incref and decref the six table arrays per call."""
+    held = hold[v]
+    if v == start:
+        held = -INF
+    n = cr[COUNT, v]
+    t_dep = t_arr = 0.0
+    entered = -1
+    while entered < 0 and kv <= n:
+        sv, ev = _free_interval(cb, cr, v, kv)
+        if sv == INF:
+            kv = n  # after a reservation for ever (a parked robot): nothing is free
+        elif ev > held:  # else all of it before another robot leaves its start v
+            t_dep = max(g, max(sv, held) + h - m)
+            if t_dep + h <= eu:
+                t_dep = _clear_departure(t_dep, h, eu, shape, m, sides, cb, cr, db, dr, eb, er)
+            t_arr = t_dep + m
+            if t_dep + h > eu:
+                kv = n  # later free intervals of v only need a later departure
+            elif t_arr - h >= max(sv, held) and t_arr + h <= ev:
+                entered = kv
+        kv += 1
+    return entered, t_dep, t_arr
+
+
+@njit(cache=True, inline="always")
+def _state_id(rows, pool, c, k):
     """The SIPP state of (cell c, free interval k): its pool slot, or past the pool the row's
     last free interval when the row is full (k == capacity)."""
-    return start[c] + k if k < capacity[c] else pool + c
+    return rows[START, c] + k if k < rows[CAPACITY, c] else pool + c
 
 
 @njit(cache=True)
@@ -359,24 +372,24 @@ def _sipp(
     then a state reached earlier after it was expanded is opened again, and the arrival is
     the earliest."""
     best, mark, closed, parent, leave, cell_of = scratch
-    c_lo, c_hi, c_start, c_cap, c_n, _ = ct  # arrays, not the tuple, in loops (`Table`)
-    d_lo, d_hi, d_start, _, d_n, _ = dt
-    e_lo, e_hi, e_start, _, e_n, _ = et
-    pool = len(c_lo)
+    cb, cr, _ = ct  # the arrays, not the tuples, in the loops (`Table`)
+    db, dr, _ = dt
+    eb, er, _ = et
+    pool = cb.shape[1]
     k0 = 0
-    while k0 < c_n[start] and c_hi[c_start[start] + k0] <= 0.0:
+    while k0 < cr[COUNT, start] and cb[1, cr[START, start] + k0] <= 0.0:
         k0 += 1
-    s0, e0 = _free_interval(c_lo, c_hi, c_start, c_n, start, k0)
+    s0, e0 = _free_interval(cb, cr, start, k0)
     if s0 > 0.0 or e0 < h:  # someone holds the start at t = 0: no way out
         return np.zeros(0, np.int64), np.zeros(0), np.zeros(0)
-    sid = _state_id(c_start, c_cap, pool, start, k0)
+    sid = _state_id(cr, pool, start, k0)
     mark[sid] = gen
     best[sid] = 0.0
     parent[sid] = -1
     leave[sid] = 0.0
     cell_of[sid] = start
-    n_goal = c_n[goal]
-    park = c_hi[c_start[goal] + n_goal - 1] + h if n_goal > 0 else 0.0
+    n_goal = cr[COUNT, goal]
+    park = cb[1, cr[START, goal] + n_goal - 1] + h if n_goal > 0 else 0.0
     # ties: nearest the goal, then by cell and interval (the same routes whatever the layout)
     heap = [(max(to_goal[start] * m_orth, park), to_goal[start], start, k0, sid)]
     found = -1
@@ -391,8 +404,8 @@ def _sipp(
             break  # found stays -1: no route within the budget
         g = best[sid]
         u = cell_of[sid]
-        ku = sid - c_start[u] if sid < pool else c_n[u]
-        su, eu = _free_interval(c_lo, c_hi, c_start, c_n, u, ku)
+        ku = sid - cr[START, u] if sid < pool else cr[COUNT, u]
+        su, eu = _free_interval(cb, cr, u, ku)
         if u == goal and eu == INF:
             found = sid
             break
@@ -404,46 +417,15 @@ def _sipp(
                 continue
             shape = _move_shape(u, v, width, height)
             m = m_diag if shape[0] else m_orth
-            for kv in range(_first_interval_after(c_lo, c_start, c_n, v, g + m - h), c_n[v] + 1):
-                sv, ev = _free_interval(c_lo, c_hi, c_start, c_n, v, kv)
-                if sv == INF:
-                    break  # after a reservation for ever (a parked robot): nothing is free
-                if v != start and hold[v] > sv:
-                    if ev <= hold[v]:
-                        continue
-                    sv = hold[v]
-                t_dep = max(g, sv + h - m)
-                if t_dep + h > eu:
-                    break  # later free intervals of v only need a later departure
-                t_dep = _clear_departure(
-                    t_dep,
-                    h,
-                    eu,
-                    shape,
-                    m,
-                    sides,
-                    c_lo,
-                    c_hi,
-                    c_start,
-                    c_n,
-                    d_lo,
-                    d_hi,
-                    d_start,
-                    d_n,
-                    e_lo,
-                    e_hi,
-                    e_start,
-                    e_n,
+            kv = _first_interval_after(cb, cr, v, g + m - h)
+            while True:
+                kv, t_dep, t_arr = _next_entry(
+                    g, eu, v, kv, start, hold, shape, m, h, sides, cb, cr, db, dr, eb, er
                 )
-                if t_dep + h > eu:
+                if kv < 0:
                     break
-                t_arr = t_dep + m
-                if t_arr - h < sv or t_arr + h > ev:
-                    continue
-                vid = _state_id(c_start, c_cap, pool, v, kv)
-                if closed[vid] == gen and not reopen:
-                    continue  # expanded already
-                if mark[vid] != gen or t_arr < best[vid]:
+                vid = _state_id(cr, pool, v, kv)
+                if (closed[vid] != gen or reopen) and (mark[vid] != gen or t_arr < best[vid]):
                     mark[vid] = gen
                     best[vid] = t_arr
                     parent[vid] = sid
@@ -452,6 +434,7 @@ def _sipp(
                     closed[vid] = gen - 1  # opened again (with `reopen`)
                     key = max(t_arr + to_goal[v] * m_orth, park)
                     heapq.heappush(heap, (key, to_goal[v], v, kv, vid))
+                kv += 1
     if found < 0:
         return np.zeros(0, np.int64), np.zeros(0), np.zeros(0)
     count = 1
@@ -483,20 +466,20 @@ def _follow(cells, width, height, m_orth, m_diag, h, sides, ct, dt, et, hold, ho
     (position k on the chain, free interval of cells[k]); edges go from k to k + 1 only, so one
     sweep over k in order is exact. Returns (arrive, depart) per position, empty arrays if the
     chain cannot be followed (arriving before `horizon`)."""
-    c_lo, c_hi, c_start, _, c_n, _ = ct  # arrays, not the tuple, in loops (`Table`)
-    d_lo, d_hi, d_start, _, d_n, _ = dt
-    e_lo, e_hi, e_start, _, e_n, _ = et
+    cb, cr, _ = ct  # the arrays, not the tuples, in the loops (`Table`)
+    db, dr, _ = dt
+    eb, er, _ = et
     count = len(cells)
     offset = np.empty(count + 1, np.int64)
     offset[0] = 0
     for k in range(count):
-        offset[k + 1] = offset[k] + c_n[cells[k]] + 1
+        offset[k + 1] = offset[k] + cr[COUNT, cells[k]] + 1
     best = np.full(offset[count], INF)
     leave = np.zeros(offset[count])
     parent = np.full(offset[count], -1, np.int64)
     start = cells[0]
-    k0 = _first_interval_after(c_lo, c_start, c_n, start, 0.0)
-    s0, e0 = _free_interval(c_lo, c_hi, c_start, c_n, start, k0)
+    k0 = _first_interval_after(cb, cr, start, 0.0)
+    s0, e0 = _free_interval(cb, cr, start, k0)
     if s0 > 0.0 or e0 < h:  # someone holds the start at t = 0: no way out
         return np.zeros(0), np.zeros(0)
     best[k0] = 0.0
@@ -504,58 +487,30 @@ def _follow(cells, width, height, m_orth, m_diag, h, sides, ct, dt, et, hold, ho
         u, v = cells[k], cells[k + 1]
         shape = _move_shape(u, v, width, height)
         m = m_diag if shape[0] else m_orth
-        for j in range(c_n[u] + 1):
+        for j in range(cr[COUNT, u] + 1):
             g = best[offset[k] + j]
             if g == INF or g > horizon:
                 continue
-            su, eu = _free_interval(c_lo, c_hi, c_start, c_n, u, j)
-            for kv in range(_first_interval_after(c_lo, c_start, c_n, v, g + m - h), c_n[v] + 1):
-                sv, ev = _free_interval(c_lo, c_hi, c_start, c_n, v, kv)
-                if sv == INF:
-                    break
-                if v != start and hold[v] > sv:
-                    if ev <= hold[v]:
-                        continue
-                    sv = hold[v]
-                t_dep = max(g, sv + h - m)
-                if t_dep + h > eu:
-                    break
-                t_dep = _clear_departure(
-                    t_dep,
-                    h,
-                    eu,
-                    shape,
-                    m,
-                    sides,
-                    c_lo,
-                    c_hi,
-                    c_start,
-                    c_n,
-                    d_lo,
-                    d_hi,
-                    d_start,
-                    d_n,
-                    e_lo,
-                    e_hi,
-                    e_start,
-                    e_n,
+            su, eu = _free_interval(cb, cr, u, j)
+            kv = _first_interval_after(cb, cr, v, g + m - h)
+            while True:
+                kv, t_dep, t_arr = _next_entry(
+                    g, eu, v, kv, start, hold, shape, m, h, sides, cb, cr, db, dr, eb, er
                 )
-                if t_dep + h > eu:
+                if kv < 0:
                     break
-                t_arr = t_dep + m
-                if t_arr - h < sv or t_arr + h > ev:
-                    continue
                 vid = offset[k + 1] + kv
                 if t_arr < best[vid]:
                     best[vid] = t_arr
                     parent[vid] = j
                     leave[vid] = t_dep
-    last = offset[count - 1] + c_n[cells[count - 1]]  # the goal's last free interval
+                kv += 1
+    last = offset[count - 1] + cr[COUNT, cells[count - 1]]  # the goal's last free interval
     if best[last] == INF:
         return np.zeros(0), np.zeros(0)
     arrive = np.empty(count)
     depart = np.empty(count)
-    j = c_n[cells[count - 1]]
+    j = cr[COUNT, cells[count - 1]]
     next_leave = INF
     for k in range(count - 1, -1, -1):
         sid = offset[k] + j
@@ -577,41 +532,45 @@ class _Intervals:
     end of the pool one by one made the searches 25 % slower on maze-128-128-2)."""
 
     def __init__(self, rows: int, capacity: int = 4) -> None:
+        layout = np.zeros((3, rows), dtype=np.int64)
+        layout[START] = np.arange(rows) * capacity
+        layout[CAPACITY] = capacity
         self.table = Table(
-            lo=np.zeros(2 * rows * capacity),
-            hi=np.zeros(2 * rows * capacity),
-            start=np.arange(rows, dtype=np.int64) * capacity,
-            capacity=np.full(rows, capacity, dtype=np.int64),
-            count=np.zeros(rows, dtype=np.int64),
+            bounds=np.zeros((2, 2 * rows * capacity)),
+            rows=layout,
             used=np.array([rows * capacity], dtype=np.int64),
         )
 
     def grow(self) -> None:
         """Lay the rows out again in a pool with room for twice their capacity."""
         t = self.table
-        starts = _row_starts(t.capacity)
-        start = starts[:-1]
-        room = max(2 * int(t.capacity.sum()), len(t.lo))
-        taken = np.flatnonzero(t.count)
-        counts = t.count[taken]
+        capacity, count = t.rows[CAPACITY], t.rows[COUNT]
+        starts = _row_starts(capacity)
+        room = max(2 * int(capacity.sum()), t.bounds.shape[1])
+        taken = np.flatnonzero(count)
+        counts = count[taken]
         within = np.arange(int(counts.sum())) - np.repeat(np.cumsum(counts) - counts, counts)
-        old = np.repeat(t.start[taken], counts) + within
-        new = np.repeat(start[taken], counts) + within
-        lo, hi = np.zeros(room), np.zeros(room)
-        lo[new], hi[new] = t.lo[old], t.hi[old]
-        self.table = t._replace(lo=lo, hi=hi, start=start, used=starts[-1:].copy())
+        old = np.repeat(t.rows[START, taken], counts) + within
+        new = np.repeat(starts[taken], counts) + within
+        bounds = np.zeros((2, room))
+        bounds[:, new] = t.bounds[:, old]
+        t.rows[START] = starts[:-1]
+        self.table = t._replace(bounds=bounds, used=starts[-1:].copy())
 
     def clear(self) -> None:
         """No reservations; rows keep their room (the next round reserves about as much)."""
         t = self.table
-        t.count[:] = 0
-        t.start[:] = _row_starts(t.capacity)[:-1]
-        t.used[0] = int(t.capacity.sum())
+        t.rows[COUNT] = 0
+        t.rows[START] = _row_starts(t.rows[CAPACITY])[:-1]
+        t.used[0] = int(t.rows[CAPACITY].sum())
 
     def intervals(self, row: int) -> list[tuple[float, float]]:
         t = self.table
-        base = int(t.start[row])
-        return [(float(t.lo[base + k]), float(t.hi[base + k])) for k in range(t.count[row])]
+        base = int(t.rows[START, row])
+        return [
+            (float(t.bounds[0, base + k]), float(t.bounds[1, base + k]))
+            for k in range(t.rows[COUNT, row])
+        ]
 
 
 def _row_starts(capacity: np.ndarray) -> np.ndarray:
@@ -741,7 +700,7 @@ class SpaceTimeGrid:
         self._forbid_mark += 1
         if forbidden is not None and len(forbidden):
             self._forbidden[np.asarray(forbidden, dtype=np.int64)] = self._forbid_mark
-        states = len(self.cells.table.lo) + self.free.size  # `_state_id`
+        states = self.cells.table.bounds.shape[1] + self.free.size  # `_state_id`
         if states != len(self._scratch[0]):  # the cell table's pool grew
             self._scratch = (
                 np.zeros(states),
