@@ -212,13 +212,18 @@ def test_shared_cells_counts_pairs_of_agents_per_cell():
     assert shared_cells(cells) == 4
 
 
-def test_refinement_lowers_the_makespan_of_a_dense_room():
+def _room_plan():
+    """room-32-32-4, scenario random-3, 100 agents: its grid and LaCAM's plan."""
     grid = read_map(vendored_map("room-32-32-4"))
     scen = read_scenario(vendored_map("room-32-32-4").with_name("room-32-32-4-random-3.scen"))
     width = grid.width
     starts = [a.start[1] * width + a.start[0] for a in scen.agents[:100]]
     goals = [a.goal[1] * width + a.goal[0] for a in scen.agents[:100]]
-    plan = lacam(grid.free, starts, goals)
+    return grid, lacam(grid.free, starts, goals)
+
+
+def test_refinement_lowers_the_makespan_of_a_dense_room():
+    grid, plan = _room_plan()
     better = refine(grid.free, plan, time_limit=600.0, rounds=60)
     assert check_plan_moves(grid.free, better.cells) == ""
     assert better.makespan < 0.95 * plan.makespan
@@ -322,12 +327,7 @@ def test_stsf_lns_tries_a_discrete_plan_on_a_crowded_map_and_keeps_the_better():
 def test_refinement_goes_on_in_chunks_only_while_they_pay():
     """With `pays`, `refine` goes past its `work` in further chunks of it while the last two
     cut the makespan by `pays` timesteps each on average; without it, one chunk."""
-    grid = read_map(vendored_map("room-32-32-4"))
-    scen = read_scenario(vendored_map("room-32-32-4").with_name("room-32-32-4-random-3.scen"))
-    width = grid.width
-    starts = [a.start[1] * width + a.start[0] for a in scen.agents[:100]]
-    goals = [a.goal[1] * width + a.goal[0] for a in scen.agents[:100]]
-    plan = lacam(grid.free, starts, goals)
+    grid, plan = _room_plan()
     one = refine(grid.free, plan, 600.0, work=20_000)
     free_chunks = refine(grid.free, plan, 600.0, work=20_000, pays=0.0)  # while they cut
     dear = refine(grid.free, plan, 600.0, work=20_000, pays=1e9)  # none pays
