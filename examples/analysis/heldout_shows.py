@@ -17,7 +17,8 @@ import sys
 from pathlib import Path
 
 import numpy as np
-from scipy.spatial import cKDTree
+from formation_csv import at_vertex, gap
+from formation_csv import write as write_formation
 
 from stsf.planners.instance import Instance
 
@@ -26,18 +27,12 @@ STSF = str(Path(sys.executable).parent / "stsf")
 CHECKER = str(HERE / "check_show.py")
 
 
+def colours(n: int) -> list[tuple[int, int, int]]:
+    return [((40 * k) % 256, (90 * k) % 256, (150 * k) % 256) for k in range(n)]
+
+
 def write(path: Path, names, points, crlf=False, header=True, digits=3) -> Path:
-    end = "\r\n" if crlf else "\n"
-    lines = ["Name,x_m,y_m,z_m,Red,Green,Blue"] if header else []
-    for k, (name, p) in enumerate(zip(names, points, strict=True)):
-        xyz = ",".join(f"{v:.{digits}f}" for v in p)
-        lines.append(f"{name},{xyz},{(40 * k) % 256},{(90 * k) % 256},{(150 * k) % 256}")
-    path.write_text(end.join(lines) + end)
-    return path
-
-
-def min_gap(points: np.ndarray) -> float:
-    return float(cKDTree(points).query(points, 2)[0][:, 1].min())
+    return write_formation(path, names, points, crlf, header, digits, colours(len(names)))
 
 
 def take_off(n: int, s: float) -> np.ndarray:
@@ -147,7 +142,7 @@ def transition(out: Path, label: str, frm: Path, to: Path, assignment="optimal")
 def at_goals(path: Path, inst: Path) -> Path:
     """The formation the drones of `inst` end in, under their names (the next FROM)."""
     robots = json.loads(inst.read_text())["robots"]
-    return write(path, [r["id"] for r in robots], [r["path"][-1] for r in robots], digits=6)
+    return at_vertex(path, inst, -1, colours(len(robots)))
 
 
 def main(out: Path) -> None:
@@ -164,7 +159,7 @@ def main(out: Path) -> None:
             files[name] = write(
                 out / f"{name}-{tag}.csv", ids, points, header=header, digits=digits
             )
-        print(tag, "closest points:", {k: round(min_gap(v[0]), 3) for k, v in shapes.items()})
+        print(tag, "closest points:", {k: round(gap(v[0]), 3) for k, v in shapes.items()})
         first = transition(out, f"{tag}-grid-heart", grid, files["heart"])
         if first is None:
             continue

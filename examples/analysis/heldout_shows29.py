@@ -26,27 +26,12 @@ import sys
 from pathlib import Path
 
 import numpy as np
-from scipy.spatial import cKDTree
+from formation_csv import at_vertex, gap, write
 
 HERE = Path(__file__).resolve().parent
 STSF = str(Path(sys.executable).parent / "stsf")
 CHECKER = str(HERE / "check_show.py")
 ROWS: list[dict] = []
-
-
-def write(path: Path, names, points, crlf=False, header=True, digits=3, colors=None) -> Path:
-    end = "\r\n" if crlf else "\n"
-    lines = ["Name,x_m,y_m,z_m,Red,Green,Blue"] if header else []
-    for k, (name, p) in enumerate(zip(names, points, strict=True)):
-        xyz = ",".join(f"{v:.{digits}f}" for v in p)
-        rgb = colors[k] if colors is not None else ((70 * k) % 256, (30 * k) % 256, 200)
-        lines.append(f"{name},{xyz},{rgb[0]},{rgb[1]},{rgb[2]}")
-    path.write_text(end.join(lines) + end)
-    return path
-
-
-def gap(points: np.ndarray) -> float:
-    return float(cKDTree(points).query(points, 2)[0][:, 1].min())
 
 
 def square_grid(n: int, s: float) -> np.ndarray:
@@ -205,13 +190,18 @@ def transition(out: Path, label: str, frm: Path, to: Path, fixed=False, extra=()
 
 def at_goals(path: Path, inst: Path) -> Path:
     """The formation the drones of `inst` end in, under their names (the next FROM)."""
-    robots = json.loads(inst.read_text())["robots"]
-    return write(path, [r["id"] for r in robots], [r["path"][-1] for r in robots], digits=6)
+    return at_vertex(path, inst, -1)
 
 
 def at_starts(path: Path, inst: Path) -> Path:
-    robots = json.loads(inst.read_text())["robots"]
-    return write(path, [r["id"] for r in robots], [r["path"][0] for r in robots], digits=6)
+    return at_vertex(path, inst, 0)
+
+
+def home_again(out: Path, label: str, into: Path | None, at: str, home: Path) -> None:
+    """After transition `into` (None: it was refused), every drone back to its own spot of
+    `home` (`--assignment fixed`), from where `into` left them (written to OUT/`at`)."""
+    if into is not None:
+        transition(out, label, at_goals(out / at, into), home, fixed=True)
 
 
 def skybrush_set(out: Path) -> None:
@@ -259,14 +249,7 @@ def skybrush_set(out: Path) -> None:
             at_goals(out / f"at1-{tag}.csv", first),
             files[1],
         )
-        if second is not None:
-            transition(
-                out,
-                f"{tag}-{shapes[1][0]}-home",
-                at_goals(out / f"at2-{tag}.csv", second),
-                grid,
-                fixed=True,
-            )
+        home_again(out, f"{tag}-{shapes[1][0]}-home", second, f"at2-{tag}.csv", grid)
     rng = np.random.default_rng(29)
     air = square_grid(512, 4.0) + [0, 0, 25.0]
     names = [f"s{k:03d}" for k in range(512)]
@@ -333,14 +316,7 @@ def smaller_set(out: Path) -> None:
     for idle in ("hold", "park", "land"):
         extra = ("--idle", idle, *(("--park-altitude", "8") if idle == "park" else ()))
         into = transition(out, f"smaller-{idle}-1000-600", big, small, extra=extra)
-        if into is not None:
-            transition(
-                out,
-                f"smaller-{idle}-back",
-                at_goals(out / f"at-small-{idle}.csv", into),
-                big,
-                fixed=True,
-            )
+        home_again(out, f"smaller-{idle}-back", into, f"at-small-{idle}.csv", big)
 
 
 def main(out: Path) -> None:
