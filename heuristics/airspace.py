@@ -32,6 +32,7 @@ a `PlanResult` (status, trajectories with the re-routed paths, the straight-line
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -53,7 +54,9 @@ STEP_MARGIN = 1.05  # a side step clears the point it avoids by this factor of t
 STEP_GROWTH = 1.4  # ... grown by this factor while a new leg still passes too close
 STEP_TRIES = 6
 CYCLE_ROUNDS = 12  # rounds of side steps on precedence cycles before giving up
-EVOLUTION_PATIENCE = 20  # ordering-evolution steps without a gain before the search ends
+EVOLUTION_PATIENCE = 20
+GLIDE_SLOPE = 0.98  # a glide's slope, of the vertical over the horizontal speed limit
+GLIDE_SLACK = 1.1  # a glide may make a drone's flight alone this much longer than the bound  # ordering-evolution steps without a gain before the search ends
 
 
 # ----------------------------------------------------------------------------- candidate paths
@@ -212,6 +215,22 @@ def layer_paths(start: np.ndarray, goal: np.ndarray, height: float) -> list[tupl
     return out
 
 
+def glide_paths(start: np.ndarray, goal: np.ndarray, ratio: float) -> list[tuple[np.ndarray, str]]:
+    """Where a straight line is steeper than `ratio` (the vertical over the horizontal speed
+    limit, so its flight is held to the vertical limit): paths that climb or descend at that
+    slope on the horizontal crossing (flown at the horizontal limit, the vertical one not
+    binding) and fly the rest of the height straight up or down, over the goal or at the
+    start: as fast alone as the line but for the stop, and off the line's column."""
+    h = float(np.hypot(*(goal[:2] - start[:2])))
+    dz = float(goal[2] - start[2])
+    if h < 1e-6 or abs(dz) <= ratio * h:
+        return []
+    rise = math.copysign(ratio * h, dz)
+    over_goal = np.array([goal[0], goal[1], start[2] + rise])
+    at_start = np.array([start[0], start[1], goal[2] - rise])
+    return [(np.array([start, corner, goal]), "glide") for corner in (over_goal, at_start)]
+
+
 def layered_paths(instance: Instance, height: float) -> dict[int, np.ndarray]:
     """Every drone up to a layer of its own above every start and goal, across, and down onto
     its goal: the layers `height` apart, a drone's layer the lowest that no drone whose
@@ -266,11 +285,15 @@ class PathChooser:
         self.amax = np.array([r.amax for r in instance.robots])
         self.contacts = self._line_contacts()
         self.passes = np.bincount(self.contacts[2], minlength=instance.n)
+        air = instance.airspace
+        self.glide_ratio = GLIDE_SLOPE * air.vertical_speed / air.horizontal_speed if air else 0.0
 
     def choose(self, detours: str = "all") -> PathChoice:
         """The paths of detour set `detours` (`choose_paths`; "layers": `layered_paths`):
         every passing drone's candidates scored at once (one k-d tree query for all legs)."""
         choice = PathChoice()
+        if detours == "glides":
+            return self._glides()
         if detours == "layers":
             choice.paths = layered_paths(self.instance, self.height)
             choice.kinds = dict.fromkeys(choice.paths, "altitude layer")
@@ -294,6 +317,29 @@ class PathChooser:
                     best[k] = key
         for k, (_, _, n) in best.items():
             choice.paths[k], choice.kinds[k] = candidates[n]
+        self._break_cycles(choice)
+        return choice
+
+    def _glides(self) -> PathChoice:
+        """Every drone whose line passes other drones' starts or goals and is steeper than the
+        glide ratio takes the glide over its goal (`glide_paths`), where the column down onto
+        the goal is clear; then side steps on the cycles left (`_break_cycles`)."""
+        choice = PathChoice()
+        robots = self.instance.robots
+        made, column = [], []
+        for k in np.flatnonzero(self.passes).tolist():
+            glides = glide_paths(robots[k].start, robots[k].goal, self.glide_ratio)
+            if glides:
+                made.append((k, glides[0][0]))
+                column.append(glides[0][0][1:])
+        if made:
+            owner = np.array([k for k, _ in made], dtype=np.int64)
+            a, b = (np.array([c[j] for c in column]) for j in range(2))
+            reach = self.radii[owner] + self.endpoints.r_max
+            blocked = self.endpoints.count_near(a, b, reach, owner)
+            for (k, path), hits in zip(made, blocked, strict=True):
+                if not hits:
+                    choice.paths[k], choice.kinds[k] = path, "glide"
         self._break_cycles(choice)
         return choice
 
@@ -464,7 +510,7 @@ def _cycle_contacts(n: int, me, is_start, other) -> np.ndarray:
 # but where a cycle needs a detour), every kind of detour. Each is best somewhere (design
 # cases: text -> grid at 1,000 drones, fixed, 1.001 / 1.001 / 1.022 x the bound; random ->
 # torus at 3.5 m 1.136 / 1.136 / 1.014; a pyramid of 200 home 1.156 / 1.069 / 1.156).
-PATH_SETS = ("ends", "none", "all")
+PATH_SETS = ("ends", "none", "all", "glides")
 
 
 @dataclass

@@ -11,6 +11,7 @@ from hypothesis import strategies as st
 from stsf.heuristics.airspace import (
     airspace_plan,
     choose_paths,
+    glide_paths,
     landing_path,
     side_step_path,
 )
@@ -246,6 +247,42 @@ def test_landing_approach_ends_vertically_above_the_goal():
     path = landing_path(np.array([0.0, 0.0, 20.0]), np.array([10.0, 5.0, 0.0]), 3.6)
     assert path[1].tolist() == [10.0, 5.0, 3.6] and path[2].tolist() == [10.0, 5.0, 0.0]
     assert landing_path(np.array([0.0, 0.0, 2.0]), np.array([10.0, 5.0, 0.0]), 3.6) is None
+
+
+def test_a_glide_crosses_at_the_horizontal_limit_then_drops():
+    start, goal = np.array([0.0, 0.0, 40.0]), np.array([30.0, 40.0, 0.0])  # 50 m across
+    glides = glide_paths(start, goal, 0.2)
+    assert [kind for _, kind in glides] == ["glide", "glide"]
+    over_goal, at_start = (path for path, _ in glides)
+    assert over_goal[1].tolist() == pytest.approx([30.0, 40.0, 30.0])  # 10 m down on 50 m
+    assert at_start[1].tolist() == pytest.approx([0.0, 0.0, 10.0])
+    speeds = direction_speed_limit(np.diff(over_goal, axis=0), 10.0, 2.0)
+    assert speeds.tolist() == pytest.approx([10.0 / np.cos(np.arctan(0.2)), 2.0])
+    assert glide_paths(start, np.array([300.0, 0.0, 0.0]), 0.2) == []  # a shallow line
+    assert glide_paths(start, np.array([0.0, 0.0, 0.0]), 0.2) == []  # straight down
+
+
+def wall_home(cols: int, rows: int, seed: int) -> Instance:
+    """A vertical wall (3.2 m pitch) back to a staggered grid on the ground, drones to
+    their spots in random order: steep lines, each passing the starts below it."""
+    n = cols * rows
+    starts = [[3.2 * (k % cols), 0.0, 12.0 + 3.2 * (k // cols)] for k in range(n)]
+    side = int(np.ceil(np.sqrt(n)))
+    spots = [
+        [4.0 * (k % side) + 2.0 * ((k // side) % 2), 3.5 * (k // side) - 8, 0.0] for k in range(n)
+    ]
+    order = np.random.default_rng(seed).permutation(n)
+    return drones([[s, spots[p]] for s, p in zip(starts, order, strict=True)])
+
+
+def test_a_wall_going_home_glides_out_of_its_columns():
+    """The straight lines queue down the wall's columns; the glides leave them sideways."""
+    inst = wall_home(3, 6, 1)
+    result = airspace_plan(inst, Clock(), "limit")
+    tried = result.stats["tried"]
+    assert result.stats["detours"] == "glides" and "glide" in result.stats["paths"]
+    assert tried["glides"] < min(tried[kind] for kind in ("ends", "none", "all"))
+    assert verify(inst, result.trajectories).valid
 
 
 def test_return_home_lands_over_the_spots_it_passed():
