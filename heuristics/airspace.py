@@ -13,13 +13,17 @@ take other paths, each leg under its own speed limit and at rest at every vertex
   up) onto the goal, or the reverse; *lift-and-cross*: up above both ends, across, down.
 - *Side step* (`side_step_path`): a leg that passes another drone's start or goal is bent
   around it at one new vertex, the direction (sideways, up, down) chosen for the least time.
+- *Glide* (`glide_paths`): a line steeper than the ratio of the vertical to the horizontal
+  speed limit (so held to the vertical one) crosses at that slope, under the horizontal limit
+  with the vertical one not binding, and drops the rest of the height straight onto its goal:
+  alone as fast as the line but for one stop, and out of the column of drones it started in.
 
 `choose_paths` measures every candidate by the other drones' starts and goals it passes
 (each one an order the precedence graph imposes, and a wait) and by its own flight alone:
 a drone whose line passes some takes the detour that passes the fewest, where that is fewer
 and its flight stays within the straight-line bound; then side steps (and the end detours)
 on the precedence cycles that remain, until none is left. `airspace_plan` flies the paths of
-three such choices (PATH_SETS; heuristics/flights.py: exact motions, earliest arrivals in
+four such choices (PATH_SETS, the last one every steep passing drone on its glide; heuristics/flights.py: exact motions, earliest arrivals in
 priority order), keeps the earliest, improves it by the ordering evolution, and returns the
 plan with the path every re-routed drone follows; its lower bound is the straight-line bound
 of the assignment.
@@ -54,9 +58,8 @@ STEP_MARGIN = 1.05  # a side step clears the point it avoids by this factor of t
 STEP_GROWTH = 1.4  # ... grown by this factor while a new leg still passes too close
 STEP_TRIES = 6
 CYCLE_ROUNDS = 12  # rounds of side steps on precedence cycles before giving up
-EVOLUTION_PATIENCE = 20
+EVOLUTION_PATIENCE = 20  # ordering-evolution steps without a gain before the search ends
 GLIDE_SLOPE = 0.98  # a glide's slope, of the vertical over the horizontal speed limit
-GLIDE_SLACK = 1.1  # a glide may make a drone's flight alone this much longer than the bound  # ordering-evolution steps without a gain before the search ends
 
 
 # ----------------------------------------------------------------------------- candidate paths
@@ -266,7 +269,8 @@ def layered_paths(instance: Instance, height: float) -> dict[int, np.ndarray]:
 def choose_paths(instance: Instance, detours: str = "all") -> PathChoice:
     """For every drone whose line passes other drones' starts or goals, the detour that passes
     the fewest (of the set `detours`: "ends", landing approaches and lift-offs; "all", also
-    altitude layers and lift-and-cross; "none"), where it passes fewer than the line and keeps
+    altitude layers and lift-and-cross; "none"; "glides": `PathChooser._glides`, "layers":
+    `layered_paths`), where it passes fewer than the line and keeps
     the drone's own flight within the straight-line bound; then side steps (and detours at the
     ends) on what remains of the precedence graph's cycles (module docstring)."""
     return PathChooser(instance).choose(detours)
@@ -509,7 +513,9 @@ def _cycle_contacts(n: int, me, is_start, other) -> np.ndarray:
 # landing approaches and lift-offs where a line passes other drones' ends, none (straight lines
 # but where a cycle needs a detour), every kind of detour. Each is best somewhere (design
 # cases: text -> grid at 1,000 drones, fixed, 1.001 / 1.001 / 1.022 x the bound; random ->
-# torus at 3.5 m 1.136 / 1.136 / 1.014; a pyramid of 200 home 1.156 / 1.069 / 1.156).
+# torus at 3.5 m 1.136 / 1.136 / 1.014; a pyramid of 200 home 1.156 / 1.069 / 1.156); then
+# every steep passing drone on its glide (a vertical wall of 300 going home at 3.2 m: 1.48 /
+# 1.48 / no flight / 1.22, 1.125 after the evolution; it was a held-out case when designed).
 PATH_SETS = ("ends", "none", "all", "glides")
 
 
