@@ -510,15 +510,17 @@ def _cycle_contacts(n: int, me, is_start, other) -> np.ndarray:
 
 
 # The sets of detours `airspace_plan` measures, in the order it tries them (choose_paths):
-# landing approaches and lift-offs where a line passes other drones' ends; every steep passing
-# drone on its glide; none (straight lines but where a cycle needs a detour); every kind of
-# detour. Each is best somewhere (design cases, ends / none / all: text -> grid at 1,000
-# drones, fixed, 1.001 / 1.001 / 1.022 x the bound; random -> torus at 3.5 m 1.136 / 1.136 /
-# 1.014; a pyramid of 200 home 1.156 / 1.069 / 1.156). The glides second: a vertical wall of
-# 300 going home at 3.2 m 1.48 / 1.48 / no flight, glides 1.22 (1.125 after the evolution; a
-# held-out case when designed); the return home of 20,000 drones (show-20000) 1.128 / - /
-# 1.087, glides 1.054: under `rt` on a busy machine only the first sets are flown.
-PATH_SETS = ("ends", "glides", "none", "all")
+# every steep passing drone on its glide (where no line is steep, the straight lines but where
+# a cycle needs a detour); landing approaches and lift-offs where a line passes other drones'
+# ends; none; every kind of detour. Each is best somewhere (design cases, ends / none / all:
+# text -> grid at 1,000 drones, fixed, 1.001 / 1.001 / 1.022 x the bound; random -> torus at
+# 3.5 m 1.136 / 1.136 / 1.014; a pyramid of 200 home 1.156 / 1.069 / 1.156). The glides
+# first: a vertical wall of 300 going home at 3.2 m 1.48 / 1.48 / no flight, glides 1.22
+# (1.125 after the evolution; a held-out case when designed); the return home of 20,000
+# drones (show-20000) 1.128 / - / 1.087, glides 1.054, and there, under `rt`, the first set
+# flown may be the only one (the next set is flown while the gap to the bound exceeds what
+# the last set cost: 15 s against some 15 s after the glides).
+PATH_SETS = ("glides", "ends", "none", "all")
 
 
 @dataclass
