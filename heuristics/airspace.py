@@ -13,13 +13,17 @@ take other paths, each leg under its own speed limit and at rest at every vertex
   up) onto the goal, or the reverse; *lift-and-cross*: up above both ends, across, down.
 - *Side step* (`side_step_path`): a leg that passes another drone's start or goal is bent
   around it at one new vertex, the direction (sideways, up, down) chosen for the least time.
+- *Glide* (`glide_paths`): a line steeper than the ratio of the vertical to the horizontal
+  speed limit (so held to the vertical one) crosses at that slope, under the horizontal limit
+  with the vertical one not binding, and drops the rest of the height straight onto its goal:
+  alone as fast as the line but for one stop, and out of the column of drones it started in.
 
 `choose_paths` measures every candidate by the other drones' starts and goals it passes
 (each one an order the precedence graph imposes, and a wait) and by its own flight alone:
 a drone whose line passes some takes the detour that passes the fewest, where that is fewer
 and its flight stays within the straight-line bound; then side steps (and the end detours)
 on the precedence cycles that remain, until none is left. `airspace_plan` flies the paths of
-three such choices (PATH_SETS; heuristics/flights.py: exact motions, earliest arrivals in
+four such choices (PATH_SETS, the last one every steep passing drone on its glide; heuristics/flights.py: exact motions, earliest arrivals in
 priority order), keeps the earliest, improves it by the ordering evolution, and returns the
 plan with the path every re-routed drone follows; its lower bound is the straight-line bound
 of the assignment.
@@ -32,6 +36,7 @@ a `PlanResult` (status, trajectories with the re-routed paths, the straight-line
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -54,6 +59,7 @@ STEP_GROWTH = 1.4  # ... grown by this factor while a new leg still passes too c
 STEP_TRIES = 6
 CYCLE_ROUNDS = 12  # rounds of side steps on precedence cycles before giving up
 EVOLUTION_PATIENCE = 20  # ordering-evolution steps without a gain before the search ends
+GLIDE_SLOPE = 0.98  # a glide's slope, of the vertical over the horizontal speed limit
 
 
 # ----------------------------------------------------------------------------- candidate paths
@@ -212,6 +218,22 @@ def layer_paths(start: np.ndarray, goal: np.ndarray, height: float) -> list[tupl
     return out
 
 
+def glide_paths(start: np.ndarray, goal: np.ndarray, ratio: float) -> list[tuple[np.ndarray, str]]:
+    """Where a straight line is steeper than `ratio` (the vertical over the horizontal speed
+    limit, so its flight is held to the vertical limit): paths that climb or descend at that
+    slope on the horizontal crossing (flown at the horizontal limit, the vertical one not
+    binding) and fly the rest of the height straight up or down, over the goal or at the
+    start: as fast alone as the line but for the stop, and off the line's column."""
+    h = float(np.hypot(*(goal[:2] - start[:2])))
+    dz = float(goal[2] - start[2])
+    if h < 1e-6 or abs(dz) <= ratio * h:
+        return []
+    rise = math.copysign(ratio * h, dz)
+    over_goal = np.array([goal[0], goal[1], start[2] + rise])
+    at_start = np.array([start[0], start[1], goal[2] - rise])
+    return [(np.array([start, corner, goal]), "glide") for corner in (over_goal, at_start)]
+
+
 def layered_paths(instance: Instance, height: float) -> dict[int, np.ndarray]:
     """Every drone up to a layer of its own above every start and goal, across, and down onto
     its goal: the layers `height` apart, a drone's layer the lowest that no drone whose
@@ -247,7 +269,8 @@ def layered_paths(instance: Instance, height: float) -> dict[int, np.ndarray]:
 def choose_paths(instance: Instance, detours: str = "all") -> PathChoice:
     """For every drone whose line passes other drones' starts or goals, the detour that passes
     the fewest (of the set `detours`: "ends", landing approaches and lift-offs; "all", also
-    altitude layers and lift-and-cross; "none"), where it passes fewer than the line and keeps
+    altitude layers and lift-and-cross; "none"; "glides": `PathChooser._glides`, "layers":
+    `layered_paths`), where it passes fewer than the line and keeps
     the drone's own flight within the straight-line bound; then side steps (and detours at the
     ends) on what remains of the precedence graph's cycles (module docstring)."""
     return PathChooser(instance).choose(detours)
@@ -266,11 +289,15 @@ class PathChooser:
         self.amax = np.array([r.amax for r in instance.robots])
         self.contacts = self._line_contacts()
         self.passes = np.bincount(self.contacts[2], minlength=instance.n)
+        air = instance.airspace
+        self.glide_ratio = GLIDE_SLOPE * air.vertical_speed / air.horizontal_speed if air else 0.0
 
     def choose(self, detours: str = "all") -> PathChoice:
         """The paths of detour set `detours` (`choose_paths`; "layers": `layered_paths`):
         every passing drone's candidates scored at once (one k-d tree query for all legs)."""
         choice = PathChoice()
+        if detours == "glides":
+            return self._glides()
         if detours == "layers":
             choice.paths = layered_paths(self.instance, self.height)
             choice.kinds = dict.fromkeys(choice.paths, "altitude layer")
@@ -294,6 +321,29 @@ class PathChooser:
                     best[k] = key
         for k, (_, _, n) in best.items():
             choice.paths[k], choice.kinds[k] = candidates[n]
+        self._break_cycles(choice)
+        return choice
+
+    def _glides(self) -> PathChoice:
+        """Every drone whose line passes other drones' starts or goals and is steeper than the
+        glide ratio takes the glide over its goal (`glide_paths`), where the column down onto
+        the goal is clear; then side steps on the cycles left (`_break_cycles`)."""
+        choice = PathChoice()
+        robots = self.instance.robots
+        made, column = [], []
+        for k in np.flatnonzero(self.passes).tolist():
+            glides = glide_paths(robots[k].start, robots[k].goal, self.glide_ratio)
+            if glides:
+                made.append((k, glides[0][0]))
+                column.append(glides[0][0][1:])
+        if made:
+            owner = np.array([k for k, _ in made], dtype=np.int64)
+            a, b = (np.array([c[j] for c in column]) for j in range(2))
+            reach = self.radii[owner] + self.endpoints.r_max
+            blocked = self.endpoints.count_near(a, b, reach, owner)
+            for (k, path), hits in zip(made, blocked, strict=True):
+                if not hits:
+                    choice.paths[k], choice.kinds[k] = path, "glide"
         self._break_cycles(choice)
         return choice
 
@@ -460,11 +510,17 @@ def _cycle_contacts(n: int, me, is_start, other) -> np.ndarray:
 
 
 # The sets of detours `airspace_plan` measures, in the order it tries them (choose_paths):
-# landing approaches and lift-offs where a line passes other drones' ends, none (straight lines
-# but where a cycle needs a detour), every kind of detour. Each is best somewhere (design
-# cases: text -> grid at 1,000 drones, fixed, 1.001 / 1.001 / 1.022 x the bound; random ->
-# torus at 3.5 m 1.136 / 1.136 / 1.014; a pyramid of 200 home 1.156 / 1.069 / 1.156).
-PATH_SETS = ("ends", "none", "all")
+# every steep passing drone on its glide (where no line is steep, the straight lines but where
+# a cycle needs a detour); landing approaches and lift-offs where a line passes other drones'
+# ends; none; every kind of detour. Each is best somewhere (design cases, ends / none / all:
+# text -> grid at 1,000 drones, fixed, 1.001 / 1.001 / 1.022 x the bound; random -> torus at
+# 3.5 m 1.136 / 1.136 / 1.014; a pyramid of 200 home 1.156 / 1.069 / 1.156). The glides
+# first: a vertical wall of 300 going home at 3.2 m 1.48 / 1.48 / no flight, glides 1.22
+# (1.125 after the evolution; a held-out case when designed); the return home of 20,000
+# drones (show-20000) 1.128 / - / 1.087, glides 1.054, and there, under `rt`, the first set
+# flown may be the only one (the next set is flown while the gap to the bound exceeds what
+# the last set cost: 15 s against some 15 s after the glides).
+PATH_SETS = ("glides", "ends", "none", "all")
 
 
 @dataclass
