@@ -42,13 +42,13 @@ DY = np.array([0, 1, 0, -1, 1, 1, -1, -1], dtype=np.int64)
 
 
 @njit(cache=True, inline="always")
-def grid_move(free, width, height, u, k):
-    """The cell that move k (DX, DY) from cell u reaches, -1 when the move leaves the map, ends
-    on a blocked cell or cuts a corner (module docstring). Every read of `free` is made
-    whatever the branch (at the move's target clamped to the map): an array read in one branch
-    of an inlined helper costs the caller's loop an incref and a decref per call."""
-    ux = u % width
-    uy = u // width
+def grid_move(free, width, height, ux, uy, k):
+    """The cell that move k (DX, DY) from cell (ux, uy) reaches, -1 when the move leaves the
+    map, ends on a blocked cell or cuts a corner (module docstring). The caller splits its cell
+    once for all 8 moves (a division per move made the distance fields 70 % slower). Every read
+    of `free` is made whatever the branch (at the move's target clamped to the map): an array
+    read in one branch of an inlined helper costs the caller's loop an incref and a decref per
+    call."""
     vx = ux + DX[k]
     vy = uy + DY[k]
     cx = min(max(vx, 0), width - 1)
@@ -87,9 +87,15 @@ def _distance_field(free, width, height, source, dist, pool_cell, pool_next):
             d = dist[u]
             if int(d) != bucket:
                 continue  # stale: u was reached by a shorter path in an earlier bucket
-            for k in range(8):
-                v = grid_move(free, width, height, u, k)
-                if v < 0:
+            ux, uy = u % width, u // width
+            for k in range(8):  # `grid_move`'s rule, its reads short-circuited: the hot loop
+                vx, vy = ux + DX[k], uy + DY[k]
+                if vx < 0 or vy < 0 or vx >= width or vy >= height:
+                    continue
+                v = vy * width + vx
+                if not free[v] or (
+                    k >= 4 and not (free[uy * width + vx] and free[vy * width + ux])
+                ):
                     continue
                 nd = d + (diag if k >= 4 else 1.0)
                 if nd < dist[v]:
@@ -111,8 +117,9 @@ def _descend(free, width, height, dist, start):
     u = start
     while dist[u] > 1e-9:
         nxt = -1
+        ux, uy = u % width, u // width
         for k in range(8):
-            v = grid_move(free, width, height, u, k)
+            v = grid_move(free, width, height, ux, uy, k)
             if v < 0:
                 continue
             if abs(dist[v] + (diag if k >= 4 else 1.0) - dist[u]) <= 1e-9 * max(1.0, dist[u]):

@@ -411,8 +411,9 @@ def _sipp(
             break
         if g > horizon:
             continue
+        ux, uy = u % width, u // width
         for d in range(8):
-            v = grid_move(free, width, height, u, d)
+            v = grid_move(free, width, height, ux, uy, d)
             if v < 0 or (forbidden[v] == forbid_mark and v != goal):
                 continue
             shape = _move_shape(u, v, width, height)

@@ -321,7 +321,7 @@ def test_grid_move_is_the_move_rule():
             vx, vy = x + int(DX[k]), y + int(DY[k])
             inside = 0 <= vx < w and 0 <= vy < h
             legal = inside and free[vy, vx] and (k < 4 or (free[y, vx] and free[vy, x]))
-            assert grid_move(flat, w, h, u, k) == (vy * w + vx if legal else -1)
+            assert grid_move(flat, w, h, u % w, u // w, k) == (vy * w + vx if legal else -1)
 
 
 def test_straight_runs_are_one_segment():
