@@ -23,6 +23,21 @@ from .repair import RepairState, cycle_agents, repair_cycles
 
 MODES = ("congestion", "avoid-endpoints", "shortest")
 DEFAULT_MODE = "congestion"
+# A fleet too crowded for routing, in which most robots cannot follow their paths behind the
+# others (a goal on the way): more than CROWDED_ROBOTS robots on more than CROWDED_SHARE of the
+# free cells (`crowded_fleet`; the evidence is stsf-lns's policy, heuristics/lns/policy.py).
+CROWDED_SHARE = 0.05
+CROWDED_ROBOTS = 1000
+
+
+def crowded_fleet(
+    robots: int, free_cells: int, share: float = CROWDED_SHARE, fewest: int = CROWDED_ROBOTS
+) -> bool:
+    """Whether `robots` on a map of `free_cells` are a fleet too crowded for routing: the map
+    import writes shortest paths and stsf-lns makes no route plan there."""
+    return robots > fewest and robots > share * free_cells
+
+
 DEFAULT_REPAIR_ROUNDS = 20
 
 

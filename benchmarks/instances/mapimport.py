@@ -29,10 +29,16 @@ from typing import Any
 import numpy as np
 import shapely
 
-from ...heuristics.lns.policy import LNSPolicy
 from ...paths.congestion import DEFAULT_ROUNDS
 from ...paths.grid import GridPlanner
-from ...paths.planning import DEFAULT_MODE, DEFAULT_REPAIR_ROUNDS, MODES, GridPaths, plan_paths
+from ...paths.planning import (
+    DEFAULT_MODE,
+    DEFAULT_REPAIR_ROUNDS,
+    MODES,
+    GridPaths,
+    crowded_fleet,
+    plan_paths,
+)
 from ...planners.instance import InputError, Instance, Robot
 from ...planners.workspace import GridSpace
 from ..errors import ParameterError
@@ -223,10 +229,11 @@ def _route_meta(result: GridPaths) -> dict[str, int | float]:
 
 def crowded_mode(mode: str, robots: int, free_cells: int) -> str:
     """The path mode used for `mode`: shortest paths instead of congestion routing in a fleet
-    too crowded for stsf-lns's route plans (`LNSPolicy.crowded_fleet`), the start of its
-    large-fleet path (a discrete plan in which robots step aside): routing it would only cost
-    import time (at 3,000 robots 41-150 s; at 10,000, hours)."""
-    crowded = LNSPolicy().crowded_fleet(robots, free_cells)
+    too crowded for routing (`paths.planning.crowded_fleet`, where stsf-lns makes no route
+    plan either), the start of its large-fleet path (a discrete plan in which robots step
+    aside): routing it would only cost import time (at 3,000 robots 41-150 s; at 10,000,
+    hours)."""
+    crowded = crowded_fleet(robots, free_cells)
     return "shortest" if mode == DEFAULT_MODE and crowded else mode
 
 

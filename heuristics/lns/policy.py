@@ -9,6 +9,8 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
+from ...paths.planning import CROWDED_ROBOTS, CROWDED_SHARE, crowded_fleet
+
 # stop=rt: after stsf-n's own run (phase 0) the later phases lose at most this share of its R_T
 # (half the 0.5 % that issue 14 allows: the other half is timing noise between two runs). A
 # planner parameter (`loss_cap`), not a policy constant: users turn it off.
@@ -70,8 +72,8 @@ class LNSPolicy:
     # warehouse-20-40-10-2-2 (507 vs 466 s); at 10,000 (26 %) routing took hours. Small fleets
     # are cheap to route however crowded (empty-16-16 at 50 agents, 20 %: the route plan 22.1 s
     # against 26.4 s without it, scenario 4).
-    route_max_share: float = 0.05
-    crowded_robots: int = 1000
+    route_max_share: float = CROWDED_SHARE
+    crowded_robots: int = CROWDED_ROBOTS
     # A safe common-time plan this close to the static bound ends the search under rt: a
     # search could gain at most this share, less than building the conflict model costs.
     common_time_share: float = 0.01
@@ -87,5 +89,5 @@ class LNSPolicy:
 
     def crowded_fleet(self, robots: int, free_cells: int) -> bool:
         """Whether `robots` on a map of `free_cells` are a fleet too crowded for route plans
-        (`route_max_share`): the map import then writes shortest paths, not routed ones."""
-        return robots > self.crowded_robots and robots > self.route_max_share * free_cells
+        (`paths.planning.crowded_fleet` at this policy's share and count)."""
+        return crowded_fleet(robots, free_cells, self.route_max_share, self.crowded_robots)
