@@ -100,7 +100,6 @@ def congestion_routes(
     best: CongestionRoutes | None = None
     actuation_times: list[float] = []
     expansions: list[int] = []
-    work = grid.expanded[0]
     budgets = None  # the first round's searches: the grid's own budget
     for round_ in range(max(rounds, 1)):
         safe = round_ == 0  # in a topological order of `precedence`: acyclic by construction
@@ -109,7 +108,7 @@ def congestion_routes(
             planner, grid, starts, goals, radii, vmax, tau, order, fallback, safe, budgets
         )
         budgets = np.maximum(ROUND_BUDGET_FACTOR * spent, ROUND_BUDGET_FLOOR)
-        expansions.append(int(grid.expanded[0] - work))
+        expansions.append(int(spent.sum()))
         arrival = np.array([t.arrival for t in timed]) + tau
         actuation_times.append(float(arrival.max()))
         cells = [t.cells for t in timed]
@@ -122,9 +121,8 @@ def congestion_routes(
             break  # a round that kept nothing: the next one starts from its order, no better
         if actuation_times[-1] <= alone * (1 + 1e-9):
             break  # as early as the longest robot alone: no round can do better
-        if actuation_times[-1] - alone <= SECONDS_PER_EXPANSION * (grid.expanded[0] - work):
+        if actuation_times[-1] - alone <= SECONDS_PER_EXPANSION * expansions[-1]:
             break  # another round would cost more than it could gain (counted in work)
-        work = grid.expanded[0]
         key = -arrival  # the latest robots choose first next time
     assert best is not None  # round 0 is always kept
     best.rounds, best.actuation_times = len(actuation_times), actuation_times

@@ -23,6 +23,7 @@ from .repair import RepairState, cycle_agents, repair_cycles
 
 MODES = ("congestion", "avoid-endpoints", "shortest")
 DEFAULT_MODE = "congestion"
+DEFAULT_REPAIR_ROUNDS = 20
 # A fleet too crowded for routing, in which most robots cannot follow their paths behind the
 # others (a goal on the way): more than CROWDED_ROBOTS robots on more than CROWDED_SHARE of the
 # free cells (`crowded_fleet`; the evidence is stsf-lns's policy, heuristics/lns/policy.py).
@@ -36,9 +37,6 @@ def crowded_fleet(
     """Whether `robots` on a map of `free_cells` are a fleet too crowded for routing: the map
     import writes shortest paths and stsf-lns makes no route plan there."""
     return robots > fewest and robots > share * free_cells
-
-
-DEFAULT_REPAIR_ROUNDS = 20
 
 
 @dataclass
