@@ -57,8 +57,14 @@ from .model import (
 
 DEFAULT_TICK = 1e-3
 # Presolve and probing cost more than they save when the search starts from a complete feasible
-# hint (DESIGN §9, CP-SAT from a hint): stsf-lns re-optimises with them off.
-HINTED_PARAMS: dict[str, Any] = {"cp_model_presolve": False, "cp_model_probing_level": 0}
+# hint (DESIGN §9, CP-SAT from a hint): stsf-lns re-optimises with them off. So does the
+# transitive closure of the precedences CP-SAT computes before its search (on
+# random-32-32-10-a60's whole instance 0.6-1.5 s of a 0.25 s solve to the same optimum).
+HINTED_PARAMS: dict[str, Any] = {
+    "cp_model_presolve": False,
+    "cp_model_probing_level": 0,
+    "transitive_precedences_work_limit": 0,
+}
 
 
 def ticks_up(seconds: np.ndarray, tick: float) -> np.ndarray:
