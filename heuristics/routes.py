@@ -23,11 +23,18 @@ from __future__ import annotations
 
 import enum
 from dataclasses import dataclass
+from functools import cached_property
 
 import numpy as np
 
 from ..paths.grid import GridPlanner
-from ..paths.spacetime import SpaceTimeGrid, TimedPath, reservation_pad, reservations_keep_apart
+from ..paths.spacetime import (
+    SavedReservations,
+    SpaceTimeGrid,
+    TimedPath,
+    reservation_pad,
+    reservations_keep_apart,
+)
 from ..planners.base import Clock, Halt, Termination
 from ..planners.instance import Instance
 from ..planners.precedence import PrecedenceGraph, endpoint_precedence_edges
@@ -35,6 +42,7 @@ from ..planners.progress_bar import progress_bar
 from ..planners.stopping import Progress, rt_decision
 from ..planners.timing import realize
 from ..planners.trajectory import Trajectory
+from .lockstep import lockstep_departures
 
 TIE_TOLERANCE = 1e-9  # relative: R_A within this counts as "not worse"
 FIELD_TOLERANCE = 1e-6  # relative: distance fields are kept in single precision
@@ -72,7 +80,7 @@ class RoutePlan:
     tau: np.ndarray
     rerouted: frozenset[int] = frozenset()
 
-    @property
+    @cached_property  # routes are never changed in place: a move makes a new plan
     def arrival(self) -> np.ndarray:
         """Real arrival per robot: the route's ideal arrival plus tau (DESIGN §6)."""
         return np.array([r.arrival for r in self.routes]) + self.tau
@@ -206,6 +214,28 @@ class RouteTable:
         changed = {r for r in robots if not np.array_equal(routes[r].cells, self.cells[r])}
         return RoutePlan(routes, self.tau, frozenset((plan.rerouted - moving) | changed))
 
+    def reserved_except(self, plan: RoutePlan, robots: set[int]) -> SavedReservations:
+        """The table holding every robot's route but those of `robots`, saved (`restore`)."""
+        self.space.clear()
+        for r, route in enumerate(plan.routes):
+            if r not in robots:
+                self.space.reserve(route, float(self.vmax[r]), pad=float(self.pad[r]))
+        return self.space.save()
+
+    def route_alone(self, plan: RoutePlan, r: int) -> RoutePlan | None:
+        """Robot r's earliest route against the reservations on the table (which must hold
+        every other robot's), in `plan`; None if it finds none."""
+        route = self.space.search(
+            int(self.cells[r][0]), int(self.cells[r][-1]), float(self.vmax[r])
+        )
+        if route is None:
+            return None
+        routes = list(plan.routes)
+        routes[r] = route
+        left = not np.array_equal(route.cells, self.cells[r])
+        rerouted = (plan.rerouted | {r}) if left else (plan.rerouted - {r})
+        return RoutePlan(routes, self.tau, frozenset(rerouted))
+
     def trajectories(self, plan: RoutePlan) -> list[Trajectory]:
         """The realized motion of every robot; a robot off its instance path carries its route's
         polyline (as re-routed map solutions do, DESIGN §4)."""
@@ -260,6 +290,23 @@ class RouteTable:
         return chosen[:size]
 
 
+def lockstep_plan(table: RouteTable, arcs: list[np.ndarray], step: float) -> RoutePlan | None:
+    """The timed routes of a discrete plan executed in lockstep (heuristics/lockstep.py) on
+    the table's instance (robots on the plan's paths, `arcs[k]` robot k's distance along its
+    path at every timestep): the same ideal motion of the shared timing model, so the table can
+    route some robots anew against the others' lockstep motion. None where a robot's distinct
+    positions are not the cells of its path."""
+    routes = []
+    for r, arc in enumerate(arcs):
+        checkpoints, departures = lockstep_departures(arc, step)
+        cells = table.cells[r]
+        if len(cells) != len(checkpoints):
+            return None
+        arrive = np.r_[0.0, departures + np.diff(checkpoints) / table.vmax[r]]
+        routes.append(TimedPath(cells, arrive, np.r_[departures, np.inf]))
+    return RoutePlan(routes, table.tau)
+
+
 @dataclass
 class RouteSearch:
     """What an improvement run of route plans did (`improve`)."""
@@ -311,6 +358,47 @@ def improve(
             if failed >= policy.tries:
                 search.halt = RouteHalt.NO_BETTER_ROUTES
                 return plan, search
+
+
+FINISH_POOL = 32  # robots left out of the saved table: the latest, whom the moves re-route
+
+
+def improve_latest(
+    table: RouteTable, plan: RoutePlan, clock: Clock, progress: Progress, policy: RoutePolicy
+) -> tuple[RoutePlan, RouteSearch]:
+    """Moves of one robot each, the one that sets R_A (the others' motion kept: a plan made
+    elsewhere, such as a discrete plan in lockstep), routed anew against all the others while
+    it arrives earlier and the stopping rule finds another move worth its cost. The others are
+    reserved once, but for the latest FINISH_POOL, which each move reserves again; a move whose
+    robot lies outside that pool builds the table again with a pool twice as large. The first
+    build is paid whatever the moves find: `progress` (no history yet) starts after it."""
+    search, size = RouteSearch(), FINISH_POOL
+    pool = set(np.argsort(-plan.arrival, kind="stable")[:size].tolist())
+    saved = table.reserved_except(plan, pool)
+    progress.record(clock.elapsed(), plan.actuation_time)
+    while (halt := _halt(table, plan, clock, progress, policy, search)) is None:
+        began = clock.elapsed()
+        latest = int(np.argmax(plan.arrival))
+        if latest not in pool:
+            size *= 2
+            pool = set(np.argsort(-plan.arrival, kind="stable")[:size].tolist())
+            saved = table.reserved_except(plan, pool)
+        table.space.restore(saved)
+        for r in pool - {latest}:
+            table.space.reserve(plan.routes[r], float(table.vmax[r]), pad=float(table.pad[r]))
+        candidate = table.route_alone(plan, latest)
+        spent = clock.elapsed() - began
+        search.moves += 1
+        search.seconds += spent
+        progress.piece_done(spent, clock.elapsed())
+        if candidate is None or not candidate.better_than(plan):
+            halt = RouteHalt.NO_BETTER_ROUTES  # the same robot alone again finds the same
+            break
+        plan = candidate
+        search.accepted += 1
+        progress.record(clock.elapsed(), plan.actuation_time)
+    search.halt = halt
+    return plan, search
 
 
 def _halt(table, plan, clock, progress, policy, search) -> str | None:

@@ -579,6 +579,13 @@ def _row_starts(capacity: np.ndarray) -> np.ndarray:
     return np.concatenate([[0], np.cumsum(capacity)]).astype(np.int64)
 
 
+class SavedReservations(NamedTuple):
+    """`SpaceTimeGrid.save`'s copy: the cell, diagonal and edge tables and the start holds."""
+
+    tables: tuple[Table, ...]
+    hold: np.ndarray
+
+
 class SpaceTimeGrid:
     """Reservations of timed paths on one grid, and searches against them (module docstring).
 
@@ -683,6 +690,22 @@ class SpaceTimeGrid:
         self.diagonals.clear()
         self.edges.clear()
         self.hold[:] = 0.0
+
+    def save(self) -> SavedReservations:
+        """A copy of the reservations and start holds, for `restore`: reserved intervals merge
+        and cannot be taken out one robot at a time, so a search against most of a plan
+        reserves that part once and goes back to it (a copy of the pools, not a rebuild)."""
+        tables = tuple(Table(*(a.copy() for a in t.table)) for t in self._tables())
+        return SavedReservations(tables, self.hold.copy())
+
+    def restore(self, saved: SavedReservations) -> None:
+        """The reservations as `save` found them (the saved copy stays as it was)."""
+        for intervals, table in zip(self._tables(), saved.tables, strict=True):
+            intervals.table = Table(*(a.copy() for a in table))
+        self.hold[:] = saved.hold
+
+    def _tables(self) -> tuple[_Intervals, _Intervals, _Intervals]:
+        return self.cells, self.diagonals, self.edges
 
     def search(
         self,

@@ -17,8 +17,10 @@ from ...planners.base import Clock, Halt, PlanResult, Status
 from ...planners.instance import Instance
 from ...planners.problem import Problem
 from ...planners.stopping import Progress
+from ...planners.trajectory import Trajectory
 from ..execute import MAPF_SLICE_FACTOR, execute
 from ..reroute import DiscreteRoutes, discrete_routes
+from ..routes import RoutePolicy, RouteTable, improve_latest, lockstep_plan, not_applicable
 from .finish import bounded_by, followed
 from .state import LNSSettings
 
@@ -85,17 +87,46 @@ def executed(
         return None
     stats: dict[str, Any] = {"stop": planner.stop, "start": DISCRETE_START, **run.stats}
     stats.update(routed_anew="discrete MAPF plan", halt=Halt.RT)
+    trace = [*trace, (clock.elapsed(), run.actuation_time)]
+    trajectories, schedule = run.trajectories, run.schedule
     if run.how == "lockstep":
         stats["step"] = run.step
+        finish = _routes_finish(planner, routes, run.step, clock, trace)
+        if finish is not None:
+            trajectories, stats["routes_finish"], schedule = finish[0], finish[1], None
     bound = routes.instance.static_bound()
     result = PlanResult(
         Status.FEASIBLE,
         Halt.RT.termination,
-        trajectories=run.trajectories,
+        trajectories=trajectories,
         lower_bound=bound,
         stats=stats,
-        trace=[*trace, (clock.elapsed(), run.actuation_time)],
-        schedule=run.schedule,
+        trace=trace,
+        schedule=schedule,
     )
     bounded_by(result, bound)
     return followed(result, instance, routes.instance, True)
+
+
+def _routes_finish(
+    planner: LNSSettings, routes: DiscreteRoutes, step: float, clock: Clock, trace: list
+) -> tuple[list[Trajectory], dict[str, object]] | None:
+    """The lockstep plan's last robots routed anew on the reservation table against the
+    others' lockstep motion (any grid route, diagonal moves included; heuristics/routes.py),
+    while R_A falls and the rt rule finds a move worth its cost: a discrete plan's makespan is
+    set by a few robots on 4-connected paths (warehouse-20-40-10-2-2 at 3,000 robots: one
+    robot at 460 s, the 99th percentile at 424 s). The realized motion and what the search
+    did, or None where no move was kept (or route plans do not apply)."""
+    if not planner.routes or not_applicable(routes.instance) is not None:
+        return None
+    table = RouteTable(routes.instance)
+    plan = lockstep_plan(table, routes.arcs, step)
+    if plan is None:
+        return None
+    progress = Progress(lower_bound=routes.instance.straight_line_bound())
+    policy = RoutePolicy(planner.stop, 1, max_moves=planner.max_moves)
+    plan, search = improve_latest(table, plan, clock, progress, policy)
+    if search.accepted == 0:
+        return None
+    trace.extend(progress.history[1:])
+    return table.trajectories(plan), {**search.as_dict(), "R_A": plan.actuation_time}

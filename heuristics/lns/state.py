@@ -43,6 +43,7 @@ class LNSSettings(Protocol):
     max_moves: int | None
     tick: float
     reroute: bool
+    routes: bool
     reroute_size: int
     loss_cap: float | None
     policy: LNSPolicy
