@@ -12,7 +12,15 @@ from hypothesis import strategies as st
 
 from stsf.benchmarks.instances.mapimport import import_movingai
 from stsf.benchmarks.instances.movingai import vendored_map
-from stsf.heuristics.routes import RoutePolicy, RouteTable, improve, not_applicable
+from stsf.heuristics.routes import (
+    RouteHalt,
+    RoutePolicy,
+    RouteTable,
+    improve,
+    improve_latest,
+    lockstep_plan,
+    not_applicable,
+)
 from stsf.planners.base import Clock
 from stsf.planners.stopping import Progress
 from stsf.planners.verify import verify
@@ -188,3 +196,53 @@ def test_wide_robots_are_not_for_the_reservation_model():
         radius=0.4,
     ).instance
     assert "too wide" in not_applicable(inst)
+
+
+def _lockstep_case(agents: int = 20):
+    """A discrete plan of the vendored warehouse-10-20-10-2-1 map (LaCAM, unrefined), its table
+    and its lockstep motion."""
+    from stsf.heuristics.lockstep import lockstep_motion
+    from stsf.heuristics.reroute import discrete_routes
+
+    inst = import_movingai(
+        vendored_map("warehouse-10-20-10-2-1"),
+        vendored_map("warehouse-10-20-10-2-1-random-1.scen"),
+        agents=agents,
+    ).instance
+    routes = discrete_routes(inst, 30.0)
+    assert routes is not None
+    table = RouteTable(routes.instance)
+    motion = lockstep_motion(routes.instance, routes.arcs, routes.step)
+    assert motion is not None
+    return routes, table, motion
+
+
+def test_a_lockstep_plan_as_timed_routes_is_the_same_motion():
+    """`lockstep_plan` gives the lockstep execution's ideal motion as timed routes: realized by
+    the route table, every robot moves exactly as in lockstep."""
+    routes, table, motion = _lockstep_case()
+    plan = lockstep_plan(table, routes.arcs, routes.step)
+    assert plan is not None and not plan.rerouted
+    for ours, theirs in zip(table.trajectories(plan), motion, strict=True):
+        assert np.allclose(ours.knots, theirs.knots)
+    assert math.isclose(plan.actuation_time, max(t.arrival for t in motion))
+
+
+def test_the_latest_robots_routed_alone_against_a_lockstep_plan_arrive_earlier_and_verify():
+    """The robots that set a lockstep plan's R_A walk 4-connected paths: routed anew one by one
+    against the others' lockstep motion (diagonals allowed) they arrive earlier (here down to
+    the paths' static bound: 210 -> 161.5 s), and the whole motion, the others' untouched,
+    verifies in continuous time."""
+    routes, table, motion = _lockstep_case()
+    plan = lockstep_plan(table, routes.arcs, routes.step)
+    assert plan is not None
+    progress = Progress(lower_bound=routes.instance.straight_line_bound())
+    kept, search = improve_latest(table, plan, Clock(), progress, RoutePolicy(stop="limit"))
+    assert search.accepted > 0 and kept.actuation_time < plan.actuation_time
+    assert search.halt in (RouteHalt.NO_BETTER_ROUTES, RouteHalt.NOT_REROUTABLE)
+    moved = table.trajectories(kept)
+    untouched = [r for r in range(len(moved)) if r not in kept.rerouted]
+    for r in untouched[:10]:
+        assert np.allclose(moved[r].knots, motion[r].knots)
+    report = verify(routes.instance, moved)
+    assert report.valid, report.errors[:3] + report.collisions[:3]

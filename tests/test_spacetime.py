@@ -207,3 +207,22 @@ def test_forbidden_cells_and_holds():
     grid.hold[7] = 10.0
     held = grid.search(5, 9, forbidden=np.array([2, 12]))
     assert held.arrive[list(held.cells).index(7)] - 0.5 >= 10.0
+
+
+def test_restoring_saved_reservations_gives_the_same_searches():
+    """`save` and `restore`: reservations made after the save are gone, those before stay, and
+    the saved copy is not changed by what follows the restore."""
+    free = np.ones((5, 5), dtype=bool)
+    grid = SpaceTimeGrid(free, pad=0.5)
+    grid.reserve(grid.search(5, 9), 1.0)  # along the second row
+    saved = grid.save()
+    before = grid.search(2, 22)  # down the middle column, across the reserved row
+    grid.reserve(grid.search(10, 14), 1.0)  # the third row too
+    blocked = grid.search(2, 22)
+    assert blocked.arrival > before.arrival
+    for _ in range(2):  # the copy is restored twice: the first restore left it as it was
+        grid.restore(saved)
+        again = grid.search(2, 22)
+        assert np.array_equal(again.cells, before.cells)
+        assert np.allclose(again.arrive, before.arrive)
+        grid.reserve(grid.search(10, 14), 1.0)
