@@ -123,7 +123,12 @@ def _routes_finish(
     plan = lockstep_plan(table, routes.arcs, step)
     if plan is None:
         return None
-    progress = Progress(lower_bound=routes.instance.straight_line_bound())
+    # A move's gain is at most the gap between the two latest arrivals, which says little
+    # about the next (3,000 robots on warehouse-20-40-10-2-2: 460 -> 457 -> 447 s): the rule
+    # explores for its share of the first gap whatever the first moves find, as exact searches do.
+    progress = Progress(
+        lower_bound=routes.instance.straight_line_bound(), guaranteed_exploration=True
+    )
     policy = RoutePolicy(planner.stop, 1, max_moves=planner.max_moves)
     plan, search = improve_latest(table, plan, clock, progress, policy)
     if search.accepted == 0:
