@@ -38,10 +38,11 @@ from .pts import PTS
 # The refinement's budget is work, the states its searches expand, so that its plan is the
 # same on a busy machine as on an idle one (room-32-32-4 at 200 agents gave 64-87 steps when
 # it had 3 s of wall time): this many a nominal second (4.6 M/s on room-32-32-4 at 200 agents,
-# 2.9 M/s on empty-16-16 at 100, at a load of 3 on this machine), and at most REFINE_WALL_CAP
-# times its nominal seconds of wall time (large maps, where a search costs more).
+# 2.9 M/s on empty-16-16 at 100, at a load of 3 on this machine), and at most REFINE_CPU_CAP
+# times its nominal seconds of CPU time (large maps, where a search costs more; CPU time, not
+# wall time, so that other processes' load does not cut it short either).
 REFINE_EXPANSIONS_PER_SECOND = 4e6
-REFINE_WALL_CAP = 4.0
+REFINE_CPU_CAP = 4.0
 
 
 @dataclass
@@ -257,8 +258,8 @@ def discrete_routes(
         step = grid.cell / min(r.vmax for r in instance.robots)
         pays = refine_seconds / step if refine_while_paying else None
         left = math.inf if time_limit is None else max(time_limit - plan.seconds, 0.0)
-        cap = REFINE_WALL_CAP * refine_seconds
-        plan = refine(grid.free, plan, cap, work=work, pays=pays, total_limit=left)
+        cap = REFINE_CPU_CAP * refine_seconds
+        plan = refine(grid.free, plan, left, work=work, pays=pays, total_limit=left, cpu_limit=cap)
     paths, arcs = {}, []
     for k in range(instance.n):
         xy = np.column_stack([plan.cells[:, k] % grid.width, plan.cells[:, k] // grid.width])

@@ -975,6 +975,7 @@ def refine(
     work: int | None = None,
     pays: float | None = None,
     total_limit: float = math.inf,
+    cpu_limit: float = math.inf,
 ) -> DiscretePlan:
     """A plan of lower `plan_cost` (its makespan, then its sum of costs): large-neighbourhood
     search (MAPF-LNS, Li et al., IJCAI 2021, as LaCAM3 refines its plans) that replans `group`
@@ -986,7 +987,10 @@ def refine(
     searches (None: until `time_limit`, which stays a cap): a budget of work gives the same
     plan on a busy machine as on an idle one. With `pays` (timesteps), the search goes on past
     `work` in further chunks of `work` states while it pays (`_next_chunk_pays`), each chunk
-    within `time_limit`, all within `total_limit` seconds."""
+    within `time_limit` seconds and `cpu_limit` seconds of this thread's CPU time (a cap that
+    other processes' load does not move: at a load of 7 on two cores a 12 s wall cap ended
+    room-32-32-4's refinement at 78-79 steps, where it reaches 63-66), all within
+    `total_limit` seconds."""
     began = time.perf_counter()
     graph = FreeGraph.of(free)
     vertex_plan = graph.vertex[plan.cells]
@@ -1004,17 +1008,22 @@ def refine(
     size = min(group, n)
     done = 0
     chunk_began, chunk_work, chunk_makespan = began, 0, int(lengths.max())
+    chunk_cpu = time.thread_time()
     gains: list[int] = []  # what each chunk of `work` cut from the makespan
-    while time.perf_counter() - chunk_began < time_limit and n > 1:
+    while (
+        time.perf_counter() - chunk_began < time_limit
+        and time.perf_counter() - began < total_limit
+        and time.thread_time() - chunk_cpu < cpu_limit
+        and n > 1
+    ):
         if rounds is not None and done >= rounds:
             break
         if work is not None and taken.expanded[0] - chunk_work >= work:
             gains.append(chunk_makespan - int(lengths.max()))
             if pays is None or not _next_chunk_pays(gains, pays):
                 break
-            if time.perf_counter() - began >= total_limit:
-                break
             chunk_began, chunk_work = time.perf_counter(), int(taken.expanded[0])
+            chunk_cpu = time.thread_time()
             chunk_makespan = int(lengths.max())
         done += 1
         first = _group_leader(lengths, shortest, rng)
