@@ -50,7 +50,7 @@ from ..planners.geometry import point_segment_distance
 from ..planners.instance import Instance, direction_speed_limit, rest_to_rest_time
 from ..planners.stopping import Progress, rt_decision
 from ..planners.trajectory import Trajectory
-from .flights import Flights
+from .flights import Flights, flight_slice_factor
 from .ordering import EvolutionHalt
 
 APPROACH_FACTOR = 1.2  # a landing approach starts this many safety distances above the goal
@@ -58,8 +58,11 @@ STEP_MARGIN = 1.05  # a side step clears the point it avoids by this factor of t
 STEP_GROWTH = 1.4  # ... grown by this factor while a new leg still passes too close
 STEP_TRIES = 6
 CYCLE_ROUNDS = 12  # rounds of side steps on precedence cycles before giving up
+REPAIRS = 64  # moves of a drone of a cycle before the drones it must precede (Flights)
+LAYER_REACH = 2.0  # a shared layer keeps a drone's flight alone within this many bounds
 EVOLUTION_PATIENCE = 20  # ordering-evolution steps without a gain before the search ends
 GLIDE_SLOPE = 0.98  # a glide's slope, of the vertical over the horizontal speed limit
+GROUND = 0.0  # the lowest altitude of a shared layer is its spacing above this (a show's ground)
 
 
 # ----------------------------------------------------------------------------- candidate paths
@@ -234,35 +237,108 @@ def glide_paths(start: np.ndarray, goal: np.ndarray, ratio: float) -> list[tuple
     return [(np.array([start, corner, goal]), "glide") for corner in (over_goal, at_start)]
 
 
-def layered_paths(instance: Instance, height: float) -> dict[int, np.ndarray]:
-    """Every drone up to a layer of its own above every start and goal, across, and down onto
-    its goal: the layers `height` apart, a drone's layer the lowest that no drone whose
-    crossing comes within the safety distance of its own (seen from above) took already
-    (greedy colouring, longest crossings first). The fallback where a precedence cycle is
-    left that no flight gets round (a scramble: every drone's goal another's start)."""
+def _path_times(paths: np.ndarray, amax: np.ndarray, airspace) -> np.ndarray:
+    """The flights alone (rest to rest on every leg) of paths of one shape (m, vertices, 3)."""
+    delta = np.diff(paths, axis=1).reshape(-1, 3)
+    speeds = direction_speed_limit(
+        delta, airspace.horizontal_speed, airspace.vertical_speed, airspace.speed
+    )
+    legs = rest_to_rest_time(
+        np.linalg.norm(delta, axis=1), speeds, np.repeat(amax, paths.shape[1] - 1)
+    )
+    return legs.reshape(len(paths), -1).sum(axis=1)
+
+
+def layer_spacing(instance: Instance) -> float:
+    """How far apart the shared layers are, and the lowest above the highest start or goal: a
+    drone hovering over a column stays outside every box of the flights' cover with a drone at
+    rest at its foot (a box reaches a slice factor of the safety distance beyond it)."""
+    reach = 2.0 * max(r.radius for r in instance.robots)
+    return reach * (1.0 + flight_slice_factor(instance.n)) * STEP_MARGIN
+
+
+def layer_levels(instance: Instance, height: float) -> np.ndarray:
+    """The altitudes of the shared layers: `height` apart above every start and goal, and below
+    them down to `height` over the ground (z = 0, a show's take-off level), as many as a drone
+    could climb to and come back from within the straight-line bound at the vertical limit."""
+    airspace = instance.airspace
+    assert airspace is not None
+    ends = np.array([p[2] for r in instance.robots for p in (r.start, r.goal)])
+    reach = LAYER_REACH * instance.straight_line_bound()
+    count = max(1, int(reach * airspace.vertical_speed / (2 * height)))
+    up = ends.max() + height * np.arange(1, count + 1)
+    down = ends.min() - height * np.arange(1, count + 1)
+    return np.concatenate([up, down[down >= GROUND + height]])
+
+
+def _layer_graph(starts: np.ndarray, goals: np.ndarray, radii: np.ndarray) -> tuple:
+    """Per drone, for `layered_paths`: the drones whose crossings come within the safety
+    distance of its own seen from above (`segment_pairs_within`); the drones whose columns
+    meet its own (one's goal, seen from above, within the safety distance of the other's
+    start: one descends where the other lifts off); and those of both kinds."""
     from ..planners.geometry import segment_pairs_within
 
-    robots = instance.robots
+    n = len(starts)
+    a, b = segment_pairs_within(starts * [1.0, 1.0, 0.0], goals * [1.0, 1.0, 0.0], radii)
+    tree = cKDTree(starts[:, :2])
+    columns = set()
+    for j, near in enumerate(tree.query_ball_point(goals[:, :2], 2.0 * float(radii.max()))):
+        for i in near:
+            if i != j and np.hypot(*(starts[i, :2] - goals[j, :2])) < radii[i] + radii[j]:
+                columns.add((min(i, j), max(i, j)))
+    crossing: list[list[int]] = [[] for _ in range(n)]
+    column: list[list[int]] = [[] for _ in range(n)]
+    both: list[list[int]] = [[] for _ in range(n)]
+    for i, j in columns:
+        column[i].append(j)
+        column[j].append(i)
+    for i, j in zip(a.tolist(), b.tolist(), strict=True):
+        crossing[i].append(j)
+        crossing[j].append(i)
+        if (min(i, j), max(i, j)) in columns:
+            both[i].append(j)
+            both[j].append(i)
+    return crossing, column, both
+
+
+def layered_paths(instance: Instance, height: float) -> dict[int, np.ndarray]:
+    """Every drone straight up or down from its start to one of the shared layers
+    (`layer_levels`), across, and straight onto its goal. The drones with the longest
+    crossings choose first; a drone's layer is one on which its flight alone stays within
+    LAYER_REACH x the straight-line bound (the fastest one where none does), not one of a
+    drone whose crossing meets its own and whose column meets its own (the two would wait for
+    each other there); then the one on the other side of the endpoints (above or below) from
+    the drones whose columns meet its own (one lifts off where the other comes down: on
+    opposite sides their columns do not cross), then the one with the fewest drones whose
+    crossings meet its own, then the fastest. Drones whose crossings meet on one layer wait
+    for each other (the flights' search), so a few layers serve a fleet whose every goal is
+    another's start (a scramble: a layer of its own for every set of crossing drones took 55
+    layers there, 208 s against a bound of 13.4 s). The fallback where a precedence cycle is
+    left that no flight gets round."""
+    robots, airspace = instance.robots, instance.airspace
+    assert airspace is not None
     starts = np.array([r.start for r in robots])
     goals = np.array([r.goal for r in robots])
-    flat0, flat1 = starts * [1.0, 1.0, 0.0], goals * [1.0, 1.0, 0.0]
-    radii = np.array([r.radius for r in robots])
-    a, b = segment_pairs_within(flat0, flat1, radii)
-    neighbours: list[list[int]] = [[] for _ in robots]
-    for i, j in zip(a.tolist(), b.tolist(), strict=True):
-        neighbours[i].append(j)
-        neighbours[j].append(i)
+    crossing, column, both = _layer_graph(starts, goals, np.array([r.radius for r in robots]))
+    levels = layer_levels(instance, height)
+    most = LAYER_REACH * instance.straight_line_bound()
     layer = np.full(len(robots), -1)
-    for k in np.argsort(-np.linalg.norm(flat1 - flat0, axis=1), kind="stable").tolist():
-        taken = {int(layer[q]) for q in neighbours[k] if layer[q] >= 0}
-        layer[k] = next(c for c in range(len(robots) + 1) if c not in taken)
-    top = max(starts[:, 2].max(), goals[:, 2].max()) + height
     paths = {}
-    for k, r in enumerate(robots):
-        z = top + layer[k] * height
-        if _close(r.start[:2], r.goal[:2]):
-            continue
-        paths[k] = np.array([r.start, [*r.start[:2], z], [*r.goal[:2], z], r.goal])
+    moving = [k for k, r in enumerate(robots) if not _close(r.start[:2], r.goal[:2])]
+    span = np.linalg.norm((goals - starts)[:, :2], axis=1)
+    for k in sorted(moving, key=lambda k: -float(span[k])):
+        s, g = starts[k], goals[k]
+        mine = np.array([[s, [*s[:2], z], [*g[:2], z], g] for z in levels])
+        alone = _path_times(mine, np.full(len(levels), robots[k].amax), airspace)
+        taken = set(layer[both[k]].tolist())
+        free = [c for c in range(len(levels)) if c not in taken] or list(range(len(levels)))
+        fits = [c for c in free if alone[c] <= most] or [min(free, key=lambda c: alone[c])]
+        there = layer[crossing[k]]
+        crowd = np.bincount(there[there >= 0], minlength=len(levels))
+        sides = [levels[layer[q]] > s[2] for q in column[k] if layer[q] >= 0]
+        same = {c: sum(1 for up in sides if up == (levels[c] > s[2])) for c in fits}
+        layer[k] = min(fits, key=lambda c: (same[c], int(crowd[c]), float(alone[c])))
+        paths[k] = mine[layer[k]]
     return paths
 
 
@@ -299,7 +375,7 @@ class PathChooser:
         if detours == "glides":
             return self._glides()
         if detours == "layers":
-            choice.paths = layered_paths(self.instance, self.height)
+            choice.paths = layered_paths(self.instance, layer_spacing(self.instance))
             choice.kinds = dict.fromkeys(choice.paths, "altitude layer")
             return choice
         owners: list[int] = []
@@ -327,9 +403,9 @@ class PathChooser:
     def _glides(self) -> PathChoice:
         """Every drone whose line passes other drones' starts or goals and is steeper than the
         glide ratio takes the glide over its goal (`glide_paths`), where the column down onto
-        the goal is clear; then side steps on the cycles left (`_break_cycles`)."""
+        the goal is clear and its flight alone stays within the straight-line bound; then side steps on the cycles left (`_break_cycles`)."""
         choice = PathChoice()
-        robots = self.instance.robots
+        robots, air = self.instance.robots, self.instance.airspace
         made, column = [], []
         for k in np.flatnonzero(self.passes).tolist():
             glides = glide_paths(robots[k].start, robots[k].goal, self.glide_ratio)
@@ -341,8 +417,10 @@ class PathChooser:
             a, b = (np.array([c[j] for c in column]) for j in range(2))
             reach = self.radii[owner] + self.endpoints.r_max
             blocked = self.endpoints.count_near(a, b, reach, owner)
-            for (k, path), hits in zip(made, blocked, strict=True):
-                if not hits:
+            alone = _path_times(np.array([path for _, path in made]), self.amax[owner], air)
+            fits = alone <= self.bound * (1 + 1e-9)
+            for (k, path), hits, fit in zip(made, blocked, fits, strict=True):
+                if not hits and fit:
                     choice.paths[k], choice.kinds[k] = path, "glide"
         self._break_cycles(choice)
         return choice
@@ -465,10 +543,12 @@ class PathChooser:
 
     def _best_of(self, owners: np.ndarray, candidates: list[tuple[np.ndarray, str]]) -> dict:
         """Per drone of `owners` its best candidate (path, kind): fewest other starts and
-        goals passed, then fastest flight alone, then first given (one query for all)."""
+        goals passed, then fastest flight alone, then first given (one query for all); one
+        whose flight alone exceeds the straight-line bound only where every one does."""
         touching, alone = self._scores(owners, candidates)
         best: dict[int, tuple[np.ndarray, str]] = {}
-        for n in np.lexsort((np.arange(len(candidates)), alone, touching, owners)).tolist():
+        over = alone > self.bound * (1 + 1e-9)
+        for n in np.lexsort((np.arange(len(candidates)), alone, touching, over, owners)).tolist():
             best.setdefault(int(owners[n]), candidates[n])
         return best
 
@@ -582,9 +662,8 @@ def _flown(chooser: PathChooser, kind: str, previous: Flights | None) -> _Candid
     choice = chooser.choose(kind)
     chosen = instance.with_paths(choice.paths) if choice.paths else instance
     flights = Flights(chosen, previous=previous)
-    order = flights.initial_order(cycles=True)
     try:  # where a cycle is left, its drones may still find flights that keep apart
-        dep = flights.schedule(order)
+        order, dep = flights.schedule_repaired(flights.initial_order(cycles=True), REPAIRS)
     except ValueError:
         return None
     return _Candidate(kind, choice, flights, order, dep)

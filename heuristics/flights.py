@@ -254,6 +254,36 @@ class Flights:
             planned[r] = True
         return dep
 
+    def schedule_repaired(self, order: Sequence[int], repairs: int) -> tuple[list[int], np.ndarray]:
+        """`schedule` of `order` where a drone that finds no flight (one of a precedence cycle,
+        planned after drones it must go before) is moved, up to `repairs` times, to just
+        before the first planned drone it has a precedence edge with, and the drones from
+        there on planned again: (the order flown, its departures); ValueError when a drone
+        still finds none."""
+        order = list(order)
+        dep = np.zeros(self.leg_offset[-1])
+        planned = np.zeros(self.n, dtype=bool)
+        graph = self.precedence
+        at, moves = 0, 0
+        while at < len(order):
+            r = order[at]
+            try:
+                dep[self.leg_offset[r] : self.leg_offset[r + 1]] = self.earliest(r, planned, dep)
+            except ValueError:
+                linked = [order.index(q) for q in (*graph.predecessors[r], *graph.successors[r])]
+                before = [p for p in linked if p < at]
+                if moves >= repairs or not before:
+                    raise
+                moves += 1
+                to = min(before)
+                order.insert(to, order.pop(at))
+                planned[order[to:]] = False
+                at = to
+                continue
+            planned[r] = True
+            at += 1
+        return order, dep
+
     def arrivals(self, dep: np.ndarray) -> np.ndarray:
         """Every drone's arrival at its goal."""
         last = self.leg_offset[1:] - 1

@@ -9,13 +9,20 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from stsf.heuristics.airspace import (
+    GROUND,
+    PathChooser,
+    _flown,
+    _layer_graph,
     airspace_plan,
     choose_paths,
     glide_paths,
     landing_path,
+    layer_levels,
+    layer_spacing,
+    layered_paths,
     side_step_path,
 )
-from stsf.heuristics.flights import Flights, fastest_knots, time_to_reach
+from stsf.heuristics.flights import Flights, fastest_knots, flight_slice_factor, time_to_reach
 from stsf.heuristics.lns import LNSPlanner
 from stsf.heuristics.stsf import STSFSingle
 from stsf.planners.base import Clock
@@ -262,6 +269,19 @@ def test_a_glide_crosses_at_the_horizontal_limit_then_drops():
     assert glide_paths(start, np.array([0.0, 0.0, 0.0]), 0.2) == []  # straight down
 
 
+def test_a_glide_is_taken_only_within_the_bound():
+    """A steep drone passing another's start glides where its glide's flight alone (one more
+    stop than its line) stays within the straight-line bound: not while it sets the bound,
+    but beside a drone with a longer flight."""
+    steep = [[0.0, 0.0, 40.0], [6.7, 0.0, 0.0]]
+    passed = [[3.35, 1.0, 20.0], [11.35, 1.0, 20.0]]  # its start beside the steep line
+    far = [[100.0, 0.0, 60.0], [100.0, 0.0, 0.0]]  # 60 m down: a longer flight
+    alone = choose_paths(drones([steep, passed]), "glides")
+    assert 0 not in alone.paths
+    beside = choose_paths(drones([steep, passed, far]), "glides")
+    assert beside.kinds.get(0) == "glide"
+
+
 def wall_home(cols: int, rows: int, seed: int) -> Instance:
     """A vertical wall (3.2 m pitch) back to a staggered grid on the ground, drones to
     their spots in random order: steep lines, each passing the starts below it."""
@@ -300,16 +320,47 @@ def test_return_home_lands_over_the_spots_it_passed():
     assert sum(result.stats["paths"].values()) >= 2  # detours: no cycle is left
 
 
+def scramble(cols: int, rows: int, seed: int, z: float = 10.0) -> Instance:
+    """Every drone's goal another drone's start, all at one altitude on a 4 m grid."""
+    rng = np.random.default_rng(seed)
+    points = [[4.0 * (k % cols), 4.0 * (k // cols), z] for k in range(cols * rows)]
+    goals = [points[j] for j in rng.permutation(len(points))]
+    return drones([[s, g] for s, g in zip(points, goals, strict=True) if s != g])
+
+
 def test_a_scramble_in_one_plane_flies():
-    """Every drone's goal another drone's start, all at one altitude: the precedence graph is
-    the permutation's cycles whatever the paths; still a plan (the layered fallback where the
-    detour sets leave drones without a flight)."""
-    rng = np.random.default_rng(3)
-    points = [[4.0 * (k % 4), 4.0 * (k // 4), 10.0] for k in range(12)]
-    goals = [points[j] for j in rng.permutation(12)]
-    inst = drones([[s, g] for s, g in zip(points, goals, strict=True) if s != g])
+    """The precedence graph is the permutation's cycles whatever the paths; still a plan (the
+    shared layers where the detour sets leave drones without a flight)."""
+    inst = scramble(4, 3, 3)
     result = airspace_plan(inst, Clock())
     assert result is not None and verify(inst, result.trajectories).valid
+
+
+def test_shared_layers_keep_meeting_columns_apart_and_fly():
+    inst = scramble(6, 5, 2, z=12.0)
+    height = layer_spacing(inst)
+    # a drone hovering over a column is outside the boxes of a drone at rest at its foot
+    assert height > 3.0 * (1 + flight_slice_factor(inst.n))
+    levels = layer_levels(inst, height)
+    assert levels.max() > 12.0 and levels.min() < 12.0 and levels.min() >= GROUND + height
+    assert np.diff(np.sort(levels)).min() == pytest.approx(height)
+    paths = layered_paths(inst, height)
+    assert len(paths) == inst.n
+    starts = np.array([r.start for r in inst.robots])
+    goals = np.array([r.goal for r in inst.robots])
+    for k, path in paths.items():
+        assert path.shape == (4, 3) and path[1][2] == path[2][2] and path[1][2] in levels
+        assert path[1][:2].tolist() == starts[k][:2].tolist()
+        assert path[2][:2].tolist() == goals[k][:2].tolist()
+    _, _, both = _layer_graph(starts, goals, np.full(inst.n, 1.5))
+    assert all(paths[i][1][2] != paths[j][1][2] for i in range(inst.n) for j in both[i])
+    flown = _flown(PathChooser(inst), "layers", None)
+    assert flown is not None
+    trajectories = [
+        Trajectory(t.id, t.knots, paths[k])
+        for k, t in enumerate(flown.flights.trajectories(flown.dep))
+    ]
+    assert verify(inst, trajectories).valid
 
 
 @settings(max_examples=30, deadline=None)
@@ -350,3 +401,20 @@ def test_path_choice_contacts_are_the_precedence_graphs(seed, n, legs):
     assert len(want[0]) or n < 4  # the test sees contacts
     for mine, theirs in zip(got, want, strict=True):
         assert mine.dtype == theirs.dtype and mine.tolist() == theirs.tolist()
+
+
+def test_a_drone_of_a_cycle_that_finds_no_flight_is_moved_before_the_drone_it_must_precede():
+    inst = scramble(5, 4, 0, z=12.0)
+    paths = layered_paths(inst, layer_spacing(inst))
+    flights = Flights(inst.with_paths(paths))
+    order = flights.initial_order(cycles=True)
+    with pytest.raises(ValueError, match="no safe hover interval"):
+        flights.schedule(order)
+    with pytest.raises(ValueError):
+        flights.schedule_repaired(order, 0)
+    repaired, dep = flights.schedule_repaired(order, 64)
+    assert sorted(repaired) == sorted(order) and repaired != order
+    trajectories = [
+        Trajectory(t.id, t.knots, paths[k]) for k, t in enumerate(flights.trajectories(dep))
+    ]
+    assert verify(inst, trajectories).valid
