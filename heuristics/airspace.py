@@ -403,9 +403,9 @@ class PathChooser:
     def _glides(self) -> PathChoice:
         """Every drone whose line passes other drones' starts or goals and is steeper than the
         glide ratio takes the glide over its goal (`glide_paths`), where the column down onto
-        the goal is clear and its flight alone stays within the straight-line bound; then side steps on the cycles left (`_break_cycles`)."""
+        the goal is clear; then side steps on the cycles left (`_break_cycles`)."""
         choice = PathChoice()
-        robots, air = self.instance.robots, self.instance.airspace
+        robots = self.instance.robots
         made, column = [], []
         for k in np.flatnonzero(self.passes).tolist():
             glides = glide_paths(robots[k].start, robots[k].goal, self.glide_ratio)
@@ -417,10 +417,8 @@ class PathChooser:
             a, b = (np.array([c[j] for c in column]) for j in range(2))
             reach = self.radii[owner] + self.endpoints.r_max
             blocked = self.endpoints.count_near(a, b, reach, owner)
-            alone = _path_times(np.array([path for _, path in made]), self.amax[owner], air)
-            fits = alone <= self.bound * (1 + 1e-9)
-            for (k, path), hits, fit in zip(made, blocked, fits, strict=True):
-                if not hits and fit:
+            for (k, path), hits in zip(made, blocked, strict=True):
+                if not hits:
                     choice.paths[k], choice.kinds[k] = path, "glide"
         self._break_cycles(choice)
         return choice
@@ -543,12 +541,10 @@ class PathChooser:
 
     def _best_of(self, owners: np.ndarray, candidates: list[tuple[np.ndarray, str]]) -> dict:
         """Per drone of `owners` its best candidate (path, kind): fewest other starts and
-        goals passed, then fastest flight alone, then first given (one query for all); one
-        whose flight alone exceeds the straight-line bound only where every one does."""
+        goals passed, then fastest flight alone, then first given (one query for all)."""
         touching, alone = self._scores(owners, candidates)
         best: dict[int, tuple[np.ndarray, str]] = {}
-        over = alone > self.bound * (1 + 1e-9)
-        for n in np.lexsort((np.arange(len(candidates)), alone, touching, over, owners)).tolist():
+        for n in np.lexsort((np.arange(len(candidates)), alone, touching, owners)).tolist():
             best.setdefault(int(owners[n]), candidates[n])
         return best
 

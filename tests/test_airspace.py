@@ -269,19 +269,6 @@ def test_a_glide_crosses_at_the_horizontal_limit_then_drops():
     assert glide_paths(start, np.array([0.0, 0.0, 0.0]), 0.2) == []  # straight down
 
 
-def test_a_glide_is_taken_only_within_the_bound():
-    """A steep drone passing another's start glides where its glide's flight alone (one more
-    stop than its line) stays within the straight-line bound: not while it sets the bound,
-    but beside a drone with a longer flight."""
-    steep = [[0.0, 0.0, 40.0], [6.7, 0.0, 0.0]]
-    passed = [[3.35, 1.0, 20.0], [11.35, 1.0, 20.0]]  # its start beside the steep line
-    far = [[100.0, 0.0, 60.0], [100.0, 0.0, 0.0]]  # 60 m down: a longer flight
-    alone = choose_paths(drones([steep, passed]), "glides")
-    assert 0 not in alone.paths
-    beside = choose_paths(drones([steep, passed, far]), "glides")
-    assert beside.kinds.get(0) == "glide"
-
-
 def wall_home(cols: int, rows: int, seed: int) -> Instance:
     """A vertical wall (3.2 m pitch) back to a staggered grid on the ground, drones to
     their spots in random order: steep lines, each passing the starts below it."""
