@@ -17,6 +17,11 @@ take other paths, each leg under its own speed limit and at rest at every vertex
   speed limit (so held to the vertical one) crosses at that slope, under the horizontal limit
   with the vertical one not binding, and drops the rest of the height straight onto its goal:
   alone as fast as the line but for one stop, and out of the column of drones it started in.
+- *Shared layers* (`layered_paths`): every drone straight up or down to one of a few layers
+  above and below every start and goal, across, and straight onto its goal; the fallback
+  where every set of detours leaves a drone of a cycle without a flight (a scramble, every
+  goal another drone's start), flown with a drone that finds no flight moved before the
+  drone it must precede (`Flights.schedule_repaired`).
 
 `choose_paths` measures every candidate by the other drones' starts and goals it passes
 (each one an order the precedence graph imposes, and a wait) and by its own flight alone:
@@ -58,7 +63,10 @@ STEP_MARGIN = 1.05  # a side step clears the point it avoids by this factor of t
 STEP_GROWTH = 1.4  # ... grown by this factor while a new leg still passes too close
 STEP_TRIES = 6
 CYCLE_ROUNDS = 12  # rounds of side steps on precedence cycles before giving up
-REPAIRS = 64  # moves of a drone of a cycle before the drones it must precede (Flights)
+# moves of a drone of a cycle before the drones it must precede, on the shared layers (the
+# detour sets are flown without: none of them was rescued, b-wall-home's "all", the scramble's
+# four sets at 64 and 400 moves, and their failing flights took longer)
+REPAIRS = 64
 LAYER_REACH = 2.0  # a shared layer keeps a drone's flight alone within this many bounds
 EVOLUTION_PATIENCE = 20  # ordering-evolution steps without a gain before the search ends
 GLIDE_SLOPE = 0.98  # a glide's slope, of the vertical over the horizontal speed limit
@@ -640,7 +648,7 @@ def airspace_plan(instance: Instance, clock: Clock, stop: str = "rt") -> PlanRes
         if best is None or candidate.actuation_time < best.actuation_time - 1e-9:
             best = candidate
     if best is None:  # every set left a cycle that no flight got round
-        best = _flown(chooser, "layers", previous)
+        best = _flown(chooser, "layers", previous, REPAIRS)
         tried["layers"] = None if best is None else best.actuation_time
     if best is None:
         return None
@@ -651,15 +659,18 @@ def airspace_plan(instance: Instance, clock: Clock, stop: str = "rt") -> PlanRes
     return _plan_result(instance, best, search, progress, tried, path_seconds)
 
 
-def _flown(chooser: PathChooser, kind: str, previous: Flights | None) -> _Candidate | None:
-    """The flights of the paths of detour set `kind`, in the initial order; None if a drone
-    of a cycle finds none."""
+def _flown(
+    chooser: PathChooser, kind: str, previous: Flights | None, repairs: int = 0
+) -> _Candidate | None:
+    """The flights of the paths of detour set `kind`, in the initial order (a drone of a
+    cycle that finds no flight moved up to `repairs` times: `Flights.schedule_repaired`);
+    None if a drone of a cycle still finds none."""
     instance = chooser.instance
     choice = chooser.choose(kind)
     chosen = instance.with_paths(choice.paths) if choice.paths else instance
     flights = Flights(chosen, previous=previous)
     try:  # where a cycle is left, its drones may still find flights that keep apart
-        order, dep = flights.schedule_repaired(flights.initial_order(cycles=True), REPAIRS)
+        order, dep = flights.schedule_repaired(flights.initial_order(cycles=True), repairs)
     except ValueError:
         return None
     return _Candidate(kind, choice, flights, order, dep)

@@ -10,6 +10,7 @@ from hypothesis import strategies as st
 
 from stsf.heuristics.airspace import (
     GROUND,
+    REPAIRS,
     PathChooser,
     _flown,
     _layer_graph,
@@ -341,7 +342,7 @@ def test_shared_layers_keep_meeting_columns_apart_and_fly():
         assert path[2][:2].tolist() == goals[k][:2].tolist()
     _, _, both = _layer_graph(starts, goals, np.full(inst.n, 1.5))
     assert all(paths[i][1][2] != paths[j][1][2] for i in range(inst.n) for j in both[i])
-    flown = _flown(PathChooser(inst), "layers", None)
+    flown = _flown(PathChooser(inst), "layers", None, REPAIRS)
     assert flown is not None
     trajectories = [
         Trajectory(t.id, t.knots, paths[k])
