@@ -26,7 +26,14 @@ from dataclasses import dataclass, field
 import numpy as np
 import shapely
 
-from .geometry import group_by_key, lazy_njit, norm, segment_pairs_within, stadium_interval
+from .geometry import (
+    cut_intervals,
+    group_by_key,
+    lazy_njit,
+    norm,
+    segment_pairs_within,
+    stadium_interval,
+)
 from .instance import Instance
 
 DEFAULT_SLICE_FACTOR = 1.0
@@ -282,17 +289,17 @@ def _slice_pieces(seg, a, b, radius, raw, clipped, slice_factor, memory_limit=No
     # short raw hi]: the sliced side ("long") and the side recomputed per slice ("short");
     # pieces that are not sliced keep their exact projection, sliced ones recompute it
     floats = [np.ascontiguousarray(x, dtype=np.float64) for x in (*clipped, *raw)]
-    piece, k, ends = _slices(count, along_a, *floats)
     a, b = a.astype(np.int64, copy=False), b.astype(np.int64, copy=False)
-    al = along_a[piece]
-    long_seg = np.where(al, a[piece], b[piece])
-    short_seg = np.where(al, b[piece], a[piece])
-    sliced = np.flatnonzero(count[piece] > 1)
-    ls, ss = long_seg[sliced], short_seg[sliced]
-    e0 = seg.p0[ls] + ends[sliced, 0, None] * seg.u[ls]
-    e1 = seg.p0[ls] + ends[sliced, 1, None] * seg.u[ls]
-    ends[sliced, 4], ends[sliced, 5] = stadium_interval(
-        seg.p0[ss], seg.u[ss], e0, e1, radius[piece[sliced]]
+    piece, k, ends, long_seg, short_seg, al, cut = _slices(count, along_a, a, b, *floats)
+    sliced = np.flatnonzero(cut)
+    ends[sliced, 4], ends[sliced, 5] = cut_intervals(
+        seg.p0,
+        seg.u,
+        short_seg[sliced],
+        long_seg[sliced],
+        ends[sliced, 0],
+        ends[sliced, 1],
+        radius[piece[sliced]],
     )
     box_seg, lo, hi, raw_lo, raw_hi, inner_lo, inner_hi, ok = _slice_sides(
         al, long_seg, short_seg, k, count[piece], ends, np.ascontiguousarray(seg.length)
@@ -304,21 +311,28 @@ def _slice_pieces(seg, a, b, radius, raw, clipped, slice_factor, memory_limit=No
 
 
 @lazy_njit(
-    "Tuple((int64[::1], int64[::1], float64[:, ::1]))(int64[::1], boolean[::1], float64[::1], "
+    "Tuple((int64[::1], int64[::1], float64[:, ::1], int64[::1], int64[::1], boolean[::1], "
+    "boolean[::1]))(int64[::1], boolean[::1], int64[::1], int64[::1], float64[::1], "
     "float64[::1], float64[::1], float64[::1], float64[::1], float64[::1], float64[::1], "
     "float64[::1])"
 )
 def _slices(
-    count, along_a, ca_lo, ca_hi, cb_lo, cb_hi, ra_lo, ra_hi, rb_lo, rb_hi
+    count, along_a, a, b, ca_lo, ca_hi, cb_lo, cb_hi, ra_lo, ra_hi, rb_lo, rb_hi
 ):  # pragma: no cover - compiled
-    """`_slice_pieces`' slices: per slice its piece, its index in it and [x0, x1, long raw
-    lo, long raw hi, short raw lo, short raw hi] (the last two the piece's own)."""
+    """`_slice_pieces`' slices: per slice its piece, its index in it, [x0, x1, long raw lo,
+    long raw hi, short raw lo, short raw hi] (the last two the piece's own), the segments of
+    its long and short side, whether the long side is a's and whether the piece is sliced
+    (its short range to be recomputed)."""
     total = 0
     for p in range(len(count)):
         total += count[p]
     piece = np.empty(total, dtype=np.int64)
     index = np.empty(total, dtype=np.int64)
     ends = np.empty((total, 6))
+    long_seg = np.empty(total, dtype=np.int64)
+    short_seg = np.empty(total, dtype=np.int64)
+    al = np.empty(total, dtype=np.bool_)
+    cut = np.empty(total, dtype=np.bool_)
     x = 0
     for p in range(len(count)):
         n = count[p]
@@ -331,6 +345,7 @@ def _slices(
                 rb_lo[p],
                 rb_hi[p],
             )
+            ls, ss = a[p], b[p]
         else:
             lo, hi, r_lo, r_hi, s_lo, s_hi = (
                 cb_lo[p],
@@ -340,6 +355,7 @@ def _slices(
                 ra_lo[p],
                 ra_hi[p],
             )
+            ls, ss = b[p], a[p]
         step = (hi - lo) / n
         for k in range(n):
             x0 = lo + k * step
@@ -349,8 +365,10 @@ def _slices(
             ends[x, 2] = r_lo if k == 0 else x0
             ends[x, 3] = r_hi if k == n - 1 else x1
             ends[x, 4], ends[x, 5] = s_lo, s_hi
+            long_seg[x], short_seg[x] = ls, ss
+            al[x], cut[x] = along_a[p], n > 1
             x += 1
-    return piece, index, ends
+    return piece, index, ends, long_seg, short_seg, al, cut
 
 
 @lazy_njit(

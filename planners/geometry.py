@@ -266,56 +266,63 @@ def _roots(beta, rel2, rr):  # pragma: no cover - compiled
     return np.inf, -np.inf
 
 
+@kernel_helper
+def _capsule_row(ox, oy, oz, ux, uy, uz, ax, ay, az, bx, by, bz, r):  # pragma: no cover
+    """The open interval of s where o + s u (u unit) lies within r of the segment [a, b],
+    i.e. inside its capsule: the slab 0 < w.(x - a) < |b - a| met with the infinite cylinder
+    around the axis w (the perpendicular part rel_perp + s u_perp moves along a line in the
+    plane normal to w; with k = |u_perp| and e = u_perp / k, a disc interval in the parameter
+    k s, solved with the squared distance of that line from the axis computed directly, with
+    no cancellation between beta^2 and |rel_perp|^2), joined with the balls at both ends;
+    unclipped, empty as (inf, -inf). Scalar arithmetic (no arrays of three per row)."""
+    wx, wy, wz = bx - ax, by - ay, bz - az
+    m = np.sqrt(_dot3(wx, wy, wz, wx, wy, wz))
+    wx, wy, wz = wx / m, wy / m, wz / m
+    rx, ry, rz = ox - ax, oy - ay, oz - az
+    rr = r * r
+    c, k = _dot3(wx, wy, wz, rx, ry, rz), _dot3(wx, wy, wz, ux, uy, uz)
+    a_lo, a_hi = _band(c, k, 0.0, m)  # the slab along w
+    px, py, pz = rx - c * wx, ry - c * wy, rz - c * wz  # the cylinder: rel_perp
+    vx, vy, vz = ux - k * wx, uy - k * wy, uz - k * wz  # u_perp
+    kk = np.sqrt(_dot3(vx, vy, vz, vx, vy, vz))
+    if kk < _PARALLEL:
+        inside = _dot3(px, py, pz, px, py, pz) < rr
+        b_lo, b_hi = (-np.inf, np.inf) if inside else (np.inf, -np.inf)
+    else:
+        ex, ey, ez = vx / kk, vy / kk, vz / kk
+        beta = _dot3(ex, ey, ez, px, py, pz)
+        mx, my, mz = px - beta * ex, py - beta * ey, pz - beta * ez
+        disc = rr - _dot3(mx, my, mz, mx, my, mz)
+        b_lo, b_hi = np.inf, -np.inf
+        if disc > 0:
+            root = np.sqrt(disc)
+            b_lo, b_hi = (-beta - root) / kk, (-beta + root) / kk
+    lo, hi = max(a_lo, b_lo), min(a_hi, b_hi)
+    if lo >= hi:
+        lo, hi = np.inf, -np.inf
+    d0_lo, d0_hi = _ball(rx, ry, rz, ux, uy, uz, rr)
+    sx, sy, sz = ox - bx, oy - by, oz - bz
+    d1_lo, d1_hi = _ball(sx, sy, sz, ux, uy, uz, rr)
+    lo, hi = min(min(lo, d0_lo), d1_lo), max(max(hi, d0_hi), d1_hi)
+    if lo >= hi:
+        lo, hi = np.inf, -np.inf
+    return lo, hi
+
+
 @lazy_njit(
     "Tuple((float64[::1], float64[::1]))(float64[:, ::1], float64[:, ::1], float64[:, ::1], "
     "float64[:, ::1], float64[::1])"
 )
 def _capsule_kernel(p0, u, q0, q1, radius):  # pragma: no cover - compiled
-    """Per row: the open interval of s where p0 + s u (u unit) lies within `radius` of the
-    segment [q0, q1], i.e. inside its capsule: the slab 0 < w.(x - q0) < |q1 - q0| met with
-    the infinite cylinder around the axis w (the perpendicular part rel_perp + s u_perp moves
-    along a line in the plane normal to w; with k = |u_perp| and e = u_perp / k, a disc
-    interval in the parameter k s, solved with the squared distance of that line from the
-    axis computed directly, with no cancellation between beta^2 and |rel_perp|^2), joined
-    with the balls at both ends; unclipped, empty as (inf, -inf). Scalar arithmetic (no
-    arrays of three per row)."""
+    """Per row: `_capsule_row` of p0 + s u (u unit) and the segment [q0, q1]."""
     n = p0.shape[0]
     out_lo = np.empty(n)
     out_hi = np.empty(n)
     for i in range(n):
-        ux, uy, uz = u[i, 0], u[i, 1], u[i, 2]
-        wx, wy, wz = q1[i, 0] - q0[i, 0], q1[i, 1] - q0[i, 1], q1[i, 2] - q0[i, 2]
-        m = np.sqrt(_dot3(wx, wy, wz, wx, wy, wz))
-        wx, wy, wz = wx / m, wy / m, wz / m
-        rx, ry, rz = p0[i, 0] - q0[i, 0], p0[i, 1] - q0[i, 1], p0[i, 2] - q0[i, 2]
-        rr = radius[i] * radius[i]
-        c, k = _dot3(wx, wy, wz, rx, ry, rz), _dot3(wx, wy, wz, ux, uy, uz)
-        a_lo, a_hi = _band(c, k, 0.0, m)  # the slab along w
-        px, py, pz = rx - c * wx, ry - c * wy, rz - c * wz  # the cylinder: rel_perp
-        vx, vy, vz = ux - k * wx, uy - k * wy, uz - k * wz  # u_perp
-        kk = np.sqrt(_dot3(vx, vy, vz, vx, vy, vz))
-        if kk < _PARALLEL:
-            inside = _dot3(px, py, pz, px, py, pz) < rr
-            b_lo, b_hi = (-np.inf, np.inf) if inside else (np.inf, -np.inf)
-        else:
-            ex, ey, ez = vx / kk, vy / kk, vz / kk
-            beta = _dot3(ex, ey, ez, px, py, pz)
-            mx, my, mz = px - beta * ex, py - beta * ey, pz - beta * ez
-            disc = rr - _dot3(mx, my, mz, mx, my, mz)
-            b_lo, b_hi = np.inf, -np.inf
-            if disc > 0:
-                root = np.sqrt(disc)
-                b_lo, b_hi = (-beta - root) / kk, (-beta + root) / kk
-        lo, hi = max(a_lo, b_lo), min(a_hi, b_hi)
-        if lo >= hi:
-            lo, hi = np.inf, -np.inf
-        d0_lo, d0_hi = _ball(rx, ry, rz, ux, uy, uz, rr)
-        sx, sy, sz = p0[i, 0] - q1[i, 0], p0[i, 1] - q1[i, 1], p0[i, 2] - q1[i, 2]
-        d1_lo, d1_hi = _ball(sx, sy, sz, ux, uy, uz, rr)
-        lo, hi = min(min(lo, d0_lo), d1_lo), max(max(hi, d0_hi), d1_hi)
-        if lo >= hi:
-            lo, hi = np.inf, -np.inf
-        out_lo[i], out_hi[i] = lo, hi
+        out_lo[i], out_hi[i] = _capsule_row(
+            p0[i, 0], p0[i, 1], p0[i, 2], u[i, 0], u[i, 1], u[i, 2],
+            q0[i, 0], q0[i, 1], q0[i, 2], q1[i, 0], q1[i, 1], q1[i, 2], radius[i],
+        )  # fmt: skip
     return out_lo, out_hi
 
 
@@ -334,37 +341,105 @@ def _disc(rx, ry, ux, uy, rr):  # pragma: no cover - compiled
     return _roots(ux * rx + uy * ry, rx * rx + ry * ry, rr)
 
 
+@kernel_helper
+def _stadium_row(px, py, ux, uy, ax, ay, bx, by, r):  # pragma: no cover - compiled
+    """`stadium_interval` of one 2-D row (p0 + s u, the segment [a, b]), the numpy form's
+    operations in its order (the strip of the segment's slab and its normal band, joined with
+    the discs at both ends): bit-identical to it."""
+    wx, wy = bx - ax, by - ay
+    m = np.hypot(wx, wy)
+    wx, wy = wx / m, wy / m
+    rx, ry = px - ax, py - ay
+    a_lo, a_hi = _band(wx * rx + wy * ry, wx * ux + wy * uy, 0.0, m)
+    b_lo, b_hi = _band(-wy * rx + wx * ry, -wy * ux + wx * uy, -r, r)
+    lo, hi = max(a_lo, b_lo), min(a_hi, b_hi)
+    if lo >= hi:
+        lo, hi = np.inf, -np.inf
+    rr = r * r
+    d0_lo, d0_hi = _disc(rx, ry, ux, uy, rr)
+    d1_lo, d1_hi = _disc(px - bx, py - by, ux, uy, rr)
+    lo, hi = min(min(lo, d0_lo), d1_lo), max(max(hi, d0_hi), d1_hi)
+    if lo >= hi:
+        lo, hi = np.inf, -np.inf
+    return lo, hi
+
+
 @lazy_njit(
     "Tuple((float64[::1], float64[::1]))(float64[:, ::1], float64[:, ::1], float64[:, ::1], "
     "float64[:, ::1], float64[::1])"
 )
 def _stadium_kernel(p0, u, q0, q1, radius):  # pragma: no cover - compiled
-    """`stadium_interval` in 2-D, row by row, the numpy form's operations in its order (the
-    strip of the segment's slab and its normal band, joined with the discs at both ends):
-    bit-identical to it, without its temporaries (2-D boxes of 1,000 robots: 1.5 million
-    slices recomputed)."""
+    """`stadium_interval` in 2-D, row by row (`_stadium_row`), without the numpy form's
+    temporaries (2-D boxes of 1,000 robots: 1.5 million slices recomputed)."""
     n = p0.shape[0]
     out_lo = np.empty(n)
     out_hi = np.empty(n)
     for i in range(n):
-        ux, uy = u[i, 0], u[i, 1]
-        wx, wy = q1[i, 0] - q0[i, 0], q1[i, 1] - q0[i, 1]
-        m = np.hypot(wx, wy)
-        wx, wy = wx / m, wy / m
-        rx, ry = p0[i, 0] - q0[i, 0], p0[i, 1] - q0[i, 1]
-        r = radius[i]
-        a_lo, a_hi = _band(wx * rx + wy * ry, wx * ux + wy * uy, 0.0, m)
-        b_lo, b_hi = _band(-wy * rx + wx * ry, -wy * ux + wx * uy, -r, r)
-        lo, hi = max(a_lo, b_lo), min(a_hi, b_hi)
-        if lo >= hi:
-            lo, hi = np.inf, -np.inf
-        rr = r * r
-        d0_lo, d0_hi = _disc(rx, ry, ux, uy, rr)
-        d1_lo, d1_hi = _disc(p0[i, 0] - q1[i, 0], p0[i, 1] - q1[i, 1], ux, uy, rr)
-        lo, hi = min(min(lo, d0_lo), d1_lo), max(max(hi, d0_hi), d1_hi)
-        if lo >= hi:
-            lo, hi = np.inf, -np.inf
-        out_lo[i], out_hi[i] = lo, hi
+        out_lo[i], out_hi[i] = _stadium_row(
+            p0[i, 0], p0[i, 1], u[i, 0], u[i, 1], q0[i, 0], q0[i, 1], q1[i, 0], q1[i, 1], radius[i]
+        )
+    return out_lo, out_hi
+
+
+def cut_intervals(
+    p0: np.ndarray,
+    u: np.ndarray,
+    line: np.ndarray,
+    cut: np.ndarray,
+    x0: np.ndarray,
+    x1: np.ndarray,
+    radius: np.ndarray,
+) -> tuple[np.ndarray, np.ndarray]:
+    """Per row: `stadium_interval` of the line of segment `line` (p0[line] + s u[line]) and
+    the piece [x0, x1] of segment `cut` (p0[cut] + x u[cut]), without gathering the rows'
+    points first (a conflict model's 1.4 million slices: 0.3 s of copies). `p0`, `u`: (S, dim)
+    start points and unit directions of the segments; the same bits as `stadium_interval`."""
+    args = (
+        np.ascontiguousarray(p0, dtype=np.float64),
+        np.ascontiguousarray(u, dtype=np.float64),
+        np.ascontiguousarray(line, dtype=np.int64),
+        np.ascontiguousarray(cut, dtype=np.int64),
+        *(np.ascontiguousarray(x, dtype=np.float64) for x in (x0, x1, radius)),
+    )
+    return (_capsule_cuts if np.shape(p0)[-1] == 3 else _stadium_cuts)(*args)
+
+
+_CUTS = (
+    "Tuple((float64[::1], float64[::1]))(float64[:, ::1], float64[:, ::1], int64[::1], "
+    "int64[::1], float64[::1], float64[::1], float64[::1])"
+)
+
+
+@lazy_njit(_CUTS)
+def _stadium_cuts(p0, u, line, cut, x0, x1, radius):  # pragma: no cover - compiled
+    """`cut_intervals` in 2-D."""
+    n = len(line)
+    out_lo = np.empty(n)
+    out_hi = np.empty(n)
+    for i in range(n):
+        s, c = line[i], cut[i]
+        ax, ay = p0[c, 0] + x0[i] * u[c, 0], p0[c, 1] + x0[i] * u[c, 1]
+        bx, by = p0[c, 0] + x1[i] * u[c, 0], p0[c, 1] + x1[i] * u[c, 1]
+        out_lo[i], out_hi[i] = _stadium_row(
+            p0[s, 0], p0[s, 1], u[s, 0], u[s, 1], ax, ay, bx, by, radius[i]
+        )
+    return out_lo, out_hi
+
+
+@lazy_njit(_CUTS)
+def _capsule_cuts(p0, u, line, cut, x0, x1, radius):  # pragma: no cover - compiled
+    """`cut_intervals` in 3-D."""
+    n = len(line)
+    out_lo = np.empty(n)
+    out_hi = np.empty(n)
+    for i in range(n):
+        s, c = line[i], cut[i]
+        a = (p0[c, 0] + x0[i] * u[c, 0], p0[c, 1] + x0[i] * u[c, 1], p0[c, 2] + x0[i] * u[c, 2])
+        b = (p0[c, 0] + x1[i] * u[c, 0], p0[c, 1] + x1[i] * u[c, 1], p0[c, 2] + x1[i] * u[c, 2])
+        out_lo[i], out_hi[i] = _capsule_row(
+            p0[s, 0], p0[s, 1], p0[s, 2], u[s, 0], u[s, 1], u[s, 2],
+            a[0], a[1], a[2], b[0], b[1], b[2], radius[i],
+        )  # fmt: skip
     return out_lo, out_hi
 
 

@@ -68,3 +68,31 @@ def test_the_compiled_2d_stadium_interval_is_bit_identical_to_the_numpy_form(see
     compiled = _capsule_intervals(p0, u, q0, q1, radius, _stadium_kernel)
     for a, b in zip(numpy_form, compiled, strict=True):
         assert np.array_equal(a, b)
+
+
+@settings(max_examples=40, deadline=None)
+@given(st.integers(0, 2**32 - 1), st.integers(1, 40), st.sampled_from([2, 3]))
+def test_cut_intervals_are_stadium_intervals_of_the_gathered_rows(seed, rows, dim):
+    """`cut_intervals` (the conflict model's slices, by segment index) gives the bits of
+    `stadium_interval` on the rows gathered first, in 2-D and 3-D."""
+    from stsf.planners.geometry import cut_intervals
+
+    rng = np.random.default_rng(seed)
+    p0 = rng.normal(size=(8, dim)) * 4
+    u = rng.normal(size=(8, dim))
+    u[::3] = u[1::3]  # some parallel segments
+    u /= np.sqrt((u * u).sum(axis=1))[:, None]
+    line, cut = rng.integers(0, 8, rows), rng.integers(0, 8, rows)
+    x0 = rng.uniform(0, 3, rows)
+    x1 = x0 + rng.uniform(0.01, 2, rows)
+    radius = rng.uniform(0.05, 3.0, rows)
+    got = cut_intervals(p0, u, line, cut, x0, x1, radius)
+    want = stadium_interval(
+        p0[line],
+        u[line],
+        p0[cut] + x0[:, None] * u[cut],
+        p0[cut] + x1[:, None] * u[cut],
+        radius,
+    )
+    for a, b in zip(got, want, strict=True):
+        assert np.array_equal(a, b)
