@@ -39,6 +39,7 @@ from numba import njit
 from ..milp.model import possible_orders, tie_groups
 from ..milp.orders import arc_passage_times, trajectory_passage_times
 from ..planners.conflicts import DEFAULT_SLICE_FACTOR, build_conflict_model, distinct_per_robot
+from ..planners.geometry import group_by_key
 from ..planners.instance import (
     InputError,
     Instance,
@@ -201,12 +202,13 @@ class _BoxSet:
 
     @classmethod
     def of(cls, model, instance: Instance) -> _BoxSet:
-        mid = (model.lo + model.hi) / 2
-        seg = np.zeros(model.robot.shape, dtype=np.int64)
-        for r, robot in enumerate(instance.robots):
-            boxes, side = model.boxes_of(r)
-            found = np.searchsorted(robot.cumulative_length, mid[boxes, side], side="right") - 1
-            seg[boxes, side] = np.clip(found, 0, len(robot.path) - 2)
+        cum = [r.cumulative_length for r in instance.robots]
+        seg = _segment_of(
+            np.concatenate(cum).astype(np.float64),
+            np.concatenate([[0], np.cumsum([len(c) for c in cum])]).astype(np.int64),
+            np.ascontiguousarray(model.robot, dtype=np.int64),
+            (model.lo + model.hi) / 2,
+        )
         return cls(model.n_robots, model.robot, model.lo, model.hi, model.start, model.goal, seg)
 
     @classmethod
@@ -290,6 +292,26 @@ class _BoxSet:
         and the entry and exit times (B, 2)."""
         entry, exit_ = trajectory_passage_times(self, trajectories)
         return clears_first(entry, exit_, ORDER_TOL) & possible_orders(self), entry, exit_
+
+
+@njit("int64[:, ::1](float64[::1], int64[::1], int64[:, ::1], float64[:, ::1])", cache=True)
+def _segment_of(cum, ptr, robot, mid):  # pragma: no cover - compiled
+    """Per box side: the segment of its robot's path that holds the side's midpoint (robot
+    r's cumulative lengths cum[ptr[r] : ptr[r + 1]]; np.searchsorted(..., side="right") - 1
+    clipped to the segments, by bisection)."""
+    out = np.empty(robot.shape, dtype=np.int64)
+    for x in range(robot.shape[0]):
+        for d in range(2):
+            base, n = ptr[robot[x, d]], ptr[robot[x, d] + 1] - ptr[robot[x, d]]
+            lo, hi, value = 0, n, mid[x, d]
+            while lo < hi:
+                m = (lo + hi) // 2
+                if cum[base + m] <= value:
+                    lo = m + 1
+                else:
+                    hi = m
+            out[x, d] = min(max(lo - 1, 0), n - 2)
+    return out
 
 
 _BOX_FIELDS = ("robot", "lo", "hi", "start", "goal", "seg")
@@ -585,12 +607,16 @@ def pareto_front(key: np.ndarray, h: np.ndarray, g: np.ndarray) -> np.ndarray:
     """Mask of the dependencies (group `key`: one source and one target robot; reach arc h,
     gate arc g) that no other of their group implies: (h2, g2) implies (h1, g1) when h2 >= h1
     and g2 <= g1 (waiting at g2 for h2 covers waiting at g1 for h1). Of equal ones the first
-    stays (the order `np.lexsort((-h, g, key))` gives; one stable sort by key and one per
-    group in `_front_grouped`, 7x faster at 1.5 M)."""
+    stays (the order `np.lexsort((-h, g, key))` gives; one stable sort by key, a counting
+    sort where the keys are dense as robot pairs are, and one per group in `_front_grouped`)."""
     key = np.asarray(key, dtype=np.int64)
     if len(key) == 0:
         return np.zeros(0, dtype=bool)
-    order = np.argsort(key, kind="stable")
+    size = int(key.max()) + 1
+    if key.min() >= 0 and size <= 4 * len(key) + 4096:  # a counting sort (robot pairs)
+        order = group_by_key(key, size, np.arange(len(key), dtype=np.int64))[1]
+    else:
+        order = np.argsort(key, kind="stable")
     keep = np.zeros(len(key), dtype=bool)
     keep[order] = _front_grouped(
         key[order],

@@ -420,23 +420,76 @@ class _PathBoxes:
 
 def _path_boxes(seg: _Segments, bx: _Boxes, eps: float) -> _PathBoxes:
     """Flags, eps widening at joints and path coordinates."""
-    s = bx.seg
-    seg_len = seg.length[s]
-    start = seg.first[s] & (bx.raw_lo < 0.0)
-    goal = seg.last[s] & (bx.raw_hi > seg_len)
-    # Widen where the obstacle continues into a neighbouring box: internal slice boundaries and
-    # polyline vertices (clipped at a segment end that is not the path end).
-    widen_lo = bx.inner_lo | ((bx.raw_lo <= 0.0) & ~seg.first[s])
-    widen_hi = bx.inner_hi | ((bx.raw_hi >= seg_len) & ~seg.last[s])
-    robot = seg.robot[s]
-    offset = seg.offset[s]
-    path_len = seg.path_length[robot]
-    lo = np.maximum(offset + bx.lo - np.where(widen_lo, eps, 0.0), 0.0)
-    hi = np.minimum(offset + bx.hi + np.where(widen_hi, eps, 0.0), path_len)
-    lo = np.where(start, 0.0, lo)
-    hi = np.where(goal, path_len, hi)
+    robot, lo, hi, start, goal = _path_sides(
+        bx.seg,
+        bx.lo,
+        bx.hi,
+        bx.raw_lo,
+        bx.raw_hi,
+        bx.inner_lo,
+        bx.inner_hi,
+        np.ascontiguousarray(seg.length, dtype=np.float64),
+        seg.first,
+        seg.last,
+        seg.robot.astype(np.int64, copy=False),
+        np.ascontiguousarray(seg.offset, dtype=np.float64),
+        np.ascontiguousarray(seg.path_length, dtype=np.float64),
+        float(eps),
+    )
     # Canonical order: robot[:, 0] < robot[:, 1] holds by construction of the candidate pairs.
     return _PathBoxes(robot, lo, hi, start, goal, bx.conflict, seg.path_length)
+
+
+@lazy_njit(
+    "Tuple((int64[:, ::1], float64[:, ::1], float64[:, ::1], boolean[:, ::1], "
+    "boolean[:, ::1]))(int64[:, ::1], float64[:, ::1], float64[:, ::1], float64[:, ::1], "
+    "float64[:, ::1], boolean[:, ::1], boolean[:, ::1], float64[::1], boolean[::1], "
+    "boolean[::1], int64[::1], float64[::1], float64[::1], float64)"
+)
+def _path_sides(
+    s,
+    b_lo,
+    b_hi,
+    raw_lo,
+    raw_hi,
+    inner_lo,
+    inner_hi,
+    length,
+    first,
+    last,
+    owner,
+    offset,
+    path_length,
+    eps,
+):  # pragma: no cover - compiled
+    """`_path_boxes` side by side: a side holds its robot's start (goal) where its segment is
+    the path's first (last) and the raw projection passes its end; it is widened by `eps`
+    where the obstacle continues into a neighbouring box (an internal slice boundary, or a
+    polyline vertex it is clipped at), then put in path coordinates and clipped to the path.
+    The numpy form's operations in its order: bit-identical."""
+    nb = s.shape[0]
+    robot = np.empty((nb, 2), dtype=np.int64)
+    lo, hi = np.empty((nb, 2)), np.empty((nb, 2))
+    start = np.empty((nb, 2), dtype=np.bool_)
+    goal = np.empty((nb, 2), dtype=np.bool_)
+    for x in range(nb):
+        for d in range(2):
+            g = s[x, d]
+            seg_len = length[g]
+            start[x, d] = first[g] and raw_lo[x, d] < 0.0
+            goal[x, d] = last[g] and raw_hi[x, d] > seg_len
+            widen_lo = inner_lo[x, d] or (raw_lo[x, d] <= 0.0 and not first[g])
+            widen_hi = inner_hi[x, d] or (raw_hi[x, d] >= seg_len and not last[g])
+            r = owner[g]
+            robot[x, d] = r
+            full = path_length[r]
+            a = offset[g] + b_lo[x, d] - (eps if widen_lo else 0.0)
+            b = offset[g] + b_hi[x, d] + (eps if widen_hi else 0.0)
+            a = a if a >= 0.0 else 0.0  # np.maximum(a, 0.0), signed zeros and all
+            b = b if b <= full else full  # np.minimum(b, full)
+            lo[x, d] = 0.0 if start[x, d] else a
+            hi[x, d] = full if goal[x, d] else b
+    return robot, lo, hi, start, goal
 
 
 def _assemble(instance, boxes: _PathBoxes, slice_factor, eps, checkpoints=True) -> ConflictModel:
@@ -525,8 +578,5 @@ def _distinct_of_groups(values, count, grouped):  # pragma: no cover - compiled
 
 def _robot_box_index(n, robot):
     """CSR index robot -> entries (box << 1 | side), ascending box order."""
-    nb = len(robot)
-    owners = robot.reshape(-1)  # entry e = 2*box + side
-    order = np.argsort(owners, kind="stable")
-    ptr = np.searchsorted(owners[order], np.arange(n + 1))
-    return ptr, order.astype(np.int64) if nb else np.zeros(0, dtype=np.int64)
+    owners = np.ascontiguousarray(robot.reshape(-1), dtype=np.int64)  # entry e = 2*box + side
+    return group_by_key(owners, n, np.arange(len(owners), dtype=np.int64))
