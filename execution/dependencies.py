@@ -128,7 +128,7 @@ def read_passings(
         pieces = boxes.pieces_of(shared)
         refined = max(refined, len(pieces))
         finer = _BoxSet.of_pieces(touching, pieces, factor, model.eps)
-        keep = np.flatnonzero(~np.isin(boxes.piece_keys(), _piece_key(pieces)))
+        keep = _runs(~np.isin(boxes.piece_keys(), _piece_key(pieces)))
         found = finer.ordered(trajectories)  # only the new boxes' passages are read
         boxes = boxes.replaced(keep, finer)
         ordered, entry, exit_ = (
@@ -270,7 +270,7 @@ class _BoxSet:
         return np.unique(self.pieces(mask), axis=0)
 
     def replaced(self, keep: np.ndarray, other: _BoxSet) -> _BoxSet:
-        """The boxes `keep` (indices), then `other`'s."""
+        """The boxes of the runs `keep` (`_kept_and`), then `other`'s."""
         return _BoxSet(
             self.n_robots,
             *(_kept_and(getattr(self, f), keep, getattr(other, f)) for f in _BOX_FIELDS),
@@ -318,13 +318,24 @@ _BOX_FIELDS = ("robot", "lo", "hi", "start", "goal", "seg")
 
 
 def _kept_and(a: np.ndarray, keep: np.ndarray, b: np.ndarray) -> np.ndarray:
-    """a's rows `keep` (indices, ascending), then b's, written once (np.take: 7x faster than
-    np.compress on rows of two)."""
-    n = len(keep)
+    """a's rows in the runs `keep` ((R, 2) [start, stop), ascending: `_runs`), then b's,
+    written once by slices (a few shared pieces leave a few long runs: memcpy, 10x faster
+    than np.compress on rows of two)."""
+    sizes = keep[:, 1] - keep[:, 0]
+    n = int(sizes.sum())
     out = np.empty((n + len(b), *a.shape[1:]), dtype=a.dtype)
-    np.take(a, keep, axis=0, out=out[:n])
+    at = 0
+    for (lo, hi), size in zip(keep.tolist(), sizes.tolist(), strict=True):
+        out[at : at + size] = a[lo:hi]
+        at += size
     out[n:] = b
     return out
+
+
+def _runs(mask: np.ndarray) -> np.ndarray:
+    """(R, 2) [start, stop) of the runs of True in `mask`."""
+    edges = np.flatnonzero(np.diff(np.concatenate([[False], mask, [False]]).astype(np.int8)))
+    return edges.reshape(-1, 2)
 
 
 def _piece_key(rows: np.ndarray) -> np.ndarray:
