@@ -119,8 +119,7 @@ def read_passings(
     touching = _touching(followed)
     model = build_conflict_model(touching, slice_factor=slice_factor, boxes_only=True)
     boxes = _BoxSet.of(model, followed)
-    ordered, entry, exit_ = boxes.ordered(trajectories)
-    shared = ~(ordered[:, 0] | ordered[:, 1])
+    first, shared = boxes.passed(trajectories)
     stats: dict[str, Any] = {"boxes_shared": int(shared.sum())}
     factor, refined = slice_factor, 0
     while shared.any() and factor / REFINE >= finest * (1 - 1e-12):
@@ -129,18 +128,14 @@ def read_passings(
         refined = max(refined, len(pieces))
         finer = _BoxSet.of_pieces(touching, pieces, factor, model.eps)
         keep = _runs(~np.isin(boxes.piece_keys(), _piece_key(pieces)))
-        found = finer.ordered(trajectories)  # only the new boxes' passages are read
+        found = finer.passed(trajectories)  # only the new boxes' passages are read
         boxes = boxes.replaced(keep, finer)
-        ordered, entry, exit_ = (
-            _kept_and(a, keep, b) for a, b in zip((ordered, entry, exit_), found, strict=True)
-        )
-        shared = ~(ordered[:, 0] | ordered[:, 1])
+        first, shared = (_kept_and(a, keep, b) for a, b in zip((first, shared), found, strict=True))
     stats.update(
         refined_pieces=refined,
         finest_slice_factor=factor,
         unresolved_boxes=int(shared.sum()),
     )
-    first = _first_sides(boxes, ordered, entry, exit_)
     paths = tuple(t.path for t in trajectories)
     return Passings(
         followed,
@@ -287,11 +282,14 @@ class _BoxSet:
         entries = order[ptr[r] : ptr[r + 1]]
         return entries >> 1, entries & 1
 
-    def ordered(self, trajectories: list[Trajectory]):
-        """(B, 2) bool: side d's robot leaves the box before the other one enters, in the plan;
-        and the entry and exit times (B, 2)."""
+    def passed(self, trajectories: list[Trajectory]) -> tuple[np.ndarray, np.ndarray]:
+        """(B,) the side that clears each box first (`_first_sides`) and (B,) whether the plan
+        has both robots inside at once (neither side's robot leaves the box before the other
+        one enters): the boxes to cut finer."""
         entry, exit_ = trajectory_passage_times(self, trajectories)
-        return clears_first(entry, exit_, ORDER_TOL) & possible_orders(self), entry, exit_
+        possible = possible_orders(self)
+        ordered = clears_first(entry, exit_, ORDER_TOL) & possible
+        return _first_sides(possible, ordered, entry, exit_), ~(ordered[:, 0] | ordered[:, 1])
 
 
 @njit("int64[:, ::1](float64[::1], int64[::1], int64[:, ::1], float64[:, ::1])", cache=True)
@@ -345,13 +343,14 @@ def _piece_key(rows: np.ndarray) -> np.ndarray:
     return ((rows[:, 0] << 11 | rows[:, 1]) << 20 | rows[:, 2]) << 11 | rows[:, 3]
 
 
-def _first_sides(boxes: _BoxSet, ordered: np.ndarray, entry, exit_) -> np.ndarray:
+def _first_sides(possible: np.ndarray, ordered: np.ndarray, entry, exit_) -> np.ndarray:
     """The side that clears each box first: the plan's order; where the plan held both robots
-    inside at the finest boxes (a plan whose robots touch), the order the plan breaks least
-    (the smaller overlap of the two windows) among those the flags allow. A dependency graph
-    is safe with any order; `graph_of` checks that the orders close no cycle."""
+    inside (a plan whose robots touch, at the finest boxes), the order the plan breaks least
+    (the smaller overlap of the two windows) among those the flags allow (`possible`). A
+    dependency graph is safe with any order; `graph_of` checks that the orders close no cycle.
+    """
     overlap = exit_ - entry[:, ::-1]  # side d first: how long d is still inside after entry
-    overlap = np.where(possible_orders(boxes), overlap, np.inf)
+    overlap = np.where(possible, overlap, np.inf)
     guess = np.where(overlap[:, 0] <= overlap[:, 1], 0, 1)
     return np.where(ordered[:, 0], 0, np.where(ordered[:, 1], 1, guess)).astype(np.int64)
 
