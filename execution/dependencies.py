@@ -36,7 +36,7 @@ from typing import Any
 import numpy as np
 from numba import njit
 
-from ..milp.model import possible_orders, tie_groups
+from ..milp.model import tie_groups
 from ..milp.orders import arc_passage_times, trajectory_passage_times
 from ..planners.conflicts import DEFAULT_SLICE_FACTOR, build_conflict_model, distinct_per_robot
 from ..planners.geometry import group_by_key
@@ -48,7 +48,6 @@ from ..planners.instance import (
     load_document,
     write_json,
 )
-from ..planners.timing import clears_first
 from ..planners.trajectory import Trajectory
 from ..planners.verify import followed_instance
 
@@ -285,11 +284,10 @@ class _BoxSet:
     def passed(self, trajectories: list[Trajectory]) -> tuple[np.ndarray, np.ndarray]:
         """(B,) the side that clears each box first (`_first_sides`) and (B,) whether the plan
         has both robots inside at once (neither side's robot leaves the box before the other
-        one enters): the boxes to cut finer."""
+        one enters, `clears_first`, among the orders `possible_orders` allows): the boxes to
+        cut finer."""
         entry, exit_ = trajectory_passage_times(self, trajectories)
-        possible = possible_orders(self)
-        ordered = clears_first(entry, exit_, ORDER_TOL) & possible
-        return _first_sides(possible, ordered, entry, exit_), ~(ordered[:, 0] | ordered[:, 1])
+        return _first_sides(entry, exit_, self.start, self.goal, ORDER_TOL)
 
 
 @njit("int64[:, ::1](float64[::1], int64[::1], int64[:, ::1], float64[:, ::1])", cache=True)
@@ -343,16 +341,37 @@ def _piece_key(rows: np.ndarray) -> np.ndarray:
     return ((rows[:, 0] << 11 | rows[:, 1]) << 20 | rows[:, 2]) << 11 | rows[:, 3]
 
 
-def _first_sides(possible: np.ndarray, ordered: np.ndarray, entry, exit_) -> np.ndarray:
-    """The side that clears each box first: the plan's order; where the plan held both robots
-    inside (a plan whose robots touch, at the finest boxes), the order the plan breaks least
-    (the smaller overlap of the two windows) among those the flags allow (`possible`). A
-    dependency graph is safe with any order; `graph_of` checks that the orders close no cycle.
-    """
-    overlap = exit_ - entry[:, ::-1]  # side d first: how long d is still inside after entry
-    overlap = np.where(possible, overlap, np.inf)
-    guess = np.where(overlap[:, 0] <= overlap[:, 1], 0, 1)
-    return np.where(ordered[:, 0], 0, np.where(ordered[:, 1], 1, guess)).astype(np.int64)
+@njit(
+    "Tuple((int64[::1], boolean[::1]))(float64[:, ::1], float64[:, ::1], boolean[:, ::1], "
+    "boolean[:, ::1], float64)",
+    cache=True,
+)
+def _first_sides(entry, exit_, start, goal, tol):  # pragma: no cover - compiled
+    """The side that clears each box first: the plan's order (side d's robot leaves before the
+    other one enters, within `tol`, where the flags allow d first: not if d's robot parks
+    inside or the other one starts inside); where the plan held both robots inside (a plan
+    whose robots touch, at the finest boxes), the order the plan breaks least (the smaller
+    overlap of the two windows) among those the flags allow; and whether the box is so shared.
+    (`planners.timing.clears_first` and `milp.model.possible_orders` box by box.) A dependency
+    graph is safe with any order; `graph_of` checks that the orders close no cycle."""
+    nb = entry.shape[0]
+    first = np.empty(nb, dtype=np.int64)
+    shared = np.empty(nb, dtype=np.bool_)
+    for x in range(nb):
+        may0 = not goal[x, 0] and not start[x, 1]
+        may1 = not goal[x, 1] and not start[x, 0]
+        first0 = exit_[x, 0] <= entry[x, 1] + tol and may0
+        first1 = exit_[x, 1] <= entry[x, 0] + tol and may1
+        shared[x] = not (first0 or first1)
+        if first0:
+            first[x] = 0
+        elif first1:
+            first[x] = 1
+        else:  # how long side d is still inside after the other one's entry
+            over0 = exit_[x, 0] - entry[x, 1] if may0 else np.inf
+            over1 = exit_[x, 1] - entry[x, 0] if may1 else np.inf
+            first[x] = 0 if over0 <= over1 else 1
+    return first, shared
 
 
 # ----------------------------------------------------------------------------- the graph
