@@ -253,7 +253,8 @@ class _BoxSet:
 
     def piece_keys(self) -> np.ndarray:
         """One integer per box naming its (robot pair, segment pair)."""
-        return _piece_key(self.pieces(slice(None)))
+        robot, seg = self.robot, self.seg
+        return _key_of(robot[:, 0], seg[:, 0], robot[:, 1], seg[:, 1])
 
     def pieces(self, mask: np.ndarray | slice) -> np.ndarray:
         """Rows [robot i, segment i, robot j, segment j] of the boxes of `mask`."""
@@ -335,10 +336,15 @@ def _runs(mask: np.ndarray) -> np.ndarray:
 
 
 def _piece_key(rows: np.ndarray) -> np.ndarray:
-    """Rows [robot i, segment i, robot j, segment j] as one integer each (collision free for
-    fewer than 2^20 robots and 2^11 segments a path)."""
+    """Rows [robot i, segment i, robot j, segment j] as one integer each (`_key_of`)."""
     rows = np.asarray(rows, dtype=np.int64).reshape(-1, 4)
-    return ((rows[:, 0] << 11 | rows[:, 1]) << 20 | rows[:, 2]) << 11 | rows[:, 3]
+    return _key_of(rows[:, 0], rows[:, 1], rows[:, 2], rows[:, 3])
+
+
+def _key_of(ri: np.ndarray, si: np.ndarray, rj: np.ndarray, sj: np.ndarray) -> np.ndarray:
+    """(robot i, segment i, robot j, segment j) as one integer (collision free for fewer than
+    2^20 robots and 2^11 segments a path)."""
+    return ((ri.astype(np.int64) << 11 | si) << 20 | rj) << 11 | sj
 
 
 @njit(
