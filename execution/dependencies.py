@@ -751,10 +751,11 @@ def _reduction(bounds, before, after, finish, cap, start) -> tuple[np.ndarray, i
     out_ptr, out_of = group_by_key(u, n_nodes, edge_ids)
     finish = np.ascontiguousarray(finish, dtype=np.float64)
     start = finish if start is None else np.ascontiguousarray(start, dtype=np.float64)
-    low, rank = _interval_labels(offset, robot_of, out_ptr, v[out_of], REACH_LABELS)
-    down, up = _chain_steps(offset, robot_of, in_ptr, out_ptr)
     # 32-bit ids where they fit (less memory to fetch)
     width = np.int32 if max(n_nodes, len(u)) < 2**31 - 1 else np.int64
+    low, rank = (np.empty((n_nodes, REACH_LABELS), dtype=width) for _ in range(2))
+    _interval_labels(offset, robot_of, out_ptr, v[out_of], low, rank)
+    down, up = _chain_steps(offset, robot_of, in_ptr, out_ptr)
     node = np.empty((n_nodes + 1, _NODE_COLUMNS), dtype=width)
     _fill_records(node, robot_of, index_of, down, up, in_ptr, out_ptr, low, rank, start, finish)
     edges = [a.astype(width) for a in (u[into], v[out_of], u, v)]
@@ -787,18 +788,17 @@ def _chain_steps(offset, robot_of, in_ptr, out_ptr) -> tuple[np.ndarray, np.ndar
 
 
 @njit(cache=True)
-def _interval_labels(offset, robot_of, out_ptr, out_dst, k):  # pragma: no cover - compiled
+def _interval_labels(offset, robot_of, out_ptr, out_dst, low, rank):  # pragma: no cover - compiled
     """GRAIL labels (Yildirim, Chaoji, Zaki, VLDB 2010) of the actions' graph (chains and
     dependencies): per depth-first traversal t, rank[y, t] is y's post-order number and
     low[y, t] the least rank below y, so y reaches z only if low[y] <= low[z] and
     rank[z] <= rank[y] in every traversal. Traversals differ in their root order (ascending,
-    descending) and the child each node starts at."""
-    n = len(robot_of)
-    low = np.empty((n, k), dtype=np.int64)
-    rank = np.empty((n, k), dtype=np.int64)
-    seen = np.zeros(n, dtype=np.int64)
-    stack = np.empty(n, dtype=np.int64)
-    slot = np.zeros(n, dtype=np.int64)
+    descending) and the child each node starts at. Written into `low` and `rank` (n, k)
+    (allocated by the caller, 32-bit where the actions fit: the traversals' memory)."""
+    n, k = low.shape
+    seen = np.zeros(n, dtype=low.dtype)
+    stack = np.empty(n, dtype=low.dtype)
+    slot = np.zeros(n, dtype=low.dtype)
     for t in range(k):
         counter = 0
         for q in range(n):
@@ -833,7 +833,6 @@ def _interval_labels(offset, robot_of, out_ptr, out_dst, k):  # pragma: no cover
                 top -= 1
                 if top > 0 and low[y, t] < low[stack[top - 1], t]:
                     low[stack[top - 1], t] = low[y, t]
-    return low, rank
 
 
 @njit(cache=True)
