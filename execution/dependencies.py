@@ -197,7 +197,9 @@ class _BoxSet:
     @classmethod
     def of(cls, model, instance: Instance) -> _BoxSet:
         cum = [r.cumulative_length for r in instance.robots]
-        seg = _segment_of(
+        seg = np.empty(model.robot.shape, dtype=np.int64)  # numpy's huge pages (`_path_sides`)
+        _segment_of(
+            seg,
             np.concatenate(cum).astype(np.float64),
             np.concatenate([[0], np.cumsum([len(c) for c in cum])]).astype(np.int64),
             np.ascontiguousarray(model.robot, dtype=np.int64),
@@ -291,12 +293,11 @@ class _BoxSet:
         return _first_sides(entry, exit_, self.start, self.goal, ORDER_TOL)
 
 
-@njit("int64[:, ::1](float64[::1], int64[::1], int64[:, ::1], float64[:, ::1])", cache=True)
-def _segment_of(cum, ptr, robot, mid):  # pragma: no cover - compiled
+@njit("void(int64[:, ::1], float64[::1], int64[::1], int64[:, ::1], float64[:, ::1])", cache=True)
+def _segment_of(out, cum, ptr, robot, mid):  # pragma: no cover - compiled
     """Per box side: the segment of its robot's path that holds the side's midpoint (robot
     r's cumulative lengths cum[ptr[r] : ptr[r + 1]]; np.searchsorted(..., side="right") - 1
-    clipped to the segments, by bisection)."""
-    out = np.empty(robot.shape, dtype=np.int64)
+    clipped to the segments, by bisection), written into `out`."""
     for x in range(robot.shape[0]):
         for d in range(2):
             base, n = ptr[robot[x, d]], ptr[robot[x, d] + 1] - ptr[robot[x, d]]
@@ -308,7 +309,6 @@ def _segment_of(cum, ptr, robot, mid):  # pragma: no cover - compiled
                 else:
                     hi = m
             out[x, d] = min(max(lo - 1, 0), n - 2)
-    return out
 
 
 _BOX_FIELDS = ("robot", "lo", "hi", "start", "goal", "seg")

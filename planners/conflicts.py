@@ -420,7 +420,18 @@ class _PathBoxes:
 
 def _path_boxes(seg: _Segments, bx: _Boxes, eps: float) -> _PathBoxes:
     """Flags, eps widening at joints and path coordinates."""
-    robot, lo, hi, start, goal = _path_sides(
+    # the outputs allocated here: numpy asks for huge pages for large arrays, numba does not
+    # (with `_segment_of`'s, 7,000 of 82,000 page faults of a 1,000-robot graph build)
+    shape = bx.seg.shape
+    robot = np.empty(shape, dtype=np.int64)
+    lo, hi = np.empty(shape), np.empty(shape)
+    start, goal = np.empty(shape, dtype=bool), np.empty(shape, dtype=bool)
+    _path_sides(
+        robot,
+        lo,
+        hi,
+        start,
+        goal,
         bx.seg,
         bx.lo,
         bx.hi,
@@ -441,12 +452,17 @@ def _path_boxes(seg: _Segments, bx: _Boxes, eps: float) -> _PathBoxes:
 
 
 @lazy_njit(
-    "Tuple((int64[:, ::1], float64[:, ::1], float64[:, ::1], boolean[:, ::1], "
-    "boolean[:, ::1]))(int64[:, ::1], float64[:, ::1], float64[:, ::1], float64[:, ::1], "
-    "float64[:, ::1], boolean[:, ::1], boolean[:, ::1], float64[::1], boolean[::1], "
-    "boolean[::1], int64[::1], float64[::1], float64[::1], float64)"
+    "void(int64[:, ::1], float64[:, ::1], float64[:, ::1], boolean[:, ::1], boolean[:, ::1], "
+    "int64[:, ::1], float64[:, ::1], float64[:, ::1], float64[:, ::1], float64[:, ::1], "
+    "boolean[:, ::1], boolean[:, ::1], float64[::1], boolean[::1], boolean[::1], int64[::1], "
+    "float64[::1], float64[::1], float64)"
 )
 def _path_sides(
+    robot,
+    lo,
+    hi,
+    start,
+    goal,
     s,
     b_lo,
     b_hi,
@@ -466,13 +482,9 @@ def _path_sides(
     the path's first (last) and the raw projection passes its end; it is widened by `eps`
     where the obstacle continues into a neighbouring box (an internal slice boundary, or a
     polyline vertex it is clipped at), then put in path coordinates and clipped to the path.
-    The numpy form's operations in its order: bit-identical."""
-    nb = s.shape[0]
-    robot = np.empty((nb, 2), dtype=np.int64)
-    lo, hi = np.empty((nb, 2)), np.empty((nb, 2))
-    start = np.empty((nb, 2), dtype=np.bool_)
-    goal = np.empty((nb, 2), dtype=np.bool_)
-    for x in range(nb):
+    The numpy form's operations in its order: bit-identical. Written into robot, lo, hi,
+    start and goal."""
+    for x in range(s.shape[0]):
         for d in range(2):
             g = s[x, d]
             seg_len = length[g]
@@ -489,7 +501,6 @@ def _path_sides(
             b = b if b <= full else full  # np.minimum(b, full)
             lo[x, d] = 0.0 if start[x, d] else a
             hi[x, d] = full if goal[x, d] else b
-    return robot, lo, hi, start, goal
 
 
 def _assemble(instance, boxes: _PathBoxes, slice_factor, eps, checkpoints=True) -> ConflictModel:
