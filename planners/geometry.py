@@ -401,45 +401,33 @@ def cut_intervals(
         np.ascontiguousarray(cut, dtype=np.int64),
         *(np.ascontiguousarray(x, dtype=np.float64) for x in (x0, x1, radius)),
     )
-    return (_capsule_cuts if np.shape(p0)[-1] == 3 else _stadium_cuts)(*args)
+    return _cut_kernel(*args)
 
 
-_CUTS = (
+@lazy_njit(
     "Tuple((float64[::1], float64[::1]))(float64[:, ::1], float64[:, ::1], int64[::1], "
     "int64[::1], float64[::1], float64[::1], float64[::1])"
 )
-
-
-@lazy_njit(_CUTS)
-def _stadium_cuts(p0, u, line, cut, x0, x1, radius):  # pragma: no cover - compiled
-    """`cut_intervals` in 2-D."""
+def _cut_kernel(p0, u, line, cut, x0, x1, radius):  # pragma: no cover - compiled
+    """`cut_intervals` row by row: `_capsule_row` in 3-D, `_stadium_row` in 2-D."""
     n = len(line)
     out_lo = np.empty(n)
     out_hi = np.empty(n)
+    space = p0.shape[1] == 3
     for i in range(n):
         s, c = line[i], cut[i]
         ax, ay = p0[c, 0] + x0[i] * u[c, 0], p0[c, 1] + x0[i] * u[c, 1]
         bx, by = p0[c, 0] + x1[i] * u[c, 0], p0[c, 1] + x1[i] * u[c, 1]
-        out_lo[i], out_hi[i] = _stadium_row(
-            p0[s, 0], p0[s, 1], u[s, 0], u[s, 1], ax, ay, bx, by, radius[i]
-        )
-    return out_lo, out_hi
-
-
-@lazy_njit(_CUTS)
-def _capsule_cuts(p0, u, line, cut, x0, x1, radius):  # pragma: no cover - compiled
-    """`cut_intervals` in 3-D."""
-    n = len(line)
-    out_lo = np.empty(n)
-    out_hi = np.empty(n)
-    for i in range(n):
-        s, c = line[i], cut[i]
-        a = (p0[c, 0] + x0[i] * u[c, 0], p0[c, 1] + x0[i] * u[c, 1], p0[c, 2] + x0[i] * u[c, 2])
-        b = (p0[c, 0] + x1[i] * u[c, 0], p0[c, 1] + x1[i] * u[c, 1], p0[c, 2] + x1[i] * u[c, 2])
-        out_lo[i], out_hi[i] = _capsule_row(
-            p0[s, 0], p0[s, 1], p0[s, 2], u[s, 0], u[s, 1], u[s, 2],
-            a[0], a[1], a[2], b[0], b[1], b[2], radius[i],
-        )  # fmt: skip
+        if space:
+            az, bz = p0[c, 2] + x0[i] * u[c, 2], p0[c, 2] + x1[i] * u[c, 2]
+            out_lo[i], out_hi[i] = _capsule_row(
+                p0[s, 0], p0[s, 1], p0[s, 2], u[s, 0], u[s, 1], u[s, 2],
+                ax, ay, az, bx, by, bz, radius[i],
+            )  # fmt: skip
+        else:
+            out_lo[i], out_hi[i] = _stadium_row(
+                p0[s, 0], p0[s, 1], u[s, 0], u[s, 1], ax, ay, bx, by, radius[i]
+            )
     return out_lo, out_hi
 
 
