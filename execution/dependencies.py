@@ -36,9 +36,10 @@ from typing import Any
 import numpy as np
 from numba import njit
 
-from ..milp.model import possible_orders, tie_groups
+from ..milp.model import tie_groups
 from ..milp.orders import arc_passage_times, trajectory_passage_times
 from ..planners.conflicts import DEFAULT_SLICE_FACTOR, build_conflict_model, distinct_per_robot
+from ..planners.geometry import group_by_key
 from ..planners.instance import (
     InputError,
     Instance,
@@ -47,7 +48,6 @@ from ..planners.instance import (
     load_document,
     write_json,
 )
-from ..planners.timing import clears_first
 from ..planners.trajectory import Trajectory
 from ..planners.verify import followed_instance
 
@@ -118,8 +118,7 @@ def read_passings(
     touching = _touching(followed)
     model = build_conflict_model(touching, slice_factor=slice_factor, boxes_only=True)
     boxes = _BoxSet.of(model, followed)
-    ordered, entry, exit_ = boxes.ordered(trajectories)
-    shared = ~(ordered[:, 0] | ordered[:, 1])
+    first, shared = boxes.passed(trajectories)
     stats: dict[str, Any] = {"boxes_shared": int(shared.sum())}
     factor, refined = slice_factor, 0
     while shared.any() and factor / REFINE >= finest * (1 - 1e-12):
@@ -127,19 +126,15 @@ def read_passings(
         pieces = boxes.pieces_of(shared)
         refined = max(refined, len(pieces))
         finer = _BoxSet.of_pieces(touching, pieces, factor, model.eps)
-        keep = ~np.isin(boxes.piece_keys(), _piece_key(pieces))
-        found = finer.ordered(trajectories)  # only the new boxes' passages are read
+        keep = _runs(~np.isin(boxes.piece_keys(), _piece_key(pieces)))
+        found = finer.passed(trajectories)  # only the new boxes' passages are read
         boxes = boxes.replaced(keep, finer)
-        ordered, entry, exit_ = (
-            _kept_and(a, keep, b) for a, b in zip((ordered, entry, exit_), found, strict=True)
-        )
-        shared = ~(ordered[:, 0] | ordered[:, 1])
+        first, shared = (_kept_and(a, keep, b) for a, b in zip((first, shared), found, strict=True))
     stats.update(
         refined_pieces=refined,
         finest_slice_factor=factor,
         unresolved_boxes=int(shared.sum()),
     )
-    first = _first_sides(boxes, ordered, entry, exit_)
     paths = tuple(t.path for t in trajectories)
     return Passings(
         followed,
@@ -201,12 +196,15 @@ class _BoxSet:
 
     @classmethod
     def of(cls, model, instance: Instance) -> _BoxSet:
-        mid = (model.lo + model.hi) / 2
-        seg = np.zeros(model.robot.shape, dtype=np.int64)
-        for r, robot in enumerate(instance.robots):
-            boxes, side = model.boxes_of(r)
-            found = np.searchsorted(robot.cumulative_length, mid[boxes, side], side="right") - 1
-            seg[boxes, side] = np.clip(found, 0, len(robot.path) - 2)
+        cum = [r.cumulative_length for r in instance.robots]
+        seg = np.empty(model.robot.shape, dtype=np.int64)  # numpy's huge pages (`_path_sides`)
+        _segment_of(
+            seg,
+            np.concatenate(cum).astype(np.float64),
+            np.concatenate([[0], np.cumsum([len(c) for c in cum])]).astype(np.int64),
+            np.ascontiguousarray(model.robot, dtype=np.int64),
+            (model.lo + model.hi) / 2,
+        )
         return cls(model.n_robots, model.robot, model.lo, model.hi, model.start, model.goal, seg)
 
     @classmethod
@@ -257,7 +255,8 @@ class _BoxSet:
 
     def piece_keys(self) -> np.ndarray:
         """One integer per box naming its (robot pair, segment pair)."""
-        return _piece_key(self.pieces(slice(None)))
+        robot, seg = self.robot, self.seg
+        return _key_of(robot[:, 0], seg[:, 0], robot[:, 1], seg[:, 1])
 
     def pieces(self, mask: np.ndarray | slice) -> np.ndarray:
         """Rows [robot i, segment i, robot j, segment j] of the boxes of `mask`."""
@@ -268,7 +267,7 @@ class _BoxSet:
         return np.unique(self.pieces(mask), axis=0)
 
     def replaced(self, keep: np.ndarray, other: _BoxSet) -> _BoxSet:
-        """The boxes of `keep`, then `other`'s."""
+        """The boxes of the runs `keep` (`_kept_and`), then `other`'s."""
         return _BoxSet(
             self.n_robots,
             *(_kept_and(getattr(self, f), keep, getattr(other, f)) for f in _BOX_FIELDS),
@@ -285,41 +284,100 @@ class _BoxSet:
         entries = order[ptr[r] : ptr[r + 1]]
         return entries >> 1, entries & 1
 
-    def ordered(self, trajectories: list[Trajectory]):
-        """(B, 2) bool: side d's robot leaves the box before the other one enters, in the plan;
-        and the entry and exit times (B, 2)."""
+    def passed(self, trajectories: list[Trajectory]) -> tuple[np.ndarray, np.ndarray]:
+        """(B,) the side that clears each box first (`_first_sides`) and (B,) whether the plan
+        has both robots inside at once (neither side's robot leaves the box before the other
+        one enters, `clears_first`, among the orders `possible_orders` allows): the boxes to
+        cut finer."""
         entry, exit_ = trajectory_passage_times(self, trajectories)
-        return clears_first(entry, exit_, ORDER_TOL) & possible_orders(self), entry, exit_
+        return _first_sides(entry, exit_, self.start, self.goal, ORDER_TOL)
+
+
+@njit("void(int64[:, ::1], float64[::1], int64[::1], int64[:, ::1], float64[:, ::1])", cache=True)
+def _segment_of(out, cum, ptr, robot, mid):  # pragma: no cover - compiled
+    """Per box side: the segment of its robot's path that holds the side's midpoint (robot
+    r's cumulative lengths cum[ptr[r] : ptr[r + 1]]; np.searchsorted(..., side="right") - 1
+    clipped to the segments, by bisection), written into `out`."""
+    for x in range(robot.shape[0]):
+        for d in range(2):
+            base, n = ptr[robot[x, d]], ptr[robot[x, d] + 1] - ptr[robot[x, d]]
+            lo, hi, value = 0, n, mid[x, d]
+            while lo < hi:
+                m = (lo + hi) // 2
+                if cum[base + m] <= value:
+                    lo = m + 1
+                else:
+                    hi = m
+            out[x, d] = min(max(lo - 1, 0), n - 2)
 
 
 _BOX_FIELDS = ("robot", "lo", "hi", "start", "goal", "seg")
 
 
 def _kept_and(a: np.ndarray, keep: np.ndarray, b: np.ndarray) -> np.ndarray:
-    """a's rows of `keep`, then b's, written once."""
-    n = int(keep.sum())
+    """a's rows in the runs `keep` ((R, 2) [start, stop), ascending: `_runs`), then b's,
+    written once by slices (a few shared pieces leave a few long runs: memcpy, 10x faster
+    than np.compress on rows of two)."""
+    sizes = keep[:, 1] - keep[:, 0]
+    n = int(sizes.sum())
     out = np.empty((n + len(b), *a.shape[1:]), dtype=a.dtype)
-    np.compress(keep, a, axis=0, out=out[:n])
+    at = 0
+    for (lo, hi), size in zip(keep.tolist(), sizes.tolist(), strict=True):
+        out[at : at + size] = a[lo:hi]
+        at += size
     out[n:] = b
     return out
 
 
+def _runs(mask: np.ndarray) -> np.ndarray:
+    """(R, 2) [start, stop) of the runs of True in `mask`."""
+    edges = np.flatnonzero(np.diff(np.concatenate([[False], mask, [False]]).astype(np.int8)))
+    return edges.reshape(-1, 2)
+
+
 def _piece_key(rows: np.ndarray) -> np.ndarray:
-    """Rows [robot i, segment i, robot j, segment j] as one integer each (collision free for
-    fewer than 2^20 robots and 2^11 segments a path)."""
+    """Rows [robot i, segment i, robot j, segment j] as one integer each (`_key_of`)."""
     rows = np.asarray(rows, dtype=np.int64).reshape(-1, 4)
-    return ((rows[:, 0] << 11 | rows[:, 1]) << 20 | rows[:, 2]) << 11 | rows[:, 3]
+    return _key_of(rows[:, 0], rows[:, 1], rows[:, 2], rows[:, 3])
 
 
-def _first_sides(boxes: _BoxSet, ordered: np.ndarray, entry, exit_) -> np.ndarray:
-    """The side that clears each box first: the plan's order; where the plan held both robots
-    inside at the finest boxes (a plan whose robots touch), the order the plan breaks least
-    (the smaller overlap of the two windows) among those the flags allow. A dependency graph
-    is safe with any order; `graph_of` checks that the orders close no cycle."""
-    overlap = exit_ - entry[:, ::-1]  # side d first: how long d is still inside after entry
-    overlap = np.where(possible_orders(boxes), overlap, np.inf)
-    guess = np.where(overlap[:, 0] <= overlap[:, 1], 0, 1)
-    return np.where(ordered[:, 0], 0, np.where(ordered[:, 1], 1, guess)).astype(np.int64)
+def _key_of(ri: np.ndarray, si: np.ndarray, rj: np.ndarray, sj: np.ndarray) -> np.ndarray:
+    """(robot i, segment i, robot j, segment j) as one integer (collision free for fewer than
+    2^20 robots and 2^11 segments a path)."""
+    return ((ri.astype(np.int64) << 11 | si) << 20 | rj) << 11 | sj
+
+
+@njit(
+    "Tuple((int64[::1], boolean[::1]))(float64[:, ::1], float64[:, ::1], boolean[:, ::1], "
+    "boolean[:, ::1], float64)",
+    cache=True,
+)
+def _first_sides(entry, exit_, start, goal, tol):  # pragma: no cover - compiled
+    """The side that clears each box first: the plan's order (side d's robot leaves before the
+    other one enters, within `tol`, where the flags allow d first: not if d's robot parks
+    inside or the other one starts inside); where the plan held both robots inside (a plan
+    whose robots touch, at the finest boxes), the order the plan breaks least (the smaller
+    overlap of the two windows) among those the flags allow; and whether the box is so shared.
+    (`planners.timing.clears_first` and `milp.model.possible_orders` box by box.) A dependency
+    graph is safe with any order; `graph_of` checks that the orders close no cycle."""
+    nb = entry.shape[0]
+    first = np.empty(nb, dtype=np.int64)
+    shared = np.empty(nb, dtype=np.bool_)
+    for x in range(nb):
+        may0 = not goal[x, 0] and not start[x, 1]
+        may1 = not goal[x, 1] and not start[x, 0]
+        first0 = exit_[x, 0] <= entry[x, 1] + tol and may0
+        first1 = exit_[x, 1] <= entry[x, 0] + tol and may1
+        shared[x] = not (first0 or first1)
+        if first0:
+            first[x] = 0
+        elif first1:
+            first[x] = 1
+        else:  # how long side d is still inside after the other one's entry
+            over0 = exit_[x, 0] - entry[x, 1] if may0 else np.inf
+            over1 = exit_[x, 1] - entry[x, 0] if may1 else np.inf
+            first[x] = 0 if over0 <= over1 else 1
+    return first, shared
 
 
 # ----------------------------------------------------------------------------- the graph
@@ -585,12 +643,16 @@ def pareto_front(key: np.ndarray, h: np.ndarray, g: np.ndarray) -> np.ndarray:
     """Mask of the dependencies (group `key`: one source and one target robot; reach arc h,
     gate arc g) that no other of their group implies: (h2, g2) implies (h1, g1) when h2 >= h1
     and g2 <= g1 (waiting at g2 for h2 covers waiting at g1 for h1). Of equal ones the first
-    stays (the order `np.lexsort((-h, g, key))` gives; one stable sort by key and one per
-    group in `_front_grouped`, 7x faster at 1.5 M)."""
+    stays (the order `np.lexsort((-h, g, key))` gives; one stable sort by key, a counting
+    sort where the keys are dense as robot pairs are, and one per group in `_front_grouped`)."""
     key = np.asarray(key, dtype=np.int64)
     if len(key) == 0:
         return np.zeros(0, dtype=bool)
-    order = np.argsort(key, kind="stable")
+    size = int(key.max()) + 1
+    if key.min() >= 0 and size <= 4 * len(key) + 4096:  # a counting sort (robot pairs)
+        order = group_by_key(key, size, np.arange(len(key), dtype=np.int64))[1]
+    else:
+        order = np.argsort(key, kind="stable")
     keep = np.zeros(len(key), dtype=bool)
     keep[order] = _front_grouped(
         key[order],
@@ -684,23 +746,29 @@ def _reduction(bounds, before, after, finish, cap, start) -> tuple[np.ndarray, i
     u = (offset[before[:, 0]] + before[:, 1]).astype(np.int64)
     v = (offset[after[:, 0]] + after[:, 1]).astype(np.int64)
     n_nodes = int(offset[-1])
-    into = np.argsort(v, kind="stable").astype(np.int64)
-    in_ptr = np.searchsorted(v[into], np.arange(n_nodes + 1)).astype(np.int64)
-    out_of = np.argsort(u, kind="stable").astype(np.int64)
-    out_ptr = np.searchsorted(u[out_of], np.arange(n_nodes + 1)).astype(np.int64)
+    edge_ids = np.arange(len(u), dtype=np.int64)
+    in_ptr, into = group_by_key(v, n_nodes, edge_ids)  # CSR by target, then by source
+    out_ptr, out_of = group_by_key(u, n_nodes, edge_ids)
     finish = np.ascontiguousarray(finish, dtype=np.float64)
     start = finish if start is None else np.ascontiguousarray(start, dtype=np.float64)
-    low, rank = _interval_labels(offset, robot_of, out_ptr, v[out_of], REACH_LABELS)
-    down, up = _chain_steps(offset, robot_of, in_ptr, out_ptr)
-    # 32-bit ids where they fit: 10 % faster searches (less memory to fetch)
+    # 32-bit ids where they fit (less memory to fetch)
     width = np.int32 if max(n_nodes, len(u)) < 2**31 - 1 else np.int64
-    graph = [a.astype(width) for a in (robot_of, index_of, down, up, in_ptr, into)]
-    graph += [a.astype(width) for a in (out_ptr, out_of, u, v)]
-    work = [np.full(n_nodes, -1, dtype=width) for _ in range(2)]
-    work += [np.empty(n_nodes, dtype=width) for _ in range(2)]
-    labels = (low.astype(width), rank.astype(width))
-    redundant, capped = _implied(*graph, finish, start, *labels, *work, int(cap))
+    low, rank = (np.empty((n_nodes, REACH_LABELS), dtype=width) for _ in range(2))
+    _interval_labels(offset, robot_of, out_ptr, v[out_of], low, rank)
+    down, up = _chain_steps(offset, robot_of, in_ptr, out_ptr)
+    node = np.empty((n_nodes + 1, _NODE_COLUMNS), dtype=width)
+    _fill_records(node, robot_of, index_of, down, up, in_ptr, out_ptr, low, rank, start, finish)
+    edges = [a.astype(width) for a in (u[into], v[out_of], u, v)]
+    redundant, capped = _implied(node, *edges, int(cap))
     return redundant, int(capped)
+
+
+# One record per action for the searches (every field a visit reads, in one 64-byte line at
+# 32-bit ids: 1.6x faster searches than one array per field): robot, index, down, up, in_ptr,
+# backward stamp, out_ptr, forward stamp, REACH_LABELS lows and ranks, then start and finish
+# (float64 in the last 16 bytes).
+_LOW = 8
+_NODE_COLUMNS = _LOW + 2 * REACH_LABELS + 4
 
 
 def _chain_steps(offset, robot_of, in_ptr, out_ptr) -> tuple[np.ndarray, np.ndarray]:
@@ -720,18 +788,17 @@ def _chain_steps(offset, robot_of, in_ptr, out_ptr) -> tuple[np.ndarray, np.ndar
 
 
 @njit(cache=True)
-def _interval_labels(offset, robot_of, out_ptr, out_dst, k):  # pragma: no cover - compiled
+def _interval_labels(offset, robot_of, out_ptr, out_dst, low, rank):  # pragma: no cover - compiled
     """GRAIL labels (Yildirim, Chaoji, Zaki, VLDB 2010) of the actions' graph (chains and
     dependencies): per depth-first traversal t, rank[y, t] is y's post-order number and
     low[y, t] the least rank below y, so y reaches z only if low[y] <= low[z] and
     rank[z] <= rank[y] in every traversal. Traversals differ in their root order (ascending,
-    descending) and the child each node starts at."""
-    n = len(robot_of)
-    low = np.empty((n, k), dtype=np.int64)
-    rank = np.empty((n, k), dtype=np.int64)
-    seen = np.zeros(n, dtype=np.int64)
-    stack = np.empty(n, dtype=np.int64)
-    slot = np.zeros(n, dtype=np.int64)
+    descending) and the child each node starts at. Written into `low` and `rank` (n, k)
+    (allocated by the caller, 32-bit where the actions fit: the traversals' memory)."""
+    n, k = low.shape
+    seen = np.zeros(n, dtype=low.dtype)
+    stack = np.empty(n, dtype=low.dtype)
+    slot = np.zeros(n, dtype=low.dtype)
     for t in range(k):
         counter = 0
         for q in range(n):
@@ -766,74 +833,74 @@ def _interval_labels(offset, robot_of, out_ptr, out_dst, k):  # pragma: no cover
                 top -= 1
                 if top > 0 and low[y, t] < low[stack[top - 1], t]:
                     low[stack[top - 1], t] = low[y, t]
-    return low, rank
-
-
-@njit(cache=True, inline="always")
-def _may_reach(low, rank, y, z):  # pragma: no cover - compiled
-    """False only if y cannot reach z (`_interval_labels`)."""
-    for t in range(low.shape[1]):  # noqa: SIM110 (numba compiles no generator)
-        if low[y, t] > low[z, t] or rank[z, t] > rank[y, t]:
-            return False
-    return True
 
 
 @njit(cache=True)
-def _implied(
-    robot_of,
-    index_of,
-    down,
-    up,
-    in_ptr,
-    into,
-    out_ptr,
-    out_of,
-    u,
-    v,
-    finish,
-    start,
-    low,
-    rank,
-    back_stamp,
-    fore_stamp,
-    back,
-    fore,
-    cap,
+def _fill_records(
+    node, robot_of, index_of, down, up, in_ptr, out_ptr, low, rank, start, finish
 ):  # pragma: no cover - compiled
-    """`transitive_redundant`'s searches: (redundant mask, number of searches cut short). Stamps
-    (`back_stamp`, `fore_stamp`: -1 at first) are the dependency's index; `back`, `fore` the
-    stacks. Along a chain the search steps to the nearest action that has dependencies to follow
-    (`_chain_steps`): a path that runs along a robot's chain enters it at a dependency's target
-    and leaves it at a dependency's source, so both searches still stamp the nodes where two
-    paths meet. (The pushes are written out: as inlined helpers the kernel ran 4x slower.)"""
+    """`_implied`'s records, row by row (one pass over the 64-byte rows, not one per field)."""
+    times = node.view(np.float64)
+    t0 = times.shape[1] - 2
+    k = low.shape[1]
+    for y in range(node.shape[0]):
+        node[y, 4], node[y, 6] = in_ptr[y], out_ptr[y]
+        node[y, 5], node[y, 7] = -1, -1  # the searches' stamps
+        if y == len(robot_of):  # the row that closes the CSR pointers
+            continue
+        node[y, 0], node[y, 1], node[y, 2], node[y, 3] = robot_of[y], index_of[y], down[y], up[y]
+        for t in range(k):
+            node[y, _LOW + t], node[y, _LOW + k + t] = low[y, t], rank[y, t]
+        times[y, t0], times[y, t0 + 1] = start[y], finish[y]
+
+
+@njit(cache=True)
+def _implied(node, in_src, out_dst, u, v, cap):  # pragma: no cover - compiled
+    """`transitive_redundant`'s searches: (redundant mask, number of searches cut short).
+    `node` holds one record per action (`_NODE_COLUMNS`; its in_ptr and out_ptr columns have
+    one row more); `in_src` / `out_dst` the source / target action of each dependency in the
+    CSR order of its target / source. Stamps (columns 5 and 7, -1 at first) are the
+    dependency's index; `back`, `fore` the stacks. Along a chain the search steps to the nearest
+    action that has dependencies to follow (`_chain_steps`): a path that runs along a robot's
+    chain enters it at a dependency's target and leaves it at a dependency's source, so both
+    searches still stamp the nodes where two paths meet. The dependency u -> x itself is left
+    out by its ends (no two dependencies join the same two actions). (The pushes are written
+    out: as inlined helpers the kernel ran 4x slower.)"""
+    times = node.view(np.float64)
+    t0 = times.shape[1] - 2  # start; finish is t0 + 1
+    k = REACH_LABELS
+    back = np.empty(node.shape[0], dtype=node.dtype)
+    fore = np.empty(node.shape[0], dtype=node.dtype)
     redundant = np.zeros(len(u), dtype=np.bool_)
     capped = 0
     for e in range(len(u)):
         x, w = v[e], u[e]
-        a_robot, a_index, floor = robot_of[w], index_of[w], finish[w] - PLAN_TOL
-        b_robot, b_index, ceiling = robot_of[x], index_of[x], start[x] + PLAN_TOL
-        back_stamp[x] = e
-        fore_stamp[w] = e
+        a_robot, a_index, floor = node[w, 0], node[w, 1], times[w, t0 + 1] - PLAN_TOL
+        b_robot, b_index, ceiling = node[x, 0], node[x, 1], times[x, t0] + PLAN_TOL
+        node[x, 5] = e
+        node[w, 7] = e
         nb = 0
-        if down[x] >= 0:
-            back_stamp[down[x]] = e
-            back[nb] = down[x]
+        z = node[x, 2]
+        if z >= 0:
+            node[z, 5] = e
+            back[nb] = z
             nb += 1
-        for k in range(in_ptr[x], in_ptr[x + 1]):
-            z = u[into[k]]
-            if into[k] != e and back_stamp[z] != e:
-                back_stamp[z] = e
+        for q in range(node[x, 4], node[x + 1, 4]):
+            z = in_src[q]
+            if z != w and node[z, 5] != e:
+                node[z, 5] = e
                 back[nb] = z
                 nb += 1
         nf = 0
-        if up[w] >= 0:
-            fore_stamp[up[w]] = e
-            fore[nf] = up[w]
+        z = node[w, 3]
+        if z >= 0:
+            node[z, 7] = e
+            fore[nf] = z
             nf += 1
-        for k in range(out_ptr[w], out_ptr[w + 1]):
-            z = v[out_of[k]]
-            if out_of[k] != e and fore_stamp[z] != e:
-                fore_stamp[z] = e
+        for q in range(node[w, 6], node[w + 1, 6]):
+            z = out_dst[q]
+            if z != x and node[z, 7] != e:
+                node[z, 7] = e
                 fore[nf] = z
                 nf += 1
         visits = 0
@@ -845,45 +912,67 @@ def _implied(
             if nb <= nf:
                 nb -= 1
                 y = back[nb]
-                if robot_of[y] == a_robot:
-                    if index_of[y] >= a_index:
+                if node[y, 0] == a_robot:
+                    if node[y, 1] >= a_index:
                         redundant[e] = True
                         break
-                elif fore_stamp[y] == e:
+                    continue
+                if node[y, 7] == e:
                     redundant[e] = True
                     break
-                elif start[y] >= floor and _may_reach(low, rank, w, y):
-                    if down[y] >= 0 and back_stamp[down[y]] != e:
-                        back_stamp[down[y]] = e
-                        back[nb] = down[y]
+                if times[y, t0] < floor:
+                    continue
+                nested = True  # the interval labels: w may reach y
+                for t in range(k):
+                    if node[w, _LOW + t] > node[y, _LOW + t]:
+                        nested = False
+                    if node[y, _LOW + k + t] > node[w, _LOW + k + t]:
+                        nested = False
+                if not nested:
+                    continue
+                z = node[y, 2]
+                if z >= 0 and node[z, 5] != e:
+                    node[z, 5] = e
+                    back[nb] = z
+                    nb += 1
+                for q in range(node[y, 4], node[y + 1, 4]):
+                    z = in_src[q]
+                    if node[z, 5] != e:
+                        node[z, 5] = e
+                        back[nb] = z
                         nb += 1
-                    for k in range(in_ptr[y], in_ptr[y + 1]):
-                        z = u[into[k]]
-                        if back_stamp[z] != e:
-                            back_stamp[z] = e
-                            back[nb] = z
-                            nb += 1
             else:
                 nf -= 1
                 y = fore[nf]
-                if robot_of[y] == b_robot:
-                    if index_of[y] <= b_index:
+                if node[y, 0] == b_robot:
+                    if node[y, 1] <= b_index:
                         redundant[e] = True
                         break
-                elif back_stamp[y] == e:
+                    continue
+                if node[y, 5] == e:
                     redundant[e] = True
                     break
-                elif finish[y] <= ceiling and _may_reach(low, rank, y, x):
-                    if up[y] >= 0 and fore_stamp[up[y]] != e:
-                        fore_stamp[up[y]] = e
-                        fore[nf] = up[y]
+                if times[y, t0 + 1] > ceiling:
+                    continue
+                nested = True  # the interval labels: y may reach x
+                for t in range(k):
+                    if node[y, _LOW + t] > node[x, _LOW + t]:
+                        nested = False
+                    if node[x, _LOW + k + t] > node[y, _LOW + k + t]:
+                        nested = False
+                if not nested:
+                    continue
+                z = node[y, 3]
+                if z >= 0 and node[z, 7] != e:
+                    node[z, 7] = e
+                    fore[nf] = z
+                    nf += 1
+                for q in range(node[y, 6], node[y + 1, 6]):
+                    z = out_dst[q]
+                    if node[z, 7] != e:
+                        node[z, 7] = e
+                        fore[nf] = z
                         nf += 1
-                    for k in range(out_ptr[y], out_ptr[y + 1]):
-                        z = v[out_of[k]]
-                        if fore_stamp[z] != e:
-                            fore_stamp[z] = e
-                            fore[nf] = z
-                            nf += 1
     return redundant, capped
 
 

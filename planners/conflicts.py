@@ -26,7 +26,14 @@ from dataclasses import dataclass, field
 import numpy as np
 import shapely
 
-from .geometry import group_by_key, lazy_njit, norm, segment_pairs_within, stadium_interval
+from .geometry import (
+    cut_intervals,
+    group_by_key,
+    lazy_njit,
+    norm,
+    segment_pairs_within,
+    stadium_interval,
+)
 from .instance import Instance
 
 DEFAULT_SLICE_FACTOR = 1.0
@@ -282,17 +289,17 @@ def _slice_pieces(seg, a, b, radius, raw, clipped, slice_factor, memory_limit=No
     # short raw hi]: the sliced side ("long") and the side recomputed per slice ("short");
     # pieces that are not sliced keep their exact projection, sliced ones recompute it
     floats = [np.ascontiguousarray(x, dtype=np.float64) for x in (*clipped, *raw)]
-    piece, k, ends = _slices(count, along_a, *floats)
     a, b = a.astype(np.int64, copy=False), b.astype(np.int64, copy=False)
-    al = along_a[piece]
-    long_seg = np.where(al, a[piece], b[piece])
-    short_seg = np.where(al, b[piece], a[piece])
-    sliced = np.flatnonzero(count[piece] > 1)
-    ls, ss = long_seg[sliced], short_seg[sliced]
-    e0 = seg.p0[ls] + ends[sliced, 0, None] * seg.u[ls]
-    e1 = seg.p0[ls] + ends[sliced, 1, None] * seg.u[ls]
-    ends[sliced, 4], ends[sliced, 5] = stadium_interval(
-        seg.p0[ss], seg.u[ss], e0, e1, radius[piece[sliced]]
+    piece, k, ends, long_seg, short_seg, al, cut = _slices(count, along_a, a, b, *floats)
+    sliced = np.flatnonzero(cut)
+    ends[sliced, 4], ends[sliced, 5] = cut_intervals(
+        seg.p0,
+        seg.u,
+        short_seg[sliced],
+        long_seg[sliced],
+        ends[sliced, 0],
+        ends[sliced, 1],
+        radius[piece[sliced]],
     )
     box_seg, lo, hi, raw_lo, raw_hi, inner_lo, inner_hi, ok = _slice_sides(
         al, long_seg, short_seg, k, count[piece], ends, np.ascontiguousarray(seg.length)
@@ -304,21 +311,28 @@ def _slice_pieces(seg, a, b, radius, raw, clipped, slice_factor, memory_limit=No
 
 
 @lazy_njit(
-    "Tuple((int64[::1], int64[::1], float64[:, ::1]))(int64[::1], boolean[::1], float64[::1], "
+    "Tuple((int64[::1], int64[::1], float64[:, ::1], int64[::1], int64[::1], boolean[::1], "
+    "boolean[::1]))(int64[::1], boolean[::1], int64[::1], int64[::1], float64[::1], "
     "float64[::1], float64[::1], float64[::1], float64[::1], float64[::1], float64[::1], "
     "float64[::1])"
 )
 def _slices(
-    count, along_a, ca_lo, ca_hi, cb_lo, cb_hi, ra_lo, ra_hi, rb_lo, rb_hi
+    count, along_a, a, b, ca_lo, ca_hi, cb_lo, cb_hi, ra_lo, ra_hi, rb_lo, rb_hi
 ):  # pragma: no cover - compiled
-    """`_slice_pieces`' slices: per slice its piece, its index in it and [x0, x1, long raw
-    lo, long raw hi, short raw lo, short raw hi] (the last two the piece's own)."""
+    """`_slice_pieces`' slices: per slice its piece, its index in it, [x0, x1, long raw lo,
+    long raw hi, short raw lo, short raw hi] (the last two the piece's own), the segments of
+    its long and short side, whether the long side is a's and whether the piece is sliced
+    (its short range to be recomputed)."""
     total = 0
     for p in range(len(count)):
         total += count[p]
     piece = np.empty(total, dtype=np.int64)
     index = np.empty(total, dtype=np.int64)
     ends = np.empty((total, 6))
+    long_seg = np.empty(total, dtype=np.int64)
+    short_seg = np.empty(total, dtype=np.int64)
+    al = np.empty(total, dtype=np.bool_)
+    cut = np.empty(total, dtype=np.bool_)
     x = 0
     for p in range(len(count)):
         n = count[p]
@@ -331,6 +345,7 @@ def _slices(
                 rb_lo[p],
                 rb_hi[p],
             )
+            ls, ss = a[p], b[p]
         else:
             lo, hi, r_lo, r_hi, s_lo, s_hi = (
                 cb_lo[p],
@@ -340,6 +355,7 @@ def _slices(
                 ra_lo[p],
                 ra_hi[p],
             )
+            ls, ss = b[p], a[p]
         step = (hi - lo) / n
         for k in range(n):
             x0 = lo + k * step
@@ -349,8 +365,10 @@ def _slices(
             ends[x, 2] = r_lo if k == 0 else x0
             ends[x, 3] = r_hi if k == n - 1 else x1
             ends[x, 4], ends[x, 5] = s_lo, s_hi
+            long_seg[x], short_seg[x] = ls, ss
+            al[x], cut[x] = along_a[p], n > 1
             x += 1
-    return piece, index, ends
+    return piece, index, ends, long_seg, short_seg, al, cut
 
 
 @lazy_njit(
@@ -402,23 +420,87 @@ class _PathBoxes:
 
 def _path_boxes(seg: _Segments, bx: _Boxes, eps: float) -> _PathBoxes:
     """Flags, eps widening at joints and path coordinates."""
-    s = bx.seg
-    seg_len = seg.length[s]
-    start = seg.first[s] & (bx.raw_lo < 0.0)
-    goal = seg.last[s] & (bx.raw_hi > seg_len)
-    # Widen where the obstacle continues into a neighbouring box: internal slice boundaries and
-    # polyline vertices (clipped at a segment end that is not the path end).
-    widen_lo = bx.inner_lo | ((bx.raw_lo <= 0.0) & ~seg.first[s])
-    widen_hi = bx.inner_hi | ((bx.raw_hi >= seg_len) & ~seg.last[s])
-    robot = seg.robot[s]
-    offset = seg.offset[s]
-    path_len = seg.path_length[robot]
-    lo = np.maximum(offset + bx.lo - np.where(widen_lo, eps, 0.0), 0.0)
-    hi = np.minimum(offset + bx.hi + np.where(widen_hi, eps, 0.0), path_len)
-    lo = np.where(start, 0.0, lo)
-    hi = np.where(goal, path_len, hi)
+    # the outputs allocated here: numpy asks for huge pages for large arrays, numba does not
+    # (with `_segment_of`'s, 7,000 of 82,000 page faults of a 1,000-robot graph build)
+    shape = bx.seg.shape
+    robot = np.empty(shape, dtype=np.int64)
+    lo, hi = np.empty(shape), np.empty(shape)
+    start, goal = np.empty(shape, dtype=bool), np.empty(shape, dtype=bool)
+    _path_sides(
+        robot,
+        lo,
+        hi,
+        start,
+        goal,
+        bx.seg,
+        bx.lo,
+        bx.hi,
+        bx.raw_lo,
+        bx.raw_hi,
+        bx.inner_lo,
+        bx.inner_hi,
+        np.ascontiguousarray(seg.length, dtype=np.float64),
+        seg.first,
+        seg.last,
+        seg.robot.astype(np.int64, copy=False),
+        np.ascontiguousarray(seg.offset, dtype=np.float64),
+        np.ascontiguousarray(seg.path_length, dtype=np.float64),
+        float(eps),
+    )
     # Canonical order: robot[:, 0] < robot[:, 1] holds by construction of the candidate pairs.
     return _PathBoxes(robot, lo, hi, start, goal, bx.conflict, seg.path_length)
+
+
+@lazy_njit(
+    "void(int64[:, ::1], float64[:, ::1], float64[:, ::1], boolean[:, ::1], boolean[:, ::1], "
+    "int64[:, ::1], float64[:, ::1], float64[:, ::1], float64[:, ::1], float64[:, ::1], "
+    "boolean[:, ::1], boolean[:, ::1], float64[::1], boolean[::1], boolean[::1], int64[::1], "
+    "float64[::1], float64[::1], float64)"
+)
+def _path_sides(
+    robot,
+    lo,
+    hi,
+    start,
+    goal,
+    s,
+    b_lo,
+    b_hi,
+    raw_lo,
+    raw_hi,
+    inner_lo,
+    inner_hi,
+    length,
+    first,
+    last,
+    owner,
+    offset,
+    path_length,
+    eps,
+):  # pragma: no cover - compiled
+    """`_path_boxes` side by side: a side holds its robot's start (goal) where its segment is
+    the path's first (last) and the raw projection passes its end; it is widened by `eps`
+    where the obstacle continues into a neighbouring box (an internal slice boundary, or a
+    polyline vertex it is clipped at), then put in path coordinates and clipped to the path.
+    The numpy form's operations in its order: bit-identical. Written into robot, lo, hi,
+    start and goal."""
+    for x in range(s.shape[0]):
+        for d in range(2):
+            g = s[x, d]
+            seg_len = length[g]
+            start[x, d] = first[g] and raw_lo[x, d] < 0.0
+            goal[x, d] = last[g] and raw_hi[x, d] > seg_len
+            widen_lo = inner_lo[x, d] or (raw_lo[x, d] <= 0.0 and not first[g])
+            widen_hi = inner_hi[x, d] or (raw_hi[x, d] >= seg_len and not last[g])
+            r = owner[g]
+            robot[x, d] = r
+            full = path_length[r]
+            a = offset[g] + b_lo[x, d] - (eps if widen_lo else 0.0)
+            b = offset[g] + b_hi[x, d] + (eps if widen_hi else 0.0)
+            a = a if a >= 0.0 else 0.0  # np.maximum(a, 0.0), signed zeros and all
+            b = b if b <= full else full  # np.minimum(b, full)
+            lo[x, d] = 0.0 if start[x, d] else a
+            hi[x, d] = full if goal[x, d] else b
 
 
 def _assemble(instance, boxes: _PathBoxes, slice_factor, eps, checkpoints=True) -> ConflictModel:
@@ -507,8 +589,5 @@ def _distinct_of_groups(values, count, grouped):  # pragma: no cover - compiled
 
 def _robot_box_index(n, robot):
     """CSR index robot -> entries (box << 1 | side), ascending box order."""
-    nb = len(robot)
-    owners = robot.reshape(-1)  # entry e = 2*box + side
-    order = np.argsort(owners, kind="stable")
-    ptr = np.searchsorted(owners[order], np.arange(n + 1))
-    return ptr, order.astype(np.int64) if nb else np.zeros(0, dtype=np.int64)
+    owners = np.ascontiguousarray(robot.reshape(-1), dtype=np.int64)  # entry e = 2*box + side
+    return group_by_key(owners, n, np.arange(len(owners), dtype=np.int64))
