@@ -8,12 +8,15 @@ intended change: `stsf baseline --refresh` (make baselines) and commit the file.
 from __future__ import annotations
 
 import json
+import subprocess
+import sys
+from pathlib import Path
 
 import pytest
 
 from stsf.benchmarks.cli import main
+from stsf.benchmarks.harness.executors import STDERR_TAIL, job_environment
 from stsf.benchmarks.harness.regression import (
-    DEFAULT_TOLERANCE,
     REFERENCE_FILE,
     SUITE,
     Finding,
@@ -30,6 +33,9 @@ from stsf.planners.base import new_clock
 from stsf.planners.registry import PlannerSpec, accepted_options, get_spec, make_planner
 
 from .fake_planners import FAKE_TARGETS
+from .regression_batch import check_in_process
+
+ROOT = Path(__file__).resolve().parents[1]
 
 REFERENCE = load_reference(REFERENCE_FILE)
 
@@ -52,13 +58,53 @@ def test_reference_file_covers_the_suite_and_matches_the_generator():
             )
 
 
+def _installed(name: str) -> bool:
+    return get_spec(entry_planner(name, REFERENCE["planners"][name])).is_installed()
+
+
+@pytest.fixture(scope="module")
+def quality_check(request) -> dict:
+    """The check of every selected entry, its jobs run in one child with a job's environment
+    (tests/regression_batch.py says why and what it keeps): its JSON report."""
+    selected = [
+        item.callspec.params["planner"]
+        for item in request.session.items
+        if item.originalname == "test_no_quality_regression" and hasattr(item, "callspec")
+    ]
+    names = [name for name in dict.fromkeys(selected) if _installed(name)]
+    proc = subprocess.run(
+        [sys.executable, "-m", "tests.regression_batch", *names],
+        cwd=ROOT,
+        env=job_environment(1),
+        capture_output=True,
+        text=True,
+        timeout=600,
+        check=False,
+    )
+    assert proc.returncode == 0, proc.stderr[-STDERR_TAIL:]
+    return json.loads(proc.stdout)
+
+
 @pytest.mark.parametrize("planner", sorted(REFERENCE["planners"]))
-def test_no_quality_regression(planner):
-    if not get_spec(entry_planner(planner, REFERENCE["planners"][planner])).is_installed():
+def test_no_quality_regression(planner, quality_check):
+    if not _installed(planner):
         pytest.skip(f"{planner} is not installed")
-    report = check(REFERENCE_FILE, planners=[planner], tolerance=DEFAULT_TOLERANCE, workers=2)
-    assert report.checked == [planner]
-    assert not report.failures, "\n".join(map(str, report.failures))
+    assert planner in quality_check["checked"]
+    failures = [
+        f["text"] for f in quality_check["findings"] if f["planner"] == planner and f["failed"]
+    ]
+    assert not failures, "\n".join(failures)
+
+
+def test_the_in_process_check_catches_a_worse_planner(tmp_path):
+    """The check of the quality test above fails where the reference is 5 % better."""
+    data = json.loads(REFERENCE_FILE.read_text())
+    data["planners"]["sequential"]["references"]["crossing-n10-s1"]["actuation_time"] *= 0.95
+    path = tmp_path / "reference.json"
+    path.write_text(json.dumps(data))
+    report = check_in_process(path, ["sequential"])
+    assert report.checked == ["sequential"]
+    assert [(f.kind, f.instance) for f in report.failures] == [("regression", "crossing-n10-s1")]
 
 
 def _row(instance, planner, ra, valid=True, status="feasible", message=""):
@@ -133,7 +179,7 @@ def test_a_changed_instance_is_a_failure(tmp_path):
 
 def test_a_rule_variant_is_its_own_entry_next_to_its_planner(tmp_path):
     path = tmp_path / "reference.json"
-    refresh(path, planners=["stsf-n", "stsf-n [stop=rt]"], workers=1, suite=TINY_SUITE)
+    refresh(path, planners=["stsf-n", "stsf-n [stop=rt]"], workers=2, suite=TINY_SUITE)
     entries = json.loads(path.read_text())["planners"]
     assert entries["stsf-n [stop=rt]"]["planner"] == "stsf-n"
     assert entries["stsf-n [stop=rt]"]["options"] == {"stop": "rt", "clock": "work"}
@@ -141,7 +187,7 @@ def test_a_rule_variant_is_its_own_entry_next_to_its_planner(tmp_path):
     # a worse reference on the variant fails the variant, not the planner
     entries["stsf-n [stop=rt]"]["references"]["crossing-n4-s1"]["actuation_time"] *= 0.9
     path.write_text(json.dumps({**json.loads(path.read_text()), "planners": entries}))
-    report = check(path, workers=1)
+    report = check(path, workers=2)
     assert sorted(report.checked) == ["stsf-n", "stsf-n [stop=rt]"]
     assert [(f.kind, f.planner) for f in report.failures] == [("regression", "stsf-n [stop=rt]")]
 
