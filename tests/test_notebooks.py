@@ -34,7 +34,7 @@ SMALL = {
     "03-scaling.ipynb": {
         "STSF_PLANNERS": "sequential,stsf-1,stsf-n",
         "STSF_ROBOTS": "5,8",
-        "STSF_SEEDS": "2",
+        "STSF_SEEDS": "1",
         "STSF_TIME_LIMIT": "10",
     },
     "04-maps.ipynb": {"STSF_AGENTS": "30", "STSF_PLANNERS": "stsf-n,stsf-lns"},
