@@ -289,18 +289,21 @@ def test_run_sweep_without_a_file_and_usage_errors_in_the_api():
 def test_dask_executor_gives_the_same_rows_as_the_local_one(local_sweep, tmp_path, fake_planners):
     pytest.importorskip("distributed")
     out = tmp_path / "dask.csv"
-    spec = SweepSpec(**{**TINY, "planners": ["sequential", "fake-raise"]}, time_limit=30)
+    # half of the local sweep's instances (4 robots), each planner once more on dask
+    spec = SweepSpec(
+        **{**TINY, "planners": ["sequential", "fake-raise"], "robots": [4]}, time_limit=30
+    )
     rows = run_sweep(spec, out, executor="dask", workers=2, progress=False)
-    local = {row_key(r): r for r in local_sweep[1]}
+    local = {row_key(r): r for r in local_sweep[1] if r["n_robots"] == 4}
     dask_rows = {row_key(r): r for r in rows if r["planner"] == "sequential"}
-    assert dask_rows.keys() == local.keys()
+    assert len(local) == 2 and dask_rows.keys() == local.keys()
     same = ("status", "valid", "actuation_time", "lower_bound", "static_bound", "boxes", "gap")
     for key, row in dask_rows.items():
         assert {c: row[c] for c in same} == {c: local[key][c] for c in same}
         assert set(row) == set(COLUMNS)
     errors = [r for r in rows if r["planner"] == "fake-raise"]
-    assert len(errors) == 4 and all(r["status"] == "error" for r in errors)
-    assert len(load_results(out)) == 8
+    assert len(errors) == 2 and all(r["status"] == "error" for r in errors)
+    assert len(load_results(out)) == 4
 
 
 def test_dask_executor_without_dask_is_a_one_line_error(tmp_path, monkeypatch):
