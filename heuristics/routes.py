@@ -316,6 +316,13 @@ class RouteSearch:
     seconds: float = 0.0
     halt: str = ""
 
+    def move_done(self, began: float, clock: Clock, progress: Progress) -> None:
+        """Count a move that began at `began` (seconds on `clock`), a piece of the rule's history."""
+        spent = clock.elapsed() - began
+        self.moves += 1
+        self.seconds += spent
+        progress.piece_done(spent, clock.elapsed())
+
     def as_dict(self) -> dict[str, object]:
         return {
             "moves": self.moves,
@@ -345,10 +352,7 @@ def improve(
         began = clock.elapsed()
         robots = table.neighbourhood(plan, policy.size, rng)
         candidate = table.reroute(plan, robots)
-        spent = clock.elapsed() - began
-        search.moves += 1
-        search.seconds += spent
-        progress.piece_done(spent, clock.elapsed())
+        search.move_done(began, clock, progress)
         if candidate is not None and candidate.better_than(plan):
             plan, failed = candidate, 0
             search.accepted += 1
@@ -387,10 +391,7 @@ def improve_latest(
         for r in pool - {latest}:
             table.space.reserve(plan.routes[r], float(table.vmax[r]), pad=float(table.pad[r]))
         candidate = table.route_alone(plan, latest)
-        spent = clock.elapsed() - began
-        search.moves += 1
-        search.seconds += spent
-        progress.piece_done(spent, clock.elapsed())
+        search.move_done(began, clock, progress)
         if candidate is None or not candidate.better_than(plan):
             halt = RouteHalt.NO_BETTER_ROUTES  # the same robot alone again finds the same
             break
