@@ -253,7 +253,7 @@ def discrete_routes(
         return None
     if plan is None:
         return None
-    if refine_seconds > 0:  # a budget of work, capped in wall time
+    if refine_seconds > 0:  # a budget of work, capped in CPU time
         work = int(REFINE_EXPANSIONS_PER_SECOND * refine_seconds)
         step = grid.cell / min(r.vmax for r in instance.robots)
         pays = refine_seconds / step if refine_while_paying else None

@@ -179,10 +179,10 @@ class RouteTable:
             space.hold[cells[0]] = 0.0
             route = space.follow(cells, vmax)
             if route is None:
-                route = space.search(int(cells[0]), int(cells[-1]), vmax)
+                route = self._earliest(r)
             if route is None:
                 return None
-            space.reserve(route, vmax, pad=float(self.pad[r]))
+            self.reserve(r, route)
             routes[r] = route
         timed = [route for route in routes if route is not None]
         moved = [r for r, route in enumerate(timed) if len(route.cells) != len(self.cells[r])]
@@ -197,37 +197,31 @@ class RouteTable:
         """`robots` routed anew, in that order, each by the earliest route against every other
         robot's reservations; None if one of them finds none (the table then holds the
         others only)."""
-        self.space.clear()
         moving = set(robots)
-        for r, route in enumerate(plan.routes):
-            if r not in moving:
-                self.space.reserve(route, float(self.vmax[r]), pad=float(self.pad[r]))
+        self._reserve_all_but(plan, moving)
         routes = list(plan.routes)
         for r in robots:
-            route = self.space.search(
-                int(self.cells[r][0]), int(self.cells[r][-1]), float(self.vmax[r])
-            )
+            route = self._earliest(r)
             if route is None:
                 return None
-            self.space.reserve(route, float(self.vmax[r]), pad=float(self.pad[r]))
+            self.reserve(r, route)
             routes[r] = route
         changed = {r for r in robots if not np.array_equal(routes[r].cells, self.cells[r])}
         return RoutePlan(routes, self.tau, frozenset((plan.rerouted - moving) | changed))
 
+    def reserve(self, r: int, route: TimedPath) -> None:
+        """Reserve robot r's `route` on the table, padded for that robot."""
+        self.space.reserve(route, float(self.vmax[r]), pad=float(self.pad[r]))
+
     def reserved_except(self, plan: RoutePlan, robots: set[int]) -> SavedReservations:
         """The table holding every robot's route but those of `robots`, saved (`restore`)."""
-        self.space.clear()
-        for r, route in enumerate(plan.routes):
-            if r not in robots:
-                self.space.reserve(route, float(self.vmax[r]), pad=float(self.pad[r]))
+        self._reserve_all_but(plan, robots)
         return self.space.save()
 
     def route_alone(self, plan: RoutePlan, r: int) -> RoutePlan | None:
         """Robot r's earliest route against the reservations on the table (which must hold
         every other robot's), in `plan`; None if it finds none."""
-        route = self.space.search(
-            int(self.cells[r][0]), int(self.cells[r][-1]), float(self.vmax[r])
-        )
+        route = self._earliest(r)
         if route is None:
             return None
         routes = list(plan.routes)
@@ -235,6 +229,17 @@ class RouteTable:
         left = not np.array_equal(route.cells, self.cells[r])
         rerouted = (plan.rerouted | {r}) if left else (plan.rerouted - {r})
         return RoutePlan(routes, self.tau, frozenset(rerouted))
+
+    def _reserve_all_but(self, plan: RoutePlan, robots: set[int]) -> None:
+        self.space.clear()
+        for r, route in enumerate(plan.routes):
+            if r not in robots:
+                self.reserve(r, route)
+
+    def _earliest(self, r: int) -> TimedPath | None:
+        """Robot r's earliest route from its start to its goal against the table."""
+        cells = self.cells[r]
+        return self.space.search(int(cells[0]), int(cells[-1]), float(self.vmax[r]))
 
     def trajectories(self, plan: RoutePlan) -> list[Trajectory]:
         """The realized motion of every robot; a robot off its instance path carries its route's
@@ -377,7 +382,7 @@ def improve_latest(
     robot lies outside that pool builds the table again with a pool twice as large. The first
     build is paid whatever the moves find: `progress` (no history yet) starts after it."""
     search, size = RouteSearch(), FINISH_POOL
-    pool = set(np.argsort(-plan.arrival, kind="stable")[:size].tolist())
+    pool = _latest(plan, size)
     saved = table.reserved_except(plan, pool)
     progress.record(clock.elapsed(), plan.actuation_time)
     while (halt := _halt(table, plan, clock, progress, policy, search)) is None:
@@ -385,11 +390,11 @@ def improve_latest(
         latest = int(np.argmax(plan.arrival))
         if latest not in pool:
             size *= 2
-            pool = set(np.argsort(-plan.arrival, kind="stable")[:size].tolist())
+            pool = _latest(plan, size)
             saved = table.reserved_except(plan, pool)
         table.space.restore(saved)
         for r in pool - {latest}:
-            table.space.reserve(plan.routes[r], float(table.vmax[r]), pad=float(table.pad[r]))
+            table.reserve(r, plan.routes[r])
         candidate = table.route_alone(plan, latest)
         search.move_done(began, clock, progress)
         if candidate is None or not candidate.better_than(plan):
@@ -400,6 +405,11 @@ def improve_latest(
         progress.record(clock.elapsed(), plan.actuation_time)
     search.halt = halt
     return plan, search
+
+
+def _latest(plan: RoutePlan, size: int) -> set[int]:
+    """The `size` robots of `plan` that arrive last."""
+    return set(np.argsort(-plan.arrival, kind="stable")[:size].tolist())
 
 
 def _halt(table, plan, clock, progress, policy, search) -> str | None:

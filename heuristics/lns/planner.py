@@ -213,7 +213,9 @@ class LNSPlanner(Planner):
         budget instead, room-32-32-4 at 200 agents ended at 69-79 steps against LaCAM3's
         70-85; refined while paying at 63-71 (the R_T about the same: the last chunks cost
         about what they cut)."""
-        plan = discrete_routes(instance, limit, self.policy.discrete_seconds, True)
+        plan = discrete_routes(
+            instance, limit, self.policy.discrete_seconds, refine_while_paying=True
+        )
         return None if plan is None else executed(self, instance, plan, clock, [])
 
     def compacts(self, problem: Problem) -> bool:
