@@ -29,6 +29,7 @@ import numpy as np
 
 from ..paths.grid import GridPlanner
 from ..paths.spacetime import (
+    OwnedReservations,
     SavedReservations,
     SpaceTimeGrid,
     TimedPath,
@@ -89,6 +90,14 @@ class RoutePlan:
     def actuation_time(self) -> float:
         return float(self.arrival.max(initial=0.0))
 
+    @cached_property
+    def stacked(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Every route's cells and arrivals one after another, and the robot of each."""
+        cells = np.concatenate([r.cells for r in self.routes])
+        arrive = np.concatenate([r.arrive for r in self.routes])
+        owner = np.repeat(np.arange(len(self.routes)), [len(r.cells) for r in self.routes])
+        return cells, arrive, owner
+
     def better_than(self, other: RoutePlan) -> bool:
         """Lower R_A, or the same R_A and a lower sum of arrivals."""
         mine, theirs = self.arrival, other.arrival
@@ -146,6 +155,7 @@ class RouteTable:
         self.tau = np.array([r.tau for r in robots])
         self.pad = reservation_pad(self.radii, self.vmax, self.tau, grid.cell)
         self.space = SpaceTimeGrid(grid.free, grid.cell, radius=float(self.radii.max()))
+        self.owned = OwnedReservations(self.space, self.vmax, self.pad)
         self.planner = GridPlanner(grid.free, grid.cell)
         cells = [grid.cells_of(r.path) for r in robots]
         self.cells: list[np.ndarray] = [c for c in cells if c is not None]
@@ -204,7 +214,7 @@ class RouteTable:
             route = self._earliest(r)
             if route is None:
                 return None
-            self.reserve(r, route)
+            self.owned.add(r, route)
             routes[r] = route
         changed = {r for r in robots if not np.array_equal(routes[r].cells, self.cells[r])}
         return RoutePlan(routes, self.tau, frozenset((plan.rerouted - moving) | changed))
@@ -231,10 +241,11 @@ class RouteTable:
         return RoutePlan(routes, self.tau, frozenset(rerouted))
 
     def _reserve_all_but(self, plan: RoutePlan, robots: set[int]) -> None:
-        self.space.clear()
-        for r, route in enumerate(plan.routes):
-            if r not in robots:
-                self.reserve(r, route)
+        """The table holding every route of `plan` but those of `robots` (and no start holds),
+        changed from what it held where that is cheaper (`OwnedReservations`)."""
+        self.owned.reserve_only(
+            {r: route for r, route in enumerate(plan.routes) if r not in robots}
+        )
 
     def _earliest(self, r: int) -> TimedPath | None:
         """Robot r's earliest route from its start to its goal against the table."""
@@ -279,20 +290,29 @@ class RouteTable:
         latest = np.flatnonzero(arrival >= arrival.max() - 1e-9)
         first = int(rng.choice(latest))
         chosen = [first]
-        route = plan.routes[first]
-        window = dict(zip(route.cells.tolist(), route.depart.tolist(), strict=True))
-        near: list[tuple[float, int]] = []
-        for q, other in enumerate(plan.routes):
-            if q == first:
-                continue
-            mask = np.isin(other.cells, route.cells)
-            if mask.any():
-                leave = np.array([window[c] for c in other.cells[mask].tolist()])
-                near.append((float(np.min(np.abs(other.arrive[mask] - leave))), q))
-        chosen += [q for _, q in sorted(near)[: max(0, size - 1 - size // 4)]]
+        near = self._passing(plan, first)
+        chosen += near[: max(0, size - 1 - size // 4)].tolist()
         rest = np.setdiff1d(np.arange(len(plan.routes)), chosen)
         chosen += rng.permutation(rest)[: max(0, size - len(chosen))].tolist()
         return chosen[:size]
+
+    def _passing(self, plan: RoutePlan, first: int) -> np.ndarray:
+        """The robots whose routes pass a cell of robot `first`'s route, nearest first: by the
+        least gap between their arrival in such a cell and `first`'s departure from it (its
+        last departure where it passes a cell twice), ties by index."""
+        route = plan.routes[first]
+        last = len(route.cells) - 1 - np.unique(route.cells[::-1], return_index=True)[1]
+        on_route = np.zeros(self.space.free.size, dtype=np.bool_)
+        leave = np.zeros(self.space.free.size)
+        on_route[route.cells[last]] = True
+        leave[route.cells[last]] = route.depart[last]
+        cells, arrive, owner = plan.stacked
+        hit = on_route[cells] & (owner != first)
+        owners = owner[hit]
+        gap = np.full(len(plan.routes), np.inf)
+        np.minimum.at(gap, owners, np.abs(arrive[hit] - leave[cells[hit]]))
+        met = np.unique(owners)
+        return met[np.lexsort((met, gap[met]))]
 
 
 def lockstep_plan(table: RouteTable, arcs: list[np.ndarray], step: float) -> RoutePlan | None:

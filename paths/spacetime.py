@@ -129,9 +129,13 @@ def _insert(t, c, lo, hi):
     bounds, rows = t.bounds, t.rows
     n = rows[COUNT, c]
     base = rows[START, c]
-    i = 0
-    while i < n and bounds[1, base + i] < lo:
-        i += 1
+    i, b = 0, n
+    while i < b:  # the first interval that ends at or after lo (rows are sorted, disjoint)
+        mid = (i + b) // 2
+        if bounds[1, base + mid] < lo:
+            i = mid + 1
+        else:
+            b = mid
     j = i
     while j < n and bounds[0, base + j] <= hi:
         lo = min(lo, bounds[0, base + j])
@@ -167,36 +171,66 @@ def _insert(t, c, lo, hi):
 
 
 @njit(cache=True)
-def _reserve_path(cells, arrive, depart, h, pad, width, height, sides, ct, dt, et):
-    """`SpaceTimeGrid.reserve` on the three tables (cells `ct`, block diagonals `dt`, block
-    edges `et`): -1 when done, else the index of the table whose pool filled up (the caller
-    grows it and retries)."""
-    for k in range(len(cells)):
-        lo = -INF if k == 0 else arrive[k] - h - pad
-        if not _insert(ct, cells[k], lo, depart[k] + h + pad):
-            return 0
-    for k in range(len(cells) - 1):
+def _path_entries(cells, arrive, depart, h, pad, width, height, sides, size):
+    """The reservations of a timed path (`SpaceTimeGrid.reserve`) as entries (key, lo, hi),
+    key = table * size + row for the tables 0 (cells), 1 (block diagonals), 2 (block edges)."""
+    n = len(cells)
+    keys = np.empty(n + 3 * max(n - 1, 0), np.int64)
+    lo = np.empty(len(keys))
+    hi = np.empty(len(keys))
+    for k in range(n):
+        keys[k] = cells[k]
+        lo[k] = -INF if k == 0 else arrive[k] - h - pad
+        hi[k] = depart[k] + h + pad
+    e = n
+    for k in range(n - 1):
         u, v = cells[k], cells[k + 1]
         ux, uy, vx, vy = u % width, u // width, v % width, v // width
-        t0, t1 = depart[k] - pad, arrive[k + 1] + pad
+        first = e
         if ux != vx and uy != vy:
-            if not _insert(dt, min(uy, vy) * width + min(ux, vx), t0, t1):
-                return 1
+            keys[e] = size + min(uy, vy) * width + min(ux, vx)
+            e += 1
             if sides:
-                if not _insert(ct, uy * width + vx, t0, t1):
-                    return 0
-                if not _insert(ct, vy * width + ux, t0, t1):
-                    return 0
+                keys[e] = uy * width + vx
+                keys[e + 1] = vy * width + ux
+                e += 2
         elif uy == vy:
             x = min(ux, vx)
             for y in (uy - 1, uy):
-                if 0 <= y < height - 1 and not _insert(et, y * width + x, t0, t1):
-                    return 2
+                if 0 <= y < height - 1:
+                    keys[e] = 2 * size + y * width + x
+                    e += 1
         else:
             y = min(uy, vy)
             for x in (ux - 1, ux):
-                if 0 <= x < width - 1 and not _insert(et, y * width + x, t0, t1):
-                    return 2
+                if 0 <= x < width - 1:
+                    keys[e] = 2 * size + y * width + x
+                    e += 1
+        lo[first:e] = depart[k] - pad
+        hi[first:e] = arrive[k + 1] + pad
+    return keys[:e], lo[:e], hi[:e]
+
+
+@njit(cache=True)
+def _insert_entries(keys, lo, hi, size, ct, dt, et, touched):
+    """Insert entries (`_path_entries`) into the cell, diagonal and edge tables; where
+    `touched` (a flag per key) is not empty, only the entries of flagged rows. -1 when done,
+    else the index of the table whose pool filled up (the caller grows it and calls again:
+    inserting merges, so nothing is added twice)."""
+    only = len(touched) > 0
+    for e in range(len(keys)):
+        key = keys[e]
+        if only and not touched[key]:
+            continue
+        t, row = key // size, key % size
+        if t == 0:
+            done = _insert(ct, row, lo[e], hi[e])
+        elif t == 1:
+            done = _insert(dt, row, lo[e], hi[e])
+        else:
+            done = _insert(et, row, lo[e], hi[e])
+        if not done:
+            return t
     return -1
 
 
@@ -579,6 +613,18 @@ def _row_starts(capacity: np.ndarray) -> np.ndarray:
     return np.concatenate([[0], np.cumsum(capacity)]).astype(np.int64)
 
 
+class Entries(NamedTuple):
+    """Reservations as entries: per entry the row's key (table * cells + row; tables 0 cells,
+    1 block diagonals, 2 block edges) and the reserved interval [lo, hi]."""
+
+    keys: np.ndarray
+    lo: np.ndarray
+    hi: np.ndarray
+
+
+_EVERY_ROW = np.zeros(0, dtype=np.bool_)  # `_insert_entries`: no mask
+
+
 class SavedReservations(NamedTuple):
     """`SpaceTimeGrid.save`'s copy: the cell, diagonal and edge tables and the start holds."""
 
@@ -621,6 +667,7 @@ class SpaceTimeGrid:
         self.distances = DistanceField(self.free2d, self.cell) if distances is None else distances
         self.expanded = np.zeros(1, np.int64)  # states the searches expanded (their work)
         self.free_cells = int(np.count_nonzero(self.free))
+        self.version = 0  # counts the changes of the reservations (`OwnedReservations`)
 
     def move_times(self, vmax: float) -> tuple[float, float, float]:
         """(orthogonal move, diagonal move, h) in seconds at speed `vmax`."""
@@ -630,12 +677,15 @@ class SpaceTimeGrid:
     def reserve(self, path: TimedPath, vmax: float, pad: float | None = None) -> None:
         """Reserve the cells (and the blocks beside its moves) of a robot's timed path, padded
         by `pad` seconds (default: the grid's)."""
+        self.insert(self.entries(path, vmax, pad))
+
+    def entries(self, path: TimedPath, vmax: float, pad: float | None = None) -> Entries:
+        """What `reserve` would insert for `path`: one entry per table row and interval."""
         h = self.move_times(vmax)[2]
         pad = self.pad if pad is None else float(pad)
-        tables = (self.cells, self.diagonals, self.edges)
-        while True:
-            # Inserting merges overlaps, so a retry after a pool grew re-adds nothing twice.
-            full = _reserve_path(
+        path_entries: Any = _path_entries  # a numba dispatcher (mypy sees no signature)
+        return Entries(
+            *path_entries(
                 path.cells,
                 path.arrive,
                 path.depart,
@@ -644,11 +694,27 @@ class SpaceTimeGrid:
                 self.width,
                 self.height,
                 self.sides,
-                *(t.table for t in tables),
+                self.free.size,
             )
+        )
+
+    def insert(self, entries: Entries, touched: np.ndarray | None = None) -> None:
+        """Insert `entries`; with `touched` (a flag per entry key) empty the flagged rows first
+        and insert only the entries of those rows."""
+        tables = self._tables()
+        if touched is None:
+            touched = _EVERY_ROW
+        else:
+            size = self.free.size
+            for t, intervals in enumerate(tables):
+                intervals.table.rows[COUNT, touched[t * size : (t + 1) * size]] = 0
+        insert: Any = _insert_entries  # a numba dispatcher (mypy sees no signature)
+        while True:
+            full = insert(*entries, self.free.size, *(t.table for t in tables), touched)
             if full < 0:
-                return
+                break
             tables[full].grow()
+        self.version += 1
 
     def _reservations(self) -> tuple[Any, ...]:
         """The kernels' view of the reservations, in their argument order: whether diagonals
@@ -684,12 +750,14 @@ class SpaceTimeGrid:
         for start, v, t in zip(starts, vmax, tau, strict=True):
             m, _, h = self.move_times(float(v))
             self.hold[start] = m + h + float(t)
+        self.version += 1
 
     def clear(self) -> None:
         self.cells.clear()
         self.diagonals.clear()
         self.edges.clear()
         self.hold[:] = 0.0
+        self.version += 1
 
     def save(self) -> SavedReservations:
         """A copy of the reservations and start holds, for `restore`: reserved intervals merge
@@ -703,6 +771,7 @@ class SpaceTimeGrid:
         for intervals, table in zip(self._tables(), saved.tables, strict=True):
             intervals.table = Table(*(a.copy() for a in table))
         self.hold[:] = saved.hold
+        self.version += 1
 
     def _tables(self) -> tuple[_Intervals, _Intervals, _Intervals]:
         return self.cells, self.diagonals, self.edges
@@ -773,6 +842,57 @@ class SpaceTimeGrid:
         return TimedPath(cells, arrive, depart) if timed is None else timed
 
 
+class OwnedReservations:
+    """The routes of owners (robots, by index) reserved on a grid and changed a few owners at a
+    time. Reserved intervals merge, so one owner cannot be taken out of a row alone: the rows
+    that a changed owner's old or new route touches are emptied and filled again from the
+    entries of the owners that stay. That gives the table that reserving them all anew gives
+    (each row is the union of its owners' intervals), at the cost of the touched rows; the
+    entries are made again from the routes, cheaper than inserting them. `vmax` and `pad` are
+    per owner. Any other change of the grid (`SpaceTimeGrid.version`) makes the next
+    `reserve_only` build the table from scratch."""
+
+    REBUILD_SHARE = 0.5  # more owners changed than this share: from scratch
+
+    def __init__(self, grid: SpaceTimeGrid, vmax: np.ndarray, pad: np.ndarray) -> None:
+        self.grid, self.vmax, self.pad = grid, vmax, pad
+        self._held: dict[int, TimedPath] = {}
+        self._version = -1  # the grid's version when it held exactly `_held`
+
+    def reserve_only(self, routes: dict[int, TimedPath]) -> None:
+        """The grid holds exactly `routes` (owner -> route) and no start holds."""
+        grid, held = self.grid, self._held
+        changed = [o for o in routes.keys() | held.keys() if routes.get(o) is not held.get(o)]
+        kept = [self._entries(o, route) for o, route in routes.items()]
+        if not kept:
+            grid.clear()
+            self._held, self._version = {}, grid.version
+            return
+        everything = Entries(*(np.concatenate(a) for a in zip(*kept, strict=True)))
+        if grid.version != self._version or len(changed) > self.REBUILD_SHARE * len(routes):
+            grid.clear()
+            grid.insert(everything)
+        else:
+            touched = np.zeros(3 * grid.free.size, dtype=np.bool_)
+            for o in changed:
+                for route in (held.get(o), routes.get(o)):
+                    if route is not None:
+                        touched[self._entries(o, route).keys] = True
+            grid.insert(everything, touched)
+        self._held, self._version = dict(routes), grid.version
+
+    def add(self, owner: int, route: TimedPath) -> None:
+        """Reserve one more owner's route (one not held yet)."""
+        in_step = self.grid.version == self._version and owner not in self._held
+        self.grid.insert(self._entries(owner, route))
+        if in_step:
+            self._held[owner] = route
+            self._version = self.grid.version
+
+    def _entries(self, owner: int, route: TimedPath) -> Entries:
+        return self.grid.entries(route, float(self.vmax[owner]), float(self.pad[owner]))
+
+
 def presence_overlaps(
     a: TimedPath, b: TimedPath, h_a: float, h_b: float, width: int
 ) -> list[tuple[int, float]]:
@@ -794,6 +914,7 @@ def presence_overlaps(
 
 __all__ = [
     "DEFAULT_PAD",
+    "OwnedReservations",
     "SpaceTimeGrid",
     "TimedPath",
     "presence_overlaps",

@@ -12,7 +12,7 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
 from stsf.paths.grid import DX, DY, GridPlanner, path_length
-from stsf.paths.spacetime import SpaceTimeGrid, TimedPath
+from stsf.paths.spacetime import OwnedReservations, SpaceTimeGrid, TimedPath
 
 SETTINGS = settings(max_examples=40, deadline=None, suppress_health_check=[HealthCheck.too_slow])
 
@@ -226,3 +226,55 @@ def test_restoring_saved_reservations_gives_the_same_searches():
         assert np.array_equal(again.cells, before.cells)
         assert np.allclose(again.arrive, before.arrive)
         grid.reserve(grid.search(10, 14), 1.0)
+
+
+@st.composite
+def owned_routes(draw, side=5):
+    """Timed walks of up to six owners on an open grid (any 8-connected moves) and two sets of
+    owners: the table holds the first, then the second."""
+    free = np.ones((side, side), dtype=bool)
+    routes = []
+    for _ in range(draw(st.integers(2, 6))):
+        x, y = draw(st.integers(0, side - 1)), draw(st.integers(0, side - 1))
+        cells, times = [y * side + x], [0.0]
+        for dx, dy in draw(st.lists(st.sampled_from(list(zip(DX, DY, strict=True))), max_size=6)):
+            if 0 <= x + dx < side and 0 <= y + dy < side:
+                x, y = x + dx, y + dy
+                cells.append(y * side + x)
+                times.append(times[-1] + draw(st.sampled_from([1.0, 1.5, 2.5])))
+        arrive = np.array(times)
+        routes.append(TimedPath(np.array(cells), arrive, np.append(arrive[1:] - 0.5, np.inf)))
+    owners = st.sets(st.integers(0, len(routes) - 1))
+    return free, routes, draw(owners), draw(owners)
+
+
+def table_rows(grid: SpaceTimeGrid) -> list[list[list[tuple[float, float]]]]:
+    return [[t.intervals(c) for c in range(grid.free.size)] for t in grid._tables()]
+
+
+@SETTINGS
+@given(owned_routes())
+def test_owned_reservations_change_to_the_table_of_their_routes(scene):
+    """`OwnedReservations.reserve_only` changed from one set of owners to another (rows
+    emptied and filled again, or from scratch) gives the table of reserving the second set
+    anew, and `add` the table with one more route."""
+    free, routes, first, second = scene
+    vmax, pad = np.ones(len(routes)), np.full(len(routes), 0.75)
+    grid = SpaceTimeGrid(free, radius=0.45)
+    owned = OwnedReservations(grid, vmax, pad)
+    owned.reserve_only({o: routes[o] for o in first})
+    owned.reserve_only({o: routes[o] for o in second})
+    fresh = SpaceTimeGrid(free, radius=0.45)
+    for o in sorted(second):
+        fresh.reserve(routes[o], 1.0, pad=0.75)
+    assert table_rows(grid) == table_rows(fresh)
+    extra = next((o for o in range(len(routes)) if o not in second), None)
+    if extra is not None:
+        owned.add(extra, routes[extra])
+        fresh.reserve(routes[extra], 1.0, pad=0.75)
+        assert table_rows(grid) == table_rows(fresh)
+        owned.reserve_only({o: routes[o] for o in first})
+        again = SpaceTimeGrid(free, radius=0.45)
+        for o in sorted(first):
+            again.reserve(routes[o], 1.0, pad=0.75)
+        assert table_rows(grid) == table_rows(again)
