@@ -123,6 +123,25 @@ START, CAPACITY, COUNT = 0, 1, 2  # the rows of Table.rows
 
 
 @njit(cache=True)
+def _move_row(t, c, n):
+    """Move full row c (n intervals) to the end of the pool with twice its room; False when the
+    pool has no room for it."""
+    bounds, rows = t.bounds, t.rows
+    room = max(2 * rows[CAPACITY, c], 1)
+    moved = t.used[0]
+    if moved + room > bounds.shape[1]:
+        return False
+    base = rows[START, c]
+    for k in range(n):
+        bounds[0, moved + k] = bounds[0, base + k]
+        bounds[1, moved + k] = bounds[1, base + k]
+    rows[START, c] = moved
+    rows[CAPACITY, c] = room
+    t.used[0] = moved + room
+    return True
+
+
+@njit(cache=True)
 def _insert(t, c, lo, hi):
     """Insert [lo, hi] into row c, merging overlaps; False when the row is full and the pool
     has no room to move it (the caller grows the pool and retries)."""
@@ -144,17 +163,9 @@ def _insert(t, c, lo, hi):
     removed = j - i
     new_n = n - removed + 1
     if new_n > rows[CAPACITY, c]:  # only when nothing merged: move the row to twice the room
-        room = 2 * rows[CAPACITY, c]
-        moved = t.used[0]
-        if moved + room > bounds.shape[1]:
+        if not _move_row(t, c, n):
             return False
-        for k in range(n):
-            bounds[0, moved + k] = bounds[0, base + k]
-            bounds[1, moved + k] = bounds[1, base + k]
-        rows[START, c] = moved
-        rows[CAPACITY, c] = room
-        t.used[0] = moved + room
-        base = moved
+        base = rows[START, c]
     if removed == 0:
         for k in range(n, i, -1):
             bounds[0, base + k] = bounds[0, base + k - 1]
@@ -212,17 +223,12 @@ def _path_entries(cells, arrive, depart, h, pad, width, height, sides, size):
 
 
 @njit(cache=True)
-def _insert_entries(keys, lo, hi, size, ct, dt, et, touched):
-    """Insert entries (`_path_entries`) into the cell, diagonal and edge tables; where
-    `touched` (a flag per key) is not empty, only the entries of flagged rows. -1 when done,
+def _insert_entries(keys, lo, hi, size, ct, dt, et):
+    """Insert entries (`_path_entries`) into the cell, diagonal and edge tables. -1 when done,
     else the index of the table whose pool filled up (the caller grows it and calls again:
     inserting merges, so nothing is added twice)."""
-    only = len(touched) > 0
     for e in range(len(keys)):
-        key = keys[e]
-        if only and not touched[key]:
-            continue
-        t, row = key // size, key % size
+        t, row = keys[e] // size, keys[e] % size
         if t == 0:
             done = _insert(ct, row, lo[e], hi[e])
         elif t == 1:
@@ -231,6 +237,68 @@ def _insert_entries(keys, lo, hi, size, ct, dt, et, touched):
             done = _insert(et, row, lo[e], hi[e])
         if not done:
             return t
+    return -1
+
+
+@njit(cache=True)
+def _owned_update(keys, lo, hi, adding, start, raw):
+    """Insert (`adding`) or remove entries, from index `start` on, in `raw`: a table whose rows
+    hold every owner's intervals unmerged, sorted by lo. -1 when done, else the index of the
+    entry that found the pool full (the caller grows it and goes on from there)."""
+    bounds, rows = raw.bounds, raw.rows
+    for e in range(start, len(keys)):
+        c, a, b = keys[e], lo[e], hi[e]
+        n, base = rows[COUNT, c], rows[START, c]
+        i, j = 0, n
+        while i < j:  # the first interval that starts after lo (removing: at or after)
+            mid = (i + j) // 2
+            if bounds[0, base + mid] < a or (adding and bounds[0, base + mid] == a):
+                i = mid + 1
+            else:
+                j = mid
+        if adding:
+            if n == rows[CAPACITY, c]:
+                if not _move_row(raw, c, n):
+                    return e
+                base = rows[START, c]
+            for k in range(n, i, -1):
+                bounds[0, base + k] = bounds[0, base + k - 1]
+                bounds[1, base + k] = bounds[1, base + k - 1]
+            bounds[0, base + i] = a
+            bounds[1, base + i] = b
+            rows[COUNT, c] = n + 1
+            continue
+        while i < n and bounds[0, base + i] == a and bounds[1, base + i] != b:
+            i += 1
+        if i < n and bounds[0, base + i] == a:  # it is there: shift the rest over it
+            for k in range(i, n - 1):
+                bounds[0, base + k] = bounds[0, base + k + 1]
+                bounds[1, base + k] = bounds[1, base + k + 1]
+            rows[COUNT, c] = n - 1
+    return -1
+
+
+@njit(cache=True)
+def _merge_rows(keys, start, size, raw, ct, dt, et):
+    """Rows `keys` (from index `start` on) of the cell, diagonal and edge tables made again as
+    the union of `raw`'s intervals of those keys (`_owned_update`). -1 when done, else 3 x the
+    index of the key whose table filled up plus that table's index (the caller grows it and
+    goes on from that key: a row is emptied before it is filled)."""
+    for j in range(start, len(keys)):
+        key = keys[j]
+        t, row = key // size, key % size
+        table = ct if t == 0 else (dt if t == 1 else et)
+        table.rows[COUNT, row] = 0
+        base, n = raw.rows[START, key], raw.rows[COUNT, key]
+        k = 0
+        while k < n:
+            a, b = raw.bounds[0, base + k], raw.bounds[1, base + k]
+            k += 1
+            while k < n and raw.bounds[0, base + k] <= b:  # overlapping or touching: one
+                b = max(b, raw.bounds[1, base + k])
+                k += 1
+            if not _insert(table, row, a, b):
+                return 3 * j + t
     return -1
 
 
@@ -622,9 +690,6 @@ class Entries(NamedTuple):
     hi: np.ndarray
 
 
-_EVERY_ROW = np.zeros(0, dtype=np.bool_)  # `_insert_entries`: no mask
-
-
 class SavedReservations(NamedTuple):
     """`SpaceTimeGrid.save`'s copy: the cell, diagonal and edge tables and the start holds."""
 
@@ -698,22 +763,25 @@ class SpaceTimeGrid:
             )
         )
 
-    def insert(self, entries: Entries, touched: np.ndarray | None = None) -> None:
-        """Insert `entries`; with `touched` (a flag per entry key) empty the flagged rows first
-        and insert only the entries of those rows."""
+    def insert(self, entries: Entries) -> None:
+        """Reserve `entries` (`entries`)."""
         tables = self._tables()
-        if touched is None:
-            touched = _EVERY_ROW
-        else:
-            size = self.free.size
-            for t, intervals in enumerate(tables):
-                intervals.table.rows[COUNT, touched[t * size : (t + 1) * size]] = 0
         insert: Any = _insert_entries  # a numba dispatcher (mypy sees no signature)
-        while True:
-            full = insert(*entries, self.free.size, *(t.table for t in tables), touched)
-            if full < 0:
-                break
+        while (full := insert(*entries, self.free.size, *(t.table for t in tables))) >= 0:
             tables[full].grow()
+        self.version += 1
+
+    def merge_rows(self, keys: np.ndarray, owned: _Intervals) -> None:
+        """The rows of `keys` (entry keys) made again as the union of their intervals in
+        `owned`, a table of every owner's intervals unmerged (`OwnedReservations`)."""
+        tables = self._tables()
+        merge: Any = _merge_rows  # a numba dispatcher (mypy sees no signature)
+        start = 0
+        while (
+            full := merge(keys, start, self.free.size, owned.table, *(t.table for t in tables))
+        ) >= 0:
+            start, table = divmod(full, 3)
+            tables[table].grow()
         self.version += 1
 
     def _reservations(self) -> tuple[Any, ...]:
@@ -844,13 +912,12 @@ class SpaceTimeGrid:
 
 class OwnedReservations:
     """The routes of owners (robots, by index) reserved on a grid and changed a few owners at a
-    time. Reserved intervals merge, so one owner cannot be taken out of a row alone: the rows
-    that a changed owner's old or new route touches are emptied and filled again from the
-    entries of the owners that stay. That gives the table that reserving them all anew gives
-    (each row is the union of its owners' intervals), at the cost of the touched rows; the
-    entries are made again from the routes, cheaper than inserting them. `vmax` and `pad` are
-    per owner. Any other change of the grid (`SpaceTimeGrid.version`) makes the next
-    `reserve_only` build the table from scratch."""
+    time. Reserved intervals merge, so one owner cannot be taken out of a merged row: a second
+    table keeps every owner's intervals unmerged, sorted by their start; a change takes the old
+    route's entries out of it and puts the new one's in, and only the rows they touch are merged
+    again (each row the union of its owners' intervals: the table reserving them all anew
+    gives). `vmax` and `pad` are per owner. Any other change of the grid
+    (`SpaceTimeGrid.version`) makes the next `reserve_only` build both tables from scratch."""
 
     REBUILD_SHARE = 0.5  # more owners changed than this share: from scratch
 
@@ -858,36 +925,53 @@ class OwnedReservations:
         self.grid, self.vmax, self.pad = grid, vmax, pad
         self._held: dict[int, TimedPath] = {}
         self._version = -1  # the grid's version when it held exactly `_held`
+        self._owned: _Intervals | None = None  # made at the first build
 
     def reserve_only(self, routes: dict[int, TimedPath]) -> None:
         """The grid holds exactly `routes` (owner -> route) and no start holds."""
         grid, held = self.grid, self._held
         changed = [o for o in routes.keys() | held.keys() if routes.get(o) is not held.get(o)]
-        kept = [self._entries(o, route) for o, route in routes.items()]
-        if not kept:
-            grid.clear()
-            self._held, self._version = {}, grid.version
-            return
-        everything = Entries(*(np.concatenate(a) for a in zip(*kept, strict=True)))
         if grid.version != self._version or len(changed) > self.REBUILD_SHARE * len(routes):
-            grid.clear()
-            grid.insert(everything)
-        else:
-            touched = np.zeros(3 * grid.free.size, dtype=np.bool_)
-            for o in changed:
-                for route in (held.get(o), routes.get(o)):
-                    if route is not None:
-                        touched[self._entries(o, route).keys] = True
-            grid.insert(everything, touched)
+            self._build(routes)
+            return
+        old = [self._entries(o, held[o]) for o in changed if o in held]
+        new = [self._entries(o, routes[o]) for o in changed if o in routes]
+        for entries, adding in ((old, False), (new, True)):
+            for e in entries:
+                self._update(e, adding)
+        touched = np.unique(np.concatenate([e.keys for e in old + new] + [np.zeros(0, np.int64)]))
+        grid.merge_rows(touched, self._table())
         self._held, self._version = dict(routes), grid.version
 
     def add(self, owner: int, route: TimedPath) -> None:
         """Reserve one more owner's route (one not held yet)."""
         in_step = self.grid.version == self._version and owner not in self._held
-        self.grid.insert(self._entries(owner, route))
+        entries = self._entries(owner, route)
+        self.grid.insert(entries)
         if in_step:
+            self._update(entries, True)
             self._held[owner] = route
             self._version = self.grid.version
+
+    def _build(self, routes: dict[int, TimedPath]) -> None:
+        self.grid.clear()
+        self._table().clear()
+        for owner, route in routes.items():
+            entries = self._entries(owner, route)
+            self.grid.insert(entries)
+            self._update(entries, True)
+        self._held, self._version = dict(routes), self.grid.version
+
+    def _table(self) -> _Intervals:
+        if self._owned is None:
+            self._owned = _Intervals(3 * self.grid.free.size, capacity=2)
+        return self._owned
+
+    def _update(self, entries: Entries, adding: bool) -> None:
+        owned, start = self._table(), 0
+        update: Any = _owned_update  # a numba dispatcher (mypy sees no signature)
+        while (start := update(*entries, adding, start, owned.table)) >= 0:
+            owned.grow()
 
     def _entries(self, owner: int, route: TimedPath) -> Entries:
         return self.grid.entries(route, float(self.vmax[owner]), float(self.pad[owner]))

@@ -255,13 +255,14 @@ def table_rows(grid: SpaceTimeGrid) -> list[list[list[tuple[float, float]]]]:
 @SETTINGS
 @given(owned_routes())
 def test_owned_reservations_change_to_the_table_of_their_routes(scene):
-    """`OwnedReservations.reserve_only` changed from one set of owners to another (rows
-    emptied and filled again, or from scratch) gives the table of reserving the second set
-    anew, and `add` the table with one more route."""
+    """`OwnedReservations.reserve_only` changed in place from one set of owners to another
+    gives the table of reserving the second set anew, and `add` the table with one more
+    route."""
     free, routes, first, second = scene
     vmax, pad = np.ones(len(routes)), np.full(len(routes), 0.75)
     grid = SpaceTimeGrid(free, radius=0.45)
     owned = OwnedReservations(grid, vmax, pad)
+    owned.REBUILD_SHARE = math.inf  # every change in place, however many owners change
     owned.reserve_only({o: routes[o] for o in first})
     owned.reserve_only({o: routes[o] for o in second})
     fresh = SpaceTimeGrid(free, radius=0.45)
