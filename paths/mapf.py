@@ -1007,9 +1007,9 @@ def refine(
     rng = random.Random(seed)
     size = min(group, n)
     done = 0
-    chunk_began, chunk_work, chunk_makespan = began, 0, int(lengths.max())
+    chunk_began, chunk_work, chunk_cost = began, 0, _plan_lengths_cost(lengths)
     chunk_cpu = time.thread_time()
-    gains: list[int] = []  # what each chunk of `work` cut from the makespan
+    gains: list[tuple[int, int]] = []  # what each chunk of `work` cut: makespan, sum of costs
     while (
         time.perf_counter() - chunk_began < time_limit
         and time.perf_counter() - began < total_limit
@@ -1019,12 +1019,13 @@ def refine(
         if rounds is not None and done >= rounds:
             break
         if work is not None and taken.expanded[0] - chunk_work >= work:
-            gains.append(chunk_makespan - int(lengths.max()))
+            cost = _plan_lengths_cost(lengths)
+            gains.append((chunk_cost[0] - cost[0], chunk_cost[1] - cost[1]))
             if pays is None or not _next_chunk_pays(gains, pays):
                 break
             chunk_began, chunk_work = time.perf_counter(), int(taken.expanded[0])
             chunk_cpu = time.thread_time()
-            chunk_makespan = int(lengths.max())
+            chunk_cost = cost
         done += 1
         first = _group_leader(lengths, shortest, rng)
         chosen = _group(first, taken.visitors(paths[first]), n, size, rng)
@@ -1106,14 +1107,26 @@ def _group_leader(lengths: np.ndarray, shortest: np.ndarray, rng: random.Random)
     return int(np.searchsorted(weights, rng.random() * weights[-1], side="right"))
 
 
-def _next_chunk_pays(gains: list[int], pays: float) -> bool:
-    """The rt rule for another chunk of `refine`: it is expected to cut the makespan by what
-    the last two chunks did on average, and it costs `pays` timesteps of R_A (its nominal
-    seconds). On den520d at 3,000 agents chunks of 3 s cut 25, 1, 11, 7, 8 and 0 timesteps:
-    one chunk's gain alone would have stopped after the second. Chunks that cut nothing never
-    pay, so the refinement ends."""
-    last = gains[-2:]
-    return sum(last) > 0 and sum(last) >= pays * len(last)
+def _next_chunk_pays(gains: list[tuple[int, int]], pays: float) -> bool:
+    """The rt rule for another chunk of `refine` (`gains`: each chunk's cuts of the makespan
+    and of the sum of costs). It costs `pays` timesteps of R_A (its nominal seconds) and is
+    expected to cut the sum of costs by what the last two chunks did on average, which comes
+    to makespan at the rate it did over all chunks so far. The makespan falls in bursts, the
+    sum of costs steadily: on den520d at 3,000 agents chunks of 3 s cut the makespan by 25, 1,
+    12, 4, 0, 1, 1, 3, 5, 0, 0, 0, 1, 28, 1, 11 timesteps (576 -> 483; LaCAM3's 60 s plan:
+    488), and a mean of the last two makespan cuts stopped after the seventh, at 532. Chunks
+    that cut nothing never pay, so the refinement ends."""
+    makespan = sum(g for g, _ in gains)
+    costs = sum(c for _, c in gains)
+    recent = sum(c for _, c in gains[-2:]) / len(gains[-2:])
+    if makespan <= 0 or costs <= 0 or recent <= 0:
+        return False
+    return makespan / costs * recent >= pays
+
+
+def _plan_lengths_cost(lengths: np.ndarray) -> tuple[int, int]:
+    """(makespan, sum of costs) of paths of these lengths (timesteps, arrival included)."""
+    return int(lengths.max()), int(lengths.sum())
 
 
 def _cost(paths: dict[int, np.ndarray], rest: int) -> tuple[int, int]:
