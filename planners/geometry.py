@@ -494,10 +494,108 @@ def segment_pairs_within(
     owner = np.arange(len(p0)) if owner is None else np.asarray(owner)
     slack = 1e-9 * (1.0 + float(np.abs(p0).max()) + float(np.abs(p1).max()))
     a, b = _grid_candidates(p0, p1, reach + 2 * slack, owner)
-    close = segment_distance(p0[a], p1[a], p0[b], p1[b]) <= reach[a] + reach[b] + slack
-    a, b = a[close], b[close]
-    order = np.lexsort((b, a))
-    return a[order], b[order]
+    ends = [np.ascontiguousarray(x, dtype=np.float64) for x in (p0, p1)]
+    # `segment_distance`'s test, sorted by (a, b); `reach` copied (a broadcast is read-only)
+    return _close_pairs(*ends, reach.astype(np.float64), a, b, slack)
+
+
+@lazy_njit(
+    "Tuple((int64[::1], int64[::1]))(float64[:, ::1], float64[:, ::1], float64[::1], "
+    "int64[::1], int64[::1], float64)"
+)
+def _close_pairs(p0, p1, reach, a, b, slack):  # pragma: no cover - compiled
+    """The candidate pairs (a, b) with `segment_distance` <= reach[a] + reach[b] + slack
+    (`_segment_gap`, bit for bit), sorted by (a, b): the grid emits them by ascending a, so
+    each run of one a is sorted by b (a full sort if they come otherwise). One pass, no
+    gathered copies of the candidates' end points (0.2 s -> 0.02 s on 485 k candidates)."""
+    n = len(a)
+    planar = p0.shape[1] == 2
+    keep = np.empty(n, dtype=np.bool_)
+    for x in range(n):
+        i, j = a[x], b[x]
+        gap = _segment_gap(_row(p0, i), _row(p1, i), _row(p0, j), _row(p1, j), planar)
+        keep[x] = gap <= reach[i] + reach[j] + slack
+    out_a, out_b = a[keep], b[keep]
+    m = len(out_a)
+    for x in range(1, m):
+        if out_a[x] < out_a[x - 1]:
+            order = np.argsort(out_a * (np.max(out_b) + 1) + out_b, kind="mergesort")
+            return out_a[order], out_b[order]
+    x = 0
+    while x < m:
+        y = x + 1
+        while y < m and out_a[y] == out_a[x]:
+            y += 1
+        out_b[x:y] = np.sort(out_b[x:y])
+        x = y
+    return out_a, out_b
+
+
+@kernel_helper
+def _row(points, i):  # pragma: no cover - compiled
+    """Point i of (n, 2) or (n, 3) `points` as (x, y, z), z = 0 in the plane."""
+    return (points[i, 0], points[i, 1], points[i, 2] if points.shape[1] == 3 else 0.0)
+
+
+@kernel_helper
+def _minus(p, q):  # pragma: no cover - compiled
+    return (p[0] - q[0], p[1] - q[1], p[2] - q[2])
+
+
+@kernel_helper
+def _dot(p, q, planar):  # pragma: no cover - compiled
+    """p . q summed as numpy's einsum sums two or three products."""
+    if planar:
+        return p[0] * q[0] + p[1] * q[1]
+    return _dot3(p[0], p[1], p[2], q[0], q[1], q[2])
+
+
+@kernel_helper
+def _length(p, planar):  # pragma: no cover - compiled
+    """`norm` of one point: np.hypot in the plane, the root of einsum's sum in space."""
+    return np.hypot(p[0], p[1]) if planar else np.sqrt(_dot(p, p, planar))
+
+
+@kernel_helper
+def _point_gap(p, q0, q1, planar):  # pragma: no cover - compiled
+    """`point_segment_distance` of one point, in its operations' order."""
+    w = _minus(q1, q0)
+    ww = _dot(w, w, planar)
+    t = _dot(_minus(p, q0), w, planar) / (ww if ww > 0 else 1.0)
+    t = min(max(t, 0.0), 1.0)
+    closest = (q0[0] + t * w[0], q0[1] + t * w[1], q0[2] + t * w[2])
+    return _length(_minus(p, closest), planar)
+
+
+@kernel_helper
+def _segment_gap(p0, p1, q0, q1, planar):  # pragma: no cover - compiled
+    """`segment_distance` of one pair of segments ((x, y, z) ends), in its operations'
+    order (a test checks it bit for bit)."""
+    d1, d2, r = _minus(p1, p0), _minus(q1, q0), _minus(p0, q0)
+    a, e, b = _dot(d1, d1, planar), _dot(d2, d2, planar), _dot(d1, d2, planar)
+    c, f = _dot(d1, r, planar), _dot(d2, r, planar)
+    denom = a * e - b * b
+    s = 0.0
+    if denom > _PARALLEL * a * e:
+        s = (b * f - c * e) / (denom if denom > 0 else 1.0)
+    s = min(max(s, 0.0), 1.0) if a > 0 else 0.0
+    t = (b * s + f) / e if e > 0 else -np.inf
+    tc = min(max(t, 0.0), 1.0)
+    if t != tc:
+        s = min(max((b * tc - c) / a, 0.0), 1.0) if a > 0 else 0.0
+    gap = (
+        r[0] + s * d1[0] - tc * d2[0],
+        r[1] + s * d1[1] - tc * d2[1],
+        r[2] + s * d1[2] - tc * d2[2],
+    )
+    out = _length(gap, planar)
+    if denom <= _PARALLEL * a * e and a > 0 and e > 0:
+        ends = min(
+            min(_point_gap(p0, q0, q1, planar), _point_gap(p1, q0, q1, planar)),
+            min(_point_gap(q0, p0, p1, planar), _point_gap(q1, p0, p1, planar)),
+        )
+        out = min(out, ends)
+    return out
 
 
 # Pieces of about this many reaches long are binned into the grid: shorter pieces fit their

@@ -156,3 +156,24 @@ def test_compiled_kernel_matches_its_python_body():
     finally:
         geometry._grid_pairs = kernel
     assert all(np.array_equal(x, y) for x, y in zip(compiled, plain, strict=True))
+
+
+def test_compiled_exact_test_is_segment_distance_bit_for_bit():
+    """The grid's compiled exact test (`_close_pairs`) keeps a pair at slack d and drops it
+    at the float below d exactly when `segment_distance` is d: the same distance bit for bit,
+    in 2-D (np.hypot) and 3-D, points, parallel and collinear segments included."""
+    rng = np.random.default_rng(7)
+    for dim in (2, 3):
+        p0, q0 = rng.normal(size=(2, 400, dim))
+        p1, q1 = p0 + rng.normal(size=(400, dim)), q0 + rng.normal(size=(400, dim))
+        p1[:40] = p0[:40]  # points
+        q1[40:80] = q0[40:80] + 2.5 * (p1[40:80] - p0[40:80])  # parallel
+        p0[80:120], q0[80:120] = np.round(p0[80:120]), np.round(p0[80:120]) + 1.0
+        p1[80:120], q1[80:120] = p0[80:120] + 1.0, q0[80:120] + 1.0  # collinear
+        d = segment_distance(p0, p1, q0, q1)
+        ends = np.ascontiguousarray(np.concatenate([p0, q0])), np.concatenate([p1, q1])
+        for k in range(len(d)):
+            pair = np.array([k]), np.array([len(d) + k])
+            for slack, kept in ((d[k], 1), (np.nextafter(d[k], -np.inf), 0)):
+                a, _ = geometry._close_pairs(*ends, np.zeros(2 * len(d)), *pair, float(slack))
+                assert len(a) == kept, (dim, k)
