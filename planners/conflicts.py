@@ -29,6 +29,7 @@ import shapely
 from .geometry import (
     cut_intervals,
     group_by_key,
+    kernel_helper,
     lazy_njit,
     norm,
     segment_pairs_within,
@@ -143,7 +144,7 @@ def build_conflict_model(
         mine = np.isin(key, wanted[:, 0] * instance.n + wanted[:, 1])
         a, b = a[mine], b[mine]
     check_memory(len(a), BYTES_PER_SEGMENT_PAIR, "segment pairs", memory_limit)
-    path_boxes = _path_boxes(seg, _pair_boxes(seg, a, b, slice_factor, memory_limit), eps)
+    path_boxes = _pair_boxes(seg, a, b, slice_factor, eps, memory_limit)
     model = _assemble(instance, path_boxes, slice_factor, eps, checkpoints=not boxes_only)
     object.__setattr__(model, "build_seconds", time.perf_counter() - t0)
     return model
@@ -162,7 +163,7 @@ def update_conflict_model(
     moved[list(changed)] = True
     seg = _Segments(instance)
     a, b = _candidate_segment_pairs(seg, instance, only=moved)
-    new = _path_boxes(seg, _pair_boxes(seg, a, b, slice_factor), previous.eps)
+    new = _pair_boxes(seg, a, b, slice_factor, previous.eps)
     keep = ~moved[previous.robot[:, 0]] & ~moved[previous.robot[:, 1]]
     kept_conflict = previous.conflict[keep]
     first_new = int(kept_conflict[-1]) + 1 if len(kept_conflict) else 0
@@ -180,8 +181,8 @@ def update_conflict_model(
     return model
 
 
-def _pair_boxes(seg, a, b, slice_factor, memory_limit=None) -> _Boxes:
-    """The sliced boxes of the convex pieces of segment pairs (a, b)."""
+def _pair_boxes(seg, a, b, slice_factor, eps, memory_limit=None) -> _PathBoxes:
+    """The sliced boxes of the convex pieces of segment pairs (a, b), in path coordinates."""
     radius = seg.radius[a] + seg.radius[b]
     # Exact projections of the convex piece of each segment pair.
     lo_a, hi_a = stadium_interval(seg.p0[a], seg.u[a], seg.p0[b], seg.p1[b], radius)
@@ -192,7 +193,7 @@ def _pair_boxes(seg, a, b, slice_factor, memory_limit=None) -> _Boxes:
     a, b, radius = a[keep], b[keep], radius[keep]
     raw = [lo_a[keep], hi_a[keep], lo_b[keep], hi_b[keep]]
     clipped = [ca_lo[keep], ca_hi[keep], cb_lo[keep], cb_hi[keep]]
-    return _slice_pieces(seg, a, b, radius, raw, clipped, slice_factor, memory_limit)
+    return _slice_pieces(seg, a, b, radius, raw, clipped, slice_factor, eps, memory_limit)
 
 
 class _Segments:
@@ -261,150 +262,6 @@ def _candidate_segment_pairs(
 
 
 @dataclass
-class _Boxes:
-    seg: np.ndarray  # (B, 2) segment index of each side
-    lo: np.ndarray  # (B, 2) in segment coordinates, clipped
-    hi: np.ndarray
-    raw_lo: np.ndarray  # (B, 2) unclipped ends (internal slice boundaries are their own raw)
-    raw_hi: np.ndarray
-    inner_lo: np.ndarray  # (B, 2) bool: lo is an internal slice boundary
-    inner_hi: np.ndarray
-    conflict: np.ndarray
-
-
-def _slice_pieces(seg, a, b, radius, raw, clipped, slice_factor, memory_limit=None) -> _Boxes:
-    """Cut every convex piece into slices along its longer range; recompute the other exactly
-    (`ModelTooLarge` first where the slices would exceed `memory_limit`)."""
-    ra_lo, ra_hi, rb_lo, rb_hi = raw
-    ca_lo, ca_hi, cb_lo, cb_hi = clipped
-    len_a, len_b = ca_hi - ca_lo, cb_hi - cb_lo
-    along_a = len_a >= len_b
-    longest = np.maximum(len_a, len_b)
-    if slice_factor is None:
-        count = np.ones(len(a), dtype=np.int64)
-    else:
-        count = np.maximum(1, np.ceil(longest / (slice_factor * radius) - 1e-9).astype(np.int64))
-    check_memory(int(count.sum()), BYTES_PER_BOX, "boxes", memory_limit)
-    # per slice its piece, its index k and [x0, x1, long raw lo, long raw hi, short raw lo,
-    # short raw hi]: the sliced side ("long") and the side recomputed per slice ("short");
-    # pieces that are not sliced keep their exact projection, sliced ones recompute it
-    floats = [np.ascontiguousarray(x, dtype=np.float64) for x in (*clipped, *raw)]
-    a, b = a.astype(np.int64, copy=False), b.astype(np.int64, copy=False)
-    piece, k, ends, long_seg, short_seg, al, cut = _slices(count, along_a, a, b, *floats)
-    sliced = np.flatnonzero(cut)
-    ends[sliced, 4], ends[sliced, 5] = cut_intervals(
-        seg.p0,
-        seg.u,
-        short_seg[sliced],
-        long_seg[sliced],
-        ends[sliced, 0],
-        ends[sliced, 1],
-        radius[piece[sliced]],
-    )
-    box_seg, lo, hi, raw_lo, raw_hi, inner_lo, inner_hi, ok = _slice_sides(
-        al, long_seg, short_seg, k, count[piece], ends, np.ascontiguousarray(seg.length)
-    )
-    boxes = _Boxes(box_seg, lo, hi, raw_lo, raw_hi, inner_lo, inner_hi, piece)
-    if ok.all():
-        return boxes
-    return _Boxes(**{name: val[ok] for name, val in vars(boxes).items()})
-
-
-@lazy_njit(
-    "Tuple((int64[::1], int64[::1], float64[:, ::1], int64[::1], int64[::1], boolean[::1], "
-    "boolean[::1]))(int64[::1], boolean[::1], int64[::1], int64[::1], float64[::1], "
-    "float64[::1], float64[::1], float64[::1], float64[::1], float64[::1], float64[::1], "
-    "float64[::1])"
-)
-def _slices(
-    count, along_a, a, b, ca_lo, ca_hi, cb_lo, cb_hi, ra_lo, ra_hi, rb_lo, rb_hi
-):  # pragma: no cover - compiled
-    """`_slice_pieces`' slices: per slice its piece, its index in it, [x0, x1, long raw lo,
-    long raw hi, short raw lo, short raw hi] (the last two the piece's own), the segments of
-    its long and short side, whether the long side is a's and whether the piece is sliced
-    (its short range to be recomputed)."""
-    total = 0
-    for p in range(len(count)):
-        total += count[p]
-    piece = np.empty(total, dtype=np.int64)
-    index = np.empty(total, dtype=np.int64)
-    ends = np.empty((total, 6))
-    long_seg = np.empty(total, dtype=np.int64)
-    short_seg = np.empty(total, dtype=np.int64)
-    al = np.empty(total, dtype=np.bool_)
-    cut = np.empty(total, dtype=np.bool_)
-    x = 0
-    for p in range(len(count)):
-        n = count[p]
-        if along_a[p]:
-            lo, hi, r_lo, r_hi, s_lo, s_hi = (
-                ca_lo[p],
-                ca_hi[p],
-                ra_lo[p],
-                ra_hi[p],
-                rb_lo[p],
-                rb_hi[p],
-            )
-            ls, ss = a[p], b[p]
-        else:
-            lo, hi, r_lo, r_hi, s_lo, s_hi = (
-                cb_lo[p],
-                cb_hi[p],
-                rb_lo[p],
-                rb_hi[p],
-                ra_lo[p],
-                ra_hi[p],
-            )
-            ls, ss = b[p], a[p]
-        step = (hi - lo) / n
-        for k in range(n):
-            x0 = lo + k * step
-            x1 = hi if k == n - 1 else lo + (k + 1) * step
-            piece[x], index[x] = p, k
-            ends[x, 0], ends[x, 1] = x0, x1
-            ends[x, 2] = r_lo if k == 0 else x0
-            ends[x, 3] = r_hi if k == n - 1 else x1
-            ends[x, 4], ends[x, 5] = s_lo, s_hi
-            long_seg[x], short_seg[x] = ls, ss
-            al[x], cut[x] = along_a[p], n > 1
-            x += 1
-    return piece, index, ends, long_seg, short_seg, al, cut
-
-
-@lazy_njit(
-    "Tuple((int64[:, ::1], float64[:, ::1], float64[:, ::1], float64[:, ::1], float64[:, ::1], "
-    "boolean[:, ::1], boolean[:, ::1], boolean[::1]))(boolean[::1], int64[::1], int64[::1], "
-    "int64[::1], int64[::1], float64[:, ::1], float64[::1])"
-)
-def _slice_sides(
-    al, long_seg, short_seg, index, count, ends, length
-):  # pragma: no cover - compiled
-    """`_slice_pieces`' boxes from the slices' ends: (seg, lo, hi, raw lo, raw hi, inner lo,
-    inner hi) per side (side 0 the long one where `al`), the short side clipped to its
-    segment, and whether the short side is not empty."""
-    total = len(al)
-    seg = np.empty((total, 2), dtype=np.int64)
-    lo, hi = np.empty((total, 2)), np.empty((total, 2))
-    raw_lo, raw_hi = np.empty((total, 2)), np.empty((total, 2))
-    inner_lo = np.zeros((total, 2), dtype=np.bool_)
-    inner_hi = np.zeros((total, 2), dtype=np.bool_)
-    ok = np.empty(total, dtype=np.bool_)
-    for x in range(total):
-        d = 0 if al[x] else 1  # the long side's column
-        s_lo = max(ends[x, 4], 0.0)
-        s_hi = min(ends[x, 5], length[short_seg[x]])
-        ok[x] = s_lo < s_hi  # a slice thinner than rounding noise can come out empty
-        seg[x, d], seg[x, 1 - d] = long_seg[x], short_seg[x]
-        lo[x, d], lo[x, 1 - d] = ends[x, 0], s_lo
-        hi[x, d], hi[x, 1 - d] = ends[x, 1], s_hi
-        raw_lo[x, d], raw_lo[x, 1 - d] = ends[x, 2], ends[x, 4]
-        raw_hi[x, d], raw_hi[x, 1 - d] = ends[x, 3], ends[x, 5]
-        inner_lo[x, d] = index[x] > 0
-        inner_hi[x, d] = index[x] < count[x] - 1
-    return seg, lo, hi, raw_lo, raw_hi, inner_lo, inner_hi, ok
-
-
-@dataclass
 class _PathBoxes:
     """Boxes in path coordinates (the fields of `ConflictModel` they become), before the
     checkpoints; `conflict` is non-decreasing."""
@@ -418,27 +275,51 @@ class _PathBoxes:
     path_length: np.ndarray  # per robot
 
 
-def _path_boxes(seg: _Segments, bx: _Boxes, eps: float) -> _PathBoxes:
-    """Flags, eps widening at joints and path coordinates."""
+def _slice_pieces(
+    seg, a, b, radius, raw, clipped, slice_factor, eps, memory_limit=None
+) -> _PathBoxes:
+    """Cut every convex piece into slices along its longer range, recompute the other exactly
+    (`ModelTooLarge` first where the slices would exceed `memory_limit`), and put the boxes in
+    path coordinates with their flags and eps widening: two compiled passes over the slices
+    around `cut_intervals` (the rows of the pieces that are sliced, `_cut_rows`; then every
+    box's sides, `_sliced_sides`), no per-slice arrays in between."""
+    len_a, len_b = clipped[1] - clipped[0], clipped[3] - clipped[2]
+    along_a = len_a >= len_b
+    longest = np.maximum(len_a, len_b)
+    if slice_factor is None:
+        count = np.ones(len(a), dtype=np.int64)
+    else:
+        count = np.maximum(1, np.ceil(longest / (slice_factor * radius) - 1e-9).astype(np.int64))
+    total = int(count.sum())
+    check_memory(total, BYTES_PER_BOX, "boxes", memory_limit)
+    floats = [np.ascontiguousarray(x, dtype=np.float64) for x in (*clipped, *raw)]
+    a, b = a.astype(np.int64, copy=False), b.astype(np.int64, copy=False)
+    radius = np.ascontiguousarray(radius, dtype=np.float64)
+    rows = int(count[count > 1].sum())
+    line, cut = np.empty(rows, dtype=np.int64), np.empty(rows, dtype=np.int64)
+    x0, x1, r = np.empty(rows), np.empty(rows), np.empty(rows)
+    _cut_rows(line, cut, x0, x1, r, count, along_a, a, b, radius, *floats[:4])
+    short_lo, short_hi = cut_intervals(seg.p0, seg.u, line, cut, x0, x1, r)
     # the outputs allocated here: numpy asks for huge pages for large arrays, numba does not
     # (with `_segment_of`'s, 7,000 of 82,000 page faults of a 1,000-robot graph build)
-    shape = bx.seg.shape
-    robot = np.empty(shape, dtype=np.int64)
-    lo, hi = np.empty(shape), np.empty(shape)
-    start, goal = np.empty(shape, dtype=bool), np.empty(shape, dtype=bool)
-    _path_sides(
+    robot = np.empty((total, 2), dtype=np.int64)
+    lo, hi = np.empty((total, 2)), np.empty((total, 2))
+    start, goal = np.empty((total, 2), dtype=bool), np.empty((total, 2), dtype=bool)
+    conflict = np.empty(total, dtype=np.int64)
+    kept = _sliced_sides(
         robot,
         lo,
         hi,
         start,
         goal,
-        bx.seg,
-        bx.lo,
-        bx.hi,
-        bx.raw_lo,
-        bx.raw_hi,
-        bx.inner_lo,
-        bx.inner_hi,
+        conflict,
+        count,
+        along_a,
+        a,
+        b,
+        *floats,
+        short_lo,
+        short_hi,
         np.ascontiguousarray(seg.length, dtype=np.float64),
         seg.first,
         seg.last,
@@ -448,28 +329,71 @@ def _path_boxes(seg: _Segments, bx: _Boxes, eps: float) -> _PathBoxes:
         float(eps),
     )
     # Canonical order: robot[:, 0] < robot[:, 1] holds by construction of the candidate pairs.
-    return _PathBoxes(robot, lo, hi, start, goal, bx.conflict, seg.path_length)
+    out = (x[:kept] if kept < total else x for x in (robot, lo, hi, start, goal, conflict))
+    return _PathBoxes(*out, seg.path_length)
+
+
+@kernel_helper
+def _slice_ends(lo, hi, n, k):  # pragma: no cover - compiled
+    """[x0, x1] of slice k of the n equal slices of [lo, hi] (the last one ends at hi)."""
+    step = (hi - lo) / n
+    x0 = lo + k * step
+    x1 = hi if k == n - 1 else lo + (k + 1) * step
+    return x0, x1
 
 
 @lazy_njit(
-    "void(int64[:, ::1], float64[:, ::1], float64[:, ::1], boolean[:, ::1], boolean[:, ::1], "
-    "int64[:, ::1], float64[:, ::1], float64[:, ::1], float64[:, ::1], float64[:, ::1], "
-    "boolean[:, ::1], boolean[:, ::1], float64[::1], boolean[::1], boolean[::1], int64[::1], "
-    "float64[::1], float64[::1], float64)"
+    "void(int64[::1], int64[::1], float64[::1], float64[::1], float64[::1], int64[::1], "
+    "boolean[::1], int64[::1], int64[::1], float64[::1], float64[::1], float64[::1], "
+    "float64[::1], float64[::1])"
 )
-def _path_sides(
+def _cut_rows(
+    line, cut, x0, x1, r, count, along_a, a, b, radius, ca_lo, ca_hi, cb_lo, cb_hi
+):  # pragma: no cover - compiled
+    """`cut_intervals`' rows, written into line ... r: per slice of a piece cut in more than
+    one, in slice order, the segment of its short side (the line), that of its long side (the
+    one cut), the slice's ends on it and the piece's combined radius."""
+    x = 0
+    for p in range(len(count)):
+        n = count[p]
+        if n == 1:
+            continue
+        lo, hi = (ca_lo[p], ca_hi[p]) if along_a[p] else (cb_lo[p], cb_hi[p])
+        for k in range(n):
+            x0[x], x1[x] = _slice_ends(lo, hi, n, k)
+            line[x], cut[x] = (b[p], a[p]) if along_a[p] else (a[p], b[p])
+            r[x] = radius[p]
+            x += 1
+
+
+@lazy_njit(
+    "int64(int64[:, ::1], float64[:, ::1], float64[:, ::1], boolean[:, ::1], boolean[:, ::1], "
+    "int64[::1], int64[::1], boolean[::1], int64[::1], int64[::1], float64[::1], "
+    "float64[::1], float64[::1], float64[::1], float64[::1], float64[::1], float64[::1], "
+    "float64[::1], float64[::1], float64[::1], float64[::1], boolean[::1], boolean[::1], "
+    "int64[::1], float64[::1], float64[::1], float64)"
+)
+def _sliced_sides(
     robot,
     lo,
     hi,
     start,
     goal,
-    s,
-    b_lo,
-    b_hi,
-    raw_lo,
-    raw_hi,
-    inner_lo,
-    inner_hi,
+    conflict,
+    count,
+    along_a,
+    a,
+    b,
+    ca_lo,
+    ca_hi,
+    cb_lo,
+    cb_hi,
+    ra_lo,
+    ra_hi,
+    rb_lo,
+    rb_hi,
+    short_lo,
+    short_hi,
     length,
     first,
     last,
@@ -478,29 +402,67 @@ def _path_sides(
     path_length,
     eps,
 ):  # pragma: no cover - compiled
-    """`_path_boxes` side by side: a side holds its robot's start (goal) where its segment is
-    the path's first (last) and the raw projection passes its end; it is widened by `eps`
-    where the obstacle continues into a neighbouring box (an internal slice boundary, or a
-    polyline vertex it is clipped at), then put in path coordinates and clipped to the path.
-    The numpy form's operations in its order: bit-identical. Written into robot, lo, hi,
-    start and goal."""
-    for x in range(s.shape[0]):
-        for d in range(2):
-            g = s[x, d]
-            seg_len = length[g]
-            start[x, d] = first[g] and raw_lo[x, d] < 0.0
-            goal[x, d] = last[g] and raw_hi[x, d] > seg_len
-            widen_lo = inner_lo[x, d] or (raw_lo[x, d] <= 0.0 and not first[g])
-            widen_hi = inner_hi[x, d] or (raw_hi[x, d] >= seg_len and not last[g])
-            r = owner[g]
-            robot[x, d] = r
-            full = path_length[r]
-            a = offset[g] + b_lo[x, d] - (eps if widen_lo else 0.0)
-            b = offset[g] + b_hi[x, d] + (eps if widen_hi else 0.0)
-            a = a if a >= 0.0 else 0.0  # np.maximum(a, 0.0), signed zeros and all
-            b = b if b <= full else full  # np.minimum(b, full)
-            lo[x, d] = 0.0 if start[x, d] else a
-            hi[x, d] = full if goal[x, d] else b
+    """The boxes of every slice (slice k of n of piece p; the short side recomputed, row by
+    row of `_cut_rows`, where n > 1, the piece's own projection otherwise), side by side,
+    written into robot ... conflict; returns how many were written (a slice thinner than
+    rounding noise can leave an empty short side: no box). A side's segment coordinates are
+    its slice's ends (long side; the piece's raw projection at its outer ends) or its clipped
+    short range (short side); it holds its robot's start (goal) where its segment is the
+    path's first (last) and the raw projection passes its end; it is widened by `eps` where
+    the obstacle continues into a neighbouring box (an internal slice boundary, or a polyline
+    vertex it is clipped at), then put in path coordinates and clipped to the path. The
+    numpy form's operations in its order: bit-identical."""
+    m = 0
+    row = 0
+    seg = np.empty(2, dtype=np.int64)
+    s_lo, s_hi = np.empty(2), np.empty(2)
+    r_lo, r_hi = np.empty(2), np.empty(2)
+    inner_lo, inner_hi = np.empty(2, dtype=np.bool_), np.empty(2, dtype=np.bool_)
+    for p in range(len(count)):
+        n = count[p]
+        d = 0 if along_a[p] else 1  # the long side's column
+        seg[0], seg[1] = a[p], b[p]
+        if along_a[p]:
+            lo_p, hi_p, raw_lo, raw_hi = ca_lo[p], ca_hi[p], ra_lo[p], ra_hi[p]
+            piece_lo, piece_hi = rb_lo[p], rb_hi[p]
+        else:
+            lo_p, hi_p, raw_lo, raw_hi = cb_lo[p], cb_hi[p], rb_lo[p], rb_hi[p]
+            piece_lo, piece_hi = ra_lo[p], ra_hi[p]
+        for k in range(n):
+            x0, x1 = _slice_ends(lo_p, hi_p, n, k)
+            short_raw_lo, short_raw_hi = piece_lo, piece_hi
+            if n > 1:
+                short_raw_lo, short_raw_hi = short_lo[row], short_hi[row]
+                row += 1
+            sl = max(short_raw_lo, 0.0)
+            sh = min(short_raw_hi, length[seg[1 - d]])
+            if not sl < sh:
+                continue
+            s_lo[d], s_lo[1 - d] = x0, sl
+            s_hi[d], s_hi[1 - d] = x1, sh
+            r_lo[d], r_lo[1 - d] = (raw_lo if k == 0 else x0), short_raw_lo
+            r_hi[d], r_hi[1 - d] = (raw_hi if k == n - 1 else x1), short_raw_hi
+            inner_lo[d], inner_lo[1 - d] = k > 0, False
+            inner_hi[d], inner_hi[1 - d] = k < n - 1, False
+            for side in range(2):
+                g = seg[side]
+                seg_len = length[g]
+                start[m, side] = first[g] and r_lo[side] < 0.0
+                goal[m, side] = last[g] and r_hi[side] > seg_len
+                widen_lo = inner_lo[side] or (r_lo[side] <= 0.0 and not first[g])
+                widen_hi = inner_hi[side] or (r_hi[side] >= seg_len and not last[g])
+                r = owner[g]
+                robot[m, side] = r
+                full = path_length[r]
+                x = offset[g] + s_lo[side] - (eps if widen_lo else 0.0)
+                y = offset[g] + s_hi[side] + (eps if widen_hi else 0.0)
+                x = x if x >= 0.0 else 0.0  # np.maximum(x, 0.0), signed zeros and all
+                y = y if y <= full else full  # np.minimum(y, full)
+                lo[m, side] = 0.0 if start[m, side] else x
+                hi[m, side] = full if goal[m, side] else y
+            conflict[m] = p
+            m += 1
+    return m
 
 
 def _assemble(instance, boxes: _PathBoxes, slice_factor, eps, checkpoints=True) -> ConflictModel:
