@@ -662,23 +662,42 @@ def pareto_front(key: np.ndarray, h: np.ndarray, g: np.ndarray) -> np.ndarray:
     return keep
 
 
+_SMALL_GROUP = 32  # `_front_grouped` sorts groups up to this size by insertion
+
+
 @njit("boolean[::1](int64[::1], float64[::1], float64[::1])", cache=True)
 def _front_grouped(key, h, g):  # pragma: no cover - compiled
     """Grouped by key: in each group, by g ascending then h descending (stable), keep a row
-    iff its h beats every h before it."""
+    iff its h beats every h before it. Groups of up to `_SMALL_GROUP` rows (nearly all: 12
+    on average at 1,000 robots) are sorted in place by insertion, larger ones by two stable
+    argsorts."""
     keep = np.zeros(len(key), dtype=np.bool_)
+    order = np.empty(_SMALL_GROUP, dtype=np.int64)
     i = 0
     while i < len(key):
         j = i + 1
         while j < len(key) and key[j] == key[i]:
             j += 1
-        by_h = np.argsort(-h[i:j], kind="mergesort")
-        by_g = by_h[np.argsort(g[i:j][by_h], kind="mergesort")]
+        if j - i <= _SMALL_GROUP:
+            for q in range(j - i):  # insertion: stable, by (g, -h)
+                p = i + q
+                at = q
+                while at > 0 and (
+                    g[order[at - 1]] > g[p]
+                    or (g[order[at - 1]] == g[p] and h[order[at - 1]] < h[p])
+                ):
+                    order[at] = order[at - 1]
+                    at -= 1
+                order[at] = p
+            by_g = order[: j - i]
+        else:
+            by_h = np.argsort(-h[i:j], kind="mergesort")
+            by_g = by_h[np.argsort(g[i:j][by_h], kind="mergesort")] + i
         best = -np.inf
         for p in by_g:
-            if h[i + p] > best:
-                keep[i + p] = True
-                best = h[i + p]
+            if h[p] > best:
+                keep[p] = True
+                best = h[p]
         i = j
     return keep
 

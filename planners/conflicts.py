@@ -200,21 +200,25 @@ class _Segments:
     """All path segments of an instance, flattened into arrays (points of any dimension)."""
 
     def __init__(self, instance: Instance) -> None:
-        p0, p1, owner, offset, first, last = [], [], [], [], [], []
-        for r, robot in enumerate(instance.robots):
-            k = len(robot.path) - 1
-            p0.append(robot.path[:-1])
-            p1.append(robot.path[1:])
-            owner.append(np.full(k, r))
-            offset.append(robot.cumulative_length[:-1])
-            first.append(np.arange(k) == 0)
-            last.append(np.arange(k) == k - 1)
-        self.p0 = np.concatenate(p0)
-        self.p1 = np.concatenate(p1)
-        self.robot = np.concatenate(owner)
-        self.offset = np.concatenate(offset)
-        self.first = np.concatenate(first)
-        self.last = np.concatenate(last)
+        robots = instance.robots
+        # all path points in one array: segment k of robot r joins points k and k + 1 of its
+        # path, the last point of a path starts no segment
+        points = np.concatenate([robot.path for robot in robots])
+        sizes = np.array([len(robot.path) for robot in robots], dtype=np.int64)
+        begins = np.zeros(len(points), dtype=bool)
+        begins[np.cumsum(sizes)[:-1]] = True
+        starts = ~np.roll(begins, -1)  # every point but the last of its path
+        starts[-1:] = False
+        self.p0 = points[starts]
+        self.p1 = points[np.roll(starts, 1)]
+        counts = sizes - 1
+        self.robot = np.repeat(np.arange(len(robots)), counts)
+        self.offset = np.concatenate([robot.cumulative_length[:-1] for robot in robots])
+        ends = np.cumsum(counts)
+        self.first = np.zeros(len(self.p0), dtype=bool)
+        self.first[ends - counts] = True
+        self.last = np.zeros(len(self.p0), dtype=bool)
+        self.last[ends - 1] = True
         delta = self.p1 - self.p0
         self.length = norm(delta)
         self.u = delta / self.length[:, None]
