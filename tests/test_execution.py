@@ -27,6 +27,7 @@ from stsf.execution.dependencies import (
     acyclic,
     build_dependencies,
     graph_of,
+    pareto_front,
     read_passings,
     transitive_redundant,
 )
@@ -241,6 +242,29 @@ def _redundant_by_closure(bounds, before, after) -> np.ndarray:
                     frontier.append(b)
         out[e] = int(v[e]) in seen
     return out
+
+
+@settings(max_examples=60, deadline=None)
+@given(st.integers(0, 2**31 - 1), st.integers(1, 6), st.integers(1, 90))
+def test_the_pairwise_front_keeps_what_no_other_dependency_of_its_pair_implies(seed, keys, rows):
+    """`pareto_front` is np.lexsort((-h, g, key))'s front: per group, a row goes iff another
+    waits at no later gate for no less (h2 >= h1 and g2 <= g1; of equal rows the first in
+    input order stays); groups above the insertion sort's 32 rows included."""
+    rng = np.random.default_rng(seed)
+    key = rng.integers(0, keys, rows) * 7
+    h, g = (rng.integers(0, 6, rows).astype(float) for _ in range(2))  # many ties
+    order = np.lexsort((-h, g, key))
+    want = np.zeros(rows, dtype=bool)
+    for k in np.unique(key):
+        best = -np.inf
+        for p in order[key[order] == k]:
+            if h[p] > best:
+                want[p], best = True, h[p]
+    got = pareto_front(key, h, g)
+    assert np.array_equal(got, want)
+    for p in np.flatnonzero(~got):  # every row dropped is implied by a kept one
+        same = got & (key == key[p])
+        assert np.any(same & (h >= h[p]) & (g <= g[p]))
 
 
 @settings(max_examples=150, deadline=None)
