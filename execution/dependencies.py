@@ -203,7 +203,9 @@ class _BoxSet:
             np.concatenate(cum).astype(np.float64),
             np.concatenate([[0], np.cumsum([len(c) for c in cum])]).astype(np.int64),
             np.ascontiguousarray(model.robot, dtype=np.int64),
-            (model.lo + model.hi) / 2,
+            model.lo,
+            model.hi,
+            np.ascontiguousarray(model.segment, dtype=np.int64),
         )
         return cls(model.n_robots, model.robot, model.lo, model.hi, model.start, model.goal, seg)
 
@@ -293,22 +295,29 @@ class _BoxSet:
         return _first_sides(entry, exit_, self.start, self.goal, ORDER_TOL)
 
 
-@njit("void(int64[:, ::1], float64[::1], int64[::1], int64[:, ::1], float64[:, ::1])", cache=True)
-def _segment_of(out, cum, ptr, robot, mid):  # pragma: no cover - compiled
-    """Per box side: the segment of its robot's path that holds the side's midpoint (robot
-    r's cumulative lengths cum[ptr[r] : ptr[r + 1]]; np.searchsorted(..., side="right") - 1
-    clipped to the segments, by bisection), written into `out`."""
+@njit(
+    "void(int64[:, ::1], float64[::1], int64[::1], int64[:, ::1], float64[:, ::1], "
+    "float64[:, ::1], int64[:, ::1])",
+    cache=True,
+)
+def _segment_of(out, cum, ptr, robot, lo, hi, guess):  # pragma: no cover - compiled
+    """Per box side: the segment of its robot's path that holds the side's midpoint
+    (lo + hi) / 2 (robot r's cumulative lengths cum[ptr[r] : ptr[r + 1]]; what
+    np.searchsorted(..., side="right") - 1 clipped to the segments gives), written into
+    `out`: a walk from the segment the conflict model sliced (`guess`), which holds the
+    midpoint but where eps widening pushes a side thinner than eps past a vertex."""
     for x in range(robot.shape[0]):
         for d in range(2):
             base, n = ptr[robot[x, d]], ptr[robot[x, d] + 1] - ptr[robot[x, d]]
-            lo, hi, value = 0, n, mid[x, d]
-            while lo < hi:
-                m = (lo + hi) // 2
-                if cum[base + m] <= value:
-                    lo = m + 1
-                else:
-                    hi = m
-            out[x, d] = min(max(lo - 1, 0), n - 2)
+            value = (lo[x, d] + hi[x, d]) / 2
+            k = guess[x, d]
+            if cum[base + k] <= value:
+                while k + 1 < n and cum[base + k + 1] <= value:
+                    k += 1
+            else:
+                while k >= 0 and cum[base + k] > value:
+                    k -= 1
+            out[x, d] = min(max(k, 0), n - 2)
 
 
 _BOX_FIELDS = ("robot", "lo", "hi", "start", "goal", "seg")

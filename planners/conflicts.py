@@ -92,14 +92,18 @@ class ConflictModel:
     eps: float
     build_seconds: float = 0.0
     _boxes_of: tuple[np.ndarray, np.ndarray] | None = field(default=None, repr=False)
+    # (B, 2) int: the segment of its robot's path each side lies on (index along the path)
+    segment: np.ndarray | None = field(default=None, repr=False)
 
     @property
     def n_boxes(self) -> int:
         return len(self.conflict)
 
     def boxes_of(self, r: int) -> tuple[np.ndarray, np.ndarray]:
-        """(box indices, side of robot r in each) for every box involving robot r."""
-        assert self._boxes_of is not None, "built by build_conflict_model"
+        """(box indices, side of robot r in each) for every box involving robot r (the index
+        is built on the first call: readers of the boxes alone never pay for it)."""
+        if self._boxes_of is None:
+            object.__setattr__(self, "_boxes_of", _robot_box_index(self.n_robots, self.robot))
         ptr, entries = self._boxes_of
         e = entries[ptr[r] : ptr[r + 1]]
         return e >> 1, e & 1
@@ -174,6 +178,7 @@ def update_conflict_model(
         start=np.concatenate([previous.start[keep], new.start]),
         goal=np.concatenate([previous.goal[keep], new.goal]),
         conflict=np.concatenate([kept_conflict, new.conflict + first_new]),
+        segment=np.concatenate([previous.segment[keep], new.segment]),
         path_length=new.path_length,
     )
     model = _assemble(instance, merged, slice_factor, previous.eps)
@@ -219,6 +224,7 @@ class _Segments:
         self.first[ends - counts] = True
         self.last = np.zeros(len(self.p0), dtype=bool)
         self.last[ends - 1] = True
+        self.index = np.arange(len(self.p0)) - np.repeat(ends - counts, counts)  # along its path
         delta = self.p1 - self.p0
         self.length = norm(delta)
         self.u = delta / self.length[:, None]
@@ -276,6 +282,7 @@ class _PathBoxes:
     start: np.ndarray
     goal: np.ndarray
     conflict: np.ndarray
+    segment: np.ndarray  # (B, 2) index of each side's segment along its robot's path
     path_length: np.ndarray  # per robot
 
 
@@ -310,6 +317,7 @@ def _slice_pieces(
     lo, hi = np.empty((total, 2)), np.empty((total, 2))
     start, goal = np.empty((total, 2), dtype=bool), np.empty((total, 2), dtype=bool)
     conflict = np.empty(total, dtype=np.int64)
+    segment = np.empty((total, 2), dtype=np.int64)
     kept = _sliced_sides(
         robot,
         lo,
@@ -317,6 +325,7 @@ def _slice_pieces(
         start,
         goal,
         conflict,
+        segment,
         count,
         along_a,
         a,
@@ -328,12 +337,14 @@ def _slice_pieces(
         seg.first,
         seg.last,
         seg.robot.astype(np.int64, copy=False),
+        seg.index.astype(np.int64, copy=False),
         np.ascontiguousarray(seg.offset, dtype=np.float64),
         np.ascontiguousarray(seg.path_length, dtype=np.float64),
         float(eps),
     )
     # Canonical order: robot[:, 0] < robot[:, 1] holds by construction of the candidate pairs.
-    out = (x[:kept] if kept < total else x for x in (robot, lo, hi, start, goal, conflict))
+    fields = (robot, lo, hi, start, goal, conflict, segment)
+    out = (x[:kept] if kept < total else x for x in fields)
     return _PathBoxes(*out, seg.path_length)
 
 
@@ -372,10 +383,10 @@ def _cut_rows(
 
 @lazy_njit(
     "int64(int64[:, ::1], float64[:, ::1], float64[:, ::1], boolean[:, ::1], boolean[:, ::1], "
-    "int64[::1], int64[::1], boolean[::1], int64[::1], int64[::1], float64[::1], "
+    "int64[::1], int64[:, ::1], int64[::1], boolean[::1], int64[::1], int64[::1], "
     "float64[::1], float64[::1], float64[::1], float64[::1], float64[::1], float64[::1], "
-    "float64[::1], float64[::1], float64[::1], float64[::1], boolean[::1], boolean[::1], "
-    "int64[::1], float64[::1], float64[::1], float64)"
+    "float64[::1], float64[::1], float64[::1], float64[::1], float64[::1], boolean[::1], "
+    "boolean[::1], int64[::1], int64[::1], float64[::1], float64[::1], float64)"
 )
 def _sliced_sides(
     robot,
@@ -384,6 +395,7 @@ def _sliced_sides(
     start,
     goal,
     conflict,
+    segment,
     count,
     along_a,
     a,
@@ -402,13 +414,14 @@ def _sliced_sides(
     first,
     last,
     owner,
+    index,
     offset,
     path_length,
     eps,
 ):  # pragma: no cover - compiled
     """The boxes of every slice (slice k of n of piece p; the short side recomputed, row by
     row of `_cut_rows`, where n > 1, the piece's own projection otherwise), side by side,
-    written into robot ... conflict; returns how many were written (a slice thinner than
+    written into robot ... segment; returns how many were written (a slice thinner than
     rounding noise can leave an empty short side: no box). A side's segment coordinates are
     its slice's ends (long side; the piece's raw projection at its outer ends) or its clipped
     short range (short side); it holds its robot's start (goal) where its segment is the
@@ -457,6 +470,7 @@ def _sliced_sides(
                 widen_hi = inner_hi[side] or (r_hi[side] >= seg_len and not last[g])
                 r = owner[g]
                 robot[m, side] = r
+                segment[m, side] = index[g]
                 full = path_length[r]
                 x = offset[g] + s_lo[side] - (eps if widen_lo else 0.0)
                 y = offset[g] + s_hi[side] + (eps if widen_hi else 0.0)
@@ -470,7 +484,7 @@ def _sliced_sides(
 
 
 def _assemble(instance, boxes: _PathBoxes, slice_factor, eps, checkpoints=True) -> ConflictModel:
-    """Checkpoints (unless not `checkpoints`), the per-robot box index and dense conflict ids."""
+    """Checkpoints (unless not `checkpoints`) and dense conflict ids."""
     n = instance.n
     robot, lo, hi = boxes.robot, boxes.lo, boxes.hi
     stops = [r.stops for r in instance.robots]  # a leg-by-leg robot's vertices (timing.py)
@@ -478,7 +492,6 @@ def _assemble(instance, boxes: _PathBoxes, slice_factor, eps, checkpoints=True) 
         points, k_lo, k_hi = _checkpoints(n, robot, lo, hi, boxes.path_length, stops)
     else:
         points, k_lo, k_hi = (), np.zeros((0, 2), np.int64), np.zeros((0, 2), np.int64)
-    boxes_of = _robot_box_index(n, robot)
     # dense ids of the pieces left (boxes.conflict is non-decreasing: np.unique's inverse)
     new_piece = np.ones(len(boxes.conflict), dtype=bool)
     new_piece[1:] = boxes.conflict[1:] != boxes.conflict[:-1]
@@ -496,7 +509,7 @@ def _assemble(instance, boxes: _PathBoxes, slice_factor, eps, checkpoints=True) 
         k_hi=k_hi,
         slice_factor=float("inf") if slice_factor is None else float(slice_factor),
         eps=eps,
-        _boxes_of=boxes_of,
+        segment=boxes.segment,
     )
 
 
