@@ -620,9 +620,9 @@ def graph_of(passings: Passings, planner: str = "", reduce: bool = True) -> Depe
     lengths = np.array([r.length for r in inst.robots])
     bounds, before, after = _actions(n, lengths, src, h, dst, g)
     stats["actions_unmerged"] = sum(len(b) - 1 for b in bounds)
-    if not acyclic(bounds, before, after):
+    if not reduce and not acyclic(bounds, before, after):
         raise InputError(_cycle_message(inst))
-    if reduce:
+    if reduce:  # the reduction's first traversal checks that there is no cycle
         _, robot_of, _ = node_index(bounds)
         start, finish = arc_passage_times(
             passings.plan,
@@ -630,9 +630,12 @@ def graph_of(passings: Passings, planner: str = "", reduce: bool = True) -> Depe
             np.concatenate([b[:-1] for b in bounds]),
             np.concatenate([b[1:] for b in bounds]),
         )
-        redundant, stats["searches_cut_short"] = _reduction(
-            bounds, before, after, finish, SEARCH_CAP, start
-        )
+        try:
+            redundant, stats["searches_cut_short"] = _reduction(
+                bounds, before, after, finish, SEARCH_CAP, start
+            )
+        except CyclicGraph:
+            raise InputError(_cycle_message(inst)) from None
         src, h, dst, g = src[~redundant], h[~redundant], dst[~redundant], g[~redundant]
         bounds, before, after = _actions(n, lengths, src, h, dst, g)
     stats.update(dependencies=len(src), actions=sum(len(b) - 1 for b in bounds))
@@ -743,6 +746,10 @@ def acyclic(bounds: tuple[np.ndarray, ...], before: np.ndarray, after: np.ndarra
     return _topological(int(offset[-1]), offset, robot_of, u, v) is not None
 
 
+class CyclicGraph(ValueError):
+    """The dependencies close a cycle with the robots' chains of actions (a deadlock)."""
+
+
 def transitive_redundant(
     bounds: tuple[np.ndarray, ...],
     before: np.ndarray,
@@ -764,7 +771,8 @@ def transitive_redundant(
     u's (x's in its) is not reachable from u (does not reach x). A search that visits more than
     `cap` nodes keeps its dependency (a redundant dependency kept is only one more wait;
     `graph_of` counts them in its stats as `searches_cut_short`); none is on the 1,000-robot
-    plans measured, so the graph is the transitive reduction, whatever the order of the boxes."""
+    plans measured, so the graph is the transitive reduction, whatever the order of the boxes.
+    `CyclicGraph` if the graph has a cycle (found by the labels' first traversal)."""
     return _reduction(bounds, before, after, finish, cap, start)[0]
 
 
@@ -782,10 +790,10 @@ def _reduction(bounds, before, after, finish, cap, start) -> tuple[np.ndarray, i
     # 32-bit ids where they fit (less memory to fetch)
     width = np.int32 if max(n_nodes, len(u)) < 2**31 - 1 else np.int64
     low, rank = (np.empty((n_nodes, REACH_LABELS), dtype=width) for _ in range(2))
-    _interval_labels(offset, robot_of, out_ptr, v[out_of], low, rank)
-    down, up = _chain_steps(offset, robot_of, in_ptr, out_ptr)
+    if _interval_labels(offset, robot_of, out_ptr, v[out_of], low, rank):
+        raise CyclicGraph("the dependencies and the robots' chains of actions close a cycle")
     node = np.empty((n_nodes + 1, _NODE_COLUMNS), dtype=width)
-    _fill_records(node, robot_of, index_of, down, up, in_ptr, out_ptr, low, rank, start, finish)
+    _fill_records(node, offset, robot_of, index_of, in_ptr, out_ptr, low, rank, start, finish)
     edges = [a.astype(width) for a in (u[into], v[out_of], u, v)]
     redundant, capped = _implied(node, *edges, int(cap))
     return redundant, int(capped)
@@ -799,22 +807,6 @@ _LOW = 8
 _NODE_COLUMNS = _LOW + 2 * REACH_LABELS + 4
 
 
-def _chain_steps(offset, robot_of, in_ptr, out_ptr) -> tuple[np.ndarray, np.ndarray]:
-    """Per action, the nearest earlier action of its robot that is the target of a dependency
-    (`down`) and the nearest later one that is the source of one (`up`); -1 where none."""
-    ids = np.arange(len(robot_of), dtype=np.int64)
-    first, last = offset[robot_of], offset[robot_of + 1] - 1
-    targets = np.maximum.accumulate(np.where(in_ptr[1:] > in_ptr[:-1], ids, -1))
-    down = np.full(len(ids), -1, dtype=np.int64)
-    down[1:] = targets[:-1]
-    down[down < first] = -1
-    sources = np.where(out_ptr[1:] > out_ptr[:-1], ids, len(ids))
-    up = np.full(len(ids), len(ids), dtype=np.int64)
-    up[:-1] = np.minimum.accumulate(sources[::-1])[::-1][1:]
-    up[up > last] = -1
-    return down, up
-
-
 @njit(cache=True)
 def _interval_labels(offset, robot_of, out_ptr, out_dst, low, rank):  # pragma: no cover - compiled
     """GRAIL labels (Yildirim, Chaoji, Zaki, VLDB 2010) of the actions' graph (chains and
@@ -822,8 +814,13 @@ def _interval_labels(offset, robot_of, out_ptr, out_dst, low, rank):  # pragma: 
     low[y, t] the least rank below y, so y reaches z only if low[y] <= low[z] and
     rank[z] <= rank[y] in every traversal. Traversals differ in their root order (ascending,
     descending) and the child each node starts at. Written into `low` and `rank` (n, k)
-    (allocated by the caller, 32-bit where the actions fit: the traversals' memory)."""
+    (allocated by the caller, 32-bit where the actions fit: the traversals' memory).
+    Returns whether the graph has a cycle (an edge to a node still on the first traversal's
+    stack; the labels mean nothing then): the check `acyclic` makes, for free."""
     n, k = low.shape
+    cycle = False
+    for y in range(n):
+        rank[y, 0] = -1  # not finished: on the stack once seen
     seen = np.zeros(n, dtype=low.dtype)
     stack = np.empty(n, dtype=low.dtype)
     slot = np.zeros(n, dtype=low.dtype)
@@ -852,8 +849,11 @@ def _interval_labels(offset, robot_of, out_ptr, out_dst, low, rank):  # pragma: 
                         low[z, t] = n
                         stack[top] = z
                         top += 1
-                    elif low[z, t] < low[y, t]:
-                        low[y, t] = low[z, t]
+                    else:
+                        if t == 0 and rank[z, 0] < 0:  # z is still on the stack
+                            cycle = True
+                        if low[z, t] < low[y, t]:
+                            low[y, t] = low[z, t]
                     continue
                 rank[y, t] = counter
                 low[y, t] = min(low[y, t], counter)
@@ -861,13 +861,17 @@ def _interval_labels(offset, robot_of, out_ptr, out_dst, low, rank):  # pragma: 
                 top -= 1
                 if top > 0 and low[y, t] < low[stack[top - 1], t]:
                     low[stack[top - 1], t] = low[y, t]
+    return cycle
 
 
 @njit(cache=True)
 def _fill_records(
-    node, robot_of, index_of, down, up, in_ptr, out_ptr, low, rank, start, finish
+    node, offset, robot_of, index_of, in_ptr, out_ptr, low, rank, start, finish
 ):  # pragma: no cover - compiled
-    """`_implied`'s records, row by row (one pass over the 64-byte rows, not one per field)."""
+    """`_implied`'s records, row by row (one pass over the 64-byte rows, not one per field),
+    with the chain steps: per action the nearest earlier action of its robot that is the
+    target of a dependency (`down`) and the nearest later one that is the source of one
+    (`up`), -1 where none."""
     times = node.view(np.float64)
     t0 = times.shape[1] - 2
     k = low.shape[1]
@@ -876,10 +880,21 @@ def _fill_records(
         node[y, 5], node[y, 7] = -1, -1  # the searches' stamps
         if y == len(robot_of):  # the row that closes the CSR pointers
             continue
-        node[y, 0], node[y, 1], node[y, 2], node[y, 3] = robot_of[y], index_of[y], down[y], up[y]
+        node[y, 0], node[y, 1] = robot_of[y], index_of[y]
         for t in range(k):
             node[y, _LOW + t], node[y, _LOW + k + t] = low[y, t], rank[y, t]
         times[y, t0], times[y, t0 + 1] = start[y], finish[y]
+    for r in range(len(offset) - 1):
+        target = -1
+        for y in range(offset[r], offset[r + 1]):
+            node[y, 2] = target
+            if in_ptr[y + 1] > in_ptr[y]:
+                target = y
+        source = -1
+        for y in range(offset[r + 1] - 1, offset[r] - 1, -1):
+            node[y, 3] = source
+            if out_ptr[y + 1] > out_ptr[y]:
+                source = y
 
 
 @njit(cache=True)
@@ -889,7 +904,7 @@ def _implied(node, in_src, out_dst, u, v, cap):  # pragma: no cover - compiled
     one row more); `in_src` / `out_dst` the source / target action of each dependency in the
     CSR order of its target / source. Stamps (columns 5 and 7, -1 at first) are the
     dependency's index; `back`, `fore` the stacks. Along a chain the search steps to the nearest
-    action that has dependencies to follow (`_chain_steps`): a path that runs along a robot's
+    action that has dependencies to follow (`_fill_records`): a path that runs along a robot's
     chain enters it at a dependency's target and leaves it at a dependency's source, so both
     searches still stamp the nodes where two paths meet. The dependency u -> x itself is left
     out by its ends (no two dependencies join the same two actions). (The pushes are written

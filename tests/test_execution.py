@@ -23,6 +23,7 @@ from stsf.execution.delays import (
     random_holds,
 )
 from stsf.execution.dependencies import (
+    CyclicGraph,
     DependencyGraph,
     acyclic,
     build_dependencies,
@@ -322,6 +323,30 @@ def test_a_dependency_file_of_another_instance_is_refused(edit, field):
     with pytest.raises(InputError) as exc:
         DependencyGraph.from_dict(data, instance, "adg.json")
     assert str(exc.value).startswith("adg.json: ") and field in str(exc.value)
+
+
+@settings(max_examples=100, deadline=None)
+@given(st.integers(0, 2**31 - 1), st.integers(2, 5), st.integers(0, 12))
+def test_the_reduction_refuses_exactly_the_graphs_with_a_cycle(seed, n, edges):
+    """Any dependencies (no plan's times): the reduction's first traversal finds a cycle
+    exactly when `acyclic` (Kahn's algorithm) does, and on the others it is the closure's."""
+    rng = np.random.default_rng(seed)
+    sizes = rng.integers(1, 4, n)
+    bounds = tuple(np.arange(size + 1, dtype=float) for size in sizes)
+    rows = []
+    for _ in range(edges):
+        a, b = rng.choice(n, 2, replace=False)
+        rows.append(([a, rng.integers(sizes[a])], [b, rng.integers(sizes[b])]))
+    rows = list({(tuple(x), tuple(y)): None for x, y in rows})  # no two alike
+    before = np.array([x for x, _ in rows], dtype=np.int64).reshape(-1, 2)
+    after = np.array([y for _, y in rows], dtype=np.int64).reshape(-1, 2)
+    untimed = np.zeros(int(sizes.sum()))  # prunes nothing
+    if acyclic(bounds, before, after):
+        got = transitive_redundant(bounds, before, after, untimed)
+        assert np.array_equal(got, _redundant_by_closure(bounds, before, after))
+    else:
+        with pytest.raises(CyclicGraph):
+            transitive_redundant(bounds, before, after, untimed)
 
 
 def test_a_cycle_of_dependencies_is_refused():
