@@ -126,7 +126,7 @@ def read_passings(
         pieces = boxes.pieces_of(shared)
         refined = max(refined, len(pieces))
         finer = _BoxSet.of_pieces(touching, pieces, factor, model.eps)
-        keep = _runs(~np.isin(boxes.piece_keys(), _piece_key(pieces)))
+        keep = boxes.runs_without(pieces)
         found = finer.passed(trajectories)  # only the new boxes' passages are read
         boxes = boxes.replaced(keep, finer)
         first, shared = (_kept_and(a, keep, b) for a, b in zip((first, shared), found, strict=True))
@@ -255,10 +255,12 @@ class _BoxSet:
     def n_boxes(self) -> int:
         return len(self.robot)
 
-    def piece_keys(self) -> np.ndarray:
-        """One integer per box naming its (robot pair, segment pair)."""
-        robot, seg = self.robot, self.seg
-        return _key_of(robot[:, 0], seg[:, 0], robot[:, 1], seg[:, 1])
+    def runs_without(self, pieces: np.ndarray) -> np.ndarray:
+        """(R, 2) [start, stop) of the runs of boxes (ascending) that slice none of the convex
+        pieces `pieces` (rows [robot i, segment i, robot j, segment j]): one compiled pass,
+        no per-box keys (`_key_of`)."""
+        wanted = np.unique(_piece_key(pieces))
+        return _runs_without(self.robot, self.seg, wanted)
 
     def pieces(self, mask: np.ndarray | slice) -> np.ndarray:
         """Rows [robot i, segment i, robot j, segment j] of the boxes of `mask`."""
@@ -324,7 +326,7 @@ _BOX_FIELDS = ("robot", "lo", "hi", "start", "goal", "seg")
 
 
 def _kept_and(a: np.ndarray, keep: np.ndarray, b: np.ndarray) -> np.ndarray:
-    """a's rows in the runs `keep` ((R, 2) [start, stop), ascending: `_runs`), then b's,
+    """a's rows in the runs `keep` ((R, 2) [start, stop), ascending: `_runs_without`), then b's,
     written once by slices (a few shared pieces leave a few long runs: memcpy, 10x faster
     than np.compress on rows of two)."""
     sizes = keep[:, 1] - keep[:, 0]
@@ -338,10 +340,28 @@ def _kept_and(a: np.ndarray, keep: np.ndarray, b: np.ndarray) -> np.ndarray:
     return out
 
 
-def _runs(mask: np.ndarray) -> np.ndarray:
-    """(R, 2) [start, stop) of the runs of True in `mask`."""
-    edges = np.flatnonzero(np.diff(np.concatenate([[False], mask, [False]]).astype(np.int8)))
-    return edges.reshape(-1, 2)
+@njit("int64[:, ::1](int64[:, ::1], int64[:, ::1], int64[::1])", cache=True)
+def _runs_without(robot, seg, wanted):  # pragma: no cover - compiled
+    """`_BoxSet.runs_without`: the runs [start, stop) of the boxes whose `_key_of` is not
+    in `wanted` (sorted), by bisection per box."""
+    nb = robot.shape[0]
+    runs = np.empty((nb // 2 + 1, 2), dtype=np.int64)
+    count = 0
+    inside = False
+    for x in range(nb + 1):
+        kept = x < nb
+        if kept and len(wanted) > 0:
+            key = ((robot[x, 0] << 11 | seg[x, 0]) << 20 | robot[x, 1]) << 11 | seg[x, 1]
+            at = np.searchsorted(wanted, key)
+            kept = not (at < len(wanted) and wanted[at] == key)
+        if kept and not inside:
+            runs[count, 0] = x
+            inside = True
+        elif not kept and inside:
+            runs[count, 1] = x
+            count += 1
+            inside = False
+    return runs[:count].copy()
 
 
 def _piece_key(rows: np.ndarray) -> np.ndarray:
