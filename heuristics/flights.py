@@ -176,7 +176,7 @@ class Flights:
         robots and flags, the sides' legs and offsets, the drones' first legs and every leg's
         duration, contiguous."""
         cm, s = self.conflicts, self.sides
-        ptr, entries = cm._boxes_of  # type: ignore[misc]
+        ptr, entries = cm.box_index()
         flat = [np.asarray(ptr, dtype=np.int64), entries, cm.robot, cm.start, cm.goal]
         flat += [s.leg_lo, s.off_lo, s.leg_hi, s.off_hi, self.leg_offset]
         flat.append(np.concatenate(self.durations).astype(np.float64))

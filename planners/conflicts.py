@@ -100,13 +100,19 @@ class ConflictModel:
         return len(self.conflict)
 
     def boxes_of(self, r: int) -> tuple[np.ndarray, np.ndarray]:
-        """(box indices, side of robot r in each) for every box involving robot r (the index
-        is built on the first call: readers of the boxes alone never pay for it)."""
-        if self._boxes_of is None:
-            object.__setattr__(self, "_boxes_of", _robot_box_index(self.n_robots, self.robot))
-        ptr, entries = self._boxes_of
+        """(box indices, side of robot r in each) for every box involving robot r."""
+        ptr, entries = self.box_index()
         e = entries[ptr[r] : ptr[r + 1]]
         return e >> 1, e & 1
+
+    def box_index(self) -> tuple[np.ndarray, np.ndarray]:
+        """The CSR index robot -> entries (box << 1 | side), ascending box order: robot r's
+        are entries[ptr[r] : ptr[r + 1]]. Built on the first call (readers of the boxes
+        alone, the dependency graph, never pay for it)."""
+        if self._boxes_of is None:
+            object.__setattr__(self, "_boxes_of", _robot_box_index(self.n_robots, self.robot))
+        assert self._boxes_of is not None
+        return self._boxes_of
 
     def pairs(self) -> np.ndarray:
         """Distinct robot pairs (i, j) that share at least one box."""
