@@ -197,7 +197,7 @@ class _BoxSet:
     @classmethod
     def of(cls, model, instance: Instance) -> _BoxSet:
         cum = [r.cumulative_length for r in instance.robots]
-        seg = np.empty(model.robot.shape, dtype=np.int64)  # numpy's huge pages (`_path_sides`)
+        seg = np.empty(model.robot.shape, dtype=np.int64)  # numpy's huge pages (`_slice_pieces`)
         _segment_of(
             seg,
             np.concatenate(cum).astype(np.float64),
@@ -307,7 +307,7 @@ def _segment_of(out, cum, ptr, robot, lo, hi, guess):  # pragma: no cover - comp
     (lo + hi) / 2 (robot r's cumulative lengths cum[ptr[r] : ptr[r + 1]]; what
     np.searchsorted(..., side="right") - 1 clipped to the segments gives), written into
     `out`: a walk from the segment the conflict model sliced (`guess`), which holds the
-    midpoint but where eps widening pushes a side thinner than eps past a vertex."""
+    midpoint unless eps widening pushed that of a side thinner than eps past a vertex."""
     for x in range(robot.shape[0]):
         for d in range(2):
             base, n = ptr[robot[x, d]], ptr[robot[x, d] + 1] - ptr[robot[x, d]]
