@@ -126,7 +126,7 @@ def read_passings(
         pieces = boxes.pieces_of(shared)
         refined = max(refined, len(pieces))
         finer = _BoxSet.of_pieces(touching, pieces, factor, model.eps)
-        keep = _runs(~np.isin(boxes.piece_keys(), _piece_key(pieces)))
+        keep = boxes.runs_without(pieces)
         found = finer.passed(trajectories)  # only the new boxes' passages are read
         boxes = boxes.replaced(keep, finer)
         first, shared = (_kept_and(a, keep, b) for a, b in zip((first, shared), found, strict=True))
@@ -197,13 +197,15 @@ class _BoxSet:
     @classmethod
     def of(cls, model, instance: Instance) -> _BoxSet:
         cum = [r.cumulative_length for r in instance.robots]
-        seg = np.empty(model.robot.shape, dtype=np.int64)  # numpy's huge pages (`_path_sides`)
+        seg = np.empty(model.robot.shape, dtype=np.int64)  # numpy's huge pages (`_slice_pieces`)
         _segment_of(
             seg,
             np.concatenate(cum).astype(np.float64),
             np.concatenate([[0], np.cumsum([len(c) for c in cum])]).astype(np.int64),
             np.ascontiguousarray(model.robot, dtype=np.int64),
-            (model.lo + model.hi) / 2,
+            model.lo,
+            model.hi,
+            np.ascontiguousarray(model.segment, dtype=np.int64),
         )
         return cls(model.n_robots, model.robot, model.lo, model.hi, model.start, model.goal, seg)
 
@@ -253,10 +255,12 @@ class _BoxSet:
     def n_boxes(self) -> int:
         return len(self.robot)
 
-    def piece_keys(self) -> np.ndarray:
-        """One integer per box naming its (robot pair, segment pair)."""
-        robot, seg = self.robot, self.seg
-        return _key_of(robot[:, 0], seg[:, 0], robot[:, 1], seg[:, 1])
+    def runs_without(self, pieces: np.ndarray) -> np.ndarray:
+        """(R, 2) [start, stop) of the runs of boxes (ascending) that slice none of the convex
+        pieces `pieces` (rows [robot i, segment i, robot j, segment j]): one compiled pass,
+        no per-box keys (`_key_of`)."""
+        wanted = np.unique(_piece_key(pieces))
+        return _runs_without(self.robot, self.seg, wanted)
 
     def pieces(self, mask: np.ndarray | slice) -> np.ndarray:
         """Rows [robot i, segment i, robot j, segment j] of the boxes of `mask`."""
@@ -293,29 +297,36 @@ class _BoxSet:
         return _first_sides(entry, exit_, self.start, self.goal, ORDER_TOL)
 
 
-@njit("void(int64[:, ::1], float64[::1], int64[::1], int64[:, ::1], float64[:, ::1])", cache=True)
-def _segment_of(out, cum, ptr, robot, mid):  # pragma: no cover - compiled
-    """Per box side: the segment of its robot's path that holds the side's midpoint (robot
-    r's cumulative lengths cum[ptr[r] : ptr[r + 1]]; np.searchsorted(..., side="right") - 1
-    clipped to the segments, by bisection), written into `out`."""
+@njit(
+    "void(int64[:, ::1], float64[::1], int64[::1], int64[:, ::1], float64[:, ::1], "
+    "float64[:, ::1], int64[:, ::1])",
+    cache=True,
+)
+def _segment_of(out, cum, ptr, robot, lo, hi, guess):  # pragma: no cover - compiled
+    """Per box side: the segment of its robot's path that holds the side's midpoint
+    (lo + hi) / 2 (robot r's cumulative lengths cum[ptr[r] : ptr[r + 1]]; what
+    np.searchsorted(..., side="right") - 1 clipped to the segments gives), written into
+    `out`: a walk from the segment the conflict model sliced (`guess`), which holds the
+    midpoint unless eps widening pushed that of a side thinner than eps past a vertex."""
     for x in range(robot.shape[0]):
         for d in range(2):
             base, n = ptr[robot[x, d]], ptr[robot[x, d] + 1] - ptr[robot[x, d]]
-            lo, hi, value = 0, n, mid[x, d]
-            while lo < hi:
-                m = (lo + hi) // 2
-                if cum[base + m] <= value:
-                    lo = m + 1
-                else:
-                    hi = m
-            out[x, d] = min(max(lo - 1, 0), n - 2)
+            value = (lo[x, d] + hi[x, d]) / 2
+            k = guess[x, d]
+            if cum[base + k] <= value:
+                while k + 1 < n and cum[base + k + 1] <= value:
+                    k += 1
+            else:
+                while k >= 0 and cum[base + k] > value:
+                    k -= 1
+            out[x, d] = min(max(k, 0), n - 2)
 
 
 _BOX_FIELDS = ("robot", "lo", "hi", "start", "goal", "seg")
 
 
 def _kept_and(a: np.ndarray, keep: np.ndarray, b: np.ndarray) -> np.ndarray:
-    """a's rows in the runs `keep` ((R, 2) [start, stop), ascending: `_runs`), then b's,
+    """a's rows in the runs `keep` ((R, 2) [start, stop), ascending: `_runs_without`), then b's,
     written once by slices (a few shared pieces leave a few long runs: memcpy, 10x faster
     than np.compress on rows of two)."""
     sizes = keep[:, 1] - keep[:, 0]
@@ -329,10 +340,28 @@ def _kept_and(a: np.ndarray, keep: np.ndarray, b: np.ndarray) -> np.ndarray:
     return out
 
 
-def _runs(mask: np.ndarray) -> np.ndarray:
-    """(R, 2) [start, stop) of the runs of True in `mask`."""
-    edges = np.flatnonzero(np.diff(np.concatenate([[False], mask, [False]]).astype(np.int8)))
-    return edges.reshape(-1, 2)
+@njit("int64[:, ::1](int64[:, ::1], int64[:, ::1], int64[::1])", cache=True)
+def _runs_without(robot, seg, wanted):  # pragma: no cover - compiled
+    """`_BoxSet.runs_without`: the runs [start, stop) of the boxes whose `_key_of` is not
+    in `wanted` (sorted), by bisection per box."""
+    nb = robot.shape[0]
+    runs = np.empty((nb // 2 + 1, 2), dtype=np.int64)
+    count = 0
+    inside = False
+    for x in range(nb + 1):
+        kept = x < nb
+        if kept and len(wanted) > 0:
+            key = ((robot[x, 0] << 11 | seg[x, 0]) << 20 | robot[x, 1]) << 11 | seg[x, 1]
+            at = np.searchsorted(wanted, key)
+            kept = not (at < len(wanted) and wanted[at] == key)
+        if kept and not inside:
+            runs[count, 0] = x
+            inside = True
+        elif not kept and inside:
+            runs[count, 1] = x
+            count += 1
+            inside = False
+    return runs[:count].copy()
 
 
 def _piece_key(rows: np.ndarray) -> np.ndarray:
@@ -611,9 +640,9 @@ def graph_of(passings: Passings, planner: str = "", reduce: bool = True) -> Depe
     lengths = np.array([r.length for r in inst.robots])
     bounds, before, after = _actions(n, lengths, src, h, dst, g)
     stats["actions_unmerged"] = sum(len(b) - 1 for b in bounds)
-    if not acyclic(bounds, before, after):
+    if not reduce and not acyclic(bounds, before, after):
         raise InputError(_cycle_message(inst))
-    if reduce:
+    if reduce:  # the reduction's first traversal checks that there is no cycle
         _, robot_of, _ = node_index(bounds)
         start, finish = arc_passage_times(
             passings.plan,
@@ -621,9 +650,12 @@ def graph_of(passings: Passings, planner: str = "", reduce: bool = True) -> Depe
             np.concatenate([b[:-1] for b in bounds]),
             np.concatenate([b[1:] for b in bounds]),
         )
-        redundant, stats["searches_cut_short"] = _reduction(
-            bounds, before, after, finish, SEARCH_CAP, start
-        )
+        try:
+            redundant, stats["searches_cut_short"] = _reduction(
+                bounds, before, after, finish, SEARCH_CAP, start
+            )
+        except CyclicGraph:
+            raise InputError(_cycle_message(inst)) from None
         src, h, dst, g = src[~redundant], h[~redundant], dst[~redundant], g[~redundant]
         bounds, before, after = _actions(n, lengths, src, h, dst, g)
     stats.update(dependencies=len(src), actions=sum(len(b) - 1 for b in bounds))
@@ -662,23 +694,42 @@ def pareto_front(key: np.ndarray, h: np.ndarray, g: np.ndarray) -> np.ndarray:
     return keep
 
 
+_SMALL_GROUP = 32  # `_front_grouped` sorts groups up to this size by insertion
+
+
 @njit("boolean[::1](int64[::1], float64[::1], float64[::1])", cache=True)
 def _front_grouped(key, h, g):  # pragma: no cover - compiled
     """Grouped by key: in each group, by g ascending then h descending (stable), keep a row
-    iff its h beats every h before it."""
+    iff its h beats every h before it. Groups of up to `_SMALL_GROUP` rows (nearly all: 12
+    on average at 1,000 robots) are sorted in place by insertion, larger ones by two stable
+    argsorts."""
     keep = np.zeros(len(key), dtype=np.bool_)
+    order = np.empty(_SMALL_GROUP, dtype=np.int64)
     i = 0
     while i < len(key):
         j = i + 1
         while j < len(key) and key[j] == key[i]:
             j += 1
-        by_h = np.argsort(-h[i:j], kind="mergesort")
-        by_g = by_h[np.argsort(g[i:j][by_h], kind="mergesort")]
+        if j - i <= _SMALL_GROUP:
+            for q in range(j - i):  # insertion: stable, by (g, -h)
+                p = i + q
+                at = q
+                while at > 0 and (
+                    g[order[at - 1]] > g[p]
+                    or (g[order[at - 1]] == g[p] and h[order[at - 1]] < h[p])
+                ):
+                    order[at] = order[at - 1]
+                    at -= 1
+                order[at] = p
+            by_g = order[: j - i]
+        else:
+            by_h = np.argsort(-h[i:j], kind="mergesort")
+            by_g = by_h[np.argsort(g[i:j][by_h], kind="mergesort")] + i
         best = -np.inf
         for p in by_g:
-            if h[i + p] > best:
-                keep[i + p] = True
-                best = h[i + p]
+            if h[p] > best:
+                keep[p] = True
+                best = h[p]
         i = j
     return keep
 
@@ -715,6 +766,10 @@ def acyclic(bounds: tuple[np.ndarray, ...], before: np.ndarray, after: np.ndarra
     return _topological(int(offset[-1]), offset, robot_of, u, v) is not None
 
 
+class CyclicGraph(ValueError):
+    """The dependencies close a cycle with the robots' chains of actions (a deadlock)."""
+
+
 def transitive_redundant(
     bounds: tuple[np.ndarray, ...],
     before: np.ndarray,
@@ -736,7 +791,8 @@ def transitive_redundant(
     u's (x's in its) is not reachable from u (does not reach x). A search that visits more than
     `cap` nodes keeps its dependency (a redundant dependency kept is only one more wait;
     `graph_of` counts them in its stats as `searches_cut_short`); none is on the 1,000-robot
-    plans measured, so the graph is the transitive reduction, whatever the order of the boxes."""
+    plans measured, so the graph is the transitive reduction, whatever the order of the boxes.
+    `CyclicGraph` if the graph has a cycle (found by the labels' first traversal)."""
     return _reduction(bounds, before, after, finish, cap, start)[0]
 
 
@@ -754,10 +810,10 @@ def _reduction(bounds, before, after, finish, cap, start) -> tuple[np.ndarray, i
     # 32-bit ids where they fit (less memory to fetch)
     width = np.int32 if max(n_nodes, len(u)) < 2**31 - 1 else np.int64
     low, rank = (np.empty((n_nodes, REACH_LABELS), dtype=width) for _ in range(2))
-    _interval_labels(offset, robot_of, out_ptr, v[out_of], low, rank)
-    down, up = _chain_steps(offset, robot_of, in_ptr, out_ptr)
+    if _interval_labels(offset, robot_of, out_ptr, v[out_of], low, rank):
+        raise CyclicGraph("the dependencies and the robots' chains of actions close a cycle")
     node = np.empty((n_nodes + 1, _NODE_COLUMNS), dtype=width)
-    _fill_records(node, robot_of, index_of, down, up, in_ptr, out_ptr, low, rank, start, finish)
+    _fill_records(node, offset, robot_of, index_of, in_ptr, out_ptr, low, rank, start, finish)
     edges = [a.astype(width) for a in (u[into], v[out_of], u, v)]
     redundant, capped = _implied(node, *edges, int(cap))
     return redundant, int(capped)
@@ -771,22 +827,6 @@ _LOW = 8
 _NODE_COLUMNS = _LOW + 2 * REACH_LABELS + 4
 
 
-def _chain_steps(offset, robot_of, in_ptr, out_ptr) -> tuple[np.ndarray, np.ndarray]:
-    """Per action, the nearest earlier action of its robot that is the target of a dependency
-    (`down`) and the nearest later one that is the source of one (`up`); -1 where none."""
-    ids = np.arange(len(robot_of), dtype=np.int64)
-    first, last = offset[robot_of], offset[robot_of + 1] - 1
-    targets = np.maximum.accumulate(np.where(in_ptr[1:] > in_ptr[:-1], ids, -1))
-    down = np.full(len(ids), -1, dtype=np.int64)
-    down[1:] = targets[:-1]
-    down[down < first] = -1
-    sources = np.where(out_ptr[1:] > out_ptr[:-1], ids, len(ids))
-    up = np.full(len(ids), len(ids), dtype=np.int64)
-    up[:-1] = np.minimum.accumulate(sources[::-1])[::-1][1:]
-    up[up > last] = -1
-    return down, up
-
-
 @njit(cache=True)
 def _interval_labels(offset, robot_of, out_ptr, out_dst, low, rank):  # pragma: no cover - compiled
     """GRAIL labels (Yildirim, Chaoji, Zaki, VLDB 2010) of the actions' graph (chains and
@@ -794,8 +834,13 @@ def _interval_labels(offset, robot_of, out_ptr, out_dst, low, rank):  # pragma: 
     low[y, t] the least rank below y, so y reaches z only if low[y] <= low[z] and
     rank[z] <= rank[y] in every traversal. Traversals differ in their root order (ascending,
     descending) and the child each node starts at. Written into `low` and `rank` (n, k)
-    (allocated by the caller, 32-bit where the actions fit: the traversals' memory)."""
+    (allocated by the caller, 32-bit where the actions fit: the traversals' memory).
+    Returns whether the graph has a cycle (an edge to a node still on the first traversal's
+    stack; the labels mean nothing then): the check `acyclic` makes, for free."""
     n, k = low.shape
+    cycle = False
+    for y in range(n):
+        rank[y, 0] = -1  # not finished: on the stack once seen
     seen = np.zeros(n, dtype=low.dtype)
     stack = np.empty(n, dtype=low.dtype)
     slot = np.zeros(n, dtype=low.dtype)
@@ -824,8 +869,11 @@ def _interval_labels(offset, robot_of, out_ptr, out_dst, low, rank):  # pragma: 
                         low[z, t] = n
                         stack[top] = z
                         top += 1
-                    elif low[z, t] < low[y, t]:
-                        low[y, t] = low[z, t]
+                    else:
+                        if t == 0 and rank[z, 0] < 0:  # z is still on the stack
+                            cycle = True
+                        if low[z, t] < low[y, t]:
+                            low[y, t] = low[z, t]
                     continue
                 rank[y, t] = counter
                 low[y, t] = min(low[y, t], counter)
@@ -833,13 +881,17 @@ def _interval_labels(offset, robot_of, out_ptr, out_dst, low, rank):  # pragma: 
                 top -= 1
                 if top > 0 and low[y, t] < low[stack[top - 1], t]:
                     low[stack[top - 1], t] = low[y, t]
+    return cycle
 
 
 @njit(cache=True)
 def _fill_records(
-    node, robot_of, index_of, down, up, in_ptr, out_ptr, low, rank, start, finish
+    node, offset, robot_of, index_of, in_ptr, out_ptr, low, rank, start, finish
 ):  # pragma: no cover - compiled
-    """`_implied`'s records, row by row (one pass over the 64-byte rows, not one per field)."""
+    """`_implied`'s records, row by row (one pass over the 64-byte rows, not one per field),
+    with the chain steps: per action the nearest earlier action of its robot that is the
+    target of a dependency (`down`) and the nearest later one that is the source of one
+    (`up`), -1 where none."""
     times = node.view(np.float64)
     t0 = times.shape[1] - 2
     k = low.shape[1]
@@ -848,10 +900,21 @@ def _fill_records(
         node[y, 5], node[y, 7] = -1, -1  # the searches' stamps
         if y == len(robot_of):  # the row that closes the CSR pointers
             continue
-        node[y, 0], node[y, 1], node[y, 2], node[y, 3] = robot_of[y], index_of[y], down[y], up[y]
+        node[y, 0], node[y, 1] = robot_of[y], index_of[y]
         for t in range(k):
             node[y, _LOW + t], node[y, _LOW + k + t] = low[y, t], rank[y, t]
         times[y, t0], times[y, t0 + 1] = start[y], finish[y]
+    for r in range(len(offset) - 1):
+        target = -1
+        for y in range(offset[r], offset[r + 1]):
+            node[y, 2] = target
+            if in_ptr[y + 1] > in_ptr[y]:
+                target = y
+        source = -1
+        for y in range(offset[r + 1] - 1, offset[r] - 1, -1):
+            node[y, 3] = source
+            if out_ptr[y + 1] > out_ptr[y]:
+                source = y
 
 
 @njit(cache=True)
@@ -861,7 +924,7 @@ def _implied(node, in_src, out_dst, u, v, cap):  # pragma: no cover - compiled
     one row more); `in_src` / `out_dst` the source / target action of each dependency in the
     CSR order of its target / source. Stamps (columns 5 and 7, -1 at first) are the
     dependency's index; `back`, `fore` the stacks. Along a chain the search steps to the nearest
-    action that has dependencies to follow (`_chain_steps`): a path that runs along a robot's
+    action that has dependencies to follow (`_fill_records`): a path that runs along a robot's
     chain enters it at a dependency's target and leaves it at a dependency's source, so both
     searches still stamp the nodes where two paths meet. The dependency u -> x itself is left
     out by its ends (no two dependencies join the same two actions). (The pushes are written

@@ -23,10 +23,12 @@ from stsf.execution.delays import (
     random_holds,
 )
 from stsf.execution.dependencies import (
+    CyclicGraph,
     DependencyGraph,
     acyclic,
     build_dependencies,
     graph_of,
+    pareto_front,
     read_passings,
     transitive_redundant,
 )
@@ -243,6 +245,29 @@ def _redundant_by_closure(bounds, before, after) -> np.ndarray:
     return out
 
 
+@settings(max_examples=60, deadline=None)
+@given(st.integers(0, 2**31 - 1), st.integers(1, 6), st.integers(1, 90))
+def test_the_pairwise_front_keeps_what_no_other_dependency_of_its_pair_implies(seed, keys, rows):
+    """`pareto_front` is np.lexsort((-h, g, key))'s front: per group, a row goes iff another
+    waits at no later gate for no less (h2 >= h1 and g2 <= g1; of equal rows the first in
+    input order stays); groups above the insertion sort's 32 rows included."""
+    rng = np.random.default_rng(seed)
+    key = rng.integers(0, keys, rows) * 7
+    h, g = (rng.integers(0, 6, rows).astype(float) for _ in range(2))  # many ties
+    order = np.lexsort((-h, g, key))
+    want = np.zeros(rows, dtype=bool)
+    for k in np.unique(key):
+        best = -np.inf
+        for p in order[key[order] == k]:
+            if h[p] > best:
+                want[p], best = True, h[p]
+    got = pareto_front(key, h, g)
+    assert np.array_equal(got, want)
+    for p in np.flatnonzero(~got):  # every row dropped is implied by a kept one
+        same = got & (key == key[p])
+        assert np.any(same & (h >= h[p]) & (g <= g[p]))
+
+
 @settings(max_examples=150, deadline=None)
 @given(timed_dependency_graphs())
 def test_the_reduction_drops_exactly_the_dependencies_the_others_imply(drawn):
@@ -298,6 +323,30 @@ def test_a_dependency_file_of_another_instance_is_refused(edit, field):
     with pytest.raises(InputError) as exc:
         DependencyGraph.from_dict(data, instance, "adg.json")
     assert str(exc.value).startswith("adg.json: ") and field in str(exc.value)
+
+
+@settings(max_examples=100, deadline=None)
+@given(st.integers(0, 2**31 - 1), st.integers(2, 5), st.integers(0, 12))
+def test_the_reduction_refuses_exactly_the_graphs_with_a_cycle(seed, n, edges):
+    """Any dependencies (no plan's times): the reduction's first traversal finds a cycle
+    exactly when `acyclic` (Kahn's algorithm) does, and on the others it is the closure's."""
+    rng = np.random.default_rng(seed)
+    sizes = rng.integers(1, 4, n)
+    bounds = tuple(np.arange(size + 1, dtype=float) for size in sizes)
+    rows = []
+    for _ in range(edges):
+        a, b = rng.choice(n, 2, replace=False)
+        rows.append(([a, rng.integers(sizes[a])], [b, rng.integers(sizes[b])]))
+    rows = list({(tuple(x), tuple(y)): None for x, y in rows})  # no two alike
+    before = np.array([x for x, _ in rows], dtype=np.int64).reshape(-1, 2)
+    after = np.array([y for _, y in rows], dtype=np.int64).reshape(-1, 2)
+    untimed = np.zeros(int(sizes.sum()))  # prunes nothing
+    if acyclic(bounds, before, after):
+        got = transitive_redundant(bounds, before, after, untimed)
+        assert np.array_equal(got, _redundant_by_closure(bounds, before, after))
+    else:
+        with pytest.raises(CyclicGraph):
+            transitive_redundant(bounds, before, after, untimed)
 
 
 def test_a_cycle_of_dependencies_is_refused():
