@@ -42,6 +42,7 @@ a `PlanResult` (status, trajectories with the re-routed paths, the straight-line
 from __future__ import annotations
 
 import math
+from collections.abc import Sequence
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -55,7 +56,7 @@ from ..planners.geometry import point_segment_distance
 from ..planners.instance import Instance, direction_speed_limit, rest_to_rest_time
 from ..planners.stopping import Progress, rt_decision
 from ..planners.trajectory import Trajectory
-from .flights import Flights, flight_slice_factor
+from .flights import LARGE_FLEET, Flights, flight_slice_factor
 from .ordering import EvolutionHalt
 
 APPROACH_FACTOR = 1.2  # a landing approach starts this many safety distances above the goal
@@ -71,6 +72,12 @@ LAYER_REACH = 2.0  # a shared layer keeps a drone's flight alone within this man
 EVOLUTION_PATIENCE = 20  # ordering-evolution steps without a gain before the search ends
 GLIDE_SLOPE = 0.98  # a glide's slope, of the vertical over the horizontal speed limit
 GROUND = 0.0  # the lowest altitude of a shared layer is its spacing above this (a show's ground)
+# The re-routing of single drones on the chain of waits of the latest one (`_Reroute`): where a
+# waypoint sits along a straight line, and how far off it (in safety distances: more than one,
+# so that two drones sent different ways come apart). Only up to LARGE_FLEET drones: every
+# move re-flies the whole fleet.
+WAYPOINT_SHARES = (0.2, 0.4, 0.6)
+WAYPOINT_OFFSETS = (4.0 / 3.0, 7.0 / 3.0)
 
 
 # ----------------------------------------------------------------------------- candidate paths
@@ -243,6 +250,24 @@ def glide_paths(start: np.ndarray, goal: np.ndarray, ratio: float) -> list[tuple
     over_goal = np.array([goal[0], goal[1], start[2] + rise])
     at_start = np.array([start[0], start[1], goal[2] - rise])
     return [(np.array([start, corner, goal]), "glide") for corner in (over_goal, at_start)]
+
+
+def waypoint_paths(start: np.ndarray, goal: np.ndarray, offsets: Sequence[float]) -> list:
+    """Two-leg paths start -> w -> goal through a waypoint w off the straight line: at each
+    share of WAYPOINT_SHARES along it, moved by each offset sideways (horizontal, across the
+    line) or in the line's vertical plane (across it), either way."""
+    delta = goal - start
+    side = np.array([-delta[1], delta[0], 0.0])
+    if np.linalg.norm(side) < 1e-9:  # a vertical line: any horizontal direction is across it
+        side = np.array([1.0, 0.0, 0.0])
+    side /= np.linalg.norm(side)
+    lift = np.cross(delta / np.linalg.norm(delta), side)
+    return [
+        np.array([start, start + share * delta + offset * way, goal])
+        for share in WAYPOINT_SHARES
+        for way in (side, -side, lift, -lift)
+        for offset in offsets
+    ]
 
 
 def _path_times(paths: np.ndarray, amax: np.ndarray, airspace) -> np.ndarray:
@@ -653,10 +678,13 @@ def airspace_plan(instance: Instance, clock: Clock, stop: str = "rt") -> PlanRes
     if best is None:
         return None
     path_seconds = clock.elapsed()
+    reroute = _Reroute(chooser, best, cost)
+    if instance.n <= LARGE_FLEET:
+        best = reroute.run(clock, stop)
     search = _Evolution(best.flights, best.order, best.dep)
     progress = Progress(lower_bound=bound)
     search.run(clock, progress, stop)
-    return _plan_result(instance, best, search, progress, tried, path_seconds)
+    return _plan_result(instance, best, search, progress, tried, path_seconds, reroute)
 
 
 def _flown(
@@ -676,7 +704,9 @@ def _flown(
     return _Candidate(kind, choice, flights, order, dep)
 
 
-def _plan_result(instance, best: _Candidate, search, progress, tried, path_seconds) -> PlanResult:
+def _plan_result(
+    instance, best: _Candidate, search, progress, tried, path_seconds, reroute
+) -> PlanResult:
     bound = instance.straight_line_bound()
     choice = best.choice
     stats: dict[str, Any] = {
@@ -684,6 +714,7 @@ def _plan_result(instance, best: _Candidate, search, progress, tried, path_secon
         "detours": best.kind,
         "paths": choice.counts(),
         "tried": tried,
+        "rerouted": {"moves": reroute.moves, "flown": reroute.flown, "halt": reroute.halt},
         "cycle_rounds": choice.cycle_rounds,
         "boxes": best.flights.conflicts.n_boxes,
         "orderings": search.steps,
@@ -702,8 +733,139 @@ def _plan_result(instance, best: _Candidate, search, progress, tried, path_secon
         trajectories=trajectories,
         lower_bound=bound,
         stats=stats,
-        trace=progress.history,
+        trace=reroute.progress.history + progress.history,
     )
+
+
+class _Reroute:
+    """Single drones given other paths, one at a time, along the chain of waits of the drone
+    that arrives last (that drone, the one it waits for, the one that one waits for, ...):
+    a drone on its straight line tries the waypoints of `waypoint_paths`, a drone on a shared
+    layer the other layers, each where its flight alone stays within the reach of its set
+    (the straight-line bound; LAYER_REACH x it on the layers). Every candidate is flown with
+    the whole fleet (the box cover updated for that drone, the initial order of the new
+    precedence graph) and the first that leaves the latest arrival no later and lowers the
+    sum of squared arrivals past the bound is kept; the chain is then read again. Ends when
+    no drone of the chain has an untried candidate that pays, or by the stop rule (`rt`:
+    while the rule finds a flight worth its cost)."""
+
+    def __init__(self, chooser: PathChooser, best: _Candidate, cost: float) -> None:
+        """From the flights `best`; `cost`: what flying a set of paths took (the first
+        flight's estimate for the stop rule)."""
+        self.instance, self.best, self.cost = chooser.instance, best, cost
+        self.bound = chooser.bound
+        self.progress = Progress(lower_bound=self.bound)
+        self.layers = best.kind == "layers"
+        self.levels = layer_levels(self.instance, layer_spacing(self.instance))
+        self.offsets = [f * 2.0 * float(chooser.radii.max()) for f in WAYPOINT_OFFSETS]
+        self.repairs = REPAIRS if self.layers else 0
+        self.moves, self.flown, self.halt = 0, 0, str(EvolutionHalt.EVOLUTION_ENDED)
+        self.tried: set[tuple[int, bytes]] = set()
+
+    def run(self, clock: Clock, stop: str) -> _Candidate:
+        progress = self.progress
+        progress.record(clock.elapsed(), self.best.actuation_time)
+        while True:
+            moved = False
+            for k in self._chain():
+                for path, kind in self._candidates(k):
+                    key = (k, path.tobytes())
+                    if key in self.tried:
+                        continue
+                    halt = self._halt(clock, progress, stop)
+                    if halt is not None:
+                        self.halt = str(halt)
+                        return self.best
+                    self.tried.add(key)
+                    began = clock.elapsed()
+                    flown = self._flown(k, path, kind)
+                    self.flown += 1
+                    clock.charge(WORK_RATES.pts_robot * self.instance.n)
+                    progress.piece_done(clock.elapsed() - began, clock.elapsed())
+                    if flown is not None and self._better(flown):
+                        self.best, self.moves, moved = flown, self.moves + 1, True
+                        self.tried.clear()  # the other drones' candidates may pay now
+                        progress.record(clock.elapsed(), flown.actuation_time)
+                        break
+                if moved:
+                    break
+            if not moved:
+                return self.best
+
+    def _halt(self, clock: Clock, progress: Progress, stop: str) -> Halt | None:
+        if progress.proven_optimal():
+            return Halt.BOUND_MET
+        if clock.expired():
+            return Halt.TIME_LIMIT
+        if stop == "rt":
+            piece = None if self.flown else self.cost
+            decision = rt_decision(progress, clock.elapsed(), piece)
+            if not decision.go_on:
+                return Halt(decision.reason)
+        return None
+
+    def _excess(self, candidate: _Candidate) -> float:
+        late = np.maximum(candidate.flights.arrivals(candidate.dep) - self.bound, 0.0)
+        return float((late**2).sum())
+
+    def _better(self, flown: _Candidate) -> bool:
+        slack = 1e-9 * max(1.0, self.best.actuation_time)
+        return flown.actuation_time <= self.best.actuation_time + slack and (
+            self._excess(flown) < self._excess(self.best) - slack
+        )
+
+    def _chain(self) -> list[int]:
+        """The latest drone, the one it waits for longest, and so on while one is left."""
+        best = self.best
+        arrival = best.flights.arrivals(best.dep)
+        position = {r: p for p, r in enumerate(best.order)}
+        k = int(np.argmax(arrival))
+        chain = [k]
+        while True:
+            planned = np.zeros(self.instance.n, dtype=bool)
+            planned[best.order[: position[k]]] = True
+            waits = [b for b in best.flights.delayed_by(k, best.dep, planned) if b not in chain]
+            if not waits:
+                return chain
+            k = max(waits, key=lambda b: arrival[b])
+            chain.append(k)
+
+    def _candidates(self, k: int) -> list[tuple[np.ndarray, str]]:
+        """Drone k's other paths: the waypoints off its straight line, or the other layers."""
+        robot, choice = self.instance.robots[k], self.best.choice
+        s, g = robot.start, robot.goal
+        if self.layers and choice.kinds.get(k) == "altitude layer":
+            paths = [np.array([s, [*s[:2], z], [*g[:2], z], g]) for z in self.levels]
+            reach, kind = LAYER_REACH * self.bound, "altitude layer"
+        elif k not in choice.paths and not _close(s, g):
+            paths, reach, kind = waypoint_paths(s, g, self.offsets), self.bound, "waypoint"
+        else:
+            return []
+        alone = _path_times(
+            np.array(paths), np.full(len(paths), robot.amax), self.instance.airspace
+        )
+        current = choice.paths.get(k, robot.path)
+        return [
+            (path, kind)
+            for path, time in zip(paths, alone.tolist(), strict=True)
+            if time <= reach and not (path.shape == current.shape and np.allclose(path, current))
+        ]
+
+    def _flown(self, k: int, path: np.ndarray, kind: str) -> _Candidate | None:
+        """The whole fleet flown with drone k on `path` (None where a drone finds no flight)."""
+        best = self.best
+        choice = PathChoice(
+            {**best.choice.paths, k: path},
+            {**best.choice.kinds, k: kind},
+            best.choice.cycle_rounds,
+            best.choice.acyclic,
+        )
+        flights = Flights(self.instance.with_paths(choice.paths), previous=best.flights)
+        try:
+            order, dep = flights.schedule_repaired(flights.initial_order(cycles=True), self.repairs)
+        except ValueError:
+            return None
+        return _Candidate(best.kind, choice, flights, order, dep)
 
 
 class _Evolution:

@@ -11,9 +11,11 @@ from hypothesis import strategies as st
 from stsf.heuristics.airspace import (
     GROUND,
     REPAIRS,
+    WAYPOINT_SHARES,
     PathChooser,
     _flown,
     _layer_graph,
+    _Reroute,
     airspace_plan,
     choose_paths,
     glide_paths,
@@ -22,6 +24,7 @@ from stsf.heuristics.airspace import (
     layer_spacing,
     layered_paths,
     side_step_path,
+    waypoint_paths,
 )
 from stsf.heuristics.flights import Flights, fastest_knots, flight_slice_factor, time_to_reach
 from stsf.heuristics.lns import LNSPlanner
@@ -404,5 +407,52 @@ def test_a_drone_of_a_cycle_that_finds_no_flight_is_moved_before_the_drone_it_mu
     assert sorted(repaired) == sorted(order) and repaired != order
     trajectories = [
         Trajectory(t.id, t.knots, paths[k]) for k, t in enumerate(flights.trajectories(dep))
+    ]
+    assert verify(inst, trajectories).valid
+
+
+def test_waypoints_bend_the_line_off_it_at_each_share():
+    start, goal = np.array([0.0, 0.0, 30.0]), np.array([40.0, 30.0, 0.0])
+    paths = waypoint_paths(start, goal, [4.0, 7.0])
+    assert len(paths) == len(WAYPOINT_SHARES) * 4 * 2
+    line = goal - start
+    for path in paths:
+        assert path.shape == (3, 3) and path[0].tolist() == start.tolist()
+        assert path[2].tolist() == goal.tolist()
+        share = float(np.dot(path[1] - start, line) / np.dot(line, line))
+        assert min(abs(share - s) for s in WAYPOINT_SHARES) < 1e-9
+        off = path[1] - (start + share * line)
+        assert float(np.linalg.norm(off)) == pytest.approx(4.0) or float(
+            np.linalg.norm(off)
+        ) == pytest.approx(7.0)
+    sideways = [p for p in paths if abs(p[1][2] - (30.0 - 30.0 * 0.2)) < 1e-9]
+    assert len(sideways) == 4  # at share 0.2: both sides, two offsets, at the line's altitude
+    assert len(waypoint_paths(start, np.array([0.0, 0.0, 0.0]), [4.0])) == 12  # vertical line
+
+
+@pytest.mark.parametrize("kind", ["none", "layers"])
+def test_rerouting_the_chain_of_waits_arrives_earlier_and_verifies(kind):
+    """A wall going home on straight lines (waypoints) and a scramble on shared layers
+    (other layers): drones of the latest one's chain of waits moved, the plan no later."""
+    inst = wall_home(3, 6, 1) if kind == "none" else scramble(6, 5, 2, z=12.0)
+    chooser = PathChooser(inst)
+    before = _flown(chooser, kind, None, REPAIRS if kind == "layers" else 0)
+    reroute = _Reroute(chooser, before, 0.0)
+    after = reroute.run(Clock(), "limit")
+    assert reroute.moves >= 1 and after.actuation_time < before.actuation_time - 1.0
+    wanted = "waypoint" if kind == "none" else "altitude layer"
+    moved = [
+        k
+        for k, path in after.choice.paths.items()
+        if k not in before.choice.paths or not np.array_equal(path, before.choice.paths[k])
+    ]
+    assert moved and all(after.choice.kinds[k] == wanted for k in moved)
+    assert all(len(after.choice.paths[k]) == (3 if kind == "none" else 4) for k in moved)
+    for k in moved:  # each new path's flight alone within its set's reach
+        alone = after.flights.alone[k]
+        assert alone <= inst.straight_line_bound() * (1 if kind == "none" else 2) + 1e-9
+    trajectories = [
+        Trajectory(t.id, t.knots, after.choice.paths.get(k))
+        for k, t in enumerate(after.flights.trajectories(after.dep))
     ]
     assert verify(inst, trajectories).valid
