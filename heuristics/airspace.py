@@ -837,7 +837,7 @@ class _Reroute:
         if self.layers and choice.kinds.get(k) == "altitude layer":
             paths = [np.array([s, [*s[:2], z], [*g[:2], z], g]) for z in self.levels]
             reach, kind = LAYER_REACH * self.bound, "altitude layer"
-        elif k not in choice.paths and not _close(s, g):
+        elif choice.kinds.get(k) != "altitude layer" and not _close(s, g):
             paths, reach, kind = waypoint_paths(s, g, self.offsets), self.bound, "waypoint"
         else:
             return []
