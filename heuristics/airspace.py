@@ -17,6 +17,8 @@ take other paths, each leg under its own speed limit and at rest at every vertex
   speed limit (so held to the vertical one) crosses at that slope, under the horizontal limit
   with the vertical one not binding, and drops the rest of the height straight onto its goal:
   alone as fast as the line but for one stop, and out of the column of drones it started in.
+- *Waypoint* (`waypoint_paths`): two legs through a point off the straight line, sideways or
+  in its vertical plane; tried by the re-routing on the drones the latest one waits for.
 - *Shared layers* (`layered_paths`): every drone straight up or down to one of a few layers
   above and below every start and goal, across, and straight onto its goal; the fallback
   where every set of detours leaves a drone of a cycle without a flight (a scramble, every
@@ -29,7 +31,9 @@ a drone whose line passes some takes the detour that passes the fewest, where th
 and its flight stays within the straight-line bound; then side steps (and the end detours)
 on the precedence cycles that remain, until none is left. `airspace_plan` flies the paths of
 four such choices (PATH_SETS, the last one every steep passing drone on its glide; heuristics/flights.py: exact motions, earliest arrivals in
-priority order), keeps the earliest, improves it by the ordering evolution, and returns the
+priority order), keeps the earliest, re-routes single drones along the chain of waits of
+the latest one (`waypoint_paths` off straight lines, other shared layers; `_Reroute`),
+improves it by the ordering evolution, and returns the
 plan with the path every re-routed drone follows; its lower bound is the straight-line bound
 of the assignment.
 
@@ -740,8 +744,8 @@ def _plan_result(
 class _Reroute:
     """Single drones given other paths, one at a time, along the chain of waits of the drone
     that arrives last (that drone, the one it waits for, the one that one waits for, ...):
-    a drone on its straight line tries the waypoints of `waypoint_paths`, a drone on a shared
-    layer the other layers, each where its flight alone stays within the reach of its set
+    a drone on a shared layer tries the other layers, any other drone the waypoints off its
+    straight line (`waypoint_paths`, in place of its line or detour), each where its flight alone stays within the reach of its set
     (the straight-line bound; LAYER_REACH x it on the layers). Every candidate is flown with
     the whole fleet (the box cover updated for that drone, the initial order of the new
     precedence graph) and the first that leaves the latest arrival no later and lowers the
@@ -831,7 +835,7 @@ class _Reroute:
             chain.append(k)
 
     def _candidates(self, k: int) -> list[tuple[np.ndarray, str]]:
-        """Drone k's other paths: the waypoints off its straight line, or the other layers."""
+        """Drone k's other paths: the other layers, or the waypoints off its straight line."""
         robot, choice = self.instance.robots[k], self.best.choice
         s, g = robot.start, robot.goal
         if self.layers and choice.kinds.get(k) == "altitude layer":
