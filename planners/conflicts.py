@@ -177,6 +177,7 @@ def update_conflict_model(
     keep = ~moved[previous.robot[:, 0]] & ~moved[previous.robot[:, 1]]
     kept_conflict = previous.conflict[keep]
     first_new = int(kept_conflict[-1]) + 1 if len(kept_conflict) else 0
+    assert previous.segment is not None  # every model is assembled with its segments
     merged = _PathBoxes(
         robot=np.concatenate([previous.robot[keep], new.robot]),
         lo=np.concatenate([previous.lo[keep], new.lo]),
@@ -349,9 +350,9 @@ def _slice_pieces(
         float(eps),
     )
     # Canonical order: robot[:, 0] < robot[:, 1] holds by construction of the candidate pairs.
-    fields = (robot, lo, hi, start, goal, conflict, segment)
-    out = (x[:kept] if kept < total else x for x in fields)
-    return _PathBoxes(*out, seg.path_length)
+    fields = [robot, lo, hi, start, goal, conflict, segment]
+    out: list[np.ndarray] = [x[:kept] if kept < total else x for x in fields]
+    return _PathBoxes(*out, path_length=seg.path_length)  # type: ignore[misc]
 
 
 @kernel_helper
