@@ -25,12 +25,13 @@ goal (it parks late) minus through its start (it leaves early). Rounds: the firs
 topological order by that key (acyclic by construction); each next one in the plain order of
 the key, now the last round's arrivals, latest first, where a robot with no route under the
 rules may break the ones its fallback path breaks. The round with the earliest last arrival
-among those whose paths are acyclic is kept. One round by default (`DEFAULT_ROUNDS`: no later
-round was kept on any of 77 imports measured); when more are asked for, another runs only while
-the last arrival is later than the longest robot alone by more than a round costs (counted in
-expanded states, a deterministic measure of its time): at 3,000 robots a round takes tens of
-seconds; and only after a round that was kept (maze-128-128-2 at 200 robots: the second round
-arrived at 3,170 s against the first's 1,554 s, the third ran 23 s for a cyclic set of paths).
+among those whose paths are acyclic is kept. One round by default (`DEFAULT_ROUNDS`: where a
+later round was kept, the plans were no earlier for it); when more are asked for, another runs
+only while the last arrival is later than the longest robot alone by more than a round costs
+(counted in expanded states, a deterministic measure of its time): at 3,000 robots a round
+takes tens of seconds; and only after a round that was kept (maze-128-128-2 at 200 robots: the
+second round arrived at 3,170 s against the first's 1,554 s, the third ran 23 s for a cyclic
+set of paths).
 """
 
 from __future__ import annotations
@@ -45,10 +46,13 @@ from .grid import DistanceField, GridPlanner, path_length
 from .repair import cycle_components
 from .spacetime import SpaceTimeGrid, TimedPath, reservation_pad
 
-# One round by default: on 77 imports (the 67 of the shared LaCAM3 table; maze-128-128-2 at 200,
-# brc202d at 200 and 400, Paris_1_256 at 400 and 1,000, den520d, warehouse-20-40-10-2-2 at 1,000,
-# three shared maps at 100-300) no later round was ever kept: either cyclic or no earlier, at up
-# to 3.5 x the first round's expansions (maze-128-128-2 at 200: 2,124.6 s against 1,553.8 s).
+# One round by default. Of 77 imports with three rounds (the 67 of the shared LaCAM3 table;
+# maze-128-128-2 at 200, brc202d at 200 and 400, Paris_1_256 at 400 and 1,000, den520d and
+# warehouse-20-40-10-2-2 at 1,000, three shared maps at 100-300) a later round was kept on 3
+# (warehouse-10-20-10-2-1 random-3 at 100 and 200 agents, empty-16-16 random-5 at 50), and there
+# stsf-lns's plans from the first round's paths were as early or earlier (165.2 s against 167.0,
+# 172.8 against 191.3, 21.0 both); the later rounds cost up to 3.5 x the first's expansions
+# (maze-128-128-2 at 200: a second round arriving at 2,124.6 s against 1,553.8 s).
 DEFAULT_ROUNDS = 1
 DEFAULT_BETA = 1.0  # seconds of priority per shortest path through a robot's goal (or start)
 # What a round costs, measured in the states its searches expand, so that the number of rounds
