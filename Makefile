@@ -16,8 +16,12 @@ $(STAMP): pyproject.toml
 demo: $(STAMP)
 	$(VENV)/bin/stsf demo --show examples/show/storyboard.toml
 
+# Two workers (pytest-xdist), each test file in one of them; tests/conftest.py first compiles
+# the numba kernels into their disk cache in two processes, so that the workers do not each
+# compile them (issue 30). `make test TEST_WORKERS=0` runs the suite in this process.
+TEST_WORKERS ?= 2
 test: $(STAMP)
-	$(PY) -m pytest -q
+	$(PY) -m pytest -q -n $(TEST_WORKERS) --dist loadfile
 
 test-slow: $(STAMP)
 	$(PY) -m pytest -q -m slow
