@@ -48,6 +48,12 @@ def _flights_grid() -> None:
     verify(inst, flights.trajectories(flights.schedule([0, 1])))
     scen = vendored_map("room-32-32-4-random-1.scen")
     import_movingai(vendored_map("room-32-32-4"), scen, agents=12)
+    from stsf.benchmarks.instances.show import AUCTION_MIN_DRONES, assign, formation_points
+    from stsf.paths.grid import grid_move
+
+    n = AUCTION_MIN_DRONES + 1  # the auction's warm start
+    assign(formation_points("grid", n, 5.25), formation_points("sphere", n, 3.5), "optimal")
+    grid_move(np.ones(4, dtype=bool), 2, 2, 0, 0, 0)  # the tests call it from Python too
 
 
 def _execution() -> None:
