@@ -27,7 +27,10 @@ def pytest_configure(config):
 
     seconds, failed = warm()
     note = f"; halves failed (their kernels compile in the tests): {failed}" if failed else ""
-    _WARMED.append(f"numba kernels compiled or read from the cache in {seconds:.1f} s{note}")
+    _WARMED.append(
+        f"numba kernels compiled into their disk cache before the session: {seconds:.1f} s "
+        f"(not in the session's time below){note}"
+    )
 
 
 def pytest_terminal_summary(terminalreporter):
