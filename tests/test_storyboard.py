@@ -191,6 +191,19 @@ def test_bad_storyboard_names_file_step_and_field(tmp_path, storyboard, capsys, 
     assert not out.exists()
 
 
+def test_a_zip_beyond_the_memory_limit_is_refused_and_nothing_written(tmp_path, storyboard, capsys):
+    """The zipped-CSV show holds every drone's samples several times over: one that would not
+    fit in --memory-limit is refused with one line naming the limit and a frame rate that fits,
+    exit 2, no file written (not even the summary asked for beside it)."""
+    out, summary = tmp_path / "show.zip", tmp_path / "summary.csv"
+    args = ["show", str(storyboard), "-o", str(out), "--summary", str(summary)]
+    assert main([*args, "--memory-limit", "64K"]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "memory limit" in err[0] and "--fps" in err[0], err
+    assert not out.exists() and not summary.exists()
+    assert main([*args, "--memory-limit", "1G"]) == 0 and out.exists()
+
+
 def test_a_formation_file_too_tight_is_named(tmp_path, storyboard):
     write_csv(tmp_path / "line.csv", row(6, 15.0, spacing=2.0))
     with pytest.raises(InputError, match=r"scene 2 \('line'\): field 'file': drones 'p\d' and"):

@@ -14,7 +14,14 @@ from pathlib import Path
 from ...execution.dependencies import build_dependencies
 from ..argtypes import positive_float
 from ..errors import UsageError
-from .common import EXIT_INVALID, EXIT_NO_PLAN, EXIT_OK, parser_for, refuse_overwrite_dir
+from .common import (
+    EXIT_INVALID,
+    EXIT_NO_PLAN,
+    EXIT_OK,
+    EXIT_USAGE,
+    parser_for,
+    refuse_overwrite_dir,
+)
 from .solve import _add_planner_flags, planner_options, solve_planner
 
 # the files a show run may also write: flag, metavar, help
@@ -74,6 +81,7 @@ def cmd_show(args: argparse.Namespace) -> int:
     return run_show(
         args.storyboard,
         planner,
+        memory_limit=args.memory_limit,
         output=args.output,
         fps=args.fps,
         summary=args.summary,
@@ -90,9 +98,12 @@ def run_show(
     summary: str | None = None,
     timeline: str | None = None,
     plans: tuple | None = None,
+    memory_limit: float | None = None,
 ) -> int:
     """Plan the storyboard with `planner`, print the table, write what is asked for; the exit
-    code (0, 1 when the ZIP read back is not the plan, 3 when a step has no plan)."""
+    code (0, 1 when the ZIP read back is not the plan, 2 when the ZIP would not fit in
+    `memory_limit` (bytes; default `default_memory_limit`), nothing written, 3 when a step has
+    no plan)."""
     from ..instances.storyboard import ShowError, plan_show, read_storyboard
 
     storyboard = read_storyboard(storyboard_file)  # InputError: exit 2, nothing written
@@ -109,6 +120,10 @@ def run_show(
         f"{show.duration:.2f} s, R_C {rc:.3f} s in all ({time.perf_counter() - began:.1f} s "
         "with verification)"
     )
+    fps = fps or storyboard.fps
+    if output and (refusal := _zip_too_large(show, fps, memory_limit)) is not None:
+        print(f"stsf: show: {storyboard.source}: {refusal}; nothing written", file=sys.stderr)
+        return EXIT_USAGE
     if summary:
         _write_summary(show, summary)
     if plans:
@@ -117,11 +132,27 @@ def run_show(
         instance, trajectories = show.timeline()
         if timeline:
             _write_timeline(instance, trajectories, timeline)
-        if output and not _write_zip(
-            show, instance, trajectories, str(output), fps or storyboard.fps
-        ):
+        if output and not _write_zip(show, instance, trajectories, str(output), fps):
             return EXIT_INVALID
     return EXIT_OK
+
+
+def _zip_too_large(show, fps: float, memory_limit: float | None) -> str | None:
+    """Why the zipped-CSV show at `fps` would not fit in the memory budget (None if it fits)."""
+    from ...planners.conflicts import default_memory_limit
+    from ..instances.skybrush import sample_times_ms, show_zip_bytes
+
+    limit = default_memory_limit() if memory_limit is None else float(memory_limit)
+    drones, samples = show.storyboard.n, len(sample_times_ms(show.duration, fps))
+    needed = show_zip_bytes(samples, drones)
+    if needed <= limit:
+        return None
+    most = fps * limit / needed
+    return (
+        f"the ZIP of {drones} drones at {fps:g} fps ({samples} samples) needs about "
+        f"{needed / 1e9:.1f} GB, above the memory limit of {limit / 1e9:.1f} GB "
+        f"(--memory-limit): give --fps {most:.2f} or less"
+    )
 
 
 TABLE_HEADER = (

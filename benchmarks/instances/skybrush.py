@@ -258,6 +258,18 @@ def sample_times_ms(duration: float, fps: float) -> np.ndarray:
     return ms
 
 
+# What writing and reading back a zipped-CSV show holds at once, in (samples, drones, 3) arrays
+# of 8 bytes: the sampled positions, the colours, the positions read back and the tracks read
+# (positions and colours per drone). 20,000 drones at 24 fps over 800 s passed 18 GB before
+# the read-back.
+ZIP_ARRAYS = 5
+
+
+def show_zip_bytes(samples: int, drones: int) -> int:
+    """Memory that `write_show_zip` and `check_show_zip` of this many samples and drones need."""
+    return ZIP_ARRAYS * samples * drones * 3 * 8
+
+
 def write_show_zip(
     target: str | Path,
     ids: Sequence[str],
@@ -393,5 +405,6 @@ __all__ = [
     "read_show_zip",
     "read_static_csv",
     "sample_times_ms",
+    "show_zip_bytes",
     "write_show_zip",
 ]
