@@ -46,9 +46,9 @@ from .grid import DistanceField, GridPlanner, path_length
 from .repair import cycle_components
 from .spacetime import SpaceTimeGrid, TimedPath, reservation_pad
 
-# One round by default. Of 77 imports with three rounds (the 67 of the shared LaCAM3 table;
-# maze-128-128-2 at 200, brc202d at 200 and 400, Paris_1_256 at 400 and 1,000, den520d and
-# warehouse-20-40-10-2-2 at 1,000, three shared maps at 100-300) a later round was kept on 3
+# One round by default. Of 74 imports with three rounds (the 67 of the shared LaCAM3 table;
+# maze-128-128-2 at 200, brc202d at 200 and 400, Paris_1_256 at 400 and 1,000 on other pairs,
+# den520d and warehouse-20-40-10-2-2 at 1,000) a later round was kept on 3
 # (warehouse-10-20-10-2-1 random-3 at 100 and 200 agents, empty-16-16 random-5 at 50), and there
 # stsf-lns's plans from the first round's paths were as early or earlier (165.2 s against 167.0,
 # 172.8 against 191.3, 21.0 both); the later rounds cost up to 3.5 x the first's expansions
