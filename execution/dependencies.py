@@ -827,6 +827,19 @@ _LOW = 8
 _NODE_COLUMNS = _LOW + 2 * REACH_LABELS + 4
 
 
+@njit(cache=True, inline="always")
+def _may_reach(node, a, b, k):  # pragma: no cover - compiled
+    """Whether the k interval labels (`_interval_labels`, in the search records) let action a
+    reach action b: a's intervals nest b's in every traversal (a necessary condition)."""
+    nested = True
+    for t in range(k):
+        if node[a, _LOW + t] > node[b, _LOW + t]:
+            nested = False
+        if node[b, _LOW + k + t] > node[a, _LOW + k + t]:
+            nested = False
+    return nested
+
+
 @njit(cache=True)
 def _interval_labels(offset, robot_of, out_ptr, out_dst, low, rank):  # pragma: no cover - compiled
     """GRAIL labels (Yildirim, Chaoji, Zaki, VLDB 2010) of the actions' graph (chains and
@@ -985,13 +998,7 @@ def _implied(node, in_src, out_dst, u, v, cap):  # pragma: no cover - compiled
                     break
                 if times[y, t0] < floor:
                     continue
-                nested = True  # the interval labels: w may reach y
-                for t in range(k):
-                    if node[w, _LOW + t] > node[y, _LOW + t]:
-                        nested = False
-                    if node[y, _LOW + k + t] > node[w, _LOW + k + t]:
-                        nested = False
-                if not nested:
+                if not _may_reach(node, w, y, k):
                     continue
                 z = node[y, 2]
                 if z >= 0 and node[z, 5] != e:
@@ -1017,13 +1024,7 @@ def _implied(node, in_src, out_dst, u, v, cap):  # pragma: no cover - compiled
                     break
                 if times[y, t0 + 1] > ceiling:
                     continue
-                nested = True  # the interval labels: y may reach x
-                for t in range(k):
-                    if node[y, _LOW + t] > node[x, _LOW + t]:
-                        nested = False
-                    if node[x, _LOW + k + t] > node[y, _LOW + k + t]:
-                        nested = False
-                if not nested:
+                if not _may_reach(node, y, x, k):
                     continue
                 z = node[y, 3]
                 if z >= 0 and node[z, 7] != e:

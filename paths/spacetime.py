@@ -229,13 +229,7 @@ def _insert_entries(keys, lo, hi, size, ct, dt, et):
     inserting merges, so nothing is added twice)."""
     for e in range(len(keys)):
         t, row = keys[e] // size, keys[e] % size
-        if t == 0:
-            done = _insert(ct, row, lo[e], hi[e])
-        elif t == 1:
-            done = _insert(dt, row, lo[e], hi[e])
-        else:
-            done = _insert(et, row, lo[e], hi[e])
-        if not done:
+        if not _insert(ct if t == 0 else (dt if t == 1 else et), row, lo[e], hi[e]):
             return t
     return -1
 

@@ -320,19 +320,18 @@ def _slice_pieces(
     short_lo, short_hi = cut_intervals(seg.p0, seg.u, line, cut, x0, x1, r)
     # the outputs allocated here: numpy asks for huge pages for large arrays, numba does not
     # (with `_segment_of`'s, 7,000 of 82,000 page faults of a 1,000-robot graph build)
-    robot = np.empty((total, 2), dtype=np.int64)
-    lo, hi = np.empty((total, 2)), np.empty((total, 2))
-    start, goal = np.empty((total, 2), dtype=bool), np.empty((total, 2), dtype=bool)
-    conflict = np.empty(total, dtype=np.int64)
-    segment = np.empty((total, 2), dtype=np.int64)
+    # robot, lo, hi, start, goal, conflict, segment: the fields of `_PathBoxes` in order
+    fields = [
+        np.empty((total, 2), dtype=np.int64),
+        np.empty((total, 2)),
+        np.empty((total, 2)),
+        np.empty((total, 2), dtype=bool),
+        np.empty((total, 2), dtype=bool),
+        np.empty(total, dtype=np.int64),
+        np.empty((total, 2), dtype=np.int64),
+    ]
     kept = _sliced_sides(
-        robot,
-        lo,
-        hi,
-        start,
-        goal,
-        conflict,
-        segment,
+        *fields,
         count,
         along_a,
         a,
@@ -350,7 +349,6 @@ def _slice_pieces(
         float(eps),
     )
     # Canonical order: robot[:, 0] < robot[:, 1] holds by construction of the candidate pairs.
-    fields = [robot, lo, hi, start, goal, conflict, segment]
     out: list[np.ndarray] = [x[:kept] if kept < total else x for x in fields]
     return _PathBoxes(*out, path_length=seg.path_length)  # type: ignore[misc]
 
