@@ -186,3 +186,39 @@ def test_only_the_command_line_raises_usage_errors():
         and "UsageError" in path.read_text()
     ]
     assert not wrong, f"library modules that speak command line: {wrong}"
+
+
+# Decorators of compiled kernels, which the house rule on function length leaves out
+KERNEL_DECORATORS = {"njit", "lazy_njit", "kernel_helper", "vectorize", "guvectorize"}
+LONGEST_FUNCTION = 80
+
+
+def _decorator_name(node: ast.expr) -> str:
+    target = node.func if isinstance(node, ast.Call) else node
+    return target.attr if isinstance(target, ast.Attribute) else getattr(target, "id", "")
+
+
+def _long_functions(path: Path, root: Path = ROOT) -> list[str]:
+    """'path:line name (N lines)' of every function over LONGEST_FUNCTION lines, kernels apart."""
+    long = []
+    for node in ast.walk(ast.parse(path.read_text(), str(path))):
+        if not isinstance(node, ast.FunctionDef | ast.AsyncFunctionDef):
+            continue
+        if {_decorator_name(d) for d in node.decorator_list} & KERNEL_DECORATORS:
+            continue
+        lines = node.end_lineno - node.lineno + 1
+        if lines > LONGEST_FUNCTION:
+            long.append(f"{path.relative_to(root)}:{node.lineno} {node.name} ({lines} lines)")
+    return long
+
+
+def test_no_function_outside_the_kernels_is_longer_than_80_lines():
+    files = [*_modules(), *(ROOT / "examples").rglob("*.py"), *(ROOT / "tests").rglob("*.py")]
+    assert not [hit for path in files for hit in _long_functions(path)]
+
+
+def test_a_long_function_is_seen(tmp_path):
+    body = "\n".join(f"    x{k} = {k}" for k in range(LONGEST_FUNCTION))
+    (tmp_path / "long.py").write_text(f"def long():\n{body}\n\n\n@njit\ndef kernel():\n{body}\n")
+    hits = [h.split(" ", 1)[1] for h in _long_functions(tmp_path / "long.py", tmp_path)]
+    assert hits == ["long (81 lines)"]

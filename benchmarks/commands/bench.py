@@ -79,12 +79,7 @@ no plan and the row says so (stsf-lns routes the robots anew). Rows record the m
 
 
 def add_command(sub: argparse._SubParsersAction) -> None:
-    p = parser_for(
-        sub,
-        "bench",
-        description=BENCH_DESCRIPTION,
-        formatter_class=argparse.RawDescriptionHelpFormatter,
-    )
+    p = parser_for(sub, "bench", text=BENCH_DESCRIPTION)
     p.add_argument(
         "--planners",
         type=name_list,

@@ -21,8 +21,13 @@ class Parser(argparse.ArgumentParser):
         raise UsageError(f"{self.prog}: {message}")
 
 
-def parser_for(sub: argparse._SubParsersAction, name: str, **kwargs) -> argparse.ArgumentParser:
-    """The subparser of command `name`, with its help line from `COMMANDS`."""
+def parser_for(
+    sub: argparse._SubParsersAction, name: str, text: str | None = None, **kwargs
+) -> argparse.ArgumentParser:
+    """The subparser of command `name`, with its help line from `COMMANDS`; `text`: a
+    description laid out by hand (its line breaks kept in --help)."""
+    if text is not None:
+        kwargs.update(description=text, formatter_class=argparse.RawDescriptionHelpFormatter)
     return sub.add_parser(name, help=COMMANDS[name][1], **kwargs)
 
 

@@ -43,12 +43,7 @@ the closest two drones in any frame."""
 
 
 def add_command(sub) -> None:
-    p = parser_for(
-        sub,
-        "show",
-        description=SHOW_DESCRIPTION,
-        formatter_class=argparse.RawDescriptionHelpFormatter,
-    )
+    p = parser_for(sub, "show", text=SHOW_DESCRIPTION)
     p.add_argument("storyboard", metavar="STORYBOARD", help="the storyboard (TOML)")
     p.add_argument("-o", "--output", metavar="SHOW.zip", help="the zipped-CSV show to write")
     p.add_argument("--planner", "-p", default="stsf-lns", help="planner of every transition")

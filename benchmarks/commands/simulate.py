@@ -22,12 +22,7 @@ it yet may go first where that stays safe and it would otherwise wait long)."""
 
 
 def add_command(sub) -> None:
-    p = parser_for(
-        sub,
-        "simulate",
-        description=DESCRIPTION,
-        formatter_class=argparse.RawDescriptionHelpFormatter,
-    )
+    p = parser_for(sub, "simulate", text=DESCRIPTION)
     add_plan_files(p)
     p.add_argument("--delays", required=True, metavar="SPEC", help="the holds (see above)")
     p.add_argument(
