@@ -37,7 +37,6 @@ compiled with numba; scratch arrays are reused across searches.
 
 from __future__ import annotations
 
-import heapq
 import math
 from dataclasses import dataclass
 from typing import Any, NamedTuple
@@ -234,6 +233,20 @@ def _insert_entries(keys, lo, hi, size, ct, dt, et):
     return -1
 
 
+@njit(cache=True, inline="always")
+def _first_at_or_after(bounds, base, n, a, after):
+    """Index of the first of a row's n intervals (from slot `base`) whose lo is at or after a
+    (`after`: strictly after)."""
+    i, j = 0, n
+    while i < j:
+        mid = (i + j) // 2
+        if bounds[0, base + mid] < a or (after and bounds[0, base + mid] == a):
+            i = mid + 1
+        else:
+            j = mid
+    return i
+
+
 @njit(cache=True)
 def _owned_update(keys, lo, hi, adding, start, raw):
     """Insert (`adding`) or remove entries, from index `start` on, in `raw`: a table whose rows
@@ -243,13 +256,7 @@ def _owned_update(keys, lo, hi, adding, start, raw):
     for e in range(start, len(keys)):
         c, a, b = keys[e], lo[e], hi[e]
         n, base = rows[COUNT, c], rows[START, c]
-        i, j = 0, n
-        while i < j:  # the first interval that starts after lo (removing: at or after)
-            mid = (i + j) // 2
-            if bounds[0, base + mid] < a or (adding and bounds[0, base + mid] == a):
-                i = mid + 1
-            else:
-                j = mid
+        i = _first_at_or_after(bounds, base, n, a, adding)
         if adding:
             if n == rows[CAPACITY, c]:
                 if not _move_row(raw, c, n):
@@ -273,26 +280,79 @@ def _owned_update(keys, lo, hi, adding, start, raw):
 
 
 @njit(cache=True)
-def _merge_rows(keys, start, size, raw, ct, dt, et):
-    """Rows `keys` (from index `start` on) of the cell, diagonal and edge tables made again as
-    the union of `raw`'s intervals of those keys (`_owned_update`). -1 when done, else 3 x the
-    index of the key whose table filled up plus that table's index (the caller grows it and
-    goes on from that key: a row is emptied before it is filled)."""
-    for j in range(start, len(keys)):
-        key = keys[j]
+def _union_pieces(raw, key, a, b, lo, hi, out):
+    """The union of `raw`'s intervals of row `key` that start in [lo, hi] (one merged interval
+    of the row and its owners' intervals), without one interval equal to [a, b]: how many
+    pieces (overlapping or touching intervals are one), written to `out` if it has room."""
+    bounds, base, n = raw.bounds, raw.rows[START, key], raw.rows[COUNT, key]
+    k = _first_at_or_after(bounds, base, n, lo, False)
+    pieces = 0
+    skipped = False
+    top = -INF
+    while k < n and bounds[0, base + k] <= hi:
+        x, y = bounds[0, base + k], bounds[1, base + k]
+        k += 1
+        if not skipped and x == a and y == b:
+            skipped = True
+        elif pieces > 0 and x <= top:
+            top = max(top, y)
+            if pieces <= out.shape[1]:
+                out[1, pieces - 1] = top
+        else:
+            pieces += 1
+            top = y
+            if pieces <= out.shape[1]:
+                out[0, pieces - 1] = x
+                out[1, pieces - 1] = y
+    return pieces
+
+
+@njit(cache=True)
+def _owned_remove(keys, lo, hi, start, size, raw, ct, dt, et, out):
+    """Remove entries, from index `start` on, from `raw` (`_owned_update`) and from the cell,
+    diagonal and edge tables (key // size), keeping each of their rows the union of raw's:
+    the merged interval that held an entry is made again from the owners' intervals in it.
+    -1 when done, else 4 x the index of the entry whose table has no room for the row plus
+    that table's index, or 3 when `out` is too small (nothing of that entry is changed yet:
+    the caller grows it and goes on from there)."""
+    for e in range(start, len(keys)):
+        key, a, b = keys[e], lo[e], hi[e]
         t, row = key // size, key % size
         table = ct if t == 0 else (dt if t == 1 else et)
-        table.rows[COUNT, row] = 0
-        base, n = raw.rows[START, key], raw.rows[COUNT, key]
-        k = 0
-        while k < n:
-            a, b = raw.bounds[0, base + k], raw.bounds[1, base + k]
-            k += 1
-            while k < n and raw.bounds[0, base + k] <= b:  # overlapping or touching: one
-                b = max(b, raw.bounds[1, base + k])
-                k += 1
-            if not _insert(table, row, a, b):
-                return 3 * j + t
+        bounds, rows = table.bounds, table.rows
+        n, base = rows[COUNT, row], rows[START, row]
+        i, j = 0, n
+        while i < j:  # the merged interval that holds [a, b]: the first ending at or after a
+            mid = (i + j) // 2
+            if bounds[1, base + mid] < a:
+                i = mid + 1
+            else:
+                j = mid
+        k = min(i, max(n - 1, 0))  # (i < n: it is held)
+        first, last = bounds[0, base + k], bounds[1, base + k]
+        pieces = _union_pieces(raw, key, a, b, first, last, out)
+        if pieces > out.shape[1]:
+            return 4 * e + 3
+        if i < n and (pieces != 1 or out[0, 0] != first or out[1, 0] != last):
+            new_n = n - 1 + pieces
+            while rows[CAPACITY, row] < new_n:
+                if not _move_row(table, row, n):
+                    return 4 * e + t
+                base = rows[START, row]
+            if pieces > 1:
+                for k in range(n - 1, i, -1):
+                    bounds[0, base + k + pieces - 1] = bounds[0, base + k]
+                    bounds[1, base + k + pieces - 1] = bounds[1, base + k]
+            elif pieces == 0:
+                for k in range(i, n - 1):
+                    bounds[0, base + k] = bounds[0, base + k + 1]
+                    bounds[1, base + k] = bounds[1, base + k + 1]
+            for k in range(pieces):
+                bounds[0, base + i + k] = out[0, k]
+                bounds[1, base + i + k] = out[1, k]
+            rows[COUNT, row] = new_n
+        if _owned_update(keys[e : e + 1], lo[e : e + 1], hi[e : e + 1], False, 0, raw) >= 0:
+            return 4 * e + 3  # never: removing needs no room
     return -1
 
 
@@ -467,7 +527,7 @@ def _sipp(
     may close a state with a later label, which is kept unless `reopen` (module docstring):
     then a state reached earlier after it was expanded is opened again, and the arrival is
     the earliest."""
-    best, mark, closed, parent, leave, cell_of = scratch
+    best, mark, closed, parent, leave, cell_of, keys, ids, at = scratch
     cb, cr, _ = ct  # the arrays, not the tuples, in the loops (`Table`)
     db, dr, _ = dt
     eb, er, _ = et
@@ -487,10 +547,50 @@ def _sipp(
     n_goal = cr[COUNT, goal]
     park = cb[1, cr[START, goal] + n_goal - 1] + h if n_goal > 0 else 0.0
     # ties: nearest the goal, then by cell and interval (the same routes whatever the layout)
-    heap = [(max(to_goal[start] * m_orth, park), to_goal[start], start, k0, sid)]
+    # the open list: a binary heap of the open states, row i of `keys` (key, tie) and `ids`
+    # ((cell, interval) as one number, state) its i-th entry and at[state] its row; written
+    # out here, not numba's heapq (it increfs its list per call, and so do helpers taking
+    # arrays: a tenth of the search's time). A state's label only falls, so its row only
+    # moves up; it pops where a heap of every label it had would pop its earliest.
+    keys[0, 0] = max(to_goal[start] * m_orth, park)
+    keys[0, 1] = to_goal[start]
+    ids[0, 0] = start << 32 | k0
+    ids[0, 1] = sid
+    at[sid] = 0
+    size = 1
     found = -1
-    while len(heap) > 0:
-        _, _, _, _, sid = heapq.heappop(heap)
+    while size > 0:
+        sid = ids[0, 1]  # pop: the last entry goes down from the root
+        size -= 1
+        key, tie, order = keys[size, 0], keys[size, 1], ids[size, 0]
+        i = 0
+        while 2 * i + 1 < size:
+            c = 2 * i + 1
+            if c + 1 < size and (
+                keys[c + 1, 0] < keys[c, 0]
+                or (
+                    keys[c + 1, 0] == keys[c, 0]
+                    and (
+                        keys[c + 1, 1] < keys[c, 1]
+                        or (keys[c + 1, 1] == keys[c, 1] and ids[c + 1, 0] < ids[c, 0])
+                    )
+                )
+            ):
+                c += 1
+            if not (
+                keys[c, 0] < key
+                or (
+                    keys[c, 0] == key
+                    and (keys[c, 1] < tie or (keys[c, 1] == tie and ids[c, 0] < order))
+                )
+            ):
+                break
+            keys[i, 0], keys[i, 1] = keys[c, 0], keys[c, 1]
+            ids[i, 0], ids[i, 1] = ids[c, 0], ids[c, 1]
+            at[ids[i, 1]] = i
+            i = c
+        keys[i, 0], keys[i, 1], ids[i, 0], ids[i, 1] = key, tie, order, ids[size, 1]
+        at[ids[i, 1]] = i
         if closed[sid] == gen:
             continue
         closed[sid] = gen
@@ -515,7 +615,21 @@ def _sipp(
             shape = _move_shape(u, v, width, height)
             m = m_diag if shape[0] else m_orth
             kv = _first_interval_after(cb, cr, v, g + m - h)
+            held = -INF if v == start else hold[v]
+            n = cr[COUNT, v]
             while True:
+                # v's intervals whose state is closed, or labelled no later than this move
+                # could reach it, are passed over before the blocks are looked at (most are,
+                # where u is free for long: the move could wait for any later interval of v)
+                while kv <= n:
+                    vid = _state_id(cr, pool, v, kv)
+                    if closed[vid] != gen or reopen:
+                        if mark[vid] != gen:
+                            break
+                        sv = -INF if kv == 0 else cb[1, cr[START, v] + kv - 1]
+                        if max(g, max(sv, held) + h - m) + m < best[vid]:
+                            break
+                    kv += 1
                 kv, t_dep, t_arr = _next_entry(
                     g, eu, v, kv, start, hold, shape, m, h, sides, cb, cr, db, dr, eb, er
                 )
@@ -523,6 +637,7 @@ def _sipp(
                     break
                 vid = _state_id(cr, pool, v, kv)
                 if (closed[vid] != gen or reopen) and (mark[vid] != gen or t_arr < best[vid]):
+                    opened = mark[vid] == gen and closed[vid] != gen
                     mark[vid] = gen
                     best[vid] = t_arr
                     parent[vid] = sid
@@ -530,7 +645,30 @@ def _sipp(
                     cell_of[vid] = v
                     closed[vid] = gen - 1  # opened again (with `reopen`)
                     key = max(t_arr + to_goal[v] * m_orth, park)
-                    heapq.heappush(heap, (key, to_goal[v], v, kv, vid))
+                    tie, order = to_goal[v], v << 32 | kv
+                    if opened:  # in the heap: its row moves up from where it is
+                        i = at[vid]
+                    else:  # a new row at the end
+                        i = size
+                        size += 1
+                    while i > 0:  # rows above it that come after it move down
+                        up = (i - 1) >> 1
+                        if not (
+                            key < keys[up, 0]
+                            or (
+                                key == keys[up, 0]
+                                and (
+                                    tie < keys[up, 1] or (tie == keys[up, 1] and order < ids[up, 0])
+                                )
+                            )
+                        ):
+                            break
+                        keys[i, 0], keys[i, 1] = keys[up, 0], keys[up, 1]
+                        ids[i, 0], ids[i, 1] = ids[up, 0], ids[up, 1]
+                        at[ids[i, 1]] = i
+                        i = up
+                    keys[i, 0], keys[i, 1], ids[i, 0], ids[i, 1] = key, tie, order, vid
+                    at[vid] = i
                 kv += 1
     if found < 0:
         return np.zeros(0, np.int64), np.zeros(0), np.zeros(0)
@@ -765,17 +903,23 @@ class SpaceTimeGrid:
             tables[full].grow()
         self.version += 1
 
-    def merge_rows(self, keys: np.ndarray, owned: _Intervals) -> None:
-        """The rows of `keys` (entry keys) made again as the union of their intervals in
-        `owned`, a table of every owner's intervals unmerged (`OwnedReservations`)."""
+    def remove_owned(self, entries: Entries, owned: _Intervals) -> None:
+        """Take `entries` out of the reservations and out of `owned`, a table of every owner's
+        intervals unmerged (`OwnedReservations`) that holds them: each row stays the union of
+        the intervals left in `owned`."""
         tables = self._tables()
-        merge: Any = _merge_rows  # a numba dispatcher (mypy sees no signature)
-        start = 0
+        remove: Any = _owned_remove  # a numba dispatcher (mypy sees no signature)
+        start, out = 0, np.empty((2, 16))
         while (
-            full := merge(keys, start, self.free.size, owned.table, *(t.table for t in tables))
+            full := remove(
+                *entries, start, self.free.size, owned.table, *(t.table for t in tables), out
+            )
         ) >= 0:
-            start, table = divmod(full, 3)
-            tables[table].grow()
+            start, table = divmod(full, 4)
+            if table == 3:
+                out = np.empty((2, 2 * out.shape[1]))
+            else:
+                tables[table].grow()
         self.version += 1
 
     def _reservations(self) -> tuple[Any, ...]:
@@ -864,6 +1008,9 @@ class SpaceTimeGrid:
                 np.zeros(states, dtype=np.int64),
                 np.zeros(states),
                 np.zeros(states, dtype=np.int64),
+                np.zeros((states, 2)),  # the open list (`_sipp`)
+                np.zeros((states, 2), dtype=np.int64),
+                np.zeros(states, dtype=np.int64),
             )
             self._gen = 0
         sipp: Any = _sipp  # a numba dispatcher: its call signature is not visible to mypy
@@ -908,9 +1055,10 @@ class OwnedReservations:
     """The routes of owners (robots, by index) reserved on a grid and changed a few owners at a
     time. Reserved intervals merge, so one owner cannot be taken out of a merged row: a second
     table keeps every owner's intervals unmerged, sorted by their start; a change takes the old
-    route's entries out of it and puts the new one's in, and only the rows they touch are merged
-    again (each row the union of its owners' intervals: the table reserving them all anew
-    gives). `vmax` and `pad` are per owner. Any other change of the grid
+    route's entries out of it, each merged interval that held one made again from the owners'
+    intervals left in it, and inserts the new one's into both (each row stays the union of its
+    owners' intervals: the table reserving them all anew gives; rebuilding every touched row
+    whole took 1.3 s of 7.4 on maze-128-128-2 at 400 robots, this 0.4 s). `vmax` and `pad` are per owner. Any other change of the grid
     (`SpaceTimeGrid.version`) makes the next `reserve_only` build both tables from scratch."""
 
     REBUILD_SHARE = 0.5  # more owners changed than this share: from scratch
@@ -928,13 +1076,14 @@ class OwnedReservations:
         if grid.version != self._version or len(changed) > self.REBUILD_SHARE * len(routes):
             self._build(routes)
             return
-        old = [self._entries(o, held[o]) for o in changed if o in held]
-        new = [self._entries(o, routes[o]) for o in changed if o in routes]
-        for entries, adding in ((old, False), (new, True)):
-            for e in entries:
-                self._update(e, adding)
-        touched = np.unique(np.concatenate([e.keys for e in old + new] + [np.zeros(0, np.int64)]))
-        grid.merge_rows(touched, self._table())
+        for o in changed:  # the old routes out, each merged interval made again from the rest
+            if o in held:
+                grid.remove_owned(self._entries(o, held[o]), self._table())
+        for o in changed:
+            if o in routes:
+                entries = self._entries(o, routes[o])
+                grid.insert(entries)
+                self._update(entries, True)
         self._held, self._version = dict(routes), grid.version
 
     def add(self, owner: int, route: TimedPath) -> None:
