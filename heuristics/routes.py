@@ -205,14 +205,17 @@ class RouteTable:
 
     def reroute(self, plan: RoutePlan, robots: list[int]) -> RoutePlan | None:
         """`robots` routed anew, in that order, each by the earliest route against every other
-        robot's reservations; None if one of them finds none (the table then holds the
-        others only)."""
+        robot's reservations; None if one of them finds none, or arrives so late that the
+        result cannot be `better_than` `plan` (the rest are not searched; the table then
+        holds the others and those routed so far)."""
         moving = set(robots)
         self._reserve_all_but(plan, moving)
         routes = list(plan.routes)
+        latest = float(plan.arrival.max())
+        too_late = latest + TIE_TOLERANCE * max(1.0, latest)  # `better_than`'s R_A test
         for r in robots:
             route = self._earliest(r)
-            if route is None:
+            if route is None or route.arrival + self.tau[r] > too_late:
                 return None
             self.owned.add(r, route)
             routes[r] = route
@@ -307,12 +310,14 @@ class RouteTable:
         on_route[route.cells[last]] = True
         leave[route.cells[last]] = route.depart[last]
         cells, arrive, owner = plan.stacked
-        hit = on_route[cells] & (owner != first)
-        owners = owner[hit]
-        gap = np.full(len(plan.routes), np.inf)
-        np.minimum.at(gap, owners, np.abs(arrive[hit] - leave[cells[hit]]))
-        met = np.unique(owners)
-        return met[np.lexsort((met, gap[met]))]
+        hit = np.flatnonzero(on_route[cells] & (owner != first))
+        owners = owner[hit]  # in order: the routes lie one after another
+        if len(owners) == 0:
+            return owners
+        begins = np.flatnonzero(np.concatenate([[True], owners[1:] != owners[:-1]]))
+        met = owners[begins]
+        gap = np.minimum.reduceat(np.abs(arrive[hit] - leave[cells[hit]]), begins)
+        return met[np.lexsort((met, gap))]
 
 
 def lockstep_plan(table: RouteTable, arcs: list[np.ndarray], step: float) -> RoutePlan | None:

@@ -527,7 +527,8 @@ def _sipp(
     may close a state with a later label, which is kept unless `reopen` (module docstring):
     then a state reached earlier after it was expanded is opened again, and the arrival is
     the earliest."""
-    best, mark, closed, parent, leave, cell_of, keys, ids, at = scratch
+    best, mark, closed, parent, leave, cell_of, at, keys, ids, full = scratch
+    full[0] = 0
     cb, cr, _ = ct  # the arrays, not the tuples, in the loops (`Table`)
     db, dr, _ = dt
     eb, er, _ = et
@@ -548,7 +549,8 @@ def _sipp(
     park = cb[1, cr[START, goal] + n_goal - 1] + h if n_goal > 0 else 0.0
     # ties: nearest the goal, then by cell and interval (the same routes whatever the layout)
     # the open list: a binary heap of the open states, row i of `keys` (key, tie) and `ids`
-    # ((cell, interval) as one number, state) its i-th entry and at[state] its row; written
+    # ((cell, interval) as one number, state) its i-th entry and at[state] its row (`full`
+    # when it runs out of rows); written
     # out here, not numba's heapq (it increfs its list per call, and so do helpers taking
     # arrays: a tenth of the search's time). A state's label only falls, so its row only
     # moves up; it pops where a heap of every label it had would pop its earliest.
@@ -638,6 +640,10 @@ def _sipp(
                 vid = _state_id(cr, pool, v, kv)
                 if (closed[vid] != gen or reopen) and (mark[vid] != gen or t_arr < best[vid]):
                     opened = mark[vid] == gen and closed[vid] != gen
+                    if not opened and size == keys.shape[0]:
+                        full[0] = 1  # no room for another open state: the caller gives it
+                        size = -1  # more and searches again (nothing is returned)
+                        break
                     mark[vid] = gen
                     best[vid] = t_arr
                     parent[vid] = sid
@@ -670,6 +676,8 @@ def _sipp(
                     keys[i, 0], keys[i, 1], ids[i, 0], ids[i, 1] = key, tie, order, vid
                     at[vid] = i
                 kv += 1
+            if size < 0:
+                break
     if found < 0:
         return np.zeros(0, np.int64), np.zeros(0), np.zeros(0)
     count = 1
@@ -859,7 +867,7 @@ class SpaceTimeGrid:
         self._forbidden = np.zeros(size, dtype=np.int64)
         self._forbid_mark = 0
         self._gen = 0
-        self._scratch: tuple[np.ndarray, ...] = (np.zeros(0),)
+        self._scratch: tuple[np.ndarray, ...] = (np.zeros(0),) + self._open_list(1 << 12)
         # the goals' distance fields (the search's heuristic), shared with whoever made them
         self.distances = DistanceField(self.free2d, self.cell) if distances is None else distances
         self.expanded = np.zeros(1, np.int64)  # states the searches expanded (their work)
@@ -982,45 +990,20 @@ class SpaceTimeGrid:
     def _tables(self) -> tuple[_Intervals, _Intervals, _Intervals]:
         return self.cells, self.diagonals, self.edges
 
-    def search(
-        self,
-        start: int,
-        goal: int,
-        vmax: float = 1.0,
-        forbidden: np.ndarray | None = None,
-        horizon: float = INF,
-        budget: int | None = None,
-    ) -> TimedPath | None:
-        """The earliest-arrival timed path from `start` to `goal` (flat cell indices) against
-        the reservations, never entering a `forbidden` cell other than the goal, timed as
-        `follow` times its cells; None if there is none (arriving before `horizon`, within
-        `budget` expansions, at most SEARCH_EXPANSIONS_PER_CELL per free cell)."""
+    @staticmethod
+    def _open_list(rows: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """`_sipp`'s open list with room for `rows` open states, and its flag of running out."""
+        return np.zeros((rows, 2)), np.zeros((rows, 2), dtype=np.int64), np.zeros(1, np.int64)
+
+    def _sipp(self, start, goal, vmax, horizon, to_goal, budget, reopen) -> tuple[Any, Any, Any]:
+        """One run of `_sipp` (`search`), again with twice the open list where it ran out of
+        room (the same run: its expansions are counted once)."""
         m_orth, m_diag, h = self.move_times(vmax)
-        self._forbid_mark += 1
-        if forbidden is not None and len(forbidden):
-            self._forbidden[np.asarray(forbidden, dtype=np.int64)] = self._forbid_mark
-        states = self.cells.table.bounds.shape[1] + self.free.size  # `_state_id`
-        if states != len(self._scratch[0]):  # the cell table's pool grew
-            self._scratch = (
-                np.zeros(states),
-                np.zeros(states, dtype=np.int64),
-                np.zeros(states, dtype=np.int64),
-                np.zeros(states, dtype=np.int64),
-                np.zeros(states),
-                np.zeros(states, dtype=np.int64),
-                np.zeros((states, 2)),  # the open list (`_sipp`)
-                np.zeros((states, 2), dtype=np.int64),
-                np.zeros(states, dtype=np.int64),
-            )
-            self._gen = 0
         sipp: Any = _sipp  # a numba dispatcher: its call signature is not visible to mypy
-        to_goal = self.distances.from_cell(int(goal)) / self.cell
-        most = SEARCH_EXPANSIONS_PER_CELL * self.free_cells
-        budget = most if budget is None else min(int(budget), most)
-        for reopen in (False, True):  # re-opening only where the search found nothing
+        began = int(self.expanded[0])
+        while True:
             self._gen += 1
-            began = self.expanded[0]
-            cells, arrive, depart = sipp(
+            found = sipp(
                 self.free,
                 self.width,
                 self.height,
@@ -1040,6 +1023,47 @@ class SpaceTimeGrid:
                 budget,
                 reopen,
             )
+            if not self._scratch[-1][0]:
+                return found
+            self.expanded[0] = began
+            rows = 2 * len(self._scratch[-3])
+            self._scratch = self._scratch[:-3] + self._open_list(rows)
+
+    def search(
+        self,
+        start: int,
+        goal: int,
+        vmax: float = 1.0,
+        forbidden: np.ndarray | None = None,
+        horizon: float = INF,
+        budget: int | None = None,
+    ) -> TimedPath | None:
+        """The earliest-arrival timed path from `start` to `goal` (flat cell indices) against
+        the reservations, never entering a `forbidden` cell other than the goal, timed as
+        `follow` times its cells; None if there is none (arriving before `horizon`, within
+        `budget` expansions, at most SEARCH_EXPANSIONS_PER_CELL per free cell)."""
+        self._forbid_mark += 1
+        if forbidden is not None and len(forbidden):
+            self._forbidden[np.asarray(forbidden, dtype=np.int64)] = self._forbid_mark
+        states = self.cells.table.bounds.shape[1] + self.free.size  # `_state_id`
+        if states != len(self._scratch[0]):  # the cell table's pool grew
+            self._scratch = (
+                np.zeros(states),
+                np.zeros(states, dtype=np.int64),
+                np.zeros(states, dtype=np.int64),
+                np.zeros(states, dtype=np.int64),
+                np.zeros(states),
+                np.zeros(states, dtype=np.int64),
+                np.zeros(states, dtype=np.int32),
+                *self._scratch[-3:],  # the open list (`_sipp`), as large as it had to be
+            )
+            self._gen = 0
+        to_goal = self.distances.from_cell(int(goal)) / self.cell
+        most = SEARCH_EXPANSIONS_PER_CELL * self.free_cells
+        budget = most if budget is None else min(int(budget), most)
+        for reopen in (False, True):  # re-opening only where the search found nothing
+            began = self.expanded[0]
+            cells, arrive, depart = self._sipp(start, goal, vmax, horizon, to_goal, budget, reopen)
             if len(cells) or self.expanded[0] - began > budget:
                 break  # found, or out of budget (re-opening expands more, never fewer)
         if len(cells) == 0:
