@@ -44,7 +44,7 @@ from typing import Any, NamedTuple
 import numpy as np
 from numba import njit
 
-from .grid import DistanceField, grid_move
+from .grid import DX, DY, DistanceField, grid_move
 
 INF = math.inf
 DEFAULT_PAD = 1.0  # seconds added on both sides of every reservation (tau of the default robot)
@@ -119,6 +119,8 @@ class Table(NamedTuple):
 
 
 START, CAPACITY, COUNT = 0, 1, 2  # the rows of Table.rows
+BEST, LEAVE = 0, 1  # the columns of a search's state times (`_sipp`)
+MARK, CLOSED, PARENT, CELL = 0, 1, 2, 3  # the columns of its state marks
 
 
 @njit(cache=True)
@@ -405,10 +407,16 @@ def _first_interval_after(bounds, rows, c, time):
 
 @njit(cache=True, inline="always")
 def _move_shape(u, v, width, height):
-    """(diagonal, blk1, blk2, a1, a2) of the move u -> v: the 2 x 2 block a diagonal crosses
-    (blk1; blk2 = -1) or the blocks on the two sides of an orthogonal edge (-1 off the grid),
-    and the two cells a diagonal passes between."""
-    ux, uy, vx, vy = u % width, u // width, v % width, v // width
+    """`_move_shape_xy` of the move between flat cells u -> v."""
+    return _move_shape_xy(u % width, u // width, v % width, v // width, width, height)
+
+
+@njit(cache=True, inline="always")
+def _move_shape_xy(ux, uy, vx, vy, width, height):
+    """(diagonal, blk1, blk2, a1, a2) of the move (ux, uy) -> (vx, vy): the 2 x 2 block a
+    diagonal crosses (blk1; blk2 = -1) or the blocks on the two sides of an orthogonal edge (-1
+    off the grid), and the two cells a diagonal passes between. Cells by their coordinates:
+    `_sipp` has them (a division per move and cell cost it a tenth of its time)."""
     diagonal = ux != vx and uy != vy
     a1 = uy * width + vx
     a2 = vy * width + ux
@@ -514,8 +522,10 @@ def _sipp(
     docstring). Returns (cells, arrive, depart), empty arrays if there is none before
     `horizon` or within `budget` expansions; expanded[0] counts the states expanded. A cell v
     with forbidden[v] == forbid_mark is never entered (except the goal); hold[v] > 0 keeps v
-    closed until then (another robot's start: it is leaving). `scratch` holds per state the
-    best arrival, its generation marks (labelled, closed), parent, departure and cell.
+    closed until then (another robot's start: it is leaving). `scratch` holds per state its
+    `times` (BEST arrival, LEAVE: departure from the parent) and `marks` (generation MARK of
+    its label, CLOSED, PARENT, CELL), side by side (a search reads them at random: six arrays
+    cost six cache misses a state), its row in the open list and the open list.
 
     A* on (cell, free interval) states: `to_goal` is every cell's path length to the goal in
     moves of m_orth seconds, so the key max(t + to_goal * m_orth, park) bounds the arrival from
@@ -527,7 +537,7 @@ def _sipp(
     may close a state with a later label, which is kept unless `reopen` (module docstring):
     then a state reached earlier after it was expanded is opened again, and the arrival is
     the earliest."""
-    best, mark, closed, parent, leave, cell_of, at, keys, ids, full = scratch
+    times, marks, at, keys, ids, full = scratch
     full[0] = 0
     cb, cr, _ = ct  # the arrays, not the tuples, in the loops (`Table`)
     db, dr, _ = dt
@@ -540,20 +550,20 @@ def _sipp(
     if s0 > 0.0 or e0 < h:  # someone holds the start at t = 0: no way out
         return np.zeros(0, np.int64), np.zeros(0), np.zeros(0)
     sid = _state_id(cr, pool, start, k0)
-    mark[sid] = gen
-    best[sid] = 0.0
-    parent[sid] = -1
-    leave[sid] = 0.0
-    cell_of[sid] = start
+    marks[sid, MARK] = gen
+    times[sid, BEST] = 0.0
+    marks[sid, PARENT] = -1
+    times[sid, LEAVE] = 0.0
+    marks[sid, CELL] = start
     n_goal = cr[COUNT, goal]
     park = cb[1, cr[START, goal] + n_goal - 1] + h if n_goal > 0 else 0.0
     # ties: nearest the goal, then by cell and interval (the same routes whatever the layout)
     # the open list: a binary heap of the open states, row i of `keys` (key, tie) and `ids`
     # ((cell, interval) as one number, state) its i-th entry and at[state] its row (`full`
-    # when it runs out of rows); written
-    # out here, not numba's heapq (it increfs its list per call, and so do helpers taking
-    # arrays: a tenth of the search's time). A state's label only falls, so its row only
-    # moves up; it pops where a heap of every label it had would pop its earliest.
+    # when it runs out of rows); written out here, not numba's heapq (it increfs its list per
+    # call, and so do helpers taking arrays: a tenth of the search's time). A state's label
+    # only falls, so its row only moves up; it pops where a heap of every label it had would
+    # pop its earliest.
     keys[0, 0] = max(to_goal[start] * m_orth, park)
     keys[0, 1] = to_goal[start]
     ids[0, 0] = start << 32 | k0
@@ -593,15 +603,15 @@ def _sipp(
             i = c
         keys[i, 0], keys[i, 1], ids[i, 0], ids[i, 1] = key, tie, order, ids[size, 1]
         at[ids[i, 1]] = i
-        if closed[sid] == gen:
+        if marks[sid, CLOSED] == gen:
             continue
-        closed[sid] = gen
+        marks[sid, CLOSED] = gen
         expanded[0] += 1
         budget -= 1
         if budget < 0:
             break  # found stays -1: no route within the budget
-        g = best[sid]
-        u = cell_of[sid]
+        g = times[sid, BEST]
+        u = marks[sid, CELL]
         ku = sid - cr[START, u] if sid < pool else cr[COUNT, u]
         su, eu = _free_interval(cb, cr, u, ku)
         if u == goal and eu == INF:
@@ -614,7 +624,7 @@ def _sipp(
             v = grid_move(free, width, height, ux, uy, d)
             if v < 0 or (forbidden[v] == forbid_mark and v != goal):
                 continue
-            shape = _move_shape(u, v, width, height)
+            shape = _move_shape_xy(ux, uy, ux + DX[d], uy + DY[d], width, height)
             m = m_diag if shape[0] else m_orth
             kv = _first_interval_after(cb, cr, v, g + m - h)
             held = -INF if v == start else hold[v]
@@ -625,11 +635,11 @@ def _sipp(
                 # where u is free for long: the move could wait for any later interval of v)
                 while kv <= n:
                     vid = _state_id(cr, pool, v, kv)
-                    if closed[vid] != gen or reopen:
-                        if mark[vid] != gen:
+                    if marks[vid, CLOSED] != gen or reopen:
+                        if marks[vid, MARK] != gen:
                             break
                         sv = -INF if kv == 0 else cb[1, cr[START, v] + kv - 1]
-                        if max(g, max(sv, held) + h - m) + m < best[vid]:
+                        if max(g, max(sv, held) + h - m) + m < times[vid, BEST]:
                             break
                     kv += 1
                 kv, t_dep, t_arr = _next_entry(
@@ -638,18 +648,20 @@ def _sipp(
                 if kv < 0:
                     break
                 vid = _state_id(cr, pool, v, kv)
-                if (closed[vid] != gen or reopen) and (mark[vid] != gen or t_arr < best[vid]):
-                    opened = mark[vid] == gen and closed[vid] != gen
+                if (marks[vid, CLOSED] != gen or reopen) and (
+                    marks[vid, MARK] != gen or t_arr < times[vid, BEST]
+                ):
+                    opened = marks[vid, MARK] == gen and marks[vid, CLOSED] != gen
                     if not opened and size == keys.shape[0]:
                         full[0] = 1  # no room for another open state: the caller gives it
                         size = -1  # more and searches again (nothing is returned)
                         break
-                    mark[vid] = gen
-                    best[vid] = t_arr
-                    parent[vid] = sid
-                    leave[vid] = t_dep
-                    cell_of[vid] = v
-                    closed[vid] = gen - 1  # opened again (with `reopen`)
+                    marks[vid, MARK] = gen
+                    times[vid, BEST] = t_arr
+                    marks[vid, PARENT] = sid
+                    times[vid, LEAVE] = t_dep
+                    marks[vid, CELL] = v
+                    marks[vid, CLOSED] = gen - 1  # opened again (with `reopen`)
                     key = max(t_arr + to_goal[v] * m_orth, park)
                     tie, order = to_goal[v], v << 32 | kv
                     if opened:  # in the heap: its row moves up from where it is
@@ -682,8 +694,8 @@ def _sipp(
         return np.zeros(0, np.int64), np.zeros(0), np.zeros(0)
     count = 1
     s = found
-    while parent[s] >= 0:
-        s = parent[s]
+    while marks[s, PARENT] >= 0:
+        s = marks[s, PARENT]
         count += 1
     cells = np.empty(count, np.int64)
     arrive = np.empty(count)
@@ -692,11 +704,11 @@ def _sipp(
     k = count - 1
     next_leave = INF
     while s >= 0:
-        cells[k] = cell_of[s]
-        arrive[k] = best[s]
+        cells[k] = marks[s, CELL]
+        arrive[k] = times[s, BEST]
         depart[k] = next_leave
-        next_leave = leave[s]
-        s = parent[s]
+        next_leave = times[s, LEAVE]
+        s = marks[s, PARENT]
         k -= 1
     arrive[0] = 0.0
     return cells, arrive, depart
@@ -1047,13 +1059,9 @@ class SpaceTimeGrid:
             self._forbidden[np.asarray(forbidden, dtype=np.int64)] = self._forbid_mark
         states = self.cells.table.bounds.shape[1] + self.free.size  # `_state_id`
         if states != len(self._scratch[0]):  # the cell table's pool grew
-            self._scratch = (
-                np.zeros(states),
-                np.zeros(states, dtype=np.int64),
-                np.zeros(states, dtype=np.int64),
-                np.zeros(states, dtype=np.int64),
-                np.zeros(states),
-                np.zeros(states, dtype=np.int64),
+            self._scratch = (  # a state's fields side by side: a search's reads are random
+                np.zeros((states, 2)),
+                np.zeros((states, 4), dtype=np.int64),
                 np.zeros(states, dtype=np.int32),
                 *self._scratch[-3:],  # the open list (`_sipp`), as large as it had to be
             )
