@@ -742,6 +742,8 @@ def _follow(cells, width, height, m_orth, m_diag, h, sides, ct, dt, et, hold, ho
         u, v = cells[k], cells[k + 1]
         shape = _move_shape(u, v, width, height)
         m = m_diag if shape[0] else m_orth
+        held = -INF if v == start else hold[v]
+        n = cr[COUNT, v]
         for j in range(cr[COUNT, u] + 1):
             g = best[offset[k] + j]
             if g == INF or g > horizon:
@@ -749,6 +751,11 @@ def _follow(cells, width, height, m_orth, m_diag, h, sides, ct, dt, et, hold, ho
             su, eu = _free_interval(cb, cr, u, j)
             kv = _first_interval_after(cb, cr, v, g + m - h)
             while True:
+                while kv <= n:  # intervals labelled no later than this move reaches them
+                    sv = -INF if kv == 0 else cb[1, cr[START, v] + kv - 1]
+                    if max(g, max(sv, held) + h - m) + m < best[offset[k + 1] + kv]:
+                        break
+                    kv += 1
                 kv, t_dep, t_arr = _next_entry(
                     g, eu, v, kv, start, hold, shape, m, h, sides, cb, cr, db, dr, eb, er
                 )
