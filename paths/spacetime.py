@@ -886,7 +886,7 @@ class SpaceTimeGrid:
         self._forbidden = np.zeros(size, dtype=np.int64)
         self._forbid_mark = 0
         self._gen = 0
-        self._scratch: tuple[np.ndarray, ...] = (np.zeros(0),) + self._open_list(1 << 12)
+        self._scratch: tuple[np.ndarray, ...] = (np.zeros(0),) + self._open_list(1 << 15)
         # the goals' distance fields (the search's heuristic), shared with whoever made them
         self.distances = DistanceField(self.free2d, self.cell) if distances is None else distances
         self.expanded = np.zeros(1, np.int64)  # states the searches expanded (their work)
