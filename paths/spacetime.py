@@ -37,7 +37,6 @@ compiled with numba; scratch arrays are reused across searches.
 
 from __future__ import annotations
 
-import heapq
 import math
 from dataclasses import dataclass
 from typing import Any, NamedTuple
@@ -45,7 +44,7 @@ from typing import Any, NamedTuple
 import numpy as np
 from numba import njit
 
-from .grid import DistanceField, grid_move
+from .grid import DX, DY, DistanceField, grid_move
 
 INF = math.inf
 DEFAULT_PAD = 1.0  # seconds added on both sides of every reservation (tau of the default robot)
@@ -120,6 +119,8 @@ class Table(NamedTuple):
 
 
 START, CAPACITY, COUNT = 0, 1, 2  # the rows of Table.rows
+BEST, LEAVE = 0, 1  # the columns of a search's state times (`_sipp`)
+MARK, CLOSED, PARENT, CELL = 0, 1, 2, 3  # the columns of its state marks
 
 
 @njit(cache=True)
@@ -234,6 +235,20 @@ def _insert_entries(keys, lo, hi, size, ct, dt, et):
     return -1
 
 
+@njit(cache=True, inline="always")
+def _first_at_or_after(bounds, base, n, a, after):
+    """Index of the first of a row's n intervals (from slot `base`) whose lo is at or after a
+    (`after`: strictly after)."""
+    i, j = 0, n
+    while i < j:
+        mid = (i + j) // 2
+        if bounds[0, base + mid] < a or (after and bounds[0, base + mid] == a):
+            i = mid + 1
+        else:
+            j = mid
+    return i
+
+
 @njit(cache=True)
 def _owned_update(keys, lo, hi, adding, start, raw):
     """Insert (`adding`) or remove entries, from index `start` on, in `raw`: a table whose rows
@@ -243,13 +258,7 @@ def _owned_update(keys, lo, hi, adding, start, raw):
     for e in range(start, len(keys)):
         c, a, b = keys[e], lo[e], hi[e]
         n, base = rows[COUNT, c], rows[START, c]
-        i, j = 0, n
-        while i < j:  # the first interval that starts after lo (removing: at or after)
-            mid = (i + j) // 2
-            if bounds[0, base + mid] < a or (adding and bounds[0, base + mid] == a):
-                i = mid + 1
-            else:
-                j = mid
+        i = _first_at_or_after(bounds, base, n, a, adding)
         if adding:
             if n == rows[CAPACITY, c]:
                 if not _move_row(raw, c, n):
@@ -273,26 +282,79 @@ def _owned_update(keys, lo, hi, adding, start, raw):
 
 
 @njit(cache=True)
-def _merge_rows(keys, start, size, raw, ct, dt, et):
-    """Rows `keys` (from index `start` on) of the cell, diagonal and edge tables made again as
-    the union of `raw`'s intervals of those keys (`_owned_update`). -1 when done, else 3 x the
-    index of the key whose table filled up plus that table's index (the caller grows it and
-    goes on from that key: a row is emptied before it is filled)."""
-    for j in range(start, len(keys)):
-        key = keys[j]
+def _union_pieces(raw, key, a, b, lo, hi, out):
+    """The union of `raw`'s intervals of row `key` that start in [lo, hi] (one merged interval
+    of the row and its owners' intervals), without one interval equal to [a, b]: how many
+    pieces (overlapping or touching intervals are one), written to `out` if it has room."""
+    bounds, base, n = raw.bounds, raw.rows[START, key], raw.rows[COUNT, key]
+    k = _first_at_or_after(bounds, base, n, lo, False)
+    pieces = 0
+    skipped = False
+    top = -INF
+    while k < n and bounds[0, base + k] <= hi:
+        x, y = bounds[0, base + k], bounds[1, base + k]
+        k += 1
+        if not skipped and x == a and y == b:
+            skipped = True
+        elif pieces > 0 and x <= top:
+            top = max(top, y)
+            if pieces <= out.shape[1]:
+                out[1, pieces - 1] = top
+        else:
+            pieces += 1
+            top = y
+            if pieces <= out.shape[1]:
+                out[0, pieces - 1] = x
+                out[1, pieces - 1] = y
+    return pieces
+
+
+@njit(cache=True)
+def _owned_remove(keys, lo, hi, start, size, raw, ct, dt, et, out):
+    """Remove entries, from index `start` on, from `raw` (`_owned_update`) and from the cell,
+    diagonal and edge tables (key // size), keeping each of their rows the union of raw's:
+    the merged interval that held an entry is made again from the owners' intervals in it.
+    -1 when done, else 4 x the index of the entry whose table has no room for the row plus
+    that table's index, or 3 when `out` is too small (nothing of that entry is changed yet:
+    the caller grows it and goes on from there)."""
+    for e in range(start, len(keys)):
+        key, a, b = keys[e], lo[e], hi[e]
         t, row = key // size, key % size
         table = ct if t == 0 else (dt if t == 1 else et)
-        table.rows[COUNT, row] = 0
-        base, n = raw.rows[START, key], raw.rows[COUNT, key]
-        k = 0
-        while k < n:
-            a, b = raw.bounds[0, base + k], raw.bounds[1, base + k]
-            k += 1
-            while k < n and raw.bounds[0, base + k] <= b:  # overlapping or touching: one
-                b = max(b, raw.bounds[1, base + k])
-                k += 1
-            if not _insert(table, row, a, b):
-                return 3 * j + t
+        bounds, rows = table.bounds, table.rows
+        n, base = rows[COUNT, row], rows[START, row]
+        i, j = 0, n
+        while i < j:  # the merged interval that holds [a, b]: the first ending at or after a
+            mid = (i + j) // 2
+            if bounds[1, base + mid] < a:
+                i = mid + 1
+            else:
+                j = mid
+        k = min(i, max(n - 1, 0))  # (i < n: it is held)
+        first, last = bounds[0, base + k], bounds[1, base + k]
+        pieces = _union_pieces(raw, key, a, b, first, last, out)
+        if pieces > out.shape[1]:
+            return 4 * e + 3
+        if i < n and (pieces != 1 or out[0, 0] != first or out[1, 0] != last):
+            new_n = n - 1 + pieces
+            while rows[CAPACITY, row] < new_n:
+                if not _move_row(table, row, n):
+                    return 4 * e + t
+                base = rows[START, row]
+            if pieces > 1:
+                for k in range(n - 1, i, -1):
+                    bounds[0, base + k + pieces - 1] = bounds[0, base + k]
+                    bounds[1, base + k + pieces - 1] = bounds[1, base + k]
+            elif pieces == 0:
+                for k in range(i, n - 1):
+                    bounds[0, base + k] = bounds[0, base + k + 1]
+                    bounds[1, base + k] = bounds[1, base + k + 1]
+            for k in range(pieces):
+                bounds[0, base + i + k] = out[0, k]
+                bounds[1, base + i + k] = out[1, k]
+            rows[COUNT, row] = new_n
+        if _owned_update(keys[e : e + 1], lo[e : e + 1], hi[e : e + 1], False, 0, raw) >= 0:
+            return 4 * e + 3  # never: removing needs no room
     return -1
 
 
@@ -345,10 +407,16 @@ def _first_interval_after(bounds, rows, c, time):
 
 @njit(cache=True, inline="always")
 def _move_shape(u, v, width, height):
-    """(diagonal, blk1, blk2, a1, a2) of the move u -> v: the 2 x 2 block a diagonal crosses
-    (blk1; blk2 = -1) or the blocks on the two sides of an orthogonal edge (-1 off the grid),
-    and the two cells a diagonal passes between."""
-    ux, uy, vx, vy = u % width, u // width, v % width, v // width
+    """`_move_shape_xy` of the move between flat cells u -> v."""
+    return _move_shape_xy(u % width, u // width, v % width, v // width, width, height)
+
+
+@njit(cache=True, inline="always")
+def _move_shape_xy(ux, uy, vx, vy, width, height):
+    """(diagonal, blk1, blk2, a1, a2) of the move (ux, uy) -> (vx, vy): the 2 x 2 block a
+    diagonal crosses (blk1; blk2 = -1) or the blocks on the two sides of an orthogonal edge (-1
+    off the grid), and the two cells a diagonal passes between. Cells by their coordinates:
+    `_sipp` has them (a division per move and cell cost it a tenth of its time)."""
     diagonal = ux != vx and uy != vy
     a1 = uy * width + vx
     a2 = vy * width + ux
@@ -454,8 +522,10 @@ def _sipp(
     docstring). Returns (cells, arrive, depart), empty arrays if there is none before
     `horizon` or within `budget` expansions; expanded[0] counts the states expanded. A cell v
     with forbidden[v] == forbid_mark is never entered (except the goal); hold[v] > 0 keeps v
-    closed until then (another robot's start: it is leaving). `scratch` holds per state the
-    best arrival, its generation marks (labelled, closed), parent, departure and cell.
+    closed until then (another robot's start: it is leaving). `scratch` holds per state its
+    `times` (BEST arrival, LEAVE: departure from the parent) and `marks` (generation MARK of
+    its label, CLOSED, PARENT, CELL), side by side (a search reads them at random: six arrays
+    cost six cache misses a state), its row in the open list and the open list.
 
     A* on (cell, free interval) states: `to_goal` is every cell's path length to the goal in
     moves of m_orth seconds, so the key max(t + to_goal * m_orth, park) bounds the arrival from
@@ -467,7 +537,8 @@ def _sipp(
     may close a state with a later label, which is kept unless `reopen` (module docstring):
     then a state reached earlier after it was expanded is opened again, and the arrival is
     the earliest."""
-    best, mark, closed, parent, leave, cell_of = scratch
+    times, marks, at, keys, ids, full = scratch
+    full[0] = 0
     cb, cr, _ = ct  # the arrays, not the tuples, in the loops (`Table`)
     db, dr, _ = dt
     eb, er, _ = et
@@ -479,27 +550,68 @@ def _sipp(
     if s0 > 0.0 or e0 < h:  # someone holds the start at t = 0: no way out
         return np.zeros(0, np.int64), np.zeros(0), np.zeros(0)
     sid = _state_id(cr, pool, start, k0)
-    mark[sid] = gen
-    best[sid] = 0.0
-    parent[sid] = -1
-    leave[sid] = 0.0
-    cell_of[sid] = start
+    marks[sid, MARK] = gen
+    times[sid, BEST] = 0.0
+    marks[sid, PARENT] = -1
+    times[sid, LEAVE] = 0.0
+    marks[sid, CELL] = start
     n_goal = cr[COUNT, goal]
     park = cb[1, cr[START, goal] + n_goal - 1] + h if n_goal > 0 else 0.0
     # ties: nearest the goal, then by cell and interval (the same routes whatever the layout)
-    heap = [(max(to_goal[start] * m_orth, park), to_goal[start], start, k0, sid)]
+    # the open list: a binary heap of the open states, row i of `keys` (key, tie) and `ids`
+    # ((cell, interval) as one number, state) its i-th entry and at[state] its row (`full`
+    # when it runs out of rows); written out here, not numba's heapq (it increfs its list per
+    # call, and so do helpers taking arrays: a tenth of the search's time). A state's label
+    # only falls, so its row only moves up; it pops where a heap of every label it had would
+    # pop its earliest.
+    keys[0, 0] = max(to_goal[start] * m_orth, park)
+    keys[0, 1] = to_goal[start]
+    ids[0, 0] = start << 32 | k0
+    ids[0, 1] = sid
+    at[sid] = 0
+    size = 1
     found = -1
-    while len(heap) > 0:
-        _, _, _, _, sid = heapq.heappop(heap)
-        if closed[sid] == gen:
+    while size > 0:
+        sid = ids[0, 1]  # pop: the last entry goes down from the root
+        size -= 1
+        key, tie, order = keys[size, 0], keys[size, 1], ids[size, 0]
+        i = 0
+        while 2 * i + 1 < size:
+            c = 2 * i + 1
+            if c + 1 < size and (
+                keys[c + 1, 0] < keys[c, 0]
+                or (
+                    keys[c + 1, 0] == keys[c, 0]
+                    and (
+                        keys[c + 1, 1] < keys[c, 1]
+                        or (keys[c + 1, 1] == keys[c, 1] and ids[c + 1, 0] < ids[c, 0])
+                    )
+                )
+            ):
+                c += 1
+            if not (
+                keys[c, 0] < key
+                or (
+                    keys[c, 0] == key
+                    and (keys[c, 1] < tie or (keys[c, 1] == tie and ids[c, 0] < order))
+                )
+            ):
+                break
+            keys[i, 0], keys[i, 1] = keys[c, 0], keys[c, 1]
+            ids[i, 0], ids[i, 1] = ids[c, 0], ids[c, 1]
+            at[ids[i, 1]] = i
+            i = c
+        keys[i, 0], keys[i, 1], ids[i, 0], ids[i, 1] = key, tie, order, ids[size, 1]
+        at[ids[i, 1]] = i
+        if marks[sid, CLOSED] == gen:
             continue
-        closed[sid] = gen
+        marks[sid, CLOSED] = gen
         expanded[0] += 1
         budget -= 1
         if budget < 0:
             break  # found stays -1: no route within the budget
-        g = best[sid]
-        u = cell_of[sid]
+        g = times[sid, BEST]
+        u = marks[sid, CELL]
         ku = sid - cr[START, u] if sid < pool else cr[COUNT, u]
         su, eu = _free_interval(cb, cr, u, ku)
         if u == goal and eu == INF:
@@ -512,32 +624,78 @@ def _sipp(
             v = grid_move(free, width, height, ux, uy, d)
             if v < 0 or (forbidden[v] == forbid_mark and v != goal):
                 continue
-            shape = _move_shape(u, v, width, height)
+            shape = _move_shape_xy(ux, uy, ux + DX[d], uy + DY[d], width, height)
             m = m_diag if shape[0] else m_orth
             kv = _first_interval_after(cb, cr, v, g + m - h)
+            held = -INF if v == start else hold[v]
+            n = cr[COUNT, v]
             while True:
+                # v's intervals whose state is closed, or labelled no later than this move
+                # could reach it, are passed over before the blocks are looked at (most are,
+                # where u is free for long: the move could wait for any later interval of v)
+                while kv <= n:
+                    vid = _state_id(cr, pool, v, kv)
+                    if marks[vid, CLOSED] != gen or reopen:
+                        if marks[vid, MARK] != gen:
+                            break
+                        sv = -INF if kv == 0 else cb[1, cr[START, v] + kv - 1]
+                        if max(g, max(sv, held) + h - m) + m < times[vid, BEST]:
+                            break
+                    kv += 1
                 kv, t_dep, t_arr = _next_entry(
                     g, eu, v, kv, start, hold, shape, m, h, sides, cb, cr, db, dr, eb, er
                 )
                 if kv < 0:
                     break
                 vid = _state_id(cr, pool, v, kv)
-                if (closed[vid] != gen or reopen) and (mark[vid] != gen or t_arr < best[vid]):
-                    mark[vid] = gen
-                    best[vid] = t_arr
-                    parent[vid] = sid
-                    leave[vid] = t_dep
-                    cell_of[vid] = v
-                    closed[vid] = gen - 1  # opened again (with `reopen`)
+                if (marks[vid, CLOSED] != gen or reopen) and (
+                    marks[vid, MARK] != gen or t_arr < times[vid, BEST]
+                ):
+                    opened = marks[vid, MARK] == gen and marks[vid, CLOSED] != gen
+                    if not opened and size == keys.shape[0]:
+                        full[0] = 1  # no room for another open state: the caller gives it
+                        size = -1  # more and searches again (nothing is returned)
+                        break
+                    marks[vid, MARK] = gen
+                    times[vid, BEST] = t_arr
+                    marks[vid, PARENT] = sid
+                    times[vid, LEAVE] = t_dep
+                    marks[vid, CELL] = v
+                    marks[vid, CLOSED] = gen - 1  # opened again (with `reopen`)
                     key = max(t_arr + to_goal[v] * m_orth, park)
-                    heapq.heappush(heap, (key, to_goal[v], v, kv, vid))
+                    tie, order = to_goal[v], v << 32 | kv
+                    if opened:  # in the heap: its row moves up from where it is
+                        i = at[vid]
+                    else:  # a new row at the end
+                        i = size
+                        size += 1
+                    while i > 0:  # rows above it that come after it move down
+                        up = (i - 1) >> 1
+                        if not (
+                            key < keys[up, 0]
+                            or (
+                                key == keys[up, 0]
+                                and (
+                                    tie < keys[up, 1] or (tie == keys[up, 1] and order < ids[up, 0])
+                                )
+                            )
+                        ):
+                            break
+                        keys[i, 0], keys[i, 1] = keys[up, 0], keys[up, 1]
+                        ids[i, 0], ids[i, 1] = ids[up, 0], ids[up, 1]
+                        at[ids[i, 1]] = i
+                        i = up
+                    keys[i, 0], keys[i, 1], ids[i, 0], ids[i, 1] = key, tie, order, vid
+                    at[vid] = i
                 kv += 1
+            if size < 0:
+                break
     if found < 0:
         return np.zeros(0, np.int64), np.zeros(0), np.zeros(0)
     count = 1
     s = found
-    while parent[s] >= 0:
-        s = parent[s]
+    while marks[s, PARENT] >= 0:
+        s = marks[s, PARENT]
         count += 1
     cells = np.empty(count, np.int64)
     arrive = np.empty(count)
@@ -546,11 +704,11 @@ def _sipp(
     k = count - 1
     next_leave = INF
     while s >= 0:
-        cells[k] = cell_of[s]
-        arrive[k] = best[s]
+        cells[k] = marks[s, CELL]
+        arrive[k] = times[s, BEST]
         depart[k] = next_leave
-        next_leave = leave[s]
-        s = parent[s]
+        next_leave = times[s, LEAVE]
+        s = marks[s, PARENT]
         k -= 1
     arrive[0] = 0.0
     return cells, arrive, depart
@@ -584,6 +742,8 @@ def _follow(cells, width, height, m_orth, m_diag, h, sides, ct, dt, et, hold, ho
         u, v = cells[k], cells[k + 1]
         shape = _move_shape(u, v, width, height)
         m = m_diag if shape[0] else m_orth
+        held = -INF if v == start else hold[v]
+        n = cr[COUNT, v]
         for j in range(cr[COUNT, u] + 1):
             g = best[offset[k] + j]
             if g == INF or g > horizon:
@@ -591,6 +751,11 @@ def _follow(cells, width, height, m_orth, m_diag, h, sides, ct, dt, et, hold, ho
             su, eu = _free_interval(cb, cr, u, j)
             kv = _first_interval_after(cb, cr, v, g + m - h)
             while True:
+                while kv <= n:  # intervals labelled no later than this move reaches them
+                    sv = -INF if kv == 0 else cb[1, cr[START, v] + kv - 1]
+                    if max(g, max(sv, held) + h - m) + m < best[offset[k + 1] + kv]:
+                        break
+                    kv += 1
                 kv, t_dep, t_arr = _next_entry(
                     g, eu, v, kv, start, hold, shape, m, h, sides, cb, cr, db, dr, eb, er
                 )
@@ -721,7 +886,7 @@ class SpaceTimeGrid:
         self._forbidden = np.zeros(size, dtype=np.int64)
         self._forbid_mark = 0
         self._gen = 0
-        self._scratch: tuple[np.ndarray, ...] = (np.zeros(0),)
+        self._scratch: tuple[np.ndarray, ...] = (np.zeros(0),) + self._open_list(1 << 15)
         # the goals' distance fields (the search's heuristic), shared with whoever made them
         self.distances = DistanceField(self.free2d, self.cell) if distances is None else distances
         self.expanded = np.zeros(1, np.int64)  # states the searches expanded (their work)
@@ -765,17 +930,23 @@ class SpaceTimeGrid:
             tables[full].grow()
         self.version += 1
 
-    def merge_rows(self, keys: np.ndarray, owned: _Intervals) -> None:
-        """The rows of `keys` (entry keys) made again as the union of their intervals in
-        `owned`, a table of every owner's intervals unmerged (`OwnedReservations`)."""
+    def remove_owned(self, entries: Entries, owned: _Intervals) -> None:
+        """Take `entries` out of the reservations and out of `owned`, a table of every owner's
+        intervals unmerged (`OwnedReservations`) that holds them: each row stays the union of
+        the intervals left in `owned`."""
         tables = self._tables()
-        merge: Any = _merge_rows  # a numba dispatcher (mypy sees no signature)
-        start = 0
+        remove: Any = _owned_remove  # a numba dispatcher (mypy sees no signature)
+        start, out = 0, np.empty((2, 16))
         while (
-            full := merge(keys, start, self.free.size, owned.table, *(t.table for t in tables))
+            full := remove(
+                *entries, start, self.free.size, owned.table, *(t.table for t in tables), out
+            )
         ) >= 0:
-            start, table = divmod(full, 3)
-            tables[table].grow()
+            start, table = divmod(full, 4)
+            if table == 3:
+                out = np.empty((2, 2 * out.shape[1]))
+            else:
+                tables[table].grow()
         self.version += 1
 
     def _reservations(self) -> tuple[Any, ...]:
@@ -838,42 +1009,20 @@ class SpaceTimeGrid:
     def _tables(self) -> tuple[_Intervals, _Intervals, _Intervals]:
         return self.cells, self.diagonals, self.edges
 
-    def search(
-        self,
-        start: int,
-        goal: int,
-        vmax: float = 1.0,
-        forbidden: np.ndarray | None = None,
-        horizon: float = INF,
-        budget: int | None = None,
-    ) -> TimedPath | None:
-        """The earliest-arrival timed path from `start` to `goal` (flat cell indices) against
-        the reservations, never entering a `forbidden` cell other than the goal, timed as
-        `follow` times its cells; None if there is none (arriving before `horizon`, within
-        `budget` expansions, at most SEARCH_EXPANSIONS_PER_CELL per free cell)."""
+    @staticmethod
+    def _open_list(rows: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """`_sipp`'s open list with room for `rows` open states, and its flag of running out."""
+        return np.zeros((rows, 2)), np.zeros((rows, 2), dtype=np.int64), np.zeros(1, np.int64)
+
+    def _sipp(self, start, goal, vmax, horizon, to_goal, budget, reopen) -> tuple[Any, Any, Any]:
+        """One run of `_sipp` (`search`), again with twice the open list where it ran out of
+        room (the same run: its expansions are counted once)."""
         m_orth, m_diag, h = self.move_times(vmax)
-        self._forbid_mark += 1
-        if forbidden is not None and len(forbidden):
-            self._forbidden[np.asarray(forbidden, dtype=np.int64)] = self._forbid_mark
-        states = self.cells.table.bounds.shape[1] + self.free.size  # `_state_id`
-        if states != len(self._scratch[0]):  # the cell table's pool grew
-            self._scratch = (
-                np.zeros(states),
-                np.zeros(states, dtype=np.int64),
-                np.zeros(states, dtype=np.int64),
-                np.zeros(states, dtype=np.int64),
-                np.zeros(states),
-                np.zeros(states, dtype=np.int64),
-            )
-            self._gen = 0
         sipp: Any = _sipp  # a numba dispatcher: its call signature is not visible to mypy
-        to_goal = self.distances.from_cell(int(goal)) / self.cell
-        most = SEARCH_EXPANSIONS_PER_CELL * self.free_cells
-        budget = most if budget is None else min(int(budget), most)
-        for reopen in (False, True):  # re-opening only where the search found nothing
+        began = int(self.expanded[0])
+        while True:
             self._gen += 1
-            began = self.expanded[0]
-            cells, arrive, depart = sipp(
+            found = sipp(
                 self.free,
                 self.width,
                 self.height,
@@ -893,6 +1042,43 @@ class SpaceTimeGrid:
                 budget,
                 reopen,
             )
+            if not self._scratch[-1][0]:
+                return found
+            self.expanded[0] = began
+            rows = 2 * len(self._scratch[-3])
+            self._scratch = self._scratch[:-3] + self._open_list(rows)
+
+    def search(
+        self,
+        start: int,
+        goal: int,
+        vmax: float = 1.0,
+        forbidden: np.ndarray | None = None,
+        horizon: float = INF,
+        budget: int | None = None,
+    ) -> TimedPath | None:
+        """The earliest-arrival timed path from `start` to `goal` (flat cell indices) against
+        the reservations, never entering a `forbidden` cell other than the goal, timed as
+        `follow` times its cells; None if there is none (arriving before `horizon`, within
+        `budget` expansions, at most SEARCH_EXPANSIONS_PER_CELL per free cell)."""
+        self._forbid_mark += 1
+        if forbidden is not None and len(forbidden):
+            self._forbidden[np.asarray(forbidden, dtype=np.int64)] = self._forbid_mark
+        states = self.cells.table.bounds.shape[1] + self.free.size  # `_state_id`
+        if states != len(self._scratch[0]):  # the cell table's pool grew
+            self._scratch = (  # a state's fields side by side: a search's reads are random
+                np.zeros((states, 2)),
+                np.zeros((states, 4), dtype=np.int64),
+                np.zeros(states, dtype=np.int32),
+                *self._scratch[-3:],  # the open list (`_sipp`), as large as it had to be
+            )
+            self._gen = 0
+        to_goal = self.distances.from_cell(int(goal)) / self.cell
+        most = SEARCH_EXPANSIONS_PER_CELL * self.free_cells
+        budget = most if budget is None else min(int(budget), most)
+        for reopen in (False, True):  # re-opening only where the search found nothing
+            began = self.expanded[0]
+            cells, arrive, depart = self._sipp(start, goal, vmax, horizon, to_goal, budget, reopen)
             if len(cells) or self.expanded[0] - began > budget:
                 break  # found, or out of budget (re-opening expands more, never fewer)
         if len(cells) == 0:
@@ -908,9 +1094,10 @@ class OwnedReservations:
     """The routes of owners (robots, by index) reserved on a grid and changed a few owners at a
     time. Reserved intervals merge, so one owner cannot be taken out of a merged row: a second
     table keeps every owner's intervals unmerged, sorted by their start; a change takes the old
-    route's entries out of it and puts the new one's in, and only the rows they touch are merged
-    again (each row the union of its owners' intervals: the table reserving them all anew
-    gives). `vmax` and `pad` are per owner. Any other change of the grid
+    route's entries out of it, each merged interval that held one made again from the owners'
+    intervals left in it, and inserts the new one's into both (each row stays the union of its
+    owners' intervals: the table reserving them all anew gives; rebuilding every touched row
+    whole took 1.3 s of 7.4 on maze-128-128-2 at 400 robots, this 0.4 s). `vmax` and `pad` are per owner. Any other change of the grid
     (`SpaceTimeGrid.version`) makes the next `reserve_only` build both tables from scratch."""
 
     REBUILD_SHARE = 0.5  # more owners changed than this share: from scratch
@@ -928,13 +1115,14 @@ class OwnedReservations:
         if grid.version != self._version or len(changed) > self.REBUILD_SHARE * len(routes):
             self._build(routes)
             return
-        old = [self._entries(o, held[o]) for o in changed if o in held]
-        new = [self._entries(o, routes[o]) for o in changed if o in routes]
-        for entries, adding in ((old, False), (new, True)):
-            for e in entries:
-                self._update(e, adding)
-        touched = np.unique(np.concatenate([e.keys for e in old + new] + [np.zeros(0, np.int64)]))
-        grid.merge_rows(touched, self._table())
+        for o in changed:  # the old routes out, each merged interval made again from the rest
+            if o in held:
+                grid.remove_owned(self._entries(o, held[o]), self._table())
+        for o in changed:
+            if o in routes:
+                entries = self._entries(o, routes[o])
+                grid.insert(entries)
+                self._update(entries, True)
         self._held, self._version = dict(routes), grid.version
 
     def add(self, owner: int, route: TimedPath) -> None:
