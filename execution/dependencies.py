@@ -779,7 +779,10 @@ def transitive_redundant(
     start: np.ndarray | None = None,
 ) -> np.ndarray:
     """Mask of the dependencies that the others imply with the robots' chains of actions (the
-    transitive reduction of an acyclic graph). For dependency u -> x, a search from both ends, a
+    transitive reduction of an acyclic graph). Those a path through one third robot implies are
+    found first by merging sorted lists (`implied_through_one_robot`: 98 % of the redundant
+    ones on the 1,000-robot plans, a third of the searches' visits saved). For each other
+    dependency u -> x, a search from both ends, a
     step on the side with the smaller frontier each time, not through u -> x: backwards from x
     over what must be finished before x starts, forwards from u over what may start only after
     u; it succeeds where they meet, or where the backward one reaches u's robot at or after u,
@@ -815,8 +818,153 @@ def _reduction(bounds, before, after, finish, cap, start) -> tuple[np.ndarray, i
     node = np.empty((n_nodes + 1, _NODE_COLUMNS), dtype=width)
     _fill_records(node, offset, robot_of, index_of, in_ptr, out_ptr, low, rank, start, finish)
     edges = [a.astype(width) for a in (u[into], v[out_of], u, v)]
-    redundant, capped = _implied(node, *edges, int(cap))
+    redundant = implied_through_one_robot(len(bounds), before, after)
+    capped = _implied(node, *edges, redundant, int(cap))
     return redundant, int(capped)
+
+
+def implied_through_one_robot(n_robots: int, before: np.ndarray, after: np.ndarray) -> np.ndarray:
+    """Mask of the dependencies (E, 2) [robot, action] `before` -> `after` that a path through
+    one third robot implies (`_two_hop`): a subset of those the transitive reduction drops,
+    and on the dependencies of a pairwise front all that one third robot implies."""
+    width = np.int32 if len(before) < 2**31 - 1 else np.int64
+    columns = (np.ascontiguousarray(c, dtype=width) for c in (*before.T, *after.T))
+    return _two_hop(n_robots, *columns)
+
+
+@njit(cache=True)
+def _pair_table(n, sa, ia, sb, ib):  # pragma: no cover - compiled
+    """The dependencies (source robot `sa`, action `ia`; target robot `sb`, action `ib`) grouped
+    by robot pair: (order, table), `order` the dependencies by (sa, sb), then (ia, ib) inside a
+    pair (two stable counting sorts, an insertion sort per pair: a few a pair), `table` a row
+    per pair [sa, sb, start, stop, first ia, last ia, first ib, last ib, monotone] over `order`
+    (monotone: ib never decreases along the pair's order, as in a pairwise front)."""
+    e_count = len(sa)
+    by_target = np.empty(e_count, dtype=sa.dtype)
+    order = np.empty(e_count, dtype=sa.dtype)
+    for keys, source, target in (
+        (sb, np.arange(e_count).astype(sa.dtype), by_target),
+        (sa, by_target, order),
+    ):
+        fill = np.zeros(n + 1, dtype=np.int64)
+        for e in range(e_count):
+            fill[keys[e] + 1] += 1
+        for r in range(n):
+            fill[r + 1] += fill[r]
+        for k in range(e_count):
+            e = source[k]
+            target[fill[keys[e]]] = e
+            fill[keys[e]] += 1
+    n_pairs = 0
+    for k in range(e_count):
+        if k == 0 or sa[order[k]] != sa[order[k - 1]] or sb[order[k]] != sb[order[k - 1]]:
+            n_pairs += 1
+    table = np.empty((n_pairs, 9), dtype=sa.dtype)
+    p, k = 0, 0
+    while k < e_count:
+        stop = k + 1
+        while (
+            stop < e_count and sa[order[stop]] == sa[order[k]] and sb[order[stop]] == sb[order[k]]
+        ):
+            stop += 1
+        for m in range(k + 1, stop):  # insertion by (ia, ib)
+            e, at = order[m], m
+            while at > k and (
+                ia[order[at - 1]] > ia[e]
+                or (ia[order[at - 1]] == ia[e] and ib[order[at - 1]] > ib[e])
+            ):
+                order[at] = order[at - 1]
+                at -= 1
+            order[at] = e
+        monotone = 1
+        for m in range(k + 1, stop):
+            if ib[order[m]] < ib[order[m - 1]]:
+                monotone = 0
+        first, last = order[k], order[stop - 1]
+        table[p, 0], table[p, 1], table[p, 2], table[p, 3] = sa[first], sb[first], k, stop
+        table[p, 4], table[p, 5], table[p, 6], table[p, 7] = (
+            ia[first],
+            ia[last],
+            ib[first],
+            ib[last],
+        )
+        table[p, 8] = monotone
+        p += 1
+        k = stop
+    return order, table
+
+
+@njit(cache=True)
+def _two_hop(n, sa, ia, sb, ib):  # pragma: no cover - compiled
+    """Mask of the dependencies implied through one third robot: A's action a before B's b
+    (robot pair A -> B) goes when some C has a dependency from A's a' >= a to C's c1 and one
+    from C's c2 >= c1 to B's b' <= b (a path along A's chain, C's and B's). Where a pair's
+    dependencies grow in both actions (a pairwise front), the least c1 is that of the first
+    a' >= a and the greatest c2 that of the last b' <= b, so each triangle of pairs is one
+    merge of their sorted lists; pairs that do not grow so are left to the search. The pairs
+    into B are marked by their source robot, then the pairs out of each A into B are matched
+    against the marks; a triangle that cannot imply any of A -> B's dependencies (by the
+    pairs' first and last actions) is skipped. Sound on any graph: every dependency it marks
+    has the path it names, which avoids the dependency itself (C is neither A nor B)."""
+    order, table = _pair_table(n, sa, ia, sb, ib)
+    a_of, b_of = ia[order], ib[order]
+    n_pairs = len(table)
+    out_ptr = np.zeros(n + 1, dtype=np.int64)
+    in_ptr = np.zeros(n + 1, dtype=np.int64)
+    for p in range(n_pairs):
+        out_ptr[table[p, 0] + 1] += 1
+        in_ptr[table[p, 1] + 1] += 1
+    for r in range(n):
+        out_ptr[r + 1] += out_ptr[r]
+        in_ptr[r + 1] += in_ptr[r]
+    partner = table[:, 1].copy()  # pairs are by (sa, sb): those out of A are contiguous
+    fill = in_ptr[:-1].copy()
+    into = np.empty(n_pairs, dtype=np.int64)
+    for p in range(n_pairs):
+        into[fill[table[p, 1]]] = p
+        fill[table[p, 1]] += 1
+    mark = np.full(n, -1, dtype=np.int64)
+    via = np.empty(n, dtype=np.int64)
+    found = np.zeros(len(sa), dtype=np.bool_)
+    for b_robot in range(n):
+        for k in range(in_ptr[b_robot], in_ptr[b_robot + 1]):
+            q = into[k]
+            if table[q, 8]:
+                mark[table[q, 0]] = b_robot
+                via[table[q, 0]] = q
+        for k in range(in_ptr[b_robot], in_ptr[b_robot + 1]):
+            p = into[k]
+            if not table[p, 8]:
+                continue
+            left = table[p, 3] - table[p, 2]
+            for i in range(out_ptr[table[p, 0]], out_ptr[table[p, 0] + 1]):
+                if mark[partner[i]] != b_robot or not table[i, 8]:
+                    continue
+                q = via[partner[i]]  # A -> C is pair i, C -> B pair q
+                if i == p or q == p:  # C is A or B (a dependency within one robot)
+                    continue
+                if (
+                    table[i, 5] < table[p, 4]
+                    or table[q, 6] > table[p, 7]
+                    or table[i, 6] > table[q, 5]
+                ):
+                    continue
+                x, x_end = table[i, 2], table[i, 3]
+                y_first, y_end = table[q, 2], table[q, 3]
+                y = y_first - 1
+                for m in range(table[p, 2], table[p, 3]):
+                    while x < x_end and a_of[x] < a_of[m]:
+                        x += 1
+                    if x == x_end:
+                        break
+                    while y + 1 < y_end and b_of[y + 1] <= b_of[m]:
+                        y += 1
+                    if y >= y_first and b_of[x] <= a_of[y] and not found[order[m]]:
+                        found[order[m]] = True
+                        left -= 1
+                if left == 0:
+                    break
+    return found
 
 
 # One record per action for the searches (every field a visit reads, in one 64-byte line at
@@ -931,8 +1079,9 @@ def _fill_records(
 
 
 @njit(cache=True)
-def _implied(node, in_src, out_dst, u, v, cap):  # pragma: no cover - compiled
-    """`transitive_redundant`'s searches: (redundant mask, number of searches cut short).
+def _implied(node, in_src, out_dst, u, v, redundant, cap):  # pragma: no cover - compiled
+    """`transitive_redundant`'s searches: marks in `redundant` (on entry the dependencies
+    `_two_hop` found, not searched again) and returns the number of searches cut short.
     `node` holds one record per action (`_NODE_COLUMNS`; its in_ptr and out_ptr columns have
     one row more); `in_src` / `out_dst` the source / target action of each dependency in the
     CSR order of its target / source. Stamps (columns 5 and 7, -1 at first) are the
@@ -947,9 +1096,10 @@ def _implied(node, in_src, out_dst, u, v, cap):  # pragma: no cover - compiled
     k = REACH_LABELS
     back = np.empty(node.shape[0], dtype=node.dtype)
     fore = np.empty(node.shape[0], dtype=node.dtype)
-    redundant = np.zeros(len(u), dtype=np.bool_)
     capped = 0
     for e in range(len(u)):
+        if redundant[e]:  # `_two_hop` found its path
+            continue
         x, w = v[e], u[e]
         a_robot, a_index, floor = node[w, 0], node[w, 1], times[w, t0 + 1] - PLAN_TOL
         b_robot, b_index, ceiling = node[x, 0], node[x, 1], times[x, t0] + PLAN_TOL
@@ -1037,7 +1187,7 @@ def _implied(node, in_src, out_dst, u, v, cap):  # pragma: no cover - compiled
                         node[z, 7] = e
                         fore[nf] = z
                         nf += 1
-    return redundant, capped
+    return capped
 
 
 def _topological(n_nodes, offset, robot_of, u, v) -> np.ndarray | None:

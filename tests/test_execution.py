@@ -28,6 +28,7 @@ from stsf.execution.dependencies import (
     acyclic,
     build_dependencies,
     graph_of,
+    implied_through_one_robot,
     pareto_front,
     read_passings,
     transitive_redundant,
@@ -283,6 +284,41 @@ def test_the_reduction_drops_exactly_the_dependencies_the_others_imply(drawn):
     )
     capped = transitive_redundant(bounds, before, after, finish, cap=2, start=start)
     assert not np.any(capped & ~got)
+
+
+def _implied_by_one_robot(before, after) -> np.ndarray:
+    """Brute force: A's a -> B's b is implied through one third robot C when C has a
+    dependency from A's a' >= a to its c1 and one from its c2 >= c1 to B's b' <= b."""
+    out = np.zeros(len(before), dtype=bool)
+    for e, ((ra, a), (rb, b)) in enumerate(zip(before.tolist(), after.tolist(), strict=True)):
+        for (ra1, a1), (rc, c1) in zip(before.tolist(), after.tolist(), strict=True):
+            if ra1 != ra or a1 < a or rc in (ra, rb):
+                continue
+            for (rc2, c2), (rb2, b2) in zip(before.tolist(), after.tolist(), strict=True):
+                if rc2 == rc and c2 >= c1 and rb2 == rb and b2 <= b:
+                    out[e] = True
+    return out
+
+
+@settings(max_examples=150, deadline=None)
+@given(timed_dependency_graphs(), st.booleans())
+def test_the_two_hop_filter_finds_the_paths_through_one_robot_and_no_more(drawn, front):
+    """`implied_through_one_robot` marks only dependencies that a path through one third robot
+    implies (any graph), and every such one where each pair's dependencies form a pairwise
+    front (both actions grow, as `graph_of` gives it): then the search never runs for them."""
+    bounds, before, after, _, _ = drawn
+    if front and len(before):
+        n = len(bounds)
+        keep = pareto_front(
+            before[:, 0] * n + after[:, 0], before[:, 1].astype(float), after[:, 1].astype(float)
+        )
+        before, after = before[keep], after[keep]
+    got = implied_through_one_robot(len(bounds), before, after)
+    want = _implied_by_one_robot(before, after)
+    assert not np.any(got & ~want)
+    assert not np.any(got & ~_redundant_by_closure(bounds, before, after))
+    if front:
+        assert np.array_equal(got, want)
 
 
 def test_actions_cover_the_paths_and_the_file_round_trips(tmp_path):
