@@ -633,9 +633,13 @@ def graph_of(passings: Passings, planner: str = "", reduce: bool = True) -> Depe
     cycle (a plan's own orders never do; see `_first_sides`)."""
     inst = passings.instance
     n = inst.n
-    src, h, dst, g = passings.arcs()
-    keep = pareto_front(src * n + dst, h, g)
-    src, h, dst, g = src[keep], h[keep], dst[keep], g[keep]
+    keep, src, h, dst, g = _box_front(
+        np.ascontiguousarray(passings.robot, dtype=np.int64),
+        np.ascontiguousarray(passings.lo, dtype=np.float64),
+        np.ascontiguousarray(passings.hi, dtype=np.float64),
+        np.ascontiguousarray(passings.first, dtype=np.int64),
+        n,
+    )  # pareto_front(src * n + dst, h, g) of passings.arcs(), without the per-box arrays
     stats = dict(passings.stats, boxes=passings.n_boxes, pairwise=int(keep.sum()))
     lengths = np.array([r.length for r in inst.robots])
     bounds, before, after = _actions(n, lengths, src, h, dst, g)
@@ -697,12 +701,36 @@ def pareto_front(key: np.ndarray, h: np.ndarray, g: np.ndarray) -> np.ndarray:
 _SMALL_GROUP = 32  # `_front_grouped` sorts groups up to this size by insertion
 
 
+@njit(cache=True)
+def _group_front(h, g, order, keep):  # pragma: no cover - compiled
+    """One group's rows (h, g in input order): by g ascending then h descending (stable),
+    keep[q] for each row whose h beats every h before it. Groups of up to `_SMALL_GROUP`
+    rows (nearly all: 12 on average at 1,000 robots) are sorted by insertion in `order` (a
+    buffer of that size), larger ones by two stable argsorts."""
+    m = len(h)
+    if m <= _SMALL_GROUP:
+        for p in range(m):  # insertion: stable, by (g, -h)
+            at = p
+            while at > 0 and (
+                g[order[at - 1]] > g[p] or (g[order[at - 1]] == g[p] and h[order[at - 1]] < h[p])
+            ):
+                order[at] = order[at - 1]
+                at -= 1
+            order[at] = p
+        by_g = order[:m]
+    else:
+        by_h = np.argsort(-h, kind="mergesort")
+        by_g = by_h[np.argsort(g[by_h], kind="mergesort")]
+    best = -np.inf
+    for p in by_g:
+        if h[p] > best:
+            keep[p] = True
+            best = h[p]
+
+
 @njit("boolean[::1](int64[::1], float64[::1], float64[::1])", cache=True)
 def _front_grouped(key, h, g):  # pragma: no cover - compiled
-    """Grouped by key: in each group, by g ascending then h descending (stable), keep a row
-    iff its h beats every h before it. Groups of up to `_SMALL_GROUP` rows (nearly all: 12
-    on average at 1,000 robots) are sorted in place by insertion, larger ones by two stable
-    argsorts."""
+    """Grouped by key: in each group, the rows `_group_front` keeps."""
     keep = np.zeros(len(key), dtype=np.bool_)
     order = np.empty(_SMALL_GROUP, dtype=np.int64)
     i = 0
@@ -710,28 +738,75 @@ def _front_grouped(key, h, g):  # pragma: no cover - compiled
         j = i + 1
         while j < len(key) and key[j] == key[i]:
             j += 1
-        if j - i <= _SMALL_GROUP:
-            for q in range(j - i):  # insertion: stable, by (g, -h)
-                p = i + q
-                at = q
-                while at > 0 and (
-                    g[order[at - 1]] > g[p]
-                    or (g[order[at - 1]] == g[p] and h[order[at - 1]] < h[p])
-                ):
-                    order[at] = order[at - 1]
-                    at -= 1
-                order[at] = p
-            by_g = order[: j - i]
-        else:
-            by_h = np.argsort(-h[i:j], kind="mergesort")
-            by_g = by_h[np.argsort(g[i:j][by_h], kind="mergesort")] + i
-        best = -np.inf
-        for p in by_g:
-            if h[p] > best:
-                keep[p] = True
-                best = h[p]
+        _group_front(h[i:j], g[i:j], order, keep[i:j])
         i = j
     return keep
+
+
+@njit(cache=True)
+def _box_front(robot, lo, hi, first, n):  # pragma: no cover - compiled
+    """`pareto_front` of the boxes' dependencies (`Passings.arcs`: source robot
+    robot[x, first[x]] reaching hi[x, first[x]], target robot the other side's, gate its lo)
+    grouped by (source, target) robot pair, read through `first` in one pass: (keep mask,
+    then the kept dependencies' source robot, h, target robot, g in box order). The pairs
+    by two stable counting sorts (target, then source: input order inside a pair, as the
+    counting sort by src * n + dst), with no per-box key, h or g array (1.5 M boxes: each
+    such array is 12 MB of fresh memory)."""
+    nb = len(first)
+    by_target = np.empty(nb, dtype=np.int32)
+    order = np.empty(nb, dtype=np.int32)
+    for side, source, target in (
+        (1, np.arange(nb).astype(np.int32), by_target),
+        (0, by_target, order),
+    ):
+        fill = np.zeros(n + 1, dtype=np.int64)
+        for x in range(nb):
+            fill[robot[x, first[x] ^ side] + 1] += 1
+        for r in range(n):
+            fill[r + 1] += fill[r]
+        for k in range(nb):
+            x = source[k]
+            c = robot[x, first[x] ^ side]
+            target[fill[c]] = x
+            fill[c] += 1
+    keep = np.zeros(nb, dtype=np.bool_)
+    scratch = np.empty(_SMALL_GROUP, dtype=np.int64)
+    h_of, g_of = np.empty(_SMALL_GROUP), np.empty(_SMALL_GROUP)
+    kept = np.zeros(_SMALL_GROUP, dtype=np.bool_)
+    i = 0
+    while i < nb:
+        x = order[i]
+        pair_src, pair_dst = robot[x, first[x]], robot[x, 1 - first[x]]
+        j = i + 1
+        while (
+            j < nb
+            and robot[order[j], first[order[j]]] == pair_src
+            and (robot[order[j], 1 - first[order[j]]] == pair_dst)
+        ):
+            j += 1
+        if j - i > len(h_of):
+            h_of, g_of = np.empty(2 * (j - i)), np.empty(2 * (j - i))
+            kept = np.zeros(2 * (j - i), dtype=np.bool_)
+        for q in range(j - i):
+            x = order[i + q]
+            h_of[q], g_of[q] = hi[x, first[x]], lo[x, 1 - first[x]]
+            kept[q] = False
+        _group_front(h_of[: j - i], g_of[: j - i], scratch, kept[: j - i])
+        for q in range(j - i):
+            keep[order[i + q]] = kept[q]
+        i = j
+    m = 0
+    for x in range(nb):
+        m += keep[x]
+    src, dst = np.empty(m, dtype=np.int64), np.empty(m, dtype=np.int64)
+    h, g = np.empty(m), np.empty(m)
+    m = 0
+    for x in range(nb):
+        if keep[x]:
+            f = first[x]
+            src[m], h[m], dst[m], g[m] = robot[x, f], hi[x, f], robot[x, 1 - f], lo[x, 1 - f]
+            m += 1
+    return keep, src, h, dst, g
 
 
 def _actions(n, lengths, src, h, dst, g):

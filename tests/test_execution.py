@@ -269,6 +269,26 @@ def test_the_pairwise_front_keeps_what_no_other_dependency_of_its_pair_implies(s
         assert np.any(same & (h >= h[p]) & (g <= g[p]))
 
 
+@settings(max_examples=60, deadline=None)
+@given(st.integers(0, 2**31 - 1), st.integers(2, 5), st.integers(1, 120))
+def test_the_boxes_front_is_the_pairwise_front_of_their_arcs(seed, n, rows):
+    """`graph_of`'s one pass over the boxes (`_box_front`) keeps what `pareto_front` keeps of
+    `Passings.arcs()`, in box order; groups above the insertion sort's 32 rows included."""
+    from stsf.execution.dependencies import _box_front
+
+    rng = np.random.default_rng(seed)
+    robot = np.array([rng.choice(n, 2, replace=False) for _ in range(rows)], dtype=np.int64)
+    lo, hi = (rng.integers(0, 6, (rows, 2)).astype(float) for _ in range(2))  # many ties
+    first = rng.integers(0, 2, rows).astype(np.int64)
+    b = np.arange(rows)
+    src, h, dst, g = robot[b, first], hi[b, first], robot[b, 1 - first], lo[b, 1 - first]
+    want = pareto_front(src * n + dst, h, g)
+    keep, *kept = _box_front(robot, lo, hi, first, n)
+    assert np.array_equal(keep, want)
+    for got, column in zip(kept, (src, h, dst, g), strict=True):
+        assert np.array_equal(got, column[want])
+
+
 @settings(max_examples=150, deadline=None)
 @given(timed_dependency_graphs())
 def test_the_reduction_drops_exactly_the_dependencies_the_others_imply(drawn):
