@@ -32,8 +32,8 @@ from .geometry import (
     kernel_helper,
     lazy_njit,
     norm,
+    pair_intervals,
     segment_pairs_within,
-    stadium_interval,
 )
 from .instance import Instance
 
@@ -197,8 +197,7 @@ def _pair_boxes(seg, a, b, slice_factor, eps, memory_limit=None) -> _PathBoxes:
     """The sliced boxes of the convex pieces of segment pairs (a, b), in path coordinates."""
     radius = seg.radius[a] + seg.radius[b]
     # Exact projections of the convex piece of each segment pair.
-    lo_a, hi_a = stadium_interval(seg.p0[a], seg.u[a], seg.p0[b], seg.p1[b], radius)
-    lo_b, hi_b = stadium_interval(seg.p0[b], seg.u[b], seg.p0[a], seg.p1[a], radius)
+    lo_a, hi_a, lo_b, hi_b = pair_intervals(seg.p0, seg.u, seg.p1, a, b, radius)
     ca_lo, ca_hi = np.maximum(lo_a, 0.0), np.minimum(hi_a, seg.length[a])
     cb_lo, cb_hi = np.maximum(lo_b, 0.0), np.minimum(hi_b, seg.length[b])
     keep = (ca_lo < ca_hi) & (cb_lo < cb_hi)

@@ -431,6 +431,47 @@ def _cut_kernel(p0, u, line, cut, x0, x1, radius):  # pragma: no cover - compile
     return out_lo, out_hi
 
 
+def pair_intervals(
+    p0: np.ndarray, u: np.ndarray, p1: np.ndarray, a: np.ndarray, b: np.ndarray, radius: np.ndarray
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """Per segment pair (a[k], b[k]) (indices into the segments' start points `p0`, unit
+    directions `u` and end points `p1`, (S, dim)): `stadium_interval` of the line of a
+    against the segment b, then of the line of b against the segment a, as (lo_a, hi_a,
+    lo_b, hi_b), without gathering the rows' points first (the same bits)."""
+    args = (
+        *(np.ascontiguousarray(x, dtype=np.float64) for x in (p0, u, p1)),
+        *(np.ascontiguousarray(x, dtype=np.int64) for x in (a, b)),
+        np.ascontiguousarray(radius, dtype=np.float64),
+    )
+    return _pair_kernel(*args)
+
+
+@lazy_njit(
+    "UniTuple(float64[::1], 4)(float64[:, ::1], float64[:, ::1], float64[:, ::1], int64[::1], "
+    "int64[::1], float64[::1])"
+)
+def _pair_kernel(p0, u, p1, a, b, radius):  # pragma: no cover - compiled
+    """`pair_intervals` row by row: `_capsule_row` in 3-D, `_stadium_row` in 2-D."""
+    n = len(a)
+    out = [np.empty(n) for _ in range(4)]
+    space = p0.shape[1] == 3
+    for k in range(n):
+        for side in range(2):
+            s, c = (a[k], b[k]) if side == 0 else (b[k], a[k])
+            if space:
+                lo, hi = _capsule_row(
+                    p0[s, 0], p0[s, 1], p0[s, 2], u[s, 0], u[s, 1], u[s, 2],
+                    p0[c, 0], p0[c, 1], p0[c, 2], p1[c, 0], p1[c, 1], p1[c, 2], radius[k],
+                )  # fmt: skip
+            else:
+                lo, hi = _stadium_row(
+                    p0[s, 0], p0[s, 1], u[s, 0], u[s, 1], p0[c, 0], p0[c, 1], p1[c, 0], p1[c, 1],
+                    radius[k],
+                )  # fmt: skip
+            out[2 * side][k], out[2 * side + 1][k] = lo, hi
+    return out[0], out[1], out[2], out[3]
+
+
 def parse_point(
     point: object,
     where: str,

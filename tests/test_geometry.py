@@ -96,3 +96,27 @@ def test_cut_intervals_are_stadium_intervals_of_the_gathered_rows(seed, rows, di
     )
     for a, b in zip(got, want, strict=True):
         assert np.array_equal(a, b)
+
+
+@settings(max_examples=40, deadline=None)
+@given(st.integers(0, 2**32 - 1), st.integers(1, 40), st.sampled_from([2, 3]))
+def test_pair_intervals_are_stadium_intervals_of_both_sides(seed, rows, dim):
+    """`pair_intervals` (the conflict model's convex pieces, by segment index) gives the bits
+    of `stadium_interval` of each side's line against the other side's segment, gathered
+    first, in 2-D and 3-D."""
+    from stsf.planners.geometry import pair_intervals
+
+    rng = np.random.default_rng(seed)
+    p0 = rng.normal(size=(8, dim)) * 4
+    p1 = p0 + rng.normal(size=(8, dim)) * 3
+    p1[::3] = p0[::3] + (p1[1::3] - p0[1::3])[: len(p1[::3])]  # some parallel segments
+    u = (p1 - p0) / np.sqrt(((p1 - p0) ** 2).sum(axis=1))[:, None]
+    a, b = rng.integers(0, 8, rows), rng.integers(0, 8, rows)
+    radius = rng.uniform(0.05, 3.0, rows)
+    got = pair_intervals(p0, u, p1, a, b, radius)
+    want = (
+        *stadium_interval(p0[a], u[a], p0[b], p1[b], radius),
+        *stadium_interval(p0[b], u[b], p0[a], p1[a], radius),
+    )
+    for x, y in zip(got, want, strict=True):
+        assert np.array_equal(x, y)
