@@ -911,7 +911,8 @@ def implied_through_one_robot(n_robots: int, before: np.ndarray, after: np.ndarr
 def _pair_table(n, sa, ia, sb, ib):  # pragma: no cover - compiled
     """The dependencies (source robot `sa`, action `ia`; target robot `sb`, action `ib`) grouped
     by robot pair: (order, table), `order` the dependencies by (sa, sb), then (ia, ib) inside a
-    pair (two stable counting sorts, an insertion sort per pair: a few a pair), `table` a row
+    pair (two stable counting sorts, then an insertion sort per pair: 5 a pair on average at
+    1,000 robots; a stable argsort above `_SMALL_GROUP`), `table` a row
     per pair [sa, sb, start, stop, first ia, last ia, first ib, last ib, monotone] over `order`
     (monotone: ib never decreases along the pair's order, as in a pairwise front)."""
     e_count = len(sa)
@@ -942,7 +943,11 @@ def _pair_table(n, sa, ia, sb, ib):  # pragma: no cover - compiled
             stop < e_count and sa[order[stop]] == sa[order[k]] and sb[order[stop]] == sb[order[k]]
         ):
             stop += 1
-        for m in range(k + 1, stop):  # insertion by (ia, ib)
+        if stop - k > _SMALL_GROUP:  # a long pair: one stable sort by (ia, ib)
+            members = order[k:stop].copy()
+            ranks = ia[members].astype(np.int64) * (np.int64(ib.max()) + 1) + ib[members]
+            order[k:stop] = members[np.argsort(ranks, kind="mergesort")]
+        for m in range(k + 1, stop if stop - k <= _SMALL_GROUP else k):  # insertion (short)
             e, at = order[m], m
             while at > k and (
                 ia[order[at - 1]] > ia[e]

@@ -341,6 +341,21 @@ def test_the_two_hop_filter_finds_the_paths_through_one_robot_and_no_more(drawn,
         assert np.array_equal(got, want)
 
 
+def test_the_two_hop_filter_sorts_long_pairs_too():
+    """A pair of more than 32 dependencies, given shuffled, is sorted as a short one is: the
+    filter still finds every dependency implied through the third robot."""
+    rng = np.random.default_rng(7)
+    ab = [([0, k], [1, k + 20]) for k in range(40)]  # A -> B, growing in both
+    via = [([0, 2 * j], [2, j]) for j in range(10)]  # A -> C
+    via += [([2, j], [1, 2 * j + 5]) for j in range(10)]  # C -> B: implies A's k <= 18
+    rows = [ab[k] for k in rng.permutation(len(ab))] + via
+    before = np.array([x for x, _ in rows], dtype=np.int64)
+    after = np.array([y for _, y in rows], dtype=np.int64)
+    got = implied_through_one_robot(3, before, after)
+    want = _implied_by_one_robot(before, after)
+    assert want[:40].sum() == 19 and np.array_equal(got, want)
+
+
 def test_actions_cover_the_paths_and_the_file_round_trips(tmp_path):
     instance, plan = planned("paper", 6, 1)
     graph = build_dependencies(instance, plan, planner="stsf-1")
