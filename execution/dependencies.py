@@ -633,7 +633,7 @@ def graph_of(passings: Passings, planner: str = "", reduce: bool = True) -> Depe
     cycle (a plan's own orders never do; see `_first_sides`)."""
     inst = passings.instance
     n = inst.n
-    keep, src, h, dst, g = _box_front(
+    keep, src, h, dst, g, by_pair = _box_front(
         np.ascontiguousarray(passings.robot, dtype=np.int64),
         np.ascontiguousarray(passings.lo, dtype=np.float64),
         np.ascontiguousarray(passings.hi, dtype=np.float64),
@@ -656,7 +656,7 @@ def graph_of(passings: Passings, planner: str = "", reduce: bool = True) -> Depe
         )
         try:
             redundant, stats["searches_cut_short"] = _reduction(
-                bounds, before, after, finish, SEARCH_CAP, start
+                bounds, before, after, finish, SEARCH_CAP, start, by_pair
             )
         except CyclicGraph:
             raise InputError(_cycle_message(inst)) from None
@@ -748,7 +748,8 @@ def _box_front(robot, lo, hi, first, n):  # pragma: no cover - compiled
     """`pareto_front` of the boxes' dependencies (`Passings.arcs`: source robot
     robot[x, first[x]] reaching hi[x, first[x]], target robot the other side's, gate its lo)
     grouped by (source, target) robot pair, read through `first` in one pass: (keep mask,
-    then the kept dependencies' source robot, h, target robot, g in box order). The pairs
+    then the kept dependencies' source robot, h, target robot, g in box order, and their
+    indices by pair, each pair's by g: `implied_through_one_robot`'s `by_pair`). The pairs
     by two stable counting sorts (target, then source: input order inside a pair, as the
     counting sort by src * n + dst), with no per-box key, h or g array (1.5 M boxes: each
     such array is 12 MB of fresh memory)."""
@@ -770,6 +771,8 @@ def _box_front(robot, lo, hi, first, n):  # pragma: no cover - compiled
             target[fill[c]] = x
             fill[c] += 1
     keep = np.zeros(nb, dtype=np.bool_)
+    pair_rank = np.empty(nb, dtype=np.int32)  # the kept boxes by pair, then g
+    n_kept = 0
     scratch = np.empty(_SMALL_GROUP, dtype=np.int64)
     h_of, g_of = np.empty(_SMALL_GROUP), np.empty(_SMALL_GROUP)
     kept = np.zeros(_SMALL_GROUP, dtype=np.bool_)
@@ -792,21 +795,33 @@ def _box_front(robot, lo, hi, first, n):  # pragma: no cover - compiled
             h_of[q], g_of[q] = hi[x, first[x]], lo[x, 1 - first[x]]
             kept[q] = False
         _group_front(h_of[: j - i], g_of[: j - i], scratch, kept[: j - i])
-        for q in range(j - i):
+        first_kept = n_kept
+        for q in range(j - i):  # the pair's kept boxes by g (their h grows with it)
             keep[order[i + q]] = kept[q]
+            if kept[q]:
+                at = n_kept
+                while at > first_kept and g_of[pair_rank[at - 1]] > g_of[q]:
+                    pair_rank[at] = pair_rank[at - 1]
+                    at -= 1
+                pair_rank[at] = q
+                n_kept += 1
+        for t in range(first_kept, n_kept):
+            pair_rank[t] = order[i + pair_rank[t]]
         i = j
-    m = 0
-    for x in range(nb):
-        m += keep[x]
-    src, dst = np.empty(m, dtype=np.int64), np.empty(m, dtype=np.int64)
-    h, g = np.empty(m), np.empty(m)
+    src, dst = np.empty(n_kept, dtype=np.int64), np.empty(n_kept, dtype=np.int64)
+    h, g = np.empty(n_kept), np.empty(n_kept)
+    rank_of = by_target  # free again: a kept box's index among the kept ones
     m = 0
     for x in range(nb):
         if keep[x]:
             f = first[x]
             src[m], h[m], dst[m], g[m] = robot[x, f], hi[x, f], robot[x, 1 - f], lo[x, 1 - f]
+            rank_of[x] = m
             m += 1
-    return keep, src, h, dst, g
+    by_pair = np.empty(n_kept, dtype=np.int64)
+    for t in range(n_kept):
+        by_pair[t] = rank_of[pair_rank[t]]
+    return keep, src, h, dst, g, by_pair
 
 
 def _actions(n, lengths, src, h, dst, g):
@@ -874,7 +889,7 @@ def transitive_redundant(
     return _reduction(bounds, before, after, finish, cap, start)[0]
 
 
-def _reduction(bounds, before, after, finish, cap, start) -> tuple[np.ndarray, int]:
+def _reduction(bounds, before, after, finish, cap, start, by_pair=None) -> tuple[np.ndarray, int]:
     """`transitive_redundant`'s mask and the number of its searches cut short."""
     offset, robot_of, index_of = node_index(bounds)
     u = (offset[before[:, 0]] + before[:, 1]).astype(np.int64)
@@ -893,28 +908,29 @@ def _reduction(bounds, before, after, finish, cap, start) -> tuple[np.ndarray, i
     node = np.empty((n_nodes + 1, _NODE_COLUMNS), dtype=width)
     _fill_records(node, offset, robot_of, index_of, in_ptr, out_ptr, low, rank, start, finish)
     edges = [a.astype(width) for a in (u[into], v[out_of], u, v)]
-    redundant = implied_through_one_robot(len(bounds), before, after)
+    redundant = implied_through_one_robot(len(bounds), before, after, by_pair)
     capped = _implied(node, *edges, redundant, int(cap))
     return redundant, int(capped)
 
 
-def implied_through_one_robot(n_robots: int, before: np.ndarray, after: np.ndarray) -> np.ndarray:
+def implied_through_one_robot(
+    n_robots: int, before: np.ndarray, after: np.ndarray, by_pair: np.ndarray | None = None
+) -> np.ndarray:
     """Mask of the dependencies (E, 2) [robot, action] `before` -> `after` that a path through
     one third robot implies (`_two_hop`): a subset of those the transitive reduction drops,
-    and on the dependencies of a pairwise front all that one third robot implies."""
+    and on the dependencies of a pairwise front all that one third robot implies. `by_pair`:
+    the dependencies' indices by (source robot, target robot), each pair's by action (what
+    `_box_front` gives), else the pass sorts them."""
     width = np.int32 if len(before) < 2**31 - 1 else np.int64
     columns = (np.ascontiguousarray(c, dtype=width) for c in (*before.T, *after.T))
-    return _two_hop(n_robots, *columns)
+    given = np.zeros(0, dtype=np.int64) if by_pair is None else by_pair
+    return _two_hop(n_robots, *columns, np.ascontiguousarray(given, dtype=np.int64))
 
 
 @njit(cache=True)
-def _pair_table(n, sa, ia, sb, ib):  # pragma: no cover - compiled
-    """The dependencies (source robot `sa`, action `ia`; target robot `sb`, action `ib`) grouped
-    by robot pair: (order, table), `order` the dependencies by (sa, sb), then (ia, ib) inside a
-    pair (two stable counting sorts, then an insertion sort per pair: 5 a pair on average at
-    1,000 robots; a stable argsort above `_SMALL_GROUP`), `table` a row
-    per pair [sa, sb, start, stop, first ia, last ia, first ib, last ib, monotone] over `order`
-    (monotone: ib never decreases along the pair's order, as in a pairwise front)."""
+def _by_pair(n, sa, sb):  # pragma: no cover - compiled
+    """The dependencies' indices by (sa, sb), input order inside a pair: two stable counting
+    sorts (by sb, then by sa)."""
     e_count = len(sa)
     by_target = np.empty(e_count, dtype=sa.dtype)
     order = np.empty(e_count, dtype=sa.dtype)
@@ -931,6 +947,27 @@ def _pair_table(n, sa, ia, sb, ib):  # pragma: no cover - compiled
             e = source[k]
             target[fill[keys[e]]] = e
             fill[keys[e]] += 1
+    return order
+
+
+@njit(cache=True)
+def _pair_table(n, sa, ia, sb, ib, given):  # pragma: no cover - compiled
+    """The dependencies (source robot `sa`, action `ia`; target robot `sb`, action `ib`) grouped
+    by robot pair: (order, table), `order` the dependencies by (sa, sb), then (ia, ib) inside a
+    pair, `table` a row per pair [sa, sb, start, stop, first ia, last ia, first ib, last ib,
+    monotone] over `order` (monotone: ia and ib never decrease along the pair's order, as in
+    a pairwise front). `given`: such an order if the caller has one (`_box_front`'s), used
+    as it is when it is by (sa, sb) (a pair whose actions it does not sort is only taken for
+    not monotone); else (empty) two stable counting sorts, then an insertion sort per pair (5
+    a pair on average at 1,000 robots; a stable argsort above `_SMALL_GROUP`)."""
+    e_count = len(sa)
+    grouped = len(given) == e_count
+    for k in range(1, e_count if grouped else 0):
+        x, y = given[k - 1], given[k]
+        if sa[x] > sa[y] or (sa[x] == sa[y] and sb[x] > sb[y]):
+            grouped = False
+            break
+    order = given.astype(sa.dtype) if grouped else _by_pair(n, sa, sb)
     n_pairs = 0
     for k in range(e_count):
         if k == 0 or sa[order[k]] != sa[order[k - 1]] or sb[order[k]] != sb[order[k - 1]]:
@@ -943,11 +980,14 @@ def _pair_table(n, sa, ia, sb, ib):  # pragma: no cover - compiled
             stop < e_count and sa[order[stop]] == sa[order[k]] and sb[order[stop]] == sb[order[k]]
         ):
             stop += 1
-        if stop - k > _SMALL_GROUP:  # a long pair: one stable sort by (ia, ib)
+        if grouped:
+            pass  # the caller's order inside the pair
+        elif stop - k > _SMALL_GROUP:  # a long pair: one stable sort by (ia, ib)
             members = order[k:stop].copy()
             ranks = ia[members].astype(np.int64) * (np.int64(ib.max()) + 1) + ib[members]
             order[k:stop] = members[np.argsort(ranks, kind="mergesort")]
-        for m in range(k + 1, stop if stop - k <= _SMALL_GROUP else k):  # insertion (short)
+        short = not grouped and stop - k <= _SMALL_GROUP
+        for m in range(k + 1, stop if short else k):  # insertion (short pairs)
             e, at = order[m], m
             while at > k and (
                 ia[order[at - 1]] > ia[e]
@@ -958,7 +998,7 @@ def _pair_table(n, sa, ia, sb, ib):  # pragma: no cover - compiled
             order[at] = e
         monotone = 1
         for m in range(k + 1, stop):
-            if ib[order[m]] < ib[order[m - 1]]:
+            if ib[order[m]] < ib[order[m - 1]] or ia[order[m]] < ia[order[m - 1]]:
                 monotone = 0
         first, last = order[k], order[stop - 1]
         table[p, 0], table[p, 1], table[p, 2], table[p, 3] = sa[first], sb[first], k, stop
@@ -975,7 +1015,7 @@ def _pair_table(n, sa, ia, sb, ib):  # pragma: no cover - compiled
 
 
 @njit(cache=True)
-def _two_hop(n, sa, ia, sb, ib):  # pragma: no cover - compiled
+def _two_hop(n, sa, ia, sb, ib, given):  # pragma: no cover - compiled
     """Mask of the dependencies implied through one third robot: A's action a before B's b
     (robot pair A -> B) goes when some C has a dependency from A's a' >= a to C's c1 and one
     from C's c2 >= c1 to B's b' <= b (a path along A's chain, C's and B's). Where a pair's
@@ -986,7 +1026,7 @@ def _two_hop(n, sa, ia, sb, ib):  # pragma: no cover - compiled
     against the marks; a triangle that cannot imply any of A -> B's dependencies (by the
     pairs' first and last actions) is skipped. Sound on any graph: every dependency it marks
     has the path it names, which avoids the dependency itself (C is neither A nor B)."""
-    order, table = _pair_table(n, sa, ia, sb, ib)
+    order, table = _pair_table(n, sa, ia, sb, ib, given)
     a_of, b_of = ia[order], ib[order]
     n_pairs = len(table)
     out_ptr = np.zeros(n + 1, dtype=np.int64)

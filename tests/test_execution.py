@@ -283,10 +283,16 @@ def test_the_boxes_front_is_the_pairwise_front_of_their_arcs(seed, n, rows):
     b = np.arange(rows)
     src, h, dst, g = robot[b, first], hi[b, first], robot[b, 1 - first], lo[b, 1 - first]
     want = pareto_front(src * n + dst, h, g)
-    keep, *kept = _box_front(robot, lo, hi, first, n)
+    keep, *kept, by_pair = _box_front(robot, lo, hi, first, n)
     assert np.array_equal(keep, want)
     for got, column in zip(kept, (src, h, dst, g), strict=True):
         assert np.array_equal(got, column[want])
+    # by_pair: the kept ones by (source, target) robot, each pair's by g, and so by h
+    ks, kh, kd, kg = (column[want] for column in (src, h, dst, g))
+    assert np.array_equal(np.sort(by_pair), np.arange(len(ks)))
+    assert np.array_equal(by_pair, np.lexsort((kg, kd, ks)))
+    same = (ks[by_pair][1:] == ks[by_pair][:-1]) & (kd[by_pair][1:] == kd[by_pair][:-1])
+    assert np.all(np.diff(kh[by_pair])[same] > 0)
 
 
 @settings(max_examples=150, deadline=None)
@@ -336,6 +342,12 @@ def test_the_two_hop_filter_finds_the_paths_through_one_robot_and_no_more(drawn,
     got = implied_through_one_robot(len(bounds), before, after)
     want = _implied_by_one_robot(before, after)
     assert not np.any(got & ~want)
+    # handed an order by pair (any order within a pair): the same where it sorts them itself
+    by_pair = np.lexsort((after[:, 1], after[:, 0], before[:, 0])) if len(before) else None
+    given = implied_through_one_robot(len(bounds), before, after, by_pair)
+    assert not np.any(given & ~want)
+    if front:
+        assert np.array_equal(given, got)
     assert not np.any(got & ~_redundant_by_closure(bounds, before, after))
     if front:
         assert np.array_equal(got, want)
