@@ -633,9 +633,13 @@ def graph_of(passings: Passings, planner: str = "", reduce: bool = True) -> Depe
     cycle (a plan's own orders never do; see `_first_sides`)."""
     inst = passings.instance
     n = inst.n
-    src, h, dst, g = passings.arcs()
-    keep = pareto_front(src * n + dst, h, g)
-    src, h, dst, g = src[keep], h[keep], dst[keep], g[keep]
+    keep, src, h, dst, g, by_pair = _box_front(
+        np.ascontiguousarray(passings.robot, dtype=np.int64),
+        np.ascontiguousarray(passings.lo, dtype=np.float64),
+        np.ascontiguousarray(passings.hi, dtype=np.float64),
+        np.ascontiguousarray(passings.first, dtype=np.int64),
+        n,
+    )  # pareto_front(src * n + dst, h, g) of passings.arcs(), without the per-box arrays
     stats = dict(passings.stats, boxes=passings.n_boxes, pairwise=int(keep.sum()))
     lengths = np.array([r.length for r in inst.robots])
     bounds, before, after = _actions(n, lengths, src, h, dst, g)
@@ -652,7 +656,7 @@ def graph_of(passings: Passings, planner: str = "", reduce: bool = True) -> Depe
         )
         try:
             redundant, stats["searches_cut_short"] = _reduction(
-                bounds, before, after, finish, SEARCH_CAP, start
+                bounds, before, after, finish, SEARCH_CAP, start, by_pair
             )
         except CyclicGraph:
             raise InputError(_cycle_message(inst)) from None
@@ -697,12 +701,36 @@ def pareto_front(key: np.ndarray, h: np.ndarray, g: np.ndarray) -> np.ndarray:
 _SMALL_GROUP = 32  # `_front_grouped` sorts groups up to this size by insertion
 
 
+@njit(cache=True)
+def _group_front(h, g, order, keep):  # pragma: no cover - compiled
+    """One group's rows (h, g in input order): by g ascending then h descending (stable),
+    keep[q] for each row whose h beats every h before it. Groups of up to `_SMALL_GROUP`
+    rows (nearly all: 12 on average at 1,000 robots) are sorted by insertion in `order` (a
+    buffer of that size), larger ones by two stable argsorts."""
+    m = len(h)
+    if m <= _SMALL_GROUP:
+        for p in range(m):  # insertion: stable, by (g, -h)
+            at = p
+            while at > 0 and (
+                g[order[at - 1]] > g[p] or (g[order[at - 1]] == g[p] and h[order[at - 1]] < h[p])
+            ):
+                order[at] = order[at - 1]
+                at -= 1
+            order[at] = p
+        by_g = order[:m]
+    else:
+        by_h = np.argsort(-h, kind="mergesort")
+        by_g = by_h[np.argsort(g[by_h], kind="mergesort")]
+    best = -np.inf
+    for p in by_g:
+        if h[p] > best:
+            keep[p] = True
+            best = h[p]
+
+
 @njit("boolean[::1](int64[::1], float64[::1], float64[::1])", cache=True)
 def _front_grouped(key, h, g):  # pragma: no cover - compiled
-    """Grouped by key: in each group, by g ascending then h descending (stable), keep a row
-    iff its h beats every h before it. Groups of up to `_SMALL_GROUP` rows (nearly all: 12
-    on average at 1,000 robots) are sorted in place by insertion, larger ones by two stable
-    argsorts."""
+    """Grouped by key: in each group, the rows `_group_front` keeps."""
     keep = np.zeros(len(key), dtype=np.bool_)
     order = np.empty(_SMALL_GROUP, dtype=np.int64)
     i = 0
@@ -710,28 +738,90 @@ def _front_grouped(key, h, g):  # pragma: no cover - compiled
         j = i + 1
         while j < len(key) and key[j] == key[i]:
             j += 1
-        if j - i <= _SMALL_GROUP:
-            for q in range(j - i):  # insertion: stable, by (g, -h)
-                p = i + q
-                at = q
-                while at > 0 and (
-                    g[order[at - 1]] > g[p]
-                    or (g[order[at - 1]] == g[p] and h[order[at - 1]] < h[p])
-                ):
-                    order[at] = order[at - 1]
-                    at -= 1
-                order[at] = p
-            by_g = order[: j - i]
-        else:
-            by_h = np.argsort(-h[i:j], kind="mergesort")
-            by_g = by_h[np.argsort(g[i:j][by_h], kind="mergesort")] + i
-        best = -np.inf
-        for p in by_g:
-            if h[p] > best:
-                keep[p] = True
-                best = h[p]
+        _group_front(h[i:j], g[i:j], order, keep[i:j])
         i = j
     return keep
+
+
+@njit(cache=True)
+def _box_front(robot, lo, hi, first, n):  # pragma: no cover - compiled
+    """`pareto_front` of the boxes' dependencies (`Passings.arcs`: source robot
+    robot[x, first[x]] reaching hi[x, first[x]], target robot the other side's, gate its lo)
+    grouped by (source, target) robot pair, read through `first` in one pass: (keep mask,
+    then the kept dependencies' source robot, h, target robot, g in box order, and their
+    indices by pair, each pair's by g: `implied_through_one_robot`'s `by_pair`). The pairs
+    by two stable counting sorts (target, then source: input order inside a pair, as the
+    counting sort by src * n + dst), with no per-box key, h or g array (1.5 M boxes: each
+    such array is 12 MB of fresh memory)."""
+    nb = len(first)
+    by_target = np.empty(nb, dtype=np.int32)
+    order = np.empty(nb, dtype=np.int32)
+    for side, source, target in (
+        (1, np.arange(nb).astype(np.int32), by_target),
+        (0, by_target, order),
+    ):
+        fill = np.zeros(n + 1, dtype=np.int64)
+        for x in range(nb):
+            fill[robot[x, first[x] ^ side] + 1] += 1
+        for r in range(n):
+            fill[r + 1] += fill[r]
+        for k in range(nb):
+            x = source[k]
+            c = robot[x, first[x] ^ side]
+            target[fill[c]] = x
+            fill[c] += 1
+    keep = np.zeros(nb, dtype=np.bool_)
+    pair_rank = np.empty(nb, dtype=np.int32)  # the kept boxes by pair, then g
+    n_kept = 0
+    scratch = np.empty(_SMALL_GROUP, dtype=np.int64)
+    h_of, g_of = np.empty(_SMALL_GROUP), np.empty(_SMALL_GROUP)
+    kept = np.zeros(_SMALL_GROUP, dtype=np.bool_)
+    i = 0
+    while i < nb:
+        x = order[i]
+        pair_src, pair_dst = robot[x, first[x]], robot[x, 1 - first[x]]
+        j = i + 1
+        while (
+            j < nb
+            and robot[order[j], first[order[j]]] == pair_src
+            and (robot[order[j], 1 - first[order[j]]] == pair_dst)
+        ):
+            j += 1
+        if j - i > len(h_of):
+            h_of, g_of = np.empty(2 * (j - i)), np.empty(2 * (j - i))
+            kept = np.zeros(2 * (j - i), dtype=np.bool_)
+        for q in range(j - i):
+            x = order[i + q]
+            h_of[q], g_of[q] = hi[x, first[x]], lo[x, 1 - first[x]]
+            kept[q] = False
+        _group_front(h_of[: j - i], g_of[: j - i], scratch, kept[: j - i])
+        first_kept = n_kept
+        for q in range(j - i):  # the pair's kept boxes by g (their h grows with it)
+            keep[order[i + q]] = kept[q]
+            if kept[q]:
+                at = n_kept
+                while at > first_kept and g_of[pair_rank[at - 1]] > g_of[q]:
+                    pair_rank[at] = pair_rank[at - 1]
+                    at -= 1
+                pair_rank[at] = q
+                n_kept += 1
+        for t in range(first_kept, n_kept):
+            pair_rank[t] = order[i + pair_rank[t]]
+        i = j
+    src, dst = np.empty(n_kept, dtype=np.int64), np.empty(n_kept, dtype=np.int64)
+    h, g = np.empty(n_kept), np.empty(n_kept)
+    rank_of = by_target  # free again: a kept box's index among the kept ones
+    m = 0
+    for x in range(nb):
+        if keep[x]:
+            f = first[x]
+            src[m], h[m], dst[m], g[m] = robot[x, f], hi[x, f], robot[x, 1 - f], lo[x, 1 - f]
+            rank_of[x] = m
+            m += 1
+    by_pair = np.empty(n_kept, dtype=np.int64)
+    for t in range(n_kept):
+        by_pair[t] = rank_of[pair_rank[t]]
+    return keep, src, h, dst, g, by_pair
 
 
 def _actions(n, lengths, src, h, dst, g):
@@ -779,7 +869,10 @@ def transitive_redundant(
     start: np.ndarray | None = None,
 ) -> np.ndarray:
     """Mask of the dependencies that the others imply with the robots' chains of actions (the
-    transitive reduction of an acyclic graph). For dependency u -> x, a search from both ends, a
+    transitive reduction of an acyclic graph). Those a path through one third robot implies are
+    found first by merging sorted lists (`implied_through_one_robot`: 98 % of the redundant
+    ones on the 1,000-robot plans, a third of the searches' visits saved). For each other
+    dependency u -> x, a search from both ends, a
     step on the side with the smaller frontier each time, not through u -> x: backwards from x
     over what must be finished before x starts, forwards from u over what may start only after
     u; it succeeds where they meet, or where the backward one reaches u's robot at or after u,
@@ -796,7 +889,7 @@ def transitive_redundant(
     return _reduction(bounds, before, after, finish, cap, start)[0]
 
 
-def _reduction(bounds, before, after, finish, cap, start) -> tuple[np.ndarray, int]:
+def _reduction(bounds, before, after, finish, cap, start, by_pair=None) -> tuple[np.ndarray, int]:
     """`transitive_redundant`'s mask and the number of its searches cut short."""
     offset, robot_of, index_of = node_index(bounds)
     u = (offset[before[:, 0]] + before[:, 1]).astype(np.int64)
@@ -815,8 +908,183 @@ def _reduction(bounds, before, after, finish, cap, start) -> tuple[np.ndarray, i
     node = np.empty((n_nodes + 1, _NODE_COLUMNS), dtype=width)
     _fill_records(node, offset, robot_of, index_of, in_ptr, out_ptr, low, rank, start, finish)
     edges = [a.astype(width) for a in (u[into], v[out_of], u, v)]
-    redundant, capped = _implied(node, *edges, int(cap))
+    redundant = implied_through_one_robot(len(bounds), before, after, by_pair)
+    capped = _implied(node, *edges, redundant, int(cap))
     return redundant, int(capped)
+
+
+def implied_through_one_robot(
+    n_robots: int, before: np.ndarray, after: np.ndarray, by_pair: np.ndarray | None = None
+) -> np.ndarray:
+    """Mask of the dependencies (E, 2) [robot, action] `before` -> `after` that a path through
+    one third robot implies (`_two_hop`): a subset of those the transitive reduction drops,
+    and on the dependencies of a pairwise front all that one third robot implies. `by_pair`:
+    the dependencies' indices by (source robot, target robot), each pair's by action (what
+    `_box_front` gives), else the pass sorts them."""
+    width = np.int32 if len(before) < 2**31 - 1 else np.int64
+    columns = (np.ascontiguousarray(c, dtype=width) for c in (*before.T, *after.T))
+    given = np.zeros(0, dtype=np.int64) if by_pair is None else by_pair
+    return _two_hop(n_robots, *columns, np.ascontiguousarray(given, dtype=np.int64))
+
+
+@njit(cache=True)
+def _by_pair(n, sa, sb):  # pragma: no cover - compiled
+    """The dependencies' indices by (sa, sb), input order inside a pair: two stable counting
+    sorts (by sb, then by sa)."""
+    e_count = len(sa)
+    by_target = np.empty(e_count, dtype=sa.dtype)
+    order = np.empty(e_count, dtype=sa.dtype)
+    for keys, source, target in (
+        (sb, np.arange(e_count).astype(sa.dtype), by_target),
+        (sa, by_target, order),
+    ):
+        fill = np.zeros(n + 1, dtype=np.int64)
+        for e in range(e_count):
+            fill[keys[e] + 1] += 1
+        for r in range(n):
+            fill[r + 1] += fill[r]
+        for k in range(e_count):
+            e = source[k]
+            target[fill[keys[e]]] = e
+            fill[keys[e]] += 1
+    return order
+
+
+@njit(cache=True)
+def _pair_table(n, sa, ia, sb, ib, given):  # pragma: no cover - compiled
+    """The dependencies (source robot `sa`, action `ia`; target robot `sb`, action `ib`) grouped
+    by robot pair: (order, table), `order` the dependencies by (sa, sb), then (ia, ib) inside a
+    pair, `table` a row per pair [sa, sb, start, stop, first ia, last ia, first ib, last ib,
+    monotone] over `order` (monotone: ia and ib never decrease along the pair's order, as in
+    a pairwise front). `given`: such an order if the caller has one (`_box_front`'s), used
+    as it is when it is by (sa, sb) (a pair whose actions it does not sort is only taken for
+    not monotone); else (empty) two stable counting sorts, then an insertion sort per pair (5
+    a pair on average at 1,000 robots; a stable argsort above `_SMALL_GROUP`)."""
+    e_count = len(sa)
+    grouped = len(given) == e_count
+    for k in range(1, e_count if grouped else 0):
+        x, y = given[k - 1], given[k]
+        if sa[x] > sa[y] or (sa[x] == sa[y] and sb[x] > sb[y]):
+            grouped = False
+            break
+    order = given.astype(sa.dtype) if grouped else _by_pair(n, sa, sb)
+    n_pairs = 0
+    for k in range(e_count):
+        if k == 0 or sa[order[k]] != sa[order[k - 1]] or sb[order[k]] != sb[order[k - 1]]:
+            n_pairs += 1
+    table = np.empty((n_pairs, 9), dtype=sa.dtype)
+    p, k = 0, 0
+    while k < e_count:
+        stop = k + 1
+        while (
+            stop < e_count and sa[order[stop]] == sa[order[k]] and sb[order[stop]] == sb[order[k]]
+        ):
+            stop += 1
+        if grouped:
+            pass  # the caller's order inside the pair
+        elif stop - k > _SMALL_GROUP:  # a long pair: one stable sort by (ia, ib)
+            members = order[k:stop].copy()
+            ranks = ia[members].astype(np.int64) * (np.int64(ib.max()) + 1) + ib[members]
+            order[k:stop] = members[np.argsort(ranks, kind="mergesort")]
+        short = not grouped and stop - k <= _SMALL_GROUP
+        for m in range(k + 1, stop if short else k):  # insertion (short pairs)
+            e, at = order[m], m
+            while at > k and (
+                ia[order[at - 1]] > ia[e]
+                or (ia[order[at - 1]] == ia[e] and ib[order[at - 1]] > ib[e])
+            ):
+                order[at] = order[at - 1]
+                at -= 1
+            order[at] = e
+        monotone = 1
+        for m in range(k + 1, stop):
+            if ib[order[m]] < ib[order[m - 1]] or ia[order[m]] < ia[order[m - 1]]:
+                monotone = 0
+        first, last = order[k], order[stop - 1]
+        table[p, 0], table[p, 1], table[p, 2], table[p, 3] = sa[first], sb[first], k, stop
+        table[p, 4], table[p, 5], table[p, 6], table[p, 7] = (
+            ia[first],
+            ia[last],
+            ib[first],
+            ib[last],
+        )
+        table[p, 8] = monotone
+        p += 1
+        k = stop
+    return order, table
+
+
+@njit(cache=True)
+def _two_hop(n, sa, ia, sb, ib, given):  # pragma: no cover - compiled
+    """Mask of the dependencies implied through one third robot: A's action a before B's b
+    (robot pair A -> B) goes when some C has a dependency from A's a' >= a to C's c1 and one
+    from C's c2 >= c1 to B's b' <= b (a path along A's chain, C's and B's). Where a pair's
+    dependencies grow in both actions (a pairwise front), the least c1 is that of the first
+    a' >= a and the greatest c2 that of the last b' <= b, so each triangle of pairs is one
+    merge of their sorted lists; pairs that do not grow so are left to the search. The pairs
+    into B are marked by their source robot, then the pairs out of each A into B are matched
+    against the marks; a triangle that cannot imply any of A -> B's dependencies (by the
+    pairs' first and last actions) is skipped. Sound on any graph: every dependency it marks
+    has the path it names, which avoids the dependency itself (C is neither A nor B)."""
+    order, table = _pair_table(n, sa, ia, sb, ib, given)
+    a_of, b_of = ia[order], ib[order]
+    n_pairs = len(table)
+    out_ptr = np.zeros(n + 1, dtype=np.int64)
+    in_ptr = np.zeros(n + 1, dtype=np.int64)
+    for p in range(n_pairs):
+        out_ptr[table[p, 0] + 1] += 1
+        in_ptr[table[p, 1] + 1] += 1
+    for r in range(n):
+        out_ptr[r + 1] += out_ptr[r]
+        in_ptr[r + 1] += in_ptr[r]
+    partner = table[:, 1].copy()  # pairs are by (sa, sb): those out of A are contiguous
+    fill = in_ptr[:-1].copy()
+    into = np.empty(n_pairs, dtype=np.int64)
+    for p in range(n_pairs):
+        into[fill[table[p, 1]]] = p
+        fill[table[p, 1]] += 1
+    mark = np.full(n, -1, dtype=np.int64)
+    via = np.empty(n, dtype=np.int64)
+    found = np.zeros(len(sa), dtype=np.bool_)
+    for b_robot in range(n):
+        for k in range(in_ptr[b_robot], in_ptr[b_robot + 1]):
+            q = into[k]
+            if table[q, 8]:
+                mark[table[q, 0]] = b_robot
+                via[table[q, 0]] = q
+        for k in range(in_ptr[b_robot], in_ptr[b_robot + 1]):
+            p = into[k]
+            if not table[p, 8]:
+                continue
+            left = table[p, 3] - table[p, 2]
+            for i in range(out_ptr[table[p, 0]], out_ptr[table[p, 0] + 1]):
+                if mark[partner[i]] != b_robot or not table[i, 8]:
+                    continue
+                q = via[partner[i]]  # A -> C is pair i, C -> B pair q
+                if i == p or q == p:  # C is A or B (a dependency within one robot)
+                    continue
+                if (
+                    table[i, 5] < table[p, 4]
+                    or table[q, 6] > table[p, 7]
+                    or table[i, 6] > table[q, 5]
+                ):
+                    continue
+                x, x_end = table[i, 2], table[i, 3]
+                y_first, y_end = table[q, 2], table[q, 3]
+                y = y_first - 1
+                for m in range(table[p, 2], table[p, 3]):
+                    while x < x_end and a_of[x] < a_of[m]:
+                        x += 1
+                    if x == x_end:
+                        break
+                    while y + 1 < y_end and b_of[y + 1] <= b_of[m]:
+                        y += 1
+                    if y >= y_first and b_of[x] <= a_of[y] and not found[order[m]]:
+                        found[order[m]] = True
+                        left -= 1
+                if left == 0:
+                    break
+    return found
 
 
 # One record per action for the searches (every field a visit reads, in one 64-byte line at
@@ -931,8 +1199,9 @@ def _fill_records(
 
 
 @njit(cache=True)
-def _implied(node, in_src, out_dst, u, v, cap):  # pragma: no cover - compiled
-    """`transitive_redundant`'s searches: (redundant mask, number of searches cut short).
+def _implied(node, in_src, out_dst, u, v, redundant, cap):  # pragma: no cover - compiled
+    """`transitive_redundant`'s searches: marks in `redundant` (on entry the dependencies
+    `_two_hop` found, not searched again) and returns the number of searches cut short.
     `node` holds one record per action (`_NODE_COLUMNS`; its in_ptr and out_ptr columns have
     one row more); `in_src` / `out_dst` the source / target action of each dependency in the
     CSR order of its target / source. Stamps (columns 5 and 7, -1 at first) are the
@@ -947,9 +1216,10 @@ def _implied(node, in_src, out_dst, u, v, cap):  # pragma: no cover - compiled
     k = REACH_LABELS
     back = np.empty(node.shape[0], dtype=node.dtype)
     fore = np.empty(node.shape[0], dtype=node.dtype)
-    redundant = np.zeros(len(u), dtype=np.bool_)
     capped = 0
     for e in range(len(u)):
+        if redundant[e]:  # `_two_hop` found its path
+            continue
         x, w = v[e], u[e]
         a_robot, a_index, floor = node[w, 0], node[w, 1], times[w, t0 + 1] - PLAN_TOL
         b_robot, b_index, ceiling = node[x, 0], node[x, 1], times[x, t0] + PLAN_TOL
@@ -1037,7 +1307,7 @@ def _implied(node, in_src, out_dst, u, v, cap):  # pragma: no cover - compiled
                         node[z, 7] = e
                         fore[nf] = z
                         nf += 1
-    return redundant, capped
+    return capped
 
 
 def _topological(n_nodes, offset, robot_of, u, v) -> np.ndarray | None:

@@ -28,6 +28,7 @@ from stsf.execution.dependencies import (
     acyclic,
     build_dependencies,
     graph_of,
+    implied_through_one_robot,
     pareto_front,
     read_passings,
     transitive_redundant,
@@ -268,6 +269,32 @@ def test_the_pairwise_front_keeps_what_no_other_dependency_of_its_pair_implies(s
         assert np.any(same & (h >= h[p]) & (g <= g[p]))
 
 
+@settings(max_examples=60, deadline=None)
+@given(st.integers(0, 2**31 - 1), st.integers(2, 5), st.integers(1, 120))
+def test_the_boxes_front_is_the_pairwise_front_of_their_arcs(seed, n, rows):
+    """`graph_of`'s one pass over the boxes (`_box_front`) keeps what `pareto_front` keeps of
+    `Passings.arcs()`, in box order; groups above the insertion sort's 32 rows included."""
+    from stsf.execution.dependencies import _box_front
+
+    rng = np.random.default_rng(seed)
+    robot = np.array([rng.choice(n, 2, replace=False) for _ in range(rows)], dtype=np.int64)
+    lo, hi = (rng.integers(0, 6, (rows, 2)).astype(float) for _ in range(2))  # many ties
+    first = rng.integers(0, 2, rows).astype(np.int64)
+    b = np.arange(rows)
+    src, h, dst, g = robot[b, first], hi[b, first], robot[b, 1 - first], lo[b, 1 - first]
+    want = pareto_front(src * n + dst, h, g)
+    keep, *kept, by_pair = _box_front(robot, lo, hi, first, n)
+    assert np.array_equal(keep, want)
+    for got, column in zip(kept, (src, h, dst, g), strict=True):
+        assert np.array_equal(got, column[want])
+    # by_pair: the kept ones by (source, target) robot, each pair's by g, and so by h
+    ks, kh, kd, kg = (column[want] for column in (src, h, dst, g))
+    assert np.array_equal(np.sort(by_pair), np.arange(len(ks)))
+    assert np.array_equal(by_pair, np.lexsort((kg, kd, ks)))
+    same = (ks[by_pair][1:] == ks[by_pair][:-1]) & (kd[by_pair][1:] == kd[by_pair][:-1])
+    assert np.all(np.diff(kh[by_pair])[same] > 0)
+
+
 @settings(max_examples=150, deadline=None)
 @given(timed_dependency_graphs())
 def test_the_reduction_drops_exactly_the_dependencies_the_others_imply(drawn):
@@ -283,6 +310,62 @@ def test_the_reduction_drops_exactly_the_dependencies_the_others_imply(drawn):
     )
     capped = transitive_redundant(bounds, before, after, finish, cap=2, start=start)
     assert not np.any(capped & ~got)
+
+
+def _implied_by_one_robot(before, after) -> np.ndarray:
+    """Brute force: A's a -> B's b is implied through one third robot C when C has a
+    dependency from A's a' >= a to its c1 and one from its c2 >= c1 to B's b' <= b."""
+    out = np.zeros(len(before), dtype=bool)
+    for e, ((ra, a), (rb, b)) in enumerate(zip(before.tolist(), after.tolist(), strict=True)):
+        for (ra1, a1), (rc, c1) in zip(before.tolist(), after.tolist(), strict=True):
+            if ra1 != ra or a1 < a or rc in (ra, rb):
+                continue
+            for (rc2, c2), (rb2, b2) in zip(before.tolist(), after.tolist(), strict=True):
+                if rc2 == rc and c2 >= c1 and rb2 == rb and b2 <= b:
+                    out[e] = True
+    return out
+
+
+@settings(max_examples=150, deadline=None)
+@given(timed_dependency_graphs(), st.booleans())
+def test_the_two_hop_filter_finds_the_paths_through_one_robot_and_no_more(drawn, front):
+    """`implied_through_one_robot` marks only dependencies that a path through one third robot
+    implies (any graph), and every such one where each pair's dependencies form a pairwise
+    front (both actions grow, as `graph_of` gives it): then the search never runs for them."""
+    bounds, before, after, _, _ = drawn
+    if front and len(before):
+        n = len(bounds)
+        keep = pareto_front(
+            before[:, 0] * n + after[:, 0], before[:, 1].astype(float), after[:, 1].astype(float)
+        )
+        before, after = before[keep], after[keep]
+    got = implied_through_one_robot(len(bounds), before, after)
+    want = _implied_by_one_robot(before, after)
+    assert not np.any(got & ~want)
+    # handed an order by pair (any order within a pair): the same where it sorts them itself
+    by_pair = np.lexsort((after[:, 1], after[:, 0], before[:, 0])) if len(before) else None
+    given = implied_through_one_robot(len(bounds), before, after, by_pair)
+    assert not np.any(given & ~want)
+    if front:
+        assert np.array_equal(given, got)
+    assert not np.any(got & ~_redundant_by_closure(bounds, before, after))
+    if front:
+        assert np.array_equal(got, want)
+
+
+def test_the_two_hop_filter_sorts_long_pairs_too():
+    """A pair of more than 32 dependencies, given shuffled, is sorted as a short one is: the
+    filter still finds every dependency implied through the third robot."""
+    rng = np.random.default_rng(7)
+    ab = [([0, k], [1, k + 20]) for k in range(40)]  # A -> B, growing in both
+    via = [([0, 2 * j], [2, j]) for j in range(10)]  # A -> C
+    via += [([2, j], [1, 2 * j + 5]) for j in range(10)]  # C -> B: implies A's k <= 18
+    rows = [ab[k] for k in rng.permutation(len(ab))] + via
+    before = np.array([x for x, _ in rows], dtype=np.int64)
+    after = np.array([y for _, y in rows], dtype=np.int64)
+    got = implied_through_one_robot(3, before, after)
+    want = _implied_by_one_robot(before, after)
+    assert want[:40].sum() == 19 and np.array_equal(got, want)
 
 
 def test_actions_cover_the_paths_and_the_file_round_trips(tmp_path):
