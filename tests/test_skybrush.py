@@ -188,3 +188,77 @@ def test_export_refuses_bad_input_and_writes_nothing(solved, tmp_path):
     Instance.from_dict(doc).save(other)
     assert main(["export", "skybrush", str(other), str(sol_file), "-o", str(out)]) == 2
     assert not out.exists() and not list(tmp_path.glob("*.tmp"))
+
+
+# Values where micrometres from |x| * 1e6 could round otherwise than Python's "%.6f": halves
+# (exact and inexact in binary), negatives that round to zero, signed zeros, large values.
+TRICKY = [0.0078125, -0.0078125, 2.5e-6, 1.0000005, -1e-7, -0.0, 0.0, 123.4565, 999999.9999995]
+
+
+@settings(max_examples=60, deadline=None)
+@given(
+    st.lists(
+        st.one_of(st.floats(-1e6, 1e6), st.sampled_from(TRICKY), st.integers(-5000, 5000)),
+        min_size=3,
+        max_size=60,
+    )
+)
+def test_compiled_csv_lines_are_pythons_formatting_and_read_back_as_float_does(values):
+    from stsf.benchmarks.instances.skybrush import _csv_rows, _fast_rows, _track_text, track_csv
+
+    k = len(values) // 3
+    positions = np.array(values[: 3 * k], dtype=float).reshape(k, 3) / np.array([1, 7, 1e3])
+    stamps = np.arange(k, dtype=np.int64) * 41
+    colors = (np.arange(3 * k).reshape(k, 3) * 37) % 256
+    data = track_csv(stamps, positions, colors)
+    assert data == _track_text(stamps, positions, colors).encode()
+    fast = _fast_rows(data)
+    assert fast is not None and fast.tobytes() == _csv_rows(data.decode(), "x").tobytes()
+
+
+def test_a_csv_of_other_layout_is_read_by_the_csv_module(tmp_path):
+    """Lines the compiled reader does not take (CR LF, spaces, no colours, exponents, blank
+    lines, no header) are read as Skybrush reads them; a bad one is named."""
+    out = tmp_path / "other.zip"
+    with zipfile.ZipFile(out, "w") as zf:
+        zf.writestr("a.csv", "Time_msec,x_m,y_m,z_m\r\n0,1.5,2,3\r\n\r\n1000, 1e1,2,3\r\n")
+        zf.writestr("sub/b.csv", "0,-0.25,0,1,1,2,3\n500,-.5,0,1,4,5,6")
+    tracks = read_show_zip(out)
+    assert tracks["a"].positions.tolist() == [[1.5, 2, 3], [10, 2, 3]]
+    assert tracks["a"].colors.tolist() == [[255, 255, 255]] * 2
+    assert tracks["b"].times.tolist() == [0, 0.5] and tracks["b"].positions[1, 0] == -0.5
+    with zipfile.ZipFile(out, "a") as zf:
+        zf.writestr("c.csv", "0,1,2,x\n")
+    with pytest.raises(InputError, match=r"c\.csv line 1: bad row"):
+        read_show_zip(out)
+
+
+def test_the_show_is_written_and_checked_in_blocks(tmp_path, monkeypatch):
+    """With blocks of a few drones and frames (BLOCK_BYTES made small; the last block shorter), the ZIP is the same
+    bytes as in one block, and the check finds the closest pair and the largest error."""
+    from stsf.benchmarks.instances import skybrush
+
+    rng = np.random.default_rng(3)
+    ms = np.arange(43, dtype=np.int64) * 50
+    pos = rng.uniform(-30, 30, (43, 11, 3))
+    pos[17, 4], pos[17, 9] = [1.0, 2.0, 3.0], [1.0, 2.0, 5.5]  # the closest pair: 2.5 m
+    ids = [f"d{k}" for k in range(11)]
+    colors = rng.integers(0, 256, (43, 11, 3))
+    one, blocks = tmp_path / "one.zip", tmp_path / "blocks.zip"
+    skybrush.write_show_zip(one, ids, ms, pos, frame_colors=colors)
+    monkeypatch.setattr(skybrush, "BLOCK_BYTES", 24 * 43 * 3)  # 3 drones, or 11 frames
+    assert skybrush.drone_block(43) == 3 and skybrush.frame_block(11) == 11
+    skybrush.write_show_zip(blocks, ids, ms, pos, frame_colors=colors)
+    assert one.read_bytes() == blocks.read_bytes()
+    plan = pos.copy()
+    plan[5, 7, 2] += 0.01  # a planned position 1 cm from what was written
+    i, j = np.triu_indices(11, 1)
+    gaps = np.linalg.norm(pos[:, i] - pos[:, j], axis=2)
+    assert gaps.min() == pytest.approx(2.5)  # the planted pair is the closest
+    deviation, closest = skybrush.check_show_zip(blocks, ids, ms, lambda a, b: plan[:, a:b], 3.0)
+    assert deviation == pytest.approx(0.01, abs=2e-6) and closest == pytest.approx(2.5, abs=2e-6)
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["blocks.zip", "one.zip"]  # no spill
+    _, far = skybrush.check_show_zip(blocks, ids, ms, lambda a, b: plan[:, a:b], 1.9)
+    assert far == np.inf  # exact only within 1.25 safety distances: none is that close
+    with pytest.raises(InputError, match="drones read back differ"):
+        skybrush.check_show_zip(blocks, ids[:-1], ms, lambda a, b: plan[:, a:b], 3.0)

@@ -7,6 +7,7 @@ colours and read back to check it; optionally the whole show as one plan (`--tim
 from __future__ import annotations
 
 import argparse
+import math
 import sys
 import time
 from pathlib import Path
@@ -138,7 +139,9 @@ def run_show(
 
 
 def _zip_too_large(show, fps: float, memory_limit: float | None) -> str | None:
-    """Why the zipped-CSV show at `fps` would not fit in the memory budget (None if it fits)."""
+    """Why the zipped-CSV show at `fps` would not fit in the memory budget (None if it fits):
+    what its writer and read-back hold at most (`skybrush.show_zip_bytes`: a block of drones
+    with every sample, a block of frames with every drone), and the frame rate that fits."""
     from ...planners.conflicts import default_memory_limit
     from ..instances.skybrush import sample_times_ms, show_zip_bytes
 
@@ -147,11 +150,15 @@ def _zip_too_large(show, fps: float, memory_limit: float | None) -> str | None:
     needed = show_zip_bytes(samples, drones)
     if needed <= limit:
         return None
-    most = fps * limit / needed
+    fits, over = 0, samples  # the most samples that fit: needed grows with the samples
+    while over - fits > 1:
+        mid = (fits + over) // 2
+        fits, over = (mid, over) if show_zip_bytes(mid, drones) <= limit else (fits, mid)
+    most = max(fits - 2, 0) / max(show.duration, 1e-9)
     return (
         f"the ZIP of {drones} drones at {fps:g} fps ({samples} samples) needs about "
         f"{needed / 1e9:.1f} GB, above the memory limit of {limit / 1e9:.1f} GB "
-        f"(--memory-limit): give --fps {most:.2f} or less"
+        f"(--memory-limit): give --fps {math.floor(most * 100) / 100:.2f} or less"
     )
 
 
@@ -224,28 +231,44 @@ def _write_timeline(instance, trajectories, prefix: str) -> None:
 def _write_zip(show, instance, trajectories, target: str, fps: float) -> bool:
     """The zipped-CSV show with each scene's colours, read back and compared with the plan;
     False (the reason on stderr) if what was read differs by 2 cm or more or two drones are
-    closer than the safety distance in a frame."""
-    import numpy as np
-
-    from ..instances.skybrush import check_show_zip, sample_times_ms, write_show_zip
-    from ..plots.animate import sample_motion
+    closer than the safety distance in a frame. Both sample the plan a block of drones at a
+    time (skybrush.py: memory bounded by a block, not by the show)."""
+    from ..instances.skybrush import CLOSE_REACH, check_show_zip, sample_times_ms, write_show_blocks
 
     times_ms = sample_times_ms(show.duration, fps)
-    positions = np.asarray(sample_motion(instance, trajectories, times_ms / 1000.0).positions)
     ids = [r.id for r in instance.robots]
-    colors = show.colors_at(times_ms / 1000.0)
-    write_show_zip(
-        target, ids, times_ms, positions, source=show.storyboard.source, frame_colors=colors
-    )
-    deviation, closest = check_show_zip(target, ids, times_ms, positions)
+    planned = _block_sampler(instance, trajectories, times_ms / 1000.0)
+
+    def block(lo: int, hi: int):
+        return planned(lo, hi), show.colors_at(times_ms / 1000.0, slice(lo, hi))
+
+    write_show_blocks(target, ids, times_ms, block, show.storyboard.source)
     safety = show.storyboard.limits.safety_distance
+    deviation, closest = check_show_zip(target, ids, times_ms, planned, safety)
+    apart = (
+        f"closest two drones {closest:.3f} m apart"
+        if closest < float("inf")
+        else f"no two drones within {CLOSE_REACH * safety:g} m"
+    )
     print(
         f"wrote {target}: {len(ids)} drones, {len(times_ms)} samples at {fps:g} fps (0 to "
         f"{times_ms[-1] / 1000.0:.3f} s); read back: positions within {deviation:.2e} m of the "
-        f"plan, closest two drones {closest:.3f} m apart (safety distance {safety:g} m)",
+        f"plan, {apart} (safety distance {safety:g} m)",
         file=sys.stderr,
     )
     if deviation >= ZIP_POSITION_TOL or closest < safety * (1 - 1e-9):
         print(f"stsf: show: {target}: the show read back is not the plan", file=sys.stderr)
         return False
     return True
+
+
+def _block_sampler(instance, trajectories, times):
+    """positions (F, hi - lo, 3) of drones lo..hi of the plan at `times`."""
+    from ...planners.instance import Instance
+    from ..plots.animate import sample_motion
+
+    def planned(lo: int, hi: int):
+        part = Instance(instance.name, instance.robots[lo:hi], {})
+        return sample_motion(part, trajectories[lo:hi], times).positions
+
+    return planned

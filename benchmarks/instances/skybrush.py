@@ -21,8 +21,9 @@ from __future__ import annotations
 import csv
 import io
 import math
+import tempfile
 import zipfile
-from collections.abc import Mapping, Sequence
+from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -258,16 +259,43 @@ def sample_times_ms(duration: float, fps: float) -> np.ndarray:
     return ms
 
 
-# What writing and reading back a zipped-CSV show holds at once, in (samples, drones, 3) arrays
-# of 8 bytes: the sampled positions, the colours, the positions read back and the tracks read
-# (positions and colours per drone). 20,000 drones at 24 fps over 800 s passed 18 GB before
-# the read-back.
-ZIP_ARRAYS = 5
+# ----------------------------------------------------------------------------- zipped CSV
+#
+# A show is written and checked in blocks so that memory is bounded by a block, not by the
+# show (20,000 drones over 800 s at 24 fps are 9 GB of positions alone): the writer samples a
+# block of drones (every sample), writes their CSVs and forgets them; the check reads the CSVs
+# back drone by drone (compared with the plan, re-sampled by block), spills what it read to a
+# temporary file beside the ZIP, and reads that back a block of frames at a time (every drone)
+# for the separation check. A block of positions is at most BLOCK_BYTES.
+BLOCK_BYTES = 1 << 26
+TRACK_BYTES = 400  # per sample, one drone's CSV being made or read (text, buffers, parse)
+TREE_BYTES = 200  # per drone, one frame's k-d tree and its pairs
+DRONE_BLOCK_ARRAYS = 5  # (samples, drones, 3) arrays of the check: read, planned, difference,
+# their distances and the sampling's temporaries
+FRAME_BLOCK_ARRAYS = 2  # (frames, drones, 3): the block of frames and one piece read into it
+CLOSE_REACH = 1.25  # the closest two drones are reported exactly within this many safety distances
+
+
+def drone_block(samples: int) -> int:
+    """Drones a block of the writer and of the read-back holds (every sample of each)."""
+    return max(1, BLOCK_BYTES // (24 * max(1, samples)))
+
+
+def frame_block(drones: int) -> int:
+    """Frames a block of the separation check holds (every drone in each)."""
+    return max(1, BLOCK_BYTES // (24 * max(1, drones)))
 
 
 def show_zip_bytes(samples: int, drones: int) -> int:
-    """Memory that `write_show_zip` and `check_show_zip` of this many samples and drones need."""
-    return ZIP_ARRAYS * samples * drones * 3 * 8
+    """Memory that `write_show_blocks` and `check_show_zip` of this many samples and drones
+    hold at most (the larger of the check's two phases; the writer holds less)."""
+    by_drones = DRONE_BLOCK_ARRAYS * 24 * samples * min(drones, drone_block(samples))
+    by_frames = FRAME_BLOCK_ARRAYS * 24 * drones * min(samples, frame_block(drones))
+    return max(by_drones + TRACK_BYTES * samples, by_frames + TREE_BYTES * drones)
+
+
+# positions (F, b, 3) and colours (F, b, 3) of drones lo..hi
+Block = Callable[[int, int], tuple[np.ndarray, np.ndarray]]
 
 
 def write_show_zip(
@@ -279,46 +307,141 @@ def write_show_zip(
     source: str = "<instance>",
     frame_colors: np.ndarray | None = None,
 ) -> None:
-    """Write a zipped-CSV show: `<id>.csv` per drone, header `Time_msec,x_m,y_m,z_m,Red,Green,
-    Blue`, one line per sample (positions (F, n, 3), micrometre precision, so a written
-    separation is within 2e-6 m of the plan's), the drone's colour (white when unknown), or its
-    colour at each sample (`frame_colors` (F, n, 3): a show whose scenes light drones anew).
-    Written to a temporary file first: nothing is left behind on an error."""
-    check_file_names(ids, source)
-    palette = {rid: tuple((colors or {}).get(rid, WHITE)) for rid in ids}
+    """`write_show_blocks` of sampled positions (F, n, 3): each drone's colour (white when
+    unknown), or its colour at each sample (`frame_colors` (F, n, 3))."""
     positions = np.asarray(positions, dtype=float)
     if positions.shape != (len(times_ms), len(ids), 3):
         raise ValueError(f"positions must be (samples, drones, 3), got {positions.shape}")
     if frame_colors is not None and np.shape(frame_colors) != positions.shape:
         raise ValueError(f"frame_colors must be (samples, drones, 3), got {np.shape(frame_colors)}")
+    palette = np.array([tuple((colors or {}).get(rid, WHITE)) for rid in ids], dtype=np.int64)
+
+    def block(lo: int, hi: int) -> tuple[np.ndarray, np.ndarray]:
+        if frame_colors is not None:
+            return positions[:, lo:hi], np.asarray(frame_colors[:, lo:hi], dtype=np.int64)
+        return positions[:, lo:hi], np.broadcast_to(palette[lo:hi], (len(times_ms), hi - lo, 3))
+
+    write_show_blocks(target, ids, times_ms, block, source)
+
+
+def write_show_blocks(
+    target: str | Path, ids: Sequence[str], times_ms: np.ndarray, block: Block, source: str
+) -> None:
+    """Write a zipped-CSV show: `<id>.csv` per drone, header `Time_msec,x_m,y_m,z_m,Red,Green,
+    Blue`, one line per sample (micrometre precision, so a written separation is within
+    2e-6 m of the plan's) with the drone's colour at that sample. `block(lo, hi)` gives the
+    positions and colours (F, hi - lo, 3) of drones lo..hi, asked for `drone_block` drones at
+    a time. Written to a temporary file first: nothing is left behind on an error."""
+    check_file_names(ids, source)
     path = Path(target)
     tmp = path.with_name(path.name + ".tmp")
-    stamps = [int(t) for t in times_ms]
+    stamps = np.asarray(times_ms, dtype=np.int64)
+    step = drone_block(len(stamps))
     try:
         with zipfile.ZipFile(tmp, "w", compression=zipfile.ZIP_DEFLATED) as zf:
-            for k, rid in enumerate(ids):
-                if frame_colors is None:
-                    tails = [",{},{},{}\n".format(*palette[rid])] * len(stamps)
-                else:
-                    tails = [
-                        f",{r},{g},{b}\n" for r, g, b in np.asarray(frame_colors)[:, k].tolist()
-                    ]
-                xs, ys, zs = positions[:, k, :].T.tolist()
-                body = (
-                    CSV_HEADER
-                    + "\n"
-                    + "".join(
-                        f"{t},{x:.6f},{y:.6f},{z:.6f}{tail}"
-                        for t, x, y, z, tail in zip(stamps, xs, ys, zs, tails, strict=True)
-                    )
-                )
-                info = zipfile.ZipInfo(f"{rid}.csv", date_time=ZIP_TIME)
-                info.compress_type = zipfile.ZIP_DEFLATED
-                zf.writestr(info, body.encode("ascii", errors="strict"))
+            for lo in range(0, len(ids), step):
+                hi = min(len(ids), lo + step)
+                positions, colors = block(lo, hi)
+                for k in range(hi - lo):
+                    info = zipfile.ZipInfo(f"{ids[lo + k]}.csv", date_time=ZIP_TIME)
+                    info.compress_type = zipfile.ZIP_DEFLATED
+                    zf.writestr(info, track_csv(stamps, positions[:, k], colors[:, k]))
+                del positions, colors
         tmp.replace(path)
     except BaseException:
         tmp.unlink(missing_ok=True)
         raise
+
+
+def track_csv(stamps: np.ndarray, positions: np.ndarray, colors: np.ndarray) -> bytes:
+    """One drone's CSV: the header and `Time_msec,x,y,z,R,G,B` a sample, positions as
+    Python's `f"{x:.6f}"` writes them (compiled: micrometres from |x| * 1e6 rounded, and
+    Python's own formatting where that product is too close to a half to be sure)."""
+    positions = np.asarray(positions, dtype=float)
+    colors = np.asarray(colors, dtype=np.int64)
+    size = np.abs(positions)
+    if not np.all(size < 1e9):  # not finite, or beyond what the compiled writer formats
+        return _track_text(stamps, positions, colors).encode("ascii", errors="strict")
+    scaled = size * 1e6
+    micro = np.rint(scaled).astype(np.int64)
+    doubt = np.abs(scaled - np.floor(scaled) - 0.5) <= 4 * np.spacing(scaled)
+    for f, c in zip(*np.nonzero(doubt), strict=True):
+        micro[f, c] = int(f"{size[f, c]:.6f}".replace(".", ""))
+    out = np.empty(len(CSV_HEADER) + 1 + len(stamps) * 128, dtype=np.uint8)
+    out[: len(CSV_HEADER) + 1] = np.frombuffer((CSV_HEADER + "\n").encode("ascii"), np.uint8)
+    end = _kernel("_csv_lines")(
+        stamps, micro, np.signbit(positions), colors, out, len(CSV_HEADER) + 1
+    )
+    return out[:end].tobytes()
+
+
+def _track_text(stamps: np.ndarray, positions: np.ndarray, colors: np.ndarray) -> str:
+    """`track_csv` in Python, for values the compiled writer does not format."""
+    xs, ys, zs = positions.T.tolist()
+    tails = [f",{r},{g},{b}\n" for r, g, b in colors.tolist()]
+    return (
+        CSV_HEADER
+        + "\n"
+        + "".join(
+            f"{t},{x:.6f},{y:.6f},{z:.6f}{tail}"
+            for t, x, y, z, tail in zip(stamps.tolist(), xs, ys, zs, tails, strict=True)
+        )
+    )
+
+
+_KERNELS: dict[str, Any] = {}
+
+
+def _kernel(name: str) -> Any:
+    """`_csv_lines` or `_csv_rows` compiled by numba (imported here: only ZIPs need them)."""
+    if name not in _KERNELS:
+        from numba import njit
+
+        _KERNELS[name] = njit(cache=True)(globals()[name])
+    return _KERNELS[name]
+
+
+def _csv_lines(stamps, micro, negative, colors, out, pos):  # pragma: no cover (numba)
+    """Write `t,x,y,z,r,g,b\\n` a sample into `out` from `pos` (x: micrometres and sign);
+    returns the end. Integers are written as Python's str() does."""
+    digits = np.empty(24, np.uint8)
+    for f in range(len(stamps)):
+        for c in range(7):
+            if c > 0:
+                out[pos] = 44  # ','
+                pos += 1
+            if 1 <= c <= 3:
+                value = micro[f, c - 1]
+                if negative[f, c - 1]:
+                    out[pos] = 45  # '-'
+                    pos += 1
+                whole, frac = value // 1000000, value % 1000000
+            else:
+                value = stamps[f] if c == 0 else colors[f, c - 4]
+                if value < 0:
+                    out[pos] = 45
+                    pos += 1
+                    value = -value
+                whole, frac = value, -1
+            k = 0
+            while True:
+                digits[k] = 48 + whole % 10
+                whole //= 10
+                k += 1
+                if whole == 0:
+                    break
+            for d in range(k):
+                out[pos + d] = digits[k - 1 - d]
+            pos += k
+            if frac >= 0:
+                out[pos] = 46  # '.'
+                for d in range(6, 0, -1):
+                    out[pos + d] = 48 + frac % 10
+                    frac //= 10
+                pos += 7
+        out[pos] = 10  # '\n'
+        pos += 1
+    return pos
 
 
 @dataclass(frozen=True)
@@ -331,68 +454,184 @@ class DroneTrack:
 def read_show_zip(path: str | Path) -> dict[str, DroneTrack]:
     """Read a zipped-CSV show as Skybrush does (name = file name without .csv, optional
     header, colours optional and white when absent); `InputError` names the entry and line."""
-    source = str(path)
-    tracks: dict[str, DroneTrack] = {}
+    with _open_zip(path) as zf:
+        entries = _drone_entries(zf, str(path))
+        return {name: read_track(zf, entry, str(path)) for name, entry in entries.items()}
+
+
+def _open_zip(path: str | Path) -> zipfile.ZipFile:
     try:
-        zf = zipfile.ZipFile(path)
+        return zipfile.ZipFile(path)
     except (OSError, zipfile.BadZipFile) as exc:
-        raise InputError(f"{source}: not a readable ZIP file: {exc}") from None
-    with zf:
-        for entry in zf.namelist():
-            if entry.endswith("/"):
+        raise InputError(f"{path}: not a readable ZIP file: {exc}") from None
+
+
+def _drone_entries(zf: zipfile.ZipFile, source: str) -> dict[str, str]:
+    """Drone name (file name without .csv) -> entry, in the ZIP's order."""
+    entries: dict[str, str] = {}
+    for entry in zf.namelist():
+        if entry.endswith("/"):
+            continue
+        name = Path(entry).stem
+        if name in entries:
+            raise InputError(f"{source}: two files for drone {name!r}")
+        entries[name] = entry
+    return entries
+
+
+def read_track(zf: zipfile.ZipFile, entry: str, source: str) -> DroneTrack:
+    """One drone's CSV: compiled for lines as `track_csv` writes them (plain decimals, seven
+    fields; the same floats Python's float() gives), else with the csv module."""
+    data = zf.read(entry)
+    table = _fast_rows(data)
+    if table is None:
+        table = _csv_rows(data.decode("ascii", errors="replace"), f"{source}: {entry}")
+    return DroneTrack(table[:, 0] / 1000.0, table[:, 1:4], table[:, 4:7].astype(int))
+
+
+def _fast_rows(data: bytes) -> np.ndarray | None:
+    """(F, 7) from plain lines `t,x,y,z,r,g,b` after an optional `Time...` header; None for
+    anything else (the csv module reads it then)."""
+    start = 0
+    if data[:1] not in b"-0123456789" or not data:
+        start = data.find(b"\n") + 1
+        if start == 0 or not data[:start].lstrip().lower().startswith(b"time"):
+            return None
+    buf = np.frombuffer(data, dtype=np.uint8)
+    out = np.empty((data.count(b"\n", start) + 1, 7))
+    rows = _kernel("_parse_rows")(buf, start, out)
+    return None if rows < 0 else out[:rows]
+
+
+_TENS = np.array([float(f"1e{k}") for k in range(16)])  # exact powers of ten
+
+
+def _parse_rows(buf, pos, out):  # pragma: no cover (numba)
+    """Rows of seven plain decimals (`-?digits(.digits)?`, colours `digits`, at most 15
+    digits) into `out`; a value is mantissa / 10^k, correctly rounded as float() is. The
+    number of rows, or -1 at anything else (a blank line, a space, an exponent, CR LF)."""
+    tens = _TENS
+    n, row = len(buf), 0
+    while pos < n:
+        for c in range(7):
+            negative = c <= 3 and buf[pos] == 45
+            if negative:
+                pos += 1
+            mantissa, count, scale = 0, 0, -1
+            while pos < n:
+                ch = buf[pos]
+                if 48 <= ch <= 57:
+                    mantissa = mantissa * 10 + (ch - 48)
+                    count += 1
+                    if scale >= 0:
+                        scale += 1
+                elif ch == 46 and 1 <= c <= 3 and scale < 0 and count > 0:
+                    scale = 0
+                else:
+                    break
+                pos += 1
+            if count == 0 or count > 15 or scale == 0:
+                return -1
+            value = mantissa / tens[max(scale, 0)]
+            out[row, c] = -value if negative else value
+            if c < 6:
+                if pos >= n or buf[pos] != 44:
+                    return -1
+                pos += 1
+        if pos < n:
+            if buf[pos] != 10:
+                return -1
+            pos += 1
+        row += 1
+    return row
+
+
+def _csv_rows(text: str, where: str) -> np.ndarray:
+    """(F, 7) times [ms], positions and colours (white when absent) of one drone's CSV."""
+    rows: list[list[float]] = []
+    first = True
+    for line_no, row in enumerate(csv.reader(io.StringIO(text)), start=1):
+        if not row:
+            continue
+        if first:  # the first non-empty line may be the header
+            first = False
+            if row[0].strip().lower().startswith("time"):
                 continue
-            name = Path(entry).stem
-            if name in tracks:
-                raise InputError(f"{source}: two files for drone {name!r}")
-            text = zf.read(entry).decode("ascii", errors="replace")
-            rows: list[list[float]] = []
-            first = True
-            for line_no, row in enumerate(csv.reader(io.StringIO(text)), start=1):
-                if not row:
-                    continue
-                if first:  # the first non-empty line may be the header
-                    first = False
-                    if row[0].strip().lower().startswith("time"):
-                        continue
-                try:
-                    values = [float(v) for v in row[:4]]
-                    rgb = [int(v) for v in row[4:7]] if len(row) > 4 else list(WHITE)
-                except ValueError:
-                    raise InputError(f"{source}: {entry} line {line_no}: bad row {row!r}") from None
-                if len(values) != 4 or len(rgb) != 3:
-                    raise InputError(f"{source}: {entry} line {line_no}: bad row {row!r}")
-                rows.append(values + rgb)
-            table = np.array(rows, dtype=float).reshape(-1, 7)
-            tracks[name] = DroneTrack(
-                table[:, 0] / 1000.0, table[:, 1:4], table[:, 4:7].astype(int)
-            )
-    return tracks
+        try:
+            values = [float(v) for v in row[:4]]
+            rgb = [int(v) for v in row[4:7]] if len(row) > 4 else list(WHITE)
+        except ValueError:
+            raise InputError(f"{where} line {line_no}: bad row {row!r}") from None
+        if len(values) != 4 or len(rgb) != 3:
+            raise InputError(f"{where} line {line_no}: bad row {row!r}")
+        rows.append(values + rgb)
+    return np.array(rows, dtype=float).reshape(-1, 7)
 
 
 def check_show_zip(
-    path: str | Path, ids: Sequence[str], times_ms: np.ndarray, positions: np.ndarray
+    path: str | Path,
+    ids: Sequence[str],
+    times_ms: np.ndarray,
+    planned: Callable[[int, int], np.ndarray],
+    safety: float,
 ) -> tuple[float, float]:
-    """Read a written show back (`read_show_zip`) and compare it with the positions it was
-    written from: (the largest distance between a read and a planned position, the smallest
-    distance between two drones in any frame). `InputError` if drones or times differ."""
+    """Read a written show back (as `read_show_zip` does) and compare it with the plan
+    (`planned(lo, hi)`: positions (F, hi - lo, 3) of drones lo..hi): (the largest distance
+    between a read and a planned position, the smallest distance between two drones in any
+    frame, exact up to CLOSE_REACH safety distances, inf if no two came that close).
+    `InputError` if drones or times differ. Memory: `show_zip_bytes`."""
+    samples, step = len(times_ms), drone_block(len(times_ms))
+    expected = np.asarray(times_ms, dtype=float) / 1000.0
+    deviation = 0.0
+    with _open_zip(path) as zf, tempfile.TemporaryFile(dir=Path(path).parent) as spill:
+        entries = _drone_entries(zf, str(path))
+        if sorted(entries) != sorted(ids):
+            raise InputError(f"{path}: the drones read back differ from the show's")
+        for lo in range(0, len(ids), step):
+            hi = min(len(ids), lo + step)
+            read = np.empty((samples, hi - lo, 3))
+            for k, rid in enumerate(ids[lo:hi]):
+                track = read_track(zf, entries[rid], str(path))
+                if track.times.shape != expected.shape or np.any(
+                    np.abs(track.times - expected) > 1e-9
+                ):
+                    raise InputError(f"{path}: drone {rid!r}: other sample times than written")
+                read[:, k] = track.positions
+            if read.size:
+                deviation = max(
+                    deviation, float(np.linalg.norm(read - planned(lo, hi), axis=2).max())
+                )
+            read.tofile(spill)
+            del read
+        closest = _closest_pair(spill, samples, len(ids), step, CLOSE_REACH * safety)
+    return deviation, closest
+
+
+def _closest_pair(spill, samples: int, drones: int, step: int, reach: float) -> float:
+    """The closest two drones in any frame of the spilled positions (drone blocks of `step`
+    drones, every sample of each, one after another), found by k-d tree pairs within
+    `reach` a frame; inf when none is that close."""
     from scipy.spatial import cKDTree
 
-    tracks = read_show_zip(path)
-    if sorted(tracks) != sorted(ids):
-        raise InputError(f"{path}: the drones read back differ from the show's")
-    expected = np.asarray(times_ms, dtype=float) / 1000.0
-    read = np.empty_like(np.asarray(positions, dtype=float))
-    for k, rid in enumerate(ids):
-        track = tracks[rid]
-        if track.times.shape != expected.shape or np.any(np.abs(track.times - expected) > 1e-9):
-            raise InputError(f"{path}: drone {rid!r}: other sample times than written")
-        read[:, k] = track.positions
-    deviation = float(np.linalg.norm(read - positions, axis=2).max()) if read.size else 0.0
     closest = math.inf
-    for frame in read:
-        if len(frame) > 1:
-            closest = min(closest, float(cKDTree(frame).query(frame, k=2)[0][:, 1].min()))
-    return deviation, closest
+    if drones < 2:
+        return closest
+    frames = frame_block(drones)
+    buf = np.empty((min(frames, samples), drones, 3))
+    for f0 in range(0, samples, frames):
+        f1 = min(samples, f0 + frames)
+        for lo in range(0, drones, step):
+            width = min(drones, lo + step) - lo
+            spill.seek((lo * samples + f0 * width) * 24)
+            piece = np.fromfile(spill, dtype=float, count=(f1 - f0) * width * 3)
+            buf[: f1 - f0, lo : lo + width] = piece.reshape(f1 - f0, width, 3)
+        for frame in buf[: f1 - f0]:
+            tree = cKDTree(frame, balanced_tree=False, compact_nodes=False)
+            pairs = tree.query_pairs(reach, output_type="ndarray")
+            if len(pairs):
+                gaps = np.linalg.norm(frame[pairs[:, 0]] - frame[pairs[:, 1]], axis=1)
+                closest = min(closest, float(gaps.min()))
+    return closest
 
 
 __all__ = [
@@ -406,5 +645,7 @@ __all__ = [
     "read_static_csv",
     "sample_times_ms",
     "show_zip_bytes",
+    "track_csv",
+    "write_show_blocks",
     "write_show_zip",
 ]

@@ -380,11 +380,11 @@ class ShowPlan:
     def duration(self) -> float:
         return self.starts[-1] + self.steps[-1].actuation_time if self.steps else 0.0
 
-    def colors_at(self, times: np.ndarray) -> np.ndarray:
-        """(F, n, 3) every drone's colour at each time."""
+    def colors_at(self, times: np.ndarray, drones: slice = slice(None)) -> np.ndarray:
+        """(F, n, 3) every drone's colour at each time (of the drones in `drones`)."""
         starts = np.array(self.starts)
         which = np.clip(np.searchsorted(starts, times, side="right") - 1, 0, len(starts) - 1)
-        table = np.stack([step.colors for step in self.steps])
+        table = np.stack([step.colors[drones] for step in self.steps])
         return table[which]
 
     def timeline(self) -> tuple[Instance, list[Trajectory]]:
