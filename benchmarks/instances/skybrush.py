@@ -312,13 +312,15 @@ def write_show_zip(
     positions = np.asarray(positions, dtype=float)
     if positions.shape != (len(times_ms), len(ids), 3):
         raise ValueError(f"positions must be (samples, drones, 3), got {positions.shape}")
-    if frame_colors is not None and np.shape(frame_colors) != positions.shape:
-        raise ValueError(f"frame_colors must be (samples, drones, 3), got {np.shape(frame_colors)}")
+    if frame_colors is not None:
+        frame_colors = np.asarray(frame_colors, dtype=np.int64)
+        if frame_colors.shape != positions.shape:
+            raise ValueError(f"frame_colors must be (samples, drones, 3), got {frame_colors.shape}")
     palette = np.array([tuple((colors or {}).get(rid, WHITE)) for rid in ids], dtype=np.int64)
 
     def block(lo: int, hi: int) -> tuple[np.ndarray, np.ndarray]:
         if frame_colors is not None:
-            return positions[:, lo:hi], np.asarray(frame_colors[:, lo:hi], dtype=np.int64)
+            return positions[:, lo:hi], frame_colors[:, lo:hi]
         return positions[:, lo:hi], np.broadcast_to(palette[lo:hi], (len(times_ms), hi - lo, 3))
 
     write_show_blocks(target, ids, times_ms, block, source)
