@@ -70,6 +70,8 @@ EXPANSIONS_PER_STEP = 160
 # row burned it; the makespan stayed at 512-534 over 40 s of CPU where with 2 it reached 467-473,
 # and with 3 478).
 LAST_ARRIVER_WEIGHT = 2
+# `_next_chunk_pays` expects the next chunk of a refinement to cut what this many did last.
+PAYING_WINDOW = 3
 # What `lacam` may hold by default: its goal-distance table and its search nodes (a sixth of
 # this machine's 24 GiB; 10,000 agents on warehouse-20-40-10-2-2 need 0.78 GB of table and
 # 0.12 MB per node).
@@ -1187,18 +1189,15 @@ def _group_leader(
 def _next_chunk_pays(gains: list[tuple[int, int]], pays: float) -> bool:
     """The rt rule for another chunk of `refine` (`gains`: each chunk's cuts of the makespan
     and of the sum of costs). It costs `pays` timesteps of R_A (its nominal seconds) and is
-    expected to cut the sum of costs by what the last two chunks did on average, which comes
-    to makespan at the rate it did over all chunks so far. The makespan falls in bursts, the
-    sum of costs steadily: on den520d at 3,000 agents chunks of 3 s cut the makespan by 25, 1,
-    12, 4, 0, 1, 1, 3, 5, 0, 0, 0, 1, 28, 1, 11 timesteps (576 -> 483; LaCAM3's 60 s plan:
-    488), and a mean of the last two makespan cuts stopped after the seventh, at 532. Chunks
-    that cut nothing never pay, so the refinement ends."""
-    makespan = sum(g for g, _ in gains)
-    costs = sum(c for _, c in gains)
-    recent = sum(c for _, c in gains[-2:]) / len(gains[-2:])
-    if makespan <= 0 or costs <= 0 or recent <= 0:
-        return False
-    return makespan / costs * recent >= pays
+    expected to cut the makespan by what the last `PAYING_WINDOW` chunks did on average. The
+    refinement cuts most of the makespan in its first chunks: on den520d at 3,000 agents
+    chunks of 12 M states (3.5 s) cut it by 84, 12, 0, 0, 0, 0, 6, 4, 2, 0, 1, 0, 0, 6, 0, ...
+    timesteps (576 -> 480 -> 461 after 19 chunks; LaCAM3's 60 s plan: 488), so that the rule
+    this replaced (the sum of costs' recent cut, at the rate the makespan fell with it over all
+    chunks, which the first burst inflates) went on for 17 chunks, 60 s of R_C for 19 steps of
+    R_A. Chunks that cut nothing never pay, so the refinement ends."""
+    recent = sum(g for g, _ in gains[-PAYING_WINDOW:]) / len(gains[-PAYING_WINDOW:])
+    return recent > 0 and recent >= pays
 
 
 def _plan_lengths_cost(lengths: np.ndarray) -> tuple[int, int]:
