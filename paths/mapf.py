@@ -71,7 +71,7 @@ EXPANSIONS_PER_STEP = 160
 # and with 3 478).
 LAST_ARRIVER_WEIGHT = 2
 # `_next_chunk_pays` expects the next chunk of a refinement to cut what this many did last.
-PAYING_WINDOW = 3
+PAYING_WINDOW = 2
 # What `lacam` may hold by default: its goal-distance table and its search nodes (a sixth of
 # this machine's 24 GiB; 10,000 agents on warehouse-20-40-10-2-2 need 0.78 GB of table and
 # 0.12 MB per node).
@@ -1195,7 +1195,8 @@ def _next_chunk_pays(gains: list[tuple[int, int]], pays: float) -> bool:
     timesteps (576 -> 480 -> 461 after 19 chunks; LaCAM3's 60 s plan: 488), so that the rule
     this replaced (the sum of costs' recent cut, at the rate the makespan fell with it over all
     chunks, which the first burst inflates) went on for 17 chunks, 60 s of R_C for 19 steps of
-    R_A. Chunks that cut nothing never pay, so the refinement ends."""
+    R_A; with the last two it stops after the fourth. Chunks that cut nothing never pay, so the
+    refinement ends."""
     recent = sum(g for g, _ in gains[-PAYING_WINDOW:]) / len(gains[-PAYING_WINDOW:])
     return recent > 0 and recent >= pays
 

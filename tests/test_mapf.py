@@ -326,7 +326,7 @@ def test_stsf_lns_tries_a_discrete_plan_on_a_crowded_map_and_keeps_the_better():
 
 def test_refinement_goes_on_in_chunks_only_while_they_pay():
     """With `pays`, `refine` goes past its `work` in further chunks of it while they are
-    expected to cut the makespan by `pays` timesteps each (what the last three chunks cut on
+    expected to cut the makespan by `pays` timesteps each (what the last two chunks cut on
     average); without it, one chunk."""
     grid, plan = _room_plan()
     one = refine(grid.free, plan, 600.0, work=20_000)
@@ -336,8 +336,8 @@ def test_refinement_goes_on_in_chunks_only_while_they_pay():
     assert plan_cost(free_chunks.cells) <= plan_cost(one.cells)
     assert check_plan_moves(grid.free, free_chunks.cells) == ""
     assert _next_chunk_pays([(84, 47_914), (12, 24_102)], 3.0)  # den520d's first two chunks
-    assert _next_chunk_pays([(84, 47_914), (12, 24_102), (0, 13_417)], 3.0)  # a flat spell
-    assert not _next_chunk_pays([(84, 47_914), (12, 24_102), (0, 13_417), (0, 13_001)], 5.0)
+    assert _next_chunk_pays([(84, 47_914), (12, 24_102), (0, 13_417)], 3.0)  # a flat chunk
+    assert not _next_chunk_pays([(84, 47_914), (12, 24_102), (0, 13_417), (0, 13_001)], 3.0)
     assert _next_chunk_pays([(0, 1_000), (1, 100), (0, 0)], 0.0)  # free: while some cut
-    assert not _next_chunk_pays([(1, 100), (0, 0), (0, 0), (0, 0)], 0.0)
+    assert not _next_chunk_pays([(1, 100), (0, 0), (0, 0)], 0.0)
     assert not _next_chunk_pays([(0, 20_000)], 3.0)  # the makespan never fell
