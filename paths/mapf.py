@@ -34,7 +34,9 @@ anything is allocated), and a search whose nodes would pass it stops without a p
 
 The refinement (`refine`, MAPF-LNS) replans groups by a compiled space-time A* over dense
 arrays (the reservation table, (timesteps, free cells) int32, zero where empty, and
-per-search scratch); what it does per group in Python is O(agents) numpy work. A search looks
+per-search scratch); what it does per group in Python is O(agents) numpy work. A group led by
+an agent that arrives last holds every agent tied with it, and where it holds them all they
+are searched first by a weighted A* for a path that arrives earlier. A search looks
 only for a path the group could keep (within the makespan, and within the steps the group's
 old paths leave when the makespan cannot drop) and gives up after min(16 per cell of the grid,
 160 per timestep of the makespan) expansions, so a group's cost follows its agents' paths, not
