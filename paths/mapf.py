@@ -945,15 +945,17 @@ def _space_time_search(
     if free_after >= horizon:  # the goal is not free again before the horizon
         return np.empty(0, dtype=np.int32)
     # ties: the state closer to the goal first (while the goal is taken, all states share f),
-    # then the later one
-    heap = [(max(h[start], free_after + 1) + (weight - 1) * h[start], h[start], 0, start)]
+    # then the later one: h * span + (horizon - t), one int64
+    span = horizon + 1
+    f = max(h[start], free_after + 1) + (weight - 1) * h[start]
+    heap = [(f, h[start] * span + horizon, start)]
     seen[start] = search
     parent[start] = -1
     while len(heap) and budget > 0:
         budget -= 1
         spent[0] += 1
-        _, _, negative_t, c = heapq.heappop(heap)
-        t = -negative_t
+        _, tie, c = heapq.heappop(heap)
+        t = horizon - tie % span
         if c == goal and t > free_after:
             out = np.empty(t + 1, dtype=np.int32)
             v = c
@@ -977,7 +979,7 @@ def _space_time_search(
             seen[key] = search
             parent[key] = c
             f = max(t + 1 + h[d], free_after + 1) + (weight - 1) * h[d]
-            heapq.heappush(heap, (f, h[d], -(t + 1), d))
+            heapq.heappush(heap, (f, h[d] * span + horizon - (t + 1), d))
     return np.empty(0, dtype=np.int32)
 
 
