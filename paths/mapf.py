@@ -68,9 +68,9 @@ EXPANSIONS_PER_STEP = 160
 # A group that holds every agent arriving last replans them first by a weighted A*: this factor
 # on the distance to the goal, a path within the makespan found greedily, not the shortest. Their
 # plain A* failed most of the time: an agent that arrives last is far behind its shortest path,
-# and the states of a lower f fill its budget (den520d at 3,000 agents: 60-75 groups of 80 in a
-# row burned it; the makespan stayed at 512-534 over 40 s of CPU where with 2 it reached 467-473,
-# and with 3 478).
+# and the states of a lower f fill its budget (den520d at 3,000 agents: in 55-75 of a chunk's
+# ~80 such groups the first search burned its budget; the makespan stayed at 502-512 over 40 s
+# of CPU where with 2 it reached 467-473, and with 3 478).
 LAST_ARRIVER_WEIGHT = 2
 # `_next_chunk_pays` expects the next chunk of a refinement to cut what this many did last.
 PAYING_WINDOW = 2
