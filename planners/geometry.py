@@ -267,6 +267,19 @@ def _roots(beta, rel2, rr):  # pragma: no cover - compiled
 
 
 @kernel_helper
+def _joined(a_lo, a_hi, b_lo, b_hi, d0_lo, d0_hi, d1_lo, d1_hi):  # pragma: no cover - compiled
+    """(a met with b) joined with the end pieces d0 and d1, in this order of operations (the
+    numpy forms' order: bit-identical to them); empty as (inf, -inf)."""
+    lo, hi = max(a_lo, b_lo), min(a_hi, b_hi)
+    if lo >= hi:
+        lo, hi = np.inf, -np.inf
+    lo, hi = min(min(lo, d0_lo), d1_lo), max(max(hi, d0_hi), d1_hi)
+    if lo >= hi:
+        lo, hi = np.inf, -np.inf
+    return lo, hi
+
+
+@kernel_helper
 def _capsule_row(ox, oy, oz, ux, uy, uz, ax, ay, az, bx, by, bz, r):  # pragma: no cover
     """The open interval of s where o + s u (u unit) lies within r of the segment [a, b],
     i.e. inside its capsule: the slab 0 < w.(x - a) < |b - a| met with the infinite cylinder
@@ -297,16 +310,10 @@ def _capsule_row(ox, oy, oz, ux, uy, uz, ax, ay, az, bx, by, bz, r):  # pragma: 
         if disc > 0:
             root = np.sqrt(disc)
             b_lo, b_hi = (-beta - root) / kk, (-beta + root) / kk
-    lo, hi = max(a_lo, b_lo), min(a_hi, b_hi)
-    if lo >= hi:
-        lo, hi = np.inf, -np.inf
     d0_lo, d0_hi = _ball(rx, ry, rz, ux, uy, uz, rr)
     sx, sy, sz = ox - bx, oy - by, oz - bz
     d1_lo, d1_hi = _ball(sx, sy, sz, ux, uy, uz, rr)
-    lo, hi = min(min(lo, d0_lo), d1_lo), max(max(hi, d0_hi), d1_hi)
-    if lo >= hi:
-        lo, hi = np.inf, -np.inf
-    return lo, hi
+    return _joined(a_lo, a_hi, b_lo, b_hi, d0_lo, d0_hi, d1_lo, d1_hi)
 
 
 @lazy_njit(
@@ -352,16 +359,10 @@ def _stadium_row(px, py, ux, uy, ax, ay, bx, by, r):  # pragma: no cover - compi
     rx, ry = px - ax, py - ay
     a_lo, a_hi = _band(wx * rx + wy * ry, wx * ux + wy * uy, 0.0, m)
     b_lo, b_hi = _band(-wy * rx + wx * ry, -wy * ux + wx * uy, -r, r)
-    lo, hi = max(a_lo, b_lo), min(a_hi, b_hi)
-    if lo >= hi:
-        lo, hi = np.inf, -np.inf
     rr = r * r
     d0_lo, d0_hi = _disc(rx, ry, ux, uy, rr)
     d1_lo, d1_hi = _disc(px - bx, py - by, ux, uy, rr)
-    lo, hi = min(min(lo, d0_lo), d1_lo), max(max(hi, d0_hi), d1_hi)
-    if lo >= hi:
-        lo, hi = np.inf, -np.inf
-    return lo, hi
+    return _joined(a_lo, a_hi, b_lo, b_hi, d0_lo, d0_hi, d1_lo, d1_hi)
 
 
 @lazy_njit(
