@@ -34,9 +34,7 @@ anything is allocated), and a search whose nodes would pass it stops without a p
 
 The refinement (`refine`, MAPF-LNS) replans groups by a compiled space-time A* over dense
 arrays (the reservation table, (timesteps, free cells) int32, zero where empty, and
-per-search scratch); what it does per group in Python is O(agents) numpy work. A group led by
-an agent that arrives last holds every agent tied with it, and where it holds them all they
-are searched first by a weighted A* for a path that arrives earlier. A search looks
+per-search scratch); what it does per group in Python is O(agents) numpy work. A search looks
 only for a path the group could keep (within the makespan, and within the steps the group's
 old paths leave when the makespan cannot drop) and gives up after min(16 per cell of the grid,
 160 per timestep of the makespan) expansions, so a group's cost follows its agents' paths, not
@@ -65,15 +63,6 @@ EXPANSIONS_PER_CELL = 16
 # 10,000 agents: 1.4 s a search, most of a refinement's time). 160 per timestep is the cap
 # above on room-32-32-4 at 200 agents (makespan ~100, 1,024 cells).
 EXPANSIONS_PER_STEP = 160
-# A group that holds every agent arriving last replans them first by a weighted A*: this factor
-# on the distance to the goal, a path within the makespan found greedily, not the shortest. Their
-# plain A* failed most of the time: an agent that arrives last is far behind its shortest path,
-# and the states of a lower f fill its budget (den520d at 3,000 agents: in 55-75 of a chunk's
-# ~80 such groups the first search burned its budget; the makespan stayed at 502-512 over 40 s
-# of CPU where with 2 it reached 467-473, and with 3 478).
-LAST_ARRIVER_WEIGHT = 2
-# `_next_chunk_pays` expects the next chunk of a refinement to cut what this many did last.
-PAYING_WINDOW = 2
 # What `lacam` may hold by default: its goal-distance table and its search nodes (a sixth of
 # this machine's 24 GiB; 10,000 agents on warehouse-20-40-10-2-2 need 0.78 GB of table and
 # 0.12 MB per node).
@@ -835,7 +824,6 @@ class _Reservations:
         self.parent = np.empty(0, dtype=np.int32)  # per (t, vertex) of a search: its parent
         self.seen = np.empty(0, dtype=np.int32)  # per (t, vertex): the search that reached it
         self.searches = 0
-        self.mark = np.zeros(len(paths) + 1, dtype=np.bool_)  # `visitors`' scratch, per entry
         self.expanded = np.zeros(1, dtype=np.int64)  # states the searches expanded: their work
         for k, path in enumerate(paths):
             self.add(k, path)
@@ -854,7 +842,8 @@ class _Reservations:
 
     def visitors(self, path: np.ndarray) -> np.ndarray:
         """The agents whose paths share a vertex with `path` (it included, if reserved)."""
-        return _visitors(self.at, path, self.mark)
+        seen = self.at[:, path].ravel()
+        return np.unique(seen[seen > 0]) - 1
 
     def scratch(self, horizon: int) -> int:
         """A new search's id, the scratch arrays sized for `horizon` timesteps."""
@@ -876,27 +865,6 @@ def _reserve(at, path, k):
         at[t, path[t]] = k
 
 
-@njit(_I64(_I32_2D, _I32, types.boolean[::1]), cache=True)
-def _visitors(at, path, mark):
-    """The agents (entry - 1) at any vertex of `path` at any timestep, ascending; `mark`: False
-    per entry, and so again on return."""
-    found = 0
-    for t in range(at.shape[0]):  # row by row: the table is (timesteps, vertices)
-        for v in path:
-            e = at[t, v]
-            if e > 0 and not mark[e]:
-                mark[e] = True
-                found += 1
-    out = np.empty(found, dtype=np.int64)
-    m = 0
-    for e in range(len(mark)):
-        if mark[e]:
-            mark[e] = False
-            out[m] = e - 1
-            m += 1
-    return out
-
-
 @njit(
     _I32(
         types.int64,
@@ -912,25 +880,11 @@ def _visitors(at, path, mark):
         _I32,
         types.int64,
         _I64,
-        types.int64,
     ),  # fmt: skip
     cache=True,
 )
 def _space_time_search(
-    start,
-    goal,
-    indptr,
-    indices,
-    h,
-    at,
-    parked,
-    horizon,
-    budget,
-    parent,
-    seen,
-    search,
-    spent,
-    weight,
+    start, goal, indptr, indices, h, at, parked, horizon, budget, parent, seen, search, spent
 ):
     """Kernel of `_space_time_path`: the vertices of the path, or an empty array. `parent`
     (the vertex a state was reached from) and `seen` are scratch arrays per (t, vertex) key;
@@ -944,18 +898,14 @@ def _space_time_search(
             break
     if free_after >= horizon:  # the goal is not free again before the horizon
         return np.empty(0, dtype=np.int32)
-    # ties: the state closer to the goal first (while the goal is taken, all states share f),
-    # then the later one: h * span + (horizon - t), one int64
-    span = horizon + 1
-    f = max(h[start], free_after + 1) + (weight - 1) * h[start]
-    heap = [(f, h[start] * span + horizon, start)]
+    heap = [(max(h[start], free_after + 1), 0, start)]  # ties: the later state first
     seen[start] = search
     parent[start] = -1
     while len(heap) and budget > 0:
         budget -= 1
         spent[0] += 1
-        _, tie, c = heapq.heappop(heap)
-        t = horizon - tie % span
+        _, negative_t, c = heapq.heappop(heap)
+        t = -negative_t
         if c == goal and t > free_after:
             out = np.empty(t + 1, dtype=np.int32)
             v = c
@@ -968,7 +918,7 @@ def _space_time_search(
         for j in range(indptr[c], indptr[c + 1] + 1):
             d = indices[j] if j < indptr[c + 1] else c  # the neighbours, then a wait
             key = (t + 1) * vertices + d
-            if seen[key] == search or t + 1 >= parked[d] or t + 1 + h[d] > horizon:
+            if seen[key] == search or t + 1 >= parked[d]:
                 continue
             if t + 1 < steps and at[t + 1, d] > 0:
                 continue
@@ -978,8 +928,7 @@ def _space_time_search(
                     continue
             seen[key] = search
             parent[key] = c
-            f = max(t + 1 + h[d], free_after + 1) + (weight - 1) * h[d]
-            heapq.heappush(heap, (f, h[d] * span + horizon - (t + 1), d))
+            heapq.heappush(heap, (max(t + 1 + h[d], free_after + 1), -(t + 1), d))
     return np.empty(0, dtype=np.int32)
 
 
@@ -991,15 +940,12 @@ def _space_time_path(
     taken: _Reservations,
     horizon: int,
     budget: int,
-    weight: int = 1,
 ) -> np.ndarray | None:
     """The shortest path (vertices) from `start` to `goal` among the reservations (A* over
     (timestep, vertex), waits allowed, no vertex or swap conflict, the goal reached once nobody
     passes it any more), or None within `horizon` timesteps or `budget` expansions (a search
     that fails would otherwise sweep the whole space-time up to the horizon). `h`: the
-    distances to `goal`, int64. With `weight` > 1 a weighted A* (f = g + weight * h): a path
-    within the horizon found sooner, not the shortest. States that cannot reach the goal by
-    the horizon are not queued."""
+    distances to `goal`, int64."""
     search = taken.scratch(horizon)
     path = _space_time_search(
         start,
@@ -1015,7 +961,6 @@ def _space_time_path(
         taken.seen,
         search,
         taken.expanded,
-        weight,
     )
     return path if len(path) else None
 
@@ -1082,12 +1027,13 @@ def refine(
             chunk_cpu = time.thread_time()
             chunk_cost = cost
         done += 1
-        order = _group_order(lengths, shortest, taken, paths, size, rng)
-        chosen = set(order)
+        first = _group_leader(lengths, shortest, rng)
+        chosen = _group(first, taken.visitors(paths[first]), n, size, rng)
         old = {k: paths[k] for k in chosen}
         rest = int(np.delete(lengths, sorted(chosen)).max(initial=0))
         for k in chosen:
             taken.remove(paths[k])
+        order = [first, *rng.sample(sorted(chosen - {first}), len(chosen) - 1)]
         new = _replanned(order, old, rest, goals, graph, dist, shortest, taken, free.size)
         if new is not None and _cost(new, rest) < _cost(old, rest):
             old = new
@@ -1126,15 +1072,10 @@ def _replanned(
     for k in order:
         left -= least[k]
         allowed = longest if steps is None else min(longest, steps - left)
-        last = steps is None and len(old[k]) == longest  # it must arrive earlier
-        allowed -= last
         path = None
         if allowed >= least[k]:
             start, h = int(old[k][0]), dist[k].astype(np.int64)
-            weight = LAST_ARRIVER_WEIGHT if last else 1
-            path = _space_time_path(
-                start, int(goals[k]), graph, h, taken, allowed - 1, budget, weight
-            )
+            path = _space_time_path(start, int(goals[k]), graph, h, taken, allowed - 1, budget)
         if path is None:
             break
         new[k] = path
@@ -1146,63 +1087,41 @@ def _replanned(
     return new if len(new) == len(order) else None
 
 
-def _group_order(
-    lengths: np.ndarray,
-    shortest: np.ndarray,
-    taken: _Reservations,
-    paths: list[np.ndarray],
-    size: int,
-    rng: random.Random,
-) -> list[int]:
-    """The next refinement group in the order it is replanned: its leader (`_group_leader`),
-    with every other agent that arrives last when it does (else the makespan cannot drop: on
-    den520d at 3,000 agents two or more tied for 40 s of CPU), then the rest at random."""
-    first, late = _group_leader(lengths, shortest, rng)
-    core = [first]
-    if late:
-        tied = np.flatnonzero(lengths == lengths[first])
-        core += rng.sample(tied[tied != first].tolist(), min(len(tied) - 1, size - 1))
-    chosen = _group(core, taken.visitors(paths[first]), len(lengths), size, rng)
-    others = sorted(chosen - set(core))
-    return [*core, *rng.sample(others, len(others))]
-
-
-def _group(core: list[int], near: np.ndarray, n: int, size: int, rng: random.Random) -> set[int]:
-    """A refinement group of `size`: `core`, agents drawn from `near` (those that share cells
-    with its first) while the group has at most 1 + half of `size`, then random agents."""
-    chosen = set(core)
-    others = [k for k in near.tolist() if k not in chosen]
-    chosen.update(rng.sample(others, max(0, min(size // 2 + 1 - len(chosen), len(others)))))
+def _group(first: int, near: np.ndarray, n: int, size: int, rng: random.Random) -> set[int]:
+    """A refinement group: `first`, up to half of `size` agents drawn from `near` (those that
+    share cells with it), then random agents."""
+    others = [int(k) for k in near if k != first]
+    rng.shuffle(others)
+    chosen = {first, *others[: size // 2]}
     while len(chosen) < size:
         chosen.add(rng.randrange(n))
     return chosen
 
 
-def _group_leader(
-    lengths: np.ndarray, shortest: np.ndarray, rng: random.Random
-) -> tuple[int, bool]:
-    """The agent a refinement group starts from, and whether it arrives last: half the time one
-    that does, else one drawn with weight 1 + its delay (`lengths`: each path's timesteps,
-    arrival included)."""
+def _group_leader(lengths: np.ndarray, shortest: np.ndarray, rng: random.Random) -> int:
+    """The agent a refinement group starts from: half the time one that arrives last, else one
+    drawn with weight 1 + its delay (`lengths`: each path's timesteps, arrival included)."""
     if rng.random() < 0.5:
-        return int(rng.choice(np.flatnonzero(lengths == lengths.max()))), True
+        return int(rng.choice(np.flatnonzero(lengths == lengths.max())))
     weights = np.cumsum(lengths - shortest)  # 1 + the delay of each
-    return int(np.searchsorted(weights, rng.random() * weights[-1], side="right")), False
+    return int(np.searchsorted(weights, rng.random() * weights[-1], side="right"))
 
 
 def _next_chunk_pays(gains: list[tuple[int, int]], pays: float) -> bool:
     """The rt rule for another chunk of `refine` (`gains`: each chunk's cuts of the makespan
     and of the sum of costs). It costs `pays` timesteps of R_A (its nominal seconds) and is
-    expected to cut the makespan by what the last `PAYING_WINDOW` chunks did on average. The
-    refinement cuts most of the makespan in its first chunks: on den520d at 3,000 agents
-    chunks of 12 M states (3.5 s) cut it by 84, 12, 0, 0, 0, 0, 6, 4, 2, 0, 1, 0, 0, 6, 0, ...
-    timesteps (576 -> 480 -> 461 after 19 chunks; LaCAM3's 60 s plan: 488), so that the rule
-    this replaced (the sum of costs' recent cut, at the rate the makespan fell with it over all
-    chunks, which the first burst inflates) went on for 17 chunks, 60 s of R_C for 19 steps of
-    R_A; with the last two it stops after the fourth. Chunks that cut nothing never pay, so the
-    refinement ends."""
-    recent = sum(g for g, _ in gains[-PAYING_WINDOW:]) / len(gains[-PAYING_WINDOW:])
-    return recent > 0 and recent >= pays
+    expected to cut the sum of costs by what the last two chunks did on average, which comes
+    to makespan at the rate it did over all chunks so far. The makespan falls in bursts, the
+    sum of costs steadily: on den520d at 3,000 agents chunks of 3 s cut the makespan by 25, 1,
+    12, 4, 0, 1, 1, 3, 5, 0, 0, 0, 1, 28, 1, 11 timesteps (576 -> 483; LaCAM3's 60 s plan:
+    488), and a mean of the last two makespan cuts stopped after the seventh, at 532. Chunks
+    that cut nothing never pay, so the refinement ends."""
+    makespan = sum(g for g, _ in gains)
+    costs = sum(c for _, c in gains)
+    recent = sum(c for _, c in gains[-2:]) / len(gains[-2:])
+    if makespan <= 0 or costs <= 0 or recent <= 0:
+        return False
+    return makespan / costs * recent >= pays
 
 
 def _plan_lengths_cost(lengths: np.ndarray) -> tuple[int, int]:

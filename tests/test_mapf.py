@@ -326,8 +326,8 @@ def test_stsf_lns_tries_a_discrete_plan_on_a_crowded_map_and_keeps_the_better():
 
 def test_refinement_goes_on_in_chunks_only_while_they_pay():
     """With `pays`, `refine` goes past its `work` in further chunks of it while they are
-    expected to cut the makespan by `pays` timesteps each (what the last two chunks cut on
-    average); without it, one chunk."""
+    expected to cut the makespan by `pays` timesteps each (the last two chunks' cut of the sum
+    of costs at the rate the makespan fell with it so far); without it, one chunk."""
     grid, plan = _room_plan()
     one = refine(grid.free, plan, 600.0, work=20_000)
     free_chunks = refine(grid.free, plan, 600.0, work=20_000, pays=0.0)  # while they cut
@@ -335,9 +335,7 @@ def test_refinement_goes_on_in_chunks_only_while_they_pay():
     assert free_chunks.groups > one.groups == dear.groups
     assert plan_cost(free_chunks.cells) <= plan_cost(one.cells)
     assert check_plan_moves(grid.free, free_chunks.cells) == ""
-    assert _next_chunk_pays([(84, 47_914), (12, 24_102)], 3.0)  # den520d's first two chunks
-    assert _next_chunk_pays([(84, 47_914), (12, 24_102), (0, 13_417)], 3.0)  # a flat chunk
-    assert not _next_chunk_pays([(84, 47_914), (12, 24_102), (0, 13_417), (0, 13_001)], 3.0)
-    assert _next_chunk_pays([(0, 1_000), (1, 100), (0, 0)], 0.0)  # free: while some cut
-    assert not _next_chunk_pays([(1, 100), (0, 0), (0, 0)], 0.0)
+    assert _next_chunk_pays([(25, 11_607), (1, 5_593)], 3.0)  # den520d's first two chunks
+    assert _next_chunk_pays([(25, 11_607), (0, 9_000), (0, 9_000)], 3.0)  # a flat spell
+    assert not _next_chunk_pays([(1, 100), (0, 0)], 3.0)  # the sum of costs stopped falling
     assert not _next_chunk_pays([(0, 20_000)], 3.0)  # the makespan never fell
