@@ -634,6 +634,12 @@ def _cycle_contacts(n: int, me, is_start, other) -> np.ndarray:
 # flown may be the only one (the next set is flown while the gap to the bound exceeds what
 # the last set cost: 15 s against some 15 s after the glides).
 PATH_SETS = ("glides", "ends", "none", "all")
+# Under `rt` a further set of detours is flown while the gap to the bound is at least this many
+# times what the last set cost: a set may close the whole gap, but mostly closes part of it or
+# none. The 20,000-drone show's return home (gap 15.3 s after the glides) flew one to three
+# more sets of 12-16 s each on a quiet machine, none of them earlier (R_C 30.6-62.7 s for that
+# step); on a loaded one, where a set cost more than the gap, it flew one.
+SET_PAYS = 2.0
 
 
 @dataclass
@@ -653,8 +659,8 @@ def airspace_plan(instance: Instance, clock: Clock, stop: str = "rt") -> PlanRes
     """The plan of the drones of an airspace instance on chosen paths (module docstring), or
     None when a precedence cycle is left that no flight of its drones gets round. The sets of
     detours of PATH_SETS are flown one after another while the best so far is further from
-    the straight-line bound than the last set cost to measure (under `rt`; all of them under
-    `limit`), then the ordering evolution improves the best. The computation is the caller's
+    the straight-line bound than SET_PAYS x what the last set cost to measure (under `rt`; all
+    of them under `limit`), then the ordering evolution improves the best. The computation is the caller's
     R_C."""
     bound = instance.straight_line_bound()
     best: _Candidate | None = None
@@ -665,7 +671,7 @@ def airspace_plan(instance: Instance, clock: Clock, stop: str = "rt") -> PlanRes
     for kind in PATH_SETS:
         if best is not None and best.actuation_time <= bound * (1 + 1e-9) + 1e-9:
             break
-        if best is not None and stop == "rt" and best.actuation_time - bound <= cost:
+        if best is not None and stop == "rt" and best.actuation_time - bound <= SET_PAYS * cost:
             break
         began = clock.elapsed()
         candidate = _flown(chooser, kind, previous)
