@@ -61,10 +61,9 @@ class Execution:
         return bool(self.trajectories)
 
     @property
-    def actuation_time(self) -> float:
-        """R_A, inf without motion (so that any motion beats a refusal)."""
-        ends = actuation_time(self.trajectories)
-        return float("inf") if ends is None else ends
+    def actuation_time(self) -> float | None:
+        """R_A (`planners.trajectory.actuation_time`: None without motion)."""
+        return actuation_time(self.trajectories)
 
 
 def execute(
@@ -90,9 +89,16 @@ def execute(
         return Execution(reason=reason)
     factor = MAPF_SLICE_FACTOR if slice_factor is None else slice_factor
     kept = orders_kept(instance, arcs, factor, memory_limit)
-    if lockstep is not None and (not kept.ok or lockstep.actuation_time < kept.actuation_time):
+    if lockstep is not None and (
+        not kept.ok or _earlier(lockstep.actuation_time, kept.actuation_time)
+    ):
         return _lockstep_execution(lockstep, refused=kept.reason)
     return kept
+
+
+def _earlier(a: float | None, b: float | None) -> bool:
+    """Whether R_A `a` comes before `b` (None, no motion, comes after any motion)."""
+    return a is not None and (b is None or a < b)
 
 
 def _lockstep_execution(lockstep, refused: str = "") -> Execution:

@@ -87,8 +87,9 @@ class Lockstep:
     stretched: bool
 
     @property
-    def actuation_time(self) -> float:
-        return actuation_time(self.trajectories) or 0.0  # no robots: nothing to wait for
+    def actuation_time(self) -> float | None:
+        """R_A (`planners.trajectory.actuation_time`: None without robots)."""
+        return actuation_time(self.trajectories)
 
 
 def plan_step(instance: Instance, arcs: Sequence[np.ndarray]) -> float:

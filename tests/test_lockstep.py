@@ -11,6 +11,7 @@ from scipy.ndimage import label
 
 from stsf.benchmarks.instances.mapimport import blocked_polygons
 from stsf.heuristics.lockstep import (
+    Lockstep,
     in_lockstep,
     lockstep_departures,
     lockstep_motion,
@@ -120,3 +121,14 @@ def test_a_move_longer_than_a_timestep_is_refused():
     instance, arcs = _plan_instance(free, np.array([[0], [1], [2]]), vmax=0.5)
     with pytest.raises(ValueError, match="a move takes longer than a timestep"):
         lockstep_motion(instance, arcs, 1.0)
+
+
+def test_an_execution_without_motion_has_no_actuation_time():
+    from stsf.heuristics.execute import Execution, _earlier
+
+    # R_A is planners.trajectory.actuation_time's everywhere: None where nothing moves, and
+    # any motion comes before none when the lockstep motion and the orders kept are compared
+    assert Execution(reason="refused").actuation_time is None
+    assert Lockstep([], 1.0, stretched=False).actuation_time is None
+    assert _earlier(3.0, None) and _earlier(3.0, 4.0)
+    assert not _earlier(None, 4.0) and not _earlier(None, None) and not _earlier(4.0, 4.0)
