@@ -58,7 +58,7 @@ from scipy.spatial import cKDTree
 from ..planners.base import WORK_RATES, Clock, Halt, PlanResult, Status, Termination
 from ..planners.geometry import point_segment_distance
 from ..planners.instance import Instance, direction_speed_limit, rest_to_rest_time
-from ..planners.stopping import Progress, rt_decision
+from ..planners.stopping import Progress, rt_halt
 from ..planners.trajectory import Trajectory
 from .flights import LARGE_FLEET, Flights, flight_slice_factor
 from .ordering import EvolutionHalt
@@ -808,10 +808,7 @@ class _Reroute:
         if clock.expired():
             return Halt.TIME_LIMIT
         if stop == "rt":
-            piece = None if self.flown else self.cost
-            decision = rt_decision(progress, clock.elapsed(), piece)
-            if not decision.go_on:
-                return Halt(decision.reason)
+            return rt_halt(progress, clock.elapsed(), None if self.flown else self.cost)
         return None
 
     def _excess(self, candidate: _Candidate) -> float:
@@ -935,9 +932,7 @@ class _Evolution:
         if failed >= EVOLUTION_PATIENCE:
             return EvolutionHalt.EVOLUTION_ENDED
         if stop == "rt" and self.steps:
-            decision = rt_decision(progress, clock.elapsed())
-            if not decision.go_on:
-                return Halt(decision.reason)
+            return rt_halt(progress, clock.elapsed())
         return None
 
     def _next_order(self, rank: int) -> tuple[list[int] | None, int]:

@@ -40,7 +40,7 @@ from ..planners.base import Clock, Halt, Termination
 from ..planners.instance import Instance
 from ..planners.precedence import PrecedenceGraph, endpoint_precedence_edges
 from ..planners.progress_bar import progress_bar
-from ..planners.stopping import Progress, rt_decision
+from ..planners.stopping import Progress, rt_halt
 from ..planners.timing import realize
 from ..planners.trajectory import Trajectory
 from .lockstep import lockstep_departures
@@ -98,10 +98,15 @@ class RoutePlan:
         owner = np.repeat(np.arange(len(self.routes)), [len(r.cells) for r in self.routes])
         return cells, arrive, owner
 
+    @property
+    def tie_slack(self) -> float:
+        """How much later an R_A may be and still count as this plan's (TIE_TOLERANCE)."""
+        return TIE_TOLERANCE * max(1.0, float(self.arrival.max()))
+
     def better_than(self, other: RoutePlan) -> bool:
         """Lower R_A, or the same R_A and a lower sum of arrivals."""
         mine, theirs = self.arrival, other.arrival
-        slack = TIE_TOLERANCE * max(1.0, float(theirs.max()))
+        slack = other.tie_slack
         if mine.max() < theirs.max() - slack:
             return True
         return bool(mine.max() <= theirs.max() + slack and mine.sum() < theirs.sum() - slack)
@@ -211,8 +216,7 @@ class RouteTable:
         moving = set(robots)
         self._reserve_all_but(plan, moving)
         routes = list(plan.routes)
-        latest = float(plan.arrival.max())
-        too_late = latest + TIE_TOLERANCE * max(1.0, latest)  # `better_than`'s R_A test
+        too_late = float(plan.arrival.max()) + plan.tie_slack  # `better_than`'s R_A test
         for r in robots:
             route = self._earliest(r)
             if route is None or route.arrival + self.tau[r] > too_late:
@@ -448,7 +452,5 @@ def _halt(table, plan, clock, progress, policy, search) -> str | None:
     if not table.improvable(plan):
         return RouteHalt.NOT_REROUTABLE
     if policy.stop == "rt" and search.moves > 0:
-        decision = rt_decision(progress, clock.elapsed())
-        if not decision.go_on:
-            return decision.reason
+        return rt_halt(progress, clock.elapsed())
     return None

@@ -26,7 +26,7 @@ import numpy as np
 from ..planners.base import Clock, Halt, Planner, PlanResult, Status, Termination
 from ..planners.problem import Problem
 from ..planners.sequential import SequentialPlanner
-from ..planners.stopping import Progress, check_stop, rt_decision
+from ..planners.stopping import Progress, check_stop, rt_halt
 from ..planners.timing import violated_boxes
 from .model import (
     FREE,
@@ -96,10 +96,8 @@ class Trace:
         """The `rt` rule, asked every `piece` seconds of search; never stops under `limit`."""
         if self.stop != "rt" or self.halt is not None:
             return self.halt is not None
-        decision = rt_decision(self.progress, self.clock.elapsed(), piece)
-        if not decision.go_on:
-            self.halt = Halt(decision.reason)
-        return not decision.go_on
+        self.halt = rt_halt(self.progress, self.clock.elapsed(), piece)
+        return self.halt is not None
 
 
 def _name_of(planner: Planner | None) -> str | None:

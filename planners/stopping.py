@@ -157,6 +157,13 @@ def rt_decision(
     return Decision(False, Halt.RT)
 
 
+def rt_halt(progress: Progress, now: float, piece: float | None = None) -> Halt | None:
+    """`rt_decision` as a search loop asks it before its next piece: the halt, or None while
+    the rule goes on."""
+    decision = rt_decision(progress, now, piece)
+    return None if decision.go_on else Halt(decision.reason)
+
+
 @dataclass(frozen=True)
 class LossGuard:
     """A cap on the response time lost against a reference point of the same run.

@@ -6,6 +6,7 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
+from stsf.planners.base import Halt
 from stsf.planners.stopping import (
     DEFAULT_EXPLORE,
     LossGuard,
@@ -13,6 +14,7 @@ from stsf.planners.stopping import (
     check_stop,
     lemma1_predicts_gain,
     rt_decision,
+    rt_halt,
 )
 
 
@@ -157,3 +159,11 @@ def test_lemma1_counts_only_drops_below_a_better_plan_known_from_elsewhere():
     assert lemma1_predicts_gain([400.0, 300.0], 0.001, incumbent=250.0)
     assert not lemma1_predicts_gain([400.0, 300.0], 0.001, incumbent=200.0)
     assert lemma1_predicts_gain([400.0], 1e9, incumbent=1.0)  # nothing to fit yet
+
+
+def test_rt_halt_is_the_rules_stop_as_a_halt():
+    progress = Progress(lower_bound=10.0)
+    assert rt_halt(progress, 0.0) is None  # no plan yet: go on
+    progress.record(1.0, 14.0)
+    assert rt_halt(progress, 1.0, piece=5.0) is Halt.PIECE_EXCEEDS_GAP
+    assert rt_halt(progress, 1.0, piece=0.01) is None  # exploring

@@ -34,7 +34,7 @@ from ...milp.model import (
 )
 from ...paths.grid import path_length
 from ...planners.base import Halt, PlanResult, Termination, model_seconds
-from ...planners.stopping import LossGuard, Progress, rt_decision
+from ...planners.stopping import LossGuard, Progress, rt_halt
 from ..evolution import OrderingEvolution
 from ..ordering import EvolutionHalt
 from ..pts import PTS
@@ -472,10 +472,8 @@ def improve(planner: LNSSettings, state: SearchState, progress: Progress, note, 
             return Halt.TIME_LIMIT
         if planner.max_moves is not None and moves >= planner.max_moves:
             return Halt.MOVE_LIMIT
-        if planner.stop == "rt" and moves > 0:
-            decision = rt_decision(progress, clock.elapsed())
-            if not decision.go_on:
-                return Halt(decision.reason)
+        if planner.stop == "rt" and moves > 0 and (halt := rt_halt(progress, clock.elapsed())):
+            return halt
         name = _choose(planner, search, evolution, allowed)
         if not search.within_cap(clock.elapsed(), search.ops[name].expected_seconds):
             return Halt.LOSS_CAP
@@ -632,9 +630,7 @@ def _reroute_halt(planner, search, router, op, phase, cost, clock) -> Halt | Non
     if not _reroutable(search, router):
         return RouteHalt.NOT_REROUTABLE
     if planner.stop == "rt" and op.moves > 0:
-        decision = rt_decision(phase, clock.elapsed())
-        if not decision.go_on:
-            return Halt(decision.reason)
+        return rt_halt(phase, clock.elapsed())
     return None
 
 
